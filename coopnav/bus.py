@@ -1,0 +1,54 @@
+"""The one place Zenoh sessions are opened (client mode, explicit endpoints, no multicast)."""
+
+from __future__ import annotations
+
+import json
+import os
+from contextlib import contextmanager
+
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+ENCODING_PREFIX = "application/protobuf;"
+
+
+def router_endpoint() -> str:
+    """Router endpoint: $COOPNAV_ROUTER or the default loopback router."""
+    return os.environ.get("COOPNAV_ROUTER", DEFAULT_ENDPOINT)
+
+
+def make_config(mode: str = "client", connect: list[str] | None = None, listen: list[str] | None = None) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false" if mode == "client" else "true")
+    # A frozen peer is declared gone after ~1 s instead of the 10 s default.
+    conf.insert_json5("transport/link/tx/lease", "1000")
+    return conf
+
+
+@contextmanager
+def open_session(endpoint: str | None = None, mode: str = "client", listen: list[str] | None = None):
+    """`with open_session() as session:` -- always closed, so the process never hangs at exit."""
+    if mode == "router":
+        conf = make_config("router", connect=[endpoint] if endpoint else None, listen=listen)
+    else:
+        conf = make_config("client", connect=[endpoint or router_endpoint()])
+    session = zenoh.open(conf)
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+def encoding_for(type_name: str) -> zenoh.Encoding:
+    return zenoh.Encoding(ENCODING_PREFIX + type_name)
+
+
+def type_from_encoding(encoding) -> str:
+    text = str(encoding)
+    return text[len(ENCODING_PREFIX) :] if text.startswith(ENCODING_PREFIX) else ""

@@ -1,0 +1,136 @@
+"""Typed, layered configuration: code defaults -> scenario file -> CLI (--set key=value).
+
+A scenario file (TOML, deploy/scenarios/) has one [scenario] table and one
+[nodes.<node-id>] block per process; the service's own settings live in
+[nodes.<node-id>.config] and are validated by that service's pydantic model.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from coopnav import DEPLOY_DIR
+
+
+class ConfigError(Exception):
+    """A configuration problem, rendered as one readable line."""
+
+
+class StrictModel(BaseModel):
+    """Base of every config model: unknown keys are errors, not silently ignored."""
+
+    model_config = ConfigDict(extra="forbid", validate_default=True)
+
+
+class ScenarioMeta(StrictModel):
+    name: str = "unnamed"
+    description: str = ""
+    seed: int = Field(1, ge=0, description="drives every noise stream")
+    duration_s: float = Field(600.0, gt=0, description="simulated seconds before the run ends")
+    speed: str = Field("max", description='"max" (lock-step, as fast as consumers keep up) or a real-time factor')
+    sensor_profile: Literal["low-cost", "high-cost"] = "high-cost"
+    link_profile: str = "ideal"
+    end_on_mission_complete: bool = True
+    geodetic_origin: tuple[float, float] = (37.5, 129.5)  # lat, lon (deg): the East Sea, as in the paper
+    # The survey mission the launch uploads over MAVLink (validated by coopnav.mission).
+    mission: dict[str, Any] = Field(default_factory=dict)
+
+
+class NodeLaunch(StrictModel):
+    service: str = ""  # defaults to the part of the node id before "-"
+    instance: str = ""
+    enabled: bool = True
+    after: list[str] = Field(default_factory=list)
+    restart: Literal["no", "on-failure", "always"] = "on-failure"
+    restart_sec: float = Field(0.5, ge=0)
+    start_limit_burst: int = Field(3, ge=0)
+    start_limit_interval_s: float = Field(30.0, gt=0)
+    config: dict[str, Any] = Field(default_factory=dict)
+
+
+class Scenario(StrictModel):
+    scenario: ScenarioMeta = Field(default_factory=ScenarioMeta)
+    nodes: dict[str, NodeLaunch] = Field(default_factory=dict)
+    path: str = ""
+
+    def node(self, node_id: str) -> NodeLaunch:
+        return self.nodes.get(node_id, NodeLaunch())
+
+
+def format_validation_error(where: str, err: ValidationError, prefix: str = "") -> str:
+    first = err.errors()[0]
+    loc = ".".join(str(p) for p in first["loc"])
+    loc = f"{prefix}.{loc}" if prefix and loc else (prefix or loc)
+    extra = f" (+{err.error_count() - 1} more)" if err.error_count() > 1 else ""
+    return f"{where}: {loc}: {first['msg']}{extra}"
+
+
+def scenario_path(name_or_file: str | None) -> Path:
+    if not name_or_file:
+        name_or_file = "paper-high"
+    p = Path(name_or_file)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    return DEPLOY_DIR / "scenarios" / f"{name_or_file}.toml"
+
+
+def load_scenario(name_or_file: str | None) -> Scenario:
+    path = scenario_path(name_or_file)
+    if not path.exists():
+        raise ConfigError(f"{path}: scenario file not found")
+    try:
+        with open(path, "rb") as f:
+            raw = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    try:
+        sc = Scenario.model_validate(raw)
+    except ValidationError as e:
+        raise ConfigError(format_validation_error(str(path), e)) from None
+    for nid, launch in sc.nodes.items():
+        if not launch.service:
+            launch.service = nid.split("-", 1)[0]
+        if not launch.instance and "-" in nid:
+            launch.instance = nid.split("-", 1)[1]
+    sc.path = str(path)
+    return sc
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """`a.b=3` -> (["a", "b"], 3); values are TOML literals, else strings."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected KEY=VALUE")
+    key, value = text.split("=", 1)
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return key.strip().split("."), parsed
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    for text in overrides:
+        path, value = parse_override(text)
+        d = data
+        for p in path[:-1]:
+            d = d.setdefault(p, {})
+        d[path[-1]] = value
+    return data
+
+
+def build_config(model: type[BaseModel], scenario: Scenario, node_id: str, overrides: list[str] = ()):
+    """Validate a node's effective config; raises ConfigError with one readable line."""
+    data = dict(scenario.node(node_id).config)
+    data = apply_overrides(data, list(overrides))
+    try:
+        return model.model_validate(data, context={"scenario": scenario.scenario})
+    except ValidationError as e:
+        return _raise(scenario.path or "<defaults>", e, f"nodes.{node_id}.config")
+
+
+def _raise(where: str, e: ValidationError, prefix: str):
+    raise ConfigError(format_validation_error(where, e, prefix)) from None

@@ -1,0 +1,90 @@
+"""Lock-step for `--speed max`: the clock source waits for lagging consumers.
+
+Every node reports the sim time it has fully processed (NodeStatus on
+sys/status/<node>); alive nodes come from liveliness tokens (sys/alive/<node>).
+The simulator calls `wait(now_ns)` before each step: it returns once every alive
+lock-step node is within `max_lag_ns` of `now_ns`, so nothing is dropped for lag
+and results do not depend on machine load.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import zenoh
+
+from coopnav import schemas
+
+
+class LockstepGate:
+    def __init__(self, session: zenoh.Session, self_id: str, max_lag_s: float = 0.5, stall_warn_s: float = 10.0):
+        self.self_id = self_id
+        self.max_lag_ns = int(max_lag_s * 1e9)
+        self.stall_warn_s = stall_warn_s
+        self._cond = threading.Condition()
+        self._processed: dict[str, int] = {}
+        self._lockstep: dict[str, bool] = {}
+        self._alive: set[str] = set()
+        self.waited_s = 0.0
+        self.last_waited_for = ""
+        status_cls = schemas.msgs.NodeStatus
+        self._subs = [
+            session.declare_subscriber("sys/status/*", lambda s: self._on_status(status_cls, s)),
+            session.liveliness().declare_subscriber("sys/alive/*", self._on_alive, history=True),
+        ]
+
+    def _on_status(self, cls, sample) -> None:
+        try:
+            st = cls.FromString(sample.payload.to_bytes())
+        except Exception:
+            return
+        with self._cond:
+            self._processed[st.node] = max(self._processed.get(st.node, 0), st.processed_ns)
+            self._lockstep[st.node] = st.lockstep
+            self._cond.notify_all()
+
+    def _on_alive(self, sample) -> None:
+        node = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self._cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._alive.add(node)
+                # A (re)started node restarts from "nothing processed" until it reports.
+                self._processed.pop(node, None)
+            else:
+                self._alive.discard(node)
+            self._cond.notify_all()
+
+    def alive(self) -> set[str]:
+        with self._cond:
+            return set(self._alive)
+
+    def _laggard(self, now_ns: int) -> str | None:
+        for node in sorted(self._alive):
+            if node == self.self_id or not self._lockstep.get(node, True):
+                continue
+            if now_ns - self._processed.get(node, -(2**62)) > self.max_lag_ns:
+                return node
+        return None
+
+    def wait(self, now_ns: int, stop: threading.Event, log=None) -> float:
+        """Block until no alive lock-step node lags more than max_lag behind now_ns."""
+        t0 = time.perf_counter()
+        warned = False
+        with self._cond:
+            while not stop.is_set():
+                lag = self._laggard(now_ns)
+                if lag is None:
+                    break
+                self.last_waited_for = lag
+                self._cond.wait(timeout=0.05)
+                if log and not warned and time.perf_counter() - t0 > self.stall_warn_s:
+                    warned = True
+                    log.warning("waiting %.0f s for %s to catch up with sim time", self.stall_warn_s, lag)
+        dt = time.perf_counter() - t0
+        self.waited_s += dt
+        return dt
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()

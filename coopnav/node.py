@@ -1,0 +1,370 @@
+"""The thin I/O shell every service runs in.
+
+A service declares a `ServiceSpec` (name, side, config model, publications,
+subscriptions) and a `setup(node)` function that builds its pure core and wires
+handlers. `run_service` parses the command line, validates config, opens the one
+Zenoh session, declares liveliness, and runs the loop:
+
+  * every subscription callback only enqueues; handlers run in the main thread,
+    in arrival order, so a handler never races another;
+  * time is the simulator's clock (`sim/clock`): `node.now_ns`, sim-time timers
+    (`node.every`, `node.after`), and a NodeStatus report of the sim time fully
+    processed, which the simulator's lock-step waits on;
+  * a malformed or wrong-type payload is dropped, counted, and logged once per key;
+  * SIGTERM/SIGINT set a stop event; the session is closed and the process exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import itertools
+import json
+import logging
+import queue
+import signal
+import sys
+import threading
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+from pydantic import BaseModel
+
+from coopnav import bus, schemas, topics
+from coopnav.config import ConfigError, Scenario, build_config, load_scenario
+
+CLOCK_KEY = "sim/clock"
+STATUS_PERIOD_NS = 100_000_000  # NodeStatus every 0.1 s of sim time
+
+
+@dataclass(frozen=True)
+class ServiceSpec:
+    name: str
+    side: str  # "sim" | "uuv" | "usv" | "link" | "sys" | "gcs"
+    config: type[BaseModel]
+    publishes: tuple[str, ...] = ()  # key templates from the topic table
+    subscribes: tuple[str, ...] = ()
+    lockstep: bool = True  # the simulator waits for this node at --speed max
+    clock_source: bool = False  # only the simulator
+    description: str = ""
+
+
+@dataclass(order=True)
+class _Timer:
+    due_ns: int
+    order: int
+    period_ns: int = field(compare=False)
+    fn: Callable[[int], None] = field(compare=False)
+    cancelled: bool = field(default=False, compare=False)
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+
+class Node:
+    def __init__(
+        self,
+        spec: ServiceSpec,
+        session: zenoh.Session,
+        config: BaseModel,
+        scenario: Scenario,
+        instance: str = "",
+        stop: threading.Event | None = None,
+    ):
+        self.spec = spec
+        self.session = session
+        self.config = config
+        self.scenario = scenario
+        self.instance = instance
+        self.id = topics.node_id(spec.name, instance)
+        self.log = logging.getLogger(self.id)
+        self.stop_event = stop or threading.Event()
+        self.now_ns = 0
+        self.processed_ns = 0
+        self.counters: dict[str, int] = defaultdict(int)
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._publishers: dict[str, tuple[Any, str]] = {}
+        self._handlers: list[tuple[str, Callable, bool]] = []
+        self._subscribers: list[Any] = []
+        self._timers: list[_Timer] = []
+        self._timer_order = itertools.count()
+        self._seq: dict[str, int] = defaultdict(int)
+        self._warned: set[str] = set()
+        self._last_status_ns = -STATUS_PERIOD_NS
+        self._token = None
+        self._clock_handlers: list[Callable[[Any], None]] = []
+        self._on_stop: list[Callable[[], None]] = []
+
+    # ------------------------------------------------------------------ keys
+    def key(self, template: str) -> str:
+        return topics.resolve(template, self.spec.name, self.instance)
+
+    # ------------------------------------------------------------------ publish
+    def publish(self, template: str, msg, sample_ns: int | None = None) -> None:
+        """Publish a schema'd message; fills header stamp (now), version and seq."""
+        key = self.key(template)
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._declare_publisher(key)
+        publisher, type_name = pub
+        if type_name.startswith("foxglove."):
+            payload = msg.encode()
+        else:
+            if msg.DESCRIPTOR.full_name != type_name:
+                raise TypeError(f"{key} carries {type_name}, not {msg.DESCRIPTOR.full_name}")
+            h = msg.header
+            if not h.stamp_ns:
+                h.stamp_ns = self.now_ns
+            if sample_ns is not None:
+                h.sample_ns = sample_ns
+            h.version = schemas.versions().get(type_name, 1)
+            self._seq[key] += 1
+            h.seq = self._seq[key]
+            payload = msg.SerializeToString()
+        publisher.put(payload)
+
+    def _declare_publisher(self, key: str):
+        topic = topics.lookup(key)
+        publisher = self.session.declare_publisher(
+            key,
+            encoding=bus.encoding_for(topic.type),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            reliability=zenoh.Reliability.RELIABLE,
+        )
+        self._publishers[key] = (publisher, topic.type)
+        return self._publishers[key]
+
+    # ------------------------------------------------------------------ subscribe
+    def subscribe(self, template: str, handler: Callable[[Any], None]) -> None:
+        """handler(msg) runs in the main loop with the decoded message."""
+        self._subscribe(self.key(template), handler, raw=False)
+
+    def subscribe_raw(self, keyexpr: str, handler: Callable[[str, str, bytes], None]) -> None:
+        """handler(key, type_name, payload) for every sample (the recorder)."""
+        self._subscribe(keyexpr, handler, raw=True)
+
+    def on_clock(self, handler: Callable[[Any], None]) -> None:
+        """handler(clock_msg) after now_ns advanced and due timers fired."""
+        self._clock_handlers.append(handler)
+
+    def on_stop(self, fn: Callable[[], None]) -> None:
+        self._on_stop.append(fn)
+
+    def _subscribe(self, keyexpr: str, handler, raw: bool) -> None:
+        index = len(self._handlers)
+        self._handlers.append((keyexpr, handler, raw))
+        q = self._queue
+
+        def enqueue(sample, index=index):
+            q.put((index, str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes()))
+
+        self._subscribers.append(self.session.declare_subscriber(keyexpr, enqueue))
+
+    # ------------------------------------------------------------------ timers
+    def every(self, period_s: float, fn: Callable[[int], None], start_s: float | None = None) -> _Timer:
+        """Call fn(now_ns) every period_s of *simulation* time."""
+        period_ns = int(round(period_s * 1e9))
+        first = self.now_ns + (period_ns if start_s is None else int(start_s * 1e9))
+        t = _Timer(first, next(self._timer_order), period_ns, fn)
+        heapq.heappush(self._timers, t)
+        return t
+
+    def after(self, delay_s: float, fn: Callable[[int], None]) -> _Timer:
+        """Call fn(now_ns) once, delay_s of simulation time from now."""
+        t = _Timer(self.now_ns + int(round(delay_s * 1e9)), next(self._timer_order), 0, fn)
+        heapq.heappush(self._timers, t)
+        return t
+
+    def set_time(self, now_ns: int) -> None:
+        """Advance the clock (the simulator, and replay tools)."""
+        self.now_ns = now_ns
+        self._fire_timers()
+        self.processed_ns = now_ns
+        self._maybe_report()
+
+    def _fire_timers(self) -> None:
+        while self._timers and self._timers[0].due_ns <= self.now_ns:
+            t = heapq.heappop(self._timers)
+            if t.cancelled:
+                continue
+            self._guard(f"timer:{getattr(t.fn, '__name__', 'fn')}", t.fn, self.now_ns)
+            if t.period_ns > 0:
+                t.due_ns += t.period_ns
+                if t.due_ns <= self.now_ns:  # never fire a backlog in a burst
+                    t.due_ns = self.now_ns + t.period_ns
+                heapq.heappush(self._timers, t)
+
+    # ------------------------------------------------------------------ loop
+    def count(self, name: str, n: int = 1) -> None:
+        self.counters[name] += n
+
+    def warn_once(self, tag: str, text: str) -> None:
+        if tag not in self._warned:
+            self._warned.add(tag)
+            self.log.warning("%s (further occurrences are only counted)", text)
+
+    def _guard(self, tag: str, fn, *args) -> None:
+        try:
+            fn(*args)
+        except Exception:
+            self.count(f"handler_error:{tag}")
+            if tag not in self._warned:
+                self._warned.add(tag)
+                self.log.exception("handler %s failed (further failures are only counted)", tag)
+
+    def _dispatch(self, item) -> None:
+        index, key, encoding, payload = item
+        keyexpr, handler, raw = self._handlers[index]
+        got_type = bus.type_from_encoding(encoding)
+        if raw:
+            self._guard(keyexpr, handler, key, got_type, payload)
+            return
+        try:
+            want = topics.type_of(key)
+        except KeyError:
+            self.count(f"unknown_key:{key}")
+            self.warn_once(f"unknown:{key}", f"dropping sample on {key}: not in the topic table")
+            return
+        if got_type != want:
+            self.count(f"wrong_type:{key}")
+            self.warn_once(f"type:{key}", f"dropping sample on {key}: encoding {encoding!r}, expected {want}")
+            return
+        try:
+            msg = schemas.decode(want, payload)
+            if not want.startswith("foxglove."):
+                v = schemas.versions().get(want, 1)
+                if msg.header.version not in (0, v):
+                    raise ValueError(f"schema version {msg.header.version} != {v}")
+        except Exception as e:  # protobuf raises DecodeError, or our version check
+            self.count(f"malformed:{key}")
+            self.warn_once(f"malformed:{key}", f"dropping malformed {want} on {key}: {e}")
+            return
+        if key == CLOCK_KEY:
+            self._on_clock_msg(msg)
+        else:
+            self._guard(keyexpr, handler, msg)
+
+    def _on_clock_msg(self, clock) -> None:
+        if clock.sim_time_ns < self.now_ns:
+            self.count("clock_backwards")
+        self.now_ns = max(self.now_ns, clock.sim_time_ns)
+        self._fire_timers()
+        for h in self._clock_handlers:
+            self._guard("clock", h, clock)
+
+    def poll(self, timeout: float = 0.0) -> int:
+        """Handle queued samples; block up to `timeout` s for the first. Returns how many."""
+        n = 0
+        try:
+            item = self._queue.get(timeout=timeout) if timeout > 0 else self._queue.get_nowait()
+        except queue.Empty:
+            return 0
+        while True:
+            self._dispatch(item)
+            n += 1
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                break
+        if not self.spec.clock_source:
+            # Everything queued before now has been handled: report progress.
+            self.processed_ns = self.now_ns
+            self._maybe_report()
+        return n
+
+    def _maybe_report(self, force: bool = False) -> None:
+        if not force and self.processed_ns - self._last_status_ns < STATUS_PERIOD_NS:
+            return
+        self._last_status_ns = self.processed_ns
+        status = schemas.msgs.NodeStatus(node=self.id, processed_ns=self.processed_ns, lockstep=self.spec.lockstep)
+        for k, v in self.counters.items():
+            status.counters[k] = v
+        status.header.stamp_ns = self.now_ns or 1
+        self.publish("sys/status/{node}", status)
+
+    def spin(self) -> None:
+        while not self.stop_event.is_set():
+            self.poll(timeout=0.05)
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        if not self.spec.clock_source:
+            self._subscribe(CLOCK_KEY, None, raw=False)
+        cfg = schemas.msgs.NodeConfig(
+            node=self.id, config_json=self.config.model_dump_json(), scenario=self.scenario.scenario.name
+        )
+        cfg.header.stamp_ns = 1
+        self.publish("sys/config/{node}", cfg)
+        self._maybe_report(force=True)
+        self._token = self.session.liveliness().declare_token(f"sys/alive/{self.id}")
+
+    def close(self) -> None:
+        for fn in self._on_stop:
+            self._guard("on_stop", fn)
+        self._maybe_report(force=True)
+        if self._token is not None:
+            self._token.undeclare()
+        for s in self._subscribers:
+            s.undeclare()
+        self._subscribers.clear()
+
+
+# ---------------------------------------------------------------------- entry point
+def common_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default=None, help="scenario name (deploy/scenarios) or TOML file")
+    parser.add_argument("--instance", default="", help="instance name for multi-instance services")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+    parser.add_argument("--router", default=None, help="Zenoh router endpoint (default $COOPNAV_ROUTER)")
+    parser.add_argument("--log-level", default="INFO")
+
+
+def install_stop_handlers(stop: threading.Event) -> None:
+    def handler(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+def configure_logging(level: str, name: str) -> None:
+    logging.basicConfig(
+        level=getattr(logging, level.upper(), logging.INFO),
+        format=f"%(asctime)s {name} %(levelname)s %(message)s",
+        stream=sys.stderr,
+    )
+
+
+def load_node_config(spec: ServiceSpec, scenario_name: str | None, instance: str, overrides: list[str]):
+    scenario = load_scenario(scenario_name) if scenario_name != "" else Scenario()
+    nid = topics.node_id(spec.name, instance)
+    return scenario, build_config(spec.config, scenario, nid, overrides)
+
+
+def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str] | None = None) -> int:
+    """Main of every service process. Exit codes: 0 clean stop, 2 bad config."""
+    parser = argparse.ArgumentParser(prog=f"python -m services.{spec.name}", description=spec.description)
+    common_arguments(parser)
+    args = parser.parse_args(argv)
+    nid = topics.node_id(spec.name, args.instance)
+    configure_logging(args.log_level, nid)
+    try:
+        scenario, config = load_node_config(spec, args.scenario, args.instance, args.set)
+    except ConfigError as e:
+        print(f"config error: {e}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    with bus.open_session(args.router) as session:
+        node = Node(spec, session, config, scenario, args.instance, stop)
+        try:
+            setup(node)
+            node.start()
+            logging.getLogger(nid).info("ready (%s)", json.dumps(config.model_dump(mode="json"))[:400])
+            node.spin()
+        finally:
+            node.close()
+    return 0
+

@@ -1,0 +1,41 @@
+"""The embedded Zenoh router: every other process connects to it as a client."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+
+from coopnav import bus
+
+log = logging.getLogger("router")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m services.router", description=__doc__)
+    parser.add_argument("--listen", action="append", default=None, help="endpoint to listen on (repeatable)")
+    parser.add_argument("--connect", default=None, help="another router to connect to (multi-host)")
+    parser.add_argument("--scenario", default=None, help="accepted for uniformity; unused")
+    parser.add_argument("--log-level", default="INFO")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level, format="%(asctime)s router %(levelname)s %(message)s", stream=sys.stderr)
+    listen = args.listen or [bus.router_endpoint()]
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        with bus.open_session(args.connect, mode="router", listen=listen) as session:
+            token = session.liveliness().declare_token("sys/alive/router")
+            log.info("router listening on %s", ", ".join(listen))
+            stop.wait()
+            token.undeclare()
+    except Exception as e:  # e.g. port already in use
+        print(f"router error: cannot listen on {', '.join(listen)}: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
