@@ -1,0 +1,160 @@
+"""Compact binary acoustic payload of one USBL fix (AcousticPacket kind "usbl_fix").
+
+A USBL fix is the UUV *transponder* position in the map frame (local NED) with
+its 3x3 covariance, measured by the USV at the ping time. It crosses the
+acoustic link in 30 bytes — the size of a real modem frame (COLA2's surface
+packet is 37 bytes; an EvoLogics/WHOI micro-modem frame is 32).
+
+Byte layout (version 1; big-endian / network order; offsets in bytes):
+
+| off | size | type     | field                                                   |
+|-----|------|----------|---------------------------------------------------------|
+|  0  |  1   | uint8    | `version << 4 \\| kind` = 0x11 (version 1, kind 1 = fix) |
+|  1  |  4   | uint32   | measurement (ping) time, sim time, ms                   |
+|  5  |  2   | uint16   | ping id, modulo 65536                                   |
+|  7  |  4   | int32    | north, mm (map frame)                                   |
+| 11  |  4   | int32    | east, mm                                                |
+| 15  |  4   | int32    | down, mm                                                |
+| 19  |  2   | float16  | sigma north, m (IEEE 754 binary16)                      |
+| 21  |  2   | float16  | sigma east, m                                           |
+| 23  |  2   | float16  | sigma down, m                                           |
+| 25  |  1   | int8     | correlation north-east x 127                            |
+| 26  |  1   | int8     | correlation north-down x 127                            |
+| 27  |  1   | int8     | correlation east-down x 127                             |
+| 28  |  2   | uint16   | CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) of 0..27   |
+
+Total 30 bytes. Quantisation bounds (tested): time ±0.5 ms; position ±0.5 mm
+per axis (range ±2147 km); sigma relative error ≤ 2^-11 (binary16 has an
+11-bit significand; valid for 6.1e-5 m ≤ sigma ≤ 65504 m); correlation ±1/254.
+The encoder shrinks the correlations, if needed, so that the decoded matrix is
+positive definite (strongly correlated fixes stay usable as Gaussian factors).
+Time is limited to 2^32 ms (49.7 days) of simulation; encode raises beyond.
+
+`decode` raises ValueError on a wrong length, a CRC mismatch, an unknown
+version/kind, or invalid fields (negative / non-finite sigma, correlation -128).
+The navigation must add the transponder lever arm (UuvGeometry.usbl_transponder)
+itself: this is the transponder's position, not the UUV body origin.
+"""
+
+from __future__ import annotations
+
+import binascii
+import math
+import struct
+from dataclasses import dataclass, field
+
+import numpy as np
+
+KIND = "usbl_fix"  # AcousticPacket.kind
+VERSION = 1
+KIND_CODE = 1
+HEADER_BYTE = (VERSION << 4) | KIND_CODE
+_BODY = struct.Struct(">BIHiiieeebbb")
+_CRC = struct.Struct(">H")
+SIZE = _BODY.size + _CRC.size  # 30 bytes
+CORR_SCALE = 127
+_MAX_MS = 2**32 - 1
+_F16_MAX = 65504.0
+
+
+@dataclass
+class UsblFixPayload:
+    """One USBL fix of the UUV transponder in the map frame (NED)."""
+
+    sample_ns: int  # measurement (ping) time, sim ns
+    ping_id: int  # ping counter (only the low 16 bits cross the link)
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))  # north, east, down, m
+    covariance: np.ndarray = field(default_factory=lambda: np.eye(3))  # 3x3, m^2
+
+    def __post_init__(self):
+        self.position = np.asarray(self.position, dtype=float).reshape(3)
+        self.covariance = np.asarray(self.covariance, dtype=float).reshape(3, 3)
+
+
+def crc16(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE (binascii.crc_hqx is CCITT with a given initial value)."""
+    return binascii.crc_hqx(data, 0xFFFF)
+
+
+def _sigmas_and_correlations(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    cov = 0.5 * (cov + cov.T)
+    var = np.diag(cov)
+    if not np.all(np.isfinite(cov)) or np.any(var < 0):
+        raise ValueError("covariance must be finite with non-negative variances")
+    sig = np.sqrt(var)
+    rho = np.zeros(3)
+    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+        if sig[i] > 0 and sig[j] > 0:
+            rho[k] = np.clip(cov[i, j] / (sig[i] * sig[j]), -1.0, 1.0)
+    return sig, rho
+
+
+def _corr_matrix(rho: np.ndarray) -> np.ndarray:
+    return np.array([[1.0, rho[0], rho[1]], [rho[0], 1.0, rho[2]], [rho[1], rho[2], 1.0]])
+
+
+def _quantise_rho(rho: np.ndarray) -> np.ndarray:
+    """int8 correlations whose decoded correlation matrix is positive definite."""
+    q = np.clip(np.round(rho * CORR_SCALE), -127, 127).astype(int)
+    shrink = 1.0
+    while np.linalg.eigvalsh(_corr_matrix(q / CORR_SCALE)).min() <= 1e-6 and shrink > 0:
+        shrink -= 0.01  # pull correlations towards zero until the matrix is usable
+        q = np.clip(np.round(rho * shrink * CORR_SCALE), -127, 127).astype(int)
+    return q
+
+
+def encode(fix: UsblFixPayload) -> bytes:
+    """Pack a fix into SIZE (30) bytes; ValueError on values that cannot be represented."""
+    if not np.all(np.isfinite(fix.position)):
+        raise ValueError("position must be finite")
+    t_ms = int(round(fix.sample_ns / 1e6))
+    if not 0 <= t_ms <= _MAX_MS:
+        raise ValueError(f"measurement time {fix.sample_ns} ns does not fit uint32 ms")
+    pos_mm = np.round(fix.position * 1000.0)
+    if np.any(np.abs(pos_mm) > 2**31 - 1):
+        raise ValueError("position beyond ±2147 km does not fit int32 mm")
+    sig, rho = _sigmas_and_correlations(fix.covariance)
+    sig = np.minimum(sig, _F16_MAX)
+    q = _quantise_rho(rho)
+    body = _BODY.pack(
+        HEADER_BYTE,
+        t_ms,
+        int(fix.ping_id) & 0xFFFF,
+        *(int(v) for v in pos_mm),
+        *(float(s) for s in sig),
+        *(int(v) for v in q),
+    )
+    return body + _CRC.pack(crc16(body))
+
+
+def decode(data: bytes) -> UsblFixPayload:
+    """Unpack a fix; ValueError on bad length, CRC, version/kind or field values."""
+    data = bytes(data)
+    if len(data) != SIZE:
+        raise ValueError(f"usbl_fix payload must be {SIZE} bytes, got {len(data)}")
+    body, (crc,) = data[: _BODY.size], _CRC.unpack(data[_BODY.size :])
+    if crc16(body) != crc:
+        raise ValueError("usbl_fix payload CRC mismatch")
+    head, t_ms, ping, n, e, d, sn, se, sd, r_ne, r_nd, r_ed = _BODY.unpack(body)
+    if head >> 4 != VERSION:
+        raise ValueError(f"usbl_fix payload version {head >> 4} unsupported (want {VERSION})")
+    if head & 0x0F != KIND_CODE:
+        raise ValueError(f"payload kind code {head & 0x0F} is not a USBL fix")
+    sig = np.array([sn, se, sd])
+    if not np.all(np.isfinite(sig)) or np.any(sig < 0):
+        raise ValueError("usbl_fix payload has an invalid sigma")
+    if -128 in (r_ne, r_nd, r_ed):
+        raise ValueError("usbl_fix payload has an invalid correlation")
+    corr = _corr_matrix(np.array([r_ne, r_nd, r_ed]) / CORR_SCALE)
+    cov = corr * np.outer(sig, sig)
+    return UsblFixPayload(
+        sample_ns=t_ms * 1_000_000,
+        ping_id=ping,
+        position=np.array([n, e, d], dtype=float) / 1000.0,
+        covariance=cov,
+    )
+
+
+def sigma_relative_bound() -> float:
+    """Largest relative error of a sigma in the normal binary16 range."""
+    return math.ldexp(1.0, -11)
