@@ -1,0 +1,172 @@
+"""The acoustic link model: two half-duplex channels (usv_to_uuv, uuv_to_usv) on sim time.
+
+Pure: no zenoh, no coopnav.node. The caller submits packets at their hand-over
+time and calls `advance(now_ns)`; the core runs its own time-ordered event queue
+(channel-free and delivery events at exact nanosecond times, not at clock ticks)
+and returns the deliveries and transmission records due by `now_ns`.
+The model and the profiles are documented in params.py.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from services.acoustic_link import channel as ch
+from services.acoustic_link.params import LinkParams
+
+DIRECTIONS = ("usv_to_uuv", "uuv_to_usv")
+RangeFn = Callable[[int], float | None]  # slant range (m) between the vehicles at a time, None = unknown
+
+
+@dataclass
+class Packet:
+    seq: int
+    kind: str
+    size_bytes: int
+    tx_ns: int  # handed to the modem (sim ns)
+    payload: Any = None  # opaque to the core (the shell keeps its AcousticPacket here)
+
+
+@dataclass
+class Delivery:
+    direction: str
+    packet: Packet
+    rx_ns: int
+    duplicate: bool = False
+
+
+@dataclass
+class Record:
+    """The fate of one transmission (-> LinkTransmission)."""
+
+    direction: str
+    seq: int
+    kind: str
+    size_bytes: int
+    tx_ns: int
+    fate: str
+    rx_ns: int = 0
+    range_m: float = 0.0
+    propagation_s: float = 0.0
+    queue_s: float = 0.0
+    latency_s: float = 0.0
+    serialization_s: float = 0.0
+    hold_s: float = 0.0
+
+    @property
+    def delivered(self) -> bool:
+        return self.fate in ("delivered", "duplicate")
+
+    @property
+    def delay_s(self) -> float:
+        return (self.rx_ns - self.tx_ns) / 1e9 if self.delivered else 0.0
+
+
+@dataclass
+class _Channel:
+    loss: ch.LossModel
+    queue: deque = field(default_factory=deque)
+    busy_until_ns: int = 0
+
+
+class LinkCore:
+    def __init__(self, params: LinkParams, seed: int, range_fn: RangeFn):
+        self.p = params
+        self.range_fn = range_fn
+        self.time_ns = 0
+        self.counters: Counter[str] = Counter()
+        self._channels = {
+            d: _Channel(ch.LossModel(params, np.random.default_rng([seed, 0x4C494E4B, i])))
+            for i, d in enumerate(DIRECTIONS)
+        }
+        self._events: list[tuple[int, int, str, Any]] = []
+        self._order = itertools.count()
+        self._deliveries: list[Delivery] = []
+        self._records: list[Record] = []
+
+    # ------------------------------------------------------------------ API
+    def submit(self, direction: str, packet: Packet) -> None:
+        """Hand a packet to the sending modem at packet.tx_ns (clamped to the core's time)."""
+        if direction not in self._channels:
+            raise ValueError(f"unknown direction {direction!r}")
+        packet.tx_ns = max(packet.tx_ns, self.time_ns)
+        self._run_until(packet.tx_ns)
+        self.counters[f"{direction}:submitted"] += 1
+        if packet.size_bytes > self.p.max_payload_bytes:
+            self._record(direction, packet, "oversize")
+            return
+        chan = self._channels[direction]
+        t = packet.tx_ns
+        if chan.busy_until_ns <= t and not chan.queue:
+            self._start(direction, packet, t)
+        elif len(chan.queue) < self.p.queue_max:
+            chan.queue.append(packet)
+        elif self.p.queue_policy == "drop-oldest" and chan.queue:
+            oldest = chan.queue.popleft()
+            self._record(direction, oldest, "queue_drop", queue_s=(t - oldest.tx_ns) / 1e9)
+            chan.queue.append(packet)
+        else:  # drop-newest, or no waiting room at all
+            self._record(direction, packet, "queue_drop")
+
+    def advance(self, now_ns: int) -> tuple[list[Delivery], list[Record]]:
+        """Run the model to now_ns; returns (deliveries due, in rx order) and new records."""
+        self._run_until(max(now_ns, self.time_ns))
+        out = self._deliveries, self._records
+        self._deliveries, self._records = [], []
+        return out
+
+    def queue_length(self, direction: str) -> int:
+        return len(self._channels[direction].queue)
+
+    # ------------------------------------------------------------------ model
+    def _run_until(self, t_ns: int) -> None:
+        while self._events and self._events[0][0] <= t_ns:
+            when, _, kind, data = heapq.heappop(self._events)
+            if kind == "free":
+                chan = self._channels[data]
+                if chan.queue and chan.busy_until_ns <= when:
+                    self._start(data, chan.queue.popleft(), when)
+            else:
+                self._deliveries.append(data)
+        self.time_ns = max(self.time_ns, t_ns)
+
+    def _push(self, when: int, kind: str, data: Any) -> None:
+        heapq.heappush(self._events, (when, next(self._order), kind, data))
+
+    def _start(self, direction: str, pkt: Packet, t: int) -> None:
+        chan = self._channels[direction]
+        rng = self.range_fn(t)
+        if rng is None:
+            self.counters["range_unknown"] += 1
+            rng = 0.0
+        fate = chan.loss.fate(rng, pkt.size_bytes)
+        ser = ch.serialization_s(self.p, pkt.size_bytes)
+        prop = ch.propagation_s(self.p, rng)
+        lat = chan.loss.latency_s()
+        hold = chan.loss.reorder_hold_s() if fate == "delivered" else 0.0
+        chan.busy_until_ns = t + ch.ns(ser)
+        if ser > 0:
+            self._push(chan.busy_until_ns, "free", direction)
+        rx = t + ch.ns(ser + prop + lat + hold)
+        common = dict(
+            range_m=rng, propagation_s=prop, queue_s=(t - pkt.tx_ns) / 1e9, latency_s=lat, serialization_s=ser
+        )
+        self._record(direction, pkt, fate, rx_ns=rx if fate == "delivered" else 0, hold_s=hold, **common)
+        if fate != "delivered":
+            return
+        self._push(rx, "deliver", Delivery(direction, pkt, rx))
+        if chan.loss.duplicate():
+            rx2 = rx + ch.ns(self.p.duplicate_delay_s)
+            self._record(direction, pkt, "duplicate", rx_ns=rx2, hold_s=hold, **common)
+            self._push(rx2, "deliver", Delivery(direction, pkt, rx2, duplicate=True))
+
+    def _record(self, direction: str, pkt: Packet, fate: str, **kw) -> None:
+        self.counters[f"{direction}:{fate}"] += 1
+        self._records.append(Record(direction, pkt.seq, pkt.kind, pkt.size_bytes, pkt.tx_ns, fate, **kw))

@@ -1,0 +1,150 @@
+"""Acoustic link parameters and the preset profiles (`scenario.link_profile`).
+
+Per transmission (one direction, one packet of n payload bytes, slant range r):
+
+    start       = when the half-duplex channel of that direction is free
+                  (one packet on air at a time; the rest wait in a bounded FIFO)
+    serialization = 8 n / bitrate_bps                (the channel is busy this long)
+    propagation = r / sound_speed_mps                (r from ground truth at `start`)
+    latency     ~ latency_distribution(latency_s, latency_jitter_s)  (modem processing;
+                  does not occupy the channel)
+    arrival     = start + serialization + propagation + latency (+ reorder hold)
+
+Delivery (DUNE-like: falls with distance and with message size):
+
+    r >  max_range_m                 -> lost ("lost_range"), always
+    P_ok(r, n) = p_max * (1 - (r / max_range_m) ** range_exponent) * (1 - bit_error_rate) ** (8 n)
+
+The size term is the probability that none of the 8n bits is corrupted; the range
+term falls from p_max at r = 0 to 0 at the hard maximum range. With no maximum
+range the range term is p_max.
+
+Burst losses (Gilbert-Elliott, one step per transmission): the channel is Good or
+Bad. Good -> Bad with p_gb, Bad -> Good with p_bg = 1 / burst_mean_packets, so a
+Bad period lasts burst_mean_packets transmissions on average and the stationary
+fraction of Bad is burst_fraction = p_gb / (p_gb + p_bg). In Good a packet is lost
+with 1 - P_ok ("lost_random"); in Bad with burst_loss ("lost_burst"), else with
+1 - P_ok.
+
+Reordering: with reorder_probability a delivered packet is held an extra
+U(0, reorder_max_s). Duplicates: with duplicate_probability a delivered packet
+arrives a second time duplicate_delay_s later (fate "duplicate").
+
+Latency distributions: "constant" = latency_s; "uniform" = latency_s + U(0, jitter);
+"normal" = max(0, N(latency_s, jitter)); "exponential" = latency_s + Exp(mean = jitter).
+
+| parameter                | ideal | typical     | harsh            |
+|--------------------------|-------|-------------|------------------|
+| sound_speed_mps          | 1500  | 1500        | 1500             |
+| propagation_delay        | off   | on          | on               |
+| latency                  | 0     | 0.4 s ± 0.1 (normal) | 1.5 s + Exp(0.5 s) |
+| bitrate_bps              | inf   | 1000        | 250              |
+| max_payload_bytes        | 1024  | 64          | 32               |
+| max_range_m              | none  | 2000        | 1000             |
+| p_max                    | 1     | 0.98        | 0.85             |
+| range_exponent           | -     | 2           | 2                |
+| bit_error_rate           | 0     | 1e-4        | 2e-4             |
+| burst_fraction           | 0     | 0.02        | 0.10             |
+| burst_mean_packets       | -     | 3           | 5                |
+| burst_loss               | -     | 0.9         | 1.0              |
+| queue_max / policy       | 64, drop-oldest | 8, drop-oldest | 2, drop-oldest |
+| reorder_probability / max| 0     | 0           | 0.05 / 3 s       |
+| duplicate_probability    | 0     | 0           | 0.02 (after 1 s) |
+
+For a 30-byte USBL fix at 150 m: typical delivers ~93 % after ~0.74 s
+(0.24 s on air + 0.1 s travel + 0.4 s latency); harsh ~71 % after ~3.1 s mean
+(0.96 s on air + 0.1 s + 2.0 s mean latency), with 1 Hz fixes nearly filling
+its channel. `ideal` is the paper: no delay, no loss.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from coopnav.config import StrictModel
+
+
+class LinkParams(StrictModel):
+    sound_speed_mps: float = Field(1500.0, gt=0)
+    propagation_delay: bool = True
+    latency_distribution: Literal["constant", "uniform", "normal", "exponential"] = "constant"
+    latency_s: float = Field(0.0, ge=0)
+    latency_jitter_s: float = Field(0.0, ge=0)
+    bitrate_bps: float | None = Field(None, gt=0, description="None = no serialization time")
+    max_payload_bytes: int = Field(1024, gt=0)
+    max_range_m: float | None = Field(None, gt=0, description="None = unlimited")
+    p_max: float = Field(1.0, ge=0, le=1)
+    range_exponent: float = Field(2.0, gt=0)
+    bit_error_rate: float = Field(0.0, ge=0, lt=1)
+    burst_fraction: float = Field(0.0, ge=0, lt=1)
+    burst_mean_packets: float = Field(1.0, ge=1)
+    burst_loss: float = Field(1.0, ge=0, le=1)
+    queue_max: int = Field(64, ge=0, description="packets waiting for the channel (not counting the one on air)")
+    queue_policy: Literal["drop-oldest", "drop-newest"] = "drop-oldest"
+    reorder_probability: float = Field(0.0, ge=0, le=1)
+    reorder_max_s: float = Field(0.0, ge=0)
+    duplicate_probability: float = Field(0.0, ge=0, le=1)
+    duplicate_delay_s: float = Field(1.0, ge=0)
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.reorder_probability > 0 and self.reorder_max_s <= 0:
+            raise ValueError("reorder_probability > 0 needs reorder_max_s > 0")
+        return self
+
+    # Gilbert-Elliott transition probabilities per transmission.
+    @property
+    def p_bad_to_good(self) -> float:
+        return 1.0 / self.burst_mean_packets
+
+    @property
+    def p_good_to_bad(self) -> float:
+        pi_b = self.burst_fraction
+        return min(1.0, pi_b * self.p_bad_to_good / (1.0 - pi_b))
+
+
+PROFILES: dict[str, LinkParams] = {
+    "ideal": LinkParams(propagation_delay=False, queue_max=64),
+    "typical": LinkParams(
+        latency_distribution="normal",
+        latency_s=0.4,
+        latency_jitter_s=0.1,
+        bitrate_bps=1000.0,
+        max_payload_bytes=64,
+        max_range_m=2000.0,
+        p_max=0.98,
+        range_exponent=2.0,
+        bit_error_rate=1e-4,
+        burst_fraction=0.02,
+        burst_mean_packets=3.0,
+        burst_loss=0.9,
+        queue_max=8,
+    ),
+    "harsh": LinkParams(
+        latency_distribution="exponential",
+        latency_s=1.5,
+        latency_jitter_s=0.5,
+        bitrate_bps=250.0,
+        max_payload_bytes=32,
+        max_range_m=1000.0,
+        p_max=0.85,
+        range_exponent=2.0,
+        bit_error_rate=2e-4,
+        burst_fraction=0.10,
+        burst_mean_packets=5.0,
+        burst_loss=1.0,
+        queue_max=2,
+        reorder_probability=0.05,
+        reorder_max_s=3.0,
+        duplicate_probability=0.02,
+        duplicate_delay_s=1.0,
+    ),
+}
+
+
+def link_profile(name: str) -> LinkParams:
+    if name not in PROFILES:
+        raise ValueError(f"unknown link profile {name!r} (choose {', '.join(PROFILES)})")
+    return PROFILES[name].model_copy()

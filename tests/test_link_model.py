@@ -1,0 +1,155 @@
+"""The pure acoustic link model: delay, loss statistics, bursts, range, queue, oversize, determinism."""
+
+import numpy as np
+import pytest
+
+from services.acoustic_link.channel import delivery_probability, expected_delivery_ratio
+from services.acoustic_link.core import LinkCore, Packet
+from services.acoustic_link.params import PROFILES, LinkParams
+
+S = 1_000_000_000
+
+
+def lossless(**kw) -> LinkParams:
+    base = dict(latency_s=0.0, bitrate_bps=None, max_range_m=None, p_max=1.0, bit_error_rate=0.0, queue_max=1000)
+    base.update(kw)
+    return LinkParams(**base)
+
+
+def send(core, n, period_s=1.0, size=30, direction="usv_to_uuv", t0_s=0.0):
+    for i in range(n):
+        core.submit(direction, Packet(i, "test", size, int((t0_s + i * period_s) * S)))
+    return core.advance(int((t0_s + n * period_s + 1000) * S))
+
+
+@pytest.mark.parametrize("range_m", [10.0, 180.0, 950.0])
+def test_delay_is_range_over_c_plus_latency_plus_serialization(range_m):
+    p = lossless(sound_speed_mps=1480.0, latency_s=0.35, bitrate_bps=200.0)
+    core = LinkCore(p, seed=3, range_fn=lambda t: range_m)
+    core.submit("usv_to_uuv", Packet(1, "usbl_fix", 30, 5 * S))
+    expected_ns = 5 * S + round((range_m / 1480.0 + 0.35 + 30 * 8 / 200.0) * 1e9)
+    deliveries, records = core.advance(expected_ns - 1)
+    assert deliveries == []  # not a nanosecond early
+    deliveries, _ = core.advance(expected_ns)
+    assert [d.rx_ns for d in deliveries] == [expected_ns]
+    assert records[0].fate == "delivered" and records[0].rx_ns == expected_ns
+    assert records[0].propagation_s == pytest.approx(range_m / 1480.0)
+    assert records[0].serialization_s == pytest.approx(1.2)
+
+
+def test_ideal_profile_delivers_everything_immediately():
+    core = LinkCore(PROFILES["ideal"], seed=1, range_fn=lambda t: 250.0)
+    deliveries, records = send(core, 200)
+    assert len(deliveries) == 200 and all(d.rx_ns == d.packet.tx_ns for d in deliveries)
+    assert {r.fate for r in records} == {"delivered"}
+
+
+@pytest.mark.parametrize("range_m,size", [(100.0, 30), (600.0, 30), (300.0, 200)])
+def test_loss_rate_matches_range_and_size_model(range_m, size):
+    p = lossless(max_range_m=1000.0, p_max=0.95, range_exponent=1.5, bit_error_rate=3e-4, max_payload_bytes=256)
+    core = LinkCore(p, seed=11, range_fn=lambda t: range_m)
+    n = 6000
+    deliveries, _ = send(core, n, size=size)
+    expected = delivery_probability(p, range_m, size)
+    assert expected == pytest.approx(0.95 * (1 - (range_m / 1000) ** 1.5) * (1 - 3e-4) ** (8 * size))
+    tol = 4 * np.sqrt(expected * (1 - expected) / n)
+    assert abs(len(deliveries) / n - expected) < tol
+
+
+def test_bursts_have_the_configured_mean_length_and_fraction():
+    p = lossless(burst_fraction=0.2, burst_mean_packets=4.0, burst_loss=1.0)
+    core = LinkCore(p, seed=5, range_fn=lambda t: 50.0)
+    _, records = send(core, 20000, period_s=0.1)
+    lost = np.array([r.fate == "lost_burst" for r in records])
+    assert {r.fate for r in records} <= {"delivered", "lost_burst"}
+    edges = np.diff(np.concatenate([[0], lost.astype(int), [0]]))
+    runs = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+    assert runs.mean() == pytest.approx(4.0, rel=0.08)
+    assert lost.mean() == pytest.approx(0.2, abs=0.02)
+
+
+def test_typical_profile_long_run_delivery_matches_stationary_formula():
+    p = PROFILES["typical"].model_copy(update={"queue_max": 100000})
+    core = LinkCore(p, seed=2, range_fn=lambda t: 150.0)
+    n = 8000
+    deliveries, _ = send(core, n)
+    expected = expected_delivery_ratio(p, 150.0, 30)
+    assert len(deliveries) / n == pytest.approx(expected, abs=0.015)
+
+
+def test_max_range_is_a_hard_limit():
+    # A steep range term (exponent 200): inside the limit nearly lossless, beyond it always lost.
+    p = lossless(max_range_m=300.0, range_exponent=200.0)
+    ranges = iter([250.0, 300.5, 280.0, 1000.0])
+    core = LinkCore(p, seed=1, range_fn=lambda t: next(ranges))
+    deliveries, records = send(core, 4)
+    assert [r.fate for r in records] == ["delivered", "lost_range", "delivered", "lost_range"]
+    assert [d.packet.seq for d in deliveries] == [0, 2]
+
+
+def test_half_duplex_queue_serialises_transmissions():
+    # 100 B at 400 bps = 2 s on air: three packets handed over together go out back to back.
+    core = LinkCore(lossless(bitrate_bps=400.0), seed=1, range_fn=lambda t: 0.0)
+    for i in range(3):
+        core.submit("usv_to_uuv", Packet(i, "x", 100, 10 * S))
+    core.submit("uuv_to_usv", Packet(9, "x", 100, 10 * S))  # the other direction has its own channel
+    deliveries, records = core.advance(30 * S)
+    by_dir = {d: [x.rx_ns for x in deliveries if x.direction == d] for d in ("usv_to_uuv", "uuv_to_usv")}
+    assert by_dir["usv_to_uuv"] == [12 * S, 14 * S, 16 * S]
+    assert by_dir["uuv_to_usv"] == [12 * S]
+    assert [r.queue_s for r in records if r.direction == "usv_to_uuv"] == [0.0, 2.0, 4.0]
+
+
+@pytest.mark.parametrize("policy,kept", [("drop-oldest", [0, 3, 4]), ("drop-newest", [0, 1, 2])])
+def test_queue_policy(policy, kept):
+    core = LinkCore(lossless(bitrate_bps=80.0, queue_max=2, queue_policy=policy), seed=1, range_fn=lambda t: 0.0)
+    for i in range(5):  # 10 B at 80 bps = 1 s on air; all handed over within 0.4 s
+        core.submit("usv_to_uuv", Packet(i, "x", 10, 10 * S + i * 100_000_000))
+    deliveries, records = core.advance(60 * S)
+    assert [d.packet.seq for d in deliveries] == kept
+    dropped = sorted(r.seq for r in records if r.fate == "queue_drop")
+    assert dropped == sorted(set(range(5)) - set(kept))
+    assert core.counters["usv_to_uuv:queue_drop"] == 2
+
+
+def test_oversize_is_refused_at_the_sender_and_counted():
+    core = LinkCore(lossless(max_payload_bytes=32), seed=1, range_fn=lambda t: 10.0)
+    core.submit("uuv_to_usv", Packet(1, "big", 33, S))
+    core.submit("uuv_to_usv", Packet(2, "ok", 32, S))
+    deliveries, records = core.advance(10 * S)
+    assert [r.fate for r in records] == ["oversize", "delivered"]
+    assert [d.packet.seq for d in deliveries] == [2]
+    assert core.counters["uuv_to_usv:oversize"] == 1
+
+
+def test_reordering_and_duplicates():
+    p = lossless(reorder_probability=0.3, reorder_max_s=5.0, duplicate_probability=0.1, duplicate_delay_s=0.5)
+    core = LinkCore(p, seed=8, range_fn=lambda t: 0.0)
+    deliveries, records = send(core, 2000)
+    seqs = [d.packet.seq for d in deliveries if not d.duplicate]
+    assert sorted(seqs) == list(range(2000))  # nothing lost, only out of order
+    inversions = sum(a > b for a, b in zip(seqs, seqs[1:], strict=False))
+    assert inversions > 100
+    dups = [d for d in deliveries if d.duplicate]
+    assert len(dups) / 2000 == pytest.approx(0.1, abs=0.025)
+    first = {d.packet.seq: d.rx_ns for d in deliveries if not d.duplicate}
+    assert all(d.rx_ns - first[d.packet.seq] == S // 2 for d in dups)
+    assert sum(r.fate == "duplicate" for r in records) == len(dups)
+
+
+def test_deterministic_by_seed_and_directions_independent():
+    def fates(seed, other_traffic):
+        core = LinkCore(PROFILES["harsh"], seed=seed, range_fn=lambda t: 200.0)
+        out = []
+        for i in range(300):
+            core.submit("usv_to_uuv", Packet(i, "x", 30, i * 2 * S))
+            if other_traffic:
+                core.submit("uuv_to_usv", Packet(i, "y", 20, i * 2 * S))
+            _, recs = core.advance(i * 2 * S)
+            out += [(r.fate, r.rx_ns) for r in recs if r.direction == "usv_to_uuv"]
+        _, recs = core.advance(10_000 * S)
+        return out + [(r.fate, r.rx_ns) for r in recs if r.direction == "usv_to_uuv"]
+
+    assert fates(4, False) == fates(4, False)
+    assert fates(4, False) == fates(4, True)
+    assert fates(4, False) != fates(5, False)
