@@ -1,0 +1,208 @@
+"""Report figures (matplotlib, Agg): top views (paper Figs. 8/10), ATE over time
+(Fig. 11), PE over distance (Fig. 12), acoustic link delivery and delay."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
+from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
+from coopnav.analysis.reader import RunData  # noqa: E402
+
+COLORS = {"ins": "tab:red", "terrain": "tab:orange", "coop": "tab:blue"}
+DPI = 110
+
+
+def _color(name: str) -> str:
+    return COLORS.get(name, "tab:purple")
+
+
+def _seafloor(ax, run: RunData) -> None:
+    g = run.terrain
+    if g is None or not g.rows or not g.cols:
+        return
+    depth = np.asarray(g.depth_m, dtype=float).reshape(g.rows, g.cols)
+    half = g.cell_size_m / 2
+    extent = (
+        g.origin_east_m - half,
+        g.origin_east_m + (g.cols - 1) * g.cell_size_m + half,
+        g.origin_north_m - half,
+        g.origin_north_m + (g.rows - 1) * g.cell_size_m + half,
+    )
+    im = ax.imshow(
+        depth, origin="lower", extent=extent, cmap="viridis_r", alpha=0.75, interpolation="nearest"
+    )
+    ax.figure.colorbar(im, ax=ax, shrink=0.7, label="depth (m)")
+
+
+def _zoom_to_paths(ax, run: RunData, margin: float = 40.0) -> None:
+    pts = [run.truth.p] + [m.keyframes.p for m in run.methods.values() if len(m.keyframes)]
+    pts = [p for p in pts if len(p)]
+    if not pts:
+        return
+    a = np.vstack(pts)
+    ax.set_xlim(a[:, 1].min() - margin, a[:, 1].max() + margin)
+    ax.set_ylim(a[:, 0].min() - margin, a[:, 0].max() + margin)
+
+
+def top_view(run: RunData, path: Path) -> None:
+    """One panel per method over the seafloor: ground truth, the estimate, its accepted loop closures."""
+    names = [n for n, m in run.methods.items() if len(m.keyframes) or len(m.pose_t)] or ["(none)"]
+    fig, axes = plt.subplots(1, len(names), figsize=(6.2 * len(names), 5.8), squeeze=False)
+    for ax, name in zip(axes[0], names, strict=True):
+        _seafloor(ax, run)
+        if len(run.usv_truth):
+            ax.plot(
+                run.usv_truth.p[:, 1],
+                run.usv_truth.p[:, 0],
+                color="0.5",
+                lw=0.8,
+                ls="--",
+                label="USV (truth)",
+            )
+        if len(run.truth):
+            ax.plot(run.truth.p[:, 1], run.truth.p[:, 0], color="k", lw=1.2, label="UUV ground truth")
+        m = run.methods.get(name)
+        if m is not None:
+            if len(m.pose_t):
+                p = m.pose.p
+                ax.plot(p[:, 1], p[:, 0], color=_color(name), lw=0.7, alpha=0.6)
+            kf = m.keyframes
+            if len(kf):
+                ax.plot(
+                    kf.p[:, 1],
+                    kf.p[:, 0],
+                    "o-",
+                    color=_color(name),
+                    ms=3,
+                    lw=1.0,
+                    label=f"{METHOD_LABELS.get(name, name)} keyframes",
+                )
+                pos = {int(i): kf.p[k] for k, i in enumerate(m.keyframe_index)}
+                first = True
+                for e in m.loop_closures:
+                    a, b = pos.get(int(e.source_index)), pos.get(int(e.target_index))
+                    if e.accepted and a is not None and b is not None:
+                        ax.plot(
+                            [a[1], b[1]],
+                            [a[0], b[0]],
+                            color="magenta",
+                            lw=1.0,
+                            label="loop closure" if first else None,
+                        )
+                        first = False
+            used = [e for e in m.usbl_factors if e.status == "used"]
+            if used:
+                ax.plot(
+                    [e.position.y for e in used],
+                    [e.position.x for e in used],
+                    ".",
+                    color="cyan",
+                    ms=2,
+                    label="USBL fixes used",
+                )
+        ax.set_title(METHOD_LABELS.get(name, name))
+        ax.set_xlabel("east (m)")
+        ax.set_ylabel("north (m)")
+        _zoom_to_paths(ax, run)
+        ax.set_aspect("equal", adjustable="box")
+        ax.legend(loc="best", fontsize=7)
+    fig.suptitle(f"{run.scenario_name or 'run'} ({run.sensor_grade or '?'}): top view")
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+
+
+def ate_over_time(series: dict[str, ErrorSeries], path: Path) -> None:
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    for name, s in series.items():
+        if not len(s.t):
+            continue
+        a1.plot(s.t / 60, s.error_m, "o-", ms=2.5, color=_color(name), label=METHOD_LABELS.get(name, name))
+        a2.plot(s.t / 60, s.cumulative_ate_rmse(), color=_color(name), label=METHOD_LABELS.get(name, name))
+    a1.set_ylabel("keyframe position error (m)")
+    a2.set_ylabel("ATE RMSE so far (m)")
+    a2.set_xlabel("time (min)")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    a1.set_title("Absolute trajectory error over time (final optimised keyframes)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+
+
+def pe_over_distance(series: dict[str, ErrorSeries], path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for name, s in series.items():
+        pe = s.pe_pct
+        ok = np.isfinite(pe)
+        if np.any(ok):
+            ax.plot(
+                s.distance_m[ok] / 1000,
+                pe[ok],
+                "o-",
+                ms=2.5,
+                color=_color(name),
+                label=METHOD_LABELS.get(name, name),
+            )
+    ax.set_xlabel("distance traveled (km)")
+    ax.set_ylabel("position error / distance (%)")
+    ax.set_title("Percent error at distance traveled")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+
+
+def link_timeline(run: RunData, path: Path, window_s: float = 60.0) -> None:
+    tx = sorted(run.transmissions, key=lambda t: t.tx_ns)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for direction, color in (("usv_to_uuv", "tab:blue"), ("uuv_to_usv", "tab:green")):
+        d = [t for t in tx if t.direction == direction]
+        if not d:
+            continue
+        t = np.array([x.tx_ns for x in d]) * 1e-9 / 60
+        ok = np.array([x.delivered for x in d], dtype=float)
+        # delivery ratio over a trailing window of window_s seconds (cumulative sums, O(n log n))
+        start = np.searchsorted(t, t - window_s / 60, side="left")
+        csum = np.concatenate([[0.0], np.cumsum(ok)])
+        end = np.arange(1, len(t) + 1)
+        ratio = (csum[end] - csum[start]) / (end - start)
+        a1.plot(t, ratio, color=color, label=f"{direction} (delivered, {window_s:.0f} s window)")
+        lost = ok == 0
+        a1.plot(t[lost], np.zeros(lost.sum()), "x", color=color, ms=3)
+        dl = np.array([x.delay_s for x in d])
+        a2.plot(t[~lost], dl[~lost], ".", ms=3, color=color, label=direction)
+    a1.set_ylim(-0.05, 1.05)
+    a1.set_ylabel("delivery ratio (x = lost)")
+    a2.set_ylabel("delay (s)")
+    a2.set_xlabel("time (min)")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    a1.set_title("Acoustic link: delivery and delay")
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+
+
+def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[str]:
+    files = []
+    top_view(run, out / "top_view.png")
+    files.append("top_view.png")
+    if series:
+        ate_over_time(series, out / "ate_over_time.png")
+        pe_over_distance(series, out / "pe_over_distance.png")
+        files += ["ate_over_time.png", "pe_over_distance.png"]
+    if run.transmissions:
+        link_timeline(run, out / "link.png")
+        files.append("link.png")
+    return files

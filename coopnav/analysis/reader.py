@@ -1,0 +1,247 @@
+"""Read what the analysis needs from a coopnav recording, tolerating damage.
+
+A finished MCAP is read through its index; one without a summary (killed
+writer, recovered or truncated file) is read record by record with
+mcap.stream_reader.StreamReader until the bytes run out, and the report says so.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+from coopnav import schemas
+from coopnav.analysis.metrics import Trajectory
+from coopnav.analysis.pointcloud import Cloud, decode_cloud
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+METHODS = ("ins", "terrain", "coop")
+POSE_DECIMATION_S = 0.5  # online NavPose samples kept at most every 0.5 s (plots only)
+
+
+class RecordingError(Exception):
+    """The file cannot be analysed at all (one readable line)."""
+
+
+@dataclass
+class MethodData:
+    name: str
+    keyframes: Trajectory = field(default_factory=Trajectory.empty)  # final optimised trajectory
+    keyframe_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    ins_keyframes: Trajectory = field(default_factory=Trajectory.empty)  # dead-reckoned pose at each keyframe
+    trajectory_updates: int = 0
+    graph_loop_closures: int = 0  # from the last KeyframeTrajectory
+    graph_usbl_factors: int = 0
+    loop_closures: list = field(default_factory=list)  # LoopClosureEvent
+    usbl_factors: list = field(default_factory=list)  # UsblFactorEvent
+    pose_t: list = field(default_factory=list)  # online NavPose, decimated
+    pose_p: list = field(default_factory=list)
+    submap_infos: list = field(default_factory=list)  # SubmapInfo, every one published
+    clouds: list[Cloud] = field(default_factory=list)  # every submap cloud published
+    last_trajectory_bytes: bytes = b""
+    last_trajectory_s: float = float("nan")  # sim time of the trajectory analysed
+
+    @property
+    def pose(self) -> Trajectory:
+        n = len(self.pose_t)
+        return Trajectory(np.array(self.pose_t), np.array(self.pose_p).reshape(n, 3), np.zeros((n, 4)))
+
+
+@dataclass
+class RunData:
+    path: str
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    truth: Trajectory = field(default_factory=Trajectory.empty)
+    usv_truth: Trajectory = field(default_factory=Trajectory.empty)
+    terrain: object = None  # coopnav.v1.TerrainGrid
+    transmissions: list = field(default_factory=list)  # LinkTransmission
+    methods: dict[str, MethodData] = field(default_factory=dict)
+    topics: dict[str, int] = field(default_factory=dict)  # key -> messages
+    messages: int = 0
+    indexed: bool = True  # read through a complete summary/index
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def scenario_name(self) -> str:
+        return self.metadata.get("scenario", {}).get("name", "") or self.scenario.get("scenario", {}).get(
+            "name", ""
+        )
+
+    @property
+    def scenario(self) -> dict:
+        text = self.metadata.get("scenario", {}).get("toml", "")
+        try:
+            return tomllib.loads(text) if text else {}
+        except tomllib.TOMLDecodeError:
+            return {}
+
+    @property
+    def sensor_grade(self) -> str:
+        return self.scenario.get("scenario", {}).get("sensor_profile", "")
+
+
+def _pose_arrays(pose) -> tuple[list[float], list[float]]:
+    p, q = pose.position, pose.orientation
+    return [p.x, p.y, p.z], [q.w, q.x, q.y, q.z]
+
+
+class _Collector:
+    """Turns (topic, type, log time, payload) records into RunData."""
+
+    def __init__(self, run: RunData):
+        self.run = run
+        self.gt: list = []
+        self.usv: list = []
+        self._pose_last: dict[str, float] = {}
+
+    def method(self, name: str) -> MethodData:
+        m = self.run.methods.get(name)
+        if m is None:
+            m = self.run.methods[name] = MethodData(name)
+        return m
+
+    def handle(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        run = self.run
+        run.messages += 1
+        run.topics[topic] = run.topics.get(topic, 0) + 1
+        parts = topic.split("/")
+        try:
+            if topic == "sim/truth/uuv" or topic == "sim/truth/usv":
+                msg = schemas.decode(type_name, data)
+                t = (msg.header.sample_ns or msg.header.stamp_ns or log_time_ns) * 1e-9
+                p, q = _pose_arrays(msg.pose)
+                (self.gt if topic.endswith("uuv") else self.usv).append((t, *p, *q))
+            elif topic == "sim/terrain":
+                run.terrain = schemas.decode(type_name, data)
+            elif topic == "link/transmissions":
+                run.transmissions.append(schemas.decode(type_name, data))
+            elif len(parts) >= 4 and parts[0] == "uuv" and parts[1] == "nav":
+                self._nav(parts[2], "/".join(parts[3:]), type_name, log_time_ns, data)
+        except Exception as e:  # a corrupt payload costs one message, never the report
+            run.problems.append(
+                f"{topic}: undecodable message at {log_time_ns * 1e-9:.3f} s ({type(e).__name__})"
+            )
+
+    def _nav(self, name: str, leaf: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        if leaf == "keyframes":
+            m = self.method(name)
+            m.trajectory_updates += 1
+            m.last_trajectory_bytes = data  # the last one holds the final optimised trajectory
+            m.last_trajectory_s = log_time_ns * 1e-9
+        elif leaf == "pose":
+            msg = schemas.decode(type_name, data)
+            t = (msg.header.sample_ns or msg.header.stamp_ns or log_time_ns) * 1e-9
+            m = self.method(name)
+            if t - self._pose_last.get(name, -1e18) >= POSE_DECIMATION_S:
+                self._pose_last[name] = t
+                m.pose_t.append(t)
+                m.pose_p.append(_pose_arrays(msg.pose)[0])
+        elif leaf == "loop_closures":
+            self.method(name).loop_closures.append(schemas.decode(type_name, data))
+        elif leaf == "usbl_factors":
+            self.method(name).usbl_factors.append(schemas.decode(type_name, data))
+        elif leaf == "submaps":
+            self.method(name).submap_infos.append(schemas.decode(type_name, data))
+        elif leaf == "viz/submap":
+            self.method(name).clouds.append(decode_cloud(schemas.decode(type_name, data), log_time_ns))
+
+    def finish(self) -> RunData:
+        run = self.run
+        run.truth = _trajectory(self.gt)
+        run.usv_truth = _trajectory(self.usv)
+        for m in run.methods.values():
+            _finish_method(m)
+        return run
+
+
+def _trajectory(rows: list) -> Trajectory:
+    if not rows:
+        return Trajectory.empty()
+    a = np.array(rows, dtype=float)
+    return Trajectory(a[:, 0], a[:, 1:4], a[:, 4:8]).sorted_unique()
+
+
+def _finish_method(m: MethodData) -> None:
+    if not m.last_trajectory_bytes:
+        return
+    traj = schemas.msgs.KeyframeTrajectory.FromString(m.last_trajectory_bytes)
+    m.graph_loop_closures, m.graph_usbl_factors = traj.loop_closures, traj.usbl_factors
+    kfs = sorted(traj.keyframes, key=lambda k: k.stamp_ns)
+    rows, ins_rows = [], []
+    for k in kfs:
+        p, q = _pose_arrays(k.pose)
+        rows.append((k.stamp_ns * 1e-9, *p, *q))
+        if k.HasField("ins_pose"):
+            ip, iq = _pose_arrays(k.ins_pose)
+            ins_rows.append((k.stamp_ns * 1e-9, *ip, *iq))
+    m.keyframes = _trajectory(rows)
+    m.keyframe_index = np.array([k.index for k in kfs], dtype=int)
+    m.ins_keyframes = _trajectory(ins_rows)
+
+
+def _check_magic(path: Path) -> None:
+    if not path.exists():
+        raise RecordingError(f"{path}: no such file")
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, expected an MCAP recording")
+    with open(path, "rb") as f:
+        head = f.read(len(MCAP_MAGIC))
+    if head != MCAP_MAGIC:
+        raise RecordingError(f"{path}: not an MCAP file (bad magic bytes)")
+
+
+def _read_indexed(path: Path, col: _Collector) -> None:
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        if summary is None:
+            raise ValueError("no summary section")
+        for md in reader.iter_metadata():
+            col.run.metadata[md.name] = dict(md.metadata)
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            col.handle(channel.topic, schema.name if schema else "", message.log_time, message.data)
+
+
+def _read_stream(path: Path, col: _Collector) -> None:
+    """Record by record, as far as the bytes go (no summary needed)."""
+    schemas_by_id: dict[int, str] = {}
+    channels: dict[int, tuple[str, int]] = {}
+    with open(path, "rb") as f:
+        try:
+            for rec in StreamReader(f).records:
+                if isinstance(rec, Message):
+                    topic, sid = channels.get(rec.channel_id, ("", 0))
+                    if topic:
+                        col.handle(topic, schemas_by_id.get(sid, ""), rec.log_time, rec.data)
+                elif isinstance(rec, Schema):
+                    schemas_by_id[rec.id] = rec.name
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = (rec.topic, rec.schema_id)
+                elif isinstance(rec, Metadata):
+                    col.run.metadata[rec.name] = dict(rec.metadata)
+        except Exception as e:  # the end of a truncated file: keep what was read
+            col.run.problems.append(
+                f"recording ends early ({type(e).__name__}); analysed the {col.run.messages} messages before it"
+            )
+
+
+def load_run(path: str | Path) -> RunData:
+    """Everything the report needs, from the recording alone."""
+    path = Path(path)
+    _check_magic(path)
+    col = _Collector(RunData(str(path)))
+    try:
+        _read_indexed(path, col)
+        return col.finish()
+    except Exception as e:
+        reason = type(e).__name__
+    col = _Collector(RunData(str(path), indexed=False))
+    col.run.problems.append(f"no usable summary/index ({reason}: file not finished?); read record by record")
+    _read_stream(path, col)
+    return col.finish()

@@ -1,0 +1,171 @@
+"""The report of one run: per-method Table-5 numbers, events, link and map statistics."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+
+from coopnav import __version__
+from coopnav.analysis import paper
+from coopnav.analysis.consistency import consistency_error, terrain_error
+from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
+from coopnav.analysis.reader import METHODS, MethodData, RunData
+from coopnav.analysis.submaps import optimized_submaps
+
+ATE_DEFINITION = (
+    "ate_rmse_m = sqrt(mean_i |t_i^KF - t_i^GT|^2) over the final optimised keyframes, no alignment; "
+    "ate_eq5_unnormalised_m = sqrt(sum_i |t_i^KF - t_i^GT|^2) (the paper's Eq. 5 as extracted, no 1/N)"
+)
+PE_DEFINITION = (
+    "mean_pe_pct = mean over keyframes (true distance >= 1 m) of |t_i^KF - t_i^GT| / d_i * 100, "
+    "d_i = length of the ground-truth path up to keyframe i"
+)
+
+
+def _finite(x):
+    """JSON-safe numbers (NaN/inf -> None)."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    if isinstance(x, float | np.floating):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def loop_closure_stats(events: list) -> dict:
+    reasons = Counter(e.reason or ("accepted" if e.accepted else "rejected") for e in events)
+    accepted = sum(1 for e in events if e.accepted)
+    return {
+        "loop_closures_attempted": len(events),
+        "loop_closures_accepted": accepted,
+        "loop_closures_rejected": len(events) - accepted,
+        "loop_closure_reasons": dict(reasons),
+    }
+
+
+def usbl_stats(events: list) -> dict:
+    """Per fix (ping_id), its last reported status counts."""
+    final: dict[int, object] = {}
+    for e in events:
+        final[e.ping_id] = e
+    status = Counter(e.status for e in final.values())
+    lat = np.array([e.latency_s for e in final.values()])
+    return {
+        "usbl_fixes_received": len(final),
+        "usbl_fixes_used": status.get("used", 0),
+        "usbl_fixes_gated": status.get("gated", 0),
+        "usbl_status": dict(status),
+        "usbl_latency_mean_s": float(np.mean(lat)) if len(lat) else float("nan"),
+        "usbl_latency_max_s": float(np.max(lat)) if len(lat) else float("nan"),
+    }
+
+
+def link_stats(transmissions: list) -> dict:
+    if not transmissions:
+        return {"transmissions": 0}
+    fates = Counter(t.fate or ("delivered" if t.delivered else "lost") for t in transmissions)
+    delays = np.array([t.delay_s for t in transmissions if t.delivered])
+    by_dir = Counter(t.direction for t in transmissions)
+    out = {
+        "transmissions": len(transmissions),
+        "delivered": int(sum(t.delivered for t in transmissions)),
+        "fates": dict(fates),
+        "by_direction": dict(by_dir),
+    }
+    out["delivery_ratio"] = out["delivered"] / len(transmissions)
+    if len(delays):
+        out.update(
+            delay_mean_s=float(np.mean(delays)),
+            delay_p50_s=float(np.percentile(delays, 50)),
+            delay_p95_s=float(np.percentile(delays, 95)),
+            delay_max_s=float(np.max(delays)),
+        )
+    return out
+
+
+def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None]:
+    out: dict = {
+        "keyframes": len(m.keyframes),
+        "trajectory_updates": m.trajectory_updates,
+        "trajectory_time_s": m.last_trajectory_s,
+        "graph_loop_closures": m.graph_loop_closures,
+        "graph_usbl_factors": m.graph_usbl_factors,
+    }
+    series = None
+    if len(run.truth) >= 2:
+        if len(m.keyframes):
+            metrics, series = trajectory_metrics(m.keyframes, run.truth)
+            out.update(metrics, source="keyframes")
+            if len(m.ins_keyframes):
+                out["dead_reckoning_ate_rmse_m"] = trajectory_metrics(m.ins_keyframes, run.truth)[0][
+                    "ate_rmse_m"
+                ]
+        pose = m.pose
+        if len(pose):
+            pm, pseries = trajectory_metrics(pose, run.truth)
+            out.update(
+                pose_rmse_m=pm["ate_rmse_m"], pose_final_error_m=pm["final_error_m"], pose_samples=len(pose)
+            )
+            if series is None:  # no keyframe trajectory (truncated early): judge the online pose instead
+                out.update(pm, source="pose")
+                series = pseries
+    out.update(loop_closure_stats(m.loop_closures))
+    out.update(usbl_stats(m.usbl_factors))
+    submaps = optimized_submaps(m)
+    if submaps:
+        out["submaps"] = len(submaps)
+        out["map_consistency"] = consistency_error(list(submaps.values()))
+        te = terrain_error(list(submaps.values()), run.terrain)
+        if te:
+            out["map_vs_terrain"] = te
+    return out, series
+
+
+def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
+    sc = run.scenario.get("scenario", {})
+    grade = run.sensor_grade or "unknown"
+    report: dict = {
+        "coopnav_version": __version__,
+        "recording": run.path,
+        "scenario": run.scenario_name or "unknown",
+        "sensor_grade": grade,
+        "link_profile": sc.get("link_profile", ""),
+        "seed": sc.get("seed"),
+        "messages": run.messages,
+        "indexed": run.indexed,
+        "sim_time_s": float(run.truth.t[-1] - run.truth.t[0]) if len(run.truth) else 0.0,
+        "distance_m": float(path_length(run.truth.p)[-1]) if len(run.truth) else 0.0,
+        "ate_definition": ATE_DEFINITION,
+        "pe_definition": PE_DEFINITION,
+        "methods": {},
+    }
+    missing: list[str] = []
+    if len(run.truth) < 2:
+        missing.append("ground truth (sim/truth/uuv): no errors can be computed")
+    if run.terrain is None:
+        missing.append("terrain (sim/terrain): top view drawn without the seafloor")
+    series: dict[str, ErrorSeries] = {}
+    names = [m for m in METHODS if m in run.methods] + sorted(set(run.methods) - set(METHODS))
+    for name in names:
+        rep, s = method_report(run.methods[name], run)
+        report["methods"][name] = rep
+        if s is not None:
+            series[name] = s
+        if not len(run.methods[name].keyframes):
+            missing.append(f"method {name}: no keyframe trajectory (uuv/nav/{name}/keyframes)")
+    for name in METHODS:
+        if name not in run.methods:
+            missing.append(f"method {name}: not in the recording")
+    report["link"] = link_stats(run.transmissions)
+    if not run.transmissions:
+        missing.append("link fates (link/transmissions): no link statistics")
+    report["paper_table5"] = paper.TABLE5.get(grade, {})
+    report["missing"] = missing
+    report["problems"] = list(run.problems)
+    report["complete"] = run.indexed and not run.problems
+    return _finite(report), series

@@ -1,0 +1,133 @@
+"""Table-5-style renderings of a report: report.md and the terminal summary."""
+
+from __future__ import annotations
+
+import io
+
+from coopnav.analysis.paper import METHOD_LABELS, TABLE5
+
+
+def _f(x, fmt: str = ".3f") -> str:
+    return "—" if x is None else format(x, fmt)
+
+
+def _rows(report: dict) -> list[list[str]]:
+    paper = TABLE5.get(report.get("sensor_grade", ""), {})
+    rows = []
+    for name, m in report.get("methods", {}).items():
+        p = paper.get(name, {})
+        rows.append(
+            [
+                METHOD_LABELS.get(name, name),
+                _f(m.get("mean_pe_pct")),
+                _f(p.get("mean_pe_pct")),
+                _f(m.get("ate_rmse_m"), ".2f"),
+                _f(p.get("ate_m"), ".2f"),
+                _f(m.get("final_error_m"), ".2f"),
+                _f(m.get("max_error_m"), ".2f"),
+                str(m.get("keyframes", 0)),
+                f"{m.get('loop_closures_accepted', 0)}/{m.get('loop_closures_rejected', 0)}",
+                f"{m.get('usbl_fixes_used', 0)}/{m.get('usbl_fixes_gated', 0)}/{m.get('usbl_fixes_received', 0)}",
+            ]
+        )
+    return rows
+
+
+HEADER = [
+    "method",
+    "mean PE %",
+    "paper PE %",
+    "ATE RMSE m",
+    "paper ATE m",
+    "final m",
+    "max m",
+    "KF",
+    "LC acc/rej",
+    "USBL used/gated/rx",
+]
+
+
+def markdown(report: dict) -> str:
+    grade = report.get("sensor_grade", "unknown")
+    link = report.get("link", {})
+    out = [
+        f"# coopnav run report: {report.get('scenario', '?')}",
+        "",
+        f"Sensor grade **{grade}**, link profile `{report.get('link_profile', '')}`, seed {report.get('seed')}; "
+        f"{_f(report.get('sim_time_s'), '.0f')} s simulated, {_f(report.get('distance_m'), '.0f')} m traveled "
+        f"(paper: ~2800 m, 57 keyframes besides the origin).",
+        "",
+        "## Table 5 (ours beside the paper's)",
+        "",
+        "| " + " | ".join(HEADER) + " |",
+        "|" + "---|" * len(HEADER),
+    ]
+    out += ["| " + " | ".join(r) + " |" for r in _rows(report)]
+    out += [
+        "",
+        f"- ATE: {report.get('ate_definition', '')}.",
+        "  The paper's own ATE column comes from its Eq. 5; the extracted formula has no 1/N, "
+        "our `ate_eq5_unnormalised_m` in report.json is that form.",
+        f"- PE: {report.get('pe_definition', '')}.",
+        "- Paper low-cost values use the magnitude-consistent reading of the garbled table "
+        "(ATE and PE columns swapped in the extraction).",
+        "",
+    ]
+    extra = []
+    for name, m in report.get("methods", {}).items():
+        mc = m.get("map_consistency", {})
+        tv = m.get("map_vs_terrain", {})
+        extra.append(
+            f"| {METHOD_LABELS.get(name, name)} | {_f(m.get('ate_eq5_unnormalised_m'), '.2f')} | "
+            f"{_f(m.get('dead_reckoning_ate_rmse_m'), '.2f')} | {_f(m.get('pose_rmse_m'), '.2f')} | "
+            f"{_f(mc.get('rms_m'), '.3f')} ({mc.get('overlap_cells', 0)} cells) | {_f(tv.get('rms_m'), '.3f')} |"
+        )
+    if extra:
+        out += [
+            "## More per method",
+            "",
+            "| method | Eq.5 (no 1/N) m | its INS part ATE m | online pose RMSE m | map consistency RMS m | map vs true terrain RMS m |",
+            "|---|---|---|---|---|---|",
+            *extra,
+            "",
+        ]
+    if link.get("transmissions"):
+        out += [
+            "## Acoustic link",
+            "",
+            f"{link['transmissions']} transmissions, {link.get('delivered', 0)} delivered "
+            f"({100 * link.get('delivery_ratio', 0):.1f} %), delay mean {_f(link.get('delay_mean_s'))} s, "
+            f"p95 {_f(link.get('delay_p95_s'))} s; fates: "
+            + ", ".join(f"{k} {v}" for k, v in sorted(link.get("fates", {}).items())),
+            "",
+        ]
+    if report.get("missing") or report.get("problems"):
+        out += (
+            ["## Missing or damaged", ""]
+            + [f"- {x}" for x in report.get("missing", []) + report.get("problems", [])]
+            + [""]
+        )
+    figs = report.get("files", {}).get("plots", [])
+    if figs:
+        out += ["## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
+    return "\n".join(out)
+
+
+def summary_table(report: dict) -> str:
+    """The terminal summary `coopnav up` prints at the end (plain text, rich layout)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    title = (
+        f"{report.get('scenario', '?')} · {report.get('sensor_grade', '?')} · "
+        f"{_f(report.get('distance_m'), '.0f')} m traveled"
+    )
+    table = Table(title=title, title_justify="left")
+    for i, h in enumerate(HEADER):
+        table.add_column(h, justify="left" if i == 0 else "right")
+    for r in _rows(report):
+        table.add_row(*r)
+    buf = io.StringIO()
+    Console(file=buf, width=140, force_terminal=False, color_system=None).print(table)
+    notes = [f"! {x}" for x in report.get("missing", []) + report.get("problems", [])]
+    return buf.getvalue().rstrip() + ("\n" + "\n".join(notes) if notes else "")

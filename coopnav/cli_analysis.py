@@ -1,0 +1,78 @@
+"""`coopnav analyze` and `coopnav sweep` (typer commands; coopnav/cli.py registers them)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def _fail(text: str, code: int = 2) -> None:
+    typer.echo(f"error: {text}", err=True)
+    raise typer.Exit(code)
+
+
+def analyze(
+    recording: Annotated[
+        Path, typer.Argument(help="run.mcap written by the recorder (finished, recovered or truncated)")
+    ],
+    out: Annotated[Path | None, typer.Option(help="output directory (default: beside the recording)")] = None,
+    plots: Annotated[bool, typer.Option(help="write the PNG figures")] = True,
+) -> None:
+    """Table 5 from a recording alone: report.json, report.md, figures, TUM trajectories."""
+    from coopnav.analysis import RecordingError, analyze_recording, summary_table
+
+    try:
+        report = analyze_recording(str(recording), str(out) if out else None, plots=plots)
+    except RecordingError as e:
+        _fail(str(e))
+    typer.echo(summary_table(report))
+    typer.echo(f"report: {(out or recording.parent) / 'report.md'}")
+
+
+def sweep(
+    definition: Annotated[
+        Path, typer.Argument(help="sweep definition TOML (e.g. deploy/sweeps/acoustic-delay.toml)")
+    ],
+    out: Annotated[Path | None, typer.Option(help="sweep directory (default: runs/sweeps/<name>)")] = None,
+    jobs: Annotated[int, typer.Option(help="runs in parallel (0 = from the definition, else by cores)")] = 0,
+    duration: Annotated[
+        float | None, typer.Option(help="simulated seconds of every run (a shorter sweep)")
+    ] = None,
+    seeds: Annotated[
+        str | None, typer.Option(help="comma-separated seeds, overriding the definition's")
+    ] = None,
+    dry_run: Annotated[bool, typer.Option(help="list the runs and exit")] = False,
+    quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
+) -> None:
+    """Run a grid of scenario variations in parallel (resumable) and write sweep.csv and plots."""
+    from coopnav.analysis.sweep import SweepError, load_definition, run_sweep
+
+    try:
+        sdef = load_definition(definition, duration=duration, seeds=_seeds(seeds))
+        result = run_sweep(sdef, out, jobs=jobs, dry_run=dry_run, progress=not quiet)
+    except SweepError as e:
+        _fail(str(e))
+    if dry_run:
+        for run in result.runs:
+            typer.echo(f"{run.run_id}: {run.params}")
+        return
+    typer.echo(result.summary())
+    if result.failed:
+        raise typer.Exit(1)
+
+
+def _seeds(text: str | None) -> list[int] | None:
+    if not text:
+        return None
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        _fail(f"--seeds {text!r}: expected comma-separated integers")
+
+
+def register(app: typer.Typer) -> None:
+    """Add `analyze` and `sweep` to the coopnav CLI."""
+    app.command("analyze")(analyze)
+    app.command("sweep")(sweep)
