@@ -1,0 +1,134 @@
+"""Simulator configuration ([nodes.sim.config]); every physical constant lives here.
+
+Thrust limits (N, per thruster, at setpoint +-1):
+  UUV  port/starboard surge 20 N each, heave 15 N (positive heave pushes DOWN, +z body)
+  USV  port/starboard 150 N each
+Survey area (map NED, metres): the default terrain spans north/east -100..900 and the
+mission area with full MBES coverage is north 0..800, east 0..800; the UUV starts at
+(0, 0) on the surface.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from coopnav.config import StrictModel
+from coopnav.vehicles import UsvGeometry, UuvGeometry
+
+Vec3 = tuple[float, float, float]
+
+
+class TerrainConfig(StrictModel):
+    source: Literal["topobathy", "gebco", "flat"] = "topobathy"
+    gebco_path: str = ""  # NetCDF with lat/lon/elevation (source = "gebco")
+    # crop of the source grid in source cells: first row, first column, rows, columns (0 = to the end)
+    crop: tuple[int, int, int, int] = (3, 12, 24, 24)
+    size_m: float = Field(1000.0, gt=0, description="side of the square terrain, m")
+    origin_north_m: float = -100.0  # map position of the terrain's south-west corner, m
+    origin_east_m: float = -100.0
+    cell_m: float = Field(2.0, gt=0.1, description="heightfield cell, m")
+    depth_range_m: tuple[float, float] = (
+        40.0,
+        150.0,
+    )  # source relief rescaled to this range (m, positive down)
+    flat_depth_m: float = Field(60.0, gt=0)  # source = "flat"
+    fractal_amplitude_m: float = Field(1.5, ge=0, description="RMS of the multibeam-scale detail, m")
+    fractal_wavelengths_m: tuple[float, float] = (4.0, 60.0)  # band of the added detail (m)
+    fractal_beta: float = Field(3.0, description="power-spectrum slope (k^-beta)")
+
+
+class UuvDynamics(StrictModel):
+    buoyancy_margin: float = Field(0.006, gt=0, description="(B - W) / W when fully submerged (-)")
+    cob_m: Vec3 = (0.0, 0.0, -0.02)  # centre of buoyancy in the body frame (above the CoM), m
+    inertia_kgm2: Vec3 = (0.35, 11.3, 11.3)
+    added_mass_kg: Vec3 = (5.0, 68.0, 68.0)  # surge, sway, heave
+    added_inertia_kgm2: Vec3 = (0.05, 14.5, 14.5)
+    drag_linear: Vec3 = (3.0, 30.0, 30.0)  # N/(m/s), body axes
+    drag_quadratic: Vec3 = (12.0, 150.0, 150.0)  # N/(m/s)^2
+    angular_drag_linear: Vec3 = (1.0, 8.0, 5.0)  # N m/(rad/s)
+    angular_drag_quadratic: Vec3 = (0.5, 15.0, 10.0)  # N m/(rad/s)^2
+    max_thrust_n: Vec3 = (20.0, 20.0, 15.0)  # port surge, starboard surge, heave (N)
+    thruster_tau_s: float = Field(0.15, gt=0, description="first-order thruster lag, s")
+    reverse_efficiency: float = Field(0.8, gt=0, le=1)  # reverse thrust fraction of forward (-)
+    thruster_positions_m: tuple[Vec3, Vec3, Vec3] = ((-0.7, -0.15, 0.0), (-0.7, 0.15, 0.0), (0.0, 0.0, 0.0))
+
+
+class UsvDynamics(StrictModel):
+    waterplane_area_m2: float = Field(1.0, gt=0)  # effective, both hulls (sets the draft)
+    float_points_m: tuple[float, float] = (1.8, 1.0)  # +-x, +-y of the 4 buoyancy points, m
+    inertia_kgm2: Vec3 = (75.0, 300.0, 330.0)
+    added_mass_kg: Vec3 = (15.0, 80.0, 100.0)
+    added_inertia_kgm2: Vec3 = (10.0, 60.0, 60.0)
+    drag_linear: Vec3 = (50.0, 200.0, 1400.0)  # heave term damps the hydrostatic spring
+    drag_quadratic: Vec3 = (40.0, 300.0, 300.0)
+    angular_drag_linear: Vec3 = (600.0, 1500.0, 150.0)
+    angular_drag_quadratic: Vec3 = (100.0, 300.0, 300.0)
+    max_thrust_n: tuple[float, float] = (150.0, 150.0)
+    thruster_tau_s: float = Field(0.3, gt=0)
+    reverse_efficiency: float = Field(0.8, gt=0, le=1)
+    thruster_positions_m: tuple[Vec3, Vec3] = ((-2.2, -1.0, 0.3), (-2.2, 1.0, 0.3))
+    disturbance_std_n: float = Field(10.0, ge=0, description="wind/wave surge/sway force, 1-sigma, N")
+    disturbance_tau_s: float = Field(8.0, gt=0)
+
+
+class CurrentConfig(StrictModel):
+    mean_mps: Vec3 = (0.05, 0.03, 0.0)  # map NED, m/s
+    variation_mps: float = Field(0.02, ge=0)  # amplitude of the slow horizontal variation, m/s
+    period_s: float = Field(900.0, gt=0)
+
+
+class VehicleStart(StrictModel):
+    north_m: float = 0.0
+    east_m: float = 0.0
+    yaw_rad: float = 0.0
+
+
+class SensorRates(StrictModel):
+    uuv_ahrs_hz: float = Field(20.0, gt=0)
+    uuv_dvl_hz: float = Field(5.0, gt=0)
+    uuv_depth_hz: float = Field(5.0, gt=0)
+    uuv_gnss_hz: float = Field(1.0, gt=0)
+    uuv_mbes_hz: float = Field(5.0, gt=0)
+    usv_gnss_hz: float = Field(5.0, gt=0)
+    usv_ahrs_hz: float = Field(10.0, gt=0)
+    usbl_hz: float = Field(1.0, gt=0)
+    tf_hz: float = Field(10.0, gt=0)
+
+
+class SensorModels(StrictModel):
+    dvl_beam_angle_rad: float = Field(0.5236, gt=0, lt=1.5)  # Janus angle from the DVL z axis (30 deg)
+    dvl_max_range_m: float = Field(120.0, gt=0)
+    dvl_min_range_m: float = Field(0.3, ge=0)
+    mbes_beams: int = Field(256, ge=2, le=4096)
+    mbes_half_fov_rad: float = Field(1.0472, gt=0, lt=1.5)  # +-60 deg
+    mbes_max_range_m: float = Field(250.0, gt=0)
+    mbes_range_std_m: float = Field(0.05, ge=0)
+    mbes_angle_std_rad: float = Field(0.001, ge=0)
+    sound_speed_mps: float = Field(1500.0, gt=0)
+    usbl_turnaround_s: float = Field(0.0, ge=0)  # transponder reply latency, s
+    usv_ahrs_yaw_drift: bool = False  # USV heading is GNSS-aided (no drift) unless true
+
+
+class SimConfig(StrictModel):
+    physics_hz: float = Field(50.0, gt=0, le=1000)
+    speed: str = ""  # "" = scenario.speed; "max" or a real-time factor
+    wait_for: list[str] = Field(default_factory=list)  # node ids alive before the clock starts
+    wait_for_timeout_s: float = Field(60.0, gt=0)  # wall time
+    lockstep_max_lag_s: float = Field(0.5, gt=0)
+    lockstep_every_steps: int = Field(1, ge=1)
+    command_timeout_s: float = Field(1.0, gt=0)
+    export_dir: str = ""  # terrain.npz written here ("" = no export)
+    terrain: TerrainConfig = Field(default_factory=TerrainConfig)
+    uuv_geometry: UuvGeometry = Field(default_factory=UuvGeometry)
+    usv_geometry: UsvGeometry = Field(default_factory=UsvGeometry)
+    uuv: UuvDynamics = Field(default_factory=UuvDynamics)
+    usv: UsvDynamics = Field(default_factory=UsvDynamics)
+    current: CurrentConfig = Field(default_factory=CurrentConfig)
+    uuv_start: VehicleStart = Field(default_factory=VehicleStart)
+    usv_start: VehicleStart = Field(default_factory=lambda: VehicleStart(north_m=-8.0, east_m=-8.0))
+    rates: SensorRates = Field(default_factory=SensorRates)
+    sensors: SensorModels = Field(default_factory=SensorModels)
+    noise: dict[str, dict[str, float]] = Field(default_factory=dict)  # overrides of the Table-1 profile
+    scene_grid_m: float = Field(12.0, gt=0)  # terrain mesh spacing in the Foxglove scene, m

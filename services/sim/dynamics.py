@@ -1,0 +1,135 @@
+"""Vehicle dynamics (pure numpy): thrusters, hydrostatics, drag, added mass, ocean current.
+
+Everything is expressed in the body frame (FRD) about the centre of mass, except the
+hydrostatic forces, which act along the map z axis (NED, down). Added mass is modelled
+exactly for a diagonal added-mass matrix by scaling the net body-frame wrench:
+(m + m_a,i) a_i = F_i  <=>  apply F_i * m / (m + m_a,i) to a rigid body of mass m
+(Coriolis terms of the added mass and the fluid-acceleration term are neglected).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+RHO_WATER = 1025.0  # kg/m^3, sea water
+GRAVITY = 9.81  # m/s^2
+
+
+class Thrusters:
+    """Propellers with saturation and a first-order lag; thrust along body +x or +z."""
+
+    def __init__(self, max_thrust_n, positions_m, axes, tau_s: float, reverse_efficiency: float):
+        self.max_thrust = np.asarray(max_thrust_n, dtype=float)
+        self.positions = np.asarray(positions_m, dtype=float)
+        self.axes = np.asarray(axes, dtype=float)  # unit thrust direction per thruster (body)
+        self.tau_s = tau_s
+        self.reverse_efficiency = reverse_efficiency
+        self.setpoints = np.zeros(len(self.max_thrust))
+        self.thrust_n = np.zeros(len(self.max_thrust))
+
+    def command(self, setpoints) -> None:
+        self.setpoints = np.clip(np.asarray(setpoints, dtype=float), -1.0, 1.0)
+
+    def target_n(self) -> np.ndarray:
+        u = self.setpoints
+        return np.where(u >= 0, u, u * self.reverse_efficiency) * self.max_thrust
+
+    def step(self, dt: float) -> None:
+        alpha = 1.0 - math.exp(-dt / self.tau_s)
+        self.thrust_n += (self.target_n() - self.thrust_n) * alpha
+
+    def wrench(self) -> tuple[np.ndarray, np.ndarray]:
+        forces = self.axes * self.thrust_n[:, None]
+        return forces.sum(axis=0), np.cross(self.positions, forces).sum(axis=0)
+
+
+def drag_wrench(v_rel_body, omega_body, lin, quad, ang_lin, ang_quad) -> tuple[np.ndarray, np.ndarray]:
+    """Linear + quadratic damping per body axis (opposes motion through the water)."""
+    v = np.asarray(v_rel_body)
+    w = np.asarray(omega_body)
+    force = -(np.asarray(lin) * v + np.asarray(quad) * np.abs(v) * v)
+    moment = -(np.asarray(ang_lin) * w + np.asarray(ang_quad) * np.abs(w) * w)
+    return force, moment
+
+
+def terminal_speed(thrust_n: float, lin: float, quad: float) -> float:
+    """Steady speed where thrust = lin*v + quad*v^2 (for tests and tuning)."""
+    if quad == 0:
+        return thrust_n / lin
+    return (-lin + math.sqrt(lin * lin + 4 * quad * thrust_n)) / (2 * quad)
+
+
+def added_mass_scale(mass: float, inertia, added_mass, added_inertia) -> tuple[np.ndarray, np.ndarray]:
+    m = float(mass)
+    inertia = np.asarray(inertia, dtype=float)
+    return m / (m + np.asarray(added_mass)), inertia / (inertia + np.asarray(added_inertia))
+
+
+def uuv_buoyancy_fraction(cob_depth_m: float, radius_m: float) -> float:
+    """Submerged fraction of a horizontal hull of given radius whose axis is at cob_depth."""
+    return min(1.0, max(0.0, (cob_depth_m + radius_m) / (2.0 * radius_m)))
+
+
+def hydrostatics_uuv(R, com_depth_m, mass, radius_m, buoyancy_margin, cob_body):
+    """Weight at the CoM + buoyancy at the CoB -> (force_body, moment_body, submerged_fraction)."""
+    cob_body = np.asarray(cob_body, dtype=float)
+    cob_depth = com_depth_m + (R @ cob_body)[2]
+    frac = uuv_buoyancy_fraction(cob_depth, radius_m)
+    weight = mass * GRAVITY
+    buoy = weight * (1.0 + buoyancy_margin) * frac
+    down_body = R.T @ np.array([0.0, 0.0, 1.0])  # map +z in the body frame
+    f_weight = weight * down_body
+    f_buoy = -buoy * down_body
+    return f_weight + f_buoy, np.cross(cob_body, f_buoy), frac
+
+
+def hydrostatics_usv(R, com_depth_m, mass, float_points_body, waterplane_area_m2, max_immersion_m=0.6):
+    """Weight + buoyancy of each float point (area/N each, spring in its immersion depth)."""
+    points = np.asarray(float_points_body, dtype=float)
+    depths = com_depth_m + points @ R[2]  # map z of each point (R[2] = third row)
+    immersion = np.clip(depths, 0.0, max_immersion_m)
+    k = RHO_WATER * GRAVITY * waterplane_area_m2 / len(points)
+    down_body = R.T @ np.array([0.0, 0.0, 1.0])
+    force = mass * GRAVITY * down_body
+    moment = np.zeros(3)
+    for p, d in zip(points, immersion, strict=True):
+        f = -k * d * down_body
+        force = force + f
+        moment = moment + np.cross(p, f)
+    return force, moment, immersion
+
+
+@dataclass
+class OceanCurrent:
+    """Constant current plus a slow horizontal rotation-like variation (map NED, m/s)."""
+
+    mean_mps: np.ndarray
+    variation_mps: float
+    period_s: float
+    phase: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+    def at(self, t_s: float) -> np.ndarray:
+        w = 2 * math.pi * t_s / self.period_s
+        var = self.variation_mps * np.array([math.cos(w + self.phase[0]), math.sin(w + self.phase[1]), 0.0])
+        return np.asarray(self.mean_mps, dtype=float) + var
+
+
+class GaussMarkovForce:
+    """First-order Gauss-Markov horizontal force (wind/wave drift on the USV), map frame, N."""
+
+    def __init__(self, std_n: float, tau_s: float, rng: np.random.Generator):
+        self.std_n = std_n
+        self.tau_s = tau_s
+        self.rng = rng
+        self.force = np.zeros(3)
+
+    def step(self, dt: float) -> np.ndarray:
+        if self.std_n == 0:
+            return self.force
+        a = math.exp(-dt / self.tau_s)
+        noise = self.rng.standard_normal(2) * self.std_n * math.sqrt(1 - a * a)
+        self.force[:2] = a * self.force[:2] + noise
+        return self.force

@@ -1,0 +1,191 @@
+"""Seafloor: real bathymetry scaled to survey size, plus seeded multibeam-scale detail.
+
+Provenance of the default: matplotlib's bundled `topobathy.npz` (a real 91 x 120
+topography/bathymetry grid of the Pacific North-West coast, ~2 km cells). As the paper
+did with GEBCO (its ~500 m cells are too coarse for terrain matching), an all-ocean crop
+is scaled down so that each source cell spans a few tens of metres, its relief is mapped
+to a survey depth range, and band-limited fractal detail (metres) is added so that
+multibeam submaps have texture to register. A GEBCO NetCDF subset can replace the source.
+
+Grid convention: `depth[i, j]` is the seafloor depth (positive down, m) at map
+north = origin_north + i * cell, east = origin_east + j * cell (cell centres / samples).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import map_coordinates
+
+from services.sim.config import TerrainConfig
+
+
+class TerrainError(Exception):
+    """A terrain source problem, rendered as one readable line."""
+
+
+@dataclass
+class Terrain:
+    depth: np.ndarray  # (rows = north, cols = east), m, positive down
+    cell_m: float
+    origin_north_m: float
+    origin_east_m: float
+    source: str = ""
+
+    @property
+    def rows(self) -> int:
+        return self.depth.shape[0]
+
+    @property
+    def cols(self) -> int:
+        return self.depth.shape[1]
+
+    @property
+    def north_extent(self) -> tuple[float, float]:
+        return self.origin_north_m, self.origin_north_m + (self.rows - 1) * self.cell_m
+
+    @property
+    def east_extent(self) -> tuple[float, float]:
+        return self.origin_east_m, self.origin_east_m + (self.cols - 1) * self.cell_m
+
+    def depth_at(self, north, east):
+        """Seafloor depth (m) at map positions, on the same triangles as the Bullet heightfield.
+
+        Each cell is split along the diagonal from (i, j+1) to (i+1, j) (Bullet's default
+        subdivision). Outside the grid: NaN.
+        """
+        n = (np.asarray(north, dtype=float) - self.origin_north_m) / self.cell_m
+        e = (np.asarray(east, dtype=float) - self.origin_east_m) / self.cell_m
+        inside = (n >= 0) & (n <= self.rows - 1) & (e >= 0) & (e <= self.cols - 1)
+        i = np.clip(np.floor(n).astype(int), 0, self.rows - 2)
+        j = np.clip(np.floor(e).astype(int), 0, self.cols - 2)
+        fn, fe = n - i, e - j
+        d = self.depth
+        z00, z01, z10, z11 = d[i, j], d[i, j + 1], d[i + 1, j], d[i + 1, j + 1]
+        lower = fn + fe <= 1.0
+        z_lower = z00 + (z10 - z00) * fn + (z01 - z00) * fe
+        z_upper = z11 + (z01 - z11) * (1 - fn) + (z10 - z11) * (1 - fe)
+        out = np.where(lower, z_lower, z_upper)
+        out = np.where(inside, out, np.nan)
+        return float(out) if out.ndim == 0 else out
+
+    def save_npz(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(
+            path,
+            depth_m=self.depth.astype(np.float32),
+            cell_m=self.cell_m,
+            origin_north_m=self.origin_north_m,
+            origin_east_m=self.origin_east_m,
+            source=self.source,
+            frame="map NED; depth positive down; depth_m[i, j] at north=origin_north_m+i*cell_m, east=origin_east_m+j*cell_m",
+        )
+        return path
+
+
+# ---------------------------------------------------------------------- sources
+def load_topobathy() -> np.ndarray:
+    """matplotlib's sample grid: elevation (m, positive up), rows = latitude (south first)."""
+    from matplotlib import cbook
+
+    data = cbook.get_sample_data("topobathy.npz")
+    return np.asarray(data["topo"], dtype=float)
+
+
+def load_gebco(path: str) -> np.ndarray:
+    """Elevation (m, positive up) from a GEBCO-style NetCDF (lat, lon, elevation), south first."""
+    import netCDF4
+
+    p = Path(path)
+    if not path or not p.is_file():
+        raise TerrainError(f"GEBCO file {path!r} not found")
+    try:
+        with netCDF4.Dataset(p) as ds:
+            names = {k.lower(): k for k in ds.variables}
+            lat_name = names.get("lat") or names.get("latitude")
+            elev_name = names.get("elevation") or names.get("z")
+            if lat_name is None or elev_name is None or ("lon" not in names and "longitude" not in names):
+                raise TerrainError(
+                    f"GEBCO file {path}: needs lat, lon and elevation variables, has {sorted(ds.variables)}"
+                )
+            lat = np.asarray(ds.variables[lat_name][:], dtype=float)
+            elev = np.ma.filled(np.ma.asarray(ds.variables[elev_name][:], dtype=float), np.nan)
+    except TerrainError:
+        raise
+    except (OSError, ValueError, KeyError) as e:
+        raise TerrainError(f"GEBCO file {path}: not a readable NetCDF ({e})") from None
+    if elev.ndim != 2 or min(elev.shape) < 2:
+        raise TerrainError(
+            f"GEBCO file {path}: elevation must be a 2-D (lat, lon) grid, got shape {elev.shape}"
+        )
+    if lat.size > 1 and lat[0] > lat[-1]:
+        elev = elev[::-1]
+    return elev
+
+
+def crop_water(elev: np.ndarray, crop: tuple[int, int, int, int], what: str) -> np.ndarray:
+    r0, c0, nr, nc = crop
+    sub = elev[r0 : r0 + nr if nr else None, c0 : c0 + nc if nc else None]
+    if sub.shape[0] < 2 or sub.shape[1] < 2:
+        raise TerrainError(f"{what}: crop {crop} leaves {sub.shape} cells of a {elev.shape} grid")
+    if not np.isfinite(sub).all():
+        raise TerrainError(f"{what}: crop {crop} contains missing elevation values")
+    if (sub >= 0).all():
+        raise TerrainError(f"{what}: crop {crop} contains no water (all elevations >= 0)")
+    if (sub >= 0).any():
+        raise TerrainError(f"{what}: crop {crop} contains land ({int((sub >= 0).sum())} cells >= 0 m)")
+    return sub
+
+
+# ---------------------------------------------------------------------- building
+def fractal_detail(
+    shape: tuple[int, int], cell_m: float, cfg: TerrainConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """Band-limited k^-beta Gaussian field with RMS fractal_amplitude_m (spectral synthesis)."""
+    if cfg.fractal_amplitude_m == 0:
+        return np.zeros(shape)
+    kn = np.fft.fftfreq(shape[0], d=cell_m)
+    ke = np.fft.rfftfreq(shape[1], d=cell_m)
+    k = np.hypot(kn[:, None], ke[None, :])
+    lo, hi = sorted(cfg.fractal_wavelengths_m)
+    band = (k >= 1.0 / hi) & (k <= 1.0 / lo)
+    amp = np.zeros_like(k)
+    amp[band] = k[band] ** (-cfg.fractal_beta / 2.0)
+    spec = amp * (rng.standard_normal(k.shape) + 1j * rng.standard_normal(k.shape))
+    field = np.fft.irfft2(spec, s=shape)
+    std = field.std()
+    return field * (cfg.fractal_amplitude_m / std) if std > 0 else field
+
+
+def build_terrain(cfg: TerrainConfig, seed: int) -> Terrain:
+    """The survey terrain described by cfg; raises TerrainError with one readable line."""
+    n = int(round(cfg.size_m / cfg.cell_m)) + 1
+    if cfg.source == "flat":
+        depth = np.full((n, n), float(cfg.flat_depth_m))
+        source = f"flat {cfg.flat_depth_m} m"
+    else:
+        if cfg.source == "gebco":
+            elev, what = load_gebco(cfg.gebco_path), f"GEBCO file {cfg.gebco_path}"
+        else:
+            elev, what = load_topobathy(), "matplotlib topobathy.npz"
+        sub = -crop_water(elev, cfg.crop, what)  # depth, positive down
+        # Scale: the crop's cells are stretched over size_m (km cells -> metres).
+        rows = np.linspace(0, sub.shape[0] - 1, n)
+        cols = np.linspace(0, sub.shape[1] - 1, n)
+        rr, cc = np.meshgrid(rows, cols, indexing="ij")
+        relief = map_coordinates(sub, [rr, cc], order=3, mode="nearest")
+        lo, hi = cfg.depth_range_m
+        span = relief.max() - relief.min()
+        depth = lo + (relief - relief.min()) * ((hi - lo) / span if span > 0 else 0.0)
+        source = (
+            f"{what}, crop {cfg.crop} scaled to {cfg.size_m:.0f} m, relief mapped to {lo:.0f}-{hi:.0f} m, "
+            f"+ fractal {cfg.fractal_amplitude_m} m RMS ({cfg.fractal_wavelengths_m[0]}-{cfg.fractal_wavelengths_m[1]} m)"
+        )
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7E77A1]))
+    if cfg.source != "flat":
+        depth = depth + fractal_detail(depth.shape, cfg.cell_m, cfg, rng)
+    depth = np.maximum(depth, 1.0)
+    return Terrain(depth, cfg.cell_m, cfg.origin_north_m, cfg.origin_east_m, source)

@@ -1,0 +1,308 @@
+"""The physics world: PyBullet DIRECT, fixed step, heightfield seafloor, UUV + USV.
+
+Pure Python (no Zenoh): the autopilot and the tests step it directly.
+
+    from services.sim.config import SimConfig
+    from services.sim.world import World
+    world = World(SimConfig(), terrain=None, seed=7)   # None -> the default survey terrain
+    for _ in range(500):                               # 10 s at the default 50 Hz
+        world.step(uuv_cmd=[0.5, 0.5, 0.2],            # port surge, stbd surge, heave (+ = down)
+                   usv_cmd=[0.3, 0.3])                 # port, starboard; each in [-1, 1]
+    s = world.uuv_state()     # VehicleState: position (NED m), quat (w,x,y,z body->map),
+                              # rpy, velocity_map, velocity_body, omega_body, accel_map
+    world.usv_state(); world.time_s; world.terrain.depth_at(n, e); world.current()
+
+`step(None, None)` keeps the previous setpoints. Setpoints are clipped to [-1, 1] here;
+validation (NaN, size) is the caller's job (services.sim.commands). Thrust limits and
+every hydrodynamic constant are in services.sim.config (UuvDynamics, UsvDynamics).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+
+from coopnav.geometry import quat_to_rot, rot_to_euler
+from services.sim import dynamics as dyn
+from services.sim.config import SimConfig
+from services.sim.terrain import Terrain, build_terrain
+
+TERRAIN_GROUP, VEHICLE_GROUP = 1, 2
+
+
+@dataclass
+class VehicleState:
+    position: np.ndarray  # map NED, m (centre of mass)
+    quat: np.ndarray  # (w, x, y, z) body -> map
+    R: np.ndarray  # body -> map rotation
+    velocity_map: np.ndarray  # m/s over ground
+    omega_body: np.ndarray  # rad/s
+    accel_map: np.ndarray  # m/s^2, over the last step
+    current_map: np.ndarray  # m/s at the vehicle
+
+    @property
+    def velocity_body(self) -> np.ndarray:
+        return self.R.T @ self.velocity_map
+
+    @property
+    def rpy(self) -> tuple[float, float, float]:
+        return rot_to_euler(self.R)
+
+    def point(self, body_offset) -> np.ndarray:
+        """Map position of a point fixed in the body frame (a sensor mount)."""
+        return self.position + self.R @ np.asarray(body_offset, dtype=float)
+
+    def point_velocity(self, body_offset) -> np.ndarray:
+        return self.velocity_map + self.R @ np.cross(self.omega_body, np.asarray(body_offset, dtype=float))
+
+
+def _yaw_quat_xyzw(yaw: float) -> list[float]:
+    return [0.0, 0.0, float(np.sin(yaw / 2)), float(np.cos(yaw / 2))]
+
+
+class _Body:
+    def __init__(self, client: int, body: int, mass: float):
+        self.client, self.id, self.mass = client, body, mass
+        self.prev_velocity = np.zeros(3)
+        self.state: VehicleState | None = None
+
+    def read(self, current: np.ndarray, dt: float) -> VehicleState:
+        pos, q = pb.getBasePositionAndOrientation(self.id, physicsClientId=self.client)
+        v, w = pb.getBaseVelocity(self.id, physicsClientId=self.client)
+        quat = np.array([q[3], q[0], q[1], q[2]])
+        R = quat_to_rot(quat)
+        v = np.array(v)
+        accel = (v - self.prev_velocity) / dt if self.state is not None else np.zeros(3)
+        self.prev_velocity = v
+        self.state = VehicleState(np.array(pos), quat, R, v, R.T @ np.array(w), accel, current)
+        return self.state
+
+    def apply(self, force_body, moment_body, R) -> None:
+        pb.applyExternalForce(
+            self.id,
+            -1,
+            (R @ force_body).tolist(),
+            self.state.position.tolist(),
+            pb.WORLD_FRAME,
+            physicsClientId=self.client,
+        )
+        pb.applyExternalTorque(
+            self.id, -1, (R @ moment_body).tolist(), pb.WORLD_FRAME, physicsClientId=self.client
+        )
+
+
+class World:
+    def __init__(self, config: SimConfig | None = None, terrain: Terrain | None = None, seed: int = 0):
+        self.config = config or SimConfig()
+        cfg = self.config
+        self.terrain = terrain if terrain is not None else build_terrain(cfg.terrain, seed)
+        self.dt = 1.0 / cfg.physics_hz
+        self.steps = 0
+        rng_current, rng_wind = (
+            np.random.default_rng(s) for s in np.random.SeedSequence([seed, 0xC0]).spawn(2)
+        )
+        self.ocean = dyn.OceanCurrent(
+            np.array(cfg.current.mean_mps),
+            cfg.current.variation_mps,
+            cfg.current.period_s,
+            rng_current.uniform(0, 2 * np.pi, 2),
+        )
+        self.wind = dyn.GaussMarkovForce(cfg.usv.disturbance_std_n, cfg.usv.disturbance_tau_s, rng_wind)
+        self.client = pb.connect(pb.DIRECT)
+        pb.setGravity(0, 0, 0, physicsClientId=self.client)  # weight is applied with buoyancy
+        pb.setTimeStep(self.dt, physicsClientId=self.client)
+        self.terrain_id = self._build_heightfield()
+        self._build_uuv()
+        self._build_usv()
+        current = self.current()
+        self.uuv.read(current, self.dt)
+        self.usv.read(current, self.dt)
+
+    # ------------------------------------------------------------------ construction
+    def _build_heightfield(self) -> int:
+        t, c = self.terrain, self.client
+        # Bullet: rows -> y (east), columns -> x (north), centred at the origin, heights
+        # re-centred on (min+max)/2. In this NED world the heights are depths (z down).
+        shape = pb.createCollisionShape(
+            pb.GEOM_HEIGHTFIELD,
+            meshScale=[t.cell_m, t.cell_m, 1.0],
+            heightfieldData=t.depth.T.ravel().tolist(),
+            numHeightfieldRows=t.cols,
+            numHeightfieldColumns=t.rows,
+            physicsClientId=c,
+        )
+        centre = [
+            t.origin_north_m + (t.rows - 1) * t.cell_m / 2,
+            t.origin_east_m + (t.cols - 1) * t.cell_m / 2,
+            (float(t.depth.min()) + float(t.depth.max())) / 2,
+        ]
+        body = pb.createMultiBody(
+            0, shape, basePosition=centre, useMaximalCoordinates=True, physicsClientId=c
+        )
+        pb.setCollisionFilterGroupMask(body, -1, TERRAIN_GROUP, VEHICLE_GROUP, physicsClientId=c)
+        return body
+
+    def _vehicle(self, shape_args: dict, mass: float, inertia, position, yaw) -> int:
+        c = self.client
+        shape = pb.createCollisionShape(physicsClientId=c, **shape_args)
+        body = pb.createMultiBody(
+            mass, shape, basePosition=list(position), baseOrientation=_yaw_quat_xyzw(yaw), physicsClientId=c
+        )
+        pb.changeDynamics(
+            body,
+            -1,
+            linearDamping=0.0,
+            angularDamping=0.0,
+            localInertiaDiagonal=list(inertia),
+            physicsClientId=c,
+        )
+        pb.setCollisionFilterGroupMask(body, -1, VEHICLE_GROUP, TERRAIN_GROUP, physicsClientId=c)
+        return body
+
+    def _build_uuv(self) -> None:
+        g, d, s = self.config.uuv_geometry, self.config.uuv, self.config.uuv_start
+        r = g.diameter_m / 2
+        # Start floating at its equilibrium draft (CoB depth where buoyancy = weight).
+        frac = 1.0 / (1.0 + d.buoyancy_margin)
+        z0 = (2 * frac - 1) * r - d.cob_m[2]
+        body = self._vehicle(
+            {"shapeType": pb.GEOM_BOX, "halfExtents": [g.length_m / 2, r, r]},
+            g.mass_kg,
+            d.inertia_kgm2,
+            (s.north_m, s.east_m, z0),
+            s.yaw_rad,
+        )
+        self.uuv = _Body(self.client, body, g.mass_kg)
+        self.uuv_thrusters = dyn.Thrusters(
+            d.max_thrust_n,
+            d.thruster_positions_m,
+            [(1, 0, 0), (1, 0, 0), (0, 0, 1)],
+            d.thruster_tau_s,
+            d.reverse_efficiency,
+        )
+        self.uuv_scale = dyn.added_mass_scale(
+            g.mass_kg, d.inertia_kgm2, d.added_mass_kg, d.added_inertia_kgm2
+        )
+        self.uuv_buoyancy_fraction = 1.0
+
+    def _build_usv(self) -> None:
+        g, d, s = self.config.usv_geometry, self.config.usv, self.config.usv_start
+        a, b = d.float_points_m
+        self.usv_keel_z = 0.4  # float points (keel) 0.4 m below the CoM
+        self.usv_float_points = [
+            (a, b, self.usv_keel_z),
+            (a, -b, self.usv_keel_z),
+            (-a, b, self.usv_keel_z),
+            (-a, -b, self.usv_keel_z),
+        ]
+        draft = g.mass_kg / (dyn.RHO_WATER * d.waterplane_area_m2)
+        body = self._vehicle(
+            {"shapeType": pb.GEOM_BOX, "halfExtents": [g.length_m / 2, g.beam_m / 2, 0.4]},
+            g.mass_kg,
+            d.inertia_kgm2,
+            (s.north_m, s.east_m, draft - self.usv_keel_z),
+            s.yaw_rad,
+        )
+        self.usv = _Body(self.client, body, g.mass_kg)
+        self.usv_thrusters = dyn.Thrusters(
+            d.max_thrust_n,
+            d.thruster_positions_m,
+            [(1, 0, 0), (1, 0, 0)],
+            d.thruster_tau_s,
+            d.reverse_efficiency,
+        )
+        self.usv_scale = dyn.added_mass_scale(
+            g.mass_kg, d.inertia_kgm2, d.added_mass_kg, d.added_inertia_kgm2
+        )
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def time_s(self) -> float:
+        return self.steps * self.dt
+
+    @property
+    def time_ns(self) -> int:
+        return int(round(self.steps * 1e9 / self.config.physics_hz))
+
+    def current(self) -> np.ndarray:
+        return self.ocean.at(self.time_s)
+
+    def step(self, uuv_cmd=None, usv_cmd=None) -> None:
+        """Advance one physics step (1 / physics_hz s) with the given thruster setpoints."""
+        if uuv_cmd is not None:
+            self.uuv_thrusters.command(uuv_cmd)
+        if usv_cmd is not None:
+            self.usv_thrusters.command(usv_cmd)
+        current = self.current()
+        self._apply_uuv(self.uuv.state, current)
+        self._apply_usv(self.usv.state, current)
+        pb.stepSimulation(physicsClientId=self.client)
+        self.steps += 1
+        current = self.current()
+        self.uuv.read(current, self.dt)
+        self.usv.read(current, self.dt)
+
+    def _apply_uuv(self, s: VehicleState, current) -> None:
+        g, d = self.config.uuv_geometry, self.config.uuv
+        self.uuv_thrusters.step(self.dt)
+        f_thr, m_thr = self.uuv_thrusters.wrench()
+        v_rel = s.R.T @ (s.velocity_map - current)
+        f_drag, m_drag = dyn.drag_wrench(
+            v_rel,
+            s.omega_body,
+            d.drag_linear,
+            d.drag_quadratic,
+            d.angular_drag_linear,
+            d.angular_drag_quadratic,
+        )
+        f_hs, m_hs, self.uuv_buoyancy_fraction = dyn.hydrostatics_uuv(
+            s.R, s.position[2], g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, d.cob_m
+        )
+        fs, ms = self.uuv_scale
+        self.uuv.apply((f_thr + f_drag + f_hs) * fs, (m_thr + m_drag + m_hs) * ms, s.R)
+
+    def _apply_usv(self, s: VehicleState, current) -> None:
+        g, d = self.config.usv_geometry, self.config.usv
+        self.usv_thrusters.step(self.dt)
+        f_thr, m_thr = self.usv_thrusters.wrench()
+        v_rel = s.R.T @ (s.velocity_map - current)
+        f_drag, m_drag = dyn.drag_wrench(
+            v_rel,
+            s.omega_body,
+            d.drag_linear,
+            d.drag_quadratic,
+            d.angular_drag_linear,
+            d.angular_drag_quadratic,
+        )
+        f_hs, m_hs, _ = dyn.hydrostatics_usv(
+            s.R, s.position[2], g.mass_kg, self.usv_float_points, d.waterplane_area_m2
+        )
+        f_wind = s.R.T @ self.wind.step(self.dt)
+        fs, ms = self.usv_scale
+        self.usv.apply((f_thr + f_drag + f_hs + f_wind) * fs, (m_thr + m_drag + m_hs) * ms, s.R)
+
+    # ------------------------------------------------------------------ queries
+    def uuv_state(self) -> VehicleState:
+        return self.uuv.state
+
+    def usv_state(self) -> VehicleState:
+        return self.usv.state
+
+    def usv_draft_m(self) -> float:
+        """Mean depth of the USV keel points below the surface (m)."""
+        s = self.usv.state
+        return float(np.mean([s.point(p)[2] for p in self.usv_float_points]))
+
+    def ray_batch(self, starts, ends) -> np.ndarray:
+        """Hit fraction along each segment against the seafloor (1.0 = no hit)."""
+        results = pb.rayTestBatch(
+            starts, ends, collisionFilterMask=TERRAIN_GROUP, physicsClientId=self.client
+        )
+        return np.array([r[2] if r[0] == self.terrain_id else 1.0 for r in results])
+
+    def close(self) -> None:
+        if self.client is not None and pb.isConnected(self.client):
+            pb.disconnect(self.client)
+        self.client = None
