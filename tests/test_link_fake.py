@@ -54,7 +54,9 @@ def test_oversize_refused_like_the_real_link():
     assert deliveries == [] and [r.fate for r in records] == ["oversize", "oversize"]
 
 
-@pytest.mark.parametrize("bad", ["drop", "drop 7-3", "delay -1", "shuffle all", "sideways: drop 1", "duplicate x"])
+@pytest.mark.parametrize(
+    "bad", ["drop", "drop 7-3", "delay -1", "shuffle all", "sideways: drop 1", "duplicate x"]
+)
 def test_bad_scripts_are_rejected(bad):
     with pytest.raises(ValueError):
         parse_script(bad)

@@ -11,7 +11,9 @@ S = 1_000_000_000
 
 
 def lossless(**kw) -> LinkParams:
-    base = dict(latency_s=0.0, bitrate_bps=None, max_range_m=None, p_max=1.0, bit_error_rate=0.0, queue_max=1000)
+    base = dict(
+        latency_s=0.0, bitrate_bps=None, max_range_m=None, p_max=1.0, bit_error_rate=0.0, queue_max=1000
+    )
     base.update(kw)
     return LinkParams(**base)
 
@@ -46,7 +48,9 @@ def test_ideal_profile_delivers_everything_immediately():
 
 @pytest.mark.parametrize("range_m,size", [(100.0, 30), (600.0, 30), (300.0, 200)])
 def test_loss_rate_matches_range_and_size_model(range_m, size):
-    p = lossless(max_range_m=1000.0, p_max=0.95, range_exponent=1.5, bit_error_rate=3e-4, max_payload_bytes=256)
+    p = lossless(
+        max_range_m=1000.0, p_max=0.95, range_exponent=1.5, bit_error_rate=3e-4, max_payload_bytes=256
+    )
     core = LinkCore(p, seed=11, range_fn=lambda t: range_m)
     n = 6000
     deliveries, _ = send(core, n, size=size)
@@ -102,7 +106,9 @@ def test_half_duplex_queue_serialises_transmissions():
 
 @pytest.mark.parametrize("policy,kept", [("drop-oldest", [0, 3, 4]), ("drop-newest", [0, 1, 2])])
 def test_queue_policy(policy, kept):
-    core = LinkCore(lossless(bitrate_bps=80.0, queue_max=2, queue_policy=policy), seed=1, range_fn=lambda t: 0.0)
+    core = LinkCore(
+        lossless(bitrate_bps=80.0, queue_max=2, queue_policy=policy), seed=1, range_fn=lambda t: 0.0
+    )
     for i in range(5):  # 10 B at 80 bps = 1 s on air; all handed over within 0.4 s
         core.submit("usv_to_uuv", Packet(i, "x", 10, 10 * S + i * 100_000_000))
     deliveries, records = core.advance(60 * S)

@@ -58,7 +58,9 @@ class LinkService:
     def on_tx(self, direction: str, msg) -> None:
         now = self.node.now_ns
         handed = msg.tx_ns or msg.header.stamp_ns or now
-        self.link.submit(direction, Packet(msg.seq, msg.kind, len(msg.payload), min(handed, now), payload=msg))
+        self.link.submit(
+            direction, Packet(msg.seq, msg.kind, len(msg.payload), min(handed, now), payload=msg)
+        )
         self.flush(now)
 
     def flush(self, now_ns: int) -> None:
@@ -109,7 +111,11 @@ def setup(node: Node) -> LinkService:
     for key, direction in TX_KEYS.items():
         node.subscribe(key, lambda m, d=direction: svc.on_tx(d, m))
     node.on_clock(lambda clock: svc.flush(node.now_ns))
-    mode = f"fake script {node.config.fake_script}" if node.config.fake_script else f"profile {node.config.profile}"
+    mode = (
+        f"fake script {node.config.fake_script}"
+        if node.config.fake_script
+        else f"profile {node.config.profile}"
+    )
     node.log.info("acoustic link: %s", mode)
     return svc
 

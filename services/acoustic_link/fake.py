@@ -67,7 +67,9 @@ def parse_rule(text: str) -> Rule:
             return Rule("reorder", direction=direction)
     except (IndexError, ValueError) as e:
         raise ValueError(f"fake link: bad rule {text!r}: {e}") from None
-    raise ValueError(f"fake link: bad rule {text!r} (drop N[-M]|all, delay S [N-M], duplicate N[-M] [S], reorder pairs)")
+    raise ValueError(
+        f"fake link: bad rule {text!r} (drop N[-M]|all, delay S [N-M], duplicate N[-M] [S], reorder pairs)"
+    )
 
 
 def _seconds(word: str) -> float:
@@ -83,7 +85,9 @@ def parse_script(script: str | list[str]) -> list[Rule]:
 
 
 class FakeLink:
-    def __init__(self, script: str | list[str], max_payload_bytes: int = 1024, range_fn: RangeFn | None = None):
+    def __init__(
+        self, script: str | list[str], max_payload_bytes: int = 1024, range_fn: RangeFn | None = None
+    ):
         self.rules = parse_script(script)
         self.max_payload_bytes = max_payload_bytes
         self.range_fn = range_fn or (lambda t: 0.0)
@@ -135,7 +139,16 @@ class FakeLink:
         self.counters[f"{direction}:{fate}"] += 1
         rng = self.range_fn(packet.tx_ns)
         self._records.append(
-            Record(direction, packet.seq, packet.kind, packet.size_bytes, packet.tx_ns, fate, rx_ns, range_m=rng or 0.0)
+            Record(
+                direction,
+                packet.seq,
+                packet.kind,
+                packet.size_bytes,
+                packet.tx_ns,
+                fate,
+                rx_ns,
+                range_m=rng or 0.0,
+            )
         )
 
     def advance(self, now_ns: int) -> tuple[list[Delivery], list[Record]]:

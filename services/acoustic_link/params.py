@@ -81,7 +81,9 @@ class LinkParams(StrictModel):
     burst_fraction: float = Field(0.0, ge=0, lt=1)
     burst_mean_packets: float = Field(1.0, ge=1)
     burst_loss: float = Field(1.0, ge=0, le=1)
-    queue_max: int = Field(64, ge=0, description="packets waiting for the channel (not counting the one on air)")
+    queue_max: int = Field(
+        64, ge=0, description="packets waiting for the channel (not counting the one on air)"
+    )
     queue_policy: Literal["drop-oldest", "drop-newest"] = "drop-oldest"
     reorder_probability: float = Field(0.0, ge=0, le=1)
     reorder_max_s: float = Field(0.0, ge=0)

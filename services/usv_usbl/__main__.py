@@ -1,0 +1,107 @@
+"""USBL fix service (USV): raw USBL measurement + USV GNSS/AHRS pose -> UUV transponder fix.
+
+Publishes each fix locally on usv/usbl/fix (no delay, for the USV follower) and,
+packed into the 30-byte payload of coopnav.acoustic.usbl_fix, as an
+AcousticPacket (kind "usbl_fix") on usv/link/tx for the UUV.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from coopnav import geometry, schemas
+from coopnav.acoustic import usbl_fix
+from coopnav.node import Node, ServiceSpec, run_service
+from services.usv_usbl.config import UsblServiceConfig
+from services.usv_usbl.core import Fix, Measurement, UsblCore
+
+SPEC = ServiceSpec(
+    name="usv_usbl",
+    side="usv",
+    config=UsblServiceConfig,
+    publishes=("usv/usbl/fix", "usv/link/tx"),
+    subscribes=("usv/sensors/usbl", "usv/sensors/gnss", "usv/sensors/ahrs"),
+    description=__doc__,
+)
+
+
+def sample_time(msg) -> int:
+    return msg.header.sample_ns or msg.header.stamp_ns
+
+
+class UsblService:
+    def __init__(self, node: Node):
+        self.node = node
+        cfg: UsblServiceConfig = node.config
+        self.core = UsblCore(
+            cfg.mounts(),
+            cfg.noise(),
+            cfg.ahrs_rotation_bs(),
+            max_wait_ns=int(cfg.max_wait_s * 1e9),
+            max_extrapolation_ns=int(cfg.max_extrapolation_s * 1e9),
+            buffer_ns=int(cfg.buffer_s * 1e9),
+        )
+        self.link_seq = 0
+
+    def on_gnss(self, msg) -> None:
+        if msg.valid:
+            self.core.add_gnss(sample_time(msg), geometry.vec(msg.position_map))
+        else:
+            self.node.count("gnss_invalid")
+        self.flush()
+
+    def on_ahrs(self, msg) -> None:
+        self.core.add_ahrs(sample_time(msg), geometry.quat(msg.orientation))
+        self.flush()
+
+    def on_usbl(self, msg) -> None:
+        if not msg.valid:
+            self.node.count("usbl_no_reply")
+            return
+        m = Measurement(
+            msg.ping_id, sample_time(msg), msg.slant_range_m, msg.horizontal_angle_rad, msg.vertical_angle_rad
+        )
+        self.core.add_measurement(m)
+        self.flush()
+
+    def flush(self) -> None:
+        for fix in self.core.poll(self.node.now_ns):
+            self.publish(fix)
+        for name, value in self.core.counters.items():
+            self.node.counters[name] = value
+
+    def publish(self, fix: Fix) -> None:
+        msg = schemas.msgs.UsblFix(ping_id=fix.ping_id, slant_range_m=fix.slant_range_m)
+        msg.header.frame_id = "map"
+        geometry.set_vec(msg.position, fix.position)
+        geometry.set_vec(msg.usv_position, fix.transceiver_position)
+        msg.covariance.extend(float(v) for v in fix.covariance.ravel())
+        self.node.publish("usv/usbl/fix", msg, sample_ns=fix.sample_ns)
+        if not self.node.config.send_over_link:
+            return
+        try:
+            payload = usbl_fix.encode(
+                usbl_fix.UsblFixPayload(fix.sample_ns, fix.ping_id, fix.position, fix.covariance)
+            )
+        except ValueError as e:
+            self.node.count("encode_error")
+            self.node.warn_once("encode", f"cannot pack USBL fix {fix.ping_id}: {e}")
+            return
+        self.link_seq += 1
+        pkt = schemas.msgs.AcousticPacket(
+            seq=self.link_seq, source="usv", kind=usbl_fix.KIND, payload=payload, tx_ns=self.node.now_ns
+        )
+        self.node.publish("usv/link/tx", pkt)
+
+
+def setup(node: Node) -> UsblService:
+    svc = UsblService(node)
+    node.subscribe("usv/sensors/gnss", svc.on_gnss)
+    node.subscribe("usv/sensors/ahrs", svc.on_ahrs)
+    node.subscribe("usv/sensors/usbl", svc.on_usbl)
+    node.on_clock(lambda clock: svc.flush())
+    return svc
+
+
+if __name__ == "__main__":
+    sys.exit(run_service(SPEC, setup))

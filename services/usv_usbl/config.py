@@ -1,0 +1,74 @@
+"""`[nodes.usv_usbl.config]`: noise believed for the fix covariance, mounts, timing.
+
+Noise defaults come from the scenario's sensor profile (coopnav.profiles, Table 1):
+USBL range / horizontal / vertical angle STD, GNSS position STD (also used for the
+vertical unless gnss_vertical_std_m is set) and the AHRS orientation STD (each
+Euler angle). Any value can be set explicitly; the validated config holds the
+effective numbers.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pydantic import Field, ValidationInfo, model_validator
+
+from coopnav import geometry
+from coopnav.config import StrictModel
+from coopnav.profiles import profile
+from coopnav.vehicles import UsvGeometry
+from services.usv_usbl.fixmodel import FixNoise, Mounts
+
+
+class UsblServiceConfig(StrictModel):
+    range_std_m: float = Field(ge=0)
+    horizontal_angle_std_rad: float = Field(ge=0)
+    vertical_angle_std_rad: float = Field(ge=0)
+    gnss_std_m: float = Field(ge=0, description="horizontal 1-sigma of the USV GNSS antenna, m")
+    gnss_vertical_std_m: float = Field(ge=0)
+    attitude_std_rad: float = Field(ge=0, description="1-sigma of each USV Euler angle, rad")
+    geometry: UsvGeometry = UsvGeometry()
+    max_wait_s: float = Field(0.5, ge=0, description="wait this long for the pose to bracket a ping")
+    max_extrapolation_s: float = Field(0.25, ge=0)
+    buffer_s: float = Field(10.0, gt=0)
+    send_over_link: bool = True
+
+    @model_validator(mode="before")
+    @classmethod
+    def _defaults_from_profile(cls, data: Any, info: ValidationInfo) -> Any:
+        if not isinstance(data, dict):
+            return data
+        scenario = (info.context or {}).get("scenario")
+        prof = profile(getattr(scenario, "sensor_profile", "high-cost"))
+        filled = {
+            "range_std_m": prof.usbl.range_std_m,
+            "horizontal_angle_std_rad": prof.usbl.horizontal_angle_std_rad,
+            "vertical_angle_std_rad": prof.usbl.vertical_angle_std_rad,
+            "gnss_std_m": prof.gnss.position_std_m,
+            "attitude_std_rad": prof.ahrs.orientation_std_rad,
+        }
+        filled.update(data)
+        filled.setdefault("gnss_vertical_std_m", filled["gnss_std_m"])
+        return filled
+
+    def mounts(self) -> Mounts:
+        g = self.geometry
+        return Mounts(
+            transceiver_position_b=np.array(g.usbl_transceiver.position_m),
+            transceiver_rotation_bT=geometry.euler_to_rot(*g.usbl_transceiver.rpy_rad),
+            gnss_position_b=np.array(g.gnss.position_m),
+        )
+
+    def noise(self) -> FixNoise:
+        return FixNoise(
+            range_std_m=self.range_std_m,
+            horizontal_angle_std_rad=self.horizontal_angle_std_rad,
+            vertical_angle_std_rad=self.vertical_angle_std_rad,
+            gnss_horizontal_std_m=self.gnss_std_m,
+            gnss_vertical_std_m=self.gnss_vertical_std_m,
+            attitude_std_rad=(self.attitude_std_rad,) * 3,
+        )
+
+    def ahrs_rotation_bs(self) -> np.ndarray:
+        return geometry.euler_to_rot(*self.geometry.ahrs.rpy_rad)
