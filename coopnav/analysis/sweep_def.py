@@ -1,0 +1,219 @@
+"""Sweep definitions: a grid of scenario variations × seeds, expanded into runs.
+
+[sweep]
+name = "acoustic-delay"
+base = "paper-high"            # scenario name or file (an axis may vary it: key = "base")
+seeds = [1, 2, 3]              # every grid point is repeated with each seed (scenario.seed)
+duration_s = 1800              # optional: scenario.duration_s of every run
+jobs = 0                       # optional: runs in parallel (0 = by cores)
+timeout_s = 7200               # optional: wall-clock limit of one run
+command = [...]                # optional: launcher template ({scenario} {out} {port} {python})
+
+[sweep.set]                    # fixed overrides, dotted paths into the scenario TOML
+"nodes.acoustic_link.config.propagation_delay" = true
+
+[[sweep.axis]]                 # one grid dimension: a key and its values ...
+name = "latency_s"
+key = "nodes.acoustic_link.config.latency_s"
+values = [0, 1, 2, 5]
+
+[[sweep.axis]]                 # ... or display values with one or more keys set in step
+name = "loss_pct"
+values = [0, 10, 30, 50]
+set = { "nodes.acoustic_link.config.p_max" = [1.0, 0.9, 0.7, 0.5] }
+
+[sweep.plot]                   # optional: x axis, one line per series value, one panel row per facet
+x = "latency_s"
+series = "loss_pct"
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, ValidationError, model_validator
+
+from coopnav.config import ConfigError, StrictModel, format_validation_error, scenario_path
+
+BASE_KEY = "base"  # the axis key that varies the base scenario file itself
+
+
+class SweepError(Exception):
+    """A sweep that cannot start (one readable line)."""
+
+
+class Axis(StrictModel):
+    name: str
+    key: str = ""
+    values: list[Any] = Field(min_length=1)
+    set: dict[str, list[Any]] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _keys(self):
+        if not self.key and not self.set:
+            raise ValueError(f"axis {self.name!r}: needs `key` or `set`")
+        for k, v in self.set.items():
+            if len(v) != len(self.values):
+                raise ValueError(
+                    f"axis {self.name!r}: set {k!r} has {len(v)} values, `values` has {len(self.values)}"
+                )
+        return self
+
+
+class PlotSpec(StrictModel):
+    x: str = ""
+    series: str = ""
+    metrics: list[str] = Field(default_factory=lambda: ["ate_rmse_m", "mean_pe_pct"])
+
+
+class SweepSpec(StrictModel):
+    name: str = "sweep"
+    description: str = ""
+    base: str = "paper-high"
+    seeds: list[int] = Field(default_factory=lambda: [1], min_length=1)
+    duration_s: float | None = Field(None, gt=0)
+    jobs: int = Field(0, ge=0)
+    timeout_s: float | None = Field(None, gt=0)
+    command: list[str] = Field(default_factory=list)
+    set: dict[str, Any] = Field(default_factory=dict)
+    axis: list[Axis] = Field(default_factory=list)
+    plot: PlotSpec = Field(default_factory=PlotSpec)
+
+    @model_validator(mode="after")
+    def _unique(self):
+        names = [a.name for a in self.axis]
+        if len(set(names)) != len(names):
+            raise ValueError(f"axis names must be unique: {names}")
+        for ref in (self.plot.x, self.plot.series):
+            if ref and ref not in names:
+                raise ValueError(f"plot refers to axis {ref!r}, not one of {names}")
+        return self
+
+
+class SweepFile(StrictModel):
+    sweep: SweepSpec
+
+
+@dataclass
+class RunSpec:
+    run_id: str
+    base: str
+    seed: int
+    params: dict[str, Any]  # axis name -> display value
+    overrides: dict[str, Any]  # dotted scenario path -> value
+
+
+def load_definition(
+    path: str | Path, duration: float | None = None, seeds: list[int] | None = None
+) -> SweepSpec:
+    path = Path(path)
+    if not path.exists():
+        raise SweepError(f"{path}: sweep definition not found")
+    try:
+        raw = tomllib.loads(path.read_text())
+        spec = SweepFile.model_validate(raw).sweep
+    except tomllib.TOMLDecodeError as e:
+        raise SweepError(f"{path}: not valid TOML: {e}") from None
+    except ValidationError as e:
+        raise SweepError(format_validation_error(str(path), e)) from None
+    if duration is not None:
+        spec.duration_s = duration
+    if seeds:
+        spec.seeds = seeds
+    return spec
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float) and v.is_integer():
+        v = int(v)
+    text = re.sub(r"[^A-Za-z0-9._+-]+", "-", str(v)).strip("-")
+    return text or "x"
+
+
+def expand(spec: SweepSpec) -> list[RunSpec]:
+    """Every grid point × seed, with a stable id (resuming after editing the grid keeps finished runs)."""
+    runs = []
+    grids = [range(len(a.values)) for a in spec.axis]
+    for combo in itertools.product(*grids):
+        params, overrides, base = {}, dict(spec.set), spec.base
+        for axis, i in zip(spec.axis, combo, strict=True):
+            params[axis.name] = axis.values[i]
+            if axis.key == BASE_KEY:
+                base = str(axis.values[i])
+            elif axis.key:
+                overrides[axis.key] = axis.values[i]
+            for key, vals in axis.set.items():
+                if key == BASE_KEY:
+                    base = str(vals[i])
+                else:
+                    overrides[key] = vals[i]
+        if spec.duration_s is not None:
+            overrides["scenario.duration_s"] = spec.duration_s
+        for seed in spec.seeds:
+            parts = [f"{_fmt(k)}={_fmt(v)}" for k, v in params.items()] + [f"seed={seed}"]
+            runs.append(
+                RunSpec("_".join(parts), base, seed, dict(params), {**overrides, "scenario.seed": seed})
+            )
+    return runs
+
+
+def set_dotted(data: dict, dotted: str, value: Any) -> None:
+    parts = dotted.split(".")
+    d = data
+    for p in parts[:-1]:
+        nxt = d.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise SweepError(f"{dotted}: {p!r} is a value, not a table")
+        d = nxt
+    d[parts[-1]] = value
+
+
+def scenario_for(run: RunSpec) -> dict:
+    """The base scenario's TOML data with the run's overrides applied."""
+    path = scenario_path(run.base)
+    if not path.exists():
+        raise SweepError(f"{run.run_id}: base scenario {run.base!r} not found ({path})")
+    data = copy.deepcopy(tomllib.loads(path.read_text()))
+    for key, value in run.overrides.items():
+        set_dotted(data, key, value)
+    meta = data.setdefault("scenario", {})
+    meta["description"] = f"{meta.get('description', '')} [sweep run {run.run_id}]".strip()
+    return data
+
+
+def validate_scenario(path: Path, run: RunSpec) -> None:
+    """The generated file loads, and every node config the sweep touches validates with its service's model."""
+    from coopnav.config import build_config, load_scenario
+
+    try:
+        sc = load_scenario(str(path))
+    except ConfigError as e:
+        raise SweepError(f"{run.run_id}: {e}") from None
+    touched = {k.split(".")[1] for k in run.overrides if k.startswith("nodes.") and k.count(".") >= 3}
+    for node_id in sorted(touched):
+        if node_id not in sc.nodes:
+            raise SweepError(f"{run.run_id}: nodes.{node_id}: no such node in {run.base}")
+        model = _config_model(sc.nodes[node_id].service)
+        if model is not None:
+            try:
+                build_config(model, sc, node_id)
+            except ConfigError as e:
+                raise SweepError(f"{run.run_id}: {e}") from None
+
+
+def _config_model(service: str):
+    """The service's config model from its SPEC (None when the service is not importable here)."""
+    import importlib
+
+    try:
+        mod = importlib.import_module(f"services.{service}.__main__")
+    except Exception:
+        return None
+    spec = getattr(mod, "SPEC", None)
+    return getattr(spec, "config", None)

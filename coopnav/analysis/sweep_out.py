@@ -1,0 +1,158 @@
+"""Sweep outputs: sweep.csv (one row per run), per-metric plots, a markdown summary."""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
+from coopnav.analysis.reader import METHODS  # noqa: E402
+
+METHOD_FIELDS = (
+    "ate_rmse_m",
+    "mean_pe_pct",
+    "final_error_m",
+    "max_error_m",
+    "keyframes",
+    "loop_closures_accepted",
+    "usbl_fixes_received",
+    "usbl_fixes_used",
+    "usbl_fixes_gated",
+)
+LINK_FIELDS = ("transmissions", "delivered", "delivery_ratio", "delay_mean_s", "delay_p95_s", "delay_max_s")
+
+
+def row_for(run, outcome) -> dict:
+    """One CSV row: parameters, seed, each method's numbers, link statistics."""
+    rep = outcome.report or {}
+    row = {"run_id": run.run_id, "status": outcome.status, "base": run.base, "seed": run.seed}
+    row.update(run.params)
+    row.update(
+        {
+            "sensor_grade": rep.get("sensor_grade", ""),
+            "distance_m": rep.get("distance_m"),
+            "sim_time_s": rep.get("sim_time_s"),
+            "wall_s": round(outcome.wall_s, 2),
+            "returncode": outcome.returncode,
+        }
+    )
+    methods = rep.get("methods", {})
+    for m in METHODS:
+        for f in METHOD_FIELDS:
+            row[f"{m}_{f}"] = methods.get(m, {}).get(f)
+    link = rep.get("link", {})
+    for f in LINK_FIELDS:
+        row[f"link_{f}"] = link.get(f)
+    return row
+
+
+def write_csv(rows: list[dict], path: Path) -> None:
+    fields: list[str] = []
+    for r in rows:
+        fields += [k for k in r if k not in fields]
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if v is None else v) for k, v in r.items()})
+
+
+def _num(v) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return math.nan
+    return x
+
+
+def _sort_key(v):
+    return (0, float(v)) if isinstance(v, int | float) else (1, str(v))
+
+
+def aggregate(rows: list[dict], x: str, series: str, facets: list[str], metric: str, method: str) -> dict:
+    """(facet values, series value) -> sorted [(x, mean, std, n)] across seeds."""
+    groups: dict = defaultdict(list)
+    for r in rows:
+        v = _num(r.get(f"{method}_{metric}"))
+        if r.get("status") in ("ok", "skipped", "incomplete") and math.isfinite(v):
+            groups[(tuple(r.get(f) for f in facets), r.get(series) if series else "", r.get(x))].append(v)
+    out: dict = defaultdict(list)
+    for (fv, sv, xv), vals in groups.items():
+        out[(fv, sv)].append((xv, float(np.mean(vals)), float(np.std(vals)), len(vals)))
+    for k in out:
+        out[k].sort(key=lambda t: _sort_key(t[0]))
+    return dict(out)
+
+
+def plot_metric(rows: list[dict], x: str, series: str, facets: list[str], metric: str, path: Path) -> bool:
+    methods = [m for m in METHODS if any(math.isfinite(_num(r.get(f"{m}_{metric}"))) for r in rows)]
+    if not methods or not x:
+        return False
+    facet_vals = sorted(
+        {tuple(r.get(f) for f in facets) for r in rows}, key=lambda t: [_sort_key(v) for v in t]
+    )
+    fig, axes = plt.subplots(
+        len(facet_vals), len(methods), figsize=(4.6 * len(methods), 3.6 * len(facet_vals)), squeeze=False
+    )
+    for col, m in enumerate(methods):
+        agg = aggregate(rows, x, series, facets, metric, m)
+        for row_i, fv in enumerate(facet_vals):
+            ax = axes[row_i][col]
+            for (gfv, sv), pts in sorted(agg.items(), key=lambda kv: _sort_key(kv[0][1])):
+                if gfv != fv:
+                    continue
+                xs = [p[0] for p in pts]
+                ax.errorbar(
+                    xs,
+                    [p[1] for p in pts],
+                    yerr=[p[2] for p in pts],
+                    marker="o",
+                    ms=3,
+                    capsize=3,
+                    label=f"{series} = {sv}" if series else None,
+                )
+            title = METHOD_LABELS.get(m, m)
+            if facets:
+                title += " · " + ", ".join(f"{f}={v}" for f, v in zip(facets, fv, strict=True))
+            ax.set_title(title, fontsize=9)
+            ax.set_xlabel(x)
+            ax.set_ylabel(metric)
+            ax.grid(alpha=0.3)
+            if series:
+                ax.legend(fontsize=7)
+    fig.suptitle(f"{metric} vs {x} (mean ± std over seeds)")
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
+def markdown(
+    rows: list[dict], name: str, x: str, series: str, facets: list[str], method: str = "coop"
+) -> str:
+    """The headline table: the method's ATE (mean ± std over seeds), x down, series across."""
+    agg = aggregate(rows, x, series, facets, "ate_rmse_m", method)
+    out = [f"# Sweep {name}: {METHOD_LABELS.get(method, method)} ATE RMSE (m), mean ± std over seeds", ""]
+    for fv in sorted({k[0] for k in agg}, key=lambda t: [_sort_key(v) for v in t]):
+        cols = sorted({k[1] for k in agg if k[0] == fv}, key=_sort_key)
+        xs = sorted({p[0] for k, pts in agg.items() if k[0] == fv for p in pts}, key=_sort_key)
+        if facets:
+            out += [f"## {', '.join(f'{f} = {v}' for f, v in zip(facets, fv, strict=True))}", ""]
+        out.append(f"| {x} | " + " | ".join(f"{series} = {c}" if series else "ATE" for c in cols) + " |")
+        out.append("|---" * (len(cols) + 1) + "|")
+        for xv in xs:
+            cells = []
+            for c in cols:
+                p = next((p for p in agg.get((fv, c), []) if p[0] == xv), None)
+                cells.append(f"{p[1]:.2f} ± {p[2]:.2f} (n={p[3]})" if p else "—")
+            out.append(f"| {xv} | " + " | ".join(cells) + " |")
+        out.append("")
+    return "\n".join(out)

@@ -1,0 +1,148 @@
+"""Launch one sweep run as its own process tree, on its own router port.
+
+The default command is the real thing, a full multi-process run:
+    python -m coopnav.cli up --scenario <rundir>/scenario.toml --out <rundir> --port <port> --quiet
+which writes <rundir>/run.mcap and <rundir>/report.json. Tests pass a stand-in
+template with the same placeholders.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+DEFAULT_COMMAND = [
+    "{python}",
+    "-m",
+    "coopnav.cli",
+    "up",
+    "--scenario",
+    "{scenario}",
+    "--out",
+    "{out}",
+    "--port",
+    "{port}",
+    "--quiet",
+]
+STOP_GRACE_S = 10.0
+
+
+@dataclass
+class Outcome:
+    run_id: str
+    status: (
+        str  # "ok" | "skipped" (report existed) | "incomplete" (report, non-zero exit) | "failed" | "timeout"
+    )
+    returncode: int | None
+    wall_s: float
+    report: dict | None
+    message: str = ""
+
+
+class PortPool:
+    """Free loopback TCP ports, never the same one twice in a sweep (runs must not cross-talk)."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._given: set[int] = set()
+
+    def take(self) -> int:
+        with self._lock:
+            for _ in range(100):
+                with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+                    s.bind(("127.0.0.1", 0))
+                    port = s.getsockname()[1]
+                if port not in self._given:
+                    self._given.add(port)
+                    return port
+        raise RuntimeError("no free TCP port on 127.0.0.1")
+
+
+def read_report(rundir: Path) -> dict | None:
+    try:
+        return json.loads((rundir / "report.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def render_command(template: list[str], scenario: Path, out: Path, port: int) -> list[str]:
+    values = {"python": sys.executable, "scenario": str(scenario), "out": str(out), "port": str(port)}
+    return [part.format(**values) for part in template]
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """SIGTERM the run's own process group (the supervisor stops its services), then SIGKILL."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=STOP_GRACE_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    except ProcessLookupError:
+        pass
+
+
+def launch(
+    run_id: str,
+    rundir: Path,
+    scenario: Path,
+    port: int,
+    template: list[str] | None = None,
+    timeout_s: float | None = None,
+    cancel: threading.Event | None = None,
+) -> Outcome:
+    """Run one scenario to completion; its output goes to <rundir>/up.log."""
+    cmd = render_command(template or DEFAULT_COMMAND, scenario, rundir, port)
+    t0 = time.monotonic()
+    with open(rundir / "up.log", "wb") as log:
+        log.write(("$ " + " ".join(cmd) + "\n").encode())
+        log.flush()
+        proc = subprocess.Popen(
+            cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True
+        )
+        status = ""
+        while proc.poll() is None:
+            if cancel is not None and cancel.is_set():
+                _stop(proc)
+                status = "cancelled"
+            elif timeout_s is not None and time.monotonic() - t0 > timeout_s:
+                _stop(proc)
+                status = "timeout"
+            else:
+                time.sleep(0.2)
+    wall = time.monotonic() - t0
+    rc = proc.returncode
+    report = read_report(rundir)
+    if report is None and (rundir / "run.mcap").exists():
+        report = _analyze_here(rundir)  # the launcher did not analyse (crashed late, or a bare recorder)
+    if not status:
+        status = (
+            "ok" if rc == 0 and report is not None else ("incomplete" if report is not None else "failed")
+        )
+    msg = "" if status == "ok" else _tail(rundir / "up.log")
+    return Outcome(run_id, status, rc, wall, report, msg)
+
+
+def _analyze_here(rundir: Path) -> dict | None:
+    from coopnav.analysis import RecordingError, analyze_recording
+
+    try:
+        return analyze_recording(str(rundir / "run.mcap"), str(rundir))
+    except (RecordingError, OSError, ValueError):
+        return None
+
+
+def _tail(path: Path, lines: int = 3) -> str:
+    try:
+        text = path.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return " | ".join(text[-lines:])

@@ -1,0 +1,115 @@
+"""A small sweep end to end with a stand-in launcher (the real `coopnav up` test comes with #2's supervisor)."""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import pytest
+
+from coopnav.analysis.sweep import run_sweep
+from coopnav.analysis.sweep_def import load_definition
+from coopnav.analysis.sweep_run import DEFAULT_COMMAND
+from tests.fake_up_for_sweep import coop_ate
+
+FAKE = [
+    sys.executable,
+    str(Path(__file__).with_name("fake_up_for_sweep.py")),
+    "up",
+    "--scenario",
+    "{scenario}",
+    "--out",
+    "{out}",
+    "--port",
+    "{port}",
+    "--quiet",
+]
+
+DEF_2X2 = """
+[sweep]
+name = "two-by-two"
+base = "paper-high"
+seeds = [1, 2]
+duration_s = 60
+[[sweep.axis]]
+name = "latency_s"
+key = "nodes.acoustic_link.config.latency_s"
+values = [0.0, 2.0]
+[[sweep.axis]]
+name = "loss_pct"
+values = [0, 50]
+set = { "nodes.acoustic_link.config.p_max" = [1.0, 0.5] }
+"""
+
+
+def _rows(path: Path) -> list[dict]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def test_default_launcher_is_coopnav_up():
+    assert DEFAULT_COMMAND[1:4] == ["-m", "coopnav.cli", "up"]
+    assert {"{scenario}", "{out}", "{port}", "--quiet"} <= set(DEFAULT_COMMAND)
+
+
+def test_2x2_sweep_runs_in_parallel_writes_csv_plots_and_resumes(tmp_path):
+    (tmp_path / "d.toml").write_text(DEF_2X2)
+    spec = load_definition(tmp_path / "d.toml")
+    out = tmp_path / "sweep"
+    result = run_sweep(spec, out, jobs=2, command=FAKE, progress=False)
+    assert not result.failed, result.summary()
+    rows = _rows(out / "sweep.csv")
+    assert len(rows) == 8
+    for r in rows:
+        lat, loss, seed = float(r["latency_s"]), float(r["loss_pct"]), int(r["seed"])
+        assert float(r["coop_ate_rmse_m"]) == pytest.approx(coop_ate(lat, 1 - loss / 100, seed))
+        assert float(r["link_delivery_ratio"]) == pytest.approx(1 - loss / 100)
+        assert r["status"] == "ok" and r["sensor_grade"] == "high-cost"
+    ports = {(out / "runs" / r["run_id"] / "port").read_text() for r in rows}
+    assert len(ports) == 8  # every run had its own router port
+    for f in ("sweep_ate_rmse_m.png", "sweep_mean_pe_pct.png", "sweep.md"):
+        assert (out / f).stat().st_size > 0
+    md = (out / "sweep.md").read_text()
+    mean = (coop_ate(2.0, 0.5, 1) + coop_ate(2.0, 0.5, 2)) / 2
+    assert f"{mean:.2f} ± 0.00 (n=2)" in md
+
+    # resume: every report exists, so nothing runs again (a launcher that would fail is never called)
+    again = run_sweep(
+        spec, out, jobs=2, command=[sys.executable, "-c", "raise SystemExit(9)"], progress=False
+    )
+    assert {o.status for o in again.outcomes.values()} == {"skipped"}
+    assert len(_rows(out / "sweep.csv")) == 8
+
+
+def test_failed_run_is_reported_and_retried_next_time(tmp_path):
+    (tmp_path / "d.toml").write_text(
+        DEF_2X2.replace("values = [0.0, 2.0]", "values = [0.0, 99]").replace("seeds = [1, 2]", "seeds = [1]")
+    )
+    spec = load_definition(tmp_path / "d.toml")
+    result = run_sweep(spec, tmp_path / "s", jobs=1, command=FAKE, progress=False)
+    failed = {o.run_id for o in result.failed}
+    assert failed == {"latency_s=99_loss_pct=0_seed=1", "latency_s=99_loss_pct=50_seed=1"}
+    assert all(o.returncode == 3 and "simulated crash" in o.message for o in result.failed)
+    rows = {r["run_id"]: r for r in _rows(tmp_path / "s" / "sweep.csv")}
+    assert rows["latency_s=99_loss_pct=0_seed=1"]["status"] == "failed"
+    assert rows["latency_s=99_loss_pct=0_seed=1"]["coop_ate_rmse_m"] == ""
+    again = run_sweep(spec, tmp_path / "s", jobs=1, command=FAKE, progress=False)
+    assert {o.run_id for o in again.outcomes.values() if o.status != "skipped"} == failed
+
+
+def test_run_that_only_records_is_analysed_by_the_sweep(tmp_path):
+    (tmp_path / "d.toml").write_text(
+        DEF_2X2.replace("values = [0.0, 2.0]", "values = [0.0]")
+        .replace("values = [0, 50]", "values = [0]")
+        .replace("[1.0, 0.5]", "[1.0]")
+        .replace("seeds = [1, 2]", "seeds = [1]")
+    )
+    spec = load_definition(tmp_path / "d.toml")
+    result = run_sweep(spec, tmp_path / "s", command=[*FAKE, "--mcap"], progress=False)
+    (o,) = result.outcomes.values()
+    assert o.status == "ok"
+    rundir = tmp_path / "s" / "runs" / o.run_id
+    assert (rundir / "report.json").exists() and (rundir / "coop.tum").exists()
+    (row,) = _rows(tmp_path / "s" / "sweep.csv")
+    assert float(row["ins_ate_rmse_m"]) > float(row["coop_ate_rmse_m"]) > 0
