@@ -1,0 +1,231 @@
+"""Ground-station client over the Zenoh bus (signed MAVLink): mission upload, commands, status.
+
+The GCS is outside the simulation, so its timeouts are wall-clock (uploads happen
+before the simulation clock starts). Frames go to `<vehicle>/mavlink/in/gcs` and come
+back on `<vehicle>/mavlink/out`. Retries re-send the last unanswered message; the
+vehicle side is idempotent (it re-requests the item it still needs).
+
+    with bus.open_session(router) as session:
+        upload_and_start(session, "uuv", items, "default", timeout_s=20)
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+
+from coopnav import bus, mavlink, schemas
+from coopnav import mission as M
+from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_GCS_CLIENT, SYSID_GCS, VEHICLE_SYSIDS, MavlinkCodec
+from coopnav.mavlink import mavlink2 as mav2
+
+FRAME_TYPE = "coopnav.v1.MavlinkFrame"
+RESULT_NAMES = {v: k for k, v in vars(mav2).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
+MISSION_RESULT_NAMES = {
+    v: k for k, v in vars(mav2).items()
+    if k.startswith("MAV_MISSION_") and not k.startswith("MAV_MISSION_TYPE") and isinstance(v, int)
+}  # fmt: skip
+
+
+class GcsError(Exception):
+    """A ground-station operation failed (timeout, refusal): one readable line."""
+
+
+class MissionUpload:
+    """Pure GCS side of the upload handshake: feed it the vehicle's messages."""
+
+    def __init__(self, mav, target: int, items: list[M.MissionItem]):
+        self.mav, self.target, self.items = mav, target, M.renumber(items)
+        self.last = mav.mission_count_encode(target, COMP_AUTOPILOT, len(self.items), mav2.MAV_MISSION_TYPE_MISSION)
+        self.result: int | None = None  # MAV_MISSION_* once the vehicle has acknowledged
+        self.sent_items = 0
+
+    def on_message(self, msg):
+        """The next message to send, or None."""
+        kind = msg.get_type()
+        if msg.get_srcSystem() != self.target or getattr(msg, "target_system", SYSID_GCS) != SYSID_GCS:
+            return None
+        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and self.result is None:
+            if not 0 <= msg.seq < len(self.items):
+                return None
+            self.last = M.to_item_int(self.mav, self.items[msg.seq], self.target, COMP_AUTOPILOT)
+            self.sent_items = max(self.sent_items, msg.seq + 1)
+            return self.last
+        if kind == "MISSION_ACK" and self.result is None and msg.mission_type == mav2.MAV_MISSION_TYPE_MISSION:
+            if msg.type != mav2.MAV_MISSION_ACCEPTED or self.sent_items == len(self.items):
+                self.result = msg.type
+        return None
+
+
+class GcsClient:
+    def __init__(self, session, vehicle: str, key: str | bytes = mavlink.DEFAULT_KEY, link_id: int = LINK_GCS_CLIENT):
+        if vehicle not in VEHICLE_SYSIDS:
+            raise GcsError(f"unknown vehicle {vehicle!r} (expected one of {', '.join(VEHICLE_SYSIDS)})")
+        secret = key if isinstance(key, bytes) else mavlink.load_key(key)
+        self.vehicle, self.target = vehicle, VEHICLE_SYSIDS[vehicle]
+        self.codec = MavlinkCodec(SYSID_GCS, COMP_GCS, secret, link_id)
+        self.mav = self.codec.mav
+        self._rx: queue.SimpleQueue = queue.SimpleQueue()
+        self._pub = session.declare_publisher(
+            f"{vehicle}/mavlink/in/gcs", encoding=bus.encoding_for(FRAME_TYPE)
+        )
+        self._sub = session.declare_subscriber(
+            f"{vehicle}/mavlink/out", lambda s: self._rx.put(s.payload.to_bytes())
+        )
+        self._version = schemas.versions().get(FRAME_TYPE, 1)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+        self._pub.undeclare()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------------ I/O
+    def send(self, *msgs) -> None:
+        frame = schemas.msgs.MavlinkFrame(data=self.codec.pack_all(msgs), source="gcs")
+        frame.header.version = self._version
+        self._pub.put(frame.SerializeToString())
+
+    def receive(self, timeout_s: float) -> list:
+        """Accepted messages from the vehicle arriving within timeout_s (at least one batch)."""
+        try:
+            payload = self._rx.get(timeout=max(0.0, timeout_s))
+        except queue.Empty:
+            return []
+        out = []
+        while True:
+            try:
+                data = schemas.decode(FRAME_TYPE, payload).data
+            except Exception:
+                data = b""
+            out += [m for m in self.codec.parse(data) if m.get_srcSystem() == self.target]
+            try:
+                payload = self._rx.get_nowait()
+            except queue.Empty:
+                return out
+
+    def _exchange(self, first, handle, timeout_s: float, retry_s: float, what: str):
+        """Send `first`, feed replies to handle(msg) -> (done, value, next_msg); retry on silence."""
+        deadline = time.monotonic() + timeout_s
+        last, next_retry = first, time.monotonic() + retry_s
+        self.send(last)
+        while time.monotonic() < deadline:
+            for msg in self.receive(min(retry_s, deadline - time.monotonic())):
+                done, value, nxt = handle(msg)
+                if done:
+                    return value
+                if nxt is not None:
+                    last, next_retry = nxt, time.monotonic() + retry_s
+                    self.send(nxt)
+            if time.monotonic() >= next_retry:
+                self.send(last)
+                next_retry = time.monotonic() + retry_s
+        raise GcsError(f"{self.vehicle}: no answer to {what} within {timeout_s:g} s (is the vehicle running?)")
+
+    # ------------------------------------------------------------------ operations
+    def upload(self, items: list[M.MissionItem], timeout_s: float = 20.0, retry_s: float = 0.5) -> None:
+        up = MissionUpload(self.mav, self.target, items)
+
+        def handle(msg):
+            nxt = up.on_message(msg)
+            return up.result is not None, up.result, nxt
+
+        result = self._exchange(up.last, handle, timeout_s, retry_s, f"the mission upload ({len(items)} items)")
+        if result != mav2.MAV_MISSION_ACCEPTED:
+            name = MISSION_RESULT_NAMES.get(result, str(result))
+            raise GcsError(f"{self.vehicle}: mission refused with {name} after {up.sent_items} items")
+
+    def command(self, command: int, *params: float, timeout_s: float = 5.0, retry_s: float = 0.5) -> int:
+        p = (list(params) + [0.0] * 7)[:7]
+        msg = self.mav.command_long_encode(self.target, COMP_AUTOPILOT, command, 0, *p)
+
+        def handle(m):
+            if m.get_type() == "COMMAND_ACK" and m.command == command and m.target_system in (0, SYSID_GCS):
+                return True, m.result, None
+            return False, None, None
+
+        return self._exchange(msg, handle, timeout_s, retry_s, f"command {command}")
+
+    def command_ok(self, command: int, *params: float, what: str, timeout_s: float = 5.0) -> None:
+        result = self.command(command, *params, timeout_s=timeout_s)
+        if result != mav2.MAV_RESULT_ACCEPTED:
+            raise GcsError(f"{self.vehicle}: {what} refused ({RESULT_NAMES.get(result, result)})")
+
+    def arm(self, armed: bool = True) -> None:
+        self.command_ok(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if armed else 0.0, what="arm" if armed else "disarm")
+
+    def start(self, first_item: int = 0) -> None:
+        self.command_ok(mav2.MAV_CMD_MISSION_START, float(first_item), 0.0, what="mission start")
+
+    def abort(self) -> None:
+        self.command_ok(mav2.MAV_CMD_DO_FLIGHTTERMINATION, 1.0, what="abort")
+
+    def request(self, msg_id: int, timeout_s: float = 5.0):
+        """The vehicle's current `msg_id` message (MAV_CMD_REQUEST_MESSAGE)."""
+        got = {}
+
+        def handle(m):
+            if m.get_msgId() == msg_id:
+                got["msg"] = m
+            if m.get_type() == "COMMAND_ACK" and m.command == mav2.MAV_CMD_REQUEST_MESSAGE:
+                if m.result != mav2.MAV_RESULT_ACCEPTED:
+                    return True, None, None
+            return "msg" in got, got.get("msg"), None
+
+        msg = self.mav.command_long_encode(self.target, COMP_AUTOPILOT, mav2.MAV_CMD_REQUEST_MESSAGE, 0,
+                                           float(msg_id), 0, 0, 0, 0, 0, 0)  # fmt: skip
+        return self._exchange(msg, handle, timeout_s, 0.5, f"a request for message {msg_id}")
+
+    def download(self, timeout_s: float = 10.0) -> list[M.MissionItem]:
+        items: list[M.MissionItem] = []
+        state = {"count": None}
+
+        def handle(m):
+            kind = m.get_type()
+            if kind == "MISSION_COUNT" and state["count"] is None:
+                state["count"] = m.count
+                if m.count == 0:
+                    return True, [], None
+                return False, None, self.mav.mission_request_int_encode(self.target, COMP_AUTOPILOT, 0, 0)
+            if kind == "MISSION_ITEM_INT" and state["count"] is not None and m.seq == len(items):
+                items.append(M.from_item_int(m))
+                if len(items) == state["count"]:
+                    self.send(self.mav.mission_ack_encode(self.target, COMP_AUTOPILOT, 0, 0))
+                    return True, items, None
+                return False, None, self.mav.mission_request_int_encode(self.target, COMP_AUTOPILOT, len(items), 0)
+            return False, None, None
+
+        first = self.mav.mission_request_list_encode(self.target, COMP_AUTOPILOT, 0)
+        return self._exchange(first, handle, timeout_s, 0.5, "the mission download")
+
+    def status(self, timeout_s: float = 5.0) -> dict:
+        hb = self.request(mav2.MAVLINK_MSG_ID_HEARTBEAT, timeout_s)
+        cur = self.request(mav2.MAVLINK_MSG_ID_MISSION_CURRENT, timeout_s)
+        out = dict(
+            vehicle=self.vehicle, sysid=self.target, mav_type=hb.type,
+            armed=bool(hb.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED), custom_mode=hb.custom_mode,
+            system_status=hb.system_status, mission_current=cur.seq, mission_total=cur.total,
+            mission_state=cur.mission_state,
+        )  # fmt: skip
+        try:
+            pos = self.request(mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, min(timeout_s, 2.0))
+        except GcsError:
+            pos = None
+        if pos is not None:
+            out.update(lat=pos.lat / 1e7, lon=pos.lon / 1e7, depth_m=-pos.relative_alt / 1000)
+        return out
+
+
+def upload_and_start(session, vehicle: str, items: list[M.MissionItem], keyfile: str, timeout_s: float) -> None:
+    """Upload `items` to `vehicle`, arm it and start the mission; GcsError on any failure."""
+    deadline = time.monotonic() + timeout_s
+    with GcsClient(session, vehicle, keyfile) as gcs:
+        gcs.upload(items, timeout_s=timeout_s)
+        remaining = max(1.0, deadline - time.monotonic())
+        gcs.command_ok(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, what="arm", timeout_s=remaining)
+        gcs.command_ok(mav2.MAV_CMD_MISSION_START, 0.0, 0.0, what="mission start",
+                       timeout_s=max(1.0, deadline - time.monotonic()))  # fmt: skip

@@ -1,0 +1,120 @@
+"""Lawn-mower survey planning from the multibeam swath, and the `[scenario.mission]` model.
+
+Swath: a fan of `mbes_beams` beams over +/- `mbes_half_angle_deg` at altitude h covers
+2 h tan(half angle) of flat seafloor. The outer `edge_trim_deg` of each side is noisy
+and discarded, so the usable swath is w = 2 h tan(half angle - edge trim), and adjacent
+track lines are spaced w (1 - overlap) apart to give the requested overlap of usable swaths.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from coopnav.config import StrictModel
+from coopnav.geometry import ned_to_geodetic
+from coopnav.mission import (
+    FRAME_RELATIVE_ALT,
+    FRAME_TERRAIN_ALT,
+    MissionItem,
+    change_speed,
+    renumber,
+    waypoint,
+)
+
+Pair = tuple[float, float]
+DEFAULT_ALTITUDE_M = 25.0
+
+
+class MissionSpec(StrictModel):
+    """`[scenario.mission]`: a QGC WPL `file`, or a lawn-mower over a rectangle of the map frame."""
+
+    file: str = Field("", description="QGC WPL 110 file; relative paths are looked up next to the scenario")
+    area_north_m: Pair = Field((50.0, 470.0), description="north extent of the track lines, m (map)")
+    area_east_m: Pair = Field((50.0, 260.0), description="east extent of the track lines, m (map)")
+    altitude_m: float | None = Field(None, gt=0, description=f"fixed altitude above the seafloor, m (default {DEFAULT_ALTITUDE_M})")
+    depth_m: float | None = Field(None, gt=0, description="fixed depth instead of altitude, m")
+    planning_altitude_m: float | None = Field(None, gt=0, description="depth mode: smallest expected altitude, m")
+    overlap: float = Field(0.30, ge=0.0, lt=0.95, description="overlap of adjacent usable swaths (-)")
+    speed_mps: float = Field(1.0, gt=0, le=3.0, description="survey speed through water, m/s")
+    legs_along: Literal["north", "east"] = "north"
+    mbes_half_angle_deg: float = Field(60.0, gt=0, lt=89)
+    mbes_beams: int = Field(256, ge=2)
+    edge_trim_deg: float = Field(10.0, ge=0, description="noisy outer fan discarded on each side, deg")
+    acceptance_radius_m: float = Field(5.0, gt=0)
+    start_m: Pair = Field((0.0, 0.0), description="where the vehicle starts (for the transit leg), m")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.file:
+            return self
+        if self.depth_m is not None and self.altitude_m is not None:
+            raise ValueError("set altitude_m or depth_m, not both")
+        if self.depth_m is None and self.altitude_m is None:
+            self.altitude_m = DEFAULT_ALTITUDE_M
+        if self.depth_m is not None and self.planning_altitude_m is None:
+            raise ValueError("depth_m needs planning_altitude_m (smallest expected altitude) to size the swath")
+        if self.edge_trim_deg >= self.mbes_half_angle_deg:
+            raise ValueError("edge_trim_deg must be smaller than mbes_half_angle_deg")
+        for name, (lo, hi) in (("area_north_m", self.area_north_m), ("area_east_m", self.area_east_m)):
+            if not hi > lo:
+                raise ValueError(f"{name}: max must be greater than min")
+        return self
+
+
+@dataclass
+class SurveyPlan:
+    items: list[MissionItem]
+    waypoints_ned: list[Pair]  # track vertices in the map frame (north, east), m
+    legs: int
+    spacing_m: float  # between adjacent track lines
+    usable_swath_m: float
+    full_swath_m: float
+    survey_length_m: float  # along the track lines and turns
+    total_length_m: float  # including the transit from start_m
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def full_swath_overlap(self) -> float:
+        """Overlap of the untrimmed swaths of adjacent lines (-)."""
+        return 1.0 - self.spacing_m / self.full_swath_m
+
+
+def swath_width(altitude_m: float, half_angle_deg: float) -> float:
+    return 2.0 * altitude_m * math.tan(math.radians(half_angle_deg))
+
+
+def plan_lawnmower(spec: MissionSpec, origin: Pair) -> SurveyPlan:
+    """Boustrophedon track lines over the spec's rectangle, as mission items."""
+    h = spec.altitude_m if spec.altitude_m is not None else spec.planning_altitude_m
+    usable = swath_width(h, spec.mbes_half_angle_deg - spec.edge_trim_deg)
+    full = swath_width(h, spec.mbes_half_angle_deg)
+    spacing = usable * (1.0 - spec.overlap)
+    along, across = (spec.area_north_m, spec.area_east_m)
+    if spec.legs_along == "east":
+        along, across = across, along
+    legs = int(math.floor((across[1] - across[0]) / spacing + 1e-9)) + 1
+    verts: list[Pair] = []
+    for k in range(legs):
+        c = across[0] + k * spacing
+        a0, a1 = (along[0], along[1]) if k % 2 == 0 else (along[1], along[0])
+        verts += [(a0, c), (a1, c)]
+    if spec.legs_along == "east":
+        verts = [(c, a) for a, c in verts]
+    survey = sum(math.dist(p, q) for p, q in zip(verts, verts[1:], strict=False))
+    total = survey + math.dist(spec.start_m, verts[0])
+    if spec.altitude_m is not None:
+        frame, z = FRAME_TERRAIN_ALT, spec.altitude_m
+    else:
+        frame, z = FRAME_RELATIVE_ALT, -spec.depth_m
+    items = [change_speed(0, spec.speed_mps)]
+    for n, e in verts:
+        lat, lon = ned_to_geodetic(n, e, origin)
+        items.append(waypoint(0, lat, lon, z, frame, spec.acceptance_radius_m))
+    notes = []
+    if legs < 2:
+        notes.append("area narrower than one line spacing: a single track line, no swath overlap")
+    return SurveyPlan(renumber(items), verts, legs, spacing, usable, full, survey, total, notes)

@@ -1,0 +1,1 @@
+"""UUV autopilot: MAVLink mission server, LOS guidance and PID control (issue #5)."""

@@ -1,0 +1,76 @@
+"""UUV autopilot service: MAVLink mission server + LOS/PID control of the simulated UUV."""
+
+from __future__ import annotations
+
+import sys
+
+from coopnav import mavlink
+from coopnav.geometry import quat, quat_to_euler
+from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.schemas import msgs
+
+from .config import AutopilotConfig
+from .control import NavState
+from .core import AutopilotCore
+
+SPEC = ServiceSpec(
+    name="uuv_autopilot",
+    side="uuv",
+    config=AutopilotConfig,
+    publishes=("uuv/cmd/thrusters", "uuv/autopilot/status", "uuv/mavlink/out", "uuv/link/tx"),
+    subscribes=("uuv/nav/*/pose", "uuv/sensors/dvl", "uuv/mavlink/in/*"),
+    description=__doc__,
+)
+
+
+def nav_state(m) -> NavState:
+    roll, pitch, yaw = quat_to_euler(quat(m.pose.orientation))
+    p, v = m.pose.position, m.velocity_body
+    t_ns = m.header.sample_ns or m.header.stamp_ns
+    return NavState(t_ns / 1e9, p.x, p.y, p.z, roll, pitch, yaw, v.x, v.y, v.z, m.angular_velocity_body.z)
+
+
+def setup(node: Node) -> None:
+    cfg: AutopilotConfig = node.config
+    core = AutopilotCore(cfg, tuple(node.scenario.scenario.geodetic_origin), mavlink.load_key(cfg.signing_key))
+    tx_seq = [0]
+
+    def send(data: bytes) -> None:
+        if data:
+            node.publish("uuv/mavlink/out", msgs.MavlinkFrame(data=data, source="uuv"))
+
+    def on_frame(m) -> None:
+        send(core.on_mavlink(m.data))
+        for k, v in core.codec.counters.items():
+            node.counters[f"mavlink:{k}"] = v
+
+    def on_dvl(m) -> None:
+        n = core.nav
+        core.on_dvl(m.bottom_lock, m.altitude_m, n.roll if n else 0.0, n.pitch if n else 0.0)
+
+    def control(now_ns: int) -> None:
+        setpoints, events = core.control(now_ns / 1e9)
+        node.publish("uuv/cmd/thrusters", msgs.ThrusterCommand(setpoints=setpoints))
+        send(events)
+
+    def status(now_ns: int) -> None:
+        node.publish("uuv/autopilot/status", msgs.AutopilotStatus(**core.status()))
+
+    def acoustic(now_ns: int) -> None:
+        tx_seq[0] += 1
+        payload = core.acoustic_status(now_ns / 1e9)
+        node.publish("uuv/link/tx", msgs.AcousticPacket(seq=tx_seq[0], source="uuv", kind="uuv_status",
+                                                        payload=payload, tx_ns=now_ns))  # fmt: skip
+
+    node.subscribe(cfg.nav_source, lambda m: core.on_nav(nav_state(m)))
+    node.subscribe("uuv/sensors/dvl", on_dvl)
+    node.subscribe("uuv/mavlink/in/*", on_frame)
+    node.every(cfg.control_period_s, control)
+    node.every(cfg.heartbeat_period_s, lambda now_ns: send(core.heartbeat_frames(now_ns / 1e9)))
+    node.every(cfg.telemetry_period_s, lambda now_ns: send(core.telemetry_frames()))
+    node.every(cfg.status_period_s, status)
+    node.every(cfg.acoustic_status_period_s, acoustic)
+
+
+if __name__ == "__main__":
+    sys.exit(run_service(SPEC, setup))

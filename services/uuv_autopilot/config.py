@@ -1,0 +1,65 @@
+"""[nodes.uuv_autopilot.config]: navigation source, mission limits, guidance and control gains."""
+
+from __future__ import annotations
+
+import re
+
+from pydantic import Field, field_validator
+
+from coopnav import mavlink
+from coopnav.config import StrictModel
+
+
+class PidGains(StrictModel):
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+    i_limit: float = Field(0.5, ge=0, description="largest integral contribution (output units)")
+
+
+class MissionLimits(StrictModel):
+    max_items: int = Field(500, ge=1, description="longest mission accepted (items)")
+    max_depth_m: float = Field(200.0, gt=0, description="deepest waypoint accepted, m")
+    min_altitude_m: float = Field(5.0, ge=0, description="lowest altitude waypoint accepted, m")
+    max_range_m: float = Field(5000.0, gt=0, description="farthest waypoint from the map origin, m")
+    max_speed_mps: float = Field(1.6, gt=0, description="fastest DO_CHANGE_SPEED accepted, m/s")
+
+
+class AutopilotConfig(StrictModel):
+    nav_source: str = Field("uuv/nav/ins/pose", description="NavPose key guidance uses (INS as in the paper)")
+    signing_key: str = Field(mavlink.DEFAULT_KEY, description="key name in deploy/keys/ or a key file path")
+    sysid: int = Field(mavlink.SYSID_UUV, ge=1, le=254)
+    limits: MissionLimits = Field(default_factory=MissionLimits)
+    cruise_speed_mps: float = Field(1.0, gt=0, description="until a DO_CHANGE_SPEED item")
+    acceptance_radius_m: float = Field(5.0, gt=0, description="when an item gives none")
+    lookahead_m: float = Field(10.0, gt=0, description="LOS lookahead distance, m")
+    min_altitude_m: float = Field(4.0, ge=0, description="altitude-mode safety floor, m")
+    max_vertical_rate_mps: float = Field(0.4, gt=0, description="slew limit of the depth setpoint, m/s")
+    hold_radius_m: float = Field(10.0, gt=0, description="surface station-keeping circle, m")
+    surface_heave: float = Field(-0.3, ge=-1, le=0, description="heave setpoint while surfacing (up)")
+    nav_timeout_s: float = Field(2.0, gt=0, description="thrusters off when the estimate is older, s")
+    speed_ff: float = Field(0.38, ge=0, description="surge setpoint per (m/s)^2 of demanded speed")
+    speed: PidGains = Field(default_factory=lambda: PidGains(kp=0.5, ki=0.1, i_limit=0.3))
+    heading: PidGains = Field(default_factory=lambda: PidGains(kp=0.8, ki=0.02, kd=1.2, i_limit=0.1))
+    depth: PidGains = Field(default_factory=lambda: PidGains(kp=0.25, ki=0.02, kd=1.0, i_limit=0.5))
+    control_period_s: float = Field(0.1, gt=0)
+    telemetry_period_s: float = Field(0.25, gt=0, description="ATTITUDE / LOCAL / GLOBAL_POSITION")
+    heartbeat_period_s: float = Field(1.0, gt=0, description="HEARTBEAT, SYS_STATUS, MISSION_CURRENT")
+    status_period_s: float = Field(1.0, gt=0, description="uuv/autopilot/status")
+    acoustic_status_period_s: float = Field(10.0, gt=0, description="uuv_status packet on uuv/link/tx")
+
+    @field_validator("signing_key")
+    @classmethod
+    def _key_readable(cls, v: str) -> str:
+        try:
+            mavlink.load_key(v)
+        except mavlink.SigningKeyError as e:
+            raise ValueError(str(e)) from None
+        return v
+
+    @field_validator("nav_source")
+    @classmethod
+    def _nav_key(cls, v: str) -> str:
+        if not re.fullmatch(r"uuv/nav/[A-Za-z0-9_-]+/pose", v):
+            raise ValueError("must be a navigation pose key uuv/nav/<method>/pose")
+        return v

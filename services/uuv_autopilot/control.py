@@ -1,0 +1,98 @@
+"""UUV low-level control: surge speed, heading and depth (or altitude) PIDs -> 3 thrusters.
+
+Thrusters (ThrusterCommand on uuv/cmd/thrusters): [port surge, starboard surge, heave],
+each in [-1, 1]; positive heave pushes the vehicle down. Heading is steered by the
+surge differential; the course from guidance is turned into a heading by removing the
+measured drift angle (over-ground velocity from the navigation), which cancels the
+cross-track offset a steady current would otherwise cause.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from coopnav.control import Pid, heading_error, mix_differential, slew
+from coopnav.geometry import wrap_angle
+
+from .config import AutopilotConfig
+
+MAX_DRIFT_RAD = math.radians(25)
+
+
+@dataclass
+class NavState:
+    """The navigation estimate the autopilot steers by (map NED, body FRD)."""
+
+    t_s: float
+    north: float
+    east: float
+    depth: float
+    roll: float
+    pitch: float
+    yaw: float
+    u: float  # body-frame velocity over ground, m/s
+    v: float
+    w: float
+    r: float  # yaw rate, rad/s
+
+
+def _pid(g, lo=-1.0, hi=1.0) -> Pid:
+    return Pid(g.kp, g.ki, g.kd, lo, hi, g.i_limit)
+
+
+class UuvController:
+    def __init__(self, cfg: AutopilotConfig):
+        self.cfg = cfg
+        self.speed_pid = _pid(cfg.speed)
+        self.heading_pid = _pid(cfg.heading)
+        self.depth_pid = _pid(cfg.depth)
+        self.depth_sp: float | None = None
+        self.drift = 0.0
+
+    def reset(self) -> None:
+        for p in (self.speed_pid, self.heading_pid, self.depth_pid):
+            p.reset()
+        self.depth_sp = None
+
+    def vertical_target(self, nav: NavState, mode: str, value: float, altitude: float | None) -> float:
+        """Depth to aim for: the commanded depth, or depth + (altitude - commanded altitude)."""
+        if mode == "depth":
+            target = value
+        elif altitude is not None:
+            target = nav.depth + (altitude - value)
+            floor = nav.depth + (altitude - self.cfg.min_altitude_m)  # never closer to the seafloor
+            target = min(target, floor)
+        else:  # no bottom lock: keep the last depth target
+            target = self.depth_sp if self.depth_sp is not None else nav.depth
+        return max(0.0, min(self.cfg.limits.max_depth_m, target))
+
+    def step(self, nav: NavState, dt: float, course: float, speed: float, depth_target: float) -> list[float]:
+        cfg = self.cfg
+        if self.depth_sp is None:
+            self.depth_sp = nav.depth
+        self.depth_sp = slew(self.depth_sp, depth_target, cfg.max_vertical_rate_mps, dt)
+        # drift (crab) angle from the over-ground velocity, low-passed; only meaningful when moving
+        if nav.u > 0.2:
+            beta = max(-MAX_DRIFT_RAD, min(MAX_DRIFT_RAD, math.atan2(nav.v, nav.u)))
+            self.drift += (beta - self.drift) * min(1.0, dt / 5.0)
+        heading_sp = wrap_angle(course - self.drift)
+        yaw = self.heading_pid.step(heading_error(heading_sp, nav.yaw), dt, rate=nav.r)
+        surge = cfg.speed_ff * speed * abs(speed) + self.speed_pid.step(speed - nav.u, dt)
+        # slow down in sharp turns so the vehicle turns on a tight radius
+        surge *= max(0.3, math.cos(min(math.pi / 2, abs(heading_error(heading_sp, nav.yaw)))))
+        vz = -math.sin(nav.pitch) * nav.u + math.cos(nav.pitch) * nav.w  # approx. depth rate
+        heave = self.depth_pid.step(self.depth_sp - nav.depth, dt, rate=vz)
+        port, stbd = mix_differential(surge, yaw)
+        return [port, stbd, heave]
+
+    def surface(self, nav: NavState, dt: float, hold_ne, course_to_hold: float | None) -> list[float]:
+        """Surface (heave up) and keep near `hold_ne`: drive slowly back when outside the circle."""
+        self.depth_sp = 0.0
+        heave = self.cfg.surface_heave if nav.depth > 0.5 else 0.0
+        if course_to_hold is None:
+            self.heading_pid.reset()
+            return [0.0, 0.0, heave]
+        yaw = self.heading_pid.step(heading_error(course_to_hold, nav.yaw), dt, rate=nav.r)
+        port, stbd = mix_differential(0.15, yaw)
+        return [port, stbd, heave]

@@ -1,0 +1,250 @@
+"""The UUV autopilot core: modes, MAVLink commands and mission, guidance, control (no I/O).
+
+Modes (HEARTBEAT custom_mode = index): idle, mission, hold, abort, complete.
+  idle      thrusters off (also whenever disarmed)
+  mission   LOS guidance along the mission legs; MISSION_ITEM_REACHED per waypoint
+  hold      paused (MAV_CMD_DO_PAUSE_CONTINUE 0, or mission replaced): keep depth, no surge
+  abort     MAV_CMD_DO_FLIGHTTERMINATION: surface and hold position at the abort point
+  complete  last waypoint reached: surface and hold there; status.mission_complete = true
+COMMAND_LONG handled (each answered with COMMAND_ACK): COMPONENT_ARM_DISARM, MISSION_START
+(param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, REQUEST_MESSAGE (param1 =
+HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, MISSION_CURRENT).
+"""
+
+from __future__ import annotations
+
+import math
+
+from coopnav import telemetry, uuv_status
+from coopnav.control import los_guidance
+from coopnav.mavlink import COMP_AUTOPILOT, LINK_VEHICLE, MavlinkCodec
+from coopnav.mavlink import mavlink2 as mav2
+from coopnav.vehicles import UuvGeometry
+
+from .config import AutopilotConfig
+from .control import NavState, UuvController
+from .guidance import GuidanceOutput, MissionExecutor
+from .mission_server import MissionServer
+
+MODES = ("idle", "mission", "hold", "abort", "complete")
+MISSION_MSGS = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
+                "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_ACK"}  # fmt: skip
+REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "replayed", "stale")
+
+
+class AutopilotCore:
+    def __init__(self, cfg: AutopilotConfig, origin: tuple[float, float], key: bytes | None):
+        self.cfg = cfg
+        self.origin = origin
+        self.codec = MavlinkCodec(cfg.sysid, COMP_AUTOPILOT, key, LINK_VEHICLE, require_signed=key is not None)
+        self.mav = self.codec.mav
+        self.server = MissionServer(self.mav, origin, cfg.limits)
+        self.ctrl = UuvController(cfg)
+        self.dvl_z = UuvGeometry().dvl.position_m[2]
+        self.armed = False
+        self.mode = "idle"
+        self.executor: MissionExecutor | None = None
+        self._start_at: int | None = None  # MISSION_START received, executor built on the next nav
+        self._mission_version = 0
+        self.nav: NavState | None = None
+        self.altitude: float | None = None
+        self.bottom_lock = False
+        self.hold_ne: tuple[float, float] | None = None
+        self.guidance: GuidanceOutput | None = None
+        self.reached: list[int] = []
+        self.last_t = None
+        self.nav_stale = 0
+
+    # ------------------------------------------------------------------ inputs
+    def on_nav(self, nav: NavState) -> None:
+        if all(math.isfinite(v) for v in (nav.north, nav.east, nav.depth, nav.yaw, nav.u, nav.v)):
+            self.nav = nav
+
+    def on_dvl(self, bottom_lock: bool, altitude_m: float, roll: float = 0.0, pitch: float = 0.0) -> None:
+        self.bottom_lock = bool(bottom_lock) and math.isfinite(altitude_m)
+        self.altitude = altitude_m * math.cos(roll) * math.cos(pitch) + self.dvl_z if self.bottom_lock else None
+
+    def on_mavlink(self, data: bytes) -> bytes:
+        """Frames in -> reply frames out (packed, signed)."""
+        replies = []
+        for msg in self.codec.parse(data):
+            kind = msg.get_type()
+            target = getattr(msg, "target_system", 0)
+            if target not in (0, self.cfg.sysid):
+                continue
+            if kind in MISSION_MSGS:
+                replies += self.server.handle(msg)
+                self._mission_changed()
+            elif kind == "COMMAND_LONG":
+                replies += self._command(msg)
+        return self.codec.pack_all(replies)
+
+    @property
+    def rejected(self) -> int:
+        return sum(self.codec.counters[r] for r in REJECTIONS)
+
+    # ------------------------------------------------------------------ commands
+    def _mission_changed(self) -> None:
+        if self.server.version != self._mission_version:
+            self._mission_version = self.server.version
+            if self.mode in ("mission", "hold"):
+                self.mode, self.executor, self._start_at = "hold", None, None
+
+    def _ack(self, msg, result: int):
+        return self.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+
+    def _command(self, msg) -> list:
+        c, p1 = msg.command, msg.param1
+        R = mav2
+        if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.armed = p1 > 0.5
+            if not self.armed and self.mode in ("mission", "hold"):
+                self.mode, self.executor = "idle", None
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_MISSION_START:
+            if not self.armed or not self.server.waypoints:
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            first = int(p1) if math.isfinite(p1) and p1 > 0 else 0
+            self._start_at = next((i for i, w in enumerate(self.server.waypoints) if w.seq >= first), 0)
+            self.mode, self.executor = "mission", None
+            self.ctrl.reset()
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_DO_PAUSE_CONTINUE:
+            if p1 > 0.5 and self.mode == "hold" and (self.executor is not None or self._start_at is not None):
+                self.mode = "mission"
+            elif p1 <= 0.5 and self.mode == "mission":
+                self.mode = "hold"
+            else:
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_DO_FLIGHTTERMINATION:
+            if p1 <= 0.5:
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            self.mode, self._start_at = "abort", None
+            self.hold_ne = (self.nav.north, self.nav.east) if self.nav else None
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_REQUEST_MESSAGE:
+            out = self._requested(int(p1) if math.isfinite(p1) else -1)
+            if out is None:
+                return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED), *out]
+        return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
+
+    def _requested(self, msg_id: int):
+        t = self.nav.t_s if self.nav else 0.0
+        if msg_id == mav2.MAVLINK_MSG_ID_HEARTBEAT:
+            return [self._heartbeat()]
+        if msg_id == mav2.MAVLINK_MSG_ID_SYS_STATUS:
+            return [self._sys_status(t)]
+        if msg_id == mav2.MAVLINK_MSG_ID_MISSION_CURRENT:
+            return [self._mission_current()]
+        pos = {mav2.MAVLINK_MSG_ID_ATTITUDE: 0, mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
+               mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 2}  # fmt: skip
+        if msg_id in pos and self.nav is not None:
+            return [telemetry.position_messages(self.mav, self._vehicle_state(), self.origin)[pos[msg_id]]]
+        return None
+
+    # ------------------------------------------------------------------ control
+    def control(self, t_s: float) -> tuple[list[float], bytes]:
+        """Thruster setpoints for this control step, plus MAVLink events (items reached)."""
+        dt = self.cfg.control_period_s if self.last_t is None else max(1e-3, t_s - self.last_t)
+        self.last_t = t_s
+        nav, events = self.nav, []
+        if nav is None or t_s - nav.t_s > self.cfg.nav_timeout_s:
+            self.nav_stale += 1
+            return [0.0, 0.0, 0.0], b""
+        if not self.armed or self.mode == "idle":
+            return [0.0, 0.0, 0.0], b""
+        if self.mode == "mission":
+            if self.executor is None:
+                self.executor = MissionExecutor(
+                    self.server.waypoints, (nav.north, nav.east), self.cfg.lookahead_m,
+                    self.cfg.acceptance_radius_m, self.cfg.cruise_speed_mps, self._start_at or 0,
+                )  # fmt: skip
+                self._start_at = None
+            g = self.guidance = self.executor.update((nav.north, nav.east))
+            if g is not None:
+                for seq in g.reached:
+                    self.reached.append(seq)
+                    events.append(self.mav.mission_item_reached_encode(seq))
+            if g is None or g.done:
+                self.mode = "complete"
+                last = self.server.waypoints[-1]
+                self.hold_ne = (last.north_m, last.east_m)
+                events.append(self._mission_current())
+            else:
+                target = self.ctrl.vertical_target(nav, g.vertical, g.vertical_m, self.altitude)
+                return self.ctrl.step(nav, dt, g.course_rad, g.speed_mps, target), self.codec.pack_all(events)
+        if self.mode == "hold":
+            depth = self.ctrl.depth_sp if self.ctrl.depth_sp is not None else nav.depth
+            heave = self.ctrl.step(nav, dt, nav.yaw, 0.0, depth)[2]  # depth only: no surge, no steering
+            return [0.0, 0.0, heave], self.codec.pack_all(events)
+        # abort / complete: surface and hold
+        course = None
+        if self.hold_ne is not None:
+            los = los_guidance((nav.north, nav.east), self.hold_ne, (nav.north, nav.east), 1.0)
+            course = los.course_rad if los.distance_to_wp_m > self.cfg.hold_radius_m else None
+        return self.ctrl.surface(nav, dt, self.hold_ne, course), self.codec.pack_all(events)
+
+    # ------------------------------------------------------------------ telemetry
+    def _vehicle_state(self) -> telemetry.VehicleState:
+        n = self.nav
+        cy, sy = math.cos(n.yaw), math.sin(n.yaw)
+        vel = (cy * n.u - sy * n.v, sy * n.u + cy * n.v, n.w)  # level approximation of R * v_body
+        return telemetry.VehicleState(n.t_s, n.north, n.east, n.depth, n.roll, n.pitch, n.yaw, vel, (0.0, 0.0, n.r))
+
+    def _heartbeat(self):
+        state = {"idle": mav2.MAV_STATE_STANDBY, "abort": mav2.MAV_STATE_CRITICAL, "complete": mav2.MAV_STATE_STANDBY}
+        status = state.get(self.mode, mav2.MAV_STATE_ACTIVE) if self.armed else mav2.MAV_STATE_STANDBY
+        return telemetry.heartbeat(self.mav, mav2.MAV_TYPE_SUBMARINE, self.armed, self.mode == "mission",
+                                   MODES.index(self.mode), status)  # fmt: skip
+
+    def _sys_status(self, t_s: float):
+        s = telemetry.SENSORS
+        present = s["ahrs"] | s["depth"] | s["position"] | s["motors"]
+        fresh = self.nav is not None and t_s - self.nav.t_s <= self.cfg.nav_timeout_s
+        healthy = present if fresh else present & ~(s["ahrs"] | s["position"])
+        return telemetry.sys_status(self.mav, present, healthy, self.rejected)
+
+    def mission_state(self) -> int:
+        if not self.server.items:
+            return mav2.MISSION_STATE_NO_MISSION
+        return {"mission": mav2.MISSION_STATE_ACTIVE, "hold": mav2.MISSION_STATE_PAUSED,
+                "complete": mav2.MISSION_STATE_COMPLETE}.get(self.mode, mav2.MISSION_STATE_NOT_STARTED)  # fmt: skip
+
+    def current_seq(self) -> int:
+        if self.executor is not None and self.executor.current is not None:
+            return self.executor.current.seq
+        return -1
+
+    def _mission_current(self):
+        seq = self.current_seq()
+        return self.mav.mission_current_encode(max(seq, 0), len(self.server.items), self.mission_state(), 0)
+
+    def heartbeat_frames(self, t_s: float) -> bytes:
+        return self.codec.pack_all([self._heartbeat(), self._sys_status(t_s), self._mission_current()])
+
+    def telemetry_frames(self) -> bytes:
+        if self.nav is None:
+            return b""
+        return self.codec.pack_all(telemetry.position_messages(self.mav, self._vehicle_state(), self.origin))
+
+    def status(self) -> dict:
+        g = self.guidance if self.mode == "mission" else None
+        return dict(
+            armed=self.armed, mode=self.mode, mission_count=len(self.server.items),
+            mission_current=self.current_seq(), cross_track_m=g.los.cross_track_m if g else 0.0,
+            distance_to_wp_m=g.los.distance_to_wp_m if g else 0.0, nav_source=self.cfg.nav_source,
+            mission_complete=self.mode == "complete",
+        )  # fmt: skip
+
+    def acoustic_status(self, t_s: float) -> bytes:
+        n = self.nav
+        flags = (uuv_status.FLAG_ARMED if self.armed else 0) | (uuv_status.FLAG_BOTTOM_LOCK if self.bottom_lock else 0)
+        flags |= {"mission": uuv_status.FLAG_MISSION, "hold": uuv_status.FLAG_HOLD, "abort": uuv_status.FLAG_ABORT,
+                  "complete": uuv_status.FLAG_COMPLETE}.get(self.mode, 0)  # fmt: skip
+        return uuv_status.pack(uuv_status.UuvStatus(
+            flags, self.current_seq(), len(self.server.items), int(t_s * 1000),
+            n.north if n else 0.0, n.east if n else 0.0, n.depth if n else 0.0, self.altitude,
+            n.yaw if n else 0.0, math.hypot(n.u, n.v) if n else 0.0,
+        ))  # fmt: skip
