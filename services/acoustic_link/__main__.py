@@ -20,6 +20,7 @@ from services.acoustic_link.fake import FakeLink
 
 TX_KEYS = {"usv/link/tx": "usv_to_uuv", "uuv/link/tx": "uuv_to_usv"}
 RX_KEYS = {"usv_to_uuv": "uuv/link/rx", "uuv_to_usv": "usv/link/rx"}
+MAX_TX_AHEAD_NS = 1_000_000_000
 TRUTH_KEYS = {"sim/truth/uuv": "uuv", "sim/truth/usv": "usv"}
 
 SPEC = ServiceSpec(
@@ -57,10 +58,13 @@ class LinkService:
 
     def on_tx(self, direction: str, msg) -> None:
         now = self.node.now_ns
+        # The sender's hand-over time; our clock may lag it a little (lock-step allows a lag),
+        # but a stamp far ahead of our clock is not trusted (it would stall the channel).
         handed = msg.tx_ns or msg.header.stamp_ns or now
-        self.link.submit(
-            direction, Packet(msg.seq, msg.kind, len(msg.payload), min(handed, now), payload=msg)
-        )
+        if handed > now + MAX_TX_AHEAD_NS:
+            self.node.count("tx_stamp_ahead")
+            handed = now
+        self.link.submit(direction, Packet(msg.seq, msg.kind, len(msg.payload), handed, payload=msg))
         self.flush(now)
 
     def flush(self, now_ns: int) -> None:
