@@ -1,0 +1,166 @@
+"""`coopnav analyze` on synthetic recordings: full, missing a method, truncated, not an MCAP."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from coopnav.analysis import RecordingError, analyze_recording, summary_table
+from coopnav.analysis.pointcloud import encode_cloud
+from coopnav.analysis.reader import load_run
+from coopnav.analysis.submaps import optimized_submaps
+from coopnav.analysis.synthetic import SyntheticRun, write_synthetic
+from coopnav.cli_analysis import register
+from coopnav.geometry import euler_to_quat, set_quat, set_vec
+from coopnav.recording import RecordingWriter
+from coopnav.schemas import msgs
+
+RUN = SyntheticRun(duration_s=300, truth_hz=5)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "run.mcap"
+    with open(path, "wb") as f:
+        written = write_synthetic(f, RUN)
+    return path, written
+
+
+def _expected_errors(written, method):
+    kf_t = np.arange(0.0, RUN.duration_s + 1e-9, RUN.keyframe_s)
+    truth, _ = RUN.truth_at(kf_t)
+    return np.linalg.norm(written[method] - truth, axis=1)
+
+
+def test_report_numbers_files_and_table(recording, tmp_path):
+    path, written = recording
+    rep = analyze_recording(str(path), str(tmp_path))
+    assert rep["scenario"] == "synthetic" and rep["sensor_grade"] == "high-cost"
+    assert rep["distance_m"] == pytest.approx(RUN.speed_mps * RUN.duration_s, rel=1e-6)
+    assert rep["complete"] and not rep["missing"] and not rep["problems"]
+    for m in ("ins", "terrain", "coop"):
+        e = _expected_errors(written, m)
+        got = rep["methods"][m]
+        assert got["keyframes"] == len(e)
+        assert got["ate_rmse_m"] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-6)
+        assert got["ate_eq5_unnormalised_m"] == pytest.approx(np.sqrt(np.sum(e**2)), rel=1e-6)
+        assert got["final_error_m"] == pytest.approx(e[-1], rel=1e-6)
+    coop = rep["methods"]["coop"]
+    n_kf = len(_expected_errors(written, "coop"))
+    assert coop["usbl_fixes_received"] == 3 * n_kf and coop["usbl_fixes_gated"] == n_kf
+    assert coop["loop_closures_accepted"] + coop["loop_closures_rejected"] == n_kf - 2
+    assert rep["methods"]["ins"]["ate_rmse_m"] > rep["methods"]["terrain"]["ate_rmse_m"] > coop["ate_rmse_m"]
+    # drifting INS submaps disagree where they overlap, and lie off the true seafloor
+    assert rep["methods"]["ins"]["map_vs_terrain"]["rms_m"] > coop["map_vs_terrain"]["rms_m"]
+    assert rep["link"]["transmissions"] == RUN.duration_s + 1
+    assert 0.6 < rep["link"]["delivery_ratio"] < 0.95
+    on_disk = json.loads((tmp_path / "report.json").read_text())
+    assert on_disk["methods"]["coop"]["ate_rmse_m"] == pytest.approx(coop["ate_rmse_m"])
+    for f in (
+        "report.md",
+        "top_view.png",
+        "ate_over_time.png",
+        "pe_over_distance.png",
+        "link.png",
+        "ground_truth.tum",
+        "ins.tum",
+        "terrain.tum",
+        "coop.tum",
+    ):
+        assert (tmp_path / f).stat().st_size > 0, f
+    md = (tmp_path / "report.md").read_text()
+    assert "| Cooperative navigation |" in md and "0.079" in md and "0.42" in md
+    table = summary_table(rep)
+    assert "Submap matching" in table and "2.07" in table
+
+
+def test_paper_low_cost_numbers_are_the_swapped_reading():
+    rep = {"sensor_grade": "low-cost", "methods": {"ins": {"ate_rmse_m": 1.0}}}
+    assert "8.08" in summary_table(rep) and "0.668" in summary_table(rep)
+
+
+def test_recording_lacking_methods_says_what_is_missing(tmp_path):
+    path = tmp_path / "ins_only.mcap"
+    with open(path, "wb") as f:
+        write_synthetic(f, SyntheticRun(duration_s=120), methods=("ins",))
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert set(rep["methods"]) == {"ins"}
+    assert any("terrain" in m for m in rep["missing"]) and any("coop" in m for m in rep["missing"])
+    assert not (tmp_path / "out" / "coop.tum").exists() and (tmp_path / "out" / "ins.tum").exists()
+    assert "coop" in summary_table(rep)  # the missing list is printed under the table
+
+
+def test_truncated_recording_gives_a_report_for_what_it_has(tmp_path):
+    buf = io.BytesIO()
+    write_synthetic(buf, RUN)
+    data = buf.getvalue()
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(data[: int(len(data) * 0.6)])
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert not rep["complete"] and not rep["indexed"]
+    assert any("ends early" in p for p in rep["problems"])
+    assert 0 < rep["sim_time_s"] < RUN.duration_s
+    coop = rep["methods"]["coop"]
+    assert 1 <= coop["keyframes"] < 6 and coop["ate_rmse_m"] is not None
+    assert (tmp_path / "out" / "report.json").exists()
+
+
+def test_unfinished_recording_without_summary_is_read(tmp_path):
+    path = tmp_path / "unfinished.mcap"
+    with open(path, "wb") as f:
+        write_synthetic(f, SyntheticRun(duration_s=120), finish=False)
+        f.flush()
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert not rep["indexed"] and rep["methods"]["coop"]["keyframes"] >= 1
+
+
+def test_not_an_mcap_is_one_clear_error(tmp_path):
+    bad = tmp_path / "notes.txt"
+    bad.write_text("this is not a recording\n")
+    with pytest.raises(RecordingError, match="not an MCAP"):
+        load_run(bad)
+    app = typer.Typer()
+    register(app)
+    res = CliRunner().invoke(app, ["analyze", str(bad)])
+    assert res.exit_code == 2
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert lines == [f"error: {bad}: not an MCAP file (bad magic bytes)"]
+    res = CliRunner().invoke(app, ["analyze", str(tmp_path / "absent.mcap")])
+    assert res.exit_code == 2 and "no such file" in res.output
+
+
+def test_submaps_follow_their_keyframe_to_the_optimised_pose(tmp_path):
+    """A cloud published in map at keyframe pose A ends where the final keyframe pose B puts it."""
+    path = tmp_path / "sub.mcap"
+    pose_a = (np.array([10.0, 0.0, 20.0]), euler_to_quat(0, 0, 0.0))
+    pose_b = (np.array([12.0, 1.0, 20.0]), euler_to_quat(0, 0, np.pi / 2))
+    local = np.array([[1.0, 0.0, 30.0], [0.0, 2.0, 31.0]])  # points in the keyframe frame
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        info = msgs.SubmapInfo(method="terrain", index=3, keyframe_ns=5_000_000_000)
+        info.header.stamp_ns = 5_000_000_000
+        set_vec(info.keyframe_pose.position, pose_a[0])
+        set_quat(info.keyframe_pose.orientation, pose_a[1])
+        w.write_msg("uuv/nav/terrain/submaps", info)
+        w.write(
+            "uuv/nav/terrain/viz/submap",
+            "foxglove.PointCloud",
+            encode_cloud(local + pose_a[0], "map", 5_000_000_000).encode(),
+            5_000_000_000,
+        )
+        traj = msgs.KeyframeTrajectory(method="terrain")
+        traj.header.stamp_ns = 9_000_000_000
+        kf = traj.keyframes.add(index=3, stamp_ns=5_000_000_000)
+        set_vec(kf.pose.position, pose_b[0])
+        set_quat(kf.pose.orientation, pose_b[1])
+        w.write_msg("uuv/nav/terrain/keyframes", traj)
+        w.finish()
+    sub = optimized_submaps(load_run(path).methods["terrain"])
+    # yaw 90 deg: body x -> map east (y), body y -> map -north
+    expected = np.array([[12.0, 2.0, 50.0], [10.0, 1.0, 51.0]])
+    assert sub[3] == pytest.approx(expected)
