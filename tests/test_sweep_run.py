@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import runpy
 import sys
 from pathlib import Path
 
@@ -11,11 +12,12 @@ import pytest
 from coopnav.analysis.sweep import run_sweep
 from coopnav.analysis.sweep_def import load_definition
 from coopnav.analysis.sweep_run import DEFAULT_COMMAND
-from tests.fake_up_for_sweep import coop_ate
 
+FAKE_UP = Path(__file__).with_name("fake_up_for_sweep.py")
+coop_ate = runpy.run_path(str(FAKE_UP))["coop_ate"]
 FAKE = [
     sys.executable,
-    str(Path(__file__).with_name("fake_up_for_sweep.py")),
+    str(FAKE_UP),
     "up",
     "--scenario",
     "{scenario}",
