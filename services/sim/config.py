@@ -10,9 +10,10 @@ mission area with full MBES coverage is north 0..800, east 0..800; the UUV start
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from coopnav.config import StrictModel
 from coopnav.vehicles import UsvGeometry, UuvGeometry
@@ -37,6 +38,12 @@ class TerrainConfig(StrictModel):
     fractal_amplitude_m: float = Field(1.5, ge=0, description="RMS of the multibeam-scale detail, m")
     fractal_wavelengths_m: tuple[float, float] = (4.0, 60.0)  # band of the added detail (m)
     fractal_beta: float = Field(3.0, description="power-spectrum slope (k^-beta)")
+
+    @model_validator(mode="after")
+    def _gebco_file_exists(self):
+        if self.source == "gebco" and not Path(self.gebco_path).is_file():
+            raise ValueError(f"GEBCO file {self.gebco_path!r} not found")
+        return self
 
 
 class UuvDynamics(StrictModel):
@@ -114,10 +121,12 @@ class SensorModels(StrictModel):
 class SimConfig(StrictModel):
     physics_hz: float = Field(50.0, gt=0, le=1000)
     speed: str = ""  # "" = scenario.speed; "max" or a real-time factor
+    duration_s: float = Field(0.0, ge=0)  # 0 = scenario.duration_s
     wait_for: list[str] = Field(default_factory=list)  # node ids alive before the clock starts
     wait_for_timeout_s: float = Field(60.0, gt=0)  # wall time
     lockstep_max_lag_s: float = Field(0.5, gt=0)
     lockstep_every_steps: int = Field(1, ge=1)
+    lockstep_exclude: list[str] = Field(default_factory=lambda: ["router"])  # alive nodes never waited for
     command_timeout_s: float = Field(1.0, gt=0)
     export_dir: str = ""  # terrain.npz written here ("" = no export)
     terrain: TerrainConfig = Field(default_factory=TerrainConfig)

@@ -18,6 +18,13 @@ RHO_WATER = 1025.0  # kg/m^3, sea water
 GRAVITY = 9.81  # m/s^2
 
 
+def cross3(a, b) -> np.ndarray:
+    """a x b for 3-vectors (np.cross costs ~60 us per call; this ~3 us)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 class Thrusters:
     """Propellers with saturation and a first-order lag; thrust along body +x or +z."""
 
@@ -29,6 +36,8 @@ class Thrusters:
         self.reverse_efficiency = reverse_efficiency
         self.setpoints = np.zeros(len(self.max_thrust))
         self.thrust_n = np.zeros(len(self.max_thrust))
+        # Moment arm of each thruster per newton (constant): p_i x axis_i.
+        self._moment_per_n = np.array([cross3(p, a) for p, a in zip(self.positions, self.axes, strict=True)])
 
     def command(self, setpoints) -> None:
         self.setpoints = np.clip(np.asarray(setpoints, dtype=float), -1.0, 1.0)
@@ -42,8 +51,7 @@ class Thrusters:
         self.thrust_n += (self.target_n() - self.thrust_n) * alpha
 
     def wrench(self) -> tuple[np.ndarray, np.ndarray]:
-        forces = self.axes * self.thrust_n[:, None]
-        return forces.sum(axis=0), np.cross(self.positions, forces).sum(axis=0)
+        return self.thrust_n @ self.axes, self.thrust_n @ self._moment_per_n
 
 
 def drag_wrench(v_rel_body, omega_body, lin, quad, ang_lin, ang_quad) -> tuple[np.ndarray, np.ndarray]:
@@ -83,7 +91,7 @@ def hydrostatics_uuv(R, com_depth_m, mass, radius_m, buoyancy_margin, cob_body):
     down_body = R.T @ np.array([0.0, 0.0, 1.0])  # map +z in the body frame
     f_weight = weight * down_body
     f_buoy = -buoy * down_body
-    return f_weight + f_buoy, np.cross(cob_body, f_buoy), frac
+    return f_weight + f_buoy, cross3(cob_body, f_buoy), frac
 
 
 def hydrostatics_usv(R, com_depth_m, mass, float_points_body, waterplane_area_m2, max_immersion_m=0.6):
@@ -93,12 +101,9 @@ def hydrostatics_usv(R, com_depth_m, mass, float_points_body, waterplane_area_m2
     immersion = np.clip(depths, 0.0, max_immersion_m)
     k = RHO_WATER * GRAVITY * waterplane_area_m2 / len(points)
     down_body = R.T @ np.array([0.0, 0.0, 1.0])
-    force = mass * GRAVITY * down_body
-    moment = np.zeros(3)
-    for p, d in zip(points, immersion, strict=True):
-        f = -k * d * down_body
-        force = force + f
-        moment = moment + np.cross(p, f)
+    lift = k * immersion  # N per point, along -down_body
+    force = (mass * GRAVITY - lift.sum()) * down_body
+    moment = cross3(lift @ points, -down_body)  # sum_i p_i x (-lift_i * down_body)
     return force, moment, immersion
 
 

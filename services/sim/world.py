@@ -29,7 +29,9 @@ from services.sim import dynamics as dyn
 from services.sim.config import SimConfig
 from services.sim.terrain import Terrain, build_terrain
 
-TERRAIN_GROUP, VEHICLE_GROUP = 1, 2
+# Bullet puts static bodies (the terrain) in group 2 and rays in group 1; vehicles get their
+# own group that collides with the terrain only, so rays and the other vehicle pass through.
+STATIC_GROUP, VEHICLE_GROUP = 2, 4
 
 
 @dataclass
@@ -55,7 +57,7 @@ class VehicleState:
         return self.position + self.R @ np.asarray(body_offset, dtype=float)
 
     def point_velocity(self, body_offset) -> np.ndarray:
-        return self.velocity_map + self.R @ np.cross(self.omega_body, np.asarray(body_offset, dtype=float))
+        return self.velocity_map + self.R @ dyn.cross3(self.omega_body, body_offset)
 
 
 def _yaw_quat_xyzw(yaw: float) -> list[float]:
@@ -138,11 +140,9 @@ class World:
             t.origin_east_m + (t.cols - 1) * t.cell_m / 2,
             (float(t.depth.min()) + float(t.depth.max())) / 2,
         ]
-        body = pb.createMultiBody(
+        return pb.createMultiBody(
             0, shape, basePosition=centre, useMaximalCoordinates=True, physicsClientId=c
         )
-        pb.setCollisionFilterGroupMask(body, -1, TERRAIN_GROUP, VEHICLE_GROUP, physicsClientId=c)
-        return body
 
     def _vehicle(self, shape_args: dict, mass: float, inertia, position, yaw) -> int:
         c = self.client
@@ -158,7 +158,7 @@ class World:
             localInertiaDiagonal=list(inertia),
             physicsClientId=c,
         )
-        pb.setCollisionFilterGroupMask(body, -1, VEHICLE_GROUP, TERRAIN_GROUP, physicsClientId=c)
+        pb.setCollisionFilterGroupMask(body, -1, VEHICLE_GROUP, STATIC_GROUP, physicsClientId=c)
         return body
 
     def _build_uuv(self) -> None:
@@ -297,9 +297,7 @@ class World:
 
     def ray_batch(self, starts, ends) -> np.ndarray:
         """Hit fraction along each segment against the seafloor (1.0 = no hit)."""
-        results = pb.rayTestBatch(
-            starts, ends, collisionFilterMask=TERRAIN_GROUP, physicsClientId=self.client
-        )
+        results = pb.rayTestBatch(starts, ends, physicsClientId=self.client)
         return np.array([r[2] if r[0] == self.terrain_id else 1.0 for r in results])
 
     def close(self) -> None:

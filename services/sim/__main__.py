@@ -1,0 +1,235 @@
+"""Simulator shell: the clock source. Steps SimCore, publishes clock, truth, sensors, viz.
+
+    python -m services.sim --scenario paper-high [--set speed=max] [--set export_dir=out]
+
+At speed "max" it waits (coopnav.lockstep) for lock-step consumers before each step; at
+a number it paces to that real-time factor. It waits for the nodes in `wait_for` to be
+alive before the clock starts, ends at scenario.duration_s (SimStatus finished=true) and
+then idles, publishing nothing, until SIGTERM.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from coopnav.lockstep import LockstepGate
+from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.schemas import msgs
+from services.sim import viz
+from services.sim.config import SimConfig
+from services.sim.core import SimCore
+from services.sim.terrain import TerrainError
+from services.sim.truth import terrain_msg
+
+SENSOR_KEYS = (
+    "uuv/sensors/ahrs",
+    "uuv/sensors/dvl",
+    "uuv/sensors/depth",
+    "uuv/sensors/gnss",
+    "uuv/sensors/mbes",
+    "usv/sensors/gnss",
+    "usv/sensors/ahrs",
+    "usv/sensors/usbl",
+)
+SPEC = ServiceSpec(
+    name="sim",
+    side="sim",
+    config=SimConfig,
+    publishes=(
+        "sim/clock",
+        "sim/status",
+        "sim/truth/uuv",
+        "sim/truth/usv",
+        "sim/terrain",
+        "sim/viz/scene",
+        "sim/viz/tf",
+        "uuv/failsafe",
+        "usv/failsafe",
+        *SENSOR_KEYS,
+    ),
+    subscribes=("uuv/cmd/thrusters", "usv/cmd/thrusters"),
+    clock_source=True,
+    description=__doc__.splitlines()[0],
+)
+
+
+class SimGate(LockstepGate):
+    """LockstepGate that never waits for nodes which never report progress (the router).
+
+    Work-around: coopnav.lockstep waits for every alive node without a NodeStatus, and the
+    router declares sys/alive/router but publishes no status (reported to the lead).
+    """
+
+    def __init__(self, session, self_id: str, max_lag_s: float, exclude: list[str]):
+        super().__init__(session, self_id, max_lag_s=max_lag_s)
+        self.exclude = set(exclude)
+
+    def _laggard(self, now_ns: int) -> str | None:
+        with_excluded = self._alive
+        self._alive = with_excluded - self.exclude
+        try:
+            return super()._laggard(now_ns)
+        finally:
+            self._alive = with_excluded
+
+
+def parse_speed(text: str) -> float | None:
+    """None for "max", else a positive real-time factor; ValueError otherwise."""
+    if text.strip().lower() == "max":
+        return None
+    factor = float(text)
+    if not factor > 0:
+        raise ValueError(text)
+    return factor
+
+
+class SimShell:
+    def __init__(self, node: Node, core: SimCore, factor: float | None):
+        self.node, self.core, self.factor = node, core, factor
+        self.cfg: SimConfig = node.config
+        self.duration_ns = int(round((self.cfg.duration_s or node.scenario.scenario.duration_s) * 1e9))
+        self.gate: SimGate | None = None
+        self.wall0 = 0.0
+        self.rtf_mark = (0.0, 0)  # (wall, sim ns) a second ago, for the clock's RT factor
+        self.rtf = 0.0
+
+    def on_command(self, vehicle: str, msg) -> None:
+        if not self.core.command(vehicle, msg.setpoints):
+            gate = self.core.gates[vehicle]
+            self.node.count(f"rejected_cmd:{vehicle}")
+            self.node.warn_once(
+                f"reject:{vehicle}", f"rejected {vehicle} thruster command ({gate.last_reject_reason})"
+            )
+
+    # ------------------------------------------------------------------ phases
+    def wait_for_nodes(self) -> None:
+        want = set(self.cfg.wait_for)
+        if not want:
+            return
+        node, deadline = self.node, time.monotonic() + self.cfg.wait_for_timeout_s
+        node.log.info("waiting for %s to be alive before starting the clock", ", ".join(sorted(want)))
+        while not node.stop_event.is_set():
+            missing = want - self.gate.alive()
+            if not missing:
+                node.log.info("all of %s alive: starting the clock", ", ".join(sorted(want)))
+                return
+            if time.monotonic() > deadline:
+                node.log.error(
+                    "still not alive after %.0f s: %s; starting the clock anyway",
+                    self.cfg.wait_for_timeout_s,
+                    ", ".join(sorted(missing)),
+                )
+                return
+            node.stop_event.wait(0.05)
+
+    def publish_static(self) -> None:
+        core, node = self.core, self.node
+        if self.cfg.export_dir:
+            path = core.terrain.save_npz(f"{self.cfg.export_dir}/terrain.npz")
+            node.log.info("terrain exported to %s", path)
+        node.publish("sim/terrain", terrain_msg(core.terrain))
+        g = self.cfg
+        node.publish(
+            "sim/viz/scene", viz.scene(core.terrain, g.uuv_geometry, g.usv_geometry, 0, g.scene_grid_m)
+        )
+
+    def run(self) -> None:
+        node, core, cfg = self.node, self.core, self.cfg
+        self.gate = SimGate(node.session, node.id, cfg.lockstep_max_lag_s, cfg.lockstep_exclude)
+        try:
+            self.wait_for_nodes()
+            self.publish_static()
+            self.loop()
+            if not node.stop_event.is_set():
+                self.publish_status(finished=True)
+                node.log.info(
+                    "scenario duration reached at %.1f s sim time; idle until stopped", core.now_ns / 1e9
+                )
+            while not node.stop_event.is_set():  # idle: publish nothing more
+                node.poll(timeout=0.1)
+        finally:
+            self.gate.close()
+
+    def loop(self) -> None:
+        node, core, cfg = self.node, self.core, self.cfg
+        stop = node.stop_event
+        tf_period = int(round(1e9 / cfg.rates.tf_hz))
+        next_tf, next_status = 0, 1_000_000_000
+        self.wall0 = time.perf_counter()
+        self.rtf_mark = (self.wall0, 0)
+        while not stop.is_set() and core.now_ns < self.duration_ns:
+            paused = False
+            if self.factor is None and core.world.steps % cfg.lockstep_every_steps == 0:
+                paused = self.gate.wait(core.now_ns, stop, node.log) > 0.001
+            outputs = core.step()
+            now = core.now_ns
+            node.set_time(now)
+            self.publish_clock(now, paused)
+            for out in outputs:
+                node.publish(out.key, out.msg)
+                if out.key.endswith("/failsafe"):
+                    node.count(f"failsafe:{out.msg.vehicle}:{out.msg.reason}")
+            if now >= next_tf:
+                next_tf = now + tf_period
+                node.publish(
+                    "sim/viz/tf", viz.transforms(core.world.uuv_state(), core.world.usv_state(), now)
+                )
+            if now >= next_status:
+                next_status += 1_000_000_000
+                self.publish_status(finished=False)
+            node.poll()
+            if self.factor is not None:
+                ahead = self.wall0 + now / 1e9 / self.factor - time.perf_counter()
+                if ahead > 0:
+                    stop.wait(ahead)
+
+    def publish_clock(self, now: int, paused: bool) -> None:
+        wall = time.perf_counter()
+        mark_wall, mark_ns = self.rtf_mark
+        if wall - mark_wall >= 1.0:
+            self.rtf = (now - mark_ns) / 1e9 / (wall - mark_wall)
+            self.rtf_mark = (wall, now)
+        self.node.publish("sim/clock", msgs.Clock(sim_time_ns=now, real_time_factor=self.rtf, paused=paused))
+
+    def publish_status(self, finished: bool) -> None:
+        wall = max(time.perf_counter() - self.wall0, 1e-9)
+        now = self.core.now_ns
+        status = msgs.SimStatus(
+            steps=self.core.world.steps,
+            real_time_factor=now / 1e9 / wall,
+            wall_time_s=wall,
+            waiting_for=self.gate.last_waited_for,
+            wait_fraction=min(1.0, self.gate.waited_s / wall),
+            finished=finished,
+        )
+        self.node.publish("sim/status", status)
+
+
+def setup(node: Node) -> None:
+    meta = node.scenario.scenario
+    cfg: SimConfig = node.config
+    try:
+        factor = parse_speed(cfg.speed or meta.speed)
+    except ValueError:
+        print(
+            f'config error: speed {cfg.speed or meta.speed!r}: expected "max" or a positive number',
+            file=sys.stderr,
+        )
+        raise SystemExit(2) from None
+    try:
+        core = SimCore(
+            cfg, seed=meta.seed, sensor_profile=meta.sensor_profile, geodetic_origin=meta.geodetic_origin
+        )
+    except TerrainError as e:
+        print(f"terrain error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    shell = SimShell(node, core, factor)
+    node.subscribe("uuv/cmd/thrusters", lambda m: shell.on_command("uuv", m))
+    node.subscribe("usv/cmd/thrusters", lambda m: shell.on_command("usv", m))
+    node.on_stop(core.close)
+    node.spin = shell.run  # the clock source drives its own loop instead of waiting on the clock
+
+
+if __name__ == "__main__":
+    sys.exit(run_service(SPEC, setup))

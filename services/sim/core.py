@@ -1,0 +1,152 @@
+"""SimCore: World + sensors + command gates, stepped by the shell; no Zenoh here.
+
+Each `step()` advances the physics one fixed step and returns the messages due at the
+new time as `Output(key, msg)` (keys from the topic table). The shell stamps and
+publishes them; tests and the benchmark call the core directly.
+
+    core = SimCore(SimConfig(), seed=7, sensor_profile="high-cost")
+    core.command("uuv", [0.5, 0.5, 0.1])          # from uuv/cmd/thrusters
+    for out in core.step(): print(out.key, out.msg)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from coopnav.profiles import profile
+from services.sim.commands import CommandGate
+from services.sim.config import SimConfig
+from services.sim.sensors.ahrs import AhrsModel
+from services.sim.sensors.dvl import DvlModel
+from services.sim.sensors.mbes import MbesModel
+from services.sim.sensors.noise import Schedule, stream
+from services.sim.sensors.position import DepthModel, GnssModel
+from services.sim.sensors.usbl import UsblModel
+from services.sim.terrain import Terrain
+from services.sim.truth import truth_msg
+from services.sim.world import World
+
+
+@dataclass
+class Output:
+    key: str
+    msg: Any
+
+
+class SimCore:
+    def __init__(
+        self,
+        config: SimConfig | None = None,
+        seed: int = 0,
+        sensor_profile: str = "high-cost",
+        geodetic_origin: tuple[float, float] = (37.5, 129.5),
+        terrain: Terrain | None = None,
+    ):
+        self.config = cfg = config or SimConfig()
+        self.noise = profile(sensor_profile, cfg.noise)
+        self.world = World(cfg, terrain, seed)
+        ug, vg, sm, n = cfg.uuv_geometry, cfg.usv_geometry, cfg.sensors, self.noise
+        self.uuv_ahrs = AhrsModel("uuv/ahrs", ug.ahrs, n.ahrs, stream(seed, "uuv/ahrs"))
+        self.usv_ahrs = AhrsModel(
+            "usv/ahrs", vg.ahrs, n.ahrs, stream(seed, "usv/ahrs"), yaw_drift=sm.usv_ahrs_yaw_drift
+        )
+        self.dvl = DvlModel(
+            ug.dvl,
+            n.dvl,
+            stream(seed, "uuv/dvl"),
+            sm.dvl_beam_angle_rad,
+            sm.dvl_max_range_m,
+            sm.dvl_min_range_m,
+        )
+        self.depth = DepthModel(ug.depth, n.depth, stream(seed, "uuv/depth"))
+        self.uuv_gnss = GnssModel("uuv/gnss", ug.gnss, n.gnss, stream(seed, "uuv/gnss"), geodetic_origin)
+        self.usv_gnss = GnssModel("usv/gnss", vg.gnss, n.gnss, stream(seed, "usv/gnss"), geodetic_origin)
+        self.mbes = MbesModel(
+            ug.mbes,
+            stream(seed, "uuv/mbes"),
+            sm.mbes_beams,
+            sm.mbes_half_fov_rad,
+            sm.mbes_max_range_m,
+            sm.mbes_range_std_m,
+            sm.mbes_angle_std_rad,
+        )
+        self.usbl = UsblModel(
+            vg.usbl_transceiver,
+            ug.usbl_transponder,
+            n.usbl,
+            stream(seed, "usv/usbl"),
+            sm.sound_speed_mps,
+            sm.usbl_turnaround_s,
+        )
+        r = cfg.rates
+        self.schedules = {
+            "uuv/sensors/ahrs": Schedule(r.uuv_ahrs_hz),
+            "uuv/sensors/dvl": Schedule(r.uuv_dvl_hz),
+            "uuv/sensors/depth": Schedule(r.uuv_depth_hz),
+            "uuv/sensors/gnss": Schedule(r.uuv_gnss_hz),
+            "uuv/sensors/mbes": Schedule(r.uuv_mbes_hz),
+            "usv/sensors/gnss": Schedule(r.usv_gnss_hz),
+            "usv/sensors/ahrs": Schedule(r.usv_ahrs_hz),
+            "usbl/ping": Schedule(r.usbl_hz),
+        }
+        self.gates = {
+            "uuv": CommandGate("uuv", 3, cfg.command_timeout_s),
+            "usv": CommandGate("usv", 2, cfg.command_timeout_s),
+        }
+        self.publish_truth = True
+        self._pending: list[Output] = []
+
+    @property
+    def now_ns(self) -> int:
+        return self.world.time_ns
+
+    @property
+    def terrain(self) -> Terrain:
+        return self.world.terrain
+
+    def command(self, vehicle: str, setpoints) -> bool:
+        """Offer a ThrusterCommand's setpoints; False when rejected (counted in the gate)."""
+        gate = self.gates[vehicle]
+        before = gate.rejected
+        event = gate.offer(setpoints, self.now_ns)
+        if event is not None:
+            self._pending.append(Output(f"{vehicle}/failsafe", event))
+        return gate.rejected == before
+
+    def step(self) -> list[Output]:
+        now = self.now_ns
+        out, self._pending = self._pending, []
+        for vehicle, gate in self.gates.items():
+            event = gate.check_timeout(now)
+            if event is not None:
+                out.append(Output(f"{vehicle}/failsafe", event))
+        self.world.step(self.gates["uuv"].setpoints, self.gates["usv"].setpoints)
+        now = self.now_ns
+        w = self.world
+        uuv, usv = w.uuv_state(), w.usv_state()
+        if self.publish_truth:
+            out.append(Output("sim/truth/uuv", truth_msg("uuv", uuv)))
+            out.append(Output("sim/truth/usv", truth_msg("usv", usv)))
+        s, t = self.schedules, w.time_s
+        if s["uuv/sensors/ahrs"].due(now):
+            out.append(Output("uuv/sensors/ahrs", self.uuv_ahrs.sample(uuv, t)))
+        if s["uuv/sensors/dvl"].due(now):
+            out.append(Output("uuv/sensors/dvl", self.dvl.sample(uuv, w)))
+        if s["uuv/sensors/depth"].due(now):
+            out.append(Output("uuv/sensors/depth", self.depth.sample(uuv)))
+        if s["uuv/sensors/gnss"].due(now):
+            out.append(Output("uuv/sensors/gnss", self.uuv_gnss.sample(uuv)))
+        if s["uuv/sensors/mbes"].due(now):
+            out.append(Output("uuv/sensors/mbes", self.mbes.sample(uuv, w)))
+        if s["usv/sensors/gnss"].due(now):
+            out.append(Output("usv/sensors/gnss", self.usv_gnss.sample(usv)))
+        if s["usv/sensors/ahrs"].due(now):
+            out.append(Output("usv/sensors/ahrs", self.usv_ahrs.sample(usv, t)))
+        if s["usbl/ping"].due(now):
+            self.usbl.ping(usv, uuv, now)
+        out.extend(Output("usv/sensors/usbl", m) for m in self.usbl.released(now))
+        return out
+
+    def close(self) -> None:
+        self.world.close()

@@ -1,0 +1,50 @@
+"""AHRS: orientation with white noise and a constant yaw drift, angular rate, specific force."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopnav.geometry import euler_to_rot, rot_to_euler, rot_to_quat, set_quat, set_vec
+from coopnav.profiles import AhrsNoise
+from coopnav.schemas import msgs
+from coopnav.vehicles import Mount
+from services.sim.dynamics import GRAVITY, cross3
+from services.sim.sensors.noise import mount_rotation
+
+GRAVITY_MAP = np.array([0.0, 0.0, GRAVITY])  # NED: gravity points down
+
+
+class AhrsModel:
+    def __init__(
+        self, frame_id: str, mount: Mount, noise: AhrsNoise, rng: np.random.Generator, yaw_drift: bool = True
+    ):
+        self.frame_id = frame_id
+        self.lever = np.asarray(mount.position_m, dtype=float)
+        self.R_sb = mount_rotation(mount)
+        self.noise = noise
+        self.rng = rng
+        # Heading drifts at the profile rate, in a seeded direction (a gyro bias on yaw).
+        sign = 1.0 if rng.uniform() < 0.5 else -1.0
+        self.drift_rps = sign * noise.yaw_drift_rps if yaw_drift else 0.0
+
+    def sample(self, state, t_s: float):
+        n, rng = self.noise, self.rng
+        R_sm = state.R @ self.R_sb
+        roll, pitch, yaw = rot_to_euler(R_sm)
+        e = rng.standard_normal(3) * n.orientation_std_rad
+        R_meas = euler_to_rot(roll + e[0], pitch + e[1], yaw + e[2] + self.drift_rps * t_s)
+        omega_s = self.R_sb.T @ state.omega_body + rng.standard_normal(3) * n.angular_velocity_std_rps
+        w = state.omega_body
+        accel_point = state.accel_map + state.R @ cross3(w, cross3(w, self.lever))
+        specific_force = R_sm.T @ (accel_point - GRAVITY_MAP)
+        f = specific_force + rng.standard_normal(3) * n.linear_acceleration_std_mps2
+        msg = msgs.AhrsSample(
+            orientation_std_rad=n.orientation_std_rad,
+            angular_velocity_std=n.angular_velocity_std_rps,
+            linear_acceleration_std=n.linear_acceleration_std_mps2,
+        )
+        msg.header.frame_id = self.frame_id
+        set_quat(msg.orientation, rot_to_quat(R_meas))
+        set_vec(msg.angular_velocity, omega_s)
+        set_vec(msg.linear_acceleration, f)
+        return msg

@@ -1,0 +1,50 @@
+"""Depth sensor and GNSS receivers (GNSS valid only with the antenna above water)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopnav.geometry import ned_to_geodetic, set_vec
+from coopnav.profiles import DepthNoise, GnssNoise
+from coopnav.schemas import msgs
+from coopnav.vehicles import Mount
+
+NAN = float("nan")
+
+
+class DepthModel:
+    def __init__(self, mount: Mount, noise: DepthNoise, rng):
+        self.lever = np.asarray(mount.position_m, dtype=float)
+        self.noise = noise
+        self.rng = rng
+
+    def sample(self, state):
+        depth = state.point(self.lever)[2] + self.rng.standard_normal() * self.noise.depth_std_m
+        msg = msgs.DepthSample(depth_m=float(depth), std_m=self.noise.depth_std_m)
+        msg.header.frame_id = "uuv/depth"
+        return msg
+
+
+class GnssModel:
+    def __init__(self, frame_id: str, mount: Mount, noise: GnssNoise, rng, origin: tuple[float, float]):
+        self.frame_id = frame_id
+        self.lever = np.asarray(mount.position_m, dtype=float)
+        self.noise = noise
+        self.rng = rng
+        self.origin = origin
+
+    def sample(self, state):
+        antenna = state.point(self.lever)
+        e = self.rng.standard_normal(3) * self.noise.position_std_m
+        msg = msgs.GnssFix(horizontal_std_m=self.noise.position_std_m)
+        msg.header.frame_id = self.frame_id
+        msg.valid = bool(antenna[2] < 0.0)  # the antenna must be above the sea surface
+        if msg.valid:
+            north, east = antenna[0] + e[0], antenna[1] + e[1]
+            msg.latitude_deg, msg.longitude_deg = ned_to_geodetic(north, east, self.origin)
+            msg.altitude_m = float(-antenna[2] + e[2])
+            set_vec(msg.position_map, (north, east, antenna[2] - e[2]))
+        else:
+            msg.latitude_deg = msg.longitude_deg = msg.altitude_m = NAN
+            set_vec(msg.position_map, (NAN, NAN, NAN))
+        return msg
