@@ -164,3 +164,28 @@ def test_submaps_follow_their_keyframe_to_the_optimised_pose(tmp_path):
     # yaw 90 deg: body x -> map east (y), body y -> map -north
     expected = np.array([[12.0, 2.0, 50.0], [10.0, 1.0, 51.0]])
     assert sub[3] == pytest.approx(expected)
+
+
+def test_keyframe_frame_clouds_without_submap_info_use_the_nearest_keyframe(tmp_path):
+    """uuv_nav's form: cloud pose = keyframe pose at publish, points in the keyframe frame."""
+    path = tmp_path / "sub2.mcap"
+    local = np.array([[1.0, 0.0, 30.0], [0.0, 2.0, 31.0]])
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        w.write(
+            "uuv/nav/coop/viz/submap",
+            "foxglove.PointCloud",
+            encode_cloud(local, "map", 60_000_000_000, position=(10.0, 0.0, 20.0)).encode(),
+            60_000_000_000,
+        )
+        traj = msgs.KeyframeTrajectory(method="coop")
+        traj.header.stamp_ns = 70_000_000_000
+        for i, (t, x) in enumerate([(0, 0.0), (60, 11.0)]):
+            kf = traj.keyframes.add(index=i, stamp_ns=t * 1_000_000_000)
+            set_vec(kf.pose.position, [x, 0.0, 20.0])
+            set_quat(kf.pose.orientation, euler_to_quat(0, 0, 0))
+        w.write_msg("uuv/nav/coop/keyframes", traj)
+        w.finish()
+    sub = optimized_submaps(load_run(path).methods["coop"])
+    assert list(sub) == [1]
+    assert sub[1] == pytest.approx(local + [11.0, 0.0, 20.0])

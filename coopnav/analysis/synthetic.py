@@ -15,7 +15,7 @@ from typing import BinaryIO
 import numpy as np
 
 from coopnav.analysis.pointcloud import encode_cloud
-from coopnav.geometry import euler_to_quat, set_quat, set_vec
+from coopnav.geometry import euler_to_quat, quat_to_rot, set_quat, set_vec
 from coopnav.recording import RecordingWriter
 from coopnav.schemas import msgs
 
@@ -154,7 +154,7 @@ def _keyframe_update(w, run: SyntheticRun, methods, written, kf_t, k: int, ns: i
         w.write(
             f"uuv/nav/{m}/viz/submap",
             "foxglove.PointCloud",
-            _swath(run, written[m][k], kf_t[k], ns).encode(),
+            _swath(run, written[m][k], yaw[k], kf_t[k], ns).encode(),
             ns,
         )
         if m != "ins" and k >= 2:
@@ -182,11 +182,13 @@ def _keyframe_update(w, run: SyntheticRun, methods, written, kf_t, k: int, ns: i
                 w.write_msg(f"uuv/nav/{m}/usbl_factors", ue)
 
 
-def _swath(run: SyntheticRun, kf_pos: np.ndarray, t: float, ns: int):
+def _swath(run: SyntheticRun, kf_pos: np.ndarray, yaw: float, t: float, ns: int):
     """A submap patch around the true position at t, seafloor points placed with the estimated keyframe."""
     true_p, _ = run.truth_at(np.array([t]))
     n, e = np.meshgrid(np.linspace(-40, 40, 41), np.linspace(-40, 40, 41), indexing="ij")
     north, east = true_p[0, 0] + n.ravel(), true_p[0, 1] + e.ravel()
     pts_true = np.column_stack([north, east, seafloor_depth(north, east)])
-    pts_map = pts_true + (kf_pos - true_p[0])  # mapped with the estimate's offset
-    return encode_cloud(pts_map, "map", ns)
+    # uuv_nav's form: points in the keyframe frame, the cloud pose = the keyframe pose (estimate)
+    q = euler_to_quat(0.0, 0.0, float(yaw))
+    local = (pts_true - true_p[0]) @ quat_to_rot(q)
+    return encode_cloud(local, "map", ns, position=tuple(kf_pos), orientation=tuple(q))
