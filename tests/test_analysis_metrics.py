@@ -88,7 +88,7 @@ def test_consistency_is_the_rms_height_disagreement_where_submaps_overlap():
     c = _patch(100, 100, 10, 70.0)  # overlaps nothing
     out = consistency_error([a, b, c], cell_m=1.0)
     assert out["overlap_cells"] == 5 * 10
-    assert out["rms_m"] == pytest.approx(0.5)
+    assert out["rms_m"] == pytest.approx(0.5) and out["mean_abs_m"] == pytest.approx(0.5)
     # three-way overlap: pair differences 0.5, 1.0, 0.5 -> rms sqrt((0.25 + 1 + 0.25) / 3)
     d = _patch(5, 0, 10, 51.0)
     out3 = consistency_error([a, b, d], cell_m=1.0)

@@ -25,15 +25,14 @@ def inverse_transform(points: np.ndarray, position, orientation) -> np.ndarray:
     return (np.asarray(points) - np.asarray(position)) @ quat_to_rot(orientation)
 
 
-def cell_means(points: np.ndarray, origin: np.ndarray, cell_m: float) -> dict[tuple[int, int], float]:
-    """Mean depth of one submap per (north, east) grid cell."""
+def cell_means(points: np.ndarray, origin: np.ndarray, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """One submap's cells (K,2 int: north, east index) and its mean depth in each (K,)."""
     if len(points) == 0:
-        return {}
+        return np.zeros((0, 2), np.int64), np.zeros(0)
     ij = np.floor((points[:, :2] - origin) / cell_m).astype(np.int64)
-    keys, inverse = np.unique(ij, axis=0, return_inverse=True)
-    sums = np.bincount(inverse.ravel(), weights=points[:, 2])
-    counts = np.bincount(inverse.ravel())
-    return {(int(a), int(b)): float(s / c) for (a, b), s, c in zip(keys, sums, counts, strict=True)}
+    cells, inverse = np.unique(ij, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    return cells, np.bincount(inverse, weights=points[:, 2]) / np.bincount(inverse)
 
 
 def consistency_error(submaps: list[np.ndarray], cell_m: float = 1.0) -> dict:
@@ -52,22 +51,28 @@ def consistency_error(submaps: list[np.ndarray], cell_m: float = 1.0) -> dict:
     if len(nonempty) < 2:
         return out
     origin = np.min(np.vstack([s[:, :2].min(axis=0) for s in nonempty]), axis=0)
-    per_cell: dict[tuple[int, int], list[float]] = {}
-    for s in nonempty:
-        for cell, h in cell_means(s, origin, cell_m).items():
-            per_cell.setdefault(cell, []).append(h)
-    sq, ab, pairs, cells = 0.0, 0.0, 0, 0
-    for hs in per_cell.values():
-        if len(hs) < 2:
-            continue
-        h = np.array(hs)
-        d = (h[:, None] - h[None, :])[np.triu_indices(len(h), 1)]
-        sq += float(np.sum(d**2))
-        ab += float(np.sum(np.abs(d)))
-        pairs += len(d)
-        cells += 1
+    per_submap = [cell_means(s, origin, cell_m) for s in nonempty]
+    cells = np.vstack([c for c, _ in per_submap])
+    h = np.concatenate([m for _, m in per_submap])
+    _, group = np.unique(cells, axis=0, return_inverse=True)
+    group = group.ravel()
+    # within each cell, sorted by height: sum over pairs of d^2 = n*sum(h^2) - sum(h)^2, of |d| = sum h_k (2k - n + 1)
+    order = np.lexsort((h, group))
+    g, hs = group[order], h[order]
+    n = np.bincount(g)
+    start = np.concatenate([[0], np.cumsum(n)[:-1]])
+    rank = np.arange(len(g)) - start[g]
+    sq = n * np.bincount(g, weights=hs**2) - np.bincount(g, weights=hs) ** 2
+    ab = np.bincount(g, weights=hs * (2 * rank - n[g] + 1))
+    multi = n >= 2
+    pairs = int(np.sum(n[multi] * (n[multi] - 1) // 2))
     if pairs:
-        out.update(overlap_cells=cells, pairs=pairs, rms_m=float(np.sqrt(sq / pairs)), mean_abs_m=ab / pairs)
+        out.update(
+            overlap_cells=int(np.count_nonzero(multi)),
+            pairs=pairs,
+            rms_m=float(np.sqrt(max(0.0, np.sum(sq[multi])) / pairs)),
+            mean_abs_m=float(np.sum(ab[multi]) / pairs),
+        )
     return out
 
 
