@@ -283,6 +283,21 @@ class World:
         fs, ms = self.usv_scale
         self.usv.apply((f_thr + f_drag + f_hs + f_wind) * fs, (m_thr + m_drag + m_hs) * ms, s.R)
 
+    def place(
+        self, vehicle: str, north: float, east: float, down: float, yaw: float = 0.0, surge_mps: float = 0.0
+    ):
+        """Teleport a vehicle (tests, scripted starts): CoM at (north, east, down), level, at rest
+        except for surge_mps along its heading."""
+        body = self.uuv if vehicle == "uuv" else self.usv
+        v = [surge_mps * float(np.cos(yaw)), surge_mps * float(np.sin(yaw)), 0.0]
+        pb.resetBasePositionAndOrientation(
+            body.id, [north, east, down], _yaw_quat_xyzw(yaw), physicsClientId=self.client
+        )
+        pb.resetBaseVelocity(body.id, v, [0.0, 0.0, 0.0], physicsClientId=self.client)
+        body.state = None
+        body.prev_velocity = np.array(v)
+        body.read(self.current(), self.dt)
+
     # ------------------------------------------------------------------ queries
     def uuv_state(self) -> VehicleState:
         return self.uuv.state

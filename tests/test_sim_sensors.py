@@ -1,0 +1,205 @@
+"""Simulator sensors: geometry against truth, noise statistics against Table 1, USBL range limit."""
+
+import math
+
+import numpy as np
+import pytest
+
+from coopnav.geometry import euler_to_rot, quat, quat_to_euler, vec, wrap_angle
+from coopnav.profiles import profile
+from services.sim.config import SimConfig, TerrainConfig
+from services.sim.core import SimCore
+from services.sim.sensors.noise import mount_rotation
+from services.sim.sensors.usbl import usbl_geometry
+from services.sim.world import VehicleState
+
+FLAT_DEPTH = 60.0
+
+
+def flat_core(sensor_profile="low-cost", depth=FLAT_DEPTH, **terrain) -> SimCore:
+    t = dict(source="flat", size_m=800, cell_m=4.0, flat_depth_m=depth, origin_north_m=-400, origin_east_m=-400)
+    t.update(terrain)
+    return SimCore(SimConfig(terrain=TerrainConfig(**t)), seed=3, sensor_profile=sensor_profile)
+
+
+@pytest.fixture(scope="module")
+def core():
+    c = flat_core()
+    yield c
+    c.close()
+
+
+def moving_state(velocity=(1.0, 0.2, 0.1), yaw=0.3, position=(0.0, 0.0, 20.0)) -> VehicleState:
+    R = euler_to_rot(0.0, 0.0, yaw)
+    from coopnav.geometry import rot_to_quat
+
+    return VehicleState(np.array(position), rot_to_quat(R), R, np.array(velocity), np.zeros(3), np.zeros(3),
+                        np.zeros(3))  # fmt: skip
+
+
+def test_dvl_altitude_equals_truth_over_flat_terrain(core):
+    core.world.place("uuv", 10.0, 5.0, 25.0)
+    msg = core.dvl.sample(core.world.uuv_state(), core.world)
+    s = core.world.uuv_state()
+    true_altitude = FLAT_DEPTH - s.point(core.config.uuv_geometry.dvl.position_m)[2]
+    assert msg.bottom_lock
+    assert msg.altitude_m == pytest.approx(true_altitude, abs=5 * core.noise.dvl.altitude_std_m)
+    slant = true_altitude / math.cos(core.config.sensors.dvl_beam_angle_rad)
+    assert list(msg.beam_ranges_m) == pytest.approx([slant] * 4, abs=1e-3)
+
+
+def test_dvl_loses_bottom_lock_out_of_range():
+    deep = flat_core(depth=300.0)
+    try:
+        msg = deep.dvl.sample(deep.world.uuv_state(), deep.world)
+        assert not msg.bottom_lock
+        assert math.isnan(msg.altitude_m) and math.isnan(msg.velocity.x)
+        assert all(math.isnan(r) for r in msg.beam_ranges_m)
+    finally:
+        deep.close()
+
+
+def test_mbes_points_lie_on_the_terrain_within_noise():
+    c = SimCore(SimConfig(terrain=TerrainConfig(size_m=300, cell_m=2.0, origin_north_m=-150, origin_east_m=-150)),
+                seed=5)  # fmt: skip
+    try:
+        c.world.place("uuv", 0.0, 0.0, 30.0, yaw=0.4)
+        s = c.world.uuv_state()
+        msg = c.mbes.sample(s, c.world)
+        mount = c.config.uuv_geometry.mbes
+        R_sm = s.R @ mount_rotation(mount)
+        origin = s.point(mount.position_m)
+        a, r = np.array(msg.beam_angles_rad), np.array(msg.ranges_m)
+        assert len(r) == 256 and np.isfinite(r).all()
+        points = origin + (np.stack([np.zeros_like(a), np.sin(a), np.cos(a)], 1) * r[:, None]) @ R_sm.T
+        residual = points[:, 2] - c.terrain.depth_at(points[:, 0], points[:, 1])
+        sm = c.config.sensors
+        # Vertical error of a beam ~ range noise * cos + range * angle noise * sin (plus slope).
+        assert np.median(np.abs(residual)) < 3 * (sm.mbes_range_std_m + r.max() * sm.mbes_angle_std_rad)
+        assert np.abs(residual).max() < 1.0
+        assert abs(np.degrees(a[0]) + 60) < 0.5 and abs(np.degrees(a[-1]) - 60) < 0.5
+    finally:
+        c.close()
+
+
+def usbl_expected(c: SimCore) -> tuple[float, float, float]:
+    uuv, usv = c.world.uuv_state(), c.world.usv_state()
+    g_u, g_s = c.config.uuv_geometry, c.config.usv_geometry
+    R_tm = usv.R @ mount_rotation(g_s.usbl_transceiver)
+    rel = R_tm.T @ (uuv.point(g_u.usbl_transponder.position_m) - usv.point(g_s.usbl_transceiver.position_m))
+    return usbl_geometry(rel)
+
+
+def run_until_usbl(c: SimCore, max_steps=200):
+    for _ in range(max_steps):
+        for out in c.step():
+            if out.key == "usv/sensors/usbl":
+                return out.msg, c.now_ns
+    raise AssertionError("no USBL measurement")
+
+
+def test_usbl_range_and_angles_match_geometry_and_arrive_after_travel_time():
+    c = flat_core(sensor_profile="high-cost")
+    try:
+        c.world.place("usv", 0.0, 0.0, c.world.usv_state().position[2], yaw=0.5)
+        c.world.place("uuv", 120.0, 80.0, 40.0)
+        msg, released_ns = run_until_usbl(c)
+        # the measurement refers to the ping time; recompute the geometry there
+        assert msg.valid
+        n = c.noise.usbl
+        rng_m, h, v = msg.slant_range_m, msg.horizontal_angle_rad, msg.vertical_angle_rad
+        assert msg.header.sample_ns == 1_000_000_000
+        travel_ns = msg.travel_time_s * 1e9
+        assert msg.travel_time_s == pytest.approx(2 * rng_m / 1500.0, rel=1e-3)
+        assert msg.header.sample_ns + travel_ns <= released_ns < msg.header.sample_ns + travel_ns + c.world.dt * 1e9
+        # vehicles barely move in 0.1 s: compare with the geometry now, within noise + drift
+        er, eh, ev = usbl_expected(c)
+        assert rng_m == pytest.approx(er, abs=5 * n.range_std_m + 0.05)
+        assert wrap_angle(h - eh) == pytest.approx(0.0, abs=5 * n.horizontal_angle_std_rad + 1e-3)
+        assert v == pytest.approx(ev, abs=5 * n.vertical_angle_std_rad + 1e-3)
+        assert ev > 0  # the UUV is below the transceiver: positive (down) elevation
+    finally:
+        c.close()
+
+
+def test_no_usbl_fix_beyond_max_range():
+    c = flat_core()
+    try:
+        c.world.place("usv", 0.0, 0.0, c.world.usv_state().position[2])
+        c.world.place("uuv", 280.0, 120.0, 30.0)  # ~306 m slant range
+        assert usbl_expected(c)[0] > 300.0
+        msg, released_ns = run_until_usbl(c)
+        assert not msg.valid and math.isnan(msg.slant_range_m)
+        assert released_ns - msg.header.sample_ns >= 2 * 300.0 / 1500.0 * 1e9
+    finally:
+        c.close()
+
+
+# ---------------------------------------------------------------------- noise statistics
+N = 3000
+
+
+def rel_std(samples, expected):
+    return float(np.std(samples, ddof=1)) / expected
+
+
+@pytest.mark.parametrize("name", ["low-cost", "high-cost"])
+def test_noise_statistics_match_the_profile(core, name):
+    p = profile(name)
+    c = core
+    c.uuv_ahrs.noise = p.ahrs
+    c.dvl.noise, c.depth.noise, c.uuv_gnss.noise, c.usbl.noise = p.dvl, p.depth, p.gnss, p.usbl
+    state = moving_state()
+    world = c.world
+    true_rpy = np.array(quat_to_euler(state.quat))
+    ahrs = [c.uuv_ahrs.sample(state, 0.0) for _ in range(N)]
+    rpy = np.array([quat_to_euler(quat(m.orientation)) for m in ahrs]) - true_rpy
+    for axis in range(3):
+        assert rel_std(rpy[:, axis], p.ahrs.orientation_std_rad) == pytest.approx(1.0, abs=0.1)
+    gyro = np.array([vec(m.angular_velocity) for m in ahrs])
+    acc = np.array([vec(m.linear_acceleration) for m in ahrs])
+    for axis in range(3):
+        assert rel_std(gyro[:, axis], p.ahrs.angular_velocity_std_rps) == pytest.approx(1.0, abs=0.1)
+        assert rel_std(acc[:, axis], p.ahrs.linear_acceleration_std_mps2) == pytest.approx(1.0, abs=0.1)
+    assert np.mean(acc[:, 2]) == pytest.approx(-9.81, abs=1e-2)  # specific force at rest: up
+
+    dvl = [c.dvl.sample(state, world) for _ in range(N // 3)]
+    v = np.array([vec(m.velocity) for m in dvl])
+    sigma = c.dvl.velocity_std(float(np.linalg.norm(state.velocity_map)))
+    assert sigma == pytest.approx(math.hypot(p.dvl.velocity_percent / 100 * np.linalg.norm(state.velocity_map),
+                                             p.dvl.velocity_std_mps))  # fmt: skip
+    for axis in range(3):
+        assert rel_std(v[:, axis], sigma) == pytest.approx(1.0, abs=0.1)
+    assert rel_std([m.altitude_m for m in dvl], p.dvl.altitude_std_m) == pytest.approx(1.0, abs=0.1)
+
+    depth = [c.depth.sample(state).depth_m for _ in range(N)]
+    assert rel_std(depth, p.depth.depth_std_m) == pytest.approx(1.0, abs=0.1)
+    surfaced = moving_state(position=(0.0, 0.0, 0.1))
+    gnss = np.array([vec(c.uuv_gnss.sample(surfaced).position_map) for _ in range(N)])
+    for axis in range(2):
+        assert rel_std(gnss[:, axis], p.gnss.position_std_m) == pytest.approx(1.0, abs=0.1)
+
+    c.usbl.released(2**62)
+    usv, uuv = moving_state(position=(0.0, 0.0, -0.3)), moving_state(position=(80.0, -40.0, 35.0))
+    for k in range(N):
+        c.usbl.ping(usv, uuv, k)
+    fixes = c.usbl.released(2**62)
+    ranges = [m.slant_range_m for m in fixes]
+    assert rel_std(ranges, p.usbl.range_std_m) == pytest.approx(1.0, abs=0.1)
+    assert rel_std([m.horizontal_angle_rad for m in fixes], p.usbl.horizontal_angle_std_rad) == pytest.approx(1, abs=0.1)
+    assert rel_std([m.vertical_angle_rad for m in fixes], p.usbl.vertical_angle_std_rad) == pytest.approx(1, abs=0.1)
+
+
+def test_ahrs_yaw_drifts_at_the_profile_rate(core):
+    p = profile("low-cost")
+    state = moving_state(yaw=0.0)
+    t = 1000.0
+    yaws = [quat_to_euler(quat(core.uuv_ahrs.sample(state, t).orientation))[2] for _ in range(400)]
+    assert abs(np.mean(yaws)) == pytest.approx(p.ahrs.yaw_drift_rps * t, rel=0.02)
+    assert core.usv_ahrs.drift_rps == 0.0  # USV heading is GNSS-aided by default
+
+
+def test_gnss_valid_only_with_antenna_above_water(core):
+    assert not core.uuv_gnss.sample(moving_state(position=(0.0, 0.0, 5.0))).valid
+    fix = core.uuv_gnss.sample(moving_state(position=(0.0, 0.0, 0.1)))
+    assert fix.valid and abs(fix.latitude_deg - 37.5) < 1e-3

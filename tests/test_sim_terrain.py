@@ -1,0 +1,99 @@
+"""Seafloor: default real-bathymetry terrain, heightfield agreement, GEBCO NetCDF loader errors."""
+
+import subprocess
+import sys
+
+import netCDF4
+import numpy as np
+import pybullet as pb
+import pytest
+
+from services.sim.config import TerrainConfig
+from services.sim.terrain import TerrainError, build_terrain
+from services.sim.world import World
+
+
+def test_default_terrain_is_scaled_real_bathymetry_with_texture():
+    cfg = TerrainConfig()
+    t = build_terrain(cfg, seed=7)
+    assert t.rows == t.cols == int(cfg.size_m / cfg.cell_m) + 1
+    assert 35.0 < t.depth.min() < 45.0 and 145.0 < t.depth.max() < 160.0
+    # metre-scale texture: neighbouring cells differ (fractal detail), reproducible by seed
+    assert np.std(np.diff(t.depth, axis=0)) > 0.05
+    assert np.array_equal(t.depth, build_terrain(cfg, seed=7).depth)
+    assert not np.array_equal(t.depth, build_terrain(cfg, seed=8).depth)
+    assert "topobathy" in t.source
+
+
+def test_depth_at_matches_the_heightfield_ray_hits():
+    cfg = TerrainConfig(size_m=200, cell_m=2.0, origin_north_m=-50, origin_east_m=20, fractal_amplitude_m=3.0)
+    from services.sim.config import SimConfig
+
+    w = World(SimConfig(terrain=cfg), seed=2)
+    try:
+        rng = np.random.default_rng(0)
+        pts = rng.uniform([-45, 25], [145, 215], size=(500, 2))
+        res = pb.rayTestBatch([[n, e, -5.0] for n, e in pts], [[n, e, 400.0] for n, e in pts],
+                              physicsClientId=w.client)  # fmt: skip
+        z = np.array([r[3][2] for r in res])
+        assert all(r[0] == w.terrain_id for r in res)
+        assert np.abs(z - w.terrain.depth_at(pts[:, 0], pts[:, 1])).max() < 1e-3
+        assert np.isnan(w.terrain.depth_at(-60.0, 30.0))
+    finally:
+        w.close()
+
+
+def write_gebco(path, elevation, lat0=37.0, lon0=129.0):
+    rows, cols = elevation.shape
+    with netCDF4.Dataset(path, "w") as ds:
+        ds.createDimension("lat", rows)
+        ds.createDimension("lon", cols)
+        ds.createVariable("lat", "f8", ("lat",))[:] = lat0 + np.arange(rows) / 240.0
+        ds.createVariable("lon", "f8", ("lon",))[:] = lon0 + np.arange(cols) / 240.0
+        ds.createVariable("elevation", "i2", ("lat", "lon"))[:] = elevation
+
+
+def test_gebco_subset_loads_crops_and_scales(tmp_path):
+    yy, xx = np.mgrid[0:20, 0:30]
+    elev = -(300 + 20 * yy + 5 * xx)  # deeper towards the north-east
+    elev[:, 25:] = 50  # land in the east
+    path = tmp_path / "gebco.nc"
+    write_gebco(path, elev.astype(np.int16))
+    cfg = TerrainConfig(source="gebco", gebco_path=str(path), crop=(0, 0, 20, 25), size_m=200, cell_m=2.0,
+                        fractal_amplitude_m=0.0)  # fmt: skip
+    t = build_terrain(cfg, seed=1)
+    assert t.depth.min() == pytest.approx(40.0, abs=0.5) and t.depth.max() == pytest.approx(150.0, abs=0.5)
+    assert t.depth[-1, -1] > t.depth[0, 0]  # north-east is deeper, as in the source
+    assert "GEBCO" in t.source
+
+
+@pytest.mark.parametrize(
+    "crop, content, message",
+    [((0, 25, 20, 5), "grid", "no water"), ((0, 20, 20, 10), "grid", "contains land"),
+     ((0, 0, 20, 10), "garbage", "not a readable NetCDF")],
+)  # fmt: skip
+def test_bad_gebco_input_gives_one_clear_error(tmp_path, crop, content, message):
+    path = tmp_path / "g.nc"
+    if content == "garbage":
+        path.write_bytes(b"this is not netcdf\n" * 10)
+    else:
+        elev = np.full((20, 30), -200, dtype=np.int16)
+        elev[:, 25:] = 40
+        write_gebco(path, elev)
+    cfg = TerrainConfig(source="gebco", gebco_path=str(path), crop=crop)
+    with pytest.raises(TerrainError) as e:
+        build_terrain(cfg, seed=1)
+    text = str(e.value)
+    assert message in text and "\n" not in text and str(path) in text
+
+
+def test_missing_gebco_file_is_a_config_error_exit_2(tmp_path):
+    missing = tmp_path / "none.nc"
+    proc = subprocess.run(
+        [sys.executable, "-m", "services.sim", "--set", 'terrain.source="gebco"', "--set",
+         f'terrain.gebco_path="{missing}"'],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = [ln for ln in proc.stderr.splitlines() if "error" in ln]
+    assert len(lines) == 1 and "not found" in lines[0] and "terrain" in lines[0]
