@@ -78,7 +78,9 @@ def test_command_timeout_zeroes_thrusters_and_publishes_failsafe():
             c.command("usv", [0.1, 0.1])  # the USV keeps commanding: no USV failsafe
         assert len(events) == 1
         ev = events[0]
-        assert ev.active and ev.reason == "command_timeout" and ev.vehicle == "uuv" and ev.rejected_commands == 1
+        assert (
+            ev.active and ev.reason == "command_timeout" and ev.vehicle == "uuv" and ev.rejected_commands == 1
+        )
         assert c.gates["uuv"].setpoints == [0.0, 0.0, 0.0]
         c.step()
         assert max(abs(f) for f in c.world.uuv_thrusters.target_n()) == 0.0

@@ -9,8 +9,11 @@ from services.sim.world import World
 
 
 def still_water_config() -> SimConfig:
-    cfg = SimConfig(terrain=TerrainConfig(source="flat", size_m=300, flat_depth_m=120.0, origin_north_m=-150,
-                                          origin_east_m=-150))
+    cfg = SimConfig(
+        terrain=TerrainConfig(
+            source="flat", size_m=300, flat_depth_m=120.0, origin_north_m=-150, origin_east_m=-150
+        )
+    )
     cfg.current.mean_mps = (0.0, 0.0, 0.0)
     cfg.current.variation_mps = 0.0
     cfg.usv.disturbance_std_n = 0.0

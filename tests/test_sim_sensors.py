@@ -17,7 +17,9 @@ FLAT_DEPTH = 60.0
 
 
 def flat_core(sensor_profile="low-cost", depth=FLAT_DEPTH, **terrain) -> SimCore:
-    t = dict(source="flat", size_m=800, cell_m=4.0, flat_depth_m=depth, origin_north_m=-400, origin_east_m=-400)
+    t = dict(
+        source="flat", size_m=800, cell_m=4.0, flat_depth_m=depth, origin_north_m=-400, origin_east_m=-400
+    )
     t.update(terrain)
     return SimCore(SimConfig(terrain=TerrainConfig(**t)), seed=3, sensor_profile=sensor_profile)
 
@@ -111,7 +113,11 @@ def test_usbl_range_and_angles_match_geometry_and_arrive_after_travel_time():
         assert msg.header.sample_ns == 1_000_000_000
         travel_ns = msg.travel_time_s * 1e9
         assert msg.travel_time_s == pytest.approx(2 * rng_m / 1500.0, rel=1e-3)
-        assert msg.header.sample_ns + travel_ns <= released_ns < msg.header.sample_ns + travel_ns + c.world.dt * 1e9
+        assert (
+            msg.header.sample_ns + travel_ns
+            <= released_ns
+            < msg.header.sample_ns + travel_ns + c.world.dt * 1e9
+        )
         # vehicles barely move in 0.1 s: compare with the geometry now, within noise + drift
         er, eh, ev = usbl_expected(c)
         assert rng_m == pytest.approx(er, abs=5 * n.range_std_m + 0.05)
@@ -186,8 +192,12 @@ def test_noise_statistics_match_the_profile(core, name):
     fixes = c.usbl.released(2**62)
     ranges = [m.slant_range_m for m in fixes]
     assert rel_std(ranges, p.usbl.range_std_m) == pytest.approx(1.0, abs=0.1)
-    assert rel_std([m.horizontal_angle_rad for m in fixes], p.usbl.horizontal_angle_std_rad) == pytest.approx(1, abs=0.1)
-    assert rel_std([m.vertical_angle_rad for m in fixes], p.usbl.vertical_angle_std_rad) == pytest.approx(1, abs=0.1)
+    assert rel_std([m.horizontal_angle_rad for m in fixes], p.usbl.horizontal_angle_std_rad) == pytest.approx(
+        1, abs=0.1
+    )
+    assert rel_std([m.vertical_angle_rad for m in fixes], p.usbl.vertical_angle_std_rad) == pytest.approx(
+        1, abs=0.1
+    )
 
 
 def test_ahrs_yaw_drifts_at_the_profile_rate(core):
