@@ -15,7 +15,8 @@ def _fail(text: str, code: int = 2) -> None:
 
 def analyze(
     recording: Annotated[
-        Path, typer.Argument(help="run.mcap written by the recorder (finished, recovered or truncated)")
+        Path,
+        typer.Argument(help="run.mcap (finished, recovered or truncated), or a run directory holding one"),
     ],
     out: Annotated[Path | None, typer.Option(help="output directory (default: beside the recording)")] = None,
     plots: Annotated[bool, typer.Option(help="write the PNG figures")] = True,
@@ -28,7 +29,7 @@ def analyze(
     except RecordingError as e:
         _fail(str(e))
     typer.echo(summary_table(report))
-    typer.echo(f"report: {(out or recording.parent) / 'report.md'}")
+    typer.echo(f"report: {Path(out or Path(report['recording']).parent) / 'report.md'}")
 
 
 def sweep(

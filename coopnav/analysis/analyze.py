@@ -33,7 +33,7 @@ def write_tum_files(run: RunData, out: Path) -> list[str]:
 def analyze_recording(path: str, out_dir: str | None = None, plots: bool = True) -> dict:
     """Analyse one recording and write every output into out_dir (default: beside the file)."""
     run = load_run(path)
-    out = Path(out_dir) if out_dir else Path(path).parent
+    out = Path(out_dir) if out_dir else Path(run.path).parent
     out.mkdir(parents=True, exist_ok=True)
     report, series = build_report(run)
     files = {"tum": write_tum_files(run, out), "plots": []}

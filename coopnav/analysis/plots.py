@@ -112,7 +112,8 @@ def top_view(run: RunData, path: Path) -> None:
         ax.set_ylabel("north (m)")
         _zoom_to_paths(ax, run)
         ax.set_aspect("equal", adjustable="box")
-        ax.legend(loc="best", fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best", fontsize=7)
     fig.suptitle(f"{run.scenario_name or 'run'} ({run.sensor_grade or '?'}): top view")
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     fig.savefig(path, dpi=DPI, bbox_inches="tight")
@@ -131,7 +132,8 @@ def ate_over_time(series: dict[str, ErrorSeries], path: Path) -> None:
     a2.set_xlabel("time (min)")
     for a in (a1, a2):
         a.grid(alpha=0.3)
-        a.legend(fontsize=8)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=8)
     a1.set_title("Absolute trajectory error over time (final optimised keyframes)")
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
@@ -156,7 +158,8 @@ def pe_over_distance(series: dict[str, ErrorSeries], path: Path) -> None:
     ax.set_ylabel("position error / distance (%)")
     ax.set_title("Percent error at distance traveled")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
@@ -187,7 +190,8 @@ def link_timeline(run: RunData, path: Path, window_s: float = 60.0) -> None:
     a2.set_xlabel("time (min)")
     for a in (a1, a2):
         a.grid(alpha=0.3)
-        a.legend(fontsize=8)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=8)
     a1.set_title("Acoustic link: delivery and delay")
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)

@@ -234,6 +234,8 @@ def _read_stream(path: Path, col: _Collector) -> None:
 def load_run(path: str | Path) -> RunData:
     """Everything the report needs, from the recording alone."""
     path = Path(path)
+    if path.is_dir() and (path / "run.mcap").exists():  # a run directory
+        path = path / "run.mcap"
     _check_magic(path)
     col = _Collector(RunData(str(path)))
     try:

@@ -125,8 +125,11 @@ def summary_table(report: dict) -> str:
     table = Table(title=title, title_justify="left")
     for i, h in enumerate(HEADER):
         table.add_column(h, justify="left" if i == 0 else "right")
-    for r in _rows(report):
+    rows = _rows(report)
+    for r in rows:
         table.add_row(*r)
+    if not rows:
+        table.add_row("(no navigation output)", *[""] * (len(HEADER) - 1))
     buf = io.StringIO()
     Console(file=buf, width=140, force_terminal=False, color_system=None).print(table)
     notes = [f"! {x}" for x in report.get("missing", []) + report.get("problems", [])]
