@@ -73,7 +73,7 @@ class UuvController:
             self.depth_sp = nav.depth
         self.depth_sp = slew(self.depth_sp, depth_target, cfg.max_vertical_rate_mps, dt)
         # drift (crab) angle from the over-ground velocity, low-passed; only meaningful when moving
-        if nav.u > 0.2:
+        if nav.u > 0.2 and abs(nav.r) < 0.05:  # steady straight motion only (sway in turns is not drift)
             beta = max(-MAX_DRIFT_RAD, min(MAX_DRIFT_RAD, math.atan2(nav.v, nav.u)))
             self.drift += (beta - self.drift) * min(1.0, dt / 5.0)
         heading_sp = wrap_angle(course - self.drift)

@@ -1,0 +1,94 @@
+"""The autopilot flies the simulated UUV (services.sim World physics) through a short mission."""
+
+import math
+
+import pytest
+
+from coopnav import mission as M
+from coopnav.geometry import ned_to_geodetic
+from coopnav.mavlink import MavlinkCodec, mavlink2
+from services.uuv_autopilot.config import AutopilotConfig
+from services.uuv_autopilot.core import AutopilotCore
+from tests.autonomy_world import cross_track, flat_world, uuv_altitude, uuv_nav
+from tests.test_mission_protocol import command, upload
+
+KEY = bytes(range(32))
+ORIGIN = (37.5, 129.5)
+LEGS = [(80.0, 0.0), (80.0, 35.0), (0.0, 35.0)]  # north, east (m): up, across, back
+ALTITUDE = 20.0
+CROSS_TRACK_TOLERANCE_M = 1.5
+
+
+def started_core():
+    core, gcs = AutopilotCore(AutopilotConfig(), ORIGIN, KEY), MavlinkCodec(255, 190, KEY, 1)
+    wps = [M.waypoint(0, *ned_to_geodetic(n, e, ORIGIN), ALTITUDE) for n, e in LEGS]
+    assert upload(core, gcs, M.renumber([M.change_speed(0, 1.0), *wps])) == mavlink2.MAV_MISSION_ACCEPTED
+    assert command(core, gcs, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0] == mavlink2.MAV_RESULT_ACCEPTED
+    assert command(core, gcs, mavlink2.MAV_CMD_MISSION_START)[0] == mavlink2.MAV_RESULT_ACCEPTED
+    return core, gcs
+
+
+def fly(world, core, gcs, seconds, until=lambda core: False):
+    """Step physics at 50 Hz and the autopilot at 10 Hz; returns the log and MAVLink events."""
+    log, events, setpoints = [], [], [0.0, 0.0, 0.0]
+    for k in range(int(seconds * world.config.physics_hz)):
+        if k % 5 == 0:
+            core.on_nav(uuv_nav(world))
+            core.on_dvl(True, uuv_altitude(world))
+            setpoints, frames = core.control(world.time_s)
+            events += gcs.parse(frames)
+            s = world.uuv_state()
+            log.append((world.time_s, s.position.copy(), uuv_altitude(world), core.current_seq(), core.mode))
+            if until(core):
+                break
+        world.step(setpoints)
+    return log, events
+
+
+@pytest.fixture(scope="module")
+def mission_run():
+    world = flat_world(seed=3)
+    core, gcs = started_core()
+    log, events = fly(world, core, gcs, 400, until=lambda c: c.mode == "complete")
+    world.close()
+    return core, log, events
+
+
+def test_mission_completes_with_items_reached_in_order(mission_run):
+    core, log, events = mission_run
+    assert core.mode == "complete" and core.status()["mission_complete"]
+    reached = [m.seq for m in events if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == [1, 2, 3]
+    assert log[-1][0] < 260  # ~215 m at ~1 m/s
+
+
+def test_cross_track_error_within_tolerance(mission_run):
+    _, log, _ = mission_run
+    legs = [(0.0, 0.0), *LEGS]
+    for i, (a, b) in enumerate(zip(legs, legs[1:], strict=False)):
+        length = math.dist(a, b)
+        on_leg = [cross_track(p[:2], a, b) for _, p, _, seq, _ in log if seq == i + 1]
+        settled = [abs(e) for s, e in on_leg if 15.0 <= s <= length]  # after the turn onto the leg
+        assert len(settled) > 20
+        assert max(settled) < CROSS_TRACK_TOLERANCE_M, f"leg {i}: {max(settled):.2f} m"
+
+
+def test_altitude_is_held(mission_run):
+    _, log, _ = mission_run
+    last_leg = [alt for _, _, alt, seq, _ in log if seq == 3]
+    assert all(abs(a - ALTITUDE) < 1.0 for a in last_leg[len(last_leg) // 2 :])
+
+
+def test_abort_surfaces_and_holds():
+    world = flat_world(seed=4)
+    core, gcs = started_core()
+    fly(world, core, gcs, 40)
+    assert world.uuv_state().position[2] > 4.0  # diving towards 20 m altitude
+    result, _ = command(core, gcs, mavlink2.MAV_CMD_DO_FLIGHTTERMINATION, 1)
+    assert result == mavlink2.MAV_RESULT_ACCEPTED
+    abort_at = world.uuv_state().position[:2].copy()
+    log, _ = fly(world, core, gcs, 120)
+    world.close()
+    assert core.mode == "abort"
+    assert log[-1][1][2] < 0.5  # at the surface
+    assert max(math.dist(p[:2], abort_at) for _, p, _, _, _ in log) < 25.0  # stopped and held near
