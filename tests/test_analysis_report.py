@@ -189,3 +189,14 @@ def test_keyframe_frame_clouds_without_submap_info_use_the_nearest_keyframe(tmp_
     sub = optimized_submaps(load_run(path).methods["coop"])
     assert list(sub) == [1]
     assert sub[1] == pytest.approx(local + [11.0, 0.0, 20.0])
+
+
+def test_recovered_recording_is_reported_as_such(tmp_path):
+    path = tmp_path / "recovered.mcap"
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        w.metadata("recovery", {"source": "runs/x/run.mcap", "messages": "1234"})
+        w.finish()
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert rep["recovered"] and not rep["complete"]
+    assert any("recovered recording" in p and "1234" in p for p in rep["problems"])

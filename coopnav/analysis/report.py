@@ -167,5 +167,12 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     report["paper_table5"] = paper.TABLE5.get(grade, {})
     report["missing"] = missing
     report["problems"] = list(run.problems)
-    report["complete"] = run.indexed and not run.problems
+    recovery = run.metadata.get("recovery")
+    report["recovered"] = recovery is not None
+    if recovery is not None:  # written by `coopnav mcap recover`: the writer's last open chunk is gone
+        report["problems"].append(
+            f"recovered recording (from {recovery.get('source', '?')}, {recovery.get('messages', '?')} messages "
+            "salvaged): the end of the run may be missing"
+        )
+    report["complete"] = run.indexed and not report["problems"]
     return _finite(report), series
