@@ -1,0 +1,77 @@
+"""uuv_nav service shell: UUV sensor streams (+ USBL fixes over the acoustic link) -> navigation.
+
+    python -m services.uuv_nav --scenario paper-high --instance coop [--method coop]
+
+`--method M` is shorthand for `--set method=M` (and the instance name, if none given).
+Never subscribes to ground truth.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from coopnav.node import Node, ServiceSpec, run_service
+
+from .config import NavConfig
+from .core import KEYFRAMES, LOOPS, POSE, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, NavCore
+
+INPUTS = {
+    "uuv/sensors/ahrs": "ahrs",
+    "uuv/sensors/dvl": "dvl",
+    "uuv/sensors/depth": "depth",
+    "uuv/sensors/gnss": "gnss",
+    "uuv/sensors/mbes": "mbes",
+    "uuv/link/rx": "link",
+}
+
+SPEC = ServiceSpec(
+    name="uuv_nav",
+    side="uuv",
+    config=NavConfig,
+    publishes=(POSE, KEYFRAMES, LOOPS, USBL, SUBMAPS, VIZ_POSE, VIZ_SUBMAP),
+    subscribes=tuple(INPUTS),
+    description="UUV navigation: INS EKF, MBES submap loop closures, iSAM2 pose graph with USBL factors",
+)
+
+
+def setup(node: Node) -> NavCore:
+    if not node.instance:
+        node.instance = node.config.method  # keys uuv/nav/<method>/...
+    core = NavCore(node.config)
+
+    def handler(kind: str):
+        def on_msg(msg) -> None:
+            for template, out in core.handle(kind, msg, node.now_ns):
+                node.publish(template, out)
+
+        return on_msg
+
+    for key, kind in INPUTS.items():
+        node.subscribe(key, handler(kind))
+
+    def sync_counters(_now_ns: int) -> None:
+        node.counters.update(core.all_counters())
+
+    node.every(1.0, sync_counters)
+    node.on_stop(lambda: sync_counters(node.now_ns))
+    return core
+
+
+def translate_method(argv: list[str]) -> list[str]:
+    out, method, has_instance = [], None, False
+    it = iter(argv)
+    for a in it:
+        if a == "--method":
+            method = next(it, "")
+        elif a.startswith("--method="):
+            method = a.split("=", 1)[1]
+        else:
+            has_instance |= a == "--instance" or a.startswith("--instance=")
+            out.append(a)
+    if method:
+        out += ["--set", f"method={method}"] + ([] if has_instance else ["--instance", method])
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(run_service(SPEC, setup, translate_method(sys.argv[1:])))

@@ -1,0 +1,114 @@
+"""Configuration of one uuv_nav instance (defaults: the paper's Table 2 where it applies).
+
+Noise the EKF believes comes from each message's own std fields (the sensors report
+their profile); only the AHRS yaw drift is not carried by a message and comes from
+the scenario's sensor profile unless set here.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, ValidationInfo, field_validator
+
+from coopnav.config import StrictModel
+from coopnav.profiles import profile
+from coopnav.vehicles import UuvGeometry
+
+
+class EkfConfig(StrictModel):
+    velocity_random_walk: float = Field(0.2, gt=0, description="body-velocity process noise, m/s^2/sqrt(Hz)")
+    attitude_random_walk: float = Field(
+        5e-3, gt=0, description="attitude process noise, rad/sqrt(s): the AHRS, not gyro integration, is the attitude reference"
+    )
+    angular_rate_random_walk: float = Field(0.05, gt=0, description="angular-rate process noise, rad/s^2/sqrt(Hz)")
+    dvl_loss_velocity_random_walk: float = Field(
+        0.5, gt=0, description="velocity process noise without bottom lock (inflated), m/s^2/sqrt(Hz)"
+    )
+    yaw_drift_rps: float | None = Field(None, ge=0, description="AHRS yaw drift 1-sigma rate, rad/s (None: profile)")
+    yaw_bias_random_walk: float = Field(1e-6, ge=0, description="AHRS yaw offset random walk, rad/sqrt(s)")
+    min_velocity_std_mps: float = Field(1e-4, gt=0, description="floor on the DVL velocity noise, m/s")
+    min_orientation_std_rad: float = Field(1e-4, gt=0)
+    min_angular_velocity_std_rps: float = Field(1e-4, gt=0)
+    min_depth_std_m: float = Field(0.01, gt=0)
+    min_gnss_std_m: float = Field(0.01, gt=0)
+    max_sample_age_s: float = Field(0.2, ge=0, description="older samples than the EKF time are dropped, s")
+    align_timeout_s: float = Field(30.0, gt=0, description="start without GNSS after this long (dead reckoning from initial_position_m)")
+    initial_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial_position_std_m: float = Field(10.0, gt=0, description="position 1-sigma when aligned without GNSS, m")
+    initial_velocity_std_mps: float = Field(0.5, gt=0)
+    history_s: float = Field(180.0, gt=10, description="INS pose history kept for late fixes and MBES, s")
+
+
+class SubmapConfig(StrictModel):
+    assemble_duration_s: float = Field(60.0, gt=0, description="Table 2: submap assemble duration, s")
+    trim_edge_fraction: float = Field(0.1, ge=0, lt=0.5, description="fraction of beams dropped at each swath edge")
+    max_beam_angle_deg: float = Field(60.0, gt=0, le=90, description="beams beyond this angle from nadir dropped, deg")
+    voxel_size_m: float = Field(0.5, gt=0, description="voxel filter of stored submap points, m")
+    min_points: int = Field(200, ge=10, description="smaller submaps are not registered")
+    max_stored_submaps: int = Field(2000, ge=2, description="older point sets are freed (keyframes stay)")
+
+
+class RegistrationConfig(StrictModel):
+    backend: Literal["gicp", "kiss_icp"] = "gicp"
+    search_radius_m: float = Field(80.0, gt=0, description="Table 2: loop-closure search radius, m")
+    voxel_size_m: float = Field(1.5, gt=0, description="Table 2: box filter before registration, m")
+    max_iterations: int = Field(50, ge=1, description="Table 2: ICP iterations")
+    num_neighbors: int = Field(30, ge=5, description="Table 2: kNN for normals/covariances")
+    max_correspondence_m: float = Field(3.0, gt=0, description="correspondence distance, m")
+    min_overlap: float = Field(0.3, ge=0, le=1, description="fraction of source points with a target point within overlap_distance_m")
+    overlap_distance_m: float = Field(1.0, gt=0)
+    max_residual_m: float = Field(0.6, gt=0, description="RMS point-to-plane residual of overlapping points, m")
+    max_correction_m: float = Field(30.0, gt=0, description="larger corrections of the prior are rejected, m")
+    gate_chi2: float = Field(22.46, gt=0, description="Mahalanobis gate of the correction against the graph (chi2 6 dof, 99.9 %)")
+    information: Literal["hessian", "constant"] = "hessian"
+    info_translation: float = Field(1.0, gt=0, description="Table 2: ICP info (constant mode), 1/m^2")
+    info_rotation: float = Field(1.0, gt=0, description="Table 2: ICP info (constant mode), 1/rad^2")
+    hessian_scale: float = Field(0.05, gt=0, description="scales the registration Hessian (correlated point errors)")
+    floor_translation_std_m: float = Field(0.05, ge=0, description="added std of a registration (submap distortion), m")
+    floor_rotation_std_rad: float = Field(0.002, ge=0, description="added std of a registration, rad")
+    robust_kernel: Literal["cauchy", "huber", "none"] = "cauchy"
+    robust_k: float = Field(1.0, gt=0, description="kernel width on the whitened error")
+    max_candidates: int = Field(6, ge=1, description="nearest candidates tried per new submap")
+    num_threads: int = Field(1, ge=1)
+
+
+class GraphConfig(StrictModel):
+    ins_information: Literal["ekf", "constant"] = "ekf"
+    ins_info_translation: float = Field(0.3, gt=0, description="Table 2 (low-cost; high-cost 1): constant mode, 1/m^2")
+    ins_info_rotation: float = Field(1.0, gt=0, description="Table 2 (low-cost; high-cost 10): constant mode, 1/rad^2")
+    min_ins_translation_std_m: float = Field(1e-3, gt=0, description="floor of the INS edge std, m")
+    min_ins_rotation_std_rad: float = Field(1e-5, gt=0)
+    usbl_information: Literal["fix", "constant"] = "fix"
+    usbl_info_translation: float = Field(5.0, gt=0, description="Table 2: USBL info (constant mode), 1/m^2")
+    usbl_gate_chi2: float = Field(16.27, gt=0, description="Mahalanobis gate of a fix (chi2 3 dof, 99.9 %)")
+    usbl_gate_reopen: int = Field(5, ge=1, description="after this many consecutive gated fixes the next is accepted")
+    usbl_node_merge_s: float = Field(0.05, ge=0, description="a fix this close to a node attaches to it, s")
+    usbl_max_age_s: float = Field(120.0, gt=0, description="older fixes than now - this are dropped, s")
+    relinearize_threshold: float = Field(0.01, gt=0)
+    extra_update_iterations: int = Field(1, ge=0, description="Table 2 'update size' 1 (4): extra iSAM2 iterations after a non-adjacent factor")
+
+
+class NavConfig(StrictModel):
+    method: Literal["ins", "terrain", "coop"] = "coop"
+    sensor_profile: str = Field("", description="profile the EKF believes; '' = the scenario's")
+    ekf: EkfConfig = Field(default_factory=EkfConfig)
+    submap: SubmapConfig = Field(default_factory=SubmapConfig)
+    registration: RegistrationConfig = Field(default_factory=RegistrationConfig)
+    graph: GraphConfig = Field(default_factory=GraphConfig)
+    geometry: UuvGeometry = Field(default_factory=UuvGeometry)
+    publish_submap_clouds: bool = True
+
+    @field_validator("sensor_profile")
+    @classmethod
+    def _profile_from_scenario(cls, v: str, info: ValidationInfo) -> str:
+        if not v:
+            meta = (info.context or {}).get("scenario")
+            v = getattr(meta, "sensor_profile", "high-cost")
+        profile(v)  # unknown names fail validation here
+        return v
+
+    def yaw_drift_rps(self) -> float:
+        if self.ekf.yaw_drift_rps is not None:
+            return self.ekf.yaw_drift_rps
+        return profile(self.sensor_profile).ahrs.yaw_drift_rps

@@ -1,0 +1,266 @@
+"""NavCore: one navigation method (ins | terrain | coop) over the UUV sensor streams.
+
+  ins      the EKF alone; keyframes from the same odometry so trajectories compare
+  terrain  + MBES submap registration loop closures
+  coop     + loop closures + USBL absolute-position factors at their measured times
+
+`handle(kind, msg, now_ns)` takes a sensor message (kind: ahrs | dvl | depth | gnss |
+mbes | link) and returns the messages to publish as (topic template, message).
+Pure: no zenoh, no clock of its own; never sees ground truth.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+from gtsam.symbol_shorthand import X
+
+from coopnav.acoustic import usbl_fix
+from coopnav.geometry import set_vec
+from coopnav.schemas import msgs
+
+from . import messages as M
+from .config import NavConfig
+from .graph import PoseGraph
+from .ins import InsFrontEnd, sample_ns
+from .lie import adjoint, inv
+from .registration import Registrar
+from .submaps import Submap, SubmapBuilder
+
+POSE, KEYFRAMES, LOOPS, USBL, SUBMAPS, VIZ_POSE, VIZ_SUBMAP = (
+    "uuv/nav/{instance}/pose", "uuv/nav/{instance}/keyframes", "uuv/nav/{instance}/loop_closures",
+    "uuv/nav/{instance}/usbl_factors", "uuv/nav/{instance}/submaps", "uuv/nav/{instance}/viz/pose",
+    "uuv/nav/{instance}/viz/submap",
+)
+VIZ_POSE_PERIOD_NS = 500_000_000
+
+
+@dataclass
+class KeyframeInfo:
+    index: int
+    t_ns: int
+    T_ins: np.ndarray
+
+
+class NavCore:
+    def __init__(self, cfg: NavConfig):
+        self.cfg = cfg
+        self.method = cfg.method
+        self.ins = InsFrontEnd(cfg)
+        self.builder = SubmapBuilder(cfg.submap, cfg.geometry)
+        self.registrar = Registrar(cfg.registration)
+        self.graph: PoseGraph | None = None
+        self.keyframes: list[KeyframeInfo] = []
+        self.submaps: dict[int, Submap] = {}
+        self._pending_pings: list = []
+        self._pending_fixes: list = []
+        self._next_keyframe_ns = 0
+        self._latest_marginal = np.zeros((6, 6))
+        self._last_viz_ns = -VIZ_POSE_PERIOD_NS
+        self.counters: Counter[str] = Counter()
+        self.last_keyframe_ms = 0.0
+
+    # ------------------------------------------------------------------ entry point
+    def handle(self, kind: str, msg, now_ns: int = 0) -> list[tuple[str, object]]:
+        out: list[tuple[str, object]] = []
+        if kind == "ahrs":
+            if self.ins.on_ahrs(msg):
+                self._after_ins_step(out, now_ns)
+        elif kind == "dvl":
+            self.ins.on_dvl(msg)
+        elif kind == "depth":
+            self.ins.on_depth(msg)
+        elif kind == "gnss":
+            self.ins.on_gnss(msg)
+        elif kind == "mbes":
+            self._on_mbes(msg)
+        elif kind == "link":
+            self._on_link(msg, now_ns, out)
+        else:
+            self.counters[f"unknown_input:{kind}"] += 1
+        return out
+
+    def all_counters(self) -> dict[str, int]:
+        c = Counter(self.counters)
+        c.update(self.ins.counters)
+        c["rejected:mbes_beams"] = self.builder.projector.rejected_beams
+        c["ekf_outliers"] = self.ins.ekf.rejected_outliers
+        return dict(c)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_mbes(self, msg) -> None:
+        if len(msg.beam_angles_rad) != len(msg.ranges_m) or len(msg.ranges_m) == 0:
+            self.counters["rejected:mbes"] += 1
+            return
+        self._pending_pings.append(msg)
+
+    def _on_link(self, msg, now_ns: int, out) -> None:
+        if msg.kind != usbl_fix.KIND:
+            return
+        if self.method != "coop":
+            self.counters["usbl_fix_ignored"] += 1
+            return
+        try:
+            fix = usbl_fix.decode(msg.payload)
+        except ValueError:
+            self.counters["rejected:usbl_fix"] += 1
+            return
+        self.add_fix(fix, now_ns or msg.header.stamp_ns, out)
+
+    def add_fix(self, fix: usbl_fix.UsblFixPayload, now_ns: int, out) -> None:
+        """A USBL fix (transponder position in map, 3x3 covariance, measurement time)."""
+        if not (np.all(np.isfinite(fix.position)) and np.all(np.isfinite(fix.covariance))):
+            self.counters["rejected:usbl_fix"] += 1
+            return
+        self._pending_fixes.append((fix, now_ns))
+        self._drain_fixes(out)
+
+    # ------------------------------------------------------------------ per INS step
+    def _after_ins_step(self, out, now_ns: int) -> None:
+        t = self.ins.ekf.t_ns
+        if self.graph is None:
+            self._start_graph()
+        self._drain_pings()
+        if t >= self._next_keyframe_ns:
+            self._close_keyframe(out)
+        self._drain_fixes(out)
+        self._publish_pose(out)
+
+    def _start_graph(self) -> None:
+        t, T = self.ins.keyframe()
+        lever = np.array(self.cfg.geometry.usbl_transponder.position_m)
+        self.graph = PoseGraph(self.cfg.graph, self.cfg.registration, lever)
+        self.graph.initialize(t, T, self.ins.ekf.pose_xi_covariance())
+        self._latest_marginal = self.graph.marginal(X(0))
+        self.keyframes.append(KeyframeInfo(0, t, T))
+        self.builder.start(t)
+        self._next_keyframe_ns = t + int(self.cfg.submap.assemble_duration_s * 1e9)
+
+    def _drain_pings(self) -> None:
+        h = self.ins.history
+        keep = []
+        for ping in self._pending_pings:
+            t = sample_ns(ping)
+            if t > h.t_last:
+                keep.append(ping)
+            elif t < max(h.t_first, self.builder.t_start_ns or 0):
+                self.counters["stale:mbes"] += 1
+            else:
+                self.builder.add_ping(h.pose_at(t), ping.beam_angles_rad, ping.ranges_m, ping.max_range_m)
+        self._pending_pings = keep
+
+    def _drain_fixes(self, out) -> None:
+        if self.graph is None:
+            return
+        keep = []
+        for fix, now_ns in self._pending_fixes:
+            if fix.sample_ns > self.ins.history.t_last:
+                keep.append((fix, now_ns))  # measured after the INS time: wait for the INS
+                continue
+            r = self.graph.add_usbl_fix(fix.sample_ns, fix.ping_id, fix.position, fix.covariance,
+                                        max(now_ns, self.ins.ekf.t_ns), self.ins.history.relative,
+                                        self.ins.history.t_first)
+            self.counters[f"usbl:{r.status}"] += 1
+            ev = msgs.UsblFactorEvent(method=self.method, measured_ns=fix.sample_ns, ping_id=fix.ping_id,
+                                      status=r.status, mahalanobis=r.mahalanobis if np.isfinite(r.mahalanobis) else -1,
+                                      latency_s=max(0, now_ns - fix.sample_ns) * 1e-9)
+            set_vec(ev.position, fix.position)
+            out.append((USBL, ev))
+            if r.status == "used":
+                self._after_graph_update(out)
+        self._pending_fixes = keep
+
+    # ------------------------------------------------------------------ keyframes
+    def _close_keyframe(self, out) -> None:
+        t0 = time.perf_counter()
+        g = self.graph
+        k = len(self.keyframes)
+        t, T_ins = self.ins.keyframe()
+        self.keyframes.append(KeyframeInfo(k, t, T_ins))
+        sm = self.builder.close(k, t, T_ins)
+        g.add_keyframe(k, t, self.ins.history.relative)
+        self._next_keyframe_ns = t + int(self.cfg.submap.assemble_duration_s * 1e9)
+        if sm.num_points >= self.cfg.submap.min_points:
+            self.submaps[k] = sm
+            if self.method in ("terrain", "coop"):
+                self._register(sm, out)
+        self._bound_memory()
+        self.last_keyframe_ms = (time.perf_counter() - t0) * 1e3
+        T_opt = g.pose(X(k))
+        info = msgs.SubmapInfo(method=self.method, index=k, keyframe_ns=t, num_points=sm.num_points)
+        set_vec(info.centroid, sm.centroid_map(T_opt))
+        M.set_pose(info.keyframe_pose, T_opt)
+        out.append((SUBMAPS, info))
+        if self.cfg.publish_submap_clouds and sm.num_points:
+            out.append((VIZ_SUBMAP, M.viz_cloud(t, T_opt, sm.points)))
+        self._after_graph_update(out)
+
+    def candidates(self, sm: Submap) -> list[int]:
+        """Older submaps (not the predecessor) whose centroid is within the search radius, nearest first."""
+        g = self.graph
+        c_new = sm.centroid_map(g.pose(X(sm.index)))
+        found = []
+        for j, other in self.submaps.items():
+            if j >= sm.index - 1 or other.points is None:
+                continue
+            d = float(np.linalg.norm(other.centroid_map(g.pose(X(j))) - c_new))
+            if d <= self.cfg.registration.search_radius_m:
+                found.append((d, j))
+        return [j for _, j in sorted(found)[: self.cfg.registration.max_candidates]]
+
+    def _register(self, sm: Submap, out) -> None:
+        g = self.graph
+        for j in self.candidates(sm):
+            T_prior = inv(g.pose(X(j))) @ g.pose(X(sm.index))
+            a = self.registrar.register(self.submaps[j], sm, T_prior)
+            S_prior = g.relative_covariance(X(j), X(sm.index))
+            self.registrar.decide(a, T_prior, S_prior, sm.num_points, self.submaps[j].num_points,
+                                  self.cfg.submap.min_points)
+            self.counters[f"loop:{a.reason}"] += 1
+            if a.accepted:
+                g.add_loop_closure(j, sm.index, a.T, a.information)
+            out.append((LOOPS, M.loop_event(self.method, a, self.registrar.backend.name)))
+
+    def _bound_memory(self) -> None:
+        stored = [j for j, s in self.submaps.items() if s.points is not None]
+        for j in stored[: max(0, len(stored) - self.cfg.submap.max_stored_submaps)]:
+            self.submaps[j].points = None
+            self.registrar.forget(j)
+
+    def _after_graph_update(self, out) -> None:
+        g = self.graph
+        self._latest_marginal = g.marginal(g.latest()[1])
+        traj = msgs.KeyframeTrajectory(method=self.method, loop_closures=g.n_loops, usbl_factors=g.n_usbl,
+                                       update_ms=g.last_update_ms)
+        traj.header.frame_id = "map"
+        traj.header.sample_ns = self.ins.ekf.t_ns
+        for kf in self.keyframes:
+            m = traj.keyframes.add(index=kf.index, stamp_ns=kf.t_ns)
+            M.set_pose(m.pose, g.pose(X(kf.index)))
+            M.set_pose(m.ins_pose, kf.T_ins)
+        last = traj.keyframes[-1]
+        last.position_covariance.extend(g.marginal(X(self.keyframes[-1].index))[3:, 3:].reshape(-1).tolist())
+        out.append((KEYFRAMES, traj))
+
+    # ------------------------------------------------------------------ pose output
+    def corrected_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(pose, NavPose-order covariance): latest optimised node composed with INS motion since."""
+        e = self.ins.ekf
+        if self.method == "ins" or self.graph is None:
+            return e.pose(), e.pose_covariance()
+        t_l, k_l = self.graph.latest()
+        T_rel, S_rel = self.ins.history.relative_to_latest(t_l)
+        Ad = adjoint(inv(T_rel))
+        T = self.graph.pose(k_l) @ T_rel
+        return T, M.xi_to_navpose_cov(T, Ad @ self._latest_marginal @ Ad.T + S_rel)
+
+    def _publish_pose(self, out) -> None:
+        e = self.ins.ekf
+        T, cov = self.corrected_pose()
+        out.append((POSE, M.nav_pose(self.method, e.t_ns, T, cov, e.v, e.w, e.bottom_lock)))
+        if e.t_ns - self._last_viz_ns >= VIZ_POSE_PERIOD_NS:
+            self._last_viz_ns = e.t_ns
+            out.append((VIZ_POSE, M.viz_pose(e.t_ns, T)))

@@ -1,0 +1,235 @@
+"""GTSAM iSAM2 pose graph over keyframes X(k) and USBL nodes U(m) (paper Fig. 2).
+
+Nodes form one time-ordered chain joined by INS between-factors whose covariance is the
+EKF's covariance growth between the two times (PoseHistory.relative).  A USBL fix is
+applied at the time it was measured: if that time falls between two nodes, the INS
+edge joining them is removed and replaced by two edges through a new node U(m) at the
+fix time (late and out-of-order fixes included); a fix within usbl_node_merge_s of a
+node attaches to it.  USBL factors constrain the *transponder* position
+R * r_transponder + t (a lever-arm factor), with the fix's own 3x3 covariance.
+Loop closures are robust (Cauchy/Huber) between-factors.
+Pose3 noise is ordered rotation (rad) first, then translation (m).
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import U, X
+
+from coopnav.geometry import skew
+
+from .config import GraphConfig, RegistrationConfig
+from .lie import adjoint, inv
+
+Odometry = Callable[[int, int], tuple[np.ndarray, np.ndarray]]  # (t1, t2) -> (T_12, Sigma_12)
+
+
+def _pose3(T: np.ndarray) -> gtsam.Pose3:
+    return gtsam.Pose3(gtsam.Rot3(T[:3, :3]), gtsam.Point3(*T[:3, 3]))
+
+
+def _mat(p: gtsam.Pose3) -> np.ndarray:
+    return p.matrix()
+
+
+@dataclass
+class FixResult:
+    status: str  # "used" | "gated" | "duplicate" | "too_old"
+    mahalanobis: float = float("nan")
+    node: int = 0
+
+
+def transponder_factor(key: int, z: np.ndarray, lever: np.ndarray, model) -> gtsam.CustomFactor:
+    """Error R r + t - z of the transponder at lever arm r (body) against fix z (map)."""
+
+    def error(this, values, H):
+        T = values.atPose3(this.keys()[0])
+        R = T.rotation().matrix()
+        if H is not None:
+            H[0] = np.hstack([-R @ skew(lever), R])
+        return R @ lever + T.translation() - z
+
+    return gtsam.CustomFactor(model, [key], error)
+
+
+class PoseGraph:
+    def __init__(self, cfg: GraphConfig, reg_cfg: RegistrationConfig, transponder_lever: np.ndarray):
+        self.cfg = cfg
+        self.reg_cfg = reg_cfg
+        self.lever = np.asarray(transponder_lever, dtype=float)
+        p = gtsam.ISAM2Params()
+        p.setRelinearizeThreshold(cfg.relinearize_threshold)
+        p.relinearizeSkip = 1
+        self.isam = gtsam.ISAM2(p)
+        self.times: list[int] = []  # node times, sorted
+        self.keys: list[int] = []
+        self.edge_index: dict[tuple[int, int], int] = {}  # INS edge (key_a, key_b) -> factor index
+        self.estimate = gtsam.Values()
+        self.n_usbl_nodes = 0
+        self.n_loops = 0
+        self.n_usbl = 0
+        self._seen = deque(maxlen=4096)
+        self._consecutive_gated = 0
+        self.last_update_ms = 0.0
+
+    # ------------------------------------------------------------------ noise models
+    def _ins_model(self, S: np.ndarray):
+        c = self.cfg
+        if c.ins_information == "constant":
+            return gtsam.noiseModel.Diagonal.Precisions(np.array([c.ins_info_rotation] * 3 + [c.ins_info_translation] * 3))
+        floor = np.array([c.min_ins_rotation_std_rad**2] * 3 + [c.min_ins_translation_std_m**2] * 3)
+        return gtsam.noiseModel.Gaussian.Covariance(0.5 * (S + S.T) + np.diag(floor))
+
+    def _loop_model(self, info: np.ndarray):
+        base = gtsam.noiseModel.Gaussian.Information(0.5 * (info + info.T))
+        k = self.reg_cfg.robust_k
+        if self.reg_cfg.robust_kernel == "cauchy":
+            return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(k), base)
+        if self.reg_cfg.robust_kernel == "huber":
+            return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
+        return base
+
+    def _usbl_model(self, cov: np.ndarray):
+        if self.cfg.usbl_information == "constant":
+            return gtsam.noiseModel.Isotropic.Precision(3, self.cfg.usbl_info_translation)
+        return gtsam.noiseModel.Gaussian.Covariance(0.5 * (cov + cov.T) + np.eye(3) * 1e-8)
+
+    # ------------------------------------------------------------------ updates
+    def _update(self, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, remove: list[int] = (), extra: int = 0) -> list[int]:
+        import time
+
+        t0 = time.perf_counter()
+        res = self.isam.update(g, v, list(remove))
+        idx = list(res.getNewFactorsIndices())
+        for _ in range(extra):
+            self.isam.update()
+        self.estimate = self.isam.calculateEstimate()
+        self.last_update_ms = (time.perf_counter() - t0) * 1e3
+        return idx
+
+    def initialize(self, t_ns: int, T0: np.ndarray, S0: np.ndarray) -> int:
+        g = gtsam.NonlinearFactorGraph()
+        floor = np.diag([1e-10] * 3 + [1e-6] * 3)
+        g.add(gtsam.PriorFactorPose3(X(0), _pose3(T0), gtsam.noiseModel.Gaussian.Covariance(S0 + floor)))
+        v = gtsam.Values()
+        v.insert(X(0), _pose3(T0))
+        self._update(g, v)
+        self.times, self.keys = [t_ns], [X(0)]
+        return X(0)
+
+    def _insert_node(self, i: int, t_ns: int, key: int) -> None:
+        self.times.insert(i, t_ns)
+        self.keys.insert(i, key)
+
+    def _chain(self, g: gtsam.NonlinearFactorGraph, edges: list, ka: int, kb: int, ta: int, tb: int, odo: Odometry):
+        T, S = odo(ta, tb)
+        g.add(gtsam.BetweenFactorPose3(ka, kb, _pose3(T), self._ins_model(S)))
+        edges.append((ka, kb))
+        return T
+
+    def _commit_edges(self, edges: list, indices: list[int], offset: int = 0) -> None:
+        for e, i in zip(edges, indices[offset : offset + len(edges)], strict=True):
+            self.edge_index[e] = i
+
+    def add_keyframe(self, k: int, t_ns: int, odo: Odometry) -> None:
+        """X(k) after the latest node, joined by the INS motion since it."""
+        g, v, edges = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
+        ka, ta = self.keys[-1], self.times[-1]
+        T = self._chain(g, edges, ka, X(k), ta, t_ns, odo)
+        v.insert(X(k), _pose3(self.pose(ka) @ T))
+        self._commit_edges(edges, self._update(g, v))
+        self.times.append(t_ns)
+        self.keys.append(X(k))
+
+    def add_loop_closure(self, k_target: int, k_source: int, T_meas: np.ndarray, info: np.ndarray) -> None:
+        g = gtsam.NonlinearFactorGraph()
+        g.add(gtsam.BetweenFactorPose3(X(k_target), X(k_source), _pose3(T_meas), self._loop_model(info)))
+        self._update(g, gtsam.Values(), extra=self.cfg.extra_update_iterations)
+        self.n_loops += 1
+
+    # ------------------------------------------------------------------ USBL
+    def add_usbl_fix(self, t_ns: int, ping_id: int, z: np.ndarray, cov: np.ndarray, now_ns: int, odo: Odometry,
+                     t_oldest_odometry: int) -> FixResult:
+        c = self.cfg
+        ident = (int(ping_id), int(t_ns))
+        if ident in self._seen:
+            return FixResult("duplicate")
+        self._seen.append(ident)
+        if t_ns < self.times[0] or t_ns < now_ns - c.usbl_max_age_s * 1e9 or t_ns < t_oldest_odometry:
+            return FixResult("too_old")
+        i = bisect.bisect_right(self.times, t_ns) - 1  # node A at or before the fix
+        ta, ka = self.times[i], self.keys[i]
+        has_b = i + 1 < len(self.times)
+        merge = int(c.usbl_node_merge_s * 1e9)
+        if t_ns - ta <= merge:
+            attach = ka
+        elif has_b and self.times[i + 1] - t_ns <= merge:
+            attach = ka = self.keys[i + 1]
+        else:
+            attach = None
+        if attach is not None:
+            T_pred, S_pose = self.pose(attach), self.marginal(attach)
+        else:
+            T_ab, S_ab = odo(ta, t_ns)
+            T_pred = self.pose(ka) @ T_ab
+            Ad = adjoint(inv(T_ab))
+            S_pose = Ad @ self.marginal(ka) @ Ad.T + S_ab
+        # Gate: innovation of the transponder position against the graph's prediction.
+        R = T_pred[:3, :3]
+        Hx = np.hstack([-R @ skew(self.lever), R])
+        nu = z - (R @ self.lever + T_pred[:3, 3])
+        S = Hx @ S_pose @ Hx.T + cov
+        d2 = float(nu @ np.linalg.solve(S, nu))
+        if d2 > c.usbl_gate_chi2:
+            self._consecutive_gated += 1
+            if self._consecutive_gated < c.usbl_gate_reopen:
+                return FixResult("gated", d2)
+        self._consecutive_gated = 0
+        g, v, edges, remove = gtsam.NonlinearFactorGraph(), gtsam.Values(), [], []
+        if attach is None:
+            key = U(self.n_usbl_nodes)
+            self.n_usbl_nodes += 1
+            self._chain(g, edges, ka, key, ta, t_ns, odo)
+            if has_b:
+                kb, tb = self.keys[i + 1], self.times[i + 1]
+                remove.append(self.edge_index.pop((ka, kb)))
+                self._chain(g, edges, key, kb, t_ns, tb, odo)
+            v.insert(key, _pose3(T_pred))
+            self._insert_node(i + 1, t_ns, key)
+            attach = key
+        g.add(transponder_factor(attach, np.asarray(z, float), self.lever, self._usbl_model(cov)))
+        self._commit_edges(edges, self._update(g, v, remove, extra=self.cfg.extra_update_iterations))
+        self.n_usbl += 1
+        return FixResult("used", d2, attach)
+
+    # ------------------------------------------------------------------ queries
+    def pose(self, key: int) -> np.ndarray:
+        return _mat(self.estimate.atPose3(key))
+
+    def marginal(self, key: int) -> np.ndarray:
+        return np.asarray(self.isam.marginalCovariance(key))
+
+    def relative_covariance(self, ka: int, kb: int) -> np.ndarray:
+        """Covariance of T_a^-1 T_b ([rot, trans], right perturbation) from the joint marginal."""
+        jm = self.isam.jointMarginalCovariance([ka, kb])
+        Saa, Sab, Sbb = jm.at(ka, ka), jm.at(ka, kb), jm.at(kb, kb)
+        Ad = adjoint(inv(inv(self.pose(ka)) @ self.pose(kb)))
+        J = np.hstack([-Ad, np.eye(6)])
+        S = np.block([[Saa, Sab], [Sab.T, Sbb]])
+        return J @ S @ J.T
+
+    def latest(self) -> tuple[int, int]:
+        return self.times[-1], self.keys[-1]
+
+    def node_before(self, t_ns: int) -> tuple[int, int]:
+        i = max(0, bisect.bisect_right(self.times, t_ns) - 1)
+        return self.times[i], self.keys[i]
+
+    def keyframe_keys(self) -> list[tuple[int, int]]:
+        return [(t, k) for t, k in zip(self.times, self.keys, strict=True) if gtsam.Symbol(k).chr() == ord("x")]

@@ -1,0 +1,135 @@
+"""INS pose history: poses at AHRS rate and the covariance of the motion between any two times.
+
+The EKF clones its pose at every keyframe, so within one epoch (keyframe k to k+1) each
+sample carries Sigma_e(t), the covariance of T_k^-1 T(t).  For t1 < t2 in one epoch,
+with independent increments, Sigma_e(t2) = A Sigma_e(t1) A^T + Sigma(t1->t2),
+A = Ad(T_12^-1), which gives Sigma(t1->t2); across epochs the segments compose.
+Used for MBES ping poses and for splitting INS edges at USBL fix times.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .lie import adjoint, interpolate, inv, sym_psd
+
+
+@dataclass
+class _Epoch:
+    t_start: int
+    t: list[int] = field(default_factory=list)
+    T: list[np.ndarray] = field(default_factory=list)
+    S: list[np.ndarray] = field(default_factory=list)
+    closed: bool = False
+
+
+def compose(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(T_a, S_a) then (T_b, S_b): relative pose T_a T_b and its covariance."""
+    A = adjoint(inv(b[0]))
+    return a[0] @ b[0], A @ a[1] @ A.T + b[1]
+
+
+class PoseHistory:
+    def __init__(self, floor_var: np.ndarray | None = None):
+        self.epochs: list[_Epoch] = []
+        self.floor_var = floor_var if floor_var is not None else np.array([1e-12] * 3 + [1e-10] * 3)
+
+    # ------------------------------------------------------------------ writing
+    def start_epoch(self, t_ns: int, T: np.ndarray) -> None:
+        """A keyframe at t_ns: the current epoch ends here and a new one starts."""
+        if self.epochs:
+            self.epochs[-1].closed = True
+        e = _Epoch(t_ns)
+        e.t.append(t_ns)
+        e.T.append(T.copy())
+        e.S.append(np.zeros((6, 6)))
+        self.epochs.append(e)
+
+    def record(self, t_ns: int, T: np.ndarray, S_rel: np.ndarray) -> None:
+        e = self.epochs[-1]
+        if t_ns < e.t[-1]:
+            return
+        if t_ns == e.t[-1]:
+            e.T[-1], e.S[-1] = T.copy(), S_rel.copy()
+        else:
+            e.t.append(t_ns)
+            e.T.append(T.copy())
+            e.S.append(S_rel.copy())
+
+    def prune(self, t_min_ns: int) -> None:
+        """Drop whole epochs that ended before t_min_ns (bounded memory)."""
+        while len(self.epochs) > 1 and self.epochs[1].t_start <= t_min_ns:
+            self.epochs.pop(0)
+
+    # ------------------------------------------------------------------ reading
+    @property
+    def t_first(self) -> int:
+        return self.epochs[0].t[0] if self.epochs else 0
+
+    @property
+    def t_last(self) -> int:
+        return self.epochs[-1].t[-1] if self.epochs else 0
+
+    def covers(self, t_ns: int) -> bool:
+        return bool(self.epochs) and self.t_first <= t_ns <= self.t_last
+
+    def _epoch_index(self, t_ns: int) -> int:
+        starts = [e.t_start for e in self.epochs]
+        return max(0, bisect.bisect_right(starts, t_ns) - 1)
+
+    def _at(self, ei: int, t_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        e = self.epochs[ei]
+        i = bisect.bisect_left(e.t, t_ns)
+        if i <= 0:
+            return e.T[0], e.S[0]
+        if i >= len(e.t):
+            return e.T[-1], e.S[-1]
+        t0, t1 = e.t[i - 1], e.t[i]
+        a = (t_ns - t0) / (t1 - t0)
+        return interpolate(e.T[i - 1], e.T[i], a), (1 - a) * e.S[i - 1] + a * e.S[i]
+
+    def pose_at(self, t_ns: int) -> np.ndarray:
+        return self._at(self._epoch_index(t_ns), t_ns)[0]
+
+    def _within(self, ei: int, t1: int, t2: int) -> tuple[np.ndarray, np.ndarray]:
+        T1, S1 = self._at(ei, t1)
+        T2, S2 = self._at(ei, t2)
+        T12 = inv(T1) @ T2
+        A = adjoint(inv(T12))
+        return T12, S2 - A @ S1 @ A.T
+
+    def relative_to_latest(self, t1: int) -> tuple[np.ndarray, np.ndarray]:
+        """relative(t1, t_last), cheap when called repeatedly with the same t1 (pose output at AHRS rate)."""
+        cur = self.epochs[-1]
+        if t1 >= cur.t_start:
+            key = (t1, len(self.epochs), id(cur))
+            if getattr(self, "_cache_key", None) != key:
+                self._cache_key, self._cache = key, self._at(len(self.epochs) - 1, t1)
+            T1, S1 = self._cache
+            T12 = inv(T1) @ cur.T[-1]
+            A = adjoint(inv(T12))
+            S = S1 if not S1.any() else A @ S1 @ A.T
+            return T12, 0.5 * (cur.S[-1] - S + (cur.S[-1] - S).T) + np.diag(self.floor_var)
+        key = (t1, cur.t_start, "base")
+        if getattr(self, "_cache_key", None) != key:
+            self._cache_key, self._cache = key, self.relative(t1, cur.t_start)
+        T, S = compose(self._cache, (inv(cur.T[0]) @ cur.T[-1], cur.S[-1]))
+        return T, 0.5 * (S + S.T)
+
+    def relative(self, t1: int, t2: int) -> tuple[np.ndarray, np.ndarray]:
+        """INS relative pose T(t1)^-1 T(t2) and the 6x6 covariance ([phi, rho]) of the motion."""
+        if t2 < t1:
+            raise ValueError("relative() needs t1 <= t2")
+        e1, e2 = self._epoch_index(t1), self._epoch_index(t2)
+        if e1 == e2:
+            T, S = self._within(e1, t1, t2)
+        else:
+            T, S = self._within(e1, t1, self.epochs[e1].t[-1])
+            for ei in range(e1 + 1, e2 + 1):
+                end = t2 if ei == e2 else self.epochs[ei].t[-1]
+                T_end, S_end = self._at(ei, end)
+                T, S = compose((T, S), (inv(self.epochs[ei].T[0]) @ T_end, S_end))
+        return T, sym_psd(S, self.floor_var)

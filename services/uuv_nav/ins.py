@@ -1,0 +1,157 @@
+"""INS front end: sensor messages -> EKF, with alignment, NaN rejection and the pose history.
+
+Every sensor sample is checked (finite, sane) before it touches the filter; rejected
+samples are counted by reason.  Samples are processed at their sample time; a sample
+older than the filter by more than max_sample_age_s is dropped (counted), a slightly
+older one is applied at the filter time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+
+from coopnav.geometry import quat, quat_to_rot, vec
+
+from .config import NavConfig
+from .ekf import InsEkf
+from .history import PoseHistory
+
+
+def sample_ns(msg) -> int:
+    return int(msg.header.sample_ns or msg.header.stamp_ns)
+
+
+def _finite(*xs) -> bool:
+    return all(math.isfinite(x) if isinstance(x, float) else bool(np.isfinite(x).all()) for x in xs)
+
+
+class InsFrontEnd:
+    def __init__(self, cfg: NavConfig):
+        self.cfg = cfg
+        self.ekf = InsEkf(cfg.ekf, cfg.geometry, cfg.yaw_drift_rps())
+        self.history = PoseHistory()
+        self.counters: Counter[str] = Counter()
+        self._last_ahrs: tuple[np.ndarray, float] | None = None
+        self._last_depth: float | None = None
+        self._first_ns: int | None = None
+        self.last_dvl_lock = True
+
+    @property
+    def aligned(self) -> bool:
+        return self.ekf.aligned
+
+    def _reject(self, what: str) -> None:
+        self.counters[f"rejected:{what}"] += 1
+
+    def _advance(self, t_ns: int, what: str) -> bool:
+        """Predict to t_ns; False if the sample is too old to use."""
+        if self._first_ns is None:
+            self._first_ns = t_ns
+        if not self.ekf.aligned:
+            return False
+        if t_ns < self.ekf.t_ns - self.cfg.ekf.max_sample_age_s * 1e9:
+            self.counters[f"stale:{what}"] += 1
+            return False
+        self.ekf.predict(t_ns)
+        return True
+
+    # ------------------------------------------------------------------ sensors
+    def on_ahrs(self, msg) -> bool:
+        """True when the filter pose was updated (publish a pose)."""
+        t = sample_ns(msg)
+        q, w = quat(msg.orientation), vec(msg.angular_velocity)
+        if not _finite(q, w, msg.orientation_std_rad, msg.angular_velocity_std) or abs(np.linalg.norm(q) - 1) > 1e-3:
+            self._reject("ahrs")
+            return False
+        R_s = quat_to_rot(q / np.linalg.norm(q))
+        self._last_ahrs = (R_s, msg.orientation_std_rad)
+        if not self.ekf.aligned:
+            self._try_align_without_gnss(t)
+            return False
+        if not self._advance(t, "ahrs"):
+            return False
+        self.ekf.update_ahrs(R_s, w, msg.orientation_std_rad, msg.angular_velocity_std)
+        self._record()
+        return True
+
+    def on_dvl(self, msg) -> None:
+        t = sample_ns(msg)
+        if not msg.bottom_lock:
+            self.counters["dvl_no_lock"] += 1
+            if self._advance(t, "dvl"):
+                self.ekf.dvl_lost()
+            self.last_dvl_lock = False
+            return
+        v = vec(msg.velocity)
+        if not _finite(v, msg.velocity_std_mps) or np.linalg.norm(v) > 10.0:
+            self._reject("dvl")
+            return
+        if self._advance(t, "dvl"):
+            if not self.ekf.update_dvl(v, msg.velocity_std_mps):
+                self.counters["outlier:dvl"] += 1
+            self.last_dvl_lock = True
+
+    def on_depth(self, msg) -> None:
+        t = sample_ns(msg)
+        if not _finite(msg.depth_m, msg.std_m) or not -5.0 < msg.depth_m < 11000.0:
+            self._reject("depth")
+            return
+        self._last_depth = msg.depth_m
+        if self._advance(t, "depth") and not self.ekf.update_depth(msg.depth_m, msg.std_m):
+            self.counters["outlier:depth"] += 1
+
+    def on_gnss(self, msg) -> None:
+        if not msg.valid:
+            return
+        t = sample_ns(msg)
+        pos = vec(msg.position_map)
+        if not _finite(pos, msg.horizontal_std_m):
+            self._reject("gnss")
+            return
+        if not self.ekf.aligned:
+            self._align(t, pos[:2], msg.horizontal_std_m)
+            return
+        if self._advance(t, "gnss") and not self.ekf.update_gnss(pos[:2], msg.horizontal_std_m):
+            self.counters["outlier:gnss"] += 1
+
+    # ------------------------------------------------------------------ alignment
+    def _align(self, t_ns: int, antenna_xy: np.ndarray | None, std_xy: float) -> None:
+        if self._last_ahrs is None:
+            return
+        R_s, att_std = self._last_ahrs
+        e = self.ekf
+        R_b = R_s @ e.R_ahrs.T
+        p = np.array(self.cfg.ekf.initial_position_m, dtype=float)
+        pos_std = np.full(3, self.cfg.ekf.initial_position_std_m)
+        if antenna_xy is not None:
+            p[:2] = antenna_xy - (R_b @ e.r_gnss)[:2]
+            pos_std[:2] = max(std_xy, self.cfg.ekf.min_gnss_std_m)
+        if self._last_depth is not None:
+            p[2] = self._last_depth - (R_b @ e.r_depth)[2]
+            pos_std[2] = 0.2
+        e.align(t_ns, R_b, p, pos_std, max(att_std, self.cfg.ekf.min_orientation_std_rad))
+        self.counters["aligned_with_gnss" if antenna_xy is not None else "aligned_without_gnss"] += 1
+        self.history.start_epoch(t_ns, e.pose())
+
+    def _try_align_without_gnss(self, t_ns: int) -> None:
+        if self._first_ns is None:
+            self._first_ns = t_ns
+        if t_ns - self._first_ns > self.cfg.ekf.align_timeout_s * 1e9:
+            self._align(t_ns, None, math.inf)
+
+    # ------------------------------------------------------------------ keyframes
+    def _record(self) -> None:
+        T_rel, S_rel = self.ekf.relative_since_clone()
+        self.history.record(self.ekf.t_ns, self.ekf.pose(), S_rel)
+        self.history.prune(self.ekf.t_ns - int(self.cfg.ekf.history_s * 1e9))
+
+    def keyframe(self) -> tuple[int, np.ndarray]:
+        """Clone the pose now (a keyframe); returns (time, INS pose)."""
+        self._record()
+        self.ekf.reset_clone()
+        t, T = self.ekf.t_ns, self.ekf.pose()
+        self.history.start_epoch(t, T)
+        return t, T

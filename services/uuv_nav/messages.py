@@ -1,0 +1,70 @@
+"""Core results -> coopnav.v1 / foxglove messages (the forms published by uuv_nav)."""
+
+from __future__ import annotations
+
+import foxglove.messages as fm
+import numpy as np
+
+from coopnav.geometry import rot_to_quat, set_quat, set_vec
+from coopnav.schemas import msgs
+
+
+def set_pose(msg, T: np.ndarray) -> None:
+    set_vec(msg.position, T[:3, 3])
+    set_quat(msg.orientation, rot_to_quat(T[:3, :3]))
+
+
+def xi_to_navpose_cov(T: np.ndarray, S_xi: np.ndarray) -> np.ndarray:
+    """[phi, rho(body)] covariance -> NavPose order [x, y, z (map), roll, pitch, yaw (body)]."""
+    J = np.zeros((6, 6))
+    J[0:3, 3:6] = T[:3, :3]
+    J[3:6, 0:3] = np.eye(3)
+    return J @ S_xi @ J.T
+
+
+def nav_pose(method: str, t_ns: int, T: np.ndarray, cov_navpose: np.ndarray, v_body, w_body, lock: bool):
+    m = msgs.NavPose(method=method, bottom_lock=lock)
+    m.header.sample_ns = t_ns
+    m.header.frame_id = "map"
+    set_pose(m.pose, T)
+    set_vec(m.velocity_body, v_body)
+    set_vec(m.angular_velocity_body, w_body)
+    m.covariance.extend(np.asarray(cov_navpose, dtype=float).reshape(-1).tolist())
+    return m
+
+
+def _stamp(t_ns: int) -> fm.Timestamp:
+    return fm.Timestamp(int(t_ns // 1_000_000_000), int(t_ns % 1_000_000_000))
+
+
+def _fx_pose(T: np.ndarray) -> fm.Pose:
+    q = rot_to_quat(T[:3, :3])
+    p = T[:3, 3]
+    return fm.Pose(
+        position=fm.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+        orientation=fm.Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])),
+    )
+
+
+def viz_pose(t_ns: int, T: np.ndarray) -> fm.PoseInFrame:
+    return fm.PoseInFrame(timestamp=_stamp(t_ns), frame_id="map", pose=_fx_pose(T))
+
+
+def viz_cloud(t_ns: int, T_keyframe: np.ndarray, points_local: np.ndarray) -> fm.PointCloud:
+    """Submap points in its keyframe frame, placed by the keyframe's (optimised) pose."""
+    pts = np.ascontiguousarray(points_local, dtype="<f4")
+    fields = [fm.PackedElementField(name=n, offset=4 * i, type=fm.PackedElementFieldNumericType.Float32)
+              for i, n in enumerate("xyz")]
+    return fm.PointCloud(timestamp=_stamp(t_ns), frame_id="map", pose=_fx_pose(T_keyframe), point_stride=12,
+                         fields=fields, data=pts.tobytes())
+
+
+def loop_event(method: str, a, backend: str):
+    m = msgs.LoopClosureEvent(
+        method=method, source_index=a.source, target_index=a.target, accepted=a.accepted, reason=a.reason,
+        backend=backend, overlap=a.overlap, residual_m=a.residual_m if np.isfinite(a.residual_m) else -1.0,
+        prior_mahalanobis=a.mahalanobis if np.isfinite(a.mahalanobis) else -1.0, time_ms=a.time_ms,
+    )
+    set_pose(m.correction, a.T)
+    m.information.extend(np.asarray(a.information, dtype=float).reshape(-1).tolist())
+    return m
