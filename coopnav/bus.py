@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from contextlib import contextmanager
 
 import zenoh
@@ -38,11 +39,24 @@ def open_session(endpoint: str | None = None, mode: str = "client", listen: list
         conf = make_config("router", connect=[endpoint] if endpoint else None, listen=listen)
     else:
         conf = make_config("client", connect=[endpoint or router_endpoint()])
-    session = zenoh.open(conf)
+    session = _open_with_retry(conf, retry=mode == "client")
     try:
         yield session
     finally:
         session.close()
+
+
+def _open_with_retry(conf: zenoh.Config, retry: bool, timeout_s: float | None = None) -> zenoh.Session:
+    """A client may start before its router listens (launch order, restarts): retry a while."""
+    timeout_s = float(os.environ.get("COOPNAV_CONNECT_TIMEOUT", "10")) if timeout_s is None else timeout_s
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError:
+            if not retry or time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
 
 
 def encoding_for(type_name: str) -> zenoh.Encoding:

@@ -49,8 +49,6 @@ class LockstepGate:
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._alive.add(node)
-                # A (re)started node restarts from "nothing processed" until it reports.
-                self._processed.pop(node, None)
             else:
                 self._alive.discard(node)
             self._cond.notify_all()
@@ -61,9 +59,11 @@ class LockstepGate:
 
     def _laggard(self, now_ns: int) -> str | None:
         for node in sorted(self._alive):
-            if node == self.self_id or not self._lockstep.get(node, True):
+            # Nodes publish a status before their liveliness token; alive peers that never
+            # report (the router) are not lock-step participants.
+            if node == self.self_id or not self._lockstep.get(node, False):
                 continue
-            if now_ns - self._processed.get(node, -(2**62)) > self.max_lag_ns:
+            if now_ns - self._processed[node] > self.max_lag_ns:
                 return node
         return None
 

@@ -1,0 +1,93 @@
+"""The launch manifest: which processes a scenario runs, how, and in what order.
+
+Both launchers read it: the local supervisor (`coopnav up`) and systemd
+(`coopnav@<node>.service` runs `coopnav node <node>`, which builds the same
+command line from the same scenario file).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from dataclasses import dataclass, field
+
+from coopnav import ROOT
+from coopnav.config import ConfigError, NodeLaunch, Scenario, build_config
+
+RECORDER = "recorder"
+CLOCK_SOURCE = "sim"
+
+
+@dataclass
+class NodePlan:
+    node_id: str
+    service: str
+    instance: str
+    launch: NodeLaunch
+    after: list[str] = field(default_factory=list)
+
+    def argv(self, scenario_file: str, router: str, extra_sets: list[str] = ()) -> list[str]:
+        cmd = [sys.executable, "-m", module_of(self.service), "--scenario", scenario_file, "--router", router]
+        if self.instance:
+            cmd += ["--instance", self.instance]
+        for s in extra_sets:
+            cmd += ["--set", s]
+        return cmd
+
+
+def module_of(service: str) -> str:
+    """services/<name>/ normally; a dotted module path runs a test-suite service."""
+    return service if "." in service else f"services.{service}"
+
+
+def service_spec(service: str):
+    """The ServiceSpec a service declares in services/<name>/__main__.py."""
+    if "." in service and str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))  # test-suite services live in the repository
+    try:
+        name = module_of(service)
+        module = importlib.import_module(name if "." in service else f"{name}.__main__")
+    except ModuleNotFoundError as e:
+        raise ConfigError(f"unknown service {service!r} (no services/{service}): {e}") from None
+    return module.SPEC
+
+
+def plan(scenario: Scenario) -> list[NodePlan]:
+    """Enabled nodes in start order: recorder first, the clock source last, `after` respected."""
+    nodes = {nid: n for nid, n in scenario.nodes.items() if n.enabled}
+    plans: dict[str, NodePlan] = {}
+    for nid, n in nodes.items():
+        after = [a for a in n.after if a in nodes]
+        missing = [a for a in n.after if a not in scenario.nodes]
+        if missing:
+            raise ConfigError(f"{scenario.path}: nodes.{nid}.after: unknown node {missing[0]!r}")
+        if nid != RECORDER and RECORDER in nodes and RECORDER not in after:
+            after.append(RECORDER)
+        if nid == CLOCK_SOURCE:
+            after = sorted(set(after) | (set(nodes) - {nid}))
+        plans[nid] = NodePlan(nid, n.service, n.instance, n, after)
+    order: list[NodePlan] = []
+    state: dict[str, int] = {}
+
+    def visit(nid: str, path: list[str]) -> None:
+        if state.get(nid) == 2:
+            return
+        if state.get(nid) == 1:
+            raise ConfigError(f"{scenario.path}: nodes.{nid}.after: dependency cycle {' -> '.join([*path, nid])}")
+        state[nid] = 1
+        for dep in plans[nid].after:
+            visit(dep, [*path, nid])
+        state[nid] = 2
+        order.append(plans[nid])
+
+    for nid in sorted(plans, key=lambda n: (n == CLOCK_SOURCE, n != RECORDER, n)):
+        visit(nid, [])
+    return order
+
+
+def validate(scenario: Scenario) -> list[NodePlan]:
+    """Validate every node's config before anything starts (raises ConfigError)."""
+    plans = plan(scenario)
+    for p in plans:
+        build_config(service_spec(p.service).config, scenario, p.node_id)
+    return plans

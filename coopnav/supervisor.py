@@ -1,0 +1,305 @@
+"""`coopnav up`: a local, systemd-like supervisor for one scenario run.
+
+Starts the router, then every node of the scenario as its own process in
+dependency order (waiting for each one's liveliness token), uploads and starts
+the mission over MAVLink as a ground station, lets the simulator run, restarts
+crashed nodes (on-failure, with back-off and a burst limit), and stops
+everything in reverse order when the scenario completes or on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import zenoh
+
+from coopnav import ROOT, bus, schemas, tomlw
+from coopnav.config import Scenario, StrictModel, load_scenario
+from coopnav.launch import NodePlan, validate
+from coopnav.node import Node, ServiceSpec
+
+log = logging.getLogger("supervisor")
+
+SUPERVISOR_SPEC = ServiceSpec(
+    name="supervisor",
+    side="sys",
+    config=StrictModel,
+    publishes=("sys/events", "sys/status/{node}"),
+    subscribes=("sim/status", "uuv/autopilot/status"),
+    lockstep=False,
+)
+
+
+@dataclass
+class Child:
+    plan: NodePlan
+    argv: list[str]
+    log_path: Path
+    proc: subprocess.Popen | None = None
+    restarts: list[float] = field(default_factory=list)
+    next_start: float = 0.0
+    gave_up: bool = False
+
+
+class RunFailed(Exception):
+    pass
+
+
+class Supervisor:
+    def __init__(self, scenario: Scenario, out_dir: Path, port: int, quiet: bool = False, ready_timeout_s: float = 60):
+        self.scenario = scenario
+        self.out = out_dir
+        self.port = port
+        self.router = f"tcp/127.0.0.1:{port}"
+        self.quiet = quiet
+        self.ready_timeout_s = ready_timeout_s
+        self.stop = threading.Event()
+        self.alive: set[str] = set()
+        self._alive_lock = threading.Lock()
+        self.children: list[Child] = []
+        self.router_proc: subprocess.Popen | None = None
+        self.sim_time_s = 0.0
+        self.rtf = 0.0
+        self.finished = False
+        self.mission_complete = False
+        self.scenario_file = str(out_dir / "scenario.toml")
+
+    # ------------------------------------------------------------------ processes
+    def _env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env["COOPNAV_ROUTER"] = self.router
+        env["COOPNAV_RUN_DIR"] = str(self.out)
+        env["PYTHONUNBUFFERED"] = "1"
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH", "")]))
+        return env
+
+    def _spawn(self, argv: list[str], log_path: Path) -> subprocess.Popen:
+        logf = open(log_path, "ab")  # noqa: SIM115 - owned by the child
+        try:
+            return subprocess.Popen(
+                argv, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=self._env(), start_new_session=True
+            )
+        finally:
+            logf.close()
+
+    def _start_router(self) -> None:
+        argv = [sys.executable, "-m", "services.router", "--listen", self.router]
+        self.router_proc = self._spawn(argv, self.out / "logs" / "router.log")
+
+    def _start_child(self, child: Child) -> None:
+        child.proc = self._spawn(child.argv, child.log_path)
+        self.event(child.plan.node_id, "start", pid=child.proc.pid)
+
+    @staticmethod
+    def _terminate(proc: subprocess.Popen | None, grace_s: float = 5.0) -> int | None:
+        if proc is None or proc.poll() is not None:
+            return None if proc is None else proc.returncode
+        proc.send_signal(signal.SIGTERM)
+        try:
+            return proc.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            return proc.wait()
+
+    # ------------------------------------------------------------------ bus side
+    def event(self, node_id: str, kind: str, exit_code: int = 0, pid: int = 0, detail: str = "") -> None:
+        log.info("%s %s %s", node_id, kind, detail)
+        if getattr(self, "node", None) is None:
+            return
+        ev = schemas.msgs.SupervisorEvent(node=node_id, event=kind, exit_code=exit_code, pid=pid, detail=detail)
+        ev.header.stamp_ns = self.node.now_ns or 1
+        self.node.publish("sys/events", ev)
+
+    def _on_alive(self, sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self._alive_lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(name)
+            else:
+                self.alive.discard(name)
+
+    def _on_sim_status(self, st) -> None:
+        self.sim_time_s = st.header.stamp_ns / 1e9
+        self.rtf = st.real_time_factor
+        self.finished = self.finished or st.finished
+
+    def _on_autopilot(self, st) -> None:
+        self.mission_complete = self.mission_complete or st.mission_complete
+
+    def wait_alive(self, node_id: str, timeout_s: float, proc: subprocess.Popen | None = None) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and not self.stop.is_set():
+            with self._alive_lock:
+                if node_id in self.alive:
+                    return
+            if proc is not None and proc.poll() is not None:
+                raise RunFailed(f"{node_id} exited with code {proc.returncode} before it was ready (see logs/{node_id}.log)")
+            time.sleep(0.02)
+        if not self.stop.is_set():
+            raise RunFailed(f"{node_id} not alive after {timeout_s:.0f} s (see logs/{node_id}.log)")
+
+    # ------------------------------------------------------------------ run
+    def prepare(self) -> list[NodePlan]:
+        plans = validate(self.scenario)
+        (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        raw = self.scenario.model_dump(mode="json", exclude={"path"})
+        Path(self.scenario_file).write_text(tomlw.dumps(raw))
+        for p in plans:
+            sets = [f"path={self.out / 'run.mcap'}"] if p.service == "recorder" else []
+            self.children.append(
+                Child(p, p.argv(self.scenario_file, self.router, sets), self.out / "logs" / f"{p.node_id}.log")
+            )
+        return plans
+
+    def run(self, on_before_clock=None) -> bool:
+        """Returns True when the scenario completed."""
+        self.prepare()
+        self._start_router()
+        try:
+            with bus.open_session(self.router) as session:
+                self.node = Node(SUPERVISOR_SPEC, session, StrictModel(), self.scenario, stop=self.stop)
+                liv = session.liveliness().declare_subscriber("sys/alive/*", self._on_alive, history=True)
+                self.node.subscribe("sim/status", self._on_sim_status)
+                self.node.subscribe("uuv/autopilot/status", self._on_autopilot)
+                try:
+                    self.wait_alive("router", 15, self.router_proc)
+                    return self._run_nodes(session, on_before_clock)
+                finally:
+                    self._stop_all()
+                    liv.undeclare()
+                    self.node.close()
+                    self.node = None
+        finally:
+            self._terminate(self.router_proc)
+
+    def _run_nodes(self, session, on_before_clock) -> bool:
+        for child in self.children:
+            if self.stop.is_set():
+                return False
+            if child.plan.node_id == "sim" and on_before_clock is not None:
+                on_before_clock(session)
+            self._start_child(child)
+            self.wait_alive(child.plan.node_id, self.ready_timeout_s, child.proc)
+            self.event(child.plan.node_id, "ready", pid=child.proc.pid)
+        return self._monitor()
+
+    def _monitor(self) -> bool:
+        meta = self.scenario.scenario
+        progress = None if self.quiet else _progress(meta.duration_s)
+        try:
+            while not self.stop.is_set():
+                self.node.poll(timeout=0.1)
+                self._supervise()
+                if progress:
+                    with self._alive_lock:
+                        n_alive = len(self.alive)
+                    progress.update(self.sim_time_s, self.rtf, n_alive, len(self.children) + 1)
+                if self.finished or (meta.end_on_mission_complete and self.mission_complete):
+                    reason = "duration reached" if self.finished else "mission complete"
+                    self.event("sim", "stop", detail=f"scenario complete ({reason}) at t={self.sim_time_s:.1f} s")
+                    return True
+        finally:
+            if progress:
+                progress.close()
+        return False
+
+    def _supervise(self) -> None:
+        now = time.monotonic()
+        for c in self.children:
+            if c.gave_up or c.proc is None:
+                if c.proc is None and not c.gave_up and now >= c.next_start:
+                    self._start_child(c)
+                    self.event(c.plan.node_id, "restart", pid=c.proc.pid)
+                continue
+            code = c.proc.poll()
+            if code is None:
+                continue
+            launch = c.plan.launch
+            failed = code != 0
+            self.event(c.plan.node_id, "crash" if failed else "exit", exit_code=code)
+            c.proc = None
+            if launch.restart == "no" or (launch.restart == "on-failure" and not failed):
+                c.gave_up = True
+                if failed:
+                    raise RunFailed(f"{c.plan.node_id} failed with exit code {code} (restart=no)")
+                continue
+            c.restarts = [t for t in c.restarts if now - t < launch.start_limit_interval_s] + [now]
+            if len(c.restarts) > launch.start_limit_burst:
+                c.gave_up = True
+                self.event(c.plan.node_id, "give_up", exit_code=code, detail=f"{len(c.restarts)} restarts")
+                raise RunFailed(f"{c.plan.node_id} keeps failing (exit {code}); gave up after {launch.start_limit_burst} restarts")
+            c.next_start = now + launch.restart_sec * 2 ** (len(c.restarts) - 1)
+
+    def _stop_all(self) -> None:
+        for c in reversed(self.children):
+            if c.proc is not None:
+                code = self._terminate(c.proc)
+                if self.node is not None:
+                    self.event(c.plan.node_id, "stop", exit_code=code or 0)
+                c.proc = None
+
+
+class _progress:
+    """A rich progress bar: sim time, speed factor, services alive."""
+
+    def __init__(self, duration_s: float):
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.bar = Progress(
+            TextColumn("[bold]sim"),
+            BarColumn(),
+            TextColumn("{task.completed:7.0f}/{task.total:.0f} s"),
+            TextColumn("x{task.fields[rtf]:5.1f}"),
+            TextColumn("alive {task.fields[alive]}"),
+            TimeElapsedColumn(),
+            transient=False,
+        )
+        self.task = self.bar.add_task("run", total=duration_s, rtf=0.0, alive="0")
+        self.bar.start()
+
+    def update(self, sim_s: float, rtf: float, alive: int, expected: int) -> None:
+        self.bar.update(self.task, completed=sim_s, rtf=rtf, alive=f"{alive}/{expected}")
+
+    def close(self) -> None:
+        self.bar.stop()
+
+
+def apply_run_overrides(scenario: Scenario, duration: float | None, speed: str | None) -> Scenario:
+    if duration is not None:
+        scenario.scenario.duration_s = duration
+    if speed is not None:
+        scenario.scenario.speed = speed
+    return scenario
+
+
+def up(
+    scenario_name: str | None, out: Path, duration: float | None, speed: str | None, port: int, quiet: bool
+) -> tuple[bool, Scenario]:
+    scenario = apply_run_overrides(load_scenario(scenario_name), duration, speed)
+    out.mkdir(parents=True, exist_ok=True)
+    sup = Supervisor(scenario, out, port, quiet=quiet)
+
+    def on_signal(signum, frame):
+        sup.stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    return sup.run(on_before_clock=lambda session: start_mission(session, scenario)), scenario
+
+
+def start_mission(session, scenario: Scenario) -> None:
+    """Upload and start the scenario's mission over signed MAVLink, as a ground station."""
+    if not scenario.scenario.mission:
+        return
+    from coopnav import gcs, mission
+
+    items = mission.items_from_scenario(scenario)
+    gcs.upload_and_start(session, "uuv", items, keyfile=None, timeout_s=30.0)

@@ -1,0 +1,57 @@
+"""Recorder: every key on the bus into one self-describing MCAP (log time = sim time)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from pydantic import Field
+
+from coopnav.config import StrictModel
+from coopnav.node import Node, ServiceSpec, run_service
+from services.recorder.core import RecorderCore
+
+
+class RecorderConfig(StrictModel):
+    path: str = Field("run.mcap", description="output MCAP file")
+    keyexpr: str = Field("**", description="what to record")
+    flush_every: int = Field(200, gt=0, description="flush to the OS every N messages")
+    chunk_size: int = Field(64 * 1024, ge=4096, description="MCAP chunk size, bytes")
+
+
+SPEC = ServiceSpec(
+    name="recorder",
+    side="sys",
+    config=RecorderConfig,
+    publishes=("sys/status/{node}", "sys/config/{node}"),
+    subscribes=("**",),
+    description=__doc__,
+)
+
+
+def setup(node: Node) -> None:
+    cfg: RecorderConfig = node.config
+    path = Path(cfg.path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    stream = open(path, "wb")  # noqa: SIM115 - closed in on_stop
+    core = RecorderCore(stream, flush_every=cfg.flush_every, chunk_size=cfg.chunk_size)
+    sc = node.scenario
+    toml_text = Path(sc.path).read_text() if sc.path else ""
+    core.record_scenario(sc.scenario.name, toml_text)
+
+    def on_sample(key: str, type_name: str, payload: bytes) -> None:
+        if not type_name:
+            node.count(f"unknown_type:{key}")
+        core.handle(key, type_name, payload, node.now_ns)
+
+    def on_stop() -> None:
+        core.finish()
+        stream.close()
+        node.log.info("wrote %d messages to %s", core.messages, path)
+
+    node.subscribe_raw(cfg.keyexpr, on_sample)
+    node.on_stop(on_stop)
+
+
+if __name__ == "__main__":
+    sys.exit(run_service(SPEC, setup))
