@@ -60,6 +60,10 @@ class RecordingWriter:
     def metadata(self, name: str, data: dict[str, str]) -> None:
         self.writer.add_metadata(name, data)
 
+    def flush(self) -> None:
+        """Close the open chunk and flush it to the OS: a later SIGKILL loses nothing before this."""
+        self.writer.flush()
+
     def finish(self) -> None:
         self.writer.finish()
 

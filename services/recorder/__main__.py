@@ -16,6 +16,7 @@ class RecorderConfig(StrictModel):
     path: str = Field("run.mcap", description="output MCAP file")
     keyexpr: str = Field("**", description="what to record")
     flush_every: int = Field(200, gt=0, description="flush to the OS every N messages")
+    flush_period_s: float = Field(1.0, gt=0, description="also flush every this much sim time")
     chunk_size: int = Field(64 * 1024, ge=4096, description="MCAP chunk size, bytes")
 
 
@@ -50,6 +51,7 @@ def setup(node: Node) -> None:
         node.log.info("wrote %d messages to %s", core.messages, path)
 
     node.subscribe_raw(cfg.keyexpr, on_sample)
+    node.every(cfg.flush_period_s, lambda now_ns: core.flush())
     node.on_stop(on_stop)
 
 

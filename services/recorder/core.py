@@ -2,8 +2,9 @@
 
 Log time is the message's own sim-time stamp (Header.stamp_ns, read without a
 full decode); foxglove.* messages carry their own timestamp type, so they get
-the recorder's current sim time. Small chunks plus a flush every
-`flush_every` messages bound what a SIGKILL can lose to the open chunk.
+the recorder's current sim time. A flush closes the open chunk and hands it to
+the OS, every `flush_every` messages and every second of sim time, so a SIGKILL
+loses only what arrived since the last flush.
 """
 
 from __future__ import annotations
@@ -88,7 +89,7 @@ class RecorderCore:
 
     def flush(self) -> None:
         self._since_flush = 0
-        self.stream.flush()
+        self.writer.flush()
 
     def finish(self) -> None:
         self.writer.finish()
