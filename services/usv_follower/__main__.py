@@ -1,0 +1,81 @@
+"""USV follower service: trails the UUV within USBL range (LOS + PID on GNSS, AHRS, USBL fixes)."""
+
+from __future__ import annotations
+
+import sys
+
+from coopnav import mavlink, uuv_status
+from coopnav.geometry import quat, quat_to_euler
+from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.schemas import msgs
+
+from .config import FollowerConfig
+from .core import FollowerCore
+from .mavlink_side import UsvMavlink
+from .tracker import Fix
+
+SPEC = ServiceSpec(
+    name="usv_follower",
+    side="usv",
+    config=FollowerConfig,
+    publishes=("usv/cmd/thrusters", "usv/follower/status", "usv/mavlink/out"),
+    subscribes=("usv/sensors/gnss", "usv/sensors/ahrs", "usv/usbl/fix", "usv/link/rx", "usv/mavlink/in/*"),
+    description=__doc__,
+)
+
+
+def setup(node: Node) -> None:
+    cfg: FollowerConfig = node.config
+    core = FollowerCore(cfg)
+    mav = UsvMavlink(core, tuple(node.scenario.scenario.geodetic_origin), mavlink.load_key(cfg.signing_key), cfg.sysid)
+
+    def send(data: bytes) -> None:
+        if data:
+            node.publish("usv/mavlink/out", msgs.MavlinkFrame(data=data, source="usv"))
+
+    def on_gnss(m) -> None:
+        t_ns = m.header.sample_ns or m.header.stamp_ns
+        core.on_gnss(t_ns / 1e9, m.position_map.x, m.position_map.y, m.valid)
+
+    def on_ahrs(m) -> None:
+        roll, pitch, yaw = quat_to_euler(quat(m.orientation))
+        core.on_ahrs(yaw, m.angular_velocity.z, roll, pitch)
+
+    def on_fix(m) -> None:
+        t_ns = m.header.sample_ns or m.header.stamp_ns
+        p = m.position
+        core.on_fix(Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m))
+
+    def on_link(m) -> None:
+        if m.kind != uuv_status.KIND:
+            return
+        try:
+            core.uuv_status = uuv_status.unpack(m.payload)
+            node.count("uuv_status_rx")
+        except ValueError:
+            node.count("uuv_status_malformed")
+
+    def on_frame(m) -> None:
+        send(mav.on_mavlink(m.data))
+        for k, v in mav.codec.counters.items():
+            node.counters[f"mavlink:{k}"] = v
+
+    def control(now_ns: int) -> None:
+        node.publish("usv/cmd/thrusters", msgs.ThrusterCommand(setpoints=core.control(now_ns / 1e9)))
+
+    def status(now_ns: int) -> None:
+        node.publish("usv/follower/status", msgs.FollowerStatus(**core.status(now_ns / 1e9)))
+
+    node.subscribe("usv/sensors/gnss", on_gnss)
+    node.subscribe("usv/sensors/ahrs", on_ahrs)
+    node.subscribe("usv/usbl/fix", on_fix)
+    node.subscribe("usv/link/rx", on_link)
+    node.subscribe("usv/mavlink/in/*", on_frame)
+    node.every(cfg.control_period_s, control)
+    node.every(cfg.heartbeat_period_s, lambda now_ns: send(mav.heartbeat_frames()))
+    node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
+    node.every(cfg.status_period_s, status)
+
+
+if __name__ == "__main__":
+    sys.exit(run_service(SPEC, setup))

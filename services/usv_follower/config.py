@@ -1,0 +1,53 @@
+"""[nodes.usv_follower.config]: standoff, speed limits, fix timeout, gains, MAVLink identity."""
+
+from __future__ import annotations
+
+from pydantic import Field, field_validator, model_validator
+
+from coopnav import mavlink
+from coopnav.config import StrictModel
+
+
+class Gains(StrictModel):
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+    i_limit: float = Field(0.3, ge=0)
+
+
+class FollowerConfig(StrictModel):
+    standoff_m: float = Field(15.0, ge=0, description="horizontal distance kept from the UUV, m")
+    max_range_m: float = Field(300.0, gt=0, description="USBL maximum slant range, m")
+    max_speed_mps: float = Field(2.0, gt=0, description="fastest the USV is asked to go, m/s")
+    approach_gain: float = Field(0.05, gt=0, description="extra speed per metre beyond the standoff, 1/s")
+    max_accel_mps2: float = Field(0.15, gt=0, description="slew limit of the speed setpoint, m/s^2")
+    fix_timeout_s: float = Field(8.0, gt=0, description="no fix for this long -> hold position, s")
+    in_range_fix_age_s: float = Field(3.0, gt=0, description="a fix counts for time-in-range this long, s")
+    max_prediction_s: float = Field(5.0, ge=0, description="longest extrapolation of the UUV track, s")
+    hold_radius_m: float = Field(8.0, gt=0, description="station-keeping circle while holding, m")
+    lookahead_m: float = Field(10.0, gt=0, description="LOS lookahead on the approach line, m")
+    speed_ff: tuple[float, float] = Field((0.17, 0.13), description="surge setpoint = a v + b v^2 (v in m/s)")
+    speed: Gains = Field(default_factory=lambda: Gains(kp=0.3, ki=0.05))
+    heading: Gains = Field(default_factory=lambda: Gains(kp=1.5, ki=0.0, kd=2.0))
+    control_period_s: float = Field(0.1, gt=0)
+    telemetry_period_s: float = Field(0.25, gt=0)
+    heartbeat_period_s: float = Field(1.0, gt=0)
+    status_period_s: float = Field(1.0, gt=0)
+    auto_arm: bool = Field(True, description="follow from the start (a GCS can disarm / re-arm)")
+    signing_key: str = Field(mavlink.DEFAULT_KEY)
+    sysid: int = Field(mavlink.SYSID_USV, ge=1, le=254)
+
+    @field_validator("signing_key")
+    @classmethod
+    def _key_readable(cls, v: str) -> str:
+        try:
+            mavlink.load_key(v)
+        except mavlink.SigningKeyError as e:
+            raise ValueError(str(e)) from None
+        return v
+
+    @model_validator(mode="after")
+    def _standoff_inside_range(self):
+        if self.standoff_m >= 0.5 * self.max_range_m:
+            raise ValueError("standoff_m must be well inside the USBL range (< max_range_m / 2)")
+        return self

@@ -1,0 +1,161 @@
+"""USV follower core: trail the UUV at a standoff using its USBL fixes (no I/O).
+
+States:
+  wait    no fix yet: hold the start position
+  follow  line-of-sight guidance towards the predicted UUV position; speed =
+          UUV speed along the line of sight + approach_gain * (distance - standoff),
+          slew-limited, so the USV closes in smoothly and settles at the standoff
+  hold    fixes stopped (older than fix_timeout_s): station-keep where it was
+Thrusters: [port, starboard] in [-1, 1] (ThrusterCommand on usv/cmd/thrusters).
+The USV's own pose comes from its GNSS (position, velocity by differencing) and AHRS (heading).
+"""
+
+from __future__ import annotations
+
+import math
+
+from coopnav.control import Pid, heading_error, mix_differential, slew
+
+from .config import FollowerConfig
+from .tracker import Fix, UuvTrack
+
+VEL_TAU_S = 1.0  # low-pass of the GNSS-differenced velocity
+ODOMETER_STEP_M = 1.0  # distance is counted in >= 1 m steps so GNSS noise does not accumulate
+
+
+class FollowerCore:
+    def __init__(self, cfg: FollowerConfig):
+        self.cfg = cfg
+        self.track = UuvTrack()
+        self.speed_pid = Pid(cfg.speed.kp, cfg.speed.ki, cfg.speed.kd, -1, 1, cfg.speed.i_limit)
+        self.heading_pid = Pid(cfg.heading.kp, cfg.heading.ki, cfg.heading.kd, -1, 1, cfg.heading.i_limit)
+        self.armed = cfg.auto_arm
+        self.state = "wait"
+        self.pos: tuple[float, float] | None = None
+        self.pos_t: float | None = None
+        self.vel = (0.0, 0.0)
+        self.yaw: float | None = None
+        self.yaw_rate = 0.0
+        self.attitude = (0.0, 0.0)
+        self.speed_sp = 0.0
+        self.hold_ne: tuple[float, float] | None = None
+        self.time_in_range_s = 0.0
+        self.time_total_s = 0.0
+        self.distance_sailed_m = 0.0
+        self._odo_anchor: tuple[float, float] | None = None
+        self.last_t: float | None = None
+        self.uuv_status = None  # latest decoded uuv_status packet (coopnav.uuv_status)
+        self.rejected_inputs = 0
+
+    # ------------------------------------------------------------------ inputs
+    def on_gnss(self, t_s: float, north: float, east: float, valid: bool = True) -> None:
+        if not (valid and math.isfinite(north) and math.isfinite(east)):
+            self.rejected_inputs += 1
+            return
+        if self.pos is not None and self.pos_t is not None and t_s > self.pos_t:
+            dt = t_s - self.pos_t
+            raw = ((north - self.pos[0]) / dt, (east - self.pos[1]) / dt)
+            a = dt / (VEL_TAU_S + dt)
+            self.vel = (self.vel[0] + a * (raw[0] - self.vel[0]), self.vel[1] + a * (raw[1] - self.vel[1]))
+        self.pos, self.pos_t = (north, east), t_s
+        if self._odo_anchor is None:
+            self._odo_anchor = self.pos
+        step = math.dist(self._odo_anchor, self.pos)
+        if step >= ODOMETER_STEP_M:
+            self.distance_sailed_m += step
+            self._odo_anchor = self.pos
+
+    def on_ahrs(self, yaw: float, yaw_rate: float, roll: float = 0.0, pitch: float = 0.0) -> None:
+        if math.isfinite(yaw) and math.isfinite(yaw_rate):
+            self.yaw, self.yaw_rate, self.attitude = yaw, yaw_rate, (roll, pitch)
+        else:
+            self.rejected_inputs += 1
+
+    def on_fix(self, fix: Fix) -> None:
+        if not self.track.add(fix):
+            self.rejected_inputs += 1
+
+    # ------------------------------------------------------------------ control
+    def slant_range(self) -> float:
+        f = self.track.last
+        return f.slant_range_m if f else math.nan
+
+    def horizontal_range(self) -> float:
+        f = self.track.last
+        if f is None or self.pos is None:
+            return math.nan
+        return math.hypot(f.north - self.pos[0], f.east - self.pos[1])
+
+    def _account(self, t_s: float, dt: float) -> None:
+        self.time_total_s += dt
+        f = self.track.last
+        if f and self.track.age(t_s) <= self.cfg.in_range_fix_age_s and f.slant_range_m <= self.cfg.max_range_m:
+            self.time_in_range_s += dt
+
+    def control(self, t_s: float) -> list[float]:
+        cfg = self.cfg
+        dt = cfg.control_period_s if self.last_t is None else max(1e-3, t_s - self.last_t)
+        if self.last_t is not None:
+            self._account(t_s, dt)
+        self.last_t = t_s
+        if self.pos is None or self.yaw is None or not self.armed:
+            self.speed_sp = 0.0
+            return [0.0, 0.0]
+        age = self.track.age(t_s)
+        if self.track.last is None:
+            self._enter("wait")
+        elif age > cfg.fix_timeout_s:
+            self._enter("hold")
+        else:
+            self.state, self.hold_ne = "follow", None
+        if self.state == "follow":
+            course, speed = self._follow(t_s)
+        else:
+            course, speed = self._station_keep()
+        self.speed_sp = slew(self.speed_sp, speed, cfg.max_accel_mps2, dt)
+        if course is None:
+            self.heading_pid.reset()
+            yaw_cmd = 0.0
+        else:
+            yaw_cmd = self.heading_pid.step(heading_error(course, self.yaw), dt, rate=self.yaw_rate)
+        along = self.vel[0] * math.cos(self.yaw) + self.vel[1] * math.sin(self.yaw)
+        a, b = cfg.speed_ff
+        surge = a * self.speed_sp + b * self.speed_sp**2 + self.speed_pid.step(self.speed_sp - along, dt)
+        if self.speed_sp < 0.05 and course is None:
+            self.speed_pid.reset()
+            surge = 0.0
+        return list(mix_differential(surge, yaw_cmd))
+
+    def _enter(self, state: str) -> None:
+        if self.state != state or self.hold_ne is None:
+            self.hold_ne = self.pos
+        self.state = state
+
+    def _follow(self, t_s: float):
+        cfg = self.cfg
+        tn, te = self.track.predict(t_s, cfg.max_prediction_s)
+        dn, de = tn - self.pos[0], te - self.pos[1]
+        d = math.hypot(dn, de)
+        bearing = math.atan2(de, dn)
+        vn, ve = self.track.velocity()
+        v_away = (vn * dn + ve * de) / d if d > 1e-6 else 0.0
+        speed = max(0.0, min(cfg.max_speed_mps, v_away + cfg.approach_gain * (d - cfg.standoff_m)))
+        if d < cfg.standoff_m and speed < 0.2:
+            return None, speed  # close and slow: don't spin on the spot to face the UUV
+        return bearing, speed
+
+    def _station_keep(self):
+        hn, he = self.hold_ne
+        dist = math.hypot(hn - self.pos[0], he - self.pos[1])
+        if dist <= self.cfg.hold_radius_m:
+            return None, 0.0
+        return math.atan2(he - self.pos[1], hn - self.pos[0]), min(0.6, 0.05 * dist)
+
+    def status(self, t_s: float) -> dict:
+        age = self.track.age(t_s)
+        return dict(
+            state=self.state if self.armed else "disarmed", slant_range_m=self.slant_range(),
+            horizontal_range_m=self.horizontal_range(), time_in_range_s=self.time_in_range_s,
+            time_total_s=self.time_total_s, distance_sailed_m=self.distance_sailed_m,
+            fix_age_s=age if math.isfinite(age) else -1.0,
+        )  # fmt: skip

@@ -1,0 +1,95 @@
+"""The USV's MAVLink face: HEARTBEAT (MAV_TYPE_SURFACE_BOAT), telemetry, arm/disarm.
+
+The USV has no mission of its own (it follows the UUV): MISSION_REQUEST_LIST answers
+0 items and an upload is refused with MAV_MISSION_DENIED. COMMAND_LONG handled:
+COMPONENT_ARM_DISARM (disarmed = thrusters off) and REQUEST_MESSAGE; others UNSUPPORTED.
+HEARTBEAT custom_mode: 0 wait, 1 follow, 2 hold.
+"""
+
+from __future__ import annotations
+
+import math
+
+from coopnav import telemetry
+from coopnav.mavlink import COMP_AUTOPILOT, LINK_VEHICLE, MavlinkCodec
+from coopnav.mavlink import mavlink2 as mav2
+
+from .core import FollowerCore
+
+STATES = ("wait", "follow", "hold")
+REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "replayed", "stale")
+
+
+class UsvMavlink:
+    def __init__(self, follower: FollowerCore, origin, key: bytes | None, sysid: int):
+        self.f = follower
+        self.origin = origin
+        self.sysid = sysid
+        self.codec = MavlinkCodec(sysid, COMP_AUTOPILOT, key, LINK_VEHICLE, require_signed=key is not None)
+        self.mav = self.codec.mav
+
+    def on_mavlink(self, data: bytes) -> bytes:
+        out = []
+        for msg in self.codec.parse(data):
+            if getattr(msg, "target_system", 0) not in (0, self.sysid):
+                continue
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            kind = msg.get_type()
+            if kind == "MISSION_REQUEST_LIST":
+                out.append(self.mav.mission_count_encode(*src, 0, msg.mission_type))
+            elif kind == "MISSION_COUNT":
+                out.append(self.mav.mission_ack_encode(*src, mav2.MAV_MISSION_DENIED, msg.mission_type))
+            elif kind == "MISSION_CLEAR_ALL":
+                out.append(self.mav.mission_ack_encode(*src, mav2.MAV_MISSION_ACCEPTED, msg.mission_type))
+            elif kind == "COMMAND_LONG":
+                out += self._command(msg, src)
+        return self.codec.pack_all(out)
+
+    @property
+    def rejected(self) -> int:
+        return sum(self.codec.counters[r] for r in REJECTIONS)
+
+    def _command(self, msg, src) -> list:
+        def ack(result):
+            return self.mav.command_ack_encode(msg.command, result, 0, 0, *src)
+
+        if msg.command == mav2.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.f.armed = msg.param1 > 0.5
+            return [ack(mav2.MAV_RESULT_ACCEPTED)]
+        if msg.command == mav2.MAV_CMD_REQUEST_MESSAGE:
+            wanted = int(msg.param1) if math.isfinite(msg.param1) else -1
+            found = [m for m in self._all_messages() if m.get_msgId() == wanted]
+            return [ack(mav2.MAV_RESULT_ACCEPTED), *found] if found else [ack(mav2.MAV_RESULT_UNSUPPORTED)]
+        return [ack(mav2.MAV_RESULT_UNSUPPORTED)]
+
+    def _state(self) -> telemetry.VehicleState | None:
+        f = self.f
+        if f.pos is None or f.yaw is None:
+            return None
+        t = f.pos_t or 0.0
+        return telemetry.VehicleState(t, f.pos[0], f.pos[1], 0.0, f.attitude[0], f.attitude[1], f.yaw,
+                                      (f.vel[0], f.vel[1], 0.0), (0.0, 0.0, f.yaw_rate))  # fmt: skip
+
+    def _heartbeat(self):
+        status = mav2.MAV_STATE_ACTIVE if self.f.armed else mav2.MAV_STATE_STANDBY
+        mode = STATES.index(self.f.state) if self.f.state in STATES else 0
+        return telemetry.heartbeat(self.mav, mav2.MAV_TYPE_SURFACE_BOAT, self.f.armed,
+                                   self.f.armed and self.f.state == "follow", mode, status)  # fmt: skip
+
+    def _sys_status(self):
+        s = telemetry.SENSORS
+        present = s["ahrs"] | s["gnss"] | s["position"] | s["motors"]
+        healthy = present if self.f.pos is not None and self.f.yaw is not None else s["motors"]
+        return telemetry.sys_status(self.mav, present, healthy, self.rejected)
+
+    def _all_messages(self) -> list:
+        state = self._state()
+        pos = telemetry.position_messages(self.mav, state, self.origin) if state else []
+        return [self._heartbeat(), self._sys_status(), *pos]
+
+    def heartbeat_frames(self) -> bytes:
+        return self.codec.pack_all([self._heartbeat(), self._sys_status()])
+
+    def telemetry_frames(self) -> bytes:
+        state = self._state()
+        return self.codec.pack_all(telemetry.position_messages(self.mav, state, self.origin)) if state else b""

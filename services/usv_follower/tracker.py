@@ -1,0 +1,65 @@
+"""The UUV as the USV sees it: the latest USBL fixes, a velocity estimate, a short prediction."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Fix:
+    t_s: float  # measurement time (sim), s
+    north: float
+    east: float
+    depth: float
+    slant_range_m: float
+
+
+class UuvTrack:
+    def __init__(self, window_s: float = 20.0):
+        self.window_s = window_s
+        self.fixes: deque[Fix] = deque()
+        self.rejected = 0
+
+    def add(self, fix: Fix) -> bool:
+        if not all(math.isfinite(v) for v in (fix.t_s, fix.north, fix.east, fix.depth, fix.slant_range_m)):
+            self.rejected += 1
+            return False
+        if self.fixes and fix.t_s <= self.fixes[-1].t_s:
+            self.rejected += 1  # duplicate or out of order: keep the track monotonic
+            return False
+        self.fixes.append(fix)
+        while self.fixes and fix.t_s - self.fixes[0].t_s > self.window_s:
+            self.fixes.popleft()
+        return True
+
+    @property
+    def last(self) -> Fix | None:
+        return self.fixes[-1] if self.fixes else None
+
+    def age(self, now_s: float) -> float:
+        return math.inf if not self.fixes else now_s - self.fixes[-1].t_s
+
+    def velocity(self) -> tuple[float, float]:
+        """Least-squares horizontal velocity over the window (m/s, map); zero with < 3 fixes."""
+        if len(self.fixes) < 3:
+            return 0.0, 0.0
+        t0 = self.fixes[0].t_s
+        ts = [f.t_s - t0 for f in self.fixes]
+        tm = sum(ts) / len(ts)
+        den = sum((t - tm) ** 2 for t in ts)
+        if den < 1e-6:
+            return 0.0, 0.0
+        out = []
+        for attr in ("north", "east"):
+            ys = [getattr(f, attr) for f in self.fixes]
+            ym = sum(ys) / len(ys)
+            out.append(sum((t - tm) * (y - ym) for t, y in zip(ts, ys, strict=True)) / den)
+        return out[0], out[1]
+
+    def predict(self, now_s: float, max_s: float) -> tuple[float, float]:
+        f = self.last
+        vn, ve = self.velocity()
+        dt = max(0.0, min(max_s, now_s - f.t_s))
+        return f.north + vn * dt, f.east + ve * dt

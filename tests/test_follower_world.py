@@ -1,0 +1,132 @@
+"""The USV follower on the simulator's physics: trails the UUV through a short survey, holds without fixes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from coopnav.control import Pid
+from services.usv_follower.config import FollowerConfig
+from services.usv_follower.core import FollowerCore
+from services.usv_follower.tracker import Fix
+from tests.autonomy_world import flat_world, uuv_altitude, uuv_nav
+from tests.test_autopilot_world import started_core
+
+USBL_MAX_RANGE_M = 300.0
+
+
+class Run:
+    """World + follower (+ optionally the UUV autopilot), sensors from truth with Table-1-like noise."""
+
+    def __init__(self, seed, autopilot=True, usv_start=None, **cfg):
+        overrides = {"usv_start": usv_start} if usv_start else {}
+        self.world = flat_world(seed=seed, **overrides)
+        self.core = FollowerCore(FollowerConfig(**cfg))
+        self.uuv = started_core() if autopilot else None
+        self.rng = np.random.default_rng(seed)
+        self.uuv_cmd, self.usv_cmd = [0.0, 0.0, 0.0], [0.0, 0.0]
+        self.log = []
+
+    def run(self, seconds, fixes=True, uuv_position=None):
+        w, f = self.world, self.core
+        for k in range(int(seconds * w.config.physics_hz)):
+            t, s = w.time_s, w.usv_state()
+            if self.uuv and k % 5 == 0:
+                ap, _ = self.uuv
+                ap.on_nav(uuv_nav(w))
+                ap.on_dvl(True, uuv_altitude(w))
+                self.uuv_cmd, _ = ap.control(t)
+            if k % 10 == 0:  # GNSS 5 Hz
+                f.on_gnss(t, *(s.position[:2] + self.rng.normal(0, 0.036, 2)))
+            if k % 5 == 0:  # AHRS 10 Hz
+                roll, pitch, yaw = s.rpy
+                f.on_ahrs(yaw + self.rng.normal(0, 1e-3), float(s.omega_body[2]), roll, pitch)
+            u = uuv_position(t) if uuv_position else w.uuv_state().position
+            slant = float(np.linalg.norm(np.asarray(u) - s.position))
+            if fixes and k % 50 == 0 and slant <= USBL_MAX_RANGE_M:  # USBL 1 Hz, no fix beyond range
+                noisy = np.asarray(u) + self.rng.normal(0, 0.3, 3)
+                f.on_fix(Fix(t, *noisy, slant))
+            if k % 5 == 0:
+                self.usv_cmd = f.control(t)
+                self.log.append((t, float(np.linalg.norm(np.asarray(u)[:2] - s.position[:2])), slant, f.state,
+                                 f.speed_sp, s.position[:2].copy()))  # fmt: skip
+            w.step(self.uuv_cmd, self.usv_cmd)
+        return self
+
+    def close(self):
+        self.world.close()
+
+
+@pytest.fixture(scope="module")
+def survey():
+    run = Run(seed=5).run(230)
+    yield run
+    run.close()
+
+
+def test_follower_keeps_the_uuv_in_usbl_range_through_a_survey(survey):
+    cfg, f = survey.core.cfg, survey.core
+    assert survey.uuv[0].mode == "complete"  # the UUV finished its lawn-mower
+    assert max(slant for _, _, slant, *_ in survey.log) < USBL_MAX_RANGE_M
+    settled = [h for t, h, *_ in survey.log if t > 20]
+    assert max(settled) < cfg.standoff_m + 10.0  # trails at the standoff through the turns
+    assert f.time_in_range_s == pytest.approx(f.time_total_s, abs=0.2)
+    assert f.time_total_s == pytest.approx(230, abs=0.5)
+
+
+def test_distance_sailed_matches_the_true_track(survey):
+    track = np.array([p for *_, p in survey.log])
+    true_length = float(np.sum(np.linalg.norm(np.diff(track, axis=0), axis=1)))
+    assert true_length > 150
+    assert survey.core.distance_sailed_m == pytest.approx(true_length, rel=0.05)
+
+
+def test_follower_closes_a_large_gap_smoothly_and_settles_at_the_standoff():
+    """Fake fix stream: a UUV 100 m deep, 180 m away, cruising east at 0.8 m/s."""
+    run = Run(seed=6, autopilot=False)
+
+    def uuv(t):
+        return (150.0, 100.0 + 0.8 * t, 100.0)
+
+    run.run(300, uuv_position=uuv)
+    run.close()
+    cfg = run.core.cfg
+    speeds = [sp for *_, sp, _ in run.log]
+    assert max(abs(b - a) for a, b in zip(speeds, speeds[1:], strict=False)) <= cfg.max_accel_mps2 * 0.1 + 1e-9
+    assert max(speeds) <= cfg.max_speed_mps
+    final = [h for t, h, *_ in run.log if t > 240]
+    assert all(abs(h - cfg.standoff_m) < 5.0 for h in final)
+    assert max(slant for _, _, slant, *_ in run.log) < USBL_MAX_RANGE_M
+
+
+def test_follower_holds_position_when_fixes_stop():
+    run = Run(seed=7).run(60)
+    in_range = run.core.time_in_range_s
+    run.run(80, fixes=False)
+    run.close()
+    f, cfg = run.core, run.core.cfg
+    assert f.state == "hold" and f.hold_ne is not None
+    after = [(t, p) for t, _, _, state, _, p in run.log if t > 60 + cfg.fix_timeout_s + 15]
+    assert max(math.dist(p, f.hold_ne) for _, p in after) < cfg.hold_radius_m + 3.0
+    assert f.time_in_range_s == pytest.approx(in_range + cfg.in_range_fix_age_s, abs=1.1)
+    assert f.status(140.0)["fix_age_s"] > 70
+
+
+def test_bad_inputs_are_counted_not_used():
+    f = FollowerCore(FollowerConfig())
+    f.on_gnss(0.0, 0.0, 0.0)
+    f.on_ahrs(0.0, 0.0)
+    f.on_fix(Fix(1.0, math.nan, 0.0, 10.0, 10.0))
+    f.on_fix(Fix(2.0, 30.0, 0.0, 10.0, 31.6))
+    f.on_fix(Fix(2.0, 31.0, 0.0, 10.0, 31.6))  # duplicate time
+    f.on_gnss(0.2, math.nan, 0.0)
+    assert f.rejected_inputs == 3 and len(f.track.fixes) == 1
+    assert all(math.isfinite(c) for c in f.control(2.5))
+
+
+def test_pid_anti_windup():
+    pid = Pid(kp=0.1, ki=1.0, out_min=-1, out_max=1, i_limit=5.0)
+    for _ in range(100):
+        pid.step(10.0, 0.1)  # saturated: the integral must not keep growing
+    assert pid.integral < 20
+    assert pid.step(-0.5, 0.1) < 1.0
