@@ -55,10 +55,14 @@ SPEC = ServiceSpec(
 
 
 class SimGate(LockstepGate):
-    """LockstepGate that never waits for nodes which never report progress (the router).
+    """LockstepGate that only waits for nodes which have reported progress since they came alive.
 
-    Work-around: coopnav.lockstep waits for every alive node without a NodeStatus, and the
-    router declares sys/alive/router but publishes no status (reported to the lead).
+    Work-around (reported to the lead): coopnav.lockstep waits for every alive node without a
+    NodeStatus, but a node reports only at start (possibly before this gate subscribed, or
+    before its liveliness token, which resets its progress) and then when its clock advances,
+    which needs the simulator to step: a deadlock at t=0 and after every restart. Here a
+    node joins the lock-step with its first report after it came alive (no data is lost
+    meanwhile: every topic is reliable and blocking); `exclude` lists ids never waited for.
     """
 
     def __init__(self, session, self_id: str, max_lag_s: float, exclude: list[str]):
@@ -66,12 +70,12 @@ class SimGate(LockstepGate):
         self.exclude = set(exclude)
 
     def _laggard(self, now_ns: int) -> str | None:
-        with_excluded = self._alive
-        self._alive = with_excluded - self.exclude
+        everyone = self._alive
+        self._alive = {n for n in everyone if n in self._processed and n not in self.exclude}
         try:
             return super()._laggard(now_ns)
         finally:
-            self._alive = with_excluded
+            self._alive = everyone
 
 
 def parse_speed(text: str) -> float | None:

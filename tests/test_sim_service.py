@@ -1,0 +1,149 @@
+"""Multi-process: router + the real simulator process; this test is a lock-step consumer.
+
+The simulator waits for the probe to be alive (wait_for), runs at speed max without
+outrunning it, publishes every sensor stream at its rate, rejects and counts bad
+commands, raises the command-timeout failsafe, ends at the duration with
+SimStatus.finished, then publishes nothing more; SIGTERM -> exit 0 within 2 s.
+"""
+
+import math
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections import Counter
+
+import pytest
+
+from coopnav import bus, schemas
+from coopnav.schemas import msgs
+
+pytestmark = pytest.mark.system
+DURATION_S = 6
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_port(port: int, timeout: float = 10.0) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise TimeoutError(f"router did not listen on {port}")
+
+
+@pytest.fixture
+def router():
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    proc = subprocess.Popen([sys.executable, "-m", "services.router", "--listen", endpoint])
+    try:
+        wait_port(port)
+        yield endpoint
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=5)
+
+
+def put(session, key, msg, stamp_ns):
+    msg.header.stamp_ns = stamp_ns
+    msg.header.version = schemas.versions().get(msg.DESCRIPTOR.full_name, 1)
+    session.put(key, msg.SerializeToString(), encoding=bus.encoding_for(msg.DESCRIPTOR.full_name))
+
+
+def test_sim_process_publishes_sensor_streams_in_lockstep_and_stops_on_sigterm(router, tmp_path):
+    samples: queue.SimpleQueue = queue.SimpleQueue()
+    with bus.open_session(router) as session:
+        token = session.liveliness().declare_token("sys/alive/probe")
+        sub = session.declare_subscriber(
+            "**",
+            lambda s: samples.put(
+                (str(s.key_expr), bus.type_from_encoding(s.encoding), s.payload.to_bytes())
+            ),
+        )
+        sim = subprocess.Popen(
+            [sys.executable, "-m", "services.sim", "--router", router, "--scenario", "paper-low",
+             "--set", f"duration_s={DURATION_S}", "--set", 'speed="max"', "--set", 'wait_for=["probe"]',
+             "--set", "terrain.size_m=300", "--set", "terrain.origin_north_m=-150",
+             "--set", "terrain.origin_east_m=-150", "--set", f'export_dir="{tmp_path}"'],
+            stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        try:
+            counts, events, clocks, statuses = Counter(), [], [], []
+            sim_counters: dict = {}
+            sent_bad = sent_good = False
+            last_report = -(10**10)
+            finished_wall = None
+            deadline = time.monotonic() + 90
+            while time.monotonic() < deadline:
+                if finished_wall is not None and time.monotonic() - finished_wall > 1.0:
+                    break
+                try:
+                    key, type_name, payload = samples.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                counts[key] += 1
+                msg = schemas.decode(type_name, payload) if type_name else None
+                if key == "sim/clock":
+                    t = msg.sim_time_ns
+                    clocks.append(t)
+                    if t - last_report >= 100_000_000:  # report progress like a lock-step node
+                        last_report = t
+                        put(session, "sys/status/probe", msgs.NodeStatus(node="probe", processed_ns=t), t)
+                    if t >= 2 * 10**9 and not sent_bad:
+                        sent_bad = True
+                        for sp in ([math.nan, 0.0, 0.0], [0.2, 0.2], [0.1, 3.0, 0.0]):
+                            put(session, "uuv/cmd/thrusters", msgs.ThrusterCommand(setpoints=sp), t)
+                    if t >= 3 * 10**9 and not sent_good:
+                        sent_good = True
+                        put(session, "uuv/cmd/thrusters", msgs.ThrusterCommand(setpoints=[0.3, 0.3, 0.2]), t)
+                elif key == "uuv/failsafe":
+                    events.append(msg)
+                elif key == "sys/status/sim":
+                    sim_counters = dict(msg.counters)
+                elif key == "sim/status":
+                    statuses.append(msg)
+                    if msg.finished:
+                        finished_wall = time.monotonic()
+                        clocks_at_finish = len(clocks)
+            assert finished_wall is not None, "simulator never finished"
+            assert len(clocks) == clocks_at_finish  # idle after the end: no more clock ticks
+            assert clocks == sorted(clocks) and clocks[-1] == DURATION_S * 10**9
+            assert (
+                counts["sim/clock"] == counts["sim/truth/uuv"] == counts["sim/truth/usv"] == 50 * DURATION_S
+            )
+            rates = {"uuv/sensors/ahrs": 20, "uuv/sensors/dvl": 5, "uuv/sensors/depth": 5, "uuv/sensors/gnss": 1,
+                     "uuv/sensors/mbes": 5, "usv/sensors/gnss": 5, "usv/sensors/ahrs": 10}  # fmt: skip
+            for key, hz in rates.items():
+                assert counts[key] == hz * DURATION_S, key
+            assert counts["usv/sensors/usbl"] >= DURATION_S - 1
+            assert counts["sim/terrain"] == 1 and counts["sim/viz/scene"] == 1 and counts["sim/viz/tf"] > 0
+            assert (tmp_path / "terrain.npz").exists()
+            assert sim_counters.get("rejected_cmd:uuv") == 3
+            reasons = [(e.active, e.reason) for e in events]
+            assert (True, "command_timeout") in reasons and (False, "recovered") in reasons
+            assert max(e.rejected_commands for e in events) == 3
+            assert statuses[-1].steps == 50 * DURATION_S
+        finally:
+            t0 = time.monotonic()
+            sim.send_signal(signal.SIGTERM)
+            try:
+                rc = sim.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                sim.kill()
+                raise
+            elapsed = time.monotonic() - t0
+            sub.undeclare()
+            token.undeclare()
+        stderr = sim.stderr.read()
+        assert rc == 0, stderr[-2000:]
+        assert elapsed < 2.0
+        assert "probe" in stderr  # the wait_for log names the node
