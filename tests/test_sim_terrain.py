@@ -5,10 +5,9 @@ import sys
 
 import netCDF4
 import numpy as np
-import pybullet as pb
 import pytest
 
-from services.sim.config import TerrainConfig
+from services.sim.config import SimConfig, TerrainConfig
 from services.sim.terrain import TerrainError, build_terrain
 from services.sim.world import World
 
@@ -25,20 +24,29 @@ def test_default_terrain_is_scaled_real_bathymetry_with_texture():
     assert "topobathy" in t.source
 
 
-def test_depth_at_matches_the_heightfield_ray_hits():
-    cfg = TerrainConfig(size_m=200, cell_m=2.0, origin_north_m=-50, origin_east_m=20, fractal_amplitude_m=3.0)
-    from services.sim.config import SimConfig
+def marched_hit_fraction(terrain, start, end, samples=6000) -> float:
+    """First fraction along start->end that is at or below the seafloor (1.0 = none)."""
+    t = np.linspace(0.0, 1.0, samples)
+    p = start[None, :] + (end - start)[None, :] * t[:, None]
+    below = p[:, 2] >= terrain.depth_at(p[:, 0], p[:, 1])
+    return float(t[np.argmax(below)]) if below.any() else 1.0
 
-    w = World(SimConfig(terrain=cfg), seed=2)
+
+def test_seafloor_ray_casts_match_depth_at_on_the_full_size_terrain():
+    # Full-size field: Bullet's ray cast is only reliable from the heightfield's upper side.
+    w = World(SimConfig(), seed=2)
     try:
         rng = np.random.default_rng(0)
-        pts = rng.uniform([-45, 25], [145, 215], size=(500, 2))
-        res = pb.rayTestBatch([[n, e, -5.0] for n, e in pts], [[n, e, 400.0] for n, e in pts],
-                              physicsClientId=w.client)  # fmt: skip
-        z = np.array([r[3][2] for r in res])
-        assert all(r[0] == w.terrain_id for r in res)
-        assert np.abs(z - w.terrain.depth_at(pts[:, 0], pts[:, 1])).max() < 1e-3
-        assert np.isnan(w.terrain.depth_at(-60.0, 30.0))
+        n = 150
+        starts = np.column_stack([rng.uniform(0, 800, (n, 2)), rng.uniform(0, 30, n)])
+        tilt, azimuth = rng.uniform(-1.05, 1.05, n), rng.uniform(0, 2 * np.pi, n)
+        dirs = np.column_stack([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)])
+        ends = starts + dirs * 250.0
+        got = w.ray_batch(starts.tolist(), ends.tolist())
+        want = np.array([marched_hit_fraction(w.terrain, a, b) for a, b in zip(starts, ends, strict=True)])
+        assert (want < 1).mean() > 0.9
+        assert np.abs(got - want).max() * 250.0 < 0.1  # march step 4 cm
+        assert np.isnan(w.terrain.depth_at(-150.0, 30.0))
     finally:
         w.close()
 

@@ -53,8 +53,8 @@ class Terrain:
     def depth_at(self, north, east):
         """Seafloor depth (m) at map positions, on the same triangles as the Bullet heightfield.
 
-        Each cell is split along the diagonal from (i, j+1) to (i+1, j) (Bullet's default
-        subdivision). Outside the grid: NaN.
+        Each cell is split along its diagonal from (i, j) to (i+1, j+1), as the Bullet
+        heightfield is triangulated in World (see World._build_heightfield). Outside: NaN.
         """
         n = (np.asarray(north, dtype=float) - self.origin_north_m) / self.cell_m
         e = (np.asarray(east, dtype=float) - self.origin_east_m) / self.cell_m
@@ -64,10 +64,10 @@ class Terrain:
         fn, fe = n - i, e - j
         d = self.depth
         z00, z01, z10, z11 = d[i, j], d[i, j + 1], d[i + 1, j], d[i + 1, j + 1]
-        lower = fn + fe <= 1.0
-        z_lower = z00 + (z10 - z00) * fn + (z01 - z00) * fe
-        z_upper = z11 + (z01 - z11) * (1 - fn) + (z10 - z11) * (1 - fe)
-        out = np.where(lower, z_lower, z_upper)
+        north_triangle = fn >= fe
+        z_n = z00 + (z10 - z00) * fn + (z11 - z10) * fe
+        z_e = z00 + (z01 - z00) * fe + (z11 - z01) * fn
+        out = np.where(north_triangle, z_n, z_e)
         out = np.where(inside, out, np.nan)
         return float(out) if out.ndim == 0 else out
 

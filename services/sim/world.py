@@ -125,12 +125,15 @@ class World:
     # ------------------------------------------------------------------ construction
     def _build_heightfield(self) -> int:
         t, c = self.terrain, self.client
-        # Bullet: rows -> y (east), columns -> x (north), centred at the origin, heights
-        # re-centred on (min+max)/2. In this NED world the heights are depths (z down).
+        # Bullet: rows -> local y, columns -> local x, centred at the origin, heights re-centred
+        # on (min+max)/2. The field is built as elevation (-depth) and turned 180 deg about x
+        # (local y -> -east, local z -> down), so rays from the water arrive from its upper
+        # side: Bullet's heightfield ray cast misses many upward rays on large fields.
+        elevation = -t.depth.T[::-1, :]  # rows: east, reversed; columns: north
         shape = pb.createCollisionShape(
             pb.GEOM_HEIGHTFIELD,
             meshScale=[t.cell_m, t.cell_m, 1.0],
-            heightfieldData=t.depth.T.ravel().tolist(),
+            heightfieldData=elevation.ravel().tolist(),
             numHeightfieldRows=t.cols,
             numHeightfieldColumns=t.rows,
             physicsClientId=c,
@@ -141,7 +144,12 @@ class World:
             (float(t.depth.min()) + float(t.depth.max())) / 2,
         ]
         return pb.createMultiBody(
-            0, shape, basePosition=centre, useMaximalCoordinates=True, physicsClientId=c
+            0,
+            shape,
+            basePosition=centre,
+            baseOrientation=[1, 0, 0, 0],
+            useMaximalCoordinates=True,
+            physicsClientId=c,
         )
 
     def _vehicle(self, shape_args: dict, mass: float, inertia, position, yaw) -> int:
