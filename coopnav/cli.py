@@ -33,12 +33,15 @@ def up(
     port: Annotated[int, typer.Option(help="router TCP port on 127.0.0.1 (one per concurrent run)")] = 7447,
     quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
     analyze: Annotated[bool, typer.Option(help="analyse the recording at the end")] = True,
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="scenario.KEY=VALUE or NODE.KEY=VALUE (node config)")
+    ] = None,
 ) -> None:
     """Run a scenario end to end: router, every service as a process, a recording, a report."""
     from coopnav import supervisor
 
     try:
-        completed, sc = supervisor.up(scenario, out, duration, speed, port, quiet)
+        completed, sc = supervisor.up(scenario, out, duration, speed, port, quiet, set_ or [])
     except ConfigError as e:
         _fail(f"config: {e}")
     except supervisor.RunFailed as e:
@@ -93,7 +96,8 @@ def topics(
     from rich.console import Console
     from rich.table import Table
 
-    from coopnav import bus, topics as tt
+    from coopnav import bus
+    from coopnav import topics as tt
 
     counts: dict[str, list] = {}
     alive: list[str] = []

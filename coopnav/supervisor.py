@@ -20,9 +20,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
+from pydantic import ValidationError
 
 from coopnav import ROOT, bus, schemas, tomlw
-from coopnav.config import Scenario, StrictModel, load_scenario
+from coopnav.config import (
+    ConfigError,
+    Scenario,
+    StrictModel,
+    format_validation_error,
+    load_scenario,
+    parse_override,
+)
 from coopnav.launch import NodePlan, validate
 from coopnav.node import Node, ServiceSpec
 
@@ -272,18 +280,46 @@ class _progress:
         self.bar.stop()
 
 
-def apply_run_overrides(scenario: Scenario, duration: float | None, speed: str | None) -> Scenario:
+def apply_run_overrides(
+    scenario: Scenario, duration: float | None = None, speed: str | None = None, sets: list[str] = ()
+) -> Scenario:
+    """--duration/--speed, and --set scenario.KEY=V or --set NODE.KEY=V (node config)."""
+    raw = scenario.model_dump(mode="json", exclude={"path"})
     if duration is not None:
-        scenario.scenario.duration_s = duration
+        raw["scenario"]["duration_s"] = duration
     if speed is not None:
-        scenario.scenario.speed = speed
-    return scenario
+        raw["scenario"]["speed"] = speed
+    for text in sets:
+        path, value = parse_override(text)
+        if len(path) < 2:
+            raise ConfigError(f"--set {text!r}: expected scenario.KEY=VALUE or NODE.KEY=VALUE")
+        if path[0] == "scenario":
+            target = raw["scenario"]
+        elif path[0] in raw["nodes"]:
+            target = raw["nodes"][path[0]]["config"]
+        else:
+            raise ConfigError(f"--set {text!r}: no node {path[0]!r} in {scenario.path}")
+        for p in path[1:-1]:
+            target = target.setdefault(p, {})
+        target[path[-1]] = value
+    try:
+        out = Scenario.model_validate(raw)
+    except ValidationError as e:
+        raise ConfigError(format_validation_error(f"{scenario.path} (with overrides)", e)) from None
+    out.path = scenario.path
+    return out
 
 
 def up(
-    scenario_name: str | None, out: Path, duration: float | None, speed: str | None, port: int, quiet: bool
+    scenario_name: str | None,
+    out: Path,
+    duration: float | None,
+    speed: str | None,
+    port: int,
+    quiet: bool,
+    sets: list[str] = (),
 ) -> tuple[bool, Scenario]:
-    scenario = apply_run_overrides(load_scenario(scenario_name), duration, speed)
+    scenario = apply_run_overrides(load_scenario(scenario_name), duration, speed, sets)
     out.mkdir(parents=True, exist_ok=True)
     sup = Supervisor(scenario, out, port, quiet=quiet)
 

@@ -1,0 +1,174 @@
+"""`coopnav mission ...`: plan lawn-mower surveys, act as a signed ground station over the bus.
+
+    coopnav mission plan --scenario paper-high --out survey.waypoints
+    coopnav mission upload survey.waypoints --vehicle uuv
+    coopnav mission start --vehicle uuv        # arm + MISSION_START
+    coopnav mission abort --vehicle uuv        # surface and hold
+    coopnav mission status --vehicle uuv
+    coopnav mission keygen --name fleet1
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from coopnav import bus, mavlink
+from coopnav import mission as M
+from coopnav.config import ConfigError, load_scenario
+
+app = typer.Typer(help="Missions and ground-station commands (MAVLink, signed).", no_args_is_help=True)
+
+Vehicle = Annotated[str, typer.Option("--vehicle", "-v", help="uuv or usv")]
+Router = Annotated[str | None, typer.Option("--router", help="Zenoh router endpoint (default $COOPNAV_ROUTER)")]
+Key = Annotated[str, typer.Option("--key", help="signing key name (deploy/keys/NAME.key) or file")]
+Timeout = Annotated[float, typer.Option("--timeout", help="wall-clock seconds to wait for the vehicle")]
+DEFAULT_KEY = mavlink.DEFAULT_KEY
+STATES = {
+    "uuv": ("idle", "mission", "hold", "abort", "complete"),
+    "usv": ("wait", "follow", "hold"),
+}
+MISSION_STATES = {0: "unknown", 1: "no mission", 2: "not started", 3: "active", 4: "paused", 5: "complete"}
+
+
+def _fail(text: str) -> None:
+    typer.echo(f"error: {text}", err=True)
+    raise typer.Exit(1)
+
+
+def _gcs_call(router: str | None, vehicle: str, key: str, fn):
+    import zenoh
+
+    from coopnav.gcs import GcsClient, GcsError
+
+    try:
+        with bus.open_session(router) as session, GcsClient(session, vehicle, key) as gcs:
+            return fn(gcs)
+    except (GcsError, mavlink.SigningKeyError) as e:
+        _fail(str(e))
+    except zenoh.ZError as e:
+        _fail(f"cannot reach the Zenoh router {router or bus.router_endpoint()}: {str(e).splitlines()[0]}")
+
+
+@app.command()
+def plan(
+    scenario: Annotated[str, typer.Option("--scenario", "-s", help="scenario whose mission to plan")] = "paper-high",
+    out: Annotated[Path, typer.Option("--out", "-o", help="QGC WPL 110 file to write")] = Path("mission.waypoints"),
+) -> None:
+    """Plan the scenario's lawn-mower survey and write it as a QGroundControl mission file."""
+    from coopnav.survey import MissionSpec, plan_lawnmower
+
+    try:
+        sc = load_scenario(scenario)
+        spec = MissionSpec.model_validate(sc.scenario.mission)
+    except ConfigError as e:
+        _fail(str(e))
+    except ValueError as e:
+        _fail(f"{scenario}: scenario.mission: {e}".splitlines()[0])
+    if spec.file:
+        _fail(f"{scenario}: scenario.mission uses the file {spec.file}; nothing to plan")
+    p = plan_lawnmower(spec, sc.scenario.geodetic_origin)
+    M.write_wpl(out, p.items)
+    vertical = f"altitude {spec.altitude_m:g} m" if spec.altitude_m is not None else f"depth {spec.depth_m:g} m"
+    typer.echo(
+        f"{p.legs} legs, line spacing {p.spacing_m:.1f} m, usable swath {p.usable_swath_m:.1f} m "
+        f"(full {p.full_swath_m:.1f} m, overlap {spec.overlap:.0%} usable / {p.full_swath_overlap:.0%} full), "
+        f"{vertical}, speed {spec.speed_mps:g} m/s"
+    )
+    typer.echo(f"survey {p.survey_length_m:.0f} m, total {p.total_length_m:.0f} m with transit; {len(p.items)} items -> {out}")
+    for note in p.notes:
+        typer.echo(f"note: {note}")
+
+
+@app.command()
+def upload(
+    file: Annotated[Path, typer.Argument(help="QGC WPL 110 mission file")],
+    vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+) -> None:  # fmt: skip
+    """Upload a mission file (MISSION_COUNT / REQUEST_INT / ITEM_INT / ACK)."""
+    try:
+        items = M.read_wpl(file)
+    except M.MissionFileError as e:
+        _fail(str(e))
+    _gcs_call(router, vehicle, key, lambda g: g.upload(items, timeout_s=timeout))
+    typer.echo(f"{vehicle}: mission of {len(items)} items accepted")
+
+
+@app.command()
+def start(
+    vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+    first: Annotated[int, typer.Option("--first", help="first mission item")] = 0,
+) -> None:  # fmt: skip
+    """Arm the vehicle and start its mission."""
+
+    def go(g):
+        g.command_ok(mavlink.mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, what="arm", timeout_s=timeout)
+        g.command_ok(mavlink.mavlink2.MAV_CMD_MISSION_START, float(first), 0.0, what="start", timeout_s=timeout)
+
+    _gcs_call(router, vehicle, key, go)
+    typer.echo(f"{vehicle}: armed, mission started")
+
+
+@app.command()
+def abort(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
+    """Abort: the UUV surfaces and holds position (MAV_CMD_DO_FLIGHTTERMINATION)."""
+    _gcs_call(router, vehicle, key, lambda g: g.command_ok(
+        mavlink.mavlink2.MAV_CMD_DO_FLIGHTTERMINATION, 1.0, what="abort", timeout_s=timeout))  # fmt: skip
+    typer.echo(f"{vehicle}: aborted (surface and hold)")
+
+
+@app.command()
+def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
+    """Disarm (thrusters off)."""
+    _gcs_call(router, vehicle, key, lambda g: g.command_ok(
+        mavlink.mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, what="disarm", timeout_s=timeout))  # fmt: skip
+    typer.echo(f"{vehicle}: disarmed")
+
+
+@app.command()
+def status(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
+    """Mode, arming and mission progress (answers even before the simulation clock runs)."""
+    s = _gcs_call(router, vehicle, key, lambda g: g.status(timeout_s=timeout))
+    modes = STATES[vehicle]
+    mode = modes[s["custom_mode"]] if s["custom_mode"] < len(modes) else str(s["custom_mode"])
+    line = (f"{vehicle} (sysid {s['sysid']}): {mode}, {'armed' if s['armed'] else 'disarmed'}, mission "
+            f"{MISSION_STATES.get(s['mission_state'], '?')} item {s['mission_current']}/{s['mission_total']}")  # fmt: skip
+    if "lat" in s:
+        line += f", at {s['lat']:.6f} {s['lon']:.6f} depth {s['depth_m']:.1f} m"
+    typer.echo(line)
+
+
+@app.command()
+def download(
+    out: Annotated[Path, typer.Argument(help="QGC WPL 110 file to write")],
+    vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+) -> None:  # fmt: skip
+    """Read the vehicle's active mission back into a file."""
+    items = _gcs_call(router, vehicle, key, lambda g: g.download(timeout_s=timeout))
+    M.write_wpl(out, items)
+    typer.echo(f"{vehicle}: {len(items)} items -> {out}")
+
+
+@app.command()
+def keygen(
+    name: Annotated[str, typer.Option("--name", help="key name: writes deploy/keys/NAME.key")] = DEFAULT_KEY,
+    out: Annotated[Path | None, typer.Option("--out", help="key file path instead of deploy/keys/NAME.key")] = None,
+    force: Annotated[bool, typer.Option("--force", help="replace an existing key")] = False,
+) -> None:
+    """Generate a 32-byte MAVLink signing key (file mode 0600). Keys in deploy/ are for the simulator."""
+    path = out or mavlink.key_path(name)
+    try:
+        mavlink.write_key(path, overwrite=force)
+    except mavlink.SigningKeyError as e:
+        _fail(str(e))
+    typer.echo(f"wrote {path}; give the same key to the vehicles (signing_key) and the ground station (--key)")
+
+
+def main() -> None:  # `python -m coopnav.cli_mission` until the lead wires `coopnav mission`
+    app()
+
+
+if __name__ == "__main__":
+    main()

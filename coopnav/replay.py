@@ -1,0 +1,183 @@
+"""Replay a recording's UUV sensor streams through uuv_nav processes and record the new estimates.
+
+`replay(mcap_path, out_path, methods, router_endpoint)`:
+  1. starts a router (unless an endpoint is given) and one `services.uuv_nav` process per
+     method, configured from the recording's own scenario (metadata "scenario");
+  2. publishes the recorded uuv/sensors/**, uuv/link/rx and sim/clock samples over the bus in
+     recorded sim-time order, lock-stepped: before each sample at time t it waits (LockstepGate)
+     until every nav process has processed t - max_lag, and at the end until they are done;
+  3. records everything the nav processes publish on uuv/nav/** with an in-process
+     RecordingWriter, plus the recording's ground truth (sim/truth/**, copied file to file, never
+     over the bus) so the output can be analysed on its own.
+The navigation is a real process on the bus exactly as in a live run, on recorded sim time.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from coopnav import ROOT, bus, schemas, topics
+from coopnav.lockstep import LockstepGate
+from coopnav.recording import RecordingWriter, iter_records, read_metadata
+
+INPUT_PREFIXES = ("uuv/sensors/", "uuv/link/rx", "sim/clock")
+COPY_PREFIXES = ("sim/truth/",)
+METHODS = ("ins", "terrain", "coop")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _spawn(argv: list[str], log_path: Path, endpoint: str) -> subprocess.Popen:
+    env = dict(os.environ, COOPNAV_ROUTER=endpoint, PYTHONUNBUFFERED="1")
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH", "")]))
+    with open(log_path, "ab") as logf:
+        return subprocess.Popen(argv, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                                start_new_session=True)
+
+
+def _stop(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _has_channel(path: str, key: str) -> bool:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    return summary is not None and any(c.topic == key for c in summary.channels.values())
+
+
+class _Sink:
+    """uuv/nav/** -> MCAP, log time = the message's sim stamp (thread-safe)."""
+
+    def __init__(self, writer: RecordingWriter):
+        self.writer = writer
+        self.lock = threading.Lock()
+        self.last_ns = 0
+        self.count = 0
+
+    def __call__(self, sample) -> None:
+        key = str(sample.key_expr)
+        type_name = bus.type_from_encoding(sample.encoding)
+        payload = sample.payload.to_bytes()
+        t = self.last_ns
+        if type_name.startswith("coopnav."):
+            try:
+                t = int(schemas.decode(type_name, payload).header.stamp_ns) or t
+            except Exception:
+                return
+        with self.lock:
+            self.last_ns = max(self.last_ns, t)
+            self.writer.write(key, type_name, payload, t)
+            self.count += 1
+
+
+def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str | None = None,
+           overrides: list[str] = (), max_lag_s: float = 0.5, ready_timeout_s: float = 60.0, log_dir: str | None = None,
+           progress=None) -> dict:
+    """Returns a summary {"inputs": n, "outputs": n, "wall_s": s}."""
+    methods = list(methods)
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        raise ValueError(f"unknown method(s) {bad}; choose from {METHODS}")
+    meta = read_metadata(mcap_path)
+    tmp = tempfile.TemporaryDirectory(prefix="coopnav-replay-")
+    logs = Path(log_dir or tmp.name)
+    logs.mkdir(parents=True, exist_ok=True)
+    scenario_file = Path(tmp.name) / "scenario.toml"
+    scenario_file.write_text(meta.get("scenario", {}).get("toml", "[scenario]\nname = \"replay\"\n"))
+    procs: list[subprocess.Popen] = []
+    t_wall = time.perf_counter()
+    endpoint = router_endpoint
+    try:
+        if endpoint is None:
+            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            procs.append(_spawn([sys.executable, "-m", "services.router", "--listen", endpoint], logs / "router.log", endpoint))
+        nav_ids = [topics.node_id("uuv_nav", m) for m in methods]
+        with open(out_path, "wb") as f, bus.open_session(endpoint) as session:
+            writer = RecordingWriter(f)
+            for name, data in meta.items():
+                writer.metadata(name, data)
+            writer.metadata("replay", {"source": str(mcap_path), "methods": ",".join(methods)})
+            sink = _Sink(writer)
+            sub = session.declare_subscriber("uuv/nav/**", sink)
+            gate = LockstepGate(session, "replay", max_lag_s=max_lag_s)
+            for m, nid in zip(methods, nav_ids, strict=True):
+                argv = [sys.executable, "-m", "services.uuv_nav", "--scenario", str(scenario_file), "--instance", m,
+                        "--set", f"method={m}", "--router", endpoint]
+                for o in overrides:
+                    argv += ["--set", o]
+                procs.append(_spawn(argv, logs / f"{nid}.log", endpoint))
+            deadline = time.monotonic() + ready_timeout_s
+            while not set(nav_ids) <= gate.alive():
+                if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
+                    raise RuntimeError(f"uuv_nav processes did not come up (logs in {logs})")
+                time.sleep(0.05)
+            publishers: dict[str, object] = {}
+            stop = threading.Event()
+            n_in, last_t, last_clock = 0, 0, -1
+            has_clock = _has_channel(mcap_path, "sim/clock")
+            clock_type = "coopnav.v1.Clock"
+            for rec in iter_records(mcap_path):
+                if rec.key.startswith(COPY_PREFIXES):
+                    with sink.lock:
+                        writer.write(rec.key, rec.type_name, rec.data, rec.log_time_ns)
+                    continue
+                if not rec.key.startswith(INPUT_PREFIXES):
+                    continue
+                if not has_clock and rec.log_time_ns > last_clock:
+                    # A recording without sim/clock (e.g. written by a tool): give each sample time a tick.
+                    cp = publishers.get("sim/clock") or publishers.setdefault(
+                        "sim/clock", session.declare_publisher("sim/clock", encoding=bus.encoding_for(clock_type)))
+                    tick = schemas.msgs.Clock(sim_time_ns=rec.log_time_ns)
+                    tick.header.stamp_ns = rec.log_time_ns
+                    gate.wait(rec.log_time_ns, stop)
+                    cp.put(tick.SerializeToString())
+                    last_clock = rec.log_time_ns
+                pub = publishers.get(rec.key)
+                if pub is None:
+                    pub = publishers[rec.key] = session.declare_publisher(rec.key, encoding=bus.encoding_for(rec.type_name))
+                gate.wait(rec.log_time_ns, stop)
+                pub.put(rec.data)
+                n_in += 1
+                last_t = max(last_t, rec.log_time_ns)
+                if progress and n_in % 2000 == 0:
+                    progress(last_t)
+            # Push the clock past the last sample so every node reports it has processed everything.
+            clock_pub = publishers.get("sim/clock") or session.declare_publisher(
+                "sim/clock", encoding=bus.encoding_for(clock_type))
+            final = last_t + 200_000_000
+            c = schemas.msgs.Clock(sim_time_ns=final)
+            c.header.stamp_ns = final
+            clock_pub.put(c.SerializeToString())
+            gate.max_lag_ns = 0
+            gate.wait(final, stop)
+            time.sleep(0.3)  # the last outputs are ahead of the status that released the gate
+            sub.undeclare()
+            gate.close()
+            with sink.lock:
+                writer.finish()
+            outputs = sink.count
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+        tmp.cleanup()
+    return {"inputs": n_in, "outputs": outputs, "wall_s": time.perf_counter() - t_wall}

@@ -1,0 +1,84 @@
+"""Shared fixtures: a real router on a free port, and process helpers."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def child_env(router: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env["COOPNAV_ROUTER"] = router
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH", "")]))
+    return env
+
+
+def spawn(args: list[str], router: str, log: Path | None = None) -> subprocess.Popen:
+    out = open(log, "wb") if log else subprocess.DEVNULL  # noqa: SIM115
+    return subprocess.Popen(
+        [sys.executable, *args], env=child_env(router), stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
+        start_new_session=True,
+    )
+
+
+def stop(proc: subprocess.Popen, timeout: float = 5.0) -> tuple[int, float]:
+    """SIGTERM, then return (exit code, seconds it took)."""
+    t0 = time.monotonic()
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        code = proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        code = proc.wait()
+    return code, time.monotonic() - t0
+
+
+@pytest.fixture
+def router():
+    """A real Zenoh router process; yields its endpoint."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    proc = spawn(["-m", "services.router", "--listen", endpoint], endpoint)
+    from coopnav import bus
+
+    with bus.open_session(endpoint) as s:  # retries until the router listens
+        s.close()
+    yield endpoint
+    stop(proc)
+
+
+def wait_alive(endpoint: str, nodes: set[str], timeout: float = 30.0) -> set[str]:
+    """Block until every node in `nodes` holds its liveliness token."""
+    import zenoh
+
+    from coopnav import bus
+
+    seen: set[str] = set()
+
+    def on(sample):
+        if sample.kind == zenoh.SampleKind.PUT:
+            seen.add(str(sample.key_expr).rsplit("/", 1)[-1])
+
+    with bus.open_session(endpoint) as s:
+        sub = s.liveliness().declare_subscriber("sys/alive/*", on, history=True)
+        deadline = time.monotonic() + timeout
+        while not nodes <= seen and time.monotonic() < deadline:
+            time.sleep(0.05)
+        sub.undeclare()
+    return seen

@@ -1,0 +1,99 @@
+"""The node runtime: typed pub/sub, bad payloads dropped and counted, sim-time timers."""
+
+from __future__ import annotations
+
+import time
+
+from coopnav import bus
+from coopnav.config import Scenario, StrictModel
+from coopnav.node import Node, ServiceSpec
+from coopnav.schemas import msgs
+
+CLOCK = ServiceSpec("sim", "sim", StrictModel, clock_source=True)
+NAV = ServiceSpec("uuv_nav", "uuv", StrictModel)
+
+
+def drain(node: Node, until, timeout: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not until() and time.monotonic() < deadline:
+        node.poll(timeout=0.05)
+
+
+def test_bad_payloads_are_dropped_counted_and_never_crash(router):
+    got, boom = [], []
+    with bus.open_session(router) as s1, bus.open_session(router) as s2:
+        sim = Node(CLOCK, s1, StrictModel(), Scenario())
+        nav = Node(NAV, s2, StrictModel(), Scenario(), instance="coop")
+
+        def handler(m):
+            if m.depth_m < 0:
+                boom.append(m)
+                raise RuntimeError("handler bug")
+            got.append(m.depth_m)
+
+        nav.subscribe("uuv/sensors/depth", handler)
+        time.sleep(0.3)  # let the subscription propagate through the router
+        s1.put("uuv/sensors/depth", b"\xff\xff\xff", encoding=bus.encoding_for("coopnav.v1.DepthSample"))
+        s1.put("uuv/sensors/depth", msgs.Clock(sim_time_ns=5).SerializeToString(), encoding=bus.encoding_for("coopnav.v1.Clock"))
+        s1.put("uuv/sensors/depth", b"\x08\x01")  # no encoding at all
+        sim.publish("uuv/sensors/depth", msgs.DepthSample(depth_m=-1))  # handler raises
+        for d in (1.0, 2.0):
+            sim.publish("uuv/sensors/depth", msgs.DepthSample(depth_m=d))
+        drain(nav, lambda: len(got) == 2)
+    assert got == [1.0, 2.0]  # the good messages all arrived, in order, after the bad ones
+    assert nav.counters["malformed:uuv/sensors/depth"] == 1
+    assert nav.counters["wrong_type:uuv/sensors/depth"] == 2
+    assert nav.counters["handler_error:uuv/sensors/depth"] == 1
+
+
+def test_schema_version_mismatch_is_rejected(router):
+    got = []
+    with bus.open_session(router) as s1, bus.open_session(router) as s2:
+        nav = Node(NAV, s2, StrictModel(), Scenario(), instance="ins")
+        nav.subscribe("uuv/sensors/depth", lambda m: got.append(m))
+        time.sleep(0.3)
+        m = msgs.DepthSample(depth_m=1)
+        m.header.version = 99
+        s1.put("uuv/sensors/depth", m.SerializeToString(), encoding=bus.encoding_for("coopnav.v1.DepthSample"))
+        drain(nav, lambda: nav.counters.get("malformed:uuv/sensors/depth", 0) > 0, timeout=2)
+    assert got == [] and nav.counters["malformed:uuv/sensors/depth"] == 1
+
+
+def test_timers_follow_sim_time_not_wall_time(router):
+    fired: list[int] = []
+    with bus.open_session(router) as s1, bus.open_session(router) as s2:
+        sim = Node(CLOCK, s1, StrictModel(), Scenario())
+        nav = Node(NAV, s2, StrictModel(), Scenario(), instance="ins")
+        nav.start()
+        nav.every(0.5, fired.append)
+        once = []
+        nav.after(1.25, once.append)
+        time.sleep(0.3)
+        for k in range(1, 151):  # 3 s of sim time, published as fast as possible
+            sim.set_time(k * 20_000_000)
+            sim.publish("sim/clock", msgs.Clock(sim_time_ns=k * 20_000_000))
+        drain(nav, lambda: nav.now_ns >= 3_000_000_000)
+        nav.close()
+    assert fired == [500_000_000 * i for i in range(1, 7)]
+    assert once == [1_260_000_000]  # first clock tick at or after 1.25 s
+    assert nav.processed_ns == 3_000_000_000
+
+
+def test_publish_fills_header_and_checks_type(router):
+    got = []
+    with bus.open_session(router) as s1, bus.open_session(router) as s2:
+        sim = Node(CLOCK, s1, StrictModel(), Scenario())
+        nav = Node(NAV, s2, StrictModel(), Scenario(), instance="ins")
+        nav.subscribe("uuv/sensors/depth", got.append)
+        time.sleep(0.3)
+        sim.set_time(42_000_000)
+        sim.publish("uuv/sensors/depth", msgs.DepthSample(depth_m=3), sample_ns=41_000_000)
+        drain(nav, lambda: got)
+        try:
+            sim.publish("uuv/sensors/depth", msgs.Clock())
+            raised = False
+        except TypeError:
+            raised = True
+    h = got[0].header
+    assert (h.stamp_ns, h.sample_ns, h.version, h.seq) == (42_000_000, 41_000_000, 1, 1)
+    assert raised

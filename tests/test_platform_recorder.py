@@ -1,0 +1,104 @@
+"""Recorder: self-describing MCAP, crash safety (SIGKILL + recover), header stamps."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+from mcap.reader import make_reader
+
+from coopnav import bus, mcaptools
+from coopnav.config import Scenario, StrictModel
+from coopnav.node import Node, ServiceSpec
+from coopnav.recording import iter_records
+from coopnav.schemas import msgs
+from services.recorder.core import header_stamp_ns
+from tests.conftest import ROOT, spawn, stop, wait_alive
+
+CLOCK = ServiceSpec("sim", "sim", StrictModel, clock_source=True)
+
+
+def publish_run(endpoint: str, n_steps: int) -> None:
+    with bus.open_session(endpoint) as s:
+        sim = Node(CLOCK, s, StrictModel(), Scenario())
+        for k in range(1, n_steps + 1):
+            sim.set_time(k * 20_000_000)
+            sim.publish("uuv/sensors/depth", msgs.DepthSample(depth_m=float(k)))
+            sim.publish("sim/clock", msgs.Clock(sim_time_ns=k * 20_000_000))
+            if k % 100 == 0:
+                time.sleep(0.01)
+
+
+def publish_and_wait(endpoint: str, n_steps: int, node: str = "recorder", timeout: float = 20) -> None:
+    """Publish n_steps of clock + depth, then wait until `node` reports it processed them."""
+    seen = {"t": 0}
+
+    def on(sample):
+        st = msgs.NodeStatus.FromString(sample.payload.to_bytes())
+        seen["t"] = max(seen["t"], st.processed_ns)
+
+    with bus.open_session(endpoint) as s:
+        sub = s.declare_subscriber(f"sys/status/{node}", on)
+        time.sleep(0.2)
+        publish_run(endpoint, n_steps)
+        deadline = time.monotonic() + timeout
+        while seen["t"] < n_steps * 20_000_000 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        sub.undeclare()
+    assert seen["t"] >= n_steps * 20_000_000
+
+
+def test_sigkill_then_recover_keeps_everything_before_the_last_flush(router, tmp_path):
+    path = tmp_path / "run.mcap"
+    rec = spawn(["-m", "services.recorder", "--scenario", "", "--set", f"path={path}", "--set", "flush_every=50"], router,
+                tmp_path / "rec.log")
+    assert "recorder" in wait_alive(router, {"recorder"})
+    publish_and_wait(router, 1000)
+    rec.send_signal(signal.SIGKILL)
+    rec.wait()
+    assert not mcaptools.info(path).complete  # no footer
+    with open(path, "rb") as f:
+        try:
+            list(make_reader(f).iter_messages())
+            seeking_reader_failed = False
+        except Exception:
+            seeking_reader_failed = True
+    assert seeking_reader_failed
+    out = tmp_path / "recovered.mcap"
+    r = subprocess.run([sys.executable, "-m", "coopnav.cli", "mcap", "recover", str(path), "--out", str(out)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    depths = [rec.decode().depth_m for rec in iter_records(str(out), {"uuv/sensors/depth"})]
+    # A contiguous prefix, missing at most what arrived after the last flush (<= flush_every).
+    assert depths == [float(k) for k in range(1, len(depths) + 1)]
+    assert len(depths) >= 1000 - 50
+
+
+def test_sigterm_finishes_an_indexed_file_with_sim_log_times(router, tmp_path):
+    path = tmp_path / "run.mcap"
+    rec = spawn(["-m", "services.recorder", "--scenario", "", "--set", f"path={path}"], router)
+    wait_alive(router, {"recorder"})
+    publish_and_wait(router, 200)
+    code, took = stop(rec)
+    assert code == 0 and took < 2.0
+    info = mcaptools.info(path)
+    assert info.complete and info.channels["uuv/sensors/depth"] == ("coopnav.v1.DepthSample", 200)
+    with open(path, "rb") as f:  # self-describing: a plain MCAP reader decodes it with the embedded schema
+        from mcap_protobuf.decoder import DecoderFactory
+
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        decoded = [(m.log_time, p.depth_m) for _, _, m, p in reader.iter_decoded_messages(topics=["uuv/sensors/depth"])]
+    assert decoded[:3] == [(20_000_000, 1.0), (40_000_000, 2.0), (60_000_000, 3.0)]
+
+
+def test_header_stamp_parser_matches_protobuf():
+    for stamp in (1, 300, 2**40 + 7):
+        m = msgs.NavPose(method="coop")
+        m.header.stamp_ns = stamp
+        m.header.frame_id = "map"
+        m.pose.position.x = 1.0
+        assert header_stamp_ns(m.SerializeToString()) == stamp
+    assert header_stamp_ns(b"") is None
+    assert header_stamp_ns(b"\x0a\x05\x08") is None  # truncated

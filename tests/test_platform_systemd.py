@@ -1,0 +1,54 @@
+"""systemd units come from the launch manifest and pass systemd-analyze verify."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+
+from coopnav import DEPLOY_DIR
+from coopnav.config import load_scenario
+from coopnav.launch import plan
+from coopnav.systemd import DEFAULT_BIN, generate, static_units
+
+
+def test_checked_in_units_are_the_generated_ones():
+    d = DEPLOY_DIR / "systemd"
+    for name, text in static_units(DEFAULT_BIN).items():
+        path = d / ("coopnav@.service.d/50-hardening.conf" if name == "hardening.conf" else name)
+        assert path.read_text() == text, f"{path} is stale: regenerate it from coopnav/systemd.py"
+
+
+def test_generated_units_verify(tmp_path):
+    assert shutil.which("systemd-analyze"), "systemd-analyze is required (.ci/run installs the systemd package)"
+    sc = load_scenario("paper-high")
+    generate(sc, tmp_path)
+    nodes = [p.node_id for p in plan(sc)]
+    units = ["coopnav.target", "coopnav-router.service", *[f"coopnav@{n}.service" for n in nodes]]
+    env = dict(os.environ, SYSTEMD_UNIT_PATH=f"{tmp_path}:")
+    r = subprocess.run(["systemd-analyze", "verify", "--man=no", *units], capture_output=True, text=True, env=env,
+                       cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    problems = [ln for ln in (r.stdout + r.stderr).splitlines() if str(tmp_path) in ln or "coopnav" in ln]
+    assert problems == []
+    # ordering from the manifest: the simulator starts after every other node
+    sim_dropin = (tmp_path / "coopnav@sim.service.d" / "10-scenario.conf").read_text()
+    for n in nodes:
+        if n != "sim":
+            assert f"coopnav@{n}.service" in sim_dropin
+
+
+def test_verify_catches_a_broken_unit(tmp_path):
+    generate(load_scenario("paper-high"), tmp_path, bin_path="/nonexistent/coopnav")
+    env = dict(os.environ, SYSTEMD_UNIT_PATH=f"{tmp_path}:")
+    r = subprocess.run(["systemd-analyze", "verify", "--man=no", "coopnav@sim.service"], capture_output=True, text=True,
+                       env=env, cwd=tmp_path)
+    assert r.returncode != 0 and "not executable" in r.stderr
+
+
+def test_node_command_execs_the_manifest_command_line(tmp_path):
+    """`coopnav node X` (what systemd runs) fails cleanly for an unknown node."""
+    r = subprocess.run([sys.executable, "-m", "coopnav.cli", "node", "nope", "--scenario", "paper-high"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "no enabled node 'nope'" in r.stderr

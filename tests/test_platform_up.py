@@ -1,0 +1,77 @@
+"""`coopnav up` end to end with real processes: router, recorder and a clock source."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from coopnav import mcaptools
+from coopnav.recording import iter_records, read_metadata
+from tests.conftest import ROOT, free_port
+
+SCENARIO = ROOT / "tests" / "scenarios" / "platform.toml"
+
+
+def coopnav(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "coopnav.cli", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
+
+
+def test_up_records_the_run_and_exits_zero(tmp_path):
+    out = tmp_path / "run"
+    r = coopnav("up", "--scenario", str(SCENARIO), "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze")
+    assert r.returncode == 0, r.stderr + r.stdout
+    info = mcaptools.info(out / "run.mcap")
+    assert info.complete
+    assert info.channels["sim/clock"][1] == 20 * 50  # every clock tick of 20 s at 50 Hz: nothing lost
+    assert info.channels["uuv/sensors/depth"][1] == 100
+    assert info.end_ns == 20_000_000_000  # log time is sim time
+    meta = read_metadata(str(out / "run.mcap"))
+    assert meta["scenario"]["name"] == "platform"
+    assert "config/sim" in meta and "config/recorder" in meta
+    events = [r.decode() for r in iter_records(str(out / "run.mcap"), {"sys/events"})]
+    kinds = {(e.node, e.event) for e in events}
+    # the recorder's own "start" precedes its subscription; from "ready" on everything is recorded
+    assert {("recorder", "ready"), ("sim", "start"), ("sim", "ready")} <= kinds
+    for log in ("router", "recorder", "sim"):
+        assert (out / "logs" / f"{log}.log").exists()
+
+
+def test_crashed_node_is_restarted_and_the_event_recorded(tmp_path):
+    out = tmp_path / "run"
+    marker = tmp_path / "crashed-once"
+    r = coopnav(
+        "up", "--scenario", str(SCENARIO), "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze",
+        "--duration", "8", "--set", "sim.crash_at_s=3", "--set", f"sim.crash_marker={marker}",
+    )
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert marker.exists()
+    events = [(e.node, e.event, e.exit_code) for e in (x.decode() for x in iter_records(str(out / "run.mcap"), {"sys/events"}))]
+    assert ("sim", "crash", 3) in events
+    assert ("sim", "restart", 0) in events
+
+
+def test_invalid_scenario_exits_nonzero_with_one_line_and_starts_nothing(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SCENARIO.read_text().replace("[nodes.recorder]", "[nodes.recorder]\n[nodes.recorder.config]\nflush_every = -4"))
+    out = tmp_path / "run"
+    r = coopnav("up", "--scenario", str(bad), "--out", str(out), "--port", str(free_port()), "--quiet")
+    assert r.returncode == 2
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    assert str(bad) in lines[0] and "nodes.recorder.config.flush_every" in lines[0]
+    assert not (out / "logs").exists()  # nothing was started
+
+
+def test_unknown_key_and_bad_toml_are_reported(tmp_path):
+    bad = tmp_path / "typo.toml"
+    bad.write_text(SCENARIO.read_text().replace("duration_s = 20", "duraton_s = 20"))
+    r = coopnav("up", "--scenario", str(bad), "--out", str(tmp_path / "o"), "--quiet")
+    assert r.returncode == 2 and "scenario.duraton_s" in r.stderr
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[scenario\nname=")
+    r = coopnav("up", "--scenario", str(broken), "--out", str(tmp_path / "o"), "--quiet")
+    assert r.returncode == 2 and "not valid TOML" in r.stderr
+    assert not Path(tmp_path / "o" / "logs").exists()
