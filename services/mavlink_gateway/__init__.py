@@ -1,0 +1,1 @@
+"""MAVLink gateway: both vehicles' Zenoh MAVLink streams <-> UDP for QGroundControl (issue #5)."""

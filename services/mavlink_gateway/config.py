@@ -1,0 +1,59 @@
+"""[nodes.mavlink_gateway.config]: UDP endpoints, signing, telemetry throttle."""
+
+from __future__ import annotations
+
+import ipaddress
+
+from pydantic import Field, field_validator, model_validator
+
+from coopnav import mavlink
+from coopnav.config import StrictModel
+
+
+def split_hostport(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"{text!r}: expected HOST:PORT")
+    return host, int(port)
+
+
+class GatewayConfig(StrictModel):
+    udp_target: str = Field("127.0.0.1:14550", description="where the GCS listens (QGroundControl default)")
+    udp_bind: str = Field("127.0.0.1:0", description="local UDP socket (port 0 = any free port)")
+    allow_remote: bool = Field(False, description="allow non-loopback addresses (exposes the vehicles)")
+    accept_unsigned_udp: bool = Field(True, description="re-sign unsigned frames from the UDP GCS")
+    signing_key: str = Field(mavlink.DEFAULT_KEY)
+    vehicles: list[str] = Field(default_factory=lambda: ["uuv", "usv"])
+    telemetry_max_hz: float = Field(4.0, gt=0, description="per vehicle and message type, wall clock")
+
+    @field_validator("udp_target", "udp_bind")
+    @classmethod
+    def _hostport(cls, v: str) -> str:
+        split_hostport(v)
+        return v
+
+    @field_validator("signing_key")
+    @classmethod
+    def _key(cls, v: str) -> str:
+        try:
+            mavlink.load_key(v)
+        except mavlink.SigningKeyError as e:
+            raise ValueError(str(e)) from None
+        return v
+
+    @field_validator("vehicles")
+    @classmethod
+    def _vehicles(cls, v: list[str]) -> list[str]:
+        bad = [x for x in v if x not in mavlink.VEHICLE_SYSIDS]
+        if bad:
+            raise ValueError(f"unknown vehicles {bad}; known: {sorted(mavlink.VEHICLE_SYSIDS)}")
+        return v
+
+    @model_validator(mode="after")
+    def _loopback(self):
+        if not self.allow_remote:
+            for name in ("udp_target", "udp_bind"):
+                host = split_hostport(getattr(self, name))[0]
+                if host != "localhost" and not ipaddress.ip_address(host).is_loopback:
+                    raise ValueError(f"{name} {host} is not loopback; set allow_remote = true to expose the vehicles")
+        return self

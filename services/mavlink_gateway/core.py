@@ -1,0 +1,79 @@
+"""Gateway core (no sockets, no Zenoh): verify, route, re-sign and throttle MAVLink frames.
+
+Vehicle -> UDP: only frames with a valid vehicle signature pass; they are forwarded
+byte-for-byte (a GCS without the key accepts signed frames unchecked). Streaming
+telemetry is throttled per (system, message) on the wall clock, because at --speed max
+the simulation runs many times faster than a GCS expects; everything else (mission
+protocol, COMMAND_ACK, MISSION_ITEM_REACHED) always passes.
+UDP -> vehicle: frames are routed by target_system (0 = every vehicle; frames without a
+target, like the GCS HEARTBEAT, stay here) and re-signed with the deployment key on
+signing link LINK_GATEWAY, keeping the GCS's own system/component ids. With
+accept_unsigned_udp = false, UDP frames must already carry a valid signature.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+from coopnav.mavlink import LINK_GATEWAY, VEHICLE_SYSIDS, MavlinkCodec
+
+THROTTLED = {"HEARTBEAT", "SYS_STATUS", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "MISSION_CURRENT"}
+
+
+class GatewayCore:
+    def __init__(self, key: bytes, vehicles: list[str], accept_unsigned: bool, telemetry_max_hz: float):
+        self.key = key
+        self.vehicles = {VEHICLE_SYSIDS[v]: v for v in vehicles}
+        self.min_interval = 1.0 / telemetry_max_hz
+        self.from_vehicles = {v: MavlinkCodec(0, 0, key, require_signed=True) for v in vehicles}
+        self.from_udp = MavlinkCodec(0, 0, key, require_signed=not accept_unsigned)
+        self._signers: dict[tuple[int, int], MavlinkCodec] = {}
+        self._last_sent: dict[tuple[int, str], float] = {}
+        self.counters: Counter[str] = Counter()
+
+    def vehicle_to_udp(self, vehicle: str, data: bytes, now_wall_s: float) -> bytes:
+        out = []
+        for m in self.from_vehicles[vehicle].parse(data):
+            if m.get_srcSystem() != VEHICLE_SYSIDS[vehicle]:
+                self.counters["wrong_sysid"] += 1
+                continue
+            kind = m.get_type()
+            if kind in THROTTLED:
+                key = (m.get_srcSystem(), kind)
+                if now_wall_s - self._last_sent.get(key, -1e9) < self.min_interval:
+                    self.counters["throttled"] += 1
+                    continue
+                self._last_sent[key] = now_wall_s
+            out.append(bytes(m.get_msgbuf()))
+            self.counters["to_udp"] += 1
+        return b"".join(out)
+
+    def udp_to_vehicles(self, data: bytes) -> dict[str, bytes]:
+        out: dict[str, list[bytes]] = {}
+        for m in self.from_udp.parse(data):
+            target = getattr(m, "target_system", None)
+            if target is None:
+                self.counters["untargeted"] += 1  # GCS heartbeat etc.: nothing for the vehicles
+                continue
+            targets = list(self.vehicles) if target == 0 else [target] if target in self.vehicles else []
+            if not targets:
+                self.counters["unknown_target"] += 1
+                continue
+            signer = self._signer(m.get_srcSystem(), m.get_srcComponent())
+            frame = signer.pack(m)
+            for sysid in targets:
+                out.setdefault(self.vehicles[sysid], []).append(frame)
+                self.counters["to_vehicle"] += 1
+        return {v: b"".join(frames) for v, frames in out.items()}
+
+    def _signer(self, sysid: int, compid: int) -> MavlinkCodec:
+        codec = self._signers.get((sysid, compid))
+        if codec is None:
+            codec = self._signers[(sysid, compid)] = MavlinkCodec(sysid, compid, self.key, LINK_GATEWAY)
+        return codec
+
+    def rejected(self) -> Counter:
+        total = Counter()
+        for c in (*self.from_vehicles.values(), self.from_udp):
+            total.update({k: v for k, v in c.counters.items() if k not in ("accepted", "sent")})
+        return total
