@@ -1,0 +1,83 @@
+"""The ground-station client over a real router + uuv_autopilot process, before any sim clock runs."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from coopnav import bus, mavlink
+from coopnav import mission as M
+from coopnav.gcs import GcsClient, GcsError, upload_and_start
+from coopnav.survey import MissionSpec, plan_lawnmower
+from tests.test_gateway import free_port
+
+ROOT = Path(__file__).resolve().parents[1]
+ORIGIN = (37.5, 129.5)
+
+
+@pytest.fixture(scope="module")
+def stack():
+    router = f"tcp/127.0.0.1:{free_port()}"
+    env = {**os.environ, "COOPNAV_ROUTER": router, "PYTHONPATH": str(ROOT)}
+    procs = [subprocess.Popen([sys.executable, "-m", "services.router", "--listen", router], cwd=ROOT, env=env)]
+    time.sleep(0.4)
+    procs.append(subprocess.Popen([sys.executable, "-m", "services.uuv_autopilot", "--scenario", "paper-high"],
+                                  cwd=ROOT, env=env, stderr=subprocess.DEVNULL))  # fmt: skip
+    yield router, env
+    for p in reversed(procs):
+        p.send_signal(signal.SIGTERM)
+    assert [p.wait(timeout=5) for p in procs] == [0, 0]
+
+
+def items():
+    return plan_lawnmower(MissionSpec(area_north_m=(50, 150), area_east_m=(50, 100)), ORIGIN).items
+
+
+def test_upload_and_start_then_status(stack):
+    router, _ = stack
+    with bus.open_session(router) as session:
+        upload_and_start(session, "uuv", items(), "default", timeout_s=20)
+        with GcsClient(session, "uuv") as gcs:
+            s = gcs.status(timeout_s=5)
+            assert s["armed"] and s["custom_mode"] == 1 and s["mission_total"] == len(items())
+            assert s["mav_type"] == mavlink.mavlink2.MAV_TYPE_SUBMARINE
+            back = gcs.download()
+            assert [(i.command, i.frame, i.z) for i in back] == [(i.command, i.frame, i.z) for i in items()]
+
+
+def test_refused_mission_raises_a_clear_error(stack):
+    router, _ = stack
+    bad = list(items())
+    bad[3] = replace(bad[3], z=math.nan)
+    with bus.open_session(router) as session, GcsClient(session, "uuv") as gcs:
+        with pytest.raises(GcsError, match="MAV_MISSION_INVALID_PARAM7 after 4 items"):
+            gcs.upload(bad, timeout_s=10)
+        assert gcs.status(timeout_s=5)["mission_total"] == len(items())  # previous mission kept
+
+
+def test_wrong_key_gets_no_answer(stack):
+    router, _ = stack
+    with bus.open_session(router) as session, GcsClient(session, "uuv", key=bytes(32)) as gcs:
+        with pytest.raises(GcsError, match="no answer"):
+            gcs.command(mavlink.mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, timeout_s=1.5)
+
+
+def test_cli_upload_status_and_bad_file(stack, tmp_path):
+    router, env = stack
+    cli = [sys.executable, "-m", "coopnav.cli_mission"]
+    good = M.write_wpl(tmp_path / "m.waypoints", items())
+    r = subprocess.run([*cli, "upload", str(good), "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 0 and "accepted" in r.stdout, r.stderr
+    r = subprocess.run([*cli, "status", "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 0 and "uuv (sysid 1)" in r.stdout, r.stderr
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text(good.read_text().replace("\t16\t", "\tsixteen\t", 1))
+    r = subprocess.run([*cli, "upload", str(bad), "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 1
+    assert r.stderr.strip() == f"error: {bad}:3: index, current, frame, command and autocontinue must be integers"
