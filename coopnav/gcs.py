@@ -220,10 +220,15 @@ class GcsClient:
         return out
 
 
-def upload_and_start(session, vehicle: str, items: list[M.MissionItem], keyfile: str, timeout_s: float) -> None:
-    """Upload `items` to `vehicle`, arm it and start the mission; GcsError on any failure."""
+def upload_and_start(
+    session, vehicle: str, items: list[M.MissionItem], keyfile: str | None, timeout_s: float
+) -> None:
+    """Upload `items` to `vehicle`, arm it and start the mission; GcsError on any failure.
+
+    keyfile: key name or path (None = the default deployment key, deploy/keys/default.key).
+    """
     deadline = time.monotonic() + timeout_s
-    with GcsClient(session, vehicle, keyfile) as gcs:
+    with GcsClient(session, vehicle, keyfile or mavlink.DEFAULT_KEY) as gcs:
         gcs.upload(items, timeout_s=timeout_s)
         remaining = max(1.0, deadline - time.monotonic())
         gcs.command_ok(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, what="arm", timeout_s=remaining)

@@ -178,3 +178,10 @@ def scenario_items(mission: dict, origin: tuple[float, float], base_dir: Path | 
             p = base_dir / p
         return read_wpl(p)
     return plan_lawnmower(spec, origin).items
+
+
+def items_from_scenario(scenario) -> list[MissionItem]:
+    """Mission items of a loaded coopnav.config.Scenario (what `coopnav up` uploads)."""
+    meta = scenario.scenario
+    base = Path(scenario.path).parent if scenario.path else None
+    return scenario_items(meta.mission, tuple(meta.geodetic_origin), base)

@@ -42,6 +42,12 @@ def test_malformed_file_names_the_line(tmp_path, text, line, what):
     assert msg.startswith(f"{path}:{line}: ") and what in msg and "\n" not in msg
 
 
+def test_scenario_mission_from_a_file(tmp_path):
+    items = plan_lawnmower(MissionSpec(area_north_m=(0, 100), area_east_m=(0, 40)), ORIGIN).items
+    M.write_wpl(tmp_path / "survey.waypoints", items)
+    assert M.scenario_items({"file": "survey.waypoints"}, ORIGIN, base_dir=tmp_path) == items
+
+
 def test_lawnmower_spacing_gives_requested_overlap():
     spec = MissionSpec(area_north_m=(0, 300), area_east_m=(0, 200), altitude_m=20, overlap=0.3)
     plan = plan_lawnmower(spec, ORIGIN)
@@ -80,3 +86,4 @@ def test_paper_scenarios_fly_the_same_2_8_km_survey(name):
     assert 2650 <= plan.total_length_m <= 2950
     assert spec.overlap >= 0.3 and plan.legs >= 4
     assert M.scenario_items(sc.scenario.mission, sc.scenario.geodetic_origin) == plan.items
+    assert M.items_from_scenario(sc) == plan.items
