@@ -17,7 +17,9 @@ from coopnav.vehicles import UuvGeometry
 
 
 class EkfConfig(StrictModel):
-    velocity_random_walk: float = Field(0.2, gt=0, description="body-velocity process noise, m/s^2/sqrt(Hz)")
+    use_accelerometer: bool = Field(True, description="predict velocity from the AHRS specific force")
+    velocity_random_walk: float = Field(0.03, gt=0, description="unmodelled acceleration with the accelerometer, m/s^2/sqrt(Hz)")
+    velocity_random_walk_no_accel: float = Field(0.2, gt=0, description="body-velocity process noise without it, m/s^2/sqrt(Hz)")
     attitude_random_walk: float = Field(
         5e-3, gt=0, description="attitude process noise, rad/sqrt(s): the AHRS, not gyro integration, is the attitude reference"
     )

@@ -9,7 +9,8 @@ comes straight out of the filter.
 Error state (20): dp(0:3) map, dth(3:6) body, dv(6:9), dw(9:12), db(12), dd(13),
 dp_c(14:17), dth_c(17:20).  R = R_hat Exp(dth), p = p_hat + dp.
 
-Process model: p' = R v, R' = R [w]x, v' and w' random walks, b' = d, d' = 0.
+Process model: p' = R v, R' = R [w]x, v' = f + R^T g - w x v (AHRS specific force f; a random
+walk if there is none), w' random walk, b' = d, d' = 0.
 Measurements: AHRS orientation (Rz(b) R) and rate, DVL velocity at its lever arm,
 depth sensor at its lever arm, GNSS horizontal position at the antenna.
 """
@@ -30,6 +31,7 @@ P, TH, V, W, B, D, PC, THC = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12
 N = 20
 E_Z = np.array([0.0, 0.0, 1.0])
 I_N = np.eye(N)
+GRAVITY = np.array([0.0, 0.0, 9.81])  # m/s^2, map (NED, down)
 
 
 def _mount(m) -> tuple[np.ndarray, np.ndarray]:
@@ -62,6 +64,8 @@ class InsEkf:
         self.P = np.eye(N)
         self.bottom_lock = True
         self.rejected_outliers = 0
+        self.f_body: np.ndarray | None = None  # latest specific force, body frame (m/s^2)
+        self.f_var = 0.0
 
     # ------------------------------------------------------------------ alignment
     def align(self, t_ns: int, R_body: np.ndarray, p: np.ndarray, pos_std: np.ndarray, att_std: float) -> None:
@@ -95,16 +99,28 @@ class InsEkf:
         F[TH, TH] = -skew(w)
         F[TH, W] = np.eye(3)
         F[B, D] = 1.0
-        Phi = I_N + F * dt + 0.5 * (F @ F) * dt * dt
         c = self.cfg
-        q_v = c.velocity_random_walk if self.bottom_lock else c.dvl_loss_velocity_random_walk
+        accel = self.f_body is not None and c.use_accelerometer
+        if accel:
+            F[V, TH] = skew(R.T @ GRAVITY)
+            F[V, V] = -skew(w)
+            F[V, W] = skew(v)
+        Phi = I_N + F * dt + 0.5 * (F @ F) * dt * dt
+        if not self.bottom_lock:
+            q_v2 = c.dvl_loss_velocity_random_walk**2
+        elif accel:
+            q_v2 = c.velocity_random_walk**2 + self.f_var
+        else:
+            q_v2 = c.velocity_random_walk_no_accel**2
         Q = np.zeros(N)
-        Q[V] = q_v**2 * dt
+        Q[V] = q_v2 * dt
         Q[TH] = c.attitude_random_walk**2 * dt
         Q[W] = c.angular_rate_random_walk**2 * dt
         Q[B] = c.yaw_bias_random_walk**2 * dt
         self.P = Phi @ self.P @ Phi.T + np.diag(Q)
         self.p = self.p + R_mid @ v * dt
+        if accel:
+            self.v = v + (self.f_body + R.T @ GRAVITY - np.cross(w, v)) * dt
         self.R = R @ so3_exp(w * dt)
         self.b += self.d * dt
         self.t_ns = t_ns
@@ -130,6 +146,11 @@ class InsEkf:
         self.p_c += dx[PC]
         self.R_c = self.R_c @ so3_exp(dx[THC])
         return True
+
+    def set_specific_force(self, f_sensor: np.ndarray | None, std: float) -> None:
+        """Accelerometer input (sensor frame, m/s^2) used by the following predictions."""
+        self.f_body = None if f_sensor is None else self.R_ahrs @ f_sensor
+        self.f_var = std * std
 
     def update_ahrs(self, R_sensor: np.ndarray, w_sensor: np.ndarray, orient_std: float, rate_std: float) -> None:
         c = self.cfg

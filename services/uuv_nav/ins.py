@@ -73,6 +73,9 @@ class InsFrontEnd:
             return False
         if not self._advance(t, "ahrs"):
             return False
+        f = vec(msg.linear_acceleration)
+        usable = _finite(f, msg.linear_acceleration_std) and 0.0 < np.linalg.norm(f) < 50.0
+        self.ekf.set_specific_force(f if usable else None, msg.linear_acceleration_std)
         self.ekf.update_ahrs(R_s, w, msg.orientation_std_rad, msg.angular_velocity_std)
         self._record()
         return True

@@ -101,7 +101,7 @@ def lawnmower(duration_s, dt=0.01, speed=1.0, leg_s=120.0, turn_s=40.0, depth_m=
     yaw = np.concatenate([[0.0], np.cumsum(yaw_rate[:-1]) * dt])
     roll = 0.02 * np.sin(2 * math.pi * t / 17.0)
     pitch = 0.015 * np.sin(2 * math.pi * t / 23.0)
-    z = np.clip((t - surface_s) / dive_s, 0, 1) * depth_m
+    z = 0.5 * (1 - np.cos(math.pi * np.clip((t - surface_s) / dive_s, 0, 1))) * depth_m  # smooth dive
     vz = np.gradient(z, dt)
     vmap = np.stack([speed * np.cos(yaw), speed * np.sin(yaw), vz], axis=1)
     p = np.concatenate([[np.zeros(3)], np.cumsum(vmap[:-1] * dt, axis=0)])
@@ -111,7 +111,8 @@ def lawnmower(duration_s, dt=0.01, speed=1.0, leg_s=120.0, turn_s=40.0, depth_m=
     w_body = np.zeros((n, 3))
     w_body[:-1] = [so3_log(R[i].T @ R[i + 1]) / dt for i in range(n - 1)]
     w_body[-1] = w_body[-2]
-    return (np.round(t * 1e9).astype(np.int64), p, R, v_body, w_body)
+    a_map = np.gradient(vmap, dt, axis=0)
+    return (np.round(t * 1e9).astype(np.int64), p, R, v_body, w_body, a_map)
 
 
 def generate(
@@ -130,7 +131,7 @@ def generate(
     prof = profile(sensor_profile)
     geo = geometry or UuvGeometry()
     terrain = terrain or (FractalTerrain(np.random.default_rng(seed + 1000)) if mbes else None)
-    t_ns, p, R, v_b, w_b = lawnmower(duration_s, **traj)
+    t_ns, p, R, v_b, w_b, a_map = lawnmower(duration_s, **traj)
     dt = (t_ns[1] - t_ns[0]) * 1e-9
     survey = Survey(t_ns, p, R, v_b, w_b)
     drift = prof.ahrs.yaw_drift_rps * (1 if rng.random() < 0.5 else -1)
@@ -152,7 +153,8 @@ def generate(
             R_meas = Rz @ Ri @ so3_exp(rng.normal(0, prof.ahrs.orientation_std_rad, 3))
             set_quat(m.orientation, rot_to_quat(R_meas))
             set_vec(m.angular_velocity, w_b[i] + rng.normal(0, prof.ahrs.angular_velocity_std_rps, 3))
-            set_vec(m.linear_acceleration, Ri.T @ np.array([0, 0, -9.81]))
+            f = Ri.T @ (a_map[i] - np.array([0, 0, 9.81]))
+            set_vec(m.linear_acceleration, f + rng.normal(0, prof.ahrs.linear_acceleration_std_mps2, 3))
             m.orientation_std_rad = prof.ahrs.orientation_std_rad
             m.angular_velocity_std = prof.ahrs.angular_velocity_std_rps
             m.linear_acceleration_std = prof.ahrs.linear_acceleration_std_mps2
@@ -175,7 +177,7 @@ def generate(
             out.append(("uuv/sensors/dvl", m))
             m = msgs.DepthSample()
             _header(m, t, "uuv/depth")
-            m.depth_m = max(0.0, pi[2] + (Ri @ np.array(geo.depth.position_m))[2] + rng.normal(0, prof.depth.depth_std_m))
+            m.depth_m = pi[2] + (Ri @ np.array(geo.depth.position_m))[2] + rng.normal(0, prof.depth.depth_std_m)
             m.std_m = prof.depth.depth_std_m
             out.append(("uuv/sensors/depth", m))
             if mbes and pi[2] > 2.0:
