@@ -36,31 +36,39 @@ class Thrusters:
         self.reverse_efficiency = reverse_efficiency
         self.setpoints = np.zeros(len(self.max_thrust))
         self.thrust_n = np.zeros(len(self.max_thrust))
+        self._target_n = np.zeros(len(self.max_thrust))
+        self._alpha = (0.0, 0.0)  # (dt, 1 - exp(-dt / tau)) cached
         # Moment arm of each thruster per newton (constant): p_i x axis_i.
         self._moment_per_n = np.array([cross3(p, a) for p, a in zip(self.positions, self.axes, strict=True)])
 
     def command(self, setpoints) -> None:
-        self.setpoints = np.clip(np.asarray(setpoints, dtype=float), -1.0, 1.0)
+        u = np.clip(np.asarray(setpoints, dtype=float), -1.0, 1.0)
+        self.setpoints = u
+        self._target_n = np.where(u >= 0, u, u * self.reverse_efficiency) * self.max_thrust
 
     def target_n(self) -> np.ndarray:
-        u = self.setpoints
-        return np.where(u >= 0, u, u * self.reverse_efficiency) * self.max_thrust
+        """Steady-state thrust of the current setpoints (saturated, reverse-scaled), N."""
+        return self._target_n
 
     def step(self, dt: float) -> None:
-        alpha = 1.0 - math.exp(-dt / self.tau_s)
-        self.thrust_n += (self.target_n() - self.thrust_n) * alpha
+        if self._alpha[0] != dt:
+            self._alpha = (dt, 1.0 - math.exp(-dt / self.tau_s))
+        self.thrust_n += (self._target_n - self.thrust_n) * self._alpha[1]
 
     def wrench(self) -> tuple[np.ndarray, np.ndarray]:
         return self.thrust_n @ self.axes, self.thrust_n @ self._moment_per_n
 
 
-def drag_wrench(v_rel_body, omega_body, lin, quad, ang_lin, ang_quad) -> tuple[np.ndarray, np.ndarray]:
+class Damping:
     """Linear + quadratic damping per body axis (opposes motion through the water)."""
-    v = np.asarray(v_rel_body)
-    w = np.asarray(omega_body)
-    force = -(np.asarray(lin) * v + np.asarray(quad) * np.abs(v) * v)
-    moment = -(np.asarray(ang_lin) * w + np.asarray(ang_quad) * np.abs(w) * w)
-    return force, moment
+
+    def __init__(self, lin, quad, ang_lin, ang_quad):
+        self.lin, self.quad = np.asarray(lin, dtype=float), np.asarray(quad, dtype=float)
+        self.ang_lin, self.ang_quad = np.asarray(ang_lin, dtype=float), np.asarray(ang_quad, dtype=float)
+
+    def wrench(self, v_rel_body: np.ndarray, omega_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        v, w = v_rel_body, omega_body
+        return -(self.lin + self.quad * np.abs(v)) * v, -(self.ang_lin + self.ang_quad * np.abs(w)) * w
 
 
 def terminal_speed(thrust_n: float, lin: float, quad: float) -> float:

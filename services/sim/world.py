@@ -102,6 +102,7 @@ class World:
         self.terrain = terrain if terrain is not None else build_terrain(cfg.terrain, seed)
         self.dt = 1.0 / cfg.physics_hz
         self.steps = 0
+        self._last_cmd: tuple[tuple, tuple] = ((), ())  # setpoints last given to the thrusters
         rng_current, rng_wind = (
             np.random.default_rng(s) for s in np.random.SeedSequence([seed, 0xC0]).spawn(2)
         )
@@ -193,6 +194,9 @@ class World:
         self.uuv_scale = dyn.added_mass_scale(
             g.mass_kg, d.inertia_kgm2, d.added_mass_kg, d.added_inertia_kgm2
         )
+        self.uuv_damping = dyn.Damping(
+            d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
+        )
         self.uuv_buoyancy_fraction = 1.0
 
     def _build_usv(self) -> None:
@@ -224,6 +228,10 @@ class World:
         self.usv_scale = dyn.added_mass_scale(
             g.mass_kg, d.inertia_kgm2, d.added_mass_kg, d.added_inertia_kgm2
         )
+        self.usv_damping = dyn.Damping(
+            d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
+        )
+        self.usv_float_points = np.array(self.usv_float_points)
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -239,11 +247,13 @@ class World:
 
     def step(self, uuv_cmd=None, usv_cmd=None) -> None:
         """Advance one physics step (1 / physics_hz s) with the given thruster setpoints."""
-        if uuv_cmd is not None:
+        if uuv_cmd is not None and tuple(uuv_cmd) != self._last_cmd[0]:
             self.uuv_thrusters.command(uuv_cmd)
-        if usv_cmd is not None:
+            self._last_cmd = (tuple(uuv_cmd), self._last_cmd[1])
+        if usv_cmd is not None and tuple(usv_cmd) != self._last_cmd[1]:
             self.usv_thrusters.command(usv_cmd)
-        current = self.current()
+            self._last_cmd = (self._last_cmd[0], tuple(usv_cmd))
+        current = self.uuv.state.current_map  # the current at this step's start time
         self._apply_uuv(self.uuv.state, current)
         self._apply_usv(self.usv.state, current)
         pb.stepSimulation(physicsClientId=self.client)
@@ -257,14 +267,7 @@ class World:
         self.uuv_thrusters.step(self.dt)
         f_thr, m_thr = self.uuv_thrusters.wrench()
         v_rel = s.R.T @ (s.velocity_map - current)
-        f_drag, m_drag = dyn.drag_wrench(
-            v_rel,
-            s.omega_body,
-            d.drag_linear,
-            d.drag_quadratic,
-            d.angular_drag_linear,
-            d.angular_drag_quadratic,
-        )
+        f_drag, m_drag = self.uuv_damping.wrench(v_rel, s.omega_body)
         f_hs, m_hs, self.uuv_buoyancy_fraction = dyn.hydrostatics_uuv(
             s.R, s.position[2], g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, d.cob_m
         )
@@ -276,14 +279,7 @@ class World:
         self.usv_thrusters.step(self.dt)
         f_thr, m_thr = self.usv_thrusters.wrench()
         v_rel = s.R.T @ (s.velocity_map - current)
-        f_drag, m_drag = dyn.drag_wrench(
-            v_rel,
-            s.omega_body,
-            d.drag_linear,
-            d.drag_quadratic,
-            d.angular_drag_linear,
-            d.angular_drag_quadratic,
-        )
+        f_drag, m_drag = self.usv_damping.wrench(v_rel, s.omega_body)
         f_hs, m_hs, _ = dyn.hydrostatics_usv(
             s.R, s.position[2], g.mass_kg, self.usv_float_points, d.waterplane_area_m2
         )
@@ -322,6 +318,29 @@ class World:
         """Hit fraction along each segment against the seafloor (1.0 = no hit)."""
         results = pb.rayTestBatch(starts, ends, physicsClientId=self.client)
         return np.array([r[2] if r[0] == self.terrain_id else 1.0 for r in results])
+
+    def cast(self, origin, dirs, max_range_m: float) -> np.ndarray:
+        """Range (m) to the seafloor along unit map directions from origin; inf = no hit.
+
+        Bullet's cost grows with segment length (it does not stop at the first hit), so a
+        first pass casts only a little beyond the expected floor; misses are continued to
+        max_range in a second pass. The first hit on a prefix is the first hit of the ray.
+        """
+        origin = np.asarray(origin, dtype=float)
+        n = len(dirs)
+        floor = self.terrain.depth_at(origin[0], origin[1])
+        height = max((floor if np.isfinite(floor) else float(self.terrain.depth.max())) - origin[2], 1.0)
+        first = np.minimum(max_range_m, 1.2 * height / np.maximum(dirs[:, 2], 0.05) + 5.0)
+        mid = origin + dirs * first[:, None]
+        frac = self.ray_batch([origin.tolist()] * n, mid.tolist())
+        ranges = np.where(frac < 1.0, frac * first, np.inf)
+        more = (frac >= 1.0) & (first < max_range_m)
+        if more.any():
+            idx = np.flatnonzero(more)
+            far = origin + dirs[idx] * max_range_m
+            frac2 = self.ray_batch(mid[idx].tolist(), far.tolist())
+            ranges[idx] = np.where(frac2 < 1.0, first[idx] + frac2 * (max_range_m - first[idx]), np.inf)
+        return ranges
 
     def close(self) -> None:
         if self.client is not None and pb.isConnected(self.client):

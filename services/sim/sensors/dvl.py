@@ -43,11 +43,9 @@ class DvlModel:
     def sample(self, state, world):
         origin = state.point(self.lever)
         R_sm = state.R @ self.R_sb
-        dirs = self.beams @ R_sm.T * self.max_range
-        start = origin.tolist()
-        frac = world.ray_batch([start] * 4, (origin + dirs).tolist())
-        ranges = frac * self.max_range
-        lock = bool(np.all(frac < 1.0) and np.all(ranges >= self.min_range))
+        ranges = world.cast(origin, self.beams @ R_sm.T, self.max_range)
+        hit = np.isfinite(ranges)
+        lock = bool(hit.all() and np.all(ranges >= self.min_range))
         msg = msgs.DvlSample(bottom_lock=lock)
         msg.header.frame_id = "uuv/dvl"
         v_true = R_sm.T @ state.point_velocity(self.lever)
@@ -62,5 +60,5 @@ class DvlModel:
         else:
             set_vec(msg.velocity, (NAN, NAN, NAN))
             msg.altitude_m = NAN
-        msg.beam_ranges_m.extend([float(r) if f < 1.0 else NAN for r, f in zip(ranges, frac, strict=True)])
+        msg.beam_ranges_m.extend([float(r) if h else NAN for r, h in zip(ranges, hit, strict=True)])
         return msg

@@ -33,11 +33,10 @@ class MbesModel:
     def sample(self, state, world):
         origin = state.point(self.lever)
         R_sm = state.R @ self.R_sb
-        ends = origin + (self.dirs @ R_sm.T) * self.max_range
         n = len(self.angles)
-        frac = world.ray_batch([origin.tolist()] * n, ends.tolist())
-        hit = frac < 1.0
-        ranges = frac * self.max_range + self.rng.standard_normal(n) * self.range_std
+        true_ranges = world.cast(origin, self.dirs @ R_sm.T, self.max_range)
+        hit = np.isfinite(true_ranges)
+        ranges = np.where(hit, true_ranges, 0.0) + self.rng.standard_normal(n) * self.range_std
         angles = self.angles + self.rng.standard_normal(n) * self.angle_std
         msg = msgs.MbesPing(
             max_range_m=self.max_range, range_std_m=self.range_std, angle_std_rad=self.angle_std

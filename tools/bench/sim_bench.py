@@ -1,0 +1,149 @@
+"""Simulator benchmark: the core alone at max speed, and optionally the full shell via a router.
+
+    python tools/bench/sim_bench.py [--sim-seconds 120] [--profile high-cost] [--shell]
+
+Core: SimCore on the default survey terrain, the UUV driving a straight survey leg at the
+paper's 25 m altitude (the same per-step work as the paper scenario: physics at 50 Hz,
+truth for both vehicles, every sensor stream at its nominal rate), no Zenoh.
+Shell (--shell): router + `python -m services.sim` at speed max with a subscriber counting
+every message; the real-time factor is the simulator's own SimStatus.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+
+from services.sim.config import SimConfig
+from services.sim.core import SimCore
+
+
+def bench_core(sim_seconds: float, profile: str) -> dict:
+    t0 = time.perf_counter()
+    core = SimCore(SimConfig(), seed=7, sensor_profile=profile)
+    build_s = time.perf_counter() - t0
+    w = core.world
+    north, east = 100.0, 100.0
+    w.place("uuv", north, east, float(w.terrain.depth_at(north, east)) - 25.0, yaw=0.0, surge_mps=1.0)
+    hold = w.config.uuv_geometry.mass_kg * 9.81 * w.config.uuv.buoyancy_margin / w.config.uuv.max_thrust_n[2]
+    steps = int(sim_seconds * w.config.physics_hz)
+    counts: Counter = Counter()
+    size = 0
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if k % 5 == 0:  # 10 Hz autopilot commands, as in the scenario
+            core.command("uuv", [0.5, 0.5, hold])
+            core.command("usv", [0.4, 0.4])
+        for out in core.step():
+            counts[out.key] += 1
+            size += out.msg.ByteSize()
+    wall = time.perf_counter() - t0
+    state = w.uuv_state()
+    ping_t = []
+    for _ in range(200):
+        t = time.perf_counter()
+        core.mbes.sample(state, w)
+        ping_t.append(time.perf_counter() - t)
+    step_t = []
+    for _ in range(500):
+        t = time.perf_counter()
+        w.step()
+        step_t.append(time.perf_counter() - t)
+    core.close()
+    n_msgs = sum(counts.values())
+    return {
+        "build_s": build_s,
+        "steps_per_s": steps / wall,
+        "real_time_factor": sim_seconds / wall,
+        "messages_per_s": n_msgs / wall,
+        "messages_per_sim_s": n_msgs / sim_seconds,
+        "bytes_per_sim_s": size / sim_seconds,
+        "physics_step_us": 1e6 * float(np.median(step_t)),
+        "core_step_us": 1e6 * wall / steps,
+        "mbes_ping_us": 1e6 * float(np.median(ping_t)),
+        "counts_per_sim_s": {k: v / sim_seconds for k, v in sorted(counts.items())},
+    }
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def bench_shell(sim_seconds: float, profile: str) -> dict:
+    from coopnav import bus, schemas
+
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    router = subprocess.Popen([sys.executable, "-m", "services.router", "--listen", endpoint])
+    time.sleep(1.0)
+    counts: Counter = Counter()
+    status = {}
+    try:
+        with bus.open_session(endpoint) as session:
+
+            def on_sample(s):
+                key = str(s.key_expr)
+                counts[key] += 1
+                if key == "sim/status":
+                    m = schemas.decode("coopnav.v1.SimStatus", s.payload.to_bytes())
+                    status.update(rtf=m.real_time_factor, finished=m.finished, wall=m.wall_time_s)
+
+            sub = session.declare_subscriber("**", on_sample)
+            scenario = "paper-high" if profile == "high-cost" else "paper-low"
+            sim = subprocess.Popen(
+                [sys.executable, "-m", "services.sim", "--router", endpoint, "--scenario", scenario,
+                 "--set", f"duration_s={sim_seconds}", "--set", 'speed="max"', "--log-level", "WARNING"]
+            )  # fmt: skip
+            deadline = time.monotonic() + 600
+            while not status.get("finished") and time.monotonic() < deadline:
+                time.sleep(0.2)
+            time.sleep(0.5)
+            sim.send_signal(signal.SIGTERM)
+            sim.wait(timeout=10)
+            sub.undeclare()
+    finally:
+        router.send_signal(signal.SIGTERM)
+        router.wait(timeout=10)
+    n = sum(counts.values())
+    return {
+        "real_time_factor": status.get("rtf", float("nan")),
+        "wall_s": status.get("wall", float("nan")),
+        "messages_received": n,
+        "messages_per_s": n / status["wall"] if status.get("wall") else float("nan"),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sim-seconds", type=float, default=120.0)
+    parser.add_argument("--profile", default="high-cost")
+    parser.add_argument("--shell", action="store_true", help="also run the real process through a router")
+    args = parser.parse_args()
+    r = bench_core(args.sim_seconds, args.profile)
+    print(f"sim core ({args.sim_seconds:.0f} s sim, {args.profile}):")
+    print(f"  world build (terrain + heightfield) {r['build_s']:.2f} s")
+    print(f"  steps/s {r['steps_per_s']:.0f}   real-time factor {r['real_time_factor']:.0f}x")
+    print(f"  core step {r['core_step_us']:.0f} us (physics only {r['physics_step_us']:.0f} us)")
+    print(f"  MBES ping (256 beams) {r['mbes_ping_us']:.0f} us")
+    print(f"  messages/s {r['messages_per_s']:.0f}  ({r['messages_per_sim_s']:.0f} per sim s, "
+          f"{r['bytes_per_sim_s'] / 1024:.1f} KiB per sim s)")  # fmt: skip
+    for k, v in r["counts_per_sim_s"].items():
+        print(f"    {k:22s} {v:6.1f} Hz")
+    if args.shell:
+        s = bench_shell(args.sim_seconds, args.profile)
+        print(f"sim shell through a router ({args.sim_seconds:.0f} s sim):")
+        print(f"  real-time factor {s['real_time_factor']:.0f}x in {s['wall_s']:.1f} s wall")
+        print(f"  messages received {s['messages_received']}  ({s['messages_per_s']:.0f} msg/s)")
+
+
+if __name__ == "__main__":
+    main()
