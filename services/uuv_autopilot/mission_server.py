@@ -111,7 +111,9 @@ class MissionServer:
         kind = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         mission_type = getattr(msg, "mission_type", MISSION)
-        if kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_REQUEST_LIST") and mission_type != MISSION:
+        if kind == "MISSION_REQUEST_LIST" and mission_type != MISSION:  # fence / rally: none (QGC asks)
+            return [self.mav.mission_count_encode(src[0], src[1], 0, mission_type)]
+        if kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL") and mission_type != MISSION:
             return [self._ack(src, mav2.MAV_MISSION_UNSUPPORTED, mission_type)]
         if kind == "MISSION_COUNT":
             return self._on_count(msg, src)
