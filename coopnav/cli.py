@@ -10,6 +10,7 @@ from typing import Annotated
 
 import typer
 
+from coopnav import cli_analysis, cli_mission, cli_replay
 from coopnav.config import ConfigError
 
 app = typer.Typer(help="coopnav: cooperative UUV/USV navigation as a distributed system.", no_args_is_help=True)
@@ -17,6 +18,9 @@ mcap_app = typer.Typer(help="Inspect and repair MCAP recordings.", no_args_is_he
 systemd_app = typer.Typer(help="systemd units generated from the launch manifest.", no_args_is_help=True)
 app.add_typer(mcap_app, name="mcap")
 app.add_typer(systemd_app, name="systemd")
+app.add_typer(cli_mission.app, name="mission")
+app.command("replay")(cli_replay.replay)
+cli_analysis.register(app)
 
 
 def _fail(text: str, code: int = 2) -> None:
@@ -54,13 +58,14 @@ def up(
 
 
 def _analyze_run(out: Path) -> None:
+    from coopnav.analysis import RecordingError, analyze_recording, summary_table
+
     try:
-        from coopnav.analysis import analyze_recording, summary_table
-    except ImportError:
-        typer.echo("analysis not available", err=True)
-        return
-    report = analyze_recording(str(out / "run.mcap"), str(out))
+        report = analyze_recording(str(out / "run.mcap"), str(out))
+    except RecordingError as e:
+        _fail(f"analysis: {e}", 1)
     typer.echo(summary_table(report))
+    typer.echo(f"report: {out / 'report.md'}")
 
 
 @app.command()

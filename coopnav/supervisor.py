@@ -338,4 +338,8 @@ def start_mission(session, scenario: Scenario) -> None:
     from coopnav import gcs, mission
 
     items = mission.items_from_scenario(scenario)
-    gcs.upload_and_start(session, "uuv", items, keyfile=None, timeout_s=30.0)
+    try:
+        gcs.upload_and_start(session, "uuv", items, keyfile=None, timeout_s=30.0)
+    except gcs.GcsError as e:
+        raise RunFailed(f"mission upload/start failed: {e}") from None
+    log.info("mission of %d items uploaded and started", len(items))
