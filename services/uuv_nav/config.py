@@ -66,6 +66,7 @@ class RegistrationConfig(StrictModel):
     information: Literal["hessian", "constant"] = "hessian"
     info_translation: float = Field(1.0, gt=0, description="Table 2: ICP info (constant mode), 1/m^2")
     info_rotation: float = Field(1.0, gt=0, description="Table 2: ICP info (constant mode), 1/rad^2")
+    hessian: Literal["plane", "backend"] = Field("plane", description="point-to-plane Hessian at the solution, or the backend's (small_gicp H)")
     hessian_scale: float = Field(0.05, gt=0, description="scales the registration Hessian (correlated point errors)")
     floor_translation_std_m: float = Field(0.05, ge=0, description="added std of a registration (submap distortion), m")
     floor_rotation_std_rad: float = Field(0.002, ge=0, description="added std of a registration, rad")

@@ -60,11 +60,18 @@ class GicpBackend:
             max_iterations=self.cfg.max_iterations,
             num_threads=self.cfg.num_threads,
         )
+        converged = bool(r.converged)
+        if not converged:
+            # small_gicp's LM can stall on a stationary point without flagging it: test for a fixed point.
+            r2 = small_gicp.align(tgt, src, tree, init_T_target_source=r.T_target_source, registration_type="GICP",
+                                  max_correspondence_distance=self.cfg.max_correspondence_m, max_iterations=3,
+                                  num_threads=self.cfg.num_threads)
+            converged = _step_small(r.T_target_source, r2.T_target_source)
         # GICP's cost is sum e^T (C_t + R C_s R^T)^-1 e with covariances from kNN (in m^2), so H is
         # already an information in physical units; 2 * error / inliers is its mean normalised residual.
         scale = max(2.0 * r.error / max(r.num_inliers, 1), 1e-6)
         return AlignResult(
-            np.asarray(r.T_target_source), bool(r.converged), int(r.iterations), np.asarray(r.H), scale,
+            np.asarray(r.T_target_source), converged, int(r.iterations), np.asarray(r.H), scale,
             (time.perf_counter() - t0) * 1e3,
         )
 
@@ -102,13 +109,19 @@ class KissIcpBackend:
         T = self.registration.align_points_to_map(src, vmap, T0, self.cfg.max_correspondence_m, kernel)
         # KISS-ICP reports no convergence flag: a converged solution is a fixed point.
         T2 = self.check.align_points_to_map(src, vmap, T, self.cfg.max_correspondence_m, kernel)
-        step = np.linalg.norm(T2[:3, 3] - T[:3, 3]) + np.linalg.norm(T2[:3, :3] - T[:3, :3])
-        return AlignResult(np.asarray(T2), bool(step < 0.02), self.cfg.max_iterations, None, 1.0,
+        return AlignResult(np.asarray(T2), _step_small(T, T2), self.cfg.max_iterations, None, 1.0,
                            (time.perf_counter() - t0) * 1e3)
 
     @staticmethod
     def points(prep) -> np.ndarray:
         return prep[0]
+
+
+def _step_small(T1: np.ndarray, T2: np.ndarray, trans_m: float = 0.05, rot_rad: float = 5e-3) -> bool:
+    """A few more iterations move it less than this: converged (GICP can limit-cycle by ~1 cm)."""
+    d = np.linalg.inv(T1) @ T2
+    angle = np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1, 1))
+    return bool(np.linalg.norm(d[:3, 3]) < trans_m and angle < rot_rad)
 
 
 def make_backend(cfg: RegistrationConfig):

@@ -10,7 +10,10 @@ Criteria, in order (the first that fails is the reason):
                      covariance (+ the registration's) > gate_chi2
 Information: from the registration Hessian (not a constant), so a flat seafloor gives a
 weak constraint along its degenerate directions; a floor covariance accounts for
-submap distortion (submaps are built on dead-reckoned poses).
+submap distortion (submaps are built on dead-reckoned poses).  By default the Hessian is
+the point-to-plane one at the solution, divided by the residual variance: small_gicp's own H
+(hessian = "backend") carries GICP's plane-regularised in-plane term (a nominal 1 m^2
+in-plane variance per point), which hides the sliding directions of a flat seafloor.
 """
 
 from __future__ import annotations
@@ -116,7 +119,7 @@ class Registrar:
         if c.information == "constant":
             info = np.diag([c.info_rotation] * 3 + [c.info_translation] * 3)
             return info, np.linalg.inv(info)
-        if r.H is not None:
+        if c.hessian == "backend" and r.H is not None:
             H = r.H / r.error_scale
         elif normals is not None and len(src) >= 6:
             H = plane_hessian(src, T, normals) / max(residual, 0.02) ** 2

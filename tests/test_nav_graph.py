@@ -1,0 +1,127 @@
+"""iSAM2 pose graph: USBL fixes at their measured times, late and out of order; gating; robust loop closures."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import U, X
+
+from services.uuv_nav.config import GraphConfig, RegistrationConfig
+from services.uuv_nav.graph import PoseGraph
+from services.uuv_nav.lie import pose, so3_exp
+
+S = 1_000_000_000
+LEVER = np.array([-0.2, 0.0, -0.13])
+
+
+def truth(t_ns: int) -> np.ndarray:
+    """Straight run north at 1 m/s with a slow turn, 20 m deep."""
+    t = t_ns / S
+    yaw = 0.002 * t
+    return pose(so3_exp([0, 0, yaw]), [t, 0.05 * t * t * 0.01, 20.0])
+
+
+def drifting_odometry(bias_per_s=0.005):
+    """INS with a known along-track scale error (1 + bias): relative poses and covariance growing with dt."""
+
+    def odo(t1: int, t2: int):
+        T = np.linalg.inv(truth(t1)) @ truth(t2)
+        T[:3, 3] *= 1 + bias_per_s
+        dt = (t2 - t1) / S
+        return T, np.diag([1e-8 * dt] * 3 + [2e-3 * dt] * 3)
+
+    return odo
+
+
+def make_graph(n_keyframes=3, kf_s=60, cfg=None):
+    g = PoseGraph(cfg or GraphConfig(), RegistrationConfig(), LEVER)
+    odo = drifting_odometry()
+    g.initialize(0, truth(0), np.diag([1e-8] * 3 + [1e-4] * 3))
+    for k in range(1, n_keyframes):
+        g.add_keyframe(k, k * kf_s * S, odo)
+    return g, odo
+
+
+def fix_at(t_ns: int, noise=(0.0, 0.0, 0.0)):
+    T = truth(t_ns)
+    return T[:3, :3] @ LEVER + T[:3, 3] + np.asarray(noise), np.eye(3) * 0.01
+
+
+def n_ins_edges(g: PoseGraph) -> int:
+    return len(g.edge_index)
+
+
+def test_late_fix_splits_the_edge_at_its_measured_time():
+    g, odo = make_graph(3)  # X0 @0, X1 @60, X2 @120
+    z, cov = fix_at(90 * S)
+    before = np.linalg.norm(g.pose(X(2))[:3, 3] - truth(120 * S)[:3, 3])
+    r = g.add_usbl_fix(90 * S, 1, z, cov, now_ns=125 * S, odo=odo, t_oldest_odometry=0)
+    assert r.status == "used" and r.node == U(0)
+    assert g.times == [0, 60 * S, 90 * S, 120 * S]
+    assert g.keys == [X(0), X(1), U(0), X(2)]
+    assert (X(1), X(2)) not in g.edge_index and (X(1), U(0)) in g.edge_index and (U(0), X(2)) in g.edge_index
+    assert n_ins_edges(g) == len(g.keys) - 1
+    # The node sits where the fix says (transponder lever arm applied), and the later keyframe moved too.
+    T_u = g.pose(U(0))
+    assert np.linalg.norm(T_u[:3, :3] @ LEVER + T_u[:3, 3] - z) < 0.15
+    after = np.linalg.norm(g.pose(X(2))[:3, 3] - truth(120 * S)[:3, 3])
+    assert after < 0.5 * before
+
+
+def test_out_of_order_fixes_land_in_time_order():
+    g, odo = make_graph(3)
+    for t_s, pid in [(100, 7), (95, 6), (61, 5), (119, 8)]:
+        z, cov = fix_at(t_s * S)
+        assert g.add_usbl_fix(t_s * S, pid, z, cov, now_ns=121 * S, odo=odo, t_oldest_odometry=0).status == "used"
+    assert g.times == sorted(g.times)
+    assert [t // S for t in g.times] == [0, 60, 61, 95, 100, 119, 120]
+    assert n_ins_edges(g) == len(g.keys) - 1
+    for t, k in zip(g.times, g.keys, strict=True):  # every node's estimate is near the truth at ITS time
+        assert np.linalg.norm(g.pose(k)[:3, 3] - truth(t)[:3, 3]) < 0.3
+
+
+def test_fix_in_the_open_interval_appends_a_node_and_next_keyframe_chains_from_it():
+    g, odo = make_graph(2)  # X0 @0, X1 @60
+    z, cov = fix_at(75 * S)
+    assert g.add_usbl_fix(75 * S, 1, z, cov, now_ns=76 * S, odo=odo, t_oldest_odometry=0).status == "used"
+    g.add_keyframe(2, 120 * S, odo)
+    assert g.keys == [X(0), X(1), U(0), X(2)] and (U(0), X(2)) in g.edge_index
+
+
+def test_duplicates_ignored_and_outliers_gated_and_counted():
+    g, odo = make_graph(3)
+    z, cov = fix_at(90 * S)
+    assert g.add_usbl_fix(90 * S, 3, z, cov, 125 * S, odo, 0).status == "used"
+    assert g.add_usbl_fix(90 * S, 3, z, cov, 126 * S, odo, 0).status == "duplicate"
+    z_bad, _ = fix_at(100 * S, noise=np.array([40.0, -30.0, 0.0]))
+    r = g.add_usbl_fix(100 * S, 4, z_bad, cov, 126 * S, odo, 0)
+    assert r.status == "gated" and r.mahalanobis > g.cfg.usbl_gate_chi2
+    assert len(g.keys) == 4  # no node for the outlier
+    assert g.add_usbl_fix(1 * S, 9, *fix_at(1 * S), 500 * S, odo, 0).status == "too_old"
+
+
+def test_gate_reopens_after_consecutive_rejections():
+    g, odo = make_graph(3, cfg=GraphConfig(usbl_gate_reopen=3))
+    offset = np.array([25.0, 0.0, 0.0])  # e.g. the graph is wrong, the fixes agree with each other
+    statuses = [g.add_usbl_fix(t * S, t, fix_at(t * S, offset)[0], np.eye(3) * 0.01, 125 * S, odo, 0).status
+                for t in (100, 105, 110, 115)]
+    assert statuses[:2] == ["gated", "gated"] and statuses[2] == "used"
+
+
+def test_false_loop_closure_is_down_weighted_by_the_robust_kernel():
+    def run(kernel: str) -> float:
+        g, odo = make_graph(6, cfg=GraphConfig())
+        g.reg_cfg = RegistrationConfig(robust_kernel=kernel)
+        for t in (30, 90, 150, 210, 270):  # a few good fixes anchor the chain
+            g.add_usbl_fix(t * S, t, *fix_at(t * S), 300 * S, odo, 0)
+        wrong = np.linalg.inv(truth(60 * S)) @ truth(240 * S) @ pose(so3_exp([0, 0, 0.3]), [15.0, 10.0, 0.0])
+        g.add_loop_closure(1, 4, wrong, np.diag([1e4] * 3 + [1e2] * 3))
+        return max(np.linalg.norm(g.pose(X(k))[:3, 3] - truth(k * 60 * S)[:3, 3]) for k in range(6))
+
+    robust, plain = run("cauchy"), run("none")
+    assert robust < 0.5 < plain
+
+
+def test_isam_values_are_poses():
+    g, _ = make_graph(2)
+    assert isinstance(g.estimate.atPose3(X(1)), gtsam.Pose3)
