@@ -46,7 +46,10 @@ def test_seafloor_ray_casts_match_depth_at_on_the_full_size_terrain():
         want = np.array([marched_hit_fraction(w.terrain, a, b) for a, b in zip(starts, ends, strict=True)])
         assert (want < 1).mean() > 0.9
         assert np.abs(got - want).max() * 250.0 < 0.1  # march step 4 cm
-        assert np.isnan(w.terrain.depth_at(-150.0, 30.0))
+        assert np.isnan(w.terrain.depth_at(-150.0, 30.0)) and np.isnan(w.terrain.depth_at_point(-150.0, 30.0))
+        pts = rng.uniform(-90, 890, (200, 2))
+        scalar = [w.terrain.depth_at_point(n, e) for n, e in pts]
+        assert np.allclose(scalar, w.terrain.depth_at(pts[:, 0], pts[:, 1]))
     finally:
         w.close()
 

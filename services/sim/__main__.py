@@ -10,6 +10,7 @@ then idles, publishing nothing, until SIGTERM.
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 
@@ -140,6 +141,8 @@ class SimShell:
 
     def run(self) -> None:
         node, core, cfg = self.node, self.core, self.cfg
+        gc.collect()
+        gc.freeze()  # the world and terrain live for the whole run: keep them out of GC scans
         self.gate = SimGate(node.session, node.id, cfg.lockstep_max_lag_s, cfg.lockstep_exclude)
         try:
             self.wait_for_nodes()

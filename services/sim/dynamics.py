@@ -91,15 +91,13 @@ def uuv_buoyancy_fraction(cob_depth_m: float, radius_m: float) -> float:
 
 def hydrostatics_uuv(R, com_depth_m, mass, radius_m, buoyancy_margin, cob_body):
     """Weight at the CoM + buoyancy at the CoB -> (force_body, moment_body, submerged_fraction)."""
-    cob_body = np.asarray(cob_body, dtype=float)
-    cob_depth = com_depth_m + (R @ cob_body)[2]
+    down_body = R[2]  # map +z expressed in the body frame (third row of body->map)
+    cob_depth = com_depth_m + float(down_body @ cob_body)
     frac = uuv_buoyancy_fraction(cob_depth, radius_m)
     weight = mass * GRAVITY
     buoy = weight * (1.0 + buoyancy_margin) * frac
-    down_body = R.T @ np.array([0.0, 0.0, 1.0])  # map +z in the body frame
-    f_weight = weight * down_body
     f_buoy = -buoy * down_body
-    return f_weight + f_buoy, cross3(cob_body, f_buoy), frac
+    return (weight - buoy) * down_body, cross3(cob_body, f_buoy), frac
 
 
 def hydrostatics_usv(R, com_depth_m, mass, float_points_body, waterplane_area_m2, max_immersion_m=0.6):
@@ -108,7 +106,7 @@ def hydrostatics_usv(R, com_depth_m, mass, float_points_body, waterplane_area_m2
     depths = com_depth_m + points @ R[2]  # map z of each point (R[2] = third row)
     immersion = np.clip(depths, 0.0, max_immersion_m)
     k = RHO_WATER * GRAVITY * waterplane_area_m2 / len(points)
-    down_body = R.T @ np.array([0.0, 0.0, 1.0])
+    down_body = R[2]  # map +z in the body frame
     lift = k * immersion  # N per point, along -down_body
     force = (mass * GRAVITY - lift.sum()) * down_body
     moment = cross3(lift @ points, -down_body)  # sum_i p_i x (-lift_i * down_body)

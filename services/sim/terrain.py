@@ -13,6 +13,7 @@ north = origin_north + i * cell, east = origin_east + j * cell (cell centres / s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -70,6 +71,20 @@ class Terrain:
         out = np.where(north_triangle, z_n, z_e)
         out = np.where(inside, out, np.nan)
         return float(out) if out.ndim == 0 else out
+
+    def depth_at_point(self, north: float, east: float) -> float:
+        """depth_at for one point, in plain floats (per-ping use in the sensors)."""
+        n = (north - self.origin_north_m) / self.cell_m
+        e = (east - self.origin_east_m) / self.cell_m
+        if not (0.0 <= n <= self.rows - 1 and 0.0 <= e <= self.cols - 1):
+            return math.nan
+        i, j = min(int(n), self.rows - 2), min(int(e), self.cols - 2)
+        fn, fe = n - i, e - j
+        d = self.depth
+        z00, z01, z10, z11 = float(d[i, j]), float(d[i, j + 1]), float(d[i + 1, j]), float(d[i + 1, j + 1])
+        if fn >= fe:
+            return z00 + (z10 - z00) * fn + (z11 - z10) * fe
+        return z00 + (z01 - z00) * fe + (z11 - z01) * fn
 
     def save_npz(self, path: str | Path) -> Path:
         path = Path(path)

@@ -19,6 +19,7 @@ every hydrodynamic constant are in services.sim.config (UuvDynamics, UsvDynamics
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,6 +118,7 @@ class World:
         pb.setGravity(0, 0, 0, physicsClientId=self.client)  # weight is applied with buoyancy
         pb.setTimeStep(self.dt, physicsClientId=self.client)
         self.terrain_id = self._build_heightfield()
+        self._max_depth = float(self.terrain.depth.max())
         self._build_uuv()
         self._build_usv()
         current = self.current()
@@ -197,6 +199,7 @@ class World:
         self.uuv_damping = dyn.Damping(
             d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
         )
+        self.uuv_cob = np.array(d.cob_m, dtype=float)
         self.uuv_buoyancy_fraction = 1.0
 
     def _build_usv(self) -> None:
@@ -269,7 +272,7 @@ class World:
         v_rel = s.R.T @ (s.velocity_map - current)
         f_drag, m_drag = self.uuv_damping.wrench(v_rel, s.omega_body)
         f_hs, m_hs, self.uuv_buoyancy_fraction = dyn.hydrostatics_uuv(
-            s.R, s.position[2], g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, d.cob_m
+            s.R, s.position[2], g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, self.uuv_cob
         )
         fs, ms = self.uuv_scale
         self.uuv.apply((f_thr + f_drag + f_hs) * fs, (m_thr + m_drag + m_hs) * ms, s.R)
@@ -328,8 +331,8 @@ class World:
         """
         origin = np.asarray(origin, dtype=float)
         n = len(dirs)
-        floor = self.terrain.depth_at(origin[0], origin[1])
-        height = max((floor if np.isfinite(floor) else float(self.terrain.depth.max())) - origin[2], 1.0)
+        floor = self.terrain.depth_at_point(float(origin[0]), float(origin[1]))
+        height = max((floor if math.isfinite(floor) else self._max_depth) - float(origin[2]), 1.0)
         first = np.minimum(max_range_m, 1.2 * height / np.maximum(dirs[:, 2], 0.05) + 5.0)
         mid = origin + dirs * first[:, None]
         frac = self.ray_batch([origin.tolist()] * n, mid.tolist())
