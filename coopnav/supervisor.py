@@ -135,6 +135,7 @@ class Supervisor:
                 self.alive.discard(name)
 
     def _on_sim_status(self, st) -> None:
+        self.node.now_ns = max(self.node.now_ns, st.header.stamp_ns)  # events carry sim time
         self.sim_time_s = st.header.stamp_ns / 1e9
         self.rtf = st.real_time_factor
         self.finished = self.finished or st.finished
