@@ -1,7 +1,7 @@
 """Seafloor: real bathymetry scaled to survey size, plus seeded multibeam-scale detail.
 
 Provenance of the default: matplotlib's bundled `topobathy.npz` (a real 91 x 120
-topography/bathymetry grid of the Pacific North-West coast, ~2 km cells). As the paper
+topography/bathymetry grid of the Pacific North-West coast, ~2.5 km cells). As the paper
 did with GEBCO (its ~500 m cells are too coarse for terrain matching), an all-ocean crop
 is scaled down so that each source cell spans a few tens of metres, its relief is mapped
 to a survey depth range, and band-limited fractal detail (metres) is added so that
