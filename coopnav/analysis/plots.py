@@ -47,8 +47,11 @@ def _zoom_to_paths(ax, run: RunData, margin: float = 40.0) -> None:
     if not pts:
         return
     a = np.vstack(pts)
-    ax.set_xlim(a[:, 1].min() - margin, a[:, 1].max() + margin)
-    ax.set_ylim(a[:, 0].min() - margin, a[:, 0].max() + margin)
+    lo, hi = a[:, :2].min(axis=0) - margin, a[:, :2].max(axis=0) + margin
+    half = (hi - lo).max() / 2  # a square window: equal aspect without empty panel space
+    mid = (lo + hi) / 2
+    ax.set_xlim(mid[1] - half, mid[1] + half)
+    ax.set_ylim(mid[0] - half, mid[0] + half)
 
 
 def top_view(run: RunData, path: Path) -> None:
@@ -103,8 +106,10 @@ def top_view(run: RunData, path: Path) -> None:
                     [e.position.y for e in used],
                     [e.position.x for e in used],
                     ".",
-                    color="cyan",
-                    ms=2,
+                    color="white",
+                    ms=1.5,
+                    alpha=0.7,
+                    zorder=1.5,
                     label="USBL fixes used",
                 )
         ax.set_title(METHOD_LABELS.get(name, name))
