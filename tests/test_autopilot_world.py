@@ -92,3 +92,15 @@ def test_abort_surfaces_and_holds():
     assert core.mode == "abort"
     assert log[-1][1][2] < 0.5  # at the surface
     assert max(math.dist(p[:2], abort_at) for _, p, _, _, _ in log) < 25.0  # stopped and held near
+
+
+def test_altitude_mode_descends_until_the_dvl_finds_the_seafloor():
+    from services.uuv_autopilot.control import NavState, UuvController
+
+    ctrl = UuvController(AutopilotConfig())
+    nav = NavState(0, 0, 0, 2.0, 0, 0, 0, 1.0, 0, 0, 0)
+    assert ctrl.vertical_target(nav, "altitude", 20.0, None) > nav.depth  # no lock yet: go down
+    assert ctrl.vertical_target(nav, "altitude", 20.0, 50.0) == pytest.approx(32.0)  # 2 m + (50 - 20)
+    ctrl.depth_sp = 32.0
+    assert ctrl.vertical_target(nav, "altitude", 20.0, None) == pytest.approx(32.0)  # lock lost: keep target
+    assert ctrl.vertical_target(nav, "altitude", 2.0, 5.0) == pytest.approx(3.0)  # never below min_altitude 4 m

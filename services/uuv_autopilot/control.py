@@ -18,6 +18,7 @@ from coopnav.geometry import wrap_angle
 from .config import AutopilotConfig
 
 MAX_DRIFT_RAD = math.radians(25)
+SEARCH_STEP_M = 5.0  # altitude mode before the first bottom lock: aim this far below the current depth
 
 
 @dataclass
@@ -49,21 +50,26 @@ class UuvController:
         self.depth_pid = _pid(cfg.depth)
         self.depth_sp: float | None = None
         self.drift = 0.0
+        self.had_lock = False  # seen the seafloor (DVL altitude) since the last reset
 
     def reset(self) -> None:
         for p in (self.speed_pid, self.heading_pid, self.depth_pid):
             p.reset()
         self.depth_sp = None
+        self.had_lock = False
 
     def vertical_target(self, nav: NavState, mode: str, value: float, altitude: float | None) -> float:
         """Depth to aim for: the commanded depth, or depth + (altitude - commanded altitude)."""
+        self.had_lock = self.had_lock or altitude is not None
         if mode == "depth":
             target = value
         elif altitude is not None:
             target = nav.depth + (altitude - value)
             floor = nav.depth + (altitude - self.cfg.min_altitude_m)  # never closer to the seafloor
             target = min(target, floor)
-        else:  # no bottom lock: keep the last depth target
+        elif not self.had_lock:  # seafloor not seen yet (beyond DVL range): keep descending to find it
+            target = nav.depth + SEARCH_STEP_M
+        else:  # bottom lock lost: keep the last depth target
             target = self.depth_sp if self.depth_sp is not None else nav.depth
         return max(0.0, min(self.cfg.limits.max_depth_m, target))
 
