@@ -16,9 +16,12 @@ def _rows(report: dict) -> list[list[str]]:
     rows = []
     for name, m in report.get("methods", {}).items():
         p = paper.get(name, {})
+        label = METHOD_LABELS.get(name, name)
+        if m.get("source") == "pose":  # no keyframe trajectory: numbers are from the online pose
+            label += " (online pose)"
         rows.append(
             [
-                METHOD_LABELS.get(name, name),
+                label,
                 _f(m.get("mean_pe_pct")),
                 _f(p.get("mean_pe_pct")),
                 _f(m.get("ate_rmse_m"), ".2f"),
