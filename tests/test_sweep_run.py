@@ -1,9 +1,6 @@
 """A small sweep end to end with a stand-in launcher that has `coopnav up`'s options.
 
-Not yet covered here: a sweep through the real `coopnav up` (router + every service per
-run). It is to be added as tests/test_sweep_e2e.py once the supervisor and all services
-of the paper scenario have landed (issue #7); until then the default launcher is only
-checked to be `python -m coopnav.cli up ... --port ... --quiet`.
+The sweep through the real `coopnav up` is tests/test_sweep_e2e.py.
 """
 
 from __future__ import annotations
