@@ -200,3 +200,19 @@ def test_recovered_recording_is_reported_as_such(tmp_path):
     rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
     assert rep["recovered"] and not rep["complete"]
     assert any("recovered recording" in p and "1234" in p for p in rep["problems"])
+
+
+def test_corrupt_payloads_are_skipped_and_counted(tmp_path):
+    path = tmp_path / "corrupt.mcap"
+    buf = io.BytesIO()
+    w = RecordingWriter(buf)
+    for i in range(3):
+        w.write("link/transmissions", "coopnav.v1.LinkTransmission", b"\xff\xff\xff" + bytes([i]), i * 1000)
+    lt = msgs.LinkTransmission(direction="usv_to_uuv", delivered=True, fate="delivered", delay_s=0.5)
+    w.write_msg("link/transmissions", lt, 5000)
+    w.finish()
+    path.write_bytes(buf.getvalue())
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert rep["link"]["transmissions"] == 1
+    (line,) = [p for p in rep["problems"] if "undecodable" in p]
+    assert line.startswith("link/transmissions: 3 undecodable message(s) skipped")

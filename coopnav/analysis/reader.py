@@ -99,6 +99,7 @@ class _Collector:
         self.gt: list = []
         self.usv: list = []
         self._pose_last: dict[str, float] = {}
+        self._bad: dict[str, list] = {}  # topic -> [undecodable messages, where the first was]
 
     def method(self, name: str) -> MethodData:
         m = self.run.methods.get(name)
@@ -124,9 +125,8 @@ class _Collector:
             elif len(parts) >= 4 and parts[0] == "uuv" and parts[1] == "nav":
                 self._nav(parts[2], "/".join(parts[3:]), type_name, log_time_ns, data)
         except Exception as e:  # a corrupt payload costs one message, never the report
-            run.problems.append(
-                f"{topic}: undecodable message at {log_time_ns * 1e-9:.3f} s ({type(e).__name__})"
-            )
+            first = self._bad.setdefault(topic, [0, f"{log_time_ns * 1e-9:.3f} s, {type(e).__name__}"])
+            first[0] += 1
 
     def _nav(self, name: str, leaf: str, type_name: str, log_time_ns: int, data: bytes) -> None:
         if leaf == "keyframes":
@@ -153,6 +153,8 @@ class _Collector:
 
     def finish(self) -> RunData:
         run = self.run
+        for topic, (n, first) in self._bad.items():
+            run.problems.append(f"{topic}: {n} undecodable message(s) skipped (first at {first})")
         run.truth = _trajectory(self.gt)
         run.usv_truth = _trajectory(self.usv)
         for m in run.methods.values():
