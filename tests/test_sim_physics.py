@@ -108,3 +108,12 @@ def test_thruster_first_order_lag():
     for _ in range(1000):
         t.step(0.02)
     assert t.thrust_n[0] == pytest.approx(-5.0)
+
+
+def test_uuv_driven_down_rests_on_the_seafloor(world):
+    floor = world.terrain.depth_at(0.0, 0.0)
+    world.place("uuv", 0.0, 0.0, floor - 8.0)
+    run(world, 60, uuv=(0, 0, 1.0))
+    s = world.uuv_state()
+    assert floor - 0.3 < s.position[2] < floor  # on the bottom, hull half-height ~0.115 m
+    assert abs(s.velocity_map[2]) < 0.01

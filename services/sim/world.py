@@ -33,6 +33,7 @@ from services.sim.terrain import Terrain, build_terrain
 # Bullet puts static bodies (the terrain) in group 2 and rays in group 1; vehicles get their
 # own group that collides with the terrain only, so rays and the other vehicle pass through.
 STATIC_GROUP, VEHICLE_GROUP = 2, 4
+CONTACT_MARGIN_M = 6.0  # seafloor contacts are computed when a vehicle is closer than this (m)
 
 
 @dataclass
@@ -70,6 +71,13 @@ class _Body:
         self.client, self.id, self.mass = client, body, mass
         self.prev_velocity = np.zeros(3)
         self.state: VehicleState | None = None
+        self.touching_enabled = True  # collides with the seafloor (see World._update_contacts)
+
+    def enable_seafloor_contact(self, on: bool) -> None:
+        if on != self.touching_enabled:
+            mask = STATIC_GROUP if on else 0
+            pb.setCollisionFilterGroupMask(self.id, -1, VEHICLE_GROUP, mask, physicsClientId=self.client)
+            self.touching_enabled = on
 
     def read(self, current: np.ndarray, dt: float) -> VehicleState:
         pos, q = pb.getBasePositionAndOrientation(self.id, physicsClientId=self.client)
@@ -256,6 +264,7 @@ class World:
         if usv_cmd is not None and tuple(usv_cmd) != self._last_cmd[1]:
             self.usv_thrusters.command(usv_cmd)
             self._last_cmd = (self._last_cmd[0], tuple(usv_cmd))
+        self._update_contacts()
         current = self.uuv.state.current_map  # the current at this step's start time
         self._apply_uuv(self.uuv.state, current)
         self._apply_usv(self.usv.state, current)
@@ -264,6 +273,15 @@ class World:
         current = self.current()
         self.uuv.read(current, self.dt)
         self.usv.read(current, self.dt)
+
+    def _update_contacts(self) -> None:
+        """Seafloor collision only near the bottom: Bullet's convex-vs-heightfield test costs
+        more than the rest of the step whenever a body is inside the field's bounding box."""
+        for body in (self.uuv, self.usv):
+            p = body.state.position
+            floor = self.terrain.depth_at_point(float(p[0]), float(p[1]))
+            near = not math.isfinite(floor) or floor - float(p[2]) < CONTACT_MARGIN_M
+            body.enable_seafloor_contact(near)
 
     def _apply_uuv(self, s: VehicleState, current) -> None:
         g, d = self.config.uuv_geometry, self.config.uuv
