@@ -94,7 +94,6 @@ class SimCore:
             "uuv": CommandGate("uuv", 3, cfg.command_timeout_s),
             "usv": CommandGate("usv", 2, cfg.command_timeout_s),
         }
-        self.publish_truth = True
         self._pending: list[Output] = []
 
     @property
@@ -125,9 +124,8 @@ class SimCore:
         now = self.now_ns
         w = self.world
         uuv, usv = w.uuv_state(), w.usv_state()
-        if self.publish_truth:
-            out.append(Output("sim/truth/uuv", truth_msg("uuv", uuv)))
-            out.append(Output("sim/truth/usv", truth_msg("usv", usv)))
+        out.append(Output("sim/truth/uuv", truth_msg("uuv", uuv)))
+        out.append(Output("sim/truth/usv", truth_msg("usv", usv)))
         s, t = self.schedules, w.time_s
         if s["uuv/sensors/ahrs"].due(now):
             out.append(Output("uuv/sensors/ahrs", self.uuv_ahrs.sample(uuv, t)))

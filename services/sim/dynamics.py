@@ -104,7 +104,7 @@ def hydrostatics_usv(R, com_depth_m, mass, float_points_body, waterplane_area_m2
     """Weight + buoyancy of each float point (area/N each, spring in its immersion depth)."""
     points = np.asarray(float_points_body, dtype=float)
     depths = com_depth_m + points @ R[2]  # map z of each point (R[2] = third row)
-    immersion = np.clip(depths, 0.0, max_immersion_m)
+    immersion = np.minimum(np.maximum(depths, 0.0), max_immersion_m)
     k = RHO_WATER * GRAVITY * waterplane_area_m2 / len(points)
     down_body = R[2]  # map +z in the body frame
     lift = k * immersion  # N per point, along -down_body
