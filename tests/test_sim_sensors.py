@@ -213,3 +213,17 @@ def test_gnss_valid_only_with_antenna_above_water(core):
     assert not core.uuv_gnss.sample(moving_state(position=(0.0, 0.0, 5.0))).valid
     fix = core.uuv_gnss.sample(moving_state(position=(0.0, 0.0, 0.1)))
     assert fix.valid and abs(fix.latitude_deg - 37.5) < 1e-3
+
+
+def test_mbes_range_and_angle_noise_match_the_config(core):
+    core.world.place("uuv", 0.0, 0.0, 30.0)
+    s = core.world.uuv_state()
+    mbes, sm = core.mbes, core.config.sensors
+    height = FLAT_DEPTH - s.point(core.config.uuv_geometry.mbes.position_m)[2]
+    true_ranges = height / np.cos(mbes.angles)  # level sensor over a flat floor
+    pings = [mbes.sample(s, core.world) for _ in range(20)]
+    range_err = np.concatenate([np.array(p.ranges_m) - true_ranges for p in pings])
+    angle_err = np.concatenate([np.array(p.beam_angles_rad) - mbes.angles for p in pings])
+    assert rel_std(range_err, sm.mbes_range_std_m) == pytest.approx(1.0, abs=0.1)
+    assert rel_std(angle_err, sm.mbes_angle_std_rad) == pytest.approx(1.0, abs=0.1)
+    assert abs(np.mean(range_err)) < 3 * sm.mbes_range_std_m / np.sqrt(len(range_err)) + 1e-3
