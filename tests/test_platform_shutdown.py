@@ -23,8 +23,6 @@ def test_every_service_exits_zero_within_two_seconds_of_sigterm(router, tmp_path
     procs = {}
     for node, args in NODES.items():
         extra = ["--set", f"path={tmp_path / 'run.mcap'}"] if node == "recorder" else []
-        if node == "mavlink_gateway":
-            extra = ["--set", "udp_port=0"]
         procs[node] = spawn([*args, "--scenario", "paper-low", "--router", router, *extra], router,
                             tmp_path / f"{node}.log")
     alive = wait_alive(router, set(NODES), timeout=90)
