@@ -9,6 +9,7 @@ everything in reverse order when the scenario completes or on Ctrl-C.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import signal
@@ -117,6 +118,16 @@ class Supervisor:
             proc.kill()
             return proc.wait()
 
+    def _write_cpu_usage(self) -> None:
+        """CPU seconds of every process over the run (the whole-system benchmark reads it)."""
+        procs = {c.plan.node_id: c.proc for c in self.children if c.proc is not None}
+        procs["router"] = self.router_proc
+        usage = {n: cpu_seconds(p.pid) for n, p in procs.items() if p is not None and p.poll() is None}
+        wall = time.monotonic() - getattr(self, "_t_clock", time.monotonic())
+        data = {"wall_s": wall, "sim_s": self.sim_time_s, "real_time_factor": self.sim_time_s / wall if wall else 0.0,
+                "cpu_s": {n: round(v, 2) for n, v in usage.items() if v is not None}, "cores": os.cpu_count()}
+        (self.out / "cpu.json").write_text(json.dumps(data, indent=1))
+
     # ------------------------------------------------------------------ bus side
     def event(self, node_id: str, kind: str, exit_code: int = 0, pid: int = 0, detail: str = "") -> None:
         log.info("%s %s %s", node_id, kind, detail)
@@ -196,6 +207,8 @@ class Supervisor:
             if child.plan.node_id == "sim" and on_before_clock is not None:
                 on_before_clock(session)
             self._start_child(child)
+            if child.plan.node_id == "sim":
+                self._t_clock = time.monotonic()
             self.wait_alive(child.plan.node_id, self.ready_timeout_s, child.proc)
             self.event(child.plan.node_id, "ready", pid=child.proc.pid)
         return self._monitor()
@@ -248,12 +261,22 @@ class Supervisor:
             c.next_start = now + launch.restart_sec * 2 ** (len(c.restarts) - 1)
 
     def _stop_all(self) -> None:
+        self._write_cpu_usage()
         for c in reversed(self.children):
             if c.proc is not None:
                 code = self._terminate(c.proc)
                 if self.node is not None:
                     self.event(c.plan.node_id, "stop", exit_code=code or 0)
                 c.proc = None
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """user + system CPU time of a live process (Linux /proc)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 class _progress:
