@@ -123,9 +123,17 @@ class Supervisor:
         procs = {c.plan.node_id: c.proc for c in self.children if c.proc is not None}
         procs["router"] = self.router_proc
         usage = {n: cpu_seconds(p.pid) for n, p in procs.items() if p is not None and p.poll() is None}
+        at_clock = getattr(self, "_cpu_at_clock", {})
         wall = time.monotonic() - getattr(self, "_t_clock", time.monotonic())
-        data = {"wall_s": wall, "sim_s": self.sim_time_s, "real_time_factor": self.sim_time_s / wall if wall else 0.0,
-                "cpu_s": {n: round(v, 2) for n, v in usage.items() if v is not None}, "cores": os.cpu_count()}
+        data = {
+            "wall_s": wall,
+            "sim_s": self.sim_time_s,
+            "real_time_factor": self.sim_time_s / wall if wall else 0.0,
+            "cores": os.cpu_count(),
+            # while the clock ran (start-up excluded) and in total
+            "cpu_run_s": {n: round(v - at_clock.get(n, 0.0), 2) for n, v in usage.items() if v is not None},
+            "cpu_total_s": {n: round(v, 2) for n, v in usage.items() if v is not None},
+        }
         (self.out / "cpu.json").write_text(json.dumps(data, indent=1))
 
     # ------------------------------------------------------------------ bus side
@@ -207,9 +215,13 @@ class Supervisor:
             if child.plan.node_id == "sim" and on_before_clock is not None:
                 on_before_clock(session)
             self._start_child(child)
+            self.wait_alive(child.plan.node_id, self.ready_timeout_s, child.proc)
             if child.plan.node_id == "sim":
                 self._t_clock = time.monotonic()
-            self.wait_alive(child.plan.node_id, self.ready_timeout_s, child.proc)
+                self._cpu_at_clock = {
+                    c.plan.node_id: cpu_seconds(c.proc.pid) or 0.0 for c in self.children if c.proc is not None
+                }
+                self._cpu_at_clock["router"] = cpu_seconds(self.router_proc.pid) or 0.0
             self.event(child.plan.node_id, "ready", pid=child.proc.pid)
         return self._monitor()
 
