@@ -24,6 +24,9 @@ import threading
 import time
 from pathlib import Path
 
+import zenoh
+from mcap.reader import make_reader
+
 from coopnav import ROOT, bus, schemas, topics
 from coopnav.lockstep import LockstepGate
 from coopnav.recording import RecordingWriter, iter_records, read_metadata
@@ -57,12 +60,13 @@ def _stop(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
             proc.wait()
 
 
-def _has_channel(path: str, key: str) -> bool:
-    from mcap.reader import make_reader
-
+def _channels(path: str, prefixes: tuple[str, ...]) -> dict[str, str]:
+    """{key: type} of the recording's channels whose key starts with one of prefixes."""
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
-    return summary is not None and any(c.topic == key for c in summary.channels.values())
+    if summary is None:
+        return {}
+    return {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values() if c.topic.startswith(prefixes)}
 
 
 class _Sink:
@@ -91,8 +95,8 @@ class _Sink:
 
 
 def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str | None = None,
-           overrides: list[str] = (), max_lag_s: float = 0.5, ready_timeout_s: float = 60.0, log_dir: str | None = None,
-           progress=None) -> dict:
+           overrides: list[str] = (), max_lag_s: float = 0.1, ready_timeout_s: float = 60.0, log_dir: str | None = None,
+           progress=None, settle_s: float = 1.0) -> dict:
     """Returns a summary {"inputs": n, "outputs": n, "wall_s": s}."""
     methods = list(methods)
     bad = [m for m in methods if m not in METHODS]
@@ -123,7 +127,7 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
             for m, nid in zip(methods, nav_ids, strict=True):
                 argv = [sys.executable, "-m", "services.uuv_nav", "--scenario", str(scenario_file), "--instance", m,
                         "--set", f"method={m}", "--router", endpoint]
-                for o in overrides:
+                for o in ["ordered_inputs=all", *overrides]:  # bit-exact, independent of bus arrival order
                     argv += ["--set", o]
                 procs.append(_spawn(argv, logs / f"{nid}.log", endpoint))
             deadline = time.monotonic() + ready_timeout_s
@@ -131,11 +135,24 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
                 if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
                     raise RuntimeError(f"uuv_nav processes did not come up (logs in {logs})")
                 time.sleep(0.05)
-            publishers: dict[str, object] = {}
+            # Declare every input publisher up front and wait until each sees the nav subscribers:
+            # samples put before the route exists would be dropped and change the estimates.
+            input_keys = _channels(mcap_path, INPUT_PREFIXES)
+            clock_type = "coopnav.v1.Clock"
+            has_clock = "sim/clock" in input_keys
+            input_keys.setdefault("sim/clock", clock_type)
+            publishers = {
+                k: session.declare_publisher(k, encoding=bus.encoding_for(t), congestion_control=zenoh.CongestionControl.BLOCK,
+                                             reliability=zenoh.Reliability.RELIABLE)
+                for k, t in input_keys.items()
+            }
+            while not all(p.matching_status.matching for p in publishers.values()):
+                if time.monotonic() > deadline:
+                    raise RuntimeError("uuv_nav processes do not subscribe to the recorded streams")
+                time.sleep(0.05)
+            time.sleep(settle_s)
             stop = threading.Event()
             n_in, last_t, last_clock = 0, 0, -1
-            has_clock = _has_channel(mcap_path, "sim/clock")
-            clock_type = "coopnav.v1.Clock"
             for rec in iter_records(mcap_path):
                 if rec.key.startswith(COPY_PREFIXES):
                     with sink.lock:
@@ -145,16 +162,13 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
                     continue
                 if not has_clock and rec.log_time_ns > last_clock:
                     # A recording without sim/clock (e.g. written by a tool): give each sample time a tick.
-                    cp = publishers.get("sim/clock") or publishers.setdefault(
-                        "sim/clock", session.declare_publisher("sim/clock", encoding=bus.encoding_for(clock_type)))
+                    cp = publishers["sim/clock"]
                     tick = schemas.msgs.Clock(sim_time_ns=rec.log_time_ns)
                     tick.header.stamp_ns = rec.log_time_ns
                     gate.wait(rec.log_time_ns, stop)
                     cp.put(tick.SerializeToString())
                     last_clock = rec.log_time_ns
-                pub = publishers.get(rec.key)
-                if pub is None:
-                    pub = publishers[rec.key] = session.declare_publisher(rec.key, encoding=bus.encoding_for(rec.type_name))
+                pub = publishers[rec.key]
                 gate.wait(rec.log_time_ns, stop)
                 pub.put(rec.data)
                 n_in += 1
@@ -162,15 +176,19 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
                 if progress and n_in % 2000 == 0:
                     progress(last_t)
             # Push the clock past the last sample so every node reports it has processed everything.
-            clock_pub = publishers.get("sim/clock") or session.declare_publisher(
-                "sim/clock", encoding=bus.encoding_for(clock_type))
+            clock_pub = publishers["sim/clock"]
             final = last_t + 200_000_000
             c = schemas.msgs.Clock(sim_time_ns=final)
             c.header.stamp_ns = final
             clock_pub.put(c.SerializeToString())
             gate.max_lag_ns = 0
             gate.wait(final, stop)
-            time.sleep(0.3)  # the last outputs are ahead of the status that released the gate
+            # The last outputs travel just ahead of the status that released the gate: wait for quiet.
+            quiet_until = time.monotonic() + 10.0
+            seen = -1
+            while time.monotonic() < quiet_until and sink.count != seen:
+                seen = sink.count
+                time.sleep(0.5)
             sub.undeclare()
             gate.close()
             with sink.lock:

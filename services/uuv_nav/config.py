@@ -101,6 +101,11 @@ class NavConfig(StrictModel):
     graph: GraphConfig = Field(default_factory=GraphConfig)
     geometry: UuvGeometry = Field(default_factory=UuvGeometry)
     publish_submap_clouds: bool = True
+    ordered_inputs: Literal["off", "sensors", "all"] = Field(
+        "sensors",
+        description="merge inputs in time order: sensors (~0.2 s latency; fixes as they come), all (also waits for "
+        "the link: bit-exact replays, ~1 s latency with fixes), off (arrival order)",
+    )
 
     @field_validator("sensor_profile")
     @classmethod

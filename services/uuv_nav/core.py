@@ -5,7 +5,8 @@
   coop     + loop closures + USBL absolute-position factors at their measured times
 
 `handle(kind, msg, now_ns)` takes a sensor message (kind: ahrs | dvl | depth | gnss |
-mbes | link) and returns the messages to publish as (topic template, message).
+mbes | link) and returns the messages to publish as (topic template, message).  Inputs are
+processed in sample-time order (merge.py), so results do not depend on bus arrival order.
 Pure: no zenoh, no clock of its own; never sees ground truth.
 """
 
@@ -27,6 +28,7 @@ from .config import NavConfig
 from .graph import PoseGraph
 from .ins import InsFrontEnd, sample_ns
 from .lie import adjoint, inv
+from .merge import InputMerger
 from .registration import Registrar
 from .submaps import Submap, SubmapBuilder
 
@@ -52,6 +54,10 @@ class NavCore:
         self.ins = InsFrontEnd(cfg)
         self.builder = SubmapBuilder(cfg.submap, cfg.geometry)
         self.registrar = Registrar(cfg.registration)
+        awaited = ("ahrs", "dvl", "depth", "gnss", "mbes")  # the simulator's order within a step
+        if cfg.ordered_inputs == "all" and cfg.method == "coop":
+            awaited += ("link",)
+        self.merger = InputMerger(awaited, idle_s=1.5, enabled=cfg.ordered_inputs != "off")
         self.graph: PoseGraph | None = None
         self.keyframes: list[KeyframeInfo] = []
         self.submaps: dict[int, Submap] = {}
@@ -65,7 +71,26 @@ class NavCore:
 
     # ------------------------------------------------------------------ entry point
     def handle(self, kind: str, msg, now_ns: int = 0) -> list[tuple[str, object]]:
+        """Queue one input; process every input the merge releases (in sample-time order)."""
         out: list[tuple[str, object]] = []
+        t = int(msg.header.stamp_ns) if kind == "link" else sample_ns(msg)
+        if kind == "gnss":
+            if msg.valid:
+                self.merger.optional.discard("gnss")
+            else:
+                self.merger.optional.add("gnss")
+        for k, m in self.merger.push(kind, t, msg):
+            self._process(k, m, out)
+        return out
+
+    def flush(self) -> list[tuple[str, object]]:
+        out: list[tuple[str, object]] = []
+        for k, m in self.merger.flush():
+            self._process(k, m, out)
+        return out
+
+    def _process(self, kind: str, msg, out) -> None:
+        now_ns = self.ins.ekf.t_ns
         if kind == "ahrs":
             if self.ins.on_ahrs(msg):
                 self._after_ins_step(out, now_ns)
@@ -78,10 +103,9 @@ class NavCore:
         elif kind == "mbes":
             self._on_mbes(msg)
         elif kind == "link":
-            self._on_link(msg, now_ns, out)
+            self._on_link(msg, out)
         else:
             self.counters[f"unknown_input:{kind}"] += 1
-        return out
 
     def all_counters(self) -> dict[str, int]:
         c = Counter(self.counters)
@@ -97,7 +121,7 @@ class NavCore:
             return
         self._pending_pings.append(msg)
 
-    def _on_link(self, msg, now_ns: int, out) -> None:
+    def _on_link(self, msg, out) -> None:
         if msg.kind != usbl_fix.KIND:
             return
         if self.method != "coop":
@@ -108,7 +132,7 @@ class NavCore:
         except ValueError:
             self.counters["rejected:usbl_fix"] += 1
             return
-        self.add_fix(fix, now_ns or msg.header.stamp_ns, out)
+        self.add_fix(fix, int(msg.header.stamp_ns), out)  # delivery time: deterministic, unlike the node clock
 
     def add_fix(self, fix: usbl_fix.UsblFixPayload, now_ns: int, out) -> None:
         """A USBL fix (transponder position in map, 3x3 covariance, measurement time)."""

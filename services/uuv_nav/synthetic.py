@@ -59,7 +59,7 @@ class FractalTerrain:
     def raycast(self, origin, dirs, max_range):
         """Slant range along each unit direction to the seafloor (fixed-point iteration)."""
         r = np.full(len(dirs), 20.0)
-        for _ in range(30):
+        for _ in range(12):
             p = origin + r[:, None] * dirs
             r = np.clip((self.depth(p[:, 0], p[:, 1]) - origin[2]) / np.maximum(dirs[:, 2], 1e-3), 0, 2 * max_range)
         r[r > max_range] = np.nan
@@ -125,12 +125,14 @@ def generate(
     usbl_period_s=1.0,
     usbl_std_m=(0.3, 0.3, 0.2),
     mbes=True,
+    mbes_beams=256,
+    terrain_size_m=800.0,
     **traj,
 ) -> Survey:
     rng = np.random.default_rng(seed)
     prof = profile(sensor_profile)
     geo = geometry or UuvGeometry()
-    terrain = terrain or (FractalTerrain(np.random.default_rng(seed + 1000)) if mbes else None)
+    terrain = terrain or (FractalTerrain(np.random.default_rng(seed + 1000), size_m=terrain_size_m) if mbes else None)
     t_ns, p, R, v_b, w_b, a_map = lawnmower(duration_s, **traj)
     dt = (t_ns[1] - t_ns[0]) * 1e-9
     survey = Survey(t_ns, p, R, v_b, w_b)
@@ -139,7 +141,7 @@ def generate(
     step = lambda hz: max(1, int(round(1 / (hz * dt))))  # noqa: E731
     R_d, r_d = euler_to_rot(*geo.dvl.rpy_rad), np.array(geo.dvl.position_m)
     R_mb, r_mb = euler_to_rot(*geo.mbes.rpy_rad), np.array(geo.mbes.position_m)
-    beams = np.linspace(-math.radians(60), math.radians(60), 256)
+    beams = np.linspace(-math.radians(60), math.radians(60), mbes_beams)
     out = []
     for i in range(0, len(t_ns)):
         t = int(t_ns[i])

@@ -1,0 +1,73 @@
+"""Deterministic time-ordered merge of the sensor streams.
+
+Zenoh keeps each key's samples in order but not the order *across* keys: at --speed max
+(and in replays) a DVL sample may arrive before an older AHRS one.  Estimates must not
+depend on that, so inputs are released in sample-time order: the earliest queued sample is
+released once every awaited stream has shown a sample at least as late (a k-way merge), or
+has been silent for idle_s (it is then not waited for until it speaks again).  The latency
+this adds is about one period of the slowest awaited stream (0.2 s at 5 Hz); GNSS is
+awaited only while its last fix was valid (surfaced), sporadic streams (link) never.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections import defaultdict
+
+
+class InputMerger:
+    def __init__(self, awaited: tuple[str, ...], idle_s: float = 1.0, enabled: bool = True):
+        """awaited: stream kinds in tie-break order (equal sample times are released in this order)."""
+        self.awaited = set(awaited)
+        self.rank = {k: i for i, k in enumerate(awaited)}
+        self.idle_ns = int(idle_s * 1e9)
+        self.enabled = enabled
+        self._heap: list = []
+        self._order = itertools.count()
+        self._last: dict[str, int] = {}
+        self._queued: dict[str, int] = defaultdict(int)
+        self._newest = None
+        self._first = None
+        self.optional: set[str] = set()  # awaited kinds currently not waited for (e.g. GNSS submerged)
+
+    def push(self, kind: str, t_ns: int, msg) -> list[tuple[str, object]]:
+        if not self.enabled:
+            return [(kind, msg)]
+        heapq.heappush(self._heap, (t_ns, self.rank.get(kind, len(self.rank)), next(self._order), kind, msg))
+        self._queued[kind] += 1
+        self._last[kind] = max(self._last.get(kind, t_ns), t_ns)
+        self._newest = t_ns if self._newest is None else max(self._newest, t_ns)
+        self._first = t_ns if self._first is None else min(self._first, t_ns)
+        return self._release()
+
+    def _blocking(self, t_head: int, kind_head: str) -> bool:
+        for k in self.awaited - self.optional:
+            if k == kind_head or self._queued[k] > 0:
+                continue  # its queued samples are all >= t_head (each stream is in order)
+            last = self._last.get(k, self._first)
+            if last >= t_head:
+                continue
+            if self._newest - last > self.idle_ns:
+                continue  # silent stream: do not wait for it
+            return True
+        return False
+
+    def _release(self) -> list[tuple[str, object]]:
+        out = []
+        while self._heap:
+            t, _, _, kind, msg = self._heap[0]
+            if self._blocking(t, kind):
+                break
+            heapq.heappop(self._heap)
+            self._queued[kind] -= 1
+            out.append((kind, msg))
+        return out
+
+    def flush(self) -> list[tuple[str, object]]:
+        out = []
+        while self._heap:
+            _, _, _, kind, msg = heapq.heappop(self._heap)
+            self._queued[kind] -= 1
+            out.append((kind, msg))
+        return out

@@ -1,0 +1,96 @@
+"""NavCore end to end on a synthetic survey: ins vs coop, outputs, late/out-of-order fixes via the link."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+
+from coopnav.acoustic import usbl_fix
+from coopnav.schemas import msgs
+from services.uuv_nav import synthetic
+from services.uuv_nav.config import NavConfig
+from services.uuv_nav.core import NavCore
+
+
+@pytest.fixture(scope="module")
+def survey():
+    return synthetic.generate(duration_s=200.0, seed=11, sensor_profile="low-cost", leg_s=80, turn_s=40,
+                              usbl_std_m=(0.1, 0.1, 0.1), mbes_beams=64, terrain_size_m=400.0)
+
+
+@pytest.fixture(scope="module")
+def clean_runs(survey):
+    return {m: run(survey, m) for m in ("ins", "coop")}
+
+
+def packet(fix, t_ns):
+    p = msgs.AcousticPacket(source="usv", kind=usbl_fix.KIND, payload=usbl_fix.encode(fix), tx_ns=t_ns)
+    p.header.stamp_ns = t_ns
+    return p
+
+
+def run(survey, method, delay_s=0.0, swap_pairs=False):
+    core = NavCore(NavConfig.model_validate({"sensor_profile": "low-cost", "method": method}))
+    fixes = list(survey.fixes)
+    if swap_pairs:
+        for i in range(0, len(fixes) - 1, 2):
+            fixes[i], fixes[i + 1] = fixes[i + 1], fixes[i]
+    arrivals = [(f.sample_ns + int((delay_s + (1.0 if swap_pairs else 0.0)) * 1e9) + 100_000_000, f) for f in fixes]
+    out, fi = [], 0
+    for key, m in survey.messages:
+        t = m.header.sample_ns
+        while fi < len(arrivals) and arrivals[fi][0] <= t:
+            out += core.handle("link", packet(arrivals[fi][1], arrivals[fi][0]), arrivals[fi][0])
+            fi += 1
+        out += core.handle(key.rsplit("/", 1)[1], m, t)
+    return core, out
+
+
+def ate(survey, out):
+    traj = [m for k, m in out if k.endswith("/keyframes")][-1]
+    e = [np.linalg.norm([kf.pose.position.x - survey.truth_at(kf.stamp_ns)[0][0],
+                         kf.pose.position.y - survey.truth_at(kf.stamp_ns)[0][1],
+                         kf.pose.position.z - survey.truth_at(kf.stamp_ns)[0][2]]) for kf in traj.keyframes]
+    return float(np.sqrt(np.mean(np.square(e)))), traj
+
+
+def test_coop_well_below_ins_and_all_outputs_present(survey, clean_runs):
+    _, out_ins = clean_runs["ins"]
+    core, out_coop = clean_runs["coop"]
+    ate_ins, traj_ins = ate(survey, out_ins)
+    ate_coop, traj = ate(survey, out_coop)
+    assert len(traj.keyframes) == len(traj_ins.keyframes) == 4  # X0 + one per 60 s
+    assert ate_coop < 0.5 * ate_ins and ate_coop < 0.15, (ate_coop, ate_ins)
+    kinds = {k.split("/", 3)[3] for k, _ in out_coop}
+    assert kinds == {"pose", "keyframes", "loop_closures", "usbl_factors", "submaps", "viz/pose", "viz/submap"}
+    used = [m for k, m in out_coop if k.endswith("usbl_factors") and m.status == "used"]
+    assert len(used) > 0.9 * len(survey.fixes) and traj.usbl_factors == len(used)
+    poses = [m for k, m in out_coop if k.endswith("/pose")]
+    assert len(poses) > 15 * 200 and all(len(p.covariance) == 36 for p in poses[-5:])
+    # Reported pose covariance covers the corrected pose error at the end.
+    last = poses[-1]
+    p_true, _ = survey.truth_at(last.header.sample_ns)
+    err = np.array([last.pose.position.x, last.pose.position.y, last.pose.position.z]) - p_true
+    assert np.all(np.abs(err) < 4 * np.sqrt(np.diag(np.reshape(last.covariance, (6, 6)))[:3]))
+    assert core.all_counters().get("usbl:gated", 0) < 0.05 * len(survey.fixes)
+
+
+def test_late_and_out_of_order_fixes_applied_at_their_measured_times(survey, clean_runs):
+    core, out = run(survey, "coop", delay_s=2.5, swap_pairs=True)
+    used = [m for k, m in out if k.endswith("usbl_factors") and m.status == "used"]
+    assert len(used) > 0.9 * len(survey.fixes)
+    assert min(m.latency_s for m in used) > 2.5  # all arrived late
+    g = core.graph
+    fix_times = {f.sample_ns // 1_000_000 for f in survey.fixes}
+    node_ms = [t // 1_000_000 for t, k in zip(g.times, g.keys, strict=True) if chr(gtsam.Symbol(k).chr()) == "u"]
+    assert node_ms == sorted(node_ms) and set(node_ms) <= fix_times  # nodes at measured times, in time order
+    assert len(g.edge_index) == len(g.keys) - 1
+    ate_late, _ = ate(survey, out)
+    assert ate_late < 1.5 * ate(survey, clean_runs["coop"][1])[0] + 0.02
+
+
+def test_methods_other_than_coop_ignore_fixes(survey):
+    core, out = run(survey, "terrain")
+    assert core.all_counters()["usbl_fix_ignored"] >= len(survey.fixes) - 1  # the last arrives after the end
+    assert not [m for k, m in out if k.endswith("usbl_factors")]

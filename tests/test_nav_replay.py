@@ -1,0 +1,108 @@
+"""Replay: a recording's sensor streams through real uuv_nav processes over the bus reproduce the estimates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coopnav.acoustic import usbl_fix
+from coopnav.recording import RecordingWriter, iter_records
+from coopnav.schemas import msgs
+from services.uuv_nav import synthetic
+from services.uuv_nav.config import NavConfig
+from services.uuv_nav.core import NavCore
+
+SCENARIO = """[scenario]
+name = "nav-replay-test"
+seed = 3
+duration_s = 130
+sensor_profile = "high-cost"
+[nodes.uuv_nav-coop.config]
+method = "coop"
+[nodes.uuv_nav-ins.config]
+method = "ins"
+"""
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """A run's recording: clock, UUV sensors, USBL fixes on uuv/link/rx, ground truth, scenario metadata."""
+    s = synthetic.generate(duration_s=130.0, seed=3, sensor_profile="high-cost", leg_s=60, turn_s=30,
+                           mbes_beams=64, terrain_size_m=400.0)
+    events = [(m.header.sample_ns, 1, k, m) for k, m in s.messages]
+    for t in range(0, 131_000_000_000, 20_000_000):
+        c = msgs.Clock(sim_time_ns=t)
+        c.header.stamp_ns = t
+        events.append((t, 0, "sim/clock", c))
+    for i, f in enumerate(s.fixes):
+        t = f.sample_ns + 150_000_000
+        p = msgs.AcousticPacket(seq=i, source="usv", kind=usbl_fix.KIND, payload=usbl_fix.encode(f), tx_ns=f.sample_ns)
+        p.header.stamp_ns = t
+        events.append((t, 2, "uuv/link/rx", p))
+    for i in range(0, len(s.t_ns), 10):
+        g = msgs.GroundTruth(vehicle="uuv")
+        g.header.stamp_ns = int(s.t_ns[i])
+        g.pose.position.x, g.pose.position.y, g.pose.position.z = (float(v) for v in s.p[i])
+        events.append((int(s.t_ns[i]), 3, "sim/truth/uuv", g))
+    events.sort(key=lambda e: (e[0], e[1]))
+    path = tmp_path_factory.mktemp("rec") / "run.mcap"
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        w.metadata("scenario", {"name": "nav-replay-test", "toml": SCENARIO})
+        for t, _, key, m in events:
+            m.header.stamp_ns = m.header.stamp_ns or t
+            w.write_msg(key, m, t)
+        w.finish()
+    return str(path)
+
+
+def in_process(recording: str, method: str):
+    """The same records through NavCore directly, with now = the latest sim/clock (what the node does)."""
+    core = NavCore(NavConfig.model_validate({"sensor_profile": "high-cost", "method": method, "ordered_inputs": "all"}))
+    kinds = {"uuv/sensors/ahrs": "ahrs", "uuv/sensors/dvl": "dvl", "uuv/sensors/depth": "depth",
+             "uuv/sensors/gnss": "gnss", "uuv/sensors/mbes": "mbes", "uuv/link/rx": "link"}
+    now, out = 0, []
+    for r in iter_records(recording):
+        if r.key == "sim/clock":
+            now = max(now, r.decode().sim_time_ns)
+        elif r.key in kinds:
+            out += core.handle(kinds[r.key], r.decode(), now)
+    return out
+
+
+def final_keyframes(records):
+    """Keyframes of the last trajectory published (by publisher sequence number: log times can tie)."""
+    last = max(records, key=lambda m: m.header.seq) if records[0].header.seq else records[-1]
+    return [(kf.index, kf.stamp_ns, kf.pose.position.x, kf.pose.position.y, kf.pose.position.z)
+            for kf in last.keyframes]
+
+
+@pytest.mark.system
+def test_replay_reproduces_the_estimates(recording, tmp_path):
+    from coopnav.replay import replay
+
+    out1, out2 = str(tmp_path / "a.mcap"), str(tmp_path / "b.mcap")
+    s1 = replay(recording, out1, ["ins", "coop"])
+    replay(recording, out2, ["coop"])
+    assert s1["inputs"] > 5000 and s1["outputs"] > 2000
+
+    def load(path, key):
+        return [r.decode() for r in iter_records(path, {key})]
+
+    coop1, coop2 = load(out1, "uuv/nav/coop/keyframes"), load(out2, "uuv/nav/coop/keyframes")
+    ins1 = load(out1, "uuv/nav/ins/keyframes")
+    direct = [m for k, m in in_process(recording, "coop") if k.endswith("/keyframes")]
+    assert abs(len(coop1) - len(direct)) <= 2 and abs(len(coop2) - len(direct)) <= 2
+    assert len(final_keyframes(coop1)) == 3 and coop1[-1].usbl_factors > 100
+    # Replaying twice, and the core fed directly, agree: sensor inputs are merged in sample-time order so
+    # bus arrival order does not matter for them; the order in which USBL packets meet the sensor streams
+    # can still differ at stream starts (measured: up to ~5 cm on a keyframe), hence the tolerance.
+    assert np.allclose(final_keyframes(coop1), final_keyframes(coop2), atol=0.1, rtol=0)
+    assert np.allclose(final_keyframes(coop1), final_keyframes(direct), atol=0.1, rtol=0)
+    assert final_keyframes(ins1) != final_keyframes(coop1)
+    poses1, poses2 = load(out1, "uuv/nav/coop/pose"), load(out2, "uuv/nav/coop/pose")
+    assert min(len(poses1), len(poses2)) > 20 * 120
+    p1, p2 = (max(p, key=lambda m: m.header.seq).pose.position for p in (poses1, poses2))
+    assert np.allclose([p1.x, p1.y, p1.z], [p2.x, p2.y, p2.z], atol=0.1, rtol=0)
+    # Ground truth is copied file-to-file so the replay can be analysed on its own.
+    assert len(load(out1, "sim/truth/uuv")) > 1000
