@@ -46,6 +46,10 @@ def test_seafloor_ray_casts_match_depth_at_on_the_full_size_terrain():
         want = np.array([marched_hit_fraction(w.terrain, a, b) for a, b in zip(starts, ends, strict=True)])
         assert (want < 1).mean() > 0.9
         assert np.abs(got - want).max() * 250.0 < 0.1  # march step 4 cm
+        # the segmented cast used by the DVL and MBES finds the same first hits
+        for a, d, f in zip(starts[:40], dirs[:40], want[:40], strict=True):
+            r = w.cast(a, d[None, :], 250.0)[0]
+            assert (np.isinf(r) and f == 1.0) or abs(r - f * 250.0) < 0.1
         assert np.isnan(w.terrain.depth_at(-150.0, 30.0)) and np.isnan(w.terrain.depth_at_point(-150.0, 30.0))
         pts = rng.uniform(-90, 890, (200, 2))
         scalar = [w.terrain.depth_at_point(n, e) for n, e in pts]

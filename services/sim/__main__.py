@@ -150,8 +150,14 @@ class SimShell:
             self.loop()
             if not node.stop_event.is_set():
                 self.publish_status(finished=True)
+                wall = time.perf_counter() - self.wall0
                 node.log.info(
-                    "scenario duration reached at %.1f s sim time; idle until stopped", core.now_ns / 1e9
+                    "scenario duration reached at %.1f s sim time after %.1f s wall (%.0fx real time, %.0f %% "
+                    "waiting for consumers); idle until stopped",
+                    core.now_ns / 1e9,
+                    wall,
+                    core.now_ns / 1e9 / wall,
+                    100 * self.gate.waited_s / wall,
                 )
             while not node.stop_event.is_set():  # idle: publish nothing more
                 node.poll(timeout=0.1)

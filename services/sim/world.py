@@ -343,24 +343,28 @@ class World:
     def cast(self, origin, dirs, max_range_m: float) -> np.ndarray:
         """Range (m) to the seafloor along unit map directions from origin; inf = no hit.
 
-        Bullet's cost grows with segment length (it does not stop at the first hit), so a
-        first pass casts only a little beyond the expected floor; misses are continued to
-        max_range in a second pass. The first hit on a prefix is the first hit of the ray.
+        Bullet's cost grows with segment length (it does not stop at the first hit), so the
+        rays are cast in segments: first a little beyond the expected floor, then the misses
+        continue over segments of doubling length up to max_range. The first hit on a
+        segment after misses on all earlier ones is the first hit of the ray.
         """
         origin = np.asarray(origin, dtype=float)
         n = len(dirs)
         floor = self.terrain.depth_at_point(float(origin[0]), float(origin[1]))
         height = max((floor if math.isfinite(floor) else self._max_depth) - float(origin[2]), 1.0)
-        first = np.minimum(max_range_m, 1.2 * height / np.maximum(dirs[:, 2], 0.05) + 5.0)
-        mid = origin + dirs * first[:, None]
-        frac = self.ray_batch([origin.tolist()] * n, mid.tolist())
-        ranges = np.where(frac < 1.0, frac * first, np.inf)
-        more = (frac >= 1.0) & (first < max_range_m)
-        if more.any():
-            idx = np.flatnonzero(more)
-            far = origin + dirs[idx] * max_range_m
-            frac2 = self.ray_batch(mid[idx].tolist(), far.tolist())
-            ranges[idx] = np.where(frac2 < 1.0, first[idx] + frac2 * (max_range_m - first[idx]), np.inf)
+        start = np.zeros(n)
+        end = np.minimum(max_range_m, 1.2 * height / np.maximum(dirs[:, 2], 0.05) + 5.0)
+        ranges = np.full(n, np.inf)
+        todo = np.arange(n)
+        while len(todo):
+            s, e, d = start[todo], end[todo], dirs[todo]
+            frac = self.ray_batch((origin + d * s[:, None]).tolist(), (origin + d * e[:, None]).tolist())
+            hit = frac < 1.0
+            ranges[todo[hit]] = s[hit] + frac[hit] * (e[hit] - s[hit])
+            more = ~hit & (e < max_range_m)
+            todo = todo[more]
+            start[todo] = end[todo]
+            end[todo] = np.minimum(max_range_m, 2.0 * end[todo])
         return ranges
 
     def close(self) -> None:

@@ -36,7 +36,9 @@ def bench_core(sim_seconds: float, profile: str) -> dict:
     steps = int(sim_seconds * w.config.physics_hz)
     counts: Counter = Counter()
     size = 0
-    t0 = time.perf_counter()
+    chunk = max(1, steps // 20)  # the cores are shared: report the spread over 20 chunks
+    chunk_walls = []
+    t0 = t_chunk = time.perf_counter()
     for k in range(steps):
         if k % 5 == 0:  # 10 Hz autopilot commands, as in the scenario
             core.command("uuv", [0.5, 0.5, hold])
@@ -44,7 +46,12 @@ def bench_core(sim_seconds: float, profile: str) -> dict:
         for out in core.step():
             counts[out.key] += 1
             size += out.msg.ByteSize()
+        if (k + 1) % chunk == 0:
+            now = time.perf_counter()
+            chunk_walls.append(now - t_chunk)
+            t_chunk = now
     wall = time.perf_counter() - t0
+    chunk_rtf = chunk / w.config.physics_hz / np.array(chunk_walls)
     state = w.uuv_state()
     ping_t = []
     for _ in range(200):
@@ -62,6 +69,8 @@ def bench_core(sim_seconds: float, profile: str) -> dict:
         "build_s": build_s,
         "steps_per_s": steps / wall,
         "real_time_factor": sim_seconds / wall,
+        "rtf_chunks_median": float(np.median(chunk_rtf)),
+        "rtf_chunks_best": float(chunk_rtf.max()),
         "messages_per_s": n_msgs / wall,
         "messages_per_sim_s": n_msgs / sim_seconds,
         "bytes_per_sim_s": size / sim_seconds,
@@ -131,7 +140,8 @@ def main() -> None:
     r = bench_core(args.sim_seconds, args.profile)
     print(f"sim core ({args.sim_seconds:.0f} s sim, {args.profile}):")
     print(f"  world build (terrain + heightfield) {r['build_s']:.2f} s")
-    print(f"  steps/s {r['steps_per_s']:.0f}   real-time factor {r['real_time_factor']:.0f}x")
+    print(f"  steps/s {r['steps_per_s']:.0f}   real-time factor {r['real_time_factor']:.0f}x "
+          f"(per 5 % chunk: median {r['rtf_chunks_median']:.0f}x, best {r['rtf_chunks_best']:.0f}x)")  # fmt: skip
     print(f"  core step {r['core_step_us']:.0f} us (physics only {r['physics_step_us']:.0f} us)")
     print(f"  MBES ping (256 beams) {r['mbes_ping_us']:.0f} us")
     print(f"  messages/s {r['messages_per_s']:.0f}  ({r['messages_per_sim_s']:.0f} per sim s, "
