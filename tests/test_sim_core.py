@@ -89,3 +89,18 @@ def test_command_timeout_zeroes_thrusters_and_publishes_failsafe():
         assert len(recovered) == 1 and not recovered[0].active and recovered[0].reason == "recovered"
     finally:
         c.close()
+
+
+def test_speed_is_max_or_a_positive_factor():
+    from coopnav.config import ConfigError, Scenario, build_config
+    from services.sim.config import parse_speed
+
+    assert parse_speed("max") is None and parse_speed("MAX") is None
+    assert parse_speed("20") == 20.0 and parse_speed(2.5) == 2.5
+    for bad in ("fast", "0", "-1", "inf", "nan"):
+        with pytest.raises(ValueError):
+            parse_speed(bad)
+    scenario = Scenario.model_validate({"scenario": {"speed": "turbo"}})
+    with pytest.raises(ConfigError, match="speed 'turbo'"):
+        build_config(SimConfig, scenario, "sim")  # the scenario's speed is checked too
+    assert build_config(SimConfig, scenario, "sim", ["speed=10"]).speed == 10

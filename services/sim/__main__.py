@@ -18,7 +18,7 @@ from coopnav.lockstep import LockstepGate
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
 from services.sim import viz
-from services.sim.config import SimConfig
+from services.sim.config import SimConfig, parse_speed
 from services.sim.core import SimCore
 from services.sim.terrain import TerrainError
 from services.sim.truth import terrain_msg
@@ -77,16 +77,6 @@ class SimGate(LockstepGate):
             return super()._laggard(now_ns)
         finally:
             self._alive = everyone
-
-
-def parse_speed(text: str) -> float | None:
-    """None for "max", else a positive real-time factor; ValueError otherwise."""
-    if text.strip().lower() == "max":
-        return None
-    factor = float(text)
-    if not factor > 0:
-        raise ValueError(text)
-    return factor
 
 
 class SimShell:
@@ -222,14 +212,7 @@ class SimShell:
 def setup(node: Node) -> None:
     meta = node.scenario.scenario
     cfg: SimConfig = node.config
-    try:
-        factor = parse_speed(cfg.speed or meta.speed)
-    except ValueError:
-        print(
-            f'config error: speed {cfg.speed or meta.speed!r}: expected "max" or a positive number',
-            file=sys.stderr,
-        )
-        raise SystemExit(2) from None
+    factor = parse_speed(cfg.speed or meta.speed)  # validated with the config
     try:
         core = SimCore(
             cfg, seed=meta.seed, sensor_profile=meta.sensor_profile, geodetic_origin=meta.geodetic_origin

@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, model_validator
 
 from coopnav.config import StrictModel
 from coopnav.vehicles import UsvGeometry, UuvGeometry
@@ -118,9 +118,22 @@ class SensorModels(StrictModel):
     usv_ahrs_yaw_drift: bool = False  # USV heading is GNSS-aided (no drift) unless true
 
 
+def parse_speed(text: str) -> float | None:
+    """None for "max", else a positive real-time factor; ValueError otherwise."""
+    if str(text).strip().lower() == "max":
+        return None
+    try:
+        factor = float(text)
+    except ValueError:
+        factor = float("nan")
+    if not factor > 0 or factor == float("inf"):
+        raise ValueError(f'speed {text!r}: expected "max" or a positive real-time factor')
+    return factor
+
+
 class SimConfig(StrictModel):
     physics_hz: float = Field(50.0, gt=0, le=1000)
-    speed: str = ""  # "" = scenario.speed; "max" or a real-time factor
+    speed: str | float = ""  # "" = scenario.speed; "max" or a real-time factor
     duration_s: float = Field(0.0, ge=0)  # 0 = scenario.duration_s
     wait_for: list[str] = Field(default_factory=list)  # node ids alive before the clock starts
     wait_for_timeout_s: float = Field(60.0, gt=0)  # wall time
@@ -141,3 +154,9 @@ class SimConfig(StrictModel):
     sensors: SensorModels = Field(default_factory=SensorModels)
     noise: dict[str, dict[str, float]] = Field(default_factory=dict)  # overrides of the Table-1 profile
     scene_grid_m: float = Field(12.0, gt=0)  # terrain mesh spacing in the Foxglove scene, m
+
+    @model_validator(mode="after")
+    def _speed_is_valid(self, info: ValidationInfo):
+        meta = (info.context or {}).get("scenario")
+        parse_speed(self.speed or (meta.speed if meta is not None else "max"))
+        return self
