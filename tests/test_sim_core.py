@@ -104,3 +104,17 @@ def test_speed_is_max_or_a_positive_factor():
     with pytest.raises(ConfigError, match="speed 'turbo'"):
         build_config(SimConfig, scenario, "sim")  # the scenario's speed is checked too
     assert build_config(SimConfig, scenario, "sim", ["speed=10"]).speed == 10
+
+
+def test_foxglove_scene_and_transforms_encode():
+    from services.sim import viz
+
+    c = small_core()
+    try:
+        g = c.config
+        scene = viz.scene(c.terrain, g.uuv_geometry, g.usv_geometry, 0, 12.0)
+        assert len(scene.encode()) > 10_000  # terrain mesh + two vehicle models
+        tf = viz.transforms(c.world.uuv_state(), c.world.usv_state(), 20_000_000).encode()
+        assert b"uuv/base" in tf and b"usv/base" in tf and b"view" in tf
+    finally:
+        c.close()

@@ -1,7 +1,8 @@
 """Foxglove views: the seafloor mesh and vehicle models (SceneUpdate), vehicle frames (FrameTransforms).
 
-Foxglove's 3D panel shows the map frame as given (NED here: looking "up" the z axis is
-looking down into the sea); frames: map -> uuv/base, map -> usv/base.
+Frames: map -> uuv/base, map -> usv/base, and view -> map (map turned 180 deg about north):
+pick "view" as the display frame in Foxglove's 3D panel to see the NED map z-up, sea
+surface above the seafloor.
 """
 
 from __future__ import annotations
@@ -87,7 +88,14 @@ def scene(terrain: Terrain, uuv_geometry, usv_geometry, now_ns: int, spacing_m: 
 
 def transforms(uuv_state, usv_state, now_ns: int) -> fm.FrameTransforms:
     ts = _ts(now_ns)
-    out = []
+    view = fm.FrameTransform(
+        timestamp=ts,
+        parent_frame_id="view",
+        child_frame_id="map",
+        translation=fm.Vector3(x=0.0, y=0.0, z=0.0),
+        rotation=fm.Quaternion(x=1.0, y=0.0, z=0.0, w=0.0),
+    )
+    out = [view]
     for child, s in (("uuv/base", uuv_state), ("usv/base", usv_state)):
         px, py, pz = (float(v) for v in s.position)
         w, x, y, z = (float(v) for v in s.quat)
