@@ -40,9 +40,14 @@ def bench_core(sim_seconds: float, profile: str) -> dict:
     chunk_walls = []
     t0 = t_chunk = time.perf_counter()
     for k in range(steps):
-        if k % 5 == 0:  # 10 Hz autopilot commands, as in the scenario
-            core.command("uuv", [0.5, 0.5, hold])
-            core.command("usv", [0.4, 0.4])
+        if k % 5 == 0:  # 10 Hz autopilot commands, as in the scenario: 1 m/s at 25 m altitude
+            s = w.uuv_state()
+            altitude = w.terrain.depth_at_point(float(s.position[0]), float(s.position[1])) - float(
+                s.position[2]
+            )
+            heave = hold + 0.2 * (altitude - 25.0) - 2.0 * float(s.velocity_map[2])
+            core.command("uuv", [0.375, 0.375, max(-1.0, min(1.0, heave))])
+            core.command("usv", [0.3, 0.3])
         for out in core.step():
             counts[out.key] += 1
             size += out.msg.ByteSize()
@@ -53,6 +58,9 @@ def bench_core(sim_seconds: float, profile: str) -> dict:
     wall = time.perf_counter() - t0
     chunk_rtf = chunk / w.config.physics_hz / np.array(chunk_walls)
     state = w.uuv_state()
+    final_altitude = (
+        w.terrain.depth_at_point(float(state.position[0]), float(state.position[1])) - state.position[2]
+    )
     ping_t = []
     for _ in range(200):
         t = time.perf_counter()
@@ -77,6 +85,7 @@ def bench_core(sim_seconds: float, profile: str) -> dict:
         "physics_step_us": 1e6 * float(np.median(step_t)),
         "core_step_us": 1e6 * wall / steps,
         "mbes_ping_us": 1e6 * float(np.median(ping_t)),
+        "final_altitude_m": float(final_altitude),
         "counts_per_sim_s": {k: v / sim_seconds for k, v in sorted(counts.items())},
     }
 
@@ -143,7 +152,7 @@ def main() -> None:
     print(f"  steps/s {r['steps_per_s']:.0f}   real-time factor {r['real_time_factor']:.0f}x "
           f"(per 5 % chunk: median {r['rtf_chunks_median']:.0f}x, best {r['rtf_chunks_best']:.0f}x)")  # fmt: skip
     print(f"  core step {r['core_step_us']:.0f} us (physics only {r['physics_step_us']:.0f} us)")
-    print(f"  MBES ping (256 beams) {r['mbes_ping_us']:.0f} us")
+    print(f"  MBES ping (256 beams, {r['final_altitude_m']:.1f} m altitude) {r['mbes_ping_us']:.0f} us")
     print(f"  messages/s {r['messages_per_s']:.0f}  ({r['messages_per_sim_s']:.0f} per sim s, "
           f"{r['bytes_per_sim_s'] / 1024:.1f} KiB per sim s)")  # fmt: skip
     for k, v in r["counts_per_sim_s"].items():
