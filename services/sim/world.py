@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
-from coopnav.geometry import quat_to_rot, rot_to_euler
+from coopnav.geometry import rot_to_euler
 from services.sim import dynamics as dyn
 from services.sim.config import SimConfig
 from services.sim.terrain import Terrain, build_terrain
@@ -83,7 +83,7 @@ class _Body:
         pos, q = pb.getBasePositionAndOrientation(self.id, physicsClientId=self.client)
         v, w = pb.getBaseVelocity(self.id, physicsClientId=self.client)
         quat = np.array([q[3], q[0], q[1], q[2]])
-        R = quat_to_rot(quat)
+        R = np.array(pb.getMatrixFromQuaternion(q)).reshape(3, 3)  # = quat_to_rot(quat), in C
         v = np.array(v)
         accel = (v - self.prev_velocity) / dt if self.state is not None else np.zeros(3)
         self.prev_velocity = v

@@ -26,18 +26,32 @@ class AhrsModel:
         # Heading drifts at the profile rate, in a seeded direction (a gyro bias on yaw).
         sign = 1.0 if rng.uniform() < 0.5 else -1.0
         self.drift_rps = sign * noise.yaw_drift_rps if yaw_drift else 0.0
+        self.has_lever = bool(np.any(self.lever != 0.0))
+
+    @property
+    def noise(self) -> AhrsNoise:
+        return self._noise
+
+    @noise.setter
+    def noise(self, value: AhrsNoise) -> None:
+        self._noise = value
+        self._sigmas = np.repeat(
+            [value.orientation_std_rad, value.angular_velocity_std_rps, value.linear_acceleration_std_mps2], 3
+        )
 
     def sample(self, state, t_s: float):
-        n, rng = self.noise, self.rng
+        n = self.noise
+        # One draw per sample: orientation (3), angular velocity (3), acceleration (3).
+        e = self.rng.standard_normal(9) * self._sigmas
         R_sm = state.R @ self.R_sb
         roll, pitch, yaw = rot_to_euler(R_sm)
-        e = rng.standard_normal(3) * n.orientation_std_rad
         R_meas = euler_to_rot(roll + e[0], pitch + e[1], yaw + e[2] + self.drift_rps * t_s)
-        omega_s = self.R_sb.T @ state.omega_body + rng.standard_normal(3) * n.angular_velocity_std_rps
-        w = state.omega_body
-        accel_point = state.accel_map + state.R @ cross3(w, cross3(w, self.lever))
-        specific_force = R_sm.T @ (accel_point - GRAVITY_MAP)
-        f = specific_force + rng.standard_normal(3) * n.linear_acceleration_std_mps2
+        omega_s = self.R_sb.T @ state.omega_body + e[3:6]
+        accel_point = state.accel_map
+        if self.has_lever:  # centripetal acceleration of the mount point
+            w = state.omega_body
+            accel_point = accel_point + state.R @ cross3(w, cross3(w, self.lever))
+        f = R_sm.T @ (accel_point - GRAVITY_MAP) + e[6:9]
         msg = msgs.AhrsSample(
             orientation_std_rad=n.orientation_std_rad,
             angular_velocity_std=n.angular_velocity_std_rps,
