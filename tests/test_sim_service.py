@@ -147,3 +147,43 @@ def test_sim_process_publishes_sensor_streams_in_lockstep_and_stops_on_sigterm(r
         assert rc == 0, stderr[-2000:]
         assert elapsed < 2.0
         assert "probe" in stderr  # the wait_for log names the node
+
+
+def test_sim_paces_to_a_real_time_factor_and_rejects_a_corrupt_gebco_file(router, tmp_path):
+    bad = tmp_path / "bad.nc"
+    bad.write_bytes(b"\x89HDF not really" * 20)
+    proc = subprocess.run(
+        [sys.executable, "-m", "services.sim", "--router", router, "--set", 'terrain.source="gebco"',
+         "--set", f'terrain.gebco_path="{bad}"'],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    errors = [ln for ln in proc.stderr.splitlines() if "error" in ln.lower()]
+    assert len(errors) == 1 and "not a readable NetCDF" in errors[0], proc.stderr[-1000:]
+
+    statuses: queue.SimpleQueue = queue.SimpleQueue()
+    with bus.open_session(router) as session:
+        sub = session.declare_subscriber(
+            "sim/status", lambda s: statuses.put(schemas.decode("coopnav.v1.SimStatus", s.payload.to_bytes()))
+        )
+        sim = subprocess.Popen(
+            [sys.executable, "-m", "services.sim", "--router", router, "--set", "duration_s=3", "--set", "speed=10",
+             "--set", "terrain.size_m=200", "--set", "terrain.origin_north_m=-100",
+             "--set", "terrain.origin_east_m=-100"],
+            stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        try:
+            last = None
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and not (last and last.finished):
+                try:
+                    last = statuses.get(timeout=0.5)
+                except queue.Empty:
+                    continue
+            assert last is not None and last.finished
+            assert last.real_time_factor == pytest.approx(10.0, rel=0.15)
+            assert last.wall_time_s >= 0.29
+        finally:
+            sim.send_signal(signal.SIGTERM)
+            assert sim.wait(timeout=5) == 0
+            sub.undeclare()
