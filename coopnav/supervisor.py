@@ -181,7 +181,7 @@ class Supervisor:
         raw = self.scenario.model_dump(mode="json", exclude={"path"})
         Path(self.scenario_file).write_text(tomlw.dumps(raw))
         for p in plans:
-            sets = [f"path={self.out / 'run.mcap'}"] if p.service == "recorder" else []
+            sets = {"recorder": [f"path={self.out / 'run.mcap'}"], "sim": [f'export_dir="{self.out}"']}.get(p.service, [])
             self.children.append(
                 Child(p, p.argv(self.scenario_file, self.router, sets), self.out / "logs" / f"{p.node_id}.log")
             )
