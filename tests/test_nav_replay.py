@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from coopnav.acoustic import usbl_fix
@@ -92,17 +91,15 @@ def test_replay_reproduces_the_estimates(recording, tmp_path):
     coop1, coop2 = load(out1, "uuv/nav/coop/keyframes"), load(out2, "uuv/nav/coop/keyframes")
     ins1 = load(out1, "uuv/nav/ins/keyframes")
     direct = [m for k, m in in_process(recording, "coop") if k.endswith("/keyframes")]
-    assert abs(len(coop1) - len(direct)) <= 2 and abs(len(coop2) - len(direct)) <= 2
+    assert len(coop1) == len(coop2) == len(direct)  # no estimate lost on the bus
     assert len(final_keyframes(coop1)) == 3 and coop1[-1].usbl_factors > 100
-    # Replaying twice, and the core fed directly, agree: sensor inputs are merged in sample-time order so
-    # bus arrival order does not matter for them; the order in which USBL packets meet the sensor streams
-    # can still differ at stream starts (measured: up to ~5 cm on a keyframe), hence the tolerance.
-    assert np.allclose(final_keyframes(coop1), final_keyframes(coop2), atol=0.1, rtol=0)
-    assert np.allclose(final_keyframes(coop1), final_keyframes(direct), atol=0.1, rtol=0)
+    # Replaying twice, and the core fed directly, give identical estimates: inputs are merged in sample-time
+    # order (services/uuv_nav/merge.py), so the bus's arrival order across keys does not matter.
+    assert final_keyframes(coop1) == final_keyframes(coop2) == final_keyframes(direct)
     assert final_keyframes(ins1) != final_keyframes(coop1)
     poses1, poses2 = load(out1, "uuv/nav/coop/pose"), load(out2, "uuv/nav/coop/pose")
-    assert min(len(poses1), len(poses2)) > 20 * 120
+    assert len(poses1) == len(poses2) > 20 * 120
     p1, p2 = (max(p, key=lambda m: m.header.seq).pose.position for p in (poses1, poses2))
-    assert np.allclose([p1.x, p1.y, p1.z], [p2.x, p2.y, p2.z], atol=0.1, rtol=0)
+    assert (p1.x, p1.y, p1.z) == (p2.x, p2.y, p2.z)
     # Ground truth is copied file-to-file so the replay can be analysed on its own.
     assert len(load(out1, "sim/truth/uuv")) > 1000

@@ -88,8 +88,11 @@ class GraphConfig(StrictModel):
     usbl_gate_reopen: int = Field(5, ge=1, description="after this many consecutive gated fixes the next is accepted")
     usbl_node_merge_s: float = Field(0.05, ge=0, description="a fix this close to a node attaches to it, s")
     usbl_max_age_s: float = Field(120.0, gt=0, description="older fixes than now - this are dropped, s")
-    relinearize_threshold: float = Field(0.01, gt=0)
-    extra_update_iterations: int = Field(1, ge=0, description="Table 2 'update size' 1 (4): extra iSAM2 iterations after a non-adjacent factor")
+    relinearize_threshold: float = Field(0.05, gt=0, description="iSAM2 relinearisation threshold (rad, m)")
+    relinearize_skip: int = Field(10, ge=1, description="iSAM2 checks relinearisation every N updates (an O(n) scan)")
+    extra_update_iterations: int = Field(
+        0, ge=0, description="Table 2 'update size' 1 (4): extra iSAM2 iterations after a non-adjacent factor (0 = one update)"
+    )
 
 
 class NavConfig(StrictModel):

@@ -65,12 +65,13 @@ class PoseGraph:
         self.lever = np.asarray(transponder_lever, dtype=float)
         p = gtsam.ISAM2Params()
         p.setRelinearizeThreshold(cfg.relinearize_threshold)
-        p.relinearizeSkip = 1
+        p.relinearizeSkip = cfg.relinearize_skip
         self.isam = gtsam.ISAM2(p)
         self.times: list[int] = []  # node times, sorted
         self.keys: list[int] = []
         self.edge_index: dict[tuple[int, int], int] = {}  # INS edge (key_a, key_b) -> factor index
-        self.estimate = gtsam.Values()
+        self._pose_cache: dict[int, np.ndarray] = {}
+        self._marginal_cache: dict[int, np.ndarray] = {}
         self.n_usbl_nodes = 0
         self.n_loops = 0
         self.n_usbl = 0
@@ -109,7 +110,8 @@ class PoseGraph:
         idx = list(res.getNewFactorsIndices())
         for _ in range(extra):
             self.isam.update()
-        self.estimate = self.isam.calculateEstimate()
+        self._pose_cache.clear()  # estimates are computed per key on demand (the full set is O(n))
+        self._marginal_cache.clear()
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
         return idx
 
@@ -209,11 +211,21 @@ class PoseGraph:
         return FixResult("used", d2, attach)
 
     # ------------------------------------------------------------------ queries
+    @property
+    def estimate(self) -> gtsam.Values:
+        return self.isam.calculateEstimate()
+
     def pose(self, key: int) -> np.ndarray:
-        return _mat(self.estimate.atPose3(key))
+        T = self._pose_cache.get(key)
+        if T is None:
+            T = self._pose_cache[key] = _mat(self.isam.calculateEstimatePose3(key))
+        return T
 
     def marginal(self, key: int) -> np.ndarray:
-        return np.asarray(self.isam.marginalCovariance(key))
+        S = self._marginal_cache.get(key)
+        if S is None:
+            S = self._marginal_cache[key] = np.asarray(self.isam.marginalCovariance(key))
+        return S
 
     def relative_covariance(self, ka: int, kb: int) -> np.ndarray:
         """Covariance of T_a^-1 T_b ([rot, trans], right perturbation) from the joint marginal."""

@@ -45,7 +45,9 @@ class InputMerger:
         for k in self.awaited - self.optional:
             if k == kind_head or self._queued[k] > 0:
                 continue  # its queued samples are all >= t_head (each stream is in order)
-            last = self._last.get(k, self._first)
+            last = self._last.get(k)
+            if last is None:  # never seen: wait for it (at most idle_s after the first input)
+                last = self._first - 1
             if last >= t_head:
                 continue
             if self._newest - last > self.idle_ns:
