@@ -126,6 +126,12 @@ class Node:
             payload = msg.SerializeToString()
         publisher.put(payload)
 
+    def declare(self, template: str) -> None:
+        """Declare a publisher up front, so the first samples find subscribers already matched."""
+        key = self.key(template)
+        if key not in self._publishers:
+            self._declare_publisher(key)
+
     def _declare_publisher(self, key: str):
         topic = topics.lookup(key)
         publisher = self.session.declare_publisher(

@@ -49,7 +49,7 @@ def setup(node: Node) -> NavCore:
     for key, kind in INPUTS.items():
         node.subscribe(key, handler(kind))
     for template in SPEC.publishes:  # declared up front so the first estimates find their subscribers
-        node._declare_publisher(node.key(template))
+        node.declare(template)
 
     def sync_counters(_now_ns: int) -> None:
         node.counters.update(core.all_counters())
