@@ -126,7 +126,7 @@ def topics(
         except KeyError:
             pub, nominal = "? (not in table)", ""
         table.add_row(key, bus.type_from_encoding(enc) or enc, f"{n / seconds:.1f}", pub, nominal)
-    console = Console()
+    console = Console(width=max(140, Console().width))  # never wrap keys
     console.print(table)
     console.print(f"alive: {', '.join(sorted(alive)) or '(none)'}")
 

@@ -1,0 +1,35 @@
+"""Integration: the whole paper system (every service its own process) with a scripted
+fake acoustic link; the cooperative method's error is well below the INS method's.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from coopnav.recording import iter_records
+from tests.conftest import ROOT, free_port
+
+# 100 fixes dropped, then everything 2.5 s late: coop still has to beat INS by far.
+FAKE = '["usv_to_uuv: drop 20-120", "usv_to_uuv: delay 2.5"]'
+
+
+def test_coop_well_below_ins_with_a_fake_link(tmp_path):
+    out = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", "paper-low", "--duration", "420",
+         "--out", str(out), "--port", str(free_port()), "--quiet", "--set", f"acoustic_link.fake_script={FAKE}"],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )
+    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
+    report = json.loads((out / "report.json").read_text())
+    ins, coop = report["methods"]["ins"], report["methods"]["coop"]
+    assert ins["keyframes"] >= 6 and coop["keyframes"] >= 6
+    assert coop["ate_rmse_m"] < 0.5 * ins["ate_rmse_m"], (coop, ins)
+    assert coop["usbl_fixes_used"] > 100
+    # The fake link did exactly what it was scripted to do.
+    fates = [(m.seq, m.fate, round(m.delay_s, 3)) for m in (x.decode() for x in iter_records(
+        str(out / "run.mcap"), {"link/transmissions"})) if m.direction == "usv_to_uuv"]
+    assert sum(fate == "lost_script" for _, fate, _ in fates) == 101
+    assert all(d == 2.5 for _, fate, d in fates if fate == "delivered")
