@@ -13,6 +13,13 @@ Process model: p' = R v, R' = R [w]x, v' = f + R^T g - w x v (AHRS specific forc
 walk if there is none), w' random walk, b' = d, d' = 0.
 Measurements: AHRS orientation (Rz(b) R) and rate, DVL velocity at its lever arm,
 depth sensor at its lever arm, GNSS horizontal position at the antenna.
+
+Cost (this runs ~30 predictions and updates per simulated second, per instance): the clone
+has no dynamics, so the transition is Phi = blockdiag(Phi_14, I_6) and only the 14x14 block
+and the 14x6 cross-covariance are propagated; each measurement Jacobian is non-zero on one
+contiguous column range [lo, hi), so P H^T = P[:, lo:hi] H_c^T; K = P H^T S^-1 and the
+covariance update P - K (P H^T)^T is the Joseph form's value for this optimal gain.  The
+results equal the dense textbook form to rounding (tests/test_nav_ekf_equivalence.py).
 """
 
 from __future__ import annotations
@@ -21,17 +28,18 @@ import math
 
 import numpy as np
 
-from coopnav.geometry import euler_to_rot, skew
+from coopnav.geometry import euler_to_rot
 from coopnav.vehicles import UuvGeometry
 
 from .config import EkfConfig
-from .lie import adjoint, inv, pose, so3_exp, so3_log
+from .lie import pose, skew, so3_exp, so3_log
 
 P, TH, V, W, B, D, PC, THC = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), 12, 13, slice(14, 17), slice(17, 20))
 N = 20
-E_Z = np.array([0.0, 0.0, 1.0])
-I_N = np.eye(N)
-GRAVITY = np.array([0.0, 0.0, 9.81])  # m/s^2, map (NED, down)
+NC = 14  # states with dynamics; the clone (14:20) is constant between keyframes
+I_NC = np.eye(NC)
+G = 9.81  # m/s^2, gravity along map z (NED, down)
+_Q_DIAG = slice(3 * (NC + 1), 13 * (NC + 1), NC + 1)  # flat indices of diag entries 3..12 of a 14x14
 
 
 def _mount(m) -> tuple[np.ndarray, np.ndarray]:
@@ -43,6 +51,24 @@ def _rz(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def _inverse(S: np.ndarray) -> np.ndarray:
+    """Inverse of a small SPD innovation covariance (closed form up to 3x3: np.linalg's overhead dominates)."""
+    m = S.shape[0]
+    if m == 1:
+        return 1.0 / S
+    if m == 2:
+        (a, b), (c, d) = S.tolist()
+        det = a * d - b * c
+        return np.array(((d / det, -b / det), (-c / det, a / det)))
+    if m == 3:
+        (a, b, c), (d, e, f), (g, h, i) = S.tolist()
+        A, Bc, C = e * i - f * h, f * g - d * i, d * h - e * g
+        det = a * A + b * Bc + c * C
+        return np.array(((A, c * h - b * i, b * f - c * e), (Bc, a * i - c * g, c * d - a * f),
+                         (C, b * g - a * h, a * e - b * d))) / det
+    return np.linalg.inv(S)
+
+
 class InsEkf:
     def __init__(self, cfg: EkfConfig, geometry: UuvGeometry, yaw_drift_rps: float):
         self.cfg = cfg
@@ -51,6 +77,10 @@ class InsEkf:
         self.R_dvl, self.r_dvl = _mount(geometry.dvl)
         _, self.r_depth = _mount(geometry.depth)
         _, self.r_gnss = _mount(geometry.gnss)
+        # Constant parts of the DVL and depth/GNSS Jacobians.
+        self._H_dvl = np.hstack([self.R_dvl.T, -self.R_dvl.T @ skew(self.r_dvl)])  # columns V, W (6:12)
+        self._skew_depth = skew(self.r_depth)
+        self._skew_gnss = skew(self.r_gnss)
         self.aligned = False
         self.t_ns = 0
         self.p = np.zeros(3)
@@ -66,6 +96,11 @@ class InsEkf:
         self.rejected_outliers = 0
         self.f_body: np.ndarray | None = None  # latest specific force, body frame (m/s^2)
         self.f_var = 0.0
+        # Continuous-time error dynamics of the 14 dynamic states; constant entries set once.
+        self._F = np.zeros((NC, NC))
+        self._F[TH, W] = np.eye(3)
+        self._F[B, D] = 1.0
+        self._F_accel = False
 
     # ------------------------------------------------------------------ alignment
     def align(self, t_ns: int, R_body: np.ndarray, p: np.ndarray, pos_std: np.ndarray, att_std: float) -> None:
@@ -92,59 +127,71 @@ class InsEkf:
         if dt <= 0:
             return
         R, v, w = self.R, self.v, self.w
-        R_mid = R @ so3_exp(0.5 * dt * w)
-        F = np.zeros((N, N))
-        F[P, TH] = -R @ skew(v)
-        F[P, V] = R
-        F[TH, TH] = -skew(w)
-        F[TH, W] = np.eye(3)
-        F[B, D] = 1.0
         c = self.cfg
         accel = self.f_body is not None and c.use_accelerometer
+        w_x = skew(w)
+        F = self._F
+        F[P, TH] = -R @ skew(v)
+        F[P, V] = R
+        F[TH, TH] = -w_x
         if accel:
-            F[V, TH] = skew(R.T @ GRAVITY)
-            F[V, V] = -skew(w)
+            g_body = R[2] * G  # R^T g
+            F[V, TH] = skew(g_body)
+            F[V, V] = -w_x
             F[V, W] = skew(v)
-        Phi = I_N + F * dt + 0.5 * (F @ F) * dt * dt
+        elif self._F_accel:
+            F[V, :] = 0.0
+        self._F_accel = accel
+        Phi = I_NC + F * dt + 0.5 * (F @ F) * dt * dt
         if not self.bottom_lock:
             q_v2 = c.dvl_loss_velocity_random_walk**2
         elif accel:
             q_v2 = c.velocity_random_walk**2 + self.f_var
         else:
             q_v2 = c.velocity_random_walk_no_accel**2
-        Q = np.zeros(N)
-        Q[V] = q_v2 * dt
-        Q[TH] = c.attitude_random_walk**2 * dt
-        Q[W] = c.angular_rate_random_walk**2 * dt
-        Q[B] = c.yaw_bias_random_walk**2 * dt
-        self.P = Phi @ self.P @ Phi.T + np.diag(Q)
+        q_th, q_w = c.attitude_random_walk**2 * dt, c.angular_rate_random_walk**2 * dt
+        q_v = q_v2 * dt
+        # P <- blockdiag(Phi, I) P blockdiag(Phi, I)^T + Q
+        Pm = self.P
+        PhiP = Phi @ Pm[:NC]  # (14, 20): [Phi P_dd, Phi P_dc]
+        P_dd = PhiP[:, :NC] @ Phi.T
+        P_dd.reshape(-1)[_Q_DIAG] += (q_th, q_th, q_th, q_v, q_v, q_v, q_w, q_w, q_w, c.yaw_bias_random_walk**2 * dt)
+        Pm[:NC, :NC] = P_dd
+        Pm[:NC, NC:] = PhiP[:, NC:]
+        Pm[NC:, :NC] = PhiP[:, NC:].T
+        R_mid = R @ so3_exp(0.5 * dt * w)
         self.p = self.p + R_mid @ v * dt
         if accel:
-            self.v = v + (self.f_body + R.T @ GRAVITY - np.cross(w, v)) * dt
+            (wx, wy, wz), (vx, vy, vz) = w.tolist(), v.tolist()
+            w_cross_v = np.array((wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx))
+            self.v = v + (self.f_body + g_body - w_cross_v) * dt
         self.R = R @ so3_exp(w * dt)
         self.b += self.d * dt
         self.t_ns = t_ns
 
     # ------------------------------------------------------------------ updates
-    def _update(self, r: np.ndarray, H: np.ndarray, Rn: np.ndarray, gate: float | None = None) -> bool:
-        S = H @ self.P @ H.T + Rn
-        Sinv = np.linalg.inv(S)
-        if gate is not None and float(r @ Sinv @ r) > gate:
+    def _update(self, r: np.ndarray, lo: int, hi: int, H_c: np.ndarray, Rn: np.ndarray, gate: float | None = None) -> bool:
+        """Measurement update with H non-zero only in columns lo:hi (H_c = H[:, lo:hi])."""
+        Pm = self.P
+        PHt = Pm[:, lo:hi] @ H_c.T  # (20, m)
+        S = H_c @ PHt[lo:hi] + Rn
+        Sinv = _inverse(S)
+        Sinv_r = Sinv @ r
+        if gate is not None and float(r @ Sinv_r) > gate:
             self.rejected_outliers += 1
             return False
-        K = self.P @ H.T @ Sinv
-        dx = K @ r
-        IKH = I_N - K @ H
-        self.P = IKH @ self.P @ IKH.T + K @ Rn @ K.T  # Joseph form
-        self.P = 0.5 * (self.P + self.P.T)
-        self.p += dx[P]
-        self.R = self.R @ so3_exp(dx[TH])
-        self.v += dx[V]
-        self.w += dx[W]
-        self.b += dx[B]
-        self.d += dx[D]
-        self.p_c += dx[PC]
-        self.R_c = self.R_c @ so3_exp(dx[THC])
+        K = PHt @ Sinv
+        dx = (PHt @ Sinv_r).tolist()
+        Pm = Pm - K @ PHt.T
+        self.P = 0.5 * (Pm + Pm.T)
+        self.p += dx[0:3]
+        self.R = self.R @ so3_exp(dx[3:6])
+        self.v += dx[6:9]
+        self.w += dx[9:12]
+        self.b += dx[12]
+        self.d += dx[13]
+        self.p_c += dx[14:17]
+        self.R_c = self.R_c @ so3_exp(dx[17:20])
         return True
 
     def set_specific_force(self, f_sensor: np.ndarray | None, std: float) -> None:
@@ -156,43 +203,44 @@ class InsEkf:
         c = self.cfg
         R_meas = R_sensor @ self.R_ahrs.T
         r_att = so3_log((_rz(self.b) @ self.R).T @ R_meas)
-        H = np.zeros((6, N))
-        H[0:3, TH] = np.eye(3)
-        H[0:3, B] = self.R.T @ E_Z
-        H[3:6, W] = np.eye(3)
+        # H: rows 0:3 = [I at TH, R^T e_z at B], rows 3:6 = [I at W]; columns TH..B = 3:13.
+        H_c = np.zeros((6, 10))
+        H_c[0, 0] = H_c[1, 1] = H_c[2, 2] = 1.0
+        H_c[3, 6] = H_c[4, 7] = H_c[5, 8] = 1.0
+        H_c[0:3, 9] = self.R[2]
         r = np.concatenate([r_att, self.R_ahrs @ w_sensor - self.w])
-        so = max(orient_std, c.min_orientation_std_rad)
-        sw = max(rate_std, c.min_angular_velocity_std_rps)
-        self._update(r, H, np.diag([so**2] * 3 + [sw**2] * 3))
+        so = max(orient_std, c.min_orientation_std_rad) ** 2
+        sw = max(rate_std, c.min_angular_velocity_std_rps) ** 2
+        self._update(r, 3, 13, H_c, np.diag((so, so, so, sw, sw, sw)))
 
     def update_dvl(self, v_dvl: np.ndarray, std: float) -> bool:
         """v_dvl = R_dvl^T (v + w x r_dvl) in the DVL frame."""
         self.bottom_lock = True
-        h = self.R_dvl.T @ (self.v + np.cross(self.w, self.r_dvl))
-        H = np.zeros((3, N))
-        H[:, V] = self.R_dvl.T
-        H[:, W] = -self.R_dvl.T @ skew(self.r_dvl)
-        s = max(std, self.cfg.min_velocity_std_mps)
-        return self._update(v_dvl - h, H, np.eye(3) * s**2, gate=400.0)
+        H_c = self._H_dvl  # [R_dvl^T, -R_dvl^T [r_dvl]x] on columns V, W
+        h = H_c[:, 0:3] @ self.v + H_c[:, 3:6] @ self.w  # -[r]x w = w x r
+        s = max(std, self.cfg.min_velocity_std_mps) ** 2
+        return self._update(v_dvl - h, 6, 12, H_c, np.diag((s, s, s)), gate=400.0)
 
     def dvl_lost(self) -> None:
         self.bottom_lock = False  # predict through it, with inflated velocity noise
 
     def update_depth(self, depth_m: float, std: float) -> bool:
-        h = self.p[2] + (self.R @ self.r_depth)[2]
-        H = np.zeros((1, N))
-        H[0, 2] = 1.0
-        H[0, TH] = -(self.R @ skew(self.r_depth))[2]
+        R = self.R
+        h = self.p[2] + float(R[2] @ self.r_depth)
+        H_c = np.empty((1, 4))  # columns z (2) and TH (3:6)
+        H_c[0, 0] = 1.0
+        H_c[0, 1:4] = -(R[2] @ self._skew_depth)
         s = max(std, self.cfg.min_depth_std_m)
-        return self._update(np.array([depth_m - h]), H, np.array([[s * s]]), gate=100.0)
+        return self._update(np.array([depth_m - h]), 2, 6, H_c, np.array([[s * s]]), gate=100.0)
 
     def update_gnss(self, pos_xy: np.ndarray, std: float) -> bool:
-        h = (self.p + self.R @ self.r_gnss)[:2]
-        H = np.zeros((2, N))
-        H[:, P] = np.eye(3)[:2]
-        H[:, TH] = (-self.R @ skew(self.r_gnss))[:2]
-        s = max(std, self.cfg.min_gnss_std_m)
-        return self._update(np.asarray(pos_xy) - h, H, np.eye(2) * s * s, gate=1000.0)
+        R = self.R
+        h = self.p[:2] + R[:2] @ self.r_gnss
+        H_c = np.zeros((2, 6))  # columns P (0:3) and TH (3:6)
+        H_c[0, 0] = H_c[1, 1] = 1.0
+        H_c[:, 3:6] = -R[:2] @ self._skew_gnss
+        s = max(std, self.cfg.min_gnss_std_m) ** 2
+        return self._update(np.asarray(pos_xy, dtype=float) - h, 0, 6, H_c, np.diag((s, s)), gate=1000.0)
 
     # ------------------------------------------------------------------ outputs
     def pose(self) -> np.ndarray:
@@ -215,12 +263,23 @@ class InsEkf:
         return J @ self.P[0:6, 0:6] @ J.T
 
     def relative_since_clone(self) -> tuple[np.ndarray, np.ndarray]:
-        """(T_c^-1 T, covariance of its right perturbation [phi, rho])."""
-        T_c = pose(self.R_c, self.p_c)
-        T_rel = inv(T_c) @ self.pose()
+        """(T_c^-1 T, covariance of its right perturbation [phi, rho]).
+
+        xi_rel = xi - Ad(T_rel^-1) xi_c with xi = [dth, R^T dp]: J = [Xi(R), 0, -Ad(T_rel^-1) Xi(R_c)].
+        """
+        R, R_c = self.R, self.R_c
+        Rct = R_c.T
+        R_rel, t_rel = Rct @ R, Rct @ (self.p - self.p_c)
+        T_rel = pose(R_rel, t_rel)
+        # -Ad(T_rel^-1) Xi(R_c), with Ad(T_rel^-1) = [[A, 0], [[u]x A, A]], A = R_rel^T, u = -A t_rel.
+        A = R_rel.T
+        uA = skew(-A @ t_rel) @ A
         J = np.zeros((6, N))
-        J[:, 0:6] = self._xi_jacobian(self.R)
-        J[:, 14:20] = -adjoint(inv(T_rel)) @ self._xi_jacobian(self.R_c)
+        J[0:3, 3:6] = np.eye(3)
+        J[3:6, 0:3] = R.T
+        J[0:3, 17:20] = -A
+        J[3:6, 14:17] = -(A @ Rct)
+        J[3:6, 17:20] = -uA
         return T_rel, J @ self.P @ J.T
 
     def reset_clone(self) -> None:

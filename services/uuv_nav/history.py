@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .lie import adjoint, interpolate, inv, sym_psd
+from .lie import adjoint_inv, interpolate, inv, sym_psd
 
 
 @dataclass
@@ -28,7 +28,7 @@ class _Epoch:
 
 def compose(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """(T_a, S_a) then (T_b, S_b): relative pose T_a T_b and its covariance."""
-    A = adjoint(inv(b[0]))
+    A = adjoint_inv(b[0])
     return a[0] @ b[0], A @ a[1] @ A.T + b[1]
 
 
@@ -36,6 +36,8 @@ class PoseHistory:
     def __init__(self, floor_var: np.ndarray | None = None):
         self.epochs: list[_Epoch] = []
         self.floor_var = floor_var if floor_var is not None else np.array([1e-12] * 3 + [1e-10] * 3)
+        self._floor = np.diag(self.floor_var)
+        self._cache_key: tuple | None = None
 
     # ------------------------------------------------------------------ writing
     def start_epoch(self, t_ns: int, T: np.ndarray) -> None:
@@ -77,8 +79,12 @@ class PoseHistory:
         return bool(self.epochs) and self.t_first <= t_ns <= self.t_last
 
     def _epoch_index(self, t_ns: int) -> int:
-        starts = [e.t_start for e in self.epochs]
-        return max(0, bisect.bisect_right(starts, t_ns) - 1)
+        """The last epoch starting at or before t_ns (0 if none); queries are mostly in the newest ones."""
+        ep = self.epochs
+        for i in range(len(ep) - 1, 0, -1):
+            if ep[i].t_start <= t_ns:
+                return i
+        return 0
 
     def _at(self, ei: int, t_ns: int) -> tuple[np.ndarray, np.ndarray]:
         e = self.epochs[ei]
@@ -98,7 +104,7 @@ class PoseHistory:
         T1, S1 = self._at(ei, t1)
         T2, S2 = self._at(ei, t2)
         T12 = inv(T1) @ T2
-        A = adjoint(inv(T12))
+        A = adjoint_inv(T12)
         return T12, S2 - A @ S1 @ A.T
 
     def relative_to_latest(self, t1: int) -> tuple[np.ndarray, np.ndarray]:
@@ -106,15 +112,18 @@ class PoseHistory:
         cur = self.epochs[-1]
         if t1 >= cur.t_start:
             key = (t1, len(self.epochs), id(cur))
-            if getattr(self, "_cache_key", None) != key:
-                self._cache_key, self._cache = key, self._at(len(self.epochs) - 1, t1)
-            T1, S1 = self._cache
-            T12 = inv(T1) @ cur.T[-1]
-            A = adjoint(inv(T12))
-            S = S1 if not S1.any() else A @ S1 @ A.T
-            return T12, 0.5 * (cur.S[-1] - S + (cur.S[-1] - S).T) + np.diag(self.floor_var)
+            if self._cache_key != key:
+                T1, S1 = self._at(len(self.epochs) - 1, t1)
+                self._cache_key, self._cache = key, (inv(T1), S1, bool(S1.any()))
+            T1_inv, S1, moved = self._cache
+            T12 = T1_inv @ cur.T[-1]
+            if moved:
+                A = adjoint_inv(T12)
+                S1 = A @ S1 @ A.T
+            Se = cur.S[-1] - S1
+            return T12, 0.5 * (Se + Se.T) + self._floor
         key = (t1, cur.t_start, "base")
-        if getattr(self, "_cache_key", None) != key:
+        if self._cache_key != key:
             self._cache_key, self._cache = key, self.relative(t1, cur.t_start)
         T, S = compose(self._cache, (inv(cur.T[0]) @ cur.T[-1], cur.S[-1]))
         return T, 0.5 * (S + S.T)

@@ -13,7 +13,7 @@ from collections import Counter
 
 import numpy as np
 
-from coopnav.geometry import quat, quat_to_rot, vec
+from coopnav.geometry import quat_to_rot, vec
 
 from .config import NavConfig
 from .ekf import InsEkf
@@ -26,6 +26,12 @@ def sample_ns(msg) -> int:
 
 def _finite(*xs) -> bool:
     return all(math.isfinite(x) if isinstance(x, float) else bool(np.isfinite(x).all()) for x in xs)
+
+
+def _vec3(msg) -> tuple[float, float, float] | None:
+    """(x, y, z) of a Vector3 message, None unless all finite (scalar checks: cheaper than numpy's)."""
+    x, y, z = msg.x, msg.y, msg.z
+    return (x, y, z) if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) else None
 
 
 class InsFrontEnd:
@@ -62,21 +68,27 @@ class InsFrontEnd:
     def on_ahrs(self, msg) -> bool:
         """True when the filter pose was updated (publish a pose)."""
         t = sample_ns(msg)
-        q, w = quat(msg.orientation), vec(msg.angular_velocity)
-        if not _finite(q, w, msg.orientation_std_rad, msg.angular_velocity_std) or abs(np.linalg.norm(q) - 1) > 1e-3:
+        o = msg.orientation
+        qw, qx, qy, qz = o.w, o.x, o.y, o.z
+        wv = _vec3(msg.angular_velocity)
+        nq2 = qw * qw + qx * qx + qy * qy + qz * qz
+        if (wv is None or not math.isfinite(nq2) or not math.isfinite(msg.orientation_std_rad)
+                or not math.isfinite(msg.angular_velocity_std) or abs(math.sqrt(nq2) - 1) > 1e-3):
             self._reject("ahrs")
             return False
-        R_s = quat_to_rot(q / np.linalg.norm(q))
+        nq = math.sqrt(nq2)
+        R_s = quat_to_rot((qw / nq, qx / nq, qy / nq, qz / nq))
         self._last_ahrs = (R_s, msg.orientation_std_rad)
         if not self.ekf.aligned:
             self._try_align_without_gnss(t)
             return False
         if not self._advance(t, "ahrs"):
             return False
-        f = vec(msg.linear_acceleration)
-        usable = _finite(f, msg.linear_acceleration_std) and 0.0 < np.linalg.norm(f) < 50.0
-        self.ekf.set_specific_force(f if usable else None, msg.linear_acceleration_std)
-        self.ekf.update_ahrs(R_s, w, msg.orientation_std_rad, msg.angular_velocity_std)
+        f = _vec3(msg.linear_acceleration)
+        usable = f is not None and math.isfinite(msg.linear_acceleration_std) and 0.0 < math.sqrt(
+            f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) < 50.0
+        self.ekf.set_specific_force(np.array(f) if usable else None, msg.linear_acceleration_std)
+        self.ekf.update_ahrs(R_s, np.array(wv), msg.orientation_std_rad, msg.angular_velocity_std)
         self._record()
         return True
 
@@ -88,12 +100,12 @@ class InsFrontEnd:
                 self.ekf.dvl_lost()
             self.last_dvl_lock = False
             return
-        v = vec(msg.velocity)
-        if not _finite(v, msg.velocity_std_mps) or np.linalg.norm(v) > 10.0:
+        v = _vec3(msg.velocity)
+        if v is None or not math.isfinite(msg.velocity_std_mps) or math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) > 10.0:
             self._reject("dvl")
             return
         if self._advance(t, "dvl"):
-            if not self.ekf.update_dvl(v, msg.velocity_std_mps):
+            if not self.ekf.update_dvl(np.array(v), msg.velocity_std_mps):
                 self.counters["outlier:dvl"] += 1
             self.last_dvl_lock = True
 

@@ -3,6 +3,9 @@
 Pose errors are right perturbations T = T_hat * Exp(xi) with xi = [phi, rho]
 (rotation first, like gtsam.Pose3), phi in rad and rho in m (body frame).
 Poses are 4x4 homogeneous matrices body -> map.
+These run at sensor rate (several thousand calls per simulated minute), so 3-vectors are
+handled as Python floats and every result is built with one array constructor: numpy's
+per-call overhead, not arithmetic, is what costs here.
 """
 
 from __future__ import annotations
@@ -11,45 +14,58 @@ import math
 
 import numpy as np
 
-from coopnav.geometry import skew
 
-_I3 = np.eye(3)
+def skew(v) -> np.ndarray:
+    """[v]x: skew(v) @ u = v x u."""
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
 
 
 def so3_exp(phi) -> np.ndarray:
+    """Rodrigues: I + sin(a)/a K + (1 - cos a)/a^2 K^2, K = [phi]x, K^2 = phi phi^T - a^2 I."""
     x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
     a = math.sqrt(x * x + y * y + z * z)
-    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     if a < 1e-9:
-        return _I3 + K
-    return _I3 + math.sin(a) / a * K + (1 - math.cos(a)) / (a * a) * (K @ K)
+        return np.array(((1.0, -z, y), (z, 1.0, -x), (-y, x, 1.0)))
+    s = math.sin(a) / a
+    c = (1 - math.cos(a)) / (a * a)
+    xy, xz, yz = c * (x * y), c * (x * z), c * (y * z)
+    sx, sy, sz = s * x, s * y, s * z
+    return np.array((
+        (1.0 + c * (-z * z - y * y), xy - sz, xz + sy),
+        (xy + sz, 1.0 + c * (-z * z - x * x), yz - sx),
+        (xz - sy, yz + sx, 1.0 + c * (-y * y - x * x)),
+    ))
 
 
 def so3_log(R) -> np.ndarray:
-    c = max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R).tolist()
+    c = max(-1.0, min(1.0, (r00 + r11 + r22 - 1.0) / 2.0))
     a = math.acos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    wx, wy, wz = r21 - r12, r02 - r20, r10 - r01
     if a < 1e-7:
-        return 0.5 * w
+        return np.array((0.5 * wx, 0.5 * wy, 0.5 * wz))
     if math.pi - a < 1e-6:  # near pi: axis from the symmetric part
-        B = (R + np.eye(3)) / 2.0
+        B = (np.asarray(R) + np.eye(3)) / 2.0
         axis = np.sqrt(np.maximum(np.diag(B), 0.0))
         i = int(np.argmax(axis))
         axis = B[i] / max(axis[i], 1e-12)
         return a * axis / np.linalg.norm(axis)
-    return a / (2 * math.sin(a)) * w
+    k = a / (2 * math.sin(a))
+    return np.array((k * wx, k * wy, k * wz))
 
 
 def pose(R, t) -> np.ndarray:
-    T = np.eye(4)
+    T = np.zeros((4, 4))
     T[:3, :3] = R
     T[:3, 3] = t
+    T[3, 3] = 1.0
     return T
 
 
 def inv(T) -> np.ndarray:
-    R, t = T[:3, :3], T[:3, 3]
-    return pose(R.T, -R.T @ t)
+    Rt = T[:3, :3].T
+    return pose(Rt, -Rt @ T[:3, 3])
 
 
 def adjoint(T) -> np.ndarray:
@@ -59,6 +75,16 @@ def adjoint(T) -> np.ndarray:
     A[:3, :3] = R
     A[3:, 3:] = R
     A[3:, :3] = skew(t) @ R
+    return A
+
+
+def adjoint_inv(T) -> np.ndarray:
+    """Ad(T^-1), without forming T^-1 as a 4x4."""
+    Rt = T[:3, :3].T
+    A = np.zeros((6, 6))
+    A[:3, :3] = Rt
+    A[3:, 3:] = Rt
+    A[3:, :3] = skew(-Rt @ T[:3, 3]) @ Rt
     return A
 
 

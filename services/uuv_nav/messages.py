@@ -2,23 +2,51 @@
 
 from __future__ import annotations
 
+import math
+
 import foxglove.messages as fm
 import numpy as np
 
-from coopnav.geometry import rot_to_quat, set_quat, set_vec
 from coopnav.schemas import msgs
 
 
+def _rot_to_quat(R) -> tuple[float, float, float, float]:
+    """coopnav.geometry.rot_to_quat on Python floats (it runs for every published pose)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    tr = r00 + r11 + r22
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
+    elif r00 > r11 and r00 > r22:
+        s = math.sqrt(1.0 + r00 - r11 - r22) * 2
+        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
+    elif r11 > r22:
+        s = math.sqrt(1.0 + r11 - r00 - r22) * 2
+        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
+    else:
+        s = math.sqrt(1.0 + r22 - r00 - r11) * 2
+        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0:
+        n = -n
+    return q[0] / n, q[1] / n, q[2] / n, q[3] / n
+
+
 def set_pose(msg, T: np.ndarray) -> None:
-    set_vec(msg.position, T[:3, 3])
-    set_quat(msg.orientation, rot_to_quat(T[:3, :3]))
+    p = msg.position
+    p.x, p.y, p.z = T[:3, 3].tolist()
+    o = msg.orientation
+    o.w, o.x, o.y, o.z = _rot_to_quat(T[:3, :3])
+
+
+_I3 = np.eye(3)
 
 
 def xi_to_navpose_cov(T: np.ndarray, S_xi: np.ndarray) -> np.ndarray:
     """[phi, rho(body)] covariance -> NavPose order [x, y, z (map), roll, pitch, yaw (body)]."""
     J = np.zeros((6, 6))
     J[0:3, 3:6] = T[:3, :3]
-    J[3:6, 0:3] = np.eye(3)
+    J[3:6, 0:3] = _I3
     return J @ S_xi @ J.T
 
 
@@ -27,8 +55,9 @@ def nav_pose(method: str, t_ns: int, T: np.ndarray, cov_navpose: np.ndarray, v_b
     m.header.sample_ns = t_ns
     m.header.frame_id = "map"
     set_pose(m.pose, T)
-    set_vec(m.velocity_body, v_body)
-    set_vec(m.angular_velocity_body, w_body)
+    vb, wb = m.velocity_body, m.angular_velocity_body
+    vb.x, vb.y, vb.z = np.asarray(v_body, dtype=float).tolist()
+    wb.x, wb.y, wb.z = np.asarray(w_body, dtype=float).tolist()
     m.covariance.extend(np.asarray(cov_navpose, dtype=float).reshape(-1).tolist())
     return m
 
@@ -38,8 +67,8 @@ def _stamp(t_ns: int) -> fm.Timestamp:
 
 
 def _fx_pose(T: np.ndarray) -> fm.Pose:
-    q = rot_to_quat(T[:3, :3])
-    p = T[:3, 3]
+    q = _rot_to_quat(T[:3, :3])
+    p = T[:3, 3].tolist()
     return fm.Pose(
         position=fm.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
         orientation=fm.Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])),

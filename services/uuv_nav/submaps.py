@@ -35,13 +35,25 @@ class Submap:
 
 
 def voxel_filter(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Mean point of every occupied voxel."""
+    """Mean point of every occupied voxel, voxels in lexicographic (i, j, k) order.
+
+    The integer voxel coordinates are packed into one int64 key (same order as the rows'
+    lexicographic order), so the grouping is a 1-D sort instead of np.unique(axis=0)'s
+    sort of row records (~25x slower on a 60 s submap).
+    """
     if len(points) == 0:
         return points.reshape(0, 3)
     ijk = np.floor(points / voxel_m).astype(np.int64)
-    _, inverse, counts = np.unique(ijk, axis=0, return_inverse=True, return_counts=True)
+    lo = ijk.min(axis=0)
+    span = ijk.max(axis=0) - lo + 1
+    if float(span[0]) * float(span[1]) * float(span[2]) < 2.0**62:
+        ijk -= lo
+        key = (ijk[:, 0] * span[1] + ijk[:, 1]) * span[2] + ijk[:, 2]
+        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    else:  # a cloud too wide for one key (never for a submap): row-wise unique
+        _, inverse, counts = np.unique(ijk, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
-    out = np.zeros((len(counts), 3))
+    out = np.empty((len(counts), 3))
     for k in range(3):
         out[:, k] = np.bincount(inverse, weights=points[:, k], minlength=len(counts))
     return out / counts[:, None]
@@ -61,20 +73,22 @@ class PingProjector:
         r = np.asarray(ranges, dtype=float)
         if a.shape != r.shape or a.size == 0:
             return np.zeros((0, 3))
-        keep = np.ones(a.size, dtype=bool)
+        finite = np.isfinite(a) & np.isfinite(r)
+        # Comparisons with NaN are False, so non-finite beams fail these tests too.
+        keep = finite & (r > 0) & (np.abs(a) <= math.radians(self.cfg.max_beam_angle_deg))
+        if max_range_m > 0:
+            keep &= r <= max_range_m
         k = int(math.floor(self.cfg.trim_edge_fraction * a.size))
         if k > 0:  # the outermost beams of each side are the noisy ones
             order = np.argsort(np.where(np.isfinite(a), a, 0.0))
             keep[order[:k]] = False
             keep[order[-k:]] = False
-        finite = np.isfinite(a) & np.isfinite(r)
-        keep &= finite
-        keep[finite] &= (r[finite] > 0) & (np.abs(a[finite]) <= math.radians(self.cfg.max_beam_angle_deg))
-        if max_range_m > 0:
-            keep[finite] &= r[finite] <= max_range_m
-        self.rejected_beams += int((~finite).sum())
+        self.rejected_beams += a.size - int(np.count_nonzero(finite))
         a, r = a[keep], r[keep]
-        p_s = np.stack([np.zeros_like(r), r * np.sin(a), r * np.cos(a)], axis=1)
+        p_s = np.empty((a.size, 3))
+        p_s[:, 0] = 0.0
+        np.multiply(r, np.sin(a), out=p_s[:, 1])
+        np.multiply(r, np.cos(a), out=p_s[:, 2])
         return p_s @ self.R_m.T + self.t_m
 
 
