@@ -17,8 +17,9 @@ depth sensor at its lever arm, GNSS horizontal position at the antenna.
 Cost (this runs ~30 predictions and updates per simulated second, per instance): the clone
 has no dynamics, so the transition is Phi = blockdiag(Phi_14, I_6) and only the 14x14 block
 and the 14x6 cross-covariance are propagated; each measurement Jacobian is non-zero on one
-contiguous column range [lo, hi), so P H^T = P[:, lo:hi] H_c^T; K = P H^T S^-1 and the
-covariance update P - K (P H^T)^T is the Joseph form's value for this optimal gain.  The
+contiguous column range [lo, hi), so H P = H_c P[lo:hi]; K = (S^-1 H P)^T and the
+covariance update P - K H P is the Joseph form's value for this optimal gain (one LAPACK
+Cholesky solve for K and S^-1 r: np.linalg.inv's Python overhead exceeds the arithmetic).  The
 results equal the dense textbook form to rounding (tests/test_nav_ekf_equivalence.py).
 """
 
@@ -27,6 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
 
 from coopnav.geometry import euler_to_rot
 from coopnav.vehicles import UuvGeometry
@@ -39,7 +41,7 @@ N = 20
 NC = 14  # states with dynamics; the clone (14:20) is constant between keyframes
 I_NC = np.eye(NC)
 G = 9.81  # m/s^2, gravity along map z (NED, down)
-_Q_DIAG = slice(3 * (NC + 1), 13 * (NC + 1), NC + 1)  # flat indices of diag entries 3..12 of a 14x14
+_Q_DIAG = slice(3 * (N + 1), 13 * (N + 1), N + 1)  # flat indices of the diagonal entries 3..12 of P
 
 
 def _mount(m) -> tuple[np.ndarray, np.ndarray]:
@@ -49,24 +51,6 @@ def _mount(m) -> tuple[np.ndarray, np.ndarray]:
 def _rz(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _inverse(S: np.ndarray) -> np.ndarray:
-    """Inverse of a small SPD innovation covariance (closed form up to 3x3: np.linalg's overhead dominates)."""
-    m = S.shape[0]
-    if m == 1:
-        return 1.0 / S
-    if m == 2:
-        (a, b), (c, d) = S.tolist()
-        det = a * d - b * c
-        return np.array(((d / det, -b / det), (-c / det, a / det)))
-    if m == 3:
-        (a, b, c), (d, e, f), (g, h, i) = S.tolist()
-        A, Bc, C = e * i - f * h, f * g - d * i, d * h - e * g
-        det = a * A + b * Bc + c * C
-        return np.array(((A, c * h - b * i, b * f - c * e), (Bc, a * i - c * g, c * d - a * f),
-                         (C, b * g - a * h, a * e - b * d))) / det
-    return np.linalg.inv(S)
 
 
 class InsEkf:
@@ -81,6 +65,11 @@ class InsEkf:
         self._H_dvl = np.hstack([self.R_dvl.T, -self.R_dvl.T @ skew(self.r_dvl)])  # columns V, W (6:12)
         self._skew_depth = skew(self.r_depth)
         self._skew_gnss = skew(self.r_gnss)
+        self._H_ahrs = np.zeros((6, 10))  # columns TH, V, W, B (3:13); the B column is set per update
+        self._H_ahrs[0:3, 0:3] = np.eye(3)
+        self._H_ahrs[3:6, 6:9] = np.eye(3)
+        self._Rn_ahrs_key: tuple[float, float] | None = None
+        self._Rn_ahrs = np.eye(6)
         self.aligned = False
         self.t_ns = 0
         self.p = np.zeros(3)
@@ -126,23 +115,30 @@ class InsEkf:
         dt = (t_ns - self.t_ns) * 1e-9
         if dt <= 0:
             return
-        R, v, w = self.R, self.v, self.w
+        R = self.R
         c = self.cfg
         accel = self.f_body is not None and c.use_accelerometer
-        w_x = skew(w)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        vx, vy, vz = self.v.tolist()
+        wx, wy, wz = self.w.tolist()
+        # Error dynamics F (14x14), written from scalars: row i of -R [v]x is v x R_i.
         F = self._F
-        F[P, TH] = -R @ skew(v)
-        F[P, V] = R
-        F[TH, TH] = -w_x
+        F[P, 3:9] = ((vy * r02 - vz * r01, vz * r00 - vx * r02, vx * r01 - vy * r00, r00, r01, r02),
+                     (vy * r12 - vz * r11, vz * r10 - vx * r12, vx * r11 - vy * r10, r10, r11, r12),
+                     (vy * r22 - vz * r21, vz * r20 - vx * r22, vx * r21 - vy * r20, r20, r21, r22))
+        F[TH, TH] = ((0.0, wz, -wy), (-wz, 0.0, wx), (wy, -wx, 0.0))  # -[w]x
         if accel:
-            g_body = R[2] * G  # R^T g
-            F[V, TH] = skew(g_body)
-            F[V, V] = -w_x
-            F[V, W] = skew(v)
+            gx, gy, gz = r20 * G, r21 * G, r22 * G  # R^T g
+            F[V, 3:12] = ((0.0, -gz, gy, 0.0, wz, -wy, 0.0, -vz, vy),  # [R^T g]x, -[w]x, [v]x
+                          (gz, 0.0, -gx, -wz, 0.0, wx, vz, 0.0, -vx),
+                          (-gy, gx, 0.0, wy, -wx, 0.0, -vy, vx, 0.0))
         elif self._F_accel:
             F[V, :] = 0.0
         self._F_accel = accel
-        Phi = I_NC + F * dt + 0.5 * (F @ F) * dt * dt
+        Phi = F @ F
+        Phi *= 0.5 * dt * dt
+        Phi += F * dt
+        Phi += I_NC
         if not self.bottom_lock:
             q_v2 = c.dvl_loss_velocity_random_walk**2
         elif accel:
@@ -151,21 +147,21 @@ class InsEkf:
             q_v2 = c.velocity_random_walk_no_accel**2
         q_th, q_w = c.attitude_random_walk**2 * dt, c.angular_rate_random_walk**2 * dt
         q_v = q_v2 * dt
-        # P <- blockdiag(Phi, I) P blockdiag(Phi, I)^T + Q
+        # P <- blockdiag(Phi, I) P blockdiag(Phi, I)^T + Q, in place: rows 0:14, then columns 0:14.
         Pm = self.P
-        PhiP = Phi @ Pm[:NC]  # (14, 20): [Phi P_dd, Phi P_dc]
-        P_dd = PhiP[:, :NC] @ Phi.T
-        P_dd.reshape(-1)[_Q_DIAG] += (q_th, q_th, q_th, q_v, q_v, q_v, q_w, q_w, q_w, c.yaw_bias_random_walk**2 * dt)
-        Pm[:NC, :NC] = P_dd
-        Pm[:NC, NC:] = PhiP[:, NC:]
-        Pm[NC:, :NC] = PhiP[:, NC:].T
-        R_mid = R @ so3_exp(0.5 * dt * w)
-        self.p = self.p + R_mid @ v * dt
+        if not Pm.flags.c_contiguous:
+            self.P = Pm = np.ascontiguousarray(Pm)
+        Pm[:NC] = Phi @ Pm[:NC]
+        Pm[:, :NC] = Pm[:, :NC] @ Phi.T
+        Pm.reshape(-1)[_Q_DIAG] += (q_th, q_th, q_th, q_v, q_v, q_v, q_w, q_w, q_w, c.yaw_bias_random_walk**2 * dt)
+        h = 0.5 * dt
+        R_mid = R @ so3_exp((h * wx, h * wy, h * wz))
+        self.p = self.p + R_mid @ self.v * dt
         if accel:
-            (wx, wy, wz), (vx, vy, vz) = w.tolist(), v.tolist()
-            w_cross_v = np.array((wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx))
-            self.v = v + (self.f_body + g_body - w_cross_v) * dt
-        self.R = R @ so3_exp(w * dt)
+            fx, fy, fz = self.f_body.tolist()
+            cx, cy, cz = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx  # w x v
+            self.v = np.array((vx + (fx + gx - cx) * dt, vy + (fy + gy - cy) * dt, vz + (fz + gz - cz) * dt))
+        self.R = R @ so3_exp((wx * dt, wy * dt, wz * dt))
         self.b += self.d * dt
         self.t_ns = t_ns
 
@@ -173,16 +169,24 @@ class InsEkf:
     def _update(self, r: np.ndarray, lo: int, hi: int, H_c: np.ndarray, Rn: np.ndarray, gate: float | None = None) -> bool:
         """Measurement update with H non-zero only in columns lo:hi (H_c = H[:, lo:hi])."""
         Pm = self.P
-        PHt = Pm[:, lo:hi] @ H_c.T  # (20, m)
-        S = H_c @ PHt[lo:hi] + Rn
-        Sinv = _inverse(S)
-        Sinv_r = Sinv @ r
+        m = len(r)
+        HPr = np.empty((m, N + 1))  # [H P | r]: one Cholesky solve gives both S^-1 H P (= K^T) and S^-1 r
+        HP = HPr[:, :N]
+        np.matmul(H_c, Pm[lo:hi], out=HP)
+        HPr[:, N] = r
+        S = HP[:, lo:hi] @ H_c.T + Rn
+        if m == 1:
+            X = HPr / S[0, 0]
+        else:
+            _, X, info = _dposv(S, HPr)
+            if info != 0:  # not positive definite (cannot happen with Rn > 0 and a PSD P): plain solve
+                X = np.linalg.solve(S, HPr)
+        Sinv_r = X[:, N]
         if gate is not None and float(r @ Sinv_r) > gate:
             self.rejected_outliers += 1
             return False
-        K = PHt @ Sinv
-        dx = (PHt @ Sinv_r).tolist()
-        Pm = Pm - K @ PHt.T
+        dx = (Sinv_r @ HP).tolist()  # K r
+        Pm = Pm - X[:, :N].T @ HP  # P - K H P
         self.P = 0.5 * (Pm + Pm.T)
         self.p += dx[0:3]
         self.R = self.R @ so3_exp(dx[3:6])
@@ -204,14 +208,16 @@ class InsEkf:
         R_meas = R_sensor @ self.R_ahrs.T
         r_att = so3_log((_rz(self.b) @ self.R).T @ R_meas)
         # H: rows 0:3 = [I at TH, R^T e_z at B], rows 3:6 = [I at W]; columns TH..B = 3:13.
-        H_c = np.zeros((6, 10))
-        H_c[0, 0] = H_c[1, 1] = H_c[2, 2] = 1.0
-        H_c[3, 6] = H_c[4, 7] = H_c[5, 8] = 1.0
+        H_c = self._H_ahrs
         H_c[0:3, 9] = self.R[2]
-        r = np.concatenate([r_att, self.R_ahrs @ w_sensor - self.w])
+        r = np.empty(6)
+        r[0:3] = r_att
+        np.subtract(self.R_ahrs @ w_sensor, self.w, out=r[3:6])
         so = max(orient_std, c.min_orientation_std_rad) ** 2
         sw = max(rate_std, c.min_angular_velocity_std_rps) ** 2
-        self._update(r, 3, 13, H_c, np.diag((so, so, so, sw, sw, sw)))
+        if self._Rn_ahrs_key != (so, sw):  # the stds rarely change: keep the matrix
+            self._Rn_ahrs_key, self._Rn_ahrs = (so, sw), np.diag((so, so, so, sw, sw, sw))
+        self._update(r, 3, 13, H_c, self._Rn_ahrs)
 
     def update_dvl(self, v_dvl: np.ndarray, std: float) -> bool:
         """v_dvl = R_dvl^T (v + w x r_dvl) in the DVL frame."""
