@@ -3,7 +3,10 @@
     python -m services.sim --scenario paper-high [--set speed=max] [--set export_dir=out]
 
 At speed "max" it waits (coopnav.lockstep) for lock-step consumers before each step; at
-a number it paces to that real-time factor. It waits for the nodes in `wait_for` to be
+a number it paces to that real-time factor. Either way, after that wait it drains its queue
+and, while a vehicle's commander is alive, waits (at most command_wait_s of wall time) until
+the command that acts at the coming step is final (services/sim/actuation.py), so thrust
+depends on data times only, never on when a command happened to arrive. It waits for the nodes in `wait_for` to be
 alive before the clock starts, ends at scenario.duration_s (SimStatus finished=true) and
 then idles, publishing nothing, until SIGTERM.
 """
@@ -90,7 +93,7 @@ class SimShell:
         self.rtf = 0.0
 
     def on_command(self, vehicle: str, msg) -> None:
-        if not self.core.command(vehicle, msg.setpoints):
+        if not self.core.command(vehicle, msg.setpoints, msg.header.sample_ns, msg.next_sample_ns):
             gate = self.core.gates[vehicle]
             self.node.count(f"rejected_cmd:{vehicle}")
             self.node.warn_once(
@@ -165,6 +168,7 @@ class SimShell:
             paused = False
             if self.factor is None and core.world.steps % cfg.lockstep_every_steps == 0:
                 paused = self.gate.wait(core.now_ns, stop, node.log) > 0.001
+            paused = self.wait_for_commands() > 0.001 or paused
             outputs = core.step()
             now = core.now_ns
             node.set_time(now)
@@ -187,6 +191,47 @@ class SimShell:
                 if ahead > 0:
                     stop.wait(ahead)
 
+    def wait_for_commands(self) -> float:
+        """Drain the queue; wait until no alive commander can still send a command due now."""
+        node, core, cfg = self.node, self.core, self.cfg
+        node.poll()
+        t0 = deadline = None
+        while not node.stop_event.is_set():
+            alive = self.gate.alive()
+            due = []
+            for vehicle, commander in cfg.commanders.items():
+                schedule = core.schedules[vehicle]
+                if commander not in alive:
+                    if schedule.armed:
+                        schedule.disarm()
+                        node.count(f"commander_gone:{vehicle}")
+                        node.log.warning("%s is gone: %s commands disarmed (failsafe on sim time)", commander, vehicle)
+                    continue
+                if core.must_wait(vehicle):
+                    due.append(vehicle)
+            if not due:
+                break
+            now = time.perf_counter()
+            if deadline is None:
+                t0, deadline = now, now + cfg.command_wait_s
+            elif now > deadline:
+                for vehicle in due:
+                    core.schedules[vehicle].stalled = True
+                    node.count(f"command_wait_timeout:{vehicle}")
+                    node.log.warning(
+                        "no %s command due at %.2f s sim time after %.1f s wall: stepping without it "
+                        "(non-deterministic from here until its next command)",
+                        vehicle, core.now_ns / 1e9, cfg.command_wait_s,
+                    )  # fmt: skip
+                break
+            self.gate.last_waited_for = cfg.commanders[due[0]]
+            node.poll(timeout=0.002)
+        if t0 is None:
+            return 0.0
+        dt = time.perf_counter() - t0
+        self.gate.waited_s += dt
+        return dt
+
     def publish_clock(self, now: int, paused: bool) -> None:
         wall = time.perf_counter()
         mark_wall, mark_ns = self.rtf_mark
@@ -196,6 +241,10 @@ class SimShell:
         self.node.publish("sim/clock", msgs.Clock(sim_time_ns=now, real_time_factor=self.rtf, paused=paused))
 
     def publish_status(self, finished: bool) -> None:
+        for vehicle, sch in self.core.schedules.items():  # the actuation rule's counters, in sys/status/sim
+            for name in ("early", "late", "out_of_order"):
+                if getattr(sch, name):
+                    self.node.counters[f"cmd_{name}:{vehicle}"] = getattr(sch, name)
         wall = max(time.perf_counter() - self.wall0, 1e-9)
         now = self.core.now_ns
         status = msgs.SimStatus(
@@ -221,6 +270,8 @@ def setup(node: Node) -> None:
         print(f"terrain error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     shell = SimShell(node, core, factor)
+    for template in SPEC.publishes:  # up front, so the first samples find their subscribers matched
+        node.declare(template)
     node.subscribe("uuv/cmd/thrusters", lambda m: shell.on_command("uuv", m))
     node.subscribe("usv/cmd/thrusters", lambda m: shell.on_command("usv", m))
     node.on_stop(core.close)

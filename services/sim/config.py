@@ -141,6 +141,24 @@ class SimConfig(StrictModel):
     lockstep_every_steps: int = Field(1, ge=1)
     lockstep_exclude: list[str] = Field(default_factory=lambda: ["router"])  # alive nodes never waited for
     command_timeout_s: float = Field(1.0, gt=0)
+    # Deterministic actuation (services/sim/actuation.py): a stamped command acts from
+    # sample_ns + actuation_delay_s (the vehicles' actuation latency), or later while the
+    # commander's input streams have not passed its sample time yet.
+    actuation_delay_s: float = Field(0.1, ge=0, description="command sample time -> thrust, s (sim)")
+    command_startup_s: float = Field(2.0, ge=0, description="commands count from first sample + this, s")
+    command_wait_s: float = Field(2.0, gt=0, description="longest wall-clock wait for a due command, s")
+    commanders: dict[str, str] = Field(
+        default_factory=lambda: {"uuv": "uuv_autopilot", "usv": "usv_follower"},
+        description="node id (liveliness sys/alive/<id>) commanding each vehicle",
+    )
+    command_inputs: dict[str, list[str]] = Field(
+        default_factory=lambda: {
+            "uuv": ["uuv/sensors/ahrs", "uuv/sensors/dvl", "uuv/sensors/depth", "uuv/sensors/gnss",
+                    "uuv/sensors/mbes"],
+            "usv": ["usv/sensors/gnss", "usv/sensors/ahrs"],
+        },  # fmt: skip
+        description="sensor keys each vehicle's command pipeline merges in time order",
+    )
     export_dir: str = ""  # terrain.npz written here ("" = no export)
     terrain: TerrainConfig = Field(default_factory=TerrainConfig)
     uuv_geometry: UuvGeometry = Field(default_factory=UuvGeometry)

@@ -5,8 +5,13 @@ new time as `Output(key, msg)` (keys from the topic table). The shell stamps and
 publishes them; tests and the benchmark call the core directly.
 
     core = SimCore(SimConfig(), seed=7, sensor_profile="high-cost")
-    core.command("uuv", [0.5, 0.5, 0.1])          # from uuv/cmd/thrusters
+    core.command("uuv", [0.5, 0.5, 0.1])          # unstamped: acts from the next step
+    core.command("uuv", [0.5, 0.5, 0.1], sample_ns=s, next_sample_ns=s + 10**8)  # stamped
     for out in core.step(): print(out.key, out.msg)
+
+Stamped commands act by the deterministic rule of services/sim/actuation.py: at the step
+from T the latest one with sample_ns <= horizon(vehicle) = min(T - actuation_delay, A(T));
+`must_wait(vehicle)` tells the shell a command that may act at this step can still arrive.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from coopnav.profiles import profile
+from services.sim.actuation import CommandSchedule, DataHorizon
 from services.sim.commands import CommandGate
 from services.sim.config import SimConfig
 from services.sim.sensors.ahrs import AhrsModel
@@ -80,7 +86,7 @@ class SimCore:
             sm.usbl_turnaround_s,
         )
         r = cfg.rates
-        self.schedules = {
+        self.sensor_schedules = {
             "uuv/sensors/ahrs": Schedule(r.uuv_ahrs_hz),
             "uuv/sensors/dvl": Schedule(r.uuv_dvl_hz),
             "uuv/sensors/depth": Schedule(r.uuv_depth_hz),
@@ -94,6 +100,9 @@ class SimCore:
             "uuv": CommandGate("uuv", 3, cfg.command_timeout_s),
             "usv": CommandGate("usv", 2, cfg.command_timeout_s),
         }
+        self.delay_ns = int(round(cfg.actuation_delay_s * 1e9))
+        self.schedules = {v: CommandSchedule(cfg.command_startup_s) for v in self.gates}
+        self.horizons = {v: DataHorizon(cfg.command_inputs.get(v, ())) for v in self.gates}
         self._pending: list[Output] = []
 
     @property
@@ -104,29 +113,58 @@ class SimCore:
     def terrain(self) -> Terrain:
         return self.world.terrain
 
-    def command(self, vehicle: str, setpoints) -> bool:
-        """Offer a ThrusterCommand's setpoints; False when rejected (counted in the gate)."""
+    def command(self, vehicle: str, setpoints, sample_ns: int = 0, next_sample_ns: int = 0) -> bool:
+        """Offer a ThrusterCommand; False when rejected (counted in the gate).
+
+        sample_ns = 0: unstamped, acts from the next step. Otherwise it is scheduled by the
+        actuation rule (rejected ones still count as the commander's progress)."""
         gate = self.gates[vehicle]
-        before = gate.rejected
-        event = gate.offer(setpoints, self.now_ns)
-        if event is not None:
-            self._pending.append(Output(f"{vehicle}/failsafe", event))
-        return gate.rejected == before
+        if not sample_ns:
+            before = gate.rejected
+            event = gate.offer(setpoints, self.now_ns)
+            if event is not None:
+                self._pending.append(Output(f"{vehicle}/failsafe", event))
+            return gate.rejected == before
+        ok = gate.check(setpoints)
+        self.schedules[vehicle].offer(sample_ns, next_sample_ns, list(setpoints) if ok else None)
+        return ok
+
+    def horizon(self, vehicle: str) -> int | None:
+        """H for the coming step: stamped commands with sample_ns <= H may act (None: none may)."""
+        a = self.horizons[vehicle].value(self.now_ns)
+        return None if a is None else min(self.now_ns - self.delay_ns, a)
+
+    def must_wait(self, vehicle: str) -> bool:
+        return self.schedules[vehicle].must_wait(self.horizon(vehicle))
+
+    def _actuate(self, out: list[Output], now: int) -> None:
+        for vehicle, gate in self.gates.items():
+            h = self.horizon(vehicle)
+            chosen = self.schedules[vehicle].select(h)
+            event = None if chosen is None else gate.apply(chosen[1], chosen[0], now)
+            if event is not None:
+                out.append(Output(f"{vehicle}/failsafe", event))
+            event = gate.check_timeout(now, h)
+            if event is not None:
+                out.append(Output(f"{vehicle}/failsafe", event))
+
+    def _observe(self, key: str, msg, now: int) -> None:
+        valid = getattr(msg, "valid", True)
+        for h in self.horizons.values():
+            h.observe(key, now, valid)
 
     def step(self) -> list[Output]:
         now = self.now_ns
         out, self._pending = self._pending, []
-        for vehicle, gate in self.gates.items():
-            event = gate.check_timeout(now)
-            if event is not None:
-                out.append(Output(f"{vehicle}/failsafe", event))
+        self._actuate(out, now)
         self.world.step(self.gates["uuv"].setpoints, self.gates["usv"].setpoints)
         now = self.now_ns
         w = self.world
         uuv, usv = w.uuv_state(), w.usv_state()
         out.append(Output("sim/truth/uuv", truth_msg("uuv", uuv)))
         out.append(Output("sim/truth/usv", truth_msg("usv", usv)))
-        s, t = self.schedules, w.time_s
+        first_sensor = len(out)
+        s, t = self.sensor_schedules, w.time_s
         if s["uuv/sensors/ahrs"].due(now):
             out.append(Output("uuv/sensors/ahrs", self.uuv_ahrs.sample(uuv, t)))
         if s["uuv/sensors/dvl"].due(now):
@@ -144,6 +182,8 @@ class SimCore:
         if s["usbl/ping"].due(now):
             self.usbl.ping(usv, uuv, now)
         out.extend(Output("usv/sensors/usbl", m) for m in self.usbl.released(now))
+        for o in out[first_sensor:]:
+            self._observe(o.key, o.msg, now)
         return out
 
     def close(self) -> None:

@@ -1,4 +1,9 @@
-"""USV follower service: trails the UUV within USBL range (LOS + PID on GNSS, AHRS, USBL fixes)."""
+"""USV follower service: trails the UUV within USBL range (LOS + PID on GNSS, AHRS, USBL fixes).
+
+Control is event-driven on the USV's own AHRS samples (stepper.py): one ThrusterCommand per
+control period of sensor time, stamped with that sample time; USBL fixes are used from
+fix_age_s after their ping on, so the commands are a pure function of the data streams.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ from coopnav.schemas import msgs
 from .config import FollowerConfig
 from .core import FollowerCore
 from .mavlink_side import UsvMavlink
+from .stepper import FollowerStepper
 from .tracker import Fix
 
 SPEC = ServiceSpec(
@@ -33,18 +39,27 @@ def setup(node: Node) -> None:
         if data:
             node.publish("usv/mavlink/out", msgs.MavlinkFrame(data=data, source="usv"))
 
+    stepper = FollowerStepper(core)
+    for template in SPEC.publishes:  # up front: the first command must not be lost while routes form
+        node.declare(template)
+
+    def publish(commands) -> None:
+        for c in commands:
+            cmd = msgs.ThrusterCommand(setpoints=c.setpoints, next_sample_ns=c.next_sample_ns)
+            node.publish("usv/cmd/thrusters", cmd, sample_ns=c.sample_ns)
+
     def on_gnss(m) -> None:
         t_ns = m.header.sample_ns or m.header.stamp_ns
-        core.on_gnss(t_ns / 1e9, m.position_map.x, m.position_map.y, m.valid)
+        publish(stepper.on_gnss(t_ns, m.position_map.x, m.position_map.y, m.valid))
 
     def on_ahrs(m) -> None:
         roll, pitch, yaw = quat_to_euler(quat(m.orientation))
-        core.on_ahrs(yaw, m.angular_velocity.z, roll, pitch)
+        publish(stepper.on_ahrs(m.header.sample_ns or m.header.stamp_ns, yaw, m.angular_velocity.z, roll, pitch))
 
     def on_fix(m) -> None:
         t_ns = m.header.sample_ns or m.header.stamp_ns
         p = m.position
-        core.on_fix(Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m))
+        stepper.on_fix(t_ns, Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m))
 
     def on_link(m) -> None:
         if m.kind != uuv_status.KIND:
@@ -60,18 +75,15 @@ def setup(node: Node) -> None:
         for k, v in mav.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
 
-    def control(now_ns: int) -> None:
-        node.publish("usv/cmd/thrusters", msgs.ThrusterCommand(setpoints=core.control(now_ns / 1e9)))
-
     def status(now_ns: int) -> None:
-        node.publish("usv/follower/status", msgs.FollowerStatus(**core.status(now_ns / 1e9)))
+        node.counters.update({"late_fixes": stepper.late_fixes, "input_out_of_order": stepper.inputs.out_of_order})
+        node.publish("usv/follower/status", msgs.FollowerStatus(**core.status(now_ns / 1e9 - cfg.fix_age_s)))
 
     node.subscribe("usv/sensors/gnss", on_gnss)
     node.subscribe("usv/sensors/ahrs", on_ahrs)
     node.subscribe("usv/usbl/fix", on_fix)
     node.subscribe("usv/link/rx", on_link)
     node.subscribe("usv/mavlink/in/*", on_frame)
-    node.every(cfg.control_period_s, control)
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(mav.heartbeat_frames()))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
     node.every(cfg.status_period_s, status)

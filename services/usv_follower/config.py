@@ -22,6 +22,9 @@ class FollowerConfig(StrictModel):
     approach_gain: float = Field(0.05, gt=0, description="extra speed per metre beyond the standoff, 1/s")
     max_accel_mps2: float = Field(0.15, gt=0, description="slew limit of the speed setpoint, m/s^2")
     fix_timeout_s: float = Field(8.0, gt=0, description="no fix for this long -> hold position, s")
+    fix_age_s: float = Field(
+        2.0, ge=0, description="use a USBL fix from its ping time + this on (>= lock-step lag + worst fix latency), s"
+    )
     in_range_fix_age_s: float = Field(3.0, gt=0, description="a fix counts for time-in-range this long, s")
     max_prediction_s: float = Field(5.0, ge=0, description="longest extrapolation of the UUV track, s")
     hold_radius_m: float = Field(8.0, gt=0, description="station-keeping circle while holding, m")
@@ -29,7 +32,7 @@ class FollowerConfig(StrictModel):
     speed_ff: tuple[float, float] = Field((0.17, 0.13), description="surge setpoint = a v + b v^2 (v in m/s)")
     speed: Gains = Field(default_factory=lambda: Gains(kp=0.3, ki=0.05))
     heading: Gains = Field(default_factory=lambda: Gains(kp=1.5, ki=0.0, kd=2.0))
-    control_period_s: float = Field(0.1, gt=0)
+    control_period_s: float = Field(0.1, gt=0, description="one command per this much AHRS sample time, s")
     telemetry_period_s: float = Field(0.25, gt=0)
     heartbeat_period_s: float = Field(1.0, gt=0)
     status_period_s: float = Field(1.0, gt=0)

@@ -8,6 +8,8 @@ States:
   hold    fixes stopped (older than fix_timeout_s): station-keep where it was
 Thrusters: [port, starboard] in [-1, 1] (ThrusterCommand on usv/cmd/thrusters).
 The USV's own pose comes from its GNSS (position, velocity by differencing) and AHRS (heading).
+Fix ages are measured at the fix horizon (`control(t, fix_horizon_s)`): the event-driven shell
+(stepper.py) only hands over fixes pinged fix_age_s before t, so "fresh" means fresh there.
 """
 
 from __future__ import annotations
@@ -86,22 +88,24 @@ class FollowerCore:
             return math.nan
         return math.hypot(f.north - self.pos[0], f.east - self.pos[1])
 
-    def _account(self, t_s: float, dt: float) -> None:
+    def _account(self, fix_ref_s: float, dt: float) -> None:
         self.time_total_s += dt
         f = self.track.last
-        if f and self.track.age(t_s) <= self.cfg.in_range_fix_age_s and f.slant_range_m <= self.cfg.max_range_m:
+        if f and self.track.age(fix_ref_s) <= self.cfg.in_range_fix_age_s and f.slant_range_m <= self.cfg.max_range_m:
             self.time_in_range_s += dt
 
-    def control(self, t_s: float) -> list[float]:
+    def control(self, t_s: float, fix_horizon_s: float | None = None) -> list[float]:
+        """Setpoints at t_s; fix ages are taken at fix_horizon_s (default t_s)."""
         cfg = self.cfg
+        fix_ref = t_s if fix_horizon_s is None else fix_horizon_s
         dt = cfg.control_period_s if self.last_t is None else max(1e-3, t_s - self.last_t)
         if self.last_t is not None:
-            self._account(t_s, dt)
+            self._account(fix_ref, dt)
         self.last_t = t_s
         if self.pos is None or self.yaw is None or not self.armed:
             self.speed_sp = 0.0
             return [0.0, 0.0]
-        age = self.track.age(t_s)
+        age = self.track.age(fix_ref)
         if self.track.last is None:
             self._enter("wait")
         elif age > cfg.fix_timeout_s:

@@ -1,4 +1,9 @@
-"""UUV autopilot service: MAVLink mission server + LOS/PID control of the simulated UUV."""
+"""UUV autopilot service: MAVLink mission server + LOS/PID control of the simulated UUV.
+
+Control is event-driven on the navigation source (stepper.py): one ThrusterCommand per
+control period of NavPose sample time, stamped with that sample time, so the commands are
+a pure function of the data streams (no sim-time timer races the navigation process).
+"""
 
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ from coopnav.schemas import msgs
 from .config import AutopilotConfig
 from .control import NavState
 from .core import AutopilotCore
+from .stepper import ControlStepper
 
 SPEC = ServiceSpec(
     name="uuv_autopilot",
@@ -44,14 +50,21 @@ def setup(node: Node) -> None:
         for k, v in core.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
 
-    def on_dvl(m) -> None:
-        n = core.nav
-        core.on_dvl(m.bottom_lock, m.altitude_m, n.roll if n else 0.0, n.pitch if n else 0.0)
+    stepper = ControlStepper(core)
+    for template in SPEC.publishes:  # up front: the first command must not be lost while routes form
+        node.declare(template)
 
-    def control(now_ns: int) -> None:
-        setpoints, events = core.control(now_ns / 1e9)
-        node.publish("uuv/cmd/thrusters", msgs.ThrusterCommand(setpoints=setpoints))
-        send(events)
+    def publish(commands) -> None:
+        for c in commands:
+            cmd = msgs.ThrusterCommand(setpoints=c.setpoints, next_sample_ns=c.next_sample_ns)
+            node.publish("uuv/cmd/thrusters", cmd, sample_ns=c.sample_ns)
+            send(c.events)
+
+    def on_nav(m) -> None:
+        publish(stepper.on_pose(m.header.sample_ns or m.header.stamp_ns, nav_state(m)))
+
+    def on_dvl(m) -> None:
+        publish(stepper.on_dvl(m.header.sample_ns or m.header.stamp_ns, m.bottom_lock, m.altitude_m))
 
     def status(now_ns: int) -> None:
         node.publish("uuv/autopilot/status", msgs.AutopilotStatus(**core.status()))
@@ -62,10 +75,10 @@ def setup(node: Node) -> None:
         node.publish("uuv/link/tx", msgs.AcousticPacket(seq=tx_seq[0], source="uuv", kind="uuv_status",
                                                         payload=payload, tx_ns=now_ns))  # fmt: skip
 
-    node.subscribe(cfg.nav_source, lambda m: core.on_nav(nav_state(m)))
+    node.subscribe(cfg.nav_source, on_nav)
     node.subscribe("uuv/sensors/dvl", on_dvl)
     node.subscribe("uuv/mavlink/in/*", on_frame)
-    node.every(cfg.control_period_s, control)
+    node.every(1.0, lambda now_ns: node.counters.update({"input_out_of_order": stepper.inputs.out_of_order}))
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(core.heartbeat_frames(now_ns / 1e9)))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(core.telemetry_frames()))
     node.every(cfg.status_period_s, status)

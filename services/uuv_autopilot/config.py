@@ -42,7 +42,7 @@ class AutopilotConfig(StrictModel):
     speed: PidGains = Field(default_factory=lambda: PidGains(kp=0.5, ki=0.1, i_limit=0.3))
     heading: PidGains = Field(default_factory=lambda: PidGains(kp=2.5, ki=0.02, kd=1.2, i_limit=0.1))
     depth: PidGains = Field(default_factory=lambda: PidGains(kp=0.5, ki=0.02, kd=1.0, i_limit=0.5))
-    control_period_s: float = Field(0.1, gt=0)
+    control_period_s: float = Field(0.1, gt=0, description="one command per this much NavPose sample time, s")
     telemetry_period_s: float = Field(0.25, gt=0, description="ATTITUDE / LOCAL / GLOBAL_POSITION")
     heartbeat_period_s: float = Field(1.0, gt=0, description="HEARTBEAT, SYS_STATUS, MISSION_CURRENT")
     status_period_s: float = Field(1.0, gt=0, description="uuv/autopilot/status")

@@ -1,0 +1,131 @@
+"""Deterministic actuation: which thruster command acts at each physics step (no Zenoh).
+
+Commands are computed in other processes, so *when* one arrives depends on machine load.
+A stamped command (ThrusterCommand.header.sample_ns = sim time of the data it was computed
+from) therefore never acts on arrival but from a step defined by data times alone:
+
+    A(T) = data horizon of the vehicle's commander: the latest time up to which every
+           input stream of its pipeline has been published (min over the streams of their
+           last sample time). A GNSS stream whose last sample was invalid is not waited
+           for; before every stream has spoken nothing is applicable.
+    H(T) = min(T - actuation_delay, A(T))        applicable horizon of the step T -> T + dt
+    At step T the thrusters take the latest valid stamped command with sample_ns <= H(T).
+
+A(T) is what makes waiting safe: a commander can only compute its command for data time s
+once every stream its pipeline merges in time order has passed s (the UUV's navigation
+waits for the next DVL/depth/MBES sample, and while surfaced for the next 1 Hz GNSS fix),
+so a command with sample_ns <= H(T) is always computable from what the simulator published
+before step T. Outside the surfaced phases H(T) = T - actuation_delay: the vehicle's
+actuation latency (default 0.1 s).
+
+Final: a commander's commands are strictly increasing in sample_ns, so the choice for H is
+final once its latest command has sample_ns >= H, or promises (next_sample_ns) that the next
+one is later than H. The shell waits for that before each step while the commander is
+alive (`must_wait`), bounded in wall time.
+
+Arming: the simulator cannot know when a commander's first command will come (the UUV's
+navigation starts after the first GNSS fix), so commands count only from the first
+sample_ns + startup_s on; earlier ones are dropped and counted. The first command reaches
+the simulator long before that point (the lock-step bounds every consumer's lag), so the
+first applied command is the same in every run. A commander that goes away (liveliness) is
+disarmed and re-armed the same way when it is back.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable
+
+GNSS_SUFFIX = "/sensors/gnss"
+
+
+class DataHorizon:
+    """A(T) for one commander: min over its input streams of the last published sample time."""
+
+    def __init__(self, keys: Iterable[str]):
+        self.keys = frozenset(keys)
+        self.last: dict[str, int] = {}
+        self.waived: set[str] = set()  # GNSS streams whose last sample was invalid
+
+    def observe(self, key: str, t_ns: int, valid: bool = True) -> None:
+        if key not in self.keys:
+            return
+        self.last[key] = t_ns
+        if key.endswith(GNSS_SUFFIX) and not valid:
+            self.waived.add(key)
+        else:
+            self.waived.discard(key)
+
+    def value(self, now_ns: int) -> int | None:
+        """A(T), or None while some awaited stream has not published yet."""
+        if not self.keys:
+            return now_ns  # a commander without sensor inputs: only the actuation delay
+        awaited = self.keys - self.waived
+        if any(k not in self.last for k in awaited):
+            return None
+        if not awaited:
+            return max(self.last.values())
+        return min(self.last[k] for k in awaited)
+
+
+class CommandSchedule:
+    """Stamped commands of one vehicle waiting for their step; finality and arming."""
+
+    def __init__(self, startup_s: float):
+        self.startup_ns = int(round(startup_s * 1e9))
+        self.pending: deque[tuple[int, list[float]]] = deque()
+        self.latest_sample = -1  # newest sample_ns received (valid or not)
+        self.latest_promise = 0  # its next_sample_ns
+        self.armed_from: int | None = None
+        self.used_horizon: int | None = None  # H of the last step taken
+        self.stalled = False  # a wait timed out: no more waiting until the next command
+        self.early = 0  # dropped: sampled before arming
+        self.late = 0  # arrived after the step that should have used it (only after a timeout)
+        self.out_of_order = 0
+
+    @property
+    def armed(self) -> bool:
+        return self.armed_from is not None
+
+    def offer(self, sample_ns: int, next_sample_ns: int, setpoints: list[float] | None) -> None:
+        """A command received; setpoints None when it failed validation (its promise still counts)."""
+        if sample_ns <= self.latest_sample:
+            self.out_of_order += 1
+            return
+        self.latest_sample, self.latest_promise = sample_ns, next_sample_ns
+        self.stalled = False
+        if self.armed_from is None:
+            self.armed_from = sample_ns + self.startup_ns
+        if setpoints is None:
+            return
+        if sample_ns < self.armed_from:
+            self.early += 1
+            return
+        if self.used_horizon is not None and sample_ns <= self.used_horizon:
+            self.late += 1  # acts from now on, one or more steps after the rule says
+        self.pending.append((sample_ns, setpoints))
+
+    def final(self, horizon_ns: int) -> bool:
+        return self.latest_sample >= horizon_ns or self.latest_promise > horizon_ns
+
+    def must_wait(self, horizon_ns: int | None) -> bool:
+        """True while a command that may act at this horizon can still arrive."""
+        if self.armed_from is None or horizon_ns is None or self.stalled:
+            return False
+        return horizon_ns >= self.armed_from and not self.final(horizon_ns)
+
+    def select(self, horizon_ns: int | None) -> tuple[int, list[float]] | None:
+        """The latest pending command with sample_ns <= horizon (older ones are superseded)."""
+        if horizon_ns is None:
+            return None
+        self.used_horizon = horizon_ns
+        chosen = None
+        while self.pending and self.pending[0][0] <= horizon_ns:
+            chosen = self.pending.popleft()
+        return chosen
+
+    def disarm(self) -> None:
+        """The commander is gone: forget its stream; its next first command re-arms."""
+        self.pending.clear()
+        self.latest_sample, self.latest_promise = -1, 0
+        self.armed_from, self.stalled = None, False

@@ -1,0 +1,57 @@
+"""Event-driven control: one thruster command per control period of *navigation* time.
+
+The command for a NavPose is a pure function of the data streams: it is computed when the
+pose is released by `coopnav.pacing.OrderedInputs` (once a DVL sample at least as late has
+arrived), with the latest DVL sample stamped <= the pose's sample time, and is stamped with
+that sample time (ThrusterCommand.header.sample_ns) plus the promise of the next command's
+sample time (next_sample_ns). The simulator applies it by its actuation rule
+(services/sim/actuation.py), so the UUV's trajectory does not depend on machine load.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from coopnav.pacing import CommandGrid, OrderedInputs
+
+from .control import NavState
+from .core import AutopilotCore
+
+DVL_IDLE_S = 1.0  # poses this far (data time) ahead of the last DVL sample: DVL not waited for
+
+
+@dataclass(frozen=True)
+class Command:
+    sample_ns: int  # NavPose sample time it was computed from
+    next_sample_ns: int  # the next command's sample time is >= this
+    setpoints: list[float]
+    events: bytes  # MAVLink frames (MISSION_ITEM_REACHED, ...) from this control step
+
+
+class ControlStepper:
+    def __init__(self, core: AutopilotCore, period_s: float | None = None):
+        self.core = core
+        self.inputs = OrderedInputs(("dvl",), idle_s=DVL_IDLE_S)
+        self.grid = CommandGrid(period_s or core.cfg.control_period_s)
+        self._dvl: tuple[bool, float] | None = None  # latest released (bottom_lock, altitude_m)
+
+    def on_pose(self, t_ns: int, nav: NavState) -> list[Command]:
+        return self._run(self.inputs.push_trigger(t_ns, nav))
+
+    def on_dvl(self, t_ns: int, bottom_lock: bool, altitude_m: float) -> list[Command]:
+        return self._run(self.inputs.push_aux("dvl", t_ns, (bool(bottom_lock), float(altitude_m))))
+
+    def _run(self, releases) -> list[Command]:
+        out = []
+        core = self.core
+        for r in releases:
+            for _, _, dvl in r.aux:
+                self._dvl = dvl
+            nav: NavState = r.item
+            core.on_nav(nav)
+            if self._dvl is not None and core.nav is not None:
+                core.on_dvl(self._dvl[0], self._dvl[1], core.nav.roll, core.nav.pitch)
+            if self.grid.due(r.t_ns):
+                setpoints, events = core.control(r.t_ns / 1e9)
+                out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), events))
+        return out
