@@ -116,10 +116,10 @@ class SimCore:
     def command(self, vehicle: str, setpoints, sample_ns: int = 0, next_sample_ns: int = 0) -> bool:
         """Offer a ThrusterCommand; False when rejected (counted in the gate).
 
-        sample_ns = 0: unstamped, acts from the next step. Otherwise it is scheduled by the
-        actuation rule (rejected ones still count as the commander's progress)."""
+        sample_ns = next_sample_ns = 0: unstamped, acts from the next step. Otherwise it is
+        scheduled by the actuation rule (rejected ones still count as the commander's progress)."""
         gate = self.gates[vehicle]
-        if not sample_ns:
+        if not sample_ns and not next_sample_ns:
             before = gate.rejected
             event = gate.offer(setpoints, self.now_ns)
             if event is not None:

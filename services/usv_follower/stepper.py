@@ -49,6 +49,8 @@ class FollowerStepper:
         if self.fix_horizon_ns is not None and t_ns <= self.fix_horizon_ns:
             self.late_fixes += 1
         self._fixes.append((t_ns, fix))
+        if len(self._fixes) > 1 and self._fixes[-2][0] > t_ns:  # overtook an older fix in transit
+            self._fixes = deque(sorted(self._fixes, key=lambda x: x[0]))
 
     def _run(self, releases) -> list[Command]:
         out = []

@@ -1,0 +1,76 @@
+"""Whole-system determinism: two `coopnav up` runs of one scenario and seed fly the same UUV.
+
+The second run shares the machine with a CPU-burning process, so the processes' relative
+timing differs; the actuation rule (services/sim/actuation.py) and the event-driven
+commanders must make the truth and sensor streams bit-identical anyway.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+
+from coopnav.recording import iter_records
+from tests.conftest import ROOT, free_port
+
+DURATION_S = 45  # the mission starts at ~3 s: a dive and ~40 m of the first transit leg
+KEYS = ("sim/truth/uuv", "uuv/sensors/dvl", "sim/truth/usv", "uuv/nav/ins/pose")
+BURN = "import time\nend = time.time() + 120\nwhile time.time() < end:\n    pass\n"
+
+
+def up(out, port) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", "paper-high", "--duration", str(DURATION_S),
+         "--quiet", "--no-analyze", "--port", str(port), "--out", str(out)],
+        capture_output=True, text=True, timeout=150, cwd=ROOT,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
+
+
+def streams(mcap) -> dict[str, list[bytes]]:
+    """Decoded messages per key; the stamp (publish time) of NavPose is the node clock: dropped."""
+    out: dict[str, list[bytes]] = {k: [] for k in KEYS}
+    for r in iter_records(str(mcap), set(KEYS)):
+        m = r.decode()
+        if r.key == "uuv/nav/ins/pose":
+            m.header.stamp_ns = 0
+        out[r.key].append(m.SerializeToString(deterministic=True))
+    return out
+
+
+def commands(mcap, key) -> list[tuple]:
+    return [(m.header.sample_ns, m.next_sample_ns, tuple(m.setpoints))
+            for m in (r.decode() for r in iter_records(str(mcap), {key}))]  # fmt: skip
+
+
+def sim_counters(mcap) -> dict[str, int]:
+    last = None
+    for r in iter_records(str(mcap), {"sys/status/sim"}):
+        last = r.decode()
+    return dict(last.counters)
+
+
+def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
+    up(tmp_path / "quiet", free_port())
+    burner = subprocess.Popen([sys.executable, "-c", BURN])
+    try:
+        up(tmp_path / "loaded", free_port())
+    finally:
+        burner.kill()
+        burner.wait()
+    a, b = tmp_path / "quiet" / "run.mcap", tmp_path / "loaded" / "run.mcap"
+    sa, sb = streams(a), streams(b)
+    assert len(sa["sim/truth/uuv"]) == 50 * DURATION_S and len(sa["uuv/sensors/dvl"]) == 5 * DURATION_S
+    for key in KEYS:
+        assert sa[key] == sb[key], key
+    for key in ("uuv/cmd/thrusters", "usv/cmd/thrusters"):
+        assert commands(a, key) == commands(b, key), key
+    for mcap in (a, b):  # deterministic by the rule, not by luck: nothing late, no wall-clock fallback
+        c = sim_counters(mcap)
+        assert not any(k.startswith(("cmd_late", "command_wait_timeout", "commander_gone")) for k in c), c
+    # ... and the autopilot was really flying the mission
+    truth = [r.decode() for r in iter_records(str(a), {"sim/truth/uuv"})]
+    p0, p1 = truth[0].pose.position, truth[-1].pose.position
+    assert np.hypot(p1.x - p0.x, p1.y - p0.y) > 20.0 and p1.z > 3.0
