@@ -45,6 +45,8 @@ class KeyframeInfo:
     index: int
     t_ns: int
     T_ins: np.ndarray
+    msg: object = None  # its last trajectory entry (msgs.Keyframe) and the optimised pose it holds
+    msg_key: bytes = b""
 
 
 class NavCore:
@@ -261,13 +263,22 @@ class NavCore:
                                        update_ms=g.last_update_ms)
         traj.header.frame_id = "map"
         traj.header.sample_ns = self.ins.ekf.t_ns
-        for kf in self.keyframes:
-            m = traj.keyframes.add(index=kf.index, stamp_ns=kf.t_ns)
-            M.set_pose(m.pose, g.pose(X(kf.index)))
-            M.set_pose(m.ins_pose, kf.T_ins)
+        traj.keyframes.extend([self._keyframe_msg(kf, g.pose(X(kf.index))) for kf in self.keyframes])
         last = traj.keyframes[-1]
         last.position_covariance.extend(g.marginal(X(self.keyframes[-1].index))[3:, 3:].reshape(-1).tolist())
         out.append((KEYFRAMES, traj))
+
+    @staticmethod
+    def _keyframe_msg(kf: KeyframeInfo, T_opt: np.ndarray):
+        """Keyframe entry of the trajectory; rebuilt only when the optimised pose changed (old keyframes
+        mostly keep theirs: iSAM2 updates the estimates its new factors reach)."""
+        key = T_opt.tobytes()
+        if kf.msg_key != key:
+            m = msgs.Keyframe(index=kf.index, stamp_ns=kf.t_ns)
+            M.set_pose(m.pose, T_opt)
+            M.set_pose(m.ins_pose, kf.T_ins)
+            kf.msg, kf.msg_key = m, key
+        return kf.msg
 
     # ------------------------------------------------------------------ pose output
     def corrected_pose(self) -> tuple[np.ndarray, np.ndarray]:

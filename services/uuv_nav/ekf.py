@@ -58,6 +58,7 @@ class InsEkf:
         self.cfg = cfg
         self.yaw_drift_rps = yaw_drift_rps
         self.R_ahrs, _ = _mount(geometry.ahrs)
+        self._ahrs_identity = bool(np.array_equal(self.R_ahrs, np.eye(3)))
         self.R_dvl, self.r_dvl = _mount(geometry.dvl)
         _, self.r_depth = _mount(geometry.depth)
         _, self.r_gnss = _mount(geometry.gnss)
@@ -70,6 +71,8 @@ class InsEkf:
         self._H_ahrs[3:6, 6:9] = np.eye(3)
         self._Rn_ahrs_key: tuple[float, float] | None = None
         self._Rn_ahrs = np.eye(6)
+        self._J_rel = np.zeros((6, N))
+        self._J_rel[0:3, 3:6] = np.eye(3)
         self.aligned = False
         self.t_ns = 0
         self.p = np.zeros(3)
@@ -200,19 +203,22 @@ class InsEkf:
 
     def set_specific_force(self, f_sensor: np.ndarray | None, std: float) -> None:
         """Accelerometer input (sensor frame, m/s^2) used by the following predictions."""
-        self.f_body = None if f_sensor is None else self.R_ahrs @ f_sensor
+        if f_sensor is None:
+            self.f_body = None
+        else:  # an identity mount is exact: skip the product
+            self.f_body = f_sensor if self._ahrs_identity else self.R_ahrs @ f_sensor
         self.f_var = std * std
 
     def update_ahrs(self, R_sensor: np.ndarray, w_sensor: np.ndarray, orient_std: float, rate_std: float) -> None:
         c = self.cfg
-        R_meas = R_sensor @ self.R_ahrs.T
+        R_meas = R_sensor if self._ahrs_identity else R_sensor @ self.R_ahrs.T
         r_att = so3_log((_rz(self.b) @ self.R).T @ R_meas)
         # H: rows 0:3 = [I at TH, R^T e_z at B], rows 3:6 = [I at W]; columns TH..B = 3:13.
         H_c = self._H_ahrs
         H_c[0:3, 9] = self.R[2]
         r = np.empty(6)
         r[0:3] = r_att
-        np.subtract(self.R_ahrs @ w_sensor, self.w, out=r[3:6])
+        np.subtract(w_sensor if self._ahrs_identity else self.R_ahrs @ w_sensor, self.w, out=r[3:6])
         so = max(orient_std, c.min_orientation_std_rad) ** 2
         sw = max(rate_std, c.min_angular_velocity_std_rps) ** 2
         if self._Rn_ahrs_key != (so, sw):  # the stds rarely change: keep the matrix
@@ -269,24 +275,24 @@ class InsEkf:
         return J @ self.P[0:6, 0:6] @ J.T
 
     def relative_since_clone(self) -> tuple[np.ndarray, np.ndarray]:
-        """(T_c^-1 T, covariance of its right perturbation [phi, rho]).
+        """(T_c^-1 T, covariance of its right perturbation [phi, rho])."""
+        R_rel, t_rel = self.R_c.T @ self.R, self.R_c.T @ (self.p - self.p_c)
+        return pose(R_rel, t_rel), self._relative_covariance(R_rel, t_rel)
 
-        xi_rel = xi - Ad(T_rel^-1) xi_c with xi = [dth, R^T dp]: J = [Xi(R), 0, -Ad(T_rel^-1) Xi(R_c)].
-        """
-        R, R_c = self.R, self.R_c
-        Rct = R_c.T
-        R_rel, t_rel = Rct @ R, Rct @ (self.p - self.p_c)
-        T_rel = pose(R_rel, t_rel)
-        # -Ad(T_rel^-1) Xi(R_c), with Ad(T_rel^-1) = [[A, 0], [[u]x A, A]], A = R_rel^T, u = -A t_rel.
+    def relative_covariance_since_clone(self) -> np.ndarray:
+        return self._relative_covariance(self.R_c.T @ self.R, self.R_c.T @ (self.p - self.p_c))
+
+    def _relative_covariance(self, R_rel: np.ndarray, t_rel: np.ndarray) -> np.ndarray:
+        """J P J^T with xi_rel = xi - Ad(T_rel^-1) xi_c, xi = [dth, R^T dp], i.e. (A = R_rel^T)
+        phi = dth - A dth_c,  rho = R^T (dp - dp_c) + A [t_rel]x dth_c."""
         A = R_rel.T
-        uA = skew(-A @ t_rel) @ A
-        J = np.zeros((6, N))
-        J[0:3, 3:6] = np.eye(3)
-        J[3:6, 0:3] = R.T
+        Rt = self.R.T
+        J = self._J_rel  # constant I at (phi, dth); the rest is overwritten
+        J[3:6, 0:3] = Rt
         J[0:3, 17:20] = -A
-        J[3:6, 14:17] = -(A @ Rct)
-        J[3:6, 17:20] = -uA
-        return T_rel, J @ self.P @ J.T
+        J[3:6, 14:17] = -Rt
+        J[3:6, 17:20] = A @ skew(t_rel)
+        return J @ self.P @ J.T
 
     def reset_clone(self) -> None:
         """Clone the current pose (a keyframe): the relative covariance restarts at zero."""

@@ -27,6 +27,7 @@ from coopnav.geometry import skew
 from .config import GraphConfig, RegistrationConfig
 from .lie import adjoint, inv
 
+SEEN_FIXES = 4096  # duplicate detection window (fixes)
 Odometry = Callable[[int, int], tuple[np.ndarray, np.ndarray]]  # (t1, t2) -> (T_12, Sigma_12)
 
 
@@ -75,7 +76,8 @@ class PoseGraph:
         self.n_usbl_nodes = 0
         self.n_loops = 0
         self.n_usbl = 0
-        self._seen = deque(maxlen=4096)
+        self._seen: deque[tuple[int, int]] = deque()  # the last SEEN_FIXES fix ids, oldest first
+        self._seen_set: set[tuple[int, int]] = set()  # the same ids, for O(1) duplicate checks
         self._consecutive_gated = 0
         self.last_update_ms = 0.0
 
@@ -160,9 +162,12 @@ class PoseGraph:
                      t_oldest_odometry: int) -> FixResult:
         c = self.cfg
         ident = (int(ping_id), int(t_ns))
-        if ident in self._seen:
+        if ident in self._seen_set:
             return FixResult("duplicate")
         self._seen.append(ident)
+        self._seen_set.add(ident)
+        if len(self._seen) > SEEN_FIXES:
+            self._seen_set.discard(self._seen.popleft())
         if t_ns < self.times[0] or t_ns < now_ns - c.usbl_max_age_s * 1e9 or t_ns < t_oldest_odometry:
             return FixResult("too_old")
         i = bisect.bisect_right(self.times, t_ns) - 1  # node A at or before the fix

@@ -79,13 +79,21 @@ def adjoint(T) -> np.ndarray:
 
 
 def adjoint_inv(T) -> np.ndarray:
-    """Ad(T^-1), without forming T^-1 as a 4x4."""
-    Rt = T[:3, :3].T
-    A = np.zeros((6, 6))
-    A[:3, :3] = Rt
-    A[3:, 3:] = Rt
-    A[3:, :3] = skew(-Rt @ T[:3, 3]) @ Rt
-    return A
+    """Ad(T^-1) = [[R^T, 0], [[u]x R^T, R^T]], u = -R^T t, from scalars (it runs per published pose)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = T[:3, :3].tolist()
+    t0, t1, t2 = T[:3, 3].tolist()
+    u0 = -(r00 * t0 + r10 * t1 + r20 * t2)
+    u1 = -(r01 * t0 + r11 * t1 + r21 * t2)
+    u2 = -(r02 * t0 + r12 * t1 + r22 * t2)
+    # ([u]x R^T)_ij = sum_k [u]x_ik R_jk
+    return np.array((
+        (r00, r10, r20, 0.0, 0.0, 0.0),
+        (r01, r11, r21, 0.0, 0.0, 0.0),
+        (r02, r12, r22, 0.0, 0.0, 0.0),
+        (u1 * r02 - u2 * r01, u1 * r12 - u2 * r11, u1 * r22 - u2 * r21, r00, r10, r20),
+        (u2 * r00 - u0 * r02, u2 * r10 - u0 * r12, u2 * r20 - u0 * r22, r01, r11, r21),
+        (u0 * r01 - u1 * r00, u0 * r11 - u1 * r10, u0 * r21 - u1 * r20, r02, r12, r22),
+    ))
 
 
 def log_pose(T) -> np.ndarray:
