@@ -6,7 +6,7 @@ applied at the time it was measured: if that time falls between two nodes, the I
 edge joining them is removed and replaced by two edges through a new node U(m) at the
 fix time (late and out-of-order fixes included); a fix within usbl_node_merge_s of a
 node attaches to it.  USBL factors constrain the *transponder* position
-R * r_transponder + t (a lever-arm factor), with the fix's own 3x3 covariance.
+R * r_transponder + t (a lever-arm factor, gtsam.GPSFactorArm), with the fix's own 3x3 covariance.
 Loop closures are robust (Cauchy/Huber) between-factors.
 Pose3 noise is ordered rotation (rad) first, then translation (m).
 """
@@ -39,6 +39,18 @@ def _mat(p: gtsam.Pose3) -> np.ndarray:
     return p.matrix()
 
 
+def _memoized(odo: Odometry) -> Odometry:
+    memo: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def once(t1: int, t2: int) -> tuple[np.ndarray, np.ndarray]:
+        r = memo.get((t1, t2))
+        if r is None:
+            r = memo[(t1, t2)] = odo(t1, t2)
+        return r
+
+    return once
+
+
 @dataclass
 class FixResult:
     status: str  # "used" | "gated" | "duplicate" | "too_old"
@@ -46,17 +58,13 @@ class FixResult:
     node: int = 0
 
 
-def transponder_factor(key: int, z: np.ndarray, lever: np.ndarray, model) -> gtsam.CustomFactor:
-    """Error R r + t - z of the transponder at lever arm r (body) against fix z (map)."""
+def transponder_factor(key: int, z: np.ndarray, lever: np.ndarray, model) -> gtsam.GPSFactorArm:
+    """Error R r + t - z of the transponder at lever arm r (body) against fix z (map).
 
-    def error(this, values, H):
-        T = values.atPose3(this.keys()[0])
-        R = T.rotation().matrix()
-        if H is not None:
-            H[0] = np.hstack([-R @ skew(lever), R])
-        return R @ lever + T.translation() - z
-
-    return gtsam.CustomFactor(model, [key], error)
+    GTSAM's GPSFactorArm is exactly this factor (Jacobian [-R [r]x, R]) in C++: a Python
+    CustomFactor would call back into Python at every relinearisation of every fix.
+    """
+    return gtsam.GPSFactorArm(key, np.asarray(z, dtype=float), np.asarray(lever, dtype=float), model)
 
 
 class PoseGraph:
@@ -170,6 +178,7 @@ class PoseGraph:
             self._seen_set.discard(self._seen.popleft())
         if t_ns < self.times[0] or t_ns < now_ns - c.usbl_max_age_s * 1e9 or t_ns < t_oldest_odometry:
             return FixResult("too_old")
+        odo = _memoized(odo)  # the prediction and the new edge need the same INS motion
         i = bisect.bisect_right(self.times, t_ns) - 1  # node A at or before the fix
         ta, ka = self.times[i], self.keys[i]
         has_b = i + 1 < len(self.times)
