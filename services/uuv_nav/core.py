@@ -27,7 +27,7 @@ from . import messages as M
 from .config import NavConfig
 from .graph import PoseGraph
 from .ins import InsFrontEnd, sample_ns
-from .lie import adjoint_inv, inv
+from .lie import inv
 from .merge import InputMerger
 from .registration import Registrar
 from .submaps import Submap, SubmapBuilder
@@ -287,8 +287,7 @@ class NavCore:
         if self.method == "ins" or self.graph is None:
             return e.pose(), e.pose_covariance()
         t_l, k_l = self.graph.latest()
-        T_rel, S_rel = self.ins.history.relative_to_latest(t_l)
-        Ad = adjoint_inv(T_rel)
+        T_rel, Ad, S_rel = self.ins.history.relative_to_latest_with_adjoint(t_l)
         T = self.graph.pose(k_l) @ T_rel
         return T, M.xi_to_navpose_cov(T, Ad @ self._latest_marginal @ Ad.T + S_rel)
 

@@ -109,6 +109,11 @@ class PoseHistory:
 
     def relative_to_latest(self, t1: int) -> tuple[np.ndarray, np.ndarray]:
         """relative(t1, t_last), cheap when called repeatedly with the same t1 (pose output at AHRS rate)."""
+        T12, _, S = self.relative_to_latest_with_adjoint(t1)
+        return T12, S
+
+    def relative_to_latest_with_adjoint(self, t1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(T12, Ad(T12^-1), covariance) of relative_to_latest: the caller propagates its own covariance with Ad."""
         cur = self.epochs[-1]
         if t1 >= cur.t_start:
             key = (t1, len(self.epochs), id(cur))
@@ -117,16 +122,16 @@ class PoseHistory:
                 self._cache_key, self._cache = key, (inv(T1), S1, bool(S1.any()))
             T1_inv, S1, moved = self._cache
             T12 = T1_inv @ cur.T[-1]
+            A = adjoint_inv(T12)
             if moved:
-                A = adjoint_inv(T12)
                 S1 = A @ S1 @ A.T
             Se = cur.S[-1] - S1
-            return T12, 0.5 * (Se + Se.T) + self._floor
+            return T12, A, 0.5 * (Se + Se.T) + self._floor
         key = (t1, cur.t_start, "base")
         if self._cache_key != key:
             self._cache_key, self._cache = key, self.relative(t1, cur.t_start)
         T, S = compose(self._cache, (inv(cur.T[0]) @ cur.T[-1], cur.S[-1]))
-        return T, 0.5 * (S + S.T)
+        return T, adjoint_inv(T), 0.5 * (S + S.T)
 
     def relative(self, t1: int, t2: int) -> tuple[np.ndarray, np.ndarray]:
         """INS relative pose T(t1)^-1 T(t2) and the 6x6 covariance ([phi, rho]) of the motion."""

@@ -36,16 +36,21 @@ class InputMerger:
             return [(kind, msg)]
         heapq.heappush(self._heap, (t_ns, self.rank.get(kind, len(self.rank)), next(self._order), kind, msg))
         self._queued[kind] += 1
-        self._last[kind] = max(self._last.get(kind, t_ns), t_ns)
-        self._newest = t_ns if self._newest is None else max(self._newest, t_ns)
-        self._first = t_ns if self._first is None else min(self._first, t_ns)
+        last = self._last.get(kind)
+        if last is None or t_ns > last:
+            self._last[kind] = t_ns
+        if self._newest is None or t_ns > self._newest:
+            self._newest = t_ns
+        if self._first is None or t_ns < self._first:
+            self._first = t_ns
         return self._release()
 
     def _blocking(self, t_head: int, kind_head: str) -> bool:
-        for k in self.awaited - self.optional:
-            if k == kind_head or self._queued[k] > 0:
+        optional, queued, last_of = self.optional, self._queued, self._last
+        for k in self.awaited:
+            if k in optional or k == kind_head or queued[k] > 0:
                 continue  # its queued samples are all >= t_head (each stream is in order)
-            last = self._last.get(k)
+            last = last_of.get(k)
             if last is None:  # never seen: wait for it (at most idle_s after the first input)
                 last = self._first - 1
             if last >= t_head:
@@ -57,13 +62,14 @@ class InputMerger:
 
     def _release(self) -> list[tuple[str, object]]:
         out = []
-        while self._heap:
-            t, _, _, kind, msg = self._heap[0]
-            if self._blocking(t, kind):
+        heap = self._heap
+        while heap:
+            head = heap[0]
+            if self._blocking(head[0], head[3]):
                 break
-            heapq.heappop(self._heap)
-            self._queued[kind] -= 1
-            out.append((kind, msg))
+            heapq.heappop(heap)
+            self._queued[head[3]] -= 1
+            out.append((head[3], head[4]))
         return out
 
     def flush(self) -> list[tuple[str, object]]:
