@@ -91,6 +91,7 @@ class SimShell:
         self.wall0 = 0.0
         self.rtf_mark = (0.0, 0)  # (wall, sim ns) a second ago, for the clock's RT factor
         self.rtf = 0.0
+        self.command_wait_s = 0.0  # wall time spent waiting for due commands
 
     def on_command(self, vehicle: str, msg) -> None:
         if not self.core.command(vehicle, msg.setpoints, msg.header.sample_ns, msg.next_sample_ns):
@@ -146,11 +147,12 @@ class SimShell:
                 wall = time.perf_counter() - self.wall0
                 node.log.info(
                     "scenario duration reached at %.1f s sim time after %.1f s wall (%.0fx real time, %.0f %% "
-                    "waiting for consumers); idle until stopped",
+                    "waiting for consumers, %.0f %% of it for commands); idle until stopped",
                     core.now_ns / 1e9,
                     wall,
                     core.now_ns / 1e9 / wall,
                     100 * self.gate.waited_s / wall,
+                    100 * self.command_wait_s / max(self.gate.waited_s, 1e-9),
                 )
             while not node.stop_event.is_set():  # idle: publish nothing more
                 node.poll(timeout=0.1)
@@ -230,6 +232,7 @@ class SimShell:
             return 0.0
         dt = time.perf_counter() - t0
         self.gate.waited_s += dt
+        self.command_wait_s += dt
         return dt
 
     def publish_clock(self, now: int, paused: bool) -> None:
