@@ -158,13 +158,14 @@ class InsEkf:
         Pm[:, :NC] = Pm[:, :NC] @ Phi.T
         Pm.reshape(-1)[_Q_DIAG] += (q_th, q_th, q_th, q_v, q_v, q_v, q_w, q_w, q_w, c.yaw_bias_random_walk**2 * dt)
         h = 0.5 * dt
-        R_mid = R @ so3_exp((h * wx, h * wy, h * wz))
+        E_half = so3_exp((h * wx, h * wy, h * wz))
+        R_mid = R @ E_half
         self.p = self.p + R_mid @ self.v * dt
         if accel:
             fx, fy, fz = self.f_body.tolist()
             cx, cy, cz = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx  # w x v
             self.v = np.array((vx + (fx + gx - cx) * dt, vy + (fy + gy - cy) * dt, vz + (fz + gz - cz) * dt))
-        self.R = R @ so3_exp((wx * dt, wy * dt, wz * dt))
+        self.R = R_mid @ E_half  # R Exp(w dt) = R Exp(w dt / 2)^2
         self.b += self.d * dt
         self.t_ns = t_ns
 
@@ -173,23 +174,25 @@ class InsEkf:
         """Measurement update with H non-zero only in columns lo:hi (H_c = H[:, lo:hi])."""
         Pm = self.P
         m = len(r)
-        HPr = np.empty((m, N + 1))  # [H P | r]: one Cholesky solve gives both S^-1 H P (= K^T) and S^-1 r
-        HP = HPr[:, :N]
-        np.matmul(H_c, Pm[lo:hi], out=HP)
-        HPr[:, N] = r
-        S = HP[:, lo:hi] @ H_c.T + Rn
-        if m == 1:
-            X = HPr / S[0, 0]
+        if gate is None:
+            HP = H_c @ Pm[lo:hi]
+            S = HP[:, lo:hi] @ H_c.T + Rn
+            X = self._solve(S, HP)  # S^-1 H P = K^T
+            dx = (r @ X).tolist()  # K r
         else:
-            _, X, info = _dposv(S, HPr)
-            if info != 0:  # not positive definite (cannot happen with Rn > 0 and a PSD P): plain solve
-                X = np.linalg.solve(S, HPr)
-        Sinv_r = X[:, N]
-        if gate is not None and float(r @ Sinv_r) > gate:
-            self.rejected_outliers += 1
-            return False
-        dx = (Sinv_r @ HP).tolist()  # K r
-        Pm = Pm - X[:, :N].T @ HP  # P - K H P
+            HPr = np.empty((m, N + 1))  # [H P | r]: one solve gives S^-1 H P (= K^T) and S^-1 r for the gate
+            HP = HPr[:, :N]
+            np.matmul(H_c, Pm[lo:hi], out=HP)
+            HPr[:, N] = r
+            S = HP[:, lo:hi] @ H_c.T + Rn
+            Xr = self._solve(S, HPr)
+            Sinv_r = Xr[:, N]
+            if float(r @ Sinv_r) > gate:
+                self.rejected_outliers += 1
+                return False
+            X = Xr[:, :N]
+            dx = (Sinv_r @ HP).tolist()  # K r
+        Pm = Pm - X.T @ HP  # P - K H P
         self.P = 0.5 * (Pm + Pm.T)
         self.p += dx[0:3]
         self.R = self.R @ so3_exp(dx[3:6])
@@ -200,6 +203,16 @@ class InsEkf:
         self.p_c += dx[14:17]
         self.R_c = self.R_c @ so3_exp(dx[17:20])
         return True
+
+    @staticmethod
+    def _solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """S^-1 B for the SPD innovation covariance S (Cholesky; a scalar division when 1x1)."""
+        if S.shape[0] == 1:
+            return B / S[0, 0]
+        _, X, info = _dposv(S, B)
+        if info != 0:  # not positive definite (cannot happen with Rn > 0 and a PSD P): plain solve
+            X = np.linalg.solve(S, B)
+        return X
 
     def set_specific_force(self, f_sensor: np.ndarray | None, std: float) -> None:
         """Accelerometer input (sensor frame, m/s^2) used by the following predictions."""

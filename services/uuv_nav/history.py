@@ -50,16 +50,19 @@ class PoseHistory:
         e.S.append(np.zeros((6, 6)))
         self.epochs.append(e)
 
-    def record(self, t_ns: int, T: np.ndarray, S_rel: np.ndarray) -> None:
+    def record(self, t_ns: int, T: np.ndarray, S_rel: np.ndarray, copy: bool = True) -> None:
+        """Append a sample (copy=False: the caller hands over T and S_rel and never modifies them)."""
         e = self.epochs[-1]
         if t_ns < e.t[-1]:
             return
+        if copy:
+            T, S_rel = T.copy(), S_rel.copy()
         if t_ns == e.t[-1]:
-            e.T[-1], e.S[-1] = T.copy(), S_rel.copy()
+            e.T[-1], e.S[-1] = T, S_rel
         else:
             e.t.append(t_ns)
-            e.T.append(T.copy())
-            e.S.append(S_rel.copy())
+            e.T.append(T)
+            e.S.append(S_rel)
 
     def prune(self, t_min_ns: int) -> None:
         """Drop whole epochs that ended before t_min_ns (bounded memory)."""

@@ -159,7 +159,7 @@ class InsFrontEnd:
 
     # ------------------------------------------------------------------ keyframes
     def _record(self) -> None:
-        self.history.record(self.ekf.t_ns, self.ekf.pose(), self.ekf.relative_covariance_since_clone())
+        self.history.record(self.ekf.t_ns, self.ekf.pose(), self.ekf.relative_covariance_since_clone(), copy=False)
         self.history.prune(self.ekf.t_ns - int(self.cfg.ekf.history_s * 1e9))
 
     def keyframe(self) -> tuple[int, np.ndarray]:

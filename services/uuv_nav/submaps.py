@@ -66,6 +66,7 @@ class PingProjector:
         self.cfg = cfg
         self.R_m = euler_to_rot(*geometry.mbes.rpy_rad)
         self.t_m = np.array(geometry.mbes.position_m, dtype=float)
+        self._mount_identity = bool(np.array_equal(self.R_m, np.eye(3)))
         self.rejected_beams = 0
 
     def body_points(self, angles, ranges, max_range_m: float) -> np.ndarray:
@@ -73,14 +74,15 @@ class PingProjector:
         r = np.asarray(ranges, dtype=float)
         if a.shape != r.shape or a.size == 0:
             return np.zeros((0, 3))
-        finite = np.isfinite(a) & np.isfinite(r)
+        finite_a = np.isfinite(a)
+        finite = finite_a & np.isfinite(r)
         # Comparisons with NaN are False, so non-finite beams fail these tests too.
         keep = finite & (r > 0) & (np.abs(a) <= math.radians(self.cfg.max_beam_angle_deg))
         if max_range_m > 0:
             keep &= r <= max_range_m
         k = int(math.floor(self.cfg.trim_edge_fraction * a.size))
         if k > 0:  # the outermost beams of each side are the noisy ones
-            order = np.argsort(np.where(np.isfinite(a), a, 0.0))
+            order = np.argsort(np.where(finite_a, a, 0.0))
             keep[order[:k]] = False
             keep[order[-k:]] = False
         self.rejected_beams += a.size - int(np.count_nonzero(finite))
@@ -89,7 +91,7 @@ class PingProjector:
         p_s[:, 0] = 0.0
         np.multiply(r, np.sin(a), out=p_s[:, 1])
         np.multiply(r, np.cos(a), out=p_s[:, 2])
-        return p_s @ self.R_m.T + self.t_m
+        return (p_s if self._mount_identity else p_s @ self.R_m.T) + self.t_m  # identity: exact, skipped
 
 
 class SubmapBuilder:
