@@ -53,7 +53,7 @@ class NavCore:
     def __init__(self, cfg: NavConfig):
         self.cfg = cfg
         self.method = cfg.method
-        self.ins = InsFrontEnd(cfg)
+        self.ins = InsFrontEnd(cfg, defer_covariance=cfg.method == "ins")
         self.builder = SubmapBuilder(cfg.submap, cfg.geometry)
         self.registrar = Registrar(cfg.registration)
         awaited = ("ahrs", "dvl", "depth", "gnss", "mbes")  # the simulator's order within a step

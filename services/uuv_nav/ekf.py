@@ -26,6 +26,7 @@ results equal the dense textbook form to rounding (tests/test_nav_ekf_equivalenc
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
@@ -75,13 +76,12 @@ class InsEkf:
         self._J_rel[0:3, 3:6] = np.eye(3)
         self.aligned = False
         self.t_ns = 0
-        self.p = np.zeros(3)
+        # The vector-space states live in one buffer laid out like the error state, so an update adds
+        # dx in one operation; p, v, w, p_c are views of it (always written in place), b and d its
+        # entries 12 and 13.  The attitude slots (3:6, 17:20) are scratch: attitudes are matrices.
+        self._x = np.zeros(N)
+        self.p, self.v, self.w, self.p_c = self._x[P], self._x[V], self._x[W], self._x[PC]
         self.R = np.eye(3)
-        self.v = np.zeros(3)
-        self.w = np.zeros(3)
-        self.b = 0.0
-        self.d = 0.0
-        self.p_c = np.zeros(3)
         self.R_c = np.eye(3)
         self.P = np.eye(N)
         self.bottom_lock = True
@@ -94,14 +94,29 @@ class InsEkf:
         self._F[B, D] = 1.0
         self._F_accel = False
 
+    @property
+    def b(self) -> float:
+        return float(self._x[B])
+
+    @b.setter
+    def b(self, value: float) -> None:
+        self._x[B] = value
+
+    @property
+    def d(self) -> float:
+        return float(self._x[D])
+
+    @d.setter
+    def d(self, value: float) -> None:
+        self._x[D] = value
+
     # ------------------------------------------------------------------ alignment
     def align(self, t_ns: int, R_body: np.ndarray, p: np.ndarray, pos_std: np.ndarray, att_std: float) -> None:
         """Initial alignment: attitude from the AHRS, position from GNSS (+ depth)."""
         c = self.cfg
-        self.t_ns, self.R, self.p = t_ns, R_body.copy(), np.asarray(p, float).copy()
-        self.v[:] = 0.0
-        self.w[:] = 0.0
-        self.b = self.d = 0.0
+        self.t_ns, self.R = t_ns, R_body.copy()
+        self._x[:] = 0.0
+        self.p[:] = p
         sd = np.zeros(N)
         sd[P] = pos_std
         sd[TH] = att_std
@@ -160,13 +175,13 @@ class InsEkf:
         h = 0.5 * dt
         E_half = so3_exp((h * wx, h * wy, h * wz))
         R_mid = R @ E_half
-        self.p = self.p + R_mid @ self.v * dt
+        self.p += R_mid @ self.v * dt
         if accel:
             fx, fy, fz = self.f_body.tolist()
             cx, cy, cz = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx  # w x v
-            self.v = np.array((vx + (fx + gx - cx) * dt, vy + (fy + gy - cy) * dt, vz + (fz + gz - cz) * dt))
+            self.v[:] = (vx + (fx + gx - cx) * dt, vy + (fy + gy - cy) * dt, vz + (fz + gz - cz) * dt)
         self.R = R_mid @ E_half  # R Exp(w dt) = R Exp(w dt / 2)^2
-        self.b += self.d * dt
+        self._x[B] += self._x[D] * dt
         self.t_ns = t_ns
 
     # ------------------------------------------------------------------ updates
@@ -178,7 +193,7 @@ class InsEkf:
             HP = H_c @ Pm[lo:hi]
             S = HP[:, lo:hi] @ H_c.T + Rn
             X = self._solve(S, HP)  # S^-1 H P = K^T
-            dx = (r @ X).tolist()  # K r
+            dx = r @ X  # K r
         else:
             HPr = np.empty((m, N + 1))  # [H P | r]: one solve gives S^-1 H P (= K^T) and S^-1 r for the gate
             HP = HPr[:, :N]
@@ -191,17 +206,13 @@ class InsEkf:
                 self.rejected_outliers += 1
                 return False
             X = Xr[:, :N]
-            dx = (Sinv_r @ HP).tolist()  # K r
+            dx = Sinv_r @ HP  # K r
         Pm = Pm - X.T @ HP  # P - K H P
         self.P = 0.5 * (Pm + Pm.T)
-        self.p += dx[0:3]
-        self.R = self.R @ so3_exp(dx[3:6])
-        self.v += dx[6:9]
-        self.w += dx[9:12]
-        self.b += dx[12]
-        self.d += dx[13]
-        self.p_c += dx[14:17]
-        self.R_c = self.R_c @ so3_exp(dx[17:20])
+        self._x += dx  # p, v, w, b, d, p_c
+        d = dx.tolist()
+        self.R = self.R @ so3_exp(d[3:6])
+        self.R_c = self.R_c @ so3_exp(d[17:20])
         return True
 
     @staticmethod
@@ -225,7 +236,7 @@ class InsEkf:
     def update_ahrs(self, R_sensor: np.ndarray, w_sensor: np.ndarray, orient_std: float, rate_std: float) -> None:
         c = self.cfg
         R_meas = R_sensor if self._ahrs_identity else R_sensor @ self.R_ahrs.T
-        r_att = so3_log((_rz(self.b) @ self.R).T @ R_meas)
+        r_att = so3_log((_rz(float(self._x[B])) @ self.R).T @ R_meas)
         # H: rows 0:3 = [I at TH, R^T e_z at B], rows 3:6 = [I at W]; columns TH..B = 3:13.
         H_c = self._H_ahrs
         H_c[0:3, 9] = self.R[2]
@@ -290,26 +301,34 @@ class InsEkf:
     def relative_since_clone(self) -> tuple[np.ndarray, np.ndarray]:
         """(T_c^-1 T, covariance of its right perturbation [phi, rho])."""
         R_rel, t_rel = self.R_c.T @ self.R, self.R_c.T @ (self.p - self.p_c)
-        return pose(R_rel, t_rel), self._relative_covariance(R_rel, t_rel)
+        return pose(R_rel, t_rel), self._relative_covariance(R_rel, t_rel, self.R, self.P)
 
     def relative_covariance_since_clone(self) -> np.ndarray:
-        return self._relative_covariance(self.R_c.T @ self.R, self.R_c.T @ (self.p - self.p_c))
+        return self._relative_covariance(self.R_c.T @ self.R, self.R_c.T @ (self.p - self.p_c), self.R, self.P)
 
-    def _relative_covariance(self, R_rel: np.ndarray, t_rel: np.ndarray) -> np.ndarray:
+    def relative_covariance_deferred(self) -> Callable[[], np.ndarray]:
+        """relative_covariance_since_clone() of the state now, evaluated when called (most samples never are).
+
+        R and R_c are never modified in place (only rebound), so the snapshot keeps references to them."""
+        R, R_c, dp, Pm = self.R, self.R_c, self.p - self.p_c, self.P.copy()
+        return lambda: self._relative_covariance(R_c.T @ R, R_c.T @ dp, R, Pm)
+
+    def _relative_covariance(self, R_rel: np.ndarray, t_rel: np.ndarray, R: np.ndarray, Pm: np.ndarray) -> np.ndarray:
         """J P J^T with xi_rel = xi - Ad(T_rel^-1) xi_c, xi = [dth, R^T dp], i.e. (A = R_rel^T)
         phi = dth - A dth_c,  rho = R^T (dp - dp_c) + A [t_rel]x dth_c."""
         A = R_rel.T
-        Rt = self.R.T
+        Rt = R.T
         J = self._J_rel  # constant I at (phi, dth); the rest is overwritten
         J[3:6, 0:3] = Rt
         J[0:3, 17:20] = -A
         J[3:6, 14:17] = -Rt
         J[3:6, 17:20] = A @ skew(t_rel)
-        return J @ self.P @ J.T
+        return J @ Pm @ J.T
 
     def reset_clone(self) -> None:
         """Clone the current pose (a keyframe): the relative covariance restarts at zero."""
-        self.p_c, self.R_c = self.p.copy(), self.R.copy()
+        self.p_c[:] = self.p
+        self.R_c = self.R.copy()
         self.P[14:20, :] = self.P[0:6, :]
         self.P[:, 14:20] = self.P[:, 0:6]
         self.P[14:20, 14:20] = self.P[0:6, 0:6]

@@ -22,8 +22,14 @@ class _Epoch:
     t_start: int
     t: list[int] = field(default_factory=list)
     T: list[np.ndarray] = field(default_factory=list)
-    S: list[np.ndarray] = field(default_factory=list)
+    S: list = field(default_factory=list)  # np.ndarray, or a zero-argument callable computing it (deferred)
     closed: bool = False
+
+    def cov(self, i: int) -> np.ndarray:
+        S = self.S[i]
+        if callable(S):  # a deferred covariance: computed once, on first use
+            S = self.S[i] = S()
+        return S
 
 
 def compose(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -50,8 +56,11 @@ class PoseHistory:
         e.S.append(np.zeros((6, 6)))
         self.epochs.append(e)
 
-    def record(self, t_ns: int, T: np.ndarray, S_rel: np.ndarray, copy: bool = True) -> None:
-        """Append a sample (copy=False: the caller hands over T and S_rel and never modifies them)."""
+    def record(self, t_ns: int, T: np.ndarray, S_rel, copy: bool = True) -> None:
+        """Append a sample (copy=False: the caller hands over T and S_rel and never modifies them).
+
+        S_rel may be a zero-argument callable returning the covariance (with copy=False): it is only
+        evaluated if that sample is ever read."""
         e = self.epochs[-1]
         if t_ns < e.t[-1]:
             return
@@ -89,19 +98,20 @@ class PoseHistory:
                 return i
         return 0
 
-    def _at(self, ei: int, t_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    def _at(self, ei: int, t_ns: int, with_cov: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         e = self.epochs[ei]
         i = bisect.bisect_left(e.t, t_ns)
         if i <= 0:
-            return e.T[0], e.S[0]
+            return e.T[0], e.cov(0) if with_cov else None
         if i >= len(e.t):
-            return e.T[-1], e.S[-1]
+            return e.T[-1], e.cov(-1) if with_cov else None
         t0, t1 = e.t[i - 1], e.t[i]
         a = (t_ns - t0) / (t1 - t0)
-        return interpolate(e.T[i - 1], e.T[i], a), (1 - a) * e.S[i - 1] + a * e.S[i]
+        T = interpolate(e.T[i - 1], e.T[i], a)
+        return T, (1 - a) * e.cov(i - 1) + a * e.cov(i) if with_cov else None
 
     def pose_at(self, t_ns: int) -> np.ndarray:
-        return self._at(self._epoch_index(t_ns), t_ns)[0]
+        return self._at(self._epoch_index(t_ns), t_ns, with_cov=False)[0]
 
     def _within(self, ei: int, t1: int, t2: int) -> tuple[np.ndarray, np.ndarray]:
         T1, S1 = self._at(ei, t1)
@@ -128,12 +138,12 @@ class PoseHistory:
             A = adjoint_inv(T12)
             if moved:
                 S1 = A @ S1 @ A.T
-            Se = cur.S[-1] - S1
+            Se = cur.cov(-1) - S1
             return T12, A, 0.5 * (Se + Se.T) + self._floor
         key = (t1, cur.t_start, "base")
         if self._cache_key != key:
             self._cache_key, self._cache = key, self.relative(t1, cur.t_start)
-        T, S = compose(self._cache, (inv(cur.T[0]) @ cur.T[-1], cur.S[-1]))
+        T, S = compose(self._cache, (inv(cur.T[0]) @ cur.T[-1], cur.cov(-1)))
         return T, adjoint_inv(T), 0.5 * (S + S.T)
 
     def relative(self, t1: int, t2: int) -> tuple[np.ndarray, np.ndarray]:

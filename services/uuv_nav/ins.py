@@ -35,8 +35,11 @@ def _vec3(msg) -> tuple[float, float, float] | None:
 
 
 class InsFrontEnd:
-    def __init__(self, cfg: NavConfig):
+    def __init__(self, cfg: NavConfig, defer_covariance: bool = False):
+        """defer_covariance: history samples compute their relative covariance only when read (the INS
+        method reads it at keyframes only; the others at every pose output)."""
         self.cfg = cfg
+        self.defer_covariance = defer_covariance
         self.ekf = InsEkf(cfg.ekf, cfg.geometry, cfg.yaw_drift_rps())
         self.history = PoseHistory()
         self.counters: Counter[str] = Counter()
@@ -159,7 +162,9 @@ class InsFrontEnd:
 
     # ------------------------------------------------------------------ keyframes
     def _record(self) -> None:
-        self.history.record(self.ekf.t_ns, self.ekf.pose(), self.ekf.relative_covariance_since_clone(), copy=False)
+        e = self.ekf
+        S = e.relative_covariance_deferred() if self.defer_covariance else e.relative_covariance_since_clone()
+        self.history.record(e.t_ns, e.pose(), S, copy=False)
         self.history.prune(self.ekf.t_ns - int(self.cfg.ekf.history_s * 1e9))
 
     def keyframe(self) -> tuple[int, np.ndarray]:
