@@ -1,0 +1,85 @@
+"""Whole-system speed: `coopnav up` with every service as its own process vs the same work without the bus.
+
+    python tools/bench/system_bench.py [--scenario paper-high] [--duration 600]
+
+1. Runs `coopnav up --scenario S --duration D --speed max` (all processes, lock-step)
+   and reads the run's cpu.json: wall time, real-time factor, CPU seconds of every
+   process while the clock ran (start-up excluded).
+2. "The same work without the bus": the simulator core (physics + every sensor, no
+   Zenoh) for D simulated seconds, plus the three navigation cores fed the run's own
+   recorded sensor streams in-process (ins, terrain, coop) -- CPU seconds of each.
+   The other services' cores are negligible next to these (they are measured in the run).
+Prints both and their ratio (CPU with the bus / CPU without it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools" / "bench"))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper-high")
+    ap.add_argument("--duration", type=float, default=600.0)
+    args = ap.parse_args()
+    out = Path(tempfile.mkdtemp(prefix="coopnav-sysbench-"))
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "coopnav.cli", "up", "--scenario", args.scenario, "--duration",
+                        str(args.duration), "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze"],
+                       cwd=ROOT, capture_output=True, text=True)
+    if r.returncode != 0:
+        sys.exit(f"coopnav up failed: {r.stderr[-2000:]}")
+    total_wall = time.perf_counter() - t0
+    cpu = json.loads((out / "cpu.json").read_text())
+    run_cpu = cpu["cpu_run_s"]
+    bus_total = sum(run_cpu.values())
+    print(f"coopnav up --scenario {args.scenario} --duration {args.duration:g} (every service its own process):")
+    print(f"  clock wall {cpu['wall_s']:.1f} s (whole command {total_wall:.1f} s), real-time factor "
+          f"{cpu['real_time_factor']:.1f}x on {cpu['cores']} cores")
+    for name, s in sorted(run_cpu.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:18s} {s:8.1f} CPU s  {100 * s / bus_total:5.1f} %")
+    print(f"  total             {bus_total:8.1f} CPU s")
+
+    from nav_cost import load, run  # tools/bench/nav_cost.py
+    from services.sim.config import SimConfig
+    from services.sim.core import SimCore
+
+    from coopnav.config import load_scenario
+
+    profile = load_scenario(args.scenario).scenario.sensor_profile
+    core = SimCore(SimConfig(), seed=7, sensor_profile=profile)
+    c0 = time.process_time()
+    for _ in range(int(args.duration * core.world.config.physics_hz)):
+        core.step()
+    sim_cpu = time.process_time() - c0
+    records = load(str(out / "run.mcap"))
+    nav = {m: run(records, m, "services.uuv_nav", collect=False)[0] for m in ("ins", "terrain", "coop")}
+    alone = sim_cpu + sum(nav.values())
+    print("same work without the bus (pure cores in one process):")
+    print(f"  sim core          {sim_cpu:8.1f} CPU s")
+    for m, s in nav.items():
+        print(f"  nav core {m:8s} {s:8.1f} CPU s")
+    print(f"  total             {alone:8.1f} CPU s  -> at 2 cores: {args.duration / (alone / 2):.0f}x real time")
+    print(f"ratio with bus / without: {bus_total / alone:.2f} (target <= 1.5); "
+          f"system real-time factor {cpu['real_time_factor']:.1f}x (target >= 50x)")
+
+
+if __name__ == "__main__":
+    main()
