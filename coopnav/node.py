@@ -297,6 +297,10 @@ class Node:
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
+        # Declared up front: a lazily declared publisher loses its first samples while routes form.
+        for template in self.spec.publishes:
+            if "*" not in template:
+                self.declare(template)
         if not self.spec.clock_source:
             self._subscribe(CLOCK_KEY, None, raw=False)
         cfg = schemas.msgs.NodeConfig(
