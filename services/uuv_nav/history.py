@@ -136,9 +136,7 @@ class PoseHistory:
             T1_inv, S1, moved = self._cache
             T12 = T1_inv @ cur.T[-1]
             A = adjoint_inv(T12)
-            if moved:
-                S1 = A @ S1 @ A.T
-            Se = cur.cov(-1) - S1
+            Se = cur.cov(-1) - A @ S1 @ A.T if moved else cur.cov(-1)  # t1 at the epoch start: S1 = 0
             return T12, A, 0.5 * (Se + Se.T) + self._floor
         key = (t1, cur.t_start, "base")
         if self._cache_key != key:

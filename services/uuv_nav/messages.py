@@ -39,14 +39,14 @@ def set_pose(msg, T: np.ndarray) -> None:
     o.w, o.x, o.y, o.z = _rot_to_quat(T[:3, :3])
 
 
-_I3 = np.eye(3)
+_J_NAVPOSE = np.zeros((6, 6))
+_J_NAVPOSE[3:6, 0:3] = np.eye(3)
 
 
 def xi_to_navpose_cov(T: np.ndarray, S_xi: np.ndarray) -> np.ndarray:
     """[phi, rho(body)] covariance -> NavPose order [x, y, z (map), roll, pitch, yaw (body)]."""
-    J = np.zeros((6, 6))
+    J = _J_NAVPOSE.copy()
     J[0:3, 3:6] = T[:3, :3]
-    J[3:6, 0:3] = _I3
     return J @ S_xi @ J.T
 
 
