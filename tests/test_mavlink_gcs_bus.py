@@ -32,7 +32,8 @@ def stack():
     yield router, env
     for p in reversed(procs):
         p.send_signal(signal.SIGTERM)
-    assert [p.wait(timeout=5) for p in procs] == [0, 0]
+    # exit codes only: the 2 s shutdown bound is tests/test_platform_shutdown.py's (this runs under load)
+    assert [p.wait(timeout=30) for p in procs] == [0, 0]
 
 
 def items():
