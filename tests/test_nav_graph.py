@@ -125,3 +125,30 @@ def test_false_loop_closure_is_down_weighted_by_the_robust_kernel():
 def test_isam_values_are_poses():
     g, _ = make_graph(2)
     assert isinstance(g.estimate.atPose3(X(1)), gtsam.Pose3)
+
+
+def test_transponder_factor_is_the_lever_arm_model():
+    """Error R r + t - z and Jacobian [-R [r]x, R] (rotation first), checked by finite differences."""
+    from services.uuv_nav.graph import transponder_factor
+
+    z = np.array([10.0, -4.0, 21.0])
+    model = gtsam.noiseModel.Isotropic.Sigma(3, 1.0)
+    f = transponder_factor(X(0), z, LEVER, model)
+    T = pose(so3_exp([0.1, -0.2, 0.7]), [9.0, -3.5, 20.4])
+
+    def error(T_):
+        v = gtsam.Values()
+        v.insert(X(0), gtsam.Pose3(T_))
+        return f.unwhitenedError(v)
+
+    assert np.allclose(error(T), T[:3, :3] @ LEVER + T[:3, 3] - z, atol=1e-12)
+    v = gtsam.Values()
+    v.insert(X(0), gtsam.Pose3(T))
+    A, _ = f.linearize(v).jacobian()
+    eps, numeric = 1e-6, np.zeros((3, 6))
+    for i in range(6):
+        d = np.zeros(6)
+        d[i] = eps
+        T_plus = gtsam.Pose3(T).retract(d).matrix()
+        numeric[:, i] = (error(T_plus) - error(T)) / eps
+    assert np.allclose(A, numeric, atol=1e-5)

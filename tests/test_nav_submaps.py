@@ -75,3 +75,14 @@ def test_voxel_filter_bounds_points():
     pts = np.random.default_rng(0).uniform(0, 10, (20000, 3))
     out = voxel_filter(pts, 1.0)
     assert len(out) <= 1000 and np.all(out >= 0) and np.all(out <= 10)
+
+
+def test_voxel_filter_equals_row_unique_grouping():
+    """The packed-key grouping gives exactly the voxel means of np.unique(axis=0), in the same order."""
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(5000, 3)) * [40.0, 40.0, 3.0] + [-1200.0, 300.0, 45.0]
+    pts = np.concatenate([pts, pts[:500] + 1e-3])  # several points per voxel
+    ijk = np.floor(pts / 0.5).astype(np.int64)
+    _, inverse, counts = np.unique(ijk, axis=0, return_inverse=True, return_counts=True)
+    expected = np.stack([np.bincount(inverse.reshape(-1), weights=pts[:, k]) for k in range(3)], 1) / counts[:, None]
+    assert np.array_equal(voxel_filter(pts, 0.5), expected)
