@@ -146,7 +146,7 @@ class SimConfig(StrictModel):
     # commander's input streams have not passed its sample time yet.
     actuation_delay_s: float = Field(0.1, ge=0, description="command sample time -> thrust, s (sim)")
     command_startup_s: float = Field(2.0, ge=0, description="commands count from first sample + this, s")
-    command_wait_s: float = Field(2.0, gt=0, description="longest wall-clock wait for a due command, s")
+    command_wait_s: float = Field(10.0, gt=0, description="longest wall-clock wait for a due command, s (a loaded machine can stall a commander for seconds; a dead one is seen by liveliness)")
     commanders: dict[str, str] = Field(
         default_factory=lambda: {"uuv": "uuv_autopilot", "usv": "usv_follower"},
         description="node id (liveliness sys/alive/<id>) commanding each vehicle",
