@@ -62,6 +62,12 @@ class RunFailed(Exception):
     pass
 
 
+class ChildExited(RunFailed):
+    def __init__(self, code: int, text: str):
+        super().__init__(text)
+        self.code = code
+
+
 class Supervisor:
     def __init__(self, scenario: Scenario, out_dir: Path, port: int, quiet: bool = False, ready_timeout_s: float = 60):
         self.scenario = scenario
@@ -169,7 +175,7 @@ class Supervisor:
                 if node_id in self.alive:
                     return
             if proc is not None and proc.poll() is not None:
-                raise RunFailed(f"{node_id} exited with code {proc.returncode} before it was ready (see logs/{node_id}.log)")
+                raise ChildExited(proc.returncode, f"{node_id} exited with code {proc.returncode} before it was ready (see logs/{node_id}.log)")
             time.sleep(0.02)
         if not self.stop.is_set():
             raise RunFailed(f"{node_id} not alive after {timeout_s:.0f} s (see logs/{node_id}.log)")
@@ -214,8 +220,7 @@ class Supervisor:
                 return False
             if child.plan.node_id == "sim" and on_before_clock is not None:
                 on_before_clock(session)
-            self._start_child(child)
-            self.wait_alive(child.plan.node_id, self.ready_timeout_s, child.proc)
+            self._start_until_ready(child)
             if child.plan.node_id == "sim":
                 self._t_clock = time.monotonic()
                 self._cpu_at_clock = {
@@ -224,6 +229,22 @@ class Supervisor:
                 self._cpu_at_clock["router"] = cpu_seconds(self.router_proc.pid) or 0.0
             self.event(child.plan.node_id, "ready", pid=child.proc.pid)
         return self._monitor()
+
+    def _start_until_ready(self, child: Child) -> None:
+        """Start a node and wait for its token; a crash while starting follows the restart policy."""
+        launch = child.plan.launch
+        while True:
+            self._start_child(child)
+            try:
+                self.wait_alive(child.plan.node_id, self.ready_timeout_s, child.proc)
+                return
+            except ChildExited as e:
+                self.event(child.plan.node_id, "crash", exit_code=e.code)
+                child.restarts.append(time.monotonic())
+                if launch.restart == "no" or len(child.restarts) > launch.start_limit_burst:
+                    raise RunFailed(str(e)) from None
+                time.sleep(launch.restart_sec * 2 ** (len(child.restarts) - 1))
+                self.event(child.plan.node_id, "restart")
 
     def _monitor(self) -> bool:
         meta = self.scenario.scenario
