@@ -58,10 +58,10 @@ def main() -> None:
     print(f"  total             {bus_total:8.1f} CPU s")
 
     from nav_cost import load, run  # tools/bench/nav_cost.py
-    from services.sim.config import SimConfig
-    from services.sim.core import SimCore
 
     from coopnav.config import load_scenario
+    from services.sim.config import SimConfig
+    from services.sim.core import SimCore
 
     profile = load_scenario(args.scenario).scenario.sensor_profile
     core = SimCore(SimConfig(), seed=7, sensor_profile=profile)
