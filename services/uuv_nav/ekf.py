@@ -93,6 +93,8 @@ class InsEkf:
         self._F[TH, W] = np.eye(3)
         self._F[B, D] = 1.0
         self._F_accel = False
+        self._q_v2 = -1.0
+        self._q_rate = np.zeros(10)
 
     @property
     def b(self) -> float:
@@ -163,15 +165,17 @@ class InsEkf:
             q_v2 = c.velocity_random_walk**2 + self.f_var
         else:
             q_v2 = c.velocity_random_walk_no_accel**2
-        q_th, q_w = c.attitude_random_walk**2 * dt, c.angular_rate_random_walk**2 * dt
-        q_v = q_v2 * dt
+        if q_v2 != self._q_v2:  # process noise rates on the diagonal 3..12, per second
+            self._q_v2 = q_v2
+            a2, w2 = c.attitude_random_walk**2, c.angular_rate_random_walk**2
+            self._q_rate = np.array((a2, a2, a2, q_v2, q_v2, q_v2, w2, w2, w2, c.yaw_bias_random_walk**2))
         # P <- blockdiag(Phi, I) P blockdiag(Phi, I)^T + Q, in place: rows 0:14, then columns 0:14.
         Pm = self.P
         if not Pm.flags.c_contiguous:
             self.P = Pm = np.ascontiguousarray(Pm)
         Pm[:NC] = Phi @ Pm[:NC]
         Pm[:, :NC] = Pm[:, :NC] @ Phi.T
-        Pm.reshape(-1)[_Q_DIAG] += (q_th, q_th, q_th, q_v, q_v, q_v, q_w, q_w, q_w, c.yaw_bias_random_walk**2 * dt)
+        Pm.reshape(-1)[_Q_DIAG] += self._q_rate * dt
         h = 0.5 * dt
         E_half = so3_exp((h * wx, h * wy, h * wz))
         R_mid = R @ E_half
