@@ -166,9 +166,10 @@ def test_usbl_fix_reaches_the_uuv_through_the_link(router, tmp_path):
         ]
         try:
             seen = set()
-            while len(seen) < 2:
+            want = {"sys/alive/acoustic_link", "sys/alive/usv_usbl"}  # (the router holds a token too)
+            while not want <= seen:
                 seen.add(alive.get(timeout=20))
-            time.sleep(0.3)
+            time.sleep(0.5)
             for k in range(8):  # USV at rest, level, heading north; antenna 1.2 m above the origin
                 t = int((0.6 + 0.2 * k) * S)
                 put(session, "sim/clock", msgs.Clock(sim_time_ns=t), t)
