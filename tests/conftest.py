@@ -82,3 +82,12 @@ def wait_alive(endpoint: str, nodes: set[str], timeout: float = 30.0) -> set[str
             time.sleep(0.05)
         sub.undeclare()
     return seen
+
+
+def put_msg(session, key: str, msg, stamp_ns: int) -> None:
+    """Publish a schema'd message from a raw session, as a node would (stamp, version, encoding)."""
+    from coopnav import bus, schemas
+
+    msg.header.stamp_ns = stamp_ns
+    msg.header.version = schemas.versions().get(msg.DESCRIPTOR.full_name, 1)
+    session.put(key, msg.SerializeToString(), encoding=bus.encoding_for(msg.DESCRIPTOR.full_name))

@@ -8,7 +8,6 @@ import math
 import os
 import queue
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ import pytest
 from coopnav import bus, schemas
 from coopnav.acoustic import usbl_fix
 from coopnav.schemas import msgs
+from tests.conftest import put_msg as put
 
 pytestmark = pytest.mark.system
 S = 1_000_000_000
@@ -41,39 +41,6 @@ range_exponent = 50.0
 """
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_port(port: int, timeout: float = 10.0) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.05)
-    raise TimeoutError(f"router did not listen on {port}")
-
-
-@pytest.fixture
-def router():
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    proc = subprocess.Popen([sys.executable, "-m", "services.router", "--listen", endpoint])
-    try:
-        wait_port(port)
-        yield endpoint
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=5)
-
-
-def put(session, key, msg, stamp_ns):
-    msg.header.stamp_ns = stamp_ns
-    msg.header.version = schemas.versions().get(msg.DESCRIPTOR.full_name, 1)
-    session.put(key, msg.SerializeToString(), encoding=bus.encoding_for(msg.DESCRIPTOR.full_name))
 
 
 def truth(vehicle, north, east, down):
