@@ -33,6 +33,9 @@ import struct
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Annotated
+
+from pydantic import AfterValidator
 
 os.environ.setdefault("MAVLINK20", "1")  # before any pymavlink import
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
@@ -90,6 +93,18 @@ def load_key(name_or_path: str = DEFAULT_KEY) -> bytes:
     if len(key) != KEY_BYTES:
         raise SigningKeyError(f"{path}: key has {len(key)} bytes, expected {KEY_BYTES}")
     return key
+
+
+def _readable_key(name_or_path: str) -> str:
+    try:
+        load_key(name_or_path)
+    except SigningKeyError as e:
+        raise ValueError(str(e)) from None
+    return name_or_path
+
+
+#: Config field type for a signing key name or path: validated by loading the key.
+SigningKeyName = Annotated[str, AfterValidator(_readable_key)]
 
 
 def write_key(path: Path, key: bytes | None = None, overwrite: bool = False, note: str = "") -> Path:

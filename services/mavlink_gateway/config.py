@@ -22,7 +22,7 @@ class GatewayConfig(StrictModel):
     udp_bind: str = Field("127.0.0.1:0", description="local UDP socket (port 0 = any free port)")
     allow_remote: bool = Field(False, description="allow non-loopback addresses (exposes the vehicles)")
     accept_unsigned_udp: bool = Field(True, description="re-sign unsigned frames from the UDP GCS")
-    signing_key: str = Field(mavlink.DEFAULT_KEY)
+    signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY)
     vehicles: list[str] = Field(default_factory=lambda: ["uuv", "usv"])
     telemetry_max_hz: float = Field(4.0, gt=0, description="per vehicle and message type, wall clock")
 
@@ -30,15 +30,6 @@ class GatewayConfig(StrictModel):
     @classmethod
     def _hostport(cls, v: str) -> str:
         split_hostport(v)
-        return v
-
-    @field_validator("signing_key")
-    @classmethod
-    def _key(cls, v: str) -> str:
-        try:
-            mavlink.load_key(v)
-        except mavlink.SigningKeyError as e:
-            raise ValueError(str(e)) from None
         return v
 
     @field_validator("vehicles")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, model_validator
 
 from coopnav import mavlink
 from coopnav.config import StrictModel
@@ -37,17 +37,8 @@ class FollowerConfig(StrictModel):
     heartbeat_period_s: float = Field(1.0, gt=0)
     status_period_s: float = Field(1.0, gt=0)
     auto_arm: bool = Field(True, description="follow from the start (a GCS can disarm / re-arm)")
-    signing_key: str = Field(mavlink.DEFAULT_KEY)
+    signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY)
     sysid: int = Field(mavlink.SYSID_USV, ge=1, le=254)
-
-    @field_validator("signing_key")
-    @classmethod
-    def _key_readable(cls, v: str) -> str:
-        try:
-            mavlink.load_key(v)
-        except mavlink.SigningKeyError as e:
-            raise ValueError(str(e)) from None
-        return v
 
     @model_validator(mode="after")
     def _standoff_inside_range(self):

@@ -27,7 +27,7 @@ class MissionLimits(StrictModel):
 
 class AutopilotConfig(StrictModel):
     nav_source: str = Field("uuv/nav/ins/pose", description="NavPose key guidance uses (INS as in the paper)")
-    signing_key: str = Field(mavlink.DEFAULT_KEY, description="key name in deploy/keys/ or a key file path")
+    signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY, description="key name in deploy/keys/ or a key file path")
     sysid: int = Field(mavlink.SYSID_UUV, ge=1, le=254)
     limits: MissionLimits = Field(default_factory=MissionLimits)
     cruise_speed_mps: float = Field(1.0, gt=0, description="until a DO_CHANGE_SPEED item")
@@ -47,15 +47,6 @@ class AutopilotConfig(StrictModel):
     heartbeat_period_s: float = Field(1.0, gt=0, description="HEARTBEAT, SYS_STATUS, MISSION_CURRENT")
     status_period_s: float = Field(1.0, gt=0, description="uuv/autopilot/status")
     acoustic_status_period_s: float = Field(10.0, gt=0, description="uuv_status packet on uuv/link/tx")
-
-    @field_validator("signing_key")
-    @classmethod
-    def _key_readable(cls, v: str) -> str:
-        try:
-            mavlink.load_key(v)
-        except mavlink.SigningKeyError as e:
-            raise ValueError(str(e)) from None
-        return v
 
     @field_validator("nav_source")
     @classmethod
