@@ -136,7 +136,16 @@ def test_usbl_fix_reaches_the_uuv_through_the_link(router, tmp_path):
             want = {"sys/alive/acoustic_link", "sys/alive/usv_usbl"}  # (the router holds a token too)
             while not want <= seen:
                 seen.add(alive.get(timeout=20))
-            time.sleep(0.5)
+            # Routes from this session to both services are ready once each reports a clock tick.
+            processed: dict[str, int] = {}
+            status = session.declare_subscriber("sys/status/*", lambda s: processed.__setitem__(
+                str(s.key_expr), msgs.NodeStatus.FromString(s.payload.to_bytes()).processed_ns))
+            deadline = time.monotonic() + 20
+            while not all(processed.get(f"sys/status/{n}", 0) >= S // 2 for n in ("acoustic_link", "usv_usbl")):
+                assert time.monotonic() < deadline, processed
+                put(session, "sim/clock", msgs.Clock(sim_time_ns=S // 2), S // 2)
+                time.sleep(0.05)
+            status.undeclare()
             for k in range(8):  # USV at rest, level, heading north; antenna 1.2 m above the origin
                 t = int((0.6 + 0.2 * k) * S)
                 put(session, "sim/clock", msgs.Clock(sim_time_ns=t), t)
