@@ -4,6 +4,7 @@ Delivery on uuv/link/rx happens at tx + range/c + latency + size*8/bitrate of *s
 (not before the clock reaches it), every fate is on link/transmissions, SIGTERM -> exit 0.
 """
 
+import math
 import os
 import queue
 import signal
@@ -11,9 +12,11 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from coopnav import bus, schemas
+from coopnav.acoustic import usbl_fix
 from coopnav.schemas import msgs
 from tests.conftest import put_msg as put
 
@@ -108,3 +111,86 @@ def test_acoustic_link_process_delivers_on_sim_time(router, tmp_path):
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
+
+
+def test_usbl_fix_reaches_the_uuv_through_the_link(router, tmp_path):
+    """usv_usbl + acoustic_link (ideal): a USBL measurement becomes a fix on usv/usbl/fix and,
+    packed in 30 bytes, on uuv/link/rx.
+
+    The clock reaches 2.2 s at once, and the services receive each key on its own
+    subscription thread, so the pose samples may be handled after the measurement and
+    after the clock (this made the test flaky when usv_usbl judged by the clock): the fix
+    must come from the pose at the ping anyway, stamped with its data-time ready time.
+    """
+    scenario = tmp_path / "chain.toml"
+    scenario.write_text('[scenario]\nname = "chain"\nlink_profile = "ideal"\nsensor_profile = "low-cost"\n')
+    env = dict(os.environ, COOPNAV_ROUTER=router)
+    got: queue.Queue = queue.Queue()
+    with bus.open_session(router) as session:
+        alive = queue.Queue()
+        session.liveliness().declare_subscriber(
+            "sys/alive/*", lambda s: alive.put(str(s.key_expr)), history=True
+        )
+        for key in ("usv/usbl/fix", "usv/link/tx", "uuv/link/rx"):
+            session.declare_subscriber(key, lambda s: got.put((str(s.key_expr), s.payload.to_bytes())))
+        procs = [
+            subprocess.Popen([sys.executable, "-m", f"services.{name}", "--scenario", str(scenario)], env=env)
+            for name in ("acoustic_link", "usv_usbl")
+        ]
+        try:
+            seen = set()
+            want = {"sys/alive/acoustic_link", "sys/alive/usv_usbl"}  # (the router holds a token too)
+            while not want <= seen:
+                seen.add(alive.get(timeout=20))
+            # Routes from this session to both services are ready once each reports a clock tick.
+            processed: dict[str, int] = {}
+            status = session.declare_subscriber("sys/status/*", lambda s: processed.__setitem__(
+                str(s.key_expr), msgs.NodeStatus.FromString(s.payload.to_bytes()).processed_ns))
+            deadline = time.monotonic() + 20
+            while not all(processed.get(f"sys/status/{n}", 0) >= S // 2 for n in ("acoustic_link", "usv_usbl")):
+                assert time.monotonic() < deadline, processed
+                put(session, "sim/clock", msgs.Clock(sim_time_ns=S // 2), S // 2)
+                time.sleep(0.05)
+            status.undeclare()
+            for k in range(8):  # USV at rest, level, heading north; antenna 1.2 m above the origin
+                t = int((0.6 + 0.2 * k) * S)
+                put(session, "sim/clock", msgs.Clock(sim_time_ns=t), t)
+                g = msgs.GnssFix(valid=True, horizontal_std_m=0.0362)
+                g.position_map.z = -1.2
+                put(session, "usv/sensors/gnss", g, t)
+                a = msgs.AhrsSample()
+                a.orientation.w = 1.0
+                put(session, "usv/sensors/ahrs", a, t)
+            transponder = np.array([50.0, 20.0, 40.0])
+            v = transponder - np.array([0.5, 0.0, 0.6])  # UsvGeometry.usbl_transceiver
+            rho = float(np.linalg.norm(v))
+            u = msgs.UsblMeasurement(
+                ping_id=4,
+                valid=True,
+                slant_range_m=rho,
+                horizontal_angle_rad=math.atan2(v[1], v[0]),
+                vertical_angle_rad=math.asin(v[2] / rho),
+            )
+            u.header.sample_ns = S
+            put(session, "usv/sensors/usbl", u, int(1.1 * S))
+            put(session, "sim/clock", msgs.Clock(sim_time_ns=int(2.2 * S)), int(2.2 * S))
+            out = dict(got.get(timeout=5) for _ in range(3))
+            fix = schemas.decode("coopnav.v1.UsblFix", out["usv/usbl/fix"])
+            assert fix.header.sample_ns == S and fix.ping_id == 4
+            assert fix.header.stamp_ns == int(1.1 * S)  # ready: the measurement's release (poses at 1.0 s)
+            assert np.allclose([fix.position.x, fix.position.y, fix.position.z], transponder, atol=1e-6)
+            handed = schemas.decode("coopnav.v1.AcousticPacket", out["usv/link/tx"])
+            assert handed.tx_ns == handed.header.stamp_ns == int(1.1 * S)  # handed over at the ready time
+            pkt = schemas.decode("coopnav.v1.AcousticPacket", out["uuv/link/rx"])
+            assert pkt.kind == "usbl_fix" and pkt.source == "usv" and len(pkt.payload) == usbl_fix.SIZE
+            remote = usbl_fix.decode(pkt.payload)
+            assert remote.sample_ns == S and remote.ping_id == 4
+            assert np.allclose(remote.position, transponder, atol=5e-4)
+            cov = np.reshape(fix.covariance, (3, 3))
+            assert np.allclose(np.diag(remote.covariance), np.diag(cov), rtol=1e-3)
+            assert 0.67**2 * 0.9 < cov.trace() < 0.67**2 + 0.1  # low-cost: range noise dominates at 65 m
+        finally:
+            for p in procs:
+                p.send_signal(signal.SIGTERM)
+            for p in procs:
+                assert p.wait(timeout=3) == 0

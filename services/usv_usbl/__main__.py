@@ -2,7 +2,9 @@
 
 Publishes each fix locally on usv/usbl/fix (no delay, for the USV follower) and,
 packed into the 30-byte payload of coopnav.acoustic.usbl_fix, as an
-AcousticPacket (kind "usbl_fix") on usv/link/tx for the UUV.
+AcousticPacket (kind "usbl_fix") on usv/link/tx for the UUV. Both are stamped with the
+fix's ready time (the data time from which it was computable, core.py), and that is the
+packet's hand-over time tx_ns: a function of the data, not of when this process ran.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ class UsblService:
         if msg.valid:
             self.core.add_gnss(sample_time(msg), geometry.vec(msg.position_map))
         else:
+            self.core.gnss_invalid(sample_time(msg))
             self.node.count("gnss_invalid")
         self.flush()
 
@@ -59,7 +62,12 @@ class UsblService:
             self.node.count("usbl_no_reply")
             return
         m = Measurement(
-            msg.ping_id, sample_time(msg), msg.slant_range_m, msg.horizontal_angle_rad, msg.vertical_angle_rad
+            msg.ping_id,
+            sample_time(msg),
+            msg.slant_range_m,
+            msg.horizontal_angle_rad,
+            msg.vertical_angle_rad,
+            released_ns=msg.header.stamp_ns,
         )
         self.core.add_measurement(m)
         self.flush()
@@ -73,6 +81,7 @@ class UsblService:
     def publish(self, fix: Fix) -> None:
         msg = schemas.msgs.UsblFix(ping_id=fix.ping_id, slant_range_m=fix.slant_range_m)
         msg.header.frame_id = "map"
+        msg.header.stamp_ns = fix.ready_ns
         geometry.set_vec(msg.position, fix.position)
         geometry.set_vec(msg.usv_position, fix.transceiver_position)
         msg.covariance.extend(float(v) for v in fix.covariance.ravel())
@@ -89,8 +98,9 @@ class UsblService:
             return
         self.link_seq += 1
         pkt = schemas.msgs.AcousticPacket(
-            seq=self.link_seq, source="usv", kind=usbl_fix.KIND, payload=payload, tx_ns=self.node.now_ns
+            seq=self.link_seq, source="usv", kind=usbl_fix.KIND, payload=payload, tx_ns=fix.ready_ns
         )
+        pkt.header.stamp_ns = fix.ready_ns
         self.node.publish("usv/link/tx", pkt)
 
 

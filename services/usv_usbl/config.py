@@ -29,7 +29,11 @@ class UsblServiceConfig(StrictModel):
     gnss_vertical_std_m: float = Field(ge=0)
     attitude_std_rad: float = Field(ge=0, description="1-sigma of each USV Euler angle, rad")
     geometry: UsvGeometry = UsvGeometry()
-    max_wait_s: float = Field(0.5, ge=0, description="wait this long for the pose to bracket a ping")
+    # Only a dead pose stream needs this: with the last sample > max_extrapolation_s old the
+    # ping is dropped anyway. Long, so a stream merely delivered late is never cut short.
+    max_wait_s: float = Field(
+        5.0, ge=0, description="a pose stream silent past a ping for this long (sim time) is not waited for, s"
+    )
     max_extrapolation_s: float = Field(0.25, ge=0)
     buffer_s: float = Field(10.0, gt=0)
     send_over_link: bool = True

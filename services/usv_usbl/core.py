@@ -1,10 +1,20 @@
-"""USBL fix core: buffers the USV pose, waits until it brackets each ping, computes the fix.
+"""USBL fix core: buffers the USV pose, resolves each ping once the pose at its time is final.
 
-Pure (no zenoh). The shell feeds GNSS antenna positions, AHRS attitudes and raw
-USBL measurements with their sample times, and polls for finished fixes.
-A measurement is resolved as soon as both buffers bracket its ping time; after
-`max_wait_ns` of sim time it is resolved with the pose extrapolated by at most
-`max_extrapolation_ns`, or dropped (counted "no_pose").
+Pure (no zenoh). The shell feeds GNSS antenna positions, AHRS attitudes and raw USBL
+measurements with their sample times, and polls for finished fixes.
+
+Which pose a fix uses depends on data times only, never on how the streams interleave on
+arrival (they come from separate subscriptions, so their relative order is not kept):
+each stream arrives in time order, so once the GNSS and the AHRS stream have each spoken
+at or after the ping time (a valid sample or not), the pose at the ping is final. It is
+then interpolated if both bracket the ping, else extrapolated by at most
+`max_extrapolation_ns` (counted "extrapolated_pose") or the ping is dropped ("no_pose").
+A fix's `ready_ns` is the data time from which it was computable: the latest of the
+measurement's release and the first sample of each pose stream at or after the ping.
+
+Only if a pose stream stays silent (no sample at all past the ping) for `max_wait_ns` of
+sim time is the ping resolved with what is there ("pose_timeout"); that fallback depends on
+the clock, so it is a fault path, not the normal one.
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ class Measurement:
     slant_range_m: float
     horizontal_angle_rad: float
     vertical_angle_rad: float
+    released_ns: int = 0  # when the measurement was published (its stamp), sim ns
 
 
 @dataclass(frozen=True)
@@ -36,6 +47,7 @@ class Fix:
     covariance: np.ndarray  # 3x3, m^2
     slant_range_m: float
     transceiver_position: np.ndarray  # map NED, m
+    ready_ns: int  # data time from which the fix was computable, sim ns
 
 
 class UsblCore:
@@ -44,7 +56,7 @@ class UsblCore:
         mounts: Mounts,
         noise: FixNoise,
         ahrs_rotation_bs: np.ndarray | None = None,
-        max_wait_ns: int = 500_000_000,
+        max_wait_ns: int = 5_000_000_000,
         max_extrapolation_ns: int = 250_000_000,
         buffer_ns: int = 10_000_000_000,
     ):
@@ -63,13 +75,19 @@ class UsblCore:
         p = np.asarray(antenna_map, dtype=float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             self.counters["bad_gnss"] += 1
+            self.gnss.see(t_ns)
             return
         self.gnss.add(t_ns, p)
+
+    def gnss_invalid(self, t_ns: int) -> None:
+        """A GNSS sample flagged invalid: no position, but the stream has reached t_ns."""
+        self.gnss.see(t_ns)
 
     def add_ahrs(self, t_ns: int, q_sensor_to_map) -> None:
         q = np.asarray(q_sensor_to_map, dtype=float)
         if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) < 0.5:
             self.counters["bad_ahrs"] += 1
+            self.attitude.see(t_ns)
             return
         R_map_body = geometry.quat_to_rot(q / np.linalg.norm(q)) @ self.R_bs.T
         self.attitude.add(t_ns, geometry.rot_to_quat(R_map_body))
@@ -82,31 +100,42 @@ class UsblCore:
         self.pending.append(m)
 
     # ------------------------------------------------------------------ output
-    def poll(self, now_ns: int) -> list[Fix]:
+    def poll(self, now_ns: int | None = None) -> list[Fix]:
+        """Fixes whose pose is final; `now_ns` (sim time) only drives the silent-stream fallback."""
         fixes, waiting = [], []
         for m in self.pending:
             t = m.sample_ns
-            if self.gnss.covers(t) and self.attitude.covers(t):
-                fixes.append(self._fix(m, self.gnss.at(t), self.attitude.at(t)))
-            elif now_ns - t >= self.max_wait_ns:
-                p, q = (
-                    self.gnss.at(t, self.max_extrapolation_ns),
-                    self.attitude.at(t, self.max_extrapolation_ns),
+            if self.gnss.reached(t) and self.attitude.reached(t):
+                ready = max(
+                    m.released_ns, self.gnss.first_spoken_at_or_after(t), self.attitude.first_spoken_at_or_after(t)
                 )
-                if p is None or q is None:
-                    self.counters["no_pose"] += 1
-                else:
-                    self.counters["extrapolated_pose"] += 1
-                    fixes.append(self._fix(m, p, q))
+                fix = self._resolve(m, ready)
+            elif now_ns is not None and now_ns - t >= self.max_wait_ns:
+                self.counters["pose_timeout"] += 1
+                fix = self._resolve(m, now_ns)
             else:
                 waiting.append(m)
+                continue
+            if fix is not None:
+                fixes.append(fix)
         self.pending = waiting
         self.counters["fixes"] += len(fixes)
         return fixes
 
-    def _fix(self, m: Measurement, antenna_map: np.ndarray, q_body: np.ndarray) -> Fix:
+    def _resolve(self, m: Measurement, ready_ns: int) -> Fix | None:
+        t = m.sample_ns
+        if self.gnss.covers(t) and self.attitude.covers(t):
+            return self._fix(m, self.gnss.at(t), self.attitude.at(t), ready_ns)
+        p, q = self.gnss.at(t, self.max_extrapolation_ns), self.attitude.at(t, self.max_extrapolation_ns)
+        if p is None or q is None:
+            self.counters["no_pose"] += 1
+            return None
+        self.counters["extrapolated_pose"] += 1
+        return self._fix(m, p, q, ready_ns)
+
+    def _fix(self, m: Measurement, antenna_map: np.ndarray, q_body: np.ndarray, ready_ns: int) -> Fix:
         rpy = geometry.quat_to_euler(q_body)
         args = (m.slant_range_m, m.horizontal_angle_rad, m.vertical_angle_rad)
         pos, transceiver = transponder_position(*args, antenna_map, rpy, self.mounts)
         cov = fix_covariance(*args, rpy, self.mounts, self.noise)
-        return Fix(m.sample_ns, m.ping_id, pos, cov, m.slant_range_m, transceiver)
+        return Fix(m.sample_ns, m.ping_id, pos, cov, m.slant_range_m, transceiver, ready_ns)

@@ -1,4 +1,9 @@
-"""Time-indexed buffers of the USV's GNSS positions and AHRS attitudes, interpolated at a time."""
+"""Time-indexed buffers of the USV's GNSS positions and AHRS attitudes, interpolated at a time.
+
+Besides the usable samples, a buffer remembers the time of every sample its stream spoke
+(`see`, also for invalid or rejected ones): a stream arrives in time order, so once it has
+spoken at or after t (`reached(t)`), nothing it sends later can change the value at t.
+"""
 
 from __future__ import annotations
 
@@ -29,8 +34,26 @@ class SampleBuffer:
         self.quaternion = quaternion
         self.times: list[int] = []
         self.values: list[np.ndarray] = []
+        self.spoken: list[int] = []  # times of every sample seen (valid or not), ascending
+
+    def see(self, t_ns: int) -> None:
+        """The stream spoke at t_ns (a usable sample or not)."""
+        if self.spoken and t_ns <= self.spoken[-1]:
+            return  # a stream never goes back; a repeat adds nothing
+        self.spoken.append(t_ns)
+        cut = bisect.bisect_left(self.spoken, t_ns - self.horizon_ns)
+        if cut:
+            del self.spoken[:cut]
+
+    def reached(self, t_ns: int) -> bool:
+        return bool(self.spoken) and self.spoken[-1] >= t_ns
+
+    def first_spoken_at_or_after(self, t_ns: int) -> int | None:
+        i = bisect.bisect_left(self.spoken, t_ns)
+        return self.spoken[i] if i < len(self.spoken) else None
 
     def add(self, t_ns: int, value) -> None:
+        self.see(t_ns)
         v = np.asarray(value, dtype=float)
         if self.quaternion:
             v = v / np.linalg.norm(v)
