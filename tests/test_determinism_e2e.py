@@ -1,8 +1,11 @@
-"""Whole-system determinism: two `coopnav up` runs of one scenario and seed fly the same UUV.
+"""Whole-system determinism: two `coopnav up` runs of one scenario and seed fly the same UUV and USV.
 
 The second run shares the machine with a CPU-burning process, so the processes' relative
 timing differs; the actuation rule (services/sim/actuation.py) and the event-driven
-commanders must make the truth and sensor streams bit-identical anyway.
+commanders must make the truth and sensor streams bit-identical anyway. On the USV side
+that includes the USBL fixes (usv_usbl resolves a ping by data times and stamps the fix
+with its data-time ready time) and the follower's commands and status, which use a fix
+only from fix_age_s after its ping.
 """
 
 from __future__ import annotations
@@ -16,9 +19,9 @@ from coopnav.recording import iter_records
 from tests.conftest import ROOT, free_port
 
 DURATION_S = 45  # the mission starts at ~3 s: a dive and ~40 m of the first transit leg
-# UUV side only: the USV side still diverged once in ~4 quiet full-suite runs (usv truth at
-# 11.5 s; cause open, see the session note), so it is not asserted bit-identical here.
-KEYS = ("sim/truth/uuv", "uuv/sensors/dvl", "uuv/nav/ins/pose")
+UUV_KEYS = ("sim/truth/uuv", "uuv/sensors/dvl", "uuv/nav/ins/pose")
+USV_KEYS = ("sim/truth/usv", "usv/sensors/usbl", "usv/usbl/fix", "usv/link/tx", "usv/follower/status")
+KEYS = UUV_KEYS + USV_KEYS
 BURN = "import time\nend = time.time() + 120\nwhile time.time() < end:\n    pass\n"
 
 
@@ -47,9 +50,9 @@ def commands(mcap, key) -> list[tuple]:
             for m in (r.decode() for r in iter_records(str(mcap), {key}))]  # fmt: skip
 
 
-def sim_counters(mcap) -> dict[str, int]:
+def counters(mcap, node) -> dict[str, int]:
     last = None
-    for r in iter_records(str(mcap), {"sys/status/sim"}):
+    for r in iter_records(str(mcap), {f"sys/status/{node}"}):
         last = r.decode()
     return dict(last.counters)
 
@@ -65,14 +68,24 @@ def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
     a, b = tmp_path / "quiet" / "run.mcap", tmp_path / "loaded" / "run.mcap"
     sa, sb = streams(a), streams(b)
     assert len(sa["sim/truth/uuv"]) == 50 * DURATION_S and len(sa["uuv/sensors/dvl"]) == 5 * DURATION_S
+    assert len(sa["sim/truth/usv"]) == 50 * DURATION_S and len(sa["usv/usbl/fix"]) >= DURATION_S - 3
     for key in KEYS:
         assert sa[key] == sb[key], key
-    for key in ("uuv/cmd/thrusters",):
+    for key in ("uuv/cmd/thrusters", "usv/cmd/thrusters"):
         assert commands(a, key) == commands(b, key), key
     for mcap in (a, b):  # deterministic by the rule, not by luck: nothing late, no wall-clock fallback
-        c = sim_counters(mcap)
-        assert not any(k.startswith(("cmd_late", "command_wait_timeout", "commander_gone")) and k.endswith(":uuv") for k in c), c
+        c = counters(mcap, "sim")
+        assert not any(k.startswith(("cmd_late", "command_wait_timeout", "commander_gone")) for k in c), c
+        usbl, follower = counters(mcap, "usv_usbl"), counters(mcap, "usv_follower")
+        assert usbl.get("pose_timeout", 0) == usbl.get("no_pose", 0) == 0, usbl
+        assert follower.get("late_fixes", 0) == 0, follower
     # ... and the autopilot was really flying the mission
     truth = [r.decode() for r in iter_records(str(a), {"sim/truth/uuv"})]
     p0, p1 = truth[0].pose.position, truth[-1].pose.position
     assert np.hypot(p1.x - p0.x, p1.y - p0.y) > 20.0 and p1.z > 3.0
+    # ... and the USV was following it on its USBL fixes
+    usv = [r.decode() for r in iter_records(str(a), {"sim/truth/usv"})]
+    q0, q1 = usv[0].pose.position, usv[-1].pose.position
+    assert np.hypot(q1.x - q0.x, q1.y - q0.y) > 15.0
+    status = [r.decode() for r in iter_records(str(a), {"usv/follower/status"})]
+    assert status[-1].state == "follow" and status[-1].horizontal_range_m < 30.0

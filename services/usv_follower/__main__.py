@@ -3,6 +3,8 @@
 Control is event-driven on the USV's own AHRS samples (stepper.py): one ThrusterCommand per
 control period of sensor time, stamped with that sample time; USBL fixes are used from
 fix_age_s after their ping on, so the commands are a pure function of the data streams.
+usv/follower/status goes out with the first command of each status period, stamped with
+its sample time (a data-time snapshot, like the commands).
 """
 
 from __future__ import annotations
@@ -47,6 +49,11 @@ def setup(node: Node) -> None:
         for c in commands:
             cmd = msgs.ThrusterCommand(setpoints=c.setpoints, next_sample_ns=c.next_sample_ns)
             node.publish("usv/cmd/thrusters", cmd, sample_ns=c.sample_ns)
+            if c.status is not None:
+                node.counters["input_out_of_order"] = stepper.inputs.out_of_order
+                st = msgs.FollowerStatus(**c.status)
+                st.header.stamp_ns = c.sample_ns
+                node.publish("usv/follower/status", st, sample_ns=c.sample_ns)
 
     def on_gnss(m) -> None:
         t_ns = m.header.sample_ns or m.header.stamp_ns
@@ -60,6 +67,7 @@ def setup(node: Node) -> None:
         t_ns = m.header.sample_ns or m.header.stamp_ns
         p = m.position
         stepper.on_fix(t_ns, Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m))
+        node.counters["late_fixes"] = stepper.late_fixes  # > 0: a fix came after its use horizon
 
     def on_link(m) -> None:
         if m.kind != uuv_status.KIND:
@@ -75,10 +83,6 @@ def setup(node: Node) -> None:
         for k, v in mav.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
 
-    def status(now_ns: int) -> None:
-        node.counters.update({"late_fixes": stepper.late_fixes, "input_out_of_order": stepper.inputs.out_of_order})
-        node.publish("usv/follower/status", msgs.FollowerStatus(**core.status(now_ns / 1e9 - cfg.fix_age_s)))
-
     node.subscribe("usv/sensors/gnss", on_gnss)
     node.subscribe("usv/sensors/ahrs", on_ahrs)
     node.subscribe("usv/usbl/fix", on_fix)
@@ -86,7 +90,6 @@ def setup(node: Node) -> None:
     node.subscribe("usv/mavlink/in/*", on_frame)
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(mav.heartbeat_frames()))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
-    node.every(cfg.status_period_s, status)
 
 
 if __name__ == "__main__":

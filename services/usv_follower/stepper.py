@@ -7,6 +7,8 @@ sample time. USBL fixes come from another process (usv_usbl) with a load-depende
 so a command at t uses only fixes pinged at or before t - fix_age_s: by then the fix has
 long arrived (acoustic travel <= 0.4 s + the lock-step lag), so which fixes are used does
 not depend on process timing. The simulator applies the commands by its actuation rule.
+The follower status is a snapshot taken with the first command of each status period of
+the same sample time (`Command.status`), so it too is a function of the data.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ class Command:
     sample_ns: int
     next_sample_ns: int
     setpoints: list[float]
+    status: dict | None = None  # FollowerStatus fields, with the first command of each status period
 
 
 class FollowerStepper:
@@ -35,6 +38,7 @@ class FollowerStepper:
         self.fix_age_ns = int(round(core.cfg.fix_age_s * 1e9))
         self.inputs = OrderedInputs(("gnss",), idle_s=GNSS_IDLE_S)
         self.grid = CommandGrid(core.cfg.control_period_s)
+        self.status_grid = CommandGrid(core.cfg.status_period_s)
         self._fixes: deque[tuple[int, Fix]] = deque()
         self.fix_horizon_ns: int | None = None  # fixes pinged up to here are in use
         self.late_fixes = 0  # arrived after their use horizon had passed (timing-dependent)
@@ -64,5 +68,6 @@ class FollowerStepper:
                 while self._fixes and self._fixes[0][0] <= horizon:
                     core.on_fix(self._fixes.popleft()[1])
                 setpoints = core.control(r.t_ns / 1e9, horizon / 1e9)
-                out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints)))
+                status = core.status(horizon / 1e9) if self.status_grid.due(r.t_ns) else None
+                out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), status))
         return out
