@@ -68,6 +68,8 @@ def setup(node: Node) -> None:
         p = m.position
         stepper.on_fix(t_ns, Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m))
         node.counters["late_fixes"] = stepper.late_fixes  # > 0: a fix came after its use horizon
+        if stepper.min_fix_margin_ns is not None:  # how close the closest fix came to being late
+            node.counters["fix_margin_min_ms"] = stepper.min_fix_margin_ns // 1_000_000
 
     def on_link(m) -> None:
         if m.kind != uuv_status.KIND:

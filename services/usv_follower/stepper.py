@@ -42,6 +42,7 @@ class FollowerStepper:
         self._fixes: deque[tuple[int, Fix]] = deque()
         self.fix_horizon_ns: int | None = None  # fixes pinged up to here are in use
         self.late_fixes = 0  # arrived after their use horizon had passed (timing-dependent)
+        self.min_fix_margin_ns: int | None = None  # least (ping - use horizon) seen at a fix's arrival
 
     def on_ahrs(self, t_ns: int, yaw: float, yaw_rate: float, roll: float, pitch: float) -> list[Command]:
         return self._run(self.inputs.push_trigger(t_ns, (yaw, yaw_rate, roll, pitch)))
@@ -50,8 +51,11 @@ class FollowerStepper:
         return self._run(self.inputs.push_aux("gnss", t_ns, (north, east, valid)))
 
     def on_fix(self, t_ns: int, fix: Fix) -> None:
-        if self.fix_horizon_ns is not None and t_ns <= self.fix_horizon_ns:
-            self.late_fixes += 1
+        if self.fix_horizon_ns is not None:
+            margin = t_ns - self.fix_horizon_ns  # data time left before the fix would have been needed
+            self.min_fix_margin_ns = margin if self.min_fix_margin_ns is None else min(self.min_fix_margin_ns, margin)
+            if margin <= 0:
+                self.late_fixes += 1
         self._fixes.append((t_ns, fix))
         if len(self._fixes) > 1 and self._fixes[-2][0] > t_ns:  # overtook an older fix in transit
             self._fixes = deque(sorted(self._fixes, key=lambda x: x[0]))
