@@ -1,4 +1,4 @@
-"""USV follower stepper: status snapshots and the fix-margin counter are functions of data times."""
+"""USV follower stepper: status snapshots, fix waiting and the fix-margin counter follow data times."""
 
 from services.usv_follower.config import FollowerConfig
 from services.usv_follower.core import FollowerCore
@@ -14,9 +14,42 @@ def run(events):
             out += stepper.on_ahrs(t, *p)
         elif kind == "gnss":
             out += stepper.on_gnss(t, *p)
+        elif kind == "ping":
+            out += stepper.on_ping(t, p)
         else:
-            stepper.on_fix(t, p)
+            out += stepper.on_fix(t, p)
     return out, stepper
+
+
+def with_pings(events, lost=()):
+    """The simulator's raw USBL ping k (k s) heard 0.1 s after it; fixes of pings in `lost` never come."""
+    events = [e for e in events if not (e[0] == "fix" and e[1] // (1000 * MS) in lost)]
+    for k in range(1, 20):
+        pos = next(i for i, e in enumerate(events) if e[0] != "fix" and e[1] >= k * 1000 * MS + 100 * MS)
+        events.insert(pos, ("ping", k * 1000 * MS, True))
+    return events
+
+
+def commands(out):
+    return [(c.sample_ns, c.next_sample_ns, c.setpoints) for c in out]
+
+
+def test_a_fix_later_than_its_use_is_waited_for_when_its_ping_is_known():
+    reference, _ = run(with_pings(usv_events(seconds=20.0, fix_delays_ns=[300 * MS] * 30)))
+    slow, stepper = run(with_pings(usv_events(seconds=20.0, fix_delays_ns=[2600 * MS] * 30)))
+    assert commands(slow) == commands(reference) and len(reference) >= 190
+    assert stepper.late_fixes == 0 and stepper.held_commands >= 15
+    unheard, stepper = run(usv_events(seconds=20.0, fix_delays_ns=[2600 * MS] * 30))  # no pings: late
+    assert stepper.late_fixes > 0 and commands(unheard) != commands(reference)
+
+
+def test_a_fix_that_never_comes_is_given_up_and_control_goes_on():
+    reference, _ = run(with_pings(usv_events(seconds=20.0)))
+    out, stepper = run(with_pings(usv_events(seconds=20.0), lost={5}))
+    assert stepper.fixes_given_up == 1 and stepper.late_fixes == 0 and stepper.held_commands == 1
+    # held ~3 s of AHRS time at 7 s, then every command is still made, in order
+    assert [c.sample_ns for c in out] == [c.sample_ns for c in reference]
+    # (the synthetic UUV moves on a straight line, so predicting from fix 4 steers as from fix 5)
 
 
 def test_status_is_taken_once_per_status_period_of_sample_time_whatever_the_fix_latency():

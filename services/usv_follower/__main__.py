@@ -3,13 +3,18 @@
 Control is event-driven on the USV's own AHRS samples (stepper.py): one ThrusterCommand per
 control period of sensor time, stamped with that sample time; USBL fixes are used from
 fix_age_s after their ping on, so the commands are a pure function of the data streams.
-usv/follower/status goes out with the first command of each status period, stamped with
+While usv_usbl is alive (liveliness), a command whose fix horizon passed a valid raw USBL
+ping (usv/sensors/usbl) waits for that ping's fix (stepper.py): which fixes a command uses
+does not rest on the fix being fast enough. usv/follower/status goes out with the first command of each status period, stamped with
 its sample time (a data-time snapshot, like the commands).
 """
 
 from __future__ import annotations
 
+import math
 import sys
+
+import zenoh
 
 from coopnav import mavlink, uuv_status
 from coopnav.geometry import quat, quat_to_euler
@@ -27,7 +32,14 @@ SPEC = ServiceSpec(
     side="usv",
     config=FollowerConfig,
     publishes=("usv/cmd/thrusters", "usv/follower/status", "usv/mavlink/out"),
-    subscribes=("usv/sensors/gnss", "usv/sensors/ahrs", "usv/usbl/fix", "usv/link/rx", "usv/mavlink/in/*"),
+    subscribes=(
+        "usv/sensors/gnss",
+        "usv/sensors/ahrs",
+        "usv/sensors/usbl",
+        "usv/usbl/fix",
+        "usv/link/rx",
+        "usv/mavlink/in/*",
+    ),
     description=__doc__,
 )
 
@@ -63,13 +75,24 @@ def setup(node: Node) -> None:
         roll, pitch, yaw = quat_to_euler(quat(m.orientation))
         publish(stepper.on_ahrs(m.header.sample_ns or m.header.stamp_ns, yaw, m.angular_velocity.z, roll, pitch))
 
+    def on_ping(m) -> None:
+        values = (m.slant_range_m, m.horizontal_angle_rad, m.vertical_angle_rad)
+        expect = m.valid and all(math.isfinite(v) for v in values) and m.slant_range_m > 0  # as usv_usbl
+        publish(stepper.on_ping(m.header.sample_ns or m.header.stamp_ns, expect))
+
     def on_fix(m) -> None:
         t_ns = m.header.sample_ns or m.header.stamp_ns
         p = m.position
-        stepper.on_fix(t_ns, Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m))
+        commands = stepper.on_fix(t_ns, Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m))
         node.counters["late_fixes"] = stepper.late_fixes  # > 0: a fix came after its use horizon
         if stepper.min_fix_margin_ns is not None:  # how close the closest fix came to being late
             node.counters["fix_margin_min_ms"] = stepper.min_fix_margin_ns // 1_000_000
+        node.counters["held_for_fix"] = stepper.held_commands
+        node.counters["fixes_given_up"] = stepper.fixes_given_up
+        publish(commands)
+
+    def on_usbl_alive(sample) -> None:  # zenoh thread: only flips a flag the stepper reads
+        stepper.await_fixes = sample.kind == zenoh.SampleKind.PUT
 
     def on_link(m) -> None:
         if m.kind != uuv_status.KIND:
@@ -87,9 +110,13 @@ def setup(node: Node) -> None:
 
     node.subscribe("usv/sensors/gnss", on_gnss)
     node.subscribe("usv/sensors/ahrs", on_ahrs)
+    node.subscribe("usv/sensors/usbl", on_ping)
     node.subscribe("usv/usbl/fix", on_fix)
     node.subscribe("usv/link/rx", on_link)
     node.subscribe("usv/mavlink/in/*", on_frame)
+    stepper.await_fixes = False  # until usv_usbl is seen alive
+    watch = node.session.liveliness().declare_subscriber("sys/alive/usv_usbl", on_usbl_alive, history=True)
+    node.on_stop(watch.undeclare)
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(mav.heartbeat_frames()))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
 

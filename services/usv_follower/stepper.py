@@ -4,9 +4,14 @@ Each USV AHRS sample is released by `coopnav.pacing.OrderedInputs` once a GNSS s
 least as late has arrived, with the GNSS samples up to its time applied first, in order; a
 command is computed for the first AHRS sample of each control period and stamped with its
 sample time. USBL fixes come from another process (usv_usbl) with a load-dependent delay,
-so a command at t uses only fixes pinged at or before t - fix_age_s: by then the fix has
-long arrived (acoustic travel <= 0.4 s + the lock-step lag), so which fixes are used does
-not depend on process timing. The simulator applies the commands by its actuation rule.
+so a command at t uses only fixes pinged at or before t - fix_age_s. Normally the fix has
+long arrived by then (acoustic travel <= 0.4 s + the lock-step lag); to not depend on that,
+the follower also hears the simulator's raw USBL pings (`on_ping`), and while usv_usbl is
+there (`await_fixes`) a command whose horizon has passed a valid ping is held until that
+ping's fix has come. Holding cannot deadlock: the fix is computable from data published
+before the step the command is for (the simulator waits for it). A fix that never comes
+is given up FIX_GIVE_UP_S of AHRS time after its use (counted). The simulator applies the
+commands by its actuation rule.
 The follower status is a snapshot taken with the first command of each status period of
 the same sample time (`Command.status`), so it too is a function of the data.
 """
@@ -22,6 +27,7 @@ from .core import FollowerCore
 from .tracker import Fix
 
 GNSS_IDLE_S = 1.0  # AHRS this far (data time) ahead of the last GNSS sample: GNSS not waited for
+FIX_GIVE_UP_S = 3.0  # AHRS this far past a held ping's use horizon: its fix is not waited for
 
 
 @dataclass(frozen=True)
@@ -43,6 +49,13 @@ class FollowerStepper:
         self.fix_horizon_ns: int | None = None  # fixes pinged up to here are in use
         self.late_fixes = 0  # arrived after their use horizon had passed (timing-dependent)
         self.min_fix_margin_ns: int | None = None  # least (ping - use horizon) seen at a fix's arrival
+        self.await_fixes = True  # hold commands for known pings' fixes (off while usv_usbl is absent)
+        self._pings: deque[int] = deque()  # valid pings (sample ns) whose fix has not come yet
+        self._fixed: set[int] = set()  # ping times of fixes received, not yet behind the horizon
+        self._held: deque = deque()  # released inputs waiting behind a held command, in order
+        self.held_commands = 0  # commands that had to wait for a fix
+        self._last_held_ns: int | None = None
+        self.fixes_given_up = 0
 
     def on_ahrs(self, t_ns: int, yaw: float, yaw_rate: float, roll: float, pitch: float) -> list[Command]:
         return self._run(self.inputs.push_trigger(t_ns, (yaw, yaw_rate, roll, pitch)))
@@ -50,7 +63,15 @@ class FollowerStepper:
     def on_gnss(self, t_ns: int, north: float, east: float, valid: bool) -> list[Command]:
         return self._run(self.inputs.push_aux("gnss", t_ns, (north, east, valid)))
 
-    def on_fix(self, t_ns: int, fix: Fix) -> None:
+    def on_ping(self, t_ns: int, expect_fix: bool) -> list[Command]:
+        """A raw USBL ping (sample time); expect_fix: usv_usbl will make a fix of it."""
+        late = self.fix_horizon_ns is not None and t_ns <= self.fix_horizon_ns
+        if expect_fix and not late and t_ns not in self._fixed:
+            self._pings.append(t_ns)
+        return []
+
+    def on_fix(self, t_ns: int, fix: Fix) -> list[Command]:
+        self._fixed.add(t_ns)
         if self.fix_horizon_ns is not None:
             margin = t_ns - self.fix_horizon_ns  # data time left before the fix would have been needed
             self.min_fix_margin_ns = margin if self.min_fix_margin_ns is None else min(self.min_fix_margin_ns, margin)
@@ -59,11 +80,34 @@ class FollowerStepper:
         self._fixes.append((t_ns, fix))
         if len(self._fixes) > 1 and self._fixes[-2][0] > t_ns:  # overtook an older fix in transit
             self._fixes = deque(sorted(self._fixes, key=lambda x: x[0]))
+        return self._run([])
+
+    def _waiting_for_fix(self, horizon_ns: int) -> bool:
+        """True while a known ping at or before horizon_ns still has no fix (and is not given up)."""
+        newest = self._held[-1].t_ns
+        while self._pings and self._pings[0] <= horizon_ns:
+            ping = self._pings[0]
+            if ping in self._fixed or not self.await_fixes:
+                self._pings.popleft()
+            elif newest - self.fix_age_ns - ping > int(FIX_GIVE_UP_S * 1e9):
+                self._pings.popleft()
+                self.fixes_given_up += 1
+            else:
+                return True
+        return False
 
     def _run(self, releases) -> list[Command]:
         out = []
         core = self.core
-        for r in releases:
+        self._held.extend(releases)
+        while self._held:
+            r = self._held[0]
+            if r.t_ns >= self.grid.next_due_ns and self._waiting_for_fix(r.t_ns - self.fix_age_ns):
+                if r.t_ns != self._last_held_ns:
+                    self._last_held_ns = r.t_ns
+                    self.held_commands += 1
+                break
+            self._held.popleft()
             for _, t_ns, (north, east, valid) in r.aux:
                 core.on_gnss(t_ns / 1e9, north, east, valid)
             core.on_ahrs(*r.item)
@@ -71,6 +115,7 @@ class FollowerStepper:
                 self.fix_horizon_ns = horizon = r.t_ns - self.fix_age_ns
                 while self._fixes and self._fixes[0][0] <= horizon:
                     core.on_fix(self._fixes.popleft()[1])
+                self._fixed = {t for t in self._fixed if t > horizon}
                 setpoints = core.control(r.t_ns / 1e9, horizon / 1e9)
                 status = core.status(horizon / 1e9) if self.status_grid.due(r.t_ns) else None
                 out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), status))
