@@ -78,7 +78,7 @@ def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
         assert not any(k.startswith(("cmd_late", "command_wait_timeout", "commander_gone")) for k in c), c
         usbl, follower = counters(mcap, "usv_usbl"), counters(mcap, "usv_follower")
         assert usbl.get("pose_timeout", 0) == usbl.get("no_pose", 0) == 0, usbl
-        assert follower.get("late_fixes", 0) == 0, follower
+        assert follower.get("late_fixes", 0) == follower.get("fixes_given_up", 0) == 0, follower
     # ... and the autopilot was really flying the mission
     truth = [r.decode() for r in iter_records(str(a), {"sim/truth/uuv"})]
     p0, p1 = truth[0].pose.position, truth[-1].pose.position

@@ -21,6 +21,7 @@ from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
 
+from . import ordered_delivery
 from .config import FollowerConfig
 from .core import FollowerCore
 from .mavlink_side import UsvMavlink
@@ -45,6 +46,7 @@ SPEC = ServiceSpec(
 
 
 def setup(node: Node) -> None:
+    ordered_delivery.install(node)  # a raw ping must be handled before later AHRS samples
     cfg: FollowerConfig = node.config
     core = FollowerCore(cfg)
     mav = UsvMavlink(core, tuple(node.scenario.scenario.geodetic_origin), mavlink.load_key(cfg.signing_key), cfg.sysid)
@@ -85,8 +87,8 @@ def setup(node: Node) -> None:
         p = m.position
         commands = stepper.on_fix(t_ns, Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m))
         node.counters["late_fixes"] = stepper.late_fixes  # > 0: a fix came after its use horizon
-        if stepper.min_fix_margin_ns is not None:  # how close the closest fix came to being late
-            node.counters["fix_margin_min_ms"] = stepper.min_fix_margin_ns // 1_000_000
+        if stepper.min_fix_margin_ns is not None:  # how close the closest fix came to being late (0: late)
+            node.counters["fix_margin_min_ms"] = max(0, stepper.min_fix_margin_ns // 1_000_000)
         node.counters["held_for_fix"] = stepper.held_commands
         node.counters["fixes_given_up"] = stepper.fixes_given_up
         publish(commands)
