@@ -7,9 +7,11 @@ Zenoh session, declares liveliness, and runs the loop:
 
   * every subscription callback only enqueues; handlers run in the main thread,
     in arrival order, so a handler never races another;
-  * time is the simulator's clock (`sim/clock`): `node.now_ns`, sim-time timers
-    (`node.every`, `node.after`), and a NodeStatus report of the sim time fully
-    processed, which the simulator's lock-step waits on;
+  * time is the simulator's: `sim/clock` (10 Hz) and the stamp of every other message
+    the simulator publishes (sensors, truth) advance `node.now_ns`, so a node fed by
+    the simulator sees time at its data's resolution without a fast clock; sim-time
+    timers (`node.every`, `node.after`) fire as it advances, and a NodeStatus reports
+    the sim time fully processed, which the simulator's lock-step waits on;
   * a malformed or wrong-type payload is dropped, counted, and logged once per key;
   * SIGTERM/SIGINT set a stop event; the session is closed and the process exits 0.
 """
@@ -37,7 +39,9 @@ from coopnav import bus, schemas, topics
 from coopnav.config import ConfigError, Scenario, build_config, load_scenario
 
 CLOCK_KEY = "sim/clock"
-STATUS_PERIOD_NS = 100_000_000  # NodeStatus every 0.1 s of sim time
+# NodeStatus every 0.25 s of sim time: well inside the simulator's lock-step lag bound
+# (1 s), and each status costs a put plus three deliveries (lock-step, supervisor, recorder).
+STATUS_PERIOD_NS = 250_000_000
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,7 @@ class Node:
         self._last_status_ns = -STATUS_PERIOD_NS
         self._token = None
         self._clock_handlers: list[Callable[[Any], None]] = []
+        self._ticks_time: dict[str, bool] = {}  # key -> published by the clock source (its stamp is sim time)
         self._on_stop: list[Callable[[], None]] = []
 
     # ------------------------------------------------------------------ keys
@@ -153,7 +158,8 @@ class Node:
         self._subscribe(keyexpr, handler, raw=True)
 
     def on_clock(self, handler: Callable[[Any], None]) -> None:
-        """handler(clock_msg) after now_ns advanced and due timers fired."""
+        """handler(clock_msg) each time now_ns advances (a clock tick or a later-stamped
+        sample from the simulator), after due timers fired and before that sample is handled."""
         self._clock_handlers.append(handler)
 
     def on_stop(self, fn: Callable[[], None]) -> None:
@@ -226,6 +232,8 @@ class Node:
         keyexpr, handler, raw = self._handlers[index]
         got_type = bus.type_from_encoding(encoding)
         if raw:
+            if self._advances_time(key) and (stamp := schemas.header_stamp_ns(payload)):
+                self._advance(stamp)
             self._guard(keyexpr, handler, key, got_type, payload)
             return
         try:
@@ -249,17 +257,36 @@ class Node:
             self.warn_once(f"malformed:{key}", f"dropping malformed {want} on {key}: {e}")
             return
         if key == CLOCK_KEY:
-            self._on_clock_msg(msg)
+            if msg.sim_time_ns < self.now_ns:
+                self.count("clock_backwards")
+            self._advance(msg.sim_time_ns, msg)
         else:
+            if self._advances_time(key):
+                self._advance(msg.header.stamp_ns)
             self._guard(keyexpr, handler, msg)
 
-    def _on_clock_msg(self, clock) -> None:
-        if clock.sim_time_ns < self.now_ns:
-            self.count("clock_backwards")
-        self.now_ns = max(self.now_ns, clock.sim_time_ns)
+    def _advances_time(self, key: str) -> bool:
+        """Whether samples on `key` come from the clock source (their Header.stamp_ns is its sim time)."""
+        ticks = self._ticks_time.get(key)
+        if ticks is None:
+            try:
+                topic = topics.lookup(key)
+                ticks = topic.publisher == topics.lookup(CLOCK_KEY).publisher and not topic.type.startswith("foxglove.")
+            except KeyError:
+                ticks = False
+            self._ticks_time[key] = ticks
+        return ticks
+
+    def _advance(self, now_ns: int, clock=None) -> None:
+        """Sim time reached now_ns: fire due timers, then the clock handlers (before the sample is handled)."""
+        if now_ns <= self.now_ns:
+            return
+        self.now_ns = now_ns
         self._fire_timers()
-        for h in self._clock_handlers:
-            self._guard("clock", h, clock)
+        if self._clock_handlers:
+            clock = clock if clock is not None else schemas.msgs.Clock(sim_time_ns=self.now_ns)
+            for h in self._clock_handlers:
+                self._guard("clock", h, clock)
 
     def poll(self, timeout: float = 0.0) -> int:
         """Handle queued samples; block up to `timeout` s for the first. Returns how many."""
@@ -267,6 +294,8 @@ class Node:
         try:
             item = self._queue.get(timeout=timeout) if timeout > 0 else self._queue.get_nowait()
         except queue.Empty:
+            if timeout > 0 and not self.spec.clock_source and self.processed_ns > self._last_status_ns:
+                self._maybe_report(force=True)  # idle: report the last progress now, not 0.25 s of sim time later
             return 0
         while True:
             self._dispatch(item)

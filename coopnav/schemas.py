@@ -124,3 +124,37 @@ def decode(full_name: str, payload: bytes):
     """Decode a payload of any topic-table type (coopnav.v1.* or foxglove.*)."""
     cls = foxglove_decoder(full_name) if full_name.startswith("foxglove.") else message_class(full_name)
     return cls.FromString(payload)
+
+
+def _varint(buf: bytes, i: int) -> tuple[int, int]:
+    shift = value = 0
+    while True:
+        b = buf[i]
+        i += 1
+        value |= (b & 0x7F) << shift
+        if not b & 0x80:
+            return value, i
+        shift += 7
+
+
+def header_stamp_ns(payload: bytes) -> int | None:
+    """Header.stamp_ns of a coopnav.v1 message (field 1 = Header, its field 1 = stamp_ns)."""
+    try:
+        if not payload or payload[0] != 0x0A:  # field 1, length-delimited
+            return None
+        length, i = _varint(payload, 1)
+        end = i + length
+        while i < end:
+            tag, i = _varint(payload, i)
+            if tag == 0x08:  # field 1, varint
+                return _varint(payload, i)[0]
+            if tag & 7 == 0:
+                _, i = _varint(payload, i)
+            elif tag & 7 == 2:
+                n, i = _varint(payload, i)
+                i += n
+            else:
+                return None
+    except IndexError:
+        return None
+    return None

@@ -13,8 +13,7 @@ from coopnav import bus, mcaptools
 from coopnav.config import Scenario, StrictModel
 from coopnav.node import Node, ServiceSpec
 from coopnav.recording import iter_records
-from coopnav.schemas import msgs
-from services.recorder.core import header_stamp_ns
+from coopnav.schemas import header_stamp_ns, msgs
 from tests.conftest import ROOT, spawn, stop, wait_alive
 
 CLOCK = ServiceSpec("sim", "sim", StrictModel, clock_source=True)

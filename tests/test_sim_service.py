@@ -84,9 +84,8 @@ def test_sim_process_publishes_sensor_streams_in_lockstep_and_stops_on_sigterm(r
             assert finished_wall is not None, "simulator never finished"
             assert len(clocks) == clocks_at_finish  # idle after the end: no more clock ticks
             assert clocks == sorted(clocks) and clocks[-1] == DURATION_S * 10**9
-            assert (
-                counts["sim/clock"] == counts["sim/truth/uuv"] == counts["sim/truth/usv"] == 50 * DURATION_S
-            )
+            assert counts["sim/truth/uuv"] == counts["sim/truth/usv"] == 50 * DURATION_S  # physics rate
+            assert counts["sim/clock"] == 10 * DURATION_S  # rates.clock_hz
             rates = {"uuv/sensors/ahrs": 20, "uuv/sensors/dvl": 5, "uuv/sensors/depth": 5, "uuv/sensors/gnss": 1,
                      "uuv/sensors/mbes": 5, "usv/sensors/gnss": 5, "usv/sensors/ahrs": 10}  # fmt: skip
             for key, hz in rates.items():

@@ -163,7 +163,8 @@ class SimShell:
         node, core, cfg = self.node, self.core, self.cfg
         stop = node.stop_event
         tf_period = int(round(1e9 / cfg.rates.tf_hz))
-        next_tf, next_status = 0, 1_000_000_000
+        clock_period = int(round(1e9 / cfg.rates.clock_hz))
+        next_tf, next_clock, next_status = 0, clock_period, 1_000_000_000
         self.wall0 = time.perf_counter()
         self.rtf_mark = (self.wall0, 0)
         while not stop.is_set() and core.now_ns < self.duration_ns:
@@ -174,7 +175,9 @@ class SimShell:
             outputs = core.step()
             now = core.now_ns
             node.set_time(now)
-            self.publish_clock(now, paused)
+            if now >= next_clock or now >= self.duration_ns:  # on multiples of the period, and the end
+                next_clock = (now // clock_period + 1) * clock_period
+                self.publish_clock(now, paused)
             for out in outputs:
                 node.publish(out.key, out.msg)
                 if out.key.endswith("/failsafe"):

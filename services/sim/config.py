@@ -102,6 +102,9 @@ class SensorRates(StrictModel):
     usv_ahrs_hz: float = Field(10.0, gt=0)
     usbl_hz: float = Field(1.0, gt=0)
     tf_hz: float = Field(10.0, gt=0)
+    # Consumers also take sim time from every simulator sample's stamp (coopnav/node.py),
+    # so the clock only has to tick for nodes that get nothing else from the simulator.
+    clock_hz: float = Field(10.0, gt=0)
 
 
 class SensorModels(StrictModel):
@@ -137,7 +140,7 @@ class SimConfig(StrictModel):
     duration_s: float = Field(0.0, ge=0)  # 0 = scenario.duration_s
     wait_for: list[str] = Field(default_factory=list)  # node ids alive before the clock starts
     wait_for_timeout_s: float = Field(60.0, gt=0)  # wall time
-    lockstep_max_lag_s: float = Field(0.5, gt=0)
+    lockstep_max_lag_s: float = Field(1.0, gt=0)
     lockstep_every_steps: int = Field(1, ge=1)
     lockstep_exclude: list[str] = Field(default_factory=lambda: ["router"])  # alive nodes never waited for
     command_timeout_s: float = Field(1.0, gt=0)
