@@ -125,6 +125,17 @@ def top_view(run: RunData, path: Path) -> None:
     plt.close(fig)
 
 
+def _finish(fig, axes, path: Path) -> None:
+    """Grid and legend (when something is labelled) on each axis, then save and close."""
+    for a in axes:
+        a.grid(alpha=0.3)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+
+
 def ate_over_time(series: dict[str, ErrorSeries], path: Path) -> None:
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     for name, s in series.items():
@@ -135,14 +146,8 @@ def ate_over_time(series: dict[str, ErrorSeries], path: Path) -> None:
     a1.set_ylabel("keyframe position error (m)")
     a2.set_ylabel("ATE RMSE so far (m)")
     a2.set_xlabel("time (min)")
-    for a in (a1, a2):
-        a.grid(alpha=0.3)
-        if a.get_legend_handles_labels()[0]:
-            a.legend(fontsize=8)
     a1.set_title("Absolute trajectory error over time (final optimised keyframes)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    _finish(fig, (a1, a2), path)
 
 
 def pe_over_distance(series: dict[str, ErrorSeries], path: Path) -> None:
@@ -162,12 +167,7 @@ def pe_over_distance(series: dict[str, ErrorSeries], path: Path) -> None:
     ax.set_xlabel("distance traveled (km)")
     ax.set_ylabel("position error / distance (%)")
     ax.set_title("Percent error at distance traveled")
-    ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    _finish(fig, (ax,), path)
 
 
 def link_timeline(run: RunData, path: Path, window_s: float = 60.0) -> None:
@@ -193,14 +193,8 @@ def link_timeline(run: RunData, path: Path, window_s: float = 60.0) -> None:
     a1.set_ylabel("delivery ratio (x = lost)")
     a2.set_ylabel("delay (s)")
     a2.set_xlabel("time (min)")
-    for a in (a1, a2):
-        a.grid(alpha=0.3)
-        if a.get_legend_handles_labels()[0]:
-            a.legend(fontsize=8)
     a1.set_title("Acoustic link: delivery and delay")
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    _finish(fig, (a1, a2), path)
 
 
 def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[str]:
