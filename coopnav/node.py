@@ -5,8 +5,9 @@ subscriptions) and a `setup(node)` function that builds its pure core and wires
 handlers. `run_service` parses the command line, validates config, opens the one
 Zenoh session, declares liveliness, and runs the loop:
 
-  * every subscription callback only enqueues; handlers run in the main thread,
-    in arrival order, so a handler never races another;
+  * every subscription callback only enqueues (directly on zenoh's receive thread, so
+    samples keep their wire order across keys); handlers run in the main thread, in
+    arrival order, so a handler never races another;
   * time is the simulator's: `sim/clock` (10 Hz) and the stamp of every other message
     the simulator publishes (sensors, truth) advance `node.now_ns`, so a node fed by
     the simulator sees time at its data's resolution without a fast clock; sim-time
@@ -173,7 +174,11 @@ class Node:
         def enqueue(sample, index=index):
             q.put((index, str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes()))
 
-        self._subscribers.append(self.session.declare_subscriber(keyexpr, enqueue))
+        # indirect=False: zenoh-python would otherwise run each subscription's callback on a
+        # thread of its own, and samples of different keys would reach the queue in GIL order,
+        # not wire order. Direct, one publisher's samples (the simulator's) queue in publish order.
+        handler = zenoh.handlers.Callback(enqueue, indirect=False)
+        self._subscribers.append(self.session.declare_subscriber(keyexpr, handler))
 
     # ------------------------------------------------------------------ timers
     def every(self, period_s: float, fn: Callable[[int], None], start_s: float | None = None) -> _Timer:

@@ -97,3 +97,60 @@ def test_publish_fills_header_and_checks_type(router):
     h = got[0].header
     assert (h.stamp_ns, h.sample_ns, h.version, h.seq) == (42_000_000, 41_000_000, 1, 1)
     assert raised
+
+
+def test_simulator_samples_advance_time_between_clock_ticks(router):
+    """A 10 Hz clock, 50 Hz depth samples from the simulator: timers fire at the samples'
+    stamps, before the sample that reached their time is handled; other nodes' stamps do not count."""
+    events: list[tuple[str, int]] = []
+    with bus.open_session(router) as s1, bus.open_session(router) as s2, bus.open_session(router) as s3:
+        sim = Node(CLOCK, s1, StrictModel(), Scenario())
+        other = Node(ServiceSpec("uuv_autopilot", "uuv", StrictModel), s3, StrictModel(), Scenario())
+        nav = Node(NAV, s2, StrictModel(), Scenario(), instance="ins")
+        nav.start()
+        nav.every(0.05, lambda now: events.append(("timer", now)))
+        nav.subscribe("uuv/sensors/depth", lambda m: events.append(("depth", m.header.stamp_ns)))
+        nav.subscribe("uuv/autopilot/status", lambda m: events.append(("status", nav.now_ns)))
+        time.sleep(0.3)
+        other.set_time(10_000_000_000)  # a node's stamp is its own clock: never a time source
+        other.publish("uuv/autopilot/status", msgs.AutopilotStatus())
+        for k in range(1, 11):  # 0.2 s of sim time
+            sim.set_time(k * 20_000_000)
+            if k % 5 == 0:
+                sim.publish("sim/clock", msgs.Clock(sim_time_ns=k * 20_000_000))
+            sim.publish("uuv/sensors/depth", msgs.DepthSample(depth_m=float(k)))
+        drain(nav, lambda: nav.now_ns >= 200_000_000 and len(events) >= 15)
+        nav.close()
+    status_now = [t for kind, t in events if kind == "status"]
+    assert len(status_now) == 1 and status_now[0] <= 200_000_000 and nav.now_ns == 200_000_000
+    depth_times = [t for kind, t in events if kind == "depth"]
+    assert depth_times == [k * 20_000_000 for k in range(1, 11)]
+    timers = [t for kind, t in events if kind == "timer"]
+    assert timers == [60_000_000, 100_000_000, 160_000_000, 200_000_000]  # first sample at/after each due time
+    # each timer fired right before the depth sample that carried its time
+    for t in timers:
+        i = events.index(("timer", t))
+        assert events[i + 1] == ("depth", t)
+
+
+def test_samples_of_different_keys_keep_their_publish_order(router):
+    """One publisher, three keys interleaved in bursts: the node's queue keeps wire order."""
+    seen: list[float] = []
+    keys = ("uuv/sensors/ahrs", "uuv/sensors/depth", "uuv/sensors/dvl")
+    with bus.open_session(router) as s1, bus.open_session(router) as s2:
+        sim = Node(CLOCK, s1, StrictModel(), Scenario())
+        nav = Node(NAV, s2, StrictModel(), Scenario(), instance="ins")
+        nav.subscribe("uuv/sensors/ahrs", lambda m: seen.append(m.header.sample_ns))
+        nav.subscribe("uuv/sensors/depth", lambda m: seen.append(m.header.sample_ns))
+        nav.subscribe("uuv/sensors/dvl", lambda m: seen.append(m.header.sample_ns))
+        time.sleep(0.3)
+        n = 0
+        for _ in range(30):
+            for _ in range(10):
+                for key in keys:
+                    n += 1
+                    cls = {"uuv/sensors/ahrs": msgs.AhrsSample, "uuv/sensors/depth": msgs.DepthSample,
+                           "uuv/sensors/dvl": msgs.DvlSample}[key]  # fmt: skip
+                    sim.publish(key, cls(), sample_ns=n)
+        drain(nav, lambda: len(seen) == n, timeout=10)
+    assert seen == list(range(1, n + 1))
