@@ -11,6 +11,14 @@ repeatable. Two pieces:
   of the two streams on the bus. An auxiliary stream silent for idle_s of data time (the
   trigger stream that far ahead of its last sample, or of the first trigger if it never
   spoke) is not waited for.
+  With `causal=True` nothing is held: a trigger is released as it arrives with the
+  auxiliary samples stamped strictly *before* it. That is the same choice, without the
+  wait, whenever every such sample is sure to have arrived first: the auxiliary stream and
+  the trigger's own inputs come from one publisher (the simulator) and the bus keeps
+  causal order (coopnav/node.py queues in wire order; the router forwards each link in
+  order), so an auxiliary sample published in an earlier step than the data behind the
+  trigger is always queued before the trigger. Samples stamped at the trigger's own time
+  are left for the next trigger: whether they beat it is a race.
 * `CommandGrid` picks the trigger samples that get a command: the first at or after each
   multiple of the control period. `next_due_ns` is the promise sent with each command
   (ThrusterCommand.next_sample_ns): the next command's sample time is at least that.
@@ -38,8 +46,9 @@ class Release:
 
 
 class OrderedInputs:
-    def __init__(self, aux_kinds: tuple[str, ...], idle_s: float = 1.0):
+    def __init__(self, aux_kinds: tuple[str, ...], idle_s: float = 1.0, causal: bool = False):
         self.aux_kinds = tuple(aux_kinds)
+        self.causal = causal
         self.idle_ns = int(round(idle_s * 1e9))
         self._triggers: deque[tuple[int, Any]] = deque()
         self._aux: dict[str, deque[tuple[int, Any]]] = {k: deque() for k in self.aux_kinds}
@@ -73,6 +82,8 @@ class OrderedInputs:
         return self._release()
 
     def _ready(self, t_ns: int) -> bool:
+        if self.causal:
+            return True
         for kind in self.aux_kinds:
             last = self._aux_last.get(kind)
             if last is not None and last >= t_ns:
@@ -90,7 +101,7 @@ class OrderedInputs:
             aux = []
             for kind in self.aux_kinds:
                 q = self._aux[kind]
-                while q and q[0][0] <= t_ns:
+                while q and (q[0][0] < t_ns if self.causal else q[0][0] <= t_ns):
                     ta, a = q.popleft()
                     aux.append((kind, ta, a))
             aux.sort(key=lambda x: x[1])  # stable: equal times keep the aux_kinds order

@@ -21,7 +21,6 @@ from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
 
-from . import ordered_delivery
 from .config import FollowerConfig
 from .core import FollowerCore
 from .mavlink_side import UsvMavlink
@@ -46,7 +45,6 @@ SPEC = ServiceSpec(
 
 
 def setup(node: Node) -> None:
-    ordered_delivery.install(node)  # a raw ping must be handled before later AHRS samples
     cfg: FollowerConfig = node.config
     core = FollowerCore(cfg)
     mav = UsvMavlink(core, tuple(node.scenario.scenario.geodetic_origin), mavlink.load_key(cfg.signing_key), cfg.sysid)

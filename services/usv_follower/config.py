@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from coopnav import mavlink
@@ -33,6 +35,12 @@ class FollowerConfig(StrictModel):
     speed: Gains = Field(default_factory=lambda: Gains(kp=0.3, ki=0.05))
     heading: Gains = Field(default_factory=lambda: Gains(kp=1.5, ki=0.0, kd=2.0))
     control_period_s: float = Field(0.1, gt=0, description="one command per this much AHRS sample time, s")
+    gnss_order: Literal["causal", "wait"] = Field(
+        "causal",
+        description="which GNSS samples go with an AHRS sample: causal = those stamped before it, used as it "
+        "arrives (the bus keeps causal order); wait = those stamped <= it, holding it until a GNSS sample at "
+        "least as late arrives (adds up to one GNSS period to the command latency)",
+    )
     telemetry_period_s: float = Field(0.25, gt=0)
     heartbeat_period_s: float = Field(1.0, gt=0)
     status_period_s: float = Field(1.0, gt=0)

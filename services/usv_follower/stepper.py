@@ -1,7 +1,9 @@
 """Event-driven follower: one thruster command per control period of AHRS sample time.
 
-Each USV AHRS sample is released by `coopnav.pacing.OrderedInputs` once a GNSS sample at
-least as late has arrived, with the GNSS samples up to its time applied first, in order; a
+Each USV AHRS sample is released by `coopnav.pacing.OrderedInputs` with the GNSS samples
+stamped before it applied first, in order, as it arrives (`gnss_order = "causal"`; the bus
+keeps causal order), or with those stamped <= it once a GNSS sample at least as late has
+arrived (`"wait"`); a
 command is computed for the first AHRS sample of each control period and stamped with its
 sample time. USBL fixes come from another process (usv_usbl) with a load-dependent delay,
 so a command at t uses only fixes pinged at or before t - fix_age_s. Normally the fix has
@@ -42,7 +44,7 @@ class FollowerStepper:
     def __init__(self, core: FollowerCore):
         self.core = core
         self.fix_age_ns = int(round(core.cfg.fix_age_s * 1e9))
-        self.inputs = OrderedInputs(("gnss",), idle_s=GNSS_IDLE_S)
+        self.inputs = OrderedInputs(("gnss",), idle_s=GNSS_IDLE_S, causal=core.cfg.gnss_order == "causal")
         self.grid = CommandGrid(core.cfg.control_period_s)
         self.status_grid = CommandGrid(core.cfg.status_period_s)
         self._fixes: deque[tuple[int, Fix]] = deque()

@@ -50,7 +50,7 @@ def setup(node: Node) -> None:
         for k, v in core.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
 
-    stepper = ControlStepper(core)
+    stepper = ControlStepper(core, causal=cfg.dvl_order == "causal")
     for template in SPEC.publishes:  # up front: the first command must not be lost while routes form
         node.declare(template)
 

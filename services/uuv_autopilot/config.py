@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from typing import Literal
 
 from pydantic import Field, field_validator
 
@@ -43,6 +44,12 @@ class AutopilotConfig(StrictModel):
     heading: PidGains = Field(default_factory=lambda: PidGains(kp=2.5, ki=0.02, kd=1.2, i_limit=0.1))
     depth: PidGains = Field(default_factory=lambda: PidGains(kp=0.5, ki=0.02, kd=1.0, i_limit=0.5))
     control_period_s: float = Field(0.1, gt=0, description="one command per this much NavPose sample time, s")
+    dvl_order: Literal["causal", "wait"] = Field(
+        "causal",
+        description="which DVL sample goes with a pose: causal = the latest stamped before it, used as the pose "
+        "arrives (the bus keeps causal order); wait = the latest stamped <= it, holding the pose until a DVL "
+        "sample at least as late arrives (adds up to one DVL period to the command latency)",
+    )
     telemetry_period_s: float = Field(0.25, gt=0, description="ATTITUDE / LOCAL / GLOBAL_POSITION")
     heartbeat_period_s: float = Field(1.0, gt=0, description="HEARTBEAT, SYS_STATUS, MISSION_CURRENT")
     status_period_s: float = Field(1.0, gt=0, description="uuv/autopilot/status")

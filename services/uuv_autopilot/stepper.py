@@ -1,8 +1,9 @@
 """Event-driven control: one thruster command per control period of *navigation* time.
 
 The command for a NavPose is a pure function of the data streams: it is computed when the
-pose is released by `coopnav.pacing.OrderedInputs` (once a DVL sample at least as late has
-arrived), with the latest DVL sample stamped <= the pose's sample time, and is stamped with
+pose is released by `coopnav.pacing.OrderedInputs` with the latest DVL sample stamped before
+the pose's sample time, as it arrives (`causal`; the bus keeps causal order), or with the
+latest stamped <= it once a DVL sample at least as late has arrived; it is stamped with
 that sample time (ThrusterCommand.header.sample_ns) plus the promise of the next command's
 sample time (next_sample_ns). The simulator applies it by its actuation rule
 (services/sim/actuation.py), so the UUV's trajectory does not depend on machine load.
@@ -29,9 +30,9 @@ class Command:
 
 
 class ControlStepper:
-    def __init__(self, core: AutopilotCore, period_s: float | None = None):
+    def __init__(self, core: AutopilotCore, period_s: float | None = None, causal: bool = False):
         self.core = core
-        self.inputs = OrderedInputs(("dvl",), idle_s=DVL_IDLE_S)
+        self.inputs = OrderedInputs(("dvl",), idle_s=DVL_IDLE_S, causal=causal)
         self.grid = CommandGrid(period_s or core.cfg.control_period_s)
         self._dvl: tuple[bool, float] | None = None  # latest released (bottom_lock, altitude_m)
 
