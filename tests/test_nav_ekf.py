@@ -59,10 +59,15 @@ def test_error_within_reported_covariance_and_drift_growth():
     errs = np.array([np.abs(r[1]) for r in rows])
     three_sigma = np.array([r[3] for r in rows])
     assert np.mean(errs[:, :3] <= three_sigma[:, :3]) > 0.97
-    # Heading uncertainty grows with the AHRS yaw drift (unobservable without GNSS).
+    # Heading uncertainty grows (the AHRS offset at alignment is unobservable without GNSS), but the
+    # drift *rate* is learned from AHRS heading minus integrated rate sensor: far below drift x time.
     yaw_sigma = three_sigma[:, 5] / 3
-    assert yaw_sigma[-1] > 5 * yaw_sigma[2]
-    assert yaw_sigma[-1] == pytest.approx(abs(s.yaw_drift_rps) * 240, rel=0.5)
+    assert yaw_sigma[-1] > 3 * yaw_sigma[2]
+    assert yaw_sigma[-1] < 0.5 * abs(s.yaw_drift_rps) * 240
+    e = ins.ekf
+    sd = math.sqrt(e.P[13, 13])
+    assert sd < 0.3 * abs(s.yaw_drift_rps)
+    assert abs(e.d - s.yaw_drift_rps) < 3 * sd
 
 
 def test_alignment_from_gnss_and_ahrs():

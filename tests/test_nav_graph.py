@@ -152,3 +152,26 @@ def test_transponder_factor_is_the_lever_arm_model():
         T_plus = gtsam.Pose3(T).retract(d).matrix()
         numeric[:, i] = (error(T_plus) - error(T)) / eps
     assert np.allclose(A, numeric, atol=1e-5)
+
+
+def test_depth_factor_holds_map_z_and_leaves_xy_free():
+    """Odometry whose z drifts 5 cm/s: relative edges alone carry the drift; unary depth factors at the
+    keyframes (map z only) remove it without pulling x or y."""
+
+    def sinking_odometry(t1: int, t2: int):
+        T = np.linalg.inv(truth(t1)) @ truth(t2)
+        T[:3, 3] += T[:3, :3].T @ np.array([0.0, 0.0, 0.05 * (t2 - t1) / S])  # map-z drift
+        dt = (t2 - t1) / S
+        return T, np.diag([1e-8 * dt] * 3 + [1e-3 * dt] * 3)
+
+    graphs = {}
+    for on in (False, True):
+        g = PoseGraph(GraphConfig(depth_factor=on), RegistrationConfig(), LEVER)
+        g.initialize(0, truth(0), np.diag([1e-8] * 3 + [1e-4] * 3))
+        for k in range(1, 4):
+            g.add_keyframe(k, k * 60 * S, sinking_odometry, depth=(float(truth(k * 60 * S)[2, 3]), 0.05))
+        graphs[on] = g
+    err = {on: g.pose(X(3))[:3, 3] - truth(180 * S)[:3, 3] for on, g in graphs.items()}
+    assert abs(err[False][2]) > 8.0  # 9 m of accumulated z drift without the factor
+    assert abs(err[True][2]) < 0.2  # the 0.05 m factor against 0.24 m edges that pull 3 m each
+    np.testing.assert_allclose(err[True][:2], err[False][:2], atol=0.05)  # x, y untouched

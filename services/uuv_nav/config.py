@@ -21,7 +21,8 @@ class EkfConfig(StrictModel):
     velocity_random_walk: float = Field(0.03, gt=0, description="unmodelled acceleration with the accelerometer, m/s^2/sqrt(Hz)")
     velocity_random_walk_no_accel: float = Field(0.2, gt=0, description="body-velocity process noise without it, m/s^2/sqrt(Hz)")
     attitude_random_walk: float = Field(
-        5e-3, gt=0, description="attitude process noise, rad/sqrt(s): the AHRS, not gyro integration, is the attitude reference"
+        1e-4, gt=0, description="attitude process noise beyond rate-sensor integration, rad/sqrt(s): small, so the AHRS "
+        "yaw drift is observable as AHRS heading minus integrated rate (5e-3 hid it: low-cost INS ATE 14.6 m -> 3.6 m)"
     )
     angular_rate_random_walk: float = Field(0.05, gt=0, description="angular-rate process noise, rad/s^2/sqrt(Hz)")
     dvl_loss_velocity_random_walk: float = Field(
@@ -40,6 +41,20 @@ class EkfConfig(StrictModel):
     initial_position_std_m: float = Field(10.0, gt=0, description="position 1-sigma when aligned without GNSS, m")
     initial_velocity_std_mps: float = Field(0.5, gt=0)
     history_s: float = Field(180.0, gt=10, description="INS pose history kept for late fixes and MBES, s")
+
+
+class OdometryConfig(StrictModel):
+    """The relative motion the pose graph's INS edges and the submaps use (odometry.py)."""
+
+    source: Literal["auto", "dead_reckoning", "ekf"] = Field(
+        "auto", description="EKF velocity and attitude integrated, or differences of EKF poses (clone covariance); "
+        "auto: ekf for method ins (its keyframes are the filter's own poses), dead_reckoning otherwise"
+    )
+    velocity_correlation_s: float = Field(0.25, gt=0, description="time scale of the filtered velocity error, s")
+    drift_horizon_s: float | None = Field(
+        None, gt=0, description="yaw-drift-rate uncertainty spread over this interval, s (None: the submap duration)"
+    )
+    rotation_noise_scale: float = Field(1.0, gt=0, description="scales the rate sensor's angle random walk")
 
 
 class SubmapConfig(StrictModel):
@@ -82,6 +97,8 @@ class GraphConfig(StrictModel):
     ins_info_rotation: float = Field(1.0, gt=0, description="Table 2 (low-cost; high-cost 10): constant mode, 1/rad^2")
     min_ins_translation_std_m: float = Field(1e-3, gt=0, description="floor of the INS edge std, m")
     min_ins_rotation_std_rad: float = Field(1e-5, gt=0)
+    depth_factor: bool = Field(True, description="unary map-z factor at each keyframe from the EKF's depth estimate")
+    min_depth_std_m: float = Field(0.02, gt=0, description="floor of that factor's 1-sigma, m")
     usbl_information: Literal["fix", "constant"] = "fix"
     usbl_info_translation: float = Field(5.0, gt=0, description="Table 2: USBL info (constant mode), 1/m^2")
     usbl_gate_chi2: float = Field(16.27, gt=0, description="Mahalanobis gate of a fix (chi2 3 dof, 99.9 %)")
@@ -99,6 +116,7 @@ class NavConfig(StrictModel):
     method: Literal["ins", "terrain", "coop"] = "coop"
     sensor_profile: str = Field("", description="profile the EKF believes; '' = the scenario's")
     ekf: EkfConfig = Field(default_factory=EkfConfig)
+    odometry: OdometryConfig = Field(default_factory=OdometryConfig)
     submap: SubmapConfig = Field(default_factory=SubmapConfig)
     registration: RegistrationConfig = Field(default_factory=RegistrationConfig)
     graph: GraphConfig = Field(default_factory=GraphConfig)
@@ -118,6 +136,11 @@ class NavConfig(StrictModel):
             v = getattr(meta, "sensor_profile", "high-cost")
         profile(v)  # unknown names fail validation here
         return v
+
+    def odometry_source(self) -> str:
+        if self.odometry.source != "auto":
+            return self.odometry.source
+        return "ekf" if self.method == "ins" else "dead_reckoning"
 
     def yaw_drift_rps(self) -> float:
         if self.ekf.yaw_drift_rps is not None:

@@ -207,7 +207,8 @@ class NavCore:
         t, T_ins = self.ins.keyframe()
         self.keyframes.append(KeyframeInfo(k, t, T_ins))
         sm = self.builder.close(k, t, T_ins)
-        g.add_keyframe(k, t, self.ins.history.relative)
+        e = self.ins.ekf
+        g.add_keyframe(k, t, self.ins.history.relative, depth=(float(e.p[2]), float(np.sqrt(e.P[2, 2]))))
         self._next_keyframe_ns = t + int(self.cfg.submap.assemble_duration_s * 1e9)
         if sm.num_points >= self.cfg.submap.min_points:
             self.submaps[k] = sm

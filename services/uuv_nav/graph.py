@@ -7,7 +7,9 @@ edge joining them is removed and replaced by two edges through a new node U(m) a
 fix time (late and out-of-order fixes included); a fix within usbl_node_merge_s of a
 node attaches to it.  USBL factors constrain the *transponder* position
 R * r_transponder + t (a lever-arm factor, gtsam.GPSFactorArm), with the fix's own 3x3 covariance.
-Loop closures are robust (Cauchy/Huber) between-factors.
+Loop closures are robust (Cauchy/Huber) between-factors.  Each keyframe also gets a unary
+depth factor (map z only, from the EKF's depth-sensor-aided estimate): the depth sensor is an
+absolute measurement, which relative INS edges alone would turn into a random walk.
 Pose3 noise is ordered rotation (rad) first, then translation (m).
 """
 
@@ -149,11 +151,16 @@ class PoseGraph:
         for e, i in zip(edges, indices[offset : offset + len(edges)], strict=True):
             self.edge_index[e] = i
 
-    def add_keyframe(self, k: int, t_ns: int, odo: Odometry) -> None:
-        """X(k) after the latest node, joined by the INS motion since it."""
+    def add_keyframe(self, k: int, t_ns: int, odo: Odometry, depth: tuple[float, float] | None = None) -> None:
+        """X(k) after the latest node, joined by the INS motion since it; depth = (map z, 1-sigma) of the
+        body origin from the EKF: a unary factor on z alone (x, y free)."""
         g, v, edges = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
         ka, ta = self.keys[-1], self.times[-1]
         T = self._chain(g, edges, ka, X(k), ta, t_ns, odo)
+        if depth is not None and self.cfg.depth_factor:
+            z_m, std_m = depth
+            only_z = gtsam.noiseModel.Diagonal.Precisions(np.array([0.0, 0.0, 1.0 / max(std_m, self.cfg.min_depth_std_m) ** 2]))
+            g.add(gtsam.GPSFactor(X(k), gtsam.Point3(0.0, 0.0, z_m), only_z))
         v.insert(X(k), _pose3(self.pose(ka) @ T))
         self._commit_edges(edges, self._update(g, v))
         self.times.append(t_ns)

@@ -18,6 +18,7 @@ from coopnav.geometry import quat_to_rot, vec
 from .config import NavConfig
 from .ekf import InsEkf
 from .history import PoseHistory
+from .odometry import DeadReckoning
 
 
 def sample_ns(msg) -> int:
@@ -42,6 +43,13 @@ class InsFrontEnd:
         self.defer_covariance = defer_covariance
         self.ekf = InsEkf(cfg.ekf, cfg.geometry, cfg.yaw_drift_rps())
         self.history = PoseHistory()
+        o = cfg.odometry
+        self.dr = (DeadReckoning(o.velocity_correlation_s, o.drift_horizon_s or cfg.submap.assemble_duration_s,
+                                 o.rotation_noise_scale) if cfg.odometry_source() == "dead_reckoning" else None)
+        self._gyro_var = cfg.ekf.min_angular_velocity_std_rps**2
+        self._t_last_ahrs: int | None = None
+        self._dt_ahrs_s = 0.05
+        self._gnss_anchor = False
         self.counters: Counter[str] = Counter()
         self._last_ahrs: tuple[np.ndarray, float] | None = None
         self._last_depth: float | None = None
@@ -82,6 +90,10 @@ class InsFrontEnd:
         nq = math.sqrt(nq2)
         R_s = quat_to_rot((qw / nq, qx / nq, qy / nq, qz / nq))
         self._last_ahrs = (R_s, msg.orientation_std_rad)
+        self._gyro_var = max(msg.angular_velocity_std, self.cfg.ekf.min_angular_velocity_std_rps) ** 2
+        if self._t_last_ahrs is not None and t > self._t_last_ahrs:
+            self._dt_ahrs_s = min((t - self._t_last_ahrs) * 1e-9, 1.0)  # the rate sensor's sample interval
+        self._t_last_ahrs = t
         if not self.ekf.aligned:
             self._try_align_without_gnss(t)
             return False
@@ -132,8 +144,11 @@ class InsFrontEnd:
         if not self.ekf.aligned:
             self._align(t, pos[:2], msg.horizontal_std_m)
             return
-        if self._advance(t, "gnss") and not self.ekf.update_gnss(pos[:2], msg.horizontal_std_m):
-            self.counters["outlier:gnss"] += 1
+        if self._advance(t, "gnss"):
+            if self.ekf.update_gnss(pos[:2], msg.horizontal_std_m):
+                self._gnss_anchor = True  # surfaced: the dead reckoning re-anchors to the GNSS-aided position
+            else:
+                self.counters["outlier:gnss"] += 1
 
     # ------------------------------------------------------------------ alignment
     def _align(self, t_ns: int, antenna_xy: np.ndarray | None, std_xy: float) -> None:
@@ -153,6 +168,8 @@ class InsFrontEnd:
         e.align(t_ns, R_b, p, pos_std, max(att_std, self.cfg.ekf.min_orientation_std_rad))
         self.counters["aligned_with_gnss" if antenna_xy is not None else "aligned_without_gnss"] += 1
         self.history.start_epoch(t_ns, e.pose())
+        if self.dr is not None:
+            self.dr.reset(e.pose(), t_ns, e.R @ e.v)
 
     def _try_align_without_gnss(self, t_ns: int) -> None:
         if self._first_ns is None:
@@ -163,14 +180,26 @@ class InsFrontEnd:
     # ------------------------------------------------------------------ keyframes
     def _record(self) -> None:
         e = self.ekf
-        S = e.relative_covariance_deferred() if self.defer_covariance else e.relative_covariance_since_clone()
-        self.history.record(e.t_ns, e.pose(), S, copy=False)
+        if self.dr is not None:
+            anchor = e.p.copy() if self._gnss_anchor else None
+            self._gnss_anchor = False
+            T = self.dr.step(e.t_ns, e.R, e.v, np.diag(e.P)[6:9], self._gyro_var, self._dt_ahrs_s, float(e.P[13, 13]),
+                             anchor)
+            self.history.record(e.t_ns, T, self.dr.S, copy=False)  # both are rebound, never modified
+        else:
+            S = e.relative_covariance_deferred() if self.defer_covariance else e.relative_covariance_since_clone()
+            self.history.record(e.t_ns, e.pose(), S, copy=False)
         self.history.prune(self.ekf.t_ns - int(self.cfg.ekf.history_s * 1e9))
 
     def keyframe(self) -> tuple[int, np.ndarray]:
         """Clone the pose now (a keyframe); returns (time, INS pose)."""
         self._record()
         self.ekf.reset_clone()
-        t, T = self.ekf.t_ns, self.ekf.pose()
+        t = self.ekf.t_ns
+        if self.dr is not None:
+            T = self.dr.T.copy()
+            self.dr.restart_epoch()
+        else:
+            T = self.ekf.pose()
         self.history.start_epoch(t, T)
         return t, T

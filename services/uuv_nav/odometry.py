@@ -1,0 +1,75 @@
+"""Dead-reckoning odometry for the pose graph: the EKF's velocity and attitude integrated.
+
+Why not the EKF pose itself: every AHRS update moves the EKF position through its
+position-heading correlation (centimetres per update at 20 Hz on the low-cost profile), so
+differences of filtered positions carry ~0.1 m of lateral noise per second, far beyond the
+filter's own relative covariance.  Integrating the (smooth) filtered body velocity with the
+filtered attitude,
+
+    p_dr(k+1) = p_dr(k) + (R_k v_k + R_k+1 v_k+1) dt / 2,   R_dr = R_ekf,
+
+has centimetre relative error over tens of seconds.  Its covariance is propagated with
+independent increments, so the motion between any two times within an epoch is exact for
+PoseHistory.relative and splitting an INS edge at a USBL fix time loses nothing:
+
+    Sigma(k+1) = Ad(dT^-1) Sigma(k) Ad(dT^-1)^T + Q(dt),   dT = T_dr(k)^-1 T_dr(k+1),
+    Q = diag(q_rot dt (+ yaw-drift part), q_vel dt),  right perturbation [phi, rho] (body),
+
+with q_rot = gyro_std^2 * dt_ahrs (angle random walk of the rate sensor: an upper bound
+on the AHRS-aided attitude's relative error), the yaw-drift part sigma_d^2 * horizon (the
+EKF's remaining AHRS drift-rate uncertainty: an error that grows linearly with time, spread
+over one keyframe interval), and q_vel = var(v_ekf) * velocity_correlation_s (the filtered
+velocity error is white on the DVL time scale).  At a GNSS update (surfaced) the position
+re-anchors to the EKF's, which is then absolute.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .lie import adjoint_inv, inv, pose
+
+
+class DeadReckoning:
+    def __init__(self, velocity_correlation_s: float, drift_horizon_s: float, rotation_noise_scale: float = 1.0):
+        self.velocity_correlation_s = velocity_correlation_s
+        self.drift_horizon_s = drift_horizon_s
+        self.rotation_noise_scale = rotation_noise_scale
+        self.T: np.ndarray | None = None  # current dead-reckoned pose (map)
+        self.S = np.zeros((6, 6))  # covariance of T_epoch^-1 T since the last reset
+        self._R_v: np.ndarray | None = None  # R v of the previous step (map-frame velocity)
+        self._t_ns = 0
+
+    def reset(self, T: np.ndarray, t_ns: int, R_v: np.ndarray) -> None:
+        self.T, self._t_ns, self._R_v = T.copy(), t_ns, R_v
+        self.S = np.zeros((6, 6))
+
+    def restart_epoch(self) -> None:
+        """A keyframe: the relative covariance restarts at zero (the pose carries on)."""
+        self.S = np.zeros((6, 6))
+
+    def step(self, t_ns: int, R: np.ndarray, v: np.ndarray, var_v: np.ndarray, gyro_var: float, dt_gyro_s: float,
+             drift_var: float, anchor: np.ndarray | None = None) -> np.ndarray:
+        """Advance to t_ns with the filter's attitude R, body velocity v (variances var_v); returns T_dr."""
+        R_v = R @ v
+        if self.T is None:
+            self.reset(pose(R, anchor if anchor is not None else np.zeros(3)), t_ns, R_v)
+            return self.T
+        dt = (t_ns - self._t_ns) * 1e-9
+        if dt <= 0:
+            return self.T
+        p = self.T[:3, 3] + 0.5 * (self._R_v + R_v) * dt if anchor is None else anchor
+        T_new = pose(R, p)
+        dT = inv(self.T) @ T_new
+        A = adjoint_inv(dT)
+        q = np.empty(6)
+        q[0:3] = self.rotation_noise_scale * gyro_var * dt_gyro_s * dt
+        q[3:6] = var_v * self.velocity_correlation_s * dt
+        S = A @ self.S @ A.T
+        S[np.diag_indices(6)] += q
+        if drift_var > 0:  # yaw about map z, expressed in the body frame
+            e = R[2]
+            S[0:3, 0:3] += np.outer(e, e) * (drift_var * self.drift_horizon_s * dt)
+        self.S = 0.5 * (S + S.T)
+        self.T, self._R_v, self._t_ns = T_new, R_v, t_ns
+        return self.T
