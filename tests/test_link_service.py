@@ -194,3 +194,47 @@ def test_usbl_fix_reaches_the_uuv_through_the_link(router, tmp_path):
                 p.send_signal(signal.SIGTERM)
             for p in procs:
                 assert p.wait(timeout=3) == 0
+
+
+def test_a_late_packet_starts_at_its_tx_time_once_the_sender_horizon_passes_it(router, tmp_path):
+    """The link's clock is at 3 s when a USBL fix made from data at 1 s arrives (a slow sender):
+    it is held until usv_usbl's status says it has processed past 1 s, then transmitted from 1 s."""
+    scenario = tmp_path / "link-test.toml"
+    scenario.write_text(SCENARIO)
+    env = dict(os.environ, COOPNAV_ROUTER=router)
+    got: queue.Queue = queue.Queue()
+    with bus.open_session(router) as session:
+        alive = queue.Queue()
+        session.liveliness().declare_subscriber("sys/alive/acoustic_link", lambda s: alive.put(s.kind), history=True)
+        for key in ("uuv/link/rx", "link/transmissions"):
+            session.declare_subscriber(key, lambda s: got.put((str(s.key_expr), s.payload.to_bytes())))
+        proc = subprocess.Popen([sys.executable, "-m", "services.acoustic_link", "--scenario", str(scenario)], env=env)
+        try:
+            alive.get(timeout=20)
+            time.sleep(0.3)
+            put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=S // 2), S // 2)
+            for k in range(1, 151):  # truth (and so the link's clock) up to 3 s; the range stays 200 m
+                t = k * 20_000_000
+                put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0), t)
+                put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0), t)
+            pkt = msgs.AcousticPacket(seq=7, source="usv", kind="usbl_fix", payload=bytes(30), tx_ns=S)
+            put(session, "usv/link/tx", pkt, S)
+            time.sleep(0.5)
+            assert got.empty(), "transmitted before the sender's horizon reached its tx time"
+            put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=2 * S), 2 * S)
+            expected_rx = S + round((200.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
+            seen = {}
+            deadline = time.monotonic() + 5
+            while len(seen) < 2 and time.monotonic() < deadline:
+                key, data = got.get(timeout=5)
+                seen[key] = data
+            rec = schemas.decode("coopnav.v1.LinkTransmission", seen["link/transmissions"])
+            assert rec.tx_ns == S and rec.rx_ns == expected_rx and rec.fate == "delivered"
+            rx = schemas.decode("coopnav.v1.AcousticPacket", seen["uuv/link/rx"])
+            assert rx.header.stamp_ns == expected_rx and rx.tx_ns == S
+            proc.send_signal(signal.SIGTERM)
+            assert proc.wait(timeout=5) == 0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()

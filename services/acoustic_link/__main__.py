@@ -3,24 +3,33 @@
 Subscribes each side's tx key, delivers on the other side's rx key after the
 link model (core.py, params.py) or a scripted fake (fake.py), all on sim time;
 publishes every transmission's fate on link/transmissions. A sim-side service:
-it reads ground truth (sim/truth/uuv, sim/truth/usv) for the vehicles' range.
+it reads ground truth (sim/truth/uuv, sim/truth/usv) for the vehicles' range. The model
+runs only as far as every sender's packets are in (horizon.py: the senders' NodeStatus),
+so each transmission starts at its own tx_ns whatever the machine load.
 """
 
 from __future__ import annotations
 
+import bisect
+import heapq
+import itertools
 import sys
+from collections import deque
 
 import numpy as np
 
-from coopnav import geometry, schemas
+from coopnav import geometry, schemas, topics
 from coopnav.node import Node, ServiceSpec, run_service
 from services.acoustic_link.config import AcousticLinkConfig
 from services.acoustic_link.core import Delivery, LinkCore, Packet, Record
 from services.acoustic_link.fake import FakeLink
+from services.acoustic_link.horizon import SenderHorizon
 
 TX_KEYS = {"usv/link/tx": "usv_to_uuv", "uuv/link/tx": "uuv_to_usv"}
+DIRECTION_ORDER = {"usv_to_uuv": 0, "uuv_to_usv": 1}  # equal tx times: a fixed order
 RX_KEYS = {"usv_to_uuv": "uuv/link/rx", "uuv_to_usv": "usv/link/rx"}
 MAX_TX_AHEAD_NS = 1_000_000_000
+TRUTH_HISTORY_NS = 10_000_000_000  # truth kept for range_at: the model runs < 3 s behind now
 TRUTH_KEYS = {"sim/truth/uuv": "uuv", "sim/truth/usv": "usv"}
 
 SPEC = ServiceSpec(
@@ -28,7 +37,7 @@ SPEC = ServiceSpec(
     side="link",
     config=AcousticLinkConfig,
     publishes=("uuv/link/rx", "usv/link/rx", "link/transmissions"),
-    subscribes=("uuv/link/tx", "usv/link/tx", "sim/truth/uuv", "sim/truth/usv"),
+    subscribes=("uuv/link/tx", "usv/link/tx", "sim/truth/uuv", "sim/truth/usv", "sys/status/{node}"),
     description=__doc__,
 )
 
@@ -37,24 +46,39 @@ class LinkService:
     def __init__(self, node: Node):
         self.node = node
         cfg: AcousticLinkConfig = node.config
-        self.positions: dict[str, np.ndarray] = {}
+        self.positions: dict[str, deque[tuple[int, np.ndarray]]] = {}  # vehicle -> (stamp, position)
+        self.senders = {topics.lookup(key).publisher: key for key in TX_KEYS}  # node id -> its tx key
+        self.horizon = SenderHorizon(tuple(self.senders))
+        self.pending: list = []  # packets not yet inside the horizon: ((tx_ns, direction, arrival), direction, Packet)
+        self._arrivals = itertools.count()
         if cfg.fake_script:
             self.link = FakeLink(cfg.fake_script, cfg.max_payload_bytes, self.range_at)
         else:
             self.link = LinkCore(cfg.params(), node.scenario.scenario.seed, self.range_at)
 
     def range_at(self, t_ns: int) -> float | None:
-        """Slant range between the vehicle body origins (latest truth)."""
-        if len(self.positions) < 2:
+        """Slant range between the vehicle body origins at t_ns (truth at or just before it)."""
+        at = [self._position_at(v, t_ns) for v in ("uuv", "usv")]
+        if at[0] is None or at[1] is None:
             return None
-        return float(np.linalg.norm(self.positions["uuv"] - self.positions["usv"]))
+        return float(np.linalg.norm(at[0] - at[1]))
+
+    def _position_at(self, vehicle: str, t_ns: int) -> np.ndarray | None:
+        history = self.positions.get(vehicle)
+        if not history:
+            return None
+        i = bisect.bisect_right(history, t_ns, key=lambda e: e[0])  # the model runs behind the newest truth
+        return history[max(i - 1, 0)][1]
 
     def on_truth(self, vehicle: str, msg) -> None:
         p = geometry.vec(msg.pose.position)
-        if np.all(np.isfinite(p)):
-            self.positions[vehicle] = p
-        else:
+        if not np.all(np.isfinite(p)):
             self.node.count("truth_not_finite")
+            return
+        history = self.positions.setdefault(vehicle, deque())
+        history.append((msg.header.stamp_ns, p))
+        while history[0][0] < msg.header.stamp_ns - TRUTH_HISTORY_NS:
+            history.popleft()
 
     def on_tx(self, direction: str, msg) -> None:
         now = self.node.now_ns
@@ -64,17 +88,31 @@ class LinkService:
         if handed > now + MAX_TX_AHEAD_NS:
             self.node.count("tx_stamp_ahead")
             handed = now
-        self.link.submit(direction, Packet(msg.seq, msg.kind, len(msg.payload), handed, payload=msg))
+        if handed < self.link.time_ns:
+            self.node.count("tx_behind_model")  # will start at the model time (a sender broke the contract)
+        order = (handed, DIRECTION_ORDER[direction], next(self._arrivals))
+        heapq.heappush(self.pending, (order, direction, Packet(msg.seq, msg.kind, len(msg.payload), handed, payload=msg)))
         self.flush(now)
 
+    def on_status(self, msg) -> None:
+        self.horizon.report(msg.node, msg.processed_ns)
+        self.flush(self.node.now_ns)
+
     def flush(self, now_ns: int) -> None:
-        deliveries, records = self.link.advance(now_ns)
+        """Hand the model every packet up to the senders' horizon, in tx order, and run it there."""
+        limit = self.horizon.limit(now_ns)
+        while self.pending and self.pending[0][0][0] <= limit:
+            _, direction, packet = heapq.heappop(self.pending)
+            self.link.submit(direction, packet)
+        deliveries, records = self.link.advance(limit)
         for d in deliveries:
             self._deliver(d)
         for r in records:
             self.node.publish("link/transmissions", self._transmission(r))
         for name, value in self.link.counters.items():
             self.node.counters[f"link:{name}"] = value
+        if self.horizon.stale_skips:
+            self.node.counters["sender_stale"] = self.horizon.stale_skips
 
     def _deliver(self, d: Delivery) -> None:
         src = d.packet.payload
@@ -114,6 +152,8 @@ def setup(node: Node) -> LinkService:
         node.subscribe(key, lambda m, v=vehicle: svc.on_truth(v, m))
     for key, direction in TX_KEYS.items():
         node.subscribe(key, lambda m, d=direction: svc.on_tx(d, m))
+    for sender in svc.senders:
+        node.subscribe(f"sys/status/{sender}", svc.on_status)
     node.on_clock(lambda clock: svc.flush(node.now_ns))
     mode = (
         f"fake script {node.config.fake_script}"

@@ -1,0 +1,42 @@
+"""How far the link model may run: the sim time up to which every sender's packets are in.
+
+A sender (the one publisher of a tx key) stamps each packet with the data time it was made
+from (`tx_ns`) and reports in `sys/status/<sender>` the sim time it has fully processed. Both
+leave the sender's one session, and the bus keeps their order: once a status says P, every
+packet the sender made from data up to P has arrived, and any later one is stamped at or
+after P. Running the model only up to min(now, P of every live sender) therefore starts each
+transmission at its own tx_ns, whatever the machine load; running it to `now` would start a
+packet that came late at its arrival instead, adding the sender's processing lag to the
+acoustic delay. The price is that deliveries leave up to one status period (0.25 s of sim
+time) after their rx time; they are stamped with it exactly.
+
+A sender that has not reported yet, or whose progress is more than `stale_s` behind `now`
+(gone or restarting: the lock-step keeps a live one within about 1 s), is not waited for.
+"""
+
+from __future__ import annotations
+
+
+class SenderHorizon:
+    def __init__(self, senders: tuple[str, ...], stale_s: float = 3.0):
+        self.senders = tuple(senders)
+        self.stale_ns = int(round(stale_s * 1e9))
+        self.processed: dict[str, int] = {}
+        self.stale_skips = 0  # limit() calls that passed over a stale sender
+
+    def report(self, sender: str, processed_ns: int) -> None:
+        if sender in self.senders:
+            self.processed[sender] = max(self.processed.get(sender, 0), int(processed_ns))
+
+    def limit(self, now_ns: int) -> int:
+        """The sim time the model may run to."""
+        limit = now_ns
+        for sender in self.senders:
+            p = self.processed.get(sender)
+            if p is None:
+                continue
+            if now_ns - p > self.stale_ns:
+                self.stale_skips += 1
+                continue
+            limit = min(limit, p)
+        return limit
