@@ -9,7 +9,8 @@ compared with sim/truth/uuv at the keyframe times (RMSE, no alignment: coopnav.a
 The node config of each method is the `[nodes.uuv_nav-<method>.config]` block of the scenario:
 from deploy/scenarios/<name>.toml in this checkout (--config deploy, default: scenario edits take
 effect) or from the recording's own scenario text (--config recording); --set overrides are applied
-on top, to every method.  Prints one markdown row per (recording, method); --json writes the same numbers.
+on top, to every method.  --link-delay/--link-loss degrade the recorded link deliveries (each
+message later by a constant, a seeded fraction dropped) to check robustness without re-simulating.  Prints one markdown row per (recording, method); --json writes the same numbers.
 """
 
 from __future__ import annotations
@@ -52,6 +53,25 @@ def load_inputs(path: str) -> tuple[list, np.ndarray, np.ndarray]:
     t = np.array(t_gt)
     order = np.argsort(t, kind="stable")
     return records, t[order], np.array(p_gt)[order]
+
+
+def degrade_link(records: list, delay_s: float, loss: float, seed: int) -> list:
+    """Deliver each link message delay_s later (stamp and log time) and drop a seeded fraction `loss` of them."""
+    if delay_s <= 0 and loss <= 0:
+        return records
+    rng = np.random.default_rng(seed)
+    out = []
+    for kind, msg, t in records:
+        if kind == "link":
+            if rng.random() < loss:
+                continue
+            m = type(msg)()
+            m.CopyFrom(msg)
+            m.header.stamp_ns += int(delay_s * 1e9)
+            msg, t = m, t + int(delay_s * 1e9)
+        out.append((kind, msg, t))
+    out.sort(key=lambda r: r[2])  # stable: same-time inputs keep their recorded order
+    return out
 
 
 def scenario_of(path: str, source: str) -> tuple[ScenarioMeta, dict[str, dict]]:
@@ -129,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--until", type=float, default=None, help="only the first N seconds of each recording")
     ap.add_argument("--json", default="", help="write the results (per recording and method) here")
     ap.add_argument("--errors", action="store_true", help="also print each keyframe's error (m)")
+    ap.add_argument("--link-delay", type=float, default=0.0, help="deliver every uuv/link/rx message this much later, s")
+    ap.add_argument("--link-loss", type=float, default=0.0, help="drop this fraction of uuv/link/rx messages (seeded)")
+    ap.add_argument("--link-seed", type=int, default=1, help="seed of the dropped-message draw")
     a = ap.parse_args(argv)
     results = []
     print("| recording | method | ATE RMSE m | final m | max m | KF | loops acc / tried | USBL used / gated | CPU s |")
@@ -136,13 +159,14 @@ def main(argv: list[str] | None = None) -> int:
     for rec in a.recordings:
         path = str(Path(rec) / "run.mcap") if Path(rec).is_dir() else rec
         records, t_gt, p_gt = load_inputs(path)
+        records = degrade_link(records, a.link_delay, a.link_loss, a.link_seed)
         meta, nodes = scenario_of(path, a.config)
         for method in a.methods.split(","):
             cfg = nav_config(meta, nodes, method.strip(), a.overrides)
             core, t, p, cpu = run_method(records, cfg, a.until)
             s = score(t, p, t_gt, p_gt) | summary(core)
             s |= {"recording": path, "scenario": meta.name, "seed": meta.seed, "method": method, "cpu_s": cpu,
-                  "overrides": a.overrides}
+                  "overrides": a.overrides, "link_delay_s": a.link_delay, "link_loss": a.link_loss}
             results.append(s)
             tried = sum(s["loops"].values())
             print(f"| {meta.name} s{meta.seed} | {method} | {s['ate_rmse_m']:.3f} | {s['final_m']:.2f} | {s['max_m']:.2f} "
