@@ -175,3 +175,48 @@ def test_depth_factor_holds_map_z_and_leaves_xy_free():
     assert abs(err[False][2]) > 8.0  # 9 m of accumulated z drift without the factor
     assert abs(err[True][2]) < 0.2  # the 0.05 m factor against 0.24 m edges that pull 3 m each
     np.testing.assert_allclose(err[True][:2], err[False][:2], atol=0.05)  # x, y untouched
+
+
+def _sqrt_info(diag_and_upper: list[list[float]]) -> np.ndarray:
+    R = np.array(diag_and_upper, dtype=float)
+    return R.T @ R
+
+
+# Upper-triangular square-root information of the first INS edges of a real run (paper-high
+# on the r0c0 seafloor): the dive without bottom lock (translation std ~120 m and ~14 m), then
+# a DVL-aided leg (1-2 cm) with strong rotation-translation coupling.
+DIVE_EDGES = [
+    ([[7793.5, 0.2965, 1.803, -7.8e-07, -9.5e-07, 0.01094], [0, 7795.6, -0.2203, -6.5e-06, -8.2e-06, 0.09111],
+      [0, 0, 1216.2, -5.1e-08, -5.0e-07, 1.3e-06], [0, 0, 0, 0.008416, 2.0e-05, -0.2222],
+      [0, 0, 0, 0, 0.008421, -0.2811], [0, 0, 0, 0, 0, 5.108]], (40.77, 40.98, 10.49), 0.9097),
+    ([[8606.6, -0.7797, 1.150, 3.8e-06, 3.4e-06, -0.03834], [0, 8610.3, -1.694, -3.6e-05, -3.7e-06, 0.3259],
+      [0, 0, 1318.8, -6.7e-06, -1.1e-04, 3.3e-04], [0, 0, 0, 0.06955, 2.2e-06, -0.1985],
+      [0, 0, 0, 0, 0.06954, -0.02263], [0, 0, 0, 0, 0, 11.74]], (41.30, -38.16, 11.86), -0.9144),
+    ([[8612.3, -3.895, -81.95, 1.7e-04, 2.656, -0.1806], [0, 8782.2, -3.027, -2.618, -8.7e-05, 15.58],
+      [0, 0, 2640.2, 0.8708, -62.45, -0.01081], [0, 0, 0, 76.71, 0.7708, 1.516],
+      [0, 0, 0, 0, 39.60, -0.01184], [0, 0, 0, 0, 0, 78.32]], (60.05, 0.426, 11.97), -0.00414),
+]
+
+
+def test_ill_conditioned_dive_edges_stay_solvable():
+    """Edges whose information spans ~1e8 (no bottom lock, then DVL-aided): iSAM2 with Cholesky
+    raised IndeterminateSystem on them in a real run; the default (QR) solves and keeps the chain."""
+    S0 = np.diag([1.7e-4**2] * 2 + [2.3e-4**2] + [0.047**2] * 2 + [0.2**2])
+    results = {}
+    for factorization in ("CHOLESKY", "QR"):
+        g = PoseGraph(GraphConfig(factorization=factorization), RegistrationConfig(), np.zeros(3))
+        g.initialize(0, pose(np.eye(3), [0.0, 0.0, 0.04]), S0)
+        try:
+            for k, (R, t, yaw) in enumerate(DIVE_EDGES, start=1):
+                T_rel = pose(so3_exp([0.0, 0.0, yaw]), t)
+                S_rel = np.linalg.inv(_sqrt_info(R))
+                g.add_keyframe(k, k * 60 * S, lambda t1, t2, T=T_rel, Sr=S_rel: (T, Sr))
+            results[factorization] = g.pose(X(3))
+        except RuntimeError as e:
+            results[factorization] = e
+    qr = results["QR"]
+    assert isinstance(qr, np.ndarray) and np.all(np.isfinite(qr))
+    expected = np.eye(4)
+    for _, t, yaw in DIVE_EDGES:
+        expected = expected @ pose(so3_exp([0.0, 0.0, yaw]), t)
+    assert np.linalg.norm(qr[:3, 3] - expected[:3, 3] - [0.0, 0.0, 0.04]) < 0.5  # the chain, nothing else pulls

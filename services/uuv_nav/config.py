@@ -106,7 +106,14 @@ class GraphConfig(StrictModel):
     usbl_node_merge_s: float = Field(0.05, ge=0, description="a fix this close to a node attaches to it, s")
     usbl_max_age_s: float = Field(120.0, gt=0, description="older fixes than now - this are dropped, s")
     relinearize_threshold: float = Field(0.05, gt=0, description="iSAM2 relinearisation threshold (rad, m)")
-    relinearize_skip: int = Field(10, ge=1, description="iSAM2 checks relinearisation every N updates (an O(n) scan)")
+    relinearize_skip: int = Field(10, ge=1, description="iSAM2 checks relinearisation every N updates")
+    partial_relinearization_check: bool = Field(
+        True, description="iSAM2 checks only the cliques an update touched (keeps the cost per keyframe flat)"
+    )
+    factorization: Literal["QR", "CHOLESKY"] = Field(
+        "QR", description="iSAM2 elimination: QR stays solvable when edge information spans ~1e8 (an INS edge "
+        "without bottom lock next to a DVL-aided one), where Cholesky raised IndeterminateSystem"
+    )
     extra_update_iterations: int = Field(
         0, ge=0, description="Table 2 'update size' 1 (4): extra iSAM2 iterations after a non-adjacent factor (0 = one update)"
     )

@@ -77,6 +77,8 @@ class PoseGraph:
         p = gtsam.ISAM2Params()
         p.setRelinearizeThreshold(cfg.relinearize_threshold)
         p.relinearizeSkip = cfg.relinearize_skip
+        p.enablePartialRelinearizationCheck = cfg.partial_relinearization_check
+        p.setFactorization(cfg.factorization)
         self.isam = gtsam.ISAM2(p)
         self.times: list[int] = []  # node times, sorted
         self.keys: list[int] = []
