@@ -28,15 +28,8 @@ import numpy as np
 from coopnav.analysis.metrics import interp_positions, path_length
 from coopnav.config import ScenarioMeta, apply_overrides, load_scenario
 from coopnav.recording import iter_records, read_metadata
+from services.uuv_nav.messages import INPUTS
 
-INPUTS = {
-    "uuv/sensors/ahrs": "ahrs",
-    "uuv/sensors/dvl": "dvl",
-    "uuv/sensors/depth": "depth",
-    "uuv/sensors/gnss": "gnss",
-    "uuv/sensors/mbes": "mbes",
-    "uuv/link/rx": "link",
-}
 TRUTH = "sim/truth/uuv"
 
 

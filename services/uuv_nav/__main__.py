@@ -14,15 +14,7 @@ from coopnav.node import Node, ServiceSpec, run_service
 
 from .config import NavConfig
 from .core import KEYFRAMES, LOOPS, POSE, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, NavCore
-
-INPUTS = {
-    "uuv/sensors/ahrs": "ahrs",
-    "uuv/sensors/dvl": "dvl",
-    "uuv/sensors/depth": "depth",
-    "uuv/sensors/gnss": "gnss",
-    "uuv/sensors/mbes": "mbes",
-    "uuv/link/rx": "link",
-}
+from .messages import INPUTS
 
 SPEC = ServiceSpec(
     name="uuv_nav",

@@ -9,6 +9,17 @@ import numpy as np
 
 from coopnav.schemas import msgs
 
+# The keys uuv_nav subscribes and the NavCore.handle kind each one feeds (the service, the
+# replay/tuning tools and the benchmarks all feed the core through this one table).
+INPUTS = {
+    "uuv/sensors/ahrs": "ahrs",
+    "uuv/sensors/dvl": "dvl",
+    "uuv/sensors/depth": "depth",
+    "uuv/sensors/gnss": "gnss",
+    "uuv/sensors/mbes": "mbes",
+    "uuv/link/rx": "link",
+}
+
 
 def _rot_to_quat(R) -> tuple[float, float, float, float]:
     """coopnav.geometry.rot_to_quat on Python floats (it runs for every published pose)."""

@@ -24,15 +24,7 @@ import time
 import numpy as np
 
 from coopnav.recording import iter_records
-
-INPUTS = {
-    "uuv/sensors/ahrs": "ahrs",
-    "uuv/sensors/dvl": "dvl",
-    "uuv/sensors/depth": "depth",
-    "uuv/sensors/gnss": "gnss",
-    "uuv/sensors/mbes": "mbes",
-    "uuv/link/rx": "link",
-}
+from services.uuv_nav.messages import INPUTS
 
 
 def load(path: str) -> list[tuple[str, object, int]]:
