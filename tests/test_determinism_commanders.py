@@ -99,7 +99,8 @@ def usv_events(seconds=60.0, fix_delays_ns=None):
     return events
 
 
-def follower_commands(events) -> tuple[list, FollowerStepper]:
+def feed_follower(events) -> tuple[list, FollowerStepper]:
+    """Every Command a fresh follower stepper emits for (kind, t, payload) events in this order."""
     stepper = FollowerStepper(FollowerCore(FollowerConfig()))
     out = []
     for kind, t, p in events:
@@ -107,8 +108,15 @@ def follower_commands(events) -> tuple[list, FollowerStepper]:
             out += stepper.on_ahrs(t, *p)
         elif kind == "gnss":
             out += stepper.on_gnss(t, *p)
+        elif kind == "ping":
+            out += stepper.on_ping(t, p)
         else:
-            stepper.on_fix(t, p)
+            out += stepper.on_fix(t, p)
+    return out, stepper
+
+
+def follower_commands(events) -> tuple[list, FollowerStepper]:
+    out, stepper = feed_follower(events)
     return [(c.sample_ns, c.next_sample_ns, c.setpoints) for c in out], stepper
 
 

@@ -1,24 +1,7 @@
 """USV follower stepper: status snapshots, fix waiting and the fix-margin counter follow data times."""
 
-from services.usv_follower.config import FollowerConfig
-from services.usv_follower.core import FollowerCore
-from services.usv_follower.stepper import FollowerStepper
 from tests.test_determinism_commanders import MS, usv_events
-
-
-def run(events):
-    stepper = FollowerStepper(FollowerCore(FollowerConfig()))
-    out = []
-    for kind, t, p in events:
-        if kind == "ahrs":
-            out += stepper.on_ahrs(t, *p)
-        elif kind == "gnss":
-            out += stepper.on_gnss(t, *p)
-        elif kind == "ping":
-            out += stepper.on_ping(t, p)
-        else:
-            out += stepper.on_fix(t, p)
-    return out, stepper
+from tests.test_determinism_commanders import feed_follower as run
 
 
 def with_pings(events, lost=()):
