@@ -37,6 +37,11 @@ def run(survey, method, delay_s=0.0, swap_pairs=False):
         for i in range(0, len(fixes) - 1, 2):
             fixes[i], fixes[i + 1] = fixes[i + 1], fixes[i]
     arrivals = [(f.sample_ns + int((delay_s + (1.0 if swap_pairs else 0.0)) * 1e9) + 100_000_000, f) for f in fixes]
+    return core, feed(core, survey, arrivals)
+
+
+def feed(core, survey, arrivals) -> list:
+    """The survey's sensor messages in time order, each fix delivered (as a link packet) at its arrival time."""
     out, fi = [], 0
     for key, m in survey.messages:
         t = m.header.sample_ns
@@ -44,7 +49,7 @@ def run(survey, method, delay_s=0.0, swap_pairs=False):
             out += core.handle("link", packet(arrivals[fi][1], arrivals[fi][0]), arrivals[fi][0])
             fi += 1
         out += core.handle(key.rsplit("/", 1)[1], m, t)
-    return core, out
+    return out
 
 
 def ate(survey, out):

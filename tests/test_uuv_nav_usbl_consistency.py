@@ -10,7 +10,7 @@ from scipy.stats import chi2
 from services.uuv_nav import synthetic
 from services.uuv_nav.config import NavConfig
 from services.uuv_nav.core import NavCore
-from tests.test_nav_core import packet
+from tests.test_nav_core import feed
 
 
 @pytest.mark.parametrize("seed", [5, 6])
@@ -19,13 +19,7 @@ def test_fix_innovations_follow_chi2_and_none_are_gated(seed):
                            usbl_std_m=(0.25, 0.13, 0.63), mbes=False)
     core = NavCore(NavConfig.model_validate({"sensor_profile": "low-cost", "method": "coop"}))
     arrivals = [(f.sample_ns + 100_000_000, f) for f in s.fixes]  # 0.1 s through the link
-    out, fi = [], 0
-    for key, m in s.messages:
-        t = m.header.sample_ns
-        while fi < len(arrivals) and arrivals[fi][0] <= t:
-            out += core.handle("link", packet(arrivals[fi][1], arrivals[fi][0]), arrivals[fi][0])
-            fi += 1
-        out += core.handle(key.rsplit("/", 1)[1], m, t)
+    out = feed(core, s, arrivals)
     events = [m for k, m in out if k.endswith("usbl_factors")]
     d2 = np.array([m.mahalanobis for m in events if m.mahalanobis >= 0])
     n = len(d2)
