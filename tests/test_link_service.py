@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -43,6 +44,29 @@ range_exponent = 50.0
 
 
 
+@contextmanager
+def link_process(router, tmp_path, keys):
+    """The acoustic_link service on SCENARIO, alive with its routes settled: (session, received, process)."""
+    scenario = tmp_path / "link-test.toml"
+    scenario.write_text(SCENARIO)
+    env = dict(os.environ, COOPNAV_ROUTER=router)
+    got: queue.Queue = queue.Queue()
+    with bus.open_session(router) as session:
+        alive: queue.Queue = queue.Queue()
+        session.liveliness().declare_subscriber("sys/alive/acoustic_link", lambda s: alive.put(s.kind), history=True)
+        for key in keys:
+            session.declare_subscriber(key, lambda s: got.put((str(s.key_expr), s.payload.to_bytes())))
+        proc = subprocess.Popen([sys.executable, "-m", "services.acoustic_link", "--scenario", str(scenario)], env=env)
+        try:
+            alive.get(timeout=20)
+            time.sleep(0.3)  # its subscriptions are declared before the liveliness token; let routes settle
+            yield session, got, proc
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
 def truth(vehicle, north, east, down):
     m = msgs.GroundTruth(vehicle=vehicle)
     m.pose.position.x, m.pose.position.y, m.pose.position.z = north, east, down
@@ -51,66 +75,46 @@ def truth(vehicle, north, east, down):
 
 
 def test_acoustic_link_process_delivers_on_sim_time(router, tmp_path):
-    scenario = tmp_path / "link-test.toml"
-    scenario.write_text(SCENARIO)
-    env = dict(os.environ, COOPNAV_ROUTER=router)
-    got: queue.Queue = queue.Queue()
-    with bus.open_session(router) as session:
-        alive = queue.Queue()
-        session.liveliness().declare_subscriber(
-            "sys/alive/acoustic_link", lambda s: alive.put(s.kind), history=True
-        )
-        for key in ("uuv/link/rx", "usv/link/rx", "link/transmissions"):
-            session.declare_subscriber(key, lambda s: got.put((str(s.key_expr), s.payload.to_bytes())))
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "services.acoustic_link", "--scenario", str(scenario)], env=env
-        )
-        try:
-            alive.get(timeout=20)
-            time.sleep(0.3)  # its subscriptions are declared before the liveliness token; let routes settle
-            # UUV 120 m north and 160 m down of the USV: slant range 200 m.
-            put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0), S)
-            put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0), S)
-            put(session, "sim/clock", msgs.Clock(sim_time_ns=S), S)
-            time.sleep(0.2)
-            pkt = msgs.AcousticPacket(seq=1, source="usv", kind="usbl_fix", payload=bytes(range(30)), tx_ns=S)
-            put(session, "usv/link/tx", pkt, S)
-            big = msgs.AcousticPacket(seq=2, source="usv", kind="blob", payload=b"x" * 65, tx_ns=S)
-            put(session, "usv/link/tx", big, S)
+    with link_process(router, tmp_path, ("uuv/link/rx", "usv/link/rx", "link/transmissions")) as (session, got, proc):
+        # UUV 120 m north and 160 m down of the USV: slant range 200 m.
+        put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0), S)
+        put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0), S)
+        put(session, "sim/clock", msgs.Clock(sim_time_ns=S), S)
+        time.sleep(0.2)
+        pkt = msgs.AcousticPacket(seq=1, source="usv", kind="usbl_fix", payload=bytes(range(30)), tx_ns=S)
+        put(session, "usv/link/tx", pkt, S)
+        big = msgs.AcousticPacket(seq=2, source="usv", kind="blob", payload=b"x" * 65, tx_ns=S)
+        put(session, "usv/link/tx", big, S)
 
-            expected_rx = S + round((200.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
-            records = {}
-            deadline = time.monotonic() + 5
-            while len(records) < 2 and time.monotonic() < deadline:
-                key, data = got.get(timeout=5)
-                assert key == "link/transmissions", "delivered before the sim clock reached the delivery time"
-                rec = schemas.decode("coopnav.v1.LinkTransmission", data)
-                records[rec.seq] = rec
-            assert records[1].fate == "delivered" and records[1].rx_ns == expected_rx
-            assert records[1].range_m == pytest.approx(200.0)
-            assert records[2].fate == "oversize"  # typical allows 64 bytes
-
-            t = S
-            while t + 20_000_000 < expected_rx:  # the clock runs up to just before the delivery
-                t += 20_000_000
-                put(session, "sim/clock", msgs.Clock(sim_time_ns=t), t)
-            time.sleep(0.5)
-            assert got.empty(), "delivered before its sim time"
-            put(session, "sim/clock", msgs.Clock(sim_time_ns=t + 20_000_000), t + 20_000_000)
+        expected_rx = S + round((200.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
+        records = {}
+        deadline = time.monotonic() + 5
+        while len(records) < 2 and time.monotonic() < deadline:
             key, data = got.get(timeout=5)
-            assert key == "uuv/link/rx"
-            rx = schemas.decode("coopnav.v1.AcousticPacket", data)
-            assert rx.header.stamp_ns == expected_rx and rx.tx_ns == S
-            assert rx.seq == 1 and rx.payload == bytes(range(30)) and rx.kind == "usbl_fix"
+            assert key == "link/transmissions", "delivered before the sim clock reached the delivery time"
+            rec = schemas.decode("coopnav.v1.LinkTransmission", data)
+            records[rec.seq] = rec
+        assert records[1].fate == "delivered" and records[1].rx_ns == expected_rx
+        assert records[1].range_m == pytest.approx(200.0)
+        assert records[2].fate == "oversize"  # typical allows 64 bytes
 
-            start = time.monotonic()
-            proc.send_signal(signal.SIGTERM)
-            assert proc.wait(timeout=2) == 0
-            assert time.monotonic() - start < 2.0
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+        t = S
+        while t + 20_000_000 < expected_rx:  # the clock runs up to just before the delivery
+            t += 20_000_000
+            put(session, "sim/clock", msgs.Clock(sim_time_ns=t), t)
+        time.sleep(0.5)
+        assert got.empty(), "delivered before its sim time"
+        put(session, "sim/clock", msgs.Clock(sim_time_ns=t + 20_000_000), t + 20_000_000)
+        key, data = got.get(timeout=5)
+        assert key == "uuv/link/rx"
+        rx = schemas.decode("coopnav.v1.AcousticPacket", data)
+        assert rx.header.stamp_ns == expected_rx and rx.tx_ns == S
+        assert rx.seq == 1 and rx.payload == bytes(range(30)) and rx.kind == "usbl_fix"
+
+        start = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=2) == 0
+        assert time.monotonic() - start < 2.0
 
 
 def test_usbl_fix_reaches_the_uuv_through_the_link(router, tmp_path):
@@ -199,42 +203,26 @@ def test_usbl_fix_reaches_the_uuv_through_the_link(router, tmp_path):
 def test_a_late_packet_starts_at_its_tx_time_once_the_sender_horizon_passes_it(router, tmp_path):
     """The link's clock is at 3 s when a USBL fix made from data at 1 s arrives (a slow sender):
     it is held until usv_usbl's status says it has processed past 1 s, then transmitted from 1 s."""
-    scenario = tmp_path / "link-test.toml"
-    scenario.write_text(SCENARIO)
-    env = dict(os.environ, COOPNAV_ROUTER=router)
-    got: queue.Queue = queue.Queue()
-    with bus.open_session(router) as session:
-        alive = queue.Queue()
-        session.liveliness().declare_subscriber("sys/alive/acoustic_link", lambda s: alive.put(s.kind), history=True)
-        for key in ("uuv/link/rx", "link/transmissions"):
-            session.declare_subscriber(key, lambda s: got.put((str(s.key_expr), s.payload.to_bytes())))
-        proc = subprocess.Popen([sys.executable, "-m", "services.acoustic_link", "--scenario", str(scenario)], env=env)
-        try:
-            alive.get(timeout=20)
-            time.sleep(0.3)
-            put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=S // 2), S // 2)
-            for k in range(1, 151):  # truth (and so the link's clock) up to 3 s; the range stays 200 m
-                t = k * 20_000_000
-                put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0), t)
-                put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0), t)
-            pkt = msgs.AcousticPacket(seq=7, source="usv", kind="usbl_fix", payload=bytes(30), tx_ns=S)
-            put(session, "usv/link/tx", pkt, S)
-            time.sleep(0.5)
-            assert got.empty(), "transmitted before the sender's horizon reached its tx time"
-            put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=2 * S), 2 * S)
-            expected_rx = S + round((200.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
-            seen = {}
-            deadline = time.monotonic() + 5
-            while len(seen) < 2 and time.monotonic() < deadline:
-                key, data = got.get(timeout=5)
-                seen[key] = data
-            rec = schemas.decode("coopnav.v1.LinkTransmission", seen["link/transmissions"])
-            assert rec.tx_ns == S and rec.rx_ns == expected_rx and rec.fate == "delivered"
-            rx = schemas.decode("coopnav.v1.AcousticPacket", seen["uuv/link/rx"])
-            assert rx.header.stamp_ns == expected_rx and rx.tx_ns == S
-            proc.send_signal(signal.SIGTERM)
-            assert proc.wait(timeout=5) == 0
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+    with link_process(router, tmp_path, ("uuv/link/rx", "link/transmissions")) as (session, got, proc):
+        put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=S // 2), S // 2)
+        for k in range(1, 151):  # truth (and so the link's clock) up to 3 s; the range stays 200 m
+            t = k * 20_000_000
+            put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0), t)
+            put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0), t)
+        pkt = msgs.AcousticPacket(seq=7, source="usv", kind="usbl_fix", payload=bytes(30), tx_ns=S)
+        put(session, "usv/link/tx", pkt, S)
+        time.sleep(0.5)
+        assert got.empty(), "transmitted before the sender's horizon reached its tx time"
+        put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=2 * S), 2 * S)
+        expected_rx = S + round((200.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
+        seen = {}
+        deadline = time.monotonic() + 5
+        while len(seen) < 2 and time.monotonic() < deadline:
+            key, data = got.get(timeout=5)
+            seen[key] = data
+        rec = schemas.decode("coopnav.v1.LinkTransmission", seen["link/transmissions"])
+        assert rec.tx_ns == S and rec.rx_ns == expected_rx and rec.fate == "delivered"
+        rx = schemas.decode("coopnav.v1.AcousticPacket", seen["uuv/link/rx"])
+        assert rx.header.stamp_ns == expected_rx and rx.tx_ns == S
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5) == 0
