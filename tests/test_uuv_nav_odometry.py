@@ -96,3 +96,46 @@ def test_covariance_restarts_at_keyframes_and_grows_between(survey):
     # Position variance after ~70 s: the velocity term alone would give ~1.5e-3 m^2 per axis; the
     # heading random walk adds more across track. Bounded by the unaided drift growth.
     assert 1e-3 < traces[-1] < 3.0
+
+
+def test_unaided_velocity_error_grows_position_variance_quadratically():
+    """Without bottom lock the velocity error persists: over an unaided span of T s the position
+    variance is var_v * T^2, not the white-noise var_v * tau * T that a locked DVL gives."""
+    from services.uuv_nav.odometry import DeadReckoning
+
+    var_v, T_s, dt_ns = 0.04, 60.0, 100_000_000
+    spans = {}
+    for unaided in (False, True):
+        dr = DeadReckoning(velocity_correlation_s=0.25, drift_horizon_s=60.0)
+        v = np.array([1.0, 0.0, 0.0])
+        dr.step(0, np.eye(3), v, np.full(3, var_v), 0.0, 0.05, 0.0)
+        for k in range(1, int(T_s * 1e9 / dt_ns) + 1):
+            t = k * dt_ns
+            dr.step(t, np.eye(3), v, np.full(3, var_v), 0.0, 0.05, 0.0, unaided_s=t * 1e-9 if unaided else 0.0)
+        spans[unaided] = dr.S[4, 4]  # sway: untouched by the heading terms (no rotation noise here)
+    assert spans[False] == pytest.approx(var_v * 0.25 * T_s, rel=0.02)
+    assert spans[True] == pytest.approx(var_v * T_s**2, rel=0.02)
+
+
+def test_dead_reckoning_re_anchors_to_the_filter_when_bottom_lock_returns():
+    """The filter's position is corrected when the DVL locks again (through its position-velocity
+    correlation); the integrated velocity is not, so the dead-reckoned pose takes the filter's."""
+    survey = synthetic.generate(duration_s=120.0, seed=4, sensor_profile="low-cost", mbes=False, usbl_period_s=0)
+    cfg = NavConfig.model_validate({"sensor_profile": "low-cost", "odometry": {"source": "dead_reckoning"}})
+    ins = InsFrontEnd(cfg)
+    gap = (40 * S, 70 * S)  # no bottom lock in between
+    apart_before_lock = None
+    for key, m in survey.messages:
+        kind = key.rsplit("/", 1)[1]
+        if kind == "dvl" and gap[0] <= m.header.sample_ns < gap[1]:
+            m.bottom_lock = False
+        if kind not in ("ahrs", "dvl", "depth", "gnss"):
+            continue
+        if kind == "dvl" and m.bottom_lock and ins.lock_lost_ns is not None:
+            apart_before_lock = np.linalg.norm(ins.dr.T[:3, 3] - ins.ekf.p)
+        getattr(ins, f"on_{kind}")(m)
+        if kind == "ahrs" and apart_before_lock is not None:
+            break  # the first record after the lock came back
+    assert ins.counters["dvl_no_lock"] > 0 and ins.lock_lost_ns is None
+    assert apart_before_lock > 1e-3  # 30 s unaided: integrated velocity and filter have parted
+    assert np.linalg.norm(ins.dr.T[:3, 3] - ins.ekf.p) < 1e-9  # re-anchored

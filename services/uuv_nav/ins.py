@@ -55,6 +55,7 @@ class InsFrontEnd:
         self._last_depth: float | None = None
         self._first_ns: int | None = None
         self.last_dvl_lock = True
+        self.lock_lost_ns: int | None = None  # first DVL sample without bottom lock since the last with it
 
     @property
     def aligned(self) -> bool:
@@ -113,6 +114,8 @@ class InsFrontEnd:
             self.counters["dvl_no_lock"] += 1
             if self._advance(t, "dvl"):
                 self.ekf.dvl_lost()
+            if self.lock_lost_ns is None:
+                self.lock_lost_ns = t
             self.last_dvl_lock = False
             return
         v = _vec3(msg.velocity)
@@ -122,7 +125,12 @@ class InsFrontEnd:
         if self._advance(t, "dvl"):
             if not self.ekf.update_dvl(np.array(v), msg.velocity_std_mps):
                 self.counters["outlier:dvl"] += 1
+            if self.lock_lost_ns is not None and self.dr is not None:
+                # Bottom lock is back: the filter's position has just been corrected through its
+                # position-velocity correlation, which the integrated velocity never sees.
+                self._gnss_anchor = True
             self.last_dvl_lock = True
+            self.lock_lost_ns = None
 
     def on_depth(self, msg) -> None:
         t = sample_ns(msg)
@@ -183,8 +191,9 @@ class InsFrontEnd:
         if self.dr is not None:
             anchor = e.p.copy() if self._gnss_anchor else None
             self._gnss_anchor = False
+            unaided_s = 0.0 if self.lock_lost_ns is None or anchor is not None else (e.t_ns - self.lock_lost_ns) * 1e-9
             T = self.dr.step(e.t_ns, e.R, e.v, np.diag(e.P)[6:9], self._gyro_var, self._dt_ahrs_s, float(e.P[13, 13]),
-                             anchor)
+                             anchor, unaided_s=max(unaided_s, 0.0))
             self.history.record(e.t_ns, T, self.dr.S, copy=False)  # both are rebound, never modified
         else:
             S = e.relative_covariance_deferred() if self.defer_covariance else e.relative_covariance_since_clone()

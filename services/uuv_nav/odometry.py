@@ -49,8 +49,12 @@ class DeadReckoning:
         self.S = np.zeros((6, 6))
 
     def step(self, t_ns: int, R: np.ndarray, v: np.ndarray, var_v: np.ndarray, gyro_var: float, dt_gyro_s: float,
-             drift_var: float, anchor: np.ndarray | None = None) -> np.ndarray:
-        """Advance to t_ns with the filter's attitude R, body velocity v (variances var_v); returns T_dr."""
+             drift_var: float, anchor: np.ndarray | None = None, unaided_s: float = 0.0) -> np.ndarray:
+        """Advance to t_ns with the filter's attitude R, body velocity v (variances var_v); returns T_dr.
+
+        unaided_s: time since the DVL last had bottom lock. Unaided, the filtered velocity error is
+        not white but persists (a bias until the next lock), so the position error grows as
+        sigma_v * t: the increment's variance is var_v * 2 t dt, i.e. a correlation time of 2 t."""
         R_v = R @ v
         if self.T is None:
             self.reset(pose(R, anchor if anchor is not None else np.zeros(3)), t_ns, R_v)
@@ -64,7 +68,7 @@ class DeadReckoning:
         A = adjoint_inv(dT)
         q = np.empty(6)
         q[0:3] = self.rotation_noise_scale * gyro_var * dt_gyro_s * dt
-        q[3:6] = var_v * self.velocity_correlation_s * dt
+        q[3:6] = var_v * max(self.velocity_correlation_s, 2.0 * unaided_s) * dt
         S = A @ self.S @ A.T
         S[np.diag_indices(6)] += q
         if drift_var > 0:  # yaw about map z, expressed in the body frame
