@@ -209,6 +209,29 @@ def test_ahrs_yaw_drifts_at_the_profile_rate(core):
     assert core.usv_ahrs.drift_rps == 0.0  # USV heading is GNSS-aided by default
 
 
+def test_ahrs_rate_output_carries_the_drift_bias_only_when_configured():
+    """ahrs_rate_bias_matches_drift: the angular-rate output's mean yaw rate is the heading drift."""
+    state = moving_state(yaw=0.4)
+    N = 30000
+    means = {}
+    for on in (False, True):
+        cfg = SimConfig(terrain=TerrainConfig(source="flat", size_m=800, cell_m=4.0, flat_depth_m=FLAT_DEPTH,
+                                              origin_north_m=-400, origin_east_m=-400))  # fmt: skip
+        cfg.sensors.ahrs_rate_bias_matches_drift = on
+        c = SimCore(cfg, seed=3, sensor_profile="low-cost")
+        try:
+            rates = np.array([vec(c.uuv_ahrs.sample(state, 10.0).angular_velocity) for _ in range(N)])
+            drift = c.uuv_ahrs.drift_rps
+            # the sensor's z axis is along map z for a level vehicle (AHRS mounted level)
+            R_sm = state.R @ c.uuv_ahrs.R_sb
+            means[on] = (R_sm @ rates.mean(axis=0))[2]
+        finally:
+            c.close()
+    sem = profile("low-cost").ahrs.angular_velocity_std_rps / math.sqrt(N)
+    assert abs(means[False]) < 4 * sem
+    assert means[True] == pytest.approx(drift, abs=4 * sem) and abs(drift) > 8 * sem
+
+
 def test_gnss_valid_only_with_antenna_above_water(core):
     assert not core.uuv_gnss.sample(moving_state(position=(0.0, 0.0, 5.0))).valid
     fix = core.uuv_gnss.sample(moving_state(position=(0.0, 0.0, 0.1)))

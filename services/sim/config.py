@@ -119,6 +119,11 @@ class SensorModels(StrictModel):
     sound_speed_mps: float = Field(1500.0, gt=0)
     usbl_turnaround_s: float = Field(0.0, ge=0)  # transponder reply latency, s
     usv_ahrs_yaw_drift: bool = False  # USV heading is GNSS-aided (no drift) unless true
+    # A gyro bias is what makes an unaided AHRS heading drift; true puts the same yaw-rate bias
+    # into the angular-rate output, so the drift is not observable by integrating the rate.
+    # Off by default for now: the published results (and the EKF's tuning) assume a bias-free
+    # rate output, which makes INS and submap matching optimistic (README, Table 5 caveat).
+    ahrs_rate_bias_matches_drift: bool = False
 
 
 def parse_speed(text: str) -> float | None:

@@ -53,9 +53,10 @@ class SimCore:
         self.noise = profile(sensor_profile, cfg.noise)
         self.world = World(cfg, terrain, seed)
         ug, vg, sm, n = cfg.uuv_geometry, cfg.usv_geometry, cfg.sensors, self.noise
-        self.uuv_ahrs = AhrsModel("uuv/ahrs", ug.ahrs, n.ahrs, stream(seed, "uuv/ahrs"))
+        rate_bias = sm.ahrs_rate_bias_matches_drift
+        self.uuv_ahrs = AhrsModel("uuv/ahrs", ug.ahrs, n.ahrs, stream(seed, "uuv/ahrs"), rate_bias=rate_bias)
         self.usv_ahrs = AhrsModel(
-            "usv/ahrs", vg.ahrs, n.ahrs, stream(seed, "usv/ahrs"), yaw_drift=sm.usv_ahrs_yaw_drift
+            "usv/ahrs", vg.ahrs, n.ahrs, stream(seed, "usv/ahrs"), yaw_drift=sm.usv_ahrs_yaw_drift, rate_bias=rate_bias
         )
         self.dvl = DvlModel(
             ug.dvl,

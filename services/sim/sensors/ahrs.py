@@ -16,7 +16,13 @@ GRAVITY_MAP = np.array([0.0, 0.0, GRAVITY])  # NED: gravity points down
 
 class AhrsModel:
     def __init__(
-        self, frame_id: str, mount: Mount, noise: AhrsNoise, rng: np.random.Generator, yaw_drift: bool = True
+        self,
+        frame_id: str,
+        mount: Mount,
+        noise: AhrsNoise,
+        rng: np.random.Generator,
+        yaw_drift: bool = True,
+        rate_bias: bool = False,
     ):
         self.frame_id = frame_id
         self.lever = np.asarray(mount.position_m, dtype=float)
@@ -26,6 +32,7 @@ class AhrsModel:
         # Heading drifts at the profile rate, in a seeded direction (a gyro bias on yaw).
         sign = 1.0 if rng.uniform() < 0.5 else -1.0
         self.drift_rps = sign * noise.yaw_drift_rps if yaw_drift else 0.0
+        self.rate_bias = rate_bias  # the same bias in the angular-rate output (map-vertical axis)
         self.has_lever = bool(np.any(self.lever != 0.0))
 
     @property
@@ -47,6 +54,8 @@ class AhrsModel:
         roll, pitch, yaw = rot_to_euler(R_sm)
         R_meas = euler_to_rot(roll + e[0], pitch + e[1], yaw + e[2] + self.drift_rps * t_s)
         omega_s = self.R_sb.T @ state.omega_body + e[3:6]
+        if self.rate_bias and self.drift_rps:
+            omega_s = omega_s + R_sm.T @ np.array([0.0, 0.0, self.drift_rps])  # yaw rate about map z
         accel_point = state.accel_map
         if self.has_lever:  # centripetal acceleration of the mount point
             w = state.omega_body
