@@ -210,3 +210,12 @@ def test_service_publishes_local_fix_and_link_packet():
     assert np.allclose(
         decoded.covariance / np.outer(sig_dec, sig_dec), cov / np.outer(sig, sig), atol=0.5 / 127
     )
+
+
+def test_usable_measurement_rule_shared_by_usbl_and_follower():
+    from coopnav.acoustic.usbl_measurement import usable
+
+    assert usable(True, 120.0, 0.3, -0.8)
+    assert not usable(False, 120.0, 0.3, -0.8)  # no reply
+    assert not usable(True, 0.0, 0.3, -0.8) and not usable(True, float("nan"), 0.3, -0.8)
+    assert not usable(True, 120.0, float("inf"), -0.8)

@@ -11,12 +11,12 @@ its sample time (a data-time snapshot, like the commands).
 
 from __future__ import annotations
 
-import math
 import sys
 
 import zenoh
 
 from coopnav import mavlink, uuv_status
+from coopnav.acoustic import usbl_measurement
 from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
@@ -76,8 +76,7 @@ def setup(node: Node) -> None:
         publish(stepper.on_ahrs(m.header.sample_ns or m.header.stamp_ns, yaw, m.angular_velocity.z, roll, pitch))
 
     def on_ping(m) -> None:
-        values = (m.slant_range_m, m.horizontal_angle_rad, m.vertical_angle_rad)
-        expect = m.valid and all(math.isfinite(v) for v in values) and m.slant_range_m > 0  # as usv_usbl
+        expect = usbl_measurement.usable(m.valid, m.slant_range_m, m.horizontal_angle_rad, m.vertical_angle_rad)
         publish(stepper.on_ping(m.header.sample_ns or m.header.stamp_ns, expect))
 
     def on_fix(m) -> None:

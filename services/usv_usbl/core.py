@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopnav import geometry
+from coopnav.acoustic import usbl_measurement
 from services.usv_usbl.fixmodel import FixNoise, Mounts, fix_covariance, transponder_position
 from services.usv_usbl.pose_buffer import SampleBuffer
 
@@ -93,8 +94,7 @@ class UsblCore:
         self.attitude.add(t_ns, geometry.rot_to_quat(R_map_body))
 
     def add_measurement(self, m: Measurement) -> None:
-        values = (m.slant_range_m, m.horizontal_angle_rad, m.vertical_angle_rad)
-        if not all(np.isfinite(values)) or m.slant_range_m <= 0:
+        if not usbl_measurement.usable(True, m.slant_range_m, m.horizontal_angle_rad, m.vertical_angle_rad):
             self.counters["bad_measurement"] += 1
             return
         self.pending.append(m)
