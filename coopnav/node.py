@@ -100,7 +100,7 @@ class Node:
         self._warned: set[str] = set()
         self._last_status_ns = -STATUS_PERIOD_NS
         self._token = None
-        self._clock_handlers: list[Callable[[Any], None]] = []
+        self._clock_handlers: list[Callable[[int], None]] = []
         self._ticks_time: dict[str, bool] = {}  # key -> published by the clock source (its stamp is sim time)
         self._on_stop: list[Callable[[], None]] = []
 
@@ -158,8 +158,8 @@ class Node:
         """handler(key, type_name, payload) for every sample (the recorder)."""
         self._subscribe(keyexpr, handler, raw=True)
 
-    def on_clock(self, handler: Callable[[Any], None]) -> None:
-        """handler(clock_msg) each time now_ns advances (a clock tick or a later-stamped
+    def on_clock(self, handler: Callable[[int], None]) -> None:
+        """handler(now_ns) each time now_ns advances (a clock tick or a later-stamped
         sample from the simulator), after due timers fired and before that sample is handled."""
         self._clock_handlers.append(handler)
 
@@ -264,7 +264,7 @@ class Node:
         if key == CLOCK_KEY:
             if msg.sim_time_ns < self.now_ns:
                 self.count("clock_backwards")
-            self._advance(msg.sim_time_ns, msg)
+            self._advance(msg.sim_time_ns)
         else:
             if self._advances_time(key):
                 self._advance(msg.header.stamp_ns)
@@ -282,16 +282,14 @@ class Node:
             self._ticks_time[key] = ticks
         return ticks
 
-    def _advance(self, now_ns: int, clock=None) -> None:
+    def _advance(self, now_ns: int) -> None:
         """Sim time reached now_ns: fire due timers, then the clock handlers (before the sample is handled)."""
         if now_ns <= self.now_ns:
             return
         self.now_ns = now_ns
         self._fire_timers()
-        if self._clock_handlers:
-            clock = clock if clock is not None else schemas.msgs.Clock(sim_time_ns=self.now_ns)
-            for h in self._clock_handlers:
-                self._guard("clock", h, clock)
+        for h in self._clock_handlers:
+            self._guard("clock", h, now_ns)
 
     def poll(self, timeout: float = 0.0) -> int:
         """Handle queued samples; block up to `timeout` s for the first. Returns how many."""

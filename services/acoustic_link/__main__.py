@@ -47,8 +47,8 @@ class LinkService:
         self.node = node
         cfg: AcousticLinkConfig = node.config
         self.positions: dict[str, deque[tuple[int, np.ndarray]]] = {}  # vehicle -> (stamp, position)
-        self.senders = {topics.lookup(key).publisher: key for key in TX_KEYS}  # node id -> its tx key
-        self.horizon = SenderHorizon(tuple(self.senders))
+        self.senders = tuple(topics.lookup(key).publisher for key in TX_KEYS)  # node ids
+        self.horizon = SenderHorizon(self.senders)
         self.pending: list = []  # packets not yet inside the horizon: ((tx_ns, direction, arrival), direction, Packet)
         self._arrivals = itertools.count()
         if cfg.fake_script:
@@ -154,7 +154,7 @@ def setup(node: Node) -> LinkService:
         node.subscribe(key, lambda m, d=direction: svc.on_tx(d, m))
     for sender in svc.senders:
         node.subscribe(f"sys/status/{sender}", svc.on_status)
-    node.on_clock(lambda clock: svc.flush(node.now_ns))
+    node.on_clock(svc.flush)
     mode = (
         f"fake script {node.config.fake_script}"
         if node.config.fake_script

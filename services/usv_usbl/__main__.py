@@ -109,7 +109,7 @@ def setup(node: Node) -> UsblService:
     node.subscribe("usv/sensors/gnss", svc.on_gnss)
     node.subscribe("usv/sensors/ahrs", svc.on_ahrs)
     node.subscribe("usv/sensors/usbl", svc.on_usbl)
-    node.on_clock(lambda clock: svc.flush())
+    node.on_clock(lambda now_ns: svc.flush())
     return svc
 
 
