@@ -49,12 +49,11 @@ class InsFrontEnd:
         self._gyro_var = cfg.ekf.min_angular_velocity_std_rps**2
         self._t_last_ahrs: int | None = None
         self._dt_ahrs_s = 0.05
-        self._gnss_anchor = False
+        self._reanchor = False  # the next dead-reckoning step takes the filter's position (GNSS fix, lock back)
         self.counters: Counter[str] = Counter()
         self._last_ahrs: tuple[np.ndarray, float] | None = None
         self._last_depth: float | None = None
         self._first_ns: int | None = None
-        self.last_dvl_lock = True
         self.lock_lost_ns: int | None = None  # first DVL sample without bottom lock since the last with it
 
     @property
@@ -116,7 +115,6 @@ class InsFrontEnd:
                 self.ekf.dvl_lost()
             if self.lock_lost_ns is None:
                 self.lock_lost_ns = t
-            self.last_dvl_lock = False
             return
         v = _vec3(msg.velocity)
         if v is None or not math.isfinite(msg.velocity_std_mps) or math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) > 10.0:
@@ -128,8 +126,7 @@ class InsFrontEnd:
             if self.lock_lost_ns is not None and self.dr is not None:
                 # Bottom lock is back: the filter's position has just been corrected through its
                 # position-velocity correlation, which the integrated velocity never sees.
-                self._gnss_anchor = True
-            self.last_dvl_lock = True
+                self._reanchor = True
             self.lock_lost_ns = None
 
     def on_depth(self, msg) -> None:
@@ -154,7 +151,7 @@ class InsFrontEnd:
             return
         if self._advance(t, "gnss"):
             if self.ekf.update_gnss(pos[:2], msg.horizontal_std_m):
-                self._gnss_anchor = True  # surfaced: the dead reckoning re-anchors to the GNSS-aided position
+                self._reanchor = True  # surfaced: the dead reckoning re-anchors to the GNSS-aided position
             else:
                 self.counters["outlier:gnss"] += 1
 
@@ -189,8 +186,8 @@ class InsFrontEnd:
     def _record(self) -> None:
         e = self.ekf
         if self.dr is not None:
-            anchor = e.p.copy() if self._gnss_anchor else None
-            self._gnss_anchor = False
+            anchor = e.p.copy() if self._reanchor else None
+            self._reanchor = False  # the next dead-reckoning step takes the filter's position (GNSS fix, lock back)
             unaided_s = 0.0 if self.lock_lost_ns is None or anchor is not None else (e.t_ns - self.lock_lost_ns) * 1e-9
             T = self.dr.step(e.t_ns, e.R, e.v, np.diag(e.P)[6:9], self._gyro_var, self._dt_ahrs_s, float(e.P[13, 13]),
                              anchor, unaided_s=max(unaided_s, 0.0))
