@@ -288,7 +288,7 @@ class NavCore:
         if self.method == "ins" or self.graph is None:
             return e.pose(), e.pose_covariance()
         t_l, k_l = self.graph.latest()
-        T_rel, Ad, S_rel = self.ins.history.relative_to_latest_with_adjoint(t_l)
+        T_rel, Ad, S_rel = self.ins.history.relative_to_latest(t_l)
         T = self.graph.pose(k_l) @ T_rel
         return T, M.xi_to_navpose_cov(T, Ad @ self._latest_marginal @ Ad.T + S_rel)
 

@@ -120,13 +120,9 @@ class PoseHistory:
         A = adjoint_inv(T12)
         return T12, S2 - A @ S1 @ A.T
 
-    def relative_to_latest(self, t1: int) -> tuple[np.ndarray, np.ndarray]:
-        """relative(t1, t_last), cheap when called repeatedly with the same t1 (pose output at AHRS rate)."""
-        T12, _, S = self.relative_to_latest_with_adjoint(t1)
-        return T12, S
-
-    def relative_to_latest_with_adjoint(self, t1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(T12, Ad(T12^-1), covariance) of relative_to_latest: the caller propagates its own covariance with Ad."""
+    def relative_to_latest(self, t1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """relative(t1, t_last) as (T12, Ad(T12^-1), covariance), cheap when called repeatedly with the
+        same t1 (pose output at AHRS rate); the caller propagates its own covariance with Ad."""
         cur = self.epochs[-1]
         if t1 >= cur.t_start:
             key = (t1, len(self.epochs), id(cur))
