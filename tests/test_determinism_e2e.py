@@ -16,6 +16,7 @@ import sys
 import numpy as np
 
 from coopnav.recording import iter_records
+from coopnav.truth import truth_samples
 from tests.conftest import ROOT, free_port
 
 DURATION_S = 45  # the mission starts at ~3 s: a dive and ~40 m of the first transit leg
@@ -67,8 +68,8 @@ def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
         burner.wait()
     a, b = tmp_path / "quiet" / "run.mcap", tmp_path / "loaded" / "run.mcap"
     sa, sb = streams(a), streams(b)
-    assert len(sa["sim/truth/uuv"]) == 50 * DURATION_S and len(sa["uuv/sensors/dvl"]) == 5 * DURATION_S
-    assert len(sa["sim/truth/usv"]) == 50 * DURATION_S and len(sa["usv/usbl/fix"]) >= DURATION_S - 3
+    assert len(sa["sim/truth/uuv"]) == 10 * DURATION_S and len(sa["uuv/sensors/dvl"]) == 5 * DURATION_S
+    assert len(sa["sim/truth/usv"]) == 10 * DURATION_S and len(sa["usv/usbl/fix"]) >= DURATION_S - 3
     for key in KEYS:
         assert sa[key] == sb[key], key
     for key in ("uuv/cmd/thrusters", "usv/cmd/thrusters"):
@@ -80,12 +81,12 @@ def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
         assert usbl.get("pose_timeout", 0) == usbl.get("no_pose", 0) == 0, usbl
         assert follower.get("late_fixes", 0) == follower.get("fixes_given_up", 0) == 0, follower
     # ... and the autopilot was really flying the mission
-    truth = [r.decode() for r in iter_records(str(a), {"sim/truth/uuv"})]
-    p0, p1 = truth[0].pose.position, truth[-1].pose.position
-    assert np.hypot(p1.x - p0.x, p1.y - p0.y) > 20.0 and p1.z > 3.0
+    truth = np.vstack([truth_samples(r.decode()).position for r in iter_records(str(a), {"sim/truth/uuv"})])
+    p0, p1 = truth[0], truth[-1]
+    assert len(truth) == 50 * DURATION_S  # every physics step
+    assert np.hypot(*(p1 - p0)[:2]) > 20.0 and p1[2] > 3.0
     # ... and the USV was following it on its USBL fixes
-    usv = [r.decode() for r in iter_records(str(a), {"sim/truth/usv"})]
-    q0, q1 = usv[0].pose.position, usv[-1].pose.position
-    assert np.hypot(q1.x - q0.x, q1.y - q0.y) > 15.0
+    usv = np.vstack([truth_samples(r.decode()).position for r in iter_records(str(a), {"sim/truth/usv"})])
+    assert np.hypot(*(usv[-1] - usv[0])[:2]) > 15.0
     status = [r.decode() for r in iter_records(str(a), {"usv/follower/status"})]
     assert status[-1].state == "follow" and status[-1].horizontal_range_m < 30.0

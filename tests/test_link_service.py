@@ -67,18 +67,20 @@ def link_process(router, tmp_path, keys):
                 proc.wait()
 
 
-def truth(vehicle, north, east, down):
-    m = msgs.GroundTruth(vehicle=vehicle)
-    m.pose.position.x, m.pose.position.y, m.pose.position.z = north, east, down
-    m.pose.orientation.w = 1.0
+def truth(vehicle, north, east, down, t_ns):
+    """A ground-truth series of two samples ending at t_ns (the simulator publishes every physics step)."""
+    m = msgs.GroundTruthSeries(vehicle=vehicle, sample_ns=[t_ns - 10_000_000, t_ns])
+    m.position_m.extend([north, east, down] * 2)
+    m.orientation_wxyz.extend([1.0, 0.0, 0.0, 0.0] * 2)
+    m.velocity_map_mps.extend([0.0] * 6)
     return m
 
 
 def test_acoustic_link_process_delivers_on_sim_time(router, tmp_path):
     with link_process(router, tmp_path, ("uuv/link/rx", "usv/link/rx", "link/transmissions")) as (session, got, proc):
         # UUV 120 m north and 160 m down of the USV: slant range 200 m.
-        put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0), S)
-        put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0), S)
+        put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0, S), S)
+        put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0, S), S)
         put(session, "sim/clock", msgs.Clock(sim_time_ns=S), S)
         time.sleep(0.2)
         pkt = msgs.AcousticPacket(seq=1, source="usv", kind="usbl_fix", payload=bytes(range(30)), tx_ns=S)
@@ -207,8 +209,8 @@ def test_a_late_packet_starts_at_its_tx_time_once_the_sender_horizon_passes_it(r
         put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=S // 2), S // 2)
         for k in range(1, 151):  # truth (and so the link's clock) up to 3 s; the range stays 200 m
             t = k * 20_000_000
-            put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0), t)
-            put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0), t)
+            put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0, t), t)
+            put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0, t), t)
         pkt = msgs.AcousticPacket(seq=7, source="usv", kind="usbl_fix", payload=bytes(30), tx_ns=S)
         put(session, "usv/link/tx", pkt, S)
         time.sleep(0.5)

@@ -31,7 +31,7 @@ def sensor_stream(seed: int, steps: int = 150) -> list[tuple[str, bytes]]:
 
 def test_same_seed_gives_identical_sensor_streams():
     a, b = sensor_stream(4), sensor_stream(4)
-    assert len(a) > 400
+    assert len(a) > 200
     assert a == b
     c = sensor_stream(5)
     sensors = [x for x in a if "/sensors/" in x[0]]
@@ -41,12 +41,18 @@ def test_same_seed_gives_identical_sensor_streams():
 def test_sensor_rates_follow_the_topic_table():
     c = small_core()
     try:
-        counts = Counter()
+        counts, truth_t = Counter(), []
         for _ in range(int(10 * c.config.physics_hz)):  # 10 s
-            counts.update(o.key for o in c.step())
+            out = c.step()
+            counts.update(o.key for o in out)
+            truth_t += [list(o.msg.sample_ns) for o in out if o.key == "sim/truth/uuv"]
     finally:
         c.close()
-    assert counts["sim/truth/uuv"] == counts["sim/truth/usv"] == 500
+    # Ground truth: every physics step, in one series per vehicle per 0.1 s.
+    assert counts["sim/truth/uuv"] == counts["sim/truth/usv"] == 100
+    steps = [t for series in truth_t for t in series]
+    assert steps == [20_000_000 * (k + 1) for k in range(500)]
+    assert all(len(series) == 5 and series[-1] % 100_000_000 == 0 for series in truth_t)
     assert counts["uuv/sensors/ahrs"] == 200
     assert counts["uuv/sensors/dvl"] == counts["uuv/sensors/depth"] == counts["uuv/sensors/mbes"] == 50
     assert counts["uuv/sensors/gnss"] == 10
@@ -118,3 +124,19 @@ def test_foxglove_scene_and_transforms_encode():
         assert b"uuv/base" in tf and b"usv/base" in tf and b"view" in tf
     finally:
         c.close()
+
+
+def test_the_uuv_can_start_submerged_but_the_usv_always_floats():
+    from pydantic import ValidationError
+
+    t = TerrainConfig(size_m=300, cell_m=2.0, origin_north_m=-150, origin_east_m=-150)
+    c = SimCore(SimConfig(terrain=t, uuv_start={"north_m": 10.0, "depth_m": 30.0}), seed=1)
+    try:
+        p = c.world.uuv_state().position
+        assert p[0] == pytest.approx(10.0) and p[2] == pytest.approx(30.0)
+        c.step()
+        assert c.world.uuv_state().position[2] == pytest.approx(30.0, abs=0.01)  # near neutral: barely moves
+    finally:
+        c.close()
+    with pytest.raises(ValidationError, match="the USV floats"):
+        SimConfig(usv_start={"depth_m": 1.0})

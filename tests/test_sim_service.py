@@ -45,6 +45,7 @@ def test_sim_process_publishes_sensor_streams_in_lockstep_and_stops_on_sigterm(r
         )  # fmt: skip
         try:
             counts, events, clocks, statuses = Counter(), [], [], []
+            truth_samples = 0
             sim_counters: dict = {}
             sent_bad = sent_good = False
             last_report = -(10**10)
@@ -72,6 +73,8 @@ def test_sim_process_publishes_sensor_streams_in_lockstep_and_stops_on_sigterm(r
                     if t >= 3 * 10**9 and not sent_good:
                         sent_good = True
                         put(session, "uuv/cmd/thrusters", msgs.ThrusterCommand(setpoints=[0.3, 0.3, 0.2]), t)
+                elif key == "sim/truth/uuv":
+                    truth_samples += len(msg.sample_ns)
                 elif key == "uuv/failsafe":
                     events.append(msg)
                 elif key == "sys/status/sim":
@@ -84,7 +87,9 @@ def test_sim_process_publishes_sensor_streams_in_lockstep_and_stops_on_sigterm(r
             assert finished_wall is not None, "simulator never finished"
             assert len(clocks) == clocks_at_finish  # idle after the end: no more clock ticks
             assert clocks == sorted(clocks) and clocks[-1] == DURATION_S * 10**9
-            assert counts["sim/truth/uuv"] == counts["sim/truth/usv"] == 50 * DURATION_S  # physics rate
+            # ground truth at physics rate, in one series per vehicle per clock period
+            assert counts["sim/truth/uuv"] == counts["sim/truth/usv"] == 10 * DURATION_S
+            assert truth_samples == 50 * DURATION_S
             assert counts["sim/clock"] == 10 * DURATION_S  # rates.clock_hz
             rates = {"uuv/sensors/ahrs": 20, "uuv/sensors/dvl": 5, "uuv/sensors/depth": 5, "uuv/sensors/gnss": 1,
                      "uuv/sensors/mbes": 5, "usv/sensors/gnss": 5, "usv/sensors/ahrs": 10}  # fmt: skip

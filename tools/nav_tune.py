@@ -28,6 +28,7 @@ import numpy as np
 from coopnav.analysis.metrics import interp_positions, path_length
 from coopnav.config import ScenarioMeta, apply_overrides, load_scenario
 from coopnav.recording import iter_records, read_metadata
+from coopnav.truth import truth_samples
 from services.uuv_nav.messages import INPUTS
 
 TRUTH = "sim/truth/uuv"
@@ -38,9 +39,9 @@ def load_inputs(path: str) -> tuple[list, np.ndarray, np.ndarray]:
     records, t_gt, p_gt = [], [], []
     for r in iter_records(path, set(INPUTS) | {TRUTH}):
         if r.key == TRUTH:
-            m = r.decode()
-            t_gt.append((m.header.sample_ns or m.header.stamp_ns or r.log_time_ns) * 1e-9)
-            p_gt.append((m.pose.position.x, m.pose.position.y, m.pose.position.z))
+            series = truth_samples(r.decode(), r.log_time_ns)
+            t_gt.extend((series.t_ns * 1e-9).tolist())
+            p_gt.extend(series.position.tolist())
         else:
             records.append((INPUTS[r.key], r.decode(), r.log_time_ns))
     t = np.array(t_gt)

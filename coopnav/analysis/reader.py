@@ -19,6 +19,7 @@ from mcap.stream_reader import StreamReader
 from coopnav import schemas
 from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.pointcloud import Cloud, decode_cloud
+from coopnav.truth import truth_samples
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 METHODS = ("ins", "terrain", "coop")
@@ -114,10 +115,9 @@ class _Collector:
         parts = topic.split("/")
         try:
             if topic == "sim/truth/uuv" or topic == "sim/truth/usv":
-                msg = schemas.decode(type_name, data)
-                t = (msg.header.sample_ns or msg.header.stamp_ns or log_time_ns) * 1e-9
-                p, q = _pose_arrays(msg.pose)
-                (self.gt if topic.endswith("uuv") else self.usv).append((t, *p, *q))
+                series = truth_samples(schemas.decode(type_name, data), log_time_ns)
+                rows = np.column_stack([series.t_ns * 1e-9, series.position, series.quat_wxyz])
+                (self.gt if topic.endswith("uuv") else self.usv).extend(rows.tolist())
             elif topic == "sim/terrain":
                 run.terrain = schemas.decode(type_name, data)
             elif topic == "link/transmissions":

@@ -74,6 +74,12 @@ def _pose(msg_pose, p, yaw) -> None:
     set_quat(msg_pose.orientation, euler_to_quat(0.0, 0.0, float(yaw)))
 
 
+def _truth_series():
+    m = msgs.GroundTruthSeries(vehicle="uuv")
+    m.header.frame_id = "map"
+    return m
+
+
 def write_synthetic(
     stream: BinaryIO,
     run: SyntheticRun,
@@ -97,12 +103,17 @@ def write_synthetic(
     gt_t = np.arange(0.0, run.duration_s + 1e-9, 1.0 / run.truth_hz)
     gt_p, gt_yaw = run.truth_at(gt_t)
     next_kf = 0
+    gt = _truth_series()
     for t, p, yaw in zip(gt_t, gt_p, gt_yaw, strict=True):
         ns = int(round(t * NS))
-        gt = msgs.GroundTruth(vehicle="uuv")
-        gt.header.stamp_ns, gt.header.frame_id = ns, "map"
-        _pose(gt.pose, p, yaw)
-        w.write_msg("sim/truth/uuv", gt)
+        gt.sample_ns.append(ns)
+        gt.position_m.extend(float(v) for v in p)
+        gt.orientation_wxyz.extend(float(v) for v in euler_to_quat(0.0, 0.0, float(yaw)))
+        gt.velocity_map_mps.extend((0.0, 0.0, 0.0))
+        if int(round(t * 10)) % 10 == 0 or t == gt_t[-1]:  # 1 Hz (as the simulator's series, coarser)
+            gt.header.stamp_ns = ns
+            w.write_msg("sim/truth/uuv", gt)
+            gt = _truth_series()
         if int(round(t * 10)) % 10 == 0:  # 1 Hz: link fates and online poses
             _link(w, ns, int(t), rng)
         while next_kf < len(kf_t) and kf_t[next_kf] <= t + 1e-9:

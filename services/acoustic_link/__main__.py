@@ -18,8 +18,9 @@ from collections import deque
 
 import numpy as np
 
-from coopnav import geometry, schemas, topics
+from coopnav import schemas, topics
 from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.truth import truth_samples
 from services.acoustic_link.config import AcousticLinkConfig
 from services.acoustic_link.core import Delivery, LinkCore, Packet, Record
 from services.acoustic_link.fake import FakeLink
@@ -71,13 +72,21 @@ class LinkService:
         return history[max(i - 1, 0)][1]
 
     def on_truth(self, vehicle: str, msg) -> None:
-        p = geometry.vec(msg.pose.position)
-        if not np.all(np.isfinite(p)):
-            self.node.count("truth_not_finite")
+        try:
+            series = truth_samples(msg)
+        except ValueError:
+            self.node.count("truth_malformed")
             return
         history = self.positions.setdefault(vehicle, deque())
-        history.append((msg.header.stamp_ns, p))
-        while history[0][0] < msg.header.stamp_ns - TRUTH_HISTORY_NS:
+        for t_ns, p in zip(series.t_ns.tolist(), series.position, strict=True):
+            if not np.all(np.isfinite(p)):
+                self.node.count("truth_not_finite")
+                continue
+            if history and t_ns <= history[-1][0]:
+                self.node.count("truth_out_of_order")
+                continue
+            history.append((t_ns, p))
+        while history and history[0][0] < history[-1][0] - TRUTH_HISTORY_NS:
             history.popleft()
 
     def on_tx(self, direction: str, msg) -> None:

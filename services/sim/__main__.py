@@ -174,6 +174,8 @@ class SimShell:
             paused = self.wait_for_commands() > 0.001 or paused
             outputs = core.step()
             now = core.now_ns
+            if now >= self.duration_ns:
+                outputs += core.flush_truth()  # the last, partial series
             node.set_time(now)
             if now >= next_clock or now >= self.duration_ns:  # on multiples of the period, and the end
                 next_clock = (now // clock_period + 1) * clock_period

@@ -90,6 +90,9 @@ class VehicleStart(StrictModel):
     north_m: float = 0.0
     east_m: float = 0.0
     yaw_rad: float = 0.0
+    # UUV only: start submerged with its centre of mass at this depth (m, map down); 0 = floating
+    # at the surface (the paper's mission starts there). The USV always floats.
+    depth_m: float = Field(0.0, ge=0.0)
 
 
 class SensorRates(StrictModel):
@@ -105,6 +108,9 @@ class SensorRates(StrictModel):
     # Consumers also take sim time from every simulator sample's stamp (coopnav/node.py),
     # so the clock only has to tick for nodes that get nothing else from the simulator.
     clock_hz: float = Field(10.0, gt=0)
+    # Ground truth holds every physics step; it is published in series at this rate (one
+    # message per vehicle per period), since per-message cost dominates at --speed max.
+    truth_hz: float = Field(10.0, gt=0)
 
 
 class SensorModels(StrictModel):
@@ -180,6 +186,12 @@ class SimConfig(StrictModel):
     sensors: SensorModels = Field(default_factory=SensorModels)
     noise: dict[str, dict[str, float]] = Field(default_factory=dict)  # overrides of the Table-1 profile
     scene_grid_m: float = Field(12.0, gt=0)  # terrain mesh spacing in the Foxglove scene, m
+
+    @model_validator(mode="after")
+    def _usv_floats(self):
+        if self.usv_start.depth_m != 0.0:
+            raise ValueError("usv_start.depth_m must be 0: the USV floats (only the UUV can start submerged)")
+        return self
 
     @model_validator(mode="after")
     def _speed_is_valid(self, info: ValidationInfo):

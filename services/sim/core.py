@@ -30,7 +30,7 @@ from services.sim.sensors.noise import Schedule, stream
 from services.sim.sensors.position import DepthModel, GnssModel
 from services.sim.sensors.usbl import UsblModel
 from services.sim.terrain import Terrain
-from services.sim.truth import truth_msg
+from services.sim.truth import TruthSeries
 from services.sim.world import World
 
 
@@ -97,6 +97,8 @@ class SimCore:
             "usv/sensors/ahrs": Schedule(r.usv_ahrs_hz),
             "usbl/ping": Schedule(r.usbl_hz),
         }
+        self.truth = {v: TruthSeries(v) for v in ("uuv", "usv")}
+        self.truth_schedule = Schedule(r.truth_hz)
         self.gates = {
             "uuv": CommandGate("uuv", 3, cfg.command_timeout_s),
             "usv": CommandGate("usv", 2, cfg.command_timeout_s),
@@ -162,8 +164,10 @@ class SimCore:
         now = self.now_ns
         w = self.world
         uuv, usv = w.uuv_state(), w.usv_state()
-        out.append(Output("sim/truth/uuv", truth_msg("uuv", uuv)))
-        out.append(Output("sim/truth/usv", truth_msg("usv", usv)))
+        self.truth["uuv"].append(now, uuv)
+        self.truth["usv"].append(now, usv)
+        if self.truth_schedule.due(now):
+            out.extend(self.flush_truth())
         first_sensor = len(out)
         s, t = self.sensor_schedules, w.time_s
         if s["uuv/sensors/ahrs"].due(now):
@@ -186,6 +190,11 @@ class SimCore:
         for o in out[first_sensor:]:
             self._observe(o.key, o.msg, now)
         return out
+
+    def flush_truth(self) -> list[Output]:
+        """The ground truth buffered since the last series (every physics step), one message per vehicle."""
+        series = ((v, buf.flush()) for v, buf in self.truth.items())
+        return [Output(f"sim/truth/{v}", msg) for v, msg in series if msg is not None]
 
     def close(self) -> None:
         self.world.close()

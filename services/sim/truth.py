@@ -1,21 +1,53 @@
-"""Ground-truth messages (analysis only) and the terrain grid message."""
+"""Ground-truth series (analysis and the link emulator only) and the terrain grid message."""
 
 from __future__ import annotations
 
-from coopnav.geometry import set_quat, set_vec
+import numpy as np
+
 from coopnav.schemas import msgs
 
+# Per sample: position 3, quaternion 4, velocity map 3, velocity body 3, angular velocity 3, current 3.
+_SLICES = {"position_m": (0, 3), "orientation_wxyz": (3, 7), "velocity_map_mps": (7, 10),
+           "velocity_body_mps": (10, 13), "angular_velocity_body_radps": (13, 16), "current_map_mps": (16, 19)}  # fmt: skip
+_WIDTH = 19
 
-def truth_msg(vehicle: str, state):
-    msg = msgs.GroundTruth(vehicle=vehicle)
-    msg.header.frame_id = "map"
-    set_vec(msg.pose.position, state.position)
-    set_quat(msg.pose.orientation, state.quat)
-    set_vec(msg.velocity_map, state.velocity_map)
-    set_vec(msg.velocity_body, state.velocity_body)
-    set_vec(msg.angular_velocity_body, state.omega_body)
-    set_vec(msg.current_map, state.current_map)
-    return msg
+
+class TruthSeries:
+    """Every physics step's state of one vehicle, packed into one GroundTruthSeries per period."""
+
+    def __init__(self, vehicle: str, capacity: int = 64):
+        self.vehicle = vehicle
+        self.rows = np.empty((capacity, _WIDTH))
+        self.t_ns: list[int] = []
+
+    def append(self, t_ns: int, state) -> None:
+        k = len(self.t_ns)
+        if k == len(self.rows):
+            self.rows = np.concatenate([self.rows, np.empty_like(self.rows)])
+        row = self.rows[k]
+        row[0:3] = state.position
+        row[3:7] = state.quat
+        row[7:10] = state.velocity_map
+        row[10:13] = state.R.T @ state.velocity_map
+        row[13:16] = state.omega_body
+        row[16:19] = state.current_map
+        self.t_ns.append(t_ns)
+
+    def __len__(self) -> int:
+        return len(self.t_ns)
+
+    def flush(self):
+        """The buffered samples as one message (None if there are none); the buffer empties."""
+        n = len(self.t_ns)
+        if n == 0:
+            return None
+        msg = msgs.GroundTruthSeries(vehicle=self.vehicle, sample_ns=self.t_ns)
+        msg.header.frame_id = "map"
+        block = self.rows[:n]
+        for field, (a, b) in _SLICES.items():
+            getattr(msg, field).extend(block[:, a:b].ravel().tolist())
+        self.t_ns = []
+        return msg
 
 
 def terrain_msg(terrain):

@@ -185,7 +185,7 @@ class World:
         r = g.diameter_m / 2
         # Start floating at its equilibrium draft (CoB depth where buoyancy = weight).
         frac = 1.0 / (1.0 + d.buoyancy_margin)
-        z0 = (2 * frac - 1) * r - d.cob_m[2]
+        z0 = s.depth_m if s.depth_m > 0 else (2 * frac - 1) * r - d.cob_m[2]
         body = self._vehicle(
             {"shapeType": pb.GEOM_BOX, "halfExtents": [g.length_m / 2, r, r]},
             g.mass_kg,

@@ -91,7 +91,7 @@ def recorder_rate(endpoint: str, target_rate: float, seconds: float) -> tuple[in
                            env=env, stderr=subprocess.DEVNULL)
     spec = ServiceSpec("sim", "sim", StrictModel, clock_source=True)
     mix = [("uuv/sensors/ahrs", msgs.AhrsSample()), ("uuv/sensors/dvl", msgs.DvlSample(altitude_m=20)),
-           ("sim/truth/uuv", msgs.GroundTruth(vehicle="uuv")), ("sim/clock", msgs.Clock()),
+           ("sim/truth/uuv", msgs.GroundTruthSeries(vehicle="uuv", sample_ns=range(5), position_m=[0.0] * 15)), ("sim/clock", msgs.Clock()),
            ("uuv/sensors/mbes", ping(256)), ("uuv/nav/coop/pose", msgs.NavPose(method="coop"))]
     sent = 0
     with bus.open_session(endpoint) as s:

@@ -6,7 +6,10 @@ Core: SimCore on the default survey terrain, the UUV driving a straight survey l
 paper's 25 m altitude (the same per-step work as the paper scenario: physics at 50 Hz,
 truth for both vehicles, every sensor stream at its nominal rate), no Zenoh.
 Shell (--shell): router + `python -m services.sim` at speed max with a subscriber counting
-every message; the real-time factor is the simulator's own SimStatus.
+every message; the real-time factor is the simulator's own SimStatus. The UUV starts at the
+same point and depth as the core benchmark and the benchmark pilots it like an autopilot
+would (a thruster command on every DVL sample: constant surge, heave holding the paper's 25 m
+altitude on the DVL), so the MBES and DVL see the survey geometry, not a UUV at the surface.
 """
 
 from __future__ import annotations
@@ -96,9 +99,26 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+ALTITUDE_M, START = 25.0, (100.0, 100.0)
+
+
+def survey_start_depth() -> float:
+    core = SimCore(SimConfig(), seed=7)
+    try:
+        return float(core.world.terrain.depth_at(*START)) - ALTITUDE_M
+    finally:
+        core.close()
+
+
 def bench_shell(sim_seconds: float, profile: str) -> dict:
     from coopnav import bus, schemas
+    from coopnav.schemas import msgs
 
+    cfg = SimConfig().uuv
+    hold = SimConfig().uuv_geometry.mass_kg * 9.81 * cfg.buoyancy_margin / cfg.max_thrust_n[2]
+    depth = survey_start_depth()
+    altitudes: list[float] = []
+    cmd_encoding = bus.encoding_for("coopnav.v1.ThrusterCommand")
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     router = subprocess.Popen([sys.executable, "-m", "services.router", "--listen", endpoint])
@@ -114,12 +134,22 @@ def bench_shell(sim_seconds: float, profile: str) -> dict:
                 if key == "sim/status":
                     m = schemas.decode("coopnav.v1.SimStatus", s.payload.to_bytes())
                     status.update(rtf=m.real_time_factor, finished=m.finished, wall=m.wall_time_s)
+                elif key == "uuv/sensors/dvl":  # the pilot: surge 1 m/s-ish, heave on the DVL altitude
+                    m = schemas.decode("coopnav.v1.DvlSample", s.payload.to_bytes())
+                    heave = hold
+                    if m.altitude_m > 0:
+                        altitudes.append(m.altitude_m)
+                        heave = min(1.0, max(-1.0, hold + 0.05 * (m.altitude_m - ALTITUDE_M)))  # +z = down
+                    cmd = msgs.ThrusterCommand(setpoints=[0.45, 0.45, heave])
+                    cmd.header.version = 1
+                    session.put("uuv/cmd/thrusters", cmd.SerializeToString(), encoding=cmd_encoding)
 
             sub = session.declare_subscriber("**", on_sample)
             scenario = "paper-high" if profile == "high-cost" else "paper-low"
             sim = subprocess.Popen(
                 [sys.executable, "-m", "services.sim", "--router", endpoint, "--scenario", scenario,
-                 "--set", f"duration_s={sim_seconds}", "--set", 'speed="max"', "--log-level", "WARNING"]
+                 "--set", f"duration_s={sim_seconds}", "--set", 'speed="max"', "--log-level", "WARNING",
+                 "--set", f"uuv_start={{north_m={START[0]}, east_m={START[1]}, depth_m={depth:.2f}}}"]
             )  # fmt: skip
             deadline = time.monotonic() + 600
             while not status.get("finished") and time.monotonic() < deadline:
@@ -137,6 +167,8 @@ def bench_shell(sim_seconds: float, profile: str) -> dict:
         "wall_s": status.get("wall", float("nan")),
         "messages_received": n,
         "messages_per_s": n / status["wall"] if status.get("wall") else float("nan"),
+        "altitude_m": (float(np.median(altitudes)), float(np.min(altitudes)), float(np.max(altitudes)))
+        if altitudes else (float("nan"),) * 3,
     }
 
 
@@ -162,6 +194,7 @@ def main() -> None:
         print(f"sim shell through a router ({args.sim_seconds:.0f} s sim):")
         print(f"  real-time factor {s['real_time_factor']:.0f}x in {s['wall_s']:.1f} s wall")
         print(f"  messages received {s['messages_received']}  ({s['messages_per_s']:.0f} msg/s)")
+        print("  DVL altitude median {:.1f} m (min {:.1f}, max {:.1f})".format(*s["altitude_m"]))
 
 
 if __name__ == "__main__":

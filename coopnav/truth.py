@@ -1,0 +1,56 @@
+"""Ground-truth samples from a recording or the bus, whatever the message form.
+
+The simulator publishes `coopnav.v1.GroundTruthSeries` (every physics step of one clock
+period, packed); recordings made before it hold one `coopnav.v1.GroundTruth` per step.
+`truth_samples` turns either into arrays, so readers (analysis, the link emulator, tools)
+never care which.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SERIES_TYPE = "coopnav.v1.GroundTruthSeries"
+
+
+@dataclass(frozen=True)
+class TruthSamples:
+    vehicle: str
+    t_ns: np.ndarray  # (n,) sim time, ns
+    position: np.ndarray  # (n, 3) map NED, m
+    quat_wxyz: np.ndarray  # (n, 4) body -> map
+    velocity_map: np.ndarray  # (n, 3) m/s
+
+    def __len__(self) -> int:
+        return len(self.t_ns)
+
+
+def _rows(values, width: int, n: int) -> np.ndarray:
+    a = np.asarray(values, dtype=float)
+    if a.size != width * n:
+        raise ValueError(f"ground truth series: {a.size} values for {n} samples of width {width}")
+    return a.reshape(n, width)
+
+
+def truth_samples(msg, log_time_ns: int = 0) -> TruthSamples:
+    """Samples of a GroundTruthSeries or of a single GroundTruth message (older recordings)."""
+    if hasattr(msg, "sample_ns"):  # GroundTruthSeries
+        n = len(msg.sample_ns)
+        return TruthSamples(
+            msg.vehicle,
+            np.asarray(msg.sample_ns, dtype=np.int64),
+            _rows(msg.position_m, 3, n),
+            _rows(msg.orientation_wxyz, 4, n),
+            _rows(msg.velocity_map_mps, 3, n),
+        )
+    p, q, v = msg.pose.position, msg.pose.orientation, msg.velocity_map
+    t = msg.header.sample_ns or msg.header.stamp_ns or log_time_ns
+    return TruthSamples(
+        msg.vehicle,
+        np.array([t], dtype=np.int64),
+        np.array([[p.x, p.y, p.z]]),
+        np.array([[q.w, q.x, q.y, q.z]]),
+        np.array([[v.x, v.y, v.z]]),
+    )
