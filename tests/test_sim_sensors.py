@@ -84,6 +84,31 @@ def test_mbes_points_lie_on_the_terrain_within_noise():
         c.close()
 
 
+def test_rays_skip_the_water_above_the_shallowest_floor_without_changing_a_range():
+    c = SimCore(SimConfig(), seed=5)  # the survey terrain: real relief
+    w, rng = c.world, np.random.default_rng(3)
+    skipped = 0.0
+    try:
+        (n0, n1), (e0, e1) = w.terrain.north_extent, w.terrain.east_extent
+        for _ in range(40):
+            n, e = rng.uniform(n0, n1), rng.uniform(e0, e1)
+            floor = w.terrain.depth_at_point(n, e)
+            origin = np.array([n, e, max(floor - rng.choice([2.0, 25.0, 80.0]), 0.5)])
+            dirs = c.mbes.dirs @ euler_to_rot(rng.normal(0, 0.1), rng.normal(0, 0.1), rng.uniform(-3, 3)).T
+            late = w.cast(origin, dirs, 250.0)
+            start = w._first_possible_hit(origin, dirs, np.full(len(dirs), 60.0))
+            w._first_possible_hit = lambda o, d, end: np.zeros(len(d))  # every ray from its origin
+            full = w.cast(origin, dirs, 250.0)
+            del w._first_possible_hit
+            assert np.array_equal(np.isfinite(late), np.isfinite(full))
+            assert np.allclose(late[np.isfinite(late)], full[np.isfinite(full)], atol=1e-9)
+            assert (start[np.isfinite(full)] <= full[np.isfinite(full)]).all()
+            skipped += start.sum()
+    finally:
+        c.close()
+    assert skipped > 0
+
+
 def usbl_expected(c: SimCore) -> tuple[float, float, float]:
     uuv, usv = c.world.uuv_state(), c.world.usv_state()
     g_u, g_s = c.config.uuv_geometry, c.config.usv_geometry

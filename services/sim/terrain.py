@@ -86,6 +86,17 @@ class Terrain:
             return z00 + (z10 - z00) * fn + (z11 - z10) * fe
         return z00 + (z01 - z00) * fe + (z11 - z01) * fn
 
+    def shallowest_in(self, north_min: float, north_max: float, east_min: float, east_max: float) -> float:
+        """Least depth (m) of the seafloor over a map box: the shallowest grid vertex of every cell
+        the box touches (the triangles interpolate their vertices). NaN if the box misses the grid."""
+        i0 = max(int(math.floor((north_min - self.origin_north_m) / self.cell_m)), 0)
+        i1 = min(int(math.floor((north_max - self.origin_north_m) / self.cell_m)) + 1, self.rows - 1)
+        j0 = max(int(math.floor((east_min - self.origin_east_m) / self.cell_m)), 0)
+        j1 = min(int(math.floor((east_max - self.origin_east_m) / self.cell_m)) + 1, self.cols - 1)
+        if i0 > i1 or j0 > j1:
+            return math.nan
+        return float(self.depth[i0 : i1 + 1, j0 : j1 + 1].min())
+
     def save_npz(self, path: str | Path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)

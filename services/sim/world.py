@@ -34,6 +34,8 @@ from services.sim.terrain import Terrain, build_terrain
 # own group that collides with the terrain only, so rays and the other vehicle pass through.
 STATIC_GROUP, VEHICLE_GROUP = 2, 4
 CONTACT_MARGIN_M = 6.0  # seafloor contacts are computed when a vehicle is closer than this (m)
+LATE_START_MIN_RAYS = 32  # rays per cast from which their late start pays off
+RAY_START_MARGIN_M = 0.5  # rays start this far above the shallowest floor under them (heightfield rounding)
 
 
 @dataclass
@@ -337,6 +339,8 @@ class World:
 
     def ray_batch(self, starts, ends) -> np.ndarray:
         """Hit fraction along each segment against the seafloor (1.0 = no hit)."""
+        if len(starts) == 0:
+            return np.ones(0)
         results = pb.rayTestBatch(starts, ends, physicsClientId=self.client)
         return np.array([r[2] if r[0] == self.terrain_id else 1.0 for r in results])
 
@@ -346,19 +350,24 @@ class World:
         Bullet's cost grows with segment length (it does not stop at the first hit), so the
         rays are cast in segments: first a little beyond the expected floor, then the misses
         continue over segments of doubling length up to max_range. The first hit on a
-        segment after misses on all earlier ones is the first hit of the ray.
+        segment after misses on all earlier ones is the first hit of the ray. The first
+        segment also starts late: where the ray reaches the shallowest seafloor under its
+        footprint (nothing above that level can be hit).
         """
         origin = np.asarray(origin, dtype=float)
         n = len(dirs)
         floor = self.terrain.depth_at_point(float(origin[0]), float(origin[1]))
         height = max((floor if math.isfinite(floor) else self._max_depth) - float(origin[2]), 1.0)
-        start = np.zeros(n)
         end = np.minimum(max_range_m, 1.2 * height / np.maximum(dirs[:, 2], 0.05) + 5.0)
+        # (worth its own cost for a multibeam fan only, not for the DVL's four beams)
+        start = self._first_possible_hit(origin, dirs, end) if n >= LATE_START_MIN_RAYS else np.zeros(n)
         ranges = np.full(n, np.inf)
         todo = np.arange(n)
         while len(todo):
             s, e, d = start[todo], end[todo], dirs[todo]
-            frac = self.ray_batch((origin + d * s[:, None]).tolist(), (origin + d * e[:, None]).tolist())
+            frac = np.ones(len(todo))
+            cast = e > s  # a segment wholly above the shallowest floor cannot hit: not cast
+            frac[cast] = self.ray_batch(origin + d[cast] * s[cast, None], origin + d[cast] * e[cast, None])
             hit = frac < 1.0
             ranges[todo[hit]] = s[hit] + frac[hit] * (e[hit] - s[hit])
             more = ~hit & (e < max_range_m)
@@ -366,6 +375,22 @@ class World:
             start[todo] = end[todo]
             end[todo] = np.minimum(max_range_m, 2.0 * end[todo])
         return ranges
+
+    def _first_possible_hit(self, origin: np.ndarray, dirs: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Distance along each ray (up to `end`) before which it cannot meet the seafloor."""
+        tips = origin[:2] + dirs[:, :2] * end[:, None]
+        north, east = tips[:, 0], tips[:, 1]
+        top = self.terrain.shallowest_in(
+            min(float(north.min()), float(origin[0])), max(float(north.max()), float(origin[0])),
+            min(float(east.min()), float(origin[1])), max(float(east.max()), float(origin[1])),
+        )  # fmt: skip
+        if not math.isfinite(top):
+            return np.zeros(len(dirs))
+        drop = top - RAY_START_MARGIN_M - float(origin[2])  # how far below the origin the shallowest floor is
+        down = dirs[:, 2] > 1e-6
+        start = np.zeros(len(dirs))
+        start[down] = np.clip(drop / dirs[down, 2], 0.0, end[down])
+        return start
 
     def close(self) -> None:
         if self.client is not None and pb.isConnected(self.client):

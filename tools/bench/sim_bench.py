@@ -15,12 +15,15 @@ altitude on the DVL), so the MBES and DVL see the survey geometry, not a UUV at 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import signal
 import socket
 import subprocess
 import sys
 import time
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
@@ -110,6 +113,12 @@ def survey_start_depth() -> float:
         core.close()
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def bench_shell(sim_seconds: float, profile: str) -> dict:
     from coopnav import bus, schemas
     from coopnav.schemas import msgs
@@ -134,6 +143,10 @@ def bench_shell(sim_seconds: float, profile: str) -> dict:
                 if key == "sim/status":
                     m = schemas.decode("coopnav.v1.SimStatus", s.payload.to_bytes())
                     status.update(rtf=m.real_time_factor, finished=m.finished, wall=m.wall_time_s)
+                    if "cpu0" not in status:  # the clock runs: start-up is over
+                        status.update(cpu0=cpu_seconds(sim.pid), sim0=m.header.stamp_ns * 1e-9)
+                    elif m.finished and "cpu1" not in status:
+                        status.update(cpu1=cpu_seconds(sim.pid), sim1=m.header.stamp_ns * 1e-9)
                 elif key == "uuv/sensors/dvl":  # the pilot: surge 1 m/s-ish, heave on the DVL altitude
                     m = schemas.decode("coopnav.v1.DvlSample", s.payload.to_bytes())
                     heave = hold
@@ -162,8 +175,11 @@ def bench_shell(sim_seconds: float, profile: str) -> dict:
         router.send_signal(signal.SIGTERM)
         router.wait(timeout=10)
     n = sum(counts.values())
+    cpu = status.get("cpu1", math.nan) - status.get("cpu0", math.nan)
     return {
         "real_time_factor": status.get("rtf", float("nan")),
+        "cpu_s": cpu,
+        "sim_s_per_cpu_s": (status.get("sim1", math.nan) - status.get("sim0", math.nan)) / cpu,
         "wall_s": status.get("wall", float("nan")),
         "messages_received": n,
         "messages_per_s": n / status["wall"] if status.get("wall") else float("nan"),
@@ -193,6 +209,8 @@ def main() -> None:
         s = bench_shell(args.sim_seconds, args.profile)
         print(f"sim shell through a router ({args.sim_seconds:.0f} s sim):")
         print(f"  real-time factor {s['real_time_factor']:.0f}x in {s['wall_s']:.1f} s wall")
+        print(f"  simulator process CPU {s['cpu_s']:.1f} s while the clock ran: {s['sim_s_per_cpu_s']:.0f} sim s per CPU s "
+              "(the real-time factor it reaches on a core of its own)")  # fmt: skip
         print(f"  messages received {s['messages_received']}  ({s['messages_per_s']:.0f} msg/s)")
         print("  DVL altitude median {:.1f} m (min {:.1f}, max {:.1f})".format(*s["altitude_m"]))
 
