@@ -159,7 +159,10 @@ class NavCore:
         t, T = self.ins.keyframe()
         lever = np.array(self.cfg.geometry.usbl_transponder.position_m)
         self.graph = PoseGraph(self.cfg.graph, self.cfg.registration, lever)
-        self.graph.initialize(t, T, self.ins.ekf.pose_xi_covariance())
+        e = self.ins.ekf
+        # The ins method's graph only reproduces the filter's poses: no AHRS heading smoothing there.
+        offset = e.ahrs_offset() if self.method != "ins" else None
+        self.graph.initialize(t, T, e.pose_xi_covariance(), ahrs_offset=offset)
         self._latest_marginal = self.graph.marginal(X(0))
         self.keyframes.append(KeyframeInfo(0, t, T))
         self.builder.start(t)
@@ -208,7 +211,8 @@ class NavCore:
         self.keyframes.append(KeyframeInfo(k, t, T_ins))
         sm = self.builder.close(k, t, T_ins)
         e = self.ins.ekf
-        g.add_keyframe(k, t, self.ins.history.relative, depth=(float(e.p[2]), float(np.sqrt(e.P[2, 2]))))
+        g.add_keyframe(k, t, self.ins.history.relative, depth=(float(e.p[2]), float(np.sqrt(e.P[2, 2]))),
+                       ahrs_yaw=self.ins.ahrs_yaw_at(t))
         self._next_keyframe_ns = t + int(self.cfg.submap.assemble_duration_s * 1e9)
         if sm.num_points >= self.cfg.submap.min_points:
             self.submaps[k] = sm

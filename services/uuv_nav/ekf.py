@@ -298,6 +298,10 @@ class InsEkf:
         J[3:6, 0:3] = R.T
         return J
 
+    def ahrs_offset(self) -> tuple[float, float, float, float]:
+        """(b rad, d rad/s, 1-sigma of b, 1-sigma of d): the AHRS yaw offset and its drift rate now."""
+        return self.b, self.d, math.sqrt(self.P[B, B]), math.sqrt(self.P[D, D])
+
     def pose_xi_covariance(self) -> np.ndarray:
         J = self._xi_jacobian(self.R)
         return J @ self.P[0:6, 0:6] @ J.T

@@ -197,6 +197,14 @@ class InsFrontEnd:
             self.history.record(e.t_ns, e.pose(), S, copy=False)
         self.history.prune(self.ekf.t_ns - int(self.cfg.ekf.history_s * 1e9))
 
+    def ahrs_yaw_at(self, t_ns: int) -> tuple[float, float] | None:
+        """(body yaw the AHRS measured, its 1-sigma) if the latest AHRS sample is at t_ns, else None."""
+        if self._last_ahrs is None or self._t_last_ahrs != t_ns:
+            return None
+        R_s, std = self._last_ahrs
+        R_body = R_s @ self.ekf.R_ahrs.T
+        return math.atan2(R_body[1, 0], R_body[0, 0]), float(std)
+
     def keyframe(self) -> tuple[int, np.ndarray]:
         """Clone the pose now (a keyframe); returns (time, INS pose)."""
         self._record()
