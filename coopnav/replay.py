@@ -3,7 +3,7 @@
 `replay(mcap_path, out_path, methods, router_endpoint)`:
   1. starts a router (unless an endpoint is given) and one `services.uuv_nav` process per
      method, configured from the recording's own scenario (metadata "scenario");
-  2. publishes the recorded uuv/sensors/**, uuv/link/rx and sim/clock samples over the bus in
+  2. publishes the recorded uuv/sensors/**, uuv/link/rx, uuv/link/horizon and sim/clock samples over the bus in
      recorded sim-time order, lock-stepped: before each sample at time t it waits (LockstepGate)
      until every nav process has processed t - max_lag, and at the end until they are done;
   3. records everything the nav processes publish on uuv/nav/** with an in-process
@@ -31,7 +31,7 @@ from coopnav import ROOT, bus, schemas, topics
 from coopnav.lockstep import LockstepGate
 from coopnav.recording import RecordingWriter, iter_records, read_metadata
 
-INPUT_PREFIXES = ("uuv/sensors/", "uuv/link/rx", "sim/clock")
+INPUT_PREFIXES = ("uuv/sensors/", "uuv/link/rx", "uuv/link/horizon", "sim/clock")
 COPY_PREFIXES = ("sim/truth/",)
 METHODS = ("ins", "terrain", "coop")
 

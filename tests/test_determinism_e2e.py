@@ -5,7 +5,9 @@ timing differs; the actuation rule (services/sim/actuation.py) and the event-dri
 commanders must make the truth and sensor streams bit-identical anyway. On the USV side
 that includes the USBL fixes (usv_usbl resolves a ping by data times and stamps the fix
 with its data-time ready time) and the follower's commands and status, which use a fix
-only from fix_age_s after its ping.
+only from fix_age_s after its ping. On the UUV side it includes the link deliveries and the
+cooperative estimate: coop merges the fixes with its sensor streams by delivery time up to the
+link's published horizon (ordered_inputs = "all").
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from coopnav.truth import truth_samples
 from tests.conftest import ROOT, free_port
 
 DURATION_S = 45  # the mission starts at ~3 s: a dive and ~40 m of the first transit leg
-UUV_KEYS = ("sim/truth/uuv", "uuv/sensors/dvl", "uuv/nav/ins/pose")
+UUV_KEYS = ("sim/truth/uuv", "uuv/sensors/dvl", "uuv/nav/ins/pose", "uuv/link/rx", "uuv/nav/coop/pose")
+NAV_POSES = ("uuv/nav/ins/pose", "uuv/nav/coop/pose")
 USV_KEYS = ("sim/truth/usv", "usv/sensors/usbl", "usv/usbl/fix", "usv/link/tx", "usv/follower/status")
 KEYS = UUV_KEYS + USV_KEYS
 BURN = "import time\nend = time.time() + 120\nwhile time.time() < end:\n    pass\n"
@@ -40,7 +43,7 @@ def streams(mcap) -> dict[str, list[bytes]]:
     out: dict[str, list[bytes]] = {k: [] for k in KEYS}
     for r in iter_records(str(mcap), set(KEYS)):
         m = r.decode()
-        if r.key == "uuv/nav/ins/pose":
+        if r.key in NAV_POSES:
             m.header.stamp_ns = 0
         out[r.key].append(m.SerializeToString(deterministic=True))
     return out
@@ -70,6 +73,7 @@ def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
     sa, sb = streams(a), streams(b)
     assert len(sa["sim/truth/uuv"]) == 10 * DURATION_S and len(sa["uuv/sensors/dvl"]) == 5 * DURATION_S
     assert len(sa["sim/truth/usv"]) == 10 * DURATION_S and len(sa["usv/usbl/fix"]) >= DURATION_S - 3
+    assert len(sa["uuv/link/rx"]) >= DURATION_S - 8 and len(sa["uuv/nav/coop/pose"]) >= 10 * DURATION_S
     for key in KEYS:
         assert sa[key] == sb[key], key
     for key in ("uuv/cmd/thrusters", "usv/cmd/thrusters"):

@@ -15,6 +15,7 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
+import zenoh
 
 from coopnav import bus, schemas
 from coopnav.acoustic import usbl_fix
@@ -54,8 +55,9 @@ def link_process(router, tmp_path, keys):
     with bus.open_session(router) as session:
         alive: queue.Queue = queue.Queue()
         session.liveliness().declare_subscriber("sys/alive/acoustic_link", lambda s: alive.put(s.kind), history=True)
-        for key in keys:
-            session.declare_subscriber(key, lambda s: got.put((str(s.key_expr), s.payload.to_bytes())))
+        for key in keys:  # direct callbacks: samples are queued in wire order across keys
+            on_sample = zenoh.handlers.Callback(lambda s: got.put((str(s.key_expr), s.payload.to_bytes())), indirect=False)
+            session.declare_subscriber(key, on_sample)
         proc = subprocess.Popen([sys.executable, "-m", "services.acoustic_link", "--scenario", str(scenario)], env=env)
         try:
             alive.get(timeout=20)
@@ -226,5 +228,41 @@ def test_a_late_packet_starts_at_its_tx_time_once_the_sender_horizon_passes_it(r
         assert rec.tx_ns == S and rec.rx_ns == expected_rx and rec.fate == "delivered"
         rx = schemas.decode("coopnav.v1.AcousticPacket", seen["uuv/link/rx"])
         assert rx.header.stamp_ns == expected_rx and rx.tx_ns == S
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5) == 0
+
+
+def test_the_link_publishes_its_delivery_horizon_after_the_deliveries_it_covers(router, tmp_path):
+    keys = ("uuv/link/rx", "uuv/link/horizon")
+    with link_process(router, tmp_path, keys) as (session, got, proc):
+        put(session, "sim/truth/usv", truth("usv", 0.0, 0.0, 0.0, S), S)
+        put(session, "sim/truth/uuv", truth("uuv", 120.0, 0.0, 160.0, S), S)
+        put(session, "sim/clock", msgs.Clock(sim_time_ns=S), S)
+        time.sleep(0.2)
+        put(session, "usv/link/tx", msgs.AcousticPacket(seq=1, source="usv", kind="usbl_fix", payload=bytes(30), tx_ns=S), S)
+        expected_rx = S + round((200.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
+        end = expected_rx + 500_000_000
+        t = S
+        while t < end:
+            t += 20_000_000
+            put(session, "sim/clock", msgs.Clock(sim_time_ns=t), t)
+        arrivals = []
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline:
+            try:
+                key, data = got.get(timeout=0.5)
+            except queue.Empty:
+                break
+            name = "coopnav.v1.AcousticPacket" if key == "uuv/link/rx" else "coopnav.v1.LinkHorizon"
+            arrivals.append((key, schemas.decode(name, data)))
+        horizons = [m.through_ns for k, m in arrivals if k == "uuv/link/horizon"]
+        assert horizons == sorted(horizons) and min(np.diff(horizons)) >= 100_000_000
+        assert horizons[-1] >= end - 100_000_000  # it keeps up with the clock
+        i_rx = next(i for i, (k, _) in enumerate(arrivals) if k == "uuv/link/rx")
+        assert arrivals[i_rx][1].header.stamp_ns == expected_rx
+        # every horizon before the delivery is short of it; the first one at or past it comes after it
+        before = [m.through_ns for k, m in arrivals[:i_rx] if k == "uuv/link/horizon"]
+        assert before and max(before) < expected_rx
+        assert any(h >= expected_rx for h in horizons)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=5) == 0

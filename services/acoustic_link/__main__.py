@@ -29,6 +29,8 @@ from services.acoustic_link.horizon import SenderHorizon
 TX_KEYS = {"usv/link/tx": "usv_to_uuv", "uuv/link/tx": "uuv_to_usv"}
 DIRECTION_ORDER = {"usv_to_uuv": 0, "uuv_to_usv": 1}  # equal tx times: a fixed order
 RX_KEYS = {"usv_to_uuv": "uuv/link/rx", "uuv_to_usv": "usv/link/rx"}
+HORIZON_KEYS = ("uuv/link/horizon", "usv/link/horizon")
+HORIZON_PERIOD_NS = 100_000_000  # a receiver merging deliveries in time order waits at most this long extra
 MAX_TX_AHEAD_NS = 1_000_000_000
 TRUTH_HISTORY_NS = 10_000_000_000  # truth kept for range_at: the model runs < 3 s behind now
 TRUTH_KEYS = {"sim/truth/uuv": "uuv", "sim/truth/usv": "usv"}
@@ -37,7 +39,7 @@ SPEC = ServiceSpec(
     name="acoustic_link",
     side="link",
     config=AcousticLinkConfig,
-    publishes=("uuv/link/rx", "usv/link/rx", "link/transmissions"),
+    publishes=("uuv/link/rx", "usv/link/rx", *HORIZON_KEYS, "link/transmissions"),
     subscribes=("uuv/link/tx", "usv/link/tx", "sim/truth/uuv", "sim/truth/usv", "sys/status/{node}"),
     description=__doc__,
 )
@@ -52,6 +54,7 @@ class LinkService:
         self.horizon = SenderHorizon(self.senders)
         self.pending: list = []  # packets not yet inside the horizon: ((tx_ns, direction, arrival), direction, Packet)
         self._arrivals = itertools.count()
+        self.horizon_published_ns = -HORIZON_PERIOD_NS
         if cfg.fake_script:
             self.link = FakeLink(cfg.fake_script, cfg.max_payload_bytes, self.range_at)
         else:
@@ -118,10 +121,20 @@ class LinkService:
             self._deliver(d)
         for r in records:
             self.node.publish("link/transmissions", self._transmission(r))
+        if self.link.time_ns >= self.horizon_published_ns + HORIZON_PERIOD_NS:
+            self._publish_horizon(self.link.time_ns)
         for name, value in self.link.counters.items():
             self.node.counters[f"link:{name}"] = value
         if self.horizon.stale_skips:
             self.node.counters["sender_stale"] = self.horizon.stale_skips
+
+    def _publish_horizon(self, through_ns: int) -> None:
+        """Every delivery up to through_ns is out (published before this, on the rx keys)."""
+        self.horizon_published_ns = through_ns
+        for key in HORIZON_KEYS:
+            msg = schemas.msgs.LinkHorizon(through_ns=through_ns)
+            msg.header.stamp_ns = through_ns
+            self.node.publish(key, msg)
 
     def _deliver(self, d: Delivery) -> None:
         src = d.packet.payload

@@ -75,6 +75,11 @@ class NavCore:
     def handle(self, kind: str, msg, now_ns: int = 0) -> list[tuple[str, object]]:
         """Queue one input; process every input the merge releases (in sample-time order)."""
         out: list[tuple[str, object]] = []
+        if kind == "link_horizon":  # not an input: lets the merge release samples up to it
+            if "link" in self.merger.awaited:
+                for k, m in self.merger.mark("link", int(msg.through_ns)):
+                    self._process(k, m, out)
+            return out
         t = int(msg.header.stamp_ns) if kind == "link" else sample_ns(msg)
         if kind == "gnss":
             if msg.valid:

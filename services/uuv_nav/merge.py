@@ -6,7 +6,9 @@ depend on that, so inputs are released in sample-time order: the earliest queued
 released once every awaited stream has shown a sample at least as late (a k-way merge), or
 has been silent for idle_s (it is then not waited for until it speaks again).  The latency
 this adds is about one period of the slowest awaited stream (0.2 s at 5 Hz); GNSS is
-awaited only while its last fix was valid (surfaced), sporadic streams (link) never.
+awaited only while its last fix was valid (surfaced), sporadic streams (link) only when
+their source publishes a horizon (`mark`: nothing earlier than t is still to come; the
+acoustic link's LinkHorizon), which also exempts them from the idle rule up to promise_idle_s.
 """
 
 from __future__ import annotations
@@ -17,11 +19,14 @@ from collections import defaultdict
 
 
 class InputMerger:
-    def __init__(self, awaited: tuple[str, ...], idle_s: float = 1.0, enabled: bool = True):
+    def __init__(self, awaited: tuple[str, ...], idle_s: float = 1.0, enabled: bool = True, promise_idle_s: float = 10.0):
         """awaited: stream kinds in tie-break order (equal sample times are released in this order)."""
         self.awaited = set(awaited)
         self.rank = {k: i for i, k in enumerate(awaited)}
         self.idle_ns = int(idle_s * 1e9)
+        self.promise_idle_ns = int(promise_idle_s * 1e9)  # a stream with a horizon: waited for this long
+        self._promised: set[str] = set()
+        self.promises_broken = 0  # times a horizon stream went silent for promise_idle_s (a dead source)
         self.enabled = enabled
         self._heap: list = []
         self._order = itertools.count()
@@ -55,10 +60,22 @@ class InputMerger:
                 last = self._first - 1
             if last >= t_head:
                 continue
-            if self._newest - last > self.idle_ns:
+            if self._newest - last > (self.promise_idle_ns if k in self._promised else self.idle_ns):
+                if k in self._promised:
+                    self._promised.discard(k)  # its source is gone: wait no more until it marks again
+                    self.promises_broken += 1
                 continue  # silent stream: do not wait for it
             return True
         return False
+
+    def mark(self, kind: str, t_ns: int) -> list[tuple[str, object]]:
+        """The source of `kind` promises no sample earlier than t_ns is still to come (its horizon)."""
+        if not self.enabled:
+            return []
+        self._promised.add(kind)
+        if self._last.get(kind) is None or t_ns > self._last[kind]:
+            self._last[kind] = t_ns
+        return self._release()
 
     def _release(self) -> list[tuple[str, object]]:
         out = []

@@ -18,6 +18,7 @@ INPUTS = {
     "uuv/sensors/gnss": "gnss",
     "uuv/sensors/mbes": "mbes",
     "uuv/link/rx": "link",
+    "uuv/link/horizon": "link_horizon",  # deliveries complete up to through_ns (ordered_inputs = "all")
 }
 
 
