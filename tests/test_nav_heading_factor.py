@@ -1,4 +1,4 @@
-"""AHRS heading factors through the graph's AHRS yaw-offset chain A(k) (services/uuv_nav/heading_factor.py)."""
+"""AHRS heading factors through the graph's AHRS yaw-offset variable A(0) (services/uuv_nav/heading_factor.py)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from gtsam.symbol_shorthand import A, X
 
 from services.uuv_nav.config import GraphConfig, RegistrationConfig
 from services.uuv_nav.graph import PoseGraph
-from services.uuv_nav.heading_factor import ahrs_heading_factor, yaw_jacobian, yaw_of
+from services.uuv_nav.heading_factor import ahrs_heading_factor, wrap, yaw_jacobian, yaw_of
 from services.uuv_nav.lie import pose, so3_exp
 
 S = 1_000_000_000
@@ -33,21 +33,34 @@ def test_yaw_jacobian_matches_finite_differences(rpy):
     np.testing.assert_allclose(J, num, atol=1e-6)
 
 
-def test_factor_error_and_jacobians_match_gtsam_numerical_derivative():
+def test_factor_error_and_jacobians_match_numerical_derivatives():
     T = gtsam.Pose3(gtsam.Rot3(_rot(0.05, -0.1, 1.0)), gtsam.Point3(3, 4, 20))
     a = np.array([0.01, 2e-4])
-    f = ahrs_heading_factor(X(1), A(1), yaw_meas=1.02, std_rad=AHRS_STD)
+    tau = 300.0
+    f = ahrs_heading_factor(X(1), A(0), yaw_meas=1.08, tau_s=tau, offset_ref=0.05, std_rad=AHRS_STD)
     v = gtsam.Values()
     v.insert(X(1), T)
-    v.insert(A(1), a)
+    v.insert(A(0), a)
     e = f.unwhitenedError(v)
-    assert e[0] == pytest.approx(1.0 + 0.01 - 1.02, abs=1e-12)
-    lin = f.linearize(v)
-    Ab = lin.jacobian()[0] * AHRS_STD  # whitened -> unwhitened
+    assert e[0] == pytest.approx(1.0 + 0.01 + 2e-4 * tau - 1.08, abs=1e-12)
+    Ab = f.linearize(v).jacobian()[0] * AHRS_STD  # whitened -> unwhitened
     num_x = np.array([(f.unwhitenedError(_with(v, X(1), T.retract(1e-6 * d)))[0]
                        - f.unwhitenedError(_with(v, X(1), T.retract(-1e-6 * d)))[0]) / 2e-6 for d in np.eye(6)])
     np.testing.assert_allclose(Ab[0, :6], num_x, atol=1e-5)
-    np.testing.assert_allclose(Ab[0, 6:8], [1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(Ab[0, 6:8], [1.0, tau], atol=1e-9)
+
+
+def test_error_is_continuous_in_the_offset_across_pi():
+    """Only the small angle difference is wrapped: the error stays linear in A far from the reference offset."""
+    T = gtsam.Pose3(gtsam.Rot3(_rot(0, 0, 0.5)), gtsam.Point3(0, 0, 20))
+    f = ahrs_heading_factor(X(1), A(0), yaw_meas=wrap(0.5 + 3.1), tau_s=0.0, offset_ref=3.1, std_rad=AHRS_STD)
+    errs = []
+    for b in (3.0, 3.1, 3.2, 3.3):
+        v = gtsam.Values()
+        v.insert(X(1), T)
+        v.insert(A(0), np.array([b, 0.0]))
+        errs.append(f.unwhitenedError(v)[0])
+    np.testing.assert_allclose(errs, [-0.1, 0.0, 0.1, 0.2], atol=1e-9)
 
 
 def _with(v: gtsam.Values, key: int, T: gtsam.Pose3) -> gtsam.Values:
@@ -56,13 +69,13 @@ def _with(v: gtsam.Values, key: int, T: gtsam.Pose3) -> gtsam.Values:
     return w
 
 
-def _survey_graph(heading_factor: bool, early_yaw_error: float, rng: np.random.Generator):
+def _survey_graph(heading_factor: bool, early_yaw_error: float, rng: np.random.Generator, drift=DRIFT, n=40):
     """Keyframes of a straight run north (true yaw 0). The first INS edge carries a heading error (the EKF's
-    drift rate still unknown), later edges are accurate; the AHRS yaw drifts at DRIFT."""
+    drift rate still unknown), later edges are accurate; the AHRS yaw (wrapped, as a quaternion's) drifts."""
     g = PoseGraph(GraphConfig(ahrs_heading_factor=heading_factor), RegistrationConfig(), np.zeros(3))
     rot_std = 0.02  # rad: the first edge's (loose) rotation 1-sigma
     g.initialize(0, pose(np.eye(3), [0, 0, 20]), np.diag([AHRS_STD**2] * 3 + [1e-4] * 3),
-                 ahrs_offset=(0.0, 0.0, AHRS_STD, 1.5e-4))
+                 ahrs_offset=(0.0, 0.0, AHRS_STD, abs(drift)))
 
     def odo(t1, t2):
         first = t1 == 0
@@ -70,9 +83,9 @@ def _survey_graph(heading_factor: bool, early_yaw_error: float, rng: np.random.G
         s = rot_std if first else 1e-4
         return pose(R, [(t2 - t1) / S, 0, 0]), np.diag([s**2] * 3 + [1e-4] * 3)
 
-    for k in range(1, 40):
+    for k in range(1, n):
         t = k * KF_S * S
-        yaw_meas = DRIFT * k * KF_S + rng.normal(0, AHRS_STD)
+        yaw_meas = wrap(drift * k * KF_S + rng.normal(0, AHRS_STD))
         g.add_keyframe(k, t, odo, ahrs_yaw=(yaw_meas, AHRS_STD))
     return g
 
@@ -86,18 +99,30 @@ def test_heading_factors_remove_an_early_heading_error_and_learn_the_drift():
     yaw_without = [yaw_of(without.pose(X(k))[:3, :3]) for k in range(1, 40)]
     assert np.mean(np.abs(yaw_without)) == pytest.approx(err, rel=0.05)  # odometry alone keeps it
     assert np.mean(np.abs(yaw_with)) < 0.15 * err
-    d_est = with_f.estimate.atVector(A(39))[1]
+    d_est = with_f.estimate.atVector(A(0))[1]
     assert d_est == pytest.approx(DRIFT, rel=0.1)
 
 
-def test_without_ahrs_sample_the_offset_chain_still_advances():
+def test_without_ahrs_sample_no_heading_factor_is_added():
     g = PoseGraph(GraphConfig(), RegistrationConfig(), np.zeros(3))
     g.initialize(0, pose(np.eye(3), [0, 0, 20]), np.eye(6) * 1e-4, ahrs_offset=(0.001, 1e-4, AHRS_STD, 1.5e-4))
 
     def odo(t1, t2):
         return pose(np.eye(3), [(t2 - t1) / S, 0, 0]), np.eye(6) * 1e-4
 
+    n0 = g.isam.getFactorsUnsafe().size()
     g.add_keyframe(1, 100 * S, odo, ahrs_yaw=None)
-    a = g.estimate.atVector(A(1))
-    assert a[0] == pytest.approx(0.001 + 1e-4 * 100, abs=1e-9)
-    assert a[1] == pytest.approx(1e-4, abs=1e-12)
+    g.add_keyframe(2, 200 * S, odo, ahrs_yaw=(0.0, AHRS_STD))
+    names = [type(g.isam.getFactorsUnsafe().at(i)).__name__ for i in range(n0, g.isam.getFactorsUnsafe().size())]
+    assert names.count("CustomFactor") == 1
+
+
+def test_offset_passing_pi_keeps_the_heading():
+    """A fast-drifting AHRS (offset through +-pi within the run, the measured yaw wrapped): the headings stay at
+    the truth (yaw 0) and the drift rate is learnt."""
+    drift = 2e-3  # rad/s: the offset passes pi after ~26 keyframes
+    g = _survey_graph(True, 0.0, np.random.default_rng(5), drift=drift, n=60)
+    yaw = np.array([yaw_of(g.pose(X(k))[:3, :3]) for k in range(1, 60)])
+    assert np.max(np.abs(yaw)) < 0.01
+    a = g.estimate.atVector(A(0))
+    assert a[1] == pytest.approx(drift, rel=0.01)

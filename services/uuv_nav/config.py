@@ -104,10 +104,6 @@ class GraphConfig(StrictModel):
         "drift rate learnt over the mission corrects the early headings the loop closures tie the map to"
     )
     min_ahrs_heading_std_rad: float = Field(1e-4, gt=0, description="floor of that factor's 1-sigma, rad")
-    ahrs_offset_random_walk: float = Field(1e-6, gt=0, description="AHRS yaw offset random walk between keyframes, "
-                                           "rad/sqrt(s) (as ekf.yaw_bias_random_walk)")
-    ahrs_drift_rate_random_walk: float = Field(1e-8, gt=0, description="AHRS drift-rate random walk, rad/s/sqrt(s) "
-                                               "(a stable gyro bias: 5e-7 rad/s over an hour vs 1.5e-4 drift)")
     usbl_information: Literal["fix", "constant"] = "fix"
     usbl_info_translation: float = Field(5.0, gt=0, description="Table 2: USBL info (constant mode), 1/m^2")
     usbl_gate_chi2: float = Field(16.27, gt=0, description="Mahalanobis gate of a fix (chi2 3 dof, 99.9 %)")

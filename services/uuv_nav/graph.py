@@ -10,8 +10,8 @@ R * r_transponder + t (a lever-arm factor, gtsam.GPSFactorArm), with the fix's o
 Loop closures are robust (Cauchy/Huber) between-factors.  Each keyframe also gets a unary
 depth factor (map z only, from the EKF's depth-sensor-aided estimate): the depth sensor is an
 absolute measurement, which relative INS edges alone would turn into a random walk.
-With an AHRS offset prior at X(0), each keyframe also gets the AHRS yaw it measured through a
-chained AHRS yaw-offset variable A(k) = [offset, drift rate] (heading_factor.py): the graph then
+With an AHRS offset prior at X(0), each keyframe also gets the AHRS yaw it measured through the
+AHRS yaw-offset variable A(0) = [offset at X(0), drift rate] (heading_factor.py): the graph then
 smooths the heading with the drift rate learnt over the whole mission.
 Pose3 noise is ordered rotation (rad) first, then translation (m).
 """
@@ -30,7 +30,7 @@ from gtsam.symbol_shorthand import A, U, X
 from coopnav.geometry import skew
 
 from .config import GraphConfig, RegistrationConfig
-from .heading_factor import ahrs_heading_factor, offset_between, offset_prior
+from .heading_factor import ahrs_heading_factor, offset_prior
 from .lie import adjoint, inv
 
 SEEN_FIXES = 4096  # duplicate detection window (fixes)
@@ -96,7 +96,7 @@ class PoseGraph:
         self._seen_set: set[tuple[int, int]] = set()  # the same ids, for O(1) duplicate checks
         self._consecutive_gated = 0
         self.last_update_ms = 0.0
-        self._offset: tuple[int, int, np.ndarray] | None = None  # (key, time, value) of the latest AHRS offset A(k)
+        self._offset_t0: int | None = None  # epoch of the AHRS offset A(0), ns (None: no heading factors)
 
     # ------------------------------------------------------------------ noise models
     def _ins_model(self, S: np.ndarray):
@@ -143,12 +143,12 @@ class PoseGraph:
         g.add(gtsam.PriorFactorPose3(X(0), _pose3(T0), gtsam.noiseModel.Gaussian.Covariance(S0 + floor)))
         v = gtsam.Values()
         v.insert(X(0), _pose3(T0))
-        self._offset = None
+        self._offset_t0 = None
         if ahrs_offset is not None and self.cfg.ahrs_heading_factor:
             b0, d, b0_std, d_std = ahrs_offset
             g.add(offset_prior(A(0), b0, d, b0_std, d_std))
             v.insert(A(0), np.array([b0, d]))
-            self._offset = (A(0), t_ns, np.array([b0, d]))
+            self._offset_t0 = t_ns
         self._update(g, v)
         self.times, self.keys = [t_ns], [X(0)]
         return X(0)
@@ -171,7 +171,7 @@ class PoseGraph:
                      ahrs_yaw: tuple[float, float] | None = None) -> None:
         """X(k) after the latest node, joined by the INS motion since it; depth = (map z, 1-sigma) of the
         body origin from the EKF: a unary factor on z alone (x, y free); ahrs_yaw = (AHRS body yaw, 1-sigma)
-        measured at t_ns: a heading factor through the keyframe's AHRS offset A(k)."""
+        measured at t_ns: a heading factor through the AHRS offset A(0)."""
         g, v, edges = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
         ka, ta = self.keys[-1], self.times[-1]
         T = self._chain(g, edges, ka, X(k), ta, t_ns, odo)
@@ -179,16 +179,12 @@ class PoseGraph:
             z_m, std_m = depth
             only_z = gtsam.noiseModel.Diagonal.Precisions(np.array([0.0, 0.0, 1.0 / max(std_m, self.cfg.min_depth_std_m) ** 2]))
             g.add(gtsam.GPSFactor(X(k), gtsam.Point3(0.0, 0.0, z_m), only_z))
-        if self._offset is not None:  # the AHRS offset A(k), chained from the previous keyframe's
-            a_j, t_j, a_val = self._offset
-            dt = (t_ns - t_j) * 1e-9
-            a_new = np.array([a_val[0] + a_val[1] * dt, a_val[1]])
-            g.add(offset_between(a_j, A(k), dt, self.cfg.ahrs_offset_random_walk, self.cfg.ahrs_drift_rate_random_walk))
-            v.insert(A(k), a_new)
-            self._offset = (A(k), t_ns, a_new)
-            if ahrs_yaw is not None:
-                yaw_meas, std = ahrs_yaw
-                g.add(ahrs_heading_factor(X(k), A(k), yaw_meas, max(std, self.cfg.min_ahrs_heading_std_rad)))
+        if self._offset_t0 is not None and ahrs_yaw is not None:
+            yaw_meas, std = ahrs_yaw
+            tau = (t_ns - self._offset_t0) * 1e-9
+            a = np.asarray(self.isam.calculateEstimateVector(A(0)))
+            g.add(ahrs_heading_factor(X(k), A(0), yaw_meas, tau, float(a[0] + a[1] * tau),
+                                      max(std, self.cfg.min_ahrs_heading_std_rad)))
         v.insert(X(k), _pose3(self.pose(ka) @ T))
         self._commit_edges(edges, self._update(g, v))
         self.times.append(t_ns)

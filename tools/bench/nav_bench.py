@@ -94,7 +94,8 @@ def bench_core(duration_s: float, methods=("terrain", "coop"), memory=False):
 
 
 def bench_flat_graph(n_keyframes: int):
-    """Synthetic long mission: 60 s keyframes, USBL fix nodes every 10 s, a loop closure every 5 keyframes."""
+    """Synthetic long mission: 60 s keyframes with AHRS heading factors, USBL fix nodes every 10 s, a loop closure
+    every 5 keyframes."""
     S = 1_000_000_000
     g = PoseGraph(GraphConfig(), RegistrationConfig(), np.array([-0.2, 0.0, -0.13]))
 
@@ -106,12 +107,14 @@ def bench_flat_graph(n_keyframes: int):
         dt = (t2 - t1) / S
         return inv(truth(t1)) @ truth(t2), np.diag([1e-8 * dt] * 3 + [1e-4 * dt] * 3)
 
-    g.initialize(0, truth(0), np.diag([1e-8] * 3 + [1e-4] * 3))
+    g.initialize(0, truth(0), np.diag([1e-8] * 3 + [1e-4] * 3), ahrs_offset=(0.0, 0.0, 2e-3, 1.5e-4))
     rng = np.random.default_rng(0)
     costs = []
     for k in range(1, n_keyframes + 1):
         t0 = time.perf_counter()
-        g.add_keyframe(k, k * 60 * S, odo)
+        R = truth(k * 60 * S)[:3, :3]  # AHRS yaw with the low-cost drift (1.5e-4 rad/s) and noise (2e-3 rad)
+        yaw = math.atan2(R[1, 0], R[0, 0]) + 1.5e-4 * k * 60 + rng.normal(0, 2e-3)
+        g.add_keyframe(k, k * 60 * S, odo, ahrs_yaw=(yaw, 2e-3))
         if k > 5 and k % 5 == 0:
             j = k - 5
             g.add_loop_closure(j, k, inv(truth(j * 60 * S)) @ truth(k * 60 * S), np.diag([1e4] * 3 + [1e2] * 3))
