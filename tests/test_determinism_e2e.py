@@ -74,16 +74,18 @@ def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
     assert len(sa["sim/truth/uuv"]) == 10 * DURATION_S and len(sa["uuv/sensors/dvl"]) == 5 * DURATION_S
     assert len(sa["sim/truth/usv"]) == 10 * DURATION_S and len(sa["usv/usbl/fix"]) >= DURATION_S - 3
     assert len(sa["uuv/link/rx"]) >= DURATION_S - 8 and len(sa["uuv/nav/coop/pose"]) >= 10 * DURATION_S
-    for key in KEYS:
-        assert sa[key] == sb[key], key
+    # Deterministic by the rule, not by luck: nothing late, no wall-clock fallback (checked first, so a
+    # failure says which rule broke before which stream differs).
+    for mcap in (a, b):
+        c = counters(mcap, "sim")
+        assert not any(k.startswith(("cmd_late", "command_wait_timeout", "commander_gone")) for k in c), (mcap, c)
+        usbl, follower = counters(mcap, "usv_usbl"), counters(mcap, "usv_follower")
+        assert usbl.get("pose_timeout", 0) == usbl.get("no_pose", 0) == 0, (mcap, usbl)
+        assert follower.get("late_fixes", 0) == follower.get("fixes_given_up", 0) == 0, (mcap, follower)
     for key in ("uuv/cmd/thrusters", "usv/cmd/thrusters"):
         assert commands(a, key) == commands(b, key), key
-    for mcap in (a, b):  # deterministic by the rule, not by luck: nothing late, no wall-clock fallback
-        c = counters(mcap, "sim")
-        assert not any(k.startswith(("cmd_late", "command_wait_timeout", "commander_gone")) for k in c), c
-        usbl, follower = counters(mcap, "usv_usbl"), counters(mcap, "usv_follower")
-        assert usbl.get("pose_timeout", 0) == usbl.get("no_pose", 0) == 0, usbl
-        assert follower.get("late_fixes", 0) == follower.get("fixes_given_up", 0) == 0, follower
+    for key in KEYS:
+        assert sa[key] == sb[key], key
     # ... and the autopilot was really flying the mission
     truth = np.vstack([truth_samples(r.decode()).position for r in iter_records(str(a), {"sim/truth/uuv"})])
     p0, p1 = truth[0], truth[-1]
