@@ -119,7 +119,13 @@ class NavCore:
         c.update(self.ins.counters)
         c["rejected:mbes_beams"] = self.builder.projector.rejected_beams
         c["ekf_outliers"] = self.ins.ekf.rejected_outliers
+        if self.graph is not None:
+            c.update(self.graph.counters)  # graph_update_failed, graph_rebuilt, graph_retry_used, graph_factors_dropped
         return dict(c)
+
+    def warnings(self) -> list[tuple[str, str]]:
+        """(tag, text) of conditions the shell should log once (the core has no logger)."""
+        return [("graph_update_failed", text) for text in (self.graph.failures[:1] if self.graph else [])]
 
     # ------------------------------------------------------------------ inputs
     def _on_mbes(self, msg) -> None:
@@ -216,9 +222,13 @@ class NavCore:
         self.keyframes.append(KeyframeInfo(k, t, T_ins))
         sm = self.builder.close(k, t, T_ins)
         e = self.ins.ekf
-        g.add_keyframe(k, t, self.ins.history.relative, depth=(float(e.p[2]), float(np.sqrt(e.P[2, 2]))),
-                       ahrs_yaw=self.ins.ahrs_yaw_at(t))
+        added = g.add_keyframe(k, t, self.ins.history.relative, depth=(float(e.p[2]), float(np.sqrt(e.P[2, 2]))),
+                               ahrs_yaw=self.ins.ahrs_yaw_at(t))
         self._next_keyframe_ns = t + int(self.cfg.submap.assemble_duration_s * 1e9)
+        if not added:  # GTSAM could not take it: forget keyframe k and its submap; the next keyframe reuses k
+            self.keyframes.pop()
+            self.counters["keyframe_dropped"] += 1
+            return
         if sm.num_points >= self.cfg.submap.min_points:
             self.submaps[k] = sm
             if self.method in ("terrain", "coop"):
@@ -256,8 +266,8 @@ class NavCore:
             self.registrar.decide(a, T_prior, S_prior, sm.num_points, self.submaps[j].num_points,
                                   self.cfg.submap.min_points)
             self.counters[f"loop:{a.reason}"] += 1
-            if a.accepted:
-                g.add_loop_closure(j, sm.index, a.T, a.information)
+            if a.accepted and not g.add_loop_closure(j, sm.index, a.T, a.information):
+                self.counters["loop:graph_dropped"] += 1
             out.append((LOOPS, M.loop_event(self.method, a, self.registrar.backend.name)))
 
     def _bound_memory(self) -> None:

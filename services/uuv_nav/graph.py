@@ -14,12 +14,21 @@ With an AHRS offset prior at X(0), each keyframe also gets the AHRS yaw it measu
 AHRS yaw-offset variable A(0) = [offset at X(0), drift rate] (heading_factor.py): the graph then
 smooths the heading with the drift rate learnt over the whole mission.
 Pose3 noise is ordered rotation (rad) first, then translation (m).
+
+Recovery from a failed iSAM2 update (GTSAM raises, e.g. an indeterminate system from a NaN or
+zero-information edge): GTSAM has already put the update's factors and values into its own graph,
+so that ISAM2 object would fail every later update.  The graph keeps every factor that went in
+(by iSAM factor index) and the latest estimate read of every variable, rebuilds a fresh ISAM2 from
+them (batch Levenberg-Marquardt over the kept factors first, so the rebuilt state is converged),
+retries the failed update once with a weak prior on each new variable, and drops it if that fails
+too.  Factor indices change on a rebuild: edge_index is remapped.
 """
 
 from __future__ import annotations
 
 import bisect
-from collections import deque
+import time
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -34,6 +43,11 @@ from .heading_factor import ahrs_heading_factor, offset_prior
 from .lie import adjoint, inv
 
 SEEN_FIXES = 4096  # duplicate detection window (fixes)
+GTSAM_ERRORS = (RuntimeError, IndexError, ValueError, OverflowError)  # what pybind11 makes of GTSAM's C++ exceptions
+# Retry prior on a new variable: only removes an underdetermined direction (far weaker than any measurement).
+WEAK_PRIOR_ROT_STD_RAD = 10.0
+WEAK_PRIOR_TRANS_STD_M = 1e3
+WEAK_PRIOR_OFFSET_STD = np.array([10.0, 1.0])  # A = [yaw offset rad, drift rate rad/s]
 Odometry = Callable[[int, int], tuple[np.ndarray, np.ndarray]]  # (t1, t2) -> (T_12, Sigma_12)
 
 
@@ -57,9 +71,13 @@ def _memoized(odo: Odometry) -> Odometry:
     return once
 
 
+class NotInGraph(KeyError, RuntimeError):
+    """A variable the graph does not hold (never added, or its update was dropped after a GTSAM failure)."""
+
+
 @dataclass
 class FixResult:
-    status: str  # "used" | "gated" | "duplicate" | "too_old"
+    status: str  # "used" | "gated" | "duplicate" | "too_old" | "dropped" (GTSAM could not take it)
     mahalanobis: float = float("nan")
     node: int = 0
 
@@ -83,7 +101,14 @@ class PoseGraph:
         p.relinearizeSkip = cfg.relinearize_skip
         p.enablePartialRelinearizationCheck = cfg.partial_relinearization_check
         p.setFactorization(cfg.factorization)
+        self._isam_params = p
         self.isam = gtsam.ISAM2(p)
+        # What a rebuild needs: the factors in the graph (iSAM index -> factor; shared with iSAM, so only
+        # references) and each variable's latest estimate read (Pose3 as 4x4, A as a 2-vector).
+        self._factors: dict[int, gtsam.NonlinearFactor] = {}
+        self._estimate: dict[int, np.ndarray] = {}
+        self.counters: Counter[str] = Counter()  # graph_update_failed, graph_rebuilt, graph_retry_used, graph_factors_dropped
+        self.failures: list[str] = []  # the first failures' reasons (bounded), for the shell to log
         self.times: list[int] = []  # node times, sorted
         self.keys: list[int] = []
         self.edge_index: dict[tuple[int, int], int] = {}  # INS edge (key_a, key_b) -> factor index
@@ -121,18 +146,95 @@ class PoseGraph:
         return gtsam.noiseModel.Gaussian.Covariance(0.5 * (cov + cov.T) + np.eye(3) * 1e-8)
 
     # ------------------------------------------------------------------ updates
-    def _update(self, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, remove: list[int] = (), extra: int = 0) -> list[int]:
-        import time
-
+    def _update(self, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, remove: list[int] = (),
+                extra: int = 0) -> list[int] | None:
+        """iSAM2 update; the new factors' indices (in g's order), or None if GTSAM failed even on the retry
+        (the update is then dropped and the graph is as before it).  remove: factor indices before the call."""
         t0 = time.perf_counter()
-        res = self.isam.update(g, v, list(remove))
-        idx = list(res.getNewFactorsIndices())
-        for _ in range(extra):
-            self.isam.update()
+        try:
+            idx = self._apply(g, v, list(remove), extra)
+        except GTSAM_ERRORS as e:
+            self._note_failure(e, g, v)
+            remap = self._rebuild()
+            try:
+                idx = self._apply(self._with_weak_priors(g, v), v, [remap[i] for i in remove], extra)[: g.size()]
+                self.counters["graph_retry_used"] += 1
+            except GTSAM_ERRORS as e2:
+                self._note_failure(e2, g, v, retry=True)
+                self.counters["graph_factors_dropped"] += g.size()
+                self._rebuild()
+                idx = None
         self._pose_cache.clear()  # estimates are computed per key on demand (the full set is O(n))
         self._marginal_cache.clear()
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
         return idx
+
+    def _apply(self, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, remove: list[int], extra: int) -> list[int]:
+        """One iSAM2 update, then the bookkeeping a rebuild needs (O(factors in the update))."""
+        idx = list(self.isam.update(g, v, remove).getNewFactorsIndices())
+        for _ in range(extra):
+            self.isam.update()
+        # iSAM2 back-substitutes lazily, at the first estimate query: a NaN or indeterminate system (QR does
+        # not check while eliminating) raises there, so query now, while the update can still be undone.
+        # Every update is followed by a query anyway: this only moves that work (estimates are unchanged).
+        self.isam.calculateEstimatePose3(X(0))
+        for i in remove:
+            del self._factors[i]
+        for j, i in enumerate(idx):
+            self._factors[i] = g.at(j)
+        for key in v.keys():
+            self._estimate[key] = v.atVector(key) if gtsam.Symbol(key).chr() == ord("a") else _mat(v.atPose3(key))
+        return idx
+
+    def _note_failure(self, e: Exception, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, retry: bool = False) -> None:
+        self.counters["graph_update_failed"] += 1
+        if len(self.failures) < 8:
+            keys = ", ".join(str(gtsam.Symbol(k)).strip() for k in v.keys()) or "none"
+            what = "retry with weak priors failed, update dropped" if retry else "rebuilding iSAM2 and retrying"
+            self.failures.append(f"iSAM2 update ({g.size()} factors, new variables {keys}) raised "
+                                 f"{type(e).__name__}: {' '.join(str(e).split())[:300]}; {what}")
+
+    def _rebuild(self) -> dict[int, int]:
+        """Fresh iSAM2 from the kept factors, started at the batch optimum from the latest estimates; old -> new
+        factor index (edge_index is remapped).  O(graph) but only after a failure."""
+        order = sorted(self._factors)
+        fg = gtsam.NonlinearFactorGraph()
+        for i in order:
+            fg.add(self._factors[i])
+        start = gtsam.Values()
+        for key, x in self._estimate.items():
+            if gtsam.Symbol(key).chr() == ord("a"):
+                start.insert(key, np.asarray(x, dtype=float))
+            else:
+                start.insert(key, _pose3(x))
+        lm = gtsam.LevenbergMarquardtParams()
+        lm.setLinearSolverType("MULTIFRONTAL_QR" if self.cfg.factorization == "QR" else "MULTIFRONTAL_CHOLESKY")
+        best = gtsam.LevenbergMarquardtOptimizer(fg, start, lm).optimize()
+        self.isam = gtsam.ISAM2(self._isam_params)
+        new = list(self.isam.update(fg, best).getNewFactorsIndices())
+        remap = dict(zip(order, new, strict=True))
+        self._factors = {remap[i]: f for i, f in self._factors.items()}
+        self.edge_index = {e: remap[i] for e, i in self.edge_index.items()}
+        for key in self._estimate:
+            self._estimate[key] = best.atVector(key) if gtsam.Symbol(key).chr() == ord("a") else _mat(best.atPose3(key))
+        self._pose_cache.clear()
+        self._marginal_cache.clear()
+        self.counters["graph_rebuilt"] += 1
+        return remap
+
+    @staticmethod
+    def _with_weak_priors(g: gtsam.NonlinearFactorGraph, v: gtsam.Values) -> gtsam.NonlinearFactorGraph:
+        """g plus a weak prior at its first guess on every new variable (appended: g's factor order is kept)."""
+        out = gtsam.NonlinearFactorGraph()
+        for j in range(g.size()):
+            out.add(g.at(j))
+        pose_model = gtsam.noiseModel.Diagonal.Sigmas(np.array([WEAK_PRIOR_ROT_STD_RAD] * 3 + [WEAK_PRIOR_TRANS_STD_M] * 3))
+        for key in v.keys():
+            if gtsam.Symbol(key).chr() == ord("a"):
+                out.add(gtsam.PriorFactorVector(key, v.atVector(key), gtsam.noiseModel.Diagonal.Sigmas(WEAK_PRIOR_OFFSET_STD)))
+            else:
+                out.add(gtsam.PriorFactorPose3(key, v.atPose3(key), pose_model))
+        return out
 
     def initialize(self, t_ns: int, T0: np.ndarray, S0: np.ndarray,
                    ahrs_offset: tuple[float, float, float, float] | None = None) -> int:
@@ -149,7 +251,8 @@ class PoseGraph:
             g.add(offset_prior(A(0), b0, d, b0_std, d_std))
             v.insert(A(0), np.array([b0, d]))
             self._offset_t0 = t_ns
-        self._update(g, v)
+        if self._update(g, v) is None:
+            raise ValueError("pose graph: the prior on X(0) cannot be solved: " + self.failures[-1])
         self.times, self.keys = [t_ns], [X(0)]
         return X(0)
 
@@ -168,10 +271,11 @@ class PoseGraph:
             self.edge_index[e] = i
 
     def add_keyframe(self, k: int, t_ns: int, odo: Odometry, depth: tuple[float, float] | None = None,
-                     ahrs_yaw: tuple[float, float] | None = None) -> None:
+                     ahrs_yaw: tuple[float, float] | None = None) -> bool:
         """X(k) after the latest node, joined by the INS motion since it; depth = (map z, 1-sigma) of the
         body origin from the EKF: a unary factor on z alone (x, y free); ahrs_yaw = (AHRS body yaw, 1-sigma)
-        measured at t_ns: a heading factor through the AHRS offset A(0)."""
+        measured at t_ns: a heading factor through the AHRS offset A(0).  False: GTSAM could not take it
+        (dropped; X(k) is not in the graph)."""
         g, v, edges = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
         ka, ta = self.keys[-1], self.times[-1]
         T = self._chain(g, edges, ka, X(k), ta, t_ns, odo)
@@ -182,19 +286,26 @@ class PoseGraph:
         if self._offset_t0 is not None and ahrs_yaw is not None:
             yaw_meas, std = ahrs_yaw
             tau = (t_ns - self._offset_t0) * 1e-9
-            a = np.asarray(self.isam.calculateEstimateVector(A(0)))
+            a = self._estimate[A(0)] = np.asarray(self.isam.calculateEstimateVector(A(0)))
             g.add(ahrs_heading_factor(X(k), A(0), yaw_meas, tau, float(a[0] + a[1] * tau),
                                       max(std, self.cfg.min_ahrs_heading_std_rad)))
         v.insert(X(k), _pose3(self.pose(ka) @ T))
-        self._commit_edges(edges, self._update(g, v))
+        idx = self._update(g, v)
+        if idx is None:
+            return False
+        self._commit_edges(edges, idx)
         self.times.append(t_ns)
         self.keys.append(X(k))
+        return True
 
-    def add_loop_closure(self, k_target: int, k_source: int, T_meas: np.ndarray, info: np.ndarray) -> None:
+    def add_loop_closure(self, k_target: int, k_source: int, T_meas: np.ndarray, info: np.ndarray) -> bool:
+        """False: GTSAM could not take it (dropped)."""
         g = gtsam.NonlinearFactorGraph()
         g.add(gtsam.BetweenFactorPose3(X(k_target), X(k_source), _pose3(T_meas), self._loop_model(info)))
-        self._update(g, gtsam.Values(), extra=self.cfg.extra_update_iterations)
+        if self._update(g, gtsam.Values(), extra=self.cfg.extra_update_iterations) is None:
+            return False
         self.n_loops += 1
+        return True
 
     # ------------------------------------------------------------------ USBL
     def add_usbl_fix(self, t_ns: int, ping_id: int, z: np.ndarray, cov: np.ndarray, now_ns: int, odo: Odometry,
@@ -238,20 +349,28 @@ class PoseGraph:
             if self._consecutive_gated < c.usbl_gate_reopen:
                 return FixResult("gated", d2)
         self._consecutive_gated = 0
-        g, v, edges, remove = gtsam.NonlinearFactorGraph(), gtsam.Values(), [], []
-        if attach is None:
-            key = U(self.n_usbl_nodes)
-            self.n_usbl_nodes += 1
-            self._chain(g, edges, ka, key, ta, t_ns, odo)
+        g, v, edges, remove, split = gtsam.NonlinearFactorGraph(), gtsam.Values(), [], [], None
+        new_node = attach is None
+        if new_node:
+            attach = U(self.n_usbl_nodes)
+            self._chain(g, edges, ka, attach, ta, t_ns, odo)
             if has_b:
                 kb, tb = self.keys[i + 1], self.times[i + 1]
-                remove.append(self.edge_index.pop((ka, kb)))
-                self._chain(g, edges, key, kb, t_ns, tb, odo)
-            v.insert(key, _pose3(T_pred))
-            self._insert_node(i + 1, t_ns, key)
-            attach = key
+                split = (ka, kb)
+                remove.append(self.edge_index[split])
+                self._chain(g, edges, attach, kb, t_ns, tb, odo)
+            v.insert(attach, _pose3(T_pred))
         g.add(transponder_factor(attach, np.asarray(z, float), self.lever, self._usbl_model(cov)))
-        self._commit_edges(edges, self._update(g, v, remove, extra=self.cfg.extra_update_iterations))
+        idx = self._update(g, v, remove, extra=self.cfg.extra_update_iterations)
+        if idx is None:  # nothing of the fix entered the graph; the split edge is still there
+            return FixResult("dropped", d2)
+        # Node lists and edge map change only once iSAM2 took the update (a rebuild remaps edge_index).
+        if split is not None:
+            del self.edge_index[split]
+        if new_node:
+            self.n_usbl_nodes += 1
+            self._insert_node(i + 1, t_ns, attach)
+        self._commit_edges(edges, idx)
         self.n_usbl += 1
         return FixResult("used", d2, attach)
 
@@ -263,14 +382,20 @@ class PoseGraph:
     def pose(self, key: int) -> np.ndarray:
         T = self._pose_cache.get(key)
         if T is None:
-            T = self._pose_cache[key] = _mat(self.isam.calculateEstimatePose3(key))
+            self._require(key)
+            T = self._pose_cache[key] = self._estimate[key] = _mat(self.isam.calculateEstimatePose3(key))
         return T
 
     def marginal(self, key: int) -> np.ndarray:
         S = self._marginal_cache.get(key)
         if S is None:
+            self._require(key)
             S = self._marginal_cache[key] = np.asarray(self.isam.marginalCovariance(key))
         return S
+
+    def _require(self, key: int) -> None:
+        if not self.isam.valueExists(key):
+            raise NotInGraph(f"{str(gtsam.Symbol(key)).strip()} is not in the pose graph")
 
     def relative_covariance(self, ka: int, kb: int) -> np.ndarray:
         """Covariance of T_a^-1 T_b ([rot, trans], right perturbation) from the joint marginal."""
