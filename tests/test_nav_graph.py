@@ -200,7 +200,9 @@ DIVE_EDGES = [
 
 def test_ill_conditioned_dive_edges_stay_solvable():
     """Edges whose information spans ~1e8 (no bottom lock, then DVL-aided): iSAM2 with Cholesky
-    raised IndeterminateSystem on them in a real run; the default (QR) solves and keeps the chain."""
+    raised IndeterminateSystem on them in a real run; the default (QR) solves and keeps the chain.
+    (With Cholesky the graph now survives the failure but drops that keyframe: its pose is then
+    not in the graph, NotInGraph, a RuntimeError; tests/test_nav_graph_recovery.py covers that.)"""
     S0 = np.diag([1.7e-4**2] * 2 + [2.3e-4**2] + [0.047**2] * 2 + [0.2**2])
     results = {}
     for factorization in ("CHOLESKY", "QR"):

@@ -45,6 +45,8 @@ def setup(node: Node) -> NavCore:
 
     def sync_counters(_now_ns: int) -> None:
         node.counters.update(core.all_counters())
+        for tag, text in core.warnings():
+            node.warn_once(tag, text)
 
     node.every(1.0, sync_counters)
     node.on_stop(lambda: sync_counters(node.now_ns))

@@ -15,13 +15,8 @@ AHRS yaw-offset variable A(0) = [offset at X(0), drift rate] (heading_factor.py)
 smooths the heading with the drift rate learnt over the whole mission.
 Pose3 noise is ordered rotation (rad) first, then translation (m).
 
-Recovery from a failed iSAM2 update (GTSAM raises, e.g. an indeterminate system from a NaN or
-zero-information edge): GTSAM has already put the update's factors and values into its own graph,
-so that ISAM2 object would fail every later update.  The graph keeps every factor that went in
-(by iSAM factor index) and the latest estimate read of every variable, rebuilds a fresh ISAM2 from
-them (batch Levenberg-Marquardt over the kept factors first, so the rebuilt state is converged),
-retries the failed update once with a weak prior on each new variable, and drops it if that fails
-too.  Factor indices change on a rebuild: edge_index is remapped.
+A failed iSAM2 update is survived: the graph is rebuilt from the factors kept and the update
+retried once with weak priors, else dropped (graph_recovery.py).
 """
 
 from __future__ import annotations
@@ -39,15 +34,11 @@ from gtsam.symbol_shorthand import A, U, X
 from coopnav.geometry import skew
 
 from .config import GraphConfig, RegistrationConfig
+from .graph_recovery import GTSAM_ERRORS, as_array, rebuild, with_weak_priors
 from .heading_factor import ahrs_heading_factor, offset_prior
 from .lie import adjoint, inv
 
 SEEN_FIXES = 4096  # duplicate detection window (fixes)
-GTSAM_ERRORS = (RuntimeError, IndexError, ValueError, OverflowError)  # what pybind11 makes of GTSAM's C++ exceptions
-# Retry prior on a new variable: only removes an underdetermined direction (far weaker than any measurement).
-WEAK_PRIOR_ROT_STD_RAD = 10.0
-WEAK_PRIOR_TRANS_STD_M = 1e3
-WEAK_PRIOR_OFFSET_STD = np.array([10.0, 1.0])  # A = [yaw offset rad, drift rate rad/s]
 Odometry = Callable[[int, int], tuple[np.ndarray, np.ndarray]]  # (t1, t2) -> (T_12, Sigma_12)
 
 
@@ -157,7 +148,7 @@ class PoseGraph:
             self._note_failure(e, g, v)
             remap = self._rebuild()
             try:
-                idx = self._apply(self._with_weak_priors(g, v), v, [remap[i] for i in remove], extra)[: g.size()]
+                idx = self._apply(with_weak_priors(g, v), v, [remap[i] for i in remove], extra)[: g.size()]
                 self.counters["graph_retry_used"] += 1
             except GTSAM_ERRORS as e2:
                 self._note_failure(e2, g, v, retry=True)
@@ -183,7 +174,7 @@ class PoseGraph:
         for j, i in enumerate(idx):
             self._factors[i] = g.at(j)
         for key in v.keys():
-            self._estimate[key] = v.atVector(key) if gtsam.Symbol(key).chr() == ord("a") else _mat(v.atPose3(key))
+            self._estimate[key] = as_array(v, key)
         return idx
 
     def _note_failure(self, e: Exception, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, retry: bool = False) -> None:
@@ -195,46 +186,16 @@ class PoseGraph:
                                  f"{type(e).__name__}: {' '.join(str(e).split())[:300]}; {what}")
 
     def _rebuild(self) -> dict[int, int]:
-        """Fresh iSAM2 from the kept factors, started at the batch optimum from the latest estimates; old -> new
-        factor index (edge_index is remapped).  O(graph) but only after a failure."""
-        order = sorted(self._factors)
-        fg = gtsam.NonlinearFactorGraph()
-        for i in order:
-            fg.add(self._factors[i])
-        start = gtsam.Values()
-        for key, x in self._estimate.items():
-            if gtsam.Symbol(key).chr() == ord("a"):
-                start.insert(key, np.asarray(x, dtype=float))
-            else:
-                start.insert(key, _pose3(x))
-        lm = gtsam.LevenbergMarquardtParams()
-        lm.setLinearSolverType("MULTIFRONTAL_QR" if self.cfg.factorization == "QR" else "MULTIFRONTAL_CHOLESKY")
-        best = gtsam.LevenbergMarquardtOptimizer(fg, start, lm).optimize()
-        self.isam = gtsam.ISAM2(self._isam_params)
-        new = list(self.isam.update(fg, best).getNewFactorsIndices())
-        remap = dict(zip(order, new, strict=True))
+        """Fresh iSAM2 from the kept factors (graph_recovery.rebuild); old -> new factor index, edge_index remapped."""
+        self.isam, remap, best = rebuild(self._factors, self._estimate, self._isam_params, self.cfg.factorization)
         self._factors = {remap[i]: f for i, f in self._factors.items()}
         self.edge_index = {e: remap[i] for e, i in self.edge_index.items()}
         for key in self._estimate:
-            self._estimate[key] = best.atVector(key) if gtsam.Symbol(key).chr() == ord("a") else _mat(best.atPose3(key))
+            self._estimate[key] = as_array(best, key)
         self._pose_cache.clear()
         self._marginal_cache.clear()
         self.counters["graph_rebuilt"] += 1
         return remap
-
-    @staticmethod
-    def _with_weak_priors(g: gtsam.NonlinearFactorGraph, v: gtsam.Values) -> gtsam.NonlinearFactorGraph:
-        """g plus a weak prior at its first guess on every new variable (appended: g's factor order is kept)."""
-        out = gtsam.NonlinearFactorGraph()
-        for j in range(g.size()):
-            out.add(g.at(j))
-        pose_model = gtsam.noiseModel.Diagonal.Sigmas(np.array([WEAK_PRIOR_ROT_STD_RAD] * 3 + [WEAK_PRIOR_TRANS_STD_M] * 3))
-        for key in v.keys():
-            if gtsam.Symbol(key).chr() == ord("a"):
-                out.add(gtsam.PriorFactorVector(key, v.atVector(key), gtsam.noiseModel.Diagonal.Sigmas(WEAK_PRIOR_OFFSET_STD)))
-            else:
-                out.add(gtsam.PriorFactorPose3(key, v.atPose3(key), pose_model))
-        return out
 
     def initialize(self, t_ns: int, T0: np.ndarray, S0: np.ndarray,
                    ahrs_offset: tuple[float, float, float, float] | None = None) -> int:
