@@ -69,10 +69,12 @@ def _with(v: gtsam.Values, key: int, T: gtsam.Pose3) -> gtsam.Values:
     return w
 
 
-def _survey_graph(heading_factor: bool, early_yaw_error: float, rng: np.random.Generator, drift=DRIFT, n=40):
+def _survey_graph(heading_factor: bool, early_yaw_error: float, rng: np.random.Generator, drift=DRIFT, n=40,
+                  segment=10):
     """Keyframes of a straight run north (true yaw 0). The first INS edge carries a heading error (the EKF's
     drift rate still unknown), later edges are accurate; the AHRS yaw (wrapped, as a quaternion's) drifts."""
-    g = PoseGraph(GraphConfig(ahrs_heading_factor=heading_factor), RegistrationConfig(), np.zeros(3))
+    cfg = GraphConfig(ahrs_heading_factor=heading_factor, ahrs_offset_segment_keyframes=segment)
+    g = PoseGraph(cfg, RegistrationConfig(), np.zeros(3))
     rot_std = 0.02  # rad: the first edge's (loose) rotation 1-sigma
     g.initialize(0, pose(np.eye(3), [0, 0, 20]), np.diag([AHRS_STD**2] * 3 + [1e-4] * 3),
                  ahrs_offset=(0.0, 0.0, AHRS_STD, abs(drift)))
@@ -126,3 +128,19 @@ def test_offset_passing_pi_keeps_the_heading():
     assert np.max(np.abs(yaw)) < 0.01
     a = g.estimate.atVector(A(0))
     assert a[1] == pytest.approx(drift, rel=0.01)
+
+
+def test_the_offset_chain_keeps_the_whole_mission_smoothing_of_one_shared_offset():
+    """A(j) per 5 keyframes, joined by the drift model, gives the headings one variable for all 40 would."""
+    err = math.radians(0.8)
+    chain = _survey_graph(True, err, np.random.default_rng(3), segment=5)
+    one = _survey_graph(True, err, np.random.default_rng(3), segment=1000)
+    assert chain.estimate.exists(A(7)) and not chain.estimate.exists(A(8))  # 39 keyframes: A(0)..A(7)
+    assert not one.estimate.exists(A(1))
+    yaw_chain = np.array([yaw_of(chain.pose(X(k))[:3, :3]) for k in range(1, 40)])
+    yaw_one = np.array([yaw_of(one.pose(X(k))[:3, :3]) for k in range(1, 40)])
+    assert np.max(np.abs(yaw_chain - yaw_one)) < 0.05 * err
+    assert np.mean(np.abs(yaw_chain)) < 0.15 * err  # the early error is removed through the chain
+    a_last = chain.estimate.atVector(A(7))
+    assert a_last[1] == pytest.approx(DRIFT, rel=0.1)
+    assert a_last[0] == pytest.approx(DRIFT * 36 * KF_S, abs=2 * AHRS_STD)  # offset at its epoch (keyframe 36)

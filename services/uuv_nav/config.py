@@ -104,6 +104,13 @@ class GraphConfig(StrictModel):
         "drift rate learnt over the mission corrects the early headings the loop closures tie the map to"
     )
     min_ahrs_heading_std_rad: float = Field(1e-4, gt=0, description="floor of that factor's 1-sigma, rad")
+    ahrs_offset_segment_keyframes: int = Field(
+        10, ge=1, description="keyframes per AHRS offset variable A(j); consecutive ones are joined by the drift "
+        "model, so the graph stays a chain (one shared variable made every update touch the whole tree)"
+    )
+    ahrs_drift_rate_walk: float = Field(
+        1e-8, ge=0, description="random walk of the AHRS drift rate between offset variables, rad/s/sqrt(s)"
+    )
     usbl_information: Literal["fix", "constant"] = "fix"
     usbl_info_translation: float = Field(5.0, gt=0, description="Table 2: USBL info (constant mode), 1/m^2")
     usbl_gate_chi2: float = Field(16.27, gt=0, description="Mahalanobis gate of a fix (chi2 3 dof, 99.9 %)")

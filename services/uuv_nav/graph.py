@@ -35,7 +35,7 @@ from coopnav.geometry import skew
 
 from .config import GraphConfig, RegistrationConfig
 from .graph_recovery import GTSAM_ERRORS, as_array, rebuild, with_weak_priors
-from .heading_factor import ahrs_heading_factor, offset_prior
+from .heading_factor import ahrs_heading_factor, offset_between, offset_prior
 from .lie import adjoint, inv
 
 SEEN_FIXES = 4096  # duplicate detection window (fixes)
@@ -112,7 +112,11 @@ class PoseGraph:
         self._seen_set: set[tuple[int, int]] = set()  # the same ids, for O(1) duplicate checks
         self._consecutive_gated = 0
         self.last_update_ms = 0.0
-        self._offset_t0: int | None = None  # epoch of the AHRS offset A(0), ns (None: no heading factors)
+        # The AHRS offset chain (heading_factor.py): the current variable A(j), its epoch (ns; None: no heading
+        # factors) and how many keyframes it already has.
+        self._offset_j = 0
+        self._offset_t0: int | None = None
+        self._offset_members = 0
 
     # ------------------------------------------------------------------ noise models
     def _ins_model(self, S: np.ndarray):
@@ -211,7 +215,7 @@ class PoseGraph:
             b0, d, b0_std, d_std = ahrs_offset
             g.add(offset_prior(A(0), b0, d, b0_std, d_std))
             v.insert(A(0), np.array([b0, d]))
-            self._offset_t0 = t_ns
+            self._offset_j, self._offset_t0, self._offset_members = 0, t_ns, 0
         if self._update(g, v) is None:
             raise ValueError("pose graph: the prior on X(0) cannot be solved: " + self.failures[-1])
         self.times, self.keys = [t_ns], [X(0)]
@@ -244,11 +248,13 @@ class PoseGraph:
             z_m, std_m = depth
             only_z = gtsam.noiseModel.Diagonal.Precisions(np.array([0.0, 0.0, 1.0 / max(std_m, self.cfg.min_depth_std_m) ** 2]))
             g.add(gtsam.GPSFactor(X(k), gtsam.Point3(0.0, 0.0, z_m), only_z))
+        offset = None
         if self._offset_t0 is not None and ahrs_yaw is not None:
+            offset = self._offset_for(g, v, t_ns)
+            j, t0, a = offset
             yaw_meas, std = ahrs_yaw
-            tau = (t_ns - self._offset_t0) * 1e-9
-            a = self._estimate[A(0)] = np.asarray(self.isam.calculateEstimateVector(A(0)))
-            g.add(ahrs_heading_factor(X(k), A(0), yaw_meas, tau, float(a[0] + a[1] * tau),
+            tau = (t_ns - t0) * 1e-9
+            g.add(ahrs_heading_factor(X(k), A(j), yaw_meas, tau, float(a[0] + a[1] * tau),
                                       max(std, self.cfg.min_ahrs_heading_std_rad)))
         v.insert(X(k), _pose3(self.pose(ka) @ T))
         idx = self._update(g, v)
@@ -257,7 +263,25 @@ class PoseGraph:
         self._commit_edges(edges, idx)
         self.times.append(t_ns)
         self.keys.append(X(k))
+        if offset is not None:  # the chain advances only with an update that went in
+            j, t0, _ = offset
+            self._offset_members = 1 if j != self._offset_j else self._offset_members + 1
+            self._offset_j, self._offset_t0 = j, t0
         return True
+
+    def _offset_for(self, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, t_ns: int) -> tuple[int, int, np.ndarray]:
+        """(j, epoch, estimate) of the offset variable a keyframe at t_ns uses: the current A(j), or once it has
+        ahrs_offset_segment_keyframes keyframes a new A(j+1) at t_ns (its drift-model factor and first guess
+        are added to g, v)."""
+        j, t0 = self._offset_j, self._offset_t0
+        a = self._estimate[A(j)] = np.asarray(self.isam.calculateEstimateVector(A(j)))
+        if self._offset_members < self.cfg.ahrs_offset_segment_keyframes:
+            return j, t0, a
+        dt = (t_ns - t0) * 1e-9
+        g.add(offset_between(A(j), A(j + 1), dt, self.cfg.ahrs_drift_rate_walk))
+        b = np.array([a[0] + a[1] * dt, a[1]])
+        v.insert(A(j + 1), b)
+        return j + 1, t_ns, b
 
     def add_loop_closure(self, k_target: int, k_source: int, T_meas: np.ndarray, info: np.ndarray) -> bool:
         """False: GTSAM could not take it (dropped)."""

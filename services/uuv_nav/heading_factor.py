@@ -14,7 +14,11 @@ so the drift rate learnt over the whole mission corrects the early headings (a s
 hindsight, which the causal INS filter cannot be).  o_k is the offset predicted when the factor
 is made: only the small angle difference is wrapped, so the error stays continuous in A however
 far the offset drifts (past pi on long missions) and wherever A is linearised.  One variable
-shared by all keyframes sits at the root of the Bayes tree: the cost per keyframe stays flat.
+shared by all keyframes would make every update move every pose (the drift rate changes), so
+iSAM2's cost per update would grow with the mission: the offset is a chain A(0), A(1), ...,
+one variable per graph.ahrs_offset_segment_keyframes keyframes, each with its own epoch, joined
+by the same drift model (offset_between: b_{j+1} = b_j + d_j dt, d_{j+1} = d_j + a small random
+walk), which keeps the whole-mission smoothing and a sparse graph.
 Jacobians (right perturbation of Pose3 [phi, rho]): d yaw / d phi = g^T R with
 g = [-R00 R20, -R10 R20, c^2] / c^2, c^2 = R00^2 + R10^2 (yaw of R = atan2(R10, R00));
 d e / d A = [1, tau_k].
@@ -68,3 +72,23 @@ def offset_prior(a_key: int, b0: float, d: float, b0_std: float, d_std: float) -
     """Prior on A(0) = [b0, d]: the EKF's own belief at the first keyframe."""
     return gtsam.PriorFactorVector(a_key, np.array([b0, d]),
                                    gtsam.noiseModel.Diagonal.Sigmas(np.array([max(b0_std, 1e-9), max(d_std, 1e-12)])))
+
+
+OFFSET_CONTINUITY_STD_RAD = 1e-6  # b_{j+1} = b_j + d_j dt holds exactly in the model; this only conditions it
+
+
+def offset_between(a_key: int, b_key: int, dt_s: float, rate_walk: float) -> gtsam.CustomFactor:
+    """The drift model from offset variable a (epoch t_j) to b (epoch t_j + dt_s)."""
+    sigmas = np.array([OFFSET_CONTINUITY_STD_RAD, max(rate_walk * math.sqrt(max(dt_s, 0.0)), 1e-12)])
+    model = gtsam.noiseModel.Diagonal.Sigmas(sigmas)
+    H_a, H_b = np.array([[-1.0, -dt_s], [0.0, -1.0]]), np.eye(2)
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        a = values.atVector(this.keys()[0])
+        b = values.atVector(this.keys()[1])
+        if H is not None:
+            H[0] = H_a
+            H[1] = H_b
+        return np.array([b[0] - a[0] - a[1] * dt_s, b[1] - a[1]])
+
+    return gtsam.CustomFactor(model, [a_key, b_key], error)
