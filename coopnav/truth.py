@@ -36,7 +36,7 @@ def _rows(values, width: int, n: int) -> np.ndarray:
 
 def truth_samples(msg, log_time_ns: int = 0) -> TruthSamples:
     """Samples of a GroundTruthSeries or of a single GroundTruth message (older recordings)."""
-    if hasattr(msg, "sample_ns"):  # GroundTruthSeries
+    if msg.DESCRIPTOR.full_name == SERIES_TYPE:
         n = len(msg.sample_ns)
         return TruthSamples(
             msg.vehicle,

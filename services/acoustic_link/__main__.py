@@ -81,8 +81,9 @@ class LinkService:
             self.node.count("truth_malformed")
             return
         history = self.positions.setdefault(vehicle, deque())
-        for t_ns, p in zip(series.t_ns.tolist(), series.position, strict=True):
-            if not np.all(np.isfinite(p)):
+        finite = np.isfinite(series.position).all(axis=1)
+        for t_ns, p, ok in zip(series.t_ns.tolist(), series.position, finite, strict=True):
+            if not ok:
                 self.node.count("truth_not_finite")
                 continue
             if history and t_ns <= history[-1][0]:

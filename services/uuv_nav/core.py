@@ -219,16 +219,15 @@ class NavCore:
         g = self.graph
         k = len(self.keyframes)
         t, T_ins = self.ins.keyframe()
-        self.keyframes.append(KeyframeInfo(k, t, T_ins))
         sm = self.builder.close(k, t, T_ins)
         e = self.ins.ekf
         added = g.add_keyframe(k, t, self.ins.history.relative, depth=(float(e.p[2]), float(np.sqrt(e.P[2, 2]))),
                                ahrs_yaw=self.ins.ahrs_yaw_at(t))
         self._next_keyframe_ns = t + int(self.cfg.submap.assemble_duration_s * 1e9)
         if not added:  # GTSAM could not take it: forget keyframe k and its submap; the next keyframe reuses k
-            self.keyframes.pop()
             self.counters["keyframe_dropped"] += 1
             return
+        self.keyframes.append(KeyframeInfo(k, t, T_ins))
         if sm.num_points >= self.cfg.submap.min_points:
             self.submaps[k] = sm
             if self.method in ("terrain", "coop"):

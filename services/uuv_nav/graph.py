@@ -35,15 +35,12 @@ from coopnav.geometry import skew
 
 from .config import GraphConfig, RegistrationConfig
 from .graph_recovery import GTSAM_ERRORS, as_array, rebuild, with_weak_priors
+from .graph_recovery import pose3 as _pose3
 from .heading_factor import ahrs_heading_factor, offset_between, offset_prior
 from .lie import adjoint, inv
 
 SEEN_FIXES = 4096  # duplicate detection window (fixes)
 Odometry = Callable[[int, int], tuple[np.ndarray, np.ndarray]]  # (t1, t2) -> (T_12, Sigma_12)
-
-
-def _pose3(T: np.ndarray) -> gtsam.Pose3:
-    return gtsam.Pose3(gtsam.Rot3(T[:3, :3]), gtsam.Point3(*T[:3, 3]))
 
 
 def _mat(p: gtsam.Pose3) -> np.ndarray:

@@ -26,6 +26,11 @@ def is_vector_key(key: int) -> bool:
     return gtsam.Symbol(key).chr() == ord("a")
 
 
+def pose3(T: np.ndarray) -> gtsam.Pose3:
+    """A 4x4 homogeneous matrix as a gtsam.Pose3."""
+    return gtsam.Pose3(gtsam.Rot3(T[:3, :3]), gtsam.Point3(*T[:3, 3]))
+
+
 def as_array(values: gtsam.Values, key: int) -> np.ndarray:
     """A variable of `values` as stored by PoseGraph: a vector, or a Pose3 as its 4x4 matrix."""
     return values.atVector(key) if is_vector_key(key) else values.atPose3(key).matrix()
@@ -44,7 +49,7 @@ def rebuild(factors: dict[int, gtsam.NonlinearFactor], estimate: dict[int, np.nd
         if is_vector_key(key):
             start.insert(key, np.asarray(x, dtype=float))
         else:
-            start.insert(key, gtsam.Pose3(gtsam.Rot3(x[:3, :3]), gtsam.Point3(*x[:3, 3])))
+            start.insert(key, pose3(x))
     lm = gtsam.LevenbergMarquardtParams()
     lm.setLinearSolverType("MULTIFRONTAL_QR" if factorization == "QR" else "MULTIFRONTAL_CHOLESKY")
     best = gtsam.LevenbergMarquardtOptimizer(fg, start, lm).optimize()
