@@ -8,6 +8,21 @@ MS = 1_000_000
 S = 1_000_000_000
 
 
+def test_schedule_arms_at_a_fixed_time_and_waits_for_the_first_command_from_then_on():
+    s = CommandSchedule(startup_s=2.0, arm_at_s=3.0)
+    assert s.armed and not s.heard
+    assert not s.must_wait(2999 * MS)  # before arm_at nothing acts: nothing to wait for
+    assert s.must_wait(3000 * MS)  # from arm_at on the first command is waited for, never assumed
+    s.offer(1060 * MS, 1100 * MS, [0.1])  # the first command, sampled at 1.06 s, arriving whenever
+    assert s.armed_from == 3000 * MS and s.early == 1 and s.heard  # not 1.06 + 2 s: arrival-independent
+    for k in range(11, 32):
+        s.offer(k * 100 * MS, (k + 1) * 100 * MS, [k / 100])
+    assert s.early == 20 and s.select(3050 * MS) == (3000 * MS, [0.3])
+    s.disarm()  # the commander went away; back later it is re-armed by the relative rule
+    s.offer(5000 * MS, 5100 * MS, [0.5])
+    assert s.armed_from == 7000 * MS
+
+
 def test_schedule_arms_after_startup_and_picks_the_latest_command_at_the_horizon():
     s = CommandSchedule(startup_s=1.0)
     assert not s.armed and not s.must_wait(5 * S)  # no commander heard yet: nothing to wait for
@@ -71,6 +86,7 @@ def test_data_horizon_waits_for_every_stream_and_for_gnss_only_while_valid():
 def core_with(**cfg) -> SimCore:
     terrain = TerrainConfig(source="flat", size_m=200, cell_m=4, flat_depth_m=40, origin_north_m=-100,
                             origin_east_m=-100)  # fmt: skip
+    cfg.setdefault("command_arm_s", 0.0)  # the relative arming rule unless a test asks for arm_at
     return SimCore(SimConfig(terrain=terrain, **cfg), seed=3, sensor_profile="high-cost")
 
 
@@ -83,14 +99,19 @@ def commands_for(seconds: float) -> list[tuple[int, int, list[float]]]:
     return out
 
 
-def run(arrival, seconds: float = 4.0, **cfg) -> tuple[list[bytes], SimCore]:
-    """Step a core; arrival(k, T) -> how many of the queued commands have arrived before step k."""
-    core = core_with(command_startup_s=0.0, **cfg)
+def run(arrival, seconds: float = 4.0, shell_waits: bool = False, **cfg) -> tuple[list[bytes], SimCore]:
+    """Step a core; arrival(k, T) -> how many of the queued commands have arrived before step k.
+
+    shell_waits: like the shell, do not step while a due command can still arrive (here it
+    arrives during the wait).
+    """
+    cfg.setdefault("command_startup_s", 0.0)
+    core = core_with(**cfg)
     cmds, sent, truth = commands_for(seconds), 0, []
     try:
         for k in range(int(seconds * 50)):
             upto = min(len(cmds), arrival(k, core.now_ns))
-            while sent < upto:
+            while sent < len(cmds) and (sent < upto or (shell_waits and core.must_wait("uuv"))):
                 core.command("uuv", cmds[sent][2], cmds[sent][0], cmds[sent][1])
                 sent += 1
             truth += [o.msg.SerializeToString() for o in core.step() if o.key == "sim/truth/uuv"]
@@ -113,6 +134,24 @@ def test_thrust_depends_on_sample_times_not_on_arrival_times():
     assert core.schedules["uuv"].late == 0
     late, core = run(lambda k, t: max(0, just_in_time(k, t) - 2), **no_inputs)  # two commands behind
     assert late != early and core.schedules["uuv"].late > 0  # the rule is what makes them equal
+
+
+def test_a_first_command_arriving_seconds_late_changes_nothing_with_arm_at():
+    """The CI flake: the first command reached the simulator after first sample + startup_s."""
+    no_inputs = {"command_inputs": {"uuv": [], "usv": []}}
+
+    def slow_start(k, now_ns):  # the commander's pipeline holds its first commands until 3.4 s
+        return just_in_time(k, now_ns) if now_ns >= 3400 * MS else 0
+
+    def run_both(**cfg):
+        early, _ = run(lambda k, t: 10**6, seconds=5.0, shell_waits=True, **no_inputs, **cfg)
+        slow, core = run(slow_start, seconds=5.0, shell_waits=True, **no_inputs, **cfg)
+        return early, slow, core.schedules["uuv"]
+
+    early, slow, schedule = run_both(command_arm_s=3.0)
+    assert early == slow and schedule.late == 0 and schedule.armed_from == 3000 * MS
+    early, slow, schedule = run_both(command_arm_s=0.0, command_startup_s=2.0)  # the old rule
+    assert early != slow and schedule.late > 0 and schedule.armed_from == 2000 * MS
 
 
 def test_command_waits_for_the_commanders_data_horizon_when_surfaced():

@@ -59,27 +59,37 @@ SPEC = ServiceSpec(
 
 
 class SimGate(LockstepGate):
-    """LockstepGate that only waits for nodes which have reported progress since they came alive.
+    """LockstepGate that knows which nodes to wait for before they have reported.
 
-    Work-around (reported to the lead): coopnav.lockstep waits for every alive node without a
-    NodeStatus, but a node reports only at start (possibly before this gate subscribed, or
-    before its liveliness token, which resets its progress) and then when its clock advances,
-    which needs the simulator to step: a deadlock at t=0 and after every restart. Here a
-    node joins the lock-step with its first report after it came alive (no data is lost
-    meanwhile: every topic is reliable and blocking); `exclude` lists ids never waited for.
+    A node reports its progress at start (before its liveliness token, and usually before
+    this gate subscribed: the simulator starts last) and then whenever its clock has
+    advanced, which needs the simulator to step. A node of `expected` (the nodes the
+    simulator waited for before starting its clock) therefore counts as a lock-step node at
+    0 s until its first report: the simulator steps max_lag ahead, publishing clocks, and
+    then waits for it. Without that the simulator ran free at the start until each node's
+    first report came in, and a slow node's pipeline fell seconds behind (the old
+    work-around: which nodes it waited for depended on when their reports arrived). Any
+    other alive node joins with its first report; `exclude` lists ids never waited for.
     """
 
-    def __init__(self, session, self_id: str, max_lag_s: float, exclude: list[str]):
+    def __init__(self, session, self_id: str, max_lag_s: float, exclude: list[str], expected: list[str] = ()):
         super().__init__(session, self_id, max_lag_s=max_lag_s)
         self.exclude = set(exclude)
+        self.expected = set(expected) - self.exclude - {self_id}
 
     def _laggard(self, now_ns: int) -> str | None:
-        everyone = self._alive
-        self._alive = {n for n in everyone if n in self._processed and n not in self.exclude}
-        try:
-            return super()._laggard(now_ns)
-        finally:
-            self._alive = everyone
+        for node in sorted(self._alive - self.exclude - {self.self_id}):
+            if node in self._processed:
+                if not self._lockstep[node]:
+                    continue
+                processed = self._processed[node]
+            elif node in self.expected:
+                processed = 0
+            else:
+                continue
+            if now_ns - processed > self.max_lag_ns:
+                return node
+        return None
 
 
 class SimShell:
@@ -137,7 +147,7 @@ class SimShell:
         node, core, cfg = self.node, self.core, self.cfg
         gc.collect()
         gc.freeze()  # the world and terrain live for the whole run: keep them out of GC scans
-        self.gate = SimGate(node.session, node.id, cfg.lockstep_max_lag_s, cfg.lockstep_exclude)
+        self.gate = SimGate(node.session, node.id, cfg.lockstep_max_lag_s, cfg.lockstep_exclude, cfg.wait_for)
         try:
             self.wait_for_nodes()
             self.publish_static()
@@ -209,10 +219,11 @@ class SimShell:
             for vehicle, commander in cfg.commanders.items():
                 schedule = core.schedules[vehicle]
                 if commander not in alive:
-                    if schedule.armed:
-                        schedule.disarm()
+                    if schedule.heard:
                         node.count(f"commander_gone:{vehicle}")
                         node.log.warning("%s is gone: %s commands disarmed (failsafe on sim time)", commander, vehicle)
+                    if schedule.armed:
+                        schedule.disarm()  # not waited for; re-armed by its next first command
                     continue
                 if core.must_wait(vehicle):
                     due.append(vehicle)
@@ -223,12 +234,14 @@ class SimShell:
                 t0, deadline = now, now + cfg.command_wait_s
             elif now > deadline:
                 for vehicle in due:
-                    core.schedules[vehicle].stalled = True
+                    schedule = core.schedules[vehicle]
+                    schedule.stalled = True
                     node.count(f"command_wait_timeout:{vehicle}")
+                    hint = "" if schedule.heard else f" ({cfg.commanders[vehicle]} has sent none: raise command_arm_s?)"
                     node.log.warning(
-                        "no %s command due at %.2f s sim time after %.1f s wall: stepping without it "
+                        "no %s command due at %.2f s sim time after %.1f s wall%s: stepping without it "
                         "(non-deterministic from here until its next command)",
-                        vehicle, core.now_ns / 1e9, cfg.command_wait_s,
+                        vehicle, core.now_ns / 1e9, cfg.command_wait_s, hint,
                     )  # fmt: skip
                 break
             self.gate.last_waited_for = cfg.commanders[due[0]]

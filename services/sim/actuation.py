@@ -23,12 +23,17 @@ final once its latest command has sample_ns >= H, or promises (next_sample_ns) t
 one is later than H. The shell waits for that before each step while the commander is
 alive (`must_wait`), bounded in wall time.
 
-Arming: the simulator cannot know when a commander's first command will come (the UUV's
-navigation starts after the first GNSS fix), so commands count only from the first
-sample_ns + startup_s on; earlier ones are dropped and counted. The first command reaches
-the simulator long before that point (the lock-step bounds every consumer's lag), so the
-first applied command is the same in every run. A commander that goes away (liveliness) is
-disarmed and re-armed the same way when it is back.
+Arming: commands act from a fixed sim time on, `arm_at` (config command_arm_s, 3 s), the
+same in every run: before it the thrusters are off and commands are dropped (counted
+early); from it on the shell waits for each alive commander's command as above, including
+its very first one. The rule needs only that every commander's first command is sampled
+by arm_at (the UUV's navigation starts after the first GNSS fix, at ~1 s). An arming time
+relative to the first command *received* (first sample_ns + startup_s, the rule before)
+is not enough: the simulator may already have stepped past it when that command arrives,
+since the lock-step bounds how far a consumer's clock lags, not how long its pipeline
+holds data (the navigation waits up to a GNSS period for its inputs). The relative rule is
+still used without arm_at (0) and for a commander that goes away (liveliness) and comes
+back after arm_at: it is re-armed from its first new command + startup_s.
 """
 
 from __future__ import annotations
@@ -71,12 +76,13 @@ class DataHorizon:
 class CommandSchedule:
     """Stamped commands of one vehicle waiting for their step; finality and arming."""
 
-    def __init__(self, startup_s: float):
+    def __init__(self, startup_s: float, arm_at_s: float = 0.0):
         self.startup_ns = int(round(startup_s * 1e9))
+        self.arm_at_ns = int(round(arm_at_s * 1e9)) or None
         self.pending: deque[tuple[int, list[float]]] = deque()
         self.latest_sample = -1  # newest sample_ns received (valid or not)
         self.latest_promise = 0  # its next_sample_ns
-        self.armed_from: int | None = None
+        self.armed_from: int | None = self.arm_at_ns  # commands with sample_ns >= this act
         self.used_horizon: int | None = None  # H of the last step taken
         self.stalled = False  # a wait timed out: no more waiting until the next command
         self.early = 0  # dropped: sampled before arming
@@ -87,6 +93,11 @@ class CommandSchedule:
     def armed(self) -> bool:
         return self.armed_from is not None
 
+    @property
+    def heard(self) -> bool:
+        """Whether a command has been received since the start or the last disarm."""
+        return self.latest_sample >= 0
+
     def offer(self, sample_ns: int, next_sample_ns: int, setpoints: list[float] | None) -> None:
         """A command received; setpoints None when it failed validation (its promise still counts)."""
         if sample_ns <= self.latest_sample:
@@ -94,8 +105,8 @@ class CommandSchedule:
             return
         self.latest_sample, self.latest_promise = sample_ns, next_sample_ns
         self.stalled = False
-        if self.armed_from is None:
-            self.armed_from = sample_ns + self.startup_ns
+        if self.armed_from is None:  # re-armed after a disarm, or no arm_at
+            self.armed_from = max(self.arm_at_ns or 0, sample_ns + self.startup_ns)
         if setpoints is None:
             return
         if sample_ns < self.armed_from:
@@ -125,7 +136,7 @@ class CommandSchedule:
         return chosen
 
     def disarm(self) -> None:
-        """The commander is gone: forget its stream; its next first command re-arms."""
+        """The commander is gone: forget its stream; its next first command re-arms (relative rule)."""
         self.pending.clear()
         self.latest_sample, self.latest_promise = -1, 0
         self.armed_from, self.stalled = None, False

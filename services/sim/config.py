@@ -159,7 +159,8 @@ class SimConfig(StrictModel):
     # sample_ns + actuation_delay_s (the vehicles' actuation latency), or later while the
     # commander's input streams have not passed its sample time yet.
     actuation_delay_s: float = Field(0.1, ge=0, description="command sample time -> thrust, s (sim)")
-    command_startup_s: float = Field(2.0, ge=0, description="commands count from first sample + this, s")
+    command_arm_s: float = Field(3.0, ge=0, description="commands act from this sim time on, s (every commander's first command must be sampled by then; 0 = from first sample + command_startup_s)")
+    command_startup_s: float = Field(2.0, ge=0, description="a commander re-armed after it went away: its commands count from its first sample + this, s")
     command_wait_s: float = Field(10.0, gt=0, description="longest wall-clock wait for a due command, s (a loaded machine can stall a commander for seconds; a dead one is seen by liveliness)")
     commanders: dict[str, str] = Field(
         default_factory=lambda: {"uuv": "uuv_autopilot", "usv": "usv_follower"},

@@ -104,7 +104,7 @@ class SimCore:
             "usv": CommandGate("usv", 2, cfg.command_timeout_s),
         }
         self.delay_ns = int(round(cfg.actuation_delay_s * 1e9))
-        self.schedules = {v: CommandSchedule(cfg.command_startup_s) for v in self.gates}
+        self.schedules = {v: CommandSchedule(cfg.command_startup_s, cfg.command_arm_s) for v in self.gates}
         self.horizons = {v: DataHorizon(cfg.command_inputs.get(v, ())) for v in self.gates}
         self._pending: list[Output] = []
 

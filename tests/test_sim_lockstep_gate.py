@@ -1,0 +1,63 @@
+"""The simulator's lock-step gate waits for the nodes it started with, even before they report."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import zenoh
+
+from coopnav import schemas
+from services.sim.__main__ import SimGate
+
+S = 1_000_000_000
+
+
+class FakeSession:
+    """Just what LockstepGate declares: a status subscriber and a liveliness subscriber."""
+
+    def __init__(self):
+        self.handlers = {}
+
+    def declare_subscriber(self, key, handler, **kw):
+        self.handlers[key] = handler
+        return SimpleNamespace(undeclare=lambda: None)
+
+    def liveliness(self):
+        return self
+
+    def alive(self, node: str) -> None:
+        self.handlers["sys/alive/*"](SimpleNamespace(key_expr=f"sys/alive/{node}", kind=zenoh.SampleKind.PUT))
+
+    def report(self, node: str, processed_s: float, lockstep: bool = True) -> None:
+        st = schemas.msgs.NodeStatus(node=node, processed_ns=int(processed_s * S), lockstep=lockstep)
+        self.handlers["sys/status/*"](SimpleNamespace(payload=SimpleNamespace(to_bytes=st.SerializeToString)))
+
+
+def gate_with(session) -> SimGate:
+    return SimGate(session, "sim", max_lag_s=1.0, exclude=["router"],
+                   expected=["uuv_nav-ins", "uuv_autopilot", "mavlink_gateway", "router"])  # fmt: skip
+
+
+def test_an_expected_node_is_waited_for_before_its_first_report():
+    session = FakeSession()
+    gate = gate_with(session)
+    for node in ("uuv_nav-ins", "uuv_autopilot", "mavlink_gateway", "router", "late_joiner"):
+        session.alive(node)
+    assert gate._laggard(int(0.9 * S)) is None  # within max_lag of the start
+    assert gate._laggard(int(1.1 * S)) == "mavlink_gateway"  # has not reported: counts as at 0 s
+    session.report("mavlink_gateway", 0.3, lockstep=False)  # reports: not a lock-step node
+    session.report("uuv_autopilot", 0.5)
+    assert gate._laggard(int(1.1 * S)) == "uuv_nav-ins"
+    session.report("uuv_nav-ins", 0.2)
+    assert gate._laggard(int(1.1 * S)) is None  # the router never is; late_joiner only once it reports
+    session.report("late_joiner", 0.0)
+    assert gate._laggard(int(1.1 * S)) == "late_joiner"
+
+
+def test_a_node_gone_before_it_reports_is_not_waited_for():
+    session = FakeSession()
+    gate = gate_with(session)
+    session.alive("uuv_autopilot")  # uuv_nav-ins never came alive
+    assert gate._laggard(int(5 * S)) == "uuv_autopilot"
+    session.report("uuv_autopilot", 4.5)
+    assert gate._laggard(int(5 * S)) is None
