@@ -154,6 +154,20 @@ def test_a_first_command_arriving_seconds_late_changes_nothing_with_arm_at():
     assert early != slow and schedule.late > 0 and schedule.armed_from == 2000 * MS
 
 
+def test_an_unstamped_commander_is_not_waited_for_at_arm_at():
+    core = core_with(command_arm_s=0.5, command_inputs={"uuv": [], "usv": []})
+    try:
+        for _ in range(40):
+            core.step()
+        assert core.must_wait("uuv")  # past arm_at, nothing heard: a stamped commander would be awaited
+        core.command("uuv", [0.4, 0.4, 0.0])  # hand-driven, unstamped: acts from the next step
+        assert not core.must_wait("uuv")
+        core.step()
+        assert core.gates["uuv"].setpoints == [0.4, 0.4, 0.0]
+    finally:
+        core.close()
+
+
 def test_command_waits_for_the_commanders_data_horizon_when_surfaced():
     core = core_with(command_startup_s=0.0)
     try:
