@@ -77,7 +77,7 @@ def node(
     """Run one node of a scenario in the foreground (what systemd's coopnav@.service runs)."""
     from coopnav import bus
     from coopnav.config import load_scenario
-    from coopnav.launch import plan
+    from coopnav.launch import plan, start_gate_sets
 
     try:
         sc = load_scenario(scenario)
@@ -88,7 +88,7 @@ def node(
         os.execv(sys.executable, [sys.executable, "-m", "services.router", "--listen", router or bus.router_endpoint()])
     if node_id not in plans:
         _fail(f"{sc.path}: no enabled node {node_id!r} (have: {', '.join(plans)})")
-    argv = plans[node_id].argv(sc.path, router or bus.router_endpoint())
+    argv = plans[node_id].argv(sc.path, router or bus.router_endpoint(), start_gate_sets(list(plans.values()), node_id))
     os.execv(argv[0], argv)
 
 

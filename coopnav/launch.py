@@ -8,6 +8,7 @@ command line from the same scenario file).
 from __future__ import annotations
 
 import importlib
+import json
 import sys
 from dataclasses import dataclass, field
 
@@ -33,6 +34,20 @@ class NodePlan:
         for s in extra_sets:
             cmd += ["--set", s]
         return cmd
+
+
+def start_gate_sets(plans: list[NodePlan], node_id: str) -> list[str]:
+    """Config overrides that make the simulator wait for every other node of the scenario.
+
+    It starts its clock only once it sees them all alive, and counts them as lock-step nodes
+    from the start (services/sim SimGate): a commander it has not yet seen would not be
+    waited for, and the start would depend on process timing. Used by `coopnav up` and by
+    `coopnav node` (systemd), so both start the same way.
+    """
+    me = next((p for p in plans if p.node_id == node_id), None)
+    if me is None or me.service != "sim":
+        return []
+    return [f"wait_for={json.dumps([p.node_id for p in plans if p.node_id != node_id])}"]
 
 
 def module_of(service: str) -> str:

@@ -32,7 +32,7 @@ from coopnav.config import (
     load_scenario,
     parse_override,
 )
-from coopnav.launch import NodePlan, validate
+from coopnav.launch import NodePlan, start_gate_sets, validate
 from coopnav.node import Node, ServiceSpec
 
 log = logging.getLogger("supervisor")
@@ -187,13 +187,10 @@ class Supervisor:
         raw = self.scenario.model_dump(mode="json", exclude={"path"})
         Path(self.scenario_file).write_text(tomlw.dumps(raw))
         for p in plans:
-            # The simulator starts its clock only once it sees every other node alive itself: a
-            # commander it has not yet seen would not be waited for (non-deterministic start).
-            others = json.dumps([q.node_id for q in plans if q.node_id != p.node_id])
             sets = {
                 "recorder": [f"path={self.out / 'run.mcap'}"],
-                "sim": [f'export_dir="{self.out}"', f"wait_for={others}"],
-            }.get(p.service, [])
+                "sim": [f'export_dir="{self.out}"'],
+            }.get(p.service, []) + start_gate_sets(plans, p.node_id)
             self.children.append(
                 Child(p, p.argv(self.scenario_file, self.router, sets), self.out / "logs" / f"{p.node_id}.log")
             )

@@ -52,3 +52,19 @@ def test_node_command_execs_the_manifest_command_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "coopnav.cli", "node", "nope", "--scenario", "paper-high"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "no enabled node 'nope'" in r.stderr
+
+
+def test_the_simulator_waits_for_every_other_node_under_systemd_as_under_up():
+    """`coopnav node sim` gets the same start gate as `coopnav up`: every other enabled node."""
+    import json
+
+    from coopnav.launch import start_gate_sets
+
+    sc = load_scenario("paper-high")
+    sc.nodes["uuv_nav-terrain"].enabled = False
+    plans = plan(sc)
+    (wait_for,) = start_gate_sets(plans, "sim")
+    others = json.loads(wait_for.removeprefix("wait_for="))
+    assert sorted(others) == sorted(p.node_id for p in plans if p.node_id != "sim")
+    assert "uuv_nav-terrain" not in others and "uuv_autopilot" in others
+    assert start_gate_sets(plans, "uuv_autopilot") == []
