@@ -67,6 +67,11 @@ class LockstepGate:
                 return node
         return None
 
+    def lagging(self, now_ns: int) -> bool:
+        """Whether wait(now_ns) would block."""
+        with self._cond:
+            return self._laggard(now_ns) is not None
+
     def wait(self, now_ns: int, stop: threading.Event, log=None) -> float:
         """Block until no alive lock-step node lags more than max_lag behind now_ns."""
         t0 = time.perf_counter()

@@ -102,6 +102,10 @@ class SimShell:
         self.rtf_mark = (0.0, 0)  # (wall, sim ns) a second ago, for the clock's RT factor
         self.rtf = 0.0
         self.command_wait_s = 0.0  # wall time spent waiting for due commands
+        # Step outputs go out in bursts: at each clock tick, and before any wait for a
+        # consumer or a command (what it waits for may need them). Stamped at their step,
+        # so the data are the same; each consumer wakes once per burst, not per step.
+        self.outbox: list[tuple[str, object]] = []
 
     def on_command(self, vehicle: str, msg) -> None:
         if not self.core.command(vehicle, msg.setpoints, msg.header.sample_ns, msg.next_sample_ns):
@@ -152,6 +156,7 @@ class SimShell:
             self.wait_for_nodes()
             self.publish_static()
             self.loop()
+            self.flush()
             if not node.stop_event.is_set():
                 self.publish_status(finished=True)
                 wall = time.perf_counter() - self.wall0
@@ -180,6 +185,8 @@ class SimShell:
         while not stop.is_set() and core.now_ns < self.duration_ns:
             paused = False
             if self.factor is None and core.world.steps % cfg.lockstep_every_steps == 0:
+                if self.outbox and self.gate.lagging(core.now_ns):
+                    self.flush()
                 paused = self.gate.wait(core.now_ns, stop, node.log) > 0.001
             paused = self.wait_for_commands() > 0.001 or paused
             outputs = core.step()
@@ -187,21 +194,22 @@ class SimShell:
             if now >= self.duration_ns:
                 outputs += core.flush_truth()  # the last, partial series
             node.set_time(now)
-            if now >= next_clock or now >= self.duration_ns:  # on multiples of the period, and the end
+            tick = now >= next_clock or now >= self.duration_ns  # on multiples of the period, and the end
+            if tick:
                 next_clock = (now // clock_period + 1) * clock_period
                 self.publish_clock(now, paused)
             for out in outputs:
-                node.publish(out.key, out.msg)
+                self.emit(out.key, out.msg, now)
                 if out.key.endswith("/failsafe"):
                     node.count(f"failsafe:{out.msg.vehicle}:{out.msg.reason}")
             if now >= next_tf:
                 next_tf = now + tf_period
-                node.publish(
-                    "sim/viz/tf", viz.transforms(core.world.uuv_state(), core.world.usv_state(), now)
-                )
+                self.emit("sim/viz/tf", viz.transforms(core.world.uuv_state(), core.world.usv_state(), now), now)
             if now >= next_status:
                 next_status += 1_000_000_000
                 self.publish_status(finished=False)
+            if tick or self.factor is not None:
+                self.flush()
             node.poll()
             if self.factor is not None:
                 ahead = self.wall0 + now / 1e9 / self.factor - time.perf_counter()
@@ -229,6 +237,7 @@ class SimShell:
                     due.append(vehicle)
             if not due:
                 break
+            self.flush()  # the command may be computed from outputs still in the outbox
             now = time.perf_counter()
             if deadline is None:
                 t0, deadline = now, now + cfg.command_wait_s
@@ -259,7 +268,18 @@ class SimShell:
         if wall - mark_wall >= 1.0:
             self.rtf = (now - mark_ns) / 1e9 / (wall - mark_wall)
             self.rtf_mark = (wall, now)
-        self.node.publish("sim/clock", msgs.Clock(sim_time_ns=now, real_time_factor=self.rtf, paused=paused))
+        self.emit("sim/clock", msgs.Clock(sim_time_ns=now, real_time_factor=self.rtf, paused=paused), now)
+
+    def emit(self, key: str, msg, now_ns: int) -> None:
+        """Queue a step output for the next burst, stamped with its step's time."""
+        if hasattr(msg, "header") and not msg.header.stamp_ns:
+            msg.header.stamp_ns = now_ns
+        self.outbox.append((key, msg))
+
+    def flush(self) -> None:
+        for key, msg in self.outbox:
+            self.node.publish(key, msg)
+        self.outbox.clear()
 
     def publish_status(self, finished: bool) -> None:
         for vehicle, sch in self.core.schedules.items():  # the actuation rule's counters, in sys/status/sim
