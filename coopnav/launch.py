@@ -88,7 +88,9 @@ def plan(scenario: Scenario) -> list[NodePlan]:
         if state.get(nid) == 2:
             return
         if state.get(nid) == 1:
-            raise ConfigError(f"{scenario.path}: nodes.{nid}.after: dependency cycle {' -> '.join([*path, nid])}")
+            raise ConfigError(
+                f"{scenario.path}: nodes.{nid}.after: dependency cycle {' -> '.join([*path, nid])}"
+            )
         state[nid] = 1
         for dep in plans[nid].after:
             visit(dep, [*path, nid])

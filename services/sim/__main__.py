@@ -204,7 +204,9 @@ class SimShell:
                     node.count(f"failsafe:{out.msg.vehicle}:{out.msg.reason}")
             if now >= next_tf:
                 next_tf = now + tf_period
-                self.emit("sim/viz/tf", viz.transforms(core.world.uuv_state(), core.world.usv_state(), now), now)
+                self.emit(
+                    "sim/viz/tf", viz.transforms(core.world.uuv_state(), core.world.usv_state(), now), now
+                )
             if now >= next_status:
                 next_status += 1_000_000_000
                 self.publish_status(finished=False)
@@ -229,7 +231,9 @@ class SimShell:
                 if commander not in alive:
                     if schedule.heard:
                         node.count(f"commander_gone:{vehicle}")
-                        node.log.warning("%s is gone: %s commands disarmed (failsafe on sim time)", commander, vehicle)
+                        node.log.warning(
+                            "%s is gone: %s commands disarmed (failsafe on sim time)", commander, vehicle
+                        )
                     if schedule.armed:
                         schedule.disarm()  # not waited for; re-armed by its next first command
                     continue
@@ -246,7 +250,14 @@ class SimShell:
                     schedule = core.schedules[vehicle]
                     schedule.stalled = True
                     node.count(f"command_wait_timeout:{vehicle}")
-                    hint = "" if schedule.heard else f" ({cfg.commanders[vehicle]} has sent none: raise command_arm_s?)"
+                    hint = (
+                        ""
+                        if schedule.heard
+                        else (
+                            f" ({cfg.commanders[vehicle]} has sent none; its first command must be sampled by "
+                            f"command_arm_s = {cfg.command_arm_s:g} s: is its input, e.g. the navigation, running?)"
+                        )
+                    )
                     node.log.warning(
                         "no %s command due at %.2f s sim time after %.1f s wall%s: stepping without it "
                         "(non-deterministic from here until its next command)",
