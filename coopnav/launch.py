@@ -40,7 +40,7 @@ def start_gate_sets(plans: list[NodePlan], node_id: str) -> list[str]:
     """Config overrides that make the simulator wait for every other node of the scenario.
 
     It starts its clock only once it sees them all alive, and counts them as lock-step nodes
-    from the start (services/sim SimGate): a commander it has not yet seen would not be
+    from the start (coopnav.lockstep `expected`): a commander it has not yet seen would not be
     waited for, and the start would depend on process timing. Used by `coopnav up` and by
     `coopnav node` (systemd), so both start the same way.
     """

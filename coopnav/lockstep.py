@@ -5,12 +5,21 @@ sys/status/<node>); alive nodes come from liveliness tokens (sys/alive/<node>).
 The simulator calls `wait(now_ns)` before each step: it returns once every alive
 lock-step node is within `max_lag_ns` of `now_ns`, so nothing is dropped for lag
 and results do not depend on machine load.
+
+An alive node joins the lock-step with its first report, except the `expected` ones (the
+nodes the clock source waited for before starting its clock): those count as lock-step
+nodes at 0 s until they report. A node reports once at start, before its liveliness token
+and usually before the clock source subscribed (it starts last), and then only when its
+clock advances; without `expected` the clock source ran free at the start until each
+node's first report arrived, and a node stalled at its first message fell seconds behind.
+`exclude` lists alive ids never waited for (the router).
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterable
 
 import zenoh
 
@@ -18,10 +27,20 @@ from coopnav import schemas
 
 
 class LockstepGate:
-    def __init__(self, session: zenoh.Session, self_id: str, max_lag_s: float = 0.5, stall_warn_s: float = 10.0):
+    def __init__(
+        self,
+        session: zenoh.Session,
+        self_id: str,
+        max_lag_s: float = 0.5,
+        stall_warn_s: float = 10.0,
+        exclude: Iterable[str] = (),
+        expected: Iterable[str] = (),
+    ):
         self.self_id = self_id
         self.max_lag_ns = int(max_lag_s * 1e9)
         self.stall_warn_s = stall_warn_s
+        self.exclude = set(exclude) | {self_id}
+        self.expected = set(expected) - self.exclude
         self._cond = threading.Condition()
         self._processed: dict[str, int] = {}
         self._lockstep: dict[str, bool] = {}
@@ -58,22 +77,29 @@ class LockstepGate:
             return set(self._alive)
 
     def _laggard(self, now_ns: int) -> str | None:
-        for node in sorted(self._alive):
-            # Nodes publish a status before their liveliness token; alive peers that never
-            # report (the router) are not lock-step participants.
-            if node == self.self_id or not self._lockstep.get(node, False):
-                continue
-            if now_ns - self._processed[node] > self.max_lag_ns:
+        for node in sorted(self._alive - self.exclude):
+            if node in self._processed:
+                if not self._lockstep[node]:
+                    continue
+                processed = self._processed[node]
+            elif node in self.expected:
+                processed = 0
+            else:
+                continue  # joins with its first report (alive peers that never report: the router)
+            if now_ns - processed > self.max_lag_ns:
                 return node
         return None
 
-    def lagging(self, now_ns: int) -> bool:
-        """Whether wait(now_ns) would block."""
-        with self._cond:
-            return self._laggard(now_ns) is not None
+    def wait(self, now_ns: int, stop: threading.Event, log=None, on_block=None) -> float:
+        """Block until no alive lock-step node lags more than max_lag behind now_ns.
 
-    def wait(self, now_ns: int, stop: threading.Event, log=None) -> float:
-        """Block until no alive lock-step node lags more than max_lag behind now_ns."""
+        on_block() runs once, outside the lock, before blocking (the clock source sends what
+        it still holds: the laggard may need it)."""
+        with self._cond:
+            if self._laggard(now_ns) is None:
+                return 0.0
+        if on_block is not None:
+            on_block()
         t0 = time.perf_counter()
         warned = False
         with self._cond:

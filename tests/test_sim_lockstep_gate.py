@@ -1,4 +1,4 @@
-"""The simulator's lock-step gate waits for the nodes it started with, even before they report."""
+"""The lock-step gate waits for the nodes the clock source started with, even before they report."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import zenoh
 
 from coopnav import schemas
-from services.sim.__main__ import SimGate
+from coopnav.lockstep import LockstepGate
 
 S = 1_000_000_000
 
@@ -33,9 +33,9 @@ class FakeSession:
         self.handlers["sys/status/*"](SimpleNamespace(payload=SimpleNamespace(to_bytes=st.SerializeToString)))
 
 
-def gate_with(session) -> SimGate:
-    return SimGate(session, "sim", max_lag_s=1.0, exclude=["router"],
-                   expected=["uuv_nav-ins", "uuv_autopilot", "mavlink_gateway", "router"])  # fmt: skip
+def gate_with(session) -> LockstepGate:
+    expected = ["uuv_nav-ins", "uuv_autopilot", "mavlink_gateway", "router"]
+    return LockstepGate(session, "sim", max_lag_s=1.0, exclude=["router"], expected=expected)
 
 
 def test_an_expected_node_is_waited_for_before_its_first_report():

@@ -58,46 +58,12 @@ SPEC = ServiceSpec(
 )
 
 
-class SimGate(LockstepGate):
-    """LockstepGate that knows which nodes to wait for before they have reported.
-
-    A node reports its progress at start (before its liveliness token, and usually before
-    this gate subscribed: the simulator starts last) and then whenever its clock has
-    advanced, which needs the simulator to step. A node of `expected` (the nodes the
-    simulator waited for before starting its clock) therefore counts as a lock-step node at
-    0 s until its first report: the simulator steps max_lag ahead, publishing clocks, and
-    then waits for it. Without that the simulator ran free at the start until each node's
-    first report came in, and a slow node's pipeline fell seconds behind (the old
-    work-around: which nodes it waited for depended on when their reports arrived). Any
-    other alive node joins with its first report; `exclude` lists ids never waited for.
-    """
-
-    def __init__(self, session, self_id: str, max_lag_s: float, exclude: list[str], expected: list[str] = ()):
-        super().__init__(session, self_id, max_lag_s=max_lag_s)
-        self.exclude = set(exclude)
-        self.expected = set(expected) - self.exclude - {self_id}
-
-    def _laggard(self, now_ns: int) -> str | None:
-        for node in sorted(self._alive - self.exclude - {self.self_id}):
-            if node in self._processed:
-                if not self._lockstep[node]:
-                    continue
-                processed = self._processed[node]
-            elif node in self.expected:
-                processed = 0
-            else:
-                continue
-            if now_ns - processed > self.max_lag_ns:
-                return node
-        return None
-
-
 class SimShell:
     def __init__(self, node: Node, core: SimCore, factor: float | None):
         self.node, self.core, self.factor = node, core, factor
         self.cfg: SimConfig = node.config
         self.duration_ns = int(round((self.cfg.duration_s or node.scenario.scenario.duration_s) * 1e9))
-        self.gate: SimGate | None = None
+        self.gate: LockstepGate | None = None
         self.wall0 = 0.0
         self.rtf_mark = (0.0, 0)  # (wall, sim ns) a second ago, for the clock's RT factor
         self.rtf = 0.0
@@ -151,7 +117,9 @@ class SimShell:
         node, core, cfg = self.node, self.core, self.cfg
         gc.collect()
         gc.freeze()  # the world and terrain live for the whole run: keep them out of GC scans
-        self.gate = SimGate(node.session, node.id, cfg.lockstep_max_lag_s, cfg.lockstep_exclude, cfg.wait_for)
+        self.gate = LockstepGate(
+            node.session, node.id, cfg.lockstep_max_lag_s, exclude=cfg.lockstep_exclude, expected=cfg.wait_for
+        )
         try:
             self.wait_for_nodes()
             self.publish_static()
@@ -185,9 +153,7 @@ class SimShell:
         while not stop.is_set() and core.now_ns < self.duration_ns:
             paused = False
             if self.factor is None and core.world.steps % cfg.lockstep_every_steps == 0:
-                if self.outbox and self.gate.lagging(core.now_ns):
-                    self.flush()
-                paused = self.gate.wait(core.now_ns, stop, node.log) > 0.001
+                paused = self.gate.wait(core.now_ns, stop, node.log, on_block=self.flush) > 0.001
             paused = self.wait_for_commands() > 0.001 or paused
             outputs = core.step()
             now = core.now_ns

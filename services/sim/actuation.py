@@ -116,6 +116,11 @@ class CommandSchedule:
             self.late += 1  # acts from now on, one or more steps after the rule says
         self.pending.append((sample_ns, setpoints))
 
+    def unstamped(self) -> None:
+        """An unstamped command arrived: its commander promises nothing, so it is not waited
+        for until it sends a stamped one."""
+        self.stalled = True
+
     def final(self, horizon_ns: int) -> bool:
         return self.latest_sample >= horizon_ns or self.latest_promise > horizon_ns
 

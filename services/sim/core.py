@@ -123,7 +123,7 @@ class SimCore:
         scheduled by the actuation rule (rejected ones still count as the commander's progress)."""
         gate = self.gates[vehicle]
         if not sample_ns and not next_sample_ns:
-            self.schedules[vehicle].stalled = True  # an unstamped commander promises nothing: not waited for
+            self.schedules[vehicle].unstamped()
             before = gate.rejected
             event = gate.offer(setpoints, self.now_ns)
             if event is not None:

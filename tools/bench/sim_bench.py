@@ -30,15 +30,36 @@ import numpy as np
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
 
+ALTITUDE_M, START = 25.0, (100.0, 100.0)
+
+
+def start_survey_leg(core: SimCore) -> float:
+    """The UUV at START, ALTITUDE_M above the seafloor, 1 m/s north; returns the heave
+    setpoint that cancels its net buoyancy."""
+    w = core.world
+    north, east = START
+    w.place("uuv", north, east, float(w.terrain.depth_at(north, east)) - ALTITUDE_M, yaw=0.0, surge_mps=1.0)
+    return w.config.uuv_geometry.mass_kg * 9.81 * w.config.uuv.buoyancy_margin / w.config.uuv.max_thrust_n[2]
+
+
+def pilot(core: SimCore, step: int, hold: float) -> None:
+    """10 Hz autopilot-like commands, as in the scenario: 1 m/s at ALTITUDE_M (a no-op between)."""
+    if step % 5:
+        return
+    w = core.world
+    s = w.uuv_state()
+    altitude = w.terrain.depth_at_point(float(s.position[0]), float(s.position[1])) - float(s.position[2])
+    heave = hold + 0.2 * (altitude - ALTITUDE_M) - 2.0 * float(s.velocity_map[2])
+    core.command("uuv", [0.375, 0.375, max(-1.0, min(1.0, heave))])
+    core.command("usv", [0.3, 0.3])
+
 
 def bench_core(sim_seconds: float, profile: str) -> dict:
     t0 = time.perf_counter()
     core = SimCore(SimConfig(), seed=7, sensor_profile=profile)
     build_s = time.perf_counter() - t0
     w = core.world
-    north, east = 100.0, 100.0
-    w.place("uuv", north, east, float(w.terrain.depth_at(north, east)) - 25.0, yaw=0.0, surge_mps=1.0)
-    hold = w.config.uuv_geometry.mass_kg * 9.81 * w.config.uuv.buoyancy_margin / w.config.uuv.max_thrust_n[2]
+    hold = start_survey_leg(core)
     steps = int(sim_seconds * w.config.physics_hz)
     counts: Counter = Counter()
     size = 0
@@ -46,14 +67,7 @@ def bench_core(sim_seconds: float, profile: str) -> dict:
     chunk_walls = []
     t0 = t_chunk = time.perf_counter()
     for k in range(steps):
-        if k % 5 == 0:  # 10 Hz autopilot commands, as in the scenario: 1 m/s at 25 m altitude
-            s = w.uuv_state()
-            altitude = w.terrain.depth_at_point(float(s.position[0]), float(s.position[1])) - float(
-                s.position[2]
-            )
-            heave = hold + 0.2 * (altitude - 25.0) - 2.0 * float(s.velocity_map[2])
-            core.command("uuv", [0.375, 0.375, max(-1.0, min(1.0, heave))])
-            core.command("usv", [0.3, 0.3])
+        pilot(core, k, hold)
         for out in core.step():
             counts[out.key] += 1
             size += out.msg.ByteSize()
@@ -100,9 +114,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-ALTITUDE_M, START = 25.0, (100.0, 100.0)
 
 
 def survey_start_depth() -> float:
@@ -184,7 +195,8 @@ def bench_shell(sim_seconds: float, profile: str) -> dict:
         "messages_received": n,
         "messages_per_s": n / status["wall"] if status.get("wall") else float("nan"),
         "altitude_m": (float(np.median(altitudes)), float(np.min(altitudes)), float(np.max(altitudes)))
-        if altitudes else (float("nan"),) * 3,
+        if altitudes
+        else (float("nan"),) * 3,
     }
 
 

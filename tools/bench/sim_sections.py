@@ -49,22 +49,14 @@ def timed(cls, name: str, label: str, wall: Counter, calls: Counter) -> None:
 
 
 def survey_leg(sim_seconds: float, profile: str) -> None:
-    """sim_bench's core run: a straight leg at 25 m altitude, 10 Hz thruster commands."""
+    """sim_bench's core run: the survey leg at 25 m altitude, 10 Hz thruster commands."""
+    from sim_bench import pilot, start_survey_leg  # tools/bench/sim_bench.py
+
     core = sim_core.SimCore(SimConfig(), seed=7, sensor_profile=profile)
-    w = core.world
-    north, east = 100.0, 100.0
-    w.place("uuv", north, east, float(w.terrain.depth_at(north, east)) - 25.0, yaw=0.0, surge_mps=1.0)
-    hold = w.config.uuv_geometry.mass_kg * 9.81 * w.config.uuv.buoyancy_margin / w.config.uuv.max_thrust_n[2]
     try:
-        for k in range(int(sim_seconds * w.config.physics_hz)):
-            if k % 5 == 0:
-                s = w.uuv_state()
-                altitude = w.terrain.depth_at_point(float(s.position[0]), float(s.position[1])) - float(
-                    s.position[2]
-                )
-                heave = hold + 0.2 * (altitude - 25.0) - 2.0 * float(s.velocity_map[2])
-                core.command("uuv", [0.375, 0.375, max(-1.0, min(1.0, heave))])
-                core.command("usv", [0.3, 0.3])
+        hold = start_survey_leg(core)
+        for k in range(int(sim_seconds * core.world.config.physics_hz)):
+            pilot(core, k, hold)
             core.step()
     finally:
         core.close()
