@@ -97,9 +97,6 @@ class Node:
         self._timers: list[_Timer] = []
         self._timer_order = itertools.count()
         self._seq: dict[str, int] = defaultdict(int)
-        # Samples published while poll() handles a batch go out together when it ends, so a
-        # subscriber takes them in one wake-up, not one per sample (same order, same data).
-        self._held: list[tuple[Any, bytes]] | None = None
         self._warned: set[str] = set()
         self._last_status_ns = -STATUS_PERIOD_NS
         self._token = None
@@ -133,10 +130,7 @@ class Node:
             self._seq[key] += 1
             h.seq = self._seq[key]
             payload = msg.SerializeToString()
-        if self._held is not None:
-            self._held.append((publisher, payload))
-        else:
-            publisher.put(payload)
+        publisher.put(payload)
 
     def declare(self, template: str) -> None:
         """Declare a publisher up front, so the first samples find subscribers already matched."""
@@ -306,19 +300,13 @@ class Node:
             if timeout > 0 and not self.spec.clock_source and self.processed_ns > self._last_status_ns:
                 self._maybe_report(force=True)  # idle: report the last progress now, not 0.25 s of sim time later
             return 0
-        self._held = []
-        try:
-            while True:
-                self._dispatch(item)
-                n += 1
-                try:
-                    item = self._queue.get_nowait()
-                except queue.Empty:
-                    break
-        finally:
-            held, self._held = self._held, None
-            for publisher, payload in held:
-                publisher.put(payload)
+        while True:
+            self._dispatch(item)
+            n += 1
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                break
         if not self.spec.clock_source:
             # Everything queued before now has been handled: report progress.
             self.processed_ns = self.now_ns
