@@ -20,7 +20,7 @@ def state(k: float) -> VehicleState:
 
 
 def test_series_round_trips_every_sample_and_empties():
-    buf = TruthSeries("uuv", capacity=2)  # grows past its capacity
+    buf = TruthSeries("uuv")
     for k in range(5):
         buf.append(20_000_000 * (k + 1), state(k))
     msg = msgs.GroundTruthSeries.FromString(buf.flush().SerializeToString())

@@ -164,29 +164,29 @@ class SimCore:
         self.world.step(self.gates["uuv"].setpoints, self.gates["usv"].setpoints)
         now = self.now_ns
         w = self.world
-        uuv, usv = w.uuv_state(), w.usv_state()
-        self.truth["uuv"].append(now, uuv)
-        self.truth["usv"].append(now, usv)
+        self.truth["uuv"].append_row(now, w.uuv.truth_row())
+        self.truth["usv"].append_row(now, w.usv.truth_row())
         if self.truth_schedule.due(now):
             out.extend(self.flush_truth())
         first_sensor = len(out)
         s, t = self.sensor_schedules, w.time_s
+        uuv, usv = w.uuv, w.usv  # .state: the arrays, built once per step if a sensor needs them
         if s["uuv/sensors/ahrs"].due(now):
-            out.append(Output("uuv/sensors/ahrs", self.uuv_ahrs.sample(uuv, t)))
+            out.append(Output("uuv/sensors/ahrs", self.uuv_ahrs.sample(uuv.state, t)))
         if s["uuv/sensors/dvl"].due(now):
-            out.append(Output("uuv/sensors/dvl", self.dvl.sample(uuv, w)))
+            out.append(Output("uuv/sensors/dvl", self.dvl.sample(uuv.state, w)))
         if s["uuv/sensors/depth"].due(now):
-            out.append(Output("uuv/sensors/depth", self.depth.sample(uuv)))
+            out.append(Output("uuv/sensors/depth", self.depth.sample(uuv.state)))
         if s["uuv/sensors/gnss"].due(now):
-            out.append(Output("uuv/sensors/gnss", self.uuv_gnss.sample(uuv)))
+            out.append(Output("uuv/sensors/gnss", self.uuv_gnss.sample(uuv.state)))
         if s["uuv/sensors/mbes"].due(now):
-            out.append(Output("uuv/sensors/mbes", self.mbes.sample(uuv, w)))
+            out.append(Output("uuv/sensors/mbes", self.mbes.sample(uuv.state, w)))
         if s["usv/sensors/gnss"].due(now):
-            out.append(Output("usv/sensors/gnss", self.usv_gnss.sample(usv)))
+            out.append(Output("usv/sensors/gnss", self.usv_gnss.sample(usv.state)))
         if s["usv/sensors/ahrs"].due(now):
-            out.append(Output("usv/sensors/ahrs", self.usv_ahrs.sample(usv, t)))
+            out.append(Output("usv/sensors/ahrs", self.usv_ahrs.sample(usv.state, t)))
         if s["usbl/ping"].due(now):
-            self.usbl.ping(usv, uuv, now)
+            self.usbl.ping(usv.state, uuv.state, now)
         out.extend(Output("usv/sensors/usbl", m) for m in self.usbl.released(now))
         for o in out[first_sensor:]:
             self._observe(o.key, o.msg, now)

@@ -15,22 +15,20 @@ _WIDTH = 19
 class TruthSeries:
     """Every physics step's state of one vehicle, packed into one GroundTruthSeries per period."""
 
-    def __init__(self, vehicle: str, capacity: int = 64):
+    def __init__(self, vehicle: str):
         self.vehicle = vehicle
-        self.rows = np.empty((capacity, _WIDTH))
+        self.rows: list[tuple[float, ...]] = []  # _WIDTH floats per step, as _SLICES lays them out
         self.t_ns: list[int] = []
 
     def append(self, t_ns: int, state) -> None:
-        k = len(self.t_ns)
-        if k == len(self.rows):
-            self.rows = np.concatenate([self.rows, np.empty_like(self.rows)])
-        row = self.rows[k]
-        row[0:3] = state.position
-        row[3:7] = state.quat
-        row[7:10] = state.velocity_map
-        row[10:13] = state.R.T @ state.velocity_map
-        row[13:16] = state.omega_body
-        row[16:19] = state.current_map
+        """A VehicleState (arrays) as one row."""
+        vb = state.R.T @ state.velocity_map
+        self.append_row(
+            t_ns, (*state.position, *state.quat, *state.velocity_map, *vb, *state.omega_body, *state.current_map)
+        )
+
+    def append_row(self, t_ns: int, row: tuple[float, ...]) -> None:
+        self.rows.append(row)
         self.t_ns.append(t_ns)
 
     def __len__(self) -> int:
@@ -43,10 +41,10 @@ class TruthSeries:
             return None
         msg = msgs.GroundTruthSeries(vehicle=self.vehicle, sample_ns=self.t_ns)
         msg.header.frame_id = "map"
-        block = self.rows[:n]
+        block = np.array(self.rows, dtype=float)
         for field, (a, b) in _SLICES.items():
             getattr(msg, field).extend(block[:, a:b].ravel().tolist())
-        self.t_ns = []
+        self.t_ns, self.rows = [], []
         return msg
 
 

@@ -35,6 +35,7 @@ from services.sim.terrain import Terrain, build_terrain
 STATIC_GROUP, VEHICLE_GROUP = 2, 4
 CONTACT_MARGIN_M = 6.0  # seafloor contacts are computed when a vehicle is closer than this (m)
 LATE_START_MIN_RAYS = 32  # rays per cast from which their late start pays off
+MAX_CLOSING_MPS = 10.0  # bound on how fast a vehicle can close on the seafloor (speed and slope)
 RAY_START_MARGIN_M = 0.5  # rays start this far above the shallowest floor under them (heightfield rounding)
 
 
@@ -69,11 +70,15 @@ def _yaw_quat_xyzw(yaw: float) -> list[float]:
 
 
 class _Body:
+    """One pybullet body; its state read once per step as plain floats (the dynamics' input),
+    turned into a VehicleState of arrays only when asked for (sensors, tests)."""
+
     def __init__(self, client: int, body: int, mass: float):
         self.client, self.id, self.mass = client, body, mass
-        self.prev_velocity = np.zeros(3)
-        self.state: VehicleState | None = None
         self.touching_enabled = True  # collides with the seafloor (see World._update_contacts)
+        self.next_contact_check = 0  # step at which the seafloor clearance is looked at again
+        self.fresh = True  # no velocity before this read: acceleration 0
+        self.prev_velocity: dyn.Vec3 = (0.0, 0.0, 0.0)
 
     def enable_seafloor_contact(self, on: bool) -> None:
         if on != self.touching_enabled:
@@ -81,28 +86,44 @@ class _Body:
             pb.setCollisionFilterGroupMask(self.id, -1, VEHICLE_GROUP, mask, physicsClientId=self.client)
             self.touching_enabled = on
 
-    def read(self, current: np.ndarray, dt: float) -> VehicleState:
-        pos, q = pb.getBasePositionAndOrientation(self.id, physicsClientId=self.client)
-        v, w = pb.getBaseVelocity(self.id, physicsClientId=self.client)
-        quat = np.array([q[3], q[0], q[1], q[2]])
-        R = np.array(pb.getMatrixFromQuaternion(q)).reshape(3, 3)  # = quat_to_rot(quat), in C
-        v = np.array(v)
-        accel = (v - self.prev_velocity) / dt if self.state is not None else np.zeros(3)
-        self.prev_velocity = v
-        self.state = VehicleState(np.array(pos), quat, R, v, R.T @ np.array(w), accel, current)
-        return self.state
+    def read(self, current: dyn.Vec3, dt: float) -> None:
+        self.position, q = pb.getBasePositionAndOrientation(self.id, physicsClientId=self.client)
+        v, omega_map = pb.getBaseVelocity(self.id, physicsClientId=self.client)
+        self.q_xyzw, self.velocity_map, self.current_map = q, v, current
+        self.R = pb.getMatrixFromQuaternion(q)  # row-major body -> map (= quat_to_rot, in C)
+        self.omega_body = dyn.rotate_t(self.R, omega_map)
+        p = self.prev_velocity
+        self.accel_map = (0.0, 0.0, 0.0) if self.fresh else ((v[0] - p[0]) / dt, (v[1] - p[1]) / dt, (v[2] - p[2]) / dt)
+        self.prev_velocity, self.fresh = v, False
+        self._state: VehicleState | None = None
 
-    def apply(self, force_body, moment_body, R) -> None:
+    @property
+    def state(self) -> VehicleState:
+        if self._state is None:
+            q = self.q_xyzw
+            self._state = VehicleState(
+                np.array(self.position),
+                np.array([q[3], q[0], q[1], q[2]]),
+                np.array(self.R).reshape(3, 3),
+                np.array(self.velocity_map),
+                np.array(self.omega_body),
+                np.array(self.accel_map),
+                np.array(self.current_map),
+            )
+        return self._state
+
+    def truth_row(self) -> tuple[float, ...]:
+        """position 3, quaternion wxyz 4, velocity map 3, velocity body 3, angular velocity 3,
+        current 3 (services/sim/truth.py)."""
+        q, v = self.q_xyzw, self.velocity_map
+        return (*self.position, q[3], q[0], q[1], q[2], *v, *dyn.rotate_t(self.R, v), *self.omega_body, *self.current_map)
+
+    def apply(self, force_body, moment_body) -> None:
         pb.applyExternalForce(
-            self.id,
-            -1,
-            (R @ force_body).tolist(),
-            self.state.position.tolist(),
-            pb.WORLD_FRAME,
-            physicsClientId=self.client,
+            self.id, -1, dyn.rotate(self.R, force_body), self.position, pb.WORLD_FRAME, physicsClientId=self.client
         )
         pb.applyExternalTorque(
-            self.id, -1, (R @ moment_body).tolist(), pb.WORLD_FRAME, physicsClientId=self.client
+            self.id, -1, dyn.rotate(self.R, moment_body), pb.WORLD_FRAME, physicsClientId=self.client
         )
 
 
@@ -131,7 +152,7 @@ class World:
         self._max_depth = float(self.terrain.depth.max())
         self._build_uuv()
         self._build_usv()
-        current = self.current()
+        current = self.ocean.at(self.time_s)
         self.uuv.read(current, self.dt)
         self.usv.read(current, self.dt)
 
@@ -209,7 +230,7 @@ class World:
         self.uuv_damping = dyn.Damping(
             d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
         )
-        self.uuv_cob = np.array(d.cob_m, dtype=float)
+        self.uuv_cob = tuple(float(c) for c in d.cob_m)
         self.uuv_buoyancy_fraction = 1.0
 
     def _build_usv(self) -> None:
@@ -244,7 +265,6 @@ class World:
         self.usv_damping = dyn.Damping(
             d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
         )
-        self.usv_float_points = np.array(self.usv_float_points)
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -256,7 +276,7 @@ class World:
         return int(round(self.steps * 1e9 / self.config.physics_hz))
 
     def current(self) -> np.ndarray:
-        return self.ocean.at(self.time_s)
+        return np.array(self.ocean.at(self.time_s))
 
     def step(self, uuv_cmd=None, usv_cmd=None) -> None:
         """Advance one physics step (1 / physics_hz s) with the given thruster setpoints."""
@@ -267,48 +287,63 @@ class World:
             self.usv_thrusters.command(usv_cmd)
             self._last_cmd = (self._last_cmd[0], tuple(usv_cmd))
         self._update_contacts()
-        current = self.uuv.state.current_map  # the current at this step's start time
-        self._apply_uuv(self.uuv.state, current)
-        self._apply_usv(self.usv.state, current)
+        current = self.uuv.current_map  # the current at this step's start time
+        self._apply_uuv(self.uuv, current)
+        self._apply_usv(self.usv, current)
         pb.stepSimulation(physicsClientId=self.client)
         self.steps += 1
-        current = self.current()
+        current = self.ocean.at(self.time_s)
         self.uuv.read(current, self.dt)
         self.usv.read(current, self.dt)
 
     def _update_contacts(self) -> None:
         """Seafloor collision only near the bottom: Bullet's convex-vs-heightfield test costs
-        more than the rest of the step whenever a body is inside the field's bounding box."""
+        more than the rest of the step whenever a body is inside the field's bounding box.
+        A body well clear of the floor is looked at again only when it could have closed the
+        gap at MAX_CLOSING_MPS."""
         for body in (self.uuv, self.usv):
-            p = body.state.position
-            floor = self.terrain.depth_at_point(float(p[0]), float(p[1]))
-            near = not math.isfinite(floor) or floor - float(p[2]) < CONTACT_MARGIN_M
+            if self.steps < body.next_contact_check:
+                continue
+            north, east, down = body.position
+            floor = self.terrain.depth_at_point(north, east)
+            clearance = floor - down if math.isfinite(floor) else 0.0
+            near = clearance < CONTACT_MARGIN_M
             body.enable_seafloor_contact(near)
+            skip = 0 if near else int((clearance - CONTACT_MARGIN_M) / (MAX_CLOSING_MPS * self.dt))
+            body.next_contact_check = self.steps + 1 + skip
 
-    def _apply_uuv(self, s: VehicleState, current) -> None:
+    def _apply_uuv(self, s: _Body, current: dyn.Vec3) -> None:
         g, d = self.config.uuv_geometry, self.config.uuv
         self.uuv_thrusters.step(self.dt)
         f_thr, m_thr = self.uuv_thrusters.wrench()
-        v_rel = s.R.T @ (s.velocity_map - current)
+        v, c = s.velocity_map, current
+        v_rel = dyn.rotate_t(s.R, (v[0] - c[0], v[1] - c[1], v[2] - c[2]))
         f_drag, m_drag = self.uuv_damping.wrench(v_rel, s.omega_body)
         f_hs, m_hs, self.uuv_buoyancy_fraction = dyn.hydrostatics_uuv(
             s.R, s.position[2], g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, self.uuv_cob
         )
         fs, ms = self.uuv_scale
-        self.uuv.apply((f_thr + f_drag + f_hs) * fs, (m_thr + m_drag + m_hs) * ms, s.R)
+        s.apply(
+            tuple((f_thr[i] + f_drag[i] + f_hs[i]) * fs[i] for i in range(3)),
+            tuple((m_thr[i] + m_drag[i] + m_hs[i]) * ms[i] for i in range(3)),
+        )
 
-    def _apply_usv(self, s: VehicleState, current) -> None:
+    def _apply_usv(self, s: _Body, current: dyn.Vec3) -> None:
         g, d = self.config.usv_geometry, self.config.usv
         self.usv_thrusters.step(self.dt)
         f_thr, m_thr = self.usv_thrusters.wrench()
-        v_rel = s.R.T @ (s.velocity_map - current)
+        v, c = s.velocity_map, current
+        v_rel = dyn.rotate_t(s.R, (v[0] - c[0], v[1] - c[1], v[2] - c[2]))
         f_drag, m_drag = self.usv_damping.wrench(v_rel, s.omega_body)
         f_hs, m_hs, _ = dyn.hydrostatics_usv(
             s.R, s.position[2], g.mass_kg, self.usv_float_points, d.waterplane_area_m2
         )
-        f_wind = s.R.T @ self.wind.step(self.dt)
+        f_wind = dyn.rotate_t(s.R, self.wind.step(self.dt))
         fs, ms = self.usv_scale
-        self.usv.apply((f_thr + f_drag + f_hs + f_wind) * fs, (m_thr + m_drag + m_hs) * ms, s.R)
+        s.apply(
+            tuple((f_thr[i] + f_drag[i] + f_hs[i] + f_wind[i]) * fs[i] for i in range(3)),
+            tuple((m_thr[i] + m_drag[i] + m_hs[i]) * ms[i] for i in range(3)),
+        )
 
     def place(
         self, vehicle: str, north: float, east: float, down: float, yaw: float = 0.0, surge_mps: float = 0.0
@@ -321,9 +356,8 @@ class World:
             body.id, [north, east, down], _yaw_quat_xyzw(yaw), physicsClientId=self.client
         )
         pb.resetBaseVelocity(body.id, v, [0.0, 0.0, 0.0], physicsClientId=self.client)
-        body.state = None
-        body.prev_velocity = np.array(v)
-        body.read(self.current(), self.dt)
+        body.fresh, body.prev_velocity, body.next_contact_check = True, tuple(v), 0
+        body.read(self.ocean.at(self.time_s), self.dt)
 
     # ------------------------------------------------------------------ queries
     def uuv_state(self) -> VehicleState:

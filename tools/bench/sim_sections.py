@@ -28,7 +28,8 @@ SECTIONS = (
     (mbes.MbesModel, "sample", "  MBES ping"),
     (ahrs.AhrsModel, "sample", "  AHRS sample"),
     (dvl.DvlModel, "sample", "  DVL sample"),
-    (truth.TruthSeries, "append", "  truth append"),
+    (world._Body, "truth_row", "  truth row"),
+    (truth.TruthSeries, "append_row", "  truth append"),
     (truth.TruthSeries, "flush", "  truth series message"),
     (sim_core.SimCore, "_actuate", "  actuation rule"),
 )
