@@ -50,6 +50,10 @@ def test_seafloor_ray_casts_match_depth_at_on_the_full_size_terrain():
         for a, d, f in zip(starts[:40], dirs[:40], want[:40], strict=True):
             r = w.cast(a, d[None, :], 250.0)[0]
             assert (np.isinf(r) and f == 1.0) or abs(r - f * 250.0) < 0.1
+        # the DVL's plain-float cast: the same segments, so exactly the same ranges
+        for k in range(0, 40, 4):
+            few = w.cast_few(starts[k], [tuple(d) for d in dirs[k : k + 4]], 250.0)
+            assert few == [float(w.cast(starts[k], d[None, :], 250.0)[0]) for d in dirs[k : k + 4]]
         assert np.isnan(w.terrain.depth_at(-150.0, 30.0)) and np.isnan(w.terrain.depth_at_point(-150.0, 30.0))
         pts = rng.uniform(-90, 890, (200, 2))
         scalar = [w.terrain.depth_at_point(n, e) for n, e in pts]

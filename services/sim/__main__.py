@@ -171,7 +171,7 @@ class SimShell:
             if now >= next_tf:
                 next_tf = now + tf_period
                 self.emit(
-                    "sim/viz/tf", viz.transforms(core.world.uuv_state(), core.world.usv_state(), now), now
+                    "sim/viz/tf", viz.transforms(core.world.uuv, core.world.usv, now), now
                 )
             if now >= next_status:
                 next_status += 1_000_000_000

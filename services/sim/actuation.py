@@ -51,10 +51,13 @@ class DataHorizon:
         self.keys = frozenset(keys)
         self.last: dict[str, int] = {}
         self.waived: set[str] = set()  # GNSS streams whose last sample was invalid
+        self._value: int | None = None  # A(T) as of the last observe (asked several times a step)
+        self._stale = True
 
     def observe(self, key: str, t_ns: int, valid: bool = True) -> None:
         if key not in self.keys:
             return
+        self._stale = True
         self.last[key] = t_ns
         if key.endswith(GNSS_SUFFIX) and not valid:
             self.waived.add(key)
@@ -65,6 +68,11 @@ class DataHorizon:
         """A(T), or None while some awaited stream has not published yet."""
         if not self.keys:
             return now_ns  # a commander without sensor inputs: only the actuation delay
+        if self._stale:
+            self._value, self._stale = self._compute(), False
+        return self._value
+
+    def _compute(self) -> int | None:
         awaited = self.keys - self.waived
         if any(k not in self.last for k in awaited):
             return None

@@ -47,6 +47,15 @@ def rotate_t(R, v) -> Vec3:
     return (R[0] * x + R[3] * y + R[6] * z, R[1] * x + R[4] * y + R[7] * z, R[2] * x + R[5] * y + R[8] * z)
 
 
+def matmul(A, B) -> tuple[float, ...]:
+    """A B for row-major 3x3 matrices (9 floats each)."""
+    return tuple(
+        A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j]
+        for i in range(3)
+        for j in range(3)
+    )
+
+
 class Thrusters:
     """Propellers with saturation and a first-order lag; thrust along body +x or +z."""
 
@@ -132,7 +141,11 @@ def hydrostatics_uuv(R, com_depth_m, mass, radius_m, buoyancy_margin, cob_body):
     weight = mass * GRAVITY
     buoy = weight * (1.0 + buoyancy_margin) * frac
     net = weight - buoy
-    return (net * down[0], net * down[1], net * down[2]), cross(cob_body, (-buoy * down[0], -buoy * down[1], -buoy * down[2])), frac
+    return (
+        (net * down[0], net * down[1], net * down[2]),
+        cross(cob_body, (-buoy * down[0], -buoy * down[1], -buoy * down[2])),
+        frac,
+    )
 
 
 def hydrostatics_usv(R, com_depth_m, mass, float_points_body, waterplane_area_m2, max_immersion_m=0.6):

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from coopnav.schemas import msgs
 
 # Per sample: position 3, quaternion 4, velocity map 3, velocity body 3, angular velocity 3, current 3.
@@ -24,7 +22,8 @@ class TruthSeries:
         """A VehicleState (arrays) as one row."""
         vb = state.R.T @ state.velocity_map
         self.append_row(
-            t_ns, (*state.position, *state.quat, *state.velocity_map, *vb, *state.omega_body, *state.current_map)
+            t_ns,
+            (*state.position, *state.quat, *state.velocity_map, *vb, *state.omega_body, *state.current_map),
         )
 
     def append_row(self, t_ns: int, row: tuple[float, ...]) -> None:
@@ -41,9 +40,9 @@ class TruthSeries:
             return None
         msg = msgs.GroundTruthSeries(vehicle=self.vehicle, sample_ns=self.t_ns)
         msg.header.frame_id = "map"
-        block = np.array(self.rows, dtype=float)
+        rows = self.rows
         for field, (a, b) in _SLICES.items():
-            getattr(msg, field).extend(block[:, a:b].ravel().tolist())
+            getattr(msg, field).extend([x for row in rows for x in row[a:b]])
         self.t_ns, self.rows = [], []
         return msg
 

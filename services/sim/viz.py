@@ -87,6 +87,8 @@ def scene(terrain: Terrain, uuv_geometry, usv_geometry, now_ns: int, spacing_m: 
 
 
 def transforms(uuv_state, usv_state, now_ns: int) -> fm.FrameTransforms:
+    """Anything with .position (NED) and .quat (w, x, y, z): a VehicleState, or the world's
+    bodies (plain floats, cheaper)."""
     ts = _ts(now_ns)
     view = fm.FrameTransform(
         timestamp=ts,

@@ -93,7 +93,9 @@ class _Body:
         self.R = pb.getMatrixFromQuaternion(q)  # row-major body -> map (= quat_to_rot, in C)
         self.omega_body = dyn.rotate_t(self.R, omega_map)
         p = self.prev_velocity
-        self.accel_map = (0.0, 0.0, 0.0) if self.fresh else ((v[0] - p[0]) / dt, (v[1] - p[1]) / dt, (v[2] - p[2]) / dt)
+        self.accel_map = (
+            (0.0, 0.0, 0.0) if self.fresh else ((v[0] - p[0]) / dt, (v[1] - p[1]) / dt, (v[2] - p[2]) / dt)
+        )
         self.prev_velocity, self.fresh = v, False
         self._state: VehicleState | None = None
 
@@ -112,15 +114,36 @@ class _Body:
             )
         return self._state
 
+    @property
+    def quat(self) -> tuple[float, float, float, float]:
+        """(w, x, y, z) body -> map, as floats."""
+        q = self.q_xyzw
+        return (q[3], q[0], q[1], q[2])
+
     def truth_row(self) -> tuple[float, ...]:
         """position 3, quaternion wxyz 4, velocity map 3, velocity body 3, angular velocity 3,
         current 3 (services/sim/truth.py)."""
         q, v = self.q_xyzw, self.velocity_map
-        return (*self.position, q[3], q[0], q[1], q[2], *v, *dyn.rotate_t(self.R, v), *self.omega_body, *self.current_map)
+        return (
+            *self.position,
+            q[3],
+            q[0],
+            q[1],
+            q[2],
+            *v,
+            *dyn.rotate_t(self.R, v),
+            *self.omega_body,
+            *self.current_map,
+        )
 
     def apply(self, force_body, moment_body) -> None:
         pb.applyExternalForce(
-            self.id, -1, dyn.rotate(self.R, force_body), self.position, pb.WORLD_FRAME, physicsClientId=self.client
+            self.id,
+            -1,
+            dyn.rotate(self.R, force_body),
+            self.position,
+            pb.WORLD_FRAME,
+            physicsClientId=self.client,
         )
         pb.applyExternalTorque(
             self.id, -1, dyn.rotate(self.R, moment_body), pb.WORLD_FRAME, physicsClientId=self.client
@@ -373,10 +396,14 @@ class World:
 
     def ray_batch(self, starts, ends) -> np.ndarray:
         """Hit fraction along each segment against the seafloor (1.0 = no hit)."""
+        return np.array(self.ray_fractions(starts, ends))
+
+    def ray_fractions(self, starts, ends) -> list[float]:
         if len(starts) == 0:
-            return np.ones(0)
+            return []
         results = pb.rayTestBatch(starts, ends, physicsClientId=self.client)
-        return np.array([r[2] if r[0] == self.terrain_id else 1.0 for r in results])
+        terrain = self.terrain_id
+        return [r[2] if r[0] == terrain else 1.0 for r in results]
 
     def cast(self, origin, dirs, max_range_m: float) -> np.ndarray:
         """Range (m) to the seafloor along unit map directions from origin; inf = no hit.
@@ -408,6 +435,37 @@ class World:
             todo = todo[more]
             start[todo] = end[todo]
             end[todo] = np.minimum(max_range_m, 2.0 * end[todo])
+        return ranges
+
+    def cast_few(self, origin, dirs, max_range_m: float) -> list[float]:
+        """`cast` for a handful of rays (the DVL's four) in plain floats, without the late
+        start: the same segments, so the same ranges, without numpy's per-call cost."""
+        ox, oy, oz = (float(c) for c in origin)
+        floor = self.terrain.depth_at_point(ox, oy)
+        height = max((floor if math.isfinite(floor) else self._max_depth) - oz, 1.0)
+        start = [0.0] * len(dirs)
+        end = [min(max_range_m, 1.2 * height / max(d[2], 0.05) + 5.0) for d in dirs]
+        ranges = [math.inf] * len(dirs)
+        todo = list(range(len(dirs)))
+        while todo:
+            cast = [i for i in todo if end[i] > start[i]]
+            starts = [
+                (ox + dirs[i][0] * start[i], oy + dirs[i][1] * start[i], oz + dirs[i][2] * start[i])
+                for i in cast
+            ]
+            ends = [
+                (ox + dirs[i][0] * end[i], oy + dirs[i][1] * end[i], oz + dirs[i][2] * end[i]) for i in cast
+            ]
+            fractions = dict(zip(cast, self.ray_fractions(starts, ends), strict=True))
+            more = []
+            for i in todo:
+                f = fractions.get(i, 1.0)
+                if f < 1.0:
+                    ranges[i] = start[i] + f * (end[i] - start[i])
+                elif end[i] < max_range_m:
+                    more.append(i)
+                    start[i], end[i] = end[i], min(max_range_m, 2.0 * end[i])
+            todo = more
         return ranges
 
     def _first_possible_hit(self, origin: np.ndarray, dirs: np.ndarray, end: np.ndarray) -> np.ndarray:

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from coopnav.geometry import euler_to_rot, rot_to_euler, rot_to_quat, set_quat, set_vec
+from coopnav.geometry import set_quat, set_vec
 from coopnav.profiles import AhrsNoise
 from coopnav.schemas import msgs
 from coopnav.vehicles import Mount
-from services.sim.dynamics import GRAVITY, cross3
+from services.sim.dynamics import GRAVITY, cross, matmul, rotate, rotate_t
 from services.sim.sensors.noise import mount_rotation
 
-GRAVITY_MAP = np.array([0.0, 0.0, GRAVITY])  # NED: gravity points down
+NOISE_SAMPLES = 64  # samples' noise drawn per rng call
 
 
 class AhrsModel:
@@ -34,6 +36,9 @@ class AhrsModel:
         self.drift_rps = sign * noise.yaw_drift_rps if yaw_drift else 0.0
         self.rate_bias = rate_bias  # the same bias in the angular-rate output (map-vertical axis)
         self.has_lever = bool(np.any(self.lever != 0.0))
+        self._lever = tuple(self.lever.tolist())
+        self._R_sb = tuple(self.R_sb.ravel().tolist())
+        self._block: list[float] = []
 
     @property
     def noise(self) -> AhrsNoise:
@@ -42,32 +47,56 @@ class AhrsModel:
     @noise.setter
     def noise(self, value: AhrsNoise) -> None:
         self._noise = value
-        self._sigmas = np.repeat(
-            [value.orientation_std_rad, value.angular_velocity_std_rps, value.linear_acceleration_std_mps2], 3
-        )
+        self._sigmas = [value.orientation_std_rad] * 3 + [value.angular_velocity_std_rps] * 3
+        self._sigmas += [value.linear_acceleration_std_mps2] * 3
+
+    def _normals(self) -> list[float]:
+        """The next sample's 9 standard normals (drawn in blocks: the same stream)."""
+        if not self._block:
+            self._block = self.rng.standard_normal(9 * NOISE_SAMPLES).tolist()[::-1]
+        b = self._block
+        return [b.pop() for _ in range(9)]
 
     def sample(self, state, t_s: float):
+        # Plain floats: this runs at 30 Hz over both vehicles (numpy on 3-vectors cost 3x).
         n = self.noise
-        # One draw per sample: orientation (3), angular velocity (3), acceleration (3).
-        e = self.rng.standard_normal(9) * self._sigmas
-        R_sm = state.R @ self.R_sb
-        roll, pitch, yaw = rot_to_euler(R_sm)
-        R_meas = euler_to_rot(roll + e[0], pitch + e[1], yaw + e[2] + self.drift_rps * t_s)
-        omega_s = self.R_sb.T @ state.omega_body + e[3:6]
-        if self.rate_bias and self.drift_rps:
-            omega_s = omega_s + R_sm.T @ np.array([0.0, 0.0, self.drift_rps])  # yaw rate about map z
-        accel_point = state.accel_map
+        e = [x * s for x, s in zip(self._normals(), self._sigmas, strict=True)]
+        R_sm = matmul(state.R.ravel().tolist(), self._R_sb)  # sensor -> map, row-major
+        roll, pitch, yaw = euler_of(R_sm)
+        q_meas = quat_of_euler(roll + e[0], pitch + e[1], yaw + e[2] + self.drift_rps * t_s)
+        wx, wy, wz = state.omega_body.tolist()
+        omega_s = [c + d for c, d in zip(rotate_t(self._R_sb, (wx, wy, wz)), e[3:6], strict=True)]
+        if self.rate_bias and self.drift_rps:  # yaw rate about map z, in the sensor frame
+            omega_s = [c + R_sm[6 + i] * self.drift_rps for i, c in enumerate(omega_s)]
+        ax, ay, az = state.accel_map.tolist()
         if self.has_lever:  # centripetal acceleration of the mount point
-            w = state.omega_body
-            accel_point = accel_point + state.R @ cross3(w, cross3(w, self.lever))
-        f = R_sm.T @ (accel_point - GRAVITY_MAP) + e[6:9]
+            cx, cy, cz = rotate(
+                state.R.ravel().tolist(), cross((wx, wy, wz), cross((wx, wy, wz), self._lever))
+            )
+            ax, ay, az = ax + cx, ay + cy, az + cz
+        f = rotate_t(R_sm, (ax, ay, az - GRAVITY))
         msg = msgs.AhrsSample(
             orientation_std_rad=n.orientation_std_rad,
             angular_velocity_std=n.angular_velocity_std_rps,
             linear_acceleration_std=n.linear_acceleration_std_mps2,
         )
         msg.header.frame_id = self.frame_id
-        set_quat(msg.orientation, rot_to_quat(R_meas))
+        set_quat(msg.orientation, q_meas)
         set_vec(msg.angular_velocity, omega_s)
-        set_vec(msg.linear_acceleration, f)
+        set_vec(msg.linear_acceleration, (f[0] + e[6], f[1] + e[7], f[2] + e[8]))
         return msg
+
+
+def euler_of(R) -> tuple[float, float, float]:
+    """ZYX roll, pitch, yaw of a row-major rotation (coopnav.geometry.rot_to_euler)."""
+    return math.atan2(R[7], R[8]), -math.asin(max(-1.0, min(1.0, R[6]))), math.atan2(R[3], R[0])
+
+
+def quat_of_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of Rz(yaw) Ry(pitch) Rx(roll), w >= 0 (= rot_to_quat(euler_to_rot(...)))."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    w = cr * cp * cy + sr * sp * sy
+    q = (w, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+    return q if w >= 0 else (-q[0], -q[1], -q[2], -q[3])

@@ -10,9 +10,11 @@ from coopnav.geometry import set_vec
 from coopnav.profiles import DvlNoise
 from coopnav.schemas import msgs
 from coopnav.vehicles import Mount
+from services.sim.dynamics import cross, matmul, rotate, rotate_t
 from services.sim.sensors.noise import mount_rotation
 
 NAN = float("nan")
+NOISE_PINGS = 64  # pings' noise drawn per rng call
 
 
 class DvlModel:
@@ -35,30 +37,49 @@ class DvlModel:
         az = np.deg2rad([45.0, 135.0, 225.0, 315.0])
         s, c = math.sin(beam_angle_rad), math.cos(beam_angle_rad)
         self.beams = np.stack([s * np.cos(az), s * np.sin(az), np.full(4, c)], axis=1)  # sensor frame
+        self._beams = [tuple(b) for b in self.beams.tolist()]
+        self._lever = tuple(self.lever.tolist())
+        self._R_sb = tuple(self.R_sb.ravel().tolist())
+        self._cos_beam = c
+        self._block: list[float] = []
 
     def velocity_std(self, speed: float) -> float:
         """1-sigma per component: percent-of-speed and absolute terms in quadrature (m/s)."""
         return math.hypot(self.noise.velocity_percent / 100.0 * speed, self.noise.velocity_std_mps)
 
+    def _normals(self) -> list[float]:
+        """The next ping's 4 standard normals (velocity 3, altitude 1), drawn in blocks."""
+        if not self._block:
+            self._block = self.rng.standard_normal(4 * NOISE_PINGS).tolist()[::-1]
+        b = self._block
+        return [b.pop() for _ in range(4)]
+
     def sample(self, state, world):
-        origin = state.point(self.lever)
-        R_sm = state.R @ self.R_sb
-        ranges = world.cast(origin, self.beams @ R_sm.T, self.max_range)
-        hit = np.isfinite(ranges)
-        lock = bool(hit.all() and np.all(ranges >= self.min_range))
+        # Plain floats: numpy's per-call cost dominated four beams' arithmetic.
+        R = state.R.ravel().tolist()
+        R_sm = matmul(R, self._R_sb)
+        lever = self._lever
+        px, py, pz = state.position.tolist()
+        lx, ly, lz = rotate(R, lever)
+        ranges = world.cast_few(
+            (px + lx, py + ly, pz + lz), [rotate(R_sm, b) for b in self._beams], self.max_range
+        )
+        hit = [math.isfinite(r) for r in ranges]
+        lock = all(hit) and min(ranges) >= self.min_range
         msg = msgs.DvlSample(bottom_lock=lock)
         msg.header.frame_id = "uuv/dvl"
-        v_true = R_sm.T @ state.point_velocity(self.lever)
-        std = self.velocity_std(float(np.linalg.norm(v_true)))
+        vx, vy, vz = state.velocity_map.tolist()
+        cx, cy, cz = rotate(R, cross(state.omega_body.tolist(), lever))  # lever-arm velocity
+        v_true = rotate_t(R_sm, (vx + cx, vy + cy, vz + cz))
+        std = self.velocity_std(math.sqrt(v_true[0] ** 2 + v_true[1] ** 2 + v_true[2] ** 2))
         # Draw every stream value each ping, so the noise sequence does not depend on lock.
-        v_noise = self.rng.standard_normal(3) * std
-        alt_noise = self.rng.standard_normal() * self.noise.altitude_std_m
+        e = self._normals()
         msg.velocity_std_mps = std
         if lock:
-            set_vec(msg.velocity, v_true + v_noise)
-            msg.altitude_m = float(np.mean(ranges) * math.cos(self.beam_angle) + alt_noise)
+            set_vec(msg.velocity, [v + n * std for v, n in zip(v_true, e, strict=False)])
+            msg.altitude_m = sum(ranges) / len(ranges) * self._cos_beam + e[3] * self.noise.altitude_std_m
         else:
             set_vec(msg.velocity, (NAN, NAN, NAN))
             msg.altitude_m = NAN
-        msg.beam_ranges_m.extend([float(r) if h else NAN for r, h in zip(ranges, hit, strict=True)])
+        msg.beam_ranges_m.extend([r if h else NAN for r, h in zip(ranges, hit, strict=True)])
         return msg
