@@ -106,6 +106,7 @@ class SimCore:
         self.delay_ns = int(round(cfg.actuation_delay_s * 1e9))
         self.schedules = {v: CommandSchedule(cfg.command_startup_s, cfg.command_arm_s) for v in self.gates}
         self.horizons = {v: DataHorizon(cfg.command_inputs.get(v, ())) for v in self.gates}
+        self._horizon_keys = frozenset().union(*(h.keys for h in self.horizons.values()))
         self._pending: list[Output] = []
 
     @property
@@ -153,6 +154,8 @@ class SimCore:
                 out.append(Output(f"{vehicle}/failsafe", event))
 
     def _observe(self, key: str, msg, now: int) -> None:
+        if key not in self._horizon_keys:
+            return
         valid = getattr(msg, "valid", True)
         for h in self.horizons.values():
             h.observe(key, now, valid)

@@ -65,6 +65,12 @@ class VehicleState:
         return self.velocity_map + self.R @ dyn.cross3(self.omega_body, body_offset)
 
 
+def _relative_velocity_body(body, current) -> dyn.Vec3:
+    """Velocity through the water, body frame."""
+    v, c = body.velocity_map, current
+    return dyn.rotate_t(body.R, (v[0] - c[0], v[1] - c[1], v[2] - c[2]))
+
+
 def _yaw_quat_xyzw(yaw: float) -> list[float]:
     return [0.0, 0.0, float(np.sin(yaw / 2)), float(np.cos(yaw / 2))]
 
@@ -157,6 +163,7 @@ class World:
         self.terrain = terrain if terrain is not None else build_terrain(cfg.terrain, seed)
         self.dt = 1.0 / cfg.physics_hz
         self.steps = 0
+        self._time_ns = (0, 0)  # (steps, time_ns) of the last time_ns asked for
         self._last_cmd: tuple[tuple, tuple] = ((), ())  # setpoints last given to the thrusters
         rng_current, rng_wind = (
             np.random.default_rng(s) for s in np.random.SeedSequence([seed, 0xC0]).spawn(2)
@@ -296,7 +303,9 @@ class World:
 
     @property
     def time_ns(self) -> int:
-        return int(round(self.steps * 1e9 / self.config.physics_hz))
+        if self._time_ns[0] != self.steps:
+            self._time_ns = (self.steps, int(round(self.steps * 1e9 / self.config.physics_hz)))
+        return self._time_ns[1]
 
     def current(self) -> np.ndarray:
         return np.array(self.ocean.at(self.time_s))
@@ -339,34 +348,31 @@ class World:
         g, d = self.config.uuv_geometry, self.config.uuv
         self.uuv_thrusters.step(self.dt)
         f_thr, m_thr = self.uuv_thrusters.wrench()
-        v, c = s.velocity_map, current
-        v_rel = dyn.rotate_t(s.R, (v[0] - c[0], v[1] - c[1], v[2] - c[2]))
-        f_drag, m_drag = self.uuv_damping.wrench(v_rel, s.omega_body)
+        f_drag, m_drag = self.uuv_damping.wrench(_relative_velocity_body(s, current), s.omega_body)
         f_hs, m_hs, self.uuv_buoyancy_fraction = dyn.hydrostatics_uuv(
             s.R, s.position[2], g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, self.uuv_cob
         )
-        fs, ms = self.uuv_scale
+        (fs0, fs1, fs2), (ms0, ms1, ms2) = self.uuv_scale
         s.apply(
-            tuple((f_thr[i] + f_drag[i] + f_hs[i]) * fs[i] for i in range(3)),
-            tuple((m_thr[i] + m_drag[i] + m_hs[i]) * ms[i] for i in range(3)),
-        )
+            ((f_thr[0] + f_drag[0] + f_hs[0]) * fs0, (f_thr[1] + f_drag[1] + f_hs[1]) * fs1, (f_thr[2] + f_drag[2] + f_hs[2]) * fs2),
+            ((m_thr[0] + m_drag[0] + m_hs[0]) * ms0, (m_thr[1] + m_drag[1] + m_hs[1]) * ms1, (m_thr[2] + m_drag[2] + m_hs[2]) * ms2),
+        )  # fmt: skip
 
     def _apply_usv(self, s: _Body, current: dyn.Vec3) -> None:
         g, d = self.config.usv_geometry, self.config.usv
         self.usv_thrusters.step(self.dt)
         f_thr, m_thr = self.usv_thrusters.wrench()
-        v, c = s.velocity_map, current
-        v_rel = dyn.rotate_t(s.R, (v[0] - c[0], v[1] - c[1], v[2] - c[2]))
-        f_drag, m_drag = self.usv_damping.wrench(v_rel, s.omega_body)
+        f_drag, m_drag = self.usv_damping.wrench(_relative_velocity_body(s, current), s.omega_body)
         f_hs, m_hs, _ = dyn.hydrostatics_usv(
             s.R, s.position[2], g.mass_kg, self.usv_float_points, d.waterplane_area_m2
         )
         f_wind = dyn.rotate_t(s.R, self.wind.step(self.dt))
-        fs, ms = self.usv_scale
+        (fs0, fs1, fs2), (ms0, ms1, ms2) = self.usv_scale
         s.apply(
-            tuple((f_thr[i] + f_drag[i] + f_hs[i] + f_wind[i]) * fs[i] for i in range(3)),
-            tuple((m_thr[i] + m_drag[i] + m_hs[i]) * ms[i] for i in range(3)),
-        )
+            ((f_thr[0] + f_drag[0] + f_hs[0] + f_wind[0]) * fs0, (f_thr[1] + f_drag[1] + f_hs[1] + f_wind[1]) * fs1,
+             (f_thr[2] + f_drag[2] + f_hs[2] + f_wind[2]) * fs2),
+            ((m_thr[0] + m_drag[0] + m_hs[0]) * ms0, (m_thr[1] + m_drag[1] + m_hs[1]) * ms1, (m_thr[2] + m_drag[2] + m_hs[2]) * ms2),
+        )  # fmt: skip
 
     def place(
         self, vehicle: str, north: float, east: float, down: float, yaw: float = 0.0, surge_mps: float = 0.0

@@ -154,10 +154,11 @@ def bench_shell(sim_seconds: float, profile: str) -> dict:
                 if key == "sim/status":
                     m = schemas.decode("coopnav.v1.SimStatus", s.payload.to_bytes())
                     status.update(rtf=m.real_time_factor, finished=m.finished, wall=m.wall_time_s)
+                    marks = (cpu_seconds(sim.pid), cpu_seconds(router.pid), cpu_seconds(os.getpid()))
                     if "cpu0" not in status:  # the clock runs: start-up is over
-                        status.update(cpu0=cpu_seconds(sim.pid), sim0=m.header.stamp_ns * 1e-9)
+                        status.update(cpu0=marks, sim0=m.header.stamp_ns * 1e-9)
                     elif m.finished and "cpu1" not in status:
-                        status.update(cpu1=cpu_seconds(sim.pid), sim1=m.header.stamp_ns * 1e-9)
+                        status.update(cpu1=marks, sim1=m.header.stamp_ns * 1e-9)
                 elif key == "uuv/sensors/dvl":  # the pilot: surge 1 m/s-ish, heave on the DVL altitude
                     m = schemas.decode("coopnav.v1.DvlSample", s.payload.to_bytes())
                     heave = hold
@@ -186,10 +187,16 @@ def bench_shell(sim_seconds: float, profile: str) -> dict:
         router.send_signal(signal.SIGTERM)
         router.wait(timeout=10)
     n = sum(counts.values())
-    cpu = status.get("cpu1", math.nan) - status.get("cpu0", math.nan)
+    cpu, router_cpu, subscriber_cpu = (
+        (a - b for a, b in zip(status["cpu1"], status["cpu0"], strict=True))
+        if "cpu1" in status
+        else (math.nan,) * 3
+    )
     return {
         "real_time_factor": status.get("rtf", float("nan")),
         "cpu_s": cpu,
+        "router_cpu_s": router_cpu,
+        "subscriber_cpu_s": subscriber_cpu,
         "sim_s_per_cpu_s": (status.get("sim1", math.nan) - status.get("sim0", math.nan)) / cpu,
         "wall_s": status.get("wall", float("nan")),
         "messages_received": n,
@@ -223,6 +230,7 @@ def main() -> None:
         print(f"  real-time factor {s['real_time_factor']:.0f}x in {s['wall_s']:.1f} s wall")
         print(f"  simulator process CPU {s['cpu_s']:.1f} s while the clock ran: {s['sim_s_per_cpu_s']:.0f} sim s per CPU s "
               "(the real-time factor it reaches on a core of its own)")  # fmt: skip
+        print(f"  meanwhile the router used {s['router_cpu_s']:.1f} CPU-s and this subscriber {s['subscriber_cpu_s']:.1f}")
         print(f"  messages received {s['messages_received']}  ({s['messages_per_s']:.0f} msg/s)")
         print("  DVL altitude median {:.1f} m (min {:.1f}, max {:.1f})".format(*s["altitude_m"]))
 
