@@ -59,6 +59,14 @@ def _open_with_retry(conf: zenoh.Config, retry: bool, timeout_s: float | None = 
             time.sleep(0.05)
 
 
+def direct(fn) -> zenoh.handlers.Callback:
+    """A subscription callback run on zenoh's receive thread. zenoh-python's default gives
+    each subscription a Python thread of its own; their wake-ups contend for the GIL with
+    the process's main loop (the simulator ran ~10 % slower with two of them) and samples of
+    different keys would be handled in GIL order, not wire order. Keep fn short."""
+    return zenoh.handlers.Callback(fn, indirect=False)
+
+
 def encoding_for(type_name: str) -> zenoh.Encoding:
     return zenoh.Encoding(ENCODING_PREFIX + type_name)
 

@@ -23,7 +23,7 @@ from collections.abc import Iterable
 
 import zenoh
 
-from coopnav import schemas
+from coopnav import bus, schemas
 
 
 class LockstepGate:
@@ -49,8 +49,8 @@ class LockstepGate:
         self.last_waited_for = ""
         status_cls = schemas.msgs.NodeStatus
         self._subs = [
-            session.declare_subscriber("sys/status/*", lambda s: self._on_status(status_cls, s)),
-            session.liveliness().declare_subscriber("sys/alive/*", self._on_alive, history=True),
+            session.declare_subscriber("sys/status/*", bus.direct(lambda s: self._on_status(status_cls, s))),
+            session.liveliness().declare_subscriber("sys/alive/*", bus.direct(self._on_alive), history=True),
         ]
 
     def _on_status(self, cls, sample) -> None:

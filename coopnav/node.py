@@ -174,11 +174,8 @@ class Node:
         def enqueue(sample, index=index):
             q.put((index, str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes()))
 
-        # indirect=False: zenoh-python would otherwise run each subscription's callback on a
-        # thread of its own, and samples of different keys would reach the queue in GIL order,
-        # not wire order. Direct, one publisher's samples (the simulator's) queue in publish order.
-        handler = zenoh.handlers.Callback(enqueue, indirect=False)
-        self._subscribers.append(self.session.declare_subscriber(keyexpr, handler))
+        # Direct (bus.direct): one publisher's samples (the simulator's) queue in publish order.
+        self._subscribers.append(self.session.declare_subscriber(keyexpr, bus.direct(enqueue)))
 
     # ------------------------------------------------------------------ timers
     def every(self, period_s: float, fn: Callable[[int], None], start_s: float | None = None) -> _Timer:

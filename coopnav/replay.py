@@ -122,7 +122,7 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
                 writer.metadata(name, data)
             writer.metadata("replay", {"source": str(mcap_path), "methods": ",".join(methods)})
             sink = _Sink(writer)
-            sub = session.declare_subscriber("uuv/nav/**", sink)
+            sub = session.declare_subscriber("uuv/nav/**", bus.direct(sink))
             gate = LockstepGate(session, "replay", max_lag_s=max_lag_s, expected=nav_ids)
             for m, nid in zip(methods, nav_ids, strict=True):
                 argv = [sys.executable, "-m", "services.uuv_nav", "--scenario", str(scenario_file), "--instance", m,

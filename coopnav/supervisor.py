@@ -203,7 +203,7 @@ class Supervisor:
         try:
             with bus.open_session(self.router) as session:
                 self.node = Node(SUPERVISOR_SPEC, session, StrictModel(), self.scenario, stop=self.stop)
-                liv = session.liveliness().declare_subscriber("sys/alive/*", self._on_alive, history=True)
+                liv = session.liveliness().declare_subscriber("sys/alive/*", bus.direct(self._on_alive), history=True)
                 self.node.subscribe("sim/status", self._on_sim_status)
                 self.node.subscribe("uuv/autopilot/status", self._on_autopilot)
                 try:

@@ -15,7 +15,7 @@ import sys
 
 import zenoh
 
-from coopnav import mavlink, uuv_status
+from coopnav import bus, mavlink, uuv_status
 from coopnav.acoustic import usbl_measurement
 from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
@@ -114,7 +114,7 @@ def setup(node: Node) -> None:
     node.subscribe("usv/link/rx", on_link)
     node.subscribe("usv/mavlink/in/*", on_frame)
     stepper.await_fixes = False  # until usv_usbl is seen alive
-    watch = node.session.liveliness().declare_subscriber("sys/alive/usv_usbl", on_usbl_alive, history=True)
+    watch = node.session.liveliness().declare_subscriber("sys/alive/usv_usbl", bus.direct(on_usbl_alive), history=True)
     node.on_stop(watch.undeclare)
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(mav.heartbeat_frames()))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
