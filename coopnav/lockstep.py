@@ -47,6 +47,9 @@ class LockstepGate:
         self._alive: set[str] = set()
         self.waited_s = 0.0
         self.last_waited_for = ""
+        # Sim times up to which no node can lag (min processed + max lag, as last computed):
+        # reports only raise it, so it stays valid until a node joins (then it is reset).
+        self._clear_until = -1
         status_cls = schemas.msgs.NodeStatus
         self._subs = [
             session.declare_subscriber("sys/status/*", bus.direct(lambda s: self._on_status(status_cls, s))),
@@ -59,6 +62,8 @@ class LockstepGate:
         except Exception:
             return
         with self._cond:
+            if st.node not in self._processed or st.lockstep != self._lockstep[st.node]:
+                self._clear_until = -1  # a node joins (or leaves) the lock-step
             self._processed[st.node] = max(self._processed.get(st.node, 0), st.processed_ns)
             self._lockstep[st.node] = st.lockstep
             self._cond.notify_all()
@@ -66,6 +71,7 @@ class LockstepGate:
     def _on_alive(self, sample) -> None:
         node = str(sample.key_expr).rsplit("/", 1)[-1]
         with self._cond:
+            self._clear_until = -1
             if sample.kind == zenoh.SampleKind.PUT:
                 self._alive.add(node)
             else:
@@ -76,18 +82,27 @@ class LockstepGate:
         with self._cond:
             return set(self._alive)
 
-    def _laggard(self, now_ns: int) -> str | None:
+    def is_alive(self, node: str) -> bool:
+        return node in self._alive  # a set membership test is atomic under the GIL: no lock, no copy
+
+    def _counted(self) -> dict[str, int]:
+        """Processed sim time of every node the lock-step waits for."""
+        out = {}
         for node in sorted(self._alive - self.exclude):
             if node in self._processed:
-                if not self._lockstep[node]:
-                    continue
-                processed = self._processed[node]
+                if self._lockstep[node]:
+                    out[node] = self._processed[node]
             elif node in self.expected:
-                processed = 0
-            else:
-                continue  # joins with its first report (alive peers that never report: the router)
+                out[node] = 0
+            # else: joins with its first report (alive peers that never report: the router)
+        return out
+
+    def _laggard(self, now_ns: int) -> str | None:
+        counted = self._counted()
+        for node, processed in counted.items():
             if now_ns - processed > self.max_lag_ns:
                 return node
+        self._clear_until = min(counted.values(), default=now_ns) + self.max_lag_ns
         return None
 
     def wait(self, now_ns: int, stop: threading.Event, log=None, on_block=None) -> float:
@@ -95,6 +110,8 @@ class LockstepGate:
 
         on_block() runs once, outside the lock, before blocking (the clock source sends what
         it still holds: the laggard may need it)."""
+        if now_ns <= self._clear_until:  # read without the lock: it only grows between resets
+            return 0.0
         with self._cond:
             if self._laggard(now_ns) is None:
                 return 0.0

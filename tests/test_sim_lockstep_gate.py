@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from types import SimpleNamespace
 
 import zenoh
@@ -61,3 +62,20 @@ def test_a_node_gone_before_it_reports_is_not_waited_for():
     assert gate._laggard(int(5 * S)) == "uuv_autopilot"
     session.report("uuv_autopilot", 4.5)
     assert gate._laggard(int(5 * S)) is None
+
+
+def test_the_cached_clear_bound_is_dropped_when_a_node_joins():
+    """wait() skips the scan while now is below min(processed) + max_lag, and scans again as
+    soon as a node joins (its first report, or its liveliness), so a joiner is never skipped."""
+    session = FakeSession()
+    gate = LockstepGate(session, "sim", max_lag_s=1.0)
+    session.alive("uuv_autopilot")
+    session.alive("late_joiner")  # alive, but joins the lock-step only with its first report
+    session.report("uuv_autopilot", 2.0)
+    stop = threading.Event()
+    assert gate.wait(int(2.5 * S), stop) == 0.0
+    assert gate._clear_until == 3 * S  # the autopilot's 2 s + 1 s of lag
+    session.report("late_joiner", 0.5)  # behind: 2.5 s - 0.5 s > 1 s
+    threading.Timer(0.2, stop.set).start()
+    assert gate.wait(int(2.5 * S), stop) >= 0.15  # blocked (until stopped) instead of using the old bound
+    assert gate.last_waited_for == "late_joiner"

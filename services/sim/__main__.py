@@ -178,7 +178,6 @@ class SimShell:
                 self.publish_status(finished=False)
             if tick or self.factor is not None:
                 self.flush()
-            node.poll()
             if self.factor is not None:
                 ahead = self.wall0 + now / 1e9 / self.factor - time.perf_counter()
                 if ahead > 0:
@@ -190,11 +189,10 @@ class SimShell:
         node.poll()
         t0 = deadline = None
         while not node.stop_event.is_set():
-            alive = self.gate.alive()
             due = []
             for vehicle, commander in cfg.commanders.items():
                 schedule = core.schedules[vehicle]
-                if commander not in alive:
+                if not self.gate.is_alive(commander):
                     if schedule.heard:
                         node.count(f"commander_gone:{vehicle}")
                         node.log.warning(
