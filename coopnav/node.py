@@ -20,6 +20,7 @@ Zenoh session, declares liveliness, and runs the loop:
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import heapq
 import itertools
 import json
@@ -360,8 +361,15 @@ def common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="INFO")
 
 
+STUCK_STOP_DUMP_S = 4.0  # still running this long after SIGTERM/SIGINT: every thread's stack to stderr
+
+
 def install_stop_handlers(stop: threading.Event) -> None:
     def handler(signum, frame):
+        if not stop.is_set():
+            # A shutdown that hangs (a zenoh call that never returns, say) says where: the
+            # dump comes from a C watchdog thread, so it works even if the GIL is held.
+            faulthandler.dump_traceback_later(STUCK_STOP_DUMP_S, exit=False)
         stop.set()
 
     signal.signal(signal.SIGTERM, handler)
