@@ -299,8 +299,9 @@ class Node:
                 self._maybe_report(force=True)  # idle: report the last progress now, not 0.25 s of sim time later
             return 0
         while True:
-            self._dispatch(item)
-            n += 1
+            if item is not _WAKE:
+                self._dispatch(item)
+                n += 1
             try:
                 item = self._queue.get_nowait()
             except queue.Empty:
@@ -320,6 +321,10 @@ class Node:
             status.counters[k] = v
         status.header.stamp_ns = self.now_ns or 1
         self.publish("sys/status/{node}", status)
+
+    def wake(self) -> None:
+        """End a blocked poll now (from a signal handler: SimpleQueue.put is reentrant)."""
+        self._queue.put(_WAKE)
 
     def spin(self) -> None:
         while not self.stop_event.is_set():
@@ -361,16 +366,27 @@ def common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="INFO")
 
 
+_WAKE = object()  # queued by Node.wake: ends a blocked poll, handled as nothing
 STUCK_STOP_DUMP_S = 4.0  # still running this long after SIGTERM/SIGINT: every thread's stack to stderr
 
 
-def install_stop_handlers(stop: threading.Event) -> None:
+def install_stop_handlers(stop: threading.Event, wake: list[Callable[[], None]] | None = None) -> None:
+    """SIGTERM/SIGINT set `stop` and call every function in `wake` (it may grow later).
+
+    The wake-up is needed, not only tidy: CPython 3.11's SimpleQueue.get(timeout) waits
+    forever when a signal handler runs during the wait and returns after the deadline (it
+    then waits with a negative, i.e. infinite, timeout; threading's locks handle this case).
+    A service blocked in Node.poll then never saw `stop` and was killed after its 5 s grace
+    (1 in ~10 loaded runs of a link test); an item in the queue ends that wait."""
+
     def handler(signum, frame):
         if not stop.is_set():
             # A shutdown that hangs (a zenoh call that never returns, say) says where: the
             # dump comes from a C watchdog thread, so it works even if the GIL is held.
             faulthandler.dump_traceback_later(STUCK_STOP_DUMP_S, exit=False)
         stop.set()
+        for fn in wake or ():
+            fn()
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
@@ -403,9 +419,11 @@ def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str]
         print(f"config error: {e}", file=sys.stderr)
         return 2
     stop = threading.Event()
-    install_stop_handlers(stop)
+    wake: list[Callable[[], None]] = []
+    install_stop_handlers(stop, wake)
     with bus.open_session(args.router) as session:
         node = Node(spec, session, config, scenario, args.instance, stop)
+        wake.append(node.wake)
         try:
             setup(node)
             node.start()

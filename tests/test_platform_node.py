@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import threading
 import time
 
 from coopnav import bus
 from coopnav.config import Scenario, StrictModel
-from coopnav.node import Node, ServiceSpec
+from coopnav.node import Node, ServiceSpec, install_stop_handlers
 from coopnav.schemas import msgs
 
 CLOCK = ServiceSpec("sim", "sim", StrictModel, clock_source=True)
@@ -154,3 +157,26 @@ def test_samples_of_different_keys_keep_their_publish_order(router):
                     sim.publish(key, cls(), sample_ns=n)
         drain(nav, lambda: len(seen) == n, timeout=10)
     assert seen == list(range(1, n + 1))
+
+
+def test_a_stop_signal_ends_a_blocked_poll_even_when_its_handler_outlasts_the_timeout(router):
+    """CPython 3.11's SimpleQueue.get(timeout) waits forever if a signal handler runs during
+    the wait and returns after the deadline; the stop handler's wake-up item ends the wait."""
+    stop = threading.Event()
+    saved = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    with bus.open_session(router) as s:
+        nav = Node(NAV, s, StrictModel(), Scenario(), instance="ins", stop=stop)
+        slow = [lambda: time.sleep(0.2)]  # a handler slower than poll's 50 ms timeout
+        install_stop_handlers(stop, slow)
+        try:
+            slow.append(nav.wake)
+            threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGTERM)).start()
+            done = threading.Event()
+            threading.Timer(3.0, lambda: done.is_set() or os.kill(os.getpid(), signal.SIGINT)).start()
+            t0 = time.monotonic()
+            nav.spin()  # returns once stop is set and the blocked poll has ended
+            done.set()
+            assert stop.is_set() and time.monotonic() - t0 < 1.0
+        finally:
+            for sig, h in saved.items():
+                signal.signal(sig, h)
