@@ -76,7 +76,7 @@ class DvlModel:
         e = self._normals()
         msg.velocity_std_mps = std
         if lock:
-            set_vec(msg.velocity, [v + n * std for v, n in zip(v_true, e, strict=False)])
+            set_vec(msg.velocity, [v + n * std for v, n in zip(v_true, e[:3], strict=True)])
             msg.altitude_m = sum(ranges) / len(ranges) * self._cos_beam + e[3] * self.noise.altitude_std_m
         else:
             set_vec(msg.velocity, (NAN, NAN, NAN))
