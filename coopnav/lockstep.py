@@ -98,6 +98,8 @@ class LockstepGate:
         return out
 
     def _laggard(self, now_ns: int) -> str | None:
+        """The first counted node more than max_lag behind now_ns; with none, it also
+        records the bound up to which wait() may skip this scan."""
         counted = self._counted()
         for node, processed in counted.items():
             if now_ns - processed > self.max_lag_ns:

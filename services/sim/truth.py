@@ -10,6 +10,11 @@ _SLICES = {"position_m": (0, 3), "orientation_wxyz": (3, 7), "velocity_map_mps":
 _WIDTH = 19
 
 
+def row(position, quat_wxyz, velocity_map, velocity_body, omega_body, current_map) -> tuple[float, ...]:
+    """One physics step's state as a series row, laid out as _SLICES says."""
+    return (*position, *quat_wxyz, *velocity_map, *velocity_body, *omega_body, *current_map)
+
+
 class TruthSeries:
     """Every physics step's state of one vehicle, packed into one GroundTruthSeries per period."""
 
@@ -20,10 +25,16 @@ class TruthSeries:
 
     def append(self, t_ns: int, state) -> None:
         """A VehicleState (arrays) as one row."""
-        vb = state.R.T @ state.velocity_map
         self.append_row(
             t_ns,
-            (*state.position, *state.quat, *state.velocity_map, *vb, *state.omega_body, *state.current_map),
+            row(
+                state.position,
+                state.quat,
+                state.velocity_map,
+                state.velocity_body,
+                state.omega_body,
+                state.current_map,
+            ),
         )
 
     def append_row(self, t_ns: int, row: tuple[float, ...]) -> None:

@@ -27,6 +27,7 @@ import pybullet as pb
 
 from coopnav.geometry import rot_to_euler
 from services.sim import dynamics as dyn
+from services.sim import truth
 from services.sim.config import SimConfig
 from services.sim.rays import SeafloorRays
 from services.sim.terrain import Terrain, build_terrain
@@ -107,10 +108,9 @@ class _Body:
     @property
     def state(self) -> VehicleState:
         if self._state is None:
-            q = self.q_xyzw
             self._state = VehicleState(
                 np.array(self.position),
-                np.array([q[3], q[0], q[1], q[2]]),
+                np.array(self.quat),
                 np.array(self.R).reshape(3, 3),
                 np.array(self.velocity_map),
                 np.array(self.omega_body),
@@ -126,19 +126,9 @@ class _Body:
         return (q[3], q[0], q[1], q[2])
 
     def truth_row(self) -> tuple[float, ...]:
-        """position 3, quaternion wxyz 4, velocity map 3, velocity body 3, angular velocity 3,
-        current 3 (services/sim/truth.py)."""
-        q, v = self.q_xyzw, self.velocity_map
-        return (
-            *self.position,
-            q[3],
-            q[0],
-            q[1],
-            q[2],
-            *v,
-            *dyn.rotate_t(self.R, v),
-            *self.omega_body,
-            *self.current_map,
+        v = self.velocity_map
+        return truth.row(
+            self.position, self.quat, v, dyn.rotate_t(self.R, v), self.omega_body, self.current_map
         )
 
     def apply(self, force_body, moment_body) -> None:

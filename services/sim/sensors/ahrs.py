@@ -61,7 +61,8 @@ class AhrsModel:
         # Plain floats: this runs at 30 Hz over both vehicles (numpy on 3-vectors cost 3x).
         n = self.noise
         e = [x * s for x, s in zip(self._normals(), self._sigmas, strict=True)]
-        R_sm = matmul(state.R.ravel().tolist(), self._R_sb)  # sensor -> map, row-major
+        R = state.R.ravel().tolist()  # body -> map, row-major
+        R_sm = matmul(R, self._R_sb)  # sensor -> map
         roll, pitch, yaw = euler_of(R_sm)
         q_meas = quat_of_euler(roll + e[0], pitch + e[1], yaw + e[2] + self.drift_rps * t_s)
         wx, wy, wz = state.omega_body.tolist()
@@ -70,9 +71,7 @@ class AhrsModel:
             omega_s = [c + R_sm[6 + i] * self.drift_rps for i, c in enumerate(omega_s)]
         ax, ay, az = state.accel_map.tolist()
         if self.has_lever:  # centripetal acceleration of the mount point
-            cx, cy, cz = rotate(
-                state.R.ravel().tolist(), cross((wx, wy, wz), cross((wx, wy, wz), self._lever))
-            )
+            cx, cy, cz = rotate(R, cross((wx, wy, wz), cross((wx, wy, wz), self._lever)))
             ax, ay, az = ax + cx, ay + cy, az + cz
         f = rotate_t(R_sm, (ax, ay, az - GRAVITY))
         msg = msgs.AhrsSample(
