@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
+import threading
 import time
 from contextlib import contextmanager
 
@@ -64,7 +66,29 @@ def direct(fn) -> zenoh.handlers.Callback:
     each subscription a Python thread of its own; their wake-ups contend for the GIL with
     the process's main loop (the simulator ran ~10 % slower with two of them) and samples of
     different keys would be handled in GIL order, not wire order. Keep fn short."""
-    return zenoh.handlers.Callback(fn, indirect=False)
+
+    def call(sample):
+        if threading.get_ident() not in _PINNED:
+            _pin_thread_state()
+        fn(sample)
+
+    return zenoh.handlers.Callback(call, indirect=False)
+
+
+_PINNED: set[int] = set()  # zenoh threads that keep their Python thread state
+
+
+def _pin_thread_state() -> None:
+    """Keep this (zenoh-owned) thread's Python thread state for good.
+
+    zenoh calls back from its own threads through pyo3, which takes the GIL with
+    PyGILState_Ensure; on a thread Python does not know, that creates a thread state and the
+    matching release destroys it again, every sample (~10 us of a callback's ~17, measured).
+    One extra Ensure, never released, keeps the count above zero, so later callbacks only
+    swap the state in. Called with the GIL held; one thread state per zenoh thread stays
+    allocated (sessions are closed before the interpreter exits, so none is used after)."""
+    _PINNED.add(threading.get_ident())
+    ctypes.pythonapi.PyGILState_Ensure()
 
 
 def encoding_for(type_name: str) -> zenoh.Encoding:

@@ -25,10 +25,12 @@ import heapq
 import itertools
 import json
 import logging
+import os
 import queue
 import signal
 import sys
 import threading
+import time
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -44,6 +46,8 @@ CLOCK_KEY = "sim/clock"
 # NodeStatus every 0.25 s of sim time: well inside the simulator's lock-step lag bound
 # (1 s), and each status costs a put plus three deliveries (lock-step, supervisor, recorder).
 STATUS_PERIOD_NS = 250_000_000
+PULL_CAPACITY = 1 << 16  # samples a pulled subscription holds before zenoh's receive thread waits
+PULL_NAP_MIN_S, PULL_NAP_MAX_S = 0.0005, 0.005  # an empty pulled subscription is re-checked after these (doubling)
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,7 @@ class Node:
         self._clock_handlers: list[Callable[[int], None]] = []
         self._ticks_time: dict[str, bool] = {}  # key -> published by the clock source (its stamp is sim time)
         self._on_stop: list[Callable[[], None]] = []
+        self._pulled: tuple[int, Any] | None = None  # (handler index, subscriber) of subscribe_raw(only=True)
 
     # ------------------------------------------------------------------ keys
     def key(self, template: str) -> str:
@@ -155,9 +160,18 @@ class Node:
         """handler(msg) runs in the main loop with the decoded message."""
         self._subscribe(self.key(template), handler, raw=False)
 
-    def subscribe_raw(self, keyexpr: str, handler: Callable[[str, str, bytes], None]) -> None:
-        """handler(key, type_name, payload) for every sample (the recorder)."""
-        self._subscribe(keyexpr, handler, raw=True)
+    def subscribe_raw(self, keyexpr: str, handler: Callable[[str, str, bytes], None], only: bool = False) -> None:
+        """handler(key, type_name, payload) for every sample (the recorder).
+
+        only=True: this is the node's one subscription. If it also brings sim/clock (the
+        recorder's "**"), its samples are pulled from a zenoh FIFO channel in batches by the
+        main loop instead of pushed through a Python callback each (a callback takes the GIL on
+        zenoh's receive thread: ~20 us a sample, most of the recorder's CPU); one subscription
+        keeps wire order by itself. Later subscriptions are then refused."""
+        if only and self._handlers:
+            raise RuntimeError(f"{self.id}: subscribe_raw(only=True) must be the node's one subscription")
+        pulled = only and zenoh.KeyExpr(keyexpr).includes(zenoh.KeyExpr(CLOCK_KEY))
+        self._subscribe(keyexpr, handler, raw=True, pulled=pulled)
 
     def on_clock(self, handler: Callable[[int], None]) -> None:
         """handler(now_ns) each time now_ns advances (a clock tick or a later-stamped
@@ -167,9 +181,15 @@ class Node:
     def on_stop(self, fn: Callable[[], None]) -> None:
         self._on_stop.append(fn)
 
-    def _subscribe(self, keyexpr: str, handler, raw: bool) -> None:
+    def _subscribe(self, keyexpr: str, handler, raw: bool, pulled: bool = False) -> None:
+        if self._pulled is not None:
+            raise RuntimeError(f"{self.id}: {keyexpr}: the node already has its one (pulled) subscription")
         index = len(self._handlers)
         self._handlers.append((keyexpr, handler, raw))
+        if pulled:
+            self._pulled = (index, self.session.declare_subscriber(keyexpr, zenoh.handlers.FifoChannel(PULL_CAPACITY)))
+            self._subscribers.append(self._pulled[1])
+            return
         q = self._queue
 
         def enqueue(sample, index=index):
@@ -291,6 +311,8 @@ class Node:
 
     def poll(self, timeout: float = 0.0) -> int:
         """Handle queued samples; block up to `timeout` s for the first. Returns how many."""
+        if self._pulled is not None:
+            return self._poll_pulled(timeout)
         n = 0
         try:
             item = self._queue.get(timeout=timeout) if timeout > 0 else self._queue.get_nowait()
@@ -310,6 +332,29 @@ class Node:
             # Everything queued before now has been handled: report progress.
             self.processed_ns = self.now_ns
             self._maybe_report()
+        return n
+
+    def _poll_pulled(self, timeout: float) -> int:
+        """poll() for a node whose one subscription is pulled: drain its FIFO, napping while empty."""
+        index, subscriber = self._pulled
+        sample = subscriber.try_recv()
+        if sample is None and timeout > 0:
+            deadline, nap = time.monotonic() + timeout, PULL_NAP_MIN_S
+            while sample is None and not self.stop_event.is_set() and time.monotonic() < deadline:
+                self.stop_event.wait(nap)  # threading's timed wait: a signal cannot make it hang
+                nap = min(2 * nap, PULL_NAP_MAX_S)
+                sample = subscriber.try_recv()
+        if sample is None:
+            if timeout > 0 and self.processed_ns > self._last_status_ns:
+                self._maybe_report(force=True)
+            return 0
+        n = 0
+        while sample is not None:
+            self._dispatch((index, str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes()))
+            n += 1
+            sample = subscriber.try_recv()
+        self.processed_ns = self.now_ns
+        self._maybe_report()
         return n
 
     def _maybe_report(self, force: bool = False) -> None:
@@ -336,7 +381,7 @@ class Node:
         for template in self.spec.publishes:
             if "*" not in template:
                 self.declare(template)
-        if not self.spec.clock_source:
+        if not self.spec.clock_source and not self._hears_clock():
             self._subscribe(CLOCK_KEY, None, raw=False)
         cfg = schemas.msgs.NodeConfig(
             node=self.id, config_json=self.config.model_dump_json(), scenario=self.scenario.scenario.name
@@ -345,6 +390,11 @@ class Node:
         self.publish("sys/config/{node}", cfg)
         self._maybe_report(force=True)
         self._token = self.session.liveliness().declare_token(f"sys/alive/{self.id}")
+
+    def _hears_clock(self) -> bool:
+        """Whether a raw subscription already brings sim/clock (its stamp advances time there)."""
+        clock = zenoh.KeyExpr(CLOCK_KEY)
+        return any(raw and zenoh.KeyExpr(k).includes(clock) for k, _, raw in self._handlers)
 
     def close(self) -> None:
         for fn in self._on_stop:
@@ -406,6 +456,25 @@ def load_node_config(spec: ServiceSpec, scenario_name: str | None, instance: str
     return scenario, build_config(spec.config, scenario, nid, overrides)
 
 
+PROFILE_ENV = "COOPNAV_PROFILE_DIR"
+
+
+def spin_profiled(node: Node, out_dir: str) -> None:
+    """node.spin() under cProfile on main-thread CPU time (not wall: on a loaded machine wall
+    time mostly measures the scheduler); the stats go to OUT_DIR/<node id>.prof. Set
+    $COOPNAV_PROFILE_DIR for `coopnav up` to profile every service of a run."""
+    import cProfile
+
+    profile = cProfile.Profile(time.thread_time)
+    profile.enable()
+    try:
+        node.spin()
+    finally:
+        profile.disable()
+        os.makedirs(out_dir, exist_ok=True)
+        profile.dump_stats(os.path.join(out_dir, f"{node.id}.prof"))
+
+
 def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str] | None = None) -> int:
     """Main of every service process. Exit codes: 0 clean stop, 2 bad config."""
     parser = argparse.ArgumentParser(prog=f"python -m services.{spec.name}", description=spec.description)
@@ -428,7 +497,10 @@ def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str]
             setup(node)
             node.start()
             logging.getLogger(nid).info("ready (%s)", json.dumps(config.model_dump(mode="json"))[:400])
-            node.spin()
+            if os.environ.get(PROFILE_ENV):
+                spin_profiled(node, os.environ[PROFILE_ENV])
+            else:
+                node.spin()
         finally:
             node.close()
     return 0

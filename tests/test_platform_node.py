@@ -180,3 +180,45 @@ def test_a_stop_signal_ends_a_blocked_poll_even_when_its_handler_outlasts_the_ti
         finally:
             for sig, h in saved.items():
                 signal.signal(sig, h)
+
+
+def test_a_pulled_only_subscription_keeps_wire_order_takes_time_from_the_clock_and_stops(router):
+    """subscribe_raw(only=True) on "**" (the recorder): samples of every key in publish
+    order, sim time from the simulator's stamps (the clock among them, no second clock
+    subscription), timers on it; a later subscription is refused; a stop ends a blocked poll."""
+    seen: list[tuple[str, int]] = []
+    ticks: list[int] = []
+    stop = threading.Event()
+    with bus.open_session(router) as s1, bus.open_session(router) as s2:
+        sim = Node(CLOCK, s1, StrictModel(), Scenario())
+        rec = Node(ServiceSpec("recorder", "sys", StrictModel), s2, StrictModel(), Scenario(), stop=stop)
+        rec.subscribe_raw("**", lambda key, type_name, payload: seen.append((key, rec.now_ns)), only=True)
+        rec.every(0.1, ticks.append)
+        rec.start()
+        assert len(rec._handlers) == 1  # "**" brings sim/clock: no clock subscription of its own
+        try:
+            rec.subscribe("uuv/sensors/depth", lambda m: None)
+            raise AssertionError("a second subscription was accepted")
+        except RuntimeError:
+            pass
+        time.sleep(0.3)
+        for k in range(1, 21):  # 0.4 s of sim time, a clock tick every 0.1 s
+            sim.set_time(k * 20_000_000)
+            if k % 5 == 0:
+                sim.publish("sim/clock", msgs.Clock(sim_time_ns=k * 20_000_000))
+            sim.publish("uuv/sensors/depth", msgs.DepthSample(depth_m=float(k)))
+            sim.publish("uuv/sensors/ahrs", msgs.AhrsSample())
+        sim_keys = ("sim/clock", "uuv/sensors/depth", "uuv/sensors/ahrs")
+        drain(rec, lambda: sum(k in sim_keys for k, _ in seen) >= 44)
+        mine = [(k, t) for k, t in seen if k in sim_keys]
+        expect = []
+        for k in range(1, 21):
+            t = k * 20_000_000
+            expect += ([("sim/clock", t)] if k % 5 == 0 else []) + [("uuv/sensors/depth", t), ("uuv/sensors/ahrs", t)]
+        assert mine == expect
+        assert ticks == [100_000_000, 200_000_000, 300_000_000, 400_000_000]
+        threading.Timer(0.05, stop.set).start()
+        t0 = time.monotonic()
+        rec.spin()
+        assert time.monotonic() - t0 < 1.0
+        rec.close()

@@ -50,7 +50,7 @@ def setup(node: Node) -> None:
         stream.close()
         node.log.info("wrote %d messages to %s", core.messages, path)
 
-    node.subscribe_raw(cfg.keyexpr, on_sample)
+    node.subscribe_raw(cfg.keyexpr, on_sample, only=True)
     node.every(cfg.flush_period_s, lambda now_ns: core.flush())
     node.on_stop(on_stop)
 
