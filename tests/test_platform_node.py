@@ -222,3 +222,32 @@ def test_a_pulled_only_subscription_keeps_wire_order_takes_time_from_the_clock_a
         rec.spin()
         assert time.monotonic() - t0 < 1.0
         rec.close()
+
+
+def test_direct_callbacks_keep_their_thread_state_across_samples(router):
+    """bus.direct pins the Python thread state of zenoh's receive thread: what a callback
+    keeps in thread-local storage is still there at the next sample (without the pin, pyo3
+    created and destroyed a thread state per sample, and the storage with it)."""
+    import zenoh
+
+    local = threading.local()
+    kept: list[bool] = []
+
+    def on_sample(sample) -> None:
+        kept.append(getattr(local, "seen", False))
+        local.seen = True
+
+    with bus.open_session(router) as s, bus.open_session(router) as s_pub:  # two sessions: a
+        sub = s.declare_subscriber("test/pin", bus.direct(on_sample))  # local put would call back here
+        pub = s_pub.declare_publisher("test/pin", congestion_control=zenoh.CongestionControl.BLOCK)
+        time.sleep(0.2)
+        for _ in range(50):
+            pub.put(b"x")
+            time.sleep(0.002)
+        deadline = time.monotonic() + 5
+        while len(kept) < 50 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        sub.undeclare()
+    assert len(kept) == 50
+    # zenoh may use more than one receive thread: each starts without the attribute once
+    assert kept.count(False) <= len(bus._PINNED) and kept.count(True) >= 40
