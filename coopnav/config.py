@@ -49,6 +49,11 @@ class NodeLaunch(StrictModel):
     restart_sec: float = Field(0.5, ge=0)
     start_limit_burst: int = Field(3, ge=0)
     start_limit_interval_s: float = Field(30.0, gt=0)
+    # "background": the OS runs it only on CPU the rest leaves free (Linux SCHED_IDLE; systemd
+    # CPUSchedulingPolicy=idle). For nodes no command waits on (the recorder, estimators the
+    # autopilot does not steer by, the MAVLink gateway): at --speed max the simulator's command
+    # round trip then gets the cores first, and the lock-step still bounds how far they lag.
+    cpu_class: Literal["normal", "background"] = "normal"
     config: dict[str, Any] = Field(default_factory=dict)
 
 

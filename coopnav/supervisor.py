@@ -111,6 +111,8 @@ class Supervisor:
 
     def _start_child(self, child: Child) -> None:
         child.proc = self._spawn(child.argv, child.log_path)
+        if child.plan.launch.cpu_class == "background":
+            set_background(child.proc.pid, log)
         self.event(child.plan.node_id, "start", pid=child.proc.pid)
 
     @staticmethod
@@ -389,6 +391,20 @@ def up(
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     return sup.run(on_before_clock=lambda session: start_mission(session, scenario)), scenario
+
+
+def set_background(pid: int, log: logging.Logger) -> bool:
+    """SCHED_IDLE for a just-started child (cpu_class "background"). Set before the child has
+    started any thread (it is still starting Python), so every thread it makes inherits it.
+    Lowering one's own class needs no privilege; where there is no SCHED_IDLE it is a no-op."""
+    if not hasattr(os, "SCHED_IDLE"):
+        return False
+    try:
+        os.sched_setscheduler(pid, os.SCHED_IDLE, os.sched_param(0))
+    except OSError as e:  # e.g. the child already exited
+        log.warning("could not make pid %d background: %s", pid, e)
+        return False
+    return True
 
 
 def start_mission(session, scenario: Scenario) -> None:

@@ -68,3 +68,32 @@ def test_the_simulator_waits_for_every_other_node_under_systemd_as_under_up():
     assert sorted(others) == sorted(p.node_id for p in plans if p.node_id != "sim")
     assert "uuv_nav-terrain" not in others and "uuv_autopilot" in others
     assert start_gate_sets(plans, "uuv_autopilot") == []
+
+
+def test_background_nodes_get_the_idle_cpu_class_under_systemd_and_under_up(tmp_path):
+    """cpu_class = "background" (the recorder, the estimators nobody steers by, the gateway):
+    CPUSchedulingPolicy=idle in the node's drop-in; `coopnav up` gives the child SCHED_IDLE
+    before it starts threads, so the threads it starts later have it too."""
+    import logging
+    import time
+
+    from coopnav.supervisor import set_background
+
+    sc = load_scenario("paper-high")
+    generate(sc, tmp_path)
+    background = {n for n, launch in sc.nodes.items() if launch.cpu_class == "background"}
+    assert background == {"recorder", "uuv_nav-terrain", "uuv_nav-coop", "mavlink_gateway"}
+    for p in plan(sc):
+        dropin = (tmp_path / f"coopnav@{p.node_id}.service.d" / "10-scenario.conf").read_text()
+        assert ("CPUSchedulingPolicy=idle" in dropin) == (p.node_id in background), p.node_id
+    code = (
+        "import os, threading, time; time.sleep(0.5); out = []; "
+        "t = threading.Thread(target=lambda: out.append(os.sched_getscheduler(0))); t.start(); t.join(); "
+        "print(os.sched_getscheduler(0), out[0])"
+    )
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    assert set_background(child.pid, logging.getLogger("test"))
+    assert time.monotonic() - t0 < 0.4  # before the child's thread exists
+    main_policy, thread_policy = map(int, child.communicate(timeout=10)[0].split())
+    assert main_policy == thread_policy == os.SCHED_IDLE
