@@ -1,0 +1,94 @@
+"""CPU of every thread of every coopnav process over one run: where each service's time goes.
+
+    python tools/bench/thread_cpu.py [--scenario paper-high] [--duration 300]
+
+Runs `coopnav up --speed max` and samples /proc/<pid>/task/<tid>/stat every 0.2 s while it
+runs; a thread's last sample is its total (start-up included, so short runs weigh imports
+more). Prints per node: total CPU s, the main thread's share, and zenoh's threads (rx-*,
+tx-*, acc-*, app-*) and any other Python thread by name. Linux only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+TICKS_PER_S = os.sysconf("SC_CLK_TCK")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def node_of(argv: list[str]) -> str | None:
+    """'uuv_nav-ins' for `python -m services.uuv_nav ... --instance ins`; None if not a service."""
+    if "-m" not in argv or argv.index("-m") + 1 >= len(argv):
+        return None
+    module = argv[argv.index("-m") + 1]
+    if not module.startswith("services."):
+        return None
+    name = module.removeprefix("services.")
+    if "--instance" in argv and argv.index("--instance") + 1 < len(argv):
+        name += "-" + argv[argv.index("--instance") + 1]
+    return name
+
+
+def sample(totals: dict[tuple[str, int, int], tuple[str, float]]) -> None:
+    """Record the CPU so far of every thread of every running service process."""
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            argv = Path(f"/proc/{entry}/cmdline").read_bytes().decode(errors="replace").split("\0")
+            node = node_of(argv)
+            if node is None:
+                continue
+            for tid in os.listdir(f"/proc/{entry}/task"):
+                stat = Path(f"/proc/{entry}/task/{tid}/stat").read_text()
+                comm = stat[stat.index("(") + 1 : stat.rindex(")")]
+                fields = stat[stat.rindex(")") + 2 :].split()
+                cpu_s = (int(fields[11]) + int(fields[12])) / TICKS_PER_S  # utime + stime
+                name = "main" if tid == entry else comm
+                totals[(node, int(entry), int(tid))] = (name, cpu_s)
+        except (OSError, ValueError):
+            continue  # the process or thread ended between listing and reading
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper-high")
+    ap.add_argument("--duration", type=float, default=300.0)
+    args = ap.parse_args()
+    out = Path(tempfile.mkdtemp(prefix="coopnav-threads-"))
+    cmd = [sys.executable, "-m", "coopnav.cli", "up", "--scenario", args.scenario, "--duration", str(args.duration),
+           "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze"]
+    run = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    totals: dict[tuple[str, int, int], tuple[str, float]] = {}
+    while run.poll() is None:
+        sample(totals)
+        time.sleep(0.2)
+    if run.returncode != 0:
+        sys.exit(f"coopnav up failed: {run.stderr.read()[-2000:]}")
+    per_node: dict[str, dict[str, float]] = collections.defaultdict(lambda: collections.defaultdict(float))
+    for (node, _pid, _tid), (name, cpu_s) in totals.items():
+        per_node[node][name] += cpu_s
+    print(f"coopnav up --scenario {args.scenario} --duration {args.duration:g}: CPU s per thread (start-up included)")
+    for node, threads in sorted(per_node.items(), key=lambda kv: -sum(kv[1].values())):
+        total = sum(threads.values())
+        main_share = 100 * threads.get("main", 0.0) / total if total else 0.0
+        others = ", ".join(f"{n} {s:.1f}" for n, s in sorted(threads.items(), key=lambda kv: -kv[1]) if s >= 0.05)
+        print(f"  {node:18s} {total:5.1f}  main {main_share:3.0f} %   {others}")
+
+
+if __name__ == "__main__":
+    main()
