@@ -1,0 +1,97 @@
+"""Whole-system A/B: two variants of `coopnav up --speed max`, run in interleaved pairs.
+
+    python tools/bench/ab_bench.py --base REV [--pairs 3] [--scenario paper-high] [--duration 300]
+    python tools/bench/ab_bench.py --b-set uuv_nav-coop.ordered_inputs=off [--pairs 3]
+
+A 2-core host's speed drifts by tens of percent within minutes (the same code ran at 18-28x
+within a quarter of an hour), so one run of each variant says little. Runs A, B, B, A, A, B, ...
+(the order flips every pair so neither side always runs on a warmer machine) and prints each
+pair's real-time factors, both sides' ranges and the mean gain of B over A.
+
+A is this checkout as it is (uncommitted changes included), or `--base REV` checked out into a
+temporary git worktree; B is this checkout. `--a-set` / `--b-set` (repeatable) add
+`coopnav up --set` overrides to one side, to compare settings on the same code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def checkout(rev: str | None):
+    """This checkout (rev None), or rev in a temporary worktree removed afterwards."""
+    if rev is None:
+        yield ROOT
+        return
+    tmp = Path(tempfile.mkdtemp(prefix="coopnav-ab-")) / "base"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tmp), rev], check=True,
+                   capture_output=True)
+    try:
+        yield tmp
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tmp)], capture_output=True)
+
+
+def run_once(tree: Path, args, sets: list[str]) -> tuple[float, float]:
+    """(real-time factor, CPU s of all processes while the clock ran) of one `coopnav up` in tree."""
+    out = Path(tempfile.mkdtemp(prefix="coopnav-ab-run-"))
+    cmd = [sys.executable, "-m", "coopnav.cli", "up", "--scenario", args.scenario, "--duration", str(args.duration),
+           "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze"]
+    for s in sets:
+        cmd += ["--set", s]
+    r = subprocess.run(cmd, cwd=tree, capture_output=True, text=True)
+    if r.returncode != 0:
+        sys.exit(f"coopnav up failed in {tree}: {r.stderr[-2000:]}")
+    cpu = json.loads((out / "cpu.json").read_text())
+    return cpu["real_time_factor"], sum(cpu["cpu_run_s"].values())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--base", help="git revision for side A (default: this checkout)")
+    ap.add_argument("--a-set", action="append", default=[], help="coopnav up --set for side A")
+    ap.add_argument("--b-set", action="append", default=[], help="coopnav up --set for side B")
+    ap.add_argument("--pairs", type=int, default=3)
+    ap.add_argument("--scenario", default="paper-high")
+    ap.add_argument("--duration", type=float, default=300.0)
+    args = ap.parse_args()
+    if args.base is None and args.a_set == args.b_set:
+        sys.exit("A and B are the same: give --base REV, or --a-set / --b-set")
+    results: dict[str, list[tuple[float, float]]] = {"A": [], "B": []}
+    with checkout(args.base) as tree_a:
+        sides = {"A": (tree_a, args.a_set), "B": (ROOT, args.b_set)}
+        for i in range(args.pairs):
+            order = ("A", "B") if i % 2 == 0 else ("B", "A")
+            for side in order:
+                results[side].append(run_once(sides[side][0], args, sides[side][1]))
+            (ra, ca), (rb, cb) = results["A"][-1], results["B"][-1]
+            print(f"pair {i + 1} ({order[0]} first): A {ra:5.1f}x {ca:5.1f} CPU s | B {rb:5.1f}x {cb:5.1f} CPU s | "
+                  f"B/A {rb / ra:5.2f}", flush=True)
+    for side, rows in results.items():
+        rtf, cpu = [r for r, _ in rows], [c for _, c in rows]
+        print(f"{side}: real-time factor {min(rtf):.1f}-{max(rtf):.1f}x (mean {statistics.mean(rtf):.1f}), "
+              f"CPU {min(cpu):.1f}-{max(cpu):.1f} s")
+    gains = [b[0] / a[0] for a, b in zip(results["A"], results["B"], strict=True)]
+    print(f"B over A: {100 * (statistics.mean(gains) - 1):+.1f} % mean of the pairs "
+          f"({100 * (min(gains) - 1):+.0f} to {100 * (max(gains) - 1):+.0f} %)")
+
+
+if __name__ == "__main__":
+    main()
