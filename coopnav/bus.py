@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import json
 import os
+import socket
 import threading
 import time
 from contextlib import contextmanager
@@ -32,6 +33,13 @@ def make_config(mode: str = "client", connect: list[str] | None = None, listen: 
     # A frozen peer is declared gone after ~1 s instead of the 10 s default.
     conf.insert_json5("transport/link/tx/lease", "1000")
     return conf
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 free now (for a router of its own: a test, a replay, a bench run)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 @contextmanager

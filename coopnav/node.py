@@ -50,6 +50,11 @@ PULL_CAPACITY = 1 << 16  # samples a pulled subscription holds before zenoh's re
 PULL_NAP_MIN_S, PULL_NAP_MAX_S = 0.0005, 0.005  # an empty pulled subscription is re-checked after these (doubling)
 
 
+def _item(index: int, sample) -> tuple[int, str, str, bytes]:
+    """What the main loop dispatches: (handler index, key, encoding, payload), copied off zenoh's sample."""
+    return index, str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes()
+
+
 @dataclass(frozen=True)
 class ServiceSpec:
     name: str
@@ -167,7 +172,8 @@ class Node:
         recorder's "**"), its samples are pulled from a zenoh FIFO channel in batches by the
         main loop instead of pushed through a Python callback each (a callback takes the GIL on
         zenoh's receive thread: ~20 us a sample, most of the recorder's CPU); one subscription
-        keeps wire order by itself. Later subscriptions are then refused."""
+        keeps wire order by itself, and once pulled the node refuses any later subscription.
+        Without sim/clock in it, it is an ordinary callback subscription."""
         if only and self._handlers:
             raise RuntimeError(f"{self.id}: subscribe_raw(only=True) must be the node's one subscription")
         pulled = only and zenoh.KeyExpr(keyexpr).includes(zenoh.KeyExpr(CLOCK_KEY))
@@ -193,7 +199,7 @@ class Node:
         q = self._queue
 
         def enqueue(sample, index=index):
-            q.put((index, str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes()))
+            q.put(_item(index, sample))
 
         # Direct (bus.direct): one publisher's samples (the simulator's) queue in publish order.
         self._subscribers.append(self.session.declare_subscriber(keyexpr, bus.direct(enqueue)))
@@ -311,32 +317,31 @@ class Node:
 
     def poll(self, timeout: float = 0.0) -> int:
         """Handle queued samples; block up to `timeout` s for the first. Returns how many."""
-        if self._pulled is not None:
-            return self._poll_pulled(timeout)
-        n = 0
-        try:
-            item = self._queue.get(timeout=timeout) if timeout > 0 else self._queue.get_nowait()
-        except queue.Empty:
+        item = self._take(timeout)
+        if item is None:
             if timeout > 0 and not self.spec.clock_source and self.processed_ns > self._last_status_ns:
                 self._maybe_report(force=True)  # idle: report the last progress now, not 0.25 s of sim time later
             return 0
-        while True:
+        n = 0
+        while item is not None:
             if item is not _WAKE:
                 self._dispatch(item)
                 n += 1
-            try:
-                item = self._queue.get_nowait()
-            except queue.Empty:
-                break
+            item = self._take(0.0)
         if not self.spec.clock_source:
             # Everything queued before now has been handled: report progress.
             self.processed_ns = self.now_ns
             self._maybe_report()
         return n
 
-    def _poll_pulled(self, timeout: float) -> int:
-        """poll() for a node whose one subscription is pulled: drain its FIFO, napping while empty."""
-        index, subscriber = self._pulled
+    def _take(self, timeout: float):
+        """The next (handler index, key, encoding, payload) or _WAKE, waiting up to timeout s; None if none."""
+        if self._pulled is None:
+            try:
+                return self._queue.get(timeout=timeout) if timeout > 0 else self._queue.get_nowait()
+            except queue.Empty:
+                return None
+        index, subscriber = self._pulled  # drain the FIFO, napping while it is empty
         sample = subscriber.try_recv()
         if sample is None and timeout > 0:
             deadline, nap = time.monotonic() + timeout, PULL_NAP_MIN_S
@@ -344,18 +349,7 @@ class Node:
                 self.stop_event.wait(nap)  # threading's timed wait: a signal cannot make it hang
                 nap = min(2 * nap, PULL_NAP_MAX_S)
                 sample = subscriber.try_recv()
-        if sample is None:
-            if timeout > 0 and self.processed_ns > self._last_status_ns:
-                self._maybe_report(force=True)
-            return 0
-        n = 0
-        while sample is not None:
-            self._dispatch((index, str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes()))
-            n += 1
-            sample = subscriber.try_recv()
-        self.processed_ns = self.now_ns
-        self._maybe_report()
-        return n
+        return None if sample is None else _item(index, sample)
 
     def _maybe_report(self, force: bool = False) -> None:
         if not force and self.processed_ns - self._last_status_ns < STATUS_PERIOD_NS:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -34,12 +33,6 @@ from coopnav.recording import RecordingWriter, iter_records, read_metadata
 INPUT_PREFIXES = ("uuv/sensors/", "uuv/link/rx", "uuv/link/horizon", "sim/clock")
 COPY_PREFIXES = ("sim/truth/",)
 METHODS = ("ins", "terrain", "coop")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _spawn(argv: list[str], log_path: Path, endpoint: str) -> subprocess.Popen:
@@ -113,7 +106,7 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
     endpoint = router_endpoint
     try:
         if endpoint is None:
-            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            endpoint = f"tcp/127.0.0.1:{bus.free_port()}"
             procs.append(_spawn([sys.executable, "-m", "services.router", "--listen", endpoint], logs / "router.log", endpoint))
         nav_ids = [topics.node_id("uuv_nav", m) for m in methods]
         with open(out_path, "wb") as f, bus.open_session(endpoint) as session:

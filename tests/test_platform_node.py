@@ -7,6 +7,8 @@ import signal
 import threading
 import time
 
+import pytest
+
 from coopnav import bus
 from coopnav.config import Scenario, StrictModel
 from coopnav.node import Node, ServiceSpec, install_stop_handlers
@@ -196,11 +198,8 @@ def test_a_pulled_only_subscription_keeps_wire_order_takes_time_from_the_clock_a
         rec.every(0.1, ticks.append)
         rec.start()
         assert len(rec._handlers) == 1  # "**" brings sim/clock: no clock subscription of its own
-        try:
+        with pytest.raises(RuntimeError, match="one \\(pulled\\) subscription"):
             rec.subscribe("uuv/sensors/depth", lambda m: None)
-            raise AssertionError("a second subscription was accepted")
-        except RuntimeError:
-            pass
         time.sleep(0.3)
         for k in range(1, 21):  # 0.4 s of sim time, a clock tick every 0.1 s
             sim.set_time(k * 20_000_000)

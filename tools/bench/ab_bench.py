@@ -16,8 +16,6 @@ temporary git worktree; B is this checkout. `--a-set` / `--b-set` (repeatable) a
 from __future__ import annotations
 
 import argparse
-import json
-import socket
 import statistics
 import subprocess
 import sys
@@ -25,13 +23,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from up_run import ROOT, run_up  # tools/bench/up_run.py
 
 
 @contextmanager
@@ -51,15 +43,7 @@ def checkout(rev: str | None):
 
 def run_once(tree: Path, args, sets: list[str]) -> tuple[float, float]:
     """(real-time factor, CPU s of all processes while the clock ran) of one `coopnav up` in tree."""
-    out = Path(tempfile.mkdtemp(prefix="coopnav-ab-run-"))
-    cmd = [sys.executable, "-m", "coopnav.cli", "up", "--scenario", args.scenario, "--duration", str(args.duration),
-           "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze"]
-    for s in sets:
-        cmd += ["--set", s]
-    r = subprocess.run(cmd, cwd=tree, capture_output=True, text=True)
-    if r.returncode != 0:
-        sys.exit(f"coopnav up failed in {tree}: {r.stderr[-2000:]}")
-    cpu = json.loads((out / "cpu.json").read_text())
+    _, cpu = run_up(args.scenario, args.duration, tree, sets)
     return cpu["real_time_factor"], sum(cpu["cpu_run_s"].values())
 
 

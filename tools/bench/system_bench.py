@@ -15,11 +15,7 @@ Prints both and their ratio (CPU with the bus / CPU without it).
 from __future__ import annotations
 
 import argparse
-import json
-import socket
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -27,11 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools" / "bench"))
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from up_run import run_up  # noqa: E402 - tools/bench/up_run.py
 
 
 def main() -> None:
@@ -39,15 +31,9 @@ def main() -> None:
     ap.add_argument("--scenario", default="paper-high")
     ap.add_argument("--duration", type=float, default=600.0)
     args = ap.parse_args()
-    out = Path(tempfile.mkdtemp(prefix="coopnav-sysbench-"))
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "coopnav.cli", "up", "--scenario", args.scenario, "--duration",
-                        str(args.duration), "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze"],
-                       cwd=ROOT, capture_output=True, text=True)
-    if r.returncode != 0:
-        sys.exit(f"coopnav up failed: {r.stderr[-2000:]}")
+    out, cpu = run_up(args.scenario, args.duration)
     total_wall = time.perf_counter() - t0
-    cpu = json.loads((out / "cpu.json").read_text())
     run_cpu = cpu["cpu_run_s"]
     bus_total = sum(run_cpu.values())
     print(f"coopnav up --scenario {args.scenario} --duration {args.duration:g} (every service its own process):")

@@ -13,21 +13,15 @@ from __future__ import annotations
 import argparse
 import collections
 import os
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from up_run import ROOT, up_argv  # tools/bench/up_run.py
+
 TICKS_PER_S = os.sysconf("SC_CLK_TCK")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def node_of(argv: list[str]) -> str | None:
@@ -70,9 +64,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=300.0)
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp(prefix="coopnav-threads-"))
-    cmd = [sys.executable, "-m", "coopnav.cli", "up", "--scenario", args.scenario, "--duration", str(args.duration),
-           "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze"]
-    run = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    run = subprocess.Popen(up_argv(args.scenario, args.duration, out), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     totals: dict[tuple[str, int, int], tuple[str, float]] = {}
     while run.poll() is None:
         sample(totals)
