@@ -14,6 +14,7 @@ import zenoh
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 ENCODING_PREFIX = "application/protobuf;"
+ZENOH_SET_ENV = "COOPNAV_ZENOH_SET"  # extra zenoh settings for every session (zenoh_overrides)
 
 
 def router_endpoint() -> str:
@@ -32,7 +33,24 @@ def make_config(mode: str = "client", connect: list[str] | None = None, listen: 
     conf.insert_json5("scouting/gossip/enabled", "false" if mode == "client" else "true")
     # A frozen peer is declared gone after ~1 s instead of the 10 s default.
     conf.insert_json5("transport/link/tx/lease", "1000")
+    for path, value in zenoh_overrides(os.environ.get(ZENOH_SET_ENV, "")):
+        try:
+            conf.insert_json5(path, value)
+        except Exception as e:  # zenoh's error names neither the variable nor the item
+            raise ValueError(f"{ZENOH_SET_ENV}: {path}={value}: {e}") from e
     return conf
+
+
+def zenoh_overrides(text: str) -> list[tuple[str, str]]:
+    """"PATH=JSON5;PATH=JSON5" (e.g. transport/unicast/lowlatency=true) -> [(path, value)]: zenoh
+    settings for experiments (tools/bench/ab_bench.py --b-env), applied to every session."""
+    out = []
+    for item in filter(None, (i.strip() for i in text.split(";"))):
+        path, sep, value = item.partition("=")
+        if not sep or not path or not value:
+            raise ValueError(f"{ZENOH_SET_ENV}: {item!r} is not PATH=JSON5 (e.g. transport/link/tx/lease=2000)")
+        out.append((path.strip(), value.strip()))
+    return out
 
 
 def free_port() -> int:

@@ -105,6 +105,21 @@ def plan(scenario: Scenario) -> list[NodePlan]:
 def validate(scenario: Scenario) -> list[NodePlan]:
     """Validate every node's config before anything starts (raises ConfigError)."""
     plans = plan(scenario)
-    for p in plans:
-        build_config(service_spec(p.service).config, scenario, p.node_id)
+    configs = {p.node_id: build_config(service_spec(p.service).config, scenario, p.node_id) for p in plans}
+    _check_guidance_pose_rate(scenario, configs)
     return plans
+
+
+def _check_guidance_pose_rate(scenario: Scenario, configs: dict) -> None:
+    """The navigation the autopilot steers by must publish a pose at least once per control period."""
+    pilot = configs.get("uuv_autopilot")
+    if pilot is None:
+        return
+    nav_id = "uuv_nav-" + pilot.nav_source.split("/")[2]  # uuv/nav/<instance>/pose
+    rate = getattr(configs.get(nav_id), "pose_rate_hz", 0.0)
+    if 0 < rate < 1.0 / pilot.control_period_s:
+        raise ConfigError(
+            f"{scenario.path}: nodes.{nav_id}.config.pose_rate_hz = {rate:g}: uuv_autopilot steers by "
+            f"{pilot.nav_source} every {pilot.control_period_s:g} s; use 0 (every AHRS sample) or >= "
+            f"{1.0 / pilot.control_period_s:g}"
+        )

@@ -53,6 +53,15 @@ def _stop(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
             proc.wait()
 
 
+def replayed_inputs(channels: dict[str, str], methods: list[str]) -> dict[str, str]:
+    """The recorded input channels ({key: type}) some replayed method subscribes to, and the clock:
+    a key nobody takes would never see a subscriber (only coop takes the link's keys)."""
+    from services.uuv_nav.messages import inputs_for  # the service's own table of inputs per method
+
+    used = set().union(*(inputs_for(m) for m in methods)) | {"sim/clock"}
+    return {k: t for k, t in channels.items() if k in used}
+
+
 def _channels(path: str, prefixes: tuple[str, ...]) -> dict[str, str]:
     """{key: type} of the recording's channels whose key starts with one of prefixes."""
     with open(path, "rb") as f:
@@ -130,7 +139,7 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
                 time.sleep(0.05)
             # Declare every input publisher up front and wait until each sees the nav subscribers:
             # samples put before the route exists would be dropped and change the estimates.
-            input_keys = _channels(mcap_path, INPUT_PREFIXES)
+            input_keys = replayed_inputs(_channels(mcap_path, INPUT_PREFIXES), methods)
             clock_type = "coopnav.v1.Clock"
             has_clock = "sim/clock" in input_keys
             input_keys.setdefault("sim/clock", clock_type)
@@ -151,7 +160,7 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
                     with sink.lock:
                         writer.write(rec.key, rec.type_name, rec.data, rec.log_time_ns)
                     continue
-                if not rec.key.startswith(INPUT_PREFIXES):
+                if rec.key not in input_keys:  # not an input, or none of the replayed methods takes it
                     continue
                 if not has_clock and rec.log_time_ns > last_clock:
                     # A recording without sim/clock (e.g. written by a tool): give each sample time a tick.

@@ -141,6 +141,9 @@ class Supervisor:
             # while the clock ran (start-up excluded) and in total
             "cpu_run_s": {n: round(v - at_clock.get(n, 0.0), 2) for n, v in usage.items() if v is not None},
             "cpu_total_s": {n: round(v, 2) for n, v in usage.items() if v is not None},
+            # the whole machine over the same span: time the hypervisor took away (steal) makes runs
+            # on a shared host differ by tens of percent, so compare runs with it in view
+            "host_pct": host_cpu_shares(getattr(self, "_host_at_clock", None), host_cpu_times()),
         }
         (self.out / "cpu.json").write_text(json.dumps(data, indent=1))
 
@@ -232,6 +235,7 @@ class Supervisor:
                     c.plan.node_id: cpu_seconds(c.proc.pid) or 0.0 for c in self.children if c.proc is not None
                 }
                 self._cpu_at_clock["router"] = cpu_seconds(self.router_proc.pid) or 0.0
+                self._host_at_clock = host_cpu_times()
             self.event(child.plan.node_id, "ready", pid=child.proc.pid)
         return self._monitor()
 
@@ -306,6 +310,26 @@ class Supervisor:
                 if self.node is not None:
                     self.event(c.plan.node_id, "stop", exit_code=code or 0)
                 c.proc = None
+
+
+_HOST_FIELDS = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+
+
+def host_cpu_times() -> list[int] | None:
+    """The machine's CPU time so far, in clock ticks, by kind (_HOST_FIELDS; Linux /proc/stat)."""
+    try:
+        return [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
+    except (OSError, ValueError):
+        return None
+
+
+def host_cpu_shares(before: list[int] | None, after: list[int] | None) -> dict[str, float]:
+    """Percent of all the machine's CPU time between two host_cpu_times() by kind ({} if unknown)."""
+    if before is None or after is None:
+        return {}
+    spent = [b - a for a, b in zip(before, after, strict=True)]
+    total = sum(spent) or 1
+    return {k: round(100 * v / total, 1) for k, v in zip(_HOST_FIELDS, spent, strict=True)}
 
 
 def cpu_seconds(pid: int) -> float | None:

@@ -11,6 +11,7 @@ from coopnav.schemas import msgs
 from services.uuv_nav import synthetic
 from services.uuv_nav.config import NavConfig
 from services.uuv_nav.core import NavCore
+from services.uuv_nav.messages import INPUTS, inputs_for
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +94,37 @@ def test_late_and_out_of_order_fixes_applied_at_their_measured_times(survey, cle
     assert len(g.edge_index) == len(g.keys) - 1
     ate_late, _ = ate(survey, out)
     assert ate_late < 1.5 * ate(survey, clean_runs["coop"][1])[0] + 0.02
+
+
+def test_a_pose_rate_thins_the_poses_to_its_grid_and_changes_no_estimate(survey):
+    def poses_and_keyframes(rate_hz):
+        core = NavCore(NavConfig.model_validate({"sensor_profile": "low-cost", "method": "terrain",
+                                                 "pose_rate_hz": rate_hz}))
+        out = feed(core, survey, [])
+        poses = [m for k, m in out if k.endswith("/pose") and "viz" not in k]
+        kfs = [[(kf.index, kf.pose.position.x, kf.pose.position.y) for kf in m.keyframes]
+               for k, m in out if k.endswith("/keyframes")]
+        return poses, kfs
+
+    every, kfs_every = poses_and_keyframes(0.0)
+    thinned, kfs_thinned = poses_and_keyframes(5.0)
+    assert kfs_thinned == kfs_every and kfs_every
+    period = 200_000_000
+    times = [p.header.sample_ns for p in thinned]
+    grid = [next(p for p in every if p.header.sample_ns >= g) for g in range(0, times[-1] + 1, period)
+            if g >= every[0].header.sample_ns - period]  # the first sample at or after each multiple
+    assert times == sorted({p.header.sample_ns for p in grid})
+    assert abs(len(every) - 4 * len(thinned)) <= 4  # 20 Hz -> 5 Hz
+    same = {p.header.sample_ns: p for p in every}
+    assert all(p.pose == same[p.header.sample_ns].pose for p in thinned)  # the same estimate, fewer of them
+
+
+def test_only_coop_subscribes_to_the_acoustic_link():
+    assert inputs_for("coop") == INPUTS
+    for method in ("ins", "terrain"):
+        keys = set(inputs_for(method))
+        assert keys == set(INPUTS) - {"uuv/link/rx", "uuv/link/horizon"}
+        assert {"uuv/sensors/ahrs", "uuv/sensors/mbes"} <= keys
 
 
 def test_methods_other_than_coop_ignore_fixes(survey):

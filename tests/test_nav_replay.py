@@ -76,6 +76,15 @@ def final_keyframes(records):
             for kf in last.keyframes]
 
 
+def test_a_replay_publishes_only_the_inputs_its_methods_take():
+    from coopnav.replay import replayed_inputs
+
+    channels = {k: "t" for k in ("sim/clock", "uuv/sensors/ahrs", "uuv/sensors/mbes", "uuv/link/rx",
+                                 "uuv/link/horizon", "uuv/sensors/unknown")}
+    assert set(replayed_inputs(channels, ["ins"])) == {"sim/clock", "uuv/sensors/ahrs", "uuv/sensors/mbes"}
+    assert set(replayed_inputs(channels, ["terrain", "coop"])) == set(channels) - {"uuv/sensors/unknown"}
+
+
 @pytest.mark.system
 def test_replay_reproduces_the_estimates(recording, tmp_path):
     from coopnav.replay import replay

@@ -24,6 +24,17 @@ def drain(node: Node, until, timeout: float = 5.0) -> None:
         node.poll(timeout=0.05)
 
 
+def wait_matched(node: Node, *templates: str, timeout: float = 10.0) -> None:
+    """Until a subscriber of each key is known to the node's publisher (a fixed sleep is too
+    short on a loaded machine: the first samples would be lost while routes form)."""
+    for template in templates:
+        node.declare(template)
+    publishers = [node._publishers[node.key(t)][0] for t in templates]
+    deadline = time.monotonic() + timeout
+    while not all(p.matching_status.matching for p in publishers) and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
 def test_bad_payloads_are_dropped_counted_and_never_crash(router):
     got, boom = [], []
     with bus.open_session(router) as s1, bus.open_session(router) as s2:
@@ -116,7 +127,8 @@ def test_simulator_samples_advance_time_between_clock_ticks(router):
         nav.every(0.05, lambda now: events.append(("timer", now)))
         nav.subscribe("uuv/sensors/depth", lambda m: events.append(("depth", m.header.stamp_ns)))
         nav.subscribe("uuv/autopilot/status", lambda m: events.append(("status", nav.now_ns)))
-        time.sleep(0.3)
+        wait_matched(sim, "sim/clock", "uuv/sensors/depth")
+        wait_matched(other, "uuv/autopilot/status")
         other.set_time(10_000_000_000)  # a node's stamp is its own clock: never a time source
         other.publish("uuv/autopilot/status", msgs.AutopilotStatus())
         for k in range(1, 11):  # 0.2 s of sim time
@@ -250,3 +262,16 @@ def test_direct_callbacks_keep_their_thread_state_across_samples(router):
     assert len(kept) == 50
     # zenoh may use more than one receive thread: each starts without the attribute once
     assert kept.count(False) <= len(bus._PINNED) and kept.count(True) >= 40
+
+
+def test_zenoh_settings_from_the_environment_apply_to_every_session_and_bad_ones_say_where(monkeypatch):
+    monkeypatch.setenv(bus.ZENOH_SET_ENV, "transport/link/tx/lease=2500; transport/unicast/lowlatency=true")
+    conf = bus.make_config("client", connect=["tcp/127.0.0.1:7447"])
+    assert conf.get_json("transport/link/tx/lease") == "2500"
+    assert conf.get_json("transport/unicast/lowlatency") == "true"
+    monkeypatch.setenv(bus.ZENOH_SET_ENV, "transport/link/tx/lease")
+    with pytest.raises(ValueError, match="COOPNAV_ZENOH_SET: 'transport/link/tx/lease' is not PATH=JSON5"):
+        bus.make_config("client")
+    monkeypatch.setenv(bus.ZENOH_SET_ENV, "transport/no_such_setting=1")
+    with pytest.raises(ValueError, match="COOPNAV_ZENOH_SET: transport/no_such_setting=1"):
+        bus.make_config("client")

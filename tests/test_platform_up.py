@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from coopnav import mcaptools
 from coopnav.recording import iter_records, read_metadata
 from tests.conftest import ROOT, free_port
@@ -75,3 +77,17 @@ def test_unknown_key_and_bad_toml_are_reported(tmp_path):
     r = coopnav("up", "--scenario", str(broken), "--out", str(tmp_path / "o"), "--quiet")
     assert r.returncode == 2 and "not valid TOML" in r.stderr
     assert not Path(tmp_path / "o" / "logs").exists()
+
+
+def test_the_navigation_the_autopilot_steers_by_must_publish_a_pose_every_control_period():
+    from coopnav.config import ConfigError, load_scenario
+    from coopnav.launch import validate
+
+    sc = load_scenario("paper-high")
+    assert sc.nodes["uuv_nav-coop"].config["pose_rate_hz"] == 5.0  # fine while the autopilot takes the INS
+    validate(sc)
+    sc.nodes["uuv_autopilot"].config["nav_source"] = "uuv/nav/coop/pose"
+    with pytest.raises(ConfigError, match=r"nodes.uuv_nav-coop.config.pose_rate_hz = 5: uuv_autopilot steers by"):
+        validate(sc)
+    sc.nodes["uuv_nav-coop"].config["pose_rate_hz"] = 0.0
+    validate(sc)

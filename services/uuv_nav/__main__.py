@@ -14,14 +14,14 @@ from coopnav.node import Node, ServiceSpec, run_service
 
 from .config import NavConfig
 from .core import KEYFRAMES, LOOPS, POSE, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, NavCore
-from .messages import INPUTS
+from .messages import INPUTS, inputs_for
 
 SPEC = ServiceSpec(
     name="uuv_nav",
     side="uuv",
     config=NavConfig,
     publishes=(POSE, KEYFRAMES, LOOPS, USBL, SUBMAPS, VIZ_POSE, VIZ_SUBMAP),
-    subscribes=tuple(INPUTS),
+    subscribes=tuple(INPUTS),  # coop's; the other methods leave out the link (inputs_for)
     description="UUV navigation: INS EKF, MBES submap loop closures, iSAM2 pose graph with USBL factors",
 )
 
@@ -38,7 +38,7 @@ def setup(node: Node) -> NavCore:
 
         return on_msg
 
-    for key, kind in INPUTS.items():
+    for key, kind in inputs_for(node.config.method).items():
         node.subscribe(key, handler(kind))
     for template in SPEC.publishes:  # declared up front so the first estimates find their subscribers
         node.declare(template)

@@ -141,6 +141,10 @@ class NavConfig(StrictModel):
     graph: GraphConfig = Field(default_factory=GraphConfig)
     geometry: UuvGeometry = Field(default_factory=UuvGeometry)
     publish_submap_clouds: bool = True
+    pose_rate_hz: float = Field(
+        0.0, ge=0, description="NavPose on a grid of this rate in sample time (the first AHRS sample at or after "
+        "each multiple of its period); 0 = one per AHRS sample (20 Hz), as the autopilot's source needs"
+    )
     ordered_inputs: Literal["off", "sensors", "all"] = Field(
         "sensors",
         description="merge inputs in time order: sensors (~0.2 s latency; fixes as they come), all (also waits for "

@@ -68,6 +68,8 @@ class NavCore:
         self._next_keyframe_ns = 0
         self._latest_marginal = np.zeros((6, 6))
         self._last_viz_ns = -VIZ_POSE_PERIOD_NS
+        self._pose_period_ns = int(round(1e9 / cfg.pose_rate_hz)) if cfg.pose_rate_hz > 0 else 0
+        self._next_pose_ns = 0  # with no period it stays 0: every sample is due
         self.counters: Counter[str] = Counter()
         self.last_keyframe_ms = 0.0
 
@@ -312,8 +314,15 @@ class NavCore:
 
     def _publish_pose(self, out) -> None:
         e = self.ins.ekf
+        pose_due = e.t_ns >= self._next_pose_ns
+        viz_due = e.t_ns - self._last_viz_ns >= VIZ_POSE_PERIOD_NS
+        if not (pose_due or viz_due):
+            return
         T, cov = self.corrected_pose()
-        out.append((POSE, M.nav_pose(self.method, e.t_ns, T, cov, e.v, e.w, e.bottom_lock)))
-        if e.t_ns - self._last_viz_ns >= VIZ_POSE_PERIOD_NS:
+        if pose_due:
+            if self._pose_period_ns:
+                self._next_pose_ns = (e.t_ns // self._pose_period_ns + 1) * self._pose_period_ns
+            out.append((POSE, M.nav_pose(self.method, e.t_ns, T, cov, e.v, e.w, e.bottom_lock)))
+        if viz_due:
             self._last_viz_ns = e.t_ns
             out.append((VIZ_POSE, M.viz_pose(e.t_ns, T)))

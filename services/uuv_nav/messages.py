@@ -20,6 +20,12 @@ INPUTS = {
     "uuv/link/rx": "link",
     "uuv/link/horizon": "link_horizon",  # deliveries complete up to through_ns (ordered_inputs = "all")
 }
+LINK_INPUTS = ("uuv/link/rx", "uuv/link/horizon")
+
+
+def inputs_for(method: str) -> dict[str, str]:
+    """The INPUTS a method uses: only coop takes USBL fixes (the others would only count them)."""
+    return {k: v for k, v in INPUTS.items() if method == "coop" or k not in LINK_INPUTS}
 
 
 def _rot_to_quat(R) -> tuple[float, float, float, float]:

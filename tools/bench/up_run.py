@@ -4,6 +4,7 @@ paper scenarios), no progress bar, no analysis, a router port and an output fold
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -25,10 +26,13 @@ def up_argv(scenario: str, duration_s: float, out: Path, sets: Sequence[str] = (
     return argv
 
 
-def run_up(scenario: str, duration_s: float, tree: Path = ROOT, sets: Sequence[str] = ()) -> tuple[Path, dict]:
-    """Run it in `tree` (a checkout); (output folder, its cpu.json). Exits with the tail of stderr on failure."""
+def run_up(scenario: str, duration_s: float, tree: Path = ROOT, sets: Sequence[str] = (),
+           env: dict[str, str] | None = None) -> tuple[Path, dict]:
+    """Run it in `tree` (a checkout), with `env` added to the environment; (output folder, its cpu.json).
+    Exits with the tail of stderr on failure."""
     out = Path(tempfile.mkdtemp(prefix="coopnav-bench-"))
-    r = subprocess.run(up_argv(scenario, duration_s, out, sets), cwd=tree, capture_output=True, text=True)
+    r = subprocess.run(up_argv(scenario, duration_s, out, sets), cwd=tree, capture_output=True, text=True,
+                       env={**os.environ, **(env or {})})
     if r.returncode != 0:
         sys.exit(f"coopnav up failed in {tree}: {r.stderr[-2000:]}")
     return out, json.loads((out / "cpu.json").read_text())
