@@ -74,7 +74,7 @@ def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
     assert len(sa["sim/truth/uuv"]) == 10 * DURATION_S and len(sa["uuv/sensors/dvl"]) == 5 * DURATION_S
     assert len(sa["sim/truth/usv"]) == 10 * DURATION_S and len(sa["usv/usbl/fix"]) >= DURATION_S - 3
     assert len(sa["uuv/link/rx"]) >= DURATION_S - 8
-    assert len(sa["uuv/nav/coop/pose"]) >= 4 * DURATION_S and len(sa["uuv/nav/ins/pose"]) >= 18 * DURATION_S  # 5 / 20 Hz
+    assert len(sa["uuv/nav/coop/pose"]) >= 4 * DURATION_S and len(sa["uuv/nav/ins/pose"]) >= 9 * DURATION_S  # 5 / 10 Hz
     # Deterministic by the rule, not by luck: nothing late, no wall-clock fallback (checked first, so a
     # failure says which rule broke before which stream differs).
     for mcap in (a, b):
