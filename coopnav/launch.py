@@ -12,7 +12,7 @@ import json
 import sys
 from dataclasses import dataclass, field
 
-from coopnav import ROOT
+from coopnav import ROOT, topics
 from coopnav.config import ConfigError, NodeLaunch, Scenario, build_config
 
 RECORDER = "recorder"
@@ -115,7 +115,7 @@ def _check_guidance_pose_rate(scenario: Scenario, configs: dict) -> None:
     pilot = configs.get("uuv_autopilot")
     if pilot is None:
         return
-    nav_id = "uuv_nav-" + pilot.nav_source.split("/")[2]  # uuv/nav/<instance>/pose
+    nav_id = topics.node_id("uuv_nav", pilot.nav_source.split("/")[2])  # uuv/nav/<instance>/pose
     rate = getattr(configs.get(nav_id), "pose_rate_hz", 0.0)
     if 0 < rate < 1.0 / pilot.control_period_s:
         raise ConfigError(

@@ -21,6 +21,7 @@ from gtsam.symbol_shorthand import X
 
 from coopnav.acoustic import usbl_fix
 from coopnav.geometry import set_vec
+from coopnav.pacing import CommandGrid
 from coopnav.schemas import msgs
 
 from . import messages as M
@@ -68,8 +69,8 @@ class NavCore:
         self._next_keyframe_ns = 0
         self._latest_marginal = np.zeros((6, 6))
         self._last_viz_ns = -VIZ_POSE_PERIOD_NS
-        self._pose_period_ns = int(round(1e9 / cfg.pose_rate_hz)) if cfg.pose_rate_hz > 0 else 0
-        self._next_pose_ns = 0  # with no period it stays 0: every sample is due
+        # poses on the autopilot's kind of grid: the first sample at or after each multiple (None: every sample)
+        self._pose_grid = CommandGrid(1.0 / cfg.pose_rate_hz) if cfg.pose_rate_hz > 0 else None
         self.counters: Counter[str] = Counter()
         self.last_keyframe_ms = 0.0
 
@@ -314,14 +315,12 @@ class NavCore:
 
     def _publish_pose(self, out) -> None:
         e = self.ins.ekf
-        pose_due = e.t_ns >= self._next_pose_ns
+        pose_due = self._pose_grid is None or self._pose_grid.due(e.t_ns)
         viz_due = e.t_ns - self._last_viz_ns >= VIZ_POSE_PERIOD_NS
         if not (pose_due or viz_due):
             return
         T, cov = self.corrected_pose()
         if pose_due:
-            if self._pose_period_ns:
-                self._next_pose_ns = (e.t_ns // self._pose_period_ns + 1) * self._pose_period_ns
             out.append((POSE, M.nav_pose(self.method, e.t_ns, T, cov, e.v, e.w, e.bottom_lock)))
         if viz_due:
             self._last_viz_ns = e.t_ns
