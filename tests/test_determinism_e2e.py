@@ -7,7 +7,9 @@ that includes the USBL fixes (usv_usbl resolves a ping by data times and stamps 
 with its data-time ready time) and the follower's commands and status, which use a fix
 only from fix_age_s after its ping. On the UUV side it includes the link deliveries and the
 cooperative estimate: coop merges the fixes with its sensor streams by delivery time up to the
-link's published horizon (ordered_inputs = "all").
+link's published horizon (ordered_inputs = "all"). With the `typical` link profile (propagation
+delay, latency, loss) the deliveries depend on the range at each transmission's start, so the
+link runs only as far as the truth is in (services/acoustic_link/horizon.py TruthHorizon).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from coopnav.recording import iter_records
 from coopnav.truth import truth_samples
@@ -29,10 +32,11 @@ KEYS = UUV_KEYS + USV_KEYS
 BURN = "import time\nend = time.time() + 120\nwhile time.time() < end:\n    pass\n"
 
 
-def up(out, port) -> None:
+def up(out, port, link_profile: str) -> None:
     r = subprocess.run(
         [sys.executable, "-m", "coopnav.cli", "up", "--scenario", "paper-high", "--duration", str(DURATION_S),
-         "--quiet", "--no-analyze", "--port", str(port), "--out", str(out)],
+         "--quiet", "--no-analyze", "--port", str(port), "--out", str(out),
+         "--set", f'scenario.link_profile="{link_profile}"'],
         capture_output=True, text=True, timeout=150, cwd=ROOT,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
@@ -61,11 +65,12 @@ def counters(mcap, node) -> dict[str, int]:
     return dict(last.counters)
 
 
-def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
-    up(tmp_path / "quiet", free_port())
+@pytest.mark.parametrize("link_profile", ["ideal", "typical"])
+def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path, link_profile):
+    up(tmp_path / "quiet", free_port(), link_profile)
     burner = subprocess.Popen([sys.executable, "-c", BURN])
     try:
-        up(tmp_path / "loaded", free_port())
+        up(tmp_path / "loaded", free_port(), link_profile)
     finally:
         burner.kill()
         burner.wait()
@@ -73,7 +78,8 @@ def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path):
     sa, sb = streams(a), streams(b)
     assert len(sa["sim/truth/uuv"]) == 10 * DURATION_S and len(sa["uuv/sensors/dvl"]) == 5 * DURATION_S
     assert len(sa["sim/truth/usv"]) == 10 * DURATION_S and len(sa["usv/usbl/fix"]) >= DURATION_S - 3
-    assert len(sa["uuv/link/rx"]) >= DURATION_S - 8
+    delivered = 1.0 if link_profile == "ideal" else 0.7  # typical loses ~10 % of the fixes
+    assert len(sa["uuv/link/rx"]) >= delivered * (DURATION_S - 8)
     assert len(sa["uuv/nav/coop/pose"]) >= 4 * DURATION_S and len(sa["uuv/nav/ins/pose"]) >= 9 * DURATION_S  # 5 / 10 Hz
     # Deterministic by the rule, not by luck: nothing late, no wall-clock fallback (checked first, so a
     # failure says which rule broke before which stream differs).

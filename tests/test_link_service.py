@@ -121,6 +121,45 @@ def test_acoustic_link_process_delivers_on_sim_time(router, tmp_path):
         assert time.monotonic() - start < 2.0
 
 
+def series(vehicle, samples):
+    """A ground-truth series of (t_ns, north, east, down) samples."""
+    m = msgs.GroundTruthSeries(vehicle=vehicle, sample_ns=[t for t, *_ in samples])
+    for _, n, e, d in samples:
+        m.position_m.extend([n, e, d])
+        m.orientation_wxyz.extend([1.0, 0.0, 0.0, 0.0])
+        m.velocity_map_mps.extend([0.0] * 3)
+    return m
+
+
+def test_a_transmission_waits_for_the_truth_at_its_tx_time_when_the_clock_comes_first(router, tmp_path):
+    """The simulator's burst at a tick carries the clock before the truth series ending there, and the
+    sender's status may already cover a packet stamped between the ticks: its range must still come
+    from the truth at its tx time (run to run, whichever came first), not from the previous series."""
+    T = S // 10
+    with link_process(router, tmp_path, ("link/transmissions",)) as (session, got, proc):
+        for t in (10 * T, 11 * T):  # truth flowing at 0.1 s, UUV 200 m from the USV
+            put(session, "sim/truth/usv", series("usv", [(t, 0.0, 0.0, 0.0)]), t)
+            put(session, "sim/truth/uuv", series("uuv", [(t, 120.0, 0.0, 160.0)]), t)
+            put(session, "sim/clock", msgs.Clock(sim_time_ns=t), t)
+        pkt = msgs.AcousticPacket(seq=3, source="usv", kind="usbl_fix", payload=bytes(30), tx_ns=int(11.5 * T))
+        put(session, "usv/link/tx", pkt, int(11.5 * T))
+        put(session, "sim/clock", msgs.Clock(sim_time_ns=12 * T), 12 * T)
+        put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=12 * T), 12 * T)
+        time.sleep(0.5)
+        assert got.empty(), "transmitted before the truth at its tx time was in"
+        # the series ending at 1.2 s: at 1.12 s (the sample at or before tx) the UUV is 250 m away
+        put(session, "sim/truth/usv", series("usv", [(int(11.2 * T), 0.0, 0.0, 0.0), (12 * T, 0.0, 0.0, 0.0)]), 12 * T)
+        put(session, "sim/truth/uuv", series("uuv", [(int(11.2 * T), 150.0, 0.0, 200.0), (12 * T, 0.0, 0.0, 10.0)]),
+            12 * T)
+        key, data = got.get(timeout=5)
+        rec = schemas.decode("coopnav.v1.LinkTransmission", data)
+        assert rec.seq == 3 and rec.tx_ns == int(11.5 * T) and rec.fate == "delivered"
+        assert rec.range_m == pytest.approx(250.0)
+        assert rec.rx_ns == int(11.5 * T) + round((250.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5) == 0
+
+
 def test_usbl_fix_reaches_the_uuv_through_the_link(router, tmp_path):
     """usv_usbl + acoustic_link (ideal): a USBL measurement becomes a fix on usv/usbl/fix and,
     packed in 30 bytes, on uuv/link/rx.

@@ -5,7 +5,8 @@ link model (core.py, params.py) or a scripted fake (fake.py), all on sim time;
 publishes every transmission's fate on link/transmissions. A sim-side service:
 it reads ground truth (sim/truth/uuv, sim/truth/usv) for the vehicles' range. The model
 runs only as far as every sender's packets are in (horizon.py: the senders' NodeStatus),
-so each transmission starts at its own tx_ns whatever the machine load.
+so each transmission starts at its own tx_ns whatever the machine load, and only as far as
+both vehicles' truth is in, so its range is the truth's at that tx_ns (horizon.TruthHorizon).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from coopnav.truth import truth_samples
 from services.acoustic_link.config import AcousticLinkConfig
 from services.acoustic_link.core import Delivery, LinkCore, Packet, Record
 from services.acoustic_link.fake import FakeLink
-from services.acoustic_link.horizon import SenderHorizon
+from services.acoustic_link.horizon import SenderHorizon, TruthHorizon
 
 TX_KEYS = {"usv/link/tx": "usv_to_uuv", "uuv/link/tx": "uuv_to_usv"}
 DIRECTION_ORDER = {"usv_to_uuv": 0, "uuv_to_usv": 1}  # equal tx times: a fixed order
@@ -52,6 +53,7 @@ class LinkService:
         self.positions: dict[str, deque[tuple[int, np.ndarray]]] = {}  # vehicle -> (stamp, position)
         self.senders = tuple(topics.lookup(key).publisher for key in TX_KEYS)  # node ids
         self.horizon = SenderHorizon(self.senders)
+        self.truth_horizon = TruthHorizon(tuple(TRUTH_KEYS.values()))
         self.pending: list = []  # packets not yet inside the horizon: ((tx_ns, direction, arrival), direction, Packet)
         self._arrivals = itertools.count()
         self.horizon_published_ns = -HORIZON_PERIOD_NS
@@ -92,6 +94,9 @@ class LinkService:
             history.append((t_ns, p))
         while history and history[0][0] < history[-1][0] - TRUTH_HISTORY_NS:
             history.popleft()
+        if history:
+            self.truth_horizon.observe(vehicle, history[-1][0])
+            self.flush(self.node.now_ns)  # the model may have been waiting for this series
 
     def on_tx(self, direction: str, msg) -> None:
         now = self.node.now_ns
@@ -112,8 +117,11 @@ class LinkService:
         self.flush(self.node.now_ns)
 
     def flush(self, now_ns: int) -> None:
-        """Hand the model every packet up to the senders' horizon, in tx order, and run it there."""
+        """Hand the model every packet up to the senders' (and the truth's) horizon, in tx order, and run it there."""
         limit = self.horizon.limit(now_ns)
+        truth_limit = self.truth_horizon.limit(now_ns)
+        if truth_limit is not None:
+            limit = min(limit, truth_limit)
         while self.pending and self.pending[0][0][0] <= limit:
             _, direction, packet = heapq.heappop(self.pending)
             self.link.submit(direction, packet)

@@ -40,3 +40,41 @@ class SenderHorizon:
                 continue
             limit = min(limit, p)
         return limit
+
+
+class TruthHorizon:
+    """How far ground truth is in: the model needs the range at each transmission's start.
+
+    The simulator's burst at tick T carries sim/clock(T) before the truth series ending at T,
+    and a sender's status can let the model start a packet stamped between T - period and T
+    on that clock tick. Its range would then come from the truth at T - period or from the
+    series for T, whichever had been handled: a race (runs of one seed differed by a few µs
+    in their delivery times). So while truth flows, the model runs only up to the newest
+    truth sample of both vehicles, and runs again when the series arrives.
+
+    Truth that stops (a test driver that publishes it once, a simulator gone) is not waited
+    for: once `now` is more than one series period (the last gap between series ends) past
+    the newest truth, or before two series have come, the limit is None (no limit).
+    """
+
+    def __init__(self, vehicles: tuple[str, ...]):
+        self.vehicles = tuple(vehicles)
+        self.newest: dict[str, int] = {}  # vehicle -> its newest truth sample time
+        self.period: dict[str, int] = {}  # vehicle -> gap between its last two series ends
+
+    def observe(self, vehicle: str, newest_ns: int) -> None:
+        """A truth series for `vehicle` has been handled; its newest sample is at newest_ns."""
+        last = self.newest.get(vehicle)
+        if last is not None and newest_ns > last:
+            self.period[vehicle] = newest_ns - last
+        if last is None or newest_ns > last:
+            self.newest[vehicle] = newest_ns
+
+    def limit(self, now_ns: int) -> int | None:
+        """The sim time the model may run to, as far as truth goes (None: truth does not bound it)."""
+        if any(v not in self.period for v in self.vehicles):
+            return None
+        through = min(self.newest[v] for v in self.vehicles)
+        if now_ns - through > max(self.period[v] for v in self.vehicles):
+            return None  # stopped flowing: run on with the newest truth there is
+        return through
