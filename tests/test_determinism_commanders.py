@@ -3,6 +3,9 @@
 import math
 import random
 
+import pytest
+
+from coopnav import uuv_status
 from services.usv_follower.config import FollowerConfig
 from services.usv_follower.core import FollowerCore
 from services.usv_follower.stepper import FollowerStepper
@@ -62,6 +65,33 @@ def test_autopilot_commands_do_not_depend_on_dvl_interleaving():
         assert autopilot_commands(interleave(poses, dvl, random.Random(seed))) == reference
     _, other_dvl = uuv_streams(altitude_offset=3.0)
     assert autopilot_commands(interleave(poses, other_dvl, None)) != reference  # the DVL does matter
+
+
+def test_the_acoustic_status_comes_from_the_control_step_at_each_multiple_of_its_period():
+    """The uuv_status packet describes the pose of the first control step at or after each 10 s, with
+    the DVL altitude the stepper released for that step, however the DVL interleaves."""
+    poses, dvl = uuv_streams(seconds=25.0)
+
+    def statuses(events):
+        core, _ = started_core()
+        stepper = ControlStepper(core)
+        out = []
+        for kind, t, payload in events:
+            out += stepper.on_pose(t, payload) if kind == "pose" else stepper.on_dvl(t, *payload)
+        return [(c.sample_ns, c.next_sample_ns, uuv_status.unpack(c.status)) for c in out if c.status]
+
+    reference = statuses(interleave(poses, dvl, None))
+    assert [t for t, _, _ in reference] == [10_000 * MS, 20_000 * MS]
+    for t, next_t, s in reference:
+        assert next_t == t + 100 * MS and s.time_ms == t // MS
+        assert s.north_m == pytest.approx(t / 1e9, abs=0.01) and s.depth_m == pytest.approx(20.0)
+        assert s.altitude_m is not None and s.flags & uuv_status.FLAG_BOTTOM_LOCK
+    assert statuses(interleave(poses, dvl, None, b_lag_ns=700 * MS)) == reference
+    for seed in range(3):
+        assert statuses(interleave(poses, dvl, random.Random(seed))) == reference
+    _, other_dvl = uuv_streams(seconds=25.0, altitude_offset=3.0)
+    other = statuses(interleave(poses, other_dvl, None))
+    assert [s.altitude_m - 3.0 for _, _, s in other] == pytest.approx([s.altitude_m for _, _, s in reference], abs=0.02)
 
 
 def test_applying_dvl_on_arrival_would_depend_on_interleaving():

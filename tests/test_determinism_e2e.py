@@ -7,7 +7,8 @@ that includes the USBL fixes (usv_usbl resolves a ping by data times and stamps 
 with its data-time ready time) and the follower's commands and status, which use a fix
 only from fix_age_s after its ping. On the UUV side it includes the link deliveries and the
 cooperative estimate: coop merges the fixes with its sensor streams by delivery time up to the
-link's published horizon (ordered_inputs = "all"). With the `typical` link profile (propagation
+link's published horizon (ordered_inputs = "all"), and the autopilot's acoustic status packets
+(made in its control steps, services/uuv_autopilot/stepper.py) and their deliveries to the USV. With the `typical` link profile (propagation
 delay, latency, loss) the deliveries depend on the range at each transmission's start, so the
 link runs only as far as the truth is in (services/acoustic_link/horizon.py TruthHorizon).
 """
@@ -25,9 +26,9 @@ from coopnav.truth import truth_samples
 from tests.conftest import ROOT, free_port
 
 DURATION_S = 45  # the mission starts at ~3 s: a dive and ~40 m of the first transit leg
-UUV_KEYS = ("sim/truth/uuv", "uuv/sensors/dvl", "uuv/nav/ins/pose", "uuv/link/rx", "uuv/nav/coop/pose")
+UUV_KEYS = ("sim/truth/uuv", "uuv/sensors/dvl", "uuv/nav/ins/pose", "uuv/link/rx", "uuv/nav/coop/pose", "uuv/link/tx")
 NAV_POSES = ("uuv/nav/ins/pose", "uuv/nav/coop/pose")
-USV_KEYS = ("sim/truth/usv", "usv/sensors/usbl", "usv/usbl/fix", "usv/link/tx", "usv/follower/status")
+USV_KEYS = ("sim/truth/usv", "usv/sensors/usbl", "usv/usbl/fix", "usv/link/tx", "usv/follower/status", "usv/link/rx")
 KEYS = UUV_KEYS + USV_KEYS
 BURN = "import time\nend = time.time() + 120\nwhile time.time() < end:\n    pass\n"
 
@@ -80,6 +81,7 @@ def test_two_runs_are_bit_identical_even_under_cpu_load(tmp_path, link_profile):
     assert len(sa["sim/truth/usv"]) == 10 * DURATION_S and len(sa["usv/usbl/fix"]) >= DURATION_S - 3
     delivered = 1.0 if link_profile == "ideal" else 0.7  # typical loses ~10 % of the fixes
     assert len(sa["uuv/link/rx"]) >= delivered * (DURATION_S - 8)
+    assert len(sa["uuv/link/tx"]) >= DURATION_S // 10  # the autopilot's uuv_status, every 10 s of control steps
     assert len(sa["uuv/nav/coop/pose"]) >= 4 * DURATION_S and len(sa["uuv/nav/ins/pose"]) >= 9 * DURATION_S  # 5 / 10 Hz
     # Deterministic by the rule, not by luck: nothing late, no wall-clock fallback (checked first, so a
     # failure says which rule broke before which stream differs).

@@ -59,6 +59,19 @@ def setup(node: Node) -> None:
             cmd = msgs.ThrusterCommand(setpoints=c.setpoints, next_sample_ns=c.next_sample_ns)
             node.publish("uuv/cmd/thrusters", cmd, sample_ns=c.sample_ns)
             send(c.events)
+            if c.status:
+                acoustic(c)
+
+    def acoustic(c) -> None:
+        """Hand the step's uuv_status to the link at the next command's sample time: a data time (the
+        same every run) that no progress this node has reported can be past yet (the simulator waits
+        for this step's command before it steps beyond it, when the actuation delay is one control
+        period); the link starts a packet at its tx_ns once that progress is reported."""
+        tx_seq[0] += 1
+        tx_ns = max(c.next_sample_ns, node.now_ns)
+        pkt = msgs.AcousticPacket(seq=tx_seq[0], source="uuv", kind="uuv_status", payload=c.status, tx_ns=tx_ns)
+        pkt.header.stamp_ns = tx_ns  # not the node clock at publish, which varies with arrival order
+        node.publish("uuv/link/tx", pkt)
 
     def on_nav(m) -> None:
         publish(stepper.on_pose(m.header.sample_ns or m.header.stamp_ns, nav_state(m)))
@@ -69,12 +82,6 @@ def setup(node: Node) -> None:
     def status(now_ns: int) -> None:
         node.publish("uuv/autopilot/status", msgs.AutopilotStatus(**core.status()))
 
-    def acoustic(now_ns: int) -> None:
-        tx_seq[0] += 1
-        payload = core.acoustic_status(now_ns / 1e9)
-        node.publish("uuv/link/tx", msgs.AcousticPacket(seq=tx_seq[0], source="uuv", kind="uuv_status",
-                                                        payload=payload, tx_ns=now_ns))  # fmt: skip
-
     node.subscribe(cfg.nav_source, on_nav)
     node.subscribe("uuv/sensors/dvl", on_dvl)
     node.subscribe("uuv/mavlink/in/*", on_frame)
@@ -82,7 +89,6 @@ def setup(node: Node) -> None:
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(core.heartbeat_frames(now_ns / 1e9)))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(core.telemetry_frames()))
     node.every(cfg.status_period_s, status)
-    node.every(cfg.acoustic_status_period_s, acoustic)
 
 
 if __name__ == "__main__":

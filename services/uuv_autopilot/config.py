@@ -53,7 +53,7 @@ class AutopilotConfig(StrictModel):
     telemetry_period_s: float = Field(0.25, gt=0, description="ATTITUDE / LOCAL / GLOBAL_POSITION")
     heartbeat_period_s: float = Field(1.0, gt=0, description="HEARTBEAT, SYS_STATUS, MISSION_CURRENT")
     status_period_s: float = Field(1.0, gt=0, description="uuv/autopilot/status")
-    acoustic_status_period_s: float = Field(10.0, gt=0, description="uuv_status packet on uuv/link/tx")
+    acoustic_status_period_s: float = Field(10.0, gt=0, description="uuv_status packet on uuv/link/tx: from the first control step at or after each multiple")
 
     @field_validator("nav_source")
     @classmethod

@@ -7,6 +7,12 @@ latest stamped <= it once a DVL sample at least as late has arrived; it is stamp
 that sample time (ThrusterCommand.header.sample_ns) plus the promise of the next command's
 sample time (next_sample_ns). The simulator applies it by its actuation rule
 (services/sim/actuation.py), so the UUV's trajectory does not depend on machine load.
+
+The acoustic status packet (coopnav.uuv_status) comes out of the same control steps: the first
+at or after each multiple of acoustic_status_period_s (from the first period on) carries it,
+made from that step's state.
+A sim-time timer would have described whichever pose had arrived when the clock passed the
+multiple (two runs of one seed sent different positions).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ class Command:
     next_sample_ns: int  # the next command's sample time is >= this
     setpoints: list[float]
     events: bytes  # MAVLink frames (MISSION_ITEM_REACHED, ...) from this control step
+    status: bytes = b""  # the uuv_status packet from this control step, if one is due
 
 
 class ControlStepper:
@@ -34,6 +41,10 @@ class ControlStepper:
         self.core = core
         self.inputs = OrderedInputs(("dvl",), idle_s=DVL_IDLE_S, causal=causal)
         self.grid = CommandGrid(period_s or core.cfg.control_period_s)
+        self.status_grid = CommandGrid(core.cfg.acoustic_status_period_s)
+        # The first one period in, as a timer would: before the simulator arms the commands
+        # (sim.command_arm_s) it does not wait for them, and the tx time would follow the load.
+        self.status_grid.next_due_ns = self.status_grid.period_ns
         self._dvl: tuple[bool, float] | None = None  # latest released (bottom_lock, altitude_m)
 
     def on_pose(self, t_ns: int, nav: NavState) -> list[Command]:
@@ -54,5 +65,6 @@ class ControlStepper:
                 core.on_dvl(self._dvl[0], self._dvl[1], core.nav.roll, core.nav.pitch)
             if self.grid.due(r.t_ns):
                 setpoints, events = core.control(r.t_ns / 1e9)
-                out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), events))
+                status = core.acoustic_status(r.t_ns / 1e9) if self.status_grid.due(r.t_ns) else b""
+                out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), events, status))
         return out
