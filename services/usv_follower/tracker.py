@@ -21,6 +21,7 @@ class UuvTrack:
         self.window_s = window_s
         self.fixes: deque[Fix] = deque()
         self.rejected = 0
+        self._velocity: tuple[float, float] | None = None  # of the fixes now held (they change at the fix rate)
 
     def add(self, fix: Fix) -> bool:
         if not all(math.isfinite(v) for v in (fix.t_s, fix.north, fix.east, fix.depth, fix.slant_range_m)):
@@ -32,6 +33,7 @@ class UuvTrack:
         self.fixes.append(fix)
         while self.fixes and fix.t_s - self.fixes[0].t_s > self.window_s:
             self.fixes.popleft()
+        self._velocity = None
         return True
 
     @property
@@ -42,7 +44,13 @@ class UuvTrack:
         return math.inf if not self.fixes else now_s - self.fixes[-1].t_s
 
     def velocity(self) -> tuple[float, float]:
-        """Least-squares horizontal velocity over the window (m/s, map); zero with < 3 fixes."""
+        """Least-squares horizontal velocity over the window (m/s, map); zero with < 3 fixes.
+        Asked every control step (10 Hz), computed once per new fix (1 Hz)."""
+        if self._velocity is None:
+            self._velocity = self._fit_velocity()
+        return self._velocity
+
+    def _fit_velocity(self) -> tuple[float, float]:
         if len(self.fixes) < 3:
             return 0.0, 0.0
         t0 = self.fixes[0].t_s
