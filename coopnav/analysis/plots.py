@@ -107,7 +107,9 @@ def top_view(run: RunData, path: Path) -> None:
                     [e.position.x for e in used],
                     ".",
                     color="white",
-                    ms=1.5,
+                    mec="0.25",  # a dark rim: visible in the legend's white box too
+                    mew=0.3,
+                    ms=2.5,
                     alpha=0.7,
                     zorder=1.5,
                     label="USBL fixes used",
