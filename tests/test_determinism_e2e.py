@@ -29,7 +29,9 @@ DURATION_S = 45  # the mission starts at ~3 s: a dive and ~40 m of the first tra
 UUV_KEYS = ("sim/truth/uuv", "uuv/sensors/dvl", "uuv/nav/ins/pose", "uuv/link/rx", "uuv/nav/coop/pose", "uuv/link/tx")
 NAV_POSES = ("uuv/nav/ins/pose", "uuv/nav/coop/pose")
 USV_KEYS = ("sim/truth/usv", "usv/sensors/usbl", "usv/usbl/fix", "usv/link/tx", "usv/follower/status", "usv/link/rx")
-KEYS = UUV_KEYS + USV_KEYS
+LINK_KEYS = ("link/transmissions",)  # every packet's fate, range, delays (stamp: when the model got there)
+KEYS = UUV_KEYS + USV_KEYS + LINK_KEYS
+STAMP_FREE = NAV_POSES + LINK_KEYS
 BURN = "import time\nend = time.time() + 120\nwhile time.time() < end:\n    pass\n"
 
 
@@ -44,11 +46,12 @@ def up(out, port, link_profile: str) -> None:
 
 
 def streams(mcap) -> dict[str, list[bytes]]:
-    """Decoded messages per key; the stamp (publish time) of NavPose is the node clock: dropped."""
+    """Decoded messages per key; the stamp (publish time) of NavPose and of the link's records is
+    the node clock: dropped."""
     out: dict[str, list[bytes]] = {k: [] for k in KEYS}
     for r in iter_records(str(mcap), set(KEYS)):
         m = r.decode()
-        if r.key in NAV_POSES:
+        if r.key in STAMP_FREE:
             m.header.stamp_ns = 0
         out[r.key].append(m.SerializeToString(deterministic=True))
     return out
