@@ -15,6 +15,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from coopnav import DEPLOY_DIR
 
+RECORDER = "recorder"  # the recorder's node id: started first, stopped last
+STOP_TIMEOUT_S = 5.0
+RECORDER_STOP_TIMEOUT_S = 30.0
+
 
 class ConfigError(Exception):
     """A configuration problem, rendered as one readable line."""
@@ -54,7 +58,15 @@ class NodeLaunch(StrictModel):
     # autopilot does not steer by, the MAVLink gateway): at --speed max the simulator's command
     # round trip then gets the cores first, and the lock-step still bounds how far they lag.
     cpu_class: Literal["normal", "background"] = "normal"
+    # SIGTERM to SIGKILL (systemd TimeoutStopSec). Unset: 5 s, and 30 s for the recorder, which
+    # writes the end of its file on the way out (a killed recorder leaves an unfinished MCAP).
+    stop_timeout_s: float | None = Field(None, gt=0)
     config: dict[str, Any] = Field(default_factory=dict)
+
+    def stop_timeout(self, node_id: str) -> float:
+        if self.stop_timeout_s is not None:
+            return self.stop_timeout_s
+        return RECORDER_STOP_TIMEOUT_S if node_id == RECORDER else STOP_TIMEOUT_S
 
 
 class Scenario(StrictModel):

@@ -13,9 +13,8 @@ import sys
 from dataclasses import dataclass, field
 
 from coopnav import ROOT, topics
-from coopnav.config import ConfigError, NodeLaunch, Scenario, build_config
+from coopnav.config import RECORDER, ConfigError, NodeLaunch, Scenario, build_config
 
-RECORDER = "recorder"
 CLOCK_SOURCE = "sim"
 
 

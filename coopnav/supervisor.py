@@ -23,8 +23,10 @@ from pathlib import Path
 import zenoh
 from pydantic import ValidationError
 
-from coopnav import ROOT, bus, schemas, tomlw
+from coopnav import ROOT, bus, mcaptools, schemas, tomlw
 from coopnav.config import (
+    RECORDER,
+    STOP_TIMEOUT_S,
     ConfigError,
     Scenario,
     StrictModel,
@@ -75,6 +77,7 @@ class Supervisor:
         self.port = port
         self.router = f"tcp/127.0.0.1:{port}"
         self.quiet = quiet
+        self.recorder_exit: int | None = None  # its exit code once stopped (None: not run / not stopped here)
         self.ready_timeout_s = ready_timeout_s
         self.stop = threading.Event()
         self.alive: set[str] = set()
@@ -116,7 +119,7 @@ class Supervisor:
         self.event(child.plan.node_id, "start", pid=child.proc.pid)
 
     @staticmethod
-    def _terminate(proc: subprocess.Popen | None, grace_s: float = 5.0) -> int | None:
+    def _terminate(proc: subprocess.Popen | None, grace_s: float = STOP_TIMEOUT_S) -> int | None:
         if proc is None or proc.poll() is not None:
             return None if proc is None else proc.returncode
         proc.send_signal(signal.SIGTERM)
@@ -202,7 +205,40 @@ class Supervisor:
         return plans
 
     def run(self, on_before_clock=None) -> bool:
-        """Returns True when the scenario completed."""
+        """Returns True when the scenario completed. Raises RunFailed if the recording was left
+        unfinished (after recovering what it holds), even when the scenario completed."""
+        try:
+            completed = self._run(on_before_clock)
+        finally:
+            problem = self._finish_recording()
+        if problem:
+            raise RunFailed(problem)
+        return completed
+
+    def _finish_recording(self) -> str:
+        """"" if the recorder finished run.mcap; otherwise recover its complete records into run.mcap
+        (the unfinished file kept as run.mcap.partial) and say so in one line."""
+        code = self.recorder_exit
+        mcap = self.out / "run.mcap"
+        if code in (None, 0) or not mcap.exists():
+            return ""
+        try:
+            complete = mcaptools.info(mcap).complete
+        except mcaptools.NotMcap:
+            complete = False
+        if complete:
+            log.warning("recorder exited with code %s after finishing %s", code, mcap)
+            return ""
+        partial = mcap.with_name(mcap.name + ".partial")
+        mcap.replace(partial)
+        try:
+            n = mcaptools.recover(partial, mcap)
+        except Exception as e:  # nothing readable at all: leave the partial file for `coopnav mcap recover`
+            return f"recorder exited with code {code} before finishing {mcap}; recovery failed ({e}): see {partial}"
+        return (f"recorder exited with code {code} before finishing {mcap}: {n} messages recovered into it "
+                f"(the unfinished file is {partial.name}; see logs/recorder.log)")
+
+    def _run(self, on_before_clock=None) -> bool:
         self.prepare()
         self._start_router()
         try:
@@ -304,9 +340,15 @@ class Supervisor:
 
     def _stop_all(self) -> None:
         self._write_cpu_usage()
-        for c in reversed(self.children):
+        for c in reversed(self.children):  # the recorder last
             if c.proc is not None:
-                code = self._terminate(c.proc)
+                if c.plan.launch.cpu_class == "background":
+                    # Stopping: the recorder must write its file's end even on a machine busy with
+                    # other work, which SCHED_IDLE would leave it no CPU for.
+                    set_normal(c.proc.pid)
+                code = self._terminate(c.proc, c.plan.launch.stop_timeout(c.plan.node_id))
+                if c.plan.node_id == RECORDER:
+                    self.recorder_exit = code
                 if self.node is not None:
                     self.event(c.plan.node_id, "stop", exit_code=code or 0)
                 c.proc = None
@@ -429,6 +471,22 @@ def set_background(pid: int, log: logging.Logger) -> bool:
         log.warning("could not make pid %d background: %s", pid, e)
         return False
     return True
+
+
+def set_normal(pid: int) -> None:
+    """Every thread of a background child back to SCHED_OTHER (best effort: leaving SCHED_IDLE needs
+    CAP_SYS_NICE or a permissive RLIMIT_NICE; without it the child stays background)."""
+    if not hasattr(os, "SCHED_IDLE"):
+        return
+    try:
+        tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+    except OSError:
+        tids = [pid]
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError as e:
+            log.debug("pid %d thread %d stays background: %s", pid, tid, e)
 
 
 def start_mission(session, scenario: Scenario) -> None:

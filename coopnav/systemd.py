@@ -102,6 +102,7 @@ def node_dropin(p) -> str:
         "[Service]",
         f"Restart={restart}",
         f"RestartSec={int(p.launch.restart_sec * 1000)}ms",
+        f"TimeoutStopSec={int(p.launch.stop_timeout(p.node_id) * 1000)}ms",
         *(["CPUSchedulingPolicy=idle"] if p.launch.cpu_class == "background" else []),
         "",
     ]

@@ -86,6 +86,8 @@ def test_background_nodes_get_the_idle_cpu_class_under_systemd_and_under_up(tmp_
     for p in plan(sc):
         dropin = (tmp_path / f"coopnav@{p.node_id}.service.d" / "10-scenario.conf").read_text()
         assert ("CPUSchedulingPolicy=idle" in dropin) == (p.node_id in background), p.node_id
+        stop_ms = 30_000 if p.node_id == "recorder" else 5_000  # the recorder writes its file's end
+        assert f"TimeoutStopSec={stop_ms}ms" in dropin, p.node_id
     code = (
         "import os, threading, time; time.sleep(0.5); out = []; "
         "t = threading.Thread(target=lambda: out.append(os.sched_getscheduler(0))); t.start(); t.join(); "
@@ -97,3 +99,30 @@ def test_background_nodes_get_the_idle_cpu_class_under_systemd_and_under_up(tmp_
     assert time.monotonic() - t0 < 0.4  # before the child's thread exists
     main_policy, thread_policy = map(int, child.communicate(timeout=10)[0].split())
     assert main_policy == thread_policy == os.SCHED_IDLE
+
+
+def test_a_background_child_is_put_back_in_the_normal_class_to_stop(tmp_path):
+    """At the stop every thread of a background child leaves SCHED_IDLE (so the recorder gets the CPU
+    to write its file's end), where the OS lets us: as root, or with a permissive RLIMIT_NICE."""
+    import logging
+    import resource
+
+    from coopnav.supervisor import set_background, set_normal
+
+    code = (
+        "import os, sys, threading, time; ev = threading.Event(); "
+        "t = threading.Thread(target=ev.wait, daemon=True); t.start(); print(t.native_id, flush=True); "
+        "sys.stdin.readline()"
+    )
+    child = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert set_background(child.pid, logging.getLogger("test"))
+        tid = int(child.stdout.readline())
+        assert os.sched_getscheduler(tid) == os.SCHED_IDLE
+        set_normal(child.pid)  # never raises
+        allowed = os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_NICE)[0] >= 20
+        expected = os.SCHED_OTHER if allowed else os.SCHED_IDLE
+        assert os.sched_getscheduler(child.pid) == os.sched_getscheduler(tid) == expected
+    finally:
+        child.stdin.close()
+        child.wait(timeout=10)

@@ -55,6 +55,30 @@ def test_crashed_node_is_restarted_and_the_event_recorded(tmp_path):
     assert ("sim", "restart", 0) in events
 
 
+def test_a_recorder_killed_before_it_finished_fails_the_run_and_its_records_are_recovered(tmp_path):
+    """A recorder that does not stop on SIGTERM is killed after its stop timeout: `coopnav up` says so
+    in one line and exits 1, run.mcap holds what it had flushed (finished, readable), and the
+    unfinished file is kept beside it."""
+    out = tmp_path / "run"
+    scenario = tmp_path / "stubborn.toml"
+    scenario.write_text(SCENARIO.read_text().replace(
+        "[nodes.recorder]\n",
+        f'[nodes.recorder]\nservice = "tests.support.stubborn_recorder"\nstop_timeout_s = 1.0\n'
+        f'[nodes.recorder.config]\npath = "{out / "run.mcap"}"\n',
+    ))
+    r = coopnav("up", "--scenario", str(scenario), "--out", str(out), "--port", str(free_port()), "--quiet",
+                "--no-analyze", "--duration", "6")
+    assert r.returncode == 1, r.stderr + r.stdout
+    line = r.stderr.strip().splitlines()[-1]
+    assert "recorder exited with code -9 before finishing" in line and "messages recovered" in line, r.stderr
+    assert (out / "run.mcap.partial").exists()
+    info = mcaptools.info(out / "run.mcap")
+    assert info.complete
+    clock = info.channels["sim/clock"][1]
+    assert clock >= 4 * 50  # flushed every 1 s of sim time: at most the last second is lost
+    assert clock == sum(1 for _ in iter_records(str(out / "run.mcap"), {"sim/clock"}))
+
+
 def test_invalid_scenario_exits_nonzero_with_one_line_and_starts_nothing(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(SCENARIO.read_text().replace("[nodes.recorder]", "[nodes.recorder]\n[nodes.recorder.config]\nflush_every = -4"))

@@ -1,0 +1,20 @@
+"""The real recorder, except that it ignores SIGTERM once set up: it never writes its file's end,
+like a recorder stuck at shutdown, so the launcher has to kill it (tests/test_platform_up.py)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+from coopnav.node import Node, run_service
+from services.recorder.__main__ import SPEC
+from services.recorder.__main__ import setup as recorder_setup
+
+
+def setup(node: Node) -> None:
+    recorder_setup(node)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+if __name__ == "__main__":
+    sys.exit(run_service(SPEC, setup))
