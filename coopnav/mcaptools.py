@@ -38,6 +38,20 @@ def _check_magic(path: Path) -> None:
             raise NotMcap(f"{path}: not an MCAP file (bad magic)")
 
 
+def finished(path: Path) -> bool:
+    """Whether the file ends with the closing magic a writer's finish() writes last (O(1); `info`
+    reads every record)."""
+    path = Path(path)
+    with open(path, "rb") as f:
+        if f.read(len(MAGIC)) != MAGIC:
+            return False
+        f.seek(0, 2)
+        if f.tell() < 2 * len(MAGIC):
+            return False
+        f.seek(-len(MAGIC), 2)
+        return f.read() == MAGIC
+
+
 def scan(path: Path):
     """Yield (schema, channel, message | metadata) records until the data ends or breaks."""
     _check_magic(path)

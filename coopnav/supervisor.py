@@ -220,22 +220,19 @@ class Supervisor:
         (the unfinished file kept as run.mcap.partial) and say so in one line."""
         code = self.recorder_exit
         mcap = self.out / "run.mcap"
-        if code in (None, 0) or not mcap.exists():
-            return ""
-        try:
-            complete = mcaptools.info(mcap).complete
-        except mcaptools.NotMcap:
-            complete = False
-        if complete:
-            log.warning("recorder exited with code %s after finishing %s", code, mcap)
+        if code is None or not mcap.exists():
+            return ""  # no recorder stopped by us (none in the scenario, or the run never started it)
+        if mcaptools.finished(mcap):
+            if code != 0:
+                log.warning("recorder exited with code %s after finishing %s", code, mcap)
             return ""
         partial = mcap.with_name(mcap.name + ".partial")
         mcap.replace(partial)
         try:
             n = mcaptools.recover(partial, mcap)
         except Exception as e:  # nothing readable at all: leave the partial file for `coopnav mcap recover`
-            return f"recorder exited with code {code} before finishing {mcap}; recovery failed ({e}): see {partial}"
-        return (f"recorder exited with code {code} before finishing {mcap}: {n} messages recovered into it "
+            return f"recorder exited with code {code} without finishing {mcap}; recovery failed ({e}): see {partial}"
+        return (f"recorder exited with code {code} without finishing {mcap}: {n} messages recovered into it "
                 f"(the unfinished file is {partial.name}; see logs/recorder.log)")
 
     def _run(self, on_before_clock=None) -> bool:
@@ -346,11 +343,12 @@ class Supervisor:
                     # Stopping: the recorder must write its file's end even on a machine busy with
                     # other work, which SCHED_IDLE would leave it no CPU for.
                     set_normal(c.proc.pid)
+                t0 = time.monotonic()
                 code = self._terminate(c.proc, c.plan.launch.stop_timeout(c.plan.node_id))
                 if c.plan.node_id == RECORDER:
                     self.recorder_exit = code
                 if self.node is not None:
-                    self.event(c.plan.node_id, "stop", exit_code=code or 0)
+                    self.event(c.plan.node_id, "stop", exit_code=code or 0, detail=f"{time.monotonic() - t0:.2f} s")
                 c.proc = None
 
 

@@ -49,7 +49,7 @@ def publish_and_wait(endpoint: str, n_steps: int, node: str = "recorder", timeou
     assert seen["t"] >= n_steps * 20_000_000
 
 
-def test_sigkill_then_recover_keeps_everything_before_the_last_flush(router, tmp_path):
+def test_sigkill_then_restart_then_recover_keeps_everything_before_the_last_flush(router, tmp_path):
     path = tmp_path / "run.mcap"
     rec = spawn(["-m", "services.recorder", "--scenario", "", "--set", f"path={path}", "--set", "flush_every=50"], router,
                 tmp_path / "rec.log")
@@ -65,8 +65,15 @@ def test_sigkill_then_recover_keeps_everything_before_the_last_flush(router, tmp
         except Exception:
             seeking_reader_failed = True
     assert seeking_reader_failed
+    # Restarted (as the launcher's restart policy does) on the same path: the unfinished file is kept.
+    rec = spawn(["-m", "services.recorder", "--scenario", "", "--set", f"path={path}"], router, tmp_path / "rec2.log")
+    wait_alive(router, {"recorder"})
+    code, _ = stop(rec)
+    kept = tmp_path / "run.mcap.1.partial"
+    assert code == 0 and kept.exists() and mcaptools.finished(path) and not mcaptools.finished(kept)
+    assert "kept as run.mcap.1.partial" in (tmp_path / "rec2.log").read_text()
     out = tmp_path / "recovered.mcap"
-    r = subprocess.run([sys.executable, "-m", "coopnav.cli", "mcap", "recover", str(path), "--out", str(out)],
+    r = subprocess.run([sys.executable, "-m", "coopnav.cli", "mcap", "recover", str(kept), "--out", str(out)],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     depths = [rec.decode().depth_m for rec in iter_records(str(out), {"uuv/sensors/depth"})]

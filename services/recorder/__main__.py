@@ -7,6 +7,7 @@ from pathlib import Path
 
 from pydantic import Field
 
+from coopnav import mcaptools
 from coopnav.config import StrictModel
 from coopnav.node import Node, ServiceSpec, run_service
 from services.recorder.core import RecorderCore
@@ -30,10 +31,27 @@ SPEC = ServiceSpec(
 )
 
 
+def keep_unfinished(path: Path) -> Path | None:
+    """An unfinished recording at `path` (a recorder that crashed and is being restarted) is moved
+    aside to <name>.<k>.partial instead of being overwritten; a finished one (an earlier run) is
+    not kept. Returns where it went. `coopnav mcap recover` turns it into a readable file."""
+    if not path.exists() or path.stat().st_size == 0 or mcaptools.finished(path):
+        return None
+    k = 1
+    while (kept := path.with_name(f"{path.name}.{k}.partial")).exists():
+        k += 1
+    path.replace(kept)
+    return kept
+
+
 def setup(node: Node) -> None:
     cfg: RecorderConfig = node.config
     path = Path(cfg.path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    if (kept := keep_unfinished(path)) is not None:
+        node.count("unfinished_recording_kept")
+        node.log.warning("%s was unfinished (a recorder before this one stopped without closing it): kept as %s",
+                         path, kept.name)
     stream = open(path, "wb")  # noqa: SIM115 - closed in on_stop
     core = RecorderCore(stream, flush_every=cfg.flush_every, chunk_size=cfg.chunk_size)
     sc = node.scenario
