@@ -77,7 +77,7 @@ class Supervisor:
         self.port = port
         self.router = f"tcp/127.0.0.1:{port}"
         self.quiet = quiet
-        self.recorder_exit: int | None = None  # its exit code once stopped (None: not run / not stopped here)
+        self.recorder_exit: int | None = None  # its last exit code (None: it never exited, or never ran)
         self.ready_timeout_s = ready_timeout_s
         self.stop = threading.Event()
         self.alive: set[str] = set()
@@ -211,6 +211,8 @@ class Supervisor:
             completed = self._run(on_before_clock)
         finally:
             problem = self._finish_recording()
+            if problem:
+                log.error("%s", problem)  # also when the run failed for another reason (raised below)
         if problem:
             raise RunFailed(problem)
         return completed
@@ -221,7 +223,7 @@ class Supervisor:
         code = self.recorder_exit
         mcap = self.out / "run.mcap"
         if code is None or not mcap.exists():
-            return ""  # no recorder stopped by us (none in the scenario, or the run never started it)
+            return ""  # no recorder has exited (none in the scenario, or the run never started it)
         if mcaptools.finished(mcap):
             if code != 0:
                 log.warning("recorder exited with code %s after finishing %s", code, mcap)
@@ -319,6 +321,8 @@ class Supervisor:
             code = c.proc.poll()
             if code is None:
                 continue
+            if c.plan.node_id == RECORDER:
+                self.recorder_exit = code  # a crash: if it is not restarted, _finish_recording recovers its file
             launch = c.plan.launch
             failed = code != 0
             self.event(c.plan.node_id, "crash" if failed else "exit", exit_code=code)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -78,6 +79,29 @@ def test_a_recorder_killed_before_it_finished_fails_the_run_and_its_records_are_
     clock = info.channels["sim/clock"][1]
     assert clock >= 4 * 50  # flushed every 1 s of sim time: at most the last second is lost
     assert clock == sum(1 for _ in iter_records(str(out / "run.mcap"), {"sim/clock"}))
+
+
+def test_a_recorder_that_crashed_for_good_has_its_records_recovered_too(tmp_path):
+    """restart = "no": the crash fails the run (or, if the run completes before the launcher sees the
+    crash, the unfinished recording does), and the unfinished file is recovered either way."""
+    out = tmp_path / "run"
+    scenario = tmp_path / "crashing.toml"
+    scenario.write_text(SCENARIO.read_text().replace(
+        "[nodes.recorder]\n",
+        f'[nodes.recorder]\nservice = "tests.support.stubborn_recorder"\nrestart = "no"\n'
+        f'[nodes.recorder.config]\npath = "{out / "run.mcap"}"\n',
+    ))
+    r = subprocess.run(
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(scenario), "--out", str(out), "--port",
+         str(free_port()), "--quiet", "--no-analyze", "--duration", "8"],
+        capture_output=True, text=True, timeout=120, cwd=ROOT, env={**os.environ, "STUBBORN_RECORDER_CRASH_AT_S": "3"},
+    )  # fmt: skip
+    assert r.returncode == 1, r.stderr + r.stdout
+    last = r.stderr.strip().splitlines()[-1]  # the crash, or (seen after the short run completed) the recording
+    assert "recorder failed with exit code 3" in last or "recorder exited with code 3 without finishing" in last, last
+    assert "recorder exited with code 3 without finishing" in r.stderr and "messages recovered" in r.stderr
+    info = mcaptools.info(out / "run.mcap")
+    assert info.complete and info.channels["sim/clock"][1] >= 50  # flushed each 1 s of sim time before the crash
 
 
 def test_invalid_scenario_exits_nonzero_with_one_line_and_starts_nothing(tmp_path):
