@@ -52,6 +52,19 @@ def finished(path: Path) -> bool:
         return f.read() == MAGIC
 
 
+def set_aside_unfinished(path: Path) -> Path | None:
+    """Move an unfinished recording at `path` to <name>.<k>.partial (the first k free), so nothing
+    overwrites it; a missing, empty or finished file stays. Returns where it went."""
+    path = Path(path)
+    if not path.exists() or path.stat().st_size == 0 or finished(path):
+        return None
+    k = 1
+    while (kept := path.with_name(f"{path.name}.{k}.partial")).exists():
+        k += 1
+    path.replace(kept)
+    return kept
+
+
 def scan(path: Path):
     """Yield (schema, channel, message | metadata) records until the data ends or breaks."""
     _check_magic(path)

@@ -219,7 +219,7 @@ class Supervisor:
 
     def _finish_recording(self) -> str:
         """"" if the recorder finished run.mcap; otherwise recover its complete records into run.mcap
-        (the unfinished file kept as run.mcap.partial) and say so in one line."""
+        (the unfinished file kept as run.mcap.<k>.partial) and say so in one line."""
         code = self.recorder_exit
         mcap = self.out / "run.mcap"
         if code is None or not mcap.exists():
@@ -228,8 +228,9 @@ class Supervisor:
             if code != 0:
                 log.warning("recorder exited with code %s after finishing %s", code, mcap)
             return ""
-        partial = mcap.with_name(mcap.name + ".partial")
-        mcap.replace(partial)
+        partial = mcaptools.set_aside_unfinished(mcap)
+        if partial is None:  # empty: the recorder never wrote its header
+            return f"recorder exited with code {code} leaving an empty {mcap} (see logs/recorder.log)"
         try:
             n = mcaptools.recover(partial, mcap)
         except Exception as e:  # nothing readable at all: leave the partial file for `coopnav mcap recover`

@@ -108,3 +108,24 @@ def test_header_stamp_parser_matches_protobuf():
         assert header_stamp_ns(m.SerializeToString()) == stamp
     assert header_stamp_ns(b"") is None
     assert header_stamp_ns(b"\x0a\x05\x08") is None  # truncated
+
+
+def test_an_unfinished_recording_is_set_aside_under_the_first_free_name_and_a_finished_one_is_not(tmp_path):
+    from coopnav.recording import RecordingWriter
+
+    path = tmp_path / "run.mcap"
+    assert mcaptools.set_aside_unfinished(path) is None  # nothing there
+    path.write_bytes(b"")
+    assert mcaptools.set_aside_unfinished(path) is None and path.exists()  # empty: nothing to keep
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        w.write_msg("uuv/sensors/depth", msgs.DepthSample(depth_m=1.0), 1)
+        w.finish()
+    assert mcaptools.finished(path) and mcaptools.set_aside_unfinished(path) is None  # an earlier, finished run
+    whole = path.read_bytes()
+    for k in (1, 2):
+        path.write_bytes(whole[: len(whole) // 2])  # cut mid-file, as a killed recorder leaves it
+        assert not mcaptools.finished(path)
+        assert mcaptools.set_aside_unfinished(path) == tmp_path / f"run.mcap.{k}.partial"
+        assert not path.exists()
+    assert (tmp_path / "run.mcap.1.partial").read_bytes() == whole[: len(whole) // 2]

@@ -72,10 +72,10 @@ def test_a_recorder_killed_before_it_finished_fails_the_run_and_its_records_are_
     assert r.returncode == 1, r.stderr + r.stdout
     line = r.stderr.strip().splitlines()[-1]
     assert "recorder exited with code -9 without finishing" in line and "messages recovered" in line, r.stderr
-    assert (out / "run.mcap.partial").exists()
+    assert (out / "run.mcap.1.partial").exists()
     info = mcaptools.info(out / "run.mcap")
     assert info.complete and mcaptools.finished(out / "run.mcap")
-    assert not mcaptools.finished(out / "run.mcap.partial")
+    assert not mcaptools.finished(out / "run.mcap.1.partial")
     clock = info.channels["sim/clock"][1]
     assert clock >= 4 * 50  # flushed every 1 s of sim time: at most the last second is lost
     assert clock == sum(1 for _ in iter_records(str(out / "run.mcap"), {"sim/clock"}))

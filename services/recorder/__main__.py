@@ -31,24 +31,12 @@ SPEC = ServiceSpec(
 )
 
 
-def keep_unfinished(path: Path) -> Path | None:
-    """An unfinished recording at `path` (a recorder that crashed and is being restarted) is moved
-    aside to <name>.<k>.partial instead of being overwritten; a finished one (an earlier run) is
-    not kept. Returns where it went. `coopnav mcap recover` turns it into a readable file."""
-    if not path.exists() or path.stat().st_size == 0 or mcaptools.finished(path):
-        return None
-    k = 1
-    while (kept := path.with_name(f"{path.name}.{k}.partial")).exists():
-        k += 1
-    path.replace(kept)
-    return kept
-
-
 def setup(node: Node) -> None:
     cfg: RecorderConfig = node.config
     path = Path(cfg.path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if (kept := keep_unfinished(path)) is not None:
+    # A recorder restarted after a crash finds its predecessor's unfinished file: keep it.
+    if (kept := mcaptools.set_aside_unfinished(path)) is not None:
         node.count("unfinished_recording_kept")
         node.log.warning("%s was unfinished (a recorder before this one stopped without closing it): kept as %s",
                          path, kept.name)
