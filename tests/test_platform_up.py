@@ -16,10 +16,26 @@ from tests.conftest import ROOT, free_port
 SCENARIO = ROOT / "tests" / "scenarios" / "platform.toml"
 
 
-def coopnav(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+def coopnav(*args: str, timeout: float = 120, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+        [sys.executable, "-m", "coopnav.cli", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+        env={**os.environ, **(env or {})},
     )
+
+
+def up_with_stubborn_recorder(tmp_path, launch: str, duration_s: float, env: dict[str, str] | None = None):
+    """`coopnav up` on the platform scenario with tests/support/stubborn_recorder.py as the recorder
+    (`launch`: extra launch settings, TOML lines); (out dir, completed process)."""
+    out = tmp_path / "run"
+    scenario = tmp_path / "stubborn.toml"
+    scenario.write_text(SCENARIO.read_text().replace(
+        "[nodes.recorder]\n",
+        f'[nodes.recorder]\nservice = "tests.support.stubborn_recorder"\n{launch}\n'
+        f'[nodes.recorder.config]\npath = "{out / "run.mcap"}"\n',
+    ))
+    r = coopnav("up", "--scenario", str(scenario), "--out", str(out), "--port", str(free_port()), "--quiet",
+                "--no-analyze", "--duration", str(duration_s), env=env)
+    return out, r
 
 
 def test_up_records_the_run_and_exits_zero(tmp_path):
@@ -60,15 +76,7 @@ def test_a_recorder_killed_before_it_finished_fails_the_run_and_its_records_are_
     """A recorder that does not stop on SIGTERM is killed after its stop timeout: `coopnav up` says so
     in one line and exits 1, run.mcap holds what it had flushed (finished, readable), and the
     unfinished file is kept beside it."""
-    out = tmp_path / "run"
-    scenario = tmp_path / "stubborn.toml"
-    scenario.write_text(SCENARIO.read_text().replace(
-        "[nodes.recorder]\n",
-        f'[nodes.recorder]\nservice = "tests.support.stubborn_recorder"\nstop_timeout_s = 1.0\n'
-        f'[nodes.recorder.config]\npath = "{out / "run.mcap"}"\n',
-    ))
-    r = coopnav("up", "--scenario", str(scenario), "--out", str(out), "--port", str(free_port()), "--quiet",
-                "--no-analyze", "--duration", "6")
+    out, r = up_with_stubborn_recorder(tmp_path, "stop_timeout_s = 1.0", 6)
     assert r.returncode == 1, r.stderr + r.stdout
     line = r.stderr.strip().splitlines()[-1]
     assert "recorder exited with code -9 without finishing" in line and "messages recovered" in line, r.stderr
@@ -84,18 +92,7 @@ def test_a_recorder_killed_before_it_finished_fails_the_run_and_its_records_are_
 def test_a_recorder_that_crashed_for_good_has_its_records_recovered_too(tmp_path):
     """restart = "no": the crash fails the run (or, if the run completes before the launcher sees the
     crash, the unfinished recording does), and the unfinished file is recovered either way."""
-    out = tmp_path / "run"
-    scenario = tmp_path / "crashing.toml"
-    scenario.write_text(SCENARIO.read_text().replace(
-        "[nodes.recorder]\n",
-        f'[nodes.recorder]\nservice = "tests.support.stubborn_recorder"\nrestart = "no"\n'
-        f'[nodes.recorder.config]\npath = "{out / "run.mcap"}"\n',
-    ))
-    r = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(scenario), "--out", str(out), "--port",
-         str(free_port()), "--quiet", "--no-analyze", "--duration", "8"],
-        capture_output=True, text=True, timeout=120, cwd=ROOT, env={**os.environ, "STUBBORN_RECORDER_CRASH_AT_S": "3"},
-    )  # fmt: skip
+    out, r = up_with_stubborn_recorder(tmp_path, 'restart = "no"', 8, env={"STUBBORN_RECORDER_CRASH_AT_S": "3"})
     assert r.returncode == 1, r.stderr + r.stdout
     last = r.stderr.strip().splitlines()[-1]  # the crash, or (seen after the short run completed) the recording
     assert "recorder failed with exit code 3" in last or "recorder exited with code 3 without finishing" in last, last
