@@ -105,9 +105,7 @@ def info(path: Path) -> Info:
             out.messages += 1
             out.start_ns = rec.log_time if out.start_ns is None else min(out.start_ns, rec.log_time)
             out.end_ns = rec.log_time if out.end_ns is None else max(out.end_ns, rec.log_time)
-    with open(path, "rb") as f:
-        f.seek(-len(MAGIC), 2)
-        out.complete = out.complete and f.read() == MAGIC
+    out.complete = out.complete and finished(path)
     out.channels = {t: (types[t], counts[t]) for t in sorted(counts)}
     return out
 

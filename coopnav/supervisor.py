@@ -77,6 +77,7 @@ class Supervisor:
         self.port = port
         self.router = f"tcp/127.0.0.1:{port}"
         self.quiet = quiet
+        self.mcap_path = out_dir / "run.mcap"  # the recorder's file
         self.recorder_exit: int | None = None  # its last exit code (None: it never exited, or never ran)
         self.ready_timeout_s = ready_timeout_s
         self.stop = threading.Event()
@@ -196,7 +197,7 @@ class Supervisor:
         Path(self.scenario_file).write_text(tomlw.dumps(raw))
         for p in plans:
             sets = {
-                "recorder": [f"path={self.out / 'run.mcap'}"],
+                "recorder": [f"path={self.mcap_path}"],
                 "sim": [f'export_dir="{self.out}"'],
             }.get(p.service, []) + start_gate_sets(plans, p.node_id)
             self.children.append(
@@ -221,7 +222,7 @@ class Supervisor:
         """"" if the recorder finished run.mcap; otherwise recover its complete records into run.mcap
         (the unfinished file kept as run.mcap.<k>.partial) and say so in one line."""
         code = self.recorder_exit
-        mcap = self.out / "run.mcap"
+        mcap = self.mcap_path
         if code is None or not mcap.exists():
             return ""  # no recorder has exited (none in the scenario, or the run never started it)
         if mcaptools.finished(mcap):

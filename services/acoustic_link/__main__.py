@@ -95,8 +95,11 @@ class LinkService:
         while history and history[0][0] < history[-1][0] - TRUTH_HISTORY_NS:
             history.popleft()
         if history:
+            now = self.node.now_ns
+            before = self.truth_horizon.limit(now)
             self.truth_horizon.observe(vehicle, history[-1][0])
-            self.flush(self.node.now_ns)  # the model may have been waiting for this series
+            if self.truth_horizon.limit(now) != before:  # the model may have been waiting for this series
+                self.flush(now)
 
     def on_tx(self, direction: str, msg) -> None:
         now = self.node.now_ns

@@ -65,10 +65,11 @@ class TruthHorizon:
     def observe(self, vehicle: str, newest_ns: int) -> None:
         """A truth series for `vehicle` has been handled; its newest sample is at newest_ns."""
         last = self.newest.get(vehicle)
-        if last is not None and newest_ns > last:
+        if last is not None:
+            if newest_ns <= last:
+                return
             self.period[vehicle] = newest_ns - last
-        if last is None or newest_ns > last:
-            self.newest[vehicle] = newest_ns
+        self.newest[vehicle] = newest_ns
 
     def limit(self, now_ns: int) -> int | None:
         """The sim time the model may run to, as far as truth goes (None: truth does not bound it)."""
