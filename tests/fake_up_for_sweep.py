@@ -52,7 +52,12 @@ def main() -> int:
         "distance_m": 100.0,
         "methods": {
             "ins": {"ate_rmse_m": 5.0, "mean_pe_pct": 1.0},
-            "coop": {"ate_rmse_m": coop_ate(lat, p_max, seed), "mean_pe_pct": 0.1, "usbl_fixes_used": 10},
+            "coop": {
+                "ate_rmse_m": coop_ate(lat, p_max, seed),
+                "pose_rmse_m": 2 * coop_ate(lat, p_max, seed),
+                "mean_pe_pct": 0.1,
+                "usbl_fixes_used": 10,
+            },
         },
         "link": {"transmissions": 100, "delivered": int(100 * p_max), "delivery_ratio": p_max},
     }

@@ -76,6 +76,7 @@ def test_cli_overrides_shorten_and_reseed(tmp_path):
             "has 1 values",
         ),
         (DEF + '[sweep.plot]\nx = "nope"\n', "nope"),
+        (DEF + '[sweep.plot]\nmetrics = ["ate_rmse_m", "ate_rmsee_m"]\n', "ate_rmsee_m"),
         ("[sweep\n", "not valid TOML"),
         (DEF.replace("seeds = [1, 2]", "seedz = [1]"), "seedz"),
     ],

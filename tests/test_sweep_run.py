@@ -10,6 +10,7 @@ import runpy
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from coopnav.analysis.sweep import run_sweep
@@ -45,6 +46,8 @@ values = [0.0, 2.0]
 name = "loss_pct"
 values = [0, 50]
 set = { "nodes.acoustic_link.config.p_max" = [1.0, 0.5] }
+[sweep.plot]
+metrics = ["ate_rmse_m", "pose_rmse_m", "mean_pe_pct"]
 """
 
 
@@ -69,15 +72,19 @@ def test_2x2_sweep_runs_in_parallel_writes_csv_plots_and_resumes(tmp_path):
     for r in rows:
         lat, loss, seed = float(r["latency_s"]), float(r["loss_pct"]), int(r["seed"])
         assert float(r["coop_ate_rmse_m"]) == pytest.approx(coop_ate(lat, 1 - loss / 100, seed))
+        assert float(r["coop_pose_rmse_m"]) == pytest.approx(2 * coop_ate(lat, 1 - loss / 100, seed))
         assert float(r["link_delivery_ratio"]) == pytest.approx(1 - loss / 100)
         assert r["status"] == "ok" and r["sensor_grade"] == "high-cost"
     ports = {(out / "runs" / r["run_id"] / "port").read_text() for r in rows}
     assert len(ports) == 8  # every run had its own router port
-    for f in ("sweep_ate_rmse_m.png", "sweep_mean_pe_pct.png", "sweep.md"):
+    for f in ("sweep_ate_rmse_m.png", "sweep_pose_rmse_m.png", "sweep_mean_pe_pct.png", "sweep.md"):
         assert (out / f).stat().st_size > 0
     md = (out / "sweep.md").read_text()
-    mean = (coop_ate(2.0, 0.5, 1) + coop_ate(2.0, 0.5, 2)) / 2
-    assert f"{mean:.2f} ± 0.00 (n=2)" in md
+    ate_table, pose_table = md.split("## ate_rmse_m")[1].split("## pose_rmse_m")
+    ates = [coop_ate(2.0, 0.5, 1), coop_ate(2.0, 0.5, 2)]  # ~0.40: 3 decimals (3 significant digits of 0.101)
+    assert "| 2.0 | " in ate_table and f"{np.mean(ates):.3f} ± {np.std(ates):.3f} (n=2)" in ate_table
+    poses = [2 * a for a in ates]
+    assert f"{np.mean(poses):.3f} ± {np.std(poses):.3f} (n=2)" in pose_table.split("## mean_pe_pct")[0]
 
     # resume: every report exists, so nothing runs again (a launcher that would fail is never called)
     again = run_sweep(

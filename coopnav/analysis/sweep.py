@@ -149,7 +149,7 @@ def write_outputs(spec: SweepSpec, out: Path, prepared, outcomes: dict[str, Outc
         if sweep_out.plot_metric(rows, x, series, facets, metric, out / f"sweep_{metric}.png"):
             files.append(f"sweep_{metric}.png")
     if x:
-        (out / "sweep.md").write_text(sweep_out.markdown(rows, spec.name, x, series, facets))
+        (out / "sweep.md").write_text(sweep_out.markdown(rows, spec.name, x, series, facets, spec.plot.metrics))
         files.append("sweep.md")
     return [str(out / f) for f in files]
 

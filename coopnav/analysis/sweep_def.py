@@ -25,6 +25,7 @@ set = { "nodes.acoustic_link.config.p_max" = [1.0, 0.9, 0.7, 0.5] }
 [sweep.plot]                   # optional: x axis, one line per series value, one panel row per facet
 x = "latency_s"
 series = "loss_pct"
+metrics = ["ate_rmse_m", "pose_rmse_m"]  # optional: one plot and one sweep.md table each (METRICS)
 """
 
 from __future__ import annotations
@@ -42,6 +43,17 @@ from pydantic import Field, ValidationError, model_validator
 from coopnav.config import ConfigError, StrictModel, format_validation_error, scenario_path
 
 BASE_KEY = "base"  # the axis key that varies the base scenario file itself
+# The per-method numbers of report.json that a sweep tabulates and may plot (sweep.csv: <method>_<metric>).
+METRICS = {
+    "ate_rmse_m": "ATE RMSE of the final keyframes (m)",
+    "mean_pe_pct": "mean PE (% of distance traveled)",
+    "final_error_m": "final keyframe error (m)",
+    "max_error_m": "largest keyframe error (m)",
+    "pose_rmse_m": "RMSE of the online pose stream, each pose as published (m)",
+    "pose_final_error_m": "error of the last online pose (m)",
+    "usbl_latency_mean_s": "mean delivery latency of the USBL fixes received (s)",
+}
+COUNTS = ("keyframes", "loop_closures_accepted", "usbl_fixes_received", "usbl_fixes_used", "usbl_fixes_gated")
 
 
 class SweepError(Exception):
@@ -69,7 +81,14 @@ class Axis(StrictModel):
 class PlotSpec(StrictModel):
     x: str = ""
     series: str = ""
-    metrics: list[str] = Field(default_factory=lambda: ["ate_rmse_m", "mean_pe_pct"])
+    metrics: list[str] = Field(default_factory=lambda: ["ate_rmse_m", "mean_pe_pct"], min_length=1)
+
+    @model_validator(mode="after")
+    def _known(self):
+        unknown = [m for m in self.metrics if m not in METRICS]
+        if unknown:
+            raise ValueError(f"plot.metrics: unknown {unknown}; one of {sorted(METRICS)}")
+        return self
 
 
 class SweepSpec(StrictModel):

@@ -15,18 +15,9 @@ import numpy as np  # noqa: E402
 
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import METHODS  # noqa: E402
+from coopnav.analysis.sweep_def import COUNTS, METRICS  # noqa: E402
 
-METHOD_FIELDS = (
-    "ate_rmse_m",
-    "mean_pe_pct",
-    "final_error_m",
-    "max_error_m",
-    "keyframes",
-    "loop_closures_accepted",
-    "usbl_fixes_received",
-    "usbl_fixes_used",
-    "usbl_fixes_gated",
-)
+METHOD_FIELDS = (*METRICS, *COUNTS)
 LINK_FIELDS = ("transmissions", "delivered", "delivery_ratio", "delay_mean_s", "delay_p95_s", "delay_max_s")
 
 
@@ -135,24 +126,37 @@ def plot_metric(rows: list[dict], x: str, series: str, facets: list[str], metric
     return True
 
 
+def _decimals(values: list[float]) -> int:
+    """Decimals that show the smallest non-zero value with 3 significant digits (0 to 4)."""
+    nonzero = [abs(v) for v in values if v and math.isfinite(v)]
+    if not nonzero:
+        return 2
+    return min(4, max(0, 2 - math.floor(math.log10(min(nonzero)))))
+
+
 def markdown(
-    rows: list[dict], name: str, x: str, series: str, facets: list[str], method: str = "coop"
+    rows: list[dict], name: str, x: str, series: str, facets: list[str], metrics: list[str], method: str = "coop"
 ) -> str:
-    """The headline table: the method's ATE (mean ± std over seeds), x down, series across."""
-    agg = aggregate(rows, x, series, facets, "ate_rmse_m", method)
-    out = [f"# Sweep {name}: {METHOD_LABELS.get(method, method)} ATE RMSE (m), mean ± std over seeds", ""]
-    for fv in sorted({k[0] for k in agg}, key=lambda t: [_sort_key(v) for v in t]):
-        cols = sorted({k[1] for k in agg if k[0] == fv}, key=_sort_key)
-        xs = sorted({p[0] for k, pts in agg.items() if k[0] == fv for p in pts}, key=_sort_key)
-        if facets:
-            out += [f"## {', '.join(f'{f} = {v}' for f, v in zip(facets, fv, strict=True))}", ""]
-        out.append(f"| {x} | " + " | ".join(f"{series} = {c}" if series else "ATE" for c in cols) + " |")
-        out.append("|---" * (len(cols) + 1) + "|")
-        for xv in xs:
-            cells = []
-            for c in cols:
-                p = next((p for p in agg.get((fv, c), []) if p[0] == xv), None)
-                cells.append(f"{p[1]:.2f} ± {p[2]:.2f} (n={p[3]})" if p else "—")
-            out.append(f"| {xv} | " + " | ".join(cells) + " |")
-        out.append("")
+    """One table per metric for the method (mean ± std over seeds), x down, series across."""
+    out = [f"# Sweep {name}: {METHOD_LABELS.get(method, method)}, mean ± std over seeds", ""]
+    for metric in metrics:
+        agg = aggregate(rows, x, series, facets, metric, method)
+        if not agg:
+            continue
+        nd = _decimals([p[1] for pts in agg.values() for p in pts])
+        out += [f"## {metric}: {METRICS.get(metric, metric)}", ""]
+        for fv in sorted({k[0] for k in agg}, key=lambda t: [_sort_key(v) for v in t]):
+            cols = sorted({k[1] for k in agg if k[0] == fv}, key=_sort_key)
+            xs = sorted({p[0] for k, pts in agg.items() if k[0] == fv for p in pts}, key=_sort_key)
+            if facets:
+                out += [f"### {', '.join(f'{f} = {v}' for f, v in zip(facets, fv, strict=True))}", ""]
+            out.append(f"| {x} | " + " | ".join(f"{series} = {c}" if series else metric for c in cols) + " |")
+            out.append("|---" * (len(cols) + 1) + "|")
+            for xv in xs:
+                cells = []
+                for c in cols:
+                    p = next((p for p in agg.get((fv, c), []) if p[0] == xv), None)
+                    cells.append(f"{p[1]:.{nd}f} ± {p[2]:.{nd}f} (n={p[3]})" if p else "—")
+                out.append(f"| {xv} | " + " | ".join(cells) + " |")
+            out.append("")
     return "\n".join(out)
