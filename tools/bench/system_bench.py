@@ -6,10 +6,11 @@
    and reads the run's cpu.json: wall time, real-time factor, CPU seconds of every
    process while the clock ran (start-up excluded).
 2. "The same work without the bus": the simulator core (physics + every sensor, no
-   Zenoh) for D simulated seconds, plus the three navigation cores fed the run's own
-   recorded sensor streams in-process (ins, terrain, coop) -- CPU seconds of each.
-   The other services' cores are negligible next to these (they are measured in the run).
-Prints both and their ratio (CPU with the bus / CPU without it).
+   Zenoh) for D simulated seconds, the three navigation cores fed the run's own recorded
+   sensor streams in-process (ins, terrain, coop), and the recorder, autopilot, follower
+   and USBL cores fed the same recording (tools/bench/cores_cost.py) -- CPU seconds of each.
+Prints both, their ratio (CPU with the bus / CPU without it), and for each service with a
+core measured alone its CPU in its own process beside its core's.
 """
 
 from __future__ import annotations
@@ -55,13 +56,17 @@ def main() -> None:
     for _ in range(int(args.duration * core.world.config.physics_hz)):
         core.step()
     sim_cpu = time.process_time() - c0
+    from cores_cost import costs  # tools/bench/cores_cost.py
+
     records = load(str(out / "run.mcap"))
-    nav = {m: run(records, m, "services.uuv_nav", collect=False)[0] for m in ("ins", "terrain", "coop")}
-    alone = sim_cpu + sum(nav.values())
-    print("same work without the bus (pure cores in one process):")
-    print(f"  sim core          {sim_cpu:8.1f} CPU s")
-    for m, s in nav.items():
-        print(f"  nav core {m:8s} {s:8.1f} CPU s")
+    cores = {"sim": sim_cpu}
+    cores |= {f"uuv_nav-{m}": run(records, m, "services.uuv_nav", collect=False)[0] for m in ("ins", "terrain", "coop")}
+    service = {"autopilot": "uuv_autopilot", "follower": "usv_follower", "usbl": "usv_usbl"}
+    cores |= {service.get(name, name): s for name, s in costs(str(out / "run.mcap")).items()}
+    alone = sum(cores.values())
+    print("same work without the bus (pure cores in one process), beside each service's CPU in its process:")
+    for name, s in cores.items():
+        print(f"  {name:18s} {s:8.1f} CPU s alone   {run_cpu.get(name, float('nan')):6.1f} in its process")
     print(f"  total             {alone:8.1f} CPU s  -> at 2 cores: {args.duration / (alone / 2):.0f}x real time")
     print(f"ratio with bus / without: {bus_total / alone:.2f} (target <= 1.5); "
           f"system real-time factor {cpu['real_time_factor']:.1f}x (target >= 50x)")
