@@ -38,6 +38,9 @@ from coopnav.launch import NodePlan, start_gate_sets, validate
 from coopnav.node import Node, ServiceSpec
 
 log = logging.getLogger("supervisor")
+# Sim seconds past the mission's completion after which the supervisor ends a run the simulator
+# has not ended (it does at sim.end_after_mission_complete_s, at most 30 s).
+MISSION_END_FALLBACK_S = 60.0
 
 SUPERVISOR_SPEC = ServiceSpec(
     name="supervisor",
@@ -89,6 +92,7 @@ class Supervisor:
         self.rtf = 0.0
         self.finished = False
         self.mission_complete = False
+        self.mission_complete_s = 0.0  # sim time of the autopilot's completion step
         self.scenario_file = str(out_dir / "scenario.toml")
 
     # ------------------------------------------------------------------ processes
@@ -175,7 +179,9 @@ class Supervisor:
         self.finished = self.finished or st.finished
 
     def _on_autopilot(self, st) -> None:
-        self.mission_complete = self.mission_complete or st.mission_complete
+        if st.mission_complete and not self.mission_complete:
+            self.mission_complete = True
+            self.mission_complete_s = (st.mission_complete_ns or st.header.stamp_ns) / 1e9
 
     def wait_alive(self, node_id: str, timeout_s: float, proc: subprocess.Popen | None = None) -> None:
         deadline = time.monotonic() + timeout_s
@@ -303,8 +309,15 @@ class Supervisor:
                     with self._alive_lock:
                         n_alive = len(self.alive)
                     progress.update(self.sim_time_s, self.rtf, n_alive, len(self.children) + 1)
-                if self.finished or (meta.end_on_mission_complete and self.mission_complete):
-                    reason = "duration reached" if self.finished else "mission complete"
+                # The simulator ends the run itself a fixed sim time after the mission's completion
+                # step (sim.end_after_mission_complete_s, at most 30 s): the same step every run. Stop
+                # it from here only if it has not done so well after that.
+                overdue = self.mission_complete and self.sim_time_s > self.mission_complete_s + MISSION_END_FALLBACK_S
+                if self.finished or (meta.end_on_mission_complete and overdue):
+                    reason = "mission complete" if meta.end_on_mission_complete and self.mission_complete else (
+                        "duration reached")  # fmt: skip
+                    if not self.finished:
+                        reason += ", the simulator did not end the run itself"
                     self.event("sim", "stop", detail=f"scenario complete ({reason}) at t={self.sim_time_s:.1f} s")
                     return True
         finally:

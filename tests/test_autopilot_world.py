@@ -57,6 +57,9 @@ def mission_run():
 def test_mission_completes_with_items_reached_in_order(mission_run):
     core, log, events = mission_run
     assert core.mode == "complete" and core.status()["mission_complete"]
+    # the completion's sample time (the simulator ends the run a fixed time after it): the last step's
+    completed_at = next(t for t, *_, mode in log if mode == "complete")
+    assert log[-1][0] == completed_at and core.status()["mission_complete_ns"] == round(completed_at * 1e9)
     reached = [m.seq for m in events if m.get_type() == "MISSION_ITEM_REACHED"]
     assert reached == [1, 2, 3]
     assert log[-1][0] < 260  # ~215 m at ~1 m/s

@@ -7,8 +7,9 @@ a number it paces to that real-time factor. Either way, after that wait it drain
 and, while a vehicle's commander is alive, waits (at most command_wait_s of wall time) until
 the command that acts at the coming step is final (services/sim/actuation.py), so thrust
 depends on data times only, never on when a command happened to arrive. It waits for the nodes in `wait_for` to be
-alive before the clock starts, ends at scenario.duration_s (SimStatus finished=true) and
-then idles, publishing nothing, until SIGTERM.
+alive before the clock starts, ends at scenario.duration_s, or (scenario.end_on_mission_complete)
+end_after_mission_complete_s after the control step that completed the UUV's mission (SimStatus
+finished=true), and then idles, publishing nothing, until SIGTERM.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ SPEC = ServiceSpec(
         "usv/failsafe",
         *SENSOR_KEYS,
     ),
-    subscribes=("uuv/cmd/thrusters", "usv/cmd/thrusters"),
+    subscribes=("uuv/cmd/thrusters", "usv/cmd/thrusters", "uuv/autopilot/status"),
     clock_source=True,
     description=__doc__.splitlines()[0],
 )
@@ -63,6 +64,8 @@ class SimShell:
         self.node, self.core, self.factor = node, core, factor
         self.cfg: SimConfig = node.config
         self.duration_ns = int(round((self.cfg.duration_s or node.scenario.scenario.duration_s) * 1e9))
+        self.end_ns = self.duration_ns  # earlier once the mission is complete (on_autopilot_status)
+        self.mission_end_set = False
         self.gate: LockstepGate | None = None
         self.wall0 = 0.0
         self.rtf_mark = (0.0, 0)  # (wall, sim ns) a second ago, for the clock's RT factor
@@ -80,6 +83,24 @@ class SimShell:
             self.node.warn_once(
                 f"reject:{vehicle}", f"rejected {vehicle} thruster command ({gate.last_reject_reason})"
             )
+
+    def on_autopilot_status(self, msg) -> None:
+        """End the run a fixed sim time after the mission's completion step (the same step every run)."""
+        if not msg.mission_complete_ns or self.mission_end_set:
+            return
+        self.mission_end_set = True
+        end = min(self.duration_ns, msg.mission_complete_ns + round(self.cfg.end_after_mission_complete_s * 1e9))
+        now = self.core.now_ns
+        if end <= now:  # the status came later than end_after_mission_complete_s allows for: not reproducible
+            self.node.count("mission_end_late")
+            self.node.log.warning(
+                "mission complete at %.2f s reached the simulator at %.2f s, after the end it implies (%.2f s): "
+                "ending after this step (raise sim.end_after_mission_complete_s)",
+                msg.mission_complete_ns / 1e9, now / 1e9, end / 1e9,
+            )  # fmt: skip
+            end = now + 1  # one more step: it publishes the last truth series and clock tick
+        self.end_ns = end
+        self.node.log.info("mission complete at %.2f s sim time: the run ends at %.2f s", msg.mission_complete_ns / 1e9, end / 1e9)
 
     # ------------------------------------------------------------------ phases
     def wait_for_nodes(self) -> None:
@@ -129,7 +150,7 @@ class SimShell:
                 self.publish_status(finished=True)
                 wall = time.perf_counter() - self.wall0
                 node.log.info(
-                    "scenario duration reached at %.1f s sim time after %.1f s wall (%.0fx real time, %.0f %% "
+                    "scenario end reached at %.1f s sim time after %.1f s wall (%.0fx real time, %.0f %% "
                     "waiting for consumers, %.0f %% of it for commands); idle until stopped",
                     core.now_ns / 1e9,
                     wall,
@@ -150,17 +171,17 @@ class SimShell:
         next_tf, next_clock, next_status = 0, clock_period, 1_000_000_000
         self.wall0 = time.perf_counter()
         self.rtf_mark = (self.wall0, 0)
-        while not stop.is_set() and core.now_ns < self.duration_ns:
+        while not stop.is_set() and core.now_ns < self.end_ns:
             paused = False
             if self.factor is None and core.world.steps % cfg.lockstep_every_steps == 0:
                 paused = self.gate.wait(core.now_ns, stop, node.log, on_block=self.flush) > 0.001
             paused = self.wait_for_commands() > 0.001 or paused
             outputs = core.step()
             now = core.now_ns
-            if now >= self.duration_ns:
+            if now >= self.end_ns:
                 outputs += core.flush_truth()  # the last, partial series
             node.set_time(now)
-            tick = now >= next_clock or now >= self.duration_ns  # on multiples of the period, and the end
+            tick = now >= next_clock or now >= self.end_ns  # on multiples of the period, and the end
             if tick:
                 next_clock = (now // clock_period + 1) * clock_period
                 self.publish_clock(now, paused)
@@ -290,6 +311,8 @@ def setup(node: Node) -> None:
         node.declare(template)
     node.subscribe("uuv/cmd/thrusters", lambda m: shell.on_command("uuv", m))
     node.subscribe("usv/cmd/thrusters", lambda m: shell.on_command("usv", m))
+    if meta.end_on_mission_complete:
+        node.subscribe("uuv/autopilot/status", shell.on_autopilot_status)
     node.on_stop(core.close)
     node.spin = shell.run  # the clock source drives its own loop instead of waiting on the clock
 

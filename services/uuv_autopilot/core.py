@@ -52,6 +52,7 @@ class AutopilotCore:
         self.hold_ne: tuple[float, float] | None = None
         self.guidance: GuidanceOutput | None = None
         self.reached: list[int] = []
+        self.complete_ns = 0  # sample time of the control step that reached the last item (0: not complete)
         self.last_t = None
         self.nav_stale = 0
 
@@ -169,6 +170,7 @@ class AutopilotCore:
                     events.append(self.mav.mission_item_reached_encode(seq))
             if g is None or g.done:
                 self.mode = "complete"
+                self.complete_ns = round(t_s * 1e9)
                 last = self.server.waypoints[-1]
                 self.hold_ne = (last.north_m, last.east_m)
                 events.append(self._mission_current())
@@ -236,6 +238,7 @@ class AutopilotCore:
             mission_current=self.current_seq(), cross_track_m=g.los.cross_track_m if g else 0.0,
             distance_to_wp_m=g.los.distance_to_wp_m if g else 0.0, nav_source=self.cfg.nav_source,
             mission_complete=self.mode == "complete",
+            mission_complete_ns=self.complete_ns if self.mode == "complete" else 0,
         )  # fmt: skip
 
     def acoustic_status(self, t_s: float) -> bytes:
