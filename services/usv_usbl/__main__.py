@@ -31,18 +31,21 @@ def sample_time(msg) -> int:
     return msg.header.sample_ns or msg.header.stamp_ns
 
 
+def make_core(cfg: UsblServiceConfig) -> UsblCore:
+    return UsblCore(
+        cfg.mounts(),
+        cfg.noise(),
+        cfg.ahrs_rotation_bs(),
+        max_wait_ns=int(cfg.max_wait_s * 1e9),
+        max_extrapolation_ns=int(cfg.max_extrapolation_s * 1e9),
+        buffer_ns=int(cfg.buffer_s * 1e9),
+    )
+
+
 class UsblService:
     def __init__(self, node: Node):
         self.node = node
-        cfg: UsblServiceConfig = node.config
-        self.core = UsblCore(
-            cfg.mounts(),
-            cfg.noise(),
-            cfg.ahrs_rotation_bs(),
-            max_wait_ns=int(cfg.max_wait_s * 1e9),
-            max_extrapolation_ns=int(cfg.max_extrapolation_s * 1e9),
-            buffer_ns=int(cfg.buffer_s * 1e9),
-        )
+        self.core = make_core(node.config)
         self.link_seq = 0
 
     def on_gnss(self, msg) -> None:

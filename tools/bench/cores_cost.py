@@ -37,9 +37,9 @@ from services.usv_follower.config import FollowerConfig  # noqa: E402
 from services.usv_follower.core import FollowerCore  # noqa: E402
 from services.usv_follower.stepper import FollowerStepper  # noqa: E402
 from services.usv_follower.tracker import Fix  # noqa: E402
-from services.usv_usbl.__main__ import sample_time  # noqa: E402
+from services.usv_usbl.__main__ import make_core, sample_time  # noqa: E402
 from services.usv_usbl.config import UsblServiceConfig  # noqa: E402
-from services.usv_usbl.core import Measurement, UsblCore  # noqa: E402
+from services.usv_usbl.core import Measurement  # noqa: E402
 from services.uuv_autopilot.__main__ import nav_state  # noqa: E402
 from services.uuv_autopilot.config import AutopilotConfig  # noqa: E402
 from services.uuv_autopilot.core import AutopilotCore  # noqa: E402
@@ -108,15 +108,7 @@ def follower_cost(path: str, meta: dict) -> float:
 
 
 def usbl_cost(path: str, meta: dict) -> float:
-    cfg = UsblServiceConfig.model_validate(json.loads(meta["config/usv_usbl"]["json"]))
-    core = UsblCore(
-        cfg.mounts(),
-        cfg.noise(),
-        cfg.ahrs_rotation_bs(),
-        max_wait_ns=int(cfg.max_wait_s * 1e9),
-        max_extrapolation_ns=int(cfg.max_extrapolation_s * 1e9),
-        buffer_ns=int(cfg.buffer_s * 1e9),
-    )
+    core = make_core(UsblServiceConfig.model_validate(json.loads(meta["config/usv_usbl"]["json"])))
     calls = []
     for r in iter_records(path, {"usv/sensors/gnss", "usv/sensors/ahrs", "usv/sensors/usbl"}):
         m, t = r.decode(), r.log_time_ns
