@@ -312,10 +312,10 @@ class Supervisor:
                 # The simulator ends the run itself a fixed sim time after the mission's completion
                 # step (sim.end_after_mission_complete_s, at most 30 s): the same step every run. Stop
                 # it from here only if it has not done so well after that.
-                overdue = self.mission_complete and self.sim_time_s > self.mission_complete_s + MISSION_END_FALLBACK_S
-                if self.finished or (meta.end_on_mission_complete and overdue):
-                    reason = "mission complete" if meta.end_on_mission_complete and self.mission_complete else (
-                        "duration reached")  # fmt: skip
+                by_mission = meta.end_on_mission_complete and self.mission_complete
+                overdue = by_mission and self.sim_time_s > self.mission_complete_s + MISSION_END_FALLBACK_S
+                if self.finished or overdue:
+                    reason = "mission complete" if by_mission else "duration reached"
                     if not self.finished:
                         reason += ", the simulator did not end the run itself"
                     self.event("sim", "stop", detail=f"scenario complete ({reason}) at t={self.sim_time_s:.1f} s")

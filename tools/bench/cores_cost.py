@@ -127,11 +127,11 @@ def usbl_cost(path: str, meta: dict) -> float:
 def costs(path: str) -> dict[str, float]:
     meta = read_metadata(path)
     origin = tuple(tomllib.loads(meta["scenario"]["toml"])["scenario"]["geodetic_origin"])
-    return {
+    return {  # by node id, as in a run's cpu.json
         "recorder": recorder_cost(path),
-        "autopilot": autopilot_cost(path, meta, origin),
-        "follower": follower_cost(path, meta),
-        "usbl": usbl_cost(path, meta),
+        "uuv_autopilot": autopilot_cost(path, meta, origin),
+        "usv_follower": follower_cost(path, meta),
+        "usv_usbl": usbl_cost(path, meta),
     }
 
 
@@ -140,7 +140,7 @@ def main() -> None:
     ap.add_argument("mcap")
     args = ap.parse_args()
     for name, s in costs(args.mcap).items():
-        print(f"  {name:10s} core {s:6.2f} CPU s")
+        print(f"  {name:14s} core {s:6.2f} CPU s")
 
 
 if __name__ == "__main__":

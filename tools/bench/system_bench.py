@@ -61,8 +61,7 @@ def main() -> None:
     records = load(str(out / "run.mcap"))
     cores = {"sim": sim_cpu}
     cores |= {f"uuv_nav-{m}": run(records, m, "services.uuv_nav", collect=False)[0] for m in ("ins", "terrain", "coop")}
-    service = {"autopilot": "uuv_autopilot", "follower": "usv_follower", "usbl": "usv_usbl"}
-    cores |= {service.get(name, name): s for name, s in costs(str(out / "run.mcap")).items()}
+    cores |= costs(str(out / "run.mcap"))
     alone = sum(cores.values())
     print("same work without the bus (pure cores in one process), beside each service's CPU in its process:")
     for name, s in cores.items():
