@@ -138,8 +138,11 @@ class Supervisor:
         """CPU seconds of every process over the run (the whole-system benchmark reads it)."""
         procs = {c.plan.node_id: c.proc for c in self.children if c.proc is not None}
         procs["router"] = self.router_proc
-        usage = {n: cpu_seconds(p.pid) for n, p in procs.items() if p is not None and p.poll() is None}
+        live = {n: p.pid for n, p in procs.items() if p is not None and p.poll() is None}
+        usage = {n: cpu_seconds(pid) for n, pid in live.items()}
+        switches = {n: context_switches(pid) for n, pid in live.items()}
         at_clock = getattr(self, "_cpu_at_clock", {})
+        switches_at_clock = getattr(self, "_switches_at_clock", {})
         wall = time.monotonic() - getattr(self, "_t_clock", time.monotonic())
         data = {
             "wall_s": wall,
@@ -149,6 +152,14 @@ class Supervisor:
             # while the clock ran (start-up excluded) and in total
             "cpu_run_s": {n: round(v - at_clock.get(n, 0.0), 2) for n, v in usage.items() if v is not None},
             "cpu_total_s": {n: round(v, 2) for n, v in usage.items() if v is not None},
+            # [voluntary, involuntary] context switches of all the process's threads while the clock
+            # ran: a voluntary one is a thread blocking (a wake-up to come), an involuntary one a
+            # thread preempted; the bus's cost is mostly per wake-up (README, Benchmarks)
+            "switches_run": {
+                n: [v - w for v, w in zip(sw, switches_at_clock.get(n, (0, 0)), strict=True)]
+                for n, sw in switches.items()
+                if sw is not None
+            },
             # the whole machine over the same span: time the hypervisor took away (steal) makes runs
             # on a shared host differ by tens of percent, so compare runs with it in view
             "host_pct": host_cpu_shares(getattr(self, "_host_at_clock", None), host_cpu_times()),
@@ -274,10 +285,10 @@ class Supervisor:
             self._start_until_ready(child)
             if child.plan.node_id == "sim":
                 self._t_clock = time.monotonic()
-                self._cpu_at_clock = {
-                    c.plan.node_id: cpu_seconds(c.proc.pid) or 0.0 for c in self.children if c.proc is not None
-                }
-                self._cpu_at_clock["router"] = cpu_seconds(self.router_proc.pid) or 0.0
+                pids = {c.plan.node_id: c.proc.pid for c in self.children if c.proc is not None}
+                pids["router"] = self.router_proc.pid
+                self._cpu_at_clock = {n: cpu_seconds(pid) or 0.0 for n, pid in pids.items()}
+                self._switches_at_clock = {n: context_switches(pid) or (0, 0) for n, pid in pids.items()}
                 self._host_at_clock = host_cpu_times()
             self.event(child.plan.node_id, "ready", pid=child.proc.pid)
         return self._monitor()
@@ -398,6 +409,27 @@ def cpu_seconds(pid: int) -> float | None:
     except OSError:
         return None
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def context_switches(pid: int) -> tuple[int, int] | None:
+    """(voluntary, involuntary) context switches so far, summed over a live process's threads (Linux
+    /proc; threads that already ended are not counted)."""
+    totals = [0, 0]
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return None
+    for tid in tids:
+        try:
+            status = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+        except OSError:
+            continue  # the thread ended between listing and reading
+        for line in status.splitlines():
+            if line.startswith("voluntary_ctxt_switches:"):
+                totals[0] += int(line.split()[1])
+            elif line.startswith("nonvoluntary_ctxt_switches:"):
+                totals[1] += int(line.split()[1])
+    return totals[0], totals[1]
 
 
 class _progress:

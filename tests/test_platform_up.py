@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
 from coopnav import mcaptools
 from coopnav.recording import iter_records, read_metadata
+from coopnav.supervisor import context_switches
 from tests.conftest import ROOT, free_port
 
 SCENARIO = ROOT / "tests" / "scenarios" / "platform.toml"
@@ -56,6 +60,32 @@ def test_up_records_the_run_and_exits_zero(tmp_path):
     assert {("recorder", "ready"), ("sim", "start"), ("sim", "ready")} <= kinds
     for log in ("router", "recorder", "sim"):
         assert (out / "logs" / f"{log}.log").exists()
+    cpu = json.loads((out / "cpu.json").read_text())
+    # counted from the clock's start, which this ticker can nearly finish before the snapshot
+    assert set(cpu["switches_run"]) == {"router", "recorder", "sim"}
+    assert all(v >= 0 and i >= 0 for v, i in cpu["switches_run"].values())
+
+
+def test_context_switches_count_every_thread_of_a_process_and_none_once_it_is_gone():
+    before = context_switches(os.getpid())
+    napped, done = threading.Event(), threading.Event()
+
+    def nap():
+        for _ in range(50):
+            time.sleep(0.001)  # each sleep blocks the thread: a voluntary switch
+        napped.set()
+        done.wait()  # stay alive (a thread that ended is no longer listed) until counted
+
+    t = threading.Thread(target=nap)
+    t.start()
+    napped.wait()
+    during = context_switches(os.getpid())
+    done.set()
+    t.join()
+    assert during[0] - before[0] >= 50
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    assert context_switches(gone.pid) is None
 
 
 def test_crashed_node_is_restarted_and_the_event_recorded(tmp_path):

@@ -9,8 +9,9 @@
    Zenoh) for D simulated seconds, the three navigation cores fed the run's own recorded
    sensor streams in-process (ins, terrain, coop), and the recorder, autopilot, follower
    and USBL cores fed the same recording (tools/bench/cores_cost.py) -- CPU seconds of each.
-Prints both, their ratio (CPU with the bus / CPU without it), and for each service with a
-core measured alone its CPU in its own process beside its core's.
+Prints both, their ratio (CPU with the bus / CPU without it), each process's wake-ups
+(voluntary context switches) per simulated second, and for each service with a core measured
+alone its CPU in its own process beside its core's.
 """
 
 from __future__ import annotations
@@ -40,9 +41,16 @@ def main() -> None:
     print(f"coopnav up --scenario {args.scenario} --duration {args.duration:g} (every service its own process):")
     print(f"  clock wall {cpu['wall_s']:.1f} s (whole command {total_wall:.1f} s), real-time factor "
           f"{cpu['real_time_factor']:.1f}x on {cpu['cores']} cores")
+    switches = cpu.get("switches_run", {})
+    print("  (CPU while the clock ran, its share, and context switches of all the process's threads per simulated "
+          "second: voluntary = wake-ups, involuntary = preemptions; CPU per wake-up)")
     for name, s in sorted(run_cpu.items(), key=lambda kv: -kv[1]):
-        print(f"  {name:18s} {s:8.1f} CPU s  {100 * s / bus_total:5.1f} %")
-    print(f"  total             {bus_total:8.1f} CPU s")
+        vol, invol = switches.get(name, (0, 0))
+        per_wake = f"{1e6 * s / vol:5.0f} us" if vol else "    -"
+        print(f"  {name:18s} {s:8.1f} CPU s  {100 * s / bus_total:5.1f} %   wake-ups {vol / args.duration:5.0f}/s   "
+              f"preempted {invol / args.duration:5.0f}/s   {per_wake} per wake-up")
+    wakes = sum(v for v, _ in switches.values())
+    print(f"  total             {bus_total:8.1f} CPU s            wake-ups {wakes / args.duration:5.0f}/s")
 
     from nav_cost import load, run  # tools/bench/nav_cost.py
 
