@@ -414,22 +414,22 @@ def cpu_seconds(pid: int) -> float | None:
 def context_switches(pid: int) -> tuple[int, int] | None:
     """(voluntary, involuntary) context switches so far, summed over a live process's threads (Linux
     /proc; threads that already ended are not counted)."""
-    totals = [0, 0]
     try:
         tids = os.listdir(f"/proc/{pid}/task")
     except OSError:
         return None
-    for tid in tids:
-        try:
-            status = Path(f"/proc/{pid}/task/{tid}/status").read_text()
-        except OSError:
-            continue  # the thread ended between listing and reading
-        for line in status.splitlines():
-            if line.startswith("voluntary_ctxt_switches:"):
-                totals[0] += int(line.split()[1])
-            elif line.startswith("nonvoluntary_ctxt_switches:"):
-                totals[1] += int(line.split()[1])
-    return totals[0], totals[1]
+    counts = [c for c in (thread_switches(pid, int(tid)) for tid in tids) if c is not None]
+    return sum(v for v, _ in counts), sum(i for _, i in counts)
+
+
+def thread_switches(pid: int, tid: int) -> tuple[int, int] | None:
+    """(voluntary, involuntary) context switches so far of one thread; None once it has ended."""
+    try:
+        status = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+    except OSError:
+        return None
+    fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
+    return int(fields["voluntary_ctxt_switches"]), int(fields["nonvoluntary_ctxt_switches"])
 
 
 class _progress:
