@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
 
 from coopnav import DEPLOY_DIR
 
@@ -73,6 +73,13 @@ class Scenario(StrictModel):
     scenario: ScenarioMeta = Field(default_factory=ScenarioMeta)
     nodes: dict[str, NodeLaunch] = Field(default_factory=dict)
     path: str = ""
+    _overridden: bool = PrivateAttr(False)  # command-line overrides (--set, --duration, --speed) applied
+
+    @property
+    def where(self) -> str:
+        """Where this configuration came from, for error lines: the file, and whether overrides changed it."""
+        where = self.path or "<defaults>"
+        return f"{where} (with overrides)" if self._overridden else where
 
     def node(self, node_id: str) -> NodeLaunch:
         return self.nodes.get(node_id, NodeLaunch())
@@ -146,7 +153,7 @@ def build_config(model: type[BaseModel], scenario: Scenario, node_id: str, overr
     try:
         return model.model_validate(data, context={"scenario": scenario.scenario})
     except ValidationError as e:
-        return _raise(scenario.path or "<defaults>", e, f"nodes.{node_id}.config")
+        return _raise(scenario.where, e, f"nodes.{node_id}.config")
 
 
 def _raise(where: str, e: ValidationError, prefix: str):

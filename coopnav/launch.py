@@ -74,7 +74,7 @@ def plan(scenario: Scenario) -> list[NodePlan]:
         after = [a for a in n.after if a in nodes]
         missing = [a for a in n.after if a not in scenario.nodes]
         if missing:
-            raise ConfigError(f"{scenario.path}: nodes.{nid}.after: unknown node {missing[0]!r}")
+            raise ConfigError(f"{scenario.where}: nodes.{nid}.after: unknown node {missing[0]!r}")
         if nid != RECORDER and RECORDER in nodes and RECORDER not in after:
             after.append(RECORDER)
         if nid == CLOCK_SOURCE:
@@ -88,7 +88,7 @@ def plan(scenario: Scenario) -> list[NodePlan]:
             return
         if state.get(nid) == 1:
             raise ConfigError(
-                f"{scenario.path}: nodes.{nid}.after: dependency cycle {' -> '.join([*path, nid])}"
+                f"{scenario.where}: nodes.{nid}.after: dependency cycle {' -> '.join([*path, nid])}"
             )
         state[nid] = 1
         for dep in plans[nid].after:
@@ -118,7 +118,7 @@ def _check_guidance_pose_rate(scenario: Scenario, configs: dict) -> None:
     rate = getattr(configs.get(nav_id), "pose_rate_hz", 0.0)
     if 0 < rate < 1.0 / pilot.control_period_s:
         raise ConfigError(
-            f"{scenario.path}: nodes.{nav_id}.config.pose_rate_hz = {rate:g}: uuv_autopilot steers by "
+            f"{scenario.where}: nodes.{nav_id}.config.pose_rate_hz = {rate:g}: uuv_autopilot steers by "
             f"{pilot.nav_source} every {pilot.control_period_s:g} s; use 0 (every AHRS sample) or >= "
             f"{1.0 / pilot.control_period_s:g}"
         )

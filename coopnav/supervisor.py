@@ -484,6 +484,7 @@ def apply_run_overrides(
     except ValidationError as e:
         raise ConfigError(format_validation_error(f"{scenario.path} (with overrides)", e)) from None
     out.path = scenario.path
+    out._overridden = bool(sets) or duration is not None or speed is not None
     return out
 
 

@@ -152,6 +152,9 @@ def test_unknown_key_and_bad_toml_are_reported(tmp_path):
     broken.write_text("[scenario\nname=")
     r = coopnav("up", "--scenario", str(broken), "--out", str(tmp_path / "o"), "--quiet")
     assert r.returncode == 2 and "not valid TOML" in r.stderr
+    r = coopnav("up", "--scenario", str(SCENARIO), "--out", str(tmp_path / "o"), "--quiet", "--set", "recorder.bogus=1")
+    assert r.returncode == 2  # the file is fine: the line says the overrides are in play
+    assert r.stderr.strip() == f"error: config: {SCENARIO} (with overrides): nodes.recorder.config.bogus: Extra inputs are not permitted"
     assert not Path(tmp_path / "o" / "logs").exists()
 
 
