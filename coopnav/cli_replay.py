@@ -19,6 +19,7 @@ def replay(
     router: Annotated[str | None, typer.Option(help="existing router endpoint (default: start a private one)")] = None,
 ) -> None:
     """Feed a recording's sensor streams through uuv_nav processes (over the bus, on recorded sim time) and record the new estimates."""
+    from coopnav.mcaptools import NotMcap
     from coopnav.replay import METHODS
     from coopnav.replay import replay as run_replay
 
@@ -29,6 +30,9 @@ def replay(
     target = out or run.with_suffix(".replay.mcap")
     try:
         summary = run_replay(str(run), str(target), methods, router_endpoint=router, overrides=set_ or [])
+    except NotMcap as e:  # not a recording, or one that needs `coopnav mcap recover` first
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from None
     except (ValueError, RuntimeError) as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(1) from None

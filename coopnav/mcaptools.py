@@ -30,7 +30,8 @@ class Info:
     error: str = ""
 
 
-def _check_magic(path: Path) -> None:
+def check_magic(path: Path) -> None:
+    """Raises NotMcap (one readable line) unless path exists and starts with the MCAP magic."""
     if not path.exists():
         raise NotMcap(f"{path}: no such file")
     with open(path, "rb") as f:
@@ -67,7 +68,7 @@ def set_aside_unfinished(path: Path) -> Path | None:
 
 def scan(path: Path):
     """Yield (schema, channel, message | metadata) records until the data ends or breaks."""
-    _check_magic(path)
+    check_magic(path)
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     with open(path, "rb") as f:

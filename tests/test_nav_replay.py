@@ -112,3 +112,26 @@ def test_replay_reproduces_the_estimates(recording, tmp_path):
     assert (p1.x, p1.y, p1.z) == (p2.x, p2.y, p2.z)
     # Ground truth is copied file-to-file so the replay can be analysed on its own.
     assert len(load(out1, "sim/truth/uuv")) > 1000
+
+
+def test_replay_refuses_a_file_that_is_not_a_finished_recording_with_one_line(recording, tmp_path):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    def replay_cli(path):
+        return subprocess.run([sys.executable, "-m", "coopnav.cli", "replay", str(path), "--method", "ins"],
+                              capture_output=True, text=True, timeout=120, cwd=ROOT)
+
+    not_mcap = tmp_path / "notes.mcap"
+    not_mcap.write_text("not a recording")
+    r = replay_cli(not_mcap)
+    assert r.returncode == 2 and r.stderr.strip() == f"error: {not_mcap}: not an MCAP file (bad magic)"
+    cut = tmp_path / "cut.mcap"  # what a killed writer leaves: no footer
+    with open(recording, "rb") as f:
+        cut.write_bytes(f.read(200_000))
+    r = replay_cli(cut)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "unfinished recording" in r.stderr and f"coopnav mcap recover {cut}" in r.stderr
+    assert not cut.with_suffix(".replay.mcap").exists()
