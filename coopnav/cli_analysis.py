@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+import threading
 from pathlib import Path
 from typing import Annotated
 
@@ -50,9 +52,12 @@ def sweep(
     """Run a grid of scenario variations in parallel (resumable) and write sweep.csv and plots."""
     from coopnav.analysis.sweep import SweepError, load_definition, run_sweep
 
+    stop = threading.Event()  # SIGTERM/SIGINT: stop the runs under way (each stops its services), keep the rest
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, lambda *_: stop.set())
     try:
         sdef = load_definition(definition, duration=duration, seeds=_seeds(seeds))
-        result = run_sweep(sdef, out, jobs=jobs, dry_run=dry_run, progress=not quiet)
+        result = run_sweep(sdef, out, jobs=jobs, dry_run=dry_run, progress=not quiet, cancel=stop)
     except SweepError as e:
         _fail(str(e))
     if dry_run:
@@ -60,6 +65,9 @@ def sweep(
             typer.echo(f"{run.run_id}: {run.params}")
         return
     typer.echo(result.summary())
+    if stop.is_set():
+        _fail(f"sweep interrupted: {len(result.cancelled)} of {len(result.runs)} runs not finished; "
+              "the same command resumes it", 1)
     if result.failed:
         raise typer.Exit(1)
 

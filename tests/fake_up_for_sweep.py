@@ -3,14 +3,17 @@
 Writes <out>/report.json whose coop ATE is a known function of the run's link
 settings and seed, so the sweep's CSV and aggregation can be checked exactly.
 With --mcap it writes a short synthetic run.mcap instead and leaves the analysis
-to the sweep. latency_s = 99 makes it fail (exit 3).
+to the sweep. latency_s = 99 makes it fail (exit 3); latency_s = 77 makes it a long run (it
+writes its pid to <out>/pid and sleeps a minute).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import time
 import tomllib
 from pathlib import Path
 
@@ -40,6 +43,9 @@ def main() -> int:
     if lat == 99:
         print("fake up: simulated crash", file=sys.stderr)
         return 3
+    if lat == 77:
+        (out / "pid").write_text(str(os.getpid()))
+        time.sleep(60)
     if a.mcap:
         from coopnav.analysis.synthetic import SyntheticRun, write_synthetic
 

@@ -125,3 +125,46 @@ def test_run_that_only_records_is_analysed_by_the_sweep(tmp_path):
     assert (rundir / "report.json").exists() and (rundir / "coop.tum").exists()
     (row,) = _rows(tmp_path / "s" / "sweep.csv")
     assert float(row["ins_ate_rmse_m"]) > float(row["coop_ate_rmse_m"]) > 0
+
+
+def test_sigterm_stops_the_sweep_and_its_runs_and_keeps_what_finished(tmp_path):
+    """SIGTERM (systemd stop, kill): the run under way is stopped with its process group, no run
+    starts after it, the outputs are written from the finished runs, and the exit is one line."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from tests.conftest import ROOT
+
+    command = ", ".join(f'"{part}"' for part in ["{python}", str(FAKE_UP), *FAKE[2:]])
+    definition = (
+        DEF_2X2.replace("values = [0.0, 2.0]", "values = [0.0, 77, 2.0]")
+        .replace("seeds = [1, 2]", "seeds = [1]")
+        .replace("values = [0, 50]", "values = [0]")
+        .replace("[1.0, 0.5]", "[1.0]")
+        .replace('duration_s = 60', f"duration_s = 60\ncommand = [{command}]")
+    )
+    (tmp_path / "d.toml").write_text(definition)
+    sweep = subprocess.Popen(
+        [sys.executable, "-m", "coopnav.cli", "sweep", str(tmp_path / "d.toml"), "--out", str(tmp_path / "s"),
+         "--jobs", "1", "--quiet"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    long_run = tmp_path / "s" / "runs" / "latency_s=77_loss_pct=0_seed=1"
+    deadline = time.monotonic() + 60
+    while not (long_run / "pid").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    launcher_pid = int((long_run / "pid").read_text())
+    sweep.send_signal(signal.SIGTERM)
+    out, err = sweep.communicate(timeout=30)
+    assert sweep.returncode == 1
+    assert err.strip().splitlines()[-1] == (
+        "error: sweep interrupted: 2 of 3 runs not finished; the same command resumes it"
+    )
+    with pytest.raises(ProcessLookupError):
+        os.kill(launcher_pid, 0)  # the run's process group was stopped, not orphaned
+    rows = {r["run_id"]: r["status"] for r in _rows(tmp_path / "s" / "sweep.csv")}
+    assert rows == {"latency_s=0_loss_pct=0_seed=1": "ok", "latency_s=77_loss_pct=0_seed=1": "cancelled",
+                    "latency_s=2_loss_pct=0_seed=1": "cancelled"}
+    assert not (tmp_path / "s" / "runs" / "latency_s=2_loss_pct=0_seed=1" / "up.log").exists()  # never started

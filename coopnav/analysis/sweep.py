@@ -40,7 +40,12 @@ class SweepResult:
 
     @property
     def failed(self) -> list[Outcome]:
-        return [o for o in self.outcomes.values() if o.status not in ("ok", "skipped")]
+        return [o for o in self.outcomes.values() if o.status not in ("ok", "skipped", "cancelled")]
+
+    @property
+    def cancelled(self) -> list[Outcome]:
+        """Runs stopped or never started because the sweep was asked to stop (run again to resume)."""
+        return [o for o in self.outcomes.values() if o.status == "cancelled"]
 
     def summary(self) -> str:
         counts: dict[str, int] = {}
@@ -93,7 +98,10 @@ def run_sweep(
     dry_run: bool = False,
     progress: bool = True,
     command: list[str] | None = None,
+    cancel: threading.Event | None = None,
 ) -> SweepResult:
+    """cancel: set it (e.g. from a SIGTERM handler) to stop the runs under way, start no more, and
+    return with the outputs written from what finished; those runs are skipped on the next start."""
     out = Path(out) if out else Path("runs") / "sweeps" / spec.name
     prepared = prepare(spec, out)
     result = SweepResult(out, [r for r, _ in prepared])
@@ -107,7 +115,7 @@ def run_sweep(
         else:
             pending.append((run, rundir))
     template = command or spec.command or None
-    cancel = threading.Event()
+    cancel = cancel or threading.Event()
     ports = PortPool()
     with _Progress(len(prepared), len(prepared) - len(pending), progress) as bar:
         pool = ThreadPoolExecutor(max_workers=cpu_jobs(jobs or spec.jobs))
