@@ -4,7 +4,8 @@ Writes <out>/report.json whose coop ATE is a known function of the run's link
 settings and seed, so the sweep's CSV and aggregation can be checked exactly.
 With --mcap it writes a short synthetic run.mcap instead and leaves the analysis
 to the sweep. latency_s = 99 makes it fail (exit 3); latency_s = 77 makes it a long run (it
-writes its pid to <out>/pid and sleeps a minute).
+writes its pid to <out>/pid and sleeps a minute); latency_s = 55 writes its report, then lingers
+until SIGTERM and exits 0 (a run that completed as the stop reached it).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 import tomllib
@@ -68,6 +70,9 @@ def main() -> int:
         "link": {"transmissions": 100, "delivered": int(100 * p_max), "delivery_ratio": p_max},
     }
     (out / "report.json").write_text(json.dumps(report))
+    if lat == 55:
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+        time.sleep(60)
     return 0
 
 

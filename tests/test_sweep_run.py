@@ -168,3 +168,39 @@ def test_sigterm_stops_the_sweep_and_its_runs_and_keeps_what_finished(tmp_path):
     assert rows == {"latency_s=0_loss_pct=0_seed=1": "ok", "latency_s=77_loss_pct=0_seed=1": "cancelled",
                     "latency_s=2_loss_pct=0_seed=1": "cancelled"}
     assert not (tmp_path / "s" / "runs" / "latency_s=2_loss_pct=0_seed=1" / "up.log").exists()  # never started
+
+
+def test_a_run_stopped_after_it_completed_counts_as_finished(tmp_path):
+    import threading
+    import time
+
+    from coopnav.analysis.sweep_run import launch
+
+    def stopped_once(latency_s: float, waits_for: str) -> str:
+        rundir = tmp_path / f"lat{latency_s:g}"
+        rundir.mkdir()
+        (rundir / "scenario.toml").write_text(
+            f'[scenario]\nname = "t"\nseed = 1\nsensor_profile = "high-cost"\n[nodes.acoustic_link.config]\nlatency_s = {latency_s}\n'
+        )
+        cancel = threading.Event()
+
+        def stop_when_ready():
+            while not (rundir / waits_for).exists():
+                time.sleep(0.05)
+            cancel.set()
+
+        threading.Thread(target=stop_when_ready, daemon=True).start()
+        return launch("t", rundir, rundir / "scenario.toml", 1, FAKE, 60, cancel).status
+
+    assert stopped_once(55, "report.json") == "ok"  # exit 0 with its report: it had completed
+    assert stopped_once(77, "pid") == "cancelled"  # stopped mid-run
+
+
+def test_metrics_of_runs_without_a_report_status_are_not_plotted(tmp_path):
+    from coopnav.analysis import sweep_out
+
+    rows = [{"run_id": "a", "status": "cancelled", "latency_s": 0.0, "loss_pct": 0, "coop_ate_rmse_m": 0.03}]
+    assert not sweep_out.plot_metric(rows, "latency_s", "loss_pct", [], "ate_rmse_m", tmp_path / "p.png")
+    assert not (tmp_path / "p.png").exists()
+    rows[0]["status"] = "ok"
+    assert sweep_out.plot_metric(rows, "latency_s", "loss_pct", [], "ate_rmse_m", tmp_path / "p.png")

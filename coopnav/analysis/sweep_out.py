@@ -68,12 +68,15 @@ def _sort_key(v):
     return (0, float(v)) if isinstance(v, int | float) else (1, str(v))
 
 
+REPORTED = ("ok", "skipped", "incomplete")  # run statuses whose metrics count (the run has a report)
+
+
 def aggregate(rows: list[dict], x: str, series: str, facets: list[str], metric: str, method: str) -> dict:
     """(facet values, series value) -> sorted [(x, mean, std, n)] across seeds."""
     groups: dict = defaultdict(list)
     for r in rows:
         v = _num(r.get(f"{method}_{metric}"))
-        if r.get("status") in ("ok", "skipped", "incomplete") and math.isfinite(v):
+        if r.get("status") in REPORTED and math.isfinite(v):
             groups[(tuple(r.get(f) for f in facets), r.get(series) if series else "", r.get(x))].append(v)
     out: dict = defaultdict(list)
     for (fv, sv, xv), vals in groups.items():
@@ -84,7 +87,8 @@ def aggregate(rows: list[dict], x: str, series: str, facets: list[str], metric: 
 
 
 def plot_metric(rows: list[dict], x: str, series: str, facets: list[str], metric: str, path: Path) -> bool:
-    methods = [m for m in METHODS if any(math.isfinite(_num(r.get(f"{m}_{metric}"))) for r in rows)]
+    reported = [r for r in rows if r.get("status") in REPORTED]
+    methods = [m for m in METHODS if any(math.isfinite(_num(r.get(f"{m}_{metric}"))) for r in reported)]
     if not methods or not x:
         return False
     facet_vals = sorted(

@@ -123,6 +123,8 @@ def launch(
     report = read_report(rundir)
     if report is None and (rundir / "run.mcap").exists():
         report = _analyze_here(rundir)  # the launcher did not analyse (crashed late, or a bare recorder)
+    if status == "cancelled" and rc == 0 and report is not None:
+        status = ""  # it completed before the stop reached it
     if not status:
         status = (
             "ok" if rc == 0 and report is not None else ("incomplete" if report is not None else "failed")
