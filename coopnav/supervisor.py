@@ -154,7 +154,7 @@ class Supervisor:
             "cpu_total_s": {n: round(v, 2) for n, v in usage.items() if v is not None},
             # [voluntary, involuntary] context switches of all the process's threads while the clock
             # ran: a voluntary one is a thread blocking (a wake-up to come), an involuntary one a
-            # thread preempted; the bus's cost is mostly per wake-up (README, Benchmarks)
+            # thread preempted (where the bus's cost goes: README, Benchmarks)
             "switches_run": {
                 n: [v - w for v, w in zip(sw, switches_at_clock.get(n, (0, 0)), strict=True)]
                 for n, sw in switches.items()
