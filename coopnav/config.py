@@ -78,11 +78,14 @@ class Scenario(StrictModel):
     @property
     def where(self) -> str:
         """Where this configuration came from, for error lines: the file, and whether overrides changed it."""
-        where = self.path or "<defaults>"
-        return f"{where} (with overrides)" if self._overridden else where
+        return with_overrides(self.path) if self._overridden else self.path or "<defaults>"
 
     def node(self, node_id: str) -> NodeLaunch:
         return self.nodes.get(node_id, NodeLaunch())
+
+
+def with_overrides(path: str) -> str:
+    return f"{path or '<defaults>'} (with overrides)"
 
 
 def format_validation_error(where: str, err: ValidationError, prefix: str = "") -> str:

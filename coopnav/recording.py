@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, BinaryIO
 
 from mcap.reader import make_reader
@@ -88,6 +89,16 @@ def iter_records(path: str, keys: set[str] | None = None) -> Iterator[Record]:
 
 
 def read_metadata(path: str) -> dict[str, dict[str, str]]:
+    """The recording's metadata records by name. Raises mcaptools.NotMcap (one readable line) for a
+    file that is not an MCAP, or one without its footer (its summary is where metadata is indexed)."""
+    from coopnav import mcaptools
+
+    mcaptools.check_magic(Path(path))
+    if not mcaptools.finished(Path(path)):
+        raise mcaptools.NotMcap(
+            f"{path}: unfinished recording (no footer: its writer was killed); "
+            f"salvage it first: coopnav mcap recover {path}"
+        )
     with open(path, "rb") as f:
         reader = make_reader(f)
         return {m.name: dict(m.metadata) for m in reader.iter_metadata()}

@@ -26,7 +26,7 @@ from pathlib import Path
 import zenoh
 from mcap.reader import make_reader
 
-from coopnav import ROOT, bus, mcaptools, schemas, topics
+from coopnav import ROOT, bus, schemas, topics
 from coopnav.lockstep import LockstepGate
 from coopnav.recording import RecordingWriter, iter_records, read_metadata
 
@@ -104,11 +104,7 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
     bad = [m for m in methods if m not in METHODS]
     if bad:
         raise ValueError(f"unknown method(s) {bad}; choose from {METHODS}")
-    mcaptools.check_magic(Path(mcap_path))
-    if not mcaptools.finished(Path(mcap_path)):
-        raise mcaptools.NotMcap(f"{mcap_path}: unfinished recording (no footer: its writer was killed); "
-                                f"salvage it first: coopnav mcap recover {mcap_path}")
-    meta = read_metadata(mcap_path)
+    meta = read_metadata(mcap_path)  # raises NotMcap first for a file that is not a finished recording
     tmp = tempfile.TemporaryDirectory(prefix="coopnav-replay-")
     logs = Path(log_dir or tmp.name)
     logs.mkdir(parents=True, exist_ok=True)

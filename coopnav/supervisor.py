@@ -33,6 +33,7 @@ from coopnav.config import (
     format_validation_error,
     load_scenario,
     parse_override,
+    with_overrides,
 )
 from coopnav.launch import NodePlan, start_gate_sets, validate
 from coopnav.node import Node, ServiceSpec
@@ -136,13 +137,8 @@ class Supervisor:
 
     def _write_cpu_usage(self) -> None:
         """CPU seconds of every process over the run (the whole-system benchmark reads it)."""
-        procs = {c.plan.node_id: c.proc for c in self.children if c.proc is not None}
-        procs["router"] = self.router_proc
-        live = {n: p.pid for n, p in procs.items() if p is not None and p.poll() is None}
-        usage = {n: cpu_seconds(pid) for n, pid in live.items()}
-        switches = {n: context_switches(pid) for n, pid in live.items()}
-        at_clock = getattr(self, "_cpu_at_clock", {})
-        switches_at_clock = getattr(self, "_switches_at_clock", {})
+        usage, switches = self._usage()
+        at_clock, switches_at_clock = getattr(self, "_usage_at_clock", ({}, {}))
         wall = time.monotonic() - getattr(self, "_t_clock", time.monotonic())
         data = {
             "wall_s": wall,
@@ -150,13 +146,13 @@ class Supervisor:
             "real_time_factor": self.sim_time_s / wall if wall else 0.0,
             "cores": os.cpu_count(),
             # while the clock ran (start-up excluded) and in total
-            "cpu_run_s": {n: round(v - at_clock.get(n, 0.0), 2) for n, v in usage.items() if v is not None},
+            "cpu_run_s": {n: round(v - (at_clock.get(n) or 0.0), 2) for n, v in usage.items() if v is not None},
             "cpu_total_s": {n: round(v, 2) for n, v in usage.items() if v is not None},
             # [voluntary, involuntary] context switches of all the process's threads while the clock
             # ran: a voluntary one is a thread blocking (a wake-up to come), an involuntary one a
             # thread preempted (where the bus's cost goes: README, Benchmarks)
             "switches_run": {
-                n: [v - w for v, w in zip(sw, switches_at_clock.get(n, (0, 0)), strict=True)]
+                n: [v - w for v, w in zip(sw, switches_at_clock.get(n) or (0, 0), strict=True)]
                 for n, sw in switches.items()
                 if sw is not None
             },
@@ -165,6 +161,13 @@ class Supervisor:
             "host_pct": host_cpu_shares(getattr(self, "_host_at_clock", None), host_cpu_times()),
         }
         (self.out / "cpu.json").write_text(json.dumps(data, indent=1))
+
+    def _usage(self) -> tuple[dict[str, float | None], dict[str, tuple[int, int] | None]]:
+        """CPU seconds and (voluntary, involuntary) context switches so far of every live process."""
+        procs = {c.plan.node_id: c.proc for c in self.children if c.proc is not None}
+        procs["router"] = self.router_proc
+        live = {n: p.pid for n, p in procs.items() if p is not None and p.poll() is None}
+        return {n: cpu_seconds(pid) for n, pid in live.items()}, {n: context_switches(pid) for n, pid in live.items()}
 
     # ------------------------------------------------------------------ bus side
     def event(self, node_id: str, kind: str, exit_code: int = 0, pid: int = 0, detail: str = "") -> None:
@@ -285,10 +288,7 @@ class Supervisor:
             self._start_until_ready(child)
             if child.plan.node_id == "sim":
                 self._t_clock = time.monotonic()
-                pids = {c.plan.node_id: c.proc.pid for c in self.children if c.proc is not None}
-                pids["router"] = self.router_proc.pid
-                self._cpu_at_clock = {n: cpu_seconds(pid) or 0.0 for n, pid in pids.items()}
-                self._switches_at_clock = {n: context_switches(pid) or (0, 0) for n, pid in pids.items()}
+                self._usage_at_clock = self._usage()
                 self._host_at_clock = host_cpu_times()
             self.event(child.plan.node_id, "ready", pid=child.proc.pid)
         return self._monitor()
@@ -482,7 +482,7 @@ def apply_run_overrides(
     try:
         out = Scenario.model_validate(raw)
     except ValidationError as e:
-        raise ConfigError(format_validation_error(f"{scenario.path} (with overrides)", e)) from None
+        raise ConfigError(format_validation_error(with_overrides(scenario.path), e)) from None
     out.path = scenario.path
     out._overridden = bool(sets) or duration is not None or speed is not None
     return out
