@@ -48,9 +48,21 @@ def sweep(
     ] = None,
     dry_run: Annotated[bool, typer.Option(help="list the runs and exit")] = False,
     quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
+    merge: Annotated[
+        list[Path] | None,
+        typer.Option(
+            metavar="<csv>",
+            help="run nothing: write sweep.csv, sweep.md and the plots from these sweep.csv files "
+            "(repeat it; default --out runs/sweeps/<name>-merged; --seeds filters)"
+        ),
+    ] = None,
 ) -> None:
     """Run a grid of scenario variations in parallel (resumable) and write sweep.csv and plots."""
     from coopnav.analysis.sweep import SweepError, load_definition, run_sweep
+
+    if merge:
+        _merge(definition, merge, out, _seeds(seeds), duration=duration, jobs=jobs, dry_run=dry_run)
+        return
 
     stop = threading.Event()  # SIGTERM/SIGINT: stop the runs under way (each stops its services), keep the rest
     for signum in (signal.SIGTERM, signal.SIGINT):
@@ -70,6 +82,21 @@ def sweep(
               "the same command resumes it", 1)
     if result.failed:
         raise typer.Exit(1)
+
+
+def _merge(definition: Path, csvs: list[Path], out: Path | None, seeds, **not_for_merge) -> None:
+    from coopnav.analysis.sweep import SweepError, load_definition
+    from coopnav.analysis.sweep_merge import merge_sweeps
+
+    given = [f"--{k.replace('_', '-')}" for k, v in not_for_merge.items() if v]
+    if given:
+        _fail(f"--merge runs nothing, so {', '.join(given)} does not apply")
+    try:
+        sdef = load_definition(definition)
+        result = merge_sweeps(sdef, csvs, out or Path("runs") / "sweeps" / f"{sdef.name}-merged", seeds)
+    except SweepError as e:
+        _fail(str(e))
+    typer.echo(result.summary())
 
 
 def _seeds(text: str | None) -> list[int] | None:

@@ -145,21 +145,7 @@ def _launch_one(run: RunSpec, rundir: Path, ports: PortPool, template, timeout_s
 
 def write_outputs(spec: SweepSpec, out: Path, prepared, outcomes: dict[str, Outcome]) -> list[str]:
     rows = [sweep_out.row_for(run, outcomes[run.run_id]) for run, _ in prepared if run.run_id in outcomes]
-    if not rows:
-        return []
-    sweep_out.write_csv(rows, out / "sweep.csv")
-    files = ["sweep.csv"]
-    names = [a.name for a in spec.axis]
-    x = spec.plot.x or (names[0] if names else "")
-    series = spec.plot.series or next((n for n in names if n != x), "")
-    facets = [n for n in names if n not in (x, series)]
-    for metric in spec.plot.metrics:
-        if sweep_out.plot_metric(rows, x, series, facets, metric, out / f"sweep_{metric}.png"):
-            files.append(f"sweep_{metric}.png")
-    if x:
-        (out / "sweep.md").write_text(sweep_out.markdown(rows, spec.name, x, series, facets, spec.plot.metrics))
-        files.append("sweep.md")
-    return [str(out / f) for f in files]
+    return sweep_out.write_all(spec, out, rows)
 
 
 class _Progress:

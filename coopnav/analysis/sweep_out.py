@@ -45,6 +45,25 @@ def row_for(run, outcome) -> dict:
     return row
 
 
+def write_all(spec, out: Path, rows: list[dict]) -> list[str]:
+    """sweep.csv, a plot per metric and sweep.md from the rows, with the definition's plot settings."""
+    if not rows:
+        return []
+    write_csv(rows, out / "sweep.csv")
+    files = ["sweep.csv"]
+    names = [a.name for a in spec.axis]
+    x = spec.plot.x or (names[0] if names else "")
+    series = spec.plot.series or next((n for n in names if n != x), "")
+    facets = [n for n in names if n not in (x, series)]
+    for metric in spec.plot.metrics:
+        if plot_metric(rows, x, series, facets, metric, out / f"sweep_{metric}.png"):
+            files.append(f"sweep_{metric}.png")
+    if x:
+        (out / "sweep.md").write_text(markdown(rows, spec.name, x, series, facets, spec.plot.metrics))
+        files.append("sweep.md")
+    return [str(out / f) for f in files]
+
+
 def write_csv(rows: list[dict], path: Path) -> None:
     fields: list[str] = []
     for r in rows:
@@ -56,6 +75,37 @@ def write_csv(rows: list[dict], path: Path) -> None:
             w.writerow({k: ("" if v is None else v) for k, v in r.items()})
 
 
+def read_csv(path: Path, required: tuple[str, ...] = ()) -> list[dict]:
+    """A sweep.csv's rows back with their types ("" -> None, True/False, int, float, text).
+
+    ValueError: a `required` column is missing, or a line's cells do not match the header."""
+    with open(path, newline="") as f:
+        lines = csv.reader(f)
+        columns = next(lines, [])
+        missing = [c for c in required if c not in columns]
+        if missing:
+            raise ValueError(f"no column {missing[0]!r}")
+        rows = []
+        for cells in lines:
+            if len(cells) != len(columns):
+                raise ValueError(f"line {lines.line_num} has {len(cells)} cells, the header {len(columns)}")
+            rows.append({k: _cell(v) for k, v in zip(columns, cells, strict=True)})
+    return rows
+
+
+def _cell(text: str):
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 def _num(v) -> float:
     try:
         x = float(v)
@@ -64,7 +114,7 @@ def _num(v) -> float:
     return x
 
 
-def _sort_key(v):
+def sort_key(v):
     return (0, float(v)) if isinstance(v, int | float) else (1, str(v))
 
 
@@ -82,7 +132,7 @@ def aggregate(rows: list[dict], x: str, series: str, facets: list[str], metric: 
     for (fv, sv, xv), vals in groups.items():
         out[(fv, sv)].append((xv, float(np.mean(vals)), float(np.std(vals)), len(vals)))
     for k in out:
-        out[k].sort(key=lambda t: _sort_key(t[0]))
+        out[k].sort(key=lambda t: sort_key(t[0]))
     return dict(out)
 
 
@@ -92,7 +142,7 @@ def plot_metric(rows: list[dict], x: str, series: str, facets: list[str], metric
     if not methods or not x:
         return False
     facet_vals = sorted(
-        {tuple(r.get(f) for f in facets) for r in rows}, key=lambda t: [_sort_key(v) for v in t]
+        {tuple(r.get(f) for f in facets) for r in rows}, key=lambda t: [sort_key(v) for v in t]
     )
     fig, axes = plt.subplots(
         len(facet_vals), len(methods), figsize=(4.6 * len(methods), 3.6 * len(facet_vals)), squeeze=False
@@ -101,7 +151,7 @@ def plot_metric(rows: list[dict], x: str, series: str, facets: list[str], metric
         agg = aggregate(rows, x, series, facets, metric, m)
         for row_i, fv in enumerate(facet_vals):
             ax = axes[row_i][col]
-            for (gfv, sv), pts in sorted(agg.items(), key=lambda kv: _sort_key(kv[0][1])):
+            for (gfv, sv), pts in sorted(agg.items(), key=lambda kv: sort_key(kv[0][1])):
                 if gfv != fv:
                     continue
                 xs = [p[0] for p in pts]
@@ -142,16 +192,18 @@ def markdown(
     rows: list[dict], name: str, x: str, series: str, facets: list[str], metrics: list[str], method: str = "coop"
 ) -> str:
     """One table per metric for the method (mean ± std over seeds), x down, series across."""
-    out = [f"# Sweep {name}: {METHOD_LABELS.get(method, method)}, mean ± std over seeds", ""]
+    seeds = sorted({r.get("seed") for r in rows if r.get("status") in REPORTED} - {None}, key=sort_key)
+    over = f"seed{'s' if len(seeds) > 1 else ''} {', '.join(str(s) for s in seeds)}" if seeds else "no runs"
+    out = [f"# Sweep {name}: {METHOD_LABELS.get(method, method)}, mean ± std over {over}", ""]
     for metric in metrics:
         agg = aggregate(rows, x, series, facets, metric, method)
         if not agg:
             continue
         nd = _decimals([p[1] for pts in agg.values() for p in pts])
         out += [f"## {metric}: {METRICS.get(metric, metric)}", ""]
-        for fv in sorted({k[0] for k in agg}, key=lambda t: [_sort_key(v) for v in t]):
-            cols = sorted({k[1] for k in agg if k[0] == fv}, key=_sort_key)
-            xs = sorted({p[0] for k, pts in agg.items() if k[0] == fv for p in pts}, key=_sort_key)
+        for fv in sorted({k[0] for k in agg}, key=lambda t: [sort_key(v) for v in t]):
+            cols = sorted({k[1] for k in agg if k[0] == fv}, key=sort_key)
+            xs = sorted({p[0] for k, pts in agg.items() if k[0] == fv for p in pts}, key=sort_key)
             if facets:
                 out += [f"### {', '.join(f'{f} = {v}' for f, v in zip(facets, fv, strict=True))}", ""]
             out.append(f"| {x} | " + " | ".join(f"{series} = {c}" if series else metric for c in cols) + " |")
