@@ -26,10 +26,7 @@ Router = Annotated[str | None, typer.Option("--router", help="Zenoh router endpo
 Key = Annotated[str, typer.Option("--key", help="signing key name (deploy/keys/NAME.key) or file")]
 Timeout = Annotated[float, typer.Option("--timeout", help="wall-clock seconds to wait for the vehicle")]
 DEFAULT_KEY = mavlink.DEFAULT_KEY
-STATES = {
-    "uuv": ("idle", "mission", "hold", "abort", "complete"),
-    "usv": ("wait", "follow", "hold"),
-}
+STATES = mavlink.CUSTOM_MODES
 MISSION_STATES = {0: "unknown", 1: "no mission", 2: "not started", 3: "active", 4: "paused", 5: "complete"}
 
 

@@ -51,6 +51,11 @@ LINK_VEHICLE = 0
 LINK_GCS_CLIENT = 1
 LINK_GATEWAY = 2
 VEHICLE_SYSIDS = {"uuv": SYSID_UUV, "usv": SYSID_USV}
+# HEARTBEAT custom_mode of each vehicle: the index of its autopilot's mode / follower's state.
+CUSTOM_MODES = {
+    "uuv": ("idle", "mission", "hold", "abort", "complete"),
+    "usv": ("wait", "follow", "hold", "seek"),
+}
 
 KEY_DIR = DEPLOY_DIR / "keys"
 DEFAULT_KEY = "default"

@@ -1,10 +1,13 @@
-"""The USV follower on the simulator's physics: trails the UUV through a short survey, holds without fixes."""
+"""The USV follower on the simulator's physics: trails the UUV through a short survey, holds without fixes,
+seeks the UUV from its uuv_status packets where there are no fixes."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
+from coopnav import uuv_status
 from coopnav.control import Pid
 from services.usv_follower.config import FollowerConfig
 from services.usv_follower.core import FollowerCore
@@ -27,8 +30,11 @@ class Run:
         self.uuv_cmd, self.usv_cmd = [0.0, 0.0, 0.0], [0.0, 0.0]
         self.log = []
 
-    def run(self, seconds, fixes=True, uuv_position=None):
+    def run(self, seconds, fixes=True, uuv_position=None, uuv_velocity=(0.0, 0.0), status_every_s=None):
+        """status_every_s: the UUV's uuv_status packet (its estimate: truth + 3 m north) every so often,
+        delivered 0.5 s later (modem latency + propagation)."""
         w, f = self.world, self.core
+        in_transit = []
         for k in range(int(seconds * w.config.physics_hz)):
             t, s = w.time_s, w.usv_state()
             if self.uuv and k % 5 == 0:
@@ -42,6 +48,14 @@ class Run:
                 roll, pitch, yaw = s.rpy
                 f.on_ahrs(yaw + self.rng.normal(0, 1e-3), float(s.omega_body[2]), roll, pitch)
             u = uuv_position(t) if uuv_position else w.uuv_state().position
+            if status_every_s and k % int(status_every_s * w.config.physics_hz) == 0:
+                packet = uuv_status.pack(uuv_status.UuvStatus(
+                    0, 0, 1, int(round(t * 1000)), u[0] + 3.0, u[1], u[2], None,
+                    math.atan2(uuv_velocity[1], uuv_velocity[0]), math.hypot(*uuv_velocity)))  # fmt: skip
+                in_transit.append((t + 0.5, packet))
+            while in_transit and in_transit[0][0] <= t:
+                delivered, packet = in_transit.pop(0)
+                f.on_status(delivered, uuv_status.unpack(packet))
             slant = float(np.linalg.norm(np.asarray(u) - s.position))
             if fixes and k % 50 == 0 and slant <= USBL_MAX_RANGE_M:  # USBL 1 Hz, no fix beyond range
                 noisy = np.asarray(u) + self.rng.normal(0, 0.3, 3)
@@ -110,6 +124,69 @@ def test_follower_holds_position_when_fixes_stop():
     assert max(math.dist(p, f.hold_ne) for _, p in after) < cfg.hold_radius_m + 3.0
     assert f.time_in_range_s == pytest.approx(in_range + cfg.in_range_fix_age_s, abs=1.1)
     assert f.status(140.0)["fix_age_s"] > 70
+
+
+def out_of_range_uuv(t):
+    """A UUV 100 m deep cruising east at 0.8 m/s, 370 m (slant) from the USV's start: beyond USBL range."""
+    return (330.0, 100.0 + 0.8 * t, 100.0)
+
+
+def test_a_usv_started_beyond_usbl_range_seeks_the_uuv_from_its_status_packets_until_fixes_come():
+    run = Run(seed=8, autopilot=False).run(300, uuv_position=out_of_range_uuv, uuv_velocity=(0.0, 0.8), status_every_s=10)
+    run.close()
+    cfg = run.core.cfg
+    states = [state for *_, state, _, _ in run.log]
+    assert states[0] == "wait" and states[-1] == "follow"
+    first_seek, first_follow = states.index("seek"), states.index("follow")
+    assert first_seek < first_follow and "hold" not in states
+    assert run.log[first_seek][0] == pytest.approx(0.5, abs=0.15)  # from the first packet's delivery
+    assert run.log[first_follow][2] <= USBL_MAX_RANGE_M  # the first fix came as the USV entered range
+    final = [h for t, h, *_ in run.log if t > 260]
+    assert all(abs(h - cfg.standoff_m) < 5.0 for h in final)
+
+
+def test_without_status_seeking_a_usv_beyond_range_waits_where_it_started():
+    run = Run(seed=8, autopilot=False, seek_on_status=False)
+    start = run.world.usv_state().position[:2].copy()
+    run.run(120, uuv_position=out_of_range_uuv, uuv_velocity=(0.0, 0.8), status_every_s=10)
+    run.close()
+    assert {state for *_, state, _, _ in run.log} == {"wait"}
+    assert math.dist(run.log[-1][-1], start) < run.core.cfg.hold_radius_m
+
+
+def test_when_fixes_stop_but_status_packets_come_the_usv_keeps_trailing_the_uuv():
+    """Fixes lost (e.g. outside the transducer's cone) while the modem still works."""
+
+    def uuv(t):
+        return (150.0, 100.0 + 0.8 * t, 100.0)
+
+    run = Run(seed=9, autopilot=False).run(200, uuv_position=uuv)
+    run.run(200, fixes=False, uuv_position=uuv, uuv_velocity=(0.0, 0.8), status_every_s=10)
+    run.close()
+    cfg = run.core.cfg
+    late = [(h, state) for t, h, _, state, *_ in run.log if t > 200 + cfg.fix_timeout_s + 1]
+    assert {state for _, state in late} == {"seek"}
+    assert max(h for h, _ in late) < cfg.standoff_m + 15.0  # the reported estimate is 3 m off, 10 s apart
+    assert run.core.status(400.0)["fix_age_s"] > 190
+
+
+def test_status_packets_older_than_the_last_fix_or_the_timeout_are_not_sought():
+    f = FollowerCore(FollowerConfig())
+    f.on_gnss(0.0, 0.0, 0.0)
+    f.on_ahrs(0.0, 0.0)
+    f.on_fix(Fix(10.0, 100.0, 0.0, 30.0, 104.0))
+    report = uuv_status.UuvStatus(0, 0, 1, 5_000, 50.0, 50.0, 30.0, None, 0.0, 1.0)
+    f.on_status(5.5, report)  # its estimate (5 s) is older than the fix (10 s)
+    f.control(30.0)
+    assert f.state == "hold"
+    f.on_status(21.0, dataclasses.replace(report, time_ms=20_000))
+    f.control(30.0)
+    assert f.state == "seek"
+    f.control(20.0 + f.cfg.status_timeout_s + 0.1)
+    assert f.state == "hold"
+    f.on_status(22.0, dataclasses.replace(report, time_ms=19_000))  # reordered: older than the one held
+    f.on_status(23.0, dataclasses.replace(report, north_m=math.nan))
+    assert f.rejected_inputs == 2 and f.reported.t_s == 20.0
 
 
 def test_bad_inputs_are_counted_not_used():

@@ -1,5 +1,9 @@
-"""USV follower stepper: status snapshots, fix waiting and the fix-margin counter follow data times."""
+"""USV follower stepper: status snapshots, fix and link waiting and the fix-margin counter follow data times."""
 
+from coopnav.uuv_status import UuvStatus
+from services.usv_follower.config import FollowerConfig
+from services.usv_follower.core import FollowerCore
+from services.usv_follower.stepper import FollowerStepper
 from tests.test_determinism_commanders import MS, usv_events
 from tests.test_determinism_commanders import feed_follower as run
 
@@ -52,3 +56,60 @@ def test_fix_margin_counts_how_close_a_fix_came_to_its_use():
     assert 1600 * MS <= early.min_fix_margin_ns <= 1800 * MS and early.late_fixes == 0
     assert 400 * MS <= later.min_fix_margin_ns <= 600 * MS and later.late_fixes == 0
     assert late.min_fix_margin_ns < 0 and late.late_fixes > 0
+
+
+def with_link(events, lag_ns, horizons=True):
+    """The UUV's uuv_status every 2 s (delivered at 0.5 + 2k s; estimate 0.3 s older) and the link's
+    delivery horizon every 0.1 s, each published lag_ns after its time (a delivery before the horizon
+    that covers it, as the link does). Fixes removed: the follower has only the statuses to go by."""
+    events = [e for e in events if e[0] != "fix"]
+    link = []
+    for k in range(1, 200):
+        through = k * 100 * MS
+        if through % (2000 * MS) == 500 * MS:
+            est_ms = through // MS - 300
+            status = UuvStatus(0, 0, 1, est_ms, 40 + est_ms / 1000, 10.0, 30.0, None, 0.0, 0.9)
+            link.append(("status", through, status))
+        if horizons:
+            link.append(("horizon", through, None))
+    for kind, t, p in link:
+        pos = next((i for i, e in enumerate(events) if e[0] in ("ahrs", "gnss") and e[1] >= t + lag_ns), len(events))
+        events.insert(pos, (kind, t, p))
+    return events
+
+
+def run_linked(events, await_link=True):
+    stepper = FollowerStepper(FollowerCore(FollowerConfig()))
+    stepper.await_link = await_link
+    out = []
+    for kind, t, p in events:
+        if kind == "ahrs":
+            out += stepper.on_ahrs(t, *p)
+        elif kind == "gnss":
+            out += stepper.on_gnss(t, *p)
+        elif kind == "status":
+            out += stepper.on_status(t, p)
+        elif kind == "horizon":
+            out += stepper.on_link_horizon(t)
+    return out, stepper
+
+
+def test_status_packets_steer_from_their_delivery_plus_status_age_however_late_they_arrive():
+    reference, quick = run_linked(with_link(usv_events(seconds=20.0), lag_ns=50 * MS))
+    states = [c.status["state"] for c in reference if c.status is not None]
+    assert states[0] == "wait" and states[-1] == "seek" and states.index("seek") == 5  # 0.5 s + 4 s, 1 s grid
+    assert quick.late_statuses == 0 and quick.held_commands == 0 and len(reference) >= 190
+    # later than status_age_s (4 s): the commands wait for the link's horizon and come out the same
+    slow, stepper = run_linked(with_link(usv_events(seconds=20.0), lag_ns=4500 * MS))
+    assert commands(slow) == commands(reference)
+    assert stepper.late_statuses == 0 and stepper.held_commands >= 100
+    # not waiting for the link (it is not there), the same late statuses are late, and it shows
+    unwaited, stepper = run_linked(with_link(usv_events(seconds=20.0), lag_ns=4500 * MS), await_link=False)
+    assert stepper.late_statuses > 0 and commands(unwaited) != commands(reference)
+
+
+def test_a_link_horizon_that_never_comes_is_given_up_once_and_control_goes_on():
+    reference, _ = run_linked(with_link(usv_events(seconds=20.0), lag_ns=50 * MS))
+    out, stepper = run_linked(with_link(usv_events(seconds=20.0), lag_ns=50 * MS, horizons=False))
+    assert stepper.link_waits_given_up == 1 and stepper.link_stalled
+    assert [c.sample_ns for c in out] == [c.sample_ns for c in reference]

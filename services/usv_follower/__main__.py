@@ -5,7 +5,10 @@ control period of sensor time, stamped with that sample time; USBL fixes are use
 fix_age_s after their ping on, so the commands are a pure function of the data streams.
 While usv_usbl is alive (liveliness), a command whose fix horizon passed a valid raw USBL
 ping (usv/sensors/usbl) waits for that ping's fix (stepper.py): which fixes a command uses
-does not rest on the fix being fast enough. usv/follower/status goes out with the first command of each status period, stamped with
+does not rest on the fix being fast enough. The UUV's uuv_status packets (usv/link/rx) are
+used likewise from status_age_s after their delivery, once the link's delivery horizon
+(usv/link/horizon) has passed that time (while the link is alive): they steer a USV without
+fresh fixes towards where the UUV reports itself (core.py, state seek). usv/follower/status goes out with the first command of each status period, stamped with
 its sample time (a data-time snapshot, like the commands).
 """
 
@@ -38,6 +41,7 @@ SPEC = ServiceSpec(
         "usv/sensors/usbl",
         "usv/usbl/fix",
         "usv/link/rx",
+        "usv/link/horizon",
         "usv/mavlink/in/*",
     ),
     description=__doc__,
@@ -97,10 +101,20 @@ def setup(node: Node) -> None:
         if m.kind != uuv_status.KIND:
             return
         try:
-            core.uuv_status = uuv_status.unpack(m.payload)
-            node.count("uuv_status_rx")
+            status = uuv_status.unpack(m.payload)
         except ValueError:
             node.count("uuv_status_malformed")
+            return
+        node.count("uuv_status_rx")
+        publish(stepper.on_status(m.header.sample_ns or m.header.stamp_ns, status))
+        node.counters["late_statuses"] = stepper.late_statuses  # > 0: delivered after its use horizon
+
+    def on_link_horizon(m) -> None:
+        publish(stepper.on_link_horizon(m.through_ns))
+        node.counters["link_waits_given_up"] = stepper.link_waits_given_up
+
+    def on_link_alive(sample) -> None:  # zenoh thread: only flips a flag the stepper reads
+        stepper.await_link = sample.kind == zenoh.SampleKind.PUT
 
     def on_frame(m) -> None:
         send(mav.on_mavlink(m.data))
@@ -112,10 +126,15 @@ def setup(node: Node) -> None:
     node.subscribe("usv/sensors/usbl", on_ping)
     node.subscribe("usv/usbl/fix", on_fix)
     node.subscribe("usv/link/rx", on_link)
+    node.subscribe("usv/link/horizon", on_link_horizon)
     node.subscribe("usv/mavlink/in/*", on_frame)
     stepper.await_fixes = False  # until usv_usbl is seen alive
     watch = node.session.liveliness().declare_subscriber("sys/alive/usv_usbl", bus.direct(on_usbl_alive), history=True)
     node.on_stop(watch.undeclare)
+    link_watch = node.session.liveliness().declare_subscriber(
+        "sys/alive/acoustic_link", bus.direct(on_link_alive), history=True
+    )
+    node.on_stop(link_watch.undeclare)
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(mav.heartbeat_frames()))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
 

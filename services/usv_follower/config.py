@@ -27,6 +27,20 @@ class FollowerConfig(StrictModel):
     fix_age_s: float = Field(
         2.0, ge=0, description="use a USBL fix from its ping time + this on (>= lock-step lag + worst fix latency), s"
     )
+    seek_on_status: bool = Field(
+        True,
+        description="no fresh fix, but the UUV's uuv_status packet (its own estimate, over the modem) is newer: "
+        "steer to where it reports itself (state seek), e.g. to come into USBL range; off = hold",
+    )
+    status_timeout_s: float = Field(
+        25.0, gt=0, description="a uuv_status is sought this long after its estimate time (the UUV sends one per 10 s), s"
+    )
+    status_age_s: float = Field(
+        4.0,
+        ge=0,
+        description="use a uuv_status from its delivery + this on (> the 3 s after which the link stops waiting "
+        "for a silent sender, so waiting for its delivery horizon cannot stall the lock-step), s",
+    )
     in_range_fix_age_s: float = Field(3.0, gt=0, description="a fix counts for time-in-range this long, s")
     max_prediction_s: float = Field(5.0, ge=0, description="longest extrapolation of the UUV track, s")
     hold_radius_m: float = Field(8.0, gt=0, description="station-keeping circle while holding, m")

@@ -5,7 +5,11 @@ States:
   follow  line-of-sight guidance towards the predicted UUV position; speed =
           UUV speed along the line of sight + approach_gain * (distance - standoff),
           slew-limited, so the USV closes in smoothly and settles at the standoff
-  hold    fixes stopped (older than fix_timeout_s): station-keep where it was
+  seek    no fresh fix, but a newer uuv_status (the UUV's own estimate, sent over the modem every
+          ~10 s, no older than status_timeout_s): the same guidance towards where the UUV reports
+          itself, dead-reckoned on along its heading. It brings a USV that started or fell beyond
+          USBL range (300 m; the modem reaches 1-2 km) back into it, where fixes resume
+  hold    fixes stopped (older than fix_timeout_s) and no usable status: station-keep where it was
 Thrusters: [port, starboard] in [-1, 1] (ThrusterCommand on usv/cmd/thrusters).
 The USV's own pose comes from its GNSS (position, velocity by differencing) and AHRS (heading).
 Fix ages are measured at the fix horizon (`control(t, fix_horizon_s)`): the event-driven shell
@@ -19,7 +23,7 @@ import math
 from coopnav.control import Pid, heading_error, mix_differential, slew
 
 from .config import FollowerConfig
-from .tracker import Fix, UuvTrack
+from .tracker import Fix, Reported, UuvTrack
 
 VEL_TAU_S = 1.0  # low-pass of the GNSS-differenced velocity
 ODOMETER_STEP_M = 1.0  # distance is counted in >= 1 m steps so GNSS noise does not accumulate
@@ -46,7 +50,7 @@ class FollowerCore:
         self.distance_sailed_m = 0.0
         self._odo_anchor: tuple[float, float] | None = None
         self.last_t: float | None = None
-        self.uuv_status = None  # latest decoded uuv_status packet (coopnav.uuv_status)
+        self.reported: Reported | None = None  # the UUV's latest own estimate (uuv_status packet)
         self.rejected_inputs = 0
 
     # ------------------------------------------------------------------ inputs
@@ -77,6 +81,15 @@ class FollowerCore:
         if not self.track.add(fix):
             self.rejected_inputs += 1
 
+    def on_status(self, delivered_s: float, status) -> None:
+        """A uuv_status packet (coopnav.uuv_status.UuvStatus) delivered at delivered_s."""
+        r = Reported.from_status(delivered_s, status)
+        fields = (r.t_s, r.north, r.east, r.heading_rad, r.speed_mps)
+        if not all(math.isfinite(v) for v in fields) or (self.reported and r.t_s <= self.reported.t_s):
+            self.rejected_inputs += 1  # garbled, or older than the one held (reordered on the link)
+            return
+        self.reported = r
+
     # ------------------------------------------------------------------ control
     def slant_range(self) -> float:
         f = self.track.last
@@ -106,14 +119,16 @@ class FollowerCore:
             self.speed_sp = 0.0
             return [0.0, 0.0]
         age = self.track.age(fix_ref)
-        if self.track.last is None:
-            self._enter("wait")
-        elif age > cfg.fix_timeout_s:
-            self._enter("hold")
-        else:
+        if age <= cfg.fix_timeout_s:
             self.state, self.hold_ne = "follow", None
+        elif self._status_usable(fix_ref):
+            self.state, self.hold_ne = "seek", None
+        else:
+            self._enter("wait" if self.track.last is None else "hold")
         if self.state == "follow":
-            course, speed = self._follow(t_s)
+            course, speed = self._pursue(self.track.predict(t_s, cfg.max_prediction_s), self.track.velocity())
+        elif self.state == "seek":
+            course, speed = self._pursue(self.reported.predict(t_s, cfg.status_timeout_s), self.reported.velocity())
         else:
             course, speed = self._station_keep()
         self.speed_sp = slew(self.speed_sp, speed, cfg.max_accel_mps2, dt)
@@ -135,13 +150,20 @@ class FollowerCore:
             self.hold_ne = self.pos
         self.state = state
 
-    def _follow(self, t_s: float):
+    def _status_usable(self, fix_ref_s: float) -> bool:
+        """A status newer than the last fix and no older than status_timeout_s (at the fix horizon)."""
+        r, last = self.reported, self.track.last
+        if not self.cfg.seek_on_status or r is None or fix_ref_s - r.t_s > self.cfg.status_timeout_s:
+            return False
+        return last is None or r.t_s > last.t_s
+
+    def _pursue(self, target: tuple[float, float], velocity: tuple[float, float]):
+        """Course and speed towards a target moving at velocity (map, m and m/s): LOS at the standoff."""
         cfg = self.cfg
-        tn, te = self.track.predict(t_s, cfg.max_prediction_s)
-        dn, de = tn - self.pos[0], te - self.pos[1]
+        dn, de = target[0] - self.pos[0], target[1] - self.pos[1]
         d = math.hypot(dn, de)
         bearing = math.atan2(de, dn)
-        vn, ve = self.track.velocity()
+        vn, ve = velocity
         v_away = (vn * dn + ve * de) / d if d > 1e-6 else 0.0
         speed = max(0.0, min(cfg.max_speed_mps, v_away + cfg.approach_gain * (d - cfg.standoff_m)))
         if d < cfg.standoff_m and speed < 0.2:

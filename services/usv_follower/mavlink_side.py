@@ -11,12 +11,12 @@ from __future__ import annotations
 import math
 
 from coopnav import telemetry
-from coopnav.mavlink import COMP_AUTOPILOT, LINK_VEHICLE, MavlinkCodec
+from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 
 from .core import FollowerCore
 
-STATES = ("wait", "follow", "hold")
+STATES = CUSTOM_MODES["usv"]
 REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "replayed", "stale")
 
 
@@ -74,7 +74,7 @@ class UsvMavlink:
         status = mav2.MAV_STATE_ACTIVE if self.f.armed else mav2.MAV_STATE_STANDBY
         mode = STATES.index(self.f.state) if self.f.state in STATES else 0
         return telemetry.heartbeat(self.mav, mav2.MAV_TYPE_SURFACE_BOAT, self.f.armed,
-                                   self.f.armed and self.f.state == "follow", mode, status)  # fmt: skip
+                                   self.f.armed and self.f.state in ("follow", "seek"), mode, status)  # fmt: skip
 
     def _sys_status(self):
         s = telemetry.SENSORS

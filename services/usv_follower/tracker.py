@@ -1,4 +1,5 @@
-"""The UUV as the USV sees it: the latest USBL fixes, a velocity estimate, a short prediction."""
+"""The UUV as the USV sees it: the latest USBL fixes, a velocity estimate, a short prediction;
+and where the UUV last reported itself (its uuv_status packet: its own navigation estimate)."""
 
 from __future__ import annotations
 
@@ -71,3 +72,32 @@ class UuvTrack:
         vn, ve = self.velocity()
         dt = max(0.0, min(max_s, now_s - f.t_s))
         return f.north + vn * dt, f.east + ve * dt
+
+
+@dataclass(frozen=True)
+class Reported:
+    """The UUV's own estimate from a uuv_status packet (map frame)."""
+
+    t_s: float  # time of the estimate (sim), s
+    north: float
+    east: float
+    heading_rad: float
+    speed_mps: float  # through the water
+
+    def predict(self, now_s: float, max_s: float) -> tuple[float, float]:
+        """Dead-reckoned on along its heading at its speed (the UUV keeps going between packets)."""
+        dt = max(0.0, min(max_s, now_s - self.t_s))
+        return (
+            self.north + self.speed_mps * math.cos(self.heading_rad) * dt,
+            self.east + self.speed_mps * math.sin(self.heading_rad) * dt,
+        )
+
+    def velocity(self) -> tuple[float, float]:
+        return self.speed_mps * math.cos(self.heading_rad), self.speed_mps * math.sin(self.heading_rad)
+
+    @staticmethod
+    def from_status(delivered_s: float, status) -> Reported:
+        """status: coopnav.uuv_status.UuvStatus delivered at delivered_s; its estimate time is a uint32
+        of ms (wraps every ~49.7 days), taken as the latest such time at or before the delivery."""
+        back_ms = (int(round(delivered_s * 1000)) - status.time_ms) % 2**32
+        return Reported(delivered_s - back_ms / 1000, status.north_m, status.east_m, status.heading_rad, status.speed_mps)

@@ -17,7 +17,7 @@ import math
 
 from coopnav import telemetry, uuv_status
 from coopnav.control import los_guidance
-from coopnav.mavlink import COMP_AUTOPILOT, LINK_VEHICLE, MavlinkCodec
+from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.vehicles import UuvGeometry
 
@@ -26,7 +26,7 @@ from .control import NavState, UuvController
 from .guidance import GuidanceOutput, MissionExecutor
 from .mission_server import MissionServer
 
-MODES = ("idle", "mission", "hold", "abort", "complete")
+MODES = CUSTOM_MODES["uuv"]
 MISSION_MSGS = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
                 "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_ACK"}  # fmt: skip
 REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "replayed", "stale")

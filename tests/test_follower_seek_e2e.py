@@ -1,0 +1,53 @@
+"""`coopnav up` with the USV launched beyond USBL range: it seeks the UUV from the UUV's acoustic
+status packets (the UUV's own estimate, over the `typical` modem, which reaches 2 km) until it is
+in range and fixes come, then follows on the fixes, every status used by data time."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+from coopnav.recording import iter_records
+from tests.conftest import ROOT, free_port
+
+DURATION_S = 45
+USBL_MAX_RANGE_M = 300.0  # usv_follower max_range_m and the simulated transceiver's
+USV_START_NORTH_M = -305.0  # the UUV starts at the origin: beyond range, and it dives and heads away
+
+
+def test_a_usv_launched_out_of_usbl_range_seeks_the_uuv_on_its_status_packets_then_follows(tmp_path):
+    text = (ROOT / "deploy" / "scenarios" / "paper-high.toml").read_text()
+    for node in ("uuv_nav-terrain", "uuv_nav-coop"):  # not needed here: a lighter run
+        text = text.replace(f"[nodes.{node}]\n", f"[nodes.{node}]\nenabled = false\n")
+    (tmp_path / "far.toml").write_text(text)
+    out = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(tmp_path / "far.toml"),
+         "--duration", str(DURATION_S), "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze",
+         "--set", 'scenario.link_profile="typical"', "--set", f"sim.usv_start.north_m={USV_START_NORTH_M}"],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
+    mcap = str(out / "run.mcap")
+
+    status = [(m.header.stamp_ns / 1e9, m) for m in (r.decode() for r in iter_records(mcap, {"usv/follower/status"}))]
+    states = [m.state for _, m in status]
+    changes = [(t, m.state) for (t, m), prev in zip(status, [None, *states[:-1]], strict=True) if m.state != prev]
+    assert [s for _, s in changes] == ["wait", "seek", "follow"], changes
+    # the first uuv_status leaves at the first control step at or after 10 s and is used 4 s after
+    # its delivery (status_age_s): seeking starts with the status period (1 s) after ~14.5 s
+    assert changes[1][0] == 15.0
+    assert changes[2][0] < DURATION_S - 3  # in range with time to spare
+    fixes = [r.decode() for r in iter_records(mcap, {"usv/usbl/fix"})]
+    assert fixes and min(f.header.sample_ns for f in fixes) / 1e9 > changes[1][0]  # no fix before seeking
+    assert fixes[0].slant_range_m <= USBL_MAX_RANGE_M
+    last = status[-1][1]
+    assert math.isfinite(last.slant_range_m) and last.slant_range_m <= USBL_MAX_RANGE_M and last.fix_age_s < 2.0
+
+    counters = {}
+    for rec in iter_records(mcap, {"sys/status/usv_follower"}):
+        counters = dict(rec.decode().counters)
+    assert counters.get("uuv_status_rx", 0) >= 3 and counters.get("uuv_status_malformed", 0) == 0, counters
+    # by the rule: every status in before its use, no horizon given up
+    assert counters.get("late_statuses", 0) == counters.get("link_waits_given_up", 0) == 0, counters
