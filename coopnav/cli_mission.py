@@ -30,9 +30,10 @@ STATES = mavlink.CUSTOM_MODES
 MISSION_STATES = {0: "unknown", 1: "no mission", 2: "not started", 3: "active", 4: "paused", 5: "complete"}
 
 
-def _fail(text: str) -> None:
+def _fail(text: str, code: int = 2) -> None:
+    """One line on stderr; exit 2 for bad input (file, scenario, key), 1 when the vehicle or bus fails."""
     typer.echo(f"error: {text}", err=True)
-    raise typer.Exit(1)
+    raise typer.Exit(code)
 
 
 def _gcs_call(router: str | None, vehicle: str, key: str, fn):
@@ -43,10 +44,12 @@ def _gcs_call(router: str | None, vehicle: str, key: str, fn):
     try:
         with bus.open_session(router) as session, GcsClient(session, vehicle, key) as gcs:
             return fn(gcs)
-    except (GcsError, mavlink.SigningKeyError) as e:
+    except mavlink.SigningKeyError as e:
         _fail(str(e))
+    except GcsError as e:
+        _fail(str(e), 1)
     except zenoh.ZError as e:
-        _fail(f"cannot reach the Zenoh router {router or bus.router_endpoint()}: {str(e).splitlines()[0]}")
+        _fail(f"cannot reach the Zenoh router {router or bus.router_endpoint()}: {str(e).splitlines()[0]}", 1)
 
 
 @app.command()

@@ -80,5 +80,11 @@ def test_cli_upload_status_and_bad_file(stack, tmp_path):
     bad = tmp_path / "bad.waypoints"
     bad.write_text(good.read_text().replace("\t16\t", "\tsixteen\t", 1))
     r = subprocess.run([*cli, "upload", str(bad), "--router", router], env=env, capture_output=True, text=True)
-    assert r.returncode == 1
+    assert r.returncode == 2  # bad input, as in every coopnav command
     assert r.stderr.strip() == f"error: {bad}:3: index, current, frame, command and autocontinue must be integers"
+    refused = list(items())
+    refused[3] = replace(refused[3], z=math.nan)  # a well-formed file the vehicle refuses: exit 1
+    M.write_wpl(tmp_path / "refused.waypoints", refused)
+    r = subprocess.run([*cli, "upload", str(tmp_path / "refused.waypoints"), "--router", router], env=env,
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 1 and "MAV_MISSION_INVALID_PARAM7" in r.stderr, r.stderr
