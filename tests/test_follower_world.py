@@ -11,7 +11,7 @@ from coopnav import uuv_status
 from coopnav.control import Pid
 from services.usv_follower.config import FollowerConfig
 from services.usv_follower.core import FollowerCore
-from services.usv_follower.tracker import Fix
+from services.usv_follower.tracker import Fix, Reported
 from tests.autonomy_world import flat_world, uuv_altitude, uuv_nav
 from tests.test_autopilot_world import started_core
 
@@ -187,6 +187,18 @@ def test_status_packets_older_than_the_last_fix_or_the_timeout_are_not_sought():
     f.on_status(22.0, dataclasses.replace(report, time_ms=19_000))  # reordered: older than the one held
     f.on_status(23.0, dataclasses.replace(report, north_m=math.nan))
     assert f.rejected_inputs == 2 and f.reported.t_s == 20.0
+
+
+def test_a_status_estimate_time_is_the_latest_wrapped_ms_time_before_its_delivery():
+    wrap_s = 2**32 / 1000  # the packet's uint32 ms clock wraps every ~49.7 days
+    report = uuv_status.UuvStatus(0, 0, 1, 3_000, 10.0, 20.0, 30.0, None, math.pi / 2, 0.5)
+    assert Reported.from_status(5.0, report).t_s == pytest.approx(3.0)
+    assert Reported.from_status(wrap_s + 5.0, report).t_s == pytest.approx(wrap_s + 3.0)
+    just_before_wrap = dataclasses.replace(report, time_ms=2**32 - 1_000)
+    assert Reported.from_status(wrap_s + 1.0, just_before_wrap).t_s == pytest.approx(wrap_s - 1.0)
+    r = Reported.from_status(5.0, report)
+    assert r.predict(5.0, 10.0) == pytest.approx((10.0, 21.0))  # 2 s east at 0.5 m/s
+    assert r.predict(100.0, 10.0) == pytest.approx((10.0, 25.0))  # capped at 10 s past the estimate
 
 
 def test_bad_inputs_are_counted_not_used():
