@@ -129,9 +129,11 @@ def usv_events(seconds=60.0, fix_delays_ns=None):
     return events
 
 
-def feed_follower(events) -> tuple[list, FollowerStepper]:
-    """Every Command a fresh follower stepper emits for (kind, t, payload) events in this order."""
+def feed_follower(events, await_link: bool = False) -> tuple[list, FollowerStepper]:
+    """Every Command a fresh follower stepper emits for (kind, t, payload) events in this order
+    (kinds: ahrs, gnss, ping, fix, status (a uuv_status delivery), horizon (the link's))."""
     stepper = FollowerStepper(FollowerCore(FollowerConfig()))
+    stepper.await_link = await_link
     out = []
     for kind, t, p in events:
         if kind == "ahrs":
@@ -140,6 +142,10 @@ def feed_follower(events) -> tuple[list, FollowerStepper]:
             out += stepper.on_gnss(t, *p)
         elif kind == "ping":
             out += stepper.on_ping(t, p)
+        elif kind == "status":
+            out += stepper.on_status(t, p)
+        elif kind == "horizon":
+            out += stepper.on_link_horizon(t)
         else:
             out += stepper.on_fix(t, p)
     return out, stepper

@@ -10,22 +10,7 @@ from coopnav.analysis import sweep_out
 from coopnav.analysis.sweep_def import SweepError, load_definition
 from coopnav.analysis.sweep_merge import merge_sweeps
 from coopnav.cli import app
-
-DEF = """
-[sweep]
-name = "delay"
-base = "paper-low"
-[[sweep.axis]]
-name = "latency_s"
-key = "nodes.acoustic_link.config.latency_s"
-values = [0.0, 2.0]
-[[sweep.axis]]
-name = "loss_pct"
-values = [0, 50]
-set = { "nodes.acoustic_link.config.p_max" = [1.0, 0.5] }
-[sweep.plot]
-metrics = ["ate_rmse_m", "pose_rmse_m"]
-"""
+from tests.test_sweep_run import DEF_2X2 as DEF  # latency_s x loss_pct
 
 
 def ate(latency, loss, seed) -> float:
@@ -37,7 +22,7 @@ def row(latency, loss, seed, status="ok") -> dict:
     return {
         "run_id": f"latency_s={latency:g}_loss_pct={loss}_seed={seed}",
         "status": status,
-        "base": "paper-low",
+        "base": "paper-high",
         "seed": seed,
         "latency_s": latency,
         "loss_pct": loss,
@@ -80,12 +65,12 @@ def test_two_sweeps_of_one_seed_each_merge_into_the_two_seed_table(tmp_path, spe
         (lat, loss, s) for lat in (0.0, 2.0) for loss in (0, 50) for s in (1, 2)
     ]
     md = (tmp_path / "m" / "sweep.md").read_text()
-    assert md.startswith("# Sweep delay: Cooperative navigation, mean ± std over seeds 1, 2")
+    assert md.startswith("# Sweep two-by-two: Cooperative navigation, mean ± std over seeds 1, 2")
     ates = [ate(2.0, 50, 1), ate(2.0, 50, 2)]
     ate_table = md.split("## ate_rmse_m")[1].split("## pose_rmse_m")[0]
     assert f"| 2.0 | {np.mean([ate(2.0, 0, 1), ate(2.0, 0, 2)]):.4f} ± 0.0050 (n=2) |" in ate_table
     assert f"{np.mean(ates):.4f} ± {np.std(ates):.4f} (n=2)" in ate_table
-    for f in ("sweep_ate_rmse_m.png", "sweep_pose_rmse_m.png"):
+    for f in ("sweep_ate_rmse_m.png", "sweep_pose_rmse_m.png"):  # mean_pe_pct has no rows here: no plot
         assert (tmp_path / "m" / f).stat().st_size > 0
 
 
@@ -131,9 +116,9 @@ def test_merge_from_the_cli_and_its_one_line_errors(tmp_path, spec):
         (["--merge", str(tmp_path / "absent.csv")], f"error: {tmp_path / 'absent.csv'}: no such file"),
         (
             ["--merge", str(tmp_path / "other.csv")],
-            f"error: {tmp_path / 'other.csv'}: not a sweep.csv of sweep 'delay' (no column 'loss_pct')",
+            f"error: {tmp_path / 'other.csv'}: not a sweep.csv of sweep 'two-by-two' (no column 'loss_pct')",
         ),
-        (["--merge", str(tmp_path / "cut.csv")], "not a sweep.csv of sweep 'delay' (line 2 has"),
+        (["--merge", str(tmp_path / "cut.csv")], "not a sweep.csv of sweep 'two-by-two' (line 2 has"),
         (["--merge", str(tmp_path / "one.csv"), "--jobs", "2"], "error: --merge runs nothing, so --jobs does not apply"),
     ]:
         res = runner.invoke(app, [*cli, *args])

@@ -1,9 +1,6 @@
 """USV follower stepper: status snapshots, fix and link waiting and the fix-margin counter follow data times."""
 
 from coopnav.uuv_status import UuvStatus
-from services.usv_follower.config import FollowerConfig
-from services.usv_follower.core import FollowerCore
-from services.usv_follower.stepper import FollowerStepper
 from tests.test_determinism_commanders import MS, usv_events
 from tests.test_determinism_commanders import feed_follower as run
 
@@ -78,38 +75,22 @@ def with_link(events, lag_ns, horizons=True):
     return events
 
 
-def run_linked(events, await_link=True):
-    stepper = FollowerStepper(FollowerCore(FollowerConfig()))
-    stepper.await_link = await_link
-    out = []
-    for kind, t, p in events:
-        if kind == "ahrs":
-            out += stepper.on_ahrs(t, *p)
-        elif kind == "gnss":
-            out += stepper.on_gnss(t, *p)
-        elif kind == "status":
-            out += stepper.on_status(t, p)
-        elif kind == "horizon":
-            out += stepper.on_link_horizon(t)
-    return out, stepper
-
-
 def test_status_packets_steer_from_their_delivery_plus_status_age_however_late_they_arrive():
-    reference, quick = run_linked(with_link(usv_events(seconds=20.0), lag_ns=50 * MS))
+    reference, quick = run(with_link(usv_events(seconds=20.0), lag_ns=50 * MS), await_link=True)
     states = [c.status["state"] for c in reference if c.status is not None]
     assert states[0] == "wait" and states[-1] == "seek" and states.index("seek") == 5  # 0.5 s + 4 s, 1 s grid
     assert quick.late_statuses == 0 and quick.held_commands == 0 and len(reference) >= 190
     # later than status_age_s (4 s): the commands wait for the link's horizon and come out the same
-    slow, stepper = run_linked(with_link(usv_events(seconds=20.0), lag_ns=4500 * MS))
+    slow, stepper = run(with_link(usv_events(seconds=20.0), lag_ns=4500 * MS), await_link=True)
     assert commands(slow) == commands(reference)
     assert stepper.late_statuses == 0 and stepper.held_commands >= 100
     # not waiting for the link (it is not there), the same late statuses are late, and it shows
-    unwaited, stepper = run_linked(with_link(usv_events(seconds=20.0), lag_ns=4500 * MS), await_link=False)
+    unwaited, stepper = run(with_link(usv_events(seconds=20.0), lag_ns=4500 * MS))
     assert stepper.late_statuses > 0 and commands(unwaited) != commands(reference)
 
 
 def test_a_link_horizon_that_never_comes_is_given_up_once_and_control_goes_on():
-    reference, _ = run_linked(with_link(usv_events(seconds=20.0), lag_ns=50 * MS))
-    out, stepper = run_linked(with_link(usv_events(seconds=20.0), lag_ns=50 * MS, horizons=False))
+    reference, _ = run(with_link(usv_events(seconds=20.0), lag_ns=50 * MS), await_link=True)
+    out, stepper = run(with_link(usv_events(seconds=20.0), lag_ns=50 * MS, horizons=False), await_link=True)
     assert stepper.link_waits_given_up == 1 and stepper.link_stalled
     assert [c.sample_ns for c in out] == [c.sample_ns for c in reference]
