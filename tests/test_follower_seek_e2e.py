@@ -38,6 +38,10 @@ def test_a_usv_launched_out_of_usbl_range_seeks_the_uuv_on_its_status_packets_th
     # the first uuv_status leaves at the first control step at or after 10 s and is used 4 s after
     # its delivery (status_age_s): seeking starts with the status period (1 s) after ~14.5 s
     assert changes[1][0] == 15.0
+    seek_start = status[states.index("seek")][1]
+    # ages are taken at the fix horizon (15 s - fix_age_s = 13 s); the estimate is of the 10 s step
+    assert seek_start.fix_age_s == -1.0 and abs(seek_start.status_age_s - 3.0) < 0.15
+    assert all(0.0 <= m.status_age_s < 10.0 + 6.0 for t, m in status if t >= 15.0)  # a packet per 10 s
     assert changes[2][0] < DURATION_S - 3  # in range with time to spare
     fixes = [r.decode() for r in iter_records(mcap, {"usv/usbl/fix"})]
     assert fixes and min(f.header.sample_ns for f in fixes) / 1e9 > changes[1][0]  # no fix before seeking

@@ -167,7 +167,8 @@ def test_when_fixes_stop_but_status_packets_come_the_usv_keeps_trailing_the_uuv(
     late = [(h, state) for t, h, _, state, *_ in run.log if t > 200 + cfg.fix_timeout_s + 1]
     assert {state for _, state in late} == {"seek"}
     assert max(h for h, _ in late) < cfg.standoff_m + 15.0  # the reported estimate is 3 m off, 10 s apart
-    assert run.core.status(400.0)["fix_age_s"] > 190
+    status = run.core.status(400.0)
+    assert status["fix_age_s"] > 190 and 0.5 <= status["status_age_s"] <= 10.5  # one packet per 10 s
 
 
 def test_status_packets_older_than_the_last_fix_or_the_timeout_are_not_sought():

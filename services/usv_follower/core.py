@@ -184,4 +184,5 @@ class FollowerCore:
             horizontal_range_m=self.horizontal_range(), time_in_range_s=self.time_in_range_s,
             time_total_s=self.time_total_s, distance_sailed_m=self.distance_sailed_m,
             fix_age_s=age if math.isfinite(age) else -1.0,
+            status_age_s=t_s - self.reported.t_s if self.reported else -1.0,
         )  # fmt: skip
