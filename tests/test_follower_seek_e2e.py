@@ -1,6 +1,7 @@
 """`coopnav up` with the USV launched beyond USBL range: it seeks the UUV from the UUV's acoustic
-status packets (the UUV's own estimate, over the `typical` modem, which reaches 2 km) until it is
-in range and fixes come, then follows on the fixes, every status used by data time."""
+status packets (the UUV's own estimate, over the `typical` modem, which reaches 2 km, here with a
+3 s modem latency) until it is in range and fixes come, then follows on the fixes, every status
+used from its delivery time + status_age_s."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ import sys
 from coopnav.recording import iter_records
 from tests.conftest import ROOT, free_port
 
-DURATION_S = 45
+DURATION_S = 55
+STATUS_AGE_S = 4.0  # usv_follower status_age_s
 USBL_MAX_RANGE_M = 300.0  # usv_follower max_range_m and the simulated transceiver's
 USV_START_NORTH_M = -305.0  # the UUV starts at the origin: beyond range, and it dives and heads away
 
@@ -25,7 +27,8 @@ def test_a_usv_launched_out_of_usbl_range_seeks_the_uuv_on_its_status_packets_th
     r = subprocess.run(
         [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(tmp_path / "far.toml"),
          "--duration", str(DURATION_S), "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze",
-         "--set", 'scenario.link_profile="typical"', "--set", f"sim.usv_start.north_m={USV_START_NORTH_M}"],
+         "--set", 'scenario.link_profile="typical"', "--set", f"sim.usv_start.north_m={USV_START_NORTH_M}",
+         "--set", "acoustic_link.latency_s=3.0", "--set", 'acoustic_link.latency_distribution="constant"'],
         capture_output=True, text=True, timeout=300, cwd=ROOT,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
@@ -35,13 +38,18 @@ def test_a_usv_launched_out_of_usbl_range_seeks_the_uuv_on_its_status_packets_th
     states = [m.state for _, m in status]
     changes = [(t, m.state) for (t, m), prev in zip(status, [None, *states[:-1]], strict=True) if m.state != prev]
     assert [s for _, s in changes] == ["wait", "seek", "follow"], changes
-    # the first uuv_status leaves at the first control step at or after 10 s and is used 4 s after
-    # its delivery (status_age_s): seeking starts with the status period (1 s) after ~14.5 s
-    assert changes[1][0] == 15.0
+    # the first uuv_status leaves at the first control step at or after 10 s, arrives 3.4-3.6 s later
+    # and is used STATUS_AGE_S after its delivery: seeking shows in the next 1 s status snapshot (18 s;
+    # by the packet's tx time it would be 15 s)
+    rx = [(m.header.sample_ns / 1e9, m.header.stamp_ns / 1e9) for m in (r.decode() for r in iter_records(mcap, {"usv/link/rx"}))]
+    tx_s, delivered_s = rx[0]
+    assert 10.0 <= tx_s < 10.5 and 3.0 < delivered_s - tx_s < 4.0
+    assert changes[1][0] == math.ceil(delivered_s + STATUS_AGE_S) == 18.0
     seek_start = status[states.index("seek")][1]
-    # ages are taken at the fix horizon (15 s - fix_age_s = 13 s); the estimate is of the 10 s step
-    assert seek_start.fix_age_s == -1.0 and abs(seek_start.status_age_s - 3.0) < 0.15
-    assert all(0.0 <= m.status_age_s < 10.0 + 6.0 for t, m in status if t >= 15.0)  # a packet per 10 s
+    # ages are taken at the fix horizon (18 s - fix_age_s = 16 s); the estimate is the 10 s step's
+    # (it is handed to the modem with the next command, at tx_s)
+    assert seek_start.fix_age_s == -1.0 and abs(seek_start.status_age_s - 6.0) < 0.01
+    assert all(0.0 <= m.status_age_s < 10.0 + 8.0 for t, m in status if t >= 18.0)  # a packet per 10 s
     assert changes[2][0] < DURATION_S - 3  # in range with time to spare
     fixes = [r.decode() for r in iter_records(mcap, {"usv/usbl/fix"})]
     assert fixes and min(f.header.sample_ns for f in fixes) / 1e9 > changes[1][0]  # no fix before seeking

@@ -106,7 +106,7 @@ def setup(node: Node) -> None:
             node.count("uuv_status_malformed")
             return
         node.count("uuv_status_rx")
-        publish(stepper.on_status(m.header.sample_ns or m.header.stamp_ns, status))
+        publish(stepper.on_status(m.header.stamp_ns, status))  # the delivery time (sample_ns: the tx time)
         node.counters["late_statuses"] = stepper.late_statuses  # > 0: delivered after its use horizon
 
     def on_link_horizon(m) -> None:
