@@ -1,7 +1,7 @@
 """`coopnav up` with the USV launched beyond USBL range: it seeks the UUV from the UUV's acoustic
 status packets (the UUV's own estimate, over the `typical` modem, which reaches 2 km, here with a
 3 s modem latency) until it is in range and fixes come, then follows on the fixes, every status
-used from its delivery time + status_age_s."""
+used from its delivery time + status_age_s: a second run beside a CPU burner gives the same commands."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import sys
 
 from coopnav.recording import iter_records
 from tests.conftest import ROOT, free_port
+from tests.test_determinism_e2e import BURN, commands
 
 DURATION_S = 55
 STATUS_AGE_S = 4.0  # usv_follower status_age_s
@@ -18,21 +19,35 @@ USBL_MAX_RANGE_M = 300.0  # usv_follower max_range_m and the simulated transceiv
 USV_START_NORTH_M = -305.0  # the UUV starts at the origin: beyond range, and it dives and heads away
 
 
-def test_a_usv_launched_out_of_usbl_range_seeks_the_uuv_on_its_status_packets_then_follows(tmp_path):
-    text = (ROOT / "deploy" / "scenarios" / "paper-high.toml").read_text()
-    for node in ("uuv_nav-terrain", "uuv_nav-coop"):  # not needed here: a lighter run
-        text = text.replace(f"[nodes.{node}]\n", f"[nodes.{node}]\nenabled = false\n")
-    (tmp_path / "far.toml").write_text(text)
-    out = tmp_path / "run"
+def up(scenario, out) -> str:
     r = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(tmp_path / "far.toml"),
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(scenario),
          "--duration", str(DURATION_S), "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze",
          "--set", 'scenario.link_profile="typical"', "--set", f"sim.usv_start.north_m={USV_START_NORTH_M}",
          "--set", "acoustic_link.latency_s=3.0", "--set", 'acoustic_link.latency_distribution="constant"'],
         capture_output=True, text=True, timeout=300, cwd=ROOT,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
-    mcap = str(out / "run.mcap")
+    return str(out / "run.mcap")
+
+
+def test_a_usv_launched_out_of_usbl_range_seeks_the_uuv_on_its_status_packets_then_follows(tmp_path):
+    text = (ROOT / "deploy" / "scenarios" / "paper-high.toml").read_text()
+    for node in ("uuv_nav-terrain", "uuv_nav-coop"):  # not needed here: a lighter run
+        text = text.replace(f"[nodes.{node}]\n", f"[nodes.{node}]\nenabled = false\n")
+    (tmp_path / "far.toml").write_text(text)
+    mcap = up(tmp_path / "far.toml", tmp_path / "quiet")
+    burner = subprocess.Popen([sys.executable, "-c", BURN])  # the second run shares the machine with it
+    try:
+        loaded = up(tmp_path / "far.toml", tmp_path / "loaded")
+    finally:
+        burner.kill()
+        burner.wait()
+    # the statuses a command sees are a function of the data: the same commands and status under load
+    assert commands(mcap, "usv/cmd/thrusters") == commands(loaded, "usv/cmd/thrusters")
+    assert [r.data for r in iter_records(mcap, {"usv/follower/status"})] == [
+        r.data for r in iter_records(loaded, {"usv/follower/status"})
+    ]
 
     status = [(m.header.stamp_ns / 1e9, m) for m in (r.decode() for r in iter_records(mcap, {"usv/follower/status"}))]
     states = [m.state for _, m in status]
