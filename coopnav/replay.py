@@ -97,9 +97,13 @@ class _Sink:
 
 
 def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str | None = None,
-           overrides: list[str] = (), max_lag_s: float = 0.1, ready_timeout_s: float = 60.0, log_dir: str | None = None,
+           overrides: list[str] = (), max_lag_s: float = 1.0, ready_timeout_s: float = 60.0, log_dir: str | None = None,
            progress=None, settle_s: float = 1.0) -> dict:
-    """Returns a summary {"inputs": n, "outputs": n, "wall_s": s}."""
+    """Returns a summary {"inputs": n, "outputs": n, "wall_s": s}.
+
+    max_lag_s must exceed the nodes' status period (0.25 s of processed time, coopnav.node): below
+    it every wait lasts until a node's wall-clock status fallback (0.1 s made a 130 s replay take
+    75 s instead of 6 s). It does not change the estimates (ordered_inputs = "all")."""
     methods = list(methods)
     bad = [m for m in methods if m not in METHODS]
     if bad:
