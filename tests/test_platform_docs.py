@@ -1,6 +1,6 @@
 """README's generated sections match their sources (the topic table)."""
 
-from coopnav import ROOT
+from coopnav import ROOT, topics
 from coopnav.docs import render
 
 
@@ -8,3 +8,14 @@ def test_readme_generated_blocks_are_current():
     text = (ROOT / "README.md").read_text()
     assert "<!-- BEGIN topic-table -->" in text
     assert render(text) == text, "README is stale: run `python -m coopnav.docs`"
+
+
+def test_the_topic_table_lists_every_topic_and_an_empty_block_is_filled():
+    text = (ROOT / "README.md").read_text()
+    block = text.split("<!-- BEGIN topic-table -->\n")[1].split("<!-- END topic-table -->")[0]
+    for t in topics.table():
+        assert f"| `{t.key}` | `{t.type}` |" in block, t.key
+    empty = "a\n<!-- BEGIN topic-table -->\n<!-- END topic-table -->\nb"
+    filled = render(empty)
+    assert "| `sim/clock` |" in filled and filled.endswith("\n<!-- END topic-table -->\nb")
+    assert render(filled) == filled  # idempotent
