@@ -26,7 +26,6 @@ Router = Annotated[str | None, typer.Option("--router", help="Zenoh router endpo
 Key = Annotated[str, typer.Option("--key", help="signing key name (deploy/keys/NAME.key) or file")]
 Timeout = Annotated[float, typer.Option("--timeout", help="wall-clock seconds to wait for the vehicle")]
 DEFAULT_KEY = mavlink.DEFAULT_KEY
-STATES = mavlink.CUSTOM_MODES
 MISSION_STATES = {0: "unknown", 1: "no mission", 2: "not started", 3: "active", 4: "paused", 5: "complete"}
 
 
@@ -131,7 +130,7 @@ def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_K
 def status(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
     """Mode, arming and mission progress (answers even before the simulation clock runs)."""
     s = _gcs_call(router, vehicle, key, lambda g: g.status(timeout_s=timeout))
-    modes = STATES[vehicle]
+    modes = mavlink.CUSTOM_MODES[vehicle]
     mode = modes[s["custom_mode"]] if s["custom_mode"] < len(modes) else str(s["custom_mode"])
     line = (f"{vehicle} (sysid {s['sysid']}): {mode}, {'armed' if s['armed'] else 'disarmed'}, mission "
             f"{MISSION_STATES.get(s['mission_state'], '?')} item {s['mission_current']}/{s['mission_total']}")  # fmt: skip

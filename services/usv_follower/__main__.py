@@ -94,9 +94,6 @@ def setup(node: Node) -> None:
         node.counters["fixes_given_up"] = stepper.fixes_given_up
         publish(commands)
 
-    def on_usbl_alive(sample) -> None:  # zenoh thread: only flips a flag the stepper reads
-        stepper.await_fixes = sample.kind == zenoh.SampleKind.PUT
-
     def on_link(m) -> None:
         if m.kind != uuv_status.KIND:
             return
@@ -113,9 +110,6 @@ def setup(node: Node) -> None:
         publish(stepper.on_link_horizon(m.through_ns))
         node.counters["link_waits_given_up"] = stepper.link_waits_given_up
 
-    def on_link_alive(sample) -> None:  # zenoh thread: only flips a flag the stepper reads
-        stepper.await_link = sample.kind == zenoh.SampleKind.PUT
-
     def on_frame(m) -> None:
         send(mav.on_mavlink(m.data))
         for k, v in mav.codec.counters.items():
@@ -128,13 +122,16 @@ def setup(node: Node) -> None:
     node.subscribe("usv/link/rx", on_link)
     node.subscribe("usv/link/horizon", on_link_horizon)
     node.subscribe("usv/mavlink/in/*", on_frame)
+
+    def watch_alive(peer: str, flag: str) -> None:
+        """stepper.<flag> = whether <peer> is alive (on zenoh's thread: it only flips a flag the stepper reads)."""
+        on_alive = bus.direct(lambda sample: setattr(stepper, flag, sample.kind == zenoh.SampleKind.PUT))
+        watch = node.session.liveliness().declare_subscriber(f"sys/alive/{peer}", on_alive, history=True)
+        node.on_stop(watch.undeclare)
+
     stepper.await_fixes = False  # until usv_usbl is seen alive
-    watch = node.session.liveliness().declare_subscriber("sys/alive/usv_usbl", bus.direct(on_usbl_alive), history=True)
-    node.on_stop(watch.undeclare)
-    link_watch = node.session.liveliness().declare_subscriber(
-        "sys/alive/acoustic_link", bus.direct(on_link_alive), history=True
-    )
-    node.on_stop(link_watch.undeclare)
+    watch_alive("usv_usbl", "await_fixes")
+    watch_alive("acoustic_link", "await_link")
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(mav.heartbeat_frames()))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
 

@@ -28,6 +28,7 @@ the same sample time (`Command.status`), so it too is a function of the data.
 
 from __future__ import annotations
 
+from bisect import insort
 from collections import deque
 from dataclasses import dataclass
 
@@ -105,8 +106,7 @@ class FollowerStepper:
         """A uuv_status packet (coopnav.uuv_status.UuvStatus) the link delivered at delivered_ns."""
         if self.status_horizon_ns is not None and delivered_ns <= self.status_horizon_ns:
             self.late_statuses += 1
-        self._statuses.append((delivered_ns, status))
-        self._statuses.sort(key=lambda x: x[0])
+        insort(self._statuses, (delivered_ns, status), key=lambda x: x[0])  # in delivery order
         return self._run([])
 
     def on_link_horizon(self, through_ns: int) -> list[Command]:

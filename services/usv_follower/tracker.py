@@ -87,10 +87,8 @@ class Reported:
     def predict(self, now_s: float, max_s: float) -> tuple[float, float]:
         """Dead-reckoned on along its heading at its speed (the UUV keeps going between packets)."""
         dt = max(0.0, min(max_s, now_s - self.t_s))
-        return (
-            self.north + self.speed_mps * math.cos(self.heading_rad) * dt,
-            self.east + self.speed_mps * math.sin(self.heading_rad) * dt,
-        )
+        vn, ve = self.velocity()
+        return self.north + vn * dt, self.east + ve * dt
 
     def velocity(self) -> tuple[float, float]:
         return self.speed_mps * math.cos(self.heading_rad), self.speed_mps * math.sin(self.heading_rad)
