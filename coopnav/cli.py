@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from coopnav import cli_analysis, cli_mission, cli_replay
+from coopnav import cli_analysis, cli_mission, cli_replay, cli_terrain
 from coopnav.config import ConfigError
 
 app = typer.Typer(help="coopnav: cooperative UUV/USV navigation as a distributed system.", no_args_is_help=True)
@@ -19,6 +19,7 @@ systemd_app = typer.Typer(help="systemd units generated from the launch manifest
 app.add_typer(mcap_app, name="mcap")
 app.add_typer(systemd_app, name="systemd")
 app.add_typer(cli_mission.app, name="mission")
+app.add_typer(cli_terrain.app, name="terrain")
 app.command("replay")(cli_replay.replay)
 cli_analysis.register(app)
 

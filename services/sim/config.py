@@ -22,8 +22,15 @@ Vec3 = tuple[float, float, float]
 
 
 class TerrainConfig(StrictModel):
-    source: Literal["topobathy", "gebco", "flat"] = "topobathy"
+    source: Literal["topobathy", "gebco", "flat", "grid"] = "topobathy"
     gebco_path: str = ""  # NetCDF with lat/lon/elevation (source = "gebco")
+    # source = "grid": your own bathymetry at its true scale, a metric grid (GeoTIFF .tif, ESRI ASCII .asc,
+    # NetCDF/GMT .nc/.grd with x, y, z); the terrain square (size_m, cell_m, origin_*) is resampled from it.
+    grid_path: str = ""
+    grid_values: Literal["elevation", "depth"] = "elevation"  # elevation: negative below the surface (GMT, GEBCO)
+    # Grid coordinates (easting, northing, m) of the map origin; None: the terrain square's SW corner
+    # falls on the grid's south-west sample.
+    grid_origin_m: tuple[float, float] | None = None
     # crop of the source grid in source cells: first row, first column, rows, columns (0 = to the end)
     crop: tuple[int, int, int, int] = (3, 12, 24, 24)
     size_m: float = Field(1000.0, gt=0, description="side of the square terrain, m")
@@ -35,14 +42,29 @@ class TerrainConfig(StrictModel):
         150.0,
     )  # source relief rescaled to this range (m, positive down)
     flat_depth_m: float = Field(60.0, gt=0)  # source = "flat"
-    fractal_amplitude_m: float = Field(1.5, ge=0, description="RMS of the multibeam-scale detail, m")
+    # RMS of the added multibeam-scale detail, m; None: 1.5 m on the scaled sources, none on a survey grid
+    fractal_amplitude_m: float | None = Field(None, ge=0)
     fractal_wavelengths_m: tuple[float, float] = (4.0, 60.0)  # band of the added detail (m)
     fractal_beta: float = Field(3.0, description="power-spectrum slope (k^-beta)")
 
+    def fractal_rms_m(self) -> float:
+        if self.fractal_amplitude_m is not None:
+            return self.fractal_amplitude_m
+        return 0.0 if self.source == "grid" else 1.5
+
     @model_validator(mode="after")
-    def _gebco_file_exists(self):
+    def _source_file_usable(self):
         if self.source == "gebco" and not Path(self.gebco_path).is_file():
             raise ValueError(f"GEBCO file {self.gebco_path!r} not found")
+        if self.source == "grid":
+            from services.sim.terrain import TerrainError, grid_depth  # reads the file: here so a bad grid
+            # stops `coopnav up` before anything starts
+            if not self.grid_path:
+                raise ValueError("source = 'grid' needs grid_path")
+            try:
+                grid_depth(self, int(round(self.size_m / self.cell_m)) + 1)
+            except TerrainError as e:
+                raise ValueError(str(e)) from None
         return self
 
 

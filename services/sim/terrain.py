@@ -6,6 +6,9 @@ did with GEBCO (its ~500 m cells are too coarse for terrain matching), an all-oc
 is scaled down so that each source cell spans a few tens of metres, its relief is mapped
 to a survey depth range, and band-limited fractal detail (metres) is added so that
 multibeam submaps have texture to register. A GEBCO NetCDF subset can replace the source.
+Or your own survey grid at its true scale (source "grid": GeoTIFF, ESRI ASCII or NetCDF/GMT in
+metres, `bathymetry.py`): the terrain square is resampled from it, with no fractal detail
+unless asked for.
 
 Grid convention: `depth[i, j]` is the seafloor depth (positive down, m) at map
 north = origin_north + i * cell, east = origin_east + j * cell (cell centres / samples).
@@ -20,11 +23,10 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import map_coordinates
 
+from services.sim.bathymetry import TerrainError, read_grid
 from services.sim.config import TerrainConfig
 
-
-class TerrainError(Exception):
-    """A terrain source problem, rendered as one readable line."""
+__all__ = ["Terrain", "TerrainError", "build_terrain", "grid_depth"]
 
 
 @dataclass
@@ -168,10 +170,10 @@ def crop_water(elev: np.ndarray, crop: tuple[int, int, int, int], what: str) -> 
 
 # ---------------------------------------------------------------------- building
 def fractal_detail(
-    shape: tuple[int, int], cell_m: float, cfg: TerrainConfig, rng: np.random.Generator
+    shape: tuple[int, int], cell_m: float, rms_m: float, cfg: TerrainConfig, rng: np.random.Generator
 ) -> np.ndarray:
-    """Band-limited k^-beta Gaussian field with RMS fractal_amplitude_m (spectral synthesis)."""
-    if cfg.fractal_amplitude_m == 0:
+    """Band-limited k^-beta Gaussian field with RMS rms_m (spectral synthesis)."""
+    if rms_m == 0:
         return np.zeros(shape)
     kn = np.fft.fftfreq(shape[0], d=cell_m)
     ke = np.fft.rfftfreq(shape[1], d=cell_m)
@@ -183,7 +185,40 @@ def fractal_detail(
     spec = amp * (rng.standard_normal(k.shape) + 1j * rng.standard_normal(k.shape))
     field = np.fft.irfft2(spec, s=shape)
     std = field.std()
-    return field * (cfg.fractal_amplitude_m / std) if std > 0 else field
+    return field * (rms_m / std) if std > 0 else field
+
+
+def grid_depth(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
+    """The n x n terrain square (map SW corner at cfg.origin_*, cell_m apart) sampled from cfg.grid_path."""
+    grid = read_grid(cfg.grid_path)
+    what = f"{grid.kind} {cfg.grid_path}"
+    x_sw, y_sw = cfg.grid_origin_m if cfg.grid_origin_m is not None else (
+        grid.x0 - cfg.origin_east_m, grid.y0 - cfg.origin_north_m)  # the square starts at the grid's SW sample
+    xs = x_sw + cfg.origin_east_m + cfg.cell_m * np.arange(n)
+    ys = y_sw + cfg.origin_north_m + cfg.cell_m * np.arange(n)
+    (x_lo, x_hi), (y_lo, y_hi) = grid.x_extent, grid.y_extent
+    tol = 1e-6 * max(grid.dx, grid.dy)
+    if xs[0] < x_lo - tol or xs[-1] > x_hi + tol or ys[0] < y_lo - tol or ys[-1] > y_hi + tol:
+        raise TerrainError(
+            f"{what}: the {cfg.size_m:g} m terrain square spans easting {xs[0]:.1f}..{xs[-1]:.1f}, northing "
+            f"{ys[0]:.1f}..{ys[-1]:.1f}; the grid's samples span {x_lo:.1f}..{x_hi:.1f}, {y_lo:.1f}..{y_hi:.1f} "
+            "(move terrain.grid_origin_m or shrink terrain.size_m)"
+        )
+    rows = np.clip((ys - grid.y0) / grid.dy, 0.0, grid.values.shape[0] - 1)
+    cols = np.clip((xs - grid.x0) / grid.dx, 0.0, grid.values.shape[1] - 1)
+    rr, cc = np.meshgrid(rows, cols, indexing="ij")
+    stored = map_coordinates(grid.values, [rr, cc], order=1, mode="nearest")  # bilinear; NaN spreads to neighbours
+    depth = -stored if cfg.grid_values == "elevation" else stored
+    if not np.isfinite(depth).all():
+        raise TerrainError(f"{what}: {int((~np.isfinite(depth)).sum())} of the terrain square's {depth.size} cells "
+                           "touch no-data cells")  # fmt: skip
+    if (depth <= 0).any():
+        sign = "elevation >= 0" if cfg.grid_values == "elevation" else "depth <= 0"
+        raise TerrainError(f"{what}: the terrain square contains land ({int((depth <= 0).sum())} cells with {sign}; "
+                           f"terrain.grid_values = {cfg.grid_values!r})")  # fmt: skip
+    source = (f"{what} at true scale ({grid.dx:g} x {grid.dy:g} m cells), square SW corner at easting "
+              f"{xs[0]:.1f}, northing {ys[0]:.1f}")  # fmt: skip
+    return depth, source
 
 
 def build_terrain(cfg: TerrainConfig, seed: int) -> Terrain:
@@ -192,6 +227,8 @@ def build_terrain(cfg: TerrainConfig, seed: int) -> Terrain:
     if cfg.source == "flat":
         depth = np.full((n, n), float(cfg.flat_depth_m))
         source = f"flat {cfg.flat_depth_m} m"
+    elif cfg.source == "grid":
+        depth, source = grid_depth(cfg, n)
     else:
         if cfg.source == "gebco":
             elev, what = load_gebco(cfg.gebco_path), f"GEBCO file {cfg.gebco_path}"
@@ -207,11 +244,12 @@ def build_terrain(cfg: TerrainConfig, seed: int) -> Terrain:
         span = relief.max() - relief.min()
         depth = lo + (relief - relief.min()) * ((hi - lo) / span if span > 0 else 0.0)
         source = (
-            f"{what}, crop {cfg.crop} scaled to {cfg.size_m:.0f} m, relief mapped to {lo:.0f}-{hi:.0f} m, "
-            f"+ fractal {cfg.fractal_amplitude_m} m RMS ({cfg.fractal_wavelengths_m[0]}-{cfg.fractal_wavelengths_m[1]} m)"
+            f"{what}, crop {cfg.crop} scaled to {cfg.size_m:.0f} m, relief mapped to {lo:.0f}-{hi:.0f} m"
         )
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7E77A1]))
-    if cfg.source != "flat":
-        depth = depth + fractal_detail(depth.shape, cfg.cell_m, cfg, rng)
+    amplitude = cfg.fractal_rms_m()
+    if cfg.source != "flat" and amplitude > 0:
+        depth = depth + fractal_detail(depth.shape, cfg.cell_m, amplitude, cfg, rng)
+        source += f", + fractal {amplitude} m RMS ({cfg.fractal_wavelengths_m[0]}-{cfg.fractal_wavelengths_m[1]} m)"
     depth = np.maximum(depth, 1.0)
     return Terrain(depth, cfg.cell_m, cfg.origin_north_m, cfg.origin_east_m, source)
