@@ -143,6 +143,7 @@ def test_a_usv_started_beyond_usbl_range_seeks_the_uuv_from_its_status_packets_u
     assert run.log[first_follow][2] <= USBL_MAX_RANGE_M  # the first fix came as the USV entered range
     final = [h for t, h, *_ in run.log if t > 260]
     assert all(abs(h - cfg.standoff_m) < 5.0 for h in final)
+    assert abs(run.core.status(300.0)["target_range_m"] - cfg.standoff_m) < 5.0  # following: the predicted fix
 
 
 def test_without_status_seeking_a_usv_beyond_range_waits_where_it_started():
@@ -179,10 +180,13 @@ def test_status_packets_older_than_the_last_fix_or_the_timeout_are_not_sought():
     report = uuv_status.UuvStatus(0, 0, 1, 5_000, 50.0, 50.0, 30.0, None, 0.0, 1.0)
     f.on_status(5.5, report)  # its estimate (5 s) is older than the fix (10 s)
     f.control(30.0)
-    assert f.state == "hold"
+    assert f.state == "hold" and math.isnan(f.status(30.0)["target_range_m"])
     f.on_status(21.0, dataclasses.replace(report, time_ms=20_000))
     f.control(30.0)
     assert f.state == "seek"
+    # steering to the report dead-reckoned 10 s on at 1 m/s north: (60, 50), the USV at (0, 0)
+    assert f.status(30.0)["target_range_m"] == pytest.approx(math.hypot(60.0, 50.0))
+    assert f.status(30.0)["horizontal_range_m"] == pytest.approx(100.0)  # still the last fix's
     f.control(20.0 + f.cfg.status_timeout_s + 0.1)
     assert f.state == "hold"
     f.on_status(22.0, dataclasses.replace(report, time_ms=19_000))  # reordered: older than the one held

@@ -140,3 +140,11 @@ def test_the_uuv_can_start_submerged_but_the_usv_always_floats():
         c.close()
     with pytest.raises(ValidationError, match="the USV floats"):
         SimConfig(usv_start={"depth_m": 1.0})
+
+
+def test_the_lockstep_lag_must_exceed_the_nodes_status_period():
+    from pydantic import ValidationError
+
+    assert SimConfig(lockstep_max_lag_s=0.3).lockstep_max_lag_s == 0.3
+    with pytest.raises(ValidationError, match=r"must exceed the nodes' status period \(0.25 s"):
+        SimConfig(lockstep_max_lag_s=0.25)

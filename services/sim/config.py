@@ -216,6 +216,17 @@ class SimConfig(StrictModel):
     scene_grid_m: float = Field(12.0, gt=0)  # terrain mesh spacing in the Foxglove scene, m
 
     @model_validator(mode="after")
+    def _lag_exceeds_the_status_period(self):
+        from coopnav.node import STATUS_PERIOD_NS  # nodes report progress this often (processed sim time)
+
+        period_s = STATUS_PERIOD_NS * 1e-9
+        if self.lockstep_max_lag_s <= period_s:
+            raise ValueError(f"lockstep_max_lag_s = {self.lockstep_max_lag_s:g} must exceed the nodes' status "
+                             f"period ({period_s:g} s of sim time): below it nearly every wait lasts until a "
+                             "node's idle report")  # fmt: skip
+        return self
+
+    @model_validator(mode="after")
     def _usv_floats(self):
         if self.usv_start.depth_m != 0.0:
             raise ValueError("usv_start.depth_m must be 0: the USV floats (only the UUV can start submerged)")

@@ -51,6 +51,7 @@ class FollowerCore:
         self._odo_anchor: tuple[float, float] | None = None
         self.last_t: float | None = None
         self.reported: Reported | None = None  # the UUV's latest own estimate (uuv_status packet)
+        self.target_ne: tuple[float, float] | None = None  # where the last control step steered to (map, m)
         self.rejected_inputs = 0
 
     # ------------------------------------------------------------------ inputs
@@ -101,6 +102,12 @@ class FollowerCore:
             return math.nan
         return math.hypot(f.north - self.pos[0], f.east - self.pos[1])
 
+    def target_range(self) -> float:
+        """Horizontal range to the position the last control step steered to (NaN: none)."""
+        if self.target_ne is None or self.pos is None:
+            return math.nan
+        return math.hypot(self.target_ne[0] - self.pos[0], self.target_ne[1] - self.pos[1])
+
     def _account(self, fix_ref_s: float, dt: float) -> None:
         self.time_total_s += dt
         f = self.track.last
@@ -126,10 +133,13 @@ class FollowerCore:
         else:
             self._enter("wait" if self.track.last is None else "hold")
         if self.state == "follow":
-            course, speed = self._pursue(self.track.predict(t_s, cfg.max_prediction_s), self.track.velocity())
+            self.target_ne = self.track.predict(t_s, cfg.max_prediction_s)
+            course, speed = self._pursue(self.target_ne, self.track.velocity())
         elif self.state == "seek":
-            course, speed = self._pursue(self.reported.predict(t_s, cfg.status_timeout_s), self.reported.velocity())
+            self.target_ne = self.reported.predict(t_s, cfg.status_timeout_s)
+            course, speed = self._pursue(self.target_ne, self.reported.velocity())
         else:
+            self.target_ne = None
             course, speed = self._station_keep()
         self.speed_sp = slew(self.speed_sp, speed, cfg.max_accel_mps2, dt)
         if course is None:
@@ -185,4 +195,5 @@ class FollowerCore:
             time_total_s=self.time_total_s, distance_sailed_m=self.distance_sailed_m,
             fix_age_s=age if math.isfinite(age) else -1.0,
             status_age_s=t_s - self.reported.t_s if self.reported else -1.0,
+            target_range_m=self.target_range(),
         )  # fmt: skip
