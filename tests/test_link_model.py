@@ -159,3 +159,30 @@ def test_deterministic_by_seed_and_directions_independent():
     assert fates(4, False) == fates(4, False)
     assert fates(4, False) == fates(4, True)
     assert fates(4, False) != fates(5, False)
+
+
+def test_deliveries_carry_their_emission_and_first_arrival_times_for_one_way_travel_time():
+    p = lossless(latency_s=0.4, bitrate_bps=1000.0, propagation_delay=False, clock_offset_s=1e-4)
+    core = LinkCore(p, seed=3, range_fn=lambda t: 150.0, travel_fn=lambda d, t: 0.1 + t * 1e-12)
+    core.submit("usv_to_uuv", Packet(1, "usv_beacon", 27, 5 * S))
+    core.submit("usv_to_uuv", Packet(2, "usv_beacon", 27, 5 * S))  # waits for the channel: 0.216 s on air
+    first, second = core.advance(20 * S)[0]
+    assert first.emitted_ns == 5 * S and second.emitted_ns == 5 * S + 216_000_000
+    for d in (first, second):  # physical travel time although the delivery models no propagation
+        assert d.arrival_ns == d.emitted_ns + round((0.1 + d.emitted_ns * 1e-12 + 1e-4) * 1e9)
+        assert d.rx_ns == d.emitted_ns + round((0.216 + 0.4) * 1e9)
+    untimed = LinkCore(p, seed=3, range_fn=lambda t: 150.0)  # no travel time known: not timed, counted
+    untimed.submit("usv_to_uuv", Packet(1, "usv_beacon", 27, 5 * S))
+    assert untimed.advance(20 * S)[0][0].arrival_ns == 0 and untimed.counters["arrival_untimed"] == 1
+
+
+def test_arrival_jitter_has_its_sigma_and_never_moves_the_losses():
+    typical = PROFILES["typical"]
+    jittered = LinkCore(typical, seed=5, range_fn=lambda t: 400.0, travel_fn=lambda d, t: 0.25)
+    plain = LinkCore(typical.model_copy(update={"toa_jitter_s": 0.0}), seed=5, range_fn=lambda t: 400.0)
+    a, ra = send(jittered, 3000, period_s=2.0)
+    b, rb = send(plain, 3000, period_s=2.0)
+    assert [(r.seq, r.fate, r.rx_ns) for r in ra] == [(r.seq, r.fate, r.rx_ns) for r in rb]
+    errors = np.array([(d.arrival_ns - d.emitted_ns) / 1e9 - 0.25 for d in a if not d.duplicate])
+    assert len(errors) > 2500 and abs(errors.mean()) < 2e-5
+    assert errors.std() == pytest.approx(typical.toa_jitter_s, rel=0.05)

@@ -40,6 +40,7 @@ bit_error_rate = 0.0
 burst_fraction = 0.0
 max_range_m = 300.0
 range_exponent = 50.0
+toa_jitter_s = 0.0
 """
 
 
@@ -114,6 +115,10 @@ def test_acoustic_link_process_delivers_on_sim_time(router, tmp_path):
         rx = schemas.decode("coopnav.v1.AcousticPacket", data)
         assert rx.header.stamp_ns == expected_rx and rx.tx_ns == S
         assert rx.seq == 1 and rx.payload == bytes(range(30)) and rx.kind == "usbl_fix"
+        # one-way travel time between the modems' transducers (USV transceiver 0.5 m ahead and 0.6 m below
+        # its origin, the UUV transponder 0.2 m aft and 0.13 m above its own)
+        transducers = math.dist((0.5, 0.0, 0.6), (120.0 - 0.2, 0.0, 160.0 - 0.13))
+        assert rx.emitted_ns == S and rx.arrival_ns == S + round(transducers / 1500.0 * 1e9)
 
         start = time.monotonic()
         proc.send_signal(signal.SIGTERM)

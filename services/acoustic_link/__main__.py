@@ -46,11 +46,20 @@ SPEC = ServiceSpec(
 )
 
 
+def rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q_i) v for each row q_i of an (n, 4) array of unit quaternions (body -> map)."""
+    w, u = quat_wxyz[:, :1], quat_wxyz[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
 class LinkService:
     def __init__(self, node: Node):
         self.node = node
         cfg: AcousticLinkConfig = node.config
-        self.positions: dict[str, deque[tuple[int, np.ndarray]]] = {}  # vehicle -> (stamp, position)
+        # vehicle -> (stamp, body position, modem transducer position, velocity), map, m and m/s
+        self.positions: dict[str, deque[tuple[int, np.ndarray, np.ndarray, np.ndarray]]] = {}
+        self.levers = {v: np.asarray(m, dtype=float) for v, m in cfg.transducers_m().items()}
         self.senders = tuple(topics.lookup(key).publisher for key in TX_KEYS)  # node ids
         self.horizon = SenderHorizon(self.senders)
         self.truth_horizon = TruthHorizon(tuple(TRUTH_KEYS.values()))
@@ -60,7 +69,7 @@ class LinkService:
         if cfg.fake_script:
             self.link = FakeLink(cfg.fake_script, cfg.max_payload_bytes, self.range_at)
         else:
-            self.link = LinkCore(cfg.params(), node.scenario.scenario.seed, self.range_at)
+            self.link = LinkCore(cfg.params(), node.scenario.scenario.seed, self.range_at, self.travel_s)
 
     def range_at(self, t_ns: int) -> float | None:
         """Slant range between the vehicle body origins at t_ns (truth at or just before it)."""
@@ -69,12 +78,31 @@ class LinkService:
             return None
         return float(np.linalg.norm(at[0] - at[1]))
 
+    def travel_s(self, direction: str, emitted_ns: int) -> float | None:
+        """Travel time of a signal emitted at emitted_ns from the sender's transducer to where the
+        receiver's transducer is when the wavefront reaches it (truth up to emitted_ns only, the
+        receiver carried on at its velocity then: the result never depends on how much truth is in)."""
+        sender, receiver = ("usv", "uuv") if direction == "usv_to_uuv" else ("uuv", "usv")
+        s, r = self._sample_at(sender, emitted_ns), self._sample_at(receiver, emitted_ns)
+        if s is None or r is None:
+            return None
+        c = self.node.config.sound_speed_mps
+        src, rx, v = s[2], r[2], r[3]
+        tau = float(np.linalg.norm(rx - src)) / c
+        for _ in range(2):  # fixed point of tau = |r(t + tau) - s(t)| / c: contracts by |v| / c
+            tau = float(np.linalg.norm(rx + v * tau - src)) / c
+        return tau
+
     def _position_at(self, vehicle: str, t_ns: int) -> np.ndarray | None:
+        sample = self._sample_at(vehicle, t_ns)
+        return None if sample is None else sample[1]
+
+    def _sample_at(self, vehicle: str, t_ns: int):
         history = self.positions.get(vehicle)
         if not history:
             return None
         i = bisect.bisect_right(history, t_ns, key=lambda e: e[0])  # the model runs behind the newest truth
-        return history[max(i - 1, 0)][1]
+        return history[max(i - 1, 0)]
 
     def on_truth(self, vehicle: str, msg) -> None:
         try:
@@ -83,15 +111,18 @@ class LinkService:
             self.node.count("truth_malformed")
             return
         history = self.positions.setdefault(vehicle, deque())
-        finite = np.isfinite(series.position).all(axis=1)
-        for t_ns, p, ok in zip(series.t_ns.tolist(), series.position, finite, strict=True):
+        finite = np.isfinite(series.position).all(axis=1) & np.isfinite(series.quat_wxyz).all(axis=1)
+        finite &= np.isfinite(series.velocity_map).all(axis=1)
+        transducer = series.position + rotate(series.quat_wxyz, self.levers[vehicle])
+        for t_ns, p, x, v, ok in zip(series.t_ns.tolist(), series.position, transducer, series.velocity_map, finite,
+                                     strict=True):  # fmt: skip
             if not ok:
                 self.node.count("truth_not_finite")
                 continue
             if history and t_ns <= history[-1][0]:
                 self.node.count("truth_out_of_order")
                 continue
-            history.append((t_ns, p))
+            history.append((t_ns, p, x, v))
         while history and history[0][0] < history[-1][0] - TRUTH_HISTORY_NS:
             history.popleft()
         if history:
@@ -155,6 +186,7 @@ class LinkService:
         out.tx_ns = d.packet.tx_ns
         out.header.stamp_ns = d.rx_ns  # the exact model delivery time (published at the first tick >= it)
         out.header.sample_ns = d.packet.tx_ns
+        out.emitted_ns, out.arrival_ns = d.emitted_ns, d.arrival_ns
         self.node.publish(RX_KEYS[d.direction], out)
 
     @staticmethod

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import ValidationInfo, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from coopnav.vehicles import UsvGeometry, UuvGeometry
 from services.acoustic_link.fake import parse_script
 from services.acoustic_link.params import LinkParams, link_profile
 
@@ -21,6 +22,10 @@ from services.acoustic_link.params import LinkParams, link_profile
 class AcousticLinkConfig(LinkParams):
     profile: str = ""
     fake_script: list[str] = []
+    # The modems' transducers (arrival times are physical between them): the UUV's USBL transponder
+    # doubles as its modem, the USV's USBL transceiver as its modem.
+    uuv_geometry: UuvGeometry = Field(default_factory=UuvGeometry)
+    usv_geometry: UsvGeometry = Field(default_factory=UsvGeometry)
 
     @model_validator(mode="before")
     @classmethod
@@ -43,4 +48,9 @@ class AcousticLinkConfig(LinkParams):
         return v
 
     def params(self) -> LinkParams:
-        return LinkParams.model_validate(self.model_dump(exclude={"profile", "fake_script"}))
+        return LinkParams.model_validate(
+            self.model_dump(exclude={"profile", "fake_script", "uuv_geometry", "usv_geometry"}))
+
+    def transducers_m(self) -> dict[str, tuple[float, float, float]]:
+        """Each vehicle's modem transducer in its body frame, m."""
+        return {"uuv": self.uuv_geometry.usbl_transponder.position_m, "usv": self.usv_geometry.usbl_transceiver.position_m}

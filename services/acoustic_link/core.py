@@ -23,6 +23,8 @@ from services.acoustic_link.params import LinkParams
 
 DIRECTIONS = ("usv_to_uuv", "uuv_to_usv")
 RangeFn = Callable[[int], float | None]  # slant range (m) between the vehicles at a time, None = unknown
+# Acoustic travel time (s) of a signal emitted at a time in a direction, transducer to transducer, None = unknown
+TravelFn = Callable[[str, int], float | None]
 
 
 @dataclass
@@ -40,6 +42,8 @@ class Delivery:
     packet: Packet
     rx_ns: int
     duplicate: bool = False
+    emitted_ns: int = 0  # the signal left the sending transducer (start of on-air time)
+    arrival_ns: int = 0  # its first arrival at the receiving modem, by that modem's clock; 0 = not timed
 
 
 @dataclass
@@ -72,18 +76,23 @@ class Record:
 @dataclass
 class _Channel:
     loss: ch.LossModel
+    toa_rng: np.random.Generator  # arrival-time jitter: its own stream, so timing never moves the losses
     queue: deque = field(default_factory=deque)
     busy_until_ns: int = 0
 
 
 class LinkCore:
-    def __init__(self, params: LinkParams, seed: int, range_fn: RangeFn):
+    def __init__(self, params: LinkParams, seed: int, range_fn: RangeFn, travel_fn: TravelFn | None = None):
+        """travel_fn: the physical travel time for the receivers' arrival stamps (one-way travel time
+        ranging); without it deliveries carry no arrival time."""
         self.p = params
         self.range_fn = range_fn
+        self.travel_fn = travel_fn
         self.time_ns = 0
         self.counters: Counter[str] = Counter()
         self._channels = {
-            d: _Channel(ch.LossModel(params, np.random.default_rng([seed, 0x4C494E4B, i])))
+            d: _Channel(ch.LossModel(params, np.random.default_rng([seed, 0x4C494E4B, i])),
+                        np.random.default_rng([seed, 0x544F41, i]))  # fmt: skip
             for i, d in enumerate(DIRECTIONS)
         }
         self._events: list[tuple[int, int, str, Any]] = []
@@ -161,11 +170,22 @@ class LinkCore:
         self._record(direction, pkt, fate, rx_ns=rx if fate == "delivered" else 0, hold_s=hold, **common)
         if fate != "delivered":
             return
-        self._push(rx, "deliver", Delivery(direction, pkt, rx))
+        arrival = self._arrival_ns(direction, chan, t)
+        self._push(rx, "deliver", Delivery(direction, pkt, rx, emitted_ns=t, arrival_ns=arrival))
         if chan.loss.duplicate():
             rx2 = rx + ch.ns(self.p.duplicate_delay_s)
             self._record(direction, pkt, "duplicate", rx_ns=rx2, hold_s=hold, **common)
-            self._push(rx2, "deliver", Delivery(direction, pkt, rx2, duplicate=True))
+            self._push(rx2, "deliver", Delivery(direction, pkt, rx2, duplicate=True, emitted_ns=t, arrival_ns=arrival))
+
+    def _arrival_ns(self, direction: str, chan: _Channel, emitted_ns: int) -> int:
+        """When the receiving modem stamps the signal's first arrival: emission + the physical travel
+        time (whether or not the delivery models propagation) + detection jitter + its clock's offset."""
+        travel = self.travel_fn(direction, emitted_ns) if self.travel_fn is not None else None
+        if travel is None:
+            self.counters["arrival_untimed"] += 1
+            return 0
+        jitter = chan.toa_rng.normal(0.0, self.p.toa_jitter_s) if self.p.toa_jitter_s > 0 else 0.0
+        return emitted_ns + ch.ns(travel + jitter + self.p.clock_offset_s)
 
     def _record(self, direction: str, pkt: Packet, fate: str, **kw) -> None:
         self.counters[f"{direction}:{fate}"] += 1

@@ -50,6 +50,15 @@ Latency distributions: "constant" = latency_s; "uniform" = latency_s + U(0, jitt
 | queue_max / policy       | 64, drop-oldest | 8, drop-oldest | 2, drop-oldest |
 | reorder_probability / max| 0     | 0           | 0.05 / 3 s       |
 | duplicate_probability    | 0     | 0           | 0.02 (after 1 s) |
+| toa_jitter_s             | 0     | 2e-4 (0.3 m) | 1e-3 (1.5 m)    |
+| clock_offset_s           | 0     | 0           | 0                |
+
+One-way travel time (OWTT): every delivery carries the time its signal left the sending
+transducer (`emitted`, = start) and the time the receiving modem detected its first arrival
+(`arrival` = emitted + the physical travel time between the two transducers, the receiver
+taken where it is when the wavefront reaches it, + N(0, toa_jitter_s) + clock_offset_s), as
+modems with synchronized clocks stamp them. The arrival is physical even where
+`propagation_delay` is off (that switch only idealises the delivery time).
 
 For a 30-byte USBL fix at 150 m: typical delivers ~93 % after ~0.74 s
 (0.24 s on air + 0.1 s travel + 0.4 s latency); harsh ~71 % after ~3.1 s mean
@@ -89,6 +98,10 @@ class LinkParams(StrictModel):
     reorder_max_s: float = Field(0.0, ge=0)
     duplicate_probability: float = Field(0.0, ge=0, le=1)
     duplicate_delay_s: float = Field(1.0, ge=0)
+    # One-way travel time: each delivery carries the emission and first-arrival times by the modems'
+    # synchronized clocks (e.g. chip-scale atomic clocks); the arrival is stamped with this jitter (s, 1-sigma)
+    toa_jitter_s: float = Field(0.0, ge=0, description="arrival-time detection jitter, s (1-sigma)")
+    clock_offset_s: float = Field(0.0, description="receiver clock minus sender clock, s (a range bias of c times it)")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -123,6 +136,7 @@ PROFILES: dict[str, LinkParams] = {
         burst_mean_packets=3.0,
         burst_loss=0.9,
         queue_max=8,
+        toa_jitter_s=2e-4,
     ),
     "harsh": LinkParams(
         latency_distribution="exponential",
@@ -142,6 +156,7 @@ PROFILES: dict[str, LinkParams] = {
         reorder_max_s=3.0,
         duplicate_probability=0.02,
         duplicate_delay_s=1.0,
+        toa_jitter_s=1e-3,
     ),
 }
 
