@@ -129,7 +129,7 @@ def test_isam_values_are_poses():
 
 def test_transponder_factor_is_the_lever_arm_model():
     """Error R r + t - z and Jacobian [-R [r]x, R] (rotation first), checked by finite differences."""
-    from services.uuv_nav.graph import transponder_factor
+    from services.uuv_nav.acoustic_factors import transponder_factor
 
     z = np.array([10.0, -4.0, 21.0])
     model = gtsam.noiseModel.Isotropic.Sigma(3, 1.0)

@@ -1,4 +1,4 @@
-"""GTSAM iSAM2 pose graph over keyframes X(k) and USBL nodes U(m) (paper Fig. 2).
+"""GTSAM iSAM2 pose graph over keyframes X(k) and USBL / range nodes U(m) (paper Fig. 2).
 
 Nodes form one time-ordered chain joined by INS between-factors whose covariance is the
 EKF's covariance growth between the two times (PoseHistory.relative).  A USBL fix is
@@ -6,7 +6,9 @@ applied at the time it was measured: if that time falls between two nodes, the I
 edge joining them is removed and replaced by two edges through a new node U(m) at the
 fix time (late and out-of-order fixes included); a fix within usbl_node_merge_s of a
 node attaches to it.  USBL factors constrain the *transponder* position
-R * r_transponder + t (a lever-arm factor, gtsam.GPSFactorArm), with the fix's own 3x3 covariance.
+R * r_transponder + t (a lever-arm factor, gtsam.GPSFactorArm), with the fix's own 3x3 covariance;
+a one-way travel time range is placed the same way, at its arrival time, against the USV's
+transducer position L(j) (acoustic_factors.py).
 Loop closures are robust (Cauchy/Huber) between-factors.  Each keyframe also gets a unary
 depth factor (map z only, from the EKF's depth-sensor-aided estimate): the depth sensor is an
 absolute measurement, which relative INS edges alone would turn into a random walk.
@@ -25,21 +27,18 @@ import bisect
 import time
 from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import A, U, X
+from gtsam.symbol_shorthand import A, X
 
-from coopnav.geometry import skew
-
+from .acoustic_factors import AcousticFactors
 from .config import GraphConfig, RegistrationConfig
 from .graph_recovery import GTSAM_ERRORS, as_array, rebuild, with_weak_priors
 from .graph_recovery import pose3 as _pose3
 from .heading_factor import ahrs_heading_factor, offset_between, offset_prior
 from .lie import adjoint, inv
 
-SEEN_FIXES = 4096  # duplicate detection window (fixes)
 Odometry = Callable[[int, int], tuple[np.ndarray, np.ndarray]]  # (t1, t2) -> (T_12, Sigma_12)
 
 
@@ -47,39 +46,11 @@ def _mat(p: gtsam.Pose3) -> np.ndarray:
     return p.matrix()
 
 
-def _memoized(odo: Odometry) -> Odometry:
-    memo: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-
-    def once(t1: int, t2: int) -> tuple[np.ndarray, np.ndarray]:
-        r = memo.get((t1, t2))
-        if r is None:
-            r = memo[(t1, t2)] = odo(t1, t2)
-        return r
-
-    return once
-
-
 class NotInGraph(KeyError, RuntimeError):
     """A variable the graph does not hold (never added, or its update was dropped after a GTSAM failure)."""
 
 
-@dataclass
-class FixResult:
-    status: str  # "used" | "gated" | "duplicate" | "too_old" | "dropped" (GTSAM could not take it)
-    mahalanobis: float = float("nan")
-    node: int = 0
-
-
-def transponder_factor(key: int, z: np.ndarray, lever: np.ndarray, model) -> gtsam.GPSFactorArm:
-    """Error R r + t - z of the transponder at lever arm r (body) against fix z (map).
-
-    GTSAM's GPSFactorArm is exactly this factor (Jacobian [-R [r]x, R]) in C++: a Python
-    CustomFactor would call back into Python at every relinearisation of every fix.
-    """
-    return gtsam.GPSFactorArm(key, np.asarray(z, dtype=float), np.asarray(lever, dtype=float), model)
-
-
-class PoseGraph:
+class PoseGraph(AcousticFactors):
     def __init__(self, cfg: GraphConfig, reg_cfg: RegistrationConfig, transponder_lever: np.ndarray):
         self.cfg = cfg
         self.reg_cfg = reg_cfg
@@ -105,9 +76,10 @@ class PoseGraph:
         self.n_usbl_nodes = 0
         self.n_loops = 0
         self.n_usbl = 0
-        self._seen: deque[tuple[int, int]] = deque()  # the last SEEN_FIXES fix ids, oldest first
-        self._seen_set: set[tuple[int, int]] = set()  # the same ids, for O(1) duplicate checks
-        self._consecutive_gated = 0
+        self.n_ranges = 0  # one-way travel time ranges in the graph (each with its USV position L(j))
+        self._seen: deque[tuple] = deque()  # the last SEEN_FIXES fix / range ids, oldest first
+        self._seen_set: set[tuple] = set()  # the same ids, for O(1) duplicate checks
+        self._consecutive_gated = {"usbl": 0, "range": 0}
         self.last_update_ms = 0.0
         # The AHRS offset chain (heading_factor.py): the current variable A(j), its epoch (ns; None: no heading
         # factors) and how many keyframes it already has.
@@ -288,73 +260,6 @@ class PoseGraph:
             return False
         self.n_loops += 1
         return True
-
-    # ------------------------------------------------------------------ USBL
-    def add_usbl_fix(self, t_ns: int, ping_id: int, z: np.ndarray, cov: np.ndarray, now_ns: int, odo: Odometry,
-                     t_oldest_odometry: int) -> FixResult:
-        c = self.cfg
-        ident = (int(ping_id), int(t_ns))
-        if ident in self._seen_set:
-            return FixResult("duplicate")
-        self._seen.append(ident)
-        self._seen_set.add(ident)
-        if len(self._seen) > SEEN_FIXES:
-            self._seen_set.discard(self._seen.popleft())
-        if t_ns < self.times[0] or t_ns < now_ns - c.usbl_max_age_s * 1e9 or t_ns < t_oldest_odometry:
-            return FixResult("too_old")
-        odo = _memoized(odo)  # the prediction and the new edge need the same INS motion
-        i = bisect.bisect_right(self.times, t_ns) - 1  # node A at or before the fix
-        ta, ka = self.times[i], self.keys[i]
-        has_b = i + 1 < len(self.times)
-        merge = int(c.usbl_node_merge_s * 1e9)
-        if t_ns - ta <= merge:
-            attach = ka
-        elif has_b and self.times[i + 1] - t_ns <= merge:
-            attach = ka = self.keys[i + 1]
-        else:
-            attach = None
-        if attach is not None:
-            T_pred, S_pose = self.pose(attach), self.marginal(attach)
-        else:
-            T_ab, S_ab = odo(ta, t_ns)
-            T_pred = self.pose(ka) @ T_ab
-            Ad = adjoint(inv(T_ab))
-            S_pose = Ad @ self.marginal(ka) @ Ad.T + S_ab
-        # Gate: innovation of the transponder position against the graph's prediction.
-        R = T_pred[:3, :3]
-        Hx = np.hstack([-R @ skew(self.lever), R])
-        nu = z - (R @ self.lever + T_pred[:3, 3])
-        S = Hx @ S_pose @ Hx.T + cov
-        d2 = float(nu @ np.linalg.solve(S, nu))
-        if d2 > c.usbl_gate_chi2:
-            self._consecutive_gated += 1
-            if self._consecutive_gated < c.usbl_gate_reopen:
-                return FixResult("gated", d2)
-        self._consecutive_gated = 0
-        g, v, edges, remove, split = gtsam.NonlinearFactorGraph(), gtsam.Values(), [], [], None
-        new_node = attach is None
-        if new_node:
-            attach = U(self.n_usbl_nodes)
-            self._chain(g, edges, ka, attach, ta, t_ns, odo)
-            if has_b:
-                kb, tb = self.keys[i + 1], self.times[i + 1]
-                split = (ka, kb)
-                remove.append(self.edge_index[split])
-                self._chain(g, edges, attach, kb, t_ns, tb, odo)
-            v.insert(attach, _pose3(T_pred))
-        g.add(transponder_factor(attach, np.asarray(z, float), self.lever, self._usbl_model(cov)))
-        idx = self._update(g, v, remove, extra=self.cfg.extra_update_iterations)
-        if idx is None:  # nothing of the fix entered the graph; the split edge is still there
-            return FixResult("dropped", d2)
-        # Node lists and edge map change only once iSAM2 took the update (a rebuild remaps edge_index).
-        if split is not None:
-            del self.edge_index[split]
-        if new_node:
-            self.n_usbl_nodes += 1
-            self._insert_node(i + 1, t_ns, attach)
-        self._commit_edges(edges, idx)
-        self.n_usbl += 1
-        return FixResult("used", d2, attach)
 
     # ------------------------------------------------------------------ queries
     @property

@@ -22,8 +22,8 @@ WEAK_PRIOR_OFFSET_STD = np.array([10.0, 1.0])  # A = [yaw offset rad, drift rate
 
 
 def is_vector_key(key: int) -> bool:
-    """A(k) variables are vectors (the AHRS offset); every other variable is a Pose3."""
-    return gtsam.Symbol(key).chr() == ord("a")
+    """A(k) (the AHRS offset) and L(j) (a USV transducer position, Point3) are vectors; every other variable is a Pose3."""
+    return gtsam.Symbol(key).chr() in (ord("a"), ord("l"))
 
 
 def pose3(T: np.ndarray) -> gtsam.Pose3:
@@ -65,7 +65,9 @@ def with_weak_priors(g: gtsam.NonlinearFactorGraph, v: gtsam.Values) -> gtsam.No
         out.add(g.at(j))
     pose_model = gtsam.noiseModel.Diagonal.Sigmas(np.array([WEAK_PRIOR_ROT_STD_RAD] * 3 + [WEAK_PRIOR_TRANS_STD_M] * 3))
     for key in v.keys():
-        if is_vector_key(key):
+        if gtsam.Symbol(key).chr() == ord("l"):
+            out.add(gtsam.PriorFactorPoint3(key, v.atPoint3(key), gtsam.noiseModel.Isotropic.Sigma(3, WEAK_PRIOR_TRANS_STD_M)))
+        elif is_vector_key(key):
             out.add(gtsam.PriorFactorVector(key, v.atVector(key), gtsam.noiseModel.Diagonal.Sigmas(WEAK_PRIOR_OFFSET_STD)))
         else:
             out.add(gtsam.PriorFactorPose3(key, v.atPose3(key), pose_model))

@@ -1,0 +1,196 @@
+"""Acoustic measurements in the pose graph, each at the time it was measured (PoseGraph's mixin).
+
+USBL fix z at its ping time:         R r + t = z,  r = transponder lever arm (gtsam.GPSFactorArm)
+One-way travel time range at the     |R r + t - L(j)| = c (t_arrival - t_emitted),
+time its signal arrived (OWTT):      L(j) the USV transducer at the emission (a Point3 variable
+                                     with the USV's own position covariance as its prior), so the
+                                     USV's uncertainty enters along the line of sight exactly
+
+A measurement between two nodes splits the INS edge joining them through a new node U(m) at
+its time (within usbl_node_merge_s of a node it attaches to that node); late and out-of-order
+ones are placed the same way. Each is gated on its innovation against the graph's prediction
+(Mahalanobis, chi-square), and after usbl_gate_reopen consecutive gated ones the next is taken.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import L, U
+
+from coopnav.geometry import skew
+
+from .graph_recovery import pose3
+from .lie import adjoint, inv
+
+SEEN_IDS = 4096  # duplicate detection window (measurements)
+
+
+@dataclass
+class FixResult:
+    status: str  # "used" | "gated" | "duplicate" | "too_old" | "dropped" (GTSAM could not take it)
+    mahalanobis: float = float("nan")
+    node: int = 0
+
+
+def transponder_factor(key: int, z: np.ndarray, lever: np.ndarray, model) -> gtsam.GPSFactorArm:
+    """Error R r + t - z of the transponder at lever arm r (body) against fix z (map).
+
+    GTSAM's GPSFactorArm is exactly this factor (Jacobian [-R [r]x, R]) in C++: a Python
+    CustomFactor would call back into Python at every relinearisation of every fix.
+    """
+    return gtsam.GPSFactorArm(key, np.asarray(z, dtype=float), np.asarray(lever, dtype=float), model)
+
+
+def _memoized(odo):
+    memo: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def once(t1: int, t2: int) -> tuple[np.ndarray, np.ndarray]:
+        r = memo.get((t1, t2))
+        if r is None:
+            r = memo[(t1, t2)] = odo(t1, t2)
+        return r
+
+    return once
+
+
+@dataclass
+class _Placement:
+    """Where a measurement at t_ns goes: an existing node, or a new one between nodes i and i + 1."""
+
+    i: int
+    t_ns: int
+    attach: int | None  # an existing node's key, or None: a new U(m)
+    T_pred: np.ndarray  # predicted body pose at t_ns (4x4)
+    S_pose: np.ndarray  # its 6x6 covariance ([rot, trans], right perturbation)
+
+
+class AcousticFactors:
+    """add_usbl_fix and add_owtt_range for PoseGraph (which holds times, keys, edges and iSAM2)."""
+
+    def _admit(self, ident: tuple, t_ns: int, now_ns: int, t_oldest_odometry: int) -> str | None:
+        """'duplicate' / 'too_old', or None: go on."""
+        if ident in self._seen_set:
+            return "duplicate"
+        self._seen.append(ident)
+        self._seen_set.add(ident)
+        if len(self._seen) > SEEN_IDS:
+            self._seen_set.discard(self._seen.popleft())
+        if t_ns < self.times[0] or t_ns < now_ns - self.cfg.usbl_max_age_s * 1e9 or t_ns < t_oldest_odometry:
+            return "too_old"
+        return None
+
+    def _place(self, t_ns: int, odo) -> _Placement:
+        i = bisect.bisect_right(self.times, t_ns) - 1  # node A at or before the measurement
+        ta, ka = self.times[i], self.keys[i]
+        merge = int(self.cfg.usbl_node_merge_s * 1e9)
+        attach = None
+        if t_ns - ta <= merge:
+            attach = ka
+        elif i + 1 < len(self.times) and self.times[i + 1] - t_ns <= merge:
+            attach = self.keys[i + 1]
+        if attach is not None:
+            return _Placement(i, t_ns, attach, self.pose(attach), self.marginal(attach))
+        T_ab, S_ab = odo(ta, t_ns)
+        Ad = adjoint(inv(T_ab))
+        return _Placement(i, t_ns, None, self.pose(ka) @ T_ab, Ad @ self.marginal(ka) @ Ad.T + S_ab)
+
+    def _gate(self, kind: str, d2: float, chi2: float) -> bool:
+        """True: pass (or the gate reopens after usbl_gate_reopen consecutive rejections of this kind)."""
+        if d2 > chi2:
+            self._consecutive_gated[kind] += 1
+            if self._consecutive_gated[kind] < self.cfg.usbl_gate_reopen:
+                return False
+        self._consecutive_gated[kind] = 0
+        return True
+
+    def _insert(self, at: _Placement, odo, g: gtsam.NonlinearFactorGraph, v: gtsam.Values,
+                factors: list) -> int | None:
+        """Add the measurement's factors (each made from the node's key) at its node, a new U(m) splitting the
+        INS edge if needed; its key, or None if GTSAM could not take the update (nothing entered; the split
+        edge is still there).  g must be empty: the new INS edges come first (their factor indices are kept)."""
+        edges, remove, split = [], [], None
+        attach = at.attach
+        if attach is None:
+            attach = U(self.n_usbl_nodes)
+            ta, ka = self.times[at.i], self.keys[at.i]
+            self._chain(g, edges, ka, attach, ta, at.t_ns, odo)
+            if at.i + 1 < len(self.times):
+                kb, tb = self.keys[at.i + 1], self.times[at.i + 1]
+                split = (ka, kb)
+                remove.append(self.edge_index[split])
+                self._chain(g, edges, attach, kb, at.t_ns, tb, odo)
+            v.insert(attach, pose3(at.T_pred))
+        for make in factors:
+            g.add(make(attach))
+        idx = self._update(g, v, remove, extra=self.cfg.extra_update_iterations)
+        if idx is None:
+            return None
+        # Node lists and edge map change only once iSAM2 took the update (a rebuild remaps edge_index).
+        if split is not None:
+            del self.edge_index[split]
+        if at.attach is None:
+            self.n_usbl_nodes += 1
+            self._insert_node(at.i + 1, at.t_ns, attach)
+        self._commit_edges(edges, idx)
+        return attach
+
+    # ------------------------------------------------------------------ USBL
+    def add_usbl_fix(self, t_ns: int, ping_id: int, z: np.ndarray, cov: np.ndarray, now_ns: int, odo,
+                     t_oldest_odometry: int) -> FixResult:
+        refused = self._admit((int(ping_id), int(t_ns)), t_ns, now_ns, t_oldest_odometry)
+        if refused:
+            return FixResult(refused)
+        odo = _memoized(odo)  # the prediction and the new edge need the same INS motion
+        at = self._place(t_ns, odo)
+        # Gate: innovation of the transponder position against the graph's prediction.
+        R = at.T_pred[:3, :3]
+        Hx = np.hstack([-R @ skew(self.lever), R])
+        nu = z - (R @ self.lever + at.T_pred[:3, 3])
+        S = Hx @ at.S_pose @ Hx.T + cov
+        d2 = float(nu @ np.linalg.solve(S, nu))
+        if not self._gate("usbl", d2, self.cfg.usbl_gate_chi2):
+            return FixResult("gated", d2)
+        model = self._usbl_model(cov)
+        key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), gtsam.Values(),
+                           [lambda k: transponder_factor(k, np.asarray(z, float), self.lever, model)])
+        if key is None:
+            return FixResult("dropped", d2)
+        self.n_usbl += 1
+        return FixResult("used", d2, key)
+
+    # ------------------------------------------------------------------ one-way travel time
+    def add_owtt_range(self, t_ns: int, ident: tuple, usv_position: np.ndarray, usv_cov: np.ndarray,
+                       range_m: float, range_std_m: float, now_ns: int, odo, t_oldest_odometry: int) -> FixResult:
+        """Range range_m (1-sigma range_std_m: the timing alone) at the signal's arrival time t_ns from the
+        USV transducer at usv_position (map, 3x3 usv_cov) to the UUV's transponder."""
+        refused = self._admit(("range", *ident), t_ns, now_ns, t_oldest_odometry)
+        if refused:
+            return FixResult(refused)
+        odo = _memoized(odo)
+        at = self._place(t_ns, odo)
+        R = at.T_pred[:3, :3]
+        d = R @ self.lever + at.T_pred[:3, 3] - usv_position
+        r_pred = float(np.linalg.norm(d))
+        u = d / max(r_pred, 1e-6)  # line of sight, USV -> UUV
+        H = u @ np.hstack([-R @ skew(self.lever), R])
+        S = float(H @ at.S_pose @ H + u @ usv_cov @ u + range_std_m**2)
+        d2 = (range_m - r_pred) ** 2 / S
+        if not self._gate("range", d2, self.cfg.owtt_gate_chi2):
+            return FixResult("gated", d2)
+        point = L(self.n_ranges)
+        v = gtsam.Values()
+        v.insert(point, np.asarray(usv_position, dtype=float))
+        usv_model = gtsam.noiseModel.Gaussian.Covariance(0.5 * (usv_cov + usv_cov.T) + np.eye(3) * 1e-8)
+        range_model = gtsam.noiseModel.Isotropic.Sigma(1, max(range_std_m, self.cfg.min_owtt_range_std_m))
+        transponder = gtsam.Pose3(gtsam.Rot3(), self.lever)
+        key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, [
+            lambda k: gtsam.PriorFactorPoint3(point, np.asarray(usv_position, dtype=float), usv_model),
+            lambda k: gtsam.RangeFactorWithTransform3D(k, point, range_m, range_model, transponder)])
+        if key is None:
+            return FixResult("dropped", d2)
+        self.n_ranges += 1
+        return FixResult("used", d2, key)

@@ -1,0 +1,71 @@
+"""One-way travel time ranges in the pose graph: placed at their arrival times, against a USV transducer
+position variable L(j) with its own covariance; they remove the INS drift that ranges from a moving
+beacon can observe; gated, deduplicated, and survived through a rebuild."""
+
+from __future__ import annotations
+
+import numpy as np
+from gtsam.symbol_shorthand import L, U, X
+
+from services.uuv_nav.config import GraphConfig
+from tests.test_nav_graph import LEVER, S, make_graph, truth
+
+C = 1500.0
+
+
+def usv_at(t_ns: int) -> np.ndarray:
+    """The USV circles the survey 60 m from its start, at the surface (transducer 0.6 m down)."""
+    a = 2 * np.pi * t_ns / S / 120.0
+    return np.array([60.0 + 60.0 * np.cos(a), 60.0 * np.sin(a), 0.6])
+
+
+def true_range(t_ns: int) -> float:
+    T = truth(t_ns)
+    return float(np.linalg.norm(T[:3, :3] @ LEVER + T[:3, 3] - usv_at(t_ns)))
+
+
+def add_ranges(g, odo, times_s, noise_m=0.0, rng=None, usv_std_m=0.05):
+    results = []
+    for t_s in times_s:
+        t = int(t_s * S)
+        r = true_range(t) + (rng.normal(0, noise_m) if rng is not None else 0.0)
+        results.append(g.add_owtt_range(t, (t,), usv_at(t), np.eye(3) * usv_std_m**2, r, max(noise_m, 0.01),
+                                        now_ns=t + S, odo=odo, t_oldest_odometry=0))  # fmt: skip
+    return results
+
+
+def test_ranges_from_a_moving_beacon_remove_the_ins_drift():
+    g, odo = make_graph(5)  # X0..X4 every 60 s; the INS overestimates distance by 0.5 %
+    before = np.linalg.norm(g.pose(X(4))[:3, 3] - truth(240 * S)[:3, 3])
+    rng = np.random.default_rng(2)
+    results = add_ranges(g, odo, np.arange(5.0, 240.0, 5.0), noise_m=0.2, rng=rng)
+    assert [r.status for r in results].count("used") == len(results)
+    after = np.linalg.norm(g.pose(X(4))[:3, 3] - truth(240 * S)[:3, 3])
+    assert before > 1.0 and after < 0.3 * before
+    assert g.n_ranges == len(results) and g.times == sorted(g.times)
+    assert len(g.edge_index) == len(g.keys) - 1  # one chain
+    # the range nodes sit at their arrival times, and each USV position variable stays near its prior
+    k = g.keys.index(U(0))
+    assert g.times[k] == 5 * S
+    assert np.linalg.norm(g.isam.calculateEstimatePoint3(L(3)) - usv_at(20 * S)) < 0.1
+
+
+def test_a_wrong_range_is_gated_and_a_repeated_one_is_a_duplicate():
+    g, odo = make_graph(3)
+    add_ranges(g, odo, [30.0, 40.0])
+    t = 50 * S
+    bad = g.add_owtt_range(t, (t,), usv_at(t), np.eye(3) * 0.0025, true_range(t) + 25.0, 0.1, t + S, odo, 0)
+    assert bad.status == "gated" and bad.mahalanobis > GraphConfig().owtt_gate_chi2
+    again = g.add_owtt_range(40 * S, (40 * S,), usv_at(40 * S), np.eye(3) * 0.0025, true_range(40 * S), 0.1,
+                             41 * S, odo, 0)  # fmt: skip
+    assert again.status == "duplicate" and g.n_ranges == 2
+
+
+def test_ranges_and_their_usv_variables_survive_a_rebuild():
+    g, odo = make_graph(3)
+    add_ranges(g, odo, [20.0, 70.0, 100.0])
+    estimate = {k: g.pose(k).copy() for k in g.keys}
+    g._rebuild()  # what a failed update triggers: every factor re-enters a fresh iSAM2
+    for k in g.keys:  # the rebuild converges in batch what iSAM2 had nearly converged
+        assert np.abs(g.pose(k) - estimate[k]).max() < 1e-3
+    assert np.linalg.norm(g.isam.calculateEstimatePoint3(L(2)) - usv_at(100 * S)) < 0.1
