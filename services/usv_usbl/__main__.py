@@ -1,5 +1,8 @@
 """USBL fix service (USV): raw USBL measurement + USV GNSS/AHRS pose -> UUV transponder fix.
 
+With beacon_period_s > 0 it also sends the USV's modem transducer position every period as a
+range beacon (kind "usv_beacon", beacon.py) for one-way travel time ranging on the UUV.
+
 Publishes each fix locally on usv/usbl/fix (no delay, for the USV follower) and,
 packed into the 30-byte payload of coopnav.acoustic.usbl_fix, as an
 AcousticPacket (kind "usbl_fix") on usv/link/tx for the UUV. Both are stamped with the
@@ -12,8 +15,9 @@ from __future__ import annotations
 import sys
 
 from coopnav import geometry, schemas
-from coopnav.acoustic import usbl_fix
+from coopnav.acoustic import usbl_fix, usv_beacon
 from coopnav.node import Node, ServiceSpec, run_service
+from services.usv_usbl.beacon import Beacon, BeaconSchedule
 from services.usv_usbl.config import UsblServiceConfig
 from services.usv_usbl.core import Fix, Measurement, UsblCore
 
@@ -45,8 +49,12 @@ def make_core(cfg: UsblServiceConfig) -> UsblCore:
 class UsblService:
     def __init__(self, node: Node):
         self.node = node
-        self.core = make_core(node.config)
+        cfg: UsblServiceConfig = node.config
+        self.core = make_core(cfg)
         self.link_seq = 0
+        self.beacons = (BeaconSchedule(int(cfg.beacon_period_s * 1e9), int(cfg.beacon_velocity_baseline_s * 1e9),
+                                       cfg.mounts(), cfg.gnss_std_m, cfg.gnss_vertical_std_m, cfg.attitude_std_rad)
+                        if cfg.beacon_period_s > 0 else None)  # fmt: skip
 
     def on_gnss(self, msg) -> None:
         if msg.valid:
@@ -78,8 +86,25 @@ class UsblService:
     def flush(self) -> None:
         for fix in self.core.poll(self.node.now_ns):
             self.publish(fix)
+        if self.beacons is not None:
+            for b in self.beacons.poll(self.core.gnss, self.core.attitude):
+                self.send_beacon(b)
+            self.node.counters["beacon_no_pose"] = self.beacons.skipped
         for name, value in self.core.counters.items():
             self.node.counters[name] = value
+
+    def send_beacon(self, b: Beacon) -> None:
+        payload = usv_beacon.encode(usv_beacon.UsvBeacon(b.sample_ns, *b.transceiver.tolist(), *b.velocity.tolist(),
+                                                         b.horizontal_std_m, b.vertical_std_m))  # fmt: skip
+        self.send(usv_beacon.KIND, payload, b.ready_ns)
+        self.node.count("beacons_sent")
+
+    def send(self, kind: str, payload: bytes, tx_ns: int) -> None:
+        """Hand a payload to the modem at its data time tx_ns."""
+        self.link_seq += 1
+        pkt = schemas.msgs.AcousticPacket(seq=self.link_seq, source="usv", kind=kind, payload=payload, tx_ns=tx_ns)
+        pkt.header.stamp_ns = tx_ns
+        self.node.publish("usv/link/tx", pkt)
 
     def publish(self, fix: Fix) -> None:
         msg = schemas.msgs.UsblFix(ping_id=fix.ping_id, slant_range_m=fix.slant_range_m)
@@ -99,12 +124,7 @@ class UsblService:
             self.node.count("encode_error")
             self.node.warn_once("encode", f"cannot pack USBL fix {fix.ping_id}: {e}")
             return
-        self.link_seq += 1
-        pkt = schemas.msgs.AcousticPacket(
-            seq=self.link_seq, source="usv", kind=usbl_fix.KIND, payload=payload, tx_ns=fix.ready_ns
-        )
-        pkt.header.stamp_ns = fix.ready_ns
-        self.node.publish("usv/link/tx", pkt)
+        self.send(usbl_fix.KIND, payload, fix.ready_ns)
 
 
 def setup(node: Node) -> UsblService:

@@ -37,6 +37,10 @@ class UsblServiceConfig(StrictModel):
     max_extrapolation_s: float = Field(0.25, ge=0)
     buffer_s: float = Field(10.0, gt=0)
     send_over_link: bool = True
+    # One-way travel time beacons (coopnav.acoustic.usv_beacon): the USV's modem transducer position
+    # every beacon_period_s of data time, for a UUV ranging on its synchronized clock; 0 = none.
+    beacon_period_s: float = Field(0.0, ge=0, description="range beacon period, s (0 = no beacons)")
+    beacon_velocity_baseline_s: float = Field(1.0, gt=0, description="GNSS baseline of the beacon's velocity, s")
 
     @model_validator(mode="before")
     @classmethod

@@ -133,8 +133,20 @@ class GraphConfig(StrictModel):
     )
 
 
+class OwttConfig(StrictModel):
+    """One-way travel time ranges (owtt.py): what the UUV believes about its synchronized modem."""
+
+    sound_speed_mps: float = Field(1500.0, gt=0, description="sound speed the ranges are computed with, m/s")
+    toa_std_s: float = Field(2e-4, gt=0, description="believed 1-sigma of the travel time (both clocks), s")
+    max_travel_s: float = Field(3.0, gt=0, description="longer travel times are refused (4.5 km at 1500 m/s), s")
+
+
 class NavConfig(StrictModel):
     method: Literal["ins", "terrain", "coop"] = "coop"
+    # coop: what the acoustic link aids with: USBL fixes (the paper), one-way travel time ranges from the
+    # USV's beacons (owtt), or both
+    acoustic_aiding: Literal["usbl", "owtt", "both"] = "usbl"
+    owtt: OwttConfig = Field(default_factory=OwttConfig)
     sensor_profile: str = Field("", description="profile the EKF believes; '' = the scenario's")
     ekf: EkfConfig = Field(default_factory=EkfConfig)
     odometry: OdometryConfig = Field(default_factory=OdometryConfig)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from gtsam.symbol_shorthand import X
 
-from coopnav.acoustic import usbl_fix
+from coopnav.acoustic import usbl_fix, usv_beacon
 from coopnav.geometry import set_vec
 from coopnav.pacing import CommandGrid
 from coopnav.schemas import msgs
@@ -30,6 +30,7 @@ from .graph import PoseGraph
 from .ins import InsFrontEnd, sample_ns
 from .lie import inv
 from .merge import InputMerger
+from .owtt import range_from_packet
 from .registration import Registrar
 from .submaps import Submap, SubmapBuilder
 
@@ -66,6 +67,7 @@ class NavCore:
         self.submaps: dict[int, Submap] = {}
         self._pending_pings: list = []
         self._pending_fixes: list = []
+        self._pending_ranges: list = []  # (owtt.OwttRange, delivery ns) waiting for the INS to reach their time
         self._next_keyframe_ns = 0
         self._latest_marginal = np.zeros((6, 6))
         self._last_viz_ns = -VIZ_POSE_PERIOD_NS
@@ -138,9 +140,12 @@ class NavCore:
         self._pending_pings.append(msg)
 
     def _on_link(self, msg, out) -> None:
+        if msg.kind == usv_beacon.KIND:
+            self._on_beacon(msg, out)
+            return
         if msg.kind != usbl_fix.KIND:
             return
-        if self.method != "coop":
+        if self.method != "coop" or self.cfg.acoustic_aiding == "owtt":
             self.counters["usbl_fix_ignored"] += 1
             return
         try:
@@ -149,6 +154,17 @@ class NavCore:
             self.counters["rejected:usbl_fix"] += 1
             return
         self.add_fix(fix, int(msg.header.stamp_ns), out)  # delivery time: deterministic, unlike the node clock
+
+    def _on_beacon(self, msg, out) -> None:
+        if self.method != "coop" or self.cfg.acoustic_aiding == "usbl":
+            self.counters["usv_beacon_ignored"] += 1
+            return
+        r = range_from_packet(msg, self.cfg.owtt)
+        if isinstance(r, str):
+            self.counters[r] += 1
+            return
+        self._pending_ranges.append((r, int(msg.header.stamp_ns)))  # with its delivery time, like a fix
+        self._drain_fixes(out)
 
     def add_fix(self, fix: usbl_fix.UsblFixPayload, now_ns: int, out) -> None:
         """A USBL fix (transponder position in map, 3x3 covariance, measurement time)."""
@@ -215,6 +231,18 @@ class NavCore:
             if r.status == "used":
                 self._after_graph_update(out)
         self._pending_fixes = keep
+        waiting = []
+        for rng, now_ns in self._pending_ranges:
+            if rng.arrival_ns > self.ins.history.t_last:
+                waiting.append((rng, now_ns))
+                continue
+            r = self.graph.add_owtt_range(rng.arrival_ns, (rng.emitted_ns,), rng.usv_position, rng.usv_covariance,
+                                          rng.range_m, rng.range_std_m, max(now_ns, self.ins.ekf.t_ns),
+                                          self.ins.history.relative, self.ins.history.t_first)  # fmt: skip
+            self.counters[f"owtt:{r.status}"] += 1
+            if r.status == "used":
+                self._after_graph_update(out)
+        self._pending_ranges = waiting
 
     # ------------------------------------------------------------------ keyframes
     def _close_keyframe(self, out) -> None:
