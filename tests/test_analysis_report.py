@@ -216,3 +216,15 @@ def test_corrupt_payloads_are_skipped_and_counted(tmp_path):
     assert rep["link"]["transmissions"] == 1
     (line,) = [p for p in rep["problems"] if "undecodable" in p]
     assert line.startswith("link/transmissions: 3 undecodable message(s) skipped")
+
+
+def test_a_coop_run_on_owtt_ranges_reports_them(tmp_path):
+    path = tmp_path / "owtt.mcap"
+    with open(path, "wb") as f:
+        write_synthetic(f, SyntheticRun(duration_s=300, coop_owtt_ranges_per_keyframe=30))
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert rep["methods"]["coop"]["graph_owtt_ranges"] == 30 * 5  # 5 keyframes after X0 in 300 s
+    assert rep["methods"]["terrain"]["graph_owtt_ranges"] == 0
+    from coopnav.analysis.tables import markdown
+
+    assert "| Cooperative navigation + 150 OWTT ranges |" in markdown(rep)

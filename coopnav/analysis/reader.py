@@ -39,6 +39,7 @@ class MethodData:
     trajectory_updates: int = 0
     graph_loop_closures: int = 0  # from the last KeyframeTrajectory
     graph_usbl_factors: int = 0
+    graph_owtt_ranges: int = 0  # one-way travel time ranges in the graph (acoustic_aiding owtt / both)
     loop_closures: list = field(default_factory=list)  # LoopClosureEvent
     usbl_factors: list = field(default_factory=list)  # UsblFactorEvent
     pose_t: list = field(default_factory=list)  # online NavPose, decimated
@@ -174,6 +175,7 @@ def _finish_method(m: MethodData) -> None:
         return
     traj = schemas.msgs.KeyframeTrajectory.FromString(m.last_trajectory_bytes)
     m.graph_loop_closures, m.graph_usbl_factors = traj.loop_closures, traj.usbl_factors
+    m.graph_owtt_ranges = traj.owtt_ranges
     kfs = sorted(traj.keyframes, key=lambda k: k.stamp_ns)
     rows, ins_rows = [], []
     for k in kfs:

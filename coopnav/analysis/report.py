@@ -95,6 +95,7 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
         "trajectory_time_s": m.last_trajectory_s,
         "graph_loop_closures": m.graph_loop_closures,
         "graph_usbl_factors": m.graph_usbl_factors,
+        "graph_owtt_ranges": m.graph_owtt_ranges,
     }
     series = None
     if len(run.truth) >= 2:

@@ -37,6 +37,7 @@ class SyntheticRun:
     keyframe_s: float = 60.0
     drift: dict[str, float] = field(default_factory=lambda: {"ins": 0.01, "terrain": 0.005, "coop": 0.0})
     coop_noise_m: float = 0.3
+    coop_owtt_ranges_per_keyframe: int = 0  # > 0: coop's trajectory counts this many OWTT ranges per keyframe
     sensor_profile: str = "high-cost"
     seed: int = 1
 
@@ -148,6 +149,8 @@ def _keyframe_update(w, run: SyntheticRun, methods, written, kf_t, k: int, ns: i
     _, yaw = run.truth_at(kf_t[: k + 1])
     for m in methods:
         traj = msgs.KeyframeTrajectory(method=m, loop_closures=k // 2 if m != "ins" else 0)
+        if m == "coop":
+            traj.owtt_ranges = k * run.coop_owtt_ranges_per_keyframe
         traj.header.stamp_ns, traj.header.frame_id = ns, "map"
         for i in range(k + 1):
             kf = traj.keyframes.add(index=i, stamp_ns=int(round(kf_t[i] * NS)))

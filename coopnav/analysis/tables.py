@@ -19,6 +19,8 @@ def _rows(report: dict) -> list[list[str]]:
         label = METHOD_LABELS.get(name, name)
         if m.get("source") == "pose":  # no keyframe trajectory: numbers are from the online pose
             label += " (online pose)"
+        if m.get("graph_owtt_ranges"):  # aided by one-way travel time ranges (acoustic_aiding owtt / both)
+            label += f" + {m['graph_owtt_ranges']} OWTT ranges"
         rows.append(
             [
                 label,

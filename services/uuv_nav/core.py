@@ -310,6 +310,7 @@ class NavCore:
         g = self.graph
         self._latest_marginal = g.marginal(g.latest()[1])
         traj = msgs.KeyframeTrajectory(method=self.method, loop_closures=g.n_loops, usbl_factors=g.n_usbl,
+                                       owtt_ranges=g.n_ranges,
                                        update_ms=g.last_update_ms)
         traj.header.frame_id = "map"
         traj.header.sample_ns = self.ins.ekf.t_ns
