@@ -186,3 +186,38 @@ def test_arrival_jitter_has_its_sigma_and_never_moves_the_losses():
     errors = np.array([(d.arrival_ns - d.emitted_ns) / 1e9 - 0.25 for d in a if not d.duplicate])
     assert len(errors) > 2500 and abs(errors.mean()) < 2e-5
     assert errors.std() == pytest.approx(typical.toa_jitter_s, rel=0.05)
+
+
+def test_the_travel_time_meets_the_receiver_where_the_wavefront_reaches_it():
+    """The link service's travel time: USV transceiver at the emission to the UUV transponder at the arrival."""
+    from types import SimpleNamespace
+
+    from coopnav.schemas import msgs
+    from services.acoustic_link.__main__ import LinkService
+    from services.acoustic_link.config import AcousticLinkConfig
+
+    cfg = AcousticLinkConfig.model_validate({"profile": "typical"})
+    node = SimpleNamespace(config=cfg, scenario=SimpleNamespace(scenario=SimpleNamespace(seed=1)), now_ns=0,
+                           counters={}, count=lambda name: None, publish=lambda *a, **k: None)  # fmt: skip
+    svc = LinkService(node)
+    yaw = 0.5  # the UUV heads 0.5 rad east of north at 2 m/s, 400 m away and 100 m down
+    q = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+    v = 2.0 * np.array([np.cos(yaw), np.sin(yaw), 0.0])
+
+    def uuv_at(t_s):
+        return np.array([400.0, 50.0, 100.0]) + v * t_s
+
+    for vehicle, at, quat, vel in (("uuv", uuv_at, q, v), ("usv", lambda t: np.array([0.0, 0.0, 0.0]), (1, 0, 0, 0), 0 * v)):
+        m = msgs.GroundTruthSeries(vehicle=vehicle, sample_ns=[k * 20_000_000 for k in range(51)])
+        for k in range(51):
+            m.position_m.extend(at(k * 0.02).tolist())
+            m.orientation_wxyz.extend(quat)
+            m.velocity_map_mps.extend(np.asarray(vel, float).tolist())
+        svc.on_truth(vehicle, m)
+    R = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    source = np.array([0.5, 0.0, 0.6])  # the USV transceiver (identity attitude)
+    taus = np.linspace(0.2, 0.4, 200001)  # brute force: |transponder(t + tau) - source| = c tau
+    transponder = np.array([400.0, 50.0, 100.0]) + np.outer(0.5 + taus, v) + R @ [-0.2, 0.0, -0.13]
+    gap = np.abs(np.linalg.norm(transponder - source, axis=1) - 1500.0 * taus)
+    assert svc.travel_s("usv_to_uuv", 500_000_000) == pytest.approx(taus[np.argmin(gap)], abs=2e-6)
+    assert svc.travel_s("usv_to_uuv", 500_000_000) > np.linalg.norm(uuv_at(0.5) + R @ [-0.2, 0.0, -0.13] - source) / 1500.0
