@@ -113,6 +113,22 @@ def test_follower_closes_a_large_gap_smoothly_and_settles_at_the_standoff():
     assert max(slant for _, _, slant, *_ in run.log) < USBL_MAX_RANGE_M
 
 
+def test_a_lateral_offset_keeps_the_usv_beside_the_uuv_track():
+    """For range-only (OWTT) aiding: the USV 60 m to starboard of a UUV cruising east, i.e. south of it."""
+    run = Run(seed=6, autopilot=False, lateral_offset_m=60.0)
+
+    def uuv(t):
+        return (150.0, 100.0 + 0.8 * t, 100.0)
+
+    run.run(300, uuv_position=uuv)
+    run.close()
+    final = [(t, p) for t, *_, p in run.log if t > 240]
+    assert all(abs(p[0] - (150.0 - 60.0)) < 5.0 for _, p in final)  # on the line 60 m south of the track
+    assert all(abs((100.0 + 0.8 * t - p[1]) - run.core.cfg.standoff_m) < 6.0 for t, p in final)  # trailing by the standoff
+    with pytest.raises(ValueError, match="lateral_offset_m"):
+        FollowerConfig(lateral_offset_m=140.0)
+
+
 def test_follower_holds_position_when_fixes_stop():
     run = Run(seed=7).run(60)
     in_range = run.core.time_in_range_s

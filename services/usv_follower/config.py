@@ -19,6 +19,10 @@ class Gains(StrictModel):
 
 class FollowerConfig(StrictModel):
     standoff_m: float = Field(15.0, ge=0, description="horizontal distance kept from the UUV, m")
+    lateral_offset_m: float = Field(
+        0.0, description="follow a point this far to the side of the UUV's course (starboard positive), m; 0 = trail "
+        "it. A range-only (OWTT) UUV needs the USV off its track: from behind and above, ranges barely see cross-track",
+    )
     max_range_m: float = Field(300.0, gt=0, description="USBL maximum slant range, m")
     max_speed_mps: float = Field(2.0, gt=0, description="fastest the USV is asked to go, m/s")
     approach_gain: float = Field(0.05, gt=0, description="extra speed per metre beyond the standoff, 1/s")
@@ -66,4 +70,6 @@ class FollowerConfig(StrictModel):
     def _standoff_inside_range(self):
         if self.standoff_m >= 0.5 * self.max_range_m:
             raise ValueError("standoff_m must be well inside the USBL range (< max_range_m / 2)")
+        if abs(self.lateral_offset_m) + self.standoff_m >= 0.5 * self.max_range_m:
+            raise ValueError("|lateral_offset_m| + standoff_m must be well inside the USBL range (< max_range_m / 2)")
         return self

@@ -133,11 +133,13 @@ class FollowerCore:
         else:
             self._enter("wait" if self.track.last is None else "hold")
         if self.state == "follow":
-            self.target_ne = self.track.predict(t_s, cfg.max_prediction_s)
-            course, speed = self._pursue(self.target_ne, self.track.velocity())
+            velocity = self.track.velocity()
+            self.target_ne = self._beside(self.track.predict(t_s, cfg.max_prediction_s), velocity)
+            course, speed = self._pursue(self.target_ne, velocity)
         elif self.state == "seek":
-            self.target_ne = self.reported.predict(t_s, cfg.status_timeout_s)
-            course, speed = self._pursue(self.target_ne, self.reported.velocity())
+            velocity = self.reported.velocity()
+            self.target_ne = self._beside(self.reported.predict(t_s, cfg.status_timeout_s), velocity)
+            course, speed = self._pursue(self.target_ne, velocity)
         else:
             self.target_ne = None
             course, speed = self._station_keep()
@@ -166,6 +168,15 @@ class FollowerCore:
         if not self.cfg.seek_on_status or r is None or fix_ref_s - r.t_s > self.cfg.status_timeout_s:
             return False
         return last is None or r.t_s > last.t_s
+
+    def _beside(self, uuv: tuple[float, float], velocity: tuple[float, float]) -> tuple[float, float]:
+        """The point lateral_offset_m to starboard of the UUV's course (the UUV itself when slower than 0.1 m/s)."""
+        off = self.cfg.lateral_offset_m
+        vn, ve = velocity
+        speed = math.hypot(vn, ve)
+        if off == 0.0 or speed < 0.1:
+            return uuv
+        return uuv[0] - off * ve / speed, uuv[1] + off * vn / speed  # starboard of (vn, ve) is (-ve, vn)
 
     def _pursue(self, target: tuple[float, float], velocity: tuple[float, float]):
         """Course and speed towards a target moving at velocity (map, m and m/s): LOS at the standoff."""
