@@ -53,7 +53,8 @@ METRICS = {
     "pose_final_error_m": "error of the last online pose (m)",
     "usbl_latency_mean_s": "mean delivery latency of the USBL fixes received (s)",
 }
-COUNTS = ("keyframes", "loop_closures_accepted", "usbl_fixes_received", "usbl_fixes_used", "usbl_fixes_gated")
+COUNTS = ("keyframes", "loop_closures_accepted", "usbl_fixes_received", "usbl_fixes_used", "usbl_fixes_gated",
+          "graph_owtt_ranges")
 
 
 class SweepError(Exception):
