@@ -13,6 +13,7 @@ import json
 import logging
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -114,7 +115,19 @@ class Supervisor:
         finally:
             logf.close()
 
+    def _check_port_free(self) -> None:
+        """Our router must be the one at the endpoint: with another listening there (another `coopnav up` on
+        the same --port), ours fails to bind while every node joins the other run's bus (seen: two runs mixed)."""
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a port with only closed connections is free
+            try:
+                s.bind(("127.0.0.1", self.port))
+            except OSError as e:
+                raise RunFailed(f"port {self.port} on 127.0.0.1 is in use ({e.strerror}): another coopnav up or "
+                                "router? choose another with --port") from None
+
     def _start_router(self) -> None:
+        self._check_port_free()
         argv = [sys.executable, "-m", "services.router", "--listen", self.router]
         self.router_proc = self._spawn(argv, self.out / "logs" / "router.log")
 
@@ -270,6 +283,8 @@ class Supervisor:
                 self.node.subscribe("uuv/autopilot/status", self._on_autopilot)
                 try:
                     self.wait_alive("router", 15, self.router_proc)
+                    if self.router_proc.poll() is not None:  # a token, but not from our router
+                        raise RunFailed(f"router exited with code {self.router_proc.returncode} (see logs/router.log)")
                     return self._run_nodes(session, on_before_clock)
                 finally:
                     self._stop_all()

@@ -170,3 +170,19 @@ def test_the_navigation_the_autopilot_steers_by_must_publish_a_pose_every_contro
         validate(sc)
     sc.nodes["uuv_nav-coop"].config["pose_rate_hz"] = 0.0
     validate(sc)
+
+
+def test_up_refuses_a_port_another_router_listens_on(tmp_path):
+    """A second `coopnav up` on a busy --port used to join the first run's bus (its own router failed to bind)."""
+    import socket
+
+    port = free_port()
+    with socket.socket() as other:
+        other.bind(("127.0.0.1", port))
+        other.listen()
+        r = coopnav("up", "--scenario", str(SCENARIO), "--out", str(tmp_path / "run"), "--port", str(port), "--quiet",
+                    "--no-analyze")  # fmt: skip
+    assert r.returncode == 1
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("error")]
+    assert len(errors) == 1 and f"port {port} on 127.0.0.1 is in use" in errors[0] and "--port" in errors[0]
+    assert not (tmp_path / "run" / "run.mcap").exists()
