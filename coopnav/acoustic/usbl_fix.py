@@ -127,19 +127,26 @@ def encode(fix: UsblFixPayload) -> bytes:
     return body + _CRC.pack(crc16(body))
 
 
+def unpack_frame(data: bytes, body: struct.Struct, name: str, version: int, kind_code: int) -> tuple:
+    """The fields of a `version << 4 | kind` + body + CRC-16 frame; ValueError on length, CRC, version or kind."""
+    data = bytes(data)
+    size = body.size + _CRC.size
+    if len(data) != size:
+        raise ValueError(f"{name} payload must be {size} bytes, got {len(data)}")
+    head, (crc,) = data[: body.size], _CRC.unpack(data[body.size :])
+    if crc16(head) != crc:
+        raise ValueError(f"{name} payload CRC mismatch")
+    fields = body.unpack(head)
+    if fields[0] >> 4 != version:
+        raise ValueError(f"{name} payload version {fields[0] >> 4} unsupported (want {version})")
+    if fields[0] & 0x0F != kind_code:
+        raise ValueError(f"payload kind code {fields[0] & 0x0F} is not a {name}")
+    return fields
+
+
 def decode(data: bytes) -> UsblFixPayload:
     """Unpack a fix; ValueError on bad length, CRC, version/kind or field values."""
-    data = bytes(data)
-    if len(data) != SIZE:
-        raise ValueError(f"usbl_fix payload must be {SIZE} bytes, got {len(data)}")
-    body, (crc,) = data[: _BODY.size], _CRC.unpack(data[_BODY.size :])
-    if crc16(body) != crc:
-        raise ValueError("usbl_fix payload CRC mismatch")
-    head, t_ms, ping, n, e, d, sn, se, sd, r_ne, r_nd, r_ed = _BODY.unpack(body)
-    if head >> 4 != VERSION:
-        raise ValueError(f"usbl_fix payload version {head >> 4} unsupported (want {VERSION})")
-    if head & 0x0F != KIND_CODE:
-        raise ValueError(f"payload kind code {head & 0x0F} is not a USBL fix")
+    _, t_ms, ping, n, e, d, sn, se, sd, r_ne, r_nd, r_ed = unpack_frame(data, _BODY, "usbl_fix", VERSION, KIND_CODE)
     sig = np.array([sn, se, sd])
     if not np.all(np.isfinite(sig)) or np.any(sig < 0):
         raise ValueError("usbl_fix payload has an invalid sigma")

@@ -30,7 +30,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from coopnav.acoustic.usbl_fix import crc16
+from coopnav.acoustic.usbl_fix import crc16, unpack_frame
 
 KIND = "usv_beacon"
 VERSION = 1
@@ -80,17 +80,7 @@ def encode(b: UsvBeacon) -> bytes:
 
 
 def decode(data: bytes) -> UsvBeacon:
-    data = bytes(data)
-    if len(data) != SIZE:
-        raise ValueError(f"usv_beacon payload must be {SIZE} bytes, got {len(data)}")
-    body, (crc,) = data[: _BODY.size], _CRC.unpack(data[_BODY.size :])
-    if crc16(body) != crc:
-        raise ValueError("usv_beacon payload CRC mismatch")
-    head, t_ms, n, e, d, vn, ve, sh, sv = _BODY.unpack(body)
-    if head >> 4 != VERSION:
-        raise ValueError(f"usv_beacon payload version {head >> 4} unsupported (want {VERSION})")
-    if head & 0x0F != KIND_CODE:
-        raise ValueError(f"payload kind code {head & 0x0F} is not a USV beacon")
+    _, t_ms, n, e, d, vn, ve, sh, sv = unpack_frame(data, _BODY, "usv_beacon", VERSION, KIND_CODE)
     if not (sh >= 0 and sv >= 0) or sh == float("inf") or sv == float("inf"):
         raise ValueError("usv_beacon payload has an invalid sigma")
     return UsvBeacon(t_ms * 1_000_000, n / 1000.0, e / 1000.0, d / 1000.0, vn / 1000.0, ve / 1000.0, sh, sv)
