@@ -94,8 +94,13 @@ class UsblService:
             self.node.counters[name] = value
 
     def send_beacon(self, b: Beacon) -> None:
-        payload = usv_beacon.encode(usv_beacon.UsvBeacon(b.sample_ns, *b.transceiver.tolist(), *b.velocity.tolist(),
-                                                         b.horizontal_std_m, b.vertical_std_m))  # fmt: skip
+        try:
+            payload = usv_beacon.encode(usv_beacon.UsvBeacon(b.sample_ns, *b.transceiver.tolist(), *b.velocity.tolist(),
+                                                             b.horizontal_std_m, b.vertical_std_m))  # fmt: skip
+        except ValueError as e:
+            self.node.count("encode_error")
+            self.node.warn_once("encode_beacon", f"cannot pack the beacon of {b.sample_ns} ns: {e}")
+            return
         self.send(usv_beacon.KIND, payload, b.ready_ns)
         self.node.count("beacons_sent")
 

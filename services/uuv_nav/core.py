@@ -164,7 +164,7 @@ class NavCore:
             self.counters[r] += 1
             return
         self._pending_ranges.append((r, int(msg.header.stamp_ns)))  # with its delivery time, like a fix
-        self._drain_fixes(out)
+        self._drain_acoustic(out)
 
     def add_fix(self, fix: usbl_fix.UsblFixPayload, now_ns: int, out) -> None:
         """A USBL fix (transponder position in map, 3x3 covariance, measurement time)."""
@@ -172,7 +172,7 @@ class NavCore:
             self.counters["rejected:usbl_fix"] += 1
             return
         self._pending_fixes.append((fix, now_ns))
-        self._drain_fixes(out)
+        self._drain_acoustic(out)
 
     # ------------------------------------------------------------------ per INS step
     def _after_ins_step(self, out, now_ns: int) -> None:
@@ -182,7 +182,7 @@ class NavCore:
         self._drain_pings()
         if t >= self._next_keyframe_ns:
             self._close_keyframe(out)
-        self._drain_fixes(out)
+        self._drain_acoustic(out)
         self._publish_pose(out)
 
     def _start_graph(self) -> None:
@@ -211,7 +211,8 @@ class NavCore:
                 self.builder.add_ping(h.pose_at(t), ping.beam_angles_rad, ping.ranges_m, ping.max_range_m)
         self._pending_pings = keep
 
-    def _drain_fixes(self, out) -> None:
+    def _drain_acoustic(self, out) -> None:
+        """Fixes and ranges whose measurement time the INS has reached, into the graph (in arrival order)."""
         if self.graph is None:
             return
         keep = []
