@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from coopnav.acoustic import usv_beacon
+from coopnav.analysis.report import range_stats
 from coopnav.schemas import msgs
 from services.usv_usbl.beacon import BeaconSchedule
 from services.usv_usbl.fixmodel import Mounts
@@ -142,6 +143,11 @@ def test_ranges_alone_bound_the_drift_the_ins_alone_accumulates(survey):
     counters = core.all_counters()
     assert counters["owtt:used"] > 0.9 * len(packets) and counters.get("owtt:gated", 0) < 0.05 * len(packets)
     assert ate_without > 1.0 and ate_ranges < 0.5 * ate_without, (ate_ranges, ate_without)
+    events = [m for k, m in out if k.endswith("/range_factors")]
+    stats = range_stats(events)
+    assert stats["owtt_ranges_used"] == counters["owtt:used"] and stats["owtt_ranges_received"] == len(events)
+    assert all(e.arrival_ns > e.emitted_ns and 0.4 < e.latency_s < 0.6 for e in events)  # delivered 0.5 s after arrival
+    assert traj.owtt_ranges == counters["owtt:used"]
     # with fixes on the same link the USBL method ignores beacons, the owtt one ignores fixes
     usbl_core, _ = run(survey, "usbl", packets)
     assert usbl_core.all_counters()["usv_beacon_ignored"] == len([p for p in packets if p[0] <= survey.t_ns[-1]])

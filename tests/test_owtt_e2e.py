@@ -57,3 +57,5 @@ def test_beacons_become_ranges_in_the_cooperative_navigation(tmp_path):
     for rec in iter_records(mcap, {"uuv/nav/coop/keyframes"}):
         last = rec.decode()
     assert last is not None and last.owtt_ranges == counters["owtt:used"] and last.usbl_factors == 0
+    events = [rec.decode() for rec in iter_records(mcap, {"uuv/nav/coop/range_factors"})]
+    assert sum(e.status == "used" for e in events) == counters["owtt:used"]

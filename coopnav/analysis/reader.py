@@ -42,6 +42,7 @@ class MethodData:
     graph_owtt_ranges: int = 0  # one-way travel time ranges in the graph (acoustic_aiding owtt / both)
     loop_closures: list = field(default_factory=list)  # LoopClosureEvent
     usbl_factors: list = field(default_factory=list)  # UsblFactorEvent
+    range_factors: list = field(default_factory=list)  # RangeFactorEvent
     pose_t: list = field(default_factory=list)  # online NavPose, decimated
     pose_p: list = field(default_factory=list)
     submap_infos: list = field(default_factory=list)  # SubmapInfo, every one published
@@ -147,6 +148,8 @@ class _Collector:
             self.method(name).loop_closures.append(schemas.decode(type_name, data))
         elif leaf == "usbl_factors":
             self.method(name).usbl_factors.append(schemas.decode(type_name, data))
+        elif leaf == "range_factors":
+            self.method(name).range_factors.append(schemas.decode(type_name, data))
         elif leaf == "submaps":
             self.method(name).submap_infos.append(schemas.decode(type_name, data))
         elif leaf == "viz/submap":

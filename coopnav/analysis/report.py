@@ -48,6 +48,22 @@ def loop_closure_stats(events: list) -> dict:
     }
 
 
+def range_stats(events: list) -> dict:
+    """Per OWTT range (emission time), its last reported status counts; {} without ranges."""
+    final = {e.emitted_ns: e for e in events}
+    if not final:
+        return {}
+    status = Counter(e.status for e in final.values())
+    lat = np.array([e.latency_s for e in final.values()])
+    return {
+        "owtt_ranges_received": len(final),
+        "owtt_ranges_used": status.get("used", 0),
+        "owtt_ranges_gated": status.get("gated", 0),
+        "owtt_status": dict(status),
+        "owtt_latency_mean_s": float(np.mean(lat)),
+    }
+
+
 def usbl_stats(events: list) -> dict:
     """Per fix (ping_id), its last reported status counts."""
     final: dict[int, object] = {}
@@ -117,6 +133,7 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
                 series = pseries
     out.update(loop_closure_stats(m.loop_closures))
     out.update(usbl_stats(m.usbl_factors))
+    out.update(range_stats(m.range_factors))
     submaps = optimized_submaps(m)
     if submaps:
         out["submaps"] = len(submaps)

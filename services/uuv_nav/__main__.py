@@ -13,16 +13,16 @@ import sys
 from coopnav.node import Node, ServiceSpec, run_service
 
 from .config import NavConfig
-from .core import KEYFRAMES, LOOPS, POSE, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, NavCore
+from .core import KEYFRAMES, LOOPS, POSE, RANGES, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, NavCore
 from .messages import INPUTS, inputs_for
 
 SPEC = ServiceSpec(
     name="uuv_nav",
     side="uuv",
     config=NavConfig,
-    publishes=(POSE, KEYFRAMES, LOOPS, USBL, SUBMAPS, VIZ_POSE, VIZ_SUBMAP),
+    publishes=(POSE, KEYFRAMES, LOOPS, USBL, RANGES, SUBMAPS, VIZ_POSE, VIZ_SUBMAP),
     subscribes=tuple(INPUTS),  # coop's; the other methods leave out the link (inputs_for)
-    description="UUV navigation: INS EKF, MBES submap loop closures, iSAM2 pose graph with USBL factors",
+    description="UUV navigation: INS EKF, MBES submap loop closures, iSAM2 pose graph with USBL fixes / OWTT ranges",
 )
 
 

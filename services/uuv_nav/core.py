@@ -34,10 +34,10 @@ from .owtt import range_from_packet
 from .registration import Registrar
 from .submaps import Submap, SubmapBuilder
 
-POSE, KEYFRAMES, LOOPS, USBL, SUBMAPS, VIZ_POSE, VIZ_SUBMAP = (
+POSE, KEYFRAMES, LOOPS, USBL, RANGES, SUBMAPS, VIZ_POSE, VIZ_SUBMAP = (
     "uuv/nav/{instance}/pose", "uuv/nav/{instance}/keyframes", "uuv/nav/{instance}/loop_closures",
-    "uuv/nav/{instance}/usbl_factors", "uuv/nav/{instance}/submaps", "uuv/nav/{instance}/viz/pose",
-    "uuv/nav/{instance}/viz/submap",
+    "uuv/nav/{instance}/usbl_factors", "uuv/nav/{instance}/range_factors", "uuv/nav/{instance}/submaps",
+    "uuv/nav/{instance}/viz/pose", "uuv/nav/{instance}/viz/submap",
 )
 VIZ_POSE_PERIOD_NS = 500_000_000
 
@@ -241,6 +241,12 @@ class NavCore:
                                           rng.range_m, rng.range_std_m, max(now_ns, self.ins.ekf.t_ns),
                                           self.ins.history.relative, self.ins.history.t_first)  # fmt: skip
             self.counters[f"owtt:{r.status}"] += 1
+            ev = msgs.RangeFactorEvent(method=self.method, arrival_ns=rng.arrival_ns, emitted_ns=rng.emitted_ns,
+                                       range_m=rng.range_m, status=r.status,
+                                       mahalanobis=r.mahalanobis if np.isfinite(r.mahalanobis) else -1,
+                                       latency_s=max(0, now_ns - rng.arrival_ns) * 1e-9)  # fmt: skip
+            set_vec(ev.usv_position, rng.usv_position)
+            out.append((RANGES, ev))
             if r.status == "used":
                 self._after_graph_update(out)
         self._pending_ranges = waiting
