@@ -114,11 +114,11 @@ class GraphConfig(StrictModel):
     usbl_information: Literal["fix", "constant"] = "fix"
     usbl_info_translation: float = Field(5.0, gt=0, description="Table 2: USBL info (constant mode), 1/m^2")
     usbl_gate_chi2: float = Field(16.27, gt=0, description="Mahalanobis gate of a fix (chi2 3 dof, 99.9 %)")
-    usbl_gate_reopen: int = Field(5, ge=1, description="after this many consecutive gated fixes the next is accepted")
+    usbl_gate_reopen: int = Field(5, ge=1, description="after this many consecutive gated fixes (or ranges) the next is accepted")
     owtt_gate_chi2: float = Field(10.83, gt=0, description="Mahalanobis gate of a one-way travel time range (chi2 1 dof, 99.9 %)")
     min_owtt_range_std_m: float = Field(0.01, gt=0, description="floor of a range's timing 1-sigma, m")
-    usbl_node_merge_s: float = Field(0.05, ge=0, description="a fix this close to a node attaches to it, s")
-    usbl_max_age_s: float = Field(120.0, gt=0, description="older fixes than now - this are dropped, s")
+    usbl_node_merge_s: float = Field(0.05, ge=0, description="a fix or range this close to a node attaches to it, s")
+    usbl_max_age_s: float = Field(120.0, gt=0, description="fixes and ranges older than now - this are dropped, s")
     relinearize_threshold: float = Field(0.05, gt=0, description="iSAM2 relinearisation threshold (rad, m)")
     relinearize_skip: int = Field(10, ge=1, description="iSAM2 checks relinearisation every N updates")
     partial_relinearization_check: bool = Field(
