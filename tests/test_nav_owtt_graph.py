@@ -69,3 +69,33 @@ def test_ranges_and_their_usv_variables_survive_a_rebuild():
     for k in g.keys:  # the rebuild converges in batch what iSAM2 had nearly converged
         assert np.abs(g.pose(k) - estimate[k]).max() < 1e-3
     assert np.linalg.norm(g.isam.calculateEstimatePoint3(L(2)) - usv_at(100 * S)) < 0.1
+
+
+def test_a_clock_offset_is_estimated_as_a_range_bias_chain():
+    """Ranges all 0.6 m long (a 0.4 ms clock offset): with owtt_range_bias the graph learns the bias through
+    its chain of B(i) and keeps the trajectory; without, the same ranges pull it off."""
+    from gtsam.symbol_shorthand import B
+
+    def run(bias_on):
+        cfg = GraphConfig(owtt_range_bias=bias_on, owtt_bias_segment_ranges=10)
+        g, odo = make_graph(5, cfg=cfg)
+        rng = np.random.default_rng(4)
+        statuses = []
+        for t_s in np.arange(5.0, 240.0, 5.0):
+            t = int(t_s * S)
+            r = true_range(t) + 0.6 + rng.normal(0, 0.1)
+            statuses.append(g.add_owtt_range(t, (t,), usv_at(t), np.eye(3) * 0.0025, r, 0.1, t + S, odo, 0).status)
+        err = max(np.linalg.norm(g.pose(k)[:3, 3] - truth(t)[:3, 3]) for t, k in zip(g.times, g.keys, strict=True))
+        return g, err, statuses
+
+    g, err_with, statuses = run(True)
+    _, err_without, statuses_without = run(False)
+    assert set(statuses) == {"used"} and "gated" in statuses_without  # unmodelled, the bias is 6 sigma
+    last = g._bias_i
+    assert last == 4  # 47 ranges, 10 per variable: B(0) .. B(4), one chain
+    assert abs(g.isam.calculateEstimateDouble(B(last)) - 0.6) < 0.1
+    assert err_with < 0.5 * err_without, (err_with, err_without)
+    estimate = g.pose(g.keys[-1]).copy()
+    g._rebuild()  # B(i) survives a rebuild (a double variable)
+    assert np.abs(g.pose(g.keys[-1]) - estimate).max() < 1e-3
+    assert abs(g.isam.calculateEstimateDouble(B(last)) - 0.6) < 0.1

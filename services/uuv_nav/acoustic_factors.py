@@ -1,10 +1,12 @@
 """Acoustic measurements in the pose graph, each at the time it was measured (PoseGraph's mixin).
 
 USBL fix z at its ping time:         R r + t = z,  r = transponder lever arm (gtsam.GPSFactorArm)
-One-way travel time range at the     |R r + t - L(j)| = c (t_arrival - t_emitted),
+One-way travel time range at the     |R r + t - L(j)| (+ B(i)) = c (t_arrival - t_emitted),
 time its signal arrived (OWTT):      L(j) the USV transducer at the emission (a Point3 variable
                                      with the USV's own position covariance as its prior), so the
-                                     USV's uncertainty enters along the line of sight exactly
+                                     USV's uncertainty enters along the line of sight exactly;
+                                     B(i) an optional range bias (the modems' clock offset x c),
+                                     a chain of variables joined by a random walk
 
 A measurement between two nodes splits the INS edge joining them through a new node U(m) at
 its time (within usbl_node_merge_s of a node it attaches to that node); late and out-of-order
@@ -19,7 +21,7 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import L, U
+from gtsam.symbol_shorthand import B, L, U
 
 from coopnav.geometry import skew
 
@@ -174,11 +176,13 @@ class AcousticFactors:
         at = self._place(t_ns, odo)
         R = at.T_pred[:3, :3]
         d = R @ self.lever + at.T_pred[:3, 3] - usv_position
-        r_pred = float(np.linalg.norm(d))
-        u = d / max(r_pred, 1e-6)  # line of sight, USV -> UUV
+        r_geom = float(np.linalg.norm(d))
+        u = d / max(r_geom, 1e-6)  # line of sight, USV -> UUV
         H = u @ np.hstack([-R @ skew(self.lever), R])
-        S = float(H @ at.S_pose @ H + u @ usv_cov @ u + range_std_m**2)
-        d2 = (range_m - r_pred) ** 2 / S
+        bias = self._range_bias(t_ns) if self.cfg.owtt_range_bias else None
+        b_est, b_var = (0.0, 0.0) if bias is None else (bias[2], bias[3])
+        S = float(H @ at.S_pose @ H + u @ usv_cov @ u + range_std_m**2 + b_var)
+        d2 = (range_m - r_geom - b_est) ** 2 / S
         if not self._gate("range", d2, self.cfg.owtt_gate_chi2):
             return FixResult("gated", d2)
         point = L(self.n_ranges)
@@ -187,10 +191,41 @@ class AcousticFactors:
         usv_model = gtsam.noiseModel.Gaussian.Covariance(0.5 * (usv_cov + usv_cov.T) + np.eye(3) * 1e-8)
         range_model = gtsam.noiseModel.Isotropic.Sigma(1, max(range_std_m, self.cfg.min_owtt_range_std_m))
         transponder = gtsam.Pose3(gtsam.Rot3(), self.lever)
-        key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, [
-            lambda k: gtsam.PriorFactorPoint3(point, np.asarray(usv_position, dtype=float), usv_model),
-            lambda k: gtsam.RangeFactorWithTransform3D(k, point, range_m, range_model, transponder)])
+        factors = [lambda k: gtsam.PriorFactorPoint3(point, np.asarray(usv_position, dtype=float), usv_model)]
+        if bias is None:
+            factors.append(lambda k: gtsam.RangeFactorWithTransform3D(k, point, range_m, range_model, transponder))
+        else:
+            i, extra, _, _ = bias
+            for f, key, value in extra:  # a new B(i): its prior or walk factor, and its first guess
+                factors.append(lambda k, f=f: f)
+                v.insert(key, value)
+            factors.append(lambda k: gtsam.RangeFactorWithTransformBias3D(k, point, B(i), range_m, range_model,
+                                                                          transponder))  # fmt: skip
+        key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, factors)
         if key is None:
             return FixResult("dropped", d2)
         self.n_ranges += 1
+        if bias is not None:  # the chain advances only with an update that went in
+            i = bias[0]
+            self._bias_members = 1 if i != self._bias_i else self._bias_members + 1
+            self._bias_i, self._bias_t_ns = i, t_ns
         return FixResult("used", d2, key)
+
+    def _range_bias(self, t_ns: int):
+        """(i, new factors [(factor, key, first guess)], estimate m, variance m^2) of the bias variable a range at
+        t_ns uses: B(0) with its prior first, the current B(i), or after owtt_bias_segment_ranges ranges a new B(i+1)
+        joined to B(i) by the random walk."""
+        c = self.cfg
+        if self._bias_i is None:
+            prior = gtsam.PriorFactorDouble(B(0), 0.0, gtsam.noiseModel.Isotropic.Sigma(1, c.owtt_bias_prior_std_m))
+            return 0, [(prior, B(0), 0.0)], 0.0, c.owtt_bias_prior_std_m**2
+        i = self._bias_i
+        b = float(self.isam.calculateEstimateDouble(B(i)))
+        var = float(self.isam.marginalCovariance(B(i))[0, 0])
+        self._estimate[B(i)] = np.array([b])
+        if self._bias_members < c.owtt_bias_segment_ranges:
+            return i, [], b, var
+        dt = max(t_ns - self._bias_t_ns, 0) * 1e-9
+        walk_var = c.owtt_bias_walk**2 * dt + 1e-12
+        walk = gtsam.BetweenFactorDouble(B(i), B(i + 1), 0.0, gtsam.noiseModel.Isotropic.Sigma(1, walk_var**0.5))
+        return i + 1, [(walk, B(i + 1), b)], b, var + walk_var

@@ -117,6 +117,14 @@ class GraphConfig(StrictModel):
     usbl_gate_reopen: int = Field(5, ge=1, description="after this many consecutive gated fixes (or ranges) the next is accepted")
     owtt_gate_chi2: float = Field(10.83, gt=0, description="Mahalanobis gate of a one-way travel time range (chi2 1 dof, 99.9 %)")
     min_owtt_range_std_m: float = Field(0.01, gt=0, description="floor of a range's timing 1-sigma, m")
+    owtt_range_bias: bool = Field(
+        False, description="estimate a range bias B(j) (the modems' clock offset times the sound speed) with the ranges"
+    )
+    owtt_bias_prior_std_m: float = Field(1.5, gt=0, description="prior 1-sigma of that bias (1 ms of clock offset), m")
+    owtt_bias_walk: float = Field(1e-3, ge=0, description="random walk of the bias between its variables, m/sqrt(s)")
+    owtt_bias_segment_ranges: int = Field(
+        50, ge=1, description="ranges per bias variable B(j); consecutive ones are joined by the walk (a chain, as A(j))"
+    )
     usbl_node_merge_s: float = Field(0.05, ge=0, description="a fix or range this close to a node attaches to it, s")
     usbl_max_age_s: float = Field(120.0, gt=0, description="fixes and ranges older than now - this are dropped, s")
     relinearize_threshold: float = Field(0.05, gt=0, description="iSAM2 relinearisation threshold (rad, m)")

@@ -22,8 +22,13 @@ WEAK_PRIOR_OFFSET_STD = np.array([10.0, 1.0])  # A = [yaw offset rad, drift rate
 
 
 def is_vector_key(key: int) -> bool:
-    """A(k) (the AHRS offset) and L(j) (a USV transducer position, Point3) are vectors; every other variable is a Pose3."""
-    return gtsam.Symbol(key).chr() in (ord("a"), ord("l"))
+    """A(k) (the AHRS offset), L(j) (a USV transducer position, Point3) and B(i) (an OWTT range bias, a double,
+    kept as a 1-vector) are vectors; every other variable is a Pose3."""
+    return gtsam.Symbol(key).chr() in (ord("a"), ord("l"), ord("b"))
+
+
+def _is_double_key(key: int) -> bool:
+    return gtsam.Symbol(key).chr() == ord("b")
 
 
 def pose3(T: np.ndarray) -> gtsam.Pose3:
@@ -33,6 +38,8 @@ def pose3(T: np.ndarray) -> gtsam.Pose3:
 
 def as_array(values: gtsam.Values, key: int) -> np.ndarray:
     """A variable of `values` as stored by PoseGraph: a vector, or a Pose3 as its 4x4 matrix."""
+    if _is_double_key(key):
+        return np.array([values.atDouble(key)])
     return values.atVector(key) if is_vector_key(key) else values.atPose3(key).matrix()
 
 
@@ -46,7 +53,9 @@ def rebuild(factors: dict[int, gtsam.NonlinearFactor], estimate: dict[int, np.nd
         fg.add(factors[i])
     start = gtsam.Values()
     for key, x in estimate.items():
-        if is_vector_key(key):
+        if _is_double_key(key):
+            start.insert(key, float(np.asarray(x).ravel()[0]))
+        elif is_vector_key(key):
             start.insert(key, np.asarray(x, dtype=float))
         else:
             start.insert(key, pose3(x))
@@ -65,7 +74,9 @@ def with_weak_priors(g: gtsam.NonlinearFactorGraph, v: gtsam.Values) -> gtsam.No
         out.add(g.at(j))
     pose_model = gtsam.noiseModel.Diagonal.Sigmas(np.array([WEAK_PRIOR_ROT_STD_RAD] * 3 + [WEAK_PRIOR_TRANS_STD_M] * 3))
     for key in v.keys():
-        if gtsam.Symbol(key).chr() == ord("l"):
+        if _is_double_key(key):
+            out.add(gtsam.PriorFactorDouble(key, v.atDouble(key), gtsam.noiseModel.Isotropic.Sigma(1, WEAK_PRIOR_TRANS_STD_M)))
+        elif gtsam.Symbol(key).chr() == ord("l"):
             out.add(gtsam.PriorFactorPoint3(key, v.atPoint3(key), gtsam.noiseModel.Isotropic.Sigma(3, WEAK_PRIOR_TRANS_STD_M)))
         elif is_vector_key(key):
             out.add(gtsam.PriorFactorVector(key, v.atVector(key), gtsam.noiseModel.Diagonal.Sigmas(WEAK_PRIOR_OFFSET_STD)))
