@@ -87,11 +87,15 @@ def test_2x2_sweep_runs_in_parallel_writes_csv_plots_and_resumes(tmp_path):
     assert f"{np.mean(poses):.3f} ± {np.std(poses):.3f} (n=2)" in pose_table.split("## mean_pe_pct")[0]
 
     # resume: every report exists, so nothing runs again (a launcher that would fail is never called)
+    walls = {r["run_id"]: float(r["wall_s"]) for r in rows}
     again = run_sweep(
         spec, out, jobs=2, command=[sys.executable, "-c", "raise SystemExit(9)"], progress=False
     )
     assert {o.status for o in again.outcomes.values()} == {"skipped"}
-    assert len(_rows(out / "sweep.csv")) == 8
+    resumed = _rows(out / "sweep.csv")
+    assert len(resumed) == 8
+    # each row keeps the wall time and exit code of its run (they were 0 and empty after a resume)
+    assert all(float(r["wall_s"]) == walls[r["run_id"]] > 0 and r["returncode"] == "0" for r in resumed)
 
 
 def test_failed_run_is_reported_and_retried_next_time(tmp_path):

@@ -26,7 +26,7 @@ from coopnav.analysis.sweep_def import (
     scenario_for,
     validate_scenario,
 )
-from coopnav.analysis.sweep_run import Outcome, PortPool, launch, read_report
+from coopnav.analysis.sweep_run import Outcome, PortPool, launch, read_report, skipped_outcome
 
 __all__ = ["SweepError", "SweepResult", "load_definition", "run_sweep"]
 
@@ -111,7 +111,7 @@ def run_sweep(
     for run, rundir in prepared:
         report = read_report(rundir)
         if report is not None:
-            result.outcomes[run.run_id] = Outcome(run.run_id, "skipped", None, 0.0, report)
+            result.outcomes[run.run_id] = skipped_outcome(run.run_id, rundir, report)
         else:
             pending.append((run, rundir))
     template = command or spec.command or None

@@ -33,6 +33,7 @@ DEFAULT_COMMAND = [
     "--quiet",
 ]
 STOP_GRACE_S = 10.0
+OUTCOME_FILE = "outcome.json"  # status, exit code and wall time of a finished run, for resuming
 
 
 @dataclass
@@ -130,7 +131,18 @@ def launch(
             "ok" if rc == 0 and report is not None else ("incomplete" if report is not None else "failed")
         )
     msg = "" if status == "ok" else _tail(rundir / "up.log")
+    (rundir / OUTCOME_FILE).write_text(json.dumps({"status": status, "returncode": rc, "wall_s": wall}))
     return Outcome(run_id, status, rc, wall, report, msg)
+
+
+def skipped_outcome(run_id: str, rundir: Path, report: dict) -> Outcome:
+    """A finished run found on resuming: its wall time and exit code as recorded when it ran (0 / None if not)."""
+    try:
+        saved = json.loads((rundir / OUTCOME_FILE).read_text())
+        wall, rc = float(saved["wall_s"]), saved.get("returncode")
+    except (OSError, ValueError, KeyError, TypeError):
+        wall, rc = 0.0, None
+    return Outcome(run_id, "skipped", rc, wall, report)
 
 
 def _analyze_here(rundir: Path) -> dict | None:
