@@ -48,37 +48,30 @@ def loop_closure_stats(events: list) -> dict:
     }
 
 
-def range_stats(events: list) -> dict:
-    """Per OWTT range (emission time), its last reported status counts; {} without ranges."""
-    final = {e.emitted_ns: e for e in events}
-    if not final:
-        return {}
+def _fates(final: dict, counted: str, short: str) -> dict:
+    """Received / used / gated counts, every status and the mean and max latency of the measurements in
+    `final` (id -> its last event), under keys <counted>_received ... and <short>_status, <short>_latency_*."""
     status = Counter(e.status for e in final.values())
     lat = np.array([e.latency_s for e in final.values()])
     return {
-        "owtt_ranges_received": len(final),
-        "owtt_ranges_used": status.get("used", 0),
-        "owtt_ranges_gated": status.get("gated", 0),
-        "owtt_status": dict(status),
-        "owtt_latency_mean_s": float(np.mean(lat)),
+        f"{counted}_received": len(final),
+        f"{counted}_used": status.get("used", 0),
+        f"{counted}_gated": status.get("gated", 0),
+        f"{short}_status": dict(status),
+        f"{short}_latency_mean_s": float(np.mean(lat)) if len(lat) else float("nan"),
+        f"{short}_latency_max_s": float(np.max(lat)) if len(lat) else float("nan"),
     }
+
+
+def range_stats(events: list) -> dict:
+    """Per OWTT range (emission time), its last reported status counts; {} without ranges."""
+    final = {e.emitted_ns: e for e in events}
+    return _fates(final, "owtt_ranges", "owtt") if final else {}
 
 
 def usbl_stats(events: list) -> dict:
     """Per fix (ping_id), its last reported status counts."""
-    final: dict[int, object] = {}
-    for e in events:
-        final[e.ping_id] = e
-    status = Counter(e.status for e in final.values())
-    lat = np.array([e.latency_s for e in final.values()])
-    return {
-        "usbl_fixes_received": len(final),
-        "usbl_fixes_used": status.get("used", 0),
-        "usbl_fixes_gated": status.get("gated", 0),
-        "usbl_status": dict(status),
-        "usbl_latency_mean_s": float(np.mean(lat)) if len(lat) else float("nan"),
-        "usbl_latency_max_s": float(np.max(lat)) if len(lat) else float("nan"),
-    }
+    return _fates({e.ping_id: e for e in events}, "usbl_fixes", "usbl")
 
 
 def link_stats(transmissions: list) -> dict:
