@@ -30,7 +30,7 @@ class TerrainError(Exception):
 
 @dataclass(frozen=True)
 class Grid:
-    values: np.ndarray  # (rows south -> north, cols west -> east), as stored; NaN = no data
+    values: np.ndarray  # (rows south -> north, cols west -> east), as stored (float32 or float64); NaN = no data
     x0: float  # easting of values[0, 0] (a sample point: the cell centre), m
     y0: float  # northing of values[0, 0], m
     dx: float  # column spacing, m (> 0)
@@ -44,6 +44,15 @@ class Grid:
     @property
     def y_extent(self) -> tuple[float, float]:
         return self.y0, self.y0 + (self.values.shape[0] - 1) * self.dy
+
+
+def _float_dtype(dtype) -> type:
+    """float32 grids stay float32 (a survey GeoTIFF can hold 10^9 cells); everything else becomes float64."""
+    return np.float32 if np.dtype(dtype) == np.float32 else np.float64
+
+
+def _float_array(a: np.ndarray) -> np.ndarray:
+    return np.asarray(a, dtype=_float_dtype(a.dtype))
 
 
 def read_grid(path: str | Path) -> Grid:
@@ -112,7 +121,7 @@ def _read_geotiff(p: Path) -> Grid:
             page = tif.pages[0]
             geo = tif.geotiff_metadata or {}
             nodata_tag = page.tags.get(42113)  # GDAL_NODATA, text
-            values = np.asarray(page.asarray(), dtype=float)
+            values = _float_array(page.asarray())
     except (OSError, ValueError, tifffile.TiffFileError) as e:
         raise TerrainError(f"{what}: not a readable TIFF ({e})") from None
     if values.ndim != 2:
@@ -155,7 +164,8 @@ def _read_netcdf(p: Path) -> Grid:
                 raise TerrainError(f"{what}: needs x, y and z variables, has {sorted(ds.variables)}")
             x = np.asarray(ds.variables[names["x"]][:], dtype=float)
             y = np.asarray(ds.variables[names["y"]][:], dtype=float)
-            values = np.ma.filled(np.ma.asarray(ds.variables[names["z"]][:], dtype=float), np.nan)
+            z = np.ma.asarray(ds.variables[names["z"]][:])
+            values = np.ma.filled(z.astype(_float_dtype(z.dtype)), np.nan)
     except TerrainError:
         raise
     except (OSError, ValueError, KeyError) as e:

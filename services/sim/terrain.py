@@ -206,8 +206,12 @@ def grid_depth(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
         )
     rows = np.clip((ys - grid.y0) / grid.dy, 0.0, grid.values.shape[0] - 1)
     cols = np.clip((xs - grid.x0) / grid.dx, 0.0, grid.values.shape[1] - 1)
-    rr, cc = np.meshgrid(rows, cols, indexing="ij")
-    stored = map_coordinates(grid.values, [rr, cc], order=1, mode="nearest")  # bilinear; NaN spreads to neighbours
+    # Only the cells under the square, in float64 (a survey grid may be far larger than the square)
+    r0, c0 = int(rows[0]), int(cols[0])
+    r1, c1 = min(int(rows[-1]) + 2, grid.values.shape[0]), min(int(cols[-1]) + 2, grid.values.shape[1])
+    window = np.asarray(grid.values[r0:r1, c0:c1], dtype=np.float64)
+    rr, cc = np.meshgrid(rows - r0, cols - c0, indexing="ij")
+    stored = map_coordinates(window, [rr, cc], order=1, mode="nearest")  # bilinear; NaN spreads to neighbours
     depth = -stored if cfg.grid_values == "elevation" else stored
     if not np.isfinite(depth).all():
         raise TerrainError(f"{what}: {int((~np.isfinite(depth)).sum())} of the terrain square's {depth.size} cells "
