@@ -25,6 +25,13 @@ def quat_to_rot(q) -> np.ndarray:
     )
 
 
+def rotate_by_quats(quat_wxyz: np.ndarray, v) -> np.ndarray:
+    """R(q_i) v for each row q_i of an (n, 4) array of unit quaternions (w, x, y, z): quat_to_rot, vectorised."""
+    w, u = quat_wxyz[:, :1], quat_wxyz[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
 def rot_to_quat(R) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     tr = R[0, 0] + R[1, 1] + R[2, 2]

@@ -221,3 +221,12 @@ def test_the_travel_time_meets_the_receiver_where_the_wavefront_reaches_it():
     gap = np.abs(np.linalg.norm(transponder - source, axis=1) - 1500.0 * taus)
     assert svc.travel_s("usv_to_uuv", 500_000_000) == pytest.approx(taus[np.argmin(gap)], abs=2e-6)
     assert svc.travel_s("usv_to_uuv", 500_000_000) > np.linalg.norm(uuv_at(0.5) + R @ [-0.2, 0.0, -0.13] - source) / 1500.0
+
+
+def test_rotating_by_many_quaternions_matches_one_at_a_time():
+    from coopnav.geometry import quat_to_rot, rotate_by_quats
+
+    q = np.random.default_rng(1).normal(size=(20, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    v = np.array([0.5, -0.2, 0.6])  # the link rotates each truth sample's transducer lever arm so
+    assert np.allclose(rotate_by_quats(q, v), [quat_to_rot(qi) @ v for qi in q], atol=1e-14)

@@ -19,7 +19,7 @@ from collections import deque
 
 import numpy as np
 
-from coopnav import schemas, topics
+from coopnav import geometry, schemas, topics
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.truth import truth_samples
 from services.acoustic_link.config import AcousticLinkConfig
@@ -44,13 +44,6 @@ SPEC = ServiceSpec(
     subscribes=("uuv/link/tx", "usv/link/tx", "sim/truth/uuv", "sim/truth/usv", "sys/status/{node}"),
     description=__doc__,
 )
-
-
-def rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """R(q_i) v for each row q_i of an (n, 4) array of unit quaternions (body -> map)."""
-    w, u = quat_wxyz[:, :1], quat_wxyz[:, 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
 
 
 class LinkService:
@@ -113,7 +106,7 @@ class LinkService:
         history = self.positions.setdefault(vehicle, deque())
         finite = np.isfinite(series.position).all(axis=1) & np.isfinite(series.quat_wxyz).all(axis=1)
         finite &= np.isfinite(series.velocity_map).all(axis=1)
-        transducer = series.position + rotate(series.quat_wxyz, self.levers[vehicle])
+        transducer = series.position + geometry.rotate_by_quats(series.quat_wxyz, self.levers[vehicle])
         for t_ns, p, x, v, ok in zip(series.t_ns.tolist(), series.position, transducer, series.velocity_map, finite,
                                      strict=True):  # fmt: skip
             if not ok:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopnav import geometry
-from services.usv_usbl.fixmodel import Mounts
+from services.usv_usbl.fixmodel import Mounts, transceiver_position
 from services.usv_usbl.pose_buffer import SampleBuffer
 
 
@@ -50,8 +50,7 @@ class BeaconSchedule:
             if p is None or p_before is None or q is None:
                 self.skipped += 1
                 continue
-            R = geometry.quat_to_rot(q)
-            transceiver = p + R @ (self.mounts.transceiver_position_b - self.mounts.gnss_position_b)
+            transceiver = transceiver_position(p, geometry.quat_to_rot(q), self.mounts)
             velocity = (p[:2] - p_before[:2]) / (self.baseline_ns * 1e-9)
             ready = max(gnss.first_spoken_at_or_after(t), attitude.first_spoken_at_or_after(t))
             out.append(Beacon(t, transceiver, velocity, self.horizontal_std_m, self.vertical_std_m, ready))

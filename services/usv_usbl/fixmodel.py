@@ -56,6 +56,11 @@ def direction(alpha: float, beta: float) -> np.ndarray:
     return np.array([cb * math.cos(alpha), cb * math.sin(alpha), math.sin(beta)])
 
 
+def transceiver_position(antenna_map: np.ndarray, R: np.ndarray, m: Mounts) -> np.ndarray:
+    """The USBL transceiver (also the USV's modem transducer) in map, from the GNSS antenna and the attitude R."""
+    return antenna_map + R @ (m.transceiver_position_b - m.gnss_position_b)
+
+
 def transponder_position(
     rho: float, alpha: float, beta: float, antenna_map: np.ndarray, rpy: tuple[float, float, float], m: Mounts
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -66,8 +71,7 @@ def transponder_position(
         + m.transceiver_rotation_bT @ (rho * direction(alpha, beta))
         - m.gnss_position_b
     )
-    transceiver = antenna_map + R @ (m.transceiver_position_b - m.gnss_position_b)
-    return antenna_map + R @ lever, transceiver
+    return antenna_map + R @ lever, transceiver_position(antenna_map, R, m)
 
 
 def fix_covariance(
