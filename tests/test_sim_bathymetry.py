@@ -230,3 +230,24 @@ def test_terrain_cli_info_and_export(tmp_path):
     assert "easting -100.00..0.00" in info.stdout and "looks like elevation" in info.stdout
     bad = subprocess.run([*cli, "info", str(tmp_path / "none.tif")], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "not found" in bad.stderr
+
+
+def test_a_grid_validated_then_built_is_read_once_and_again_when_it_changes(tmp_path, monkeypatch):
+    import os
+
+    from services.sim import terrain as terrain_mod
+
+    path = tmp_path / "g.asc"
+    write_ascii(path)
+    reads = []
+    real = terrain_mod.read_grid
+    monkeypatch.setattr(terrain_mod, "read_grid", lambda p: reads.append(p) or real(p))
+    cfg = grid_cfg(path)  # validation samples the grid
+    first = build_terrain(cfg, seed=1)  # the simulator builds from the same grid: no second read
+    assert len(reads) == 1
+    first.depth[:] = 0.0  # the kept result is a copy
+    assert np.abs(build_terrain(cfg, seed=1).depth - expected_depth(cfg)).max() < 1e-4 and len(reads) == 1
+    write_ascii(path, nodata_at=(0, 0))
+    os.utime(path, ns=(1, 1))  # a changed file (its mtime) is read again
+    build_terrain(grid_cfg(path), seed=1)
+    assert len(reads) == 2

@@ -188,8 +188,30 @@ def fractal_detail(
     return field * (rms_m / std) if std > 0 else field
 
 
+_last_grid: tuple[tuple, np.ndarray, str] | None = None  # (key, depth, source) of the last grid_depth
+
+
 def grid_depth(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
-    """The n x n terrain square (map SW corner at cfg.origin_*, cell_m apart) sampled from cfg.grid_path."""
+    """The n x n terrain square (map SW corner at cfg.origin_*, cell_m apart) sampled from cfg.grid_path.
+
+    The last result is kept: a process validates its config (which checks the grid) and then builds the
+    terrain from the same grid, and a survey grid can be large."""
+    global _last_grid
+    try:
+        st = Path(cfg.grid_path).stat()
+        key = (str(Path(cfg.grid_path).resolve()), st.st_mtime_ns, st.st_size, cfg.grid_values, cfg.grid_origin_m,
+               cfg.origin_north_m, cfg.origin_east_m, cfg.cell_m, cfg.size_m, n)  # fmt: skip
+    except OSError:
+        key = None  # missing: read_grid says so
+    if key is not None and _last_grid is not None and _last_grid[0] == key:
+        return _last_grid[1].copy(), _last_grid[2]
+    depth, source = _sample_grid(cfg, n)
+    if key is not None:
+        _last_grid = (key, depth.copy(), source)
+    return depth, source
+
+
+def _sample_grid(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
     grid = read_grid(cfg.grid_path)
     what = f"{grid.kind} {cfg.grid_path}"
     x_sw, y_sw = cfg.grid_origin_m if cfg.grid_origin_m is not None else (
