@@ -176,6 +176,20 @@ def test_deliveries_carry_their_emission_and_first_arrival_times_for_one_way_tra
     assert untimed.advance(20 * S)[0][0].arrival_ns == 0 and untimed.counters["arrival_untimed"] == 1
 
 
+def test_the_clock_offset_drifts_and_has_opposite_signs_in_the_two_directions():
+    # UUV clock minus USV clock: 0.1 ms at t = 0, drifting 1 ppm (a TCXO): 0.1 ms + 1 us per s
+    p = lossless(latency_s=0.4, bitrate_bps=None, clock_offset_s=1e-4, clock_drift_ppm=1.0)
+    core = LinkCore(p, seed=3, range_fn=lambda t: 150.0, travel_fn=lambda d, t: 0.1)
+    core.submit("usv_to_uuv", Packet(1, "usv_beacon", 27, 1000 * S))
+    core.submit("uuv_to_usv", Packet(2, "uuv_status", 27, 1000 * S))
+    by_direction = {d.direction: d for d in core.advance(1010 * S)[0]}
+    at_uuv, at_usv = by_direction["usv_to_uuv"], by_direction["uuv_to_usv"]
+    offset = 1e-4 + 1e-6 * 1000.0  # at the emission, 1000 s
+    assert at_uuv.arrival_ns - at_uuv.emitted_ns == round((0.1 + offset) * 1e9)  # read on the UUV's clock
+    assert at_usv.arrival_ns - at_usv.emitted_ns == round((0.1 - offset) * 1e9)  # on the USV's
+    assert p.clock_offset_at(0.0) == 1e-4 and abs(p.clock_offset_at(2000.0) - 2.1e-3) < 1e-15
+
+
 def test_arrival_jitter_has_its_sigma_and_never_moves_the_losses():
     typical = PROFILES["typical"]
     jittered = LinkCore(typical, seed=5, range_fn=lambda t: 400.0, travel_fn=lambda d, t: 0.25)

@@ -99,3 +99,72 @@ def test_a_clock_offset_is_estimated_as_a_range_bias_chain():
     g._rebuild()  # B(i) survives a rebuild (a double variable)
     assert np.abs(g.pose(g.keys[-1]) - estimate).max() < 1e-3
     assert abs(g.isam.calculateEstimateDouble(B(last)) - 0.6) < 0.1
+
+
+def circling_usv(t_ns: int) -> np.ndarray:
+    """The USV circles the UUV's true position at 150 m once a minute: the line of sight turns through every
+    direction, so a bias common to all ranges is told apart from a horizontal position error, and nearly
+    horizontally, so a depth error (no depth sensor in these graphs) hardly mimics one."""
+    a = 2 * np.pi * t_ns / S / 60.0
+    return truth(t_ns)[:3, 3] * np.array([1.0, 1.0, 0.0]) + np.array([150.0 * np.cos(a), 150.0 * np.sin(a), 0.6])
+
+
+def test_a_drifting_clock_is_estimated_as_a_bias_and_its_rate():
+    """The clocks drift 2.7 ppm (4 mm/s of range, from 0.2 m at 0 s to 1.16 m at 240 s): the C(i) = [bias, rate]
+    chain follows it and keeps the trajectory; the bias-only chain B(i) (its 1 mm/sqrt(s) walk) cannot."""
+    from gtsam.symbol_shorthand import C as Clock
+
+    def run(drift_on):
+        cfg = GraphConfig(owtt_range_bias=True, owtt_clock_drift=drift_on, owtt_bias_segment_ranges=10)
+        g, odo = make_graph(5, cfg=cfg)
+        rng = np.random.default_rng(4)
+        statuses = []
+        for t_s in np.arange(5.0, 240.0, 5.0):
+            t = int(t_s * S)
+            T = truth(t)
+            r = np.linalg.norm(T[:3, :3] @ LEVER + T[:3, 3] - circling_usv(t)) + 0.2 + 0.004 * t_s + rng.normal(0, 0.1)
+            statuses.append(g.add_owtt_range(t, (t,), circling_usv(t), np.eye(3) * 0.0025, r, 0.1, t + S, odo,
+                                             0).status)  # fmt: skip
+        err = max(np.linalg.norm(g.pose(k)[:3, 3] - truth(t)[:3, 3]) for t, k in zip(g.times, g.keys, strict=True))
+        return g, err, statuses
+
+    g, err_drift, statuses = run(True)
+    _, err_bias_only, _ = run(False)
+    assert set(statuses) == {"used"}
+    last = g._bias_i
+    assert last == 4  # C(0) .. C(4), one chain
+    bias, rate = g.isam.calculateEstimateVector(Clock(last))
+    epoch_s = g._bias_epoch_ns / S  # C(4) starts at its first range
+    assert abs(bias - (0.2 + 0.004 * epoch_s)) < 0.1 and abs(rate - 0.004) < 1e-3, (bias, rate)
+    assert err_drift < 0.6 * err_bias_only, (err_drift, err_bias_only)
+    estimate = g.pose(g.keys[-1]).copy()
+    g._rebuild()  # C(i) survives a rebuild (a 2-vector)
+    assert np.abs(g.pose(g.keys[-1]) - estimate).max() < 1e-3
+    assert abs(g.isam.calculateEstimateVector(Clock(last))[1] - rate) < 1e-4
+
+
+def test_the_clock_range_factor_jacobians_match_finite_differences():
+    import gtsam
+    from gtsam.symbol_shorthand import C as Clock
+
+    from services.uuv_nav.range_clock import clock_range_factor
+
+    pose = gtsam.Pose3(gtsam.Rot3.RzRyRx(0.1, -0.2, 0.7), gtsam.Point3(3.0, -4.0, 30.0))
+    values = gtsam.Values()
+    values.insert(X(0), pose)
+    values.insert(L(0), np.array([40.0, 10.0, 0.6]))
+    values.insert(Clock(0), np.array([0.3, 0.002]))
+    factor = clock_range_factor(X(0), L(0), Clock(0), 55.0, 12.0, LEVER, gtsam.noiseModel.Isotropic.Sigma(1, 1.0))
+    A = factor.linearize(values).jacobian()[0]  # [H_x | H_L | H_C], whitened by sigma 1
+    analytic = dict(zip((X(0), L(0), Clock(0)), np.split(A, [6, 9], axis=1), strict=True))
+    e0 = factor.unwhitenedError(values)[0]
+    eps = 1e-6
+    for key, dim in ((X(0), 6), (L(0), 3), (Clock(0), 2)):
+        numeric = np.zeros((1, dim))
+        for j in range(dim):
+            step = np.zeros(dim)
+            step[j] = eps
+            moved = gtsam.Values(values)
+            moved.update(key, pose.retract(step) if key == X(0) else values.atVector(key) + step)
+            numeric[0, j] = (factor.unwhitenedError(moved)[0] - e0) / eps
+        assert np.allclose(analytic[key], numeric, atol=1e-5), (key, analytic[key], numeric)

@@ -4,6 +4,7 @@ owtt) puts the ranges into its graph instead of the USBL fixes."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -17,18 +18,25 @@ DURATION_S = 60
 BEACON_PERIOD_S = 2.0
 
 
-def test_beacons_become_ranges_in_the_cooperative_navigation(tmp_path):
+def run_up(tmp_path, *settings: str, analyze: bool = False, duration_s: float = DURATION_S) -> None:
+    """`coopnav up` on paper-high without the terrain navigation (lighter), the typical link, beacons every 2 s
+    and the cooperative navigation on ranges; `settings` are more --set KEY=VALUE."""
     text = (ROOT / "deploy" / "scenarios" / "paper-high.toml").read_text()
-    text = text.replace("[nodes.uuv_nav-terrain]\n", "[nodes.uuv_nav-terrain]\nenabled = false\n")  # lighter
+    text = text.replace("[nodes.uuv_nav-terrain]\n", "[nodes.uuv_nav-terrain]\nenabled = false\n")
     (tmp_path / "owtt.toml").write_text(text)
+    sets = ['scenario.link_profile="typical"', f"usv_usbl.beacon_period_s={BEACON_PERIOD_S}",
+            'uuv_nav-coop.acoustic_aiding="owtt"', *settings]  # fmt: skip
     r = subprocess.run(
         [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(tmp_path / "owtt.toml"), "--duration",
-         str(DURATION_S), "--out", str(tmp_path / "run"), "--port", str(free_port()), "--quiet", "--no-analyze",
-         "--set", 'scenario.link_profile="typical"', "--set", f"usv_usbl.beacon_period_s={BEACON_PERIOD_S}",
-         "--set", 'uuv_nav-coop.acoustic_aiding="owtt"'],
+         str(duration_s), "--out", str(tmp_path / "run"), "--port", str(free_port()), "--quiet",
+         *([] if analyze else ["--no-analyze"]), *(a for kv in sets for a in ("--set", kv))],
         capture_output=True, text=True, timeout=300, cwd=ROOT,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
+
+
+def test_beacons_become_ranges_in_the_cooperative_navigation(tmp_path):
+    run_up(tmp_path)
     mcap = str(tmp_path / "run" / "run.mcap")
 
     truth = {}
@@ -59,3 +67,22 @@ def test_beacons_become_ranges_in_the_cooperative_navigation(tmp_path):
     assert last is not None and last.owtt_ranges == counters["owtt:used"] and last.usbl_factors == 0
     events = [rec.decode() for rec in iter_records(mcap, {"uuv/nav/coop/range_factors"})]
     assert sum(e.status == "used" for e in events) == counters["owtt:used"]
+
+
+def test_a_drifting_clock_is_estimated_from_the_ranges_and_reported(tmp_path):
+    """The modems' clocks 1 ms apart and drifting 20 ppm (1.5 m + 3 cm/s of range): the cooperative navigation
+    estimates the bias and its rate (owtt_clock_drift), and the analysis compares it with the link's clocks."""
+    run_up(tmp_path, "acoustic_link.clock_offset_s=0.001", "acoustic_link.clock_drift_ppm=20",
+           "uuv_nav-coop.graph.owtt_range_bias=true", "uuv_nav-coop.graph.owtt_clock_drift=true",
+           "uuv_nav-coop.graph.owtt_bias_rate_prior_std_mps=0.05", "usv_follower.lateral_offset_m=60",
+           analyze=True)  # fmt: skip
+    events = [rec.decode() for rec in iter_records(str(tmp_path / "run" / "run.mcap"), {"uuv/nav/coop/range_factors"})]
+    used = [e for e in events if e.status == "used"]
+    assert len(used) >= 0.8 * DURATION_S / BEACON_PERIOD_S
+    assert all(np.isfinite(e.bias_m) and e.bias_std_m > 0 for e in used)
+    coop = json.loads((tmp_path / "run" / "report.json").read_text())["methods"]["coop"]
+    last_s = max(e.arrival_ns for e in used) * 1e-9
+    assert abs(coop["owtt_bias_true_final_m"] - 1500.0 * (1e-3 + 20e-6 * last_s)) < 1e-6
+    assert abs(coop["owtt_bias_final_m"] - coop["owtt_bias_true_final_m"]) < 3 * coop["owtt_bias_final_std_m"]
+    assert coop["owtt_bias_rmse_m"] < 0.5 and coop["owtt_bias_within_2sigma"] >= 0.8, coop
+    assert (tmp_path / "run" / "owtt_bias_coop.png").stat().st_size > 10_000

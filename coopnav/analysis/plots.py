@@ -1,5 +1,5 @@
 """Report figures (matplotlib, Agg): top views (paper Figs. 8/10), ATE over time
-(Fig. 11), PE over distance (Fig. 12), acoustic link delivery and delay."""
+(Fig. 11), PE over distance (Fig. 12), acoustic link delivery and delay, the OWTT range bias."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
+from coopnav.analysis.owtt_clock import bias_series, estimates_bias, true_bias_m  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import RunData  # noqa: E402
 
@@ -199,6 +200,21 @@ def link_timeline(run: RunData, path: Path, window_s: float = 60.0) -> None:
     _finish(fig, (a1, a2), path)
 
 
+def owtt_bias(run: RunData, method: str, path: Path) -> None:
+    """The range bias the navigation estimated (before each range, +-2 sigma) and the clocks' truth."""
+    t, b, s = bias_series(run.methods[method])
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.fill_between(t / 60, b - 2 * s, b + 2 * s, color=_color(method), alpha=0.2, label="+-2 sigma")
+    ax.plot(t / 60, b, color=_color(method), label=f"{METHOD_LABELS.get(method, method)}: estimated")
+    truth = true_bias_m(run, method, t)
+    if truth is not None:
+        ax.plot(t / 60, truth, "k--", lw=1, label="sound speed x clock offset (the link's)")
+    ax.set_xlabel("time (min)")
+    ax.set_ylabel("OWTT range bias (m)")
+    ax.set_title("One-way travel time: the modems' clock offset as a range bias")
+    _finish(fig, (ax,), path)
+
+
 def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[str]:
     files = []
     top_view(run, out / "top_view.png")
@@ -210,4 +226,8 @@ def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[s
     if run.transmissions:
         link_timeline(run, out / "link.png")
         files.append("link.png")
+    for method in run.methods:
+        if estimates_bias(run, method) and len(bias_series(run.methods[method])[0]):
+            owtt_bias(run, method, out / f"owtt_bias_{method}.png")
+            files.append(f"owtt_bias_{method}.png")
     return files

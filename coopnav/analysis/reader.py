@@ -7,6 +7,7 @@ mcap.stream_reader.StreamReader until the bytes run out, and the report says so.
 
 from __future__ import annotations
 
+import json
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,6 +88,14 @@ class RunData:
     @property
     def sensor_grade(self) -> str:
         return self.scenario.get("scenario", {}).get("sensor_profile", "")
+
+    def node_config(self, node: str) -> dict:
+        """A node's effective config as recorded (config/<node> metadata); {} when absent or unreadable."""
+        text = self.metadata.get(f"config/{node}", {}).get("json", "")
+        try:
+            return json.loads(text) if text else {}
+        except json.JSONDecodeError:
+            return {}
 
 
 def _pose_arrays(pose) -> tuple[list[float], list[float]]:

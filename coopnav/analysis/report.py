@@ -11,6 +11,7 @@ from coopnav import __version__
 from coopnav.analysis import paper
 from coopnav.analysis.consistency import consistency_error, terrain_error
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
+from coopnav.analysis.owtt_clock import bias_stats
 from coopnav.analysis.reader import METHODS, MethodData, RunData
 from coopnav.analysis.submaps import optimized_submaps
 
@@ -127,6 +128,7 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
     out.update(loop_closure_stats(m.loop_closures))
     out.update(usbl_stats(m.usbl_factors))
     out.update(range_stats(m.range_factors))
+    out.update(bias_stats(run, m.name))
     submaps = optimized_submaps(m)
     if submaps:
         out["submaps"] = len(submaps)

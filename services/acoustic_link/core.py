@@ -179,13 +179,15 @@ class LinkCore:
 
     def _arrival_ns(self, direction: str, chan: _Channel, emitted_ns: int) -> int:
         """When the receiving modem stamps the signal's first arrival: emission + the physical travel
-        time (whether or not the delivery models propagation) + detection jitter + its clock's offset."""
+        time (whether or not the delivery models propagation) + detection jitter + its clock minus the
+        sender's (the UUV's minus the USV's at the UUV, its negative at the USV)."""
         travel = self.travel_fn(direction, emitted_ns) if self.travel_fn is not None else None
         if travel is None:
             self.counters["arrival_untimed"] += 1
             return 0
         jitter = chan.toa_rng.normal(0.0, self.p.toa_jitter_s) if self.p.toa_jitter_s > 0 else 0.0
-        return emitted_ns + ch.ns(travel + jitter + self.p.clock_offset_s)
+        offset = self.p.clock_offset_at(emitted_ns * 1e-9)
+        return emitted_ns + ch.ns(travel + jitter + (offset if direction == "usv_to_uuv" else -offset))
 
     def _record(self, direction: str, pkt: Packet, fate: str, **kw) -> None:
         self.counters[f"{direction}:{fate}"] += 1

@@ -52,12 +52,14 @@ Latency distributions: "constant" = latency_s; "uniform" = latency_s + U(0, jitt
 | duplicate_probability    | 0     | 0           | 0.02 (after 1 s) |
 | toa_jitter_s             | 0     | 2e-4 (0.3 m) | 1e-3 (1.5 m)    |
 | clock_offset_s           | 0     | 0           | 0                |
+| clock_drift_ppm          | 0     | 0           | 0                |
 
 One-way travel time (OWTT): every delivery carries the time its signal left the sending
 transducer (`emitted`, = start) and the time the receiving modem detected its first arrival
 (`arrival` = emitted + the physical travel time between the two transducers, the receiver
-taken where it is when the wavefront reaches it, + N(0, toa_jitter_s) + clock_offset_s), as
-modems with synchronized clocks stamp them. The arrival is physical even where
+taken where it is when the wavefront reaches it, + N(0, toa_jitter_s) + the receiver's clock minus
+the sender's: +-(clock_offset_s + clock_drift_ppm 1e-6 t), + at the UUV), as modems with synchronized
+clocks stamp them. The arrival is physical even where
 `propagation_delay` is off (that switch only idealises the delivery time).
 
 For a 30-byte USBL fix at 150 m: typical delivers ~93 % after ~0.74 s
@@ -101,7 +103,18 @@ class LinkParams(StrictModel):
     # One-way travel time: each delivery carries the emission and first-arrival times by the modems'
     # synchronized clocks (e.g. chip-scale atomic clocks); the arrival is stamped with this jitter (s, 1-sigma)
     toa_jitter_s: float = Field(0.0, ge=0, description="arrival-time detection jitter, s (1-sigma)")
-    clock_offset_s: float = Field(0.0, description="receiver clock minus sender clock, s (a range bias of c times it)")
+    clock_offset_s: float = Field(
+        0.0, description="UUV modem clock minus USV modem clock at sim time 0, s (a range bias of c times it: + on the "
+        "USV's signals at the UUV, - on the UUV's at the USV)",
+    )
+    clock_drift_ppm: float = Field(
+        0.0, description="rate of that offset, 1e-6 s/s (a temperature-compensated crystal: ~1; an oven one: ~0.01; "
+        "a chip-scale atomic clock: ~1e-4)",
+    )
+
+    def clock_offset_at(self, t_s: float) -> float:
+        """UUV clock minus USV clock at sim time t_s, s."""
+        return self.clock_offset_s + self.clock_drift_ppm * 1e-6 * t_s
 
     @model_validator(mode="after")
     def _consistent(self):

@@ -21,12 +21,13 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, L, U
+from gtsam.symbol_shorthand import B, C, L, U
 
 from coopnav.geometry import skew
 
 from .graph_recovery import pose3
 from .lie import adjoint, inv
+from .range_clock import clock_between, clock_prior, clock_range_factor, propagate
 
 SEEN_IDS = 4096  # duplicate detection window (measurements)
 
@@ -36,6 +37,8 @@ class FixResult:
     status: str  # "used" | "gated" | "duplicate" | "too_old" | "dropped" (GTSAM could not take it)
     mahalanobis: float = float("nan")
     node: int = 0
+    bias_m: float = float("nan")  # a range's bias as predicted before it (graph.owtt_range_bias), m
+    bias_std_m: float = float("nan")
 
 
 def transponder_factor(key: int, z: np.ndarray, lever: np.ndarray, model) -> gtsam.GPSFactorArm:
@@ -57,6 +60,18 @@ def _memoized(odo):
         return r
 
     return once
+
+
+@dataclass
+class _Bias:
+    """The range-bias variable a range uses (acoustic_factors._range_bias)."""
+
+    i: int
+    key: int  # B(i), or C(i) with owtt_clock_drift
+    new: list  # [(factor, key, first guess)] making a new variable
+    estimate_m: float  # the bias at the range's time
+    variance_m2: float
+    tau_s: float  # the range's time after the variable's epoch (C(i) only)
 
 
 @dataclass
@@ -180,11 +195,12 @@ class AcousticFactors:
         u = d / max(r_geom, 1e-6)  # line of sight, USV -> UUV
         H = u @ np.hstack([-R @ skew(self.lever), R])
         bias = self._range_bias(t_ns) if self.cfg.owtt_range_bias else None
-        b_est, b_var = (0.0, 0.0) if bias is None else (bias[2], bias[3])
+        b_est, b_var = (0.0, 0.0) if bias is None else (bias.estimate_m, bias.variance_m2)
         S = float(H @ at.S_pose @ H + u @ usv_cov @ u + range_std_m**2 + b_var)
         d2 = (range_m - r_geom - b_est) ** 2 / S
+        reported = (b_est, b_var**0.5) if bias is not None else (float("nan"), float("nan"))
         if not self._gate("range", d2, self.cfg.owtt_gate_chi2):
-            return FixResult("gated", d2)
+            return FixResult("gated", d2, 0, *reported)
         point = L(self.n_ranges)
         v = gtsam.Values()
         v.insert(point, np.asarray(usv_position, dtype=float))
@@ -195,37 +211,55 @@ class AcousticFactors:
         if bias is None:
             factors.append(lambda k: gtsam.RangeFactorWithTransform3D(k, point, range_m, range_model, transponder))
         else:
-            i, extra, _, _ = bias
-            for f, key, value in extra:  # a new B(i): its prior or walk factor, and its first guess
+            for f, key, value in bias.new:  # a new bias variable: its prior or walk factor, and its first guess
                 factors.append(lambda k, f=f: f)
                 v.insert(key, value)
-            factors.append(lambda k: gtsam.RangeFactorWithTransformBias3D(k, point, B(i), range_m, range_model,
-                                                                          transponder))  # fmt: skip
+            if self.cfg.owtt_clock_drift:
+                factors.append(lambda k: clock_range_factor(k, point, bias.key, range_m, bias.tau_s, self.lever,
+                                                            range_model))  # fmt: skip
+            else:
+                factors.append(lambda k: gtsam.RangeFactorWithTransformBias3D(k, point, bias.key, range_m, range_model,
+                                                                              transponder))  # fmt: skip
         key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, factors)
         if key is None:
-            return FixResult("dropped", d2)
+            return FixResult("dropped", d2, 0, *reported)
         self.n_ranges += 1
         if bias is not None:  # the chain advances only with an update that went in
-            i = bias[0]
-            self._bias_members = 1 if i != self._bias_i else self._bias_members + 1
-            self._bias_i, self._bias_t_ns = i, t_ns
-        return FixResult("used", d2, key)
+            if bias.i != self._bias_i:
+                self._bias_members, self._bias_epoch_ns = 0, t_ns
+            self._bias_members += 1
+            self._bias_i, self._bias_t_ns = bias.i, t_ns
+        return FixResult("used", d2, key, *reported)
 
-    def _range_bias(self, t_ns: int):
-        """(i, new factors [(factor, key, first guess)], estimate m, variance m^2) of the bias variable a range at
-        t_ns uses: B(0) with its prior first, the current B(i), or after owtt_bias_segment_ranges ranges a new B(i+1)
-        joined to B(i) by the random walk."""
+    def _range_bias(self, t_ns: int) -> _Bias:
+        """The bias variable a range at t_ns uses: the first with its prior, the current one, or after
+        owtt_bias_segment_ranges ranges a new one joined to it by the walk. B(i) a double (the bias); with
+        owtt_clock_drift C(i) = [bias at its epoch, rate] (range_clock.py)."""
         c = self.cfg
+        drift = c.owtt_clock_drift
         if self._bias_i is None:
+            if drift:
+                prior = clock_prior(C(0), c.owtt_bias_prior_std_m, c.owtt_bias_rate_prior_std_mps)
+                return _Bias(0, C(0), [(prior, C(0), np.zeros(2))], 0.0, c.owtt_bias_prior_std_m**2, 0.0)
             prior = gtsam.PriorFactorDouble(B(0), 0.0, gtsam.noiseModel.Isotropic.Sigma(1, c.owtt_bias_prior_std_m))
-            return 0, [(prior, B(0), 0.0)], 0.0, c.owtt_bias_prior_std_m**2
+            return _Bias(0, B(0), [(prior, B(0), 0.0)], 0.0, c.owtt_bias_prior_std_m**2, 0.0)
         i = self._bias_i
-        b = float(self.isam.calculateEstimateDouble(B(i)))
-        var = float(self.isam.marginalCovariance(B(i))[0, 0])
-        self._estimate[B(i)] = np.array([b])
+        if drift:
+            x = self._estimate[C(i)] = np.asarray(self.isam.calculateEstimateVector(C(i)))
+            P = np.asarray(self.isam.marginalCovariance(C(i)))
+        else:
+            x = np.array([float(self.isam.calculateEstimateDouble(B(i))), 0.0])
+            P = np.diag([float(self.isam.marginalCovariance(B(i))[0, 0]), 0.0])
+            self._estimate[B(i)] = x[:1]
+        tau = max(t_ns - self._bias_epoch_ns, 0) * 1e-9
         if self._bias_members < c.owtt_bias_segment_ranges:
-            return i, [], b, var
+            return _Bias(i, C(i) if drift else B(i), [], *propagate(x, P, tau), tau)
+        if drift:  # C(i+1) starts at this range
+            between = clock_between(C(i), C(i + 1), tau, c.owtt_bias_walk, c.owtt_bias_rate_walk)
+            b, var = propagate(x, P, tau)
+            walk_var = c.owtt_bias_walk**2 * tau
+            return _Bias(i + 1, C(i + 1), [(between, C(i + 1), np.array([b, x[1]]))], b, var + walk_var, 0.0)
         dt = max(t_ns - self._bias_t_ns, 0) * 1e-9
         walk_var = c.owtt_bias_walk**2 * dt + 1e-12
         walk = gtsam.BetweenFactorDouble(B(i), B(i + 1), 0.0, gtsam.noiseModel.Isotropic.Sigma(1, walk_var**0.5))
-        return i + 1, [(walk, B(i + 1), b)], b, var + walk_var
+        return _Bias(i + 1, B(i + 1), [(walk, B(i + 1), float(x[0]))], float(x[0]), float(P[0, 0]) + walk_var, 0.0)

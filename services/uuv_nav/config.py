@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from coopnav.config import StrictModel
 from coopnav.profiles import profile
@@ -125,6 +125,14 @@ class GraphConfig(StrictModel):
     owtt_bias_segment_ranges: int = Field(
         50, ge=1, description="ranges per bias variable B(j); consecutive ones are joined by the walk (a chain, as A(j))"
     )
+    owtt_clock_drift: bool = Field(
+        False, description="with owtt_range_bias: estimate the bias's rate too (the clocks' drift times the sound "
+        "speed), as a chain C(i) = [bias m, rate m/s] instead of B(i) (range_clock.py)",
+    )
+    owtt_bias_rate_prior_std_mps: float = Field(
+        1.5e-3, gt=0, description="prior 1-sigma of the bias rate (1 ppm of drift, a temperature-compensated crystal), m/s"
+    )
+    owtt_bias_rate_walk: float = Field(1e-6, ge=0, description="random walk of the bias rate, m/s/sqrt(s)")
     usbl_node_merge_s: float = Field(0.05, ge=0, description="a fix or range this close to a node attaches to it, s")
     usbl_max_age_s: float = Field(120.0, gt=0, description="fixes and ranges older than now - this are dropped, s")
     relinearize_threshold: float = Field(0.05, gt=0, description="iSAM2 relinearisation threshold (rad, m)")
@@ -139,6 +147,12 @@ class GraphConfig(StrictModel):
     extra_update_iterations: int = Field(
         0, ge=0, description="Table 2 'update size' 1 (4): extra iSAM2 iterations after a non-adjacent factor (0 = one update)"
     )
+
+    @model_validator(mode="after")
+    def _clock_drift_needs_the_bias(self):
+        if self.owtt_clock_drift and not self.owtt_range_bias:
+            raise ValueError("owtt_clock_drift estimates the rate of the OWTT range bias: set owtt_range_bias = true too")
+        return self
 
 
 class OwttConfig(StrictModel):

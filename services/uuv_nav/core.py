@@ -244,7 +244,8 @@ class NavCore:
             ev = msgs.RangeFactorEvent(method=self.method, arrival_ns=rng.arrival_ns, emitted_ns=rng.emitted_ns,
                                        range_m=rng.range_m, status=r.status,
                                        mahalanobis=r.mahalanobis if np.isfinite(r.mahalanobis) else -1,
-                                       latency_s=max(0, now_ns - rng.arrival_ns) * 1e-9)  # fmt: skip
+                                       latency_s=max(0, now_ns - rng.arrival_ns) * 1e-9, bias_m=r.bias_m,
+                                       bias_std_m=r.bias_std_m)  # fmt: skip
             set_vec(ev.usv_position, rng.usv_position)
             out.append((RANGES, ev))
             if r.status == "used":

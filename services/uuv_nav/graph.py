@@ -80,9 +80,10 @@ class PoseGraph(AcousticFactors):
         self._seen: deque[tuple] = deque()  # the last SEEN_FIXES fix / range ids, oldest first
         self._seen_set: set[tuple] = set()  # the same ids, for O(1) duplicate checks
         self._consecutive_gated = {"usbl": 0, "range": 0}
-        # The OWTT range-bias chain (acoustic_factors.py): the current B(i) (None: none yet), the time of its
-        # last range and how many ranges it has.
+        # The OWTT range-bias chain (acoustic_factors.py): the current B(i) or C(i) (None: none yet), the times
+        # of its first and last range and how many ranges it has.
         self._bias_i: int | None = None
+        self._bias_epoch_ns = 0
         self._bias_t_ns = 0
         self._bias_members = 0
         self.last_update_ms = 0.0

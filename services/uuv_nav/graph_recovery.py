@@ -22,9 +22,9 @@ WEAK_PRIOR_OFFSET_STD = np.array([10.0, 1.0])  # A = [yaw offset rad, drift rate
 
 
 def is_vector_key(key: int) -> bool:
-    """A(k) (the AHRS offset), L(j) (a USV transducer position, Point3) and B(i) (an OWTT range bias, a double,
-    kept as a 1-vector) are vectors; every other variable is a Pose3."""
-    return gtsam.Symbol(key).chr() in (ord("a"), ord("l"), ord("b"))
+    """A(k) (the AHRS offset), L(j) (a USV transducer position, Point3), B(i) (an OWTT range bias, a double,
+    kept as a 1-vector) and C(i) (that bias and its rate) are vectors; every other variable is a Pose3."""
+    return gtsam.Symbol(key).chr() in (ord("a"), ord("l"), ord("b"), ord("c"))
 
 
 def _is_double_key(key: int) -> bool:

@@ -79,8 +79,13 @@ OFFSET_CONTINUITY_STD_RAD = 1e-6  # b_{j+1} = b_j + d_j dt holds exactly in the 
 
 def offset_between(a_key: int, b_key: int, dt_s: float, rate_walk: float) -> gtsam.CustomFactor:
     """The drift model from offset variable a (epoch t_j) to b (epoch t_j + dt_s)."""
-    sigmas = np.array([OFFSET_CONTINUITY_STD_RAD, max(rate_walk * math.sqrt(max(dt_s, 0.0)), 1e-12)])
-    model = gtsam.noiseModel.Diagonal.Sigmas(sigmas)
+    return drift_between(a_key, b_key, dt_s,
+                         np.array([OFFSET_CONTINUITY_STD_RAD, max(rate_walk * math.sqrt(max(dt_s, 0.0)), 1e-12)]))
+
+
+def drift_between(a_key: int, b_key: int, dt_s: float, sigmas: np.ndarray) -> gtsam.CustomFactor:
+    """[value, rate] variables dt_s apart: value_b = value_a + rate_a dt_s, rate_b = rate_a, 1-sigma `sigmas`
+    (the AHRS offset chain here, the OWTT clock chain in range_clock.py)."""
     H_a, H_b = np.array([[-1.0, -dt_s], [0.0, -1.0]]), np.eye(2)
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
@@ -91,4 +96,4 @@ def offset_between(a_key: int, b_key: int, dt_s: float, rate_walk: float) -> gts
             H[1] = H_b
         return np.array([b[0] - a[0] - a[1] * dt_s, b[1] - a[1]])
 
-    return gtsam.CustomFactor(model, [a_key, b_key], error)
+    return gtsam.CustomFactor(gtsam.noiseModel.Diagonal.Sigmas(sigmas), [a_key, b_key], error)
