@@ -129,6 +129,27 @@ def test_a_lateral_offset_keeps_the_usv_beside_the_uuv_track():
         FollowerConfig(lateral_offset_m=140.0)
 
 
+def test_a_weave_takes_the_usv_across_the_uuv_track_and_back():
+    """lateral_weave_period_s: between 60 m to starboard and 60 m to port of a UUV cruising east, every 300 s."""
+    run = Run(seed=6, autopilot=False, lateral_offset_m=60.0, lateral_weave_period_s=300.0)
+
+    def uuv(t):
+        return (150.0, 100.0 + 0.8 * t, 100.0)
+
+    run.run(700, uuv_position=uuv)
+    run.close()
+    settled = [(t, 150.0 - p[0], 100.0 + 0.8 * t - p[1]) for t, *_, p in run.log if t > 150]
+    cross = np.array([c for _, c, _ in settled])  # starboard of east is south
+    wanted = np.array([60.0 * math.sin(2 * math.pi * t / 300.0) for t, _, _ in settled])
+    assert cross.max() > 50.0 and cross.min() < -50.0  # both sides of the track
+    assert np.corrcoef(cross, wanted)[0, 1] > 0.9  # in step with the weave (the pursuit lags it a little)
+    assert all(0.0 < behind < run.core.cfg.standoff_m + 5.0 for *_, behind in settled)  # keeps up along-track
+    with pytest.raises(ValueError, match="lateral_weave_period_s 100 s"):  # 3.8 m/s across: cannot keep up
+        FollowerConfig(lateral_offset_m=60.0, lateral_weave_period_s=100.0)
+    with pytest.raises(ValueError, match="set lateral_offset_m"):
+        FollowerConfig(lateral_weave_period_s=300.0)
+
+
 def test_follower_holds_position_when_fixes_stop():
     run = Run(seed=7).run(60)
     in_range = run.core.time_in_range_s

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -22,6 +23,10 @@ class FollowerConfig(StrictModel):
     lateral_offset_m: float = Field(
         0.0, description="follow a point this far to the side of the UUV's course (starboard positive), m; 0 = trail "
         "it. A range-only (OWTT) UUV needs the USV off its track: from behind and above, ranges barely see cross-track",
+    )
+    lateral_weave_period_s: float = Field(
+        0.0, ge=0, description="0 = hold the lateral offset; > 0 = weave across the UUV's track between "
+        "+-lateral_offset_m with this period (a sine), so the ranges see the UUV from both sides, s",
     )
     max_range_m: float = Field(300.0, gt=0, description="USBL maximum slant range, m")
     max_speed_mps: float = Field(2.0, gt=0, description="fastest the USV is asked to go, m/s")
@@ -72,4 +77,14 @@ class FollowerConfig(StrictModel):
             raise ValueError("standoff_m must be well inside the USBL range (< max_range_m / 2)")
         if abs(self.lateral_offset_m) + self.standoff_m >= 0.5 * self.max_range_m:
             raise ValueError("|lateral_offset_m| + standoff_m must be well inside the USBL range (< max_range_m / 2)")
+        if self.lateral_weave_period_s > 0:
+            if self.lateral_offset_m == 0:
+                raise ValueError("lateral_weave_period_s weaves between +-lateral_offset_m: set lateral_offset_m")
+            crossing = 2 * math.pi * abs(self.lateral_offset_m) / self.lateral_weave_period_s
+            if crossing > 0.75 * self.max_speed_mps:
+                raise ValueError(
+                    f"lateral_weave_period_s {self.lateral_weave_period_s:g} s: crossing the track at up to "
+                    f"{crossing:.2f} m/s leaves too little of max_speed_mps {self.max_speed_mps:g} to keep up "
+                    f"with the UUV (at most 3/4 of it: period >= {2 * math.pi * abs(self.lateral_offset_m) / (0.75 * self.max_speed_mps):.0f} s)"
+                )
         return self

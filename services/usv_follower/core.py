@@ -133,12 +133,12 @@ class FollowerCore:
         else:
             self._enter("wait" if self.track.last is None else "hold")
         if self.state == "follow":
-            velocity = self.track.velocity()
-            self.target_ne = self._beside(self.track.predict(t_s, cfg.max_prediction_s), velocity)
+            self.target_ne, velocity = self._beside(self.track.predict(t_s, cfg.max_prediction_s),
+                                                    self.track.velocity(), t_s)  # fmt: skip
             course, speed = self._pursue(self.target_ne, velocity)
         elif self.state == "seek":
-            velocity = self.reported.velocity()
-            self.target_ne = self._beside(self.reported.predict(t_s, cfg.status_timeout_s), velocity)
+            self.target_ne, velocity = self._beside(self.reported.predict(t_s, cfg.status_timeout_s),
+                                                    self.reported.velocity(), t_s)  # fmt: skip
             course, speed = self._pursue(self.target_ne, velocity)
         else:
             self.target_ne = None
@@ -169,14 +169,20 @@ class FollowerCore:
             return False
         return last is None or r.t_s > last.t_s
 
-    def _beside(self, uuv: tuple[float, float], velocity: tuple[float, float]) -> tuple[float, float]:
-        """The point lateral_offset_m to starboard of the UUV's course (the UUV itself when slower than 0.1 m/s)."""
-        off = self.cfg.lateral_offset_m
+    def _beside(self, uuv: tuple[float, float], velocity: tuple[float, float], t_s: float):
+        """The point to follow and its velocity: the UUV itself (when slower than 0.1 m/s too), or lateral_offset_m
+        to starboard of its course, weaving between the sides with lateral_weave_period_s."""
+        cfg = self.cfg
         vn, ve = velocity
         speed = math.hypot(vn, ve)
-        if off == 0.0 or speed < 0.1:
-            return uuv
-        return uuv[0] - off * ve / speed, uuv[1] + off * vn / speed  # starboard of (vn, ve) is (-ve, vn)
+        if cfg.lateral_offset_m == 0.0 or speed < 0.1:
+            return uuv, velocity
+        off, off_rate = cfg.lateral_offset_m, 0.0
+        if cfg.lateral_weave_period_s > 0:
+            w = 2 * math.pi / cfg.lateral_weave_period_s
+            off, off_rate = off * math.sin(w * t_s), off * w * math.cos(w * t_s)
+        sn, se = -ve / speed, vn / speed  # starboard of (vn, ve)
+        return (uuv[0] + off * sn, uuv[1] + off * se), (vn + off_rate * sn, ve + off_rate * se)
 
     def _pursue(self, target: tuple[float, float], velocity: tuple[float, float]):
         """Course and speed towards a target moving at velocity (map, m and m/s): LOS at the standoff."""
