@@ -104,3 +104,11 @@ def test_ready_definitions_match_the_link_service_config(tmp_path, name):
     losses = {r.params["loss_pct"] for r in result.runs}
     assert min(latencies) == 0 and max(latencies) == 5
     assert min(losses) == 0 and max(losses) == 50
+
+
+@pytest.mark.parametrize("path", sorted((DEPLOY_DIR / "sweeps").glob("*.toml")), ids=lambda p: p.stem)
+def test_every_ready_definition_writes_valid_scenarios(tmp_path, path):
+    spec = load_definition(path)
+    result = run_sweep(spec, tmp_path / path.stem, dry_run=True)  # raises on any run's invalid config
+    assert len(result.runs) >= 2 and len({r.run_id for r in result.runs}) == len(result.runs)
+    assert len({tuple(sorted(r.params.items())) for r in result.runs}) == len(result.runs) // len(spec.seeds)

@@ -52,6 +52,7 @@ METRICS = {
     "pose_rmse_m": "RMSE of the online pose stream, each pose as published (m)",
     "pose_final_error_m": "error of the last online pose (m)",
     "usbl_latency_mean_s": "mean delivery latency of the USBL fixes received (s)",
+    "owtt_bias_rmse_m": "RMS error of the OWTT range bias estimated against the link's clocks (m)",
 }
 COUNTS = ("keyframes", "loop_closures_accepted", "usbl_fixes_received", "usbl_fixes_used", "usbl_fixes_gated",
           "graph_owtt_ranges")
