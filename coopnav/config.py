@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
 from coopnav import DEPLOY_DIR
 
@@ -39,9 +39,16 @@ class ScenarioMeta(StrictModel):
     sensor_profile: Literal["low-cost", "high-cost"] = "high-cost"
     link_profile: str = "ideal"
     end_on_mission_complete: bool = True
-    geodetic_origin: tuple[float, float] = (37.5, 129.5)  # lat, lon (deg): the East Sea, as in the paper
+    # lat, lon (deg) of the map origin. Unset: where the survey grid's CRS puts it when the simulator runs on
+    # a grid with one (Scenario._geodetic_origin_from_the_grid), else the East Sea, as in the paper.
+    geodetic_origin: tuple[float, float] = (37.5, 129.5)
     # The survey mission the launch uploads over MAVLink (validated by coopnav.mission).
     mission: dict[str, Any] = Field(default_factory=dict)
+    _origin_from: str = PrivateAttr("default")  # "scenario" (set there), "default", or the grid it came from
+
+    @property
+    def geodetic_origin_from(self) -> str:
+        return self._origin_from
 
 
 class NodeLaunch(StrictModel):
@@ -82,6 +89,34 @@ class Scenario(StrictModel):
 
     def node(self, node_id: str) -> NodeLaunch:
         return self.nodes.get(node_id, NodeLaunch())
+
+    @model_validator(mode="after")
+    def _geodetic_origin_from_the_grid(self):
+        """An unset geodetic origin is the survey grid's, here, so that every process that loads the scenario
+        (and the scenario file `coopnav up` writes for them and records) has the same one."""
+        meta = self.scenario
+        if "geodetic_origin" in meta.model_fields_set:
+            meta._origin_from = "scenario"
+        elif any(_runs_on_a_grid(n) for n in self.nodes.values()):  # else pyproj is not even imported
+            from services.sim.grid_origin import scenario_grid_origin  # the simulator's terrain settles it
+
+            found = scenario_grid_origin(self.nodes)
+            if found is not None:
+                meta.geodetic_origin, meta._origin_from = found.lat_lon, found.what
+        return self
+
+    def as_written(self) -> dict[str, Any]:
+        """The scenario for overrides to change: a derived geodetic origin is left out, to be derived again
+        from the terrain the overrides leave."""
+        exclude: dict[str, Any] = {"path": True}
+        if self.scenario.geodetic_origin_from != "scenario":
+            exclude["scenario"] = {"geodetic_origin"}
+        return self.model_dump(mode="json", exclude=exclude)
+
+
+def _runs_on_a_grid(launch: NodeLaunch) -> bool:
+    terrain = launch.config.get("terrain")
+    return isinstance(terrain, dict) and terrain.get("source") == "grid"
 
 
 def with_overrides(path: str) -> str:

@@ -476,7 +476,7 @@ def apply_run_overrides(
     scenario: Scenario, duration: float | None = None, speed: str | None = None, sets: list[str] = ()
 ) -> Scenario:
     """--duration/--speed, and --set scenario.KEY=V or --set NODE.KEY=V (node config)."""
-    raw = scenario.model_dump(mode="json", exclude={"path"})
+    raw = scenario.as_written()
     if duration is not None:
         raw["scenario"]["duration_s"] = duration
     if speed is not None:

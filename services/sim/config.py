@@ -53,16 +53,22 @@ class TerrainConfig(StrictModel):
         return 0.0 if self.source == "grid" else 1.5
 
     @model_validator(mode="after")
-    def _source_file_usable(self):
+    def _source_file_usable(self, info: ValidationInfo):
         if self.source == "gebco" and not Path(self.gebco_path).is_file():
             raise ValueError(f"GEBCO file {self.gebco_path!r} not found")
         if self.source == "grid":
+            from services.sim.grid_origin import check_geodetic_origin
             from services.sim.terrain import TerrainError, grid_depth  # reads the file: here so a bad grid
             # stops `coopnav up` before anything starts
+
             if not self.grid_path:
                 raise ValueError("source = 'grid' needs grid_path")
+            meta = (info.context or {}).get("scenario")  # the scenario's [scenario], in build_config
             try:
                 grid_depth(self, int(round(self.size_m / self.cell_m)) + 1)
+                if meta is not None:  # the GNSS fixes' origin must be where the grid's CRS puts the map
+                    check_geodetic_origin(self, tuple(meta.geodetic_origin),
+                                          getattr(meta, "geodetic_origin_from", "scenario"))  # fmt: skip
             except TerrainError as e:
                 raise ValueError(str(e)) from None
         return self

@@ -6,8 +6,8 @@ did with GEBCO (its ~500 m cells are too coarse for terrain matching), an all-oc
 is scaled down so that each source cell spans a few tens of metres, its relief is mapped
 to a survey depth range, and band-limited fractal detail (metres) is added so that
 multibeam submaps have texture to register. A GEBCO NetCDF subset can replace the source.
-Or your own survey grid at its true scale (source "grid": GeoTIFF, ESRI ASCII or NetCDF/GMT in
-metres, `bathymetry.py`): the terrain square is resampled from it, with no fractal detail
+Or your own survey grid at its true scale (source "grid": GeoTIFF, ESRI ASCII, NetCDF/GMT or BAG
+in metres, `bathymetry.py`): the terrain square is resampled from it, with no fractal detail
 unless asked for.
 
 Grid convention: `depth[i, j]` is the seafloor depth (positive down, m) at map
@@ -211,13 +211,20 @@ def grid_depth(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
     return depth, source
 
 
+def map_origin_in_grid(cfg: TerrainConfig, x0: float, y0: float) -> tuple[float, float]:
+    """Grid (easting, northing) of the map origin: terrain.grid_origin_m, else where it falls when the terrain
+    square's south-west corner is put on the grid's south-west sample (x0, y0)."""
+    if cfg.grid_origin_m is not None:
+        return float(cfg.grid_origin_m[0]), float(cfg.grid_origin_m[1])
+    return x0 - cfg.origin_east_m, y0 - cfg.origin_north_m
+
+
 def _sample_grid(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
     grid = read_grid(cfg.grid_path)
     what = f"{grid.kind} {cfg.grid_path}"
-    x_sw, y_sw = cfg.grid_origin_m if cfg.grid_origin_m is not None else (
-        grid.x0 - cfg.origin_east_m, grid.y0 - cfg.origin_north_m)  # the square starts at the grid's SW sample
-    xs = x_sw + cfg.origin_east_m + cfg.cell_m * np.arange(n)
-    ys = y_sw + cfg.origin_north_m + cfg.cell_m * np.arange(n)
+    x_origin, y_origin = map_origin_in_grid(cfg, grid.x0, grid.y0)
+    xs = x_origin + cfg.origin_east_m + cfg.cell_m * np.arange(n)
+    ys = y_origin + cfg.origin_north_m + cfg.cell_m * np.arange(n)
     (x_lo, x_hi), (y_lo, y_hi) = grid.x_extent, grid.y_extent
     tol = 1e-6 * max(grid.dx, grid.dy)
     if xs[0] < x_lo - tol or xs[-1] > x_hi + tol or ys[0] < y_lo - tol or ys[-1] > y_hi + tol:

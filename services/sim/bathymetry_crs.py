@@ -1,0 +1,87 @@
+"""The coordinate reference system (CRS) of a survey grid, with pyproj.
+
+A grid's CRS is kept as WKT text (`Grid.crs_wkt`): plain, hashable data that every format can carry.
+Only a projected CRS in metres is usable: the simulator takes the grid's metres as map metres.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import pyproj
+from pyproj.exceptions import CRSError
+
+from services.sim.bathymetry import TerrainError
+
+WGS84 = 4326  # EPSG code of GNSS latitude/longitude
+
+
+def projected_crs_wkt(crs_input: int | str | dict, what: str) -> str:
+    """WKT of a projected CRS in metres, from an EPSG code, WKT / PROJ text or CF grid-mapping attributes.
+
+    `what` names the file (and where in it the CRS was found) for the one-line TerrainError."""
+    try:
+        if isinstance(crs_input, dict):
+            crs = pyproj.CRS.from_cf(crs_input)
+        else:
+            crs = pyproj.CRS.from_user_input(crs_input)
+    except CRSError as e:
+        text = " ".join(str(e).split())  # PROJ's messages can span lines
+        raise TerrainError(f"{what}: not a CRS pyproj can read ({text})") from None
+    horizontal = crs.sub_crs_list[0] if crs.is_compound else crs  # a compound CRS adds a vertical datum
+    if horizontal.is_geographic:
+        raise TerrainError(f"{what}: is in latitude/longitude ({horizontal.name}); reproject it to a metric "
+                           "CRS (e.g. gdalwarp -t_srs EPSG:326NN for UTM zone NN)")  # fmt: skip
+    if not horizontal.is_projected:
+        raise TerrainError(f"{what}: CRS {horizontal.name!r} is not a projected (map) CRS")
+    units = {(a.unit_name, a.unit_conversion_factor) for a in horizontal.axis_info[:2]}
+    if any(abs(factor - 1.0) > 1e-12 for _, factor in units):
+        names = ", ".join(sorted(name for name, _ in units))
+        raise TerrainError(f"{what}: CRS {horizontal.name!r} is in {names}; the simulator needs a grid in "
+                           "metres")  # fmt: skip
+    return horizontal.to_wkt()
+
+
+def is_vertical_crs(crs_input: int | str) -> bool:
+    """A vertical datum (a BAG's second reference system, say): not the grid's horizontal CRS."""
+    try:
+        return pyproj.CRS.from_user_input(crs_input).is_vertical
+    except CRSError:
+        return False
+
+
+@lru_cache(maxsize=16)
+def _crs(wkt: str) -> pyproj.CRS:
+    return pyproj.CRS.from_wkt(wkt)
+
+
+@lru_cache(maxsize=16)
+def _transformer(wkt: str, inverse: bool) -> pyproj.Transformer:
+    # always_xy: (easting, northing) and (longitude, latitude), whatever the CRS's axis order
+    grid, geo = _crs(wkt), pyproj.CRS.from_epsg(WGS84)
+    source, target = (geo, grid) if inverse else (grid, geo)
+    return pyproj.Transformer.from_crs(source, target, always_xy=True)
+
+
+def crs_label(wkt: str) -> str:
+    """'WGS 84 / UTM zone 52N (EPSG:32652)', or the bare name when no EPSG code matches."""
+    crs = _crs(wkt)
+    code = crs.to_epsg()
+    return f"{crs.name} (EPSG:{code})" if code else crs.name
+
+
+def to_lat_lon(wkt: str, easting: float, northing: float) -> tuple[float, float]:
+    lon, lat = _transformer(wkt, False).transform(easting, northing, errcheck=True)
+    return float(lat), float(lon)
+
+
+def from_lat_lon(wkt: str, lat: float, lon: float) -> tuple[float, float]:
+    """(easting, northing) in the CRS of a WGS84 position."""
+    easting, northing = _transformer(wkt, True).transform(lon, lat, errcheck=True)
+    return float(easting), float(northing)
+
+
+def distance_m(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Geodesic distance (m, WGS84) between two (lat, lon) positions."""
+    _, _, d = pyproj.Geod(ellps="WGS84").inv(a[1], a[0], b[1], b[0])
+    return float(d)
