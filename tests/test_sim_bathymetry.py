@@ -1,4 +1,4 @@
-"""Your own bathymetry at true scale (terrain source "grid"): GeoTIFF, ESRI ASCII and NetCDF/GMT readers,
+"""Your own bathymetry at true scale (terrain source "grid"): GeoTIFF, ESRI ASCII, NetCDF/GMT and BAG readers,
 placement on the map, export round trips, and one-line errors for every bad grid."""
 
 import subprocess
@@ -15,6 +15,7 @@ from services.sim.bathymetry_write import write_grid
 from services.sim.config import SimConfig, TerrainConfig
 from services.sim.terrain import build_terrain
 from services.sim.world import World
+from tests.support.bag_file import write_bag
 
 X0, Y0 = 500_000.0, 4_200_000.0  # a UTM-like corner, m
 CELL = 1.0  # survey grid cell, m
@@ -63,6 +64,15 @@ def write_netcdf_descending(path):
         ds.createVariable("z", "f4", ("y", "x"))[:] = plane_elevation(x[None, :], y[::-1, None])
 
 
+def write_bag_plane(path, nodata_at=None, **kw):
+    """BAG nodes are sample points: the south-west corner point is the first sample (X0, Y0)."""
+    x, y = sample_axes()
+    z = plane_elevation(x[None, :], y[:, None])
+    if nodata_at is not None:
+        z[nodata_at] = np.nan  # written as the spec's 1e6
+    return write_bag(path, z, (X0, Y0), CELL, **kw)
+
+
 def grid_kw(path, **kw):
     base = dict(source="grid", grid_path=str(path), size_m=200.0, cell_m=2.0, origin_north_m=-50.0,
                 origin_east_m=-40.0, grid_origin_m=(X0 + 60.0, Y0 + 60.0))  # fmt: skip
@@ -81,13 +91,15 @@ def expected_depth(cfg):
     return -plane_elevation(gx + east[None, :], gy + north[:, None])
 
 
-@pytest.mark.parametrize("fmt", ["asc-corner", "asc-centre", "tif-area", "nc-descending"])
+@pytest.mark.parametrize("fmt", ["asc-corner", "asc-centre", "tif-area", "nc-descending", "bag"])
 def test_a_survey_grid_is_placed_on_the_map_at_true_scale(tmp_path, fmt):
-    path = tmp_path / {"asc": "g.asc", "tif": "g.tif", "nc-": "g.nc"}[fmt[:3]]
+    path = tmp_path / {"asc": "g.asc", "tif": "g.tif", "nc-": "g.nc", "bag": "g.bag"}[fmt[:3]]
     if fmt.startswith("asc"):
         write_ascii(path, corner=fmt == "asc-corner", nodata_at=(0, 0))  # no-data outside the square is fine
     elif fmt.startswith("tif"):
         write_geotiff_area(path)
+    elif fmt == "bag":
+        write_bag_plane(path, nodata_at=(0, 0))
     else:
         write_netcdf_descending(path)
     cfg = grid_cfg(path)
@@ -154,6 +166,14 @@ def _asc_text(path, text):
     return path
 
 
+def _hdf5_without_bag_root(path):
+    import h5py
+
+    with h5py.File(path, "w") as f:
+        f.create_dataset("elevation", data=np.zeros((3, 3), dtype=np.float32))
+    return path
+
+
 @pytest.mark.parametrize(
     "make, message",
     [
@@ -163,6 +183,9 @@ def _asc_text(path, text):
         (lambda p: _asc_text(p / "n.asc", "ncols 3\nnrows 2\nxllcorner 0\nyllcorner 0\ncellsize 1\n-1 -2 -3\n"),
          "3 values for ncols 3 x nrows 2"),
         (lambda p: _asc_text(p / "t.tif", "not a tiff at all\n" * 20), "not a readable TIFF"),
+        (lambda p: _asc_text(p / "t.bag", "not HDF5 at all\n" * 20), "not a readable BAG"),
+        (lambda p: _hdf5_without_bag_root(p / "h.bag"), "not a BAG (no BAG_root/elevation)"),
+        (lambda p: write_bag_plane(p / "c.bag", ne=(X0 + 400.0, Y0 + 250.0)), "cornerPoints span 400 x 250 m"),
     ],
 )  # fmt: skip
 def test_unreadable_grids_give_one_line_naming_the_file(tmp_path, make, message):
@@ -174,6 +197,13 @@ def test_unreadable_grids_give_one_line_naming_the_file(tmp_path, make, message)
 
 def test_grids_that_do_not_fit_the_terrain_square_are_refused(tmp_path):
     asc, tif, nc = tmp_path / "g.asc", tmp_path / "geo.tif", tmp_path / "ll.nc"
+    bag, bag_ll = write_bag_plane(tmp_path / "g.bag", nodata_at=(100, 150)), tmp_path / "ll.bag"
+    write_bag_plane(bag_ll, reference_systems=[("4326", "EPSG")])  # metres, it says, but a lat/lon CRS
+    asc_ll = tmp_path / "ll.asc"
+    write_ascii(asc_ll)
+    asc_ll.with_suffix(".prj").write_text('GEOGCS["GCS_WGS_1984",DATUM["D_WGS_1984",SPHEROID["WGS_1984",'
+                                          '6378137.0,298.257223563]],PRIMEM["Greenwich",0.0],'
+                                          'UNIT["Degree",0.0174532925199433]]')  # fmt: skip
     write_ascii(asc, nodata_at=(100, 150))  # a hole inside the square
     write_geotiff_area(tif, model_type=2)  # latitude / longitude
     with netCDF4.Dataset(nc, "w") as ds:
@@ -187,6 +217,9 @@ def test_grids_that_do_not_fit_the_terrain_square_are_refused(tmp_path):
         (dict(grid_path=str(asc)), "touch no-data cells"),
         (dict(grid_path=str(tif)), "latitude/longitude"),
         (dict(grid_path=str(nc)), "latitude/longitude"),
+        (dict(grid_path=str(bag)), "touch no-data cells"),
+        (dict(grid_path=str(bag_ll)), "latitude/longitude"),
+        (dict(grid_path=str(asc_ll)), "latitude/longitude"),
     ]
     for kw, message in cases:
         with pytest.raises(TerrainError) as e:  # what the simulator itself would meet

@@ -30,8 +30,8 @@ def projected_crs_wkt(crs_input: int | str | dict, what: str) -> str:
         raise TerrainError(f"{what}: not a CRS pyproj can read ({text})") from None
     horizontal = crs.sub_crs_list[0] if crs.is_compound else crs  # a compound CRS adds a vertical datum
     if horizontal.is_geographic:
-        raise TerrainError(f"{what}: is in latitude/longitude ({horizontal.name}); reproject it to a metric "
-                           "CRS (e.g. gdalwarp -t_srs EPSG:326NN for UTM zone NN)")  # fmt: skip
+        raise TerrainError(f"{what}: is in latitude/longitude ({horizontal.name}), not a projected CRS in metres "
+                           "(reproject a file with e.g. gdalwarp -t_srs EPSG:326NN for UTM zone NN)")  # fmt: skip
     if not horizontal.is_projected:
         raise TerrainError(f"{what}: CRS {horizontal.name!r} is not a projected (map) CRS")
     units = {(a.unit_name, a.unit_conversion_factor) for a in horizontal.axis_info[:2]}
@@ -85,3 +85,19 @@ def distance_m(a: tuple[float, float], b: tuple[float, float]) -> float:
     """Geodesic distance (m, WGS84) between two (lat, lon) positions."""
     _, _, d = pyproj.Geod(ellps="WGS84").inv(a[1], a[0], b[1], b[0])
     return float(d)
+
+
+def epsg_code(wkt: str) -> int | None:
+    return _crs(wkt).to_epsg()
+
+
+def esri_wkt(wkt: str) -> str:
+    """The CRS as an ESRI `.prj` file has it (WKT 1, ESRI flavour)."""
+    return _crs(wkt).to_wkt("WKT1_ESRI")
+
+
+def cf_grid_mapping(wkt: str) -> dict:
+    """Attributes of a CF grid-mapping variable: crs_wkt and the projection's parameters, and spatial_ref
+    (WKT 1) for GDAL before 3."""
+    crs = _crs(wkt)
+    return {**crs.to_cf(), "spatial_ref": crs.to_wkt("WKT1_GDAL")}
