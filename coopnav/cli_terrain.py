@@ -65,9 +65,9 @@ def export(
     from services.sim.terrain import build_terrain
 
     try:
+        wkt = projected_crs_wkt(epsg, f"--epsg {epsg}") if epsg is not None else None
         sc = apply_run_overrides(load_scenario(scenario), sets=set_ or [])
         cfg = build_config(service_spec("sim").config, sc, "sim")
-        wkt = projected_crs_wkt(epsg, f"--epsg {epsg}") if epsg is not None else None
         # the map origin's grid coordinates: the scenario's geodetic origin in the CRS, or the map's own 0, 0
         e0, n0 = from_lat_lon(wkt, *sc.scenario.geodetic_origin) if wkt is not None else (0.0, 0.0)
         terrain = build_terrain(cfg.terrain, sc.scenario.seed)
