@@ -16,8 +16,11 @@ def _fail(text: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+GRID_HELP = "GeoTIFF (.tif), ESRI ASCII (.asc), NetCDF/GMT (.nc, .grd) or BAG (.bag), metres"
+
+
 @app.command()
-def info(grid: Annotated[Path, typer.Argument(help="GeoTIFF (.tif), ESRI ASCII (.asc), NetCDF/GMT (.nc, .grd) or BAG (.bag), metres")]) -> None:
+def info(grid: Annotated[Path, typer.Argument(help=GRID_HELP)]) -> None:
     """What the simulator reads from a bathymetry grid: size, cells, extent, CRS, value range, no-data."""
     from services.sim.bathymetry import TerrainError, read_grid
     from services.sim.bathymetry_crs import crs_label, to_lat_lon
@@ -34,14 +37,17 @@ def info(grid: Annotated[Path, typer.Argument(help="GeoTIFF (.tif), ESRI ASCII (
     typer.echo(f"  samples: easting {x_lo:.2f}..{x_hi:.2f}, northing {y_lo:.2f}..{y_hi:.2f} "
                f"({x_hi - x_lo:.1f} x {y_hi - y_lo:.1f} m)")  # fmt: skip
     if sw is not None:
-        typer.echo(f"  CRS {crs_label(g.crs_wkt)}: the south-west sample is at latitude {sw[0]:.7f}, longitude "
-                   f"{sw[1]:.7f}; a run on it takes scenario.geodetic_origin from the CRS")  # fmt: skip
+        typer.echo(f"  CRS {crs_label(g.crs_wkt)}: the south-west sample is at latitude {sw[0]:.7f}, "
+                   f"longitude {sw[1]:.7f}; a run takes scenario.geodetic_origin from it")  # fmt: skip
     else:
-        typer.echo("  no CRS in the file: set scenario.geodetic_origin to the map origin's latitude/longitude")
+        typer.echo("  no CRS in the file: set scenario.geodetic_origin to the map origin's lat/lon")
     typer.echo(f"  values {finite.min():.2f}..{finite.max():.2f} as stored, {g.values.size - finite.size} no-data cells")
     sign = "elevation (negative below the surface)" if finite.max() <= 0 else (
         "depth (positive down)" if finite.min() >= 0 else "mixed signs: elevation with land, or depth with errors")
     typer.echo(f"  looks like {sign}; use it with --set sim.terrain.source=grid --set sim.terrain.grid_path={grid}")
+
+
+EPSG_HELP = "write it in this projected CRS (e.g. 32652: UTM zone 52N), the map origin at its geodetic origin"
 
 
 @app.command()
@@ -49,11 +55,10 @@ def export(
     out: Annotated[Path, typer.Argument(help="output grid: .tif, .asc, .nc or .grd (by extension)")],
     scenario: Annotated[str, typer.Option(help="scenario name in deploy/scenarios or a TOML file")] = "paper-high",
     set_: Annotated[list[str] | None, typer.Option("--set", help="sim.KEY=VALUE, e.g. sim.terrain.crop=[0,0,24,24]")] = None,
-    epsg: Annotated[int | None, typer.Option(help="write it in this projected CRS (e.g. 32652, UTM zone 52N), "
-                                             "the map origin at scenario.geodetic_origin")] = None,  # fmt: skip
+    epsg: Annotated[int | None, typer.Option(help=EPSG_HELP)] = None,
 ) -> None:
-    """Write the scenario's seafloor, exactly as the simulator builds it, as a grid (elevation): in map metres,
-    or with --epsg in that CRS, placed so that a run on the file derives the same geodetic origin."""
+    """Write the scenario's seafloor, exactly as the simulator builds it, as a grid (elevation): in map
+    metres, or with --epsg in that CRS, placed so that a run on the file derives the same geodetic origin."""
     from pyproj.exceptions import ProjError
 
     from coopnav.config import ConfigError, build_config, load_scenario
@@ -77,10 +82,13 @@ def export(
     except (ConfigError, TerrainError) as e:
         _fail(str(e))
     except ProjError as e:
-        _fail(f"--epsg {epsg}: scenario.geodetic_origin {sc.scenario.geodetic_origin} has no position in it ({e})")
+        _fail(f"--epsg {epsg}: scenario.geodetic_origin {sc.scenario.geodetic_origin} is not in it ({e})")
     rows, cols = terrain.depth.shape
-    frame = (f"in {crs_label(wkt)}, the map origin (scenario.geodetic_origin {sc.scenario.geodetic_origin}) at "
-             f"easting {e0:.3f}, northing {n0:.3f}" if wkt is not None else
-             f"easting = map east {terrain.origin_east_m:g}.., northing = map north {terrain.origin_north_m:g}..")  # fmt: skip
-    typer.echo(f"{path}: {cols} x {rows} cells of {terrain.cell_m:g} m, elevation (m, negative down), {frame}; "
-               f"{terrain.source}")  # fmt: skip
+    if wkt is not None:
+        frame = (f"in {crs_label(wkt)}, the map origin (scenario.geodetic_origin "
+                 f"{sc.scenario.geodetic_origin}) at easting {e0:.3f}, northing {n0:.3f}")  # fmt: skip
+    else:
+        frame = (f"easting = map east {terrain.origin_east_m:g}.., "
+                 f"northing = map north {terrain.origin_north_m:g}..")  # fmt: skip
+    typer.echo(f"{path}: {cols} x {rows} cells of {terrain.cell_m:g} m, elevation (m, negative down), "
+               f"{frame}; {terrain.source}")  # fmt: skip

@@ -185,7 +185,8 @@ def _hdf5_without_bag_root(path):
         (lambda p: _asc_text(p / "t.tif", "not a tiff at all\n" * 20), "not a readable TIFF"),
         (lambda p: _asc_text(p / "t.bag", "not HDF5 at all\n" * 20), "not a readable BAG"),
         (lambda p: _hdf5_without_bag_root(p / "h.bag"), "not a BAG (no BAG_root/elevation)"),
-        (lambda p: write_bag_plane(p / "c.bag", ne=(X0 + 400.0, Y0 + 250.0)), "cornerPoints span 400 x 250 m"),
+        (lambda p: write_bag_plane(p / "c.bag", ne=(X0 + 400.0, Y0 + 250.0)),
+         "cornerPoints span 400 x 250 m"),
     ],
 )  # fmt: skip
 def test_unreadable_grids_give_one_line_naming_the_file(tmp_path, make, message):

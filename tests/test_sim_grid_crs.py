@@ -1,6 +1,6 @@
-"""A survey grid's CRS gives the map origin's latitude/longitude (scenario.geodetic_origin): GeoTIFF's EPSG GeoKey,
-an ESRI ASCII grid's .prj, NetCDF's CF grid mapping, BAG's metadata. An explicit origin that disagrees is
-refused in one line, a grid without a CRS changes nothing, and the derived origin is in the effective
+"""A survey grid's CRS gives the map origin's latitude/longitude (scenario.geodetic_origin): GeoTIFF's EPSG
+GeoKey, an ESRI ASCII grid's .prj, NetCDF's CF grid mapping, BAG's metadata. An explicit origin that disagrees
+is refused in one line, a grid without a CRS changes nothing, and the derived origin is in the effective
 scenario that `coopnav up` writes for every process (and records)."""
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ import tifffile
 
 from coopnav import mission
 from coopnav.config import ConfigError, build_config, load_scenario
-from coopnav.geometry import geodetic_to_ned
+from coopnav.geometry import geodetic_to_ned, ned_to_geodetic
 from coopnav.launch import service_spec
+from coopnav.recording import iter_records, read_metadata
 from coopnav.supervisor import Supervisor, apply_run_overrides
 from services.sim.bathymetry import TerrainError, read_grid, read_grid_georef
 from services.sim.bathymetry_crs import distance_m
@@ -34,7 +35,8 @@ def utm_northing_on_the_central_meridian(lat_deg: float) -> float:
     a, f, k0 = 6378137.0, 1 / 298.257223563, 0.9996
     n, phi = f / (2 - f), math.radians(lat_deg)
     arc = a / (1 + n) * (1 + n**2 / 4 + n**4 / 64) * (
-        phi - (1.5 * n - 9 / 16 * n**3) * math.sin(2 * phi) + (15 / 16 * n**2 - 15 / 32 * n**4) * math.sin(4 * phi)
+        phi - (1.5 * n - 9 / 16 * n**3) * math.sin(2 * phi)
+        + (15 / 16 * n**2 - 15 / 32 * n**4) * math.sin(4 * phi)
         - 35 / 48 * n**3 * math.sin(6 * phi) + 315 / 512 * n**4 * math.sin(8 * phi))  # fmt: skip
     return k0 * arc
 
@@ -46,7 +48,8 @@ CELL, SIZE = 1.0, 201  # grid samples; the terrain square is 100 m
 SW = (E_CM - 50.0, N_37_5 - 50.0)  # the default placement puts the square's SW corner (map -50, -50) here
 UTM52N_ESRI_PRJ = (  # as ArcGIS writes a .prj
     'PROJCS["WGS_1984_UTM_Zone_52N",GEOGCS["GCS_WGS_1984",DATUM["D_WGS_1984",SPHEROID["WGS_1984",6378137.0,'
-    '298.257223563]],PRIMEM["Greenwich",0.0],UNIT["Degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],'
+    '298.257223563]],PRIMEM["Greenwich",0.0],UNIT["Degree",0.0174532925199433]],'
+    'PROJECTION["Transverse_Mercator"],'
     'PARAMETER["False_Easting",500000.0],PARAMETER["False_Northing",0.0],PARAMETER["Central_Meridian",129.0],'
     'PARAMETER["Scale_Factor",0.9996],PARAMETER["Latitude_Of_Origin",0.0],UNIT["Meter",1.0]]'
 )
@@ -59,7 +62,8 @@ def seafloor():
 
 def write_geotiff(path, pcs=32652, extra_keys=(), ascii_params=""):
     """PixelIsPoint, the tie on the north-west sample; ProjectedCSTypeGeoKey = pcs (None: no CRS key)."""
-    keys = [(1024, 0, 1, 1), (1025, 0, 1, 2)] + ([(3072, 0, 1, pcs)] if pcs is not None else []) + list(extra_keys)
+    keys = [(1024, 0, 1, 1), (1025, 0, 1, 2)] + ([(3072, 0, 1, pcs)] if pcs is not None else [])
+    keys += list(extra_keys)
     directory = (1, 1, 0, len(keys), *(v for k in keys for v in k))
     north = SW[1] + (SIZE - 1) * CELL
     tags = [(33550, "d", 3, (CELL, CELL, 0.0), False), (33922, "d", 6, (0, 0, 0, SW[0], north, 0), False),
@@ -95,8 +99,9 @@ def write_netcdf(path, mapping: dict, mapping_name="crs", z_names_it=True):
 
 
 def grid_cfg(path, **kw):
-    return TerrainConfig(**{**dict(source="grid", grid_path=str(path), size_m=100.0, cell_m=1.0, origin_north_m=-50.0,
-                                   origin_east_m=-50.0), **kw})  # fmt: skip
+    base = dict(source="grid", grid_path=str(path), size_m=100.0, cell_m=1.0, origin_north_m=-50.0,
+                origin_east_m=-50.0)  # fmt: skip
+    return TerrainConfig(**{**base, **kw})
 
 
 def origin_of(path, **kw):
@@ -171,7 +176,8 @@ def test_geotiff_crs_keys_that_are_user_defined_or_in_feet(tmp_path):
     assert read_grid(write_geotiff(tmp_path / "user.tif", pcs=32767)).crs_wkt is None
     # user-defined with GDAL's ESRI PE string in PCSCitationGeoKey (ASCII params offset 0)
     pe = f"ESRI PE String = {UTM52N_ESRI_PRJ}|"
-    esri = write_geotiff(tmp_path / "pe.tif", pcs=32767, extra_keys=[(3073, 34737, len(pe), 0)], ascii_params=pe)
+    citation = [(3073, 34737, len(pe), 0)]
+    esri = write_geotiff(tmp_path / "pe.tif", pcs=32767, extra_keys=citation, ascii_params=pe)
     assert close_to(origin_of(esri), ORIGIN)
     assert read_grid(write_geotiff(tmp_path / "none.tif", pcs=None)).crs_wkt is None
     with pytest.raises(TerrainError) as e:  # NAD83 / California zone 3 (ftUS): not metres
@@ -184,7 +190,8 @@ def scenario_on(path, *sets: str):
     """paper-high on the grid at `path` (a 100 m square), with --set-style overrides."""
     return apply_run_overrides(load_scenario("paper-high"), sets=[
         'sim.terrain.source="grid"', f'sim.terrain.grid_path="{path}"', "sim.terrain.size_m=100",
-        "sim.terrain.cell_m=1", "sim.terrain.origin_north_m=-50", "sim.terrain.origin_east_m=-50", *sets])  # fmt: skip
+        "sim.terrain.cell_m=1", "sim.terrain.origin_north_m=-50", "sim.terrain.origin_east_m=-50",
+        *sets])  # fmt: skip
 
 
 def sim_config(sc):
@@ -219,16 +226,18 @@ def test_an_explicit_geodetic_origin_that_disagrees_with_the_grid_is_refused_in_
     near = (ORIGIN[0] + 0.0005, ORIGIN[1])  # 55 m north: rounding, accepted
     sim_config(scenario_on(path, f"scenario.geodetic_origin=[{near[0]!r}, {near[1]!r}]"))
     with pytest.raises(ConfigError) as e:
-        sim_config(scenario_on(path, "scenario.geodetic_origin=[37.5, 129.5]"))  # the paper's default, 44 km east
+        sim_config(scenario_on(path, "scenario.geodetic_origin=[37.5, 129.5]"))  # the paper's, 44 km east
     text = str(e.value)
     assert "\n" not in text and str(path) in text and "nodes.sim.config.terrain" in text
     assert "(37.500000, 129.500000, set in [scenario])" in text and "(37.500000, 129.000000" in text
     assert f" is {distance_m((37.5, 129.5), ORIGIN):.0f} m from" in text
     proc = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--quiet", "--out", str(tmp_path / "run"), "--port", str(free_port()),
-         "--set", 'sim.terrain.source="grid"', "--set", f'sim.terrain.grid_path="{path}"',
-         "--set", "sim.terrain.size_m=100", "--set", "sim.terrain.cell_m=1", "--set", "sim.terrain.origin_north_m=-50",
-         "--set", "sim.terrain.origin_east_m=-50", "--set", "scenario.geodetic_origin=[37.5, 129.5]"],
+        [sys.executable, "-m", "coopnav.cli", "up", "--quiet", "--out", str(tmp_path / "run"),
+         "--port", str(free_port()), "--set", 'sim.terrain.source="grid"',
+         "--set", f'sim.terrain.grid_path="{path}"',
+         "--set", "sim.terrain.size_m=100", "--set", "sim.terrain.cell_m=1",
+         "--set", "sim.terrain.origin_north_m=-50", "--set", "sim.terrain.origin_east_m=-50",
+         "--set", "scenario.geodetic_origin=[37.5, 129.5]"],
         capture_output=True, text=True, timeout=60, cwd=ROOT,
     )  # fmt: skip
     assert proc.returncode == 2, proc.stderr[-2000:]
@@ -246,7 +255,8 @@ def test_a_grid_without_a_crs_leaves_the_geodetic_origin_as_it_was(tmp_path):
     assert far.scenario.geodetic_origin == (10.0, 20.0)
     sim_config(far)
     default = load_scenario("paper-high")  # no grid: exactly as before
-    assert default.scenario.geodetic_origin == (37.5, 129.5) and default.scenario.geodetic_origin_from == "default"
+    assert default.scenario.geodetic_origin == (37.5, 129.5)
+    assert default.scenario.geodetic_origin_from == "default"
 
 
 @pytest.mark.parametrize("suffix", [".tif", ".asc", ".nc"])
@@ -254,19 +264,44 @@ def test_an_export_in_a_crs_runs_with_the_scenarios_geodetic_origin(tmp_path, su
     out = tmp_path / f"sea{suffix}"
     cli = [sys.executable, "-m", "coopnav.cli", "terrain"]
     size = ["--set", "sim.terrain.size_m=100"]
-    proc = subprocess.run([*cli, "export", str(out), "--epsg", "32652", *size], capture_output=True, text=True,
-                          timeout=60, cwd=ROOT)  # fmt: skip
+    proc = subprocess.run([*cli, "export", str(out), "--epsg", "32652", *size], capture_output=True,
+                          text=True, timeout=60, cwd=ROOT)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "WGS 84 / UTM zone 52N (EPSG:32652)" in proc.stdout
     back = apply_run_overrides(load_scenario("paper-high"), sets=[
         'sim.terrain.source="grid"', f'sim.terrain.grid_path="{out}"', "sim.terrain.size_m=100"])  # fmt: skip
-    assert distance_m(back.scenario.geodetic_origin, (37.5, 129.5)) < 0.01  # the paper's origin, to a centimetre
+    assert distance_m(back.scenario.geodetic_origin, (37.5, 129.5)) < 0.01  # the paper's origin, to 1 cm
     g = read_grid(out)
     info = subprocess.run([*cli, "info", str(out)], capture_output=True, text=True, timeout=60, cwd=ROOT)
     lon, lat = pyproj.Transformer.from_crs(32652, 4326, always_xy=True).transform(g.x0, g.y0)
     assert info.returncode == 0 and "CRS WGS 84 / UTM zone 52N (EPSG:32652)" in info.stdout
     assert f"latitude {lat:.7f}, longitude {lon:.7f}" in info.stdout
-    bad = subprocess.run([*cli, "export", str(tmp_path / "ll.tif"), "--epsg", "4326", *size], capture_output=True,
-                         text=True, timeout=60, cwd=ROOT)  # fmt: skip
+    bad = subprocess.run([*cli, "export", str(tmp_path / "ll.tif"), "--epsg", "4326", *size],
+                         capture_output=True, text=True, timeout=60, cwd=ROOT)  # fmt: skip
     errors = [ln for ln in bad.stderr.splitlines() if ln.startswith("error")]
     assert bad.returncode == 2 and len(errors) == 1 and "--epsg 4326: is in latitude/longitude" in errors[0]
+
+
+@pytest.mark.system
+def test_coopnav_up_records_the_derived_origin_and_the_gnss_fixes_follow_it(tmp_path):
+    grid = write_geotiff(tmp_path / "utm52.tif")
+    scenario = tmp_path / "grid.toml"
+    scenario.write_text(
+        '[scenario]\nname = "grid-crs"\nseed = 3\nduration_s = 2\nspeed = "max"\n'
+        "end_on_mission_complete = false\n\n[nodes.recorder]\n\n[nodes.sim.config.terrain]\n"
+        f'source = "grid"\ngrid_path = "{grid}"\nsize_m = 100.0\ncell_m = 1.0\norigin_north_m = -50.0\n'
+        "origin_east_m = -50.0\n"
+    )
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(scenario),
+                        "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze"],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    recorded = tomllib.loads(read_metadata(str(out / "run.mcap"))["scenario"]["toml"])["scenario"]
+    assert close_to(tuple(recorded["geodetic_origin"]), ORIGIN)
+    fixes = [rec.decode() for rec in iter_records(str(out / "run.mcap"), {"usv/sensors/gnss"})]
+    assert len(fixes) >= 5
+    for fix in fixes:  # the simulator's GNSS: the USV (map -8, -8) about 11 m from the grid's origin
+        position = (fix.latitude_deg, fix.longitude_deg)
+        assert distance_m(position, ned_to_geodetic(fix.position_map.x, fix.position_map.y, ORIGIN)) < 0.01
+        assert distance_m(position, ORIGIN) < 20.0

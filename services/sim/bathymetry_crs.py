@@ -30,8 +30,8 @@ def projected_crs_wkt(crs_input: int | str | dict, what: str) -> str:
         raise TerrainError(f"{what}: not a CRS pyproj can read ({text})") from None
     horizontal = crs.sub_crs_list[0] if crs.is_compound else crs  # a compound CRS adds a vertical datum
     if horizontal.is_geographic:
-        raise TerrainError(f"{what}: is in latitude/longitude ({horizontal.name}), not a projected CRS in metres "
-                           "(reproject a file with e.g. gdalwarp -t_srs EPSG:326NN for UTM zone NN)")  # fmt: skip
+        raise TerrainError(f"{what}: is in latitude/longitude ({horizontal.name}), not a projected CRS "
+                           "in metres (reproject a file, e.g. gdalwarp -t_srs EPSG:326NN for UTM zone NN)")
     if not horizontal.is_projected:
         raise TerrainError(f"{what}: CRS {horizontal.name!r} is not a projected (map) CRS")
     units = {(a.unit_name, a.unit_conversion_factor) for a in horizontal.axis_info[:2]}

@@ -8,7 +8,8 @@ import h5py
 import numpy as np
 
 UTM52N_WKT = (
-    'PROJCS["WGS 84 / UTM zone 52N",GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563]],'
+    'PROJCS["WGS 84 / UTM zone 52N",GEOGCS["WGS 84",DATUM["WGS_1984",'
+    'SPHEROID["WGS 84",6378137,298.257223563]],'
     'PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],'
     'PARAMETER["latitude_of_origin",0],PARAMETER["central_meridian",129],PARAMETER["scale_factor",0.9996],'
     'PARAMETER["false_easting",500000],PARAMETER["false_northing",0],UNIT["metre",1]]'
@@ -17,7 +18,8 @@ MLLW_WKT = 'VERT_CS["MLLW",VERT_DATUM["Mean Lower Low Water",2005]]'
 
 
 def _reference_system(code: str, space: str) -> str:
-    return (f"<gmd:referenceSystemInfo><gmd:MD_ReferenceSystem><gmd:referenceSystemIdentifier><gmd:RS_Identifier>"
+    return ("<gmd:referenceSystemInfo><gmd:MD_ReferenceSystem><gmd:referenceSystemIdentifier>"
+            "<gmd:RS_Identifier>"
             f"<gmd:code><gco:CharacterString>{code}</gco:CharacterString></gmd:code>"
             f"<gmd:codeSpace><gco:CharacterString>{space}</gco:CharacterString></gmd:codeSpace>"
             f"</gmd:RS_Identifier></gmd:referenceSystemIdentifier></gmd:MD_ReferenceSystem>"
@@ -25,8 +27,9 @@ def _reference_system(code: str, space: str) -> str:
 
 
 def _dimension(name: str, size: int, resolution: float) -> str:
-    return (f'<gmd:axisDimensionProperties><gmd:MD_Dimension><gmd:dimensionName><gmd:MD_DimensionNameTypeCode '
-            f'codeList="http://www.isotc211.org/2005/resources/Codelist/gmxCodelists.xml#MD_DimensionNameTypeCode" '
+    return ('<gmd:axisDimensionProperties><gmd:MD_Dimension><gmd:dimensionName>'
+            '<gmd:MD_DimensionNameTypeCode codeList="http://www.isotc211.org/2005/resources/Codelist/'
+            'gmxCodelists.xml#MD_DimensionNameTypeCode" '
             f'codeListValue="{name}">{name}</gmd:MD_DimensionNameTypeCode></gmd:dimensionName>'
             f'<gmd:dimensionSize><gco:Integer>{size}</gco:Integer></gmd:dimensionSize>'
             f'<gmd:resolution><gco:Measure uom="Metres">{resolution!r}</gco:Measure></gmd:resolution>'
@@ -37,7 +40,8 @@ def metadata_xml(rows: int, cols: int, sw: tuple[float, float], ne: tuple[float,
                  reference_systems: list[tuple[str, str]]) -> str:  # fmt: skip
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
-        '<gmi:MI_Metadata xmlns:gmi="http://www.isotc211.org/2005/gmi" xmlns:gmd="http://www.isotc211.org/2005/gmd" '
+        '<gmi:MI_Metadata xmlns:gmi="http://www.isotc211.org/2005/gmi" '
+        'xmlns:gmd="http://www.isotc211.org/2005/gmd" '
         'xmlns:gco="http://www.isotc211.org/2005/gco" xmlns:gml="http://www.opengis.net/gml/3.2" '
         'xmlns:bag="http://www.opennavsurf.org/schema/bag">'
         "<gmd:spatialRepresentationInfo><gmd:MD_Georectified>"
@@ -47,7 +51,8 @@ def metadata_xml(rows: int, cols: int, sw: tuple[float, float], ne: tuple[float,
         "</gmd:cellGeometry>"
         '<gmd:cornerPoints><gml:Point gml:id="id1"><gml:coordinates decimal="." cs="," ts=" ">'
         f"{sw[0]!r},{sw[1]!r} {ne[0]!r},{ne[1]!r}</gml:coordinates></gml:Point></gmd:cornerPoints>"
-        "<gmd:pointInPixel><gmd:MD_PixelOrientationCode>center</gmd:MD_PixelOrientationCode></gmd:pointInPixel>"
+        "<gmd:pointInPixel><gmd:MD_PixelOrientationCode>center</gmd:MD_PixelOrientationCode>"
+        "</gmd:pointInPixel>"
         "</gmd:MD_Georectified></gmd:spatialRepresentationInfo>"
         + "".join(_reference_system(code, space) for code, space in reference_systems)
         + "</gmi:MI_Metadata>"
@@ -55,7 +60,8 @@ def metadata_xml(rows: int, cols: int, sw: tuple[float, float], ne: tuple[float,
 
 
 def write_bag(path, elevation_south_first: np.ndarray, sw: tuple[float, float], cell: float,
-              reference_systems: list[tuple[str, str]] | None = None, ne: tuple[float, float] | None = None):  # fmt: skip
+              reference_systems: list[tuple[str, str]] | None = None,
+              ne: tuple[float, float] | None = None):  # fmt: skip
     """elevation[i, j] at northing sw[1] + i * cell, easting sw[0] + j * cell (nodes); NaN is written as 1e6.
 
     reference_systems: (code, codeSpace) in order; default the UTM 52N WKT and an MLLW vertical datum.
@@ -68,7 +74,8 @@ def write_bag(path, elevation_south_first: np.ndarray, sw: tuple[float, float], 
         root = f.create_group("BAG_root")
         root.attrs["Bag Version"] = np.bytes_("2.0.1")
         root.create_dataset("metadata", data=np.frombuffer(xml.encode(), dtype="S1"), maxshape=(None,))
-        elevation = np.where(np.isfinite(elevation_south_first), elevation_south_first, 1.0e6).astype(np.float32)
+        known = np.isfinite(elevation_south_first)
+        elevation = np.where(known, elevation_south_first, 1.0e6).astype(np.float32)
         root.create_dataset("elevation", data=elevation)
         root.create_dataset("uncertainty", data=np.full(elevation.shape, 0.5, dtype=np.float32))
         tracking = np.dtype([("row", "<u4"), ("col", "<u4"), ("depth", "<f4"), ("uncertainty", "<f4"),
