@@ -47,6 +47,13 @@ class TerrainConfig(StrictModel):
     fractal_wavelengths_m: tuple[float, float] = (4.0, 60.0)  # band of the added detail (m)
     fractal_beta: float = Field(3.0, description="power-spectrum slope (k^-beta)")
 
+    def map_origin_in_grid(self, x0: float, y0: float) -> tuple[float, float]:
+        """Grid (easting, northing) of the map origin: grid_origin_m, else where it falls when the terrain
+        square's south-west corner is put on the grid's south-west sample (x0, y0)."""
+        if self.grid_origin_m is not None:
+            return float(self.grid_origin_m[0]), float(self.grid_origin_m[1])
+        return x0 - self.origin_east_m, y0 - self.origin_north_m
+
     def fractal_rms_m(self) -> float:
         if self.fractal_amplitude_m is not None:
             return self.fractal_amplitude_m

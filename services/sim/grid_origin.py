@@ -1,7 +1,7 @@
 """The map origin's latitude/longitude from a survey grid's CRS (terrain source "grid").
 
 The map is the grid's projected plane, shifted so that the map origin (north 0, east 0) sits at the
-grid coordinates `terrain.map_origin_in_grid` gives. When the grid names a CRS, those coordinates
+grid coordinates `TerrainConfig.map_origin_in_grid` gives. When the grid names a CRS, those coordinates
 transformed to WGS84 are the scenario's geodetic origin unless [scenario] sets one (coopnav/config.py
 derives it, once, for every process); a geodetic origin set there that disagrees with the grid's by more
 than ORIGIN_TOLERANCE_M is a configuration error. GNSS fixes and MAVLink positions away from the origin
@@ -19,7 +19,6 @@ from pyproj.exceptions import ProjError
 from services.sim.bathymetry import TerrainError, read_grid_georef
 from services.sim.bathymetry_crs import crs_label, distance_m, to_lat_lon
 from services.sim.config import TerrainConfig
-from services.sim.terrain import map_origin_in_grid
 
 ORIGIN_TOLERANCE_M = 100.0  # an explicit geodetic origin this far from the grid's is a mistake, not rounding
 
@@ -40,7 +39,7 @@ def grid_geodetic_origin(cfg: TerrainConfig) -> GridOrigin | None:
     if georef.crs_wkt is None:
         return None
     what = f"{georef.kind} {cfg.grid_path}"
-    xy = map_origin_in_grid(cfg, georef.x0, georef.y0)
+    xy = cfg.map_origin_in_grid(georef.x0, georef.y0)
     try:
         lat_lon = to_lat_lon(georef.crs_wkt, *xy)
     except ProjError as e:

@@ -211,18 +211,10 @@ def grid_depth(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
     return depth, source
 
 
-def map_origin_in_grid(cfg: TerrainConfig, x0: float, y0: float) -> tuple[float, float]:
-    """Grid (easting, northing) of the map origin: terrain.grid_origin_m, else where it falls when the terrain
-    square's south-west corner is put on the grid's south-west sample (x0, y0)."""
-    if cfg.grid_origin_m is not None:
-        return float(cfg.grid_origin_m[0]), float(cfg.grid_origin_m[1])
-    return x0 - cfg.origin_east_m, y0 - cfg.origin_north_m
-
-
 def _sample_grid(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
     grid = read_grid(cfg.grid_path)
     what = f"{grid.kind} {cfg.grid_path}"
-    x_origin, y_origin = map_origin_in_grid(cfg, grid.x0, grid.y0)
+    x_origin, y_origin = cfg.map_origin_in_grid(grid.x0, grid.y0)
     xs = x_origin + cfg.origin_east_m + cfg.cell_m * np.arange(n)
     ys = y_origin + cfg.origin_north_m + cfg.cell_m * np.arange(n)
     (x_lo, x_hi), (y_lo, y_hi) = grid.x_extent, grid.y_extent
