@@ -226,6 +226,8 @@ class Supervisor:
     def prepare(self) -> list[NodePlan]:
         plans = validate(self.scenario)
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        # The effective scenario, every node's and the recording's: a geodetic origin derived from a survey
+        # grid's CRS is written out with the rest.
         raw = self.scenario.model_dump(mode="json", exclude={"path"})
         Path(self.scenario_file).write_text(tomlw.dumps(raw))
         for p in plans:

@@ -230,6 +230,8 @@ def test_grids_that_do_not_fit_the_terrain_square_are_refused(tmp_path):
             grid_cfg(asc, **kw)
     with pytest.raises(ValueError, match="needs grid_path"):
         TerrainConfig(source="grid")
+    with pytest.raises(ValueError, match="a BAG holds elevation"):  # positive up, by the BAG specification
+        grid_cfg(write_bag_plane(tmp_path / "d.bag"), grid_values="depth")
 
 
 def test_a_bad_grid_stops_coopnav_up_before_anything_starts(tmp_path):

@@ -214,6 +214,9 @@ def grid_depth(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
 def _sample_grid(cfg: TerrainConfig, n: int) -> tuple[np.ndarray, str]:
     grid = read_grid(cfg.grid_path)
     what = f"{grid.kind} {cfg.grid_path}"
+    if grid.kind == "BAG" and cfg.grid_values != "elevation":
+        raise TerrainError(f"{what}: a BAG holds elevation (positive up, by its specification); "
+                           "leave terrain.grid_values = 'elevation'")  # fmt: skip
     x_origin, y_origin = cfg.map_origin_in_grid(grid.x0, grid.y0)
     xs = x_origin + cfg.origin_east_m + cfg.cell_m * np.arange(n)
     ys = y_origin + cfg.origin_north_m + cfg.cell_m * np.arange(n)
