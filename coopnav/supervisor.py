@@ -226,6 +226,8 @@ class Supervisor:
     def prepare(self) -> list[NodePlan]:
         plans = validate(self.scenario)
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        # The effective scenario, every node's and the recording's: a geodetic origin derived from a survey
+        # grid's CRS is written out with the rest.
         raw = self.scenario.model_dump(mode="json", exclude={"path"})
         Path(self.scenario_file).write_text(tomlw.dumps(raw))
         for p in plans:
@@ -476,7 +478,7 @@ def apply_run_overrides(
     scenario: Scenario, duration: float | None = None, speed: str | None = None, sets: list[str] = ()
 ) -> Scenario:
     """--duration/--speed, and --set scenario.KEY=V or --set NODE.KEY=V (node config)."""
-    raw = scenario.model_dump(mode="json", exclude={"path"})
+    raw = scenario.as_written()
     if duration is not None:
         raw["scenario"]["duration_s"] = duration
     if speed is not None:

@@ -47,22 +47,35 @@ class TerrainConfig(StrictModel):
     fractal_wavelengths_m: tuple[float, float] = (4.0, 60.0)  # band of the added detail (m)
     fractal_beta: float = Field(3.0, description="power-spectrum slope (k^-beta)")
 
+    def map_origin_in_grid(self, x0: float, y0: float) -> tuple[float, float]:
+        """Grid (easting, northing) of the map origin: grid_origin_m, else where it falls when the terrain
+        square's south-west corner is put on the grid's south-west sample (x0, y0)."""
+        if self.grid_origin_m is not None:
+            return float(self.grid_origin_m[0]), float(self.grid_origin_m[1])
+        return x0 - self.origin_east_m, y0 - self.origin_north_m
+
     def fractal_rms_m(self) -> float:
         if self.fractal_amplitude_m is not None:
             return self.fractal_amplitude_m
         return 0.0 if self.source == "grid" else 1.5
 
     @model_validator(mode="after")
-    def _source_file_usable(self):
+    def _source_file_usable(self, info: ValidationInfo):
         if self.source == "gebco" and not Path(self.gebco_path).is_file():
             raise ValueError(f"GEBCO file {self.gebco_path!r} not found")
         if self.source == "grid":
+            from services.sim.grid_origin import check_geodetic_origin
             from services.sim.terrain import TerrainError, grid_depth  # reads the file: here so a bad grid
             # stops `coopnav up` before anything starts
+
             if not self.grid_path:
                 raise ValueError("source = 'grid' needs grid_path")
+            meta = (info.context or {}).get("scenario")  # the scenario's [scenario], in build_config
             try:
                 grid_depth(self, int(round(self.size_m / self.cell_m)) + 1)
+                if meta is not None:  # the GNSS fixes' origin must be where the grid's CRS puts the map
+                    check_geodetic_origin(self, tuple(meta.geodetic_origin),
+                                          getattr(meta, "geodetic_origin_from", "scenario"))  # fmt: skip
             except TerrainError as e:
                 raise ValueError(str(e)) from None
         return self
