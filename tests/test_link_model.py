@@ -244,3 +244,26 @@ def test_rotating_by_many_quaternions_matches_one_at_a_time():
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     v = np.array([0.5, -0.2, 0.6])  # the link rotates each truth sample's transducer lever arm so
     assert np.allclose(rotate_by_quats(q, v), [quat_to_rot(qi) @ v for qi in q], atol=1e-14)
+
+
+def test_late_arrivals_are_outliers_on_their_own_stream():
+    """5 % of the arrivals lock onto a later path, up to 20 ms late; every other arrival keeps its jitter."""
+    base = lossless(latency_s=0.4, toa_jitter_s=2e-4)
+    late = base.model_copy(update={"late_arrival_probability": 0.05, "late_arrival_max_s": 0.02})
+
+    def arrivals(p):
+        core = LinkCore(p, seed=9, range_fn=lambda t: 150.0, travel_fn=lambda d, t: 0.1)
+        for i in range(2000):
+            core.submit("usv_to_uuv", Packet(i, "usv_beacon", 27, i * 2 * S))
+        deliveries, _ = core.advance(5000 * S)
+        return np.array([d.arrival_ns - d.emitted_ns for d in deliveries]) * 1e-9, core.counters
+
+    plain, _ = arrivals(base)
+    with_late, counters = arrivals(late)
+    excess = with_late - plain
+    outliers = excess > 1e-8
+    assert counters["usv_to_uuv:late_arrival"] == outliers.sum()
+    assert 0.035 < outliers.mean() < 0.065 and excess.max() <= 0.02 and excess[outliers].mean() > 0.007
+    assert np.abs(excess[~outliers]).max() < 2e-9  # the same jitter (to the ns rounding) where no reflection
+    with pytest.raises(ValueError, match="late_arrival_max_s"):
+        LinkParams(late_arrival_probability=0.1)

@@ -168,3 +168,27 @@ def test_the_clock_range_factor_jacobians_match_finite_differences():
             moved.update(key, pose.retract(step) if key == X(0) else values.atVector(key) + step)
             numeric[0, j] = (factor.unwhitenedError(moved)[0] - e0) / eps
         assert np.allclose(analytic[key], numeric, atol=1e-5), (key, analytic[key], numeric)
+
+
+def test_a_robust_kernel_keeps_late_arrivals_from_pulling_the_trajectory():
+    """One range in six locked onto a reflection, 0.5-1.2 m long (5-12 sigma): the gate takes most, and of
+    those that pass a Huber or Cauchy kernel weighs the residual down where Gaussian ranges drag the trajectory."""
+
+    def run(kernel):
+        g, odo = make_graph(5, cfg=GraphConfig(owtt_robust_kernel=kernel))
+        rng = np.random.default_rng(8)
+        statuses = []
+        for n, t_s in enumerate(np.arange(2.0, 240.0, 2.0)):
+            t = int(t_s * S)
+            late = rng.uniform(0.5, 1.2) if n % 6 == 0 else 0.0
+            r = true_range(t) + rng.normal(0, 0.1) + late
+            statuses.append(g.add_owtt_range(t, (t,), usv_at(t), np.eye(3) * 0.0025, r, 0.1, t + S, odo, 0).status)
+        err = np.sqrt(np.mean([np.sum((g.pose(k)[:3, 3] - truth(t)[:3, 3]) ** 2)
+                               for t, k in zip(g.times, g.keys, strict=True)]))  # fmt: skip
+        return err, statuses
+
+    gaussian, statuses = run("none")
+    huber, _ = run("huber")
+    cauchy, _ = run("cauchy")
+    assert statuses.count("used") > 0.8 * len(statuses)  # the gate takes most outliers, not all
+    assert huber < 0.9 * gaussian and cauchy < 0.8 * gaussian, (gaussian, huber, cauchy)

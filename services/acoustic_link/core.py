@@ -77,6 +77,7 @@ class Record:
 class _Channel:
     loss: ch.LossModel
     toa_rng: np.random.Generator  # arrival-time jitter: its own stream, so timing never moves the losses
+    late_rng: np.random.Generator  # late arrivals (reflections): another, so they never move the jitter
     queue: deque = field(default_factory=deque)
     busy_until_ns: int = 0
 
@@ -92,7 +93,7 @@ class LinkCore:
         self.counters: Counter[str] = Counter()
         self._channels = {
             d: _Channel(ch.LossModel(params, np.random.default_rng([seed, 0x4C494E4B, i])),
-                        np.random.default_rng([seed, 0x544F41, i]))  # fmt: skip
+                        np.random.default_rng([seed, 0x544F41, i]), np.random.default_rng([seed, 0x4C415445, i]))  # fmt: skip
             for i, d in enumerate(DIRECTIONS)
         }
         self._events: list[tuple[int, int, str, Any]] = []
@@ -179,13 +180,17 @@ class LinkCore:
 
     def _arrival_ns(self, direction: str, chan: _Channel, emitted_ns: int) -> int:
         """When the receiving modem stamps the signal's first arrival: emission + the physical travel
-        time (whether or not the delivery models propagation) + detection jitter + its clock minus the
-        sender's (the UUV's minus the USV's at the UUV, its negative at the USV)."""
+        time (whether or not the delivery models propagation) + detection jitter (+ now and then a later
+        path) + its clock minus the sender's (the UUV's minus the USV's at the UUV, the negative at the USV)."""
         travel = self.travel_fn(direction, emitted_ns) if self.travel_fn is not None else None
         if travel is None:
             self.counters["arrival_untimed"] += 1
             return 0
         jitter = chan.toa_rng.normal(0.0, self.p.toa_jitter_s) if self.p.toa_jitter_s > 0 else 0.0
+        p_late = self.p.late_arrival_probability
+        if p_late > 0 and chan.late_rng.random() < p_late:
+            jitter += chan.late_rng.uniform(0.0, self.p.late_arrival_max_s)
+            self.counters[f"{direction}:late_arrival"] += 1
         offset = self.p.clock_offset_at(emitted_ns * 1e-9)
         return emitted_ns + ch.ns(travel + jitter + (offset if direction == "usv_to_uuv" else -offset))
 

@@ -53,11 +53,14 @@ Latency distributions: "constant" = latency_s; "uniform" = latency_s + U(0, jitt
 | toa_jitter_s             | 0     | 2e-4 (0.3 m) | 1e-3 (1.5 m)    |
 | clock_offset_s           | 0     | 0           | 0                |
 | clock_drift_ppm          | 0     | 0           | 0                |
+| late_arrival_probability | 0     | 0           | 0.05             |
+| late_arrival_max_s       | 0     | 0           | 0.02 (30 m)      |
 
 One-way travel time (OWTT): every delivery carries the time its signal left the sending
 transducer (`emitted`, = start) and the time the receiving modem detected its first arrival
 (`arrival` = emitted + the physical travel time between the two transducers, the receiver
-taken where it is when the wavefront reaches it, + N(0, toa_jitter_s) + the receiver's clock minus
+taken where it is when the wavefront reaches it, + N(0, toa_jitter_s), + U(0, late_arrival_max_s)
+with late_arrival_probability (the modem locked onto a reflection), + the receiver's clock minus
 the sender's: +-(clock_offset_s + clock_drift_ppm 1e-6 t), + at the UUV), as modems with synchronized
 clocks stamp them. The arrival is physical even where
 `propagation_delay` is off (that switch only idealises the delivery time).
@@ -107,6 +110,11 @@ class LinkParams(StrictModel):
         0.0, description="UUV modem clock minus USV modem clock at sim time 0, s (a range bias of c times it: + on the "
         "USV's signals at the UUV, - on the UUV's at the USV)",
     )
+    late_arrival_probability: float = Field(
+        0.0, ge=0, le=1, description="chance that the receiving modem stamps a later path (a surface or bottom "
+        "reflection, the direct one faded): an outlier range, longer by up to c times late_arrival_max_s",
+    )
+    late_arrival_max_s: float = Field(0.0, ge=0, description="how much later such an arrival is, at most, s (uniform)")
     clock_drift_ppm: float = Field(
         0.0, description="rate of that offset, 1e-6 s/s (a temperature-compensated crystal: ~1; an oven one: ~0.01; "
         "a chip-scale atomic clock: ~1e-4)",
@@ -120,6 +128,8 @@ class LinkParams(StrictModel):
     def _consistent(self):
         if self.reorder_probability > 0 and self.reorder_max_s <= 0:
             raise ValueError("reorder_probability > 0 needs reorder_max_s > 0")
+        if self.late_arrival_probability > 0 and self.late_arrival_max_s <= 0:
+            raise ValueError("late_arrival_probability > 0 needs late_arrival_max_s > 0")
         return self
 
     # Gilbert-Elliott transition probabilities per transmission.
@@ -170,6 +180,8 @@ PROFILES: dict[str, LinkParams] = {
         duplicate_probability=0.02,
         duplicate_delay_s=1.0,
         toa_jitter_s=1e-3,
+        late_arrival_probability=0.05,
+        late_arrival_max_s=0.02,
     ),
 }
 

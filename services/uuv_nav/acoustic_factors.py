@@ -50,6 +50,14 @@ def transponder_factor(key: int, z: np.ndarray, lever: np.ndarray, model) -> gts
     return gtsam.GPSFactorArm(key, np.asarray(z, dtype=float), np.asarray(lever, dtype=float), model)
 
 
+def robust(kernel: str, k: float, model):
+    """`model` under an M-estimator (kernel "huber" / "cauchy", threshold k in units of its sigma), or as it is."""
+    if kernel == "none":
+        return model
+    estimator = {"huber": gtsam.noiseModel.mEstimator.Huber, "cauchy": gtsam.noiseModel.mEstimator.Cauchy}[kernel]
+    return gtsam.noiseModel.Robust.Create(estimator.Create(k), model)
+
+
 def _memoized(odo):
     memo: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
@@ -205,7 +213,8 @@ class AcousticFactors:
         v = gtsam.Values()
         v.insert(point, np.asarray(usv_position, dtype=float))
         usv_model = gtsam.noiseModel.Gaussian.Covariance(0.5 * (usv_cov + usv_cov.T) + np.eye(3) * 1e-8)
-        range_model = gtsam.noiseModel.Isotropic.Sigma(1, max(range_std_m, self.cfg.min_owtt_range_std_m))
+        range_model = robust(self.cfg.owtt_robust_kernel, self.cfg.owtt_robust_k,
+                             gtsam.noiseModel.Isotropic.Sigma(1, max(range_std_m, self.cfg.min_owtt_range_std_m)))
         transponder = gtsam.Pose3(gtsam.Rot3(), self.lever)
         factors = [lambda k: gtsam.PriorFactorPoint3(point, np.asarray(usv_position, dtype=float), usv_model)]
         if bias is None:

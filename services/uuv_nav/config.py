@@ -117,6 +117,11 @@ class GraphConfig(StrictModel):
     usbl_gate_reopen: int = Field(5, ge=1, description="after this many consecutive gated fixes (or ranges) the next is accepted")
     owtt_gate_chi2: float = Field(10.83, gt=0, description="Mahalanobis gate of a one-way travel time range (chi2 1 dof, 99.9 %)")
     min_owtt_range_std_m: float = Field(0.01, gt=0, description="floor of a range's timing 1-sigma, m")
+    owtt_robust_kernel: Literal["none", "huber", "cauchy"] = Field(
+        "none", description="M-estimator on the ranges that pass the gate (late arrivals: reflections): none = "
+        "Gaussian; huber = linear beyond owtt_robust_k sigma; cauchy = down-weights large residuals more",
+    )
+    owtt_robust_k: float = Field(1.345, gt=0, description="the kernel's threshold, in range sigmas")
     owtt_range_bias: bool = Field(
         False, description="estimate a range bias B(j) (the modems' clock offset times the sound speed) with the ranges"
     )
