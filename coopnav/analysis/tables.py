@@ -106,6 +106,21 @@ def markdown(report: dict) -> str:
             + ", ".join(f"{k} {v}" for k, v in sorted(link.get("fates", {}).items())),
             "",
         ]
+    ranges = [(name, m) for name, m in report.get("methods", {}).items() if m.get("owtt_ranges_received")]
+    if ranges:
+        out += ["## One-way travel time ranges", ""]
+        for name, m in ranges:
+            line = (f"- {METHOD_LABELS.get(name, name)}: {m.get('owtt_ranges_used', 0)} of "
+                    f"{m['owtt_ranges_received']} used, {m.get('owtt_ranges_gated', 0)} gated")  # fmt: skip
+            if "owtt_bias_final_m" in m:
+                line += (f"; range bias at the end {_f(m['owtt_bias_final_m'])} m "
+                         f"(σ {_f(m.get('owtt_bias_final_std_m'))})")  # fmt: skip
+            if "owtt_bias_true_final_m" in m:
+                line += (f", the clocks' {_f(m['owtt_bias_true_final_m'])} m; RMS error over the ranges "
+                         f"{_f(m.get('owtt_bias_rmse_m'))} m, {100 * m.get('owtt_bias_within_2sigma', 0):.0f} % "
+                         "within 2σ")  # fmt: skip
+            out.append(line + ".")
+        out.append("")
     if report.get("missing") or report.get("problems"):
         out += (
             ["## Missing or damaged", ""]
