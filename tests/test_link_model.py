@@ -202,15 +202,18 @@ def test_arrival_jitter_has_its_sigma_and_never_moves_the_losses():
     assert errors.std() == pytest.approx(typical.toa_jitter_s, rel=0.05)
 
 
-def test_the_travel_time_meets_the_receiver_where_the_wavefront_reaches_it():
-    """The link service's travel time: USV transceiver at the emission to the UUV transponder at the arrival."""
+@pytest.mark.parametrize("sound_speed_profile", [None, [(0.0, 1540.0), (40.0, 1500.0), (300.0, 1490.0)]])
+def test_the_travel_time_meets_the_receiver_where_the_wavefront_reaches_it(sound_speed_profile):
+    """The link service's travel time: USV transceiver at the emission to the UUV transponder at the arrival,
+    at 1500 m/s or along a straight ray through a sound-speed profile."""
     from types import SimpleNamespace
 
+    from coopnav.acoustic.sound_speed import SoundSpeedProfile
     from coopnav.schemas import msgs
     from services.acoustic_link.__main__ import LinkService
     from services.acoustic_link.config import AcousticLinkConfig
 
-    cfg = AcousticLinkConfig.model_validate({"profile": "typical"})
+    cfg = AcousticLinkConfig.model_validate({"profile": "typical", "sound_speed_profile": sound_speed_profile})
     node = SimpleNamespace(config=cfg, scenario=SimpleNamespace(scenario=SimpleNamespace(seed=1)), now_ns=0,
                            counters={}, count=lambda name: None, publish=lambda *a, **k: None)  # fmt: skip
     svc = LinkService(node)
@@ -232,9 +235,13 @@ def test_the_travel_time_meets_the_receiver_where_the_wavefront_reaches_it():
     source = np.array([0.5, 0.0, 0.6])  # the USV transceiver (identity attitude)
     taus = np.linspace(0.2, 0.4, 200001)  # brute force: |transponder(t + tau) - source| = c tau
     transponder = np.array([400.0, 50.0, 100.0]) + np.outer(0.5 + taus, v) + R @ [-0.2, 0.0, -0.13]
-    gap = np.abs(np.linalg.norm(transponder - source, axis=1) - 1500.0 * taus)
+    c = 1500.0  # the ray's harmonic-mean speed (the UUV keeps its depth)
+    if sound_speed_profile is not None:
+        c = SoundSpeedProfile(sound_speed_profile).harmonic_mean_speed(source[2], transponder[0, 2])
+        assert 1500.0 < c < 1520.0
+    gap = np.abs(np.linalg.norm(transponder - source, axis=1) - c * taus)
     assert svc.travel_s("usv_to_uuv", 500_000_000) == pytest.approx(taus[np.argmin(gap)], abs=2e-6)
-    assert svc.travel_s("usv_to_uuv", 500_000_000) > np.linalg.norm(uuv_at(0.5) + R @ [-0.2, 0.0, -0.13] - source) / 1500.0
+    assert svc.travel_s("usv_to_uuv", 500_000_000) > np.linalg.norm(uuv_at(0.5) + R @ [-0.2, 0.0, -0.13] - source) / c
 
 
 def test_rotating_by_many_quaternions_matches_one_at_a_time():

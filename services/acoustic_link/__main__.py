@@ -53,6 +53,7 @@ class LinkService:
         # vehicle -> (stamp, body position, modem transducer position, velocity), map, m and m/s
         self.positions: dict[str, deque[tuple[int, np.ndarray, np.ndarray, np.ndarray]]] = {}
         self.levers = {v: np.asarray(m, dtype=float) for v, m in cfg.transducers_m().items()}
+        self.sound_speed = cfg.params().sound_speed_model()  # the arrival times' profile (None: constant)
         self.senders = tuple(topics.lookup(key).publisher for key in TX_KEYS)  # node ids
         self.horizon = SenderHorizon(self.senders)
         self.truth_horizon = TruthHorizon(tuple(TRUTH_KEYS.values()))
@@ -79,11 +80,17 @@ class LinkService:
         s, r = self._sample_at(sender, emitted_ns), self._sample_at(receiver, emitted_ns)
         if s is None or r is None:
             return None
-        c = self.node.config.sound_speed_mps
         src, rx, v = s[2], r[2], r[3]
-        tau = float(np.linalg.norm(rx - src)) / c
-        for _ in range(2):  # fixed point of tau = |r(t + tau) - s(t)| / c: contracts by |v| / c
-            tau = float(np.linalg.norm(rx + v * tau - src)) / c
+        profile = self.sound_speed
+        if profile is None:
+            c = self.node.config.sound_speed_mps
+            tau = float(np.linalg.norm(rx - src)) / c
+            for _ in range(2):  # fixed point of tau = |r(t + tau) - s(t)| / c: contracts by |v| / c
+                tau = float(np.linalg.norm(rx + v * tau - src)) / c
+            return tau
+        tau = profile.travel_time(src, rx)
+        for _ in range(2):  # the same fixed point through the profile's straight rays
+            tau = profile.travel_time(src, rx + v * tau)
         return tau
 
     def _position_at(self, vehicle: str, t_ns: int) -> np.ndarray | None:

@@ -77,11 +77,16 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
+from coopnav.acoustic.sound_speed import SoundSpeedProfile
 from coopnav.config import StrictModel
 
 
 class LinkParams(StrictModel):
     sound_speed_mps: float = Field(1500.0, gt=0)
+    sound_speed_profile: list[tuple[float, float]] | None = Field(
+        None, description="[(depth m, speed m/s), ...] the arrival times' travel follows (straight rays through "
+        "it, coopnav.acoustic.sound_speed); None = sound_speed_mps everywhere. Delivery times keep sound_speed_mps",
+    )
     propagation_delay: bool = True
     latency_distribution: Literal["constant", "uniform", "normal", "exponential"] = "constant"
     latency_s: float = Field(0.0, ge=0)
@@ -130,7 +135,12 @@ class LinkParams(StrictModel):
             raise ValueError("reorder_probability > 0 needs reorder_max_s > 0")
         if self.late_arrival_probability > 0 and self.late_arrival_max_s <= 0:
             raise ValueError("late_arrival_probability > 0 needs late_arrival_max_s > 0")
+        self.sound_speed_model()  # a bad profile stops here, in one line
         return self
+
+    def sound_speed_model(self) -> SoundSpeedProfile | None:
+        """The profile, or None: the constant sound_speed_mps."""
+        return None if self.sound_speed_profile is None else SoundSpeedProfile(self.sound_speed_profile)
 
     # Gilbert-Elliott transition probabilities per transmission.
     @property

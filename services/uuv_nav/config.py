@@ -11,6 +11,7 @@ from typing import Literal
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from coopnav.acoustic.sound_speed import SoundSpeedProfile
 from coopnav.config import StrictModel
 from coopnav.profiles import profile
 from coopnav.vehicles import UuvGeometry
@@ -164,8 +165,23 @@ class OwttConfig(StrictModel):
     """One-way travel time ranges (owtt.py): what the UUV believes about its synchronized modem."""
 
     sound_speed_mps: float = Field(1500.0, gt=0, description="sound speed the ranges are computed with, m/s")
+    sound_speed_profile: list[tuple[float, float]] | None = Field(
+        None, description="[(depth m, speed m/s), ...] the ranges are computed with instead (the harmonic mean "
+        "between the USV transducer's and the UUV's depths, coopnav.acoustic.sound_speed); None = sound_speed_mps",
+    )
     toa_std_s: float = Field(2e-4, gt=0, description="believed 1-sigma of the travel time (both clocks), s")
     max_travel_s: float = Field(3.0, gt=0, description="longer travel times are refused (4.5 km at 1500 m/s), s")
+
+    @field_validator("sound_speed_profile")
+    @classmethod
+    def _profile_is_one(cls, v):
+        if v is not None:
+            SoundSpeedProfile(v)  # raises ValueError with what is wrong
+        return v
+
+    def sound_speed_model(self) -> SoundSpeedProfile:
+        profile = self.sound_speed_profile
+        return SoundSpeedProfile.constant(self.sound_speed_mps) if profile is None else SoundSpeedProfile(profile)
 
 
 class NavConfig(StrictModel):

@@ -159,7 +159,7 @@ class NavCore:
         if self.method != "coop" or self.cfg.acoustic_aiding == "usbl":
             self.counters["usv_beacon_ignored"] += 1
             return
-        r = range_from_packet(msg, self.cfg.owtt)
+        r = range_from_packet(msg, self.cfg.owtt, float(self.ins.ekf.pose()[2, 3]))  # depth now ~ at the arrival
         if isinstance(r, str):
             self.counters[r] += 1
             return

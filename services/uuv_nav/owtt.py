@@ -2,7 +2,8 @@
 
 The UUV's modem and the USV's share a synchronized clock: a delivered packet carries when its
 signal left the USV's transducer (`emitted_ns`) and when it first reached the UUV's modem
-(`arrival_ns`). The range is sound_speed * (arrival - emitted), measured at the arrival time,
+(`arrival_ns`). The range is sound_speed * (arrival - emitted) (with a sound-speed profile, its harmonic
+mean between the two depths), measured at the arrival time,
 from the USV transducer where the beacon puts it at the emission (its reported position carried on
 by its reported velocity) to the UUV's transponder (the modem's transducer).
 """
@@ -11,10 +12,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from coopnav.acoustic import usv_beacon
+from coopnav.acoustic.sound_speed import SoundSpeedProfile
 
 from .config import OwttConfig
 
@@ -29,8 +32,9 @@ class OwttRange:
     usv_covariance: np.ndarray  # 3x3, m^2
 
 
-def range_from_packet(msg, cfg: OwttConfig) -> OwttRange | str:
-    """The range a delivered usv_beacon AcousticPacket gives, or why it gives none (a counter name)."""
+def range_from_packet(msg, cfg: OwttConfig, uuv_depth_m: float = 0.0) -> OwttRange | str:
+    """The range a delivered usv_beacon AcousticPacket gives, or why it gives none (a counter name).
+    uuv_depth_m (the UUV's depth estimate) places the ray in a sound-speed profile."""
     if not msg.arrival_ns or not msg.emitted_ns or msg.arrival_ns <= msg.emitted_ns:
         return "owtt_untimed"  # a link without synchronized clocks, or a scripted fake link
     try:
@@ -45,5 +49,12 @@ def range_from_packet(msg, cfg: OwttConfig) -> OwttRange | str:
     if not (np.all(np.isfinite(p)) and math.isfinite(h) and math.isfinite(v)):
         return "rejected:usv_beacon"
     cov = np.diag([h * h, h * h, v * v])
-    return OwttRange(int(msg.arrival_ns), int(msg.emitted_ns), cfg.sound_speed_mps * travel_s,
-                     cfg.sound_speed_mps * cfg.toa_std_s, p, cov)  # fmt: skip
+    c = cfg.sound_speed_mps
+    if cfg.sound_speed_profile is not None:  # the harmonic mean along the ray's depths
+        c = _profile(tuple(map(tuple, cfg.sound_speed_profile))).harmonic_mean_speed(float(p[2]), uuv_depth_m)
+    return OwttRange(int(msg.arrival_ns), int(msg.emitted_ns), c * travel_s, c * cfg.toa_std_s, p, cov)
+
+
+@lru_cache(maxsize=4)
+def _profile(points: tuple) -> SoundSpeedProfile:
+    return SoundSpeedProfile(points)
