@@ -260,13 +260,13 @@ class AcousticFactors:
             x = np.array([float(self.isam.calculateEstimateDouble(B(i))), 0.0])
             P = np.diag([float(self.isam.marginalCovariance(B(i))[0, 0]), 0.0])
             self._estimate[B(i)] = x[:1]
-        tau = max(t_ns - self._bias_epoch_ns, 0) * 1e-9
+        tau = (t_ns - self._bias_epoch_ns) * 1e-9  # < 0 for a range older than the epoch (reordered)
         if self._bias_members < c.owtt_bias_segment_ranges:
             return _Bias(i, C(i) if drift else B(i), [], *propagate(x, P, tau), tau)
         if drift:  # C(i+1) starts at this range
             between = clock_between(C(i), C(i + 1), tau, c.owtt_bias_walk, c.owtt_bias_rate_walk)
             b, var = propagate(x, P, tau)
-            walk_var = c.owtt_bias_walk**2 * tau
+            walk_var = c.owtt_bias_walk**2 * max(tau, 0.0)
             return _Bias(i + 1, C(i + 1), [(between, C(i + 1), np.array([b, x[1]]))], b, var + walk_var, 0.0)
         dt = max(t_ns - self._bias_t_ns, 0) * 1e-9
         walk_var = c.owtt_bias_walk**2 * dt + 1e-12
