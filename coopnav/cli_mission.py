@@ -18,6 +18,7 @@ import typer
 from coopnav import bus, mavlink
 from coopnav import mission as M
 from coopnav.config import ConfigError, load_scenario
+from coopnav.geoframe import geo_frame
 
 app = typer.Typer(help="Missions and ground-station commands (MAVLink, signed).", no_args_is_help=True)
 
@@ -68,7 +69,7 @@ def plan(
         _fail(f"{scenario}: scenario.mission: {e}".splitlines()[0])
     if spec.file:
         _fail(f"{scenario}: scenario.mission uses the file {spec.file}; nothing to plan")
-    p = plan_lawnmower(spec, sc.scenario.geodetic_origin)
+    p = plan_lawnmower(spec, geo_frame(sc.scenario))
     M.write_wpl(out, p.items)
     vertical = f"altitude {spec.altitude_m:g} m" if spec.altitude_m is not None else f"depth {spec.depth_m:g} m"
     typer.echo(

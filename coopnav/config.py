@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError,
 
 from coopnav import DEPLOY_DIR
 
+MAP_FRAME_FIELDS = ("geodetic_origin", "map_crs", "map_crs_origin_m")  # [scenario]: where the map is on Earth
 RECORDER = "recorder"  # the recorder's node id: started first, stopped last
 STOP_TIMEOUT_S = 5.0
 RECORDER_STOP_TIMEOUT_S = 30.0
@@ -40,15 +41,52 @@ class ScenarioMeta(StrictModel):
     link_profile: str = "ideal"
     end_on_mission_complete: bool = True
     # lat, lon (deg) of the map origin. Unset: where the survey grid's CRS puts it when the simulator runs on
-    # a grid with one (Scenario._geodetic_origin_from_the_grid), else the East Sea, as in the paper.
+    # a grid with one (Scenario._map_frame_from_the_grid), else the East Sea, as in the paper.
     geodetic_origin: tuple[float, float] = (37.5, 129.5)
+    # The map frame's projected CRS (WKT or "EPSG:n", in metres) and the map origin's (easting, northing) in
+    # it: map (north, east) is (E0 + east, N0 + north) there (coopnav.geoframe). Set both or neither. Unset:
+    # the survey grid's when the simulator runs on a grid with a CRS, else none: the flat-earth tangent plane
+    # at geodetic_origin. Set without geodetic_origin: that is the map origin's latitude/longitude in the CRS.
+    map_crs: str | None = None
+    map_crs_origin_m: tuple[float, float] | None = None
     # The survey mission the launch uploads over MAVLink (validated by coopnav.mission).
     mission: dict[str, Any] = Field(default_factory=dict)
     _origin_from: str = PrivateAttr("default")  # "scenario" (set there), "default", or the grid it came from
+    _given: frozenset[str] = PrivateAttr(frozenset())  # fields the file (or overrides) set, before derivation
 
     @property
     def geodetic_origin_from(self) -> str:
         return self._origin_from
+
+    @model_validator(mode="after")
+    def _map_crs_usable(self):
+        """A map CRS set here (or in the scenario file `coopnav up` writes): a projected CRS in metres, kept
+        as its WKT, with the map origin's grid coordinates; pyproj is imported only then."""
+        self._given = frozenset(self.model_fields_set)  # before the validators fill in derived fields
+        if self.map_crs is None:
+            if self.map_crs_origin_m is not None:
+                raise ValueError("scenario.map_crs_origin_m needs scenario.map_crs, the CRS it is in")
+            return self
+        if self.map_crs_origin_m is None:
+            raise ValueError("scenario.map_crs needs scenario.map_crs_origin_m, the map origin's easting and "
+                             "northing in it")  # fmt: skip
+        from pyproj.exceptions import ProjError
+
+        from services.sim.bathymetry import TerrainError
+        from services.sim.bathymetry_crs import projected_crs_wkt, to_lat_lon
+
+        try:
+            self.map_crs = projected_crs_wkt(self.map_crs, "scenario.map_crs")
+            if "geodetic_origin" not in self._given:
+                self.geodetic_origin = to_lat_lon(self.map_crs, *self.map_crs_origin_m)
+                self._origin_from = "scenario.map_crs"
+        except TerrainError as e:
+            raise ValueError(str(e)) from None
+        except ProjError as e:
+            (e0, n0), why = self.map_crs_origin_m, " ".join(str(e).split())
+            raise ValueError(f"scenario.map_crs_origin_m (easting {e0}, northing {n0}) has no latitude/"
+                             f"longitude in scenario.map_crs ({why})") from None  # fmt: skip
+        return self
 
 
 class NodeLaunch(StrictModel):
@@ -91,26 +129,33 @@ class Scenario(StrictModel):
         return self.nodes.get(node_id, NodeLaunch())
 
     @model_validator(mode="after")
-    def _geodetic_origin_from_the_grid(self):
-        """An unset geodetic origin is the survey grid's, here, so that every process that loads the scenario
-        (and the scenario file `coopnav up` writes for them and records) has the same one."""
+    def _map_frame_from_the_grid(self):
+        """An unset geodetic origin and map CRS are the survey grid's, here, so that every process that loads
+        the scenario (and the scenario file `coopnav up` writes for them and records) builds the same frame.
+
+        On a grid with a CRS the map frame is the grid's plane, its origin where the terrain puts the map
+        origin; a geodetic_origin set in [scenario] is then only checked against that point (within
+        grid_origin.ORIGIN_TOLERANCE_M, by the simulator's config), not used to convert positions."""
         meta = self.scenario
-        if "geodetic_origin" in meta.model_fields_set:
+        given = meta._given
+        if "geodetic_origin" in given:
             meta._origin_from = "scenario"
-        elif any(_runs_on_a_grid(n) for n in self.nodes.values()):  # else pyproj is not even imported
+        wanted = "geodetic_origin" not in given or meta.map_crs is None
+        if wanted and any(_runs_on_a_grid(n) for n in self.nodes.values()):  # else no pyproj import
             from services.sim.grid_origin import scenario_grid_origin  # the simulator's terrain settles it
 
             found = scenario_grid_origin(self.nodes)
-            if found is not None:
+            if found is not None and "geodetic_origin" not in given:
                 meta.geodetic_origin, meta._origin_from = found.lat_lon, found.what
+            if found is not None and meta.map_crs is None:
+                meta.map_crs, meta.map_crs_origin_m = found.crs_wkt, found.grid_xy
         return self
 
     def as_written(self) -> dict[str, Any]:
-        """The scenario for overrides to change: a derived geodetic origin is left out, to be derived again
-        from the terrain the overrides leave."""
-        exclude: dict[str, Any] = {"path": True}
-        if self.scenario.geodetic_origin_from != "scenario":
-            exclude["scenario"] = {"geodetic_origin"}
+        """The scenario for overrides to change: the map frame's fields it did not set (derived from a survey
+        grid, or defaults) are left out, to be derived again from the terrain the overrides leave."""
+        derived = set(MAP_FRAME_FIELDS) - self.scenario._given
+        exclude: dict[str, Any] = {"path": True, "scenario": derived} if derived else {"path": True}
         return self.model_dump(mode="json", exclude=exclude)
 
 

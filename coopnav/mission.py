@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from coopnav.geoframe import GeoFrame, geo_frame
 from coopnav.mavlink import mavlink2
 
 WPL_HEADER = "QGC WPL 110"
@@ -167,7 +168,7 @@ def from_item_int(msg) -> MissionItem:
 
 
 # ---------------------------------------------------------------------- the scenario's mission
-def scenario_items(mission: dict, origin: tuple[float, float], base_dir: Path | None = None) -> list[MissionItem]:
+def scenario_items(mission: dict, geo: GeoFrame, base_dir: Path | None = None) -> list[MissionItem]:
     """Mission items for a `[scenario.mission]` table: its `file`, or a planned lawn-mower."""
     from coopnav.survey import MissionSpec, plan_lawnmower
 
@@ -177,11 +178,11 @@ def scenario_items(mission: dict, origin: tuple[float, float], base_dir: Path | 
         if not p.is_absolute() and base_dir is not None and not p.exists():
             p = base_dir / p
         return read_wpl(p)
-    return plan_lawnmower(spec, origin).items
+    return plan_lawnmower(spec, geo).items
 
 
 def items_from_scenario(scenario) -> list[MissionItem]:
     """Mission items of a loaded coopnav.config.Scenario (what `coopnav up` uploads)."""
     meta = scenario.scenario
     base = Path(scenario.path).parent if scenario.path else None
-    return scenario_items(meta.mission, tuple(meta.geodetic_origin), base)
+    return scenario_items(meta.mission, geo_frame(meta), base)

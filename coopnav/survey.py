@@ -15,7 +15,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from coopnav.config import StrictModel
-from coopnav.geometry import ned_to_geodetic
+from coopnav.geoframe import GeoFrame
 from coopnav.mission import (
     FRAME_RELATIVE_ALT,
     FRAME_TERRAIN_ALT,
@@ -87,8 +87,8 @@ def swath_width(altitude_m: float, half_angle_deg: float) -> float:
     return 2.0 * altitude_m * math.tan(math.radians(half_angle_deg))
 
 
-def plan_lawnmower(spec: MissionSpec, origin: Pair) -> SurveyPlan:
-    """Boustrophedon track lines over the spec's rectangle, as mission items."""
+def plan_lawnmower(spec: MissionSpec, geo: GeoFrame) -> SurveyPlan:
+    """Boustrophedon track lines over the spec's rectangle, as mission items (lat/lon by the map frame)."""
     h = spec.altitude_m if spec.altitude_m is not None else spec.planning_altitude_m
     usable = swath_width(h, spec.mbes_half_angle_deg - spec.edge_trim_deg)
     full = swath_width(h, spec.mbes_half_angle_deg)
@@ -112,7 +112,7 @@ def plan_lawnmower(spec: MissionSpec, origin: Pair) -> SurveyPlan:
         frame, z = FRAME_RELATIVE_ALT, -spec.depth_m
     items = [change_speed(0, spec.speed_mps)]
     for n, e in verts:
-        lat, lon = ned_to_geodetic(n, e, origin)
+        lat, lon = geo.to_geodetic(n, e)
         items.append(waypoint(0, lat, lon, z, frame, spec.acceptance_radius_m))
     notes = []
     if legs < 2:

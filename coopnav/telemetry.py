@@ -1,8 +1,8 @@
 """MAVLink telemetry both vehicles send: HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL/GLOBAL position.
 
 Built from a vehicle's own navigation estimate (never ground truth). Positions are
-local NED in the map frame; GLOBAL_POSITION_INT uses the scenario's geodetic origin
-(flat-earth, coopnav.geometry) with altitude = -depth (the sea surface is 0 m).
+local NED in the map frame; GLOBAL_POSITION_INT converts them with the scenario's map frame
+(coopnav.geoframe) with altitude = -depth (the sea surface is 0 m).
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from coopnav.geometry import ned_to_geodetic
+from coopnav.geoframe import GeoFrame
 from coopnav.mavlink import mavlink2 as mav2
 
 SENSORS = {
@@ -59,8 +59,8 @@ def local_position(mav, s: VehicleState):
     return mav.local_position_ned_encode(_ms(s.t_s), s.north, s.east, s.depth, *s.vel_ned)
 
 
-def global_position(mav, s: VehicleState, origin: tuple[float, float]):
-    lat, lon = ned_to_geodetic(s.north, s.east, origin)
+def global_position(mav, s: VehicleState, frame: GeoFrame):
+    lat, lon = frame.to_geodetic(s.north, s.east)
     alt_mm = int(round(-s.depth * 1000))
     vx, vy, vz = (int(max(-32768, min(32767, round(v * 100)))) for v in s.vel_ned)
     hdg = int(round(math.degrees(s.yaw % (2 * math.pi)) * 100)) % 36000
@@ -68,5 +68,5 @@ def global_position(mav, s: VehicleState, origin: tuple[float, float]):
                                           alt_mm, alt_mm, vx, vy, vz, hdg)  # fmt: skip
 
 
-def position_messages(mav, s: VehicleState, origin) -> list:
-    return [attitude(mav, s), local_position(mav, s), global_position(mav, s, origin)]
+def position_messages(mav, s: VehicleState, frame: GeoFrame) -> list:
+    return [attitude(mav, s), local_position(mav, s), global_position(mav, s, frame)]

@@ -5,6 +5,7 @@ import math
 import pytest
 
 from coopnav import uuv_status
+from coopnav.geoframe import TangentPlane
 from coopnav.mavlink import MavlinkCodec, mavlink2
 from services.uuv_autopilot.config import AutopilotConfig
 from services.uuv_autopilot.control import NavState
@@ -31,7 +32,7 @@ def test_status_packet_round_trip_and_size():
 
 def test_autopilot_telemetry_uses_its_navigation_estimate():
     origin = (37.5, 129.5)
-    core = AutopilotCore(AutopilotConfig(), origin, KEY)
+    core = AutopilotCore(AutopilotConfig(), TangentPlane(origin), KEY)
     core.on_nav(NavState(12.5, 100.0, -50.0, 30.0, 0.01, -0.02, math.pi / 2, 1.0, 0.0, 0.0, 0.0))
     core.on_dvl(True, 20.0)
     gcs = MavlinkCodec(255, 190, KEY, 1)

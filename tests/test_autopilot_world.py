@@ -5,7 +5,7 @@ import math
 import pytest
 
 from coopnav import mission as M
-from coopnav.geometry import ned_to_geodetic
+from coopnav.geoframe import TangentPlane
 from coopnav.mavlink import MavlinkCodec, mavlink2
 from services.uuv_autopilot.config import AutopilotConfig
 from services.uuv_autopilot.core import AutopilotCore
@@ -13,15 +13,15 @@ from tests.autonomy_world import cross_track, flat_world, uuv_altitude, uuv_nav
 from tests.test_mission_protocol import command, upload
 
 KEY = bytes(range(32))
-ORIGIN = (37.5, 129.5)
+GEO = TangentPlane((37.5, 129.5))
 LEGS = [(80.0, 0.0), (80.0, 35.0), (0.0, 35.0)]  # north, east (m): up, across, back
 ALTITUDE = 20.0
 CROSS_TRACK_TOLERANCE_M = 1.5
 
 
 def started_core():
-    core, gcs = AutopilotCore(AutopilotConfig(), ORIGIN, KEY), MavlinkCodec(255, 190, KEY, 1)
-    wps = [M.waypoint(0, *ned_to_geodetic(n, e, ORIGIN), ALTITUDE) for n, e in LEGS]
+    core, gcs = AutopilotCore(AutopilotConfig(), GEO, KEY), MavlinkCodec(255, 190, KEY, 1)
+    wps = [M.waypoint(0, *GEO.to_geodetic(n, e), ALTITUDE) for n, e in LEGS]
     assert upload(core, gcs, M.renumber([M.change_speed(0, 1.0), *wps])) == mavlink2.MAV_MISSION_ACCEPTED
     assert command(core, gcs, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0] == mavlink2.MAV_RESULT_ACCEPTED
     assert command(core, gcs, mavlink2.MAV_CMD_MISSION_START)[0] == mavlink2.MAV_RESULT_ACCEPTED

@@ -14,11 +14,12 @@ import pytest
 from coopnav import bus, mavlink
 from coopnav import mission as M
 from coopnav.gcs import GcsClient, GcsError, upload_and_start
+from coopnav.geoframe import TangentPlane
 from coopnav.survey import MissionSpec, plan_lawnmower
 from tests.test_gateway import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
-ORIGIN = (37.5, 129.5)
+GEO = TangentPlane((37.5, 129.5))
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +38,7 @@ def stack():
 
 
 def items():
-    return plan_lawnmower(MissionSpec(area_north_m=(50, 150), area_east_m=(50, 100)), ORIGIN).items
+    return plan_lawnmower(MissionSpec(area_north_m=(50, 150), area_east_m=(50, 100)), GEO).items
 
 
 def test_upload_and_start_then_status(stack):

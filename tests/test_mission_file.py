@@ -6,13 +6,14 @@ import pytest
 
 from coopnav import mission as M
 from coopnav.config import load_scenario
+from coopnav.geoframe import TangentPlane, geo_frame
 from coopnav.survey import MissionSpec, plan_lawnmower, swath_width
 
-ORIGIN = (37.5, 129.5)
+GEO = TangentPlane((37.5, 129.5))
 
 
 def test_wpl_round_trip(tmp_path):
-    items = plan_lawnmower(MissionSpec(), ORIGIN).items
+    items = plan_lawnmower(MissionSpec(), GEO).items
     path = M.write_wpl(tmp_path / "m.waypoints", items)
     assert path.read_text().splitlines()[0] == "QGC WPL 110"
     assert M.read_wpl(path) == items
@@ -43,14 +44,14 @@ def test_malformed_file_names_the_line(tmp_path, text, line, what):
 
 
 def test_scenario_mission_from_a_file(tmp_path):
-    items = plan_lawnmower(MissionSpec(area_north_m=(0, 100), area_east_m=(0, 40)), ORIGIN).items
+    items = plan_lawnmower(MissionSpec(area_north_m=(0, 100), area_east_m=(0, 40)), GEO).items
     M.write_wpl(tmp_path / "survey.waypoints", items)
-    assert M.scenario_items({"file": "survey.waypoints"}, ORIGIN, base_dir=tmp_path) == items
+    assert M.scenario_items({"file": "survey.waypoints"}, GEO, base_dir=tmp_path) == items
 
 
 def test_lawnmower_spacing_gives_requested_overlap():
     spec = MissionSpec(area_north_m=(0, 300), area_east_m=(0, 200), altitude_m=20, overlap=0.3)
-    plan = plan_lawnmower(spec, ORIGIN)
+    plan = plan_lawnmower(spec, GEO)
     usable = swath_width(20, 50)  # +-60 deg fan minus 10 deg noisy edges
     assert plan.usable_swath_m == pytest.approx(usable)
     assert plan.spacing_m == pytest.approx(usable * 0.7)
@@ -68,7 +69,7 @@ def test_lawnmower_spacing_gives_requested_overlap():
 
 
 def test_depth_mode_and_spec_validation():
-    plan = plan_lawnmower(MissionSpec(depth_m=30, planning_altitude_m=15), ORIGIN)
+    plan = plan_lawnmower(MissionSpec(depth_m=30, planning_altitude_m=15), GEO)
     assert all(it.frame == M.FRAME_RELATIVE_ALT and it.z == -30 for it in plan.items[1:])
     with pytest.raises(ValueError, match="not both"):
         MissionSpec(depth_m=30, altitude_m=20)
@@ -82,8 +83,8 @@ def test_depth_mode_and_spec_validation():
 def test_paper_scenarios_fly_the_same_2_8_km_survey(name):
     sc = load_scenario(name)
     spec = MissionSpec.model_validate(sc.scenario.mission)
-    plan = plan_lawnmower(spec, sc.scenario.geodetic_origin)
+    plan = plan_lawnmower(spec, geo_frame(sc.scenario))
     assert 2650 <= plan.total_length_m <= 2950
     assert spec.overlap >= 0.3 and plan.legs >= 4
-    assert M.scenario_items(sc.scenario.mission, sc.scenario.geodetic_origin) == plan.items
+    assert M.scenario_items(sc.scenario.mission, geo_frame(sc.scenario)) == plan.items
     assert M.items_from_scenario(sc) == plan.items

@@ -7,6 +7,7 @@ import pytest
 
 from coopnav import mission as M
 from coopnav.gcs import MissionUpload
+from coopnav.geoframe import TangentPlane
 from coopnav.mavlink import MavlinkCodec, mavlink2
 from coopnav.survey import MissionSpec, plan_lawnmower
 from services.uuv_autopilot.config import AutopilotConfig
@@ -14,11 +15,12 @@ from services.uuv_autopilot.core import AutopilotCore
 
 KEY = bytes(range(32))
 ORIGIN = (37.5, 129.5)
+GEO = TangentPlane(ORIGIN)
 
 
 @pytest.fixture
 def core():
-    return AutopilotCore(AutopilotConfig(), ORIGIN, KEY)
+    return AutopilotCore(AutopilotConfig(), GEO, KEY)
 
 
 @pytest.fixture
@@ -28,7 +30,7 @@ def gcs():
 
 def plan_items():
     spec = MissionSpec(area_north_m=(20, 120), area_east_m=(0, 60), altitude_m=20)
-    return plan_lawnmower(spec, ORIGIN).items
+    return plan_lawnmower(spec, GEO).items
 
 
 def on_wire(gcs, items):

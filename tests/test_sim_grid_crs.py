@@ -18,10 +18,12 @@ import tifffile
 
 from coopnav import mission
 from coopnav.config import ConfigError, build_config, load_scenario
-from coopnav.geometry import geodetic_to_ned, ned_to_geodetic
+from coopnav.geometry import geodetic_to_ned, ned_to_geodetic, quat_to_rot
 from coopnav.launch import service_spec
 from coopnav.recording import iter_records, read_metadata
 from coopnav.supervisor import Supervisor, apply_run_overrides
+from coopnav.truth import truth_samples
+from coopnav.vehicles import UsvGeometry
 from services.sim.bathymetry import TerrainError, read_grid, read_grid_georef
 from services.sim.bathymetry_crs import distance_m
 from services.sim.config import TerrainConfig
@@ -60,13 +62,14 @@ def seafloor():
     return -(60.0 + 0.05 * x + 0.02 * y)  # elevation, south row first
 
 
-def write_geotiff(path, pcs=32652, extra_keys=(), ascii_params=""):
-    """PixelIsPoint, the tie on the north-west sample; ProjectedCSTypeGeoKey = pcs (None: no CRS key)."""
+def write_geotiff(path, pcs=32652, extra_keys=(), ascii_params="", sw=SW):
+    """PixelIsPoint, the tie on the north-west sample; ProjectedCSTypeGeoKey = pcs (None: no CRS key); the
+    south-west sample at grid coordinates sw."""
     keys = [(1024, 0, 1, 1), (1025, 0, 1, 2)] + ([(3072, 0, 1, pcs)] if pcs is not None else [])
     keys += list(extra_keys)
     directory = (1, 1, 0, len(keys), *(v for k in keys for v in k))
-    north = SW[1] + (SIZE - 1) * CELL
-    tags = [(33550, "d", 3, (CELL, CELL, 0.0), False), (33922, "d", 6, (0, 0, 0, SW[0], north, 0), False),
+    north = sw[1] + (SIZE - 1) * CELL
+    tags = [(33550, "d", 3, (CELL, CELL, 0.0), False), (33922, "d", 6, (0, 0, 0, sw[0], north, 0), False),
             (34735, "H", len(directory), directory, False)]  # fmt: skip
     if ascii_params:
         tags.append((34737, "s", 0, ascii_params, False))  # GeoAsciiParamsTag
@@ -283,14 +286,16 @@ def test_an_export_in_a_crs_runs_with_the_scenarios_geodetic_origin(tmp_path, su
 
 
 @pytest.mark.system
-def test_coopnav_up_records_the_derived_origin_and_the_gnss_fixes_follow_it(tmp_path):
+def test_coopnav_up_records_the_grids_frame_and_the_gnss_fixes_are_on_the_chart(tmp_path):
+    """The USV starts 800 m grid-north of the map origin, where the flat-earth tangent plane would put its GNSS
+    fixes 2.7 m off the chart: they are pyproj's transform of the true antenna position, within the noise."""
     grid = write_geotiff(tmp_path / "utm52.tif")
     scenario = tmp_path / "grid.toml"
     scenario.write_text(
         '[scenario]\nname = "grid-crs"\nseed = 3\nduration_s = 2\nspeed = "max"\n'
         "end_on_mission_complete = false\n\n[nodes.recorder]\n\n[nodes.sim.config.terrain]\n"
         f'source = "grid"\ngrid_path = "{grid}"\nsize_m = 100.0\ncell_m = 1.0\norigin_north_m = -50.0\n'
-        "origin_east_m = -50.0\n"
+        "origin_east_m = -50.0\n\n[nodes.sim.config.usv_start]\nnorth_m = 800.0\neast_m = 0.0\n"
     )
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(scenario),
@@ -299,9 +304,26 @@ def test_coopnav_up_records_the_derived_origin_and_the_gnss_fixes_follow_it(tmp_
     assert r.returncode == 0, r.stderr[-2000:]
     recorded = tomllib.loads(read_metadata(str(out / "run.mcap"))["scenario"]["toml"])["scenario"]
     assert close_to(tuple(recorded["geodetic_origin"]), ORIGIN)
+    assert "UTM zone 52N" in recorded["map_crs"] and tuple(recorded["map_crs_origin_m"]) == (E_CM, N_37_5)
+    utm = pyproj.Transformer.from_crs(32652, 4326, always_xy=True)
+
+    def on_the_chart(north, east):  # pyproj's lat/lon of a map position: the grid at (E_CM + east, N_37_5 + north)
+        lon, lat = utm.transform(E_CM + east, N_37_5 + north)
+        return lat, lon
+
+    truth = {}
+    for rec in iter_records(str(out / "run.mcap"), {"sim/truth/usv"}):
+        s = truth_samples(rec.decode())
+        truth.update(zip(s.t_ns.tolist(), zip(s.position, s.quat_wxyz, strict=True), strict=True))
+    lever = np.asarray(UsvGeometry().gnss.position_m)
     fixes = [rec.decode() for rec in iter_records(str(out / "run.mcap"), {"usv/sensors/gnss"})]
     assert len(fixes) >= 5
-    for fix in fixes:  # the simulator's GNSS: the USV (map -8, -8) about 11 m from the grid's origin
-        position = (fix.latitude_deg, fix.longitude_deg)
-        assert distance_m(position, ned_to_geodetic(fix.position_map.x, fix.position_map.y, ORIGIN)) < 0.01
-        assert distance_m(position, ORIGIN) < 20.0
+    for fix in fixes:
+        position, std = (fix.latitude_deg, fix.longitude_deg), fix.horizontal_std_m
+        assert distance_m(position, on_the_chart(fix.position_map.x, fix.position_map.y)) < 1e-3
+        p, q = truth[fix.header.stamp_ns]
+        antenna = p + quat_to_rot(q) @ lever
+        assert math.hypot(*(antenna[:2] - (800.0, 0.0))) < 5.0  # still near its start
+        assert distance_m(position, on_the_chart(*antenna[:2])) < 5 * std  # the GNSS noise, 2-D
+        flat = ned_to_geodetic(antenna[0], antenna[1], tuple(recorded["geodetic_origin"]))
+        assert distance_m(position, flat) > 2.5  # where the tangent plane would have put it

@@ -18,6 +18,7 @@ import gc
 import sys
 import time
 
+from coopnav.geoframe import geo_frame
 from coopnav.lockstep import LockstepGate
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
@@ -300,9 +301,7 @@ def setup(node: Node) -> None:
     cfg: SimConfig = node.config
     factor = parse_speed(cfg.speed or meta.speed)  # validated with the config
     try:
-        core = SimCore(
-            cfg, seed=meta.seed, sensor_profile=meta.sensor_profile, geodetic_origin=meta.geodetic_origin
-        )
+        core = SimCore(cfg, seed=meta.seed, sensor_profile=meta.sensor_profile, geo=geo_frame(meta))
     except TerrainError as e:
         print(f"terrain error: {e}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -63,6 +63,10 @@ def _transformer(wkt: str, inverse: bool) -> pyproj.Transformer:
     return pyproj.Transformer.from_crs(source, target, always_xy=True)
 
 
+def same_crs(a: str, b: str) -> bool:
+    return _crs(a) == _crs(b)
+
+
 def crs_label(wkt: str) -> str:
     """'WGS 84 / UTM zone 52N (EPSG:32652)', or the bare name when no EPSG code matches."""
     crs = _crs(wkt)

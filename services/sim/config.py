@@ -64,7 +64,7 @@ class TerrainConfig(StrictModel):
         if self.source == "gebco" and not Path(self.gebco_path).is_file():
             raise ValueError(f"GEBCO file {self.gebco_path!r} not found")
         if self.source == "grid":
-            from services.sim.grid_origin import check_geodetic_origin
+            from services.sim.grid_origin import check_scenario_frame
             from services.sim.terrain import TerrainError, grid_depth  # reads the file: here so a bad grid
             # stops `coopnav up` before anything starts
 
@@ -73,9 +73,8 @@ class TerrainConfig(StrictModel):
             meta = (info.context or {}).get("scenario")  # the scenario's [scenario], in build_config
             try:
                 grid_depth(self, int(round(self.size_m / self.cell_m)) + 1)
-                if meta is not None:  # the GNSS fixes' origin must be where the grid's CRS puts the map
-                    check_geodetic_origin(self, tuple(meta.geodetic_origin),
-                                          getattr(meta, "geodetic_origin_from", "scenario"))  # fmt: skip
+                if meta is not None:  # the GNSS fixes' frame must be where the grid's CRS puts the map
+                    check_scenario_frame(self, meta)
             except TerrainError as e:
                 raise ValueError(str(e)) from None
         return self

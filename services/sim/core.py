@@ -19,6 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from coopnav.config import ScenarioMeta
+from coopnav.geoframe import GeoFrame, geo_frame
 from coopnav.profiles import profile
 from services.sim.actuation import CommandSchedule, DataHorizon
 from services.sim.commands import CommandGate
@@ -46,7 +48,7 @@ class SimCore:
         config: SimConfig | None = None,
         seed: int = 0,
         sensor_profile: str = "high-cost",
-        geodetic_origin: tuple[float, float] = (37.5, 129.5),
+        geo: GeoFrame | None = None,  # None: the default scenario's (flat earth at its geodetic origin)
         terrain: Terrain | None = None,
     ):
         self.config = cfg = config or SimConfig()
@@ -67,8 +69,9 @@ class SimCore:
             sm.dvl_min_range_m,
         )
         self.depth = DepthModel(ug.depth, n.depth, stream(seed, "uuv/depth"))
-        self.uuv_gnss = GnssModel("uuv/gnss", ug.gnss, n.gnss, stream(seed, "uuv/gnss"), geodetic_origin)
-        self.usv_gnss = GnssModel("usv/gnss", vg.gnss, n.gnss, stream(seed, "usv/gnss"), geodetic_origin)
+        geo = geo or geo_frame(ScenarioMeta())
+        self.uuv_gnss = GnssModel("uuv/gnss", ug.gnss, n.gnss, stream(seed, "uuv/gnss"), geo)
+        self.usv_gnss = GnssModel("usv/gnss", vg.gnss, n.gnss, stream(seed, "usv/gnss"), geo)
         self.mbes = MbesModel(
             ug.mbes,
             stream(seed, "uuv/mbes"),

@@ -20,6 +20,7 @@ import zenoh
 
 from coopnav import bus, mavlink, uuv_status
 from coopnav.acoustic import usbl_measurement
+from coopnav.geoframe import geo_frame
 from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
@@ -51,7 +52,7 @@ SPEC = ServiceSpec(
 def setup(node: Node) -> None:
     cfg: FollowerConfig = node.config
     core = FollowerCore(cfg)
-    mav = UsvMavlink(core, tuple(node.scenario.scenario.geodetic_origin), mavlink.load_key(cfg.signing_key), cfg.sysid)
+    mav = UsvMavlink(core, geo_frame(node.scenario.scenario), mavlink.load_key(cfg.signing_key), cfg.sysid)
 
     def send(data: bytes) -> None:
         if data:

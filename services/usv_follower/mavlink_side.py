@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 from coopnav import telemetry
+from coopnav.geoframe import GeoFrame
 from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 
@@ -21,9 +22,9 @@ REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "
 
 
 class UsvMavlink:
-    def __init__(self, follower: FollowerCore, origin, key: bytes | None, sysid: int):
+    def __init__(self, follower: FollowerCore, geo: GeoFrame, key: bytes | None, sysid: int):
         self.f = follower
-        self.origin = origin
+        self.geo = geo  # map <-> latitude/longitude of the telemetry
         self.sysid = sysid
         self.codec = MavlinkCodec(sysid, COMP_AUTOPILOT, key, LINK_VEHICLE, require_signed=key is not None)
         self.mav = self.codec.mav
@@ -84,7 +85,7 @@ class UsvMavlink:
 
     def _all_messages(self) -> list:
         state = self._state()
-        pos = telemetry.position_messages(self.mav, state, self.origin) if state else []
+        pos = telemetry.position_messages(self.mav, state, self.geo) if state else []
         return [self._heartbeat(), self._sys_status(), *pos]
 
     def heartbeat_frames(self) -> bytes:
@@ -92,4 +93,4 @@ class UsvMavlink:
 
     def telemetry_frames(self) -> bytes:
         state = self._state()
-        return self.codec.pack_all(telemetry.position_messages(self.mav, state, self.origin)) if state else b""
+        return self.codec.pack_all(telemetry.position_messages(self.mav, state, self.geo)) if state else b""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import sys
 
 from coopnav import mavlink
+from coopnav.geoframe import geo_frame
 from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
@@ -38,7 +39,7 @@ def nav_state(m) -> NavState:
 
 def setup(node: Node) -> None:
     cfg: AutopilotConfig = node.config
-    core = AutopilotCore(cfg, tuple(node.scenario.scenario.geodetic_origin), mavlink.load_key(cfg.signing_key))
+    core = AutopilotCore(cfg, geo_frame(node.scenario.scenario), mavlink.load_key(cfg.signing_key))
     tx_seq = [0]
 
     def send(data: bytes) -> None:

@@ -17,6 +17,7 @@ import math
 
 from coopnav import telemetry, uuv_status
 from coopnav.control import los_guidance
+from coopnav.geoframe import GeoFrame
 from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.vehicles import UuvGeometry
@@ -33,12 +34,12 @@ REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "
 
 
 class AutopilotCore:
-    def __init__(self, cfg: AutopilotConfig, origin: tuple[float, float], key: bytes | None):
+    def __init__(self, cfg: AutopilotConfig, geo: GeoFrame, key: bytes | None):
         self.cfg = cfg
-        self.origin = origin
+        self.geo = geo  # map <-> latitude/longitude: telemetry and mission waypoints
         self.codec = MavlinkCodec(cfg.sysid, COMP_AUTOPILOT, key, LINK_VEHICLE, require_signed=key is not None)
         self.mav = self.codec.mav
-        self.server = MissionServer(self.mav, origin, cfg.limits)
+        self.server = MissionServer(self.mav, geo, cfg.limits)
         self.ctrl = UuvController(cfg)
         self.dvl_z = UuvGeometry().dvl.position_m[2]
         self.armed = False
@@ -142,7 +143,7 @@ class AutopilotCore:
         pos = {mav2.MAVLINK_MSG_ID_ATTITUDE: 0, mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
                mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 2}  # fmt: skip
         if msg_id in pos and self.nav is not None:
-            return [telemetry.position_messages(self.mav, self._vehicle_state(), self.origin)[pos[msg_id]]]
+            return [telemetry.position_messages(self.mav, self._vehicle_state(), self.geo)[pos[msg_id]]]
         return None
 
     # ------------------------------------------------------------------ control
@@ -229,7 +230,7 @@ class AutopilotCore:
     def telemetry_frames(self) -> bytes:
         if self.nav is None:
             return b""
-        return self.codec.pack_all(telemetry.position_messages(self.mav, self._vehicle_state(), self.origin))
+        return self.codec.pack_all(telemetry.position_messages(self.mav, self._vehicle_state(), self.geo))
 
     def status(self) -> dict:
         g = self.guidance if self.mode == "mission" else None

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 from coopnav import mission as M
-from coopnav.geometry import geodetic_to_ned
+from coopnav.geoframe import GeoFrame, OutsideFrame
 from coopnav.mavlink import mavlink2 as mav2
 
 from .config import MissionLimits
@@ -44,7 +44,7 @@ def _finite(*vals: float) -> bool:
     return all(math.isfinite(v) for v in vals)
 
 
-def to_waypoints(items: list[M.MissionItem], origin, limits: MissionLimits) -> list[Waypoint]:
+def to_waypoints(items: list[M.MissionItem], geo: GeoFrame, limits: MissionLimits) -> list[Waypoint]:
     """Validate a whole mission and convert it; raises MissionRejected(code) on the first bad item."""
     out: list[Waypoint] = []
     speed = 0.0
@@ -67,7 +67,11 @@ def to_waypoints(items: list[M.MissionItem], origin, limits: MissionLimits) -> l
                 raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM5_X, f"item {it.seq}: latitude {it.x}")
             if not (_finite(it.y) and abs(it.y) <= 180):
                 raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM6_Y, f"item {it.seq}: longitude {it.y}")
-            north, east = geodetic_to_ned(it.x, it.y, origin)
+            try:
+                north, east = geo.to_ned(it.x, it.y)
+            except OutsideFrame:  # far outside the map CRS's zone: not a waypoint of this survey
+                code = mav2.MAV_MISSION_INVALID_PARAM5_X
+                raise MissionRejected(code, f"item {it.seq}: ({it.x}, {it.y}) is not on the map") from None
         else:
             if not _finite(it.x):
                 raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM5_X, f"item {it.seq}: north {it.x}")
@@ -94,9 +98,9 @@ def to_waypoints(items: list[M.MissionItem], origin, limits: MissionLimits) -> l
 class MissionServer:
     """Holds the active mission and runs upload/download transactions with one GCS at a time."""
 
-    def __init__(self, mav, origin, limits: MissionLimits):
+    def __init__(self, mav, geo: GeoFrame, limits: MissionLimits):
         self.mav = mav  # pymavlink MAVLink object used only for *_encode
-        self.origin = origin
+        self.geo = geo
         self.limits = limits
         self.items: list[M.MissionItem] = []
         self.waypoints: list[Waypoint] = []
@@ -152,7 +156,7 @@ class MissionServer:
             return [self.mav.mission_request_int_encode(src[0], src[1], expected, MISSION)]
         item = M.from_item_int(msg)
         try:
-            to_waypoints([item], self.origin, self.limits)
+            to_waypoints([item], self.geo, self.limits)
         except MissionRejected as e:
             self._pending = None
             self.last_result = f"refused: {e}"
@@ -169,7 +173,7 @@ class MissionServer:
         return [self._ack(src, mav2.MAV_MISSION_ACCEPTED)]
 
     def _commit(self, items: list[M.MissionItem]) -> None:
-        waypoints = to_waypoints(items, self.origin, self.limits)
+        waypoints = to_waypoints(items, self.geo, self.limits)
         if items and not waypoints:
             raise MissionRejected(mav2.MAV_MISSION_INVALID, "mission has no waypoint")
         self.items, self.waypoints = items, waypoints

@@ -9,7 +9,7 @@ import time
 
 from coopnav import mission as M
 from coopnav.gcs import MissionUpload
-from coopnav.geometry import ned_to_geodetic
+from coopnav.geoframe import TangentPlane
 from coopnav.mavlink import MavlinkCodec, mavlink2
 from services.usv_follower.config import FollowerConfig
 from services.usv_follower.core import FollowerCore
@@ -19,7 +19,7 @@ from services.uuv_autopilot.control import NavState
 from services.uuv_autopilot.core import AutopilotCore
 
 KEY = bytes(range(32))
-ORIGIN = (37.5, 129.5)
+GEO = TangentPlane((37.5, 129.5))
 
 
 def per_call_us(fn, n: int) -> float:
@@ -37,8 +37,8 @@ def main() -> None:
     it = iter(frames)
     print(f"parse + verify         {per_call_us(lambda: rx.parse(next(it)), 20000):7.1f} us/frame")
 
-    core = AutopilotCore(AutopilotConfig(), ORIGIN, KEY)
-    items = M.renumber([M.waypoint(0, *ned_to_geodetic(i * 2.0, (i % 2) * 40.0, ORIGIN), 20.0) for i in range(500)])
+    core = AutopilotCore(AutopilotConfig(), GEO, KEY)
+    items = M.renumber([M.waypoint(0, *GEO.to_geodetic(i * 2.0, (i % 2) * 40.0), 20.0) for i in range(500)])
     t = time.perf_counter()
     up = MissionUpload(gcs.mav, 1, items)
     out = gcs.pack(up.last)

@@ -31,6 +31,8 @@ sys.path.insert(0, str(ROOT))
 
 from coopnav import geometry, mavlink  # noqa: E402
 from coopnav.acoustic import usbl_measurement  # noqa: E402
+from coopnav.config import ScenarioMeta  # noqa: E402
+from coopnav.geoframe import GeoFrame, geo_frame  # noqa: E402
 from coopnav.recording import iter_records, read_metadata  # noqa: E402
 from services.recorder.core import RecorderCore  # noqa: E402
 from services.usv_follower.config import FollowerConfig  # noqa: E402
@@ -62,9 +64,9 @@ def recorder_cost(path: str) -> float:
     )
 
 
-def autopilot_cost(path: str, meta: dict, origin) -> float:
+def autopilot_cost(path: str, meta: dict, geo: GeoFrame) -> float:
     cfg = AutopilotConfig.model_validate(json.loads(meta["config/uuv_autopilot"]["json"]))
-    core = AutopilotCore(cfg, origin, mavlink.load_key(cfg.signing_key))
+    core = AutopilotCore(cfg, geo, mavlink.load_key(cfg.signing_key))
     stepper = ControlStepper(core, causal=cfg.dvl_order == "causal")
     calls = []
     for r in iter_records(path, {"uuv/mavlink/in/gcs", cfg.nav_source, "uuv/sensors/dvl"}):
@@ -126,10 +128,10 @@ def usbl_cost(path: str, meta: dict) -> float:
 
 def costs(path: str) -> dict[str, float]:
     meta = read_metadata(path)
-    origin = tuple(tomllib.loads(meta["scenario"]["toml"])["scenario"]["geodetic_origin"])
+    geo = geo_frame(ScenarioMeta.model_validate(tomllib.loads(meta["scenario"]["toml"])["scenario"]))
     return {  # by node id, as in a run's cpu.json
         "recorder": recorder_cost(path),
-        "uuv_autopilot": autopilot_cost(path, meta, origin),
+        "uuv_autopilot": autopilot_cost(path, meta, geo),
         "usv_follower": follower_cost(path, meta),
         "usv_usbl": usbl_cost(path, meta),
     }

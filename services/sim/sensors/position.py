@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopnav.geometry import ned_to_geodetic, set_vec
+from coopnav.geoframe import GeoFrame
+from coopnav.geometry import set_vec
 from coopnav.profiles import DepthNoise, GnssNoise
 from coopnav.schemas import msgs
 from coopnav.vehicles import Mount
@@ -26,12 +27,12 @@ class DepthModel:
 
 
 class GnssModel:
-    def __init__(self, frame_id: str, mount: Mount, noise: GnssNoise, rng, origin: tuple[float, float]):
+    def __init__(self, frame_id: str, mount: Mount, noise: GnssNoise, rng, geo: GeoFrame):
         self.frame_id = frame_id
         self.lever = np.asarray(mount.position_m, dtype=float)
         self.noise = noise
         self.rng = rng
-        self.origin = origin
+        self.geo = geo  # the map frame's place on the Earth: latitude/longitude of the fix
 
     def sample(self, state):
         antenna = state.point(self.lever)
@@ -41,7 +42,7 @@ class GnssModel:
         msg.valid = bool(antenna[2] < 0.0)  # the antenna must be above the sea surface
         if msg.valid:
             north, east = antenna[0] + e[0], antenna[1] + e[1]
-            msg.latitude_deg, msg.longitude_deg = ned_to_geodetic(north, east, self.origin)
+            msg.latitude_deg, msg.longitude_deg = self.geo.to_geodetic(north, east)
             msg.altitude_m = float(-antenna[2] + e[2])
             set_vec(msg.position_map, (north, east, antenna[2] - e[2]))
         else:

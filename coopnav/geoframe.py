@@ -1,0 +1,87 @@
+"""The map frame's place on the Earth: map (north, east) <-> WGS84 (latitude, longitude).
+
+Every conversion between the map and latitude/longitude (GNSS fixes, MAVLink positions, mission
+waypoints) goes through one GeoFrame, built once per process from the scenario (`geo_frame`):
+
+- TangentPlane: the flat-earth local tangent plane around `scenario.geodetic_origin` (the default),
+  fine over a survey area of a few km on a synthetic seafloor.
+- ProjectedPlane: the map is a projected CRS's plane (a survey grid's UTM zone, say) shifted so the map
+  origin sits at grid coordinates (E0, N0): map (north, east) is grid (E0 + east, N0 + north), and "north"
+  is grid north, with the projection's scale factor. pyproj is imported only here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from coopnav.geometry import geodetic_to_ned, ned_to_geodetic
+
+WGS84 = "EPSG:4326"  # GNSS latitude/longitude
+
+
+class OutsideFrame(ValueError):
+    """A position the map's CRS cannot express (far outside its zone)."""
+
+
+class GeoFrame(Protocol):
+    def to_geodetic(self, north: float, east: float) -> tuple[float, float]:
+        """(latitude, longitude) in degrees of a map position (m)."""
+        ...
+
+    def to_ned(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        """Map (north, east) in metres of a WGS84 position."""
+        ...
+
+
+@dataclass(frozen=True)
+class TangentPlane:
+    origin: tuple[float, float]  # lat, lon (deg) of the map origin
+
+    def to_geodetic(self, north: float, east: float) -> tuple[float, float]:
+        return ned_to_geodetic(north, east, self.origin)
+
+    def to_ned(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        return geodetic_to_ned(lat_deg, lon_deg, self.origin)
+
+
+class ProjectedPlane:
+    def __init__(self, crs: str, origin_m: tuple[float, float]):
+        import pyproj  # here, not at the top: the default (tangent plane) processes never load it
+        from pyproj.exceptions import ProjError
+
+        self.crs = crs  # WKT or "EPSG:n" of a projected CRS in metres
+        self.origin_m = (float(origin_m[0]), float(origin_m[1]))  # easting, northing of the map origin
+        projected = pyproj.CRS.from_user_input(crs)
+        # always_xy: (easting, northing) and (longitude, latitude), whatever the CRSs' axis order
+        self._to_wgs84 = pyproj.Transformer.from_crs(projected, WGS84, always_xy=True)
+        self._from_wgs84 = pyproj.Transformer.from_crs(WGS84, projected, always_xy=True)
+        self._proj_error = ProjError
+
+    def to_geodetic(self, north: float, east: float) -> tuple[float, float]:
+        e0, n0 = self.origin_m
+        lon, lat = self._transform(self._to_wgs84, e0 + east, n0 + north, f"map (north {north}, east {east})")
+        return lat, lon
+
+    def to_ned(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        e0, n0 = self.origin_m
+        easting, northing = self._transform(self._from_wgs84, lon_deg, lat_deg, f"({lat_deg}, {lon_deg})")
+        return northing - n0, easting - e0
+
+    def _transform(self, transformer, x: float, y: float, what: str) -> tuple[float, float]:
+        try:
+            u, v = transformer.transform(x, y, errcheck=True)
+        except self._proj_error as e:
+            raise OutsideFrame(f"{what}: {e}") from None
+        if not (math.isfinite(u) and math.isfinite(v)):
+            raise OutsideFrame(f"{what}: not in the map's CRS")
+        return float(u), float(v)
+
+
+def geo_frame(meta) -> GeoFrame:
+    """The frame a scenario's [scenario] (coopnav.config.ScenarioMeta) describes: its map_crs plane when it
+    has one (a survey grid's, derived in coopnav.config), else the tangent plane at its geodetic origin."""
+    if meta.map_crs is None:
+        return TangentPlane((float(meta.geodetic_origin[0]), float(meta.geodetic_origin[1])))
+    return ProjectedPlane(meta.map_crs, tuple(meta.map_crs_origin_m))
