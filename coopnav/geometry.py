@@ -90,7 +90,8 @@ def wrap_angle(a: float) -> float:
 
 
 def geodetic_to_ned(lat_deg: float, lon_deg: float, origin: tuple[float, float]) -> tuple[float, float]:
-    """Flat-earth (local tangent plane) conversion: fine over a survey area of a few km."""
+    """Flat-earth (local tangent plane) conversion: fine over a survey area of a few km. Services convert
+    through coopnav.geoframe (this, or a survey grid's projected CRS)."""
     lat0, lon0 = origin
     north = math.radians(lat_deg - lat0) * EARTH_RADIUS_M
     east = math.radians(lon_deg - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
