@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import pyproj
+import pytest
 
 from coopnav import mission
 from coopnav.config import load_scenario
@@ -17,7 +18,7 @@ from coopnav.supervisor import Supervisor
 from coopnav.survey import MissionSpec, plan_lawnmower
 from services.uuv_autopilot.config import AutopilotConfig, MissionLimits
 from services.uuv_autopilot.core import AutopilotCore
-from services.uuv_autopilot.mission_server import to_waypoints
+from services.uuv_autopilot.mission_server import MissionRejected, to_waypoints
 from tests.conftest import free_port
 from tests.test_mission_protocol import KEY, upload
 from tests.test_sim_grid_crs import scenario_on, write_geotiff
@@ -69,3 +70,10 @@ def test_the_grid_scenarios_frame_is_the_utm_plane_at_the_map_origin(tmp_path):
     assert isinstance(frame, ProjectedPlane)
     lat, lon = frame.to_geodetic(0.0, 0.0)
     assert abs(lat - LAT0) < 1e-9 and abs(lon - LON0) < 1e-9
+
+
+def test_a_waypoint_the_maps_crs_cannot_express_is_rejected_as_a_bad_latitude():
+    lambert93 = ProjectedPlane("EPSG:2154", (700_000.0, 6_600_000.0))  # France: no South Pole in it
+    with pytest.raises(MissionRejected) as e:
+        to_waypoints([mission.waypoint(0, -90.0, 0.0, 20.0)], lambert93, MissionLimits())
+    assert e.value.code == mavlink2.MAV_MISSION_INVALID_PARAM5_X and "not on the map" in str(e.value)
