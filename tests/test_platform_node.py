@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -13,6 +15,7 @@ from coopnav import bus
 from coopnav.config import Scenario, StrictModel
 from coopnav.node import Node, ServiceSpec, install_stop_handlers
 from coopnav.schemas import msgs
+from tests.conftest import ROOT
 
 CLOCK = ServiceSpec("sim", "sim", StrictModel, clock_source=True)
 NAV = ServiceSpec("uuv_nav", "uuv", StrictModel)
@@ -275,3 +278,21 @@ def test_zenoh_settings_from_the_environment_apply_to_every_session_and_bad_ones
     monkeypatch.setenv(bus.ZENOH_SET_ENV, "transport/no_such_setting=1")
     with pytest.raises(ValueError, match="COOPNAV_ZENOH_SET: transport/no_such_setting=1"):
         bus.make_config("client")
+
+
+def test_a_stop_signal_while_the_main_thread_holds_the_stop_events_lock_still_stops():
+    """The signal lands while the main thread is inside stop.wait() / stop.set(), i.e. holds the Event's
+    (non-reentrant) lock: a handler that set the Event itself would wait for that lock forever."""
+    script = (
+        "import os, signal, threading, time\n"
+        "from coopnav.node import install_stop_handlers\n"
+        "stop = threading.Event()\n"
+        "install_stop_handlers(stop)\n"
+        "with stop._cond:\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    time.sleep(0.1)  # the Python handler runs here, in this thread, holding the lock\n"
+        "assert stop.wait(5.0)\n"
+        "print('stopped')\n"
+    )
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30, cwd=ROOT)
+    assert r.returncode == 0 and "stopped" in r.stdout, r.stderr
