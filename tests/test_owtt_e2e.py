@@ -86,5 +86,8 @@ def test_a_drifting_clock_is_estimated_from_the_ranges_and_reported(tmp_path):
     assert abs(coop["owtt_bias_final_m"] - coop["owtt_bias_true_final_m"]) < 3 * coop["owtt_bias_final_std_m"]
     assert coop["owtt_bias_rmse_m"] < 0.5 and coop["owtt_bias_within_2sigma"] >= 0.8, coop
     assert (tmp_path / "run" / "owtt_bias_coop.png").stat().st_size > 10_000
+    # against the true transducer distances every range is c x the clocks' offset (1.5 m + 3 cm/s) long
+    assert 1.5 < coop["owtt_residual_used_mean_m"] < 1.5 + 0.03 * last_s and coop["owtt_residual_used_std_m"] < 1.0
+    assert (tmp_path / "run" / "owtt_residuals_coop.png").stat().st_size > 10_000
     md = (tmp_path / "run" / "report.md").read_text()
     assert f"range bias at the end {coop['owtt_bias_final_m']:.3f} m" in md and "![owtt_bias_coop.png]" in md

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 
 from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
 from coopnav.analysis.owtt_clock import bias_series, estimates_bias, true_bias_m  # noqa: E402
+from coopnav.analysis.owtt_residuals import range_residuals  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import RunData  # noqa: E402
 
@@ -215,6 +216,19 @@ def owtt_bias(run: RunData, method: str, path: Path) -> None:
     _finish(fig, (ax,), path)
 
 
+def owtt_residuals(run: RunData, method: str, path: Path) -> None:
+    """Every range minus the true transducer-to-transducer distance, used and gated."""
+    t, r, used = range_residuals(run, method)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(t[used] / 60, r[used], ".", ms=3, color=_color(method), label=f"used ({used.sum()})")
+    ax.plot(t[~used] / 60, r[~used], "x", ms=4, color="tab:red", label=f"gated or refused ({(~used).sum()})")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("time (min)")
+    ax.set_ylabel("range - true distance (m)")
+    ax.set_title(f"One-way travel time ranges against the truth ({METHOD_LABELS.get(method, method)})")
+    _finish(fig, (ax,), path)
+
+
 def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[str]:
     files = []
     top_view(run, out / "top_view.png")
@@ -227,6 +241,10 @@ def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[s
         link_timeline(run, out / "link.png")
         files.append("link.png")
     for method in run.methods:
+        found = range_residuals(run, method)
+        if found is not None and len(found[0]):
+            owtt_residuals(run, method, out / f"owtt_residuals_{method}.png")
+            files.append(f"owtt_residuals_{method}.png")
         if estimates_bias(run, method) and len(bias_series(run.methods[method])[0]):
             owtt_bias(run, method, out / f"owtt_bias_{method}.png")
             files.append(f"owtt_bias_{method}.png")

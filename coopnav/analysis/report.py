@@ -12,6 +12,7 @@ from coopnav.analysis import paper
 from coopnav.analysis.consistency import consistency_error, terrain_error
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
 from coopnav.analysis.owtt_clock import bias_stats
+from coopnav.analysis.owtt_residuals import residual_stats
 from coopnav.analysis.reader import METHODS, MethodData, RunData
 from coopnav.analysis.submaps import optimized_submaps
 
@@ -129,6 +130,7 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
     out.update(usbl_stats(m.usbl_factors))
     out.update(range_stats(m.range_factors))
     out.update(bias_stats(run, m.name))
+    out.update(residual_stats(run, m.name))
     submaps = optimized_submaps(m)
     if submaps:
         out["submaps"] = len(submaps)

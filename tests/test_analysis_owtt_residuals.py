@@ -1,0 +1,57 @@
+"""OWTT range residuals in the analysis: each range against the true transducer-to-transducer distance,
+with the lever arms of the recorded configs and the vehicles' attitudes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from coopnav.analysis.metrics import Trajectory
+from coopnav.analysis.owtt_residuals import range_residuals, residual_stats
+from coopnav.analysis.reader import MethodData, RunData
+from coopnav.schemas import msgs
+
+UUV_LEVER, USV_LEVER = np.array([-0.2, 0.0, -0.13]), np.array([0.5, 0.0, 0.6])
+YAW_90 = (np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4))  # the UUV heads east
+
+
+def recorded_run(offsets: list[float], statuses: list[str]) -> RunData:
+    t = np.arange(0.0, 100.0, 0.02)
+    uuv = Trajectory(t, np.column_stack([30.0 + 0 * t, t, 40.0 + 0 * t]), np.tile(YAW_90, (len(t), 1)))
+    usv = Trajectory(t, np.column_stack([0 * t, 0.5 * t, 0 * t]), np.tile((1.0, 0, 0, 0), (len(t), 1)))
+    events = []
+    for k, (offset, status) in enumerate(zip(offsets, statuses, strict=True)):
+        t_e = 10.0 + 2.0 * k
+        t_a = t_e + 0.035
+        transponder = np.array([30.0, t_a, 40.0]) + np.array([0.0, -0.2, -0.13])  # the lever turned east
+        transceiver = np.array([0.0, 0.5 * t_e, 0.0]) + USV_LEVER
+        events.append(msgs.RangeFactorEvent(method="coop", arrival_ns=int(round(t_a * 1e9)),
+                                            emitted_ns=int(round(t_e * 1e9)), status=status,
+                                            range_m=float(np.linalg.norm(transponder - transceiver)) + offset))  # fmt: skip
+    metadata = {"config/uuv_nav-coop": {"json": json.dumps({"geometry": {"usbl_transponder": {"position_m": UUV_LEVER.tolist()}}})},
+                "config/usv_usbl": {"json": json.dumps({"geometry": {"usbl_transceiver": {"position_m": USV_LEVER.tolist()}}})}}  # fmt: skip
+    return RunData(path="synthetic", metadata=metadata, truth=uuv, usv_truth=usv,
+                   methods={"coop": MethodData("coop", range_factors=events)})  # fmt: skip
+
+
+def test_residuals_are_the_ranges_minus_the_true_transducer_distances():
+    offsets = [0.1] * 8 + [20.0, -0.3]
+    run = recorded_run(offsets, ["used"] * 8 + ["gated", "used"])
+    t, residual, used = range_residuals(run, "coop")
+    assert np.allclose(residual, offsets, atol=1e-6)  # the lever arms turned by each vehicle's attitude
+    assert used.tolist() == [True] * 8 + [False, True] and np.all(np.diff(t) > 0)
+    stats = residual_stats(run, "coop")
+    assert stats["owtt_residual_max_m"] == pytest.approx(20.0, abs=1e-6)
+    assert stats["owtt_residual_used_mean_m"] == pytest.approx((0.8 - 0.3) / 9, abs=1e-6)
+    assert stats["owtt_residual_mean_m"] == pytest.approx(sum(offsets) / 10, abs=1e-6)
+
+
+def test_no_residuals_without_the_levers_or_the_usv_truth():
+    run = recorded_run([0.1, 0.2], ["used", "used"])
+    run.metadata.pop("config/usv_usbl")
+    assert range_residuals(run, "coop") is None and residual_stats(run, "coop") == {}
+    run = recorded_run([0.1, 0.2], ["used", "used"])
+    run.usv_truth = Trajectory.empty()
+    assert residual_stats(run, "coop") == {}
