@@ -1,5 +1,5 @@
-"""OWTT range residuals in the analysis: each range against the true transducer-to-transducer distance,
-with the lever arms of the recorded configs and the vehicles' attitudes."""
+"""OWTT ranges in the analysis: each range against the true transducer-to-transducer distance,
+with the lever arms of the recorded configs and the vehicles' attitudes; the estimated bias series."""
 
 from __future__ import annotations
 
@@ -55,3 +55,14 @@ def test_no_residuals_without_the_levers_or_the_usv_truth():
     run = recorded_run([0.1, 0.2], ["used", "used"])
     run.usv_truth = Trajectory.empty()
     assert residual_stats(run, "coop") == {}
+
+
+def test_the_estimated_bias_series_skips_ranges_without_an_estimate():
+    """RangeFactorEvent v1 carries no bias (it reads 0 and 0), a gated range before any bias variable NaN."""
+    from coopnav.analysis.owtt_clock import bias_series
+
+    events = [msgs.RangeFactorEvent(arrival_ns=1_000_000_000, emitted_ns=1, bias_m=0.0, bias_std_m=0.0),
+              msgs.RangeFactorEvent(arrival_ns=2_000_000_000, emitted_ns=2, bias_m=float("nan"), bias_std_m=float("nan")),
+              msgs.RangeFactorEvent(arrival_ns=3_000_000_000, emitted_ns=3, bias_m=0.4, bias_std_m=0.05)]  # fmt: skip
+    t, b, s = bias_series(MethodData("coop", range_factors=events))
+    assert t.tolist() == [3.0] and b.tolist() == [0.4] and s.tolist() == [0.05]
