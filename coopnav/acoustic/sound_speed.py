@@ -4,9 +4,9 @@ The profile is piecewise linear in depth between (depth m, speed m/s) points, co
 and below the last (a CTD or XBT cast, say). A straight ray from depth z1 to z2 spends in each depth
 slice the same fraction of its length, so its travel time is its length times the mean slowness
 (1/c) over [z1, z2]; 1 / mean slowness is the harmonic-mean sound speed USBL and OWTT systems use.
-Refraction bends real rays and lengthens them slightly; over the ~100 m and steep angles between a
-USV and a UUV that is a millimetre-scale effect, far below the harmonic mean's own (decimetres), so
-it is not modelled. Over a linear piece c = a + b z the slowness integrates to ln(c2/c1) / b.
+Refraction bends real rays and changes their time slightly; over the ~100 m and steep angles between a
+USV and a UUV that is millimetres to centimetres, well below what the harmonic mean itself corrects
+(decimetres against one constant speed), so it is not modelled. Over a linear piece c = a + b z the slowness integrates to ln(c2/c1) / b.
 """
 
 from __future__ import annotations
