@@ -14,11 +14,6 @@ import numpy as np
 from coopnav.analysis.reader import MethodData, RunData
 
 
-def estimates_bias(run: RunData, method: str) -> bool:
-    """The method's recorded config estimates a range bias (older recordings carry no bias fields)."""
-    return bool(run.node_config(f"uuv_nav-{method}").get("graph", {}).get("owtt_range_bias", False))
-
-
 def true_bias_m(run: RunData, method: str, t_s: np.ndarray) -> np.ndarray | None:
     """c_nav x the clocks' offset at sim times t_s, m; None without the link's or the method's config."""
     link, nav = run.node_config("acoustic_link"), run.node_config(f"uuv_nav-{method}")
@@ -42,8 +37,6 @@ def bias_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def bias_stats(run: RunData, method: str) -> dict:
     """owtt_bias_* entries of the method's report; {} when it estimated no bias."""
-    if not estimates_bias(run, method):
-        return {}
     t, b, s = bias_series(run.methods[method])
     if not len(t):
         return {}

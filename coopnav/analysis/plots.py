@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
-from coopnav.analysis.owtt_clock import bias_series, estimates_bias, true_bias_m  # noqa: E402
+from coopnav.analysis.owtt_clock import bias_series, true_bias_m  # noqa: E402
 from coopnav.analysis.owtt_residuals import range_residuals  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import RunData  # noqa: E402
@@ -201,9 +201,10 @@ def link_timeline(run: RunData, path: Path, window_s: float = 60.0) -> None:
     _finish(fig, (a1, a2), path)
 
 
-def owtt_bias(run: RunData, method: str, path: Path) -> None:
-    """The range bias the navigation estimated (before each range, +-2 sigma) and the clocks' truth."""
-    t, b, s = bias_series(run.methods[method])
+def owtt_bias(run: RunData, method: str, series: tuple, path: Path) -> None:
+    """The range bias the navigation estimated (`series` = bias_series: before each range, +-2 sigma) and the
+    clocks' truth."""
+    t, b, s = series
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.fill_between(t / 60, b - 2 * s, b + 2 * s, color=_color(method), alpha=0.2, label="+-2 sigma")
     ax.plot(t / 60, b, color=_color(method), label=f"{METHOD_LABELS.get(method, method)}: estimated")
@@ -216,9 +217,10 @@ def owtt_bias(run: RunData, method: str, path: Path) -> None:
     _finish(fig, (ax,), path)
 
 
-def owtt_residuals(run: RunData, method: str, path: Path) -> None:
-    """Every range minus the true transducer-to-transducer distance, used and gated."""
-    t, r, used = range_residuals(run, method)
+def owtt_residuals(method: str, residuals: tuple, path: Path) -> None:
+    """Every range minus the true transducer-to-transducer distance (`residuals` = range_residuals), used and
+    gated."""
+    t, r, used = residuals
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t[used] / 60, r[used], ".", ms=3, color=_color(method), label=f"used ({used.sum()})")
     ax.plot(t[~used] / 60, r[~used], "x", ms=4, color="tab:red", label=f"gated or refused ({(~used).sum()})")
@@ -241,11 +243,12 @@ def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[s
         link_timeline(run, out / "link.png")
         files.append("link.png")
     for method in run.methods:
-        found = range_residuals(run, method)
-        if found is not None and len(found[0]):
-            owtt_residuals(run, method, out / f"owtt_residuals_{method}.png")
+        residuals = range_residuals(run, method)
+        if residuals is not None and len(residuals[0]):
+            owtt_residuals(method, residuals, out / f"owtt_residuals_{method}.png")
             files.append(f"owtt_residuals_{method}.png")
-        if estimates_bias(run, method) and len(bias_series(run.methods[method])[0]):
-            owtt_bias(run, method, out / f"owtt_bias_{method}.png")
+        bias = bias_series(run.methods[method])
+        if len(bias[0]):
+            owtt_bias(run, method, bias, out / f"owtt_bias_{method}.png")
             files.append(f"owtt_bias_{method}.png")
     return files

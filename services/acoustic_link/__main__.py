@@ -81,17 +81,16 @@ class LinkService:
         if s is None or r is None:
             return None
         src, rx, v = s[2], r[2], r[3]
-        profile = self.sound_speed
-        if profile is None:
-            c = self.node.config.sound_speed_mps
-            tau = float(np.linalg.norm(rx - src)) / c
-            for _ in range(2):  # fixed point of tau = |r(t + tau) - s(t)| / c: contracts by |v| / c
-                tau = float(np.linalg.norm(rx + v * tau - src)) / c
-            return tau
-        tau = profile.travel_time(src, rx)
-        for _ in range(2):  # the same fixed point through the profile's straight rays
-            tau = profile.travel_time(src, rx + v * tau)
+        tau = self._straight_ray_s(src, rx)
+        for _ in range(2):  # fixed point of tau = travel(s(t), r(t + tau)): contracts by |v| / c
+            tau = self._straight_ray_s(src, rx + v * tau)
         return tau
+
+    def _straight_ray_s(self, a: np.ndarray, b: np.ndarray) -> float:
+        """Travel time from a to b: through the sound-speed profile, or at the constant speed."""
+        if self.sound_speed is None:
+            return float(np.linalg.norm(b - a)) / self.node.config.sound_speed_mps
+        return self.sound_speed.travel_time(a, b)
 
     def _position_at(self, vehicle: str, t_ns: int) -> np.ndarray | None:
         sample = self._sample_at(vehicle, t_ns)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, PrivateAttr, ValidationInfo, field_validator, model_validator
 
 from coopnav.acoustic.sound_speed import SoundSpeedProfile
 from coopnav.config import StrictModel
@@ -172,16 +172,18 @@ class OwttConfig(StrictModel):
     toa_std_s: float = Field(2e-4, gt=0, description="believed 1-sigma of the travel time (both clocks), s")
     max_travel_s: float = Field(3.0, gt=0, description="longer travel times are refused (4.5 km at 1500 m/s), s")
 
-    @field_validator("sound_speed_profile")
-    @classmethod
-    def _profile_is_one(cls, v):
-        if v is not None:
-            SoundSpeedProfile(v)  # raises ValueError with what is wrong
-        return v
+    _profile: SoundSpeedProfile | None = PrivateAttr(None)
 
-    def sound_speed_model(self) -> SoundSpeedProfile:
-        profile = self.sound_speed_profile
-        return SoundSpeedProfile.constant(self.sound_speed_mps) if profile is None else SoundSpeedProfile(profile)
+    @model_validator(mode="after")
+    def _profile_is_one(self):
+        # built once here (a bad profile stops in one line), used for every range
+        self._profile = None if self.sound_speed_profile is None else SoundSpeedProfile(self.sound_speed_profile)
+        return self
+
+    @property
+    def sound_speed_model(self) -> SoundSpeedProfile | None:
+        """The profile, or None: the constant sound_speed_mps."""
+        return self._profile
 
 
 class NavConfig(StrictModel):

@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
 from coopnav.acoustic import usv_beacon
-from coopnav.acoustic.sound_speed import SoundSpeedProfile
 
 from .config import OwttConfig
 
@@ -49,12 +47,6 @@ def range_from_packet(msg, cfg: OwttConfig, uuv_depth_m: float = 0.0) -> OwttRan
     if not (np.all(np.isfinite(p)) and math.isfinite(h) and math.isfinite(v)):
         return "rejected:usv_beacon"
     cov = np.diag([h * h, h * h, v * v])
-    c = cfg.sound_speed_mps
-    if cfg.sound_speed_profile is not None:  # the harmonic mean along the ray's depths
-        c = _profile(tuple(map(tuple, cfg.sound_speed_profile))).harmonic_mean_speed(float(p[2]), uuv_depth_m)
+    profile = cfg.sound_speed_model
+    c = cfg.sound_speed_mps if profile is None else profile.harmonic_mean_speed(float(p[2]), uuv_depth_m)
     return OwttRange(int(msg.arrival_ns), int(msg.emitted_ns), c * travel_s, c * cfg.toa_std_s, p, cov)
-
-
-@lru_cache(maxsize=4)
-def _profile(points: tuple) -> SoundSpeedProfile:
-    return SoundSpeedProfile(points)
