@@ -61,21 +61,22 @@ class ProjectedPlane:
 
     def to_geodetic(self, north: float, east: float) -> tuple[float, float]:
         e0, n0 = self.origin_m
-        lon, lat = self._transform(self._to_wgs84, e0 + east, n0 + north, f"map (north {north}, east {east})")
+        lon, lat = self._transform(self._to_wgs84, e0 + east, n0 + north, "map (north {1}, east {0})", east, north)
         return lat, lon
 
     def to_ned(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         e0, n0 = self.origin_m
-        easting, northing = self._transform(self._from_wgs84, lon_deg, lat_deg, f"({lat_deg}, {lon_deg})")
+        easting, northing = self._transform(self._from_wgs84, lon_deg, lat_deg, "({1}, {0})", lon_deg, lat_deg)
         return northing - n0, easting - e0
 
-    def _transform(self, transformer, x: float, y: float, what: str) -> tuple[float, float]:
+    def _transform(self, transformer, x: float, y: float, what: str, *shown: float) -> tuple[float, float]:
+        """`what`.format(*shown) names the position, formatted only on a failure (this runs per GNSS sample)."""
         try:
             u, v = transformer.transform(x, y, errcheck=True)
         except self._proj_error as e:
-            raise OutsideFrame(f"{what}: {e}") from None
+            raise OutsideFrame(f"{what.format(*shown)}: {e}") from None
         if not (math.isfinite(u) and math.isfinite(v)):
-            raise OutsideFrame(f"{what}: not in the map's CRS")
+            raise OutsideFrame(f"{what.format(*shown)}: not in the map's CRS")
         return float(u), float(v)
 
 

@@ -104,8 +104,26 @@ def read_grid(path: str | Path) -> Grid:
 
 
 def read_grid_georef(path: str | Path) -> Georef:
-    """The grid's placement and CRS without reading its values."""
+    """The grid's placement and CRS without reading its values. Kept per file (path, mtime, size): loading a
+    scenario, its overrides and the simulator's config each ask, and a BAG's header is an XML parse."""
     p, kind, reader = _reader(path)
-    georef = reader.read_georef(p)
-    _check_shape(georef.shape, f"{kind} {p}")
+    key = tuple(_file_version(f) for f in (p, p.with_suffix(".prj")))  # an ESRI grid's CRS is in its .prj
+    georef = _GEOREFS.get(key)
+    if georef is None:
+        georef = reader.read_georef(p)
+        _check_shape(georef.shape, f"{kind} {p}")
+        _GEOREFS.clear()  # one grid per scenario: keep the last only
+        _GEOREFS[key] = georef
     return georef
+
+
+_GEOREFS: dict[tuple, Georef] = {}
+
+
+def _file_version(path: Path) -> tuple | None:
+    """(path, mtime, size), None for a missing file."""
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return None
+    return str(path.resolve()), st.st_mtime_ns, st.st_size

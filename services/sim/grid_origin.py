@@ -58,8 +58,7 @@ def check_scenario_frame(cfg: TerrainConfig, meta) -> None:
     found = grid_geodetic_origin(cfg)
     if found is None:
         return
-    origin_from = getattr(meta, "geodetic_origin_from", "scenario")
-    _check_geodetic_origin(found, tuple(meta.geodetic_origin), origin_from)
+    _check_geodetic_origin(found, tuple(meta.geodetic_origin), meta.geodetic_origin_from)
     if meta.map_crs is not None:
         _check_map_crs(found, meta.map_crs, tuple(meta.map_crs_origin_m))
 
