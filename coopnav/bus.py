@@ -60,9 +60,23 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+_ZENOH_LOG_LEVEL = "warn"  # zenoh's own warnings (lost links, lease expiries, reconnects) into the node's log
+_log_ready = False
+
+
+def init_zenoh_log() -> None:
+    """Once per process: zenoh's Rust log to stderr at warn ($RUST_LOG overrides), so a node's log
+    says when its session lost the router or a route, which otherwise leaves no trace."""
+    global _log_ready
+    if not _log_ready:
+        _log_ready = True
+        zenoh.init_log_from_env_or(_ZENOH_LOG_LEVEL)
+
+
 @contextmanager
 def open_session(endpoint: str | None = None, mode: str = "client", listen: list[str] | None = None):
     """`with open_session() as session:` -- always closed, so the process never hangs at exit."""
+    init_zenoh_log()
     if mode == "router":
         conf = make_config("router", connect=[endpoint] if endpoint else None, listen=listen)
     else:

@@ -34,6 +34,11 @@ class GeoFrame(Protocol):
         """Map (north, east) in metres of a WGS84 position."""
         ...
 
+    def convergence_rad(self, north: float, east: float) -> float:
+        """The true azimuth (rad, clockwise from true north) of the map's north axis at a map position:
+        a heading in the map frame plus this is a true heading (MAVLink's yaw and hdg are true)."""
+        ...
+
 
 @dataclass(frozen=True)
 class TangentPlane:
@@ -44,6 +49,9 @@ class TangentPlane:
 
     def to_ned(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         return geodetic_to_ned(lat_deg, lon_deg, self.origin)
+
+    def convergence_rad(self, north: float, east: float) -> float:
+        return 0.0  # the flat-earth plane's north lines are meridians (constant longitude)
 
 
 class ProjectedPlane:
@@ -57,6 +65,7 @@ class ProjectedPlane:
         # always_xy: (easting, northing) and (longitude, latitude), whatever the CRSs' axis order
         self._to_wgs84 = pyproj.Transformer.from_crs(projected, WGS84, always_xy=True)
         self._from_wgs84 = pyproj.Transformer.from_crs(WGS84, projected, always_xy=True)
+        self._projection = pyproj.Proj(projected)
         self._proj_error = ProjError
 
     def to_geodetic(self, north: float, east: float) -> tuple[float, float]:
@@ -68,6 +77,11 @@ class ProjectedPlane:
         e0, n0 = self.origin_m
         easting, northing = self._transform(self._from_wgs84, lon_deg, lat_deg, "({1}, {0})", lon_deg, lat_deg)
         return northing - n0, easting - e0
+
+    def convergence_rad(self, north: float, east: float) -> float:
+        lat, lon = self.to_geodetic(north, east)
+        # PROJ's meridian convergence is the true azimuth of grid north (checked against a geodesic in the tests)
+        return math.radians(self._projection.get_factors(lon, lat).meridian_convergence)
 
     def _transform(self, transformer, x: float, y: float, what: str, *shown: float) -> tuple[float, float]:
         """`what`.format(*shown) names the position, formatted only on a failure (this runs per GNSS sample)."""

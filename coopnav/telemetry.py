@@ -1,8 +1,10 @@
 """MAVLink telemetry both vehicles send: HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL/GLOBAL position.
 
-Built from a vehicle's own navigation estimate (never ground truth). Positions are
-local NED in the map frame; GLOBAL_POSITION_INT converts them with the scenario's map frame
-(coopnav.geoframe) with altitude = -depth (the sea surface is 0 m).
+Built from a vehicle's own navigation estimate (never ground truth). LOCAL_POSITION_NED is the
+map frame's; GLOBAL_POSITION_INT converts positions with the scenario's map frame
+(coopnav.geoframe), altitude = -depth (the sea surface is 0 m). MAVLink's headings (ATTITUDE yaw,
+GLOBAL_POSITION_INT hdg) and its global velocities are relative to true north: on a survey grid's map,
+whose north is grid north, they are turned by the meridian convergence there (0 on the default plane).
 """
 
 from __future__ import annotations
@@ -51,22 +53,30 @@ def _ms(t_s: float) -> int:
     return int(t_s * 1000) & 0xFFFFFFFF
 
 
-def attitude(mav, s: VehicleState):
-    return mav.attitude_encode(_ms(s.t_s), s.roll, s.pitch, s.yaw, *s.rates)
+def true_yaw(s: VehicleState, convergence_rad: float) -> float:
+    """The map-frame yaw as a true heading in (-pi, pi]."""
+    return -math.remainder(-(s.yaw + convergence_rad), 2 * math.pi)
+
+
+def attitude(mav, s: VehicleState, convergence_rad: float = 0.0):
+    return mav.attitude_encode(_ms(s.t_s), s.roll, s.pitch, true_yaw(s, convergence_rad), *s.rates)
 
 
 def local_position(mav, s: VehicleState):
     return mav.local_position_ned_encode(_ms(s.t_s), s.north, s.east, s.depth, *s.vel_ned)
 
 
-def global_position(mav, s: VehicleState, frame: GeoFrame):
+def global_position(mav, s: VehicleState, frame: GeoFrame, convergence_rad: float = 0.0):
     lat, lon = frame.to_geodetic(s.north, s.east)
     alt_mm = int(round(-s.depth * 1000))
-    vx, vy, vz = (int(max(-32768, min(32767, round(v * 100)))) for v in s.vel_ned)
-    hdg = int(round(math.degrees(s.yaw % (2 * math.pi)) * 100)) % 36000
+    c, sn = math.cos(convergence_rad), math.sin(convergence_rad)
+    v_north, v_east = c * s.vel_ned[0] - sn * s.vel_ned[1], sn * s.vel_ned[0] + c * s.vel_ned[1]  # true axes
+    vx, vy, vz = (int(max(-32768, min(32767, round(v * 100)))) for v in (v_north, v_east, s.vel_ned[2]))
+    hdg = int(round(math.degrees(true_yaw(s, convergence_rad) % (2 * math.pi)) * 100)) % 36000
     return mav.global_position_int_encode(_ms(s.t_s), int(round(lat * 1e7)), int(round(lon * 1e7)),
                                           alt_mm, alt_mm, vx, vy, vz, hdg)  # fmt: skip
 
 
 def position_messages(mav, s: VehicleState, frame: GeoFrame) -> list:
-    return [attitude(mav, s), local_position(mav, s), global_position(mav, s, frame)]
+    convergence = frame.convergence_rad(s.north, s.east)
+    return [attitude(mav, s, convergence), local_position(mav, s), global_position(mav, s, frame, convergence)]

@@ -49,6 +49,48 @@ def test_mavlink_global_position_is_the_frames_latitude_longitude():
     assert (on_grid.lat, on_grid.lon) == (int(round(lat * 1e7)), int(round(lon * 1e7)))
 
 
+def grid_north_azimuth_deg(frame: ProjectedPlane, north: float, east: float) -> float:
+    """The true azimuth of a 1 m step along the map's north axis, by a WGS84 geodesic (no PROJ factors)."""
+    lat1, lon1 = frame.to_geodetic(north, east)
+    lat2, lon2 = frame.to_geodetic(north + 1.0, east)
+    return pyproj.Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)[0]
+
+
+def test_the_convergence_is_the_true_azimuth_of_grid_north_and_zero_on_the_tangent_plane():
+    frame = ProjectedPlane("EPSG:32652", (E0, N0))  # 37 km east of the central meridian
+    for n, e in OFFSETS:
+        assert math.degrees(frame.convergence_rad(n, e)) == pytest.approx(grid_north_azimuth_deg(frame, n, e), abs=1e-6)
+    assert frame.convergence_rad(0.0, 0.0) > 0  # east of the central meridian, grid north is east of true north
+    west = ProjectedPlane("EPSG:32652", (E_CM - 220_000.0, N0))  # 2.5 degrees west: about -1.5 degrees
+    assert math.degrees(west.convergence_rad(0.0, 0.0)) == pytest.approx(-1.53, abs=0.02)
+    assert TangentPlane((37.5, 129.5)).convergence_rad(800.0, -640.0) == 0.0
+
+
+def test_mavlink_headings_and_global_velocities_are_true_on_a_grid_map_and_unchanged_on_the_plane():
+    mav = MavlinkCodec(1, 1, bytes(range(32)), 0).mav
+    yaw = math.radians(359.5)  # just west of grid north: the true heading wraps past 0 on the eastern grid
+    state = VehicleState(1.0, 200.0, 100.0, 30.0, 0.1, -0.05, yaw, (1.5, 0.25, 0.1), (0.0, 0.0, 0.02))
+    plane = TangentPlane((37.5, 129.5))
+    flat = telemetry.position_messages(mav, state, plane)
+    assert flat[0].yaw == pytest.approx(math.remainder(yaw, 2 * math.pi), abs=1e-6)  # float32 on the wire
+    assert (flat[2].vx, flat[2].vy, flat[2].hdg) == (150, 25, 35950)
+    west = ProjectedPlane("EPSG:32652", (E_CM - 220_000.0, N0))
+    gamma = math.radians(grid_north_azimuth_deg(west, 200.0, 100.0))
+    attitude, local, global_ = telemetry.position_messages(mav, state, west)
+    assert attitude.yaw == pytest.approx(math.remainder(yaw + gamma, 2 * math.pi), abs=1e-6)
+    assert global_.hdg == round(math.degrees((yaw + gamma) % (2 * math.pi)) * 100) % 36000
+    assert global_.hdg == pytest.approx(35950 - 153, abs=3)
+    assert (local.x, local.y, local.vx, local.vy) == pytest.approx((200.0, 100.0, 1.5, 0.25))  # the map frame's
+    speed_true = math.hypot(global_.vx, global_.vy)
+    course_true = math.degrees(math.atan2(global_.vy, global_.vx))
+    assert speed_true == pytest.approx(100 * math.hypot(1.5, 0.25), abs=1.0)
+    assert course_true == pytest.approx(math.degrees(math.atan2(0.25, 1.5) + gamma), abs=0.5)  # cm/s rounding
+    # the velocity is a true-north vector: a 1 m/s along-grid-north velocity points along the convergence
+    grid_north = VehicleState(1.0, 200.0, 100.0, 0.0, 0.0, 0.0, 0.0, (10.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    g = telemetry.global_position(mav, grid_north, west, west.convergence_rad(200.0, 100.0))
+    assert math.degrees(math.atan2(g.vy, g.vx)) == pytest.approx(math.degrees(gamma), abs=0.1)
+
+
 def test_the_default_scenario_converts_on_the_tangent_plane_without_loading_pyproj():
     code = (
         "import sys\n"
