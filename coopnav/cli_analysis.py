@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import signal
 import threading
 from pathlib import Path
 from typing import Annotated
 
 import typer
+
+from coopnav.stopsignal import install_stop_handlers
 
 
 def _fail(text: str, code: int = 2) -> None:
@@ -65,8 +66,7 @@ def sweep(
         return
 
     stop = threading.Event()  # SIGTERM/SIGINT: stop the runs under way (each stops its services), keep the rest
-    for signum in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(signum, lambda *_: stop.set())
+    install_stop_handlers(stop, dump_after_s=None)
     try:
         sdef = load_definition(definition, duration=duration, seeds=_seeds(seeds))
         result = run_sweep(sdef, out, jobs=jobs, dry_run=dry_run, progress=not quiet, cancel=stop)

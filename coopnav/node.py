@@ -20,14 +20,12 @@ Zenoh session, declares liveliness, and runs the loop:
 from __future__ import annotations
 
 import argparse
-import faulthandler
 import heapq
 import itertools
 import json
 import logging
 import os
 import queue
-import signal
 import sys
 import threading
 import time
@@ -41,6 +39,7 @@ from pydantic import BaseModel
 
 from coopnav import bus, schemas, topics
 from coopnav.config import ConfigError, Scenario, build_config, load_scenario
+from coopnav.stopsignal import install_stop_handlers
 
 CLOCK_KEY = "sim/clock"
 # NodeStatus every 0.25 s of sim time: well inside the simulator's lock-step lag bound
@@ -411,45 +410,6 @@ def common_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 _WAKE = object()  # queued by Node.wake: ends a blocked poll, handled as nothing
-STUCK_STOP_DUMP_S = 4.0  # still running this long after SIGTERM/SIGINT: every thread's stack to stderr
-
-
-def install_stop_handlers(stop: threading.Event, wake: list[Callable[[], None]] | None = None) -> None:
-    """SIGTERM/SIGINT set `stop` and call every function in `wake` (it may grow later).
-
-    The handler only puts the signal into a SimpleQueue (whose put is reentrant, safe in a
-    signal handler); a daemon thread takes it and does the rest. Setting the Event in the handler
-    itself deadlocked now and then: the handler runs in the main thread between two bytecodes,
-    and when those were inside stop.wait() or stop.set() the main thread already held the
-    Event's lock (a plain, non-reentrant Lock), so stop.set() waited for itself forever (a
-    recorder hung at shutdown this way and was killed).
-    The wake-up is needed, not only tidy: CPython 3.11's SimpleQueue.get(timeout) waits
-    forever when a signal handler runs during the wait and returns after the deadline (it
-    then waits with a negative, i.e. infinite, timeout; threading's locks handle this case).
-    A service blocked in Node.poll then never saw `stop` and was killed after its 5 s grace
-    (1 in ~10 loaded runs of a link test); an item in the queue ends that wait."""
-    signals: queue.SimpleQueue[int] = queue.SimpleQueue()
-
-    def stopper() -> None:
-        while True:
-            signals.get()
-            if not stop.is_set():
-                # A shutdown that hangs (a zenoh call that never returns, say) says where: the
-                # dump comes from a C watchdog thread, so it works even if the GIL is held.
-                faulthandler.dump_traceback_later(STUCK_STOP_DUMP_S, exit=False)
-            stop.set()
-            for fn in wake or ():
-                fn()
-
-    threading.Thread(target=stopper, name="stop-signal", daemon=True).start()
-
-    def handler(signum, frame):
-        signals.put(signum)
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-
-
 def configure_logging(level: str, name: str) -> None:
     logging.basicConfig(
         level=getattr(logging, level.upper(), logging.INFO),

@@ -38,6 +38,7 @@ from coopnav.config import (
 )
 from coopnav.launch import NodePlan, start_gate_sets, validate
 from coopnav.node import Node, ServiceSpec
+from coopnav.stopsignal import install_stop_handlers
 
 log = logging.getLogger("supervisor")
 # Sim seconds past the mission's completion after which the supervisor ends a run the simulator
@@ -518,11 +519,7 @@ def up(
     out.mkdir(parents=True, exist_ok=True)
     sup = Supervisor(scenario, out, port, quiet=quiet)
 
-    def on_signal(signum, frame):
-        sup.stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    install_stop_handlers(sup.stop, dump_after_s=None)  # stopping a run takes its services' time
     return sup.run(on_before_clock=lambda session: start_mission(session, scenario)), scenario
 
 

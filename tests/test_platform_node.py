@@ -13,8 +13,9 @@ import pytest
 
 from coopnav import bus
 from coopnav.config import Scenario, StrictModel
-from coopnav.node import Node, ServiceSpec, install_stop_handlers
+from coopnav.node import Node, ServiceSpec
 from coopnav.schemas import msgs
+from coopnav.stopsignal import install_stop_handlers
 from tests.conftest import ROOT
 
 CLOCK = ServiceSpec("sim", "sim", StrictModel, clock_source=True)
@@ -285,7 +286,7 @@ def test_a_stop_signal_while_the_main_thread_holds_the_stop_events_lock_still_st
     (non-reentrant) lock: a handler that set the Event itself would wait for that lock forever."""
     script = (
         "import os, signal, threading, time\n"
-        "from coopnav.node import install_stop_handlers\n"
+        "from coopnav.stopsignal import install_stop_handlers\n"
         "stop = threading.Event()\n"
         "install_stop_handlers(stop)\n"
         "with stop._cond:\n"

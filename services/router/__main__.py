@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 import threading
 
 from coopnav import bus
+from coopnav.stopsignal import install_stop_handlers
 
 log = logging.getLogger("router")
 
@@ -23,8 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level, format="%(asctime)s router %(levelname)s %(message)s", stream=sys.stderr)
     listen = args.listen or [bus.router_endpoint()]
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    install_stop_handlers(stop)
     try:
         with bus.open_session(args.connect, mode="router", listen=listen) as session:
             token = session.liveliness().declare_token("sys/alive/router")
