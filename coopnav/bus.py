@@ -60,23 +60,23 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-_ZENOH_LOG_LEVEL = "warn"  # zenoh's own warnings (lost links, lease expiries, reconnects) into the node's log
-_log_ready = False
+# zenoh's own warnings (lost links, lease expiries, reconnects), except the connection attempts of a client
+# that started before its router listens (open_session retries those)
+_ZENOH_LOG_FILTER = "warn,zenoh::net::runtime::orchestrator=error"
 
 
 def init_zenoh_log() -> None:
-    """Once per process: zenoh's Rust log to stderr at warn ($RUST_LOG overrides), so a node's log
-    says when its session lost the router or a route, which otherwise leaves no trace."""
-    global _log_ready
-    if not _log_ready:
-        _log_ready = True
-        zenoh.init_log_from_env_or(_ZENOH_LOG_LEVEL)
+    """zenoh's Rust log to stderr ($RUST_LOG overrides the filter), without colour codes: a service's
+    stderr is its log file, which then says when its session lost the router or a route (otherwise
+    no trace is left). Services and the router call it before opening their session; `coopnav up`
+    does not (its terminal shows the run)."""
+    os.environ.setdefault("NO_COLOR", "1")
+    zenoh.init_log_from_env_or(_ZENOH_LOG_FILTER)
 
 
 @contextmanager
 def open_session(endpoint: str | None = None, mode: str = "client", listen: list[str] | None = None):
     """`with open_session() as session:` -- always closed, so the process never hangs at exit."""
-    init_zenoh_log()
     if mode == "router":
         conf = make_config("router", connect=[endpoint] if endpoint else None, listen=listen)
     else:

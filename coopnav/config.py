@@ -40,6 +40,10 @@ class ScenarioMeta(StrictModel):
     sensor_profile: Literal["low-cost", "high-cost"] = "high-cost"
     link_profile: str = "ideal"
     end_on_mission_complete: bool = True
+    stall_timeout_s: float = Field(
+        120.0, gt=0, description="at --speed max, wall seconds without sim-time progress before coopnav up fails "
+        "the run, naming the node the lock-step waits for (a lost route or a hung service, not a slow one)",
+    )
     # lat, lon (deg) of the map origin. Unset: where the survey grid's CRS puts it when the simulator runs on
     # a grid with one (Scenario._map_frame_from_the_grid), else the East Sea, as in the paper.
     geodetic_origin: tuple[float, float] = (37.5, 129.5)

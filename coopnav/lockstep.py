@@ -107,11 +107,13 @@ class LockstepGate:
         self._clear_until = min(counted.values(), default=now_ns) + self.max_lag_ns
         return None
 
-    def wait(self, now_ns: int, stop: threading.Event, log=None, on_block=None) -> float:
+    def wait(self, now_ns: int, stop: threading.Event, log=None, on_block=None, on_stall=None) -> float:
         """Block until no alive lock-step node lags more than max_lag behind now_ns.
 
         on_block() runs once, outside the lock, before blocking (the clock source sends what
-        it still holds: the laggard may need it)."""
+        it still holds: the laggard may need it). on_stall() runs, outside the lock, every
+        stall_warn_s of waiting (the simulator reports whom it waits for: a run stuck here is
+        failed by its supervisor, naming that node)."""
         if now_ns <= self._clear_until:  # read without the lock: it only grows between resets
             return 0.0
         with self._cond:
@@ -120,17 +122,20 @@ class LockstepGate:
         if on_block is not None:
             on_block()
         t0 = time.perf_counter()
-        warned = False
-        with self._cond:
-            while not stop.is_set():
+        stalls = 0
+        while not stop.is_set():
+            with self._cond:
                 lag = self._laggard(now_ns)
                 if lag is None:
                     break
                 self.last_waited_for = lag
                 self._cond.wait(timeout=0.05)
-                if log and not warned and time.perf_counter() - t0 > self.stall_warn_s:
-                    warned = True
+            if time.perf_counter() - t0 > (stalls + 1) * self.stall_warn_s:
+                stalls += 1
+                if log and stalls == 1:
                     log.warning("waiting %.0f s for %s to catch up with sim time", self.stall_warn_s, lag)
+                if on_stall is not None:
+                    on_stall()
         dt = time.perf_counter() - t0
         self.waited_s += dt
         return dt

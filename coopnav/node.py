@@ -458,6 +458,7 @@ def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str]
     stop = threading.Event()
     wake: list[Callable[[], None]] = []
     install_stop_handlers(stop, wake)
+    bus.init_zenoh_log()
     with bus.open_session(args.router) as session:
         node = Node(spec, session, config, scenario, args.instance, stop)
         wake.append(node.wake)

@@ -96,6 +96,8 @@ class Supervisor:
         self.finished = False
         self.mission_complete = False
         self.mission_complete_s = 0.0  # sim time of the autopilot's completion step
+        self.waiting_for = ""  # the node the simulator last waited for (its status)
+        self._progress_at = (0.0, 0.0)  # (sim time, monotonic wall) when sim time last advanced
         self.scenario_file = str(out_dir / "scenario.toml")
 
     # ------------------------------------------------------------------ processes
@@ -203,6 +205,9 @@ class Supervisor:
     def _on_sim_status(self, st) -> None:
         self.node.now_ns = max(self.node.now_ns, st.header.stamp_ns)  # events carry sim time
         self.sim_time_s = st.header.stamp_ns / 1e9
+        self.waiting_for = st.waiting_for
+        if self.sim_time_s > self._progress_at[0]:
+            self._progress_at = (self.sim_time_s, time.monotonic())
         self.rtf = st.real_time_factor
         self.finished = self.finished or st.finished
 
@@ -306,6 +311,7 @@ class Supervisor:
             self._start_until_ready(child)
             if child.plan.node_id == "sim":
                 self._t_clock = time.monotonic()
+                self._progress_at = (self.sim_time_s, self._t_clock)
                 self._usage_at_clock = self._usage()
                 self._host_at_clock = host_cpu_times()
             self.event(child.plan.node_id, "ready", pid=child.proc.pid)
@@ -334,6 +340,7 @@ class Supervisor:
             while not self.stop.is_set():
                 self.node.poll(timeout=0.1)
                 self._supervise()
+                self._check_progress()
                 if progress:
                     with self._alive_lock:
                         n_alive = len(self.alive)
@@ -353,6 +360,18 @@ class Supervisor:
             if progress:
                 progress.close()
         return False
+
+    def _check_progress(self) -> None:
+        """At --speed max, fail a run whose sim time has stood still for scenario.stall_timeout_s of wall time:
+        the lock-step waits for a node that gets no input (a lost route, say) or hangs; it would wait forever."""
+        meta = self.scenario.scenario
+        stood_s = time.monotonic() - self._progress_at[1]
+        if meta.speed != "max" or self.finished or stood_s < meta.stall_timeout_s or "sim" not in self.alive:
+            return
+        who = self.waiting_for
+        blame = f"the simulator last waited for {who} (see logs/{who}.log)" if who else "see logs/sim.log"
+        raise RunFailed(f"sim time has not advanced past {self.sim_time_s:.2f} s for {stood_s:.0f} s of wall "
+                        f"time (scenario.stall_timeout_s): {blame}")  # fmt: skip
 
     def _supervise(self) -> None:
         now = time.monotonic()

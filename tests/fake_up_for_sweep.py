@@ -5,7 +5,8 @@ settings and seed, so the sweep's CSV and aggregation can be checked exactly.
 With --mcap it writes a short synthetic run.mcap instead and leaves the analysis
 to the sweep. latency_s = 99 makes it fail (exit 3); latency_s = 77 makes it a long run (it
 writes its pid to <out>/pid and sleeps a minute); latency_s = 55 writes its report, then lingers
-until SIGTERM and exits 0 (a run that completed as the stop reached it).
+until SIGTERM and exits 0 (a run that completed as the stop reached it); latency_s = 44 fails (exit 4) the
+first time it runs in a run directory (a marker beside it says so) and succeeds the next time.
 """
 
 from __future__ import annotations
@@ -45,6 +46,11 @@ def main() -> int:
     if lat == 99:
         print("fake up: simulated crash", file=sys.stderr)
         return 3
+    once = out.parent / f"{out.name}.failed-once"
+    if lat == 44 and not once.exists():
+        once.write_text("")
+        print("fake up: failed once", file=sys.stderr)
+        return 4
     if lat == 77:
         (out / "pid").write_text(str(os.getpid()))
         time.sleep(60)

@@ -186,3 +186,24 @@ def test_up_refuses_a_port_another_router_listens_on(tmp_path):
     errors = [ln for ln in r.stderr.splitlines() if ln.startswith("error")]
     assert len(errors) == 1 and f"port {port} on 127.0.0.1 is in use" in errors[0] and "--port" in errors[0]
     assert not (tmp_path / "run" / "run.mcap").exists()
+
+
+def test_a_run_whose_sim_time_stands_still_fails_naming_the_node_the_lock_step_waits_for(tmp_path):
+    """A lock-step node that stops reporting progress (here it hangs at 2 s of sim time; a lost input
+    route looks the same) holds the clock for good: the run fails after scenario.stall_timeout_s of
+    wall time, in one line naming the node, instead of waiting for ever."""
+    scenario = tmp_path / "stall.toml"
+    scenario.write_text(SCENARIO.read_text() + (
+        '\n[nodes.stalling_node]\nservice = "tests.support.stalling_node"\nafter = ["recorder"]\n'
+        '[nodes.sim.config]\nstall_warn_s = 0.5\nwait_for = ["stalling_node"]\n'
+    ))
+    out = tmp_path / "run"
+    t0 = time.monotonic()
+    r = coopnav("up", "--scenario", str(scenario), "--out", str(out), "--port", str(free_port()), "--quiet",
+                "--no-analyze", "--set", "scenario.stall_timeout_s=3")
+    assert r.returncode == 1, r.stderr + r.stdout
+    line = r.stderr.strip().splitlines()[-1]
+    assert "sim time has not advanced past 2." in line and "stalling_node" in line, r.stderr
+    assert "logs/stalling_node.log" in line and (out / "logs" / "stalling_node.log").exists()
+    assert time.monotonic() - t0 < 60  # not the 20 s scenario's worth of waiting, nor a hang
+    assert mcaptools.finished(out / "run.mcap")  # everything stopped in order: the recording is whole

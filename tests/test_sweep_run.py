@@ -114,6 +114,32 @@ def test_failed_run_is_reported_and_retried_next_time(tmp_path):
     assert {o.run_id for o in again.outcomes.values() if o.status != "skipped"} == failed
 
 
+def test_a_run_that_failed_once_is_retried_and_its_failed_attempt_kept_aside(tmp_path):
+    (tmp_path / "d.toml").write_text(
+        DEF_2X2.replace("values = [0.0, 2.0]", "values = [44, 99]").replace("seeds = [1, 2]", "seeds = [1]")
+        .replace("values = [0, 50]", "values = [0]").replace("[1.0, 0.5]", "[1.0]")
+    )
+    spec = load_definition(tmp_path / "d.toml")
+    assert spec.retries == 1
+    result = run_sweep(spec, tmp_path / "s", jobs=2, command=FAKE, progress=False)
+    mended, broken = result.outcomes["latency_s=44_loss_pct=0_seed=1"], result.outcomes["latency_s=99_loss_pct=0_seed=1"]
+    assert (mended.status, mended.attempts) == ("ok", 2) and "failed once" in mended.earlier[0]
+    assert (broken.status, broken.attempts, broken.returncode) == ("failed", 2, 3)  # retried, failed again
+    rundir = tmp_path / "s" / "runs" / mended.run_id
+    assert "fake up: failed once" in (rundir / "attempt-1" / "up.log").read_text()
+    assert "failed once" not in (rundir / "up.log").read_text() and (rundir / "report.json").exists()
+    assert (rundir / "scenario.toml").exists() and not (rundir / "attempt-1" / "scenario.toml").exists()
+    assert "ok at attempt 2; before: failed (exit 4)" in result.summary()
+    rows = {r["run_id"]: r for r in _rows(tmp_path / "s" / "sweep.csv")}
+    assert rows[mended.run_id]["attempts"] == "2" and rows[mended.run_id]["status"] == "ok"
+    no_retry = spec.model_copy(update={"retries": 0})
+    again = run_sweep(no_retry, tmp_path / "s2", jobs=2, command=FAKE, progress=False)
+    assert {o.run_id: (o.status, o.attempts) for o in again.outcomes.values()} == {
+        mended.run_id: ("failed", 1),
+        broken.run_id: ("failed", 1),
+    }
+
+
 def test_run_that_only_records_is_analysed_by_the_sweep(tmp_path):
     (tmp_path / "d.toml").write_text(
         DEF_2X2.replace("values = [0.0, 2.0]", "values = [0.0]")

@@ -26,7 +26,7 @@ from coopnav.analysis.sweep_def import (
     scenario_for,
     validate_scenario,
 )
-from coopnav.analysis.sweep_run import Outcome, PortPool, launch, read_report, skipped_outcome
+from coopnav.analysis.sweep_run import Outcome, PortPool, launch_with_retries, read_report, skipped_outcome
 
 __all__ = ["SweepError", "SweepResult", "load_definition", "run_sweep"]
 
@@ -55,6 +55,11 @@ class SweepResult:
             f"sweep: {len(self.runs)} runs ({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))}) in {self.out}"
         ]
         lines += [f"  {o.run_id}: {o.status} (exit {o.returncode}) {o.message}" for o in self.failed]
+        lines += [
+            f"  {o.run_id}: {o.status} at attempt {o.attempts}; before: {' / '.join(o.earlier)}"
+            for o in self.outcomes.values()
+            if o.earlier and o not in self.failed
+        ]
         lines += [f"  wrote {f}" for f in self.files]
         return "\n".join(lines)
 
@@ -120,7 +125,7 @@ def run_sweep(
     with _Progress(len(prepared), len(prepared) - len(pending), progress) as bar:
         pool = ThreadPoolExecutor(max_workers=cpu_jobs(jobs or spec.jobs))
         futures = [
-            pool.submit(_launch_one, run, rundir, ports, template, spec.timeout_s, cancel)
+            pool.submit(_launch_one, run, rundir, ports, template, spec.timeout_s, spec.retries, cancel)
             for run, rundir in pending
         ]
         try:
@@ -137,10 +142,10 @@ def run_sweep(
     return result
 
 
-def _launch_one(run: RunSpec, rundir: Path, ports: PortPool, template, timeout_s, cancel) -> Outcome:
+def _launch_one(run: RunSpec, rundir: Path, ports: PortPool, template, timeout_s, retries, cancel) -> Outcome:
     if cancel.is_set():
         return Outcome(run.run_id, "cancelled", None, 0.0, None)
-    return launch(run.run_id, rundir, rundir / "scenario.toml", ports.take(), template, timeout_s, cancel)
+    return launch_with_retries(run.run_id, rundir, ports, retries, template, timeout_s, cancel)
 
 
 def write_outputs(spec: SweepSpec, out: Path, prepared, outcomes: dict[str, Outcome]) -> list[str]:

@@ -7,6 +7,8 @@ seeds = [1, 2, 3]              # every grid point is repeated with each seed (sc
 duration_s = 1800              # optional: scenario.duration_s of every run
 jobs = 0                       # optional: runs in parallel (0 = by cores)
 timeout_s = 7200               # optional: wall-clock limit of one run
+retries = 1                    # optional: a run that failed (no report) or timed out is run again this
+                               # many times; each failed attempt's files move to <run>/attempt-<k>/
 command = [...]                # optional: launcher template ({scenario} {out} {port} {python})
 
 [sweep.set]                    # fixed overrides, dotted paths into the scenario TOML
@@ -101,6 +103,7 @@ class SweepSpec(StrictModel):
     duration_s: float | None = Field(None, gt=0)
     jobs: int = Field(0, ge=0)
     timeout_s: float | None = Field(None, gt=0)
+    retries: int = Field(1, ge=0)
     command: list[str] = Field(default_factory=list)
     set: dict[str, Any] = Field(default_factory=dict)
     axis: list[Axis] = Field(default_factory=list)

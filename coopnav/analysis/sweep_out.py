@@ -33,6 +33,7 @@ def row_for(run, outcome) -> dict:
             "sim_time_s": rep.get("sim_time_s"),
             "wall_s": round(outcome.wall_s, 2),
             "returncode": outcome.returncode,
+            "attempts": outcome.attempts,
         }
     )
     methods = rep.get("methods", {})

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 DEFAULT_COMMAND = [
@@ -46,6 +47,8 @@ class Outcome:
     wall_s: float
     report: dict | None
     message: str = ""
+    attempts: int = 1  # runs of it this sweep made (the earlier ones failed or timed out)
+    earlier: list[str] = field(default_factory=list)  # what each earlier attempt ended with
 
 
 class PortPool:
@@ -131,18 +134,62 @@ def launch(
             "ok" if rc == 0 and report is not None else ("incomplete" if report is not None else "failed")
         )
     msg = "" if status == "ok" else _tail(rundir / "up.log")
-    (rundir / OUTCOME_FILE).write_text(json.dumps({"status": status, "returncode": rc, "wall_s": wall}))
-    return Outcome(run_id, status, rc, wall, report, msg)
+    outcome = Outcome(run_id, status, rc, wall, report, msg)
+    _save_outcome(rundir, outcome)
+    return outcome
+
+
+RETRIED = ("failed", "timeout")  # outcomes another attempt may mend (an infrastructure stall, a crash)
+
+
+def launch_with_retries(
+    run_id: str,
+    rundir: Path,
+    ports: PortPool,
+    retries: int,
+    template: list[str] | None = None,
+    timeout_s: float | None = None,
+    cancel: threading.Event | None = None,
+) -> Outcome:
+    """launch(), again up to `retries` times while it fails or times out; each failed attempt's files
+    (logs, partial recording) move to <rundir>/attempt-<k>/, so the last attempt starts clean."""
+    earlier: list[str] = []
+    while True:
+        o = launch(run_id, rundir, rundir / "scenario.toml", ports.take(), template, timeout_s, cancel)
+        if o.status not in RETRIED or len(earlier) >= retries or (cancel is not None and cancel.is_set()):
+            break
+        earlier.append(f"{o.status} (exit {o.returncode}) {o.message}".strip())
+        _set_aside(rundir)
+    o.attempts, o.earlier = len(earlier) + 1, earlier
+    _save_outcome(rundir, o)
+    return o
+
+
+def _set_aside(rundir: Path) -> None:
+    k = 1
+    while (rundir / f"attempt-{k}").exists():  # a resumed sweep's earlier attempts are kept too
+        k += 1
+    dest = rundir / f"attempt-{k}"
+    dest.mkdir()
+    for p in rundir.iterdir():
+        if p.name != "scenario.toml" and not p.name.startswith("attempt-"):
+            shutil.move(str(p), dest / p.name)
+
+
+def _save_outcome(rundir: Path, o: Outcome) -> None:
+    (rundir / OUTCOME_FILE).write_text(
+        json.dumps({"status": o.status, "returncode": o.returncode, "wall_s": o.wall_s, "attempts": o.attempts})
+    )
 
 
 def skipped_outcome(run_id: str, rundir: Path, report: dict) -> Outcome:
     """A finished run found on resuming: its wall time and exit code as recorded when it ran (0 / None if not)."""
     try:
         saved = json.loads((rundir / OUTCOME_FILE).read_text())
-        wall, rc = float(saved["wall_s"]), saved.get("returncode")
+        wall, rc, attempts = float(saved["wall_s"]), saved.get("returncode"), int(saved.get("attempts", 1))
     except (OSError, ValueError, KeyError, TypeError):
-        wall, rc = 0.0, None
-    return Outcome(run_id, "skipped", rc, wall, report)
+        wall, rc, attempts = 0.0, None, 1
+    return Outcome(run_id, "skipped", rc, wall, report, attempts=attempts)
 
 
 def _analyze_here(rundir: Path) -> dict | None:

@@ -24,6 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     listen = args.listen or [bus.router_endpoint()]
     stop = threading.Event()
     install_stop_handlers(stop)
+    bus.init_zenoh_log()
     try:
         with bus.open_session(args.connect, mode="router", listen=listen) as session:
             token = session.liveliness().declare_token("sys/alive/router")

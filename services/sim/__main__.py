@@ -175,7 +175,9 @@ class SimShell:
         while not stop.is_set() and core.now_ns < self.end_ns:
             paused = False
             if self.factor is None and core.world.steps % cfg.lockstep_every_steps == 0:
-                paused = self.gate.wait(core.now_ns, stop, node.log, on_block=self.flush) > 0.001
+                paused = self.gate.wait(
+                    core.now_ns, stop, node.log, on_block=self.flush, on_stall=lambda: self.publish_status(False)
+                ) > 0.001
             paused = self.wait_for_commands() > 0.001 or paused
             outputs = core.step()
             now = core.now_ns

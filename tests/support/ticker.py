@@ -23,6 +23,8 @@ class TickerConfig(StrictModel):
     step_hz: float = Field(50.0, gt=0)
     crash_at_s: float = -1.0
     crash_marker: str = ""
+    stall_warn_s: float = Field(10.0, gt=0)  # the lock-step's status while it waits, as the simulator's
+    wait_for: list[str] = []  # lock-step nodes from the start (coopnav.lockstep `expected`)
 
 
 SPEC = ServiceSpec(
@@ -38,7 +40,7 @@ SPEC = ServiceSpec(
 def setup(node: Node) -> None:
     cfg: TickerConfig = node.config
     meta = node.scenario.scenario
-    gate = LockstepGate(node.session, node.id)
+    gate = LockstepGate(node.session, node.id, stall_warn_s=cfg.stall_warn_s, expected=cfg.wait_for)
     step_ns = int(1e9 / cfg.step_hz)
     end_ns = int(meta.duration_s * 1e9)
     state = {"t": 0, "wall0": None, "done": False}
@@ -50,7 +52,8 @@ def setup(node: Node) -> None:
         if state["wall0"] is None:
             state["wall0"] = time.perf_counter()
         t = state["t"] + step_ns
-        gate.wait(t, node.stop_event)
+        gate.wait(t, node.stop_event, on_stall=lambda: node.publish(
+            "sim/status", msgs.SimStatus(waiting_for=gate.last_waited_for)))
         state["t"] = t
         node.set_time(t)
         if cfg.crash_at_s >= 0 and t >= cfg.crash_at_s * 1e9 and not os.path.exists(cfg.crash_marker):
