@@ -106,7 +106,21 @@ def validate(scenario: Scenario) -> list[NodePlan]:
     plans = plan(scenario)
     configs = {p.node_id: build_config(service_spec(p.service).config, scenario, p.node_id) for p in plans}
     _check_guidance_pose_rate(scenario, configs)
+    _check_one_water(scenario, configs)
     return plans
+
+
+def _check_one_water(scenario: Scenario, configs: dict) -> None:
+    """The link's arrivals and the simulator's USBL pings cross the same water: two different profiles
+    would be two oceans at once. (Either may have none: the constant speed.)"""
+    link, sim = configs.get("acoustic_link"), configs.get("sim")
+    a = getattr(link, "sound_speed_profile", None)
+    b = getattr(getattr(sim, "sensors", None), "usbl_sound_speed_profile", None)
+    if a is not None and b is not None and [tuple(map(float, p)) for p in a] != [tuple(map(float, p)) for p in b]:
+        raise ConfigError(
+            f"{scenario.where}: nodes.sim.config.sensors.usbl_sound_speed_profile differs from "
+            "nodes.acoustic_link.config.sound_speed_profile: both are the water's; give them the same cast"
+        )
 
 
 def _check_guidance_pose_rate(scenario: Scenario, configs: dict) -> None:

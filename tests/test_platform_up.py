@@ -172,6 +172,21 @@ def test_the_navigation_the_autopilot_steers_by_must_publish_a_pose_every_contro
     validate(sc)
 
 
+def test_the_link_and_the_simulators_usbl_must_not_cross_two_different_waters():
+    from coopnav.config import ConfigError, load_scenario
+    from coopnav.launch import validate
+
+    sc = load_scenario("paper-high")
+    cast = [[0.0, 1525.0], [60.0, 1495.0]]
+    sc.nodes["acoustic_link"].config["sound_speed_profile"] = cast
+    validate(sc)  # the link's profile alone: the USBL keeps its constant speed
+    sc.nodes["sim"].config.setdefault("sensors", {})["usbl_sound_speed_profile"] = [[0.0, 1525.0], [60.0, 1495.0]]
+    validate(sc)
+    sc.nodes["sim"].config["sensors"]["usbl_sound_speed_profile"] = [[0.0, 1525.0], [60.0, 1490.0]]
+    with pytest.raises(ConfigError, match="usbl_sound_speed_profile differs from nodes.acoustic_link"):
+        validate(sc)
+
+
 def test_up_refuses_a_port_another_router_listens_on(tmp_path):
     """A second `coopnav up` on a busy --port used to join the first run's bus (its own router failed to bind)."""
     import socket

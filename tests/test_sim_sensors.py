@@ -153,6 +153,50 @@ def test_usbl_range_and_angles_match_geometry_and_arrive_after_travel_time():
         c.close()
 
 
+THERMOCLINE = [(0.0, 1525.0), (20.0, 1522.0), (60.0, 1495.0), (150.0, 1488.0)]
+
+
+def first_usbl_through(**sensors):
+    """The first USBL measurement of a high-cost flat core (seed 3, same noise draws whatever the water) with
+    the UUV 144 m from the USV and 40 m down, and the geometry's (transceiver depth, transponder depth)."""
+    from services.sim.config import SensorModels
+
+    t = dict(source="flat", size_m=800, cell_m=4.0, flat_depth_m=FLAT_DEPTH, origin_north_m=-400, origin_east_m=-400)
+    c = SimCore(SimConfig(terrain=TerrainConfig(**t), sensors=SensorModels(**sensors)), seed=3,
+                sensor_profile="high-cost")  # fmt: skip
+    try:
+        c.world.place("usv", 0.0, 0.0, c.world.usv_state().position[2], yaw=0.5)
+        c.world.place("uuv", 120.0, 80.0, 40.0)
+        msg, _ = run_until_usbl(c)
+        g_u, g_s = c.config.uuv_geometry, c.config.usv_geometry
+        depths = (float(c.world.usv_state().point(g_s.usbl_transceiver.position_m)[2]),
+                  float(c.world.uuv_state().point(g_u.usbl_transponder.position_m)[2]))  # fmt: skip
+        return msg, usbl_expected(c)[0], depths
+    finally:
+        c.close()
+
+
+def test_usbl_pings_travel_through_the_sound_speed_profile_and_range_with_the_speed_the_device_assumes():
+    from coopnav.acoustic.sound_speed import SoundSpeedProfile
+
+    plain, rng_m, (z_tx, z_tp) = first_usbl_through()
+    water = SoundSpeedProfile(THERMOCLINE)
+    slowness = water.mean_slowness(z_tx, z_tp)
+    assert 1 / slowness == pytest.approx(1521.0, abs=3.0)  # warm surface water: faster than 1500 m/s
+    # a device given the cast: the same range (noise draws and all), a shorter travel time
+    cast, rng_cast, _ = first_usbl_through(usbl_sound_speed_profile=THERMOCLINE)
+    assert cast.slant_range_m == pytest.approx(plain.slant_range_m, abs=1e-9) and rng_cast == pytest.approx(rng_m)
+    assert cast.travel_time_s == pytest.approx(2 * rng_m * slowness, rel=1e-4)  # the vehicles move within a step
+    assert plain.travel_time_s == pytest.approx(2 * rng_m / 1500.0, rel=1e-4)
+    # a device that assumes 1500 m/s reads the faster water's time as a range ~1.4 % short
+    believed, _, _ = first_usbl_through(usbl_sound_speed_profile=THERMOCLINE, usbl_assumed_sound_speed_mps=1500.0)
+    short_m = plain.slant_range_m - believed.slant_range_m
+    assert short_m == pytest.approx(rng_m * (1 - 1500.0 * slowness), abs=1e-3) and 1.5 < short_m < 3.0  # moved: 0.1 mm
+    assert believed.travel_time_s == cast.travel_time_s and believed.horizontal_angle_rad == plain.horizontal_angle_rad
+    with pytest.raises(ValueError, match="usbl_sound_speed_profile: sound-speed profile depths must strictly"):
+        first_usbl_through(usbl_sound_speed_profile=[(10.0, 1500.0), (5.0, 1490.0)])
+
+
 def test_no_usbl_fix_beyond_max_range():
     c = flat_core()
     try:

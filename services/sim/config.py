@@ -15,6 +15,7 @@ from typing import Literal
 
 from pydantic import Field, ValidationInfo, model_validator
 
+from coopnav.acoustic.sound_speed import SoundSpeedProfile
 from coopnav.config import StrictModel
 from coopnav.vehicles import UsvGeometry, UuvGeometry
 
@@ -158,12 +159,29 @@ class SensorModels(StrictModel):
     mbes_angle_std_rad: float = Field(0.001, ge=0)
     sound_speed_mps: float = Field(1500.0, gt=0)
     usbl_turnaround_s: float = Field(0.0, ge=0)  # transponder reply latency, s
+    usbl_sound_speed_profile: list[tuple[float, float]] | None = Field(
+        None, description="(depth m, sound speed m/s) of the water the USBL's pings travel through: their "
+        "straight-ray travel time (coopnav.acoustic.sound_speed); None = sound_speed_mps everywhere",
+    )
+    usbl_assumed_sound_speed_mps: float | None = Field(
+        None, gt=0, description="the speed the USBL turns its travel time into a slant range with, m/s; None = "
+        "the true harmonic mean over each ping's path (a USBL given the right cast: ranges exact but for noise)",
+    )
     usv_ahrs_yaw_drift: bool = False  # USV heading is GNSS-aided (no drift) unless true
     # A gyro bias is what makes an unaided AHRS heading drift; true puts the same yaw-rate bias
     # into the angular-rate output, so the drift is not observable by integrating the rate.
     # Off by default for now: the published results (and the EKF's tuning) assume a bias-free
     # rate output, which makes INS and submap matching optimistic (README, Table 5 caveat).
     ahrs_rate_bias_matches_drift: bool = False
+
+    @model_validator(mode="after")
+    def _usbl_profile_usable(self):
+        if self.usbl_sound_speed_profile is not None:
+            try:
+                SoundSpeedProfile(self.usbl_sound_speed_profile)
+            except ValueError as e:
+                raise ValueError(f"usbl_sound_speed_profile: {e}") from None
+        return self
 
 
 def parse_speed(text: str) -> float | None:

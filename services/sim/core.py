@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from coopnav.acoustic.sound_speed import SoundSpeedProfile
 from coopnav.config import ScenarioMeta
 from coopnav.geoframe import GeoFrame, geo_frame
 from coopnav.profiles import profile
@@ -88,6 +89,8 @@ class SimCore:
             stream(seed, "usv/usbl"),
             sm.sound_speed_mps,
             sm.usbl_turnaround_s,
+            None if sm.usbl_sound_speed_profile is None else SoundSpeedProfile(sm.usbl_sound_speed_profile),
+            sm.usbl_assumed_sound_speed_mps,
         )
         r = cfg.rates
         self.sensor_schedules = {

@@ -3,6 +3,9 @@
 The measurement uses the geometry at the ping time, is stamped with it (sample_ns) and is
 released after the two-way acoustic travel time (+ transponder turnaround). Beyond the
 maximum range there is no reply: an invalid measurement is released at the listen timeout.
+Through a sound-speed profile the travel time is the straight ray's (coopnav.acoustic.sound_speed),
+and the slant range is what the device makes of it with the speed it assumes: the true range
+scaled by assumed speed x mean slowness along the path (exact when it assumes the harmonic mean).
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import math
 
 import numpy as np
 
+from coopnav.acoustic.sound_speed import SoundSpeedProfile
 from coopnav.profiles import UsblNoise
 from coopnav.schemas import msgs
 from coopnav.vehicles import Mount
@@ -35,6 +39,8 @@ class UsblModel:
         rng,
         sound_speed_mps: float,
         turnaround_s: float,
+        water: SoundSpeedProfile | None = None,
+        assumed_sound_speed_mps: float | None = None,
     ):
         self.tx_lever = np.asarray(transceiver.position_m, dtype=float)
         self.R_tb = mount_rotation(transceiver)
@@ -43,14 +49,18 @@ class UsblModel:
         self.rng = rng
         self.c = sound_speed_mps
         self.turnaround_s = turnaround_s
+        self.water = water  # None: self.c everywhere
+        self.assumed_c = assumed_sound_speed_mps  # None: the path's true harmonic mean
         self.ping_id = 0
         self._pending: list[tuple[int, int, object]] = []  # (release_ns, ping_id, msg)
 
     def ping(self, usv, uuv, now_ns: int) -> None:
         self.ping_id += 1
         R_tm = usv.R @ self.R_tb
-        rel = R_tm.T @ (uuv.point(self.tp_lever) - usv.point(self.tx_lever))
+        tx, tp = usv.point(self.tx_lever), uuv.point(self.tp_lever)
+        rel = R_tm.T @ (tp - tx)
         rng_m, h, v = usbl_geometry(rel)
+        slowness = 1.0 / self.c if self.water is None else self.water.mean_slowness(float(tx[2]), float(tp[2]))
         e = self.rng.standard_normal(3)  # drawn every ping: the stream does not depend on range
         n = self.noise
         msg = msgs.UsblMeasurement(
@@ -60,10 +70,11 @@ class UsblModel:
         msg.header.sample_ns = now_ns
         if rng_m <= n.max_range_m:
             msg.valid = True
-            msg.slant_range_m = rng_m + e[0] * n.range_std_m
+            measured = rng_m if self.assumed_c is None else self.assumed_c * slowness * rng_m
+            msg.slant_range_m = measured + e[0] * n.range_std_m
             msg.horizontal_angle_rad = math.remainder(h + e[1] * n.horizontal_angle_std_rad, 2 * math.pi)
             msg.vertical_angle_rad = v + e[2] * n.vertical_angle_std_rad
-            travel = 2.0 * rng_m / self.c + self.turnaround_s
+            travel = (2.0 * rng_m / self.c if self.water is None else 2.0 * rng_m * slowness) + self.turnaround_s
         else:
             msg.valid = False
             msg.slant_range_m = msg.horizontal_angle_rad = msg.vertical_angle_rad = NAN
