@@ -261,3 +261,26 @@ def test_pid_anti_windup():
         pid.step(10.0, 0.1)  # saturated: the integral must not keep growing
     assert pid.integral < 20
     assert pid.step(-0.5, 0.1) < 1.0
+
+
+def test_an_orbit_takes_the_usv_round_a_hovering_uuv_clockwise_once_per_period():
+    """orbit_period_s: round a UUV that holds still (where a fixed offset has no course to be beside of)."""
+    run = Run(seed=6, autopilot=False, lateral_offset_m=60.0, orbit_period_s=300.0)
+    run.run(800, uuv_position=lambda t: (150.0, 100.0, 100.0))
+    run.close()
+    settled = [(t, p[0] - 150.0, p[1] - 100.0) for t, *_, p in run.log if t > 200]
+    distance = np.array([math.hypot(n, e) for _, n, e in settled])
+    bearing = np.unwrap([math.atan2(e, n) for _, n, e in settled])
+    t = np.array([t for t, _, _ in settled])
+    assert 40.0 < distance.min() and distance.max() < 75.0  # on a circle about the orbit radius
+    rate = np.polyfit(t, bearing, 1)[0]  # rad/s, > 0 clockwise seen from above (north to east)
+    assert rate == pytest.approx(2 * math.pi / 300.0, rel=0.05)
+    assert bearing[-1] - bearing[0] > 1.5 * 2 * math.pi  # round it one and a half times and more in 600 s
+    anticlockwise = FollowerCore(FollowerConfig(lateral_offset_m=60.0, orbit_period_s=-300.0))
+    point, velocity = anticlockwise._beside((10.0, 20.0), (0.5, 0.0), 75.0)  # a quarter round from north: west
+    assert point == pytest.approx((10.0, 20.0 - 60.0))
+    assert velocity == pytest.approx((0.5 - 60.0 * 2 * math.pi / 300, 0.0), abs=1e-12)  # west of it, heading south
+    with pytest.raises(ValueError, match="orbit_period_s 100 s"):  # 3.8 m/s round: cannot keep up
+        FollowerConfig(lateral_offset_m=60.0, orbit_period_s=100.0)
+    with pytest.raises(ValueError, match="set lateral_offset_m, and no lateral_weave_period_s"):
+        FollowerConfig(lateral_offset_m=60.0, orbit_period_s=300.0, lateral_weave_period_s=300.0)

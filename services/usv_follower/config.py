@@ -28,6 +28,11 @@ class FollowerConfig(StrictModel):
         0.0, ge=0, description="0 = hold the lateral offset; > 0 = weave across the UUV's track between "
         "+-lateral_offset_m with this period (a sine), so the ranges see the UUV from both sides, s",
     )
+    orbit_period_s: float = Field(
+        0.0, description="0 = off; != 0 = circle the UUV at |lateral_offset_m| (the follow point goes round it "
+        "once per |period|: > 0 clockwise seen from above, < 0 anticlockwise), whatever its course or speed, so "
+        "the ranges see it from every side, also while it hovers, s",
+    )
     max_range_m: float = Field(300.0, gt=0, description="USBL maximum slant range, m")
     max_speed_mps: float = Field(2.0, gt=0, description="fastest the USV is asked to go, m/s")
     approach_gain: float = Field(0.05, gt=0, description="extra speed per metre beyond the standoff, 1/s")
@@ -77,6 +82,17 @@ class FollowerConfig(StrictModel):
             raise ValueError("standoff_m must be well inside the USBL range (< max_range_m / 2)")
         if abs(self.lateral_offset_m) + self.standoff_m >= 0.5 * self.max_range_m:
             raise ValueError("|lateral_offset_m| + standoff_m must be well inside the USBL range (< max_range_m / 2)")
+        if self.orbit_period_s != 0:
+            if self.lateral_offset_m == 0 or self.lateral_weave_period_s > 0:
+                raise ValueError("orbit_period_s circles the UUV at |lateral_offset_m|: set lateral_offset_m, and "
+                                 "no lateral_weave_period_s")  # fmt: skip
+            orbit = 2 * math.pi * abs(self.lateral_offset_m) / abs(self.orbit_period_s)
+            if orbit > 0.75 * self.max_speed_mps:
+                raise ValueError(
+                    f"orbit_period_s {self.orbit_period_s:g} s: circling at {orbit:.2f} m/s leaves too little of "
+                    f"max_speed_mps {self.max_speed_mps:g} to keep up with the UUV (at most 3/4 of it: |period| >= "
+                    f"{2 * math.pi * abs(self.lateral_offset_m) / (0.75 * self.max_speed_mps):.0f} s)"
+                )
         if self.lateral_weave_period_s > 0:
             if self.lateral_offset_m == 0:
                 raise ValueError("lateral_weave_period_s weaves between +-lateral_offset_m: set lateral_offset_m")
