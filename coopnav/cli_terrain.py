@@ -22,8 +22,9 @@ GRID_HELP = "GeoTIFF (.tif), ESRI ASCII (.asc), NetCDF/GMT (.nc, .grd) or BAG (.
 @app.command()
 def info(grid: Annotated[Path, typer.Argument(help=GRID_HELP)]) -> None:
     """What the simulator reads from a bathymetry grid: size, cells, extent, CRS, value range, no-data."""
+    from coopnav.geoframe import to_lat_lon
     from services.sim.bathymetry import TerrainError, read_grid
-    from services.sim.bathymetry_crs import crs_label, to_lat_lon
+    from services.sim.bathymetry_crs import crs_label
 
     try:
         g = read_grid(grid)
@@ -62,10 +63,11 @@ def export(
     from pyproj.exceptions import ProjError
 
     from coopnav.config import ConfigError, build_config, load_scenario
+    from coopnav.geoframe import from_lat_lon
     from coopnav.launch import service_spec
     from coopnav.supervisor import apply_run_overrides
     from services.sim.bathymetry import Grid, TerrainError
-    from services.sim.bathymetry_crs import crs_label, from_lat_lon, projected_crs_wkt
+    from services.sim.bathymetry_crs import crs_label, projected_crs_wkt
     from services.sim.bathymetry_write import write_grid
     from services.sim.terrain import build_terrain
 

@@ -76,8 +76,9 @@ class ScenarioMeta(StrictModel):
                              "northing in it")  # fmt: skip
         from pyproj.exceptions import ProjError
 
+        from coopnav.geoframe import to_lat_lon
         from services.sim.bathymetry import TerrainError
-        from services.sim.bathymetry_crs import projected_crs_wkt, to_lat_lon
+        from services.sim.bathymetry_crs import projected_crs_wkt
 
         try:
             self.map_crs = projected_crs_wkt(self.map_crs, "scenario.map_crs")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Protocol
 
 from coopnav.geometry import geodetic_to_ned, ned_to_geodetic
@@ -54,18 +55,40 @@ class TangentPlane:
         return 0.0  # the flat-earth plane's north lines are meridians (constant longitude)
 
 
+@lru_cache(maxsize=16)
+def _transformers(crs: str):
+    """(to WGS84, from WGS84, the projection) of a projected CRS (WKT or "EPSG:n"), built once per process.
+    pyproj is imported here, not at the top: the default (tangent plane) processes never load it."""
+    import pyproj
+
+    projected = pyproj.CRS.from_user_input(crs)
+    # always_xy: (easting, northing) and (longitude, latitude), whatever the CRSs' axis order
+    return (
+        pyproj.Transformer.from_crs(projected, WGS84, always_xy=True),
+        pyproj.Transformer.from_crs(WGS84, projected, always_xy=True),
+        pyproj.Proj(projected),
+    )
+
+
+def to_lat_lon(crs: str, easting: float, northing: float) -> tuple[float, float]:
+    """(latitude, longitude) of a point of a projected CRS; raises pyproj's ProjError where it has none."""
+    lon, lat = _transformers(crs)[0].transform(easting, northing, errcheck=True)
+    return float(lat), float(lon)
+
+
+def from_lat_lon(crs: str, lat: float, lon: float) -> tuple[float, float]:
+    """(easting, northing) in a projected CRS of a WGS84 position; raises pyproj's ProjError."""
+    easting, northing = _transformers(crs)[1].transform(lon, lat, errcheck=True)
+    return float(easting), float(northing)
+
+
 class ProjectedPlane:
     def __init__(self, crs: str, origin_m: tuple[float, float]):
-        import pyproj  # here, not at the top: the default (tangent plane) processes never load it
         from pyproj.exceptions import ProjError
 
         self.crs = crs  # WKT or "EPSG:n" of a projected CRS in metres
         self.origin_m = (float(origin_m[0]), float(origin_m[1]))  # easting, northing of the map origin
-        projected = pyproj.CRS.from_user_input(crs)
-        # always_xy: (easting, northing) and (longitude, latitude), whatever the CRSs' axis order
-        self._to_wgs84 = pyproj.Transformer.from_crs(projected, WGS84, always_xy=True)
-        self._from_wgs84 = pyproj.Transformer.from_crs(WGS84, projected, always_xy=True)
-        self._projection = pyproj.Proj(projected)
+        self._to_wgs84, self._from_wgs84, self._projection = _transformers(crs)
         self._proj_error = ProjError
 
     def to_geodetic(self, north: float, east: float) -> tuple[float, float]:

@@ -81,6 +81,23 @@ def test_covariance_matches_monte_carlo_spread(profile_name, p_true, antenna, rp
     assert eig.min() > 0.88 and eig.max() < 1.12, eig
 
 
+def test_a_sound_speed_uncertainty_is_a_range_scale_error_along_the_line_of_sight():
+    """range_scale_std: the fix's covariance against the Monte-Carlo spread of fixes whose range is scaled by
+    (1 + k), k ~ N(0, 1 %): the extra variance lies along the line of sight, r^2 k^2."""
+    noise = noise_of("high-cost")
+    scaled = FixNoise(**{**noise.__dict__, "range_scale_std": 0.01})
+    p_true, antenna, rpy = GEOMETRIES[1]
+    z = np.array(measure(p_true, antenna, rpy))
+    rng = np.random.default_rng(5)
+    k = rng.normal(0.0, 0.01, 4000)
+    samples = np.array([transponder_position(z[0] * (1 + ki), z[1], z[2], antenna, rpy, MOUNTS)[0] for ki in k])
+    extra = fix_covariance(*z, rpy, MOUNTS, scaled) - fix_covariance(*z, rpy, MOUNTS, noise)
+    line_of_sight = (p_true - transponder_position(0.0, z[1], z[2], antenna, rpy, MOUNTS)[0]) / z[0]
+    assert np.allclose(extra, (0.01 * z[0]) ** 2 * np.outer(line_of_sight, line_of_sight), rtol=1e-9, atol=1e-12)
+    assert np.allclose(np.cov(samples.T), extra, rtol=0.1, atol=1e-4)  # 2.8 m along it at 278 m
+    assert UsblServiceConfig(range_scale_std=0.01).noise().range_scale_std == 0.01
+
+
 def test_far_fix_is_dominated_by_angle_noise():
     noise = noise_of("low-cost")
     near = fix_covariance(30.0, 0.0, 1.0, (0, 0, 0), MOUNTS, noise)

@@ -2,6 +2,8 @@
 
 A grid's CRS is kept as WKT text (`Grid.crs_wkt`): plain, hashable data that every format can carry.
 Only a projected CRS in metres is usable: the simulator takes the grid's metres as map metres.
+Transforms to and from latitude/longitude are coopnav.geoframe's (to_lat_lon, from_lat_lon), the map
+frame's own.
 """
 
 from __future__ import annotations
@@ -12,8 +14,6 @@ import pyproj
 from pyproj.exceptions import CRSError
 
 from services.sim.bathymetry import TerrainError
-
-WGS84 = 4326  # EPSG code of GNSS latitude/longitude
 
 
 def projected_crs_wkt(crs_input: int | str | dict, what: str) -> str:
@@ -55,14 +55,6 @@ def _crs(wkt: str) -> pyproj.CRS:
     return pyproj.CRS.from_wkt(wkt)
 
 
-@lru_cache(maxsize=16)
-def _transformer(wkt: str, inverse: bool) -> pyproj.Transformer:
-    # always_xy: (easting, northing) and (longitude, latitude), whatever the CRS's axis order
-    grid, geo = _crs(wkt), pyproj.CRS.from_epsg(WGS84)
-    source, target = (geo, grid) if inverse else (grid, geo)
-    return pyproj.Transformer.from_crs(source, target, always_xy=True)
-
-
 def same_crs(a: str, b: str) -> bool:
     return _crs(a) == _crs(b)
 
@@ -72,17 +64,6 @@ def crs_label(wkt: str) -> str:
     crs = _crs(wkt)
     code = crs.to_epsg()
     return f"{crs.name} (EPSG:{code})" if code else crs.name
-
-
-def to_lat_lon(wkt: str, easting: float, northing: float) -> tuple[float, float]:
-    lon, lat = _transformer(wkt, False).transform(easting, northing, errcheck=True)
-    return float(lat), float(lon)
-
-
-def from_lat_lon(wkt: str, lat: float, lon: float) -> tuple[float, float]:
-    """(easting, northing) in the CRS of a WGS84 position."""
-    easting, northing = _transformer(wkt, True).transform(lon, lat, errcheck=True)
-    return float(easting), float(northing)
 
 
 def distance_m(a: tuple[float, float], b: tuple[float, float]) -> float:

@@ -18,8 +18,9 @@ from typing import Any
 from pydantic import ValidationError
 from pyproj.exceptions import ProjError
 
+from coopnav.geoframe import to_lat_lon
 from services.sim.bathymetry import TerrainError, read_grid_georef
-from services.sim.bathymetry_crs import crs_label, distance_m, same_crs, to_lat_lon
+from services.sim.bathymetry_crs import crs_label, distance_m, same_crs
 from services.sim.config import TerrainConfig
 
 ORIGIN_TOLERANCE_M = 100.0  # an explicit geodetic origin this far from the grid's is a mistake, not rounding

@@ -28,6 +28,10 @@ class UsblServiceConfig(StrictModel):
     gnss_std_m: float = Field(ge=0, description="horizontal 1-sigma of the USV GNSS antenna, m")
     gnss_vertical_std_m: float = Field(ge=0)
     attitude_std_rad: float = Field(ge=0, description="1-sigma of each USV Euler angle, rad")
+    range_scale_std: float = Field(
+        0.0, ge=0, lt=0.2, description="relative 1-sigma of the USBL's range scale, i.e. of the sound speed it ranges "
+        "with (0.01: a speed known to +-15 m/s); adds (this x slant range)^2 to the range variance of each fix",
+    )
     geometry: UsvGeometry = UsvGeometry()
     # Only a dead pose stream needs this: with the last sample > max_extrapolation_s old the
     # ping is dropped anyway. Long, so a stream merely delivered late is never cut short.
@@ -76,6 +80,7 @@ class UsblServiceConfig(StrictModel):
             gnss_horizontal_std_m=self.gnss_std_m,
             gnss_vertical_std_m=self.gnss_vertical_std_m,
             attitude_std_rad=(self.attitude_std_rad,) * 3,
+            range_scale_std=self.range_scale_std,
         )
 
     def ahrs_rotation_bs(self) -> np.ndarray:

@@ -49,6 +49,7 @@ class FixNoise:
     gnss_horizontal_std_m: float
     gnss_vertical_std_m: float
     attitude_std_rad: tuple[float, float, float]  # roll, pitch, yaw 1-sigma
+    range_scale_std: float = 0.0  # relative 1-sigma of the range scale: the sound speed's uncertainty / its value
 
 
 def direction(alpha: float, beta: float) -> np.ndarray:
@@ -82,7 +83,8 @@ def fix_covariance(
     du_da = np.array([-cb * sa, cb * ca, 0.0])
     du_db = np.array([-sb * ca, -sb * sa, cb])
     J_z = R @ m.transceiver_rotation_bT @ np.column_stack([direction(alpha, beta), rho * du_da, rho * du_db])
-    S_z = np.diag([noise.range_std_m**2, noise.horizontal_angle_std_rad**2, noise.vertical_angle_std_rad**2])
+    range_var = noise.range_std_m**2 + (noise.range_scale_std * rho) ** 2  # a range is travel time x sound speed
+    S_z = np.diag([range_var, noise.horizontal_angle_std_rad**2, noise.vertical_angle_std_rad**2])
 
     lever = (
         m.transceiver_position_b
