@@ -50,6 +50,9 @@ def setup(node: Node) -> None:
             node.poll(timeout=0.05)
             return
         if state["wall0"] is None:
+            deadline = time.monotonic() + 30.0
+            while not set(cfg.wait_for) <= gate.alive() and time.monotonic() < deadline:  # as the simulator
+                node.stop_event.wait(0.02)  # does: no clock before the nodes it waits for are seen alive
             state["wall0"] = time.perf_counter()
         t = state["t"] + step_ns
         gate.wait(t, node.stop_event, on_stall=lambda: node.publish(
