@@ -53,6 +53,11 @@ class ScenarioMeta(StrictModel):
     # at geodetic_origin. Set without geodetic_origin: that is the map origin's latitude/longitude in the CRS.
     map_crs: str | None = None
     map_crs_origin_m: tuple[float, float] | None = None
+    # The water's sound-speed cast, (depth m, speed m/s) points (coopnav.acoustic.sound_speed): the default of
+    # the link's arrival times (acoustic_link.sound_speed_profile) and of the simulator's USBL pings
+    # (sim.sensors.usbl_sound_speed_profile); a node's own key overrides it. None: each uses its constant speed.
+    # What the vehicles believe (owtt.sound_speed_profile, sim.sensors.usbl_assumed_sound_speed_mps) is theirs.
+    sound_speed_profile: list[tuple[float, float]] | None = None
     # The survey mission the launch uploads over MAVLink (validated by coopnav.mission).
     mission: dict[str, Any] = Field(default_factory=dict)
     _origin_from: str = PrivateAttr("default")  # "scenario" (set there), "default", or the grid it came from
@@ -61,6 +66,17 @@ class ScenarioMeta(StrictModel):
     @property
     def geodetic_origin_from(self) -> str:
         return self._origin_from
+
+    @model_validator(mode="after")
+    def _water_usable(self):
+        if self.sound_speed_profile is not None:
+            from coopnav.acoustic.sound_speed import SoundSpeedProfile
+
+            try:
+                SoundSpeedProfile(self.sound_speed_profile)
+            except ValueError as e:
+                raise ValueError(f"sound_speed_profile: {e}") from None
+        return self
 
     @model_validator(mode="after")
     def _map_crs_usable(self):

@@ -187,6 +187,29 @@ def test_the_link_and_the_simulators_usbl_must_not_cross_two_different_waters():
         validate(sc)
 
 
+def test_the_scenarios_water_is_the_link_and_the_usbl_default_and_a_node_may_name_its_own(tmp_path):
+    from coopnav.config import ConfigError, build_config, load_scenario
+    from coopnav.launch import validate
+    from services.acoustic_link.config import AcousticLinkConfig
+    from services.sim.config import SimConfig
+
+    sc = load_scenario("paper-high")
+    assert build_config(AcousticLinkConfig, sc, "acoustic_link").sound_speed_profile is None
+    cast = [(0.0, 1525.0), (60.0, 1495.0)]
+    sc.scenario.sound_speed_profile = cast
+    assert build_config(AcousticLinkConfig, sc, "acoustic_link").sound_speed_profile == cast
+    assert build_config(SimConfig, sc, "sim").sensors.usbl_sound_speed_profile == cast
+    validate(sc)
+    sc.nodes["acoustic_link"].config["sound_speed_profile"] = [[0.0, 1500.0]]  # its own: now two waters
+    with pytest.raises(ConfigError, match="usbl_sound_speed_profile differs"):
+        validate(sc)
+    bad = tmp_path / "bad_water.toml"
+    bad.write_text(SCENARIO.read_text().replace("[scenario]\n", "[scenario]\nsound_speed_profile = [[10.0, 1500.0], [5.0, 1490.0]]\n"))
+    r = coopnav("up", "--scenario", str(bad), "--out", str(tmp_path / "run"), "--port", str(free_port()), "--quiet")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "sound_speed_profile" in r.stderr and "strictly increase" in r.stderr, r.stderr
+
+
 def test_up_refuses_a_port_another_router_listens_on(tmp_path):
     """A second `coopnav up` on a busy --port used to join the first run's bus (its own router failed to bind)."""
     import socket

@@ -32,11 +32,12 @@ class AcousticLinkConfig(LinkParams):
     def _fill_from_profile(cls, data: Any, info: ValidationInfo) -> Any:
         if not isinstance(data, dict):
             return data
-        name = data.get("profile") or ""
-        if not name:
-            scenario = (info.context or {}).get("scenario")
-            name = getattr(scenario, "link_profile", "") or "ideal"
+        scenario = (info.context or {}).get("scenario")
+        name = data.get("profile") or getattr(scenario, "link_profile", "") or "ideal"
         merged = link_profile(name).model_dump()  # raises ValueError on an unknown profile
+        water = getattr(scenario, "sound_speed_profile", None)
+        if water is not None:
+            merged["sound_speed_profile"] = water  # the scenario's water, unless this node's config names one
         merged.update(data)
         merged["profile"] = name
         return merged

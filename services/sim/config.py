@@ -11,7 +11,7 @@ mission area with full MBES coverage is north 0..800, east 0..800; the UUV start
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, ValidationInfo, model_validator
 
@@ -255,6 +255,18 @@ class SimConfig(StrictModel):
                              f"period ({period_s:g} s of sim time): below it nearly every wait lasts until a "
                              "node's idle report")  # fmt: skip
         return self
+
+    @model_validator(mode="before")
+    @classmethod
+    def _water_from_the_scenario(cls, data: Any, info: ValidationInfo) -> Any:
+        """The USBL's pings cross scenario.sound_speed_profile unless sensors.usbl_sound_speed_profile is set."""
+        water = getattr((info.context or {}).get("scenario"), "sound_speed_profile", None)
+        if water is None or not isinstance(data, dict):
+            return data
+        sensors = data.get("sensors")
+        if sensors is None or isinstance(sensors, dict):
+            data = {**data, "sensors": {"usbl_sound_speed_profile": water, **(sensors or {})}}
+        return data
 
     @model_validator(mode="after")
     def _usv_floats(self):
