@@ -66,3 +66,28 @@ def test_the_estimated_bias_series_skips_ranges_without_an_estimate():
               msgs.RangeFactorEvent(arrival_ns=3_000_000_000, emitted_ns=3, bias_m=0.4, bias_std_m=0.05)]  # fmt: skip
     t, b, s = bias_series(MethodData("coop", range_factors=events))
     assert t.tolist() == [3.0] and b.tolist() == [0.4] and s.tolist() == [0.05]
+
+
+def test_usbl_ranges_against_the_truth_give_the_devices_range_scale():
+    """usv/sensors/usbl measurements 1.2 % short (a sound speed the device has 1.2 % too low) plus one
+    no-reply ping: the residuals and the least-squares scale against the simulator's mounts."""
+    from coopnav.analysis.usbl_residuals import usbl_range_stats
+
+    run = recorded_run([], [])
+    sim = {"uuv_geometry": {"usbl_transponder": {"position_m": UUV_LEVER.tolist()}},
+           "usv_geometry": {"usbl_transceiver": {"position_m": USV_LEVER.tolist()}}}  # fmt: skip
+    run.metadata["config/sim"] = {"json": json.dumps(sim)}
+    pings = np.arange(5.0, 95.0, 1.0)
+    true = [float(np.linalg.norm(np.array([30.0, t - 0.2, 40.0 - 0.13]) - (np.array([0.0, 0.5 * t, 0.0]) + USV_LEVER)))
+            for t in pings]  # fmt: skip
+    run.usbl = [(int(round(t * 1e9)), True, 0.988 * r) for t, r in zip(pings, true, strict=True)]
+    run.usbl.append((int(96e9), False, float("nan")))
+    stats = usbl_range_stats(run)
+    assert (stats["measurements"], stats["valid"]) == (91, 90)
+    assert stats["range_scale"] == pytest.approx(0.988, abs=1e-9)
+    assert stats["range_residual_mean_m"] == pytest.approx(-0.012 * np.mean(true), abs=1e-6)
+    assert stats["range_residual_max_m"] == pytest.approx(-0.012 * max(true), abs=1e-6)
+    run.metadata.pop("config/sim")
+    assert usbl_range_stats(run) == {"measurements": 91, "valid": 90}  # no mounts: counts only
+    run.usbl = []
+    assert usbl_range_stats(run) == {}

@@ -24,8 +24,8 @@ def _point(traj: Trajectory, lever: np.ndarray, t_s: np.ndarray) -> np.ndarray:
     return p + rotate_by_quats(traj.q[nearest], lever)
 
 
-def _lever(config: dict, part: str) -> np.ndarray | None:
-    position = config.get("geometry", {}).get(part, {}).get("position_m")
+def _lever(config: dict, part: str, geometry: str = "geometry") -> np.ndarray | None:
+    position = config.get(geometry, {}).get(part, {}).get("position_m")
     return None if position is None else np.asarray(position, dtype=float)
 
 

@@ -65,6 +65,7 @@ class RunData:
     usv_truth: Trajectory = field(default_factory=Trajectory.empty)
     terrain: object = None  # coopnav.v1.TerrainGrid
     transmissions: list = field(default_factory=list)  # LinkTransmission
+    usbl: list = field(default_factory=list)  # (ping time ns, valid, slant range m) of usv/sensors/usbl
     methods: dict[str, MethodData] = field(default_factory=dict)
     topics: dict[str, int] = field(default_factory=dict)  # key -> messages
     messages: int = 0
@@ -133,6 +134,9 @@ class _Collector:
                 run.terrain = schemas.decode(type_name, data)
             elif topic == "link/transmissions":
                 run.transmissions.append(schemas.decode(type_name, data))
+            elif topic == "usv/sensors/usbl":
+                m = schemas.decode(type_name, data)
+                run.usbl.append((m.header.sample_ns or m.header.stamp_ns, m.valid, m.slant_range_m))
             elif len(parts) >= 4 and parts[0] == "uuv" and parts[1] == "nav":
                 self._nav(parts[2], "/".join(parts[3:]), type_name, log_time_ns, data)
         except Exception as e:  # a corrupt payload costs one message, never the report

@@ -15,6 +15,7 @@ from coopnav.analysis.owtt_clock import bias_stats
 from coopnav.analysis.owtt_residuals import residual_stats
 from coopnav.analysis.reader import METHODS, MethodData, RunData
 from coopnav.analysis.submaps import optimized_submaps
+from coopnav.analysis.usbl_residuals import usbl_range_stats
 
 ATE_DEFINITION = (
     "ate_rmse_m = sqrt(mean_i |t_i^KF - t_i^GT|^2) over the final optimised keyframes, no alignment; "
@@ -177,6 +178,7 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
         if name not in run.methods:
             missing.append(f"method {name}: not in the recording")
     report["link"] = link_stats(run.transmissions)
+    report["usbl"] = usbl_range_stats(run)
     if not run.transmissions:
         missing.append("link fates (link/transmissions): no link statistics")
     report["paper_table5"] = paper.TABLE5.get(grade, {})

@@ -106,6 +106,16 @@ def markdown(report: dict) -> str:
             + ", ".join(f"{k} {v}" for k, v in sorted(link.get("fates", {}).items())),
             "",
         ]
+    usbl = report.get("usbl", {})
+    if "range_scale" in usbl:
+        out += [
+            "## USBL ranges",
+            "",
+            f"{usbl['valid']} of {usbl['measurements']} pings answered; slant range minus the true distance: "
+            f"mean {_f(usbl['range_residual_mean_m'])} m, σ {_f(usbl['range_residual_std_m'])} m; range scale "
+            f"{usbl['range_scale']:.5f} (a sound speed the device gets wrong by x % scales every range by x %).",
+            "",
+        ]
     ranges = [(name, m) for name, m in report.get("methods", {}).items() if m.get("owtt_ranges_received")]
     if ranges:
         out += ["## One-way travel time ranges", ""]
