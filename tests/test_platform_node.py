@@ -135,6 +135,9 @@ def test_simulator_samples_advance_time_between_clock_ticks(router):
         wait_matched(other, "uuv/autopilot/status")
         other.set_time(10_000_000_000)  # a node's stamp is its own clock: never a time source
         other.publish("uuv/autopilot/status", msgs.AutopilotStatus())
+        # handled before the simulator's samples: from another session it could otherwise land between a
+        # clock tick (which fires the timer) and the sample stamped at the same time
+        drain(nav, lambda: any(kind == "status" for kind, _ in events))
         for k in range(1, 11):  # 0.2 s of sim time
             sim.set_time(k * 20_000_000)
             if k % 5 == 0:
