@@ -9,9 +9,17 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    model_validator,
+)
 
 from coopnav import DEPLOY_DIR
 
@@ -29,6 +37,20 @@ class StrictModel(BaseModel):
     """Base of every config model: unknown keys are errors, not silently ignored."""
 
     model_config = ConfigDict(extra="forbid", validate_default=True)
+
+
+def _usable_cast(points):
+    """A config's sound-speed cast is refused at load, in one line, unless it makes a profile."""
+    if points is not None:
+        from coopnav.acoustic.sound_speed import SoundSpeedProfile  # numpy: only for a scenario with a cast
+
+        SoundSpeedProfile(points)  # its ValueError says what is wrong
+    return points
+
+
+# A config field holding a sound-speed cast: (depth m, speed m/s) points (coopnav.acoustic.sound_speed), or
+# None for a constant speed.
+CastPoints = Annotated[list[tuple[float, float]] | None, AfterValidator(_usable_cast)]
 
 
 class ScenarioMeta(StrictModel):
@@ -57,7 +79,7 @@ class ScenarioMeta(StrictModel):
     # the link's arrival times (acoustic_link.sound_speed_profile) and of the simulator's USBL pings
     # (sim.sensors.usbl_sound_speed_profile); a node's own key overrides it. None: each uses its constant speed.
     # What the vehicles believe (owtt.sound_speed_profile, sim.sensors.usbl_assumed_sound_speed_mps) is theirs.
-    sound_speed_profile: list[tuple[float, float]] | None = None
+    sound_speed_profile: CastPoints = None
     # The survey mission the launch uploads over MAVLink (validated by coopnav.mission).
     mission: dict[str, Any] = Field(default_factory=dict)
     _origin_from: str = PrivateAttr("default")  # "scenario" (set there), "default", or the grid it came from
@@ -66,17 +88,6 @@ class ScenarioMeta(StrictModel):
     @property
     def geodetic_origin_from(self) -> str:
         return self._origin_from
-
-    @model_validator(mode="after")
-    def _water_usable(self):
-        if self.sound_speed_profile is not None:
-            from coopnav.acoustic.sound_speed import SoundSpeedProfile
-
-            try:
-                SoundSpeedProfile(self.sound_speed_profile)
-            except ValueError as e:
-                raise ValueError(f"sound_speed_profile: {e}") from None
-        return self
 
     @model_validator(mode="after")
     def _map_crs_usable(self):

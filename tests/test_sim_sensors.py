@@ -193,7 +193,7 @@ def test_usbl_pings_travel_through_the_sound_speed_profile_and_range_with_the_sp
     short_m = plain.slant_range_m - believed.slant_range_m
     assert short_m == pytest.approx(rng_m * (1 - 1500.0 * slowness), abs=1e-3) and 1.5 < short_m < 3.0  # moved: 0.1 mm
     assert believed.travel_time_s == cast.travel_time_s and believed.horizontal_angle_rad == plain.horizontal_angle_rad
-    with pytest.raises(ValueError, match="usbl_sound_speed_profile: sound-speed profile depths must strictly"):
+    with pytest.raises(ValueError, match=r"usbl_sound_speed_profile\s+Value error, sound-speed profile depths must strictly"):
         first_usbl_through(usbl_sound_speed_profile=[(10.0, 1500.0), (5.0, 1490.0)])
 
 

@@ -78,12 +78,12 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from coopnav.acoustic.sound_speed import SoundSpeedProfile
-from coopnav.config import StrictModel
+from coopnav.config import CastPoints, StrictModel
 
 
 class LinkParams(StrictModel):
     sound_speed_mps: float = Field(1500.0, gt=0)
-    sound_speed_profile: list[tuple[float, float]] | None = Field(
+    sound_speed_profile: CastPoints = Field(
         None, description="[(depth m, speed m/s), ...] the arrival times' travel follows (straight rays through "
         "it, coopnav.acoustic.sound_speed); None = sound_speed_mps everywhere. Delivery times keep sound_speed_mps",
     )

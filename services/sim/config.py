@@ -15,8 +15,7 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationInfo, model_validator
 
-from coopnav.acoustic.sound_speed import SoundSpeedProfile
-from coopnav.config import StrictModel
+from coopnav.config import CastPoints, StrictModel
 from coopnav.vehicles import UsvGeometry, UuvGeometry
 
 Vec3 = tuple[float, float, float]
@@ -159,7 +158,7 @@ class SensorModels(StrictModel):
     mbes_angle_std_rad: float = Field(0.001, ge=0)
     sound_speed_mps: float = Field(1500.0, gt=0)
     usbl_turnaround_s: float = Field(0.0, ge=0)  # transponder reply latency, s
-    usbl_sound_speed_profile: list[tuple[float, float]] | None = Field(
+    usbl_sound_speed_profile: CastPoints = Field(
         None, description="(depth m, sound speed m/s) of the water the USBL's pings travel through: their "
         "straight-ray travel time (coopnav.acoustic.sound_speed); None = sound_speed_mps everywhere",
     )
@@ -173,15 +172,6 @@ class SensorModels(StrictModel):
     # Off by default for now: the published results (and the EKF's tuning) assume a bias-free
     # rate output, which makes INS and submap matching optimistic (README, Table 5 caveat).
     ahrs_rate_bias_matches_drift: bool = False
-
-    @model_validator(mode="after")
-    def _usbl_profile_usable(self):
-        if self.usbl_sound_speed_profile is not None:
-            try:
-                SoundSpeedProfile(self.usbl_sound_speed_profile)
-            except ValueError as e:
-                raise ValueError(f"usbl_sound_speed_profile: {e}") from None
-        return self
 
 
 def parse_speed(text: str) -> float | None:

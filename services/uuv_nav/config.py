@@ -12,7 +12,7 @@ from typing import Literal
 from pydantic import Field, PrivateAttr, ValidationInfo, field_validator, model_validator
 
 from coopnav.acoustic.sound_speed import SoundSpeedProfile
-from coopnav.config import StrictModel
+from coopnav.config import CastPoints, StrictModel
 from coopnav.profiles import profile
 from coopnav.vehicles import UuvGeometry
 
@@ -165,7 +165,7 @@ class OwttConfig(StrictModel):
     """One-way travel time ranges (owtt.py): what the UUV believes about its synchronized modem."""
 
     sound_speed_mps: float = Field(1500.0, gt=0, description="sound speed the ranges are computed with, m/s")
-    sound_speed_profile: list[tuple[float, float]] | None = Field(
+    sound_speed_profile: CastPoints = Field(
         None, description="[(depth m, speed m/s), ...] the ranges are computed with instead (the harmonic mean "
         "between the USV transducer's and the UUV's depths, coopnav.acoustic.sound_speed); None = sound_speed_mps",
     )
