@@ -97,7 +97,7 @@ class Supervisor:
         self.mission_complete = False
         self.mission_complete_s = 0.0  # sim time of the autopilot's completion step
         self.waiting_for = ""  # the node the simulator last waited for (its status)
-        self._progress_at = (0.0, 0.0)  # (sim time, monotonic wall) when sim time last advanced
+        self._progress_at = (0.0, 0.0)  # (sim time, monotonic wall) when sim time last moved
         self.scenario_file = str(out_dir / "scenario.toml")
 
     # ------------------------------------------------------------------ processes
@@ -206,7 +206,7 @@ class Supervisor:
         self.node.now_ns = max(self.node.now_ns, st.header.stamp_ns)  # events carry sim time
         self.sim_time_s = st.header.stamp_ns / 1e9
         self.waiting_for = st.waiting_for
-        if self.sim_time_s > self._progress_at[0]:
+        if self.sim_time_s != self._progress_at[0]:  # moved: on, or back to the start of a restarted simulator
             self._progress_at = (self.sim_time_s, time.monotonic())
         self.rtf = st.real_time_factor
         self.finished = self.finished or st.finished
