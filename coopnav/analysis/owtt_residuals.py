@@ -16,7 +16,7 @@ from coopnav.analysis.reader import RunData
 from coopnav.geometry import rotate_by_quats
 
 
-def _point(traj: Trajectory, lever: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+def body_point(traj: Trajectory, lever: np.ndarray, t_s: np.ndarray) -> np.ndarray:
     """Where a body point at `lever` is at times t_s: positions interpolated, attitude of the nearest sample."""
     p = np.column_stack([np.interp(t_s, traj.t, traj.p[:, k]) for k in range(3)])
     i = np.clip(np.searchsorted(traj.t, t_s), 1, len(traj) - 1)
@@ -24,7 +24,7 @@ def _point(traj: Trajectory, lever: np.ndarray, t_s: np.ndarray) -> np.ndarray:
     return p + rotate_by_quats(traj.q[nearest], lever)
 
 
-def _lever(config: dict, part: str, geometry: str = "geometry") -> np.ndarray | None:
+def lever_arm(config: dict, part: str, geometry: str = "geometry") -> np.ndarray | None:
     position = config.get(geometry, {}).get(part, {}).get("position_m")
     return None if position is None else np.asarray(position, dtype=float)
 
@@ -33,8 +33,8 @@ def range_residuals(run: RunData, method: str):
     """(arrival time s, residual m, used?) of every range the method was offered, each by its final status;
     None without the truth of both vehicles or the lever arms."""
     events = {e.emitted_ns: e for e in run.methods[method].range_factors}
-    uuv_lever = _lever(run.node_config(f"uuv_nav-{method}"), "usbl_transponder")
-    usv_lever = _lever(run.node_config("usv_usbl"), "usbl_transceiver")
+    uuv_lever = lever_arm(run.node_config(f"uuv_nav-{method}"), "usbl_transponder")
+    usv_lever = lever_arm(run.node_config("usv_usbl"), "usbl_transceiver")
     if not events or len(run.truth) < 2 or len(run.usv_truth) < 2 or uuv_lever is None or usv_lever is None:
         return None
     ev = sorted(events.values(), key=lambda e: e.arrival_ns)
@@ -42,7 +42,7 @@ def range_residuals(run: RunData, method: str):
     t_emitted = np.array([e.emitted_ns for e in ev]) * 1e-9
     span = (max(run.truth.t[0], run.usv_truth.t[0]), min(run.truth.t[-1], run.usv_truth.t[-1]))
     inside = (t_emitted >= span[0]) & (t_arrival <= span[1])
-    truth = np.linalg.norm(_point(run.truth, uuv_lever, t_arrival) - _point(run.usv_truth, usv_lever, t_emitted),
+    truth = np.linalg.norm(body_point(run.truth, uuv_lever, t_arrival) - body_point(run.usv_truth, usv_lever, t_emitted),
                            axis=1)  # fmt: skip
     residual = np.array([e.range_m for e in ev]) - truth
     used = np.array([e.status == "used" for e in ev])

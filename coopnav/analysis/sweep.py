@@ -54,11 +54,12 @@ class SweepResult:
         lines = [
             f"sweep: {len(self.runs)} runs ({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))}) in {self.out}"
         ]
-        lines += [f"  {o.run_id}: {o.status} (exit {o.returncode}) {o.message}" for o in self.failed]
+        failed = self.failed
+        lines += [f"  {o.run_id}: {o.status} (exit {o.returncode}) {o.message}" for o in failed]
         lines += [
             f"  {o.run_id}: {o.status} at attempt {o.attempts}; before: {' / '.join(o.earlier)}"
             for o in self.outcomes.values()
-            if o.earlier and o not in self.failed
+            if o.earlier and o not in failed
         ]
         lines += [f"  wrote {f}" for f in self.files]
         return "\n".join(lines)

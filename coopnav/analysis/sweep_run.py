@@ -103,7 +103,7 @@ def launch(
     timeout_s: float | None = None,
     cancel: threading.Event | None = None,
 ) -> Outcome:
-    """Run one scenario to completion; its output goes to <rundir>/up.log."""
+    """Run one scenario to completion; its output goes to <rundir>/up.log (launch_with_retries records the outcome)."""
     cmd = render_command(template or DEFAULT_COMMAND, scenario, rundir, port)
     t0 = time.monotonic()
     with open(rundir / "up.log", "wb") as log:
@@ -134,9 +134,7 @@ def launch(
             "ok" if rc == 0 and report is not None else ("incomplete" if report is not None else "failed")
         )
     msg = "" if status == "ok" else _tail(rundir / "up.log")
-    outcome = Outcome(run_id, status, rc, wall, report, msg)
-    _save_outcome(rundir, outcome)
-    return outcome
+    return Outcome(run_id, status, rc, wall, report, msg)
 
 
 RETRIED = ("failed", "timeout")  # outcomes another attempt may mend (an infrastructure stall, a crash)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopnav.analysis.owtt_residuals import _lever, _point
+from coopnav.analysis.owtt_residuals import body_point, lever_arm
 from coopnav.analysis.reader import RunData
 
 
@@ -21,7 +21,7 @@ def usbl_range_stats(run: RunData) -> dict:
         return {}
     out = {"measurements": len(run.usbl), "valid": sum(1 for _, valid, _ in run.usbl if valid)}
     sim = run.node_config("sim")
-    tx, tp = _lever(sim, "usbl_transceiver", "usv_geometry"), _lever(sim, "usbl_transponder", "uuv_geometry")
+    tx, tp = lever_arm(sim, "usbl_transceiver", "usv_geometry"), lever_arm(sim, "usbl_transponder", "uuv_geometry")
     if len(run.truth) < 2 or len(run.usv_truth) < 2 or tx is None or tp is None:
         return out
     t = np.array([t_ns for t_ns, valid, _ in run.usbl if valid]) * 1e-9
@@ -31,7 +31,7 @@ def usbl_range_stats(run: RunData) -> dict:
     if not np.any(inside):
         return out
     t, measured = t[inside], measured[inside]
-    truth = np.linalg.norm(_point(run.truth, tp, t) - _point(run.usv_truth, tx, t), axis=1)
+    truth = np.linalg.norm(body_point(run.truth, tp, t) - body_point(run.usv_truth, tx, t), axis=1)
     residual = measured - truth
     return out | {
         "range_residual_mean_m": float(np.mean(residual)),

@@ -135,7 +135,6 @@ class LinkParams(StrictModel):
             raise ValueError("reorder_probability > 0 needs reorder_max_s > 0")
         if self.late_arrival_probability > 0 and self.late_arrival_max_s <= 0:
             raise ValueError("late_arrival_probability > 0 needs late_arrival_max_s > 0")
-        self.sound_speed_model()  # a bad profile stops here, in one line
         return self
 
     def sound_speed_model(self) -> SoundSpeedProfile | None:
