@@ -13,6 +13,7 @@ import sys
 from dataclasses import dataclass, field
 
 from coopnav import ROOT, topics
+from coopnav.acoustic import usbl_fix
 from coopnav.config import RECORDER, ConfigError, NodeLaunch, Scenario, build_config
 
 CLOCK_SOURCE = "sim"
@@ -107,6 +108,7 @@ def validate(scenario: Scenario) -> list[NodePlan]:
     configs = {p.node_id: build_config(service_spec(p.service).config, scenario, p.node_id) for p in plans}
     _check_guidance_pose_rate(scenario, configs)
     _check_one_water(scenario, configs)
+    _check_fix_fits_the_link(scenario, configs)
     return plans
 
 
@@ -120,6 +122,18 @@ def _check_one_water(scenario: Scenario, configs: dict) -> None:
         raise ConfigError(
             f"{scenario.where}: nodes.sim.config.sensors.usbl_sound_speed_profile differs from "
             "nodes.acoustic_link.config.sound_speed_profile: both are the water's; give them the same cast"
+        )
+
+
+def _check_fix_fits_the_link(scenario: Scenario, configs: dict) -> None:
+    """A USBL fix with its line of sight is 36 bytes: a link with smaller frames would drop every one."""
+    usbl, link = configs.get("usv_usbl"), configs.get("acoustic_link")
+    if usbl is None or link is None or not (usbl.send_over_link and usbl.send_line_of_sight):
+        return
+    if link.max_payload_bytes < usbl_fix.SIZE_LOS:
+        raise ConfigError(
+            f"{scenario.where}: nodes.usv_usbl.config.send_line_of_sight = true makes {usbl_fix.SIZE_LOS}-byte fixes, "
+            f"but the link ({link.profile}) takes at most max_payload_bytes = {link.max_payload_bytes}"
         )
 
 

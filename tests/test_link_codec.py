@@ -77,10 +77,41 @@ def test_decode_rejects_bad_frames():
         with pytest.raises(ValueError):
             decode(bytes(bad))
     wrong_version = bytearray(good)
-    wrong_version[0] = 0x21
+    wrong_version[0] = 0x31  # version 3: none such (0x21 is version 2, whose frame is longer)
     wrong_version[28:30] = usbl_fix.crc16(bytes(wrong_version[:28])).to_bytes(2, "big")
     with pytest.raises(ValueError, match="version"):
         decode(bytes(wrong_version))
+
+
+def test_version_2_carries_the_line_of_sight_within_5_cm():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        los = rng.uniform(-3000, 3000, 3)
+        fix = UsblFixPayload(int(rng.integers(0, 10**12)), 7, rng.uniform(-500, 500, 3), random_cov(rng, 0.1), los)
+        b = encode(fix)
+        assert len(b) == usbl_fix.SIZE_LOS == 36 <= 64  # the typical link's frame, not harsh's 32 B
+        assert b[0] == 0x21
+        out = decode(b)
+        assert np.all(np.abs(out.line_of_sight - los) <= 0.05 + 1e-9)
+        v1 = decode(encode(UsblFixPayload(fix.sample_ns, 7, fix.position, fix.covariance)))
+        # The rest decodes exactly as version 1 does.
+        assert out.sample_ns == v1.sample_ns and np.array_equal(out.position, v1.position)
+        assert np.array_equal(out.covariance, v1.covariance) and v1.line_of_sight is None
+    good = encode(UsblFixPayload(1_000_000, 1, [1, 2, 3], np.eye(3), [30.0, -40.0, 20.0]))
+    assert int.from_bytes(good[28:30], "big", signed=True) == 300
+    assert int.from_bytes(good[30:32], "big", signed=True) == -400
+    assert int.from_bytes(good[34:36], "big") == usbl_fix.crc16(good[:34])
+    for i in range(usbl_fix.SIZE_LOS):  # any single flipped bit is caught
+        bad = bytearray(good)
+        bad[i] ^= 0x04
+        with pytest.raises(ValueError):
+            decode(bytes(bad))
+    with pytest.raises(ValueError, match="bytes"):
+        decode(good[:30])
+    with pytest.raises(ValueError, match="line of sight"):
+        encode(UsblFixPayload(0, 0, [0, 0, 0], np.eye(3), [3300.0, 0, 0]))
+    with pytest.raises(ValueError, match="line of sight"):
+        encode(UsblFixPayload(0, 0, [0, 0, 0], np.eye(3), [np.nan, 0, 0]))
 
 
 def test_encode_rejects_unrepresentable():

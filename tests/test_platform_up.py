@@ -187,6 +187,22 @@ def test_the_link_and_the_simulators_usbl_must_not_cross_two_different_waters():
         validate(sc)
 
 
+def test_fixes_with_their_line_of_sight_need_a_link_that_takes_36_bytes():
+    from coopnav.config import ConfigError, load_scenario
+    from coopnav.launch import validate
+
+    sc = load_scenario("paper-high")
+    sc.nodes["usv_usbl"].config["send_line_of_sight"] = True
+    validate(sc)  # ideal: 1024 B frames
+    sc.nodes["acoustic_link"].config["profile"] = "typical"
+    validate(sc)  # 64 B
+    sc.nodes["acoustic_link"].config["profile"] = "harsh"
+    with pytest.raises(ConfigError, match="send_line_of_sight = true makes 36-byte fixes.*harsh.*= 32"):
+        validate(sc)
+    sc.nodes["usv_usbl"].config["send_over_link"] = False
+    validate(sc)  # nothing crosses the link
+
+
 def test_the_scenarios_water_is_the_link_and_the_usbl_default_and_a_node_may_name_its_own(tmp_path):
     from coopnav.config import ConfigError, build_config, load_scenario
     from coopnav.launch import validate

@@ -26,6 +26,22 @@ Byte layout (version 1; big-endian / network order; offsets in bytes):
 Total 30 bytes. Quantisation bounds (tested): time ±0.5 ms; position ±0.5 mm
 per axis (range ±2147 km); sigma relative error ≤ 2^-11 (binary16 has an
 11-bit significand; valid for 6.1e-5 m ≤ sigma ≤ 65504 m); correlation ±1/254.
+
+Version 2 (header byte 0x21, 36 bytes) adds the fix's line of sight, the vector from the USV's
+transceiver to the fix (map NED), after byte 27, and the CRC covers 0..33:
+
+| off | size | type     | field                                                   |
+|-----|------|----------|---------------------------------------------------------|
+| 28  |  2   | int16    | line of sight north, dm (±3276.7 m)                     |
+| 30  |  2   | int16    | line of sight east, dm                                  |
+| 32  |  2   | int16    | line of sight down, dm                                  |
+| 34  |  2   | uint16   | CRC-16/CCITT-FALSE of 0..33                             |
+
+With it the UUV knows where the ranging started, so it can estimate the USBL's range scale
+(its sound-speed error, services/uuv_nav/range_scale.py): a fix is transceiver + scale × the
+true vector, and the scale's correction is (1 - 1/scale) × this vector, so ±5 cm of
+quantisation moves it by 0.05 mm per percent of scale error. It fits the `typical` link's 64 B
+frames, not `harsh`'s 32 B.
 The encoder shrinks the correlations, if needed, so that the decoded matrix is
 positive definite (strongly correlated fixes stay usable as Gaussian factors).
 Time is limited to 2^32 ms (49.7 days) of simulation; encode raises beyond.
@@ -47,11 +63,16 @@ import numpy as np
 
 KIND = "usbl_fix"  # AcousticPacket.kind
 VERSION = 1
+VERSION_LOS = 2  # with the line of sight
 KIND_CODE = 1
 HEADER_BYTE = (VERSION << 4) | KIND_CODE
 _BODY = struct.Struct(">BIHiiieeebbb")
+_BODY_LOS = struct.Struct(">BIHiiieeebbbhhh")
 _CRC = struct.Struct(">H")
 SIZE = _BODY.size + _CRC.size  # 30 bytes
+SIZE_LOS = _BODY_LOS.size + _CRC.size  # 36 bytes
+LOS_SCALE = 10.0  # line of sight units per metre (dm)
+_I16 = 2**15 - 1
 CORR_SCALE = 127
 _MAX_MS = 2**32 - 1
 _F16_MAX = 65504.0
@@ -65,10 +86,13 @@ class UsblFixPayload:
     ping_id: int  # ping counter (only the low 16 bits cross the link)
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))  # north, east, down, m
     covariance: np.ndarray = field(default_factory=lambda: np.eye(3))  # 3x3, m^2
+    line_of_sight: np.ndarray | None = None  # USV transceiver -> fix, map NED, m (version 2 only)
 
     def __post_init__(self):
         self.position = np.asarray(self.position, dtype=float).reshape(3)
         self.covariance = np.asarray(self.covariance, dtype=float).reshape(3, 3)
+        if self.line_of_sight is not None:
+            self.line_of_sight = np.asarray(self.line_of_sight, dtype=float).reshape(3)
 
 
 def crc16(data: bytes) -> int:
@@ -104,7 +128,8 @@ def _quantise_rho(rho: np.ndarray) -> np.ndarray:
 
 
 def encode(fix: UsblFixPayload) -> bytes:
-    """Pack a fix into SIZE (30) bytes; ValueError on values that cannot be represented."""
+    """Pack a fix into SIZE (30) bytes, or SIZE_LOS (36, version 2) with its line of sight; ValueError on
+    values that cannot be represented."""
     if not np.all(np.isfinite(fix.position)):
         raise ValueError("position must be finite")
     t_ms = int(round(fix.sample_ns / 1e6))
@@ -116,14 +141,14 @@ def encode(fix: UsblFixPayload) -> bytes:
     sig, rho = _sigmas_and_correlations(fix.covariance)
     sig = np.minimum(sig, _F16_MAX)
     q = _quantise_rho(rho)
-    body = _BODY.pack(
-        HEADER_BYTE,
-        t_ms,
-        int(fix.ping_id) & 0xFFFF,
-        *(int(v) for v in pos_mm),
-        *(float(s) for s in sig),
-        *(int(v) for v in q),
-    )
+    fields = [t_ms, int(fix.ping_id) & 0xFFFF, *(int(v) for v in pos_mm), *(float(s) for s in sig), *(int(v) for v in q)]
+    if fix.line_of_sight is None:
+        body = _BODY.pack(HEADER_BYTE, *fields)
+    else:
+        los_dm = np.round(fix.line_of_sight * LOS_SCALE)
+        if not np.all(np.isfinite(los_dm)) or np.any(np.abs(los_dm) > _I16):
+            raise ValueError("line of sight must be finite and within ±3276.7 m per axis")
+        body = _BODY_LOS.pack((VERSION_LOS << 4) | KIND_CODE, *fields, *(int(v) for v in los_dm))
     return body + _CRC.pack(crc16(body))
 
 
@@ -145,8 +170,16 @@ def unpack_frame(data: bytes, body: struct.Struct, name: str, version: int, kind
 
 
 def decode(data: bytes) -> UsblFixPayload:
-    """Unpack a fix; ValueError on bad length, CRC, version/kind or field values."""
-    _, t_ms, ping, n, e, d, sn, se, sd, r_ne, r_nd, r_ed = unpack_frame(data, _BODY, "usbl_fix", VERSION, KIND_CODE)
+    """Unpack a fix (version 1, or 2 with its line of sight); ValueError on bad length, CRC, version/kind or
+    field values."""
+    data = bytes(data)
+    los = None
+    if data and data[0] >> 4 == VERSION_LOS:
+        _, t_ms, ping, n, e, d, sn, se, sd, r_ne, r_nd, r_ed, *los_dm = unpack_frame(
+            data, _BODY_LOS, "usbl_fix", VERSION_LOS, KIND_CODE)
+        los = np.array(los_dm, dtype=float) / LOS_SCALE
+    else:
+        _, t_ms, ping, n, e, d, sn, se, sd, r_ne, r_nd, r_ed = unpack_frame(data, _BODY, "usbl_fix", VERSION, KIND_CODE)
     sig = np.array([sn, se, sd])
     if not np.all(np.isfinite(sig)) or np.any(sig < 0):
         raise ValueError("usbl_fix payload has an invalid sigma")
@@ -159,6 +192,7 @@ def decode(data: bytes) -> UsblFixPayload:
         ping_id=ping,
         position=np.array([n, e, d], dtype=float) / 1000.0,
         covariance=cov,
+        line_of_sight=los,
     )
 
 

@@ -4,7 +4,8 @@ With beacon_period_s > 0 it also sends the USV's modem transducer position every
 range beacon (kind "usv_beacon", beacon.py) for one-way travel time ranging on the UUV.
 
 Publishes each fix locally on usv/usbl/fix (no delay, for the USV follower) and,
-packed into the 30-byte payload of coopnav.acoustic.usbl_fix, as an
+packed into the 30-byte payload of coopnav.acoustic.usbl_fix (36 bytes with send_line_of_sight:
+the vector from the transceiver to the fix, for a UUV estimating the range scale), as an
 AcousticPacket (kind "usbl_fix") on usv/link/tx for the UUV. Both are stamped with the
 fix's ready time (the data time from which it was computable, core.py), and that is the
 packet's hand-over time tx_ns: a function of the data, not of when this process ran.
@@ -121,9 +122,10 @@ class UsblService:
         self.node.publish("usv/usbl/fix", msg, sample_ns=fix.sample_ns)
         if not self.node.config.send_over_link:
             return
+        los = fix.position - fix.transceiver_position if self.node.config.send_line_of_sight else None
         try:
             payload = usbl_fix.encode(
-                usbl_fix.UsblFixPayload(fix.sample_ns, fix.ping_id, fix.position, fix.covariance)
+                usbl_fix.UsblFixPayload(fix.sample_ns, fix.ping_id, fix.position, fix.covariance, los)
             )
         except ValueError as e:
             self.node.count("encode_error")

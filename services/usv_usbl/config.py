@@ -41,6 +41,10 @@ class UsblServiceConfig(StrictModel):
     max_extrapolation_s: float = Field(0.25, ge=0)
     buffer_s: float = Field(10.0, gt=0)
     send_over_link: bool = True
+    send_line_of_sight: bool = Field(
+        False, description="send each fix with its line of sight from the transceiver (the 36-byte version 2 payload, "
+        "for a UUV that estimates the USBL's range scale); needs a link whose frames take 36 B (typical: 64, harsh: 32)",
+    )
     # One-way travel time beacons (coopnav.acoustic.usv_beacon): the USV's modem transducer position
     # every beacon_period_s of data time, for a UUV ranging on its synchronized clock; 0 = none.
     beacon_period_s: float = Field(0.0, ge=0, description="range beacon period, s (0 = no beacons)")
