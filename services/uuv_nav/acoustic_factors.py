@@ -1,6 +1,9 @@
 """Acoustic measurements in the pose graph, each at the time it was measured (PoseGraph's mixin).
 
-USBL fix z at its ping time:         R r + t = z,  r = transponder lever arm (gtsam.GPSFactorArm)
+USBL fix z at its ping time:         R r + t = z,  r = transponder lever arm (gtsam.GPSFactorArm);
+                                     with graph.usbl_range_scale and the fix's line of sight d,
+                                     T + k (R r + t - T) = z, T = z - d, k the USBL's range scale
+                                     (a chain S(i), range_scale.py)
 One-way travel time range at the     |R r + t - L(j)| (+ B(i)) = c (t_arrival - t_emitted),
 time its signal arrived (OWTT):      L(j) the USV transducer at the emission (a Point3 variable
                                      with the USV's own position covariance as its prior), so the
@@ -26,6 +29,7 @@ from gtsam.symbol_shorthand import B, C, L, U
 from coopnav.geometry import skew
 
 from .graph_recovery import pose3
+from . import range_scale
 from .lie import adjoint, inv
 from .range_clock import clock_between, clock_prior, clock_range_factor, propagate
 
@@ -39,6 +43,8 @@ class FixResult:
     node: int = 0
     bias_m: float = float("nan")  # a range's bias as predicted before it (graph.owtt_range_bias), m
     bias_std_m: float = float("nan")
+    range_scale: float = float("nan")  # a fix's USBL range scale as predicted before it (graph.usbl_range_scale)
+    range_scale_std: float = float("nan")
 
 
 def transponder_factor(key: int, z: np.ndarray, lever: np.ndarray, model) -> gtsam.GPSFactorArm:
@@ -165,27 +171,51 @@ class AcousticFactors:
 
     # ------------------------------------------------------------------ USBL
     def add_usbl_fix(self, t_ns: int, ping_id: int, z: np.ndarray, cov: np.ndarray, now_ns: int, odo,
-                     t_oldest_odometry: int) -> FixResult:
+                     t_oldest_odometry: int, line_of_sight: np.ndarray | None = None) -> FixResult:
+        """A fix z (map, 3x3 cov) of the transponder measured at t_ns; line_of_sight, the vector from the
+        USV's transceiver to z, lets the graph estimate the USBL's range scale (graph.usbl_range_scale)."""
         refused = self._admit((int(ping_id), int(t_ns)), t_ns, now_ns, t_oldest_odometry)
         if refused:
             return FixResult(refused)
         odo = _memoized(odo)  # the prediction and the new edge need the same INS motion
         at = self._place(t_ns, odo)
+        z = np.asarray(z, dtype=float)
+        scaled = self.cfg.usbl_range_scale and line_of_sight is not None
         # Gate: innovation of the transponder position against the graph's prediction.
         R = at.T_pred[:3, :3]
+        p = R @ self.lever + at.T_pred[:3, 3]
         Hx = np.hstack([-R @ skew(self.lever), R])
-        nu = z - (R @ self.lever + at.T_pred[:3, 3])
-        S = Hx @ at.S_pose @ Hx.T + cov
+        if scaled:
+            sv = self._scales.variable_for(self.isam, t_ns)
+            k = range_scale.scale(sv.estimate)
+            transceiver = z - np.asarray(line_of_sight, dtype=float)
+            Hs = (p - transceiver) / range_scale.PER_MILLE
+            nu = z - (transceiver + k * (p - transceiver))
+            S = k**2 * Hx @ at.S_pose @ Hx.T + sv.variance * np.outer(Hs, Hs) + cov
+            reported = (k, sv.variance**0.5 / range_scale.PER_MILLE)
+        else:
+            nu = z - p
+            S = Hx @ at.S_pose @ Hx.T + cov
+            reported = (float("nan"), float("nan"))
         d2 = float(nu @ np.linalg.solve(S, nu))
         if not self._gate("usbl", d2, self.cfg.usbl_gate_chi2):
-            return FixResult("gated", d2)
+            return FixResult("gated", d2, 0, range_scale=reported[0], range_scale_std=reported[1])
         model = self._usbl_model(cov)
-        key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), gtsam.Values(),
-                           [lambda k: transponder_factor(k, np.asarray(z, float), self.lever, model)])
+        v = gtsam.Values()
+        if scaled:
+            factors = [lambda k, f=f: f for f, _ in sv.new]  # a new S(i): its prior or its walk from S(i-1)
+            for _, first_guess in sv.new:
+                v.insert(sv.key, first_guess)
+            factors.append(lambda k: range_scale.scaled_fix_factor(k, sv.key, z, line_of_sight, self.lever, model))
+        else:
+            factors = [lambda k: transponder_factor(k, z, self.lever, model)]
+        key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, factors)
         if key is None:
-            return FixResult("dropped", d2)
+            return FixResult("dropped", d2, 0, range_scale=reported[0], range_scale_std=reported[1])
         self.n_usbl += 1
-        return FixResult("used", d2, key)
+        if scaled:
+            self._scales.used(sv, t_ns)
+        return FixResult("used", d2, key, range_scale=reported[0], range_scale_std=reported[1])
 
     # ------------------------------------------------------------------ one-way travel time
     def add_owtt_range(self, t_ns: int, ident: tuple, usv_position: np.ndarray, usv_cov: np.ndarray,

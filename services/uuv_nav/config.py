@@ -116,6 +116,18 @@ class GraphConfig(StrictModel):
     usbl_info_translation: float = Field(5.0, gt=0, description="Table 2: USBL info (constant mode), 1/m^2")
     usbl_gate_chi2: float = Field(16.27, gt=0, description="Mahalanobis gate of a fix (chi2 3 dof, 99.9 %)")
     usbl_gate_reopen: int = Field(5, ge=1, description="after this many consecutive gated fixes (or ranges) the next is accepted")
+    usbl_range_scale: bool = Field(
+        False, description="estimate the USBL's range scale (its sound-speed error) as a chain S(i) from fixes that "
+        "carry their line of sight (usv_usbl.send_line_of_sight; others enter as plain fixes) (range_scale.py)",
+    )
+    usbl_range_scale_prior_std: float = Field(
+        0.02, gt=0, lt=0.5, description="prior 1-sigma of that scale's error (0.02: the USBL's sound speed within +-30 m/s)"
+    )
+    usbl_range_scale_walk: float = Field(
+        1e-5, ge=0, description="random walk of the scale between its variables, 1/sqrt(s) (the path's mean slowness "
+        "moves with the UUV's depth)",
+    )
+    usbl_range_scale_segment_fixes: int = Field(50, ge=1, description="fixes per scale variable S(i), joined by the walk")
     owtt_gate_chi2: float = Field(10.83, gt=0, description="Mahalanobis gate of a one-way travel time range (chi2 1 dof, 99.9 %)")
     min_owtt_range_std_m: float = Field(0.01, gt=0, description="floor of a range's timing 1-sigma, m")
     owtt_robust_kernel: Literal["none", "huber", "cauchy"] = Field(

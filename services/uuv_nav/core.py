@@ -220,13 +220,16 @@ class NavCore:
             if fix.sample_ns > self.ins.history.t_last:
                 keep.append((fix, now_ns))  # measured after the INS time: wait for the INS
                 continue
+            if self.cfg.graph.usbl_range_scale and fix.line_of_sight is None:
+                self.counters["usbl_fix_without_line_of_sight"] += 1  # enters unscaled: the USV sends v1 fixes
             r = self.graph.add_usbl_fix(fix.sample_ns, fix.ping_id, fix.position, fix.covariance,
                                         max(now_ns, self.ins.ekf.t_ns), self.ins.history.relative,
-                                        self.ins.history.t_first)
+                                        self.ins.history.t_first, fix.line_of_sight)
             self.counters[f"usbl:{r.status}"] += 1
             ev = msgs.UsblFactorEvent(method=self.method, measured_ns=fix.sample_ns, ping_id=fix.ping_id,
                                       status=r.status, mahalanobis=r.mahalanobis if np.isfinite(r.mahalanobis) else -1,
-                                      latency_s=max(0, now_ns - fix.sample_ns) * 1e-9)
+                                      latency_s=max(0, now_ns - fix.sample_ns) * 1e-9, range_scale=r.range_scale,
+                                      range_scale_std=r.range_scale_std)
             set_vec(ev.position, fix.position)
             out.append((USBL, ev))
             if r.status == "used":

@@ -32,6 +32,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import A, X
 
+from . import range_scale
 from .acoustic_factors import AcousticFactors
 from .config import GraphConfig, RegistrationConfig
 from .graph_recovery import GTSAM_ERRORS, as_array, rebuild, with_weak_priors
@@ -86,6 +87,9 @@ class PoseGraph(AcousticFactors):
         self._bias_epoch_ns = 0
         self._bias_t_ns = 0
         self._bias_members = 0
+        # The USBL range-scale chain S(i) (range_scale.py), with graph.usbl_range_scale.
+        self._scales = range_scale.ScaleChain(cfg.usbl_range_scale_prior_std, cfg.usbl_range_scale_walk,
+                                              cfg.usbl_range_scale_segment_fixes)
         self.last_update_ms = 0.0
         # The AHRS offset chain (heading_factor.py): the current variable A(j), its epoch (ns; None: no heading
         # factors) and how many keyframes it already has.

@@ -1,0 +1,99 @@
+"""The USBL's range scale in the pose graph: fixes that carry their line of sight let the graph learn a
+sound-speed error (S(i), per mille) and keep the trajectory that the same fixes, taken as they are, pull off."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import X
+from gtsam.symbol_shorthand import S as Scale
+
+from services.uuv_nav.config import GraphConfig
+from services.uuv_nav.range_scale import scaled_fix_factor
+from tests.test_nav_graph import LEVER, S, make_graph, truth
+
+K_TRUE = 0.989  # a USBL ranging at 1500 m/s in water whose mean speed is 1517 m/s: 1.1 % short
+
+
+def transceiver_at(t_ns: int) -> np.ndarray:
+    """The USV circles the UUV 50 m out once every two minutes (transceiver 0.6 m down): the line of sight
+    turns through every direction, so a scale error is told apart from a position error."""
+    a = 2 * np.pi * t_ns / S / 120.0
+    return truth(t_ns)[:3, 3] * np.array([1.0, 1.0, 0.0]) + np.array([50.0 * np.cos(a), 50.0 * np.sin(a), 0.6])
+
+
+def scaled_fix(t_ns: int, rng, noise_m=0.02):
+    """What the USV sends: transceiver + k x the true line of sight (+ noise), and the line of sight it measured."""
+    T = truth(t_ns)
+    p = T[:3, :3] @ LEVER + T[:3, 3]
+    c = transceiver_at(t_ns)
+    z = c + K_TRUE * (p - c) + rng.normal(0, noise_m, 3)
+    return z, z - c, np.eye(3) * noise_m**2
+
+
+def run(estimate_scale: bool, send_line_of_sight: bool = True):
+    cfg = GraphConfig(usbl_range_scale=estimate_scale, usbl_range_scale_segment_fixes=20)
+    g, odo = make_graph(5, cfg=cfg)  # X0..X4 every 60 s; the INS overestimates distance by 0.5 %
+    rng = np.random.default_rng(5)
+    results = []
+    for t_s in np.arange(2.0, 240.0, 2.0):
+        t = int(t_s * S)
+        z, los, cov = scaled_fix(t, rng)
+        results.append(g.add_usbl_fix(t, int(t_s), z, cov, t + S, odo, 0, los if send_line_of_sight else None))
+    err = max(np.linalg.norm(g.pose(k)[:3, 3] - truth(t)[:3, 3]) for t, k in zip(g.times, g.keys, strict=True))
+    return g, err, results
+
+
+def test_a_sound_speed_error_is_estimated_as_a_range_scale_chain():
+    g, err_with, results = run(True)
+    _, err_without, results_without = run(False)
+    assert {r.status for r in results} == {"used"}
+    assert "gated" in [r.status for r in results_without]  # unmodelled, 0.5 m along the line of sight is 25 sigma
+    last = g._scales.i
+    assert last == 5  # 119 fixes, 20 per variable: S(0) .. S(5), one chain
+    k = 1 + g.isam.calculateEstimateDouble(Scale(last)) / 1e3
+    assert abs(k - K_TRUE) < 5e-4, k
+    assert err_with < 0.1 and err_with < 0.2 * err_without, (err_with, err_without)
+    # Each fix reports the scale it was gated with; it converges from the prior (1 +- 0.02).
+    assert results[0].range_scale == 1.0 and abs(results[0].range_scale_std - 0.02) < 1e-12
+    assert abs(results[-1].range_scale - K_TRUE) < 1e-3 and results[-1].range_scale_std < 1e-3
+    assert np.isnan(results_without[0].range_scale)
+    estimate = g.pose(g.keys[-1]).copy()
+    g._rebuild()  # S(i) survives a rebuild (a double variable); the batch solve converges a little further
+    assert np.abs(g.pose(g.keys[-1]) - estimate).max() < 5e-3
+    assert abs(1 + g.isam.calculateEstimateDouble(Scale(last)) / 1e3 - K_TRUE) < 5e-4
+
+
+def test_fixes_without_their_line_of_sight_enter_unscaled():
+    g, _, results = run(True, send_line_of_sight=False)
+    assert g._scales.i is None and not g.isam.valueExists(Scale(0))
+    assert "gated" in [r.status for r in results] and np.isnan(results[0].range_scale)
+
+
+def test_the_scaled_fix_factor_jacobians_match_finite_differences():
+    pose = gtsam.Pose3(gtsam.Rot3.RzRyRx(0.1, -0.2, 0.7), gtsam.Point3(3.0, -4.0, 30.0))
+    values = gtsam.Values()
+    values.insert(X(0), pose)
+    values.insert(Scale(0), -8.0)
+    z, los = np.array([5.0, -3.0, 29.0]), np.array([-35.0, 20.0, 28.4])
+    factor = scaled_fix_factor(X(0), Scale(0), z, los, LEVER, gtsam.noiseModel.Isotropic.Sigma(3, 1.0))
+    A = factor.linearize(values).jacobian()[0]  # [H_x | H_s], whitened by sigma 1
+    H_x, H_s = A[:, :6], A[:, 6:]
+    e0 = factor.unwhitenedError(values)
+    # At the truth the error vanishes: transceiver + k (p - transceiver) = z.
+    T = pose.matrix()
+    k = 1 - 8.0 / 1e3
+    p = T[:3, :3] @ LEVER + T[:3, 3]
+    assert np.allclose(e0, (z - los) + k * (p - (z - los)) - z)
+    eps = 1e-6
+    numeric = np.zeros((3, 6))
+    for j in range(6):
+        step = np.zeros(6)
+        step[j] = eps
+        moved = gtsam.Values(values)
+        moved.update(X(0), pose.retract(step))
+        numeric[:, j] = (factor.unwhitenedError(moved) - e0) / eps
+    assert np.allclose(H_x, numeric, atol=1e-5)
+    moved = gtsam.Values(values)
+    moved.update(Scale(0), -8.0 + eps)
+    assert np.allclose(H_s[:, 0], (factor.unwhitenedError(moved) - e0) / eps, atol=1e-5)
