@@ -91,3 +91,24 @@ def test_usbl_ranges_against_the_truth_give_the_devices_range_scale():
     assert usbl_range_stats(run) == {"measurements": 91, "valid": 90}  # no mounts: counts only
     run.usbl = []
     assert usbl_range_stats(run) == {}
+
+
+def test_the_estimated_range_scale_is_the_last_fixs_and_v1_events_carry_none():
+    """UsblFactorEvent v1 reads 0 and 0 for the scale, a fix of a graph that estimates none NaN; the last
+    fix by ping id decides (a fix offered again later keeps its last fate), reported in report.md."""
+    from coopnav.analysis.tables import markdown
+    from coopnav.analysis.usbl_residuals import scale_estimate_stats
+
+    nan = float("nan")
+    events = [msgs.UsblFactorEvent(ping_id=1, measured_ns=1, range_scale=0.0, range_scale_std=0.0),
+              msgs.UsblFactorEvent(ping_id=2, measured_ns=2, range_scale=nan, range_scale_std=nan),
+              msgs.UsblFactorEvent(ping_id=3, measured_ns=3, range_scale=0.99, range_scale_std=0.004),
+              msgs.UsblFactorEvent(ping_id=4, measured_ns=5, range_scale=0.9889, range_scale_std=0.0002),
+              msgs.UsblFactorEvent(ping_id=5, measured_ns=4, range_scale=0.9891, range_scale_std=0.0003)]  # fmt: skip
+    stats = scale_estimate_stats(MethodData("coop", usbl_factors=events))
+    assert stats == {"usbl_range_scale_final": 0.9889, "usbl_range_scale_final_std": 0.0002, "usbl_range_scale_fixes": 3}
+    assert scale_estimate_stats(MethodData("coop", usbl_factors=events[:2])) == {}
+    report = {"usbl": {"measurements": 10, "valid": 9, "range_residual_mean_m": -0.5, "range_residual_std_m": 0.05,
+                       "range_scale": 0.98885}, "methods": {"coop": stats}}  # fmt: skip
+    md = markdown(report)
+    assert "range scale 0.98885" in md and "estimated it (from 3 fixes): 0.98890 (σ 0.00020)" in md

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import X
 from gtsam.symbol_shorthand import S as Scale
+from gtsam.symbol_shorthand import X
 
-from services.uuv_nav.config import GraphConfig
+from services.uuv_nav.config import GraphConfig, RegistrationConfig
+from services.uuv_nav.graph import PoseGraph
+from services.uuv_nav.lie import pose, so3_exp
 from services.uuv_nav.range_scale import scaled_fix_factor
 from tests.test_nav_graph import LEVER, S, make_graph, truth
 
@@ -51,7 +53,7 @@ def test_a_sound_speed_error_is_estimated_as_a_range_scale_chain():
     assert "gated" in [r.status for r in results_without]  # unmodelled, 0.5 m along the line of sight is 25 sigma
     last = g._scales.i
     assert last == 5  # 119 fixes, 20 per variable: S(0) .. S(5), one chain
-    k = 1 + g.isam.calculateEstimateDouble(Scale(last)) / 1e3
+    k = 1 + g.isam.calculateEstimateVector(Scale(last))[0] / 1e3
     assert abs(k - K_TRUE) < 5e-4, k
     assert err_with < 0.1 and err_with < 0.2 * err_without, (err_with, err_without)
     # Each fix reports the scale it was gated with; it converges from the prior (1 +- 0.02).
@@ -59,9 +61,9 @@ def test_a_sound_speed_error_is_estimated_as_a_range_scale_chain():
     assert abs(results[-1].range_scale - K_TRUE) < 1e-3 and results[-1].range_scale_std < 1e-3
     assert np.isnan(results_without[0].range_scale)
     estimate = g.pose(g.keys[-1]).copy()
-    g._rebuild()  # S(i) survives a rebuild (a double variable); the batch solve converges a little further
+    g._rebuild()  # S(i) survives a rebuild (a 2-vector); the batch solve converges a little further
     assert np.abs(g.pose(g.keys[-1]) - estimate).max() < 5e-3
-    assert abs(1 + g.isam.calculateEstimateDouble(Scale(last)) / 1e3 - K_TRUE) < 5e-4
+    assert abs(1 + g.isam.calculateEstimateVector(Scale(last))[0] / 1e3 - K_TRUE) < 5e-4
 
 
 def test_fixes_without_their_line_of_sight_enter_unscaled():
@@ -72,18 +74,19 @@ def test_fixes_without_their_line_of_sight_enter_unscaled():
 
 def test_the_scaled_fix_factor_jacobians_match_finite_differences():
     pose = gtsam.Pose3(gtsam.Rot3.RzRyRx(0.1, -0.2, 0.7), gtsam.Point3(3.0, -4.0, 30.0))
+    s = np.array([-8.0, 0.3])  # -8 per mille at 25 m deep, +0.3 per mille per metre deeper
     values = gtsam.Values()
     values.insert(X(0), pose)
-    values.insert(Scale(0), -8.0)
+    values.insert(Scale(0), s)
     z, los = np.array([5.0, -3.0, 29.0]), np.array([-35.0, 20.0, 28.4])
-    factor = scaled_fix_factor(X(0), Scale(0), z, los, LEVER, gtsam.noiseModel.Isotropic.Sigma(3, 1.0))
+    factor = scaled_fix_factor(X(0), Scale(0), 25.0, z, los, LEVER, gtsam.noiseModel.Isotropic.Sigma(3, 1.0))
     A = factor.linearize(values).jacobian()[0]  # [H_x | H_s], whitened by sigma 1
     H_x, H_s = A[:, :6], A[:, 6:]
     e0 = factor.unwhitenedError(values)
-    # At the truth the error vanishes: transceiver + k (p - transceiver) = z.
+    # The error is transceiver + k (p - transceiver) - z, with k at the transponder's depth.
     T = pose.matrix()
-    k = 1 - 8.0 / 1e3
     p = T[:3, :3] @ LEVER + T[:3, 3]
+    k = 1 + (s[0] + s[1] * (p[2] - 25.0)) / 1e3
     assert np.allclose(e0, (z - los) + k * (p - (z - los)) - z)
     eps = 1e-6
     numeric = np.zeros((3, 6))
@@ -94,6 +97,56 @@ def test_the_scaled_fix_factor_jacobians_match_finite_differences():
         moved.update(X(0), pose.retract(step))
         numeric[:, j] = (factor.unwhitenedError(moved) - e0) / eps
     assert np.allclose(H_x, numeric, atol=1e-5)
-    moved = gtsam.Values(values)
-    moved.update(Scale(0), -8.0 + eps)
-    assert np.allclose(H_s[:, 0], (factor.unwhitenedError(moved) - e0) / eps, atol=1e-5)
+    for j in range(2):
+        moved = gtsam.Values(values)
+        moved.update(Scale(0), s + eps * np.eye(2)[j])
+        assert np.allclose(H_s[:, j], (factor.unwhitenedError(moved) - e0) / eps, atol=1e-5)
+
+
+def diving(t_ns: int) -> np.ndarray:
+    """North at 1 m/s, descending from 20 m at 0.1 m/s through a thermocline."""
+    t = t_ns / S
+    return pose(so3_exp([0, 0, 0.0]), [t, 0.0, 20.0 + 0.1 * t])
+
+
+def k_at(depth_m: float) -> float:
+    return 0.985 + 2e-4 * (depth_m - 20.0)  # the USBL's scale grows 2e-4 per metre deeper
+
+
+def test_the_scale_follows_the_depth_through_its_gradient():
+    """Descending 24 m the scale moves from 0.985 to 0.9898: S(i) = [scale, gradient with depth] learns the
+    gradient and carries it between its variables; with the gradient held at 0 the fixes pull the trajectory."""
+
+    def odo(t1: int, t2: int):
+        T = np.linalg.inv(diving(t1)) @ diving(t2)
+        T[:3, 3] *= 1.005
+        dt = (t2 - t1) / S
+        return T, np.diag([1e-8 * dt] * 3 + [2e-3 * dt] * 3)
+
+    def run(gradient_prior_std):
+        cfg = GraphConfig(usbl_range_scale=True, usbl_range_scale_segment_fixes=10, usbl_range_scale_walk=0.0,
+                          usbl_range_scale_gradient_prior_std=gradient_prior_std)  # fmt: skip
+        g = PoseGraph(cfg, RegistrationConfig(), LEVER)
+        g.initialize(0, diving(0), np.diag([1e-8] * 3 + [1e-4] * 3))
+        for k in range(1, 5):
+            g.add_keyframe(k, k * 60 * S, odo)
+        rng = np.random.default_rng(6)
+        for t_s in np.arange(2.0, 240.0, 2.0):
+            t = int(t_s * S)
+            T = diving(t)
+            p = T[:3, :3] @ LEVER + T[:3, 3]
+            a = 2 * np.pi * t_s / 120.0
+            c = np.array([p[0] + 50.0 * np.cos(a), 50.0 * np.sin(a), 0.6])
+            z = c + k_at(p[2]) * (p - c) + rng.normal(0, 0.02, 3)
+            r = g.add_usbl_fix(t, int(t_s), z, np.eye(3) * 0.02**2, t + S, odo, 0, z - c)
+        err = max(np.linalg.norm(g.pose(k)[:3, 3] - diving(t)[:3, 3]) for t, k in zip(g.times, g.keys, strict=True))
+        return g, err, r
+
+    g, err, last = run(5e-4)
+    _, err_flat, _ = run(1e-9)
+    s, grad = g.isam.calculateEstimateVector(Scale(g._scales.i))
+    # No depth sensor in these graphs, so a scale is partly told from a depth error by the INS alone.
+    assert abs(grad / 1e3 - 2e-4) < 6e-5, grad
+    depth = diving(238 * S)[2, 3] + LEVER[2]
+    assert abs(last.range_scale - k_at(depth)) < 1e-3, (last.range_scale, k_at(depth))
+    assert err < 0.1 and err < 0.5 * err_flat, (err, err_flat)

@@ -15,7 +15,7 @@ from coopnav.analysis.owtt_clock import bias_stats
 from coopnav.analysis.owtt_residuals import residual_stats
 from coopnav.analysis.reader import METHODS, MethodData, RunData
 from coopnav.analysis.submaps import optimized_submaps
-from coopnav.analysis.usbl_residuals import usbl_range_stats
+from coopnav.analysis.usbl_residuals import scale_estimate_stats, usbl_range_stats
 
 ATE_DEFINITION = (
     "ate_rmse_m = sqrt(mean_i |t_i^KF - t_i^GT|^2) over the final optimised keyframes, no alignment; "
@@ -129,6 +129,7 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
                 series = pseries
     out.update(loop_closure_stats(m.loop_closures))
     out.update(usbl_stats(m.usbl_factors))
+    out.update(scale_estimate_stats(m))
     out.update(range_stats(m.range_factors))
     out.update(bias_stats(run, m.name))
     out.update(residual_stats(run, m.name))

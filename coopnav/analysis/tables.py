@@ -116,6 +116,11 @@ def markdown(report: dict) -> str:
             f"{usbl['range_scale']:.5f} (a sound speed the device gets wrong by x % scales every range by x %).",
             "",
         ]
+        for name, m in report.get("methods", {}).items():
+            if "usbl_range_scale_final" in m:
+                out[-1:-1] = [f"- {METHOD_LABELS.get(name, name)} estimated it (from {m['usbl_range_scale_fixes']} "
+                              f"fixes): {m['usbl_range_scale_final']:.5f} (σ {m['usbl_range_scale_final_std']:.5f}) "
+                              "at its last fix."]  # fmt: skip
     ranges = [(name, m) for name, m in report.get("methods", {}).items() if m.get("owtt_ranges_received")]
     if ranges:
         out += ["## One-way travel time ranges", ""]

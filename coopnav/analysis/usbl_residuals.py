@@ -4,7 +4,8 @@ The simulator's raw measurements (usv/sensors/usbl, recorded) against the record
 simulator's own mounts (config/sim: usv_geometry's transceiver, uuv_geometry's transponder): the range
 residual is the device's noise plus what the water did to it. A sound speed the device gets wrong is a
 scale on every range, so the report gives the least-squares scale (measured = scale x true) beside the
-residuals' mean and spread.
+residuals' mean and spread; a navigation that estimated that scale (graph.usbl_range_scale) reports its
+last estimate beside it (UsblFactorEvent v2 range_scale).
 """
 
 from __future__ import annotations
@@ -12,7 +13,46 @@ from __future__ import annotations
 import numpy as np
 
 from coopnav.analysis.owtt_residuals import body_point, lever_arm
-from coopnav.analysis.reader import RunData
+from coopnav.analysis.reader import MethodData, RunData
+
+
+def scale_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ping time s, the graph's range scale before that fix, its 1-sigma) of every fix offered with a scale,
+    in time order (the last fate of each ping id)."""
+    final = {e.ping_id: e for e in m.usbl_factors}
+    # an estimate always has a sigma > 0; UsblFactorEvent v1 (no scale fields) reads 0 for both
+    rows = sorted((e.measured_ns * 1e-9, e.range_scale, e.range_scale_std) for e in final.values()
+                  if np.isfinite(e.range_scale) and e.range_scale_std > 0)  # fmt: skip
+    if not rows:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    t, k, s = (np.array(c) for c in zip(*rows, strict=True))
+    return t, k, s
+
+
+def scale_estimate_stats(m: MethodData) -> dict:
+    """usbl_range_scale_* entries of a method's report: the scale its graph had at its last fix; {} when it
+    estimated none."""
+    t, k, s = scale_series(m)
+    if not len(t):
+        return {}
+    return {"usbl_range_scale_final": float(k[-1]), "usbl_range_scale_final_std": float(s[-1]),
+            "usbl_range_scale_fixes": len(t)}  # fmt: skip
+
+
+def true_ranges(run: RunData) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(ping time s, measured slant range m, true transceiver-to-transponder distance m) of every answered ping
+    inside the truth's span; None without truth or the simulator's mounts."""
+    sim = run.node_config("sim")
+    tx, tp = lever_arm(sim, "usbl_transceiver", "usv_geometry"), lever_arm(sim, "usbl_transponder", "uuv_geometry")
+    if len(run.truth) < 2 or len(run.usv_truth) < 2 or tx is None or tp is None:
+        return None
+    t = np.array([t_ns for t_ns, valid, _ in run.usbl if valid], dtype=float) * 1e-9
+    measured = np.array([r for _, valid, r in run.usbl if valid], dtype=float)
+    span = (max(run.truth.t[0], run.usv_truth.t[0]), min(run.truth.t[-1], run.usv_truth.t[-1]))
+    inside = (t >= span[0]) & (t <= span[1]) & np.isfinite(measured)
+    t, measured = t[inside], measured[inside]
+    truth = np.linalg.norm(body_point(run.truth, tp, t) - body_point(run.usv_truth, tx, t), axis=1)
+    return t, measured, truth
 
 
 def usbl_range_stats(run: RunData) -> dict:
@@ -20,18 +60,10 @@ def usbl_range_stats(run: RunData) -> dict:
     if not run.usbl:
         return {}
     out = {"measurements": len(run.usbl), "valid": sum(1 for _, valid, _ in run.usbl if valid)}
-    sim = run.node_config("sim")
-    tx, tp = lever_arm(sim, "usbl_transceiver", "usv_geometry"), lever_arm(sim, "usbl_transponder", "uuv_geometry")
-    if len(run.truth) < 2 or len(run.usv_truth) < 2 or tx is None or tp is None:
+    ranges = true_ranges(run)
+    if ranges is None or not len(ranges[0]):
         return out
-    t = np.array([t_ns for t_ns, valid, _ in run.usbl if valid]) * 1e-9
-    measured = np.array([r for _, valid, r in run.usbl if valid])
-    span = (max(run.truth.t[0], run.usv_truth.t[0]), min(run.truth.t[-1], run.usv_truth.t[-1]))
-    inside = (t >= span[0]) & (t <= span[1]) & np.isfinite(measured)
-    if not np.any(inside):
-        return out
-    t, measured = t[inside], measured[inside]
-    truth = np.linalg.norm(body_point(run.truth, tp, t) - body_point(run.usv_truth, tx, t), axis=1)
+    _, measured, truth = ranges
     residual = measured - truth
     return out | {
         "range_residual_mean_m": float(np.mean(residual)),

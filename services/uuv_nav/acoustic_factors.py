@@ -28,8 +28,8 @@ from gtsam.symbol_shorthand import B, C, L, U
 
 from coopnav.geometry import skew
 
-from .graph_recovery import pose3
 from . import range_scale
+from .graph_recovery import pose3
 from .lie import adjoint, inv
 from .range_clock import clock_between, clock_prior, clock_range_factor, propagate
 
@@ -186,13 +186,14 @@ class AcousticFactors:
         p = R @ self.lever + at.T_pred[:3, 3]
         Hx = np.hstack([-R @ skew(self.lever), R])
         if scaled:
-            sv = self._scales.variable_for(self.isam, t_ns)
-            k = range_scale.scale(sv.estimate)
-            transceiver = z - np.asarray(line_of_sight, dtype=float)
-            Hs = (p - transceiver) / range_scale.PER_MILLE
-            nu = z - (transceiver + k * (p - transceiver))
-            S = k**2 * Hx @ at.S_pose @ Hx.T + sv.variance * np.outer(Hs, Hs) + cov
-            reported = (k, sv.variance**0.5 / range_scale.PER_MILLE)
+            sv = self._scales.variable_for(self.isam, t_ns, float(p[2]))
+            k, k_std = sv.at(float(p[2]))
+            true_los = p - (z - np.asarray(line_of_sight, dtype=float))
+            H_pose = k * Hx + np.outer(true_los, Hx[2]) * (sv.x[1] / range_scale.PER_MILLE)
+            H_s = np.outer(true_los, [1.0, p[2] - sv.z_ref]) / range_scale.PER_MILLE
+            nu = line_of_sight - k * true_los  # z - (transceiver + k true_los)
+            S = H_pose @ at.S_pose @ H_pose.T + H_s @ sv.P @ H_s.T + cov
+            reported = (k, k_std)
         else:
             nu = z - p
             S = Hx @ at.S_pose @ Hx.T + cov
@@ -206,7 +207,8 @@ class AcousticFactors:
             factors = [lambda k, f=f: f for f, _ in sv.new]  # a new S(i): its prior or its walk from S(i-1)
             for _, first_guess in sv.new:
                 v.insert(sv.key, first_guess)
-            factors.append(lambda k: range_scale.scaled_fix_factor(k, sv.key, z, line_of_sight, self.lever, model))
+            factors.append(lambda k: range_scale.scaled_fix_factor(k, sv.key, sv.z_ref, z, line_of_sight, self.lever,
+                                                                   model))  # fmt: skip
         else:
             factors = [lambda k: transponder_factor(k, z, self.lever, model)]
         key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, factors)

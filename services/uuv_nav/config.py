@@ -123,11 +123,17 @@ class GraphConfig(StrictModel):
     usbl_range_scale_prior_std: float = Field(
         0.02, gt=0, lt=0.5, description="prior 1-sigma of that scale's error (0.02: the USBL's sound speed within +-30 m/s)"
     )
-    usbl_range_scale_walk: float = Field(
-        1e-5, ge=0, description="random walk of the scale between its variables, 1/sqrt(s) (the path's mean slowness "
-        "moves with the UUV's depth)",
+    usbl_range_scale_gradient_prior_std: float = Field(
+        5e-4, gt=0, description="prior 1-sigma of its gradient with the transponder's depth, 1/m (a summer "
+        "thermocline: ~2e-4)",
     )
-    usbl_range_scale_segment_fixes: int = Field(50, ge=1, description="fixes per scale variable S(i), joined by the walk")
+    usbl_range_scale_walk: float = Field(
+        1e-4, ge=0, description="random walk of the scale between its variables, 1/sqrt(s) (water that changes)"
+    )
+    usbl_range_scale_gradient_walk: float = Field(1e-6, ge=0, description="random walk of the gradient, 1/m/sqrt(s)")
+    usbl_range_scale_segment_fixes: int = Field(
+        10, ge=1, description="fixes per scale variable S(i), joined by the depth model and the walks"
+    )
     owtt_gate_chi2: float = Field(10.83, gt=0, description="Mahalanobis gate of a one-way travel time range (chi2 1 dof, 99.9 %)")
     min_owtt_range_std_m: float = Field(0.01, gt=0, description="floor of a range's timing 1-sigma, m")
     owtt_robust_kernel: Literal["none", "huber", "cauchy"] = Field(

@@ -88,7 +88,8 @@ class PoseGraph(AcousticFactors):
         self._bias_t_ns = 0
         self._bias_members = 0
         # The USBL range-scale chain S(i) (range_scale.py), with graph.usbl_range_scale.
-        self._scales = range_scale.ScaleChain(cfg.usbl_range_scale_prior_std, cfg.usbl_range_scale_walk,
+        self._scales = range_scale.ScaleChain(cfg.usbl_range_scale_prior_std, cfg.usbl_range_scale_gradient_prior_std,
+                                              cfg.usbl_range_scale_walk, cfg.usbl_range_scale_gradient_walk,
                                               cfg.usbl_range_scale_segment_fixes)
         self.last_update_ms = 0.0
         # The AHRS offset chain (heading_factor.py): the current variable A(j), its epoch (ns; None: no heading

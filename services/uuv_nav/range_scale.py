@@ -1,17 +1,20 @@
 """The USBL's range scale in the pose graph (graph.usbl_range_scale): its sound-speed error, estimated.
 
 A USBL turns each ping's two-way travel time into a slant range with the sound speed it was given; in
-water whose speed differs along the path every range is the true one times k = (assumed speed) x
-(mean slowness of the path), so a fix is the transceiver T plus k times the true line of sight. A fix
-that carries its measured line of sight d = z - T (usbl_fix version 2) gives T, and then
+water whose speed varies with depth every range is the true one times k = (assumed speed) x (mean
+slowness between the two depths: for a straight ray it depends on the transceiver's and the transponder's
+depth alone), so a fix is the transceiver T plus k times the true line of sight. A fix that carries its
+measured line of sight d = z - T (usbl_fix version 2) gives T, and then, with z_p the transponder's depth,
 
-    fix:      T + k (R r + t - T) = z,   T = z - d,   k = 1 + s / 1000
-    between:  s_{i+1} = s_i  (+ a random walk: the path's mean slowness moves with the UUV's depth)
+    fix:      T + k (R r + t - T) = z,   T = z - d,   k = 1 + (s_i + g_i (z_p - z_i)) / 1000
+    between:  s_{i+1} = s_i + g_i (z_{i+1} - z_i),  g_{i+1} = g_i  (+ random walks in time)
 
-with S(i) = s, the scale error in parts per thousand (iSAM2's relinearisation and wildfire thresholds are
-absolute: in these units 0.05 and 0.001 are 5e-5 and 1e-6 of scale), one variable per
-usbl_range_scale_segment_fixes fixes, joined by the walk, so the graph stays a chain (as B(i) and A(j)).
-Jacobians (right perturbation of Pose3 [phi, rho]): k [-R [r]x, R] and (R r + t - T) / 1000.
+S(i) = [s_i, g_i]: the scale error in parts per thousand at depth z_i (S(i)'s first fix) and its
+gradient with depth, per mille per metre (in a thermocline k moves ~2e-4 per metre the UUV descends;
+per mille units keep iSAM2's absolute relinearisation and wildfire thresholds small against the scale).
+One variable per usbl_range_scale_segment_fixes fixes, joined by the depth model, so the graph stays a
+chain (as C(i) over time, range_clock.py). Jacobians (right perturbation of Pose3 [phi, rho]), H_p =
+[-R [r]x, R] the transponder's: k H_p + (p - T) (g / 1000) H_p[down], and (p - T) [1, z_p - z_i] / 1000.
 """
 
 from __future__ import annotations
@@ -25,19 +28,21 @@ from gtsam.symbol_shorthand import S
 
 from coopnav.geometry import skew
 
+from .heading_factor import drift_between
+
 PER_MILLE = 1e3  # S(i) units per unit of scale
 MIN_STD = 1e-9  # keeps a zero walk from making a singular noise model
 
 
-def scale(s_per_mille: float) -> float:
-    """k from the variable's value."""
-    return 1.0 + s_per_mille / PER_MILLE
+def scale_at(x: np.ndarray, z_ref: float, z: float) -> float:
+    """k at depth z from S(i) = x, whose epoch depth is z_ref."""
+    return 1.0 + (float(x[0]) + float(x[1]) * (z - z_ref)) / PER_MILLE
 
 
-def scaled_fix_factor(x_key: int, s_key: int, z: np.ndarray, line_of_sight: np.ndarray, lever: np.ndarray,
-                      model) -> gtsam.CustomFactor:
+def scaled_fix_factor(x_key: int, s_key: int, z_ref: float, z: np.ndarray, line_of_sight: np.ndarray,
+                      lever: np.ndarray, model) -> gtsam.CustomFactor:
     """Fix z (map) of the transponder at body lever arm r of pose x_key, ranged by a USBL whose scale is
-    1 + S(s_key) / 1000, measured along line_of_sight from its transceiver."""
+    S(s_key) (epoch depth z_ref), measured along line_of_sight from its transceiver."""
     z = np.asarray(z, dtype=float)
     transceiver = z - np.asarray(line_of_sight, dtype=float)
     lever = np.asarray(lever, dtype=float)
@@ -47,11 +52,14 @@ def scaled_fix_factor(x_key: int, s_key: int, z: np.ndarray, line_of_sight: np.n
         x, s = this.keys()
         T = values.atPose3(x)
         R = T.rotation().matrix()
-        true_los = R @ lever + T.translation() - transceiver
-        k = scale(values.atDouble(s))
+        p = R @ lever + T.translation()
+        true_los = p - transceiver
+        v = values.atVector(s)
+        k = scale_at(v, z_ref, p[2])
         if H is not None:
-            H[0] = k * np.hstack([-R @ lever_skew, R])
-            H[1] = (true_los / PER_MILLE).reshape(3, 1)
+            H_p = np.hstack([-R @ lever_skew, R])
+            H[0] = k * H_p + np.outer(true_los, H_p[2]) * (v[1] / PER_MILLE)
+            H[1] = np.outer(true_los, [1.0, p[2] - z_ref]) / PER_MILLE
         return transceiver + k * true_los - z
 
     return gtsam.CustomFactor(model, [x_key, s_key], error)
@@ -63,37 +71,50 @@ class ScaleVariable:
 
     i: int
     key: int  # S(i)
-    new: list  # [(factor, first guess)] making S(i) (its prior, or the walk from S(i-1)); [] for the current one
-    estimate: float  # per mille
-    variance: float  # per mille^2
+    new: list  # [(factor, first guess)] making S(i) (its prior, or the depth model from S(i-1)); [] if current
+    x: np.ndarray  # [s per mille, g per mille / m] at its epoch depth
+    P: np.ndarray  # its 2x2 covariance
+    z_ref: float  # its epoch depth, m
+
+    def at(self, z: float) -> tuple[float, float]:
+        """(k, 1-sigma of k) at depth z."""
+        J = np.array([1.0, z - self.z_ref])
+        return scale_at(self.x, self.z_ref, z), math.sqrt(max(float(J @ self.P @ J), 0.0)) / PER_MILLE
 
 
 class ScaleChain:
-    """S(0), S(1), ...: which variable a fix at t_ns joins, and the chain's bookkeeping."""
+    """S(0), S(1), ...: which variable a fix joins, and the chain's bookkeeping."""
 
-    def __init__(self, prior_std: float, walk: float, segment_fixes: int):
-        self.prior_std = prior_std * PER_MILLE  # config in units of scale; the variable in per mille
-        self.walk = walk * PER_MILLE
+    def __init__(self, prior_std: float, gradient_prior_std: float, walk: float, gradient_walk: float,
+                 segment_fixes: int):
+        # Config in units of scale (per metre, per sqrt(s)); the variables in per mille.
+        self.prior_sigmas = np.array([prior_std, gradient_prior_std]) * PER_MILLE
+        self.walks = np.array([walk, gradient_walk]) * PER_MILLE
         self.segment_fixes = segment_fixes
         self.i: int | None = None  # the current variable (None: no fix has used one)
+        self.z_ref = 0.0
         self.members = 0
         self.t_last_ns = 0
 
-    def variable_for(self, isam: gtsam.ISAM2, t_ns: int) -> ScaleVariable:
+    def variable_for(self, isam: gtsam.ISAM2, t_ns: int, z: float) -> ScaleVariable:
+        """The variable of a fix at t_ns with the transponder at depth z."""
         if self.i is None:
-            prior = gtsam.PriorFactorDouble(S(0), 0.0, gtsam.noiseModel.Isotropic.Sigma(1, self.prior_std))
-            return ScaleVariable(0, S(0), [(prior, 0.0)], 0.0, self.prior_std**2)
-        s = float(isam.calculateEstimateDouble(S(self.i)))
-        var = float(isam.marginalCovariance(S(self.i))[0, 0])
+            prior = gtsam.PriorFactorVector(S(0), np.zeros(2), gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigmas))
+            return ScaleVariable(0, S(0), [(prior, np.zeros(2))], np.zeros(2), np.diag(self.prior_sigmas**2), z)
+        x = np.asarray(isam.calculateEstimateVector(S(self.i)))
+        P = np.asarray(isam.marginalCovariance(S(self.i)))
         if self.members < self.segment_fixes:
-            return ScaleVariable(self.i, S(self.i), [], s, var)
+            return ScaleVariable(self.i, S(self.i), [], x, P, self.z_ref)
+        dz = z - self.z_ref
         dt = max(t_ns - self.t_last_ns, 0) * 1e-9
-        walk_std = max(self.walk * math.sqrt(dt), MIN_STD)
-        between = gtsam.BetweenFactorDouble(S(self.i), S(self.i + 1), 0.0, gtsam.noiseModel.Isotropic.Sigma(1, walk_std))
-        return ScaleVariable(self.i + 1, S(self.i + 1), [(between, s)], s, var + walk_std**2)
+        sigmas = np.maximum(self.walks * math.sqrt(dt), MIN_STD)
+        between = drift_between(S(self.i), S(self.i + 1), dz, sigmas)
+        F = np.array([[1.0, dz], [0.0, 1.0]])
+        x_new = F @ x
+        return ScaleVariable(self.i + 1, S(self.i + 1), [(between, x_new)], x_new, F @ P @ F.T + np.diag(sigmas**2), z)
 
     def used(self, var: ScaleVariable, t_ns: int) -> None:
         """A fix with var went into the graph (the chain advances only then)."""
         self.members = 1 if var.i != self.i else self.members + 1
-        self.i = var.i
+        self.i, self.z_ref = var.i, var.z_ref
         self.t_last_ns = max(self.t_last_ns, t_ns)
