@@ -126,8 +126,16 @@ def _check_one_water(scenario: Scenario, configs: dict) -> None:
 
 
 def _check_fix_fits_the_link(scenario: Scenario, configs: dict) -> None:
-    """A USBL fix with its line of sight is 36 bytes: a link with smaller frames would drop every one."""
+    """A navigation that estimates the USBL's range scale needs fixes with their line of sight, and those are
+    36 bytes: a link with smaller frames would drop every one."""
     usbl, link = configs.get("usv_usbl"), configs.get("acoustic_link")
+    for nid, cfg in configs.items():
+        graph = getattr(cfg, "graph", None)
+        if usbl is not None and getattr(graph, "usbl_range_scale", False) and not usbl.send_line_of_sight:
+            raise ConfigError(
+                f"{scenario.where}: nodes.{nid}.config.graph.usbl_range_scale = true needs fixes that carry their "
+                "line of sight: set nodes.usv_usbl.config.send_line_of_sight = true"
+            )
     if usbl is None or link is None or not (usbl.send_over_link and usbl.send_line_of_sight):
         return
     if link.max_payload_bytes < usbl_fix.SIZE_LOS:

@@ -201,6 +201,12 @@ def test_fixes_with_their_line_of_sight_need_a_link_that_takes_36_bytes():
         validate(sc)
     sc.nodes["usv_usbl"].config["send_over_link"] = False
     validate(sc)  # nothing crosses the link
+    sc.nodes["usv_usbl"].config["send_line_of_sight"] = False
+    sc.nodes["uuv_nav-coop"].config.setdefault("graph", {})["usbl_range_scale"] = True
+    with pytest.raises(ConfigError, match="uuv_nav-coop.config.graph.usbl_range_scale = true needs .*send_line_of_sight"):
+        validate(sc)
+    sc.nodes["usv_usbl"].config["send_line_of_sight"] = True
+    validate(sc)
 
 
 def test_the_scenarios_water_is_the_link_and_the_usbl_default_and_a_node_may_name_its_own(tmp_path):

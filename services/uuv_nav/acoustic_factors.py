@@ -187,6 +187,8 @@ class AcousticFactors:
         Hx = np.hstack([-R @ skew(self.lever), R])
         if scaled:
             sv = self._scales.variable_for(self.isam, t_ns, float(p[2]))
+            if not sv.new:
+                self._estimate[sv.key] = sv.x  # the latest estimate read: a rebuild starts from it
             k, k_std = sv.at(float(p[2]))
             true_los = p - (z - np.asarray(line_of_sight, dtype=float))
             H_pose = k * Hx + np.outer(true_los, Hx[2]) * (sv.x[1] / range_scale.PER_MILLE)
