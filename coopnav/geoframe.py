@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Protocol
 
-from coopnav.geometry import geodetic_to_ned, ned_to_geodetic
+from coopnav.geometry import geodetic_to_ned, ned_to_geodetic, turn_yaw
 
 WGS84 = "EPSG:4326"  # GNSS latitude/longitude
 
@@ -123,3 +123,30 @@ def geo_frame(meta) -> GeoFrame:
     if meta.map_crs is None:
         return TangentPlane((float(meta.geodetic_origin[0]), float(meta.geodetic_origin[1])))
     return ProjectedPlane(meta.map_crs, tuple(meta.map_crs_origin_m))
+
+
+class TrueNorth:
+    """AHRS orientations are referenced to true north (AhrsSample v2), the map's axes to its own north: grid
+    north on a projected map, the meridian convergence away (0.3-1.5 deg inside a UTM zone); on the tangent
+    plane they are the same and nothing is turned. One per vehicle: the convergence is kept while the
+    vehicle stays within REUSE_M of where it was computed (it changes ~1e-7 rad per metre east)."""
+
+    REUSE_M = 10.0
+
+    def __init__(self, geo: GeoFrame):
+        self.geo = geo
+        self.flat = isinstance(geo, TangentPlane)
+        self._at: tuple[float, float] | None = None
+        self._gamma = 0.0
+
+    def convergence(self, north: float, east: float) -> float:
+        """The true azimuth of map north at (north, east), rad (GeoFrame.convergence_rad, cached)."""
+        if self.flat:
+            return 0.0
+        if self._at is None or math.hypot(north - self._at[0], east - self._at[1]) > self.REUSE_M:
+            self._gamma, self._at = self.geo.convergence_rad(north, east), (north, east)
+        return self._gamma
+
+    def map_from_true(self, q, north: float, east: float):
+        """A true-north-referenced attitude quaternion (w, x, y, z) in the map's axes."""
+        return q if self.flat else turn_yaw(q, -self.convergence(north, east))

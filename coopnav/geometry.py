@@ -80,6 +80,14 @@ def quat_to_euler(q) -> tuple[float, float, float]:
     return rot_to_euler(quat_to_rot(q))
 
 
+def turn_yaw(q, angle_rad: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of Rz(angle) q: the same attitude with its heading measured angle_rad further clockwise
+    (NED: z is down), e.g. from grid north to true north by the meridian convergence."""
+    c, s = math.cos(angle_rad / 2), math.sin(angle_rad / 2)
+    w, x, y, z = (float(v) for v in q)
+    return (c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w)
+
+
 def skew(v) -> np.ndarray:
     x, y, z = v
     return np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])

@@ -183,6 +183,7 @@ def test_service_publishes_local_fix_and_link_packet(line_of_sight):
     out = []
     node = SimpleNamespace(
         config=cfg,
+        scenario=sc,
         now_ns=0,
         counters=defaultdict(int),
         count=lambda *a: None,

@@ -21,7 +21,7 @@ from typing import Any
 
 from coopnav.acoustic.sound_speed import SoundSpeedProfile
 from coopnav.config import ScenarioMeta
-from coopnav.geoframe import GeoFrame, geo_frame
+from coopnav.geoframe import GeoFrame, TrueNorth, geo_frame
 from coopnav.profiles import profile
 from services.sim.actuation import CommandSchedule, DataHorizon
 from services.sim.commands import CommandGate
@@ -71,6 +71,7 @@ class SimCore:
         )
         self.depth = DepthModel(ug.depth, n.depth, stream(seed, "uuv/depth"))
         geo = geo or geo_frame(ScenarioMeta())
+        self.true_north = {"uuv": TrueNorth(geo), "usv": TrueNorth(geo)}  # the AHRS headings are true
         self.uuv_gnss = GnssModel("uuv/gnss", ug.gnss, n.gnss, stream(seed, "uuv/gnss"), geo)
         self.usv_gnss = GnssModel("usv/gnss", vg.gnss, n.gnss, stream(seed, "usv/gnss"), geo)
         self.mbes = MbesModel(
@@ -181,7 +182,9 @@ class SimCore:
         s, t = self.sensor_schedules, w.time_s
         uuv, usv = w.uuv, w.usv  # .state: the arrays, built once per step if a sensor needs them
         if s["uuv/sensors/ahrs"].due(now):
-            out.append(Output("uuv/sensors/ahrs", self.uuv_ahrs.sample(uuv.state, t)))
+            st = uuv.state
+            gamma = self.true_north["uuv"].convergence(float(st.position[0]), float(st.position[1]))
+            out.append(Output("uuv/sensors/ahrs", self.uuv_ahrs.sample(st, t, gamma)))
         if s["uuv/sensors/dvl"].due(now):
             out.append(Output("uuv/sensors/dvl", self.dvl.sample(uuv.state, w)))
         if s["uuv/sensors/depth"].due(now):
@@ -193,7 +196,9 @@ class SimCore:
         if s["usv/sensors/gnss"].due(now):
             out.append(Output("usv/sensors/gnss", self.usv_gnss.sample(usv.state)))
         if s["usv/sensors/ahrs"].due(now):
-            out.append(Output("usv/sensors/ahrs", self.usv_ahrs.sample(usv.state, t)))
+            st = usv.state
+            gamma = self.true_north["usv"].convergence(float(st.position[0]), float(st.position[1]))
+            out.append(Output("usv/sensors/ahrs", self.usv_ahrs.sample(st, t, gamma)))
         if s["usbl/ping"].due(now):
             self.usbl.ping(usv.state, uuv.state, now)
         out.extend(Output("usv/sensors/usbl", m) for m in self.usbl.released(now))

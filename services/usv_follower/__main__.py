@@ -20,7 +20,7 @@ import zenoh
 
 from coopnav import bus, mavlink, uuv_status
 from coopnav.acoustic import usbl_measurement
-from coopnav.geoframe import geo_frame
+from coopnav.geoframe import TrueNorth, geo_frame
 from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
@@ -72,12 +72,20 @@ def setup(node: Node) -> None:
                 st.header.stamp_ns = c.sample_ns
                 node.publish("usv/follower/status", st, sample_ns=c.sample_ns)
 
+    true_north = TrueNorth(mav.geo)
+    usv_at = [0.0, 0.0]  # map north, east of the last valid GNSS fix: where the AHRS heading is turned
+
     def on_gnss(m) -> None:
         t_ns = m.header.sample_ns or m.header.stamp_ns
+        if m.valid:
+            usv_at[:] = (m.position_map.x, m.position_map.y)
         publish(stepper.on_gnss(t_ns, m.position_map.x, m.position_map.y, m.valid))
 
     def on_ahrs(m) -> None:
-        roll, pitch, yaw = quat_to_euler(quat(m.orientation))
+        q = quat(m.orientation)
+        if not true_north.flat and m.header.version != 1:  # v2: a true heading; the follower steers in map axes
+            q = true_north.map_from_true(q, *usv_at)
+        roll, pitch, yaw = quat_to_euler(q)
         publish(stepper.on_ahrs(m.header.sample_ns or m.header.stamp_ns, yaw, m.angular_velocity.z, roll, pitch))
 
     def on_ping(m) -> None:

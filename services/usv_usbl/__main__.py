@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
 from coopnav import geometry, schemas
 from coopnav.acoustic import usbl_fix, usv_beacon
+from coopnav.geoframe import TrueNorth, geo_frame
 from coopnav.node import Node, ServiceSpec, run_service
 from services.usv_usbl.beacon import Beacon, BeaconSchedule
 from services.usv_usbl.config import UsblServiceConfig
@@ -52,6 +55,8 @@ class UsblService:
         self.node = node
         cfg: UsblServiceConfig = node.config
         self.core = make_core(cfg)
+        self.true_north = TrueNorth(geo_frame(node.scenario.scenario))
+        self.usv_at = (0.0, 0.0)  # map north, east of the last GNSS fix: where the AHRS heading is turned
         self.link_seq = 0
         self.beacons = (BeaconSchedule(int(cfg.beacon_period_s * 1e9), int(cfg.beacon_velocity_baseline_s * 1e9),
                                        cfg.mounts(), cfg.gnss_std_m, cfg.gnss_vertical_std_m, cfg.attitude_std_rad)
@@ -60,13 +65,17 @@ class UsblService:
     def on_gnss(self, msg) -> None:
         if msg.valid:
             self.core.add_gnss(sample_time(msg), geometry.vec(msg.position_map))
+            self.usv_at = (msg.position_map.x, msg.position_map.y)
         else:
             self.core.gnss_invalid(sample_time(msg))
             self.node.count("gnss_invalid")
         self.flush()
 
     def on_ahrs(self, msg) -> None:
-        self.core.add_ahrs(sample_time(msg), geometry.quat(msg.orientation))
+        q = geometry.quat(msg.orientation)
+        if not self.true_north.flat and msg.header.version != 1:  # v2: true heading; into the map's axes
+            q = np.array(self.true_north.map_from_true(q, *self.usv_at))
+        self.core.add_ahrs(sample_time(msg), q)
         self.flush()
 
     def on_usbl(self, msg) -> None:

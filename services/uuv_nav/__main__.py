@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 
+from coopnav.geoframe import geo_frame
 from coopnav.node import Node, ServiceSpec, run_service
 
 from .config import NavConfig
@@ -29,7 +30,7 @@ SPEC = ServiceSpec(
 def setup(node: Node) -> NavCore:
     if not node.instance:
         node.instance = node.config.method  # keys uuv/nav/<method>/...
-    core = NavCore(node.config)
+    core = NavCore(node.config, geo_frame(node.scenario.scenario))
 
     def handler(kind: str):
         def on_msg(msg) -> None:

@@ -20,6 +20,7 @@ import numpy as np
 from gtsam.symbol_shorthand import X
 
 from coopnav.acoustic import usbl_fix, usv_beacon
+from coopnav.geoframe import GeoFrame, TrueNorth
 from coopnav.geometry import set_vec
 from coopnav.pacing import CommandGrid
 from coopnav.schemas import msgs
@@ -52,10 +53,12 @@ class KeyframeInfo:
 
 
 class NavCore:
-    def __init__(self, cfg: NavConfig):
+    def __init__(self, cfg: NavConfig, geo: GeoFrame | None = None):
+        """geo: the map's frame (its north is grid north on a projected map; None: the tangent plane)."""
         self.cfg = cfg
         self.method = cfg.method
-        self.ins = InsFrontEnd(cfg, defer_covariance=cfg.method == "ins")
+        self.ins = InsFrontEnd(cfg, defer_covariance=cfg.method == "ins",
+                               true_north=TrueNorth(geo) if geo is not None else None)
         self.builder = SubmapBuilder(cfg.submap, cfg.geometry)
         self.registrar = Registrar(cfg.registration)
         awaited = ("ahrs", "dvl", "depth", "gnss", "mbes")  # the simulator's order within a step

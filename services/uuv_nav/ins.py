@@ -13,6 +13,7 @@ from collections import Counter
 
 import numpy as np
 
+from coopnav.geoframe import TrueNorth
 from coopnav.geometry import quat_to_rot, vec
 
 from .config import NavConfig
@@ -36,10 +37,13 @@ def _vec3(msg) -> tuple[float, float, float] | None:
 
 
 class InsFrontEnd:
-    def __init__(self, cfg: NavConfig, defer_covariance: bool = False):
+    def __init__(self, cfg: NavConfig, defer_covariance: bool = False, true_north: TrueNorth | None = None):
         """defer_covariance: history samples compute their relative covariance only when read (the INS
-        method reads it at keyframes only; the others at every pose output)."""
+        method reads it at keyframes only; the others at every pose output). true_north: the AHRS headings
+        are true (AhrsSample v2), turned into the map's axes at the estimated position (None: the map's
+        north is true north, the tangent plane)."""
         self.cfg = cfg
+        self.true_north = None if true_north is None or true_north.flat else true_north
         self.defer_covariance = defer_covariance
         self.ekf = InsEkf(cfg.ekf, cfg.geometry, cfg.yaw_drift_rps())
         self.history = PoseHistory()
@@ -88,7 +92,10 @@ class InsFrontEnd:
             self._reject("ahrs")
             return False
         nq = math.sqrt(nq2)
-        R_s = quat_to_rot((qw / nq, qx / nq, qy / nq, qz / nq))
+        q = (qw / nq, qx / nq, qy / nq, qz / nq)
+        if self.true_north is not None and msg.header.version != 1:  # v1 (older recordings): map-referenced
+            q = self.true_north.map_from_true(q, float(self.ekf.p[0]), float(self.ekf.p[1]))
+        R_s = quat_to_rot(q)
         self._last_ahrs = (R_s, msg.orientation_std_rad)
         self._gyro_var = max(msg.angular_velocity_std, self.cfg.ekf.min_angular_velocity_std_rps) ** 2
         if self._t_last_ahrs is not None and t > self._t_last_ahrs:

@@ -1,4 +1,8 @@
-"""AHRS: orientation with white noise and a constant yaw drift, angular rate, specific force."""
+"""AHRS: orientation with white noise and a constant yaw drift, angular rate, specific force.
+
+The orientation's heading is true (AhrsSample v2: a gyrocompass or a magnetic heading corrected for
+declination): on a projected map the sampler is given the meridian convergence at the vehicle, and the
+true heading is the map heading plus it."""
 
 from __future__ import annotations
 
@@ -57,14 +61,15 @@ class AhrsModel:
         b = self._block
         return [b.pop() for _ in range(9)]
 
-    def sample(self, state, t_s: float):
+    def sample(self, state, t_s: float, convergence_rad: float = 0.0):
+        """convergence_rad: the true azimuth of map north at the vehicle (0 on the tangent plane)."""
         # Plain floats: this runs at 30 Hz over both vehicles (numpy on 3-vectors cost 3x).
         n = self.noise
         e = [x * s for x, s in zip(self._normals(), self._sigmas, strict=True)]
         R = state.R.ravel().tolist()  # body -> map, row-major
         R_sm = matmul(R, self._R_sb)  # sensor -> map
         roll, pitch, yaw = euler_of(R_sm)
-        q_meas = quat_of_euler(roll + e[0], pitch + e[1], yaw + e[2] + self.drift_rps * t_s)
+        q_meas = quat_of_euler(roll + e[0], pitch + e[1], yaw + e[2] + self.drift_rps * t_s + convergence_rad)
         wx, wy, wz = state.omega_body.tolist()
         omega_s = [c + d for c, d in zip(rotate_t(self._R_sb, (wx, wy, wz)), e[3:6], strict=True)]
         if self.rate_bias and self.drift_rps:  # yaw rate about map z, in the sensor frame
