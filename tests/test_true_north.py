@@ -122,3 +122,15 @@ def test_the_usvs_usbl_takes_the_true_heading_into_the_map_at_its_gnss_position(
     svc.on_ahrs(ahrs_msg(turn_yaw(q_map, WEST.convergence_rad(400.0, -300.0)), version=2))
     stored = svc.core.attitude.at(1_000_000_000)
     assert np.allclose(quat_to_euler(stored), quat_to_euler(q_map), atol=1e-9)
+
+
+def test_the_usvs_follower_steers_by_the_map_heading_of_a_true_ahrs():
+    from services.usv_follower.__main__ import attitude_in_map
+
+    q_map = euler_to_quat(0.03, -0.02, 2.5)
+    gamma = WEST.convergence_rad(-150.0, 80.0)
+    roll, pitch, yaw = attitude_in_map(ahrs_msg(turn_yaw(q_map, gamma), 2), TrueNorth(WEST), (-150.0, 80.0))
+    assert (roll, pitch, yaw) == pytest.approx(quat_to_euler(q_map), abs=1e-9)
+    assert attitude_in_map(ahrs_msg(q_map, 1), TrueNorth(WEST), (-150.0, 80.0)) == pytest.approx(quat_to_euler(q_map))
+    plane = TrueNorth(TangentPlane((37.5, 129.5)))
+    assert attitude_in_map(ahrs_msg(q_map, 2), plane, (0.0, 0.0)) == pytest.approx(quat_to_euler(q_map), abs=1e-12)

@@ -49,6 +49,15 @@ SPEC = ServiceSpec(
 )
 
 
+def attitude_in_map(m, true_north: TrueNorth, usv_at) -> tuple[float, float, float]:
+    """Roll, pitch, yaw of an AhrsSample in the map's axes (the follower steers in them): a v2 sample's heading
+    is true, turned at the USV's last GNSS position (usv_at: north, east); a v1 one is map-referenced."""
+    q = quat(m.orientation)
+    if not true_north.flat and m.header.version != 1:
+        q = true_north.map_from_true(q, *usv_at)
+    return quat_to_euler(q)
+
+
 def setup(node: Node) -> None:
     cfg: FollowerConfig = node.config
     core = FollowerCore(cfg)
@@ -82,10 +91,7 @@ def setup(node: Node) -> None:
         publish(stepper.on_gnss(t_ns, m.position_map.x, m.position_map.y, m.valid))
 
     def on_ahrs(m) -> None:
-        q = quat(m.orientation)
-        if not true_north.flat and m.header.version != 1:  # v2: a true heading; the follower steers in map axes
-            q = true_north.map_from_true(q, *usv_at)
-        roll, pitch, yaw = quat_to_euler(q)
+        roll, pitch, yaw = attitude_in_map(m, true_north, usv_at)
         publish(stepper.on_ahrs(m.header.sample_ns or m.header.stamp_ns, yaw, m.angular_velocity.z, roll, pitch))
 
     def on_ping(m) -> None:
