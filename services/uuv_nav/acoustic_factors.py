@@ -34,6 +34,7 @@ from .lie import adjoint, inv
 from .range_clock import clock_between, clock_prior, clock_range_factor, propagate
 
 SEEN_IDS = 4096  # duplicate detection window (measurements)
+NAN = float("nan")
 
 
 @dataclass
@@ -180,46 +181,51 @@ class AcousticFactors:
         odo = _memoized(odo)  # the prediction and the new edge need the same INS motion
         at = self._place(t_ns, odo)
         z = np.asarray(z, dtype=float)
-        scaled = self.cfg.usbl_range_scale and line_of_sight is not None
-        # Gate: innovation of the transponder position against the graph's prediction.
+        scale = None
+        if self.cfg.usbl_range_scale and line_of_sight is not None:
+            depth = float(at.T_pred[2, :3] @ self.lever + at.T_pred[2, 3])  # the transponder's, predicted
+            scale = self._scales.variable_for(self.isam, t_ns, depth)
+            if not scale.new:
+                self._estimate[scale.key] = scale.x  # the latest estimate read: a rebuild starts from it
+        d2, reported = self._fix_gate_distance(at, z, cov, line_of_sight, scale)
+        if not self._gate("usbl", d2, self.cfg.usbl_gate_chi2):
+            return FixResult("gated", d2, 0, *reported)
+        model = self._usbl_model(cov)
+        v = gtsam.Values()
+        if scale is None:
+            factors = [lambda k: transponder_factor(k, z, self.lever, model)]
+        else:
+            factors = []
+            for factor, first_guess in scale.new:  # a new S(i): its prior, or the depth model from S(i-1)
+                factors.append(lambda k, f=factor: f)
+                v.insert(scale.key, first_guess)
+            factors.append(lambda k: range_scale.scaled_fix_factor(k, scale.key, scale.z_ref, z, line_of_sight,
+                                                                   self.lever, model))  # fmt: skip
+        key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, factors)
+        if key is None:
+            return FixResult("dropped", d2, 0, *reported)
+        self.n_usbl += 1
+        if scale is not None:
+            self._scales.used(scale, t_ns)
+        return FixResult("used", d2, key, *reported)
+
+    def _fix_gate_distance(self, at: _Placement, z: np.ndarray, cov: np.ndarray, line_of_sight,
+                           scale: range_scale.ScaleVariable | None) -> tuple[float, tuple]:
+        """Squared Mahalanobis distance of fix z from the graph's prediction at its placement, and what the fix
+        reports of the range scale: (bias_m, bias_std_m, scale, scale_std), NaN where not estimated."""
         R = at.T_pred[:3, :3]
         p = R @ self.lever + at.T_pred[:3, 3]
         Hx = np.hstack([-R @ skew(self.lever), R])
-        if scaled:
-            sv = self._scales.variable_for(self.isam, t_ns, float(p[2]))
-            if not sv.new:
-                self._estimate[sv.key] = sv.x  # the latest estimate read: a rebuild starts from it
-            k, k_std = sv.at(float(p[2]))
-            true_los = p - (z - np.asarray(line_of_sight, dtype=float))
-            H_pose = k * Hx + np.outer(true_los, Hx[2]) * (sv.x[1] / range_scale.PER_MILLE)
-            H_s = np.outer(true_los, [1.0, p[2] - sv.z_ref]) / range_scale.PER_MILLE
-            nu = line_of_sight - k * true_los  # z - (transceiver + k true_los)
-            S = H_pose @ at.S_pose @ H_pose.T + H_s @ sv.P @ H_s.T + cov
-            reported = (k, k_std)
-        else:
-            nu = z - p
-            S = Hx @ at.S_pose @ Hx.T + cov
-            reported = (float("nan"), float("nan"))
-        d2 = float(nu @ np.linalg.solve(S, nu))
-        if not self._gate("usbl", d2, self.cfg.usbl_gate_chi2):
-            return FixResult("gated", d2, 0, range_scale=reported[0], range_scale_std=reported[1])
-        model = self._usbl_model(cov)
-        v = gtsam.Values()
-        if scaled:
-            factors = [lambda k, f=f: f for f, _ in sv.new]  # a new S(i): its prior or its walk from S(i-1)
-            for _, first_guess in sv.new:
-                v.insert(sv.key, first_guess)
-            factors.append(lambda k: range_scale.scaled_fix_factor(k, sv.key, sv.z_ref, z, line_of_sight, self.lever,
-                                                                   model))  # fmt: skip
-        else:
-            factors = [lambda k: transponder_factor(k, z, self.lever, model)]
-        key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, factors)
-        if key is None:
-            return FixResult("dropped", d2, 0, range_scale=reported[0], range_scale_std=reported[1])
-        self.n_usbl += 1
-        if scaled:
-            self._scales.used(sv, t_ns)
-        return FixResult("used", d2, key, range_scale=reported[0], range_scale_std=reported[1])
+        if scale is None:
+            nu, S = z - p, Hx @ at.S_pose @ Hx.T + cov
+            return float(nu @ np.linalg.solve(S, nu)), (NAN, NAN, NAN, NAN)
+        k, k_std = scale.at(float(p[2]))
+        true_los = p - (z - np.asarray(line_of_sight, dtype=float))  # from the transceiver the fix implies
+        H_pose = k * Hx + np.outer(true_los, Hx[2]) * (scale.x[1] / range_scale.PER_MILLE)
+        H_s = np.outer(true_los, [1.0, p[2] - scale.z_ref]) / range_scale.PER_MILLE
+        nu = line_of_sight - k * true_los  # z - (transceiver + k true_los)
+        S = H_pose @ at.S_pose @ H_pose.T + H_s @ scale.P @ H_s.T + cov
+        return float(nu @ np.linalg.solve(S, nu)), (NAN, NAN, k, k_std)
 
     # ------------------------------------------------------------------ one-way travel time
     def add_owtt_range(self, t_ns: int, ident: tuple, usv_position: np.ndarray, usv_cov: np.ndarray,
