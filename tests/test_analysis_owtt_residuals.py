@@ -111,4 +111,6 @@ def test_the_estimated_range_scale_is_the_last_fixs_and_v1_events_carry_none():
     report = {"usbl": {"measurements": 10, "valid": 9, "range_residual_mean_m": -0.5, "range_residual_std_m": 0.05,
                        "range_scale": 0.98885}, "methods": {"coop": stats}}  # fmt: skip
     md = markdown(report)
-    assert "range scale 0.98885" in md and "estimated it (from 3 fixes): 0.98890 (σ 0.00020)" in md
+    assert "range scale 0.98885" in md and "estimated the range scale (from 3 fixes): 0.98890 (σ 0.00020)" in md
+    replayed = markdown({"methods": {"coop": stats}})  # a replay: the estimate, no raw measurements
+    assert "## USBL ranges" in replayed and "0.98890 (σ 0.00020)" in replayed and "pings answered" not in replayed

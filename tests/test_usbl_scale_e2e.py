@@ -46,4 +46,4 @@ def test_the_usbl_range_scale_is_estimated_and_reported(tmp_path):
     assert err < 3 * coop["usbl_range_scale_final_std"] + 5e-4 and err < 2e-3, (coop, truth)
     assert (run / "usbl_range_scale_coop.png").stat().st_size > 10_000
     md = (run / "report.md").read_text()
-    assert f"estimated it (from {coop['usbl_range_scale_fixes']} fixes): {coop['usbl_range_scale_final']:.5f}" in md
+    assert f"(from {coop['usbl_range_scale_fixes']} fixes): {coop['usbl_range_scale_final']:.5f}" in md

@@ -107,20 +107,20 @@ def markdown(report: dict) -> str:
             "",
         ]
     usbl = report.get("usbl", {})
-    if "range_scale" in usbl:
-        out += [
-            "## USBL ranges",
-            "",
-            f"{usbl['valid']} of {usbl['measurements']} pings answered; slant range minus the true distance: "
-            f"mean {_f(usbl['range_residual_mean_m'])} m, σ {_f(usbl['range_residual_std_m'])} m; range scale "
-            f"{usbl['range_scale']:.5f} (a sound speed the device gets wrong by x % scales every range by x %).",
-            "",
-        ]
-        for name, m in report.get("methods", {}).items():
-            if "usbl_range_scale_final" in m:
-                out[-1:-1] = [f"- {METHOD_LABELS.get(name, name)} estimated it (from {m['usbl_range_scale_fixes']} "
-                              f"fixes): {m['usbl_range_scale_final']:.5f} (σ {m['usbl_range_scale_final_std']:.5f}) "
-                              "at its last fix."]  # fmt: skip
+    estimates = [(name, m) for name, m in report.get("methods", {}).items() if "usbl_range_scale_final" in m]
+    if "range_scale" in usbl or estimates:
+        out += ["## USBL ranges", ""]
+        if "range_scale" in usbl:
+            out.append(
+                f"{usbl['valid']} of {usbl['measurements']} pings answered; slant range minus the true distance: "
+                f"mean {_f(usbl['range_residual_mean_m'])} m, σ {_f(usbl['range_residual_std_m'])} m; range scale "
+                f"{usbl['range_scale']:.5f} (a sound speed the device gets wrong by x % scales every range by x %)."
+            )
+        for name, m in estimates:  # a replay has the estimate without the raw measurements
+            out.append(f"- {METHOD_LABELS.get(name, name)} estimated the range scale (from "
+                       f"{m['usbl_range_scale_fixes']} fixes): {m['usbl_range_scale_final']:.5f} "
+                       f"(σ {m['usbl_range_scale_final_std']:.5f}) at its last fix.")  # fmt: skip
+        out.append("")
     ranges = [(name, m) for name, m in report.get("methods", {}).items() if m.get("owtt_ranges_received")]
     if ranges:
         out += ["## One-way travel time ranges", ""]
