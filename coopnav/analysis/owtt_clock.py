@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopnav.analysis.reader import MethodData, RunData
+from coopnav.analysis.reader import MethodData, RunData, estimate_series
 
 
 def true_bias_m(run: RunData, method: str, t_s: np.ndarray) -> np.ndarray | None:
@@ -25,14 +25,8 @@ def true_bias_m(run: RunData, method: str, t_s: np.ndarray) -> np.ndarray | None
 
 def bias_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(arrival time s, bias m, 1-sigma m) of every range offered to the graph with a bias, in time order."""
-    final = {e.emitted_ns: e for e in m.range_factors}
-    # an estimate always has a sigma > 0; RangeFactorEvent v1 (no bias fields) reads 0 for both
-    rows = sorted((e.arrival_ns * 1e-9, e.bias_m, e.bias_std_m) for e in final.values()
-                  if np.isfinite(e.bias_m) and e.bias_std_m > 0)  # fmt: skip
-    if not rows:
-        return np.zeros(0), np.zeros(0), np.zeros(0)
-    t, b, s = (np.array(c) for c in zip(*rows, strict=True))
-    return t, b, s
+    return estimate_series(m.range_factors, lambda e: e.emitted_ns, lambda e: e.arrival_ns * 1e-9,
+                           lambda e: e.bias_m, lambda e: e.bias_std_m)  # fmt: skip
 
 
 def bias_stats(run: RunData, method: str) -> dict:

@@ -13,20 +13,14 @@ from __future__ import annotations
 import numpy as np
 
 from coopnav.analysis.owtt_residuals import body_point, lever_arm
-from coopnav.analysis.reader import MethodData, RunData
+from coopnav.analysis.reader import MethodData, RunData, estimate_series
 
 
 def scale_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(ping time s, the graph's range scale before that fix, its 1-sigma) of every fix offered with a scale,
     in time order (the last fate of each ping id)."""
-    final = {e.ping_id: e for e in m.usbl_factors}
-    # an estimate always has a sigma > 0; UsblFactorEvent v1 (no scale fields) reads 0 for both
-    rows = sorted((e.measured_ns * 1e-9, e.range_scale, e.range_scale_std) for e in final.values()
-                  if np.isfinite(e.range_scale) and e.range_scale_std > 0)  # fmt: skip
-    if not rows:
-        return np.zeros(0), np.zeros(0), np.zeros(0)
-    t, k, s = (np.array(c) for c in zip(*rows, strict=True))
-    return t, k, s
+    return estimate_series(m.usbl_factors, lambda e: e.ping_id, lambda e: e.measured_ns * 1e-9,
+                           lambda e: e.range_scale, lambda e: e.range_scale_std)  # fmt: skip
 
 
 def scale_estimate_stats(m: MethodData) -> dict:
