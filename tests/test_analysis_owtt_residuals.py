@@ -114,3 +114,22 @@ def test_the_estimated_range_scale_is_the_last_fixs_and_v1_events_carry_none():
     assert "range scale 0.98885" in md and "estimated the range scale (from 3 fixes): 0.98890 (σ 0.00020)" in md
     replayed = markdown({"methods": {"coop": stats}})  # a replay: the estimate, no raw measurements
     assert "## USBL ranges" in replayed and "0.98890 (σ 0.00020)" in replayed and "pings answered" not in replayed
+
+
+def test_the_owtt_range_scale_series_skips_v2_events_and_reaches_report_md():
+    """RangeFactorEvent v2 has no scale (it reads 0 and 0); v3 events carry the graph's scale before each range."""
+    from coopnav.analysis.owtt_clock import bias_stats, range_scale_series
+    from coopnav.analysis.tables import markdown
+
+    events = [msgs.RangeFactorEvent(arrival_ns=1_000_000_000, emitted_ns=1, range_scale=0.0, range_scale_std=0.0),
+              msgs.RangeFactorEvent(arrival_ns=2_000_000_000, emitted_ns=2, range_scale=0.992, range_scale_std=0.003),
+              msgs.RangeFactorEvent(arrival_ns=3_000_000_000, emitted_ns=3, range_scale=0.9889, range_scale_std=0.0004,
+                                    status="used")]  # fmt: skip
+    t, k, s = range_scale_series(MethodData("coop", range_factors=events))
+    assert t.tolist() == [2.0, 3.0] and k.tolist() == [0.992, 0.9889] and s.tolist() == [0.003, 0.0004]
+    run = RunData("x")
+    run.methods["coop"] = MethodData("coop", range_factors=events)
+    stats = bias_stats(run, "coop")
+    assert stats == {"owtt_range_scale_final": 0.9889, "owtt_range_scale_final_std": 0.0004}
+    md = markdown({"methods": {"coop": {"owtt_ranges_received": 3, "owtt_ranges_used": 1, **stats}}})
+    assert "range scale at the end 0.98890 (σ 0.00040)" in md

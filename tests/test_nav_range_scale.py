@@ -150,3 +150,68 @@ def test_the_scale_follows_the_depth_through_its_gradient():
     depth = diving(238 * S)[2, 3] + LEVER[2]
     assert abs(last.range_scale - k_at(depth)) < 1e-3, (last.range_scale, k_at(depth))
     assert err < 0.1 and err < 0.5 * err_flat, (err, err_flat)
+
+
+def test_the_scaled_range_factor_jacobians_match_finite_differences():
+    from gtsam.symbol_shorthand import B, C, L
+    from gtsam.symbol_shorthand import R as RangeScale
+
+    from services.uuv_nav.range_scale import scaled_range_factor
+
+    pose = gtsam.Pose3(gtsam.Rot3.RzRyRx(0.1, -0.2, 0.7), gtsam.Point3(3.0, -4.0, 30.0))
+    base = gtsam.Values()
+    base.insert(X(0), pose)
+    base.insert(L(0), np.array([40.0, 10.0, 0.6]))
+    base.insert(RangeScale(0), np.array([-9.0, 0.2]))
+    base.insert(B(0), 0.4)
+    base.insert(C(0), np.array([0.3, 0.002]))
+    for bias in (None, (B(0), None), (C(0), 12.0)):
+        factor = scaled_range_factor(X(0), L(0), RangeScale(0), 25.0, 55.0, LEVER, gtsam.noiseModel.Isotropic.Sigma(1, 1.0),
+                                     bias)  # fmt: skip
+        keys = [X(0), L(0), RangeScale(0)] + ([bias[0]] if bias else [])
+        dims = [6, 3, 2] + ([1 if bias[1] is None else 2] if bias else [])
+        A = factor.linearize(base).jacobian()[0]
+        blocks = np.split(A, np.cumsum(dims)[:-1], axis=1)
+        e0 = factor.unwhitenedError(base)[0]
+        eps = 1e-6
+        for key, dim, analytic in zip(keys, dims, blocks, strict=True):
+            numeric = np.zeros((1, dim))
+            for j in range(dim):
+                moved = gtsam.Values(base)
+                if key == X(0):
+                    step = np.zeros(6)
+                    step[j] = eps
+                    moved.update(key, pose.retract(step))
+                elif key == B(0):
+                    moved.update(key, 0.4 + eps)
+                else:
+                    step = np.zeros(dim)
+                    step[j] = eps
+                    moved.update(key, base.atVector(key) + step)
+                numeric[0, j] = (factor.unwhitenedError(moved)[0] - e0) / eps
+            assert np.allclose(analytic, numeric, atol=1e-5), (bias, key, analytic, numeric)
+
+
+def test_owtt_ranges_short_by_a_sound_speed_error_are_rescaled():
+    """Ranges from a USV circling the UUV 50 m out, 1.1 % short (the UUV believes 1500 m/s in 1517 m/s water):
+    with graph.owtt_range_scale the graph learns the scale and keeps the trajectory the same ranges pull off."""
+    from gtsam.symbol_shorthand import R as RangeScale
+
+    def run(scale_on):
+        g, odo = make_graph(5, cfg=GraphConfig(owtt_range_scale=scale_on, usbl_range_scale_segment_fixes=10))
+        rng = np.random.default_rng(8)
+        for t_s in np.arange(2.0, 240.0, 2.0):
+            t = int(t_s * S)
+            T = truth(t)
+            c = transceiver_at(t)
+            r = K_TRUE * np.linalg.norm(T[:3, :3] @ LEVER + T[:3, 3] - c) + rng.normal(0, 0.05)
+            last = g.add_owtt_range(t, (t,), c, np.eye(3) * 0.0025, r, 0.05, t + S, odo, 0)
+        err = max(np.linalg.norm(g.pose(k)[:3, 3] - truth(t)[:3, 3]) for t, k in zip(g.times, g.keys, strict=True))
+        return g, err, last
+
+    g, err_with, last = run(True)
+    _, err_without, last_without = run(False)
+    k = 1 + g.isam.calculateEstimateVector(RangeScale(g._range_scales.i))[0] / 1e3
+    assert abs(k - K_TRUE) < 2e-3 and abs(last.range_scale - K_TRUE) < 2e-3, (k, last.range_scale)
+    assert np.isnan(last_without.range_scale)
+    assert err_with < 0.5 * err_without, (err_with, err_without)

@@ -29,12 +29,23 @@ def bias_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
                            lambda e: e.bias_m, lambda e: e.bias_std_m)  # fmt: skip
 
 
+def range_scale_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(arrival time s, the graph's range scale before that range, its 1-sigma) of every range offered with a
+    scale (graph.owtt_range_scale; RangeFactorEvent v3), in time order."""
+    return estimate_series(m.range_factors, lambda e: e.emitted_ns, lambda e: e.arrival_ns * 1e-9,
+                           lambda e: e.range_scale, lambda e: e.range_scale_std)  # fmt: skip
+
+
 def bias_stats(run: RunData, method: str) -> dict:
-    """owtt_bias_* entries of the method's report; {} when it estimated no bias."""
+    """owtt_bias_* (and owtt_range_scale_*) entries of the method's report; {} when it estimated neither."""
+    out = {}
+    t, k, s = range_scale_series(run.methods[method])
+    if len(t):
+        out |= {"owtt_range_scale_final": float(k[-1]), "owtt_range_scale_final_std": float(s[-1])}
     t, b, s = bias_series(run.methods[method])
     if not len(t):
-        return {}
-    out = {"owtt_bias_final_m": float(b[-1]), "owtt_bias_final_std_m": float(s[-1])}
+        return out
+    out |= {"owtt_bias_final_m": float(b[-1]), "owtt_bias_final_std_m": float(s[-1])}
     truth = true_bias_m(run, method, t)
     if truth is not None:
         err = b - truth

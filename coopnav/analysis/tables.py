@@ -127,6 +127,9 @@ def markdown(report: dict) -> str:
         for name, m in ranges:
             line = (f"- {METHOD_LABELS.get(name, name)}: {m.get('owtt_ranges_used', 0)} of "
                     f"{m['owtt_ranges_received']} used, {m.get('owtt_ranges_gated', 0)} gated")  # fmt: skip
+            if "owtt_range_scale_final" in m:
+                line += (f"; range scale at the end {m['owtt_range_scale_final']:.5f} "
+                         f"(σ {m['owtt_range_scale_final_std']:.5f})")  # fmt: skip
             if "owtt_bias_final_m" in m:
                 line += (f"; range bias at the end {_f(m['owtt_bias_final_m'])} m "
                          f"(σ {_f(m.get('owtt_bias_final_std_m'))})")  # fmt: skip

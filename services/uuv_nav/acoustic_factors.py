@@ -238,15 +238,24 @@ class AcousticFactors:
         odo = _memoized(odo)
         at = self._place(t_ns, odo)
         R = at.T_pred[:3, :3]
-        d = R @ self.lever + at.T_pred[:3, 3] - usv_position
+        p = R @ self.lever + at.T_pred[:3, 3]
+        d = p - usv_position
         r_geom = float(np.linalg.norm(d))
         u = d / max(r_geom, 1e-6)  # line of sight, USV -> UUV
-        H = u @ np.hstack([-R @ skew(self.lever), R])
+        H_p = np.hstack([-R @ skew(self.lever), R])
         bias = self._range_bias(t_ns) if self.cfg.owtt_range_bias else None
         b_est, b_var = (0.0, 0.0) if bias is None else (bias.estimate_m, bias.variance_m2)
-        S = float(H @ at.S_pose @ H + u @ usv_cov @ u + range_std_m**2 + b_var)
-        d2 = (range_m - r_geom - b_est) ** 2 / S
-        reported = (b_est, b_var**0.5) if bias is not None else (float("nan"), float("nan"))
+        scale = self._range_scales.variable_for(self.isam, t_ns, float(p[2])) if self.cfg.owtt_range_scale else None
+        if scale is None:
+            k, k_std, H = 1.0, 0.0, u @ H_p
+        else:
+            if not scale.new:
+                self._estimate[scale.key] = scale.x  # the latest estimate read: a rebuild starts from it
+            k, k_std = scale.at(float(p[2]))
+            H = k * (u @ H_p) + r_geom * (scale.x[1] / range_scale.PER_MILLE) * H_p[2]
+        S = float(H @ at.S_pose @ H + k**2 * (u @ usv_cov @ u) + range_std_m**2 + b_var + (r_geom * k_std) ** 2)
+        d2 = (range_m - k * r_geom - b_est) ** 2 / S
+        reported = ((b_est, b_var**0.5) if bias is not None else (NAN, NAN)) + ((k, k_std) if scale else (NAN, NAN))
         if not self._gate("range", d2, self.cfg.owtt_gate_chi2):
             return FixResult("gated", d2, 0, *reported)
         point = L(self.n_ranges)
@@ -257,7 +266,18 @@ class AcousticFactors:
                              gtsam.noiseModel.Isotropic.Sigma(1, max(range_std_m, self.cfg.min_owtt_range_std_m)))
         transponder = gtsam.Pose3(gtsam.Rot3(), self.lever)
         factors = [lambda k: gtsam.PriorFactorPoint3(point, np.asarray(usv_position, dtype=float), usv_model)]
-        if bias is None:
+        if scale is not None:
+            for factor, first_guess in scale.new:  # a new R(i): its prior, or the depth model from R(i-1)
+                factors.append(lambda k, f=factor: f)
+                v.insert(scale.key, first_guess)
+            if bias is not None:
+                for f, key, value in bias.new:
+                    factors.append(lambda k, f=f: f)
+                    v.insert(key, value)
+            with_bias = None if bias is None else (bias.key, bias.tau_s if self.cfg.owtt_clock_drift else None)
+            factors.append(lambda k: range_scale.scaled_range_factor(k, point, scale.key, scale.z_ref, range_m,
+                                                                     self.lever, range_model, with_bias))  # fmt: skip
+        elif bias is None:
             factors.append(lambda k: gtsam.RangeFactorWithTransform3D(k, point, range_m, range_model, transponder))
         else:
             for f, key, value in bias.new:  # a new bias variable: its prior or walk factor, and its first guess
@@ -273,6 +293,8 @@ class AcousticFactors:
         if key is None:
             return FixResult("dropped", d2, 0, *reported)
         self.n_ranges += 1
+        if scale is not None:
+            self._range_scales.used(scale, t_ns)
         if bias is not None:  # the chain advances only with an update that went in
             if bias.i != self._bias_i:
                 self._bias_members, self._bias_epoch_ns = 0, t_ns

@@ -157,6 +157,11 @@ class GraphConfig(StrictModel):
         1.5e-3, gt=0, description="prior 1-sigma of the bias rate (1 ppm of drift, a temperature-compensated crystal), m/s"
     )
     owtt_bias_rate_walk: float = Field(1e-6, ge=0, description="random walk of the bias rate, m/s/sqrt(s)")
+    owtt_range_scale: bool = Field(
+        False, description="estimate the ranges' scale (the sound speed the UUV believes against the water's) as a "
+        "chain R(i) = [scale error at a depth, gradient with depth], as graph.usbl_range_scale does (range_scale.py); "
+        "its prior, walks and segment are the usbl_range_scale_* values",
+    )
     usbl_node_merge_s: float = Field(0.05, ge=0, description="a fix or range this close to a node attaches to it, s")
     usbl_max_age_s: float = Field(120.0, gt=0, description="fixes and ranges older than now - this are dropped, s")
     relinearize_threshold: float = Field(0.05, gt=0, description="iSAM2 relinearisation threshold (rad, m)")

@@ -251,7 +251,8 @@ class NavCore:
                                        range_m=rng.range_m, status=r.status,
                                        mahalanobis=r.mahalanobis if np.isfinite(r.mahalanobis) else -1,
                                        latency_s=max(0, now_ns - rng.arrival_ns) * 1e-9, bias_m=r.bias_m,
-                                       bias_std_m=r.bias_std_m)  # fmt: skip
+                                       bias_std_m=r.bias_std_m, range_scale=r.range_scale,
+                                       range_scale_std=r.range_scale_std)  # fmt: skip
             set_vec(ev.usv_position, rng.usv_position)
             out.append((RANGES, ev))
             if r.status == "used":

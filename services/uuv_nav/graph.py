@@ -30,7 +30,7 @@ from collections.abc import Callable
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import A, X
+from gtsam.symbol_shorthand import A, R, X
 
 from . import range_scale
 from .acoustic_factors import AcousticFactors
@@ -88,9 +88,11 @@ class PoseGraph(AcousticFactors):
         self._bias_t_ns = 0
         self._bias_members = 0
         # The USBL range-scale chain S(i) (range_scale.py), with graph.usbl_range_scale.
-        self._scales = range_scale.ScaleChain(cfg.usbl_range_scale_prior_std, cfg.usbl_range_scale_gradient_prior_std,
-                                              cfg.usbl_range_scale_walk, cfg.usbl_range_scale_gradient_walk,
-                                              cfg.usbl_range_scale_segment_fixes)
+        # and the OWTT range-scale chain R(i), with graph.owtt_range_scale.
+        scale_model = (cfg.usbl_range_scale_prior_std, cfg.usbl_range_scale_gradient_prior_std,
+                       cfg.usbl_range_scale_walk, cfg.usbl_range_scale_gradient_walk, cfg.usbl_range_scale_segment_fixes)
+        self._scales = range_scale.ScaleChain(*scale_model)
+        self._range_scales = range_scale.ScaleChain(*scale_model, symbol=R)
         self.last_update_ms = 0.0
         # The AHRS offset chain (heading_factor.py): the current variable A(j), its epoch (ns; None: no heading
         # factors) and how many keyframes it already has.

@@ -23,9 +23,9 @@ WEAK_PRIOR_OFFSET_STD = np.array([10.0, 1.0])  # A = [yaw offset rad, drift rate
 
 def is_vector_key(key: int) -> bool:
     """A(k) (the AHRS offset), L(j) (a USV transducer position, Point3), B(i) (an OWTT range bias, a double,
-    kept as a 1-vector), C(i) (that bias and its rate) and S(i) (the USBL range scale error and its depth gradient) are
-    vectors; every other variable is a Pose3."""
-    return gtsam.Symbol(key).chr() in (ord("a"), ord("l"), ord("b"), ord("c"), ord("s"))
+    kept as a 1-vector), C(i) (that bias and its rate), S(i) and R(i) (the USBL's and the OWTT ranges' scale error and its depth
+    gradient) are vectors; every other variable is a Pose3."""
+    return gtsam.Symbol(key).chr() in (ord("a"), ord("l"), ord("b"), ord("c"), ord("s"), ord("r"))
 
 
 def _is_double_key(key: int) -> bool:

@@ -15,6 +15,11 @@ per mille units keep iSAM2's absolute relinearisation and wildfire thresholds sm
 One variable per usbl_range_scale_segment_fixes fixes, joined by the depth model, so the graph stays a
 chain (as C(i) over time, range_clock.py). Jacobians (right perturbation of Pose3 [phi, rho]), H_p =
 [-R [r]x, R] the transponder's: k H_p + (p - T) (g / 1000) H_p[down], and (p - T) [1, z_p - z_i] / 1000.
+
+One-way travel time ranges have the same error (the UUV turns travel times into ranges with the speed it
+believes, graph.owtt_range_scale), as their own chain R(i) of the same form:
+
+    range:    k |R r + t - L(j)| (+ the clock bias B(i) or C(i)) = c (t_arrival - t_emitted)
 """
 
 from __future__ import annotations
@@ -65,6 +70,39 @@ def scaled_fix_factor(x_key: int, s_key: int, z_ref: float, z: np.ndarray, line_
     return gtsam.CustomFactor(model, [x_key, s_key], error)
 
 
+def scaled_range_factor(x_key: int, l_key: int, s_key: int, z_ref: float, range_m: float, lever: np.ndarray,
+                        model, bias: tuple[int, float | None] | None = None) -> gtsam.CustomFactor:
+    """Range range_m from the USV transducer L(l_key) to the transponder (body lever arm) of pose x_key, scaled by
+    R(s_key) (epoch depth z_ref); bias = (B(i) key, None) adds that double, (C(i) key, tau_s) adds c0 + c1 tau."""
+    lever = np.asarray(lever, dtype=float)
+    lever_skew = skew(lever)
+    keys = [x_key, l_key, s_key] + ([bias[0]] if bias is not None else [])
+    tau = None if bias is None else bias[1]
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        T = values.atPose3(x_key)
+        R = T.rotation().matrix()
+        p = R @ lever + T.translation()
+        d = p - values.atPoint3(l_key)
+        r = float(np.linalg.norm(d))
+        v = values.atVector(s_key)
+        k = scale_at(v, z_ref, p[2])
+        b = 0.0
+        if bias is not None:
+            b = values.atDouble(bias[0]) if tau is None else float(values.atVector(bias[0]) @ [1.0, tau])
+        if H is not None:
+            u = d / max(r, 1e-9)
+            H_p = np.hstack([-R @ lever_skew, R])
+            H[0] = (k * (u @ H_p) + r * (v[1] / PER_MILLE) * H_p[2]).reshape(1, 6)
+            H[1] = (-k * u).reshape(1, 3)
+            H[2] = np.array([[r, r * (p[2] - z_ref)]]) / PER_MILLE
+            if bias is not None:
+                H[3] = np.array([[1.0]]) if tau is None else np.array([[1.0, tau]])
+        return np.array([k * r + b - range_m])
+
+    return gtsam.CustomFactor(model, keys, error)
+
+
 @dataclass
 class ScaleVariable:
     """The scale variable a fix uses, and what is known of it before the fix."""
@@ -83,10 +121,11 @@ class ScaleVariable:
 
 
 class ScaleChain:
-    """S(0), S(1), ...: which variable a fix joins, and the chain's bookkeeping."""
+    """S(0), S(1), ... (or another symbol's): which variable a fix or range joins, and the chain's bookkeeping."""
 
     def __init__(self, prior_std: float, gradient_prior_std: float, walk: float, gradient_walk: float,
-                 segment_fixes: int):
+                 segment_fixes: int, symbol=S):
+        self.symbol = symbol
         # Config in units of scale (per metre, per sqrt(s)); the variables in per mille.
         self.prior_sigmas = np.array([prior_std, gradient_prior_std]) * PER_MILLE
         self.walks = np.array([walk, gradient_walk]) * PER_MILLE
@@ -98,20 +137,21 @@ class ScaleChain:
 
     def variable_for(self, isam: gtsam.ISAM2, t_ns: int, z: float) -> ScaleVariable:
         """The variable of a fix at t_ns with the transponder at depth z."""
+        sym = self.symbol
         if self.i is None:
-            prior = gtsam.PriorFactorVector(S(0), np.zeros(2), gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigmas))
-            return ScaleVariable(0, S(0), [(prior, np.zeros(2))], np.zeros(2), np.diag(self.prior_sigmas**2), z)
-        x = np.asarray(isam.calculateEstimateVector(S(self.i)))
-        P = np.asarray(isam.marginalCovariance(S(self.i)))
+            prior = gtsam.PriorFactorVector(sym(0), np.zeros(2), gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigmas))
+            return ScaleVariable(0, sym(0), [(prior, np.zeros(2))], np.zeros(2), np.diag(self.prior_sigmas**2), z)
+        x = np.asarray(isam.calculateEstimateVector(sym(self.i)))
+        P = np.asarray(isam.marginalCovariance(sym(self.i)))
         if self.members < self.segment_fixes:
-            return ScaleVariable(self.i, S(self.i), [], x, P, self.z_ref)
+            return ScaleVariable(self.i, sym(self.i), [], x, P, self.z_ref)
         dz = z - self.z_ref
         dt = max(t_ns - self.t_last_ns, 0) * 1e-9
         sigmas = np.maximum(self.walks * math.sqrt(dt), MIN_STD)
-        between = drift_between(S(self.i), S(self.i + 1), dz, sigmas)
+        between = drift_between(sym(self.i), sym(self.i + 1), dz, sigmas)
         F = np.array([[1.0, dz], [0.0, 1.0]])
         x_new = F @ x
-        return ScaleVariable(self.i + 1, S(self.i + 1), [(between, x_new)], x_new, F @ P @ F.T + np.diag(sigmas**2), z)
+        return ScaleVariable(self.i + 1, sym(self.i + 1), [(between, x_new)], x_new, F @ P @ F.T + np.diag(sigmas**2), z)
 
     def used(self, var: ScaleVariable, t_ns: int) -> None:
         """A fix with var went into the graph (the chain advances only then)."""
