@@ -103,8 +103,9 @@ def usv_at(t_ns):
         [-math.sin(a), math.cos(a)])
 
 
-def beacons(survey, period_s=2.0, toa_std_s=2e-4, seed=3):
-    """(delivery ns, packet): emitted on the period, arriving at the transponder after the physical travel time."""
+def beacons(survey, period_s=2.0, toa_std_s=2e-4, seed=3, water_mps=C):
+    """(delivery ns, packet): emitted on the period, arriving at the transponder after the physical travel time
+    (through water of speed water_mps; the UUV believes C)."""
     rng = np.random.default_rng(seed)
     out = []
     for t_e in range(int(period_s * S), int(survey.t_ns[-1]) - 2 * S, int(period_s * S)):
@@ -112,16 +113,16 @@ def beacons(survey, period_s=2.0, toa_std_s=2e-4, seed=3):
         tau = 0.0
         for _ in range(4):  # the transponder where the wavefront meets it
             p, R = survey.truth_at(t_e + int(tau * 1e9))
-            tau = float(np.linalg.norm(p + R @ TRANSPONDER - u)) / C
+            tau = float(np.linalg.norm(p + R @ TRANSPONDER - u)) / water_mps
         arrival = t_e + int((tau + rng.normal(0, toa_std_s)) * 1e9)
         position = u + rng.normal(0, 0.05, 3)
         out.append((arrival + 500_000_000, beacon_packet(t_e, position, v, t_e, arrival)))
     return out
 
 
-def run(survey, aiding, packets):
+def run(survey, aiding, packets, graph=None):
     core = NavCore(NavConfig.model_validate({"sensor_profile": "low-cost", "method": "coop",
-                                             "acoustic_aiding": aiding}))  # fmt: skip
+                                             "acoustic_aiding": aiding, "graph": graph or {}}))  # fmt: skip
     out, i = [], 0
     for key, m in survey.messages:
         t = m.header.sample_ns
@@ -151,3 +152,17 @@ def test_ranges_alone_bound_the_drift_the_ins_alone_accumulates(survey):
     # with fixes on the same link the USBL method ignores beacons, the owtt one ignores fixes
     usbl_core, _ = run(survey, "usbl", packets)
     assert usbl_core.all_counters()["usv_beacon_ignored"] == len([p for p in packets if p[0] <= survey.t_ns[-1]])
+
+
+def test_ranges_in_faster_water_are_rescaled_by_the_estimated_range_scale(survey):
+    """The water is 1517 m/s, the UUV believes 1500: every range 1.1 % short. With graph.owtt_range_scale each
+    range's event carries the graph's scale, which ends near 1500 / 1517, and the trajectory is better."""
+    packets = beacons(survey, water_mps=1517.0)
+    _, out_plain = run(survey, "owtt", packets)
+    core, out = run(survey, "owtt", beacons(survey, water_mps=1517.0), graph={"owtt_range_scale": True})
+    used = [m for k, m in out if k.endswith("/range_factors") and m.status == "used"]
+    assert len(used) > 0.9 * len(packets) and all(np.isfinite(e.range_scale) and e.range_scale_std > 0 for e in used)
+    assert abs(used[-1].range_scale - 1500.0 / 1517.0) < 3 * used[-1].range_scale_std + 1e-3, used[-1]
+    plain = [m for k, m in out_plain if k.endswith("/range_factors")]
+    assert all(np.isnan(e.range_scale) for e in plain)
+    assert ate(survey, out)[0] < 0.6 * ate(survey, out_plain)[0]  # 0.47 against 1.16 m when written
