@@ -15,6 +15,8 @@ absolute measurement, which relative INS edges alone would turn into a random wa
 With an AHRS offset prior at X(0), each keyframe also gets the AHRS yaw it measured through the
 AHRS yaw-offset variable A(0) = [offset at X(0), drift rate] (heading_factor.py): the graph then
 smooths the heading with the drift rate learnt over the whole mission.
+With graph.usbl_range_scale / owtt_range_scale the USBL's and the OWTT ranges' sound-speed errors are
+chains S(i) / R(i) = [scale error at a depth, gradient with depth] (range_scale.py).
 Pose3 noise is ordered rotation (rad) first, then translation (m).
 
 A failed iSAM2 update is survived: the graph is rebuilt from the factors kept and the update
