@@ -133,3 +133,14 @@ def test_the_owtt_range_scale_series_skips_v2_events_and_reaches_report_md():
     assert stats == {"owtt_range_scale_final": 0.9889, "owtt_range_scale_final_std": 0.0004}
     md = markdown({"methods": {"coop": {"owtt_ranges_received": 3, "owtt_ranges_used": 1, **stats}}})
     assert "range scale at the end 0.98890 (σ 0.00040)" in md
+
+
+def test_the_range_scale_plot_draws_the_estimate_and_each_measurements_ratio(tmp_path):
+    from coopnav.analysis.plots import range_scale
+
+    t = np.linspace(0.0, 600.0, 300)
+    series = (t, 0.989 + 0.002 * np.sin(t / 100), np.full_like(t, 4e-4))
+    truth = 60.0 + 10 * np.cos(t / 50)
+    range_scale("coop", series, (t, 0.989 * truth, truth), "a title", tmp_path / "with.png")
+    range_scale("coop", series, None, "a title", tmp_path / "without.png")  # a recording without the truth
+    assert (tmp_path / "with.png").stat().st_size > 10_000 and (tmp_path / "without.png").stat().st_size > 10_000

@@ -29,9 +29,9 @@ def lever_arm(config: dict, part: str, geometry: str = "geometry") -> np.ndarray
     return None if position is None else np.asarray(position, dtype=float)
 
 
-def range_residuals(run: RunData, method: str):
-    """(arrival time s, residual m, used?) of every range the method was offered, each by its final status;
-    None without the truth of both vehicles or the lever arms."""
+def true_ranges(run: RunData, method: str):
+    """(arrival time s, range m, true transducer-to-transponder distance m, used?) of every range the method was
+    offered, each by its final status; None without the truth of both vehicles or the lever arms."""
     events = {e.emitted_ns: e for e in run.methods[method].range_factors}
     uuv_lever = lever_arm(run.node_config(f"uuv_nav-{method}"), "usbl_transponder")
     usv_lever = lever_arm(run.node_config("usv_usbl"), "usbl_transceiver")
@@ -44,9 +44,18 @@ def range_residuals(run: RunData, method: str):
     inside = (t_emitted >= span[0]) & (t_arrival <= span[1])
     truth = np.linalg.norm(body_point(run.truth, uuv_lever, t_arrival) - body_point(run.usv_truth, usv_lever, t_emitted),
                            axis=1)  # fmt: skip
-    residual = np.array([e.range_m for e in ev]) - truth
+    measured = np.array([e.range_m for e in ev])
     used = np.array([e.status == "used" for e in ev])
-    return t_arrival[inside], residual[inside], used[inside]
+    return t_arrival[inside], measured[inside], truth[inside], used[inside]
+
+
+def range_residuals(run: RunData, method: str):
+    """(arrival time s, residual m, used?) of every range the method was offered (true_ranges)."""
+    found = true_ranges(run, method)
+    if found is None:
+        return None
+    t, measured, truth, used = found
+    return t, measured - truth, used
 
 
 def residual_stats(run: RunData, method: str) -> dict:

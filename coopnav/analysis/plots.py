@@ -12,8 +12,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
-from coopnav.analysis.owtt_clock import bias_series, true_bias_m  # noqa: E402
+from coopnav.analysis.owtt_clock import bias_series, range_scale_series, true_bias_m  # noqa: E402
 from coopnav.analysis.owtt_residuals import range_residuals  # noqa: E402
+from coopnav.analysis.owtt_residuals import true_ranges as owtt_true_ranges  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import RunData  # noqa: E402
 from coopnav.analysis.usbl_residuals import scale_series, true_ranges  # noqa: E402
@@ -232,26 +233,26 @@ def owtt_residuals(method: str, residuals: tuple, path: Path) -> None:
     _finish(fig, (ax,), path)
 
 
-def usbl_range_scale(run: RunData, method: str, series: tuple, path: Path) -> None:
-    """The USBL range scale the navigation estimated (`series` = scale_series: before each fix, +-2 sigma)
-    against each ping's measured / true range and their least-squares scale."""
+def range_scale(method: str, series: tuple, reference: tuple | None, title: str, path: Path) -> None:
+    """A range scale the navigation estimated (`series` = (t s, scale before each measurement, its 1-sigma):
+    +-2 sigma) against each measurement's measured / true range (`reference` = (t s, measured m, true m)) and
+    their least-squares scale."""
     t, k, s = series
     fig, ax = plt.subplots(figsize=(8, 4))
-    ranges = true_ranges(run)
-    if ranges is not None and len(ranges[0]):
-        tp, measured, truth = ranges
-        ax.plot(tp / 60, measured / truth, ".", ms=1.5, color="0.6", label="each ping: measured / true range")
+    if reference is not None and len(reference[0]):
+        tr, measured, truth = reference
+        ax.plot(tr / 60, measured / truth, ".", ms=1.5, color="0.6", label="each: measured / true range")
         ax.axhline(float(np.dot(measured, truth) / np.dot(truth, truth)), color="k", ls="--", lw=1,
-                   label="least-squares scale of all pings")
+                   label="least-squares scale of all")
     ax.fill_between(t / 60, k - 2 * s, k + 2 * s, color=_color(method), alpha=0.2, label="+-2 sigma")
     ax.plot(t / 60, k, color=_color(method), label=f"{METHOD_LABELS.get(method, method)}: estimated")
-    settled = len(k) // 20  # the span of the estimate once past its first fixes (the prior is +-2 %)
+    settled = len(k) // 20  # the span of the estimate once past its first measurements (the prior is +-2 %)
     lo, hi = np.percentile(np.concatenate([k[settled:] - 2 * s[settled:], k[settled:] + 2 * s[settled:]]), [0, 100])
     pad = max(hi - lo, 2e-3)
     ax.set_ylim(lo - pad, hi + pad)
     ax.set_xlabel("time (min)")
-    ax.set_ylabel("USBL range scale (-)")
-    ax.set_title("USBL: the sound-speed error as a range scale")
+    ax.set_ylabel("range scale (-)")
+    ax.set_title(title)
     _finish(fig, (ax,), path)
 
 
@@ -277,6 +278,15 @@ def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[s
             files.append(f"owtt_bias_{method}.png")
         scale = scale_series(run.methods[method])
         if len(scale[0]):
-            usbl_range_scale(run, method, scale, out / f"usbl_range_scale_{method}.png")
+            pings = true_ranges(run)
+            range_scale(method, scale, None if pings is None else pings[:3], "USBL: the sound-speed error as a range scale",
+                        out / f"usbl_range_scale_{method}.png")
             files.append(f"usbl_range_scale_{method}.png")
+        scale = range_scale_series(run.methods[method])
+        if len(scale[0]):
+            ranges = owtt_true_ranges(run, method)
+            range_scale(method, scale, None if ranges is None else ranges[:3],
+                        "One-way travel time: the sound-speed error as a range scale",
+                        out / f"owtt_range_scale_{method}.png")
+            files.append(f"owtt_range_scale_{method}.png")
     return files
