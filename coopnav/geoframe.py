@@ -150,3 +150,8 @@ class TrueNorth:
     def map_from_true(self, q, north: float, east: float):
         """A true-north-referenced attitude quaternion (w, x, y, z) in the map's axes."""
         return q if self.flat else turn_yaw(q, -self.convergence(north, east))
+
+    def ahrs_in_map(self, q, version: int, north: float, east: float):
+        """An AhrsSample's orientation (its header version) in the map's axes: v2 headings are true; a v1 sample
+        (an older recording) is map-referenced already."""
+        return q if version == 1 else self.map_from_true(q, north, east)

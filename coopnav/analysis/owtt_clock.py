@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopnav.analysis.reader import MethodData, RunData, estimate_series
+from coopnav.analysis.reader import MethodData, RunData, estimate_series, final_estimate
 
 
 def true_bias_m(run: RunData, method: str, t_s: np.ndarray) -> np.ndarray | None:
@@ -38,10 +38,7 @@ def range_scale_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 def bias_stats(run: RunData, method: str) -> dict:
     """owtt_bias_* (and owtt_range_scale_*) entries of the method's report; {} when it estimated neither."""
-    out = {}
-    t, k, s = range_scale_series(run.methods[method])
-    if len(t):
-        out |= {"owtt_range_scale_final": float(k[-1]), "owtt_range_scale_final_std": float(s[-1])}
+    out = final_estimate(range_scale_series(run.methods[method]), "owtt_range_scale")
     t, b, s = bias_series(run.methods[method])
     if not len(t):
         return out

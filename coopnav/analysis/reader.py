@@ -70,6 +70,15 @@ def estimate_series(events: list, ident, time_s, value, std) -> tuple[np.ndarray
     return t, v, s
 
 
+def final_estimate(series: tuple[np.ndarray, np.ndarray, np.ndarray], prefix: str, count_key: str = "") -> dict:
+    """{prefix_final, prefix_final_std} (and count_key: how many measurements carried it) of an
+    estimate_series, from its last value; {} if it is empty."""
+    t, v, s = series
+    if not len(t):
+        return {}
+    return {f"{prefix}_final": float(v[-1]), f"{prefix}_final_std": float(s[-1])} | ({count_key: len(t)} if count_key else {})
+
+
 @dataclass
 class RunData:
     path: str

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from coopnav.analysis.owtt_residuals import body_point, lever_arm
-from coopnav.analysis.reader import MethodData, RunData, estimate_series
+from coopnav.analysis.reader import MethodData, RunData, estimate_series, final_estimate
 
 
 def scale_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -26,11 +26,7 @@ def scale_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def scale_estimate_stats(m: MethodData) -> dict:
     """usbl_range_scale_* entries of a method's report: the scale its graph had at its last fix; {} when it
     estimated none."""
-    t, k, s = scale_series(m)
-    if not len(t):
-        return {}
-    return {"usbl_range_scale_final": float(k[-1]), "usbl_range_scale_final_std": float(s[-1]),
-            "usbl_range_scale_fixes": len(t)}  # fmt: skip
+    return final_estimate(scale_series(m), "usbl_range_scale", "usbl_range_scale_fixes")
 
 
 def true_ranges(run: RunData) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

@@ -52,10 +52,7 @@ SPEC = ServiceSpec(
 def attitude_in_map(m, true_north: TrueNorth, usv_at) -> tuple[float, float, float]:
     """Roll, pitch, yaw of an AhrsSample in the map's axes (the follower steers in them): a v2 sample's heading
     is true, turned at the USV's last GNSS position (usv_at: north, east); a v1 one is map-referenced."""
-    q = quat(m.orientation)
-    if not true_north.flat and m.header.version != 1:
-        q = true_north.map_from_true(q, *usv_at)
-    return quat_to_euler(q)
+    return quat_to_euler(true_north.ahrs_in_map(quat(m.orientation), m.header.version, *usv_at))
 
 
 def setup(node: Node) -> None:

@@ -72,10 +72,8 @@ class UsblService:
         self.flush()
 
     def on_ahrs(self, msg) -> None:
-        q = geometry.quat(msg.orientation)
-        if not self.true_north.flat and msg.header.version != 1:  # v2: true heading; into the map's axes
-            q = np.array(self.true_north.map_from_true(q, *self.usv_at))
-        self.core.add_ahrs(sample_time(msg), q)
+        q = self.true_north.ahrs_in_map(geometry.quat(msg.orientation), msg.header.version, *self.usv_at)
+        self.core.add_ahrs(sample_time(msg), np.asarray(q, dtype=float))
         self.flush()
 
     def on_usbl(self, msg) -> None:

@@ -181,13 +181,13 @@ class AcousticFactors:
         odo = _memoized(odo)  # the prediction and the new edge need the same INS motion
         at = self._place(t_ns, odo)
         z = np.asarray(z, dtype=float)
+        p = at.T_pred[:3, :3] @ self.lever + at.T_pred[:3, 3]  # the transponder, predicted
         scale = None
         if self.cfg.usbl_range_scale and line_of_sight is not None:
-            depth = float(at.T_pred[2, :3] @ self.lever + at.T_pred[2, 3])  # the transponder's, predicted
-            scale = self._scales.variable_for(self.isam, t_ns, depth)
+            scale = self._scales.variable_for(self.isam, t_ns, float(p[2]))
             if not scale.new:
                 self._estimate[scale.key] = scale.x  # the latest estimate read: a rebuild starts from it
-        d2, reported = self._fix_gate_distance(at, z, cov, line_of_sight, scale)
+        d2, reported = self._fix_gate_distance(at, p, z, cov, line_of_sight, scale)
         if not self._gate("usbl", d2, self.cfg.usbl_gate_chi2):
             return FixResult("gated", d2, 0, *reported)
         model = self._usbl_model(cov)
@@ -209,12 +209,12 @@ class AcousticFactors:
             self._scales.used(scale, t_ns)
         return FixResult("used", d2, key, *reported)
 
-    def _fix_gate_distance(self, at: _Placement, z: np.ndarray, cov: np.ndarray, line_of_sight,
+    def _fix_gate_distance(self, at: _Placement, p: np.ndarray, z: np.ndarray, cov: np.ndarray, line_of_sight,
                            scale: range_scale.ScaleVariable | None) -> tuple[float, tuple]:
-        """Squared Mahalanobis distance of fix z from the graph's prediction at its placement, and what the fix
-        reports of the range scale: (bias_m, bias_std_m, scale, scale_std), NaN where not estimated."""
+        """Squared Mahalanobis distance of fix z from the graph's prediction p of the transponder at its placement,
+        and what the fix reports of the range scale: (bias_m, bias_std_m, scale, scale_std), NaN where not
+        estimated."""
         R = at.T_pred[:3, :3]
-        p = R @ self.lever + at.T_pred[:3, 3]
         Hx = np.hstack([-R @ skew(self.lever), R])
         if scale is None:
             nu, S = z - p, Hx @ at.S_pose @ Hx.T + cov
@@ -266,29 +266,24 @@ class AcousticFactors:
                              gtsam.noiseModel.Isotropic.Sigma(1, max(range_std_m, self.cfg.min_owtt_range_std_m)))
         transponder = gtsam.Pose3(gtsam.Rot3(), self.lever)
         factors = [lambda k: gtsam.PriorFactorPoint3(point, np.asarray(usv_position, dtype=float), usv_model)]
+        # New chain variables (a bias's or a scale's): the prior or the link from the previous one, a first guess.
+        new = ([(f, scale.key, value) for f, value in scale.new] if scale is not None else []) + (
+            list(bias.new) if bias is not None else [])
+        for f, key, value in new:
+            factors.append(lambda k, f=f: f)
+            v.insert(key, value)
         if scale is not None:
-            for factor, first_guess in scale.new:  # a new R(i): its prior, or the depth model from R(i-1)
-                factors.append(lambda k, f=factor: f)
-                v.insert(scale.key, first_guess)
-            if bias is not None:
-                for f, key, value in bias.new:
-                    factors.append(lambda k, f=f: f)
-                    v.insert(key, value)
             with_bias = None if bias is None else (bias.key, bias.tau_s if self.cfg.owtt_clock_drift else None)
             factors.append(lambda k: range_scale.scaled_range_factor(k, point, scale.key, scale.z_ref, range_m,
                                                                      self.lever, range_model, with_bias))  # fmt: skip
         elif bias is None:
             factors.append(lambda k: gtsam.RangeFactorWithTransform3D(k, point, range_m, range_model, transponder))
+        elif self.cfg.owtt_clock_drift:
+            factors.append(lambda k: clock_range_factor(k, point, bias.key, range_m, bias.tau_s, self.lever,
+                                                        range_model))  # fmt: skip
         else:
-            for f, key, value in bias.new:  # a new bias variable: its prior or walk factor, and its first guess
-                factors.append(lambda k, f=f: f)
-                v.insert(key, value)
-            if self.cfg.owtt_clock_drift:
-                factors.append(lambda k: clock_range_factor(k, point, bias.key, range_m, bias.tau_s, self.lever,
-                                                            range_model))  # fmt: skip
-            else:
-                factors.append(lambda k: gtsam.RangeFactorWithTransformBias3D(k, point, bias.key, range_m, range_model,
-                                                                              transponder))  # fmt: skip
+            factors.append(lambda k: gtsam.RangeFactorWithTransformBias3D(k, point, bias.key, range_m, range_model,
+                                                                          transponder))  # fmt: skip
         key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, factors)
         if key is None:
             return FixResult("dropped", d2, 0, *reported)

@@ -43,7 +43,7 @@ class InsFrontEnd:
         are true (AhrsSample v2), turned into the map's axes at the estimated position (None: the map's
         north is true north, the tangent plane)."""
         self.cfg = cfg
-        self.true_north = None if true_north is None or true_north.flat else true_north
+        self.true_north = true_north
         self.defer_covariance = defer_covariance
         self.ekf = InsEkf(cfg.ekf, cfg.geometry, cfg.yaw_drift_rps())
         self.history = PoseHistory()
@@ -93,8 +93,8 @@ class InsFrontEnd:
             return False
         nq = math.sqrt(nq2)
         q = (qw / nq, qx / nq, qy / nq, qz / nq)
-        if self.true_north is not None and msg.header.version != 1:  # v1 (older recordings): map-referenced
-            q = self.true_north.map_from_true(q, float(self.ekf.p[0]), float(self.ekf.p[1]))
+        if self.true_north is not None:
+            q = self.true_north.ahrs_in_map(q, msg.header.version, float(self.ekf.p[0]), float(self.ekf.p[1]))
         R_s = quat_to_rot(q)
         self._last_ahrs = (R_s, msg.orientation_std_rad)
         self._gyro_var = max(msg.angular_velocity_std, self.cfg.ekf.min_angular_velocity_std_rps) ** 2
