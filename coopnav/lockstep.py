@@ -82,6 +82,11 @@ class LockstepGate:
         with self._cond:
             return set(self._alive)
 
+    def processed(self) -> dict[str, int]:
+        """The sim time (ns) each node last reported as processed."""
+        with self._cond:
+            return dict(self._processed)
+
     def is_alive(self, node: str) -> bool:
         return node in self._alive  # a set membership test is atomic under the GIL: no lock, no copy
 

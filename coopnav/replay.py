@@ -10,11 +10,14 @@
      RecordingWriter, plus the recording's ground truth (sim/truth/**, copied file to file, never
      over the bus) so the output can be analysed on its own.
 The navigation is a real process on the bus exactly as in a live run, on recorded sim time.
+A watchdog fails a replay that stands still (a nav process that died, hung or lost its route)
+with one line naming the process, and keeps the logs beside the output.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -96,10 +99,75 @@ class _Sink:
             self.count += 1
 
 
+class _Watchdog:
+    """Fails a replay that stands still: a nav process that exited, or no input or report of progress
+    for stall_timeout_s of wall time (the gate would wait forever). It sets `stop`, so the gate's wait
+    returns, and kills the processes, so a put blocked on their routes returns too."""
+
+    def __init__(self, stall_timeout_s: float, procs: dict[str, subprocess.Popen], gate: LockstepGate,
+                 stop: threading.Event, logs: Path):
+        self.stall_timeout_s, self.procs, self.gate, self.stop, self.logs = stall_timeout_s, procs, gate, stop, logs
+        self.inputs = 0  # the replay loop's count of samples put, and the sim time it is at
+        self.sim_ns = 0
+        self.failure: str | None = None
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="replay-watchdog", daemon=True)
+
+    def __enter__(self) -> _Watchdog:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        self._thread.join()
+
+    def _progress(self) -> tuple:
+        return self.inputs, tuple(sorted(self.gate.processed().items()))
+
+    def _run(self) -> None:
+        seen, since = self._progress(), time.monotonic()
+        while not self._done.wait(0.5):
+            exited = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+            # A process that stops answering loses its zenoh session's lease and its liveliness token:
+            # the gate then no longer waits for it, and the replay would end without its estimates.
+            gone = sorted(n for n in self.procs if n != "router" and not self.gate.is_alive(n))
+            now = self._progress()
+            if now != seen:
+                seen, since = now, time.monotonic()
+            if exited:
+                name, code = next(iter(exited.items()))
+                self._fail(f"{name} exited (code {code}) at {self.sim_ns / 1e9:.2f} s of sim time")
+            elif gone:
+                self._fail(f"{gone[0]} left the bus (no liveliness) at {self.sim_ns / 1e9:.2f} s of sim time")
+            elif time.monotonic() - since > self.stall_timeout_s:
+                who = self.gate.last_waited_for or "none of the nav processes"
+                at = self.gate.processed().get(who)
+                done = f", which has processed {at / 1e9:.2f} s" if at is not None else ""
+                self._fail(f"the replay has not advanced past {self.sim_ns / 1e9:.2f} s of sim time for "
+                           f"{time.monotonic() - since:.0f} s of wall time; it waits for {who}{done}")  # fmt: skip
+            if self.failure:
+                return
+
+    def _fail(self, what: str) -> None:
+        self.failure = f"{what} (logs in {self.logs})"
+        self.stop.set()
+        for p in self.procs.values():  # SIGTERM first: a hung service dumps its stacks into its log
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + 6.0
+        while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
+            time.sleep(0.1)
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.kill()
+
+
 def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str | None = None,
            overrides: list[str] = (), max_lag_s: float = 1.0, ready_timeout_s: float = 60.0, log_dir: str | None = None,
-           progress=None, settle_s: float = 1.0) -> dict:
-    """Returns a summary {"inputs": n, "outputs": n, "wall_s": s}.
+           progress=None, settle_s: float = 1.0, stall_timeout_s: float = 120.0) -> dict:
+    """Returns a summary {"inputs": n, "outputs": n, "wall_s": s}. Raises RuntimeError, naming the
+    process, when a nav process exits or the replay stands still for stall_timeout_s of wall time;
+    the logs are then kept in log_dir (default: beside out_path, OUT.logs/).
 
     max_lag_s must exceed the nodes' status period (0.25 s of processed time, coopnav.node): below
     it every wait lasts until a node's wall-clock status fallback (0.1 s made a 130 s replay take
@@ -110,17 +178,20 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
         raise ValueError(f"unknown method(s) {bad}; choose from {METHODS}")
     meta = read_metadata(mcap_path)  # raises NotMcap first for a file that is not a finished recording
     tmp = tempfile.TemporaryDirectory(prefix="coopnav-replay-")
-    logs = Path(log_dir or tmp.name)
+    logs = Path(log_dir) if log_dir else Path(tmp.name) / "logs"
+    shown_logs = Path(log_dir) if log_dir else Path(out_path).with_suffix(".logs")  # kept there on failure
     logs.mkdir(parents=True, exist_ok=True)
     scenario_file = Path(tmp.name) / "scenario.toml"
     scenario_file.write_text(meta.get("scenario", {}).get("toml", "[scenario]\nname = \"replay\"\n"))
-    procs: list[subprocess.Popen] = []
+    procs: dict[str, subprocess.Popen] = {}
+    finished = False
     t_wall = time.perf_counter()
     endpoint = router_endpoint
     try:
         if endpoint is None:
             endpoint = f"tcp/127.0.0.1:{bus.free_port()}"
-            procs.append(_spawn([sys.executable, "-m", "services.router", "--listen", endpoint], logs / "router.log", endpoint))
+            procs["router"] = _spawn([sys.executable, "-m", "services.router", "--listen", endpoint], logs / "router.log",
+                                     endpoint)
         nav_ids = [topics.node_id("uuv_nav", m) for m in methods]
         with open(out_path, "wb") as f, bus.open_session(endpoint) as session:
             writer = RecordingWriter(f)
@@ -135,11 +206,11 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
                         "--set", f"method={m}", "--router", endpoint]
                 for o in ["ordered_inputs=all", *overrides]:  # bit-exact, independent of bus arrival order
                     argv += ["--set", o]
-                procs.append(_spawn(argv, logs / f"{nid}.log", endpoint))
+                procs[nid] = _spawn(argv, logs / f"{nid}.log", endpoint)
             deadline = time.monotonic() + ready_timeout_s
             while not set(nav_ids) <= gate.alive():
-                if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
-                    raise RuntimeError(f"uuv_nav processes did not come up (logs in {logs})")
+                if time.monotonic() > deadline or any(p.poll() is not None for p in procs.values()):
+                    raise RuntimeError(f"uuv_nav processes did not come up (logs in {shown_logs})")
                 time.sleep(0.05)
             # Declare every input publisher up front and wait until each sees the nav subscribers:
             # samples put before the route exists would be dropped and change the estimates.
@@ -158,50 +229,62 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
                 time.sleep(0.05)
             time.sleep(settle_s)
             stop = threading.Event()
-            n_in, last_t, last_clock = 0, 0, -1
-            for rec in iter_records(mcap_path):
-                if rec.key.startswith(COPY_PREFIXES):
-                    with sink.lock:
-                        writer.write(rec.key, rec.type_name, rec.data, rec.log_time_ns)
-                    continue
-                if rec.key not in input_keys:  # not an input, or none of the replayed methods takes it
-                    continue
-                if not has_clock and rec.log_time_ns > last_clock:
-                    # A recording without sim/clock (e.g. written by a tool): give each sample time a tick.
-                    cp = publishers["sim/clock"]
-                    tick = schemas.msgs.Clock(sim_time_ns=rec.log_time_ns)
-                    tick.header.stamp_ns = rec.log_time_ns
-                    gate.wait(rec.log_time_ns, stop)
-                    cp.put(tick.SerializeToString())
-                    last_clock = rec.log_time_ns
-                pub = publishers[rec.key]
-                gate.wait(rec.log_time_ns, stop)
-                pub.put(rec.data)
-                n_in += 1
-                last_t = max(last_t, rec.log_time_ns)
-                if progress and n_in % 2000 == 0:
-                    progress(last_t)
-            # Push the clock past the last sample so every node reports it has processed everything.
-            clock_pub = publishers["sim/clock"]
-            final = last_t + 200_000_000
-            c = schemas.msgs.Clock(sim_time_ns=final)
-            c.header.stamp_ns = final
-            clock_pub.put(c.SerializeToString())
-            gate.max_lag_ns = 0
-            gate.wait(final, stop)
-            # The last outputs travel just ahead of the status that released the gate: wait for quiet.
-            quiet_until = time.monotonic() + 10.0
-            seen = -1
-            while time.monotonic() < quiet_until and sink.count != seen:
-                seen = sink.count
-                time.sleep(0.5)
+            with _Watchdog(stall_timeout_s, procs, gate, stop, shown_logs) as watchdog:
+                n_in, outputs = _feed(mcap_path, writer, sink, gate, publishers, has_clock, stop, watchdog, progress)
             sub.undeclare()
             gate.close()
             with sink.lock:
-                writer.finish()
-            outputs = sink.count
+                writer.finish()  # on failure too: the estimates so far stay readable
+            if watchdog.failure:
+                raise RuntimeError(f"{watchdog.failure}; the estimates so far are in {out_path}")
+            finished = True
     finally:
-        for p in reversed(procs):
+        for p in reversed(procs.values()):
             _stop(p)
+        if not finished and log_dir is None:  # keep what the processes said (a hung one's stacks)
+            shutil.copytree(logs, shown_logs, dirs_exist_ok=True)
         tmp.cleanup()
     return {"inputs": n_in, "outputs": outputs, "wall_s": time.perf_counter() - t_wall}
+
+
+def _feed(mcap_path, writer, sink, gate, publishers, has_clock, stop, watchdog, progress) -> tuple[int, int]:
+    """Puts the recorded inputs in sim-time order, lock-stepped, then the clock past the last one, and
+    waits for the last outputs. Returns (inputs put, outputs recorded); stops early once `stop` is set."""
+    n_in, last_t, last_clock = 0, 0, -1
+    for rec in iter_records(mcap_path):
+        if rec.key.startswith(COPY_PREFIXES):
+            with sink.lock:
+                writer.write(rec.key, rec.type_name, rec.data, rec.log_time_ns)
+            continue
+        if rec.key not in publishers:  # not an input, or none of the replayed methods takes it
+            continue
+        if not has_clock and rec.log_time_ns > last_clock:
+            # A recording without sim/clock (e.g. written by a tool): give each sample time a tick.
+            tick = schemas.msgs.Clock(sim_time_ns=rec.log_time_ns)
+            tick.header.stamp_ns = rec.log_time_ns
+            gate.wait(rec.log_time_ns, stop)
+            publishers["sim/clock"].put(tick.SerializeToString())
+            last_clock = rec.log_time_ns
+        gate.wait(rec.log_time_ns, stop)
+        if stop.is_set():
+            return n_in, sink.count
+        publishers[rec.key].put(rec.data)
+        n_in += 1
+        last_t = max(last_t, rec.log_time_ns)
+        watchdog.inputs, watchdog.sim_ns = n_in, last_t
+        if progress and n_in % 2000 == 0:
+            progress(last_t)
+    # Push the clock past the last sample so every node reports it has processed everything.
+    final = last_t + 200_000_000
+    c = schemas.msgs.Clock(sim_time_ns=final)
+    c.header.stamp_ns = final
+    publishers["sim/clock"].put(c.SerializeToString())
+    gate.max_lag_ns = 0
+    gate.wait(final, stop)
+    # The last outputs travel just ahead of the status that released the gate: wait for quiet.
+    quiet_until = time.monotonic() + 10.0
+    seen = -1
+    while time.monotonic() < quiet_until and sink.count != seen and not stop.is_set():
+        seen = sink.count
+        time.sleep(0.5)
+    return n_in, sink.count

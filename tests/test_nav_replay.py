@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import re
+import signal
+import threading
+import time
+
 import pytest
 
 from coopnav.acoustic import usbl_fix
@@ -135,3 +141,102 @@ def test_replay_refuses_a_file_that_is_not_a_finished_recording_with_one_line(re
     assert r.returncode == 2 and r.stderr.count("\n") == 1
     assert "unfinished recording" in r.stderr and f"coopnav mcap recover {cut}" in r.stderr
     assert not cut.with_suffix(".replay.mcap").exists()
+
+
+def nav_pids(router: str) -> list[int]:
+    """uuv_nav processes started on this router (their command lines name it)."""
+    pids = []
+    for d in os.listdir("/proc"):
+        try:
+            argv = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
+        except (OSError, ValueError):
+            continue
+        if b"services.uuv_nav" in argv and router.encode() in argv:
+            pids.append(int(d))
+    return pids
+
+
+@pytest.mark.system
+@pytest.mark.parametrize("fault", ["hangs", "dies"])
+def test_a_replay_whose_nav_process_hangs_or_dies_fails_naming_it_and_keeps_the_logs(recording, tmp_path, router,
+                                                                                    fault):
+    from coopnav.replay import replay
+
+    out = tmp_path / "r.mcap"
+    faulted_at = []
+
+    def progress(sim_ns):  # the replay's own thread, between two inputs: once it is under way
+        if not faulted_at and sim_ns > 20e9:
+            (pid,) = nav_pids(router)
+            os.kill(pid, signal.SIGSTOP if fault == "hangs" else signal.SIGKILL)
+            faulted_at.append(sim_ns)
+
+    result = {}
+
+    def run():
+        try:
+            result["summary"] = replay(recording, str(out), ["ins"], router_endpoint=router, progress=progress,
+                                       stall_timeout_s=3.0)
+        except RuntimeError as e:
+            result["error"] = str(e)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(120)
+    for pid in nav_pids(router):  # only if the replay failed to clean up
+        os.kill(pid, signal.SIGKILL)
+    assert not t.is_alive(), "the replay hung"
+    assert faulted_at and "summary" not in result
+    err = result["error"]
+    if fault == "hangs":  # stopped, its session's lease expires: the gate would stop waiting for it
+        assert "uuv_nav-ins left the bus (no liveliness)" in err, err
+    else:
+        assert "uuv_nav-ins exited (code -9)" in err, err
+    logs = tmp_path / "r.logs"
+    assert f"(logs in {logs})" in err and (logs / "uuv_nav-ins.log").stat().st_size > 0
+    # What was estimated before the fault is a finished recording.
+    assert any(True for _ in iter_records(str(out), {"uuv/nav/ins/pose"}))
+
+
+def test_the_replay_watchdog_fails_a_replay_that_stands_still_naming_whom_it_waits_for(tmp_path):
+    from coopnav.replay import _Watchdog
+
+    class Proc:  # a live process that never exits by itself
+        returncode = None
+
+        def __init__(self):
+            self.signals = []
+
+        def poll(self):
+            return self.returncode
+
+        def send_signal(self, sig):
+            self.signals.append(sig)
+            self.returncode = -sig
+
+        def kill(self):
+            self.returncode = -9
+
+    class Gate:  # the ins navigation reported 12.5 s and then nothing more
+        last_waited_for = "uuv_nav-ins"
+
+        def processed(self):
+            return {"uuv_nav-ins": 12_500_000_000}
+
+        def is_alive(self, node):
+            return True
+
+    procs, stop = {"router": Proc(), "uuv_nav-ins": Proc()}, threading.Event()
+    with _Watchdog(1.0, procs, Gate(), stop, tmp_path) as dog:
+        dog.inputs, dog.sim_ns = 100, 13_000_000_000
+        assert stop.wait(10.0)
+    assert re.fullmatch(r"the replay has not advanced past 13\.00 s of sim time for [12] s of wall time; it waits for "
+                        rf"uuv_nav-ins, which has processed 12\.50 s \(logs in {re.escape(str(tmp_path))}\)", dog.failure)
+    assert all(p.signals == [signal.SIGTERM] for p in procs.values())  # stopped, so a hung one dumps its stacks
+
+    procs, stop = {"uuv_nav-ins": Proc()}, threading.Event()
+    with _Watchdog(1.0, procs, Gate(), stop, tmp_path) as dog:  # progress keeps it quiet
+        for i in range(15):
+            dog.inputs = i
+            time.sleep(0.2)
+    assert dog.failure is None and not stop.is_set()
