@@ -50,6 +50,8 @@ class LockstepGate:
         # Sim times up to which no node can lag (min processed + max lag, as last computed):
         # reports only raise it, so it stays valid until a node joins (then it is reset).
         self._clear_until = -1
+        self._now_ns = 0  # the latest time wait() was asked for: where the clock source is
+        self._left: set[str] = set()  # nodes whose liveliness went away
         status_cls = schemas.msgs.NodeStatus
         self._subs = [
             session.declare_subscriber("sys/status/*", bus.direct(lambda s: self._on_status(status_cls, s))),
@@ -74,8 +76,16 @@ class LockstepGate:
             self._clear_until = -1
             if sample.kind == zenoh.SampleKind.PUT:
                 self._alive.add(node)
+                if node in self._left and node in self._processed:
+                    # Back (a restarted process, or one whose session's lease expired): the clock went on
+                    # without it, and what it missed will not come again. Waiting for the time it had
+                    # reached would hold the clock for input that only the clock can bring: it rejoins
+                    # at the clock's time and is waited for from there.
+                    self._processed[node] = max(self._processed[node], self._now_ns)
+                self._left.discard(node)
             else:
                 self._alive.discard(node)
+                self._left.add(node)
             self._cond.notify_all()
 
     def alive(self) -> set[str]:
@@ -119,6 +129,7 @@ class LockstepGate:
         it still holds: the laggard may need it). on_stall() runs, outside the lock, every
         stall_warn_s of waiting (the simulator reports whom it waits for: a run stuck here is
         failed by its supervisor, naming that node)."""
+        self._now_ns = now_ns
         if now_ns <= self._clear_until:  # read without the lock: it only grows between resets
             return 0.0
         with self._cond:

@@ -64,6 +64,13 @@ class Child:
     restarts: list[float] = field(default_factory=list)
     next_start: float = 0.0
     gave_up: bool = False
+    on_bus: bool = False  # its liveliness token seen since it (re)started
+    off_bus_since: float | None = None  # monotonic time its token was first missed while it runs
+    lost: bool = False  # reported as having left the bus
+
+
+LOST_AFTER_S = 3.0  # wall seconds without its liveliness token before a running node counts as lost: a
+# node exiting on its own drops its token a moment before its process ends
 
 
 class RunFailed(Exception):
@@ -383,7 +390,9 @@ class Supervisor:
                 continue
             code = c.proc.poll()
             if code is None:
+                self._check_on_bus(c, now)
                 continue
+            c.on_bus, c.off_bus_since, c.lost = False, None, False
             if c.plan.node_id == RECORDER:
                 self.recorder_exit = code  # a crash: if it is not restarted, _finish_recording recovers its file
             launch = c.plan.launch
@@ -401,6 +410,25 @@ class Supervisor:
                 self.event(c.plan.node_id, "give_up", exit_code=code, detail=f"{len(c.restarts)} restarts")
                 raise RunFailed(f"{c.plan.node_id} keeps failing (exit {code}); gave up after {launch.start_limit_burst} restarts")
             c.next_start = now + launch.restart_sec * 2 ** (len(c.restarts) - 1)
+
+    def _check_on_bus(self, c: Child, now: float) -> None:
+        """A running node whose liveliness token is gone for LOST_AFTER_S (its session's lease expired: the
+        process stopped answering, or its link to the router broke) is no longer waited for by the
+        lock-step, and its outputs stop: say so once ("lost"), and again when it returns ("rejoined")."""
+        node_id = c.plan.node_id
+        with self._alive_lock:
+            on = node_id in self.alive
+        if on:
+            if c.lost:
+                self.event(node_id, "rejoined", pid=c.proc.pid, detail="back on the bus")
+            c.on_bus, c.off_bus_since, c.lost = True, None, False
+        elif c.on_bus and not c.lost and not self.finished:  # at the end the simulator leaves first
+            c.off_bus_since = c.off_bus_since or now
+            if now - c.off_bus_since >= LOST_AFTER_S:
+                c.lost = True
+                log.warning("%s left the bus while its process runs (pid %d)", node_id, c.proc.pid)
+                self.event(node_id, "lost", pid=c.proc.pid, detail="left the bus (no liveliness) while its process "
+                           "runs: the lock-step no longer waits for it")  # fmt: skip
 
     def _stop_all(self) -> None:
         self._write_cpu_usage()

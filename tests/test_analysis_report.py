@@ -228,3 +228,30 @@ def test_a_coop_run_on_owtt_ranges_reports_them(tmp_path):
     from coopnav.analysis.tables import markdown
 
     assert "| Cooperative navigation + 150 OWTT ranges |" in markdown(rep)
+
+
+def test_supervisor_events_of_a_node_that_did_not_run_through_reach_the_report(tmp_path):
+    path = tmp_path / "events.mcap"
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        for t_s, node, kind, code, detail in [
+            (0.0, "uuv_nav-coop", "ready", 0, ""),  # a smooth run's events are not listed
+            (120.3, "uuv_nav-coop", "crash", 1, ""),
+            (121.0, "uuv_nav-coop", "restart", 0, ""),
+            (300.0, "usv_follower", "lost", 0, "left the bus (no liveliness) while its process runs"),
+            (306.5, "usv_follower", "rejoined", 0, "back on the bus"),
+            (600.0, "sim", "stop", 0, "scenario complete"),
+        ]:
+            ev = msgs.SupervisorEvent(node=node, event=kind, exit_code=code, detail=detail)
+            ev.header.stamp_ns = int(t_s * 1e9)
+            w.write_msg("sys/events", ev, int(t_s * 1e9))
+        w.finish()
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert [(e["node"], e["event"], e["exit_code"]) for e in rep["supervision"]] == [
+        ("uuv_nav-coop", "crash", 1), ("uuv_nav-coop", "restart", 0), ("usv_follower", "lost", 0),
+        ("usv_follower", "rejoined", 0)]
+    assert rep["supervision"][0]["t_s"] == pytest.approx(120.3)
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "## Supervision" in md and "- 120.3 s uuv_nav-coop crash (exit 1)" in md
+    assert "- 300.0 s usv_follower lost: left the bus (no liveliness) while its process runs" in md
+    assert "! 306.5 s usv_follower rejoined: back on the bus" in summary_table(rep)

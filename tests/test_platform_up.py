@@ -267,3 +267,31 @@ def test_a_run_whose_sim_time_stands_still_fails_naming_the_node_the_lock_step_w
     assert "logs/stalling_node.log" in line and (out / "logs" / "stalling_node.log").exists()
     assert time.monotonic() - t0 < 60  # not the 20 s scenario's worth of waiting, nor a hang
     assert mcaptools.finished(out / "run.mcap")  # everything stopped in order: the recording is whole
+
+
+def test_a_node_that_leaves_the_bus_while_its_process_runs_is_reported_lost_and_rejoined(tmp_path):
+    """A node frozen for 5 s loses its session's lease and its liveliness token: the lock-step stops
+    waiting for it and the run goes on without its outputs. The supervisor says so (a "lost" event,
+    recorded, and a warning), and says again when the node is back on the bus."""
+    scenario = tmp_path / "pause.toml"
+    scenario.write_text(SCENARIO.read_text().replace("duration_s = 20", "duration_s = 30") + (
+        '\n[nodes.pausing_node]\nservice = "tests.support.pausing_node"\nafter = ["recorder"]\n'
+        '[nodes.sim.config]\nstep_sleep_s = 0.01\n'  # 30 s of sim time in ~15 s of wall
+    ))
+    out = tmp_path / "run"
+    r = coopnav("up", "--scenario", str(scenario), "--out", str(out), "--port", str(free_port()), "--quiet",
+                "--no-analyze")
+    assert r.returncode == 0, r.stderr + r.stdout
+    events = [(e.node, e.event, e.header.stamp_ns) for e in (x.decode() for x in iter_records(str(out / "run.mcap"),
+                                                                                             {"sys/events"}))]
+    mine = [(kind, t) for node, kind, t in events if node == "pausing_node"]
+    kinds = [k for k, _ in mine]
+    assert kinds.index("ready") < kinds.index("lost") < kinds.index("rejoined") < kinds.index("stop"), mine
+    t_lost = dict(mine)["lost"]
+    assert 2e9 < t_lost < 2e9 + 2 * 6e9  # after the pause began, within its 5 s of wall (~2x real time)
+    assert "pausing_node left the bus while its process runs" in r.stderr
+    assert kinds.count("lost") == 1 and "crash" not in kinds  # once, and the process was never restarted
+    # Back on the bus, it was waited for again (and not where it had left, for input that would not come):
+    # its reports go on to the end of the run.
+    processed = [x.decode().processed_ns for x in iter_records(str(out / "run.mcap"), {"sys/status/pausing_node"})]
+    assert max(processed) >= 29e9

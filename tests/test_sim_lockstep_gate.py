@@ -29,6 +29,9 @@ class FakeSession:
     def alive(self, node: str) -> None:
         self.handlers["sys/alive/*"](SimpleNamespace(key_expr=f"sys/alive/{node}", kind=zenoh.SampleKind.PUT))
 
+    def gone(self, node: str) -> None:
+        self.handlers["sys/alive/*"](SimpleNamespace(key_expr=f"sys/alive/{node}", kind=zenoh.SampleKind.DELETE))
+
     def report(self, node: str, processed_s: float, lockstep: bool = True) -> None:
         st = schemas.msgs.NodeStatus(node=node, processed_ns=int(processed_s * S), lockstep=lockstep)
         self.handlers["sys/status/*"](SimpleNamespace(payload=SimpleNamespace(to_bytes=st.SerializeToString)))
@@ -79,3 +82,29 @@ def test_the_cached_clear_bound_is_dropped_when_a_node_joins():
     threading.Timer(0.2, stop.set).start()
     assert gate.wait(int(2.5 * S), stop) >= 0.15  # blocked (until stopped) instead of using the old bound
     assert gate.last_waited_for == "late_joiner"
+
+
+def test_a_node_back_on_the_bus_rejoins_at_the_clocks_time_not_where_it_left():
+    """Its session's lease expired (a frozen process) or it was restarted: the clock went on without it,
+    and it gets no input while the clock waits for it. Counted where it left, it would hold the clock
+    for good; it is waited for again from the clock's time on."""
+    session = FakeSession()
+    gate = gate_with(session)
+    stop = threading.Event()
+    others = ("uuv_nav-ins", "mavlink_gateway")
+    for node in (*others, "uuv_autopilot"):
+        session.alive(node)
+        session.report(node, 2.0)
+    session.gone("uuv_autopilot")  # at 2 s of sim time
+    assert gate._laggard(int(3.5 * S)) == "mavlink_gateway"  # the others are still waited for (in name order)...
+    for node in others:
+        session.report(node, 9.5)
+    assert gate.wait(int(10 * S), stop) == 0.0  # ...not the one that left
+    session.report("uuv_autopilot", 0.0)  # a restarted process reports 0 s at its start, then its token
+    session.alive("uuv_autopilot")
+    for node in others:
+        session.report(node, 10.5)
+    assert gate._laggard(int(10.9 * S)) is None  # within max_lag of 10 s, where the clock was when it came back
+    assert gate._laggard(int(11.1 * S)) == "uuv_autopilot"  # and waited for from there
+    session.report("uuv_autopilot", 10.5)
+    assert gate._laggard(int(11.1 * S)) is None

@@ -93,6 +93,7 @@ class RunData:
     messages: int = 0
     indexed: bool = True  # read through a complete summary/index
     problems: list[str] = field(default_factory=list)
+    supervision: list = field(default_factory=list)  # SupervisorEvent that say a node did not run through
 
     @property
     def scenario_name(self) -> str:
@@ -126,6 +127,10 @@ def _pose_arrays(pose) -> tuple[list[float], list[float]]:
     return [p.x, p.y, p.z], [q.w, q.x, q.y, q.z]
 
 
+# Supervisor events that mean a node did not run from start to end (the others: start, ready, stop)
+UNSMOOTH_EVENTS = ("exit", "crash", "restart", "give_up", "lost", "rejoined")
+
+
 class _Collector:
     """Turns (topic, type, log time, payload) records into RunData."""
 
@@ -156,6 +161,10 @@ class _Collector:
                 run.terrain = schemas.decode(type_name, data)
             elif topic == "link/transmissions":
                 run.transmissions.append(schemas.decode(type_name, data))
+            elif topic == "sys/events":
+                ev = schemas.decode(type_name, data)
+                if ev.event in UNSMOOTH_EVENTS:
+                    run.supervision.append(ev)
             elif topic == "usv/sensors/usbl":
                 m = schemas.decode(type_name, data)
                 run.usbl.append((m.header.sample_ns or m.header.stamp_ns, m.valid, m.slant_range_m))

@@ -185,6 +185,10 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     report["paper_table5"] = paper.TABLE5.get(grade, {})
     report["missing"] = missing
     report["problems"] = list(run.problems)
+    report["supervision"] = [
+        {"t_s": e.header.stamp_ns * 1e-9, "node": e.node, "event": e.event, "exit_code": e.exit_code, "detail": e.detail}
+        for e in run.supervision
+    ]
     recovery = run.metadata.get("recovery")
     report["recovered"] = recovery is not None
     if recovery is not None:  # written by `coopnav mcap recover`: the writer's last open chunk is gone

@@ -139,6 +139,9 @@ def markdown(report: dict) -> str:
                          "within 2σ")  # fmt: skip
             out.append(line + ".")
         out.append("")
+    if report.get("supervision"):
+        out += ["## Supervision", "", "Nodes that did not run from start to end (supervisor events, sim time):", ""]
+        out += [f"- {line}" for line in supervision_lines(report)] + [""]
     if report.get("missing") or report.get("problems"):
         out += (
             ["## Missing or damaged", ""]
@@ -149,6 +152,16 @@ def markdown(report: dict) -> str:
     if figs:
         out += ["## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
     return "\n".join(out)
+
+
+def supervision_lines(report: dict) -> list[str]:
+    """One line per supervisor event that says a node did not run through: "12.3 s uuv_nav-coop crash (exit 1)"."""
+    out = []
+    for e in report.get("supervision", []):
+        code = f" (exit {e['exit_code']})" if e["event"] in ("exit", "crash", "give_up") else ""
+        detail = f": {e['detail']}" if e.get("detail") else ""
+        out.append(f"{e['t_s']:.1f} s {e['node']} {e['event']}{code}{detail}")
+    return out
 
 
 def summary_table(report: dict) -> str:
@@ -170,5 +183,5 @@ def summary_table(report: dict) -> str:
         table.add_row("(no navigation output)", *[""] * (len(HEADER) - 1))
     buf = io.StringIO()
     Console(file=buf, width=140, force_terminal=False, color_system=None).print(table)
-    notes = [f"! {x}" for x in report.get("missing", []) + report.get("problems", [])]
+    notes = [f"! {x}" for x in report.get("missing", []) + report.get("problems", []) + supervision_lines(report)]
     return buf.getvalue().rstrip() + ("\n" + "\n".join(notes) if notes else "")

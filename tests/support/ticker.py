@@ -25,6 +25,7 @@ class TickerConfig(StrictModel):
     crash_marker: str = ""
     stall_warn_s: float = Field(10.0, gt=0)  # the lock-step's status while it waits, as the simulator's
     wait_for: list[str] = []  # lock-step nodes from the start (coopnav.lockstep `expected`)
+    step_sleep_s: float = Field(0.0, ge=0)  # wall time slept per step: a run that lasts long enough to watch
 
 
 SPEC = ServiceSpec(
@@ -70,6 +71,8 @@ def setup(node: Node) -> None:
             node.publish("sim/status", msgs.SimStatus(real_time_factor=rtf, finished=t >= end_ns))
             state["done"] = t >= end_ns
         node.poll()
+        if cfg.step_sleep_s:
+            time.sleep(cfg.step_sleep_s)
 
     node.spin = lambda: _loop(node, step)  # the clock source drives its own loop
     node.on_stop(gate.close)
