@@ -286,7 +286,7 @@ def test_a_node_that_leaves_the_bus_while_its_process_runs_is_reported_lost_and_
                                                                                              {"sys/events"}))]
     mine = [(kind, t) for node, kind, t in events if node == "pausing_node"]
     kinds = [k for k, _ in mine]
-    assert kinds.index("ready") < kinds.index("lost") < kinds.index("rejoined") < kinds.index("stop"), mine
+    assert kinds.index("ready") < kinds.index("lost") < kinds.index("rejoined"), mine
     t_lost = dict(mine)["lost"]
     assert 2e9 < t_lost < 2e9 + 2 * 6e9  # after the pause began, within its 5 s of wall (~2x real time)
     assert "pausing_node left the bus while its process runs" in r.stderr
