@@ -13,6 +13,12 @@ and usually before the clock source subscribed (it starts last), and then only w
 clock advances; without `expected` the clock source ran free at the start until each
 node's first report arrived, and a node stalled at its first message fell seconds behind.
 `exclude` lists alive ids never waited for (the router).
+
+A lock-step node whose liveliness goes (a crash, a frozen process whose session's lease
+expired) is still waited for, where it was, for `departed_wait_s` of wall time (0: not at all):
+a restarted process then resumes about where the old one stopped instead of the clock having
+run on for as long as the restart took (wall time, which would make the run depend on it).
+One that comes back is waited for from the clock's time on.
 """
 
 from __future__ import annotations
@@ -35,8 +41,10 @@ class LockstepGate:
         stall_warn_s: float = 10.0,
         exclude: Iterable[str] = (),
         expected: Iterable[str] = (),
+        departed_wait_s: float = 0.0,
     ):
         self.self_id = self_id
+        self.departed_wait_s = departed_wait_s
         self.max_lag_ns = int(max_lag_s * 1e9)
         self.stall_warn_s = stall_warn_s
         self.exclude = set(exclude) | {self_id}
@@ -51,7 +59,9 @@ class LockstepGate:
         # reports only raise it, so it stays valid until a node joins (then it is reset).
         self._clear_until = -1
         self._now_ns = 0  # the latest time wait() was asked for: where the clock source is
-        self._left: set[str] = set()  # nodes whose liveliness went away
+        self._left: dict[str, float] = {}  # nodes whose liveliness went away -> monotonic time it went
+        self.departed_given_up: list[str] = []  # departed nodes no longer waited for (departed_wait_s passed)
+        self._given_up_logged = 0
         status_cls = schemas.msgs.NodeStatus
         self._subs = [
             session.declare_subscriber("sys/status/*", bus.direct(lambda s: self._on_status(status_cls, s))),
@@ -82,10 +92,12 @@ class LockstepGate:
                     # reached would hold the clock for input that only the clock can bring: it rejoins
                     # at the clock's time and is waited for from there.
                     self._processed[node] = max(self._processed[node], self._now_ns)
-                self._left.discard(node)
+                self._left.pop(node, None)
+                if node in self.departed_given_up:
+                    self.departed_given_up.remove(node)
             else:
                 self._alive.discard(node)
-                self._left.add(node)
+                self._left[node] = time.monotonic()
             self._cond.notify_all()
 
     def alive(self) -> set[str]:
@@ -100,10 +112,26 @@ class LockstepGate:
     def is_alive(self, node: str) -> bool:
         return node in self._alive  # a set membership test is atomic under the GIL: no lock, no copy
 
+    def _departed_waited_for(self) -> set[str]:
+        """Lock-step nodes gone for less than departed_wait_s: the clock waits for them to come back (a
+        restarting process, a frozen one), where they were, instead of running on without them."""
+        if not self.departed_wait_s or not self._left:
+            return set()
+        now = time.monotonic()
+        out = set()
+        for node, left_at in list(self._left.items()):
+            if not self._lockstep.get(node, False) or node in self.departed_given_up:
+                continue
+            if now - left_at < self.departed_wait_s:
+                out.add(node)
+            else:
+                self.departed_given_up.append(node)
+        return out
+
     def _counted(self) -> dict[str, int]:
         """Processed sim time of every node the lock-step waits for."""
         out = {}
-        for node in sorted(self._alive - self.exclude):
+        for node in sorted((self._alive | self._departed_waited_for()) - self.exclude):
             if node in self._processed:
                 if self._lockstep[node]:
                     out[node] = self._processed[node]
@@ -154,6 +182,11 @@ class LockstepGate:
                     on_stall()
         dt = time.perf_counter() - t0
         self.waited_s += dt
+        if log and len(self.departed_given_up) > self._given_up_logged:
+            for node in self.departed_given_up[self._given_up_logged:]:
+                log.warning("%s left the bus %.3g s ago and is not back: no longer waited for", node,
+                            self.departed_wait_s)
+            self._given_up_logged = len(self.departed_given_up)
         return dt
 
     def close(self) -> None:

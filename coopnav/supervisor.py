@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -239,6 +240,7 @@ class Supervisor:
     def prepare(self) -> list[NodePlan]:
         plans = validate(self.scenario)
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(self.out / "state", ignore_errors=True)  # checkpoints of an earlier run here (uuv_nav)
         # The effective scenario, every node's and the recording's: a geodetic origin derived from a survey
         # grid's CRS is written out with the rest.
         raw = self.scenario.model_dump(mode="json", exclude={"path"})

@@ -255,3 +255,34 @@ def test_supervisor_events_of_a_node_that_did_not_run_through_reach_the_report(t
     assert "## Supervision" in md and "- 120.3 s uuv_nav-coop crash (exit 1)" in md
     assert "- 300.0 s usv_follower lost: left the bus (no liveliness) while its process runs" in md
     assert "! 306.5 s usv_follower rejoined: back on the bus" in summary_table(rep)
+
+
+def test_the_keyframes_of_a_navigation_restarted_from_its_checkpoint_are_both_graphs(tmp_path):
+    """A restarted uuv_nav starts a new graph, numbering on from the old one's keyframes: the report's
+    trajectory is the old graph's last trajectory up to where the new one begins, then the new one's."""
+
+    def trajectory(first_index: int, stamps_s: list[float], east_m: float, loops: int):
+        tr = msgs.KeyframeTrajectory(method="ins", loop_closures=loops)
+        for i, t in enumerate(stamps_s):
+            k = tr.keyframes.add(index=first_index + i, stamp_ns=int(t * 1e9))
+            set_vec(k.pose.position, (t, east_m, 20.0))
+            set_quat(k.pose.orientation, euler_to_quat(0.0, 0.0, 0.0))
+        return tr
+
+    path = tmp_path / "restart.mcap"
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        for t_s, tr in [
+            (60.0, trajectory(0, [0, 60], 0.0, 1)),
+            (120.0, trajectory(0, [0, 60, 120], 0.5, 2)),  # the old graph's last: the crash is at ~130 s
+            (190.0, trajectory(3, [130, 190], 1.0, 0)),  # resumed at 130 s, numbered on from 3
+            (250.0, trajectory(3, [130, 190, 250], 1.5, 1)),
+        ]:
+            tr.header.stamp_ns = int(t_s * 1e9)
+            w.write_msg("uuv/nav/ins/keyframes", tr, int(t_s * 1e9))
+        w.finish()
+    run = load_run(str(path))
+    m = run.methods["ins"]
+    assert m.keyframes.t == pytest.approx([0, 60, 120, 130, 190, 250])
+    assert m.keyframes.p[:, 1].tolist() == [0.5] * 3 + [1.5] * 3  # each graph's last estimate
+    assert m.keyframe_index.tolist() == [0, 1, 2, 3, 4, 5] and m.graph_loop_closures == 3

@@ -108,3 +108,35 @@ def test_a_node_back_on_the_bus_rejoins_at_the_clocks_time_not_where_it_left():
     assert gate._laggard(int(11.1 * S)) == "uuv_autopilot"  # and waited for from there
     session.report("uuv_autopilot", 10.5)
     assert gate._laggard(int(11.1 * S)) is None
+
+
+def test_a_departed_lock_step_node_is_waited_for_where_it_was_until_departed_wait_s_passes():
+    session = FakeSession()
+    gate = LockstepGate(session, "sim", max_lag_s=1.0, departed_wait_s=0.3)
+    for node in ("uuv_nav-ins", "recorder"):
+        session.alive(node)
+    session.report("uuv_nav-ins", 5.0)
+    session.report("recorder", 5.0, lockstep=False)
+    session.gone("uuv_nav-ins")  # crashed at 5 s of sim time: its restart takes wall time
+    session.gone("recorder")  # not a lock-step node: never waited for
+    assert gate._laggard(int(6.5 * S)) == "uuv_nav-ins"  # the clock does not run on without it...
+    session.report("uuv_nav-ins", 0.0)  # ...the restarted process starts, and comes back within the wait
+    session.alive("uuv_nav-ins")
+    assert gate._laggard(int(5.9 * S)) is None and gate._laggard(int(6.5 * S)) == "uuv_nav-ins"
+    session.report("uuv_nav-ins", 6.0)
+    assert gate._laggard(int(6.5 * S)) is None
+    session.gone("uuv_nav-ins")  # gone for good: waited for departed_wait_s, then no longer
+    stop, warnings = threading.Event(), []
+    log = SimpleNamespace(warning=lambda *a: warnings.append(a[0] % a[1:]))
+    assert 0.2 < gate.wait(int(8 * S), stop, log=log) < 2.0
+    assert gate.departed_given_up == ["uuv_nav-ins"] and gate._laggard(int(9 * S)) is None
+    assert warnings == ["uuv_nav-ins left the bus 0.3 s ago and is not back: no longer waited for"]
+
+
+def test_without_departed_wait_s_a_departed_node_is_not_waited_for():
+    session = FakeSession()
+    gate = LockstepGate(session, "sim", max_lag_s=1.0)
+    session.alive("uuv_nav-ins")
+    session.report("uuv_nav-ins", 5.0)
+    session.gone("uuv_nav-ins")
+    assert gate._laggard(int(9 * S)) is None

@@ -49,6 +49,10 @@ class MethodData:
     submap_infos: list = field(default_factory=list)  # SubmapInfo, every one published
     clouds: list[Cloud] = field(default_factory=list)  # every submap cloud published
     last_trajectory_bytes: bytes = b""
+    # the last trajectory of each earlier graph: a navigation process restarted from its checkpoint starts
+    # a new graph, numbering its keyframes on from the old one's (services/uuv_nav/checkpoint.py)
+    earlier_trajectories: list[bytes] = field(default_factory=list)
+    first_keyframe_index: int = -1  # of the last trajectory
     last_trajectory_s: float = float("nan")  # sim time of the trajectory analysed
 
     @property
@@ -178,6 +182,11 @@ class _Collector:
         if leaf == "keyframes":
             m = self.method(name)
             m.trajectory_updates += 1
+            traj = schemas.decode(type_name, data)
+            first = traj.keyframes[0].index if traj.keyframes else 0
+            if m.last_trajectory_bytes and first > m.first_keyframe_index:  # a new graph after a restart
+                m.earlier_trajectories.append(m.last_trajectory_bytes)
+            m.first_keyframe_index = first
             m.last_trajectory_bytes = data  # the last one holds the final optimised trajectory
             m.last_trajectory_s = log_time_ns * 1e-9
         elif leaf == "pose":
@@ -220,10 +229,15 @@ def _trajectory(rows: list) -> Trajectory:
 def _finish_method(m: MethodData) -> None:
     if not m.last_trajectory_bytes:
         return
-    traj = schemas.msgs.KeyframeTrajectory.FromString(m.last_trajectory_bytes)
-    m.graph_loop_closures, m.graph_usbl_factors = traj.loop_closures, traj.usbl_factors
-    m.graph_owtt_ranges = traj.owtt_ranges
-    kfs = sorted(traj.keyframes, key=lambda k: k.stamp_ns)
+    graphs = [schemas.msgs.KeyframeTrajectory.FromString(b) for b in [*m.earlier_trajectories, m.last_trajectory_bytes]]
+    m.graph_loop_closures = sum(g.loop_closures for g in graphs)
+    m.graph_usbl_factors = sum(g.usbl_factors for g in graphs)
+    m.graph_owtt_ranges = sum(g.owtt_ranges for g in graphs)
+    kfs = []
+    for g, later in zip(graphs, [*graphs[1:], None], strict=True):  # each graph's, up to where the next begins
+        end = min((k.stamp_ns for k in later.keyframes), default=None) if later is not None else None
+        kfs += [k for k in g.keyframes if end is None or k.stamp_ns < end]
+    kfs.sort(key=lambda k: k.stamp_ns)
     rows, ins_rows = [], []
     for k in kfs:
         p, q = _pose_arrays(k.pose)

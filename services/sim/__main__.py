@@ -140,7 +140,8 @@ class SimShell:
         gc.collect()
         gc.freeze()  # the world and terrain live for the whole run: keep them out of GC scans
         self.gate = LockstepGate(
-            node.session, node.id, cfg.lockstep_max_lag_s, exclude=cfg.lockstep_exclude, expected=cfg.wait_for
+            node.session, node.id, cfg.lockstep_max_lag_s, exclude=cfg.lockstep_exclude, expected=cfg.wait_for,
+            departed_wait_s=cfg.lockstep_departed_wait_s,
         )
         try:
             self.wait_for_nodes()

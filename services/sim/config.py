@@ -201,6 +201,10 @@ class SimConfig(StrictModel):
     lockstep_max_lag_s: float = Field(1.0, gt=0)
     lockstep_every_steps: int = Field(1, ge=1)
     lockstep_exclude: list[str] = Field(default_factory=lambda: ["router"])  # alive nodes never waited for
+    lockstep_departed_wait_s: float = Field(
+        30.0, ge=0, description="wall seconds the clock still waits for a lock-step node that left the bus (a "
+        "crash, a frozen process) to come back, before it runs on without it (0: not at all)",
+    )
     command_timeout_s: float = Field(1.0, gt=0)
     # Deterministic actuation (services/sim/actuation.py): a stamped command acts from
     # sample_ns + actuation_delay_s (the vehicles' actuation latency), or later while the

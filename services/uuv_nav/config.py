@@ -209,6 +209,14 @@ class OwttConfig(StrictModel):
         return self._profile
 
 
+class CheckpointConfig(StrictModel):
+    """The filter's state on disk, so a restarted process resumes where the old one was (checkpoint.py)."""
+
+    period_s: float = Field(2.0, ge=0, description="sim seconds between checkpoints; 0 = none")
+    max_gap_s: float = Field(10.0, gt=0, description="a checkpoint older than this at the first sample after a "
+                             "restart is not used (the process aligns as at a start), sim s")  # fmt: skip
+
+
 class NavConfig(StrictModel):
     method: Literal["ins", "terrain", "coop"] = "coop"
     # coop: what the acoustic link aids with: USBL fixes (the paper), one-way travel time ranges from the
@@ -222,6 +230,7 @@ class NavConfig(StrictModel):
     registration: RegistrationConfig = Field(default_factory=RegistrationConfig)
     graph: GraphConfig = Field(default_factory=GraphConfig)
     geometry: UuvGeometry = Field(default_factory=UuvGeometry)
+    checkpoint: CheckpointConfig = Field(default_factory=CheckpointConfig)
     publish_submap_clouds: bool = True
     pose_rate_hz: float = Field(
         0.0, ge=0, description="NavPose on a grid of this rate in sample time (the first AHRS sample at or after "

@@ -78,6 +78,10 @@ class NavCore:
         self._pose_grid = CommandGrid(1.0 / cfg.pose_rate_hz) if cfg.pose_rate_hz > 0 else None
         self.counters: Counter[str] = Counter()
         self.last_keyframe_ms = 0.0
+        self._resumed_from_ns = 0  # the checkpoint's time, for the log line
+        # Published keyframe and submap numbers are the graph's plus this: a process resumed from a
+        # checkpoint numbers on from the old one's, so one run's numbers stay unique.
+        self.index_offset = 0
 
     # ------------------------------------------------------------------ entry point
     def handle(self, kind: str, msg, now_ns: int = 0) -> list[tuple[str, object]]:
@@ -133,7 +137,27 @@ class NavCore:
 
     def warnings(self) -> list[tuple[str, str]]:
         """(tag, text) of conditions the shell should log once (the core has no logger)."""
-        return [("graph_update_failed", text) for text in (self.graph.failures[:1] if self.graph else [])]
+        out = [("graph_update_failed", text) for text in (self.graph.failures[:1] if self.graph else [])]
+        if self.ins.counters["resumed_from_checkpoint"]:
+            out.append(("resumed_from_checkpoint", f"resumed the filter from its checkpoint of "
+                        f"{self._resumed_from_ns / 1e9:.2f} s sim time; the pose graph starts again there"))  # fmt: skip
+        if self.ins.counters["checkpoint_not_used"]:
+            out.append(("checkpoint_not_used", f"checkpoint of {self._resumed_from_ns / 1e9:.2f} s sim time not "
+                        f"used: more than checkpoint.max_gap_s before the first sample"))  # fmt: skip
+        return out
+
+    # ------------------------------------------------------------------ checkpoint
+    def checkpoint(self) -> dict | None:
+        """The filter's state to write to disk (None until aligned): what a restarted process resumes from."""
+        if not self.ins.aligned:
+            return None
+        return {**self.ins.ekf.state(), "next_keyframe_index": np.int64(self.index_offset + len(self.keyframes))}
+
+    def resume_from(self, state: dict) -> None:
+        """A restarted process: carry on from a checkpoint at the first AHRS sample (InsFrontEnd._resume)."""
+        self._resumed_from_ns = int(state["t_ns"])
+        self.index_offset = int(state.get("next_keyframe_index", 0))
+        self.ins.pending_resume = state
 
     # ------------------------------------------------------------------ inputs
     def _on_mbes(self, msg) -> None:
@@ -281,7 +305,7 @@ class NavCore:
         self._bound_memory()
         self.last_keyframe_ms = (time.perf_counter() - t0) * 1e3
         T_opt = g.pose(X(k))
-        info = msgs.SubmapInfo(method=self.method, index=k, keyframe_ns=t, num_points=sm.num_points)
+        info = msgs.SubmapInfo(method=self.method, index=k + self.index_offset, keyframe_ns=t, num_points=sm.num_points)
         set_vec(info.centroid, sm.centroid_map(T_opt))
         M.set_pose(info.keyframe_pose, T_opt)
         out.append((SUBMAPS, info))
@@ -313,7 +337,7 @@ class NavCore:
             self.counters[f"loop:{a.reason}"] += 1
             if a.accepted and not g.add_loop_closure(j, sm.index, a.T, a.information):
                 self.counters["loop:graph_dropped"] += 1
-            out.append((LOOPS, M.loop_event(self.method, a, self.registrar.backend.name)))
+            out.append((LOOPS, M.loop_event(self.method, a, self.registrar.backend.name, self.index_offset)))
 
     def _bound_memory(self) -> None:
         stored = [j for j, s in self.submaps.items() if s.points is not None]
@@ -334,13 +358,12 @@ class NavCore:
         last.position_covariance.extend(g.marginal(X(self.keyframes[-1].index))[3:, 3:].reshape(-1).tolist())
         out.append((KEYFRAMES, traj))
 
-    @staticmethod
-    def _keyframe_msg(kf: KeyframeInfo, T_opt: np.ndarray):
+    def _keyframe_msg(self, kf: KeyframeInfo, T_opt: np.ndarray):
         """Keyframe entry of the trajectory; rebuilt only when the optimised pose changed (old keyframes
         mostly keep theirs: iSAM2 updates the estimates its new factors reach)."""
         key = T_opt.tobytes()
         if kf.msg_key != key:
-            m = msgs.Keyframe(index=kf.index, stamp_ns=kf.t_ns)
+            m = msgs.Keyframe(index=kf.index + self.index_offset, stamp_ns=kf.t_ns)
             M.set_pose(m.pose, T_opt)
             M.set_pose(m.ins_pose, kf.T_ins)
             kf.msg, kf.msg_key = m, key

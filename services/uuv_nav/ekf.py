@@ -130,6 +130,21 @@ class InsEkf:
         self.aligned = True
         self.reset_clone()
 
+    # ------------------------------------------------------------------ checkpoint
+    def state(self) -> dict[str, np.ndarray]:
+        """The filter's whole state (copies): what a restarted process resumes from (checkpoint.py)."""
+        return {"t_ns": np.int64(self.t_ns), "x": self._x.copy(), "R": self.R.copy(), "R_c": self.R_c.copy(),
+                "P": self.P.copy(), "bottom_lock": np.bool_(self.bottom_lock)}  # fmt: skip
+
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        """Resume from state() (aligned): the next prediction carries it to the next sample's time."""
+        self.t_ns = int(state["t_ns"])
+        self._x[:] = state["x"]  # in place: p, v, w, p_c are views of it
+        self.R, self.R_c, self.P = state["R"].copy(), state["R_c"].copy(), state["P"].copy()
+        self.bottom_lock = bool(state["bottom_lock"])
+        self.aligned = True
+        self.reset_clone()
+
     # ------------------------------------------------------------------ prediction
     def predict(self, t_ns: int) -> None:
         dt = (t_ns - self.t_ns) * 1e-9

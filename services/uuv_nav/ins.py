@@ -59,6 +59,7 @@ class InsFrontEnd:
         self._last_depth: float | None = None
         self._first_ns: int | None = None
         self.lock_lost_ns: int | None = None  # first DVL sample without bottom lock since the last with it
+        self.pending_resume: dict | None = None  # a checkpoint to resume from at the first AHRS sample (resume)
 
     @property
     def aligned(self) -> bool:
@@ -101,6 +102,8 @@ class InsFrontEnd:
         if self._t_last_ahrs is not None and t > self._t_last_ahrs:
             self._dt_ahrs_s = min((t - self._t_last_ahrs) * 1e-9, 1.0)  # the rate sensor's sample interval
         self._t_last_ahrs = t
+        if self.pending_resume is not None and not self.ekf.aligned:
+            self._resume(self.pending_resume, t)
         if not self.ekf.aligned:
             self._try_align_without_gnss(t)
             return False
@@ -182,6 +185,21 @@ class InsFrontEnd:
         self.history.start_epoch(t_ns, e.pose())
         if self.dr is not None:
             self.dr.reset(e.pose(), t_ns, e.R @ e.v)
+
+    def _resume(self, state: dict, t_ns: int) -> None:
+        """A restarted process: the filter carries on from its last checkpoint if that is at most
+        cfg.checkpoint.max_gap_s before the first sample (else it aligns as at a start)."""
+        self.pending_resume = None
+        gap_s = (t_ns - int(state["t_ns"])) * 1e-9
+        if not 0.0 <= gap_s <= self.cfg.checkpoint.max_gap_s:
+            self.counters["checkpoint_not_used"] += 1
+            return
+        e = self.ekf
+        e.restore(state)
+        self.counters["resumed_from_checkpoint"] += 1
+        self.history.start_epoch(e.t_ns, e.pose())
+        if self.dr is not None:
+            self.dr.reset(e.pose(), e.t_ns, e.R @ e.v)
 
     def _try_align_without_gnss(self, t_ns: int) -> None:
         if self._first_ns is None:

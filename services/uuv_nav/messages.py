@@ -106,9 +106,11 @@ def viz_cloud(t_ns: int, T_keyframe: np.ndarray, points_local: np.ndarray) -> fm
                          fields=fields, data=pts.tobytes())
 
 
-def loop_event(method: str, a, backend: str):
+def loop_event(method: str, a, backend: str, index_offset: int = 0):
+    """index_offset: added to the submap numbers (NavCore.index_offset)."""
     m = msgs.LoopClosureEvent(
-        method=method, source_index=a.source, target_index=a.target, accepted=a.accepted, reason=a.reason,
+        method=method, source_index=a.source + index_offset, target_index=a.target + index_offset,
+        accepted=a.accepted, reason=a.reason,
         backend=backend, overlap=a.overlap, residual_m=a.residual_m if np.isfinite(a.residual_m) else -1.0,
         prior_mahalanobis=a.mahalanobis if np.isfinite(a.mahalanobis) else -1.0, time_ms=a.time_ms,
     )

@@ -1,0 +1,83 @@
+"""A restarted navigation process resumes its filter from the checkpoint the old one wrote."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from services.uuv_nav import checkpoint, synthetic
+from services.uuv_nav.config import NavConfig
+from services.uuv_nav.core import KEYFRAMES, NavCore
+
+CFG = NavConfig.model_validate({"sensor_profile": "high-cost", "method": "ins"})
+
+
+@pytest.fixture(scope="module")
+def run():
+    return synthetic.generate(duration_s=130.0, seed=3, sensor_profile="high-cost", leg_s=30, turn_s=15,
+                              mbes_beams=32, terrain_size_m=300.0)
+
+
+def feed(core: NavCore, run, after_ns: int = -1) -> list:
+    out = []
+    for key, m in run.messages:
+        if m.header.sample_ns > after_ns:
+            out += core.handle(key.rsplit("/", 1)[-1], m, m.header.sample_ns)
+    return out
+
+
+def position_error(core: NavCore, run) -> float:
+    return float(np.linalg.norm(core.ins.ekf.p - run.p[-1]))
+
+
+def test_the_checkpoint_file_round_trips_and_refuses_another_runs(tmp_path):
+    core = NavCore(CFG)
+    assert core.checkpoint() is None  # nothing to resume before the filter is aligned
+    state = {"t_ns": np.int64(12_000_000_000), "x": np.arange(20.0), "R": np.eye(3), "R_c": np.eye(3),
+             "P": np.eye(20) * 0.5, "bottom_lock": np.bool_(True)}
+    path = tmp_path / "state" / "uuv_nav-ins.npz"
+    checkpoint.write(path, state, "paper-high/seed 7")
+    back, why = checkpoint.read(path, "paper-high/seed 7")
+    assert why == "" and set(back) == set(state)
+    assert all(np.array_equal(back[k], v) for k, v in state.items())
+    assert not list(path.parent.glob("*.tmp"))
+    assert checkpoint.read(path, "paper-high/seed 8") == (None, f"checkpoint {path} is another run's")
+    path.write_bytes(b"half a file")
+    back, why = checkpoint.read(path, "paper-high/seed 7")
+    assert back is None and why.startswith(f"unreadable checkpoint {path}")
+    assert checkpoint.read(tmp_path / "none.npz", "x") == (None, "no checkpoint")
+
+
+def test_a_restarted_filter_resumes_from_its_checkpoint_instead_of_aligning_at_the_origin(run):
+    whole = NavCore(CFG)
+    snapshot = {}
+    for key, m in run.messages:  # the old process, checkpointing at 40 s, then crashing at 41 s
+        whole.handle(key.rsplit("/", 1)[-1], m, m.header.sample_ns)
+        if not snapshot and m.header.sample_ns >= 40e9:
+            snapshot = whole.checkpoint()
+    crash_ns = 41_000_000_000
+    resumed = NavCore(CFG)
+    resumed.resume_from(snapshot)
+    published = feed(resumed, run, after_ns=crash_ns)
+    afresh = NavCore(CFG)  # what a restart did before: no GNSS under water, aligned at the origin after 30 s
+    feed(afresh, run, after_ns=crash_ns)
+    assert resumed.ins.counters["resumed_from_checkpoint"] == 1
+    assert position_error(resumed, run) < position_error(whole, run) + 0.3
+    assert position_error(afresh, run) > 10.0
+    assert resumed.warnings()[-1][0] == "resumed_from_checkpoint"
+    # The graph starts again at the resumed pose: its first keyframe is after the restart.
+    assert resumed.keyframes[0].t_ns > crash_ns
+    # ...numbered on from the old process's keyframes, so one run's keyframe numbers stay unique.
+    assert int(snapshot["next_keyframe_index"]) == 1  # the origin keyframe, then a keyframe every 60 s
+    last = [msg for key, msg in published if key == KEYFRAMES][-1]
+    assert [k.index for k in last.keyframes] == [1, 2]
+
+
+def test_a_checkpoint_older_than_max_gap_s_is_not_used(run):
+    whole = NavCore(CFG)
+    feed(whole, run)
+    state = whole.checkpoint()
+    late = NavCore(CFG)
+    late.resume_from({**state, "t_ns": np.int64(1_000_000_000)})  # 1 s of sim time: long before the samples fed
+    feed(late, run, after_ns=20_000_000_000)
+    assert late.ins.counters["checkpoint_not_used"] == 1 and not late.ins.counters["resumed_from_checkpoint"]
