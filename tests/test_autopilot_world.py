@@ -107,3 +107,42 @@ def test_altitude_mode_descends_until_the_dvl_finds_the_seafloor():
     ctrl.depth_sp = 32.0
     assert ctrl.vertical_target(nav, "altitude", 20.0, None) == pytest.approx(32.0)  # lock lost: keep target
     assert ctrl.vertical_target(nav, "altitude", 2.0, 5.0) == pytest.approx(3.0)  # never below min_altitude 4 m
+
+
+def test_a_restarted_autopilot_takes_up_its_stored_mission_and_completes_it(tmp_path):
+    """The process dies on the second leg; its successor reads what it stored and flies on along the
+    same leg (as a vehicle keeping its mission in storage). Started afresh, it would leave the UUV idle."""
+    from services.uuv_autopilot import storage
+
+    world = flat_world(seed=3)
+    core, gcs = started_core()
+    _, events = fly(world, core, gcs, 400, until=lambda c: c.current_seq() == 2 and c.nav.east > 10.0)
+    assert [m.seq for m in events if m.get_type() == "MISSION_ITEM_REACHED"] == [1]
+    path = tmp_path / "state" / "uuv_autopilot.json"
+    storage.write(path, core.storage(), "test/seed 3")
+
+    stored, why = storage.read(path, "test/seed 3")
+    assert why == "" and storage.read(path, "test/seed 4") == (None, f"stored state {path} is another run's")
+    afresh = AutopilotCore(AutopilotConfig(), GEO, KEY)
+    afresh.on_nav(uuv_nav(world))
+    assert afresh.control(world.time_s)[0] == [0.0, 0.0, 0.0] and afresh.mode == "idle"
+    successor = AutopilotCore(AutopilotConfig(), GEO, KEY)
+    successor.restore(stored)
+    log, events = fly(world, successor, gcs, 400, until=lambda c: c.mode == "complete")
+    world.close()
+    assert successor.restored.startswith("resumed from its state of") and successor.mode == "complete"
+    assert [m.seq for m in events if m.get_type() == "MISSION_ITEM_REACHED"] == [2, 3]  # item 1 not again
+    on_second_leg = [abs(cross_track(p[:2], LEGS[0], LEGS[1])[1]) for _, p, _, seq, _ in log if seq == 2]
+    assert len(on_second_leg) > 20 and max(on_second_leg) < CROSS_TRACK_TOLERANCE_M  # on along that leg
+
+
+def test_stored_state_older_than_storage_max_gap_s_is_not_taken_up():
+    core, _ = started_core()
+    successor = AutopilotCore(AutopilotConfig(), GEO, KEY)
+    successor.restore({**core.storage(), "t_s": 100.0})
+    world = flat_world(seed=3)
+    successor.on_nav(uuv_nav(world))
+    successor.control(200.0)
+    world.close()
+    assert successor.mode == "idle" and not successor.server.waypoints
+    assert successor.restored == "stored state of 100.00 s not used at 200.00 s of sim time"

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import sys
 
-from coopnav import mavlink
+from coopnav import mavlink, runstate
 from coopnav.geoframe import geo_frame
 from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
 
+from . import storage
 from .config import AutopilotConfig
 from .control import NavState
 from .core import AutopilotCore
@@ -41,15 +42,19 @@ def setup(node: Node) -> None:
     cfg: AutopilotConfig = node.config
     core = AutopilotCore(cfg, geo_frame(node.scenario.scenario), mavlink.load_key(cfg.signing_key))
     tx_seq = [0]
+    restore_logged: list[str] = []
 
     def send(data: bytes) -> None:
         if data:
             node.publish("uuv/mavlink/out", msgs.MavlinkFrame(data=data, source="uuv"))
 
+    store = keep_storage(node, core)
+
     def on_frame(m) -> None:
         send(core.on_mavlink(m.data))
         for k, v in core.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
+        store()
 
     stepper = ControlStepper(core, causal=cfg.dvl_order == "causal")
     for template in SPEC.publishes:  # up front: the first command must not be lost while routes form
@@ -60,8 +65,13 @@ def setup(node: Node) -> None:
             cmd = msgs.ThrusterCommand(setpoints=c.setpoints, next_sample_ns=c.next_sample_ns)
             node.publish("uuv/cmd/thrusters", cmd, sample_ns=c.sample_ns)
             send(c.events)
+            if c.events:  # an item reached, the mission complete: keep it
+                store()
             if c.status:
                 acoustic(c)
+            if core.restored and not restore_logged:
+                restore_logged.append(core.restored)
+                node.log.warning("%s", core.restored)
 
     def acoustic(c) -> None:
         """Hand the step's uuv_status to the link at the next command's sample time: a data time (the
@@ -90,6 +100,37 @@ def setup(node: Node) -> None:
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(core.heartbeat_frames(now_ns / 1e9)))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(core.telemetry_frames()))
     node.every(cfg.status_period_s, status)
+
+
+def keep_storage(node: Node, core: AutopilotCore):
+    """Take up what a previous process of this autopilot stored; write it every storage_period_s of sim
+    time. Returns the writer, for the shell's other moments (storage.py)."""
+    path = storage.path_for(node.id) if node.config.storage_period_s > 0 else None
+    if path is None:
+        return lambda: None
+    run_key = runstate.run_key(node.scenario)
+    stored, why_not = storage.read(path, run_key)
+    if stored is not None:
+        core.restore(stored)
+        node.log.info("stored state of %.2f s sim time found: taking it up at the first control step", stored["t_s"])
+    elif why_not != "no stored state":
+        node.log.warning("%s: starting afresh", why_not)
+
+    written: list[dict] = [{}]
+
+    def write(now_ns: int | None = None) -> None:
+        """From the timer (now_ns given): always, so the stored time stays recent; otherwise only if
+        something besides the time changed (a frame that was only a heartbeat, say)."""
+        if core.restore_pending:  # not before the stored state is taken up
+            return
+        stored = core.storage()
+        progress = {k: v for k, v in stored.items() if k != "t_s"}
+        if now_ns is not None or progress != written[0]:
+            storage.write(path, stored, run_key)
+            written[0] = progress
+
+    node.every(node.config.storage_period_s, write)
+    return lambda: write()
 
 
 if __name__ == "__main__":

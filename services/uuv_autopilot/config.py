@@ -39,6 +39,10 @@ class AutopilotConfig(StrictModel):
     hold_radius_m: float = Field(10.0, gt=0, description="surface station-keeping circle, m")
     surface_heave: float = Field(-0.3, ge=-1, le=0, description="heave setpoint while surfacing (up)")
     nav_timeout_s: float = Field(2.0, gt=0, description="thrusters off when the estimate is older, s")
+    storage_period_s: float = Field(1.0, ge=0, description="sim seconds between writes of the mission and its "
+                                    "progress to the run's state/ (storage.py; 0 = none)")  # fmt: skip
+    storage_max_gap_s: float = Field(10.0, gt=0, description="stored state older than this at a restarted "
+                                     "process's first control step is not used, sim s")  # fmt: skip
     speed_ff: float = Field(0.38, ge=0, description="surge setpoint per (m/s)^2 of demanded speed")
     speed: PidGains = Field(default_factory=lambda: PidGains(kp=0.5, ki=0.1, i_limit=0.3))
     heading: PidGains = Field(default_factory=lambda: PidGains(kp=2.5, ki=0.02, kd=1.2, i_limit=0.1))

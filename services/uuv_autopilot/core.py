@@ -14,7 +14,9 @@ HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, MISSIO
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 
+from coopnav import mission as M
 from coopnav import telemetry, uuv_status
 from coopnav.control import los_guidance
 from coopnav.geoframe import GeoFrame
@@ -56,6 +58,8 @@ class AutopilotCore:
         self.complete_ns = 0  # sample time of the control step that reached the last item (0: not complete)
         self.last_t = None
         self.nav_stale = 0
+        self._pending_restore: dict | None = None  # storage() of the previous process (restore)
+        self.restored = ""  # what happened to it: "" (nothing stored), "resumed" or why not
 
     # ------------------------------------------------------------------ inputs
     def on_nav(self, nav: NavState) -> None:
@@ -146,9 +150,52 @@ class AutopilotCore:
             return [telemetry.position_messages(self.mav, self._vehicle_state(), self.geo)[pos[msg_id]]]
         return None
 
+    # ------------------------------------------------------------------ storage
+    def storage(self) -> dict:
+        """What the autopilot keeps across a restart of its process (storage.py): the mission, armed and
+        mode, and how far along the mission it is, as a real vehicle keeps its mission in storage."""
+        ex = self.executor
+        return {
+            "t_s": self.last_t or 0.0, "items": [asdict(i) for i in self.server.items], "armed": self.armed,
+            "mode": self.mode, "index": ex.index if ex is not None else self._start_at,
+            "leg_start": list(ex.leg_start) if ex is not None else None, "reached": list(self.reached),
+            "hold_ne": list(self.hold_ne) if self.hold_ne is not None else None, "complete_ns": self.complete_ns,
+        }  # fmt: skip
+
+    def restore(self, stored: dict) -> None:
+        """A restarted process: take up storage() at the first control step, if that is at most
+        max_gap_s after it was written (else start as new: it is another run's, or too old)."""
+        self._pending_restore = stored
+
+    @property
+    def restore_pending(self) -> bool:
+        return self._pending_restore is not None
+
+    def _restore_now(self, stored: dict, t_s: float) -> None:
+        self._pending_restore = None
+        if not 0.0 <= t_s - stored["t_s"] <= self.cfg.storage_max_gap_s:
+            self.restored = f"stored state of {stored['t_s']:.2f} s not used at {t_s:.2f} s of sim time"
+            return
+        self.server.restore([M.MissionItem(**i) for i in stored["items"]])
+        self._mission_version = self.server.version
+        self.armed, self.mode, self.reached = stored["armed"], stored["mode"], list(stored["reached"])
+        self.hold_ne = tuple(stored["hold_ne"]) if stored["hold_ne"] is not None else None
+        self.complete_ns = stored["complete_ns"]
+        index, leg = stored["index"], stored["leg_start"]
+        if self.mode == "mission" and leg is not None:  # on along the leg it was following
+            c = self.cfg
+            self.executor = MissionExecutor(self.server.waypoints, leg, c.lookahead_m, c.acceptance_radius_m,
+                                            c.cruise_speed_mps, index)  # fmt: skip
+        else:
+            self._start_at = index
+        self.restored = (f"resumed from its state of {stored['t_s']:.2f} s: {self.mode}, {len(self.server.waypoints)} "
+                         f"waypoints, at item index {index}")  # fmt: skip
+
     # ------------------------------------------------------------------ control
     def control(self, t_s: float) -> tuple[list[float], bytes]:
         """Thruster setpoints for this control step, plus MAVLink events (items reached)."""
+        if self._pending_restore is not None:
+            self._restore_now(self._pending_restore, t_s)
         dt = self.cfg.control_period_s if self.last_t is None else max(1e-3, t_s - self.last_t)
         self.last_t = t_s
         nav, events = self.nav, []

@@ -180,5 +180,12 @@ class MissionServer:
         self.version += 1
         self.last_result = f"accepted {len(items)} items"
 
+    def restore(self, items: list[M.MissionItem]) -> None:
+        """The mission a previous process of this autopilot had accepted (from its storage), validated again."""
+        try:
+            self._commit(items)
+        except MissionRejected as e:  # limits changed since: no mission, as after a refused upload
+            self.last_result = f"stored mission refused: {e}"
+
     def _ack(self, src, code: int, mission_type: int = MISSION):
         return self.mav.mission_ack_encode(src[0], src[1], code, mission_type)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 
-from coopnav import topics
+from coopnav import runstate, topics
 from coopnav.geoframe import geo_frame
 from coopnav.node import Node, ServiceSpec, run_service
 
@@ -69,8 +69,7 @@ def keep_checkpoints(node: Node, core: NavCore):
     path = checkpoint.path_for(topics.node_id(SPEC.name, node.instance)) if cfg.period_s > 0 else None
     if path is None:
         return lambda: None
-    meta = node.scenario.scenario
-    run_key = f"{meta.name}/seed {meta.seed}"
+    run_key = runstate.run_key(node.scenario)
     state, why_not = checkpoint.read(path, run_key)
     if state is not None:
         core.resume_from(state)

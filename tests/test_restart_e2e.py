@@ -1,5 +1,6 @@
-"""A navigation process killed mid-mission: restarted by the supervisor, it resumes from its checkpoint
-while the clock waits for it, and the autopilot that steers by it carries on with the mission."""
+"""Processes killed mid-mission: restarted by the supervisor while the clock waits for them, the INS
+navigation resumes from its checkpoint and the autopilot from its stored mission, and the UUV carries
+on with its survey."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 
 import pytest
 
@@ -20,20 +20,20 @@ from tests.conftest import ROOT, free_port
 KILL_AT_S = 70.0  # after the old graph published a trajectory (keyframes every 60 s)
 
 
-def ins_pid(port: int) -> int | None:
-    """The run's INS navigation process (its command line names the run's router)."""
+def pid_of(port: int, *args: bytes) -> int | None:
+    """The run's process whose command line has all of args (and names the run's router)."""
     for d in os.listdir("/proc"):
         try:
             argv = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
         except (OSError, ValueError):
             continue
-        if b"services.uuv_nav" in argv and b"ins" in argv and f"tcp/127.0.0.1:{port}".encode() in argv:
+        if all(a in argv for a in args) and f"tcp/127.0.0.1:{port}".encode() in argv:
             return int(d)
     return None
 
 
-@pytest.mark.system
-def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilot_stays_on_track(tmp_path):
+def run_killing(tmp_path, *args: bytes) -> tuple[dict, str]:
+    """150 s of paper-high with the process matching args SIGKILLed at KILL_AT_S of sim time; (report, stderr)."""
     port, out = free_port(), tmp_path / "run"
     up = subprocess.Popen([sys.executable, "-m", "coopnav.cli", "up", "--scenario", "paper-high", "--duration", "150",
                            "--out", str(out), "--port", str(port), "--quiet"], cwd=ROOT,
@@ -44,26 +44,36 @@ def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilo
             def on_status(sample):
                 st = msgs.SimStatus.FromString(sample.payload.to_bytes())
                 if st.header.stamp_ns >= KILL_AT_S * 1e9 and not killed.is_set():
-                    pid = ins_pid(port)
+                    pid = pid_of(port, *args)
                     if pid is not None:
                         os.kill(pid, signal.SIGKILL)
                         killed.set()
 
             sub = session.declare_subscriber("sim/status", on_status)
-            stdout, stderr = up.communicate(timeout=400)
+            _, stderr = up.communicate(timeout=400)
             sub.undeclare()
     finally:
         if up.poll() is None:
             up.kill()
     assert killed.is_set() and up.returncode == 0, stderr
-    report = json.loads((out / "report.json").read_text())
-    events = {e["event"]: e["t_s"] for e in report["supervision"] if e["node"] == "uuv_nav-ins"}
+    return json.loads((out / "report.json").read_text()), stderr
+
+
+def restarted_at(report: dict, node: str) -> dict[str, float]:
+    events = {e["event"]: e["t_s"] for e in report["supervision"] if e["node"] == node}
     assert set(events) == {"crash", "restart"}, report["supervision"]
-    # The clock waited for the departed INS: restarted at about the sim time it died at, not some
+    # The clock waited for the departed node: restarted at about the sim time it died at, not some
     # 60 s later (the wall time of a restart at 20x real time).
     assert KILL_AT_S <= events["crash"] <= events["restart"] <= events["crash"] + 2.0
-    log = (out / "logs" / "uuv_nav-ins.log").read_text()
-    assert "resumed the filter from its checkpoint" in log
+    return events
+
+
+@pytest.mark.system
+def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilot_stays_on_track(tmp_path):
+    report, _ = run_killing(tmp_path, b"services.uuv_nav", b"ins")
+    events = restarted_at(report, "uuv_nav-ins")
+    out = tmp_path / "run"
+    assert "resumed the filter from its checkpoint" in (out / "logs" / "uuv_nav-ins.log").read_text()
     ins = report["methods"]["ins"]
     # Aligned again at the origin, as before checkpoints, the INS was 50 m off after the restart and
     # the autopilot steered the UUV off its survey by it.
@@ -71,4 +81,14 @@ def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilo
     assert report["distance_m"] > 140  # the UUV kept going along its mission at ~1 m/s
     tum = [float(line.split()[0]) for line in (out / "ins.tum").read_text().splitlines() if not line.startswith("#")]
     assert min(tum) < events["crash"] < max(tum)  # keyframes of both graphs, before and after the restart
-    _ = stdout, time
+
+
+@pytest.mark.system
+def test_the_autopilot_killed_mid_mission_takes_up_its_stored_mission(tmp_path):
+    report, _ = run_killing(tmp_path, b"services.uuv_autopilot")
+    restarted_at(report, "uuv_autopilot")
+    log = (tmp_path / "run" / "logs" / "uuv_autopilot.log").read_text()
+    assert "resumed from its state of" in log and ": mission, " in log
+    # Without its mission the restarted autopilot left the UUV idle where it died (measured: 56 m in a
+    # 300 s run killed at 37 s, against 303 m).
+    assert report["distance_m"] > 140
