@@ -81,3 +81,26 @@ def test_a_checkpoint_older_than_max_gap_s_is_not_used(run):
     late.resume_from({**state, "t_ns": np.int64(1_000_000_000)})  # 1 s of sim time: long before the samples fed
     feed(late, run, after_ns=20_000_000_000)
     assert late.ins.counters["checkpoint_not_used"] == 1 and not late.ins.counters["resumed_from_checkpoint"]
+
+
+def test_a_checkpoint_that_cannot_be_written_is_counted_and_the_navigation_goes_on(run, tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from coopnav.config import Scenario
+    from services.uuv_nav.__main__ import keep_checkpoints
+
+    (tmp_path / "state").write_text("a file where the state directory should be")
+    monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path))
+    timers, counts, warnings = [], [], []
+    node = SimpleNamespace(
+        config=CFG, instance="ins", scenario=Scenario.model_validate({"scenario": {"name": "t"}}),
+        log=SimpleNamespace(info=print, warning=print), every=lambda period, fn: timers.append(fn),
+        count=counts.append, warn_once=lambda tag, text: warnings.append(text),
+    )
+    core = NavCore(CFG)
+    after_keyframe = keep_checkpoints(node, core)
+    feed(core, run)
+    after_keyframe()
+    timers[0](0)
+    assert counts == ["checkpoint_write_failed"] * 2
+    assert warnings[0].startswith(f"cannot write the checkpoint {tmp_path / 'state' / 'uuv_nav-ins.npz'}")

@@ -126,7 +126,12 @@ def keep_storage(node: Node, core: AutopilotCore):
         stored = core.storage()
         progress = {k: v for k, v in stored.items() if k != "t_s"}
         if now_ns is not None or progress != written[0]:
-            storage.write(path, stored, run_key)
+            try:
+                storage.write(path, stored, run_key)
+            except OSError as e:  # a full or read-only disk costs a restart its mission, not the run
+                node.count("storage_write_failed")
+                node.warn_once("storage_write_failed", f"cannot write the stored state {path}: {e}")
+                return
             written[0] = progress
 
     node.every(node.config.storage_period_s, write)

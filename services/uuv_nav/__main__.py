@@ -79,8 +79,13 @@ def keep_checkpoints(node: Node, core: NavCore):
 
     def write(_now_ns: int = 0) -> None:
         state = core.checkpoint()
-        if state is not None:
+        if state is None:
+            return
+        try:
             checkpoint.write(path, state, run_key)
+        except OSError as e:  # a full or read-only disk costs the restart its resume, not the run
+            node.count("checkpoint_write_failed")
+            node.warn_once("checkpoint_write_failed", f"cannot write the checkpoint {path}: {e}")
 
     node.every(cfg.period_s, write)
     return write
