@@ -20,6 +20,9 @@ problem is a `TerrainError` with one line naming the file.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager as ContextManager
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +36,17 @@ READERS = {"GeoTIFF": "services.sim.bathymetry_geotiff", "ESRI ASCII grid": "ser
 
 class TerrainError(Exception):
     """A terrain source problem, rendered as one readable line."""
+
+
+@contextmanager
+def opened(open_file: Callable[[], ContextManager], errors: tuple[type[Exception], ...], what: str) -> Iterator:
+    """open_file()'s context; errors (the file is not of its format, or damaged) become one TerrainError
+    line, "<what> (<the library's message>)"."""
+    try:
+        with open_file() as f:
+            yield f
+    except errors as e:
+        raise TerrainError(f"{what} ({e})") from None
 
 
 @dataclass(frozen=True)

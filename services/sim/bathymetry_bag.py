@@ -16,12 +16,11 @@ from __future__ import annotations
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-from services.sim.bathymetry import Georef, Grid, TerrainError, float_array
+from services.sim.bathymetry import Georef, Grid, TerrainError, float_array, opened
 from services.sim.bathymetry_crs import is_vertical_crs, projected_crs_wkt
 
 KIND = "BAG"
@@ -30,15 +29,10 @@ SPAN_TOL_CELLS = 1e-2  # corner points vs dimensionSize x resolution
 VERTICAL_WKT = ("VERT_CS", "VERTCS", "VERTCRS", "VDATUM")  # WKT 1 and 2 of a vertical datum
 
 
-@contextmanager
-def _bag(p: Path) -> Iterator:
+def _bag(p: Path):
     import h5py
 
-    try:
-        with h5py.File(p, "r") as f:
-            yield f
-    except (OSError, KeyError, ValueError) as e:
-        raise TerrainError(f"{KIND} {p}: not a readable BAG ({e})") from None
+    return opened(lambda: h5py.File(p, "r"), (OSError, KeyError, ValueError), f"{KIND} {p}: not a readable BAG")
 
 
 def read_georef(p: Path) -> Georef:

@@ -6,11 +6,9 @@ its ESRI WKT in a citation key; one given as projection GeoKeys is not read (the
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
-from services.sim.bathymetry import Georef, Grid, TerrainError, float_array
+from services.sim.bathymetry import Georef, Grid, TerrainError, float_array, opened
 from services.sim.bathymetry_crs import projected_crs_wkt
 
 KIND = "GeoTIFF"
@@ -19,15 +17,11 @@ USER_DEFINED = 32767  # ProjectedCSTypeGeoKey of a CRS the GeoKeys spell out
 ESRI_PE = "ESRI PE String = "  # how GDAL writes a user-defined CRS's WKT into a citation key
 
 
-@contextmanager
-def _tiff(p: Path) -> Iterator:
+def _tiff(p: Path):
     import tifffile
 
-    try:
-        with tifffile.TiffFile(p) as tif:
-            yield tif
-    except (OSError, ValueError, IndexError, tifffile.TiffFileError) as e:
-        raise TerrainError(f"{KIND} {p}: not a readable TIFF ({e})") from None
+    errors = (OSError, ValueError, IndexError, tifffile.TiffFileError)
+    return opened(lambda: tifffile.TiffFile(p), errors, f"{KIND} {p}: not a readable TIFF")
 
 
 def read_georef(p: Path) -> Georef:

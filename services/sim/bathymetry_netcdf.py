@@ -7,13 +7,11 @@ parameters. Latitude/longitude grids are refused.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-from services.sim.bathymetry import Georef, Grid, TerrainError, float_dtype
+from services.sim.bathymetry import Georef, Grid, TerrainError, float_dtype, opened
 from services.sim.bathymetry_crs import projected_crs_wkt
 
 KIND = "NetCDF grid"
@@ -21,15 +19,11 @@ EPSG_ATTRIBUTES = ("epsg_code", "EPSG_code", "epsg")  # e.g. "EPSG:32652" or 326
 GRID_MAPPING_NAMES = ("crs", "spatial_ref")  # where GDAL and others put it when z names none
 
 
-@contextmanager
-def _dataset(p: Path) -> Iterator:
+def _dataset(p: Path):
     import netCDF4
 
-    try:
-        with netCDF4.Dataset(p) as ds:
-            yield ds
-    except (OSError, ValueError, KeyError, RuntimeError) as e:  # RuntimeError: netCDF4's HDF5 errors
-        raise TerrainError(f"{KIND} {p}: not a readable NetCDF ({e})") from None
+    errors = (OSError, ValueError, KeyError, RuntimeError)  # RuntimeError: netCDF4's HDF5 errors
+    return opened(lambda: netCDF4.Dataset(p), errors, f"{KIND} {p}: not a readable NetCDF")
 
 
 def read_georef(p: Path) -> Georef:
