@@ -415,8 +415,9 @@ class Supervisor:
 
     def _check_on_bus(self, c: Child, now: float) -> None:
         """A running node whose liveliness token is gone for LOST_AFTER_S (its session's lease expired: the
-        process stopped answering, or its link to the router broke) is no longer waited for by the
-        lock-step, and its outputs stop: say so once ("lost"), and again when it returns ("rejoined")."""
+        process stopped answering, or its link to the router broke) gets no input and sends no output;
+        the clock waits for it for a while (sim.lockstep_departed_wait_s), then runs on without it. Say
+        so once ("lost"), and again when it returns ("rejoined")."""
         node_id = c.plan.node_id
         with self._alive_lock:
             on = node_id in self.alive
@@ -429,8 +430,7 @@ class Supervisor:
             if now - c.off_bus_since >= LOST_AFTER_S:
                 c.lost = True
                 log.warning("%s left the bus while its process runs (pid %d)", node_id, c.proc.pid)
-                self.event(node_id, "lost", pid=c.proc.pid, detail="left the bus (no liveliness) while its process "
-                           "runs: the lock-step no longer waits for it")  # fmt: skip
+                self.event(node_id, "lost", pid=c.proc.pid, detail="left the bus (no liveliness) while its process runs")
 
     def _stop_all(self) -> None:
         self._write_cpu_usage()
