@@ -112,6 +112,7 @@ def test_altitude_mode_descends_until_the_dvl_finds_the_seafloor():
 def test_a_restarted_autopilot_takes_up_its_stored_mission_and_completes_it(tmp_path):
     """The process dies on the second leg; its successor reads what it stored and flies on along the
     same leg (as a vehicle keeping its mission in storage). Started afresh, it would leave the UUV idle."""
+    from coopnav import runstate
     from services.uuv_autopilot import storage
 
     world = flat_world(seed=3)
@@ -119,10 +120,10 @@ def test_a_restarted_autopilot_takes_up_its_stored_mission_and_completes_it(tmp_
     _, events = fly(world, core, gcs, 400, until=lambda c: c.current_seq() == 2 and c.nav.east > 10.0)
     assert [m.seq for m in events if m.get_type() == "MISSION_ITEM_REACHED"] == [1]
     path = tmp_path / "state" / "uuv_autopilot.json"
-    storage.write(path, core.storage(), "test/seed 3")
+    runstate.write_atomic(path, storage.encode(core.storage(), "test/seed 3"))
 
-    stored, why = storage.read(path, "test/seed 3")
-    assert why == "" and storage.read(path, "test/seed 4") == (None, f"stored state {path} is another run's")
+    stored, why = runstate.read(path, "test/seed 3", storage.decode)
+    assert why == "" and runstate.read(path, "test/seed 4", storage.decode) == (None, f"state {path} is another run's")
     afresh = AutopilotCore(AutopilotConfig(), GEO, KEY)
     afresh.on_nav(uuv_nav(world))
     assert afresh.control(world.time_s)[0] == [0.0, 0.0, 0.0] and afresh.mode == "idle"

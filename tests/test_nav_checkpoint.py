@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from coopnav import runstate
 from services.uuv_nav import checkpoint, synthetic
 from services.uuv_nav.config import NavConfig
 from services.uuv_nav.core import KEYFRAMES, NavCore
@@ -36,16 +37,16 @@ def test_the_checkpoint_file_round_trips_and_refuses_another_runs(tmp_path):
     state = {"t_ns": np.int64(12_000_000_000), "x": np.arange(20.0), "R": np.eye(3), "R_c": np.eye(3),
              "P": np.eye(20) * 0.5, "bottom_lock": np.bool_(True)}
     path = tmp_path / "state" / "uuv_nav-ins.npz"
-    checkpoint.write(path, state, "paper-high/seed 7")
-    back, why = checkpoint.read(path, "paper-high/seed 7")
+    runstate.write_atomic(path, checkpoint.encode(state, "paper-high/seed 7"))
+    back, why = runstate.read(path, "paper-high/seed 7", checkpoint.decode)
     assert why == "" and set(back) == set(state)
     assert all(np.array_equal(back[k], v) for k, v in state.items())
     assert not list(path.parent.glob("*.tmp"))
-    assert checkpoint.read(path, "paper-high/seed 8") == (None, f"checkpoint {path} is another run's")
+    assert runstate.read(path, "paper-high/seed 8", checkpoint.decode) == (None, f"state {path} is another run's")
     path.write_bytes(b"half a file")
-    back, why = checkpoint.read(path, "paper-high/seed 7")
-    assert back is None and why.startswith(f"unreadable checkpoint {path}")
-    assert checkpoint.read(tmp_path / "none.npz", "x") == (None, "no checkpoint")
+    back, why = runstate.read(path, "paper-high/seed 7", checkpoint.decode)
+    assert back is None and why.startswith(f"unreadable state {path}")
+    assert runstate.read(tmp_path / "none.npz", "x", checkpoint.decode) == (None, runstate.NONE_KEPT)
 
 
 def test_a_restarted_filter_resumes_from_its_checkpoint_instead_of_aligning_at_the_origin(run):
@@ -102,5 +103,5 @@ def test_a_checkpoint_that_cannot_be_written_is_counted_and_the_navigation_goes_
     feed(core, run)
     after_keyframe()
     timers[0](0)
-    assert counts == ["checkpoint_write_failed"] * 2
-    assert warnings[0].startswith(f"cannot write the checkpoint {tmp_path / 'state' / 'uuv_nav-ins.npz'}")
+    assert counts == ["state_write_failed"] * 2
+    assert warnings[0].startswith(f"cannot write the state {tmp_path / 'state' / 'uuv_nav-ins.npz'}")

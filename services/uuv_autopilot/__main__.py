@@ -108,14 +108,7 @@ def keep_storage(node: Node, core: AutopilotCore):
     path = storage.path_for(node.id) if node.config.storage_period_s > 0 else None
     if path is None:
         return lambda: None
-    run_key = runstate.run_key(node.scenario)
-    stored, why_not = storage.read(path, run_key)
-    if stored is not None:
-        core.restore(stored)
-        node.log.info("stored state of %.2f s sim time found: taking it up at the first control step", stored["t_s"])
-    elif why_not != "no stored state":
-        node.log.warning("%s: starting afresh", why_not)
-
+    runstate.take_up(node, path, storage.decode, core.restore)
     written: list[dict] = [{}]
 
     def write(now_ns: int | None = None) -> None:
@@ -126,12 +119,7 @@ def keep_storage(node: Node, core: AutopilotCore):
         stored = core.storage()
         progress = {k: v for k, v in stored.items() if k != "t_s"}
         if now_ns is not None or progress != written[0]:
-            try:
-                storage.write(path, stored, run_key)
-            except OSError as e:  # a full or read-only disk costs a restart its mission, not the run
-                node.count("storage_write_failed")
-                node.warn_once("storage_write_failed", f"cannot write the stored state {path}: {e}")
-                return
+            runstate.keep(node, path, lambda key: storage.encode(stored, key))
             written[0] = progress
 
     node.every(node.config.storage_period_s, write)

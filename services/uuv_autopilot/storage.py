@@ -23,18 +23,10 @@ def path_for(node_id: str) -> Path | None:
     return runstate.path_for(node_id, "json")
 
 
-def write(path: Path, stored: dict, run_key: str) -> None:
-    runstate.write_atomic(path, json.dumps({"run_key": run_key, **stored}).encode())
+def encode(stored: dict, run_key: str) -> bytes:
+    """A storage file of AutopilotCore.storage(), for the run run_key (runstate.run_key)."""
+    return json.dumps({"run_key": run_key, **stored}).encode()
 
 
-def read(path: Path, run_key: str) -> tuple[dict | None, str]:
-    """(storage, "") written for run_key; (None, why not) otherwise."""
-    if not path.exists():
-        return None, "no stored state"
-    try:
-        stored = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        return None, f"unreadable stored state {path} ({e})"
-    if stored.pop("run_key", None) != run_key:
-        return None, f"stored state {path} is another run's"
-    return stored, ""
+def decode(data: bytes) -> dict:
+    return json.loads(data)

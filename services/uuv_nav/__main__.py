@@ -69,23 +69,12 @@ def keep_checkpoints(node: Node, core: NavCore):
     path = checkpoint.path_for(topics.node_id(SPEC.name, node.instance)) if cfg.period_s > 0 else None
     if path is None:
         return lambda: None
-    run_key = runstate.run_key(node.scenario)
-    state, why_not = checkpoint.read(path, run_key)
-    if state is not None:
-        core.resume_from(state)
-        node.log.info("checkpoint of %.2f s sim time found: resuming from it at the first sample", state["t_ns"] / 1e9)
-    elif why_not != "no checkpoint":
-        node.log.warning("%s: starting afresh", why_not)
+    runstate.take_up(node, path, checkpoint.decode, core.resume_from)
 
     def write(_now_ns: int = 0) -> None:
         state = core.checkpoint()
-        if state is None:
-            return
-        try:
-            checkpoint.write(path, state, run_key)
-        except OSError as e:  # a full or read-only disk costs the restart its resume, not the run
-            node.count("checkpoint_write_failed")
-            node.warn_once("checkpoint_write_failed", f"cannot write the checkpoint {path}: {e}")
+        if state is not None:
+            runstate.keep(node, path, lambda key: checkpoint.encode(state, key))
 
     node.every(cfg.period_s, write)
     return write

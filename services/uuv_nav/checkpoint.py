@@ -17,7 +17,6 @@ the restart are not in it (`coopnav analyze` joins the two graphs' trajectories)
 from __future__ import annotations
 
 import io
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -29,22 +28,13 @@ def path_for(node_id: str) -> Path | None:
     return runstate.path_for(node_id, "npz")
 
 
-def write(path: Path, state: dict[str, np.ndarray], run_key: str) -> None:
-    """Replace the checkpoint at path with state (NavCore.checkpoint()); run_key: runstate.run_key."""
+def encode(state: dict[str, np.ndarray], run_key: str) -> bytes:
+    """A checkpoint file of state (NavCore.checkpoint()), for the run run_key (runstate.run_key)."""
     buf = io.BytesIO()
     np.savez(buf, run_key=np.array(run_key), **state)
-    runstate.write_atomic(path, buf.getvalue())
+    return buf.getvalue()
 
 
-def read(path: Path, run_key: str) -> tuple[dict[str, np.ndarray] | None, str]:
-    """(the state, "") from a checkpoint written for run_key; (None, why not) otherwise."""
-    if not path.exists():
-        return None, "no checkpoint"
-    try:
-        with np.load(path) as z:
-            state = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as e:
-        return None, f"unreadable checkpoint {path} ({e})"
-    if str(state.pop("run_key", "")) != run_key:
-        return None, f"checkpoint {path} is another run's"
-    return state, ""
+def decode(data: bytes) -> dict[str, np.ndarray]:
+    with np.load(io.BytesIO(data)) as z:
+        return {k: z[k] for k in z.files}
