@@ -132,7 +132,7 @@ def _pose_arrays(pose) -> tuple[list[float], list[float]]:
 
 
 # Supervisor events that mean a node did not run from start to end (the others: start, ready, stop)
-UNSMOOTH_EVENTS = ("exit", "crash", "restart", "give_up", "lost", "rejoined")
+INTERRUPTION_EVENTS = ("exit", "crash", "restart", "give_up", "lost", "rejoined")
 
 
 class _Collector:
@@ -167,7 +167,7 @@ class _Collector:
                 run.transmissions.append(schemas.decode(type_name, data))
             elif topic == "sys/events":
                 ev = schemas.decode(type_name, data)
-                if ev.event in UNSMOOTH_EVENTS:
+                if ev.event in INTERRUPTION_EVENTS:
                     run.supervision.append(ev)
             elif topic == "usv/sensors/usbl":
                 m = schemas.decode(type_name, data)
