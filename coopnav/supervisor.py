@@ -70,6 +70,7 @@ class Child:
     lost: bool = False  # reported as having left the bus
 
 
+ROUTER_RESTART_BURST, ROUTER_RESTART_WINDOW_S = 5, 60.0  # more restarts than this within the window: the run fails
 LOST_AFTER_S = 3.0  # wall seconds without its liveliness token before a running node counts as lost: a
 # node exiting on its own drops its token a moment before its process ends
 
@@ -99,6 +100,8 @@ class Supervisor:
         self._alive_lock = threading.Lock()
         self.children: list[Child] = []
         self.router_proc: subprocess.Popen | None = None
+        self._router_restarts: list[float] = []  # monotonic times the router was started again
+        self._router_events: list[tuple] = []  # its crash and restart, published once the bus is back
         self.sim_time_s = 0.0
         self.rtf = 0.0
         self.finished = False
@@ -382,8 +385,29 @@ class Supervisor:
         raise RunFailed(f"sim time has not advanced past {self.sim_time_s:.2f} s for {stood_s:.0f} s of wall "
                         f"time (scenario.stall_timeout_s): {blame}")  # fmt: skip
 
+    def _check_router(self, now: float) -> None:
+        """The router is the bus: when it dies every node is cut off, and the clock waits for them all
+        (sim.lockstep_departed_wait_s). Start it again on the same port: zenoh clients reconnect to it by
+        themselves, declaring their subscriptions and liveliness tokens again. Its crash and restart are
+        published once this process is back on the bus (until then there is no bus to publish on)."""
+        code = self.router_proc.poll()
+        if code is None:
+            if self._router_events and "router" in self.alive:
+                for args in self._router_events:
+                    self.event(*args)
+                self._router_events = []
+            return
+        log.warning("router exited with code %s: starting it again on port %d", code, self.port)
+        self._router_restarts = [t for t in self._router_restarts if now - t < ROUTER_RESTART_WINDOW_S] + [now]
+        if len(self._router_restarts) > ROUTER_RESTART_BURST:
+            raise RunFailed(f"router keeps failing (exit {code}); gave up after {ROUTER_RESTART_BURST} restarts "
+                            "(see logs/router.log)")  # fmt: skip
+        self._start_router()
+        self._router_events += [("router", "crash", code), ("router", "restart", 0, self.router_proc.pid)]
+
     def _supervise(self) -> None:
         now = time.monotonic()
+        self._check_router(now)
         for c in self.children:
             if c.gave_up or c.proc is None:
                 if c.proc is None and not c.gave_up and now >= c.next_start:

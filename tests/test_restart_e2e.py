@@ -92,3 +92,17 @@ def test_the_autopilot_killed_mid_mission_takes_up_its_stored_mission(tmp_path):
     # Without its mission the restarted autopilot left the UUV idle where it died (measured: 56 m in a
     # 300 s run killed at 37 s, against 303 m).
     assert report["distance_m"] > 140
+
+
+@pytest.mark.system
+def test_a_router_killed_mid_run_is_started_again_and_every_node_reconnects(tmp_path):
+    """The router is the bus: killed, every node is cut off and the clock waits for them. The supervisor
+    starts it again on the same port; the zenoh clients reconnect by themselves and the run completes
+    (measured beside an undisturbed run: the same ATE to 0.1 mm, not bit-identical: what was in flight
+    during the outage is lost)."""
+    report, stderr = run_killing(tmp_path, b"services.router")
+    restarted_at(report, "router")
+    assert "router exited with code -9: starting it again" in stderr
+    assert report["distance_m"] > 140
+    assert all(report["methods"][m]["ate_rmse_m"] < 0.3 for m in ("ins", "terrain", "coop"))
+    assert report["methods"]["coop"]["usbl_fixes_used"] >= 140  # of ~149 fixes in 150 s
