@@ -36,17 +36,19 @@ def test_the_checkpoint_file_round_trips_and_refuses_another_runs(tmp_path):
     assert core.checkpoint() is None  # nothing to resume before the filter is aligned
     state = {"t_ns": np.int64(12_000_000_000), "x": np.arange(20.0), "R": np.eye(3), "R_c": np.eye(3),
              "P": np.eye(20) * 0.5, "bottom_lock": np.bool_(True)}
-    path = tmp_path / "state" / "uuv_nav-ins.npz"
+    path = tmp_path / "state" / "uuv_nav-ins.ckpt"
     runstate.write_atomic(path, checkpoint.encode(state, "paper-high/seed 7"))
     back, why = runstate.read(path, "paper-high/seed 7", checkpoint.decode)
     assert why == "" and set(back) == set(state)
     assert all(np.array_equal(back[k], v) for k, v in state.items())
     assert not list(path.parent.glob("*.tmp"))
     assert runstate.read(path, "paper-high/seed 8", checkpoint.decode) == (None, f"state {path} is another run's")
-    path.write_bytes(b"half a file")
-    back, why = runstate.read(path, "paper-high/seed 7", checkpoint.decode)
-    assert back is None and why.startswith(f"unreadable state {path}")
-    assert runstate.read(tmp_path / "none.npz", "x", checkpoint.decode) == (None, runstate.NONE_KEPT)
+    whole = path.read_bytes()
+    for damaged in (b"not a checkpoint", whole[: len(whole) - 8], whole[:30]):  # a stranger's file, cut short
+        path.write_bytes(damaged)
+        back, why = runstate.read(path, "paper-high/seed 7", checkpoint.decode)
+        assert back is None and why.startswith(f"unreadable state {path}"), why
+    assert runstate.read(tmp_path / "none.ckpt", "x", checkpoint.decode) == (None, runstate.NONE_KEPT)
 
 
 def test_a_restarted_filter_resumes_from_its_checkpoint_instead_of_aligning_at_the_origin(run):
@@ -104,4 +106,4 @@ def test_a_checkpoint_that_cannot_be_written_is_counted_and_the_navigation_goes_
     after_keyframe()
     timers[0](0)
     assert counts == ["state_write_failed"] * 2
-    assert warnings[0].startswith(f"cannot write the state {tmp_path / 'state' / 'uuv_nav-ins.npz'}")
+    assert warnings[0].startswith(f"cannot write the state {tmp_path / 'state' / 'uuv_nav-ins.ckpt'}")
