@@ -147,3 +147,16 @@ def test_stored_state_older_than_storage_max_gap_s_is_not_taken_up():
     world.close()
     assert successor.mode == "idle" and not successor.server.waypoints
     assert successor.restored == "stored state of 100.00 s not used at 200.00 s of sim time"
+
+
+def test_a_stored_mission_the_limits_now_refuse_leaves_the_restarted_autopilot_idle():
+    core, _ = started_core()
+    stored = core.storage()
+    strict = AutopilotConfig.model_validate({"limits": {"max_range_m": 50.0}})  # its legs reach 87 m out
+    successor = AutopilotCore(strict, GEO, KEY)
+    successor.restore(stored)
+    world = flat_world(seed=3)
+    successor.on_nav(uuv_nav(world))
+    assert successor.control(0.0)[0] == [0.0, 0.0, 0.0]
+    world.close()
+    assert successor.mode == "idle" and successor.restored.startswith("stored mission refused")

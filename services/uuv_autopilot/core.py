@@ -178,6 +178,9 @@ class AutopilotCore:
             return
         self.server.restore([M.MissionItem(**i) for i in stored["items"]])
         self._mission_version = self.server.version
+        if stored["items"] and not self.server.waypoints:  # refused again (its limits changed): stay idle
+            self.restored = self.server.last_result
+            return
         self.armed, self.mode, self.reached = stored["armed"], stored["mode"], list(stored["reached"])
         self.hold_ne = tuple(stored["hold_ne"]) if stored["hold_ne"] is not None else None
         self.complete_ns = stored["complete_ns"]
