@@ -56,8 +56,10 @@ def test_up_records_the_run_and_exits_zero(tmp_path):
     assert "config/sim" in meta and "config/recorder" in meta
     events = [r.decode() for r in iter_records(str(out / "run.mcap"), {"sys/events"})]
     kinds = {(e.node, e.event) for e in events}
-    # the recorder's own "start" precedes its subscription; from "ready" on everything is recorded
-    assert {("recorder", "ready"), ("sim", "start"), ("sim", "ready")} <= kinds
+    # the recorder's own "start" precedes its subscription; from "ready" on everything is recorded, up to
+    # the stop of every node stopped before it (it drains what is on its way before it finishes)
+    assert {("recorder", "ready"), ("sim", "start"), ("sim", "ready"), ("sim", "stop")} <= kinds
+    assert [e.event for e in events if e.node == "sim"][-1] == "stop"
     for log in ("router", "recorder", "sim"):
         assert (out / "logs" / f"{log}.log").exists()
     cpu = json.loads((out / "cpu.json").read_text())
@@ -286,7 +288,8 @@ def test_a_node_that_leaves_the_bus_while_its_process_runs_is_reported_lost_and_
                                                                                              {"sys/events"}))]
     mine = [(kind, t) for node, kind, t in events if node == "pausing_node"]
     kinds = [k for k, _ in mine]
-    assert kinds.index("ready") < kinds.index("lost") < kinds.index("rejoined"), mine
+    # its stop is recorded too: the recorder, stopped right after it, takes what is on its way first
+    assert kinds.index("ready") < kinds.index("lost") < kinds.index("rejoined") < kinds.index("stop"), mine
     t_lost = dict(mine)["lost"]
     assert 2e9 < t_lost < 2e9 + 2 * 6e9  # after the pause began, within its 5 s of wall (~2x real time)
     assert "pausing_node left the bus while its process runs" in r.stderr

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 from pydantic import Field
@@ -31,6 +32,9 @@ SPEC = ServiceSpec(
 )
 
 
+STOP_DRAIN_QUIET_S, STOP_DRAIN_MAX_S = 0.05, 1.0
+
+
 def setup(node: Node) -> None:
     cfg: RecorderConfig = node.config
     path = Path(cfg.path)
@@ -52,6 +56,15 @@ def setup(node: Node) -> None:
         core.handle(key, type_name, payload, node.now_ns)
 
     def on_stop() -> None:
+        # The supervisor stops the recorder last, right after publishing the other nodes' stop events:
+        # take what is still queued or on its way (until 50 ms pass without a sample), then finish.
+        quiet_until = time.monotonic() + STOP_DRAIN_QUIET_S  # (poll's own wait ends at once when stopping)
+        give_up = time.monotonic() + STOP_DRAIN_MAX_S  # a node still publishing must not hold the file open
+        while time.monotonic() < min(quiet_until, give_up):
+            if node.poll():
+                quiet_until = time.monotonic() + STOP_DRAIN_QUIET_S
+            else:
+                time.sleep(0.005)
         core.finish()
         stream.close()
         node.log.info("wrote %d messages to %s", core.messages, path)
