@@ -205,6 +205,10 @@ class Supervisor:
         ev.header.stamp_ns = self.node.now_ns or 1
         self.node.publish("sys/events", ev)
 
+    def _is_alive(self, node_id: str) -> bool:
+        with self._alive_lock:
+            return node_id in self.alive
+
     def _on_alive(self, sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         with self._alive_lock:
@@ -230,9 +234,8 @@ class Supervisor:
     def wait_alive(self, node_id: str, timeout_s: float, proc: subprocess.Popen | None = None) -> None:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and not self.stop.is_set():
-            with self._alive_lock:
-                if node_id in self.alive:
-                    return
+            if self._is_alive(node_id):
+                return
             if proc is not None and proc.poll() is not None:
                 raise ChildExited(proc.returncode, f"{node_id} exited with code {proc.returncode} before it was ready (see logs/{node_id}.log)")
             time.sleep(0.02)
@@ -243,7 +246,7 @@ class Supervisor:
     def prepare(self) -> list[NodePlan]:
         plans = validate(self.scenario)
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
-        shutil.rmtree(self.out / "state", ignore_errors=True)  # checkpoints of an earlier run here (uuv_nav)
+        shutil.rmtree(self.out / "state", ignore_errors=True)  # state an earlier run here kept (coopnav.runstate)
         # The effective scenario, every node's and the recording's: a geodetic origin derived from a survey
         # grid's CRS is written out with the rest.
         raw = self.scenario.model_dump(mode="json", exclude={"path"})
@@ -378,7 +381,7 @@ class Supervisor:
         the lock-step waits for a node that gets no input (a lost route, say) or hangs; it would wait forever."""
         meta = self.scenario.scenario
         stood_s = time.monotonic() - self._progress_at[1]
-        if meta.speed != "max" or self.finished or stood_s < meta.stall_timeout_s or "sim" not in self.alive:
+        if meta.speed != "max" or self.finished or stood_s < meta.stall_timeout_s or not self._is_alive("sim"):
             return
         who = self.waiting_for
         blame = f"the simulator last waited for {who} (see logs/{who}.log)" if who else "see logs/sim.log"
@@ -392,7 +395,7 @@ class Supervisor:
         published once this process is back on the bus (until then there is no bus to publish on)."""
         code = self.router_proc.poll()
         if code is None:
-            if self._router_events and "router" in self.alive:
+            if self._router_events and self._is_alive("router"):
                 for args in self._router_events:
                     self.event(*args)
                 self._router_events = []
@@ -443,9 +446,7 @@ class Supervisor:
         the clock waits for it for a while (sim.lockstep_departed_wait_s), then runs on without it. Say
         so once ("lost"), and again when it returns ("rejoined")."""
         node_id = c.plan.node_id
-        with self._alive_lock:
-            on = node_id in self.alive
-        if on:
+        if self._is_alive(node_id):
             if c.lost:
                 self.event(node_id, "rejoined", pid=c.proc.pid, detail="back on the bus")
             c.on_bus, c.off_bus_since, c.lost = True, None, False

@@ -42,7 +42,6 @@ def setup(node: Node) -> None:
     cfg: AutopilotConfig = node.config
     core = AutopilotCore(cfg, geo_frame(node.scenario.scenario), mavlink.load_key(cfg.signing_key))
     tx_seq = [0]
-    restore_logged: list[str] = []
 
     def send(data: bytes) -> None:
         if data:
@@ -69,9 +68,8 @@ def setup(node: Node) -> None:
                 store()
             if c.status:
                 acoustic(c)
-            if core.restored and not restore_logged:
-                restore_logged.append(core.restored)
-                node.log.warning("%s", core.restored)
+            if core.restored:
+                node.warn_once("restored", core.restored)
 
     def acoustic(c) -> None:
         """Hand the step's uuv_status to the link at the next command's sample time: a data time (the
