@@ -277,9 +277,11 @@ class Node:
         try:
             msg = schemas.decode(want, payload)
             if not want.startswith("foxglove."):
+                # An older version is read (fields added since take their defaults, which each schema's
+                # version note gives a meaning: recordings made before replay); a newer one is refused.
                 v = schemas.versions().get(want, 1)
-                if msg.header.version not in (0, v):
-                    raise ValueError(f"schema version {msg.header.version} != {v}")
+                if msg.header.version > v:
+                    raise ValueError(f"schema version {msg.header.version} > {v}")
         except Exception as e:  # protobuf raises DecodeError, or our version check
             self.count(f"malformed:{key}")
             self.warn_once(f"malformed:{key}", f"dropping malformed {want} on {key}: {e}")

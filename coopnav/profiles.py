@@ -22,6 +22,10 @@ class DvlNoise(StrictModel):
     velocity_percent: float = Field(ge=0, description="1-sigma noise as % of speed")
     velocity_std_mps: float = Field(ge=0)
     altitude_std_m: float = Field(ge=0)
+    # Water track (not in the paper's Table 1): the velocity relative to a water layer a few metres
+    # out, noisier than bottom track (weaker, volume backscatter), same form: % of speed and absolute.
+    water_track_percent: float = Field(ge=0, description="1-sigma water-track noise as % of speed")
+    water_track_std_mps: float = Field(ge=0)
 
 
 class UsblNoise(StrictModel):
@@ -55,7 +59,8 @@ PROFILES: dict[str, SensorProfile] = {
             linear_acceleration_std_mps2=0.01,
             yaw_drift_rps=0.00015,
         ),
-        dvl=DvlNoise(velocity_percent=1.01, velocity_std_mps=0.0001, altitude_std_m=0.001),
+        dvl=DvlNoise(velocity_percent=1.01, velocity_std_mps=0.0001, altitude_std_m=0.001,
+                     water_track_percent=2.0, water_track_std_mps=0.005),
         usbl=UsblNoise(range_std_m=0.67, horizontal_angle_std_rad=0.00175, vertical_angle_std_rad=0.00175, max_range_m=300),
         gnss=GnssNoise(position_std_m=0.0362),
         depth=DepthNoise(depth_std_m=0.2),
@@ -67,7 +72,8 @@ PROFILES: dict[str, SensorProfile] = {
             linear_acceleration_std_mps2=0.00004,
             yaw_drift_rps=0.000015,
         ),
-        dvl=DvlNoise(velocity_percent=0.1, velocity_std_mps=0.00001, altitude_std_m=0.001),
+        dvl=DvlNoise(velocity_percent=0.1, velocity_std_mps=0.00001, altitude_std_m=0.001,
+                     water_track_percent=0.3, water_track_std_mps=0.002),
         usbl=UsblNoise(
             range_std_m=0.01, horizontal_angle_std_rad=0.000175, vertical_angle_std_rad=0.000175, max_range_m=300
         ),

@@ -1,5 +1,5 @@
 """The optimised EKF (block propagation, column-range Jacobians, Cholesky solves) equals the
-straightforward dense formulation -- 20x20 F, Phi = I + F dt + F^2 dt^2 / 2, dense H, S^-1 by
+straightforward dense formulation -- 20x20 F (22x22 with the current states), Phi = I + F dt + F^2 dt^2 / 2, dense H, S^-1 by
 np.linalg.inv, Joseph-form covariance update -- to rounding, step by step on a synthetic survey."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from coopnav.geometry import skew
 from coopnav.vehicles import Mount, UuvGeometry
 from services.uuv_nav import synthetic
 from services.uuv_nav.config import NavConfig
-from services.uuv_nav.ekf import PC, TH, THC, B, D, InsEkf, N, P, V, W, _rz
+from services.uuv_nav.ekf import PC, TH, THC, B, C, D, InsEkf, P, V, W, _rz
 from services.uuv_nav.ins import InsFrontEnd
 from services.uuv_nav.lie import adjoint, inv, pose, so3_exp, so3_log
 
@@ -27,7 +27,7 @@ class DenseEkf(InsEkf):
         dt = (t_ns - self.t_ns) * 1e-9
         if dt <= 0:
             return
-        R, v, w, c = self.R, self.v, self.w, self.cfg
+        R, v, w, c, N = self.R, self.v, self.w, self.cfg, self.n
         accel = self.f_body is not None and c.use_accelerometer
         F = np.zeros((N, N))
         F[P, TH] = -R @ skew(v)
@@ -51,6 +51,8 @@ class DenseEkf(InsEkf):
         Q[TH] = c.attitude_random_walk**2 * dt
         Q[W] = c.angular_rate_random_walk**2 * dt
         Q[B] = c.yaw_bias_random_walk**2 * dt
+        if self.has_current:
+            Q[C] = c.current_random_walk**2 * dt
         self.P = Phi @ self.P @ Phi.T + np.diag(Q)
         self.p = self.p + R @ so3_exp(0.5 * dt * w) @ v * dt
         if accel:
@@ -67,7 +69,7 @@ class DenseEkf(InsEkf):
             return False
         K = self.P @ H.T @ Sinv
         dx = K @ r
-        IKH = np.eye(N) - K @ H
+        IKH = np.eye(self.n) - K @ H
         self.P = IKH @ self.P @ IKH.T + K @ Rn @ K.T
         self.P = 0.5 * (self.P + self.P.T)
         self.p += dx[P]
@@ -78,6 +80,8 @@ class DenseEkf(InsEkf):
         self.d += dx[D]
         self.p_c += dx[PC]
         self.R_c = self.R_c @ so3_exp(dx[THC])
+        if self.has_current:
+            self._x[C] += dx[C]
         return True
 
     def set_specific_force(self, f_sensor, std) -> None:
@@ -87,7 +91,7 @@ class DenseEkf(InsEkf):
     def update_ahrs(self, R_sensor, w_sensor, orient_std, rate_std) -> None:
         c = self.cfg
         r_att = so3_log((_rz(self.b) @ self.R).T @ R_sensor @ self.R_ahrs.T)
-        H = np.zeros((6, N))
+        H = np.zeros((6, self.n))
         H[0:3, TH] = np.eye(3)
         H[0:3, B] = self.R.T @ np.array([0.0, 0.0, 1.0])
         H[3:6, W] = np.eye(3)
@@ -98,15 +102,27 @@ class DenseEkf(InsEkf):
     def update_dvl(self, v_dvl, std) -> bool:
         self.bottom_lock = True
         h = self.R_dvl.T @ (self.v + np.cross(self.w, self.r_dvl))
-        H = np.zeros((3, N))
+        H = np.zeros((3, self.n))
         H[:, V] = self.R_dvl.T
         H[:, W] = -self.R_dvl.T @ skew(self.r_dvl)
         s = max(std, self.cfg.min_velocity_std_mps)
         return self._dense_update(v_dvl - h, H, np.eye(3) * s**2, gate=400.0)
 
+    def update_water_track(self, v_dvl, std) -> bool:
+        c_map = np.array([*self._x[C], 0.0])
+        u = self.R.T @ c_map
+        h = self.R_dvl.T @ (self.v + np.cross(self.w, self.r_dvl) - u)
+        H = np.zeros((3, self.n))
+        H[:, TH] = -self.R_dvl.T @ skew(u)
+        H[:, V] = self.R_dvl.T
+        H[:, W] = -self.R_dvl.T @ skew(self.r_dvl)
+        H[:, C] = -self.R_dvl.T @ self.R.T[:, 0:2]
+        s = max(std, self.cfg.min_water_track_std_mps)
+        return self._dense_update(v_dvl - h, H, np.eye(3) * s**2, gate=400.0)
+
     def update_depth(self, depth_m, std) -> bool:
         h = self.p[2] + (self.R @ self.r_depth)[2]
-        H = np.zeros((1, N))
+        H = np.zeros((1, self.n))
         H[0, 2] = 1.0
         H[0, TH] = -(self.R @ skew(self.r_depth))[2]
         s = max(std, self.cfg.min_depth_std_m)
@@ -114,7 +130,7 @@ class DenseEkf(InsEkf):
 
     def update_gnss(self, pos_xy, std) -> bool:
         h = (self.p + self.R @ self.r_gnss)[:2]
-        H = np.zeros((2, N))
+        H = np.zeros((2, self.n))
         H[:, P] = np.eye(3)[:2]
         H[:, TH] = (-self.R @ skew(self.r_gnss))[:2]
         s = max(std, self.cfg.min_gnss_std_m)
@@ -122,7 +138,7 @@ class DenseEkf(InsEkf):
 
     def relative_covariance_since_clone(self) -> np.ndarray:
         T_rel = inv(pose(self.R_c, self.p_c)) @ self.pose()
-        J = np.zeros((6, N))
+        J = np.zeros((6, self.n))
         J[0:3, 3:6] = np.eye(3)
         J[3:6, 0:3] = self.R.T
         Xi_c = np.zeros((6, 6))
@@ -133,7 +149,8 @@ class DenseEkf(InsEkf):
 
 
 def _state(e: InsEkf) -> np.ndarray:
-    return np.concatenate([e.p, e.R.ravel(), e.v, e.w, [e.b, e.d], e.p_c, e.R_c.ravel()])
+    current = e.current()[0] if e.has_current else []
+    return np.concatenate([e.p, e.R.ravel(), e.v, e.w, [e.b, e.d], e.p_c, e.R_c.ravel(), current])
 
 
 def _cov_diff(P_a: np.ndarray, P_b: np.ndarray) -> float:
@@ -146,12 +163,13 @@ ROTATED = UuvGeometry(ahrs=Mount(rpy_rad=(0.02, -0.01, 0.03)), dvl=Mount(positio
                                                                          rpy_rad=(0.0, 0.0, math.pi / 4)))
 
 
-@pytest.mark.parametrize(("use_accelerometer", "geometry"), [(True, UuvGeometry()), (False, ROTATED)])
-def test_optimised_ekf_matches_dense_reference_step_by_step(use_accelerometer, geometry):
+@pytest.mark.parametrize(("use_accelerometer", "geometry", "water_track"),
+                         [(True, UuvGeometry(), False), (False, ROTATED, False), (True, ROTATED, True)])
+def test_optimised_ekf_matches_dense_reference_step_by_step(use_accelerometer, geometry, water_track):
     s = synthetic.generate(duration_s=90.0, seed=21, sensor_profile="low-cost", mbes=False, usbl_period_s=0,
-                           dvl_loss=[(50.0, 60.0)])
+                           dvl_loss=[(50.0, 60.0)], current_mps=(0.08, -0.05) if water_track else None)
     cfg = NavConfig.model_validate({"sensor_profile": "low-cost", "geometry": geometry.model_dump(),
-                                    "ekf": {"use_accelerometer": use_accelerometer}})
+                                    "ekf": {"use_accelerometer": use_accelerometer, "water_track": water_track}})
     fast, ref = InsFrontEnd(cfg), InsFrontEnd(cfg)
     ref.ekf = DenseEkf(cfg.ekf, cfg.geometry, cfg.yaw_drift_rps())
     worst_state = worst_cov = worst_rel = 0.0
@@ -172,6 +190,7 @@ def test_optimised_ekf_matches_dense_reference_step_by_step(use_accelerometer, g
                 worst_rel = max(worst_rel, _cov_diff(S_fast, S_ref))
     assert steps > 1500 and fast.counters == ref.counters
     assert fast.counters["dvl_no_lock"] > 0 and fast.ekf.rejected_outliers == ref.ekf.rejected_outliers
+    assert fast.counters["water_track_used"] == (450 if water_track else 0)
     assert worst_state < 1e-9, worst_state
     assert worst_cov < 1e-9, worst_cov
     assert worst_rel < 1e-9, worst_rel

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from coopnav import bus
+from coopnav import bus, schemas
 from coopnav.config import Scenario, StrictModel
 from coopnav.node import Node, ServiceSpec
 from coopnav.schemas import msgs
@@ -66,17 +66,23 @@ def test_bad_payloads_are_dropped_counted_and_never_crash(router):
     assert nav.counters["handler_error:uuv/sensors/depth"] == 1
 
 
-def test_schema_version_mismatch_is_rejected(router):
+def test_a_newer_schema_version_is_rejected_an_older_one_read(router):
     got = []
     with bus.open_session(router) as s1, bus.open_session(router) as s2:
         nav = Node(NAV, s2, StrictModel(), Scenario(), instance="ins")
         nav.subscribe("uuv/sensors/depth", lambda m: got.append(m))
+        nav.subscribe("uuv/sensors/dvl", lambda m: got.append(m))
         time.sleep(0.3)
         m = msgs.DepthSample(depth_m=1)
         m.header.version = 99
         s1.put("uuv/sensors/depth", m.SerializeToString(), encoding=bus.encoding_for("coopnav.v1.DepthSample"))
-        drain(nav, lambda: nav.counters.get("malformed:uuv/sensors/depth", 0) > 0, timeout=2)
-    assert got == [] and nav.counters["malformed:uuv/sensors/depth"] == 1
+        old = msgs.DvlSample(bottom_lock=True)  # v1, as recorded before water track (DvlSample v2)
+        old.header.version = 1
+        assert schemas.versions()["coopnav.v1.DvlSample"] > 1
+        s1.put("uuv/sensors/dvl", old.SerializeToString(), encoding=bus.encoding_for("coopnav.v1.DvlSample"))
+        drain(nav, lambda: nav.counters.get("malformed:uuv/sensors/depth", 0) > 0 and got, timeout=2)
+    assert nav.counters["malformed:uuv/sensors/depth"] == 1
+    assert [m.DESCRIPTOR.name for m in got] == ["DvlSample"] and got[0].header.version == 1
 
 
 def test_timers_follow_sim_time_not_wall_time(router):

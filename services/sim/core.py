@@ -68,6 +68,10 @@ class SimCore:
             sm.dvl_beam_angle_rad,
             sm.dvl_max_range_m,
             sm.dvl_min_range_m,
+            stream(seed, "uuv/dvl/water") if sm.dvl_water_track else None,
+            sm.dvl_water_layer_m,
+            cfg.current.layer_offset_std_mps,
+            cfg.current.layer_offset_tau_s,
         )
         self.depth = DepthModel(ug.depth, n.depth, stream(seed, "uuv/depth"))
         geo = geo or geo_frame(ScenarioMeta())

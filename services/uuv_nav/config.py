@@ -42,6 +42,15 @@ class EkfConfig(StrictModel):
     initial_position_std_m: float = Field(10.0, gt=0, description="position 1-sigma when aligned without GNSS, m")
     initial_velocity_std_mps: float = Field(0.5, gt=0)
     history_s: float = Field(180.0, gt=10, description="INS pose history kept for late fixes and MBES, s")
+    water_track: bool = Field(
+        False, description="fuse the DVL's water track (DvlSample v2) with the ocean current (north, east) as two more "
+        "states: with bottom track or GNSS the current is learnt, without them the velocity stays measured"
+    )
+    initial_current_std_mps: float = Field(0.3, gt=0, description="current 1-sigma per axis at alignment, m/s")
+    current_random_walk: float = Field(
+        1e-3, gt=0, description="current process noise, m/s/sqrt(s) (shear and tide: 0.01 m/s in 100 s)"
+    )
+    min_water_track_std_mps: float = Field(1e-3, gt=0, description="floor on the water-track velocity noise, m/s")
 
 
 class OdometryConfig(StrictModel):

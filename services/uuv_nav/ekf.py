@@ -4,15 +4,20 @@ Nominal state: position p (map, m), attitude R (body FRD -> map), body velocity 
 (m/s), body angular velocity w (rad/s), the AHRS yaw offset b (rad: AHRS yaw = true
 yaw + b) and its drift rate d (rad/s), plus a clone (p_c, R_c) of the pose at the last
 keyframe (stochastic cloning), so the covariance of the motion since the keyframe
-comes straight out of the filter.
+comes straight out of the filter; with ekf.water_track also the ocean current c (map north,
+east, m/s) that the DVL's water track measures the velocity relative to.
 
-Error state (20): dp(0:3) map, dth(3:6) body, dv(6:9), dw(9:12), db(12), dd(13),
-dp_c(14:17), dth_c(17:20).  R = R_hat Exp(dth), p = p_hat + dp.
+Error state (20, or 22 with the current): dp(0:3) map, dth(3:6) body, dv(6:9), dw(9:12), db(12),
+dd(13), dp_c(14:17), dth_c(17:20), dc(20:22).  R = R_hat Exp(dth), p = p_hat + dp.
 
 Process model: p' = R v, R' = R [w]x, v' = f + R^T g - w x v (AHRS specific force f; a random
-walk if there is none), w' random walk, b' = d, d' = 0.
-Measurements: AHRS orientation (Rz(b) R) and rate, DVL velocity at its lever arm,
-depth sensor at its lever arm, GNSS horizontal position at the antenna.
+walk if there is none), w' random walk, b' = d, d' = 0, c' random walk (v is over ground:
+the current enters only through water track).
+Measurements: AHRS orientation (Rz(b) R) and rate, DVL velocity at its lever arm (bottom track:
+R_dvl^T (v + w x r_dvl); water track: R_dvl^T (v + w x r_dvl - R^T c)), depth sensor at its lever
+arm, GNSS horizontal position at the antenna.  Bottom track and water track together, or GNSS
+and water track at the surface, make c observable; without bottom lock water track then keeps the
+velocity measured, to the current's uncertainty.
 
 Cost (this runs ~30 predictions and updates per simulated second, per instance): the clone
 has no dynamics, so the transition is Phi = blockdiag(Phi_14, I_6) and only the 14x14 block
@@ -38,11 +43,11 @@ from .config import EkfConfig
 from .lie import pose, skew, so3_exp, so3_log
 
 P, TH, V, W, B, D, PC, THC = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), 12, 13, slice(14, 17), slice(17, 20))
-N = 20
-NC = 14  # states with dynamics; the clone (14:20) is constant between keyframes
+C = slice(20, 22)  # the current (north, east), with ekf.water_track
+N = 20  # the error state without the current
+NC = 14  # states with dynamics; the clone (14:20) is constant between keyframes (the current: a random walk)
 I_NC = np.eye(NC)
 G = 9.81  # m/s^2, gravity along map z (NED, down)
-_Q_DIAG = slice(3 * (N + 1), 13 * (N + 1), N + 1)  # flat indices of the diagonal entries 3..12 of P
 
 
 def _mount(m) -> tuple[np.ndarray, np.ndarray]:
@@ -72,18 +77,22 @@ class InsEkf:
         self._H_ahrs[3:6, 6:9] = np.eye(3)
         self._Rn_ahrs_key: tuple[float, float] | None = None
         self._Rn_ahrs = np.eye(6)
-        self._J_rel = np.zeros((6, N))
+        self.has_current = cfg.water_track
+        self.n = n = N + 2 if self.has_current else N
+        self._q_diag = slice(3 * (n + 1), 13 * (n + 1), n + 1)  # flat indices of the diagonal entries 3..12 of P
+        self._c_diag = slice(20 * (n + 1), n * n, n + 1)  # and of the current's (20, 21)
+        self._J_rel = np.zeros((6, n))
         self._J_rel[0:3, 3:6] = np.eye(3)
         self.aligned = False
         self.t_ns = 0
         # The vector-space states live in one buffer laid out like the error state, so an update adds
         # dx in one operation; p, v, w, p_c are views of it (always written in place), b and d its
         # entries 12 and 13.  The attitude slots (3:6, 17:20) are scratch: attitudes are matrices.
-        self._x = np.zeros(N)
+        self._x = np.zeros(n)
         self.p, self.v, self.w, self.p_c = self._x[P], self._x[V], self._x[W], self._x[PC]
         self.R = np.eye(3)
         self.R_c = np.eye(3)
-        self.P = np.eye(N)
+        self.P = np.eye(n)
         self.bottom_lock = True
         self.rejected_outliers = 0
         self.f_body: np.ndarray | None = None  # latest specific force, body frame (m/s^2)
@@ -119,7 +128,9 @@ class InsEkf:
         self.t_ns, self.R = t_ns, R_body.copy()
         self._x[:] = 0.0
         self.p[:] = p
-        sd = np.zeros(N)
+        sd = np.zeros(self.n)
+        if self.has_current:
+            sd[C] = c.initial_current_std_mps
         sd[P] = pos_std
         sd[TH] = att_std
         sd[V] = c.initial_velocity_std_mps
@@ -137,7 +148,10 @@ class InsEkf:
                 "P": self.P.copy(), "bottom_lock": np.bool_(self.bottom_lock)}  # fmt: skip
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
-        """Resume from state() (aligned): the next prediction carries it to the next sample's time."""
+        """Resume from state() (aligned): the next prediction carries it to the next sample's time.
+        ValueError if its state has another size (ekf.water_track changed across the restart)."""
+        if np.shape(state["x"]) != (self.n,) or np.shape(state["P"]) != (self.n, self.n):
+            raise ValueError(f"a checkpoint of {np.shape(state['x'])[0]} states, this filter has {self.n}")
         self.t_ns = int(state["t_ns"])
         self._x[:] = state["x"]  # in place: p, v, w, p_c are views of it
         self.R, self.R_c, self.P = state["R"].copy(), state["R_c"].copy(), state["P"].copy()
@@ -190,7 +204,9 @@ class InsEkf:
             self.P = Pm = np.ascontiguousarray(Pm)
         Pm[:NC] = Phi @ Pm[:NC]
         Pm[:, :NC] = Pm[:, :NC] @ Phi.T
-        Pm.reshape(-1)[_Q_DIAG] += self._q_rate * dt
+        Pm.reshape(-1)[self._q_diag] += self._q_rate * dt
+        if self.has_current:
+            Pm.reshape(-1)[self._c_diag] += c.current_random_walk**2 * dt
         h = 0.5 * dt
         E_half = so3_exp((h * wx, h * wy, h * wz))
         R_mid = R @ E_half
@@ -214,17 +230,18 @@ class InsEkf:
             X = self._solve(S, HP)  # S^-1 H P = K^T
             dx = r @ X  # K r
         else:
-            HPr = np.empty((m, N + 1))  # [H P | r]: one solve gives S^-1 H P (= K^T) and S^-1 r for the gate
-            HP = HPr[:, :N]
+            n = self.n
+            HPr = np.empty((m, n + 1))  # [H P | r]: one solve gives S^-1 H P (= K^T) and S^-1 r for the gate
+            HP = HPr[:, :n]
             np.matmul(H_c, Pm[lo:hi], out=HP)
-            HPr[:, N] = r
+            HPr[:, n] = r
             S = HP[:, lo:hi] @ H_c.T + Rn
             Xr = self._solve(S, HPr)
-            Sinv_r = Xr[:, N]
+            Sinv_r = Xr[:, n]
             if float(r @ Sinv_r) > gate:
                 self.rejected_outliers += 1
                 return False
-            X = Xr[:, :N]
+            X = Xr[:, :n]
             dx = Sinv_r @ HP  # K r
         Pm = Pm - X.T @ HP  # P - K H P
         self.P = 0.5 * (Pm + Pm.T)
@@ -275,6 +292,27 @@ class InsEkf:
         h = H_c[:, 0:3] @ self.v + H_c[:, 3:6] @ self.w  # -[r]x w = w x r
         s = max(std, self.cfg.min_velocity_std_mps) ** 2
         return self._update(v_dvl - h, 6, 12, H_c, np.diag((s, s, s)), gate=400.0)
+
+    def update_water_track(self, v_dvl: np.ndarray, std: float) -> bool:
+        """v_dvl = R_dvl^T (v + w x r_dvl - R^T c) in the DVL frame, c = (c_n, c_e, 0) in the map.
+
+        With R = R_hat Exp(dth), R^T c ~ u + [u]x dth (u = R_hat^T c), so the Jacobian is
+        -R_dvl^T [u]x at TH, the bottom-track one at V, W and -R_dvl^T R^T[:, 0:2] at C: columns 3:22."""
+        if not self.has_current:
+            raise RuntimeError("water track needs the current states (ekf.water_track)")
+        R = self.R
+        u = R[0:2].T @ self._x[C]  # R^T c, body frame
+        H_c = np.zeros((3, self.n - 3))
+        H_c[:, 0:3] = -self.R_dvl.T @ skew(u)
+        H_c[:, 3:9] = self._H_dvl
+        H_c[:, 17:19] = -self.R_dvl.T @ R[0:2].T
+        h = self._H_dvl[:, 0:3] @ (self.v - u) + self._H_dvl[:, 3:6] @ self.w
+        s = max(std, self.cfg.min_water_track_std_mps) ** 2
+        return self._update(v_dvl - h, 3, self.n, H_c, np.diag((s, s, s)), gate=400.0)
+
+    def current(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(the current (north, east) in the map, m/s; its 2x2 covariance), None without the current states."""
+        return (self._x[C].copy(), self.P[C, C].copy()) if self.has_current else None
 
     def dvl_lost(self) -> None:
         self.bottom_lock = False  # predict through it, with inflated velocity noise

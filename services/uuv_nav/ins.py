@@ -123,6 +123,7 @@ class InsFrontEnd:
             self.counters["dvl_no_lock"] += 1
             if self._advance(t, "dvl"):
                 self.ekf.dvl_lost()
+                self._water_track(msg)
             if self.lock_lost_ns is None:
                 self.lock_lost_ns = t
             return
@@ -133,11 +134,25 @@ class InsFrontEnd:
         if self._advance(t, "dvl"):
             if not self.ekf.update_dvl(np.array(v), msg.velocity_std_mps):
                 self.counters["outlier:dvl"] += 1
+            self._water_track(msg)
             if self.lock_lost_ns is not None and self.dr is not None:
                 # Bottom lock is back: the filter's position has just been corrected through its
                 # position-velocity correlation, which the integrated velocity never sees.
                 self._reanchor = True
             self.lock_lost_ns = None
+
+    def _water_track(self, msg) -> None:
+        """The sample's water track (DvlSample v2; a v1 sample has none), with ekf.water_track; the filter is
+        at the sample's time."""
+        if not (self.ekf.has_current and msg.water_track):
+            return
+        v = _vec3(msg.water_velocity)
+        if v is None or not math.isfinite(msg.water_velocity_std_mps) or math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) > 10.0:
+            self._reject("dvl_water_track")
+        elif self.ekf.update_water_track(np.array(v), msg.water_velocity_std_mps):
+            self.counters["water_track_used"] += 1
+        else:
+            self.counters["outlier:dvl_water_track"] += 1
 
     def on_depth(self, msg) -> None:
         t = sample_ns(msg)
@@ -195,7 +210,11 @@ class InsFrontEnd:
             self.counters["checkpoint_not_used"] += 1
             return
         e = self.ekf
-        e.restore(state)
+        try:
+            e.restore(state)
+        except ValueError:  # another filter layout (ekf.water_track changed): align as at a start
+            self.counters["checkpoint_not_used"] += 1
+            return
         self.counters["resumed_from_checkpoint"] += 1
         self.history.start_epoch(e.t_ns, e.pose())
         if self.dr is not None:

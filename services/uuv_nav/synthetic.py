@@ -127,9 +127,11 @@ def generate(
     mbes=True,
     mbes_beams=256,
     terrain_size_m=800.0,
+    current_mps: tuple[float, float] | None = None,  # a constant current (map north, east): DVL water track
     **traj,
 ) -> Survey:
     rng = np.random.default_rng(seed)
+    water_rng = np.random.default_rng(seed + 2000)  # its own stream: the other samples are the same without it
     prof = profile(sensor_profile)
     geo = geometry or UuvGeometry()
     terrain = terrain or (FractalTerrain(np.random.default_rng(seed + 1000), size_m=terrain_size_m) if mbes else None)
@@ -176,6 +178,11 @@ def generate(
             else:
                 set_vec(m.velocity, v_true + rng.normal(0, sd, 3))
                 m.altitude_m = 20.0
+            if current_mps is not None:
+                v_water = v_true - R_d.T @ (Ri.T @ np.array([current_mps[0], current_mps[1], 0.0]))
+                sw = math.hypot(prof.dvl.water_track_percent / 100 * np.linalg.norm(v_water), prof.dvl.water_track_std_mps)
+                m.water_track, m.water_velocity_std_mps = True, sw
+                set_vec(m.water_velocity, v_water + water_rng.normal(0, sw, 3))
             out.append(("uuv/sensors/dvl", m))
             m = msgs.DepthSample()
             _header(m, t, "uuv/depth")

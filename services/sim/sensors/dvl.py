@@ -1,4 +1,12 @@
-"""DVL: four Janus beams ray-cast to the seafloor; bottom lock needs every beam to return."""
+"""DVL: four Janus beams ray-cast to the seafloor; bottom lock needs every beam to return.
+
+Water track: the velocity relative to a water layer `water_layer_m` = (near, far) out along the
+beams, valid when every beam's layer lies in the water (above the seafloor, the transducer below
+the surface). The layer moves with the current at the vehicle plus an offset (shear, internal
+waves: a first-order Gauss-Markov process, `water_layer_offset_std_mps` / `_tau_s`), so water
+track gives R^T (v - c - offset). Its noise is drawn from a stream of its own: bottom-track samples
+are the same with or without it.
+"""
 
 from __future__ import annotations
 
@@ -26,6 +34,10 @@ class DvlModel:
         beam_angle_rad: float,
         max_range_m: float,
         min_range_m: float,
+        water_rng=None,
+        water_layer_m: tuple[float, float] = (2.0, 8.0),
+        layer_offset_std_mps: float = 0.0,
+        layer_offset_tau_s: float = 300.0,
     ):
         self.lever = np.asarray(mount.position_m, dtype=float)
         self.R_sb = mount_rotation(mount)
@@ -42,6 +54,13 @@ class DvlModel:
         self._R_sb = tuple(self.R_sb.ravel().tolist())
         self._cos_beam = c
         self._block: list[float] = []
+        self.water_rng = water_rng  # None: no water track (v1 samples)
+        self.water_layer_far_m = water_layer_m[1]
+        self.layer_offset_std = layer_offset_std_mps
+        self.layer_offset_tau_s = layer_offset_tau_s
+        self._water_block: list[float] = []
+        self._offset: tuple[float, float] | None = None  # the layer's horizontal velocity offset (map n, e), m/s
+        self._offset_t_s = 0.0
 
     def velocity_std(self, speed: float) -> float:
         """1-sigma per component: percent-of-speed and absolute terms in quadrature (m/s)."""
@@ -53,6 +72,43 @@ class DvlModel:
             self._block = self.rng.standard_normal(4 * NOISE_PINGS).tolist()[::-1]
         b = self._block
         return [b.pop() for _ in range(4)]
+
+    def water_velocity_std(self, speed: float) -> float:
+        return math.hypot(self.noise.water_track_percent / 100.0 * speed, self.noise.water_track_std_mps)
+
+    def _water_normals(self) -> list[float]:
+        """The next ping's 5 standard normals (water velocity 3, layer offset 2)."""
+        if not self._water_block:
+            self._water_block = self.water_rng.standard_normal(5 * NOISE_PINGS).tolist()[::-1]
+        b = self._water_block
+        return [b.pop() for _ in range(5)]
+
+    def _layer_offset(self, t_s: float, n: list[float]) -> tuple[float, float]:
+        sd = self.layer_offset_std
+        if self._offset is None:
+            self._offset = (n[0] * sd, n[1] * sd)
+        else:
+            a = math.exp(-max(t_s - self._offset_t_s, 0.0) / self.layer_offset_tau_s)
+            q = sd * math.sqrt(1.0 - a * a)
+            self._offset = (a * self._offset[0] + q * n[0], a * self._offset[1] + q * n[1])
+        self._offset_t_s = t_s
+        return self._offset
+
+    def _water_track(self, msg, state, world, R_sm, depth_m, ranges, w_lever) -> None:
+        n = self._water_normals()
+        ox, oy = self._layer_offset(world.time_s, n[3:])
+        in_water = depth_m > 0.0 and all(not math.isfinite(r) or r > self.water_layer_far_m for r in ranges)
+        vx, vy, vz = state.velocity_map.tolist()
+        cx, cy, cz = state.current_map.tolist()
+        wx, wy, wz = w_lever
+        v_rel = rotate_t(R_sm, (vx - cx - ox + wx, vy - cy - oy + wy, vz - cz + wz))
+        std = self.water_velocity_std(math.sqrt(v_rel[0] ** 2 + v_rel[1] ** 2 + v_rel[2] ** 2))
+        msg.water_velocity_std_mps = std
+        msg.water_track = in_water
+        if in_water:
+            set_vec(msg.water_velocity, [v + e * std for v, e in zip(v_rel, n[:3], strict=True)])
+        else:
+            set_vec(msg.water_velocity, (NAN, NAN, NAN))
 
     def sample(self, state, world):
         # Plain floats: numpy's per-call cost dominated four beams' arithmetic.
@@ -82,4 +138,6 @@ class DvlModel:
             set_vec(msg.velocity, (NAN, NAN, NAN))
             msg.altitude_m = NAN
         msg.beam_ranges_m.extend([r if h else NAN for r, h in zip(ranges, hit, strict=True)])
+        if self.water_rng is not None:
+            self._water_track(msg, state, world, R_sm, pz + lz, ranges, (cx, cy, cz))
         return msg
