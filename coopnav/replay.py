@@ -38,6 +38,14 @@ COPY_PREFIXES = ("sim/truth/",)
 METHODS = ("ins", "terrain", "coop")
 
 
+def _layout_of(mcap_path) -> list[str]:
+    """Overrides that give the filter the layout the recording's navigation had: a recording made before
+    water track (DvlSample v1) ran a filter without the current states, whatever the default is now."""
+    for rec in iter_records(mcap_path, {"uuv/sensors/dvl"}):
+        return ["ekf.water_track=false"] if rec.decode().header.version == 1 else []  # 0: unset (not a recorded run)
+    return []
+
+
 def _spawn(argv: list[str], log_path: Path, endpoint: str) -> subprocess.Popen:
     env = dict(os.environ, COOPNAV_ROUTER=endpoint, PYTHONUNBUFFERED="1")
     env.pop(runstate.RUN_DIR_ENV, None)  # a replay keeps no state: it must not touch a live run's checkpoints
@@ -205,7 +213,7 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
             for m, nid in zip(methods, nav_ids, strict=True):
                 argv = [sys.executable, "-m", "services.uuv_nav", "--scenario", str(scenario_file), "--instance", m,
                         "--set", f"method={m}", "--router", endpoint]
-                for o in ["ordered_inputs=all", *overrides]:  # bit-exact, independent of bus arrival order
+                for o in ["ordered_inputs=all", *_layout_of(mcap_path), *overrides]:  # bit-exact, independent of bus arrival order
                     argv += ["--set", o]
                 procs[nid] = _spawn(argv, logs / f"{nid}.log", endpoint)
             deadline = time.monotonic() + ready_timeout_s

@@ -240,3 +240,21 @@ def test_the_replay_watchdog_fails_a_replay_that_stands_still_naming_whom_it_wai
             dog.inputs = i
             time.sleep(0.2)
     assert dog.failure is None and not stop.is_set()
+
+
+def test_a_recording_from_before_water_track_is_replayed_with_the_filter_it_ran(tmp_path):
+    from coopnav.replay import _layout_of
+
+    def recording_with(version: int | None) -> str:
+        path = tmp_path / f"v{version}.mcap"
+        with open(path, "wb") as f:
+            w = RecordingWriter(f)
+            if version is not None:
+                m = msgs.DvlSample(bottom_lock=True)
+                m.header.version = version
+                w.write_msg("uuv/sensors/dvl", m, 1)
+            w.finish()
+        return str(path)
+
+    assert _layout_of(recording_with(1)) == ["ekf.water_track=false"]  # DvlSample v1: no current states
+    assert _layout_of(recording_with(2)) == [] and _layout_of(recording_with(None)) == []

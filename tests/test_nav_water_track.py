@@ -101,7 +101,7 @@ def test_v1_samples_and_bad_water_track_leave_the_filter_as_without_it():
 
 
 def test_a_checkpoint_of_the_other_filter_layout_is_not_used():
-    plain = InsFrontEnd(NavConfig())
+    plain = InsFrontEnd(NavConfig.model_validate({"ekf": {"water_track": False}}))
     plain.ekf.align(0, np.eye(3), np.zeros(3), np.ones(3), 0.01)
     fe = InsFrontEnd(NavConfig.model_validate({"ekf": {"water_track": True}}))
     with pytest.raises(ValueError, match="20 states, this filter has 22"):

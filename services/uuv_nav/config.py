@@ -43,8 +43,9 @@ class EkfConfig(StrictModel):
     initial_velocity_std_mps: float = Field(0.5, gt=0)
     history_s: float = Field(180.0, gt=10, description="INS pose history kept for late fixes and MBES, s")
     water_track: bool = Field(
-        False, description="fuse the DVL's water track (DvlSample v2) with the ocean current (north, east) as two more "
-        "states: with bottom track or GNSS the current is learnt, without them the velocity stays measured"
+        True, description="fuse the DVL's water track (DvlSample v2) with the ocean current (north, east) as two more "
+        "states: with bottom track or GNSS the current is learnt, without them the velocity stays measured "
+        "(the paper scenarios turn it off: the paper's DVL has bottom track only)"
     )
     initial_current_std_mps: float = Field(0.3, gt=0, description="current 1-sigma per axis at alignment, m/s")
     current_random_walk: float = Field(
