@@ -22,6 +22,7 @@ class TruthSamples:
     position: np.ndarray  # (n, 3) map NED, m
     quat_wxyz: np.ndarray  # (n, 4) body -> map
     velocity_map: np.ndarray  # (n, 3) m/s
+    current_map: np.ndarray  # (n, 3) m/s, the ocean current at the vehicle (NaN where the message has none)
 
     def __len__(self) -> int:
         return len(self.t_ns)
@@ -44,8 +45,9 @@ def truth_samples(msg, log_time_ns: int = 0) -> TruthSamples:
             _rows(msg.position_m, 3, n),
             _rows(msg.orientation_wxyz, 4, n),
             _rows(msg.velocity_map_mps, 3, n),
+            _rows(msg.current_map_mps, 3, n) if len(msg.current_map_mps) else np.full((n, 3), np.nan),
         )
-    p, q, v = msg.pose.position, msg.pose.orientation, msg.velocity_map
+    p, q, v, c = msg.pose.position, msg.pose.orientation, msg.velocity_map, msg.current_map
     t = msg.header.sample_ns or msg.header.stamp_ns or log_time_ns
     return TruthSamples(
         msg.vehicle,
@@ -53,4 +55,5 @@ def truth_samples(msg, log_time_ns: int = 0) -> TruthSamples:
         np.array([[p.x, p.y, p.z]]),
         np.array([[q.w, q.x, q.y, q.z]]),
         np.array([[v.x, v.y, v.z]]),
+        np.array([[c.x, c.y, c.z]]),
     )

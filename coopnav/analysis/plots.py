@@ -1,5 +1,6 @@
 """Report figures (matplotlib, Agg): top views (paper Figs. 8/10), ATE over time
-(Fig. 11), PE over distance (Fig. 12), acoustic link delivery and delay, the OWTT range bias."""
+(Fig. 11), PE over distance (Fig. 12), acoustic link delivery and delay, the OWTT range bias, the
+estimated ocean current."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from coopnav.analysis.current import current_series, true_current  # noqa: E402
 from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
 from coopnav.analysis.owtt_clock import bias_series, range_scale_series, true_bias_m  # noqa: E402
 from coopnav.analysis.owtt_residuals import range_residuals  # noqa: E402
@@ -256,6 +258,43 @@ def range_scale(method: str, series: tuple, reference: tuple | None, title: str,
     _finish(fig, (ax,), path)
 
 
+def current_estimate(run: RunData, path: Path) -> bool:
+    """Each method's current estimate (+-2 sigma) against the truth at the vehicle; False: no method has one."""
+    estimates = {name: current_series(m) for name, m in run.methods.items() if m.current}
+    if not estimates:
+        return False
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for name, (t, c, s) in estimates.items():
+        for k, ax in enumerate(axes):
+            ax.fill_between(t / 60, c[:, k] - 2 * s[:, k], c[:, k] + 2 * s[:, k], color=_color(name), alpha=0.15)
+            ax.plot(t / 60, c[:, k], color=_color(name), label=f"{METHOD_LABELS.get(name, name)} (+-2 sigma)")
+    t = np.array([r[0] for r in run.truth_current])
+    truth = true_current(run, t)
+    for k, ax in enumerate(axes):
+        if truth is not None:
+            ax.plot(t / 60, truth[:, k], "k--", lw=1, label="truth at the vehicle")
+        ax.set_ylabel(f"current {'north' if k == 0 else 'east'} (m/s)")
+        ax.set_ylim(*_current_limits(estimates, truth, k))
+    axes[1].set_xlabel("time (min)")
+    axes[0].set_title("Ocean current estimated with DVL water track")
+    _finish(fig, axes, path)
+    return True
+
+
+def _current_limits(estimates: dict, truth: np.ndarray | None, k: int) -> tuple[float, float]:
+    """The estimates after their first minute and the truth, with a margin (the prior's 0.3 m/s would hide them)."""
+    values = [c[t >= t[0] + 60, k] for t, c, _ in estimates.values()]
+    if truth is not None:
+        values.append(truth[:, k])
+    v = np.concatenate(values)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return -0.5, 0.5
+    lo, hi = float(v.min()), float(v.max())
+    pad = max(0.2 * (hi - lo), 0.01)
+    return lo - pad, hi + pad
+
+
 def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[str]:
     files = []
     top_view(run, out / "top_view.png")
@@ -267,6 +306,8 @@ def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[s
     if run.transmissions:
         link_timeline(run, out / "link.png")
         files.append("link.png")
+    if current_estimate(run, out / "current.png"):
+        files.append("current.png")
     for method in run.methods:
         residuals = range_residuals(run, method)
         if residuals is not None and len(residuals[0]):

@@ -46,6 +46,7 @@ class MethodData:
     range_factors: list = field(default_factory=list)  # RangeFactorEvent
     pose_t: list = field(default_factory=list)  # online NavPose, decimated
     pose_p: list = field(default_factory=list)
+    current: list = field(default_factory=list)  # (t s, north, east m/s, their 1-sigmas) of the poses kept (NavPose v2)
     submap_infos: list = field(default_factory=list)  # SubmapInfo, every one published
     clouds: list[Cloud] = field(default_factory=list)  # every submap cloud published
     last_trajectory_bytes: bytes = b""
@@ -89,6 +90,7 @@ class RunData:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     truth: Trajectory = field(default_factory=Trajectory.empty)
     usv_truth: Trajectory = field(default_factory=Trajectory.empty)
+    truth_current: list = field(default_factory=list)  # (t s, north, east m/s) at the UUV, every POSE_DECIMATION_S
     terrain: object = None  # coopnav.v1.TerrainGrid
     transmissions: list = field(default_factory=list)  # LinkTransmission
     usbl: list = field(default_factory=list)  # (ping time ns, valid, slant range m) of usv/sensors/usbl
@@ -143,6 +145,7 @@ class _Collector:
         self.gt: list = []
         self.usv: list = []
         self._pose_last: dict[str, float] = {}
+        self._current_last = -1e18
         self._bad: dict[str, list] = {}  # topic -> [undecodable messages, where the first was]
 
     def method(self, name: str) -> MethodData:
@@ -161,6 +164,8 @@ class _Collector:
                 series = truth_samples(schemas.decode(type_name, data), log_time_ns)
                 rows = np.column_stack([series.t_ns * 1e-9, series.position, series.quat_wxyz])
                 (self.gt if topic.endswith("uuv") else self.usv).extend(rows.tolist())
+                if topic.endswith("uuv"):
+                    self._truth_current(series)
             elif topic == "sim/terrain":
                 run.terrain = schemas.decode(type_name, data)
             elif topic == "link/transmissions":
@@ -197,6 +202,9 @@ class _Collector:
                 self._pose_last[name] = t
                 m.pose_t.append(t)
                 m.pose_p.append(_pose_arrays(msg.pose)[0])
+                S = msg.current_covariance
+                if len(S) == 4:
+                    m.current.append((t, msg.current.x, msg.current.y, max(S[0], 0.0) ** 0.5, max(S[3], 0.0) ** 0.5))
         elif leaf == "loop_closures":
             self.method(name).loop_closures.append(schemas.decode(type_name, data))
         elif leaf == "usbl_factors":
@@ -207,6 +215,13 @@ class _Collector:
             self.method(name).submap_infos.append(schemas.decode(type_name, data))
         elif leaf == "viz/submap":
             self.method(name).clouds.append(decode_cloud(schemas.decode(type_name, data), log_time_ns))
+
+    def _truth_current(self, series) -> None:
+        for t_ns, c in zip(series.t_ns.tolist(), series.current_map.tolist(), strict=True):
+            t = t_ns * 1e-9
+            if t - self._current_last >= POSE_DECIMATION_S and c[0] == c[0]:  # not NaN: the message had it
+                self._current_last = t
+                self.run.truth_current.append((t, c[0], c[1]))
 
     def finish(self) -> RunData:
         run = self.run

@@ -10,6 +10,7 @@ import numpy as np
 from coopnav import __version__
 from coopnav.analysis import paper
 from coopnav.analysis.consistency import consistency_error, terrain_error
+from coopnav.analysis.current import current_stats
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
 from coopnav.analysis.owtt_clock import bias_stats
 from coopnav.analysis.owtt_residuals import residual_stats
@@ -131,6 +132,7 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
     out.update(usbl_stats(m.usbl_factors))
     out.update(scale_estimate_stats(m))
     out.update(range_stats(m.range_factors))
+    out.update(current_stats(m, run))
     out.update(bias_stats(run, m.name))
     out.update(residual_stats(run, m.name))
     submaps = optimized_submaps(m)

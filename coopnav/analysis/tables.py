@@ -139,6 +139,13 @@ def markdown(report: dict) -> str:
                          "within 2σ")  # fmt: skip
             out.append(line + ".")
         out.append("")
+    currents = [(name, m) for name, m in report.get("methods", {}).items() if "current_rmse_mps" in m]
+    if currents:
+        out += ["## Ocean current (DVL water track)", ""]
+        out += [f"- {METHOD_LABELS.get(name, name)}: RMS error {1000 * m['current_rmse_mps']:.1f} mm/s over "
+                f"{m['current_samples']} poses; at the end {1000 * m['current_final_error_mps']:.1f} mm/s "
+                f"(1-sigma {1000 * m['current_final_std_mps']:.1f} mm/s)." for name, m in currents]  # fmt: skip
+        out.append("")
     if report.get("supervision"):
         out += ["## Supervision", "", "Nodes that did not run from start to end (supervisor events, sim time):", ""]
         out += [f"- {line}" for line in supervision_lines(report)] + [""]

@@ -388,7 +388,7 @@ class NavCore:
             return
         T, cov = self.corrected_pose()
         if pose_due:
-            out.append((POSE, M.nav_pose(self.method, e.t_ns, T, cov, e.v, e.w, e.bottom_lock)))
+            out.append((POSE, M.nav_pose(self.method, e.t_ns, T, cov, e.v, e.w, e.bottom_lock, e.current())))
         if viz_due:
             self._last_viz_ns = e.t_ns
             out.append((VIZ_POSE, M.viz_pose(e.t_ns, T)))

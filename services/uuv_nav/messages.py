@@ -68,7 +68,9 @@ def xi_to_navpose_cov(T: np.ndarray, S_xi: np.ndarray) -> np.ndarray:
     return J @ S_xi @ J.T
 
 
-def nav_pose(method: str, t_ns: int, T: np.ndarray, cov_navpose: np.ndarray, v_body, w_body, lock: bool):
+def nav_pose(method: str, t_ns: int, T: np.ndarray, cov_navpose: np.ndarray, v_body, w_body, lock: bool,
+             current: tuple[np.ndarray, np.ndarray] | None = None):
+    """current: (north, east m/s; its 2x2 covariance) of a filter with the current states (InsEkf.current())."""
     m = msgs.NavPose(method=method, bottom_lock=lock)
     m.header.sample_ns = t_ns
     m.header.frame_id = "map"
@@ -77,6 +79,10 @@ def nav_pose(method: str, t_ns: int, T: np.ndarray, cov_navpose: np.ndarray, v_b
     vb.x, vb.y, vb.z = np.asarray(v_body, dtype=float).tolist()
     wb.x, wb.y, wb.z = np.asarray(w_body, dtype=float).tolist()
     m.covariance.extend(np.asarray(cov_navpose, dtype=float).reshape(-1).tolist())
+    if current is not None:
+        c, S = current
+        m.current.x, m.current.y = float(c[0]), float(c[1])
+        m.current_covariance.extend(S.reshape(-1).tolist())
     return m
 
 
