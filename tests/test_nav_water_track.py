@@ -108,3 +108,27 @@ def test_a_checkpoint_of_the_other_filter_layout_is_not_used():
         fe.ekf.restore(plain.ekf.state())
     fe._resume(plain.ekf.state(), 1_000_000)
     assert fe.counters["checkpoint_not_used"] == 1 and not fe.aligned
+
+
+@pytest.mark.parametrize("profile", ["low-cost", "high-cost"])
+def test_pose_and_current_are_consistent_with_their_covariances_over_monte_carlo_runs(profile):
+    """NEES of the pose (6 dof, over time) and of the current at the end (2 dof) in their chi-square bands, with
+    50 s without bottom lock in each run and a different current each time."""
+    from scipy.stats import chi2
+
+    from tests.test_nav_ekf import run_ins
+
+    runs, pose_nees, current_nees = 5, [], 0.0
+    cfg = NavConfig.model_validate({"sensor_profile": profile, "ekf": {"water_track": True}})
+    for seed in range(runs):
+        current = np.random.default_rng(seed).normal(0.0, 0.1, 2)
+        s = synthetic.generate(duration_s=150.0, seed=100 + seed, sensor_profile=profile, mbes=False, usbl_period_s=0,
+                               current_mps=tuple(current), dvl_loss=[(60.0, 110.0)])
+        ins, rows = run_ins(s, profile, cfg=cfg)
+        pose_nees.append([r[2] for r in rows if r[0] > 10])
+        c, S = ins.ekf.current()
+        current_nees += float((c - current) @ np.linalg.solve(S, c - current))
+    per_time = np.array(pose_nees).mean(axis=0)
+    lo, hi = chi2.ppf(0.005, 6 * runs) / runs, chi2.ppf(0.995, 6 * runs) / runs
+    assert np.mean((per_time > lo) & (per_time < hi)) >= 0.8 and lo < per_time.mean() < hi, np.round(per_time, 2)
+    assert chi2.ppf(0.005, 2 * runs) < current_nees < chi2.ppf(0.995, 2 * runs), current_nees
