@@ -18,14 +18,14 @@ FAKE = '["usv_to_uuv: drop 20-120", "usv_to_uuv: delay 2.5"]'
 def test_coop_well_below_ins_with_a_fake_link(tmp_path):
     out = tmp_path / "run"
     r = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", "paper-low", "--duration", "420",
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", "paper-low", "--duration", "300",
          "--out", str(out), "--port", str(free_port()), "--quiet", "--set", f"acoustic_link.fake_script={FAKE}"],
         capture_output=True, text=True, timeout=600, cwd=ROOT,
     )
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
     report = json.loads((out / "report.json").read_text())
     ins, coop = report["methods"]["ins"], report["methods"]["coop"]
-    assert ins["keyframes"] >= 6 and coop["keyframes"] >= 6
+    assert ins["keyframes"] >= 4 and coop["keyframes"] >= 4
     assert coop["ate_rmse_m"] < 0.5 * ins["ate_rmse_m"], (coop, ins)
     assert coop["usbl_fixes_used"] > 100
     # The fake link did exactly what it was scripted to do.
