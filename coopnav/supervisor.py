@@ -552,7 +552,8 @@ class _progress:
 def apply_run_overrides(
     scenario: Scenario, duration: float | None = None, speed: str | None = None, sets: list[str] = ()
 ) -> Scenario:
-    """--duration/--speed, and --set scenario.KEY=V or --set NODE.KEY=V (node config)."""
+    """--duration/--speed, and --set scenario.KEY=V or --set NODE.KEY=V (node config; NODE may be a service
+    with instances, e.g. uuv_nav: every instance of it)."""
     raw = scenario.as_written()
     if duration is not None:
         raw["scenario"]["duration_s"] = duration
@@ -563,14 +564,17 @@ def apply_run_overrides(
         if len(path) < 2:
             raise ConfigError(f"--set {text!r}: expected scenario.KEY=VALUE or NODE.KEY=VALUE")
         if path[0] == "scenario":
-            target = raw["scenario"]
+            targets = [raw["scenario"]]
         elif path[0] in raw["nodes"]:
-            target = raw["nodes"][path[0]]["config"]
+            targets = [raw["nodes"][path[0]]["config"]]
         else:
-            raise ConfigError(f"--set {text!r}: no node {path[0]!r} in {scenario.path}")
-        for p in path[1:-1]:
-            target = target.setdefault(p, {})
-        target[path[-1]] = value
+            targets = [n["config"] for nid, n in raw["nodes"].items() if nid.split("-", 1)[0] == path[0]]
+            if not targets:
+                raise ConfigError(f"--set {text!r}: no node or service {path[0]!r} in {scenario.path}")
+        for target in targets:
+            for p in path[1:-1]:
+                target = target.setdefault(p, {})
+            target[path[-1]] = value
     try:
         out = Scenario.model_validate(raw)
     except ValidationError as e:

@@ -298,3 +298,18 @@ def test_a_node_that_leaves_the_bus_while_its_process_runs_is_reported_lost_and_
     # its reports go on to the end of the run.
     processed = [x.decode().processed_ns for x in iter_records(str(out / "run.mcap"), {"sys/status/pausing_node"})]
     assert max(processed) >= 29e9
+
+
+def test_a_set_naming_a_service_applies_to_each_of_its_instances():
+    from coopnav.config import ConfigError, load_scenario
+    from coopnav.supervisor import apply_run_overrides
+
+    sc = apply_run_overrides(load_scenario("paper-high"), sets=["uuv_nav.ekf.water_track=true",
+                                                               "uuv_nav-coop.pose_rate_hz=0"])
+    navs = {nid: n.config for nid, n in sc.nodes.items() if nid.startswith("uuv_nav-")}
+    assert sorted(navs) == ["uuv_nav-coop", "uuv_nav-ins", "uuv_nav-terrain"]
+    assert all(c["ekf"]["water_track"] is True for c in navs.values())
+    assert navs["uuv_nav-coop"]["pose_rate_hz"] == 0 and navs["uuv_nav-terrain"]["pose_rate_hz"] == 5.0
+    assert "water_track" not in sc.nodes["sim"].config.get("ekf", {})
+    with pytest.raises(ConfigError, match="no node or service 'uuv_navx'"):
+        apply_run_overrides(load_scenario("paper-high"), sets=["uuv_navx.ekf.water_track=true"])
