@@ -65,10 +65,10 @@ def test_bottom_track_and_the_other_sensors_do_not_change_with_water_track():
 
 
 def test_no_water_track_when_its_layer_reaches_the_seafloor():
-    _, made, _ = _dvl_samples(steps=100, sensors={"dvl_water_layer_m": (2.0, 500.0)})
+    _, made, _ = _dvl_samples(steps=100, sensors={"dvl_water_layer_far_m": 500.0})
     assert all(m.bottom_lock and not m.water_track and np.isnan(m.water_velocity.x) for m, *_ in made[5:])
 
 
 def test_the_layer_must_lie_in_front_of_the_transducer():
-    with pytest.raises(ValueError, match="0 <= near < far"):
-        SensorModels(dvl_water_layer_m=(8.0, 2.0))
+    with pytest.raises(ValueError, match="greater than 0"):
+        SensorModels(dvl_water_layer_far_m=0.0)

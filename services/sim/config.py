@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, ValidationInfo, model_validator
 
 from coopnav.config import CastPoints, StrictModel
 from coopnav.vehicles import UsvGeometry, UuvGeometry
@@ -156,7 +156,8 @@ class SensorModels(StrictModel):
     dvl_max_range_m: float = Field(120.0, gt=0)
     dvl_min_range_m: float = Field(0.3, ge=0)
     dvl_water_track: bool = True  # also measure the velocity relative to the water (DvlSample v2)
-    dvl_water_layer_m: tuple[float, float] = (2.0, 8.0)  # the water-track layer, along the beams, m
+    # Water track needs its layer (out to this far along the beams) in the water: every beam's seafloor beyond it.
+    dvl_water_layer_far_m: float = Field(8.0, gt=0)
     mbes_beams: int = Field(256, ge=2, le=4096)
     mbes_half_fov_rad: float = Field(1.0472, gt=0, lt=1.5)  # +-60 deg
     mbes_max_range_m: float = Field(250.0, gt=0)
@@ -178,13 +179,6 @@ class SensorModels(StrictModel):
     # Off by default for now: the published results (and the EKF's tuning) assume a bias-free
     # rate output, which makes INS and submap matching optimistic (README, Table 5 caveat).
     ahrs_rate_bias_matches_drift: bool = False
-
-    @field_validator("dvl_water_layer_m")
-    @classmethod
-    def _layer_in_front(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if not 0.0 <= v[0] < v[1]:
-            raise ValueError(f"the water-track layer (near, far) must have 0 <= near < far, got {v}")
-        return v
 
 
 def parse_speed(text: str) -> float | None:

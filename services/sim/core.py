@@ -69,7 +69,7 @@ class SimCore:
             sm.dvl_max_range_m,
             sm.dvl_min_range_m,
             stream(seed, "uuv/dvl/water") if sm.dvl_water_track else None,
-            sm.dvl_water_layer_m,
+            sm.dvl_water_layer_far_m,
             cfg.current.layer_offset_std_mps,
             cfg.current.layer_offset_tau_s,
         )

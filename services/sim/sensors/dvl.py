@@ -1,10 +1,10 @@
 """DVL: four Janus beams ray-cast to the seafloor; bottom lock needs every beam to return.
 
-Water track: the velocity relative to a water layer `water_layer_m` = (near, far) out along the
-beams, valid when every beam's layer lies in the water (above the seafloor, the transducer below
-the surface). The layer moves with the current at the vehicle plus an offset (shear, internal
-waves: a first-order Gauss-Markov process, `water_layer_offset_std_mps` / `_tau_s`), so water
-track gives R^T (v - c - offset). Its noise is drawn from a stream of its own: bottom-track samples
+Water track: the velocity relative to a water layer out to `water_layer_far_m` along the beams,
+valid when every beam's layer lies in the water (the seafloor beyond it, the transducer below the
+surface). The layer moves with the current at the vehicle plus an offset (shear, internal waves: a
+first-order Gauss-Markov process, the scenario's `current.layer_offset_std_mps` / `_tau_s`), so
+water track gives R^T (v - c - offset). Its noise is drawn from a stream of its own: bottom-track samples
 are the same with or without it.
 """
 
@@ -35,7 +35,7 @@ class DvlModel:
         max_range_m: float,
         min_range_m: float,
         water_rng=None,
-        water_layer_m: tuple[float, float] = (2.0, 8.0),
+        water_layer_far_m: float = 8.0,
         layer_offset_std_mps: float = 0.0,
         layer_offset_tau_s: float = 300.0,
     ):
@@ -55,7 +55,7 @@ class DvlModel:
         self._cos_beam = c
         self._block: list[float] = []
         self.water_rng = water_rng  # None: no water track (v1 samples)
-        self.water_layer_far_m = water_layer_m[1]
+        self.water_layer_far_m = water_layer_far_m
         self.layer_offset_std = layer_offset_std_mps
         self.layer_offset_tau_s = layer_offset_tau_s
         self._water_block: list[float] = []
