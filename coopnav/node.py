@@ -277,8 +277,9 @@ class Node:
         try:
             msg = schemas.decode(want, payload)
             if not want.startswith("foxglove."):
-                # An older version is read (fields added since take their defaults, which each schema's
-                # version note gives a meaning: recordings made before replay); a newer one is refused.
+                # An older version is read, so recordings made before a version change still replay: the
+                # fields added since take their defaults, whose meaning each schema's version note gives.
+                # A newer version is refused.
                 v = schemas.versions().get(want, 1)
                 if msg.header.version > v:
                     raise ValueError(f"schema version {msg.header.version} > {v}")

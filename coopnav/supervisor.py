@@ -9,6 +9,7 @@ everything in reverse order when the scenario completes or on Ctrl-C.
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import os
@@ -574,7 +575,7 @@ def apply_run_overrides(
         for target in targets:
             for p in path[1:-1]:
                 target = target.setdefault(p, {})
-            target[path[-1]] = value
+            target[path[-1]] = copy.deepcopy(value)  # one copy per instance: a table set in all is not shared
     try:
         out = Scenario.model_validate(raw)
     except ValidationError as e:
