@@ -38,8 +38,10 @@ def up(
     port: Annotated[int, typer.Option(help="router TCP port on 127.0.0.1 (one per concurrent run)")] = 7447,
     quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
     analyze: Annotated[bool, typer.Option(help="analyse the recording at the end")] = True,
+    plots: Annotated[bool, typer.Option(help="draw the report's figures (~2 s; the numbers and TUM files either way)")] = True,
     set_: Annotated[
-        list[str] | None, typer.Option("--set", help="scenario.KEY=VALUE or NODE.KEY=VALUE (node config)")
+        list[str] | None,
+        typer.Option("--set", help="scenario.KEY=VALUE or NODE.KEY=VALUE (node config; SERVICE.KEY=VALUE: each instance)"),
     ] = None,
 ) -> None:
     """Run a scenario end to end: router, every service as a process, a recording, a report."""
@@ -55,14 +57,14 @@ def up(
         _fail("run interrupted before the scenario completed", 1)
     typer.echo(f"recording: {out / 'run.mcap'}")
     if analyze:
-        _analyze_run(out)
+        _analyze_run(out, plots)
 
 
-def _analyze_run(out: Path) -> None:
+def _analyze_run(out: Path, plots: bool = True) -> None:
     from coopnav.analysis import RecordingError, analyze_recording, summary_table
 
     try:
-        report = analyze_recording(str(out / "run.mcap"), str(out))
+        report = analyze_recording(str(out / "run.mcap"), str(out), plots=plots)
     except RecordingError as e:
         _fail(f"analysis: {e}", 1)
     typer.echo(summary_table(report))

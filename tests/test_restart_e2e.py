@@ -36,7 +36,7 @@ def run_killing(tmp_path, *args: bytes) -> tuple[dict, str]:
     """150 s of paper-high with the process matching args SIGKILLed at KILL_AT_S of sim time; (report, stderr)."""
     port, out = free_port(), tmp_path / "run"
     up = subprocess.Popen([sys.executable, "-m", "coopnav.cli", "up", "--scenario", "paper-high", "--duration", "150",
-                           "--out", str(out), "--port", str(port), "--quiet"], cwd=ROOT,
+                           "--out", str(out), "--port", str(port), "--quiet", "--no-plots"], cwd=ROOT,
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     killed = threading.Event()
     try:

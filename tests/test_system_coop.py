@@ -19,11 +19,13 @@ def test_coop_well_below_ins_with_a_fake_link(tmp_path):
     out = tmp_path / "run"
     r = subprocess.run(
         [sys.executable, "-m", "coopnav.cli", "up", "--scenario", "paper-low", "--duration", "300",
-         "--out", str(out), "--port", str(free_port()), "--quiet", "--set", f"acoustic_link.fake_script={FAKE}"],
+         "--out", str(out), "--port", str(free_port()), "--quiet", "--no-plots", "--set",
+         f"acoustic_link.fake_script={FAKE}"],
         capture_output=True, text=True, timeout=600, cwd=ROOT,
     )
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
     report = json.loads((out / "report.json").read_text())
+    assert (out / "coop.tum").exists() and not list(out.glob("*.png"))  # --no-plots: the numbers, no figures
     ins, coop = report["methods"]["ins"], report["methods"]["coop"]
     assert ins["keyframes"] >= 4 and coop["keyframes"] >= 4
     assert coop["ate_rmse_m"] < 0.5 * ins["ate_rmse_m"], (coop, ins)
