@@ -15,9 +15,7 @@ from coopnav.profiles import AhrsNoise
 from coopnav.schemas import msgs
 from coopnav.vehicles import Mount
 from services.sim.dynamics import GRAVITY, cross, matmul, rotate, rotate_t
-from services.sim.sensors.noise import mount_rotation
-
-NOISE_SAMPLES = 64  # samples' noise drawn per rng call
+from services.sim.sensors.noise import NormalBlocks, mount_rotation
 
 
 class AhrsModel:
@@ -42,7 +40,7 @@ class AhrsModel:
         self.has_lever = bool(np.any(self.lever != 0.0))
         self._lever = tuple(self.lever.tolist())
         self._R_sb = tuple(self.R_sb.ravel().tolist())
-        self._block: list[float] = []
+        self._normals = NormalBlocks(rng, 9).next  # orientation 3, rate 3, acceleration 3
 
     @property
     def noise(self) -> AhrsNoise:
@@ -53,13 +51,6 @@ class AhrsModel:
         self._noise = value
         self._sigmas = [value.orientation_std_rad] * 3 + [value.angular_velocity_std_rps] * 3
         self._sigmas += [value.linear_acceleration_std_mps2] * 3
-
-    def _normals(self) -> list[float]:
-        """The next sample's 9 standard normals (drawn in blocks: the same stream)."""
-        if not self._block:
-            self._block = self.rng.standard_normal(9 * NOISE_SAMPLES).tolist()[::-1]
-        b = self._block
-        return [b.pop() for _ in range(9)]
 
     def sample(self, state, t_s: float, convergence_rad: float = 0.0):
         """convergence_rad: the true azimuth of map north at the vehicle (0 on the tangent plane)."""

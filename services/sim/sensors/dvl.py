@@ -19,10 +19,9 @@ from coopnav.profiles import DvlNoise
 from coopnav.schemas import msgs
 from coopnav.vehicles import Mount
 from services.sim.dynamics import cross, matmul, rotate, rotate_t
-from services.sim.sensors.noise import mount_rotation
+from services.sim.sensors.noise import NormalBlocks, mount_rotation
 
 NAN = float("nan")
-NOISE_PINGS = 64  # pings' noise drawn per rng call
 
 
 class DvlModel:
@@ -53,12 +52,12 @@ class DvlModel:
         self._lever = tuple(self.lever.tolist())
         self._R_sb = tuple(self.R_sb.ravel().tolist())
         self._cos_beam = c
-        self._block: list[float] = []
+        self._normals = NormalBlocks(rng, 4).next  # velocity 3, altitude 1
         self.water_rng = water_rng  # None: no water track (v1 samples)
         self.water_layer_far_m = water_layer_far_m
         self.layer_offset_std = layer_offset_std_mps
         self.layer_offset_tau_s = layer_offset_tau_s
-        self._water_block: list[float] = []
+        self._water_normals = NormalBlocks(water_rng, 5).next if water_rng is not None else None  # velocity 3, offset 2
         self._offset: tuple[float, float] | None = None  # the layer's horizontal velocity offset (map n, e), m/s
         self._offset_t_s = 0.0
 
@@ -66,22 +65,8 @@ class DvlModel:
         """1-sigma per component: percent-of-speed and absolute terms in quadrature (m/s)."""
         return math.hypot(self.noise.velocity_percent / 100.0 * speed, self.noise.velocity_std_mps)
 
-    def _normals(self) -> list[float]:
-        """The next ping's 4 standard normals (velocity 3, altitude 1), drawn in blocks."""
-        if not self._block:
-            self._block = self.rng.standard_normal(4 * NOISE_PINGS).tolist()[::-1]
-        b = self._block
-        return [b.pop() for _ in range(4)]
-
     def water_velocity_std(self, speed: float) -> float:
         return math.hypot(self.noise.water_track_percent / 100.0 * speed, self.noise.water_track_std_mps)
-
-    def _water_normals(self) -> list[float]:
-        """The next ping's 5 standard normals (water velocity 3, layer offset 2)."""
-        if not self._water_block:
-            self._water_block = self.water_rng.standard_normal(5 * NOISE_PINGS).tolist()[::-1]
-        b = self._water_block
-        return [b.pop() for _ in range(5)]
 
     def _layer_offset(self, t_s: float, n: list[float]) -> tuple[float, float]:
         sd = self.layer_offset_std

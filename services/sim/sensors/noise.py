@@ -18,6 +18,21 @@ def stream(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), zlib.crc32(name.encode())]))
 
 
+class NormalBlocks:
+    """A sensor's standard normals, `per_sample` per sample, drawn from its stream `samples` samples at a
+    time: numpy's per-call cost dominated a sample's few values. The same stream, value for value."""
+
+    def __init__(self, rng: np.random.Generator, per_sample: int, samples: int = 64):
+        self.rng, self.per_sample, self.samples = rng, per_sample, samples
+        self._block: list[float] = []
+
+    def next(self) -> list[float]:
+        if not self._block:
+            self._block = self.rng.standard_normal(self.per_sample * self.samples).tolist()[::-1]  # popped from the end
+        b = self._block
+        return [b.pop() for _ in range(self.per_sample)]
+
+
 def mount_rotation(mount: Mount) -> np.ndarray:
     """Sensor -> body rotation of a mount."""
     return euler_to_rot(*mount.rpy_rad)
