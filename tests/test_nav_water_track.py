@@ -132,3 +132,19 @@ def test_pose_and_current_are_consistent_with_their_covariances_over_monte_carlo
     lo, hi = chi2.ppf(0.005, 6 * runs) / runs, chi2.ppf(0.995, 6 * runs) / runs
     assert np.mean((per_time > lo) & (per_time < hi)) >= 0.8 and lo < per_time.mean() < hi, np.round(per_time, 2)
     assert chi2.ppf(0.005, 2 * runs) < current_nees < chi2.ppf(0.995, 2 * runs), current_nees
+
+
+def test_the_published_pose_carries_the_current_estimate():
+    from services.uuv_nav.core import POSE, NavCore
+
+    s = synthetic.generate(duration_s=90.0, seed=4, sensor_profile="high-cost", mbes=False, usbl_period_s=0,
+                           current_mps=CURRENT)
+    poses = {}
+    for wt in (True, False):
+        core = NavCore(NavConfig.model_validate({"method": "ins", "ekf": {"water_track": wt}}))
+        out = [m for key, msg in s.messages for t, m in core.handle(key.rsplit("/", 1)[1], msg) if t == POSE]
+        poses[wt] = out[-1]
+    last = poses[True]
+    assert len(last.current_covariance) == 4 and 0 < last.current_covariance[0] < 1e-4
+    assert abs(last.current.x - CURRENT[0]) < 0.01 and abs(last.current.y - CURRENT[1]) < 0.01
+    assert len(poses[False].current_covariance) == 0 and not poses[False].HasField("current")
