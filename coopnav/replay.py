@@ -210,10 +210,11 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
             sink = _Sink(writer)
             sub = session.declare_subscriber("uuv/nav/**", bus.direct(sink))
             gate = LockstepGate(session, "replay", max_lag_s=max_lag_s, expected=nav_ids)
+            layout = _layout_of(mcap_path)
             for m, nid in zip(methods, nav_ids, strict=True):
                 argv = [sys.executable, "-m", "services.uuv_nav", "--scenario", str(scenario_file), "--instance", m,
                         "--set", f"method={m}", "--router", endpoint]
-                for o in ["ordered_inputs=all", *_layout_of(mcap_path), *overrides]:  # bit-exact, independent of bus arrival order
+                for o in ["ordered_inputs=all", *layout, *overrides]:  # bit-exact, independent of bus arrival order
                     argv += ["--set", o]
                 procs[nid] = _spawn(argv, logs / f"{nid}.log", endpoint)
             deadline = time.monotonic() + ready_timeout_s

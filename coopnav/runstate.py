@@ -12,7 +12,6 @@ disk costs a restart its resume, not the run).
 from __future__ import annotations
 
 import os
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -44,7 +43,7 @@ def read(path: Path, key: str, decode: Callable[[bytes], dict]) -> tuple[dict | 
         return None, NONE_KEPT
     try:
         state = decode(path.read_bytes())
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as e:
+    except (OSError, ValueError, KeyError) as e:
         return None, f"unreadable state {path} ({e})"
     if str(state.pop("run_key", "")) != key:
         return None, f"state {path} is another run's"

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from coopnav.analysis.current import current_series, true_current  # noqa: E402
+from coopnav.analysis.current import current_series  # noqa: E402
 from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
 from coopnav.analysis.owtt_clock import bias_series, range_scale_series, true_bias_m  # noqa: E402
 from coopnav.analysis.owtt_residuals import range_residuals  # noqa: E402
@@ -268,24 +268,21 @@ def current_estimate(run: RunData, path: Path) -> bool:
         for k, ax in enumerate(axes):
             ax.fill_between(t / 60, c[:, k] - 2 * s[:, k], c[:, k] + 2 * s[:, k], color=_color(name), alpha=0.15)
             ax.plot(t / 60, c[:, k], color=_color(name), label=f"{METHOD_LABELS.get(name, name)} (+-2 sigma)")
-    t = np.array([r[0] for r in run.truth_current])
-    truth = true_current(run, t)
+    truth = np.array(run.truth_current).reshape(-1, 3)  # (t s, north, east) rows
     for k, ax in enumerate(axes):
-        if truth is not None:
-            ax.plot(t / 60, truth[:, k], "k--", lw=1, label="truth at the vehicle")
+        if len(truth):
+            ax.plot(truth[:, 0] / 60, truth[:, 1 + k], "k--", lw=1, label="truth at the vehicle")
         ax.set_ylabel(f"current {'north' if k == 0 else 'east'} (m/s)")
-        ax.set_ylim(*_current_limits(estimates, truth, k))
+        ax.set_ylim(*_current_limits(estimates, truth[:, 1:], k))
     axes[1].set_xlabel("time (min)")
     axes[0].set_title("Ocean current estimated with DVL water track")
     _finish(fig, axes, path)
     return True
 
 
-def _current_limits(estimates: dict, truth: np.ndarray | None, k: int) -> tuple[float, float]:
+def _current_limits(estimates: dict, truth: np.ndarray, k: int) -> tuple[float, float]:
     """The estimates after their first minute and the truth, with a margin (the prior's 0.3 m/s would hide them)."""
-    values = [c[t >= t[0] + 60, k] for t, c, _ in estimates.values()]
-    if truth is not None:
-        values.append(truth[:, k])
+    values = [c[t >= t[0] + 60, k] for t, c, _ in estimates.values()] + [truth[:, k]]
     v = np.concatenate(values)
     v = v[np.isfinite(v)]
     if not len(v):

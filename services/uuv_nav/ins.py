@@ -30,6 +30,14 @@ def _finite(*xs) -> bool:
     return all(math.isfinite(x) if isinstance(x, float) else bool(np.isfinite(x).all()) for x in xs)
 
 
+def _velocity(msg, std: float) -> tuple[float, float, float] | None:
+    """A DVL velocity (bottom or water track) and its 1-sigma, None unless finite and below 10 m/s."""
+    v = _vec3(msg)
+    if v is None or not math.isfinite(std) or math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) > 10.0:
+        return None
+    return v
+
+
 def _vec3(msg) -> tuple[float, float, float] | None:
     """(x, y, z) of a Vector3 message, None unless all finite (scalar checks: cheaper than numpy's)."""
     x, y, z = msg.x, msg.y, msg.z
@@ -127,8 +135,8 @@ class InsFrontEnd:
             if self.lock_lost_ns is None:
                 self.lock_lost_ns = t
             return
-        v = _vec3(msg.velocity)
-        if v is None or not math.isfinite(msg.velocity_std_mps) or math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) > 10.0:
+        v = _velocity(msg.velocity, msg.velocity_std_mps)
+        if v is None:
             self._reject("dvl")
             return
         if self._advance(t, "dvl"):
@@ -146,8 +154,8 @@ class InsFrontEnd:
         at the sample's time."""
         if not (self.ekf.has_current and msg.water_track):
             return
-        v = _vec3(msg.water_velocity)
-        if v is None or not math.isfinite(msg.water_velocity_std_mps) or math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) > 10.0:
+        v = _velocity(msg.water_velocity, msg.water_velocity_std_mps)
+        if v is None:
             self._reject("dvl_water_track")
         elif self.ekf.update_water_track(np.array(v), msg.water_velocity_std_mps):
             self.counters["water_track_used"] += 1
