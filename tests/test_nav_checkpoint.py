@@ -107,3 +107,56 @@ def test_a_checkpoint_that_cannot_be_written_is_counted_and_the_navigation_goes_
     timers[0](0)
     assert counts == ["state_write_failed"] * 2
     assert warnings[0].startswith(f"cannot write the state {tmp_path / 'state' / 'uuv_nav-ins.ckpt'}")
+
+
+def test_a_restarted_coop_graph_starts_at_its_old_estimate_not_at_the_ins_pose():
+    """The fixes had corrected the low-cost INS's drift; a restarted coop process that started its graph at the
+    INS pose (as before) threw that away until enough new fixes came, and claimed the filter's covariance."""
+    from tests.test_nav_core import packet
+
+    survey = synthetic.generate(duration_s=160.0, seed=5, sensor_profile="low-cost", leg_s=60, turn_s=20,
+                                mbes=False, usbl_std_m=(0.1, 0.1, 0.1), dvl_loss=[(50.0, 140.0)])
+    cfg = NavConfig.model_validate({"sensor_profile": "low-cost", "method": "coop"})
+    crash_ns, restart_ns = 115_000_000_000, 115_250_000_000
+
+    def feed_coop(core, after_ns=-1, until_ns=None):
+        """Sensor samples after after_ns; each fix delivered 0.1 s after its measurement."""
+        out, fixes = [], iter(f for f in survey.fixes if f.sample_ns + 100_000_000 > after_ns)
+        fix = next(fixes, None)
+        for key, m in survey.messages:
+            t = m.header.sample_ns
+            if until_ns is not None and t > until_ns:
+                break
+            while fix is not None and fix.sample_ns + 100_000_000 <= t:
+                out += core.handle("link", packet(fix, fix.sample_ns + 100_000_000), t)
+                fix = next(fixes, None)
+            if t > after_ns:
+                out += core.handle(key.rsplit("/", 1)[-1], m, t)
+        return out
+
+    old = NavCore(cfg)
+    feed_coop(old, until_ns=crash_ns)
+    snapshot = old.checkpoint()
+    assert {"graph_pose", "graph_pose_cov"} <= set(snapshot)
+
+    def first_pose_after_restart(state):
+        core = NavCore(cfg)
+        core.resume_from(state)
+        out = feed_coop(core, after_ns=restart_ns, until_ns=restart_ns + 3_000_000_000)
+        pose = next(m for key, m in out if key.endswith("/pose"))
+        p = np.array([pose.pose.position.x, pose.pose.position.y, pose.pose.position.z])
+        err = float(np.linalg.norm(p - survey.truth_at(pose.header.sample_ns)[0]))
+        return core, err, np.sqrt(np.diag(np.reshape(pose.covariance, (6, 6)))[:2])
+
+    resumed, err, std_xy = first_pose_after_restart(snapshot)
+    ins_only = {k: v for k, v in snapshot.items() if not k.startswith("graph_")}
+    _, err_ins_start, std_ins_start = first_pose_after_restart(ins_only)  # a checkpoint of the filter alone
+    assert resumed.counters["graph_resumed"] == 1 and "at its estimate" in resumed.warnings()[-1][1]
+    assert err_ins_start > 1.0  # the INS drift over a minute without bottom lock, which the fixes had removed
+    assert err < 0.3 and err < 0.2 * err_ins_start, (err, err_ins_start)
+    # ...and the covariance is the old graph's, not the filter's (both large here: without bottom lock the
+    # dead reckoning's velocity error is a bias, so its covariance grows fast between the fixes).
+    assert np.all(std_xy < 0.5 * std_ins_start), (std_xy, std_ins_start)
+    # The resumed graph goes on taking fixes.
+    feed_coop(resumed, after_ns=restart_ns + 3_000_000_000)
+    assert resumed.counters["usbl:used"] > 25

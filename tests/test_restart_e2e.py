@@ -4,59 +4,24 @@ on with its survey."""
 
 from __future__ import annotations
 
-import json
-import os
-import signal
-import subprocess
 import sys
-import threading
 
 import pytest
 
-from coopnav import bus
-from coopnav.schemas import msgs
 from tests.conftest import ROOT, free_port
+
+sys.path.insert(0, str(ROOT / "tools"))
+import kill_run  # noqa: E402 - tools/kill_run.py
 
 KILL_AT_S = 70.0  # after the old graph published a trajectory (keyframes every 60 s)
 
 
-def pid_of(port: int, *args: bytes) -> int | None:
-    """The run's process whose command line has all of args (and names the run's router)."""
-    for d in os.listdir("/proc"):
-        try:
-            argv = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
-        except (OSError, ValueError):
-            continue
-        if all(a in argv for a in args) and f"tcp/127.0.0.1:{port}".encode() in argv:
-            return int(d)
-    return None
-
-
-def run_killing(tmp_path, *args: bytes) -> tuple[dict, str]:
-    """150 s of paper-high with the process matching args SIGKILLed at KILL_AT_S of sim time; (report, stderr)."""
-    port, out = free_port(), tmp_path / "run"
-    up = subprocess.Popen([sys.executable, "-m", "coopnav.cli", "up", "--scenario", "paper-high", "--duration", "150",
-                           "--out", str(out), "--port", str(port), "--quiet", "--no-plots"], cwd=ROOT,
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    killed = threading.Event()
-    try:
-        with bus.open_session(f"tcp/127.0.0.1:{port}") as session:
-            def on_status(sample):
-                st = msgs.SimStatus.FromString(sample.payload.to_bytes())
-                if st.header.stamp_ns >= KILL_AT_S * 1e9 and not killed.is_set():
-                    pid = pid_of(port, *args)
-                    if pid is not None:
-                        os.kill(pid, signal.SIGKILL)
-                        killed.set()
-
-            sub = session.declare_subscriber("sim/status", on_status)
-            _, stderr = up.communicate(timeout=400)
-            sub.undeclare()
-    finally:
-        if up.poll() is None:
-            up.kill()
-    assert killed.is_set() and up.returncode == 0, stderr
-    return json.loads((out / "report.json").read_text()), stderr
+def run_killing(tmp_path, *kill: str) -> tuple[dict, str]:
+    """150 s of paper-high with the nodes in kill SIGKILLed at KILL_AT_S of sim time; (report, stderr)."""
+    report, stderr, killed = kill_run.run_killing(tmp_path / "run", list(kill), KILL_AT_S, port=free_port(),
+                                                  timeout_s=400)  # fmt: skip
+    assert killed, stderr
+    return report, stderr
 
 
 def restarted_at(report: dict, node: str) -> dict[str, float]:
@@ -70,10 +35,14 @@ def restarted_at(report: dict, node: str) -> dict[str, float]:
 
 @pytest.mark.system
 def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilot_stays_on_track(tmp_path):
-    report, _ = run_killing(tmp_path, b"services.uuv_nav", b"ins")
+    """The coop navigation is killed with it: its graph starts again at the old graph's estimate."""
+    report, _ = run_killing(tmp_path, "uuv_nav-ins", "uuv_nav-coop")
     events = restarted_at(report, "uuv_nav-ins")
+    restarted_at(report, "uuv_nav-coop")
     out = tmp_path / "run"
     assert "resumed the filter from its checkpoint" in (out / "logs" / "uuv_nav-ins.log").read_text()
+    assert "the pose graph starts again there at its estimate" in (out / "logs" / "uuv_nav-coop.log").read_text()
+    assert report["methods"]["coop"]["ate_rmse_m"] < 0.3
     ins = report["methods"]["ins"]
     # Aligned again at the origin, as before checkpoints, the INS was 50 m off after the restart and
     # the autopilot steered the UUV off its survey by it.
@@ -85,7 +54,7 @@ def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilo
 
 @pytest.mark.system
 def test_the_autopilot_killed_mid_mission_takes_up_its_stored_mission(tmp_path):
-    report, _ = run_killing(tmp_path, b"services.uuv_autopilot")
+    report, _ = run_killing(tmp_path, "uuv_autopilot")
     restarted_at(report, "uuv_autopilot")
     log = (tmp_path / "run" / "logs" / "uuv_autopilot.log").read_text()
     assert "resumed from its state of" in log and ": mission, " in log
@@ -100,7 +69,7 @@ def test_a_router_killed_mid_run_is_started_again_and_every_node_reconnects(tmp_
     starts it again on the same port; the zenoh clients reconnect by themselves and the run completes
     (measured beside an undisturbed run: the same ATE to 0.1 mm, not bit-identical: what was in flight
     during the outage is lost)."""
-    report, stderr = run_killing(tmp_path, b"services.router")
+    report, stderr = run_killing(tmp_path, "router")
     restarted_at(report, "router")
     assert "router exited with code -9: starting it again" in stderr
     assert report["distance_m"] > 140

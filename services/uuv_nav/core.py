@@ -29,7 +29,7 @@ from . import messages as M
 from .config import NavConfig
 from .graph import PoseGraph
 from .ins import InsFrontEnd, sample_ns
-from .lie import inv
+from .lie import adjoint_inv, inv
 from .merge import InputMerger
 from .owtt import range_from_packet
 from .registration import Registrar
@@ -79,6 +79,7 @@ class NavCore:
         self.counters: Counter[str] = Counter()
         self.last_keyframe_ms = 0.0
         self._resumed_from_ns = 0  # the checkpoint's time, for the log line
+        self._resumed_estimate: dict | None = None  # the old graph's estimate in the checkpoint (terrain, coop)
         # Published keyframe and submap numbers are the graph's plus this: a process resumed from a
         # checkpoint numbers on from the old one's, so one run's numbers stay unique.
         self.index_offset = 0
@@ -139,8 +140,10 @@ class NavCore:
         """(tag, text) of conditions the shell should log once (the core has no logger)."""
         out = [("graph_update_failed", text) for text in (self.graph.failures[:1] if self.graph else [])]
         if self.ins.counters["resumed_from_checkpoint"]:
+            start = ("the pose graph starts again there at its estimate" if self.counters["graph_resumed"]
+                     else "the pose graph starts again there")
             out.append(("resumed_from_checkpoint", f"resumed the filter from its checkpoint of "
-                        f"{self._resumed_from_ns / 1e9:.2f} s sim time; the pose graph starts again there"))  # fmt: skip
+                        f"{self._resumed_from_ns / 1e9:.2f} s sim time; {start}"))  # fmt: skip
         if self.ins.counters["checkpoint_not_used"]:
             out.append(("checkpoint_not_used", f"checkpoint of {self._resumed_from_ns / 1e9:.2f} s sim time not "
                         f"used: more than checkpoint.max_gap_s before the first sample"))  # fmt: skip
@@ -148,16 +151,23 @@ class NavCore:
 
     # ------------------------------------------------------------------ checkpoint
     def checkpoint(self) -> dict | None:
-        """The filter's state to write to disk (None until aligned): what a restarted process resumes from."""
+        """What a restarted process resumes from (None until aligned): the filter's state and, for terrain and
+        coop, the graph's estimate at the latest INS sample (_resumed_start)."""
         if not self.ins.aligned:
             return None
-        return {**self.ins.ekf.state(), "next_keyframe_index": np.int64(self.index_offset + len(self.keyframes))}
+        state = {**self.ins.ekf.state(), "next_keyframe_index": np.int64(self.index_offset + len(self.keyframes))}
+        if self.method != "ins" and self.graph is not None:
+            T, S = self.graph_estimate()
+            state |= {"graph_pose": T, "graph_pose_cov": S}
+        return state
 
     def resume_from(self, state: dict) -> None:
         """A restarted process: carry on from a checkpoint at the first AHRS sample (InsFrontEnd._resume)."""
         self._resumed_from_ns = int(state["t_ns"])
         self.index_offset = int(state.get("next_keyframe_index", 0))
         self.ins.pending_resume = state
+        if self.method != "ins" and "graph_pose" in state:
+            self._resumed_estimate = {k: state[k] for k in ("t_ns", "graph_pose", "graph_pose_cov")}
 
     # ------------------------------------------------------------------ inputs
     def _on_mbes(self, msg) -> None:
@@ -219,11 +229,26 @@ class NavCore:
         e = self.ins.ekf
         # The ins method's graph only reproduces the filter's poses: no AHRS heading smoothing there.
         offset = e.ahrs_offset() if self.method != "ins" else None
-        self.graph.initialize(t, T, e.pose_xi_covariance(), ahrs_offset=offset)
+        T0, S0 = self._resumed_start(t) or (T, e.pose_xi_covariance())
+        self.graph.initialize(t, T0, S0, ahrs_offset=offset)
         self._latest_marginal = self.graph.marginal(X(0))
         self.keyframes.append(KeyframeInfo(0, t, T))
         self.builder.start(t)
         self._next_keyframe_ns = t + int(self.cfg.submap.assemble_duration_s * 1e9)
+
+    def _resumed_start(self, t_ns: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """A restarted terrain or coop process whose filter resumed: the first node where the old graph's
+        estimate at the checkpoint, carried on by the INS motion since, puts it (pose, [phi, rho] covariance).
+        Starting at the INS pose instead would throw away what loop closures and fixes had corrected.
+        (The estimate is at the latest INS sample before the checkpoint, normally at its time: the simulator
+        stamps DVL and depth samples at AHRS sample times.)"""
+        old, self._resumed_estimate = self._resumed_estimate, None
+        if old is None or not self.ins.counters["resumed_from_checkpoint"]:
+            return None
+        T_rel, S_rel = self.ins.history.relative(int(old["t_ns"]), t_ns)  # the resumed history starts at the checkpoint
+        A = adjoint_inv(T_rel)
+        self.counters["graph_resumed"] += 1
+        return old["graph_pose"] @ T_rel, A @ old["graph_pose_cov"] @ A.T + S_rel
 
     def _drain_pings(self) -> None:
         h = self.ins.history
@@ -375,10 +400,15 @@ class NavCore:
         e = self.ins.ekf
         if self.method == "ins" or self.graph is None:
             return e.pose(), e.pose_covariance()
+        T, S = self.graph_estimate()
+        return T, M.xi_to_navpose_cov(T, S)
+
+    def graph_estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """The latest optimised node composed with the INS motion since, at the latest INS sample:
+        (pose, [phi, rho] covariance)."""
         t_l, k_l = self.graph.latest()
         T_rel, Ad, S_rel = self.ins.history.relative_to_latest(t_l)
-        T = self.graph.pose(k_l) @ T_rel
-        return T, M.xi_to_navpose_cov(T, Ad @ self._latest_marginal @ Ad.T + S_rel)
+        return self.graph.pose(k_l) @ T_rel, Ad @ self._latest_marginal @ Ad.T + S_rel
 
     def _publish_pose(self, out) -> None:
         e = self.ins.ekf
