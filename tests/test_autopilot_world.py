@@ -28,14 +28,18 @@ def started_core():
     return core, gcs
 
 
-def fly(world, core, gcs, seconds, until=lambda core: False):
-    """Step physics at 50 Hz and the autopilot at 10 Hz; returns the log and MAVLink events."""
+def fly(world, core, gcs, seconds, until=lambda core: False, shadow=None):
+    """Step physics at 50 Hz and the autopilot at 10 Hz; returns the log and MAVLink events. shadow: another
+    core fed the same inputs, whose setpoints are appended to shadow.setpoints beside core's (not flown)."""
     log, events, setpoints = [], [], [0.0, 0.0, 0.0]
     for k in range(int(seconds * world.config.physics_hz)):
         if k % 5 == 0:
-            core.on_nav(uuv_nav(world))
-            core.on_dvl(True, uuv_altitude(world))
+            for c in (core, shadow) if shadow is not None else (core,):
+                c.on_nav(uuv_nav(world))
+                c.on_dvl(True, uuv_altitude(world))
             setpoints, frames = core.control(world.time_s)
+            if shadow is not None:
+                shadow.setpoints.append((setpoints, shadow.control(world.time_s)[0]))
             events += gcs.parse(frames)
             s = world.uuv_state()
             log.append((world.time_s, s.position.copy(), uuv_altitude(world), core.current_seq(), core.mode))
@@ -119,6 +123,7 @@ def test_a_restarted_autopilot_takes_up_its_stored_mission_and_completes_it(tmp_
     core, gcs = started_core()
     _, events = fly(world, core, gcs, 400, until=lambda c: c.current_seq() == 2 and c.nav.east > 10.0)
     assert [m.seq for m in events if m.get_type() == "MISSION_ITEM_REACHED"] == [1]
+    fly(world, core, gcs, 0.1)  # on to the next control step: the successor's first step comes after the last
     path = tmp_path / "state" / "uuv_autopilot.json"
     runstate.write_atomic(path, storage.encode(core.storage(), "test/seed 3"))
 
@@ -129,7 +134,21 @@ def test_a_restarted_autopilot_takes_up_its_stored_mission_and_completes_it(tmp_
     assert afresh.control(world.time_s)[0] == [0.0, 0.0, 0.0] and afresh.mode == "idle"
     successor = AutopilotCore(AutopilotConfig(), GEO, KEY)
     successor.restore(stored)
-    log, events = fly(world, successor, gcs, 400, until=lambda c: c.mode == "complete")
+    # The old core, still running beside it on the same inputs: the successor commands what it would have,
+    # its controller included. From zero (a stored file without it) the depth setpoint restarted at the
+    # depth there and the integrators at zero: the descent stalled for ~8 s and lagged 1 m behind.
+    from_zero = AutopilotCore(AutopilotConfig(), GEO, KEY)
+    from_zero.restore({k: v for k, v in stored.items() if k != "controller"})  # as an older autopilot stored it
+    from_zero.on_nav(uuv_nav(world))
+    from_zero.on_dvl(True, uuv_altitude(world))
+    zero_first = from_zero.control(world.time_s)[0]
+    core.setpoints = []
+    log, events = fly(world, successor, gcs, 30, shadow=core)
+    assert max(abs(a - b) for new, old in core.setpoints for a, b in zip(new, old, strict=True)) < 1e-9
+    assert max(abs(a - b) for a, b in zip(zero_first, core.setpoints[0][0], strict=True)) > 0.05
+    assert from_zero.restored.endswith("controller from zero") and successor.restored.endswith("controller state")
+    more_log, more_events = fly(world, successor, gcs, 400, until=lambda c: c.mode == "complete")
+    log, events = log + more_log, events + more_events
     world.close()
     assert successor.restored.startswith("resumed from its state of") and successor.mode == "complete"
     assert [m.seq for m in events if m.get_type() == "MISSION_ITEM_REACHED"] == [2, 3]  # item 1 not again
@@ -160,3 +179,18 @@ def test_a_stored_mission_the_limits_now_refuse_leaves_the_restarted_autopilot_i
     assert successor.control(0.0)[0] == [0.0, 0.0, 0.0]
     world.close()
     assert successor.mode == "idle" and successor.restored.startswith("stored mission refused")
+
+
+def test_an_unreadable_stored_controller_state_is_not_taken_up():
+    core, _ = started_core()
+    stored = core.storage()
+    world = flat_world(seed=3)
+    for bad in ({"integrals": [math.nan, 0.0, 0.0], "depth_sp": 3.0, "drift": 0.0, "had_lock": True},
+                {"integrals": [0.1, 0.2], "depth_sp": 3.0, "drift": 0.0, "had_lock": True}, "junk"):
+        successor = AutopilotCore(AutopilotConfig(), GEO, KEY)
+        successor.restore({**stored, "controller": bad})
+        successor.on_nav(uuv_nav(world))
+        successor.control(0.0)
+        assert successor.mode == "mission" and successor.restored.endswith("(its stored state is unreadable)")
+        assert all(math.isfinite(i) for i in successor.ctrl.state()["integrals"])
+    world.close()

@@ -58,6 +58,26 @@ class UuvController:
         self.depth_sp = None
         self.had_lock = False
 
+    def state(self) -> dict:
+        """What a restarted autopilot takes up (storage.py). Started from zero, the integrators wound up
+        again (the depth one holds the buoyancy), the crab angle was learnt again (a cross-track offset in a
+        current), and with no bottom lock seen yet altitude mode stepped 5 m down to look for the seafloor."""
+        return {"integrals": [float(p.integral) for p in (self.speed_pid, self.heading_pid, self.depth_pid)],
+                "depth_sp": None if self.depth_sp is None else float(self.depth_sp), "drift": float(self.drift),
+                "had_lock": self.had_lock}  # fmt: skip
+
+    def restore(self, state: dict) -> None:
+        """state() of the process before; ValueError (nothing changed) if it is not one."""
+        integrals = [float(i) for i in state["integrals"]]
+        depth_sp, drift = state["depth_sp"], float(state["drift"])
+        if len(integrals) != 3 or not all(math.isfinite(x) for x in (*integrals, drift)) or not (
+                depth_sp is None or math.isfinite(depth_sp)):
+            raise ValueError(f"not a controller state: {state!r:.200}")
+        for p, i in zip((self.speed_pid, self.heading_pid, self.depth_pid), integrals, strict=True):
+            p.integral = i
+        self.depth_sp = None if depth_sp is None else float(depth_sp)
+        self.drift, self.had_lock = drift, bool(state["had_lock"])
+
     def vertical_target(self, nav: NavState, mode: str, value: float, altitude: float | None) -> float:
         """Depth to aim for: the commanded depth, or depth + (altitude - commanded altitude)."""
         self.had_lock = self.had_lock or altitude is not None

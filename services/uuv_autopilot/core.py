@@ -160,6 +160,7 @@ class AutopilotCore:
             "mode": self.mode, "index": ex.index if ex is not None else self._start_at,
             "leg_start": list(ex.leg_start) if ex is not None else None, "reached": list(self.reached),
             "hold_ne": list(self.hold_ne) if self.hold_ne is not None else None, "complete_ns": self.complete_ns,
+            "controller": self.ctrl.state(),
         }  # fmt: skip
 
     def restore(self, stored: dict) -> None:
@@ -191,8 +192,15 @@ class AutopilotCore:
                                             c.cruise_speed_mps, index)  # fmt: skip
         else:
             self._start_at = index
+        controller = "controller from zero"
+        if "controller" in stored:  # absent in a file of an older autopilot
+            try:
+                self.ctrl.restore(stored["controller"])
+                controller = "controller state"
+            except (KeyError, TypeError, ValueError):
+                controller = "controller from zero (its stored state is unreadable)"
         self.restored = (f"resumed from its state of {stored['t_s']:.2f} s: {self.mode}, {len(self.server.waypoints)} "
-                         f"waypoints, at item index {index}")  # fmt: skip
+                         f"waypoints, at item index {index}, {controller}")  # fmt: skip
 
     # ------------------------------------------------------------------ control
     def control(self, t_s: float) -> tuple[list[float], bytes]:

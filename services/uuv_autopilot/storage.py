@@ -6,9 +6,10 @@ idle where it was. The shell writes `<run dir>/state/uuv_autopilot.json` (coopna
 every MAVLink frame it handles (an upload, arm, start, pause, abort), after every control step that
 reached an item and every `storage_period_s` of sim time; a restarted process reads it at its start
 and the core takes it up at its first control step (AutopilotCore.restore): the mission, armed and
-mode, the item it was heading for and the leg it was on, the items already reported reached.
-What starts again: the controller (its integrators; the first commands act `sim.command_startup_s`
-after the first one, as for any commander that came back).
+mode, the item it was heading for and the leg it was on, the items already reported reached, and the
+controller's state (its integrators, depth setpoint, crab angle; UuvController.state). What starts
+again: the first commands act `sim.command_startup_s` after the first one, as for any commander
+that came back.
 """
 
 from __future__ import annotations
