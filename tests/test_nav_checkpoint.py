@@ -90,7 +90,7 @@ def test_a_checkpoint_that_cannot_be_written_is_counted_and_the_navigation_goes_
     from types import SimpleNamespace
 
     from coopnav.config import Scenario
-    from services.uuv_nav.__main__ import keep_checkpoints
+    from services.uuv_nav.state_files import keep_state
 
     (tmp_path / "state").write_text("a file where the state directory should be")
     monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path))
@@ -101,9 +101,9 @@ def test_a_checkpoint_that_cannot_be_written_is_counted_and_the_navigation_goes_
         count=counts.append, warn_once=lambda tag, text: warnings.append(text),
     )
     core = NavCore(CFG)
-    after_keyframe = keep_checkpoints(node, core)
+    kept = keep_state(node, core, "uuv_nav-ins")
     feed(core, run)
-    after_keyframe()
+    kept.write_checkpoint()
     timers[0](0)
     assert counts == ["state_write_failed"] * 2
     assert warnings[0].startswith(f"cannot write the state {tmp_path / 'state' / 'uuv_nav-ins.ckpt'}")

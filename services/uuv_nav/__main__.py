@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import sys
 
-from coopnav import runstate, topics
+from coopnav import topics
 from coopnav.geoframe import geo_frame
 from coopnav.node import Node, ServiceSpec, run_service
 
-from . import checkpoint
 from .config import NavConfig
 from .core import KEYFRAMES, LOOPS, POSE, RANGES, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, NavCore
 from .messages import INPUTS, inputs_for
+from .state_files import keep_state
 
 SPEC = ServiceSpec(
     name="uuv_nav",
@@ -34,15 +34,17 @@ def setup(node: Node) -> NavCore:
         node.instance = node.config.method  # keys uuv/nav/<method>/...
     core = NavCore(node.config, geo_frame(node.scenario.scenario))
 
-    after_keyframe = keep_checkpoints(node, core)
+    kept = keep_state(node, core, topics.node_id(SPEC.name, node.instance))
 
     def handler(kind: str):
         def on_msg(msg) -> None:
             n_keyframes = len(core.keyframes)
             for template, out in core.handle(kind, msg, node.now_ns):
                 node.publish(template, out)
+            if core.journal:
+                kept.append_journal()
             if len(core.keyframes) != n_keyframes:
-                after_keyframe()
+                kept.write_checkpoint()
 
         return on_msg
 
@@ -59,25 +61,6 @@ def setup(node: Node) -> NavCore:
     node.every(1.0, sync_counters)
     node.on_stop(lambda: sync_counters(node.now_ns))
     return core
-
-
-def keep_checkpoints(node: Node, core: NavCore):
-    """Resume from this node's checkpoint if a previous process of it left one; write one every
-    checkpoint.period_s of sim time and after each new keyframe (so a restarted process numbers its
-    keyframes on from the last one published; checkpoint.py). Returns the after-keyframe writer."""
-    cfg = node.config.checkpoint
-    path = checkpoint.path_for(topics.node_id(SPEC.name, node.instance)) if cfg.period_s > 0 else None
-    if path is None:
-        return lambda: None
-    runstate.take_up(node, path, checkpoint.decode, core.resume_from)
-
-    def write(_now_ns: int = 0) -> None:
-        state = core.checkpoint()
-        if state is not None:
-            runstate.keep(node, path, lambda key: checkpoint.encode(state, key))
-
-    node.every(cfg.period_s, write)
-    return write
 
 
 def translate_method(argv: list[str]) -> list[str]:

@@ -26,6 +26,7 @@ from coopnav.pacing import CommandGrid
 from coopnav.schemas import msgs
 
 from . import messages as M
+from . import resume
 from .config import NavConfig
 from .graph import PoseGraph
 from .ins import InsFrontEnd, sample_ns
@@ -80,6 +81,11 @@ class NavCore:
         self.last_keyframe_ms = 0.0
         self._resumed_from_ns = 0  # the checkpoint's time, for the log line
         self._resumed_estimate: dict | None = None  # the old graph's estimate in the checkpoint (terrain, coop)
+        # The graph's journal (journal.py): None, or the entries noted since the shell last took them. The shell
+        # enables it (terrain and coop, with checkpoints); a restarted process replays it (resume.py).
+        self.journal: list | None = None
+        self.pending_replay: tuple[list, dict] | None = None  # (entries, checkpoint) until the filter resumes
+        self.replayed = ""  # what the replay took up, for the log line
         # Published keyframe and submap numbers are the graph's plus this: a process resumed from a
         # checkpoint numbers on from the old one's, so one run's numbers stay unique.
         self.index_offset = 0
@@ -142,6 +148,8 @@ class NavCore:
         if self.ins.counters["resumed_from_checkpoint"]:
             start = ("the pose graph starts again there at its estimate" if self.counters["graph_resumed"]
                      else "the pose graph starts again there")
+            if self.replayed:
+                start = self.replayed
             out.append(("resumed_from_checkpoint", f"resumed the filter from its checkpoint of "
                         f"{self._resumed_from_ns / 1e9:.2f} s sim time; {start}"))  # fmt: skip
         if self.ins.counters["checkpoint_not_used"]:
@@ -159,15 +167,20 @@ class NavCore:
         if self.method != "ins" and self.graph is not None:
             T, S = self.graph_estimate()
             state |= {"graph_pose": T, "graph_pose_cov": S}
+            if self.journal is not None:
+                state |= resume.bridge(self)
         return state
 
-    def resume_from(self, state: dict) -> None:
-        """A restarted process: carry on from a checkpoint at the first AHRS sample (InsFrontEnd._resume)."""
+    def resume_from(self, state: dict, journal: list | None = None) -> None:
+        """A restarted process: carry on from a checkpoint at the first AHRS sample (InsFrontEnd._resume);
+        journal: the graph's journal entries up to that checkpoint, replayed then (resume.py)."""
         self._resumed_from_ns = int(state["t_ns"])
         self.index_offset = int(state.get("next_keyframe_index", 0))
         self.ins.pending_resume = state
         if self.method != "ins" and "graph_pose" in state:
             self._resumed_estimate = {k: state[k] for k in ("t_ns", "graph_pose", "graph_pose_cov")}
+        if journal is not None:
+            self.pending_replay = (journal, state)
 
     # ------------------------------------------------------------------ inputs
     def _on_mbes(self, msg) -> None:
@@ -223,18 +236,44 @@ class NavCore:
         self._publish_pose(out)
 
     def _start_graph(self) -> None:
+        if self.pending_replay is not None and resume.replay_pending(self):  # a restart: the old graph again
+            self.builder.start(self.ins.ekf.t_ns)
+            return
         t, T = self.ins.keyframe()
-        lever = np.array(self.cfg.geometry.usbl_transponder.position_m)
-        self.graph = PoseGraph(self.cfg.graph, self.cfg.registration, lever)
         e = self.ins.ekf
         # The ins method's graph only reproduces the filter's poses: no AHRS heading smoothing there.
         offset = e.ahrs_offset() if self.method != "ins" else None
         T0, S0 = self._resumed_start(t) or (T, e.pose_xi_covariance())
-        self.graph.initialize(t, T0, S0, ahrs_offset=offset)
-        self._latest_marginal = self.graph.marginal(X(0))
-        self.keyframes.append(KeyframeInfo(0, t, T))
+        self.start_graph(t, T, T0, S0, offset, self.index_offset)
         self.builder.start(t)
-        self._next_keyframe_ns = t + int(self.cfg.submap.assemble_duration_s * 1e9)
+
+    def start_graph(self, t_ns: int, T_ins: np.ndarray, T0: np.ndarray, S0: np.ndarray, offset, index_offset: int):
+        """The graph's first node X(0) at T0 (covariance S0; the INS pose there T_ins)."""
+        if self.journal is not None:
+            self.journal.append(("start", t_ns, T_ins, T0, S0, offset, index_offset))
+        self.index_offset = index_offset
+        lever = np.array(self.cfg.geometry.usbl_transponder.position_m)
+        self.graph = PoseGraph(self.cfg.graph, self.cfg.registration, lever)
+        self.graph.initialize(t_ns, T0, S0, ahrs_offset=offset)
+        self._latest_marginal = self.graph.marginal(X(0))
+        self.keyframes.append(KeyframeInfo(0, t_ns, T_ins))
+        self._next_keyframe_ns = t_ns + int(self.cfg.submap.assemble_duration_s * 1e9)
+
+    def graph_call(self, name: str, *args, **kwargs):
+        """self.graph.<name>(*args, **kwargs), noted in the journal with the answers of its odometry (odo=)."""
+        if self.journal is None:
+            return getattr(self.graph, name)(*args, **kwargs)
+        answers, odo = None, kwargs.get("odo")
+        if odo is not None:
+            answers = []
+
+            def recorded(t1: int, t2: int, answers=answers):
+                answers.append(odo(t1, t2))
+                return answers[-1]
+
+            kwargs["odo"] = recorded
+        self.journal.append((name, args, {k: v for k, v in kwargs.items() if k != "odo"}, answers))
+        return getattr(self.graph, name)(*args, **kwargs)
 
     def _resumed_start(self, t_ns: int) -> tuple[np.ndarray, np.ndarray] | None:
         """A restarted terrain or coop process whose filter resumed: the first node where the old graph's
@@ -274,9 +313,9 @@ class NavCore:
                 continue
             if self.cfg.graph.usbl_range_scale and fix.line_of_sight is None:
                 self.counters["usbl_fix_without_line_of_sight"] += 1  # enters unscaled: the USV sends v1 fixes
-            r = self.graph.add_usbl_fix(fix.sample_ns, fix.ping_id, fix.position, fix.covariance,
-                                        max(now_ns, self.ins.ekf.t_ns), self.ins.history.relative,
-                                        self.ins.history.t_first, fix.line_of_sight)
+            r = self.graph_call("add_usbl_fix", fix.sample_ns, fix.ping_id, fix.position, fix.covariance,
+                                max(now_ns, self.ins.ekf.t_ns), odo=self.ins.history.relative,
+                                t_oldest_odometry=self.ins.history.t_first, line_of_sight=fix.line_of_sight)
             self.counters[f"usbl:{r.status}"] += 1
             ev = msgs.UsblFactorEvent(method=self.method, measured_ns=fix.sample_ns, ping_id=fix.ping_id,
                                       status=r.status, mahalanobis=r.mahalanobis if np.isfinite(r.mahalanobis) else -1,
@@ -292,9 +331,9 @@ class NavCore:
             if rng.arrival_ns > self.ins.history.t_last:
                 waiting.append((rng, now_ns))
                 continue
-            r = self.graph.add_owtt_range(rng.arrival_ns, (rng.emitted_ns,), rng.usv_position, rng.usv_covariance,
-                                          rng.range_m, rng.range_std_m, max(now_ns, self.ins.ekf.t_ns),
-                                          self.ins.history.relative, self.ins.history.t_first)  # fmt: skip
+            r = self.graph_call("add_owtt_range", rng.arrival_ns, (rng.emitted_ns,), rng.usv_position,
+                                rng.usv_covariance, rng.range_m, rng.range_std_m, max(now_ns, self.ins.ekf.t_ns),
+                                odo=self.ins.history.relative, t_oldest_odometry=self.ins.history.t_first)
             self.counters[f"owtt:{r.status}"] += 1
             ev = msgs.RangeFactorEvent(method=self.method, arrival_ns=rng.arrival_ns, emitted_ns=rng.emitted_ns,
                                        range_m=rng.range_m, status=r.status,
@@ -316,18 +355,18 @@ class NavCore:
         t, T_ins = self.ins.keyframe()
         sm = self.builder.close(k, t, T_ins)
         e = self.ins.ekf
-        added = g.add_keyframe(k, t, self.ins.history.relative, depth=(float(e.p[2]), float(np.sqrt(e.P[2, 2]))),
-                               ahrs_yaw=self.ins.ahrs_yaw_at(t))
-        self._next_keyframe_ns = t + int(self.cfg.submap.assemble_duration_s * 1e9)
+        added = self.graph_call("add_keyframe", k, t, odo=self.ins.history.relative,
+                                depth=(float(e.p[2]), float(np.sqrt(e.P[2, 2]))), ahrs_yaw=self.ins.ahrs_yaw_at(t))
+        kept = sm if added and sm.num_points >= self.cfg.submap.min_points else None
+        if self.journal is not None:
+            self.journal.append(("keyframe", k, t, T_ins, added, kept))
+        self.keyframe_closed(k, t, T_ins, added, kept)
         if not added:  # GTSAM could not take it: forget keyframe k and its submap; the next keyframe reuses k
             self.counters["keyframe_dropped"] += 1
             return
-        self.keyframes.append(KeyframeInfo(k, t, T_ins))
-        if sm.num_points >= self.cfg.submap.min_points:
-            self.submaps[k] = sm
-            if self.method in ("terrain", "coop"):
-                self._register(sm, out)
-        self._bound_memory()
+        if kept is not None and self.method in ("terrain", "coop"):
+            self._register(sm, out)
+        self.bound_memory()
         self.last_keyframe_ms = (time.perf_counter() - t0) * 1e3
         T_opt = g.pose(X(k))
         info = msgs.SubmapInfo(method=self.method, index=k + self.index_offset, keyframe_ns=t, num_points=sm.num_points)
@@ -337,6 +376,15 @@ class NavCore:
         if self.cfg.publish_submap_clouds and sm.num_points:
             out.append((VIZ_SUBMAP, M.viz_cloud(t, T_opt, sm.points)))
         self._after_graph_update(out)
+
+    def keyframe_closed(self, k: int, t_ns: int, T_ins: np.ndarray, added: bool, submap: Submap | None) -> None:
+        """The keyframe bookkeeping after the graph took X(k) (or refused it: added False)."""
+        self._next_keyframe_ns = t_ns + int(self.cfg.submap.assemble_duration_s * 1e9)
+        if not added:
+            return
+        self.keyframes.append(KeyframeInfo(k, t_ns, T_ins))
+        if submap is not None:
+            self.submaps[k] = submap
 
     def candidates(self, sm: Submap) -> list[int]:
         """Older submaps (not the predecessor) whose centroid is within the search radius, nearest first."""
@@ -360,19 +408,22 @@ class NavCore:
             self.registrar.decide(a, T_prior, S_prior, sm.num_points, self.submaps[j].num_points,
                                   self.cfg.submap.min_points)
             self.counters[f"loop:{a.reason}"] += 1
-            if a.accepted and not g.add_loop_closure(j, sm.index, a.T, a.information):
+            if a.accepted and not self.graph_call("add_loop_closure", j, sm.index, a.T, a.information):
                 self.counters["loop:graph_dropped"] += 1
             out.append((LOOPS, M.loop_event(self.method, a, self.registrar.backend.name, self.index_offset)))
 
-    def _bound_memory(self) -> None:
+    def bound_memory(self) -> None:
         stored = [j for j, s in self.submaps.items() if s.points is not None]
         for j in stored[: max(0, len(stored) - self.cfg.submap.max_stored_submaps)]:
             self.submaps[j].points = None
             self.registrar.forget(j)
 
+    def latest_marginal_from_graph(self) -> None:
+        self._latest_marginal = self.graph.marginal(self.graph.latest()[1])
+
     def _after_graph_update(self, out) -> None:
         g = self.graph
-        self._latest_marginal = g.marginal(g.latest()[1])
+        self.latest_marginal_from_graph()
         traj = msgs.KeyframeTrajectory(method=self.method, loop_closures=g.n_loops, usbl_factors=g.n_usbl,
                                        owtt_ranges=g.n_ranges,
                                        update_ms=g.last_update_ms)

@@ -56,6 +56,14 @@ class PoseHistory:
         e.S.append(np.zeros((6, 6)))
         self.epochs.append(e)
 
+    def prepend_bridge(self, t0_ns: int, t1_ns: int, T_01: np.ndarray, S_01: np.ndarray) -> None:
+        """A closed epoch t0 -> t1 holding only the motion T_01 (covariance S_01) between them, before the
+        epochs there are: a restarted process's history starts at its checkpoint (t1), while the graph it took
+        up from its journal ends at an older node (t0), whose edge to the next keyframe spans both."""
+        e = _Epoch(t0_ns, [t0_ns, t1_ns], [np.eye(4), T_01.copy()], [np.zeros((6, 6)), S_01.copy()], closed=True)
+        self.epochs.insert(0, e)
+        self._cache_key = None
+
     def record(self, t_ns: int, T: np.ndarray, S_rel, copy: bool = True) -> None:
         """Append a sample (copy=False: the caller hands over T and S_rel and never modifies them).
 

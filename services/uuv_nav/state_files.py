@@ -1,0 +1,87 @@
+"""The navigation's state on disk (the shell's side): the filter's checkpoint and the graph's journal.
+
+A restarted process takes up what the old one kept (checkpoint.py, journal.py): the checkpoint
+every `checkpoint.period_s` of sim time and after each keyframe; the journal (terrain and coop) as
+the graph changes, each checkpoint naming how many of its bytes it goes with. A file that cannot be
+written is counted as `state_write_failed` and warned once; a journal that cannot be written is
+given up (the checkpoints then name none, and a restart starts the graph at its estimate).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopnav import runstate
+
+from . import checkpoint, journal
+from .core import NavCore
+
+
+class KeptState:
+    """What keep_state set up: write_checkpoint() (after a keyframe), append_journal() (after a handled input)."""
+
+    def __init__(self, node, core: NavCore, path, journal_path):
+        self.node, self.core, self.path, self.journal_path = node, core, path, journal_path
+        self.writer: journal.Journal | None = None
+        self.kept_bytes = 0  # of the old journal, replayed
+
+    def take_up(self, state: dict) -> None:
+        entries = None
+        if self.journal_path is not None and "journal_bytes" in state:
+            try:
+                entries = journal.read(self.journal_path, runstate.run_key(self.node.scenario),
+                                       int(state["journal_bytes"]))
+                self.kept_bytes = int(state["journal_bytes"])
+            except (OSError, ValueError) as e:
+                self.node.log.warning("graph journal not used (%s): the graph starts again at its estimate", e)
+        self.core.resume_from(state, entries)
+
+    def open_journal(self) -> None:
+        try:
+            self.writer = journal.Journal(self.journal_path, runstate.run_key(self.node.scenario), self.kept_bytes)
+        except OSError as e:
+            self._failed(self.journal_path, e)
+            return
+        self.core.journal = []
+        self.node.on_stop(self.writer.close)
+
+    def append_journal(self) -> None:
+        if self.writer is None:
+            return
+        try:
+            self.writer.append(self.core.journal)
+            self.core.journal.clear()
+        except OSError as e:  # the journal on disk now ends short of the graph: give it up
+            self._failed(self.journal_path, e)
+            self.writer, self.core.journal = None, None
+
+    def write_checkpoint(self, _now_ns: int = 0) -> None:
+        if self.core.journal:
+            self.append_journal()
+        state = self.core.checkpoint()
+        if state is None:
+            return
+        if self.writer is not None:
+            state["journal_bytes"] = np.int64(self.writer.size)
+        runstate.keep(self.node, self.path, lambda key: checkpoint.encode(state, key))
+
+    def _failed(self, path, e: OSError) -> None:
+        self.node.count("state_write_failed")
+        self.node.warn_once("state_write_failed", f"cannot write the state {path}: {e}")
+
+
+def keep_state(node, core: NavCore, node_id: str) -> KeptState:
+    """Resume from what a previous process of this node kept, and keep this one's: the checkpoint every
+    checkpoint.period_s of sim time and after each new keyframe (so a restarted process numbers its keyframes
+    on from the last one published), and for terrain and coop the graph's journal."""
+    cfg = node.config.checkpoint
+    path = checkpoint.path_for(node_id) if cfg.period_s > 0 else None
+    kept = KeptState(node, core, path, journal.path_for(node_id) if path is not None and core.method != "ins" else None)
+    if path is None:
+        kept.write_checkpoint = lambda _now_ns=0: None
+        return kept
+    runstate.take_up(node, path, checkpoint.decode, kept.take_up)
+    if kept.journal_path is not None:
+        kept.open_journal()
+    node.every(cfg.period_s, kept.write_checkpoint)
+    return kept
