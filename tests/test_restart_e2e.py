@@ -35,14 +35,18 @@ def restarted_at(report: dict, node: str) -> dict[str, float]:
 
 @pytest.mark.system
 def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilot_stays_on_track(tmp_path):
-    """The coop navigation is killed with it: its graph starts again at the old graph's estimate."""
-    report, _ = run_killing(tmp_path, "uuv_nav-ins", "uuv_nav-coop")
+    """The terrain and coop navigation are killed with it: they take up their graphs from their journals."""
+    report, _ = run_killing(tmp_path, "uuv_nav-ins", "uuv_nav-coop", "uuv_nav-terrain")
     events = restarted_at(report, "uuv_nav-ins")
-    restarted_at(report, "uuv_nav-coop")
     out = tmp_path / "run"
     assert "resumed the filter from its checkpoint" in (out / "logs" / "uuv_nav-ins.log").read_text()
-    assert "the pose graph starts again there at its estimate" in (out / "logs" / "uuv_nav-coop.log").read_text()
-    assert report["methods"]["coop"]["ate_rmse_m"] < 0.3
+    for method in ("terrain", "coop"):
+        restarted_at(report, f"uuv_nav-{method}")
+        log = (out / "logs" / f"uuv_nav-{method}.log").read_text()
+        assert "the pose graph taken up from its journal (2 keyframes, 1 submaps" in log, log
+        assert report["methods"][method]["ate_rmse_m"] < 0.3
+        tum = [line for line in (out / f"{method}.tum").read_text().splitlines() if not line.startswith("#")]
+        assert len(tum) == report["methods"][method]["keyframes"] == 3  # one graph: 0, 60 and 120 s
     ins = report["methods"]["ins"]
     # Aligned again at the origin, as before checkpoints, the INS was 50 m off after the restart and
     # the autopilot steered the UUV off its survey by it.

@@ -9,9 +9,11 @@ at the first AHRS sample, if that sample is at most `checkpoint.max_gap_s` later
 (InsFrontEnd._resume); the clock waits for a departed lock-step node meanwhile
 (coopnav.lockstep), so the gap is about one checkpoint period.
 
-What resumes: the EKF (state, covariance, time) and the keyframe numbering. What starts again: the
-pose graph, at the resumed pose with the filter's covariance; the keyframes and submaps before
-the restart are not in it (`coopnav analyze` joins the two graphs' trajectories).
+What resumes: the EKF (state, covariance, time) and the keyframe numbering. For terrain and coop the
+checkpoint also holds the graph's estimate now and the INS motion from its latest node, and names
+how many bytes of the graph's journal it goes with (journal.py, resume.py): the graph is replayed
+from it; without a usable journal it starts again at that estimate (`coopnav analyze` joins the two
+graphs' trajectories). The ins method's graph starts again at the resumed filter.
 """
 
 from __future__ import annotations

@@ -11,6 +11,8 @@ again what it knew.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 
@@ -31,6 +33,7 @@ def replay_pending(core) -> bool:
     core.pending_replay = None
     if not core.ins.counters["resumed_from_checkpoint"] or "bridge_from_ns" not in state:
         return False
+    started = time.process_time()
     replay(core, entries)
     t0, t1 = int(state["bridge_from_ns"]), int(state["t_ns"])
     if t1 > t0:
@@ -38,7 +41,8 @@ def replay_pending(core) -> bool:
     core.counters["graph_replayed"] += 1
     g = core.graph
     core.replayed = (f"the pose graph taken up from its journal ({len(core.keyframes)} keyframes, {len(core.submaps)} "
-                     f"submaps, {g.n_loops} loop closures, {g.n_usbl} fixes)") if g is not None else ""
+                     f"submaps, {g.n_loops} loop closures, {g.n_usbl} fixes; {len(entries)} entries replayed in "
+                     f"{time.process_time() - started:.2f} CPU s)") if g is not None else ""
     return g is not None
 
 
