@@ -142,3 +142,20 @@ def test_the_journal_file_keeps_whole_records_of_its_own_run(tmp_path):
     j.append([("end",)])
     j.close()
     assert [e[0] for e in journal.read(path, "run/seed 1", path.stat().st_size)] == ["start", "add_keyframe", "end"]
+
+
+def test_a_journal_that_cannot_be_replayed_leaves_the_graph_to_start_at_its_estimate(survey, tmp_path, monkeypatch):
+    monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path))
+    old = NavCore(CFG)
+    run_process(old, survey, fake_node(), until_ns=CRASH_NS)
+    state = old.checkpoint()
+    new = NavCore(CFG)
+    path = tmp_path / "state" / "uuv_nav-coop.journal"
+    entries = journal.read(path, "journal-test/seed 3", path.stat().st_size)
+    new.resume_from(state, [*entries[:5], ("no_such_call", (), {}, None)])  # a journal of another code version
+    for key, m in survey.messages:
+        if CRASH_NS < m.header.sample_ns <= CRASH_NS + 3_000_000_000:
+            new.handle(key.rsplit("/", 1)[-1], m, m.header.sample_ns)
+    assert new.counters["journal_replay_failed"] == 1 and new.counters["graph_resumed"] == 1
+    assert "could not be replayed (AttributeError" in dict(new.warnings())["journal_replay_failed"]
+    assert new.index_offset == 3 and len(new.keyframes) == 1  # a new graph, numbered on from the old one's

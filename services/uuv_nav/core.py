@@ -86,6 +86,7 @@ class NavCore:
         self.journal: list | None = None
         self.pending_replay: tuple[list, dict] | None = None  # (entries, checkpoint) until the filter resumes
         self.replayed = ""  # what the replay took up, for the log line
+        self.replay_failure = ""  # why the journal could not be replayed, for the log line
         # Published keyframe and submap numbers are the graph's plus this: a process resumed from a
         # checkpoint numbers on from the old one's, so one run's numbers stay unique.
         self.index_offset = 0
@@ -152,6 +153,9 @@ class NavCore:
                 start = self.replayed
             out.append(("resumed_from_checkpoint", f"resumed the filter from its checkpoint of "
                         f"{self._resumed_from_ns / 1e9:.2f} s sim time; {start}"))  # fmt: skip
+        if self.replay_failure:
+            out.append(("journal_replay_failed", f"the graph's journal could not be replayed ({self.replay_failure}): "
+                        "the pose graph starts again at its estimate"))  # fmt: skip
         if self.ins.counters["checkpoint_not_used"]:
             out.append(("checkpoint_not_used", f"checkpoint of {self._resumed_from_ns / 1e9:.2f} s sim time not "
                         f"used: more than checkpoint.max_gap_s before the first sample"))  # fmt: skip

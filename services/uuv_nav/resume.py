@@ -34,7 +34,14 @@ def replay_pending(core) -> bool:
     if not core.ins.counters["resumed_from_checkpoint"] or "bridge_from_ns" not in state:
         return False
     started = time.process_time()
-    replay(core, entries)
+    try:
+        replay(core, entries)
+    except Exception as e:  # noqa: BLE001 - a journal that cannot be replayed must not fail every restart
+        core.graph, core.keyframes, core.submaps = None, [], {}
+        core.index_offset = int(state.get("next_keyframe_index", 0))
+        core.counters["journal_replay_failed"] += 1
+        core.replay_failure = f"{type(e).__name__}: {' '.join(str(e).split())[:200]}"
+        return False
     t0, t1 = int(state["bridge_from_ns"]), int(state["t_ns"])
     if t1 > t0:
         core.ins.history.prepend_bridge(t0, t1, state["bridge_T"], state["bridge_S"])

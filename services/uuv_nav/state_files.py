@@ -56,6 +56,8 @@ class KeptState:
             self.writer, self.core.journal = None, None
 
     def write_checkpoint(self, _now_ns: int = 0) -> None:
+        if self.path is None:  # nothing kept (no run directory, or checkpoint.period_s = 0)
+            return
         if self.core.journal:
             self.append_journal()
         state = self.core.checkpoint()
@@ -78,7 +80,6 @@ def keep_state(node, core: NavCore, node_id: str) -> KeptState:
     path = checkpoint.path_for(node_id) if cfg.period_s > 0 else None
     kept = KeptState(node, core, path, journal.path_for(node_id) if path is not None and core.method != "ins" else None)
     if path is None:
-        kept.write_checkpoint = lambda _now_ns=0: None
         return kept
     runstate.take_up(node, path, checkpoint.decode, kept.take_up)
     if kept.journal_path is not None:
