@@ -46,6 +46,7 @@ class MethodData:
     range_factors: list = field(default_factory=list)  # RangeFactorEvent
     pose_t: list = field(default_factory=list)  # online NavPose, decimated
     pose_p: list = field(default_factory=list)
+    pose_cov_xy: list = field(default_factory=list)  # (xx, xy, yx, yy) m^2 of the poses kept: their north-east covariance
     current: list = field(default_factory=list)  # (t s, north, east m/s, their 1-sigmas) of the poses kept (NavPose v2)
     submap_infos: list = field(default_factory=list)  # SubmapInfo, every one published
     clouds: list[Cloud] = field(default_factory=list)  # every submap cloud published
@@ -202,6 +203,8 @@ class _Collector:
                 self._pose_last[name] = t
                 m.pose_t.append(t)
                 m.pose_p.append(_pose_arrays(msg.pose)[0])
+                C = msg.covariance  # NavPose order: map x, y, z, then roll, pitch, yaw
+                m.pose_cov_xy.append((C[0], C[1], C[6], C[7]) if len(C) == 36 else (np.nan,) * 4)
                 S = msg.current_covariance
                 if len(S) == 4:
                     m.current.append((t, msg.current.x, msg.current.y, max(S[0], 0.0) ** 0.5, max(S[3], 0.0) ** 0.5))

@@ -14,6 +14,7 @@ from coopnav.analysis.current import current_stats
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
 from coopnav.analysis.owtt_clock import bias_stats
 from coopnav.analysis.owtt_residuals import residual_stats
+from coopnav.analysis.pose_consistency import pose_consistency
 from coopnav.analysis.reader import METHODS, MethodData, RunData
 from coopnav.analysis.submaps import optimized_submaps
 from coopnav.analysis.usbl_residuals import scale_estimate_stats, usbl_range_stats
@@ -125,6 +126,9 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
             out.update(
                 pose_rmse_m=pm["ate_rmse_m"], pose_final_error_m=pm["final_error_m"], pose_samples=len(pose)
             )
+            cov = np.array(m.pose_cov_xy, dtype=float).reshape(-1, 2, 2)
+            if len(cov) == len(pose):
+                out["pose_consistency"] = pose_consistency(pose.t, pose.p, cov, run.truth)
             if series is None:  # no keyframe trajectory (truncated early): judge the online pose instead
                 out.update(pm, source="pose")
                 series = pseries

@@ -37,6 +37,7 @@ class SyntheticRun:
     keyframe_s: float = 60.0
     drift: dict[str, float] = field(default_factory=lambda: {"ins": 0.01, "terrain": 0.005, "coop": 0.0})
     coop_noise_m: float = 0.3
+    pose_std_m: float = 0.0  # > 0: each NavPose carries this 1-sigma on every position axis (its covariance)
     coop_owtt_ranges_per_keyframe: int = 0  # > 0: coop's trajectory counts this many OWTT ranges per keyframe
     sensor_profile: str = "high-cost"
     seed: int = 1
@@ -160,6 +161,8 @@ def _keyframe_update(w, run: SyntheticRun, methods, written, kf_t, k: int, ns: i
         pose = msgs.NavPose(method=m)
         pose.header.stamp_ns = ns
         _pose(pose.pose, written[m][k], yaw[k])
+        if run.pose_std_m > 0:
+            pose.covariance.extend(np.diag([run.pose_std_m**2] * 3 + [1e-4] * 3).ravel().tolist())
         w.write_msg(f"uuv/nav/{m}/pose", pose)
         info = msgs.SubmapInfo(method=m, index=k, keyframe_ns=ns)
         info.header.stamp_ns = ns

@@ -146,6 +146,19 @@ def markdown(report: dict) -> str:
                 f"{m['current_samples']} poses; at the end {1000 * m['current_final_error_mps']:.1f} mm/s "
                 f"(1-sigma {1000 * m['current_final_std_mps']:.1f} mm/s)." for name, m in currents]  # fmt: skip
         out.append("")
+    judged = [(name, m["pose_consistency"]) for name, m in report.get("methods", {}).items()
+              if m.get("pose_consistency", {}).get("samples")]
+    if judged:
+        out += ["## Is the published covariance believable?", "",
+                "Horizontal NEES of each online pose against the truth, with its own covariance "
+                "(`coopnav/analysis/pose_consistency.py`); a consistent estimate has a mean of 2, 95 % of "
+                "the poses within the chi-square 95 % bound, and an RMS error equal to its RMS sigma.", "",
+                "| method | poses | mean NEES (2) | within 95 % bound | RMS error m | RMS reported sigma m |",
+                "|---|---|---|---|---|---|"]
+        out += [f"| {METHOD_LABELS.get(name, name)} | {c['samples']} | {_f(c['nees_xy_mean'], '.2f')} | "
+                f"{_f(c['within_95_pct'], '.1f')} % | {_f(c['error_xy_rms_m'])} | {_f(c['std_xy_rms_m'])} |"
+                for name, c in judged]  # fmt: skip
+        out.append("")
     if report.get("supervision"):
         out += ["## Supervision", "", "Nodes that did not run from start to end (supervisor events, sim time):", ""]
         out += [f"- {line}" for line in supervision_lines(report)] + [""]
