@@ -52,6 +52,7 @@ def test_the_report_judges_each_methods_published_covariance(tmp_path):
         assert c["samples"] == m["pose_samples"] == 6 and c["std_xy_rms_m"] == pytest.approx(0.5 * np.sqrt(2))
         # isotropic sigma: NEES = |e_xy|^2 / sigma^2, so its mean is the horizontal mean square error / sigma^2
         assert c["nees_xy_mean"] == pytest.approx(c["error_xy_rms_m"] ** 2 / 0.25), name
+        assert (m["pose_nees_xy_mean"], m["pose_within_95_pct"]) == (c["nees_xy_mean"], c["within_95_pct"])
     assert rep["methods"]["ins"]["pose_consistency"]["nees_xy_mean"] > rep["methods"]["coop"]["pose_consistency"][
         "nees_xy_mean"]  # the drifting INS claims the same 0.5 m
     text = markdown(rep)

@@ -128,7 +128,9 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
             )
             cov = np.array(m.pose_cov_xy, dtype=float).reshape(-1, 2, 2)
             if len(cov) == len(pose):
-                out["pose_consistency"] = pose_consistency(pose.t, pose.p, cov, run.truth)
+                c = out["pose_consistency"] = pose_consistency(pose.t, pose.p, cov, run.truth)
+                out.update(pose_nees_xy_mean=c.get("nees_xy_mean", math.nan),
+                           pose_within_95_pct=c.get("within_95_pct", math.nan))  # flat: sweep.csv columns
             if series is None:  # no keyframe trajectory (truncated early): judge the online pose instead
                 out.update(pm, source="pose")
                 series = pseries

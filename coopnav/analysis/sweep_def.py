@@ -53,6 +53,8 @@ METRICS = {
     "max_error_m": "largest keyframe error (m)",
     "pose_rmse_m": "RMSE of the online pose stream, each pose as published (m)",
     "pose_final_error_m": "error of the last online pose (m)",
+    "pose_nees_xy_mean": "mean horizontal NEES of the online poses with their own covariance (2 if consistent)",
+    "pose_within_95_pct": "online poses within the chi-square 95 % bound of their covariance (%, 95 if consistent)",
     "usbl_latency_mean_s": "mean delivery latency of the USBL fixes received (s)",
     "owtt_bias_rmse_m": "RMS error of the OWTT range bias estimated against the link's clocks (m)",
 }
