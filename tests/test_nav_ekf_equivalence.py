@@ -40,7 +40,7 @@ class DenseEkf(InsEkf):
             F[V, V] = -skew(w)
             F[V, W] = skew(v)
         Phi = np.eye(N) + F * dt + 0.5 * (F @ F) * dt * dt
-        if not self.bottom_lock:
+        if not self.bottom_lock and c.dvl_loss_velocity_random_walk is not None:
             q_v2 = c.dvl_loss_velocity_random_walk**2
         elif accel:
             q_v2 = c.velocity_random_walk**2 + self.f_var

@@ -90,7 +90,7 @@ def test_a_delivered_beacon_gives_the_range_at_its_arrival_from_the_usv_at_its_e
 
 @pytest.fixture(scope="module")
 def survey():
-    """Two minutes without bottom lock: the INS alone drifts over a metre."""
+    """Two minutes without bottom lock: the INS alone drifts about a metre."""
     return synthetic.generate(duration_s=200.0, seed=11, sensor_profile="low-cost", leg_s=80, turn_s=40,
                               usbl_std_m=(0.1, 0.1, 0.1), mbes_beams=64, terrain_size_m=400.0,
                               dvl_loss=((40.0, 160.0),))  # fmt: skip
@@ -143,7 +143,9 @@ def test_ranges_alone_bound_the_drift_the_ins_alone_accumulates(survey):
     ate_ranges, traj = ate(survey, out)
     counters = core.all_counters()
     assert counters["owtt:used"] > 0.9 * len(packets) and counters.get("owtt:gated", 0) < 0.05 * len(packets)
-    assert ate_without > 1.0 and ate_ranges < 0.5 * ate_without, (ate_ranges, ate_without)
+    # 0.53 against 0.91 m. With the inflated velocity noise without bottom lock (ekf.dvl_loss_velocity_random_walk
+    # 0.5, the default before 2026-12-15) the INS drifted 1.27 m here and the ranges held 0.45 m.
+    assert ate_without > 0.7 and ate_ranges < 0.6 * ate_without, (ate_ranges, ate_without)
     events = [m for k, m in out if k.endswith("/range_factors")]
     stats = range_stats(events)
     assert stats["owtt_ranges_used"] == counters["owtt:used"] and stats["owtt_ranges_received"] == len(events)

@@ -60,10 +60,11 @@ def test_the_water_track_jacobian_matches_finite_differences():
         assert np.allclose(H[:, i], numeric, atol=1e-5), (i, H[:, i], numeric)
 
 
-def _run(water_track: bool, profile: str, v1_samples: bool = False):
+def _run(water_track: bool, profile: str, v1_samples: bool = False, dvl_loss_q: float | None = None):
     s = synthetic.generate(duration_s=300.0, seed=21, sensor_profile=profile, mbes=False, usbl_period_s=0,
                            dvl_loss=[(100.0, 200.0)], current_mps=CURRENT)
-    fe = InsFrontEnd(NavConfig.model_validate({"sensor_profile": profile, "ekf": {"water_track": water_track}}))
+    ekf = {"water_track": water_track, "dvl_loss_velocity_random_walk": dvl_loss_q}
+    fe = InsFrontEnd(NavConfig.model_validate({"sensor_profile": profile, "ekf": ekf}))
     errors = {}
     for key, m in s.messages:
         kind = key.rsplit("/", 1)[1]
@@ -76,10 +77,14 @@ def _run(water_track: bool, profile: str, v1_samples: bool = False):
     return fe, errors
 
 
-@pytest.mark.parametrize(("profile", "bound_m", "without_m"), [("high-cost", 0.2, 2.0), ("low-cost", 1.0, 2.0)])
-def test_without_bottom_lock_water_track_keeps_the_position(profile, bound_m, without_m):
-    fe, err = _run(True, profile)
-    _, err_off = _run(False, profile)
+@pytest.mark.parametrize(("profile", "dvl_loss_q", "bound_m", "without_m"), [
+    ("high-cost", None, 0.1, 0.14),  # the accelerometer (white noise only, as Table 1's) carries the velocity
+    ("low-cost", None, 1.0, 2.0),
+    ("high-cost", 0.5, 0.2, 2.0),  # an accelerometer the filter does not trust without bottom lock
+])
+def test_without_bottom_lock_water_track_keeps_the_position(profile, dvl_loss_q, bound_m, without_m):
+    fe, err = _run(True, profile, dvl_loss_q=dvl_loss_q)
+    _, err_off = _run(False, profile, dvl_loss_q=dvl_loss_q)
     assert err[99.0] < 0.1 and err_off[99.0] < 0.1  # bottom lock until 100 s
     assert err[199.9] < bound_m < without_m < err_off[199.9], (err[199.9], err_off[199.9])
     c, S = fe.ekf.current()

@@ -26,8 +26,11 @@ class EkfConfig(StrictModel):
         "yaw drift is observable as AHRS heading minus integrated rate (5e-3 hid it: low-cost INS ATE 14.6 m -> 3.6 m)"
     )
     angular_rate_random_walk: float = Field(0.05, gt=0, description="angular-rate process noise, rad/s^2/sqrt(Hz)")
-    dvl_loss_velocity_random_walk: float = Field(
-        0.5, gt=0, description="velocity process noise without bottom lock (inflated), m/s^2/sqrt(Hz)"
+    dvl_loss_velocity_random_walk: float | None = Field(
+        None, gt=0, description="velocity process noise without bottom lock, m/s^2/sqrt(Hz); None: the same as with "
+        "it (the accelerometer carries the velocity). Set it for an accelerometer whose bias the filter does not "
+        "estimate: the simulator's, as the paper's Table 1, has none. It was 0.5, which threw the accelerometer away "
+        "and left a dive without bottom lock 4.7 m off (INS ATE 4.75 -> 0.87 m over 1.5 km, r0c0, seed 7)"
     )
     yaw_drift_rps: float | None = Field(None, ge=0, description="AHRS yaw drift 1-sigma rate, rad/s (None: profile)")
     yaw_bias_random_walk: float = Field(1e-6, ge=0, description="AHRS yaw offset random walk, rad/sqrt(s)")

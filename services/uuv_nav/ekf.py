@@ -188,7 +188,7 @@ class InsEkf:
         Phi *= 0.5 * dt * dt
         Phi += F * dt
         Phi += I_NC
-        if not self.bottom_lock:
+        if not self.bottom_lock and c.dvl_loss_velocity_random_walk is not None:
             q_v2 = c.dvl_loss_velocity_random_walk**2
         elif accel:
             q_v2 = c.velocity_random_walk**2 + self.f_var
@@ -315,7 +315,7 @@ class InsEkf:
         return (self._x[C].copy(), self.P[C, C].copy()) if self.has_current else None
 
     def dvl_lost(self) -> None:
-        self.bottom_lock = False  # predict through it, with inflated velocity noise
+        self.bottom_lock = False  # predict through it (ekf.dvl_loss_velocity_random_walk)
 
     def update_depth(self, depth_m: float, std: float) -> bool:
         R = self.R
