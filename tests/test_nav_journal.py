@@ -9,7 +9,7 @@ import pytest
 from gtsam.symbol_shorthand import X
 
 from coopnav.config import Scenario
-from services.uuv_nav import journal, synthetic
+from services.uuv_nav import journal, resume, synthetic
 from services.uuv_nav.config import NavConfig
 from services.uuv_nav.core import KEYFRAMES, NavCore
 from services.uuv_nav.lie import pose
@@ -159,3 +159,19 @@ def test_a_journal_that_cannot_be_replayed_leaves_the_graph_to_start_at_its_esti
     assert new.counters["journal_replay_failed"] == 1 and new.counters["graph_resumed"] == 1
     assert "could not be replayed (AttributeError" in dict(new.warnings())["journal_replay_failed"]
     assert new.index_offset == 3 and len(new.keyframes) == 1  # a new graph, numbered on from the old one's
+
+
+def test_a_journal_with_a_second_graph_replays_the_graph_the_process_had_last(survey, tmp_path, monkeypatch):
+    """A restarted process whose replay did not happen (its checkpoint too old) starts a new graph in the same
+    journal; the next restart must take up that one, not both."""
+    monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path))
+    old = NavCore(CFG)
+    run_process(old, survey, fake_node(), until_ns=CRASH_NS)
+    path = tmp_path / "state" / "uuv_nav-coop.journal"
+    entries = journal.read(path, "journal-test/seed 3", path.stat().st_size)
+    once, twice = NavCore(CFG), NavCore(CFG)
+    resume.replay(once, entries)
+    resume.replay(twice, entries + entries)
+    assert len(twice.keyframes) == len(once.keyframes) == len(old.keyframes) and set(twice.submaps) == set(old.submaps)
+    assert twice.graph.n_usbl == once.graph.n_usbl == old.graph.n_usbl
+    assert all(np.allclose(twice.graph.pose(X(k.index)), old.graph.pose(X(k.index)), atol=1e-9) for k in old.keyframes)

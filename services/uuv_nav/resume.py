@@ -58,7 +58,8 @@ def replay(core, entries: list) -> None:
     journal, core.journal = core.journal, None  # what is replayed is in the journal already
     try:
         for entry in entries:
-            if entry[0] == "start":
+            if entry[0] == "start":  # a later start: a process whose replay did not happen began a new graph
+                core.graph, core.keyframes, core.submaps = None, [], {}
                 core.start_graph(*entry[1:])
             elif entry[0] == "keyframe":
                 core.keyframe_closed(*entry[1:])
