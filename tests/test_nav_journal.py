@@ -117,6 +117,7 @@ def test_without_its_journal_a_restarted_process_starts_the_graph_at_its_estimat
         new, node = NavCore(CFG), fake_node()
         run_process(new, survey, node, after_ns=CRASH_NS, until_ns=CRASH_NS + 5_000_000_000)
         assert why in str(node.warnings[0][1]) and "graph journal not used" in node.warnings[0][0]
+        assert node.counts == ["journal_not_used"]
         assert not new.counters["graph_replayed"] and new.counters["graph_resumed"] == 1
         assert new.index_offset == 3 and len(new.keyframes) == 1  # a new graph, numbered on from the old one's
 

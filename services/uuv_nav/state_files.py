@@ -33,6 +33,7 @@ class KeptState:
                                        int(state["journal_bytes"]))
                 self.kept_bytes = int(state["journal_bytes"])
             except (OSError, ValueError) as e:
+                self.node.count("journal_not_used")
                 self.node.log.warning("graph journal not used (%s): the graph starts again at its estimate", e)
         self.core.resume_from(state, entries)
 
