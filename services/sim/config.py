@@ -179,6 +179,11 @@ class SensorModels(StrictModel):
     # Off by default for now: the published results (and the EKF's tuning) assume a bias-free
     # rate output, which makes INS and submap matching optimistic (README, Table 5 caveat).
     ahrs_rate_bias_matches_drift: bool = False
+    # The paper's Table 1 gives the accelerometer white noise only, so by default it has no bias: an INS
+    # then carries the velocity through a dive without bottom lock nearly unharmed. A real AHRS-grade
+    # accelerometer has a few mg (~0.01-0.05 m/s^2) of bias: this is its 1-sigma per axis (sensor frame),
+    # drawn once per run from its own stream (the other noise is unchanged). UUV only.
+    ahrs_accel_bias_std_mps2: float = Field(0.0, ge=0, le=1.0)
 
 
 def parse_speed(text: str) -> float | None:

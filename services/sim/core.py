@@ -57,7 +57,11 @@ class SimCore:
         self.world = World(cfg, terrain, seed)
         ug, vg, sm, n = cfg.uuv_geometry, cfg.usv_geometry, cfg.sensors, self.noise
         rate_bias = sm.ahrs_rate_bias_matches_drift
-        self.uuv_ahrs = AhrsModel("uuv/ahrs", ug.ahrs, n.ahrs, stream(seed, "uuv/ahrs"), rate_bias=rate_bias)
+        accel_bias = (0.0, 0.0, 0.0)
+        if sm.ahrs_accel_bias_std_mps2 > 0:
+            accel_bias = tuple(stream(seed, "uuv/ahrs/accel_bias").normal(0.0, sm.ahrs_accel_bias_std_mps2, 3).tolist())
+        self.uuv_ahrs = AhrsModel("uuv/ahrs", ug.ahrs, n.ahrs, stream(seed, "uuv/ahrs"), rate_bias=rate_bias,
+                                  accel_bias=accel_bias)
         self.usv_ahrs = AhrsModel(
             "usv/ahrs", vg.ahrs, n.ahrs, stream(seed, "usv/ahrs"), yaw_drift=sm.usv_ahrs_yaw_drift, rate_bias=rate_bias
         )

@@ -1,4 +1,5 @@
-"""AHRS: orientation with white noise and a constant yaw drift, angular rate, specific force.
+"""AHRS: orientation with white noise and a constant yaw drift, angular rate, specific force (optionally
+with a constant bias: `sensors.ahrs_accel_bias_std_mps2`).
 
 The orientation's heading is true (AhrsSample v2: a gyrocompass or a magnetic heading corrected for
 declination): on a projected map the sampler is given the meridian convergence at the vehicle, and the
@@ -27,6 +28,7 @@ class AhrsModel:
         rng: np.random.Generator,
         yaw_drift: bool = True,
         rate_bias: bool = False,
+        accel_bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ):
         self.frame_id = frame_id
         self.lever = np.asarray(mount.position_m, dtype=float)
@@ -37,6 +39,8 @@ class AhrsModel:
         sign = 1.0 if rng.uniform() < 0.5 else -1.0
         self.drift_rps = sign * noise.yaw_drift_rps if yaw_drift else 0.0
         self.rate_bias = rate_bias  # the same bias in the angular-rate output (map-vertical axis)
+        self.accel_bias = tuple(float(b) for b in accel_bias)  # m/s^2, sensor frame, constant (SensorModels)
+        self.has_accel_bias = any(self.accel_bias)
         self.has_lever = bool(np.any(self.lever != 0.0))
         self._lever = tuple(self.lever.tolist())
         self._R_sb = tuple(self.R_sb.ravel().tolist())
@@ -78,7 +82,10 @@ class AhrsModel:
         msg.header.frame_id = self.frame_id
         set_quat(msg.orientation, q_meas)
         set_vec(msg.angular_velocity, omega_s)
-        set_vec(msg.linear_acceleration, (f[0] + e[6], f[1] + e[7], f[2] + e[8]))
+        f = (f[0] + e[6], f[1] + e[7], f[2] + e[8])
+        if self.has_accel_bias:
+            f = tuple(c + b for c, b in zip(f, self.accel_bias, strict=True))
+        set_vec(msg.linear_acceleration, f)
         return msg
 
 
