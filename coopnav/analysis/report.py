@@ -126,11 +126,10 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
             out.update(
                 pose_rmse_m=pm["ate_rmse_m"], pose_final_error_m=pm["final_error_m"], pose_samples=len(pose)
             )
-            cov = np.array(m.pose_cov_xy, dtype=float).reshape(-1, 2, 2)
-            if len(cov) == len(pose):
-                c = out["pose_consistency"] = pose_consistency(pose.t, pose.p, cov, run.truth)
-                out.update(pose_nees_xy_mean=c.get("nees_xy_mean", math.nan),
-                           pose_within_95_pct=c.get("within_95_pct", math.nan))  # flat: sweep.csv columns
+            cov = np.array(m.pose_cov_xy, dtype=float).reshape(-1, 2, 2)  # one per pose kept (reader)
+            c = out["pose_consistency"] = pose_consistency(pose.t, pose.p, cov, run.truth)
+            out.update(pose_nees_xy_mean=c.get("nees_xy_mean", math.nan),
+                       pose_within_95_pct=c.get("within_95_pct", math.nan))  # flat: sweep.csv columns
             if series is None:  # no keyframe trajectory (truncated early): judge the online pose instead
                 out.update(pm, source="pose")
                 series = pseries

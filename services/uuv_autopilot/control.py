@@ -52,8 +52,12 @@ class UuvController:
         self.drift = 0.0
         self.had_lock = False  # seen the seafloor (DVL altitude) since the last reset
 
+    @property
+    def _pids(self) -> tuple[Pid, Pid, Pid]:
+        return self.speed_pid, self.heading_pid, self.depth_pid
+
     def reset(self) -> None:
-        for p in (self.speed_pid, self.heading_pid, self.depth_pid):
+        for p in self._pids:
             p.reset()
         self.depth_sp = None
         self.had_lock = False
@@ -62,7 +66,7 @@ class UuvController:
         """What a restarted autopilot takes up (storage.py). Started from zero, the integrators wound up
         again (the depth one holds the buoyancy), the crab angle was learnt again (a cross-track offset in a
         current), and with no bottom lock seen yet altitude mode stepped 5 m down to look for the seafloor."""
-        return {"integrals": [float(p.integral) for p in (self.speed_pid, self.heading_pid, self.depth_pid)],
+        return {"integrals": [float(p.integral) for p in self._pids],
                 "depth_sp": None if self.depth_sp is None else float(self.depth_sp), "drift": float(self.drift),
                 "had_lock": self.had_lock}  # fmt: skip
 
@@ -73,7 +77,7 @@ class UuvController:
         if len(integrals) != 3 or not all(math.isfinite(x) for x in (*integrals, drift)) or not (
                 depth_sp is None or math.isfinite(depth_sp)):
             raise ValueError(f"not a controller state: {state!r:.200}")
-        for p, i in zip((self.speed_pid, self.heading_pid, self.depth_pid), integrals, strict=True):
+        for p, i in zip(self._pids, integrals, strict=True):
             p.integral = i
         self.depth_sp = None if depth_sp is None else float(depth_sp)
         self.drift, self.had_lock = drift, bool(state["had_lock"])

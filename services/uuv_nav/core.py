@@ -29,8 +29,9 @@ from . import messages as M
 from . import resume
 from .config import NavConfig
 from .graph import PoseGraph
+from .history import compose
 from .ins import InsFrontEnd, sample_ns
-from .lie import adjoint_inv, inv
+from .lie import inv
 from .merge import InputMerger
 from .owtt import range_from_packet
 from .registration import Registrar
@@ -288,10 +289,9 @@ class NavCore:
         old, self._resumed_estimate = self._resumed_estimate, None
         if old is None or not self.ins.counters["resumed_from_checkpoint"]:
             return None
-        T_rel, S_rel = self.ins.history.relative(int(old["t_ns"]), t_ns)  # the resumed history starts at the checkpoint
-        A = adjoint_inv(T_rel)
+        since = self.ins.history.relative(int(old["t_ns"]), t_ns)  # the resumed history starts at the checkpoint
         self.counters["graph_resumed"] += 1
-        return old["graph_pose"] @ T_rel, A @ old["graph_pose_cov"] @ A.T + S_rel
+        return compose((old["graph_pose"], old["graph_pose_cov"]), since)
 
     def _drain_pings(self) -> None:
         h = self.ins.history

@@ -37,7 +37,7 @@ def replay_pending(core) -> bool:
     try:
         replay(core, entries)
     except Exception as e:  # noqa: BLE001 - a journal that cannot be replayed must not fail every restart
-        core.graph, core.keyframes, core.submaps = None, [], {}
+        _forget_graph(core)
         core.index_offset = int(state.get("next_keyframe_index", 0))
         core.counters["journal_replay_failed"] += 1
         core.replay_failure = f"{type(e).__name__}: {' '.join(str(e).split())[:200]}"
@@ -59,7 +59,7 @@ def replay(core, entries: list) -> None:
     try:
         for entry in entries:
             if entry[0] == "start":  # a later start: a process whose replay did not happen began a new graph
-                core.graph, core.keyframes, core.submaps = None, [], {}
+                _forget_graph(core)
                 core.start_graph(*entry[1:])
             elif entry[0] == "keyframe":
                 core.keyframe_closed(*entry[1:])
@@ -74,3 +74,8 @@ def replay(core, entries: list) -> None:
             core.latest_marginal_from_graph()
     finally:
         core.journal = journal
+
+
+def _forget_graph(core) -> None:
+    """No graph, keyframes or submaps: as before the first INS step."""
+    core.graph, core.keyframes, core.submaps = None, [], {}
