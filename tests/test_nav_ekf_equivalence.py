@@ -1,5 +1,5 @@
 """The optimised EKF (block propagation, column-range Jacobians, Cholesky solves) equals the
-straightforward dense formulation -- 20x20 F (22x22 with the current states), Phi = I + F dt + F^2 dt^2 / 2, dense H, S^-1 by
+straightforward dense formulation -- 20x20 F (22x22 with the current states, +3 with the accelerometer bias), Phi = I + F dt + F^2 dt^2 / 2, dense H, S^-1 by
 np.linalg.inv, Joseph-form covariance update -- to rounding, step by step on a synthetic survey."""
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ class DenseEkf(InsEkf):
             F[V, TH] = skew(R.T @ GRAVITY)
             F[V, V] = -skew(w)
             F[V, W] = skew(v)
+            if self.has_accel_bias:
+                F[V, self.A] = -np.eye(3)
         Phi = np.eye(N) + F * dt + 0.5 * (F @ F) * dt * dt
         if not self.bottom_lock and c.dvl_loss_velocity_random_walk is not None:
             q_v2 = c.dvl_loss_velocity_random_walk**2
@@ -53,10 +55,13 @@ class DenseEkf(InsEkf):
         Q[B] = c.yaw_bias_random_walk**2 * dt
         if self.has_current:
             Q[C] = c.current_random_walk**2 * dt
+        if self.has_accel_bias:
+            Q[self.A] = c.accel_bias_random_walk**2 * dt
         self.P = Phi @ self.P @ Phi.T + np.diag(Q)
         self.p = self.p + R @ so3_exp(0.5 * dt * w) @ v * dt
         if accel:
-            self.v = v + (self.f_body + R.T @ GRAVITY - np.cross(w, v)) * dt
+            bias = self._x[self.A] if self.has_accel_bias else 0.0
+            self.v = v + (self.f_body - bias + R.T @ GRAVITY - np.cross(w, v)) * dt
         self.R = R @ so3_exp(w * dt)
         self.b += self.d * dt
         self.t_ns = t_ns
@@ -82,6 +87,8 @@ class DenseEkf(InsEkf):
         self.R_c = self.R_c @ so3_exp(dx[THC])
         if self.has_current:
             self._x[C] += dx[C]
+        if self.has_accel_bias:
+            self._x[self.A] += dx[self.A]
         return True
 
     def set_specific_force(self, f_sensor, std) -> None:
@@ -150,7 +157,8 @@ class DenseEkf(InsEkf):
 
 def _state(e: InsEkf) -> np.ndarray:
     current = e.current()[0] if e.has_current else []
-    return np.concatenate([e.p, e.R.ravel(), e.v, e.w, [e.b, e.d], e.p_c, e.R_c.ravel(), current])
+    bias = e.accel_bias()[0] if e.has_accel_bias else []
+    return np.concatenate([e.p, e.R.ravel(), e.v, e.w, [e.b, e.d], e.p_c, e.R_c.ravel(), current, bias])
 
 
 def _cov_diff(P_a: np.ndarray, P_b: np.ndarray) -> float:
@@ -163,13 +171,17 @@ ROTATED = UuvGeometry(ahrs=Mount(rpy_rad=(0.02, -0.01, 0.03)), dvl=Mount(positio
                                                                          rpy_rad=(0.0, 0.0, math.pi / 4)))
 
 
-@pytest.mark.parametrize(("use_accelerometer", "geometry", "water_track"),
-                         [(True, UuvGeometry(), False), (False, ROTATED, False), (True, ROTATED, True)])
-def test_optimised_ekf_matches_dense_reference_step_by_step(use_accelerometer, geometry, water_track):
+@pytest.mark.parametrize(("use_accelerometer", "geometry", "water_track", "accel_bias"),
+                         [(True, UuvGeometry(), False, False), (False, ROTATED, False, False),
+                          (True, ROTATED, True, False), (True, UuvGeometry(), False, True),
+                          (True, ROTATED, True, True), (False, UuvGeometry(), False, True)])
+def test_optimised_ekf_matches_dense_reference_step_by_step(use_accelerometer, geometry, water_track, accel_bias):
     s = synthetic.generate(duration_s=90.0, seed=21, sensor_profile="low-cost", mbes=False, usbl_period_s=0,
-                           dvl_loss=[(50.0, 60.0)], current_mps=(0.08, -0.05) if water_track else None)
+                           dvl_loss=[(50.0, 60.0)], current_mps=(0.08, -0.05) if water_track else None,
+                           accel_bias_mps2=(0.01, -0.02, 0.005) if accel_bias else (0.0, 0.0, 0.0))
     cfg = NavConfig.model_validate({"sensor_profile": "low-cost", "geometry": geometry.model_dump(),
-                                    "ekf": {"use_accelerometer": use_accelerometer, "water_track": water_track}})
+                                    "ekf": {"use_accelerometer": use_accelerometer, "water_track": water_track,
+                                            "accel_bias": accel_bias}})
     fast, ref = InsFrontEnd(cfg), InsFrontEnd(cfg)
     ref.ekf = DenseEkf(cfg.ekf, cfg.geometry, cfg.yaw_drift_rps())
     worst_state = worst_cov = worst_rel = 0.0

@@ -55,6 +55,15 @@ class EkfConfig(StrictModel):
         1e-3, gt=0, description="current process noise, m/s/sqrt(s) (shear and tide: 0.01 m/s in 100 s)"
     )
     min_water_track_std_mps: float = Field(1e-3, gt=0, description="floor on the water-track velocity noise, m/s")
+    accel_bias: bool = Field(
+        False, description="estimate the accelerometer's bias (body frame) as three more states: learnt with bottom "
+        "track or GNSS, it then keeps an unaided dive's velocity (the simulator's accelerometer, as the paper's "
+        "Table 1, has none unless sim.sensors.ahrs_accel_bias_std_mps2 is set)"
+    )
+    initial_accel_bias_std_mps2: float = Field(0.05, gt=0, description="accelerometer bias 1-sigma per axis at alignment, m/s^2")
+    accel_bias_random_walk: float = Field(
+        1e-4, gt=0, description="accelerometer bias instability, m/s^2/sqrt(s) (0.006 m/s^2 in an hour)"
+    )
 
 
 class OdometryConfig(StrictModel):

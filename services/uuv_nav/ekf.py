@@ -5,14 +5,17 @@ Nominal state: position p (map, m), attitude R (body FRD -> map), body velocity 
 yaw + b) and its drift rate d (rad/s), plus a clone (p_c, R_c) of the pose at the last
 keyframe (stochastic cloning), so the covariance of the motion since the keyframe
 comes straight out of the filter; with ekf.water_track also the ocean current c (map north,
-east, m/s) that the DVL's water track measures the velocity relative to.
+east, m/s) that the DVL's water track measures the velocity relative to; with ekf.accel_bias
+the accelerometer's bias a (body, m/s^2).
 
-Error state (20, or 22 with the current): dp(0:3) map, dth(3:6) body, dv(6:9), dw(9:12), db(12),
-dd(13), dp_c(14:17), dth_c(17:20), dc(20:22).  R = R_hat Exp(dth), p = p_hat + dp.
+Error state (20, 22 with the current, +3 with the bias): dp(0:3) map, dth(3:6) body, dv(6:9),
+dw(9:12), db(12), dd(13), dp_c(14:17), dth_c(17:20), dc(20:22), da(last 3).  R = R_hat Exp(dth),
+p = p_hat + dp.
 
-Process model: p' = R v, R' = R [w]x, v' = f + R^T g - w x v (AHRS specific force f; a random
-walk if there is none), w' random walk, b' = d, d' = 0, c' random walk (v is over ground:
-the current enters only through water track).
+Process model: p' = R v, R' = R [w]x, v' = f - a + R^T g - w x v (AHRS specific force f; a random
+walk if there is none), w' random walk, b' = d, d' = 0, c' and a' random walks (v is over ground:
+the current enters only through water track; the bias only through the velocity's dynamics, so
+bottom track, or GNSS at the surface, makes it observable and an unaided dive then keeps it).
 Measurements: AHRS orientation (Rz(b) R) and rate, DVL velocity at its lever arm (bottom track:
 R_dvl^T (v + w x r_dvl); water track: R_dvl^T (v + w x r_dvl - R^T c)), depth sensor at its lever
 arm, GNSS horizontal position at the antenna.  Bottom track and water track together, or GNSS
@@ -25,7 +28,9 @@ and the 14x6 cross-covariance are propagated; each measurement Jacobian is non-z
 contiguous column range [lo, hi), so H P = H_c P[lo:hi]; K = (S^-1 H P)^T and the
 covariance update P - K H P is the Joseph form's value for this optimal gain (one LAPACK
 Cholesky solve for K and S^-1 r: np.linalg.inv's Python overhead exceeds the arithmetic).  The
-results equal the dense textbook form to rounding (tests/test_nav_ekf_equivalence.py).
+results equal the dense textbook form to rounding (tests/test_nav_ekf_equivalence.py).  The bias
+couples into the dynamic block: Phi's rows 0:14 get the 14x3 block Gamma at its columns, applied
+beside Phi's (the bias rows are the identity).
 """
 
 from __future__ import annotations
@@ -78,9 +83,13 @@ class InsEkf:
         self._Rn_ahrs_key: tuple[float, float] | None = None
         self._Rn_ahrs = np.eye(6)
         self.has_current = cfg.water_track
-        self.n = n = N + 2 if self.has_current else N
+        self.has_accel_bias = cfg.accel_bias
+        n = N + 2 if self.has_current else N
+        self.A = slice(n, n + 3)  # the accelerometer bias's states, with ekf.accel_bias
+        self.n = n = n + 3 if self.has_accel_bias else n
         self._q_diag = slice(3 * (n + 1), 13 * (n + 1), n + 1)  # flat indices of the diagonal entries 3..12 of P
-        self._c_diag = slice(20 * (n + 1), n * n, n + 1)  # and of the current's (20, 21)
+        self._c_diag = slice(20 * (n + 1), 22 * (n + 1), n + 1)  # and of the current's (20, 21)
+        self._a_diag = slice(self.A.start * (n + 1), self.A.stop * (n + 1), n + 1)  # and of the bias's
         self._J_rel = np.zeros((6, n))
         self._J_rel[0:3, 3:6] = np.eye(3)
         self.aligned = False
@@ -131,6 +140,8 @@ class InsEkf:
         sd = np.zeros(self.n)
         if self.has_current:
             sd[C] = c.initial_current_std_mps
+        if self.has_accel_bias:
+            sd[self.A] = c.initial_accel_bias_std_mps2
         sd[P] = pos_std
         sd[TH] = att_std
         sd[V] = c.initial_velocity_std_mps
@@ -149,7 +160,7 @@ class InsEkf:
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         """Resume from state() (aligned): the next prediction carries it to the next sample's time.
-        ValueError if its state has another size (ekf.water_track changed across the restart)."""
+        ValueError if its state has another size (ekf.water_track or ekf.accel_bias changed across the restart)."""
         if np.shape(state["x"]) != (self.n,) or np.shape(state["P"]) != (self.n, self.n):
             raise ValueError(f"a checkpoint of {np.shape(state['x'])[0]} states, this filter has {self.n}")
         self.t_ns = int(state["t_ns"])
@@ -202,17 +213,27 @@ class InsEkf:
         Pm = self.P
         if not Pm.flags.c_contiguous:
             self.P = Pm = np.ascontiguousarray(Pm)
-        Pm[:NC] = Phi @ Pm[:NC]
-        Pm[:, :NC] = Pm[:, :NC] @ Phi.T
+        if self.has_accel_bias and accel:
+            # Gamma = F_a dt + F F_a dt^2 / 2 with F_a = -I at rows V (dv' = -da): -(E_V dt + F[:, V] dt^2 / 2).
+            Gamma = F[:, V] * (-0.5 * dt * dt)
+            Gamma[V] -= np.eye(3) * dt
+            A = self.A
+            Pm[:NC] = Phi @ Pm[:NC] + Gamma @ Pm[A]
+            Pm[:, :NC] = Pm[:, :NC] @ Phi.T + Pm[:, A] @ Gamma.T
+        else:
+            Pm[:NC] = Phi @ Pm[:NC]
+            Pm[:, :NC] = Pm[:, :NC] @ Phi.T
         Pm.reshape(-1)[self._q_diag] += self._q_rate * dt
         if self.has_current:
             Pm.reshape(-1)[self._c_diag] += c.current_random_walk**2 * dt
+        if self.has_accel_bias:
+            Pm.reshape(-1)[self._a_diag] += c.accel_bias_random_walk**2 * dt
         h = 0.5 * dt
         E_half = so3_exp((h * wx, h * wy, h * wz))
         R_mid = R @ E_half
         self.p += R_mid @ self.v * dt
         if accel:
-            fx, fy, fz = self.f_body.tolist()
+            fx, fy, fz = (self.f_body - self._x[self.A]).tolist() if self.has_accel_bias else self.f_body.tolist()
             cx, cy, cz = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx  # w x v
             self.v[:] = (vx + (fx + gx - cx) * dt, vy + (fy + gy - cy) * dt, vz + (fz + gz - cz) * dt)
         self.R = R_mid @ E_half  # R Exp(w dt) = R Exp(w dt / 2)^2
@@ -245,7 +266,7 @@ class InsEkf:
             dx = Sinv_r @ HP  # K r
         Pm = Pm - X.T @ HP  # P - K H P
         self.P = 0.5 * (Pm + Pm.T)
-        self._x += dx  # p, v, w, b, d, p_c
+        self._x += dx  # p, v, w, b, d, p_c (and c, a)
         d = dx.tolist()
         self.R = self.R @ so3_exp(d[3:6])
         self.R_c = self.R_c @ so3_exp(d[17:20])
@@ -302,17 +323,21 @@ class InsEkf:
             raise RuntimeError("water track needs the current states (ekf.water_track)")
         R = self.R
         u = R[0:2].T @ self._x[C]  # R^T c, body frame
-        H_c = np.zeros((3, self.n - 3))
+        H_c = np.zeros((3, 19))
         H_c[:, 0:3] = -self.R_dvl.T @ skew(u)
         H_c[:, 3:9] = self._H_dvl
         H_c[:, 17:19] = -self.R_dvl.T @ R[0:2].T
         h = self._H_dvl[:, 0:3] @ (self.v - u) + self._H_dvl[:, 3:6] @ self.w
         s = max(std, self.cfg.min_water_track_std_mps) ** 2
-        return self._update(v_dvl - h, 3, self.n, H_c, np.diag((s, s, s)), gate=400.0)
+        return self._update(v_dvl - h, 3, 22, H_c, np.diag((s, s, s)), gate=400.0)
 
     def current(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(the current (north, east) in the map, m/s; its 2x2 covariance), None without the current states."""
         return (self._x[C].copy(), self.P[C, C].copy()) if self.has_current else None
+
+    def accel_bias(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(the accelerometer bias, body frame, m/s^2; its 3x3 covariance), None without the bias states."""
+        return (self._x[self.A].copy(), self.P[self.A, self.A].copy()) if self.has_accel_bias else None
 
     def dvl_lost(self) -> None:
         self.bottom_lock = False  # predict through it (ekf.dvl_loss_velocity_random_walk)

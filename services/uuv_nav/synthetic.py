@@ -128,6 +128,7 @@ def generate(
     mbes_beams=256,
     terrain_size_m=800.0,
     current_mps: tuple[float, float] | None = None,  # a constant current (map north, east): DVL water track
+    accel_bias_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0),  # a constant accelerometer bias (body frame)
     **traj,
 ) -> Survey:
     rng = np.random.default_rng(seed)
@@ -157,7 +158,7 @@ def generate(
             R_meas = Rz @ Ri @ so3_exp(rng.normal(0, prof.ahrs.orientation_std_rad, 3))
             set_quat(m.orientation, rot_to_quat(R_meas))
             set_vec(m.angular_velocity, w_b[i] + rng.normal(0, prof.ahrs.angular_velocity_std_rps, 3))
-            f = Ri.T @ (a_map[i] - np.array([0, 0, 9.81]))
+            f = Ri.T @ (a_map[i] - np.array([0, 0, 9.81])) + accel_bias_mps2
             set_vec(m.linear_acceleration, f + rng.normal(0, prof.ahrs.linear_acceleration_std_mps2, 3))
             m.orientation_std_rad = prof.ahrs.orientation_std_rad
             m.angular_velocity_std = prof.ahrs.angular_velocity_std_rps
