@@ -15,8 +15,8 @@ from coopnav.geoframe import geo_frame
 from coopnav.node import Node, ServiceSpec, run_service
 
 from .config import NavConfig
-from .core import KEYFRAMES, LOOPS, POSE, RANGES, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, NavCore
-from .messages import INPUTS, inputs_for
+from .core import NavCore
+from .messages import INPUTS, KEYFRAMES, LOOPS, POSE, RANGES, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, inputs_for
 from .state_files import keep_state
 
 SPEC = ServiceSpec(

@@ -21,6 +21,12 @@ INPUTS = {
     "uuv/link/horizon": "link_horizon",  # deliveries complete up to through_ns (ordered_inputs = "all")
 }
 LINK_INPUTS = ("uuv/link/rx", "uuv/link/horizon")
+# What it publishes ({instance}: the method's instance name); the table is in services/uuv_nav/README.md.
+POSE, KEYFRAMES, LOOPS, USBL, RANGES, SUBMAPS, VIZ_POSE, VIZ_SUBMAP = (
+    "uuv/nav/{instance}/pose", "uuv/nav/{instance}/keyframes", "uuv/nav/{instance}/loop_closures",
+    "uuv/nav/{instance}/usbl_factors", "uuv/nav/{instance}/range_factors", "uuv/nav/{instance}/submaps",
+    "uuv/nav/{instance}/viz/pose", "uuv/nav/{instance}/viz/submap",
+)
 
 
 def inputs_for(method: str) -> dict[str, str]:
