@@ -327,3 +327,12 @@ def test_coopnav_up_records_the_grids_frame_and_the_gnss_fixes_are_on_the_chart(
         assert distance_m(position, on_the_chart(*antenna[:2])) < 5 * std  # the GNSS noise, 2-D
         flat = ned_to_geodetic(antenna[0], antenna[1], tuple(recorded["geodetic_origin"]))
         assert distance_m(position, flat) > 2.5  # where the tangent plane would have put it
+
+
+@pytest.mark.parametrize(("text", "code"), [("32652", 32652), (" EPSG:32652 ", 32652), ("epsg:32652", 32652),
+                                            ("WGS 84 / UTM zone 52N (EPSG:32652)", 32652), ("UTM zone 52N", None),
+                                            ("PROJCS[\"WGS 84 / UTM zone 52N\",GEOGCS[...]]", None)])
+def test_the_epsg_spellings_bag_and_netcdf_files_use(text, code):
+    from services.sim.bathymetry_crs import epsg_from_text
+
+    assert epsg_from_text(text) == code

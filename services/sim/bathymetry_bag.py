@@ -13,7 +13,6 @@ What is read (the single-resolution grid; a variable-resolution BAG's refinement
 
 from __future__ import annotations
 
-import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from services.sim.bathymetry import Georef, Grid, TerrainError, float_array, opened
-from services.sim.bathymetry_crs import is_vertical_crs, projected_crs_wkt
+from services.sim.bathymetry_crs import epsg_from_text, is_vertical_crs, projected_crs_wkt
 
 KIND = "BAG"
 NODATA = 1.0e6  # the spec's unknown elevation
@@ -168,13 +167,10 @@ def _crs_wkt(root: ET.Element, what: str) -> str | None:
         code, space = _text(_child(ident, "code")), _text(_child(ident, "codeSpace")).upper()
         if not code:
             continue  # e.g. the legacy (BAG < 1.5) MD_CRS description: not read
-        if space == "EPSG" or re.fullmatch(r"(EPSG:)?\d+", code, flags=re.IGNORECASE):
-            numbers = re.findall(r"\d+", code)  # "32652", "EPSG:32652", "WGS 84 / UTM zone 52N (EPSG:32652)"
-            if not numbers:
-                raise TerrainError(f"{what}: referenceSystemInfo EPSG code {code!r} has no number")
-            crs_input: int | str = int(numbers[-1])
-        else:
-            crs_input = code  # WKT
+        epsg = None if space == "WKT" else epsg_from_text(code)
+        if space == "EPSG" and epsg is None:
+            raise TerrainError(f"{what}: referenceSystemInfo EPSG code {code!r} has no number")
+        crs_input: int | str = code if epsg is None else epsg  # no code: WKT
         vertical_wkt = isinstance(crs_input, str) and crs_input.upper().startswith(VERTICAL_WKT)
         if vertical_wkt or is_vertical_crs(crs_input):
             continue

@@ -8,6 +8,7 @@ frame's own.
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 
 import pyproj
@@ -40,6 +41,14 @@ def projected_crs_wkt(crs_input: int | str | dict, what: str) -> str:
         raise TerrainError(f"{what}: CRS {horizontal.name!r} is in {names}; the simulator needs a grid in "
                            "metres")  # fmt: skip
     return horizontal.to_wkt()
+
+
+def epsg_from_text(text: str) -> int | None:
+    """The EPSG code in a file's spelling of it: "32652", "EPSG:32652", "epsg:32652" or a name that ends
+    in one, "WGS 84 / UTM zone 52N (EPSG:32652)" (BAG, netCDF attributes); None if it has none."""
+    m = re.fullmatch(r"\s*(?:EPSG:)?(\d+)\s*", text, flags=re.IGNORECASE) or re.search(r"EPSG:(\d+)", text,
+                                                                                    flags=re.IGNORECASE)
+    return int(m.group(1)) if m else None
 
 
 def is_vertical_crs(crs_input: int | str) -> bool:

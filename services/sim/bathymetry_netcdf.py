@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from services.sim.bathymetry import Georef, Grid, TerrainError, float_dtype, opened
-from services.sim.bathymetry_crs import projected_crs_wkt
+from services.sim.bathymetry_crs import epsg_from_text, projected_crs_wkt
 
 KIND = "NetCDF grid"
 EPSG_ATTRIBUTES = ("epsg_code", "EPSG_code", "epsg")  # e.g. "EPSG:32652" or 32652
@@ -82,8 +82,10 @@ def _crs_wkt(ds, z, what: str) -> str | None:
             return projected_crs_wkt(str(attrs[key]), where)
     code = next((attrs[k] for k in EPSG_ATTRIBUTES if k in attrs), None)
     if code is not None:
-        text = str(code).strip()
-        return projected_crs_wkt(text if ":" in text else f"EPSG:{text}", where)
+        epsg = epsg_from_text(str(code))
+        if epsg is None:
+            raise TerrainError(f"{where}: EPSG code {str(code)!r} has no number")
+        return projected_crs_wkt(epsg, where)
     if "grid_mapping_name" in attrs:
         return projected_crs_wkt(attrs, where)
     return None  # a variable named crs without CRS attributes
