@@ -61,3 +61,27 @@ def test_the_layout_and_checkpoints():
         both.ekf.restore(plain.ekf.state())
     both._resume(plain.ekf.state(), 1_000_000)
     assert both.counters["checkpoint_not_used"] == 1 and not both.aligned
+
+
+def test_the_odometry_across_the_correction_at_lock_back_carries_its_covariance():
+    """At bottom lock the filter's position jumps (the bias, seen again, corrects it through their correlation) and
+    the dead reckoning re-anchors there: the motion across that step must say how uncertain the jump is, or a graph
+    node on either side takes it for measured motion (coop's online pose was 45 m off at a 0.1 m sigma; here a 2.1 m sigma, now 24.5 m)."""
+    s = synthetic.generate(duration_s=90.0, seed=21, sensor_profile="high-cost", mbes=False, usbl_period_s=0,
+                           dvl_loss=[(0.0, 65.0)], accel_bias_mps2=BIAS, surface_s=5.0)  # as r0c0: 5 s of GNSS
+    fe = InsFrontEnd(NavConfig.model_validate({"method": "coop", "sensor_profile": "high-cost",
+                                               "ekf": {"water_track": False, "accel_bias": True}}))
+    ahrs_times = []
+    for key, m in s.messages:
+        kind = key.rsplit("/", 1)[1]
+        getattr(fe, f"on_{kind}")(m)
+        if kind == "ahrs" and fe.aligned:
+            ahrs_times.append(fe.ekf.t_ns)
+    t_back = 65_000_000_000
+    t1 = max(t for t in ahrs_times if t < t_back)
+    t2 = min(t for t in ahrs_times if t > t_back)
+    T_rel, S = fe.history.relative(t1, t2)
+    (p1, R1), (p2, _) = s.truth_at(t1), s.truth_at(t2)
+    jump = T_rel[:3, 3] - R1.T @ (p2 - p1)  # what the step moved beyond the true motion (body frame)
+    assert np.linalg.norm(jump) > 5.0, jump  # measured 15.7 m: the bias was half learnt from GNSS
+    assert float(jump @ np.linalg.solve(S[3:6, 3:6], jump)) < 16.3, (jump, np.sqrt(np.diag(S[3:6, 3:6])))  # chi2 3, 99.9 %

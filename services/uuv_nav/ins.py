@@ -62,6 +62,7 @@ class InsFrontEnd:
         self._t_last_ahrs: int | None = None
         self._dt_ahrs_s = 0.05
         self._reanchor = False  # the next dead-reckoning step takes the filter's position (GNSS fix, lock back)
+        self._anchor_cov = np.zeros((3, 3))  # the covariance of that correction (map frame, m^2)
         self.counters: Counter[str] = Counter()
         self._last_ahrs: tuple[np.ndarray, float] | None = None
         self._last_depth: float | None = None
@@ -140,13 +141,15 @@ class InsFrontEnd:
             self._reject("dvl")
             return
         if self._advance(t, "dvl"):
+            lock_back = self.lock_lost_ns is not None and self.dr is not None
+            P_before = self.ekf.P[0:3, 0:3].copy() if lock_back else None
             if not self.ekf.update_dvl(np.array(v), msg.velocity_std_mps):
                 self.counters["outlier:dvl"] += 1
             self._water_track(msg)
-            if self.lock_lost_ns is not None and self.dr is not None:
+            if lock_back:
                 # Bottom lock is back: the filter's position has just been corrected through its
-                # position-velocity correlation, which the integrated velocity never sees.
-                self._reanchor = True
+                # position-velocity(-bias) correlation, which the integrated velocity never sees.
+                self._anchor_to_filter(P_before)
             self.lock_lost_ns = None
 
     def _water_track(self, msg) -> None:
@@ -183,10 +186,20 @@ class InsFrontEnd:
             self._align(t, pos[:2], msg.horizontal_std_m)
             return
         if self._advance(t, "gnss"):
+            P_before = self.ekf.P[0:3, 0:3].copy()
             if self.ekf.update_gnss(pos[:2], msg.horizontal_std_m):
-                self._reanchor = True  # surfaced: the dead reckoning re-anchors to the GNSS-aided position
+                self._anchor_to_filter(P_before)  # surfaced: the dead reckoning re-anchors to the GNSS-aided position
             else:
                 self.counters["outlier:gnss"] += 1
+
+    def _anchor_to_filter(self, P_before: np.ndarray) -> None:
+        """The next dead-reckoning step takes the filter's position, which an update just corrected. The
+        correction dx = K r has covariance P_before - P_after (position block): that much uncertainty
+        goes into the step, so a graph node on either side of it does not read the jump as measured motion."""
+        self._reanchor = True
+        C = P_before - self.ekf.P[0:3, 0:3]
+        w, V = np.linalg.eigh(0.5 * (C + C.T))
+        self._anchor_cov += (V * np.clip(w, 0.0, None)) @ V.T
 
     # ------------------------------------------------------------------ alignment
     def _align(self, t_ns: int, antenna_xy: np.ndarray | None, std_xy: float) -> None:
@@ -239,10 +252,11 @@ class InsFrontEnd:
         e = self.ekf
         if self.dr is not None:
             anchor = e.p.copy() if self._reanchor else None
+            anchor_cov, self._anchor_cov = self._anchor_cov, np.zeros((3, 3))
             self._reanchor = False  # the next dead-reckoning step takes the filter's position (GNSS fix, lock back)
             unaided_s = 0.0 if self.lock_lost_ns is None or anchor is not None else (e.t_ns - self.lock_lost_ns) * 1e-9
             T = self.dr.step(e.t_ns, e.R, e.v, np.diag(e.P)[6:9], self._gyro_var, self._dt_ahrs_s, float(e.P[13, 13]),
-                             anchor, unaided_s=max(unaided_s, 0.0))
+                             anchor, unaided_s=max(unaided_s, 0.0), anchor_cov=anchor_cov if anchor is not None else None)
             self.history.record(e.t_ns, T, self.dr.S, copy=False)  # both are rebound, never modified
         else:
             S = e.relative_covariance_deferred() if self.defer_covariance else e.relative_covariance_since_clone()

@@ -19,8 +19,10 @@ with q_rot = gyro_std^2 * dt_ahrs (angle random walk of the rate sensor: an uppe
 on the AHRS-aided attitude's relative error), the yaw-drift part sigma_d^2 * horizon (the
 EKF's remaining AHRS drift-rate uncertainty: an error that grows linearly with time, spread
 over one keyframe interval), and q_vel = var(v_ekf) * velocity_correlation_s (the filtered
-velocity error is white on the DVL time scale).  At a GNSS update (surfaced) the position
-re-anchors to the EKF's, which is then absolute.
+velocity error is white on the DVL time scale).  At a GNSS update (surfaced), and when bottom
+lock comes back, the position re-anchors to the EKF's, which the update has just corrected; the
+step carries that correction's covariance (P_before - P_after), or a graph node on either side of
+it would take the jump for measured motion.
 """
 
 from __future__ import annotations
@@ -49,12 +51,14 @@ class DeadReckoning:
         self.S = np.zeros((6, 6))
 
     def step(self, t_ns: int, R: np.ndarray, v: np.ndarray, var_v: np.ndarray, gyro_var: float, dt_gyro_s: float,
-             drift_var: float, anchor: np.ndarray | None = None, unaided_s: float = 0.0) -> np.ndarray:
+             drift_var: float, anchor: np.ndarray | None = None, unaided_s: float = 0.0,
+             anchor_cov: np.ndarray | None = None) -> np.ndarray:
         """Advance to t_ns with the filter's attitude R, body velocity v (variances var_v); returns T_dr.
 
         unaided_s: time since the DVL last had bottom lock. Unaided, the filtered velocity error is
         not white but persists (a bias until the next lock), so the position error grows as
-        sigma_v * t: the increment's variance is var_v * 2 t dt, i.e. a correlation time of 2 t."""
+        sigma_v * t: the increment's variance is var_v * 2 t dt, i.e. a correlation time of 2 t.
+        anchor_cov: the covariance (map frame) of the filter's correction the anchor carries, added to the step."""
         R_v = R @ v
         if self.T is None:
             self.reset(pose(R, anchor if anchor is not None else np.zeros(3)), t_ns, R_v)
@@ -71,6 +75,8 @@ class DeadReckoning:
         q[3:6] = var_v * max(self.velocity_correlation_s, 2.0 * unaided_s) * dt
         S = A @ self.S @ A.T
         S[np.diag_indices(6)] += q
+        if anchor_cov is not None:
+            S[3:6, 3:6] += R.T @ anchor_cov @ R  # rho is in the body frame
         if drift_var > 0:  # yaw about map z, expressed in the body frame
             e = R[2]
             S[0:3, 0:3] += np.outer(e, e) * (drift_var * self.drift_horizon_s * dt)
