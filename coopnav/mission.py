@@ -2,6 +2,7 @@
 
 A mission is a list of MAVLink mission items. coopnav's UUV understands:
   MAV_CMD_NAV_WAYPOINT (16)    x/y = latitude/longitude (deg) or north/east (m, LOCAL_NED);
+                               param1 = hold time once reached (s: no surge, its depth or altitude);
                                param2 = acceptance radius (m, 0 = the autopilot default)
   MAV_CMD_DO_CHANGE_SPEED (178) param2 = speed through water (m/s)
 and these frames, which also choose the vertical mode:
@@ -56,8 +57,9 @@ class MissionItem:
     autocontinue: int = 1
 
 
-def waypoint(seq: int, lat: float, lon: float, z: float, frame: int = FRAME_TERRAIN_ALT, radius_m: float = 0.0):
-    return MissionItem(seq, frame, CMD_WAYPOINT, param2=radius_m, x=lat, y=lon, z=z)
+def waypoint(seq: int, lat: float, lon: float, z: float, frame: int = FRAME_TERRAIN_ALT, radius_m: float = 0.0,
+             hold_s: float = 0.0):
+    return MissionItem(seq, frame, CMD_WAYPOINT, param1=hold_s, param2=radius_m, x=lat, y=lon, z=z)
 
 
 def change_speed(seq: int, speed_mps: float) -> MissionItem:

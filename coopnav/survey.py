@@ -46,6 +46,10 @@ class MissionSpec(StrictModel):
     edge_trim_deg: float = Field(10.0, ge=0, description="noisy outer fan discarded on each side, deg")
     acceptance_radius_m: float = Field(5.0, gt=0)
     start_m: Pair = Field((0.0, 0.0), description="where the vehicle starts (for the transit leg), m")
+    surface_hold_s: float = Field(
+        0.0, ge=0, le=3600, description="hold at the surface at start_m this long before the survey (a first "
+        "waypoint with a hold time): GNSS lets the INS learn its biases before the dive, s"
+    )
 
     @model_validator(mode="after")
     def _check(self):
@@ -111,6 +115,9 @@ def plan_lawnmower(spec: MissionSpec, geo: GeoFrame) -> SurveyPlan:
     else:
         frame, z = FRAME_RELATIVE_ALT, -spec.depth_m
     items = [change_speed(0, spec.speed_mps)]
+    if spec.surface_hold_s > 0:
+        lat, lon = geo.to_geodetic(*spec.start_m)
+        items.append(waypoint(0, lat, lon, 0.0, FRAME_RELATIVE_ALT, spec.acceptance_radius_m, hold_s=spec.surface_hold_s))
     for n, e in verts:
         lat, lon = geo.to_geodetic(n, e)
         items.append(waypoint(0, lat, lon, z, frame, spec.acceptance_radius_m))

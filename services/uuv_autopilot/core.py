@@ -160,7 +160,8 @@ class AutopilotCore:
             "mode": self.mode, "index": ex.index if ex is not None else self._start_at,
             "leg_start": list(ex.leg_start) if ex is not None else None, "reached": list(self.reached),
             "hold_ne": list(self.hold_ne) if self.hold_ne is not None else None, "complete_ns": self.complete_ns,
-            "controller": self.ctrl.state(),
+            "controller": self.ctrl.state(), "hold_until_s": ex.hold_until_s if ex is not None else None,
+            "hold_course": ex.hold_course if ex is not None else 0.0,
         }  # fmt: skip
 
     def restore(self, stored: dict) -> None:
@@ -190,6 +191,7 @@ class AutopilotCore:
             c = self.cfg
             self.executor = MissionExecutor(self.server.waypoints, leg, c.lookahead_m, c.acceptance_radius_m,
                                             c.cruise_speed_mps, index)  # fmt: skip
+            self.executor.resume_hold(stored.get("hold_until_s"), stored.get("hold_course", 0.0))  # older files: none
         else:
             self._start_at = index
         controller = "controller from zero"
@@ -222,7 +224,7 @@ class AutopilotCore:
                     self.cfg.acceptance_radius_m, self.cfg.cruise_speed_mps, self._start_at or 0,
                 )  # fmt: skip
                 self._start_at = None
-            g = self.guidance = self.executor.update((nav.north, nav.east))
+            g = self.guidance = self.executor.update((nav.north, nav.east), t_s)
             if g is not None:
                 for seq in g.reached:
                     self.reached.append(seq)

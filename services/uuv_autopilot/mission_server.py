@@ -32,6 +32,7 @@ class Waypoint:
     value_m: float  # depth below the surface or altitude above the seafloor, m
     radius_m: float  # acceptance radius, 0 = autopilot default
     speed_mps: float  # 0 = autopilot default
+    hold_s: float = 0.0  # param1: time to hold at the waypoint once reached (no surge, its depth or altitude), s
 
 
 class MissionRejected(Exception):
@@ -91,7 +92,7 @@ def to_waypoints(items: list[M.MissionItem], geo: GeoFrame, limits: MissionLimit
             ok = 0.0 <= value <= limits.max_depth_m
         if not ok:
             raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM7, f"item {it.seq}: {vertical} {value} m")
-        out.append(Waypoint(it.seq, north, east, vertical, value, it.param2, speed))
+        out.append(Waypoint(it.seq, north, east, vertical, value, it.param2, speed, it.param1))
     return out
 
 
