@@ -19,6 +19,7 @@ from coopnav.geometry import quat_to_rot, vec
 from .config import NavConfig
 from .ekf import InsEkf
 from .history import PoseHistory
+from .lie import sym_psd
 from .odometry import DeadReckoning
 
 
@@ -197,9 +198,7 @@ class InsFrontEnd:
         correction dx = K r has covariance P_before - P_after (position block): that much uncertainty
         goes into the step, so a graph node on either side of it does not read the jump as measured motion."""
         self._reanchor = True
-        C = P_before - self.ekf.P[0:3, 0:3]
-        w, V = np.linalg.eigh(0.5 * (C + C.T))
-        self._anchor_cov += (V * np.clip(w, 0.0, None)) @ V.T
+        self._anchor_cov += sym_psd(P_before - self.ekf.P[0:3, 0:3])
 
     # ------------------------------------------------------------------ alignment
     def _align(self, t_ns: int, antenna_xy: np.ndarray | None, std_xy: float) -> None:
