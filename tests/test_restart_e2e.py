@@ -1,7 +1,6 @@
-"""Processes killed mid-mission: restarted by the supervisor while the clock waits for them, the
-navigation resumes from its checkpoint and journals and the autopilot from its stored mission, and the
-UUV carries on with its survey; a killed router is started again. (One run kills the navigation and the
-autopilot together: each took ~25 s of the suite alone.)"""
+"""Processes killed mid-mission: restarted by the supervisor while the clock waits for them, the INS
+navigation resumes from its checkpoint and the autopilot from its stored mission, and the UUV carries
+on with its survey."""
 
 from __future__ import annotations
 
@@ -35,11 +34,9 @@ def restarted_at(report: dict, node: str) -> dict[str, float]:
 
 
 @pytest.mark.system
-def test_the_navigation_and_the_autopilot_killed_mid_mission_take_up_their_state_and_the_survey_goes_on(tmp_path):
-    """The three navigations and the autopilot die together (a vehicle computer's reboot, say): the INS
-    resumes from its checkpoint, terrain and coop take up their graphs from their journals, the autopilot
-    its stored mission, and the UUV carries on along its survey."""
-    report, _ = run_killing(tmp_path, "uuv_nav-ins", "uuv_nav-coop", "uuv_nav-terrain", "uuv_autopilot")
+def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilot_stays_on_track(tmp_path):
+    """The terrain and coop navigation are killed with it: they take up their graphs from their journals."""
+    report, _ = run_killing(tmp_path, "uuv_nav-ins", "uuv_nav-coop", "uuv_nav-terrain")
     events = restarted_at(report, "uuv_nav-ins")
     out = tmp_path / "run"
     assert "resumed the filter from its checkpoint" in (out / "logs" / "uuv_nav-ins.log").read_text()
@@ -50,17 +47,24 @@ def test_the_navigation_and_the_autopilot_killed_mid_mission_take_up_their_state
         assert report["methods"][method]["ate_rmse_m"] < 0.3
         tum = [line for line in (out / f"{method}.tum").read_text().splitlines() if not line.startswith("#")]
         assert len(tum) == report["methods"][method]["keyframes"] == 3  # one graph: 0, 60 and 120 s
-    restarted_at(report, "uuv_autopilot")
-    log = (out / "logs" / "uuv_autopilot.log").read_text()
-    assert "resumed from its state of" in log and ": mission, " in log
     ins = report["methods"]["ins"]
     # Aligned again at the origin, as before checkpoints, the INS was 50 m off after the restart and
-    # the autopilot steered the UUV off its survey by it; without its mission the restarted autopilot
-    # left the UUV idle where it died (measured: 56 m in a 300 s run killed at 37 s, against 303 m).
+    # the autopilot steered the UUV off its survey by it.
     assert ins["pose_rmse_m"] < 1.0 and ins["ate_rmse_m"] < 1.0
     assert report["distance_m"] > 140  # the UUV kept going along its mission at ~1 m/s
     tum = [float(line.split()[0]) for line in (out / "ins.tum").read_text().splitlines() if not line.startswith("#")]
     assert min(tum) < events["crash"] < max(tum)  # keyframes of both graphs, before and after the restart
+
+
+@pytest.mark.system
+def test_the_autopilot_killed_mid_mission_takes_up_its_stored_mission(tmp_path):
+    report, _ = run_killing(tmp_path, "uuv_autopilot")
+    restarted_at(report, "uuv_autopilot")
+    log = (tmp_path / "run" / "logs" / "uuv_autopilot.log").read_text()
+    assert "resumed from its state of" in log and ": mission, " in log
+    # Without its mission the restarted autopilot left the UUV idle where it died (measured: 56 m in a
+    # 300 s run killed at 37 s, against 303 m).
+    assert report["distance_m"] > 140
 
 
 @pytest.mark.system
