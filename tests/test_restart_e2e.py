@@ -28,8 +28,10 @@ def restarted_at(report: dict, node: str) -> dict[str, float]:
     events = {e["event"]: e["t_s"] for e in report["supervision"] if e["node"] == node}
     assert set(events) == {"crash", "restart"}, report["supervision"]
     # The clock waited for the departed node: restarted at about the sim time it died at, not some
-    # 60 s later (the wall time of a restart at 20x real time).
-    assert KILL_AT_S <= events["crash"] <= events["restart"] <= events["crash"] + 2.0
+    # 60 s later (the wall time of a restart at 20x real time). The events carry the supervisor's own
+    # sim time, and the supervisor is off the command path: under load its clock can lag the kill's
+    # (a clean CI run stamped a router crash 69.0 s for a kill at 70.0 s).
+    assert KILL_AT_S - 2.0 <= events["crash"] <= events["restart"] <= events["crash"] + 2.0
     return events
 
 
