@@ -10,6 +10,7 @@ import pytest
 from services.uuv_nav import synthetic
 from services.uuv_nav.config import NavConfig
 from services.uuv_nav.ins import InsFrontEnd
+from tests.test_nav_ekf import run_ins
 
 BIAS = (0.02, -0.015, 0.01)  # m/s^2, body frame (~2 mg)
 
@@ -18,16 +19,9 @@ def _run(profile: str, accel_bias: bool, bias=BIAS):
     """100 s with bottom lock, then 60 s without; the horizontal position error at each AHRS sample."""
     s = synthetic.generate(duration_s=160.0, seed=21, sensor_profile=profile, mbes=False, usbl_period_s=0,
                            dvl_loss=[(100.0, 160.0)], accel_bias_mps2=bias)
-    fe = InsFrontEnd(NavConfig.model_validate({"sensor_profile": profile,
-                                               "ekf": {"water_track": False, "accel_bias": accel_bias}}))
-    errors = {}
-    for key, m in s.messages:
-        kind = key.rsplit("/", 1)[1]
-        getattr(fe, f"on_{kind}")(m)
-        if kind == "ahrs" and fe.aligned:
-            i = int(np.searchsorted(s.t_ns, fe.ekf.t_ns))
-            errors[round(fe.ekf.t_ns * 1e-9, 2)] = float(np.linalg.norm(fe.ekf.p[:2] - s.p[i][:2]))
-    return fe, errors
+    cfg = NavConfig.model_validate({"sensor_profile": profile, "ekf": {"water_track": False, "accel_bias": accel_bias}})
+    fe, rows = run_ins(s, profile, every_s=0.0, cfg=cfg)
+    return fe, {round(t, 2): float(np.linalg.norm(x[:2])) for t, x, _, _ in rows}
 
 
 @pytest.mark.parametrize(("profile", "bound_m"), [("high-cost", 1.2), ("low-cost", 2.5)])  # measured 0.73, 1.40
@@ -69,14 +63,10 @@ def test_the_odometry_across_the_correction_at_lock_back_carries_its_covariance(
     node on either side takes it for measured motion (coop's online pose was 45 m off at a 0.1 m sigma; here a 2.1 m sigma, now 24.5 m)."""
     s = synthetic.generate(duration_s=90.0, seed=21, sensor_profile="high-cost", mbes=False, usbl_period_s=0,
                            dvl_loss=[(0.0, 65.0)], accel_bias_mps2=BIAS, surface_s=5.0)  # as r0c0: 5 s of GNSS
-    fe = InsFrontEnd(NavConfig.model_validate({"method": "coop", "sensor_profile": "high-cost",
-                                               "ekf": {"water_track": False, "accel_bias": True}}))
-    ahrs_times = []
-    for key, m in s.messages:
-        kind = key.rsplit("/", 1)[1]
-        getattr(fe, f"on_{kind}")(m)
-        if kind == "ahrs" and fe.aligned:
-            ahrs_times.append(fe.ekf.t_ns)
+    cfg = NavConfig.model_validate({"method": "coop", "sensor_profile": "high-cost",
+                                    "ekf": {"water_track": False, "accel_bias": True}})
+    fe, rows = run_ins(s, "high-cost", every_s=0.0, cfg=cfg)
+    ahrs_times = [round(t * 1e9) for t, *_ in rows]
     t_back = 65_000_000_000
     t1 = max(t for t in ahrs_times if t < t_back)
     t2 = min(t for t in ahrs_times if t > t_back)

@@ -216,7 +216,7 @@ class InsEkf:
         if self.has_accel_bias and accel:
             # Gamma = F_a dt + F F_a dt^2 / 2 with F_a = -I at rows V (dv' = -da): -(E_V dt + F[:, V] dt^2 / 2).
             Gamma = F[:, V] * (-0.5 * dt * dt)
-            Gamma[V] -= np.eye(3) * dt
+            Gamma[(6, 7, 8), (0, 1, 2)] -= dt
             A = self.A
             Pm[:NC] = Phi @ Pm[:NC] + Gamma @ Pm[A]
             Pm[:, :NC] = Pm[:, :NC] @ Phi.T + Pm[:, A] @ Gamma.T

@@ -31,7 +31,6 @@ class KeyframeInfo:
     msg_key: bytes = b""
 
 
-
 class KeyframePath:
     def _close_keyframe(self, out) -> None:
         t0 = time.perf_counter()
