@@ -71,6 +71,7 @@ class Child:
     lost: bool = False  # reported as having left the bus
 
 
+ROUTER_EVENTS_AFTER_NS = 1_000_000_000  # sim time a router restart's events wait for (_check_router)
 ROUTER_RESTART_BURST, ROUTER_RESTART_WINDOW_S = 5, 60.0  # more restarts than this within the window: the run fails
 LOST_AFTER_S = 3.0  # wall seconds without its liveliness token before a running node counts as lost: a
 # node exiting on its own drops its token a moment before its process ends
@@ -103,6 +104,7 @@ class Supervisor:
         self.router_proc: subprocess.Popen | None = None
         self._router_restarts: list[float] = []  # monotonic times the router was started again
         self._router_events: list[tuple] = []  # its crash and restart, published once the bus is back
+        self._router_restart_ns = 0  # the sim time (this process's view) when the router was last restarted
         self.sim_time_s = 0.0
         self.rtf = 0.0
         self.finished = False
@@ -205,6 +207,11 @@ class Supervisor:
         ev = schemas.msgs.SupervisorEvent(node=node_id, event=kind, exit_code=exit_code, pid=pid, detail=detail)
         ev.header.stamp_ns = self.node.now_ns or 1
         self.node.publish("sys/events", ev)
+
+    def _sim_ns(self) -> int:
+        """Sim time as this process last saw it (0 before its node is up)."""
+        node = getattr(self, "node", None)
+        return node.now_ns if node is not None else 0
 
     def _is_alive(self, node_id: str) -> bool:
         with self._alive_lock:
@@ -393,10 +400,13 @@ class Supervisor:
         """The router is the bus: when it dies every node is cut off, and the clock waits for them all
         (sim.lockstep_departed_wait_s). Start it again on the same port: zenoh clients reconnect to it by
         themselves, declaring their subscriptions and liveliness tokens again. Its crash and restart are
-        published once this process is back on the bus (until then there is no bus to publish on)."""
+        published once the clock has run on for a second after it (the clock waits for the departed nodes,
+        so by then every one is back, the recorder with its subscription: published as soon as this
+        process saw the router again, they were sometimes lost)."""
         code = self.router_proc.poll()
         if code is None:
-            if self._router_events and self._is_alive("router"):
+            back = self._is_alive("router") and self._sim_ns() >= self._router_restart_ns + ROUTER_EVENTS_AFTER_NS
+            if self._router_events and back:
                 for args in self._router_events:
                     self.event(*args)
                 self._router_events = []
@@ -408,6 +418,7 @@ class Supervisor:
                             "(see logs/router.log)")  # fmt: skip
         self._start_router()
         self._router_events += [("router", "crash", code), ("router", "restart", 0, self.router_proc.pid)]
+        self._router_restart_ns = self._sim_ns()
 
     def _supervise(self) -> None:
         now = time.monotonic()
