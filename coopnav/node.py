@@ -447,7 +447,7 @@ def spin_profiled(node: Node, out_dir: str) -> None:
 
 
 def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str] | None = None) -> int:
-    """Main of every service process. Exit codes: 0 clean stop, 2 bad config."""
+    """Main of every service process. Exit codes: 0 clean stop (the process ends here), 2 bad config."""
     parser = argparse.ArgumentParser(prog=f"python -m services.{spec.name}", description=spec.description)
     common_arguments(parser)
     args = parser.parse_args(argv)
@@ -475,5 +475,10 @@ def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str]
                 node.spin()
         finally:
             node.close()
-    return 0
+    # Everything of ours is closed and flushed by now; the interpreter's own teardown (freeing
+    # gtsam's, scipy's, pybullet's modules) would cost 0.1-0.3 s of CPU per process at every stop.
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 

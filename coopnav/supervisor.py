@@ -1,10 +1,11 @@
 """`coopnav up`: a local, systemd-like supervisor for one scenario run.
 
-Starts the router, then every node of the scenario as its own process in
-dependency order (waiting for each one's liveliness token), uploads and starts
-the mission over MAVLink as a ground station, lets the simulator run, restarts
-crashed nodes (on-failure, with back-off and a burst limit), and stops
-everything in reverse order when the scenario completes or on Ctrl-C.
+Starts the router, then every node of the scenario as its own process, each as
+soon as the nodes in its `after` have their liveliness tokens up (as systemd's
+After=), uploads and starts the mission over MAVLink as a ground station, lets
+the simulator run, restarts crashed nodes (on-failure, with back-off and a burst
+limit), and stops everything in reverse `after` order when the scenario
+completes or on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from coopnav.config import (
     parse_override,
     with_overrides,
 )
-from coopnav.launch import NodePlan, start_gate_sets, validate
+from coopnav.launch import CLOCK_SOURCE, NodePlan, start_gate_sets, validate
 from coopnav.node import Node, ServiceSpec
 from coopnav.stopsignal import install_stop_handlers
 
@@ -69,6 +70,7 @@ class Child:
     on_bus: bool = False  # its liveliness token seen since it (re)started
     off_bus_since: float | None = None  # monotonic time its token was first missed while it runs
     lost: bool = False  # reported as having left the bus
+    ready_by: float = 0.0  # monotonic time by which a starting node must be alive
 
 
 ROUTER_EVENTS_AFTER_NS = 1_000_000_000  # sim time a router restart's events wait for (_check_router)
@@ -155,10 +157,12 @@ class Supervisor:
         self.event(child.plan.node_id, "start", pid=child.proc.pid)
 
     @staticmethod
-    def _terminate(proc: subprocess.Popen | None, grace_s: float = STOP_TIMEOUT_S) -> int | None:
+    def _terminate(proc: subprocess.Popen | None, grace_s: float = STOP_TIMEOUT_S, signalled: bool = False) -> int | None:
+        """SIGTERM (unless `signalled` already), then SIGKILL after grace_s; the exit code."""
         if proc is None or proc.poll() is not None:
             return None if proc is None else proc.returncode
-        proc.send_signal(signal.SIGTERM)
+        if not signalled:
+            proc.send_signal(signal.SIGTERM)
         try:
             return proc.wait(timeout=grace_s)
         except subprocess.TimeoutExpired:
@@ -326,35 +330,59 @@ class Supervisor:
             self._terminate(self.router_proc)
 
     def _run_nodes(self, session, on_before_clock) -> bool:
-        for child in self.children:
+        """Start the nodes as systemd does with After=: each as soon as its `after` nodes are ready, so
+        the independent ones start together (the recorder first, the clock source last: launch.plan).
+        The mission is uploaded just before the clock source starts."""
+        pending, starting, ready = list(self.children), [], set()
+        while pending or starting:
             if self.stop.is_set():
                 return False
-            if child.plan.node_id == "sim" and on_before_clock is not None:
-                on_before_clock(session)
-            self._start_until_ready(child)
-            if child.plan.node_id == "sim":
-                self._t_clock = time.monotonic()
-                self._progress_at = (self.sim_time_s, self._t_clock)
-                self._usage_at_clock = self._usage()
-                self._host_at_clock = host_cpu_times()
-            self.event(child.plan.node_id, "ready", pid=child.proc.pid)
+            for c in [c for c in pending if set(c.plan.after) <= ready]:
+                if c.plan.node_id == CLOCK_SOURCE and on_before_clock is not None:
+                    on_before_clock(session)
+                pending.remove(c)
+                starting.append(c)
+                self._start_child(c)
+                c.ready_by = time.monotonic() + self.ready_timeout_s
+            for c in self._check_starting(starting):
+                starting.remove(c)
+                ready.add(c.plan.node_id)
+                self._on_ready(c)
+            time.sleep(0.02)
         return self._monitor()
 
-    def _start_until_ready(self, child: Child) -> None:
-        """Start a node and wait for its token; a crash while starting follows the restart policy."""
-        launch = child.plan.launch
-        while True:
-            self._start_child(child)
-            try:
-                self.wait_alive(child.plan.node_id, self.ready_timeout_s, child.proc)
-                return
-            except ChildExited as e:
-                self.event(child.plan.node_id, "crash", exit_code=e.code)
-                child.restarts.append(time.monotonic())
-                if launch.restart == "no" or len(child.restarts) > launch.start_limit_burst:
-                    raise RunFailed(str(e)) from None
-                time.sleep(launch.restart_sec * 2 ** (len(child.restarts) - 1))
-                self.event(child.plan.node_id, "restart")
+    def _check_starting(self, starting: list[Child]) -> list[Child]:
+        """Those of the starting nodes whose token is up. One that exits before it is ready is started
+        again under its restart policy (the others go on starting meanwhile)."""
+        now, up = time.monotonic(), []
+        for c in starting:
+            node_id, launch = c.plan.node_id, c.plan.launch
+            if c.proc is None:  # it exited while starting: started again at next_start
+                if now >= c.next_start:
+                    self.event(node_id, "restart")
+                    self._start_child(c)
+                    c.ready_by = now + self.ready_timeout_s
+            elif self._is_alive(node_id):
+                up.append(c)
+            elif c.proc.poll() is not None:
+                code = c.proc.returncode
+                self.event(node_id, "crash", exit_code=code)
+                c.proc = None
+                c.restarts.append(now)
+                if launch.restart == "no" or len(c.restarts) > launch.start_limit_burst:
+                    raise RunFailed(f"{node_id} exited with code {code} before it was ready (see logs/{node_id}.log)")
+                c.next_start = now + launch.restart_sec * 2 ** (len(c.restarts) - 1)
+            elif now > c.ready_by:
+                raise RunFailed(f"{node_id} not alive after {self.ready_timeout_s:.0f} s (see logs/{node_id}.log)")
+        return up
+
+    def _on_ready(self, child: Child) -> None:
+        if child.plan.node_id == CLOCK_SOURCE:
+            self._t_clock = time.monotonic()
+            self._progress_at = (self.sim_time_s, self._t_clock)
+            self._usage_at_clock = self._usage()
+            self._host_at_clock = host_cpu_times()
+        self.event(child.plan.node_id, "ready", pid=child.proc.pid)
 
     def _monitor(self) -> bool:
         meta = self.scenario.scenario
@@ -470,20 +498,33 @@ class Supervisor:
                 self.event(node_id, "lost", pid=c.proc.pid, detail="left the bus (no liveliness) while its process runs")
 
     def _stop_all(self) -> None:
+        """Stop the nodes in the reverse of their `after` order, those of one depth at once (as systemd
+        does): the clock source first, the recorder last (it drains what is on its way, the others'
+        stop events too)."""
         self._write_cpu_usage()
-        for c in reversed(self.children):  # the recorder last
-            if c.proc is not None:
-                if c.plan.launch.cpu_class == "background":
-                    # Stopping: the recorder must write its file's end even on a machine busy with
-                    # other work, which SCHED_IDLE would leave it no CPU for.
-                    set_normal(c.proc.pid)
-                t0 = time.monotonic()
-                code = self._terminate(c.proc, c.plan.launch.stop_timeout(c.plan.node_id))
-                if c.plan.node_id == RECORDER:
-                    self.recorder_exit = code
-                if self.node is not None:
-                    self.event(c.plan.node_id, "stop", exit_code=code or 0, detail=f"{time.monotonic() - t0:.2f} s")
-                c.proc = None
+        depth: dict[str, int] = {}
+        for c in self.children:  # in start order (launch.plan): a node's `after` nodes come before it
+            depth[c.plan.node_id] = 1 + max((depth[a] for a in c.plan.after), default=-1)
+        for d in sorted(set(depth.values()), reverse=True):
+            self._stop_wave([c for c in self.children if depth[c.plan.node_id] == d and c.proc is not None])
+
+    def _stop_wave(self, wave: list[Child]) -> None:
+        t0 = time.monotonic()
+        for c in wave:
+            if c.plan.launch.cpu_class == "background":
+                # Stopping: the recorder must write its file's end even on a machine busy with
+                # other work, which SCHED_IDLE would leave it no CPU for.
+                set_normal(c.proc.pid)
+            if c.proc.poll() is None:
+                c.proc.send_signal(signal.SIGTERM)
+        for c in wave:
+            grace_s = c.plan.launch.stop_timeout(c.plan.node_id) - (time.monotonic() - t0)
+            code = self._terminate(c.proc, max(grace_s, 0.0), signalled=True)
+            if c.plan.node_id == RECORDER:
+                self.recorder_exit = code
+            if self.node is not None:
+                self.event(c.plan.node_id, "stop", exit_code=code or 0, detail=f"{time.monotonic() - t0:.2f} s")
+            c.proc = None
 
 
 _HOST_FIELDS = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")

@@ -104,6 +104,54 @@ def test_crashed_node_is_restarted_and_the_event_recorded(tmp_path):
     assert ("sim", "restart", 0) in events
 
 
+def flaky_scenario(tmp_path, *nodes: str) -> Path:
+    """The platform scenario plus tests/support/flaky_start nodes ("flaky_start-<instance>", then the TOML lines
+    of its table)."""
+    text = SCENARIO.read_text()
+    for node in nodes:
+        name, _, extra = node.partition("\n")
+        text += (f'\n[nodes.{name}]\nservice = "tests.support.flaky_start"\ninstance = "{name.split("-")[1]}"\n'
+                 f'restart_sec = 0.2\n{extra}\n')
+    scenario = tmp_path / "flaky.toml"
+    scenario.write_text(text)
+    return scenario
+
+
+def test_nodes_start_together_and_one_that_dies_while_starting_is_restarted(tmp_path):
+    """Nodes whose `after` nodes are ready start at once (as systemd's After=); one that exits before
+    it is ready is started again under its restart policy while the others go on starting."""
+    scenario = flaky_scenario(
+        tmp_path,
+        f'flaky_start-a\n[nodes.flaky_start-a.config]\ncrash_marker = "{tmp_path / "a"}"',
+        f'flaky_start-b\n[nodes.flaky_start-b.config]\ncrash_marker = "{tmp_path / "b"}"',
+    )
+    out = tmp_path / "run"
+    r = coopnav("up", "--scenario", str(scenario), "--out", str(out), "--port", str(free_port()), "--quiet",
+                "--no-analyze", "--duration", "3")
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert (tmp_path / "a").exists() and (tmp_path / "b").exists()
+    events = [(e.node, e.event, e.exit_code) for e in (x.decode() for x in iter_records(str(out / "run.mcap"), {"sys/events"}))]
+    for name in ("flaky_start-a", "flaky_start-b"):
+        mine = [(kind, code) for node, kind, code in events if node == name]
+        assert mine[:5] == [("start", 0), ("crash", 3), ("restart", 0), ("start", 0), ("ready", 0)], mine
+    order = [(node, kind) for node, kind, _ in events]
+    # one wave: both were started before either was ready, and the clock source only after both
+    assert order.index(("flaky_start-b", "start")) < order.index(("flaky_start-a", "crash"))
+    assert order.index(("flaky_start-a", "start")) < order.index(("flaky_start-b", "crash"))
+    assert max(order.index(("flaky_start-a", "ready")), order.index(("flaky_start-b", "ready"))) < order.index(("sim", "start"))
+
+
+def test_a_node_that_dies_while_starting_with_restart_no_fails_the_run_in_one_line(tmp_path):
+    scenario = flaky_scenario(tmp_path, 'flaky_start-a\nrestart = "no"\n[nodes.flaky_start-a.config]\nalways = true', "flaky_start-b")
+    out = tmp_path / "run"
+    r = coopnav("up", "--scenario", str(scenario), "--out", str(out), "--port", str(free_port()), "--quiet",
+                "--no-analyze", "--duration", "3")
+    assert r.returncode == 1, r.stderr + r.stdout
+    line = r.stderr.strip().splitlines()[-1]
+    assert "flaky_start-a exited with code 3 before it was ready (see logs/flaky_start-a.log)" in line, r.stderr
+    assert mcaptools.finished(out / "run.mcap")  # what started was stopped in order: the recording is whole
+
+
 def test_a_recorder_killed_before_it_finished_fails_the_run_and_its_records_are_recovered(tmp_path):
     """A recorder that does not stop on SIGTERM is killed after its stop timeout: `coopnav up` says so
     in one line and exits 1, run.mcap holds what it had flushed (finished, readable), and the

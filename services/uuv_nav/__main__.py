@@ -15,9 +15,7 @@ from coopnav.geoframe import geo_frame
 from coopnav.node import Node, ServiceSpec, run_service
 
 from .config import NavConfig
-from .core import NavCore
 from .messages import INPUTS, KEYFRAMES, LOOPS, POSE, RANGES, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, inputs_for
-from .state_files import keep_state
 
 SPEC = ServiceSpec(
     name="uuv_nav",
@@ -29,7 +27,12 @@ SPEC = ServiceSpec(
 )
 
 
-def setup(node: Node) -> NavCore:
+def setup(node: Node):
+    # The estimation (gtsam, scipy, kiss-icp) is imported here, when the node runs: a launcher reads
+    # SPEC alone (coopnav.launch.service_spec), and validating a scenario should not cost a second.
+    from .core import NavCore
+    from .state_files import keep_state
+
     if not node.instance:
         node.instance = node.config.method  # keys uuv/nav/<method>/...
     core = NavCore(node.config, geo_frame(node.scenario.scenario))
