@@ -502,11 +502,25 @@ class Supervisor:
         does): the clock source first, the recorder last (it drains what is on its way, the others'
         stop events too)."""
         self._write_cpu_usage()
+        self._publish_router_events_before_stopping()
         depth: dict[str, int] = {}
         for c in self.children:  # in start order (launch.plan): a node's `after` nodes come before it
             depth[c.plan.node_id] = 1 + max((depth[a] for a in c.plan.after), default=-1)
         for d in sorted(set(depth.values()), reverse=True):
             self._stop_wave([c for c in self.children if depth[c.plan.node_id] == d and c.proc is not None])
+
+    def _publish_router_events_before_stopping(self, wait_s: float = 3.0) -> None:
+        """A router restarted in the run's last second still has its crash and restart waiting
+        (_check_router): publish them once the recorder is back on the bus, before anything stops."""
+        if not self._router_events or self.node is None:
+            return
+        deadline = time.monotonic() + wait_s
+        recorded = any(c.plan.node_id == RECORDER and c.proc is not None for c in self.children)
+        while recorded and not self._is_alive(RECORDER) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        for args in self._router_events:
+            self.event(*args)
+        self._router_events = []
 
     def _stop_wave(self, wave: list[Child]) -> None:
         t0 = time.monotonic()
