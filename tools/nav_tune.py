@@ -5,7 +5,8 @@
 
 Each recording's UUV sensor streams (uuv/sensors/*) and link deliveries (uuv/link/rx) are fed to
 NavCore in log-time order, as tools/bench/nav_cost.py does (no bus, no simulator); the result is
-compared with sim/truth/uuv at the keyframe times (RMSE, no alignment: coopnav.analysis metrics).
+compared with sim/truth/uuv at the keyframe times (RMSE, no alignment: coopnav.analysis metrics),
+and the online poses' covariances are judged as the analysis does (pose NEES, coopnav.analysis.pose_consistency).
 The node config of each method is the `[nodes.uuv_nav-<method>.config]` block of the scenario:
 from deploy/scenarios/<name>.toml in this checkout (--config deploy, default: scenario edits take
 effect) or from the recording's own scenario text (--config recording); --set overrides are applied
@@ -26,10 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from coopnav.analysis.metrics import interp_positions, path_length
+from coopnav.analysis.reader import POSE_DECIMATION_S
 from coopnav.config import ScenarioMeta, apply_overrides, load_scenario
 from coopnav.recording import iter_records, read_metadata
 from coopnav.truth import truth_samples
-from services.uuv_nav.messages import INPUTS
+from services.uuv_nav.messages import INPUTS, POSE
 
 TRUTH = "sim/truth/uuv"
 
@@ -97,16 +99,22 @@ def run_method(records, cfg, until_s: float | None = None):
 
     core = NavCore(cfg)
     t_end = None if until_s is None else records[0][2] + int(until_s * 1e9)
+    poses = []  # (t s, position, north-east covariance) of the online poses, as the analysis keeps them
     t0 = time.process_time()
     for kind, msg, t_ns in records:
         if t_end is not None and t_ns > t_end:
             break
-        core.handle(kind, msg, t_ns)
+        for template, out in core.handle(kind, msg, t_ns):
+            t_pose = (out.header.sample_ns or t_ns) * 1e-9 if template == POSE else None
+            if t_pose is not None and (not poses or t_pose - poses[-1][0] >= POSE_DECIMATION_S) and len(out.covariance) == 36:
+                C = out.covariance  # NavPose order: map x, y, z, then roll, pitch, yaw
+                p = out.pose.position
+                poses.append((t_pose, (p.x, p.y, p.z), ((C[0], C[1]), (C[6], C[7]))))
     core.flush()
     cpu = time.process_time() - t0
     t = np.array([kf.t_ns * 1e-9 for kf in core.keyframes])
     p = np.array([core.graph.pose(X(kf.index))[:3, 3] for kf in core.keyframes])
-    return core, t, p, cpu
+    return core, t, p, cpu, poses
 
 
 def score(t: np.ndarray, p: np.ndarray, t_gt: np.ndarray, p_gt: np.ndarray) -> dict:
@@ -115,6 +123,17 @@ def score(t: np.ndarray, p: np.ndarray, t_gt: np.ndarray, p_gt: np.ndarray) -> d
     gt_path = path_length(p_gt)
     return {"ate_rmse_m": float(np.sqrt(np.mean(e**2))), "final_m": float(e[-1]), "max_m": float(e.max()),
             "keyframes": int(inside.sum()), "distance_m": float(gt_path[-1]), "errors_m": e.round(3).tolist()}
+
+
+def consistency(poses: list, t_gt: np.ndarray, p_gt: np.ndarray) -> dict:
+    """The analysis' pose_consistency of the online poses (coopnav.analysis.pose_consistency)."""
+    from coopnav.analysis.metrics import Trajectory
+    from coopnav.analysis.pose_consistency import pose_consistency
+
+    if not poses:
+        return {}
+    t, p, cov = (np.array([x[i] for x in poses], float) for i in range(3))
+    return pose_consistency(t, p, cov, Trajectory(t_gt, p_gt, np.zeros((len(t_gt), 4))))
 
 
 def interp_positions_arr(t_gt: np.ndarray, p_gt: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -148,8 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--link-seed", type=int, default=1, help="seed of the dropped-message draw")
     a = ap.parse_args(argv)
     results = []
-    print("| recording | method | ATE RMSE m | final m | max m | KF | loops acc / tried | USBL used / gated | CPU s |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| recording | method | ATE RMSE m | final m | max m | KF | loops acc / tried | USBL used / gated "
+          "| pose NEES xy (in 95 %) | pose error / sigma m | CPU s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for rec in a.recordings:
         path = str(Path(rec) / "run.mcap") if Path(rec).is_dir() else rec
         records, t_gt, p_gt = load_inputs(path)
@@ -157,15 +177,19 @@ def main(argv: list[str] | None = None) -> int:
         meta, nodes = scenario_of(path, a.config)
         for method in a.methods.split(","):
             cfg = nav_config(meta, nodes, method.strip(), a.overrides)
-            core, t, p, cpu = run_method(records, cfg, a.until)
+            core, t, p, cpu, poses = run_method(records, cfg, a.until)
             s = score(t, p, t_gt, p_gt) | summary(core)
+            s["pose_consistency"] = consistency(poses, t_gt, p_gt)
             s |= {"recording": path, "scenario": meta.name, "seed": meta.seed, "method": method, "cpu_s": cpu,
                   "overrides": a.overrides, "link_delay_s": a.link_delay, "link_loss": a.link_loss}
             results.append(s)
             tried = sum(s["loops"].values())
+            pc = s["pose_consistency"]
             print(f"| {meta.name} s{meta.seed} | {method} | {s['ate_rmse_m']:.3f} | {s['final_m']:.2f} | {s['max_m']:.2f} "
                   f"| {s['keyframes']} | {s['loops_accepted']} / {tried} | {s['usbl'].get('used', 0)} / "
-                  f"{s['usbl'].get('gated', 0)} | {cpu:.0f} |", flush=True)
+                  f"{s['usbl'].get('gated', 0)} | {pc.get('nees_xy_mean', float('nan')):.2f} "
+                  f"({pc.get('within_95_pct', float('nan')):.0f} %) | {pc.get('error_xy_rms_m', float('nan')):.3f} / "
+                  f"{pc.get('std_xy_rms_m', float('nan')):.3f} | {cpu:.0f} |", flush=True)
             if a.errors:
                 print("    errors:", " ".join(f"{x:.2f}" for x in s["errors_m"]))
                 print("    loops:", s["loops"])
