@@ -18,7 +18,7 @@ from coopnav.geometry import quat_to_rot, vec
 
 from .config import NavConfig
 from .ekf import InsEkf
-from .history import PoseHistory
+from .history import PoseHistory, Unaided
 from .lie import sym_psd
 from .odometry import DeadReckoning
 
@@ -256,11 +256,18 @@ class InsFrontEnd:
             unaided_s = 0.0 if self.lock_lost_ns is None or anchor is not None else (e.t_ns - self.lock_lost_ns) * 1e-9
             T = self.dr.step(e.t_ns, e.R, e.v, np.diag(e.P)[6:9], self._gyro_var, self._dt_ahrs_s, float(e.P[13, 13]),
                              anchor, unaided_s=max(unaided_s, 0.0), anchor_cov=anchor_cov if anchor is not None else None)
-            self.history.record(e.t_ns, T, self.dr.S, copy=False)  # both are rebound, never modified
+            # T, S and S_w are rebound by each step, never modified
+            self.history.record(e.t_ns, T, self.dr.S, copy=False, unaided=self._unaided(self.dr.S_w, anchor is None))
         else:
             S = e.relative_covariance_deferred() if self.defer_covariance else e.relative_covariance_since_clone()
             self.history.record(e.t_ns, e.pose(), S, copy=False)
         self.history.prune(self.ekf.t_ns - int(self.cfg.ekf.history_s * 1e9))
+
+    def _unaided(self, S_w: np.ndarray, unanchored: bool) -> Unaided:
+        """The dead reckoning's terms for the motion over one interval (odometry.py, PoseHistory)."""
+        e = self.ekf
+        lost = self.lock_lost_ns if self.lock_lost_ns is not None and unanchored else -1
+        return Unaided(S_w, lost, e.R @ e.P[6:9, 6:9] @ e.R.T, self.dr.anchors)
 
     def ahrs_yaw_at(self, t_ns: int) -> tuple[float, float] | None:
         """(body yaw the AHRS measured, its 1-sigma) if the latest AHRS sample is at t_ns, else None."""
@@ -278,7 +285,8 @@ class InsFrontEnd:
         if self.dr is not None:
             T = self.dr.T.copy()
             self.dr.restart_epoch()
+            self.history.start_epoch(t, T, self._unaided(self.dr.S_w, True))
         else:
             T = self.ekf.pose()
-        self.history.start_epoch(t, T)
+            self.history.start_epoch(t, T)
         return t, T

@@ -23,6 +23,21 @@ velocity error is white on the DVL time scale).  At a GNSS update (surfaced), an
 lock comes back, the position re-anchors to the EKF's, which the update has just corrected; the
 step carries that correction's covariance (P_before - P_after), or a graph node on either side of
 it would take the jump for measured motion.
+
+Without bottom lock the filtered velocity error persists (a bias until the next lock), so the
+increments are not independent: the motion over [t1, t2] within such a span is off by about the
+velocity error at t1 times (t2 - t1). The graph's edges keep independent increments, with the
+velocity variance spread as var_v * 2 t dt so that any edge from before the lock loss gets the
+total var_v t^2 right (a short edge late in the dive gets far more than its var_v dt^2). The
+online pose, the latest node plus the motion since (PoseHistory.relative_to_latest), takes the
+motion over one interval instead: S_w, the same propagation with only the white part of the
+velocity term, plus (the span's own term, PoseHistory._persistent)
+
+    P_v(s) h^2 + (P_v(t2) - P_v(s)) h^2 / 3,   s = max(t1, lock loss), h = t2 - s,
+
+with P_v the filter's velocity covariance in the map frame (constant there: the accelerometer
+carries the velocity, and its error does not turn with the vehicle) and the second term its
+growth over the interval (a random walk's).
 """
 
 from __future__ import annotations
@@ -39,16 +54,19 @@ class DeadReckoning:
         self.rotation_noise_scale = rotation_noise_scale
         self.T: np.ndarray | None = None  # current dead-reckoned pose (map)
         self.S = np.zeros((6, 6))  # covariance of T_epoch^-1 T since the last reset
+        self.S_w = np.zeros((6, 6))  # the same without the persistent part of the velocity term (unaided)
+        self.anchors = 0  # re-anchors so far: an interval across one takes S (PoseHistory.relative_to_latest)
         self._R_v: np.ndarray | None = None  # R v of the previous step (map-frame velocity)
         self._t_ns = 0
 
     def reset(self, T: np.ndarray, t_ns: int, R_v: np.ndarray) -> None:
         self.T, self._t_ns, self._R_v = T.copy(), t_ns, R_v
-        self.S = np.zeros((6, 6))
+        self.S, self.S_w = np.zeros((6, 6)), np.zeros((6, 6))
+        self.anchors += 1
 
     def restart_epoch(self) -> None:
         """A keyframe: the relative covariance restarts at zero (the pose carries on)."""
-        self.S = np.zeros((6, 6))
+        self.S, self.S_w = np.zeros((6, 6)), np.zeros((6, 6))
 
     def step(self, t_ns: int, R: np.ndarray, v: np.ndarray, var_v: np.ndarray, gyro_var: float, dt_gyro_s: float,
              drift_var: float, anchor: np.ndarray | None = None, unaided_s: float = 0.0,
@@ -72,14 +90,18 @@ class DeadReckoning:
         A = adjoint_inv(dT)
         q = np.empty(6)
         q[0:3] = self.rotation_noise_scale * gyro_var * dt_gyro_s * dt
-        q[3:6] = var_v * max(self.velocity_correlation_s, 2.0 * unaided_s) * dt
-        S = A @ self.S @ A.T
-        S[np.diag_indices(6)] += q
-        if anchor_cov is not None:
-            S[3:6, 3:6] += R.T @ anchor_cov @ R  # rho is in the body frame
+        q[3:6] = var_v * self.velocity_correlation_s * dt
+        common = np.diag(q)
+        if anchor is not None:
+            self.anchors += 1
+            if anchor_cov is not None:
+                common[3:6, 3:6] += R.T @ anchor_cov @ R  # rho is in the body frame
         if drift_var > 0:  # yaw about map z, expressed in the body frame
             e = R[2]
-            S[0:3, 0:3] += np.outer(e, e) * (drift_var * self.drift_horizon_s * dt)
-        self.S = 0.5 * (S + S.T)
+            common[0:3, 0:3] += np.outer(e, e) * (drift_var * self.drift_horizon_s * dt)
+        S, S_w = A @ self.S @ A.T + common, A @ self.S_w @ A.T + common
+        if 2.0 * unaided_s > self.velocity_correlation_s:  # the persistent part, spread (module docstring)
+            S[3:6, 3:6] += np.diag(var_v * ((2.0 * unaided_s - self.velocity_correlation_s) * dt))
+        self.S, self.S_w = 0.5 * (S + S.T), 0.5 * (S_w + S_w.T)
         self.T, self._R_v, self._t_ns = T_new, R_v, t_ns
         return self.T
