@@ -2,7 +2,8 @@
 
 Starts the router, then every node of the scenario as its own process, each as
 soon as the nodes in its `after` have their liveliness tokens up (as systemd's
-After=), uploads and starts the mission over MAVLink as a ground station, lets
+After=; the simulator right after the recorder, its clock held until the rest is
+up), uploads and starts the mission over MAVLink as a ground station, lets
 the simulator run, restarts crashed nodes (on-failure, with back-off and a burst
 limit), and stops everything in reverse `after` order when the scenario
 completes or on Ctrl-C.
@@ -39,7 +40,7 @@ from coopnav.config import (
     parse_override,
     with_overrides,
 )
-from coopnav.launch import CLOCK_SOURCE, NodePlan, start_gate_sets, validate
+from coopnav.launch import CLOCK_SOURCE, NodePlan, service_spec, start_gate_sets, validate
 from coopnav.node import Node, ServiceSpec
 from coopnav.stopsignal import install_stop_handlers
 
@@ -73,6 +74,7 @@ class Child:
     ready_by: float = 0.0  # monotonic time by which a starting node must be alive
 
 
+GO_TOKEN = "supervisor"  # sys/alive/<it>: the mission is up, the clock may start (sim.start_after)
 ROUTER_EVENTS_AFTER_NS = 1_000_000_000  # sim time a router restart's events wait for (_check_router)
 ROUTER_RESTART_BURST, ROUTER_RESTART_WINDOW_S = 5, 60.0  # more restarts than this within the window: the run fails
 LOST_AFTER_S = 3.0  # wall seconds without its liveliness token before a running node counts as lost: a
@@ -103,6 +105,8 @@ class Supervisor:
         self.alive: set[str] = set()
         self._alive_lock = threading.Lock()
         self.children: list[Child] = []
+        self._clock_gate = False  # the clock source starts with the others and waits for GO_TOKEN (prepare)
+        self._go_token = None
         self.router_proc: subprocess.Popen | None = None
         self._router_restarts: list[float] = []  # monotonic times the router was started again
         self._router_events: list[tuple] = []  # its crash and restart, published once the bus is back
@@ -263,11 +267,15 @@ class Supervisor:
         # grid's CRS is written out with the rest.
         raw = self.scenario.model_dump(mode="json", exclude={"path"})
         Path(self.scenario_file).write_text(tomlw.dumps(raw))
+        clock = next((p for p in plans if p.node_id == CLOCK_SOURCE), None)
+        self._clock_gate = clock is not None and "start_after" in service_spec(clock.service).config.model_fields
         for p in plans:
             sets = {
                 "recorder": [f"path={self.mcap_path}"],
                 "sim": [f'export_dir="{self.out}"'],
             }.get(p.service, []) + start_gate_sets(plans, p.node_id)
+            if p.node_id == CLOCK_SOURCE and self._clock_gate:
+                sets.append(f"start_after={json.dumps([GO_TOKEN])}")
             self.children.append(
                 Child(p, p.argv(self.scenario_file, self.router, sets), self.out / "logs" / f"{p.node_id}.log")
             )
@@ -323,6 +331,9 @@ class Supervisor:
                     return self._run_nodes(session, on_before_clock)
                 finally:
                     self._stop_all()
+                    if self._go_token is not None:
+                        self._go_token.undeclare()
+                        self._go_token = None
                     liv.undeclare()
                     self.node.close()
                     self.node = None
@@ -332,14 +343,20 @@ class Supervisor:
     def _run_nodes(self, session, on_before_clock) -> bool:
         """Start the nodes as systemd does with After=: each as soon as its `after` nodes are ready, so
         the independent ones start together (the recorder first, the clock source last: launch.plan).
-        The mission is uploaded just before the clock source starts."""
-        pending, starting, ready = list(self.children), [], set()
-        while pending or starting:
+        The mission is uploaded once every node but the clock source is ready. A simulator with a start
+        gate (start_after) starts right after the recorder instead, building its world meanwhile: its
+        clock waits for every other node (wait_for) and for this process's GO_TOKEN, declared once the
+        mission is up."""
+        others = {c.plan.node_id for c in self.children} - {CLOCK_SOURCE}
+        clocked = len(others) < len(self.children)
+        pending, starting, ready, went = list(self.children), [], set(), False
+        while pending or starting or not went:
             if self.stop.is_set():
                 return False
-            for c in [c for c in pending if set(c.plan.after) <= ready]:
-                if c.plan.node_id == CLOCK_SOURCE and on_before_clock is not None:
-                    on_before_clock(session)
+            for c in [c for c in pending if self._start_after(c) <= ready]:
+                if c.plan.node_id == CLOCK_SOURCE and not self._clock_gate and not went:
+                    self._go(session, on_before_clock)
+                    went = True
                 pending.remove(c)
                 starting.append(c)
                 self._start_child(c)
@@ -348,8 +365,24 @@ class Supervisor:
                 starting.remove(c)
                 ready.add(c.plan.node_id)
                 self._on_ready(c)
+            if not went and others <= ready and (self._clock_gate or not clocked):
+                self._go(session, on_before_clock)
+                went = True
             time.sleep(0.02)
         return self._monitor()
+
+    def _start_after(self, c: Child) -> set[str]:
+        if c.plan.node_id == CLOCK_SOURCE and self._clock_gate:
+            return {RECORDER} & set(c.plan.after)
+        return set(c.plan.after)
+
+    def _go(self, session, on_before_clock) -> None:
+        """Upload the mission; with a start gate, let the clock start (GO_TOKEN)."""
+        if on_before_clock is not None:
+            on_before_clock(session)
+        if self._clock_gate:
+            self._go_token = session.liveliness().declare_token(f"sys/alive/{GO_TOKEN}")
+            self._mark_clock_start()
 
     def _check_starting(self, starting: list[Child]) -> list[Child]:
         """Those of the starting nodes whose token is up. One that exits before it is ready is started
@@ -377,12 +410,16 @@ class Supervisor:
         return up
 
     def _on_ready(self, child: Child) -> None:
-        if child.plan.node_id == CLOCK_SOURCE:
-            self._t_clock = time.monotonic()
-            self._progress_at = (self.sim_time_s, self._t_clock)
-            self._usage_at_clock = self._usage()
-            self._host_at_clock = host_cpu_times()
+        if child.plan.node_id == CLOCK_SOURCE and not self._clock_gate:
+            self._mark_clock_start()
         self.event(child.plan.node_id, "ready", pid=child.proc.pid)
+
+    def _mark_clock_start(self) -> None:
+        """The clock starts about now: cpu.json's and the stall watch's reference."""
+        self._t_clock = time.monotonic()
+        self._progress_at = (self.sim_time_s, self._t_clock)
+        self._usage_at_clock = self._usage()
+        self._host_at_clock = host_cpu_times()
 
     def _monitor(self) -> bool:
         meta = self.scenario.scenario
@@ -394,7 +431,7 @@ class Supervisor:
                 self._check_progress()
                 if progress:
                     with self._alive_lock:
-                        n_alive = len(self.alive)
+                        n_alive = len(self.alive - {GO_TOKEN})
                     progress.update(self.sim_time_s, self.rtf, n_alive, len(self.children) + 1)
                 # The simulator ends the run itself a fixed sim time after the mission's completion
                 # step (sim.end_after_mission_complete_s, at most 30 s): the same step every run. Stop

@@ -52,3 +52,9 @@ def test_the_run_ends_a_fixed_sim_time_after_the_mission_completion_step(tmp_pat
     assert sim_status[-1].finished
     stops = [e.decode().detail for e in iter_records(mcap, {"sys/events"})]
     assert any("scenario complete (mission complete)" in d for d in stops), stops
+    # The simulator started with the other nodes (after the recorder), building its world while they started;
+    # its clock waited for them and for the mission (sim.start_after): the first status already flies it.
+    events = [(e.node, e.event) for e in (x.decode() for x in iter_records(mcap, {"sys/events"}))]
+    assert events.index(("sim", "start")) < events.index(("uuv_autopilot", "ready")), events
+    assert statuses[0].mode == "mission" and statuses[0].mission_count > 0, statuses[0]
+    assert "supervisor" in (out / "logs" / "sim.log").read_text().split("starting the clock")[0]

@@ -209,6 +209,10 @@ class SimConfig(StrictModel):
     # the simulator (the autopilot's status period, 1 s, plus the lock-step lag).
     end_after_mission_complete_s: float = Field(5.0, gt=0, le=30)
     wait_for: list[str] = Field(default_factory=list)  # node ids alive before the clock starts
+    # Liveliness tokens (sys/alive/<name>) that must also be up before the clock starts, not lock-step
+    # nodes: `coopnav up` starts the simulator with the other nodes and declares "supervisor" once the
+    # mission is uploaded, so the physics is built while they start.
+    start_after: list[str] = Field(default_factory=list)
     wait_for_timeout_s: float = Field(60.0, gt=0)  # wall time
     lockstep_max_lag_s: float = Field(1.0, gt=0)
     lockstep_every_steps: int = Field(1, ge=1)

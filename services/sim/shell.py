@@ -60,7 +60,7 @@ class SimShell:
 
     # ------------------------------------------------------------------ phases
     def wait_for_nodes(self) -> None:
-        want = set(self.cfg.wait_for)
+        want = set(self.cfg.wait_for) | set(self.cfg.start_after)
         if not want:
             return
         node, deadline = self.node, time.monotonic() + self.cfg.wait_for_timeout_s
