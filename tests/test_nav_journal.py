@@ -59,7 +59,7 @@ def run_process(core: NavCore, survey, node, after_ns: int = -1, until_ns: int =
             out += core.handle("link", packet(fix, fix.sample_ns + FIX_DELAY_NS), t)
         n_keyframes = len(core.keyframes)
         out += core.handle(key.rsplit("/", 1)[-1], m, t)
-        if core.journal:
+        if core.journal or core.builder.log:
             kept.append_journal()
         if len(core.keyframes) != n_keyframes:
             kept.write_checkpoint()
@@ -176,3 +176,42 @@ def test_a_journal_with_a_second_graph_replays_the_graph_the_process_had_last(su
     assert len(twice.keyframes) == len(once.keyframes) == len(old.keyframes) and set(twice.submaps) == set(old.submaps)
     assert twice.graph.n_usbl == once.graph.n_usbl == old.graph.n_usbl
     assert all(np.allclose(twice.graph.pose(X(k.index)), old.graph.pose(X(k.index)), atol=1e-9) for k in old.keyframes)
+
+
+def test_a_restarted_process_takes_up_the_submap_it_was_assembling(survey, tmp_path, monkeypatch):
+    """The pings since the latest keyframe (ping_log.py) go into the next keyframe's submap with the new
+    process's own: before, that submap held only the pings after the restart (here the last 29 s of its 60)."""
+    monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path / "whole"))
+    whole = NavCore(CFG)
+    run_process(whole, survey, fake_node())
+    monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path / "restarted"))
+    run_process(NavCore(CFG), survey, fake_node(), until_ns=CRASH_NS)
+    new = NavCore(CFG)
+    run_process(new, survey, fake_node(), after_ns=CRASH_NS)
+    assert new.counters["submap_resumed"] == 1
+    k = max(new.submaps)  # the first keyframe the new process closed: its submap spans the restart
+    assert k == 3 and new.keyframes[-1].index == 3
+    a, b = whole.submaps[k], new.submaps[k]
+    assert b.t_start_ns == a.t_start_ns < CRASH_NS - 20_000_000_000
+    # the pings of the last second before the crash, after the old process's last checkpoint, are cut off
+    assert a.num_pings - 10 <= b.num_pings < a.num_pings
+    assert abs(b.num_points - a.num_points) < 0.03 * a.num_points
+    np.testing.assert_allclose(b.centroid_local, a.centroid_local, atol=0.5)
+
+
+def test_a_submap_file_of_another_submap_is_not_taken_up(tmp_path):
+    from services.uuv_nav import ping_log
+
+    log = ping_log.PingLog(tmp_path / "n.submap", "run/seed 1")
+    log.start(5)
+    log.append(np.ones((4, 3)))
+    log.append(np.zeros((0, 3)))
+    size = log.size
+    log.append(np.ones((2, 3)))
+    log.close()
+    pings = ping_log.read(tmp_path / "n.submap", "run/seed 1", 5, size)
+    assert [p.shape for p in pings] == [(4, 3), (0, 3)] and pings[0].sum() == 12
+    for run, t, limit, why in (("run/seed 2", 5, size, "another submap"), ("run/seed 1", 6, size, "another submap"),
+                               ("run/seed 1", 5, size + 10_000, "bytes, its checkpoint names")):
+        with pytest.raises(ValueError, match=why):
+            ping_log.read(tmp_path / "n.submap", run, t, limit)

@@ -46,6 +46,7 @@ def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilo
         restarted_at(report, f"uuv_nav-{method}")
         log = (out / "logs" / f"uuv_nav-{method}.log").read_text()
         assert "the pose graph taken up from its journal (2 keyframes, 1 submaps" in log, log
+        assert "pings of the open submap" in log, log  # the submap assembled since 60 s goes on
         assert report["methods"][method]["ate_rmse_m"] < 0.3
         tum = [line for line in (out / f"{method}.tum").read_text().splitlines() if not line.startswith("#")]
         assert len(tum) == report["methods"][method]["keyframes"] == 3  # one graph: 0, 60 and 120 s

@@ -71,6 +71,7 @@ class NavCore(KeyframePath):
         # enables it (terrain and coop, with checkpoints); a restarted process replays it (resume.py).
         self.journal: list | None = None
         self.pending_replay: tuple[list, dict] | None = None  # (entries, checkpoint) until the filter resumes
+        self.pending_submap: tuple[int, list] | None = None  # (start ns, pings) an old process had assembled
         self.replayed = ""  # what the replay took up, for the log line
         self.replay_failure = ""  # why the journal could not be replayed, for the log line
         # Published keyframe and submap numbers are the graph's plus this: a process resumed from a
@@ -227,7 +228,7 @@ class NavCore(KeyframePath):
 
     def _start_graph(self) -> None:
         if self.pending_replay is not None and resume.replay_pending(self):  # a restart: the old graph again
-            self.builder.start(self.ins.ekf.t_ns)
+            self._take_up_submap()
             return
         t, T = self.ins.keyframe()
         e = self.ins.ekf
@@ -236,6 +237,17 @@ class NavCore(KeyframePath):
         T0, S0 = self._resumed_start(t) or (T, e.pose_xi_covariance())
         self.start_graph(t, T, T0, S0, offset, self.index_offset)
         self.builder.start(t)
+
+    def _take_up_submap(self) -> None:
+        """After the graph came back from the journal: the pings the old process had assembled since its
+        latest keyframe (ping_log.py), or a new submap from now."""
+        pending, self.pending_submap = self.pending_submap, None
+        if pending is not None and self.keyframes and pending[0] == self.keyframes[-1].t_ns:
+            self.builder.restore(*pending)
+            self.counters["submap_resumed"] += 1
+            self.replayed += f", with the {len(pending[1])} pings of the open submap"
+        else:
+            self.builder.start(self.ins.ekf.t_ns)
 
     def start_graph(self, t_ns: int, T_ins: np.ndarray, T0: np.ndarray, S0: np.ndarray, offset, index_offset: int):
         """The graph's first node X(0) at T0 (covariance S0; the INS pose there T_ins)."""

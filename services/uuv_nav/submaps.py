@@ -101,18 +101,36 @@ class SubmapBuilder:
         self._chunks: list[np.ndarray] = []
         self.num_pings = 0
         self.t_start_ns: int | None = None
+        # None, or what changed since the shell last took it (ping_log.py): ("start", t_ns) and each
+        # ping's map-frame points
+        self.log: list | None = None
 
     def add_ping(self, T_map_body: np.ndarray, angles, ranges, max_range_m: float) -> int:
         p_b = self.projector.body_points(angles, ranges, max_range_m)
+        p_map = p_b @ T_map_body[:3, :3].T + T_map_body[:3, 3] if len(p_b) else np.zeros((0, 3))
         if len(p_b):
-            self._chunks.append(p_b @ T_map_body[:3, :3].T + T_map_body[:3, 3])
+            self._chunks.append(p_map)
         self.num_pings += 1
+        if self.log is not None:
+            self.log.append(p_map)
         return len(p_b)
 
     def start(self, t_ns: int) -> None:
         self._chunks.clear()
         self.num_pings = 0
         self.t_start_ns = t_ns
+        if self.log is not None:
+            self.log.append(("start", t_ns))
+
+    def restore(self, t_start_ns: int, pings: list[np.ndarray]) -> None:
+        """A restarted process: the submap an old one had assembled since t_start_ns (ping_log.read)."""
+        self.start(t_start_ns)
+        for p_map in pings:
+            if len(p_map):
+                self._chunks.append(p_map)
+            self.num_pings += 1
+            if self.log is not None:
+                self.log.append(p_map)
 
     def close(self, index: int, t_keyframe_ns: int, T_keyframe: np.ndarray) -> Submap:
         """Close the submap at its keyframe: voxel filter, store in the keyframe frame, restart."""
