@@ -211,7 +211,7 @@ def test_a_submap_file_of_another_submap_is_not_taken_up(tmp_path):
     log.close()
     pings = ping_log.read(tmp_path / "n.submap", "run/seed 1", 5, size)
     assert [p.shape for p in pings] == [(4, 3), (0, 3)] and pings[0].sum() == 12
-    for run, t, limit, why in (("run/seed 2", 5, size, "another submap"), ("run/seed 1", 6, size, "another submap"),
+    for run, t, limit, why in (("run/seed 2", 5, size, "another run's submap"), ("run/seed 1", 6, size, "another submap"),
                                ("run/seed 1", 5, size + 10_000, "bytes, its checkpoint names")):
         with pytest.raises(ValueError, match=why):
             ping_log.read(tmp_path / "n.submap", run, t, limit)

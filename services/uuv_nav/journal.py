@@ -57,18 +57,29 @@ class Journal:
         self._file.close()
 
 
+def open_records(path: Path, magic: bytes, what: str, other, limit: int) -> tuple[dict, bytes, int]:
+    """A state file of records behind a magic line and a JSON header line (this journal, ping_log.py):
+    (header, bytes, offset of the first record); ValueError if it is no coopnav `what`, other(header)
+    says whose it is instead ("" if ours) or it is shorter than limit (the checkpoint that named limit
+    goes with another file)."""
+    data = path.read_bytes()
+    if not data.startswith(magic):
+        raise ValueError(f"{path} is not a coopnav {what}")
+    head, _, _ = data[len(magic):].partition(b"\n")
+    header = json.loads(head)
+    if why := other(header):
+        raise ValueError(f"{path} is {why}")
+    if len(data) < limit:
+        raise ValueError(f"{path} has {len(data)} bytes, its checkpoint names {limit}")
+    return header, data, len(magic) + len(head) + 1
+
+
 def read(path: Path, run_key: str, limit: int) -> list:
     """The entries in the first `limit` bytes of the journal at path; ValueError if it is not run_key's journal
     or is shorter than limit (the checkpoint that named limit goes with another journal)."""
-    data = path.read_bytes()
-    if not data.startswith(MAGIC):
-        raise ValueError(f"{path} is not a coopnav journal")
-    head, _, _ = data[len(MAGIC):].partition(b"\n")
-    if json.loads(head).get("run_key") != run_key:
-        raise ValueError(f"{path} is another run's journal")
-    if len(data) < limit:
-        raise ValueError(f"{path} has {len(data)} bytes, its checkpoint names {limit}")
-    entries, offset = [], len(MAGIC) + len(head) + 1
+    _, data, offset = open_records(path, MAGIC, "journal",
+                                   lambda h: "" if h.get("run_key") == run_key else "another run's journal", limit)
+    entries = []
     while offset + 8 <= limit:
         n = int.from_bytes(data[offset : offset + 8], "little")
         if offset + 8 + n > limit:

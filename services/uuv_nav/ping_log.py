@@ -22,6 +22,8 @@ import numpy as np
 
 from coopnav import runstate
 
+from . import journal
+
 MAGIC = b"coopnav-submap 1\n"
 
 
@@ -65,16 +67,13 @@ class PingLog:
 def read(path: Path, run_key: str, t_start_ns: int, limit: int) -> list[np.ndarray]:
     """The pings' points in the first `limit` bytes; ValueError if the file is another run's, another
     submap's (not the one started at t_start_ns), or shorter than limit."""
-    data = path.read_bytes()
-    if not data.startswith(MAGIC):
-        raise ValueError(f"{path} is not a coopnav submap file")
-    head, _, _ = data[len(MAGIC):].partition(b"\n")
-    header = json.loads(head)
-    if header.get("run_key") != run_key or header.get("t_start_ns") != t_start_ns:
-        raise ValueError(f"{path} holds another submap than its checkpoint's")
-    if len(data) < limit:
-        raise ValueError(f"{path} has {len(data)} bytes, its checkpoint names {limit}")
-    pings, offset = [], len(MAGIC) + len(head) + 1
+    def other(h: dict) -> str:
+        if h.get("run_key") != run_key:
+            return "another run's submap file"
+        return "" if h.get("t_start_ns") == t_start_ns else "another submap than its checkpoint's"
+
+    _, data, offset = journal.open_records(path, MAGIC, "submap file", other, limit)
+    pings = []
     while offset + 8 <= limit:
         n = int.from_bytes(data[offset : offset + 8], "little")
         if offset + 8 + n > limit or n % 24:
