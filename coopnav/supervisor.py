@@ -353,7 +353,7 @@ class Supervisor:
         while pending or starting or not went:
             if self.stop.is_set():
                 return False
-            for c in [c for c in pending if self._start_after(c) <= ready]:
+            for c in [c for c in pending if self._after_of(c) <= ready]:
                 if c.plan.node_id == CLOCK_SOURCE and not self._clock_gate and not went:
                     self._go(session, on_before_clock)
                     went = True
@@ -371,7 +371,9 @@ class Supervisor:
             time.sleep(0.02)
         return self._monitor()
 
-    def _start_after(self, c: Child) -> set[str]:
+    def _after_of(self, c: Child) -> set[str]:
+        """The nodes c starts after: its `after`; a gated clock source only the recorder (it builds its world
+        while the others start)."""
         if c.plan.node_id == CLOCK_SOURCE and self._clock_gate:
             return {RECORDER} & set(c.plan.after)
         return set(c.plan.after)
