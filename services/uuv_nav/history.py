@@ -36,10 +36,11 @@ class _Epoch:
 @dataclass(frozen=True)
 class Unaided:
     """What the dead reckoning adds to a sample for the motion over one interval (odometry.py): its
-    covariance without the persistent velocity term, the start of the span without bottom lock it is in
-    (-1: aided), the filter's velocity covariance (map frame) and its re-anchor count."""
+    covariance without the persistent velocity term (None: the sample's S, which has none), the start of
+    the span without bottom lock it is in (-1: aided), the filter's velocity covariance (map frame) and its
+    re-anchor count."""
 
-    S_w: np.ndarray
+    S_w: np.ndarray | None
     lock_lost_ns: int
     P_v_map: np.ndarray
     anchors: int
@@ -159,7 +160,8 @@ class PoseHistory:
             A = adjoint_inv(T12)
             x2 = cur.X[-1]
             if x1 is not None and x2 is not None and x1[0].anchors == x2.anchors:  # one interval, no jump in it
-                Se = x2.S_w - A @ x1[1] @ A.T if moved else x2.S_w.copy()
+                S2_w = cur.cov(-1) if x2.S_w is None else x2.S_w
+                Se = S2_w - A @ x1[1] @ A.T if moved else S2_w.copy()
                 Se[3:6, 3:6] += self._persistent(cur, t1, x1[0], x2)
             else:
                 Se = cur.cov(-1) - A @ S1 @ A.T if moved else cur.cov(-1)  # t1 at the epoch start: S1 = 0
@@ -177,10 +179,14 @@ class PoseHistory:
         x0 = e.X[max(i, 0)]
         if x0 is None:
             return None
+
+        def s_w(j: int) -> np.ndarray:
+            return e.cov(j) if e.X[j].S_w is None else e.X[j].S_w
+
         if i < 0 or i + 1 >= len(e.t) or e.X[i + 1] is None or e.t[i] == t_ns:
-            return x0, x0.S_w
+            return x0, s_w(max(i, 0))
         a = (t_ns - e.t[i]) / (e.t[i + 1] - e.t[i])
-        return x0, (1 - a) * x0.S_w + a * e.X[i + 1].S_w
+        return x0, (1 - a) * s_w(i) + a * s_w(i + 1)
 
     def _persistent(self, e: _Epoch, t1: int, x1: Unaided, x2: Unaided) -> np.ndarray:
         """The velocity error that persists without bottom lock, over t1 -> the latest sample, in the latest

@@ -263,7 +263,7 @@ class InsFrontEnd:
             self.history.record(e.t_ns, e.pose(), S, copy=False)
         self.history.prune(self.ekf.t_ns - int(self.cfg.ekf.history_s * 1e9))
 
-    def _unaided(self, S_w: np.ndarray, unanchored: bool) -> Unaided:
+    def _unaided(self, S_w: np.ndarray | None, unanchored: bool) -> Unaided:
         """The dead reckoning's terms for the motion over one interval (odometry.py, PoseHistory)."""
         e = self.ekf
         lost = self.lock_lost_ns if self.lock_lost_ns is not None and unanchored else -1
@@ -285,8 +285,7 @@ class InsFrontEnd:
         if self.dr is not None:
             T = self.dr.T.copy()
             self.dr.restart_epoch()
-            self.history.start_epoch(t, T, self._unaided(self.dr.S_w, True))
         else:
             T = self.ekf.pose()
-            self.history.start_epoch(t, T)
+        self.history.start_epoch(t, T, self._unaided(self.dr.S_w, True) if self.dr is not None else None)
         return t, T

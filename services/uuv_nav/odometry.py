@@ -54,19 +54,20 @@ class DeadReckoning:
         self.rotation_noise_scale = rotation_noise_scale
         self.T: np.ndarray | None = None  # current dead-reckoned pose (map)
         self.S = np.zeros((6, 6))  # covariance of T_epoch^-1 T since the last reset
-        self.S_w = np.zeros((6, 6))  # the same without the persistent part of the velocity term (unaided)
+        # the same without the persistent part of the velocity term; None while it has none (equal to S)
+        self.S_w: np.ndarray | None = None
         self.anchors = 0  # re-anchors so far: an interval across one takes S (PoseHistory.relative_to_latest)
         self._R_v: np.ndarray | None = None  # R v of the previous step (map-frame velocity)
         self._t_ns = 0
 
     def reset(self, T: np.ndarray, t_ns: int, R_v: np.ndarray) -> None:
         self.T, self._t_ns, self._R_v = T.copy(), t_ns, R_v
-        self.S, self.S_w = np.zeros((6, 6)), np.zeros((6, 6))
+        self.S, self.S_w = np.zeros((6, 6)), None
         self.anchors += 1
 
     def restart_epoch(self) -> None:
         """A keyframe: the relative covariance restarts at zero (the pose carries on)."""
-        self.S, self.S_w = np.zeros((6, 6)), np.zeros((6, 6))
+        self.S, self.S_w = np.zeros((6, 6)), None
 
     def step(self, t_ns: int, R: np.ndarray, v: np.ndarray, var_v: np.ndarray, gyro_var: float, dt_gyro_s: float,
              drift_var: float, anchor: np.ndarray | None = None, unaided_s: float = 0.0,
@@ -99,9 +100,13 @@ class DeadReckoning:
         if drift_var > 0:  # yaw about map z, expressed in the body frame
             e = R[2]
             common[0:3, 0:3] += np.outer(e, e) * (drift_var * self.drift_horizon_s * dt)
-        S, S_w = A @ self.S @ A.T + common, A @ self.S_w @ A.T + common
+        S = A @ self.S @ A.T + common
+        S_w = None if self.S_w is None else A @ self.S_w @ A.T + common
         if 2.0 * unaided_s > self.velocity_correlation_s:  # the persistent part, spread (module docstring)
+            if S_w is None:
+                S_w = S.copy()  # they part here
             S[3:6, 3:6] += np.diag(var_v * ((2.0 * unaided_s - self.velocity_correlation_s) * dt))
-        self.S, self.S_w = 0.5 * (S + S.T), 0.5 * (S_w + S_w.T)
+        self.S = 0.5 * (S + S.T)
+        self.S_w = None if S_w is None else 0.5 * (S_w + S_w.T)
         self.T, self._R_v, self._t_ns = T_new, R_v, t_ns
         return self.T

@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from tests.conftest import free_port  # noqa: E402
+from coopnav.bus import free_port  # noqa: E402 - after the path insert (run as a script)
 
 CHILD = """
 import logging, sys
@@ -50,7 +50,10 @@ def one_run(scenario: str, duration_s: float) -> dict[str, float]:
         if m:
             stamp = datetime.combine(day, datetime.strptime(m.group(1), "%H:%M:%S.%f").time()).timestamp()
             events.append((stamp - t0, m.group(2)))
-    at = lambda text: next(t for t, e in events if e.startswith(text))  # noqa: E731
+
+    def at(text: str) -> float:
+        return next(t for t, e in events if e.startswith(text))
+
     readies = [t for t, e in events if e.endswith(" ready ") or e.endswith(" ready")]
     mission = next((t for t, e in events if e.startswith("mission of")), None)
     clock = max(filter(None, (mission, at("sim ready"))))
