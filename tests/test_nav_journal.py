@@ -59,7 +59,7 @@ def run_process(core: NavCore, survey, node, after_ns: int = -1, until_ns: int =
             out += core.handle("link", packet(fix, fix.sample_ns + FIX_DELAY_NS), t)
         n_keyframes = len(core.keyframes)
         out += core.handle(key.rsplit("/", 1)[-1], m, t)
-        if core.journal or core.builder.log:
+        if kept.unsaved():
             kept.append_journal()
         if len(core.keyframes) != n_keyframes:
             kept.write_checkpoint()

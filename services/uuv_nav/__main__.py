@@ -44,7 +44,7 @@ def setup(node: Node):
             n_keyframes = len(core.keyframes)
             for template, out in core.handle(kind, msg, node.now_ns):
                 node.publish(template, out)
-            if core.journal or core.builder.log:
+            if kept.unsaved():
                 kept.append_journal()
             if len(core.keyframes) != n_keyframes:
                 kept.write_checkpoint()

@@ -66,6 +66,10 @@ class KeptState:
         self.core.journal = []
         self.node.on_stop(self.writer.close)
 
+    def unsaved(self) -> bool:
+        """Graph changes or pings of the open submap not yet in their files."""
+        return bool(self.core.journal or self.core.builder.log)
+
     def open_ping_log(self) -> None:
         self.pings = ping_log.PingLog(self.pings_path, runstate.run_key(self.node.scenario))
         self.core.builder.log = []
@@ -101,7 +105,7 @@ class KeptState:
     def write_checkpoint(self, _now_ns: int = 0) -> None:
         if self.path is None:  # nothing kept (no run directory, or checkpoint.period_s = 0)
             return
-        if self.core.journal or self.core.builder.log:
+        if self.unsaved():
             self.append_journal()
         state = self.core.checkpoint()
         if state is None:

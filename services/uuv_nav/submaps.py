@@ -107,13 +107,16 @@ class SubmapBuilder:
 
     def add_ping(self, T_map_body: np.ndarray, angles, ranges, max_range_m: float) -> int:
         p_b = self.projector.body_points(angles, ranges, max_range_m)
-        p_map = p_b @ T_map_body[:3, :3].T + T_map_body[:3, 3] if len(p_b) else np.zeros((0, 3))
-        if len(p_b):
+        self._add(p_b @ T_map_body[:3, :3].T + T_map_body[:3, 3] if len(p_b) else np.zeros((0, 3)))
+        return len(p_b)
+
+    def _add(self, p_map: np.ndarray) -> None:
+        """One ping's map-frame points (maybe none)."""
+        if len(p_map):
             self._chunks.append(p_map)
         self.num_pings += 1
         if self.log is not None:
             self.log.append(p_map)
-        return len(p_b)
 
     def start(self, t_ns: int) -> None:
         self._chunks.clear()
@@ -126,11 +129,7 @@ class SubmapBuilder:
         """A restarted process: the submap an old one had assembled since t_start_ns (ping_log.read)."""
         self.start(t_start_ns)
         for p_map in pings:
-            if len(p_map):
-                self._chunks.append(p_map)
-            self.num_pings += 1
-            if self.log is not None:
-                self.log.append(p_map)
+            self._add(p_map)
 
     def close(self, index: int, t_keyframe_ns: int, T_keyframe: np.ndarray) -> Submap:
         """Close the submap at its keyframe: voxel filter, store in the keyframe frame, restart."""
