@@ -86,3 +86,26 @@ def put_msg(session, key: str, msg, stamp_ns: int) -> None:
     msg.header.stamp_ns = stamp_ns
     msg.header.version = schemas.versions().get(msg.DESCRIPTOR.full_name, 1)
     session.put(key, msg.SerializeToString(), encoding=bus.encoding_for(msg.DESCRIPTOR.full_name))
+
+
+# Under pytest-xdist (`-n 2 --dist loadgroup`, pyproject.toml's addopts) these modules' tests all run
+# on one worker, one at a time, while every other test runs on the other: the whole-system tests
+# (`coopnav up`, or a router with most services), since two lock-step systems at once on two cores
+# would each get half the machine, and the tests that bound a process's wall time (pacing to a
+# real-time factor, an exit within 2 s of SIGTERM, a scheduling change within 0.4 s).
+SERIAL_MODULES = {
+    "test_determinism_e2e", "test_follower_seek_e2e", "test_mission_end_e2e", "test_nav_replay",
+    "test_owtt_e2e", "test_platform_up", "test_restart_e2e", "test_sim_grid_crs", "test_sweep_e2e",
+    "test_system_coop", "test_usbl_scale_e2e",
+    "test_link_service", "test_platform_recorder", "test_platform_shutdown", "test_platform_systemd",
+    "test_sim_service",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    missing = SERIAL_MODULES - {p.stem for p in Path(__file__).parent.glob("test_*.py")}
+    if missing:  # a renamed module would otherwise run beside a whole system unnoticed
+        raise pytest.UsageError(f"tests/conftest.py SERIAL_MODULES names no such test module: {sorted(missing)}")
+    for item in items:
+        if item.module.__name__.rsplit(".", 1)[-1] in SERIAL_MODULES:
+            item.add_marker(pytest.mark.xdist_group("serial"))
