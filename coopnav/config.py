@@ -217,8 +217,9 @@ def scenario_path(name_or_file: str | None) -> Path:
     return DEPLOY_DIR / "scenarios" / f"{name_or_file}.toml"
 
 
-def load_scenario(name_or_file: str | None) -> Scenario:
-    path = scenario_path(name_or_file)
+def _read_scenario_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A scenario file's tables; with `base = "NAME or FILE"` at its top, laid over that scenario's (tables
+    merged key by key, any other value replaced; a relative file is relative to this one)."""
     if not path.exists():
         raise ConfigError(f"{path}: scenario file not found")
     try:
@@ -226,6 +227,29 @@ def load_scenario(name_or_file: str | None) -> Scenario:
             raw = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    base = raw.pop("base", None)
+    if base is None:
+        return raw
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{path}: base: expected a scenario name or file, got {base!r}")
+    base_path = scenario_path(base)
+    if base_path.suffix == ".toml" and not base_path.is_absolute() and not Path(base).exists():
+        base_path = path.parent / base
+    if base_path.resolve() in seen + (path.resolve(),):
+        raise ConfigError(f"{path}: base: {base!r} includes itself")
+    return _merged(_read_scenario_toml(base_path, seen + (path.resolve(),)), raw)
+
+
+def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def load_scenario(name_or_file: str | None) -> Scenario:
+    path = scenario_path(name_or_file)
+    raw = _read_scenario_toml(path)
     try:
         sc = Scenario.model_validate(raw)
     except ValidationError as e:

@@ -106,7 +106,7 @@ def validate(scenario: Scenario) -> list[NodePlan]:
     """Validate every node's config before anything starts (raises ConfigError)."""
     plans = plan(scenario)
     configs = {p.node_id: build_config(service_spec(p.service).config, scenario, p.node_id) for p in plans}
-    _check_guidance_pose_rate(scenario, configs)
+    _check_guidance_source(scenario, configs)
     _check_one_water(scenario, configs)
     _check_fix_fits_the_link(scenario, configs)
     return plans
@@ -145,12 +145,21 @@ def _check_fix_fits_the_link(scenario: Scenario, configs: dict) -> None:
         )
 
 
-def _check_guidance_pose_rate(scenario: Scenario, configs: dict) -> None:
-    """The navigation the autopilot steers by must publish a pose at least once per control period."""
+def _check_guidance_source(scenario: Scenario, configs: dict) -> None:
+    """The navigation the autopilot steers by must publish a pose at least once per control period, as its
+    sensor sample comes in: a merge that waits for a later sample (GNSS at 1 Hz while surfaced, the link's
+    horizon) waits for a tick the simulator steps to only once the autopilot has commanded on that pose."""
     pilot = configs.get("uuv_autopilot")
     if pilot is None:
         return
     nav_id = topics.node_id("uuv_nav", pilot.nav_source.split("/")[2])  # uuv/nav/<instance>/pose
+    ordered = getattr(configs.get(nav_id), "ordered_inputs", "off")
+    if ordered in ("sensors", "all"):
+        raise ConfigError(
+            f'{scenario.where}: nodes.{nav_id}.config.ordered_inputs = "{ordered}": uuv_autopilot steers by '
+            f'{pilot.nav_source}, and that merge would wait for samples after the pose it commands on; use "off" '
+            'or "delayed_link" (link deliveries applied link_delay_s late, bit-exact)'
+        )
     rate = getattr(configs.get(nav_id), "pose_rate_hz", 0.0)
     if 0 < rate < 1.0 / pilot.control_period_s:
         raise ConfigError(

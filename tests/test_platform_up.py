@@ -216,10 +216,19 @@ def test_the_navigation_the_autopilot_steers_by_must_publish_a_pose_every_contro
     assert sc.nodes["uuv_nav-coop"].config["pose_rate_hz"] == 5.0  # fine while the autopilot takes the INS
     validate(sc)
     sc.nodes["uuv_autopilot"].config["nav_source"] = "uuv/nav/coop/pose"
+    # coop merges the fixes up to the link's horizon (ordered_inputs = "all"): on the command path that waits
+    # for a tick the simulator steps to only after the command (measured: 10 s of wall time per 1 s of sim time)
+    with pytest.raises(ConfigError, match=r'nodes.uuv_nav-coop.config.ordered_inputs = "all": uuv_autopilot steers by'):
+        validate(sc)
+    sc.nodes["uuv_nav-coop"].config["ordered_inputs"] = "delayed_link"
     with pytest.raises(ConfigError, match=r"nodes.uuv_nav-coop.config.pose_rate_hz = 5: uuv_autopilot steers by"):
         validate(sc)
     sc.nodes["uuv_nav-coop"].config["pose_rate_hz"] = 0.0
     validate(sc)
+    sc.nodes["uuv_autopilot"].config["nav_source"] = "uuv/nav/ins/pose"
+    sc.nodes["uuv_nav-ins"].config["ordered_inputs"] = "sensors"  # waits for the 1 Hz GNSS at the surface
+    with pytest.raises(ConfigError, match=r'nodes.uuv_nav-ins.config.ordered_inputs = "sensors"'):
+        validate(sc)
 
 
 def test_the_link_and_the_simulators_usbl_must_not_cross_two_different_waters():

@@ -258,10 +258,17 @@ class NavConfig(StrictModel):
         0.0, ge=0, description="NavPose on a grid of this rate in sample time (the first AHRS sample at or after "
         "each multiple of its period); 0 = one per AHRS sample (20 Hz), as the autopilot's source needs"
     )
-    ordered_inputs: Literal["off", "sensors", "all"] = Field(
+    ordered_inputs: Literal["off", "sensors", "all", "delayed_link"] = Field(
         "sensors",
         description="merge inputs in time order: sensors (~0.2 s latency; fixes as they come), all (also waits for "
-        "the link: bit-exact replays, ~1 s latency with fixes), off (arrival order)",
+        "the link: bit-exact replays, ~1 s latency with fixes), off (arrival order), delayed_link (sensors in "
+        "arrival order, each link delivery applied link_delay_s after its delivery time once the link's horizon "
+        "has passed it: bit-exact without waiting for a later tick, for an estimate the autopilot steers by)",
+    )
+    link_delay_s: float = Field(
+        1.0, gt=0, le=10,
+        description="with ordered_inputs = delayed_link: sim time from a link delivery to the sensor sample it is "
+        "applied at, s; above the lag of the link's horizon (its senders report every 0.25 s)",
     )
 
     @field_validator("sensor_profile")

@@ -30,7 +30,7 @@ from .graph import PoseGraph
 from .history import compose
 from .ins import InsFrontEnd, sample_ns
 from .keyframe_path import KeyframeInfo, KeyframePath
-from .merge import InputMerger
+from .merge import merger_for
 from .messages import KEYFRAMES, POSE, RANGES, USBL, VIZ_POSE
 from .owtt import range_from_packet
 from .registration import Registrar
@@ -48,10 +48,7 @@ class NavCore(KeyframePath):
                                true_north=TrueNorth(geo) if geo is not None else None)
         self.builder = SubmapBuilder(cfg.submap, cfg.geometry)
         self.registrar = Registrar(cfg.registration)
-        awaited = ("ahrs", "dvl", "depth", "gnss", "mbes")  # the simulator's order within a step
-        if cfg.ordered_inputs == "all" and cfg.method == "coop":
-            awaited += ("link",)
-        self.merger = InputMerger(awaited, idle_s=1.5, enabled=cfg.ordered_inputs != "off")
+        self.merger = merger_for(cfg.ordered_inputs, cfg.method, cfg.link_delay_s)
         self.graph: PoseGraph | None = None
         self.keyframes: list[KeyframeInfo] = []
         self.submaps: dict[int, Submap] = {}

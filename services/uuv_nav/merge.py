@@ -19,13 +19,17 @@ from collections import defaultdict
 
 
 class InputMerger:
-    def __init__(self, awaited: tuple[str, ...], idle_s: float = 1.0, enabled: bool = True, promise_idle_s: float = 10.0):
-        """awaited: stream kinds in tie-break order (equal sample times are released in this order)."""
+    def __init__(self, awaited: tuple[str, ...], idle_s: float = 1.0, enabled: bool = True, promise_idle_s: float = 10.0,
+                 promised: tuple[str, ...] = (), delay_ns: dict[str, int] | None = None):
+        """awaited: stream kinds in tie-break order (equal sample times are released in this order); promised:
+        those whose source will publish a horizon, waited for up to promise_idle_s from the start (not idle_s);
+        delay_ns: kinds merged that long after their sample time (their horizon shifted with them)."""
+        self.delay_ns = dict(delay_ns or {})
         self.awaited = set(awaited)
         self.rank = {k: i for i, k in enumerate(awaited)}
         self.idle_ns = int(idle_s * 1e9)
         self.promise_idle_ns = int(promise_idle_s * 1e9)  # a stream with a horizon: waited for this long
-        self._promised: set[str] = set()
+        self._promised: set[str] = set(promised)
         self.promises_broken = 0  # times a horizon stream went silent for promise_idle_s (a dead source)
         self.enabled = enabled
         self._heap: list = []
@@ -39,6 +43,7 @@ class InputMerger:
     def push(self, kind: str, t_ns: int, msg) -> list[tuple[str, object]]:
         if not self.enabled:
             return [(kind, msg)]
+        t_ns += self.delay_ns.get(kind, 0)
         heapq.heappush(self._heap, (t_ns, self.rank.get(kind, len(self.rank)), next(self._order), kind, msg))
         self._queued[kind] += 1
         last = self._last.get(kind)
@@ -72,6 +77,7 @@ class InputMerger:
         """The source of `kind` promises no sample earlier than t_ns is still to come (its horizon)."""
         if not self.enabled:
             return []
+        t_ns += self.delay_ns.get(kind, 0)
         self._promised.add(kind)
         if self._last.get(kind) is None or t_ns > self._last[kind]:
             self._last[kind] = t_ns
@@ -96,3 +102,24 @@ class InputMerger:
             self._queued[kind] -= 1
             out.append((kind, msg))
         return out
+
+
+def merger_for(ordered_inputs: str, method: str, link_delay_s: float) -> InputMerger:
+    """The navigation's merge for its config (NavConfig.ordered_inputs).
+
+    delayed_link: the sensors come from one publisher in time order (its wire order). A link delivery is
+    merged link_delay_s after its delivery time and waits there for the AHRS stream (the filter's clock);
+    a sensor sample waits only for the link's horizon plus link_delay_s, which the horizon of a tick the
+    simulator has stepped to has passed, so no wait needs a later tick (which waits for the pose this
+    sample gives the autopilot). Before the mission starts the simulator runs ahead of the link's first
+    horizon (nobody commands yet): the link is a promised stream from the start, or the idle rule would
+    pass it by.
+    """
+    sensors = ("ahrs", "dvl", "depth", "gnss", "mbes")  # the simulator's order within a step
+    if ordered_inputs == "delayed_link":
+        if method != "coop":  # only coop takes link deliveries: arrival order is time order
+            return InputMerger((), enabled=False)
+        return InputMerger(("link", "ahrs"), idle_s=1.5, promised=("link",),
+                           delay_ns={"link": int(round(link_delay_s * 1e9))})
+    awaited = sensors + (("link",) if ordered_inputs == "all" and method == "coop" else ())
+    return InputMerger(awaited, idle_s=1.5, enabled=ordered_inputs != "off")
