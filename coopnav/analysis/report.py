@@ -14,6 +14,7 @@ from coopnav.analysis.current import current_stats
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
 from coopnav.analysis.owtt_clock import bias_stats
 from coopnav.analysis.owtt_residuals import residual_stats
+from coopnav.analysis.path_following import path_following
 from coopnav.analysis.pose_consistency import pose_consistency
 from coopnav.analysis.reader import METHODS, MethodData, RunData
 from coopnav.analysis.submaps import optimized_submaps
@@ -160,6 +161,7 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
         "sensor_grade": grade,
         "link_profile": sc.get("link_profile", ""),
         "seed": sc.get("seed"),
+        "guidance_source": run.node_config("uuv_autopilot").get("nav_source", ""),  # the estimate the UUV steered by
         "messages": run.messages,
         "indexed": run.indexed,
         "sim_time_s": float(run.truth.t[-1] - run.truth.t[0]) if len(run.truth) else 0.0,
@@ -185,6 +187,9 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     for name in METHODS:
         if name not in run.methods:
             missing.append(f"method {name}: not in the recording")
+    report["path_following"] = path_following(run.scenario, run.truth.t, run.truth.p) if len(run.truth) else {}
+    if len(run.truth) and not report["path_following"]:
+        missing.append("the planned track ([scenario.mission] of the recorded scenario): no path-following error")
     report["link"] = link_stats(run.transmissions)
     report["usbl"] = usbl_range_stats(run)
     if not run.transmissions:

@@ -96,6 +96,16 @@ def markdown(report: dict) -> str:
             *extra,
             "",
         ]
+    pf = report.get("path_following", {})
+    if pf:
+        out += [
+            "## Path following",
+            "",
+            f"The true path's horizontal distance from the planned track: RMS {_f(pf.get('cross_track_rms_m'), '.2f')} m, "
+            f"p95 {_f(pf.get('cross_track_p95_m'), '.2f')} m, max {_f(pf.get('cross_track_max_m'), '.2f')} m "
+            f"({pf.get('samples', 0)} samples, one per second; guidance on `{report.get('guidance_source', '?')}`).",
+            "",
+        ]
     if link.get("transmissions"):
         out += [
             "## Acoustic link",
