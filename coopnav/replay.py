@@ -24,6 +24,7 @@ import sys
 import tempfile
 import threading
 import time
+import tomllib
 from pathlib import Path
 
 import zenoh
@@ -211,10 +212,14 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
             sub = session.declare_subscriber("uuv/nav/**", bus.direct(sink))
             gate = LockstepGate(session, "replay", max_lag_s=max_lag_s, expected=nav_ids)
             layout = _layout_of(mcap_path)
+            recorded = tomllib.loads(scenario_file.read_text()).get("nodes", {})
             for m, nid in zip(methods, nav_ids, strict=True):
                 argv = [sys.executable, "-m", "services.uuv_nav", "--scenario", str(scenario_file), "--instance", m,
                         "--set", f"method={m}", "--router", endpoint]
-                for o in ["ordered_inputs=all", *layout, *overrides]:  # bit-exact, independent of bus arrival order
+                # Bit-exact, independent of bus arrival order; delayed_link (an estimate the UUV steered by) is too,
+                # and applies each fix when the live run did.
+                ordered = recorded.get(nid, {}).get("config", {}).get("ordered_inputs")
+                for o in [f"ordered_inputs={'delayed_link' if ordered == 'delayed_link' else 'all'}", *layout, *overrides]:
                     argv += ["--set", o]
                 procs[nid] = _spawn(argv, logs / f"{nid}.log", endpoint)
             deadline = time.monotonic() + ready_timeout_s

@@ -8,7 +8,18 @@ import json
 import subprocess
 import sys
 
+from coopnav.recording import iter_records
 from tests.conftest import ROOT, free_port
+
+
+def coop_poses(mcap) -> list[tuple]:
+    """(sample time, position) of every coop pose (the publish stamp is the node clock)."""
+    out = []
+    for r in iter_records(str(mcap), {"uuv/nav/coop/pose"}):
+        m = r.decode()
+        p = m.pose.position
+        out.append((m.header.sample_ns, p.x, p.y, p.z))
+    return out
 
 
 def test_guidance_on_the_cooperative_estimate_runs_in_lock_step_without_a_stall(tmp_path):
@@ -29,3 +40,10 @@ def test_guidance_on_the_cooperative_estimate_runs_in_lock_step_without_a_stall(
     assert pf["samples"] >= 44 and 0.0 <= pf["cross_track_rms_m"] <= pf["cross_track_max_m"] < 10.0
     assert report["methods"]["coop"]["usbl_fixes_used"] >= 35  # one fix a second, from the first seconds on
     assert report["distance_m"] > 35  # it flew its transit leg
+    # A replay of the recording runs coop as it ran live (delayed_link, not the replay's usual "all",
+    # which would apply each fix 1 s sooner): the same pose at every AHRS sample.
+    from coopnav.replay import replay
+
+    replay(str(out / "run.mcap"), str(tmp_path / "replay.mcap"), ["coop"])
+    live, replayed = coop_poses(out / "run.mcap"), coop_poses(tmp_path / "replay.mcap")
+    assert len(live) > 20 * 40 and replayed == live
