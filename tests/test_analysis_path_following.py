@@ -14,6 +14,7 @@ def test_cross_track_is_the_distance_to_the_nearest_leg_or_its_end():
     track = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
     points = np.array([[5.0, 2.0], [12.0, 5.0], [-3.0, 4.0], [11.0, -1.0], [10.0, 10.0]])
     assert cross_track(track, points) == pytest.approx([2.0, 2.0, 5.0, math.sqrt(2.0), 0.0])
+    assert cross_track(track, points, block=2) == pytest.approx(cross_track(track, points))  # in blocks
 
 
 def test_the_planned_track_starts_where_the_vehicle_starts_then_follows_the_waypoints():

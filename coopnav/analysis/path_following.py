@@ -40,15 +40,19 @@ def planned_track(scenario: dict) -> np.ndarray | None:
     return np.array(verts, dtype=float) if len(verts) >= 2 else None
 
 
-def cross_track(track: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Horizontal distance (m) from each of points (M, 2) to the nearest segment of the polyline track (N, 2)."""
+def cross_track(track: np.ndarray, points: np.ndarray, block: int = 4096) -> np.ndarray:
+    """Horizontal distance (m) from each of points (M, 2) to the nearest segment of the polyline track (N, 2)
+    (block points at a time: a 500-waypoint mission over 10 h would otherwise need gigabytes)."""
     a, b = track[:-1], track[1:]  # (S, 2) segment ends
     ab = b - a
     length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
-    rel = points[:, None, :] - a[None, :, :]  # (M, S, 2)
-    u = np.clip(np.einsum("msk,sk->ms", rel, ab) / length2, 0.0, 1.0)
-    nearest = a[None, :, :] + u[..., None] * ab[None, :, :]
-    return np.min(np.linalg.norm(points[:, None, :] - nearest, axis=2), axis=1)
+    out = np.empty(len(points))
+    for i in range(0, len(points), block):
+        pts = points[i : i + block]
+        rel = pts[:, None, :] - a[None, :, :]  # (m, S, 2)
+        u = np.clip(np.einsum("msk,sk->ms", rel, ab) / length2, 0.0, 1.0)
+        out[i : i + block] = np.min(np.linalg.norm(rel - u[..., None] * ab[None, :, :], axis=2), axis=1)
+    return out
 
 
 def path_following(scenario: dict, t_s: np.ndarray, p_ned: np.ndarray) -> dict:
