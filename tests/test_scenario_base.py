@@ -26,6 +26,13 @@ def test_the_feedback_scenario_is_paper_low_steering_by_the_cooperative_estimate
     assert fb.nodes["uuv_nav-coop"].config["ordered_inputs"] == "delayed_link"
     assert fb.nodes["sim"] == low.nodes["sim"] and fb.scenario.seed == low.scenario.seed
     validate(fb)
+    high_fb, high = load_scenario("paper-high-feedback"), load_scenario("paper-high")
+    assert high_fb.scenario.sensor_profile == high.scenario.sensor_profile == "high-cost"
+    for node in ("uuv_nav-coop", "uuv_autopilot"):  # the same feedback settings over each paper scenario
+        changed = {k: v for k, v in fb.nodes[node].config.items() if low.nodes[node].config.get(k) != v}
+        assert changed and all(high_fb.nodes[node].config[k] == v for k, v in changed.items())
+    assert high_fb.nodes["uuv_nav-terrain"] == high.nodes["uuv_nav-terrain"] != low.nodes["uuv_nav-terrain"]
+    validate(high_fb)
 
 
 def test_a_base_relative_to_the_file_a_missing_one_and_a_cycle_are_one_line_each(tmp_path):
