@@ -232,9 +232,7 @@ def _read_scenario_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, An
         return raw
     if not isinstance(base, str) or not base:
         raise ConfigError(f"{path}: base: expected a scenario name or file, got {base!r}")
-    base_path = scenario_path(base)
-    if base_path.suffix == ".toml" and not base_path.is_absolute() and not Path(base).exists():
-        base_path = path.parent / base
+    base_path = path.parent / base if base.endswith(".toml") else scenario_path(base)  # a name: deploy/scenarios
     if base_path.resolve() in seen + (path.resolve(),):
         raise ConfigError(f"{path}: base: {base!r} includes itself")
     return _merged(_read_scenario_toml(base_path, seen + (path.resolve(),)), raw)

@@ -16,6 +16,7 @@ with one line naming the process, and keeps the logs beside the output.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -24,7 +25,6 @@ import sys
 import tempfile
 import threading
 import time
-import tomllib
 from pathlib import Path
 
 import zenoh
@@ -172,6 +172,14 @@ class _Watchdog:
                 p.kill()
 
 
+def _recorded_config(meta: dict, node_id: str) -> dict:
+    """A node's effective config as the recording holds it (`config/<node>` metadata); {} if absent."""
+    try:
+        return json.loads(meta.get(f"config/{node_id}", {}).get("json", "") or "{}")
+    except json.JSONDecodeError:
+        return {}
+
+
 def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str | None = None,
            overrides: list[str] = (), max_lag_s: float = 1.0, ready_timeout_s: float = 60.0, log_dir: str | None = None,
            progress=None, settle_s: float = 1.0, stall_timeout_s: float = 120.0) -> dict:
@@ -212,13 +220,12 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
             sub = session.declare_subscriber("uuv/nav/**", bus.direct(sink))
             gate = LockstepGate(session, "replay", max_lag_s=max_lag_s, expected=nav_ids)
             layout = _layout_of(mcap_path)
-            recorded = tomllib.loads(scenario_file.read_text()).get("nodes", {})
             for m, nid in zip(methods, nav_ids, strict=True):
                 argv = [sys.executable, "-m", "services.uuv_nav", "--scenario", str(scenario_file), "--instance", m,
                         "--set", f"method={m}", "--router", endpoint]
                 # Bit-exact, independent of bus arrival order; delayed_link (an estimate the UUV steered by) is too,
-                # and applies each fix when the live run did.
-                ordered = recorded.get(nid, {}).get("config", {}).get("ordered_inputs")
+                # and applies each fix when the live run did (the node's effective config, as recorded).
+                ordered = _recorded_config(meta, nid).get("ordered_inputs")
                 for o in [f"ordered_inputs={'delayed_link' if ordered == 'delayed_link' else 'all'}", *layout, *overrides]:
                     argv += ["--set", o]
                 procs[nid] = _spawn(argv, logs / f"{nid}.log", endpoint)
