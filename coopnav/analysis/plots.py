@@ -1,6 +1,6 @@
 """Report figures (matplotlib, Agg): top views (paper Figs. 8/10), ATE over time
 (Fig. 11), PE over distance (Fig. 12), acoustic link delivery and delay, the OWTT range bias, the
-estimated ocean current."""
+estimated ocean current, the survey's multibeam coverage (plot_coverage.py)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from coopnav.analysis.coverage import run_coverage  # noqa: E402
 from coopnav.analysis.current import current_series  # noqa: E402
 from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
 from coopnav.analysis.owtt_clock import bias_series, range_scale_series, true_bias_m  # noqa: E402
@@ -305,6 +306,12 @@ def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[s
         files.append("link.png")
     if current_estimate(run, out / "current.png"):
         files.append("current.png")
+    figures, arrays = run_coverage(run)
+    if figures:
+        from coopnav.analysis.plot_coverage import coverage_map
+
+        coverage_map(run, figures, arrays, out / "coverage.png", DPI)
+        files.append("coverage.png")
     for method in run.methods:
         residuals = range_residuals(run, method)
         if residuals is not None and len(residuals[0]):

@@ -18,6 +18,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from coopnav import schemas
+from coopnav.analysis.coverage import Ping
 from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.pointcloud import Cloud, decode_cloud
 from coopnav.truth import truth_samples
@@ -95,12 +96,14 @@ class RunData:
     terrain: object = None  # coopnav.v1.TerrainGrid
     transmissions: list = field(default_factory=list)  # LinkTransmission
     usbl: list = field(default_factory=list)  # (ping time ns, valid, slant range m) of usv/sensors/usbl
+    mbes: list = field(default_factory=list)  # coverage.Ping of every uuv/sensors/mbes ping (finite returns)
     methods: dict[str, MethodData] = field(default_factory=dict)
     topics: dict[str, int] = field(default_factory=dict)  # key -> messages
     messages: int = 0
     indexed: bool = True  # read through a complete summary/index
     problems: list[str] = field(default_factory=list)
     supervision: list = field(default_factory=list)  # SupervisorEvent that say a node did not run through
+    derived: dict = field(default_factory=dict)  # figures computed once from the data, shared by report and plots
 
     @property
     def scenario_name(self) -> str:
@@ -178,6 +181,8 @@ class _Collector:
             elif topic == "usv/sensors/usbl":
                 m = schemas.decode(type_name, data)
                 run.usbl.append((m.header.sample_ns or m.header.stamp_ns, m.valid, m.slant_range_m))
+            elif topic == "uuv/sensors/mbes":
+                self._mbes(schemas.decode(type_name, data), log_time_ns)
             elif len(parts) >= 4 and parts[0] == "uuv" and parts[1] == "nav":
                 self._nav(parts[2], "/".join(parts[3:]), type_name, log_time_ns, data)
         except Exception as e:  # a corrupt payload costs one message, never the report
@@ -218,6 +223,17 @@ class _Collector:
             self.method(name).submap_infos.append(schemas.decode(type_name, data))
         elif leaf == "viz/submap":
             self.method(name).clouds.append(decode_cloud(schemas.decode(type_name, data), log_time_ns))
+
+    def _mbes(self, msg, log_time_ns: int) -> None:
+        a = np.array(msg.beam_angles_rad, dtype=np.float32)
+        r = np.array(msg.ranges_m, dtype=np.float32)
+        if a.shape != r.shape:
+            raise ValueError("beam angles and ranges differ in length")
+        ok = np.isfinite(a) & np.isfinite(r) & (r > 0)
+        if msg.max_range_m > 0:
+            ok &= r <= msg.max_range_m
+        t = (msg.header.sample_ns or msg.header.stamp_ns or log_time_ns) * 1e-9
+        self.run.mbes.append(Ping(t, a[ok], r[ok]))
 
     def _truth_current(self, series) -> None:
         for t_ns, c in zip(series.t_ns.tolist(), series.current_map.tolist(), strict=True):

@@ -10,6 +10,7 @@ import numpy as np
 from coopnav import __version__
 from coopnav.analysis import paper
 from coopnav.analysis.consistency import consistency_error, terrain_error
+from coopnav.analysis.coverage import run_coverage
 from coopnav.analysis.current import current_stats
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
 from coopnav.analysis.owtt_clock import bias_stats
@@ -190,6 +191,9 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     report["path_following"] = path_following(run.scenario, run.truth.t, run.truth.p) if len(run.truth) else {}
     if len(run.truth) and not report["path_following"]:
         missing.append("the planned track ([scenario.mission] of the recorded scenario): no path-following error")
+    report["coverage"] = run_coverage(run)[0]
+    if report["path_following"] and not run.mbes:
+        missing.append("multibeam pings (uuv/sensors/mbes): no survey coverage")
     report["link"] = link_stats(run.transmissions)
     report["usbl"] = usbl_range_stats(run)
     if not run.transmissions:

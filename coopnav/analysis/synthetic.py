@@ -40,6 +40,7 @@ class SyntheticRun:
     pose_std_m: float = 0.0  # > 0: each NavPose carries this 1-sigma on every position axis (its covariance)
     coop_owtt_ranges_per_keyframe: int = 0  # > 0: coop's trajectory counts this many OWTT ranges per keyframe
     sensor_profile: str = "high-cost"
+    mbes_hz: float = 1.0  # multibeam pings (64 beams over +-60 deg onto seafloor_depth), 1 Hz; 0: none
     seed: int = 1
 
     def truth_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -118,12 +119,26 @@ def write_synthetic(
             gt = _truth_series()
         if int(round(t * 10)) % 10 == 0:  # 1 Hz: link fates and online poses
             _link(w, ns, int(t), rng)
+        if run.mbes_hz > 0 and int(round(t * 10)) % max(int(round(10 / run.mbes_hz)), 1) == 0:
+            _ping(w, p, ns)
         while next_kf < len(kf_t) and kf_t[next_kf] <= t + 1e-9:
             _keyframe_update(w, run, methods, written, kf_t, next_kf, ns)
             next_kf += 1
     if finish:
         w.finish()
     return written
+
+
+def _ping(w: RecordingWriter, p: np.ndarray, ns: int) -> None:
+    """A level fan onto the seafloor straight below (its slope ignored: a few percent at most)."""
+    angles = np.radians(np.linspace(-60.0, 60.0, 64))
+    altitude = float(seafloor_depth(p[0], p[1])) - float(p[2])
+    m = msgs.MbesPing(max_range_m=200.0, range_std_m=0.02, angle_std_rad=0.001)
+    m.header.stamp_ns = m.header.sample_ns = ns
+    m.header.frame_id = "uuv/mbes"
+    m.beam_angles_rad.extend(angles.tolist())
+    m.ranges_m.extend((altitude / np.cos(angles)).tolist())
+    w.write_msg("uuv/sensors/mbes", m)
 
 
 def _link(w: RecordingWriter, ns: int, seq: int, rng: np.random.Generator) -> None:

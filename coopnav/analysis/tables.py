@@ -6,6 +6,8 @@ import io
 
 from coopnav.analysis.paper import METHOD_LABELS, TABLE5
 
+MAX_LEG_ROWS = 60  # path-following legs listed in report.md (report.json has them all)
+
 
 def _f(x, fmt: str = ".3f") -> str:
     return "—" if x is None else format(x, fmt)
@@ -103,7 +105,29 @@ def markdown(report: dict) -> str:
             "",
             f"The true path's horizontal distance from the planned track: RMS {_f(pf.get('cross_track_rms_m'), '.2f')} m, "
             f"p95 {_f(pf.get('cross_track_p95_m'), '.2f')} m, max {_f(pf.get('cross_track_max_m'), '.2f')} m "
-            f"({pf.get('samples', 0)} samples, one per second; guidance on `{report.get('guidance_source', '?')}`).",
+            f"({pf.get('samples', 0)} samples, one per second; guidance on `{report.get('guidance_source', '?')}`); "
+            f"on the survey legs alone (the transit left out) RMS {_f(pf.get('survey_cross_track_rms_m'), '.2f')} m, "
+            f"max {_f(pf.get('survey_cross_track_max_m'), '.2f')} m.",
+            "",
+            "| leg | kind | length m | samples | RMS m | p95 m | max m |",
+            "|---|---|---|---|---|---|---|",
+            *(f"| {leg['leg']} | {leg['kind']} | {leg['length_m']:.0f} | {leg['samples']} | {_f(leg.get('rms_m'), '.2f')} | "
+              f"{_f(leg.get('p95_m'), '.2f')} | {_f(leg.get('max_m'), '.2f')} |" for leg in pf.get("legs", [])[:MAX_LEG_ROWS]),
+            *([f"\n({len(pf['legs']) - MAX_LEG_ROWS} more legs in report.json)"] if len(pf.get("legs", [])) > MAX_LEG_ROWS else []),
+            "",
+        ]
+    cov = report.get("coverage", {})
+    if cov:
+        out += [
+            "## Survey coverage",
+            "",
+            f"Multibeam soundings of the usable swath ({_f(cov.get('usable_swath_m'), '.1f')} m, {cov.get('usable_swath_source')}) "
+            f"placed with the true pose on {_f(cov.get('cell_m'), '.1f')} m cells, against the planned area "
+            f"({_f(cov.get('planned_area_m2'), '.0f')} m², half a swath either side of the survey lines): "
+            f"**{_f(cov.get('coverage_pct'), '.2f')} % covered**, {_f(cov.get('overlap_pct'), '.1f')} % sounded from two or more "
+            f"lines (the plan: {_f(cov.get('planned_overlap_pct'), '.1f')} %), {cov.get('holes', 0)} holes of {_f(cov.get('min_hole_m2'), '.0f')} m² or more; "
+            f"unsounded {_f(cov.get('hole_area_m2'), '.0f')} m² in all, the largest gap {_f(cov.get('largest_hole_m2'), '.0f')} m²; "
+            f"median {_f(cov.get('soundings_per_m2_median'), '.1f')} soundings per m² ({cov.get('pings', 0)} pings).",
             "",
         ]
     if link.get("transmissions"):
