@@ -234,3 +234,26 @@ def test_metrics_of_runs_without_a_report_status_are_not_plotted(tmp_path):
     assert not (tmp_path / "p.png").exists()
     rows[0]["status"] = "ok"
     assert sweep_out.plot_metric(rows, "latency_s", "loss_pct", [], "ate_rmse_m", tmp_path / "p.png")
+
+
+def test_the_survey_flown_is_a_column_set_a_plot_panel_and_a_table(tmp_path):
+    from types import SimpleNamespace
+
+    from coopnav.analysis import sweep_out
+    from coopnav.analysis.sweep_def import PlotSpec
+
+    rows = []
+    for guidance, seed, xt, cov in (("ins", 1, 3.1, 99.6), ("ins", 2, 2.9, 99.4), ("coop", 1, 0.2, 99.7)):
+        report = {"methods": {"coop": {"ate_rmse_m": 0.04}}, "path_following": {"survey_cross_track_rms_m": xt},
+                  "coverage": {"coverage_pct": cov, "overlap_pct": 36.0, "hole_area_m2": 400.0}}
+        run = SimpleNamespace(run_id=f"{guidance}-{seed}", base="paper-low", seed=seed, params={"guidance": guidance})
+        outcome = SimpleNamespace(report=report, status="ok", wall_s=1.0, returncode=0, attempts=1)
+        rows.append(sweep_out.row_for(run, outcome))
+    assert rows[0]["survey_cross_track_rms_m"] == 3.1 and rows[2]["survey_coverage_pct"] == 99.7
+    assert sweep_out.plot_metric(rows, "guidance", "", [], "coverage_pct", tmp_path / "c.png")
+    md = sweep_out.markdown(rows, "guidance", "guidance", "", [], ["ate_rmse_m", "cross_track_rms_m"])
+    assert "| ins | 3.000 ± 0.100 (n=2) |" in md and "Survey flown (true path)" in md
+    assert "| coop | 0.0400 ± 0.0000 (n=1) |" in md  # the per-method metric stays the coop column's
+    PlotSpec(metrics=["coverage_pct", "ate_rmse_m"])  # both kinds are valid plot metrics
+    with pytest.raises(ValueError, match="unknown"):
+        PlotSpec(metrics=["coverage"])

@@ -27,7 +27,8 @@ set = { "nodes.acoustic_link.config.p_max" = [1.0, 0.9, 0.7, 0.5] }
 [sweep.plot]                   # optional: x axis, one line per series value, one panel row per facet
 x = "latency_s"
 series = "loss_pct"
-metrics = ["ate_rmse_m", "pose_rmse_m"]  # optional: one plot and one sweep.md table each (METRICS)
+metrics = ["ate_rmse_m", "pose_rmse_m"]  # optional: one plot and one sweep.md table each (METRICS,
+                                         # SURVEY_METRICS)
 """
 
 from __future__ import annotations
@@ -57,6 +58,14 @@ METRICS = {
     "pose_within_95_pct": "online poses within the chi-square 95 % bound of their covariance (%, 95 if consistent)",
     "usbl_latency_mean_s": "mean delivery latency of the USBL fixes received (s)",
     "owtt_bias_rmse_m": "RMS error of the OWTT range bias estimated against the link's clocks (m)",
+}
+# The run's own figures of the survey flown (report.json path_following and coverage; sweep.csv:
+# survey_<metric>), judged on the true path whatever the estimates: plotted as one more panel, "survey".
+SURVEY_METRICS = {
+    "cross_track_rms_m": "RMS distance of the true path from the planned survey legs, transit left out (m)",
+    "coverage_pct": "planned survey area sounded by the usable multibeam swath (%)",
+    "overlap_pct": "planned survey area sounded from two or more lines (%)",
+    "hole_area_m2": "planned survey area left unsounded (m²)",
 }
 COUNTS = ("keyframes", "loop_closures_accepted", "usbl_fixes_received", "usbl_fixes_used", "usbl_fixes_gated",
           "graph_owtt_ranges")
@@ -91,9 +100,9 @@ class PlotSpec(StrictModel):
 
     @model_validator(mode="after")
     def _known(self):
-        unknown = [m for m in self.metrics if m not in METRICS]
+        unknown = [m for m in self.metrics if m not in METRICS and m not in SURVEY_METRICS]
         if unknown:
-            raise ValueError(f"plot.metrics: unknown {unknown}; one of {sorted(METRICS)}")
+            raise ValueError(f"plot.metrics: unknown {unknown}; one of {sorted(METRICS | SURVEY_METRICS)}")
         return self
 
 

@@ -15,9 +15,12 @@ import numpy as np  # noqa: E402
 
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import METHODS  # noqa: E402
-from coopnav.analysis.sweep_def import COUNTS, METRICS  # noqa: E402
+from coopnav.analysis.sweep_def import COUNTS, METRICS, SURVEY_METRICS  # noqa: E402
 
 METHOD_FIELDS = (*METRICS, *COUNTS)
+SURVEY = "survey"  # the columns' prefix and the panel of SURVEY_METRICS (a run's, not a method's)
+PANELS = (*METHODS, SURVEY)
+LABELS = METHOD_LABELS | {SURVEY: "Survey flown (true path)"}
 LINK_FIELDS = ("transmissions", "delivered", "delivery_ratio", "delay_mean_s", "delay_p95_s", "delay_max_s")
 
 
@@ -40,6 +43,10 @@ def row_for(run, outcome) -> dict:
     for m in METHODS:
         for f in METHOD_FIELDS:
             row[f"{m}_{f}"] = methods.get(m, {}).get(f)
+    path, coverage = rep.get("path_following", {}), rep.get("coverage", {})
+    row[f"{SURVEY}_cross_track_rms_m"] = path.get("survey_cross_track_rms_m")
+    for f in ("coverage_pct", "overlap_pct", "hole_area_m2"):
+        row[f"{SURVEY}_{f}"] = coverage.get(f)
     link = rep.get("link", {})
     for f in LINK_FIELDS:
         row[f"link_{f}"] = link.get(f)
@@ -139,7 +146,7 @@ def aggregate(rows: list[dict], x: str, series: str, facets: list[str], metric: 
 
 def plot_metric(rows: list[dict], x: str, series: str, facets: list[str], metric: str, path: Path) -> bool:
     reported = [r for r in rows if r.get("status") in REPORTED]
-    methods = [m for m in METHODS if any(math.isfinite(_num(r.get(f"{m}_{metric}"))) for r in reported)]
+    methods = [m for m in PANELS if any(math.isfinite(_num(r.get(f"{m}_{metric}"))) for r in reported)]
     if not methods or not x:
         return False
     facet_vals = sorted(
@@ -165,7 +172,7 @@ def plot_metric(rows: list[dict], x: str, series: str, facets: list[str], metric
                     capsize=3,
                     label=f"{series} = {sv}" if series else None,
                 )
-            title = METHOD_LABELS.get(m, m)
+            title = LABELS.get(m, m)
             if facets:
                 title += " · " + ", ".join(f"{f}={v}" for f, v in zip(facets, fv, strict=True))
             ax.set_title(title, fontsize=9)
@@ -192,16 +199,19 @@ def _decimals(values: list[float]) -> int:
 def markdown(
     rows: list[dict], name: str, x: str, series: str, facets: list[str], metrics: list[str], method: str = "coop"
 ) -> str:
-    """One table per metric for the method (mean ± std over seeds), x down, series across."""
+    """One table per metric for the method (a survey metric: the survey flown), mean ± std over seeds, x down,
+    series across."""
     seeds = sorted({r.get("seed") for r in rows if r.get("status") in REPORTED} - {None}, key=sort_key)
     over = f"seed{'s' if len(seeds) > 1 else ''} {', '.join(str(s) for s in seeds)}" if seeds else "no runs"
-    out = [f"# Sweep {name}: {METHOD_LABELS.get(method, method)}, mean ± std over {over}", ""]
+    out = [f"# Sweep {name}: {LABELS.get(method, method)}, mean ± std over {over}", ""]
     for metric in metrics:
-        agg = aggregate(rows, x, series, facets, metric, method)
+        of = SURVEY if metric in SURVEY_METRICS else method
+        agg = aggregate(rows, x, series, facets, metric, of)
         if not agg:
             continue
         nd = _decimals([p[1] for pts in agg.values() for p in pts])
-        out += [f"## {metric}: {METRICS.get(metric, metric)}", ""]
+        what = (METRICS | SURVEY_METRICS).get(metric, metric)
+        out += [f"## {metric}: {what}" + (f" ({LABELS[of]})" if of != method else ""), ""]
         for fv in sorted({k[0] for k in agg}, key=lambda t: [sort_key(v) for v in t]):
             cols = sorted({k[1] for k in agg if k[0] == fv}, key=sort_key)
             xs = sorted({p[0] for k, pts in agg.items() if k[0] == fv for p in pts}, key=sort_key)
