@@ -56,6 +56,8 @@ def _gcs_call(router: str | None, vehicle: str, key: str, fn):
 def plan(
     scenario: Annotated[str, typer.Option("--scenario", "-s", help="scenario whose mission to plan")] = "paper-high",
     out: Annotated[Path, typer.Option("--out", "-o", help="QGC WPL 110 file to write")] = Path("mission.waypoints"),
+    coverage: Annotated[bool, typer.Option("--coverage", help="also predict the plan's multibeam coverage over the "
+                                           "scenario's seafloor (each pair of lines' narrowest overlap)")] = False,
 ) -> None:
     """Plan the scenario's lawn-mower survey and write it as a QGroundControl mission file."""
     from coopnav.survey import MissionSpec, plan_lawnmower
@@ -80,6 +82,39 @@ def plan(
     typer.echo(f"survey {p.survey_length_m:.0f} m, total {p.total_length_m:.0f} m with transit; {len(p.items)} items -> {out}")
     for note in p.notes:
         typer.echo(f"note: {note}")
+    if coverage:
+        _predict_coverage(sc, spec)
+
+
+def _predict_coverage(sc, spec) -> None:
+    """The plan flown exactly over the scenario's seafloor, as the simulator builds it (coverage_predict.py)."""
+    from coopnav.analysis.coverage_predict import predicted_coverage
+    from coopnav.analysis.path_following import planned_survey
+    from coopnav.config import build_config
+    from coopnav.launch import service_spec
+    from services.sim.bathymetry import TerrainError
+    from services.sim.terrain import build_terrain
+
+    try:
+        cfg = build_config(service_spec("sim").config, sc, "sim")
+        terrain = build_terrain(cfg.terrain, sc.scenario.seed)
+    except (ConfigError, TerrainError) as e:
+        _fail(str(e))
+    survey = planned_survey({"scenario": sc.scenario.model_dump(mode="json")})
+    s = cfg.sensors
+    f = predicted_coverage(survey, terrain, spec.altitude_m, spec.depth_m, s.mbes_beams, s.mbes_half_fov_rad,
+                           s.mbes_max_range_m, s.dvl_beam_angle_rad) if survey else {}
+    if not f:
+        _fail("coverage: the survey lies off the scenario's seafloor grid")
+    typer.echo(f"predicted over the seafloor ({terrain.source}; a level vehicle on its lines): "
+               f"{f['coverage_pct']:.2f} % of {f['planned_area_m2']:.0f} m² covered, {f['overlap_pct']:.1f} % from two "
+               f"or more lines, unsounded {f['hole_area_m2']:.0f} m² (largest gap {f['largest_hole_m2']:.0f} m²)")
+    for pair in f.get("line_pairs", []):
+        a, b = pair["across_m"]
+        n, e = pair["at_m"]
+        typer.echo(f"  lines {a:6.1f} / {b:6.1f} m across: overlap {pair['min_overlap_m']:5.1f} m at its narrowest "
+                   f"(north {n:.0f}, east {e:.0f}), {pair['mean_overlap_m']:.1f} m on average, "
+                   f"{pair['flat_overlap_m']:.1f} m planned")
 
 
 @app.command()

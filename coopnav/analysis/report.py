@@ -11,6 +11,7 @@ from coopnav import __version__
 from coopnav.analysis import paper
 from coopnav.analysis.consistency import consistency_error, terrain_error
 from coopnav.analysis.coverage import run_coverage
+from coopnav.analysis.coverage_predict import run_predicted
 from coopnav.analysis.current import current_stats
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
 from coopnav.analysis.owtt_clock import bias_stats
@@ -192,6 +193,7 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     if len(run.truth) and not report["path_following"]:
         missing.append("the planned track ([scenario.mission] of the recorded scenario): no path-following error")
     report["coverage"] = run_coverage(run)[0]
+    report["planned_coverage"] = run_predicted(run)  # the plan flown exactly over this seafloor
     if report["path_following"] and not run.mbes:
         missing.append("multibeam pings (uuv/sensors/mbes): no survey coverage")
     report["link"] = link_stats(run.transmissions)

@@ -130,6 +130,18 @@ def markdown(report: dict) -> str:
             f"median {_f(cov.get('soundings_per_m2_median'), '.1f')} soundings per m² ({cov.get('pings', 0)} pings).",
             "",
         ]
+    plan = report.get("planned_coverage", {})
+    if plan:
+        out += [
+            "The plan flown exactly over this seafloor (level, on its lines, at its altitude as the DVL measures it): "
+            f"{_f(plan.get('coverage_pct'), '.2f')} % covered, {_f(plan.get('overlap_pct'), '.1f')} % from two or more lines, "
+            f"unsounded {_f(plan.get('hole_area_m2'), '.0f')} m²"
+            + (f"; the narrowest overlap of adjacent lines {_f(plan.get('min_line_overlap_m'), '.1f')} m at north "
+               f"{plan['min_line_overlap_at_m'][0]:.0f}, east {plan['min_line_overlap_at_m'][1]:.0f} m (on a flat seafloor "
+               f"{_f(plan.get('flat_line_overlap_m'), '.1f')} m)" if "min_line_overlap_m" in plan else "")
+            + ".",
+            "",
+        ]
     if link.get("transmissions"):
         out += [
             "## Acoustic link",
