@@ -658,8 +658,9 @@ class _progress:
 def apply_run_overrides(
     scenario: Scenario, duration: float | None = None, speed: str | None = None, sets: list[str] = ()
 ) -> Scenario:
-    """--duration/--speed, and --set scenario.KEY=V or --set NODE.KEY=V (node config; NODE may be a service
-    with instances, e.g. uuv_nav: every instance of it)."""
+    """--duration/--speed, and --set scenario.KEY=V, --set NODE.KEY=V (node config; NODE may be a service
+    with instances, e.g. uuv_nav: every instance of it) or --set nodes.NODE.KEY=V (the node's own table, as
+    in the scenario file: launch keys such as after or cpu_class, and config.KEY)."""
     raw = scenario.as_written()
     if duration is not None:
         raw["scenario"]["duration_s"] = duration
@@ -667,20 +668,18 @@ def apply_run_overrides(
         raw["scenario"]["speed"] = speed
     for text in sets:
         path, value = parse_override(text)
-        if len(path) < 2:
-            raise ConfigError(f"--set {text!r}: expected scenario.KEY=VALUE or NODE.KEY=VALUE")
+        if len(path) < 2 or (path[0] == "nodes" and len(path) < 3):
+            raise ConfigError(f"--set {text!r}: expected scenario.KEY=VALUE, NODE.KEY=VALUE or nodes.NODE.KEY=VALUE")
         if path[0] == "scenario":
-            targets = [raw["scenario"]]
-        elif path[0] in raw["nodes"]:
-            targets = [raw["nodes"][path[0]]["config"]]
-        else:
-            targets = [n["config"] for nid, n in raw["nodes"].items() if nid.split("-", 1)[0] == path[0]]
-            if not targets:
-                raise ConfigError(f"--set {text!r}: no node or service {path[0]!r} in {scenario.path}")
+            targets, rest = [raw["scenario"]], path[1:]
+        elif path[0] == "nodes":  # the node's own table
+            targets, rest = [raw["nodes"][nid] for nid in _nodes_named(raw, path[1], text, scenario)], path[2:]
+        else:  # its config
+            targets, rest = [raw["nodes"][nid]["config"] for nid in _nodes_named(raw, path[0], text, scenario)], path[1:]
         for target in targets:
-            for p in path[1:-1]:
+            for p in rest[:-1]:
                 target = target.setdefault(p, {})
-            target[path[-1]] = copy.deepcopy(value)  # one copy per instance: a table set in all is not shared
+            target[rest[-1]] = copy.deepcopy(value)  # one copy per instance: a table set in all is not shared
     try:
         out = Scenario.model_validate(raw)
     except ValidationError as e:
@@ -688,6 +687,16 @@ def apply_run_overrides(
     out.path = scenario.path
     out._overridden = bool(sets) or duration is not None or speed is not None
     return out
+
+
+def _nodes_named(raw: dict, name: str, text: str, scenario: Scenario) -> list[str]:
+    """The node called name, or every instance of the service called name."""
+    if name in raw["nodes"]:
+        return [name]
+    ids = [nid for nid in raw["nodes"] if nid.split("-", 1)[0] == name]
+    if not ids:
+        raise ConfigError(f"--set {text!r}: no node or service {name!r} in {scenario.path}")
+    return ids
 
 
 def up(

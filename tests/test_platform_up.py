@@ -370,3 +370,23 @@ def test_a_set_naming_a_service_applies_to_each_of_its_instances():
     assert "water_track" not in sc.nodes["sim"].config.get("ekf", {})
     with pytest.raises(ConfigError, match="no node or service 'uuv_navx'"):
         apply_run_overrides(load_scenario("paper-high"), sets=["uuv_navx.ekf.water_track=true"])
+
+
+def test_a_set_into_nodes_reaches_launch_keys_and_makes_the_feedback_scenario():
+    from coopnav.config import ConfigError, load_scenario
+    from coopnav.supervisor import apply_run_overrides
+
+    sets = ['nodes.uuv_nav-coop.cpu_class="normal"', "nodes.uuv_nav-coop.config.pose_rate_hz=0",
+            'uuv_nav-coop.ordered_inputs="delayed_link"', "uuv_nav-coop.link_delay_s=1.0",
+            'nodes.uuv_autopilot.after=["uuv_nav-coop"]', 'uuv_autopilot.nav_source="uuv/nav/coop/pose"']
+    sc = apply_run_overrides(load_scenario("paper-low"), sets=sets)
+    feedback = load_scenario("paper-low-feedback")
+    for nid in ("uuv_nav-coop", "uuv_autopilot", "uuv_nav-ins", "sim"):
+        assert sc.nodes[nid] == feedback.nodes[nid], nid
+    every = apply_run_overrides(load_scenario("paper-low"), sets=["nodes.uuv_nav.restart_sec=2"])
+    assert {n.restart_sec for nid, n in every.nodes.items() if nid.startswith("uuv_nav-")} == {2.0}
+    with pytest.raises(ConfigError, match="nodes.NODE.KEY=VALUE"):
+        apply_run_overrides(load_scenario("paper-low"), sets=["nodes.sim=3"])
+    with pytest.raises(ConfigError) as bad:
+        apply_run_overrides(load_scenario("paper-low"), sets=['nodes.sim.cpu_class="fast"'])
+    assert "cpu_class" in str(bad.value) and "\n" not in str(bad.value)
