@@ -44,7 +44,7 @@ def coverage_map(run, figures: dict, arrays: dict, path: Path, dpi: int = 110) -
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.set_aspect("equal", adjustable="box")
-    ax.set_title(f"{run.scenario_name or 'run'}: multibeam coverage {figures['coverage_pct']:.2f} %, "
+    ax.set_title(f"{run.scenario_name or 'run'}: multibeam coverage {figures['coverage_pct']:.2f} %,\n"
                  f"overlap {figures['overlap_pct']:.1f} % (plan {figures['planned_overlap_pct']:.1f} %), "
                  f"unsounded {figures['hole_area_m2']:.0f} m² ({figures['holes']} holes)", fontsize=9)
     fig.tight_layout()
