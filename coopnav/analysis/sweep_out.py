@@ -209,7 +209,10 @@ def markdown(
         agg = aggregate(rows, x, series, facets, metric, of)
         if not agg:
             continue
-        nd = _decimals([p[1] for pts in agg.values() for p in pts])
+        spreads = [p[2] for pts in agg.values() for p in pts if p[2] > 0 and math.isfinite(p[2])]
+        # enough decimals for the means, and for the smallest spread's first digit (99.72 ± 0.03, not 99.7 ± 0.0)
+        nd = max(_decimals([p[1] for pts in agg.values() for p in pts]),
+                 min(4, -math.floor(math.log10(min(spreads)))) if spreads else 0)
         what = (METRICS | SURVEY_METRICS).get(metric, metric)
         out += [f"## {metric}: {what}" + (f" ({LABELS[of]})" if of != method else ""), ""]
         for fv in sorted({k[0] for k in agg}, key=lambda t: [sort_key(v) for v in t]):
