@@ -98,50 +98,7 @@ def markdown(report: dict) -> str:
             *extra,
             "",
         ]
-    pf = report.get("path_following", {})
-    if pf:
-        out += [
-            "## Path following",
-            "",
-            f"The true path's horizontal distance from the planned track: RMS {_f(pf.get('cross_track_rms_m'), '.2f')} m, "
-            f"p95 {_f(pf.get('cross_track_p95_m'), '.2f')} m, max {_f(pf.get('cross_track_max_m'), '.2f')} m "
-            f"({pf.get('samples', 0)} samples, one per second; guidance on `{report.get('guidance_source', '?')}`); "
-            f"on the survey legs alone (the transit left out) RMS {_f(pf.get('survey_cross_track_rms_m'), '.2f')} m, "
-            f"max {_f(pf.get('survey_cross_track_max_m'), '.2f')} m.",
-            "",
-            "| leg | kind | length m | samples | RMS m | p95 m | max m |",
-            "|---|---|---|---|---|---|---|",
-            *(f"| {leg['leg']} | {leg['kind']} | {leg['length_m']:.0f} | {leg['samples']} | {_f(leg.get('rms_m'), '.2f')} | "
-              f"{_f(leg.get('p95_m'), '.2f')} | {_f(leg.get('max_m'), '.2f')} |" for leg in pf.get("legs", [])[:MAX_LEG_ROWS]),
-            *([f"\n({len(pf['legs']) - MAX_LEG_ROWS} more legs in report.json)"] if len(pf.get("legs", [])) > MAX_LEG_ROWS else []),
-            "",
-        ]
-    cov = report.get("coverage", {})
-    if cov:
-        out += [
-            "## Survey coverage",
-            "",
-            f"Multibeam soundings of the usable swath ({_f(cov.get('usable_swath_m'), '.1f')} m, {cov.get('usable_swath_source')}) "
-            f"placed with the true pose on {_f(cov.get('cell_m'), '.1f')} m cells, against the planned area "
-            f"({_f(cov.get('planned_area_m2'), '.0f')} m², half a swath either side of the survey lines): "
-            f"**{_f(cov.get('coverage_pct'), '.2f')} % covered**, {_f(cov.get('overlap_pct'), '.1f')} % sounded from two or more "
-            f"lines (the plan: {_f(cov.get('planned_overlap_pct'), '.1f')} %), {cov.get('holes', 0)} holes of {_f(cov.get('min_hole_m2'), '.0f')} m² or more; "
-            f"unsounded {_f(cov.get('hole_area_m2'), '.0f')} m² in all, the largest gap {_f(cov.get('largest_hole_m2'), '.0f')} m²; "
-            f"median {_f(cov.get('soundings_per_m2_median'), '.1f')} soundings per m² ({cov.get('pings', 0)} pings).",
-            "",
-        ]
-    plan = report.get("planned_coverage", {})
-    if plan:
-        out += [
-            "The plan flown exactly over this seafloor (level, on its lines, at its altitude as the DVL measures it): "
-            f"{_f(plan.get('coverage_pct'), '.2f')} % covered, {_f(plan.get('overlap_pct'), '.1f')} % from two or more lines, "
-            f"unsounded {_f(plan.get('hole_area_m2'), '.0f')} m²"
-            + (f"; the narrowest overlap of adjacent lines {_f(plan.get('min_line_overlap_m'), '.1f')} m at north "
-               f"{plan['min_line_overlap_at_m'][0]:.0f}, east {plan['min_line_overlap_at_m'][1]:.0f} m (on a flat seafloor "
-               f"{_f(plan.get('flat_line_overlap_m'), '.1f')} m)" if "min_line_overlap_m" in plan else "")
-            + ".",
-            "",
-        ]
+    out += survey_sections(report)
     if link.get("transmissions"):
         out += [
             "## Acoustic link",
@@ -251,3 +208,53 @@ def summary_table(report: dict) -> str:
     Console(file=buf, width=140, force_terminal=False, color_system=None).print(table)
     notes = [f"! {x}" for x in report.get("missing", []) + report.get("problems", []) + supervision_lines(report)]
     return buf.getvalue().rstrip() + ("\n" + "\n".join(notes) if notes else "")
+
+
+def survey_sections(report: dict) -> list[str]:
+    """report.md's sections on the survey flown: path following (per leg), coverage, the plan's own coverage."""
+    out: list[str] = []
+    pf = report.get("path_following", {})
+    if pf:
+        out += [
+            "## Path following",
+            "",
+            f"The true path's horizontal distance from the planned track: RMS {_f(pf.get('cross_track_rms_m'), '.2f')} m, "
+            f"p95 {_f(pf.get('cross_track_p95_m'), '.2f')} m, max {_f(pf.get('cross_track_max_m'), '.2f')} m "
+            f"({pf.get('samples', 0)} samples, one per second; guidance on `{report.get('guidance_source', '?')}`); "
+            f"on the survey legs alone (the transit left out) RMS {_f(pf.get('survey_cross_track_rms_m'), '.2f')} m, "
+            f"max {_f(pf.get('survey_cross_track_max_m'), '.2f')} m.",
+            "",
+            "| leg | kind | length m | samples | RMS m | p95 m | max m |",
+            "|---|---|---|---|---|---|---|",
+            *(f"| {leg['leg']} | {leg['kind']} | {leg['length_m']:.0f} | {leg['samples']} | {_f(leg.get('rms_m'), '.2f')} | "
+              f"{_f(leg.get('p95_m'), '.2f')} | {_f(leg.get('max_m'), '.2f')} |" for leg in pf.get("legs", [])[:MAX_LEG_ROWS]),
+            *([f"\n({len(pf['legs']) - MAX_LEG_ROWS} more legs in report.json)"] if len(pf.get("legs", [])) > MAX_LEG_ROWS else []),
+            "",
+        ]
+    cov = report.get("coverage", {})
+    if cov:
+        out += [
+            "## Survey coverage",
+            "",
+            f"Multibeam soundings of the usable swath ({_f(cov.get('usable_swath_m'), '.1f')} m, {cov.get('usable_swath_source')}) "
+            f"placed with the true pose on {_f(cov.get('cell_m'), '.1f')} m cells, against the planned area "
+            f"({_f(cov.get('planned_area_m2'), '.0f')} m², half a swath either side of the survey lines): "
+            f"**{_f(cov.get('coverage_pct'), '.2f')} % covered**, {_f(cov.get('overlap_pct'), '.1f')} % sounded from two or more "
+            f"lines (the plan: {_f(cov.get('planned_overlap_pct'), '.1f')} %), {cov.get('holes', 0)} holes of {_f(cov.get('min_hole_m2'), '.0f')} m² or more; "
+            f"unsounded {_f(cov.get('hole_area_m2'), '.0f')} m² in all, the largest gap {_f(cov.get('largest_hole_m2'), '.0f')} m²; "
+            f"median {_f(cov.get('soundings_per_m2_median'), '.1f')} soundings per m² ({cov.get('pings', 0)} pings).",
+            "",
+        ]
+    plan = report.get("planned_coverage", {})
+    if plan:
+        out += [
+            "The plan flown exactly over this seafloor (level, on its lines, at its altitude as the DVL measures it): "
+            f"{_f(plan.get('coverage_pct'), '.2f')} % covered, {_f(plan.get('overlap_pct'), '.1f')} % from two or more lines, "
+            f"unsounded {_f(plan.get('hole_area_m2'), '.0f')} m²"
+            + (f"; the narrowest overlap of adjacent lines {_f(plan.get('min_line_overlap_m'), '.1f')} m at north "
+               f"{plan['min_line_overlap_at_m'][0]:.0f}, east {plan['min_line_overlap_at_m'][1]:.0f} m (on a flat seafloor "
+               f"{_f(plan.get('flat_line_overlap_m'), '.1f')} m)" if "min_line_overlap_m" in plan else "")
+            + ".",
+            "",
+        ]
+    return out
