@@ -152,3 +152,14 @@ def test_without_pings_the_report_says_coverage_is_missing(tmp_path):
     (tmp_path / "run.mcap").write_bytes(buf.getvalue())
     report = analyze_recording(str(tmp_path / "run.mcap"), str(tmp_path / "out"), plots=False)
     assert report["coverage"] == {} and any("uuv/sensors/mbes" in m for m in report["missing"])
+
+
+def test_the_grid_stays_on_the_map_lattice_whatever_the_returns_extent():
+    truth, pings = flown(0.0)
+    survey = planned_survey(SCENARIO)
+    base, _ = survey_coverage(survey, pings, truth, np.eye(3), np.zeros(3))
+    far = Ping(pings[10].t_s, np.array([0.0], np.float32), np.array([ALTITUDE + 0.37], np.float32))
+    longer = [*pings, Ping(pings[10].t_s, np.array([0.9], np.float32), np.array([83.3], np.float32)), far]
+    more, _ = survey_coverage(survey, sorted(longer, key=lambda p: p.t_s), truth, np.eye(3), np.zeros(3))
+    assert more["planned_area_m2"] == base["planned_area_m2"]  # a stray long return widened the grid only
+    assert more["coverage_pct"] == base["coverage_pct"]

@@ -95,8 +95,9 @@ class Grid:
     def around(cls, lo: np.ndarray, hi: np.ndarray) -> Grid:
         area = float(np.prod(np.maximum(hi - lo, 1.0)))
         cell = max(CELL_M, math.ceil(math.sqrt(area / MAX_CELLS) * 2.0) / 2.0)
-        shape = tuple(int(math.ceil((hi[k] - lo[k]) / cell)) + 1 for k in range(2))
-        return cls(lo.copy(), cell, shape)
+        origin = np.floor(lo / cell) * cell  # on the map's own lattice: the cells do not move with the data's extent
+        shape = tuple(int(math.ceil((hi[k] - origin[k]) / cell)) + 1 for k in range(2))
+        return cls(origin, cell, shape)
 
     def index(self, ne: np.ndarray) -> np.ndarray:
         """Flat cell index of each north/east point; -1 outside."""
@@ -147,17 +148,21 @@ def survey_coverage(survey: PlannedSurvey, pings: list[Ping], truth: Trajectory,
     half = survey.usable_half_angle_rad
     swath = survey.usable_swath_m if survey.usable_swath_m is not None else usable_swath(pings, half)
     lines = survey_lines(survey.track[survey.survey_from :], swath)
+    if not lines:
+        return {}, {}
+    # the grid spans the plan and every return: no return lies farther across than its slant range
     ends = np.vstack(lines)
-    blocks = [seafloor_hits(pings[i : i + PING_BLOCK], truth, R_mount, t_mount, half)
-              for i in range(0, len(pings), PING_BLOCK)]
-    lo = np.min([ends.min(axis=0) - swath / 2] + [b[0].min(axis=0) for b in blocks if len(b[0])], axis=0)
-    hi = np.max([ends.max(axis=0) + swath / 2] + [b[0].max(axis=0) for b in blocks if len(b[0])], axis=0)
+    where = interp_positions(truth, np.array([p.t_s for p in pings]))[:, :2]
+    reach = max((float(p.ranges_m.max()) for p in pings if len(p.ranges_m)), default=0.0) + float(np.abs(t_mount).sum())
+    lo = np.minimum(ends.min(axis=0) - swath / 2, where.min(axis=0) - reach)
+    hi = np.maximum(ends.max(axis=0) + swath / 2, where.max(axis=0) + reach)
     grid = Grid.around(lo, hi)
     cells = grid.shape[0] * grid.shape[1]
     soundings = np.zeros(cells, dtype=np.int64)
     cell_line: list[np.ndarray] = []  # unique (cell, line) keys of each block
     polyline_of = [np.array(seg) for seg in lines]
-    for ne, owner, ping_ne in blocks:
+    for i in range(0, len(pings), PING_BLOCK):
+        ne, owner, ping_ne = seafloor_hits(pings[i : i + PING_BLOCK], truth, R_mount, t_mount, half)
         c = grid.index(ne)
         # each ping belongs to the survey line nearest the vehicle (a turn's pings to one of its two lines)
         ping_line = np.argmin(np.column_stack([nearest_leg(seg, ping_ne)[0] for seg in polyline_of]), axis=1)
