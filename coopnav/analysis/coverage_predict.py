@@ -29,8 +29,9 @@ CONVERGED_M = 0.01
 def flight(survey: PlannedSurvey, depth_at, altitude_m: float | None, depth_m: float | None,
            dvl_beam_angle_rad: float = math.radians(30.0)) -> tuple[np.ndarray, np.ndarray]:
     """North/east/down (N, 3) and heading (N,) of a level vehicle on the survey track every SAMPLE_M. At an
-    altitude it holds what its DVL measures (services/uuv_autopilot): the mean vertical distance to the
-    seafloor under its four Janus beams, not the distance straight down."""
+    altitude it holds what its DVL measures (services/uuv_autopilot): about the mean vertical distance to
+    the seafloor at its four Janus beams' footprints (placed for the planned altitude), not the distance
+    straight down."""
     track = survey.track[survey.survey_from :]
     points, headings = [], []
     for a, b in zip(track[:-1], track[1:], strict=True):
@@ -57,7 +58,8 @@ def beam_ranges(pos: np.ndarray, heading: np.ndarray, angles: np.ndarray, depth_
     """(N, B) slant range of each beam to the seafloor (NaN: no return). Beam a of a level vehicle points
     a from nadir towards starboard; its range r solves down + r cos a = seafloor(position + r sin a across),
     by fixed-point steps from the flat-seafloor range (they converge where the slope across is under
-    atan(1 / tan a): 40 deg at the 50 deg usable edge)."""
+    atan(1 / tan a): 40 deg at the 50 deg usable edge); a beam they leave unsettled is marched out to its
+    first crossing (first_crossing)."""
     starboard = np.column_stack([-np.sin(heading), np.cos(heading)])
     floor = np.asarray(depth_at(pos[:, 0], pos[:, 1]), dtype=float)
     k, b = np.divmod(np.arange(len(pos) * len(angles)), len(angles))  # (sample, beam) of every beam, flat
