@@ -58,6 +58,9 @@ def plan(
     out: Annotated[Path, typer.Option("--out", "-o", help="QGC WPL 110 file to write")] = Path("mission.waypoints"),
     coverage: Annotated[bool, typer.Option("--coverage", help="also predict the plan's multibeam coverage over the "
                                            "scenario's seafloor (each pair of lines' narrowest overlap)")] = False,
+    min_overlap: Annotated[float | None, typer.Option(
+        "--min-overlap", help="raise the planned overlap until every pair of adjacent lines overlaps by at least "
+        "this many metres over the scenario's seafloor (predicted, as --coverage)", min=0.0)] = None,
 ) -> None:
     """Plan the scenario's lawn-mower survey and write it as a QGroundControl mission file."""
     from coopnav.survey import MissionSpec, plan_lawnmower
@@ -71,6 +74,8 @@ def plan(
         _fail(f"{scenario}: scenario.mission: {e}".splitlines()[0])
     if spec.file:
         _fail(f"{scenario}: scenario.mission uses the file {spec.file}; nothing to plan")
+    if min_overlap is not None:
+        spec = _overlap_for_seafloor(sc, spec, min_overlap)
     p = plan_lawnmower(spec, geo_frame(sc.scenario))
     M.write_wpl(out, p.items)
     vertical = f"altitude {spec.altitude_m:g} m" if spec.altitude_m is not None else f"depth {spec.depth_m:g} m"
@@ -82,14 +87,12 @@ def plan(
     typer.echo(f"survey {p.survey_length_m:.0f} m, total {p.total_length_m:.0f} m with transit; {len(p.items)} items -> {out}")
     for note in p.notes:
         typer.echo(f"note: {note}")
-    if coverage:
+    if coverage or min_overlap is not None:
         _predict_coverage(sc, spec)
 
 
-def _predict_coverage(sc, spec) -> None:
-    """The plan flown exactly over the scenario's seafloor, as the simulator builds it (coverage_predict.py)."""
-    from coopnav.analysis.coverage_predict import predicted_coverage
-    from coopnav.analysis.path_following import planned_survey
+def _seafloor(sc):
+    """The simulator's config and the scenario's seafloor as the simulator builds it."""
     from coopnav.config import build_config
     from coopnav.launch import service_spec
     from services.sim.bathymetry import TerrainError
@@ -97,10 +100,45 @@ def _predict_coverage(sc, spec) -> None:
 
     try:
         cfg = build_config(service_spec("sim").config, sc, "sim")
-        terrain = build_terrain(cfg.terrain, sc.scenario.seed)
+        return cfg, build_terrain(cfg.terrain, sc.scenario.seed)
     except (ConfigError, TerrainError) as e:
         _fail(str(e))
-    survey = planned_survey({"scenario": sc.scenario.model_dump(mode="json")})
+
+
+def _survey(sc, spec):
+    from coopnav.analysis.path_following import planned_survey
+
+    meta = sc.scenario.model_dump(mode="json")
+    return planned_survey({"scenario": meta | {"mission": meta["mission"] | {"overlap": spec.overlap}}})
+
+
+def _overlap_for_seafloor(sc, spec, min_overlap_m: float):
+    """spec with the least overlap at which every pair of lines keeps min_overlap_m over the seafloor."""
+    from coopnav.analysis.coverage_predict import narrowest_overlap, overlap_for
+
+    cfg, terrain = _seafloor(sc)
+    s = cfg.sensors
+
+    def narrowest_at(overlap: float) -> float:
+        trial = spec.model_copy(update={"overlap": overlap})
+        return narrowest_overlap(_survey(sc, trial), terrain, trial.altitude_m, trial.depth_m, s.mbes_beams,
+                                 s.mbes_half_fov_rad, s.mbes_max_range_m, s.dvl_beam_angle_rad)
+
+    found = overlap_for(min_overlap_m, narrowest_at, spec.overlap)
+    if found is None:
+        _fail(f"--min-overlap {min_overlap_m:g}: even at 90 % planned overlap some pair of lines overlaps by less")
+    overlap, narrowest = found
+    typer.echo(f"overlap {overlap:.3f} (was {spec.overlap:g}; set [scenario.mission] overlap = {overlap:.3f}): the "
+               f"narrowest overlap of adjacent lines over this seafloor {narrowest:.1f} m >= {min_overlap_m:g} m")
+    return spec.model_copy(update={"overlap": overlap})
+
+
+def _predict_coverage(sc, spec) -> None:
+    """The plan flown exactly over the scenario's seafloor, as the simulator builds it (coverage_predict.py)."""
+    from coopnav.analysis.coverage_predict import predicted_coverage
+
+    cfg, terrain = _seafloor(sc)
+    survey = _survey(sc, spec)
     s = cfg.sensors
     f = predicted_coverage(survey, terrain, spec.altitude_m, spec.depth_m, s.mbes_beams, s.mbes_half_fov_rad,
                            s.mbes_max_range_m, s.dvl_beam_angle_rad) if survey else {}

@@ -85,3 +85,39 @@ def test_mission_plan_prints_the_predicted_coverage_of_the_paper_survey(tmp_path
     assert len(pairs) == 5  # six lines
     narrowest = [float(line.split("overlap")[1].split("m at")[0]) for line in pairs]
     assert all(0.0 < w < 17.9 for w in narrowest)  # relief narrows every pair somewhere below the flat 17.9 m
+
+
+def test_the_least_overlap_that_keeps_a_minimum_over_a_sloping_seafloor_is_the_hand_computed_one():
+    from coopnav.analysis.coverage_predict import narrowest_overlap, overlap_for
+
+    k, wanted = 0.1, 20.0
+    plane = Plane(rise=k)
+
+    def narrowest_at(overlap: float) -> float:
+        survey = planned_survey({"scenario": {"mission": {"area_north_m": [0.0, 60.0], "area_east_m": [0.0, 150.0],
+                                                          "altitude_m": ALTITUDE, "overlap": overlap}}})  # fmt: skip
+        return narrowest_overlap(survey, plane, ALTITUDE, None, 121, math.radians(60.0), 250.0)
+
+    reach = ALTITUDE * TAN / (1 + k * TAN) + ALTITUDE * TAN / (1 - k * TAN)  # both lines' swath sides across a pair
+    expected = 1 - (reach - wanted) / SWATH  # spacing SWATH (1 - o) = reach - wanted: 0.405
+    overlap, narrowest = overlap_for(wanted, narrowest_at, 0.1)
+    assert overlap == pytest.approx(expected, abs=0.006) and narrowest >= wanted
+    assert narrowest_at(overlap - 0.01) < wanted  # the least such overlap, not just one that works
+    assert overlap_for(wanted, narrowest_at, 0.5)[0] == 0.5  # already enough: unchanged
+    assert overlap_for(60.0, narrowest_at, 0.1) is None  # more than two swath sides can give
+
+
+def test_mission_plan_min_overlap_keeps_a_plan_that_has_it_and_refuses_one_no_overlap_reaches(tmp_path):
+    import subprocess
+    import sys
+
+    def plan(metres: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "coopnav.cli", "mission", "plan", "--scenario", "paper-high",
+                               "--out", str(tmp_path / "m.waypoints"), "--min-overlap", metres],
+                              capture_output=True, text=True, timeout=180)  # fmt: skip
+
+    ok = plan("2")  # the paper's plan keeps 4.7 m at its narrowest
+    assert ok.returncode == 0, ok.stderr
+    assert "overlap 0.300 (was 0.3;" in ok.stdout and "predicted over the seafloor" in ok.stdout
+    bad = plan("100")  # wider than a swath
+    assert bad.returncode == 2 and "--min-overlap 100" in bad.stderr and bad.stderr.strip().count("\n") == 0

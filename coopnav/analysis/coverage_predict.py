@@ -211,3 +211,40 @@ def run_predicted(run) -> dict:
                       g.origin_east_m)
     return predicted_coverage(survey, terrain, altitude, depth, sensors.mbes_beams, sensors.mbes_half_fov_rad,
                               sensors.mbes_max_range_m, sensors.dvl_beam_angle_rad)
+
+
+def narrowest_overlap(survey: PlannedSurvey, terrain, altitude_m: float | None, depth_m: float | None, beams: int,
+                      half_fov_rad: float, max_range_m: float, dvl_beam_angle_rad: float = math.radians(30.0)) -> float:
+    """The narrowest overlap (m) of any two adjacent lines of the plan flown over terrain; inf with one line."""
+    pos, heading = flight(survey, terrain.depth_at, altitude_m, depth_m, dvl_beam_angle_rad)
+    all_angles = np.linspace(-half_fov_rad, half_fov_rad, beams)
+    angles = all_angles[np.abs(all_angles) <= survey.usable_half_angle_rad + 1e-12]
+    swath = survey.usable_swath_m or 0.0
+    lines = survey_lines(survey.track[survey.survey_from :], swath)
+    if len(pos) == 0 or len(lines) < 2:
+        return math.inf
+    pairs = line_overlaps(lines, pos, heading, angles, beam_ranges(pos, heading, angles, terrain.depth_at, max_range_m))
+    return min((p["min_overlap_m"] for p in pairs), default=math.inf)
+
+
+def overlap_for(min_overlap_m: float, narrowest_at, start: float, highest: float = 0.9,
+                tolerance: float = 0.005) -> tuple[float, float] | None:
+    """The least planned overlap fraction, from start up to highest, at which narrowest_at(overlap) (the
+    narrowest predicted overlap of adjacent lines, m) is at least min_overlap_m, and that overlap; None if
+    even highest falls short. Bisection: the narrowest overlap grows with the planned one (closer lines),
+    which relief can break by a line more or less, so the answer is checked, never assumed."""
+    found = narrowest_at(start)
+    if found >= min_overlap_m:
+        return start, found
+    top = narrowest_at(highest)
+    if top < min_overlap_m:
+        return None
+    lo, hi, at_hi = start, highest, top
+    while hi - lo > tolerance:
+        mid = 0.5 * (lo + hi)
+        w = narrowest_at(mid)
+        if w >= min_overlap_m:
+            hi, at_hi = mid, w
+        else:
+            lo = mid
+    return hi, at_hi
