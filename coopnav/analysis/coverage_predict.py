@@ -236,6 +236,8 @@ def overlap_for(min_overlap_m: float, narrowest_at, start: float, highest: float
     found = narrowest_at(start)
     if found >= min_overlap_m:
         return start, found
+    if start >= highest:
+        return None
     top = narrowest_at(highest)
     if top < min_overlap_m:
         return None
