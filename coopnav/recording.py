@@ -9,6 +9,7 @@ Format (what every reader of a coopnav recording may rely on):
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,6 +87,16 @@ def iter_records(path: str, keys: set[str] | None = None) -> Iterator[Record]:
         reader = make_reader(f)
         for schema, channel, message in reader.iter_messages(topics=list(keys) if keys else None, log_time_order=True):
             yield Record(channel.topic, schema.name if schema else "", message.log_time, message.data)
+
+
+def recorded_config(metadata: dict[str, dict[str, str]], node_id: str) -> dict:
+    """A node's effective config as a recording holds it (its `config/<node>` metadata, written by the
+    recorder); {} when absent or unreadable."""
+    text = metadata.get(f"config/{node_id}", {}).get("json", "")
+    try:
+        return json.loads(text) if text else {}
+    except json.JSONDecodeError:
+        return {}
 
 
 def read_metadata(path: str) -> dict[str, dict[str, str]]:

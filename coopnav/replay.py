@@ -16,7 +16,6 @@ with one line naming the process, and keeps the logs beside the output.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -32,7 +31,7 @@ from mcap.reader import make_reader
 
 from coopnav import ROOT, bus, runstate, schemas, topics
 from coopnav.lockstep import LockstepGate
-from coopnav.recording import RecordingWriter, iter_records, read_metadata
+from coopnav.recording import RecordingWriter, iter_records, read_metadata, recorded_config
 
 INPUT_PREFIXES = ("uuv/sensors/", "uuv/link/rx", "uuv/link/horizon", "sim/clock")
 COPY_PREFIXES = ("sim/truth/",)
@@ -172,14 +171,6 @@ class _Watchdog:
                 p.kill()
 
 
-def _recorded_config(meta: dict, node_id: str) -> dict:
-    """A node's effective config as the recording holds it (`config/<node>` metadata); {} if absent."""
-    try:
-        return json.loads(meta.get(f"config/{node_id}", {}).get("json", "") or "{}")
-    except json.JSONDecodeError:
-        return {}
-
-
 def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str | None = None,
            overrides: list[str] = (), max_lag_s: float = 1.0, ready_timeout_s: float = 60.0, log_dir: str | None = None,
            progress=None, settle_s: float = 1.0, stall_timeout_s: float = 120.0) -> dict:
@@ -225,7 +216,7 @@ def replay(mcap_path: str, out_path: str, methods=METHODS, router_endpoint: str 
                         "--set", f"method={m}", "--router", endpoint]
                 # Bit-exact, independent of bus arrival order; delayed_link (an estimate the UUV steered by) is too,
                 # and applies each fix when the live run did (the node's effective config, as recorded).
-                ordered = _recorded_config(meta, nid).get("ordered_inputs")
+                ordered = recorded_config(meta, nid).get("ordered_inputs")
                 for o in [f"ordered_inputs={'delayed_link' if ordered == 'delayed_link' else 'all'}", *layout, *overrides]:
                     argv += ["--set", o]
                 procs[nid] = _spawn(argv, logs / f"{nid}.log", endpoint)

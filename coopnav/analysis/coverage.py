@@ -27,6 +27,7 @@ from scipy import ndimage
 
 from coopnav.analysis.metrics import Trajectory, interp_positions, slerp_quats
 from coopnav.analysis.path_following import PlannedSurvey, nearest_leg
+from coopnav.geometry import quat_to_rot
 
 MAX_CELLS = 4_000_000  # the grid's cell grows past CELL_M beyond this many cells (a wide survey)
 CELL_M = 1.0
@@ -41,19 +42,6 @@ class Ping:
     ranges_m: np.ndarray
 
 
-def quat_rotations(q: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) body->map rotations of (N, 4) w, x, y, z quaternions."""
-    w, x, y, z = (q[:, k] for k in range(4))
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1),
-        ],
-        axis=1,
-    )
-
-
 def seafloor_hits(pings: list[Ping], truth: Trajectory, R_mount: np.ndarray, t_mount: np.ndarray,
                   half_angle_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Map north/east (M, 2) of every usable beam's return, the index of its ping, and each ping's true
@@ -61,13 +49,13 @@ def seafloor_hits(pings: list[Ping], truth: Trajectory, R_mount: np.ndarray, t_m
     z down), as the navigation's submaps take it."""
     t = np.array([p.t_s for p in pings])
     pos = interp_positions(truth, t)
-    R_body = quat_rotations(slerp_quats(truth, t))
+    q = slerp_quats(truth, t)
     hits, owner = [], []
     for k, p in enumerate(pings):
         use = np.abs(p.angles_rad) <= half_angle_rad
         a, r = p.angles_rad[use].astype(float), p.ranges_m[use].astype(float)
         s = np.column_stack([np.zeros(len(a)), r * np.sin(a), r * np.cos(a)]) @ R_mount.T + t_mount
-        hits.append(s @ R_body[k].T + pos[k])
+        hits.append(s @ quat_to_rot(q[k]).T + pos[k])
         owner.append(np.full(len(a), k))
     if not hits:
         return np.zeros((0, 2)), np.zeros(0, int), pos[:, :2]

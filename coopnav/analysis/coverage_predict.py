@@ -153,17 +153,25 @@ def line_overlaps(lines: list[np.ndarray], pos: np.ndarray, heading: np.ndarray,
     return out
 
 
+def fly(survey: PlannedSurvey, terrain, altitude_m: float | None, depth_m: float | None, beams: int,
+        half_fov_rad: float, max_range_m: float, dvl_beam_angle_rad: float):
+    """The flight (positions, headings), the fan's usable beam angles and each sample's (N, B) ranges."""
+    pos, heading = flight(survey, terrain.depth_at, altitude_m, depth_m, dvl_beam_angle_rad)
+    all_angles = np.linspace(-half_fov_rad, half_fov_rad, beams)  # the simulator's fan (services/sim/sensors/mbes.py)
+    angles = all_angles[np.abs(all_angles) <= survey.usable_half_angle_rad + 1e-12]
+    ranges = beam_ranges(pos, heading, angles, terrain.depth_at, max_range_m) if len(pos) else np.zeros((0, len(angles)))
+    return pos, heading, angles, ranges
+
+
 def predicted_coverage(survey: PlannedSurvey, terrain, altitude_m: float | None, depth_m: float | None,
                        beams: int, half_fov_rad: float, max_range_m: float,
                        dvl_beam_angle_rad: float = math.radians(30.0)) -> dict:
     """Coverage figures of the plan flown exactly over `terrain` (anything with depth_at(north, east)), and
     its adjacent lines' overlaps; {} when the survey leaves the seafloor grid entirely."""
-    pos, heading = flight(survey, terrain.depth_at, altitude_m, depth_m, dvl_beam_angle_rad)
+    pos, heading, angles, ranges = fly(survey, terrain, altitude_m, depth_m, beams, half_fov_rad, max_range_m,
+                                       dvl_beam_angle_rad)
     if not len(pos):
         return {}
-    all_angles = np.linspace(-half_fov_rad, half_fov_rad, beams)
-    angles = all_angles[np.abs(all_angles) <= survey.usable_half_angle_rad + 1e-12]
-    ranges = beam_ranges(pos, heading, angles, terrain.depth_at, max_range_m)
     t = np.arange(len(pos), dtype=float)  # one "second" per sample: a path, not a timing
     q = np.column_stack([np.cos(heading / 2), np.zeros((len(pos), 2)), np.sin(heading / 2)])
     ok = np.isfinite(ranges)
@@ -216,14 +224,14 @@ def run_predicted(run) -> dict:
 def narrowest_overlap(survey: PlannedSurvey, terrain, altitude_m: float | None, depth_m: float | None, beams: int,
                       half_fov_rad: float, max_range_m: float, dvl_beam_angle_rad: float = math.radians(30.0)) -> float:
     """The narrowest overlap (m) of any two adjacent lines of the plan flown over terrain; inf with one line."""
-    pos, heading = flight(survey, terrain.depth_at, altitude_m, depth_m, dvl_beam_angle_rad)
-    all_angles = np.linspace(-half_fov_rad, half_fov_rad, beams)
-    angles = all_angles[np.abs(all_angles) <= survey.usable_half_angle_rad + 1e-12]
-    swath = survey.usable_swath_m or 0.0
-    lines = survey_lines(survey.track[survey.survey_from :], swath)
-    if len(pos) == 0 or len(lines) < 2:
+    lines = survey_lines(survey.track[survey.survey_from :], survey.usable_swath_m or 0.0)
+    if len(lines) < 2:
         return math.inf
-    pairs = line_overlaps(lines, pos, heading, angles, beam_ranges(pos, heading, angles, terrain.depth_at, max_range_m))
+    pos, heading, angles, ranges = fly(survey, terrain, altitude_m, depth_m, beams, half_fov_rad, max_range_m,
+                                       dvl_beam_angle_rad)
+    if not len(pos):
+        return math.inf
+    pairs = line_overlaps(lines, pos, heading, angles, ranges)
     return min((p["min_overlap_m"] for p in pairs), default=math.inf)
 
 

@@ -7,7 +7,6 @@ mcap.stream_reader.StreamReader until the bytes run out, and the report says so.
 
 from __future__ import annotations
 
-import json
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ from coopnav import schemas
 from coopnav.analysis.coverage import Ping
 from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.pointcloud import Cloud, decode_cloud
+from coopnav.recording import recorded_config
 from coopnav.truth import truth_samples
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -125,11 +125,7 @@ class RunData:
 
     def node_config(self, node: str) -> dict:
         """A node's effective config as recorded (config/<node> metadata); {} when absent or unreadable."""
-        text = self.metadata.get(f"config/{node}", {}).get("json", "")
-        try:
-            return json.loads(text) if text else {}
-        except json.JSONDecodeError:
-            return {}
+        return recorded_config(self.metadata, node)
 
 
 def _pose_arrays(pose) -> tuple[list[float], list[float]]:
