@@ -61,6 +61,10 @@ def plan(
     min_overlap: Annotated[float | None, typer.Option(
         "--min-overlap", help="raise the planned overlap until every pair of adjacent lines overlaps by at least "
         "this many metres over the scenario's seafloor (predicted, as --coverage)", min=0.0)] = None,
+    line_overlap: Annotated[float | None, typer.Option(
+        "--line-overlap", help="place the lines one by one over the scenario's seafloor, each as far from the last "
+        "as keeps this many metres of overlap with it all along (predicted, as --coverage; prints lines_across_m)",
+        min=0.0)] = None,
 ) -> None:
     """Plan the scenario's lawn-mower survey and write it as a QGroundControl mission file."""
     from coopnav.survey import MissionSpec, plan_lawnmower
@@ -74,20 +78,25 @@ def plan(
         _fail(f"{scenario}: scenario.mission: {e}".splitlines()[0])
     if spec.file:
         _fail(f"{scenario}: scenario.mission uses the file {spec.file}; nothing to plan")
+    if min_overlap is not None and line_overlap is not None:
+        _fail("--min-overlap and --line-overlap are two ways to choose the lines: give one")
     if min_overlap is not None:
         spec = _overlap_for_seafloor(sc, spec, min_overlap)
+    if line_overlap is not None:
+        spec = _lines_for_seafloor(sc, spec, line_overlap)
     p = plan_lawnmower(spec, geo_frame(sc.scenario))
     M.write_wpl(out, p.items)
     vertical = f"altitude {spec.altitude_m:g} m" if spec.altitude_m is not None else f"depth {spec.depth_m:g} m"
-    typer.echo(
-        f"{p.legs} legs, line spacing {p.spacing_m:.1f} m, usable swath {p.usable_swath_m:.1f} m "
-        f"(full {p.full_swath_m:.1f} m, overlap {spec.overlap:.0%} usable / {p.full_swath_overlap:.0%} full), "
-        f"{vertical}, speed {spec.speed_mps:g} m/s"
-    )
+    if spec.lines_across_m:
+        spacing = f"lines placed one by one ({p.spacing_m:.1f} m apart on average), usable swath {p.usable_swath_m:.1f} m"
+    else:
+        spacing = (f"line spacing {p.spacing_m:.1f} m, usable swath {p.usable_swath_m:.1f} m (full {p.full_swath_m:.1f} m, "
+                   f"overlap {spec.overlap:.0%} usable / {p.full_swath_overlap:.0%} full)")
+    typer.echo(f"{p.legs} legs, {spacing}, {vertical}, speed {spec.speed_mps:g} m/s")
     typer.echo(f"survey {p.survey_length_m:.0f} m, total {p.total_length_m:.0f} m with transit; {len(p.items)} items -> {out}")
     for note in p.notes:
         typer.echo(f"note: {note}")
-    if coverage or min_overlap is not None:
+    if coverage or min_overlap is not None or line_overlap is not None:
         _predict_coverage(sc, spec)
 
 
@@ -109,7 +118,7 @@ def _survey(sc, spec):
     from coopnav.analysis.path_following import planned_survey
 
     meta = sc.scenario.model_dump(mode="json")
-    return planned_survey({"scenario": meta | {"mission": meta["mission"] | {"overlap": spec.overlap}}})
+    return planned_survey({"scenario": meta | {"mission": spec.model_dump(mode="json")}})
 
 
 def _overlap_for_seafloor(sc, spec, min_overlap_m: float):
@@ -131,6 +140,23 @@ def _overlap_for_seafloor(sc, spec, min_overlap_m: float):
     typer.echo(f"overlap {overlap:.3f} (was {spec.overlap:g}; set [scenario.mission] overlap = {overlap:.3f}): the "
                f"narrowest overlap of adjacent lines over this seafloor {narrowest:.1f} m >= {min_overlap_m:g} m")
     return spec.model_copy(update={"overlap": overlap})
+
+
+def _lines_for_seafloor(sc, spec, min_overlap_m: float):
+    """spec with its lines placed one by one, each keeping min_overlap_m with the last over the seafloor."""
+    from coopnav.analysis.line_spacing import Fan, LineSpacingError, place_lines
+
+    cfg, terrain = _seafloor(sc)
+    s = cfg.sensors
+    fan = Fan.of(spec, s.mbes_beams, s.mbes_half_fov_rad, s.mbes_max_range_m, s.dvl_beam_angle_rad)
+    try:
+        lines = place_lines(spec, terrain, fan, min_overlap_m)
+    except LineSpacingError as e:
+        _fail(f"--line-overlap {min_overlap_m:g}: {e}")
+    spacings = ", ".join(f"{b - a:.1f}" for a, b in zip(lines, lines[1:], strict=False))
+    typer.echo(f"{len(lines)} lines keeping >= {min_overlap_m:g} m of overlap over this seafloor, spaced {spacings or '-'} m; "
+               f"set [scenario.mission] lines_across_m = [{', '.join(f'{c:g}' for c in lines)}]")
+    return spec.model_copy(update={"lines_across_m": lines})
 
 
 def _predict_coverage(sc, spec) -> None:

@@ -4,6 +4,9 @@ Swath: a fan of `mbes_beams` beams over +/- `mbes_half_angle_deg` at altitude h 
 2 h tan(half angle) of flat seafloor. The outer `edge_trim_deg` of each side is noisy
 and discarded, so the usable swath is w = 2 h tan(half angle - edge trim), and adjacent
 track lines are spaced w (1 - overlap) apart to give the requested overlap of usable swaths.
+Over relief that overlap varies along the lines: `lines_across_m` places each line explicitly
+instead (`coopnav mission plan --line-overlap M` chooses them from the scenario's seafloor,
+coopnav/analysis/line_spacing.py).
 """
 
 from __future__ import annotations
@@ -39,6 +42,11 @@ class MissionSpec(StrictModel):
     depth_m: float | None = Field(None, gt=0, description="fixed depth instead of altitude, m")
     planning_altitude_m: float | None = Field(None, gt=0, description="depth mode: smallest expected altitude, m")
     overlap: float = Field(0.30, ge=0.0, lt=0.95, description="overlap of adjacent usable swaths (-)")
+    lines_across_m: list[float] = Field(
+        default_factory=list, description="where the track lines are across the legs (m, map: east for legs along "
+        "north, north for legs along east), in increasing order, instead of spacing them by overlap; "
+        "`coopnav mission plan --line-overlap M` chooses them from the seafloor"
+    )
     speed_mps: float = Field(1.0, gt=0, le=3.0, description="survey speed through water, m/s")
     legs_along: Literal["north", "east"] = "north"
     mbes_half_angle_deg: float = Field(60.0, gt=0, lt=89)
@@ -66,6 +74,11 @@ class MissionSpec(StrictModel):
         for name, (lo, hi) in (("area_north_m", self.area_north_m), ("area_east_m", self.area_east_m)):
             if not hi > lo:
                 raise ValueError(f"{name}: max must be greater than min")
+        lines = self.lines_across_m
+        if not all(math.isfinite(c) for c in lines):
+            raise ValueError("lines_across_m: every line's position must be a finite number")
+        if any(b <= a for a, b in zip(lines, lines[1:], strict=False)):
+            raise ValueError("lines_across_m: the lines must be in increasing order, each at its own place")
         return self
 
 
@@ -74,7 +87,7 @@ class SurveyPlan:
     items: list[MissionItem]
     waypoints_ned: list[Pair]  # track vertices in the map frame (north, east), m
     legs: int
-    spacing_m: float  # between adjacent track lines
+    spacing_m: float  # between adjacent track lines (their mean when placed one by one: lines_across_m)
     usable_swath_m: float
     full_swath_m: float
     survey_length_m: float  # along the track lines and turns
@@ -91,19 +104,29 @@ def swath_width(altitude_m: float, half_angle_deg: float) -> float:
     return 2.0 * altitude_m * math.tan(math.radians(half_angle_deg))
 
 
+def line_positions(spec: MissionSpec, usable_swath_m: float, across: Pair) -> list[float]:
+    """Across-track positions of the lines: the spec's own, or from across[0] every usable swath x (1 - overlap)
+    while within the area."""
+    if spec.lines_across_m:
+        return list(spec.lines_across_m)
+    spacing = usable_swath_m * (1.0 - spec.overlap)
+    legs = int(math.floor((across[1] - across[0]) / spacing + 1e-9)) + 1
+    return [across[0] + k * spacing for k in range(legs)]
+
+
 def plan_lawnmower(spec: MissionSpec, geo: GeoFrame) -> SurveyPlan:
     """Boustrophedon track lines over the spec's rectangle, as mission items (lat/lon by the map frame)."""
     h = spec.altitude_m if spec.altitude_m is not None else spec.planning_altitude_m
     usable = swath_width(h, spec.mbes_half_angle_deg - spec.edge_trim_deg)
     full = swath_width(h, spec.mbes_half_angle_deg)
-    spacing = usable * (1.0 - spec.overlap)
     along, across = (spec.area_north_m, spec.area_east_m)
     if spec.legs_along == "east":
         along, across = across, along
-    legs = int(math.floor((across[1] - across[0]) / spacing + 1e-9)) + 1
+    lines = line_positions(spec, usable, across)
+    legs = len(lines)
+    spacing = (lines[-1] - lines[0]) / (legs - 1) if legs > 1 else usable * (1.0 - spec.overlap)
     verts: list[Pair] = []
-    for k in range(legs):
-        c = across[0] + k * spacing
+    for k, c in enumerate(lines):
         a0, a1 = (along[0], along[1]) if k % 2 == 0 else (along[1], along[0])
         verts += [(a0, c), (a1, c)]
     if spec.legs_along == "east":
@@ -123,5 +146,6 @@ def plan_lawnmower(spec: MissionSpec, geo: GeoFrame) -> SurveyPlan:
         items.append(waypoint(0, lat, lon, z, frame, spec.acceptance_radius_m))
     notes = []
     if legs < 2:
-        notes.append("area narrower than one line spacing: a single track line, no swath overlap")
+        why = "one line in lines_across_m" if spec.lines_across_m else "area narrower than one line spacing"
+        notes.append(f"{why}: a single track line, no swath overlap")
     return SurveyPlan(renumber(items), verts, legs, spacing, usable, full, survey, total, notes)

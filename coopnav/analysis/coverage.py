@@ -4,8 +4,8 @@ Each recorded ping's usable beams (within the plan's half angle minus its edge t
 part of the fan a lawn-mower spaces its lines by, coopnav/survey.py) are put on the seafloor with
 the ground-truth pose at the ping time and the echosounder's true mounting (config/sim), and
 binned on a square grid. The planned area is every cell within half the usable swath of the
-survey lines, beside each line between its ends (the track after the transit from the start, its
-legs at least a swath long; the shorter ones are the turns between lines; a mission file, which
+survey lines, beside each line between its ends (the lawn-mower's lines; of a mission file, the
+legs after the transit at least a swath long, the shorter ones being the turns; a file, which
 says nothing of the swath, takes the median usable swath the pings achieved). Of that area:
 - coverage_pct: cells with at least one sounding;
 - overlap_pct: cells sounded from two or more lines (a ping belongs to the line nearest the
@@ -98,14 +98,6 @@ class Grid:
         return self.origin + (np.column_stack([i.ravel(), j.ravel()]) + 0.5) * self.cell_m
 
 
-def survey_lines(track: np.ndarray, swath_m: float) -> list[np.ndarray]:
-    """The survey's lines: its legs at least a swath long ((2, 2) ends each); the shorter ones are the turns
-    between them (all legs when none is that long)."""
-    legs = [track[k : k + 2] for k in range(len(track) - 1)]
-    lines = [seg for seg in legs if np.linalg.norm(seg[1] - seg[0]) >= swath_m]
-    return lines or [seg for seg in legs if np.linalg.norm(seg[1] - seg[0]) > 1e-9]
-
-
 def in_band(seg: np.ndarray, points: np.ndarray, half_width_m: float) -> np.ndarray:
     """Points beside the segment, within half_width_m of it across (not beyond its ends: a line's swath
     stops where the line does)."""
@@ -135,7 +127,7 @@ def survey_coverage(survey: PlannedSurvey, pings: list[Ping], truth: Trajectory,
         return {}, {}
     half = survey.usable_half_angle_rad
     swath = survey.usable_swath_m if survey.usable_swath_m is not None else usable_swath(pings, half)
-    lines = survey_lines(survey.track[survey.survey_from :], swath)
+    lines = survey.lines(swath)
     if not lines:
         return {}, {}
     # the grid spans the plan and every return: no return lies farther across than its slant range

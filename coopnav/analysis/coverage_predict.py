@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from coopnav.analysis.coverage import Ping, survey_coverage, survey_lines
+from coopnav.analysis.coverage import Ping, survey_coverage
 from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.path_following import PlannedSurvey
 
@@ -28,11 +28,16 @@ CONVERGED_M = 0.01
 
 def flight(survey: PlannedSurvey, depth_at, altitude_m: float | None, depth_m: float | None,
            dvl_beam_angle_rad: float = math.radians(30.0)) -> tuple[np.ndarray, np.ndarray]:
-    """North/east/down (N, 3) and heading (N,) of a level vehicle on the survey track every SAMPLE_M. At an
-    altitude it holds what its DVL measures (services/uuv_autopilot): about the mean vertical distance to
-    the seafloor at its four Janus beams' footprints (placed for the planned altitude), not the distance
-    straight down."""
-    track = survey.track[survey.survey_from :]
+    """flight_along the survey's track after its transit."""
+    return flight_along(survey.track[survey.survey_from :], depth_at, altitude_m, depth_m, dvl_beam_angle_rad)
+
+
+def flight_along(track: np.ndarray, depth_at, altitude_m: float | None, depth_m: float | None,
+                 dvl_beam_angle_rad: float = math.radians(30.0)) -> tuple[np.ndarray, np.ndarray]:
+    """North/east/down (N, 3) and heading (N,) of a level vehicle on the polyline track (K, 2) every SAMPLE_M
+    from each vertex. At an altitude it holds what its DVL measures (services/uuv_autopilot): about the mean
+    vertical distance to the seafloor at its four Janus beams' footprints (placed for the planned altitude),
+    not the distance straight down."""
     points, headings = [], []
     for a, b in zip(track[:-1], track[1:], strict=True):
         length = float(np.linalg.norm(b - a))
@@ -114,6 +119,33 @@ def first_crossing(pos: np.ndarray, starboard: np.ndarray, cos_a: np.ndarray, si
     return np.where(found, hi, np.nan)
 
 
+def swath_across(pos: np.ndarray, heading: np.ndarray, angles: np.ndarray, ranges: np.ndarray, origin: np.ndarray,
+                 across_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each sample's usable swath across: its own across coordinate (m from origin along across_hat) and the
+    lowest and highest across coordinate its returns reach (a sample without returns reaches nowhere: its own)."""
+    starboard = np.column_stack([-np.sin(heading), np.cos(heading)])
+    centre = (pos[:, :2] - origin) @ across_hat
+    y = np.where(np.isfinite(ranges), ranges * np.sin(angles)[None, :], np.nan)  # starboard offsets
+    hits = centre[:, None] + (starboard @ across_hat)[:, None] * y
+    with np.errstate(all="ignore"):
+        lo, hi = np.nanmin(hits, axis=1), np.nanmax(hits, axis=1)
+    return centre, np.where(np.isfinite(lo), lo, centre), np.where(np.isfinite(hi), hi, centre)
+
+
+def narrowest_between(s0: np.ndarray, hi0: np.ndarray, s1: np.ndarray, lo1: np.ndarray) -> tuple[float, float, float]:
+    """Narrowest and mean overlap (m) of a line whose swath reaches hi0 across at along positions s0 with the
+    next one, reaching down to lo1 at s1, every metre where both are flown; and where along (NaN: nowhere)."""
+    if len(s0) < 2 or len(s1) < 2:
+        return math.nan, math.nan, math.nan
+    o0, o1 = np.argsort(s0), np.argsort(s1)
+    s = np.arange(max(s0.min(), s1.min()), min(s0.max(), s1.max()), 1.0)
+    if not len(s):
+        return math.nan, math.nan, math.nan
+    overlap = np.interp(s, s0[o0], hi0[o0]) - np.interp(s, s1[o1], lo1[o1])
+    k = int(np.argmin(overlap))
+    return float(overlap[k]), float(np.mean(overlap)), float(s[k])
+
+
 def line_overlaps(lines: list[np.ndarray], pos: np.ndarray, heading: np.ndarray, angles: np.ndarray,
                   ranges: np.ndarray) -> list[dict]:
     """Per pair of adjacent parallel lines: the narrowest overlap (m, negative: a gap) of their usable
@@ -124,32 +156,21 @@ def line_overlaps(lines: list[np.ndarray], pos: np.ndarray, heading: np.ndarray,
     along_hat = d / np.linalg.norm(d)
     across_hat = np.array([-along_hat[1], along_hat[0]])  # to the right of the first line
     origin = lines[0][0]
-    across_pos = (pos[:, :2] - origin) @ across_hat
+    across_pos, lo, hi = swath_across(pos, heading, angles, ranges, origin, across_hat)
     along_pos = (pos[:, :2] - origin) @ along_hat
-    y = np.where(np.isfinite(ranges), ranges * np.sin(angles)[None, :], np.nan)  # starboard offsets
     offsets = sorted(((float((seg[0] - origin) @ across_hat), seg) for seg in lines), key=lambda t: t[0])
     edges = []  # per line: along positions, its swath's low and high across coordinate
     for c, seg in offsets:
         line_heading = math.atan2(seg[1][1] - seg[0][1], seg[1][0] - seg[0][0])
         on = (np.abs(across_pos - c) < 1e-6) & (np.cos(heading - line_heading) > 0.999)  # not the turns' samples
-        heading_sign = np.sign((seg[1] - seg[0]) @ along_hat)  # starboard = +across going along, - going back
-        across_hits = across_pos[on, None] + heading_sign * y[on]
-        with np.errstate(all="ignore"):
-            edges.append((along_pos[on], np.nanmin(across_hits, axis=1), np.nanmax(across_hits, axis=1), c))
+        edges.append((along_pos[on], lo[on], hi[on], c))
     out = []
     for (s0, _, hi0, c0), (s1, lo1, _, c1) in zip(edges[:-1], edges[1:], strict=True):
-        if len(s0) < 2 or len(s1) < 2:
+        narrowest, mean, at = narrowest_between(s0, hi0, s1, lo1)
+        if not math.isfinite(narrowest):
             continue
-        o0, o1 = np.argsort(s0), np.argsort(s1)
-        lo, hi = max(s0.min(), s1.min()), min(s0.max(), s1.max())
-        s = np.arange(lo, hi, 1.0)
-        if not len(s):
-            continue
-        overlap = np.interp(s, s0[o0], hi0[o0]) - np.interp(s, s1[o1], lo1[o1])
-        k = int(np.nanargmin(overlap))
-        where = origin + s[k] * along_hat + 0.5 * (c0 + c1) * across_hat
-        out.append({"across_m": [c0, c1], "min_overlap_m": float(overlap[k]), "at_m": where.tolist(),
-                    "mean_overlap_m": float(np.nanmean(overlap))})
+        where = origin + at * along_hat + 0.5 * (c0 + c1) * across_hat
+        out.append({"across_m": [c0, c1], "min_overlap_m": narrowest, "at_m": where.tolist(), "mean_overlap_m": mean})
     return out
 
 
@@ -182,7 +203,7 @@ def predicted_coverage(survey: PlannedSurvey, terrain, altitude_m: float | None,
     figures.pop("soundings_per_m2_median", None)  # the predicted pings are SAMPLE_M apart, not the sonar's rate
     figures.pop("pings", None)
     swath = figures["usable_swath_m"]
-    lines = survey_lines(survey.track[survey.survey_from :], swath)
+    lines = survey.lines(swath)
     pairs = line_overlaps(lines, pos, heading, angles, ranges)
     for pair in pairs:  # what the plan counted on: a flat seafloor
         pair["flat_overlap_m"] = swath - (pair["across_m"][1] - pair["across_m"][0])
@@ -224,7 +245,7 @@ def run_predicted(run) -> dict:
 def narrowest_overlap(survey: PlannedSurvey, terrain, altitude_m: float | None, depth_m: float | None, beams: int,
                       half_fov_rad: float, max_range_m: float, dvl_beam_angle_rad: float = math.radians(30.0)) -> float:
     """The narrowest overlap (m) of any two adjacent lines of the plan flown over terrain; inf with one line."""
-    lines = survey_lines(survey.track[survey.survey_from :], survey.usable_swath_m or 0.0)
+    lines = survey.lines(survey.usable_swath_m or 0.0)
     if len(lines) < 2:
         return math.inf
     pos, heading, angles, ranges = fly(survey, terrain, altitude_m, depth_m, beams, half_fov_rad, max_range_m,

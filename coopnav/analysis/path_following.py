@@ -26,6 +26,17 @@ class PlannedSurvey:
     survey_from: int  # the first vertex of the survey proper: track[:survey_from + 1] is the transit
     usable_swath_m: float | None  # the lawn-mower's usable swath (its line spacing's basis); None: a file
     usable_half_angle_rad: float  # beams within this angle of nadir make the usable swath
+    plan_lines: int = 0  # the lawn-mower's track lines: every other leg from survey_from on; 0: a mission file
+
+    def lines(self, swath_m: float) -> list[np.ndarray]:
+        """The survey's lines ((2, 2) ends each): the lawn-mower's own; for a file, its legs at least a swath
+        long (the shorter ones are the turns between them; all legs when none is that long)."""
+        s = self.survey_from
+        if self.plan_lines:
+            return [self.track[s + 2 * k : s + 2 * k + 2] for k in range(self.plan_lines)]
+        legs = [self.track[k : k + 2] for k in range(s, len(self.track) - 1)]
+        lines = [seg for seg in legs if np.linalg.norm(seg[1] - seg[0]) >= swath_m]
+        return lines or [seg for seg in legs if np.linalg.norm(seg[1] - seg[0]) > 1e-9]
 
 
 def planned_survey(scenario: dict) -> PlannedSurvey | None:
@@ -58,7 +69,9 @@ def planned_survey(scenario: dict) -> PlannedSurvey | None:
         away = np.flatnonzero(np.linalg.norm(track[1:] - track[0], axis=1) >= SAME_PLACE_M)
         survey_from = int(away[0]) + 1 if len(away) else len(track) - 1
     half = math.radians(spec.mbes_half_angle_deg - spec.edge_trim_deg)
-    return PlannedSurvey(track, survey_from, plan.usable_swath_m if plan else None, half)
+    if plan is None:
+        return PlannedSurvey(track, survey_from, None, half)
+    return PlannedSurvey(track, survey_from, plan.usable_swath_m, half, plan_lines=plan.legs)
 
 
 def planned_track(scenario: dict) -> np.ndarray | None:
