@@ -39,10 +39,9 @@ def predicted_pairs(spec: MissionSpec, plane: Plane) -> list[dict]:
 def test_over_a_flat_seafloor_the_lines_are_a_swath_less_the_overlap_apart_from_edge_to_edge():
     spec, lines = lines_over(Plane(), 10.0)
     spacing = 2 * REACH - 10.0  # 37.7 m
-    assert lines[0] == 0.0 and lines[-1] == 150.0  # the last line on the area's far edge
+    assert lines[0] == 0.0 and len(lines) == math.floor(150.0 / spacing) + 1  # within the area, as the lawn-mower
     gaps = np.diff(lines)
-    assert gaps[:-1] == pytest.approx(np.full(len(gaps) - 1, spacing), abs=TOLERANCE_M + 0.01)
-    assert len(lines) == math.ceil(150.0 / spacing) + 1 and 0 < gaps[-1] <= spacing + 0.01
+    assert gaps == pytest.approx(np.full(len(gaps), spacing), abs=TOLERANCE_M + 0.01)
     pairs = predicted_pairs(spec.model_copy(update={"lines_across_m": lines}), Plane())
     assert len(pairs) == len(lines) - 1
     assert all(p["min_overlap_m"] >= 10.0 - 1e-6 for p in pairs)
@@ -55,10 +54,10 @@ def test_over_a_seafloor_rising_across_every_pair_keeps_the_overlap_asked_for_an
     t = math.tan(math.radians(50.0))
     # a line's swath reaches h t / (1 + k t) up the slope (east) and h t / (1 - k t) down it
     spacing = ALTITUDE * t / (1 + k * t) + ALTITUDE * t / (1 - k * t) - wanted
-    assert np.diff(lines)[:-1] == pytest.approx(np.full(len(lines) - 2, spacing), abs=TOLERANCE_M + 0.05)
+    assert np.diff(lines) == pytest.approx(np.full(len(lines) - 1, spacing), abs=TOLERANCE_M + 0.05)
     pairs = predicted_pairs(spec.model_copy(update={"lines_across_m": lines}), plane)
-    assert all(p["min_overlap_m"] >= wanted - 1e-6 for p in pairs)
-    assert all(p["min_overlap_m"] <= wanted + TOLERANCE_M + 0.05 for p in pairs[:-1])  # as far apart as allowed
+    assert len(pairs) == len(lines) - 1 >= 3
+    assert all(wanted - 1e-6 <= p["min_overlap_m"] <= wanted + TOLERANCE_M + 0.05 for p in pairs)  # no closer
 
 
 def test_lines_never_spread_wider_than_the_flat_usable_swath():
@@ -70,7 +69,7 @@ def test_lines_never_spread_wider_than_the_flat_usable_swath():
 
 def test_legs_along_east_place_the_lines_across_north():
     spec, lines = lines_over(Plane(), 10.0, area_north_m=[0.0, 100.0], area_east_m=[0.0, 60.0], legs_along="east")
-    assert lines[0] == 0.0 and lines[-1] == 100.0
+    assert lines[0] == 0.0 and len(lines) == 3  # 0, 37.7, 75.4 m
     assert lines[1] == pytest.approx(2 * REACH - 10.0, abs=TOLERANCE_M + 0.01)
 
 
@@ -126,9 +125,9 @@ def test_mission_plan_line_overlap_places_the_paper_lines_each_pair_keeping_it(t
 
     ok = plan("--line-overlap", "6")  # the paper's uniform plan keeps only 4.7 m at its narrowest
     assert ok.returncode == 0, ok.stderr
-    assert "set [scenario.mission] lines_across_m = [50, " in ok.stdout and ", 260]" in ok.stdout
+    assert "set [scenario.mission] lines_across_m = [50, " in ok.stdout
     pairs = [line for line in ok.stdout.splitlines() if "at its narrowest" in line]
     narrowest = [float(line.split("overlap")[1].split("m at")[0]) for line in pairs]
-    assert len(narrowest) >= 5 and all(w >= 6.0 for w in narrowest)
+    assert len(narrowest) >= 4 and all(w >= 6.0 for w in narrowest)  # five lines within the area
     both = plan("--line-overlap", "6", "--min-overlap", "3")
     assert both.returncode == 2 and "give one" in both.stderr

@@ -6,8 +6,8 @@ they may not meet, where it falls away they overlap more than needed. This puts 
 the area's near edge and each next one as far across as keeps at least min_overlap_m of overlap
 with the one before along their whole common length, as a level vehicle flying them exactly would
 sound it (coverage_predict.py: the altitude its DVL measures, each usable beam to the simulator's
-seafloor), but never farther than the flat usable swath (the planned bands stay contiguous). The
-last line is on the area's far edge (a lawn-mower's may stop up to a spacing short of it). The result goes to `[scenario.mission]
+seafloor), but never farther than the flat usable swath (the planned bands stay contiguous). Lines
+stop at the area's far edge, as the lawn-mower's do (the last may fall up to a spacing short). The result goes to `[scenario.mission]
 lines_across_m`; `coopnav mission plan --line-overlap M` prints it and writes the mission.
 """
 
@@ -104,8 +104,8 @@ def place_lines(spec: MissionSpec, terrain, fan: Fan, min_overlap_m: float) -> l
         if c - lines[-1] < MIN_SPACING_M:
             raise LineSpacingError(f"the line after {lines[-1]:.1f} m across cannot keep {min_overlap_m:g} m of overlap "
                                    f"with it over this seafloor, even {MIN_SPACING_M:g} m away")
-        if c >= frame.across[1]:  # the last line on the far edge, closer than it needs to be
-            return lines + [float(frame.across[1])]
+        if c > frame.across[1] + 1e-9:  # lines stay within the area, as the lawn-mower's
+            return lines
         lines.append(math.floor(c * 100.0) / 100.0)  # to the cm, towards the last line: never less overlap
         previous = swath_edge(spec, terrain, fan, frame, lines[-1], k, upper=True)
 
