@@ -114,6 +114,19 @@ class UsvDynamics(StrictModel):
     disturbance_tau_s: float = Field(8.0, gt=0)
 
 
+class WaveConfig(StrictModel):
+    """The sea state (services/sim/waves.py): a JONSWAP spectrum the USV floats on; calm by default (the paper's)."""
+
+    significant_height_m: float = Field(0.0, ge=0.0, le=8.0, description="Hs = 4 sqrt(m0), m (0: a calm sea)")
+    peak_period_s: float = Field(5.0, gt=1.0, le=25.0, description="period of the spectrum's peak, s")
+    direction_deg: float = Field(0.0, ge=-360.0, le=360.0, description="where the waves travel towards, deg from "
+                                 "map north, clockwise")
+    spreading_deg: float = Field(30.0, ge=0.0, le=90.0, description="components' directions within +/- this of the "
+                                 "mean, deg (0: long-crested)")
+    gamma: float = Field(3.3, ge=1.0, le=7.0, description="JONSWAP peak enhancement (1: Pierson-Moskowitz)")
+    components: int = Field(32, ge=1, le=256, description="wave components summed")
+
+
 class CurrentConfig(StrictModel):
     mean_mps: Vec3 = (0.05, 0.03, 0.0)  # map NED, m/s
     variation_mps: float = Field(0.02, ge=0)  # amplitude of the slow horizontal variation, m/s
@@ -248,6 +261,7 @@ class SimConfig(StrictModel):
     uuv: UuvDynamics = Field(default_factory=UuvDynamics)
     usv: UsvDynamics = Field(default_factory=UsvDynamics)
     current: CurrentConfig = Field(default_factory=CurrentConfig)
+    waves: WaveConfig = Field(default_factory=WaveConfig)
     uuv_start: VehicleStart = Field(default_factory=VehicleStart)
     usv_start: VehicleStart = Field(default_factory=lambda: VehicleStart(north_m=-8.0, east_m=-8.0))
     rates: SensorRates = Field(default_factory=SensorRates)

@@ -80,8 +80,9 @@ class SimCore:
         self.depth = DepthModel(ug.depth, n.depth, stream(seed, "uuv/depth"))
         geo = geo or geo_frame(ScenarioMeta())
         self.true_north = {"uuv": TrueNorth(geo), "usv": TrueNorth(geo)}  # the AHRS headings are true
-        self.uuv_gnss = GnssModel("uuv/gnss", ug.gnss, n.gnss, stream(seed, "uuv/gnss"), geo)
-        self.usv_gnss = GnssModel("usv/gnss", vg.gnss, n.gnss, stream(seed, "usv/gnss"), geo)
+        surface = None if self.world.waves is None else self.world.surface_elevation  # an antenna awash has no fix
+        self.uuv_gnss = GnssModel("uuv/gnss", ug.gnss, n.gnss, stream(seed, "uuv/gnss"), geo, surface)
+        self.usv_gnss = GnssModel("usv/gnss", vg.gnss, n.gnss, stream(seed, "usv/gnss"), geo, surface)
         self.mbes = MbesModel(
             ug.mbes,
             stream(seed, "uuv/mbes"),

@@ -148,14 +148,17 @@ def hydrostatics_uuv(R, com_depth_m, mass, radius_m, buoyancy_margin, cob_body):
     )
 
 
-def hydrostatics_usv(R, com_depth_m, mass, float_points_body, waterplane_area_m2, max_immersion_m=0.6):
-    """Weight + buoyancy of each float point (area/N each, spring in its immersion depth)."""
+def hydrostatics_usv(R, com_depth_m, mass, float_points_body, waterplane_area_m2, max_immersion_m=0.6, surface_m=None):
+    """Weight + buoyancy of each float point (area/N each, spring in its immersion depth below the sea
+    surface: the mean, or surface_m[i] above it at point i, services/sim/waves.py)."""
     d0, d1, d2 = R[6], R[7], R[8]  # map +z in the body frame
     k = RHO_WATER * GRAVITY * waterplane_area_m2 / len(float_points_body)
     immersion = []
     lift_sum = lx = ly = lz = 0.0  # sum of lifts, and sum_i lift_i * p_i
-    for px, py, pz in float_points_body:
+    for n, (px, py, pz) in enumerate(float_points_body):
         depth = com_depth_m + px * d0 + py * d1 + pz * d2  # map z of the point
+        if surface_m is not None:
+            depth += surface_m[n]
         i = min(max(depth, 0.0), max_immersion_m)
         immersion.append(i)
         lift = k * i  # N, along -down

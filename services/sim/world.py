@@ -31,6 +31,7 @@ from services.sim import truth
 from services.sim.config import SimConfig
 from services.sim.rays import SeafloorRays
 from services.sim.terrain import Terrain, build_terrain
+from services.sim.waves import Waves
 
 # Bullet puts static bodies (the terrain) in group 2 and rays in group 1; vehicles get their
 # own group that collides with the terrain only, so rays and the other vehicle pass through.
@@ -164,6 +165,9 @@ class World(SeafloorRays):
             rng_current.uniform(0, 2 * np.pi, 2),
         )
         self.wind = dyn.GaussMarkovForce(cfg.usv.disturbance_std_n, cfg.usv.disturbance_tau_s, rng_wind)
+        waves = Waves(cfg.waves, np.random.default_rng(np.random.SeedSequence([seed, 0xC1])))  # its own stream
+        self.waves = None if waves.calm else waves
+        self._wave_reach_m = 3.0 * cfg.waves.significant_height_m  # no crest reaches farther from the mean
         self.client = pb.connect(pb.DIRECT)
         pb.setGravity(0, 0, 0, physicsClientId=self.client)  # weight is applied with buoyancy
         pb.setTimeStep(self.dt, physicsClientId=self.client)
@@ -299,6 +303,17 @@ class World(SeafloorRays):
     def current(self) -> np.ndarray:
         return np.array(self.ocean.at(self.time_s))
 
+    def surface_elevation(self, north: float, east: float) -> float:
+        """The sea surface's height (m, up) above the mean at a map point, now (0 in a calm sea)."""
+        return 0.0 if self.waves is None else self.waves.elevation(north, east, self.time_s)
+
+    def _surface_under(self, s: _Body, points_body) -> np.ndarray:
+        """The sea surface's height above the mean under each of a body's points, now."""
+        R, (pn, pe, _) = s.R, s.position
+        north = [pn + R[0] * x + R[1] * y + R[2] * z for x, y, z in points_body]
+        east = [pe + R[3] * x + R[4] * y + R[5] * z for x, y, z in points_body]
+        return self.waves.elevations(north, east, self.time_s)
+
     def step(self, uuv_cmd=None, usv_cmd=None) -> None:
         """Advance one physics step (1 / physics_hz s) with the given thruster setpoints."""
         if uuv_cmd is not None and tuple(uuv_cmd) != self._last_cmd[0]:
@@ -338,8 +353,11 @@ class World(SeafloorRays):
         self.uuv_thrusters.step(self.dt)
         f_thr, m_thr = self.uuv_thrusters.wrench()
         f_drag, m_drag = self.uuv_damping.wrench(_relative_velocity_body(s, current), s.omega_body)
+        depth = s.position[2]
+        if self.waves is not None and depth < self._wave_reach_m + g.diameter_m:  # near the surface: in the waves
+            depth += self.surface_elevation(s.position[0], s.position[1])
         f_hs, m_hs, self.uuv_buoyancy_fraction = dyn.hydrostatics_uuv(
-            s.R, s.position[2], g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, self.uuv_cob
+            s.R, depth, g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, self.uuv_cob
         )
         (fs0, fs1, fs2), (ms0, ms1, ms2) = self.uuv_scale
         s.apply(
@@ -353,7 +371,8 @@ class World(SeafloorRays):
         f_thr, m_thr = self.usv_thrusters.wrench()
         f_drag, m_drag = self.usv_damping.wrench(_relative_velocity_body(s, current), s.omega_body)
         f_hs, m_hs, _ = dyn.hydrostatics_usv(
-            s.R, s.position[2], g.mass_kg, self.usv_float_points, d.waterplane_area_m2
+            s.R, s.position[2], g.mass_kg, self.usv_float_points, d.waterplane_area_m2,
+            surface_m=self._surface_under(s, self.usv_float_points) if self.waves is not None else None,
         )
         f_wind = dyn.rotate_t(s.R, self.wind.step(self.dt))
         (fs0, fs1, fs2), (ms0, ms1, ms2) = self.usv_scale

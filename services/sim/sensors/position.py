@@ -27,8 +27,9 @@ class DepthModel:
 
 
 class GnssModel:
-    def __init__(self, frame_id: str, mount: Mount, noise: GnssNoise, rng, geo: GeoFrame):
+    def __init__(self, frame_id: str, mount: Mount, noise: GnssNoise, rng, geo: GeoFrame, surface=None):
         self.frame_id = frame_id
+        self.surface = surface  # (north, east) -> the sea surface's height above the mean now, m; None: calm
         self.lever = np.asarray(mount.position_m, dtype=float)
         self.noise = noise
         self.rng = rng
@@ -39,7 +40,8 @@ class GnssModel:
         e = self.rng.standard_normal(3) * self.noise.position_std_m
         msg = msgs.GnssFix(horizontal_std_m=self.noise.position_std_m)
         msg.header.frame_id = self.frame_id
-        msg.valid = bool(antenna[2] < 0.0)  # the antenna must be above the sea surface
+        above = -antenna[2] - (0.0 if self.surface is None else self.surface(antenna[0], antenna[1]))  # m
+        msg.valid = bool(above > 0.0)  # the antenna must be above the sea surface
         if msg.valid:
             north, east = antenna[0] + e[0], antenna[1] + e[1]
             msg.latitude_deg, msg.longitude_deg = self.geo.to_geodetic(north, east)
