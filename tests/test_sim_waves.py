@@ -77,8 +77,8 @@ def test_the_usv_heaves_rolls_and_pitches_in_waves_and_stays_level_in_a_calm_sea
 
 def test_a_gnss_antenna_under_a_crest_has_no_fix():
     from coopnav.geoframe import TangentPlane
-    from coopnav.vehicles import Mount
     from coopnav.profiles import GnssNoise
+    from coopnav.vehicles import Mount
 
     class State:
         def point(self, lever):
