@@ -144,3 +144,49 @@ def test_the_range_scale_plot_draws_the_estimate_and_each_measurements_ratio(tmp
     range_scale("coop", series, (t, 0.989 * truth, truth), "a title", tmp_path / "with.png")
     range_scale("coop", series, None, "a title", tmp_path / "without.png")  # a recording without the truth
     assert (tmp_path / "with.png").stat().st_size > 10_000 and (tmp_path / "without.png").stat().st_size > 10_000
+
+
+def test_usbl_fixes_against_the_true_transponder_give_their_error_and_consistency():
+    """Fixes drawn from their own covariance are consistent (NEES ~3, ~95 % within the bound); the same
+    errors with covariances four times too small read four times the NEES."""
+    from coopnav.analysis.usbl_residuals import usbl_fix_stats
+
+    run = recorded_run([], [])
+    sim = {"uuv_geometry": {"usbl_transponder": {"position_m": UUV_LEVER.tolist()}}}
+    run.metadata["config/sim"] = {"json": json.dumps(sim)}
+    rng = np.random.default_rng(5)
+    cov = np.diag([0.04, 0.09, 0.25])  # 0.2, 0.3, 0.5 m
+    pings = np.arange(1.0, 99.0, 0.05)
+    truth = np.column_stack([30.0 + 0 * pings, pings - 0.2, 40.0 - 0.13 + 0 * pings])  # the lever turned east
+    errors = rng.multivariate_normal(np.zeros(3), cov, len(pings))
+    run.usbl_fixes = [(int(round(t * 1e9)), tuple(p + e), tuple(cov.ravel())) for t, p, e in zip(pings, truth, errors, strict=True)]
+    run.usbl_fixes.append((int(150e9), (0.0, 0.0, 0.0), tuple(cov.ravel())))  # after the truth ends: left out
+    stats = usbl_fix_stats(run)
+    assert stats["fixes"] == len(pings)
+    assert stats["fix_error_rms_m"] == pytest.approx(float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))), rel=1e-9)
+    assert stats["fix_error_horizontal_rms_m"] == pytest.approx(np.sqrt(0.04 + 0.09), rel=0.05)
+    assert stats["fix_error_vertical_rms_m"] == pytest.approx(0.5, rel=0.05)
+    assert stats["fix_std_rms_m"] == pytest.approx(np.sqrt(0.04 + 0.09 + 0.25))
+    assert stats["fix_nees_mean"] == pytest.approx(3.0, rel=0.06) and stats["fix_nees_xy_mean"] == pytest.approx(2.0, rel=0.06)
+    assert stats["fix_within_95_pct"] == pytest.approx(95.0, abs=1.5)
+    run.usbl_fixes = [(t, p, tuple((cov / 4).ravel())) for t, p, _ in run.usbl_fixes]
+    assert usbl_fix_stats(run)["fix_nees_mean"] == pytest.approx(4 * stats["fix_nees_mean"], rel=1e-9)
+    run.metadata.pop("config/sim")
+    assert usbl_fix_stats(run) == {}  # no transponder mount: no truth to compare with
+
+
+def test_the_usv_motion_is_its_roll_pitch_and_heave_about_their_means():
+    from coopnav.analysis.motion import usv_motion
+
+    t = np.arange(0.0, 200.0, 0.02)
+    roll, pitch = np.radians(4.0) * np.sin(2 * np.pi * t / 5.0), np.radians(2.0) * np.cos(2 * np.pi * t / 7.0)
+    # roll about x, then pitch about y: q = q_y(pitch) q_x(roll)
+    cr, sr, cp, sp = np.cos(roll / 2), np.sin(roll / 2), np.cos(pitch / 2), np.sin(pitch / 2)
+    q = np.column_stack([cp * cr, cp * sr, sp * cr, -sp * sr])
+    heave = -0.25 + 0.3 * np.sin(2 * np.pi * t / 6.0)
+    m = usv_motion(Trajectory(t, np.column_stack([0 * t, 0 * t, heave]), q))
+    assert m["usv_roll_std_deg"] == pytest.approx(4.0 / np.sqrt(2), rel=0.01)
+    assert m["usv_pitch_std_deg"] == pytest.approx(2.0 / np.sqrt(2), rel=0.01)
+    assert m["usv_heave_std_m"] == pytest.approx(0.3 / np.sqrt(2), rel=0.01)
+    assert m["usv_roll_max_deg"] == pytest.approx(4.0, abs=0.01) and m["samples"] == len(t) - 500
+    assert usv_motion(Trajectory.empty()) == {}

@@ -96,6 +96,7 @@ class RunData:
     terrain: object = None  # coopnav.v1.TerrainGrid
     transmissions: list = field(default_factory=list)  # LinkTransmission
     usbl: list = field(default_factory=list)  # (ping time ns, valid, slant range m) of usv/sensors/usbl
+    usbl_fixes: list = field(default_factory=list)  # (ping time ns, position (3,) m map, covariance (9,) m^2) of usv/usbl/fix
     mbes: list = field(default_factory=list)  # coverage.Ping of every uuv/sensors/mbes ping (finite returns)
     methods: dict[str, MethodData] = field(default_factory=dict)
     topics: dict[str, int] = field(default_factory=dict)  # key -> messages
@@ -177,6 +178,9 @@ class _Collector:
             elif topic == "usv/sensors/usbl":
                 m = schemas.decode(type_name, data)
                 run.usbl.append((m.header.sample_ns or m.header.stamp_ns, m.valid, m.slant_range_m))
+            elif topic == "usv/usbl/fix":
+                f = schemas.decode(type_name, data)
+                run.usbl_fixes.append((f.header.sample_ns, (f.position.x, f.position.y, f.position.z), tuple(f.covariance)))
             elif topic == "uuv/sensors/mbes":
                 self._mbes(schemas.decode(type_name, data), log_time_ns)
             elif len(parts) >= 4 and parts[0] == "uuv" and parts[1] == "nav":

@@ -14,13 +14,14 @@ from coopnav.analysis.coverage import run_coverage
 from coopnav.analysis.coverage_predict import run_predicted
 from coopnav.analysis.current import current_stats
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
+from coopnav.analysis.motion import usv_motion
 from coopnav.analysis.owtt_clock import bias_stats
 from coopnav.analysis.owtt_residuals import residual_stats
 from coopnav.analysis.path_following import path_following
 from coopnav.analysis.pose_consistency import pose_consistency
 from coopnav.analysis.reader import METHODS, MethodData, RunData
 from coopnav.analysis.submaps import optimized_submaps
-from coopnav.analysis.usbl_residuals import scale_estimate_stats, usbl_range_stats
+from coopnav.analysis.usbl_residuals import scale_estimate_stats, usbl_fix_stats, usbl_range_stats
 
 ATE_DEFINITION = (
     "ate_rmse_m = sqrt(mean_i |t_i^KF - t_i^GT|^2) over the final optimised keyframes, no alignment; "
@@ -197,7 +198,8 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     if report["path_following"] and not run.mbes:
         missing.append("multibeam pings (uuv/sensors/mbes): no survey coverage")
     report["link"] = link_stats(run.transmissions)
-    report["usbl"] = usbl_range_stats(run)
+    report["usbl"] = usbl_range_stats(run) | usbl_fix_stats(run)
+    report["usv_motion"] = usv_motion(run.usv_truth)
     if not run.transmissions:
         missing.append("link fates (link/transmissions): no link statistics")
     report["paper_table5"] = paper.TABLE5.get(grade, {})

@@ -28,7 +28,7 @@ set = { "nodes.acoustic_link.config.p_max" = [1.0, 0.9, 0.7, 0.5] }
 x = "latency_s"
 series = "loss_pct"
 metrics = ["ate_rmse_m", "pose_rmse_m"]  # optional: one plot and one sweep.md table each (METRICS,
-                                         # SURVEY_METRICS)
+                                         # SURVEY_METRICS, USBL_METRICS)
 """
 
 from __future__ import annotations
@@ -67,6 +67,27 @@ SURVEY_METRICS = {
     "overlap_pct": "planned survey area sounded from two or more lines (%)",
     "hole_area_m2": "planned survey area left unsounded (m²)",
 }
+USBL_METRICS = {  # a run's too: the fixes the USV sends and how it moves (report.json usbl, usv_motion)
+    "fix_error_rms_m": "RMS error of the USBL fixes against the true transponder position (m)",
+    "fix_error_horizontal_rms_m": "horizontal RMS error of the USBL fixes (m)",
+    "fix_nees_mean": "mean NEES of the USBL fixes with their own covariance (3 if consistent)",
+    "fix_within_95_pct": "USBL fixes within the chi-square 95 % bound of their covariance (%, 95 if consistent)",
+    "usv_roll_std_deg": "the USV's roll, standard deviation (deg)",
+    "usv_pitch_std_deg": "the USV's pitch, standard deviation (deg)",
+    "usv_heave_std_m": "the USV's heave, standard deviation (m)",
+}
+RUN_METRICS = {"survey": SURVEY_METRICS, "usbl": USBL_METRICS}  # panels of a run's figures (sweep.csv: <panel>_<metric>)
+
+
+def run_panel(metric: str) -> str | None:
+    """The run-level panel a metric belongs to; None for a per-method one."""
+    return next((panel for panel, metrics in RUN_METRICS.items() if metric in metrics), None)
+
+
+def all_metrics() -> dict[str, str]:
+    return METRICS | SURVEY_METRICS | USBL_METRICS
+
+
 COUNTS = ("keyframes", "loop_closures_accepted", "usbl_fixes_received", "usbl_fixes_used", "usbl_fixes_gated",
           "graph_owtt_ranges")
 
@@ -100,9 +121,9 @@ class PlotSpec(StrictModel):
 
     @model_validator(mode="after")
     def _known(self):
-        unknown = [m for m in self.metrics if m not in METRICS and m not in SURVEY_METRICS]
+        unknown = [m for m in self.metrics if m not in all_metrics()]
         if unknown:
-            raise ValueError(f"plot.metrics: unknown {unknown}; one of {sorted(METRICS | SURVEY_METRICS)}")
+            raise ValueError(f"plot.metrics: unknown {unknown}; one of {sorted(all_metrics())}")
         return self
 
 

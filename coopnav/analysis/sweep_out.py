@@ -15,12 +15,13 @@ import numpy as np  # noqa: E402
 
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import METHODS  # noqa: E402
-from coopnav.analysis.sweep_def import COUNTS, METRICS, SURVEY_METRICS  # noqa: E402
+from coopnav.analysis.sweep_def import COUNTS, METRICS, USBL_METRICS, all_metrics, run_panel  # noqa: E402
 
 METHOD_FIELDS = (*METRICS, *COUNTS)
 SURVEY = "survey"  # the columns' prefix and the panel of SURVEY_METRICS (a run's, not a method's)
-PANELS = (*METHODS, SURVEY)
-LABELS = METHOD_LABELS | {SURVEY: "Survey flown (true path)"}
+USBL = "usbl"  # of USBL_METRICS
+PANELS = (*METHODS, SURVEY, USBL)
+LABELS = METHOD_LABELS | {SURVEY: "Survey flown (true path)", USBL: "USBL fixes and the USV"}
 LINK_FIELDS = ("transmissions", "delivered", "delivery_ratio", "delay_mean_s", "delay_p95_s", "delay_max_s")
 
 
@@ -47,6 +48,9 @@ def row_for(run, outcome) -> dict:
     row[f"{SURVEY}_cross_track_rms_m"] = path.get("survey_cross_track_rms_m")
     for f in ("coverage_pct", "overlap_pct", "hole_area_m2"):
         row[f"{SURVEY}_{f}"] = coverage.get(f)
+    usbl = rep.get("usbl", {}) | rep.get("usv_motion", {})
+    for f in USBL_METRICS:
+        row[f"{USBL}_{f}"] = usbl.get(f)
     link = rep.get("link", {})
     for f in LINK_FIELDS:
         row[f"link_{f}"] = link.get(f)
@@ -205,7 +209,7 @@ def markdown(
     over = f"seed{'s' if len(seeds) > 1 else ''} {', '.join(str(s) for s in seeds)}" if seeds else "no runs"
     out = [f"# Sweep {name}: {LABELS.get(method, method)}, mean ± std over {over}", ""]
     for metric in metrics:
-        of = SURVEY if metric in SURVEY_METRICS else method
+        of = run_panel(metric) or method
         agg = aggregate(rows, x, series, facets, metric, of)
         if not agg:
             continue
@@ -213,7 +217,7 @@ def markdown(
         # enough decimals for the means, and for the smallest spread's first digit (99.72 ± 0.03, not 99.7 ± 0.0)
         nd = max(_decimals([p[1] for pts in agg.values() for p in pts]),
                  min(4, -math.floor(math.log10(min(spreads)))) if spreads else 0)
-        what = (METRICS | SURVEY_METRICS).get(metric, metric)
+        what = all_metrics().get(metric, metric)
         out += [f"## {metric}: {what}" + (f" ({LABELS[of]})" if of != method else ""), ""]
         for fv in sorted({k[0] for k in agg}, key=lambda t: [sort_key(v) for v in t]):
             cols = sorted({k[1] for k in agg if k[0] == fv}, key=sort_key)

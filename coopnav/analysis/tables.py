@@ -111,6 +111,18 @@ def markdown(report: dict) -> str:
         ]
     usbl = report.get("usbl", {})
     estimates = [(name, m) for name, m in report.get("methods", {}).items() if "usbl_range_scale_final" in m]
+    if "fixes" in usbl:
+        out += ["## USBL fixes", "",
+                f"{usbl['fixes']} fixes (usv/usbl/fix) against the true transponder: error RMS "
+                f"{_f(usbl['fix_error_rms_m'])} m (horizontal {_f(usbl['fix_error_horizontal_rms_m'])} m, p95 "
+                f"{_f(usbl['fix_error_horizontal_p95_m'])} m; vertical {_f(usbl['fix_error_vertical_rms_m'])} m) where their "
+                f"covariances claim {_f(usbl['fix_std_rms_m'])} m; NEES {usbl['fix_nees_mean']:.2f} on average (3 if the "
+                f"covariances fit the errors), {usbl['fix_within_95_pct']:.1f} % within the 95 % bound.", ""]  # fmt: skip
+        motion = report.get("usv_motion", {})
+        if motion:
+            out[-2] += (f" The USV rolled {motion['usv_roll_std_deg']:.2f}° and pitched {motion['usv_pitch_std_deg']:.2f}° "
+                        f"(1σ; at most {motion['usv_roll_max_deg']:.1f}° and {motion['usv_pitch_max_deg']:.1f}°) and "
+                        f"heaved {motion['usv_heave_std_m']:.3f} m (1σ).")  # fmt: skip
     if "range_scale" in usbl or estimates:
         out += ["## USBL ranges", ""]
         if "range_scale" in usbl:

@@ -1,4 +1,7 @@
-"""Each USBL measurement's slant range against the true transceiver-to-transponder distance at its ping.
+"""Each USBL measurement's slant range against the true transceiver-to-transponder distance at its ping,
+and each USBL fix (usv/usbl/fix: the measurement turned into a map position with the USV's GNSS and
+AHRS) against the true transponder position, with its own covariance: the NEES says whether the derived
+covariance (services/usv_usbl/fixmodel.py) covers the errors the fixes have (3 on average if it does).
 
 The simulator's raw measurements (usv/sensors/usbl, recorded) against the recorded ground truth and the
 simulator's own mounts (config/sim: usv_geometry's transceiver, uuv_geometry's transponder): the range
@@ -11,6 +14,7 @@ last estimate beside it (UsblFactorEvent v2 range_scale).
 from __future__ import annotations
 
 import numpy as np
+from scipy.stats import chi2
 
 from coopnav.analysis.owtt_residuals import body_point, lever_arm
 from coopnav.analysis.reader import MethodData, RunData, estimate_series, final_estimate
@@ -60,4 +64,44 @@ def usbl_range_stats(run: RunData) -> dict:
         "range_residual_std_m": float(np.std(residual)),
         "range_residual_max_m": float(residual[np.argmax(np.abs(residual))]),
         "range_scale": float(np.dot(measured, truth) / np.dot(truth, truth)),
+    }
+
+
+def fix_errors(run: RunData) -> tuple[np.ndarray, np.ndarray] | None:
+    """(N, 3) error of every fix inside the truth's span (fix minus the true transponder position, m map) and
+    its (N, 3, 3) covariance; None without fixes, truth or the simulator's transponder mount."""
+    tp = lever_arm(run.node_config("sim"), "usbl_transponder", "uuv_geometry")
+    if not run.usbl_fixes or len(run.truth) < 2 or tp is None:
+        return None
+    t = np.array([t_ns for t_ns, _, _ in run.usbl_fixes], dtype=float) * 1e-9
+    p = np.array([pos for _, pos, _ in run.usbl_fixes], dtype=float)
+    cov = np.array([c if len(c) == 9 else (np.nan,) * 9 for _, _, c in run.usbl_fixes], dtype=float).reshape(-1, 3, 3)
+    inside = (t >= run.truth.t[0]) & (t <= run.truth.t[-1]) & np.all(np.isfinite(p), axis=1)
+    inside &= np.all(np.isfinite(cov.reshape(-1, 9)), axis=1)
+    t, p, cov = t[inside], p[inside], cov[inside]
+    return p - body_point(run.truth, tp, t), cov
+
+
+def usbl_fix_stats(run: RunData) -> dict:
+    """report.json's usbl "fix_*" entries: the fixes' errors against the truth and their consistency."""
+    errors = fix_errors(run)
+    if errors is None or not len(errors[0]):
+        return {}
+    e, cov = errors
+    try:
+        nees = np.einsum("ni,ni->n", e, np.linalg.solve(cov, e[..., None])[..., 0])
+        nees_xy = np.einsum("ni,ni->n", e[:, :2], np.linalg.solve(cov[:, :2, :2], e[:, :2, None])[..., 0])
+    except np.linalg.LinAlgError:  # a singular covariance: errors without their consistency
+        nees = nees_xy = np.full(len(e), np.nan)
+    horizontal = np.hypot(e[:, 0], e[:, 1])
+    return {
+        "fixes": len(e),
+        "fix_error_rms_m": float(np.sqrt(np.mean(np.sum(e * e, axis=1)))),
+        "fix_error_horizontal_rms_m": float(np.sqrt(np.mean(horizontal**2))),
+        "fix_error_horizontal_p95_m": float(np.percentile(horizontal, 95)),
+        "fix_error_vertical_rms_m": float(np.sqrt(np.mean(e[:, 2] ** 2))),
+        "fix_std_rms_m": float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2)))),  # what the covariances claim
+        "fix_nees_mean": float(np.mean(nees)),
+        "fix_within_95_pct": float(100.0 * np.mean(nees <= chi2.ppf(0.95, 3))),
+        "fix_nees_xy_mean": float(np.mean(nees_xy)),
     }
