@@ -178,6 +178,11 @@ class SensorModels(StrictModel):
     mbes_angle_std_rad: float = Field(0.001, ge=0)
     sound_speed_mps: float = Field(1500.0, gt=0)
     usbl_turnaround_s: float = Field(0.0, ge=0)  # transponder reply latency, s
+    usbl_timing: Literal["instant", "acoustic"] = Field(
+        "instant", description="instant: a ping's geometry is the ping time's (the paper's); acoustic: each leg takes "
+        "its time while both vehicles move, and the reply's direction is measured in the attitude at its arrival "
+        "(services/sim/sensors/usbl.py)",
+    )
     usbl_sound_speed_profile: CastPoints = Field(
         None, description="(depth m, sound speed m/s) of the water the USBL's pings travel through: their "
         "straight-ray travel time (coopnav.acoustic.sound_speed); None = sound_speed_mps everywhere",

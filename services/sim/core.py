@@ -101,6 +101,7 @@ class SimCore:
             sm.usbl_turnaround_s,
             None if sm.usbl_sound_speed_profile is None else SoundSpeedProfile(sm.usbl_sound_speed_profile),
             sm.usbl_assumed_sound_speed_mps,
+            sm.usbl_timing,
         )
         r = cfg.rates
         self.sensor_schedules = {
@@ -210,7 +211,7 @@ class SimCore:
             out.append(Output("usv/sensors/ahrs", self.usv_ahrs.sample(st, t, gamma)))
         if s["usbl/ping"].due(now):
             self.usbl.ping(usv.state, uuv.state, now)
-        out.extend(Output("usv/sensors/usbl", m) for m in self.usbl.released(now))
+        out.extend(Output("usv/sensors/usbl", m) for m in self.usbl.released(now, usv, uuv))
         for o in out[first_sensor:]:
             self._observe(o.key, o.msg, now)
         return out

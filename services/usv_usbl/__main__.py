@@ -47,6 +47,8 @@ def make_core(cfg: UsblServiceConfig) -> UsblCore:
         max_wait_ns=int(cfg.max_wait_s * 1e9),
         max_extrapolation_ns=int(cfg.max_extrapolation_s * 1e9),
         buffer_ns=int(cfg.buffer_s * 1e9),
+        compensation=cfg.motion_compensation,
+        turnaround_ns=int(round(cfg.transponder_turnaround_s * 1e9)),
     )
 
 
@@ -87,6 +89,7 @@ class UsblService:
             msg.horizontal_angle_rad,
             msg.vertical_angle_rad,
             released_ns=msg.header.stamp_ns,
+            travel_time_s=msg.travel_time_s,
         )
         self.core.add_measurement(m)
         self.flush()

@@ -9,7 +9,7 @@ effective numbers.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, ValidationInfo, model_validator
@@ -39,6 +39,12 @@ class UsblServiceConfig(StrictModel):
         5.0, ge=0, description="a pose stream silent past a ping for this long (sim time) is not waited for, s"
     )
     max_extrapolation_s: float = Field(0.25, ge=0)
+    motion_compensation: Literal["ping", "reception"] = Field(
+        "ping", description="which moment's USV pose turns a measurement into the map: the ping's (the simulator's "
+        "instant timing) or the reply's arrival (sim.sensors.usbl_timing = acoustic; services/usv_usbl/core.py)",
+    )
+    transponder_turnaround_s: float = Field(0.0, ge=0, description="the transponder's reply latency, s (stamps a "
+                                            "reception-compensated fix at the reply's departure)")
     buffer_s: float = Field(10.0, gt=0)
     send_over_link: bool = True
     send_line_of_sight: bool = Field(

@@ -12,6 +12,13 @@ then interpolated if both bracket the ping, else extrapolated by at most
 A fix's `ready_ns` is the data time from which it was computable: the latest of the
 measurement's release and the first sample of each pose stream at or after the ping.
 
+Which moment's pose (`compensation`): "ping", the ping time's (right for the simulator's instant
+timing, the paper's), or "reception", the reply's arrival (ping + two-way travel time), when
+the transceiver measured the reply's direction: a USBL on a hull that rolls and heaves in waves
+must turn its angles into the map with the attitude they were measured in. The fix is then
+stamped when the transponder was where it says, the reply's departure: halfway through the
+travel time after the turnaround, (ping + arrival + turnaround) / 2.
+
 Only if a pose stream stays silent (no sample at all past the ping) for `max_wait_ns` of
 sim time is the ping resolved with what is there ("pose_timeout"); that fallback depends on
 the clock, so it is a fault path, not the normal one.
@@ -38,6 +45,7 @@ class Measurement:
     horizontal_angle_rad: float
     vertical_angle_rad: float
     released_ns: int = 0  # when the measurement was published (its stamp), sim ns
+    travel_time_s: float = 0.0  # two-way: ping to the reply's arrival, s
 
 
 @dataclass(frozen=True)
@@ -60,7 +68,11 @@ class UsblCore:
         max_wait_ns: int = 5_000_000_000,
         max_extrapolation_ns: int = 250_000_000,
         buffer_ns: int = 10_000_000_000,
+        compensation: str = "ping",
+        turnaround_ns: int = 0,
     ):
+        self.compensation = compensation
+        self.turnaround_ns = turnaround_ns
         self.mounts = mounts
         self.noise = noise
         self.R_bs = np.eye(3) if ahrs_rotation_bs is None else np.asarray(ahrs_rotation_bs, dtype=float)
@@ -104,7 +116,7 @@ class UsblCore:
         """Fixes whose pose is final; `now_ns` (sim time) only drives the silent-stream fallback."""
         fixes, waiting = [], []
         for m in self.pending:
-            t = m.sample_ns
+            t = self.pose_ns(m)
             if self.gnss.reached(t) and self.attitude.reached(t):
                 ready = max(
                     m.released_ns, self.gnss.first_spoken_at_or_after(t), self.attitude.first_spoken_at_or_after(t)
@@ -122,8 +134,18 @@ class UsblCore:
         self.counters["fixes"] += len(fixes)
         return fixes
 
+    def pose_ns(self, m: Measurement) -> int:
+        """When the pose the measurement is turned into the map with holds: its ping, or its reply's arrival."""
+        return m.sample_ns + (int(round(m.travel_time_s * 1e9)) if self.compensation == "reception" else 0)
+
+    def fix_ns(self, m: Measurement) -> int:
+        """When the transponder was where the fix puts it: the ping time, or the reply's departure."""
+        if self.compensation != "reception":
+            return m.sample_ns
+        return (2 * m.sample_ns + int(round(m.travel_time_s * 1e9)) + self.turnaround_ns) // 2
+
     def _resolve(self, m: Measurement, ready_ns: int) -> Fix | None:
-        t = m.sample_ns
+        t = self.pose_ns(m)
         if self.gnss.covers(t) and self.attitude.covers(t):
             return self._fix(m, self.gnss.at(t), self.attitude.at(t), ready_ns)
         p, q = self.gnss.at(t, self.max_extrapolation_ns), self.attitude.at(t, self.max_extrapolation_ns)
@@ -138,4 +160,4 @@ class UsblCore:
         args = (m.slant_range_m, m.horizontal_angle_rad, m.vertical_angle_rad)
         pos, transceiver = transponder_position(*args, antenna_map, rpy, self.mounts)
         cov = fix_covariance(*args, rpy, self.mounts, self.noise)
-        return Fix(m.sample_ns, m.ping_id, pos, cov, m.slant_range_m, transceiver, ready_ns)
+        return Fix(self.fix_ns(m), m.ping_id, pos, cov, m.slant_range_m, transceiver, ready_ns)
