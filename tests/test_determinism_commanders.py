@@ -166,3 +166,42 @@ def test_follower_commands_do_not_depend_on_fix_latency_or_sensor_interleaving()
     assert jittered == reference and stepper.late_fixes == 0
     too_late, stepper = follower_commands(usv_events(fix_delays_ns=[2500 * MS] * 70))
     assert stepper.late_fixes > 0 and too_late != reference  # beyond fix_age_s: counted, and it shows
+
+
+def test_follower_knows_a_fix_stamped_after_its_ping_by_the_ping_id():
+    """usv_usbl compensating at the reply's reception stamps each fix at the reply's departure, 60 ms after
+    its ping: the follower matches fixes to the pings it waits for by ping id, so nothing waits or is
+    given up; matched by time (no ids) every ping would wait 3 s of data time and be given up."""
+
+    def events(with_ids: bool):
+        out = []
+        for kind, t, p in usv_events():
+            if kind == "fix":
+                k = round(t / (1000 * MS))
+                stamped = t + 60 * MS
+                out.append(("ping", t, (True, k if with_ids else None)))
+                out.append(("fix", stamped, (Fix(stamped / 1e9, p.north, p.east, p.depth, p.slant_range_m),
+                                                    k if with_ids else None)))
+            else:
+                out.append((kind, t, p))
+        return out
+
+    def feed(evs):
+        stepper = FollowerStepper(FollowerCore(FollowerConfig()))
+        n = 0
+        for kind, t, p in evs:
+            if kind == "ahrs":
+                n += len(stepper.on_ahrs(t, *p))
+            elif kind == "gnss":
+                n += len(stepper.on_gnss(t, *p))
+            elif kind == "ping":
+                n += len(stepper.on_ping(t, *p))
+            else:
+                n += len(stepper.on_fix(t, *p))
+        return n, stepper
+
+    commands, stepper = feed(events(with_ids=True))
+    assert commands >= 590 and stepper.fixes_given_up == 0 and stepper.late_fixes == 0
+    assert stepper.core.state == "follow"
+    _, by_time = feed(events(with_ids=False))
+    assert by_time.fixes_given_up > 50  # the old matching: no fix ever has its ping's time

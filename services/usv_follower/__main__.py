@@ -93,12 +93,12 @@ def setup(node: Node) -> None:
 
     def on_ping(m) -> None:
         expect = usbl_measurement.usable(m.valid, m.slant_range_m, m.horizontal_angle_rad, m.vertical_angle_rad)
-        publish(stepper.on_ping(m.header.sample_ns or m.header.stamp_ns, expect))
+        publish(stepper.on_ping(m.header.sample_ns or m.header.stamp_ns, expect, m.ping_id))
 
     def on_fix(m) -> None:
         t_ns = m.header.sample_ns or m.header.stamp_ns
         p = m.position
-        commands = stepper.on_fix(t_ns, Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m))
+        commands = stepper.on_fix(t_ns, Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m), m.ping_id)
         node.counters["late_fixes"] = stepper.late_fixes  # > 0: a fix came after its use horizon
         if stepper.min_fix_margin_ns is not None:  # how close the closest fix came to being late (0: late)
             node.counters["fix_margin_min_ms"] = max(0, stepper.min_fix_margin_ns // 1_000_000)

@@ -63,8 +63,8 @@ class FollowerStepper:
         self.late_fixes = 0  # arrived after their use horizon had passed (timing-dependent)
         self.min_fix_margin_ns: int | None = None  # least (ping - use horizon) seen at a fix's arrival
         self.await_fixes = True  # hold commands for known pings' fixes (off while usv_usbl is absent)
-        self._pings: deque[int] = deque()  # valid pings (sample ns) whose fix has not come yet
-        self._fixed: set[int] = set()  # ping times of fixes received, not yet behind the horizon
+        self._pings: deque[tuple[int, int]] = deque()  # valid pings (sample ns, key) whose fix has not come yet
+        self._fixed: dict[int, int] = {}  # key of each fix received (its ping id, else its time) -> its time, ns
         self._held: deque = deque()  # released inputs waiting behind a held command, in order
         self.held_commands = 0  # commands that had to wait for a fix or the link's horizon
         self._last_held_ns: int | None = None
@@ -83,15 +83,17 @@ class FollowerStepper:
     def on_gnss(self, t_ns: int, north: float, east: float, valid: bool) -> list[Command]:
         return self._run(self.inputs.push_aux("gnss", t_ns, (north, east, valid)))
 
-    def on_ping(self, t_ns: int, expect_fix: bool) -> list[Command]:
-        """A raw USBL ping (sample time); expect_fix: usv_usbl will make a fix of it."""
+    def on_ping(self, t_ns: int, expect_fix: bool, ping_id: int | None = None) -> list[Command]:
+        """A raw USBL ping (sample time); expect_fix: usv_usbl will make a fix of it. Its fix is known by the
+        ping id (a fix compensated at the reply's reception is stamped after its ping), else by its time."""
+        key = t_ns if ping_id is None else ping_id
         late = self.fix_horizon_ns is not None and t_ns <= self.fix_horizon_ns
-        if expect_fix and not late and t_ns not in self._fixed:
-            self._pings.append(t_ns)
+        if expect_fix and not late and key not in self._fixed:
+            self._pings.append((t_ns, key))
         return []
 
-    def on_fix(self, t_ns: int, fix: Fix) -> list[Command]:
-        self._fixed.add(t_ns)
+    def on_fix(self, t_ns: int, fix: Fix, ping_id: int | None = None) -> list[Command]:
+        self._fixed[t_ns if ping_id is None else ping_id] = t_ns
         if self.fix_horizon_ns is not None:
             margin = t_ns - self.fix_horizon_ns  # data time left before the fix would have been needed
             self.min_fix_margin_ns = margin if self.min_fix_margin_ns is None else min(self.min_fix_margin_ns, margin)
@@ -130,9 +132,9 @@ class FollowerStepper:
     def _waiting_for_fix(self, horizon_ns: int) -> bool:
         """True while a known ping at or before horizon_ns still has no fix (and is not given up)."""
         newest = self._held[-1].t_ns
-        while self._pings and self._pings[0] <= horizon_ns:
-            ping = self._pings[0]
-            if ping in self._fixed or not self.await_fixes:
+        while self._pings and self._pings[0][0] <= horizon_ns:
+            ping, key = self._pings[0]
+            if key in self._fixed or not self.await_fixes:
                 self._pings.popleft()
             elif newest - self.fix_age_ns - ping > int(FIX_GIVE_UP_S * 1e9):
                 self._pings.popleft()
@@ -167,7 +169,7 @@ class FollowerStepper:
                 while self._statuses and self._statuses[0][0] <= self.status_horizon_ns:
                     delivered_ns, status = self._statuses.pop(0)
                     core.on_status(delivered_ns / 1e9, status)
-                self._fixed = {t for t in self._fixed if t > horizon}
+                self._fixed = {k: t for k, t in self._fixed.items() if t > horizon}
                 setpoints = core.control(r.t_ns / 1e9, horizon / 1e9)
                 status = core.status(horizon / 1e9) if self.status_grid.due(r.t_ns) else None
                 out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), status))
