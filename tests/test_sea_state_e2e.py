@@ -43,5 +43,6 @@ def test_a_rough_sea_with_reception_compensated_fixes_runs_through_and_is_report
 
     sim, follower = last_counters("sim"), last_counters("usv_follower")
     assert not sim.get("command_wait_timeout:usv") and not sim.get("cmd_late:usv"), sim  # the USV never waited
+    assert not sim.get("command_wait_timeout:uuv"), sim  # nor the UUV (its GNSS awash at the start used to stall it)
     assert not follower.get("fixes_given_up") and not follower.get("late_fixes"), follower
     assert "The USV rolled" in (run / "report.md").read_text()

@@ -81,7 +81,7 @@ class SimCore:
         geo = geo or geo_frame(ScenarioMeta())
         self.true_north = {"uuv": TrueNorth(geo), "usv": TrueNorth(geo)}  # the AHRS headings are true
         surface = None if self.world.waves is None else self.world.surface_elevation  # an antenna awash has no fix
-        self.uuv_gnss = GnssModel("uuv/gnss", ug.gnss, n.gnss, stream(seed, "uuv/gnss"), geo, surface)
+        self.uuv_gnss = GnssModel("uuv/gnss", ug.gnss, n.gnss, stream(seed, "uuv/gnss"), geo)  # a calm surface: see waves.py
         self.usv_gnss = GnssModel("usv/gnss", vg.gnss, n.gnss, stream(seed, "usv/gnss"), geo, surface)
         self.mbes = MbesModel(
             ug.mbes,

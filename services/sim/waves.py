@@ -14,7 +14,10 @@ the mean. alpha is set so that the components' variance gives the Hs asked for e
     eta(n, e, t) = sum_i a_i cos(w_i t - k_i (n cos th_i + e sin th_i) + phi_i)
 
 The simulator floats the USV's buoyancy points on it (services/sim/world.py), so the hull heaves,
-rolls and pitches with the waves, and a sensor is above the sea surface where it is above eta.
+rolls and pitches with the waves, and its GNSS antenna has a fix where it is above eta. The UUV
+meets a calm surface: awash in waves at the start, a small AUV's antenna would lose most of its
+GNSS fixes before the dive, and its navigation would not align by the time the autopilot must
+command (sim.command_arm_s); that phase is not modelled.
 Everything is drawn once from the run's seed: the same seed, the same sea.
 """
 

@@ -166,8 +166,7 @@ class World(SeafloorRays):
         )
         self.wind = dyn.GaussMarkovForce(cfg.usv.disturbance_std_n, cfg.usv.disturbance_tau_s, rng_wind)
         waves = Waves(cfg.waves, np.random.default_rng(np.random.SeedSequence([seed, 0xC1])))  # its own stream
-        self.waves = None if waves.calm else waves
-        self._wave_reach_m = 3.0 * cfg.waves.significant_height_m  # no crest reaches farther from the mean
+        self.waves = None if waves.calm else waves  # the USV floats on them; the UUV dives from a calm surface
         self.client = pb.connect(pb.DIRECT)
         pb.setGravity(0, 0, 0, physicsClientId=self.client)  # weight is applied with buoyancy
         pb.setTimeStep(self.dt, physicsClientId=self.client)
@@ -353,11 +352,8 @@ class World(SeafloorRays):
         self.uuv_thrusters.step(self.dt)
         f_thr, m_thr = self.uuv_thrusters.wrench()
         f_drag, m_drag = self.uuv_damping.wrench(_relative_velocity_body(s, current), s.omega_body)
-        depth = s.position[2]
-        if self.waves is not None and depth < self._wave_reach_m + g.diameter_m:  # near the surface: in the waves
-            depth += self.surface_elevation(s.position[0], s.position[1])
         f_hs, m_hs, self.uuv_buoyancy_fraction = dyn.hydrostatics_uuv(
-            s.R, depth, g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, self.uuv_cob
+            s.R, s.position[2], g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, self.uuv_cob
         )
         (fs0, fs1, fs2), (ms0, ms1, ms2) = self.uuv_scale
         s.apply(
