@@ -59,6 +59,7 @@ class Waves:
         keep = a > 0.0
         self.amplitude_m, self.omega_rad_s, self.phase_rad = a[keep], w[keep], phase[keep]
         self.k_north, self.k_east = (k * np.cos(heading))[keep], (k * np.sin(heading))[keep]  # rad/m
+        self._k = np.vstack([self.k_north, self.k_east])  # (2, N): points (P, 2) @ _k is each one's k . x
 
     @property
     def calm(self) -> bool:
@@ -66,9 +67,8 @@ class Waves:
 
     def elevations(self, north, east, t_s: float) -> np.ndarray:
         """Sea surface height (m, up) above the mean at map points (north, east: arrays) and sim time t_s."""
-        n, e = np.asarray(north, dtype=float)[..., None], np.asarray(east, dtype=float)[..., None]
-        arg = self.omega_rad_s * t_s - self.k_north * n - self.k_east * e + self.phase_rad
-        return np.sum(self.amplitude_m * np.cos(arg), axis=-1)
+        points = np.stack([np.asarray(north, dtype=float), np.asarray(east, dtype=float)], axis=-1)
+        return np.cos(self.omega_rad_s * t_s + self.phase_rad - points @ self._k) @ self.amplitude_m
 
     def elevation(self, north: float, east: float, t_s: float) -> float:
         return float(self.elevations(north, east, t_s))
