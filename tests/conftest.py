@@ -79,6 +79,15 @@ def wait_alive(endpoint: str, nodes: set[str], timeout: float = 30.0) -> set[str
     return seen
 
 
+def coopnav_up(scenario: Path, out: Path, sets: list[str], duration_s: float) -> subprocess.CompletedProcess:
+    """`coopnav up` of a scenario file with --set overrides, quiet, on a free port (a whole-system test)."""
+    return subprocess.run(
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(scenario), "--duration", f"{duration_s:g}",
+         "--out", str(out), "--port", str(free_port()), "--quiet", *(a for kv in sets for a in ("--set", kv))],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+
+
 def put_msg(session, key: str, msg, stamp_ns: int) -> None:
     """Publish a schema'd message from a raw session, as a node would (stamp, version, encoding)."""
     from coopnav import bus, schemas
@@ -96,7 +105,7 @@ def put_msg(session, key: str, msg, stamp_ns: int) -> None:
 SERIAL_MODULES = {
     "test_determinism_e2e", "test_feedback_e2e", "test_follower_seek_e2e", "test_mission_end_e2e", "test_nav_replay",
     "test_owtt_e2e", "test_platform_up", "test_restart_e2e", "test_sim_grid_crs", "test_sweep_e2e",
-    "test_system_coop", "test_usbl_scale_e2e",
+    "test_system_coop", "test_usbl_scale_e2e", "test_sea_state_e2e",
     "test_link_service", "test_platform_recorder", "test_platform_shutdown", "test_platform_systemd",
     "test_sim_service",
 }

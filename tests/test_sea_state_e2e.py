@@ -5,11 +5,9 @@ ping id: no command waits), the fixes' covariances fit their errors, and the rep
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 from coopnav.recording import iter_records
-from tests.conftest import ROOT, free_port
+from tests.conftest import ROOT, coopnav_up
 
 
 def test_a_rough_sea_with_reception_compensated_fixes_runs_through_and_is_reported(tmp_path):
@@ -18,12 +16,7 @@ def test_a_rough_sea_with_reception_compensated_fixes_runs_through_and_is_report
     (tmp_path / "sea.toml").write_text(text)
     sets = ["sim.waves.significant_height_m=1.5", "sim.waves.peak_period_s=5", "sim.sensors.usbl_timing=acoustic",
             "usv_usbl.motion_compensation=reception"]  # fmt: skip
-    r = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(tmp_path / "sea.toml"), "--duration", "60",
-         "--out", str(tmp_path / "run"), "--port", str(free_port()), "--quiet",
-         *(a for kv in sets for a in ("--set", kv))],
-        capture_output=True, text=True, timeout=300, cwd=ROOT,
-    )  # fmt: skip
+    r = coopnav_up(tmp_path / "sea.toml", tmp_path / "run", sets, 60)
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
     run = tmp_path / "run"
     report = json.loads((run / "report.json").read_text())

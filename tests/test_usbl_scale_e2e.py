@@ -5,14 +5,12 @@ scale, and the analysis sets the estimate beside the scale of the raw ranges aga
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 
 from coopnav.acoustic import usbl_fix
 from coopnav.recording import iter_records
-from tests.conftest import ROOT, free_port
+from tests.conftest import ROOT, coopnav_up
 
 CAST = "[[0, 1525], [20, 1522], [60, 1495], [150, 1488]]"
 
@@ -24,12 +22,7 @@ def test_the_usbl_range_scale_is_estimated_and_reported(tmp_path):
     sets = ['scenario.link_profile="typical"', f"sim.sensors.usbl_sound_speed_profile={CAST}",
             "sim.sensors.usbl_assumed_sound_speed_mps=1500", "usv_usbl.send_line_of_sight=true",
             "uuv_nav-coop.graph.usbl_range_scale=true"]  # fmt: skip
-    r = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(tmp_path / "scale.toml"), "--duration", "90",
-         "--out", str(tmp_path / "run"), "--port", str(free_port()), "--quiet",
-         *(a for kv in sets for a in ("--set", kv))],
-        capture_output=True, text=True, timeout=300, cwd=ROOT,
-    )  # fmt: skip
+    r = coopnav_up(tmp_path / "scale.toml", tmp_path / "run", sets, 90)
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
     run = tmp_path / "run"
     mcap = str(run / "run.mcap")
