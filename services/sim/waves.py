@@ -67,7 +67,7 @@ class Waves:
 
     def elevations(self, north, east, t_s: float) -> np.ndarray:
         """Sea surface height (m, up) above the mean at map points (north, east: arrays) and sim time t_s."""
-        points = np.stack([np.asarray(north, dtype=float), np.asarray(east, dtype=float)], axis=-1)
+        points = np.array([north, east], dtype=float).T  # (P, 2), or (2,) for one point
         return np.cos(self.omega_rad_s * t_s + self.phase_rad - points @ self._k) @ self.amplitude_m
 
     def elevation(self, north: float, east: float, t_s: float) -> float:

@@ -306,12 +306,12 @@ class World(SeafloorRays):
         """The sea surface's height (m, up) above the mean at a map point, now (0 in a calm sea)."""
         return 0.0 if self.waves is None else self.waves.elevation(north, east, self.time_s)
 
-    def _surface_under(self, s: _Body, points_body) -> np.ndarray:
+    def _surface_under(self, s: _Body, points_body) -> list[float]:
         """The sea surface's height above the mean under each of a body's points, now."""
         R, (pn, pe, _) = s.R, s.position
         north = [pn + R[0] * x + R[1] * y + R[2] * z for x, y, z in points_body]
         east = [pe + R[3] * x + R[4] * y + R[5] * z for x, y, z in points_body]
-        return self.waves.elevations(north, east, self.time_s)
+        return self.waves.elevations(north, east, self.time_s).tolist()  # floats: the hydrostatics are plain Python
 
     def step(self, uuv_cmd=None, usv_cmd=None) -> None:
         """Advance one physics step (1 / physics_hz s) with the given thruster setpoints."""
