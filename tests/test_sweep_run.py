@@ -257,3 +257,25 @@ def test_the_survey_flown_is_a_column_set_a_plot_panel_and_a_table(tmp_path):
     PlotSpec(metrics=["coverage_pct", "ate_rmse_m"])  # both kinds are valid plot metrics
     with pytest.raises(ValueError, match="unknown"):
         PlotSpec(metrics=["coverage"])
+
+
+def test_the_usbl_fixes_and_the_usv_motion_are_a_run_panel_of_their_own(tmp_path):
+    from types import SimpleNamespace
+
+    from coopnav.analysis import sweep_out
+    from coopnav.analysis.sweep_def import PlotSpec, run_panel
+
+    rows = []
+    for usbl, seed, nees, roll in (("ping", 1, 150.0, 1.9), ("ping", 2, 160.0, 2.1), ("reception", 1, 2.2, 1.9)):
+        report = {"methods": {"coop": {"ate_rmse_m": 0.03}}, "usbl": {"fix_nees_mean": nees, "fix_error_rms_m": 0.5},
+                  "usv_motion": {"usv_roll_std_deg": roll}}  # fmt: skip
+        run = SimpleNamespace(run_id=f"{usbl}-{seed}", base="paper-high", seed=seed, params={"usbl": usbl})
+        outcome = SimpleNamespace(report=report, status="ok", wall_s=1.0, returncode=0, attempts=1)
+        rows.append(sweep_out.row_for(run, outcome))
+    assert rows[0]["usbl_fix_nees_mean"] == 150.0 and rows[2]["usbl_usv_roll_std_deg"] == 1.9
+    assert rows[0]["usbl_usv_heave_std_m"] is None  # not in that report: an empty cell
+    assert run_panel("fix_nees_mean") == "usbl" and run_panel("coverage_pct") == "survey" and run_panel("ate_rmse_m") is None
+    assert sweep_out.plot_metric(rows, "usbl", "", [], "fix_nees_mean", tmp_path / "n.png")
+    md = sweep_out.markdown(rows, "sea", "usbl", "", [], ["fix_nees_mean"])
+    assert "| ping | 155.00 ± 5.00 (n=2) |" in md and "USBL fixes and the USV" in md
+    PlotSpec(metrics=["fix_nees_mean", "usv_roll_std_deg"])
