@@ -80,10 +80,12 @@ def plan(
         _fail(f"{scenario}: scenario.mission uses the file {spec.file}; nothing to plan")
     if min_overlap is not None and line_overlap is not None:
         _fail("--min-overlap and --line-overlap are two ways to choose the lines: give one")
+    predict = coverage or min_overlap is not None or line_overlap is not None
+    seafloor = _seafloor(sc) if predict else None  # (sim config, terrain): built once for every prediction
     if min_overlap is not None:
-        spec = _overlap_for_seafloor(sc, spec, min_overlap)
+        spec = _overlap_for_seafloor(sc, spec, min_overlap, seafloor)
     if line_overlap is not None:
-        spec = _lines_for_seafloor(sc, spec, line_overlap)
+        spec = _lines_for_seafloor(spec, line_overlap, seafloor)
     p = plan_lawnmower(spec, geo_frame(sc.scenario))
     M.write_wpl(out, p.items)
     vertical = f"altitude {spec.altitude_m:g} m" if spec.altitude_m is not None else f"depth {spec.depth_m:g} m"
@@ -96,8 +98,8 @@ def plan(
     typer.echo(f"survey {p.survey_length_m:.0f} m, total {p.total_length_m:.0f} m with transit; {len(p.items)} items -> {out}")
     for note in p.notes:
         typer.echo(f"note: {note}")
-    if coverage or min_overlap is not None or line_overlap is not None:
-        _predict_coverage(sc, spec)
+    if predict:
+        _predict_coverage(sc, spec, seafloor)
 
 
 def _seafloor(sc):
@@ -121,11 +123,11 @@ def _survey(sc, spec):
     return planned_survey({"scenario": meta | {"mission": spec.model_dump(mode="json")}})
 
 
-def _overlap_for_seafloor(sc, spec, min_overlap_m: float):
+def _overlap_for_seafloor(sc, spec, min_overlap_m: float, seafloor):
     """spec with the least overlap at which every pair of lines keeps min_overlap_m over the seafloor."""
     from coopnav.analysis.coverage_predict import narrowest_overlap, overlap_for
 
-    cfg, terrain = _seafloor(sc)
+    cfg, terrain = seafloor
     s = cfg.sensors
 
     def narrowest_at(overlap: float) -> float:
@@ -142,11 +144,11 @@ def _overlap_for_seafloor(sc, spec, min_overlap_m: float):
     return spec.model_copy(update={"overlap": overlap})
 
 
-def _lines_for_seafloor(sc, spec, min_overlap_m: float):
+def _lines_for_seafloor(spec, min_overlap_m: float, seafloor):
     """spec with its lines placed one by one, each keeping min_overlap_m with the last over the seafloor."""
     from coopnav.analysis.line_spacing import Fan, LineSpacingError, place_lines
 
-    cfg, terrain = _seafloor(sc)
+    cfg, terrain = seafloor
     s = cfg.sensors
     fan = Fan.of(spec, s.mbes_beams, s.mbes_half_fov_rad, s.mbes_max_range_m, s.dvl_beam_angle_rad)
     try:
@@ -159,11 +161,11 @@ def _lines_for_seafloor(sc, spec, min_overlap_m: float):
     return spec.model_copy(update={"lines_across_m": lines})
 
 
-def _predict_coverage(sc, spec) -> None:
+def _predict_coverage(sc, spec, seafloor) -> None:
     """The plan flown exactly over the scenario's seafloor, as the simulator builds it (coverage_predict.py)."""
     from coopnav.analysis.coverage_predict import predicted_coverage
 
-    cfg, terrain = _seafloor(sc)
+    cfg, terrain = seafloor
     survey = _survey(sc, spec)
     s = cfg.sensors
     f = predicted_coverage(survey, terrain, spec.altitude_m, spec.depth_m, s.mbes_beams, s.mbes_half_fov_rad,

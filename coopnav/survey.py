@@ -104,6 +104,19 @@ def swath_width(altitude_m: float, half_angle_deg: float) -> float:
     return 2.0 * altitude_m * math.tan(math.radians(half_angle_deg))
 
 
+def usable_swath(spec: MissionSpec) -> float:
+    """The usable swath (m) over a flat seafloor at the planned altitude (depth mode: the smallest expected)."""
+    h = spec.altitude_m if spec.altitude_m is not None else spec.planning_altitude_m
+    return swath_width(h, spec.mbes_half_angle_deg - spec.edge_trim_deg)
+
+
+def area_axes(spec: MissionSpec) -> tuple[Pair, Pair]:
+    """The area's (along, across) extents: the lines run along, are spaced across."""
+    if spec.legs_along == "east":
+        return spec.area_east_m, spec.area_north_m
+    return spec.area_north_m, spec.area_east_m
+
+
 def line_positions(spec: MissionSpec, usable_swath_m: float, across: Pair) -> list[float]:
     """Across-track positions of the lines: the spec's own, or from across[0] every usable swath x (1 - overlap)
     while within the area."""
@@ -117,11 +130,8 @@ def line_positions(spec: MissionSpec, usable_swath_m: float, across: Pair) -> li
 def plan_lawnmower(spec: MissionSpec, geo: GeoFrame) -> SurveyPlan:
     """Boustrophedon track lines over the spec's rectangle, as mission items (lat/lon by the map frame)."""
     h = spec.altitude_m if spec.altitude_m is not None else spec.planning_altitude_m
-    usable = swath_width(h, spec.mbes_half_angle_deg - spec.edge_trim_deg)
-    full = swath_width(h, spec.mbes_half_angle_deg)
-    along, across = (spec.area_north_m, spec.area_east_m)
-    if spec.legs_along == "east":
-        along, across = across, along
+    usable, full = usable_swath(spec), swath_width(h, spec.mbes_half_angle_deg)
+    along, across = area_axes(spec)
     lines = line_positions(spec, usable, across)
     legs = len(lines)
     spacing = (lines[-1] - lines[0]) / (legs - 1) if legs > 1 else usable * (1.0 - spec.overlap)

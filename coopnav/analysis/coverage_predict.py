@@ -174,12 +174,18 @@ def line_overlaps(lines: list[np.ndarray], pos: np.ndarray, heading: np.ndarray,
     return out
 
 
+def usable_beams(beams: int, half_fov_rad: float, usable_half_angle_rad: float) -> np.ndarray:
+    """Angles (rad from nadir, + starboard) of the simulator's fan (services/sim/sensors/mbes.py) within the
+    usable half angle."""
+    angles = np.linspace(-half_fov_rad, half_fov_rad, beams)
+    return angles[np.abs(angles) <= usable_half_angle_rad + 1e-12]
+
+
 def fly(survey: PlannedSurvey, terrain, altitude_m: float | None, depth_m: float | None, beams: int,
         half_fov_rad: float, max_range_m: float, dvl_beam_angle_rad: float):
     """The flight (positions, headings), the fan's usable beam angles and each sample's (N, B) ranges."""
     pos, heading = flight(survey, terrain.depth_at, altitude_m, depth_m, dvl_beam_angle_rad)
-    all_angles = np.linspace(-half_fov_rad, half_fov_rad, beams)  # the simulator's fan (services/sim/sensors/mbes.py)
-    angles = all_angles[np.abs(all_angles) <= survey.usable_half_angle_rad + 1e-12]
+    angles = usable_beams(beams, half_fov_rad, survey.usable_half_angle_rad)
     ranges = beam_ranges(pos, heading, angles, terrain.depth_at, max_range_m) if len(pos) else np.zeros((0, len(angles)))
     return pos, heading, angles, ranges
 

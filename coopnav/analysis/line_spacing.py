@@ -18,8 +18,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopnav.analysis.coverage_predict import beam_ranges, flight_along, narrowest_between, swath_across
-from coopnav.survey import MissionSpec, swath_width
+from coopnav.analysis.coverage_predict import (
+    beam_ranges,
+    flight_along,
+    narrowest_between,
+    swath_across,
+    usable_beams,
+)
+from coopnav.survey import MissionSpec, area_axes, usable_swath
 
 TOLERANCE_M = 0.1  # a line's position is found to this
 MIN_SPACING_M = 1.0  # closer than this, the overlap asked for is more than two lines can give
@@ -40,8 +46,7 @@ class Fan:
     @classmethod
     def of(cls, spec: MissionSpec, beams: int, half_fov_rad: float, max_range_m: float, dvl_beam_angle_rad: float):
         usable = math.radians(spec.mbes_half_angle_deg - spec.edge_trim_deg)
-        angles = np.linspace(-half_fov_rad, half_fov_rad, beams)  # services/sim/sensors/mbes.py
-        return cls(angles[np.abs(angles) <= usable + 1e-12], max_range_m, dvl_beam_angle_rad)
+        return cls(usable_beams(beams, half_fov_rad, usable), max_range_m, dvl_beam_angle_rad)
 
 
 @dataclass
@@ -55,9 +60,9 @@ class Frame:
 
     @classmethod
     def of(cls, spec: MissionSpec) -> Frame:
-        if spec.legs_along == "east":
-            return cls(np.array([0.0, 1.0]), np.array([1.0, 0.0]), spec.area_east_m, spec.area_north_m)
-        return cls(np.array([1.0, 0.0]), np.array([0.0, 1.0]), spec.area_north_m, spec.area_east_m)
+        north, east = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+        along_hat, across_hat = (east, north) if spec.legs_along == "east" else (north, east)
+        return cls(along_hat, across_hat, *area_axes(spec))
 
     def line(self, across_m: float, k: int) -> np.ndarray:
         """(2, 2) map ends of line k at across_m, flown as the lawn-mower flies it (back and forth)."""
@@ -83,8 +88,7 @@ def swath_edge(spec: MissionSpec, terrain, fan: Fan, frame: Frame, across_m: flo
 def place_lines(spec: MissionSpec, terrain, fan: Fan, min_overlap_m: float) -> list[float]:
     """Across positions (m, map) of lines over terrain keeping min_overlap_m between each pair (module doc)."""
     frame = Frame.of(spec)
-    h = spec.altitude_m if spec.altitude_m is not None else spec.planning_altitude_m
-    widest = swath_width(h, spec.mbes_half_angle_deg - spec.edge_trim_deg)
+    widest = usable_swath(spec)
     if min_overlap_m >= widest:
         raise LineSpacingError(f"an overlap of {min_overlap_m:g} m is the whole usable swath ({widest:.1f} m) or more")
     lines = [float(frame.across[0])]
