@@ -76,26 +76,13 @@ class UsblModel:
         rel = R_tm.T @ (tp - tx)
         rng_m, h, v = usbl_geometry(rel)
         slowness = 1.0 / self.c if self.water is None else self.water.mean_slowness(float(tx[2]), float(tp[2]))
-        e = self.rng.standard_normal(3)  # drawn every ping: the stream does not depend on range
-        n = self.noise
-        msg = msgs.UsblMeasurement(
-            ping_id=self.ping_id, range_std_m=n.range_std_m, angle_std_rad=n.horizontal_angle_std_rad
-        )
-        msg.header.frame_id = "usv/usbl"
-        msg.header.sample_ns = now_ns
-        if rng_m <= n.max_range_m:
-            msg.valid = True
-            measured = rng_m if self.assumed_c is None else self.assumed_c * slowness * rng_m
-            msg.slant_range_m = measured + e[0] * n.range_std_m
-            msg.horizontal_angle_rad = math.remainder(h + e[1] * n.horizontal_angle_std_rad, 2 * math.pi)
-            msg.vertical_angle_rad = v + e[2] * n.vertical_angle_std_rad
-            travel = (2.0 * rng_m / self.c if self.water is None else 2.0 * rng_m * slowness) + self.turnaround_s
-        else:
-            msg.valid = False
-            msg.slant_range_m = msg.horizontal_angle_rad = msg.vertical_angle_rad = NAN
-            travel = 2.0 * n.max_range_m / self.c + self.turnaround_s
-        msg.travel_time_s = travel
-        heapq.heappush(self._pending, (now_ns + int(round(travel * 1e9)), self.ping_id, msg))
+        leg = _Leg(self.ping_id, now_ns, self.rng.standard_normal(3))  # drawn every ping: the stream does not depend on range
+        if rng_m > self.noise.max_range_m:
+            self._release_invalid(leg)
+            return
+        measured = rng_m if self.assumed_c is None else self.assumed_c * slowness * rng_m
+        travel = (2.0 * rng_m / self.c if self.water is None else 2.0 * rng_m * slowness) + self.turnaround_s
+        heapq.heappush(self._pending, (now_ns + int(round(travel * 1e9)), self.ping_id, self._reply(leg, measured, h, v, travel)))
 
     def released(self, now_ns: int, usv=None, uuv=None) -> list:
         """Measurements whose reply has arrived by now_ns (in arrival order). Acoustic timing reads the bodies'
@@ -103,7 +90,7 @@ class UsblModel:
         while self._legs and self._legs[0][0] <= now_ns:
             due_ns, _, stage, leg = heapq.heappop(self._legs)
             if stage == REPLY:
-                self._reply(leg, uuv.state, usv.state, due_ns, now_ns)
+                self._reply_leaves(leg, uuv.state, usv.state, due_ns, now_ns)
             else:
                 self._arrive(leg, usv.state, due_ns, now_ns)
         out = []
@@ -131,7 +118,7 @@ class UsblModel:
         reply_ns = now_ns + int(round((out_s + self.turnaround_s) * 1e9))
         heapq.heappush(self._legs, (reply_ns, self.ping_id, REPLY, leg))
 
-    def _reply(self, leg: _Leg, uuv, usv, reply_ns: int, now_ns: int) -> None:
+    def _reply_leaves(self, leg: _Leg, uuv, usv, reply_ns: int, now_ns: int) -> None:
         """The transponder's reply leaves from where the UUV is at reply_ns; it reaches the transceiver after
         the back leg's time."""
         back = (reply_ns - now_ns) * 1e-9  # <= 0: from this step back to the reply's moment
@@ -155,14 +142,18 @@ class UsblModel:
         travel_s = (arrival_ns - leg.ping_ns) * 1e-9
         speed = 1.0 / leg.slowness if self.assumed_c is None else self.assumed_c
         measured = speed * (travel_s - self.turnaround_s) / 2.0
+        heapq.heappush(self._pending, (arrival_ns, leg.ping_id, self._reply(leg, measured, h, v, travel_s)))
+
+    def _reply(self, leg: _Leg, range_m: float, h: float, v: float, travel_s: float):
+        """The measurement of an answered ping: its true range and angles with the ping's noise."""
         n, e = self.noise, leg.noise
         msg = self._message(leg)
         msg.valid = True
-        msg.slant_range_m = measured + e[0] * n.range_std_m
+        msg.slant_range_m = range_m + e[0] * n.range_std_m
         msg.horizontal_angle_rad = math.remainder(h + e[1] * n.horizontal_angle_std_rad, 2 * math.pi)
         msg.vertical_angle_rad = v + e[2] * n.vertical_angle_std_rad
         msg.travel_time_s = travel_s
-        heapq.heappush(self._pending, (arrival_ns, leg.ping_id, msg))
+        return msg
 
     def _release_invalid(self, leg: _Leg) -> None:
         msg = self._message(leg)
@@ -183,7 +174,7 @@ REPLY, ARRIVAL = 0, 1  # the stages of a ping under acoustic timing
 
 
 class _Leg:
-    """One ping under acoustic timing, between its stages."""
+    """One ping: its id, time and noise draws (under acoustic timing, also between its stages)."""
 
     def __init__(self, ping_id: int, ping_ns: int, noise: np.ndarray):
         self.ping_id, self.ping_ns, self.noise = ping_id, ping_ns, noise
