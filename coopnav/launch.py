@@ -126,8 +126,9 @@ def _check_one_water(scenario: Scenario, configs: dict) -> None:
 
 
 def _check_fix_fits_the_link(scenario: Scenario, configs: dict) -> None:
-    """A navigation that estimates the USBL's range scale needs fixes with their line of sight, and those are
-    36 bytes: a link with smaller frames would drop every one."""
+    """A navigation that estimates the USBL's range scale needs fixes with their line of sight (36 bytes), one
+    that estimates its mounting error the transceiver's attitude too (42 bytes): a link with smaller frames
+    would drop every one."""
     usbl, link = configs.get("usv_usbl"), configs.get("acoustic_link")
     for nid, cfg in configs.items():
         graph = getattr(cfg, "graph", None)
@@ -136,11 +137,22 @@ def _check_fix_fits_the_link(scenario: Scenario, configs: dict) -> None:
                 f"{scenario.where}: nodes.{nid}.config.graph.usbl_range_scale = true needs fixes that carry their "
                 "line of sight: set nodes.usv_usbl.config.send_line_of_sight = true"
             )
-    if usbl is None or link is None or not (usbl.send_over_link and usbl.send_line_of_sight):
+        if usbl is not None and getattr(graph, "usbl_mounting_error", False) and not usbl.send_transceiver_attitude:
+            raise ConfigError(
+                f"{scenario.where}: nodes.{nid}.config.graph.usbl_mounting_error = true needs fixes that carry the "
+                "transceiver's attitude: set nodes.usv_usbl.config.send_transceiver_attitude = true"
+            )
+    if usbl is None or link is None or not usbl.send_over_link:
         return
-    if link.max_payload_bytes < usbl_fix.SIZE_LOS:
+    if usbl.send_transceiver_attitude:
+        size, flag = usbl_fix.SIZE_ATTITUDE, "send_transceiver_attitude"
+    elif usbl.send_line_of_sight:
+        size, flag = usbl_fix.SIZE_LOS, "send_line_of_sight"
+    else:
+        return
+    if link.max_payload_bytes < size:
         raise ConfigError(
-            f"{scenario.where}: nodes.usv_usbl.config.send_line_of_sight = true makes {usbl_fix.SIZE_LOS}-byte fixes, "
+            f"{scenario.where}: nodes.usv_usbl.config.{flag} = true makes {size}-byte fixes, "
             f"but the link ({link.profile}) takes at most max_payload_bytes = {link.max_payload_bytes}"
         )
 

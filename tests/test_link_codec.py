@@ -1,5 +1,7 @@
 """USBL fix payload codec: size, round trip within the documented quantisation bounds, rejection."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -77,7 +79,7 @@ def test_decode_rejects_bad_frames():
         with pytest.raises(ValueError):
             decode(bytes(bad))
     wrong_version = bytearray(good)
-    wrong_version[0] = 0x31  # version 3: none such (0x21 is version 2, whose frame is longer)
+    wrong_version[0] = 0x41  # version 4: none such (0x21 and 0x31 are versions 2 and 3, whose frames are longer)
     wrong_version[28:30] = usbl_fix.crc16(bytes(wrong_version[:28])).to_bytes(2, "big")
     with pytest.raises(ValueError, match="version"):
         decode(bytes(wrong_version))
@@ -112,6 +114,36 @@ def test_version_2_carries_the_line_of_sight_within_5_cm():
         encode(UsblFixPayload(0, 0, [0, 0, 0], np.eye(3), [3300.0, 0, 0]))
     with pytest.raises(ValueError, match="line of sight"):
         encode(UsblFixPayload(0, 0, [0, 0, 0], np.eye(3), [np.nan, 0, 0]))
+
+
+def test_version_3_carries_the_transceiver_attitude_within_0_05_mrad():
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        los, rpy = rng.uniform(-3000, 3000, 3), rng.uniform([-0.5, -0.5, -9.0], [0.5, 0.5, 9.0])
+        fix = UsblFixPayload(int(rng.integers(0, 10**12)), 9, rng.uniform(-500, 500, 3), random_cov(rng, 0.1), los, rpy)
+        b = encode(fix)
+        assert len(b) == usbl_fix.SIZE_ATTITUDE == 42 <= 64  # still the typical link's frame
+        assert b[0] == 0x31
+        out = decode(b)
+        assert np.all(np.abs(out.transceiver_rpy[:2] - rpy[:2]) <= 0.5e-4 + 1e-12)
+        assert abs(math.remainder(out.transceiver_rpy[2] - rpy[2], 2 * math.pi)) <= 0.5e-4 + 1e-12  # yaw wrapped
+        v2 = decode(encode(UsblFixPayload(fix.sample_ns, 9, fix.position, fix.covariance, los)))
+        assert np.array_equal(out.line_of_sight, v2.line_of_sight) and np.array_equal(out.position, v2.position)
+        assert np.array_equal(out.covariance, v2.covariance) and v2.transceiver_rpy is None
+    good = encode(UsblFixPayload(1_000_000, 1, [1, 2, 3], np.eye(3), [30.0, -40.0, 20.0], [0.01, -0.02, 3.0]))
+    assert [int.from_bytes(good[i:i + 2], "big", signed=True) for i in (34, 36, 38)] == [100, -200, 30000]
+    assert int.from_bytes(good[40:42], "big") == usbl_fix.crc16(good[:40])
+    for i in range(usbl_fix.SIZE_ATTITUDE):  # any single flipped bit is caught
+        bad = bytearray(good)
+        bad[i] ^= 0x10
+        with pytest.raises(ValueError):
+            decode(bytes(bad))
+    with pytest.raises(ValueError, match="bytes"):
+        decode(good[:36])
+    with pytest.raises(ValueError, match="transceiver"):
+        encode(UsblFixPayload(0, 0, [0, 0, 0], np.eye(3), [1.0, 0, 0], [np.nan, 0, 0]))
+    with pytest.raises(ValueError, match="line of sight"):
+        UsblFixPayload(0, 0, [0, 0, 0], np.eye(3), None, [0.0, 0, 0])
 
 
 def test_encode_rejects_unrepresentable():

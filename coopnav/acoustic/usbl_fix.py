@@ -42,6 +42,21 @@ With it the UUV knows where the ranging started, so it can estimate the USBL's r
 true vector, and the scale's correction is (1 - 1/scale) × this vector, so ±5 cm of
 quantisation moves it by 0.05 mm per percent of scale error. It fits the `typical` link's 64 B
 frames, not `harsh`'s 32 B.
+Version 3 (header byte 0x31, 42 bytes) adds, after the line of sight, the attitude of the USBL
+transceiver's frame (its mount turned by the USV's attitude at the pose the fix used), and the CRC
+covers 0..39:
+
+| off | size | type     | field                                                   |
+|-----|------|----------|---------------------------------------------------------|
+| 34  |  2   | int16    | transceiver roll, 1e-4 rad (map NED; ±3.2767 rad)       |
+| 36  |  2   | int16    | transceiver pitch, 1e-4 rad                             |
+| 38  |  2   | int16    | transceiver yaw, 1e-4 rad                               |
+| 40  |  2   | uint16   | CRC-16/CCITT-FALSE of 0..39                             |
+
+With it the UUV can estimate the transceiver's mounting error (services/uuv_nav/usbl_mounting.py):
+a fix's error from a mounting error m is (R_map_transceiver m) x line of sight, so it needs the
+frame m is measured in; ±0.05 mrad of quantisation moves that error by 5e-5 of itself. It fits
+the `typical` link's 64 B frames.
 The encoder shrinks the correlations, if needed, so that the decoded matrix is
 positive definite (strongly correlated fixes stay usable as Gaussian factors).
 Time is limited to 2^32 ms (49.7 days) of simulation; encode raises beyond.
@@ -64,14 +79,18 @@ import numpy as np
 KIND = "usbl_fix"  # AcousticPacket.kind
 VERSION = 1
 VERSION_LOS = 2  # with the line of sight
+VERSION_ATTITUDE = 3  # with the line of sight and the transceiver's attitude
 KIND_CODE = 1
 HEADER_BYTE = (VERSION << 4) | KIND_CODE
 _BODY = struct.Struct(">BIHiiieeebbb")
 _BODY_LOS = struct.Struct(">BIHiiieeebbbhhh")
+_BODY_ATTITUDE = struct.Struct(">BIHiiieeebbbhhhhhh")
 _CRC = struct.Struct(">H")
 SIZE = _BODY.size + _CRC.size  # 30 bytes
 SIZE_LOS = _BODY_LOS.size + _CRC.size  # 36 bytes
+SIZE_ATTITUDE = _BODY_ATTITUDE.size + _CRC.size  # 42 bytes
 LOS_SCALE = 10.0  # line of sight units per metre (dm)
+ANGLE_SCALE = 1e4  # transceiver attitude units per radian
 _I16 = 2**15 - 1
 CORR_SCALE = 127
 _MAX_MS = 2**32 - 1
@@ -86,13 +105,18 @@ class UsblFixPayload:
     ping_id: int  # ping counter (only the low 16 bits cross the link)
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))  # north, east, down, m
     covariance: np.ndarray = field(default_factory=lambda: np.eye(3))  # 3x3, m^2
-    line_of_sight: np.ndarray | None = None  # USV transceiver -> fix, map NED, m (version 2 only)
+    line_of_sight: np.ndarray | None = None  # USV transceiver -> fix, map NED, m (version 2 and 3)
+    transceiver_rpy: np.ndarray | None = None  # the transceiver frame's roll, pitch, yaw in map NED, rad (version 3)
 
     def __post_init__(self):
         self.position = np.asarray(self.position, dtype=float).reshape(3)
         self.covariance = np.asarray(self.covariance, dtype=float).reshape(3, 3)
         if self.line_of_sight is not None:
             self.line_of_sight = np.asarray(self.line_of_sight, dtype=float).reshape(3)
+        if self.transceiver_rpy is not None:
+            if self.line_of_sight is None:
+                raise ValueError("a fix with the transceiver's attitude needs its line of sight (version 3)")
+            self.transceiver_rpy = np.asarray(self.transceiver_rpy, dtype=float).reshape(3)
 
 
 def crc16(data: bytes) -> int:
@@ -128,8 +152,8 @@ def _quantise_rho(rho: np.ndarray) -> np.ndarray:
 
 
 def encode(fix: UsblFixPayload) -> bytes:
-    """Pack a fix into SIZE (30) bytes, or SIZE_LOS (36, version 2) with its line of sight; ValueError on
-    values that cannot be represented."""
+    """Pack a fix into SIZE (30) bytes, SIZE_LOS (36, version 2) with its line of sight, or SIZE_ATTITUDE (42,
+    version 3) with the transceiver's attitude too; ValueError on values that cannot be represented."""
     if not np.all(np.isfinite(fix.position)):
         raise ValueError("position must be finite")
     t_ms = int(round(fix.sample_ns / 1e6))
@@ -148,7 +172,15 @@ def encode(fix: UsblFixPayload) -> bytes:
         los_dm = np.round(fix.line_of_sight * LOS_SCALE)
         if not np.all(np.isfinite(los_dm)) or np.any(np.abs(los_dm) > _I16):
             raise ValueError("line of sight must be finite and within ±3276.7 m per axis")
-        body = _BODY_LOS.pack((VERSION_LOS << 4) | KIND_CODE, *fields, *(int(v) for v in los_dm))
+        fields += [int(v) for v in los_dm]
+        if fix.transceiver_rpy is None:
+            body = _BODY_LOS.pack((VERSION_LOS << 4) | KIND_CODE, *fields)
+        else:
+            r, p, y = fix.transceiver_rpy
+            rpy = np.round(np.array([r, p, math.remainder(y, 2 * math.pi)]) * ANGLE_SCALE)
+            if not np.all(np.isfinite(rpy)) or np.any(np.abs(rpy) > _I16):
+                raise ValueError("transceiver roll and pitch must be finite and within ±3.2767 rad")
+            body = _BODY_ATTITUDE.pack((VERSION_ATTITUDE << 4) | KIND_CODE, *fields, *(int(v) for v in rpy))
     return body + _CRC.pack(crc16(body))
 
 
@@ -170,11 +202,15 @@ def unpack_frame(data: bytes, body: struct.Struct, name: str, version: int, kind
 
 
 def decode(data: bytes) -> UsblFixPayload:
-    """Unpack a fix (version 1, or 2 with its line of sight); ValueError on bad length, CRC, version/kind or
-    field values."""
+    """Unpack a fix (version 1, 2 with its line of sight, or 3 with the transceiver's attitude too); ValueError on
+    bad length, CRC, version/kind or field values."""
     data = bytes(data)
-    los = None
-    if data and data[0] >> 4 == VERSION_LOS:
+    los = rpy = None
+    if data and data[0] >> 4 == VERSION_ATTITUDE:
+        _, t_ms, ping, n, e, d, sn, se, sd, r_ne, r_nd, r_ed, *rest = unpack_frame(
+            data, _BODY_ATTITUDE, "usbl_fix", VERSION_ATTITUDE, KIND_CODE)
+        los, rpy = np.array(rest[:3], dtype=float) / LOS_SCALE, np.array(rest[3:], dtype=float) / ANGLE_SCALE
+    elif data and data[0] >> 4 == VERSION_LOS:
         _, t_ms, ping, n, e, d, sn, se, sd, r_ne, r_nd, r_ed, *los_dm = unpack_frame(
             data, _BODY_LOS, "usbl_fix", VERSION_LOS, KIND_CODE)
         los = np.array(los_dm, dtype=float) / LOS_SCALE
@@ -193,6 +229,7 @@ def decode(data: bytes) -> UsblFixPayload:
         position=np.array([n, e, d], dtype=float) / 1000.0,
         covariance=cov,
         line_of_sight=los,
+        transceiver_rpy=rpy,
     )
 
 

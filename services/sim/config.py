@@ -10,6 +10,7 @@ mission area with full MBES coverage is north 0..800, east 0..800; the UUV start
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -191,6 +192,15 @@ class SensorModels(StrictModel):
         None, gt=0, description="the speed the USBL turns its travel time into a slant range with, m/s; None = "
         "the true harmonic mean over each ping's path (a USBL given the right cast: ranges exact but for noise)",
     )
+    usbl_misalignment_rpy_rad: Vec3 = Field(
+        (0.0, 0.0, 0.0), description="the transceiver's mounting error: its true frame is the mount's "
+        "(UsvGeometry.usbl_transceiver.rpy_rad, which the USBL processing believes) turned by these roll, pitch, yaw "
+        "about its own axes, rad; what a calibration leaves (0.05-0.2 deg) or an uncalibrated install has (1-3 deg)",
+    )
+    usbl_misalignment_std_rad: float = Field(
+        0.0, ge=0, le=0.2, description="1-sigma per axis of a mounting error drawn once per run from its own stream "
+        "and added to usbl_misalignment_rpy_rad, rad",
+    )
     usv_ahrs_yaw_drift: bool = False  # USV heading is GNSS-aided (no drift) unless true
     # A gyro bias is what makes an unaided AHRS heading drift; true puts the same yaw-rate bias
     # into the angular-rate output, so the drift is not observable by integrating the rate.
@@ -202,6 +212,13 @@ class SensorModels(StrictModel):
     # accelerometer has a few mg (~0.01-0.05 m/s^2) of bias: this is its 1-sigma per axis (sensor frame),
     # drawn once per run from its own stream (the other noise is unchanged). UUV only.
     ahrs_accel_bias_std_mps2: float = Field(0.0, ge=0, le=1.0)
+
+    @model_validator(mode="after")
+    def _small_misalignment(self) -> SensorModels:
+        if not all(math.isfinite(a) and abs(a) <= 0.2 for a in self.usbl_misalignment_rpy_rad):
+            raise ValueError(f"usbl_misalignment_rpy_rad {list(self.usbl_misalignment_rpy_rad)}: each angle must be "
+                             "finite and within +-0.2 rad (a mounting error, not a mount: set the mount's rpy_rad)")
+        return self
 
 
 def parse_speed(text: str) -> float | None:

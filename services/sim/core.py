@@ -92,6 +92,7 @@ class SimCore:
             sm.mbes_range_std_m,
             sm.mbes_angle_std_rad,
         )
+        self.usbl_misalignment_rpy_rad = usbl_misalignment(sm, seed)
         self.usbl = UsblModel(
             vg.usbl_transceiver,
             ug.usbl_transponder,
@@ -102,6 +103,7 @@ class SimCore:
             None if sm.usbl_sound_speed_profile is None else SoundSpeedProfile(sm.usbl_sound_speed_profile),
             sm.usbl_assumed_sound_speed_mps,
             sm.usbl_timing,
+            misalignment_rpy_rad=self.usbl_misalignment_rpy_rad,
         )
         r = cfg.rates
         self.sensor_schedules = {
@@ -223,3 +225,13 @@ class SimCore:
 
     def close(self) -> None:
         self.world.close()
+
+
+def usbl_misalignment(sensors, seed: int) -> tuple[float, float, float]:
+    """The USBL transceiver's true mounting error this run (roll, pitch, yaw rad): the configured one plus, with
+    usbl_misalignment_std_rad, a draw from its own stream (every other stream unchanged)."""
+    fixed = tuple(float(a) for a in sensors.usbl_misalignment_rpy_rad)
+    if sensors.usbl_misalignment_std_rad <= 0:
+        return fixed
+    drawn = stream(seed, "usv/usbl/misalignment").normal(0.0, sensors.usbl_misalignment_std_rad, 3)
+    return tuple(float(a + d) for a, d in zip(fixed, drawn, strict=True))

@@ -4,6 +4,7 @@ step outputs in bursts, status (services/sim/__main__.py wires it to the bus).""
 from __future__ import annotations
 
 import gc
+import math
 import time
 
 from coopnav.lockstep import LockstepGate
@@ -85,6 +86,9 @@ class SimShell:
             path = core.terrain.save_npz(f"{self.cfg.export_dir}/terrain.npz")
             node.log.info("terrain exported to %s", path)
         node.publish("sim/terrain", terrain_msg(core.terrain))
+        if any(core.usbl_misalignment_rpy_rad):
+            node.log.info("USBL transceiver mounting error (roll, pitch, yaw): %s deg",
+                          ", ".join(f"{math.degrees(a):.4f}" for a in core.usbl_misalignment_rpy_rad))
         g = self.cfg
         node.publish(
             "sim/viz/scene", viz.scene(core.terrain, g.uuv_geometry, g.usv_geometry, 0, g.scene_grid_m)

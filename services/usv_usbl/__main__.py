@@ -5,7 +5,8 @@ range beacon (kind "usv_beacon", beacon.py) for one-way travel time ranging on t
 
 Publishes each fix locally on usv/usbl/fix (no delay, for the USV follower) and,
 packed into the 30-byte payload of coopnav.acoustic.usbl_fix (36 bytes with send_line_of_sight:
-the vector from the transceiver to the fix, for a UUV estimating the range scale), as an
+the vector from the transceiver to the fix, for a UUV estimating the range scale; 42 with
+send_transceiver_attitude: also the transceiver frame's attitude, for a UUV estimating its mounting error), as an
 AcousticPacket (kind "usbl_fix") on usv/link/tx for the UUV. Both are stamped with the
 fix's ready time (the data time from which it was computable, core.py), and that is the
 packet's hand-over time tx_ns: a function of the data, not of when this process ran.
@@ -132,10 +133,12 @@ class UsblService:
         self.node.publish("usv/usbl/fix", msg, sample_ns=fix.sample_ns)
         if not self.node.config.send_over_link:
             return
-        los = fix.position - fix.transceiver_position if self.node.config.send_line_of_sight else None
+        cfg = self.node.config
+        los = fix.position - fix.transceiver_position if cfg.send_line_of_sight or cfg.send_transceiver_attitude else None
+        rpy = geometry.rot_to_euler(fix.transceiver_rotation) if cfg.send_transceiver_attitude else None
         try:
             payload = usbl_fix.encode(
-                usbl_fix.UsblFixPayload(fix.sample_ns, fix.ping_id, fix.position, fix.covariance, los)
+                usbl_fix.UsblFixPayload(fix.sample_ns, fix.ping_id, fix.position, fix.covariance, los, rpy)
             )
         except ValueError as e:
             self.node.count("encode_error")

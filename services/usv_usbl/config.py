@@ -32,6 +32,10 @@ class UsblServiceConfig(StrictModel):
         0.0, ge=0, lt=0.2, description="relative 1-sigma of the USBL's range scale, i.e. of the sound speed it ranges "
         "with (0.01: a speed known to +-15 m/s); adds (this x slant range)^2 to the range variance of each fix",
     )
+    misalignment_std_rad: float = Field(
+        0.0, ge=0, le=0.2, description="1-sigma of the transceiver's mounting error left after calibration, about "
+        "each of its axes, rad (0.001: ~0.06 deg); adds it to each fix's covariance (fixmodel.py)",
+    )
     geometry: UsvGeometry = UsvGeometry()
     # Only a dead pose stream needs this: with the last sample > max_extrapolation_s old the
     # ping is dropped anyway. Long, so a stream merely delivered late is never cut short.
@@ -50,6 +54,11 @@ class UsblServiceConfig(StrictModel):
     send_line_of_sight: bool = Field(
         False, description="send each fix with its line of sight from the transceiver (the 36-byte version 2 payload, "
         "for a UUV that estimates the USBL's range scale); needs a link whose frames take 36 B (typical: 64, harsh: 32)",
+    )
+    send_transceiver_attitude: bool = Field(
+        False, description="send each fix with its line of sight and the transceiver frame's attitude (the 42-byte "
+        "version 3 payload, for a UUV that estimates the transceiver's mounting error, graph.usbl_mounting_error); "
+        "needs a link whose frames take 42 B (typical: 64)",
     )
     # One-way travel time beacons (coopnav.acoustic.usv_beacon): the USV's modem transducer position
     # every beacon_period_s of data time, for a UUV ranging on its synchronized clock; 0 = none.
@@ -91,6 +100,7 @@ class UsblServiceConfig(StrictModel):
             gnss_vertical_std_m=self.gnss_vertical_std_m,
             attitude_std_rad=(self.attitude_std_rad,) * 3,
             range_scale_std=self.range_scale_std,
+            misalignment_std_rad=self.misalignment_std_rad,
         )
 
     def ahrs_rotation_bs(self) -> np.ndarray:

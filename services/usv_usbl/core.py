@@ -57,6 +57,7 @@ class Fix:
     slant_range_m: float
     transceiver_position: np.ndarray  # map NED, m
     ready_ns: int  # data time from which the fix was computable, sim ns
+    transceiver_rotation: np.ndarray | None = None  # the transceiver frame -> map NED, as the fix used it
 
 
 class UsblCore:
@@ -160,4 +161,5 @@ class UsblCore:
         args = (m.slant_range_m, m.horizontal_angle_rad, m.vertical_angle_rad)
         pos, transceiver = transponder_position(*args, antenna_map, rpy, self.mounts)
         cov = fix_covariance(*args, rpy, self.mounts, self.noise)
-        return Fix(self.fix_ns(m), m.ping_id, pos, cov, m.slant_range_m, transceiver, ready_ns)
+        R_map_transceiver = geometry.euler_to_rot(*rpy) @ self.mounts.transceiver_rotation_bT
+        return Fix(self.fix_ns(m), m.ping_id, pos, cov, m.slant_range_m, transceiver, ready_ns, R_map_transceiver)

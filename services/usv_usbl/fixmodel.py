@@ -15,10 +15,15 @@ Covariance by first-order propagation of independent errors:
     Sigma_p = J_z diag(s_rho^2, s_alpha^2, s_beta^2) J_z^T     (USBL range/angles)
             + Sigma_gnss                                          (antenna position)
             + J_e diag(s_roll^2, s_pitch^2, s_yaw^2) J_e^T        (AHRS Euler angles)
+            + s_m^2 J_m J_m^T,  J_m = -R_map_body R_bT [rho u]x      (mounting error, each axis)
 
     J_z = R_map_body R_bT [u, rho du/da, rho du/db]
     J_e = d(R_map_body(e) lever)/de  (central differences in the Euler angles: the
           AHRS profile gives a 1-sigma per Euler angle)
+
+The mounting error (what a calibration leaves of the transceiver's misalignment) is the same for every
+fix: counted per fix, as here, it widens each fix by what it may be off, but the graph still averages
+the fixes as if their errors were independent.
 
 The result is the *transponder* position (UuvGeometry.usbl_transponder on the
 UUV); the navigation removes that lever arm with its own attitude.
@@ -50,6 +55,7 @@ class FixNoise:
     gnss_vertical_std_m: float
     attitude_std_rad: tuple[float, float, float]  # roll, pitch, yaw 1-sigma
     range_scale_std: float = 0.0  # relative 1-sigma of the range scale: the sound speed's uncertainty / its value
+    misalignment_std_rad: float = 0.0  # 1-sigma of the transceiver's mounting error about each of its axes
 
 
 def direction(alpha: float, beta: float) -> np.ndarray:
@@ -104,4 +110,8 @@ def fix_covariance(
         [noise.gnss_horizontal_std_m**2, noise.gnss_horizontal_std_m**2, noise.gnss_vertical_std_m**2]
     )
     cov = J_z @ S_z @ J_z.T + J_e @ S_e @ J_e.T + S_g
+    if noise.misalignment_std_rad > 0:
+        # The measured direction in a transceiver frame turned by small angles m: R R_bT (I + [m]x) rho u.
+        J_m = -R @ m.transceiver_rotation_bT @ geometry.skew(rho * direction(alpha, beta))
+        cov += noise.misalignment_std_rad**2 * (J_m @ J_m.T)
     return 0.5 * (cov + cov.T)

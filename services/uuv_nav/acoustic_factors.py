@@ -3,7 +3,9 @@
 USBL fix z at its ping time:         R r + t = z,  r = transponder lever arm (gtsam.GPSFactorArm);
                                      with graph.usbl_range_scale and the fix's line of sight d,
                                      T + k (R r + t - T) = z, T = z - d, k the USBL's range scale
-                                     (a chain S(i), range_scale.py)
+                                     (a chain S(i), range_scale.py); with graph.usbl_mounting_error and
+                                     the transceiver's attitude R, T + k R E(m)^T R^T (R r + t - T) = z,
+                                     m its mounting error (a chain M(j), usbl_mounting.py)
 One-way travel time range at the     |R r + t - L(j)| (+ B(i)) = c (t_arrival - t_emitted),
 time its signal arrived (OWTT):      L(j) the USV transducer at the emission (a Point3 variable
                                      with the USV's own position covariance as its prior), so the
@@ -26,9 +28,9 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, C, L, U
 
-from coopnav.geometry import skew
+from coopnav.geometry import euler_to_rot, skew
 
-from . import range_scale
+from . import range_scale, usbl_mounting
 from .graph_recovery import pose3
 from .lie import adjoint, inv
 from .range_clock import clock_between, clock_prior, clock_range_factor, propagate
@@ -46,6 +48,9 @@ class FixResult:
     bias_std_m: float = float("nan")
     range_scale: float = float("nan")  # a fix's USBL range scale as predicted before it (graph.usbl_range_scale)
     range_scale_std: float = float("nan")
+    # the transceiver's mounting error (roll, pitch, yaw, rad) as known before the fix (graph.usbl_mounting_error)
+    mounting_rad: tuple = (NAN, NAN, NAN)
+    mounting_std_rad: tuple = (NAN, NAN, NAN)
 
 
 def transponder_factor(key: int, z: np.ndarray, lever: np.ndarray, model) -> gtsam.GPSFactorArm:
@@ -172,9 +177,11 @@ class AcousticFactors:
 
     # ------------------------------------------------------------------ USBL
     def add_usbl_fix(self, t_ns: int, ping_id: int, z: np.ndarray, cov: np.ndarray, now_ns: int, odo,
-                     t_oldest_odometry: int, line_of_sight: np.ndarray | None = None) -> FixResult:
+                     t_oldest_odometry: int, line_of_sight: np.ndarray | None = None,
+                     transceiver_rpy: np.ndarray | None = None) -> FixResult:
         """A fix z (map, 3x3 cov) of the transponder measured at t_ns; line_of_sight, the vector from the
-        USV's transceiver to z, lets the graph estimate the USBL's range scale (graph.usbl_range_scale)."""
+        USV's transceiver to z, lets the graph estimate the USBL's range scale (graph.usbl_range_scale), and with
+        transceiver_rpy, the transceiver frame's attitude, its mounting error (graph.usbl_mounting_error)."""
         refused = self._admit((int(ping_id), int(t_ns)), t_ns, now_ns, t_oldest_odometry)
         if refused:
             return FixResult(refused)
@@ -182,32 +189,63 @@ class AcousticFactors:
         at = self._place(t_ns, odo)
         z = np.asarray(z, dtype=float)
         p = at.T_pred[:3, :3] @ self.lever + at.T_pred[:3, 3]  # the transponder, predicted
-        scale = None
+        scale = mount = mounted = None
         if self.cfg.usbl_range_scale and line_of_sight is not None:
             scale = self._scales.variable_for(self.isam, t_ns, float(p[2]))
             if not scale.new:
                 self._estimate[scale.key] = scale.x  # the latest estimate read: a rebuild starts from it
-        d2, reported = self._fix_gate_distance(at, p, z, cov, line_of_sight, scale)
+        if self.cfg.usbl_mounting_error and line_of_sight is not None and transceiver_rpy is not None:
+            mount = self._mountings.variable_for(self.isam, t_ns)
+            if not mount.new:
+                self._estimate[mount.key] = mount.x
+            mounted = usbl_mounting.MountedFix(z, np.asarray(line_of_sight, dtype=float),
+                                               euler_to_rot(*transceiver_rpy), self.lever)
+        if mount is None:
+            d2, reported = self._fix_gate_distance(at, p, z, cov, line_of_sight, scale)
+            known = {}
+        else:
+            d2, reported = self._mounted_gate_distance(at, mounted, cov, scale, mount)
+            known = dict(zip(("mounting_rad", "mounting_std_rad"), (tuple(a) for a in mount.rad()), strict=True))
         if not self._gate("usbl", d2, self.cfg.usbl_gate_chi2):
-            return FixResult("gated", d2, 0, *reported)
+            return FixResult("gated", d2, 0, *reported, **known)
         model = self._usbl_model(cov)
         v = gtsam.Values()
-        if scale is None:
-            factors = [lambda k: transponder_factor(k, z, self.lever, model)]
-        else:
-            factors = []
-            for factor, first_guess in scale.new:  # a new S(i): its prior, or the depth model from S(i-1)
+        factors = []
+        for var in (scale, mount):  # a new S(i) or M(j): its prior, or its model from the one before
+            for factor, first_guess in var.new if var is not None else ():
                 factors.append(lambda k, f=factor: f)
-                v.insert(scale.key, first_guess)
+                v.insert(var.key, first_guess)
+        if mount is not None:
+            scale_keys = None if scale is None else (scale.key, scale.z_ref)
+            factors.append(lambda k: usbl_mounting.mounted_fix_factor(k, mount.key, mounted, model, scale_keys))
+        elif scale is not None:
             factors.append(lambda k: range_scale.scaled_fix_factor(k, scale.key, scale.z_ref, z, line_of_sight,
                                                                    self.lever, model))  # fmt: skip
+        else:
+            factors.append(lambda k: transponder_factor(k, z, self.lever, model))
         key = self._insert(at, odo, gtsam.NonlinearFactorGraph(), v, factors)
         if key is None:
-            return FixResult("dropped", d2, 0, *reported)
+            return FixResult("dropped", d2, 0, *reported, **known)
         self.n_usbl += 1
         if scale is not None:
             self._scales.used(scale, t_ns)
-        return FixResult("used", d2, key, *reported)
+        if mount is not None:
+            self._mountings.used(mount, t_ns)
+        return FixResult("used", d2, key, *reported, **known)
+
+    def _mounted_gate_distance(self, at: _Placement, fix: usbl_mounting.MountedFix, cov: np.ndarray,
+                               scale: range_scale.ScaleVariable | None,
+                               mount: usbl_mounting.MountingVariable) -> tuple[float, tuple]:
+        """_fix_gate_distance through a head turned by the mounting error (and scaled, with the range scale)."""
+        s = None if scale is None else (scale.x, scale.z_ref)
+        e, H_pose, H_m, H_s = fix.residual(at.T_pred, mount.x, s)
+        S = H_pose @ at.S_pose @ H_pose.T + H_m @ mount.P @ H_m.T + cov
+        reported = (NAN, NAN, NAN, NAN)
+        if scale is not None:
+            S += H_s @ scale.P @ H_s.T
+            p = at.T_pred[:3, :3] @ self.lever + at.T_pred[:3, 3]
+            reported = (NAN, NAN, *scale.at(float(p[2])))
+        return float(e @ np.linalg.solve(S, e)), reported
 
     def _fix_gate_distance(self, at: _Placement, p: np.ndarray, z: np.ndarray, cov: np.ndarray, line_of_sight,
                            scale: range_scale.ScaleVariable | None) -> tuple[float, tuple]:

@@ -156,6 +156,20 @@ class GraphConfig(StrictModel):
     usbl_range_scale_segment_fixes: int = Field(
         10, ge=1, description="fixes per scale variable S(i), joined by the depth model and the walks"
     )
+    usbl_mounting_error: bool = Field(
+        False, description="estimate the USBL transceiver's mounting error (roll, pitch, yaw of its head) as a chain "
+        "M(j) from fixes that carry the transceiver's attitude (usv_usbl.send_transceiver_attitude; others enter "
+        "without it) (usbl_mounting.py)",
+    )
+    usbl_mounting_prior_std_rad: float = Field(
+        0.02, gt=0, le=0.2, description="prior 1-sigma of the mounting error about each axis, rad (0.02: ~1.1 deg, "
+        "an uncalibrated install)",
+    )
+    usbl_mounting_walk: float = Field(
+        1e-6, ge=0, description="random walk of the mounting error between its variables, rad/sqrt(s) (a head that "
+        "settles or is knocked)",
+    )
+    usbl_mounting_segment_fixes: int = Field(20, ge=1, description="fixes per mounting variable M(j)")
     owtt_gate_chi2: float = Field(10.83, gt=0, description="Mahalanobis gate of a one-way travel time range (chi2 1 dof, 99.9 %)")
     min_owtt_range_std_m: float = Field(0.01, gt=0, description="floor of a range's timing 1-sigma, m")
     owtt_robust_kernel: Literal["none", "huber", "cauchy"] = Field(

@@ -311,15 +311,23 @@ class NavCore(KeyframePath):
                 continue
             if self.cfg.graph.usbl_range_scale and fix.line_of_sight is None:
                 self.counters["usbl_fix_without_line_of_sight"] += 1  # enters unscaled: the USV sends v1 fixes
+            extra = {}
+            if self.cfg.graph.usbl_mounting_error:
+                if fix.transceiver_rpy is None:
+                    self.counters["usbl_fix_without_attitude"] += 1  # enters without the mounting error
+                else:
+                    extra["transceiver_rpy"] = fix.transceiver_rpy
             r = self.graph_call("add_usbl_fix", fix.sample_ns, fix.ping_id, fix.position, fix.covariance,
                                 max(now_ns, self.ins.ekf.t_ns), odo=self.ins.history.relative,
-                                t_oldest_odometry=self.ins.history.t_first, line_of_sight=fix.line_of_sight)
+                                t_oldest_odometry=self.ins.history.t_first, line_of_sight=fix.line_of_sight, **extra)
             self.counters[f"usbl:{r.status}"] += 1
             ev = msgs.UsblFactorEvent(method=self.method, measured_ns=fix.sample_ns, ping_id=fix.ping_id,
                                       status=r.status, mahalanobis=r.mahalanobis if np.isfinite(r.mahalanobis) else -1,
                                       latency_s=max(0, now_ns - fix.sample_ns) * 1e-9, range_scale=r.range_scale,
                                       range_scale_std=r.range_scale_std)
             set_vec(ev.position, fix.position)
+            set_vec(ev.mounting_error, r.mounting_rad)
+            set_vec(ev.mounting_error_std, r.mounting_std_rad)
             out.append((USBL, ev))
             if r.status == "used":
                 self._after_graph_update(out)

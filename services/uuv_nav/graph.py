@@ -16,7 +16,8 @@ With an AHRS offset prior at X(0), each keyframe also gets the AHRS yaw it measu
 AHRS yaw-offset variable A(0) = [offset at X(0), drift rate] (heading_factor.py): the graph then
 smooths the heading with the drift rate learnt over the whole mission.
 With graph.usbl_range_scale / owtt_range_scale the USBL's and the OWTT ranges' sound-speed errors are
-chains S(i) / R(i) = [scale error at a depth, gradient with depth] (range_scale.py).
+chains S(i) / R(i) = [scale error at a depth, gradient with depth] (range_scale.py); with
+graph.usbl_mounting_error the USBL transceiver's mounting error is a chain M(j) (usbl_mounting.py).
 Pose3 noise is ordered rotation (rad) first, then translation (m).
 
 A failed iSAM2 update is survived: the graph is rebuilt from the factors kept and the update
@@ -34,7 +35,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import A, R, X
 
-from . import range_scale
+from . import range_scale, usbl_mounting
 from .acoustic_factors import AcousticFactors
 from .config import GraphConfig, RegistrationConfig
 from .graph_recovery import GTSAM_ERRORS, as_array, rebuild, with_weak_priors
@@ -95,6 +96,9 @@ class PoseGraph(AcousticFactors):
                        cfg.usbl_range_scale_walk, cfg.usbl_range_scale_gradient_walk, cfg.usbl_range_scale_segment_fixes)
         self._scales = range_scale.ScaleChain(*scale_model)
         self._range_scales = range_scale.ScaleChain(*scale_model, symbol=R)
+        # The USBL mounting-error chain M(j) (usbl_mounting.py), with graph.usbl_mounting_error.
+        self._mountings = usbl_mounting.MountingChain(cfg.usbl_mounting_prior_std_rad, cfg.usbl_mounting_walk,
+                                                      cfg.usbl_mounting_segment_fixes)
         self.last_update_ms = 0.0
         # The AHRS offset chain (heading_factor.py): the current variable A(j), its epoch (ns; None: no heading
         # factors) and how many keyframes it already has.

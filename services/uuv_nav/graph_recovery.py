@@ -19,13 +19,14 @@ GTSAM_ERRORS = (RuntimeError, IndexError, ValueError, OverflowError)  # what pyb
 WEAK_PRIOR_ROT_STD_RAD = 10.0
 WEAK_PRIOR_TRANS_STD_M = 1e3
 WEAK_PRIOR_OFFSET_STD = np.array([10.0, 1.0])  # A = [yaw offset rad, drift rate rad/s]
+WEAK_PRIOR_MOUNTING_STD_MRAD = 1e3  # M = the USBL head's mounting error, mrad
 
 
 def is_vector_key(key: int) -> bool:
     """A(k) (the AHRS offset), L(j) (a USV transducer position, Point3), B(i) (an OWTT range bias, a double,
     kept as a 1-vector), C(i) (that bias and its rate), S(i) and R(i) (the USBL's and the OWTT ranges' scale error and its depth
-    gradient) are vectors; every other variable is a Pose3."""
-    return gtsam.Symbol(key).chr() in (ord("a"), ord("l"), ord("b"), ord("c"), ord("s"), ord("r"))
+    gradient) and M(j) (the USBL head's mounting error) are vectors; every other variable is a Pose3."""
+    return gtsam.Symbol(key).chr() in (ord("a"), ord("l"), ord("b"), ord("c"), ord("s"), ord("r"), ord("m"))
 
 
 def _is_double_key(key: int) -> bool:
@@ -79,6 +80,9 @@ def with_weak_priors(g: gtsam.NonlinearFactorGraph, v: gtsam.Values) -> gtsam.No
             out.add(gtsam.PriorFactorDouble(key, v.atDouble(key), gtsam.noiseModel.Isotropic.Sigma(1, WEAK_PRIOR_TRANS_STD_M)))
         elif gtsam.Symbol(key).chr() == ord("l"):
             out.add(gtsam.PriorFactorPoint3(key, v.atPoint3(key), gtsam.noiseModel.Isotropic.Sigma(3, WEAK_PRIOR_TRANS_STD_M)))
+        elif gtsam.Symbol(key).chr() == ord("m"):
+            out.add(gtsam.PriorFactorVector(key, v.atVector(key),
+                                            gtsam.noiseModel.Isotropic.Sigma(3, WEAK_PRIOR_MOUNTING_STD_MRAD)))
         elif is_vector_key(key):
             out.add(gtsam.PriorFactorVector(key, v.atVector(key), gtsam.noiseModel.Diagonal.Sigmas(WEAK_PRIOR_OFFSET_STD)))
         else:

@@ -10,7 +10,8 @@ rolling in waves turns its receiver while the reply is under way); the range is 
 time's (the legs' mean). Still stamped with the ping time and carrying the travel time, so a
 USBL processing knows when the reply arrived. Each stage is read at the first physics step at
 or after its moment and moved back to it along the body's velocity and rotation rate (first
-order: the steps are 20 ms). Beyond the maximum range there is no reply: an invalid measurement
+order: the steps are 20 ms). The transceiver's true frame is its mount turned by a mounting error
+(sensors.usbl_misalignment_rpy_rad, _std_rad), which the USBL processing does not know. Beyond the maximum range there is no reply: an invalid measurement
 is released at the listen timeout.
 Through a sound-speed profile the travel time is the straight ray's (coopnav.acoustic.sound_speed),
 and the slant range is what the device makes of it with the speed it assumes: the true range
@@ -25,6 +26,7 @@ import math
 import numpy as np
 
 from coopnav.acoustic.sound_speed import SoundSpeedProfile
+from coopnav.geometry import euler_to_rot
 from coopnav.profiles import UsblNoise
 from coopnav.schemas import msgs
 from coopnav.vehicles import Mount
@@ -51,9 +53,11 @@ class UsblModel:
         water: SoundSpeedProfile | None = None,
         assumed_sound_speed_mps: float | None = None,
         timing: str = "instant",
+        misalignment_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ):
         self.tx_lever = np.asarray(transceiver.position_m, dtype=float)
-        self.R_tb = mount_rotation(transceiver)
+        # The transceiver's true frame: the mount turned by its mounting error (which the processing does not know).
+        self.R_tb = mount_rotation(transceiver) @ euler_to_rot(*misalignment_rpy_rad)
         self.tp_lever = np.asarray(transponder.position_m, dtype=float)
         self.noise = noise
         self.rng = rng
