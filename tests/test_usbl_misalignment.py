@@ -11,8 +11,8 @@ from pydantic import ValidationError
 from coopnav import geometry
 from coopnav.vehicles import Mount
 from services.sim.config import SensorModels, SimConfig
-from services.sim.core import SimCore, usbl_misalignment
-from services.sim.sensors.usbl import UsblModel
+from services.sim.core import SimCore
+from services.sim.sensors.usbl import UsblModel, usbl_misalignment
 from services.usv_usbl.config import UsblServiceConfig
 from services.usv_usbl.fixmodel import FixNoise, direction, fix_covariance, transponder_position
 from tests.test_usbl_fix import GEOMETRIES, MOUNTS, Mounts, measure, noise_of

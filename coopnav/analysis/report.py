@@ -21,7 +21,13 @@ from coopnav.analysis.path_following import path_following
 from coopnav.analysis.pose_consistency import pose_consistency
 from coopnav.analysis.reader import METHODS, MethodData, RunData
 from coopnav.analysis.submaps import optimized_submaps
-from coopnav.analysis.usbl_residuals import scale_estimate_stats, usbl_fix_stats, usbl_range_stats
+from coopnav.analysis.usbl_residuals import (
+    mounting_estimate_stats,
+    scale_estimate_stats,
+    true_mounting_deg,
+    usbl_fix_stats,
+    usbl_range_stats,
+)
 
 ATE_DEFINITION = (
     "ate_rmse_m = sqrt(mean_i |t_i^KF - t_i^GT|^2) over the final optimised keyframes, no alignment; "
@@ -140,6 +146,7 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
     out.update(loop_closure_stats(m.loop_closures))
     out.update(usbl_stats(m.usbl_factors))
     out.update(scale_estimate_stats(m))
+    out.update(mounting_estimate_stats(m))
     out.update(range_stats(m.range_factors))
     out.update(current_stats(m, run))
     out.update(bias_stats(run, m.name))
@@ -199,6 +206,9 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
         missing.append("multibeam pings (uuv/sensors/mbes): no survey coverage")
     report["link"] = link_stats(run.transmissions)
     report["usbl"] = usbl_range_stats(run) | usbl_fix_stats(run)
+    mounting = true_mounting_deg(run)
+    if mounting is not None:
+        report["usbl"]["mounting_error_deg"] = mounting
     report["usv_motion"] = usv_motion(run.usv_truth)
     if not run.transmissions:
         missing.append("link fates (link/transmissions): no link statistics")

@@ -123,6 +123,17 @@ def markdown(report: dict) -> str:
             out[-2] += (f" The USV rolled {motion['usv_roll_std_deg']:.2f}° and pitched {motion['usv_pitch_std_deg']:.2f}° "
                         f"(1σ; at most {motion['usv_roll_max_deg']:.1f}° and {motion['usv_pitch_max_deg']:.1f}°) and "
                         f"heaved {motion['usv_heave_std_m']:.3f} m (1σ).")  # fmt: skip
+    mountings = [(name, m) for name, m in report.get("methods", {}).items() if "usbl_mounting_final_deg" in m]
+    if "mounting_error_deg" in usbl or mountings:
+        out += ["## USBL transceiver mounting", ""]
+        if "mounting_error_deg" in usbl:
+            out.append("The simulated transceiver was turned by a mounting error its processing did not know: roll, "
+                       "pitch, yaw " + ", ".join(f"{a:.3f}" for a in usbl["mounting_error_deg"]) + "°.")
+        for name, m in mountings:
+            est, std = m["usbl_mounting_final_deg"], m["usbl_mounting_final_std_deg"]
+            out.append(f"- {METHOD_LABELS.get(name, name)} estimated it (from {m['usbl_mounting_fixes']} fixes): "
+                       + ", ".join(f"{a:.3f} (σ {b:.3f})" for a, b in zip(est, std, strict=True)) + "° at its last fix.")
+        out.append("")
     if "range_scale" in usbl or estimates:
         out += ["## USBL ranges", ""]
         if "range_scale" in usbl:

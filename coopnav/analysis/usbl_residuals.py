@@ -8,10 +8,14 @@ simulator's own mounts (config/sim: usv_geometry's transceiver, uuv_geometry's t
 residual is the device's noise plus what the water did to it. A sound speed the device gets wrong is a
 scale on every range, so the report gives the least-squares scale (measured = scale x true) beside the
 residuals' mean and spread; a navigation that estimated that scale (graph.usbl_range_scale) reports its
-last estimate beside it (UsblFactorEvent v2 range_scale).
+last estimate beside it (UsblFactorEvent v2 range_scale). A simulated transceiver turned by a mounting
+error (sensors.usbl_misalignment_*) is reported with it, and a navigation that estimated that error
+(graph.usbl_mounting_error) with its last estimate (UsblFactorEvent v3 mounting_error).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.stats import chi2
@@ -105,3 +109,43 @@ def usbl_fix_stats(run: RunData) -> dict:
         "fix_within_95_pct": float(100.0 * np.mean(nees <= chi2.ppf(0.95, 3))),
         "fix_nees_xy_mean": float(np.mean(nees_xy)),
     }
+
+
+def true_mounting_deg(run: RunData) -> list[float] | None:
+    """The simulated transceiver's mounting error this run (roll, pitch, yaw, deg: the recorded simulator config's
+    sensors.usbl_misalignment_* with the scenario's seed, drawn as the simulator drew it); None if it had none
+    or the recording does not say."""
+    from services.sim.config import SensorModels
+    from services.sim.sensors.usbl import usbl_misalignment
+
+    sensors = run.node_config("sim").get("sensors")
+    seed = run.scenario.get("scenario", {}).get("seed")
+    if not isinstance(sensors, dict) or seed is None:
+        return None
+    try:
+        m = usbl_misalignment(SensorModels.model_validate(sensors), int(seed))
+    except ValueError:  # a recording made before these settings, or another version's config
+        return None
+    return [math.degrees(a) for a in m] if any(m) else None
+
+
+def mounting_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ping time s, (N, 3) the graph's mounting error before that fix, rad, (N, 3) its 1-sigma) of every fix
+    offered with one (UsblFactorEvent v3), in time order, the last fate of each ping id."""
+    final = {e.ping_id: e for e in m.usbl_factors}
+    rows = sorted((e.measured_ns * 1e-9, (e.mounting_error.x, e.mounting_error.y, e.mounting_error.z),
+                   (e.mounting_error_std.x, e.mounting_error_std.y, e.mounting_error_std.z))
+                  for e in final.values() if np.isfinite(e.mounting_error.x) and e.mounting_error_std.x > 0)  # fmt: skip
+    if not rows:
+        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
+    return np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
+
+
+def mounting_estimate_stats(m: MethodData) -> dict:
+    """usbl_mounting_* entries of a method's report: the mounting error (roll, pitch, yaw, deg) its graph had at
+    its last fix, with its 1-sigma; {} when it estimated none."""
+    t, v, s = mounting_series(m)
+    if not len(t):
+        return {}
+    return {"usbl_mounting_final_deg": np.degrees(v[-1]).tolist(), "usbl_mounting_final_std_deg": np.degrees(s[-1]).tolist(),
+            "usbl_mounting_fixes": len(t)}  # fmt: skip

@@ -31,7 +31,7 @@ from services.sim.sensors.dvl import DvlModel
 from services.sim.sensors.mbes import MbesModel
 from services.sim.sensors.noise import Schedule, stream
 from services.sim.sensors.position import DepthModel, GnssModel
-from services.sim.sensors.usbl import UsblModel
+from services.sim.sensors.usbl import UsblModel, usbl_misalignment
 from services.sim.terrain import Terrain
 from services.sim.truth import TruthSeries
 from services.sim.world import World
@@ -226,12 +226,3 @@ class SimCore:
     def close(self) -> None:
         self.world.close()
 
-
-def usbl_misalignment(sensors, seed: int) -> tuple[float, float, float]:
-    """The USBL transceiver's true mounting error this run (roll, pitch, yaw rad): the configured one plus, with
-    usbl_misalignment_std_rad, a draw from its own stream (every other stream unchanged)."""
-    fixed = tuple(float(a) for a in sensors.usbl_misalignment_rpy_rad)
-    if sensors.usbl_misalignment_std_rad <= 0:
-        return fixed
-    drawn = stream(seed, "usv/usbl/misalignment").normal(0.0, sensors.usbl_misalignment_std_rad, 3)
-    return tuple(float(a + d) for a, d in zip(fixed, drawn, strict=True))

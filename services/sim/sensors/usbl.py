@@ -30,7 +30,7 @@ from coopnav.geometry import euler_to_rot
 from coopnav.profiles import UsblNoise
 from coopnav.schemas import msgs
 from coopnav.vehicles import Mount
-from services.sim.sensors.noise import mount_rotation
+from services.sim.sensors.noise import mount_rotation, stream
 
 NAN = float("nan")
 
@@ -184,3 +184,13 @@ class _Leg:
         self.ping_id, self.ping_ns, self.noise = ping_id, ping_ns, noise
         self.transponder = np.zeros(3)  # map, where the reply left from
         self.slowness = 0.0  # s/m along the back leg
+
+
+def usbl_misalignment(sensors, seed: int) -> tuple[float, float, float]:
+    """The USBL transceiver's true mounting error this run (roll, pitch, yaw rad): the configured one plus, with
+    usbl_misalignment_std_rad, a draw from its own stream (every other stream unchanged)."""
+    fixed = tuple(float(a) for a in sensors.usbl_misalignment_rpy_rad)
+    if sensors.usbl_misalignment_std_rad <= 0:
+        return fixed
+    drawn = stream(seed, "usv/usbl/misalignment").normal(0.0, sensors.usbl_misalignment_std_rad, 3)
+    return tuple(float(a + d) for a, d in zip(fixed, drawn, strict=True))
