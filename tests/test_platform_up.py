@@ -268,6 +268,25 @@ def test_fixes_with_their_line_of_sight_need_a_link_that_takes_36_bytes():
     validate(sc)
 
 
+def test_fixes_with_the_transceiver_attitude_need_a_link_that_takes_42_bytes():
+    from coopnav.config import ConfigError, load_scenario
+    from coopnav.launch import validate
+
+    sc = load_scenario("paper-high")
+    sc.nodes["uuv_nav-coop"].config.setdefault("graph", {})["usbl_mounting_error"] = True
+    with pytest.raises(ConfigError, match="usbl_mounting_error = true needs .*send_transceiver_attitude = true"):
+        validate(sc)
+    sc.nodes["usv_usbl"].config["send_line_of_sight"] = True  # the line of sight alone is not enough
+    with pytest.raises(ConfigError, match="send_transceiver_attitude"):
+        validate(sc)
+    sc.nodes["usv_usbl"].config["send_transceiver_attitude"] = True
+    sc.nodes["acoustic_link"].config["profile"] = "typical"
+    validate(sc)  # 64 B frames
+    sc.nodes["acoustic_link"].config["profile"] = "harsh"
+    with pytest.raises(ConfigError, match="send_transceiver_attitude = true makes 42-byte fixes.*harsh.*= 32"):
+        validate(sc)
+
+
 def test_the_scenarios_water_is_the_link_and_the_usbl_default_and_a_node_may_name_its_own(tmp_path):
     from coopnav.config import ConfigError, build_config, load_scenario
     from coopnav.launch import validate

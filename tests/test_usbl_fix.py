@@ -174,11 +174,12 @@ def test_config_defaults_come_from_the_sensor_profile():
     assert cfg.geometry.usbl_transceiver == UsvGeometry().usbl_transceiver
 
 
-@pytest.mark.parametrize("line_of_sight", [False, True])
-def test_service_publishes_local_fix_and_link_packet(line_of_sight):
+@pytest.mark.parametrize("line_of_sight,attitude", [(False, False), (True, False), (False, True)])
+def test_service_publishes_local_fix_and_link_packet(line_of_sight, attitude):
     sc = Scenario(scenario=ScenarioMeta(sensor_profile="high-cost"))
     geom = {"usbl_transceiver": Mount(position_m=(0.5, 0.1, 0.6), rpy_rad=(0.02, -0.03, 0.4)).model_dump()}
-    cfg = build_config(UsblServiceConfig, sc, "usv_usbl", [f"send_line_of_sight={str(line_of_sight).lower()}"])
+    cfg = build_config(UsblServiceConfig, sc, "usv_usbl", [f"send_line_of_sight={str(line_of_sight).lower()}",
+                                                          f"send_transceiver_attitude={str(attitude).lower()}"])
     cfg = cfg.model_copy(update={"geometry": UsvGeometry.model_validate(geom)})
     out = []
     node = SimpleNamespace(
@@ -228,11 +229,14 @@ def test_service_publishes_local_fix_and_link_packet(line_of_sight):
     assert np.allclose(
         decoded.covariance / np.outer(sig_dec, sig_dec), cov / np.outer(sig, sig), atol=0.5 / 127
     )
-    if line_of_sight:  # the vector from the transceiver (its position in the local fix) to the fix
-        assert len(pkt.payload) == usbl_fix.SIZE_LOS
+    if line_of_sight or attitude:  # the vector from the transceiver (its position in the local fix) to the fix
+        assert len(pkt.payload) == (usbl_fix.SIZE_ATTITUDE if attitude else usbl_fix.SIZE_LOS)
         los = geometry.vec(fix.position) - geometry.vec(fix.usv_position)
         assert np.all(np.abs(decoded.line_of_sight - los) <= 0.05 + 1e-9) and np.linalg.norm(los) > 50
-    else:
+    if attitude:  # the transceiver frame's attitude: the USV's at the ping turned by the mount
+        R = geometry.euler_to_rot(*usv_truth(0.5)[1]) @ geometry.euler_to_rot(0.02, -0.03, 0.4)
+        assert np.abs(geometry.euler_to_rot(*decoded.transceiver_rpy) - R).max() < 2e-4
+    elif not line_of_sight:
         assert len(pkt.payload) == usbl_fix.SIZE and decoded.line_of_sight is None
 
 
