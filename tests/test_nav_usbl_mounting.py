@@ -27,12 +27,13 @@ def usv_at(t_ns: int) -> tuple[np.ndarray, np.ndarray]:
     return p, geometry.euler_to_rot(0.0, 0.0, a + np.pi / 2)
 
 
-def misaligned_fix(t_ns: int, rng, noise_m: float = 0.02):
-    """What the USV sends through a head turned by M_TRUE: the fix, its line of sight, the head's attitude."""
+def misaligned_fix(t_ns: int, rng, noise_m: float = 0.02, scale: float = 1.0):
+    """What the USV sends through a head turned by M_TRUE (ranging `scale` x the true range): the fix, its line
+    of sight, the head's attitude."""
     T = truth(t_ns)
     p = T[:3, :3] @ LEVER + T[:3, 3]
     c, R = usv_at(t_ns)
-    d = R @ geometry.euler_to_rot(*M_TRUE).T @ R.T @ (p - c) + rng.normal(0, noise_m, 3)
+    d = scale * R @ geometry.euler_to_rot(*M_TRUE).T @ R.T @ (p - c) + rng.normal(0, noise_m, 3)
     return c + d, d, np.array(geometry.rot_to_euler(R)), np.eye(3) * noise_m**2
 
 
@@ -44,8 +45,9 @@ def odo(t1: int, t2: int):
     return T, np.diag([1e-8 * dt] * 3 + [1e-5 * dt] * 3)
 
 
-def run(estimate: bool, send_attitude: bool = True):
-    g = PoseGraph(GraphConfig(usbl_mounting_error=estimate), RegistrationConfig(), LEVER)
+def run(estimate: bool, send_attitude: bool = True, scale: float = 1.0):
+    cfg = GraphConfig(usbl_mounting_error=estimate, usbl_range_scale=scale != 1.0)
+    g = PoseGraph(cfg, RegistrationConfig(), LEVER)
     g.initialize(0, truth(0), np.diag([1e-8] * 3 + [1e-4] * 3))
     for k in range(1, 5):
         g.add_keyframe(k, k * 60 * S, odo)  # X0..X4 every 60 s
@@ -53,7 +55,7 @@ def run(estimate: bool, send_attitude: bool = True):
     results = []
     for t_s in np.arange(2.0, 240.0, 2.0):
         t = int(t_s * S)
-        z, los, rpy, cov = misaligned_fix(t, rng)
+        z, los, rpy, cov = misaligned_fix(t, rng, scale=scale)
         results.append(g.add_usbl_fix(t, int(t_s), z, cov, t + S, odo, 0, los,
                                       rpy if send_attitude else None))  # fmt: skip
     err = max(np.linalg.norm(g.pose(k)[:3, 3] - truth(t)[:3, 3]) for t, k in zip(g.times, g.keys, strict=True))
@@ -84,6 +86,14 @@ def test_a_mounting_error_is_estimated_as_a_chain():
     g._rebuild()  # M(j) survives a rebuild (a 3-vector)
     assert np.abs(g.pose(g.keys[-1]) - estimate).max() < 5e-3
     assert abs(g.isam.calculateEstimateVector(Mount(last))[0] / 1e3 - M_TRUE[0]) < 3e-4
+
+
+def test_the_mounting_error_and_the_range_scale_are_estimated_together():
+    g, err, results = run(True, scale=0.99)  # a USBL ranging 1 % short through a turned head
+    assert {r.status for r in results} == {"used"} and err < 0.03
+    assert abs(results[-1].range_scale - 0.99) < 3e-4 and results[-1].range_scale_std < 1e-3
+    assert abs(results[-1].mounting_rad[0] - M_TRUE[0]) < 5e-4 and results[-1].mounting_std_rad[0] < 5e-4
+    assert (g._scales.i, g._mountings.i) == (11, 5)  # both chains (10 and 20 fixes per variable), the same fixes
 
 
 def test_fixes_without_the_transceiver_attitude_enter_without_the_mounting_error():
