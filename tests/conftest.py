@@ -88,6 +88,22 @@ def coopnav_up(scenario: Path, out: Path, sets: list[str], duration_s: float) ->
     )  # fmt: skip
 
 
+def coop_usbl_run(tmp_path: Path, sets: list[str], duration_s: float):
+    """paper-high without the terrain navigation, run with --set overrides: (run dir, the USBL fix packets the
+    UUV received, the cooperative navigation's UsblFactorEvents), for the USBL estimation tests."""
+    from coopnav.recording import iter_records
+
+    text = (ROOT / "deploy" / "scenarios" / "paper-high.toml").read_text()
+    text = text.replace("[nodes.uuv_nav-terrain]\n", "[nodes.uuv_nav-terrain]\nenabled = false\n")
+    (tmp_path / "coop.toml").write_text(text)
+    r = coopnav_up(tmp_path / "coop.toml", tmp_path / "run", sets, duration_s)
+    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
+    mcap = str(tmp_path / "run" / "run.mcap")
+    fixes = [m for m in (rec.decode() for rec in iter_records(mcap, {"uuv/link/rx"})) if m.kind == "usbl_fix"]
+    events = [rec.decode() for rec in iter_records(mcap, {"uuv/nav/coop/usbl_factors"})]
+    return tmp_path / "run", fixes, events
+
+
 def put_msg(session, key: str, msg, stamp_ns: int) -> None:
     """Publish a schema'd message from a raw session, as a node would (stamp, version, encoding)."""
     from coopnav import bus, schemas

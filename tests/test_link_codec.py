@@ -73,16 +73,22 @@ def test_decode_rejects_bad_frames():
         decode(good[:-1])
     with pytest.raises(ValueError, match="bytes"):
         decode(good + b"\x00")
-    for i in range(SIZE):  # any single flipped bit is caught by the CRC
-        bad = bytearray(good)
-        bad[i] ^= 0x04
-        with pytest.raises(ValueError):
-            decode(bytes(bad))
+    assert len(good) == SIZE
+    assert_every_flipped_byte_is_refused(good, 0x04)
     wrong_version = bytearray(good)
     wrong_version[0] = 0x41  # version 4: none such (0x21 and 0x31 are versions 2 and 3, whose frames are longer)
     wrong_version[28:30] = usbl_fix.crc16(bytes(wrong_version[:28])).to_bytes(2, "big")
     with pytest.raises(ValueError, match="version"):
         decode(bytes(wrong_version))
+
+
+def assert_every_flipped_byte_is_refused(good: bytes, mask: int) -> None:
+    """Any byte of a frame with the bits of `mask` flipped is caught (by the CRC, or the version/kind check)."""
+    for i in range(len(good)):
+        bad = bytearray(good)
+        bad[i] ^= mask
+        with pytest.raises(ValueError):
+            decode(bytes(bad))
 
 
 def test_version_2_carries_the_line_of_sight_within_5_cm():
@@ -103,11 +109,7 @@ def test_version_2_carries_the_line_of_sight_within_5_cm():
     assert int.from_bytes(good[28:30], "big", signed=True) == 300
     assert int.from_bytes(good[30:32], "big", signed=True) == -400
     assert int.from_bytes(good[34:36], "big") == usbl_fix.crc16(good[:34])
-    for i in range(usbl_fix.SIZE_LOS):  # any single flipped bit is caught
-        bad = bytearray(good)
-        bad[i] ^= 0x04
-        with pytest.raises(ValueError):
-            decode(bytes(bad))
+    assert_every_flipped_byte_is_refused(good, 0x04)
     with pytest.raises(ValueError, match="bytes"):
         decode(good[:30])
     with pytest.raises(ValueError, match="line of sight"):
@@ -133,11 +135,7 @@ def test_version_3_carries_the_transceiver_attitude_within_0_05_mrad():
     good = encode(UsblFixPayload(1_000_000, 1, [1, 2, 3], np.eye(3), [30.0, -40.0, 20.0], [0.01, -0.02, 3.0]))
     assert [int.from_bytes(good[i:i + 2], "big", signed=True) for i in (34, 36, 38)] == [100, -200, 30000]
     assert int.from_bytes(good[40:42], "big") == usbl_fix.crc16(good[:40])
-    for i in range(usbl_fix.SIZE_ATTITUDE):  # any single flipped bit is caught
-        bad = bytearray(good)
-        bad[i] ^= 0x10
-        with pytest.raises(ValueError):
-            decode(bytes(bad))
+    assert_every_flipped_byte_is_refused(good, 0x10)
     with pytest.raises(ValueError, match="bytes"):
         decode(good[:36])
     with pytest.raises(ValueError, match="transceiver"):

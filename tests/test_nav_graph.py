@@ -47,6 +47,19 @@ def fix_at(t_ns: int, noise=(0.0, 0.0, 0.0)):
     return T[:3, :3] @ LEVER + T[:3, 3] + np.asarray(noise), np.eye(3) * 0.01
 
 
+def fixes_every_2_s(g: PoseGraph, odo, fix) -> tuple[float, list]:
+    """Feed g a USBL fix every 2 s for 4 minutes, fix(t_ns, rng) -> (z, cov, *add_usbl_fix's optional arguments);
+    (the largest keyframe position error afterwards, m, and each fix's FixResult)."""
+    rng = np.random.default_rng(5)
+    results = []
+    for t_s in np.arange(2.0, 240.0, 2.0):
+        t = int(t_s * S)
+        z, cov, *extra = fix(t, rng)
+        results.append(g.add_usbl_fix(t, int(t_s), z, cov, t + S, odo, 0, *extra))
+    err = max(np.linalg.norm(g.pose(k)[:3, 3] - truth(t)[:3, 3]) for t, k in zip(g.times, g.keys, strict=True))
+    return err, results
+
+
 def n_ins_edges(g: PoseGraph) -> int:
     return len(g.edge_index)
 

@@ -12,7 +12,7 @@ from services.uuv_nav.config import GraphConfig, RegistrationConfig
 from services.uuv_nav.graph import PoseGraph
 from services.uuv_nav.lie import pose, so3_exp
 from services.uuv_nav.range_scale import scaled_fix_factor
-from tests.test_nav_graph import LEVER, S, make_graph, truth
+from tests.test_nav_graph import LEVER, S, fixes_every_2_s, make_graph, truth
 
 K_TRUE = 0.989  # a USBL ranging at 1500 m/s in water whose mean speed is 1517 m/s: 1.1 % short
 
@@ -36,13 +36,12 @@ def scaled_fix(t_ns: int, rng, noise_m=0.02):
 def run(estimate_scale: bool, send_line_of_sight: bool = True):
     cfg = GraphConfig(usbl_range_scale=estimate_scale, usbl_range_scale_segment_fixes=20)
     g, odo = make_graph(5, cfg=cfg)  # X0..X4 every 60 s; the INS overestimates distance by 0.5 %
-    rng = np.random.default_rng(5)
-    results = []
-    for t_s in np.arange(2.0, 240.0, 2.0):
-        t = int(t_s * S)
+
+    def fix(t, rng):
         z, los, cov = scaled_fix(t, rng)
-        results.append(g.add_usbl_fix(t, int(t_s), z, cov, t + S, odo, 0, los if send_line_of_sight else None))
-    err = max(np.linalg.norm(g.pose(k)[:3, 3] - truth(t)[:3, 3]) for t, k in zip(g.times, g.keys, strict=True))
+        return z, cov, los if send_line_of_sight else None
+
+    err, results = fixes_every_2_s(g, odo, fix)
     return g, err, results
 
 

@@ -14,7 +14,7 @@ from coopnav import geometry
 from services.uuv_nav.config import GraphConfig, RegistrationConfig
 from services.uuv_nav.graph import PoseGraph
 from services.uuv_nav.usbl_mounting import MountedFix, mounted_fix_factor
-from tests.test_nav_graph import LEVER, S, truth
+from tests.test_nav_graph import LEVER, S, fixes_every_2_s, truth
 
 M_TRUE = np.array([0.006, -0.005, 0.008])  # rad: 0.34, -0.29, 0.46 deg, an install a calibration never saw
 
@@ -51,14 +51,12 @@ def run(estimate: bool, send_attitude: bool = True, scale: float = 1.0):
     g.initialize(0, truth(0), np.diag([1e-8] * 3 + [1e-4] * 3))
     for k in range(1, 5):
         g.add_keyframe(k, k * 60 * S, odo)  # X0..X4 every 60 s
-    rng = np.random.default_rng(5)
-    results = []
-    for t_s in np.arange(2.0, 240.0, 2.0):
-        t = int(t_s * S)
+
+    def fix(t, rng):
         z, los, rpy, cov = misaligned_fix(t, rng, scale=scale)
-        results.append(g.add_usbl_fix(t, int(t_s), z, cov, t + S, odo, 0, los,
-                                      rpy if send_attitude else None))  # fmt: skip
-    err = max(np.linalg.norm(g.pose(k)[:3, 3] - truth(t)[:3, 3]) for t, k in zip(g.times, g.keys, strict=True))
+        return z, cov, los, rpy if send_attitude else None
+
+    err, results = fixes_every_2_s(g, odo, fix)
     return g, err, results
 
 

@@ -10,25 +10,16 @@ import math
 import numpy as np
 
 from coopnav.acoustic import usbl_fix
-from coopnav.recording import iter_records
-from tests.conftest import ROOT, coopnav_up
+from tests.conftest import coop_usbl_run
 
 HALF_DEGREE = math.radians(0.5)
 
 
 def test_the_usbl_mounting_error_is_estimated_and_reported(tmp_path):
-    text = (ROOT / "deploy" / "scenarios" / "paper-high.toml").read_text()
-    text = text.replace("[nodes.uuv_nav-terrain]\n", "[nodes.uuv_nav-terrain]\nenabled = false\n")
-    (tmp_path / "mounting.toml").write_text(text)
     sets = ['scenario.link_profile="typical"', f"sim.sensors.usbl_misalignment_rpy_rad={[HALF_DEGREE] * 3}",
             "usv_usbl.send_transceiver_attitude=true", "uuv_nav-coop.graph.usbl_mounting_error=true"]  # fmt: skip
-    r = coopnav_up(tmp_path / "mounting.toml", tmp_path / "run", sets, 120)
-    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
-    run = tmp_path / "run"
-    mcap = str(run / "run.mcap")
-    fixes = [m for m in (rec.decode() for rec in iter_records(mcap, {"uuv/link/rx"})) if m.kind == "usbl_fix"]
+    run, fixes, events = coop_usbl_run(tmp_path, sets, 120)
     assert len(fixes) > 60 and all(len(f.payload) == usbl_fix.SIZE_ATTITUDE for f in fixes)
-    events = [rec.decode() for rec in iter_records(mcap, {"uuv/nav/coop/usbl_factors"})]
     used = [e for e in events if e.status == "used"]
     assert len(used) >= 0.9 * len(fixes) and all(e.mounting_error_std.x > 0 for e in used)
     report = json.loads((run / "report.json").read_text())

@@ -9,26 +9,17 @@ import json
 import numpy as np
 
 from coopnav.acoustic import usbl_fix
-from coopnav.recording import iter_records
-from tests.conftest import ROOT, coopnav_up
+from tests.conftest import coop_usbl_run
 
 CAST = "[[0, 1525], [20, 1522], [60, 1495], [150, 1488]]"
 
 
 def test_the_usbl_range_scale_is_estimated_and_reported(tmp_path):
-    text = (ROOT / "deploy" / "scenarios" / "paper-high.toml").read_text()
-    text = text.replace("[nodes.uuv_nav-terrain]\n", "[nodes.uuv_nav-terrain]\nenabled = false\n")
-    (tmp_path / "scale.toml").write_text(text)
     sets = ['scenario.link_profile="typical"', f"sim.sensors.usbl_sound_speed_profile={CAST}",
             "sim.sensors.usbl_assumed_sound_speed_mps=1500", "usv_usbl.send_line_of_sight=true",
             "uuv_nav-coop.graph.usbl_range_scale=true"]  # fmt: skip
-    r = coopnav_up(tmp_path / "scale.toml", tmp_path / "run", sets, 90)
-    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
-    run = tmp_path / "run"
-    mcap = str(run / "run.mcap")
-    fixes = [m for m in (rec.decode() for rec in iter_records(mcap, {"uuv/link/rx"})) if m.kind == "usbl_fix"]
+    run, fixes, events = coop_usbl_run(tmp_path, sets, 90)
     assert len(fixes) > 40 and all(len(f.payload) == usbl_fix.SIZE_LOS for f in fixes)
-    events = [rec.decode() for rec in iter_records(mcap, {"uuv/nav/coop/usbl_factors"})]
     used = [e for e in events if e.status == "used"]
     assert len(used) >= 0.9 * len(fixes) and all(np.isfinite(e.range_scale) and e.range_scale_std > 0 for e in used)
     report = json.loads((run / "report.json").read_text())
