@@ -1,5 +1,5 @@
 """The USBL transceiver's mounting error in the pose graph: fixes that carry their line of sight and the
-transceiver's attitude let the graph learn the head's misalignment (M(j), mrad) and keep the trajectory that
+transceiver's attitude let the graph learn the head's misalignment (M(j)) and keep the trajectory that
 the same fixes, taken as they are, pull sideways as the USV turns (services/uuv_nav/usbl_mounting.py)."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from gtsam.symbol_shorthand import X
 from coopnav import geometry
 from services.uuv_nav.config import GraphConfig, RegistrationConfig
 from services.uuv_nav.graph import PoseGraph
-from services.uuv_nav.usbl_mounting import MountedFix, mounted_fix_factor
+from services.uuv_nav.usbl_mounting import UNITS_PER_RAD, MountedFix, mounted_fix_factor
 from tests.test_nav_graph import LEVER, S, fixes_every_2_s, truth
 
 M_TRUE = np.array([0.006, -0.005, 0.008])  # rad: 0.34, -0.29, 0.46 deg, an install a calibration never saw
@@ -68,8 +68,8 @@ def test_a_mounting_error_is_estimated_as_a_chain():
     assert [r.status for r in results_without].count("gated") > 60
     last = g._mountings.i
     assert last == 5  # 119 fixes, 20 per variable: M(0) .. M(5), one chain
-    m = g.isam.calculateEstimateVector(Mount(last)) / 1e3
-    m_std = np.sqrt(np.diag(g.isam.marginalCovariance(Mount(last)))) / 1e3
+    m = g.isam.calculateEstimateVector(Mount(last)) / UNITS_PER_RAD
+    m_std = np.sqrt(np.diag(g.isam.marginalCovariance(Mount(last)))) / UNITS_PER_RAD
     # The head's roll turns the steep line of sight across the circle: 0.01 deg. Its pitch and yaw both move
     # the fix along the circle (20 m x pitch - 15 m x yaw), so only that much is known; each within its sigma.
     assert abs(m[0] - M_TRUE[0]) < 3e-4 and m_std[0] < 5e-4, (m, m_std)
@@ -83,7 +83,7 @@ def test_a_mounting_error_is_estimated_as_a_chain():
     estimate = g.pose(g.keys[-1]).copy()
     g._rebuild()  # M(j) survives a rebuild (a 3-vector)
     assert np.abs(g.pose(g.keys[-1]) - estimate).max() < 5e-3
-    assert abs(g.isam.calculateEstimateVector(Mount(last))[0] / 1e3 - M_TRUE[0]) < 3e-4
+    assert abs(g.isam.calculateEstimateVector(Mount(last))[0] / UNITS_PER_RAD - M_TRUE[0]) < 3e-4
 
 
 def test_the_mounting_error_and_the_range_scale_are_estimated_together():
@@ -105,17 +105,17 @@ def test_the_mounted_fix_is_exact_at_the_truth_and_its_jacobians_match_finite_di
     T = pose.matrix()
     p = T[:3, :3] @ LEVER + T[:3, 3]
     c, R = np.array([-12.0, 9.0, 0.6]), geometry.euler_to_rot(0.04, -0.03, 2.2)  # a rolling, pitching USV
-    m_mrad, s = np.array([7.0, -4.0, 9.0]), np.array([-8.0, 0.3])
+    m_units, s = np.array([0.7, -0.4, 0.9]), np.array([-8.0, 0.3])  # 7, -4, 9 mrad
     k = 1 + (s[0] + s[1] * (p[2] - 25.0)) / 1e3
-    d = k * R @ geometry.euler_to_rot(*(m_mrad / 1e3)).T @ R.T @ (p - c)  # the head turned as the simulator turns it
+    d = k * R @ geometry.euler_to_rot(*(m_units / UNITS_PER_RAD)).T @ R.T @ (p - c)  # the head turned as the simulator turns it
     fix = MountedFix(c + d, d, R, LEVER)
-    assert np.allclose(fix.residual(T, m_mrad, (s, 25.0))[0], 0.0, atol=1e-12)
-    small = R @ (np.eye(3) - geometry.skew(m_mrad / 1e3)) @ R.T @ (p - c) * k  # first order: d - l = (R m) x l
+    assert np.allclose(fix.residual(T, m_units, (s, 25.0))[0], 0.0, atol=1e-12)
+    small = R @ (np.eye(3) - geometry.skew(m_units / UNITS_PER_RAD)) @ R.T @ (p - c) * k  # first order: d - l = (R m) x l
     assert 1e-5 < np.linalg.norm(d - small) < 0.01 * np.linalg.norm(d - k * (p - c))
     for scale in (None, (Scale(0), 25.0)):
         values = gtsam.Values()
         values.insert(X(0), pose)
-        values.insert(Mount(0), m_mrad + 1.0)  # off the truth: the Jacobians where the error is not zero
+        values.insert(Mount(0), m_units + 0.1)  # off the truth: the Jacobians where the error is not zero
         if scale is not None:
             values.insert(Scale(0), s)
         factor = mounted_fix_factor(X(0), Mount(0), fix, gtsam.noiseModel.Isotropic.Sigma(3, 1.0), scale)
@@ -126,7 +126,7 @@ def test_the_mounted_fix_is_exact_at_the_truth_and_its_jacobians_match_finite_di
             moved = gtsam.Values(values)
             moved.update(X(0), pose.retract(eps * np.eye(6)[j]))
             assert np.allclose(A[:, j], (factor.unwhitenedError(moved) - e0) / eps, atol=1e-5)
-        for key, base, cols in ((Mount(0), m_mrad + 1.0, range(6, 9)), (Scale(0), s, range(9, 11))):
+        for key, base, cols in ((Mount(0), m_units + 0.1, range(6, 9)), (Scale(0), s, range(9, 11))):
             if key == Scale(0) and scale is None:
                 continue
             for j, col in enumerate(cols):

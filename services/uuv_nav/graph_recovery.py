@@ -19,7 +19,7 @@ GTSAM_ERRORS = (RuntimeError, IndexError, ValueError, OverflowError)  # what pyb
 WEAK_PRIOR_ROT_STD_RAD = 10.0
 WEAK_PRIOR_TRANS_STD_M = 1e3
 WEAK_PRIOR_OFFSET_STD = np.array([10.0, 1.0])  # A = [yaw offset rad, drift rate rad/s]
-WEAK_PRIOR_MOUNTING_STD_MRAD = 1e3  # M = the USBL head's mounting error, mrad
+WEAK_PRIOR_MOUNTING_STD = 100.0  # M = the USBL head's mounting error, 10 mrad units (1 rad)
 
 
 def is_vector_key(key: int) -> bool:
@@ -82,7 +82,7 @@ def with_weak_priors(g: gtsam.NonlinearFactorGraph, v: gtsam.Values) -> gtsam.No
             out.add(gtsam.PriorFactorPoint3(key, v.atPoint3(key), gtsam.noiseModel.Isotropic.Sigma(3, WEAK_PRIOR_TRANS_STD_M)))
         elif gtsam.Symbol(key).chr() == ord("m"):
             out.add(gtsam.PriorFactorVector(key, v.atVector(key),
-                                            gtsam.noiseModel.Isotropic.Sigma(3, WEAK_PRIOR_MOUNTING_STD_MRAD)))
+                                            gtsam.noiseModel.Isotropic.Sigma(3, WEAK_PRIOR_MOUNTING_STD)))
         elif is_vector_key(key):
             out.add(gtsam.PriorFactorVector(key, v.atVector(key), gtsam.noiseModel.Diagonal.Sigmas(WEAK_PRIOR_OFFSET_STD)))
         else:

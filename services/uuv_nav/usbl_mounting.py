@@ -15,14 +15,17 @@ noise averages away and dead reckoning sees only as the USV turns. A fix that ca
     fix:      T + k R E(m)^T R^T (R_b r + t - T) = z      (k the range scale, range_scale.py; else 1)
     between:  M(j+1) = M(j)  (+ a random walk in time)
 
-M(j) = [roll, pitch, yaw] of the mounting error in milliradians (iSAM2's relinearisation thresholds are
-absolute: in radians a tenth of a degree would never relinearise). One variable per
+M(j) = [roll, pitch, yaw] of the mounting error in units of 10 mrad (0.57 deg): iSAM2's relinearisation
+thresholds are absolute, and in these units graph.relinearize_threshold (0.05) is 0.5 mrad, where the
+factor is still linear to 1e-5 m at 50 m. In milliradians every fix factor of the chain was relinearised
+whenever the estimate moved by 0.05 mrad, i.e. at nearly every update while it converged (7x the
+navigation's CPU over 600 s of paper-high, against 2x now). One variable per
 usbl_mounting_segment_fixes fixes, joined by the walk, so the graph stays a chain (as S(i), A(j)): one
 variable shared by every fix would move every earlier pose at each update. Jacobians, with
 w = R^T (p - T), Q = E(m)^T and H_p = [-R_b [r]x, R_b] the transponder's (right perturbation of Pose3):
 
     H_pose = k R Q R^T H_p (+ (R Q w) (g / 1000) H_p[down] with a depth gradient g of the scale)
-    H_m    = k R (dQ/dm) w / 1000  (by central differences; ~ k R Q [w]x / 1000 for small m)
+    H_m    = k R (dQ/dm) w / 100   (by central differences; ~ k R Q [w]x / 100 for small m)
     H_s    = (R Q w) [1, p_down - z_ref] / 1000
 """
 
@@ -39,7 +42,7 @@ from coopnav.geometry import euler_to_rot, skew
 
 from . import range_scale
 
-MRAD = 1e3  # M(j) units per radian
+UNITS_PER_RAD = 1e2  # M(j) units per radian: 10 mrad
 MIN_STD = 1e-9  # keeps a zero walk from making a singular noise model
 EULER_STEP = 1e-6  # rad, for H_m
 
@@ -53,14 +56,14 @@ class MountedFix:
     R: np.ndarray  # the transceiver frame -> map, as the USV used it
     lever: np.ndarray  # the transponder in the UUV body
 
-    def residual(self, T_body: np.ndarray, m_mrad: np.ndarray, scale: tuple[np.ndarray, float] | None = None):
+    def residual(self, T_body: np.ndarray, m_units: np.ndarray, scale: tuple[np.ndarray, float] | None = None):
         """(error = prediction - z, H_pose (3x6), H_m (3x3), H_s (3x2) or None) at body pose T_body (4x4),
-        mounting error m_mrad and, with the range scale, scale = (S(i) value, its epoch depth)."""
+        mounting error m (M(j)'s units) and, with the range scale, scale = (S(i) value, its epoch depth)."""
         R_b, t = T_body[:3, :3], T_body[:3, 3]
         p = R_b @ self.lever + t
         transceiver = self.z - self.line_of_sight
         w = self.R.T @ (p - transceiver)
-        m = np.asarray(m_mrad, dtype=float) / MRAD
+        m = np.asarray(m_units, dtype=float) / UNITS_PER_RAD
         Q = euler_to_rot(*m).T
         turned = self.R @ Q @ w  # the true line of sight as the misaligned head reports it
         k, g = 1.0, 0.0
@@ -73,7 +76,7 @@ class MountedFix:
             step = np.zeros(3)
             step[i] = EULER_STEP
             H_m[:, i] = (euler_to_rot(*(m + step)).T - euler_to_rot(*(m - step)).T) @ w
-        H_m = k * self.R @ H_m / (2 * EULER_STEP * MRAD)
+        H_m = k * self.R @ H_m / (2 * EULER_STEP * UNITS_PER_RAD)
         H_s = None if scale is None else np.outer(turned, [1.0, p[2] - scale[1]]) / range_scale.PER_MILLE
         return transceiver + k * turned - self.z, H_pose, H_m, H_s
 
@@ -103,20 +106,20 @@ class MountingVariable:
     i: int
     key: int  # M(i)
     new: list  # [(factor, first guess)] making M(i) (its prior, or the walk from M(i-1)); [] if current
-    x: np.ndarray  # [roll, pitch, yaw] mrad
-    P: np.ndarray  # its 3x3 covariance, mrad^2
+    x: np.ndarray  # [roll, pitch, yaw], 10 mrad
+    P: np.ndarray  # its 3x3 covariance, (10 mrad)^2
 
     def rad(self) -> tuple[np.ndarray, np.ndarray]:
         """(estimate, 1-sigma per axis), rad."""
-        return self.x / MRAD, np.sqrt(np.maximum(np.diag(self.P), 0.0)) / MRAD
+        return self.x / UNITS_PER_RAD, np.sqrt(np.maximum(np.diag(self.P), 0.0)) / UNITS_PER_RAD
 
 
 class MountingChain:
     """M(0), M(1), ...: which variable a fix joins, and the chain's bookkeeping."""
 
     def __init__(self, prior_std_rad: float, walk_rad: float, segment_fixes: int):
-        self.prior_sigmas = np.full(3, prior_std_rad * MRAD)
-        self.walk = walk_rad * MRAD  # mrad / sqrt(s)
+        self.prior_sigmas = np.full(3, prior_std_rad * UNITS_PER_RAD)
+        self.walk = walk_rad * UNITS_PER_RAD  # 10 mrad / sqrt(s)
         self.segment_fixes = segment_fixes
         self.i: int | None = None  # the current variable (None: no fix has used one)
         self.members = 0
