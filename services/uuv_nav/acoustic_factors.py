@@ -204,7 +204,7 @@ class AcousticFactors:
             d2, reported = self._fix_gate_distance(at, p, z, cov, line_of_sight, scale)
             known = {}
         else:
-            d2, reported = self._mounted_gate_distance(at, mounted, cov, scale, mount)
+            d2, reported = self._mounted_gate_distance(at, p, mounted, cov, scale, mount)
             known = dict(zip(("mounting_rad", "mounting_std_rad"), (tuple(a) for a in mount.rad()), strict=True))
         if not self._gate("usbl", d2, self.cfg.usbl_gate_chi2):
             return FixResult("gated", d2, 0, *reported, **known)
@@ -233,19 +233,18 @@ class AcousticFactors:
             self._mountings.used(mount, t_ns)
         return FixResult("used", d2, key, *reported, **known)
 
-    def _mounted_gate_distance(self, at: _Placement, fix: usbl_mounting.MountedFix, cov: np.ndarray,
+    def _mounted_gate_distance(self, at: _Placement, p: np.ndarray, fix: usbl_mounting.MountedFix, cov: np.ndarray,
                                scale: range_scale.ScaleVariable | None,
                                mount: usbl_mounting.MountingVariable) -> tuple[float, tuple]:
-        """_fix_gate_distance through a head turned by the mounting error (and scaled, with the range scale)."""
+        """_fix_gate_distance through a head turned by the mounting error (and scaled, with the range scale); p the
+        transponder as predicted."""
         s = None if scale is None else (scale.x, scale.z_ref)
         e, H_pose, H_m, H_s = fix.residual(at.T_pred, mount.x, s)
         S = H_pose @ at.S_pose @ H_pose.T + H_m @ mount.P @ H_m.T + cov
-        reported = (NAN, NAN, NAN, NAN)
-        if scale is not None:
-            S += H_s @ scale.P @ H_s.T
-            p = at.T_pred[:3, :3] @ self.lever + at.T_pred[:3, 3]
-            reported = (NAN, NAN, *scale.at(float(p[2])))
-        return float(e @ np.linalg.solve(S, e)), reported
+        if scale is None:
+            return float(e @ np.linalg.solve(S, e)), (NAN, NAN, NAN, NAN)
+        S += H_s @ scale.P @ H_s.T
+        return float(e @ np.linalg.solve(S, e)), (NAN, NAN, *scale.at(float(p[2])))
 
     def _fix_gate_distance(self, at: _Placement, p: np.ndarray, z: np.ndarray, cov: np.ndarray, line_of_sight,
                            scale: range_scale.ScaleVariable | None) -> tuple[float, tuple]:
