@@ -31,5 +31,6 @@ def test_the_usbl_mounting_error_is_estimated_and_reported(tmp_path):
     assert np.all(std < 0.25) and np.all(np.abs(est - truth) < 3 * std + 0.02), (est, std)
     # As they are, the fixes are decimetres off where their covariances claim 0.065 m (NEES ~30 over this start).
     assert report["usbl"]["fix_nees_mean"] > 10 and coop["ate_rmse_m"] < 0.15
+    assert (run / "usbl_mounting_coop.png").stat().st_size > 10_000
     md = (run / "report.md").read_text()
     assert "## USBL transceiver mounting" in md and f"(from {coop['usbl_mounting_fixes']} fixes)" in md

@@ -20,7 +20,7 @@ from coopnav.analysis.owtt_residuals import range_residuals  # noqa: E402
 from coopnav.analysis.owtt_residuals import true_ranges as owtt_true_ranges  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import RunData  # noqa: E402
-from coopnav.analysis.usbl_residuals import scale_series, true_ranges  # noqa: E402
+from coopnav.analysis.usbl_residuals import mounting_series, scale_series, true_mounting_deg, true_ranges  # noqa: E402
 
 COLORS = {"ins": "tab:red", "terrain": "tab:orange", "coop": "tab:blue"}
 DPI = 110
@@ -259,6 +259,29 @@ def range_scale(method: str, series: tuple, reference: tuple | None, title: str,
     _finish(fig, (ax,), path)
 
 
+def usbl_mounting(method: str, series: tuple, truth_deg: list[float] | None, path: Path) -> None:
+    """The USBL head's mounting error the navigation estimated (`series` = mounting_series: before each fix, rad,
+    +-2 sigma), roll, pitch and yaw, against the simulated one."""
+    t, m, s = series
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"), strict=True)):
+        v, w = np.degrees(m[:, k]), np.degrees(s[:, k])
+        first = k == 0  # one legend, on the top panel
+        ax.fill_between(t / 60, v - 2 * w, v + 2 * w, color=_color(method), alpha=0.2,
+                        label="+-2 sigma" if first else None)
+        ax.plot(t / 60, v, color=_color(method), label=f"{METHOD_LABELS.get(method, method)}: estimated" if first else None)
+        if truth_deg is not None:
+            ax.axhline(truth_deg[k], color="k", ls="--", lw=1, label="simulated" if first else None)
+        settled = len(v) // 20  # past the first fixes (the prior is +-1.1 deg)
+        lo, hi = np.percentile(np.concatenate([v[settled:] - 2 * w[settled:], v[settled:] + 2 * w[settled:]]), [0, 100])
+        pad = max(hi - lo, 0.05)
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.set_ylabel(f"{name} (deg)")
+    axes[-1].set_xlabel("time (min)")
+    axes[0].set_title("USBL: the transceiver's mounting error")
+    _finish(fig, tuple(axes), path)
+
+
 def current_estimate(run: RunData, path: Path) -> bool:
     """Each method's current estimate (+-2 sigma) against the truth at the vehicle; False: no method has one."""
     estimates = {name: current_series(m) for name, m in run.methods.items() if m.current}
@@ -327,6 +350,10 @@ def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[s
             range_scale(method, scale, None if pings is None else pings[:3], "USBL: the sound-speed error as a range scale",
                         out / f"usbl_range_scale_{method}.png")
             files.append(f"usbl_range_scale_{method}.png")
+        mounting = mounting_series(run.methods[method])
+        if len(mounting[0]):
+            usbl_mounting(method, mounting, true_mounting_deg(run), out / f"usbl_mounting_{method}.png")
+            files.append(f"usbl_mounting_{method}.png")
         scale = range_scale_series(run.methods[method])
         if len(scale[0]):
             ranges = owtt_true_ranges(run, method)
