@@ -280,6 +280,13 @@ def test_an_orbit_takes_the_usv_round_a_hovering_uuv_clockwise_once_per_period()
     point, velocity = anticlockwise._beside((10.0, 20.0), (0.5, 0.0), 75.0)  # a quarter round from north: west
     assert point == pytest.approx((10.0, 20.0 - 60.0))
     assert velocity == pytest.approx((0.5 - 60.0 * 2 * math.pi / 300, 0.0), abs=1e-12)  # west of it, heading south
+    calibrating = FollowerCore(FollowerConfig(lateral_offset_m=15.0, orbit_period_s=120.0, orbit_until_s=240.0))
+    point, _ = calibrating._beside((10.0, 20.0), (1.0, 0.0), 30.0)  # a quarter round from north: east of it
+    assert point == pytest.approx((10.0, 35.0))
+    point, velocity = calibrating._beside((10.0, 20.0), (1.0, 0.0), 240.0)  # the orbit is over: 15 m to starboard
+    assert point == pytest.approx((10.0, 35.0)) and velocity == pytest.approx((1.0, 0.0))
+    point, _ = calibrating._beside((10.0, 20.0), (1.0, 0.0), 300.0)
+    assert point == pytest.approx((10.0, 35.0))  # still beside, no longer going round (it would be south of it)
     with pytest.raises(ValueError, match="orbit_period_s 100 s"):  # 3.8 m/s round: cannot keep up
         FollowerConfig(lateral_offset_m=60.0, orbit_period_s=100.0)
     with pytest.raises(ValueError, match="set lateral_offset_m, and no lateral_weave_period_s"):

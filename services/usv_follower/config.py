@@ -33,6 +33,11 @@ class FollowerConfig(StrictModel):
         "once per |period|: > 0 clockwise seen from above, < 0 anticlockwise), whatever its course or speed, so "
         "the ranges see it from every side, also while it hovers, s",
     )
+    orbit_until_s: float = Field(
+        0.0, ge=0, description="0 = orbit for the whole run; > 0 = circle the UUV only until this sim time, then "
+        "follow it as without orbit_period_s (a calibration orbit at the start: the USBL head's mounting error "
+        "is observable from every side, graph.usbl_mounting_error), s",
+    )
     max_range_m: float = Field(300.0, gt=0, description="USBL maximum slant range, m")
     max_speed_mps: float = Field(2.0, gt=0, description="fastest the USV is asked to go, m/s")
     approach_gain: float = Field(0.05, gt=0, description="extra speed per metre beyond the standoff, 1/s")

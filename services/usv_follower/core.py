@@ -172,10 +172,11 @@ class FollowerCore:
     def _beside(self, uuv: tuple[float, float], velocity: tuple[float, float], t_s: float):
         """The point to follow and its velocity: the UUV itself (when slower than 0.1 m/s too), or lateral_offset_m
         to starboard of its course, weaving between the sides with lateral_weave_period_s; or, with
-        orbit_period_s, a point going round the UUV at |lateral_offset_m| (north at t = 0)."""
+        orbit_period_s, a point going round the UUV at |lateral_offset_m| (north at t = 0; until orbit_until_s if
+        that is set)."""
         cfg = self.cfg
         vn, ve = velocity
-        if cfg.orbit_period_s != 0:
+        if cfg.orbit_period_s != 0 and (cfg.orbit_until_s == 0 or t_s < cfg.orbit_until_s):
             radius, w = abs(cfg.lateral_offset_m), 2 * math.pi / cfg.orbit_period_s  # w > 0: clockwise (N -> E)
             c, s = math.cos(w * t_s), math.sin(w * t_s)
             return (uuv[0] + radius * c, uuv[1] + radius * s), (vn - radius * w * s, ve + radius * w * c)
