@@ -29,6 +29,7 @@ def test_the_usbl_mounting_error_is_estimated_and_reported(tmp_path):
     est, std = np.array(coop["usbl_mounting_final_deg"]), np.array(coop["usbl_mounting_final_std_deg"])
     # From the 1.15 deg prior to a tenth of a degree or two in two minutes, each axis within 3 sigma of the truth.
     assert np.all(std < 0.25) and np.all(np.abs(est - truth) < 3 * std + 0.02), (est, std)
+    assert coop["usbl_mounting_error_deg"] == max(abs(a - b) for a, b in zip(est, truth, strict=True))  # a sweep column
     # As they are, the fixes are decimetres off where their covariances claim 0.065 m (NEES ~30 over this start).
     assert report["usbl"]["fix_nees_mean"] > 10 and coop["ate_rmse_m"] < 0.15
     assert (run / "usbl_mounting_coop.png").stat().st_size > 10_000

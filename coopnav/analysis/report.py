@@ -146,7 +146,7 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
     out.update(loop_closure_stats(m.loop_closures))
     out.update(usbl_stats(m.usbl_factors))
     out.update(scale_estimate_stats(m))
-    out.update(mounting_estimate_stats(m))
+    out.update(mounting_estimate_stats(m, true_mounting_deg(run)))
     out.update(range_stats(m.range_factors))
     out.update(current_stats(m, run))
     out.update(bias_stats(run, m.name))
@@ -207,7 +207,7 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     report["link"] = link_stats(run.transmissions)
     report["usbl"] = usbl_range_stats(run) | usbl_fix_stats(run)
     mounting = true_mounting_deg(run)
-    if mounting is not None:
+    if mounting is not None and any(mounting):
         report["usbl"]["mounting_error_deg"] = mounting
     report["usv_motion"] = usv_motion(run.usv_truth)
     if not run.transmissions:

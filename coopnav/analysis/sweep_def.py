@@ -58,6 +58,8 @@ METRICS = {
     "pose_within_95_pct": "online poses within the chi-square 95 % bound of their covariance (%, 95 if consistent)",
     "usbl_latency_mean_s": "mean delivery latency of the USBL fixes received (s)",
     "owtt_bias_rmse_m": "RMS error of the OWTT range bias estimated against the link's clocks (m)",
+    "usbl_mounting_error_deg": "largest error of the USBL mounting error estimated at the last fix, of roll, pitch "
+    "and yaw (deg)",
 }
 # The run's own figures of the survey flown (report.json path_following and coverage; sweep.csv:
 # survey_<metric>), judged on the true path whatever the estimates: plotted as one more panel, "survey".

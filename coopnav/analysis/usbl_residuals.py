@@ -113,8 +113,8 @@ def usbl_fix_stats(run: RunData) -> dict:
 
 def true_mounting_deg(run: RunData) -> list[float] | None:
     """The simulated transceiver's mounting error this run (roll, pitch, yaw, deg: the recorded simulator config's
-    sensors.usbl_misalignment_* with the scenario's seed, drawn as the simulator drew it); None if it had none
-    or the recording does not say."""
+    sensors.usbl_misalignment_* with the scenario's seed, drawn as the simulator drew it; zeros for a perfect
+    head); None if the recording does not say."""
     from services.sim.config import SensorModels
     from services.sim.sensors.usbl import usbl_misalignment
 
@@ -126,7 +126,7 @@ def true_mounting_deg(run: RunData) -> list[float] | None:
         m = usbl_misalignment(SensorModels.model_validate(sensors), int(seed))
     except ValueError:  # a recording made before these settings, or another version's config
         return None
-    return [math.degrees(a) for a in m] if any(m) else None
+    return [math.degrees(a) for a in m]
 
 
 def mounting_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -141,11 +141,15 @@ def mounting_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
 
 
-def mounting_estimate_stats(m: MethodData) -> dict:
+def mounting_estimate_stats(m: MethodData, truth_deg: list[float] | None = None) -> dict:
     """usbl_mounting_* entries of a method's report: the mounting error (roll, pitch, yaw, deg) its graph had at
-    its last fix, with its 1-sigma; {} when it estimated none."""
+    its last fix, with its 1-sigma, and with the simulated one (truth_deg) the largest error of the three
+    (usbl_mounting_error_deg, a sweep column); {} when it estimated none."""
     t, v, s = mounting_series(m)
     if not len(t):
         return {}
-    return {"usbl_mounting_final_deg": np.degrees(v[-1]).tolist(), "usbl_mounting_final_std_deg": np.degrees(s[-1]).tolist(),
-            "usbl_mounting_fixes": len(t)}  # fmt: skip
+    out = {"usbl_mounting_final_deg": np.degrees(v[-1]).tolist(), "usbl_mounting_final_std_deg": np.degrees(s[-1]).tolist(),
+           "usbl_mounting_fixes": len(t)}  # fmt: skip
+    if truth_deg is not None:
+        out["usbl_mounting_error_deg"] = float(np.max(np.abs(np.degrees(v[-1]) - np.asarray(truth_deg))))
+    return out
