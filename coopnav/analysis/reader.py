@@ -66,11 +66,12 @@ class MethodData:
 
 def estimate_series(events: list, ident, time_s, value, std) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(time s, value, 1-sigma) in time order of a graph estimate each measurement's event reports (the OWTT
-    range bias, the USBL range scale), from the last event of each measurement (ident(e)). An estimate always
-    has a sigma > 0: events of an older schema version (no such fields) read 0 for both, and an event whose
-    graph estimated nothing NaN; both are left out."""
+    range bias, the USBL range scale; a vector one, the USBL mounting error, as tuples: (N, k) arrays), from the
+    last event of each measurement (ident(e)). An estimate always has a sigma > 0: events of an older schema
+    version (no such fields) read 0 for both, and an event whose graph estimated nothing NaN; both are left out."""
     final = {ident(e): e for e in events}
-    rows = sorted((time_s(e), value(e), std(e)) for e in final.values() if np.isfinite(value(e)) and std(e) > 0)
+    rows = sorted((time_s(e), value(e), std(e)) for e in final.values()
+                  if np.all(np.isfinite(value(e))) and np.all(np.asarray(std(e)) > 0))
     if not rows:
         return np.zeros(0), np.zeros(0), np.zeros(0)
     t, v, s = (np.array(c) for c in zip(*rows, strict=True))

@@ -112,7 +112,9 @@ def link_stats(transmissions: list) -> dict:
     return out
 
 
-def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None]:
+def method_report(m: MethodData, run: RunData, mounting_deg: list[float] | None = None) -> tuple[dict, ErrorSeries | None]:
+    """One method's report.json entry; mounting_deg, the simulated USBL mounting error (true_mounting_deg), judges
+    the method's estimate of it."""
     out: dict = {
         "keyframes": len(m.keyframes),
         "trajectory_updates": m.trajectory_updates,
@@ -146,7 +148,7 @@ def method_report(m: MethodData, run: RunData) -> tuple[dict, ErrorSeries | None
     out.update(loop_closure_stats(m.loop_closures))
     out.update(usbl_stats(m.usbl_factors))
     out.update(scale_estimate_stats(m))
-    out.update(mounting_estimate_stats(m, true_mounting_deg(run)))
+    out.update(mounting_estimate_stats(m, mounting_deg))
     out.update(range_stats(m.range_factors))
     out.update(current_stats(m, run))
     out.update(bias_stats(run, m.name))
@@ -186,9 +188,10 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     if run.terrain is None:
         missing.append("terrain (sim/terrain): top view drawn without the seafloor")
     series: dict[str, ErrorSeries] = {}
+    mounting = true_mounting_deg(run)  # once: every method's estimate is judged against it
     names = [m for m in METHODS if m in run.methods] + sorted(set(run.methods) - set(METHODS))
     for name in names:
-        rep, s = method_report(run.methods[name], run)
+        rep, s = method_report(run.methods[name], run, mounting)
         report["methods"][name] = rep
         if s is not None:
             series[name] = s
@@ -206,7 +209,6 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
         missing.append("multibeam pings (uuv/sensors/mbes): no survey coverage")
     report["link"] = link_stats(run.transmissions)
     report["usbl"] = usbl_range_stats(run) | usbl_fix_stats(run)
-    mounting = true_mounting_deg(run)
     if mounting is not None and any(mounting):
         report["usbl"]["mounting_error_deg"] = mounting
     report["usv_motion"] = usv_motion(run.usv_truth)

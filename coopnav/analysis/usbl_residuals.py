@@ -132,13 +132,12 @@ def true_mounting_deg(run: RunData) -> list[float] | None:
 def mounting_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(ping time s, (N, 3) the graph's mounting error before that fix, rad, (N, 3) its 1-sigma) of every fix
     offered with one (UsblFactorEvent v3), in time order, the last fate of each ping id."""
-    final = {e.ping_id: e for e in m.usbl_factors}
-    rows = sorted((e.measured_ns * 1e-9, (e.mounting_error.x, e.mounting_error.y, e.mounting_error.z),
-                   (e.mounting_error_std.x, e.mounting_error_std.y, e.mounting_error_std.z))
-                  for e in final.values() if np.isfinite(e.mounting_error.x) and e.mounting_error_std.x > 0)  # fmt: skip
-    if not rows:
-        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
-    return np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
+    return estimate_series(m.usbl_factors, lambda e: e.ping_id, lambda e: e.measured_ns * 1e-9,
+                           lambda e: _xyz(e.mounting_error), lambda e: _xyz(e.mounting_error_std))  # fmt: skip
+
+
+def _xyz(v) -> tuple[float, float, float]:
+    return v.x, v.y, v.z
 
 
 def mounting_estimate_stats(m: MethodData, truth_deg: list[float] | None = None) -> dict:

@@ -225,4 +225,3 @@ class SimCore:
 
     def close(self) -> None:
         self.world.close()
-
