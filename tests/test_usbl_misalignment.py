@@ -42,32 +42,27 @@ def test_a_mounting_error_moves_each_fix_by_the_covariance_term_it_adds():
         assert np.linalg.norm(extra @ los) < 1e-9 * scale * z[0]  # nothing along the line of sight
 
 
-def model(misalignment=(0.0, 0.0, 0.0)) -> UsblModel:
+def model(timing: str, misalignment=(0.0, 0.0, 0.0)) -> UsblModel:
     return UsblModel(Mount(position_m=tuple(TX_LEVER)), Mount(position_m=tuple(TP_LEVER)), QUIET,
-                     np.random.default_rng(0), 1500.0, 0.0, misalignment_rpy_rad=misalignment)  # fmt: skip
+                     np.random.default_rng(0), 1500.0, 0.0, timing=timing, misalignment_rpy_rad=misalignment)  # fmt: skip
 
 
 @pytest.mark.parametrize("timing", ["instant", "acoustic"])
 def test_the_simulated_transceiver_measures_in_its_turned_frame(timing):
     uuv = Body(lambda t: yawing(t, 0.0, p0=(40.0, 15.0, 50.0), yaw0=0.0))
     usv = Body(lambda t: yawing(t, 0.0, p0=(0.0, 0.0, -0.3), yaw0=0.3))
-    straight, _ = run_ping(_timed(model(), timing), usv, Body(uuv.at))
-    yawed, _ = run_ping(_timed(model((0.0, 0.0, 0.01)), timing), Body(usv.at), Body(uuv.at))
+    straight, _ = run_ping(model(timing), usv, Body(uuv.at))
+    yawed, _ = run_ping(model(timing, (0.0, 0.0, 0.01)), Body(usv.at), Body(uuv.at))
     # A transceiver turned 0.01 rad about its z axis sees the reply 0.01 rad less far round, as far off.
     assert yawed.horizontal_angle_rad == pytest.approx(straight.horizontal_angle_rad - 0.01, abs=1e-12)
     assert yawed.vertical_angle_rad == pytest.approx(straight.vertical_angle_rad, abs=1e-12)
     assert yawed.slant_range_m == pytest.approx(straight.slant_range_m, rel=1e-14)  # the same travel
     for m in [(0.01, 0.0, 0.0), (0.0, -0.02, 0.0), (0.004, 0.003, -0.01)]:
-        turned, _ = run_ping(_timed(model(m), timing), Body(usv.at), Body(uuv.at))
+        turned, _ = run_ping(model(timing, m), Body(usv.at), Body(uuv.at))
         expected = geometry.euler_to_rot(*m).T @ direction(straight.horizontal_angle_rad, straight.vertical_angle_rad)
         got = direction(turned.horizontal_angle_rad, turned.vertical_angle_rad)
         assert np.allclose(got, expected, atol=1e-12)
         assert np.linalg.norm(got - direction(straight.horizontal_angle_rad, straight.vertical_angle_rad)) > 0.005
-
-
-def _timed(m: UsblModel, timing: str) -> UsblModel:
-    m.timing = timing
-    return m
 
 
 def test_the_run_s_mounting_error_is_the_configured_one_plus_a_draw_of_its_own():
