@@ -87,8 +87,13 @@ def test_usbl_ranges_against_the_truth_give_the_devices_range_scale():
     assert stats["range_scale"] == pytest.approx(0.988, abs=1e-9)
     assert stats["range_residual_mean_m"] == pytest.approx(-0.012 * np.mean(true), abs=1e-6)
     assert stats["range_residual_max_m"] == pytest.approx(-0.012 * max(true), abs=1e-6)
+    measured = 0.988 * np.array(true)  # the slant ranges answered (the invalid ping has none)
+    assert stats["slant_range_mean_m"] == pytest.approx(np.mean(measured), abs=1e-9)
+    assert stats["slant_range_p95_m"] == pytest.approx(np.percentile(measured, 95), abs=1e-9)
+    assert stats["slant_range_max_m"] == pytest.approx(max(measured), abs=1e-9)
     run.metadata.pop("config/sim")
-    assert usbl_range_stats(run) == {"measurements": 91, "valid": 90}  # no mounts: counts only
+    slant = {k: stats[k] for k in ("slant_range_mean_m", "slant_range_p95_m", "slant_range_max_m")}
+    assert usbl_range_stats(run) == {"measurements": 91, "valid": 90} | slant  # no mounts: no residuals
     run.usbl = []
     assert usbl_range_stats(run) == {}
 

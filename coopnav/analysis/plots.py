@@ -1,6 +1,6 @@
 """Report figures (matplotlib, Agg): top views (paper Figs. 8/10), ATE over time
 (Fig. 11), PE over distance (Fig. 12), acoustic link delivery and delay, the OWTT range bias, the
-estimated ocean current, the survey's multibeam coverage (plot_coverage.py)."""
+estimated ocean current, the survey's multibeam coverage (plot_coverage.py), the vehicles' energy."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import numpy as np  # noqa: E402
 
 from coopnav.analysis.coverage import run_coverage  # noqa: E402
 from coopnav.analysis.current import current_series  # noqa: E402
+from coopnav.analysis.energy import VEHICLES, energy_series  # noqa: E402
 from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
 from coopnav.analysis.owtt_clock import bias_series, range_scale_series, true_bias_m  # noqa: E402
 from coopnav.analysis.owtt_residuals import range_residuals  # noqa: E402
@@ -206,6 +207,24 @@ def link_timeline(run: RunData, path: Path, window_s: float = 60.0) -> None:
     _finish(fig, (a1, a2), path)
 
 
+def energy_timeline(run: RunData, path: Path) -> bool:
+    """Each vehicle's energy used so far and its propulsion power (sim/energy/<vehicle>); False without them."""
+    curves = [(v, energy_series(run, v)) for v in VEHICLES]
+    curves = [(v, c) for v, c in curves if len(c[0])]
+    if not curves:
+        return False
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for (v, (t, wh, w)), color in zip(curves, ("tab:blue", "tab:green"), strict=False):
+        a1.plot(t / 60, wh, color=color, label=v.upper())
+        a2.plot(t / 60, w, color=color, lw=0.8, label=f"{v.upper()} propulsion")
+    a1.set_ylabel("energy used (Wh, propulsion + hotel)")
+    a2.set_ylabel("propulsion power (W)")
+    a2.set_xlabel("time (min)")
+    a1.set_title("Energy: the vehicles' batteries (simulator's accounting)")
+    _finish(fig, (a1, a2), path)
+    return True
+
+
 def owtt_bias(run: RunData, method: str, series: tuple, path: Path) -> None:
     """The range bias the navigation estimated (`series` = bias_series: before each range, +-2 sigma) and the
     clocks' truth."""
@@ -327,6 +346,8 @@ def write_all(run: RunData, series: dict[str, ErrorSeries], out: Path) -> list[s
     if run.transmissions:
         link_timeline(run, out / "link.png")
         files.append("link.png")
+    if energy_timeline(run, out / "energy.png"):
+        files.append("energy.png")
     if current_estimate(run, out / "current.png"):
         files.append("current.png")
     figures, arrays = run_coverage(run)

@@ -13,6 +13,7 @@ from coopnav.analysis.consistency import consistency_error, terrain_error
 from coopnav.analysis.coverage import run_coverage
 from coopnav.analysis.coverage_predict import run_predicted
 from coopnav.analysis.current import current_stats
+from coopnav.analysis.energy import vehicle_energy
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
 from coopnav.analysis.motion import usv_motion
 from coopnav.analysis.owtt_clock import bias_stats
@@ -212,6 +213,9 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     if mounting is not None and any(mounting):
         report["usbl"]["mounting_error_deg"] = mounting
     report["usv_motion"] = usv_motion(run.usv_truth)
+    report["energy"] = vehicle_energy(run)
+    if len(run.truth) and not report["energy"]:
+        missing.append("vehicle energy (sim/energy/*): no energy figures")
     if not run.transmissions:
         missing.append("link fates (link/transmissions): no link statistics")
     report["paper_table5"] = paper.TABLE5.get(grade, {})

@@ -69,7 +69,7 @@ SURVEY_METRICS = {
     "overlap_pct": "planned survey area sounded from two or more lines (%)",
     "hole_area_m2": "planned survey area left unsounded (m²)",
 }
-USBL_METRICS = {  # a run's too: the fixes the USV sends and how it moves (report.json usbl, usv_motion)
+USBL_METRICS = {  # a run's too: the fixes the USV sends, how it moves, what it spends (report.json usbl, usv_motion, energy)
     "fix_error_rms_m": "RMS error of the USBL fixes against the true transponder position (m)",
     "fix_error_horizontal_rms_m": "horizontal RMS error of the USBL fixes (m)",
     "fix_nees_mean": "mean NEES of the USBL fixes with their own covariance (3 if consistent)",
@@ -77,6 +77,11 @@ USBL_METRICS = {  # a run's too: the fixes the USV sends and how it moves (repor
     "usv_roll_std_deg": "the USV's roll, standard deviation (deg)",
     "usv_pitch_std_deg": "the USV's pitch, standard deviation (deg)",
     "usv_heave_std_m": "the USV's heave, standard deviation (m)",
+    "slant_range_mean_m": "mean slant range of the USBL pings answered (m)",
+    "usv_propulsion_wh": "the USV's propulsion energy over the run (Wh)",
+    "usv_energy_wh": "the USV's energy over the run, propulsion and hotel load (Wh)",
+    "usv_distance_m": "the USV's distance sailed (m, true path)",
+    "uuv_energy_wh": "the UUV's energy over the run, propulsion and hotel load (Wh)",
 }
 RUN_METRICS = {"survey": SURVEY_METRICS, "usbl": USBL_METRICS}  # panels of a run's figures (sweep.csv: <panel>_<metric>)
 

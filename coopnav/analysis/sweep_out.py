@@ -48,7 +48,7 @@ def row_for(run, outcome) -> dict:
     row[f"{SURVEY}_cross_track_rms_m"] = path.get("survey_cross_track_rms_m")
     for f in ("coverage_pct", "overlap_pct", "hole_area_m2"):
         row[f"{SURVEY}_{f}"] = coverage.get(f)
-    usbl = rep.get("usbl", {}) | rep.get("usv_motion", {})
+    usbl = rep.get("usbl", {}) | rep.get("usv_motion", {}) | rep.get("energy", {})
     for f in USBL_METRICS:
         row[f"{USBL}_{f}"] = usbl.get(f)
     link = rep.get("link", {})

@@ -117,8 +117,9 @@ def write_synthetic(
             gt.header.stamp_ns = ns
             w.write_msg("sim/truth/uuv", gt)
             gt = _truth_series()
-        if int(round(t * 10)) % 10 == 0:  # 1 Hz: link fates and online poses
+        if int(round(t * 10)) % 10 == 0:  # 1 Hz: link fates and online poses, the UUV's energy
             _link(w, ns, int(t), rng)
+            _energy(w, ns)
         if run.mbes_hz > 0 and int(round(t * 10)) % max(int(round(10 / run.mbes_hz)), 1) == 0:
             _ping(w, p, ns)
         while next_kf < len(kf_t) and kf_t[next_kf] <= t + 1e-9:
@@ -127,6 +128,14 @@ def write_synthetic(
     if finish:
         w.finish()
     return written
+
+
+def _energy(w: RecordingWriter, ns: int, propulsion_w: float = 80.0, hotel_w: float = 60.0) -> None:
+    """The UUV's energy used by ns at a steady power (sim/energy/uuv)."""
+    e = msgs.VehicleEnergy(vehicle="uuv", propulsion_power_w=propulsion_w, propulsion_energy_j=propulsion_w * ns / NS,
+                           hotel_power_w=hotel_w, hotel_energy_j=hotel_w * ns / NS)  # fmt: skip
+    e.header.stamp_ns = ns
+    w.write_msg("sim/energy/uuv", e)
 
 
 def _ping(w: RecordingWriter, p: np.ndarray, ns: int) -> None:

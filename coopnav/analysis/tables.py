@@ -123,6 +123,7 @@ def markdown(report: dict) -> str:
             out[-2] += (f" The USV rolled {motion['usv_roll_std_deg']:.2f}° and pitched {motion['usv_pitch_std_deg']:.2f}° "
                         f"(1σ; at most {motion['usv_roll_max_deg']:.1f}° and {motion['usv_pitch_max_deg']:.1f}°) and "
                         f"heaved {motion['usv_heave_std_m']:.3f} m (1σ).")  # fmt: skip
+    out += energy_section(report.get("energy", {}), usbl)
     mountings = [(name, m) for name, m in report.get("methods", {}).items() if "usbl_mounting_final_deg" in m]
     if "mounting_error_deg" in usbl or mountings:
         out += ["## USBL transceiver mounting", ""]
@@ -281,3 +282,23 @@ def survey_sections(report: dict) -> list[str]:
             "",
         ]
     return out
+
+
+def energy_section(energy: dict, usbl: dict) -> list[str]:
+    """report.md's "Energy": what each vehicle spent over the distance it went (report.json energy)."""
+    rows = [v for v in ("uuv", "usv") if f"{v}_energy_wh" in energy]
+    if not rows:
+        return []
+    out = ["## Energy", "",
+           "| vehicle | distance m | propulsion Wh | hotel Wh | total Wh | mean propulsion W | propulsion Wh/km |",
+           "|---|---|---|---|---|---|---|"]  # fmt: skip
+    columns = (("distance_m", ".0f"), ("propulsion_wh", ".1f"), ("hotel_wh", ".1f"), ("energy_wh", ".1f"),
+               ("mean_propulsion_w", ".1f"), ("propulsion_wh_per_km", ".1f"))  # fmt: skip
+    for v in rows:
+        out.append(f"| {v.upper()} | " + " | ".join(_f(energy.get(f"{v}_{k}"), fmt) for k, fmt in columns) + " |")
+    note = ("The simulator's accounting (sim/energy/<vehicle>): thrusters by actuator-disk theory over an "
+            "efficiency, plus a constant hotel load (services/sim/energy.py).")
+    if "slant_range_mean_m" in usbl:
+        note += (f" The USV kept the UUV at {usbl['slant_range_mean_m']:.0f} m slant range on average "
+                 f"(p95 {usbl['slant_range_p95_m']:.0f} m, at most {usbl['slant_range_max_m']:.0f} m).")
+    return [*out, "", note, ""]

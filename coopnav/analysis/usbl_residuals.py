@@ -57,7 +57,11 @@ def usbl_range_stats(run: RunData) -> dict:
     """report.json's "usbl" entry; {} without measurements, truth or the simulator's mounts."""
     if not run.usbl:
         return {}
-    out = {"measurements": len(run.usbl), "valid": sum(1 for _, valid, _ in run.usbl if valid)}
+    slant = np.array([r for _, valid, r in run.usbl if valid], dtype=float)
+    out = {"measurements": len(run.usbl), "valid": len(slant)}
+    if len(slant):  # how far the USV kept from the UUV (its follower's standoff and the water depth)
+        out |= {"slant_range_mean_m": float(np.mean(slant)), "slant_range_p95_m": float(np.percentile(slant, 95)),
+                "slant_range_max_m": float(np.max(slant))}
     ranges = true_ranges(run)
     if ranges is None or not len(ranges[0]):
         return out

@@ -39,6 +39,8 @@ SPEC = ServiceSpec(
         "sim/status",
         "sim/truth/uuv",
         "sim/truth/usv",
+        "sim/energy/uuv",
+        "sim/energy/usv",
         "sim/terrain",
         "sim/viz/scene",
         "sim/viz/tf",

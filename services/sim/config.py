@@ -81,6 +81,16 @@ class TerrainConfig(StrictModel):
         return self
 
 
+class VehiclePower(StrictModel):
+    """A vehicle's electrical power (services/sim/energy.py): its thrusters by actuator-disk theory, plus a
+    constant hotel load. Reported on sim/energy/<vehicle>; nothing in the dynamics depends on it."""
+
+    propeller_diameter_m: float = Field(gt=0, le=2, description="each thruster's propeller diameter, m")
+    efficiency: float = Field(gt=0, le=1, description="ideal (actuator-disk) power / electrical power: the "
+                              "motor's, controller's and real propeller's losses (-)")
+    hotel_power_w: float = Field(ge=0, description="everything but propulsion: computers, sensors, modem, W")
+
+
 class UuvDynamics(StrictModel):
     buoyancy_margin: float = Field(0.006, gt=0, description="(B - W) / W when fully submerged (-)")
     cob_m: Vec3 = (0.0, 0.0, -0.02)  # centre of buoyancy in the body frame (above the CoM), m
@@ -95,6 +105,10 @@ class UuvDynamics(StrictModel):
     thruster_tau_s: float = Field(0.15, gt=0, description="first-order thruster lag, s")
     reverse_efficiency: float = Field(0.8, gt=0, le=1)  # reverse thrust fraction of forward (-)
     thruster_positions_m: tuple[Vec3, Vec3, Vec3] = ((-0.7, -0.15, 0.0), (-0.7, 0.15, 0.0), (0.0, 0.0, 0.0))
+    # SPARUS II-like: ~0.1 m propellers; hotel: computer, DVL, multibeam, AHRS, modem (~60 W)
+    power: VehiclePower = Field(
+        default_factory=lambda: VehiclePower(propeller_diameter_m=0.1, efficiency=0.4, hotel_power_w=60.0)
+    )
 
 
 class UsvDynamics(StrictModel):
@@ -111,6 +125,11 @@ class UsvDynamics(StrictModel):
     thruster_tau_s: float = Field(0.3, gt=0)
     reverse_efficiency: float = Field(0.8, gt=0, le=1)
     thruster_positions_m: tuple[Vec3, Vec3] = ((-2.2, -1.0, 0.3), (-2.2, 1.0, 0.3))
+    # WAM-V 16-like with electric outboards: 0.25 m propellers (150 N bollard ~ 0.37 kW each);
+    # hotel: computer, radio, GNSS, AHRS, USBL and modem (~150 W)
+    power: VehiclePower = Field(
+        default_factory=lambda: VehiclePower(propeller_diameter_m=0.25, efficiency=0.5, hotel_power_w=150.0)
+    )
     disturbance_std_n: float = Field(10.0, ge=0, description="wind/wave surge/sway force, 1-sigma, N")
     disturbance_tau_s: float = Field(8.0, gt=0)
 
@@ -163,6 +182,7 @@ class SensorRates(StrictModel):
     # Ground truth holds every physics step; it is published in series at this rate (one
     # message per vehicle per period), since per-message cost dominates at --speed max.
     truth_hz: float = Field(10.0, gt=0)
+    energy_hz: float = Field(1.0, gt=0, description="sim/energy/<vehicle> (the vehicles' energy used so far), Hz")
 
 
 class SensorModels(StrictModel):

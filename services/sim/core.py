@@ -118,6 +118,8 @@ class SimCore:
         }
         self.truth = {v: TruthSeries(v) for v in ("uuv", "usv")}
         self.truth_schedule = Schedule(r.truth_hz)
+        self.energy_schedule = Schedule(r.energy_hz)
+        self._energy_ns = -1  # the step the last energy messages were taken at
         self.gates = {
             "uuv": CommandGate("uuv", 3, cfg.command_timeout_s),
             "usv": CommandGate("usv", 2, cfg.command_timeout_s),
@@ -190,6 +192,8 @@ class SimCore:
         self.truth["usv"].append_row(now, w.usv.truth_row())
         if self.truth_schedule.due(now):
             out.extend(self.flush_truth())
+        if self.energy_schedule.due(now):
+            out.extend(self.energy())
         first_sensor = len(out)
         s, t = self.sensor_schedules, w.time_s
         uuv, usv = w.uuv, w.usv  # .state: the arrays, built once per step if a sensor needs them
@@ -222,6 +226,15 @@ class SimCore:
         """The ground truth buffered since the last series (every physics step), one message per vehicle."""
         series = ((v, buf.flush()) for v, buf in self.truth.items())
         return [Output(f"sim/truth/{v}", msg) for v, msg in series if msg is not None]
+
+    def energy(self) -> list[Output]:
+        """Each vehicle's energy used so far (services/sim/energy.py), one message per vehicle (none if this
+        step's are out already)."""
+        w = self.world
+        if self._energy_ns == w.time_ns:
+            return []
+        self._energy_ns = w.time_ns
+        return [Output("sim/energy/uuv", w.uuv_energy.message()), Output("sim/energy/usv", w.usv_energy.message())]
 
     def close(self) -> None:
         self.world.close()

@@ -142,7 +142,7 @@ class SimShell:
             outputs = core.step()
             now = core.now_ns
             if now >= self.end_ns:
-                outputs += core.flush_truth()  # the last, partial series
+                outputs += core.flush_truth() + core.energy()  # the last, partial series; the energy at the end
             node.set_time(now)
             tick = now >= next_clock or now >= self.end_ns  # on multiples of the period, and the end
             if tick:

@@ -29,6 +29,7 @@ from coopnav.geometry import rot_to_euler
 from services.sim import dynamics as dyn
 from services.sim import truth
 from services.sim.config import SimConfig
+from services.sim.energy import EnergyMeter
 from services.sim.rays import SeafloorRays
 from services.sim.terrain import Terrain, build_terrain
 from services.sim.waves import Waves
@@ -253,6 +254,7 @@ class World(SeafloorRays):
             d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
         )
         self.uuv_cob = tuple(float(c) for c in d.cob_m)
+        self.uuv_energy = EnergyMeter("uuv", self.uuv_thrusters.axes, **d.power.model_dump())
         self.uuv_buoyancy_fraction = 1.0
 
     def _build_usv(self) -> None:
@@ -287,6 +289,7 @@ class World(SeafloorRays):
         self.usv_damping = dyn.Damping(
             d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
         )
+        self.usv_energy = EnergyMeter("usv", self.usv_thrusters.axes, **d.power.model_dump())
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -351,7 +354,9 @@ class World(SeafloorRays):
         g, d = self.config.uuv_geometry, self.config.uuv
         self.uuv_thrusters.step(self.dt)
         f_thr, m_thr = self.uuv_thrusters.wrench()
-        f_drag, m_drag = self.uuv_damping.wrench(_relative_velocity_body(s, current), s.omega_body)
+        v_water = _relative_velocity_body(s, current)
+        f_drag, m_drag = self.uuv_damping.wrench(v_water, s.omega_body)
+        self.uuv_energy.step(self.uuv_thrusters.thrust_n, v_water, self.dt)
         f_hs, m_hs, self.uuv_buoyancy_fraction = dyn.hydrostatics_uuv(
             s.R, s.position[2], g.mass_kg, g.diameter_m / 2, d.buoyancy_margin, self.uuv_cob
         )
@@ -365,7 +370,9 @@ class World(SeafloorRays):
         g, d = self.config.usv_geometry, self.config.usv
         self.usv_thrusters.step(self.dt)
         f_thr, m_thr = self.usv_thrusters.wrench()
-        f_drag, m_drag = self.usv_damping.wrench(_relative_velocity_body(s, current), s.omega_body)
+        v_water = _relative_velocity_body(s, current)
+        f_drag, m_drag = self.usv_damping.wrench(v_water, s.omega_body)
+        self.usv_energy.step(self.usv_thrusters.thrust_n, v_water, self.dt)
         f_hs, m_hs, _ = dyn.hydrostatics_usv(
             s.R, s.position[2], g.mass_kg, self.usv_float_points, d.waterplane_area_m2,
             surface_m=self._surface_under(s, self.usv_float_points) if self.waves is not None else None,

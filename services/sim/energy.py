@@ -1,0 +1,70 @@
+"""Electrical energy of each vehicle: its thrusters by actuator-disk theory, plus a hotel load (no I/O).
+
+A propeller of disk area A giving thrust T with water coming into it at u (along the thrust, m/s)
+accelerates the water through it by the induced velocity
+
+    v_i = (-u + sqrt(u^2 + 2 T / (rho A))) / 2
+
+and takes the ideal power P = T (u + v_i) (Rankine-Froude momentum theory): T^1.5 / sqrt(2 rho A) at
+rest (bollard pull), T u plus the induced loss under way. The electrical power is P / efficiency (the
+motor's and the real propeller's losses against the ideal disk). A thruster pushing against its own
+inflow (braking) is taken at rest (u = 0): momentum theory does not hold there, and the bollard figure
+is the conservative one. Steady cruise costs drag ~ v^2 times v, so the energy per metre grows as v^2:
+a follower that sprints and waits spends more than one that keeps the UUV's pace.
+
+The meter integrates every physics step (thrust after its lag, the water velocity of that step).
+"""
+
+from __future__ import annotations
+
+import math
+
+from coopnav.schemas import msgs
+
+from .dynamics import RHO_WATER
+
+
+class EnergyMeter:
+    def __init__(self, vehicle: str, axes, propeller_diameter_m: float, efficiency: float, hotel_power_w: float):
+        self.vehicle = vehicle
+        self.axes = [tuple(float(c) for c in a) for a in axes]  # each thruster's thrust direction (body)
+        self.two_over_rho_area = 2.0 / (RHO_WATER * math.pi * propeller_diameter_m**2 / 4)
+        self.efficiency = efficiency
+        self.hotel_power_w = hotel_power_w
+        self.thrust_n: list[float] = [0.0] * len(self.axes)
+        self.propulsion_power_w = 0.0
+        self.propulsion_energy_j = 0.0
+        self.hotel_energy_j = 0.0
+
+    def thruster_power_w(self, thrust_n: float, inflow_mps: float) -> float:
+        """Electrical power of one thruster giving thrust_n (N, signed along its axis) with the water
+        coming in at inflow_mps along its axis (the vehicle's velocity through the water on it), W."""
+        if thrust_n < 0:
+            thrust_n, inflow_mps = -thrust_n, -inflow_mps
+        if thrust_n == 0.0:
+            return 0.0
+        u = max(inflow_mps, 0.0)
+        induced = 0.5 * (-u + math.sqrt(u * u + self.two_over_rho_area * thrust_n))
+        return thrust_n * (u + induced) / self.efficiency
+
+    def step(self, thrust_n, water_velocity_body, dt: float) -> None:
+        """One physics step of dt s with these thrusts (N) and the velocity through the water (body, m/s)."""
+        v0, v1, v2 = water_velocity_body
+        power = 0.0
+        for t, (a0, a1, a2) in zip(thrust_n, self.axes, strict=True):
+            if t != 0.0:
+                power += self.thruster_power_w(t, a0 * v0 + a1 * v1 + a2 * v2)
+        self.thrust_n = thrust_n
+        self.propulsion_power_w = power
+        self.propulsion_energy_j += power * dt
+        self.hotel_energy_j += self.hotel_power_w * dt
+
+    def message(self) -> msgs.VehicleEnergy:
+        return msgs.VehicleEnergy(
+            vehicle=self.vehicle,
+            thrust_n=list(self.thrust_n),
+            propulsion_power_w=self.propulsion_power_w,
+            propulsion_energy_j=self.propulsion_energy_j,
+            hotel_power_w=self.hotel_power_w,
+            hotel_energy_j=self.hotel_energy_j,
+        )
