@@ -8,6 +8,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from coopnav.recording import iter_records
 from tests.conftest import ROOT, free_port
 
@@ -35,3 +37,10 @@ def test_coop_well_below_ins_with_a_fake_link(tmp_path):
         str(out / "run.mcap"), {"link/transmissions"})) if m.direction == "usv_to_uuv"]
     assert sum(fate == "lost_script" for _, fate, _ in fates) == 101
     assert all(d == 2.5 for _, fate, d in fates if fate == "delivered")
+    # The simulator's energy accounting reached the recording (1 Hz and at the end) and the report.
+    stamps = [m.header.stamp_ns for m in (x.decode() for x in iter_records(str(out / "run.mcap"), {"sim/energy/usv"}))]
+    assert len(stamps) >= 300 and stamps == sorted(set(stamps))
+    e = report["energy"]
+    assert e["usv_hotel_wh"] * 3600 == pytest.approx(150.0 * stamps[-1] * 1e-9, rel=1e-6)  # UsvDynamics.power
+    assert 30.0 < e["usv_mean_propulsion_w"] < 600.0 and 30.0 < e["uuv_mean_propulsion_w"] < 300.0
+    assert 200.0 < e["uuv_distance_m"] < 400.0 and e["usv_distance_m"] > 150.0
