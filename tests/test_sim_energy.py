@@ -95,3 +95,11 @@ def test_core_publishes_each_vehicles_energy_once_a_second():
         assert [o.msg.vehicle for o in c.energy()] == ["uuv", "usv"]
     finally:
         c.close()
+
+
+def test_meter_takes_thrust_along_one_body_axis_only():
+    with pytest.raises(ValueError, match="one body axis"):
+        EnergyMeter("uuv", [(1, 0, 0), (0.7, 0.7, 0)], propeller_diameter_m=0.1, efficiency=0.4, hotel_power_w=0)
+    astern = EnergyMeter("usv", [(-1, 0, 0)], propeller_diameter_m=0.25, efficiency=0.5, hotel_power_w=0)
+    astern.step([30.0], (-1.0, 0.0, 0.0), 1.0)  # pushing astern while going astern: the water comes in at 1 m/s
+    assert astern.propulsion_power_w == pytest.approx(meter().thruster_power_w(30.0, 1.0))

@@ -27,7 +27,13 @@ from .dynamics import RHO_WATER
 class EnergyMeter:
     def __init__(self, vehicle: str, axes, propeller_diameter_m: float, efficiency: float, hotel_power_w: float):
         self.vehicle = vehicle
-        self.axes = [tuple(float(c) for c in a) for a in axes]  # each thruster's thrust direction (body)
+        # Each thruster pushes along one body axis (the vehicles' surge and heave thrusters): its index, sign.
+        self.axes = []
+        for a in axes:
+            nonzero = [(i, float(c)) for i, c in enumerate(a) if c != 0]
+            if len(nonzero) != 1 or abs(nonzero[0][1]) != 1.0:
+                raise ValueError(f"thruster axis {tuple(a)}: the energy meter takes thrust along one body axis")
+            self.axes.append(nonzero[0])
         self.two_over_rho_area = 2.0 / (RHO_WATER * math.pi * propeller_diameter_m**2 / 4)
         self.efficiency = efficiency
         self.hotel_power_w = hotel_power_w
@@ -49,11 +55,16 @@ class EnergyMeter:
 
     def step(self, thrust_n, water_velocity_body, dt: float) -> None:
         """One physics step of dt s with these thrusts (N) and the velocity through the water (body, m/s)."""
-        v0, v1, v2 = water_velocity_body
         power = 0.0
-        for t, (a0, a1, a2) in zip(thrust_n, self.axes, strict=True):
-            if t != 0.0:
-                power += self.thruster_power_w(t, a0 * v0 + a1 * v1 + a2 * v2)
+        for t, (axis, sign) in zip(thrust_n, self.axes, strict=True):
+            if t != 0.0:  # thruster_power_w inlined: this runs every physics step
+                u = sign * water_velocity_body[axis]
+                if t < 0.0:
+                    t, u = -t, -u
+                if u < 0.0:
+                    u = 0.0
+                power += t * (u + 0.5 * (math.sqrt(u * u + self.two_over_rho_area * t) - u))
+        power /= self.efficiency
         self.thrust_n = thrust_n
         self.propulsion_power_w = power
         self.propulsion_energy_j += power * dt
