@@ -54,7 +54,7 @@ VEHICLE_SYSIDS = {"uuv": SYSID_UUV, "usv": SYSID_USV}
 # HEARTBEAT custom_mode of each vehicle: the index of its autopilot's mode / follower's state.
 CUSTOM_MODES = {
     "uuv": ("idle", "mission", "hold", "abort", "complete"),
-    "usv": ("wait", "follow", "hold", "seek"),
+    "usv": ("wait", "follow", "hold", "seek", "station"),
 }
 
 KEY_DIR = DEPLOY_DIR / "keys"

@@ -9,6 +9,7 @@ import pytest
 
 from coopnav import uuv_status
 from coopnav.control import Pid
+from services.sim.config import VehicleStart
 from services.usv_follower.config import FollowerConfig
 from services.usv_follower.core import FollowerCore
 from services.usv_follower.tracker import Fix, Reported
@@ -291,3 +292,31 @@ def test_an_orbit_takes_the_usv_round_a_hovering_uuv_clockwise_once_per_period()
         FollowerConfig(lateral_offset_m=60.0, orbit_period_s=100.0)
     with pytest.raises(ValueError, match="set lateral_offset_m, and no lateral_weave_period_s"):
         FollowerConfig(lateral_offset_m=60.0, orbit_period_s=300.0, lateral_weave_period_s=300.0)
+
+
+def test_a_station_is_kept_while_the_uuv_is_within_its_range_and_followed_from_beyond():
+    """station_m: a UUV 60 m deep cruising east past the station at 0.8 m/s, out to 100 m, and back. Within
+    station_range_m (60 m) the USV stays at the station, beyond it it follows; it returns at 90 % of the range."""
+    station = (50.0, 30.0)
+    run = Run(seed=8, autopilot=False, usv_start=VehicleStart(north_m=46.0, east_m=27.0), station_m=station,
+              station_range_m=60.0)  # fmt: skip
+
+    def uuv(t):
+        return (50.0, 10.0 + 0.8 * min(t, 150.0) - 0.8 * max(0.0, t - 150.0), 60.0)
+
+    run.run(260, uuv_position=uuv)
+    run.close()
+    cfg, log = run.core.cfg, run.log
+    at = {round(t, 1): (state, p) for t, _, _, state, _, p in log}
+    kept = [(state, p) for t, (state, p) in at.items() if t < 95]
+    assert all(state == "station" for state, _ in kept)
+    assert max(math.dist(p, station) for _, p in kept) < cfg.hold_radius_m + 2.0
+    following = [(state, p) for t, (state, p) in at.items() if 105 <= t <= 205]  # beyond 60 m, then not yet at 54
+    assert all(state == "follow" for state, _ in following)
+    assert math.dist(at[200.0][1], station) > 40.0  # it went after the UUV
+    assert all(state == "station" for t, (state, _) in at.items() if t >= 212)  # 54 m at 207.5 s: back
+    assert run.core.target_range() == pytest.approx(math.dist(log[-1][-1], station), abs=0.5)
+    with pytest.raises(ValueError, match="station_range_m"):
+        FollowerConfig(station_m=(0.0, 0.0), station_range_m=300.0)
+    with pytest.raises(ValueError, match="finite"):
+        FollowerConfig(station_m=(math.nan, 0.0))

@@ -38,6 +38,14 @@ class FollowerConfig(StrictModel):
         "follow it as without orbit_period_s (a calibration orbit at the start: the USBL head's mounting error "
         "is observable from every side, graph.usbl_mounting_error), s",
     )
+    station_m: tuple[float, float] | None = Field(
+        None, description="keep station at this map point (north, east, m) while the UUV is within station_range_m "
+        "of it, instead of following (state station): a survey the USBL reaches from one point; None = follow",
+    )
+    station_range_m: float = Field(
+        200.0, gt=0, description="horizontal distance of the UUV from station_m within which the USV keeps station "
+        "(beyond it: follow, and back to the station once the UUV is within 90 % of it), m",
+    )
     max_range_m: float = Field(300.0, gt=0, description="USBL maximum slant range, m")
     max_speed_mps: float = Field(2.0, gt=0, description="fastest the USV is asked to go, m/s")
     approach_gain: float = Field(0.05, gt=0, description="extra speed per metre beyond the standoff, 1/s")
@@ -80,6 +88,16 @@ class FollowerConfig(StrictModel):
     auto_arm: bool = Field(True, description="follow from the start (a GCS can disarm / re-arm)")
     signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY)
     sysid: int = Field(mavlink.SYSID_USV, ge=1, le=254)
+
+    @model_validator(mode="after")
+    def _station_inside_range(self):
+        if self.station_m is not None:
+            if not all(math.isfinite(c) for c in self.station_m):
+                raise ValueError(f"station_m {list(self.station_m)}: north and east must be finite (map, m)")
+            if self.station_range_m >= self.max_range_m:
+                raise ValueError(f"station_range_m {self.station_range_m:g} must be inside the USBL range (< "
+                                 f"max_range_m {self.max_range_m:g}; the UUV's depth adds to the slant range)")
+        return self
 
     @model_validator(mode="after")
     def _standoff_inside_range(self):

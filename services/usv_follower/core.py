@@ -10,6 +10,9 @@ States:
           itself, dead-reckoned on along its heading. It brings a USV that started or fell beyond
           USBL range (300 m; the modem reaches 1-2 km) back into it, where fixes resume
   hold    fixes stopped (older than fix_timeout_s) and no usable status: station-keep where it was
+  station with station_m set, while the UUV (its fix, or its status when seeking) is within station_range_m
+          of that point: keep station there instead of following (a survey box the USBL reaches from
+          one point: the USV sails only to hold it); following again beyond it
 Thrusters: [port, starboard] in [-1, 1] (ThrusterCommand on usv/cmd/thrusters).
 The USV's own pose comes from its GNSS (position, velocity by differencing) and AHRS (heading).
 Fix ages are measured at the fix horizon (`control(t, fix_horizon_s)`): the event-driven shell
@@ -27,6 +30,7 @@ from .tracker import Fix, Reported, UuvTrack
 
 VEL_TAU_S = 1.0  # low-pass of the GNSS-differenced velocity
 ODOMETER_STEP_M = 1.0  # distance is counted in >= 1 m steps so GNSS noise does not accumulate
+STATION_REENTRY = 0.9  # back to the station once the UUV is within this share of station_range_m again
 
 
 class FollowerCore:
@@ -52,6 +56,7 @@ class FollowerCore:
         self.last_t: float | None = None
         self.reported: Reported | None = None  # the UUV's latest own estimate (uuv_status packet)
         self.target_ne: tuple[float, float] | None = None  # where the last control step steered to (map, m)
+        self.left_station = False  # the UUV went beyond station_range_m of the station (station_m)
         self.rejected_inputs = 0
 
     # ------------------------------------------------------------------ inputs
@@ -132,17 +137,20 @@ class FollowerCore:
             self.state, self.hold_ne = "seek", None
         else:
             self._enter("wait" if self.track.last is None else "hold")
-        if self.state == "follow":
-            self.target_ne, velocity = self._beside(self.track.predict(t_s, cfg.max_prediction_s),
-                                                    self.track.velocity(), t_s)  # fmt: skip
-            course, speed = self._pursue(self.target_ne, velocity)
-        elif self.state == "seek":
-            self.target_ne, velocity = self._beside(self.reported.predict(t_s, cfg.status_timeout_s),
-                                                    self.reported.velocity(), t_s)  # fmt: skip
-            course, speed = self._pursue(self.target_ne, velocity)
+        if self.state in ("follow", "seek"):
+            track, horizon = (self.track, cfg.max_prediction_s) if self.state == "follow" else (
+                self.reported, cfg.status_timeout_s)  # fmt: skip
+            uuv = track.predict(t_s, horizon)
+            if self._station_covers(uuv):
+                self.state = "station"
+                self.target_ne = cfg.station_m
+                course, speed = self._station_keep(cfg.station_m)
+            else:
+                self.target_ne, velocity = self._beside(uuv, track.velocity(), t_s)
+                course, speed = self._pursue(self.target_ne, velocity)
         else:
             self.target_ne = None
-            course, speed = self._station_keep()
+            course, speed = self._station_keep(self.hold_ne)
         self.speed_sp = slew(self.speed_sp, speed, cfg.max_accel_mps2, dt)
         if course is None:
             self.heading_pid.reset()
@@ -203,8 +211,20 @@ class FollowerCore:
             return None, speed  # close and slow: don't spin on the spot to face the UUV
         return bearing, speed
 
-    def _station_keep(self):
-        hn, he = self.hold_ne
+    def _station_covers(self, uuv: tuple[float, float]) -> bool:
+        """Keep station (station_m) rather than follow: the UUV within station_range_m of it; once it has left,
+        within STATION_REENTRY of that (no flapping between the two at the edge)."""
+        station = self.cfg.station_m
+        if station is None:
+            return False
+        d = math.hypot(uuv[0] - station[0], uuv[1] - station[1])
+        limit = self.cfg.station_range_m * (STATION_REENTRY if self.left_station else 1.0)
+        self.left_station = d > limit
+        return not self.left_station
+
+    def _station_keep(self, point: tuple[float, float]):
+        """Back into hold_radius_m of point at a walking pace (drift inside it, thrusters off)."""
+        hn, he = point
         dist = math.hypot(hn - self.pos[0], he - self.pos[1])
         if dist <= self.cfg.hold_radius_m:
             return None, 0.0

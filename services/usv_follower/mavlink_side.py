@@ -75,7 +75,7 @@ class UsvMavlink:
         status = mav2.MAV_STATE_ACTIVE if self.f.armed else mav2.MAV_STATE_STANDBY
         mode = STATES.index(self.f.state) if self.f.state in STATES else 0
         return telemetry.heartbeat(self.mav, mav2.MAV_TYPE_SURFACE_BOAT, self.f.armed,
-                                   self.f.armed and self.f.state in ("follow", "seek"), mode, status)  # fmt: skip
+                                   self.f.armed and self.f.state in ("follow", "seek", "station"), mode, status)  # fmt: skip
 
     def _sys_status(self):
         s = telemetry.SENSORS
