@@ -65,6 +65,9 @@ def plan(
         "--line-overlap", help="place the lines one by one over the scenario's seafloor, each as far from the last "
         "as keeps this many metres of overlap with it all along (predicted, as --coverage; prints lines_across_m)",
         min=0.0)] = None,
+    station: Annotated[bool, typer.Option("--station", help="also find where the USV can keep station for the whole "
+                                          "survey (usv_follower.station_m) and whether its USBL reaches the UUV "
+                                          "from there all along, over the scenario's seafloor")] = False,
 ) -> None:
     """Plan the scenario's lawn-mower survey and write it as a QGroundControl mission file."""
     from coopnav.survey import MissionSpec, plan_lawnmower
@@ -81,7 +84,7 @@ def plan(
     if min_overlap is not None and line_overlap is not None:
         _fail("--min-overlap and --line-overlap are two ways to choose the lines: give one")
     predict = coverage or min_overlap is not None or line_overlap is not None
-    seafloor = _seafloor(sc) if predict else None  # (sim config, terrain): built once for every prediction
+    seafloor = _seafloor(sc) if predict or station else None  # (sim config, terrain): built once for all
     if min_overlap is not None:
         spec = _overlap_for_seafloor(sc, spec, min_overlap, seafloor)
     if line_overlap is not None:
@@ -100,6 +103,30 @@ def plan(
         typer.echo(f"note: {note}")
     if predict:
         _predict_coverage(sc, spec, seafloor)
+    if station:
+        _print_station(sc, spec, p, seafloor)
+
+
+def _print_station(sc, spec, plan, seafloor) -> None:
+    """usv_follower.station_m for the survey, and the slant ranges it leaves the USBL (coopnav/usv_station.py)."""
+    from coopnav.profiles import profile
+    from coopnav.usv_station import survey_station
+
+    _, terrain = seafloor
+    max_range = profile(sc.scenario.sensor_profile).usbl.max_range_m
+
+    def uuv_depth(north: float, east: float) -> float:
+        return spec.depth_m if spec.depth_m is not None else terrain.depth_at_point(north, east) - spec.altitude_m
+
+    st = survey_station(plan.waypoints_ned, uuv_depth, max_range)
+    where = (f"station north {st.north_m:.1f} m, east {st.east_m:.1f} m: every survey line within {st.radius_m:.0f} m "
+             f"of it, the UUV at most {st.deepest_m:.0f} m down, slant range at most {st.max_slant_m:.0f} m")
+    if not st.reaches:
+        typer.echo(f"USV {where}: beyond the USBL's {max_range:.0f} m, no one station reaches the whole survey "
+                   "(follow it, or split the survey)")
+        return
+    typer.echo(f"USV {where} of the USBL's {max_range:.0f} m: --set 'usv_follower.station_m=[{st.north_m:.1f},"
+               f"{st.east_m:.1f}]' --set usv_follower.station_range_m={st.station_range_m:g}")
 
 
 def _seafloor(sc):
