@@ -18,11 +18,11 @@ VEHICLES = ("uuv", "usv")
 def vehicle_energy(run) -> dict:
     """{} for a recording without sim/energy/* (made before the simulator had it)."""
     out: dict = {}
+    t0 = run.truth.t[0] if len(run.truth) else 0.0
     for v in VEHICLES:
         series = run.energy.get(v)
         if not series:
             continue
-        t0 = run.truth.t[0] if len(run.truth) else 0.0
         t_end, propulsion_j, hotel_j, _ = series[-1]
         span = t_end - t0
         out[f"{v}_propulsion_wh"] = propulsion_j / 3600
