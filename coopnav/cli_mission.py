@@ -256,6 +256,33 @@ def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_K
 
 
 @app.command()
+def station(
+    north: Annotated[float | None, typer.Argument(help="map north of the station, m")] = None,
+    east: Annotated[float | None, typer.Argument(help="map east of the station, m")] = None,
+    follow: Annotated[bool, typer.Option("--follow", help="no station: follow the UUV")] = False,
+    scenario: Annotated[str, typer.Option("--scenario", "-s", help="scenario whose map frame NORTH EAST are in")]
+    = "paper-high",
+    router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+) -> None:  # fmt: skip
+    """The USV keeps station at NORTH EAST (map, m) while the UUV is within its station_range_m, or --follow."""
+    given = [v is not None for v in (north, east)]
+    if given != [not follow] * 2:
+        _fail("give NORTH and EAST (map, m), or --follow")
+    if follow:
+        _gcs_call(router, "usv", key, lambda g: g.command_ok(
+            mavlink.mavlink2.MAV_CMD_DO_FOLLOW, what="follow", timeout_s=timeout))  # fmt: skip
+        typer.echo("usv: following the UUV")
+        return
+    try:
+        lat, lon = geo_frame(load_scenario(scenario).scenario).to_geodetic(north, east)
+    except (ConfigError, ValueError) as e:
+        _fail(str(e).splitlines()[0])
+    _gcs_call(router, "usv", key, lambda g: g.reposition(lat, lon, timeout_s=timeout))
+    typer.echo(f"usv: keeping station at north {north:g} m, east {east:g} m ({lat:.7f}, {lon:.7f}) while the UUV "
+               "is within its station_range_m")
+
+
+@app.command()
 def status(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
     """Mode, arming and mission progress (answers even before the simulation clock runs)."""
     s = _gcs_call(router, vehicle, key, lambda g: g.status(timeout_s=timeout))

@@ -142,13 +142,24 @@ class GcsClient:
     def command(self, command: int, *params: float, timeout_s: float = 5.0, retry_s: float = 0.5) -> int:
         p = (list(params) + [0.0] * 7)[:7]
         msg = self.mav.command_long_encode(self.target, COMP_AUTOPILOT, command, 0, *p)
+        return self._exchange(msg, self._ack_of(command), timeout_s, retry_s, f"command {command}")
 
+    def _ack_of(self, command: int):
         def handle(m):
             if m.get_type() == "COMMAND_ACK" and m.command == command and m.target_system in (0, SYSID_GCS):
                 return True, m.result, None
             return False, None, None
 
-        return self._exchange(msg, handle, timeout_s, retry_s, f"command {command}")
+        return handle
+
+    def reposition(self, lat_deg: float, lon_deg: float, timeout_s: float = 5.0) -> None:
+        """Keep station at a latitude/longitude (the USV; MAV_CMD_DO_REPOSITION as COMMAND_INT, 1e-7 deg)."""
+        cmd = mav2.MAV_CMD_DO_REPOSITION
+        msg = self.mav.command_int_encode(self.target, COMP_AUTOPILOT, mav2.MAV_FRAME_GLOBAL, cmd, 0, 0, -1.0, 0.0,
+                                          0.0, float("nan"), round(lat_deg * 1e7), round(lon_deg * 1e7), 0.0)  # fmt: skip
+        result = self._exchange(msg, self._ack_of(cmd), timeout_s, 0.5, "reposition")
+        if result != mav2.MAV_RESULT_ACCEPTED:
+            raise GcsError(f"{self.vehicle}: reposition refused ({RESULT_NAMES.get(result, result)})")
 
     def command_ok(self, command: int, *params: float, what: str, timeout_s: float = 5.0) -> None:
         result = self.command(command, *params, timeout_s=timeout_s)

@@ -28,13 +28,14 @@ def stack():
     env = {**os.environ, "COOPNAV_ROUTER": router, "PYTHONPATH": str(ROOT)}
     procs = [subprocess.Popen([sys.executable, "-m", "services.router", "--listen", router], cwd=ROOT, env=env)]
     time.sleep(0.4)
-    procs.append(subprocess.Popen([sys.executable, "-m", "services.uuv_autopilot", "--scenario", "paper-high"],
-                                  cwd=ROOT, env=env, stderr=subprocess.DEVNULL))  # fmt: skip
+    for service in ("services.uuv_autopilot", "services.usv_follower"):
+        procs.append(subprocess.Popen([sys.executable, "-m", service, "--scenario", "paper-high"],
+                                      cwd=ROOT, env=env, stderr=subprocess.DEVNULL))  # fmt: skip
     yield router, env
     for p in reversed(procs):
         p.send_signal(signal.SIGTERM)
     # exit codes only: the 2 s shutdown bound is tests/test_platform_shutdown.py's (this runs under load)
-    assert [p.wait(timeout=30) for p in procs] == [0, 0]
+    assert [p.wait(timeout=30) for p in procs] == [0, 0, 0]
 
 
 def items():
@@ -89,3 +90,18 @@ def test_cli_upload_status_and_bad_file(stack, tmp_path):
     r = subprocess.run([*cli, "upload", str(tmp_path / "refused.waypoints"), "--router", router], env=env,
                        capture_output=True, text=True)  # fmt: skip
     assert r.returncode == 1 and "MAV_MISSION_INVALID_PARAM7" in r.stderr, r.stderr
+
+
+def test_cli_moves_the_usvs_station_and_sends_it_following(stack):
+    router, env = stack
+    cli = [sys.executable, "-m", "coopnav.cli_mission", "station"]
+    r = subprocess.run([*cli, "260", "155", "--router", router], env=env, capture_output=True, text=True)
+    lat, lon = GEO.to_geodetic(260.0, 155.0)
+    assert r.returncode == 0 and f"({lat:.7f}, {lon:.7f})" in r.stdout, r.stderr
+    r = subprocess.run([*cli, "--follow", "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 0 and "following the UUV" in r.stdout, r.stderr
+    r = subprocess.run([*cli, "260", "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == "error: give NORTH and EAST (map, m), or --follow"
+    with bus.open_session(router) as session, GcsClient(session, "usv") as gcs:
+        with pytest.raises(GcsError, match="reposition refused"):
+            gcs.reposition(95.0, 129.5)  # no such latitude

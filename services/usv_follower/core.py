@@ -10,9 +10,10 @@ States:
           itself, dead-reckoned on along its heading. It brings a USV that started or fell beyond
           USBL range (300 m; the modem reaches 1-2 km) back into it, where fixes resume
   hold    fixes stopped (older than fix_timeout_s) and no usable status: station-keep where it was
-  station with station_m set, while the UUV (its fix, or its status when seeking) is within station_range_m
-          of that point: keep station there instead of following (a survey box the USBL reaches from
-          one point: the USV sails only to hold it); following again beyond it
+  station with a station (station_m, or one a GCS sent: MAV_CMD_DO_REPOSITION), while the UUV (its fix, or
+          its status when seeking) is within station_range_m of that point: keep station there instead of
+          following (a survey box the USBL reaches from one point: the USV sails only to hold it);
+          following again beyond it
 Thrusters: [port, starboard] in [-1, 1] (ThrusterCommand on usv/cmd/thrusters).
 The USV's own pose comes from its GNSS (position, velocity by differencing) and AHRS (heading).
 Fix ages are measured at the fix horizon (`control(t, fix_horizon_s)`): the event-driven shell
@@ -56,7 +57,8 @@ class FollowerCore:
         self.last_t: float | None = None
         self.reported: Reported | None = None  # the UUV's latest own estimate (uuv_status packet)
         self.target_ne: tuple[float, float] | None = None  # where the last control step steered to (map, m)
-        self.left_station = False  # the UUV went beyond station_range_m of the station (station_m)
+        self.station: tuple[float, float] | None = cfg.station_m  # where to keep station (map, m); a GCS moves it
+        self.left_station = False  # the UUV went beyond station_range_m of the station
         self.rejected_inputs = 0
 
     # ------------------------------------------------------------------ inputs
@@ -143,8 +145,8 @@ class FollowerCore:
             uuv = track.predict(t_s, horizon)
             if self._station_covers(uuv):
                 self.state = "station"
-                self.target_ne = cfg.station_m
-                course, speed = self._station_keep(cfg.station_m)
+                self.target_ne = self.station
+                course, speed = self._station_keep(self.station)
             else:
                 self.target_ne, velocity = self._beside(uuv, track.velocity(), t_s)
                 course, speed = self._pursue(self.target_ne, velocity)
@@ -211,10 +213,14 @@ class FollowerCore:
             return None, speed  # close and slow: don't spin on the spot to face the UUV
         return bearing, speed
 
+    def set_station(self, station: tuple[float, float] | None) -> None:
+        """Keep station at this map point (north, east, m) from the next control step; None: follow the UUV."""
+        self.station, self.left_station = station, False
+
     def _station_covers(self, uuv: tuple[float, float]) -> bool:
-        """Keep station (station_m) rather than follow: the UUV within station_range_m of it; once it has left,
+        """Keep station rather than follow: the UUV within station_range_m of the station; once it has left,
         within STATION_REENTRY of that (no flapping between the two at the edge)."""
-        station = self.cfg.station_m
+        station = self.station
         if station is None:
             return False
         d = math.hypot(uuv[0] - station[0], uuv[1] - station[1])

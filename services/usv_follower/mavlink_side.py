@@ -1,9 +1,12 @@
-"""The USV's MAVLink face: HEARTBEAT (MAV_TYPE_SURFACE_BOAT), telemetry, arm/disarm.
+"""The USV's MAVLink face: HEARTBEAT (MAV_TYPE_SURFACE_BOAT), telemetry, arm/disarm, its station.
 
 The USV has no mission of its own (it follows the UUV): MISSION_REQUEST_LIST answers
 0 items and an upload is refused with MAV_MISSION_DENIED. COMMAND_LONG handled:
-COMPONENT_ARM_DISARM (disarmed = thrusters off) and REQUEST_MESSAGE; others UNSUPPORTED.
-HEARTBEAT custom_mode: 0 wait, 1 follow, 2 hold.
+COMPONENT_ARM_DISARM (disarmed = thrusters off), REQUEST_MESSAGE, DO_REPOSITION (param5/6
+latitude/longitude, deg: keep station there while the UUV is within station_range_m of it; float32
+degrees, so to ~0.5 m; as COMMAND_INT, x/y in 1e-7 deg, QGroundControl's form, to 1 cm) and
+DO_FOLLOW (no station: follow the UUV); others UNSUPPORTED. HEARTBEAT custom_mode: the index of
+the follower's state in coopnav.mavlink.CUSTOM_MODES["usv"].
 """
 
 from __future__ import annotations
@@ -44,6 +47,8 @@ class UsvMavlink:
                 out.append(self.mav.mission_ack_encode(*src, mav2.MAV_MISSION_ACCEPTED, msg.mission_type))
             elif kind == "COMMAND_LONG":
                 out += self._command(msg, src)
+            elif kind == "COMMAND_INT":
+                out.append(self._command_int(msg, src))
         return self.codec.pack_all(out)
 
     @property
@@ -57,11 +62,33 @@ class UsvMavlink:
         if msg.command == mav2.MAV_CMD_COMPONENT_ARM_DISARM:
             self.f.armed = msg.param1 > 0.5
             return [ack(mav2.MAV_RESULT_ACCEPTED)]
+        if msg.command == mav2.MAV_CMD_DO_REPOSITION:
+            return [ack(self._reposition(msg.param5, msg.param6))]
+        if msg.command == mav2.MAV_CMD_DO_FOLLOW:
+            self.f.set_station(None)
+            return [ack(mav2.MAV_RESULT_ACCEPTED)]
         if msg.command == mav2.MAV_CMD_REQUEST_MESSAGE:
             wanted = int(msg.param1) if math.isfinite(msg.param1) else -1
             found = [m for m in self._all_messages() if m.get_msgId() == wanted]
             return [ack(mav2.MAV_RESULT_ACCEPTED), *found] if found else [ack(mav2.MAV_RESULT_UNSUPPORTED)]
         return [ack(mav2.MAV_RESULT_UNSUPPORTED)]
+
+    def _command_int(self, msg, src):
+        result = mav2.MAV_RESULT_UNSUPPORTED
+        if msg.command == mav2.MAV_CMD_DO_REPOSITION:
+            result = self._reposition(msg.x * 1e-7, msg.y * 1e-7)
+        return self.mav.command_ack_encode(msg.command, result, 0, 0, *src)
+
+    def _reposition(self, lat_deg: float, lon_deg: float) -> int:
+        """The station at a latitude/longitude (to the map through the scenario's frame); DENIED if none."""
+        if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and abs(lat_deg) <= 90 and abs(lon_deg) <= 180):
+            return mav2.MAV_RESULT_DENIED
+        try:
+            north, east = self.geo.to_ned(lat_deg, lon_deg)
+        except ValueError:  # a point the map's CRS cannot express
+            return mav2.MAV_RESULT_DENIED
+        self.f.set_station((north, east))
+        return mav2.MAV_RESULT_ACCEPTED
 
     def _state(self) -> telemetry.VehicleState | None:
         f = self.f
