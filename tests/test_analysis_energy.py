@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from coopnav.analysis import analyze_recording
-from coopnav.analysis.tables import markdown
+from coopnav.analysis.tables import markdown, summary_table
 from coopnav.recording import RecordingWriter
 from coopnav.schemas import msgs
 
@@ -53,6 +53,7 @@ def test_energy_over_the_distance_each_vehicle_went(tmp_path):
     assert "energy.png" in rep["files"]["plots"] and (tmp_path / "out" / "energy.png").stat().st_size > 1000
     md = markdown(rep)
     assert "## Energy" in md and "| USV | 70 | 5.6 | 4.2 | 9.7 | 200.0 | 79.4 |" in md
+    assert "energy: UUV 4 Wh (propulsion 2) over 100 m, USV 10 Wh (propulsion 6) over 70 m" in summary_table(rep)
 
 
 def test_a_recording_without_energy_says_so(tmp_path):

@@ -230,7 +230,11 @@ def summary_table(report: dict) -> str:
         table.add_row("(no navigation output)", *[""] * (len(HEADER) - 1))
     buf = io.StringIO()
     Console(file=buf, width=140, force_terminal=False, color_system=None).print(table)
-    notes = [f"! {x}" for x in report.get("missing", []) + report.get("problems", []) + supervision_lines(report)]
+    energy = report.get("energy", {})
+    spent = [f"{v.upper()} {energy[f'{v}_energy_wh']:.0f} Wh (propulsion {energy[f'{v}_propulsion_wh']:.0f}) over "
+             f"{_f(energy.get(f'{v}_distance_m'), '.0f')} m" for v in ("uuv", "usv") if f"{v}_energy_wh" in energy]
+    notes = [f"energy: {', '.join(spent)}"] if spent else []
+    notes += [f"! {x}" for x in report.get("missing", []) + report.get("problems", []) + supervision_lines(report)]
     return buf.getvalue().rstrip() + ("\n" + "\n".join(notes) if notes else "")
 
 
