@@ -105,3 +105,39 @@ def test_cli_moves_the_usvs_station_and_sends_it_following(stack):
     with bus.open_session(router) as session, GcsClient(session, "usv") as gcs:
         with pytest.raises(GcsError, match="reposition refused"):
             gcs.reposition(95.0, 129.5)  # no such latitude
+
+
+def test_a_restarted_follower_takes_up_the_station_a_ground_station_sent(stack, tmp_path):
+    """With a run directory the follower keeps the ground station's orders (services/usv_follower/storage.py)."""
+    import json
+
+    from coopnav.topics import node_id
+
+    router, env = stack
+    env = {**env, "COOPNAV_RUN_DIR": str(tmp_path)}
+    follower = [sys.executable, "-m", "services.usv_follower", "--scenario", "paper-high", "--instance", "kept",
+                "--set", "sysid=3"]  # fmt: skip
+    state = tmp_path / "state" / f"{node_id('usv_follower', 'kept')}.json"
+    log = tmp_path / "second.log"
+    first = subprocess.Popen(follower, cwd=ROOT, env=env, stderr=subprocess.DEVNULL)
+    try:
+        with bus.open_session(router) as session, GcsClient(session, "usv") as gcs:
+            gcs.target = 3  # this follower, not the stack's
+            gcs.reposition(*GEO.to_geodetic(210.0, 120.0))
+            gcs.command_ok(mavlink.mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, what="disarm")
+        kept = json.loads(state.read_text())
+        assert kept["station"] == pytest.approx([210.0, 120.0], abs=0.02) and kept["armed"] is False
+        assert kept["run_key"] == "paper-high/seed 7"
+    finally:
+        first.send_signal(signal.SIGTERM)
+        assert first.wait(timeout=30) == 0
+    with open(log, "w") as err:
+        second = subprocess.Popen(follower, cwd=ROOT, env=env, stderr=err)
+        try:
+            deadline = time.monotonic() + 30
+            while "taking it up" not in log.read_text() and time.monotonic() < deadline:
+                time.sleep(0.1)
+        finally:
+            second.send_signal(signal.SIGTERM)
+            assert second.wait(timeout=30) == 0
+    assert f"state kept by a previous process found ({state})" in log.read_text()

@@ -18,13 +18,14 @@ import sys
 
 import zenoh
 
-from coopnav import bus, mavlink, uuv_status
+from coopnav import bus, mavlink, runstate, uuv_status
 from coopnav.acoustic import usbl_measurement
 from coopnav.geoframe import TrueNorth, geo_frame
 from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
 
+from . import storage
 from .config import FollowerConfig
 from .core import FollowerCore
 from .mavlink_side import UsvMavlink
@@ -122,10 +123,13 @@ def setup(node: Node) -> None:
         publish(stepper.on_link_horizon(m.through_ns))
         node.counters["link_waits_given_up"] = stepper.link_waits_given_up
 
+    keep_orders = kept_orders(node, core)
+
     def on_frame(m) -> None:
         send(mav.on_mavlink(m.data))
         for k, v in mav.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
+        keep_orders()
 
     node.subscribe("usv/sensors/gnss", on_gnss)
     node.subscribe("usv/sensors/ahrs", on_ahrs)
@@ -146,6 +150,24 @@ def setup(node: Node) -> None:
     watch_alive("acoustic_link", "await_link")
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(mav.heartbeat_frames()))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
+
+
+def kept_orders(node: Node, core: FollowerCore):
+    """Take up the ground station's orders a previous process kept (storage.py); returns the writer to call after
+    each MAVLink frame (it writes only when they changed)."""
+    path = storage.path_for(node.id)
+    if path is None:
+        return lambda: None
+    runstate.take_up(node, path, storage.decode, lambda state: storage.restore(core, state))
+    written = [storage.orders(core)]
+
+    def write() -> None:
+        now = storage.orders(core)
+        if now != written[0]:
+            runstate.keep(node, path, lambda key: storage.encode(now, key))
+            written[0] = now
+
+    return write
 
 
 if __name__ == "__main__":
