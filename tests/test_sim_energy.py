@@ -103,3 +103,34 @@ def test_meter_takes_thrust_along_one_body_axis_only():
     astern = EnergyMeter("usv", [(-1, 0, 0)], propeller_diameter_m=0.25, efficiency=0.5, hotel_power_w=0)
     astern.step([30.0], (-1.0, 0.0, 0.0), 1.0)  # pushing astern while going astern: the water comes in at 1 m/s
     assert astern.propulsion_power_w == pytest.approx(meter().thruster_power_w(30.0, 1.0))
+
+
+def test_the_battery_monitor_reads_the_energy_drawn_from_the_pack():
+    t = TerrainConfig(size_m=300, cell_m=2.0, origin_north_m=-150, origin_east_m=-150)
+    c = SimCore(SimConfig(terrain=t), seed=3)
+    try:
+        batteries = {"uuv": [], "usv": []}
+        for k in range(int(3 * c.config.physics_hz)):
+            if k % 10 == 0:
+                c.command("usv", [0.5, 0.5])
+            for o in c.step():
+                if o.key.endswith("/sensors/battery"):
+                    batteries[o.key.split("/")[0]].append(o.msg)
+        w = c.world
+        assert [len(b) for b in batteries.values()] == [3, 3]  # 1 Hz each
+        last, power = batteries["usv"][-1], c.config.usv.power
+        assert last.consumed_wh == pytest.approx((w.usv_energy.propulsion_energy_j + w.usv_energy.hotel_energy_j) / 3600)
+        charge = 1 - last.consumed_wh / power.battery_wh
+        assert last.remaining_pct == pytest.approx(100 * charge) and last.capacity_wh == power.battery_wh
+        assert last.voltage_v == pytest.approx(power.battery_empty_v + (power.battery_full_v - power.battery_empty_v) * charge)
+        assert last.current_a * last.voltage_v == pytest.approx(w.usv_energy.propulsion_power_w + power.hotel_power_w)
+        assert batteries["usv"][0].remaining_pct > last.remaining_pct
+        assert batteries["uuv"][-1].current_a * batteries["uuv"][-1].voltage_v == pytest.approx(60.0)  # hotel only
+    finally:
+        c.close()
+    drained = EnergyMeter("usv", [(1, 0, 0)], 0.25, 0.5, 100.0, battery_wh=1.0, battery_full_v=50.0, battery_empty_v=40.0)
+    drained.step([0.0], (0.0, 0.0, 0.0), 7200.0)  # 200 Wh from a 1 Wh pack: empty, not below
+    assert drained.battery().remaining_pct == 0.0 and drained.battery().voltage_v == 40.0
+    with pytest.raises(ValueError, match="battery_full_v"):
+        SimConfig(usv={"power": {"propeller_diameter_m": 0.25, "efficiency": 0.5, "hotel_power_w": 150.0,
+                                 "battery_wh": 5000.0, "battery_full_v": 39.0, "battery_empty_v": 54.6}})

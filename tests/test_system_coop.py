@@ -44,3 +44,12 @@ def test_coop_well_below_ins_with_a_fake_link(tmp_path):
     assert e["usv_hotel_wh"] * 3600 == pytest.approx(150.0 * stamps[-1] * 1e-9, rel=1e-6)  # UsvDynamics.power
     assert 30.0 < e["usv_mean_propulsion_w"] < 600.0 and 30.0 < e["uuv_mean_propulsion_w"] < 300.0
     assert 200.0 < e["uuv_distance_m"] < 400.0 and e["usv_distance_m"] > 150.0
+    # ... and each vehicle reports its battery monitor over MAVLink (BATTERY_STATUS, 1 Hz).
+    from coopnav import mavlink
+
+    for vehicle, sysid in (("uuv", 1), ("usv", 2)):
+        codec = mavlink.MavlinkCodec(255, 190, mavlink.load_key("default"), 1)
+        consumed = [m.energy_consumed for r in iter_records(str(out / "run.mcap"), {f"{vehicle}/mavlink/out"})
+                    for m in codec.parse(r.decode().data) if m.get_type() == "BATTERY_STATUS" and m.get_srcSystem() == sysid]
+        assert len(consumed) >= 250 and consumed == sorted(consumed), vehicle
+        assert consumed[-1] / 36 == pytest.approx(e[f"{vehicle}_energy_wh"], rel=0.02)  # hJ, a second before the end

@@ -29,6 +29,8 @@ SENSOR_KEYS = (
     "usv/sensors/gnss",
     "usv/sensors/ahrs",
     "usv/sensors/usbl",
+    "uuv/sensors/battery",
+    "usv/sensors/battery",
 )
 SPEC = ServiceSpec(
     name="sim",

@@ -89,6 +89,16 @@ class VehiclePower(StrictModel):
     efficiency: float = Field(gt=0, le=1, description="ideal (actuator-disk) power / electrical power: the "
                               "motor's, controller's and real propeller's losses (-)")
     hotel_power_w: float = Field(ge=0, description="everything but propulsion: computers, sensors, modem, W")
+    battery_wh: float = Field(gt=0, description="the pack's capacity (<vehicle>/sensors/battery), Wh")
+    battery_full_v: float = Field(gt=0, description="pack voltage when full, V")
+    battery_empty_v: float = Field(gt=0, description="pack voltage when empty (linear in the charge between), V")
+
+    @model_validator(mode="after")
+    def _full_above_empty(self):
+        if self.battery_full_v <= self.battery_empty_v:
+            raise ValueError(f"battery_full_v {self.battery_full_v:g} must be above battery_empty_v "
+                             f"{self.battery_empty_v:g}")
+        return self
 
 
 class UuvDynamics(StrictModel):
@@ -105,9 +115,11 @@ class UuvDynamics(StrictModel):
     thruster_tau_s: float = Field(0.15, gt=0, description="first-order thruster lag, s")
     reverse_efficiency: float = Field(0.8, gt=0, le=1)  # reverse thrust fraction of forward (-)
     thruster_positions_m: tuple[Vec3, Vec3, Vec3] = ((-0.7, -0.15, 0.0), (-0.7, 0.15, 0.0), (0.0, 0.0, 0.0))
-    # SPARUS II-like: ~0.1 m propellers; hotel: computer, DVL, multibeam, AHRS, modem (~60 W)
+    # SPARUS II-like: ~0.1 m propellers; hotel: computer, DVL, multibeam, AHRS, modem (~60 W); a 1.4 kWh
+    # Li-ion pack (7S: 29.4 V full, 21 V empty), 8-10 h at survey speed
     power: VehiclePower = Field(
-        default_factory=lambda: VehiclePower(propeller_diameter_m=0.1, efficiency=0.4, hotel_power_w=60.0)
+        default_factory=lambda: VehiclePower(propeller_diameter_m=0.1, efficiency=0.4, hotel_power_w=60.0,
+                                             battery_wh=1400.0, battery_full_v=29.4, battery_empty_v=21.0)
     )
 
 
@@ -126,9 +138,10 @@ class UsvDynamics(StrictModel):
     reverse_efficiency: float = Field(0.8, gt=0, le=1)
     thruster_positions_m: tuple[Vec3, Vec3] = ((-2.2, -1.0, 0.3), (-2.2, 1.0, 0.3))
     # WAM-V 16-like with electric outboards: 0.25 m propellers (150 N bollard ~ 0.37 kW each);
-    # hotel: computer, radio, GNSS, AHRS, USBL and modem (~150 W)
+    # hotel: computer, radio, GNSS, AHRS, USBL and modem (~150 W); a 5 kWh pack (13S: 54.6 V / 39 V)
     power: VehiclePower = Field(
-        default_factory=lambda: VehiclePower(propeller_diameter_m=0.25, efficiency=0.5, hotel_power_w=150.0)
+        default_factory=lambda: VehiclePower(propeller_diameter_m=0.25, efficiency=0.5, hotel_power_w=150.0,
+                                             battery_wh=5000.0, battery_full_v=54.6, battery_empty_v=39.0)
     )
     disturbance_std_n: float = Field(10.0, ge=0, description="wind/wave surge/sway force, 1-sigma, N")
     disturbance_tau_s: float = Field(8.0, gt=0)
@@ -175,6 +188,8 @@ class SensorRates(StrictModel):
     usv_gnss_hz: float = Field(5.0, gt=0)
     usv_ahrs_hz: float = Field(10.0, gt=0)
     usbl_hz: float = Field(1.0, gt=0)
+    uuv_battery_hz: float = Field(1.0, gt=0)
+    usv_battery_hz: float = Field(1.0, gt=0)
     tf_hz: float = Field(10.0, gt=0)
     # Consumers also take sim time from every simulator sample's stamp (coopnav/node.py),
     # so the clock only has to tick for nodes that get nothing else from the simulator.

@@ -115,6 +115,8 @@ class SimCore:
             "usv/sensors/gnss": Schedule(r.usv_gnss_hz),
             "usv/sensors/ahrs": Schedule(r.usv_ahrs_hz),
             "usbl/ping": Schedule(r.usbl_hz),
+            "uuv/sensors/battery": Schedule(r.uuv_battery_hz),
+            "usv/sensors/battery": Schedule(r.usv_battery_hz),
         }
         self.truth = {v: TruthSeries(v) for v in ("uuv", "usv")}
         self.truth_schedule = Schedule(r.truth_hz)
@@ -215,6 +217,10 @@ class SimCore:
             st = usv.state
             gamma = self.true_north["usv"].convergence(float(st.position[0]), float(st.position[1]))
             out.append(Output("usv/sensors/ahrs", self.usv_ahrs.sample(st, t, gamma)))
+        if s["uuv/sensors/battery"].due(now):
+            out.append(Output("uuv/sensors/battery", w.uuv_energy.battery()))
+        if s["usv/sensors/battery"].due(now):
+            out.append(Output("usv/sensors/battery", w.usv_energy.battery()))
         if s["usbl/ping"].due(now):
             self.usbl.ping(usv.state, uuv.state, now)
         out.extend(Output("usv/sensors/usbl", m) for m in self.usbl.released(now, usv, uuv))

@@ -12,7 +12,9 @@ inflow (braking) is taken at rest (u = 0): momentum theory does not hold there, 
 is the conservative one. Steady cruise costs drag ~ v^2 times v, so the energy per metre grows as v^2:
 a follower that sprints and waits spends more than one that keeps the UUV's pace.
 
-The meter integrates every physics step (thrust after its lag, the water velocity of that step).
+The meter integrates every physics step (thrust after its lag, the water velocity of that step), and
+is the vehicle's battery monitor too (`battery()`, <vehicle>/sensors/battery): the energy drawn over the
+pack's capacity, a voltage linear in the charge left.
 """
 
 from __future__ import annotations
@@ -25,8 +27,10 @@ from .dynamics import RHO_WATER
 
 
 class EnergyMeter:
-    def __init__(self, vehicle: str, axes, propeller_diameter_m: float, efficiency: float, hotel_power_w: float):
+    def __init__(self, vehicle: str, axes, propeller_diameter_m: float, efficiency: float, hotel_power_w: float,
+                 battery_wh: float = 1000.0, battery_full_v: float = 29.4, battery_empty_v: float = 21.0):
         self.vehicle = vehicle
+        self.battery_wh, self.battery_v = battery_wh, (battery_empty_v, battery_full_v)
         # Each thruster pushes along one body axis (the vehicles' surge and heave thrusters): its index, sign.
         self.axes = []
         for a in axes:
@@ -69,6 +73,16 @@ class EnergyMeter:
         self.propulsion_power_w = power
         self.propulsion_energy_j += power * dt
         self.hotel_energy_j += self.hotel_power_w * dt
+
+    def battery(self) -> msgs.BatterySample:
+        """The vehicle's battery monitor: the energy drawn so far over the pack's capacity; the voltage linear in the
+        charge left; the current the power now takes at that voltage."""
+        consumed_wh = (self.propulsion_energy_j + self.hotel_energy_j) / 3600
+        charge = min(1.0, max(0.0, 1.0 - consumed_wh / self.battery_wh))
+        empty, full = self.battery_v
+        voltage = empty + (full - empty) * charge
+        return msgs.BatterySample(voltage_v=voltage, current_a=(self.propulsion_power_w + self.hotel_power_w) / voltage,
+                                  consumed_wh=consumed_wh, remaining_pct=100.0 * charge, capacity_wh=self.battery_wh)  # fmt: skip
 
     def message(self) -> msgs.VehicleEnergy:
         return msgs.VehicleEnergy(

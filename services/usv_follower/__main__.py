@@ -41,6 +41,7 @@ SPEC = ServiceSpec(
         "usv/sensors/gnss",
         "usv/sensors/ahrs",
         "usv/sensors/usbl",
+        "usv/sensors/battery",
         "usv/usbl/fix",
         "usv/link/rx",
         "usv/link/horizon",
@@ -134,6 +135,7 @@ def setup(node: Node) -> None:
     node.subscribe("usv/sensors/gnss", on_gnss)
     node.subscribe("usv/sensors/ahrs", on_ahrs)
     node.subscribe("usv/sensors/usbl", on_ping)
+    node.subscribe("usv/sensors/battery", core.on_battery)  # MAVLink telemetry only: not in the command's inputs
     node.subscribe("usv/usbl/fix", on_fix)
     node.subscribe("usv/link/rx", on_link)
     node.subscribe("usv/link/horizon", on_link_horizon)

@@ -60,6 +60,7 @@ class FollowerCore:
         self.station: tuple[float, float] | None = cfg.station_m  # where to keep station (map, m); a GCS moves it
         self.left_station = False  # the UUV went beyond station_range_m of the station
         self.rejected_inputs = 0
+        self.battery = None  # the latest usv/sensors/battery sample (BatterySample): MAVLink telemetry only
 
     # ------------------------------------------------------------------ inputs
     def on_gnss(self, t_s: float, north: float, east: float, valid: bool = True) -> None:
@@ -82,6 +83,12 @@ class FollowerCore:
     def on_ahrs(self, yaw: float, yaw_rate: float, roll: float = 0.0, pitch: float = 0.0) -> None:
         if math.isfinite(yaw) and math.isfinite(yaw_rate):
             self.yaw, self.yaw_rate, self.attitude = yaw, yaw_rate, (roll, pitch)
+        else:
+            self.rejected_inputs += 1
+
+    def on_battery(self, sample) -> None:
+        if all(math.isfinite(v) for v in (sample.voltage_v, sample.current_a, sample.consumed_wh, sample.remaining_pct)):
+            self.battery = sample
         else:
             self.rejected_inputs += 1
 

@@ -106,9 +106,10 @@ class UsvMavlink:
 
     def _sys_status(self):
         s = telemetry.SENSORS
-        present = s["ahrs"] | s["gnss"] | s["position"] | s["motors"]
-        healthy = present if self.f.pos is not None and self.f.yaw is not None else s["motors"]
-        return telemetry.sys_status(self.mav, present, healthy, self.rejected)
+        battery = s["battery"] if self.f.battery else 0
+        present = s["ahrs"] | s["gnss"] | s["position"] | s["motors"] | battery
+        healthy = present if self.f.pos is not None and self.f.yaw is not None else s["motors"] | battery
+        return telemetry.sys_status(self.mav, present, healthy, self.rejected, battery=self.f.battery)
 
     def _all_messages(self) -> list:
         state = self._state()
@@ -116,7 +117,8 @@ class UsvMavlink:
         return [self._heartbeat(), self._sys_status(), *pos]
 
     def heartbeat_frames(self) -> bytes:
-        return self.codec.pack_all([self._heartbeat(), self._sys_status()])
+        battery = [telemetry.battery_status(self.mav, self.f.battery)] if self.f.battery else []
+        return self.codec.pack_all([self._heartbeat(), self._sys_status(), *battery])
 
     def telemetry_frames(self) -> bytes:
         state = self._state()

@@ -26,7 +26,7 @@ SPEC = ServiceSpec(
     side="uuv",
     config=AutopilotConfig,
     publishes=("uuv/cmd/thrusters", "uuv/autopilot/status", "uuv/mavlink/out", "uuv/link/tx"),
-    subscribes=("uuv/nav/*/pose", "uuv/sensors/dvl", "uuv/mavlink/in/*"),
+    subscribes=("uuv/nav/*/pose", "uuv/sensors/dvl", "uuv/sensors/battery", "uuv/mavlink/in/*"),
     description=__doc__,
 )
 
@@ -88,11 +88,16 @@ def setup(node: Node) -> None:
     def on_dvl(m) -> None:
         publish(stepper.on_dvl(m.header.sample_ns or m.header.stamp_ns, m.bottom_lock, m.altitude_m))
 
+    def on_battery(m) -> None:  # MAVLink telemetry only: not in the command's inputs
+        if not core.on_battery(m):
+            node.count("battery_rejected")
+
     def status(now_ns: int) -> None:
         node.publish("uuv/autopilot/status", msgs.AutopilotStatus(**core.status()))
 
     node.subscribe(cfg.nav_source, on_nav)
     node.subscribe("uuv/sensors/dvl", on_dvl)
+    node.subscribe("uuv/sensors/battery", on_battery)
     node.subscribe("uuv/mavlink/in/*", on_frame)
     node.every(1.0, lambda now_ns: node.counters.update({"input_out_of_order": stepper.inputs.out_of_order}))
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(core.heartbeat_frames(now_ns / 1e9)))

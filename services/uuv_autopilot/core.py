@@ -58,6 +58,7 @@ class AutopilotCore:
         self.complete_ns = 0  # sample time of the control step that reached the last item (0: not complete)
         self.last_t = None
         self.nav_stale = 0
+        self.battery = None  # the latest uuv/sensors/battery sample (BatterySample), for SYS_STATUS and BATTERY_STATUS
         self._pending_restore: dict | None = None  # storage() of the previous process (restore)
         self.restored = ""  # what happened to it: "" (nothing stored), "resumed" or why not
 
@@ -65,6 +66,14 @@ class AutopilotCore:
     def on_nav(self, nav: NavState) -> None:
         if all(math.isfinite(v) for v in (nav.north, nav.east, nav.depth, nav.yaw, nav.u, nav.v)):
             self.nav = nav
+
+    def on_battery(self, sample) -> bool:
+        """The battery monitor's sample (telemetry only); False (not taken) when a value is not finite."""
+        if not all(math.isfinite(v) for v in (sample.voltage_v, sample.current_a, sample.consumed_wh,
+                                               sample.remaining_pct)):  # fmt: skip
+            return False
+        self.battery = sample
+        return True
 
     def on_dvl(self, bottom_lock: bool, altitude_m: float, roll: float = 0.0, pitch: float = 0.0) -> None:
         self.bottom_lock = bool(bottom_lock) and math.isfinite(altitude_m)
@@ -264,10 +273,10 @@ class AutopilotCore:
 
     def _sys_status(self, t_s: float):
         s = telemetry.SENSORS
-        present = s["ahrs"] | s["depth"] | s["position"] | s["motors"]
+        present = s["ahrs"] | s["depth"] | s["position"] | s["motors"] | (s["battery"] if self.battery else 0)
         fresh = self.nav is not None and t_s - self.nav.t_s <= self.cfg.nav_timeout_s
         healthy = present if fresh else present & ~(s["ahrs"] | s["position"])
-        return telemetry.sys_status(self.mav, present, healthy, self.rejected)
+        return telemetry.sys_status(self.mav, present, healthy, self.rejected, battery=self.battery)
 
     def mission_state(self) -> int:
         if not self.server.items:
@@ -285,7 +294,8 @@ class AutopilotCore:
         return self.mav.mission_current_encode(max(seq, 0), len(self.server.items), self.mission_state(), 0)
 
     def heartbeat_frames(self, t_s: float) -> bytes:
-        return self.codec.pack_all([self._heartbeat(), self._sys_status(t_s), self._mission_current()])
+        battery = [telemetry.battery_status(self.mav, self.battery)] if self.battery else []
+        return self.codec.pack_all([self._heartbeat(), self._sys_status(t_s), self._mission_current(), *battery])
 
     def telemetry_frames(self) -> bytes:
         if self.nav is None:
