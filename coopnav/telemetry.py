@@ -47,23 +47,25 @@ def heartbeat(mav, mav_type: int, armed: bool, auto: bool, custom_mode: int, sys
 
 def sys_status(mav, present: int, healthy: int, errors_comm: int, drop_rate_cpct: int = 0, battery=None):
     """battery: the vehicle's latest BatterySample (None: unknown, as MAVLink spells it: UINT16_MAX, -1, -1)."""
-    if battery is None:
-        volts_mv, current_ca, remaining = 65535, -1, -1
-    else:
-        volts_mv = min(65534, round(battery.voltage_v * 1000))
-        current_ca, remaining = min(32767, round(battery.current_a * 100)), round(battery.remaining_pct)
+    volts_mv, current_ca, remaining = (65535, -1, -1) if battery is None else _battery_fields(battery)
     return mav.sys_status_encode(present, present, healthy, 0, volts_mv, current_ca, remaining, drop_rate_cpct,
                                  min(65535, errors_comm), 0, 0, 0, 0)  # fmt: skip
+
+
+def _battery_fields(battery) -> tuple[int, int, int]:
+    """MAVLink's voltage (mV), current (cA) and charge left (%) of a BatterySample."""
+    return min(65534, round(battery.voltage_v * 1000)), min(32767, round(battery.current_a * 100)), round(
+        battery.remaining_pct)  # fmt: skip
 
 
 def battery_status(mav, battery):
     """BATTERY_STATUS (what QGroundControl's battery indicator reads) of a BatterySample: the pack as one cell
     voltage entry (MAVLink allows the total in voltages[0] with the rest UINT16_MAX), consumed mAh and hJ."""
-    volts_mv = min(65534, round(battery.voltage_v * 1000))
+    volts_mv, current_ca, remaining = _battery_fields(battery)
     consumed_mah = round(battery.consumed_wh / max(battery.voltage_v, 1e-3) * 1000)  # at the present voltage
     return mav.battery_status_encode(0, mav2.MAV_BATTERY_FUNCTION_ALL, mav2.MAV_BATTERY_TYPE_LION, 32767,
-                                     [volts_mv] + [65535] * 9, min(32767, round(battery.current_a * 100)),
-                                     consumed_mah, round(battery.consumed_wh * 36), round(battery.remaining_pct))  # fmt: skip
+                                     [volts_mv] + [65535] * 9, current_ca, consumed_mah,
+                                     round(battery.consumed_wh * 36), remaining)  # fmt: skip
 
 
 def _ms(t_s: float) -> int:

@@ -90,13 +90,12 @@ class FollowerConfig(StrictModel):
     sysid: int = Field(mavlink.SYSID_USV, ge=1, le=254)
 
     @model_validator(mode="after")
-    def _station_inside_range(self):
-        if self.station_m is not None:
-            if not all(math.isfinite(c) for c in self.station_m):
-                raise ValueError(f"station_m {list(self.station_m)}: north and east must be finite (map, m)")
-            if self.station_range_m >= self.max_range_m:
-                raise ValueError(f"station_range_m {self.station_range_m:g} must be inside the USBL range (< "
-                                 f"max_range_m {self.max_range_m:g}; the UUV's depth adds to the slant range)")
+    def _station_inside_range(self):  # station_range_m holds for a station a ground station sends too
+        if self.station_m is not None and not all(math.isfinite(c) for c in self.station_m):
+            raise ValueError(f"station_m {list(self.station_m)}: north and east must be finite (map, m)")
+        if self.station_range_m >= self.max_range_m:
+            raise ValueError(f"station_range_m {self.station_range_m:g} must be inside the USBL range (< "
+                             f"max_range_m {self.max_range_m:g}; the UUV's depth adds to the slant range)")
         return self
 
     @model_validator(mode="after")
