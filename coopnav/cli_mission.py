@@ -68,6 +68,8 @@ def plan(
     station: Annotated[bool, typer.Option("--station", help="also find where the USV can keep station for the whole "
                                           "survey (usv_follower.station_m) and whether its USBL reaches the UUV "
                                           "from there all along, over the scenario's seafloor")] = False,
+    energy: Annotated[bool, typer.Option("--energy", help="also predict the survey's energy for the UUV (the "
+                                         "simulator's model: steady cruise and the dive) against its battery")] = False,
 ) -> None:
     """Plan the scenario's lawn-mower survey and write it as a QGroundControl mission file."""
     from coopnav.survey import MissionSpec, plan_lawnmower
@@ -84,7 +86,7 @@ def plan(
     if min_overlap is not None and line_overlap is not None:
         _fail("--min-overlap and --line-overlap are two ways to choose the lines: give one")
     predict = coverage or min_overlap is not None or line_overlap is not None
-    seafloor = _seafloor(sc) if predict or station else None  # (sim config, terrain): built once for all
+    seafloor = _seafloor(sc) if predict or station or energy else None  # (sim config, terrain): built once
     if min_overlap is not None:
         spec = _overlap_for_seafloor(sc, spec, min_overlap, seafloor)
     if line_overlap is not None:
@@ -105,6 +107,27 @@ def plan(
         _predict_coverage(sc, spec, seafloor)
     if station:
         _print_station(sc, spec, p, seafloor)
+    if energy:
+        _print_energy(spec, p, seafloor)
+
+
+def _uuv_depth_along(spec, terrain):
+    """The UUV's planned depth at a map point: the mission's depth, or the seafloor's less its altitude."""
+    return lambda north, east: spec.depth_m if spec.depth_m is not None else terrain.depth_at_point(
+        north, east) - spec.altitude_m  # fmt: skip
+
+
+def _print_energy(spec, plan, seafloor) -> None:
+    """The survey's energy for the UUV by the simulator's model (services/sim/energy.py), against its battery."""
+    from services.sim.energy import uuv_mission_energy
+
+    cfg, terrain = seafloor
+    first = plan.waypoints_ned[0]
+    e = uuv_mission_energy(cfg, spec.speed_mps, plan.total_length_m, _uuv_depth_along(spec, terrain)(*first))
+    typer.echo(f"UUV energy: ~{e['energy_wh']:.0f} Wh of its {cfg.uuv.power.battery_wh:g} Wh battery "
+               f"({e['battery_pct']:.1f} %) over {e['duration_s'] / 60:.0f} min: cruise {e['cruise_propulsion_w']:.0f} W "
+               f"of propulsion + {e['hotel_w']:g} W hotel, the dive {e['dive_s'] / 60:.1f} min at "
+               f"{e['descent_mps']:.2f} m/s (steady cruise and the dive only: turns, speed and depth control add)")
 
 
 def _print_station(sc, spec, plan, seafloor) -> None:
@@ -115,10 +138,7 @@ def _print_station(sc, spec, plan, seafloor) -> None:
     _, terrain = seafloor
     max_range = profile(sc.scenario.sensor_profile).usbl.max_range_m
 
-    def uuv_depth(north: float, east: float) -> float:
-        return spec.depth_m if spec.depth_m is not None else terrain.depth_at_point(north, east) - spec.altitude_m
-
-    st = survey_station(plan.waypoints_ned, uuv_depth, max_range)
+    st = survey_station(plan.waypoints_ned, _uuv_depth_along(spec, terrain), max_range)
     where = (f"station north {st.north_m:.1f} m, east {st.east_m:.1f} m: every survey line within {st.radius_m:.0f} m "
              f"of it, the UUV at most {st.deepest_m:.0f} m down, slant range at most {st.max_slant_m:.0f} m")
     if not st.reaches:

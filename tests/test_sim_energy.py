@@ -7,7 +7,7 @@ import pytest
 from services.sim import dynamics as dyn
 from services.sim.config import SimConfig, TerrainConfig
 from services.sim.core import SimCore
-from services.sim.energy import EnergyMeter
+from services.sim.energy import EnergyMeter, uuv_mission_energy
 from services.sim.world import World
 from tests.test_sim_physics import still_water_config
 
@@ -134,3 +134,25 @@ def test_the_battery_monitor_reads_the_energy_drawn_from_the_pack():
     with pytest.raises(ValueError, match="battery_full_v"):
         SimConfig(usv={"power": {"propeller_diameter_m": 0.25, "efficiency": 0.5, "hotel_power_w": 150.0,
                                  "battery_wh": 5000.0, "battery_full_v": 39.0, "battery_empty_v": 54.6}})
+
+
+def test_the_planners_cruise_power_is_what_the_physics_draws_at_that_speed():
+    w = World(still_water_config(), seed=1)
+    try:
+        d, g = w.config.uuv, w.config.uuv_geometry
+        w.place("uuv", 0.0, 0.0, 20.0)
+        hold = g.mass_kg * dyn.GRAVITY * d.buoyancy_margin / d.max_thrust_n[2]  # the heave holding the depth
+        for _ in range(int(90 * w.config.physics_hz)):
+            w.step((0.6, 0.6, hold), (0, 0))
+        speed = w.uuv_state().velocity_body[0]
+        e = uuv_mission_energy(w.config, speed, 1000.0, 0.0)
+        assert e["cruise_propulsion_w"] == pytest.approx(w.uuv_energy.propulsion_power_w, rel=0.01)
+        assert e["duration_s"] == pytest.approx(1000.0 / speed) and e["dive_s"] == 0.0
+        assert e["energy_wh"] == pytest.approx((e["cruise_propulsion_w"] + 60.0) * e["duration_s"] / 3600)
+    finally:
+        w.close()
+    dive = uuv_mission_energy(still_water_config(), 1.0, 1000.0, 60.0)
+    assert dive["descent_mps"] == pytest.approx(0.2, abs=0.01)  # the paper runs' dive, full vertical thrust
+    assert dive["dive_s"] == pytest.approx(60.0 / dive["descent_mps"])
+    assert dive["propulsion_wh"] > uuv_mission_energy(still_water_config(), 1.0, 1000.0, 0.0)["propulsion_wh"]
+    assert dive["battery_pct"] == pytest.approx(100 * dive["energy_wh"] / 1400.0)

@@ -49,9 +49,10 @@ def test_the_slant_range_takes_the_uuvs_depth_along_the_track():
     assert not trench.reaches  # 311 m at 355 m north (a sample every 5 m), the ends only 206 m
 
 
-def test_mission_plan_prints_the_paper_surveys_station(tmp_path):
+def test_mission_plan_prints_the_paper_surveys_station_and_energy(tmp_path):
     r = subprocess.run([sys.executable, "-m", "coopnav.cli", "mission", "plan", "--scenario", "paper-high", "--out",
-                        str(tmp_path / "m.waypoints"), "--station"], capture_output=True, text=True, timeout=120)
+                        str(tmp_path / "m.waypoints"), "--station", "--energy"], capture_output=True, text=True,
+                       timeout=120)  # fmt: skip
     assert r.returncode == 0, r.stderr
     line = next(x for x in r.stdout.splitlines() if x.startswith("USV station"))
     m = re.search(r"station_m=\[([\d.]+),([\d.]+)\]' --set usv_follower.station_range_m=(\d+)", line)
@@ -61,3 +62,7 @@ def test_mission_plan_prints_the_paper_surveys_station(tmp_path):
     assert 230.0 < station_range - 10.0 <= 240.0 and station_range < 300.0
     slant = float(re.search(r"slant range at most (\d+) m", line)[1])
     assert math.hypot(station_range - 10.0, 40.0) < slant < 300.0  # the UUV is at least 40 m down
+    # The UUV's energy by the simulator's model: the paper-high run measured 98 Wh (turns and control add).
+    energy = next(x for x in r.stdout.splitlines() if x.startswith("UUV energy"))
+    wh, pct = re.search(r"~(\d+) Wh of its 1400 Wh battery \(([\d.]+) %\)", energy).groups()
+    assert 80 <= int(wh) <= 98 and float(pct) == pytest.approx(100 * int(wh) / 1400, abs=0.1)

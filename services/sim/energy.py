@@ -93,3 +93,29 @@ class EnergyMeter:
             hotel_power_w=self.hotel_power_w,
             hotel_energy_j=self.hotel_energy_j,
         )
+
+
+def uuv_mission_energy(cfg, speed_mps: float, length_m: float, dive_m: float) -> dict:
+    """What a survey should cost the UUV by this model (`coopnav mission plan --energy`): steady cruise at speed_mps
+    along length_m (surge thrust = drag, the vertical thruster holding the net buoyancy down) and the dive to
+    dive_m at the vertical thruster's full thrust (the depth loop saturates it), descending at its terminal
+    speed. Turns, speed and depth control are not in it. cfg: a SimConfig. Energies in Wh."""
+    from .dynamics import GRAVITY, terminal_speed
+
+    d = cfg.uuv
+    meter = EnergyMeter("uuv", ((1, 0, 0), (1, 0, 0), (0, 0, 1)), **d.power.model_dump())
+    drag_n = d.drag_linear[0] * speed_mps + d.drag_quadratic[0] * speed_mps**2
+    hold_n = d.buoyancy_margin * cfg.uuv_geometry.mass_kg * GRAVITY
+    hold_w = meter.thruster_power_w(hold_n, 0.0)
+    cruise_w = 2 * meter.thruster_power_w(drag_n / 2, speed_mps) + hold_w
+    descent_mps = terminal_speed(d.max_thrust_n[2] - hold_n, d.drag_linear[2], d.drag_quadratic[2])
+    dive_s = max(dive_m, 0.0) / descent_mps
+    dive_w = meter.thruster_power_w(d.max_thrust_n[2], descent_mps) - hold_w  # on top of the cruise
+    duration_s = max(length_m / speed_mps, dive_s)
+    propulsion_wh = (cruise_w * duration_s + dive_w * dive_s) / 3600
+    hotel_wh = d.power.hotel_power_w * duration_s / 3600
+    return {
+        "cruise_propulsion_w": cruise_w, "hotel_w": d.power.hotel_power_w, "duration_s": duration_s,
+        "dive_s": dive_s, "descent_mps": descent_mps, "propulsion_wh": propulsion_wh, "hotel_wh": hotel_wh,
+        "energy_wh": propulsion_wh + hotel_wh, "battery_pct": 100 * (propulsion_wh + hotel_wh) / d.power.battery_wh,
+    }  # fmt: skip
