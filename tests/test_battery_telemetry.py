@@ -36,10 +36,10 @@ def test_the_uuv_autopilot_reports_its_battery():
     before = messages(core.heartbeat_frames(1.0))
     assert "BATTERY_STATUS" not in before
     assert (before["SYS_STATUS"].voltage_battery, before["SYS_STATUS"].battery_remaining) == (65535, -1)  # unknown
-    assert core.on_battery(SAMPLE)
+    assert core.on_battery(SAMPLE, 1.5)
     check(messages(core.heartbeat_frames(2.0)))
     bad = msgs.BatterySample(voltage_v=math.nan, current_a=1.0, consumed_wh=1.0, remaining_pct=50.0)
-    assert not core.on_battery(bad) and core.battery is SAMPLE
+    assert not core.on_battery(bad, 2.5) and core.battery is SAMPLE
 
 
 def test_the_usv_follower_reports_its_battery():
@@ -51,3 +51,39 @@ def test_the_usv_follower_reports_its_battery():
     core.on_battery(msgs.BatterySample(voltage_v=50.0, current_a=math.inf, consumed_wh=1.0, remaining_pct=50.0))
     assert core.battery is SAMPLE and core.rejected_inputs == 1
     assert pytest.approx(messages(side.heartbeat_frames())["SYS_STATUS"].battery_remaining) == 75
+
+
+def test_a_low_battery_aborts_the_mission_at_a_data_time_and_the_uuv_surfaces():
+    """battery_abort_pct: the first sample under it, stamped t, aborts at the first control step at or after
+    t + battery_age_s (the same step every run); the UUV surfaces and says why (STATUSTEXT)."""
+    from tests.autonomy_world import flat_world, uuv_altitude, uuv_nav
+    from tests.test_autopilot_world import started_core
+
+    world = flat_world(seed=3)
+    core, gcs = started_core()
+    core.cfg = core.cfg.model_copy(update={"battery_abort_pct": 99.9})  # 1.4 Wh of the 1.4 kWh: ~45 s in
+    low_at, aborted_at, texts, depth = None, None, [], {}
+    try:
+        for k in range(int(120 * world.config.physics_hz)):
+            t = world.time_s
+            if k % 50 == 0 and k:  # the battery monitor at 1 Hz
+                sample = world.uuv_energy.battery()
+                core.on_battery(sample, t)
+                if low_at is None and sample.remaining_pct < 99.9:
+                    low_at = t
+            if k % 5 == 0:
+                core.on_nav(uuv_nav(world))
+                core.on_dvl(True, uuv_altitude(world))
+                setpoints, frames = core.control(t)
+                texts += [m.text for m in gcs.parse(frames) if m.get_type() == "STATUSTEXT"]
+                if aborted_at is None and core.mode == "abort":
+                    aborted_at = t
+                depth[round(t, 1)] = world.uuv_state().position[2]
+            world.step(setpoints)
+    finally:
+        world.close()
+    assert low_at is not None and 30.0 < low_at < 70.0
+    assert aborted_at == pytest.approx(low_at + core.cfg.battery_age_s, abs=0.1 + 1e-9)
+    assert len(texts) == 1 and texts[0].startswith("battery 99.") and "< 99.9 %: surfacing" in texts[0]
+    assert depth[round(aborted_at + 40.0, 1)] < depth[round(aborted_at, 1)] - 2.0  # going up
+    assert core.hold_ne is not None and core.mode == "abort"

@@ -131,9 +131,10 @@ def test_the_battery_monitor_reads_the_energy_drawn_from_the_pack():
     drained = EnergyMeter("usv", [(1, 0, 0)], 0.25, 0.5, 100.0, battery_wh=1.0, battery_full_v=50.0, battery_empty_v=40.0)
     drained.step([0.0], (0.0, 0.0, 0.0), 7200.0)  # 200 Wh from a 1 Wh pack: empty, not below
     assert drained.battery().remaining_pct == 0.0 and drained.battery().voltage_v == 40.0
-    with pytest.raises(ValueError, match="battery_full_v"):
-        SimConfig(usv={"power": {"propeller_diameter_m": 0.25, "efficiency": 0.5, "hotel_power_w": 150.0,
-                                 "battery_wh": 5000.0, "battery_full_v": 39.0, "battery_empty_v": 54.6}})
+    with pytest.raises(ValueError, match="battery_full_v 39 must be above battery_empty_v 39"):
+        SimConfig(usv={"power": {"battery_full_v": 39.0}})
+    small = SimConfig(uuv={"power": {"battery_wh": 3.0}}).uuv.power  # one field alone: the rest the UUV's
+    assert (small.battery_wh, small.hotel_power_w, small.battery_full_v) == (3.0, 60.0, 29.4)
 
 
 def test_the_planners_cruise_power_is_what_the_physics_draws_at_that_speed():

@@ -83,7 +83,9 @@ class TerrainConfig(StrictModel):
 
 class VehiclePower(StrictModel):
     """A vehicle's electrical power (services/sim/energy.py): its thrusters by actuator-disk theory, plus a
-    constant hotel load. Reported on sim/energy/<vehicle>; nothing in the dynamics depends on it."""
+    constant hotel load, drawn from its battery. Reported on sim/energy/<vehicle> and by its battery monitor
+    (<vehicle>/sensors/battery); nothing in the dynamics depends on it. UuvPower and UsvPower give the
+    defaults, so that one field can be overridden alone."""
 
     propeller_diameter_m: float = Field(gt=0, le=2, description="each thruster's propeller diameter, m")
     efficiency: float = Field(gt=0, le=1, description="ideal (actuator-disk) power / electrical power: the "
@@ -101,6 +103,30 @@ class VehiclePower(StrictModel):
         return self
 
 
+class UuvPower(VehiclePower):
+    """SPARUS II-like: ~0.1 m propellers; hotel: computer, DVL, multibeam, AHRS, modem (~60 W); a 1.4 kWh
+    Li-ion pack (7S: 29.4 V full, 21 V empty), 8-10 h at survey speed."""
+
+    propeller_diameter_m: float = Field(0.1, gt=0, le=2)
+    efficiency: float = Field(0.4, gt=0, le=1)
+    hotel_power_w: float = Field(60.0, ge=0)
+    battery_wh: float = Field(1400.0, gt=0)
+    battery_full_v: float = Field(29.4, gt=0)
+    battery_empty_v: float = Field(21.0, gt=0)
+
+
+class UsvPower(VehiclePower):
+    """WAM-V 16-like with electric outboards: 0.25 m propellers (150 N bollard ~ 0.37 kW each); hotel: computer,
+    radio, GNSS, AHRS, USBL and modem (~150 W); a 5 kWh pack (13S: 54.6 V full, 39 V empty)."""
+
+    propeller_diameter_m: float = Field(0.25, gt=0, le=2)
+    efficiency: float = Field(0.5, gt=0, le=1)
+    hotel_power_w: float = Field(150.0, ge=0)
+    battery_wh: float = Field(5000.0, gt=0)
+    battery_full_v: float = Field(54.6, gt=0)
+    battery_empty_v: float = Field(39.0, gt=0)
+
+
 class UuvDynamics(StrictModel):
     buoyancy_margin: float = Field(0.006, gt=0, description="(B - W) / W when fully submerged (-)")
     cob_m: Vec3 = (0.0, 0.0, -0.02)  # centre of buoyancy in the body frame (above the CoM), m
@@ -115,12 +141,7 @@ class UuvDynamics(StrictModel):
     thruster_tau_s: float = Field(0.15, gt=0, description="first-order thruster lag, s")
     reverse_efficiency: float = Field(0.8, gt=0, le=1)  # reverse thrust fraction of forward (-)
     thruster_positions_m: tuple[Vec3, Vec3, Vec3] = ((-0.7, -0.15, 0.0), (-0.7, 0.15, 0.0), (0.0, 0.0, 0.0))
-    # SPARUS II-like: ~0.1 m propellers; hotel: computer, DVL, multibeam, AHRS, modem (~60 W); a 1.4 kWh
-    # Li-ion pack (7S: 29.4 V full, 21 V empty), 8-10 h at survey speed
-    power: VehiclePower = Field(
-        default_factory=lambda: VehiclePower(propeller_diameter_m=0.1, efficiency=0.4, hotel_power_w=60.0,
-                                             battery_wh=1400.0, battery_full_v=29.4, battery_empty_v=21.0)
-    )
+    power: UuvPower = Field(default_factory=UuvPower)
 
 
 class UsvDynamics(StrictModel):
@@ -137,12 +158,7 @@ class UsvDynamics(StrictModel):
     thruster_tau_s: float = Field(0.3, gt=0)
     reverse_efficiency: float = Field(0.8, gt=0, le=1)
     thruster_positions_m: tuple[Vec3, Vec3] = ((-2.2, -1.0, 0.3), (-2.2, 1.0, 0.3))
-    # WAM-V 16-like with electric outboards: 0.25 m propellers (150 N bollard ~ 0.37 kW each);
-    # hotel: computer, radio, GNSS, AHRS, USBL and modem (~150 W); a 5 kWh pack (13S: 54.6 V / 39 V)
-    power: VehiclePower = Field(
-        default_factory=lambda: VehiclePower(propeller_diameter_m=0.25, efficiency=0.5, hotel_power_w=150.0,
-                                             battery_wh=5000.0, battery_full_v=54.6, battery_empty_v=39.0)
-    )
+    power: UsvPower = Field(default_factory=UsvPower)
     disturbance_std_n: float = Field(10.0, ge=0, description="wind/wave surge/sway force, 1-sigma, N")
     disturbance_tau_s: float = Field(8.0, gt=0)
 

@@ -88,8 +88,8 @@ def setup(node: Node) -> None:
     def on_dvl(m) -> None:
         publish(stepper.on_dvl(m.header.sample_ns or m.header.stamp_ns, m.bottom_lock, m.altitude_m))
 
-    def on_battery(m) -> None:  # MAVLink telemetry only: not in the command's inputs
-        if not core.on_battery(m):
+    def on_battery(m) -> None:  # telemetry, and the low-battery abort at its stamp + battery_age_s (data time)
+        if not core.on_battery(m, (m.header.sample_ns or m.header.stamp_ns) / 1e9):
             node.count("battery_rejected")
 
     def status(now_ns: int) -> None:

@@ -37,6 +37,14 @@ class AutopilotConfig(StrictModel):
     min_altitude_m: float = Field(4.0, ge=0, description="altitude-mode safety floor, m")
     max_vertical_rate_mps: float = Field(0.3, gt=0, description="slew limit of the depth setpoint, m/s")
     hold_radius_m: float = Field(10.0, gt=0, description="surface station-keeping circle, m")
+    battery_abort_pct: float = Field(
+        0.0, ge=0, lt=100, description="abort (surface and hold, MAV_CMD_DO_FLIGHTTERMINATION's) once the battery "
+        "monitor (uuv/sensors/battery) reads less charge than this, %; 0 = never",
+    )
+    battery_age_s: float = Field(
+        2.0, ge=0, description="act on a battery sample this long after its stamp (data time: the abort comes at "
+        "the same control step every run; > the lock-step lag, so the sample has arrived), s",
+    )
     surface_heave: float = Field(-0.3, ge=-1, le=0, description="heave setpoint while surfacing (up)")
     nav_timeout_s: float = Field(2.0, gt=0, description="thrusters off when the estimate is older, s")
     storage_period_s: float = Field(1.0, ge=0, description="sim seconds between writes of the mission and its "

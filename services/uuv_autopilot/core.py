@@ -4,7 +4,8 @@ Modes (HEARTBEAT custom_mode = index): idle, mission, hold, abort, complete.
   idle      thrusters off (also whenever disarmed)
   mission   LOS guidance along the mission legs; MISSION_ITEM_REACHED per waypoint
   hold      paused (MAV_CMD_DO_PAUSE_CONTINUE 0, or mission replaced): keep depth, no surge
-  abort     MAV_CMD_DO_FLIGHTTERMINATION: surface and hold position at the abort point
+  abort     MAV_CMD_DO_FLIGHTTERMINATION, or the battery under battery_abort_pct: surface and hold position at
+            the abort point
   complete  last waypoint reached: surface and hold there; status.mission_complete = true
 COMMAND_LONG handled (each answered with COMMAND_ACK): COMPONENT_ARM_DISARM, MISSION_START
 (param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, REQUEST_MESSAGE (param1 =
@@ -59,6 +60,7 @@ class AutopilotCore:
         self.last_t = None
         self.nav_stale = 0
         self.battery = None  # the latest uuv/sensors/battery sample (BatterySample), for SYS_STATUS and BATTERY_STATUS
+        self.battery_low_s: float | None = None  # stamp of the first sample under battery_abort_pct
         self._pending_restore: dict | None = None  # storage() of the previous process (restore)
         self.restored = ""  # what happened to it: "" (nothing stored), "resumed" or why not
 
@@ -67,12 +69,15 @@ class AutopilotCore:
         if all(math.isfinite(v) for v in (nav.north, nav.east, nav.depth, nav.yaw, nav.u, nav.v)):
             self.nav = nav
 
-    def on_battery(self, sample) -> bool:
-        """The battery monitor's sample (telemetry only); False (not taken) when a value is not finite."""
+    def on_battery(self, sample, t_s: float) -> bool:
+        """The battery monitor's sample stamped t_s (telemetry; and the low-battery abort, battery_abort_pct); False
+        (not taken) when a value is not finite."""
         if not all(math.isfinite(v) for v in (sample.voltage_v, sample.current_a, sample.consumed_wh,
                                                sample.remaining_pct)):  # fmt: skip
             return False
         self.battery = sample
+        if self.battery_low_s is None and sample.remaining_pct < self.cfg.battery_abort_pct:
+            self.battery_low_s = t_s
         return True
 
     def on_dvl(self, bottom_lock: bool, altitude_m: float, roll: float = 0.0, pitch: float = 0.0) -> None:
@@ -226,6 +231,10 @@ class AutopilotCore:
             return [0.0, 0.0, 0.0], b""
         if not self.armed or self.mode == "idle":
             return [0.0, 0.0, 0.0], b""
+        if self._battery_low(t_s) and self.mode in ("mission", "hold"):
+            self.mode, self._start_at, self.hold_ne = "abort", None, (nav.north, nav.east)
+            text = f"battery {self.battery.remaining_pct:.1f} % < {self.cfg.battery_abort_pct:g} %: surfacing"
+            events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_CRITICAL, text.encode()))
         if self.mode == "mission":
             if self.executor is None:
                 self.executor = MissionExecutor(
@@ -257,6 +266,10 @@ class AutopilotCore:
             los = los_guidance((nav.north, nav.east), self.hold_ne, (nav.north, nav.east), 1.0)
             course = los.course_rad if los.distance_to_wp_m > self.cfg.hold_radius_m else None
         return self.ctrl.surface(nav, dt, self.hold_ne, course), self.codec.pack_all(events)
+
+    def _battery_low(self, t_s: float) -> bool:
+        """A sample under battery_abort_pct stamped at least battery_age_s before t_s (a function of the data)."""
+        return self.battery_low_s is not None and t_s >= self.battery_low_s + self.cfg.battery_age_s
 
     # ------------------------------------------------------------------ telemetry
     def _vehicle_state(self) -> telemetry.VehicleState:
