@@ -41,6 +41,9 @@ def test_energy_over_the_distance_each_vehicle_went(tmp_path):
         for s in range(1, 101):  # the UUV at a steady 80 W, the USV at 200 W (its energy in J = 200 s)
             w.write_msg("sim/energy/uuv", energy("uuv", s, 80.0 * s, 60.0, 80.0))
             w.write_msg("sim/energy/usv", energy("usv", s, 200.0 * s, 150.0, 200.0))
+            battery = msgs.BatterySample(remaining_pct=100.0 - s / 10, capacity_wh=5000.0, voltage_v=50.0)
+            battery.header.stamp_ns = s * NS
+            w.write_msg("usv/sensors/battery", battery)
         w.finish()
     rep = analyze_recording(str(path), str(tmp_path / "out"))
     e = rep["energy"]
@@ -52,7 +55,10 @@ def test_energy_over_the_distance_each_vehicle_went(tmp_path):
     assert not any("energy" in m for m in rep["missing"])
     assert "energy.png" in rep["files"]["plots"] and (tmp_path / "out" / "energy.png").stat().st_size > 1000
     md = markdown(rep)
-    assert "## Energy" in md and "| USV | 70 | 5.6 | 4.2 | 9.7 | 200.0 | 79.4 |" in md
+    assert e["usv_battery_wh"] == 5000.0 and e["usv_battery_left_pct"] == pytest.approx(90.0)  # the last sample
+    assert "uuv_battery_left_pct" not in e  # no battery monitor recorded for it
+    assert "## Energy" in md and "| USV | 70 | 5.6 | 4.2 | 9.7 | 200.0 | 79.4 | 5000 | 90.0 |" in md
+    assert "| UUV | 100 | 2.2 | 1.7 | 3.9 | 80.0 | 22.2 | — | — |" in md
     assert "energy: UUV 4 Wh (propulsion 2) over 100 m, USV 10 Wh (propulsion 6) over 70 m" in summary_table(rep)
 
 

@@ -3,7 +3,8 @@
 report.json's "energy", flat so that a sweep tabulates it (sweep.csv usbl_<key>): for each vehicle
 <v>_propulsion_wh, <v>_hotel_wh, <v>_energy_wh (both), <v>_mean_propulsion_w over the run,
 <v>_distance_m over ground (the UUV's in 3-D, the USV's on the surface, from the ground truth) and
-<v>_propulsion_wh_per_km. The energy is the last message's: the simulator sends one at the run's end.
+<v>_propulsion_wh_per_km; and <v>_battery_wh, <v>_battery_left_pct from the last sample of its battery monitor
+(<v>/sensors/battery, 1 Hz). The energy is the last message's: the simulator sends one at the run's end.
 """
 
 from __future__ import annotations
@@ -36,6 +37,10 @@ def vehicle_energy(run) -> dict:
             out[f"{v}_distance_m"] = distance
             if distance > 0:
                 out[f"{v}_propulsion_wh_per_km"] = propulsion_j / 3600 / (distance / 1000)
+        battery = run.battery.get(v)
+        if battery is not None and battery.capacity_wh > 0:  # what its battery monitor read last
+            out[f"{v}_battery_wh"] = battery.capacity_wh
+            out[f"{v}_battery_left_pct"] = battery.remaining_pct
     return out
 
 

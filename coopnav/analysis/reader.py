@@ -98,6 +98,7 @@ class RunData:
     transmissions: list = field(default_factory=list)  # LinkTransmission
     usbl: list = field(default_factory=list)  # (ping time ns, valid, slant range m) of usv/sensors/usbl
     energy: dict = field(default_factory=dict)  # vehicle -> [(t s, propulsion J, hotel J, propulsion W)] of sim/energy/<vehicle>
+    battery: dict = field(default_factory=dict)  # vehicle -> its last <vehicle>/sensors/battery (BatterySample)
     usbl_fixes: list = field(default_factory=list)  # (ping time ns, position (3,) m map, covariance (9,) m^2) of usv/usbl/fix
     mbes: list = field(default_factory=list)  # coverage.Ping of every uuv/sensors/mbes ping (finite returns)
     methods: dict[str, MethodData] = field(default_factory=dict)
@@ -173,6 +174,8 @@ class _Collector:
                 e = schemas.decode(type_name, data)
                 t = (e.header.stamp_ns or log_time_ns) * 1e-9
                 run.energy.setdefault(parts[2], []).append((t, e.propulsion_energy_j, e.hotel_energy_j, e.propulsion_power_w))
+            elif len(parts) == 3 and parts[1:] == ["sensors", "battery"]:
+                run.battery[parts[0]] = schemas.decode(type_name, data)  # log time order: the last one stays
             elif topic == "sim/terrain":
                 run.terrain = schemas.decode(type_name, data)
             elif topic == "link/transmissions":

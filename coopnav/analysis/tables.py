@@ -294,10 +294,11 @@ def energy_section(energy: dict, usbl: dict) -> list[str]:
     if not rows:
         return []
     out = ["## Energy", "",
-           "| vehicle | distance m | propulsion Wh | hotel Wh | total Wh | mean propulsion W | propulsion Wh/km |",
-           "|---|---|---|---|---|---|---|"]  # fmt: skip
+           "| vehicle | distance m | propulsion Wh | hotel Wh | total Wh | mean propulsion W | propulsion Wh/km | battery Wh | left % |",
+           "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     columns = (("distance_m", ".0f"), ("propulsion_wh", ".1f"), ("hotel_wh", ".1f"), ("energy_wh", ".1f"),
-               ("mean_propulsion_w", ".1f"), ("propulsion_wh_per_km", ".1f"))  # fmt: skip
+               ("mean_propulsion_w", ".1f"), ("propulsion_wh_per_km", ".1f"), ("battery_wh", ".0f"),
+               ("battery_left_pct", ".1f"))  # fmt: skip
     for v in rows:
         out.append(f"| {v.upper()} | " + " | ".join(_f(energy.get(f"{v}_{k}"), fmt) for k, fmt in columns) + " |")
     note = ("The simulator's accounting (sim/energy/<vehicle>): thrusters by actuator-disk theory over an "
