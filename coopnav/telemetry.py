@@ -52,6 +52,12 @@ def sys_status(mav, present: int, healthy: int, errors_comm: int, drop_rate_cpct
                                  min(65535, errors_comm), 0, 0, 0, 0)  # fmt: skip
 
 
+def battery_usable(battery) -> bool:
+    """A BatterySample whose voltage, current, consumption and charge are all finite (a vehicle reports no other)."""
+    return all(math.isfinite(v) for v in (battery.voltage_v, battery.current_a, battery.consumed_wh,
+                                          battery.remaining_pct))  # fmt: skip
+
+
 def _battery_fields(battery) -> tuple[int, int, int]:
     """MAVLink's voltage (mV), current (cA) and charge left (%) of a BatterySample."""
     return min(65534, round(battery.voltage_v * 1000)), min(32767, round(battery.current_a * 100)), round(

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from services.sim import dynamics as dyn
-from services.sim.config import SimConfig, TerrainConfig
+from services.sim.config import SimConfig, TerrainConfig, UsvPower, UuvPower
 from services.sim.core import SimCore
 from services.sim.energy import EnergyMeter, uuv_mission_energy
 from services.sim.world import World
@@ -13,7 +13,8 @@ from tests.test_sim_physics import still_water_config
 
 
 def meter(hotel_w=0.0) -> EnergyMeter:
-    return EnergyMeter("usv", [(1, 0, 0), (1, 0, 0)], propeller_diameter_m=0.25, efficiency=0.5, hotel_power_w=hotel_w)
+    return EnergyMeter("usv", [(1, 0, 0), (1, 0, 0)], UsvPower(propeller_diameter_m=0.25, efficiency=0.5,
+                                                               hotel_power_w=hotel_w))
 
 
 def test_bollard_power_is_thrust_to_the_three_halves_over_the_disk():
@@ -99,8 +100,8 @@ def test_core_publishes_each_vehicles_energy_once_a_second():
 
 def test_meter_takes_thrust_along_one_body_axis_only():
     with pytest.raises(ValueError, match="one body axis"):
-        EnergyMeter("uuv", [(1, 0, 0), (0.7, 0.7, 0)], propeller_diameter_m=0.1, efficiency=0.4, hotel_power_w=0)
-    astern = EnergyMeter("usv", [(-1, 0, 0)], propeller_diameter_m=0.25, efficiency=0.5, hotel_power_w=0)
+        EnergyMeter("uuv", [(1, 0, 0), (0.7, 0.7, 0)], UuvPower())
+    astern = EnergyMeter("usv", [(-1, 0, 0)], UsvPower(propeller_diameter_m=0.25, efficiency=0.5, hotel_power_w=0))
     astern.step([30.0], (-1.0, 0.0, 0.0), 1.0)  # pushing astern while going astern: the water comes in at 1 m/s
     assert astern.propulsion_power_w == pytest.approx(meter().thruster_power_w(30.0, 1.0))
 
@@ -128,7 +129,8 @@ def test_the_battery_monitor_reads_the_energy_drawn_from_the_pack():
         assert batteries["uuv"][-1].current_a * batteries["uuv"][-1].voltage_v == pytest.approx(60.0)  # hotel only
     finally:
         c.close()
-    drained = EnergyMeter("usv", [(1, 0, 0)], 0.25, 0.5, 100.0, battery_wh=1.0, battery_full_v=50.0, battery_empty_v=40.0)
+    drained = EnergyMeter("usv", [(1, 0, 0)], UsvPower(hotel_power_w=100.0, battery_wh=1.0, battery_full_v=50.0,
+                                                       battery_empty_v=40.0))
     drained.step([0.0], (0.0, 0.0, 0.0), 7200.0)  # 200 Wh from a 1 Wh pack: empty, not below
     assert drained.battery().remaining_pct == 0.0 and drained.battery().voltage_v == 40.0
     with pytest.raises(ValueError, match="battery_full_v 39 must be above battery_empty_v 39"):

@@ -22,6 +22,10 @@ GRAVITY = 9.81  # m/s^2
 NOISE_BLOCK = 512  # standard normals drawn per call: the same stream as drawing them one by one
 
 Vec3 = tuple[float, float, float]
+# Thrust directions in the body frame, in ThrusterCommand order: UUV port and starboard surge, heave; USV port
+# and starboard (the simulator's thrusters and the energy model of a survey, energy.py)
+UUV_THRUSTER_AXES: tuple[Vec3, ...] = ((1.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
+USV_THRUSTER_AXES: tuple[Vec3, ...] = ((1.0, 0.0, 0.0), (1.0, 0.0, 0.0))
 
 
 def cross3(a, b) -> np.ndarray:

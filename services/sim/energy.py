@@ -23,14 +23,14 @@ import math
 
 from coopnav.schemas import msgs
 
-from .dynamics import RHO_WATER
+from .config import VehiclePower
+from .dynamics import RHO_WATER, UUV_THRUSTER_AXES
 
 
 class EnergyMeter:
-    def __init__(self, vehicle: str, axes, propeller_diameter_m: float, efficiency: float, hotel_power_w: float,
-                 battery_wh: float = 1000.0, battery_full_v: float = 29.4, battery_empty_v: float = 21.0):
+    def __init__(self, vehicle: str, axes, power: VehiclePower):
         self.vehicle = vehicle
-        self.battery_wh, self.battery_v = battery_wh, (battery_empty_v, battery_full_v)
+        self.battery_wh, self.battery_v = power.battery_wh, (power.battery_empty_v, power.battery_full_v)
         # Each thruster pushes along one body axis (the vehicles' surge and heave thrusters): its index, sign.
         self.axes = []
         for a in axes:
@@ -38,9 +38,9 @@ class EnergyMeter:
             if len(nonzero) != 1 or abs(nonzero[0][1]) != 1.0:
                 raise ValueError(f"thruster axis {tuple(a)}: the energy meter takes thrust along one body axis")
             self.axes.append(nonzero[0])
-        self.two_over_rho_area = 2.0 / (RHO_WATER * math.pi * propeller_diameter_m**2 / 4)
-        self.efficiency = efficiency
-        self.hotel_power_w = hotel_power_w
+        self.two_over_rho_area = 2.0 / (RHO_WATER * math.pi * power.propeller_diameter_m**2 / 4)
+        self.efficiency = power.efficiency
+        self.hotel_power_w = power.hotel_power_w
         self.thrust_n: list[float] = [0.0] * len(self.axes)
         self.propulsion_power_w = 0.0
         self.propulsion_energy_j = 0.0
@@ -103,7 +103,7 @@ def uuv_mission_energy(cfg, speed_mps: float, length_m: float, dive_m: float) ->
     from .dynamics import GRAVITY, terminal_speed
 
     d = cfg.uuv
-    meter = EnergyMeter("uuv", ((1, 0, 0), (1, 0, 0), (0, 0, 1)), **d.power.model_dump())
+    meter = EnergyMeter("uuv", UUV_THRUSTER_AXES, d.power)
     drag_n = d.drag_linear[0] * speed_mps + d.drag_quadratic[0] * speed_mps**2
     hold_n = d.buoyancy_margin * cfg.uuv_geometry.mass_kg * GRAVITY
     hold_w = meter.thruster_power_w(hold_n, 0.0)

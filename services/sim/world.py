@@ -243,7 +243,7 @@ class World(SeafloorRays):
         self.uuv_thrusters = dyn.Thrusters(
             d.max_thrust_n,
             d.thruster_positions_m,
-            [(1, 0, 0), (1, 0, 0), (0, 0, 1)],
+            dyn.UUV_THRUSTER_AXES,
             d.thruster_tau_s,
             d.reverse_efficiency,
         )
@@ -254,7 +254,7 @@ class World(SeafloorRays):
             d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
         )
         self.uuv_cob = tuple(float(c) for c in d.cob_m)
-        self.uuv_energy = EnergyMeter("uuv", self.uuv_thrusters.axes, **d.power.model_dump())
+        self.uuv_energy = EnergyMeter("uuv", self.uuv_thrusters.axes, d.power)
         self.uuv_buoyancy_fraction = 1.0
 
     def _build_usv(self) -> None:
@@ -279,7 +279,7 @@ class World(SeafloorRays):
         self.usv_thrusters = dyn.Thrusters(
             d.max_thrust_n,
             d.thruster_positions_m,
-            [(1, 0, 0), (1, 0, 0)],
+            dyn.USV_THRUSTER_AXES,
             d.thruster_tau_s,
             d.reverse_efficiency,
         )
@@ -289,7 +289,7 @@ class World(SeafloorRays):
         self.usv_damping = dyn.Damping(
             d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
         )
-        self.usv_energy = EnergyMeter("usv", self.usv_thrusters.axes, **d.power.model_dump())
+        self.usv_energy = EnergyMeter("usv", self.usv_thrusters.axes, d.power)
 
     # ------------------------------------------------------------------ stepping
     @property

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 
+from coopnav import telemetry
 from coopnav.control import Pid, heading_error, mix_differential, slew
 
 from .config import FollowerConfig
@@ -87,7 +88,7 @@ class FollowerCore:
             self.rejected_inputs += 1
 
     def on_battery(self, sample) -> None:
-        if all(math.isfinite(v) for v in (sample.voltage_v, sample.current_a, sample.consumed_wh, sample.remaining_pct)):
+        if telemetry.battery_usable(sample):
             self.battery = sample
         else:
             self.rejected_inputs += 1

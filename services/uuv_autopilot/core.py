@@ -72,8 +72,7 @@ class AutopilotCore:
     def on_battery(self, sample, t_s: float) -> bool:
         """The battery monitor's sample stamped t_s (telemetry; and the low-battery abort, battery_abort_pct); False
         (not taken) when a value is not finite."""
-        if not all(math.isfinite(v) for v in (sample.voltage_v, sample.current_a, sample.consumed_wh,
-                                               sample.remaining_pct)):  # fmt: skip
+        if not telemetry.battery_usable(sample):
             return False
         self.battery = sample
         if self.battery_low_s is None and sample.remaining_pct < self.cfg.battery_abort_pct:
