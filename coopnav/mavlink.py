@@ -53,7 +53,7 @@ LINK_GATEWAY = 2
 VEHICLE_SYSIDS = {"uuv": SYSID_UUV, "usv": SYSID_USV}
 # HEARTBEAT custom_mode of each vehicle: the index of its autopilot's mode / follower's state.
 CUSTOM_MODES = {
-    "uuv": ("idle", "mission", "hold", "abort", "complete"),
+    "uuv": ("idle", "mission", "hold", "abort", "complete", "return"),
     "usv": ("wait", "follow", "hold", "seek", "station"),
 }
 

@@ -5,6 +5,8 @@ A mission is a list of MAVLink mission items. coopnav's UUV understands:
                                param1 = hold time once reached (s: no surge, its depth or altitude);
                                param2 = acceptance radius (m, 0 = the autopilot default)
   MAV_CMD_DO_CHANGE_SPEED (178) param2 = speed through water (m/s)
+  MAV_CMD_NAV_RETURN_TO_LAUNCH (20) the last item only: back to the home position (HOME_POSITION), then
+                               surface there; the mission is complete on arrival (parameters unused)
 and these frames, which also choose the vertical mode:
   GLOBAL (0/5), GLOBAL_RELATIVE_ALT (3/6)  z = altitude above the sea surface (m): depth = -z
   GLOBAL_TERRAIN_ALT (10/11)               z = altitude above the seafloor (m), held with the DVL
@@ -34,7 +36,8 @@ GLOBAL_FRAMES = DEPTH_FRAMES | ALTITUDE_FRAMES
 SUPPORTED_FRAMES = GLOBAL_FRAMES | {FRAME_LOCAL_NED}
 CMD_WAYPOINT = mavlink2.MAV_CMD_NAV_WAYPOINT
 CMD_CHANGE_SPEED = mavlink2.MAV_CMD_DO_CHANGE_SPEED
-SUPPORTED_COMMANDS = {CMD_WAYPOINT, CMD_CHANGE_SPEED}
+CMD_RETURN = mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH
+SUPPORTED_COMMANDS = {CMD_WAYPOINT, CMD_CHANGE_SPEED, CMD_RETURN}
 
 
 class MissionFileError(Exception):
@@ -64,6 +67,10 @@ def waypoint(seq: int, lat: float, lon: float, z: float, frame: int = FRAME_TERR
 
 def change_speed(seq: int, speed_mps: float) -> MissionItem:
     return MissionItem(seq, FRAME_RELATIVE_ALT, CMD_CHANGE_SPEED, param1=1.0, param2=speed_mps, param3=-1.0)
+
+
+def return_to_launch(seq: int) -> MissionItem:
+    return MissionItem(seq, mavlink2.MAV_FRAME_MISSION, CMD_RETURN)
 
 
 def renumber(items: list[MissionItem]) -> list[MissionItem]:

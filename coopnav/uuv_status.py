@@ -4,7 +4,7 @@ Little-endian layout (struct "<BBHHIiiHHHH"):
   offset size field
    0     1    version (1)
    1     1    flags: bit0 armed, bit1 mission running, bit2 holding, bit3 aborted/surfacing,
-              bit4 mission complete, bit5 DVL bottom lock
+              bit4 mission complete, bit5 DVL bottom lock, bit6 returning home
    2     2    current mission item (uint16, 0xFFFF = none)
    4     2    mission item count (uint16)
    6     4    sim time of the estimate, ms (uint32, wraps after ~49 days)
@@ -27,7 +27,7 @@ KIND = "uuv_status"
 VERSION = 1
 _FMT = struct.Struct("<BBHHIiiHHHH")
 SIZE = _FMT.size
-FLAG_ARMED, FLAG_MISSION, FLAG_HOLD, FLAG_ABORT, FLAG_COMPLETE, FLAG_BOTTOM_LOCK = (1 << i for i in range(6))
+FLAG_ARMED, FLAG_MISSION, FLAG_HOLD, FLAG_ABORT, FLAG_COMPLETE, FLAG_BOTTOM_LOCK, FLAG_RETURN = (1 << i for i in range(7))
 NO_ITEM = 0xFFFF
 
 

@@ -19,10 +19,11 @@ ALTITUDE = 20.0
 CROSS_TRACK_TOLERANCE_M = 1.5
 
 
-def started_core():
-    core, gcs = AutopilotCore(AutopilotConfig(), GEO, KEY), MavlinkCodec(255, 190, KEY, 1)
+def started_core(tail=(), **cfg):
+    """An autopilot (AutopilotConfig(**cfg)) armed and started on LEGS at ALTITUDE, then the items `tail`."""
+    core, gcs = AutopilotCore(AutopilotConfig(**cfg), GEO, KEY), MavlinkCodec(255, 190, KEY, 1)
     wps = [M.waypoint(0, *GEO.to_geodetic(n, e), ALTITUDE) for n, e in LEGS]
-    assert upload(core, gcs, M.renumber([M.change_speed(0, 1.0), *wps])) == mavlink2.MAV_MISSION_ACCEPTED
+    assert upload(core, gcs, M.renumber([M.change_speed(0, 1.0), *wps, *tail])) == mavlink2.MAV_MISSION_ACCEPTED
     assert command(core, gcs, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0] == mavlink2.MAV_RESULT_ACCEPTED
     assert command(core, gcs, mavlink2.MAV_CMD_MISSION_START)[0] == mavlink2.MAV_RESULT_ACCEPTED
     return core, gcs

@@ -60,8 +60,7 @@ def test_a_low_battery_aborts_the_mission_at_a_data_time_and_the_uuv_surfaces():
     from tests.test_autopilot_world import started_core
 
     world = flat_world(seed=3)
-    core, gcs = started_core()
-    core.cfg = core.cfg.model_copy(update={"battery_abort_pct": 99.9})  # 1.4 Wh of the 1.4 kWh: ~45 s in
+    core, gcs = started_core(battery_abort_pct=99.9)  # 1.4 Wh of the 1.4 kWh: ~45 s in
     low_at, aborted_at, texts, depth = None, None, [], {}
     try:
         for k in range(int(120 * world.config.physics_hz)):

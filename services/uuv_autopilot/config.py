@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from typing import Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from coopnav import mavlink
 from coopnav.config import StrictModel
@@ -41,10 +41,25 @@ class AutopilotConfig(StrictModel):
         0.0, ge=0, lt=100, description="abort (surface and hold, MAV_CMD_DO_FLIGHTTERMINATION's) once the battery "
         "monitor (uuv/sensors/battery) reads less charge than this, %; 0 = never",
     )
+    battery_return_pct: float = Field(
+        0.0, ge=0, lt=100, description="return home (MAV_CMD_NAV_RETURN_TO_LAUNCH's) once the battery reads less "
+        "charge than this, %; 0 = never",
+    )
+    battery_return_reserve_pct: float = Field(
+        0.0, ge=0, lt=100, description="return home once the charge left after the way home (its distance at "
+        "return_speed_mps, at the mission's mean power so far, x return_energy_margin) would be less than this, "
+        "% of the capacity; 0 = never",
+    )
+    return_energy_margin: float = Field(1.5, ge=1, description="the way home's energy estimate is multiplied by this")
     battery_age_s: float = Field(
         2.0, ge=0, description="act on a battery sample this long after its stamp (data time: the abort comes at "
         "the same control step every run; > the lock-step lag, so the sample has arrived), s",
     )
+    return_depth_m: float = Field(
+        0.0, ge=0, description="depth of the way home, m; 0 = on the surface (GNSS); below it the altitude floor "
+        "min_altitude_m holds with the DVL",
+    )
+    return_speed_mps: float | None = Field(None, gt=0, description="speed of the way home, m/s (default cruise_speed_mps)")
     surface_heave: float = Field(-0.3, ge=-1, le=0, description="heave setpoint while surfacing (up)")
     nav_timeout_s: float = Field(2.0, gt=0, description="thrusters off when the estimate is older, s")
     storage_period_s: float = Field(1.0, ge=0, description="sim seconds between writes of the mission and its "
@@ -66,6 +81,19 @@ class AutopilotConfig(StrictModel):
     heartbeat_period_s: float = Field(1.0, gt=0, description="HEARTBEAT, SYS_STATUS, MISSION_CURRENT")
     status_period_s: float = Field(1.0, gt=0, description="uuv/autopilot/status")
     acoustic_status_period_s: float = Field(10.0, gt=0, description="uuv_status packet on uuv/link/tx: from the first control step at or after each multiple")
+
+    @model_validator(mode="after")
+    def _battery_thresholds(self):
+        for name in ("battery_return_pct", "battery_return_reserve_pct"):
+            level = getattr(self, name)
+            if level and self.battery_abort_pct and level <= self.battery_abort_pct:
+                raise ValueError(f"{name} ({level:g}) must be above battery_abort_pct ({self.battery_abort_pct:g}): "
+                                 "the return comes before the abort")  # fmt: skip
+        return self
+
+    @property
+    def return_speed(self) -> float:
+        return self.return_speed_mps if self.return_speed_mps is not None else self.cruise_speed_mps
 
     @field_validator("nav_source")
     @classmethod

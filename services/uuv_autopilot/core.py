@@ -1,15 +1,19 @@
 """The UUV autopilot core: modes, MAVLink commands and mission, guidance, control (no I/O).
 
-Modes (HEARTBEAT custom_mode = index): idle, mission, hold, abort, complete.
+Modes (HEARTBEAT custom_mode = index): idle, mission, hold, abort, complete, return.
   idle      thrusters off (also whenever disarmed)
   mission   LOS guidance along the mission legs; MISSION_ITEM_REACHED per waypoint
   hold      paused (MAV_CMD_DO_PAUSE_CONTINUE 0, or mission replaced): keep depth, no surge
   abort     MAV_CMD_DO_FLIGHTTERMINATION, or the battery under battery_abort_pct: surface and hold position at
             the abort point
   complete  last waypoint reached: surface and hold there; status.mission_complete = true
+  return    back home (home.py): NAV_RETURN_TO_LAUNCH, a mission's last item (then complete on arrival), or
+            the battery (battery.py); surface and hold at home
 COMMAND_LONG handled (each answered with COMMAND_ACK): COMPONENT_ARM_DISARM, MISSION_START
-(param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, REQUEST_MESSAGE (param1 =
-HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, MISSION_CURRENT).
+(param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, NAV_RETURN_TO_LAUNCH, DO_SET_HOME
+(param1 1 = here, 0 = param5/6 latitude/longitude; as COMMAND_INT x/y in 1e-7 deg), GET_HOME_POSITION,
+REQUEST_MESSAGE (param1 = HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT,
+MISSION_CURRENT, HOME_POSITION).
 """
 
 from __future__ import annotations
@@ -25,9 +29,11 @@ from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkC
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.vehicles import UuvGeometry
 
+from .battery import BatteryWatch
 from .config import AutopilotConfig
 from .control import NavState, UuvController
 from .guidance import GuidanceOutput, MissionExecutor
+from .home import HomeReturn, return_step
 from .mission_server import MissionServer
 
 MODES = CUSTOM_MODES["uuv"]
@@ -60,7 +66,9 @@ class AutopilotCore:
         self.last_t = None
         self.nav_stale = 0
         self.battery = None  # the latest uuv/sensors/battery sample (BatterySample), for SYS_STATUS and BATTERY_STATUS
-        self.battery_low_s: float | None = None  # stamp of the first sample under battery_abort_pct
+        self.watch = BatteryWatch(cfg)  # the battery failsafes
+        self.home_ne: tuple[float, float] | None = None  # home on the surface (map); set at the first step armed
+        self.ret: HomeReturn | None = None  # the way home (mode "return")
         self._pending_restore: dict | None = None  # storage() of the previous process (restore)
         self.restored = ""  # what happened to it: "" (nothing stored), "resumed" or why not
 
@@ -70,13 +78,12 @@ class AutopilotCore:
             self.nav = nav
 
     def on_battery(self, sample, t_s: float) -> bool:
-        """The battery monitor's sample stamped t_s (telemetry; and the low-battery abort, battery_abort_pct); False
+        """The battery monitor's sample stamped t_s (telemetry; and the battery failsafes, battery.py); False
         (not taken) when a value is not finite."""
         if not telemetry.battery_usable(sample):
             return False
         self.battery = sample
-        if self.battery_low_s is None and sample.remaining_pct < self.cfg.battery_abort_pct:
-            self.battery_low_s = t_s
+        self.watch.add(sample, t_s)
         return True
 
     def on_dvl(self, bottom_lock: bool, altitude_m: float, roll: float = 0.0, pitch: float = 0.0) -> None:
@@ -96,6 +103,8 @@ class AutopilotCore:
                 self._mission_changed()
             elif kind == "COMMAND_LONG":
                 replies += self._command(msg)
+            elif kind == "COMMAND_INT":
+                replies += self._command_int(msg)
         return self.codec.pack_all(replies)
 
     @property
@@ -108,6 +117,8 @@ class AutopilotCore:
             self._mission_version = self.server.version
             if self.mode in ("mission", "hold"):
                 self.mode, self.executor, self._start_at = "hold", None, None
+            if self.ret is not None and self.ret.reason == "mission":  # that mission's return item is gone
+                self.ret.reason, self.ret.seq = "command", -1
 
     def _ack(self, msg, result: int):
         return self.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
@@ -117,8 +128,8 @@ class AutopilotCore:
         R = mav2
         if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
             self.armed = p1 > 0.5
-            if not self.armed and self.mode in ("mission", "hold"):
-                self.mode, self.executor = "idle", None
+            if not self.armed and self.mode in ("mission", "hold", "return"):
+                self.mode, self.executor, self.ret = "idle", None, None
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
         if c == R.MAV_CMD_MISSION_START:
             if not self.armed or not self.server.waypoints:
@@ -142,12 +153,64 @@ class AutopilotCore:
             self.mode, self._start_at = "abort", None
             self.hold_ne = (self.nav.north, self.nav.east) if self.nav else None
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            if not self.armed or self.home_ne is None or self.nav is None or self.mode == "abort":
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            if self.mode != "return":
+                self._start_return(self.nav, "command")
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_DO_SET_HOME:
+            if p1 == 1.0:
+                here = (self.nav.north, self.nav.east) if self.nav is not None else None
+                return self._set_home(msg, here)
+            return self._set_home(msg, self._map_point(msg.param5, msg.param6) if p1 == 0.0 else None)
+        if c == R.MAV_CMD_GET_HOME_POSITION:
+            if self.home_ne is None:
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED), self._home_position()]
         if c == R.MAV_CMD_REQUEST_MESSAGE:
             out = self._requested(int(p1) if math.isfinite(p1) else -1)
             if out is None:
                 return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED), *out]
         return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
+
+    def _command_int(self, msg) -> list:
+        if msg.command == mav2.MAV_CMD_DO_SET_HOME:
+            if msg.param1 == 1.0:
+                return self._set_home(msg, (self.nav.north, self.nav.east) if self.nav is not None else None)
+            return self._set_home(msg, self._map_point(msg.x * 1e-7, msg.y * 1e-7) if msg.param1 == 0.0 else None)
+        return [self._ack(msg, mav2.MAV_RESULT_UNSUPPORTED)]
+
+    def _map_point(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | None:
+        if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and abs(lat_deg) <= 90 and abs(lon_deg) <= 180):
+            return None
+        try:
+            north, east = self.geo.to_ned(lat_deg, lon_deg)
+        except ValueError:  # a point the map's CRS cannot express
+            return None
+        return (north, east) if math.hypot(north, east) <= self.cfg.limits.max_range_m else None
+
+    def _set_home(self, msg, home_ne: tuple[float, float] | None) -> list:
+        """DO_SET_HOME: home moved (a way home under way turns towards it); DENIED without a usable point."""
+        if home_ne is None:
+            return [self._ack(msg, mav2.MAV_RESULT_DENIED)]
+        self.home_ne = home_ne
+        if self.ret is not None and self.nav is not None:
+            self.ret = HomeReturn(home_ne, (self.nav.north, self.nav.east), self.ret.reason, self.ret.seq)
+        return [self._ack(msg, mav2.MAV_RESULT_ACCEPTED), self._home_position()]
+
+    def _home_position(self):
+        """HOME_POSITION: home on the sea surface (altitude 0), in latitude/longitude and the map's NED."""
+        north, east = self.home_ne
+        lat, lon = self.geo.to_geodetic(north, east)
+        t_us = round((self.nav.t_s if self.nav else 0.0) * 1e6)
+        return self.mav.home_position_encode(round(lat * 1e7), round(lon * 1e7), 0, north, east, 0.0,
+                                             [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us)  # fmt: skip
+
+    def _start_return(self, nav: NavState, reason: str, seq: int = -1) -> None:
+        self.ret = HomeReturn(self.home_ne, (nav.north, nav.east), reason, seq)
+        self.mode, self.executor, self._start_at = "return", None, None
 
     def _requested(self, msg_id: int):
         t = self.nav.t_s if self.nav else 0.0
@@ -157,6 +220,8 @@ class AutopilotCore:
             return [self._sys_status(t)]
         if msg_id == mav2.MAVLINK_MSG_ID_MISSION_CURRENT:
             return [self._mission_current()]
+        if msg_id == mav2.MAVLINK_MSG_ID_HOME_POSITION and self.home_ne is not None:
+            return [self._home_position()]
         pos = {mav2.MAVLINK_MSG_ID_ATTITUDE: 0, mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
                mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 2}  # fmt: skip
         if msg_id in pos and self.nav is not None:
@@ -175,6 +240,8 @@ class AutopilotCore:
             "hold_ne": list(self.hold_ne) if self.hold_ne is not None else None, "complete_ns": self.complete_ns,
             "controller": self.ctrl.state(), "hold_until_s": ex.hold_until_s if ex is not None else None,
             "hold_course": ex.hold_course if ex is not None else 0.0,
+            "home_ne": list(self.home_ne) if self.home_ne is not None else None,
+            "return": self.ret.storage() if self.ret is not None else None, "battery": self.watch.storage(),
         }  # fmt: skip
 
     def restore(self, stored: dict) -> None:
@@ -199,6 +266,10 @@ class AutopilotCore:
         self.armed, self.mode, self.reached = stored["armed"], stored["mode"], list(stored["reached"])
         self.hold_ne = tuple(stored["hold_ne"]) if stored["hold_ne"] is not None else None
         self.complete_ns = stored["complete_ns"]
+        home, ret = stored.get("home_ne"), stored.get("return")  # older files: neither
+        self.home_ne = tuple(home) if home is not None else None
+        self.ret = HomeReturn.restore(ret) if ret is not None else None
+        self.watch.restore(stored.get("battery", {}))
         index, leg = stored["index"], stored["leg_start"]
         if self.mode == "mission" and leg is not None:  # on along the leg it was following
             c = self.cfg
@@ -224,16 +295,17 @@ class AutopilotCore:
             self._restore_now(self._pending_restore, t_s)
         dt = self.cfg.control_period_s if self.last_t is None else max(1e-3, t_s - self.last_t)
         self.last_t = t_s
+        self.watch.advance(t_s)
         nav, events = self.nav, []
         if nav is None or t_s - nav.t_s > self.cfg.nav_timeout_s:
             self.nav_stale += 1
             return [0.0, 0.0, 0.0], b""
+        if self.armed and self.home_ne is None:  # the first step armed (ArduPilot sets home at arming)
+            self.home_ne = (nav.north, nav.east)
+            events.append(self._home_position())
         if not self.armed or self.mode == "idle":
-            return [0.0, 0.0, 0.0], b""
-        if self._battery_low(t_s) and self.mode in ("mission", "hold"):
-            self.mode, self._start_at, self.hold_ne = "abort", None, (nav.north, nav.east)
-            text = f"battery {self.battery.remaining_pct:.1f} % < {self.cfg.battery_abort_pct:g} %: surfacing"
-            events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_CRITICAL, text.encode()))
+            return [0.0, 0.0, 0.0], self.codec.pack_all(events)
+        self._battery_failsafe(nav, t_s, events)
         if self.mode == "mission":
             if self.executor is None:
                 self.executor = MissionExecutor(
@@ -246,15 +318,23 @@ class AutopilotCore:
                 for seq in g.reached:
                     self.reached.append(seq)
                     events.append(self.mav.mission_item_reached_encode(seq))
-            if g is None or g.done:
-                self.mode = "complete"
-                self.complete_ns = round(t_s * 1e9)
-                last = self.server.waypoints[-1]
-                self.hold_ne = (last.north_m, last.east_m)
+            if (g is None or g.done) and self.server.return_seq is not None:
+                self._start_return(nav, "mission", self.server.return_seq)
                 events.append(self._mission_current())
+            elif g is None or g.done:
+                self._complete(t_s, (self.server.waypoints[-1].north_m, self.server.waypoints[-1].east_m), events)
             else:
                 target = self.ctrl.vertical_target(nav, g.vertical, g.vertical_m, self.altitude)
                 return self.ctrl.step(nav, dt, g.course_rad, g.speed_mps, target), self.codec.pack_all(events)
+        if self.mode == "return":
+            setpoints, arrived = return_step(self.cfg, self.ctrl, self.ret, nav, dt, self.altitude)
+            if arrived and self.ret.reason == "mission":
+                events.append(self.mav.mission_item_reached_encode(self.ret.seq))
+                self.reached.append(self.ret.seq)
+                self._complete(t_s, self.ret.home_ne, events)
+            elif arrived:
+                events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_INFO, b"home reached: holding on the surface"))
+            return setpoints, self.codec.pack_all(events)
         if self.mode == "hold":
             depth = self.ctrl.depth_sp if self.ctrl.depth_sp is not None else nav.depth
             heave = self.ctrl.step(nav, dt, nav.yaw, 0.0, depth)[2]  # depth only: no surge, no steering
@@ -266,9 +346,22 @@ class AutopilotCore:
             course = los.course_rad if los.distance_to_wp_m > self.cfg.hold_radius_m else None
         return self.ctrl.surface(nav, dt, self.hold_ne, course), self.codec.pack_all(events)
 
-    def _battery_low(self, t_s: float) -> bool:
-        """A sample under battery_abort_pct stamped at least battery_age_s before t_s (a function of the data)."""
-        return self.battery_low_s is not None and t_s >= self.battery_low_s + self.cfg.battery_age_s
+    def _complete(self, t_s: float, hold_ne: tuple[float, float], events: list) -> None:
+        self.mode, self.ret, self.hold_ne = "complete", None, hold_ne
+        self.complete_ns = round(t_s * 1e9)
+        events.append(self._mission_current())
+
+    def _battery_failsafe(self, nav: NavState, t_s: float, events: list) -> None:
+        """battery.py: abort from a mission, a pause or the way home; return home from a mission or a pause."""
+        home = math.dist((nav.north, nav.east), self.home_ne)
+        fs = self.watch.check(t_s, self.mode == "mission", home if self.mode in ("mission", "hold") else None)
+        if fs is None or self.mode not in ("mission", "hold", "return") or (fs.action, self.mode) == ("return", "return"):
+            return
+        if fs.action == "abort":
+            self.mode, self._start_at, self.ret, self.hold_ne = "abort", None, None, (nav.north, nav.east)
+        else:
+            self._start_return(nav, "battery")
+        events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_CRITICAL, fs.text.encode()))
 
     # ------------------------------------------------------------------ telemetry
     def _vehicle_state(self) -> telemetry.VehicleState:
@@ -279,8 +372,10 @@ class AutopilotCore:
 
     def _heartbeat(self):
         state = {"idle": mav2.MAV_STATE_STANDBY, "abort": mav2.MAV_STATE_CRITICAL, "complete": mav2.MAV_STATE_STANDBY}
+        if self.ret is not None and self.ret.reason == "battery":
+            state["return"] = mav2.MAV_STATE_CRITICAL
         status = state.get(self.mode, mav2.MAV_STATE_ACTIVE) if self.armed else mav2.MAV_STATE_STANDBY
-        return telemetry.heartbeat(self.mav, mav2.MAV_TYPE_SUBMARINE, self.armed, self.mode == "mission",
+        return telemetry.heartbeat(self.mav, mav2.MAV_TYPE_SUBMARINE, self.armed, self.mode in ("mission", "return"),
                                    MODES.index(self.mode), status)  # fmt: skip
 
     def _sys_status(self, t_s: float):
@@ -293,13 +388,15 @@ class AutopilotCore:
     def mission_state(self) -> int:
         if not self.server.items:
             return mav2.MISSION_STATE_NO_MISSION
+        if self.mode == "return":  # its last item, or a mission left for home
+            return mav2.MISSION_STATE_ACTIVE if self.ret.reason == "mission" else mav2.MISSION_STATE_PAUSED
         return {"mission": mav2.MISSION_STATE_ACTIVE, "hold": mav2.MISSION_STATE_PAUSED,
                 "complete": mav2.MISSION_STATE_COMPLETE}.get(self.mode, mav2.MISSION_STATE_NOT_STARTED)  # fmt: skip
 
     def current_seq(self) -> int:
         if self.executor is not None and self.executor.current is not None:
             return self.executor.current.seq
-        return -1
+        return self.ret.seq if self.mode == "return" and self.ret is not None else -1
 
     def _mission_current(self):
         seq = self.current_seq()
@@ -322,13 +419,16 @@ class AutopilotCore:
             distance_to_wp_m=g.los.distance_to_wp_m if g else 0.0, nav_source=self.cfg.nav_source,
             mission_complete=self.mode == "complete",
             mission_complete_ns=self.complete_ns if self.mode == "complete" else 0,
+            home_set=self.home_ne is not None, home_north_m=self.home_ne[0] if self.home_ne else 0.0,
+            home_east_m=self.home_ne[1] if self.home_ne else 0.0,
+            return_reason=self.ret.reason if self.mode == "return" and self.ret is not None else "",
         )  # fmt: skip
 
     def acoustic_status(self, t_s: float) -> bytes:
         n = self.nav
         flags = (uuv_status.FLAG_ARMED if self.armed else 0) | (uuv_status.FLAG_BOTTOM_LOCK if self.bottom_lock else 0)
         flags |= {"mission": uuv_status.FLAG_MISSION, "hold": uuv_status.FLAG_HOLD, "abort": uuv_status.FLAG_ABORT,
-                  "complete": uuv_status.FLAG_COMPLETE}.get(self.mode, 0)  # fmt: skip
+                  "complete": uuv_status.FLAG_COMPLETE, "return": uuv_status.FLAG_RETURN}.get(self.mode, 0)  # fmt: skip
         return uuv_status.pack(uuv_status.UuvStatus(
             flags, self.current_seq(), len(self.server.items), int(t_s * 1000),
             n.north if n else 0.0, n.east if n else 0.0, n.depth if n else 0.0, self.altitude,

@@ -49,7 +49,12 @@ def to_waypoints(items: list[M.MissionItem], geo: GeoFrame, limits: MissionLimit
     """Validate a whole mission and convert it; raises MissionRejected(code) on the first bad item."""
     out: list[Waypoint] = []
     speed = 0.0
-    for it in items:
+    for k, it in enumerate(items):
+        if it.command == M.CMD_RETURN:  # home is the vehicle's (HOME_POSITION): nothing in the item to check
+            if k != len(items) - 1:
+                raise MissionRejected(mav2.MAV_MISSION_INVALID_SEQUENCE,
+                                      f"item {it.seq}: return to launch must be the last item")  # fmt: skip
+            continue
         if it.command == M.CMD_CHANGE_SPEED:
             if not (_finite(it.param2) and 0 < it.param2 <= limits.max_speed_mps):
                 raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM2, f"item {it.seq}: speed {it.param2}")
@@ -105,6 +110,7 @@ class MissionServer:
         self.limits = limits
         self.items: list[M.MissionItem] = []
         self.waypoints: list[Waypoint] = []
+        self.return_seq: int | None = None  # the mission ends with MAV_CMD_NAV_RETURN_TO_LAUNCH: its seq
         self.version = 0  # increments on every accepted change of the mission
         self.last_result = ""
         self._pending: list[M.MissionItem] | None = None
@@ -178,6 +184,7 @@ class MissionServer:
         if items and not waypoints:
             raise MissionRejected(mav2.MAV_MISSION_INVALID, "mission has no waypoint")
         self.items, self.waypoints = items, waypoints
+        self.return_seq = items[-1].seq if items and items[-1].command == M.CMD_RETURN else None
         self.version += 1
         self.last_result = f"accepted {len(items)} items"
 

@@ -1,0 +1,90 @@
+"""The battery failsafes: abort (surface where it is) and return home, decided on the battery monitor's samples.
+
+Each sample (uuv/sensors/battery, stamped t) is acted on at the first control step at or after
+t + battery_age_s, so a decision is a function of the data, the same every run (the sample has arrived
+by then: the lock-step keeps every node within that of sim time).
+
+  battery_abort_pct           charge < this: abort (surface and hold where it is)
+  battery_return_pct          charge < this: return home
+  battery_return_reserve_pct  the charge left after the way home < this: return home. The way home costs
+                              E = P * d / v * margin: P the mean power since the mission's first sample,
+                              d the straight distance home, v return_speed_mps (PX4's "remaining flight
+                              time" failsafe, with the energy the vehicle has measured instead of a model).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+from .config import AutopilotConfig
+
+MIN_POWER_WINDOW_S = 30.0  # the mean power needs this much of the mission behind it
+
+
+@dataclass(frozen=True)
+class Failsafe:
+    action: str  # "abort" | "return"
+    text: str  # the STATUSTEXT saying why
+
+
+class BatteryWatch:
+    def __init__(self, cfg: AutopilotConfig):
+        self.cfg = cfg
+        self._samples: deque = deque()  # (stamp s, BatterySample) not yet aged
+        self.aged = None  # the newest sample stamped at or before the last control step - battery_age_s
+        self.aged_t = 0.0
+        self.base: tuple[float, float] | None = None  # (stamp s, consumed Wh) of the mission's first aged sample
+
+    def add(self, sample, t_s: float) -> None:
+        self._samples.append((t_s, sample))
+
+    def advance(self, t_s: float) -> None:
+        """Age the samples up to control time t_s."""
+        while self._samples and self._samples[0][0] + self.cfg.battery_age_s <= t_s:
+            self.aged_t, self.aged = self._samples.popleft()
+
+    def mean_power_w(self) -> float | None:
+        """Mean power since the mission's first sample (None: less than MIN_POWER_WINDOW_S of it)."""
+        if self.aged is None or self.base is None or self.aged_t - self.base[0] < MIN_POWER_WINDOW_S:
+            return None
+        return (self.aged.consumed_wh - self.base[1]) * 3600.0 / (self.aged_t - self.base[0])
+
+    def return_wh(self, distance_home_m: float) -> float | None:
+        """The way home's energy estimate, Wh (None: no mean power yet)."""
+        power = self.mean_power_w()
+        if power is None:
+            return None
+        return power * distance_home_m / self.cfg.return_speed / 3600.0 * self.cfg.return_energy_margin
+
+    def check(self, t_s: float, in_mission: bool, distance_home_m: float | None) -> Failsafe | None:
+        """What the battery demands at control time t_s (in_mission: the mission's energy is being measured;
+        distance_home_m: None when there is no home to return to)."""
+        self.advance(t_s)
+        s, cfg = self.aged, self.cfg
+        if s is None:
+            return None
+        if in_mission and self.base is None:
+            self.base = (self.aged_t, s.consumed_wh)
+        left = s.remaining_pct
+        if cfg.battery_abort_pct and left < cfg.battery_abort_pct:
+            return Failsafe("abort", f"battery {left:.1f} % < {cfg.battery_abort_pct:g} %: surfacing")
+        if distance_home_m is None:
+            return None
+        if cfg.battery_return_pct and left < cfg.battery_return_pct:
+            return Failsafe("return", f"battery {left:.1f} % < {cfg.battery_return_pct:g} %: returning home")
+        if cfg.battery_return_reserve_pct and s.capacity_wh > 0:
+            need = self.return_wh(distance_home_m)
+            if need is not None:
+                after_pct = left - 100.0 * need / s.capacity_wh
+                if after_pct < cfg.battery_return_reserve_pct:
+                    text = f"battery {left:.1f} % - {need:.1f} Wh home < {cfg.battery_return_reserve_pct:g} %: returning"
+                    return Failsafe("return", text)  # STATUSTEXT holds 50 characters
+        return None
+
+    def storage(self) -> dict:
+        return {"base": list(self.base) if self.base is not None else None}
+
+    def restore(self, stored: dict) -> None:
+        base = stored.get("base")
+        self.base = (float(base[0]), float(base[1])) if base is not None else None

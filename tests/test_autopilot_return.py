@@ -1,0 +1,220 @@
+"""The UUV's home and its way back (services/uuv_autopilot/home.py, battery.py): MAVLink, the mission's
+return item and the battery failsafes, on the core and on the simulated UUV."""
+
+import math
+
+import pytest
+from pydantic import ValidationError
+
+from coopnav import mission as M
+from coopnav import uuv_status
+from coopnav.mavlink import CUSTOM_MODES, MavlinkCodec, mavlink2
+from coopnav.schemas import msgs
+from services.sim.config import UuvDynamics, UuvPower
+from services.uuv_autopilot.battery import MIN_POWER_WINDOW_S, BatteryWatch
+from services.uuv_autopilot.config import AutopilotConfig
+from services.uuv_autopilot.control import NavState
+from services.uuv_autopilot.core import AutopilotCore
+from tests.autonomy_world import flat_world, uuv_altitude, uuv_nav
+from tests.test_autopilot_world import GEO, KEY, LEGS, fly, started_core
+from tests.test_mission_protocol import command, upload
+
+R = mavlink2
+
+
+def nav_at(t, north, east, depth=0.0):
+    return NavState(t, north, east, depth, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def command_int(core, gcs, cmd, param1, lat, lon):
+    msg = gcs.mav.command_int_encode(1, 1, R.MAV_FRAME_GLOBAL, cmd, 0, 0, param1, 0, 0, 0, round(lat * 1e7),
+                                     round(lon * 1e7), 0.0)  # fmt: skip
+    replies = gcs.parse(core.on_mavlink(gcs.pack(msg)))
+    return next(m.result for m in replies if m.get_type() == "COMMAND_ACK"), replies
+
+
+def of_type(replies, kind):
+    return [m for m in replies if m.get_type() == kind]
+
+
+def sample(consumed_wh, capacity_wh=100.0):
+    return msgs.BatterySample(voltage_v=25.0, current_a=4.0, consumed_wh=consumed_wh,
+                              remaining_pct=100.0 * (1 - consumed_wh / capacity_wh), capacity_wh=capacity_wh)  # fmt: skip
+
+
+# ---------------------------------------------------------------------- home over MAVLink
+def test_home_is_where_the_vehicle_is_at_its_first_step_armed_and_a_ground_station_can_move_it():
+    core, gcs = AutopilotCore(AutopilotConfig(), GEO, KEY), MavlinkCodec(255, 190, KEY, 1)
+    core.on_nav(nav_at(0.0, 3.0, -4.0))
+    assert command(core, gcs, R.MAV_CMD_GET_HOME_POSITION)[0] == R.MAV_RESULT_DENIED  # none yet
+    command(core, gcs, R.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    _, frames = core.control(0.1)
+    (home,) = of_type(gcs.parse(frames), "HOME_POSITION")
+    assert (home.x, home.y, home.z) == (3.0, -4.0, 0.0) and core.status()["home_set"]
+    lat, lon = GEO.to_geodetic(3.0, -4.0)
+    assert (home.latitude, home.longitude) == (round(lat * 1e7), round(lon * 1e7))
+
+    lat, lon = GEO.to_geodetic(120.25, -35.5)
+    result, replies = command_int(core, gcs, R.MAV_CMD_DO_SET_HOME, 0, lat, lon)  # QGroundControl's form
+    assert result == R.MAV_RESULT_ACCEPTED
+    (home,) = of_type(replies, "HOME_POSITION")
+    assert home.x == pytest.approx(120.25, abs=0.02) and home.y == pytest.approx(-35.5, abs=0.02)
+    result, replies = command(core, gcs, R.MAV_CMD_REQUEST_MESSAGE, R.MAVLINK_MSG_ID_HOME_POSITION)
+    assert result == R.MAV_RESULT_ACCEPTED and of_type(replies, "HOME_POSITION")[0].x == home.x
+    core.on_nav(nav_at(1.0, 7.0, 8.0))
+    assert command(core, gcs, R.MAV_CMD_DO_SET_HOME, 1)[0] == R.MAV_RESULT_ACCEPTED  # here
+    assert core.home_ne == (7.0, 8.0)
+    for bad in ((R.MAV_CMD_DO_SET_HOME, 2), (R.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, math.nan, 0)):
+        assert command(core, gcs, *bad)[0] == R.MAV_RESULT_DENIED
+    far = GEO.to_geodetic(9000.0, 0.0)  # beyond limits.max_range_m
+    assert command_int(core, gcs, R.MAV_CMD_DO_SET_HOME, 0, *far)[0] == R.MAV_RESULT_DENIED
+    assert core.home_ne == (7.0, 8.0)
+
+
+def test_return_to_launch_needs_an_armed_vehicle_with_a_home_and_is_reported_everywhere():
+    core, gcs = AutopilotCore(AutopilotConfig(), GEO, KEY), MavlinkCodec(255, 190, KEY, 1)
+    core.on_nav(nav_at(0.0, 0.0, 0.0))
+    assert command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == R.MAV_RESULT_DENIED  # disarmed
+    command(core, gcs, R.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    core.control(0.1)
+    core.on_nav(nav_at(0.2, 50.0, 20.0, 10.0))
+    assert command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == R.MAV_RESULT_ACCEPTED
+    assert core.mode == "return" and core.ret.start_ne == (50.0, 20.0) and core.ret.reason == "command"
+    assert core.status()["mode"] == "return" and core.status()["return_reason"] == "command"
+    hb = of_type(gcs.parse(core.heartbeat_frames(0.2)), "HEARTBEAT")[0]
+    assert CUSTOM_MODES["uuv"][hb.custom_mode] == "return" and hb.system_status == R.MAV_STATE_ACTIVE
+    assert uuv_status.unpack(core.acoustic_status(0.2)).flags & uuv_status.FLAG_RETURN
+    setpoints, _ = core.control(0.3)
+    assert setpoints[2] == core.cfg.surface_heave and setpoints[0] != setpoints[1]  # up, and turning for home
+    assert command(core, gcs, R.MAV_CMD_DO_FLIGHTTERMINATION, 1)[0] == R.MAV_RESULT_ACCEPTED
+    assert command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == R.MAV_RESULT_DENIED  # an abort is final
+
+
+def test_the_return_item_must_be_the_last_and_round_trips_through_a_mission_file(tmp_path):
+    core, gcs = AutopilotCore(AutopilotConfig(), GEO, KEY), MavlinkCodec(255, 190, KEY, 1)
+    wps = [M.waypoint(0, *GEO.to_geodetic(n, e), 20.0) for n, e in LEGS]
+    assert upload(core, gcs, M.renumber([wps[0], M.return_to_launch(0), wps[1]])) == R.MAV_MISSION_INVALID_SEQUENCE
+    assert "must be the last item" in core.server.last_result
+    items = M.renumber([*wps, M.return_to_launch(0)])
+    assert M.read_wpl(M.write_wpl(tmp_path / "m.waypoints", items)) == items
+    assert upload(core, gcs, items) == R.MAV_MISSION_ACCEPTED and core.server.return_seq == 3
+
+
+def test_the_stored_way_home_is_taken_up_by_a_restarted_autopilot():
+    core, gcs = AutopilotCore(AutopilotConfig(), GEO, KEY), MavlinkCodec(255, 190, KEY, 1)
+    core.on_nav(nav_at(0.0, 1.0, 2.0))
+    command(core, gcs, R.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    core.control(0.1)
+    core.on_nav(nav_at(0.2, 60.0, 30.0, 15.0))
+    command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    core.control(0.3)
+    again = AutopilotCore(AutopilotConfig(), GEO, KEY)
+    again.restore(core.storage())
+    again.on_nav(nav_at(0.4, 60.0, 30.0, 15.0))
+    again.control(0.4)
+    assert again.mode == "return" and again.home_ne == (1.0, 2.0) and again.ret == core.ret
+
+
+# ---------------------------------------------------------------------- the battery failsafes
+def test_battery_samples_act_after_battery_age_s_and_the_way_home_costs_the_mean_power_times_its_time():
+    cfg = AutopilotConfig(battery_return_reserve_pct=20.0, return_energy_margin=1.5, cruise_speed_mps=1.2)
+    watch = BatteryWatch(cfg)
+    for k in range(100):  # 1 Hz, 360 W: 0.1 Wh per second
+        watch.add(sample(0.1 * k), float(k))
+    assert watch.check(1.9, True, 100.0) is None and watch.aged is None  # stamped 0 s, acted on at 2 s
+    watch.check(2.0, True, 100.0)
+    assert watch.aged_t == 0.0 and watch.base == (0.0, 0.0) and watch.mean_power_w() is None
+    watch.advance(2.0 + MIN_POWER_WINDOW_S + 10.0)
+    assert watch.aged_t == 40.0 and watch.mean_power_w() == pytest.approx(360.0)
+    # 1200 m home at 1.2 m/s: 1000 s at 360 W = 100 Wh, x 1.5
+    assert watch.return_wh(1200.0) == pytest.approx(150.0)
+    assert watch.check(42.0, True, 60.0) is None  # 96 % left, 7.5 Wh home: 88.5 % after
+    fs = watch.check(42.0, True, 600.0)  # 75 Wh home: 96 - 75 = 21 % ... not yet
+    assert fs is None
+    fs = watch.check(42.0, True, 640.0)  # 80 Wh home: 16 % after
+    assert fs.action == "return" and fs.text == "battery 96.0 % - 80.0 Wh home < 20 %: returning"
+
+
+def test_the_abort_comes_before_the_return_and_their_thresholds_are_checked():
+    watch = BatteryWatch(AutopilotConfig(battery_abort_pct=10.0, battery_return_pct=30.0))
+    watch.add(sample(75.0), 0.0)
+    assert watch.check(2.0, True, 10.0).action == "return"
+    assert watch.check(2.0, True, None) is None  # no home: nothing to return to
+    watch.add(sample(95.0), 1.0)
+    fs = watch.check(3.0, True, None)
+    assert fs.action == "abort" and fs.text == "battery 5.0 % < 10 %: surfacing"
+    with pytest.raises(ValidationError, match="battery_return_pct .* must be above battery_abort_pct"):
+        AutopilotConfig(battery_abort_pct=30.0, battery_return_pct=20.0)
+
+
+# ---------------------------------------------------------------------- on the simulated UUV
+def test_a_mission_ending_with_return_to_launch_completes_at_home_on_the_surface():
+    world = flat_world(seed=5)
+    core, gcs = started_core(tail=[M.return_to_launch(0)])
+    try:
+        log, events = fly(world, core, gcs, 500, until=lambda c: c.mode == "complete")
+        tail, _ = fly(world, core, gcs, 200)  # it rises at ~0.13 m/s: from 25 m, partly on the way home
+    finally:
+        world.close()
+    reached = [m.seq for m in events if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == [1, 2, 3, 4] and core.mode == "complete" and core.status()["mission_complete"]
+    returning = [(p, seq) for _, p, _, seq, mode in log if mode == "return"]
+    assert returning and all(seq == 4 for _, seq in returning)  # MISSION_CURRENT: the return item
+    assert math.dist(log[-1][1][:2], core.home_ne) <= core.cfg.acceptance_radius_m
+    assert core.home_ne == pytest.approx((0.0, 0.0), abs=1.0)  # where it was armed
+    assert tail[-1][1][2] < 0.5 and math.dist(tail[-1][1][:2], core.home_ne) < core.cfg.hold_radius_m + 2
+
+
+def test_a_commanded_return_at_depth_keeps_its_depth_then_surfaces_at_home():
+    world = flat_world(seed=6)
+    core, gcs = started_core(return_depth_m=12.0)
+    try:
+        fly(world, core, gcs, 110)
+        far = world.uuv_state().position.copy()
+        assert math.dist(far[:2], (0.0, 0.0)) > 60.0
+        assert command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == R.MAV_RESULT_ACCEPTED
+        log, events = fly(world, core, gcs, 200, until=lambda c: c.ret.arrived)
+        tail, _ = fly(world, core, gcs, 120)  # 12 m at ~0.13 m/s
+    finally:
+        world.close()
+    texts = [m.text for m in events if m.get_type() == "STATUSTEXT"]
+    assert texts == ["home reached: holding on the surface"] and core.mode == "return"
+    near = [p for _, p, *_ in log if 10.0 < math.dist(p[:2], core.home_ne) < 30.0]  # risen from 25 m by then
+    assert near and all(abs(p[2] - 12.0) < 1.5 for p in near)  # on its way home at 12 m
+    assert min(p[2] for _, p, *_ in log) > 10.0
+    assert math.dist(log[-1][1][:2], core.home_ne) <= core.cfg.acceptance_radius_m
+    assert tail[-1][1][2] < 0.5  # surfaced at home
+
+
+def test_the_battery_reserve_sends_the_uuv_home_at_a_data_time():
+    """battery_return_reserve_pct on a 30 Wh pack: the first aged sample whose way home (its distance at that
+    control step, the mean power since the mission's first sample) would leave less than the reserve."""
+    world = flat_world(seed=7, uuv=UuvDynamics(power=UuvPower(battery_wh=30.0)))
+    core, gcs = started_core(battery_return_reserve_pct=75.0)
+    samples, turned, texts = [], None, []
+    try:
+        for k in range(int(300 * world.config.physics_hz)):
+            t = world.time_s
+            if k % 50 == 0 and k:
+                samples.append((t, world.uuv_energy.battery()))
+                core.on_battery(samples[-1][1], t)
+            if k % 5 == 0:
+                core.on_nav(uuv_nav(world))
+                core.on_dvl(True, uuv_altitude(world))
+                setpoints, frames = core.control(t)
+                texts += [m.text for m in gcs.parse(frames) if m.get_type() == "STATUSTEXT"]
+                if turned is None and core.mode == "return":
+                    turned = (t, world.uuv_state().position[:2].copy())
+            world.step(setpoints)
+    finally:
+        world.close()
+    assert turned is not None and core.ret.reason == "battery" and texts[0].endswith("%: returning")
+    assert texts[1:] == ["home reached: holding on the surface"]
+    t, at = turned
+    aged = [(ts, s) for ts, s in samples if ts + core.cfg.battery_age_s <= t + 1e-9]
+    (t0, first), (t1, last) = aged[0], aged[-1]
+    power = (last.consumed_wh - first.consumed_wh) * 3600 / (t1 - t0)
+    need = power * math.dist(at, core.home_ne) / core.cfg.cruise_speed_mps / 3600 * core.cfg.return_energy_margin
+    assert last.remaining_pct - 100 * need / last.capacity_wh < 75.0  # hand-computed: under the reserve
+    assert f"- {need:.1f} Wh home < 75 %" in texts[0]
+    assert t1 - t0 >= MIN_POWER_WINDOW_S and 40.0 < t < 280.0
