@@ -267,6 +267,38 @@ def abort(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KE
     typer.echo(f"{vehicle}: aborted (surface and hold)")
 
 
+@app.command(name="return")
+def return_home(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
+    """Return to launch: the UUV goes home (HOME_POSITION) and surfaces there (MAV_CMD_NAV_RETURN_TO_LAUNCH)."""
+    _gcs_call(router, vehicle, key, lambda g: g.command_ok(
+        mavlink.mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, what="return to launch", timeout_s=timeout))  # fmt: skip
+    typer.echo(f"{vehicle}: returning home")
+
+
+@app.command()
+def home(
+    north: Annotated[float | None, typer.Argument(help="map north of home, m")] = None,
+    east: Annotated[float | None, typer.Argument(help="map east of home, m")] = None,
+    here: Annotated[bool, typer.Option("--here", help="home where the UUV is now")] = False,
+    scenario: Annotated[str, typer.Option("--scenario", "-s", help="scenario whose map frame NORTH EAST are in")]
+    = "paper-high",
+    router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+) -> None:  # fmt: skip
+    """Move the UUV's home (where it returns to) to NORTH EAST (map, m) or --here (MAV_CMD_DO_SET_HOME).
+    A negative coordinate after a `--`: coopnav mission home -- 12.5 -30."""
+    if [v is not None for v in (north, east)] != [not here] * 2:
+        _fail("give NORTH and EAST (map, m), or --here")
+    lat = lon = None
+    if not here:
+        try:
+            lat, lon = geo_frame(load_scenario(scenario).scenario).to_geodetic(north, east)
+        except (ConfigError, ValueError) as e:
+            _fail(str(e).splitlines()[0])
+    got = _gcs_call(router, "uuv", key, lambda g: g.set_home(lat, lon, timeout_s=timeout))
+    typer.echo(f"uuv: home at north {got.x:.2f} m, east {got.y:.2f} m ({got.latitude / 1e7:.7f}, "
+               f"{got.longitude / 1e7:.7f})")
+
+
 @app.command()
 def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
     """Disarm (thrusters off)."""

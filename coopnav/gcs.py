@@ -161,6 +161,21 @@ class GcsClient:
         if result != mav2.MAV_RESULT_ACCEPTED:
             raise GcsError(f"{self.vehicle}: reposition refused ({RESULT_NAMES.get(result, result)})")
 
+    def set_home(self, lat_deg: float | None, lon_deg: float | None, timeout_s: float = 5.0):
+        """Move the UUV's home (MAV_CMD_DO_SET_HOME as COMMAND_INT, 1e-7 deg; None: where it is now); returns
+        the vehicle's HOME_POSITION."""
+        cmd, here = mav2.MAV_CMD_DO_SET_HOME, lat_deg is None
+        x, y = (0, 0) if here else (round(lat_deg * 1e7), round(lon_deg * 1e7))
+        msg = self.mav.command_int_encode(self.target, COMP_AUTOPILOT, mav2.MAV_FRAME_GLOBAL, cmd, 0, 0,
+                                          1.0 if here else 0.0, 0.0, 0.0, 0.0, x, y, 0.0)  # fmt: skip
+        result = self._exchange(msg, self._ack_of(cmd), timeout_s, 0.5, "set home")
+        if result != mav2.MAV_RESULT_ACCEPTED:
+            raise GcsError(f"{self.vehicle}: set home refused ({RESULT_NAMES.get(result, result)})")
+        return self.request(mav2.MAVLINK_MSG_ID_HOME_POSITION, timeout_s)
+
+    def return_to_launch(self) -> None:
+        self.command_ok(mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH, what="return to launch")
+
     def command_ok(self, command: int, *params: float, what: str, timeout_s: float = 5.0) -> None:
         result = self.command(command, *params, timeout_s=timeout_s)
         if result != mav2.MAV_RESULT_ACCEPTED:

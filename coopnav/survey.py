@@ -25,6 +25,7 @@ from coopnav.mission import (
     MissionItem,
     change_speed,
     renumber,
+    return_to_launch,
     waypoint,
 )
 
@@ -54,6 +55,10 @@ class MissionSpec(StrictModel):
     edge_trim_deg: float = Field(10.0, ge=0, description="noisy outer fan discarded on each side, deg")
     acceptance_radius_m: float = Field(5.0, gt=0)
     start_m: Pair = Field((0.0, 0.0), description="where the vehicle starts (for the transit leg), m")
+    return_home: bool = Field(
+        False, description="end with MAV_CMD_NAV_RETURN_TO_LAUNCH: back home (where the UUV was armed) and surface "
+        "there; the mission is complete on arrival",
+    )
     surface_hold_s: float = Field(
         0.0, ge=0, le=3600, description="hold at the surface at start_m this long before the survey (a first "
         "waypoint with a hold time): GNSS lets the INS learn its biases before the dive, s"
@@ -91,7 +96,7 @@ class SurveyPlan:
     usable_swath_m: float
     full_swath_m: float
     survey_length_m: float  # along the track lines and turns
-    total_length_m: float  # including the transit from start_m
+    total_length_m: float  # including the transit from start_m (and back to it, return_home)
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -142,7 +147,8 @@ def plan_lawnmower(spec: MissionSpec, geo: GeoFrame) -> SurveyPlan:
     if spec.legs_along == "east":
         verts = [(c, a) for a, c in verts]
     survey = sum(math.dist(p, q) for p, q in zip(verts, verts[1:], strict=False))
-    total = survey + math.dist(spec.start_m, verts[0])
+    back = math.dist(verts[-1], spec.start_m) if spec.return_home else 0.0  # home: where it was armed, start_m
+    total = survey + math.dist(spec.start_m, verts[0]) + back
     if spec.altitude_m is not None:
         frame, z = FRAME_TERRAIN_ALT, spec.altitude_m
     else:
@@ -154,6 +160,8 @@ def plan_lawnmower(spec: MissionSpec, geo: GeoFrame) -> SurveyPlan:
     for n, e in verts:
         lat, lon = geo.to_geodetic(n, e)
         items.append(waypoint(0, lat, lon, z, frame, spec.acceptance_radius_m))
+    if spec.return_home:
+        items.append(return_to_launch(0))
     notes = []
     if legs < 2:
         why = "one line in lines_across_m" if spec.lines_across_m else "area narrower than one line spacing"

@@ -10,6 +10,7 @@ from coopnav import mission as M
 from coopnav import uuv_status
 from coopnav.mavlink import CUSTOM_MODES, MavlinkCodec, mavlink2
 from coopnav.schemas import msgs
+from coopnav.survey import MissionSpec, plan_lawnmower
 from services.sim.config import UuvDynamics, UuvPower
 from services.uuv_autopilot.battery import MIN_POWER_WINDOW_S, BatteryWatch
 from services.uuv_autopilot.config import AutopilotConfig
@@ -152,17 +153,26 @@ def test_a_mission_ending_with_return_to_launch_completes_at_home_on_the_surface
     world = flat_world(seed=5)
     core, gcs = started_core(tail=[M.return_to_launch(0)])
     try:
-        log, events = fly(world, core, gcs, 500, until=lambda c: c.mode == "complete")
-        tail, _ = fly(world, core, gcs, 200)  # it rises at ~0.13 m/s: from 25 m, partly on the way home
+        log, events = fly(world, core, gcs, 600, until=lambda c: c.mode == "complete")
+        tail, _ = fly(world, core, gcs, 30)
     finally:
         world.close()
     reached = [m.seq for m in events if m.get_type() == "MISSION_ITEM_REACHED"]
     assert reached == [1, 2, 3, 4] and core.mode == "complete" and core.status()["mission_complete"]
     returning = [(p, seq) for _, p, _, seq, mode in log if mode == "return"]
     assert returning and all(seq == 4 for _, seq in returning)  # MISSION_CURRENT: the return item
-    assert math.dist(log[-1][1][:2], core.home_ne) <= core.cfg.acceptance_radius_m
     assert core.home_ne == pytest.approx((0.0, 0.0), abs=1.0)  # where it was armed
-    assert tail[-1][1][2] < 0.5 and math.dist(tail[-1][1][:2], core.home_ne) < core.cfg.hold_radius_m + 2
+    home_at = next(p for p, _ in returning if math.dist(p[:2], core.home_ne) <= core.cfg.acceptance_radius_m)
+    assert home_at[2] > 5.0  # home while still rising (it rises at ~0.13 m/s, from 25 m) ...
+    assert log[-1][1][2] < 0.5  # ... and the item done on the surface: the mission complete there
+    assert math.dist(tail[-1][1][:2], core.home_ne) < core.cfg.hold_radius_m + 2 and tail[-1][1][2] < 0.5
+
+
+def test_a_planned_survey_can_end_with_return_to_launch():
+    spec = MissionSpec(area_north_m=(50, 150), area_east_m=(50, 100), return_home=True)
+    plan, plain = plan_lawnmower(spec, GEO), plan_lawnmower(spec.model_copy(update={"return_home": False}), GEO)
+    assert plan.items[:-1] == plain.items and plan.items[-1].command == R.MAV_CMD_NAV_RETURN_TO_LAUNCH
+    assert plan.total_length_m - plain.total_length_m == pytest.approx(math.dist(plan.waypoints_ned[-1], (0.0, 0.0)))
 
 
 def test_a_commanded_return_at_depth_keeps_its_depth_then_surfaces_at_home():

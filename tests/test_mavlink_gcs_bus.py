@@ -107,6 +107,24 @@ def test_cli_moves_the_usvs_station_and_sends_it_following(stack):
             gcs.reposition(95.0, 129.5)  # no such latitude
 
 
+def test_cli_moves_the_uuvs_home_and_a_return_without_an_estimate_is_refused(stack):
+    router, env = stack
+    cli = [sys.executable, "-m", "coopnav.cli_mission"]
+    r = subprocess.run([*cli, "home", "--router", router, "--", "12.5", "-30"], env=env, capture_output=True, text=True)
+    lat, lon = GEO.to_geodetic(12.5, -30.0)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == f"uuv: home at north 12.50 m, east -30.00 m ({lat:.7f}, {lon:.7f})"
+    r = subprocess.run([*cli, "home", "--here", "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 1 and "set home refused (MAV_RESULT_DENIED)" in r.stderr  # no estimate yet: no "here"
+    r = subprocess.run([*cli, "home", "1", "--here", "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == "error: give NORTH and EAST (map, m), or --here"
+    r = subprocess.run([*cli, "return", "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 1 and "return to launch refused (MAV_RESULT_DENIED)" in r.stderr
+    with bus.open_session(router) as session, GcsClient(session, "uuv") as gcs:
+        got = gcs.request(mavlink.mavlink2.MAVLINK_MSG_ID_HOME_POSITION)
+        assert (round(got.x, 2), round(got.y, 2), got.z) == (12.5, -30.0, 0.0)
+
+
 def test_a_restarted_follower_takes_up_the_station_a_ground_station_sent(stack, tmp_path):
     """With a run directory the follower keeps the ground station's orders (services/usv_follower/storage.py)."""
     import json

@@ -1,10 +1,13 @@
 """`coopnav up` on a short mission: the simulator ends the run a fixed sim time after the control
-step that completed the mission, so every run of a seed ends at the same step whatever the load."""
+step that completed the mission, so every run of a seed ends at the same step whatever the load; the
+mission ends with return to launch, done on the surface at home."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
+
+import pytest
 
 from coopnav.recording import iter_records
 from tests.conftest import ROOT, free_port
@@ -28,14 +31,24 @@ def short_mission_scenario(tmp_path):
     return path
 
 
-def test_the_run_ends_a_fixed_sim_time_after_the_mission_completion_step(tmp_path):
-    out = tmp_path / "run"
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    """One run of the short mission ending with return to launch (`[scenario.mission] return_home`; surfacing
+    at full vertical thrust, so that the way up takes less of the test's time)."""
+    tmp = tmp_path_factory.mktemp("short-mission")
+    out = tmp / "run"
     r = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp_path)),
-         "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze"],
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp)),
+         "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze",
+         "--set", "scenario.mission.return_home=true", "--set", "nodes.uuv_autopilot.config.surface_heave=-1"],
         capture_output=True, text=True, timeout=600, cwd=ROOT,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
+    return out
+
+
+def test_the_run_ends_a_fixed_sim_time_after_the_mission_completion_step(short_run):
+    out = short_run
     mcap = str(out / "run.mcap")
     statuses = [m.decode() for m in iter_records(mcap, {"uuv/autopilot/status"})]
     complete = [s for s in statuses if s.mission_complete]
@@ -58,3 +71,21 @@ def test_the_run_ends_a_fixed_sim_time_after_the_mission_completion_step(tmp_pat
     assert events.index(("sim", "start")) < events.index(("uuv_autopilot", "ready")), events
     assert statuses[0].mode == "mission" and statuses[0].mission_count > 0, statuses[0]
     assert "supervisor" in (out / "logs" / "sim.log").read_text().split("starting the clock")[0]
+
+
+def test_a_mission_ending_with_return_to_launch_brings_the_uuv_home_to_the_surface(short_run):
+    """`[scenario.mission] return_home`: the planned survey's last item; the autopilot goes home (where it was
+    armed) and completes the mission on the surface there, which ends the run."""
+    from coopnav.truth import truth_samples
+
+    mcap = str(short_run / "run.mcap")
+    statuses = [m.decode() for m in iter_records(mcap, {"uuv/autopilot/status"})]
+    modes = [s.mode for s in statuses]
+    assert "return" in modes and modes[-1] == "complete" and modes.index("return") < modes.index("complete")
+    returning = [s for s in statuses if s.mode == "return"]
+    assert all(s.return_reason == "mission" and s.mission_current == s.mission_count - 1 for s in returning)
+    home = (statuses[-1].home_north_m, statuses[-1].home_east_m)
+    assert statuses[-1].home_set and abs(home[0]) < 2.0 and abs(home[1]) < 2.0  # where it was armed: the start
+    last = truth_samples(list(iter_records(mcap, {"sim/truth/uuv"}))[-1].decode())
+    north, east, depth = last.position[-1]
+    assert ((north - home[0]) ** 2 + (east - home[1]) ** 2) ** 0.5 < 8.0 and depth < 0.6  # home, on the surface

@@ -18,6 +18,7 @@ from coopnav.geometry import wrap_angle
 from .config import AutopilotConfig
 
 MAX_DRIFT_RAD = math.radians(25)
+SURFACED_M = 0.5  # shallower than this the vehicle is on the surface: surfacing stops pushing up
 SEARCH_STEP_M = 5.0  # altitude mode before the first bottom lock: aim this far below the current depth
 
 
@@ -119,7 +120,7 @@ class UuvController:
     def surface(self, nav: NavState, dt: float, hold_ne, course_to_hold: float | None) -> list[float]:
         """Surface (heave up) and keep near `hold_ne`: drive slowly back when outside the circle."""
         self.depth_sp = 0.0
-        heave = self.cfg.surface_heave if nav.depth > 0.5 else 0.0
+        heave = self.cfg.surface_heave if nav.depth > SURFACED_M else 0.0
         if course_to_hold is None:
             self.heading_pid.reset()
             return [0.0, 0.0, heave]

@@ -31,7 +31,7 @@ from coopnav.vehicles import UuvGeometry
 
 from .battery import BatteryWatch
 from .config import AutopilotConfig
-from .control import NavState, UuvController
+from .control import SURFACED_M, NavState, UuvController
 from .guidance import GuidanceOutput, MissionExecutor
 from .home import HomeReturn, return_step
 from .mission_server import MissionServer
@@ -328,12 +328,12 @@ class AutopilotCore:
                 return self.ctrl.step(nav, dt, g.course_rad, g.speed_mps, target), self.codec.pack_all(events)
         if self.mode == "return":
             setpoints, arrived = return_step(self.cfg, self.ctrl, self.ret, nav, dt, self.altitude)
-            if arrived and self.ret.reason == "mission":
+            if arrived:
+                events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_INFO, b"home reached: holding on the surface"))
+            if self.ret.arrived and self.ret.reason == "mission" and nav.depth < SURFACED_M:  # the item is done
                 events.append(self.mav.mission_item_reached_encode(self.ret.seq))
                 self.reached.append(self.ret.seq)
                 self._complete(t_s, self.ret.home_ne, events)
-            elif arrived:
-                events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_INFO, b"home reached: holding on the surface"))
             return setpoints, self.codec.pack_all(events)
         if self.mode == "hold":
             depth = self.ctrl.depth_sp if self.ctrl.depth_sp is not None else nav.depth

@@ -4,7 +4,8 @@ Home is a point on the sea surface of the map: where the vehicle was at its firs
 arming (as ArduPilot sets home at arming), or what MAV_CMD_DO_SET_HOME gave. The way home is an LOS leg
 from where the return began to home at return_speed_mps, at return_depth_m (0: on the surface, where
 the GNSS bounds the INS drift; deeper, never closer than min_altitude_m to the seafloor the DVL sees);
-within the acceptance radius the vehicle surfaces and holds there, as after its mission.
+within the acceptance radius the vehicle surfaces and holds there, as after its mission. A mission's return
+item is done once the vehicle is home and on the surface (shallower than SURFACED_M).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from dataclasses import asdict, dataclass
 from coopnav.control import leg_reached, los_guidance
 
 from .config import AutopilotConfig
-from .control import NavState, UuvController
+from .control import SURFACED_M, NavState, UuvController
 
 
 @dataclass
@@ -51,5 +52,5 @@ def return_step(cfg: AutopilotConfig, ctrl: UuvController, ret: HomeReturn, nav:
             depth = min(depth, nav.depth + altitude_m - cfg.min_altitude_m)
         return ctrl.step(nav, dt, los.course_rad, cfg.return_speed, max(0.0, depth)), False
     setpoints = ctrl.step(nav, dt, los.course_rad, cfg.return_speed, 0.0)
-    setpoints[2] = cfg.surface_heave if nav.depth > 0.5 else 0.0  # up, then float: the depth loop off
+    setpoints[2] = cfg.surface_heave if nav.depth > SURFACED_M else 0.0  # up, then float: the depth loop off
     return setpoints, False
