@@ -9,11 +9,7 @@ Modes (HEARTBEAT custom_mode = index): idle, mission, hold, abort, complete, ret
   complete  last waypoint reached: surface and hold there; status.mission_complete = true
   return    back home (home.py): NAV_RETURN_TO_LAUNCH, a mission's last item (then complete on arrival), or
             the battery (battery.py); surface and hold at home
-COMMAND_LONG handled (each answered with COMMAND_ACK): COMPONENT_ARM_DISARM, MISSION_START
-(param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, NAV_RETURN_TO_LAUNCH, DO_SET_HOME
-(param1 1 = here, 0 = param5/6 latitude/longitude; as COMMAND_INT x/y in 1e-7 deg), GET_HOME_POSITION,
-REQUEST_MESSAGE (param1 = HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT,
-MISSION_CURRENT, HOME_POSITION).
+MAVLink commands: commands.py; telemetry and status reports: reports.py.
 """
 
 from __future__ import annotations
@@ -22,27 +18,28 @@ import math
 from dataclasses import asdict
 
 from coopnav import mission as M
-from coopnav import telemetry, uuv_status
+from coopnav import telemetry
 from coopnav.control import los_guidance
 from coopnav.geoframe import GeoFrame
-from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
+from coopnav.mavlink import COMP_AUTOPILOT, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.vehicles import UuvGeometry
 
 from .battery import BatteryWatch
+from .commands import AutopilotCommands
 from .config import AutopilotConfig
 from .control import SURFACED_M, NavState, UuvController
 from .guidance import GuidanceOutput, MissionExecutor
 from .home import HomeReturn, return_step
 from .mission_server import MissionServer
+from .reports import AutopilotReports
 
-MODES = CUSTOM_MODES["uuv"]
 MISSION_MSGS = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
                 "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_ACK"}  # fmt: skip
 REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "replayed", "stale")
 
 
-class AutopilotCore:
+class AutopilotCore(AutopilotCommands, AutopilotReports):
     def __init__(self, cfg: AutopilotConfig, geo: GeoFrame, key: bytes | None):
         self.cfg = cfg
         self.geo = geo  # map <-> latitude/longitude: telemetry and mission waypoints
@@ -120,113 +117,9 @@ class AutopilotCore:
             if self.ret is not None and self.ret.reason == "mission":  # that mission's return item is gone
                 self.ret.reason, self.ret.seq = "command", -1
 
-    def _ack(self, msg, result: int):
-        return self.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
-
-    def _command(self, msg) -> list:
-        c, p1 = msg.command, msg.param1
-        R = mav2
-        if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
-            self.armed = p1 > 0.5
-            if not self.armed and self.mode in ("mission", "hold", "return"):
-                self.mode, self.executor, self.ret = "idle", None, None
-            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
-        if c == R.MAV_CMD_MISSION_START:
-            if not self.armed or not self.server.waypoints:
-                return [self._ack(msg, R.MAV_RESULT_DENIED)]
-            first = int(p1) if math.isfinite(p1) and p1 > 0 else 0
-            self._start_at = next((i for i, w in enumerate(self.server.waypoints) if w.seq >= first), 0)
-            self.mode, self.executor = "mission", None
-            self.ctrl.reset()
-            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
-        if c == R.MAV_CMD_DO_PAUSE_CONTINUE:
-            if p1 > 0.5 and self.mode == "hold" and (self.executor is not None or self._start_at is not None):
-                self.mode = "mission"
-            elif p1 <= 0.5 and self.mode == "mission":
-                self.mode = "hold"
-            else:
-                return [self._ack(msg, R.MAV_RESULT_DENIED)]
-            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
-        if c == R.MAV_CMD_DO_FLIGHTTERMINATION:
-            if p1 <= 0.5:
-                return [self._ack(msg, R.MAV_RESULT_DENIED)]
-            self.mode, self._start_at = "abort", None
-            self.hold_ne = (self.nav.north, self.nav.east) if self.nav else None
-            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
-        if c == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            if not self.armed or self.home_ne is None or self.nav is None or self.mode == "abort":
-                return [self._ack(msg, R.MAV_RESULT_DENIED)]
-            if self.mode != "return":
-                self._start_return(self.nav, "command")
-            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
-        if c == R.MAV_CMD_DO_SET_HOME:
-            if p1 == 1.0:
-                here = (self.nav.north, self.nav.east) if self.nav is not None else None
-                return self._set_home(msg, here)
-            return self._set_home(msg, self._map_point(msg.param5, msg.param6) if p1 == 0.0 else None)
-        if c == R.MAV_CMD_GET_HOME_POSITION:
-            if self.home_ne is None:
-                return [self._ack(msg, R.MAV_RESULT_DENIED)]
-            return [self._ack(msg, R.MAV_RESULT_ACCEPTED), self._home_position()]
-        if c == R.MAV_CMD_REQUEST_MESSAGE:
-            out = self._requested(int(p1) if math.isfinite(p1) else -1)
-            if out is None:
-                return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
-            return [self._ack(msg, R.MAV_RESULT_ACCEPTED), *out]
-        return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
-
-    def _command_int(self, msg) -> list:
-        if msg.command == mav2.MAV_CMD_DO_SET_HOME:
-            if msg.param1 == 1.0:
-                return self._set_home(msg, (self.nav.north, self.nav.east) if self.nav is not None else None)
-            return self._set_home(msg, self._map_point(msg.x * 1e-7, msg.y * 1e-7) if msg.param1 == 0.0 else None)
-        return [self._ack(msg, mav2.MAV_RESULT_UNSUPPORTED)]
-
-    def _map_point(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | None:
-        if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and abs(lat_deg) <= 90 and abs(lon_deg) <= 180):
-            return None
-        try:
-            north, east = self.geo.to_ned(lat_deg, lon_deg)
-        except ValueError:  # a point the map's CRS cannot express
-            return None
-        return (north, east) if math.hypot(north, east) <= self.cfg.limits.max_range_m else None
-
-    def _set_home(self, msg, home_ne: tuple[float, float] | None) -> list:
-        """DO_SET_HOME: home moved (a way home under way turns towards it); DENIED without a usable point."""
-        if home_ne is None:
-            return [self._ack(msg, mav2.MAV_RESULT_DENIED)]
-        self.home_ne = home_ne
-        if self.ret is not None and self.nav is not None:
-            self.ret = HomeReturn(home_ne, (self.nav.north, self.nav.east), self.ret.reason, self.ret.seq)
-        return [self._ack(msg, mav2.MAV_RESULT_ACCEPTED), self._home_position()]
-
-    def _home_position(self):
-        """HOME_POSITION: home on the sea surface (altitude 0), in latitude/longitude and the map's NED."""
-        north, east = self.home_ne
-        lat, lon = self.geo.to_geodetic(north, east)
-        t_us = round((self.nav.t_s if self.nav else 0.0) * 1e6)
-        return self.mav.home_position_encode(round(lat * 1e7), round(lon * 1e7), 0, north, east, 0.0,
-                                             [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us)  # fmt: skip
-
     def _start_return(self, nav: NavState, reason: str, seq: int = -1) -> None:
         self.ret = HomeReturn(self.home_ne, (nav.north, nav.east), reason, seq)
         self.mode, self.executor, self._start_at = "return", None, None
-
-    def _requested(self, msg_id: int):
-        t = self.nav.t_s if self.nav else 0.0
-        if msg_id == mav2.MAVLINK_MSG_ID_HEARTBEAT:
-            return [self._heartbeat()]
-        if msg_id == mav2.MAVLINK_MSG_ID_SYS_STATUS:
-            return [self._sys_status(t)]
-        if msg_id == mav2.MAVLINK_MSG_ID_MISSION_CURRENT:
-            return [self._mission_current()]
-        if msg_id == mav2.MAVLINK_MSG_ID_HOME_POSITION and self.home_ne is not None:
-            return [self._home_position()]
-        pos = {mav2.MAVLINK_MSG_ID_ATTITUDE: 0, mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
-               mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 2}  # fmt: skip
-        if msg_id in pos and self.nav is not None:
-            return [telemetry.position_messages(self.mav, self._vehicle_state(), self.geo)[pos[msg_id]]]
-        return None
 
     # ------------------------------------------------------------------ storage
     def storage(self) -> dict:
@@ -362,75 +255,3 @@ class AutopilotCore:
         else:
             self._start_return(nav, "battery")
         events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_CRITICAL, fs.text.encode()))
-
-    # ------------------------------------------------------------------ telemetry
-    def _vehicle_state(self) -> telemetry.VehicleState:
-        n = self.nav
-        cy, sy = math.cos(n.yaw), math.sin(n.yaw)
-        vel = (cy * n.u - sy * n.v, sy * n.u + cy * n.v, n.w)  # level approximation of R * v_body
-        return telemetry.VehicleState(n.t_s, n.north, n.east, n.depth, n.roll, n.pitch, n.yaw, vel, (0.0, 0.0, n.r))
-
-    def _heartbeat(self):
-        state = {"idle": mav2.MAV_STATE_STANDBY, "abort": mav2.MAV_STATE_CRITICAL, "complete": mav2.MAV_STATE_STANDBY}
-        if self.ret is not None and self.ret.reason == "battery":
-            state["return"] = mav2.MAV_STATE_CRITICAL
-        status = state.get(self.mode, mav2.MAV_STATE_ACTIVE) if self.armed else mav2.MAV_STATE_STANDBY
-        return telemetry.heartbeat(self.mav, mav2.MAV_TYPE_SUBMARINE, self.armed, self.mode in ("mission", "return"),
-                                   MODES.index(self.mode), status)  # fmt: skip
-
-    def _sys_status(self, t_s: float):
-        s = telemetry.SENSORS
-        present = s["ahrs"] | s["depth"] | s["position"] | s["motors"] | (s["battery"] if self.battery else 0)
-        fresh = self.nav is not None and t_s - self.nav.t_s <= self.cfg.nav_timeout_s
-        healthy = present if fresh else present & ~(s["ahrs"] | s["position"])
-        return telemetry.sys_status(self.mav, present, healthy, self.rejected, battery=self.battery)
-
-    def mission_state(self) -> int:
-        if not self.server.items:
-            return mav2.MISSION_STATE_NO_MISSION
-        if self.mode == "return":  # its last item, or a mission left for home
-            return mav2.MISSION_STATE_ACTIVE if self.ret.reason == "mission" else mav2.MISSION_STATE_PAUSED
-        return {"mission": mav2.MISSION_STATE_ACTIVE, "hold": mav2.MISSION_STATE_PAUSED,
-                "complete": mav2.MISSION_STATE_COMPLETE}.get(self.mode, mav2.MISSION_STATE_NOT_STARTED)  # fmt: skip
-
-    def current_seq(self) -> int:
-        if self.executor is not None and self.executor.current is not None:
-            return self.executor.current.seq
-        return self.ret.seq if self.mode == "return" and self.ret is not None else -1
-
-    def _mission_current(self):
-        seq = self.current_seq()
-        return self.mav.mission_current_encode(max(seq, 0), len(self.server.items), self.mission_state(), 0)
-
-    def heartbeat_frames(self, t_s: float) -> bytes:
-        battery = [telemetry.battery_status(self.mav, self.battery)] if self.battery else []
-        return self.codec.pack_all([self._heartbeat(), self._sys_status(t_s), self._mission_current(), *battery])
-
-    def telemetry_frames(self) -> bytes:
-        if self.nav is None:
-            return b""
-        return self.codec.pack_all(telemetry.position_messages(self.mav, self._vehicle_state(), self.geo))
-
-    def status(self) -> dict:
-        g = self.guidance if self.mode == "mission" else None
-        return dict(
-            armed=self.armed, mode=self.mode, mission_count=len(self.server.items),
-            mission_current=self.current_seq(), cross_track_m=g.los.cross_track_m if g else 0.0,
-            distance_to_wp_m=g.los.distance_to_wp_m if g else 0.0, nav_source=self.cfg.nav_source,
-            mission_complete=self.mode == "complete",
-            mission_complete_ns=self.complete_ns if self.mode == "complete" else 0,
-            home_set=self.home_ne is not None, home_north_m=self.home_ne[0] if self.home_ne else 0.0,
-            home_east_m=self.home_ne[1] if self.home_ne else 0.0,
-            return_reason=self.ret.reason if self.mode == "return" and self.ret is not None else "",
-        )  # fmt: skip
-
-    def acoustic_status(self, t_s: float) -> bytes:
-        n = self.nav
-        flags = (uuv_status.FLAG_ARMED if self.armed else 0) | (uuv_status.FLAG_BOTTOM_LOCK if self.bottom_lock else 0)
-        flags |= {"mission": uuv_status.FLAG_MISSION, "hold": uuv_status.FLAG_HOLD, "abort": uuv_status.FLAG_ABORT,
-                  "complete": uuv_status.FLAG_COMPLETE, "return": uuv_status.FLAG_RETURN}.get(self.mode, 0)  # fmt: skip
-        return uuv_status.pack(uuv_status.UuvStatus(
-            flags, self.current_seq(), len(self.server.items), int(t_s * 1000),
-            n.north if n else 0.0, n.east if n else 0.0, n.depth if n else 0.0, self.altitude,
-            n.yaw if n else 0.0, math.hypot(n.u, n.v) if n else 0.0,
-        ))  # fmt: skip

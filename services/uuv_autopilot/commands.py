@@ -1,0 +1,123 @@
+"""The autopilot's MAVLink commands (a mixin of AutopilotCore: its state, no I/O).
+
+COMMAND_LONG handled (each answered with COMMAND_ACK): COMPONENT_ARM_DISARM, MISSION_START
+(param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, NAV_RETURN_TO_LAUNCH, DO_SET_HOME
+(param1 1 = here, 0 = param5/6 latitude/longitude; as COMMAND_INT x/y in 1e-7 deg), GET_HOME_POSITION,
+REQUEST_MESSAGE (param1 = HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT,
+MISSION_CURRENT, HOME_POSITION).
+"""
+
+from __future__ import annotations
+
+import math
+
+from coopnav import telemetry
+from coopnav.mavlink import mavlink2 as mav2
+
+from .home import HomeReturn
+
+
+class AutopilotCommands:
+    def _ack(self, msg, result: int):
+        return self.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+
+    def _command(self, msg) -> list:
+        c, p1 = msg.command, msg.param1
+        R = mav2
+        if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.armed = p1 > 0.5
+            if not self.armed and self.mode in ("mission", "hold", "return"):
+                self.mode, self.executor, self.ret = "idle", None, None
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_MISSION_START:
+            if not self.armed or not self.server.waypoints:
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            first = int(p1) if math.isfinite(p1) and p1 > 0 else 0
+            self._start_at = next((i for i, w in enumerate(self.server.waypoints) if w.seq >= first), 0)
+            self.mode, self.executor = "mission", None
+            self.ctrl.reset()
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_DO_PAUSE_CONTINUE:
+            if p1 > 0.5 and self.mode == "hold" and (self.executor is not None or self._start_at is not None):
+                self.mode = "mission"
+            elif p1 <= 0.5 and self.mode == "mission":
+                self.mode = "hold"
+            else:
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_DO_FLIGHTTERMINATION:
+            if p1 <= 0.5:
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            self.mode, self._start_at = "abort", None
+            self.hold_ne = (self.nav.north, self.nav.east) if self.nav else None
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            if not self.armed or self.home_ne is None or self.nav is None or self.mode == "abort":
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            if self.mode != "return":
+                self._start_return(self.nav, "command")
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
+        if c == R.MAV_CMD_DO_SET_HOME:
+            if p1 == 1.0:
+                here = (self.nav.north, self.nav.east) if self.nav is not None else None
+                return self._set_home(msg, here)
+            return self._set_home(msg, self._map_point(msg.param5, msg.param6) if p1 == 0.0 else None)
+        if c == R.MAV_CMD_GET_HOME_POSITION:
+            if self.home_ne is None:
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED), self._home_position()]
+        if c == R.MAV_CMD_REQUEST_MESSAGE:
+            out = self._requested(int(p1) if math.isfinite(p1) else -1)
+            if out is None:
+                return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED), *out]
+        return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
+
+    def _command_int(self, msg) -> list:
+        if msg.command == mav2.MAV_CMD_DO_SET_HOME:
+            if msg.param1 == 1.0:
+                return self._set_home(msg, (self.nav.north, self.nav.east) if self.nav is not None else None)
+            return self._set_home(msg, self._map_point(msg.x * 1e-7, msg.y * 1e-7) if msg.param1 == 0.0 else None)
+        return [self._ack(msg, mav2.MAV_RESULT_UNSUPPORTED)]
+
+    def _map_point(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | None:
+        if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and abs(lat_deg) <= 90 and abs(lon_deg) <= 180):
+            return None
+        try:
+            north, east = self.geo.to_ned(lat_deg, lon_deg)
+        except ValueError:  # a point the map's CRS cannot express
+            return None
+        return (north, east) if math.hypot(north, east) <= self.cfg.limits.max_range_m else None
+
+    def _set_home(self, msg, home_ne: tuple[float, float] | None) -> list:
+        """DO_SET_HOME: home moved (a way home under way turns towards it); DENIED without a usable point."""
+        if home_ne is None:
+            return [self._ack(msg, mav2.MAV_RESULT_DENIED)]
+        self.home_ne = home_ne
+        if self.ret is not None and self.nav is not None:
+            self.ret = HomeReturn(home_ne, (self.nav.north, self.nav.east), self.ret.reason, self.ret.seq)
+        return [self._ack(msg, mav2.MAV_RESULT_ACCEPTED), self._home_position()]
+
+    def _home_position(self):
+        """HOME_POSITION: home on the sea surface (altitude 0), in latitude/longitude and the map's NED."""
+        north, east = self.home_ne
+        lat, lon = self.geo.to_geodetic(north, east)
+        t_us = round((self.nav.t_s if self.nav else 0.0) * 1e6)
+        return self.mav.home_position_encode(round(lat * 1e7), round(lon * 1e7), 0, north, east, 0.0,
+                                             [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us)  # fmt: skip
+
+    def _requested(self, msg_id: int):
+        t = self.nav.t_s if self.nav else 0.0
+        if msg_id == mav2.MAVLINK_MSG_ID_HEARTBEAT:
+            return [self._heartbeat()]
+        if msg_id == mav2.MAVLINK_MSG_ID_SYS_STATUS:
+            return [self._sys_status(t)]
+        if msg_id == mav2.MAVLINK_MSG_ID_MISSION_CURRENT:
+            return [self._mission_current()]
+        if msg_id == mav2.MAVLINK_MSG_ID_HOME_POSITION and self.home_ne is not None:
+            return [self._home_position()]
+        pos = {mav2.MAVLINK_MSG_ID_ATTITUDE: 0, mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
+               mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 2}  # fmt: skip
+        if msg_id in pos and self.nav is not None:
+            return [telemetry.position_messages(self.mav, self._vehicle_state(), self.geo)[pos[msg_id]]]
+        return None
