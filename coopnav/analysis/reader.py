@@ -17,6 +17,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from coopnav import schemas
+from coopnav.analysis.autopilot import AutopilotLog
 from coopnav.analysis.coverage import Ping
 from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.pointcloud import Cloud, decode_cloud
@@ -99,6 +100,7 @@ class RunData:
     usbl: list = field(default_factory=list)  # (ping time ns, valid, slant range m) of usv/sensors/usbl
     energy: dict = field(default_factory=dict)  # vehicle -> [(t s, propulsion J, hotel J, propulsion W)] of sim/energy/<vehicle>
     battery: dict = field(default_factory=dict)  # vehicle -> its last <vehicle>/sensors/battery (BatterySample)
+    autopilot: AutopilotLog = field(default_factory=AutopilotLog)  # the UUV autopilot's modes and STATUSTEXTs
     usbl_fixes: list = field(default_factory=list)  # (ping time ns, position (3,) m map, covariance (9,) m^2) of usv/usbl/fix
     mbes: list = field(default_factory=list)  # coverage.Ping of every uuv/sensors/mbes ping (finite returns)
     methods: dict[str, MethodData] = field(default_factory=dict)
@@ -176,6 +178,12 @@ class _Collector:
                 run.energy.setdefault(parts[2], []).append((t, e.propulsion_energy_j, e.hotel_energy_j, e.propulsion_power_w))
             elif len(parts) == 3 and parts[1:] == ["sensors", "battery"]:
                 run.battery[parts[0]] = schemas.decode(type_name, data)  # log time order: the last one stays
+            elif topic == "uuv/autopilot/status":
+                m = schemas.decode(type_name, data)
+                run.autopilot.on_status(m, (m.header.stamp_ns or log_time_ns) / 1e9)
+            elif topic == "uuv/mavlink/out":
+                m = schemas.decode(type_name, data)
+                run.autopilot.on_frames(m.data, (m.header.stamp_ns or log_time_ns) / 1e9)
             elif topic == "sim/terrain":
                 run.terrain = schemas.decode(type_name, data)
             elif topic == "link/transmissions":

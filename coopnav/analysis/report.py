@@ -214,6 +214,7 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
         report["usbl"]["mounting_error_deg"] = mounting
     report["usv_motion"] = usv_motion(run.usv_truth)
     report["energy"] = vehicle_energy(run)
+    report["autopilot"] = run.autopilot.report()
     if len(run.truth) and not report["energy"]:
         missing.append("vehicle energy (sim/energy/*): no energy figures")
     if not run.transmissions:

@@ -1,0 +1,74 @@
+"""What the UUV's autopilot did: its modes over the run (uuv/autopilot/status, 1 Hz) and what it said
+(MAVLink STATUSTEXT on uuv/mavlink/out: a battery failsafe, home reached, ...).
+
+report.json's "autopilot": {"modes": [{"mode", "from_s", "to_s", "reason"}], "texts": [{"t_s", "severity",
+"text"}], "home_m": [north, east] (absent while unknown)}; report.md's "UUV autopilot" section.
+"""
+
+from __future__ import annotations
+
+from coopnav.mavlink import MavlinkCodec, mavlink2
+
+STATUSTEXT_ID = mavlink2.MAVLINK_MSG_ID_STATUSTEXT
+SEVERITIES = {v: k.removeprefix("MAV_SEVERITY_").lower() for k, v in vars(mavlink2).items()
+              if k.startswith("MAV_SEVERITY_") and isinstance(v, int)}  # fmt: skip
+_V2_MAGIC, _HEADER, _CRC, _SIGNATURE, _SIGNED = 0xFD, 10, 2, 13, 0x01
+
+
+def statustext_frames(data: bytes) -> bytes:
+    """The STATUSTEXT frames among the MAVLink v2 frames in `data` (walking the headers: most frames on the
+    topic are telemetry, and a parse of each would cost the analysis ~1 s per hour of recording)."""
+    out, i = [], 0
+    while i + _HEADER <= len(data) and data[i] == _V2_MAGIC:
+        length = _HEADER + data[i + 1] + _CRC + (_SIGNATURE if data[i + 2] & _SIGNED else 0)
+        if int.from_bytes(data[i + 7 : i + 10], "little") == STATUSTEXT_ID:
+            out.append(data[i : i + length])
+        i += length
+    return b"".join(out)
+
+
+class AutopilotLog:
+    """Collects the recording's autopilot status changes and STATUSTEXTs (fed by the reader)."""
+
+    def __init__(self):
+        self.changes: list[tuple[float, str, str]] = []  # (t s, mode, return reason) where either changed
+        self.last_t = 0.0
+        self.home: tuple[float, float] | None = None
+        self.texts: list[tuple[float, int, str]] = []
+        self._codec = MavlinkCodec(255, 190, None, require_signed=False)  # reading only: no key to verify with
+
+    def on_status(self, status, t_s: float) -> None:
+        key = (status.mode, status.return_reason)
+        if not self.changes or self.changes[-1][1:] != key:
+            self.changes.append((t_s, *key))
+        self.last_t = t_s
+        if status.home_set:
+            self.home = (status.home_north_m, status.home_east_m)
+
+    def on_frames(self, data: bytes, t_s: float) -> None:
+        frames = statustext_frames(data)
+        if frames:
+            for m in self._codec.parse(frames):
+                self.texts.append((t_s, m.severity, m.text))
+
+    def report(self) -> dict:
+        if not self.changes:
+            return {}
+        ends = [t for t, *_ in self.changes[1:]] + [self.last_t]
+        modes = [{"mode": mode, "from_s": t, "to_s": end, "reason": reason}
+                 for (t, mode, reason), end in zip(self.changes, ends, strict=True)]  # fmt: skip
+        texts = [{"t_s": t, "severity": SEVERITIES.get(sev, str(sev)), "text": text} for t, sev, text in self.texts]
+        return {"modes": modes, "texts": texts} | ({"home_m": list(self.home)} if self.home else {})
+
+
+def autopilot_section(autopilot: dict) -> list[str]:
+    """report.md's "UUV autopilot": the modes in order with their sim-time spans, then what it said."""
+    if not autopilot.get("modes"):
+        return []
+    spans = [f"{m['mode']}{' (' + m['reason'] + ')' if m['reason'] else ''} {m['from_s']:.0f}–{m['to_s']:.0f} s"
+             for m in autopilot["modes"]]  # fmt: skip
+    out = ["## UUV autopilot", "", "Modes (uuv/autopilot/status, sim time): " + " → ".join(spans) + "."]
+    if "home_m" in autopilot:
+        out[-1] += f" Home at north {autopilot['home_m'][0]:.1f} m, east {autopilot['home_m'][1]:.1f} m."
+    out += [""] + [f"- {t['t_s']:.1f} s ({t['severity']}): {t['text']}" for t in autopilot.get("texts", [])]
+    return [*out, ""] if autopilot.get("texts") else out
