@@ -61,7 +61,10 @@ class ScenarioMeta(StrictModel):
     speed: str = Field("max", description='"max" (lock-step, as fast as consumers keep up) or a real-time factor')
     sensor_profile: Literal["low-cost", "high-cost"] = "high-cost"
     link_profile: str = "ideal"
-    end_on_mission_complete: bool = True
+    end_on_mission_complete: bool = Field(
+        True, description="end the run (sim.end_after_mission_complete_s) after the UUV's mission completes, or "
+        "after a return home (the battery's, a ground station's) finds it home on the surface",
+    )
     stall_timeout_s: float = Field(
         120.0, gt=0, description="at --speed max, wall seconds without sim-time progress before coopnav up fails "
         "the run, naming the node the lock-step waits for (a lost route or a hung service, not a slow one)",

@@ -115,7 +115,8 @@ class Supervisor:
         self.rtf = 0.0
         self.finished = False
         self.mission_complete = False
-        self.mission_complete_s = 0.0  # sim time of the autopilot's completion step
+        self.mission_complete_s = 0.0  # sim time of the autopilot's completion step (or of its return home)
+        self.mission_end_reason = "mission complete"
         self.waiting_for = ""  # the node the simulator last waited for (its status)
         self._progress_at = (0.0, 0.0)  # (sim time, monotonic wall) when sim time last moved
         self.scenario_file = str(out_dir / "scenario.toml")
@@ -243,9 +244,10 @@ class Supervisor:
         self.finished = self.finished or st.finished
 
     def _on_autopilot(self, st) -> None:
-        if st.mission_complete and not self.mission_complete:
+        if (st.mission_complete or st.home_reached_ns) and not self.mission_complete:  # the sim's end, as it sees it
             self.mission_complete = True
-            self.mission_complete_s = (st.mission_complete_ns or st.header.stamp_ns) / 1e9
+            self.mission_complete_s = (st.mission_complete_ns or st.home_reached_ns or st.header.stamp_ns) / 1e9
+            self.mission_end_reason = "mission complete" if st.mission_complete else "UUV home"
 
     def wait_alive(self, node_id: str, timeout_s: float, proc: subprocess.Popen | None = None) -> None:
         deadline = time.monotonic() + timeout_s
@@ -441,7 +443,7 @@ class Supervisor:
                 by_mission = meta.end_on_mission_complete and self.mission_complete
                 overdue = by_mission and self.sim_time_s > self.mission_complete_s + MISSION_END_FALLBACK_S
                 if self.finished or overdue:
-                    reason = "mission complete" if by_mission else "duration reached"
+                    reason = self.mission_end_reason if by_mission else "duration reached"
                     if not self.finished:
                         reason += ", the simulator did not end the run itself"
                     self.event("sim", "stop", detail=f"scenario complete ({reason}) at t={self.sim_time_s:.1f} s")

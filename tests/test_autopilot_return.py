@@ -184,11 +184,15 @@ def test_a_commanded_return_at_depth_keeps_its_depth_then_surfaces_at_home():
         assert math.dist(far[:2], (0.0, 0.0)) > 60.0
         assert command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == R.MAV_RESULT_ACCEPTED
         log, events = fly(world, core, gcs, 200, until=lambda c: c.ret.arrived)
+        at_arrival = core.status()["home_reached_ns"]
         tail, _ = fly(world, core, gcs, 120)  # 12 m at ~0.13 m/s
     finally:
         world.close()
     texts = [m.text for m in events if m.get_type() == "STATUSTEXT"]
     assert texts == ["home reached: holding on the surface"] and core.mode == "return"
+    assert at_arrival == 0  # home, but still at 12 m
+    surfaced = next(t for t, p, *_ in tail if p[2] < 0.5)
+    assert core.status()["home_reached_ns"] == pytest.approx(surfaced * 1e9, abs=0.25e9)  # within a step or two
     near = [p for _, p, *_ in log if 10.0 < math.dist(p[:2], core.home_ne) < 30.0]  # risen from 25 m by then
     assert near and all(abs(p[2] - 12.0) < 1.5 for p in near)  # on its way home at 12 m
     assert min(p[2] for _, p, *_ in log) > 10.0
@@ -228,3 +232,15 @@ def test_the_battery_reserve_sends_the_uuv_home_at_a_data_time():
     assert last.remaining_pct - 100 * need / last.capacity_wh < 75.0  # hand-computed: under the reserve
     assert f"- {need:.1f} Wh home < 75 %" in texts[0]
     assert t1 - t0 >= MIN_POWER_WINDOW_S and 40.0 < t < 280.0
+
+
+def test_a_run_ends_after_the_uuv_is_home_as_after_its_mission():
+    """The simulator's end (services/sim/shell.py uuv_done): the mission's completion step, or the step a return
+    found the UUV home on the surface."""
+    from services.sim.shell import uuv_done
+
+    assert uuv_done(msgs.AutopilotStatus(mode="return", return_reason="battery")) is None
+    assert uuv_done(msgs.AutopilotStatus(mode="return", home_reached_ns=1_894_000_000_000)) == (1_894_000_000_000,
+                                                                                                "UUV home")  # fmt: skip
+    assert uuv_done(msgs.AutopilotStatus(mode="complete", mission_complete=True, mission_complete_ns=5)) == (
+        5, "mission complete")  # fmt: skip

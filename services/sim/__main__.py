@@ -8,8 +8,8 @@ and, while a vehicle's commander is alive, waits (at most command_wait_s of wall
 the command that acts at the coming step is final (services/sim/actuation.py), so thrust
 depends on data times only, never on when a command happened to arrive. It waits for the nodes in `wait_for` to be
 alive before the clock starts, ends at scenario.duration_s, or (scenario.end_on_mission_complete)
-end_after_mission_complete_s after the control step that completed the UUV's mission (SimStatus
-finished=true), and then idles, publishing nothing, until SIGTERM.
+end_after_mission_complete_s after the control step that completed the UUV's mission or found it home
+after a return (SimStatus finished=true), and then idles, publishing nothing, until SIGTERM.
 """
 
 from __future__ import annotations

@@ -290,7 +290,8 @@ class SimConfig(StrictModel):
     speed: str | float = ""  # "" = scenario.speed; "max" or a real-time factor
     duration_s: float = Field(0.0, ge=0)  # 0 = scenario.duration_s
     # With scenario.end_on_mission_complete the run ends this long (sim time) after the control step
-    # that reached the last mission item (uuv/autopilot/status mission_complete_ns): a data time, so
+    # that reached the last mission item (uuv/autopilot/status mission_complete_ns), or that found the UUV
+    # home on the surface after a return (home_reached_ns): a data time, so
     # every run of a seed ends at the same step. It must exceed the time the status can take to reach
     # the simulator (the autopilot's status period, 1 s, plus the lock-step lag).
     end_after_mission_complete_s: float = Field(5.0, gt=0, le=30)

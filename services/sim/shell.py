@@ -16,6 +16,16 @@ from services.sim.core import SimCore
 from services.sim.truth import terrain_msg
 
 
+def uuv_done(status) -> tuple[int, str] | None:
+    """(sim time ns, what) of the control step that ended the UUV's work, from its AutopilotStatus: its mission
+    complete, or home on the surface after a return; None while neither."""
+    if status.mission_complete_ns:
+        return status.mission_complete_ns, "mission complete"
+    if status.home_reached_ns:
+        return status.home_reached_ns, "UUV home"
+    return None
+
+
 class SimShell:
     def __init__(self, node: Node, core: SimCore, factor: float | None):
         self.node, self.core, self.factor = node, core, factor
@@ -42,22 +52,27 @@ class SimShell:
             )
 
     def on_autopilot_status(self, msg) -> None:
-        """End the run a fixed sim time after the mission's completion step (the same step every run)."""
-        if not msg.mission_complete_ns or self.mission_end_set:
+        """End the run a fixed sim time after the mission's completion step, or the step a return found the UUV
+        home on the surface (the same step every run)."""
+        if self.mission_end_set:
             return
+        done = uuv_done(msg)
+        if done is None:
+            return
+        done_ns, what = done
         self.mission_end_set = True
-        end = min(self.duration_ns, msg.mission_complete_ns + round(self.cfg.end_after_mission_complete_s * 1e9))
+        end = min(self.duration_ns, done_ns + round(self.cfg.end_after_mission_complete_s * 1e9))
         now = self.core.now_ns
         if end <= now:  # the status came later than end_after_mission_complete_s allows for: not reproducible
             self.node.count("mission_end_late")
             self.node.log.warning(
-                "mission complete at %.2f s reached the simulator at %.2f s, after the end it implies (%.2f s): "
+                "%s at %.2f s reached the simulator at %.2f s, after the end it implies (%.2f s): "
                 "ending after this step (raise sim.end_after_mission_complete_s)",
-                msg.mission_complete_ns / 1e9, now / 1e9, end / 1e9,
+                what, done_ns / 1e9, now / 1e9, end / 1e9,
             )  # fmt: skip
             end = now + 1  # one more step: it publishes the last truth series and clock tick
         self.end_ns = end
-        self.node.log.info("mission complete at %.2f s sim time: the run ends at %.2f s", msg.mission_complete_ns / 1e9, end / 1e9)
+        self.node.log.info("%s at %.2f s sim time: the run ends at %.2f s", what, done_ns / 1e9, end / 1e9)
 
     # ------------------------------------------------------------------ phases
     def wait_for_nodes(self) -> None:

@@ -223,10 +223,12 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
             setpoints, arrived = return_step(self.cfg, self.ctrl, self.ret, nav, dt, self.altitude)
             if arrived:
                 events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_INFO, b"home reached: holding on the surface"))
-            if self.ret.arrived and self.ret.reason == "mission" and nav.depth < SURFACED_M:  # the item is done
-                events.append(self.mav.mission_item_reached_encode(self.ret.seq))
-                self.reached.append(self.ret.seq)
-                self._complete(t_s, self.ret.home_ne, events)
+            if self.ret.arrived and not self.ret.home_ns and nav.depth < SURFACED_M:  # home, on the surface
+                self.ret.home_ns = round(t_s * 1e9)
+                if self.ret.reason == "mission":  # the item, and so the mission, is done
+                    events.append(self.mav.mission_item_reached_encode(self.ret.seq))
+                    self.reached.append(self.ret.seq)
+                    self._complete(t_s, self.ret.home_ne, events)
             return setpoints, self.codec.pack_all(events)
         if self.mode == "hold":
             depth = self.ctrl.depth_sp if self.ctrl.depth_sp is not None else nav.depth

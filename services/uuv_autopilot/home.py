@@ -25,6 +25,7 @@ class HomeReturn:
     reason: str  # "command" | "mission" | "battery"
     seq: int = -1  # the mission's return item (reason "mission"), else -1
     arrived: bool = False
+    home_ns: int = 0  # sample time of the control step that found it home on the surface (0: not yet)
 
     def storage(self) -> dict:
         return asdict(self)
@@ -32,7 +33,7 @@ class HomeReturn:
     @classmethod
     def restore(cls, stored: dict) -> HomeReturn:
         return cls(tuple(stored["home_ne"]), tuple(stored["start_ne"]), str(stored["reason"]), int(stored["seq"]),
-                   bool(stored["arrived"]))  # fmt: skip
+                   bool(stored["arrived"]), int(stored.get("home_ns", 0)))  # fmt: skip
 
 
 def return_step(cfg: AutopilotConfig, ctrl: UuvController, ret: HomeReturn, nav: NavState, dt: float,

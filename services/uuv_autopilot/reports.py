@@ -71,6 +71,7 @@ class AutopilotReports:
             home_set=self.home_ne is not None, home_north_m=self.home_ne[0] if self.home_ne else 0.0,
             home_east_m=self.home_ne[1] if self.home_ne else 0.0,
             return_reason=self.ret.reason if self.mode == "return" and self.ret is not None else "",
+            home_reached_ns=self.ret.home_ns if self.mode == "return" and self.ret is not None else 0,
         )  # fmt: skip
 
     def acoustic_status(self, t_s: float) -> bytes:
