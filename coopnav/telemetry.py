@@ -64,14 +64,16 @@ def _battery_fields(battery) -> tuple[int, int, int]:
         battery.remaining_pct)  # fmt: skip
 
 
-def battery_status(mav, battery):
+def battery_status(mav, battery, time_remaining_s: int = 0, charge_state: int = mav2.MAV_BATTERY_CHARGE_STATE_UNDEFINED):
     """BATTERY_STATUS (what QGroundControl's battery indicator reads) of a BatterySample: the pack as one cell
-    voltage entry (MAVLink allows the total in voltages[0] with the rest UINT16_MAX), consumed mAh and hJ."""
+    voltage entry (MAVLink allows the total in voltages[0] with the rest UINT16_MAX), consumed mAh and hJ;
+    the vehicle's estimate of the time left (s, 0 = none) and its charge state (MAV_BATTERY_CHARGE_STATE)."""
     volts_mv, current_ca, remaining = _battery_fields(battery)
     consumed_mah = round(battery.consumed_wh / max(battery.voltage_v, 1e-3) * 1000)  # at the present voltage
     return mav.battery_status_encode(0, mav2.MAV_BATTERY_FUNCTION_ALL, mav2.MAV_BATTERY_TYPE_LION, 32767,
                                      [volts_mv] + [65535] * 9, current_ca, consumed_mah,
-                                     round(battery.consumed_wh * 36), remaining)  # fmt: skip
+                                     round(battery.consumed_wh * 36), remaining, time_remaining=time_remaining_s,
+                                     charge_state=charge_state)  # fmt: skip
 
 
 def _ms(t_s: float) -> int:

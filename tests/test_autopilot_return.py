@@ -148,6 +148,22 @@ def test_the_abort_comes_before_the_return_and_their_thresholds_are_checked():
         AutopilotConfig(battery_abort_pct=30.0, battery_return_pct=20.0)
 
 
+def test_battery_status_carries_the_time_left_at_the_missions_mean_power_and_the_charge_state():
+    core, gcs = started_core(battery_return_pct=30.0, battery_abort_pct=10.0)
+    for k in range(61):  # 360 W from a 100 Wh pack: 0.1 Wh a second
+        core.on_battery(sample(0.1 * k), float(k))
+        core.on_nav(nav_at(float(k), 1.0, 1.0, 5.0))
+        core.control(float(k))
+    status = of_type(gcs.parse(core.heartbeat_frames(60.0)), "BATTERY_STATUS")[0]
+    assert status.battery_remaining == 94 and status.charge_state == R.MAV_BATTERY_CHARGE_STATE_OK
+    assert status.time_remaining == round(94.0 * 3600 / 360.0)  # 94 Wh left at 360 W
+    watch = core.watch
+    assert watch.charge_state(sample(75.0), False) == R.MAV_BATTERY_CHARGE_STATE_LOW  # under battery_return_pct
+    assert watch.charge_state(sample(50.0), True) == R.MAV_BATTERY_CHARGE_STATE_LOW  # on a battery return
+    assert watch.charge_state(sample(95.0), False) == R.MAV_BATTERY_CHARGE_STATE_CRITICAL  # under battery_abort_pct
+    assert BatteryWatch(core.cfg).time_remaining_s(sample(1.0)) == 0  # no mean power yet: no estimate
+
+
 # ---------------------------------------------------------------------- on the simulated UUV
 def test_a_mission_ending_with_return_to_launch_completes_at_home_on_the_surface():
     world = flat_world(seed=5)

@@ -17,6 +17,8 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
+from coopnav.mavlink import mavlink2 as mav2
+
 from .config import AutopilotConfig
 
 MIN_POWER_WINDOW_S = 30.0  # the mean power needs this much of the mission behind it
@@ -81,6 +83,23 @@ class BatteryWatch:
                     text = f"battery {left:.1f} % - {need:.1f} Wh home < {cfg.battery_return_reserve_pct:g} %: returning"
                     return Failsafe("return", text)  # STATUSTEXT holds 50 characters
         return None
+
+    def time_remaining_s(self, sample) -> int:
+        """Until the pack is empty at the mission's mean power (BATTERY_STATUS time_remaining; 0 = no estimate)."""
+        power = self.mean_power_w()
+        if not power or power <= 0 or sample.capacity_wh <= 0:
+            return 0
+        return max(1, round(sample.capacity_wh * sample.remaining_pct / 100 * 3600 / power))
+
+    def charge_state(self, sample, returning: bool) -> int:
+        """MAV_BATTERY_CHARGE_STATE of a sample by the failsafe thresholds: CRITICAL under the abort one, LOW under
+        the return one or on a battery return, else OK."""
+        cfg, left = self.cfg, sample.remaining_pct
+        if cfg.battery_abort_pct and left < cfg.battery_abort_pct:
+            return mav2.MAV_BATTERY_CHARGE_STATE_CRITICAL
+        if returning or (cfg.battery_return_pct and left < cfg.battery_return_pct):
+            return mav2.MAV_BATTERY_CHARGE_STATE_LOW
+        return mav2.MAV_BATTERY_CHARGE_STATE_OK
 
     def storage(self) -> dict:
         return {"base": list(self.base) if self.base is not None else None}

@@ -52,7 +52,11 @@ class AutopilotReports:
         return self.mav.mission_current_encode(max(seq, 0), len(self.server.items), self.mission_state(), 0)
 
     def heartbeat_frames(self, t_s: float) -> bytes:
-        battery = [telemetry.battery_status(self.mav, self.battery)] if self.battery else []
+        battery = []
+        if self.battery:
+            returning = self.mode == "return" and self.ret is not None and self.ret.reason == "battery"
+            battery = [telemetry.battery_status(self.mav, self.battery, self.watch.time_remaining_s(self.battery),
+                                                self.watch.charge_state(self.battery, returning))]  # fmt: skip
         return self.codec.pack_all([self._heartbeat(), self._sys_status(t_s), self._mission_current(), *battery])
 
     def telemetry_frames(self) -> bytes:
