@@ -8,7 +8,7 @@ from coopnav.analysis.tables import markdown
 from coopnav.mavlink import MavlinkCodec, mavlink2
 from coopnav.recording import RecordingWriter
 from coopnav.schemas import msgs
-from tests.test_analysis_energy import truth
+from tests.test_analysis_energy import truth, truth_only_report
 
 NS = 1_000_000_000
 KEY = bytes(range(32))
@@ -67,10 +67,5 @@ def test_only_the_statustext_frames_are_picked_out_of_a_frame_stream():
 
 
 def test_a_recording_without_autopilot_status_has_no_section(tmp_path):
-    path = tmp_path / "run.mcap"
-    with open(path, "wb") as f:
-        w = RecordingWriter(f)
-        w.write_msg("sim/truth/uuv", truth("uuv", [0.0, 1.0, 2.0], [0.0, 1.0, 2.0], 10.0))
-        w.finish()
-    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    rep = truth_only_report(tmp_path)
     assert rep["autopilot"] == {} and "## UUV autopilot" not in markdown(rep)

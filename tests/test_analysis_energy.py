@@ -62,13 +62,18 @@ def test_energy_over_the_distance_each_vehicle_went(tmp_path):
     assert "energy: UUV 4 Wh (propulsion 2) over 100 m, USV 10 Wh (propulsion 6) over 70 m" in summary_table(rep)
 
 
-def test_a_recording_without_energy_says_so(tmp_path):
+def truth_only_report(tmp_path) -> dict:
+    """The report of a recording with 2 s of the UUV's ground truth and nothing else."""
     path = tmp_path / "run.mcap"
     with open(path, "wb") as f:
         w = RecordingWriter(f)
         w.write_msg("sim/truth/uuv", truth("uuv", [0.0, 1.0, 2.0], [0.0, 1.0, 2.0], 10.0))
         w.finish()
-    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    return analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+
+
+def test_a_recording_without_energy_says_so(tmp_path):
+    rep = truth_only_report(tmp_path)
     assert rep["energy"] == {}
     assert any("sim/energy" in m for m in rep["missing"])
     assert "## Energy" not in markdown(rep)

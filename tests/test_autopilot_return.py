@@ -16,8 +16,8 @@ from services.uuv_autopilot.battery import MIN_POWER_WINDOW_S, BatteryWatch
 from services.uuv_autopilot.config import AutopilotConfig
 from services.uuv_autopilot.control import NavState
 from services.uuv_autopilot.core import AutopilotCore
-from tests.autonomy_world import flat_world, uuv_altitude, uuv_nav
-from tests.test_autopilot_world import GEO, KEY, LEGS, fly, started_core
+from tests.autonomy_world import flat_world
+from tests.test_autopilot_world import GEO, KEY, LEGS, fly, fly_on_battery, started_core
 from tests.test_mission_protocol import command, upload
 
 R = mavlink2
@@ -221,23 +221,8 @@ def test_the_battery_reserve_sends_the_uuv_home_at_a_data_time():
     control step, the mean power since the mission's first sample) would leave less than the reserve."""
     world = flat_world(seed=7, uuv=UuvDynamics(power=UuvPower(battery_wh=30.0)))
     core, gcs = started_core(battery_return_reserve_pct=75.0)
-    samples, turned, texts = [], None, []
-    try:
-        for k in range(int(300 * world.config.physics_hz)):
-            t = world.time_s
-            if k % 50 == 0 and k:
-                samples.append((t, world.uuv_energy.battery()))
-                core.on_battery(samples[-1][1], t)
-            if k % 5 == 0:
-                core.on_nav(uuv_nav(world))
-                core.on_dvl(True, uuv_altitude(world))
-                setpoints, frames = core.control(t)
-                texts += [m.text for m in gcs.parse(frames) if m.get_type() == "STATUSTEXT"]
-                if turned is None and core.mode == "return":
-                    turned = (t, world.uuv_state().position[:2].copy())
-            world.step(setpoints)
-    finally:
-        world.close()
+    samples, steps, texts = fly_on_battery(world, core, gcs, 300)
+    turned = next(((t, p[:2]) for t, mode, p in steps if mode == "return"), None)
     assert turned is not None and core.ret.reason == "battery" and texts[0].endswith("%: returning")
     assert texts[1:] == ["home reached: holding on the surface"]
     t, at = turned

@@ -50,6 +50,28 @@ def fly(world, core, gcs, seconds, until=lambda core: False, shadow=None):
     return log, events
 
 
+def fly_on_battery(world, core, gcs, seconds):
+    """Physics at 50 Hz, the battery monitor at 1 Hz, the autopilot at 10 Hz. Returns the samples [(t, sample)],
+    the control steps [(t, mode, position (3,))] and the STATUSTEXTs."""
+    samples, steps, texts, setpoints = [], [], [], [0.0, 0.0, 0.0]
+    try:
+        for k in range(int(seconds * world.config.physics_hz)):
+            t = world.time_s
+            if k % 50 == 0 and k:
+                samples.append((t, world.uuv_energy.battery()))
+                core.on_battery(samples[-1][1], t)
+            if k % 5 == 0:
+                core.on_nav(uuv_nav(world))
+                core.on_dvl(True, uuv_altitude(world))
+                setpoints, frames = core.control(t)
+                texts += [m.text for m in gcs.parse(frames) if m.get_type() == "STATUSTEXT"]
+                steps.append((t, core.mode, world.uuv_state().position.copy()))
+            world.step(setpoints)
+    finally:
+        world.close()
+    return samples, steps, texts
+
+
 @pytest.fixture(scope="module")
 def mission_run():
     world = flat_world(seed=3)

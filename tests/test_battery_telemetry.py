@@ -56,31 +56,14 @@ def test_the_usv_follower_reports_its_battery():
 def test_a_low_battery_aborts_the_mission_at_a_data_time_and_the_uuv_surfaces():
     """battery_abort_pct: the first sample under it, stamped t, aborts at the first control step at or after
     t + battery_age_s (the same step every run); the UUV surfaces and says why (STATUSTEXT)."""
-    from tests.autonomy_world import flat_world, uuv_altitude, uuv_nav
-    from tests.test_autopilot_world import started_core
+    from tests.autonomy_world import flat_world
+    from tests.test_autopilot_world import fly_on_battery, started_core
 
-    world = flat_world(seed=3)
     core, gcs = started_core(battery_abort_pct=99.9)  # 1.4 Wh of the 1.4 kWh: ~45 s in
-    low_at, aborted_at, texts, depth = None, None, [], {}
-    try:
-        for k in range(int(120 * world.config.physics_hz)):
-            t = world.time_s
-            if k % 50 == 0 and k:  # the battery monitor at 1 Hz
-                sample = world.uuv_energy.battery()
-                core.on_battery(sample, t)
-                if low_at is None and sample.remaining_pct < 99.9:
-                    low_at = t
-            if k % 5 == 0:
-                core.on_nav(uuv_nav(world))
-                core.on_dvl(True, uuv_altitude(world))
-                setpoints, frames = core.control(t)
-                texts += [m.text for m in gcs.parse(frames) if m.get_type() == "STATUSTEXT"]
-                if aborted_at is None and core.mode == "abort":
-                    aborted_at = t
-                depth[round(t, 1)] = world.uuv_state().position[2]
-            world.step(setpoints)
-    finally:
-        world.close()
+    samples, steps, texts = fly_on_battery(flat_world(seed=3), core, gcs, 120)
+    low_at = next((t for t, s in samples if s.remaining_pct < 99.9), None)
+    aborted_at = next((t for t, mode, _ in steps if mode == "abort"), None)
+    depth = {round(t, 1): p[2] for t, _, p in steps}
     assert low_at is not None and 30.0 < low_at < 70.0
     assert aborted_at == pytest.approx(low_at + core.cfg.battery_age_s, abs=0.1 + 1e-9)
     assert len(texts) == 1 and texts[0].startswith("battery 99.") and "< 99.9 %: surfacing" in texts[0]
