@@ -88,7 +88,9 @@ def test_return_to_launch_needs_an_armed_vehicle_with_a_home_and_is_reported_eve
     setpoints, _ = core.control(0.3)
     assert setpoints[2] == core.cfg.surface_heave and setpoints[0] != setpoints[1]  # up, and turning for home
     assert command(core, gcs, R.MAV_CMD_DO_FLIGHTTERMINATION, 1)[0] == R.MAV_RESULT_ACCEPTED
-    assert command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == R.MAV_RESULT_DENIED  # an abort is final
+    assert core.mode == "abort" and core.ret is None
+    assert command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == R.MAV_RESULT_ACCEPTED  # the operator's call
+    assert core.mode == "return" and core.ret.start_ne == (50.0, 20.0)
 
 
 def test_the_return_item_must_be_the_last_and_round_trips_through_a_mission_file(tmp_path):
@@ -245,3 +247,18 @@ def test_a_run_ends_after_the_uuv_is_home_as_after_its_mission():
                                                                                                 "UUV home")  # fmt: skip
     assert uuv_done(msgs.AutopilotStatus(mode="complete", mission_complete=True, mission_complete_ns=5)) == (
         5, "mission complete")  # fmt: skip
+
+
+def test_a_battery_under_the_abort_threshold_overrides_a_return_on_command():
+    core, gcs = AutopilotCore(AutopilotConfig(battery_abort_pct=10.0), GEO, KEY), MavlinkCodec(255, 190, KEY, 1)
+    core.on_nav(nav_at(0.0, 0.0, 0.0))
+    command(core, gcs, R.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    core.control(0.0)
+    core.on_nav(nav_at(1.0, 40.0, 0.0, 8.0))
+    assert command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == R.MAV_RESULT_ACCEPTED
+    core.on_battery(sample(95.0), 1.0)
+    core.control(1.0 + core.cfg.battery_age_s - 0.1)
+    assert core.mode == "return"  # the sample is not acted on yet
+    _, frames = core.control(1.0 + core.cfg.battery_age_s)
+    assert core.mode == "abort" and core.hold_ne == (40.0, 0.0)
+    assert [m.text for m in of_type(gcs.parse(frames), "STATUSTEXT")] == ["battery 5.0 % < 10 %: surfacing"]

@@ -34,7 +34,7 @@ class AutopilotCommands:
                 return [self._ack(msg, R.MAV_RESULT_DENIED)]
             first = int(p1) if math.isfinite(p1) and p1 > 0 else 0
             self._start_at = next((i for i, w in enumerate(self.server.waypoints) if w.seq >= first), 0)
-            self.mode, self.executor = "mission", None
+            self.mode, self.executor, self.ret = "mission", None, None
             self.ctrl.reset()
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
         if c == R.MAV_CMD_DO_PAUSE_CONTINUE:
@@ -48,11 +48,11 @@ class AutopilotCommands:
         if c == R.MAV_CMD_DO_FLIGHTTERMINATION:
             if p1 <= 0.5:
                 return [self._ack(msg, R.MAV_RESULT_DENIED)]
-            self.mode, self._start_at = "abort", None
+            self.mode, self._start_at, self.ret = "abort", None, None
             self.hold_ne = (self.nav.north, self.nav.east) if self.nav else None
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
         if c == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            if not self.armed or self.home_ne is None or self.nav is None or self.mode == "abort":
+            if not self.armed or self.home_ne is None or self.nav is None:  # after an abort too: the operator's call
                 return [self._ack(msg, R.MAV_RESULT_DENIED)]
             if self.mode != "return":
                 self._start_return(self.nav, "command")
