@@ -262,3 +262,23 @@ def test_a_battery_under_the_abort_threshold_overrides_a_return_on_command():
     _, frames = core.control(1.0 + core.cfg.battery_age_s)
     assert core.mode == "abort" and core.hold_ne == (40.0, 0.0)
     assert [m.text for m in of_type(gcs.parse(frames), "STATUSTEXT")] == ["battery 5.0 % < 10 %: surfacing"]
+
+
+def test_a_battery_sample_later_than_its_due_step_is_taken_and_counted():
+    core = AutopilotCore(AutopilotConfig(battery_abort_pct=10.0), GEO, KEY)
+    core.on_nav(nav_at(9.0, 0.0, 0.0))
+    core.control(9.0)
+    assert core.on_battery(sample(5.0), 7.5) and core.battery_late == 0  # due at 9.5: in time
+    assert core.on_battery(sample(6.0), 6.0) and core.battery_late == 1  # due at 8.0, after the step at 9.0
+    assert core.battery.consumed_wh == 6.0  # taken all the same (telemetry), acted on at the next step
+    assert not core.on_battery(msgs.BatterySample(voltage_v=math.nan), 9.0) and core.battery_late == 1
+
+
+def test_the_battery_watch_decides_by_the_newest_aged_sample_whatever_their_arrival_order():
+    watch = BatteryWatch(AutopilotConfig(battery_abort_pct=10.0))
+    watch.add(sample(50.0), 5.0)
+    watch.add(sample(95.0), 4.0)  # came late
+    assert watch.check(6.5, True, None).action == "abort" and watch.aged_t == 4.0  # only the 4.0 s one is due
+    assert watch.check(7.0, True, None) is None and watch.aged_t == 5.0  # then the newer, 50 % left
+    watch.add(sample(99.0), 3.0)  # older than the one acted on: ignored
+    assert watch.check(20.0, True, None) is None and watch.aged.consumed_wh == 50.0

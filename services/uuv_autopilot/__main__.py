@@ -99,7 +99,8 @@ def setup(node: Node) -> None:
     node.subscribe("uuv/sensors/dvl", on_dvl)
     node.subscribe("uuv/sensors/battery", on_battery)
     node.subscribe("uuv/mavlink/in/*", on_frame)
-    node.every(1.0, lambda now_ns: node.counters.update({"input_out_of_order": stepper.inputs.out_of_order}))
+    node.every(1.0, lambda now_ns: node.counters.update({"input_out_of_order": stepper.inputs.out_of_order,
+                                                         "battery_late": core.battery_late}))  # fmt: skip
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(core.heartbeat_frames(now_ns / 1e9)))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(core.telemetry_frames()))
     node.every(cfg.status_period_s, status)

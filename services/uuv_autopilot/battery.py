@@ -39,7 +39,11 @@ class BatteryWatch:
         self.base: tuple[float, float] | None = None  # (stamp s, consumed Wh) of the mission's first aged sample
 
     def add(self, sample, t_s: float) -> None:
+        if self.aged is not None and t_s <= self.aged_t:  # older than the one acted on: nothing to decide by
+            return
         self._samples.append((t_s, sample))
+        if len(self._samples) > 1 and self._samples[-2][0] > t_s:  # out of order (one publisher: never, but)
+            self._samples = deque(sorted(self._samples, key=lambda x: x[0]))
 
     def advance(self, t_s: float) -> None:
         """Age the samples up to control time t_s."""

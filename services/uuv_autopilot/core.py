@@ -64,6 +64,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         self.nav_stale = 0
         self.battery = None  # the latest uuv/sensors/battery sample (BatterySample), for SYS_STATUS and BATTERY_STATUS
         self.watch = BatteryWatch(cfg)  # the battery failsafes
+        self.battery_late = 0  # samples that came after the control step they were due at
         self.home_ne: tuple[float, float] | None = None  # home on the surface (map); set at the first step armed
         self.ret: HomeReturn | None = None  # the way home (mode "return")
         self._pending_restore: dict | None = None  # storage() of the previous process (restore)
@@ -76,9 +77,12 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
 
     def on_battery(self, sample, t_s: float) -> bool:
         """The battery monitor's sample stamped t_s (telemetry; and the battery failsafes, battery.py); False
-        (not taken) when a value is not finite."""
+        (not taken) when a value is not finite. One that comes after the control step it was due at is acted on
+        at the next (counted in battery_late: that step then depends on arrival, not on the data)."""
         if not telemetry.battery_usable(sample):
             return False
+        if self.last_t is not None and t_s + self.cfg.battery_age_s < self.last_t:
+            self.battery_late += 1
         self.battery = sample
         self.watch.add(sample, t_s)
         return True
