@@ -59,6 +59,7 @@ def test_refused_mission_raises_a_clear_error(stack):
     bad = list(items())
     bad[3] = replace(bad[3], z=math.nan)
     with bus.open_session(router) as session, GcsClient(session, "uuv") as gcs:
+        gcs.upload(items(), timeout_s=20)  # its own good mission: under xdist the module's tests may run apart
         with pytest.raises(GcsError, match="MAV_MISSION_INVALID_PARAM7 after 4 items"):
             gcs.upload(bad, timeout_s=10)
         assert gcs.status(timeout_s=5)["mission_total"] == len(items())  # previous mission kept
