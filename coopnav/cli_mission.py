@@ -300,6 +300,35 @@ def home(
 
 
 @app.command()
+def rally(
+    points: Annotated[list[str] | None, typer.Argument(help="rally points NORTH,EAST (map, m)")] = None,
+    clear: Annotated[bool, typer.Option("--clear", help="no rally points: a return goes home")] = False,
+    scenario: Annotated[str, typer.Option("--scenario", "-s", help="scenario whose map frame the points are in")]
+    = "paper-high",
+    router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+) -> None:  # fmt: skip
+    """The UUV's rally points: a return goes to the nearest of home and these (MAV_MISSION_TYPE_RALLY).
+    A negative coordinate after a `--`: coopnav mission rally -- 120,-40."""
+    if bool(points) == clear:
+        _fail("give rally points NORTH,EAST ..., or --clear")
+    ne = []
+    for p in points or []:
+        try:
+            north, east = (float(v) for v in p.split(","))
+        except ValueError:
+            _fail(f"rally point {p!r}: expected NORTH,EAST in metres")
+        ne.append((north, east))
+    try:
+        geo = geo_frame(load_scenario(scenario).scenario)
+    except (ConfigError, ValueError) as e:
+        _fail(str(e).splitlines()[0])
+    items = M.renumber([M.rally_point(0, *geo.to_geodetic(n, e)) for n, e in ne])
+    _gcs_call(router, "uuv", key, lambda g: g.upload(items, timeout_s=timeout, mission_type=M.RALLY_TYPE))
+    typer.echo(f"uuv: {len(items)} rally points" + "".join(f"; {k}: north {n:g} m, east {e:g} m" for k, (n, e) in
+                                                          enumerate(ne)))  # fmt: skip
+
+
+@app.command()
 def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
     """Disarm (thrusters off)."""
     _gcs_call(router, vehicle, key, lambda g: g.command_ok(

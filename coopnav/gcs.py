@@ -34,9 +34,9 @@ class GcsError(Exception):
 class MissionUpload:
     """Pure GCS side of the upload handshake: feed it the vehicle's messages."""
 
-    def __init__(self, mav, target: int, items: list[M.MissionItem]):
-        self.mav, self.target, self.items = mav, target, M.renumber(items)
-        self.last = mav.mission_count_encode(target, COMP_AUTOPILOT, len(self.items), mav2.MAV_MISSION_TYPE_MISSION)
+    def __init__(self, mav, target: int, items: list[M.MissionItem], mission_type: int = M.MISSION_TYPE):
+        self.mav, self.target, self.items, self.mission_type = mav, target, M.renumber(items), mission_type
+        self.last = mav.mission_count_encode(target, COMP_AUTOPILOT, len(self.items), mission_type)
         self.result: int | None = None  # MAV_MISSION_* once the vehicle has acknowledged
         self.sent_items = 0
 
@@ -48,10 +48,10 @@ class MissionUpload:
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and self.result is None:
             if not 0 <= msg.seq < len(self.items):
                 return None
-            self.last = M.to_item_int(self.mav, self.items[msg.seq], self.target, COMP_AUTOPILOT)
+            self.last = M.to_item_int(self.mav, self.items[msg.seq], self.target, COMP_AUTOPILOT, self.mission_type)
             self.sent_items = max(self.sent_items, msg.seq + 1)
             return self.last
-        if kind == "MISSION_ACK" and self.result is None and msg.mission_type == mav2.MAV_MISSION_TYPE_MISSION:
+        if kind == "MISSION_ACK" and self.result is None and msg.mission_type == self.mission_type:
             if msg.type != mav2.MAV_MISSION_ACCEPTED or self.sent_items == len(self.items):
                 self.result = msg.type
         return None
@@ -127,17 +127,20 @@ class GcsClient:
         raise GcsError(f"{self.vehicle}: no answer to {what} within {timeout_s:g} s (is the vehicle running?)")
 
     # ------------------------------------------------------------------ operations
-    def upload(self, items: list[M.MissionItem], timeout_s: float = 20.0, retry_s: float = 0.5) -> None:
-        up = MissionUpload(self.mav, self.target, items)
+    def upload(self, items: list[M.MissionItem], timeout_s: float = 20.0, retry_s: float = 0.5,
+               mission_type: int = M.MISSION_TYPE) -> None:  # fmt: skip
+        """The mission (or, mission_type RALLY, the rally points) onto the vehicle; GcsError if refused."""
+        up = MissionUpload(self.mav, self.target, items, mission_type)
+        what = "mission" if mission_type == M.MISSION_TYPE else "rally point list"
 
         def handle(msg):
             nxt = up.on_message(msg)
             return up.result is not None, up.result, nxt
 
-        result = self._exchange(up.last, handle, timeout_s, retry_s, f"the mission upload ({len(items)} items)")
+        result = self._exchange(up.last, handle, timeout_s, retry_s, f"the {what} upload ({len(items)} items)")
         if result != mav2.MAV_MISSION_ACCEPTED:
             name = MISSION_RESULT_NAMES.get(result, str(result))
-            raise GcsError(f"{self.vehicle}: mission refused with {name} after {up.sent_items} items")
+            raise GcsError(f"{self.vehicle}: {what} refused with {name} after {up.sent_items} items")
 
     def command(self, command: int, *params: float, timeout_s: float = 5.0, retry_s: float = 0.5) -> int:
         p = (list(params) + [0.0] * 7)[:7]
@@ -206,26 +209,30 @@ class GcsClient:
                                            float(msg_id), 0, 0, 0, 0, 0, 0)  # fmt: skip
         return self._exchange(msg, handle, timeout_s, 0.5, f"a request for message {msg_id}")
 
-    def download(self, timeout_s: float = 10.0) -> list[M.MissionItem]:
+    def download(self, timeout_s: float = 10.0, mission_type: int = M.MISSION_TYPE) -> list[M.MissionItem]:
+        """The vehicle's mission (or, mission_type RALLY, its rally points)."""
         items: list[M.MissionItem] = []
         state = {"count": None}
+        ty = mission_type
 
         def handle(m):
             kind = m.get_type()
+            if getattr(m, "mission_type", ty) != ty:
+                return False, None, None
             if kind == "MISSION_COUNT" and state["count"] is None:
                 state["count"] = m.count
                 if m.count == 0:
                     return True, [], None
-                return False, None, self.mav.mission_request_int_encode(self.target, COMP_AUTOPILOT, 0, 0)
+                return False, None, self.mav.mission_request_int_encode(self.target, COMP_AUTOPILOT, 0, ty)
             if kind == "MISSION_ITEM_INT" and state["count"] is not None and m.seq == len(items):
                 items.append(M.from_item_int(m))
                 if len(items) == state["count"]:
-                    self.send(self.mav.mission_ack_encode(self.target, COMP_AUTOPILOT, 0, 0))
+                    self.send(self.mav.mission_ack_encode(self.target, COMP_AUTOPILOT, 0, ty))
                     return True, items, None
-                return False, None, self.mav.mission_request_int_encode(self.target, COMP_AUTOPILOT, len(items), 0)
+                return False, None, self.mav.mission_request_int_encode(self.target, COMP_AUTOPILOT, len(items), ty)
             return False, None, None
 
-        first = self.mav.mission_request_list_encode(self.target, COMP_AUTOPILOT, 0)
+        first = self.mav.mission_request_list_encode(self.target, COMP_AUTOPILOT, ty)
         return self._exchange(first, handle, timeout_s, 0.5, "the mission download")
 
     def status(self, timeout_s: float = 5.0) -> dict:
@@ -247,14 +254,18 @@ class GcsClient:
 
 
 def upload_and_start(
-    session, vehicle: str, items: list[M.MissionItem], keyfile: str | None, timeout_s: float
-) -> None:
-    """Upload `items` to `vehicle`, arm it and start the mission; GcsError on any failure.
+    session, vehicle: str, items: list[M.MissionItem], keyfile: str | None, timeout_s: float,
+    rally: list[M.MissionItem] = (),
+) -> None:  # fmt: skip
+    """Upload `items` (and the rally points `rally`, if any) to `vehicle`, arm it and start the mission; GcsError
+    on any failure.
 
     keyfile: key name or path (None = the default deployment key, deploy/keys/default.key).
     """
     deadline = time.monotonic() + timeout_s
     with GcsClient(session, vehicle, keyfile or mavlink.DEFAULT_KEY) as gcs:
+        if rally:
+            gcs.upload(list(rally), timeout_s=timeout_s, mission_type=M.RALLY_TYPE)
         gcs.upload(items, timeout_s=timeout_s)
         remaining = max(1.0, deadline - time.monotonic())
         gcs.command_ok(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, what="arm", timeout_s=remaining)

@@ -37,6 +37,9 @@ SUPPORTED_FRAMES = GLOBAL_FRAMES | {FRAME_LOCAL_NED}
 CMD_WAYPOINT = mavlink2.MAV_CMD_NAV_WAYPOINT
 CMD_CHANGE_SPEED = mavlink2.MAV_CMD_DO_CHANGE_SPEED
 CMD_RETURN = mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH
+CMD_RALLY = mavlink2.MAV_CMD_NAV_RALLY_POINT  # a rally list's items (MAV_MISSION_TYPE_RALLY): x/y latitude/longitude
+MISSION_TYPE = mavlink2.MAV_MISSION_TYPE_MISSION
+RALLY_TYPE = mavlink2.MAV_MISSION_TYPE_RALLY
 SUPPORTED_COMMANDS = {CMD_WAYPOINT, CMD_CHANGE_SPEED, CMD_RETURN}
 
 
@@ -71,6 +74,11 @@ def change_speed(seq: int, speed_mps: float) -> MissionItem:
 
 def return_to_launch(seq: int) -> MissionItem:
     return MissionItem(seq, mavlink2.MAV_FRAME_MISSION, CMD_RETURN)
+
+
+def rally_point(seq: int, lat: float, lon: float) -> MissionItem:
+    """A point to return to instead of home (on the surface), for a MAV_MISSION_TYPE_RALLY list."""
+    return MissionItem(seq, FRAME_RELATIVE_ALT, CMD_RALLY, x=lat, y=lon)
 
 
 def renumber(items: list[MissionItem]) -> list[MissionItem]:
@@ -156,12 +164,12 @@ def _to_int32(v: float, scale: float) -> int:
     return max(-(2**31), min(2**31 - 1, round(v * scale)))
 
 
-def to_item_int(mav, item: MissionItem, target_system: int, target_component: int):
+def to_item_int(mav, item: MissionItem, target_system: int, target_component: int, mission_type: int = MISSION_TYPE):
     s = _scale(item.frame)
     return mav.mission_item_int_encode(
         target_system, target_component, item.seq, item.frame, item.command, item.current, item.autocontinue,
         item.param1, item.param2, item.param3, item.param4,
-        _to_int32(item.x, s), _to_int32(item.y, s), float(item.z), mavlink2.MAV_MISSION_TYPE_MISSION,
+        _to_int32(item.x, s), _to_int32(item.y, s), float(item.z), mission_type,
     )  # fmt: skip
 
 
@@ -188,6 +196,18 @@ def scenario_items(mission: dict, geo: GeoFrame, base_dir: Path | None = None) -
             p = base_dir / p
         return read_wpl(p)
     return plan_lawnmower(spec, geo).items
+
+
+def rally_from_scenario(scenario) -> list[MissionItem]:
+    """The rally points of a loaded Scenario's `[scenario.mission] rally_points_m`, as rally list items."""
+    from coopnav.survey import MissionSpec
+
+    meta = scenario.scenario
+    if not meta.mission:
+        return []
+    geo = geo_frame(meta)
+    points = MissionSpec.model_validate(meta.mission).rally_points_m
+    return renumber([rally_point(0, *geo.to_geodetic(n, e)) for n, e in points])
 
 
 def items_from_scenario(scenario) -> list[MissionItem]:

@@ -754,9 +754,9 @@ def start_mission(session, scenario: Scenario) -> None:
         return
     from coopnav import gcs, mission
 
-    items = mission.items_from_scenario(scenario)
+    items, rally = mission.items_from_scenario(scenario), mission.rally_from_scenario(scenario)
     try:
-        gcs.upload_and_start(session, "uuv", items, keyfile=None, timeout_s=30.0)
+        gcs.upload_and_start(session, "uuv", items, keyfile=None, timeout_s=30.0, rally=rally)
     except gcs.GcsError as e:
         raise RunFailed(f"mission upload/start failed: {e}") from None
-    log.info("mission of %d items uploaded and started", len(items))
+    log.info("mission of %d items uploaded and started%s", len(items), f" ({len(rally)} rally points)" if rally else "")

@@ -55,6 +55,10 @@ class MissionSpec(StrictModel):
     edge_trim_deg: float = Field(10.0, ge=0, description="noisy outer fan discarded on each side, deg")
     acceptance_radius_m: float = Field(5.0, gt=0)
     start_m: Pair = Field((0.0, 0.0), description="where the vehicle starts (for the transit leg), m")
+    rally_points_m: list[Pair] = Field(
+        default_factory=list, description="points (map north, east, m) a return goes to instead of home when nearer "
+        "(MAV_MISSION_TYPE_RALLY, uploaded with the mission; with a mission file too)",
+    )
     return_home: bool = Field(
         False, description="end with MAV_CMD_NAV_RETURN_TO_LAUNCH: back home (where the UUV was armed) and surface "
         "there; the mission is complete on arrival",

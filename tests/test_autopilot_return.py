@@ -8,6 +8,7 @@ from pydantic import ValidationError
 
 from coopnav import mission as M
 from coopnav import uuv_status
+from coopnav.gcs import MissionUpload
 from coopnav.mavlink import CUSTOM_MODES, MavlinkCodec, mavlink2
 from coopnav.schemas import msgs
 from coopnav.survey import MissionSpec, plan_lawnmower
@@ -282,3 +283,60 @@ def test_the_battery_watch_decides_by_the_newest_aged_sample_whatever_their_arri
     assert watch.check(7.0, True, None) is None and watch.aged_t == 5.0  # then the newer, 50 % left
     watch.add(sample(99.0), 3.0)  # older than the one acted on: ignored
     assert watch.check(20.0, True, None) is None and watch.aged.consumed_wh == 50.0
+
+
+# ---------------------------------------------------------------------- rally points
+def rally_items(*points_ne):
+    return M.renumber([M.rally_point(0, *GEO.to_geodetic(n, e)) for n, e in points_ne])
+
+
+def upload_rally(core, gcs, items):
+    up = MissionUpload(gcs.mav, 1, items, M.RALLY_TYPE)
+    out = gcs.pack(up.last)
+    for _ in range(100):
+        replies = gcs.parse(core.on_mavlink(out))
+        out = b"".join(gcs.pack(n) for n in (up.on_message(m) for m in replies) if n is not None)
+        if up.result is not None:
+            return up.result
+    raise AssertionError("rally upload did not finish")
+
+
+def test_rally_points_upload_download_and_clear_beside_the_running_mission():
+    core, gcs = started_core()
+    version = core.server.version
+    assert upload_rally(core, gcs, rally_items((100.0, 0.0), (-50.0, 30.0))) == R.MAV_MISSION_ACCEPTED
+    assert core.server.rally_ne == [pytest.approx((100.0, 0.0), abs=0.02), pytest.approx((-50.0, 30.0), abs=0.02)]
+    assert core.mode == "mission" and core.server.version == version  # the mission goes on
+    listing = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.mission_request_list_encode(1, 1, M.RALLY_TYPE))))
+    assert [(m.get_type(), m.count, m.mission_type) for m in listing] == [("MISSION_COUNT", 2, M.RALLY_TYPE)]
+    item = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.mission_request_int_encode(1, 1, 1, M.RALLY_TYPE))))[0]
+    assert item.command == R.MAV_CMD_NAV_RALLY_POINT and item.mission_type == M.RALLY_TYPE
+    mission = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.mission_request_list_encode(1, 1, M.MISSION_TYPE))))[0]
+    assert mission.count == len(core.server.items)  # the mission's own list, untouched
+    wrong = [M.rally_point(0, *GEO.to_geodetic(9000.0, 0.0))]  # beyond limits.max_range_m
+    assert upload_rally(core, gcs, wrong) == R.MAV_MISSION_INVALID_PARAM5_X and len(core.server.rally_ne) == 2
+    assert upload_rally(core, gcs, [M.waypoint(0, 37.5, 129.5, 10.0)]) == R.MAV_MISSION_UNSUPPORTED
+    too_many = rally_items(*[(float(k), 0.0) for k in range(core.cfg.limits.max_rally_points + 1)])
+    assert upload_rally(core, gcs, too_many) == R.MAV_MISSION_NO_SPACE
+    clear = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.mission_clear_all_encode(1, 1, M.RALLY_TYPE))))[0]
+    assert clear.type == R.MAV_MISSION_ACCEPTED and core.server.rally_ne == [] and core.server.items
+
+
+def test_a_return_goes_to_the_nearest_of_home_and_the_rally_points_and_keeps_them_across_a_restart():
+    core, gcs = AutopilotCore(AutopilotConfig(), GEO, KEY), MavlinkCodec(255, 190, KEY, 1)
+    upload_rally(core, gcs, rally_items((100.0, 0.0), (0.0, 100.0)))
+    core.on_nav(nav_at(0.0, 0.0, 0.0))
+    command(core, gcs, R.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    core.control(0.0)
+    core.on_nav(nav_at(0.1, 20.0, 70.0, 10.0))  # 73 m from home, 36 m from rally point 1
+    command(core, gcs, R.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    assert core.ret.target == "rally point 1" and core.ret.target_ne == pytest.approx((0.0, 100.0), abs=0.02)
+    assert core.status()["return_to"] == "rally point 1"
+    command_int(core, gcs, R.MAV_CMD_DO_SET_HOME, 0, *GEO.to_geodetic(20.0, 60.0))  # home moved nearer
+    assert core.ret.target == "home" and core.ret.target_ne == pytest.approx((20.0, 60.0), abs=0.02)
+    core.control(0.1)
+    again = AutopilotCore(AutopilotConfig(), GEO, KEY)
+    again.restore(core.storage())
+    again.on_nav(nav_at(0.2, 20.0, 70.0, 10.0))
+    again.control(0.2)
+    assert again.server.rally_ne == core.server.rally_ne and again.ret == core.ret

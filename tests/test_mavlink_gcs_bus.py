@@ -126,6 +126,28 @@ def test_cli_moves_the_uuvs_home_and_a_return_without_an_estimate_is_refused(sta
         assert (round(got.x, 2), round(got.y, 2), got.z) == (12.5, -30.0, 0.0)
 
 
+def test_cli_uploads_and_clears_the_uuvs_rally_points(stack):
+    router, env = stack
+    cli = [sys.executable, "-m", "coopnav.cli_mission", "rally", "--router", router]
+    with bus.open_session(router) as session, GcsClient(session, "uuv") as gcs:
+        gcs.upload(items(), timeout_s=20)
+    r = subprocess.run([*cli, "--", "120,-40", "60.5,10"], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "uuv: 2 rally points; 0: north 120 m, east -40 m; 1: north 60.5 m, east 10 m"
+    with bus.open_session(router) as session, GcsClient(session, "uuv") as gcs:
+        got = gcs.download(mission_type=M.RALLY_TYPE)
+        assert [i.command for i in got] == [mavlink.mavlink2.MAV_CMD_NAV_RALLY_POINT] * 2
+        assert [GEO.to_ned(i.x, i.y) for i in got] == [pytest.approx((120.0, -40.0), abs=0.02),
+                                                       pytest.approx((60.5, 10.0), abs=0.02)]  # fmt: skip
+        assert len(gcs.download()) == len(items())  # the mission's own list is untouched
+    r = subprocess.run([*cli, "--", "120;-40"], env=env, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == "error: rally point '120;-40': expected NORTH,EAST in metres"
+    r = subprocess.run([*cli, "--clear"], env=env, capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "uuv: 0 rally points", r.stderr
+    with bus.open_session(router) as session, GcsClient(session, "uuv") as gcs:
+        assert gcs.download(mission_type=M.RALLY_TYPE) == []
+
+
 def test_a_restarted_follower_takes_up_the_station_a_ground_station_sent(stack, tmp_path):
     """With a run directory the follower keeps the ground station's orders (services/usv_follower/storage.py)."""
     import json

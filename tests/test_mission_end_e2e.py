@@ -13,6 +13,7 @@ from coopnav.recording import iter_records
 from tests.conftest import ROOT, free_port
 
 END_AFTER_S = 5.0  # sim.end_after_mission_complete_s (its default)
+RALLY = (90.0, 10.0)  # a rally point 30 m from the track's end (90, 40), nearer than home (0, 0)
 
 
 def short_mission_scenario(tmp_path):
@@ -33,14 +34,16 @@ def short_mission_scenario(tmp_path):
 
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
-    """One run of the short mission ending with return to launch (`[scenario.mission] return_home`; surfacing
-    at full vertical thrust, so that the way up takes less of the test's time)."""
+    """One run of the short mission ending with return to launch (`[scenario.mission] return_home`), with a
+    rally point nearer than home; surfacing at full vertical thrust, so that the way up takes less of the
+    test's time."""
     tmp = tmp_path_factory.mktemp("short-mission")
     out = tmp / "run"
     r = subprocess.run(
         [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp)),
          "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze",
-         "--set", "scenario.mission.return_home=true", "--set", "nodes.uuv_autopilot.config.surface_heave=-1"],
+         "--set", "scenario.mission.return_home=true", "--set", "nodes.uuv_autopilot.config.surface_heave=-1",
+         "--set", f"scenario.mission.rally_points_m=[[{RALLY[0]}, {RALLY[1]}]]"],
         capture_output=True, text=True, timeout=600, cwd=ROOT,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
@@ -73,9 +76,10 @@ def test_the_run_ends_a_fixed_sim_time_after_the_mission_completion_step(short_r
     assert "supervisor" in (out / "logs" / "sim.log").read_text().split("starting the clock")[0]
 
 
-def test_a_mission_ending_with_return_to_launch_brings_the_uuv_home_to_the_surface(short_run):
-    """`[scenario.mission] return_home`: the planned survey's last item; the autopilot goes home (where it was
-    armed) and completes the mission on the surface there, which ends the run."""
+def test_a_mission_ending_with_return_to_launch_brings_the_uuv_to_its_rally_point_on_the_surface(short_run):
+    """`[scenario.mission] return_home`: the planned survey's last item; the autopilot goes to the nearest of home
+    (where it was armed) and the scenario's rally points (uploaded with the mission) and completes the mission
+    on the surface there, which ends the run."""
     from coopnav.truth import truth_samples
 
     mcap = str(short_run / "run.mcap")
@@ -84,8 +88,9 @@ def test_a_mission_ending_with_return_to_launch_brings_the_uuv_home_to_the_surfa
     assert "return" in modes and modes[-1] == "complete" and modes.index("return") < modes.index("complete")
     returning = [s for s in statuses if s.mode == "return"]
     assert all(s.return_reason == "mission" and s.mission_current == s.mission_count - 1 for s in returning)
+    assert all(s.return_to == "rally point 0" for s in returning)
     home = (statuses[-1].home_north_m, statuses[-1].home_east_m)
     assert statuses[-1].home_set and abs(home[0]) < 2.0 and abs(home[1]) < 2.0  # where it was armed: the start
     last = truth_samples(list(iter_records(mcap, {"sim/truth/uuv"}))[-1].decode())
     north, east, depth = last.position[-1]
-    assert ((north - home[0]) ** 2 + (east - home[1]) ** 2) ** 0.5 < 8.0 and depth < 0.6  # home, on the surface
+    assert ((north - RALLY[0]) ** 2 + (east - RALLY[1]) ** 2) ** 0.5 < 8.0 and depth < 0.6  # there, on the surface

@@ -117,10 +117,10 @@ def test_clear_all_and_out_of_order_items(core, gcs):
     (ack,) = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.mission_clear_all_encode(1, 1, 0))))
     assert ack.get_type() == "MISSION_ACK" and ack.type == mavlink2.MAV_MISSION_ACCEPTED
     assert core.server.items == []
-    # geofence / rally points are not supported: none to download, uploads refused
+    # a geofence is not supported: none to download, uploads refused (rally points are: test_autopilot_return)
     (count,) = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.mission_request_list_encode(1, 1, 1))))
     assert count.get_type() == "MISSION_COUNT" and count.count == 0 and count.mission_type == 1
-    (ack,) = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.mission_count_encode(1, 1, 4, 2))))
+    (ack,) = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.mission_count_encode(1, 1, 4, 1))))
     assert ack.get_type() == "MISSION_ACK" and ack.type == mavlink2.MAV_MISSION_UNSUPPORTED
 
 

@@ -14,8 +14,6 @@ import math
 from coopnav import telemetry
 from coopnav.mavlink import mavlink2 as mav2
 
-from .home import HomeReturn
-
 
 class AutopilotCommands:
     def _ack(self, msg, result: int):
@@ -90,12 +88,13 @@ class AutopilotCommands:
         return (north, east) if math.hypot(north, east) <= self.cfg.limits.max_range_m else None
 
     def _set_home(self, msg, home_ne: tuple[float, float] | None) -> list:
-        """DO_SET_HOME: home moved (a way home under way turns towards it); DENIED without a usable point."""
+        """DO_SET_HOME: home moved (a return under way sets out again for the nearest of home and the rally
+        points); DENIED without a usable point."""
         if home_ne is None:
             return [self._ack(msg, mav2.MAV_RESULT_DENIED)]
         self.home_ne = home_ne
         if self.ret is not None and self.nav is not None:
-            self.ret = HomeReturn(home_ne, (self.nav.north, self.nav.east), self.ret.reason, self.ret.seq)
+            self._start_return(self.nav, self.ret.reason, self.ret.seq)
         return [self._ack(msg, mav2.MAV_RESULT_ACCEPTED), self._home_position()]
 
     def _home_position(self):

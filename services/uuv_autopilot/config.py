@@ -24,6 +24,7 @@ class MissionLimits(StrictModel):
     min_altitude_m: float = Field(5.0, ge=0, description="lowest altitude waypoint accepted, m")
     max_range_m: float = Field(5000.0, gt=0, description="farthest waypoint from the map origin, m")
     max_speed_mps: float = Field(1.6, gt=0, description="fastest DO_CHANGE_SPEED accepted, m/s")
+    max_rally_points: int = Field(20, ge=0, description="most rally points (MAV_MISSION_TYPE_RALLY) accepted")
 
 
 class AutopilotConfig(StrictModel):

@@ -30,7 +30,7 @@ from .commands import AutopilotCommands
 from .config import AutopilotConfig
 from .control import SURFACED_M, NavState, UuvController
 from .guidance import GuidanceOutput, MissionExecutor
-from .home import HomeReturn, return_step
+from .home import HomeReturn, nearest_return_point, return_step
 from .mission_server import MissionServer
 from .reports import AutopilotReports
 
@@ -122,7 +122,9 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
                 self.ret.reason, self.ret.seq = "command", -1
 
     def _start_return(self, nav: NavState, reason: str, seq: int = -1) -> None:
-        self.ret = HomeReturn(self.home_ne, (nav.north, nav.east), reason, seq)
+        """Back to the nearest of home and the rally points (home.py)."""
+        point, name = nearest_return_point((nav.north, nav.east), self.home_ne, self.server.rally_ne)
+        self.ret = HomeReturn(point, (nav.north, nav.east), reason, seq, target=name)
         self.mode, self.executor, self._start_at = "return", None, None
 
     # ------------------------------------------------------------------ storage
@@ -132,6 +134,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         ex = self.executor
         return {
             "t_s": self.last_t or 0.0, "items": [asdict(i) for i in self.server.items], "armed": self.armed,
+            "rally": [asdict(i) for i in self.server.rally_items],
             "mode": self.mode, "index": ex.index if ex is not None else self._start_at,
             "leg_start": list(ex.leg_start) if ex is not None else None, "reached": list(self.reached),
             "hold_ne": list(self.hold_ne) if self.hold_ne is not None else None, "complete_ns": self.complete_ns,
@@ -155,7 +158,8 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         if not 0.0 <= t_s - stored["t_s"] <= self.cfg.storage_max_gap_s:
             self.restored = f"stored state of {stored['t_s']:.2f} s not used at {t_s:.2f} s of sim time"
             return
-        self.server.restore([M.MissionItem(**i) for i in stored["items"]])
+        self.server.restore([M.MissionItem(**i) for i in stored["items"]],
+                            [M.MissionItem(**i) for i in stored.get("rally", [])])  # older files: none
         self._mission_version = self.server.version
         if stored["items"] and not self.server.waypoints:  # refused again (its limits changed): stay idle
             self.restored = self.server.last_result
@@ -226,13 +230,14 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         if self.mode == "return":
             setpoints, arrived = return_step(self.cfg, self.ctrl, self.ret, nav, dt, self.altitude)
             if arrived:
-                events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_INFO, b"home reached: holding on the surface"))
+                text = f"{self.ret.target} reached: holding on the surface".encode()
+                events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_INFO, text))
             if self.ret.arrived and not self.ret.home_ns and nav.depth < SURFACED_M:  # home, on the surface
                 self.ret.home_ns = round(t_s * 1e9)
                 if self.ret.reason == "mission":  # the item, and so the mission, is done
                     events.append(self.mav.mission_item_reached_encode(self.ret.seq))
                     self.reached.append(self.ret.seq)
-                    self._complete(t_s, self.ret.home_ne, events)
+                    self._complete(t_s, self.ret.target_ne, events)
             return setpoints, self.codec.pack_all(events)
         if self.mode == "hold":
             depth = self.ctrl.depth_sp if self.ctrl.depth_sp is not None else nav.depth
@@ -252,7 +257,8 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
 
     def _battery_failsafe(self, nav: NavState, t_s: float, events: list) -> None:
         """battery.py: abort from a mission, a pause or the way home; return home from a mission or a pause."""
-        home = math.dist((nav.north, nav.east), self.home_ne)
+        pos = (nav.north, nav.east)
+        home = math.dist(pos, nearest_return_point(pos, self.home_ne, self.server.rally_ne)[0])
         fs = self.watch.check(t_s, self.mode == "mission", home if self.mode in ("mission", "hold") else None)
         if fs is None or self.mode not in ("mission", "hold", "return") or (fs.action, self.mode) == ("return", "return"):
             return

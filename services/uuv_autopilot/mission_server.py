@@ -1,4 +1,4 @@
-"""Vehicle side of the MAVLink mission protocol (upload, download, clear).
+"""Vehicle side of the MAVLink mission protocol (upload, download, clear), for the mission and the rally points.
 
 Upload: MISSION_COUNT -> MISSION_REQUEST_INT(i) ... MISSION_ITEM_INT(i) -> MISSION_ACK.
 Items are validated as they arrive; the first invalid one ends the transaction with the
@@ -18,7 +18,7 @@ from coopnav.mavlink import mavlink2 as mav2
 
 from .config import MissionLimits
 
-MISSION = mav2.MAV_MISSION_TYPE_MISSION
+MISSION, RALLY = M.MISSION_TYPE, M.RALLY_TYPE
 
 
 @dataclass(frozen=True)
@@ -33,6 +33,30 @@ class Waypoint:
     radius_m: float  # acceptance radius, 0 = autopilot default
     speed_mps: float  # 0 = autopilot default
     hold_s: float = 0.0  # param1: time to hold at the waypoint once reached (no surge, its depth or altitude), s
+
+
+def to_rally_points(items: list[M.MissionItem], geo: GeoFrame, limits: MissionLimits) -> list[tuple[float, float]]:
+    """Validate a rally list (MAV_CMD_NAV_RALLY_POINT items at latitude/longitude) into map (north, east) points on
+    the surface; raises MissionRejected(code) on the first bad item."""
+    if len(items) > limits.max_rally_points:
+        raise MissionRejected(mav2.MAV_MISSION_NO_SPACE, f"{len(items)} rally points > {limits.max_rally_points}")
+    out = []
+    for it in items:
+        if it.command != M.CMD_RALLY:
+            raise MissionRejected(mav2.MAV_MISSION_UNSUPPORTED, f"rally item {it.seq}: command {it.command}")
+        if it.frame not in M.GLOBAL_FRAMES:
+            raise MissionRejected(mav2.MAV_MISSION_UNSUPPORTED_FRAME, f"rally item {it.seq}: frame {it.frame}")
+        if not (_finite(it.x, it.y) and abs(it.x) <= 90 and abs(it.y) <= 180):
+            raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM5_X, f"rally item {it.seq}: ({it.x}, {it.y})")
+        try:
+            north, east = geo.to_ned(it.x, it.y)
+        except OutsideFrame:
+            raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM5_X, f"rally item {it.seq}: not on the map") from None
+        if math.hypot(north, east) > limits.max_range_m:
+            code = mav2.MAV_MISSION_INVALID_PARAM5_X
+            raise MissionRejected(code, f"rally item {it.seq}: {math.hypot(north, east):.0f} m from the origin")
+        out.append((north, east))
+    return out
 
 
 class MissionRejected(Exception):
@@ -102,7 +126,8 @@ def to_waypoints(items: list[M.MissionItem], geo: GeoFrame, limits: MissionLimit
 
 
 class MissionServer:
-    """Holds the active mission and runs upload/download transactions with one GCS at a time."""
+    """Holds the active mission and the rally points, and runs upload/download transactions with one GCS at a time
+    (MAV_MISSION_TYPE_MISSION and _RALLY; a fence list is always empty)."""
 
     def __init__(self, mav, geo: GeoFrame, limits: MissionLimits):
         self.mav = mav  # pymavlink MAVLink object used only for *_encode
@@ -111,9 +136,12 @@ class MissionServer:
         self.items: list[M.MissionItem] = []
         self.waypoints: list[Waypoint] = []
         self.return_seq: int | None = None  # the mission ends with MAV_CMD_NAV_RETURN_TO_LAUNCH: its seq
-        self.version = 0  # increments on every accepted change of the mission
+        self.rally_items: list[M.MissionItem] = []
+        self.rally_ne: list[tuple[float, float]] = []  # the rally points on the map (north, east), m
+        self.version = 0  # increments on every accepted change of the mission (not of the rally points)
         self.last_result = ""
         self._pending: list[M.MissionItem] | None = None
+        self._pending_type = MISSION
         self._count = 0
         self._partner = (0, 0)
 
@@ -122,64 +150,77 @@ class MissionServer:
         kind = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         mission_type = getattr(msg, "mission_type", MISSION)
-        if kind == "MISSION_REQUEST_LIST" and mission_type != MISSION:  # fence / rally: none (QGC asks)
-            return [self.mav.mission_count_encode(src[0], src[1], 0, mission_type)]
-        if kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL") and mission_type != MISSION:
-            return [self._ack(src, mav2.MAV_MISSION_UNSUPPORTED, mission_type)]
+        if mission_type not in (MISSION, RALLY):  # the fence: none (QGC asks)
+            if kind == "MISSION_REQUEST_LIST":
+                return [self.mav.mission_count_encode(src[0], src[1], 0, mission_type)]
+            if kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
+                return [self._ack(src, mav2.MAV_MISSION_UNSUPPORTED, mission_type)]
+            return []
         if kind == "MISSION_COUNT":
-            return self._on_count(msg, src)
+            return self._on_count(msg, src, mission_type)
         if kind == "MISSION_ITEM_INT":
-            return self._on_item(msg, src)
+            return self._on_item(msg, src, mission_type)
         if kind == "MISSION_CLEAR_ALL":
-            self._commit([])
-            return [self._ack(src, mav2.MAV_MISSION_ACCEPTED)]
+            self._commit([], mission_type)
+            return [self._ack(src, mav2.MAV_MISSION_ACCEPTED, mission_type)]
+        stored = self.items if mission_type == MISSION else self.rally_items
         if kind == "MISSION_REQUEST_LIST":
-            return [self.mav.mission_count_encode(src[0], src[1], len(self.items), MISSION)]
+            return [self.mav.mission_count_encode(src[0], src[1], len(stored), mission_type)]
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            if 0 <= msg.seq < len(self.items):
-                return [M.to_item_int(self.mav, self.items[msg.seq], src[0], src[1])]
-            return [self._ack(src, mav2.MAV_MISSION_INVALID_SEQUENCE)]
+            if 0 <= msg.seq < len(stored):
+                return [M.to_item_int(self.mav, stored[msg.seq], src[0], src[1], mission_type)]
+            return [self._ack(src, mav2.MAV_MISSION_INVALID_SEQUENCE, mission_type)]
         if kind == "MISSION_ITEM":  # deprecated float form: ask for the INT form
-            return [self.mav.mission_request_int_encode(src[0], src[1], msg.seq, MISSION)]
+            return [self.mav.mission_request_int_encode(src[0], src[1], msg.seq, mission_type)]
         return []  # MISSION_ACK of a download, and anything else, needs no reply
 
-    def _on_count(self, msg, src) -> list:
-        if msg.count > self.limits.max_items:
+    def _check(self, items: list[M.MissionItem], mission_type: int):
+        if mission_type == RALLY:
+            return to_rally_points(items, self.geo, self.limits)
+        return to_waypoints(items, self.geo, self.limits)
+
+    def _on_count(self, msg, src, mission_type: int) -> list:
+        most = self.limits.max_items if mission_type == MISSION else self.limits.max_rally_points
+        if msg.count > most:
             self._pending = None
-            self.last_result = f"refused: {msg.count} items > {self.limits.max_items}"
-            return [self._ack(src, mav2.MAV_MISSION_NO_SPACE)]
+            self.last_result = f"refused: {msg.count} items > {most}"
+            return [self._ack(src, mav2.MAV_MISSION_NO_SPACE, mission_type)]
         if msg.count == 0:
             self._pending = None
-            self._commit([])
-            return [self._ack(src, mav2.MAV_MISSION_ACCEPTED)]
-        self._pending, self._count, self._partner = [], msg.count, src
-        return [self.mav.mission_request_int_encode(src[0], src[1], 0, MISSION)]
+            self._commit([], mission_type)
+            return [self._ack(src, mav2.MAV_MISSION_ACCEPTED, mission_type)]
+        self._pending, self._pending_type, self._count, self._partner = [], mission_type, msg.count, src
+        return [self.mav.mission_request_int_encode(src[0], src[1], 0, mission_type)]
 
-    def _on_item(self, msg, src) -> list:
-        if self._pending is None or src != self._partner:
-            return []  # not in an upload with this GCS: ignore (it will time out)
+    def _on_item(self, msg, src, mission_type: int) -> list:
+        if self._pending is None or src != self._partner or mission_type != self._pending_type:
+            return []  # not in an upload of this list with this GCS: ignore (it will time out)
         expected = len(self._pending)
         if msg.seq != expected:  # duplicate or skipped item: ask again for the one we need
-            return [self.mav.mission_request_int_encode(src[0], src[1], expected, MISSION)]
+            return [self.mav.mission_request_int_encode(src[0], src[1], expected, mission_type)]
         item = M.from_item_int(msg)
         try:
-            to_waypoints([item], self.geo, self.limits)
+            self._check([item], mission_type)
         except MissionRejected as e:
             self._pending = None
             self.last_result = f"refused: {e}"
-            return [self._ack(src, e.code)]
+            return [self._ack(src, e.code, mission_type)]
         self._pending.append(item)
         if len(self._pending) < self._count:
-            return [self.mav.mission_request_int_encode(src[0], src[1], expected + 1, MISSION)]
+            return [self.mav.mission_request_int_encode(src[0], src[1], expected + 1, mission_type)]
         items, self._pending = self._pending, None
         try:
-            self._commit(items)
+            self._commit(items, mission_type)
         except MissionRejected as e:  # whole-mission checks (e.g. no waypoint at all)
             self.last_result = f"refused: {e}"
-            return [self._ack(src, e.code)]
-        return [self._ack(src, mav2.MAV_MISSION_ACCEPTED)]
+            return [self._ack(src, e.code, mission_type)]
+        return [self._ack(src, mav2.MAV_MISSION_ACCEPTED, mission_type)]
 
-    def _commit(self, items: list[M.MissionItem]) -> None:
+    def _commit(self, items: list[M.MissionItem], mission_type: int = MISSION) -> None:
+        if mission_type == RALLY:
+            self.rally_items, self.rally_ne = items, to_rally_points(items, self.geo, self.limits)
+            self.last_result = f"accepted {len(items)} rally points"
+            return
         waypoints = to_waypoints(items, self.geo, self.limits)
         if items and not waypoints:
             raise MissionRejected(mav2.MAV_MISSION_INVALID, "mission has no waypoint")
@@ -188,11 +229,16 @@ class MissionServer:
         self.version += 1
         self.last_result = f"accepted {len(items)} items"
 
-    def restore(self, items: list[M.MissionItem]) -> None:
-        """The mission a previous process of this autopilot had accepted (from its storage), validated again."""
+    def restore(self, items: list[M.MissionItem], rally: list[M.MissionItem] = ()) -> None:
+        """The mission and rally points a previous process of this autopilot had accepted (from its storage),
+        validated again."""
+        try:
+            self._commit(list(rally), RALLY)
+        except MissionRejected as e:  # limits changed since: none, as after a refused upload
+            self.last_result = f"stored rally points refused: {e}"
         try:
             self._commit(items)
-        except MissionRejected as e:  # limits changed since: no mission, as after a refused upload
+        except MissionRejected as e:
             self.last_result = f"stored mission refused: {e}"
 
     def _ack(self, src, code: int, mission_type: int = MISSION):

@@ -76,6 +76,7 @@ class AutopilotReports:
             home_east_m=self.home_ne[1] if self.home_ne else 0.0,
             return_reason=self.ret.reason if self.mode == "return" and self.ret is not None else "",
             home_reached_ns=self.ret.home_ns if self.mode == "return" and self.ret is not None else 0,
+            return_to=self.ret.target if self.mode == "return" and self.ret is not None else "",
         )  # fmt: skip
 
     def acoustic_status(self, t_s: float) -> bytes:
