@@ -15,7 +15,7 @@ KEY = bytes(range(32))
 
 
 def status(t_s: float, mode: str, reason: str = "", home=None) -> msgs.AutopilotStatus:
-    m = msgs.AutopilotStatus(mode=mode, armed=True, return_reason=reason)
+    m = msgs.AutopilotStatus(mode=mode, armed=True, return_reason=reason, return_to="rally point 0" if reason else "")
     if home is not None:
         m.home_set, m.home_north_m, m.home_east_m = True, *home
     m.header.stamp_ns = int(t_s * NS)
@@ -45,15 +45,15 @@ def test_the_report_lists_the_modes_with_their_spans_and_what_the_autopilot_said
         w.finish()
     rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
     a = rep["autopilot"]
-    assert a["modes"] == [{"mode": "mission", "from_s": 0.0, "to_s": 60.0, "reason": ""},
-                          {"mode": "return", "from_s": 60.0, "to_s": 100.0, "reason": "battery"}]  # fmt: skip
+    assert a["modes"] == [{"mode": "mission", "from_s": 0.0, "to_s": 60.0, "reason": "", "to": ""},
+                          {"mode": "return", "from_s": 60.0, "to_s": 100.0, "reason": "battery", "to": "rally point 0"}]  # fmt: skip
     assert a["texts"] == [
         {"t_s": 60.0, "severity": "critical", "text": "battery 40.0 % - 9.0 Wh home < 30 %: returning"},
         {"t_s": 95.0, "severity": "info", "text": "home reached: holding on the surface"},
     ]
     assert a["home_m"] == [2.0, -3.0]
     md = markdown(rep)
-    assert "Modes (uuv/autopilot/status, sim time): mission 0–60 s → return (battery) 60–100 s." in md
+    assert "Modes (uuv/autopilot/status, sim time): mission 0–60 s → return (battery, to rally point 0) 60–100 s." in md
     assert "- 95.0 s (info): home reached: holding on the surface" in md
 
 

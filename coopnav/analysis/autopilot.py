@@ -1,7 +1,7 @@
 """What the UUV's autopilot did: its modes over the run (uuv/autopilot/status, 1 Hz) and what it said
 (MAVLink STATUSTEXT on uuv/mavlink/out: a battery failsafe, home reached, ...).
 
-report.json's "autopilot": {"modes": [{"mode", "from_s", "to_s", "reason"}], "texts": [{"t_s", "severity",
+report.json's "autopilot": {"modes": [{"mode", "from_s", "to_s", "reason", "to"}], "texts": [{"t_s", "severity",
 "text"}], "home_m": [north, east] (absent while unknown)}; report.md's "UUV autopilot" section.
 """
 
@@ -31,14 +31,14 @@ class AutopilotLog:
     """Collects the recording's autopilot status changes and STATUSTEXTs (fed by the reader)."""
 
     def __init__(self):
-        self.changes: list[tuple[float, str, str]] = []  # (t s, mode, return reason) where either changed
+        self.changes: list[tuple[float, str, str, str]] = []  # (t s, mode, return reason, to) where one changed
         self.last_t = 0.0
         self.home: tuple[float, float] | None = None
         self.texts: list[tuple[float, int, str]] = []
         self._codec = MavlinkCodec(255, 190, None, require_signed=False)  # reading only: no key to verify with
 
     def on_status(self, status, t_s: float) -> None:
-        key = (status.mode, status.return_reason)
+        key = (status.mode, status.return_reason, status.return_to)
         if not self.changes or self.changes[-1][1:] != key:
             self.changes.append((t_s, *key))
         self.last_t = t_s
@@ -55,8 +55,8 @@ class AutopilotLog:
         if not self.changes:
             return {}
         ends = [t for t, *_ in self.changes[1:]] + [self.last_t]
-        modes = [{"mode": mode, "from_s": t, "to_s": end, "reason": reason}
-                 for (t, mode, reason), end in zip(self.changes, ends, strict=True)]  # fmt: skip
+        modes = [{"mode": mode, "from_s": t, "to_s": end, "reason": reason, "to": to}
+                 for (t, mode, reason, to), end in zip(self.changes, ends, strict=True)]  # fmt: skip
         texts = [{"t_s": t, "severity": SEVERITIES.get(sev, str(sev)), "text": text} for t, sev, text in self.texts]
         return {"modes": modes, "texts": texts} | ({"home_m": list(self.home)} if self.home else {})
 
@@ -65,8 +65,11 @@ def autopilot_section(autopilot: dict) -> list[str]:
     """report.md's "UUV autopilot": the modes in order with their sim-time spans, then what it said."""
     if not autopilot.get("modes"):
         return []
-    spans = [f"{m['mode']}{' (' + m['reason'] + ')' if m['reason'] else ''} {m['from_s']:.0f}–{m['to_s']:.0f} s"
-             for m in autopilot["modes"]]  # fmt: skip
+    def why(m: dict) -> str:
+        said = ", ".join(x for x in (m["reason"], f"to {m['to']}" if m.get("to") else "") if x)
+        return f" ({said})" if said else ""
+
+    spans = [f"{m['mode']}{why(m)} {m['from_s']:.0f}–{m['to_s']:.0f} s" for m in autopilot["modes"]]
     out = ["## UUV autopilot", "", "Modes (uuv/autopilot/status, sim time): " + " → ".join(spans) + "."]
     if "home_m" in autopilot:
         out[-1] += f" Home at north {autopilot['home_m'][0]:.1f} m, east {autopilot['home_m'][1]:.1f} m."
