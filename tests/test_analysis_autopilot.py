@@ -36,7 +36,7 @@ def test_the_report_lists_the_modes_with_their_spans_and_what_the_autopilot_said
             frames = [uuv.mav.heartbeat_encode(12, 0, 0, 1, 4), uuv.mav.attitude_encode(s * 1000, 0, 0, 0, 0, 0, 0)]
             if s == 60:
                 frames.insert(1, uuv.mav.statustext_encode(mavlink2.MAV_SEVERITY_CRITICAL,
-                                                           b"battery 40.0 % - 9.0 Wh home < 30 %: returning"))  # fmt: skip
+                                                           b"battery 40.0 % - 9.0 Wh back < 30 %: returning"))  # fmt: skip
             if s == 95:
                 frames.append(uuv.mav.statustext_encode(mavlink2.MAV_SEVERITY_INFO, b"home reached: holding on the surface"))
             out = msgs.MavlinkFrame(data=uuv.pack_all(frames), source="uuv")
@@ -48,7 +48,7 @@ def test_the_report_lists_the_modes_with_their_spans_and_what_the_autopilot_said
     assert a["modes"] == [{"mode": "mission", "from_s": 0.0, "to_s": 60.0, "reason": "", "to": ""},
                           {"mode": "return", "from_s": 60.0, "to_s": 100.0, "reason": "battery", "to": "rally point 0"}]  # fmt: skip
     assert a["texts"] == [
-        {"t_s": 60.0, "severity": "critical", "text": "battery 40.0 % - 9.0 Wh home < 30 %: returning"},
+        {"t_s": 60.0, "severity": "critical", "text": "battery 40.0 % - 9.0 Wh back < 30 %: returning"},
         {"t_s": 95.0, "severity": "info", "text": "home reached: holding on the surface"},
     ]
     assert a["home_m"] == [2.0, -3.0]

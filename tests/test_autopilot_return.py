@@ -136,7 +136,7 @@ def test_battery_samples_act_after_battery_age_s_and_the_way_home_costs_the_mean
     fs = watch.check(42.0, True, 600.0)  # 75 Wh home: 96 - 75 = 21 % ... not yet
     assert fs is None
     fs = watch.check(42.0, True, 640.0)  # 80 Wh home: 16 % after
-    assert fs.action == "return" and fs.text == "battery 96.0 % - 80.0 Wh home < 20 %: returning"
+    assert fs.action == "return" and fs.text == "battery 96.0 % - 80.0 Wh back < 20 %: returning"
 
 
 def test_the_abort_comes_before_the_return_and_their_thresholds_are_checked():
@@ -234,7 +234,7 @@ def test_the_battery_reserve_sends_the_uuv_home_at_a_data_time():
     power = (last.consumed_wh - first.consumed_wh) * 3600 / (t1 - t0)
     need = power * math.dist(at, core.home_ne) / core.cfg.cruise_speed_mps / 3600 * core.cfg.return_energy_margin
     assert last.remaining_pct - 100 * need / last.capacity_wh < 75.0  # hand-computed: under the reserve
-    assert f"- {need:.1f} Wh home < 75 %" in texts[0]
+    assert f"- {need:.1f} Wh back < 75 %" in texts[0]
     assert t1 - t0 >= MIN_POWER_WINDOW_S and 40.0 < t < 280.0
 
 

@@ -6,9 +6,10 @@ by then: the lock-step keeps every node within that of sim time).
 
   battery_abort_pct           charge < this: abort (surface and hold where it is)
   battery_return_pct          charge < this: return home
-  battery_return_reserve_pct  the charge left after the way home < this: return home. The way home costs
+  battery_return_reserve_pct  the charge left after the way back < this: return. The way back costs
                               E = P * d / v * margin: P the mean power since the mission's first sample,
-                              d the straight distance home, v return_speed_mps (PX4's "remaining flight
+                              d the straight distance to the nearest of home and the rally points (home.py),
+                              v return_speed_mps (PX4's "remaining flight
                               time" failsafe, with the energy the vehicle has measured instead of a model).
 """
 
@@ -84,7 +85,7 @@ class BatteryWatch:
             if need is not None:
                 after_pct = left - 100.0 * need / s.capacity_wh
                 if after_pct < cfg.battery_return_reserve_pct:
-                    text = f"battery {left:.1f} % - {need:.1f} Wh home < {cfg.battery_return_reserve_pct:g} %: returning"
+                    text = f"battery {left:.1f} % - {need:.1f} Wh back < {cfg.battery_return_reserve_pct:g} %: returning"
                     return Failsafe("return", text)  # STATUSTEXT holds 50 characters
         return None
 
