@@ -52,6 +52,22 @@ def _gcs_call(router: str | None, vehicle: str, key: str, fn):
         _fail(f"cannot reach the Zenoh router {router or bus.router_endpoint()}: {str(e).splitlines()[0]}", 1)
 
 
+def _scenario_geo(scenario: str):
+    """The map frame of a scenario named on the command line; one error line (exit 2) if it cannot be loaded."""
+    try:
+        return geo_frame(load_scenario(scenario).scenario)
+    except (ConfigError, ValueError) as e:
+        _fail(str(e).splitlines()[0])
+
+
+def _scenario_geodetic(scenario: str, north: float, east: float) -> tuple[float, float]:
+    """(latitude, longitude) of a map point of a scenario named on the command line; one error line if none."""
+    try:
+        return _scenario_geo(scenario).to_geodetic(north, east)
+    except ValueError as e:
+        _fail(str(e).splitlines()[0])
+
+
 @app.command()
 def plan(
     scenario: Annotated[str, typer.Option("--scenario", "-s", help="scenario whose mission to plan")] = "paper-high",
@@ -290,10 +306,7 @@ def home(
         _fail("give NORTH and EAST (map, m), or --here")
     lat = lon = None
     if not here:
-        try:
-            lat, lon = geo_frame(load_scenario(scenario).scenario).to_geodetic(north, east)
-        except (ConfigError, ValueError) as e:
-            _fail(str(e).splitlines()[0])
+        lat, lon = _scenario_geodetic(scenario, north, east)
     got = _gcs_call(router, "uuv", key, lambda g: g.set_home(lat, lon, timeout_s=timeout))
     typer.echo(f"uuv: home at north {got.x:.2f} m, east {got.y:.2f} m ({got.latitude / 1e7:.7f}, "
                f"{got.longitude / 1e7:.7f})")
@@ -318,10 +331,7 @@ def rally(
         except ValueError:
             _fail(f"rally point {p!r}: expected NORTH,EAST in metres")
         ne.append((north, east))
-    try:
-        geo = geo_frame(load_scenario(scenario).scenario)
-    except (ConfigError, ValueError) as e:
-        _fail(str(e).splitlines()[0])
+    geo = _scenario_geo(scenario)
     items = M.renumber([M.rally_point(0, *geo.to_geodetic(n, e)) for n, e in ne])
     _gcs_call(router, "uuv", key, lambda g: g.upload(items, timeout_s=timeout, mission_type=M.RALLY_TYPE))
     typer.echo(f"uuv: {len(items)} rally points" + "".join(f"; {k}: north {n:g} m, east {e:g} m" for k, (n, e) in
@@ -354,10 +364,7 @@ def station(
             mavlink.mavlink2.MAV_CMD_DO_FOLLOW, what="follow", timeout_s=timeout))  # fmt: skip
         typer.echo("usv: following the UUV")
         return
-    try:
-        lat, lon = geo_frame(load_scenario(scenario).scenario).to_geodetic(north, east)
-    except (ConfigError, ValueError) as e:
-        _fail(str(e).splitlines()[0])
+    lat, lon = _scenario_geodetic(scenario, north, east)
     _gcs_call(router, "usv", key, lambda g: g.reposition(lat, lon, timeout_s=timeout))
     typer.echo(f"usv: keeping station at north {north:g} m, east {east:g} m ({lat:.7f}, {lon:.7f}) while the UUV "
                "is within its station_range_m")

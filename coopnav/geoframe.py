@@ -26,6 +26,17 @@ class OutsideFrame(ValueError):
     """A position the map's CRS cannot express (far outside its zone)."""
 
 
+def map_point(frame, lat_deg: float, lon_deg: float) -> tuple[float, float] | None:
+    """Map (north, east) of a latitude/longitude a ground station sent; None if it is not one (not finite, out of
+    range) or the map's CRS cannot express it."""
+    if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and abs(lat_deg) <= 90 and abs(lon_deg) <= 180):
+        return None
+    try:
+        return frame.to_ned(lat_deg, lon_deg)
+    except ValueError:  # OutsideFrame, or a transform that cannot
+        return None
+
+
 class GeoFrame(Protocol):
     def to_geodetic(self, north: float, east: float) -> tuple[float, float]:
         """(latitude, longitude) in degrees of a map position (m)."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 from coopnav import telemetry
-from coopnav.geoframe import GeoFrame
+from coopnav.geoframe import GeoFrame, map_point
 from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 
@@ -81,13 +81,10 @@ class UsvMavlink:
 
     def _reposition(self, lat_deg: float, lon_deg: float) -> int:
         """The station at a latitude/longitude (to the map through the scenario's frame); DENIED if none."""
-        if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and abs(lat_deg) <= 90 and abs(lon_deg) <= 180):
+        station = map_point(self.geo, lat_deg, lon_deg)
+        if station is None:
             return mav2.MAV_RESULT_DENIED
-        try:
-            north, east = self.geo.to_ned(lat_deg, lon_deg)
-        except ValueError:  # a point the map's CRS cannot express
-            return mav2.MAV_RESULT_DENIED
-        self.f.set_station((north, east))
+        self.f.set_station(station)
         return mav2.MAV_RESULT_ACCEPTED
 
     def _state(self) -> telemetry.VehicleState | None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 from coopnav import telemetry
+from coopnav.geoframe import map_point
 from coopnav.mavlink import mavlink2 as mav2
 
 
@@ -56,10 +57,7 @@ class AutopilotCommands:
                 self._start_return(self.nav, "command")
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
         if c == R.MAV_CMD_DO_SET_HOME:
-            if p1 == 1.0:
-                here = (self.nav.north, self.nav.east) if self.nav is not None else None
-                return self._set_home(msg, here)
-            return self._set_home(msg, self._map_point(msg.param5, msg.param6) if p1 == 0.0 else None)
+            return self._set_home(msg, msg.param5, msg.param6)
         if c == R.MAV_CMD_GET_HOME_POSITION:
             if self.home_ne is None:
                 return [self._ack(msg, R.MAV_RESULT_DENIED)]
@@ -73,23 +71,21 @@ class AutopilotCommands:
 
     def _command_int(self, msg) -> list:
         if msg.command == mav2.MAV_CMD_DO_SET_HOME:
-            if msg.param1 == 1.0:
-                return self._set_home(msg, (self.nav.north, self.nav.east) if self.nav is not None else None)
-            return self._set_home(msg, self._map_point(msg.x * 1e-7, msg.y * 1e-7) if msg.param1 == 0.0 else None)
+            return self._set_home(msg, msg.x * 1e-7, msg.y * 1e-7)
         return [self._ack(msg, mav2.MAV_RESULT_UNSUPPORTED)]
 
     def _map_point(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | None:
-        if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and abs(lat_deg) <= 90 and abs(lon_deg) <= 180):
-            return None
-        try:
-            north, east = self.geo.to_ned(lat_deg, lon_deg)
-        except ValueError:  # a point the map's CRS cannot express
-            return None
-        return (north, east) if math.hypot(north, east) <= self.cfg.limits.max_range_m else None
+        ne = map_point(self.geo, lat_deg, lon_deg)
+        return ne if ne is not None and math.hypot(*ne) <= self.cfg.limits.max_range_m else None
 
-    def _set_home(self, msg, home_ne: tuple[float, float] | None) -> list:
-        """DO_SET_HOME: home moved (a return under way sets out again for the nearest of home and the rally
-        points); DENIED without a usable point."""
+    def _set_home(self, msg, lat_deg: float, lon_deg: float) -> list:
+        """DO_SET_HOME (param1 1: here, 0: lat_deg/lon_deg): home moved (a return under way sets out again for the
+        nearest of home and the rally points); DENIED without a usable point."""
+        home_ne = None
+        if msg.param1 == 1.0 and self.nav is not None:
+            home_ne = (self.nav.north, self.nav.east)
+        elif msg.param1 == 0.0:
+            home_ne = self._map_point(lat_deg, lon_deg)
         if home_ne is None:
             return [self._ack(msg, mav2.MAV_RESULT_DENIED)]
         self.home_ne = home_ne

@@ -257,9 +257,11 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
 
     def _battery_failsafe(self, nav: NavState, t_s: float, events: list) -> None:
         """battery.py: abort from a mission, a pause or the way home; return home from a mission or a pause."""
-        pos = (nav.north, nav.east)
-        home = math.dist(pos, nearest_return_point(pos, self.home_ne, self.server.rally_ne)[0])
-        fs = self.watch.check(t_s, self.mode == "mission", home if self.mode in ("mission", "hold") else None)
+        back = None  # the way back's length, where a return may start
+        if self.mode in ("mission", "hold"):
+            pos = (nav.north, nav.east)
+            back = math.dist(pos, nearest_return_point(pos, self.home_ne, self.server.rally_ne)[0])
+        fs = self.watch.check(t_s, self.mode == "mission", back)
         if fs is None or self.mode not in ("mission", "hold", "return") or (fs.action, self.mode) == ("return", "return"):
             return
         if fs.action == "abort":

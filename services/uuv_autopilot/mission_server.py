@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 from coopnav import mission as M
-from coopnav.geoframe import GeoFrame, OutsideFrame
+from coopnav.geoframe import GeoFrame, OutsideFrame, map_point
 from coopnav.mavlink import mavlink2 as mav2
 
 from .config import MissionLimits
@@ -46,12 +46,11 @@ def to_rally_points(items: list[M.MissionItem], geo: GeoFrame, limits: MissionLi
             raise MissionRejected(mav2.MAV_MISSION_UNSUPPORTED, f"rally item {it.seq}: command {it.command}")
         if it.frame not in M.GLOBAL_FRAMES:
             raise MissionRejected(mav2.MAV_MISSION_UNSUPPORTED_FRAME, f"rally item {it.seq}: frame {it.frame}")
-        if not (_finite(it.x, it.y) and abs(it.x) <= 90 and abs(it.y) <= 180):
-            raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM5_X, f"rally item {it.seq}: ({it.x}, {it.y})")
-        try:
-            north, east = geo.to_ned(it.x, it.y)
-        except OutsideFrame:
-            raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM5_X, f"rally item {it.seq}: not on the map") from None
+        ne = map_point(geo, it.x, it.y)
+        if ne is None:
+            raise MissionRejected(mav2.MAV_MISSION_INVALID_PARAM5_X, f"rally item {it.seq}: ({it.x}, {it.y}) is not "
+                                  "on the map")  # fmt: skip
+        north, east = ne
         if math.hypot(north, east) > limits.max_range_m:
             code = mav2.MAV_MISSION_INVALID_PARAM5_X
             raise MissionRejected(code, f"rally item {it.seq}: {math.hypot(north, east):.0f} m from the origin")

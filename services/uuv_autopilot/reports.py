@@ -66,6 +66,7 @@ class AutopilotReports:
 
     def status(self) -> dict:
         g = self.guidance if self.mode == "mission" else None
+        ret = self.ret if self.mode == "return" else None
         return dict(
             armed=self.armed, mode=self.mode, mission_count=len(self.server.items),
             mission_current=self.current_seq(), cross_track_m=g.los.cross_track_m if g else 0.0,
@@ -74,9 +75,8 @@ class AutopilotReports:
             mission_complete_ns=self.complete_ns if self.mode == "complete" else 0,
             home_set=self.home_ne is not None, home_north_m=self.home_ne[0] if self.home_ne else 0.0,
             home_east_m=self.home_ne[1] if self.home_ne else 0.0,
-            return_reason=self.ret.reason if self.mode == "return" and self.ret is not None else "",
-            home_reached_ns=self.ret.home_ns if self.mode == "return" and self.ret is not None else 0,
-            return_to=self.ret.target if self.mode == "return" and self.ret is not None else "",
+            return_reason=ret.reason if ret else "", home_reached_ns=ret.home_ns if ret else 0,
+            return_to=ret.target if ret else "",
         )  # fmt: skip
 
     def acoustic_status(self, t_s: float) -> bytes:
