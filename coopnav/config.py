@@ -63,7 +63,8 @@ class ScenarioMeta(StrictModel):
     link_profile: str = "ideal"
     end_on_mission_complete: bool = Field(
         True, description="end the run (sim.end_after_mission_complete_s) after the UUV's mission completes, or "
-        "after a return home (the battery's, a ground station's) finds it home on the surface",
+        "after a return home (the battery's, a ground station's) finds it home on the surface, or after its "
+        "battery's cut-off leaves it dark",
     )
     stall_timeout_s: float = Field(
         120.0, gt=0, description="at --speed max, wall seconds without sim-time progress before coopnav up fails "

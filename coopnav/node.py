@@ -14,6 +14,11 @@ Zenoh session, declares liveliness, and runs the loop:
     timers (`node.every`, `node.after`) fire as it advances, and a NodeStatus reports
     the sim time fully processed, which the simulator's lock-step waits on;
   * a malformed or wrong-type payload is dropped, counted, and logged once per key;
+  * a service on a vehicle (side "uuv" or "usv") runs on that vehicle's power: when the
+    simulator says its battery is cut off (`<side>/failsafe`, reason "battery_cutoff") the
+    node stands for a computer without power: no handler, timer or clock handler of the
+    service runs any more, and it publishes nothing but its own sys/** reports (which keep
+    the lock-step going);
   * SIGTERM/SIGINT set a stop event; the session is closed and the process exits 0.
 """
 
@@ -42,6 +47,8 @@ from coopnav.config import ConfigError, Scenario, build_config, load_scenario
 from coopnav.stopsignal import install_stop_handlers
 
 CLOCK_KEY = "sim/clock"
+VEHICLES = ("uuv", "usv")
+CUTOFF_REASON = "battery_cutoff"  # the simulator's FailsafeEvent when a vehicle's pack is disconnected
 # NodeStatus every 0.25 s of sim time: well inside the simulator's lock-step lag bound
 # (1 s), and each status costs a put plus three deliveries (lock-step, supervisor, recorder).
 STATUS_PERIOD_NS = 250_000_000
@@ -64,6 +71,11 @@ class ServiceSpec:
     lockstep: bool = True  # the simulator waits for this node at --speed max
     clock_source: bool = False  # only the simulator
     description: str = ""
+
+    @property
+    def vehicle(self) -> str:
+        """The vehicle whose battery powers this service ("" for the simulator, link, ground station, ...)."""
+        return self.side if self.side in VEHICLES else ""
 
 
 @dataclass(order=True)
@@ -113,6 +125,7 @@ class Node:
         self._ticks_time: dict[str, bool] = {}  # key -> published by the clock source (its stamp is sim time)
         self._on_stop: list[Callable[[], None]] = []
         self._pulled: tuple[int, Any] | None = None  # (handler index, subscriber) of subscribe_raw(only=True)
+        self.dark = False  # the vehicle's battery is cut off: nothing in, nothing out but sys/**
 
     # ------------------------------------------------------------------ keys
     def key(self, template: str) -> str:
@@ -122,6 +135,9 @@ class Node:
     def publish(self, template: str, msg, sample_ns: int | None = None) -> None:
         """Publish a schema'd message; fills header stamp (now), version and seq."""
         key = self.key(template)
+        if self.dark and not key.startswith("sys/"):
+            self.counters["dark_unsent"] += 1
+            return
         pub = self._publishers.get(key)
         if pub is None:
             pub = self._declare_publisher(key)
@@ -294,7 +310,18 @@ class Node:
         else:
             if self._advances_time(key):
                 self._advance(msg.header.stamp_ns)
+            if self.dark:
+                self.counters["dark_unheard"] += 1
+                return
             self._guard(keyexpr, handler, msg)
+
+    def _on_failsafe(self, msg) -> None:
+        if msg.reason != CUTOFF_REASON or self.dark:
+            return
+        self.dark = True
+        self.count(CUTOFF_REASON)
+        self.log.warning("%s battery cut off at %.2f s sim time: this service's computer is without power, "
+                         "nothing of it runs any more", self.spec.vehicle.upper(), msg.header.stamp_ns / 1e9)
 
     def _advances_time(self, key: str) -> bool:
         """Whether samples on `key` come from the clock source (their Header.stamp_ns is its sim time)."""
@@ -313,6 +340,8 @@ class Node:
         if now_ns <= self.now_ns:
             return
         self.now_ns = now_ns
+        if self.dark:  # no power: time goes on (the reports), nothing of the service runs
+            return
         self._fire_timers()
         for h in self._clock_handlers:
             self._guard("clock", h, now_ns)
@@ -379,6 +408,8 @@ class Node:
                 self.declare(template)
         if not self.spec.clock_source and not self._hears_clock():
             self._subscribe(CLOCK_KEY, None, raw=False)
+        if self.spec.vehicle and self._pulled is None:
+            self._subscribe(f"{self.spec.vehicle}/failsafe", self._on_failsafe, raw=False)
         cfg = schemas.msgs.NodeConfig(
             node=self.id, config_json=self.config.model_dump_json(), scenario=self.scenario.scenario.name
         )

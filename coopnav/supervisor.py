@@ -54,7 +54,7 @@ SUPERVISOR_SPEC = ServiceSpec(
     side="sys",
     config=StrictModel,
     publishes=("sys/events", "sys/status/{node}"),
-    subscribes=("sim/status", "uuv/autopilot/status"),
+    subscribes=("sim/status", "uuv/autopilot/status", "uuv/failsafe"),
     lockstep=False,
 )
 
@@ -249,6 +249,12 @@ class Supervisor:
             self.mission_complete_s = (st.mission_complete_ns or st.home_reached_ns or st.header.stamp_ns) / 1e9
             self.mission_end_reason = "mission complete" if st.mission_complete else "UUV home"
 
+    def _on_uuv_failsafe(self, ev) -> None:
+        if ev.reason == "battery_cutoff" and not self.mission_complete:  # the sim ends the run after it too
+            self.mission_complete = True
+            self.mission_complete_s = ev.header.stamp_ns / 1e9
+            self.mission_end_reason = "UUV battery cut off"
+
     def wait_alive(self, node_id: str, timeout_s: float, proc: subprocess.Popen | None = None) -> None:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and not self.stop.is_set():
@@ -326,6 +332,7 @@ class Supervisor:
                 liv = session.liveliness().declare_subscriber("sys/alive/*", bus.direct(self._on_alive), history=True)
                 self.node.subscribe("sim/status", self._on_sim_status)
                 self.node.subscribe("uuv/autopilot/status", self._on_autopilot)
+                self.node.subscribe("uuv/failsafe", self._on_uuv_failsafe)
                 try:
                     self.wait_alive("router", 15, self.router_proc)
                     if self.router_proc.poll() is not None:  # a token, but not from our router

@@ -4,7 +4,8 @@ report.json's "energy", flat so that a sweep tabulates it (sweep.csv usbl_<key>)
 <v>_propulsion_wh, <v>_hotel_wh, <v>_energy_wh (both), <v>_mean_propulsion_w over the run,
 <v>_distance_m over ground (the UUV's in 3-D, the USV's on the surface, from the ground truth) and
 <v>_propulsion_wh_per_km; and <v>_battery_wh, <v>_battery_left_pct from the last sample of its battery monitor
-(<v>/sensors/battery, 1 Hz). The energy is the last message's: the simulator sends one at the run's end.
+(<v>/sensors/battery, 1 Hz), and <v>_cutoff_s when its battery's cut-off left it dark (the simulator's energy
+messages' dark_ns). The energy is the last message's: the simulator sends one at the run's end.
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ def vehicle_energy(run) -> dict:
         if battery is not None and battery.capacity_wh > 0:  # what its battery monitor read last
             out[f"{v}_battery_wh"] = battery.capacity_wh
             out[f"{v}_battery_left_pct"] = battery.remaining_pct
+        if v in run.cutoff_s:
+            out[f"{v}_cutoff_s"] = run.cutoff_s[v]
     return out
 
 

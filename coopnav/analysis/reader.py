@@ -100,6 +100,7 @@ class RunData:
     usbl: list = field(default_factory=list)  # (ping time ns, valid, slant range m) of usv/sensors/usbl
     energy: dict = field(default_factory=dict)  # vehicle -> [(t s, propulsion J, hotel J, propulsion W)] of sim/energy/<vehicle>
     battery: dict = field(default_factory=dict)  # vehicle -> its last <vehicle>/sensors/battery (BatterySample)
+    cutoff_s: dict = field(default_factory=dict)  # vehicle -> when its battery's cut-off left it dark (sim/energy dark_ns)
     autopilot: AutopilotLog = field(default_factory=AutopilotLog)  # the UUV autopilot's modes and STATUSTEXTs
     usbl_fixes: list = field(default_factory=list)  # (ping time ns, position (3,) m map, covariance (9,) m^2) of usv/usbl/fix
     mbes: list = field(default_factory=list)  # coverage.Ping of every uuv/sensors/mbes ping (finite returns)
@@ -176,6 +177,8 @@ class _Collector:
                 e = schemas.decode(type_name, data)
                 t = (e.header.stamp_ns or log_time_ns) * 1e-9
                 run.energy.setdefault(parts[2], []).append((t, e.propulsion_energy_j, e.hotel_energy_j, e.propulsion_power_w))
+                if e.dark_ns:
+                    run.cutoff_s[parts[2]] = e.dark_ns * 1e-9
             elif len(parts) == 3 and parts[1:] == ["sensors", "battery"]:
                 run.battery[parts[0]] = schemas.decode(type_name, data)  # log time order: the last one stays
             elif topic == "uuv/autopilot/status":

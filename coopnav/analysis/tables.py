@@ -308,4 +308,8 @@ def energy_section(energy: dict, usbl: dict) -> list[str]:
     if "slant_range_mean_m" in usbl:
         note += (f" The USV kept the UUV at {usbl['slant_range_mean_m']:.0f} m slant range on average "
                  f"(p95 {usbl['slant_range_p95_m']:.0f} m, at most {usbl['slant_range_max_m']:.0f} m).")
+    for v in rows:
+        if f"{v}_cutoff_s" in energy:
+            note += (f" The {v.upper()}'s battery reached its cut-off at {energy[f'{v}_cutoff_s']:.1f} s: dark from "
+                     "then on (no thrust, sensors or modem).")
     return [*out, "", note, ""]

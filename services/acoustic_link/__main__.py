@@ -7,6 +7,8 @@ it reads ground truth (sim/truth/uuv, sim/truth/usv) for the vehicles' range. Th
 runs only as far as every sender's packets are in (horizon.py: the senders' NodeStatus),
 so each transmission starts at its own tx_ns whatever the machine load, and only as far as
 both vehicles' truth is in, so its range is the truth's at that tx_ns (horizon.TruthHorizon).
+A vehicle's battery cut-off (<vehicle>/failsafe "battery_cutoff", which the simulator publishes
+before the truth of that step) silences its modem from then on (core.py).
 """
 
 from __future__ import annotations
@@ -41,7 +43,8 @@ SPEC = ServiceSpec(
     side="link",
     config=AcousticLinkConfig,
     publishes=("uuv/link/rx", "usv/link/rx", *HORIZON_KEYS, "link/transmissions"),
-    subscribes=("uuv/link/tx", "usv/link/tx", "sim/truth/uuv", "sim/truth/usv", "sys/status/{node}"),
+    subscribes=("uuv/link/tx", "usv/link/tx", "sim/truth/uuv", "sim/truth/usv", "uuv/failsafe", "usv/failsafe",
+                "sys/status/{node}"),
     description=__doc__,
 )
 
@@ -131,6 +134,13 @@ class LinkService:
             if self.truth_horizon.limit(now) != before:  # the model may have been waiting for this series
                 self.flush(now)
 
+    def on_failsafe(self, msg) -> None:
+        if msg.reason != "battery_cutoff" or not hasattr(self.link, "cut_off"):  # a scripted link: its script decides
+            return
+        self.link.cut_off(msg.vehicle, msg.header.stamp_ns)
+        self.node.log.info("%s battery cut off at %.2f s: its modem is silent from then on", msg.vehicle.upper(),
+                           msg.header.stamp_ns / 1e9)
+
     def on_tx(self, direction: str, msg) -> None:
         now = self.node.now_ns
         # The sender's hand-over time; our clock may lag it a little (lock-step allows a lag),
@@ -219,6 +229,8 @@ def setup(node: Node) -> LinkService:
         node.subscribe(key, lambda m, d=direction: svc.on_tx(d, m))
     for sender in svc.senders:
         node.subscribe(f"sys/status/{sender}", svc.on_status)
+    for key in ("uuv/failsafe", "usv/failsafe"):
+        node.subscribe(key, svc.on_failsafe)
     node.on_clock(svc.flush)
     mode = (
         f"fake script {node.config.fake_script}"

@@ -5,6 +5,11 @@ time and calls `advance(now_ns)`; the core runs its own time-ordered event queue
 (channel-free and delivery events at exact nanosecond times, not at clock ticks)
 and returns the deliveries and transmission records due by `now_ns`.
 The model and the profiles are documented in params.py.
+
+A vehicle whose battery is cut off (`cut_off`, from the simulator's failsafe event) has no modem
+from then on: a packet that would start while its sender or receiver is dark goes nowhere (fate
+"dark", no channel time, no random draw), and one in flight when its receiver goes dark is not
+delivered (counted `<direction>:dark_in_flight`; its record says delivered: the channel did).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from services.acoustic_link import channel as ch
 from services.acoustic_link.params import LinkParams
 
 DIRECTIONS = ("usv_to_uuv", "uuv_to_usv")
+ENDS = {"usv_to_uuv": ("usv", "uuv"), "uuv_to_usv": ("uuv", "usv")}  # (sender, receiver)
 RangeFn = Callable[[int], float | None]  # slant range (m) between the vehicles at a time, None = unknown
 # Acoustic travel time (s) of a signal emitted at a time in a direction, transducer to transducer, None = unknown
 TravelFn = Callable[[str, int], float | None]
@@ -100,8 +106,16 @@ class LinkCore:
         self._order = itertools.count()
         self._deliveries: list[Delivery] = []
         self._records: list[Record] = []
+        self.dark_ns: dict[str, int] = {}  # vehicle -> when its battery was cut off
 
     # ------------------------------------------------------------------ API
+    def cut_off(self, vehicle: str, t_ns: int) -> None:
+        """The vehicle's pack is disconnected from t_ns on (told before the model runs past t_ns)."""
+        self.dark_ns.setdefault(vehicle, t_ns)
+
+    def _dark(self, vehicle: str, t_ns: int) -> bool:
+        return t_ns >= self.dark_ns.get(vehicle, t_ns + 1)
+
     def submit(self, direction: str, packet: Packet) -> None:
         """Hand a packet to the sending modem at packet.tx_ns (clamped to the core's time)."""
         if direction not in self._channels:
@@ -143,6 +157,8 @@ class LinkCore:
                 chan = self._channels[data]
                 if chan.queue and chan.busy_until_ns <= when:
                     self._start(data, chan.queue.popleft(), when)
+            elif self._dark(ENDS[data.direction][1], when):
+                self.counters[f"{data.direction}:dark_in_flight"] += 1
             else:
                 self._deliveries.append(data)
         self.time_ns = max(self.time_ns, t_ns)
@@ -152,6 +168,11 @@ class LinkCore:
 
     def _start(self, direction: str, pkt: Packet, t: int) -> None:
         chan = self._channels[direction]
+        if any(self._dark(v, t) for v in ENDS[direction]):  # this and everything queued behind it
+            for p in (pkt, *chan.queue):
+                self._record(direction, p, "dark", queue_s=(t - p.tx_ns) / 1e9)
+            chan.queue.clear()
+            return
         rng = self.range_fn(t)
         if rng is None:
             self.counters["range_unknown"] += 1

@@ -9,7 +9,7 @@ the command that acts at the coming step is final (services/sim/actuation.py), s
 depends on data times only, never on when a command happened to arrive. It waits for the nodes in `wait_for` to be
 alive before the clock starts, ends at scenario.duration_s, or (scenario.end_on_mission_complete)
 end_after_mission_complete_s after the control step that completed the UUV's mission or found it home
-after a return (SimStatus finished=true), and then idles, publishing nothing, until SIGTERM.
+after a return, or after the step its battery's cut-off left it dark (SimStatus finished=true), and then idles, publishing nothing, until SIGTERM.
 """
 
 from __future__ import annotations

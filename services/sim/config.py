@@ -84,7 +84,8 @@ class TerrainConfig(StrictModel):
 class VehiclePower(StrictModel):
     """A vehicle's electrical power (services/sim/energy.py): its thrusters by actuator-disk theory, plus a
     constant hotel load, drawn from its battery. Reported on sim/energy/<vehicle> and by its battery monitor
-    (<vehicle>/sensors/battery); nothing in the dynamics depends on it. UuvPower and UsvPower give the
+    (<vehicle>/sensors/battery); nothing in the dynamics depends on it until the charge reaches the cut-off
+    (cutoff_pct): from then on the vehicle is dark, its thrusters, sensors and modem off. UuvPower and UsvPower give the
     defaults, so that one field can be overridden alone."""
 
     propeller_diameter_m: float = Field(gt=0, le=2, description="each thruster's propeller diameter, m")
@@ -94,6 +95,9 @@ class VehiclePower(StrictModel):
     battery_wh: float = Field(gt=0, description="the pack's capacity (<vehicle>/sensors/battery), Wh")
     battery_full_v: float = Field(gt=0, description="pack voltage when full, V")
     battery_empty_v: float = Field(gt=0, description="pack voltage when empty (linear in the charge between), V")
+    cutoff_pct: float = Field(0.0, ge=0, lt=100, description="the battery management system's cut-off: at this "
+                              "charge it disconnects the pack and the vehicle goes dark (thrusters, computers, "
+                              "sensors, modem) for the rest of the run; 0: when empty, %")
 
     @model_validator(mode="after")
     def _full_above_empty(self):

@@ -163,10 +163,20 @@ class SimCore:
         return None if a is None else min(self.now_ns - self.delay_ns, a)
 
     def must_wait(self, vehicle: str) -> bool:
+        if self.dark(vehicle):  # its commands would move nothing: not waited for
+            return False
         return self.schedules[vehicle].must_wait(self.horizon(vehicle))
+
+    def dark(self, vehicle: str) -> bool:
+        """Whether the vehicle's battery cut-off has disconnected its pack (energy.py): no thrust, no sensor,
+        no modem from then on."""
+        return self.world.energy[vehicle].dark_ns is not None
 
     def _actuate(self, out: list[Output], now: int) -> None:
         for vehicle, gate in self.gates.items():
+            if self.dark(vehicle):
+                self.schedules[vehicle].select(self.horizon(vehicle))  # commands still arriving: dropped
+                continue
             h = self.horizon(vehicle)
             chosen = self.schedules[vehicle].select(h)
             event = None if chosen is None else gate.apply(chosen[1], chosen[0], now)
@@ -190,6 +200,13 @@ class SimCore:
         self.world.step(self.gates["uuv"].setpoints, self.gates["usv"].setpoints)
         now = self.now_ns
         w = self.world
+        for vehicle, meter in w.energy.items():
+            if meter.cut_off(now):
+                w.thrusters[vehicle].cut()
+                gate = self.gates[vehicle]
+                gate.setpoints = [0.0] * gate.n
+                out.append(Output(f"{vehicle}/failsafe", gate.event(now, True, "battery_cutoff")))
+        uuv_on, usv_on = w.uuv_energy.dark_ns is None, w.usv_energy.dark_ns is None
         self.truth["uuv"].append_row(now, w.uuv.truth_row())
         self.truth["usv"].append_row(now, w.usv.truth_row())
         if self.truth_schedule.due(now):
@@ -199,6 +216,26 @@ class SimCore:
         first_sensor = len(out)
         s, t = self.sensor_schedules, w.time_s
         uuv, usv = w.uuv, w.usv  # .state: the arrays, built once per step if a sensor needs them
+        # A dark vehicle's sensors are not sampled at all: their noise streams stay where they were.
+        if uuv_on:
+            self._uuv_sensors(out, now, t)
+        if usv_on:
+            self._usv_sensors(out, now, t)
+        if s["uuv/sensors/battery"].due(now) and uuv_on:  # the monitor is on the pack's side of the cut-off
+            out.append(Output("uuv/sensors/battery", w.uuv_energy.battery()))
+        if s["usv/sensors/battery"].due(now) and usv_on:
+            out.append(Output("usv/sensors/battery", w.usv_energy.battery()))
+        if s["usbl/ping"].due(now) and uuv_on and usv_on:  # the transponder answers only with power
+            self.usbl.ping(usv.state, uuv.state, now)
+        if usv_on:
+            out.extend(Output("usv/sensors/usbl", m) for m in self.usbl.released(now, usv, uuv))
+        for o in out[first_sensor:]:
+            self._observe(o.key, o.msg, now)
+        return out
+
+    def _uuv_sensors(self, out: list[Output], now: int, t: float) -> None:
+        s, w = self.sensor_schedules, self.world
+        uuv = w.uuv
         if s["uuv/sensors/ahrs"].due(now):
             st = uuv.state
             gamma = self.true_north["uuv"].convergence(float(st.position[0]), float(st.position[1]))
@@ -211,22 +248,16 @@ class SimCore:
             out.append(Output("uuv/sensors/gnss", self.uuv_gnss.sample(uuv.state)))
         if s["uuv/sensors/mbes"].due(now):
             out.append(Output("uuv/sensors/mbes", self.mbes.sample(uuv.state, w)))
+
+    def _usv_sensors(self, out: list[Output], now: int, t: float) -> None:
+        s, w = self.sensor_schedules, self.world
+        usv = w.usv
         if s["usv/sensors/gnss"].due(now):
             out.append(Output("usv/sensors/gnss", self.usv_gnss.sample(usv.state)))
         if s["usv/sensors/ahrs"].due(now):
             st = usv.state
             gamma = self.true_north["usv"].convergence(float(st.position[0]), float(st.position[1]))
             out.append(Output("usv/sensors/ahrs", self.usv_ahrs.sample(st, t, gamma)))
-        if s["uuv/sensors/battery"].due(now):
-            out.append(Output("uuv/sensors/battery", w.uuv_energy.battery()))
-        if s["usv/sensors/battery"].due(now):
-            out.append(Output("usv/sensors/battery", w.usv_energy.battery()))
-        if s["usbl/ping"].due(now):
-            self.usbl.ping(usv.state, uuv.state, now)
-        out.extend(Output("usv/sensors/usbl", m) for m in self.usbl.released(now, usv, uuv))
-        for o in out[first_sensor:]:
-            self._observe(o.key, o.msg, now)
-        return out
 
     def flush_truth(self) -> list[Output]:
         """The ground truth buffered since the last series (every physics step), one message per vehicle."""

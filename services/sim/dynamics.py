@@ -83,6 +83,11 @@ class Thrusters:
         rev = self.reverse_efficiency
         self._target_n = [(s if s >= 0 else s * rev) * f for s, f in zip(u, self.max_thrust, strict=True)]
 
+    def cut(self) -> None:
+        """No power: the motors stop at once (no lag to spin down against: nothing drives them)."""
+        n = len(self.max_thrust)
+        self.setpoints, self._target_n, self.thrust_n = [0.0] * n, [0.0] * n, [0.0] * n
+
     def target_n(self) -> list[float]:
         """Steady-state thrust of the current setpoints (saturated, reverse-scaled), N."""
         return self._target_n

@@ -14,7 +14,9 @@ a follower that sprints and waits spends more than one that keeps the UUV's pace
 
 The meter integrates every physics step (thrust after its lag, the water velocity of that step), and
 is the vehicle's battery monitor too (`battery()`, <vehicle>/sensors/battery): the energy drawn over the
-pack's capacity, a voltage linear in the charge left.
+pack's capacity, a voltage linear in the charge left. At the pack's cut-off (`cutoff_pct`, 0: empty) the
+battery management system disconnects it for good: the meter then draws nothing and says when (`dark_ns`);
+the simulator stops the vehicle's thrusters, sensors and modem from that step on (core.py).
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ class EnergyMeter:
         self.two_over_rho_area = 2.0 / (RHO_WATER * math.pi * power.propeller_diameter_m**2 / 4)
         self.efficiency = power.efficiency
         self.hotel_power_w = power.hotel_power_w
+        self.cutoff_wh = power.battery_wh * (1.0 - power.cutoff_pct / 100.0)  # drawn at the cut-off
+        self.dark_ns: int | None = None  # the step the cut-off disconnected the pack
         self.thrust_n: list[float] = [0.0] * len(self.axes)
         self.propulsion_power_w = 0.0
         self.propulsion_energy_j = 0.0
@@ -57,8 +61,23 @@ class EnergyMeter:
         induced = 0.5 * (-u + math.sqrt(u * u + self.two_over_rho_area * thrust_n))
         return thrust_n * (u + induced) / self.efficiency
 
+    @property
+    def consumed_wh(self) -> float:
+        return (self.propulsion_energy_j + self.hotel_energy_j) / 3600
+
+    def cut_off(self, now_ns: int) -> bool:
+        """True at the step the charge reaches the cut-off (once): the pack is disconnected from then on."""
+        if self.dark_ns is not None or self.consumed_wh < self.cutoff_wh:
+            return False
+        self.dark_ns = now_ns
+        self.thrust_n = [0.0] * len(self.axes)
+        self.propulsion_power_w = self.hotel_power_w = 0.0
+        return True
+
     def step(self, thrust_n, water_velocity_body, dt: float) -> None:
         """One physics step of dt s with these thrusts (N) and the velocity through the water (body, m/s)."""
+        if self.dark_ns is not None:  # disconnected: a propeller still turning is the water's, not the pack's
+            return
         power = 0.0
         for t, (axis, sign) in zip(thrust_n, self.axes, strict=True):
             if t != 0.0:  # thruster_power_w inlined: this runs every physics step
@@ -77,7 +96,7 @@ class EnergyMeter:
     def battery(self) -> msgs.BatterySample:
         """The vehicle's battery monitor: the energy drawn so far over the pack's capacity; the voltage linear in the
         charge left; the current the power now takes at that voltage."""
-        consumed_wh = (self.propulsion_energy_j + self.hotel_energy_j) / 3600
+        consumed_wh = self.consumed_wh
         charge = min(1.0, max(0.0, 1.0 - consumed_wh / self.battery_wh))
         empty, full = self.battery_v
         voltage = empty + (full - empty) * charge
@@ -92,6 +111,7 @@ class EnergyMeter:
             propulsion_energy_j=self.propulsion_energy_j,
             hotel_power_w=self.hotel_power_w,
             hotel_energy_j=self.hotel_energy_j,
+            dark_ns=self.dark_ns or 0,
         )
 
 

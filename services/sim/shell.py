@@ -54,12 +54,14 @@ class SimShell:
     def on_autopilot_status(self, msg) -> None:
         """End the run a fixed sim time after the mission's completion step, or the step a return found the UUV
         home on the surface (the same step every run)."""
+        done = uuv_done(msg)
+        if done is not None:
+            self.end_after(*done)
+
+    def end_after(self, done_ns: int, what: str) -> None:
+        """End the run end_after_mission_complete_s after done_ns (the first such call decides)."""
         if self.mission_end_set:
             return
-        done = uuv_done(msg)
-        if done is None:
-            return
-        done_ns, what = done
         self.mission_end_set = True
         end = min(self.duration_ns, done_ns + round(self.cfg.end_after_mission_complete_s * 1e9))
         now = self.core.now_ns
@@ -73,6 +75,15 @@ class SimShell:
             end = now + 1  # one more step: it publishes the last truth series and clock tick
         self.end_ns = end
         self.node.log.info("%s at %.2f s sim time: the run ends at %.2f s", what, done_ns / 1e9, end / 1e9)
+
+    def on_failsafe(self, key: str, msg, now: int) -> None:
+        self.node.count(f"failsafe:{msg.vehicle}:{msg.reason}")
+        if msg.reason != "battery_cutoff":
+            return
+        self.node.log.warning("%s battery at its cut-off at %.2f s sim time: the vehicle is dark (thrusters, "
+                              "sensors, modem off)", msg.vehicle.upper(), now / 1e9)
+        if msg.vehicle == "uuv" and self.node.scenario.scenario.end_on_mission_complete:
+            self.end_after(now, "UUV battery cut off")  # nothing of the UUV's work can go on
 
     # ------------------------------------------------------------------ phases
     def wait_for_nodes(self) -> None:
@@ -166,7 +177,7 @@ class SimShell:
             for out in outputs:
                 self.emit(out.key, out.msg, now)
                 if out.key.endswith("/failsafe"):
-                    node.count(f"failsafe:{out.msg.vehicle}:{out.msg.reason}")
+                    self.on_failsafe(out.key, out.msg, now)
             if now >= next_tf:
                 next_tf = now + tf_period
                 self.emit(

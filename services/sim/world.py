@@ -291,6 +291,14 @@ class World(SeafloorRays):
         )
         self.usv_energy = EnergyMeter("usv", self.usv_thrusters.axes, d.power)
 
+    @property
+    def energy(self) -> dict[str, EnergyMeter]:
+        return {"uuv": self.uuv_energy, "usv": self.usv_energy}
+
+    @property
+    def thrusters(self) -> dict[str, dyn.Thrusters]:
+        return {"uuv": self.uuv_thrusters, "usv": self.usv_thrusters}
+
     # ------------------------------------------------------------------ stepping
     @property
     def time_s(self) -> float:
