@@ -186,6 +186,12 @@ class SimCore:
             if event is not None:
                 out.append(Output(f"{vehicle}/failsafe", event))
 
+    def _thrust_setpoints(self, vehicle: str) -> list[float]:
+        """What the thrusters take this step: the gate's, or nothing for a dark vehicle (whatever a command
+        set since: an unstamped one sets the gate directly)."""
+        gate = self.gates[vehicle]
+        return [0.0] * gate.n if self.dark(vehicle) else gate.setpoints
+
     def _observe(self, key: str, msg, now: int) -> None:
         if key not in self._horizon_keys:
             return
@@ -197,15 +203,13 @@ class SimCore:
         now = self.now_ns
         out, self._pending = self._pending, []
         self._actuate(out, now)
-        self.world.step(self.gates["uuv"].setpoints, self.gates["usv"].setpoints)
+        self.world.step(*(self._thrust_setpoints(v) for v in ("uuv", "usv")))
         now = self.now_ns
         w = self.world
         for vehicle, meter in w.energy.items():
             if meter.cut_off(now):
                 w.thrusters[vehicle].cut()
-                gate = self.gates[vehicle]
-                gate.setpoints = [0.0] * gate.n
-                out.append(Output(f"{vehicle}/failsafe", gate.event(now, True, "battery_cutoff")))
+                out.append(Output(f"{vehicle}/failsafe", self.gates[vehicle].event(now, True, "battery_cutoff")))
         uuv_on, usv_on = w.uuv_energy.dark_ns is None, w.usv_energy.dark_ns is None
         self.truth["uuv"].append_row(now, w.uuv.truth_row())
         self.truth["usv"].append_row(now, w.usv.truth_row())
