@@ -1,5 +1,7 @@
-"""`coopnav up` with a UUV whose battery reaches its cut-off mid-mission: the vehicle goes dark (no sensor, no
-thrust, no modem), its services fall silent, it rises, and the run ends a fixed sim time after the cut-off."""
+"""`coopnav up` with two small batteries: the USV's reaches its cut-off first and goes dark (no sensor, no
+thrust, no modem), the UUV hears nothing more from it and returns home (the lost-contact failsafe), then the
+UUV's own battery cuts off on the way: its services fall silent, it floats up, and the run ends a fixed sim
+time after that cut-off."""
 
 from __future__ import annotations
 
@@ -14,8 +16,10 @@ from coopnav.truth import truth_samples
 from tests.conftest import ROOT, free_port
 from tests.test_mission_end_e2e import short_mission_scenario
 
-BATTERY_WH = 2.5  # ~60 s of the short mission
-END_S = 30.0  # the run's end after the cut-off: the UUV's way from diving to rising
+BATTERY_WH = 3.0  # ~70 s of the short mission
+USV_BATTERY_WH = 2.5  # ~25 s of following
+LINK_LOSS_S = 15.0  # uuv_autopilot.link_loss_timeout_s
+END_S = 30.0  # the run's end after the UUV's cut-off
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +29,8 @@ def dark_run(tmp_path_factory):
     r = subprocess.run(
         [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp)),
          "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze",
-         "--set", f"sim.uuv.power.battery_wh={BATTERY_WH}", "--set", f"sim.end_after_mission_complete_s={END_S}"],
+         "--set", f"sim.uuv.power.battery_wh={BATTERY_WH}", "--set", f"sim.usv.power.battery_wh={USV_BATTERY_WH}",
+         "--set", f"uuv_autopilot.link_loss_timeout_s={LINK_LOSS_S}", "--set", f"sim.end_after_mission_complete_s={END_S}"],
         capture_output=True, text=True, timeout=600, cwd=ROOT,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
@@ -38,7 +43,7 @@ def test_the_run_ends_a_fixed_sim_time_after_the_uuvs_cutoff(dark_run):
     cut = [e for e in cut if e.reason == "battery_cutoff"]
     assert len(cut) == 1
     dark_ns = cut[0].header.stamp_ns
-    assert 40e9 < dark_ns < 90e9
+    assert 50e9 < dark_ns < 100e9
     energy = [m.decode() for m in iter_records(mcap, {"sim/energy/uuv"})]
     assert energy[-1].dark_ns == dark_ns
     assert (energy[-1].propulsion_energy_j + energy[-1].hotel_energy_j) / 3600 == pytest.approx(BATTERY_WH, abs=0.01)
@@ -48,10 +53,40 @@ def test_the_run_ends_a_fixed_sim_time_after_the_uuvs_cutoff(dark_run):
     assert any("scenario complete (UUV battery cut off)" in d for d in stops), stops
 
 
-def test_a_dark_uuv_sends_nothing_and_rises(dark_run):
+def cutoff_ns(mcap: str, vehicle: str) -> int:
+    (t,) = [e.header.stamp_ns for e in (m.decode() for m in iter_records(mcap, {f"{vehicle}/failsafe"}))
+            if e.reason == "battery_cutoff"]  # fmt: skip
+    return t
+
+
+def test_the_uuv_returns_home_when_the_dark_usv_falls_silent(dark_run):
     mcap = str(dark_run / "run.mcap")
-    dark_ns = next(m.decode().header.stamp_ns for m in iter_records(mcap, {"uuv/failsafe"})
-                   if m.decode().reason == "battery_cutoff")  # fmt: skip
+    usv_dark, uuv_dark = cutoff_ns(mcap, "usv"), cutoff_ns(mcap, "uuv")
+    assert 10e9 < usv_dark < uuv_dark - (LINK_LOSS_S + 10.0) * 1e9  # the way home begins before the UUV is dark
+    usv_keys = {"usv/sensors/gnss", "usv/sensors/ahrs", "usv/sensors/usbl", "usv/sensors/battery", "usv/cmd/thrusters",
+                "usv/usbl/fix", "usv/link/tx"}  # fmt: skip
+    last = {}
+    for m in iter_records(mcap, usv_keys):
+        last[m.key] = m.decode().header.stamp_ns
+    assert set(last) == usv_keys and max(last.values()) <= usv_dark, last
+    rx = [m.decode().header.stamp_ns for m in iter_records(mcap, {"uuv/link/rx"})]
+    assert rx and max(rx) <= usv_dark + 3e9  # the last in flight (at most ~2 s of link delay)
+    statuses = [m.decode() for m in iter_records(mcap, {"uuv/autopilot/status"})]
+    returning = [s for s in statuses if s.mode == "return"]
+    assert returning and {s.return_reason for s in returning} == {"link"}
+    # the silence counted from the last delivery, aged link_age_s (5 s): the return within a status period after
+    began = returning[0].header.stamp_ns
+    assert max(rx) + (LINK_LOSS_S + 5.0) * 1e9 <= began <= max(rx) + (LINK_LOSS_S + 5.0 + 1.1) * 1e9
+    texts = [m.decode() for m in iter_records(mcap, {"uuv/mavlink/out"})]
+    assert any(b"no USV contact for 15 s: returning" in f.data for f in texts)
+    dark = [t.decode() for t in iter_records(mcap, {"link/transmissions"})]
+    assert any(t.fate == "dark" for t in dark if t.direction == "uuv_to_usv")  # its status to a dark USV
+    assert all(t.fate == "dark" for t in dark if t.tx_ns > usv_dark)
+
+
+def test_a_dark_uuv_sends_nothing_and_floats_up(dark_run):
+    mcap = str(dark_run / "run.mcap")
+    dark_ns = cutoff_ns(mcap, "uuv")
     uuv_keys = {"uuv/sensors/ahrs", "uuv/sensors/dvl", "uuv/sensors/depth", "uuv/sensors/mbes", "uuv/sensors/battery",
                 "uuv/cmd/thrusters", "uuv/autopilot/status", "uuv/nav/ins/pose", "uuv/link/tx"}  # fmt: skip
     stamps: dict[str, list[int]] = {k: [] for k in uuv_keys}
@@ -60,16 +95,12 @@ def test_a_dark_uuv_sends_nothing_and_rises(dark_run):
     for key, s in stamps.items():
         assert s, f"{key}: nothing before the cut-off either"
         assert max(s) <= dark_ns, f"{key} published at {max(s) / 1e9:.2f} s, after the cut-off at {dark_ns / 1e9:.2f} s"
-    late = [t.decode() for t in iter_records(mcap, {"link/transmissions"})]
-    assert all(t.fate == "dark" for t in late if t.tx_ns > dark_ns and t.direction == "uuv_to_usv")
     # the ground station hears no HEARTBEAT from a dark autopilot: the gateway's frames stop at the cut-off too
     frames = [m.decode().header.stamp_ns for m in iter_records(mcap, {"uuv/mavlink/out"})]
     assert frames and max(frames) <= dark_ns
     rows = [truth_samples(m.decode()) for m in iter_records(mcap, {"sim/truth/uuv"})]
     t = np.concatenate([r.t_ns for r in rows])
     z = np.concatenate([r.position[:, 2] for r in rows])
-    vz = np.concatenate([r.velocity_map[:, 2] for r in rows])  # down
     k = np.searchsorted(t, dark_ns)
-    # Submerged and diving when it went dark; positively buoyant, it stops sinking and starts to rise.
-    assert z[k] > 3.0 and vz[k] > 0.05
-    assert vz[-1] < 0.0 and int(np.argmax(z)) > k and z.max() - z[-1] > 0.05
+    # Submerged on its way home when it went dark; positively buoyant, it goes on up without thrust.
+    assert z[k] > 2.0 and z[-1] < z[k] - 0.5

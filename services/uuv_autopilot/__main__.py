@@ -26,7 +26,7 @@ SPEC = ServiceSpec(
     side="uuv",
     config=AutopilotConfig,
     publishes=("uuv/cmd/thrusters", "uuv/autopilot/status", "uuv/mavlink/out", "uuv/link/tx"),
-    subscribes=("uuv/nav/*/pose", "uuv/sensors/dvl", "uuv/sensors/battery", "uuv/mavlink/in/*"),
+    subscribes=("uuv/nav/*/pose", "uuv/sensors/dvl", "uuv/sensors/battery", "uuv/mavlink/in/*", "uuv/link/rx"),
     description=__doc__,
 )
 
@@ -99,8 +99,11 @@ def setup(node: Node) -> None:
     node.subscribe("uuv/sensors/dvl", on_dvl)
     node.subscribe("uuv/sensors/battery", on_battery)
     node.subscribe("uuv/mavlink/in/*", on_frame)
+    if core.link_watch.enabled:  # every packet from the USV is contact (the lost-contact failsafe)
+        node.subscribe("uuv/link/rx", lambda m: core.on_link_delivery(m.header.stamp_ns / 1e9))
     node.every(1.0, lambda now_ns: node.counters.update({"input_out_of_order": stepper.inputs.out_of_order,
-                                                         "battery_late": core.battery_late}))  # fmt: skip
+                                                         "battery_late": core.battery_late,
+                                                         "link_late": core.link_watch.late}))  # fmt: skip
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(core.heartbeat_frames(now_ns / 1e9)))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(core.telemetry_frames()))
     node.every(cfg.status_period_s, status)

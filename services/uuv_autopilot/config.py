@@ -56,6 +56,19 @@ class AutopilotConfig(StrictModel):
         2.0, ge=0, description="act on a battery sample this long after its stamp (data time: the abort comes at "
         "the same control step every run; > the lock-step lag, so the sample has arrived), s",
     )
+    link_loss_timeout_s: float = Field(
+        0.0, ge=0, description="act (link_loss_action) once nothing has come from the USV over the acoustic link "
+        "(uuv/link/rx) for this long during a mission, sim s; 0 = never (link_watch.py)",
+    )
+    link_loss_action: Literal["return", "abort"] = Field(
+        "return", description="on lost contact: return (to the nearest of home and the rally points) or abort "
+        "(surface and hold where it is)",
+    )
+    link_age_s: float = Field(
+        5.0, ge=0, description="decide on deliveries stamped this long before the control step (data time: the "
+        "link publishes a delivery when its model reaches it, behind sim time by the lock-step lag and its own "
+        "horizon), s",
+    )
     return_depth_m: float = Field(
         0.0, ge=0, description="depth of the way home, m; 0 = on the surface (GNSS); below it the altitude floor "
         "min_altitude_m holds with the DVL",

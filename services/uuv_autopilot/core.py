@@ -26,6 +26,7 @@ from coopnav.mavlink import mavlink2 as mav2
 from coopnav.vehicles import UuvGeometry
 
 from .battery import BatteryWatch
+from .link_watch import LinkWatch
 from .commands import AutopilotCommands
 from .config import AutopilotConfig
 from .control import SURFACED_M, NavState, UuvController
@@ -64,6 +65,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         self.nav_stale = 0
         self.battery = None  # the latest uuv/sensors/battery sample (BatterySample), for SYS_STATUS and BATTERY_STATUS
         self.watch = BatteryWatch(cfg)  # the battery failsafes
+        self.link_watch = LinkWatch(cfg)  # the lost-contact failsafe
         self.battery_late = 0  # samples that came after the control step they were due at
         self.home_ne: tuple[float, float] | None = None  # home on the surface (map); set at the first step armed
         self.ret: HomeReturn | None = None  # the way home (mode "return")
@@ -142,6 +144,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
             "hold_course": ex.hold_course if ex is not None else 0.0,
             "home_ne": list(self.home_ne) if self.home_ne is not None else None,
             "return": self.ret.storage() if self.ret is not None else None, "battery": self.watch.storage(),
+            "link": self.link_watch.storage(),
         }  # fmt: skip
 
     def restore(self, stored: dict) -> None:
@@ -171,6 +174,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         self.home_ne = tuple(home) if home is not None else None
         self.ret = HomeReturn.restore(ret) if ret is not None else None
         self.watch.restore(stored.get("battery", {}))
+        self.link_watch.restore(stored.get("link", {}))
         index, leg = stored["index"], stored["leg_start"]
         if self.mode == "mission" and leg is not None:  # on along the leg it was following
             c = self.cfg
@@ -207,6 +211,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         if not self.armed or self.mode == "idle":
             return [0.0, 0.0, 0.0], self.codec.pack_all(events)
         self._battery_failsafe(nav, t_s, events)
+        self._link_failsafe(nav, t_s, events)
         if self.mode == "mission":
             if self.executor is None:
                 self.executor = MissionExecutor(
@@ -254,6 +259,21 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         self.mode, self.ret, self.hold_ne = "complete", None, hold_ne
         self.complete_ns = round(t_s * 1e9)
         events.append(self._mission_current())
+
+    def on_link_delivery(self, rx_s: float) -> None:
+        """A packet from the USV delivered at rx_s (uuv/link/rx): contact (link_watch.py)."""
+        self.link_watch.on_delivery(rx_s)
+
+    def _link_failsafe(self, nav: NavState, t_s: float, events: list) -> None:
+        """link_watch.py: return or abort from a mission or a pause once the USV has been silent too long."""
+        loss = self.link_watch.check(t_s, self.mode in ("mission", "hold"))
+        if loss is None or self.mode not in ("mission", "hold"):
+            return
+        if loss.action == "abort":
+            self.mode, self._start_at, self.ret, self.hold_ne = "abort", None, None, (nav.north, nav.east)
+        else:
+            self._start_return(nav, "link")
+        events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_CRITICAL, loss.text.encode()))
 
     def _battery_failsafe(self, nav: NavState, t_s: float, events: list) -> None:
         """battery.py: abort from a mission, a pause or the way home; return home from a mission or a pause."""

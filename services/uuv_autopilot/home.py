@@ -30,7 +30,7 @@ def nearest_return_point(pos_ne, home_ne, rally_ne) -> tuple[tuple[float, float]
 class HomeReturn:
     target_ne: tuple[float, float]  # where it returns to: home or a rally point, map north, east, m
     start_ne: tuple[float, float]  # where the return began: the leg's start
-    reason: str  # "command" | "mission" | "battery"
+    reason: str  # "command" | "mission" | "battery" | "link"
     seq: int = -1  # the mission's return item (reason "mission"), else -1
     arrived: bool = False
     home_ns: int = 0  # sample time of the control step that found it there on the surface (0: not yet)

@@ -21,7 +21,7 @@ class AutopilotReports:
 
     def _heartbeat(self):
         state = {"idle": mav2.MAV_STATE_STANDBY, "abort": mav2.MAV_STATE_CRITICAL, "complete": mav2.MAV_STATE_STANDBY}
-        if self.ret is not None and self.ret.reason == "battery":
+        if self.ret is not None and self.ret.reason in ("battery", "link"):  # a failsafe's return
             state["return"] = mav2.MAV_STATE_CRITICAL
         status = state.get(self.mode, mav2.MAV_STATE_ACTIVE) if self.armed else mav2.MAV_STATE_STANDBY
         return telemetry.heartbeat(self.mav, mav2.MAV_TYPE_SUBMARINE, self.armed, self.mode in ("mission", "return"),
