@@ -26,12 +26,12 @@ from coopnav.mavlink import mavlink2 as mav2
 from coopnav.vehicles import UuvGeometry
 
 from .battery import BatteryWatch
-from .link_watch import LinkWatch
 from .commands import AutopilotCommands
 from .config import AutopilotConfig
 from .control import SURFACED_M, NavState, UuvController
 from .guidance import GuidanceOutput, MissionExecutor
 from .home import HomeReturn, nearest_return_point, return_step
+from .link_watch import LinkWatch
 from .mission_server import MissionServer
 from .reports import AutopilotReports
 
