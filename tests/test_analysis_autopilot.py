@@ -69,3 +69,26 @@ def test_only_the_statustext_frames_are_picked_out_of_a_frame_stream():
 def test_a_recording_without_autopilot_status_has_no_section(tmp_path):
     rep = truth_only_report(tmp_path)
     assert rep["autopilot"] == {} and "## UUV autopilot" not in markdown(rep)
+
+
+def test_a_uuv_gone_dark_ends_its_modes_and_the_energy_note_says_when(tmp_path):
+    """The simulator's energy messages carry the cut-off (VehicleEnergy dark_ns); the autopilot's status stops there."""
+    from tests.test_analysis_energy import energy
+
+    path = tmp_path / "run.mcap"
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        w.write_msg("sim/truth/uuv", truth("uuv", [0.0, 100.0], [0.0, 100.0], 20.0))
+        for s in range(0, 71):
+            w.write_msg("uuv/autopilot/status", status(s, "mission"))
+        for s in range(0, 101, 10):
+            e = energy("uuv", s, 100.0 * min(s, 70), 60.0, 100.0 if s < 70 else 0.0)
+            e.dark_ns = 70 * NS if s >= 70 else 0
+            w.write_msg("sim/energy/uuv", e)
+        w.finish()
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert rep["autopilot"]["dark_s"] == 70.0 and rep["energy"]["uuv_cutoff_s"] == 70.0
+    assert "usv_cutoff_s" not in rep["energy"]
+    md = markdown(rep)
+    assert "mission 0–70 s → dark (battery cut off) from 70 s." in md
+    assert "The UUV's battery reached its cut-off at 70.0 s: dark from then on" in md

@@ -2,7 +2,8 @@
 (MAVLink STATUSTEXT on uuv/mavlink/out: a battery failsafe, home reached, ...).
 
 report.json's "autopilot": {"modes": [{"mode", "from_s", "to_s", "reason", "to"}], "texts": [{"t_s", "severity",
-"text"}], "home_m": [north, east] (absent while unknown)}; report.md's "UUV autopilot" section.
+"text"}], "home_m": [north, east] (absent while unknown), "dark_s": when the UUV's battery cut-off switched it off
+(absent if never)}; report.md's "UUV autopilot" section.
 """
 
 from __future__ import annotations
@@ -70,6 +71,8 @@ def autopilot_section(autopilot: dict) -> list[str]:
         return f" ({said})" if said else ""
 
     spans = [f"{m['mode']}{why(m)} {m['from_s']:.0f}–{m['to_s']:.0f} s" for m in autopilot["modes"]]
+    if "dark_s" in autopilot:
+        spans.append(f"dark (battery cut off) from {autopilot['dark_s']:.0f} s")
     out = ["## UUV autopilot", "", "Modes (uuv/autopilot/status, sim time): " + " → ".join(spans) + "."]
     if "home_m" in autopilot:
         out[-1] += f" Home at north {autopilot['home_m'][0]:.1f} m, east {autopilot['home_m'][1]:.1f} m."

@@ -215,6 +215,8 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     report["usv_motion"] = usv_motion(run.usv_truth)
     report["energy"] = vehicle_energy(run)
     report["autopilot"] = run.autopilot.report()
+    if report["autopilot"] and "uuv" in run.cutoff_s:  # its status stops there: the computer went dark
+        report["autopilot"]["dark_s"] = run.cutoff_s["uuv"]
     if len(run.truth) and not report["energy"]:
         missing.append("vehicle energy (sim/energy/*): no energy figures")
     if not run.transmissions:
