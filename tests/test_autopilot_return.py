@@ -137,6 +137,12 @@ def test_battery_samples_act_after_battery_age_s_and_the_way_home_costs_the_mean
     assert fs is None
     fs = watch.check(42.0, True, 640.0)  # 80 Wh home: 16 % after
     assert fs.action == "return" and fs.text == "battery 96.0 % - 80.0 Wh back < 20 %: returning"
+    # The way up: from 120 m at 0.12 m/s it takes 1000 s, longer than 60 m of transit; at depth it comes on top.
+    assert watch.return_wh(60.0, depth_m=120.0) == pytest.approx(150.0)
+    assert watch.return_wh(1200.0, depth_m=60.0) == pytest.approx(150.0)  # 500 s up, within the 1000 s transit
+    deep = BatteryWatch(cfg.model_copy(update={"return_depth_m": 30.0}))
+    assert deep.return_s(1200.0, 120.0) == pytest.approx(1000.0 + 250.0)  # the transit, then up from 30 m
+    assert watch.check(42.0, True, 60.0, depth_m=100.0).text == "battery 96.0 % - 125.0 Wh back < 20 %: returning"
 
 
 def test_the_abort_comes_before_the_return_and_their_thresholds_are_checked():
@@ -225,14 +231,15 @@ def test_the_battery_reserve_sends_the_uuv_home_at_a_data_time():
     world = flat_world(seed=7, uuv=UuvDynamics(power=UuvPower(battery_wh=30.0)))
     core, gcs = started_core(battery_return_reserve_pct=75.0)
     samples, steps, texts = fly_on_battery(world, core, gcs, 300)
-    turned = next(((t, p[:2]) for t, mode, p in steps if mode == "return"), None)
+    turned = next(((t, p) for t, mode, p in steps if mode == "return"), None)
     assert turned is not None and core.ret.reason == "battery" and texts[0].endswith("%: returning")
     assert texts[1:] == ["home reached: holding on the surface"]
     t, at = turned
     aged = [(ts, s) for ts, s in samples if ts + core.cfg.battery_age_s <= t + 1e-9]
     (t0, first), (t1, last) = aged[0], aged[-1]
     power = (last.consumed_wh - first.consumed_wh) * 3600 / (t1 - t0)
-    need = power * math.dist(at, core.home_ne) / core.cfg.cruise_speed_mps / 3600 * core.cfg.return_energy_margin
+    way_s = max(math.dist(at[:2], core.home_ne) / core.cfg.cruise_speed_mps, at[2] / core.cfg.surfacing_rate_mps)
+    need = power * way_s / 3600 * core.cfg.return_energy_margin
     assert last.remaining_pct - 100 * need / last.capacity_wh < 75.0  # hand-computed: under the reserve
     assert f"- {need:.1f} Wh back < 75 %" in texts[0]
     assert t1 - t0 >= MIN_POWER_WINDOW_S and 40.0 < t < 280.0

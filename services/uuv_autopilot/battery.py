@@ -7,10 +7,13 @@ by then: the lock-step keeps every node within that of sim time).
   battery_abort_pct           charge < this: abort (surface and hold where it is)
   battery_return_pct          charge < this: return home
   battery_return_reserve_pct  the charge left after the way back < this: return. The way back costs
-                              E = P * d / v * margin: P the mean power since the mission's first sample,
-                              d the straight distance to the nearest of home and the rally points (home.py),
-                              v return_speed_mps (PX4's "remaining flight
-                              time" failsafe, with the energy the vehicle has measured instead of a model).
+                              E = P * T * margin: P the mean power since the mission's first sample,
+                              T its time: d / v, d the straight distance to the nearest of home and the
+                              rally points (home.py), v return_speed_mps; on the surface (return_depth_m
+                              0) at least the way up from depth z, z / w (it rises as it goes; w
+                              surfacing_rate_mps), at depth d / v + return_depth_m / w (it surfaces
+                              there). PX4's "remaining flight time" failsafe, with the energy the
+                              vehicle has measured instead of a model.
 """
 
 from __future__ import annotations
@@ -57,16 +60,24 @@ class BatteryWatch:
             return None
         return (self.aged.consumed_wh - self.base[1]) * 3600.0 / (self.aged_t - self.base[0])
 
-    def return_wh(self, distance_home_m: float) -> float | None:
+    def return_s(self, distance_home_m: float, depth_m: float) -> float:
+        """The way home's time from depth_m, s: the transit, and the way up (module docstring)."""
+        cfg = self.cfg
+        transit_s = distance_home_m / cfg.return_speed
+        if cfg.return_depth_m > 0:
+            return transit_s + cfg.return_depth_m / cfg.surfacing_rate_mps
+        return max(transit_s, max(depth_m, 0.0) / cfg.surfacing_rate_mps)
+
+    def return_wh(self, distance_home_m: float, depth_m: float = 0.0) -> float | None:
         """The way home's energy estimate, Wh (None: no mean power yet)."""
         power = self.mean_power_w()
         if power is None:
             return None
-        return power * distance_home_m / self.cfg.return_speed / 3600.0 * self.cfg.return_energy_margin
+        return power * self.return_s(distance_home_m, depth_m) / 3600.0 * self.cfg.return_energy_margin
 
-    def check(self, t_s: float, in_mission: bool, distance_home_m: float | None) -> Failsafe | None:
+    def check(self, t_s: float, in_mission: bool, distance_home_m: float | None, depth_m: float = 0.0) -> Failsafe | None:
         """What the battery demands at control time t_s (in_mission: the mission's energy is being measured;
-        distance_home_m: None when there is no home to return to)."""
+        distance_home_m: None when there is no home to return to; depth_m: where the way up begins)."""
         self.advance(t_s)
         s, cfg = self.aged, self.cfg
         if s is None:
@@ -81,7 +92,7 @@ class BatteryWatch:
         if cfg.battery_return_pct and left < cfg.battery_return_pct:
             return Failsafe("return", f"battery {left:.1f} % < {cfg.battery_return_pct:g} %: returning home")
         if cfg.battery_return_reserve_pct and s.capacity_wh > 0:
-            need = self.return_wh(distance_home_m)
+            need = self.return_wh(distance_home_m, depth_m)
             if need is not None:
                 after_pct = left - 100.0 * need / s.capacity_wh
                 if after_pct < cfg.battery_return_reserve_pct:

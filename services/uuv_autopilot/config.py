@@ -48,8 +48,8 @@ class AutopilotConfig(StrictModel):
     )
     battery_return_reserve_pct: float = Field(
         0.0, ge=0, lt=100, description="return home once the charge left after the way home (its distance at "
-        "return_speed_mps, at the mission's mean power so far, x return_energy_margin) would be less than this, "
-        "% of the capacity; 0 = never",
+        "return_speed_mps, or the way up at surfacing_rate_mps if longer, at the mission's mean power so far, x "
+        "return_energy_margin) would be less than this, % of the capacity; 0 = never",
     )
     return_energy_margin: float = Field(1.5, ge=1, description="the way home's energy estimate is multiplied by this")
     battery_age_s: float = Field(
@@ -75,6 +75,10 @@ class AutopilotConfig(StrictModel):
     )
     return_speed_mps: float | None = Field(None, gt=0, description="speed of the way home, m/s (default cruise_speed_mps)")
     surface_heave: float = Field(-0.3, ge=-1, le=0, description="heave setpoint while surfacing (up)")
+    surfacing_rate_mps: float = Field(
+        0.12, gt=0, description="the vertical speed the battery reserve plans the way up at, m/s (the simulated "
+        "UUV rises at ~0.13 m/s at surface_heave -0.3)",
+    )
     nav_timeout_s: float = Field(2.0, gt=0, description="thrusters off when the estimate is older, s")
     storage_period_s: float = Field(1.0, ge=0, description="sim seconds between writes of the mission and its "
                                     "progress to the run's state/ (storage.py; 0 = none)")  # fmt: skip

@@ -281,7 +281,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         if self.mode in ("mission", "hold"):
             pos = (nav.north, nav.east)
             back = math.dist(pos, nearest_return_point(pos, self.home_ne, self.server.rally_ne)[0])
-        fs = self.watch.check(t_s, self.mode == "mission", back)
+        fs = self.watch.check(t_s, self.mode == "mission", back, nav.depth)
         if fs is None or self.mode not in ("mission", "hold", "return") or (fs.action, self.mode) == ("return", "return"):
             return
         if fs.action == "abort":
