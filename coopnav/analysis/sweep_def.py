@@ -82,6 +82,8 @@ USBL_METRICS = {  # a run's too: the fixes the USV sends, how it moves, what it 
     "usv_energy_wh": "the USV's energy over the run, propulsion and hotel load (Wh)",
     "usv_distance_m": "the USV's distance sailed (m, true path)",
     "uuv_energy_wh": "the UUV's energy over the run, propulsion and hotel load (Wh)",
+    "uuv_battery_left_pct": "the charge the UUV's battery monitor read last (%)",
+    "uuv_cutoff_s": "when the UUV's battery cut-off left it dark (sim s; empty if it never did)",
 }
 RUN_METRICS = {"survey": SURVEY_METRICS, "usbl": USBL_METRICS}  # panels of a run's figures (sweep.csv: <panel>_<metric>)
 

@@ -175,6 +175,8 @@ class World(SeafloorRays):
         self._max_depth = float(self.terrain.depth.max())
         self._build_uuv()
         self._build_usv()
+        self.energy: dict[str, EnergyMeter] = {"uuv": self.uuv_energy, "usv": self.usv_energy}
+        self.thrusters: dict[str, dyn.Thrusters] = {"uuv": self.uuv_thrusters, "usv": self.usv_thrusters}
         current = self.ocean.at(self.time_s)
         self.uuv.read(current, self.dt)
         self.usv.read(current, self.dt)
@@ -290,14 +292,6 @@ class World(SeafloorRays):
             d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
         )
         self.usv_energy = EnergyMeter("usv", self.usv_thrusters.axes, d.power)
-
-    @property
-    def energy(self) -> dict[str, EnergyMeter]:
-        return {"uuv": self.uuv_energy, "usv": self.usv_energy}
-
-    @property
-    def thrusters(self) -> dict[str, dyn.Thrusters]:
-        return {"uuv": self.uuv_thrusters, "usv": self.usv_thrusters}
 
     # ------------------------------------------------------------------ stepping
     @property
