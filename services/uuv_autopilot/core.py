@@ -18,7 +18,6 @@ import math
 from dataclasses import asdict
 
 from coopnav import mission as M
-from coopnav import telemetry
 from coopnav.control import los_guidance
 from coopnav.geoframe import GeoFrame
 from coopnav.mavlink import COMP_AUTOPILOT, LINK_VEHICLE, MavlinkCodec
@@ -29,6 +28,7 @@ from .battery import BatteryWatch
 from .commands import AutopilotCommands
 from .config import AutopilotConfig
 from .control import SURFACED_M, NavState, UuvController
+from .failsafes import AutopilotFailsafes
 from .guidance import GuidanceOutput, MissionExecutor
 from .home import HomeReturn, nearest_return_point, return_step
 from .link_watch import LinkWatch
@@ -40,7 +40,7 @@ MISSION_MSGS = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_RE
 REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "replayed", "stale")
 
 
-class AutopilotCore(AutopilotCommands, AutopilotReports):
+class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
     def __init__(self, cfg: AutopilotConfig, geo: GeoFrame, key: bytes | None):
         self.cfg = cfg
         self.geo = geo  # map <-> latitude/longitude: telemetry and mission waypoints
@@ -76,18 +76,6 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
     def on_nav(self, nav: NavState) -> None:
         if all(math.isfinite(v) for v in (nav.north, nav.east, nav.depth, nav.yaw, nav.u, nav.v)):
             self.nav = nav
-
-    def on_battery(self, sample, t_s: float) -> bool:
-        """The battery monitor's sample stamped t_s (telemetry; and the battery failsafes, battery.py); False
-        (not taken) when a value is not finite. One that comes after the control step it was due at is acted on
-        at the next (counted in battery_late: that step then depends on arrival, not on the data)."""
-        if not telemetry.battery_usable(sample):
-            return False
-        if self.last_t is not None and t_s + self.cfg.battery_age_s < self.last_t:
-            self.battery_late += 1
-        self.battery = sample
-        self.watch.add(sample, t_s)
-        return True
 
     def on_dvl(self, bottom_lock: bool, altitude_m: float, roll: float = 0.0, pitch: float = 0.0) -> None:
         self.bottom_lock = bool(bottom_lock) and math.isfinite(altitude_m)
@@ -260,32 +248,3 @@ class AutopilotCore(AutopilotCommands, AutopilotReports):
         self.complete_ns = round(t_s * 1e9)
         events.append(self._mission_current())
 
-    def on_link_delivery(self, rx_s: float) -> None:
-        """A packet from the USV delivered at rx_s (uuv/link/rx): contact (link_watch.py)."""
-        self.link_watch.on_delivery(rx_s)
-
-    def _link_failsafe(self, nav: NavState, t_s: float, events: list) -> None:
-        """link_watch.py: return or abort from a mission or a pause once the USV has been silent too long."""
-        loss = self.link_watch.check(t_s, self.mode in ("mission", "hold"))
-        if loss is None or self.mode not in ("mission", "hold"):
-            return
-        if loss.action == "abort":
-            self.mode, self._start_at, self.ret, self.hold_ne = "abort", None, None, (nav.north, nav.east)
-        else:
-            self._start_return(nav, "link")
-        events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_CRITICAL, loss.text.encode()))
-
-    def _battery_failsafe(self, nav: NavState, t_s: float, events: list) -> None:
-        """battery.py: abort from a mission, a pause or the way home; return home from a mission or a pause."""
-        back = None  # the way back's length, where a return may start
-        if self.mode in ("mission", "hold"):
-            pos = (nav.north, nav.east)
-            back = math.dist(pos, nearest_return_point(pos, self.home_ne, self.server.rally_ne)[0])
-        fs = self.watch.check(t_s, self.mode == "mission", back, nav.depth)
-        if fs is None or self.mode not in ("mission", "hold", "return") or (fs.action, self.mode) == ("return", "return"):
-            return
-        if fs.action == "abort":
-            self.mode, self._start_at, self.ret, self.hold_ne = "abort", None, None, (nav.north, nav.east)
-        else:
-            self._start_return(nav, "battery")
-        events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_CRITICAL, fs.text.encode()))

@@ -17,15 +17,9 @@ taken all the same: the silence it would have broken may already have triggered)
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass
 
+from .battery import Failsafe
 from .config import AutopilotConfig
-
-
-@dataclass(frozen=True)
-class LinkLoss:
-    action: str  # "return" | "abort"
-    text: str  # the STATUSTEXT saying why
 
 
 class LinkWatch:
@@ -48,7 +42,7 @@ class LinkWatch:
             return
         bisect.insort(self._pending, rx_s)
 
-    def check(self, t_s: float, in_mission: bool) -> LinkLoss | None:
+    def check(self, t_s: float, in_mission: bool) -> Failsafe | None:
         """What the silence demands at control time t_s (in_mission: a mission runs, the watch counts)."""
         aged = t_s - self.cfg.link_age_s
         self.looked_s = max(self.looked_s, aged)
@@ -64,7 +58,7 @@ class LinkWatch:
         if silent_s < self.cfg.link_loss_timeout_s:
             return None
         what = "returning" if self.cfg.link_loss_action == "return" else "surfacing"
-        return LinkLoss(self.cfg.link_loss_action, f"no USV contact for {silent_s:.0f} s: {what}")
+        return Failsafe(self.cfg.link_loss_action, f"no USV contact for {silent_s:.0f} s: {what}")
 
     def storage(self) -> dict:
         return {"heard_s": self.heard_s, "since_s": self.since_s}
