@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from coopnav.analysis import analyze_recording
 from coopnav.analysis.autopilot import statustext_frames
-from coopnav.analysis.tables import markdown
+from coopnav.analysis.tables import markdown, summary_table
 from coopnav.mavlink import MavlinkCodec, mavlink2
 from coopnav.recording import RecordingWriter
 from coopnav.schemas import msgs
@@ -92,3 +92,5 @@ def test_a_uuv_gone_dark_ends_its_modes_and_the_energy_note_says_when(tmp_path):
     md = markdown(rep)
     assert "mission 0–70 s → dark (battery cut off) from 70 s." in md
     assert "The UUV's battery reached its cut-off at 70.0 s: dark from then on" in md
+    energy_line = next(x for x in summary_table(rep).splitlines() if x.startswith("energy: UUV"))
+    assert energy_line.endswith(" m, battery cut off at 70 s")

@@ -234,7 +234,9 @@ def summary_table(report: dict) -> str:
     Console(file=buf, width=140, force_terminal=False, color_system=None).print(table)
     energy = report.get("energy", {})
     spent = [f"{v.upper()} {energy[f'{v}_energy_wh']:.0f} Wh (propulsion {energy[f'{v}_propulsion_wh']:.0f}) over "
-             f"{_f(energy.get(f'{v}_distance_m'), '.0f')} m" for v in ("uuv", "usv") if f"{v}_energy_wh" in energy]
+             f"{_f(energy.get(f'{v}_distance_m'), '.0f')} m"
+             + (f", battery cut off at {energy[f'{v}_cutoff_s']:.0f} s" if f"{v}_cutoff_s" in energy else "")
+             for v in ("uuv", "usv") if f"{v}_energy_wh" in energy]  # fmt: skip
     notes = [f"energy: {', '.join(spent)}"] if spent else []
     notes += [f"! {x}" for x in report.get("missing", []) + report.get("problems", []) + supervision_lines(report)]
     return buf.getvalue().rstrip() + ("\n" + "\n".join(notes) if notes else "")
