@@ -41,7 +41,7 @@ from coopnav.config import (
     with_overrides,
 )
 from coopnav.launch import CLOCK_SOURCE, NodePlan, service_spec, start_gate_sets, validate
-from coopnav.node import Node, ServiceSpec
+from coopnav.node import CUTOFF_REASON, Node, ServiceSpec
 from coopnav.stopsignal import install_stop_handlers
 
 log = logging.getLogger("supervisor")
@@ -250,7 +250,7 @@ class Supervisor:
             self.mission_end_reason = "mission complete" if st.mission_complete else "UUV home"
 
     def _on_uuv_failsafe(self, ev) -> None:
-        if ev.reason == "battery_cutoff" and not self.mission_complete:  # the sim ends the run after it too
+        if ev.reason == CUTOFF_REASON and not self.mission_complete:  # the sim ends the run after it too
             self.mission_complete = True
             self.mission_complete_s = ev.header.stamp_ns / 1e9
             self.mission_end_reason = "UUV battery cut off"

@@ -22,7 +22,7 @@ from collections import deque
 import numpy as np
 
 from coopnav import geometry, schemas, topics
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import CUTOFF_REASON, Node, ServiceSpec, run_service
 from coopnav.truth import truth_samples
 from services.acoustic_link.config import AcousticLinkConfig
 from services.acoustic_link.core import Delivery, LinkCore, Packet, Record
@@ -135,7 +135,7 @@ class LinkService:
                 self.flush(now)
 
     def on_failsafe(self, msg) -> None:
-        if msg.reason != "battery_cutoff" or not hasattr(self.link, "cut_off"):  # a scripted link: its script decides
+        if msg.reason != CUTOFF_REASON or not hasattr(self.link, "cut_off"):  # a scripted link: its script decides
             return
         self.link.cut_off(msg.vehicle, msg.header.stamp_ns)
         self.node.log.info("%s battery cut off at %.2f s: its modem is silent from then on", msg.vehicle.upper(),

@@ -209,7 +209,8 @@ class SimCore:
         for vehicle, meter in w.energy.items():
             if meter.cut_off(now):
                 w.thrusters[vehicle].cut()
-                out.append(Output(f"{vehicle}/failsafe", self.gates[vehicle].event(now, True, "battery_cutoff")))
+                cut = self.gates[vehicle].event(now, True, "battery_cutoff")  # coopnav.node.CUTOFF_REASON
+                out.append(Output(f"{vehicle}/failsafe", cut))
         uuv_on, usv_on = w.uuv_energy.dark_ns is None, w.usv_energy.dark_ns is None
         self.truth["uuv"].append_row(now, w.uuv.truth_row())
         self.truth["usv"].append_row(now, w.usv.truth_row())

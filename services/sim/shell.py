@@ -8,7 +8,7 @@ import math
 import time
 
 from coopnav.lockstep import LockstepGate
-from coopnav.node import Node
+from coopnav.node import CUTOFF_REASON, Node
 from coopnav.schemas import msgs
 from services.sim import viz
 from services.sim.config import SimConfig
@@ -76,9 +76,9 @@ class SimShell:
         self.end_ns = end
         self.node.log.info("%s at %.2f s sim time: the run ends at %.2f s", what, done_ns / 1e9, end / 1e9)
 
-    def on_failsafe(self, key: str, msg, now: int) -> None:
+    def on_failsafe(self, msg, now: int) -> None:
         self.node.count(f"failsafe:{msg.vehicle}:{msg.reason}")
-        if msg.reason != "battery_cutoff":
+        if msg.reason != CUTOFF_REASON:
             return
         self.node.log.warning("%s battery at its cut-off at %.2f s sim time: the vehicle is dark (thrusters, "
                               "sensors, modem off)", msg.vehicle.upper(), now / 1e9)
@@ -177,7 +177,7 @@ class SimShell:
             for out in outputs:
                 self.emit(out.key, out.msg, now)
                 if out.key.endswith("/failsafe"):
-                    self.on_failsafe(out.key, out.msg, now)
+                    self.on_failsafe(out.msg, now)
             if now >= next_tf:
                 next_tf = now + tf_period
                 self.emit(
