@@ -1,6 +1,7 @@
 """The UUV's home and its way back (services/uuv_autopilot/home.py, battery.py): MAVLink, the mission's
 return item and the battery failsafes, on the core and on the simulated UUV."""
 
+import dataclasses
 import math
 
 import pytest
@@ -347,3 +348,45 @@ def test_a_return_goes_to_the_nearest_of_home_and_the_rally_points_and_keeps_the
     again.on_nav(nav_at(0.2, 20.0, 70.0, 10.0))
     again.control(0.2)
     assert again.server.rally_ne == core.server.rally_ne and again.ret == core.ret
+
+
+def test_the_way_homes_time_is_at_the_speed_over_ground_in_the_estimated_current():
+    watch = BatteryWatch(AutopilotConfig(cruise_speed_mps=1.2))
+    north = (100.0, 0.0)  # the way home points north
+    assert watch.ground_speed(north, None) == 1.2 and watch.ground_speed((0.0, 0.0), (0.5, 0.0)) == 1.2
+    assert watch.ground_speed(north, (0.3, 0.0)) == pytest.approx(1.5)  # with it
+    assert watch.ground_speed(north, (-0.3, 0.0)) == pytest.approx(0.9)  # against it
+    assert watch.ground_speed(north, (0.0, 0.6)) == pytest.approx(math.sqrt(1.44 - 0.36))  # crabbing across it
+    assert watch.ground_speed(north, (0.0, 1.5)) == pytest.approx(0.12)  # cannot hold the way: a tenth
+    assert watch.return_s(1200.0, 0.0, 0.9) == pytest.approx(1333.33, abs=0.01)
+
+
+@pytest.mark.parametrize(("current", "returns"), [((-0.3, 0.0), False), ((0.3, 0.0), True), (None, False)])
+def test_a_head_current_on_the_way_home_brings_the_reserves_return_forward(current, returns):
+    """600 m north of home at 360 W, 97-96 % of 100 Wh left once the mean power is known (after 30 s), reserve 20 %:
+    home at 1.2 m/s costs 75 Wh (22-21 % after); with 0.3 m/s setting south (home-going) 60 Wh; against it (north)
+    100 Wh: return at the first estimate."""
+    core, gcs = started_core(battery_return_reserve_pct=20.0, cruise_speed_mps=1.2)
+    core.on_nav(nav_at(0.0, 0.0, 0.0))
+    core.control(0.0)  # home here
+    for k in range(1, 43):
+        core.on_battery(sample(0.1 * (k - 1)), float(k - 1))
+        core.on_nav(dataclasses.replace(nav_at(float(k), 600.0, 0.0), current=current))
+        _, frames = core.control(float(k))
+        if core.mode != "mission":
+            break
+    assert (core.mode == "return") == returns
+    if returns:
+        assert core.ret.reason == "battery" and k == 2 + MIN_POWER_WINDOW_S  # the sample at 30 s, aged 2 s
+        assert [m.text for m in of_type(gcs.parse(frames), "STATUSTEXT")] == ["battery 97.0 % - 100.0 Wh back < 20 %: returning"]
+
+
+def test_the_autopilot_takes_the_current_from_a_pose_that_carries_one():
+    from services.uuv_autopilot.__main__ import nav_state
+
+    pose = msgs.NavPose()
+    pose.pose.orientation.w = 1.0
+    assert nav_state(pose).current is None  # a filter without current states (v1, or water track off)
+    pose.current.x, pose.current.y = 0.2, -0.1
+    pose.current_covariance.extend([0.01, 0.0, 0.0, 0.01])
+    assert nav_state(pose).current == (0.2, -0.1)

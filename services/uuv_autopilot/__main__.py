@@ -35,7 +35,8 @@ def nav_state(m) -> NavState:
     roll, pitch, yaw = quat_to_euler(quat(m.pose.orientation))
     p, v = m.pose.position, m.velocity_body
     t_ns = m.header.sample_ns or m.header.stamp_ns
-    return NavState(t_ns / 1e9, p.x, p.y, p.z, roll, pitch, yaw, v.x, v.y, v.z, m.angular_velocity_body.z)
+    current = (m.current.x, m.current.y) if m.current_covariance else None  # a filter with current states
+    return NavState(t_ns / 1e9, p.x, p.y, p.z, roll, pitch, yaw, v.x, v.y, v.z, m.angular_velocity_body.z, current)
 
 
 def setup(node: Node) -> None:

@@ -8,16 +8,19 @@ by then: the lock-step keeps every node within that of sim time).
   battery_return_pct          charge < this: return home
   battery_return_reserve_pct  the charge left after the way back < this: return. The way back costs
                               E = P * T * margin: P the mean power since the mission's first sample,
-                              T its time: d / v, d the straight distance to the nearest of home and the
-                              rally points (home.py), v return_speed_mps; on the surface (return_depth_m
-                              0) at least the way up from depth z, z / w (it rises as it goes; w
-                              surfacing_rate_mps), at depth d / v + return_depth_m / w (it surfaces
-                              there). PX4's "remaining flight time" failsafe, with the energy the
-                              vehicle has measured instead of a model.
+                              T its time: d / g, d the straight distance to the nearest of home and the
+                              rally points (home.py), g the speed over ground along the way at
+                              return_speed_mps v through the water in the navigation's current estimate c
+                              (crabbing: g = sqrt(v^2 - c_cross^2) + c_along; g = v without an estimate;
+                              at least v / 10); on the surface (return_depth_m 0) at least the way up from
+                              depth z, z / w (it rises as it goes; w surfacing_rate_mps), at depth
+                              d / g + return_depth_m / w (it surfaces there). PX4's "remaining flight
+                              time" failsafe, with the energy the vehicle has measured instead of a model.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -60,24 +63,41 @@ class BatteryWatch:
             return None
         return (self.aged.consumed_wh - self.base[1]) * 3600.0 / (self.aged_t - self.base[0])
 
-    def return_s(self, distance_home_m: float, depth_m: float) -> float:
+    def ground_speed(self, way_ne: tuple[float, float], current_ne: tuple[float, float] | None) -> float:
+        """Speed over ground along way_ne (the vector to the return point) at return_speed through the water,
+        heading into the current so as to track the way (m/s; at least a tenth of return_speed)."""
+        v = self.cfg.return_speed
+        length = math.hypot(*way_ne)
+        if current_ne is None or length == 0.0:
+            return v
+        un, ue = way_ne[0] / length, way_ne[1] / length
+        along = current_ne[0] * un + current_ne[1] * ue
+        cross = current_ne[1] * un - current_ne[0] * ue
+        if abs(cross) >= v:
+            return 0.1 * v
+        return max(math.sqrt(v * v - cross * cross) + along, 0.1 * v)
+
+    def return_s(self, distance_home_m: float, depth_m: float, ground_speed_mps: float | None = None) -> float:
         """The way home's time from depth_m, s: the transit, and the way up (module docstring)."""
         cfg = self.cfg
-        transit_s = distance_home_m / cfg.return_speed
+        transit_s = distance_home_m / (ground_speed_mps or cfg.return_speed)
         if cfg.return_depth_m > 0:
             return transit_s + cfg.return_depth_m / cfg.surfacing_rate_mps
         return max(transit_s, max(depth_m, 0.0) / cfg.surfacing_rate_mps)
 
-    def return_wh(self, distance_home_m: float, depth_m: float = 0.0) -> float | None:
+    def return_wh(self, distance_home_m: float, depth_m: float = 0.0, ground_speed_mps: float | None = None) -> float | None:
         """The way home's energy estimate, Wh (None: no mean power yet)."""
         power = self.mean_power_w()
         if power is None:
             return None
-        return power * self.return_s(distance_home_m, depth_m) / 3600.0 * self.cfg.return_energy_margin
+        way_s = self.return_s(distance_home_m, depth_m, ground_speed_mps)
+        return power * way_s / 3600.0 * self.cfg.return_energy_margin
 
-    def check(self, t_s: float, in_mission: bool, distance_home_m: float | None, depth_m: float = 0.0) -> Failsafe | None:
+    def check(self, t_s: float, in_mission: bool, distance_home_m: float | None, depth_m: float = 0.0,
+              ground_speed_mps: float | None = None) -> Failsafe | None:  # fmt: skip
         """What the battery demands at control time t_s (in_mission: the mission's energy is being measured;
-        distance_home_m: None when there is no home to return to; depth_m: where the way up begins)."""
+        distance_home_m: None when there is no home to return to; depth_m: where the way up begins;
+        ground_speed_mps: along the way home, None = return_speed)."""
         self.advance(t_s)
         s, cfg = self.aged, self.cfg
         if s is None:
@@ -92,7 +112,7 @@ class BatteryWatch:
         if cfg.battery_return_pct and left < cfg.battery_return_pct:
             return Failsafe("return", f"battery {left:.1f} % < {cfg.battery_return_pct:g} %: returning home")
         if cfg.battery_return_reserve_pct and s.capacity_wh > 0:
-            need = self.return_wh(distance_home_m, depth_m)
+            need = self.return_wh(distance_home_m, depth_m, ground_speed_mps)
             if need is not None:
                 after_pct = left - 100.0 * need / s.capacity_wh
                 if after_pct < cfg.battery_return_reserve_pct:

@@ -37,6 +37,7 @@ class NavState:
     v: float
     w: float
     r: float  # yaw rate, rad/s
+    current: tuple[float, float] | None = None  # the estimated ocean current (north, east, m/s; None: no estimate)
 
 
 def _pid(g, lo=-1.0, hi=1.0) -> Pid:

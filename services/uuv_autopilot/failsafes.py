@@ -39,11 +39,13 @@ class AutopilotFailsafes:
 
     def _battery_failsafe(self, nav: NavState, t_s: float, events: list) -> None:
         """battery.py: abort from a mission, a pause or the way home; return home from a mission or a pause."""
-        back = None  # the way back's length, where a return may start
+        back = speed = None  # the way back's length and speed over ground, where a return may start
         if self.mode in ("mission", "hold"):
             pos = (nav.north, nav.east)
-            back = math.dist(pos, nearest_return_point(pos, self.home_ne, self.server.rally_ne)[0])
-        fs = self.watch.check(t_s, self.mode == "mission", back, nav.depth)
+            point = nearest_return_point(pos, self.home_ne, self.server.rally_ne)[0]
+            back = math.dist(pos, point)
+            speed = self.watch.ground_speed((point[0] - pos[0], point[1] - pos[1]), nav.current)
+        fs = self.watch.check(t_s, self.mode == "mission", back, nav.depth, speed)
         if fs is None or self.mode not in ("mission", "hold", "return") or (fs.action, self.mode) == ("return", "return"):
             return
         self._act_on(fs, nav, "battery", events)
