@@ -316,7 +316,7 @@ class Node:
             self._guard(keyexpr, handler, msg)
 
     def _on_failsafe(self, msg) -> None:
-        if msg.reason != CUTOFF_REASON or self.dark:
+        if msg.reason != CUTOFF_REASON:  # once dark, no handler runs: this one neither
             return
         self.dark = True
         self.count(CUTOFF_REASON)

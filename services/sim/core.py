@@ -211,7 +211,7 @@ class SimCore:
                 w.thrusters[vehicle].cut()
                 cut = self.gates[vehicle].event(now, True, "battery_cutoff")  # coopnav.node.CUTOFF_REASON
                 out.append(Output(f"{vehicle}/failsafe", cut))
-        uuv_on, usv_on = w.uuv_energy.dark_ns is None, w.usv_energy.dark_ns is None
+        uuv_on, usv_on = not self.dark("uuv"), not self.dark("usv")
         self.truth["uuv"].append_row(now, w.uuv.truth_row())
         self.truth["usv"].append_row(now, w.usv.truth_row())
         if self.truth_schedule.due(now):

@@ -39,8 +39,8 @@ class AutopilotFailsafes:
 
     def _battery_failsafe(self, nav: NavState, t_s: float, events: list) -> None:
         """battery.py: abort from a mission, a pause or the way home; return home from a mission or a pause."""
-        back = speed = None  # the way back's length and speed over ground, where a return may start
-        if self.mode in ("mission", "hold"):
+        back = speed = None  # the way back's length and speed over ground, where a battery return may start
+        if self.mode in ("mission", "hold") and (self.cfg.battery_return_pct or self.cfg.battery_return_reserve_pct):
             pos = (nav.north, nav.east)
             point = nearest_return_point(pos, self.home_ne, self.server.rally_ne)[0]
             back = math.dist(pos, point)

@@ -38,9 +38,12 @@ class LinkWatch:
     def on_delivery(self, rx_s: float) -> None:
         if rx_s <= self.looked_s:  # a step already looked past it
             self.late += 1
-            self.heard_s = max(self.heard_s or rx_s, rx_s)
+            self._heard(rx_s)
             return
         bisect.insort(self._pending, rx_s)
+
+    def _heard(self, rx_s: float) -> None:
+        self.heard_s = rx_s if self.heard_s is None else max(self.heard_s, rx_s)
 
     def check(self, t_s: float, in_mission: bool) -> Failsafe | None:
         """What the silence demands at control time t_s (in_mission: a mission runs, the watch counts)."""
@@ -48,13 +51,14 @@ class LinkWatch:
         self.looked_s = max(self.looked_s, aged)
         k = bisect.bisect_right(self._pending, aged)
         if k:
-            self.heard_s = max(self.heard_s or self._pending[k - 1], self._pending[k - 1])
+            self._heard(self._pending[k - 1])
             del self._pending[:k]
         if not self.enabled or not in_mission:
             return None
         if self.since_s is None:
             self.since_s = aged
-        silent_s = aged - max(self.since_s, self.heard_s if self.heard_s is not None else self.since_s)
+        last = self.since_s if self.heard_s is None else max(self.since_s, self.heard_s)
+        silent_s = aged - last
         if silent_s < self.cfg.link_loss_timeout_s:
             return None
         what = "returning" if self.cfg.link_loss_action == "return" else "surfacing"
