@@ -21,7 +21,7 @@ a stream's replay window, and counts each rejection by reason:
 System ids (MAVLink sysid / compid) used by coopnav:
   UUV autopilot 1/1, USV follower 2/1, ground stations 255/190.
 Signing link ids separate the senders sharing sysid 255: the coopnav GCS client 1,
-the QGroundControl gateway 2; the vehicles sign their telemetry with link id 0.
+the QGroundControl gateway 2, the scripted operator 3; the vehicles sign their telemetry with link id 0.
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ COMP_GCS = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # 190
 LINK_VEHICLE = 0
 LINK_GCS_CLIENT = 1
 LINK_GATEWAY = 2
+LINK_OPERATOR = 3
 VEHICLE_SYSIDS = {"uuv": SYSID_UUV, "usv": SYSID_USV}
 # HEARTBEAT custom_mode of each vehicle: the index of its autopilot's mode / follower's state.
 CUSTOM_MODES = {

@@ -43,7 +43,7 @@ def test_service_declarations_match_table(name):
     s = spec(name)
     assert s.name == name
     table_pubs = {t.key for t in topics.table() if t.publisher == name}
-    declared = {k for k in s.publishes if not k.startswith("sys/")}
+    declared = {k for k in s.publishes if not (k.startswith("sys/") and topics.lookup(k).publisher == "*")}
     assert declared == table_pubs, f"{name}: declared publications differ from schemas/topics.toml"
     for key in s.subscribes:
         if key == "**":

@@ -10,6 +10,10 @@ send_transceiver_attitude: also the transceiver frame's attitude, for a UUV esti
 AcousticPacket (kind "usbl_fix") on usv/link/tx for the UUV. Both are stamped with the
 fix's ready time (the data time from which it was computable, core.py), and that is the
 packet's hand-over time tx_ns: a function of the data, not of when this process ran.
+
+The USBL transceiver is the USV's modem, so this service also relays MAVLink (relay.py, with
+relay_mavlink): the ground station's frames for the UUV from usv/mavlink/in/* down the link (kind
+"mavlink"), the UUV's answers from usv/link/rx up on usv/mavlink/relayed.
 """
 
 from __future__ import annotations
@@ -18,20 +22,21 @@ import sys
 
 import numpy as np
 
-from coopnav import geometry, schemas
-from coopnav.acoustic import usbl_fix, usv_beacon
+from coopnav import geometry, mavlink, schemas
+from coopnav.acoustic import mavlink_frames, usbl_fix, usv_beacon
 from coopnav.geoframe import TrueNorth, geo_frame
 from coopnav.node import Node, ServiceSpec, run_service
 from services.usv_usbl.beacon import Beacon, BeaconSchedule
 from services.usv_usbl.config import UsblServiceConfig
 from services.usv_usbl.core import Fix, Measurement, UsblCore
+from services.usv_usbl.relay import MavlinkRelay
 
 SPEC = ServiceSpec(
     name="usv_usbl",
     side="usv",
     config=UsblServiceConfig,
-    publishes=("usv/usbl/fix", "usv/link/tx"),
-    subscribes=("usv/sensors/usbl", "usv/sensors/gnss", "usv/sensors/ahrs"),
+    publishes=("usv/usbl/fix", "usv/link/tx", "usv/mavlink/relayed"),
+    subscribes=("usv/sensors/usbl", "usv/sensors/gnss", "usv/sensors/ahrs", "usv/mavlink/in/*", "usv/link/rx"),
     description=__doc__,
 )
 
@@ -64,6 +69,31 @@ class UsblService:
         self.beacons = (BeaconSchedule(int(cfg.beacon_period_s * 1e9), int(cfg.beacon_velocity_baseline_s * 1e9),
                                        cfg.mounts(), cfg.gnss_std_m, cfg.gnss_vertical_std_m, cfg.attitude_std_rad)
                         if cfg.beacon_period_s > 0 else None)  # fmt: skip
+        self.relay = (MavlinkRelay(mavlink.load_key(cfg.signing_key), cfg.modem_frame_bytes,
+                                   round(cfg.relay_latency_s * 1e9), mavlink_frames.TIMEOUT_NS)
+                      if cfg.relay_mavlink else None)  # fmt: skip
+
+    def on_gcs_frames(self, msg) -> None:
+        """The ground station's MAVLink (usv/mavlink/in/*): the frames for the UUV down the acoustic link."""
+        tx_ns, fragments = self.relay.down(msg.data, msg.header.stamp_ns, self.node.now_ns)
+        for f in fragments:
+            self.send(mavlink_frames.KIND, f, tx_ns)
+        self._relay_counters()
+
+    def on_link(self, msg) -> None:
+        """A delivery from the UUV (usv/link/rx): its MAVLink answers up to the ground station."""
+        if msg.kind != mavlink_frames.KIND:
+            return
+        data = self.relay.up(msg.payload, msg.header.stamp_ns)
+        if data:
+            frame = schemas.msgs.MavlinkFrame(data=data, source="uuv")
+            frame.header.stamp_ns = msg.header.stamp_ns  # its delivery: a data time
+            self.node.publish("usv/mavlink/relayed", frame)
+        self._relay_counters()
+
+    def _relay_counters(self) -> None:
+        for name, value in self.relay.all_counters().items():
+            self.node.counters[f"relay:{name}"] = value
 
     def on_gnss(self, msg) -> None:
         if msg.valid:
@@ -153,6 +183,9 @@ def setup(node: Node) -> UsblService:
     node.subscribe("usv/sensors/ahrs", svc.on_ahrs)
     node.subscribe("usv/sensors/usbl", svc.on_usbl)
     node.on_clock(lambda now_ns: svc.flush())
+    if svc.relay is not None:
+        node.subscribe("usv/mavlink/in/*", svc.on_gcs_frames)
+        node.subscribe("usv/link/rx", svc.on_link)
     return svc
 
 

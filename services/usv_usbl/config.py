@@ -14,7 +14,8 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationInfo, model_validator
 
-from coopnav import geometry
+from coopnav import geometry, mavlink
+from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_frame_bytes
 from coopnav.config import StrictModel
 from coopnav.profiles import profile
 from coopnav.vehicles import UsvGeometry
@@ -64,6 +65,19 @@ class UsblServiceConfig(StrictModel):
     # every beacon_period_s of data time, for a UUV ranging on its synchronized clock; 0 = none.
     beacon_period_s: float = Field(0.0, ge=0, description="range beacon period, s (0 = no beacons)")
     beacon_velocity_baseline_s: float = Field(1.0, gt=0, description="GNSS baseline of the beacon's velocity, s")
+    # The MAVLink relay (relay.py): the ground station's frames for the UUV (usv/mavlink/in/*, target system 1)
+    # down through the modem, the UUV's answers up on usv/mavlink/relayed.
+    relay_mavlink: bool = Field(True, description="relay the ground station's MAVLink for the UUV over the acoustic link")
+    relay_latency_s: float = Field(
+        0.5, ge=0, description="a relayed frame is handed to the modem this long after the ground station stamped it "
+        "(the radio hop and the relay: data time, the same every run), s",
+    )
+    modem_frame_bytes: int = Field(
+        None, gt=HEADER_BYTES, description="the modem's frame size, bytes: MAVLink frames cross in fragments this "
+        "big (default: the scenario link profile's, typical 64, harsh 32)",
+    )  # fmt: skip
+    signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY, description="the deployment's MAVLink key (the "
+                                                "relay passes only frames it verifies)")  # fmt: skip
 
     @model_validator(mode="before")
     @classmethod
@@ -81,7 +95,7 @@ class UsblServiceConfig(StrictModel):
         }
         filled.update(data)
         filled.setdefault("gnss_vertical_std_m", filled["gnss_std_m"])
-        return filled
+        return fill_frame_bytes(filled, info.context)
 
     def mounts(self) -> Mounts:
         g = self.geometry

@@ -10,6 +10,7 @@ from __future__ import annotations
 import sys
 
 from coopnav import mavlink, runstate
+from coopnav.acoustic import mavlink_frames
 from coopnav.geoframe import geo_frame
 from coopnav.geometry import quat, quat_to_euler
 from coopnav.node import Node, ServiceSpec, run_service
@@ -68,18 +69,21 @@ def setup(node: Node) -> None:
             if c.events:  # an item reached, the mission complete: keep it
                 store()
             if c.status:
-                acoustic(c)
+                acoustic(c, "uuv_status", c.status)
+            for fragment in c.acoustic:
+                acoustic(c, mavlink_frames.KIND, fragment)
             if core.restored:
                 node.warn_once("restored", core.restored)
 
-    def acoustic(c) -> None:
-        """Hand the step's uuv_status to the link at the next command's sample time: a data time (the
-        same every run) that no progress this node has reported can be past yet (the simulator waits
-        for this step's command before it steps beyond it, when the actuation delay is one control
-        period); the link starts a packet at its tx_ns once that progress is reported."""
+    def acoustic(c, kind: str, payload: bytes) -> None:
+        """Hand a payload of the step (its uuv_status, answers to relayed MAVLink) to the link at the next
+        command's sample time: a data time (the same every run) that no progress this node has reported can
+        be past yet (the simulator waits for this step's command before it steps beyond it, when the
+        actuation delay is one control period); the link starts a packet at its tx_ns once that progress is
+        reported."""
         tx_seq[0] += 1
         tx_ns = max(c.next_sample_ns, node.now_ns)
-        pkt = msgs.AcousticPacket(seq=tx_seq[0], source="uuv", kind="uuv_status", payload=c.status, tx_ns=tx_ns)
+        pkt = msgs.AcousticPacket(seq=tx_seq[0], source="uuv", kind=kind, payload=payload, tx_ns=tx_ns)
         pkt.header.stamp_ns = tx_ns  # not the node clock at publish, which varies with arrival order
         node.publish("uuv/link/tx", pkt)
 
@@ -100,11 +104,19 @@ def setup(node: Node) -> None:
     node.subscribe("uuv/sensors/dvl", on_dvl)
     node.subscribe("uuv/sensors/battery", on_battery)
     node.subscribe("uuv/mavlink/in/*", on_frame)
-    if core.link_watch.enabled:  # every packet from the USV is contact (the lost-contact failsafe)
-        node.subscribe("uuv/link/rx", lambda m: core.on_link_delivery(m.header.stamp_ns / 1e9))
+    def on_link(m) -> None:
+        if core.link_watch.enabled:  # every packet from the USV is contact (the lost-contact failsafe)
+            core.on_link_delivery(m.header.stamp_ns / 1e9)
+        if cfg.acoustic_commands and m.kind == mavlink_frames.KIND:
+            core.acoustic.on_fragment(m.payload, m.header.stamp_ns / 1e9, core.last_t)
+            node.counters.update({f"acoustic:{k}": v for k, v in core.acoustic.counters.items()})
+
+    if core.link_watch.enabled or cfg.acoustic_commands:
+        node.subscribe("uuv/link/rx", on_link)
     node.every(1.0, lambda now_ns: node.counters.update({"input_out_of_order": stepper.inputs.out_of_order,
                                                          "battery_late": core.battery_late,
-                                                         "link_late": core.link_watch.late}))  # fmt: skip
+                                                         "link_late": core.link_watch.late,
+                                                         "acoustic_late": core.acoustic.late}))  # fmt: skip
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(core.heartbeat_frames(now_ns / 1e9)))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(core.telemetry_frames()))
     node.every(cfg.status_period_s, status)

@@ -5,9 +5,10 @@ from __future__ import annotations
 import re
 from typing import Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from coopnav import mavlink
+from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_frame_bytes
 from coopnav.config import StrictModel
 
 
@@ -99,6 +100,23 @@ class AutopilotConfig(StrictModel):
     heartbeat_period_s: float = Field(1.0, gt=0, description="HEARTBEAT, SYS_STATUS, MISSION_CURRENT")
     status_period_s: float = Field(1.0, gt=0, description="uuv/autopilot/status")
     acoustic_status_period_s: float = Field(10.0, gt=0, description="uuv_status packet on uuv/link/tx: from the first control step at or after each multiple")
+    acoustic_commands: bool = Field(
+        True, description="take the MAVLink the USV's modem relays (uuv/link/rx, kind mavlink) and answer the same "
+        "way (acoustic_commands.py)",
+    )
+    acoustic_command_age_s: float = Field(
+        1.0, ge=0, description="act on a relayed frame at the first control step this long after its delivery "
+        "(data time: the same step every run), s",
+    )
+    modem_frame_bytes: int = Field(
+        None, gt=HEADER_BYTES, description="the modem's frame size, bytes: answers cross in fragments this big "
+        "(default: the scenario link profile's, typical 64, harsh 32)",
+    )  # fmt: skip
+
+    @model_validator(mode="before")
+    @classmethod
+    def _frame_bytes(cls, data, info: ValidationInfo):
+        return fill_frame_bytes(data, info.context)
 
     @model_validator(mode="after")
     def _battery_thresholds(self):

@@ -24,6 +24,7 @@ from coopnav.mavlink import COMP_AUTOPILOT, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.vehicles import UuvGeometry
 
+from .acoustic_commands import AcousticCommands
 from .battery import BatteryWatch
 from .commands import AutopilotCommands
 from .config import AutopilotConfig
@@ -66,6 +67,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.battery = None  # the latest uuv/sensors/battery sample (BatterySample), for SYS_STATUS and BATTERY_STATUS
         self.watch = BatteryWatch(cfg)  # the battery failsafes
         self.link_watch = LinkWatch(cfg)  # the lost-contact failsafe
+        self.acoustic = AcousticCommands(cfg.modem_frame_bytes, cfg.acoustic_command_age_s)  # relayed MAVLink
         self.battery_late = 0  # samples that came after the control step they were due at
         self.home_ne: tuple[float, float] | None = None  # home on the surface (map); set at the first step armed
         self.ret: HomeReturn | None = None  # the way home (mode "return")
@@ -188,6 +190,8 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
             self._restore_now(self._pending_restore, t_s)
         dt = self.cfg.control_period_s if self.last_t is None else max(1e-3, t_s - self.last_t)
         self.last_t = t_s
+        for frame in self.acoustic.due(t_s):  # relayed by the USV's modem: answered the same way
+            self.acoustic.answer(self.on_mavlink(frame))
         self.watch.advance(t_s)
         nav, events = self.nav, []
         if nav is None or t_s - nav.t_s > self.cfg.nav_timeout_s:

@@ -34,6 +34,7 @@ class Command:
     setpoints: list[float]
     events: bytes  # MAVLink frames (MISSION_ITEM_REACHED, ...) from this control step
     status: bytes = b""  # the uuv_status packet from this control step, if one is due
+    acoustic: tuple[bytes, ...] = ()  # fragments of this step's answers to relayed MAVLink, for the modem
 
 
 class ControlStepper:
@@ -66,5 +67,6 @@ class ControlStepper:
             if self.grid.due(r.t_ns):
                 setpoints, events = core.control(r.t_ns / 1e9)
                 status = core.acoustic_status(r.t_ns / 1e9) if self.status_grid.due(r.t_ns) else b""
-                out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), events, status))
+                out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), events, status,
+                                   tuple(core.acoustic.take())))
         return out

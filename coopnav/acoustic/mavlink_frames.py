@@ -1,0 +1,123 @@
+"""MAVLink frames over the acoustic link (AcousticPacket kind "mavlink"): fragments of a modem's frame size.
+
+A ground station's command to the submerged UUV goes by radio to the USV, whose modem relays it; the
+UUV's answer (COMMAND_ACK, ...) comes back the same way. Each MAVLink v2 frame crosses byte for byte,
+signature included (the acoustic channel is open water: the UUV checks the ground station's signature
+itself), split into fragments that each fit one modem frame:
+
+| off | size | field                                                                |
+|-----|------|----------------------------------------------------------------------|
+|  0  |  1   | frame number, modulo 256 (the sender's count of frames)              |
+|  1  |  1   | `index << 4 \\| count`: this fragment's index and the frame's count (1..15) |
+|  2  |  n   | the frame's bytes from index × (frame_bytes − 2)                      |
+
+A signed COMMAND_LONG is 57 bytes at most and a COMMAND_ACK 35: one fragment in the `typical` link's
+64-byte frames, two in `harsh`'s 32. A frame is whole only when every fragment has come (any order,
+duplicates ignored); one lost fragment loses the frame (the ground station sends again). Fragments of a
+frame not completed within `timeout_ns` (TIMEOUT_NS: 60 s) of its first are dropped.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+KIND = "mavlink"  # AcousticPacket.kind
+HEADER_BYTES = 2
+MAX_FRAGMENTS = 15
+TIMEOUT_NS = 60_000_000_000  # an incomplete frame's fragments are dropped this long after its first
+_STX_V2, _STX_V1 = 0xFD, 0xFE
+_SIGNED = 0x01  # MAVLink 2 incompat flag: a 13-byte signature follows the checksum
+
+
+def split_frames(data: bytes) -> list[bytes]:
+    """The MAVLink frames packed one after another in `data` (as MavlinkCodec.pack_all writes them); a
+    trailing partial frame or bytes that are no frame end the list."""
+    frames, i = [], 0
+    while i + 3 <= len(data):
+        if data[i] == _STX_V2:
+            n = 12 + data[i + 1] + (13 if data[i + 2] & _SIGNED else 0)
+        elif data[i] == _STX_V1:
+            n = 8 + data[i + 1]
+        else:
+            break
+        if i + n > len(data):
+            break
+        frames.append(data[i : i + n])
+        i += n
+    return frames
+
+
+def modem_frame_bytes(link_profile: str) -> int:
+    """The frame size of a link profile's modem (services/acoustic_link/params.py), bytes."""
+    from services.acoustic_link.params import link_profile as profile  # the emulator's table of modems
+
+    return profile(link_profile).max_payload_bytes
+
+
+def fill_frame_bytes(data: dict, context: dict | None, key: str = "modem_frame_bytes") -> dict:
+    """A service config's raw data with `key` defaulted to the scenario's link profile's frame size (a
+    pydantic before-validator's helper: the validated config holds the effective number)."""
+    if isinstance(data, dict) and data.get(key) is None:
+        scenario = (context or {}).get("scenario")
+        data = {**data, key: modem_frame_bytes(getattr(scenario, "link_profile", "ideal"))}
+    return data
+
+
+class Fragmenter:
+    def __init__(self, frame_bytes: int):
+        if frame_bytes <= HEADER_BYTES:
+            raise ValueError(f"a modem frame of {frame_bytes} bytes cannot carry a fragment")
+        self.chunk = frame_bytes - HEADER_BYTES
+        self.number = 0
+
+    def fragments(self, frame: bytes) -> list[bytes]:
+        """One MAVLink frame as its fragments; ValueError if it needs more than 15."""
+        count = max(1, -(-len(frame) // self.chunk))
+        if count > MAX_FRAGMENTS:
+            raise ValueError(f"a {len(frame)}-byte frame needs {count} fragments of {self.chunk} bytes (at most 15)")
+        number = self.number
+        self.number = (self.number + 1) % 256
+        return [bytes((number, i << 4 | count)) + frame[i * self.chunk : (i + 1) * self.chunk] for i in range(count)]
+
+
+@dataclass
+class _Partial:
+    first_ns: int
+    count: int
+    parts: dict[int, bytes] = field(default_factory=dict)
+
+
+class Reassembler:
+    def __init__(self, timeout_ns: int):
+        self.timeout_ns = timeout_ns
+        self._partial: dict[int, _Partial] = {}
+        self.counters: Counter[str] = Counter()
+
+    def add(self, fragment: bytes, t_ns: int) -> bytes | None:
+        """A fragment received at t_ns; the frame's bytes once this completes it, else None."""
+        self._expire(t_ns)
+        if len(fragment) <= HEADER_BYTES or not 1 <= fragment[1] & 0x0F <= MAX_FRAGMENTS:
+            self.counters["fragment_malformed"] += 1
+            return None
+        number, index, count = fragment[0], fragment[1] >> 4, fragment[1] & 0x0F
+        if index >= count:
+            self.counters["fragment_malformed"] += 1
+            return None
+        p = self._partial.get(number)
+        if p is None or p.count != count:  # a new frame (a number reused after 256 frames, say)
+            p = self._partial[number] = _Partial(t_ns, count)
+        if index in p.parts:
+            self.counters["fragment_duplicate"] += 1
+            return None
+        p.parts[index] = fragment[HEADER_BYTES:]
+        if len(p.parts) < count:
+            return None
+        del self._partial[number]
+        self.counters["frames"] += 1
+        return b"".join(p.parts[i] for i in range(count))
+
+    def _expire(self, t_ns: int) -> None:
+        for number in [n for n, p in self._partial.items() if t_ns - p.first_ns > self.timeout_ns]:
+            del self._partial[number]
+            self.counters["frame_incomplete"] += 1

@@ -1,0 +1,78 @@
+"""Scripted operator: a ground station whose commands to the UUV follow a script on sim time.
+
+Each command (config `commands`: at_s, command) goes as a signed COMMAND_LONG by `path`: "radio" straight
+to the UUV (uuv/mavlink/in/operator; its answer on uuv/mavlink/out), or "acoustic" to the USV
+(usv/mavlink/in/operator), whose modem relays it down the acoustic link and the COMMAND_ACK back up
+(usv/mavlink/relayed): what operating a submerged UUV takes. Every send, answer and give-up is published on
+sys/operator/commands (OperatorCommand), so a recording tells how long each command took to be answered.
+A lock-step node: the simulator does not run past the script's times without it.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from coopnav import mavlink
+from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.schemas import msgs
+
+from .config import OperatorConfig
+from .core import Event, OperatorCore
+
+SEND_KEYS = {"radio": "uuv/mavlink/in/operator", "acoustic": "usv/mavlink/in/operator"}
+ANSWER_KEYS = {"radio": "uuv/mavlink/out", "acoustic": "usv/mavlink/relayed"}
+SPEC = ServiceSpec(
+    name="gcs_operator",
+    side="gcs",  # a ground station: it talks to both vehicles' keys, routing by path, never data between them
+    config=OperatorConfig,
+    publishes=(*SEND_KEYS.values(), "sys/operator/commands"),
+    subscribes=tuple(ANSWER_KEYS.values()),
+    description=__doc__,
+)
+
+
+def setup(node: Node) -> OperatorCore:
+    cfg: OperatorConfig = node.config
+    core = OperatorCore(cfg, mavlink.load_key(cfg.signing_key))
+    send_key = SEND_KEYS[cfg.path]
+    node.declare(send_key)
+
+    def report(events: list[Event]) -> None:
+        for e in events:
+            m = msgs.OperatorCommand(index=e.index, command=e.command, vehicle="uuv", path=cfg.path, event=e.event,
+                                     tries=e.tries, due_ns=e.due_ns, acked_ns=e.acked_ns, result=e.result,
+                                     result_name=e.result_name)  # fmt: skip
+            m.header.stamp_ns = e.stamp_ns
+            node.publish("sys/operator/commands", m)
+            if e.event == "gave_up":
+                node.log.warning("%s: no COMMAND_ACK after %d sends: given up", e.command, e.tries)
+                node.count("gave_up")
+            elif e.event == "acked":
+                node.log.info("%s answered %s at %.2f s (%d sends)", e.command, e.result_name, e.acked_ns / 1e9,
+                              e.tries)  # fmt: skip
+
+    def on_clock(now_ns: int) -> None:
+        while True:  # a give-up frees the next command at once
+            data, events, stamp_ns = core.step(now_ns)
+            report(events)
+            if data:
+                frame = msgs.MavlinkFrame(data=data, source="operator")
+                frame.header.stamp_ns = stamp_ns  # the scheduled time: what the relay hands over after
+                node.publish(send_key, frame)
+                node.count("sent")
+            if not events:
+                return
+
+    def on_answer(m) -> None:
+        report(core.on_frames(m.data, m.header.stamp_ns or node.now_ns))
+        for k, v in core.codec.counters.items():
+            node.counters[f"mavlink:{k}"] = v
+
+    node.subscribe(ANSWER_KEYS[cfg.path], on_answer)
+    node.on_clock(on_clock)
+    node.log.info("%d commands by %s", len(cfg.commands), cfg.path)
+    return core
+
+
+if __name__ == "__main__":
+    sys.exit(run_service(SPEC, setup))

@@ -1,0 +1,58 @@
+"""MAVLink through the USV's modem (a part of AutopilotCore: no I/O): the ground station's commands relayed
+down the acoustic link (uuv/link/rx, kind "mavlink", coopnav.acoustic.mavlink_frames) and the answers back.
+
+A frame is whole once its fragments have come; it is acted on at the first control step at least `age_s`
+after its delivery (the modem's decoding; data time, so at the same step every run: the link publishes a
+delivery when its model reaches it, behind sim time by the lock-step lag), as a frame from the bus would be
+at once. One that comes after the step it was due at is acted on at the next (counted `late`). Its answers
+(COMMAND_ACK, ...) leave with that step's command for the modem.
+"""
+
+from __future__ import annotations
+
+import bisect
+
+from coopnav.acoustic.mavlink_frames import TIMEOUT_NS, Fragmenter, Reassembler, split_frames
+
+
+class AcousticCommands:
+    def __init__(self, frame_bytes: int, age_s: float):
+        self.age_s = age_s
+        self._reassembler = Reassembler(TIMEOUT_NS)
+        self._fragmenter = Fragmenter(frame_bytes)
+        self._pending: list[tuple[float, int, bytes]] = []  # (due s, arrival order, frame), by due time
+        self._arrivals = 0
+        self._answers: list[bytes] = []
+        self.late = 0
+
+    @property
+    def counters(self):
+        return self._reassembler.counters
+
+    def on_fragment(self, fragment: bytes, rx_s: float, last_step_s: float | None) -> None:
+        """A fragment delivered at rx_s; last_step_s: the latest control step's time (None: none yet)."""
+        frame = self._reassembler.add(fragment, round(rx_s * 1e9))
+        if frame is None:
+            return
+        due_s = rx_s + self.age_s
+        if last_step_s is not None and due_s < last_step_s:
+            self.late += 1
+        self._arrivals += 1
+        bisect.insort(self._pending, (due_s, self._arrivals, frame))
+
+    def due(self, t_s: float) -> list[bytes]:
+        """The frames to act on at the control step at t_s."""
+        n = bisect.bisect_right(self._pending, (t_s, float("inf")))
+        out = [frame for _, _, frame in self._pending[:n]]
+        del self._pending[:n]
+        return out
+
+    def answer(self, data: bytes) -> None:
+        """The autopilot's answer frames to a relayed frame, for the modem."""
+        for frame in split_frames(data):
+            self._answers += self._fragmenter.fragments(frame)
+
+    def take(self) -> list[bytes]:
+        """The fragments to send with this control step's command."""
+        out, self._answers = self._answers, []
+        return out
