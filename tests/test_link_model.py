@@ -118,6 +118,33 @@ def test_queue_policy(policy, kept):
     assert core.counters["usv_to_uuv:queue_drop"] == 2
 
 
+def test_priority_kinds_wait_ahead_of_the_others_and_are_not_displaced_by_them():
+    core = LinkCore(lossless(bitrate_bps=80.0, queue_max=2), seed=1, range_fn=lambda t: 0.0)  # drop-oldest
+    arrivals = [(0, "usbl_fix"), (1, "usbl_fix"), (2, "usbl_fix"), (10, "mavlink"), (11, "mavlink"), (3, "usbl_fix")]
+    for i, (seq, kind) in enumerate(arrivals):  # 10 B at 80 bps: 1 s on air; 0 on air, the rest queue
+        core.submit("usv_to_uuv", Packet(seq, kind, 10, 10 * S + i * 50_000_000))
+    deliveries, records = core.advance(60 * S)
+    # [1, 2] -> 10 takes 1's place, ahead of 2 -> 11 takes 2's -> 3 finds only commands: dropped
+    assert [d.packet.seq for d in deliveries] == [0, 10, 11]
+    assert sorted(r.seq for r in records if r.fate == "queue_drop") == [1, 2, 3]
+    core = LinkCore(lossless(bitrate_bps=80.0, queue_max=2), seed=1, range_fn=lambda t: 0.0)
+    for i, (seq, kind) in enumerate([(0, "x"), (1, "x"), (10, "mavlink"), (11, "mavlink"), (12, "mavlink")]):
+        core.submit("usv_to_uuv", Packet(seq, kind, 10, 10 * S + i * 50_000_000))
+    deliveries, records = core.advance(60 * S)
+    # 10 ahead of 1 -> 11 takes 1's place -> 12 finds only commands: the oldest command gives way (drop-oldest)
+    assert [d.packet.seq for d in deliveries] == [0, 11, 12]
+    assert sorted(r.seq for r in records if r.fate == "queue_drop") == [1, 10]
+def test_a_priority_packet_takes_the_newest_others_place_under_drop_newest():
+    core = LinkCore(lossless(bitrate_bps=80.0, queue_max=2, queue_policy="drop-newest"), seed=1,
+                    range_fn=lambda t: 0.0)  # fmt: skip
+    for i, (seq, kind) in enumerate([(0, "usbl_fix"), (1, "usbl_fix"), (2, "usbl_fix"), (10, "mavlink"),
+                                      (11, "mavlink"), (12, "mavlink")]):  # fmt: skip
+        core.submit("usv_to_uuv", Packet(seq, kind, 10, 10 * S + i * 50_000_000))
+    deliveries, records = core.advance(60 * S)
+    assert [d.packet.seq for d in deliveries] == [0, 10, 11]  # 10 replaced 2, 11 replaced 1, 12 had no fix to take
+    assert sorted(r.seq for r in records if r.fate == "queue_drop") == [1, 2, 12]
+
+
 def test_oversize_is_refused_at_the_sender_and_counted():
     core = LinkCore(lossless(max_payload_bytes=32), seed=1, range_fn=lambda t: 10.0)
     core.submit("uuv_to_usv", Packet(1, "big", 33, S))

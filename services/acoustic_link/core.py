@@ -130,14 +130,32 @@ class LinkCore:
         t = packet.tx_ns
         if chan.busy_until_ns <= t and not chan.queue:
             self._start(direction, packet, t)
-        elif len(chan.queue) < self.p.queue_max:
+            return
+        if len(chan.queue) >= self.p.queue_max:
+            victim = self._queue_victim(chan.queue, packet)
+            if victim is None:
+                self._record(direction, packet, "queue_drop")
+                return
+            chan.queue.remove(victim)
+            self._record(direction, victim, "queue_drop", queue_s=(t - victim.tx_ns) / 1e9)
+        if packet.kind in self.p.priority_kinds:  # ahead of the others, behind earlier priority packets
+            ahead = sum(1 for p in chan.queue if p.kind in self.p.priority_kinds)
+            chan.queue.insert(ahead, packet)
+        else:
             chan.queue.append(packet)
-        elif self.p.queue_policy == "drop-oldest" and chan.queue:
-            oldest = chan.queue.popleft()
-            self._record(direction, oldest, "queue_drop", queue_s=(t - oldest.tx_ns) / 1e9)
-            chan.queue.append(packet)
-        else:  # drop-newest, or no waiting room at all
-            self._record(direction, packet, "queue_drop")
+
+    def _queue_victim(self, queue: deque, packet: Packet) -> Packet | None:
+        """Which waiting packet a full queue drops to take `packet` (None: drop `packet` itself)."""
+        if not queue:
+            return None
+        others = [p for p in queue if p.kind not in self.p.priority_kinds]
+        if packet.kind in self.p.priority_kinds:
+            candidates = others or ([queue[0]] if self.p.queue_policy == "drop-oldest" else [])
+        else:
+            candidates = others if self.p.queue_policy == "drop-oldest" else []
+        if not candidates:
+            return None
+        return candidates[0] if self.p.queue_policy == "drop-oldest" else candidates[-1]
 
     def advance(self, now_ns: int) -> tuple[list[Delivery], list[Record]]:
         """Run the model to now_ns; returns (deliveries due, in rx order) and new records."""

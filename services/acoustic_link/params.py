@@ -30,6 +30,11 @@ Reordering: with reorder_probability a delivered packet is held an extra
 U(0, reorder_max_s). Duplicates: with duplicate_probability a delivered packet
 arrives a second time duplicate_delay_s later (fate "duplicate").
 
+Priority: packets of `priority_kinds` (the relayed MAVLink commands and answers) wait ahead of the
+others, behind earlier priority packets; when the queue is full one of the others makes room (the
+oldest under drop-oldest, the newest under drop-newest) and a non-priority packet never displaces a
+priority one (it is dropped instead).
+
 Latency distributions: "constant" = latency_s; "uniform" = latency_s + U(0, jitter);
 "normal" = max(0, N(latency_s, jitter)); "exponential" = latency_s + Exp(mean = jitter).
 
@@ -104,6 +109,10 @@ class LinkParams(StrictModel):
         64, ge=0, description="packets waiting for the channel (not counting the one on air)"
     )
     queue_policy: Literal["drop-oldest", "drop-newest"] = "drop-oldest"
+    priority_kinds: list[str] = Field(
+        default_factory=lambda: ["mavlink"], description="packet kinds the modem sends first: they wait ahead of the "
+        "others (behind earlier ones of these kinds), and a full queue drops one of the others to take them",
+    )
     reorder_probability: float = Field(0.0, ge=0, le=1)
     reorder_max_s: float = Field(0.0, ge=0)
     duplicate_probability: float = Field(0.0, ge=0, le=1)

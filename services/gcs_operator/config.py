@@ -28,4 +28,6 @@ class OperatorConfig(StrictModel):
     retry_s: float = Field(30.0, gt=0, description="send again when no COMMAND_ACK has come this long after a send, "
                            "sim s")  # fmt: skip
     max_tries: int = Field(3, ge=1, description="sends of one command before giving it up")
+    gap_s: float = Field(2.0, ge=0.5, description="the next command goes at least this long after the one before "
+                         "was answered or given up, sim s")  # fmt: skip
     signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY, description="key name in deploy/keys/ or a file")

@@ -1,8 +1,9 @@
 """The operator core (no I/O): a script of commands, sent one after another on sim time, each until its
 COMMAND_ACK comes back or its tries run out.
 
-A command is sent at its at_s, or when the one before it is done if that is later (an operator waits for the
-answer before the next command); it is sent again (MAVLink's `confirmation` counting the resends) when no
+A command is sent at its at_s, or `gap_s` after the one before it is done (answered or given up) if that is
+later: an operator waits for the answer before the next command (and the answer, stamped with its delivery,
+reaches this process a little after that time); it is sent again (MAVLink's `confirmation` counting the resends) when no
 COMMAND_ACK for it has come `retry_s` after a send, up to `max_tries` sends, then given up. Each send is
 stamped with its scheduled time (a data time, the same every run, whichever clock tick the shell saw it at);
 an answer is taken as it arrives, stamped as its carrier stamped it (for the acoustic path: its delivery to
@@ -64,6 +65,7 @@ class OperatorCore:
         self._current: _Outstanding | None = None
         self._free_ns = 0  # when the command before was done
         self.retry_ns = round(cfg.retry_s * 1e9)
+        self.gap_ns = round(cfg.gap_s * 1e9)
 
     @property
     def done(self) -> bool:
@@ -75,7 +77,7 @@ class OperatorCore:
         c = self._current
         if c is None and self._next < len(self._script):
             index, cmd = self._script[self._next]
-            due_ns = max(round(cmd.at_s * 1e9), self._free_ns)
+            due_ns = max(round(cmd.at_s * 1e9), self._free_ns + self.gap_ns if self._next else 0)
             if due_ns <= now_ns:
                 self._next += 1
                 c = self._current = _Outstanding(index, cmd.command, due_ns, next_send_ns=due_ns)

@@ -69,7 +69,7 @@ class UsblServiceConfig(StrictModel):
     # down through the modem, the UUV's answers up on usv/mavlink/relayed.
     relay_mavlink: bool = Field(True, description="relay the ground station's MAVLink for the UUV over the acoustic link")
     relay_latency_s: float = Field(
-        0.5, ge=0, description="a relayed frame is handed to the modem this long after the ground station stamped it "
+        1.0, ge=0, description="a relayed frame is handed to the modem this long after the ground station stamped it "
         "(the radio hop and the relay: data time, the same every run), s",
     )
     modem_frame_bytes: int = Field(

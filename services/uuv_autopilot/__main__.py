@@ -66,7 +66,7 @@ def setup(node: Node) -> None:
             cmd = msgs.ThrusterCommand(setpoints=c.setpoints, next_sample_ns=c.next_sample_ns)
             node.publish("uuv/cmd/thrusters", cmd, sample_ns=c.sample_ns)
             send(c.events)
-            if c.events:  # an item reached, the mission complete: keep it
+            if c.events or c.acoustic:  # an item reached, the mission complete, a relayed command: keep it
                 store()
             if c.status:
                 acoustic(c, "uuv_status", c.status)
@@ -113,10 +113,13 @@ def setup(node: Node) -> None:
 
     if core.link_watch.enabled or cfg.acoustic_commands:
         node.subscribe("uuv/link/rx", on_link)
-    node.every(1.0, lambda now_ns: node.counters.update({"input_out_of_order": stepper.inputs.out_of_order,
-                                                         "battery_late": core.battery_late,
-                                                         "link_late": core.link_watch.late,
-                                                         "acoustic_late": core.acoustic.late}))  # fmt: skip
+    def counters(now_ns: int) -> None:
+        node.counters.update({"input_out_of_order": stepper.inputs.out_of_order, "battery_late": core.battery_late,
+                              "link_late": core.link_watch.late, "acoustic_late": core.acoustic.late})
+        for k, v in core.codec.counters.items():  # relayed frames are parsed at control steps, not in on_frame
+            node.counters[f"mavlink:{k}"] = v
+
+    node.every(1.0, counters)
     node.every(cfg.heartbeat_period_s, lambda now_ns: send(core.heartbeat_frames(now_ns / 1e9)))
     node.every(cfg.telemetry_period_s, lambda now_ns: send(core.telemetry_frames()))
     node.every(cfg.status_period_s, status)

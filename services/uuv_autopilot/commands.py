@@ -36,12 +36,12 @@ class AutopilotCommands:
             self.mode, self.executor, self.ret = "mission", None, None
             self.ctrl.reset()
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
-        if c == R.MAV_CMD_DO_PAUSE_CONTINUE:
+        if c == R.MAV_CMD_DO_PAUSE_CONTINUE:  # idempotent: a resend whose first answer was lost is accepted again
             if p1 > 0.5 and self.mode == "hold" and (self.executor is not None or self._start_at is not None):
                 self.mode = "mission"
             elif p1 <= 0.5 and self.mode == "mission":
                 self.mode = "hold"
-            else:
+            elif (p1 > 0.5) != (self.mode == "mission") or self.mode not in ("mission", "hold"):
                 return [self._ack(msg, R.MAV_RESULT_DENIED)]
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
         if c == R.MAV_CMD_DO_FLIGHTTERMINATION:

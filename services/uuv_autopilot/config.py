@@ -105,7 +105,7 @@ class AutopilotConfig(StrictModel):
         "way (acoustic_commands.py)",
     )
     acoustic_command_age_s: float = Field(
-        1.0, ge=0, description="act on a relayed frame at the first control step this long after its delivery "
+        2.0, ge=0, description="act on a relayed frame at the first control step this long after its delivery "
         "(data time: the same step every run), s",
     )
     modem_frame_bytes: int = Field(

@@ -1,0 +1,86 @@
+"""Commands through the USV's modem (services/uuv_autopilot/acoustic_commands.py): a relayed frame is acted on
+at the first control step acoustic_command_age_s after its delivery, and answered in fragments for the modem."""
+
+from coopnav.acoustic.mavlink_frames import TIMEOUT_NS, Fragmenter, Reassembler
+from coopnav.mavlink import COMP_GCS, LINK_OPERATOR, SYSID_GCS, MavlinkCodec
+from coopnav.mavlink import mavlink2 as mav2
+from services.uuv_autopilot.stepper import ControlStepper
+from tests.test_autopilot_return import nav_at
+from tests.test_autopilot_world import KEY, started_core
+
+R = mav2
+
+
+def relayed(codec: MavlinkCodec, command: int, param1: float = 0.0, confirmation: int = 0, frame_bytes: int = 64):
+    frame = codec.pack(codec.mav.command_long_encode(1, 1, command, confirmation, param1, 0, 0, 0, 0, 0, 0))
+    return Fragmenter(frame_bytes).fragments(frame)
+
+
+def answers(fragments: list[bytes], operator: MavlinkCodec) -> list:
+    r = Reassembler(TIMEOUT_NS)
+    frames = [f for f in (r.add(x, 0) for x in fragments) if f is not None]
+    return [m for f in frames for m in operator.parse(f)]
+
+
+def test_a_relayed_return_is_acted_on_at_the_step_its_age_after_delivery_and_acked_over_the_link():
+    core, _ = started_core(modem_frame_bytes=32, acoustic_command_age_s=2.0)
+    operator = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)
+    first, second = relayed(operator, R.MAV_CMD_NAV_RETURN_TO_LAUNCH, frame_bytes=32)
+    modes, sent = [], []
+    for k in range(0, 200):  # 10 Hz control steps
+        t = k / 10
+        if k == 100:
+            core.acoustic.on_fragment(second, 9.95, core.last_t)  # the second fragment first
+        if k == 101:
+            core.acoustic.on_fragment(first, 10.03, core.last_t)  # complete at 10.03 s: due at 12.03 s
+        core.on_nav(nav_at(t, 0.5 * t, 0.0, 5.0))
+        core.control(t)
+        modes.append(core.mode)
+        sent.append(core.acoustic.take())
+    turn = modes.index("return")
+    assert turn == 121 and modes[120] == "mission"  # 12.1 s: the first step at or after 12.03 s
+    assert [k for k, s in enumerate(sent) if s] == [121]
+    (ack,) = answers(sent[121], operator)
+    assert ack.get_type() == "COMMAND_ACK" and ack.command == R.MAV_CMD_NAV_RETURN_TO_LAUNCH
+    assert ack.result == R.MAV_RESULT_ACCEPTED and ack.target_system == SYSID_GCS
+    assert all(len(f) <= 32 for f in sent[121]) and core.ret.reason == "command" and core.acoustic.late == 0
+
+
+def test_a_frame_after_its_step_is_taken_at_the_next_counted_late_and_a_resend_is_answered_again():
+    core, _ = started_core(modem_frame_bytes=64)
+    operator = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)
+    core.on_nav(nav_at(0.0, 0.0, 0.0, 5.0))
+    core.control(0.0)
+    core.on_nav(nav_at(30.0, 10.0, 0.0, 5.0))
+    core.control(30.0)
+    (only,) = relayed(operator, R.MAV_CMD_DO_PAUSE_CONTINUE, 0.0)
+    core.acoustic.on_fragment(only, 27.0, core.last_t)  # due at 29 s, the step at 30 s is past
+    assert core.acoustic.late == 1
+    core.control(30.1)
+    assert core.mode == "hold"
+    assert answers(core.acoustic.take(), operator)[0].result == R.MAV_RESULT_ACCEPTED
+    (resend,) = relayed(operator, R.MAV_CMD_DO_PAUSE_CONTINUE, 0.0, confirmation=1)  # its answer was lost
+    core.acoustic.on_fragment(resend, 31.0, core.last_t)
+    core.control(33.0)
+    assert core.mode == "hold" and answers(core.acoustic.take(), operator)[0].result == R.MAV_RESULT_ACCEPTED
+    forged = MavlinkCodec(SYSID_GCS, COMP_GCS, bytes(32), LINK_OPERATOR)
+    (bad,) = relayed(forged, R.MAV_CMD_DO_FLIGHTTERMINATION, 1.0)
+    core.acoustic.on_fragment(bad, 34.0, core.last_t)
+    core.control(36.0)
+    assert core.mode == "hold" and core.acoustic.take() == [] and core.codec.counters["bad_signature"] == 1
+
+
+def test_the_stepper_hands_the_answers_to_the_modem_with_the_steps_command():
+    core, _ = started_core(modem_frame_bytes=64, acoustic_command_age_s=0.5)
+    stepper = ControlStepper(core)
+    operator = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)
+    out = []
+    for k in range(30):
+        if k == 10:
+            core.acoustic.on_fragment(relayed(operator, R.MAV_CMD_DO_FLIGHTTERMINATION, 1.0)[0], 1.0, core.last_t)
+        out += stepper.on_dvl(round(k * 1e8), True, 20.0)  # releases the pose before it
+        out += stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.1 * k, 0.0, 5.0))
+    with_answer = [c for c in out if c.acoustic]
+    assert len(with_answer) == 1 and with_answer[0].sample_ns == round(1.5e9) + 1
+    assert answers(list(with_answer[0].acoustic), operator)[0].command == R.MAV_CMD_DO_FLIGHTTERMINATION
+    assert core.mode == "abort"

@@ -1,0 +1,73 @@
+"""The scripted operator (services/gcs_operator): commands on sim time, resent until answered, one after another."""
+
+import pytest
+
+from coopnav.config import ConfigError, build_config, load_scenario
+from coopnav.mavlink import COMP_AUTOPILOT, SYSID_GCS, SYSID_UUV, MavlinkCodec
+from coopnav.mavlink import mavlink2 as mav2
+from services.gcs_operator.config import OperatorConfig
+from services.gcs_operator.core import OperatorCore
+
+KEY = bytes(range(32))
+S = 1_000_000_000
+R = mav2
+
+
+def operator(**cfg) -> tuple[OperatorCore, MavlinkCodec]:
+    return OperatorCore(OperatorConfig(**cfg), KEY), MavlinkCodec(SYSID_UUV, COMP_AUTOPILOT, KEY, 0)
+
+
+def sent(uuv: MavlinkCodec, data: bytes):
+    (m,) = uuv.parse(data)
+    return m
+
+
+def ack(uuv: MavlinkCodec, command: int, result: int = 0) -> bytes:
+    return uuv.pack(uuv.mav.command_ack_encode(command, result, 0, 0, SYSID_GCS, 190))
+
+
+def test_a_command_is_sent_at_its_time_resent_until_answered_and_the_next_waits_for_the_answer():
+    core, uuv = operator(commands=[{"at_s": 40, "command": "return"}, {"at_s": 41, "command": "abort"}],
+                         retry_s=10, gap_s=2)  # fmt: skip
+    assert core.step(39 * S) == (b"", [], 0)
+    data, events, stamp = core.step(40 * S + S // 10)  # the first tick after 40 s: stamped with 40 s
+    m = sent(uuv, data)
+    assert (m.command, m.confirmation, m.target_system, stamp) == (R.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 1, 40 * S)
+    assert [(e.event, e.tries, e.stamp_ns, e.due_ns) for e in events] == [("sent", 1, 40 * S, 40 * S)]
+    assert core.step(49 * S)[0] == b""  # the abort waits for the return's answer
+    data, events, stamp = core.step(50 * S)
+    assert sent(uuv, data).confirmation == 1 and stamp == 50 * S and events[0].tries == 2
+    assert core.on_frames(ack(uuv, R.MAV_CMD_DO_FLIGHTTERMINATION), 52 * S) == []  # another command's answer
+    (answered,) = core.on_frames(ack(uuv, R.MAV_CMD_NAV_RETURN_TO_LAUNCH), 53 * S)
+    assert (answered.event, answered.tries, answered.acked_ns, answered.result_name) == \
+        ("acked", 2, 53 * S, "MAV_RESULT_ACCEPTED")  # fmt: skip
+    assert core.step(54 * S)[0] == b""  # the gap after the answer
+    data, events, stamp = core.step(55 * S)
+    m = sent(uuv, data)
+    assert (m.command, m.param1, stamp, events[0].due_ns) == (R.MAV_CMD_DO_FLIGHTTERMINATION, 1.0, 55 * S, 55 * S)
+    assert core.on_frames(ack(uuv, R.MAV_CMD_DO_FLIGHTTERMINATION, R.MAV_RESULT_DENIED), 58 * S)[0].result == 2
+    assert core.done
+
+
+def test_a_command_unanswered_after_its_tries_is_given_up_and_the_next_goes():
+    core, uuv = operator(commands=[{"at_s": 5, "command": "continue"}, {"at_s": 0, "command": "pause"}],
+                         retry_s=4, max_tries=2)  # fmt: skip
+    first = sent(uuv, core.step(0)[0])  # the script runs in at_s order
+    assert (first.command, first.param1) == (R.MAV_CMD_DO_PAUSE_CONTINUE, 0.0)
+    assert core.step(4 * S)[1][0].tries == 2
+    data, events, _ = core.step(8 * S)
+    assert [(e.event, e.command, e.stamp_ns) for e in events] == [("gave_up", "pause", 8 * S)] and data == b""
+    data, events, _ = core.step(10 * S)  # 2 s after giving up
+    assert sent(uuv, data).param1 == 1.0 and events[0].due_ns == 10 * S
+    forged = MavlinkCodec(SYSID_UUV, COMP_AUTOPILOT, bytes(32), 0)
+    assert core.on_frames(ack(forged, R.MAV_CMD_DO_PAUSE_CONTINUE), 11 * S) == []  # not the deployment's key
+
+
+def test_a_bad_script_is_one_line_naming_the_key():
+    sc = load_scenario("paper-high")
+    sc.nodes["gcs_operator"].config["commands"] = [{"at_s": 10, "command": "dive"}]
+    with pytest.raises(ConfigError) as e:
+        build_config(OperatorConfig, sc, "gcs_operator")
+    assert "nodes.gcs_operator.config.commands.0.command" in str(e.value) and "\n" not in str(e.value).strip()
+    with pytest.raises(ConfigError, match="at_s"):
+        build_config(OperatorConfig, sc, "gcs_operator", ["commands=[{at_s=-1, command=\"abort\"}]"])

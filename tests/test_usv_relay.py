@@ -1,0 +1,53 @@
+"""The USV modem's MAVLink relay (services/usv_usbl/relay.py): only verified frames for the UUV go down, at
+their stamp plus the relay latency; the UUV's answers come up whole."""
+
+from coopnav.acoustic.mavlink_frames import TIMEOUT_NS, Fragmenter, Reassembler
+from coopnav.mavlink import COMP_GCS, LINK_OPERATOR, SYSID_GCS, MavlinkCodec
+from coopnav.mavlink import mavlink2 as mav2
+from services.usv_usbl.relay import MavlinkRelay
+
+KEY = bytes(range(32))
+S = 1_000_000_000
+
+
+def gcs(key=KEY, signed=True) -> MavlinkCodec:
+    return MavlinkCodec(SYSID_GCS, COMP_GCS, key if signed else None, LINK_OPERATOR, require_signed=False)
+
+
+def rtl(codec: MavlinkCodec, target: int = 1) -> bytes:
+    return codec.pack(codec.mav.command_long_encode(target, 1, mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, 0, 0, 0, 0, 0))
+
+
+def test_a_verified_frame_for_the_uuv_goes_down_byte_for_byte_at_its_stamp_plus_the_latency():
+    relay = MavlinkRelay(KEY, 32, S // 2, TIMEOUT_NS)
+    frame = rtl(gcs())
+    tx_ns, fragments = relay.down(frame, 40 * S, 40 * S + S // 5)
+    assert tx_ns == 40 * S + S // 2 and len(fragments) == 2 and all(len(f) <= 32 for f in fragments)
+    r = Reassembler(TIMEOUT_NS)
+    assert [r.add(f, 0) for f in fragments][-1] == frame
+    # unstamped (a live ground station): from now; stamped too long ago: at once, counted
+    assert relay.down(rtl(gcs()), 0, 50 * S)[0] == 50 * S + S // 2
+    assert relay.down(rtl(gcs()), 40 * S, 60 * S)[0] == 60 * S and relay.counters["relay_late"] == 1
+    assert relay.counters["relayed_down"] == 3
+
+
+def test_forged_unsigned_or_not_for_the_uuv_frames_cost_no_channel_time():
+    relay = MavlinkRelay(KEY, 64, 0, TIMEOUT_NS)
+    for data in (rtl(gcs(key=bytes(32))), rtl(gcs(signed=False)), rtl(gcs(), target=2), rtl(gcs(), target=0)):
+        assert relay.down(data, S, S)[1] == []
+    counters = relay.all_counters()
+    assert counters["down:bad_signature"] == 1 and counters["down:unsigned"] == 1
+    assert counters["relayed_down"] == 0
+
+
+def test_the_uuvs_answer_comes_up_whole_and_only_from_the_uuv():
+    relay = MavlinkRelay(KEY, 32, 0, TIMEOUT_NS)
+    uuv, usv = MavlinkCodec(1, 1, KEY, 0), MavlinkCodec(2, 1, KEY, 0)
+    ack = uuv.pack(uuv.mav.command_ack_encode(mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, SYSID_GCS, COMP_GCS))
+    up = Fragmenter(32)
+    first, second = up.fragments(ack)
+    assert relay.up(second, 10 * S) == b""
+    assert relay.up(first, 11 * S) == ack
+    impostor = usv.pack(usv.mav.command_ack_encode(mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, SYSID_GCS, COMP_GCS))
+    assert [relay.up(f, 12 * S) for f in up.fragments(impostor)][-1] == b""  # not the UUV's
+    assert relay.counters["relayed_up"] == 1
