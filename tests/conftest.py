@@ -119,7 +119,7 @@ def put_msg(session, key: str, msg, stamp_ns: int) -> None:
 # would each get half the machine, and the tests that bound a process's wall time (pacing to a
 # real-time factor, an exit within 2 s of SIGTERM, a scheduling change within 0.4 s).
 SERIAL_MODULES = {
-    "test_cutoff_e2e", "test_determinism_e2e", "test_feedback_e2e", "test_follower_seek_e2e", "test_mission_end_e2e", "test_nav_replay",
+    "test_cutoff_e2e", "test_operator_e2e", "test_determinism_e2e", "test_feedback_e2e", "test_follower_seek_e2e", "test_mission_end_e2e", "test_nav_replay",
     "test_owtt_e2e", "test_platform_up", "test_restart_e2e", "test_sim_grid_crs", "test_sweep_e2e", "test_usbl_mounting_e2e",
     "test_system_coop", "test_usbl_scale_e2e", "test_sea_state_e2e",
     "test_link_service", "test_platform_recorder", "test_platform_shutdown", "test_platform_systemd",

@@ -4,7 +4,13 @@ modem's frame size, reassembly in any order, and what a lost or malformed fragme
 import pytest
 
 from coopnav.acoustic.mavlink_frames import (
-    HEADER_BYTES, TIMEOUT_NS, Fragmenter, Reassembler, fill_frame_bytes, modem_frame_bytes, split_frames,
+    HEADER_BYTES,
+    TIMEOUT_NS,
+    Fragmenter,
+    Reassembler,
+    fill_frame_bytes,
+    modem_frame_bytes,
+    split_frames,
 )  # fmt: skip
 from coopnav.config import ScenarioMeta
 from coopnav.mavlink import COMP_GCS, LINK_OPERATOR, SYSID_GCS, MavlinkCodec

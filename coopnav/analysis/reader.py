@@ -102,6 +102,7 @@ class RunData:
     battery: dict = field(default_factory=dict)  # vehicle -> its last <vehicle>/sensors/battery (BatterySample)
     cutoff_s: dict = field(default_factory=dict)  # vehicle -> when its battery's cut-off left it dark (sim/energy dark_ns)
     autopilot: AutopilotLog = field(default_factory=AutopilotLog)  # the UUV autopilot's modes and STATUSTEXTs
+    operator: list = field(default_factory=list)  # OperatorCommand of sys/operator/commands (a scripted operator)
     usbl_fixes: list = field(default_factory=list)  # (ping time ns, position (3,) m map, covariance (9,) m^2) of usv/usbl/fix
     mbes: list = field(default_factory=list)  # coverage.Ping of every uuv/sensors/mbes ping (finite returns)
     methods: dict[str, MethodData] = field(default_factory=dict)
@@ -187,6 +188,8 @@ class _Collector:
             elif topic == "uuv/mavlink/out":
                 m = schemas.decode(type_name, data)
                 run.autopilot.on_frames(m.data, (m.header.stamp_ns or log_time_ns) / 1e9)
+            elif topic == "sys/operator/commands":
+                run.operator.append(schemas.decode(type_name, data))
             elif topic == "sim/terrain":
                 run.terrain = schemas.decode(type_name, data)
             elif topic == "link/transmissions":

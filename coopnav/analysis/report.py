@@ -16,6 +16,7 @@ from coopnav.analysis.current import current_stats
 from coopnav.analysis.energy import vehicle_energy
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
 from coopnav.analysis.motion import usv_motion
+from coopnav.analysis.operator import operator_report
 from coopnav.analysis.owtt_clock import bias_stats
 from coopnav.analysis.owtt_residuals import residual_stats
 from coopnav.analysis.path_following import path_following
@@ -217,6 +218,7 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     report["autopilot"] = run.autopilot.report()
     if report["autopilot"] and "uuv" in run.cutoff_s:  # its status stops there: the computer went dark
         report["autopilot"]["dark_s"] = run.cutoff_s["uuv"]
+    report["operator"] = operator_report(run.operator)
     if len(run.truth) and not report["energy"]:
         missing.append("vehicle energy (sim/energy/*): no energy figures")
     if not run.transmissions:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 
 from coopnav.analysis.autopilot import autopilot_section
+from coopnav.analysis.operator import operator_section
 from coopnav.analysis.paper import METHOD_LABELS, TABLE5
 
 MAX_LEG_ROWS = 60  # path-following legs listed in report.md (report.json has them all)
@@ -126,6 +127,7 @@ def markdown(report: dict) -> str:
                         f"heaved {motion['usv_heave_std_m']:.3f} m (1σ).")  # fmt: skip
     out += energy_section(report.get("energy", {}), usbl)
     out += autopilot_section(report.get("autopilot", {}))
+    out += operator_section(report.get("operator", {}))
     mountings = [(name, m) for name, m in report.get("methods", {}).items() if "usbl_mounting_final_deg" in m]
     if "mounting_error_deg" in usbl or mountings:
         out += ["## USBL transceiver mounting", ""]

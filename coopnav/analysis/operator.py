@@ -1,0 +1,52 @@
+"""What the scripted operator's commands did (sys/operator/commands, services/gcs_operator): when each was
+first sent, how many sends it took, when and how the UUV answered.
+
+report.json's "operator": {"commands": [{"index", "command", "path", "sent_s" (its first send), "tries",
+"result" (MAV_RESULT_* name; "" if given up), "acked_s" (when the answer reached the operator), "answer_s"
+(acked_s - sent_s), "gave_up_s"}]} ({} without an operator); report.md's "Operator commands" section.
+"""
+
+from __future__ import annotations
+
+PATHS = {"acoustic": "through the USV's modem", "radio": "by radio"}
+
+
+def operator_report(events: list) -> dict:
+    """events: the recording's OperatorCommand messages, in log order."""
+    commands: dict[int, dict] = {}
+    for e in events:
+        c = commands.setdefault(e.index, {"index": e.index, "command": e.command, "path": e.path, "sent_s": None,
+                                          "tries": 0, "result": ""})  # fmt: skip
+        t_s = e.header.stamp_ns / 1e9
+        if e.event == "sent":
+            c["sent_s"] = t_s if c["sent_s"] is None else c["sent_s"]
+            c["tries"] = max(c["tries"], e.tries)
+        elif e.event == "acked":
+            c.update(result=e.result_name or str(e.result), acked_s=e.acked_ns / 1e9, tries=e.tries)
+            if c["sent_s"] is not None:
+                c["answer_s"] = c["acked_s"] - c["sent_s"]
+        elif e.event == "gave_up":
+            c["gave_up_s"] = t_s
+    return {"commands": [commands[i] for i in sorted(commands)]} if commands else {}
+
+
+def _sends(n: int) -> str:
+    return f"{n} send{'s' if n != 1 else ''}"
+
+
+def operator_section(operator: dict) -> list[str]:
+    """report.md's "Operator commands": one line per command."""
+    if not operator.get("commands"):
+        return []
+    out = ["## Operator commands", ""]
+    for c in operator["commands"]:
+        line = f"- {c['command']} {PATHS.get(c['path'], c['path'])}, sent at {c['sent_s']:.1f} s"
+        if "acked_s" in c:
+            line += (f": {c['result'].removeprefix('MAV_RESULT_').lower()} at {c['acked_s']:.1f} s, "
+                     f"{c['answer_s']:.1f} s after the first send ({_sends(c['tries'])})")
+        elif "gave_up_s" in c:
+            line += f": no answer to {_sends(c['tries'])}, given up at {c['gave_up_s']:.1f} s"
+        else:
+            line += f": unanswered when the recording ends ({_sends(c['tries'])})"
+        out.append(line + ".")
+    return [*out, ""]

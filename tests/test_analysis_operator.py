@@ -1,0 +1,34 @@
+"""report.json's "operator" and report.md's "Operator commands" from hand-built OperatorCommand events."""
+
+from coopnav.analysis.operator import operator_report, operator_section
+from coopnav.schemas import msgs
+
+S = 1_000_000_000
+
+
+def event(index, command, kind, tries, t_s, acked_s=0.0, result=-1, name=""):
+    m = msgs.OperatorCommand(index=index, command=command, vehicle="uuv", path="acoustic", event=kind, tries=tries,
+                             acked_ns=round(acked_s * S), result=result, result_name=name)  # fmt: skip
+    m.header.stamp_ns = round(t_s * S)
+    return m
+
+
+def test_each_command_reports_its_first_send_its_tries_and_its_answer_or_give_up():
+    events = [
+        event(0, "pause", "sent", 1, 30.0), event(0, "pause", "sent", 2, 60.0),
+        event(0, "pause", "acked", 2, 67.5, 67.5, 0, "MAV_RESULT_ACCEPTED"),
+        event(1, "return", "sent", 1, 69.5), event(1, "return", "sent", 2, 99.5), event(1, "return", "gave_up", 2, 129.5),
+        event(2, "abort", "sent", 1, 131.5),
+    ]  # fmt: skip
+    rep = operator_report(events)
+    pause, ret, abort = rep["commands"]
+    assert pause == {"index": 0, "command": "pause", "path": "acoustic", "sent_s": 30.0, "tries": 2,
+                     "result": "MAV_RESULT_ACCEPTED", "acked_s": 67.5, "answer_s": 37.5}  # fmt: skip
+    assert ret["gave_up_s"] == 129.5 and ret["tries"] == 2 and ret["result"] == "" and "acked_s" not in ret
+    assert abort["tries"] == 1 and "gave_up_s" not in abort
+    lines = operator_section(rep)
+    assert lines[2] == ("- pause through the USV's modem, sent at 30.0 s: accepted at 67.5 s, 37.5 s after the first "
+                        "send (2 sends).")  # fmt: skip
+    assert lines[3] == "- return through the USV's modem, sent at 69.5 s: no answer to 2 sends, given up at 129.5 s."
+    assert lines[4] == "- abort through the USV's modem, sent at 131.5 s: unanswered when the recording ends (1 send)."
+    assert operator_report([]) == {} and operator_section({}) == []

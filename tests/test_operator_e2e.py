@@ -1,0 +1,81 @@
+"""`coopnav up` of the short mission with a scripted operator sending the UUV home through the USV's modem
+(the `typical` link): the command goes down the acoustic link at its stamp plus the relay latency, the UUV
+acts on it at the first control step its age after the delivery and answers up the link, and the operator
+records the COMMAND_ACK at its delivery to the USV."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from coopnav.recording import iter_records
+from tests.conftest import ROOT, free_port
+from tests.test_mission_end_e2e import short_mission_scenario
+
+AT_S = 40.0  # the operator's return
+RELAY_S = 1.0  # usv_usbl.relay_latency_s (default)
+AGE_S = 2.0  # uuv_autopilot.acoustic_command_age_s (default)
+S = 1_000_000_000
+
+
+@pytest.fixture(scope="module")
+def operator_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("operator")
+    out = tmp / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp)),
+         "--out", str(out), "--port", str(free_port()), "--quiet", "--no-plots",
+         "--set", "scenario.link_profile=typical", "--set", "nodes.gcs_operator.enabled=true",
+         "--set", f'gcs_operator.commands=[{{at_s={AT_S}, command="return"}}]'],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
+    return out
+
+
+def mavlink_transmissions(mcap: str) -> dict[str, list]:
+    out = {"usv_to_uuv": [], "uuv_to_usv": []}
+    for m in iter_records(mcap, {"link/transmissions"}):
+        t = m.decode()
+        if t.kind == "mavlink":
+            out[t.direction].append(t)
+    return out
+
+
+def test_the_command_goes_down_the_link_and_its_answer_comes_up(operator_run):
+    mcap = str(operator_run / "run.mcap")
+    steps = [m.decode() for m in iter_records(mcap, {"sys/operator/commands"})]
+    assert [(s.event, s.command, s.path, s.tries) for s in steps] == [("sent", "return", "acoustic", 1),
+                                                                      ("acked", "return", "acoustic", 1)]  # fmt: skip
+    sent, acked = steps
+    assert sent.header.stamp_ns == sent.due_ns == round(AT_S * S)
+    links = mavlink_transmissions(mcap)
+    (down,), (up,) = links["usv_to_uuv"], links["uuv_to_usv"]
+    assert down.delivered and up.delivered
+    assert down.tx_ns == round((AT_S + RELAY_S) * S)  # the relay hands it over at the stamp plus its latency
+    assert down.size_bytes == 57 + 2  # a signed COMMAND_LONG and the fragment header: one 64-byte modem frame
+    assert down.rx_ns - down.tx_ns == pytest.approx((down.serialization_s + down.propagation_s + down.latency_s) * S,
+                                                    abs=2)  # fmt: skip
+    # answered with the command of the first control step AGE_S after the delivery (tx at its next step)
+    acting_step_ns = up.tx_ns - 100_000_000
+    assert down.rx_ns + AGE_S * S <= acting_step_ns < down.rx_ns + (AGE_S + 0.1) * S
+    assert up.size_bytes == 35 + 2  # a signed COMMAND_ACK
+    assert acked.acked_ns == acked.header.stamp_ns == up.rx_ns and acked.result_name == "MAV_RESULT_ACCEPTED"
+
+
+def test_the_uuv_turns_home_at_the_acting_step_and_the_report_tells_the_commands_latency(operator_run):
+    mcap = str(operator_run / "run.mcap")
+    (up,) = mavlink_transmissions(mcap)["uuv_to_usv"]
+    modes = [(s.header.stamp_ns, s.mode, s.return_reason) for s in (m.decode() for m in iter_records(mcap, {"uuv/autopilot/status"}))]
+    before = [m for t, m, _ in modes if t < up.tx_ns - 100_000_000]
+    after = [(m, r) for t, m, r in modes if t >= up.tx_ns]
+    assert set(before) == {"mission"} and after[0] == ("return", "command")
+    import json
+
+    report = json.loads((operator_run / "report.json").read_text())
+    (cmd,) = report["operator"]["commands"]
+    assert cmd["command"] == "return" and cmd["path"] == "acoustic" and cmd["result"] == "MAV_RESULT_ACCEPTED"
+    assert cmd["sent_s"] == AT_S and cmd["tries"] == 1
+    assert cmd["answer_s"] == pytest.approx((up.rx_ns / S) - AT_S, abs=1e-6)
