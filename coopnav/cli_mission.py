@@ -26,6 +26,8 @@ Vehicle = Annotated[str, typer.Option("--vehicle", "-v", help="uuv or usv")]
 Router = Annotated[str | None, typer.Option("--router", help="Zenoh router endpoint (default $COOPNAV_ROUTER)")]
 Key = Annotated[str, typer.Option("--key", help="signing key name (deploy/keys/NAME.key) or file")]
 Timeout = Annotated[float, typer.Option("--timeout", help="wall-clock seconds to wait for the vehicle")]
+Via = Annotated[str, typer.Option("--via", help="radio: straight to the vehicle; usv: to the submerged UUV through "
+                                  "the USV's acoustic modem (answers take seconds of sim time)")]  # fmt: skip
 DEFAULT_KEY = mavlink.DEFAULT_KEY
 MISSION_STATES = {0: "unknown", 1: "no mission", 2: "not started", 3: "active", 4: "paused", 5: "complete"}
 
@@ -36,13 +38,15 @@ def _fail(text: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
-def _gcs_call(router: str | None, vehicle: str, key: str, fn):
+def _gcs_call(router: str | None, vehicle: str, key: str, fn, via: str = "radio"):
     import zenoh
 
     from coopnav.gcs import GcsClient, GcsError
 
+    if via not in ("radio", "usv"):
+        _fail(f"--via {via!r}: expected radio or usv")
     try:
-        with bus.open_session(router) as session, GcsClient(session, vehicle, key) as gcs:
+        with bus.open_session(router) as session, GcsClient(session, vehicle, key, via_usv=via == "usv") as gcs:
             return fn(gcs)
     except mavlink.SigningKeyError as e:
         _fail(str(e))
@@ -276,18 +280,20 @@ def start(
 
 
 @app.command()
-def abort(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
+def abort(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+          via: Via = "radio") -> None:  # fmt: skip
     """Abort: the UUV surfaces and holds position (MAV_CMD_DO_FLIGHTTERMINATION)."""
     _gcs_call(router, vehicle, key, lambda g: g.command_ok(
-        mavlink.mavlink2.MAV_CMD_DO_FLIGHTTERMINATION, 1.0, what="abort", timeout_s=timeout))  # fmt: skip
+        mavlink.mavlink2.MAV_CMD_DO_FLIGHTTERMINATION, 1.0, what="abort", timeout_s=timeout), via)  # fmt: skip
     typer.echo(f"{vehicle}: aborted (surface and hold)")
 
 
 @app.command(name="return")
-def return_home(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
+def return_home(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+                via: Via = "radio") -> None:  # fmt: skip
     """Return to launch: the UUV goes home (HOME_POSITION) and surfaces there (MAV_CMD_NAV_RETURN_TO_LAUNCH)."""
     _gcs_call(router, vehicle, key, lambda g: g.command_ok(
-        mavlink.mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, what="return to launch", timeout_s=timeout))  # fmt: skip
+        mavlink.mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, what="return to launch", timeout_s=timeout), via)  # fmt: skip
     typer.echo(f"{vehicle}: returning home")
 
 
@@ -339,10 +345,11 @@ def rally(
 
 
 @app.command()
-def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
+def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+           via: Via = "radio") -> None:  # fmt: skip
     """Disarm (thrusters off)."""
     _gcs_call(router, vehicle, key, lambda g: g.command_ok(
-        mavlink.mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, what="disarm", timeout_s=timeout))  # fmt: skip
+        mavlink.mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, what="disarm", timeout_s=timeout), via)  # fmt: skip
     typer.echo(f"{vehicle}: disarmed")
 
 

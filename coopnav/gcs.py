@@ -2,7 +2,10 @@
 
 The GCS is outside the simulation, so its timeouts are wall-clock (uploads happen
 before the simulation clock starts). Frames go to `<vehicle>/mavlink/in/gcs` and come
-back on `<vehicle>/mavlink/out`. Retries re-send the last unanswered message; the
+back on `<vehicle>/mavlink/out`; with via_usv (a submerged UUV) they go to the USV
+(`usv/mavlink/in/gcs`), whose acoustic modem relays them, and the UUV's answers come back
+through it (`usv/mavlink/relayed`), seconds of sim time later: resends are spaced at least
+ACOUSTIC_RETRY_S apart. Retries re-send the last unanswered message; the
 vehicle side is idempotent (it re-requests the item it still needs).
 
     with bus.open_session(router) as session:
@@ -20,6 +23,7 @@ from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_GCS_CLIENT, SYSID_GCS
 from coopnav.mavlink import mavlink2 as mav2
 
 FRAME_TYPE = "coopnav.v1.MavlinkFrame"
+ACOUSTIC_RETRY_S = 10.0  # wall s between resends through the USV's modem (a round trip is seconds of sim time)
 RESULT_NAMES = {v: k for k, v in vars(mav2).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 MISSION_RESULT_NAMES = {
     v: k for k, v in vars(mav2).items()
@@ -58,20 +62,24 @@ class MissionUpload:
 
 
 class GcsClient:
-    def __init__(self, session, vehicle: str, key: str | bytes = mavlink.DEFAULT_KEY, link_id: int = LINK_GCS_CLIENT):
+    def __init__(self, session, vehicle: str, key: str | bytes = mavlink.DEFAULT_KEY, link_id: int = LINK_GCS_CLIENT,
+                 via_usv: bool = False):  # fmt: skip
         if vehicle not in VEHICLE_SYSIDS:
             raise GcsError(f"unknown vehicle {vehicle!r} (expected one of {', '.join(VEHICLE_SYSIDS)})")
+        if via_usv and vehicle != "uuv":
+            raise GcsError(f"only the UUV is reached through the USV's modem, not the {vehicle}")
         secret = key if isinstance(key, bytes) else mavlink.load_key(key)
         self.vehicle, self.target = vehicle, VEHICLE_SYSIDS[vehicle]
         self.codec = MavlinkCodec(SYSID_GCS, COMP_GCS, secret, link_id)
         self.mav = self.codec.mav
         self._rx: queue.SimpleQueue = queue.SimpleQueue()
         self._pub = session.declare_publisher(
-            f"{vehicle}/mavlink/in/gcs", encoding=bus.encoding_for(FRAME_TYPE)
+            f"{'usv' if via_usv else vehicle}/mavlink/in/gcs", encoding=bus.encoding_for(FRAME_TYPE)
         )
         self._sub = session.declare_subscriber(
-            f"{vehicle}/mavlink/out", lambda s: self._rx.put(s.payload.to_bytes())
+            "usv/mavlink/relayed" if via_usv else f"{vehicle}/mavlink/out", lambda s: self._rx.put(s.payload.to_bytes())
         )
+        self.retry_min_s = ACOUSTIC_RETRY_S if via_usv else 0.0
         self._version = schemas.versions().get(FRAME_TYPE, 1)
 
     def close(self) -> None:
@@ -110,6 +118,7 @@ class GcsClient:
 
     def _exchange(self, first, handle, timeout_s: float, retry_s: float, what: str):
         """Send `first`, feed replies to handle(msg) -> (done, value, next_msg); retry on silence."""
+        retry_s = max(retry_s, self.retry_min_s)
         deadline = time.monotonic() + timeout_s
         last, next_retry = first, time.monotonic() + retry_s
         self.send(last)

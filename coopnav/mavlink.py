@@ -21,7 +21,9 @@ a stream's replay window, and counts each rejection by reason:
 System ids (MAVLink sysid / compid) used by coopnav:
   UUV autopilot 1/1, USV follower 2/1, ground stations 255/190.
 Signing link ids separate the senders sharing sysid 255: the coopnav GCS client 1,
-the QGroundControl gateway 2, the scripted operator 3; the vehicles sign their telemetry with link id 0.
+the QGroundControl gateway 2, the scripted operator 3; the vehicles sign their telemetry with link id 0, and
+what the UUV answers through the acoustic modem with link id 4 (its own stream: those frames arrive seconds
+after telemetry signed later, which one stream's replay window would refuse).
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ LINK_VEHICLE = 0
 LINK_GCS_CLIENT = 1
 LINK_GATEWAY = 2
 LINK_OPERATOR = 3
+LINK_ACOUSTIC = 4
 VEHICLE_SYSIDS = {"uuv": SYSID_UUV, "usv": SYSID_USV}
 # HEARTBEAT custom_mode of each vehicle: the index of its autopilot's mode / follower's state.
 CUSTOM_MODES = {

@@ -8,24 +8,19 @@ report.json's "autopilot": {"modes": [{"mode", "from_s", "to_s", "reason", "to"}
 
 from __future__ import annotations
 
+from coopnav.acoustic.mavlink_frames import split_frames
 from coopnav.mavlink import MavlinkCodec, mavlink2
 
 STATUSTEXT_ID = mavlink2.MAVLINK_MSG_ID_STATUSTEXT
 SEVERITIES = {v: k.removeprefix("MAV_SEVERITY_").lower() for k, v in vars(mavlink2).items()
               if k.startswith("MAV_SEVERITY_") and isinstance(v, int)}  # fmt: skip
-_V2_MAGIC, _HEADER, _CRC, _SIGNATURE, _SIGNED = 0xFD, 10, 2, 13, 0x01
+_V2_MAGIC = 0xFD
 
 
 def statustext_frames(data: bytes) -> bytes:
-    """The STATUSTEXT frames among the MAVLink v2 frames in `data` (walking the headers: most frames on the
+    """The STATUSTEXT frames among the MAVLink v2 frames in `data` (by their headers: most frames on the
     topic are telemetry, and a parse of each would cost the analysis ~1 s per hour of recording)."""
-    out, i = [], 0
-    while i + _HEADER <= len(data) and data[i] == _V2_MAGIC:
-        length = _HEADER + data[i + 1] + _CRC + (_SIGNATURE if data[i + 2] & _SIGNED else 0)
-        if int.from_bytes(data[i + 7 : i + 10], "little") == STATUSTEXT_ID:
-            out.append(data[i : i + length])
-        i += length
-    return b"".join(out)
+    return b"".join(f for f in split_frames(data) if f[0] == _V2_MAGIC and int.from_bytes(f[7:10], "little") == STATUSTEXT_ID)
 
 
 class AutopilotLog:

@@ -2,7 +2,9 @@
 
 Vehicle frames (uuv/mavlink/out, usv/mavlink/out) are sent to `udp_target` (QGroundControl
 listens on 14550) and to every address that has sent us a datagram; GCS frames from UDP go
-to uuv/mavlink/in/qgc or usv/mavlink/in/qgc by target system id (UUV 1, USV 2).
+to uuv/mavlink/in/qgc or usv/mavlink/in/qgc by target system id (UUV 1, USV 2). With uuv_via_usv the UUV's
+go to usv/mavlink/in/qgc for the USV's modem to relay (services/usv_usbl/relay.py) and the UUV's answers
+come back from usv/mavlink/relayed.
 The gateway faces the outside world, so it works on the wall clock and is not part of the
 simulator's lock-step (a slow GCS never stalls the simulation).
 """
@@ -27,7 +29,7 @@ SPEC = ServiceSpec(
     side="gcs",  # a ground-station bridge: it routes by target id, never UUV data to USV keys
     config=GatewayConfig,
     publishes=("uuv/mavlink/in/qgc", "usv/mavlink/in/qgc"),
-    subscribes=("uuv/mavlink/out", "usv/mavlink/out"),
+    subscribes=("uuv/mavlink/out", "usv/mavlink/out", "usv/mavlink/relayed"),
     lockstep=False,
     description=__doc__,
 )
@@ -35,7 +37,8 @@ SPEC = ServiceSpec(
 
 def setup(node: Node) -> None:
     cfg: GatewayConfig = node.config
-    core = GatewayCore(mavlink.load_key(cfg.signing_key), cfg.vehicles, cfg.accept_unsigned_udp, cfg.telemetry_max_hz)
+    core = GatewayCore(mavlink.load_key(cfg.signing_key), cfg.vehicles, cfg.accept_unsigned_udp, cfg.telemetry_max_hz,
+                       cfg.uuv_via_usv)  # fmt: skip
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(split_hostport(cfg.udp_bind))
     sock.setblocking(False)
@@ -62,8 +65,8 @@ def setup(node: Node) -> None:
             if addr not in peers and len(peers) < MAX_PEERS:
                 peers.append(addr)
             node.count("udp_datagrams")
-            for vehicle, frames in core.udp_to_vehicles(data).items():
-                node.publish(f"{vehicle}/mavlink/in/qgc", msgs.MavlinkFrame(data=frames, source="qgc"))
+            for carrier, frames in core.udp_to_vehicles(data).items():
+                node.publish(f"{carrier}/mavlink/in/qgc", msgs.MavlinkFrame(data=frames, source="qgc"))
 
     def sync_counters() -> None:
         for k, v in core.counters.items():
@@ -81,6 +84,8 @@ def setup(node: Node) -> None:
 
     for v in cfg.vehicles:
         node.subscribe(f"{v}/mavlink/out", lambda m, v=v: to_udp(v, m))
+    if cfg.uuv_via_usv and "uuv" in cfg.vehicles:
+        node.subscribe("usv/mavlink/relayed", lambda m: to_udp("uuv", m))
     node.spin = loop  # wall-clock loop: UDP and the bus in one thread
     node.on_stop(sock.close)
 

@@ -25,6 +25,11 @@ class GatewayConfig(StrictModel):
     signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY)
     vehicles: list[str] = Field(default_factory=lambda: ["uuv", "usv"])
     telemetry_max_hz: float = Field(4.0, gt=0, description="per vehicle and message type, wall clock")
+    uuv_via_usv: bool = Field(
+        False, description="send the GCS's frames for the UUV to the USV (usv/mavlink/in/qgc), whose modem relays "
+        "them down the acoustic link, and pass the UUV's answers from usv/mavlink/relayed (a submerged UUV has no "
+        "radio); its telemetry still comes from uuv/mavlink/out",
+    )
 
     @field_validator("udp_target", "udp_bind")
     @classmethod

@@ -6,7 +6,7 @@ telemetry is throttled per (system, message) on the wall clock, because at --spe
 the simulation runs many times faster than a GCS expects; everything else (mission
 protocol, COMMAND_ACK, MISSION_ITEM_REACHED) always passes.
 UDP -> vehicle: frames are routed by target_system (0 = every vehicle; frames without a
-target, like the GCS HEARTBEAT, stay here) and re-signed with the deployment key on
+target, like the GCS HEARTBEAT, stay here; with uuv_via_usv the UUV's go to the USV, whose modem relays them) and re-signed with the deployment key on
 signing link LINK_GATEWAY, keeping the GCS's own system/component ids. With
 accept_unsigned_udp = false, UDP frames must already carry a valid signature.
 """
@@ -21,8 +21,10 @@ THROTTLED = {"HEARTBEAT", "SYS_STATUS", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBA
 
 
 class GatewayCore:
-    def __init__(self, key: bytes, vehicles: list[str], accept_unsigned: bool, telemetry_max_hz: float):
+    def __init__(self, key: bytes, vehicles: list[str], accept_unsigned: bool, telemetry_max_hz: float,
+                 uuv_via_usv: bool = False):  # fmt: skip
         self.key = key
+        self.carriers = {v: ("usv" if v == "uuv" and uuv_via_usv else v) for v in vehicles}  # whose key a frame takes
         self.vehicles = {VEHICLE_SYSIDS[v]: v for v in vehicles}
         self.min_interval = 1.0 / telemetry_max_hz
         self.from_vehicles = {v: MavlinkCodec(0, 0, key, require_signed=True) for v in vehicles}
@@ -49,6 +51,7 @@ class GatewayCore:
         return b"".join(out)
 
     def udp_to_vehicles(self, data: bytes) -> dict[str, bytes]:
+        """UDP frames -> {carrier: frames} for <carrier>/mavlink/in/qgc (the target vehicle, or the USV relaying)."""
         out: dict[str, list[bytes]] = {}
         for m in self.from_udp.parse(data):
             target = getattr(m, "target_system", None)
@@ -61,8 +64,8 @@ class GatewayCore:
                 continue
             signer = self._signer(m.get_srcSystem(), m.get_srcComponent())
             frame = signer.pack(m)
-            for sysid in targets:
-                out.setdefault(self.vehicles[sysid], []).append(frame)
+            for carrier in dict.fromkeys(self.carriers[self.vehicles[sysid]] for sysid in targets):
+                out.setdefault(carrier, []).append(frame)  # a broadcast once to the USV (its relay passes none)
                 self.counters["to_vehicle"] += 1
         return {v: b"".join(frames) for v, frames in out.items()}
 

@@ -20,7 +20,7 @@ from dataclasses import asdict
 from coopnav import mission as M
 from coopnav.control import los_guidance
 from coopnav.geoframe import GeoFrame
-from coopnav.mavlink import COMP_AUTOPILOT, LINK_VEHICLE, MavlinkCodec
+from coopnav.mavlink import COMP_AUTOPILOT, LINK_ACOUSTIC, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.vehicles import UuvGeometry
 
@@ -47,6 +47,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.geo = geo  # map <-> latitude/longitude: telemetry and mission waypoints
         self.codec = MavlinkCodec(cfg.sysid, COMP_AUTOPILOT, key, LINK_VEHICLE, require_signed=key is not None)
         self.mav = self.codec.mav
+        self.acoustic_codec = MavlinkCodec(cfg.sysid, COMP_AUTOPILOT, key, LINK_ACOUSTIC, require_signed=key is not None)
         self.server = MissionServer(self.mav, geo, cfg.limits)
         self.ctrl = UuvController(cfg)
         self.dvl_z = UuvGeometry().dvl.position_m[2]
@@ -83,8 +84,8 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.bottom_lock = bool(bottom_lock) and math.isfinite(altitude_m)
         self.altitude = altitude_m * math.cos(roll) * math.cos(pitch) + self.dvl_z if self.bottom_lock else None
 
-    def on_mavlink(self, data: bytes) -> bytes:
-        """Frames in -> reply frames out (packed, signed)."""
+    def on_mavlink(self, data: bytes, codec: MavlinkCodec | None = None) -> bytes:
+        """Frames in -> reply frames out (packed and signed by `codec`: the bus's by default)."""
         replies = []
         for msg in self.codec.parse(data):
             kind = msg.get_type()
@@ -98,7 +99,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
                 replies += self._command(msg)
             elif kind == "COMMAND_INT":
                 replies += self._command_int(msg)
-        return self.codec.pack_all(replies)
+        return (codec or self.codec).pack_all(replies)
 
     @property
     def rejected(self) -> int:
@@ -191,7 +192,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         dt = self.cfg.control_period_s if self.last_t is None else max(1e-3, t_s - self.last_t)
         self.last_t = t_s
         for frame in self.acoustic.due(t_s):  # relayed by the USV's modem: answered the same way
-            self.acoustic.answer(self.on_mavlink(frame))
+            self.acoustic.answer(self.on_mavlink(frame, self.acoustic_codec))
         self.watch.advance(t_s)
         nav, events = self.nav, []
         if nav is None or t_s - nav.t_s > self.cfg.nav_timeout_s:
