@@ -30,6 +30,17 @@ def operator_report(events: list) -> dict:
     return {"commands": [commands[i] for i in sorted(commands)]} if commands else {}
 
 
+def operator_figures(operator: dict) -> dict:
+    """sweep.csv's operator_* (sweep_def.OPERATOR_METRICS) of report.json's "operator"; None without commands."""
+    commands = operator.get("commands", [])
+    answered = [c["answer_s"] for c in commands if "answer_s" in c]
+    return {
+        "answer_s": sum(answered) / len(answered) if answered else None,
+        "tries": sum(c["tries"] for c in commands) / len(commands) if commands else None,
+        "unanswered": len(commands) - len(answered) if commands else None,
+    }
+
+
 def _sends(n: int) -> str:
     return f"{n} send{'s' if n != 1 else ''}"
 

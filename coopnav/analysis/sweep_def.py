@@ -85,7 +85,13 @@ USBL_METRICS = {  # a run's too: the fixes the USV sends, how it moves, what it 
     "uuv_battery_left_pct": "the charge the UUV's battery monitor read last (%)",
     "uuv_cutoff_s": "when the UUV's battery cut-off left it dark (sim s; empty if it never did)",
 }
-RUN_METRICS = {"survey": SURVEY_METRICS, "usbl": USBL_METRICS}  # panels of a run's figures (sweep.csv: <panel>_<metric>)
+OPERATOR_METRICS = {  # a scripted operator's commands (report.json operator; empty without one)
+    "answer_s": "mean time from a command's first send to its COMMAND_ACK at the operator, of those answered (sim s)",
+    "tries": "sends per command, mean",
+    "unanswered": "commands given up or still unanswered at the end",
+}
+RUN_METRICS = {"survey": SURVEY_METRICS, "usbl": USBL_METRICS, "operator": OPERATOR_METRICS}  # panels of a run's
+# figures (sweep.csv: <panel>_<metric>)
 
 
 def run_panel(metric: str) -> str | None:
@@ -94,7 +100,7 @@ def run_panel(metric: str) -> str | None:
 
 
 def all_metrics() -> dict[str, str]:
-    return METRICS | SURVEY_METRICS | USBL_METRICS
+    return METRICS | SURVEY_METRICS | USBL_METRICS | OPERATOR_METRICS
 
 
 COUNTS = ("keyframes", "loop_closures_accepted", "usbl_fixes_received", "usbl_fixes_used", "usbl_fixes_gated",

@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from coopnav.analysis.operator import operator_figures  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import METHODS  # noqa: E402
 from coopnav.analysis.sweep_def import COUNTS, METRICS, USBL_METRICS, all_metrics, run_panel  # noqa: E402
@@ -51,6 +52,8 @@ def row_for(run, outcome) -> dict:
     usbl = rep.get("usbl", {}) | rep.get("usv_motion", {}) | rep.get("energy", {})
     for f in USBL_METRICS:
         row[f"{USBL}_{f}"] = usbl.get(f)
+    for f, v in operator_figures(rep.get("operator", {})).items():
+        row[f"operator_{f}"] = v
     link = rep.get("link", {})
     for f in LINK_FIELDS:
         row[f"link_{f}"] = link.get(f)
