@@ -60,6 +60,8 @@ def test_fragments_come_together_in_any_order_and_duplicates_are_ignored():
     assert [g for g in got if g is not None] == [ack, cmd]
     assert got[4] == ack and got[6] == cmd
     assert r.counters["fragment_duplicate"] == 1 and r.counters["frames"] == 2
+    assert r.add(a[2], 8) is None and r.add(b[0], 9) is None  # the link's duplicates of completed frames
+    assert r.counters["fragment_duplicate"] == 3 and r.counters["frame_incomplete"] == 0
 
 
 def test_a_lost_fragment_loses_the_frame_and_its_rest_expires():

@@ -1,6 +1,6 @@
 """report.json's "operator" and report.md's "Operator commands" from hand-built OperatorCommand events."""
 
-from coopnav.analysis.operator import operator_report, operator_section
+from coopnav.analysis.operator import operator_figures, operator_report, operator_section
 from coopnav.schemas import msgs
 
 S = 1_000_000_000
@@ -31,4 +31,6 @@ def test_each_command_reports_its_first_send_its_tries_and_its_answer_or_give_up
                         "send (2 sends).")  # fmt: skip
     assert lines[3] == "- return through the USV's modem, sent at 69.5 s: no answer to 2 sends, given up at 129.5 s."
     assert lines[4] == "- abort through the USV's modem, sent at 131.5 s: unanswered when the recording ends (1 send)."
+    assert operator_figures(rep) == {"answer_s": 37.5, "tries": 5 / 3, "unanswered": 2}  # sweep.csv operator_*
     assert operator_report([]) == {} and operator_section({}) == []
+    assert operator_figures({}) == {"answer_s": None, "tries": None, "unanswered": None}

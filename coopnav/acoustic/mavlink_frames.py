@@ -13,7 +13,7 @@ itself), split into fragments that each fit one modem frame:
 
 A signed COMMAND_LONG is 57 bytes at most and a COMMAND_ACK 35: one fragment in the `typical` link's
 64-byte frames, two in `harsh`'s 32. A frame is whole only when every fragment has come (any order,
-duplicates ignored); one lost fragment loses the frame (the ground station sends again). Fragments of a
+duplicates ignored, also those of a frame completed within `timeout_ns`); one lost fragment loses the frame (the ground station sends again). Fragments of a
 frame not completed within `timeout_ns` (TIMEOUT_NS: 60 s) of its first are dropped.
 """
 
@@ -92,6 +92,7 @@ class Reassembler:
     def __init__(self, timeout_ns: int):
         self.timeout_ns = timeout_ns
         self._partial: dict[int, _Partial] = {}
+        self._done: dict[int, int] = {}  # frame number -> when it was completed
         self.counters: Counter[str] = Counter()
 
     def add(self, fragment: bytes, t_ns: int) -> bytes | None:
@@ -105,6 +106,9 @@ class Reassembler:
             self.counters["fragment_malformed"] += 1
             return None
         p = self._partial.get(number)
+        if p is None and t_ns - self._done.get(number, -self.timeout_ns - 1) <= self.timeout_ns:
+            self.counters["fragment_duplicate"] += 1  # of a frame just completed (the link's duplicates)
+            return None
         if p is None or p.count != count:  # a new frame (a number reused after 256 frames, say)
             p = self._partial[number] = _Partial(t_ns, count)
         if index in p.parts:
@@ -114,6 +118,7 @@ class Reassembler:
         if len(p.parts) < count:
             return None
         del self._partial[number]
+        self._done[number] = t_ns
         self.counters["frames"] += 1
         return b"".join(p.parts[i] for i in range(count))
 
