@@ -1,6 +1,8 @@
 """Commands through the USV's modem (services/uuv_autopilot/acoustic_commands.py): a relayed frame is acted on
 at the first control step acoustic_command_age_s after its delivery, and answered in fragments for the modem."""
 
+import itertools
+
 from coopnav.acoustic.mavlink_frames import TIMEOUT_NS, Fragmenter, Reassembler
 from coopnav.mavlink import COMP_GCS, LINK_OPERATOR, SYSID_GCS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
@@ -11,9 +13,14 @@ from tests.test_autopilot_world import KEY, started_core
 R = mav2
 
 
+FRAME_NUMBERS = itertools.count()  # the relay numbers the frames it sends
+
+
 def relayed(codec: MavlinkCodec, command: int, param1: float = 0.0, confirmation: int = 0, frame_bytes: int = 64):
     frame = codec.pack(codec.mav.command_long_encode(1, 1, command, confirmation, param1, 0, 0, 0, 0, 0, 0))
-    return Fragmenter(frame_bytes).fragments(frame)
+    fragmenter = Fragmenter(frame_bytes)
+    fragmenter.number = next(FRAME_NUMBERS) % 256
+    return fragmenter.fragments(frame)
 
 
 def answers(fragments: list[bytes], operator: MavlinkCodec) -> list:
@@ -84,3 +91,15 @@ def test_the_stepper_hands_the_answers_to_the_modem_with_the_steps_command():
     assert len(with_answer) == 1 and with_answer[0].sample_ns == round(1.5e9) + 1
     assert answers(list(with_answer[0].acoustic), operator)[0].command == R.MAV_CMD_DO_FLIGHTTERMINATION
     assert core.mode == "abort"
+
+
+def test_the_radio_reaches_the_uuv_only_near_the_surface_when_a_depth_is_set():
+    core, _ = started_core(radio_max_depth_m=0.5)
+    assert core.radio_up  # no estimate yet: launched on the surface
+    core.on_nav(nav_at(1.0, 0.0, 0.0, 0.3))
+    assert core.radio_up
+    core.on_nav(nav_at(2.0, 0.0, 0.0, 0.5))
+    assert not core.radio_up  # the antenna under water
+    idealised, _ = started_core()
+    idealised.on_nav(nav_at(2.0, 0.0, 0.0, 80.0))
+    assert idealised.radio_up

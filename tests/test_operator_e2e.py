@@ -1,22 +1,25 @@
 """`coopnav up` of the short mission with a scripted operator sending the UUV home through the USV's modem
-(the `typical` link): the command goes down the acoustic link at its stamp plus the relay latency, the UUV
+(the `typical` link), the UUV's radio working only near the surface: the command goes down the acoustic link at its stamp plus the relay latency, the UUV
 acts on it at the first control step its age after the delivery and answers up the link, and the operator
-records the COMMAND_ACK at its delivery to the USV."""
+records the COMMAND_ACK at its delivery to the USV; the UUV's telemetry stops while it is under water."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from coopnav.recording import iter_records
+from coopnav.truth import truth_samples
 from tests.conftest import ROOT, free_port
 from tests.test_mission_end_e2e import short_mission_scenario
 
 AT_S = 40.0  # the operator's return
 RELAY_S = 1.0  # usv_usbl.relay_latency_s (default)
 AGE_S = 2.0  # uuv_autopilot.acoustic_command_age_s (default)
+RADIO_DEPTH_M = 0.5  # uuv_autopilot.radio_max_depth_m
 S = 1_000_000_000
 
 
@@ -28,7 +31,8 @@ def operator_run(tmp_path_factory):
         [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp)),
          "--out", str(out), "--port", str(free_port()), "--quiet", "--no-plots",
          "--set", "scenario.link_profile=typical", "--set", "nodes.gcs_operator.enabled=true",
-         "--set", f'gcs_operator.commands=[{{at_s={AT_S}, command="return"}}]'],
+         "--set", f'gcs_operator.commands=[{{at_s={AT_S}, command="return"}}]',
+         "--set", f"uuv_autopilot.radio_max_depth_m={RADIO_DEPTH_M}"],
         capture_output=True, text=True, timeout=600, cwd=ROOT,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
@@ -79,3 +83,20 @@ def test_the_uuv_turns_home_at_the_acting_step_and_the_report_tells_the_commands
     assert cmd["command"] == "return" and cmd["path"] == "acoustic" and cmd["result"] == "MAV_RESULT_ACCEPTED"
     assert cmd["sent_s"] == AT_S and cmd["tries"] == 1
     assert cmd["answer_s"] == pytest.approx((up.rx_ns / S) - AT_S, abs=1e-6)
+
+
+def test_the_uuvs_radio_falls_silent_under_water_and_comes_back_at_the_surface(operator_run):
+    mcap = str(operator_run / "run.mcap")
+    t, depth = [], []
+    for m in iter_records(mcap, {"sim/truth/uuv"}):
+        series = truth_samples(m.decode())
+        t += (series.t_ns / S).tolist()
+        depth += series.position[:, 2].tolist()
+    t, depth = np.array(t), np.array(depth)
+    under = t[depth > RADIO_DEPTH_M + 0.5]  # clearly under water by the truth (the gate is on the estimate)
+    assert len(under) and under[-1] - under[0] > 30.0
+    out = np.array([m.decode().header.stamp_ns / S for m in iter_records(mcap, {"uuv/mavlink/out"})])
+    assert np.any(out < under[0]) and np.any(out > under[-1])  # on the surface before the dive and back home
+    assert not np.any((out > under[0] + 1.0) & (out < under[-1] - 1.0))
+    (status,) = [m.decode() for m in iter_records(mcap, {"sys/status/uuv_autopilot"})][-1:]
+    assert status.counters["radio_submerged_unsent"] > 30  # a heartbeat a second at least

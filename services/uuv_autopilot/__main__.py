@@ -46,12 +46,17 @@ def setup(node: Node) -> None:
     tx_seq = [0]
 
     def send(data: bytes) -> None:
-        if data:
+        if data and not core.radio_up:  # under water: the radio's frames go nowhere
+            node.count("radio_submerged_unsent")
+        elif data:
             node.publish("uuv/mavlink/out", msgs.MavlinkFrame(data=data, source="uuv"))
 
     store = keep_storage(node, core)
 
     def on_frame(m) -> None:
+        if not core.radio_up:  # a ground station's radio does not reach it under water
+            node.count("radio_submerged_unheard")
+            return
         send(core.on_mavlink(m.data))
         for k, v in core.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v

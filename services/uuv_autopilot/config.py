@@ -108,6 +108,10 @@ class AutopilotConfig(StrictModel):
         2.0, ge=0, description="act on a relayed frame at the first control step this long after its delivery "
         "(data time: the same step every run), s",
     )
+    radio_max_depth_m: float | None = Field(
+        None, gt=0, description="the radio (MAVLink on the bus: uuv/mavlink/in/*, uuv/mavlink/out) works only while "
+        "the navigation's depth is less than this (the antenna above water), m; None = at any depth (idealised)",
+    )
     modem_frame_bytes: int = Field(
         None, gt=HEADER_BYTES, description="the modem's frame size, bytes: answers cross in fragments this big "
         "(default: the scenario link profile's, typical 64, harsh 32)",

@@ -13,6 +13,13 @@ MODES = CUSTOM_MODES["uuv"]
 
 
 class AutopilotReports:
+    @property
+    def radio_up(self) -> bool:
+        """Whether the radio carries the reports and commands (radio_max_depth_m; before any estimate the UUV is on
+        the surface, where it is launched)."""
+        limit = self.cfg.radio_max_depth_m
+        return limit is None or self.nav is None or self.nav.depth < limit
+
     def _vehicle_state(self) -> telemetry.VehicleState:
         n = self.nav
         cy, sy = math.cos(n.yaw), math.sin(n.yaw)
