@@ -279,3 +279,26 @@ def test_the_usbl_fixes_and_the_usv_motion_are_a_run_panel_of_their_own(tmp_path
     md = sweep_out.markdown(rows, "sea", "usbl", "", [], ["fix_nees_mean"])
     assert "| ping | 155.00 ± 5.00 (n=2) |" in md and "USBL fixes and the USV" in md
     PlotSpec(metrics=["fix_nees_mean", "usv_roll_std_deg"])
+
+
+def test_on_resuming_a_run_stopped_mid_way_runs_again_and_a_finished_one_is_kept(tmp_path):
+    import json
+
+    from coopnav.analysis.sweep_run import finished_report
+
+    def rundir(name: str, status: str | None) -> Path:
+        d = tmp_path / name
+        d.mkdir()
+        (d / "scenario.toml").write_text("[scenario]\n")
+        (d / "report.json").write_text(json.dumps({"sim_time_s": 42.0}))
+        if status is not None:
+            (d / "outcome.json").write_text(json.dumps({"status": status, "returncode": 1, "wall_s": 3.0}))
+        return d
+
+    stopped = rundir("stopped", "cancelled")  # `coopnav up` analysed the part it ran when it was stopped
+    assert finished_report(stopped) is None
+    assert sorted(p.name for p in stopped.iterdir()) == ["attempt-1", "scenario.toml"]  # set aside, to run again
+    assert (stopped / "attempt-1" / "report.json").exists()
+    assert finished_report(rundir("done", "ok")) == {"sim_time_s": 42.0}
+    assert finished_report(rundir("older", None)) == {"sim_time_s": 42.0}  # from before outcome files
+    assert finished_report(rundir("incomplete", "incomplete")) == {"sim_time_s": 42.0}  # it ran to its end

@@ -2,7 +2,7 @@
 
 Every run gets its own directory (runs/<run_id>/ with scenario.toml, params.json,
 up.log, run.mcap, report.json) and its own router port, so runs never cross-talk.
-Resumable: a run whose report.json exists is not run again. At the end (and after
+Resumable: a run whose report.json exists is not run again (unless it was stopped mid-way). At the end (and after
 an interruption) sweep.csv, sweep.md and the plots are written from every report.
 """
 
@@ -26,7 +26,13 @@ from coopnav.analysis.sweep_def import (
     scenario_for,
     validate_scenario,
 )
-from coopnav.analysis.sweep_run import Outcome, PortPool, launch_with_retries, read_report, skipped_outcome
+from coopnav.analysis.sweep_run import (
+    Outcome,
+    PortPool,
+    finished_report,
+    launch_with_retries,
+    skipped_outcome,
+)
 
 __all__ = ["SweepError", "SweepResult", "load_definition", "run_sweep"]
 
@@ -115,7 +121,7 @@ def run_sweep(
         return result
     pending = []
     for run, rundir in prepared:
-        report = read_report(rundir)
+        report = finished_report(rundir)
         if report is not None:
             result.outcomes[run.run_id] = skipped_outcome(run.run_id, rundir, report)
         else:

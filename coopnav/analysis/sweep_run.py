@@ -180,6 +180,21 @@ def _save_outcome(rundir: Path, o: Outcome) -> None:
     )
 
 
+def finished_report(rundir: Path) -> dict | None:
+    """On resuming: the report of a run that finished, or None to run it (again). A run stopped mid-way (its
+    outcome "cancelled") may have left the report of the part it ran (`coopnav up` analyses what it recorded
+    when stopped): its files are set aside as an attempt and it runs again."""
+    report = read_report(rundir)
+    try:
+        cancelled = json.loads((rundir / OUTCOME_FILE).read_text()).get("status") == "cancelled"
+    except (OSError, ValueError, AttributeError):
+        cancelled = False
+    if report is not None and cancelled:
+        _set_aside(rundir)
+        return None
+    return report
+
+
 def skipped_outcome(run_id: str, rundir: Path, report: dict) -> Outcome:
     """A finished run found on resuming: its wall time and exit code as recorded when it ran (0 / None if not)."""
     try:
