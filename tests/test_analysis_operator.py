@@ -34,3 +34,17 @@ def test_each_command_reports_its_first_send_its_tries_and_its_answer_or_give_up
     assert operator_figures(rep) == {"answer_s": 37.5, "tries": 5 / 3, "unanswered": 2}  # sweep.csv operator_*
     assert operator_report([]) == {} and operator_section({}) == []
     assert operator_figures({}) == {"answer_s": None, "tries": None, "unanswered": None}
+
+
+def test_the_sweeps_table_and_plot_of_an_operator_metric(tmp_path):
+    from coopnav.analysis.sweep_out import markdown, plot_metric
+
+    rows = [{"run_id": f"{link}-{path}", "status": "ok", "seed": 7, "link": link, "path": path,
+             "operator_answer_s": answer}
+            for link, path, answer in [("ideal", "radio", 0.1), ("ideal", "acoustic", 3.1), ("harsh", "radio", 0.0),
+                                       ("harsh", "acoustic", 12.4)]]  # fmt: skip
+    text = markdown(rows, "command-latency", "link", "path", [], ["answer_s"])
+    assert "## answer_s: mean time from a command's first send to its COMMAND_ACK" in text
+    assert "(Operator's commands)" in text
+    assert "| harsh | 12.400 ± 0.000 (n=1) | 0.000 ± 0.000 (n=1) |" in text  # path across, acoustic first
+    assert plot_metric(rows, "link", "path", [], "answer_s", tmp_path / "a.png") and (tmp_path / "a.png").stat().st_size

@@ -21,8 +21,10 @@ from coopnav.analysis.sweep_def import COUNTS, METRICS, USBL_METRICS, all_metric
 METHOD_FIELDS = (*METRICS, *COUNTS)
 SURVEY = "survey"  # the columns' prefix and the panel of SURVEY_METRICS (a run's, not a method's)
 USBL = "usbl"  # of USBL_METRICS
-PANELS = (*METHODS, SURVEY, USBL)
-LABELS = METHOD_LABELS | {SURVEY: "Survey flown (true path)", USBL: "USBL fixes and the USV"}
+OPERATOR = "operator"  # of OPERATOR_METRICS
+PANELS = (*METHODS, SURVEY, USBL, OPERATOR)
+LABELS = METHOD_LABELS | {SURVEY: "Survey flown (true path)", USBL: "USBL fixes and the USV",
+                          OPERATOR: "Operator's commands"}  # fmt: skip
 LINK_FIELDS = ("transmissions", "delivered", "delivery_ratio", "delay_mean_s", "delay_p95_s", "delay_max_s")
 
 
@@ -53,7 +55,7 @@ def row_for(run, outcome) -> dict:
     for f in USBL_METRICS:
         row[f"{USBL}_{f}"] = usbl.get(f)
     for f, v in operator_figures(rep.get("operator", {})).items():
-        row[f"operator_{f}"] = v
+        row[f"{OPERATOR}_{f}"] = v
     link = rep.get("link", {})
     for f in LINK_FIELDS:
         row[f"link_{f}"] = link.get(f)
