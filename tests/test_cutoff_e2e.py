@@ -5,16 +5,12 @@ time after that cut-off."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
 from coopnav.recording import iter_records
 from coopnav.truth import truth_samples
-from tests.conftest import ROOT, free_port
-from tests.test_mission_end_e2e import short_mission_scenario
+from tests.test_mission_end_e2e import run_short_mission
 
 BATTERY_WH = 3.0  # ~70 s of the short mission
 USV_BATTERY_WH = 2.5  # ~25 s of following
@@ -24,17 +20,9 @@ END_S = 30.0  # the run's end after the UUV's cut-off
 
 @pytest.fixture(scope="module")
 def dark_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("cutoff")
-    out = tmp / "run"
-    r = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp)),
-         "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze",
-         "--set", f"sim.uuv.power.battery_wh={BATTERY_WH}", "--set", f"sim.usv.power.battery_wh={USV_BATTERY_WH}",
-         "--set", f"uuv_autopilot.link_loss_timeout_s={LINK_LOSS_S}", "--set", f"sim.end_after_mission_complete_s={END_S}"],
-        capture_output=True, text=True, timeout=600, cwd=ROOT,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
-    return out
+    return run_short_mission(tmp_path_factory.mktemp("cutoff"), [
+        f"sim.uuv.power.battery_wh={BATTERY_WH}", f"sim.usv.power.battery_wh={USV_BATTERY_WH}",
+        f"uuv_autopilot.link_loss_timeout_s={LINK_LOSS_S}", f"sim.end_after_mission_complete_s={END_S}"])  # fmt: skip
 
 
 def test_the_run_ends_a_fixed_sim_time_after_the_uuvs_cutoff(dark_run):

@@ -32,22 +32,27 @@ def short_mission_scenario(tmp_path):
     return path
 
 
+def run_short_mission(tmp_path, sets: list[str], analyze: bool = False):
+    """`coopnav up` of the short mission with `--set`s; its output directory (report without plots if analyze)."""
+    out = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp_path)),
+         "--out", str(out), "--port", str(free_port()), "--quiet", "--no-plots" if analyze else "--no-analyze",
+         *[a for s in sets for a in ("--set", s)]],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
+    return out
+
+
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     """One run of the short mission ending with return to launch (`[scenario.mission] return_home`), with a
     rally point nearer than home; surfacing at full vertical thrust, so that the way up takes less of the
     test's time."""
-    tmp = tmp_path_factory.mktemp("short-mission")
-    out = tmp / "run"
-    r = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp)),
-         "--out", str(out), "--port", str(free_port()), "--quiet", "--no-analyze",
-         "--set", "scenario.mission.return_home=true", "--set", "nodes.uuv_autopilot.config.surface_heave=-1",
-         "--set", f"scenario.mission.rally_points_m=[[{RALLY[0]}, {RALLY[1]}]]"],
-        capture_output=True, text=True, timeout=600, cwd=ROOT,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
-    return out
+    return run_short_mission(tmp_path_factory.mktemp("short-mission"), [
+        "scenario.mission.return_home=true", "nodes.uuv_autopilot.config.surface_heave=-1",
+        f"scenario.mission.rally_points_m=[[{RALLY[0]}, {RALLY[1]}]]"])  # fmt: skip
 
 
 def test_the_run_ends_a_fixed_sim_time_after_the_mission_completion_step(short_run):

@@ -5,16 +5,12 @@ records the COMMAND_ACK at its delivery to the USV; the UUV's telemetry stops wh
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
 from coopnav.recording import iter_records
 from coopnav.truth import truth_samples
-from tests.conftest import ROOT, free_port
-from tests.test_mission_end_e2e import short_mission_scenario
+from tests.test_mission_end_e2e import run_short_mission
 
 AT_S = 40.0  # the operator's return
 RELAY_S = 1.0  # usv_usbl.relay_latency_s (default)
@@ -25,18 +21,10 @@ S = 1_000_000_000
 
 @pytest.fixture(scope="module")
 def operator_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("operator")
-    out = tmp / "run"
-    r = subprocess.run(
-        [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp)),
-         "--out", str(out), "--port", str(free_port()), "--quiet", "--no-plots",
-         "--set", "scenario.link_profile=typical", "--set", "nodes.gcs_operator.enabled=true",
-         "--set", f'gcs_operator.commands=[{{at_s={AT_S}, command="return"}}]',
-         "--set", f"uuv_autopilot.radio_max_depth_m={RADIO_DEPTH_M}"],
-        capture_output=True, text=True, timeout=600, cwd=ROOT,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
-    return out
+    return run_short_mission(tmp_path_factory.mktemp("operator"), [
+        "scenario.link_profile=typical", "nodes.gcs_operator.enabled=true",
+        f'gcs_operator.commands=[{{at_s={AT_S}, command="return"}}]', f"uuv_autopilot.radio_max_depth_m={RADIO_DEPTH_M}",
+    ], analyze=True)  # fmt: skip
 
 
 def mavlink_transmissions(mcap: str) -> dict[str, list]:
