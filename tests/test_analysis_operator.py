@@ -1,6 +1,6 @@
 """report.json's "operator" and report.md's "Operator commands" from hand-built OperatorCommand events."""
 
-from coopnav.analysis.operator import operator_figures, operator_report, operator_section
+from coopnav.analysis.operator import operator_figures, operator_report, operator_section, operator_summary
 from coopnav.schemas import msgs
 
 S = 1_000_000_000
@@ -32,7 +32,9 @@ def test_each_command_reports_its_first_send_its_tries_and_its_answer_or_give_up
     assert lines[3] == "- return through the USV's modem, sent at 69.5 s: no answer to 2 sends, given up at 129.5 s."
     assert lines[4] == "- abort through the USV's modem, sent at 131.5 s: unanswered when the recording ends (1 send)."
     assert operator_figures(rep) == {"answer_s": 37.5, "tries": 5 / 3, "unanswered": 2}  # sweep.csv operator_*
-    assert operator_report([]) == {} and operator_section({}) == []
+    assert operator_summary(rep) == ["operator (acoustic): pause accepted in 37.5 s (2 sends), return unanswered "
+                                     "(2 sends), abort unanswered (1 send)"]  # fmt: skip
+    assert operator_report([]) == {} and operator_section({}) == [] and operator_summary({}) == []
     assert operator_figures({}) == {"answer_s": None, "tries": None, "unanswered": None}
 
 

@@ -41,6 +41,18 @@ def operator_figures(operator: dict) -> dict:
     }
 
 
+def operator_summary(operator: dict) -> list[str]:
+    """`coopnav up`'s summary line of the operator's commands ([] without any)."""
+    def one(c: dict) -> str:
+        if "answer_s" in c:
+            return f"{c['command']} {c['result'].removeprefix('MAV_RESULT_').lower()} in {c['answer_s']:.1f} s"
+        return f"{c['command']} unanswered"
+
+    commands = operator.get("commands", [])
+    return [f"operator ({commands[0]['path']}): " + ", ".join(f"{one(c)} ({_sends(c['tries'])})" for c in commands)] \
+        if commands else []
+
+
 def _sends(n: int) -> str:
     return f"{n} send{'s' if n != 1 else ''}"
 

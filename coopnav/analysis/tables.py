@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 
 from coopnav.analysis.autopilot import autopilot_section
-from coopnav.analysis.operator import operator_section
+from coopnav.analysis.operator import operator_section, operator_summary
 from coopnav.analysis.paper import METHOD_LABELS, TABLE5
 
 MAX_LEG_ROWS = 60  # path-following legs listed in report.md (report.json has them all)
@@ -240,6 +240,7 @@ def summary_table(report: dict) -> str:
              + (f", battery cut off at {energy[f'{v}_cutoff_s']:.0f} s" if f"{v}_cutoff_s" in energy else "")
              for v in ("uuv", "usv") if f"{v}_energy_wh" in energy]  # fmt: skip
     notes = [f"energy: {', '.join(spent)}"] if spent else []
+    notes += operator_summary(report.get("operator", {}))
     notes += [f"! {x}" for x in report.get("missing", []) + report.get("problems", []) + supervision_lines(report)]
     return buf.getvalue().rstrip() + ("\n" + "\n".join(notes) if notes else "")
 
