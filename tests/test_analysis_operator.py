@@ -22,7 +22,7 @@ def test_each_command_reports_its_first_send_its_tries_and_its_answer_or_give_up
     ]  # fmt: skip
     rep = operator_report(events)
     pause, ret, abort = rep["commands"]
-    assert pause == {"index": 0, "command": "pause", "path": "acoustic", "sent_s": 30.0, "tries": 2,
+    assert pause == {"index": 0, "command": "pause", "vehicle": "uuv", "path": "acoustic", "sent_s": 30.0, "tries": 2,
                      "result": "MAV_RESULT_ACCEPTED", "acked_s": 67.5, "answer_s": 37.5}  # fmt: skip
     assert ret["gave_up_s"] == 129.5 and ret["tries"] == 2 and ret["result"] == "" and "acked_s" not in ret
     assert abort["tries"] == 1 and "gave_up_s" not in abort
@@ -32,8 +32,8 @@ def test_each_command_reports_its_first_send_its_tries_and_its_answer_or_give_up
     assert lines[3] == "- return through the USV's modem, sent at 69.5 s: no answer to 2 sends, given up at 129.5 s."
     assert lines[4] == "- abort through the USV's modem, sent at 131.5 s: unanswered when the recording ends (1 send)."
     assert operator_figures(rep) == {"answer_s": 37.5, "tries": 5 / 3, "unanswered": 2}  # sweep.csv operator_*
-    assert operator_summary(rep) == ["operator (acoustic): pause accepted in 37.5 s (2 sends), return unanswered "
-                                     "(2 sends), abort unanswered (1 send)"]  # fmt: skip
+    assert operator_summary(rep) == ["operator: pause (acoustic) accepted in 37.5 s (2 sends), return (acoustic) "
+                                     "unanswered (2 sends), abort (acoustic) unanswered (1 send)"]  # fmt: skip
     assert operator_report([]) == {} and operator_section({}) == [] and operator_summary({}) == []
     assert operator_figures({}) == {"answer_s": None, "tries": None, "unanswered": None}
 

@@ -3,18 +3,20 @@
 import pytest
 
 from coopnav.config import ConfigError, build_config, load_scenario
-from coopnav.mavlink import COMP_AUTOPILOT, SYSID_GCS, SYSID_UUV, MavlinkCodec
+from coopnav.geoframe import TangentPlane
+from coopnav.mavlink import COMP_AUTOPILOT, SYSID_GCS, SYSID_USV, SYSID_UUV, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from services.gcs_operator.config import OperatorConfig
 from services.gcs_operator.core import OperatorCore
 
 KEY = bytes(range(32))
+GEO = TangentPlane((37.5, 129.5))
 S = 1_000_000_000
 R = mav2
 
 
 def operator(**cfg) -> tuple[OperatorCore, MavlinkCodec]:
-    return OperatorCore(OperatorConfig(**cfg), KEY), MavlinkCodec(SYSID_UUV, COMP_AUTOPILOT, KEY, 0)
+    return OperatorCore(OperatorConfig(**cfg), KEY, GEO), MavlinkCodec(SYSID_UUV, COMP_AUTOPILOT, KEY, 0)
 
 
 def sent(uuv: MavlinkCodec, data: bytes):
@@ -61,6 +63,25 @@ def test_a_command_unanswered_after_its_tries_is_given_up_and_the_next_goes():
     assert sent(uuv, data).param1 == 1.0 and events[0].due_ns == 10 * S
     forged = MavlinkCodec(SYSID_UUV, COMP_AUTOPILOT, bytes(32), 0)
     assert core.on_frames(ack(forged, R.MAV_CMD_DO_PAUSE_CONTINUE), 11 * S) == []  # not the deployment's key
+
+
+def test_the_usvs_station_and_follow_go_to_the_usv_and_its_answer_ends_them():
+    core, uuv = operator(commands=[{"at_s": 10, "command": "station", "north_m": 260.0, "east_m": 154.3},
+                                   {"at_s": 20, "command": "follow"}])  # fmt: skip
+    usv = MavlinkCodec(SYSID_USV, COMP_AUTOPILOT, KEY, 0)
+    data, events, _ = core.step(10 * S)
+    m = sent(usv, data)
+    lat, lon = GEO.to_geodetic(260.0, 154.3)
+    assert (m.get_type(), m.target_system, m.command) == ("COMMAND_INT", SYSID_USV, R.MAV_CMD_DO_REPOSITION)
+    assert (m.x, m.y) == (round(lat * 1e7), round(lon * 1e7)) and events[0].vehicle == "usv"
+    assert core.on_frames(ack(uuv, R.MAV_CMD_DO_REPOSITION), 11 * S) == []  # not from the USV
+    (done,) = core.on_frames(ack(usv, R.MAV_CMD_DO_REPOSITION), 11 * S)
+    assert done.event == "acked" and done.vehicle == "usv"
+    m = sent(usv, core.step(20 * S)[0])
+    assert (m.get_type(), m.target_system, m.command) == ("COMMAND_LONG", SYSID_USV, R.MAV_CMD_DO_FOLLOW)
+    for bad in ({"at_s": 1, "command": "station"}, {"at_s": 1, "command": "return", "north_m": 1.0, "east_m": 2.0}):
+        with pytest.raises(ValueError, match="north_m and east_m go with command station"):
+            OperatorConfig(commands=[bad])
 
 
 def test_a_bad_script_is_one_line_naming_the_key():

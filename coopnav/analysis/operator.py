@@ -1,7 +1,7 @@
 """What the scripted operator's commands did (sys/operator/commands, services/gcs_operator): when each was
 first sent, how many sends it took, when and how the UUV answered.
 
-report.json's "operator": {"commands": [{"index", "command", "path", "sent_s" (its first send), "tries",
+report.json's "operator": {"commands": [{"index", "command", "vehicle", "path", "sent_s" (its first send), "tries",
 "result" (MAV_RESULT_* name; "" if given up), "acked_s" (when the answer reached the operator), "answer_s"
 (acked_s - sent_s), "gave_up_s"}]} ({} without an operator); report.md's "Operator commands" section.
 """
@@ -15,8 +15,8 @@ def operator_report(events: list) -> dict:
     """events: the recording's OperatorCommand messages, in log order."""
     commands: dict[int, dict] = {}
     for e in events:
-        c = commands.setdefault(e.index, {"index": e.index, "command": e.command, "path": e.path, "sent_s": None,
-                                          "tries": 0, "result": ""})  # fmt: skip
+        c = commands.setdefault(e.index, {"index": e.index, "command": e.command, "vehicle": e.vehicle or "uuv",
+                                          "path": e.path, "sent_s": None, "tries": 0, "result": ""})  # fmt: skip
         t_s = e.header.stamp_ns / 1e9
         if e.event == "sent":
             c["sent_s"] = t_s if c["sent_s"] is None else c["sent_s"]
@@ -44,13 +44,12 @@ def operator_figures(operator: dict) -> dict:
 def operator_summary(operator: dict) -> list[str]:
     """`coopnav up`'s summary line of the operator's commands ([] without any)."""
     def one(c: dict) -> str:
-        if "answer_s" in c:
-            return f"{c['command']} {c['result'].removeprefix('MAV_RESULT_').lower()} in {c['answer_s']:.1f} s"
-        return f"{c['command']} unanswered"
+        said = (f"{c['result'].removeprefix('MAV_RESULT_').lower()} in {c['answer_s']:.1f} s" if "answer_s" in c
+                else "unanswered")  # fmt: skip
+        return f"{c['command']} ({c['path']}) {said} ({_sends(c['tries'])})"
 
     commands = operator.get("commands", [])
-    return [f"operator ({commands[0]['path']}): " + ", ".join(f"{one(c)} ({_sends(c['tries'])})" for c in commands)] \
-        if commands else []
+    return ["operator: " + ", ".join(one(c) for c in commands)] if commands else []
 
 
 def _sends(n: int) -> str:

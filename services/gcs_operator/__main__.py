@@ -3,7 +3,8 @@
 Each command (config `commands`: at_s, command) goes as a signed COMMAND_LONG by `path`: "radio" straight
 to the UUV (uuv/mavlink/in/operator; its answer on uuv/mavlink/out), or "acoustic" to the USV
 (usv/mavlink/in/operator), whose modem relays it down the acoustic link and the COMMAND_ACK back up
-(usv/mavlink/relayed): what operating a submerged UUV takes. Every send, answer and give-up is published on
+(usv/mavlink/relayed): what operating a submerged UUV takes. The USV's commands (station, follow) go by radio
+(usv/mavlink/in/operator; answers on usv/mavlink/out). Every send, answer and give-up is published on
 sys/operator/commands (OperatorCommand), so a recording tells how long each command took to be answered.
 A lock-step node: the simulator does not run past the script's times without it.
 """
@@ -13,33 +14,38 @@ from __future__ import annotations
 import sys
 
 from coopnav import mavlink
+from coopnav.geoframe import geo_frame
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
 
 from .config import OperatorConfig
 from .core import Event, OperatorCore
 
-SEND_KEYS = {"radio": "uuv/mavlink/in/operator", "acoustic": "usv/mavlink/in/operator"}
+SEND_KEYS = {"radio": "uuv/mavlink/in/operator", "acoustic": "usv/mavlink/in/operator"}  # the UUV's commands
 ANSWER_KEYS = {"radio": "uuv/mavlink/out", "acoustic": "usv/mavlink/relayed"}
+USV_SEND_KEY, USV_ANSWER_KEY = "usv/mavlink/in/operator", "usv/mavlink/out"
 SPEC = ServiceSpec(
     name="gcs_operator",
     side="gcs",  # a ground station: it talks to both vehicles' keys, routing by path, never data between them
     config=OperatorConfig,
     publishes=(*SEND_KEYS.values(), "sys/operator/commands"),
-    subscribes=tuple(ANSWER_KEYS.values()),
+    subscribes=(*ANSWER_KEYS.values(), USV_ANSWER_KEY),
     description=__doc__,
 )
 
 
 def setup(node: Node) -> OperatorCore:
     cfg: OperatorConfig = node.config
-    core = OperatorCore(cfg, mavlink.load_key(cfg.signing_key))
-    send_key = SEND_KEYS[cfg.path]
-    node.declare(send_key)
+    core = OperatorCore(cfg, mavlink.load_key(cfg.signing_key), geo_frame(node.scenario.scenario))
+    send_keys = {"uuv": SEND_KEYS[cfg.path], "usv": USV_SEND_KEY}
+    vehicles = {c.vehicle for c in cfg.commands}
+    for v in vehicles:
+        node.declare(send_keys[v])
 
     def report(events: list[Event]) -> None:
         for e in events:
-            m = msgs.OperatorCommand(index=e.index, command=e.command, vehicle="uuv", path=cfg.path, event=e.event,
+            path = cfg.path if e.vehicle == "uuv" else "radio"
+            m = msgs.OperatorCommand(index=e.index, command=e.command, vehicle=e.vehicle, path=path, event=e.event,
                                      tries=e.tries, due_ns=e.due_ns, acked_ns=e.acked_ns, result=e.result,
                                      result_name=e.result_name)  # fmt: skip
             m.header.stamp_ns = e.stamp_ns
@@ -58,7 +64,7 @@ def setup(node: Node) -> OperatorCore:
             if data:
                 frame = msgs.MavlinkFrame(data=data, source="operator")
                 frame.header.stamp_ns = stamp_ns  # the scheduled time: what the relay hands over after
-                node.publish(send_key, frame)
+                node.publish(send_keys[events[-1].vehicle], frame)
                 node.count("sent")
             if not events:
                 return
@@ -68,9 +74,12 @@ def setup(node: Node) -> OperatorCore:
         for k, v in core.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
 
-    node.subscribe(ANSWER_KEYS[cfg.path], on_answer)
+    if "uuv" in vehicles:
+        node.subscribe(ANSWER_KEYS[cfg.path], on_answer)
+    if "usv" in vehicles:
+        node.subscribe(USV_ANSWER_KEY, on_answer)
     node.on_clock(on_clock)
-    node.log.info("%d commands by %s", len(cfg.commands), cfg.path)
+    node.log.info("%d commands (the UUV's by %s)", len(cfg.commands), cfg.path)
     return core
 
 

@@ -4,26 +4,41 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from coopnav import mavlink
 from coopnav.config import StrictModel
 
-CommandName = Literal["return", "abort", "pause", "continue"]
+CommandName = Literal["return", "abort", "pause", "continue", "station", "follow"]
+USV_COMMANDS = ("station", "follow")  # the USV's (by radio: it is on the surface); the others the UUV's
 
 
 class ScriptedCommand(StrictModel):
     at_s: float = Field(ge=0, description="sim time the operator sends it, s")
-    command: CommandName = Field(description="return (NAV_RETURN_TO_LAUNCH), abort (DO_FLIGHTTERMINATION), pause / "
-                                 "continue (DO_PAUSE_CONTINUE 0 / 1)")  # fmt: skip
+    command: CommandName = Field(description="the UUV's: return (NAV_RETURN_TO_LAUNCH), abort (DO_FLIGHTTERMINATION), "
+                                 "pause / continue (DO_PAUSE_CONTINUE 0 / 1); the USV's: station (DO_REPOSITION to "
+                                 "north_m, east_m) and follow (DO_FOLLOW)")  # fmt: skip
+    north_m: float | None = Field(None, description="station: map north, m")
+    east_m: float | None = Field(None, description="station: map east, m")
+
+    @model_validator(mode="after")
+    def _station_point(self):
+        has_point = self.north_m is not None and self.east_m is not None
+        if (self.command == "station") != has_point or (not has_point and (self.north_m, self.east_m) != (None, None)):
+            raise ValueError("north_m and east_m go with command station, and only with it")
+        return self
+
+    @property
+    def vehicle(self) -> str:
+        return "usv" if self.command in USV_COMMANDS else "uuv"
 
 
 class OperatorConfig(StrictModel):
     commands: list[ScriptedCommand] = Field(default_factory=list, description="sent one after another, in at_s order")
     path: Literal["radio", "acoustic"] = Field(
-        "acoustic", description="radio: straight to the UUV (uuv/mavlink/in/operator, an idealised link that reaches "
-        "it under water); acoustic: to the USV (usv/mavlink/in/operator), whose modem relays it down and the "
-        "COMMAND_ACK back up (usv_usbl's relay, usv/mavlink/relayed)",
+        "acoustic", description="the UUV's commands: radio straight to it (uuv/mavlink/in/operator, an idealised link "
+        "that reaches it under water); acoustic to the USV (usv/mavlink/in/operator), whose modem relays it down "
+        "and the COMMAND_ACK back up (usv_usbl's relay, usv/mavlink/relayed). The USV's go by radio",
     )
     retry_s: float = Field(30.0, gt=0, description="send again when no COMMAND_ACK has come this long after a send, "
                            "sim s")  # fmt: skip

@@ -14,16 +14,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_OPERATOR, SYSID_GCS, SYSID_UUV, MavlinkCodec
+from coopnav.geoframe import GeoFrame
+from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_OPERATOR, SYSID_GCS, VEHICLE_SYSIDS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 
-from .config import OperatorConfig
+from .config import OperatorConfig, ScriptedCommand
 
 COMMANDS = {  # name -> (MAV_CMD, param1)
     "return": (mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0),
     "abort": (mav2.MAV_CMD_DO_FLIGHTTERMINATION, 1.0),
     "pause": (mav2.MAV_CMD_DO_PAUSE_CONTINUE, 0.0),
     "continue": (mav2.MAV_CMD_DO_PAUSE_CONTINUE, 1.0),
+    "station": (mav2.MAV_CMD_DO_REPOSITION, -1.0),  # COMMAND_INT at the point's latitude/longitude
+    "follow": (mav2.MAV_CMD_DO_FOLLOW, 0.0),
 }
 RESULT_NAMES = {v: k for k, v in vars(mav2).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
@@ -34,6 +37,7 @@ class Event:
 
     index: int
     command: str
+    vehicle: str
     event: str  # "sent" | "acked" | "gave_up"
     tries: int
     stamp_ns: int
@@ -49,15 +53,20 @@ class Event:
 @dataclass
 class _Outstanding:
     index: int
-    name: str
+    cmd: ScriptedCommand
     due_ns: int
     tries: int = 0
     next_send_ns: int = 0
 
+    def event(self, kind: str, stamp_ns: int, acked_ns: int = 0, result: int = -1) -> Event:
+        return Event(self.index, self.cmd.command, self.cmd.vehicle, kind, self.tries, stamp_ns, self.due_ns, acked_ns,
+                     result)  # fmt: skip
+
 
 class OperatorCore:
-    def __init__(self, cfg: OperatorConfig, key: bytes):
+    def __init__(self, cfg: OperatorConfig, key: bytes, geo: GeoFrame):
         self.cfg = cfg
+        self.geo = geo  # map points of the USV's station to latitude/longitude
         self.codec = MavlinkCodec(SYSID_GCS, COMP_GCS, key, LINK_OPERATOR)
         self.mav = self.codec.mav
         self._script = sorted(enumerate(cfg.commands), key=lambda ic: (ic[1].at_s, ic[0]))
@@ -72,7 +81,7 @@ class OperatorCore:
         return self._current is None and self._next >= len(self._script)
 
     def step(self, now_ns: int) -> tuple[bytes, list[Event], int]:
-        """At now_ns: (the frames to send, what happened, their stamp)."""
+        """At now_ns: (the frames to send, what happened, their stamp); the frames go to events[-1].vehicle."""
         events: list[Event] = []
         c = self._current
         if c is None and self._next < len(self._script):
@@ -80,30 +89,38 @@ class OperatorCore:
             due_ns = max(round(cmd.at_s * 1e9), self._free_ns + self.gap_ns if self._next else 0)
             if due_ns <= now_ns:
                 self._next += 1
-                c = self._current = _Outstanding(index, cmd.command, due_ns, next_send_ns=due_ns)
+                c = self._current = _Outstanding(index, cmd, due_ns, next_send_ns=due_ns)
         if c is None or c.next_send_ns > now_ns:
             return b"", events, 0
         if c.tries >= self.cfg.max_tries:
-            events.append(Event(c.index, c.name, "gave_up", c.tries, c.next_send_ns, c.due_ns))
+            events.append(c.event("gave_up", c.next_send_ns))
             self._finish(c.next_send_ns)
             return b"", events, 0
         stamp_ns = c.next_send_ns
         c.tries += 1
         c.next_send_ns = stamp_ns + self.retry_ns
-        command, param1 = COMMANDS[c.name]
-        msg = self.mav.command_long_encode(SYSID_UUV, COMP_AUTOPILOT, command, c.tries - 1, param1, 0, 0, 0, 0, 0, 0)
-        events.append(Event(c.index, c.name, "sent", c.tries, stamp_ns, c.due_ns))
-        return self.codec.pack(msg), events, stamp_ns
+        events.append(c.event("sent", stamp_ns))
+        return self.codec.pack(self._message(c)), events, stamp_ns
+
+    def _message(self, c: _Outstanding):
+        command, param1 = COMMANDS[c.cmd.command]
+        target = VEHICLE_SYSIDS[c.cmd.vehicle]
+        if c.cmd.command == "station":  # QGroundControl's form: COMMAND_INT, 1e-7 deg
+            lat, lon = self.geo.to_geodetic(c.cmd.north_m, c.cmd.east_m)
+            return self.mav.command_int_encode(target, COMP_AUTOPILOT, mav2.MAV_FRAME_GLOBAL, command, c.tries - 1, 0,
+                                               param1, 0.0, 0.0, float("nan"), round(lat * 1e7), round(lon * 1e7),
+                                               0.0)  # fmt: skip
+        return self.mav.command_long_encode(target, COMP_AUTOPILOT, command, c.tries - 1, param1, 0, 0, 0, 0, 0, 0)
 
     def on_frames(self, data: bytes, stamp_ns: int) -> list[Event]:
-        """The UUV's frames (stamped stamp_ns by their carrier): the COMMAND_ACK of the command out, if there."""
+        """A vehicle's frames (stamped stamp_ns by their carrier): the COMMAND_ACK of the command out, if there."""
         events = []
         for m in self.codec.parse(data):
             c = self._current
-            if (c is None or m.get_type() != "COMMAND_ACK" or m.get_srcSystem() != SYSID_UUV
-                    or m.command != COMMANDS[c.name][0] or m.target_system not in (0, SYSID_GCS)):  # fmt: skip
+            if (c is None or m.get_type() != "COMMAND_ACK" or m.get_srcSystem() != VEHICLE_SYSIDS[c.cmd.vehicle]
+                    or m.command != COMMANDS[c.cmd.command][0] or m.target_system not in (0, SYSID_GCS)):  # fmt: skip
                 continue
-            events.append(Event(c.index, c.name, "acked", c.tries, stamp_ns, c.due_ns, stamp_ns, m.result))
+            events.append(c.event("acked", stamp_ns, stamp_ns, m.result))
             self._finish(stamp_ns)
         return events
 
