@@ -5,6 +5,8 @@ records the COMMAND_ACK at its delivery to the USV; the UUV's telemetry stops wh
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -88,3 +90,30 @@ def test_the_uuvs_radio_falls_silent_under_water_and_comes_back_at_the_surface(o
     assert not np.any((out > under[0] + 1.0) & (out < under[-1] - 1.0))
     (status,) = [m.decode() for m in iter_records(mcap, {"sys/status/uuv_autopilot"})][-1:]
     assert status.counters["radio_submerged_unsent"] > 30  # a heartbeat a second at least
+
+
+def test_the_usv_reports_the_submerged_uuv_as_traffic_near_where_it_is(operator_run):
+    from coopnav.config import load_scenario
+    from coopnav.geoframe import geo_frame, map_point
+    from coopnav.mavlink import MavlinkCodec
+    from coopnav.uuv_status import FLAG_RETURN
+
+    mcap = str(operator_run / "run.mcap")
+    truth = {}
+    for m in iter_records(mcap, {"sim/truth/uuv"}):
+        series = truth_samples(m.decode())
+        truth.update(zip((series.t_ns // 100_000_000).tolist(), series.position.tolist(), strict=True))  # 0.1 s bins
+    geo = geo_frame(load_scenario(str(operator_run / "scenario.toml")).scenario)
+    reader = MavlinkCodec(0, 0, None, require_signed=False)
+    reports = []
+    for m in iter_records(mcap, {"usv/mavlink/out"}):
+        f = m.decode()
+        reports += [(f.header.stamp_ns, a) for a in reader.parse(f.data) if a.get_type() == "ADSB_VEHICLE"]
+    assert len(reports) > 40 and all(a.ICAO_address == 1 and a.callsign == "UUV1" for _, a in reports)
+    errors = []
+    for stamp, a in reports:
+        t = stamp // 100_000_000 - a.tslc * 10  # the position's time, within a second (tslc is whole seconds)
+        if t in truth:
+            errors.append(math.dist(map_point(geo, a.lat / 1e7, a.lon / 1e7), truth[t][:2]))
+    assert len(errors) > 40 and max(errors) < 5.0  # a USBL fix or the UUV's estimate, at ~1 m/s
+    assert any(a.squawk & FLAG_RETURN for _, a in reports)  # the UUV's status says it is returning

@@ -9,7 +9,8 @@ does not rest on the fix being fast enough. The UUV's uuv_status packets (usv/li
 used likewise from status_age_s after their delivery, once the link's delivery horizon
 (usv/link/horizon) has passed that time (while the link is alive): they steer a USV without
 fresh fixes towards where the UUV reports itself (core.py, state seek). usv/follower/status goes out with the first command of each status period, stamped with
-its sample time (a data-time snapshot, like the commands).
+its sample time (a data-time snapshot, like the commands). With each HEARTBEAT goes the UUV as the USV knows
+it, an ADSB_VEHICLE (traffic.py), for a ground station that cannot reach the submerged UUV.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from .core import FollowerCore
 from .mavlink_side import UsvMavlink
 from .stepper import FollowerStepper
 from .tracker import Fix
+from .traffic import UuvTraffic
 
 SPEC = ServiceSpec(
     name="usv_follower",
@@ -60,7 +62,9 @@ def attitude_in_map(m, true_north: TrueNorth, usv_at) -> tuple[float, float, flo
 def setup(node: Node) -> None:
     cfg: FollowerConfig = node.config
     core = FollowerCore(cfg)
-    mav = UsvMavlink(core, geo_frame(node.scenario.scenario), mavlink.load_key(cfg.signing_key), cfg.sysid)
+    geo = geo_frame(node.scenario.scenario)
+    mav = UsvMavlink(core, geo, mavlink.load_key(cfg.signing_key), cfg.sysid)
+    traffic = UuvTraffic(geo)  # the UUV as the USV hears it, for the ground station (ADSB_VEHICLE)
 
     def send(data: bytes) -> None:
         if data:
@@ -100,6 +104,7 @@ def setup(node: Node) -> None:
     def on_fix(m) -> None:
         t_ns = m.header.sample_ns or m.header.stamp_ns
         p = m.position
+        traffic.on_fix(t_ns / 1e9, p.x, p.y, p.z)
         commands = stepper.on_fix(t_ns, Fix(t_ns / 1e9, p.x, p.y, p.z, m.slant_range_m), m.ping_id)
         node.counters["late_fixes"] = stepper.late_fixes  # > 0: a fix came after its use horizon
         if stepper.min_fix_margin_ns is not None:  # how close the closest fix came to being late (0: late)
@@ -117,6 +122,7 @@ def setup(node: Node) -> None:
             node.count("uuv_status_malformed")
             return
         node.count("uuv_status_rx")
+        traffic.on_status(status)
         publish(stepper.on_status(m.header.stamp_ns, status))  # the delivery time (sample_ns: the tx time)
         node.counters["late_statuses"] = stepper.late_statuses  # > 0: delivered after its use horizon
 
@@ -150,7 +156,11 @@ def setup(node: Node) -> None:
     stepper.await_fixes = False  # until usv_usbl is seen alive
     watch_alive("usv_usbl", "await_fixes")
     watch_alive("acoustic_link", "await_link")
-    node.every(cfg.heartbeat_period_s, lambda now_ns: send(mav.heartbeat_frames()))
+    def heartbeat(now_ns: int) -> None:
+        uuv = traffic.message(mav.mav, now_ns / 1e9) if cfg.report_uuv_traffic else None
+        send(mav.heartbeat_frames() + (mav.codec.pack(uuv) if uuv is not None else b""))
+
+    node.every(cfg.heartbeat_period_s, heartbeat)
     node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
 
 

@@ -84,6 +84,8 @@ class FollowerConfig(StrictModel):
     )
     telemetry_period_s: float = Field(0.25, gt=0)
     heartbeat_period_s: float = Field(1.0, gt=0)
+    report_uuv_traffic: bool = Field(True, description="send the UUV as the USV knows it (its newest USBL fix or "
+                                     "status packet) as ADSB_VEHICLE with each HEARTBEAT (traffic.py)")  # fmt: skip
     status_period_s: float = Field(1.0, gt=0)
     auto_arm: bool = Field(True, description="follow from the start (a GCS can disarm / re-arm)")
     signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY)
