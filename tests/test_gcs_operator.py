@@ -84,6 +84,16 @@ def test_the_usvs_station_and_follow_go_to_the_usv_and_its_answer_ends_them():
             OperatorConfig(commands=[bad])
 
 
+def test_a_restarted_operator_skips_what_was_due_before_it_started():
+    core, uuv = operator(commands=[{"at_s": 0, "command": "pause"}, {"at_s": 100, "command": "continue"},
+                                   {"at_s": 300, "command": "return"}])  # fmt: skip
+    assert core.start_at(250 * S) == [0, 1]
+    assert core.step(260 * S)[0] == b""
+    assert sent(uuv, core.step(300 * S)[0]).command == R.MAV_CMD_NAV_RETURN_TO_LAUNCH
+    first, _ = operator(commands=[{"at_s": 0, "command": "pause"}])
+    assert first.start_at(-900_000_000) == [] and first.step(100_000_000)[0]  # a first start: at_s 0 still goes
+
+
 def test_a_bad_script_is_one_line_naming_the_key():
     sc = load_scenario("paper-high")
     sc.nodes["gcs_operator"].config["commands"] = [{"at_s": 10, "command": "dive"}]

@@ -6,7 +6,8 @@ to the UUV (uuv/mavlink/in/operator; its answer on uuv/mavlink/out), or "acousti
 (usv/mavlink/relayed): what operating a submerged UUV takes. The USV's commands (station, follow) go by radio
 (usv/mavlink/in/operator; answers on usv/mavlink/out). Every send, answer and give-up is published on
 sys/operator/commands (OperatorCommand), so a recording tells how long each command took to be answered.
-A lock-step node: the simulator does not run past the script's times without it.
+A lock-step node: the simulator does not run past the script's times without it. A process started (or
+restarted) mid-run skips the commands due more than 1 s before its first clock tick.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from .core import Event, OperatorCore
 SEND_KEYS = {"radio": "uuv/mavlink/in/operator", "acoustic": "usv/mavlink/in/operator"}  # the UUV's commands
 ANSWER_KEYS = {"radio": "uuv/mavlink/out", "acoustic": "usv/mavlink/relayed"}
 USV_SEND_KEY, USV_ANSWER_KEY = "usv/mavlink/in/operator", "usv/mavlink/out"
+START_SLACK_NS = 1_000_000_000  # commands due this little before the first clock tick still go (a first start)
 SPEC = ServiceSpec(
     name="gcs_operator",
     side="gcs",  # a ground station: it talks to both vehicles' keys, routing by path, never data between them
@@ -57,7 +59,15 @@ def setup(node: Node) -> OperatorCore:
                 node.log.info("%s answered %s at %.2f s (%d sends)", e.command, e.result_name, e.acked_ns / 1e9,
                               e.tries)  # fmt: skip
 
+    started = [False]
+
     def on_clock(now_ns: int) -> None:
+        if not started[0]:  # a restart mid-run: what was due before is the previous process's
+            started[0] = True
+            skipped = core.start_at(now_ns - START_SLACK_NS)
+            if skipped:
+                node.log.warning("started at %.1f s: commands %s were due before, not sent", now_ns / 1e9, skipped)
+                node.count("skipped_at_start", len(skipped))
         while True:  # a give-up frees the next command at once
             data, events, stamp_ns = core.step(now_ns)
             report(events)

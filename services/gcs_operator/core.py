@@ -76,6 +76,15 @@ class OperatorCore:
         self.retry_ns = round(cfg.retry_s * 1e9)
         self.gap_ns = round(cfg.gap_s * 1e9)
 
+    def start_at(self, t_ns: int) -> list[int]:
+        """The process's first clock time: the script's commands due before it are skipped (a restarted operator
+        does not send again, all at once, what its previous process sent); their indices."""
+        skipped = []
+        while self._next < len(self._script) and round(self._script[self._next][1].at_s * 1e9) < t_ns:
+            skipped.append(self._script[self._next][0])
+            self._next += 1
+        return skipped
+
     @property
     def done(self) -> bool:
         return self._current is None and self._next >= len(self._script)
