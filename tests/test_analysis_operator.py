@@ -20,6 +20,12 @@ def test_each_command_reports_its_first_send_its_tries_and_its_answer_or_give_up
         event(1, "return", "sent", 1, 69.5), event(1, "return", "sent", 2, 99.5), event(1, "return", "gave_up", 2, 129.5),
         event(2, "abort", "sent", 1, 131.5),
     ]  # fmt: skip
+    confirmed = operator_report([event(0, "return", "sent", 1, 600.0), event(0, "return", "confirmed", 1, 622.0, 622.0)])
+    assert confirmed["commands"][0] == {"index": 0, "command": "return", "vehicle": "uuv", "path": "acoustic",
+                                             "sent_s": 600.0, "tries": 1, "result": "CONFIRMED_BY_STATUS",
+                                             "acked_s": 622.0, "answer_s": 22.0}  # fmt: skip
+    assert operator_section(confirmed)[2] == ("- return through the USV's modem, sent at 600.0 s: confirmed by the UUV's "
+                                              "status at 622.0 s, 22.0 s after the first send (1 send).")  # fmt: skip
     rep = operator_report(events)
     pause, ret, abort = rep["commands"]
     assert pause == {"index": 0, "command": "pause", "vehicle": "uuv", "path": "acoustic", "sent_s": 30.0, "tries": 2,

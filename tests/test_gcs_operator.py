@@ -84,6 +84,25 @@ def test_the_usvs_station_and_follow_go_to_the_usv_and_its_answer_ends_them():
             OperatorConfig(commands=[bad])
 
 
+def test_the_uuvs_status_showing_the_mode_asked_for_confirms_a_command_whose_answer_was_lost():
+    from coopnav import uuv_status
+
+    def status(time_s, flags):
+        return uuv_status.UuvStatus(flags, 2, 9, round(time_s * 1000), 10.0, 5.0, 30.0, 10.0, 0.0, 1.0)
+
+    core, uuv = operator(commands=[{"at_s": 600, "command": "return"}, {"at_s": 601, "command": "pause"}])
+    assert core.on_uuv_status(status(605.0, uuv_status.FLAG_RETURN), 606 * S) == []  # nothing sent yet
+    core.step(600 * S)
+    assert core.on_uuv_status(status(600.0, uuv_status.FLAG_RETURN), 603 * S) == []  # made at the send: not after
+    assert core.on_uuv_status(status(610.0, uuv_status.FLAG_MISSION), 612 * S) == []  # not the mode asked for
+    (confirmed,) = core.on_uuv_status(status(620.0, uuv_status.FLAG_ARMED | uuv_status.FLAG_RETURN), 622 * S)
+    assert (confirmed.event, confirmed.acked_ns, confirmed.tries) == ("confirmed", 622 * S, 1)
+    assert core.step(624 * S)[1][0].command == "pause"  # the next, the gap after the confirmation
+    unconfirming, _ = operator(commands=[{"at_s": 600, "command": "return"}], confirm_by_status=False)
+    unconfirming.step(600 * S)
+    assert unconfirming.on_uuv_status(status(620.0, uuv_status.FLAG_RETURN), 622 * S) == []
+
+
 def test_a_restarted_operator_skips_what_was_due_before_it_started():
     core, uuv = operator(commands=[{"at_s": 0, "command": "pause"}, {"at_s": 100, "command": "continue"},
                                    {"at_s": 300, "command": "return"}])  # fmt: skip

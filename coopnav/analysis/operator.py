@@ -2,13 +2,19 @@
 first sent, how many sends it took, when and how the UUV answered.
 
 report.json's "operator": {"commands": [{"index", "command", "vehicle", "path", "sent_s" (its first send), "tries",
-"result" (MAV_RESULT_* name; "" if given up), "acked_s" (when the answer reached the operator), "answer_s"
+"result" (MAV_RESULT_* name, CONFIRMED_BY_STATUS when the UUV's status packet showed it taken; "" if given up),
+"acked_s" (when the answer reached the operator), "answer_s"
 (acked_s - sent_s), "gave_up_s"}]} ({} without an operator); report.md's "Operator commands" section.
 """
 
 from __future__ import annotations
 
 PATHS = {"acoustic": "through the USV's modem", "radio": "by radio"}
+CONFIRMED = "CONFIRMED_BY_STATUS"  # report.json result of a command the UUV's status packet showed taken
+
+
+def _said(result: str) -> str:
+    return "confirmed by the UUV's status" if result == CONFIRMED else result.removeprefix("MAV_RESULT_").lower()
 
 
 def operator_report(events: list) -> dict:
@@ -21,8 +27,9 @@ def operator_report(events: list) -> dict:
         if e.event == "sent":
             c["sent_s"] = t_s if c["sent_s"] is None else c["sent_s"]
             c["tries"] = max(c["tries"], e.tries)
-        elif e.event == "acked":
-            c.update(result=e.result_name or str(e.result), acked_s=e.acked_ns / 1e9, tries=e.tries)
+        elif e.event in ("acked", "confirmed"):  # confirmed: by the UUV's status packet, its ACK lost or late
+            result = (e.result_name or str(e.result)) if e.event == "acked" else CONFIRMED
+            c.update(result=result, acked_s=e.acked_ns / 1e9, tries=e.tries)
             if c["sent_s"] is not None:
                 c["answer_s"] = c["acked_s"] - c["sent_s"]
         elif e.event == "gave_up":
@@ -44,8 +51,7 @@ def operator_figures(operator: dict) -> dict:
 def operator_summary(operator: dict) -> list[str]:
     """`coopnav up`'s summary line of the operator's commands ([] without any)."""
     def one(c: dict) -> str:
-        said = (f"{c['result'].removeprefix('MAV_RESULT_').lower()} in {c['answer_s']:.1f} s" if "answer_s" in c
-                else "unanswered")  # fmt: skip
+        said = f"{_said(c['result'])} in {c['answer_s']:.1f} s" if "answer_s" in c else "unanswered"
         return f"{c['command']} ({c['path']}) {said} ({_sends(c['tries'])})"
 
     commands = operator.get("commands", [])
@@ -64,7 +70,7 @@ def operator_section(operator: dict) -> list[str]:
     for c in operator["commands"]:
         line = f"- {c['command']} {PATHS.get(c['path'], c['path'])}, sent at {c['sent_s']:.1f} s"
         if "acked_s" in c:
-            line += (f": {c['result'].removeprefix('MAV_RESULT_').lower()} at {c['acked_s']:.1f} s, "
+            line += (f": {_said(c['result'])} at {c['acked_s']:.1f} s, "
                      f"{c['answer_s']:.1f} s after the first send ({_sends(c['tries'])})")
         elif "gave_up_s" in c:
             line += f": no answer to {_sends(c['tries'])}, given up at {c['gave_up_s']:.1f} s"

@@ -3,7 +3,8 @@
 Each command (config `commands`: at_s, command) goes as a signed COMMAND_LONG by `path`: "radio" straight
 to the UUV (uuv/mavlink/in/operator; its answer on uuv/mavlink/out), or "acoustic" to the USV
 (usv/mavlink/in/operator), whose modem relays it down the acoustic link and the COMMAND_ACK back up
-(usv/mavlink/relayed): what operating a submerged UUV takes. The USV's commands (station, follow) go by radio
+(usv/mavlink/relayed): what operating a submerged UUV takes; or, with confirm_by_status, the UUV's own
+status packet heard by the USV's modem (usv/link/rx) showing the mode asked for. The USV's commands (station, follow) go by radio
 (usv/mavlink/in/operator; answers on usv/mavlink/out). Every send, answer and give-up is published on
 sys/operator/commands (OperatorCommand), so a recording tells how long each command took to be answered.
 A lock-step node: the simulator does not run past the script's times without it. A process started (or
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import sys
 
-from coopnav import mavlink
+from coopnav import mavlink, uuv_status
 from coopnav.geoframe import geo_frame
 from coopnav.node import Node, ServiceSpec, run_service
 from coopnav.schemas import msgs
@@ -31,7 +32,7 @@ SPEC = ServiceSpec(
     side="gcs",  # a ground station: it talks to both vehicles' keys, routing by path, never data between them
     config=OperatorConfig,
     publishes=(*SEND_KEYS.values(), "sys/operator/commands"),
-    subscribes=(*ANSWER_KEYS.values(), USV_ANSWER_KEY),
+    subscribes=(*ANSWER_KEYS.values(), USV_ANSWER_KEY, "usv/link/rx"),
     description=__doc__,
 )
 
@@ -55,6 +56,9 @@ def setup(node: Node) -> OperatorCore:
             if e.event == "gave_up":
                 node.log.warning("%s: no COMMAND_ACK after %d sends: given up", e.command, e.tries)
                 node.count("gave_up")
+            elif e.event == "confirmed":
+                node.log.info("%s confirmed by the UUV's status at %.2f s (%d sends)", e.command, e.acked_ns / 1e9,
+                              e.tries)  # fmt: skip
             elif e.event == "acked":
                 node.log.info("%s answered %s at %.2f s (%d sends)", e.command, e.result_name, e.acked_ns / 1e9,
                               e.tries)  # fmt: skip
@@ -88,6 +92,19 @@ def setup(node: Node) -> OperatorCore:
         node.subscribe(ANSWER_KEYS[cfg.path], on_answer)
     if "usv" in vehicles:
         node.subscribe(USV_ANSWER_KEY, on_answer)
+
+    def on_status(m) -> None:  # the UUV's status packets the USV's modem heard
+        if m.kind != uuv_status.KIND:
+            return
+        try:
+            status = uuv_status.unpack(m.payload)
+        except ValueError:
+            node.count("uuv_status_malformed")
+            return
+        report(core.on_uuv_status(status, m.header.stamp_ns))
+
+    if cfg.confirm_by_status and "uuv" in vehicles:
+        node.subscribe("usv/link/rx", on_status)
     node.on_clock(on_clock)
     node.log.info("%d commands (the UUV's by %s)", len(cfg.commands), cfg.path)
     return core

@@ -45,4 +45,8 @@ class OperatorConfig(StrictModel):
     max_tries: int = Field(3, ge=1, description="sends of one command before giving it up")
     gap_s: float = Field(2.0, ge=0.5, description="the next command goes at least this long after the one before "
                          "was answered or given up, sim s")  # fmt: skip
+    confirm_by_status: bool = Field(
+        True, description="a UUV command also counts as taken once the UUV's status packet (heard through the USV's "
+        "modem, usv/link/rx), made after its first send, shows the mode it asks for",
+    )
     signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY, description="key name in deploy/keys/ or a file")

@@ -7,13 +7,16 @@ reaches this process a little after that time); it is sent again (MAVLink's `con
 COMMAND_ACK for it has come `retry_s` after a send, up to `max_tries` sends, then given up. Each send is
 stamped with its scheduled time (a data time, the same every run, whichever clock tick the shell saw it at);
 an answer is taken as it arrives, stamped as its carrier stamped it (for the acoustic path: its delivery to
-the USV's modem).
+the USV's modem). With confirm_by_status a UUV command also ends ("confirmed") when the UUV's own status packet,
+made after the command's first send and heard through the USV's modem, shows the mode it asks for: on a bad
+channel the COMMAND_ACK may be lost although the command was taken.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from coopnav import uuv_status
 from coopnav.geoframe import GeoFrame
 from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_OPERATOR, SYSID_GCS, VEHICLE_SYSIDS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
@@ -28,6 +31,8 @@ COMMANDS = {  # name -> (MAV_CMD, param1)
     "station": (mav2.MAV_CMD_DO_REPOSITION, -1.0),  # COMMAND_INT at the point's latitude/longitude
     "follow": (mav2.MAV_CMD_DO_FOLLOW, 0.0),
 }
+STATUS_FLAGS = {"return": uuv_status.FLAG_RETURN, "abort": uuv_status.FLAG_ABORT, "pause": uuv_status.FLAG_HOLD,
+                "continue": uuv_status.FLAG_MISSION}  # the mode a UUV command asks for, as its status packet says
 RESULT_NAMES = {v: k for k, v in vars(mav2).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
 
@@ -38,7 +43,7 @@ class Event:
     index: int
     command: str
     vehicle: str
-    event: str  # "sent" | "acked" | "gave_up"
+    event: str  # "sent" | "acked" | "confirmed" | "gave_up"
     tries: int
     stamp_ns: int
     due_ns: int
@@ -132,6 +137,16 @@ class OperatorCore:
             events.append(c.event("acked", stamp_ns, stamp_ns, m.result))
             self._finish(stamp_ns)
         return events
+
+    def on_uuv_status(self, status, rx_ns: int) -> list[Event]:
+        """The UUV's status packet delivered to the USV at rx_ns: confirms the UUV command out if the status was
+        made after its first send and shows the mode it asks for (confirm_by_status)."""
+        c = self._current
+        if (not self.cfg.confirm_by_status or c is None or c.cmd.vehicle != "uuv" or c.tries == 0
+                or status.time_ms * 1_000_000 <= c.due_ns or not status.flags & STATUS_FLAGS[c.cmd.command]):  # fmt: skip
+            return []
+        self._finish(rx_ns)
+        return [c.event("confirmed", rx_ns, rx_ns)]
 
     def _finish(self, t_ns: int) -> None:
         self._current, self._free_ns = None, t_ns
