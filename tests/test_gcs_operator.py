@@ -91,16 +91,26 @@ def test_the_uuvs_status_showing_the_mode_asked_for_confirms_a_command_whose_ans
         return uuv_status.UuvStatus(flags, 2, 9, round(time_s * 1000), 10.0, 5.0, 30.0, 10.0, 0.0, 1.0)
 
     core, uuv = operator(commands=[{"at_s": 600, "command": "return"}, {"at_s": 601, "command": "pause"}])
-    assert core.on_uuv_status(status(605.0, uuv_status.FLAG_RETURN), 606 * S) == []  # nothing sent yet
+    core.on_uuv_status(status(605.0, uuv_status.FLAG_RETURN), 606 * S)  # nothing sent yet: nothing to confirm
     core.step(600 * S)
-    assert core.on_uuv_status(status(600.0, uuv_status.FLAG_RETURN), 603 * S) == []  # made at the send: not after
-    assert core.on_uuv_status(status(610.0, uuv_status.FLAG_MISSION), 612 * S) == []  # not the mode asked for
-    (confirmed,) = core.on_uuv_status(status(620.0, uuv_status.FLAG_ARMED | uuv_status.FLAG_RETURN), 622 * S)
-    assert (confirmed.event, confirmed.acked_ns, confirmed.tries) == ("confirmed", 622 * S, 1)
-    assert core.step(624 * S)[1][0].command == "pause"  # the next, the gap after the confirmation
+    core.on_uuv_status(status(600.0, uuv_status.FLAG_RETURN), 603 * S)  # made at the send, not after
+    core.on_uuv_status(status(610.0, uuv_status.FLAG_MISSION), 612 * S)  # not the mode asked for
+    assert core.step(615 * S) == (b"", [], 0)
+    core.on_uuv_status(status(620.0, uuv_status.FLAG_ARMED | uuv_status.FLAG_RETURN), 622 * S)
+    assert core.step(623 * S) == (b"", [], 0)  # the confirmation waits 2 s for an ACK (and holds the resend)
+    (confirmed,) = core.step(624 * S)[1]
+    assert (confirmed.event, confirmed.stamp_ns, confirmed.acked_ns, confirmed.tries) == ("confirmed", 622 * S,
+                                                                                          622 * S, 1)  # fmt: skip
+    assert core.step(624 * S)[1][0].command == "pause"  # the gap after the confirmation (622 + 2 s)
+    acked, _ = operator(commands=[{"at_s": 600, "command": "return"}])  # an ACK within the wait wins
+    acked.step(600 * S)
+    acked.on_uuv_status(status(620.0, uuv_status.FLAG_RETURN), 622 * S)
+    assert acked.on_frames(ack(uuv, R.MAV_CMD_NAV_RETURN_TO_LAUNCH), 621 * S)[0].event == "acked"
+    assert acked.done and acked.step(625 * S) == (b"", [], 0)
     unconfirming, _ = operator(commands=[{"at_s": 600, "command": "return"}], confirm_by_status=False)
     unconfirming.step(600 * S)
-    assert unconfirming.on_uuv_status(status(620.0, uuv_status.FLAG_RETURN), 622 * S) == []
+    unconfirming.on_uuv_status(status(620.0, uuv_status.FLAG_RETURN), 622 * S)
+    assert unconfirming.step(625 * S) == (b"", [], 0) and not unconfirming.done
 
 
 def test_a_restarted_operator_skips_what_was_due_before_it_started():

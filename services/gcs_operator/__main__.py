@@ -101,7 +101,7 @@ def setup(node: Node) -> OperatorCore:
         except ValueError:
             node.count("uuv_status_malformed")
             return
-        report(core.on_uuv_status(status, m.header.stamp_ns))
+        core.on_uuv_status(status, m.header.stamp_ns)  # decided at a later clock tick (core.step)
 
     if cfg.confirm_by_status and "uuv" in vehicles:
         node.subscribe("usv/link/rx", on_status)

@@ -9,7 +9,9 @@ stamped with its scheduled time (a data time, the same every run, whichever cloc
 an answer is taken as it arrives, stamped as its carrier stamped it (for the acoustic path: its delivery to
 the USV's modem). With confirm_by_status a UUV command also ends ("confirmed") when the UUV's own status packet,
 made after the command's first send and heard through the USV's modem, shows the mode it asks for: on a bad
-channel the COMMAND_ACK may be lost although the command was taken.
+channel the COMMAND_ACK may be lost although the command was taken. The status decides CONFIRM_WAIT_S after its
+delivery (data time), unless a COMMAND_ACK comes before: the two reach this process by different paths, so
+which came first in arrival would differ run to run.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ COMMANDS = {  # name -> (MAV_CMD, param1)
 }
 STATUS_FLAGS = {"return": uuv_status.FLAG_RETURN, "abort": uuv_status.FLAG_ABORT, "pause": uuv_status.FLAG_HOLD,
                 "continue": uuv_status.FLAG_MISSION}  # the mode a UUV command asks for, as its status packet says
+CONFIRM_WAIT_NS = 2_000_000_000  # a confirming status decides this long after its delivery, if no ACK came
 RESULT_NAMES = {v: k for k, v in vars(mav2).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
 
@@ -62,6 +65,7 @@ class _Outstanding:
     due_ns: int
     tries: int = 0
     next_send_ns: int = 0
+    confirmed_ns: int = 0  # delivery of a status that shows it taken (0: none yet)
 
     def event(self, kind: str, stamp_ns: int, acked_ns: int = 0, result: int = -1) -> Event:
         return Event(self.index, self.cmd.command, self.cmd.vehicle, kind, self.tries, stamp_ns, self.due_ns, acked_ns,
@@ -104,6 +108,11 @@ class OperatorCore:
             if due_ns <= now_ns:
                 self._next += 1
                 c = self._current = _Outstanding(index, cmd, due_ns, next_send_ns=due_ns)
+        if c is not None and c.confirmed_ns:  # no resend while a confirmation waits; it decides at its time
+            if now_ns >= c.confirmed_ns + CONFIRM_WAIT_NS:
+                events.append(c.event("confirmed", c.confirmed_ns, c.confirmed_ns))
+                self._finish(c.confirmed_ns)
+            return b"", events, 0
         if c is None or c.next_send_ns > now_ns:
             return b"", events, 0
         if c.tries >= self.cfg.max_tries:
@@ -138,15 +147,14 @@ class OperatorCore:
             self._finish(stamp_ns)
         return events
 
-    def on_uuv_status(self, status, rx_ns: int) -> list[Event]:
-        """The UUV's status packet delivered to the USV at rx_ns: confirms the UUV command out if the status was
-        made after its first send and shows the mode it asks for (confirm_by_status)."""
+    def on_uuv_status(self, status, rx_ns: int) -> None:
+        """The UUV's status packet delivered to the USV at rx_ns: if it was made after the UUV command's first send
+        and shows the mode it asks for (confirm_by_status), the command is confirmed CONFIRM_WAIT_S later unless its
+        COMMAND_ACK comes first (step)."""
         c = self._current
-        if (not self.cfg.confirm_by_status or c is None or c.cmd.vehicle != "uuv" or c.tries == 0
-                or status.time_ms * 1_000_000 <= c.due_ns or not status.flags & STATUS_FLAGS[c.cmd.command]):  # fmt: skip
-            return []
-        self._finish(rx_ns)
-        return [c.event("confirmed", rx_ns, rx_ns)]
+        if (self.cfg.confirm_by_status and c is not None and c.cmd.vehicle == "uuv" and c.tries and not c.confirmed_ns
+                and status.time_ms * 1_000_000 > c.due_ns and status.flags & STATUS_FLAGS[c.cmd.command]):  # fmt: skip
+            c.confirmed_ns = rx_ns
 
     def _finish(self, t_ns: int) -> None:
         self._current, self._free_ns = None, t_ns
