@@ -38,8 +38,16 @@ def mavlink_transmissions(mcap: str) -> dict[str, list]:
     return out
 
 
+def last_counters(mcap: str, node: str) -> dict:
+    statuses = [m.decode() for m in iter_records(mcap, {f"sys/status/{node}"})]
+    return dict(statuses[-1].counters) if statuses else {}
+
+
 def test_the_command_goes_down_the_link_and_its_answer_comes_up(operator_run):
     mcap = str(operator_run / "run.mcap")
+    late = (last_counters(mcap, "usv_usbl").get("relay:relay_late", 0), last_counters(mcap, "uuv_autopilot").get(
+        "acoustic_late", 0))  # fmt: skip
+    assert late == (0, 0), f"relay_late, acoustic_late = {late}: a frame came after its data time (machine load)"
     steps = [m.decode() for m in iter_records(mcap, {"sys/operator/commands"})]
     assert [(s.event, s.command, s.path, s.tries) for s in steps] == [("sent", "return", "acoustic", 1),
                                                                       ("acked", "return", "acoustic", 1)]  # fmt: skip
