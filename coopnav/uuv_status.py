@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 
 KIND = "uuv_status"
@@ -71,3 +72,14 @@ def unpack(data: bytes) -> UuvStatus:
         flags, -1 if cur == NO_ITEM else cur, count, t, n / 100, e / 100, d / 100,
         None if alt == NO_ITEM else alt / 100, hdg / 65536 * 2 * math.pi, spd / 1000,
     )  # fmt: skip
+
+
+def of_packet(packet, malformed: Callable[[], None]) -> UuvStatus | None:
+    """The status an AcousticPacket carries; None for another kind, or for a malformed one (then malformed())."""
+    if packet.kind != KIND:
+        return None
+    try:
+        return unpack(packet.payload)
+    except ValueError:
+        malformed()
+        return None

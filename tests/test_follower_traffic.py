@@ -42,3 +42,14 @@ def test_the_newest_of_fix_and_status_is_reported_with_the_statuss_heading_speed
     assert (m.lat, m.altitude, m.squawk) == (round(GEO.to_geodetic(110.0, 52.0)[0] * 1e7), -20000, 0)
     traffic.on_fix(25.0, 0.0, 0.0, 0.0)  # an older fix does not move it back
     assert decoded(traffic, 400.0).altitude == -20000 and decoded(traffic, 400.0).tslc == 255
+
+
+def test_a_status_packet_is_read_from_its_acoustic_packet_and_a_malformed_one_counted():
+    from coopnav.schemas import msgs
+
+    good = msgs.AcousticPacket(kind=uuv_status.KIND, payload=uuv_status.pack(status(1000, 1.0, 2.0, 3.0)))
+    malformed, other = [], msgs.AcousticPacket(kind="usbl_fix", payload=b"x")
+    assert uuv_status.of_packet(good, lambda: malformed.append(1)).north_m == 1.0
+    assert uuv_status.of_packet(other, lambda: malformed.append(1)) is None and malformed == []
+    bad = msgs.AcousticPacket(kind=uuv_status.KIND, payload=b"\x02" + bytes(uuv_status.SIZE - 1))  # version 2
+    assert uuv_status.of_packet(bad, lambda: malformed.append(1)) is None and malformed == [1]

@@ -94,14 +94,9 @@ def setup(node: Node) -> OperatorCore:
         node.subscribe(USV_ANSWER_KEY, on_answer)
 
     def on_status(m) -> None:  # the UUV's status packets the USV's modem heard
-        if m.kind != uuv_status.KIND:
-            return
-        try:
-            status = uuv_status.unpack(m.payload)
-        except ValueError:
-            node.count("uuv_status_malformed")
-            return
-        core.on_uuv_status(status, m.header.stamp_ns)  # decided at a later clock tick (core.step)
+        status = uuv_status.of_packet(m, lambda: node.count("uuv_status_malformed"))
+        if status is not None:
+            core.on_uuv_status(status, m.header.stamp_ns)  # decided at a later clock tick (core.step)
 
     if cfg.confirm_by_status and "uuv" in vehicles:
         node.subscribe("usv/link/rx", on_status)

@@ -114,12 +114,8 @@ def setup(node: Node) -> None:
         publish(commands)
 
     def on_link(m) -> None:
-        if m.kind != uuv_status.KIND:
-            return
-        try:
-            status = uuv_status.unpack(m.payload)
-        except ValueError:
-            node.count("uuv_status_malformed")
+        status = uuv_status.of_packet(m, lambda: node.count("uuv_status_malformed"))
+        if status is None:
             return
         node.count("uuv_status_rx")
         traffic.on_status(status)
