@@ -71,9 +71,13 @@ def test_the_uuv_turns_home_at_the_acting_step_and_the_report_tells_the_commands
     mcap = str(operator_run / "run.mcap")
     (up,) = mavlink_transmissions(mcap)["uuv_to_usv"]
     modes = [(s.header.stamp_ns, s.mode, s.return_reason) for s in (m.decode() for m in iter_records(mcap, {"uuv/autopilot/status"}))]
-    before = [m for t, m, _ in modes if t < up.tx_ns - 100_000_000]
-    after = [(m, r) for t, m, r in modes if t >= up.tx_ns]
-    assert set(before) == {"mission"} and after[0] == ("return", "command")
+    acting_ns = up.tx_ns - 100_000_000
+    # uuv/autopilot/status is a 1 Hz snapshot on the node's clock, which runs a little apart from the control
+    # steps it has made (the lock-step lag; poses are not clock samples): none a second before the acting step
+    # says return, every one a second after it does
+    assert {m for t, m, _ in modes if t < acting_ns - S} == {"mission"}
+    after = [(m, r) for t, m, r in modes if t >= acting_ns + S]
+    assert after and after[0] == ("return", "command")
     import json
 
     report = json.loads((operator_run / "report.json").read_text())
