@@ -25,7 +25,7 @@ def operator_report(events: list) -> dict:
                                           "path": e.path, "sent_s": None, "tries": 0, "result": ""})  # fmt: skip
         t_s = e.header.stamp_ns / 1e9
         if e.event == "sent":
-            c["sent_s"] = t_s if c["sent_s"] is None else c["sent_s"]
+            c["sent_s"] = c["sent_s"] if c["sent_s"] is not None else t_s  # the first send's
             c["tries"] = max(c["tries"], e.tries)
         elif e.event in ("acked", "confirmed"):  # confirmed: by the UUV's status packet, its ACK lost or late
             result = (e.result_name or str(e.result)) if e.event == "acked" else CONFIRMED
