@@ -193,14 +193,15 @@ def _survey(sc, spec):
 def _overlap_for_seafloor(sc, spec, min_overlap_m: float, seafloor):
     """spec with the least overlap at which every pair of lines keeps min_overlap_m over the seafloor."""
     from coopnav.analysis.coverage_predict import narrowest_overlap, overlap_for
+    from coopnav.analysis.prediction_cache import cached
 
     cfg, terrain = seafloor
     s = cfg.sensors
 
     def narrowest_at(overlap: float) -> float:
         trial = spec.model_copy(update={"overlap": overlap})
-        return narrowest_overlap(_survey(sc, trial), terrain, trial.altitude_m, trial.depth_m, s.mbes_beams,
-                                 s.mbes_half_fov_rad, s.mbes_max_range_m, s.dvl_beam_angle_rad)
+        return cached(narrowest_overlap, _survey(sc, trial), terrain, trial.altitude_m, trial.depth_m, s.mbes_beams,
+                      s.mbes_half_fov_rad, s.mbes_max_range_m, s.dvl_beam_angle_rad)
 
     found = overlap_for(min_overlap_m, narrowest_at, spec.overlap)
     if found is None:
@@ -231,12 +232,13 @@ def _lines_for_seafloor(spec, min_overlap_m: float, seafloor):
 def _predict_coverage(sc, spec, seafloor) -> None:
     """The plan flown exactly over the scenario's seafloor, as the simulator builds it (coverage_predict.py)."""
     from coopnav.analysis.coverage_predict import predicted_coverage
+    from coopnav.analysis.prediction_cache import cached
 
     cfg, terrain = seafloor
     survey = _survey(sc, spec)
     s = cfg.sensors
-    f = predicted_coverage(survey, terrain, spec.altitude_m, spec.depth_m, s.mbes_beams, s.mbes_half_fov_rad,
-                           s.mbes_max_range_m, s.dvl_beam_angle_rad) if survey else {}
+    f = cached(predicted_coverage, survey, terrain, spec.altitude_m, spec.depth_m, s.mbes_beams, s.mbes_half_fov_rad,
+               s.mbes_max_range_m, s.dvl_beam_angle_rad) if survey else {}
     if not f:
         _fail("coverage: the survey lies off the scenario's seafloor grid")
     typer.echo(f"predicted over the seafloor ({terrain.source}; a level vehicle on its lines): "

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -14,6 +15,9 @@ import pytest
 from coopnav.bus import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
+# The suite's own cache of predicted coverage (coopnav/analysis/prediction_cache.py), shared by its runs and the
+# processes they start, apart from the user's.
+os.environ.setdefault("COOPNAV_CACHE_DIR", tempfile.mkdtemp(prefix="coopnav-test-cache-"))
 
 
 def child_env(router: str) -> dict[str, str]:
@@ -79,11 +83,12 @@ def wait_alive(endpoint: str, nodes: set[str], timeout: float = 30.0) -> set[str
     return seen
 
 
-def coopnav_up(scenario: Path, out: Path, sets: list[str], duration_s: float) -> subprocess.CompletedProcess:
+def coopnav_up(scenario: Path, out: Path, sets: list[str], duration_s: float, plots: bool = True) -> subprocess.CompletedProcess:
     """`coopnav up` of a scenario file with --set overrides, quiet, on a free port (a whole-system test)."""
     return subprocess.run(
         [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(scenario), "--duration", f"{duration_s:g}",
-         "--out", str(out), "--port", str(free_port()), "--quiet", *(a for kv in sets for a in ("--set", kv))],
+         "--out", str(out), "--port", str(free_port()), "--quiet", *([] if plots else ["--no-plots"]),
+         *(a for kv in sets for a in ("--set", kv))],
         capture_output=True, text=True, timeout=300, cwd=ROOT,
     )  # fmt: skip
 

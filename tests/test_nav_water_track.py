@@ -4,6 +4,7 @@ does with samples that have no (or a bad) water track."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -60,15 +61,24 @@ def test_the_water_track_jacobian_matches_finite_differences():
         assert np.allclose(H[:, i], numeric, atol=1e-5), (i, H[:, i], numeric)
 
 
+@functools.cache
+def _survey(profile: str) -> synthetic.Survey:
+    """300 s with 100 s of it (100-200 s) without bottom lock, in the current; shared, never modified."""
+    return synthetic.generate(duration_s=300.0, seed=21, sensor_profile=profile, mbes=False, usbl_period_s=0,
+                              dvl_loss=[(100.0, 200.0)], current_mps=CURRENT)
+
+
+@functools.cache
 def _run(water_track: bool, profile: str, v1_samples: bool = False, dvl_loss_q: float | None = None):
-    s = synthetic.generate(duration_s=300.0, seed=21, sensor_profile=profile, mbes=False, usbl_period_s=0,
-                           dvl_loss=[(100.0, 200.0)], current_mps=CURRENT)
+    """(front end, {t_s: horizontal error}) over _survey(profile); the same arguments, the same run."""
+    s = _survey(profile)
     ekf = {"water_track": water_track, "dvl_loss_velocity_random_walk": dvl_loss_q}
     fe = InsFrontEnd(NavConfig.model_validate({"sensor_profile": profile, "ekf": ekf}))
     errors = {}
     for key, m in s.messages:
         kind = key.rsplit("/", 1)[1]
         if v1_samples and kind == "dvl":
+            m = msgs.DvlSample.FromString(m.SerializeToString())
             m.ClearField("water_track")  # what a v1 sample decodes to
         getattr(fe, f"on_{kind}")(m)
         if kind == "ahrs" and fe.aligned:

@@ -16,7 +16,7 @@ def test_a_rough_sea_with_reception_compensated_fixes_runs_through_and_is_report
     (tmp_path / "sea.toml").write_text(text)
     sets = ["sim.waves.significant_height_m=1.5", "sim.waves.peak_period_s=5", "sim.sensors.usbl_timing=acoustic",
             "usv_usbl.motion_compensation=reception"]  # fmt: skip
-    r = coopnav_up(tmp_path / "sea.toml", tmp_path / "run", sets, 60)
+    r = coopnav_up(tmp_path / "sea.toml", tmp_path / "run", sets, 60, plots=False)  # the report, no figures
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-2000:]
     run = tmp_path / "run"
     report = json.loads((run / "report.json").read_text())

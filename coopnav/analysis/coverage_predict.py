@@ -244,8 +244,10 @@ def run_predicted(run) -> dict:
         return {}
     terrain = Terrain(np.asarray(g.depth_m, dtype=float).reshape(g.rows, g.cols), g.cell_size_m, g.origin_north_m,
                       g.origin_east_m)
-    return predicted_coverage(survey, terrain, altitude, depth, sensors.mbes_beams, sensors.mbes_half_fov_rad,
-                              sensors.mbes_max_range_m, sensors.dvl_beam_angle_rad)
+    from coopnav.analysis.prediction_cache import cached
+
+    return cached(predicted_coverage, survey, terrain, altitude, depth, sensors.mbes_beams, sensors.mbes_half_fov_rad,
+                  sensors.mbes_max_range_m, sensors.dvl_beam_angle_rad)
 
 
 def narrowest_overlap(survey: PlannedSurvey, terrain, altitude_m: float | None, depth_m: float | None, beams: int,

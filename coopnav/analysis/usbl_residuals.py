@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import chdtri  # chi-square quantiles; scipy.stats costs ~2 s to import
 
 from coopnav.analysis.owtt_residuals import body_point, lever_arm
 from coopnav.analysis.reader import MethodData, RunData, estimate_series, final_estimate
@@ -110,7 +110,7 @@ def usbl_fix_stats(run: RunData) -> dict:
         "fix_error_vertical_rms_m": float(np.sqrt(np.mean(e[:, 2] ** 2))),
         "fix_std_rms_m": float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2)))),  # what the covariances claim
         "fix_nees_mean": float(np.mean(nees)),
-        "fix_within_95_pct": float(100.0 * np.mean(nees <= chi2.ppf(0.95, 3))),
+        "fix_within_95_pct": float(100.0 * np.mean(nees <= chdtri(3, 0.05))),
         "fix_nees_xy_mean": float(np.mean(nees_xy)),
     }
 

@@ -20,7 +20,7 @@ from coopnav.profiles import profile
 from coopnav.schemas import msgs
 from coopnav.vehicles import UuvGeometry
 
-from .lie import so3_exp, so3_log
+from .lie import so3_exp
 
 
 class FractalTerrain:
@@ -44,10 +44,11 @@ class FractalTerrain:
     def depth(self, x, y):
         gx = (np.asarray(x) - self.origin) / self.res
         gy = (np.asarray(y) - self.origin) / self.res
-        i0 = np.clip(np.floor(gx).astype(int), 0, self.n - 2)
-        j0 = np.clip(np.floor(gy).astype(int), 0, self.n - 2)
-        fx = np.clip(gx - i0, 0, 1)
-        fy = np.clip(gy - j0, 0, 1)
+        # np.minimum/np.maximum rather than np.clip: the same values, without clip's overhead on small arrays
+        i0 = np.minimum(np.maximum(np.floor(gx).astype(int), 0), self.n - 2)
+        j0 = np.minimum(np.maximum(np.floor(gy).astype(int), 0), self.n - 2)
+        fx = np.minimum(np.maximum(gx - i0, 0.0), 1.0)
+        fy = np.minimum(np.maximum(gy - j0, 0.0), 1.0)
         g = self.grid
         return (
             g[i0, j0] * (1 - fx) * (1 - fy)
@@ -61,7 +62,8 @@ class FractalTerrain:
         r = np.full(len(dirs), 20.0)
         for _ in range(12):
             p = origin + r[:, None] * dirs
-            r = np.clip((self.depth(p[:, 0], p[:, 1]) - origin[2]) / np.maximum(dirs[:, 2], 1e-3), 0, 2 * max_range)
+            r = np.minimum(np.maximum((self.depth(p[:, 0], p[:, 1]) - origin[2]) / np.maximum(dirs[:, 2], 1e-3), 0.0),
+                           2 * max_range)
         r[r > max_range] = np.nan
         return r
 
@@ -88,6 +90,28 @@ def _header(msg, t_ns: int, frame: str) -> None:
     msg.header.frame_id = frame
 
 
+def _euler_to_rots(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) of euler_to_rot, the same arithmetic element by element (bit for bit), built in one array."""
+    rows = []
+    for r, p, y in zip(roll.tolist(), pitch.tolist(), yaw.tolist(), strict=True):
+        cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+        rows.append((cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+                     sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+                     -sp, cp * sr, cp * cr))  # fmt: skip
+    return np.array(rows, dtype=float).reshape(-1, 3, 3)
+
+
+def _step_logs(R: np.ndarray) -> np.ndarray:
+    """so3_log(R[i]^T R[i+1]) for every i, in one pass (each step turns far less than pi)."""
+    M = np.einsum("nlj,nlk->njk", R[:-1], R[1:])
+    a = np.arccos(np.clip((M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2] - 1.0) / 2.0, -1.0, 1.0))
+    if np.any(np.pi - a < 1e-6):
+        raise ValueError("a step of the trajectory turns by about pi")
+    small = a < 1e-7
+    k = np.where(small, 0.5, a / (2 * np.sin(np.where(small, 1.0, a))))
+    return k[:, None] * np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1)
+
+
 def lawnmower(duration_s, dt=0.01, speed=1.0, leg_s=120.0, turn_s=40.0, depth_m=20.0, surface_s=20.0, dive_s=30.0):
     """Kinematic lawn-mower: legs along north joined by 180-degree turns, small roll/pitch wobble."""
     n = int(duration_s / dt) + 1
@@ -106,10 +130,10 @@ def lawnmower(duration_s, dt=0.01, speed=1.0, leg_s=120.0, turn_s=40.0, depth_m=
     vmap = np.stack([speed * np.cos(yaw), speed * np.sin(yaw), vz], axis=1)
     p = np.concatenate([[np.zeros(3)], np.cumsum(vmap[:-1] * dt, axis=0)])
     p[:, 2] = z
-    R = np.array([euler_to_rot(a, b, c) for a, b, c in zip(roll, pitch, yaw, strict=True)])
+    R = _euler_to_rots(roll, pitch, yaw)
     v_body = np.einsum("nji,nj->ni", R, vmap)
     w_body = np.zeros((n, 3))
-    w_body[:-1] = [so3_log(R[i].T @ R[i + 1]) / dt for i in range(n - 1)]
+    w_body[:-1] = _step_logs(R) / dt
     w_body[-1] = w_body[-2]
     a_map = np.gradient(vmap, dt, axis=0)
     return (np.round(t * 1e9).astype(np.int64), p, R, v_body, w_body, a_map)
@@ -142,14 +166,17 @@ def generate(
     drift = prof.ahrs.yaw_drift_rps * (1 if rng.random() < 0.5 else -1)
     survey.yaw_drift_rps = drift
     step = lambda hz: max(1, int(round(1 / (hz * dt))))  # noqa: E731
+    ahrs_every, dvl_every, gnss_every = step(20), step(5), step(1)
+    usbl_every = step(1 / usbl_period_s) if usbl_period_s else 0
     R_d, r_d = euler_to_rot(*geo.dvl.rpy_rad), np.array(geo.dvl.position_m)
     R_mb, r_mb = euler_to_rot(*geo.mbes.rpy_rad), np.array(geo.mbes.position_m)
     beams = np.linspace(-math.radians(60), math.radians(60), mbes_beams)
+    dvl_lever_v = np.cross(w_b, r_d)  # w x r at the DVL head, every step at once
     out = []
     for i in range(0, len(t_ns)):
         t = int(t_ns[i])
         Ri, pi = R[i], p[i]
-        if i % step(20) == 0:
+        if i % ahrs_every == 0:
             m = msgs.AhrsSample()
             _header(m, t, "uuv/ahrs")
             yaw_off = drift * t * 1e-9
@@ -164,13 +191,13 @@ def generate(
             m.angular_velocity_std = prof.ahrs.angular_velocity_std_rps
             m.linear_acceleration_std = prof.ahrs.linear_acceleration_std_mps2
             out.append(("uuv/sensors/ahrs", m))
-        if i % step(5) == 0:
+        if i % dvl_every == 0:
             ts = t * 1e-9
             m = msgs.DvlSample()
             _header(m, t, "uuv/dvl")
             lost = any(a <= ts < b for a, b in dvl_loss)
             m.bottom_lock = not lost
-            v_true = R_d.T @ (v_b[i] + np.cross(w_b[i], r_d))
+            v_true = R_d.T @ (v_b[i] + dvl_lever_v[i])
             sd = math.hypot(prof.dvl.velocity_percent / 100 * np.linalg.norm(v_true), prof.dvl.velocity_std_mps)
             m.velocity_std_mps = sd
             if lost:
@@ -200,7 +227,7 @@ def generate(
                 m.ranges_m.extend(rng_m.tolist())
                 m.max_range_m, m.range_std_m, m.angle_std_rad = 120.0, 0.05, 0.001
                 out.append(("uuv/sensors/mbes", m))
-        if i % step(1) == 0:
+        if i % gnss_every == 0:
             m = msgs.GnssFix()
             _header(m, t, "uuv/gnss")
             m.valid = bool(pi[2] < 0.3)
@@ -209,7 +236,7 @@ def generate(
                 set_vec(m.position_map, ant + np.r_[rng.normal(0, prof.gnss.position_std_m, 2), 0])
                 m.horizontal_std_m = prof.gnss.position_std_m
             out.append(("uuv/sensors/gnss", m))
-        if usbl_period_s and i % step(1 / usbl_period_s) == 0 and i > 0:
+        if usbl_every and i % usbl_every == 0 and i > 0:
             cov = np.diag(np.square(usbl_std_m))
             tp = pi + Ri @ np.array(geo.usbl_transponder.position_m)
             survey.fixes.append(UsblFixPayload(t, len(survey.fixes), tp + rng.multivariate_normal(np.zeros(3), cov), cov))
