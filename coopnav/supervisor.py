@@ -28,7 +28,7 @@ from pathlib import Path
 import zenoh
 from pydantic import ValidationError
 
-from coopnav import ROOT, bus, mcaptools, schemas, tomlw
+from coopnav import ROOT, bus, forkserver, mcaptools, schemas, tomlw
 from coopnav.config import (
     RECORDER,
     STOP_TIMEOUT_S,
@@ -108,6 +108,7 @@ class Supervisor:
         self._clock_gate = False  # the clock source starts with the others and waits for GO_TOKEN (prepare)
         self._go_token = None
         self.router_proc: subprocess.Popen | None = None
+        self.fork_server: forkserver.ForkServer | None = None  # started in _run when enabled
         self._router_restarts: list[float] = []  # monotonic times the router was started again
         self._router_events: list[tuple] = []  # its crash and restart, published once the bus is back
         self._router_restart_ns = 0  # the sim time (this process's view) when the router was last restarted
@@ -129,6 +130,25 @@ class Supervisor:
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH", "")]))
         return env
+
+    def _spawn_node(self, argv: list[str], log_path: Path):
+        """A node through the fork server (coopnav/forkserver.py), or by Popen without one."""
+        if self.fork_server is not None:
+            proc = self.fork_server.spawn(argv, self._env(), log_path)
+            if proc is not None:
+                return proc
+            log.warning("the fork server did not start %s: started by itself (see logs/forkserver.log)", argv[2:3])
+        return self._spawn(argv, log_path)
+
+    def _start_fork_server(self) -> None:
+        if forkserver.enabled():
+            server = forkserver.ForkServer(self.out / "logs" / "forkserver.log", self._env())
+            self.fork_server = server if server.start() else None
+
+    def _stop_fork_server(self) -> None:
+        if self.fork_server is not None:
+            self.fork_server.close()
+            self.fork_server = None
 
     def _spawn(self, argv: list[str], log_path: Path) -> subprocess.Popen:
         logf = open(log_path, "ab")  # noqa: SIM115 - owned by the child
@@ -156,7 +176,7 @@ class Supervisor:
         self.router_proc = self._spawn(argv, self.out / "logs" / "router.log")
 
     def _start_child(self, child: Child) -> None:
-        child.proc = self._spawn(child.argv, child.log_path)
+        child.proc = self._spawn_node(child.argv, child.log_path)
         if child.plan.launch.cpu_class == "background":
             set_background(child.proc.pid, log)
         self.event(child.plan.node_id, "start", pid=child.proc.pid)
@@ -205,6 +225,8 @@ class Supervisor:
         """CPU seconds and (voluntary, involuntary) context switches so far of every live process."""
         procs = {c.plan.node_id: c.proc for c in self.children if c.proc is not None}
         procs["router"] = self.router_proc
+        if self.fork_server is not None:
+            procs["forkserver"] = self.fork_server.proc  # the imports its nodes did not repeat
         live = {n: p.pid for n, p in procs.items() if p is not None and p.poll() is None}
         return {n: cpu_seconds(pid) for n, pid in live.items()}, {n: context_switches(pid) for n, pid in live.items()}
 
@@ -325,7 +347,12 @@ class Supervisor:
 
     def _run(self, on_before_clock=None) -> bool:
         self.prepare()
-        self._start_router()
+        self._start_fork_server()  # its imports overlap the router's start
+        try:
+            self._start_router()
+        except BaseException:
+            self._stop_fork_server()
+            raise
         try:
             with bus.open_session(self.router) as session:
                 self.node = Node(SUPERVISOR_SPEC, session, StrictModel(), self.scenario, stop=self.stop)
@@ -348,6 +375,7 @@ class Supervisor:
                     self.node = None
         finally:
             self._terminate(self.router_proc)
+            self._stop_fork_server()
 
     def _run_nodes(self, session, on_before_clock) -> bool:
         """Start the nodes as systemd does with After=: each as soon as its `after` nodes are ready, so

@@ -64,7 +64,7 @@ def test_up_records_the_run_and_exits_zero(tmp_path):
         assert (out / "logs" / f"{log}.log").exists()
     cpu = json.loads((out / "cpu.json").read_text())
     # counted from the clock's start, which this ticker can nearly finish before the snapshot
-    assert set(cpu["switches_run"]) == {"router", "recorder", "sim"}
+    assert set(cpu["switches_run"]) == {"router", "recorder", "sim", "forkserver"}  # forkserver: the nodes' imports
     assert all(v >= 0 and i >= 0 for v, i in cpu["switches_run"].values())
 
 

@@ -41,8 +41,8 @@ def pid_of(port: int, node_id: str) -> int | None:
     """The run's process of node_id (its command line names the service, the instance and the run's router)."""
     want = argv_of(node_id)
     for d in os.listdir("/proc"):
-        try:
-            argv = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
+        try:  # a node forked by the fork server has its command line as one title string: split on spaces too
+            argv = open(f"/proc/{d}/cmdline", "rb").read().replace(b"\0", b" ").split()
         except (OSError, ValueError):
             continue
         if all(a in argv for a in want) and f"tcp/127.0.0.1:{port}".encode() in argv:

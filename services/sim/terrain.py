@@ -117,10 +117,17 @@ class Terrain:
 # ---------------------------------------------------------------------- sources
 def load_topobathy() -> np.ndarray:
     """matplotlib's sample grid: elevation (m, positive up), rows = latitude (south first)."""
-    from matplotlib import cbook
+    import importlib.util
 
-    data = cbook.get_sample_data("topobathy.npz")
-    return np.asarray(data["topo"], dtype=float)
+    # Found in matplotlib's package folder without importing matplotlib (0.3 s of the simulator's start).
+    spec = importlib.util.find_spec("matplotlib")
+    path = Path(spec.origin).parent / "mpl-data" / "sample_data" / "topobathy.npz" if spec and spec.origin else None
+    if path is None or not path.is_file():
+        from matplotlib import cbook
+
+        return np.asarray(cbook.get_sample_data("topobathy.npz")["topo"], dtype=float)
+    with np.load(path) as data:
+        return np.asarray(data["topo"], dtype=float)
 
 
 def load_gebco(path: str) -> np.ndarray:

@@ -49,7 +49,8 @@ def sample(totals: Totals) -> None:
         if not entry.isdigit():
             continue
         try:
-            argv = Path(f"/proc/{entry}/cmdline").read_bytes().decode(errors="replace").split("\0")
+            # a node forked by the fork server has its command line as one title string: split on spaces too
+            argv = Path(f"/proc/{entry}/cmdline").read_bytes().decode(errors="replace").replace("\0", " ").split()
             node = node_of(argv)
             if node is None:
                 continue
