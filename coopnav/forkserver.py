@@ -108,9 +108,13 @@ class ForkServer:
     def start(self) -> bool:
         if not set_subreaper(True):
             return False
-        with open(self.log_path, "ab") as log:
-            self.proc = subprocess.Popen([sys.executable, "-u", "-m", "coopnav.forkserver"], stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE, stderr=log, env=self.env, start_new_session=True)  # fmt: skip
+        try:
+            with open(self.log_path, "ab") as log:
+                self.proc = subprocess.Popen([sys.executable, "-u", "-m", "coopnav.forkserver"], stdin=subprocess.PIPE,
+                                             stdout=subprocess.PIPE, stderr=log, env=self.env, start_new_session=True)  # fmt: skip
+        except OSError:
+            set_subreaper(False)
+            return False
         return True
 
     @property
