@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -35,6 +36,9 @@ def test_a_command_via_the_usv_goes_to_the_usvs_key_and_its_answer_comes_through
     key = mavlink.load_key(mavlink.DEFAULT_KEY)
     uuv = MavlinkCodec(SYSID_UUV, COMP_AUTOPILOT, key, LINK_ACOUSTIC)
     heard, direct = [], []
+    # zenoh runs the relay on its own thread; the publisher must not be undeclared under a put in flight
+    # (pyo3: "Already borrowed", seen once in CI)
+    publishing, closed = threading.Lock(), []
     with bus.open_session(router) as session:
         relayed = session.declare_publisher("usv/mavlink/relayed", encoding=bus.encoding_for(FRAME))
 
@@ -44,7 +48,9 @@ def test_a_command_via_the_usv_goes_to_the_usvs_key_and_its_answer_comes_through
                 heard.append((m.get_type(), m.target_system, m.command))
                 ack = uuv.mav.command_ack_encode(m.command, mav2.MAV_RESULT_ACCEPTED, 0, 0, m.get_srcSystem(),
                                                  m.get_srcComponent())  # fmt: skip
-                relayed.put(schemas.msgs.MavlinkFrame(data=uuv.pack(ack), source="uuv").SerializeToString())
+                with publishing:
+                    if not closed:
+                        relayed.put(schemas.msgs.MavlinkFrame(data=uuv.pack(ack), source="uuv").SerializeToString())
 
         subs = [session.declare_subscriber("usv/mavlink/in/gcs", relay),
                 session.declare_subscriber("uuv/mavlink/in/gcs", lambda s: direct.append(s))]  # fmt: skip
@@ -57,7 +63,9 @@ def test_a_command_via_the_usv_goes_to_the_usvs_key_and_its_answer_comes_through
             GcsClient(session, "usv", via_usv=True)
         for s in subs:
             s.undeclare()
-        relayed.undeclare()
+        with publishing:
+            closed.append(True)
+            relayed.undeclare()
 
 
 def test_an_unknown_path_on_the_command_line_is_one_line():
