@@ -4,7 +4,9 @@ Every node is its own Python process, and each one used to import numpy, scipy's
 protobuf and our schemas, zenoh and pymavlink before doing anything of its own: ~0.8 CPU s a
 process, ~9 of the ~15 CPU s `coopnav up` spends starting paper-high's eleven nodes on two cores.
 The server imports them once (no thread of ours and none of zenoh's runs after these imports:
-zenoh starts its runtime when a session opens), then forks a process per node: the node runs its
+zenoh starts its runtime when a session opens), and, while no request waits, the navigation's and the
+simulator's own cores (gtsam, kiss-icp, pybullet: ~1 CPU s each of four processes), then forks a process
+per node: the node runs its
 `python -m services.<name> ...` module in that fork, in its own session (as Popen's
 start_new_session), its output appended to its log, with the supervisor's environment for it, and
 that command line as its process title (ps, /proc/<pid>/cmdline).
@@ -32,6 +34,10 @@ from pathlib import Path
 ENV = "COOPNAV_FORK_SERVER"
 PRELOAD = ("numpy", "scipy.linalg", "pydantic", "google.protobuf", "zenoh", "coopnav.node", "coopnav.config",
            "coopnav.schemas", "coopnav.mavlink", "coopnav.acoustic", "coopnav.geoframe")  # fmt: skip
+# Imported only while no request waits, one at a time (a request waits at most for one of them, ~0.3 s): the
+# navigation's and the simulator's estimation and physics, for the processes that start after the first ones.
+# No thread after these either (checked); one that fails to import is left to its node, which reports it.
+WHEN_IDLE = ("gtsam", "scipy.spatial", "kiss_icp.pipeline", "services.uuv_nav.core", "pybullet", "services.sim.core")
 PR_SET_CHILD_SUBREAPER = 36
 _HEADER = struct.Struct("<I")
 
@@ -195,16 +201,52 @@ def _run_node(request: dict) -> None:
             os._exit(code)
 
 
+class _Inbox:
+    """Length-prefixed requests read from a descriptor, with a look that does not block (select)."""
+
+    def __init__(self, fd: int):
+        self.fd, self.buffer = fd, bytearray()
+
+    def _complete(self) -> bool:
+        return len(self.buffer) >= _HEADER.size and len(self.buffer) >= _HEADER.size + _HEADER.unpack_from(self.buffer)[0]
+
+    def waiting(self) -> bool:
+        import select
+
+        return self._complete() or bool(select.select([self.fd], [], [], 0)[0])
+
+    def next(self) -> dict | None:
+        """The next request; None at the end of the input."""
+        while not self._complete():
+            chunk = os.read(self.fd, 65536)
+            if not chunk:
+                return None
+            self.buffer += chunk
+        (n,) = _HEADER.unpack_from(self.buffer)
+        request = json.loads(bytes(self.buffer[_HEADER.size : _HEADER.size + n]))
+        del self.buffer[: _HEADER.size + n]
+        return request
+
+
 def serve() -> None:
-    """Import PRELOAD, then fork a node per request on stdin until it closes."""
+    """Import PRELOAD, then fork a node per request on stdin until it closes (WHEN_IDLE imported between them)."""
     import importlib
 
     answers = os.fdopen(os.dup(1), "wb")  # the answers' own descriptor: a stray print goes to the log instead
     os.dup2(2, 1)
     for name in PRELOAD:
         importlib.import_module(name)
-    requests = sys.stdin.buffer
-    while (request := _receive(requests)) is not None:
+    later, inbox = list(WHEN_IDLE), _Inbox(0)
+    while True:
+        while later and not inbox.waiting():
+            name = later.pop(0)
+            try:
+                importlib.import_module(name)
+            except Exception as e:  # noqa: BLE001 - its node imports it again and says what is wrong
+                print(f"forkserver: {name} not preloaded: {e}", file=sys.stderr)
+        request = inbox.next()
+        if request is None:
+            break
         r, w = os.pipe()
         middle = os.fork()
         if middle == 0:  # the middle parent: forks the node, tells its pid, exits (the node is re-parented)

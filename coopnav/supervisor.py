@@ -142,6 +142,7 @@ class Supervisor:
 
     def _start_fork_server(self) -> None:
         if forkserver.enabled():
+            (self.out / "logs").mkdir(parents=True, exist_ok=True)
             server = forkserver.ForkServer(self.out / "logs" / "forkserver.log", self._env())
             self.fork_server = server if server.start() else None
 
@@ -289,8 +290,8 @@ class Supervisor:
             raise RunFailed(f"{node_id} not alive after {timeout_s:.0f} s (see logs/{node_id}.log)")
 
     # ------------------------------------------------------------------ run
-    def prepare(self) -> list[NodePlan]:
-        plans = validate(self.scenario)
+    def prepare(self, plans: list[NodePlan] | None = None) -> list[NodePlan]:
+        plans = validate(self.scenario) if plans is None else plans
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
         shutil.rmtree(self.out / "state", ignore_errors=True)  # state an earlier run here kept (coopnav.runstate)
         # The effective scenario, every node's and the recording's: a geodetic origin derived from a survey
@@ -346,9 +347,10 @@ class Supervisor:
                 f"(the unfinished file is {partial.name}; see logs/recorder.log)")
 
     def _run(self, on_before_clock=None) -> bool:
-        self.prepare()
-        self._start_fork_server()  # its imports overlap the router's start
+        plans = validate(self.scenario)  # a bad scenario starts nothing
+        self._start_fork_server()  # its imports overlap the rest of the preparation and the router's start
         try:
+            self.prepare(plans)
             self._start_router()
         except BaseException:
             self._stop_fork_server()

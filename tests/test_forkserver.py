@@ -70,3 +70,18 @@ def test_the_environment_switch(monkeypatch):
     assert not forkserver.enabled()
     monkeypatch.delenv(forkserver.ENV)
     assert forkserver.enabled() == sys.platform.startswith("linux")
+
+
+def test_the_servers_inbox_reads_whole_requests_and_tells_when_one_waits():
+    r, w = os.pipe()
+    inbox = forkserver._Inbox(r)
+    assert not inbox.waiting()
+    frame = json.dumps({"module": "m", "args": ["a"]}).encode()
+    os.write(w, forkserver._HEADER.pack(len(frame)) + frame[:5])
+    assert inbox.waiting()  # something to read: the next request may take no import first
+    os.write(w, frame[5:] + forkserver._HEADER.pack(len(frame)) + frame)
+    assert inbox.next() == {"module": "m", "args": ["a"]}
+    assert inbox.waiting() and inbox.next() == {"module": "m", "args": ["a"]}  # the second, already buffered
+    os.close(w)
+    assert inbox.waiting() and inbox.next() is None  # the end of the input
+    os.close(r)
