@@ -5,11 +5,10 @@ protobuf and our schemas, zenoh and pymavlink before doing anything of its own: 
 process, ~9 of the ~15 CPU s `coopnav up` spends starting paper-high's eleven nodes on two cores.
 The server imports them once (no thread of ours and none of zenoh's runs after these imports:
 zenoh starts its runtime when a session opens), and, while no request waits, the navigation's and the
-simulator's own cores (gtsam, kiss-icp, pybullet: ~1 CPU s each of four processes), then forks a process
-per node: the node runs its
-`python -m services.<name> ...` module in that fork, in its own session (as Popen's
-start_new_session), its output appended to its log, with the supervisor's environment for it, and
-that command line as its process title (ps, /proc/<pid>/cmdline).
+simulator's own cores (gtsam, kiss-icp, pybullet: ~1 CPU s each of four processes). It forks a
+process per node, which runs its `python -m services.<name> ...` module in its own session (as
+Popen's start_new_session), its output appended to its log, with the supervisor's environment for it
+and that command line as its process title (ps, /proc/<pid>/cmdline).
 
 The node is forked twice and its middle parent exits at once, so it is re-parented to the
 supervisor, which marks itself a child subreaper (prctl PR_SET_CHILD_SUBREAPER) and so waits for

@@ -17,7 +17,8 @@ from coopnav.bus import free_port
 ROOT = Path(__file__).resolve().parents[1]
 # The suite's own cache of predicted coverage (coopnav/analysis/prediction_cache.py), shared by its runs and the
 # processes they start, apart from the user's.
-os.environ.setdefault("COOPNAV_CACHE_DIR", tempfile.mkdtemp(prefix="coopnav-test-cache-"))
+if "COOPNAV_CACHE_DIR" not in os.environ:
+    os.environ["COOPNAV_CACHE_DIR"] = tempfile.mkdtemp(prefix="coopnav-test-cache-")
 
 
 def child_env(router: str) -> dict[str, str]:
