@@ -60,12 +60,9 @@ def _send(stream, obj) -> None:
     stream.flush()
 
 
-def _receive(stream):
-    head = stream.read(_HEADER.size)
-    if len(head) < _HEADER.size:
-        return None
-    (n,) = _HEADER.unpack(head)
-    return json.loads(stream.read(n))
+def command_line(pid: int) -> list[str]:
+    """A process's command line from /proc, in words: a forked node's is its title, one string with spaces."""
+    return open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="replace").replace("\0", " ").split()
 
 
 class NodeProcess:
@@ -108,7 +105,7 @@ class ForkServer:
     """The supervisor's end: start() the server, spawn() nodes through it, close() at the end."""
 
     def __init__(self, log_path: Path, env: dict[str, str]):
-        self.log_path, self.env, self.proc = log_path, env, None
+        self.log_path, self.env, self.proc, self.answers = log_path, env, None, None
 
     def start(self) -> bool:
         if not set_subreaper(True):
@@ -120,6 +117,7 @@ class ForkServer:
         except OSError:
             set_subreaper(False)
             return False
+        self.answers = _Inbox(self.proc.stdout.fileno())
         return True
 
     @property
@@ -133,7 +131,7 @@ class ForkServer:
         try:
             _send(self.proc.stdin, {"module": argv[2], "args": argv[3:], "env": env, "log": str(log_path),
                                     "cwd": os.getcwd()})  # fmt: skip
-            answer = _receive(self.proc.stdout)
+            answer = self.answers.next()
         except (OSError, ValueError):
             return None
         if not answer or "pid" not in answer:

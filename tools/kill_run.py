@@ -28,24 +28,25 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from coopnav import bus  # noqa: E402
+from coopnav.forkserver import command_line  # noqa: E402
 from coopnav.schemas import msgs  # noqa: E402
 
 
-def argv_of(node_id: str) -> tuple[bytes, ...]:
+def argv_of(node_id: str) -> tuple[str, ...]:
     """What a node's command line holds: its module, and the instance of a multi-instance service."""
     service, _, instance = node_id.partition("-")
-    return (f"services.{service}".encode(), *([instance.encode()] if instance else []))
+    return (f"services.{service}", *([instance] if instance else []))
 
 
 def pid_of(port: int, node_id: str) -> int | None:
     """The run's process of node_id (its command line names the service, the instance and the run's router)."""
     want = argv_of(node_id)
     for d in os.listdir("/proc"):
-        try:  # a node forked by the fork server has its command line as one title string: split on spaces too
-            argv = open(f"/proc/{d}/cmdline", "rb").read().replace(b"\0", b" ").split()
+        try:
+            argv = command_line(int(d))
         except (OSError, ValueError):
             continue
-        if all(a in argv for a in want) and f"tcp/127.0.0.1:{port}".encode() in argv:
+        if all(a in argv for a in want) and f"tcp/127.0.0.1:{port}" in argv:
             return int(d)
     return None
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from up_run import ROOT, up_argv  # tools/bench/up_run.py
 
+from coopnav.forkserver import command_line
 from coopnav.supervisor import thread_switches
 
 TICKS_PER_S = os.sysconf("SC_CLK_TCK")
@@ -49,8 +50,7 @@ def sample(totals: Totals) -> None:
         if not entry.isdigit():
             continue
         try:
-            # a node forked by the fork server has its command line as one title string: split on spaces too
-            argv = Path(f"/proc/{entry}/cmdline").read_bytes().decode(errors="replace").replace("\0", " ").split()
+            argv = command_line(int(entry))
             node = node_of(argv)
             if node is None:
                 continue
