@@ -12,6 +12,8 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
+from coopnav.analysis.figure_save import save  # noqa: E402
+
 # cell classes: outside the plan and unsounded, a hole in the plan, sounded from one leg, from two or more
 CLASSES = (("outside the plan", "white"), ("hole (planned, unsounded)", "tab:red"),
            ("one line", "lightsteelblue"), ("two or more lines", "tab:blue"))
@@ -47,6 +49,4 @@ def coverage_map(run, figures: dict, arrays: dict, path: Path, dpi: int = 110) -
     ax.set_title(f"{run.scenario_name or 'run'}: multibeam coverage {figures['coverage_pct']:.2f} %,\n"
                  f"overlap {figures['overlap_pct']:.1f} % (plan {figures['planned_overlap_pct']:.1f} %), "
                  f"unsounded {figures['hole_area_m2']:.0f} m² ({figures['holes']} holes)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    save(fig, path, dpi)

@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 from coopnav.analysis.coverage import run_coverage  # noqa: E402
 from coopnav.analysis.current import current_series  # noqa: E402
 from coopnav.analysis.energy import VEHICLES, energy_series  # noqa: E402
+from coopnav.analysis.figure_save import save  # noqa: E402
 from coopnav.analysis.metrics import ErrorSeries  # noqa: E402
 from coopnav.analysis.owtt_clock import bias_series, range_scale_series, true_bias_m  # noqa: E402
 from coopnav.analysis.owtt_residuals import range_residuals  # noqa: E402
@@ -130,9 +131,7 @@ def top_view(run: RunData, path: Path) -> None:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="best", fontsize=7)
     fig.suptitle(f"{run.scenario_name or 'run'} ({run.sensor_grade or '?'}): top view")
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
-    fig.savefig(path, dpi=DPI, bbox_inches="tight")
-    plt.close(fig)
+    save(fig, path, DPI, rect=(0, 0, 1, 0.95), crop=True)
 
 
 def _finish(fig, axes, path: Path) -> None:
@@ -141,9 +140,7 @@ def _finish(fig, axes, path: Path) -> None:
         a.grid(alpha=0.3)
         if a.get_legend_handles_labels()[0]:
             a.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    save(fig, path, DPI)
 
 
 def ate_over_time(series: dict[str, ErrorSeries], path: Path) -> None:

@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from coopnav.analysis.figure_save import save  # noqa: E402
 from coopnav.analysis.operator import operator_figures  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import METHODS  # noqa: E402
@@ -191,9 +192,7 @@ def plot_metric(rows: list[dict], x: str, series: str, facets: list[str], metric
             if series:
                 ax.legend(fontsize=7)
     fig.suptitle(f"{metric} vs {x} (mean ± std over seeds)")
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, 100, rect=(0, 0, 1, 0.96))
     return True
 
 
