@@ -103,3 +103,45 @@ def test_the_radio_reaches_the_uuv_only_near_the_surface_when_a_depth_is_set():
     idealised, _ = started_core()
     idealised.on_nav(nav_at(2.0, 0.0, 0.0, 80.0))
     assert idealised.radio_up
+
+
+def test_under_water_the_heartbeat_battery_and_position_go_up_the_modem_every_period():
+    from coopnav.geoframe import map_point
+
+    core, _ = started_core(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0)
+    stepper = ControlStepper(core)
+    ground = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)  # verifies the UUV's signature
+    out = []
+    for k in range(420):  # 42 s at 10 Hz: on the surface until 15 s, then 20 m down, back up at 35 s
+        depth = 20.0 if 150 <= k < 350 else 0.2
+        out += stepper.on_dvl(round(k * 1e8), True, 20.0)
+        out += stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, depth))
+    sent = [(c.sample_ns, answers(list(c.acoustic), ground)) for c in out if c.acoustic]
+    assert [t for t, _ in sent] == [round(20e9) + 1, round(30e9) + 1]  # not at 10 s (radio up), nor at 40 s
+    for t, frames in sent:
+        assert [m.get_type() for m in frames] == ["HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT"]
+        heartbeat, _, position = frames
+        assert heartbeat.type == R.MAV_TYPE_SUBMARINE and heartbeat.custom_mode == 1  # mission
+        assert heartbeat.base_mode & R.MAV_MODE_FLAG_SAFETY_ARMED and heartbeat.get_srcSystem() == 1
+        north, east = map_point(core.geo, position.lat / 1e7, position.lon / 1e7)
+        assert abs(north - 0.5 * (t // 100_000_000)) < 0.01 and abs(east - 3.0) < 0.01
+        assert position.relative_alt == -20_000
+    assert all(len(f) <= 32 for c in out for f in c.acoustic)
+    off, _ = started_core(radio_max_depth_m=0.5, acoustic_telemetry_period_s=None)
+    quiet = ControlStepper(off)
+    for k in range(300):
+        quiet.on_dvl(round(k * 1e8), True, 20.0)
+        assert not any(c.acoustic for c in quiet.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.0, 0.0, 20.0)))
+
+
+def test_the_battery_goes_up_in_sys_status_under_water():
+    from coopnav.schemas import msgs
+
+    core, _ = started_core(radio_max_depth_m=0.5)
+    core.on_battery(msgs.BatterySample(voltage_v=15.2, current_a=2.5, consumed_wh=10.0, remaining_pct=87.4), 1.0)
+    core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
+    core.acoustic.answer(core.acoustic_telemetry(2.0))
+    (_, sys_status, _) = answers(core.acoustic.take(), MavlinkCodec(0, 0, KEY))
+    assert sys_status.battery_remaining == 87 and sys_status.voltage_battery == 15200
+    core.on_nav(nav_at(3.0, 0.0, 0.0, 0.1))
+    assert core.acoustic_telemetry(3.0) == b""  # the radio carries it on the surface

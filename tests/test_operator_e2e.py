@@ -1,7 +1,8 @@
 """`coopnav up` of the short mission with a scripted operator sending the UUV home through the USV's modem
 (the `typical` link), the UUV's radio working only near the surface: the command goes down the acoustic link at its stamp plus the relay latency, the UUV
 acts on it at the first control step its age after the delivery and answers up the link, and the operator
-records the COMMAND_ACK at its delivery to the USV; the UUV's telemetry stops while it is under water."""
+records the COMMAND_ACK at its delivery to the USV; the UUV's radio telemetry stops while it is under water, and a
+little of it comes up the modem instead."""
 
 from __future__ import annotations
 
@@ -38,6 +39,14 @@ def mavlink_transmissions(mcap: str) -> dict[str, list]:
     return out
 
 
+def ack_transmission(mcap: str):
+    """The uuv_to_usv transmission that carried the COMMAND_ACK (the one the operator took at its delivery; the
+    others carry the UUV's telemetry under water)."""
+    (acked,) = [s for s in (m.decode() for m in iter_records(mcap, {"sys/operator/commands"})) if s.event == "acked"]
+    (up,) = [t for t in mavlink_transmissions(mcap)["uuv_to_usv"] if t.delivered and t.rx_ns == acked.acked_ns]
+    return up
+
+
 def last_counters(mcap: str, node: str) -> dict:
     statuses = [m.decode() for m in iter_records(mcap, {f"sys/status/{node}"})]
     return dict(statuses[-1].counters) if statuses else {}
@@ -53,8 +62,7 @@ def test_the_command_goes_down_the_link_and_its_answer_comes_up(operator_run):
                                                                       ("acked", "return", "acoustic", 1)]  # fmt: skip
     sent, acked = steps
     assert sent.header.stamp_ns == sent.due_ns == round(AT_S * S)
-    links = mavlink_transmissions(mcap)
-    (down,), (up,) = links["usv_to_uuv"], links["uuv_to_usv"]
+    (down,), up = mavlink_transmissions(mcap)["usv_to_uuv"], ack_transmission(mcap)
     assert down.delivered and up.delivered
     assert down.tx_ns == round((AT_S + RELAY_S) * S)  # the relay hands it over at the stamp plus its latency
     assert down.size_bytes == 57 + 2  # a signed COMMAND_LONG and the fragment header: one 64-byte modem frame
@@ -69,7 +77,7 @@ def test_the_command_goes_down_the_link_and_its_answer_comes_up(operator_run):
 
 def test_the_uuv_turns_home_at_the_acting_step_and_the_report_tells_the_commands_latency(operator_run):
     mcap = str(operator_run / "run.mcap")
-    (up,) = mavlink_transmissions(mcap)["uuv_to_usv"]
+    up = ack_transmission(mcap)
     modes = [(s.header.stamp_ns, s.mode, s.return_reason) for s in (m.decode() for m in iter_records(mcap, {"uuv/autopilot/status"}))]
     acting_ns = up.tx_ns - 100_000_000
     # uuv/autopilot/status is a 1 Hz snapshot on the node's clock, which runs a little apart from the control
@@ -102,6 +110,21 @@ def test_the_uuvs_radio_falls_silent_under_water_and_comes_back_at_the_surface(o
     assert not np.any((out > under[0] + 1.0) & (out < under[-1] - 1.0))
     (status,) = [m.decode() for m in iter_records(mcap, {"sys/status/uuv_autopilot"})][-1:]
     assert status.counters["radio_submerged_unsent"] > 30  # a heartbeat a second at least
+    # ... while its HEARTBEAT, SYS_STATUS and GLOBAL_POSITION_INT come up the modem every 10 s, signed by the UUV,
+    # on the USV relay's topic for the ground stations: the mode turns to return (5) after the command
+    from coopnav.mavlink import MavlinkCodec, load_key
+
+    ground = MavlinkCodec(255, 190, load_key("default"), 1)
+    relayed = [(m.decode().header.stamp_ns / S, a) for m in iter_records(mcap, {"usv/mavlink/relayed"})
+               for a in ground.parse(m.decode().data)]  # fmt: skip
+    beats = [(t, a.custom_mode) for t, a in relayed if a.get_type() == "HEARTBEAT" and a.get_srcSystem() == 1]
+    sent_s = [10.0 * (t // 10.0) for t, _ in beats]  # from the first control step at or after each 10 s
+    assert len(beats) >= 3 and all(t - s < 2.0 for (t, _), s in zip(beats, sent_s, strict=True)), beats
+    assert all(np.interp(sent_s, t, depth) > RADIO_DEPTH_M - 0.2), beats  # only under water (the gate: the estimate)
+    modes = [mode for _, mode in beats]
+    assert 1 in modes and modes[-1] == 5 and modes == sorted(modes), modes
+    kinds = {a.get_type() for _, a in relayed if a.get_srcSystem() == 1}
+    assert {"HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "COMMAND_ACK"} <= kinds, kinds
 
 
 def test_the_usv_reports_the_submerged_uuv_as_traffic_near_where_it_is(operator_run):

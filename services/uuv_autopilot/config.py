@@ -108,6 +108,11 @@ class AutopilotConfig(StrictModel):
         2.0, ge=0, description="act on a relayed frame at the first control step this long after its delivery "
         "(data time: the same step every run), s",
     )
+    acoustic_telemetry_period_s: float | None = Field(
+        10.0, gt=0, description="while the radio is down (radio_max_depth_m), HEARTBEAT, SYS_STATUS and "
+        "GLOBAL_POSITION_INT go up the modem (signed, for the USV's relay to pass to the ground stations) from the "
+        "first control step at or after each multiple of this, s; None = never",
+    )
     radio_max_depth_m: float | None = Field(
         None, gt=0, description="the radio (MAVLink on the bus: uuv/mavlink/in/*, uuv/mavlink/out) works only while "
         "the navigation's depth is less than this (the antenna above water), m; None = at any depth (idealised)",

@@ -66,6 +66,19 @@ class AutopilotReports:
                                                 self.watch.charge_state(self.battery, returning))]  # fmt: skip
         return self.codec.pack_all([self._heartbeat(), self._sys_status(t_s), self._mission_current(), *battery])
 
+    def acoustic_telemetry(self, t_s: float) -> bytes:
+        """What a ground station needs of the UUV under water, signed for the acoustic link: HEARTBEAT (mode,
+        armed, state), SYS_STATUS (battery, sensor health) and GLOBAL_POSITION_INT (the navigation's estimate).
+        Nothing while the radio carries the same (b"")."""
+        if self.radio_up:
+            return b""
+        position = []
+        if self.nav is not None:
+            state = self._vehicle_state()
+            position.append(telemetry.global_position(self.mav, state, self.geo,
+                                                      self.geo.convergence_rad(state.north, state.east)))  # fmt: skip
+        return self.acoustic_codec.pack_all([self._heartbeat(), self._sys_status(t_s), *position])
+
     def telemetry_frames(self) -> bytes:
         if self.nav is None:
             return b""

@@ -10,7 +10,8 @@ sample time (next_sample_ns). The simulator applies it by its actuation rule
 
 The acoustic status packet (coopnav.uuv_status) comes out of the same control steps: the first
 at or after each multiple of acoustic_status_period_s (from the first period on) carries it,
-made from that step's state.
+made from that step's state; so does the MAVLink telemetry sent up the modem while the radio is
+down (acoustic_telemetry_period_s).
 A sim-time timer would have described whichever pose had arrived when the clock passed the
 multiple (two runs of one seed sent different positions).
 """
@@ -46,6 +47,10 @@ class ControlStepper:
         # The first one period in, as a timer would: before the simulator arms the commands
         # (sim.command_arm_s) it does not wait for them, and the tx time would follow the load.
         self.status_grid.next_due_ns = self.status_grid.period_ns
+        period = core.cfg.acoustic_telemetry_period_s
+        self.telemetry_grid = CommandGrid(period) if period else None  # the same, for the telemetry under water
+        if self.telemetry_grid:
+            self.telemetry_grid.next_due_ns = self.telemetry_grid.period_ns
         self._dvl: tuple[bool, float] | None = None  # latest released (bottom_lock, altitude_m)
 
     def on_pose(self, t_ns: int, nav: NavState) -> list[Command]:
@@ -67,6 +72,8 @@ class ControlStepper:
             if self.grid.due(r.t_ns):
                 setpoints, events = core.control(r.t_ns / 1e9)
                 status = core.acoustic_status(r.t_ns / 1e9) if self.status_grid.due(r.t_ns) else b""
+                if self.telemetry_grid and self.telemetry_grid.due(r.t_ns):
+                    core.acoustic.answer(core.acoustic_telemetry(r.t_ns / 1e9))  # after any answers of the step
                 out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), events, status,
                                    tuple(core.acoustic.take())))
         return out
