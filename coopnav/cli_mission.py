@@ -20,6 +20,9 @@ from coopnav import mission as M
 from coopnav.config import ConfigError, load_scenario
 from coopnav.geoframe import geo_frame
 
+# Coordinates south or west of the origin ("-30", "120,-40") are not options: click leaves what it does not know
+# as an option to the arguments, which then parse or refuse it as a number (a misspelt option among them too).
+NEGATIVE_NUMBERS = {"ignore_unknown_options": True}
 app = typer.Typer(help="Missions and ground-station commands (MAVLink, signed).", no_args_is_help=True)
 
 Vehicle = Annotated[str, typer.Option("--vehicle", "-v", help="uuv or usv")]
@@ -299,7 +302,7 @@ def return_home(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFA
     typer.echo(f"{vehicle}: returning home")
 
 
-@app.command()
+@app.command(context_settings=NEGATIVE_NUMBERS)
 def home(
     north: Annotated[float | None, typer.Argument(help="map north of home, m")] = None,
     east: Annotated[float | None, typer.Argument(help="map east of home, m")] = None,
@@ -308,8 +311,7 @@ def home(
     = "paper-high",
     router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
 ) -> None:  # fmt: skip
-    """Move the UUV's home (where it returns to) to NORTH EAST (map, m) or --here (MAV_CMD_DO_SET_HOME).
-    A negative coordinate after a `--`: coopnav mission home -- 12.5 -30."""
+    """Move the UUV's home (where it returns to) to NORTH EAST (map, m) or --here (MAV_CMD_DO_SET_HOME)."""
     if [v is not None for v in (north, east)] != [not here] * 2:
         _fail("give NORTH and EAST (map, m), or --here")
     lat = lon = None
@@ -320,7 +322,7 @@ def home(
                f"{got.longitude / 1e7:.7f})")
 
 
-@app.command()
+@app.command(context_settings=NEGATIVE_NUMBERS)
 def rally(
     points: Annotated[list[str] | None, typer.Argument(help="rally points NORTH,EAST (map, m)")] = None,
     clear: Annotated[bool, typer.Option("--clear", help="no rally points: a return goes home")] = False,
@@ -328,8 +330,7 @@ def rally(
     = "paper-high",
     router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
 ) -> None:  # fmt: skip
-    """The UUV's rally points: a return goes to the nearest of home and these (MAV_MISSION_TYPE_RALLY).
-    A negative coordinate after a `--`: coopnav mission rally -- 120,-40."""
+    """The UUV's rally points: a return goes to the nearest of home and these (MAV_MISSION_TYPE_RALLY)."""
     if bool(points) == clear:
         _fail("give rally points NORTH,EAST ..., or --clear")
     ne = []
@@ -355,7 +356,7 @@ def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_K
     typer.echo(f"{vehicle}: disarmed")
 
 
-@app.command()
+@app.command(context_settings=NEGATIVE_NUMBERS)
 def station(
     north: Annotated[float | None, typer.Argument(help="map north of the station, m")] = None,
     east: Annotated[float | None, typer.Argument(help="map east of the station, m")] = None,

@@ -96,8 +96,8 @@ def test_cli_upload_status_and_bad_file(stack, tmp_path):
 def test_cli_moves_the_usvs_station_and_sends_it_following(stack):
     router, env = stack
     cli = [sys.executable, "-m", "coopnav.cli_mission", "station"]
-    r = subprocess.run([*cli, "260", "155", "--router", router], env=env, capture_output=True, text=True)
-    lat, lon = GEO.to_geodetic(260.0, 155.0)
+    r = subprocess.run([*cli, "260", "-155", "--router", router], env=env, capture_output=True, text=True)
+    lat, lon = GEO.to_geodetic(260.0, -155.0)
     assert r.returncode == 0 and f"({lat:.7f}, {lon:.7f})" in r.stdout, r.stderr
     r = subprocess.run([*cli, "--follow", "--router", router], env=env, capture_output=True, text=True)
     assert r.returncode == 0 and "following the UUV" in r.stdout, r.stderr
@@ -111,7 +111,7 @@ def test_cli_moves_the_usvs_station_and_sends_it_following(stack):
 def test_cli_moves_the_uuvs_home_and_a_return_without_an_estimate_is_refused(stack):
     router, env = stack
     cli = [sys.executable, "-m", "coopnav.cli_mission"]
-    r = subprocess.run([*cli, "home", "--router", router, "--", "12.5", "-30"], env=env, capture_output=True, text=True)
+    r = subprocess.run([*cli, "home", "--router", router, "12.5", "-30"], env=env, capture_output=True, text=True)
     lat, lon = GEO.to_geodetic(12.5, -30.0)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == f"uuv: home at north 12.50 m, east -30.00 m ({lat:.7f}, {lon:.7f})"
@@ -131,17 +131,19 @@ def test_cli_uploads_and_clears_the_uuvs_rally_points(stack):
     cli = [sys.executable, "-m", "coopnav.cli_mission", "rally", "--router", router]
     with bus.open_session(router) as session, GcsClient(session, "uuv") as gcs:
         gcs.upload(items(), timeout_s=20)
-    r = subprocess.run([*cli, "--", "120,-40", "60.5,10"], env=env, capture_output=True, text=True)
+    r = subprocess.run([*cli, "-120,-40", "60.5,10"], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "uuv: 2 rally points; 0: north 120 m, east -40 m; 1: north 60.5 m, east 10 m"
+    assert r.stdout.strip() == "uuv: 2 rally points; 0: north -120 m, east -40 m; 1: north 60.5 m, east 10 m"
     with bus.open_session(router) as session, GcsClient(session, "uuv") as gcs:
         got = gcs.download(mission_type=M.RALLY_TYPE)
         assert [i.command for i in got] == [mavlink.mavlink2.MAV_CMD_NAV_RALLY_POINT] * 2
-        assert [GEO.to_ned(i.x, i.y) for i in got] == [pytest.approx((120.0, -40.0), abs=0.02),
+        assert [GEO.to_ned(i.x, i.y) for i in got] == [pytest.approx((-120.0, -40.0), abs=0.02),
                                                        pytest.approx((60.5, 10.0), abs=0.02)]  # fmt: skip
         assert len(gcs.download()) == len(items())  # the mission's own list is untouched
     r = subprocess.run([*cli, "--", "120;-40"], env=env, capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.strip() == "error: rally point '120;-40': expected NORTH,EAST in metres"
+    r = subprocess.run([*cli, "--rally-point", "1,2"], env=env, capture_output=True, text=True)  # not an option
+    assert r.returncode == 2 and r.stderr.strip() == "error: rally point '--rally-point': expected NORTH,EAST in metres"
     r = subprocess.run([*cli, "--clear"], env=env, capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == "uuv: 0 rally points", r.stderr
     with bus.open_session(router) as session, GcsClient(session, "uuv") as gcs:
