@@ -103,13 +103,21 @@ def test_the_modem_of_a_dark_vehicle_is_silent():
         core.submit("uuv_to_usv", Packet(9, "uuv_status", 15, 11 * S))
     _, records_plain = plain.advance(30 * S)
     deliveries, records = cut.advance(30 * S)
-    fate = {(r.direction, r.seq): r.fate for r in records}
+    fate = {(r.direction, r.seq): r.fate for r in records}  # the last record of each
     # 0, 1 arrive before the cut-off; 2 leaves at 9 s and would arrive at 10.9 s: in flight when the UUV goes dark;
     # 3 and 4 wait behind it until 10.2 s, when the receiver is dark; 5 and the UUV's own packet never leave.
     assert [d.packet.seq for d in deliveries] == [0, 1]
-    assert fate[("usv_to_uuv", 2)] == "delivered" and cut.counters["usv_to_uuv:dark_in_flight"] == 1
+    assert fate[("usv_to_uuv", 2)] == "dark_in_flight" and cut.counters["usv_to_uuv:dark_in_flight"] == 1
+    first, last = [r for r in records if r.seq == 2]
+    assert (first.fate, last.fate, last.delivered) == ("delivered", "dark_in_flight", False)
+    assert first.rx_ns == last.rx_ns == round(10.9 * S) and cut.counters["usv_to_uuv:delivered"] == 3
     assert [fate[("usv_to_uuv", i)] for i in (3, 4, 5)] == ["dark"] * 3 and fate[("uuv_to_usv", 9)] == "dark"
-    assert [r.rx_ns for r in records_plain if r.seq in (0, 1, 2)] == [r.rx_ns for r in records if r.seq in (0, 1, 2)]
+    assert [r.rx_ns for r in records_plain if r.seq in (0, 1, 2)] == [r.rx_ns for r in records if r.seq in (0, 1, 2)][:3]
+    from coopnav.analysis.reader import final_fates
+    from coopnav.analysis.report import link_stats
+
+    stats = link_stats(final_fates(records))  # as the analysis reads them (the same fields)
+    assert stats["fates"] == {"delivered": 2, "dark_in_flight": 1, "dark": 4} and stats["delivered"] == 2
 
 
 VEHICLE = ServiceSpec("uuv_autopilot", "uuv", StrictModel)

@@ -271,9 +271,19 @@ class _Collector:
             run.problems.append(f"{topic}: {n} undecodable message(s) skipped (first at {first})")
         run.truth = _trajectory(self.gt)
         run.usv_truth = _trajectory(self.usv)
+        run.transmissions = final_fates(run.transmissions)
         for m in run.methods.values():
             _finish_method(m)
         return run
+
+
+def final_fates(transmissions: list) -> list:
+    """Each transmission's last word: a "dark_in_flight" record (its receiver went dark while it was on its way)
+    replaces the delivered or duplicate record of the same packet and delivery time."""
+    dark = {(t.direction, t.seq, t.rx_ns) for t in transmissions if t.fate == "dark_in_flight"}
+    if not dark:
+        return transmissions
+    return [t for t in transmissions if t.fate == "dark_in_flight" or (t.direction, t.seq, t.rx_ns) not in dark]
 
 
 def _trajectory(rows: list) -> Trajectory:

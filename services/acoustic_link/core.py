@@ -9,7 +9,8 @@ The model and the profiles are documented in params.py.
 A vehicle whose battery is cut off (`cut_off`, from the simulator's failsafe event) has no modem
 from then on: a packet that would start while its sender or receiver is dark goes nowhere (fate
 "dark", no channel time, no random draw), and one in flight when its receiver goes dark is not
-delivered (counted `<direction>:dark_in_flight`; its record says delivered: the channel did).
+delivered: a second record of it, fate "dark_in_flight" with the delivery's rx_ns, overrides the first
+("delivered" or "duplicate", made when the channel's fate was drawn; counted `<direction>:dark_in_flight`).
 """
 
 from __future__ import annotations
@@ -175,8 +176,8 @@ class LinkCore:
                 chan = self._channels[data]
                 if chan.queue and chan.busy_until_ns <= when:
                     self._start(data, chan.queue.popleft(), when)
-            elif self._dark(ENDS[data.direction][1], when):
-                self.counters[f"{data.direction}:dark_in_flight"] += 1
+            elif self._dark(ENDS[data.direction][1], when):  # its record said delivered: this one overrides it
+                self._record(data.direction, data.packet, "dark_in_flight", rx_ns=data.rx_ns)
             else:
                 self._deliveries.append(data)
         self.time_ns = max(self.time_ns, t_ns)
