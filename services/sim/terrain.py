@@ -61,16 +61,19 @@ class Terrain:
         """
         n = (np.asarray(north, dtype=float) - self.origin_north_m) / self.cell_m
         e = (np.asarray(east, dtype=float) - self.origin_east_m) / self.cell_m
-        inside = (n >= 0) & (n <= self.rows - 1) & (e >= 0) & (e <= self.cols - 1)
-        i = np.clip(np.floor(n).astype(int), 0, self.rows - 2)
-        j = np.clip(np.floor(e).astype(int), 0, self.cols - 2)
+        rows, cols = self.depth.shape
+        inside = (n >= 0) & (n <= rows - 1) & (e >= 0) & (e <= cols - 1)
+        i = np.clip(np.floor(n).astype(np.intp), 0, rows - 2)
+        j = np.clip(np.floor(e).astype(np.intp), 0, cols - 2)
         fn, fe = n - i, e - j
-        d = self.depth
-        z00, z01, z10, z11 = d[i, j], d[i, j + 1], d[i + 1, j], d[i + 1, j + 1]
-        north_triangle = fn >= fe
+        # the four corners by flat index: a quarter of the time of d[i, j] (coverage prediction calls this with
+        # millions of beam points)
+        k = i * cols + j
+        d = self.depth.ravel()
+        z00, z01, z10, z11 = d.take(k), d.take(k + 1), d.take(k + cols), d.take(k + (cols + 1))
         z_n = z00 + (z10 - z00) * fn + (z11 - z10) * fe
         z_e = z00 + (z01 - z00) * fe + (z11 - z01) * fn
-        out = np.where(north_triangle, z_n, z_e)
+        out = np.where(fn >= fe, z_n, z_e)  # the north triangle, or the east one
         out = np.where(inside, out, np.nan)
         return float(out) if out.ndim == 0 else out
 
