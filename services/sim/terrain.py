@@ -66,7 +66,7 @@ class Terrain:
         i = np.clip(np.floor(n).astype(np.intp), 0, rows - 2)
         j = np.clip(np.floor(e).astype(np.intp), 0, cols - 2)
         fn, fe = n - i, e - j
-        # the four corners by flat index: a quarter of the time of d[i, j] (coverage prediction calls this with
+        # the four corners by flat index, a fraction of the time of d[i, j] (coverage prediction calls this with
         # millions of beam points)
         k = i * cols + j
         d = self.depth.ravel()
