@@ -152,3 +152,17 @@ def test_the_usv_reports_the_submerged_uuv_as_traffic_near_where_it_is(operator_
             errors.append(math.dist(map_point(geo, a.lat / 1e7, a.lon / 1e7), truth[t][:2]))
     assert len(errors) > 40 and max(errors) < 5.0  # a USBL fix or the UUV's estimate, at ~1 m/s
     assert any(a.squawk & FLAG_RETURN for _, a in reports)  # the UUV's status says it is returning
+
+
+def test_the_report_tells_how_old_the_ground_stations_picture_of_the_uuv_was(operator_run):
+    import json
+
+    g = json.loads((operator_run / "report.json").read_text())["ground_station"]
+    assert g["positions"]["radio"] > 0 and g["positions"]["modem"] >= 3 and g["positions"]["traffic"] > 40, g
+    assert g["heartbeats"]["modem"] >= 3 and g["radio_silent_s"] > 30.0, g
+    # under water the USV's traffic report (its USBL fix, every second) keeps the picture fresh, the modem's
+    # telemetry every 10 s the mode and battery; by radio on the surface it is a fraction of a second old
+    assert g["position_age_radio_silent_s"]["max"] < 5.0 and g["position_age_s"]["p95"] < 3.0, g
+    assert 5.0 < g["heartbeat_gap_max_s"] <= 30.0, g  # 1 s by radio; 10 s up the modem, or 20 if one is lost
+    md = (operator_run / "report.md").read_text()
+    assert "## The ground station's view of the UUV" in md and "up the modem" in md

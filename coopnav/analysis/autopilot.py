@@ -17,10 +17,15 @@ SEVERITIES = {v: k.removeprefix("MAV_SEVERITY_").lower() for k, v in vars(mavlin
 _V2_MAGIC = 0xFD
 
 
+def frames_with_ids(data: bytes, msg_ids) -> bytes:
+    """The frames of these message ids among the MAVLink v2 frames in `data`, picked by their headers (a parse of
+    every frame on a telemetry topic would cost the analysis ~1 s per hour of recording)."""
+    return b"".join(f for f in split_frames(data) if f[0] == _V2_MAGIC and int.from_bytes(f[7:10], "little") in msg_ids)
+
+
 def statustext_frames(data: bytes) -> bytes:
-    """The STATUSTEXT frames among the MAVLink v2 frames in `data` (by their headers: most frames on the
-    topic are telemetry, and a parse of each would cost the analysis ~1 s per hour of recording)."""
-    return b"".join(f for f in split_frames(data) if f[0] == _V2_MAGIC and int.from_bytes(f[7:10], "little") == STATUSTEXT_ID)
+    """The STATUSTEXT frames among the MAVLink v2 frames in `data`."""
+    return frames_with_ids(data, (STATUSTEXT_ID,))
 
 
 class AutopilotLog:

@@ -19,6 +19,7 @@ from mcap.stream_reader import StreamReader
 from coopnav import schemas
 from coopnav.analysis.autopilot import AutopilotLog
 from coopnav.analysis.coverage import Ping
+from coopnav.analysis.gcs_view import GcsView
 from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.pointcloud import Cloud, decode_cloud
 from coopnav.recording import recorded_config
@@ -102,6 +103,7 @@ class RunData:
     battery: dict = field(default_factory=dict)  # vehicle -> its last <vehicle>/sensors/battery (BatterySample)
     cutoff_s: dict = field(default_factory=dict)  # vehicle -> when its battery's cut-off left it dark (sim/energy dark_ns)
     autopilot: AutopilotLog = field(default_factory=AutopilotLog)  # the UUV autopilot's modes and STATUSTEXTs
+    gcs: GcsView = field(default_factory=GcsView)  # what a ground station heard of the UUV
     operator: list = field(default_factory=list)  # OperatorCommand of sys/operator/commands (a scripted operator)
     usbl_fixes: list = field(default_factory=list)  # (ping time ns, position (3,) m map, covariance (9,) m^2) of usv/usbl/fix
     mbes: list = field(default_factory=list)  # coverage.Ping of every uuv/sensors/mbes ping (finite returns)
@@ -188,6 +190,10 @@ class _Collector:
             elif topic == "uuv/mavlink/out":
                 m = schemas.decode(type_name, data)
                 run.autopilot.on_frames(m.data, (m.header.stamp_ns or log_time_ns) / 1e9)
+                run.gcs.on_frames(topic, m.data, (m.header.stamp_ns or log_time_ns) / 1e9)
+            elif topic in ("usv/mavlink/relayed", "usv/mavlink/out"):
+                m = schemas.decode(type_name, data)
+                run.gcs.on_frames(topic, m.data, (m.header.stamp_ns or log_time_ns) / 1e9)
             elif topic == "sys/operator/commands":
                 run.operator.append(schemas.decode(type_name, data))
             elif topic == "sim/terrain":

@@ -219,6 +219,7 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     if report["autopilot"] and "uuv" in run.cutoff_s:  # its status stops there: the computer went dark
         report["autopilot"]["dark_s"] = run.cutoff_s["uuv"]
     report["operator"] = operator_report(run.operator)
+    report["ground_station"] = run.gcs.report(float(run.truth.t[-1]) if len(run.truth) else 0.0)
     if len(run.truth) and not report["energy"]:
         missing.append("vehicle energy (sim/energy/*): no energy figures")
     if not run.transmissions:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 
 from coopnav.analysis.autopilot import autopilot_section
+from coopnav.analysis.gcs_view import gcs_view_section
 from coopnav.analysis.operator import operator_section, operator_summary
 from coopnav.analysis.paper import METHOD_LABELS, TABLE5
 
@@ -128,6 +129,7 @@ def markdown(report: dict) -> str:
     out += energy_section(report.get("energy", {}), usbl)
     out += autopilot_section(report.get("autopilot", {}))
     out += operator_section(report.get("operator", {}))
+    out += gcs_view_section(report.get("ground_station", {}))
     mountings = [(name, m) for name, m in report.get("methods", {}).items() if "usbl_mounting_final_deg" in m]
     if "mounting_error_deg" in usbl or mountings:
         out += ["## USBL transceiver mounting", ""]
