@@ -3,7 +3,7 @@ has, from radio telemetry, telemetry up the modem and the USV's traffic reports,
 
 import pytest
 
-from coopnav.analysis.gcs_view import GcsView, gcs_view_section
+from coopnav.analysis.gcs_view import GcsView, gcs_figures, gcs_view_section
 from coopnav.mavlink import MavlinkCodec
 
 UUV, USV = MavlinkCodec(1, 1, None, require_signed=False), MavlinkCodec(2, 1, None, require_signed=False)
@@ -38,9 +38,22 @@ def test_the_age_of_the_newest_position_over_radio_modem_and_traffic():
     assert r["heartbeat_gap_max_s"] == 4.0  # 2 -> 6 (the modem's) and 6 -> 10
     (line,) = [x for x in gcs_view_section(r) if x.startswith("The newest")]
     assert "1.7 s old on average" in line and "over the 5 s without the UUV's radio 3.0 s on average" in line
+    assert gcs_figures(r) == {"position_age_s": pytest.approx(21.9 / 13), "heartbeat_gap_max_s": 4.0,
+                              "position_age_radio_silent_s": pytest.approx(3.02)}  # sweep.csv gcs_*  # fmt: skip
+
+
+def test_a_sweeps_table_of_a_ground_station_metric():
+    from coopnav.analysis.sweep_out import markdown
+
+    rows = [{"run_id": link, "status": "ok", "seed": 7, "link": link, "gcs_position_age_radio_silent_s": age}
+            for link, age in [("typical", 1.3), ("harsh", 2.5)]]  # fmt: skip
+    text = markdown(rows, "command-latency", "link", "", [], ["position_age_radio_silent_s"])
+    assert "## position_age_radio_silent_s: the same over the seconds without the UUV's radio" in text
+    assert "(The ground station's view of the UUV)" in text and "| harsh | 2.50 ± 0.00 (n=1) |" in text
 
 
 def test_nothing_heard_gives_no_section():
     view = GcsView()
     view.on_frames("usv/mavlink/out", position(USV, 1.0) + heartbeat(USV), 1.0)
     assert view.report(10.0) == {} and gcs_view_section({}) == []
+    assert gcs_figures({}) == {"position_age_s": None, "position_age_radio_silent_s": None, "heartbeat_gap_max_s": None}

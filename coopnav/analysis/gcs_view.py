@@ -82,6 +82,14 @@ def _stats(v: np.ndarray) -> dict:
     return {"mean": float(np.mean(v)), "p95": float(np.percentile(v, 95)), "max": float(np.max(v))}
 
 
+def gcs_figures(view: dict) -> dict:
+    """sweep.csv's gcs_* (sweep_def.GCS_METRICS) of report.json's "ground_station"; None where it has none."""
+    silent = view.get("position_age_radio_silent_s")
+    return {"position_age_s": view["position_age_s"]["mean"] if view else None,
+            "position_age_radio_silent_s": silent["mean"] if silent else None,
+            "heartbeat_gap_max_s": view.get("heartbeat_gap_max_s")}  # fmt: skip
+
+
 def gcs_view_section(view: dict) -> list[str]:
     """report.md's "The ground station's view of the UUV"."""
     if not view:

@@ -90,8 +90,13 @@ OPERATOR_METRICS = {  # a scripted operator's commands (report.json operator; em
     "tries": "sends per command, mean",
     "unanswered": "commands given up or still unanswered at the end",
 }
-RUN_METRICS = {"survey": SURVEY_METRICS, "usbl": USBL_METRICS, "operator": OPERATOR_METRICS}  # panels of a run's
-# figures (sweep.csv: <panel>_<metric>)
+GCS_METRICS = {  # what a ground station heard of the UUV (report.json ground_station, coopnav/analysis/gcs_view.py)
+    "position_age_s": "mean age of the newest UUV position a ground station had, each second (sim s)",
+    "position_age_radio_silent_s": "the same over the seconds without the UUV's radio (sim s; empty if always heard)",
+    "heartbeat_gap_max_s": "the longest wait for a UUV HEARTBEAT at the ground station, by any path (sim s)",
+}
+RUN_METRICS = {"survey": SURVEY_METRICS, "usbl": USBL_METRICS, "operator": OPERATOR_METRICS,
+               "gcs": GCS_METRICS}  # panels of a run's figures (sweep.csv: <panel>_<metric>)  # fmt: skip
 
 
 def run_panel(metric: str) -> str | None:
@@ -100,7 +105,7 @@ def run_panel(metric: str) -> str | None:
 
 
 def all_metrics() -> dict[str, str]:
-    return METRICS | SURVEY_METRICS | USBL_METRICS | OPERATOR_METRICS
+    return METRICS | SURVEY_METRICS | USBL_METRICS | OPERATOR_METRICS | GCS_METRICS
 
 
 COUNTS = ("keyframes", "loop_closures_accepted", "usbl_fixes_received", "usbl_fixes_used", "usbl_fixes_gated",

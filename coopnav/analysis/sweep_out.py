@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from coopnav.analysis.figure_save import save  # noqa: E402
+from coopnav.analysis.gcs_view import gcs_figures  # noqa: E402
 from coopnav.analysis.operator import operator_figures  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.reader import METHODS  # noqa: E402
@@ -23,9 +24,10 @@ METHOD_FIELDS = (*METRICS, *COUNTS)
 SURVEY = "survey"  # the columns' prefix and the panel of SURVEY_METRICS (a run's, not a method's)
 USBL = "usbl"  # of USBL_METRICS
 OPERATOR = "operator"  # of OPERATOR_METRICS
-PANELS = (*METHODS, SURVEY, USBL, OPERATOR)
+GCS = "gcs"  # of GCS_METRICS
+PANELS = (*METHODS, SURVEY, USBL, OPERATOR, GCS)
 LABELS = METHOD_LABELS | {SURVEY: "Survey flown (true path)", USBL: "USBL fixes and the USV",
-                          OPERATOR: "Operator's commands"}  # fmt: skip
+                          OPERATOR: "Operator's commands", GCS: "The ground station's view of the UUV"}  # fmt: skip
 LINK_FIELDS = ("transmissions", "delivered", "delivery_ratio", "delay_mean_s", "delay_p95_s", "delay_max_s")
 
 
@@ -57,6 +59,8 @@ def row_for(run, outcome) -> dict:
         row[f"{USBL}_{f}"] = usbl.get(f)
     for f, v in operator_figures(rep.get("operator", {})).items():
         row[f"{OPERATOR}_{f}"] = v
+    for f, v in gcs_figures(rep.get("ground_station", {})).items():
+        row[f"{GCS}_{f}"] = v
     link = rep.get("link", {})
     for f in LINK_FIELDS:
         row[f"link_{f}"] = link.get(f)
