@@ -83,10 +83,17 @@ class Record:
 
 def iter_records(path: str, keys: set[str] | None = None) -> Iterator[Record]:
     """Records in log-time order (needs a finished file; see coopnav mcap recover)."""
+    from coopnav.recording_reader import ordered_messages
+
     with open(path, "rb") as f:
         reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(topics=list(keys) if keys else None, log_time_order=True):
-            yield Record(channel.topic, schema.name if schema else "", message.log_time, message.data)
+        summary = reader.get_summary()
+        if summary is None or not summary.chunk_indexes:  # mcap reads such a file record by record
+            for schema, channel, message in reader.iter_messages(topics=list(keys) if keys else None):
+                yield Record(channel.topic, schema.name if schema else "", message.log_time, message.data)
+            return
+        for topic, schema_name, log_time, data in ordered_messages(f, keys or None, summary):
+            yield Record(topic, schema_name, log_time, data)
 
 
 def recorded_config(metadata: dict[str, dict[str, str]], node_id: str) -> dict:

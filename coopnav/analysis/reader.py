@@ -23,6 +23,7 @@ from coopnav.analysis.gcs_view import GcsView
 from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.pointcloud import Cloud, decode_cloud
 from coopnav.recording import recorded_config
+from coopnav.recording_reader import ordered_messages
 from coopnav.truth import truth_samples
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -342,8 +343,8 @@ def _read_indexed(path: Path, col: _Collector) -> None:
             raise ValueError("no summary section")
         for md in reader.iter_metadata():
             col.run.metadata[md.name] = dict(md.metadata)
-        for schema, channel, message in reader.iter_messages(log_time_order=True):
-            col.handle(channel.topic, schema.name if schema else "", message.log_time, message.data)
+        for topic, schema_name, log_time, data in ordered_messages(f, summary=summary):
+            col.handle(topic, schema_name, log_time, data)
 
 
 def _read_stream(path: Path, col: _Collector) -> None:
