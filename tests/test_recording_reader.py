@@ -54,3 +54,25 @@ def test_a_file_without_a_summary_is_refused():
     cut = data[: len(data) // 2]  # a writer killed mid-run: no summary, no chunk index
     with pytest.raises(ValueError):
         list(ordered_messages(io.BytesIO(cut)))
+
+
+def test_the_analysis_reads_only_its_topics_and_counts_every_message(tmp_path):
+    from coopnav.analysis.reader import load_run
+    from coopnav.schemas import msgs
+
+    path = tmp_path / "run.mcap"
+    with open(path, "wb") as f:
+        w = RecordingWriter(f, chunk_size=4096)
+        for k in range(200):
+            t = k * 100_000_000
+            clock = msgs.Clock(sim_time_ns=t)
+            clock.header.stamp_ns = t
+            w.write_msg("sim/clock", clock)  # not a topic of the report: skipped, counted
+            if k % 10 == 0:
+                event = msgs.SupervisorEvent(node="sim", event="restart" if k == 50 else "start")
+                event.header.stamp_ns = t
+                w.write_msg("sys/events", event)
+        w.finish()
+    run = load_run(path)
+    assert run.indexed and run.messages == 220 and run.topics == {"sim/clock": 200, "sys/events": 20}
+    assert [(e.node, e.event, e.header.stamp_ns) for e in run.supervision] == [("sim", "restart", 5_000_000_000)]

@@ -158,6 +158,14 @@ class _Collector:
         self._pose_last: dict[str, float] = {}
         self._current_last = -1e18
         self._bad: dict[str, list] = {}  # topic -> [undecodable messages, where the first was]
+        self._routes: dict = {}  # topic -> its reader (route), found once
+        self._exact = {
+            "sim/truth/uuv": self._truth, "sim/truth/usv": self._truth, "uuv/autopilot/status": self._autopilot_status,
+            "uuv/mavlink/out": self._frames, "usv/mavlink/relayed": self._frames, "usv/mavlink/out": self._frames,
+            "sys/operator/commands": self._append("operator"), "sim/terrain": self._terrain,
+            "link/transmissions": self._append("transmissions"), "sys/events": self._event, "usv/sensors/usbl": self._usbl,
+            "usv/usbl/fix": self._usbl_fix, "uuv/sensors/mbes": self._mbes_topic,
+        }  # fmt: skip
 
     def method(self, name: str) -> MethodData:
         m = self.run.methods.get(name)
@@ -169,55 +177,83 @@ class _Collector:
         run = self.run
         run.messages += 1
         run.topics[topic] = run.topics.get(topic, 0) + 1
-        parts = topic.split("/")
+        route = self.route(topic)
+        if route is None:
+            return
         try:
-            if topic == "sim/truth/uuv" or topic == "sim/truth/usv":
-                series = truth_samples(schemas.decode(type_name, data), log_time_ns)
-                rows = np.column_stack([series.t_ns * 1e-9, series.position, series.quat_wxyz])
-                (self.gt if topic.endswith("uuv") else self.usv).extend(rows.tolist())
-                if topic.endswith("uuv"):
-                    self._truth_current(series)
-            elif parts[:2] == ["sim", "energy"] and len(parts) == 3:
-                e = schemas.decode(type_name, data)
-                t = (e.header.stamp_ns or log_time_ns) * 1e-9
-                run.energy.setdefault(parts[2], []).append((t, e.propulsion_energy_j, e.hotel_energy_j, e.propulsion_power_w))
-                if e.dark_ns:
-                    run.cutoff_s[parts[2]] = e.dark_ns * 1e-9
-            elif len(parts) == 3 and parts[1:] == ["sensors", "battery"]:
-                run.battery[parts[0]] = schemas.decode(type_name, data)  # log time order: the last one stays
-            elif topic == "uuv/autopilot/status":
-                m = schemas.decode(type_name, data)
-                run.autopilot.on_status(m, (m.header.stamp_ns or log_time_ns) / 1e9)
-            elif topic == "uuv/mavlink/out":
-                m = schemas.decode(type_name, data)
-                run.autopilot.on_frames(m.data, (m.header.stamp_ns or log_time_ns) / 1e9)
-                run.gcs.on_frames(topic, m.data, (m.header.stamp_ns or log_time_ns) / 1e9)
-            elif topic in ("usv/mavlink/relayed", "usv/mavlink/out"):
-                m = schemas.decode(type_name, data)
-                run.gcs.on_frames(topic, m.data, (m.header.stamp_ns or log_time_ns) / 1e9)
-            elif topic == "sys/operator/commands":
-                run.operator.append(schemas.decode(type_name, data))
-            elif topic == "sim/terrain":
-                run.terrain = schemas.decode(type_name, data)
-            elif topic == "link/transmissions":
-                run.transmissions.append(schemas.decode(type_name, data))
-            elif topic == "sys/events":
-                ev = schemas.decode(type_name, data)
-                if ev.event in INTERRUPTION_EVENTS:
-                    run.supervision.append(ev)
-            elif topic == "usv/sensors/usbl":
-                m = schemas.decode(type_name, data)
-                run.usbl.append((m.header.sample_ns or m.header.stamp_ns, m.valid, m.slant_range_m))
-            elif topic == "usv/usbl/fix":
-                f = schemas.decode(type_name, data)
-                run.usbl_fixes.append((f.header.sample_ns, (f.position.x, f.position.y, f.position.z), tuple(f.covariance)))
-            elif topic == "uuv/sensors/mbes":
-                self._mbes(schemas.decode(type_name, data), log_time_ns)
-            elif len(parts) >= 4 and parts[0] == "uuv" and parts[1] == "nav":
-                self._nav(parts[2], "/".join(parts[3:]), type_name, log_time_ns, data)
+            route(topic, type_name, log_time_ns, data)
         except Exception as e:  # a corrupt payload costs one message, never the report
             first = self._bad.setdefault(topic, [0, f"{log_time_ns * 1e-9:.3f} s, {type(e).__name__}"])
             first[0] += 1
+
+    def route(self, topic: str):
+        """The method that reads `topic`'s messages; None for a topic the report does not use (not read)."""
+        r = self._routes.get(topic, False)
+        if r is False:
+            parts = topic.split("/")
+            r = self._routes[topic] = self._exact.get(topic) or (
+                self._energy if parts[:2] == ["sim", "energy"] and len(parts) == 3
+                else self._battery if len(parts) == 3 and parts[1:] == ["sensors", "battery"]
+                else self._nav_topic if len(parts) >= 4 and parts[:2] == ["uuv", "nav"]
+                else None)  # fmt: skip
+        return r
+
+    def _truth(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        series = truth_samples(schemas.decode(type_name, data), log_time_ns)
+        rows = np.column_stack([series.t_ns * 1e-9, series.position, series.quat_wxyz])
+        (self.gt if topic.endswith("uuv") else self.usv).extend(rows.tolist())
+        if topic.endswith("uuv"):
+            self._truth_current(series)
+
+    def _energy(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        vehicle, e = topic.split("/")[2], schemas.decode(type_name, data)
+        t = (e.header.stamp_ns or log_time_ns) * 1e-9
+        self.run.energy.setdefault(vehicle, []).append((t, e.propulsion_energy_j, e.hotel_energy_j, e.propulsion_power_w))
+        if e.dark_ns:
+            self.run.cutoff_s[vehicle] = e.dark_ns * 1e-9
+
+    def _battery(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        self.run.battery[topic.split("/")[0]] = schemas.decode(type_name, data)  # log time order: the last one stays
+
+    def _autopilot_status(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        m = schemas.decode(type_name, data)
+        self.run.autopilot.on_status(m, (m.header.stamp_ns or log_time_ns) / 1e9)
+
+    def _frames(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        m = schemas.decode(type_name, data)
+        t_s = (m.header.stamp_ns or log_time_ns) / 1e9
+        if topic == "uuv/mavlink/out":
+            self.run.autopilot.on_frames(m.data, t_s)
+        self.run.gcs.on_frames(topic, m.data, t_s)
+
+    def _append(self, to: str):
+        def read(topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+            getattr(self.run, to).append(schemas.decode(type_name, data))
+
+        return read
+
+    def _terrain(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        self.run.terrain = schemas.decode(type_name, data)
+
+    def _event(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        ev = schemas.decode(type_name, data)
+        if ev.event in INTERRUPTION_EVENTS:
+            self.run.supervision.append(ev)
+
+    def _usbl(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        m = schemas.decode(type_name, data)
+        self.run.usbl.append((m.header.sample_ns or m.header.stamp_ns, m.valid, m.slant_range_m))
+
+    def _usbl_fix(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        f = schemas.decode(type_name, data)
+        self.run.usbl_fixes.append((f.header.sample_ns, (f.position.x, f.position.y, f.position.z), tuple(f.covariance)))
+
+    def _mbes_topic(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        self._mbes(schemas.decode(type_name, data), log_time_ns)
+
+    def _nav_topic(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        parts = topic.split("/")
+        self._nav(parts[2], "/".join(parts[3:]), type_name, log_time_ns, data)
 
     def _nav(self, name: str, leaf: str, type_name: str, log_time_ns: int, data: bytes) -> None:
         if leaf == "keyframes":
@@ -343,8 +379,14 @@ def _read_indexed(path: Path, col: _Collector) -> None:
             raise ValueError("no summary section")
         for md in reader.iter_metadata():
             col.run.metadata[md.name] = dict(md.metadata)
-        for topic, schema_name, log_time, data in ordered_messages(f, summary=summary):
+        stats = summary.statistics
+        topics = {c.topic for c in summary.channels.values()}
+        read = [t for t in topics if col.route(t) is not None] if stats is not None else None  # the rest is skipped
+        for topic, schema_name, log_time, data in ordered_messages(f, read, summary):
             col.handle(topic, schema_name, log_time, data)
+        if stats is not None:  # what was not read counted all the same
+            col.run.messages = stats.message_count
+            col.run.topics = {summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()}
 
 
 def _read_stream(path: Path, col: _Collector) -> None:
