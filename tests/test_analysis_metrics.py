@@ -107,3 +107,14 @@ def test_terrain_error_against_the_true_grid():
     out = terrain_error([pts], g)
     assert out["points"] == 2
     assert out["rms_m"] == pytest.approx(math.sqrt(0.5)) and out["mean_m"] == pytest.approx(0.5)
+
+
+def test_unique_cells_are_numpys_row_wise_unique():
+    from coopnav.analysis.consistency import unique_cells
+
+    rng = np.random.default_rng(1)
+    for n in (1, 7, 2500):
+        ij = rng.integers(-40, 40, (n, 2))
+        cells, inverse = unique_cells(ij)
+        want_cells, want_inverse = np.unique(ij, axis=0, return_inverse=True)
+        assert np.array_equal(cells, want_cells) and np.array_equal(inverse, want_inverse.ravel())
