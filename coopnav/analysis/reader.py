@@ -201,7 +201,7 @@ class _Collector:
     def _truth(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
         series = truth_samples(schemas.decode(type_name, data), log_time_ns)
         rows = np.column_stack([series.t_ns * 1e-9, series.position, series.quat_wxyz])
-        (self.gt if topic.endswith("uuv") else self.usv).extend(rows.tolist())
+        (self.gt if topic.endswith("uuv") else self.usv).append(rows)  # (n, 8) blocks, stacked at the end
         if topic.endswith("uuv"):
             self._truth_current(series)
 
@@ -312,8 +312,8 @@ class _Collector:
         run = self.run
         for topic, (n, first) in self._bad.items():
             run.problems.append(f"{topic}: {n} undecodable message(s) skipped (first at {first})")
-        run.truth = _trajectory(self.gt)
-        run.usv_truth = _trajectory(self.usv)
+        run.truth = _trajectory(np.vstack(self.gt) if self.gt else [])
+        run.usv_truth = _trajectory(np.vstack(self.usv) if self.usv else [])
         run.transmissions = final_fates(run.transmissions)
         for m in run.methods.values():
             _finish_method(m)
@@ -329,8 +329,9 @@ def final_fates(transmissions: list) -> list:
     return [t for t in transmissions if t.fate == "dark_in_flight" or (t.direction, t.seq, t.rx_ns) not in dark]
 
 
-def _trajectory(rows: list) -> Trajectory:
-    if not rows:
+def _trajectory(rows) -> Trajectory:
+    """rows: (t s, position 3, quaternion wxyz 4) each, a list or an (n, 8) array."""
+    if not len(rows):
         return Trajectory.empty()
     a = np.array(rows, dtype=float)
     return Trajectory(a[:, 0], a[:, 1:4], a[:, 4:8]).sorted_unique()
