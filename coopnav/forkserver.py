@@ -62,7 +62,7 @@ def _send(stream, obj) -> None:
 
 def command_line(pid: int) -> list[str]:
     """A process's command line from /proc, in words: a forked node's is its title, one string with spaces."""
-    return open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="replace").replace("\0", " ").split()
+    return Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").replace("\0", " ").split()
 
 
 class NodeProcess:

@@ -109,12 +109,13 @@ def test_terrain_error_against_the_true_grid():
     assert out["rms_m"] == pytest.approx(math.sqrt(0.5)) and out["mean_m"] == pytest.approx(0.5)
 
 
-def test_unique_cells_are_numpys_row_wise_unique():
-    from coopnav.analysis.consistency import unique_cells
+def test_unique_rows_are_numpys_row_wise_unique():
+    from coopnav.unique_rows import unique_rows
 
     rng = np.random.default_rng(1)
-    for n in (1, 7, 2500):
-        ij = rng.integers(-40, 40, (n, 2))
-        cells, inverse = unique_cells(ij)
-        want_cells, want_inverse = np.unique(ij, axis=0, return_inverse=True)
+    for n, d, high in ((1, 2, 40), (7, 2, 40), (2500, 2, 40), (2500, 3, 9), (50, 3, 2**40)):  # the last: no packed key
+        ij = rng.integers(-high, high, (n, d))
+        cells, inverse, counts = unique_rows(ij)
+        want_cells, want_inverse, want_counts = np.unique(ij, axis=0, return_inverse=True, return_counts=True)
         assert np.array_equal(cells, want_cells) and np.array_equal(inverse, want_inverse.ravel())
+        assert np.array_equal(counts, want_counts)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from coopnav.geometry import quat_to_rot
+from coopnav.unique_rows import unique_rows
 
 
 def transform(points: np.ndarray, position, orientation) -> np.ndarray:
@@ -25,21 +26,12 @@ def inverse_transform(points: np.ndarray, position, orientation) -> np.ndarray:
     return (np.asarray(points) - np.asarray(position)) @ quat_to_rot(orientation)
 
 
-def unique_cells(ij: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """np.unique(ij, axis=0, return_inverse=True) of (N,2) int cell indices, the same cells in the same order,
-    from one int64 key per row (row-wise unique sorts structured rows: ~10x slower)."""
-    lo = ij.min(axis=0)
-    span = int(ij[:, 1].max() - lo[1]) + 1
-    keys, inverse = np.unique((ij[:, 0] - lo[0]) * span + (ij[:, 1] - lo[1]), return_inverse=True)
-    return np.column_stack([keys // span + lo[0], keys % span + lo[1]]), inverse.ravel()
-
-
 def cell_means(points: np.ndarray, origin: np.ndarray, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
     """One submap's cells (K,2 int: north, east index) and its mean depth in each (K,)."""
     if len(points) == 0:
         return np.zeros((0, 2), np.int64), np.zeros(0)
     ij = np.floor((points[:, :2] - origin) / cell_m).astype(np.int64)
-    cells, inverse = unique_cells(ij)
+    cells, inverse, _ = unique_rows(ij)
     return cells, np.bincount(inverse, weights=points[:, 2]) / np.bincount(inverse)
 
 
@@ -62,7 +54,7 @@ def consistency_error(submaps: list[np.ndarray], cell_m: float = 1.0) -> dict:
     per_submap = [cell_means(s, origin, cell_m) for s in nonempty]
     cells = np.vstack([c for c, _ in per_submap])
     h = np.concatenate([m for _, m in per_submap])
-    _, group = unique_cells(cells)
+    _, group, _ = unique_rows(cells)
     # within each cell, sorted by height: sum over pairs of d^2 = n*sum(h^2) - sum(h)^2, of |d| = sum h_k (2k - n + 1)
     order = np.lexsort((h, group))
     g, hs = group[order], h[order]

@@ -28,6 +28,14 @@ from .core import AutopilotCore
 DVL_IDLE_S = 1.0  # poses this far (data time) ahead of the last DVL sample: DVL not waited for
 
 
+def _from_one_period_in(period_s: float) -> CommandGrid:
+    """A grid whose first step is one period in, as a timer's would be: before the simulator arms the commands
+    (sim.command_arm_s) it does not wait for them, and the tx time would follow the load."""
+    grid = CommandGrid(period_s)
+    grid.next_due_ns = grid.period_ns
+    return grid
+
+
 @dataclass(frozen=True)
 class Command:
     sample_ns: int  # NavPose sample time it was computed from
@@ -43,14 +51,9 @@ class ControlStepper:
         self.core = core
         self.inputs = OrderedInputs(("dvl",), idle_s=DVL_IDLE_S, causal=causal)
         self.grid = CommandGrid(period_s or core.cfg.control_period_s)
-        self.status_grid = CommandGrid(core.cfg.acoustic_status_period_s)
-        # The first one period in, as a timer would: before the simulator arms the commands
-        # (sim.command_arm_s) it does not wait for them, and the tx time would follow the load.
-        self.status_grid.next_due_ns = self.status_grid.period_ns
-        period = core.cfg.acoustic_telemetry_period_s
-        self.telemetry_grid = CommandGrid(period) if period else None  # the same, for the telemetry under water
-        if self.telemetry_grid:
-            self.telemetry_grid.next_due_ns = self.telemetry_grid.period_ns
+        self.status_grid = _from_one_period_in(core.cfg.acoustic_status_period_s)
+        period = core.cfg.acoustic_telemetry_period_s  # the same, for the telemetry under water
+        self.telemetry_grid = _from_one_period_in(period) if period else None
         self._dvl: tuple[bool, float] | None = None  # latest released (bottom_lock, altitude_m)
 
     def on_pose(self, t_ns: int, nav: NavState) -> list[Command]:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopnav.geometry import euler_to_rot
+from coopnav.unique_rows import unique_rows
 from coopnav.vehicles import UuvGeometry
 
 from .config import SubmapConfig
@@ -35,24 +36,11 @@ class Submap:
 
 
 def voxel_filter(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Mean point of every occupied voxel, voxels in lexicographic (i, j, k) order.
-
-    The integer voxel coordinates are packed into one int64 key (same order as the rows'
-    lexicographic order), so the grouping is a 1-D sort instead of np.unique(axis=0)'s
-    sort of row records (~25x slower on a 60 s submap).
-    """
+    """Mean point of every occupied voxel, voxels in lexicographic (i, j, k) order (grouped by one packed key per
+    voxel: coopnav.unique_rows, ~25x faster than np.unique(axis=0) on a 60 s submap)."""
     if len(points) == 0:
         return points.reshape(0, 3)
-    ijk = np.floor(points / voxel_m).astype(np.int64)
-    lo = ijk.min(axis=0)
-    span = ijk.max(axis=0) - lo + 1
-    if float(span[0]) * float(span[1]) * float(span[2]) < 2.0**62:
-        ijk -= lo
-        key = (ijk[:, 0] * span[1] + ijk[:, 1]) * span[2] + ijk[:, 2]
-        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    else:  # a cloud too wide for one key (never for a submap): row-wise unique
-        _, inverse, counts = np.unique(ijk, axis=0, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
+    _, inverse, counts = unique_rows(np.floor(points / voxel_m).astype(np.int64))
     out = np.empty((len(counts), 3))
     for k in range(3):
         out[:, k] = np.bincount(inverse, weights=points[:, k], minlength=len(counts))
