@@ -37,16 +37,22 @@ def spawn(args, env):
 
 
 def stop(procs):
+    """The supervisor's order: the vehicles and the gateway at once, then the router (first in `procs`).
+    Exit codes only, with a generous grace: the 2 s shutdown bound is tests/test_platform_shutdown.py's,
+    and this runs under load (the router, stopped together with its clients in a loaded CI run, once
+    took over 5 s)."""
     codes = {}
-    for _, p in reversed(procs):
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    for name, p in procs:
-        try:
-            codes[name] = p.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            codes[name] = "hung"
+    waves = [procs[1:], procs[:1]]
+    for wave in waves:
+        for _, p in wave:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for name, p in wave:
+            try:
+                codes[name] = p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[name] = "hung"
     return codes
 
 
