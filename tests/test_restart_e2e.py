@@ -13,13 +13,18 @@ from tests.conftest import ROOT, free_port
 sys.path.insert(0, str(ROOT / "tools"))
 import kill_run  # noqa: E402 - tools/kill_run.py
 
-KILL_AT_S = 70.0  # after the old graph published a trajectory (keyframes every 60 s)
+# Submaps (keyframes) every 30 s instead of Table 2's 60, so that a run half as long (the suite's time) holds
+# as many of them: the kill comes after the old graph published a trajectory (keyframes at 0 and 30 s).
+SUBMAP_S = 30.0
+KILL_AT_S = 40.0
+DURATION_S = 75.0
 
 
 def run_killing(tmp_path, *kill: str) -> tuple[dict, str]:
-    """150 s of paper-high with the nodes in kill SIGKILLed at KILL_AT_S of sim time; (report, stderr)."""
-    report, stderr, killed = kill_run.run_killing(tmp_path / "run", list(kill), KILL_AT_S, port=free_port(),
-                                                  timeout_s=400)  # fmt: skip
+    """75 s of paper-high with the nodes in kill SIGKILLed at KILL_AT_S of sim time; (report, stderr)."""
+    report, stderr, killed = kill_run.run_killing(tmp_path / "run", list(kill), KILL_AT_S, duration_s=DURATION_S,
+                                                  port=free_port(), timeout_s=400,
+                                                  extra=["--set", f"uuv_nav.submap.assemble_duration_s={SUBMAP_S:g}"])  # fmt: skip
     assert killed, stderr
     return report, stderr
 
@@ -46,15 +51,15 @@ def test_the_ins_killed_mid_mission_resumes_from_its_checkpoint_and_the_autopilo
         restarted_at(report, f"uuv_nav-{method}")
         log = (out / "logs" / f"uuv_nav-{method}.log").read_text()
         assert "the pose graph taken up from its journal (2 keyframes, 1 submaps" in log, log
-        assert "pings of the open submap" in log, log  # the submap assembled since 60 s goes on
+        assert "pings of the open submap" in log, log  # the submap assembled since 30 s goes on
         assert report["methods"][method]["ate_rmse_m"] < 0.3
         tum = [line for line in (out / f"{method}.tum").read_text().splitlines() if not line.startswith("#")]
-        assert len(tum) == report["methods"][method]["keyframes"] == 3  # one graph: 0, 60 and 120 s
+        assert len(tum) == report["methods"][method]["keyframes"] == 3  # one graph: 0, 30 and 60 s
     ins = report["methods"]["ins"]
     # Aligned again at the origin, as before checkpoints, the INS was 50 m off after the restart and
     # the autopilot steered the UUV off its survey by it.
     assert ins["pose_rmse_m"] < 1.0 and ins["ate_rmse_m"] < 1.0
-    assert report["distance_m"] > 140  # the UUV kept going along its mission at ~1 m/s
+    assert report["distance_m"] > 0.9 * DURATION_S  # the UUV kept going along its mission at ~1 m/s
     tum = [float(line.split()[0]) for line in (out / "ins.tum").read_text().splitlines() if not line.startswith("#")]
     assert min(tum) < events["crash"] < max(tum)  # keyframes of both graphs, before and after the restart
 
@@ -67,7 +72,7 @@ def test_the_autopilot_killed_mid_mission_takes_up_its_stored_mission(tmp_path):
     assert "resumed from its state of" in log and ": mission, " in log
     # Without its mission the restarted autopilot left the UUV idle where it died (measured: 56 m in a
     # 300 s run killed at 37 s, against 303 m).
-    assert report["distance_m"] > 140
+    assert report["distance_m"] > 0.9 * DURATION_S
 
 
 @pytest.mark.system
@@ -79,6 +84,6 @@ def test_a_router_killed_mid_run_is_started_again_and_every_node_reconnects(tmp_
     report, stderr = run_killing(tmp_path, "router")
     restarted_at(report, "router")
     assert "router exited with code -9: starting it again" in stderr
-    assert report["distance_m"] > 140
+    assert report["distance_m"] > 0.9 * DURATION_S
     assert all(report["methods"][m]["ate_rmse_m"] < 0.3 for m in ("ins", "terrain", "coop"))
-    assert report["methods"]["coop"]["usbl_fixes_used"] >= 140  # of ~149 fixes in 150 s
+    assert report["methods"]["coop"]["usbl_fixes_used"] >= DURATION_S - 8  # of ~74 fixes in 75 s
