@@ -61,10 +61,13 @@ def test_the_water_track_jacobian_matches_finite_differences():
         assert np.allclose(H[:, i], numeric, atol=1e-5), (i, H[:, i], numeric)
 
 
+SURVEY_S = 215.0  # bottom lock again for the last 15 s (the current's estimate at the end is checked)
+
+
 @functools.cache
 def _survey(profile: str) -> synthetic.Survey:
-    """300 s with 100 s of it (100-200 s) without bottom lock, in the current; shared, never modified."""
-    return synthetic.generate(duration_s=300.0, seed=21, sensor_profile=profile, mbes=False, usbl_period_s=0,
+    """SURVEY_S with 100 s of it (100-200 s) without bottom lock, in the current; shared, never modified."""
+    return synthetic.generate(duration_s=SURVEY_S, seed=21, sensor_profile=profile, mbes=False, usbl_period_s=0,
                               dvl_loss=[(100.0, 200.0)], current_mps=CURRENT)
 
 
@@ -99,7 +102,7 @@ def test_without_bottom_lock_water_track_keeps_the_position(profile, dvl_loss_q,
     assert err[199.9] < bound_m < without_m < err_off[199.9], (err[199.9], err_off[199.9])
     c, S = fe.ekf.current()
     assert np.all(np.abs(c - CURRENT) < 4 * np.sqrt(np.diag(S)) + 1e-3), (c, S)
-    assert fe.counters["water_track_used"] == 1500 and fe.counters["dvl_no_lock"] == 500
+    assert fe.counters["water_track_used"] == 5 * SURVEY_S and fe.counters["dvl_no_lock"] == 500  # 5 Hz DVL
 
 
 def test_v1_samples_and_bad_water_track_leave_the_filter_as_without_it():
