@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from types import SimpleNamespace
 
 import numpy as np
@@ -26,6 +27,24 @@ FIX_DELAY_NS = 100_000_000
 def survey():
     return synthetic.generate(duration_s=230.0, seed=11, sensor_profile="low-cost", leg_s=80, turn_s=40,
                               usbl_std_m=(0.1, 0.1, 0.1), mbes_beams=64, terrain_size_m=400.0)
+
+
+@pytest.fixture(scope="module")
+def crashed(survey, tmp_path_factory):
+    """The old process run up to the crash once for the module: (its core, its run dir's state/). Tests take a copy
+    of the files (take_state); the core is only read."""
+    run_dir = tmp_path_factory.mktemp("crashed")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("COOPNAV_RUN_DIR", str(run_dir))
+        old = NavCore(CFG)
+        run_process(old, survey, fake_node(), until_ns=CRASH_NS)
+    return old, run_dir / "state"
+
+
+def take_state(crashed, run_dir, monkeypatch) -> None:
+    """run_dir as the old process left it at the crash, and the run dir of the processes started from here."""
+    shutil.copytree(crashed[1], run_dir / "state")
+    monkeypatch.setenv("COOPNAV_RUN_DIR", str(run_dir))
 
 
 def fake_node(instance: str = "coop"):
@@ -106,9 +125,9 @@ def test_a_restarted_coop_process_replays_its_journal_into_the_graph_it_had(surv
     assert max(errors) < 0.3
 
 
-def test_without_its_journal_a_restarted_process_starts_the_graph_at_its_estimate(survey, tmp_path, monkeypatch):
-    monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path))
-    run_process(NavCore(CFG), survey, fake_node(), until_ns=CRASH_NS)
+def test_without_its_journal_a_restarted_process_starts_the_graph_at_its_estimate(survey, crashed, tmp_path,
+                                                                                  monkeypatch):
+    take_state(crashed, tmp_path, monkeypatch)
     journal_file, checkpoint_file = tmp_path / "state" / "uuv_nav-coop.journal", tmp_path / "state" / "uuv_nav-coop.ckpt"
     whole, checkpoint = journal_file.read_bytes(), checkpoint_file.read_bytes()
     for damaged, why in ((b"", "is not a coopnav journal"), (whole[:-4000], "bytes, its checkpoint names")):
@@ -145,11 +164,10 @@ def test_the_journal_file_keeps_whole_records_of_its_own_run(tmp_path):
     assert [e[0] for e in journal.read(path, "run/seed 1", path.stat().st_size)] == ["start", "add_keyframe", "end"]
 
 
-def test_a_journal_that_cannot_be_replayed_leaves_the_graph_to_start_at_its_estimate(survey, tmp_path, monkeypatch):
-    monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path))
-    old = NavCore(CFG)
-    run_process(old, survey, fake_node(), until_ns=CRASH_NS)
-    state = old.checkpoint()
+def test_a_journal_that_cannot_be_replayed_leaves_the_graph_to_start_at_its_estimate(survey, crashed, tmp_path,
+                                                                                     monkeypatch):
+    take_state(crashed, tmp_path, monkeypatch)
+    state = crashed[0].checkpoint()
     new = NavCore(CFG)
     path = tmp_path / "state" / "uuv_nav-coop.journal"
     entries = journal.read(path, "journal-test/seed 3", path.stat().st_size)
@@ -162,12 +180,11 @@ def test_a_journal_that_cannot_be_replayed_leaves_the_graph_to_start_at_its_esti
     assert new.index_offset == 3 and len(new.keyframes) == 1  # a new graph, numbered on from the old one's
 
 
-def test_a_journal_with_a_second_graph_replays_the_graph_the_process_had_last(survey, tmp_path, monkeypatch):
+def test_a_journal_with_a_second_graph_replays_the_graph_the_process_had_last(crashed, tmp_path, monkeypatch):
     """A restarted process whose replay did not happen (its checkpoint too old) starts a new graph in the same
     journal; the next restart must take up that one, not both."""
-    monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path))
-    old = NavCore(CFG)
-    run_process(old, survey, fake_node(), until_ns=CRASH_NS)
+    take_state(crashed, tmp_path, monkeypatch)
+    old = crashed[0]
     path = tmp_path / "state" / "uuv_nav-coop.journal"
     entries = journal.read(path, "journal-test/seed 3", path.stat().st_size)
     once, twice = NavCore(CFG), NavCore(CFG)
@@ -178,14 +195,13 @@ def test_a_journal_with_a_second_graph_replays_the_graph_the_process_had_last(su
     assert all(np.allclose(twice.graph.pose(X(k.index)), old.graph.pose(X(k.index)), atol=1e-9) for k in old.keyframes)
 
 
-def test_a_restarted_process_takes_up_the_submap_it_was_assembling(survey, tmp_path, monkeypatch):
+def test_a_restarted_process_takes_up_the_submap_it_was_assembling(survey, crashed, tmp_path, monkeypatch):
     """The pings since the latest keyframe (ping_log.py) go into the next keyframe's submap with the new
     process's own: before, that submap held only the pings after the restart (here the last 29 s of its 60)."""
     monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path / "whole"))
     whole = NavCore(CFG)
     run_process(whole, survey, fake_node())
-    monkeypatch.setenv("COOPNAV_RUN_DIR", str(tmp_path / "restarted"))
-    run_process(NavCore(CFG), survey, fake_node(), until_ns=CRASH_NS)
+    take_state(crashed, tmp_path / "restarted", monkeypatch)
     new = NavCore(CFG)
     run_process(new, survey, fake_node(), after_ns=CRASH_NS)
     assert new.counters["submap_resumed"] == 1
