@@ -6,7 +6,7 @@ import pytest
 from coopnav.analysis.reader import load_run
 from coopnav.recording import RecordingWriter
 from coopnav.schemas import msgs
-from coopnav.truth import truth_samples
+from coopnav.truth import TruthColumns, truth_samples
 from services.sim.truth import TruthSeries
 from services.sim.world import VehicleState
 
@@ -44,6 +44,34 @@ def test_a_series_with_missing_values_is_refused():
     bad = msgs.GroundTruthSeries(vehicle="uuv", sample_ns=[1, 2], position_m=[0.0] * 5)
     with pytest.raises(ValueError, match="5 values for 2 samples"):
         truth_samples(bad)
+
+
+def test_columns_equal_the_per_message_samples_and_refuse_a_bad_series_whole():
+    buf, series = TruthSeries("uuv"), []
+    for k in range(7):
+        buf.append(20_000_000 * (k + 1), state(k))
+        if k in (2, 6):
+            series.append(msgs.GroundTruthSeries.FromString(buf.flush().SerializeToString()))
+    without_current = msgs.GroundTruthSeries()
+    without_current.CopyFrom(series[0])
+    without_current.ClearField("current_map_mps")
+    old = msgs.GroundTruth(vehicle="uuv")
+    old.header.sample_ns = 9_000_000_000
+    old.pose.position.x, old.pose.orientation.w, old.current_map.x = 4.0, 1.0, 0.3
+    given = [*series, without_current, old]
+    columns = TruthColumns()
+    for m in given:
+        columns.add(m)
+    with pytest.raises(ValueError, match="14 values for 5 samples of width 3"):
+        columns.add(msgs.GroundTruthSeries(sample_ns=range(5), position_m=[0.0] * 15, orientation_wxyz=[1.0] * 20,
+                                           velocity_map_mps=[0.0] * 15, current_map_mps=[0.0] * 14))  # fmt: skip
+    one_by_one = [truth_samples(m) for m in given]
+    got = columns.samples("uuv")
+    assert len(columns) == len(got) == 3 + 4 + 3 + 1  # the refused series added nothing
+    for field in ("t_ns", "position", "quat_wxyz", "velocity_map", "current_map"):
+        want = np.concatenate([getattr(s, field) for s in one_by_one])
+        np.testing.assert_array_equal(getattr(got, field), want)  # NaN where a message had no current
+    assert np.isnan(got.current_map[7:10]).all() and got.current_map[10].tolist() == [0.3, 0.0, 0.0]
 
 
 def test_analysis_reads_both_forms(tmp_path):

@@ -129,7 +129,9 @@ def top_view(run: RunData, path: Path) -> None:
         _zoom_to_paths(ax, run)
         ax.set_aspect("equal", adjustable="box")
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="best", fontsize=7)
+            # below the panel: never over a path, and no "best" placement, which scores every path vertex
+            # (seconds on a full mission)
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=3, fontsize=7, frameon=False)
     fig.suptitle(f"{run.scenario_name or 'run'} ({run.sensor_grade or '?'}): top view")
     save(fig, path, DPI, rect=(0, 0, 1, 0.95), crop=True)
 

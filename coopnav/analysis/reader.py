@@ -24,7 +24,7 @@ from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.pointcloud import Cloud, decode_cloud
 from coopnav.recording import recorded_config
 from coopnav.recording_reader import ordered_messages
-from coopnav.truth import truth_samples
+from coopnav.truth import TruthColumns
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 METHODS = ("ins", "terrain", "coop")
@@ -153,10 +153,9 @@ class _Collector:
 
     def __init__(self, run: RunData):
         self.run = run
-        self.gt: list = []
-        self.usv: list = []
+        self.gt = TruthColumns()  # the UUV's ground truth
+        self.usv = TruthColumns()
         self._pose_last: dict[str, float] = {}
-        self._current_last = -1e18
         self._bad: dict[str, list] = {}  # topic -> [undecodable messages, where the first was]
         self._routes: dict = {}  # topic -> its reader (route), found once
         self._exact = {
@@ -199,11 +198,7 @@ class _Collector:
         return r
 
     def _truth(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
-        series = truth_samples(schemas.decode(type_name, data), log_time_ns)
-        rows = np.column_stack([series.t_ns * 1e-9, series.position, series.quat_wxyz])
-        (self.gt if topic.endswith("uuv") else self.usv).append(rows)  # (n, 8) blocks, stacked at the end
-        if topic.endswith("uuv"):
-            self._truth_current(series)
+        (self.gt if topic.endswith("uuv") else self.usv).add(schemas.decode(type_name, data), log_time_ns)
 
     def _energy(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
         vehicle, e = topic.split("/")[2], schemas.decode(type_name, data)
@@ -302,18 +297,22 @@ class _Collector:
         self.run.mbes.append(Ping(t, a[ok], r[ok]))
 
     def _truth_current(self, series) -> None:
+        """The UUV's ocean current every POSE_DECIMATION_S of its samples (in their order), where a message had it."""
+        last = -1e18
         for t_ns, c in zip(series.t_ns.tolist(), series.current_map.tolist(), strict=True):
             t = t_ns * 1e-9
-            if t - self._current_last >= POSE_DECIMATION_S and c[0] == c[0]:  # not NaN: the message had it
-                self._current_last = t
+            if t - last >= POSE_DECIMATION_S and c[0] == c[0]:  # not NaN: the message had it
+                last = t
                 self.run.truth_current.append((t, c[0], c[1]))
 
     def finish(self) -> RunData:
         run = self.run
         for topic, (n, first) in self._bad.items():
             run.problems.append(f"{topic}: {n} undecodable message(s) skipped (first at {first})")
-        run.truth = _trajectory(np.vstack(self.gt) if self.gt else [])
-        run.usv_truth = _trajectory(np.vstack(self.usv) if self.usv else [])
+        uuv = self.gt.samples("uuv")
+        self._truth_current(uuv)
+        run.truth = _trajectory(_truth_rows(uuv))
+        run.usv_truth = _trajectory(_truth_rows(self.usv.samples("usv")))
         run.transmissions = final_fates(run.transmissions)
         for m in run.methods.values():
             _finish_method(m)
@@ -327,6 +326,11 @@ def final_fates(transmissions: list) -> list:
     if not dark:
         return transmissions
     return [t for t in transmissions if t.fate == "dark_in_flight" or (t.direction, t.seq, t.rx_ns) not in dark]
+
+
+def _truth_rows(s) -> np.ndarray:
+    """(n, 8) rows of t s, position, quaternion wxyz."""
+    return np.column_stack([s.t_ns * 1e-9, s.position, s.quat_wxyz])
 
 
 def _trajectory(rows) -> Trajectory:
