@@ -15,6 +15,7 @@ tests/test_restart_e2e.py uses run_killing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -60,7 +61,15 @@ def run_killing(out: Path, kill: list[str], at_s: float, scenario: str = "paper-
                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     killed = threading.Event()
     try:
-        with bus.open_session(f"tcp/127.0.0.1:{port}") as session:
+        with contextlib.ExitStack() as stack:
+            try:
+                session = stack.enter_context(bus.open_session(f"tcp/127.0.0.1:{port}"))
+            except Exception:  # no router: coopnav up refused the run (a bad --set, say), or was too slow to start
+                if up.poll() is None:
+                    raise
+                stderr = up.communicate()[1]
+                raise RuntimeError(f"coopnav up exited with {up.returncode}: {stderr.strip()[-2000:]}") from None
+
             def on_status(sample):
                 st = msgs.SimStatus.FromString(sample.payload.to_bytes())
                 if kill and st.header.stamp_ns >= at_s * 1e9 and not killed.is_set():
