@@ -90,7 +90,7 @@ def test_a_router_killed_mid_run_is_started_again_and_every_node_reconnects(tmp_
 
 
 def test_a_run_coopnav_up_refuses_fails_with_its_error_line(tmp_path, monkeypatch):
-    monkeypatch.setenv("COOPNAV_CONNECT_TIMEOUT", "2")  # the router that never comes is waited for this long
+    monkeypatch.setenv("COOPNAV_CONNECT_TIMEOUT", "1")  # each try for the router that never comes
     with pytest.raises(RuntimeError, match=r"exited with 2: .*nodes\.uuv_nav-ins\.config\.bogus: Extra inputs"):
         kill_run.run_killing(tmp_path / "run", ["uuv_autopilot"], 5.0, duration_s=10.0, port=free_port(),
                              extra=["--set", "uuv_nav.bogus=1"])  # fmt: skip

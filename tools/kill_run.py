@@ -23,10 +23,13 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+import zenoh  # noqa: E402
 
 from coopnav import bus  # noqa: E402
 from coopnav.forkserver import command_line  # noqa: E402
@@ -52,6 +55,20 @@ def pid_of(port: int, node_id: str) -> int | None:
     return None
 
 
+def _session(stack: contextlib.ExitStack, up: subprocess.Popen, port: int, timeout_s: float):
+    """A session with the run's router once it listens; RuntimeError with coopnav up's error if it exits first (it
+    refused the run: a bad --set, say)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return stack.enter_context(bus.open_session(f"tcp/127.0.0.1:{port}"))  # retries COOPNAV_CONNECT_TIMEOUT
+        except zenoh.ZError:
+            if up.poll() is not None:
+                raise RuntimeError(f"coopnav up exited with {up.returncode}: {up.communicate()[1].strip()[-2000:]}") from None
+            if time.monotonic() > deadline:
+                raise
+
+
 def run_killing(out: Path, kill: list[str], at_s: float, scenario: str = "paper-high", duration_s: float = 150.0,
                 port: int | None = None, extra: list[str] = (), timeout_s: float = 600.0) -> tuple[dict, str, bool]:
     """`coopnav up` into out with every node in kill SIGKILLed at at_s of sim time: (report, stderr, killed)."""
@@ -62,14 +79,7 @@ def run_killing(out: Path, kill: list[str], at_s: float, scenario: str = "paper-
     killed = threading.Event()
     try:
         with contextlib.ExitStack() as stack:
-            try:
-                session = stack.enter_context(bus.open_session(f"tcp/127.0.0.1:{port}"))
-            except Exception:  # no router: coopnav up refused the run (a bad --set, say), or was too slow to start
-                if up.poll() is None:
-                    raise
-                stderr = up.communicate()[1]
-                raise RuntimeError(f"coopnav up exited with {up.returncode}: {stderr.strip()[-2000:]}") from None
-
+            session = _session(stack, up, port, timeout_s)
             def on_status(sample):
                 st = msgs.SimStatus.FromString(sample.payload.to_bytes())
                 if kill and st.header.stamp_ns >= at_s * 1e9 and not killed.is_set():
