@@ -65,7 +65,7 @@ def export(
     from coopnav.config import ConfigError, build_config, load_scenario
     from coopnav.geoframe import from_lat_lon
     from coopnav.launch import service_spec
-    from coopnav.supervisor import apply_run_overrides
+    from coopnav.run_overrides import apply_run_overrides
     from services.sim.bathymetry import Grid, TerrainError
     from services.sim.bathymetry_crs import crs_label, projected_crs_wkt
     from services.sim.bathymetry_write import write_grid

@@ -11,7 +11,6 @@ completes or on Ctrl-C.
 
 from __future__ import annotations
 
-import copy
 import json
 import logging
 import os
@@ -26,22 +25,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
-from pydantic import ValidationError
 
 from coopnav import ROOT, bus, forkserver, mcaptools, schemas, tomlw
 from coopnav.config import (
     RECORDER,
     STOP_TIMEOUT_S,
-    ConfigError,
     Scenario,
     StrictModel,
-    format_validation_error,
     load_scenario,
-    parse_override,
-    with_overrides,
 )
+from coopnav.cpu_class import set_background, set_normal
 from coopnav.launch import CLOCK_SOURCE, NodePlan, service_spec, start_gate_sets, validate
 from coopnav.node import CUTOFF_REASON, Node, ServiceSpec
+from coopnav.proc_stats import context_switches, cpu_seconds, host_cpu_shares, host_cpu_times
+from coopnav.run_overrides import apply_run_overrides
 from coopnav.stopsignal import install_stop_handlers
 
 log = logging.getLogger("supervisor")
@@ -619,56 +616,6 @@ class Supervisor:
             c.proc = None
 
 
-_HOST_FIELDS = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
-
-
-def host_cpu_times() -> list[int] | None:
-    """The machine's CPU time so far, in clock ticks, by kind (_HOST_FIELDS; Linux /proc/stat)."""
-    try:
-        return [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
-    except (OSError, ValueError):
-        return None
-
-
-def host_cpu_shares(before: list[int] | None, after: list[int] | None) -> dict[str, float]:
-    """Percent of all the machine's CPU time between two host_cpu_times() by kind ({} if unknown)."""
-    if before is None or after is None:
-        return {}
-    spent = [b - a for a, b in zip(before, after, strict=True)]
-    total = sum(spent) or 1
-    return {k: round(100 * v / total, 1) for k, v in zip(_HOST_FIELDS, spent, strict=True)}
-
-
-def cpu_seconds(pid: int) -> float | None:
-    """user + system CPU time of a live process (Linux /proc)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def context_switches(pid: int) -> tuple[int, int] | None:
-    """(voluntary, involuntary) context switches so far, summed over a live process's threads (Linux
-    /proc; threads that already ended are not counted)."""
-    try:
-        tids = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        return None
-    counts = [c for c in (thread_switches(pid, int(tid)) for tid in tids) if c is not None]
-    return sum(v for v, _ in counts), sum(i for _, i in counts)
-
-
-def thread_switches(pid: int, tid: int) -> tuple[int, int] | None:
-    """(voluntary, involuntary) context switches so far of one thread; None once it has ended."""
-    try:
-        status = Path(f"/proc/{pid}/task/{tid}/status").read_text()
-    except OSError:
-        return None
-    fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
-    return int(fields["voluntary_ctxt_switches"]), int(fields["nonvoluntary_ctxt_switches"])
-
-
 class _progress:
     """A rich progress bar: sim time, speed factor, services alive."""
 
@@ -694,50 +641,6 @@ class _progress:
         self.bar.stop()
 
 
-def apply_run_overrides(
-    scenario: Scenario, duration: float | None = None, speed: str | None = None, sets: list[str] = ()
-) -> Scenario:
-    """--duration/--speed, and --set scenario.KEY=V, --set NODE.KEY=V (node config; NODE may be a service
-    with instances, e.g. uuv_nav: every instance of it) or --set nodes.NODE.KEY=V (the node's own table, as
-    in the scenario file: launch keys such as after or cpu_class, and config.KEY)."""
-    raw = scenario.as_written()
-    if duration is not None:
-        raw["scenario"]["duration_s"] = duration
-    if speed is not None:
-        raw["scenario"]["speed"] = speed
-    for text in sets:
-        path, value = parse_override(text)
-        if len(path) < 2 or (path[0] == "nodes" and len(path) < 3):
-            raise ConfigError(f"--set {text!r}: expected scenario.KEY=VALUE, NODE.KEY=VALUE or nodes.NODE.KEY=VALUE")
-        if path[0] == "scenario":
-            targets, rest = [raw["scenario"]], path[1:]
-        elif path[0] == "nodes":  # the node's own table
-            targets, rest = [raw["nodes"][nid] for nid in _nodes_named(raw, path[1], text, scenario)], path[2:]
-        else:  # its config
-            targets, rest = [raw["nodes"][nid]["config"] for nid in _nodes_named(raw, path[0], text, scenario)], path[1:]
-        for target in targets:
-            for p in rest[:-1]:
-                target = target.setdefault(p, {})
-            target[rest[-1]] = copy.deepcopy(value)  # one copy per instance: a table set in all is not shared
-    try:
-        out = Scenario.model_validate(raw)
-    except ValidationError as e:
-        raise ConfigError(format_validation_error(with_overrides(scenario.path), e)) from None
-    out.path = scenario.path
-    out._overridden = bool(sets) or duration is not None or speed is not None
-    return out
-
-
-def _nodes_named(raw: dict, name: str, text: str, scenario: Scenario) -> list[str]:
-    """The node called name, or every instance of the service called name."""
-    if name in raw["nodes"]:
-        return [name]
-    ids = [nid for nid in raw["nodes"] if nid.split("-", 1)[0] == name]
-    if not ids:
-        raise ConfigError(f"--set {text!r}: no node or service {name!r} in {scenario.path}")
-    return ids
-
-
 def up(
     scenario_name: str | None,
     out: Path,
@@ -753,36 +656,6 @@ def up(
 
     install_stop_handlers(sup.stop, dump_after_s=None)  # stopping a run takes its services' time
     return sup.run(on_before_clock=lambda session: start_mission(session, scenario)), scenario
-
-
-def set_background(pid: int, log: logging.Logger) -> bool:
-    """SCHED_IDLE for a just-started child (cpu_class "background"). Set before the child has
-    started any thread (it is still starting Python), so every thread it makes inherits it.
-    Lowering one's own class needs no privilege; where there is no SCHED_IDLE it is a no-op."""
-    if not hasattr(os, "SCHED_IDLE"):
-        return False
-    try:
-        os.sched_setscheduler(pid, os.SCHED_IDLE, os.sched_param(0))
-    except OSError as e:  # e.g. the child already exited
-        log.warning("could not make pid %d background: %s", pid, e)
-        return False
-    return True
-
-
-def set_normal(pid: int) -> None:
-    """Every thread of a background child back to SCHED_OTHER (best effort: leaving SCHED_IDLE needs
-    CAP_SYS_NICE or a permissive RLIMIT_NICE; without it the child stays background)."""
-    if not hasattr(os, "SCHED_IDLE"):
-        return
-    try:
-        tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
-    except OSError:
-        tids = [pid]
-    for tid in tids:
-        try:
-            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
-        except OSError as e:
-            log.debug("pid %d thread %d stays background: %s", pid, tid, e)
 
 
 def start_mission(session, scenario: Scenario) -> None:

@@ -77,7 +77,7 @@ def test_background_nodes_get_the_idle_cpu_class_under_systemd_and_under_up(tmp_
     import logging
     import time
 
-    from coopnav.supervisor import set_background
+    from coopnav.cpu_class import set_background
 
     sc = load_scenario("paper-high")
     generate(sc, tmp_path)
@@ -107,7 +107,7 @@ def test_a_background_child_is_put_back_in_the_normal_class_to_stop(tmp_path):
     import logging
     import resource
 
-    from coopnav.supervisor import set_background, set_normal
+    from coopnav.cpu_class import set_background, set_normal
 
     code = (
         "import os, sys, threading, time; ev = threading.Event(); "

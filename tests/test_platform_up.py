@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from coopnav import mcaptools
+from coopnav.proc_stats import context_switches
 from coopnav.recording import iter_records, read_metadata
-from coopnav.supervisor import context_switches
 from tests.conftest import ROOT, free_port
 
 SCENARIO = ROOT / "tests" / "scenarios" / "platform.toml"
@@ -378,7 +378,7 @@ def test_a_node_that_leaves_the_bus_while_its_process_runs_is_reported_lost_and_
 
 def test_a_set_naming_a_service_applies_to_each_of_its_instances():
     from coopnav.config import ConfigError, load_scenario
-    from coopnav.supervisor import apply_run_overrides
+    from coopnav.run_overrides import apply_run_overrides
 
     sc = apply_run_overrides(load_scenario("paper-high"), sets=["uuv_nav.ekf.water_track=true",
                                                                "uuv_nav-coop.pose_rate_hz=0"])
@@ -393,7 +393,7 @@ def test_a_set_naming_a_service_applies_to_each_of_its_instances():
 
 def test_a_set_into_nodes_reaches_launch_keys_and_makes_the_feedback_scenario():
     from coopnav.config import ConfigError, load_scenario
-    from coopnav.supervisor import apply_run_overrides
+    from coopnav.run_overrides import apply_run_overrides
 
     sets = ['nodes.uuv_nav-coop.cpu_class="normal"', "nodes.uuv_nav-coop.config.pose_rate_hz=0",
             'uuv_nav-coop.ordered_inputs="delayed_link"', "uuv_nav-coop.link_delay_s=1.0",

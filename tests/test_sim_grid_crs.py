@@ -21,7 +21,8 @@ from coopnav.config import ConfigError, build_config, load_scenario
 from coopnav.geometry import geodetic_to_ned, ned_to_geodetic, quat_to_rot
 from coopnav.launch import service_spec
 from coopnav.recording import iter_records, read_metadata
-from coopnav.supervisor import Supervisor, apply_run_overrides
+from coopnav.run_overrides import apply_run_overrides
+from coopnav.supervisor import Supervisor
 from coopnav.truth import truth_samples
 from coopnav.vehicles import UsvGeometry
 from services.sim.bathymetry import TerrainError, read_grid, read_grid_georef

@@ -13,7 +13,8 @@ import pytest
 
 from coopnav.config import ConfigError, load_scenario
 from coopnav.geoframe import ProjectedPlane, TangentPlane, geo_frame
-from coopnav.supervisor import Supervisor, apply_run_overrides
+from coopnav.run_overrides import apply_run_overrides
+from coopnav.supervisor import Supervisor
 from services.sim.bathymetry_crs import distance_m, same_crs
 from tests.conftest import ROOT, free_port
 from tests.test_sim_grid_crs import E_CM, N_37_5, ORIGIN, close_to, scenario_on, sim_config, write_geotiff

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from up_run import ROOT, run_up  # tools/bench/up_run.py
 
-from coopnav.supervisor import host_cpu_shares, host_cpu_times
+from coopnav.proc_stats import host_cpu_shares, host_cpu_times
 
 
 @contextmanager

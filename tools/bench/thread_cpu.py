@@ -23,7 +23,7 @@ from pathlib import Path
 from up_run import ROOT, up_argv  # tools/bench/up_run.py
 
 from coopnav.forkserver import command_line
-from coopnav.supervisor import thread_switches
+from coopnav.proc_stats import thread_switches
 
 TICKS_PER_S = os.sysconf("SC_CLK_TCK")
 
