@@ -134,6 +134,21 @@ def test_priority_kinds_wait_ahead_of_the_others_and_are_not_displaced_by_them()
     # 10 ahead of 1 -> 11 takes 1's place -> 12 finds only commands: the oldest command gives way (drop-oldest)
     assert [d.packet.seq for d in deliveries] == [0, 11, 12]
     assert sorted(r.seq for r in records if r.fate == "queue_drop") == [1, 10]
+@pytest.mark.parametrize(("burst", "order"), [
+    (4, [0, 10, 11, 12, 13, 1, 14, 15, 2]),  # after four commands in a row the waiting fix goes, then commands again
+    (2, [0, 10, 11, 1, 12, 13, 2, 14, 15]),
+    (1000, [0, 10, 11, 12, 13, 14, 15, 1, 2]),  # absolute priority: the fixes wait for the whole stream
+])
+def test_a_stream_of_priority_packets_lets_a_waiting_packet_through_after_priority_burst(burst, order):
+    core = LinkCore(lossless(bitrate_bps=80.0, priority_burst=burst), seed=1, range_fn=lambda t: 0.0)
+    arrivals = [(0, "usbl_fix"), (1, "usbl_fix"), (2, "usbl_fix"), *((10 + k, "mavlink") for k in range(6))]
+    for i, (seq, kind) in enumerate(arrivals):  # 10 B at 80 bps: 1 s on air each; all but the first queue
+        core.submit("usv_to_uuv", Packet(seq, kind, 10, 10 * S + i * 50_000_000))
+    deliveries, records = core.advance(60 * S)
+    assert [d.packet.seq for d in deliveries] == order
+    assert all(r.fate == "delivered" for r in records)
+
+
 def test_a_priority_packet_takes_the_newest_others_place_under_drop_newest():
     core = LinkCore(lossless(bitrate_bps=80.0, queue_max=2, queue_policy="drop-newest"), seed=1,
                     range_fn=lambda t: 0.0)  # fmt: skip

@@ -87,6 +87,7 @@ class _Channel:
     late_rng: np.random.Generator  # late arrivals (reflections): another, so they never move the jitter
     queue: deque = field(default_factory=deque)
     busy_until_ns: int = 0
+    priority_run: int = 0  # priority packets started in a row (params.priority_burst)
 
 
 class LinkCore:
@@ -175,18 +176,30 @@ class LinkCore:
             if kind == "free":
                 chan = self._channels[data]
                 if chan.queue and chan.busy_until_ns <= when:
-                    self._start(data, chan.queue.popleft(), when)
+                    self._start(data, self._next(chan), when)
             elif self._dark(ENDS[data.direction][1], when):  # its record said delivered: this one overrides it
                 self._record(data.direction, data.packet, "dark_in_flight", rx_ns=data.rx_ns)
             else:
                 self._deliveries.append(data)
         self.time_ns = max(self.time_ns, t_ns)
 
+    def _next(self, chan: _Channel) -> Packet:
+        """The packet the free channel sends next: the queue's head, unless priority_burst priority packets went in a
+        row and one of the others waits (the first of them goes then)."""
+        burst, priority = self.p.priority_burst, self.p.priority_kinds
+        if chan.priority_run >= burst and chan.queue[0].kind in priority:
+            other = next((p for p in chan.queue if p.kind not in priority), None)
+            if other is not None:
+                chan.queue.remove(other)
+                return other
+        return chan.queue.popleft()
+
     def _push(self, when: int, kind: str, data: Any) -> None:
         heapq.heappush(self._events, (when, next(self._order), kind, data))
 
     def _start(self, direction: str, pkt: Packet, t: int) -> None:
         chan = self._channels[direction]
+        chan.priority_run = chan.priority_run + 1 if pkt.kind in self.p.priority_kinds else 0
         if any(self._dark(v, t) for v in ENDS[direction]):  # this and everything queued behind it
             for p in (pkt, *chan.queue):
                 self._record(direction, p, "dark", queue_s=(t - p.tx_ns) / 1e9)

@@ -33,7 +33,10 @@ arrives a second time duplicate_delay_s later (fate "duplicate").
 Priority: packets of `priority_kinds` (the relayed MAVLink commands and answers) wait ahead of the
 others, behind earlier priority packets; when the queue is full one of the others makes room (the
 oldest under drop-oldest, the newest under drop-newest) and a non-priority packet never displaces a
-priority one (it is dropped instead).
+priority one (it is dropped instead). After `priority_burst` priority packets in a row on a channel,
+the first of the others waiting goes next (then priority again): a stream of relayed frames (a ground
+station's retries, a mission upload under water) takes at most that share of the channel while fixes
+wait, instead of stalling them for as long as it lasts (a number beyond any queue's length: absolute).
 
 Latency distributions: "constant" = latency_s; "uniform" = latency_s + U(0, jitter);
 "normal" = max(0, N(latency_s, jitter)); "exponential" = latency_s + Exp(mean = jitter).
@@ -112,6 +115,10 @@ class LinkParams(StrictModel):
     priority_kinds: list[str] = Field(
         default_factory=lambda: ["mavlink"], description="packet kinds the modem sends first: they wait ahead of the "
         "others (behind earlier ones of these kinds), and a full queue drops one of the others to take them",
+    )
+    priority_burst: int = Field(
+        4, ge=1, description="priority packets sent in a row, at most, while one of the others waits (then that one "
+        "goes); a number larger than any queue (1000) gives them absolute priority",
     )
     reorder_probability: float = Field(0.0, ge=0, le=1)
     reorder_max_s: float = Field(0.0, ge=0)
