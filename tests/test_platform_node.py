@@ -194,7 +194,10 @@ def test_a_stop_signal_ends_a_blocked_poll_even_when_its_handler_outlasts_the_ti
     with bus.open_session(router) as s:
         nav = Node(NAV, s, StrictModel(), Scenario(), instance="ins", stop=stop)
         slow = [lambda: time.sleep(0.2)]  # a handler slower than poll's 50 ms timeout
-        install_stop_handlers(stop, slow)
+        # No stuck-stop dump in the test process: 4 s later its watchdog writes every thread's stack to the file
+        # descriptor this test's captured stderr had, by then another test's (reproduced: the xdist worker died,
+        # "node down: Not properly terminated", in a test running 3-4 s after this one)
+        install_stop_handlers(stop, slow, dump_after_s=None)
         try:
             slow.append(nav.wake)
             threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGTERM)).start()
