@@ -198,16 +198,17 @@ def test_a_stop_signal_ends_a_blocked_poll_even_when_its_handler_outlasts_the_ti
         # descriptor this test's captured stderr had, by then another test's (reproduced: the xdist worker died,
         # "node down: Not properly terminated", in a test running 3-4 s after this one)
         install_stop_handlers(stop, slow, dump_after_s=None)
+        done = threading.Event()
         try:
             slow.append(nav.wake)
             threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGTERM)).start()
-            done = threading.Event()
-            threading.Timer(3.0, lambda: done.is_set() or os.kill(os.getpid(), signal.SIGINT)).start()
+            threading.Timer(3.0, lambda: done.is_set() or os.kill(os.getpid(), signal.SIGINT)).start()  # a hung spin
             t0 = time.monotonic()
             nav.spin()  # returns once stop is set and the blocked poll has ended
             done.set()
             assert stop.is_set() and time.monotonic() - t0 < 1.0
         finally:
+            done.set()  # never a SIGINT into the next test, once the handlers are the worker's again
             for sig, h in saved.items():
                 signal.signal(sig, h)
 
