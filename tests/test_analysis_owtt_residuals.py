@@ -10,7 +10,7 @@ import pytest
 
 from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.owtt_residuals import range_residuals, residual_stats
-from coopnav.analysis.reader import MethodData, RunData
+from coopnav.analysis.run_data import MethodData, RunData
 from coopnav.schemas import msgs
 
 UUV_LEVER, USV_LEVER = np.array([-0.2, 0.0, -0.13]), np.array([0.5, 0.0, 0.6])

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from coopnav.analysis.metrics import interp_positions, path_length
-from coopnav.analysis.reader import POSE_DECIMATION_S
+from coopnav.analysis.run_data import POSE_DECIMATION_S
 from coopnav.config import ScenarioMeta, apply_overrides, load_scenario
 from coopnav.recording import iter_records, read_metadata
 from coopnav.truth import truth_samples

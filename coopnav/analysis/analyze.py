@@ -6,8 +6,9 @@ import json
 from pathlib import Path
 
 from coopnav.analysis.metrics import Trajectory, interp_positions, slerp_quats
-from coopnav.analysis.reader import RunData, load_run
+from coopnav.analysis.reader import load_run
 from coopnav.analysis.report import build_report
+from coopnav.analysis.run_data import RunData
 from coopnav.analysis.tables import markdown
 from coopnav.analysis.tum import merge_times, write_tum
 

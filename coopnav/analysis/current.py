@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopnav.analysis.reader import MethodData, RunData
+from coopnav.analysis.run_data import MethodData, RunData
 
 
 def current_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

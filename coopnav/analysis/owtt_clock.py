@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopnav.analysis.reader import MethodData, RunData, estimate_series, final_estimate
+from coopnav.analysis.run_data import MethodData, RunData, estimate_series, final_estimate
 
 
 def true_bias_m(run: RunData, method: str, t_s: np.ndarray) -> np.ndarray | None:

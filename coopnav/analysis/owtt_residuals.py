@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from coopnav.analysis.metrics import Trajectory
-from coopnav.analysis.reader import RunData
+from coopnav.analysis.run_data import RunData
 from coopnav.geometry import rotate_by_quats
 
 

@@ -21,7 +21,7 @@ from coopnav.analysis.owtt_clock import bias_series, range_scale_series, true_bi
 from coopnav.analysis.owtt_residuals import range_residuals  # noqa: E402
 from coopnav.analysis.owtt_residuals import true_ranges as owtt_true_ranges  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
-from coopnav.analysis.reader import RunData  # noqa: E402
+from coopnav.analysis.run_data import RunData  # noqa: E402
 from coopnav.analysis.usbl_residuals import mounting_series, scale_series, true_mounting_deg, true_ranges  # noqa: E402
 
 COLORS = {"ins": "tab:red", "terrain": "tab:orange", "coop": "tab:blue"}

@@ -1,7 +1,7 @@
 """Is the covariance each method publishes with its pose believable? Its horizontal NEES against the truth.
 
 A navigation's covariance is what a planner or a fusion step downstream trusts. For each online
-pose kept (NavPose, every 0.5 s: reader.POSE_DECIMATION_S) the horizontal error e (map north, east)
+pose kept (NavPose, every 0.5 s: run_data.POSE_DECIMATION_S) the horizontal error e (map north, east)
 against the interpolated truth is weighed by the pose's own 2x2 position covariance S:
 
     NEES = e^T S^-1 e,   chi-square with 2 degrees of freedom if the covariance is right:

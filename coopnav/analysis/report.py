@@ -21,7 +21,7 @@ from coopnav.analysis.owtt_clock import bias_stats
 from coopnav.analysis.owtt_residuals import residual_stats
 from coopnav.analysis.path_following import path_following
 from coopnav.analysis.pose_consistency import pose_consistency
-from coopnav.analysis.reader import METHODS, MethodData, RunData
+from coopnav.analysis.run_data import METHODS, MethodData, RunData
 from coopnav.analysis.submaps import optimized_submaps
 from coopnav.analysis.usbl_residuals import (
     mounting_estimate_stats,

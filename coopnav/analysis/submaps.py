@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from coopnav.analysis.consistency import inverse_transform, transform
-from coopnav.analysis.reader import MethodData
+from coopnav.analysis.run_data import MethodData
 
 PAIR_TOLERANCE_NS = 1_000_000_000  # a cloud and its SubmapInfo are published within 1 s
 

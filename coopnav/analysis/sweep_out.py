@@ -17,7 +17,7 @@ from coopnav.analysis.figure_save import save  # noqa: E402
 from coopnav.analysis.gcs_view import gcs_figures  # noqa: E402
 from coopnav.analysis.operator import operator_figures  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
-from coopnav.analysis.reader import METHODS  # noqa: E402
+from coopnav.analysis.run_data import METHODS  # noqa: E402
 from coopnav.analysis.sweep_def import COUNTS, METRICS, USBL_METRICS, all_metrics, run_panel  # noqa: E402
 
 METHOD_FIELDS = (*METRICS, *COUNTS)

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.special import chdtri  # chi-square quantiles; scipy.stats costs ~2 s to import
 
 from coopnav.analysis.owtt_residuals import body_point, lever_arm
-from coopnav.analysis.reader import MethodData, RunData, estimate_series, final_estimate
+from coopnav.analysis.run_data import MethodData, RunData, estimate_series, final_estimate
 
 
 def scale_series(m: MethodData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
