@@ -30,10 +30,7 @@ def main(argv: list[str] | None = None) -> int:
         with bus.open_session(args.connect, mode="router", listen=listen) as session:
             token = session.liveliness().declare_token("sys/alive/router")
             log.info("router listening on %s", ", ".join(listen))
-            # Timed waits, never one without a timeout: a SIGTERM the kernel hands to another thread (zenoh's)
-            # does not wake an untimed wait of the main thread, and Python runs signal handlers only there: 3 of
-            # 59 stops of a router and three services together, two CPU burners beside, hung until killed, the
-            # handler never run (no stuck-stop dump); 0 of 40 with these waits.
+            # Timed waits, as Node.spin's: Python runs signal handlers in the main thread only, between waits.
             while not stop.wait(0.2):
                 pass
             token.undeclare()
@@ -46,7 +43,11 @@ def main(argv: list[str] | None = None) -> int:
 if __name__ == "__main__":
     code = main()
     # As every service does (coopnav.node.run_service): the session is closed and nothing is left to flush, so
-    # the interpreter's teardown (zenoh's runtime threads, every module) is skipped; it only adds to the stop.
+    # the interpreter's teardown (zenoh's runtime threads, every module) is skipped. With it, 3 of 59 stops of a
+    # router and three services SIGTERMed together, two CPU burners beside, hung until killed, without the
+    # stuck-stop dump (the teardown cancels its watchdog); 0 of 90 so (with the timed waits above; a SIGTERM sent to
+    # each of the router's threads in turn, tgkill, ended the old untimed wait too, so the teardown is the likely
+    # cause). The CI run's "router hung" was such a stop.
     logging.shutdown()
     sys.stdout.flush()
     sys.stderr.flush()
