@@ -47,7 +47,7 @@ if __name__ == "__main__":
     # router and three services SIGTERMed together, two CPU burners beside, hung until killed, without the
     # stuck-stop dump (the teardown cancels its watchdog); 0 of 90 so (with the timed waits above; a SIGTERM sent to
     # each of the router's threads in turn, tgkill, ended the old untimed wait too, so the teardown is the likely
-    # cause). The CI run's "router hung" was such a stop.
+    # cause). The CI run's "router hung" (test_gateway) was most likely such a stop.
     logging.shutdown()
     sys.stdout.flush()
     sys.stderr.flush()
