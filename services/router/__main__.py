@@ -45,9 +45,9 @@ if __name__ == "__main__":
     # As every service does (coopnav.node.run_service): the session is closed and nothing is left to flush, so
     # the interpreter's teardown (zenoh's runtime threads, every module) is skipped. With it, 3 of 59 stops of a
     # router and three services SIGTERMed together, two CPU burners beside, hung until killed, without the
-    # stuck-stop dump (the teardown cancels its watchdog); 0 of 90 so (with the timed waits above; a SIGTERM sent to
-    # each of the router's threads in turn, tgkill, ended the old untimed wait too, so the teardown is the likely
-    # cause). The CI run's "router hung" (test_gateway) was most likely such a stop.
+    # stuck-stop dump; 0 of 90 so (with the timed waits above; a SIGTERM sent to each of the router's threads in
+    # turn, tgkill, ended the old untimed wait too, so the teardown is the likely cause). The CI run's "router
+    # hung" (test_gateway) was most likely such a stop.
     logging.shutdown()
     sys.stdout.flush()
     sys.stderr.flush()
