@@ -201,8 +201,8 @@ class _Collector:
             run.problems.append(f"{topic}: {n} undecodable message(s) skipped (first at {first})")
         uuv = self.gt.samples("uuv")
         self._truth_current(uuv)
-        run.truth = _trajectory(_truth_rows(uuv))
-        run.usv_truth = _trajectory(_truth_rows(self.usv.samples("usv")))
+        run.truth = _truth_trajectory(uuv)
+        run.usv_truth = _truth_trajectory(self.usv.samples("usv"))
         run.transmissions = final_fates(run.transmissions)
         for m in run.methods.values():
             _finish_method(m)
@@ -218,9 +218,9 @@ def final_fates(transmissions: list) -> list:
     return [t for t in transmissions if t.fate == "dark_in_flight" or (t.direction, t.seq, t.rx_ns) not in dark]
 
 
-def _truth_rows(s) -> np.ndarray:
-    """(n, 8) rows of t s, position, quaternion wxyz."""
-    return np.column_stack([s.t_ns * 1e-9, s.position, s.quat_wxyz])
+def _truth_trajectory(s) -> Trajectory:
+    """A vehicle's ground truth (TruthSamples) as a Trajectory, straight from its arrays."""
+    return Trajectory(s.t_ns * 1e-9, s.position, s.quat_wxyz).sorted_unique() if len(s) else Trajectory.empty()
 
 
 def _trajectory(rows) -> Trajectory:
