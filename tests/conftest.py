@@ -111,12 +111,17 @@ def coop_usbl_run(tmp_path: Path, sets: list[str], duration_s: float):
 
 
 def put_msg(session, key: str, msg, stamp_ns: int) -> None:
-    """Publish a schema'd message from a raw session, as a node would (stamp, version, encoding)."""
+    """Publish a schema'd message from a raw session, as a node would (stamp, version, encoding, and
+    blocking congestion control: a put's default drops a sample when the transmit queue is full, which
+    a test's burst of puts on a loaded host can fill)."""
+    import zenoh
+
     from coopnav import bus, schemas
 
     msg.header.stamp_ns = stamp_ns
     msg.header.version = schemas.versions().get(msg.DESCRIPTOR.full_name, 1)
-    session.put(key, msg.SerializeToString(), encoding=bus.encoding_for(msg.DESCRIPTOR.full_name))
+    session.put(key, msg.SerializeToString(), encoding=bus.encoding_for(msg.DESCRIPTOR.full_name),
+                congestion_control=zenoh.CongestionControl.BLOCK)
 
 
 # Under pytest-xdist (`-n 2 --dist loadgroup`, pyproject.toml's addopts) these modules' tests all run

@@ -264,9 +264,9 @@ def test_a_late_packet_starts_at_its_tx_time_once_the_sender_horizon_passes_it(r
         put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=2 * S), 2 * S)
         expected_rx = S + round((200.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
         seen = {}
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 20  # a bound for a loaded host, not a speed check
         while len(seen) < 2 and time.monotonic() < deadline:
-            key, data = got.get(timeout=5)
+            key, data = got.get(timeout=max(deadline - time.monotonic(), 0.01))
             seen[key] = data
         rec = schemas.decode("coopnav.v1.LinkTransmission", seen["link/transmissions"])
         assert rec.tx_ns == S and rec.rx_ns == expected_rx and rec.fate == "delivered"
