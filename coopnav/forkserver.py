@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 ENV = "COOPNAV_FORK_SERVER"
-PRELOAD = ("numpy", "scipy.linalg", "pydantic", "google.protobuf", "zenoh", "coopnav.node", "coopnav.config",
+PRELOAD = ("numpy", "scipy.linalg", "pydantic", "google.protobuf", "zenoh", "coopnav.node", "coopnav.service_main", "coopnav.config",
            "coopnav.schemas", "coopnav.mavlink", "coopnav.acoustic", "coopnav.geoframe")  # fmt: skip
 # Imported only while no request waits, one at a time (a request waits at most for one of them, ~0.3 s): the
 # navigation's and the simulator's estimation and physics, for the processes that start after the first ones.

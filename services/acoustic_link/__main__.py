@@ -22,7 +22,8 @@ from collections import deque
 import numpy as np
 
 from coopnav import geometry, schemas, topics
-from coopnav.node import CUTOFF_REASON, Node, ServiceSpec, run_service
+from coopnav.node import CUTOFF_REASON, Node, ServiceSpec
+from coopnav.service_main import run_service
 from coopnav.truth import truth_samples
 from services.acoustic_link.config import AcousticLinkConfig
 from services.acoustic_link.core import Delivery, LinkCore, Packet, Record

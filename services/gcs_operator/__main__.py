@@ -17,8 +17,9 @@ import sys
 
 from coopnav import mavlink, uuv_status
 from coopnav.geoframe import geo_frame
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
 from coopnav.schemas import msgs
+from coopnav.service_main import run_service
 
 from .config import OperatorConfig
 from .core import Event, OperatorCore

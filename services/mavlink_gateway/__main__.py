@@ -17,8 +17,9 @@ import sys
 import time
 
 from coopnav import mavlink
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
 from coopnav.schemas import msgs
+from coopnav.service_main import run_service
 
 from .config import GatewayConfig, split_hostport
 from .core import GatewayCore

@@ -10,7 +10,8 @@ from pydantic import Field
 
 from coopnav import mcaptools
 from coopnav.config import StrictModel
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
+from coopnav.service_main import run_service
 from services.recorder.core import RecorderCore
 
 

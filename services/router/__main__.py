@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     code = main()
-    # As every service does (coopnav.node.run_service): the session is closed and nothing is left to flush, so
+    # As every service does (coopnav.service_main.run_service): the session is closed and nothing is left to flush, so
     # the interpreter's teardown (zenoh's runtime threads, every module) is skipped. With it, 3 of 59 stops of a
     # router and three services SIGTERMed together, two CPU burners beside, hung until killed, without the
     # stuck-stop dump; 0 of 90 so (with the timed waits above; a SIGTERM sent to each of the router's threads in

@@ -17,7 +17,8 @@ from __future__ import annotations
 import sys
 
 from coopnav.geoframe import geo_frame
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
+from coopnav.service_main import run_service
 from services.sim.config import SimConfig, parse_speed
 
 SENSOR_KEYS = (

@@ -23,8 +23,9 @@ from coopnav import bus, mavlink, runstate, uuv_status
 from coopnav.acoustic import usbl_measurement
 from coopnav.geoframe import TrueNorth, geo_frame
 from coopnav.geometry import quat, quat_to_euler
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
 from coopnav.schemas import msgs
+from coopnav.service_main import run_service
 
 from . import storage
 from .config import FollowerConfig

@@ -25,7 +25,8 @@ import numpy as np
 from coopnav import geometry, mavlink, schemas
 from coopnav.acoustic import mavlink_frames, usbl_fix, usv_beacon
 from coopnav.geoframe import TrueNorth, geo_frame
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
+from coopnav.service_main import run_service
 from services.usv_usbl.beacon import Beacon, BeaconSchedule
 from services.usv_usbl.config import UsblServiceConfig
 from services.usv_usbl.core import Fix, Measurement, UsblCore

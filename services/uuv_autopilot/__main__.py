@@ -13,8 +13,9 @@ from coopnav import mavlink, runstate
 from coopnav.acoustic import mavlink_frames
 from coopnav.geoframe import geo_frame
 from coopnav.geometry import quat, quat_to_euler
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
 from coopnav.schemas import msgs
+from coopnav.service_main import run_service
 
 from . import storage
 from .config import AutopilotConfig

@@ -12,7 +12,8 @@ import sys
 
 from coopnav import topics
 from coopnav.geoframe import geo_frame
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
+from coopnav.service_main import run_service
 
 from .config import NavConfig
 from .messages import INPUTS, KEYFRAMES, LOOPS, POSE, RANGES, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, inputs_for

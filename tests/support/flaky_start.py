@@ -8,7 +8,8 @@ import os
 import sys
 
 from coopnav.config import StrictModel
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
+from coopnav.service_main import run_service
 
 
 class FlakyStartConfig(StrictModel):

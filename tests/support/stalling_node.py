@@ -9,7 +9,8 @@ import sys
 from pydantic import Field
 
 from coopnav.config import StrictModel
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
+from coopnav.service_main import run_service
 
 
 class StallingConfig(StrictModel):

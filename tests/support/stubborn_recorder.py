@@ -8,7 +8,8 @@ import os
 import signal
 import sys
 
-from coopnav.node import Node, run_service
+from coopnav.node import Node
+from coopnav.service_main import run_service
 from services.recorder.__main__ import SPEC
 from services.recorder.__main__ import setup as recorder_setup
 

@@ -15,8 +15,9 @@ from pydantic import Field
 
 from coopnav.config import StrictModel
 from coopnav.lockstep import LockstepGate
-from coopnav.node import Node, ServiceSpec, run_service
+from coopnav.node import Node, ServiceSpec
 from coopnav.schemas import msgs
+from coopnav.service_main import run_service
 
 
 class TickerConfig(StrictModel):
