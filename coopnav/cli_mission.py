@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
@@ -200,6 +201,10 @@ def _overlap_for_seafloor(sc, spec, min_overlap_m: float, seafloor):
 
     cfg, terrain = seafloor
     s = cfg.sensors
+    widest = 2.0 * s.mbes_max_range_m * math.sin(s.mbes_half_fov_rad)  # a fan's footprint on any seafloor
+    if min_overlap_m >= widest:  # two swaths overlap by less than either is wide: no plan could, no need to fly one
+        _fail(f"--min-overlap {min_overlap_m:g}: no two swaths can overlap by that much (a swath is at most "
+              f"{widest:.0f} m wide: ±{math.degrees(s.mbes_half_fov_rad):.0f}° out to {s.mbes_max_range_m:g} m)")
 
     def narrowest_at(overlap: float) -> float:
         trial = spec.model_copy(update={"overlap": overlap})

@@ -107,7 +107,7 @@ def test_the_least_overlap_that_keeps_a_minimum_over_a_sloping_seafloor_is_the_h
     assert overlap_for(60.0, narrowest_at, 0.1) is None  # more than two swath sides can give
 
 
-def test_mission_plan_min_overlap_keeps_a_plan_that_has_it_and_refuses_one_no_overlap_reaches(tmp_path):
+def test_mission_plan_min_overlap_keeps_a_plan_that_has_it_and_refuses_one_no_swath_is_wide_enough_for(tmp_path):
     import subprocess
     import sys
 
@@ -119,5 +119,6 @@ def test_mission_plan_min_overlap_keeps_a_plan_that_has_it_and_refuses_one_no_ov
     ok = plan("2")  # the paper's plan keeps 4.7 m at its narrowest
     assert ok.returncode == 0, ok.stderr
     assert "overlap 0.300 (was 0.3;" in ok.stdout and "predicted over the seafloor" in ok.stdout
-    bad = plan("100")  # wider than a swath
-    assert bad.returncode == 2 and "--min-overlap 100" in bad.stderr and bad.stderr.strip().count("\n") == 0
+    bad = plan("500")  # wider than any swath of a ±60° fan out to 250 m (433 m): refused before any prediction
+    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0
+    assert "--min-overlap 500: no two swaths can overlap by that much (a swath is at most 433 m wide" in bad.stderr
