@@ -24,6 +24,7 @@ from tests.conftest import put_msg as put
 
 pytestmark = pytest.mark.system
 S = 1_000_000_000
+WAIT_S = 20  # the longest a test waits for an expected sample: a bound for a loaded host, not a speed check
 
 SCENARIO = """
 [scenario]
@@ -93,9 +94,9 @@ def test_acoustic_link_process_delivers_on_sim_time(router, tmp_path):
 
         expected_rx = S + round((200.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
         records = {}
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + WAIT_S
         while len(records) < 2 and time.monotonic() < deadline:
-            key, data = got.get(timeout=5)
+            key, data = got.get(timeout=WAIT_S)
             assert key == "link/transmissions", "delivered before the sim clock reached the delivery time"
             rec = schemas.decode("coopnav.v1.LinkTransmission", data)
             records[rec.seq] = rec
@@ -110,7 +111,7 @@ def test_acoustic_link_process_delivers_on_sim_time(router, tmp_path):
         time.sleep(0.5)
         assert got.empty(), "delivered before its sim time"
         put(session, "sim/clock", msgs.Clock(sim_time_ns=t + 20_000_000), t + 20_000_000)
-        key, data = got.get(timeout=5)
+        key, data = got.get(timeout=WAIT_S)
         assert key == "uuv/link/rx"
         rx = schemas.decode("coopnav.v1.AcousticPacket", data)
         assert rx.header.stamp_ns == expected_rx and rx.tx_ns == S
@@ -156,7 +157,7 @@ def test_a_transmission_waits_for_the_truth_at_its_tx_time_when_the_clock_comes_
         put(session, "sim/truth/usv", series("usv", [(int(11.2 * T), 0.0, 0.0, 0.0), (12 * T, 0.0, 0.0, 0.0)]), 12 * T)
         put(session, "sim/truth/uuv", series("uuv", [(int(11.2 * T), 150.0, 0.0, 200.0), (12 * T, 0.0, 0.0, 10.0)]),
             12 * T)
-        key, data = got.get(timeout=5)
+        key, data = got.get(timeout=WAIT_S)
         rec = schemas.decode("coopnav.v1.LinkTransmission", data)
         assert rec.seq == 3 and rec.tx_ns == int(11.5 * T) and rec.fate == "delivered"
         assert rec.range_m == pytest.approx(250.0)
@@ -226,7 +227,7 @@ def test_usbl_fix_reaches_the_uuv_through_the_link(router, tmp_path):
             u.header.sample_ns = S
             put(session, "usv/sensors/usbl", u, int(1.1 * S))
             put(session, "sim/clock", msgs.Clock(sim_time_ns=int(2.2 * S)), int(2.2 * S))
-            out = dict(got.get(timeout=5) for _ in range(3))
+            out = dict(got.get(timeout=WAIT_S) for _ in range(3))
             fix = schemas.decode("coopnav.v1.UsblFix", out["usv/usbl/fix"])
             assert fix.header.sample_ns == S and fix.ping_id == 4
             assert fix.header.stamp_ns == int(1.1 * S)  # ready: the measurement's release (poses at 1.0 s)
@@ -264,9 +265,9 @@ def test_a_late_packet_starts_at_its_tx_time_once_the_sender_horizon_passes_it(r
         put(session, "sys/status/usv_usbl", msgs.NodeStatus(node="usv_usbl", processed_ns=2 * S), 2 * S)
         expected_rx = S + round((200.0 / 1500.0 + 0.5 + 30 * 8 / 1000.0) * 1e9)
         seen = {}
-        deadline = time.monotonic() + 20  # a bound for a loaded host, not a speed check
+        deadline = time.monotonic() + WAIT_S
         while len(seen) < 2 and time.monotonic() < deadline:
-            key, data = got.get(timeout=max(deadline - time.monotonic(), 0.01))
+            key, data = got.get(timeout=WAIT_S)
             seen[key] = data
         rec = schemas.decode("coopnav.v1.LinkTransmission", seen["link/transmissions"])
         assert rec.tx_ns == S and rec.rx_ns == expected_rx and rec.fate == "delivered"
@@ -291,10 +292,11 @@ def test_the_link_publishes_its_delivery_horizon_after_the_deliveries_it_covers(
             t += 20_000_000
             put(session, "sim/clock", msgs.Clock(sim_time_ns=t), t)
         arrivals = []
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline:
+        deadline = time.monotonic() + WAIT_S
+        while time.monotonic() < deadline:  # until the horizon has caught up with the clock, then 0.5 s quiet
+            caught_up = any(k == "uuv/link/horizon" and m.through_ns >= end - 100_000_000 for k, m in arrivals)
             try:
-                key, data = got.get(timeout=0.5)
+                key, data = got.get(timeout=0.5 if caught_up else WAIT_S)
             except queue.Empty:
                 break
             name = "coopnav.v1.AcousticPacket" if key == "uuv/link/rx" else "coopnav.v1.LinkHorizon"
