@@ -15,7 +15,7 @@ MAVLink commands: commands.py; telemetry and status reports: reports.py.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
+from dataclasses import fields
 
 from coopnav import mission as M
 from coopnav.control import los_guidance
@@ -38,6 +38,15 @@ from .reports import AutopilotReports
 
 MISSION_MSGS = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
                 "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_ACK"}  # fmt: skip
+ITEM_FIELDS = tuple(f.name for f in fields(M.MissionItem))
+
+
+def _stored(item: M.MissionItem) -> dict:
+    """A mission item as storage keeps it (dataclasses.asdict's dict, without its deep copies: ~70 us an item here,
+    every storage write, 1 Hz of sim time)."""
+    return {name: getattr(item, name) for name in ITEM_FIELDS}
+
+
 REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "replayed", "stale")
 
 
@@ -126,8 +135,8 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         mode, and how far along the mission it is, as a real vehicle keeps its mission in storage."""
         ex = self.executor
         return {
-            "t_s": self.last_t or 0.0, "items": [asdict(i) for i in self.server.items], "armed": self.armed,
-            "rally": [asdict(i) for i in self.server.rally_items],
+            "t_s": self.last_t or 0.0, "items": [_stored(i) for i in self.server.items], "armed": self.armed,
+            "rally": [_stored(i) for i in self.server.rally_items],
             "mode": self.mode, "index": ex.index if ex is not None else self._start_at,
             "leg_start": list(ex.leg_start) if ex is not None else None, "reached": list(self.reached),
             "hold_ne": list(self.hold_ne) if self.hold_ne is not None else None, "complete_ns": self.complete_ns,
