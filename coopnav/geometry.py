@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 EARTH_RADIUS_M = 6_378_137.0
+SCALAR_ROWS = 32  # rotate_by_quats: up to this many rows in plain floats (faster than numpy's calls here)
 
 
 def quat_to_rot(q) -> np.ndarray:
@@ -26,10 +27,26 @@ def quat_to_rot(q) -> np.ndarray:
 
 
 def rotate_by_quats(quat_wxyz: np.ndarray, v) -> np.ndarray:
-    """R(q_i) v for each row q_i of an (n, 4) array of unit quaternions (w, x, y, z): quat_to_rot, vectorised."""
-    w, u = quat_wxyz[:, :1], quat_wxyz[:, 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    """R(q_i) v for each row q_i of an (n, 4) array of unit quaternions (w, x, y, z): quat_to_rot, vectorised.
+
+    v + w t + u x t with t = 2 u x v, written out per component (np.cross's axis handling cost the
+    link ~0.2 ms for each truth series it rotates a lever arm by, 20 a simulated second); a few rows
+    in plain floats, where numpy's per-call cost outweighs the work. Both give the same bits."""
+    q = np.asarray(quat_wxyz, dtype=float)
+    vx, vy, vz = (float(c) for c in v)
+    if len(q) <= SCALAR_ROWS:
+        out = []
+        for w, x, y, z in q.tolist():
+            tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+            out.append((vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx)))
+        return np.array(out, dtype=float).reshape(-1, 3)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    out = np.empty((len(q), 3))
+    out[:, 0] = vx + w * tx + (y * tz - z * ty)
+    out[:, 1] = vy + w * ty + (z * tx - x * tz)
+    out[:, 2] = vz + w * tz + (x * ty - y * tx)
+    return out
 
 
 def rot_to_quat(R) -> np.ndarray:

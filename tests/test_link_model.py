@@ -293,6 +293,12 @@ def test_rotating_by_many_quaternions_matches_one_at_a_time():
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     v = np.array([0.5, -0.2, 0.6])  # the link rotates each truth sample's transducer lever arm so
     assert np.allclose(rotate_by_quats(q, v), [quat_to_rot(qi) @ v for qi in q], atol=1e-14)
+    w, u = q[:, :1], q[:, 1:]  # the vector form v + w t + u x t, t = 2 u x v: the same bits (runs stay identical)
+    t = 2.0 * np.cross(u, v)
+    np.testing.assert_array_equal(rotate_by_quats(q, v), v + w * t + np.cross(u, t))
+    many = np.tile(q, (3, 1))  # more rows than SCALAR_ROWS: the array form, the same bits again
+    np.testing.assert_array_equal(rotate_by_quats(many, v), np.tile(rotate_by_quats(q, v), (3, 1)))
+    assert rotate_by_quats(q[:0], v).shape == (0, 3)
 
 
 def test_late_arrivals_are_outliers_on_their_own_stream():
