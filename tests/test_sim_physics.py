@@ -117,3 +117,15 @@ def test_uuv_driven_down_rests_on_the_seafloor(world):
     s = world.uuv_state()
     assert floor - 0.3 < s.position[2] < floor  # on the bottom, hull half-height ~0.115 m
     assert abs(s.velocity_map[2]) < 0.01
+
+
+def test_the_world_has_no_render_meshes_and_its_seafloor_still_collides_and_is_hit_by_rays(world):
+    """pybullet's TinyRenderer is unloaded (World: a render mesh of every body cost 0.65 s of each start): asking
+    for it again finds no such plugin (pybullet warns so), while collisions (above) and ray casts against the
+    seafloor work as before. (pybullet's getVisualShapeData would spin forever on a world without it.)"""
+    import pybullet as pb
+
+    assert pb.loadPlugin("tinyRendererPlugin", physicsClientId=world.client) == -1
+    floor = world.terrain.depth_at(10.0, -20.0)  # the flat seafloor at 120 m
+    ranges = world.cast(np.array([10.0, -20.0, 5.0]), np.array([[0.0, 0.0, 1.0], [0.6, 0.0, 0.8]]), 500.0)
+    assert ranges == pytest.approx([floor - 5.0, (floor - 5.0) / 0.8], abs=1e-3)

@@ -147,6 +147,15 @@ class _Body:
         )
 
 
+def _unload_renderer(client: int) -> None:
+    """pybullet's built-in TinyRenderer makes a render mesh of every body as it is created: 0.65 s of each
+    start for the seafloor's half a million triangles. Nothing renders through pybullet here (the viz sends
+    its own terrain mesh), so it goes; collisions and ray casts do not use it."""
+    uid = pb.loadPlugin("tinyRendererPlugin", physicsClientId=client)  # the statically linked one: its id
+    if uid >= 0:
+        pb.unloadPlugin(uid, physicsClientId=client)
+
+
 class World(SeafloorRays):
     def __init__(self, config: SimConfig | None = None, terrain: Terrain | None = None, seed: int = 0):
         self.config = config or SimConfig()
@@ -169,6 +178,7 @@ class World(SeafloorRays):
         waves = Waves(cfg.waves, np.random.default_rng(np.random.SeedSequence([seed, 0xC1])))  # its own stream
         self.waves = None if waves.calm else waves  # the USV floats on them; the UUV dives from a calm surface
         self.client = pb.connect(pb.DIRECT)
+        _unload_renderer(self.client)
         pb.setGravity(0, 0, 0, physicsClientId=self.client)  # weight is applied with buoyancy
         pb.setTimeStep(self.dt, physicsClientId=self.client)
         self.terrain_id = self._build_heightfield()
