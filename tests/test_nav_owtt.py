@@ -120,12 +120,15 @@ def beacons(survey, period_s=2.0, toa_std_s=2e-4, seed=3, water_mps=C):
     return out
 
 
-def run(survey, aiding, packets, graph=None):
+def run(survey, aiding, packets, graph=None, until_ns=None):
+    """The survey's messages (up to until_ns) and the packets at their delivery times through a coop NavCore."""
     core = NavCore(NavConfig.model_validate({"sensor_profile": "low-cost", "method": "coop",
                                              "acoustic_aiding": aiding, "graph": graph or {}}))  # fmt: skip
     out, i = [], 0
     for key, m in survey.messages:
         t = m.header.sample_ns
+        if until_ns is not None and t > until_ns:
+            break
         while i < len(packets) and packets[i][0] <= t:
             pkt = packets[i][1]
             pkt.header.stamp_ns = packets[i][0]
@@ -152,8 +155,10 @@ def test_ranges_alone_bound_the_drift_the_ins_alone_accumulates(survey):
     assert all(e.arrival_ns > e.emitted_ns and 0.4 < e.latency_s < 0.6 for e in events)  # delivered 0.5 s after arrival
     assert traj.owtt_ranges == counters["owtt:used"]
     # with fixes on the same link the USBL method ignores beacons, the owtt one ignores fixes
-    usbl_core, _ = run(survey, "usbl", packets)
-    assert usbl_core.all_counters()["usv_beacon_ignored"] == len([p for p in packets if p[0] <= survey.t_ns[-1]])
+    until = 40 * S  # a part of the survey is enough to see every beacon ignored
+    usbl_core, _ = run(survey, "usbl", packets, until_ns=until)
+    last = max(m.header.sample_ns for _, m in survey.messages if m.header.sample_ns <= until)
+    assert usbl_core.all_counters()["usv_beacon_ignored"] == len([p for p in packets if p[0] <= last]) >= 15
 
 
 def test_ranges_in_faster_water_are_rescaled_by_the_estimated_range_scale(survey):
