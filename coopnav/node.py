@@ -2,8 +2,8 @@
 
 A service declares a `ServiceSpec` (name, side, config model, publications,
 subscriptions) and a `setup(node)` function that builds its pure core and wires
-handlers. `run_service` (coopnav.service_main) parses the command line, validates config, opens the one
-Zenoh session, declares liveliness, and runs the loop:
+handlers. `run_service` (coopnav.service_main) parses the command line, validates
+config, opens the one Zenoh session, declares liveliness, and runs the loop:
 
   * every subscription callback only enqueues (directly on zenoh's receive thread, so
     samples keep their wire order across keys); handlers run in the main thread, in
@@ -48,6 +48,7 @@ CUTOFF_REASON = "battery_cutoff"  # the simulator's FailsafeEvent when a vehicle
 # (1 s), and each status costs a put plus three deliveries (lock-step, supervisor, recorder).
 STATUS_PERIOD_NS = 250_000_000
 PULL_CAPACITY = 1 << 16  # samples a pulled subscription holds before zenoh's receive thread waits
+_WAKE = object()  # queued by Node.wake: ends a blocked poll, handled as nothing
 PULL_NAP_MIN_S, PULL_NAP_MAX_S = 0.0005, 0.005  # an empty pulled subscription is re-checked after these (doubling)
 
 
@@ -427,6 +428,3 @@ class Node:
         for s in self._subscribers:
             s.undeclare()
         self._subscribers.clear()
-
-
-_WAKE = object()  # queued by Node.wake: ends a blocked poll, handled as nothing

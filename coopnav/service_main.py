@@ -100,4 +100,3 @@ def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str]
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)
-
