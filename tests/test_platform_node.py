@@ -39,6 +39,18 @@ def wait_matched(node: Node, *templates: str, timeout: float = 10.0) -> None:
         time.sleep(0.01)
 
 
+def wait_routes(session, *keys: str, timeout: float = 10.0) -> None:
+    """wait_matched for a raw session's puts: until a subscriber of each key is known to it."""
+    publishers = [session.declare_publisher(k) for k in keys]
+    try:
+        deadline = time.monotonic() + timeout
+        while not all(p.matching_status.matching for p in publishers) and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        for p in publishers:
+            p.undeclare()
+
+
 def test_bad_payloads_are_dropped_counted_and_never_crash(router):
     got, boom = [], []
     with bus.open_session(router) as s1, bus.open_session(router) as s2:
@@ -52,7 +64,7 @@ def test_bad_payloads_are_dropped_counted_and_never_crash(router):
             got.append(m.depth_m)
 
         nav.subscribe("uuv/sensors/depth", handler)
-        time.sleep(0.3)  # let the subscription propagate through the router
+        wait_routes(s1, "uuv/sensors/depth")  # the subscription has propagated through the router
         s1.put("uuv/sensors/depth", b"\xff\xff\xff", encoding=bus.encoding_for("coopnav.v1.DepthSample"))
         s1.put("uuv/sensors/depth", msgs.Clock(sim_time_ns=5).SerializeToString(), encoding=bus.encoding_for("coopnav.v1.Clock"))
         s1.put("uuv/sensors/depth", b"\x08\x01")  # no encoding at all
@@ -72,7 +84,7 @@ def test_a_newer_schema_version_is_rejected_an_older_one_read(router):
         nav = Node(NAV, s2, StrictModel(), Scenario(), instance="ins")
         nav.subscribe("uuv/sensors/depth", lambda m: got.append(m))
         nav.subscribe("uuv/sensors/dvl", lambda m: got.append(m))
-        time.sleep(0.3)
+        wait_routes(s1, "uuv/sensors/depth", "uuv/sensors/dvl")
         m = msgs.DepthSample(depth_m=1)
         m.header.version = 99
         s1.put("uuv/sensors/depth", m.SerializeToString(), encoding=bus.encoding_for("coopnav.v1.DepthSample"))
@@ -94,7 +106,7 @@ def test_timers_follow_sim_time_not_wall_time(router):
         nav.every(0.5, fired.append)
         once = []
         nav.after(1.25, once.append)
-        time.sleep(0.3)
+        wait_matched(sim, "sim/clock")
         for k in range(1, 151):  # 3 s of sim time, published as fast as possible
             sim.set_time(k * 20_000_000)
             sim.publish("sim/clock", msgs.Clock(sim_time_ns=k * 20_000_000))
@@ -111,7 +123,7 @@ def test_publish_fills_header_and_checks_type(router):
         sim = Node(CLOCK, s1, StrictModel(), Scenario())
         nav = Node(NAV, s2, StrictModel(), Scenario(), instance="ins")
         nav.subscribe("uuv/sensors/depth", got.append)
-        time.sleep(0.3)
+        wait_matched(sim, "uuv/sensors/depth")
         sim.set_time(42_000_000)
         sim.publish("uuv/sensors/depth", msgs.DepthSample(depth_m=3), sample_ns=41_000_000)
         drain(nav, lambda: got)
@@ -173,7 +185,7 @@ def test_samples_of_different_keys_keep_their_publish_order(router):
         nav.subscribe("uuv/sensors/ahrs", lambda m: seen.append(m.header.sample_ns))
         nav.subscribe("uuv/sensors/depth", lambda m: seen.append(m.header.sample_ns))
         nav.subscribe("uuv/sensors/dvl", lambda m: seen.append(m.header.sample_ns))
-        time.sleep(0.3)
+        wait_matched(sim, *keys)
         n = 0
         for _ in range(30):
             for _ in range(10):
@@ -229,7 +241,7 @@ def test_a_pulled_only_subscription_keeps_wire_order_takes_time_from_the_clock_a
         assert len(rec._handlers) == 1  # "**" brings sim/clock: no clock subscription of its own
         with pytest.raises(RuntimeError, match="one \\(pulled\\) subscription"):
             rec.subscribe("uuv/sensors/depth", lambda m: None)
-        time.sleep(0.3)
+        wait_matched(sim, "sim/clock", "uuv/sensors/depth", "uuv/sensors/ahrs")
         for k in range(1, 21):  # 0.4 s of sim time, a clock tick every 0.1 s
             sim.set_time(k * 20_000_000)
             if k % 5 == 0:
@@ -268,7 +280,9 @@ def test_direct_callbacks_keep_their_thread_state_across_samples(router):
     with bus.open_session(router) as s, bus.open_session(router) as s_pub:  # two sessions: a
         sub = s.declare_subscriber("test/pin", bus.direct(on_sample))  # local put would call back here
         pub = s_pub.declare_publisher("test/pin", congestion_control=zenoh.CongestionControl.BLOCK)
-        time.sleep(0.2)
+        deadline = time.monotonic() + 10
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.01)
         for _ in range(50):
             pub.put(b"x")
             time.sleep(0.002)
