@@ -124,6 +124,22 @@ def put_msg(session, key: str, msg, stamp_ns: int) -> None:
                 congestion_control=zenoh.CongestionControl.BLOCK)
 
 
+def wait_routes(session, *keys: str, timeout: float = 10.0) -> None:
+    """Until a subscriber of each key is known to `session`, so that its puts on them are delivered (a fixed sleep
+    for the routes to form is too short on a loaded host). Returns at the timeout regardless: the test's own
+    checks then say what is missing."""
+    import time
+
+    publishers = [session.declare_publisher(k) for k in keys]
+    try:
+        deadline = time.monotonic() + timeout
+        while not all(p.matching_status.matching for p in publishers) and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        for p in publishers:
+            p.undeclare()
+
+
 # Under pytest-xdist (`-n 2 --dist loadgroup`, pyproject.toml's addopts) these modules' tests all run
 # on one worker, one at a time, while every other test runs on the other: the whole-system tests
 # (`coopnav up`, or a router with most services), since two lock-step systems at once on two cores

@@ -21,9 +21,11 @@ from coopnav import bus, schemas
 from coopnav.acoustic import usbl_fix
 from coopnav.schemas import msgs
 from tests.conftest import put_msg as put
+from tests.conftest import wait_routes
 
 pytestmark = pytest.mark.system
 S = 1_000_000_000
+LINK_INPUTS = ("sim/clock", "sim/truth/usv", "sim/truth/uuv", "sys/status/usv_usbl", "usv/link/tx")  # what tests put
 WAIT_S = 20  # the longest a test waits for an expected sample: a bound for a loaded host, not a speed check
 
 SCENARIO = """
@@ -63,7 +65,7 @@ def link_process(router, tmp_path, keys):
         proc = subprocess.Popen([sys.executable, "-m", "services.acoustic_link", "--scenario", str(scenario)], env=env)
         try:
             alive.get(timeout=20)
-            time.sleep(0.3)  # its subscriptions are declared before the liveliness token; let routes settle
+            wait_routes(session, *LINK_INPUTS)  # the link's subscriptions known here: no put of ours is lost
             yield session, got, proc
         finally:
             if proc.poll() is None:

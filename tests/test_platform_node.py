@@ -16,7 +16,7 @@ from coopnav.config import Scenario, StrictModel
 from coopnav.node import Node, ServiceSpec
 from coopnav.schemas import msgs
 from coopnav.stopsignal import install_stop_handlers
-from tests.conftest import ROOT
+from tests.conftest import ROOT, wait_routes
 
 CLOCK = ServiceSpec("sim", "sim", StrictModel, clock_source=True)
 NAV = ServiceSpec("uuv_nav", "uuv", StrictModel)
@@ -37,18 +37,6 @@ def wait_matched(node: Node, *templates: str, timeout: float = 10.0) -> None:
     deadline = time.monotonic() + timeout
     while not all(p.matching_status.matching for p in publishers) and time.monotonic() < deadline:
         time.sleep(0.01)
-
-
-def wait_routes(session, *keys: str, timeout: float = 10.0) -> None:
-    """wait_matched for a raw session's puts: until a subscriber of each key is known to it."""
-    publishers = [session.declare_publisher(k) for k in keys]
-    try:
-        deadline = time.monotonic() + timeout
-        while not all(p.matching_status.matching for p in publishers) and time.monotonic() < deadline:
-            time.sleep(0.01)
-    finally:
-        for p in publishers:
-            p.undeclare()
 
 
 def test_bad_payloads_are_dropped_counted_and_never_crash(router):
