@@ -9,7 +9,7 @@ import os
 log = logging.getLogger("supervisor")
 
 
-def set_background(pid: int, log: logging.Logger) -> bool:
+def set_background(pid: int) -> bool:
     """SCHED_IDLE for a just-started child (cpu_class "background"). Set before the child has
     started any thread (it is still starting Python), so every thread it makes inherits it.
     Lowering one's own class needs no privilege; where there is no SCHED_IDLE it is a no-op."""

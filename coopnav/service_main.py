@@ -21,7 +21,7 @@ from typing import Any
 from coopnav import bus, topics
 from coopnav.config import ConfigError, Scenario, build_config, load_scenario
 from coopnav.node import Node, ServiceSpec
-from coopnav.stopsignal import install_stop_handlers
+from coopnav.stopsignal import end_process, install_stop_handlers
 
 
 def common_arguments(parser: argparse.ArgumentParser) -> None:
@@ -94,9 +94,4 @@ def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str]
                 node.spin()
         finally:
             node.close()
-    # Everything of ours is closed and flushed by now; the interpreter's own teardown (freeing
-    # gtsam's, scipy's, pybullet's modules) would cost 0.1-0.3 s of CPU per process at every stop.
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
+    end_process(0)  # everything of ours is closed by now

@@ -4,8 +4,11 @@ supervisor, a sweep) stops this way."""
 from __future__ import annotations
 
 import faulthandler
+import logging
+import os
 import queue
 import signal
+import sys
 import threading
 from collections.abc import Callable
 
@@ -50,3 +53,14 @@ def install_stop_handlers(
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
+
+
+def end_process(code: int) -> None:
+    """Flush the logs and standard streams and end the process now with `code`, skipping the interpreter's
+    teardown. For a process whose zenoh session is closed and which has nothing else to finish: that teardown
+    (zenoh's runtime threads, gtsam's, scipy's, pybullet's modules) costs 0.1-0.3 s of CPU per service at every
+    stop, and once hung the router (3 of 59 loaded stops hung until killed; 0 of 90 without it)."""
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

@@ -176,7 +176,7 @@ class Supervisor:
     def _start_child(self, child: Child) -> None:
         child.proc = self._spawn_node(child.argv, child.log_path)
         if child.plan.launch.cpu_class == "background":
-            set_background(child.proc.pid, log)
+            set_background(child.proc.pid)
         self.event(child.plan.node_id, "start", pid=child.proc.pid)
 
     @staticmethod

@@ -134,6 +134,8 @@ def test_priority_kinds_wait_ahead_of_the_others_and_are_not_displaced_by_them()
     # 10 ahead of 1 -> 11 takes 1's place -> 12 finds only commands: the oldest command gives way (drop-oldest)
     assert [d.packet.seq for d in deliveries] == [0, 11, 12]
     assert sorted(r.seq for r in records if r.fate == "queue_drop") == [1, 10]
+
+
 @pytest.mark.parametrize(("burst", "order"), [
     (4, [0, 10, 11, 12, 13, 1, 14, 15, 2]),  # after four commands in a row the waiting fix goes, then commands again
     (2, [0, 10, 11, 1, 12, 13, 2, 14, 15]),

@@ -74,7 +74,6 @@ def test_background_nodes_get_the_idle_cpu_class_under_systemd_and_under_up(tmp_
     """cpu_class = "background" (the recorder, the estimators nobody steers by, the gateway):
     CPUSchedulingPolicy=idle in the node's drop-in; `coopnav up` gives the child SCHED_IDLE
     before it starts threads, so the threads it starts later have it too."""
-    import logging
     import time
 
     from coopnav.cpu_class import set_background
@@ -95,7 +94,7 @@ def test_background_nodes_get_the_idle_cpu_class_under_systemd_and_under_up(tmp_
     )
     child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     t0 = time.monotonic()
-    assert set_background(child.pid, logging.getLogger("test"))
+    assert set_background(child.pid)
     assert time.monotonic() - t0 < 0.4  # before the child's thread exists
     main_policy, thread_policy = map(int, child.communicate(timeout=10)[0].split())
     assert main_policy == thread_policy == os.SCHED_IDLE
@@ -104,7 +103,6 @@ def test_background_nodes_get_the_idle_cpu_class_under_systemd_and_under_up(tmp_
 def test_a_background_child_is_put_back_in_the_normal_class_to_stop(tmp_path):
     """At the stop every thread of a background child leaves SCHED_IDLE (so the recorder gets the CPU
     to write its file's end), where the OS lets us: as root, or with a permissive RLIMIT_NICE."""
-    import logging
     import resource
 
     from coopnav.cpu_class import set_background, set_normal
@@ -116,7 +114,7 @@ def test_a_background_child_is_put_back_in_the_normal_class_to_stop(tmp_path):
     )
     child = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
-        assert set_background(child.pid, logging.getLogger("test"))
+        assert set_background(child.pid)
         tid = int(child.stdout.readline())
         assert os.sched_getscheduler(tid) == os.SCHED_IDLE
         set_normal(child.pid)  # never raises

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import sys
 import threading
 
 from coopnav import bus
-from coopnav.stopsignal import install_stop_handlers
+from coopnav.stopsignal import end_process, install_stop_handlers
 
 log = logging.getLogger("router")
 
@@ -41,14 +40,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    code = main()
-    # As every service does (coopnav.service_main.run_service): the session is closed and nothing is left to flush, so
-    # the interpreter's teardown (zenoh's runtime threads, every module) is skipped. With it, 3 of 59 stops of a
-    # router and three services SIGTERMed together, two CPU burners beside, hung until killed, without the
-    # stuck-stop dump; 0 of 90 so (with the timed waits above; a SIGTERM sent to each of the router's threads in
-    # turn, tgkill, ended the old untimed wait too, so the teardown is the likely cause). The CI run's "router
-    # hung" (test_gateway) was most likely such a stop.
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    # As every service does (coopnav.service_main.run_service): the session is closed, so the interpreter's
+    # teardown is skipped. With it, 3 of 59 stops of a router and three services SIGTERMed together, two CPU
+    # burners beside, hung until killed, without the stuck-stop dump; 0 of 90 so (with the timed waits above; a
+    # SIGTERM sent to each of the router's threads in turn, tgkill, ended the old untimed wait too, so the
+    # teardown is the likely cause). The CI run's "router hung" (test_gateway) was most likely such a stop.
+    end_process(main())
