@@ -162,6 +162,51 @@ def test_a_priority_packet_takes_the_newest_others_place_under_drop_newest():
     assert sorted(r.seq for r in records if r.fate == "queue_drop") == [1, 2, 12]
 
 
+def test_a_packet_waiting_longer_than_its_kinds_ttl_expires_instead_of_being_sent():
+    # 10 B at 80 bps: 1 s on air each; fixes handed over every 0.1 s all queue behind the first
+    core = LinkCore(lossless(bitrate_bps=80.0, ttl_s={"usbl_fix": 2.5}), seed=1, range_fn=lambda t: 0.0)
+    for i in range(6):
+        core.submit("usv_to_uuv", Packet(i, "usbl_fix", 10, 10 * S + i * 100_000_000))
+    core.submit("usv_to_uuv", Packet(9, "uuv_status", 10, 10 * S + 600_000_000))  # no ttl: waits as long as it must
+    deliveries, records = core.advance(60 * S)
+    # on air: 0 at 10 s, 1 at 11 s, 2 at 12 s (waited 1.8 s); at 13 s 3 has waited 2.7 s, 4 2.6 s, 5 2.5 s (goes)
+    assert [d.packet.seq for d in deliveries] == [0, 1, 2, 5, 9]
+    expired = [r for r in records if r.fate == "expired"]
+    assert [r.seq for r in expired] == [3, 4]  # in the order they expired
+    assert [r.queue_s for r in expired] == [2.5, 2.5] and not any(r.delivered for r in expired)
+    assert core.counters["usv_to_uuv:expired"] == 2
+    started = {r.seq: r.queue_s for r in records if r.fate == "delivered"}
+    assert started[5] == pytest.approx(2.5) and started[9] == pytest.approx(3.4)
+
+
+def test_expired_packets_make_room_in_a_full_queue_before_a_waiting_one_is_dropped():
+    params = lossless(bitrate_bps=8.0, queue_max=2, ttl_s={"*": 1.0, "mavlink": 30.0})  # 10 B: 10 s on air
+    core = LinkCore(params, seed=1, range_fn=lambda t: 0.0)
+    core.submit("usv_to_uuv", Packet(0, "usbl_fix", 10, 10 * S))  # on air until 20 s
+    core.submit("usv_to_uuv", Packet(1, "usbl_fix", 10, 11 * S))  # "*": expires after 12 s
+    core.submit("usv_to_uuv", Packet(10, "mavlink", 10, 11 * S))  # its own 30 s
+    core.submit("usv_to_uuv", Packet(2, "usbl_fix", 10, 15 * S))  # the queue is full, but 1 has expired: no drop
+    deliveries, records = core.advance(60 * S)
+    assert [d.packet.seq for d in deliveries] == [0, 10]  # 2 expired at 16 s, while 0 was still on air
+    assert {r.seq: r.fate for r in records} == {0: "delivered", 1: "expired", 10: "delivered", 2: "expired"}
+    assert core.counters["usv_to_uuv:queue_drop"] == 0
+
+
+def test_a_node_config_passes_its_ttl_to_the_model_beside_its_profile():
+    from services.acoustic_link.config import AcousticLinkConfig
+
+    params = AcousticLinkConfig.model_validate({"profile": "harsh", "ttl_s": {"usbl_fix": 2.0, "*": 30.0}}).params()
+    assert params.queue_max == 2 and params.bitrate_bps == 250.0  # the profile's
+    assert (params.ttl_ns("usbl_fix"), params.ttl_ns("uuv_status")) == (2 * S, 30 * S)
+    assert LinkParams(ttl_s={"usbl_fix": 2.0}).ttl_ns("mavlink") is None and PROFILES["harsh"].ttl_s == {}
+
+
+@pytest.mark.parametrize("ttl", [0.0, -1.0, float("inf"), float("nan")])
+def test_a_ttl_that_is_not_a_positive_finite_time_is_refused(ttl):
+    with pytest.raises(ValueError, match="ttl_s must be positive and finite"):
+        LinkParams(ttl_s={"usbl_fix": ttl})
+
+
 def test_oversize_is_refused_at_the_sender_and_counted():
     core = LinkCore(lossless(max_payload_bytes=32), seed=1, range_fn=lambda t: 10.0)
     core.submit("uuv_to_usv", Packet(1, "big", 33, S))

@@ -130,6 +130,7 @@ class LinkCore:
             return
         chan = self._channels[direction]
         t = packet.tx_ns
+        self._expire(direction, chan, t)
         if chan.busy_until_ns <= t and not chan.queue:
             self._start(direction, packet, t)
             return
@@ -175,6 +176,7 @@ class LinkCore:
             when, _, kind, data = heapq.heappop(self._events)
             if kind == "free":
                 chan = self._channels[data]
+                self._expire(data, chan, when)
                 if chan.queue and chan.busy_until_ns <= when:
                     self._start(data, self._next(chan), when)
             elif self._dark(ENDS[data.direction][1], when):  # its record said delivered: this one overrides it
@@ -182,6 +184,23 @@ class LinkCore:
             else:
                 self._deliveries.append(data)
         self.time_ns = max(self.time_ns, t_ns)
+
+    def _expire(self, direction: str, chan: _Channel, t_ns: int) -> None:
+        """Drop the waiting packets whose time to live (params.ttl_s) ran out before t_ns: fate "expired",
+        in the order they expired, each having waited exactly its ttl."""
+        if not self.p.ttl_s or not chan.queue:
+            return
+        expired = []
+        for p in chan.queue:
+            ttl = self.p.ttl_ns(p.kind)
+            if ttl is not None and t_ns > p.tx_ns + ttl:
+                expired.append((p.tx_ns + ttl, p))
+        if not expired:
+            return
+        gone = {id(p) for _, p in expired}
+        chan.queue = deque(p for p in chan.queue if id(p) not in gone)
+        for at_ns, p in sorted(expired, key=lambda e: e[0]):
+            self._record(direction, p, "expired", queue_s=(at_ns - p.tx_ns) / 1e9)
 
     def _next(self, chan: _Channel) -> Packet:
         """The packet the free channel sends next: the queue's head, unless priority_burst priority packets went in a

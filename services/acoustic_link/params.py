@@ -38,6 +38,15 @@ the first of the others waiting goes next (then priority again): a stream of rel
 station's retries, a mission upload under water) takes at most that share of the channel while fixes
 wait, instead of stalling them for as long as it lasts (a number beyond any queue's length: absolute).
 
+Time to live (`ttl_s`, per packet kind, as a modem driver's queue: Goby's DynamicBuffer ttl): a packet
+still waiting for the channel more than its kind's ttl after it was handed to the modem is dropped (fate
+"expired", its queue_s the ttl) instead of sent, when the channel next picks a packet or the queue
+takes a new one; a full queue so makes room with the expired ones first. "*" names every kind not listed;
+a kind without a ttl never expires (the default: none do). A packet that finds the channel free starts
+at once, whatever its ttl. For a fix the navigation uses at its measurement time (delayed factors), a
+late fix is still information; the ttl is for what is only worth its freshness (a fix the USV's
+follower or a human reads live, a stream whose newest item supersedes the last).
+
 Latency distributions: "constant" = latency_s; "uniform" = latency_s + U(0, jitter);
 "normal" = max(0, N(latency_s, jitter)); "exponential" = latency_s + Exp(mean = jitter).
 
@@ -120,6 +129,10 @@ class LinkParams(StrictModel):
         4, ge=1, description="priority packets sent in a row, at most, while one of the others waits (then that one "
         "goes); a number larger than any queue (1000) gives them absolute priority",
     )
+    ttl_s: dict[str, float] = Field(
+        default_factory=dict, description="time to live per packet kind, s: one still waiting for the channel "
+        "longer than this after its hand-over is dropped (fate 'expired'); '*' = every kind not named; none: never",
+    )
     reorder_probability: float = Field(0.0, ge=0, le=1)
     reorder_max_s: float = Field(0.0, ge=0)
     duplicate_probability: float = Field(0.0, ge=0, le=1)
@@ -141,6 +154,11 @@ class LinkParams(StrictModel):
         "a chip-scale atomic clock: ~1e-4)",
     )
 
+    def ttl_ns(self, kind: str) -> int | None:
+        """A packet kind's time to live, ns (None: it never expires)."""
+        ttl = self.ttl_s.get(kind, self.ttl_s.get("*"))
+        return None if ttl is None else round(ttl * 1e9)
+
     def clock_offset_at(self, t_s: float) -> float:
         """UUV clock minus USV clock at sim time t_s, s."""
         return self.clock_offset_s + self.clock_drift_ppm * 1e-6 * t_s
@@ -151,6 +169,9 @@ class LinkParams(StrictModel):
             raise ValueError("reorder_probability > 0 needs reorder_max_s > 0")
         if self.late_arrival_probability > 0 and self.late_arrival_max_s <= 0:
             raise ValueError("late_arrival_probability > 0 needs late_arrival_max_s > 0")
+        bad = {kind: ttl for kind, ttl in self.ttl_s.items() if not 0 < ttl < float("inf")}
+        if bad:
+            raise ValueError(f"ttl_s must be positive and finite, s: {bad}")
         return self
 
     def sound_speed_model(self) -> SoundSpeedProfile | None:
