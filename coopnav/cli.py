@@ -45,13 +45,14 @@ def up(
     ] = None,
 ) -> None:
     """Run a scenario end to end: router, every service as a process, a recording, a report."""
-    from coopnav import supervisor
+    from coopnav.run_processes import RunFailed
+    from coopnav.up import up as run_up
 
     try:
-        completed, sc = supervisor.up(scenario, out, duration, speed, port, quiet, set_ or [])
+        completed, sc = run_up(scenario, out, duration, speed, port, quiet, set_ or [])
     except ConfigError as e:
         _fail(f"config: {e}")
-    except supervisor.RunFailed as e:
+    except RunFailed as e:
         _fail(f"run failed: {e}", 1)
     if not completed:
         _fail("run interrupted before the scenario completed", 1)

@@ -25,14 +25,14 @@ def test_a_router_restart_in_the_last_second_has_its_events_published_before_the
     publishes them at its stop, once the recorder is back on the bus."""
     sup = Supervisor(Scenario(), tmp_path, port=1)
     sup.node = FakeNode()
-    sup._router_events = [("router", "crash", -9), ("router", "restart", 0, 1234)]
+    sup.router.events = [("router", "crash", -9), ("router", "restart", 0, 1234)]
     sup.children = [SimpleNamespace(plan=SimpleNamespace(node_id="recorder", after=[]), proc=object())]
-    back = threading.Timer(0.3, lambda: sup.alive.add("recorder"))  # the recorder's session reconnects
+    back = threading.Timer(0.3, lambda: sup.status.alive.add("recorder"))  # the recorder's session reconnects
     t0 = time.monotonic()
     back.start()
     sup._publish_router_events_before_stopping()
     assert time.monotonic() - t0 >= 0.25  # it waited for the recorder
     assert sup.node.published == [("sys/events", "router", "crash"), ("sys/events", "router", "restart")]
-    assert sup._router_events == []
+    assert sup.router.events == []
     sup._publish_router_events_before_stopping()  # published once
     assert len(sup.node.published) == 2

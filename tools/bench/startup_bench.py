@@ -29,8 +29,8 @@ CHILD = """
 import logging, sys
 from pathlib import Path
 logging.basicConfig(level=logging.INFO, format="%(asctime)s.%(msecs)03d %(name)s %(message)s", datefmt="%H:%M:%S")
-from coopnav import supervisor
-supervisor.up(sys.argv[1], Path(sys.argv[2]), float(sys.argv[3]), None, int(sys.argv[4]), True, [])
+from coopnav.up import up
+up(sys.argv[1], Path(sys.argv[2]), float(sys.argv[3]), None, int(sys.argv[4]), True, [])
 """
 LINE = re.compile(r"^(\d\d:\d\d:\d\d\.\d{3}) supervisor (.*)$")
 
