@@ -73,7 +73,8 @@ def main() -> int:
                 "usbl_fixes_used": 10,
             },
         },
-        "link": {"transmissions": 100, "delivered": int(100 * p_max), "delivery_ratio": p_max},
+        "link": {"transmissions": 100, "delivered": int(100 * p_max), "delivery_ratio": p_max,
+                 "fates": {"delivered": int(100 * p_max), "queue_drop": 100 - int(100 * p_max)}},
     }
     (out / "report.json").write_text(json.dumps(report))
     if lat == 55:

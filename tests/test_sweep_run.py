@@ -74,6 +74,7 @@ def test_2x2_sweep_runs_in_parallel_writes_csv_plots_and_resumes(tmp_path):
         assert float(r["coop_ate_rmse_m"]) == pytest.approx(coop_ate(lat, 1 - loss / 100, seed))
         assert float(r["coop_pose_rmse_m"]) == pytest.approx(2 * coop_ate(lat, 1 - loss / 100, seed))
         assert float(r["link_delivery_ratio"]) == pytest.approx(1 - loss / 100)
+        assert (int(r["link_queue_drop"]), int(r["link_expired"])) == (round(loss), 0)  # a fate not seen counts 0
         assert r["status"] == "ok" and r["sensor_grade"] == "high-cost"
     ports = {(out / "runs" / r["run_id"] / "port").read_text() for r in rows}
     assert len(ports) == 8  # every run had its own router port

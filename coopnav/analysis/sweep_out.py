@@ -29,6 +29,7 @@ PANELS = (*METHODS, SURVEY, USBL, OPERATOR, GCS)
 LABELS = METHOD_LABELS | {SURVEY: "Survey flown (true path)", USBL: "USBL fixes and the USV",
                           OPERATOR: "Operator's commands", GCS: "The ground station's view of the UUV"}  # fmt: skip
 LINK_FIELDS = ("transmissions", "delivered", "delivery_ratio", "delay_mean_s", "delay_p95_s", "delay_max_s")
+LINK_DROPS = ("queue_drop", "expired")  # the sender's own drops (a full queue, a ttl), beside the losses at sea
 
 
 def row_for(run, outcome) -> dict:
@@ -64,6 +65,8 @@ def row_for(run, outcome) -> dict:
     link = rep.get("link", {})
     for f in LINK_FIELDS:
         row[f"link_{f}"] = link.get(f)
+    for fate in LINK_DROPS:
+        row[f"link_{fate}"] = link["fates"].get(fate, 0) if "fates" in link else None
     return row
 
 
