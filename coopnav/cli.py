@@ -11,6 +11,7 @@ from typing import Annotated
 import typer
 
 from coopnav import cli_analysis, cli_mission, cli_replay, cli_terrain
+from coopnav.cli_fail import fail
 from coopnav.config import ConfigError
 
 app = typer.Typer(help="coopnav: cooperative UUV/USV navigation as a distributed system.", no_args_is_help=True)
@@ -22,11 +23,6 @@ app.add_typer(cli_mission.app, name="mission")
 app.add_typer(cli_terrain.app, name="terrain")
 app.command("replay")(cli_replay.replay)
 cli_analysis.register(app)
-
-
-def _fail(text: str, code: int = 2) -> None:
-    typer.echo(f"error: {text}", err=True)
-    raise typer.Exit(code)
 
 
 @app.command()
@@ -51,11 +47,11 @@ def up(
     try:
         completed, sc = run_up(scenario, out, duration, speed, port, quiet, set_ or [])
     except ConfigError as e:
-        _fail(f"config: {e}")
+        fail(f"config: {e}")
     except RunFailed as e:
-        _fail(f"run failed: {e}", 1)
+        fail(f"run failed: {e}", 1)
     if not completed:
-        _fail("run interrupted before the scenario completed", 1)
+        fail("run interrupted before the scenario completed", 1)
     typer.echo(f"recording: {out / 'run.mcap'}")
     if analyze:
         _analyze_run(out, plots)
@@ -67,7 +63,7 @@ def _analyze_run(out: Path, plots: bool = True) -> None:
     try:
         report = analyze_recording(str(out / "run.mcap"), str(out), plots=plots)
     except RecordingError as e:
-        _fail(f"analysis: {e}", 1)
+        fail(f"analysis: {e}", 1)
     typer.echo(summary_table(report))
     typer.echo(f"report: {out / 'report.md'}")
 
@@ -87,11 +83,11 @@ def node(
         sc = load_scenario(scenario)
         plans = {p.node_id: p for p in plan(sc)}
     except ConfigError as e:
-        _fail(f"config: {e}")
+        fail(f"config: {e}")
     if node_id == "router":
         os.execv(sys.executable, [sys.executable, "-m", "services.router", "--listen", router or bus.router_endpoint()])
     if node_id not in plans:
-        _fail(f"{sc.path}: no enabled node {node_id!r} (have: {', '.join(plans)})")
+        fail(f"{sc.path}: no enabled node {node_id!r} (have: {', '.join(plans)})")
     argv = plans[node_id].argv(sc.path, router or bus.router_endpoint(), start_gate_sets(list(plans.values()), node_id))
     os.execv(argv[0], argv)
 
@@ -179,7 +175,7 @@ def mcap_info(file: Path) -> None:
     try:
         typer.echo(mcaptools.info_text(mcaptools.info(file)))
     except mcaptools.NotMcap as e:
-        _fail(str(e))
+        fail(str(e))
 
 
 @mcap_app.command("recover")
@@ -193,7 +189,7 @@ def mcap_recover(
     try:
         n = mcaptools.recover(file, target)
     except mcaptools.NotMcap as e:
-        _fail(str(e))
+        fail(str(e))
     typer.echo(f"recovered {n} messages into {target}")
 
 
@@ -209,7 +205,7 @@ def systemd_generate(
     try:
         paths = systemd.generate(load_scenario(scenario), out)
     except ConfigError as e:
-        _fail(f"config: {e}")
+        fail(f"config: {e}")
     for p in paths:
         typer.echo(str(p))
 

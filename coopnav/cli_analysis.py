@@ -8,12 +8,8 @@ from typing import Annotated
 
 import typer
 
+from coopnav.cli_fail import fail
 from coopnav.stopsignal import install_stop_handlers
-
-
-def _fail(text: str, code: int = 2) -> None:
-    typer.echo(f"error: {text}", err=True)
-    raise typer.Exit(code)
 
 
 def analyze(
@@ -30,7 +26,7 @@ def analyze(
     try:
         report = analyze_recording(str(recording), str(out) if out else None, plots=plots)
     except RecordingError as e:
-        _fail(str(e))
+        fail(str(e))
     typer.echo(summary_table(report))
     typer.echo(f"report: {Path(out or Path(report['recording']).parent) / 'report.md'}")
 
@@ -71,14 +67,14 @@ def sweep(
         sdef = load_definition(definition, duration=duration, seeds=_seeds(seeds))
         result = run_sweep(sdef, out, jobs=jobs, dry_run=dry_run, progress=not quiet, cancel=stop)
     except SweepError as e:
-        _fail(str(e))
+        fail(str(e))
     if dry_run:
         for run in result.runs:
             typer.echo(f"{run.run_id}: {run.params}")
         return
     typer.echo(result.summary())
     if stop.is_set():
-        _fail(f"sweep interrupted: {len(result.cancelled)} of {len(result.runs)} runs not finished; "
+        fail(f"sweep interrupted: {len(result.cancelled)} of {len(result.runs)} runs not finished; "
               "the same command resumes it", 1)
     if result.failed:
         raise typer.Exit(1)
@@ -90,12 +86,12 @@ def _merge(definition: Path, csvs: list[Path], out: Path | None, seeds, **not_fo
 
     given = [f"--{k.replace('_', '-')}" for k, v in not_for_merge.items() if v]
     if given:
-        _fail(f"--merge runs nothing, so {', '.join(given)} does not apply")
+        fail(f"--merge runs nothing, so {', '.join(given)} does not apply")
     try:
         sdef = load_definition(definition)
         result = merge_sweeps(sdef, csvs, out or Path("runs") / "sweeps" / f"{sdef.name}-merged", seeds)
     except SweepError as e:
-        _fail(str(e))
+        fail(str(e))
     typer.echo(result.summary())
 
 
@@ -105,7 +101,7 @@ def _seeds(text: str | None) -> list[int] | None:
     try:
         return [int(s) for s in text.split(",") if s.strip()]
     except ValueError:
-        _fail(f"--seeds {text!r}: expected comma-separated integers")
+        fail(f"--seeds {text!r}: expected comma-separated integers")
 
 
 def register(app: typer.Typer) -> None:

@@ -8,12 +8,9 @@ from typing import Annotated
 import numpy as np
 import typer
 
+from coopnav.cli_fail import fail
+
 app = typer.Typer(help="Seafloor grids: check your own bathymetry, export the simulator's.", no_args_is_help=True)
-
-
-def _fail(text: str, code: int = 2) -> None:
-    typer.echo(f"error: {text}", err=True)
-    raise typer.Exit(code)
 
 
 GRID_HELP = "GeoTIFF (.tif), ESRI ASCII (.asc), NetCDF/GMT (.nc, .grd) or BAG (.bag), metres"
@@ -30,7 +27,7 @@ def info(grid: Annotated[Path, typer.Argument(help=GRID_HELP)]) -> None:
         g = read_grid(grid)
         sw = to_lat_lon(g.crs_wkt, g.x0, g.y0) if g.crs_wkt is not None else None
     except TerrainError as e:
-        _fail(str(e))
+        fail(str(e))
     rows, cols = g.values.shape
     finite = g.values[np.isfinite(g.values)]
     (x_lo, x_hi), (y_lo, y_hi) = g.x_extent, g.y_extent
@@ -82,9 +79,9 @@ def export(
                     terrain.cell_m, "export", wkt)  # fmt: skip
         path = write_grid(out, grid)
     except (ConfigError, TerrainError) as e:
-        _fail(str(e))
+        fail(str(e))
     except ProjError as e:
-        _fail(f"--epsg {epsg}: scenario.geodetic_origin {sc.scenario.geodetic_origin} is not in it ({e})")
+        fail(f"--epsg {epsg}: scenario.geodetic_origin {sc.scenario.geodetic_origin} is not in it ({e})")
     rows, cols = terrain.depth.shape
     if wkt is not None:
         frame = (f"in {crs_label(wkt)}, the map origin (scenario.geodetic_origin "
