@@ -7,11 +7,11 @@ import pytest
 
 from coopnav.geometry import euler_to_rot, quat, quat_to_euler, vec, wrap_angle
 from coopnav.profiles import profile
+from services.sim.body import VehicleState
 from services.sim.config import SimConfig, TerrainConfig
 from services.sim.core import SimCore
 from services.sim.sensors.noise import mount_rotation
 from services.sim.sensors.usbl import usbl_geometry
-from services.sim.world import VehicleState
 
 FLAT_DEPTH = 60.0
 

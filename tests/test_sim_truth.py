@@ -7,8 +7,8 @@ from coopnav.analysis.reader import load_run
 from coopnav.recording import RecordingWriter
 from coopnav.schemas import msgs
 from coopnav.truth import TruthColumns, truth_samples
+from services.sim.body import VehicleState
 from services.sim.truth import TruthSeries
-from services.sim.world import VehicleState
 
 
 def state(k: float) -> VehicleState:

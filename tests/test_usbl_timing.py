@@ -9,8 +9,8 @@ import pytest
 from coopnav import geometry
 from coopnav.profiles import UsblNoise
 from coopnav.vehicles import Mount
+from services.sim.body import VehicleState
 from services.sim.sensors.usbl import UsblModel, usbl_geometry
-from services.sim.world import VehicleState
 from services.usv_usbl.core import Measurement, UsblCore
 from services.usv_usbl.fixmodel import Mounts
 from tests.test_usbl_fix import noise_of

@@ -57,7 +57,7 @@ class Terrain:
         """Seafloor depth (m) at map positions, on the same triangles as the Bullet heightfield.
 
         Each cell is split along its diagonal from (i, j) to (i+1, j+1), as the Bullet
-        heightfield is triangulated in World (see World._build_heightfield). Outside: NaN.
+        heightfield is triangulated in World (see world_build.build_heightfield). Outside: NaN.
         """
         n = (np.asarray(north, dtype=float) - self.origin_north_m) / self.cell_m
         e = (np.asarray(east, dtype=float) - self.origin_east_m) / self.cell_m

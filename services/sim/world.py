@@ -20,140 +20,28 @@ every hydrodynamic constant are in services.sim.config (UuvDynamics, UsvDynamics
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
 
-from coopnav.geometry import rot_to_euler
 from services.sim import dynamics as dyn
-from services.sim import truth
+from services.sim.body import Body, VehicleState, relative_velocity_body, yaw_quat_xyzw
 from services.sim.config import SimConfig
 from services.sim.energy import EnergyMeter
 from services.sim.rays import SeafloorRays
 from services.sim.terrain import Terrain, build_terrain
 from services.sim.waves import Waves
+from services.sim.world_build import (
+    USV_KEEL_Z_M,
+    build_heightfield,
+    build_usv,
+    build_uuv,
+    unload_renderer,
+    usv_float_points,
+)
 
-# Bullet puts static bodies (the terrain) in group 2 and rays in group 1; vehicles get their
-# own group that collides with the terrain only, so rays and the other vehicle pass through.
-STATIC_GROUP, VEHICLE_GROUP = 2, 4
 CONTACT_MARGIN_M = 6.0  # seafloor contacts are computed when a vehicle is closer than this (m)
 MAX_CLOSING_MPS = 10.0  # bound on how fast a vehicle can close on the seafloor (speed and slope)
-
-
-@dataclass
-class VehicleState:
-    position: np.ndarray  # map NED, m (centre of mass)
-    quat: np.ndarray  # (w, x, y, z) body -> map
-    R: np.ndarray  # body -> map rotation
-    velocity_map: np.ndarray  # m/s over ground
-    omega_body: np.ndarray  # rad/s
-    accel_map: np.ndarray  # m/s^2, over the last step
-    current_map: np.ndarray  # m/s at the vehicle
-
-    @property
-    def velocity_body(self) -> np.ndarray:
-        return self.R.T @ self.velocity_map
-
-    @property
-    def rpy(self) -> tuple[float, float, float]:
-        return rot_to_euler(self.R)
-
-    def point(self, body_offset) -> np.ndarray:
-        """Map position of a point fixed in the body frame (a sensor mount)."""
-        return self.position + self.R @ np.asarray(body_offset, dtype=float)
-
-    def point_velocity(self, body_offset) -> np.ndarray:
-        return self.velocity_map + self.R @ dyn.cross3(self.omega_body, body_offset)
-
-
-def _relative_velocity_body(body, current) -> dyn.Vec3:
-    """Velocity through the water, body frame."""
-    v, c = body.velocity_map, current
-    return dyn.rotate_t(body.R, (v[0] - c[0], v[1] - c[1], v[2] - c[2]))
-
-
-def _yaw_quat_xyzw(yaw: float) -> list[float]:
-    return [0.0, 0.0, float(np.sin(yaw / 2)), float(np.cos(yaw / 2))]
-
-
-class _Body:
-    """One pybullet body; its state read once per step as plain floats (the dynamics' input),
-    turned into a VehicleState of arrays only when asked for (sensors, tests)."""
-
-    def __init__(self, client: int, body: int, mass: float):
-        self.client, self.id, self.mass = client, body, mass
-        self.touching_enabled = True  # collides with the seafloor (see World._update_contacts)
-        self.next_contact_check = 0  # step at which the seafloor clearance is looked at again
-        self.fresh = True  # no velocity before this read: acceleration 0
-        self.prev_velocity: dyn.Vec3 = (0.0, 0.0, 0.0)
-
-    def enable_seafloor_contact(self, on: bool) -> None:
-        if on != self.touching_enabled:
-            mask = STATIC_GROUP if on else 0
-            pb.setCollisionFilterGroupMask(self.id, -1, VEHICLE_GROUP, mask, physicsClientId=self.client)
-            self.touching_enabled = on
-
-    def read(self, current: dyn.Vec3, dt: float) -> None:
-        self.position, q = pb.getBasePositionAndOrientation(self.id, physicsClientId=self.client)
-        v, omega_map = pb.getBaseVelocity(self.id, physicsClientId=self.client)
-        self.q_xyzw, self.velocity_map, self.current_map = q, v, current
-        self.R = pb.getMatrixFromQuaternion(q)  # row-major body -> map (= quat_to_rot, in C)
-        self.omega_body = dyn.rotate_t(self.R, omega_map)
-        p = self.prev_velocity
-        self.accel_map = (
-            (0.0, 0.0, 0.0) if self.fresh else ((v[0] - p[0]) / dt, (v[1] - p[1]) / dt, (v[2] - p[2]) / dt)
-        )
-        self.prev_velocity, self.fresh = v, False
-        self._state: VehicleState | None = None
-
-    @property
-    def state(self) -> VehicleState:
-        if self._state is None:
-            self._state = VehicleState(
-                np.array(self.position),
-                np.array(self.quat),
-                np.array(self.R).reshape(3, 3),
-                np.array(self.velocity_map),
-                np.array(self.omega_body),
-                np.array(self.accel_map),
-                np.array(self.current_map),
-            )
-        return self._state
-
-    @property
-    def quat(self) -> tuple[float, float, float, float]:
-        """(w, x, y, z) body -> map, as floats."""
-        q = self.q_xyzw
-        return (q[3], q[0], q[1], q[2])
-
-    def truth_row(self) -> tuple[float, ...]:
-        v = self.velocity_map
-        return truth.row(
-            self.position, self.quat, v, dyn.rotate_t(self.R, v), self.omega_body, self.current_map
-        )
-
-    def apply(self, force_body, moment_body) -> None:
-        pb.applyExternalForce(
-            self.id,
-            -1,
-            dyn.rotate(self.R, force_body),
-            self.position,
-            pb.WORLD_FRAME,
-            physicsClientId=self.client,
-        )
-        pb.applyExternalTorque(
-            self.id, -1, dyn.rotate(self.R, moment_body), pb.WORLD_FRAME, physicsClientId=self.client
-        )
-
-
-def _unload_renderer(client: int) -> None:
-    """pybullet's built-in TinyRenderer makes a render mesh of every body as it is created: 0.65 s of each
-    start for the seafloor's half a million triangles. Nothing renders through pybullet here (the viz sends
-    its own terrain mesh), so it goes; collisions and ray casts do not use it."""
-    uid = pb.loadPlugin("tinyRendererPlugin", physicsClientId=client)  # the statically linked one: its id
-    if uid >= 0:
-        pb.unloadPlugin(uid, physicsClientId=client)
 
 
 class World(SeafloorRays):
@@ -178,130 +66,21 @@ class World(SeafloorRays):
         waves = Waves(cfg.waves, np.random.default_rng(np.random.SeedSequence([seed, 0xC1])))  # its own stream
         self.waves = None if waves.calm else waves  # the USV floats on them; the UUV dives from a calm surface
         self.client = pb.connect(pb.DIRECT)
-        _unload_renderer(self.client)
+        unload_renderer(self.client)
         pb.setGravity(0, 0, 0, physicsClientId=self.client)  # weight is applied with buoyancy
         pb.setTimeStep(self.dt, physicsClientId=self.client)
-        self.terrain_id = self._build_heightfield()
+        self.terrain_id = build_heightfield(self.client, self.terrain)
         self._max_depth = float(self.terrain.depth.max())
-        self._build_uuv()
-        self._build_usv()
+        self.uuv, self.uuv_thrusters, self.uuv_scale, self.uuv_damping, self.uuv_energy = build_uuv(self.client, cfg)
+        self.uuv_cob = tuple(float(c) for c in cfg.uuv.cob_m)
+        self.uuv_buoyancy_fraction = 1.0
+        self.usv_keel_z, self.usv_float_points = USV_KEEL_Z_M, usv_float_points(cfg.usv)
+        self.usv, self.usv_thrusters, self.usv_scale, self.usv_damping, self.usv_energy = build_usv(self.client, cfg)
         self.energy: dict[str, EnergyMeter] = {"uuv": self.uuv_energy, "usv": self.usv_energy}
         self.thrusters: dict[str, dyn.Thrusters] = {"uuv": self.uuv_thrusters, "usv": self.usv_thrusters}
         current = self.ocean.at(self.time_s)
         self.uuv.read(current, self.dt)
         self.usv.read(current, self.dt)
-
-    # ------------------------------------------------------------------ construction
-    def _build_heightfield(self) -> int:
-        t, c = self.terrain, self.client
-        # Bullet: rows -> local y, columns -> local x, centred at the origin, heights re-centred
-        # on (min+max)/2. The field is built as elevation (-depth) and turned 180 deg about x
-        # (local y -> -east, local z -> down), so rays from the water arrive from its upper
-        # side: Bullet's heightfield ray cast misses many upward rays on large fields.
-        elevation = -t.depth.T[::-1, :]  # rows: east, reversed; columns: north
-        shape = pb.createCollisionShape(
-            pb.GEOM_HEIGHTFIELD,
-            meshScale=[t.cell_m, t.cell_m, 1.0],
-            heightfieldData=elevation.ravel().tolist(),
-            numHeightfieldRows=t.cols,
-            numHeightfieldColumns=t.rows,
-            physicsClientId=c,
-        )
-        centre = [
-            t.origin_north_m + (t.rows - 1) * t.cell_m / 2,
-            t.origin_east_m + (t.cols - 1) * t.cell_m / 2,
-            (float(t.depth.min()) + float(t.depth.max())) / 2,
-        ]
-        return pb.createMultiBody(
-            0,
-            shape,
-            basePosition=centre,
-            baseOrientation=[1, 0, 0, 0],
-            useMaximalCoordinates=True,
-            physicsClientId=c,
-        )
-
-    def _vehicle(self, shape_args: dict, mass: float, inertia, position, yaw) -> int:
-        c = self.client
-        shape = pb.createCollisionShape(physicsClientId=c, **shape_args)
-        body = pb.createMultiBody(
-            mass, shape, basePosition=list(position), baseOrientation=_yaw_quat_xyzw(yaw), physicsClientId=c
-        )
-        pb.changeDynamics(
-            body,
-            -1,
-            linearDamping=0.0,
-            angularDamping=0.0,
-            localInertiaDiagonal=list(inertia),
-            physicsClientId=c,
-        )
-        pb.setCollisionFilterGroupMask(body, -1, VEHICLE_GROUP, STATIC_GROUP, physicsClientId=c)
-        return body
-
-    def _build_uuv(self) -> None:
-        g, d, s = self.config.uuv_geometry, self.config.uuv, self.config.uuv_start
-        r = g.diameter_m / 2
-        # Start floating at its equilibrium draft (CoB depth where buoyancy = weight).
-        frac = 1.0 / (1.0 + d.buoyancy_margin)
-        z0 = s.depth_m if s.depth_m > 0 else (2 * frac - 1) * r - d.cob_m[2]
-        body = self._vehicle(
-            {"shapeType": pb.GEOM_BOX, "halfExtents": [g.length_m / 2, r, r]},
-            g.mass_kg,
-            d.inertia_kgm2,
-            (s.north_m, s.east_m, z0),
-            s.yaw_rad,
-        )
-        self.uuv = _Body(self.client, body, g.mass_kg)
-        self.uuv_thrusters = dyn.Thrusters(
-            d.max_thrust_n,
-            d.thruster_positions_m,
-            dyn.UUV_THRUSTER_AXES,
-            d.thruster_tau_s,
-            d.reverse_efficiency,
-        )
-        self.uuv_scale = dyn.added_mass_scale(
-            g.mass_kg, d.inertia_kgm2, d.added_mass_kg, d.added_inertia_kgm2
-        )
-        self.uuv_damping = dyn.Damping(
-            d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
-        )
-        self.uuv_cob = tuple(float(c) for c in d.cob_m)
-        self.uuv_energy = EnergyMeter("uuv", self.uuv_thrusters.axes, d.power)
-        self.uuv_buoyancy_fraction = 1.0
-
-    def _build_usv(self) -> None:
-        g, d, s = self.config.usv_geometry, self.config.usv, self.config.usv_start
-        a, b = d.float_points_m
-        self.usv_keel_z = 0.4  # float points (keel) 0.4 m below the CoM
-        self.usv_float_points = [
-            (a, b, self.usv_keel_z),
-            (a, -b, self.usv_keel_z),
-            (-a, b, self.usv_keel_z),
-            (-a, -b, self.usv_keel_z),
-        ]
-        draft = g.mass_kg / (dyn.RHO_WATER * d.waterplane_area_m2)
-        body = self._vehicle(
-            {"shapeType": pb.GEOM_BOX, "halfExtents": [g.length_m / 2, g.beam_m / 2, 0.4]},
-            g.mass_kg,
-            d.inertia_kgm2,
-            (s.north_m, s.east_m, draft - self.usv_keel_z),
-            s.yaw_rad,
-        )
-        self.usv = _Body(self.client, body, g.mass_kg)
-        self.usv_thrusters = dyn.Thrusters(
-            d.max_thrust_n,
-            d.thruster_positions_m,
-            dyn.USV_THRUSTER_AXES,
-            d.thruster_tau_s,
-            d.reverse_efficiency,
-        )
-        self.usv_scale = dyn.added_mass_scale(
-            g.mass_kg, d.inertia_kgm2, d.added_mass_kg, d.added_inertia_kgm2
-        )
-        self.usv_damping = dyn.Damping(
-            d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic
-        )
-        self.usv_energy = EnergyMeter("usv", self.usv_thrusters.axes, d.power)
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -321,7 +100,7 @@ class World(SeafloorRays):
         """The sea surface's height (m, up) above the mean at a map point, now (0 in a calm sea)."""
         return 0.0 if self.waves is None else self.waves.elevation(north, east, self.time_s)
 
-    def _surface_under(self, s: _Body, points_body) -> list[float]:
+    def _surface_under(self, s: Body, points_body) -> list[float]:
         """The sea surface's height above the mean under each of a body's points, now."""
         R, (pn, pe, _) = s.R, s.position
         north = [pn + R[0] * x + R[1] * y + R[2] * z for x, y, z in points_body]
@@ -362,11 +141,11 @@ class World(SeafloorRays):
             skip = 0 if near else int((clearance - CONTACT_MARGIN_M) / (MAX_CLOSING_MPS * self.dt))
             body.next_contact_check = self.steps + 1 + skip
 
-    def _apply_uuv(self, s: _Body, current: dyn.Vec3) -> None:
+    def _apply_uuv(self, s: Body, current: dyn.Vec3) -> None:
         g, d = self.config.uuv_geometry, self.config.uuv
         self.uuv_thrusters.step(self.dt)
         f_thr, m_thr = self.uuv_thrusters.wrench()
-        v_water = _relative_velocity_body(s, current)
+        v_water = relative_velocity_body(s, current)
         f_drag, m_drag = self.uuv_damping.wrench(v_water, s.omega_body)
         self.uuv_energy.step(self.uuv_thrusters.thrust_n, v_water, self.dt)
         f_hs, m_hs, self.uuv_buoyancy_fraction = dyn.hydrostatics_uuv(
@@ -378,11 +157,11 @@ class World(SeafloorRays):
             ((m_thr[0] + m_drag[0] + m_hs[0]) * ms0, (m_thr[1] + m_drag[1] + m_hs[1]) * ms1, (m_thr[2] + m_drag[2] + m_hs[2]) * ms2),
         )  # fmt: skip
 
-    def _apply_usv(self, s: _Body, current: dyn.Vec3) -> None:
+    def _apply_usv(self, s: Body, current: dyn.Vec3) -> None:
         g, d = self.config.usv_geometry, self.config.usv
         self.usv_thrusters.step(self.dt)
         f_thr, m_thr = self.usv_thrusters.wrench()
-        v_water = _relative_velocity_body(s, current)
+        v_water = relative_velocity_body(s, current)
         f_drag, m_drag = self.usv_damping.wrench(v_water, s.omega_body)
         self.usv_energy.step(self.usv_thrusters.thrust_n, v_water, self.dt)
         f_hs, m_hs, _ = dyn.hydrostatics_usv(
@@ -405,7 +184,7 @@ class World(SeafloorRays):
         body = self.uuv if vehicle == "uuv" else self.usv
         v = [surge_mps * float(np.cos(yaw)), surge_mps * float(np.sin(yaw)), 0.0]
         pb.resetBasePositionAndOrientation(
-            body.id, [north, east, down], _yaw_quat_xyzw(yaw), physicsClientId=self.client
+            body.id, [north, east, down], yaw_quat_xyzw(yaw), physicsClientId=self.client
         )
         pb.resetBaseVelocity(body.id, v, [0.0, 0.0, 0.0], physicsClientId=self.client)
         body.fresh, body.prev_velocity, body.next_contact_check = True, tuple(v), 0

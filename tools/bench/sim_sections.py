@@ -13,8 +13,8 @@ import argparse
 import time
 from collections import Counter
 
+from services.sim import body, truth, world
 from services.sim import core as sim_core
-from services.sim import truth, world
 from services.sim.config import SimConfig
 from services.sim.sensors import ahrs, dvl, mbes
 
@@ -23,12 +23,12 @@ SECTIONS = (
     (world.World, "step", "  world step"),
     (world.World, "_apply_uuv", "    UUV forces"),
     (world.World, "_apply_usv", "    USV forces"),
-    (world._Body, "read", "    body reads"),
+    (body.Body, "read", "    body reads"),
     (world.World, "_update_contacts", "    seafloor contact switch"),
     (mbes.MbesModel, "sample", "  MBES ping"),
     (ahrs.AhrsModel, "sample", "  AHRS sample"),
     (dvl.DvlModel, "sample", "  DVL sample"),
-    (world._Body, "truth_row", "  truth row"),
+    (body.Body, "truth_row", "  truth row"),
     (truth.TruthSeries, "append_row", "  truth append"),
     (truth.TruthSeries, "flush", "  truth series message"),
     (sim_core.SimCore, "_actuate", "  actuation rule"),
