@@ -96,20 +96,7 @@ def build_uuv(client: int, config: SimConfig) -> VehicleParts:
         (s.north_m, s.east_m, z0),
         s.yaw_rad,
     )
-    thrusters = dyn.Thrusters(
-        d.max_thrust_n,
-        d.thruster_positions_m,
-        dyn.UUV_THRUSTER_AXES,
-        d.thruster_tau_s,
-        d.reverse_efficiency,
-    )
-    return VehicleParts(
-        Body(client, body, g.mass_kg),
-        thrusters,
-        dyn.added_mass_scale(g.mass_kg, d.inertia_kgm2, d.added_mass_kg, d.added_inertia_kgm2),
-        dyn.Damping(d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic),
-        EnergyMeter("uuv", thrusters.axes, d.power),
-    )
+    return _parts("uuv", client, body, g.mass_kg, d, dyn.UUV_THRUSTER_AXES)
 
 
 def usv_float_points(d: UsvDynamics) -> list[tuple[float, float, float]]:
@@ -129,17 +116,17 @@ def build_usv(client: int, config: SimConfig) -> VehicleParts:
         (s.north_m, s.east_m, draft - USV_KEEL_Z_M),
         s.yaw_rad,
     )
-    thrusters = dyn.Thrusters(
-        d.max_thrust_n,
-        d.thruster_positions_m,
-        dyn.USV_THRUSTER_AXES,
-        d.thruster_tau_s,
-        d.reverse_efficiency,
-    )
+    return _parts("usv", client, body, g.mass_kg, d, dyn.USV_THRUSTER_AXES)
+
+
+def _parts(vehicle: str, client: int, body: int, mass_kg: float, d, thruster_axes) -> VehicleParts:
+    """A vehicle's body with its thrusters, added mass, damping and energy meter (d: its UuvDynamics/UsvDynamics)."""
+    thrusters = dyn.Thrusters(d.max_thrust_n, d.thruster_positions_m, thruster_axes, d.thruster_tau_s,
+                              d.reverse_efficiency)  # fmt: skip
     return VehicleParts(
-        Body(client, body, g.mass_kg),
+        Body(client, body, mass_kg),
         thrusters,
-        dyn.added_mass_scale(g.mass_kg, d.inertia_kgm2, d.added_mass_kg, d.added_inertia_kgm2),
+        dyn.added_mass_scale(mass_kg, d.inertia_kgm2, d.added_mass_kg, d.added_inertia_kgm2),
         dyn.Damping(d.drag_linear, d.drag_quadratic, d.angular_drag_linear, d.angular_drag_quadratic),
-        EnergyMeter("usv", thrusters.axes, d.power),
+        EnergyMeter(vehicle, thrusters.axes, d.power),
     )
