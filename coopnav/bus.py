@@ -15,6 +15,13 @@ import zenoh
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 ENCODING_PREFIX = "application/protobuf;"
 ZENOH_SET_ENV = "COOPNAV_ZENOH_SET"  # extra zenoh settings for every session (zenoh_overrides)
+# The router's zenoh thread pools ($ZENOH_RUNTIME, RON, read when the process's first session opens; set by the
+# user, it wins): one receive thread instead of zenoh's two. The router's two took turns at its links' receive
+# tasks, each wake-up a thread hand-over: with one, 250 instead of 333 wake-ups and 5.0 instead of 5.7 CPU s per
+# 300 s of paper-high (README, Benchmarks). Transmission keeps its own thread, so a forward that waits for a full
+# queue to drain never waits on itself.
+ROUTER_RUNTIME = "(rx: (worker_threads: 1))"
+RUNTIME_ENV = "ZENOH_RUNTIME"
 
 
 def router_endpoint() -> str:
@@ -81,11 +88,26 @@ def open_session(endpoint: str | None = None, mode: str = "client", listen: list
         conf = make_config("router", connect=[endpoint] if endpoint else None, listen=listen)
     else:
         conf = make_config("client", connect=[endpoint or router_endpoint()])
-    session = _open_with_retry(conf, retry=mode == "client")
+    with _runtime_env(ROUTER_RUNTIME if mode == "router" else None):
+        session = _open_with_retry(conf, retry=mode == "client")
     try:
         yield session
     finally:
         session.close()
+
+
+@contextmanager
+def _runtime_env(runtime: str | None):
+    """$ZENOH_RUNTIME = runtime (unless set) while a session opens, and as before after: it only matters
+    then, and the processes this one starts later choose their own."""
+    if runtime is None or RUNTIME_ENV in os.environ:
+        yield
+        return
+    os.environ[RUNTIME_ENV] = runtime
+    try:
+        yield
+    finally:
+        os.environ.pop(RUNTIME_ENV, None)
 
 
 def _open_with_retry(conf: zenoh.Config, retry: bool, timeout_s: float | None = None) -> zenoh.Session:

@@ -296,6 +296,25 @@ def test_zenoh_settings_from_the_environment_apply_to_every_session_and_bad_ones
         bus.make_config("client")
 
 
+def _zenoh_threads(pid: int) -> list[str]:
+    names = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/comm") as f:
+                names.append(f.read().strip())
+        except FileNotFoundError:  # a thread that ended meanwhile
+            pass
+    return sorted(n for n in names if n[:3] in ("rx-", "tx-"))
+
+
+def test_the_router_reads_its_links_on_one_receive_thread_and_its_clients_keep_zenohs_two(router):
+    pid = int(subprocess.check_output(["pgrep", "-f", f"services.router --listen {router}"], text=True).split()[0])
+    with bus.open_session(router):  # the router fixture's probe session already started its pools
+        assert _zenoh_threads(pid) == ["rx-0", "tx-0"]
+        assert _zenoh_threads(os.getpid()).count("rx-1") == 1  # this client: zenoh's default pools
+    assert bus.RUNTIME_ENV not in os.environ  # set only while the router's session opened, in its process
+
+
 def test_a_stop_signal_while_the_main_thread_holds_the_stop_events_lock_still_stops():
     """The signal lands while the main thread is inside stop.wait() / stop.set(), i.e. holds the Event's
     (non-reentrant) lock: a handler that set the Event itself would wait for that lock forever."""
