@@ -17,6 +17,7 @@ import kill_run  # noqa: E402 - tools/kill_run.py
 # as many of them: the kill comes after the old graph published a trajectory (keyframes at 0 and 30 s).
 SUBMAP_S = 30.0
 KILL_AT_S = 40.0
+LOCKSTEP_MAX_LAG_S = 1.0  # sim.lockstep_max_lag_s
 DURATION_S = 75.0
 
 
@@ -33,10 +34,11 @@ def restarted_at(report: dict, node: str) -> dict[str, float]:
     events = {e["event"]: e["t_s"] for e in report["supervision"] if e["node"] == node}
     assert set(events) == {"crash", "restart"}, report["supervision"]
     # The clock waited for the departed node: restarted at about the sim time it died at, not some
-    # 60 s later (the wall time of a restart at 20x real time). The events carry the supervisor's own
-    # sim time, and the supervisor is off the command path: under load its clock can lag the kill's
-    # (a clean CI run stamped a router crash 69.0 s for a kill at 70.0 s).
-    assert KILL_AT_S - 2.0 <= events["crash"] <= events["restart"] <= events["crash"] + 2.0
+    # 10-60 s later (the wall time of a restart at 7-20x real time). The clock runs on up to
+    # sim.lockstep_max_lag_s past where the node was, and the events carry the supervisor's own sim time,
+    # which under load lags the clock's by a second or more (a clean CI run stamped a router crash 69.0 s for
+    # a kill at 70.0 s; another an autopilot's crash 39.0 s and its restart 41.64 s for a kill at 40.0 s).
+    assert KILL_AT_S - 2.0 <= events["crash"] <= events["restart"] <= KILL_AT_S + LOCKSTEP_MAX_LAG_S + 2.0
     return events
 
 
