@@ -15,12 +15,15 @@ import zenoh
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 ENCODING_PREFIX = "application/protobuf;"
 ZENOH_SET_ENV = "COOPNAV_ZENOH_SET"  # extra zenoh settings for every session (zenoh_overrides)
-# The router's zenoh thread pools ($ZENOH_RUNTIME, RON, read when the process's first session opens; set by the
-# user, it wins): one receive thread instead of zenoh's two. The router's two took turns at its links' receive
-# tasks, each wake-up a thread hand-over: with one, 250 instead of 333 wake-ups and 5.0 instead of 5.7 CPU s per
-# 300 s of paper-high (README, Benchmarks). Transmission keeps its own thread, so a forward that waits for a full
-# queue to drain never waits on itself.
-ROUTER_RUNTIME = "(rx: (worker_threads: 1))"
+# The router's zenoh thread pools ($ZENOH_RUNTIME, RON, read once, when the process's first session opens; set by
+# the user, it wins). zenoh's defaults give it two receive threads taking turns at its links' receive tasks, and
+# the sockets it accepted polled by the acceptor pool ("acc"), which so woke for every sample and woke a receive
+# thread in turn. Here one receive thread polls them and runs the tasks: the router's wake-ups per simulated
+# second 333 -> ~170, and its CPU 5.7 -> 5.0 s per 300 s with the first half of it (README, Benchmarks). It runs no
+# Python callbacks, and transmission keeps its own thread, so a forward that waits for a full queue never waits
+# on itself. The clients keep zenoh's defaults: theirs run our callbacks (the same hand-over there took 38 % of
+# all wake-ups away and gave +3 % mean over six pairs, within the noise).
+ROUTER_THREADS = "(rx: (worker_threads: 1), acc: (handover: rx), app: (handover: rx))"
 RUNTIME_ENV = "ZENOH_RUNTIME"
 
 
@@ -88,7 +91,7 @@ def open_session(endpoint: str | None = None, mode: str = "client", listen: list
         conf = make_config("router", connect=[endpoint] if endpoint else None, listen=listen)
     else:
         conf = make_config("client", connect=[endpoint or router_endpoint()])
-    with _runtime_env(ROUTER_RUNTIME if mode == "router" else None):
+    with _runtime_env(ROUTER_THREADS if mode == "router" else None):
         session = _open_with_retry(conf, retry=mode == "client")
     try:
         yield session
@@ -99,7 +102,7 @@ def open_session(endpoint: str | None = None, mode: str = "client", listen: list
 @contextmanager
 def _runtime_env(runtime: str | None):
     """$ZENOH_RUNTIME = runtime (unless set) while a session opens, and as before after: it only matters
-    then, and the processes this one starts later choose their own."""
+    then, and the processes this one starts choose their own."""
     if runtime is None or RUNTIME_ENV in os.environ:
         yield
         return

@@ -304,15 +304,26 @@ def _zenoh_threads(pid: int) -> list[str]:
                 names.append(f.read().strip())
         except FileNotFoundError:  # a thread that ended meanwhile
             pass
-    return sorted(n for n in names if n[:3] in ("rx-", "tx-"))
+    return sorted({n.split("-")[0] for n in names if n.split("-")[0] in ("rx", "tx", "acc", "app", "net")})
 
 
-def test_the_router_reads_its_links_on_one_receive_thread_and_its_clients_keep_zenohs_two(router):
+CLIENT_THREADS = """
+import os, sys
+from coopnav import bus
+from tests.test_platform_node import _zenoh_threads
+with bus.open_session(sys.argv[1]):
+    print(" ".join(_zenoh_threads(os.getpid())), bus.RUNTIME_ENV in os.environ)
+"""
+
+
+def test_the_router_polls_its_sockets_and_runs_its_receive_tasks_on_its_receive_pool_and_clients_keep_zenohs(router):
+    """bus.ROUTER_THREADS: no acceptor or application pool in the router waking a receive thread per sample (the
+    pools by their threads' names; a pool's blocking threads carry its name too, so its worker count is not seen)."""
     pid = int(subprocess.check_output(["pgrep", "-f", f"services.router --listen {router}"], text=True).split()[0])
-    with bus.open_session(router):  # the router fixture's probe session already started its pools
-        assert _zenoh_threads(pid) == ["rx-0", "tx-0"]
-        assert _zenoh_threads(os.getpid()).count("rx-1") == 1  # this client: zenoh's default pools
-    assert bus.RUNTIME_ENV not in os.environ  # set only while the router's session opened, in its process
+    assert _zenoh_threads(pid) == ["net", "rx", "tx"]  # the router fixture's probe session connected
+    out = subprocess.run([sys.executable, "-c", CLIENT_THREADS, router], capture_output=True, text=True, cwd=ROOT,
+                         timeout=60, check=True).stdout  # fmt: skip
+    assert out.split() == ["app", "net", "rx", "tx", "False"]  # a client: zenoh's pools, and the variable unset
 
 
 def test_a_stop_signal_while_the_main_thread_holds_the_stop_events_lock_still_stops():
