@@ -190,15 +190,16 @@ class LinkCore:
         in the order they expired, each having waited exactly its ttl."""
         if not self.p.ttl_s or not chan.queue:
             return
-        expired = []
+        kept, expired = deque(), []
         for p in chan.queue:
             ttl = self.p.ttl_ns(p.kind)
             if ttl is not None and t_ns > p.tx_ns + ttl:
                 expired.append((p.tx_ns + ttl, p))
+            else:
+                kept.append(p)
         if not expired:
             return
-        gone = {id(p) for _, p in expired}
-        chan.queue = deque(p for p in chan.queue if id(p) not in gone)
+        chan.queue = kept
         for at_ns, p in sorted(expired, key=lambda e: e[0]):
             self._record(direction, p, "expired", queue_s=(at_ns - p.tx_ns) / 1e9)
 

@@ -32,7 +32,6 @@ from services.sim.rays import SeafloorRays
 from services.sim.terrain import Terrain, build_terrain
 from services.sim.waves import Waves
 from services.sim.world_build import (
-    USV_KEEL_Z_M,
     build_heightfield,
     build_usv,
     build_uuv,
@@ -74,7 +73,7 @@ class World(SeafloorRays):
         self.uuv, self.uuv_thrusters, self.uuv_scale, self.uuv_damping, self.uuv_energy = build_uuv(self.client, cfg)
         self.uuv_cob = tuple(float(c) for c in cfg.uuv.cob_m)
         self.uuv_buoyancy_fraction = 1.0
-        self.usv_keel_z, self.usv_float_points = USV_KEEL_Z_M, usv_float_points(cfg.usv)
+        self.usv_float_points = usv_float_points(cfg.usv)
         self.usv, self.usv_thrusters, self.usv_scale, self.usv_damping, self.usv_energy = build_usv(self.client, cfg)
         self.energy: dict[str, EnergyMeter] = {"uuv": self.uuv_energy, "usv": self.usv_energy}
         self.thrusters: dict[str, dyn.Thrusters] = {"uuv": self.uuv_thrusters, "usv": self.usv_thrusters}
