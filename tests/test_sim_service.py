@@ -3,7 +3,8 @@
 The simulator waits for the probe to be alive (wait_for), runs at speed max without
 outrunning it, publishes every sensor stream at its rate, rejects and counts bad
 commands, raises the command-timeout failsafe, ends at the duration with
-SimStatus.finished, then publishes nothing more; SIGTERM -> exit 0 within 2 s.
+SimStatus.finished once the probe has reported the end (not only come within the lock-step's lag of
+it), then publishes nothing more; SIGTERM -> exit 0 within 2 s.
 """
 
 import math
@@ -22,6 +23,7 @@ from tests.conftest import put_msg as put
 
 pytestmark = pytest.mark.system
 DURATION_S = 6
+END_REPORT_DELAY_S = 1.0  # wall seconds the probe holds back its report of the end
 
 
 
@@ -49,11 +51,14 @@ def test_sim_process_publishes_sensor_streams_in_lockstep_and_stops_on_sigterm(r
             sim_counters: dict = {}
             sent_bad = sent_good = False
             last_report = -(10**10)
-            finished_wall = None
+            finished_wall = end_reported_wall = end_report_due = None
             deadline = time.monotonic() + 90
             while time.monotonic() < deadline:
                 if finished_wall is not None and time.monotonic() - finished_wall > 1.0:
                     break
+                if end_report_due is not None and time.monotonic() >= end_report_due and end_reported_wall is None:
+                    put(session, "sys/status/probe", msgs.NodeStatus(node="probe", processed_ns=clocks[-1], lockstep=True), clocks[-1])
+                    end_reported_wall = time.monotonic()
                 try:
                     key, type_name, payload = samples.get(timeout=0.1)
                 except queue.Empty:
@@ -63,9 +68,11 @@ def test_sim_process_publishes_sensor_streams_in_lockstep_and_stops_on_sigterm(r
                 if key == "sim/clock":
                     t = msg.sim_time_ns
                     clocks.append(t)
-                    if t - last_report >= 100_000_000:  # report progress like a lock-step node
+                    if t == DURATION_S * 10**9:  # the end: reported late, as a background node that lags
+                        end_report_due = time.monotonic() + END_REPORT_DELAY_S
+                    elif t - last_report >= 100_000_000:  # report progress like a lock-step node
                         last_report = t
-                        put(session, "sys/status/probe", msgs.NodeStatus(node="probe", processed_ns=t), t)
+                        put(session, "sys/status/probe", msgs.NodeStatus(node="probe", processed_ns=t, lockstep=True), t)
                     if t >= 2 * 10**9 and not sent_bad:
                         sent_bad = True
                         for sp in ([math.nan, 0.0, 0.0], [0.2, 0.2], [0.1, 3.0, 0.0]):
@@ -85,6 +92,7 @@ def test_sim_process_publishes_sensor_streams_in_lockstep_and_stops_on_sigterm(r
                         finished_wall = time.monotonic()
                         clocks_at_finish = len(clocks)
             assert finished_wall is not None, "simulator never finished"
+            assert end_reported_wall is not None and finished_wall > end_reported_wall  # it waited for the probe
             assert len(clocks) == clocks_at_finish  # idle after the end: no more clock ticks
             assert clocks == sorted(clocks) and clocks[-1] == DURATION_S * 10**9
             # ground truth at physics rate, in one series per vehicle per clock period

@@ -15,6 +15,11 @@ from services.sim.config import SimConfig
 from services.sim.core import SimCore
 from services.sim.truth import terrain_msg
 
+# After every lock-step node has handled the last step, what they pass on still travels one more hop (the senders'
+# statuses -> the link's horizon -> the cooperative navigation's last pose): a moment of wall time for it before
+# the run is said to be finished, which makes its supervisor stop every node.
+END_SETTLE_S = 0.2
+
 
 def uuv_done(status) -> tuple[int, str] | None:
     """(sim time ns, what) of the control step that ended the UUV's work, from its AutopilotStatus: its mission
@@ -133,6 +138,7 @@ class SimShell:
             self.publish_static()
             self.loop()
             self.flush()
+            self.wait_for_the_end()
             if not node.stop_event.is_set():
                 self.publish_status(finished=True)
                 wall = time.perf_counter() - self.wall0
@@ -192,6 +198,17 @@ class SimShell:
                 ahead = self.wall0 + now / 1e9 / self.factor - time.perf_counter()
                 if ahead > 0:
                     stop.wait(ahead)
+
+    def wait_for_the_end(self) -> None:
+        """Before the run is finished: wait until every lock-step node has handled the last step (not only come
+        within the lock-step's lag of it), then END_SETTLE_S. Without this a background node that lagged when the
+        supervisor stopped the processes lost its last outputs: two runs of one seed differed in their last pose."""
+        node = self.node
+        if node.stop_event.is_set() or self.factor is not None:  # paced: every node keeps up in real time
+            return
+        end = self.core.now_ns + self.gate.max_lag_ns  # no node may lag it at all
+        self.gate.wait(end, node.stop_event, node.log, on_stall=lambda: self.publish_status(finished=False))
+        node.stop_event.wait(END_SETTLE_S)
 
     def wait_for_commands(self) -> float:
         """Drain the queue; wait until no alive commander can still send a command due now."""
