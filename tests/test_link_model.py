@@ -369,3 +369,24 @@ def test_late_arrivals_are_outliers_on_their_own_stream():
     assert np.abs(excess[~outliers]).max() < 2e-9  # the same jitter (to the ns rounding) where no reflection
     with pytest.raises(ValueError, match="late_arrival_max_s"):
         LinkParams(late_arrival_probability=0.1)
+
+
+def test_every_fate_the_link_records_is_one_the_schema_names_and_the_sweep_counts():
+    import re
+    from pathlib import Path
+
+    from coopnav.analysis.sweep_out import LINK_FATES
+    from services.acoustic_link.core import FATES
+
+    root = Path(__file__).resolve().parents[1]
+    proto = (root / "schemas" / "link.proto").read_text()
+    fate_line = next(line for line in proto.splitlines() if "string fate" in line)
+    assert tuple(re.findall(r'"(\w+)"', fate_line)) == FATES  # the schema's list, in its order
+    emitted = set()
+    for name in ("core.py", "fake.py", "channel.py"):
+        src = (root / "services" / "acoustic_link" / name).read_text()
+        emitted |= set(re.findall(r'_record\([^)]*?"(\w+)"', src)) | set(re.findall(r'return "(\w+)"', src))
+    assert {"oversize", "queue_drop", "expired", "dark", "dark_in_flight", "duplicate", "lost_script",
+            "lost_burst", "lost_random", "lost_range", "delivered"} <= emitted  # the patterns found them
+    assert emitted <= set(FATES)
+    assert set(LINK_FATES) == set(FATES) - {"delivered"}  # sweep.csv: a column per fate but the delivered count

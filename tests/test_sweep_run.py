@@ -16,6 +16,7 @@ import pytest
 from coopnav.analysis.sweep import run_sweep
 from coopnav.analysis.sweep_def import load_definition
 from coopnav.analysis.sweep_run import DEFAULT_COMMAND
+from services.acoustic_link.core import FATES
 
 FAKE_UP = Path(__file__).with_name("fake_up_for_sweep.py")
 coop_ate = runpy.run_path(str(FAKE_UP))["coop_ate"]
@@ -74,7 +75,9 @@ def test_2x2_sweep_runs_in_parallel_writes_csv_plots_and_resumes(tmp_path):
         assert float(r["coop_ate_rmse_m"]) == pytest.approx(coop_ate(lat, 1 - loss / 100, seed))
         assert float(r["coop_pose_rmse_m"]) == pytest.approx(2 * coop_ate(lat, 1 - loss / 100, seed))
         assert float(r["link_delivery_ratio"]) == pytest.approx(1 - loss / 100)
-        assert (int(r["link_queue_drop"]), int(r["link_expired"])) == (round(loss), 0)  # a fate not seen counts 0
+        assert int(r["link_queue_drop"]) == round(loss)
+        others = [f"link_{fate}" for fate in FATES if fate not in ("delivered", "queue_drop")]
+        assert {c: r[c] for c in others} == dict.fromkeys(others, "0")  # a column per fate; a fate not seen counts 0
         assert r["status"] == "ok" and r["sensor_grade"] == "high-cost"
     ports = {(out / "runs" / r["run_id"] / "port").read_text() for r in rows}
     assert len(ports) == 8  # every run had its own router port

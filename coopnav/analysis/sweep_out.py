@@ -19,6 +19,7 @@ from coopnav.analysis.operator import operator_figures  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.run_data import METHODS  # noqa: E402
 from coopnav.analysis.sweep_def import COUNTS, METRICS, USBL_METRICS, all_metrics, run_panel  # noqa: E402
+from services.acoustic_link.core import FATES  # noqa: E402
 
 METHOD_FIELDS = (*METRICS, *COUNTS)
 SURVEY = "survey"  # the columns' prefix and the panel of SURVEY_METRICS (a run's, not a method's)
@@ -29,7 +30,7 @@ PANELS = (*METHODS, SURVEY, USBL, OPERATOR, GCS)
 LABELS = METHOD_LABELS | {SURVEY: "Survey flown (true path)", USBL: "USBL fixes and the USV",
                           OPERATOR: "Operator's commands", GCS: "The ground station's view of the UUV"}  # fmt: skip
 LINK_FIELDS = ("transmissions", "delivered", "delivery_ratio", "delay_mean_s", "delay_p95_s", "delay_max_s")
-LINK_DROPS = ("queue_drop", "expired")  # the sender's own drops (a full queue, a ttl), beside the losses at sea
+LINK_FATES = tuple(f for f in FATES if f != "delivered")  # one column each (link_delivered above counts those)
 
 
 def row_for(run, outcome) -> dict:
@@ -65,7 +66,7 @@ def row_for(run, outcome) -> dict:
     link = rep.get("link", {})
     for f in LINK_FIELDS:
         row[f"link_{f}"] = link.get(f)
-    for fate in LINK_DROPS:
+    for fate in LINK_FATES:
         row[f"link_{fate}"] = link["fates"].get(fate, 0) if "fates" in link else None
     return row
 

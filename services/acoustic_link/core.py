@@ -53,6 +53,12 @@ class Delivery:
     arrival_ns: int = 0  # its first arrival at the receiving modem, by that modem's clock; 0 = not timed
 
 
+# Every fate a transmission can have (schemas/link.proto LinkTransmission.fate says what each means); the fake
+# link's scripted loss is "lost_script".
+FATES = ("delivered", "lost_range", "lost_random", "lost_burst", "queue_drop", "expired", "oversize", "duplicate",
+         "lost_script", "dark", "dark_in_flight")  # fmt: skip
+
+
 @dataclass
 class Record:
     """The fate of one transmission (-> LinkTransmission)."""
