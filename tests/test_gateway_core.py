@@ -1,5 +1,7 @@
 """The gateway core's routing of UDP frames: by target system, and the UUV's through the USV's modem."""
 
+import numpy as np
+
 from coopnav.mavlink import COMP_GCS, SYSID_GCS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from services.mavlink_gateway.core import GatewayCore
@@ -39,3 +41,43 @@ def test_the_uuvs_relayed_answers_pass_on_their_own_signing_stream():
     late = same_stream.pack(same_stream.mav.command_ack_encode(mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, 255, 190))
     assert core.vehicle_to_udp("uuv", late, 0.2) == b""  # what one stream for both would do
     assert core.rejected()["replayed"] == 1
+
+
+def _heartbeats(data: bytes) -> list:
+    return [m for m in MavlinkCodec(0, 0, KEY).parse(data) if m.get_type() == "HEARTBEAT"]  # signature checked
+
+
+def test_the_uuvs_heartbeat_heard_up_the_modem_is_held_at_one_hertz_for_the_ground_station():
+    core = GatewayCore(KEY, ["uuv", "usv"], True, 4.0, uuv_via_usv=True, heartbeat_hold_s=30.0)
+    uuv = MavlinkCodec(1, 1, KEY, 4)
+    mission_mode = uuv.pack(uuv.mav.heartbeat_encode(12, 0, 129, 1, 4))
+    assert core.held_heartbeat(0.0) == b""  # nothing heard yet
+    sent = [0.0] if core.vehicle_to_udp("uuv", mission_mode, 0.0, via_modem=True) == mission_mode else []
+    t = 0.0
+    while t < 40.0:  # the gateway's loop, every 20 ms; the UUV's next acoustic heartbeat at 10 s, then none
+        t = round(t + 0.02, 2)
+        if t == 10.0:
+            assert core.vehicle_to_udp("uuv", uuv.pack(uuv.mav.heartbeat_encode(12, 0, 129, 5, 4)), t, via_modem=True)
+            sent.append(t)
+        held = _heartbeats(core.held_heartbeat(t))
+        if held:
+            (hb,) = held
+            assert (hb.get_srcSystem(), hb.type, hb.base_mode, hb.system_status) == (1, 12, 129, 4)
+            assert hb.custom_mode == (1 if t < 10.0 else 5)  # the last one heard: its mode
+            sent.append(t)
+    gaps = np.diff(sent)
+    assert gaps.max() <= 1.0 + 1e-9  # QGroundControl keeps the vehicle (3.5 s)
+    assert 39.0 <= sent[-1] <= 40.0  # held for 30 s after the last one heard (10 s), then the silence shows
+    assert core.counters["heartbeats_held"] == len(sent) - 2
+
+
+def test_a_heartbeat_by_radio_ends_the_hold_and_without_the_modem_path_nothing_is_held():
+    core = GatewayCore(KEY, ["uuv", "usv"], True, 4.0, uuv_via_usv=True, heartbeat_hold_s=30.0)
+    modem, radio = MavlinkCodec(1, 1, KEY, 4), MavlinkCodec(1, 1, KEY, 0)
+    core.vehicle_to_udp("uuv", modem.pack(modem.mav.heartbeat_encode(12, 0, 129, 1, 4)), 0.0, via_modem=True)
+    assert _heartbeats(core.held_heartbeat(1.0))
+    core.vehicle_to_udp("uuv", radio.pack(radio.mav.heartbeat_encode(12, 0, 129, 1, 4)), 1.5)  # surfaced
+    assert [core.held_heartbeat(t) for t in (2.6, 5.0, 9.0)] == [b""] * 3
+    direct = GatewayCore(KEY, ["uuv", "usv"], True, 4.0, uuv_via_usv=False, heartbeat_hold_s=30.0)
+    direct.vehicle_to_udp("uuv", modem.pack(modem.mav.heartbeat_encode(12, 0, 129, 1, 4)), 0.0, via_modem=True)
+    assert direct.held_heartbeat(1.0) == b""

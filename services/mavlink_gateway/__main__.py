@@ -4,7 +4,7 @@ Vehicle frames (uuv/mavlink/out, usv/mavlink/out) are sent to `udp_target` (QGro
 listens on 14550) and to every address that has sent us a datagram; GCS frames from UDP go
 to uuv/mavlink/in/qgc or usv/mavlink/in/qgc by target system id (UUV 1, USV 2). With uuv_via_usv the UUV's
 go to usv/mavlink/in/qgc for the USV's modem to relay (services/usv_usbl/relay.py) and the UUV's answers
-come back from usv/mavlink/relayed.
+come back from usv/mavlink/relayed (and its last HEARTBEAT from there again every second: core.py).
 The gateway faces the outside world, so it works on the wall clock and is not part of the
 simulator's lock-step (a slow GCS never stalls the simulation).
 """
@@ -39,15 +39,17 @@ SPEC = ServiceSpec(
 def setup(node: Node) -> None:
     cfg: GatewayConfig = node.config
     core = GatewayCore(mavlink.load_key(cfg.signing_key), cfg.vehicles, cfg.accept_unsigned_udp, cfg.telemetry_max_hz,
-                       cfg.uuv_via_usv)  # fmt: skip
+                       cfg.uuv_via_usv, cfg.uuv_heartbeat_hold_s)  # fmt: skip
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(split_hostport(cfg.udp_bind))
     sock.setblocking(False)
     peers = [split_hostport(cfg.udp_target)]
     node.log.info("UDP %s:%d -> %s", *sock.getsockname(), cfg.udp_target)
 
-    def to_udp(vehicle: str, m) -> None:
-        data = core.vehicle_to_udp(vehicle, m.data, time.monotonic())
+    def to_udp(vehicle: str, m, via_modem: bool = False) -> None:
+        send(core.vehicle_to_udp(vehicle, m.data, time.monotonic(), via_modem))
+
+    def send(data: bytes) -> None:
         for peer in peers if data else ():
             try:
                 sock.sendto(data, peer)
@@ -81,12 +83,13 @@ def setup(node: Node) -> None:
             if ready:
                 from_udp()
             node.poll()
+            send(core.held_heartbeat(time.monotonic()))
             sync_counters()
 
     for v in cfg.vehicles:
         node.subscribe(f"{v}/mavlink/out", lambda m, v=v: to_udp(v, m))
     if cfg.uuv_via_usv and "uuv" in cfg.vehicles:
-        node.subscribe("usv/mavlink/relayed", lambda m: to_udp("uuv", m))
+        node.subscribe("usv/mavlink/relayed", lambda m: to_udp("uuv", m, via_modem=True))
     node.spin = loop  # wall-clock loop: UDP and the bus in one thread
     node.on_stop(sock.close)
 

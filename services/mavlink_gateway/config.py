@@ -30,6 +30,12 @@ class GatewayConfig(StrictModel):
         "them down the acoustic link, and pass the UUV's answers from usv/mavlink/relayed (a submerged UUV has no "
         "radio); its telemetry still comes from uuv/mavlink/out",
     )
+    uuv_heartbeat_hold_s: float = Field(
+        30.0, ge=0, allow_inf_nan=False, description="with uuv_via_usv: the UUV's last HEARTBEAT heard up the modem "
+        "is sent to the ground station again every second for up to this long after it came (wall clock; 0: never), "
+        "so that a ground station that wants one a second (QGroundControl: a link lost after 3.5 s without) keeps the "
+        "UUV between its acoustic heartbeats",
+    )
 
     @field_validator("udp_target", "udp_bind")
     @classmethod
