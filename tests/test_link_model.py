@@ -1,5 +1,7 @@
 """The pure acoustic link model: delay, loss statistics, bursts, range, queue, oversize, determinism."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -198,6 +200,9 @@ def test_a_node_config_passes_its_ttl_to_the_model_beside_its_profile():
     params = AcousticLinkConfig.model_validate({"profile": "harsh", "ttl_s": {"usbl_fix": 2.0, "*": 30.0}}).params()
     assert params.queue_max == 2 and params.bitrate_bps == 250.0  # the profile's
     assert (params.ttl_ns("usbl_fix"), params.ttl_ns("uuv_status")) == (2 * S, 30 * S)
+    dynamic = AcousticLinkConfig.model_validate({"profile": "typical", "scheduler": "dynamic",
+                                                 "value_base": {"mavlink": 4.0}}).params()  # fmt: skip
+    assert (dynamic.scheduler, dynamic.value_of("mavlink"), dynamic.value_of("usbl_fix")) == ("dynamic", 4.0, 1.0)
     assert LinkParams(ttl_s={"usbl_fix": 2.0}).ttl_ns("mavlink") is None and PROFILES["harsh"].ttl_s == {}
 
 
@@ -390,3 +395,49 @@ def test_every_fate_the_link_records_is_one_the_schema_names_and_the_sweep_count
             "lost_burst", "lost_random", "lost_range", "delivered"} <= emitted  # the patterns found them
     assert emitted <= set(FATES)
     assert set(LINK_FATES) == set(FATES) - {"delivered"}  # sweep.csv: a column per fate but the delivered count
+
+
+def _backlog_order(params, kinds: dict[str, int], slots: int) -> list[str]:
+    """Kinds in the order a backlogged channel sends them: `kinds` packets of each handed over at 10 s (1 s on air each)."""
+    core = LinkCore(params, seed=1, range_fn=lambda t: 0.0)
+    seq = itertools.count()
+    for kind, n in kinds.items():
+        for _ in range(n):
+            core.submit("usv_to_uuv", Packet(next(seq), kind, 10, 10 * S))
+    deliveries, _ = core.advance((12 + slots) * S)
+    return [d.packet.kind for d in deliveries][:slots]
+
+
+def test_the_dynamic_scheduler_shares_a_backlogged_channel_by_value():
+    params = lossless(bitrate_bps=80.0, scheduler="dynamic", value_base={"usbl_fix": 3.0, "*": 1.0})
+    order = _backlog_order(params, {"usbl_fix": 200, "uuv_status": 200}, 200)
+    assert order[:2] == ["usbl_fix", "uuv_status"]  # neither went before: the higher value first, then the other
+    fixes, statuses = order.count("usbl_fix"), order.count("uuv_status")
+    assert 2.7 <= fixes / statuses <= 3.3  # each goes once value x its wait beats the other's
+    run = max(len(r) for r in "".join("f" if k == "usbl_fix" else "s" for k in order).split("s"))
+    assert run <= 3  # never starved: the status goes at least every fourth slot
+    equal = _backlog_order(lossless(bitrate_bps=80.0, scheduler="dynamic"), {"a": 50, "b": 50}, 40)
+    assert equal == ["a", "b"] * 20  # equal values take turns (a tie goes to the one handed over first)
+
+
+def test_the_dynamic_scheduler_lets_a_waiting_kind_through_a_stream_the_priority_rule_gives_the_channel():
+    stream = {"mavlink": 60, "usbl_fix": 5}
+    absolute = lossless(bitrate_bps=80.0, priority_burst=1000)
+    assert _backlog_order(absolute, stream, 60) == ["mavlink"] * 60  # the fixes wait for the whole stream
+    dynamic = lossless(bitrate_bps=80.0, priority_burst=1000, scheduler="dynamic", value_base={"mavlink": 10.0})
+    order = _backlog_order(dynamic, stream, 60)
+    assert order.count("usbl_fix") == 5 and order.index("usbl_fix") == 1  # ranked by value x wait: soon, and again
+    gaps = np.diff([i for i, k in enumerate(order) if k == "usbl_fix"])
+    assert list(gaps) == [11] * 4  # a fix each time ten commands' worth of waiting has built up
+
+
+def test_a_shorter_ttl_ranks_a_kind_up_faster_under_the_dynamic_scheduler():
+    params = lossless(bitrate_bps=80.0, scheduler="dynamic", ttl_s={"fresh": 100.0, "*": 400.0})
+    order = _backlog_order(params, {"fresh": 100, "slow": 100}, 100)  # none expires within the 100 s
+    assert 3.6 <= order.count("fresh") / order.count("slow") <= 4.4  # value / ttl: 1/100 against 1/400
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, float("inf")])
+def test_a_value_that_is_not_positive_and_finite_is_refused(value):
+    with pytest.raises(ValueError, match="value_base"):
+        LinkParams(value_base={"usbl_fix": value})

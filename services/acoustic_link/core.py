@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from services.acoustic_link import channel as ch
+from services.acoustic_link import scheduler
 from services.acoustic_link.params import LinkParams
 
 DIRECTIONS = ("usv_to_uuv", "uuv_to_usv")
@@ -94,6 +95,7 @@ class _Channel:
     queue: deque = field(default_factory=deque)
     busy_until_ns: int = 0
     priority_run: int = 0  # priority packets started in a row (params.priority_burst)
+    last_sent_ns: dict[str, int] = field(default_factory=dict)  # kind -> when one last went on air (scheduler.py)
 
 
 class LinkCore:
@@ -184,7 +186,7 @@ class LinkCore:
                 chan = self._channels[data]
                 self._expire(data, chan, when)
                 if chan.queue and chan.busy_until_ns <= when:
-                    self._start(data, self._next(chan), when)
+                    self._start(data, scheduler.next_packet(chan, self.p, when), when)
             elif self._dark(ENDS[data.direction][1], when):  # its record said delivered: this one overrides it
                 self._record(data.direction, data.packet, "dark_in_flight", rx_ns=data.rx_ns)
             else:
@@ -209,23 +211,12 @@ class LinkCore:
         for at_ns, p in sorted(expired, key=lambda e: e[0]):
             self._record(direction, p, "expired", queue_s=(at_ns - p.tx_ns) / 1e9)
 
-    def _next(self, chan: _Channel) -> Packet:
-        """The packet the free channel sends next: the queue's head, unless priority_burst priority packets went in a
-        row and one of the others waits (the first of them goes then)."""
-        burst, priority = self.p.priority_burst, self.p.priority_kinds
-        if chan.priority_run >= burst and chan.queue[0].kind in priority:
-            other = next((p for p in chan.queue if p.kind not in priority), None)
-            if other is not None:
-                chan.queue.remove(other)
-                return other
-        return chan.queue.popleft()
-
     def _push(self, when: int, kind: str, data: Any) -> None:
         heapq.heappush(self._events, (when, next(self._order), kind, data))
 
     def _start(self, direction: str, pkt: Packet, t: int) -> None:
         chan = self._channels[direction]
-        chan.priority_run = chan.priority_run + 1 if pkt.kind in self.p.priority_kinds else 0
+        scheduler.started(chan, self.p, pkt.kind, t)
         if any(self._dark(v, t) for v in ENDS[direction]):  # this and everything queued behind it
             for p in (pkt, *chan.queue):
                 self._record(direction, p, "dark", queue_s=(t - p.tx_ns) / 1e9)

@@ -47,6 +47,11 @@ at once, whatever its ttl. For a fix the navigation uses at its measurement time
 late fix is still information; the ttl is for what is only worth its freshness (a fix the USV's
 follower or a human reads live, a stream whose newest item supersedes the last).
 
+Scheduler (`scheduler`, scheduler.py): "priority" is the rule above; "dynamic" picks by kind, as a modem
+driver's dynamic queue (Goby's acomms queue): the kind whose `value_base` times the time since one of it last
+went on air, over its ttl (or 1800 s for a kind without one), is highest sends its oldest packet. A kind that
+waits gains on the others, so none is starved, and a backlog shares the channel by value / ttl.
+
 Latency distributions: "constant" = latency_s; "uniform" = latency_s + U(0, jitter);
 "normal" = max(0, N(latency_s, jitter)); "exponential" = latency_s + Exp(mean = jitter).
 
@@ -129,6 +134,14 @@ class LinkParams(StrictModel):
         4, ge=1, description="priority packets sent in a row, at most, while one of the others waits (then that one "
         "goes); a number larger than any queue (1000) gives them absolute priority",
     )
+    scheduler: Literal["priority", "dynamic"] = Field(
+        "priority", description="which waiting packet goes next (scheduler.py): 'priority' (priority_kinds first, "
+        "priority_burst) or 'dynamic' (the kind whose value_base x time since it last went / ttl is highest)",
+    )
+    value_base: dict[str, float] = Field(
+        default_factory=dict, description="the 'dynamic' scheduler's value per packet kind ('*' = every kind not "
+        "named; 1 for a kind not named at all)",
+    )
     ttl_s: dict[str, float] = Field(
         default_factory=dict, description="time to live per packet kind, s: one still waiting for the channel "
         "longer than this after its hand-over is dropped (fate 'expired'); '*' = every kind not named; none: never",
@@ -159,6 +172,10 @@ class LinkParams(StrictModel):
         ttl = self.ttl_s.get(kind, self.ttl_s.get("*"))
         return None if ttl is None else round(ttl * 1e9)
 
+    def value_of(self, kind: str) -> float:
+        """A packet kind's value for the 'dynamic' scheduler."""
+        return self.value_base.get(kind, self.value_base.get("*", 1.0))
+
     def clock_offset_at(self, t_s: float) -> float:
         """UUV clock minus USV clock at sim time t_s, s."""
         return self.clock_offset_s + self.clock_drift_ppm * 1e-6 * t_s
@@ -172,6 +189,9 @@ class LinkParams(StrictModel):
         bad = {kind: ttl for kind, ttl in self.ttl_s.items() if not 0 < ttl < float("inf")}
         if bad:
             raise ValueError(f"ttl_s must be positive and finite, s: {bad}")
+        bad = {kind: v for kind, v in self.value_base.items() if not 0 < v < float("inf")}
+        if bad:
+            raise ValueError(f"value_base must be positive and finite: {bad}")
         return self
 
     def sound_speed_model(self) -> SoundSpeedProfile | None:
