@@ -3,6 +3,8 @@ at the first control step acoustic_command_age_s after its delivery, and answere
 
 import itertools
 
+import numpy as np
+
 from coopnav.acoustic.mavlink_frames import TIMEOUT_NS, Fragmenter, Reassembler
 from coopnav.mavlink import COMP_GCS, LINK_OPERATOR, SYSID_GCS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
@@ -145,3 +147,56 @@ def test_the_battery_goes_up_in_sys_status_under_water():
     assert sys_status.battery_remaining == 87 and sys_status.voltage_battery == 15200
     core.on_nav(nav_at(3.0, 0.0, 0.0, 0.1))
     assert core.acoustic_telemetry(3.0) == b""  # the radio carries it on the surface
+
+
+def _through_a_harsh_modem(commands) -> tuple[list[str], int]:
+    """The control steps' fragments (and their status packets) through a lossless link with harsh's modem (250
+    bit/s, a 2-packet queue): the frames the USV puts together, and the fragments its queue dropped."""
+    from services.acoustic_link.core import LinkCore, Packet
+    from services.acoustic_link.params import LinkParams
+
+    link = LinkCore(LinkParams(bitrate_bps=250.0, queue_max=2, max_payload_bytes=32), seed=1, range_fn=lambda t: 0.0)
+    seq = itertools.count()
+    for c in commands:
+        if c.status:
+            link.submit("uuv_to_usv", Packet(next(seq), "uuv_status", len(c.status), c.next_sample_ns))
+        for fragment in c.acoustic:
+            link.submit("uuv_to_usv", Packet(next(seq), "mavlink", len(fragment), c.next_sample_ns, fragment))
+    deliveries, records = link.advance(10**12)
+    usv = Reassembler(TIMEOUT_NS)
+    frames = [f for f in (usv.add(d.packet.payload, d.rx_ns) for d in deliveries if d.packet.kind == "mavlink") if f]
+    types = [m.get_type() for f in frames for m in MavlinkCodec(0, 0, KEY).parse(f)]
+    return types, sum(r.fate == "queue_drop" for r in records)
+
+
+def _dive(core) -> list:
+    stepper, out = ControlStepper(core), []
+    for k in range(400):  # 40 s at 10 Hz, 20 m down from the first step: telemetry at 10, 20 and 30 s
+        out += stepper.on_dvl(round(k * 1e8), True, 20.0)
+        out += stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, 20.0))
+    return out
+
+
+def test_the_telemetry_goes_to_the_modem_one_fragment_per_frame_air_time_and_so_gets_through_its_queue():
+    cfg = dict(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0)
+    paced, _ = started_core(**cfg, modem_bitrate_bps=250.0)
+    assert paced.acoustic.fragment_interval_s == 32 * 8 / 250.0  # 1.024 s
+    out = _dive(paced)
+    handed = [c.sample_ns / 1e9 for c in out for _ in c.acoustic]
+    assert len(handed) == 18  # three periods of HEARTBEAT, SYS_STATUS and GLOBAL_POSITION_INT: 2 fragments each
+    assert min(np.diff(handed)) > 0.95 and 5 * 1.024 <= handed[5] - handed[0] < 6.5  # the air time's rate, no slower
+    types, dropped = _through_a_harsh_modem(out)
+    assert dropped == 0 and types == ["HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT"] * 3
+    at_once, _ = started_core(**cfg, modem_bitrate_bps=0.0)  # all six with their step's command, as before
+    types, dropped = _through_a_harsh_modem(_dive(at_once))
+    assert dropped >= 9 and len(types) <= 3  # the queue took two of each six: at most one frame a period whole
+
+
+def test_the_modem_outbox_keeps_the_newest_fragments_when_it_overflows():
+    core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5)
+    core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
+    for k in range(12):  # 12 x 6 fragments handed in at once: 72 > 64
+        core.acoustic.answer(core.acoustic_telemetry(2.0 + k))
+    assert core.acoustic.counters["outbox_drop"] == 8
+    taken = [f for t in range(200) for f in core.acoustic.take(3.0 + t * 1.1)]
+    assert len(taken) == 64

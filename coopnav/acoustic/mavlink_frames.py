@@ -55,6 +55,22 @@ def modem_frame_bytes(link_profile: str) -> int:
     return profile(link_profile).max_payload_bytes
 
 
+def modem_bitrate_bps(link_profile: str) -> float | None:
+    """The bit rate of a link profile's modem, bit/s (None: no serialization time, as `ideal`'s)."""
+    from services.acoustic_link.params import link_profile as profile
+
+    return profile(link_profile).bitrate_bps
+
+
+def fill_bitrate(data: dict, context: dict | None, key: str = "modem_bitrate_bps") -> dict:
+    """A service config's raw data with `key` defaulted to the scenario's link profile's bit rate (an explicit 0
+    or null is kept: no pacing)."""
+    if isinstance(data, dict) and key not in data:
+        scenario = (context or {}).get("scenario")
+        data = {**data, key: modem_bitrate_bps(getattr(scenario, "link_profile", "ideal"))}
+    return data
+
+
 def fill_frame_bytes(data: dict, context: dict | None, key: str = "modem_frame_bytes") -> dict:
     """A service config's raw data with `key` defaulted to the scenario's link profile's frame size (a
     pydantic before-validator's helper: the validated config holds the effective number)."""

@@ -5,7 +5,10 @@ A frame is whole once its fragments have come; it is acted on at the first contr
 after its delivery (the modem's decoding; data time, so at the same step every run: the link publishes a
 delivery when its model reaches it, behind sim time by the lock-step lag), as a frame from the bus would be
 at once. One that comes after the step it was due at is acted on at the next (counted `late`). Its answers
-(COMMAND_ACK, ...) leave with that step's command for the modem.
+(COMMAND_ACK, ...) and the telemetry leave with the control steps' commands for the modem, one fragment per
+modem frame's air time (`fragment_interval_s`, from the link's bit rate): handed over at once, a burst of them
+(a telemetry period's six fragments on `harsh`) overflowed the modem's queue (two packets there) and lost every
+frame it carried. At most OUTBOX_MAX wait (the oldest make room, counted `outbox_drop`).
 """
 
 from __future__ import annotations
@@ -14,10 +17,14 @@ import bisect
 
 from coopnav.acoustic.mavlink_frames import TIMEOUT_NS, Fragmenter, Reassembler, split_frames
 
+OUTBOX_MAX = 64  # fragments waiting for the modem (four whole frames of 15 fragments and some)
+
 
 class AcousticCommands:
-    def __init__(self, frame_bytes: int, age_s: float):
+    def __init__(self, frame_bytes: int, age_s: float, fragment_interval_s: float = 0.0):
         self.age_s = age_s
+        self.fragment_interval_s = fragment_interval_s
+        self._next_handover_s = float("-inf")
         self._reassembler = Reassembler(TIMEOUT_NS)
         self._fragmenter = Fragmenter(frame_bytes)
         self._pending: list[tuple[float, int, bytes]] = []  # (due s, arrival order, frame), by due time
@@ -48,11 +55,22 @@ class AcousticCommands:
         return out
 
     def answer(self, data: bytes) -> None:
-        """The autopilot's answer frames to a relayed frame, for the modem."""
+        """The autopilot's answer frames to a relayed frame (or its telemetry), for the modem."""
         for frame in split_frames(data):
             self._answers += self._fragmenter.fragments(frame)
+        if len(self._answers) > OUTBOX_MAX:
+            self.counters["outbox_drop"] += len(self._answers) - OUTBOX_MAX
+            del self._answers[: len(self._answers) - OUTBOX_MAX]
 
-    def take(self) -> list[bytes]:
-        """The fragments to send with this control step's command."""
-        out, self._answers = self._answers, []
+    def take(self, t_s: float | None = None) -> list[bytes]:
+        """The fragments to send with the command of the control step at t_s: one per fragment_interval_s
+        (None, or no interval: every one waiting)."""
+        if t_s is None or self.fragment_interval_s <= 0:
+            out, self._answers = self._answers, []
+            return out
+        out, interval = [], self.fragment_interval_s
+        while self._answers and t_s >= self._next_handover_s:
+            out.append(self._answers.pop(0))
+            behind = self._next_handover_s >= t_s - interval  # a backlog: keep the rate; after a pause: from now
+            self._next_handover_s = (self._next_handover_s if behind else t_s) + interval
         return out

@@ -8,7 +8,7 @@ from typing import Literal
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from coopnav import mavlink
-from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_frame_bytes
+from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_bitrate, fill_frame_bytes
 from coopnav.config import StrictModel
 
 
@@ -121,11 +121,22 @@ class AutopilotConfig(StrictModel):
         None, gt=HEADER_BYTES, description="the modem's frame size, bytes: answers cross in fragments this big "
         "(default: the scenario link profile's, typical 64, harsh 32)",
     )  # fmt: skip
+    modem_bitrate_bps: float | None = Field(
+        None, ge=0, allow_inf_nan=False, description="the modem's bit rate, bit/s: the fragments of the answers and "
+        "the telemetry go to the modem one per frame's air time (8 x modem_frame_bytes / this), so a burst of them "
+        "does not overflow its queue (default: the scenario link profile's, typical 1000, harsh 250; None or 0: all "
+        "at once)",
+    )
 
     @model_validator(mode="before")
     @classmethod
     def _frame_bytes(cls, data, info: ValidationInfo):
-        return fill_frame_bytes(data, info.context)
+        return fill_bitrate(fill_frame_bytes(data, info.context), info.context)
+
+    @property
+    def fragment_interval_s(self) -> float:
+        """Air time of one modem frame, s (0: no pacing)."""
+        return 8.0 * self.modem_frame_bytes / self.modem_bitrate_bps if self.modem_bitrate_bps else 0.0
 
     @model_validator(mode="after")
     def _battery_thresholds(self):

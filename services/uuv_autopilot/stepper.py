@@ -78,5 +78,5 @@ class ControlStepper:
                 if self.telemetry_grid and self.telemetry_grid.due(r.t_ns):
                     core.acoustic.answer(core.acoustic_telemetry(r.t_ns / 1e9))  # after any answers of the step
                 out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), events, status,
-                                   tuple(core.acoustic.take())))
+                                   tuple(core.acoustic.take(r.t_ns / 1e9))))
         return out
