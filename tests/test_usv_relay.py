@@ -51,3 +51,23 @@ def test_the_uuvs_answer_comes_up_whole_and_only_from_the_uuv():
     impostor = usv.pack(usv.mav.command_ack_encode(mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, SYSID_GCS, COMP_GCS))
     assert [relay.up(f, 12 * S) for f in up.fragments(impostor)][-1] == b""  # not the UUV's
     assert relay.counters["relayed_up"] == 1
+
+
+def test_a_ground_stations_resends_within_resend_min_are_held_back_but_not_a_different_frame():
+    relay = MavlinkRelay(KEY, 64, S, TIMEOUT_NS, resend_min_ns=5 * S)
+    qgc = gcs()
+    item = qgc.mav.mission_item_int_encode(1, 1, 3, 0, 16, 0, 1, 0, 0, 0, 0, 353_000_000, 1_294_000_000, 20.0, 0)
+    relayed = [t / S for t in (round(k * 1.5 * S) for k in range(9)) if relay.down(qgc.pack(item), t, t)[1]]
+    assert relayed == [0.0, 6.0, 12.0]  # QGroundControl's 1.5 s resends: one copy per 5 s of hand-over time
+    assert relay.counters["relay_resend_held"] == 6
+
+    def command(confirmation: int, param1: float = 0.0) -> bytes:
+        return qgc.pack(qgc.mav.command_long_encode(1, 1, mav2.MAV_CMD_DO_PAUSE_CONTINUE, confirmation, param1,
+                                                    0, 0, 0, 0, 0, float("nan")))  # fmt: skip
+
+    assert relay.down(command(0), 20 * S, 20 * S)[1]
+    assert relay.down(command(1), 21 * S, 21 * S)[1] == []  # a resend (its confirmation counts up): held
+    assert relay.down(command(0, param1=1.0), 22 * S, 22 * S)[1]  # continue after pause: another command
+    assert relay.down(command(2), 26 * S, 26 * S)[1]  # 6 s after the first: goes again
+    every = MavlinkRelay(KEY, 64, S, TIMEOUT_NS)  # resend_min 0: every copy
+    assert all(every.down(command(k), k * S, k * S)[1] for k in range(3))

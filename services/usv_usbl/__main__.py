@@ -71,7 +71,8 @@ class UsblService:
                                        cfg.mounts(), cfg.gnss_std_m, cfg.gnss_vertical_std_m, cfg.attitude_std_rad)
                         if cfg.beacon_period_s > 0 else None)  # fmt: skip
         self.relay = (MavlinkRelay(mavlink.load_key(cfg.signing_key), cfg.modem_frame_bytes,
-                                   round(cfg.relay_latency_s * 1e9), mavlink_frames.TIMEOUT_NS)
+                                   round(cfg.relay_latency_s * 1e9), mavlink_frames.TIMEOUT_NS,
+                                   round(cfg.relay_resend_min_s * 1e9))
                       if cfg.relay_mavlink else None)  # fmt: skip
 
     def on_gcs_frames(self, msg) -> None:

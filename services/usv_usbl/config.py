@@ -72,6 +72,11 @@ class UsblServiceConfig(StrictModel):
         1.0, ge=0, description="a relayed frame is handed to the modem this long after the ground station stamped it "
         "(the radio hop and the relay: data time, the same every run), s",
     )
+    relay_resend_min_s: float = Field(
+        5.0, ge=0, allow_inf_nan=False, description="a ground station's resend of a frame relayed less than this "
+        "before (its content the same but for sequence, signature and a command's confirmation) is not relayed "
+        "again, s of data time (0: every copy goes)",
+    )
     modem_frame_bytes: int = Field(
         None, gt=HEADER_BYTES, description="the modem's frame size, bytes: MAVLink frames cross in fragments this "
         "big (default: the scenario link profile's, typical 64, harsh 32)",
