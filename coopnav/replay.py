@@ -136,10 +136,12 @@ class _Watchdog:
     def _run(self) -> None:
         seen, since = self._progress(), time.monotonic()
         while not self._done.wait(0.5):
-            exited = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
             # A process that stops answering loses its zenoh session's lease and its liveliness token:
             # the gate then no longer waits for it, and the replay would end without its estimates.
             gone = sorted(n for n in self.procs if n != "router" and not self.gate.is_alive(n))
+            # After that look: a process that died (its token goes with its socket) is named for its exit. Its
+            # socket closes a moment before it can be reaped, so one gone but not yet reaped is looked at again.
+            exited = self._exited(again_after_s=0.2 if gone else 0.0)
             now = self._progress()
             if now != seen:
                 seen, since = now, time.monotonic()
@@ -156,6 +158,13 @@ class _Watchdog:
                            f"{time.monotonic() - since:.0f} s of wall time; it waits for {who}{done}")  # fmt: skip
             if self.failure:
                 return
+
+    def _exited(self, again_after_s: float) -> dict[str, int]:
+        exited = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+        if not exited and again_after_s:
+            time.sleep(again_after_s)
+            exited = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+        return exited
 
     def _fail(self, what: str) -> None:
         self.failure = f"{what} (logs in {self.logs})"
