@@ -307,12 +307,21 @@ def _zenoh_threads(pid: int) -> list[str]:
     return sorted({n.split("-")[0] for n in names if n.split("-")[0] in ("rx", "tx", "acc", "app", "net")})
 
 
+def _zenoh_pools(pid: int, expected: list[str], timeout_s: float = 10.0) -> list[str]:
+    """The pools of _zenoh_threads once they are `expected` or, after timeout_s, as they are then (zenoh starts a
+    pool's threads with its first task: a session just opened may not have its receive thread yet)."""
+    deadline = time.monotonic() + timeout_s
+    while (pools := _zenoh_threads(pid)) != expected and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return pools
+
+
 CLIENT_THREADS = """
 import os, sys
 from coopnav import bus
-from tests.test_platform_node import _zenoh_threads
+from tests.test_platform_node import _zenoh_pools
 with bus.open_session(sys.argv[1]):
-    print(" ".join(_zenoh_threads(os.getpid())), bus.RUNTIME_ENV in os.environ)
+    print(" ".join(_zenoh_pools(os.getpid(), ["app", "net", "rx", "tx"])), bus.RUNTIME_ENV in os.environ)
 """
 
 
@@ -320,7 +329,7 @@ def test_the_router_polls_its_sockets_and_runs_its_receive_tasks_on_its_receive_
     """bus.ROUTER_THREADS: no acceptor or application pool in the router waking a receive thread per sample (the
     pools by their threads' names; a pool's blocking threads carry its name too, so its worker count is not seen)."""
     pid = int(subprocess.check_output(["pgrep", "-f", f"services.router --listen {router}"], text=True).split()[0])
-    assert _zenoh_threads(pid) == ["net", "rx", "tx"]  # the router fixture's probe session connected
+    assert _zenoh_pools(pid, ["net", "rx", "tx"]) == ["net", "rx", "tx"]  # the router fixture's probe connected
     out = subprocess.run([sys.executable, "-c", CLIENT_THREADS, router], capture_output=True, text=True, cwd=ROOT,
                          timeout=60, check=True).stdout  # fmt: skip
     assert out.split() == ["app", "net", "rx", "tx", "False"]  # a client: zenoh's pools, and the variable unset
