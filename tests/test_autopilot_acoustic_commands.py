@@ -197,6 +197,6 @@ def test_the_modem_outbox_keeps_the_newest_fragments_when_it_overflows():
     core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
     for k in range(12):  # 12 x 6 fragments handed in at once: 72 > 64
         core.acoustic.answer(core.acoustic_telemetry(2.0 + k))
-    assert core.acoustic.counters["outbox_drop"] == 8
+    assert core.acoustic.outbox_drops == 8
     taken = [f for t in range(200) for f in core.acoustic.take(3.0 + t * 1.1)]
     assert len(taken) == 64

@@ -8,7 +8,7 @@ at once. One that comes after the step it was due at is acted on at the next (co
 (COMMAND_ACK, ...) and the telemetry leave with the control steps' commands for the modem, one fragment per
 modem frame's air time (`fragment_interval_s`, from the link's bit rate): handed over at once, a burst of them
 (a telemetry period's six fragments on `harsh`) overflowed the modem's queue (two packets there) and lost every
-frame it carried. At most OUTBOX_MAX wait (the oldest make room, counted `outbox_drop`).
+frame it carried. At most OUTBOX_MAX wait (the oldest make room, counted `outbox_drops`).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ class AcousticCommands:
         self._arrivals = 0
         self._answers: list[bytes] = []
         self.late = 0
+        self.outbox_drops = 0  # fragments the full outbox dropped (the oldest)
 
     @property
     def counters(self):
@@ -59,7 +60,7 @@ class AcousticCommands:
         for frame in split_frames(data):
             self._answers += self._fragmenter.fragments(frame)
         if len(self._answers) > OUTBOX_MAX:
-            self.counters["outbox_drop"] += len(self._answers) - OUTBOX_MAX
+            self.outbox_drops += len(self._answers) - OUTBOX_MAX
             del self._answers[: len(self._answers) - OUTBOX_MAX]
 
     def take(self, t_s: float | None = None) -> list[bytes]:
