@@ -50,33 +50,33 @@ def split_frames(data: bytes) -> list[bytes]:
 
 def modem_frame_bytes(link_profile: str) -> int:
     """The frame size of a link profile's modem (services/acoustic_link/params.py), bytes."""
+    return _modem(link_profile).max_payload_bytes
+
+
+def _modem(link_profile: str):
     from services.acoustic_link.params import link_profile as profile  # the emulator's table of modems
 
-    return profile(link_profile).max_payload_bytes
+    return profile(link_profile)
 
 
-def modem_bitrate_bps(link_profile: str) -> float | None:
-    """The bit rate of a link profile's modem, bit/s (None: no serialization time, as `ideal`'s)."""
-    from services.acoustic_link.params import link_profile as profile
-
-    return profile(link_profile).bitrate_bps
-
-
-def fill_bitrate(data: dict, context: dict | None, key: str = "modem_bitrate_bps") -> dict:
-    """A service config's raw data with `key` defaulted to the scenario's link profile's bit rate (an explicit 0
-    or null is kept: no pacing)."""
-    if isinstance(data, dict) and key not in data:
-        scenario = (context or {}).get("scenario")
-        data = {**data, key: modem_bitrate_bps(getattr(scenario, "link_profile", "ideal"))}
-    return data
+def _scenario_modem(context: dict | None):
+    """The modem of the scenario's link profile (a pydantic validation context's "scenario"; none: ideal)."""
+    return _modem(getattr((context or {}).get("scenario"), "link_profile", "ideal"))
 
 
 def fill_frame_bytes(data: dict, context: dict | None, key: str = "modem_frame_bytes") -> dict:
     """A service config's raw data with `key` defaulted to the scenario's link profile's frame size (a
     pydantic before-validator's helper: the validated config holds the effective number)."""
     if isinstance(data, dict) and data.get(key) is None:
-        scenario = (context or {}).get("scenario")
-        data = {**data, key: modem_frame_bytes(getattr(scenario, "link_profile", "ideal"))}
+        data = {**data, key: _scenario_modem(context).max_payload_bytes}
+    return data
+
+
+def fill_bitrate(data: dict, context: dict | None, key: str = "modem_bitrate_bps") -> dict:
+    """The same for the modem's bit rate, bit/s (None for `ideal`: no serialization time; an explicit value, 0 for
+    no pacing, is kept)."""
+    if isinstance(data, dict) and key not in data:
+        data = {**data, key: _scenario_modem(context).bitrate_bps}
     return data
 
 
