@@ -21,44 +21,15 @@ from coopnav import bus, mavlink, schemas
 from coopnav import mission as M
 from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_GCS_CLIENT, SYSID_GCS, VEHICLE_SYSIDS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mission_upload import MISSION_RESULT_NAMES, MissionUpload
 
 FRAME_TYPE = "coopnav.v1.MavlinkFrame"
 ACOUSTIC_RETRY_S = 10.0  # wall s between resends through the USV's modem (a round trip is seconds of sim time)
 RESULT_NAMES = {v: k for k, v in vars(mav2).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
-MISSION_RESULT_NAMES = {
-    v: k for k, v in vars(mav2).items()
-    if k.startswith("MAV_MISSION_") and not k.startswith("MAV_MISSION_TYPE") and isinstance(v, int)
-}  # fmt: skip
 
 
 class GcsError(Exception):
     """A ground-station operation failed (timeout, refusal): one readable line."""
-
-
-class MissionUpload:
-    """Pure GCS side of the upload handshake: feed it the vehicle's messages."""
-
-    def __init__(self, mav, target: int, items: list[M.MissionItem], mission_type: int = M.MISSION_TYPE):
-        self.mav, self.target, self.items, self.mission_type = mav, target, M.renumber(items), mission_type
-        self.last = mav.mission_count_encode(target, COMP_AUTOPILOT, len(self.items), mission_type)
-        self.result: int | None = None  # MAV_MISSION_* once the vehicle has acknowledged
-        self.sent_items = 0
-
-    def on_message(self, msg):
-        """The next message to send, or None."""
-        kind = msg.get_type()
-        if msg.get_srcSystem() != self.target or getattr(msg, "target_system", SYSID_GCS) != SYSID_GCS:
-            return None
-        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and self.result is None:
-            if not 0 <= msg.seq < len(self.items):
-                return None
-            self.last = M.to_item_int(self.mav, self.items[msg.seq], self.target, COMP_AUTOPILOT, self.mission_type)
-            self.sent_items = max(self.sent_items, msg.seq + 1)
-            return self.last
-        if kind == "MISSION_ACK" and self.result is None and msg.mission_type == self.mission_type:
-            if msg.type != mav2.MAV_MISSION_ACCEPTED or self.sent_items == len(self.items):
-                self.result = msg.type
-        return None
 
 
 class GcsClient:

@@ -19,11 +19,13 @@ a stream's replay window, and counts each rejection by reason:
   stale          a new stream whose timestamp is > 60 s behind the newest seen
 
 System ids (MAVLink sysid / compid) used by coopnav:
-  UUV autopilot 1/1, USV follower 2/1, ground stations 255/190.
+  UUV autopilot 1/1, USV follower 2/1, the USV's modem relay 2/191, ground stations 255/190.
 Signing link ids separate the senders sharing sysid 255: the coopnav GCS client 1,
 the QGroundControl gateway 2, the scripted operator 3; the vehicles sign their telemetry with link id 0, and
 what the UUV answers through the acoustic modem with link id 4 (its own stream: those frames arrive seconds
-after telemetry signed later, which one stream's replay window would refuse).
+after telemetry signed later, which one stream's replay window would refuse). The USV's relay signs on link id 5:
+as 2/191 what it sends the UUV (a stored mission upload), and as 1/1 its answers to a ground station's upload for
+the UUV, which it takes in the UUV's place (services/usv_usbl/upload_store.py).
 """
 
 from __future__ import annotations
@@ -49,11 +51,13 @@ SYSID_USV = 2
 SYSID_GCS = 255
 COMP_AUTOPILOT = mavlink2.MAV_COMP_ID_AUTOPILOT1  # 1
 COMP_GCS = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # 190
+COMP_RELAY = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191: the USV's modem relay, handing uploads on to the UUV
 LINK_VEHICLE = 0
 LINK_GCS_CLIENT = 1
 LINK_GATEWAY = 2
 LINK_OPERATOR = 3
 LINK_ACOUSTIC = 4
+LINK_RELAY = 5
 VEHICLE_SYSIDS = {"uuv": SYSID_UUV, "usv": SYSID_USV}
 # HEARTBEAT custom_mode of each vehicle: the index of its autopilot's mode / follower's state.
 CUSTOM_MODES = {

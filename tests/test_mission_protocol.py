@@ -6,7 +6,7 @@ from dataclasses import replace
 import pytest
 
 from coopnav import mission as M
-from coopnav.gcs import MissionUpload
+from coopnav.mission_upload import MissionUpload
 from coopnav.geoframe import TangentPlane
 from coopnav.mavlink import MavlinkCodec, mavlink2
 from coopnav.survey import MissionSpec, plan_lawnmower

@@ -13,7 +13,8 @@ packet's hand-over time tx_ns: a function of the data, not of when this process 
 
 The USBL transceiver is the USV's modem, so this service also relays MAVLink (relay.py, with
 relay_mavlink): the ground station's frames for the UUV from usv/mavlink/in/* down the link (kind
-"mavlink"), the UUV's answers from usv/link/rx up on usv/mavlink/relayed.
+"mavlink"), the UUV's answers from usv/link/rx up on usv/mavlink/relayed; a mission upload for the UUV it takes
+at once in the UUV's name and hands on to the UUV itself (relay_store_uploads).
 """
 
 from __future__ import annotations
@@ -72,28 +73,45 @@ class UsblService:
                         if cfg.beacon_period_s > 0 else None)  # fmt: skip
         self.relay = (MavlinkRelay(mavlink.load_key(cfg.signing_key), cfg.modem_frame_bytes,
                                    round(cfg.relay_latency_s * 1e9), mavlink_frames.TIMEOUT_NS,
-                                   round(cfg.relay_resend_min_s * 1e9))
+                                   round(cfg.relay_resend_min_s * 1e9), round(cfg.fragment_interval_s * 1e9),
+                                   cfg.relay_store_uploads, cfg.relay_upload_max_items,
+                                   round(cfg.relay_reply_age_s * 1e9), round(cfg.relay_upload_retry_s * 1e9),
+                                   cfg.relay_upload_tries)
                       if cfg.relay_mavlink else None)  # fmt: skip
 
     def on_gcs_frames(self, msg) -> None:
-        """The ground station's MAVLink (usv/mavlink/in/*): the frames for the UUV down the acoustic link."""
-        tx_ns, fragments = self.relay.down(msg.data, msg.header.stamp_ns, self.node.now_ns)
-        for f in fragments:
-            self.send(mavlink_frames.KIND, f, tx_ns)
-        self._relay_counters()
+        """The ground station's MAVLink (usv/mavlink/in/*): the frames for the UUV down the acoustic link (a
+        stored upload answered at once)."""
+        now = self.node.now_ns
+        self.publish_up(self.relay.down(msg.data, msg.header.stamp_ns, now), now)
+        self.relay_out(now)
 
     def on_link(self, msg) -> None:
         """A delivery from the UUV (usv/link/rx): its MAVLink answers up to the ground station."""
         if msg.kind != mavlink_frames.KIND:
             return
-        data = self.relay.up(msg.payload, msg.header.stamp_ns)
+        self.publish_up(self.relay.up(msg.payload, msg.header.stamp_ns), msg.header.stamp_ns)  # a data time
+        self.relay_out(self.node.now_ns)
+
+    def on_relay_clock(self, now_ns: int) -> None:
+        if self.relay.idle:  # most clock ticks: nothing waits
+            return
+        self.publish_up(self.relay.tick(now_ns), now_ns)
+        self.relay_out(now_ns)
+
+    def publish_up(self, data: bytes, stamp_ns: int) -> None:
         if data:
             frame = schemas.msgs.MavlinkFrame(data=data, source="uuv")
-            frame.header.stamp_ns = msg.header.stamp_ns  # its delivery: a data time
+            frame.header.stamp_ns = stamp_ns
             self.node.publish("usv/mavlink/relayed", frame)
-        self._relay_counters()
 
-    def _relay_counters(self) -> None:
+    def relay_out(self, now_ns: int) -> None:
+        """The relay's fragments due at the modem, its notes to the log, its counters."""
+        for tx_ns, f in self.relay.release(now_ns):
+            self.send(mavlink_frames.KIND, f, tx_ns)
+        for note in self.relay.notes:
+            self.node.log.info("relay: %s", note)
+        self.relay.notes.clear()
         for name, value in self.relay.all_counters().items():
             self.node.counters[f"relay:{name}"] = value
 
@@ -186,6 +204,7 @@ def setup(node: Node) -> UsblService:
     node.subscribe("usv/sensors/usbl", svc.on_usbl)
     node.on_clock(lambda now_ns: svc.flush())
     if svc.relay is not None:
+        node.on_clock(svc.on_relay_clock)
         node.subscribe("usv/mavlink/in/*", svc.on_gcs_frames)
         node.subscribe("usv/link/rx", svc.on_link)
     return svc

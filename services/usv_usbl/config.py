@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import Field, ValidationInfo, model_validator
 
 from coopnav import geometry, mavlink
-from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_frame_bytes
+from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_bitrate, fill_frame_bytes
 from coopnav.config import StrictModel
 from coopnav.profiles import profile
 from coopnav.vehicles import UsvGeometry
@@ -77,10 +77,30 @@ class UsblServiceConfig(StrictModel):
         "before (its content the same but for sequence, signature and a command's confirmation) is not relayed "
         "again, s of data time (0: every copy goes)",
     )
+    relay_store_uploads: bool = Field(
+        True, description="take a ground station's mission or rally upload for the UUV at the USV at once (answered "
+        "in the UUV's name: MISSION_ACK = stored) and hand it on to the UUV through the modem, its verdict following "
+        "as a STATUSTEXT (upload_store.py); false: relay it item by item, a round trip through the modem each",
+    )
+    relay_upload_max_items: int = Field(500, ge=1, description="the longest upload stored (items; the UUV's own "
+                                        "limit, uuv_autopilot.limits.max_items, still applies)")  # fmt: skip
+    relay_reply_age_s: float = Field(
+        2.0, ge=0, allow_inf_nan=False, description="the relay acts on the UUV's answer to a stored upload this long "
+        "after its delivery (data time: the same step every run; more than the link's delivery lag), s",
+    )
+    relay_upload_retry_s: float = Field(30.0, gt=0, allow_inf_nan=False, description="a stored upload's last message "
+                                        "goes again after this long without an answer, s of data time")  # fmt: skip
+    relay_upload_tries: int = Field(5, ge=1, description="sends of one message of a stored upload before its "
+                                    "delivery is given up")  # fmt: skip
     modem_frame_bytes: int = Field(
         None, gt=HEADER_BYTES, description="the modem's frame size, bytes: MAVLink frames cross in fragments this "
         "big (default: the scenario link profile's, typical 64, harsh 32)",
     )  # fmt: skip
+    modem_bitrate_bps: float | None = Field(
+        None, ge=0, allow_inf_nan=False, description="the modem's bit rate, bit/s: the relay hands its fragments to "
+        "the modem one per frame's air time (8 x modem_frame_bytes / this) (default: the scenario link profile's, "
+        "typical 1000, harsh 250; None or 0: all at once)",
+    )
     signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY, description="the deployment's MAVLink key (the "
                                                 "relay passes only frames it verifies)")  # fmt: skip
 
@@ -100,7 +120,12 @@ class UsblServiceConfig(StrictModel):
         }
         filled.update(data)
         filled.setdefault("gnss_vertical_std_m", filled["gnss_std_m"])
-        return fill_frame_bytes(filled, info.context)
+        return fill_bitrate(fill_frame_bytes(filled, info.context), info.context)
+
+    @property
+    def fragment_interval_s(self) -> float:
+        """Air time of one modem frame, s (0: no pacing)."""
+        return 8.0 * self.modem_frame_bytes / self.modem_bitrate_bps if self.modem_bitrate_bps else 0.0
 
     def mounts(self) -> Mounts:
         g = self.geometry

@@ -3,24 +3,40 @@ link, the UUV's answers come up (coopnav.acoustic.mavlink_frames).
 
 Down: of the frames on usv/mavlink/in/* only those addressed to the UUV (target_system 1) whose signature
 verifies with the deployment key are relayed (a forged or unsigned frame never costs channel time), byte for
-byte, each handed to the modem `latency_ns` after the ground station's stamp (data time; a frame that comes
-later than that goes at once, counted `relay_late`). A ground station's resend of a frame it relayed less than
-`resend_min_ns` before (the same message from the same sender, its content equal but for MAVLink's sequence
-number, signature and a command's confirmation count) is not relayed again (counted `relay_resend_held`): a
-ground station that resends every second or two (QGroundControl) would fill the channel with copies of what is
-still on its way. Up: fragments from the UUV are put together and its signed frames passed on as they came.
+byte, due at the modem `latency_ns` after the ground station's stamp (data time), one fragment per modem frame's
+air time (modem_outbox.py; a frame that comes later than its due time goes at once, counted `relay_late`). A
+ground station's resend of a frame it relayed less than `resend_min_ns` before (the same message from the same
+sender, its content equal but for MAVLink's sequence number, signature and a command's confirmation count) is
+not relayed again (counted `relay_resend_held`): a ground station that resends every second or two
+(QGroundControl) would fill the channel with copies of what is still on its way. Up: fragments from the UUV are
+put together and its signed frames passed on as they came.
+
+With `store_uploads`, a ground station's mission (or rally point) upload for the UUV is not relayed item by item:
+the relay takes it in the UUV's place at once (upload_store.py) and hands it on to the UUV itself
+(upload_delivery.py); the UUV's answers to the relay stay here. The relay acts on them, and on a silence, at
+data times (a reply `reply_age_ns` after its delivery, a silence at its deadline), at the first `tick` that
+reaches them, so a run decides the same way whatever the machine's load; the UUV's verdict goes up as a
+STATUSTEXT in its name.
 """
 
 from __future__ import annotations
 
+import bisect
+import itertools
 from collections import Counter
 
 from coopnav.acoustic.mavlink_frames import Fragmenter, Reassembler
-from coopnav.mavlink import SYSID_UUV, MavlinkCodec
+from coopnav.mavlink import COMP_AUTOPILOT, COMP_RELAY, LINK_RELAY, SYSID_USV, SYSID_UUV, MavlinkCodec
+from coopnav.mavlink import mavlink2 as mav2
+from services.usv_usbl.modem_outbox import ModemOutbox
+from services.usv_usbl.upload_delivery import UploadDelivery
+from services.usv_usbl.upload_store import StoredUpload, UploadStore, is_stored
 
 
 class MavlinkRelay:
-    def __init__(self, key: bytes, frame_bytes: int, latency_ns: int, timeout_ns: int, resend_min_ns: int = 0):
+    def __init__(self, key: bytes, frame_bytes: int, latency_ns: int, timeout_ns: int, resend_min_ns: int = 0,
+                 fragment_interval_ns: int = 0, store_uploads: bool = False, max_items: int = 500,
+                 reply_age_ns: int = 2_000_000_000, retry_ns: int = 30_000_000_000, tries: int = 5):  # fmt: skip
         self.latency_ns = latency_ns
         self.resend_min_ns = resend_min_ns
         self._relayed: dict[tuple, int] = {}  # a frame's content -> when it was last handed to the modem
@@ -28,28 +44,44 @@ class MavlinkRelay:
         self._up = MavlinkCodec(0, 0, key, require_signed=True)
         self._fragmenter = Fragmenter(frame_bytes)
         self._reassembler = Reassembler(timeout_ns)
+        self.outbox = ModemOutbox(fragment_interval_ns)
         self.counters: Counter[str] = Counter()
+        # store and forward: in the UUV's name to the ground station, in the relay's to the UUV
+        self._as_uuv = MavlinkCodec(SYSID_UUV, COMP_AUTOPILOT, key, LINK_RELAY)
+        self._as_relay = MavlinkCodec(SYSID_USV, COMP_RELAY, key, LINK_RELAY)
+        self.store = UploadStore(self._as_uuv.mav, max_items) if store_uploads else None
+        self.reply_age_ns, self.retry_ns, self.tries = reply_age_ns, retry_ns, tries
+        self.delivery: UploadDelivery | None = None
+        self._replies: list[tuple[int, int, object]] = []  # (due, arrival, message): the UUV's answers to the relay
+        self._arrivals = itertools.count()
+        self.notes: list[str] = []  # what the shell logs
 
-    def down(self, data: bytes, stamp_ns: int, now_ns: int) -> tuple[int, list[bytes]]:
-        """The ground station's frames (stamped stamp_ns; 0 = unstamped) -> (hand-over time, fragments for
-        the UUV)."""
-        fragments = []
+    # ------------------------------------------------------------------ down
+    def down(self, data: bytes, stamp_ns: int, now_ns: int) -> bytes:
+        """The ground station's frames (stamped stamp_ns; 0 = unstamped): those for the UUV into the outbox;
+        returns the relay's own answers for the ground station (a stored upload's)."""
+        answers = []
         due = (stamp_ns or now_ns) + self.latency_ns
         for m in self._down.parse(data):
             if getattr(m, "target_system", None) != SYSID_UUV:
                 continue  # the USV's own, or a broadcast: not the modem's
+            if self.store is not None and is_stored(m):
+                answers += self._store(m, max(due, now_ns))
+                continue
             if self._resent(m, max(due, now_ns)):
                 self.counters["relay_resend_held"] += 1
                 continue
-            try:
-                fragments += self._fragmenter.fragments(bytes(m.get_msgbuf()))
-            except ValueError:
-                self.counters["relay_too_long"] += 1
-                continue
-            self.counters["relayed_down"] += 1
-        if fragments and due < now_ns:
-            self.counters["relay_late"] += 1
-        return max(due, now_ns), fragments
+            if self._send_down(bytes(m.get_msgbuf()), due):
+                self.counters["relayed_down"] += 1
+        return self._as_uuv.pack_all(answers)
+
+    def _send_down(self, frame: bytes, due_ns: int) -> bool:
+        try:
+            self.outbox.put(self._fragmenter.fragments(frame), due_ns)
+        except ValueError:
+            self.counters["relay_too_long"] += 1
+            return False
+        return True
 
     def _resent(self, m, t_ns: int) -> bool:
         """Whether `m` repeats a frame handed to the modem less than resend_min_ns before t_ns (else it is noted)."""
@@ -64,18 +96,92 @@ class MavlinkRelay:
         self._relayed[key] = t_ns
         return False
 
+    @property
+    def idle(self) -> bool:
+        """Nothing waits for a tick: no fragment in the outbox, no delivery, no answer."""
+        return not self.outbox and self.delivery is None and not self._replies
+
+    def release(self, now_ns: int) -> list[tuple[int, bytes]]:
+        """The fragments for the modem now: (hand-over time, fragment)."""
+        return self.outbox.release(now_ns)
+
+    # ------------------------------------------------------------------ store and forward
+    def _store(self, m, t_ns: int) -> list:
+        answers, upload = self.store.handle(m, t_ns)
+        if upload is not None:
+            self._deliver(upload, t_ns)
+            answers.append(self._text(mav2.MAV_SEVERITY_INFO, f"stored at the USV for the UUV: {len(upload.items)} "
+                                      "items"))  # fmt: skip
+        return answers
+
+    def _deliver(self, upload: StoredUpload, t_ns: int) -> None:
+        if self.delivery is not None and not self.delivery.done:
+            self.counters["upload_superseded"] += 1
+            self.notes.append("a new upload replaces the one still on its way to the UUV")
+        self.counters["upload_stored"] += 1
+        self.delivery = UploadDelivery(self._as_relay.mav, upload, t_ns, self.retry_ns, self.tries)
+        self._send_down(self._as_relay.pack(self.delivery.first()), t_ns)
+
+    def tick(self, now_ns: int) -> bytes:
+        """At the clock's now_ns: the UUV's answers to the relay and a silence's deadline that are due (at most the
+        outbox's lead ahead), acted on in time order (their sends into the outbox); returns the verdict for the
+        ground station, if one came."""
+        horizon, t = now_ns + self.outbox.lead_ns, now_ns
+        d = self.delivery
+        while d is not None and not d.done:
+            reply_ns = self._replies[0][0] if self._replies else None
+            deadline = d.deadline_ns
+            if reply_ns is not None and reply_ns <= min(deadline, horizon):
+                t, _, m = self._replies.pop(0)
+                sends = d.on_reply(m, t)
+            elif deadline <= horizon:
+                t, sends = deadline, d.on_silence(deadline)
+            else:
+                break
+            for msg in sends:
+                self._send_down(self._as_relay.pack(msg), t)
+        while self._replies and self._replies[0][0] <= horizon:  # for no delivery (any longer): not ours to act on
+            self._replies.pop(0)
+            self.counters["relay_replies_unwanted"] += 1
+        if d is None or not d.done:
+            return b""
+        self.delivery = None
+        outcome = "failed" if d.failed else "delivered" if d.result == mav2.MAV_MISSION_ACCEPTED else "refused"
+        self.counters[f"upload_{outcome}"] += 1
+        self.counters["upload_resends"] += d.resends
+        self.counters["upload_repeated_requests"] += d.repeated_requests
+        text = d.verdict((t - d.upload.stored_ns) / 1e9)
+        self.notes.append(text)
+        severity = mav2.MAV_SEVERITY_INFO if outcome == "delivered" else mav2.MAV_SEVERITY_WARNING
+        return self._as_uuv.pack(self._text(severity, text))
+
+    def _text(self, severity: int, text: str):
+        return self._as_uuv.mav.statustext_encode(severity, text.encode()[:50])
+
+    # ------------------------------------------------------------------ up
     def up(self, fragment: bytes, rx_ns: int) -> bytes:
-        """A fragment from the UUV delivered at rx_ns -> the UUV's verified frames it completes (or b"")."""
+        """A fragment from the UUV delivered at rx_ns -> the UUV's verified frames it completes for the ground
+        station (or b""); its answers to the relay wait for their tick."""
         frame = self._reassembler.add(fragment, rx_ns)
         if frame is None:
             return b""
-        out = [bytes(m.get_msgbuf()) for m in self._up.parse(frame) if m.get_srcSystem() == SYSID_UUV]
+        out = []
+        for m in self._up.parse(frame):
+            if m.get_srcSystem() != SYSID_UUV:
+                continue
+            if (getattr(m, "target_system", None), getattr(m, "target_component", None)) == (SYSID_USV, COMP_RELAY):
+                bisect.insort(self._replies, (rx_ns + self.reply_age_ns, next(self._arrivals), m))
+                self.counters["relay_replies"] += 1
+                continue
+            out.append(bytes(m.get_msgbuf()))
         self.counters["relayed_up"] += len(out)
         return b"".join(out)
 
     def all_counters(self) -> Counter:
         total = Counter(self.counters)
         total.update(self._reassembler.counters)
+        total["relay_late"] = self.outbox.late
+        total["relay_outbox_drop"] = self.outbox.dropped
         for direction, codec in (("down", self._down), ("up", self._up)):
             total.update({f"{direction}:{k}": v for k, v in codec.counters.items() if k not in ("accepted", "sent")})
         return total

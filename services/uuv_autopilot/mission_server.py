@@ -3,7 +3,8 @@
 Upload: MISSION_COUNT -> MISSION_REQUEST_INT(i) ... MISSION_ITEM_INT(i) -> MISSION_ACK.
 Items are validated as they arrive; the first invalid one ends the transaction with the
 matching MAV_MISSION_* error and the active mission stays as it was. Only a complete,
-valid upload replaces it. Timeouts and retries are the ground station's job (the vehicle
+valid upload replaces it. The last item sent again after the upload ended is answered with the
+same MISSION_ACK again (its first was lost: through the USV's modem, a real possibility), as PX4 does. Timeouts and retries are the ground station's job (the vehicle
 runs on simulation time, which may not be running yet while a mission is uploaded).
 """
 
@@ -143,6 +144,7 @@ class MissionServer:
         self._pending_type = MISSION
         self._count = 0
         self._partner = (0, 0)
+        self._finished: tuple | None = None  # (partner, mission type, count, MAV_MISSION_*) of the last whole upload
 
     def handle(self, msg) -> list:
         """Replies (pymavlink messages) to one mission-protocol message."""
@@ -193,6 +195,8 @@ class MissionServer:
 
     def _on_item(self, msg, src, mission_type: int) -> list:
         if self._pending is None or src != self._partner or mission_type != self._pending_type:
+            if self._finished is not None and self._finished[:3] == (src, mission_type, msg.seq + 1):
+                return [self._ack(src, self._finished[3], mission_type)]  # the last item again: its ACK was lost
             return []  # not in an upload of this list with this GCS: ignore (it will time out)
         expected = len(self._pending)
         if msg.seq != expected:  # duplicate or skipped item: ask again for the one we need
@@ -208,12 +212,13 @@ class MissionServer:
         if len(self._pending) < self._count:
             return [self.mav.mission_request_int_encode(src[0], src[1], expected + 1, mission_type)]
         items, self._pending = self._pending, None
+        code = mav2.MAV_MISSION_ACCEPTED
         try:
             self._commit(items, mission_type)
         except MissionRejected as e:  # whole-mission checks (e.g. no waypoint at all)
-            self.last_result = f"refused: {e}"
-            return [self._ack(src, e.code, mission_type)]
-        return [self._ack(src, mav2.MAV_MISSION_ACCEPTED, mission_type)]
+            self.last_result, code = f"refused: {e}", e.code
+        self._finished = (src, mission_type, len(items), code)
+        return [self._ack(src, code, mission_type)]
 
     def _commit(self, items: list[M.MissionItem], mission_type: int = MISSION) -> None:
         if mission_type == RALLY:

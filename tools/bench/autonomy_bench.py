@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 
 from coopnav import mission as M
-from coopnav.gcs import MissionUpload
+from coopnav.mission_upload import MissionUpload
 from coopnav.geoframe import TangentPlane
 from coopnav.mavlink import MavlinkCodec, mavlink2
 from services.usv_follower.config import FollowerConfig
