@@ -34,6 +34,8 @@ Key = Annotated[str, typer.Option("--key", help="signing key name (deploy/keys/N
 Timeout = Annotated[float, typer.Option("--timeout", help="wall-clock seconds to wait for the vehicle")]
 Via = Annotated[str, typer.Option("--via", help="radio: straight to the vehicle; usv: to the submerged UUV through "
                                   "the USV's acoustic modem (answers take seconds of sim time)")]  # fmt: skip
+DeliveryTimeout = Annotated[float, typer.Option("--delivery-timeout", help="with --via usv: wall-clock seconds to "
+                                               "wait for the UUV's verdict on the upload the USV stored (0: none)")]
 DEFAULT_KEY = mavlink.DEFAULT_KEY
 MISSION_STATES = {0: "unknown", 1: "no mission", 2: "not started", 3: "active", 4: "paused", 5: "complete"}
 
@@ -76,20 +78,31 @@ def _scenario_geodetic(scenario: str, north: float, east: float) -> tuple[float,
 def upload(
     file: Annotated[Path, typer.Argument(help="QGC WPL 110 mission file")],
     vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+    via: Via = "radio", delivery_timeout: DeliveryTimeout = 300.0,
 ) -> None:  # fmt: skip
-    """Upload a mission file (MISSION_COUNT / REQUEST_INT / ITEM_INT / ACK)."""
+    """Upload a mission file (MISSION_COUNT / REQUEST_INT / ITEM_INT / ACK). With --via usv the USV takes it at
+    once and hands it on to the submerged UUV through its modem; this waits for the UUV's verdict."""
     try:
         items = M.read_wpl(file)
     except M.MissionFileError as e:
         fail(str(e))
-    _gcs_call(router, vehicle, key, lambda g: g.upload(items, timeout_s=timeout))
-    typer.echo(f"{vehicle}: mission of {len(items)} items accepted")
+    word = _gcs_call(router, vehicle, key, lambda g: _upload(g, items, timeout, via, delivery_timeout), via)
+    typer.echo(f"{vehicle}: mission of {len(items)} items " + (f"stored at the USV; {word}" if via == "usv" else
+                                                               "accepted"))  # fmt: skip
+
+
+def _upload(g, items, timeout: float, via: str, delivery_timeout: float, mission_type: int = M.MISSION_TYPE) -> str:
+    """The upload; through the USV, the UUV's verdict on it (or why none is awaited)."""
+    g.upload(items, timeout_s=timeout, mission_type=mission_type)
+    if via != "usv":
+        return ""
+    return g.await_delivery(delivery_timeout) if delivery_timeout > 0 else "not waiting for the UUV's verdict"
 
 
 @app.command()
 def start(
     vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
-    first: Annotated[int, typer.Option("--first", help="first mission item")] = 0,
+    first: Annotated[int, typer.Option("--first", help="first mission item")] = 0, via: Via = "radio",
 ) -> None:  # fmt: skip
     """Arm the vehicle and start its mission."""
 
@@ -97,7 +110,7 @@ def start(
         g.command_ok(mavlink.mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, what="arm", timeout_s=timeout)
         g.command_ok(mavlink.mavlink2.MAV_CMD_MISSION_START, float(first), 0.0, what="start", timeout_s=timeout)
 
-    _gcs_call(router, vehicle, key, go)
+    _gcs_call(router, vehicle, key, go, via)
     typer.echo(f"{vehicle}: armed, mission started")
 
 
@@ -146,6 +159,7 @@ def rally(
     scenario: Annotated[str, typer.Option("--scenario", "-s", help="scenario whose map frame the points are in")]
     = "paper-high",
     router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+    via: Via = "radio", delivery_timeout: DeliveryTimeout = 300.0,
 ) -> None:  # fmt: skip
     """The UUV's rally points: a return goes to the nearest of home and these (MAV_MISSION_TYPE_RALLY)."""
     if bool(points) == clear:
@@ -159,9 +173,11 @@ def rally(
         ne.append((north, east))
     geo = _scenario_geo(scenario)
     items = M.renumber([M.rally_point(0, *geo.to_geodetic(n, e)) for n, e in ne])
-    _gcs_call(router, "uuv", key, lambda g: g.upload(items, timeout_s=timeout, mission_type=M.RALLY_TYPE))
+    word = _gcs_call(router, "uuv", key, lambda g: _upload(g, items, timeout, via, delivery_timeout, M.RALLY_TYPE),
+                     via)  # fmt: skip
     typer.echo(f"uuv: {len(items)} rally points" + "".join(f"; {k}: north {n:g} m, east {e:g} m" for k, (n, e) in
-                                                          enumerate(ne)))  # fmt: skip
+                                                          enumerate(ne)) + (f" (stored at the USV; {word})" if word
+                                                                            else ""))  # fmt: skip
 
 
 @app.command()

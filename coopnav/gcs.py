@@ -21,7 +21,13 @@ from coopnav import bus, mavlink, schemas
 from coopnav import mission as M
 from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_GCS_CLIENT, SYSID_GCS, VEHICLE_SYSIDS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
-from coopnav.mission_upload import MISSION_RESULT_NAMES, MissionUpload
+from coopnav.mission_upload import (
+    MISSION_RESULT_NAMES,
+    RELAY_NOT_DELIVERED,
+    RELAY_REFUSED,
+    RELAY_TOOK,
+    MissionUpload,
+)
 
 FRAME_TYPE = "coopnav.v1.MavlinkFrame"
 ACOUSTIC_RETRY_S = 10.0  # wall s between resends through the USV's modem (a round trip is seconds of sim time)
@@ -121,6 +127,21 @@ class GcsClient:
         if result != mav2.MAV_MISSION_ACCEPTED:
             name = MISSION_RESULT_NAMES.get(result, str(result))
             raise GcsError(f"{self.vehicle}: {what} refused with {name} after {up.sent_items} items")
+
+    def await_delivery(self, timeout_s: float) -> str:
+        """Through the USV: the relay's word on the upload it stored for the UUV (the STATUSTEXT it sends in the
+        UUV's name once the UUV has answered through the modem); GcsError on a refusal, a failed delivery or no
+        word within timeout_s (wall clock)."""
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            for msg in self.receive(left):
+                if msg.get_type() != "STATUSTEXT" or msg.get_srcSystem() != self.target:
+                    continue
+                if msg.text.startswith(RELAY_TOOK):
+                    return msg.text
+                if msg.text.startswith(RELAY_REFUSED) or RELAY_NOT_DELIVERED in msg.text:
+                    raise GcsError(f"{self.vehicle}: {msg.text}")
+        raise GcsError(f"{self.vehicle}: no word of the delivery through the modem within {timeout_s:g} s")
 
     def command(self, command: int, *params: float, timeout_s: float = 5.0, retry_s: float = 0.5) -> int:
         p = (list(params) + [0.0] * 7)[:7]

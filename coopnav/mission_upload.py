@@ -9,6 +9,11 @@ from coopnav import mission as M
 from coopnav.mavlink import COMP_AUTOPILOT, SYSID_GCS
 from coopnav.mavlink import mavlink2 as mav2
 
+# The USV relay's STATUSTEXTs on an upload it stored for the UUV (in the UUV's name): stored, then one verdict.
+RELAY_STORED = "stored at the USV for the UUV"
+RELAY_TOOK = "UUV took the"
+RELAY_REFUSED = "UUV refused the"
+RELAY_NOT_DELIVERED = "not delivered: UUV silent"
 MISSION_RESULT_NAMES = {
     v: k for k, v in vars(mav2).items()
     if k.startswith("MAV_MISSION_") and not k.startswith("MAV_MISSION_TYPE") and isinstance(v, int)

@@ -9,8 +9,8 @@ from pydantic import ValidationError
 
 from coopnav import mission as M
 from coopnav import uuv_status
-from coopnav.mission_upload import MissionUpload
 from coopnav.mavlink import CUSTOM_MODES, MavlinkCodec, mavlink2
+from coopnav.mission_upload import MissionUpload
 from coopnav.schemas import msgs
 from coopnav.survey import MissionSpec, plan_lawnmower
 from services.sim.config import UuvDynamics, UuvPower

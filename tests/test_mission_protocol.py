@@ -6,9 +6,9 @@ from dataclasses import replace
 import pytest
 
 from coopnav import mission as M
-from coopnav.mission_upload import MissionUpload
 from coopnav.geoframe import TangentPlane
 from coopnav.mavlink import MavlinkCodec, mavlink2
+from coopnav.mission_upload import MissionUpload
 from coopnav.survey import MissionSpec, plan_lawnmower
 from services.uuv_autopilot.config import AutopilotConfig
 from services.uuv_autopilot.core import AutopilotCore

@@ -28,6 +28,7 @@ from collections import Counter
 from coopnav.acoustic.mavlink_frames import Fragmenter, Reassembler
 from coopnav.mavlink import COMP_AUTOPILOT, COMP_RELAY, LINK_RELAY, SYSID_USV, SYSID_UUV, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mission_upload import RELAY_STORED
 from services.usv_usbl.modem_outbox import ModemOutbox
 from services.usv_usbl.upload_delivery import UploadDelivery
 from services.usv_usbl.upload_store import StoredUpload, UploadStore, is_stored
@@ -110,8 +111,7 @@ class MavlinkRelay:
         answers, upload = self.store.handle(m, t_ns)
         if upload is not None:
             self._deliver(upload, t_ns)
-            answers.append(self._text(mav2.MAV_SEVERITY_INFO, f"stored at the USV for the UUV: {len(upload.items)} "
-                                      "items"))  # fmt: skip
+            answers.append(self._text(mav2.MAV_SEVERITY_INFO, f"{RELAY_STORED}: {len(upload.items)} items"))
         return answers
 
     def _deliver(self, upload: StoredUpload, t_ns: int) -> None:

@@ -14,7 +14,13 @@ from __future__ import annotations
 from coopnav import mission as M
 from coopnav.mavlink import SYSID_USV, SYSID_UUV
 from coopnav.mavlink import mavlink2 as mav2
-from coopnav.mission_upload import MISSION_RESULT_NAMES, MissionUpload
+from coopnav.mission_upload import (
+    MISSION_RESULT_NAMES,
+    RELAY_NOT_DELIVERED,
+    RELAY_REFUSED,
+    RELAY_TOOK,
+    MissionUpload,
+)
 from services.usv_usbl.upload_store import StoredUpload
 
 REPLIES = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
@@ -84,9 +90,9 @@ class UploadDelivery:
         what = "mission" if self.upload.mission_type == M.MISSION_TYPE else "rally points"
         n = len(self.upload.items)
         if self.result == mav2.MAV_MISSION_ACCEPTED:
-            return f"UUV took the {what}: {n} items, {elapsed_s:.0f} s via modem"
+            return f"{RELAY_TOOK} {what}: {n} items, {elapsed_s:.0f} s via modem"
         if self.result is not None:
             name = MISSION_RESULT_NAMES.get(self.result, str(self.result)).removeprefix("MAV_MISSION_")
-            return f"UUV refused the {what}: {name}"
+            return f"{RELAY_REFUSED} {what}: {name}"
         step = "count" if self._asked < 0 else f"item {self._asked}"
-        return f"{what} not delivered: UUV silent after {step}"
+        return f"{what} {RELAY_NOT_DELIVERED} after {step}"

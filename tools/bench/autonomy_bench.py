@@ -8,9 +8,9 @@ from __future__ import annotations
 import time
 
 from coopnav import mission as M
-from coopnav.mission_upload import MissionUpload
 from coopnav.geoframe import TangentPlane
 from coopnav.mavlink import MavlinkCodec, mavlink2
+from coopnav.mission_upload import MissionUpload
 from services.usv_follower.config import FollowerConfig
 from services.usv_follower.core import FollowerCore
 from services.usv_follower.tracker import Fix
