@@ -39,10 +39,14 @@ class MissionUpload:
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and self.result is None:
             if not 0 <= msg.seq < len(self.items) or getattr(msg, "mission_type", self.mission_type) != self.mission_type:
                 return None
-            self.last = M.to_item_int(self.mav, self.items[msg.seq], self.target, COMP_AUTOPILOT, self.mission_type)
-            self.sent_items = max(self.sent_items, msg.seq + 1)
+            self.last = self.item(msg.seq)
             return self.last
         if kind == "MISSION_ACK" and self.result is None and msg.mission_type == self.mission_type:
             if msg.type != mav2.MAV_MISSION_ACCEPTED or self.sent_items == len(self.items):
                 self.result = msg.type
         return None
+
+    def item(self, seq: int):
+        """The item `seq` (counted as sent)."""
+        self.sent_items = max(self.sent_items, seq + 1)
+        return M.to_item_int(self.mav, self.items[seq], self.target, COMP_AUTOPILOT, self.mission_type)

@@ -26,8 +26,13 @@ S = 1_000_000_000
 STEP_NS = S // 10  # the clock's ticks
 
 
-def survey_items():
-    return plan_lawnmower(MissionSpec(area_north_m=(20, 120), area_east_m=(0, 60), altitude_m=20), GEO).items
+def survey_items(east_m=(0, 60)):
+    return plan_lawnmower(MissionSpec(area_north_m=(20, 120), area_east_m=east_m, altitude_m=20), GEO).items
+
+
+def verdict_s(ground: Ground) -> float:
+    """The delivery's time from the relay's verdict ("UUV took the mission: N items, T s via modem")."""
+    return float(ground.texts()[-1].split(", ")[1].split(" s")[0])
 
 
 def make_relay(**kw) -> MavlinkRelay:
@@ -107,8 +112,8 @@ class Modem:
                     self._transmit("up", g, t)
 
 
-def setup(**modem_kw):
-    relay = make_relay()
+def setup(window: int = 1, **modem_kw):
+    relay = make_relay(window=window)
     uuv = AutopilotCore(AutopilotConfig(), GEO, KEY)
     ground = Ground(relay)
     return relay, uuv, ground, Modem(relay, uuv, ground, **modem_kw)
@@ -262,3 +267,24 @@ def test_rally_points_are_stored_and_delivered_the_same_way():
     modem.run(0, 100 * S)
     assert len(uuv.server.rally_ne) == 2 and uuv.server.items == []
     assert ground.texts()[-1].startswith("UUV took the rally points: 2 items")
+
+
+def test_a_window_of_items_crosses_at_once_and_a_loss_goes_back_to_the_first_item_missing():
+    items = survey_items(east_m=(0, 150))  # 10 items
+    times = {}
+    for window in (1, 4):
+        relay, uuv, ground, modem = setup(window)
+        ground.upload(items, 0)
+        modem.run(0, 400 * S)
+        assert stored_on_the_uuv(uuv, items) and items_sent(modem) == list(range(len(items)))
+        times[window] = verdict_s(ground)
+    assert times[4] < 0.5 * times[1], times  # the round trips overlap
+    # one fragment of item 2 lost: items 3.. came early and were dropped by the UUV, which asks for 2 again (not
+    # answered); after the silence the window goes again from item 2
+    relay, uuv, ground, modem = setup(4, drop_down={4})  # after the count and items 0 and 1 (a 64-byte frame each)
+    ground.upload(items, 0)
+    modem.run(0, 400 * S)
+    assert stored_on_the_uuv(uuv, items) and modem.sent["down"] == 1 + len(items) + 4
+    assert items_sent(modem)[:9] == [0, 1, 3, 4, 5, 2, 3, 4, 5]
+    counters = relay.all_counters()
+    assert counters["upload_resends"] == 1 and counters["upload_repeated_requests"] == 3

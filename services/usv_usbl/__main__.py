@@ -76,7 +76,7 @@ class UsblService:
                                    round(cfg.relay_resend_min_s * 1e9), round(cfg.fragment_interval_s * 1e9),
                                    cfg.relay_store_uploads, cfg.relay_upload_max_items,
                                    round(cfg.relay_reply_age_s * 1e9), round(cfg.relay_upload_retry_s * 1e9),
-                                   cfg.relay_upload_tries)
+                                   cfg.relay_upload_tries, cfg.relay_upload_window)
                       if cfg.relay_mavlink else None)  # fmt: skip
 
     def on_gcs_frames(self, msg) -> None:

@@ -88,10 +88,13 @@ class UsblServiceConfig(StrictModel):
         2.0, ge=0, allow_inf_nan=False, description="the relay acts on the UUV's answer to a stored upload this long "
         "after its delivery (data time: the same step every run; more than the link's delivery lag), s",
     )
-    relay_upload_retry_s: float = Field(30.0, gt=0, allow_inf_nan=False, description="a stored upload's last message "
-                                        "goes again after this long without an answer, s of data time")  # fmt: skip
-    relay_upload_tries: int = Field(5, ge=1, description="sends of one message of a stored upload before its "
-                                    "delivery is given up")  # fmt: skip
+    relay_upload_window: int = Field(4, ge=1, description="items of a stored upload in flight to the UUV at once "
+                                     "(1: stop and wait, one round trip through the modem per item)")  # fmt: skip
+    relay_upload_retry_s: float = Field(20.0, gt=0, allow_inf_nan=False, description="after this long without the UUV "
+                                        "asking for a later item, a stored upload's window goes again from the first "
+                                        "item it lacks, s of data time")  # fmt: skip
+    relay_upload_tries: int = Field(5, ge=1, description="sends of a stored upload's window in a row without "
+                                    "progress before its delivery is given up")  # fmt: skip
     modem_frame_bytes: int = Field(
         None, gt=HEADER_BYTES, description="the modem's frame size, bytes: MAVLink frames cross in fragments this "
         "big (default: the scenario link profile's, typical 64, harsh 32)",

@@ -37,7 +37,8 @@ from services.usv_usbl.upload_store import StoredUpload, UploadStore, is_stored
 class MavlinkRelay:
     def __init__(self, key: bytes, frame_bytes: int, latency_ns: int, timeout_ns: int, resend_min_ns: int = 0,
                  fragment_interval_ns: int = 0, store_uploads: bool = False, max_items: int = 500,
-                 reply_age_ns: int = 2_000_000_000, retry_ns: int = 30_000_000_000, tries: int = 5):  # fmt: skip
+                 reply_age_ns: int = 2_000_000_000, retry_ns: int = 20_000_000_000, tries: int = 5,
+                 window: int = 1):  # fmt: skip
         self.latency_ns = latency_ns
         self.resend_min_ns = resend_min_ns
         self._relayed: dict[tuple, int] = {}  # a frame's content -> when it was last handed to the modem
@@ -51,7 +52,7 @@ class MavlinkRelay:
         self._as_uuv = MavlinkCodec(SYSID_UUV, COMP_AUTOPILOT, key, LINK_RELAY)
         self._as_relay = MavlinkCodec(SYSID_USV, COMP_RELAY, key, LINK_RELAY)
         self.store = UploadStore(self._as_uuv.mav, max_items) if store_uploads else None
-        self.reply_age_ns, self.retry_ns, self.tries = reply_age_ns, retry_ns, tries
+        self.reply_age_ns, self.retry_ns, self.tries, self.window = reply_age_ns, retry_ns, tries, window
         self.delivery: UploadDelivery | None = None
         self._replies: list[tuple[int, int, object]] = []  # (due, arrival, message): the UUV's answers to the relay
         self._arrivals = itertools.count()
@@ -119,7 +120,7 @@ class MavlinkRelay:
             self.counters["upload_superseded"] += 1
             self.notes.append("a new upload replaces the one still on its way to the UUV")
         self.counters["upload_stored"] += 1
-        self.delivery = UploadDelivery(self._as_relay.mav, upload, t_ns, self.retry_ns, self.tries)
+        self.delivery = UploadDelivery(self._as_relay.mav, upload, t_ns, self.retry_ns, self.tries, self.window)
         self._send_down(self._as_relay.pack(self.delivery.first()), t_ns)
 
     def tick(self, now_ns: int) -> bytes:

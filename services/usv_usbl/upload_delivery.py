@@ -1,12 +1,16 @@
 """The USV relay hands a stored mission upload on to the submerged UUV (pure: no zenoh), as a ground station
-would, through the modem: MISSION_COUNT, then each item the UUV asks for, until its MISSION_ACK
-(coopnav.mission_upload.MissionUpload, signed by the relay, 2/191, so the UUV answers the relay).
+would, through the modem: MISSION_COUNT, then the items the UUV asks for (MISSION_REQUEST_INT), until its
+MISSION_ACK (coopnav.mission_upload.MissionUpload, signed by the relay, 2/191, so the UUV answers the relay).
 
-Stop and wait: only a request for a later item than any before moves the delivery on. A repeated request is the
-UUV's echo of an item that came twice (a duplicate on the link, or our resend): answering it too would send every
-later item twice (TFTP's "sorcerer's apprentice"). When nothing moves it on for `retry_ns` after a send, the last
-message goes again, up to `tries` sends of it; then the delivery has failed. Times are data times: the relay acts
-on a reply at a fixed age after its delivery, and on a silence at its deadline (relay.py).
+A window of `window` items: the UUV's request for item k says it has every item before k, and the relay then sends
+the items up to k + window - 1 it has not sent, so up to `window` items cross at once instead of one per round
+trip (window 1: stop and wait, the protocol as a ground station runs it). The UUV's mission server takes only the
+item it asked for: one that comes early (its predecessor lost) is dropped and asked for again. Only a request for a
+later item than any before moves the delivery on; a repeated one is not answered (it is the echo of an item that
+came twice or out of turn, and answering it would send the items after it twice, TFTP's "sorcerer's
+apprentice"). When nothing moves it on for `retry_ns`, the delivery goes back to the first item the UUV lacks and
+sends the window from there again (go-back-N), up to `tries` times in a row; then it has failed. Times are data
+times: the relay acts on a reply at a fixed age after its delivery, and on a silence at its deadline (relay.py).
 """
 
 from __future__ import annotations
@@ -27,12 +31,13 @@ REPLIES = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
 
 
 class UploadDelivery:
-    def __init__(self, mav, upload: StoredUpload, start_ns: int, retry_ns: int, tries: int):
+    def __init__(self, mav, upload: StoredUpload, start_ns: int, retry_ns: int, tries: int, window: int = 1):
         self.upload = upload
         self._up = MissionUpload(mav, SYSID_UUV, upload.items, upload.mission_type, own_sysid=SYSID_USV)
-        self.retry_ns, self.max_tries = retry_ns, tries
+        self.retry_ns, self.max_tries, self.window = retry_ns, tries, window
         self.sent_ns, self.tries = start_ns, 1
         self._asked = -1  # the latest item the UUV asked for
+        self._next = 0  # the first item not sent yet (since the last go-back)
         self.failed = False
         self.resends = 0
         self.repeated_requests = 0
@@ -62,12 +67,19 @@ class UploadDelivery:
             if msg.seq <= self._asked:
                 self.repeated_requests += 1
                 return []
+            if not 0 <= msg.seq < len(self.upload.items) or msg.mission_type != self.upload.mission_type:
+                return []
             self._asked = msg.seq
-        nxt = self._up.on_message(msg)
-        if nxt is None:
-            return []
-        self.sent_ns, self.tries = t_ns, 1
-        return [nxt]
+            self.sent_ns, self.tries = t_ns, 1
+            return self._window_from(max(self._next, msg.seq))
+        self._up.on_message(msg)  # its MISSION_ACK: the verdict
+        return []
+
+    def _window_from(self, first: int) -> list:
+        """The items from `first` up to the window's end past the UUV's last request."""
+        end = min(self._asked + self.window, len(self.upload.items))
+        self._next = max(self._next, end)
+        return [self._up.item(seq) for seq in range(first, end)]
 
     @property
     def deadline_ns(self) -> int | None:
@@ -83,7 +95,10 @@ class UploadDelivery:
             return []
         self.sent_ns, self.tries = t_ns, self.tries + 1
         self.resends += 1
-        return [self._up.last]
+        if self._asked < 0:
+            return [self._up.last]  # the count
+        self._next = self._asked  # go back to the first item the UUV lacks
+        return self._window_from(self._asked)
 
     def verdict(self, elapsed_s: float) -> str:
         """The ground station's STATUSTEXT on the outcome (at most 50 characters)."""
