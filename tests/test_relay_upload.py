@@ -14,6 +14,7 @@ from coopnav.mavlink import COMP_GCS, LINK_OPERATOR, SYSID_GCS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.mission_upload import MissionUpload
 from coopnav.survey import MissionSpec, plan_lawnmower
+from services.usv_usbl import relay_storage
 from services.usv_usbl.relay import MavlinkRelay
 from services.usv_usbl.upload_delivery import UploadDelivery
 from services.usv_usbl.upload_store import StoredUpload
@@ -288,3 +289,24 @@ def test_a_window_of_items_crosses_at_once_and_a_loss_goes_back_to_the_first_ite
     assert items_sent(modem)[:9] == [0, 1, 3, 4, 5, 2, 3, 4, 5]
     counters = relay.all_counters()
     assert counters["upload_resends"] == 1 and counters["upload_repeated_requests"] == 3
+
+
+def test_a_restarted_relay_hands_the_stored_upload_on_again_and_the_uuv_takes_it_without_a_change():
+    items = survey_items()
+    relay, uuv, ground, modem = setup(4)
+    ground.upload(items, 0)
+    assert relay.stored_changed and relay.pending_upload is not None
+    kept = relay_storage.encode(relay.pending_upload, "short/seed 1")
+    modem.run(0, 200 * S)
+    assert stored_on_the_uuv(uuv, items) and relay.pending_upload is None
+    assert relay_storage.decode(relay_storage.encode(None, "k"))["upload"] is None  # what is kept once it is done
+    version = uuv.server.version
+    # the process died before the UUV's ACK came (say): its successor finds the upload and hands it on again
+    state = relay_storage.decode(kept)
+    assert state["run_key"] == "short/seed 1" and state["upload"].items == relay_storage.decode(kept)["upload"].items
+    again = make_relay(window=4)
+    modem2 = Modem(again, uuv, Ground(again))
+    again.resume(state["upload"], 300 * S)
+    modem2.run(300 * S, 400 * S)
+    assert modem2.ground.texts()[-1].startswith(f"UUV took the mission: {len(items)} items")
+    assert uuv.server.version == version  # the same mission again: no change for the UUV (it goes on with it)

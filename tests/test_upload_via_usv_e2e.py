@@ -2,25 +2,34 @@
 the short mission (the `typical` link, the UUV's radio working only near the surface) paced at 4x real time, and
 while the UUV is under water `coopnav mission upload --via usv` of a new one-waypoint mission (the USV's relay takes
 it at once and hands it on to the UUV; the command waits for the UUV's verdict) and `coopnav mission start --via
-usv`: the UUV drives to the new waypoint and the run ends on that mission's completion."""
+usv`: the UUV drives to the new waypoint and the run ends on that mission's completion. The relay's process is
+killed the moment it has said "stored": its successor takes the upload up from its storage and hands it on."""
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 
-from coopnav import bus, schemas
+from coopnav import bus, mavlink, schemas
 from coopnav import mission as M
 from coopnav.config import load_scenario
 from coopnav.geoframe import geo_frame
+from coopnav.mavlink import MavlinkCodec
+from coopnav.mission_upload import RELAY_STORED
 from coopnav.recording import iter_records
 from coopnav.truth import truth_samples
 from tests.conftest import ROOT, free_port
 from tests.test_mission_end_e2e import short_mission_scenario
 from tests.test_operator_e2e import last_counters
+
+sys.path.insert(0, str(ROOT / "tools"))
+import kill_run  # noqa: E402 - tools/kill_run.py
 
 NEW_WAYPOINT = (70.0, 10.0)  # map north, east, m: off the short mission's track (0, 0) -> (40, 40) -> (90, 40)
 UPLOAD_AT_S = 30.0  # sim time: the UUV is on its way, under water
@@ -40,6 +49,28 @@ def sim_time_reaches(router: str, t_s: float, timeout_s: float) -> bool:
     return ok
 
 
+def kill_on_stored(router: str, port: int, killed: list, stop: threading.Event) -> None:
+    """SIGKILL the relay (usv_usbl) when its "stored" STATUSTEXT goes up to the ground station."""
+    key, seen = mavlink.load_key(mavlink.DEFAULT_KEY), threading.Event()
+
+    def on_relayed(sample):
+        frame = schemas.decode("coopnav.v1.MavlinkFrame", sample.payload.to_bytes())
+        if any(m.get_type() == "STATUSTEXT" and m.text.startswith(RELAY_STORED)
+               for m in MavlinkCodec(0, 0, key).parse(frame.data)):  # fmt: skip
+            seen.set()
+
+    with bus.open_session(router) as session:
+        sub = session.declare_subscriber("usv/mavlink/relayed", on_relayed)
+        while not stop.is_set():
+            if seen.wait(0.05):
+                pid = kill_run.pid_of(port, "usv_usbl")
+                if pid is not None:
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+                break
+        sub.undeclare()
+
+
 def mission_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "coopnav.cli", "mission", *args], capture_output=True, text=True,
                           timeout=180, cwd=ROOT)  # fmt: skip
@@ -54,12 +85,16 @@ def test_a_new_mission_reaches_the_submerged_uuv_through_the_usv_and_it_drives_t
     port = free_port()
     router = f"tcp/127.0.0.1:{port}"
     out = tmp_path / "run"
+    killed, stop, killer = [], threading.Event(), threading.Thread()
     up = subprocess.Popen([sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(scenario_path), "--out",
                            str(out), "--port", str(port), "--quiet", "--no-analyze", "--speed", "4",
                            "--set", "scenario.link_profile=typical", "--set", "uuv_autopilot.radio_max_depth_m=0.5"],
                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
         assert sim_time_reaches(router, UPLOAD_AT_S, timeout_s=120), "the run did not reach the upload time"
+        killer = threading.Thread(target=kill_on_stored, args=(router, port, killed, stop))
+        killer.start()
+        time.sleep(0.5)  # its subscription up
         uploaded = mission_cli("upload", str(mission), "--via", "usv", "--router", router, "--delivery-timeout", "90")
         assert uploaded.returncode == 0, uploaded.stderr
         said = uploaded.stdout.strip()
@@ -69,13 +104,18 @@ def test_a_new_mission_reaches_the_submerged_uuv_through_the_usv_and_it_drives_t
         assert started.returncode == 0, started.stderr
         stdout, stderr = up.communicate(timeout=300)
     finally:
+        stop.set()
+        killer.join()
         if up.poll() is None:
             up.kill()
             up.wait()
     assert up.returncode == 0, stderr[-3000:] + stdout[-2000:]
     mcap = str(out / "run.mcap")
-    relay = last_counters(mcap, "usv_usbl")
-    assert (relay.get("relay:upload_stored"), relay.get("relay:upload_delivered")) == (1, 1), relay
+    assert killed, "the relay was not killed"
+    log = (out / "logs" / "usv_usbl.log").read_text()
+    assert "the stored upload of 1 items goes to the UUV again" in log, log[-2000:]
+    relay = last_counters(mcap, "usv_usbl")  # its second process's: it delivered what the first had stored
+    assert (relay.get("relay:upload_stored", 0), relay.get("relay:upload_delivered")) == (0, 1), relay
     # through the modem: the count, the item, the arm and the start (each resent only after 10 s of wall)
     assert last_counters(mcap, "uuv_autopilot").get("acoustic:frames", 0) >= 4
     statuses = [m.decode() for m in iter_records(mcap, {"uuv/autopilot/status"})]

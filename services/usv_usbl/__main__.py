@@ -23,11 +23,12 @@ import sys
 
 import numpy as np
 
-from coopnav import geometry, mavlink, schemas
+from coopnav import geometry, mavlink, runstate, schemas
 from coopnav.acoustic import mavlink_frames, usbl_fix, usv_beacon
 from coopnav.geoframe import TrueNorth, geo_frame
 from coopnav.node import Node, ServiceSpec
 from coopnav.service_main import run_service
+from services.usv_usbl import relay_storage
 from services.usv_usbl.beacon import Beacon, BeaconSchedule
 from services.usv_usbl.config import UsblServiceConfig
 from services.usv_usbl.core import Fix, Measurement, UsblCore
@@ -78,13 +79,16 @@ class UsblService:
                                    round(cfg.relay_reply_age_s * 1e9), round(cfg.relay_upload_retry_s * 1e9),
                                    cfg.relay_upload_tries, cfg.relay_upload_window)
                       if cfg.relay_mavlink else None)  # fmt: skip
+        self.storage_path = None
+        self.resume_upload = None  # an upload a previous process stored, for the first clock tick
 
     def on_gcs_frames(self, msg) -> None:
         """The ground station's MAVLink (usv/mavlink/in/*): the frames for the UUV down the acoustic link (a
         stored upload answered at once)."""
         now = self.node.now_ns
-        self.publish_up(self.relay.down(msg.data, msg.header.stamp_ns, now), now)
-        self.relay_out(now)
+        answers = self.relay.down(msg.data, msg.header.stamp_ns, now)
+        self.relay_out(now)  # first: a stored upload is on disk before its ACK goes
+        self.publish_up(answers, now)
 
     def on_link(self, msg) -> None:
         """A delivery from the UUV (usv/link/rx): its MAVLink answers up to the ground station."""
@@ -94,6 +98,11 @@ class UsblService:
         self.relay_out(self.node.now_ns)
 
     def on_relay_clock(self, now_ns: int) -> None:
+        if self.resume_upload is not None:  # a previous process's upload, not delivered: again from its start
+            self.relay.resume(self.resume_upload, now_ns)
+            self.node.log.info("relay: the stored upload of %d items goes to the UUV again",
+                               len(self.resume_upload.items))
+            self.resume_upload = None
         if self.relay.idle:  # most clock ticks: nothing waits
             return
         self.publish_up(self.relay.tick(now_ns), now_ns)
@@ -114,6 +123,17 @@ class UsblService:
         self.relay.notes.clear()
         for name, value in self.relay.all_counters().items():
             self.node.counters[f"relay:{name}"] = value
+        if self.relay.stored_changed and self.storage_path is not None:
+            upload = self.relay.pending_upload
+            runstate.keep(self.node, self.storage_path, lambda key: relay_storage.encode(upload, key))
+        self.relay.stored_changed = False
+
+    def take_up_storage(self) -> None:
+        """What a previous process of this relay kept: an upload still on its way to the UUV (relay_storage.py)."""
+        self.storage_path = runstate.path_for(self.node.id, "json")
+        if self.storage_path is not None:
+            runstate.take_up(self.node, self.storage_path, relay_storage.decode,
+                             lambda state: setattr(self, "resume_upload", state["upload"]))  # fmt: skip
 
     def on_gnss(self, msg) -> None:
         if msg.valid:
@@ -204,6 +224,7 @@ def setup(node: Node) -> UsblService:
     node.subscribe("usv/sensors/usbl", svc.on_usbl)
     node.on_clock(lambda now_ns: svc.flush())
     if svc.relay is not None:
+        svc.take_up_storage()
         node.on_clock(svc.on_relay_clock)
         node.subscribe("usv/mavlink/in/*", svc.on_gcs_frames)
         node.subscribe("usv/link/rx", svc.on_link)

@@ -93,7 +93,7 @@ class UsblServiceConfig(StrictModel):
     relay_upload_retry_s: float = Field(20.0, gt=0, allow_inf_nan=False, description="after this long without the UUV "
                                         "asking for a later item, a stored upload's window goes again from the first "
                                         "item it lacks, s of data time")  # fmt: skip
-    relay_upload_tries: int = Field(5, ge=1, description="sends of a stored upload's window in a row without "
+    relay_upload_tries: int = Field(10, ge=1, description="sends of a stored upload's window in a row without "
                                     "progress before its delivery is given up")  # fmt: skip
     modem_frame_bytes: int = Field(
         None, gt=HEADER_BYTES, description="the modem's frame size, bytes: MAVLink frames cross in fragments this "

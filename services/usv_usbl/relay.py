@@ -57,6 +57,7 @@ class MavlinkRelay:
         self._replies: list[tuple[int, int, object]] = []  # (due, arrival, message): the UUV's answers to the relay
         self._arrivals = itertools.count()
         self.notes: list[str] = []  # what the shell logs
+        self.stored_changed = False  # an upload was stored or its delivery ended: the shell keeps it on disk
 
     # ------------------------------------------------------------------ down
     def down(self, data: bytes, stamp_ns: int, now_ns: int) -> bytes:
@@ -120,8 +121,19 @@ class MavlinkRelay:
             self.counters["upload_superseded"] += 1
             self.notes.append("a new upload replaces the one still on its way to the UUV")
         self.counters["upload_stored"] += 1
+        self.resume(upload, t_ns)
+
+    def resume(self, upload: StoredUpload, t_ns: int) -> None:
+        """Hand `upload` on to the UUV from its start (MISSION_COUNT) at t_ns (also: a stored upload that a
+        previous process of this relay had not delivered, relay_storage.py)."""
         self.delivery = UploadDelivery(self._as_relay.mav, upload, t_ns, self.retry_ns, self.tries, self.window)
         self._send_down(self._as_relay.pack(self.delivery.first()), t_ns)
+        self.stored_changed = True
+
+    @property
+    def pending_upload(self) -> StoredUpload | None:
+        """The upload on its way to the UUV (None: none)."""
+        return self.delivery.upload if self.delivery is not None else None
 
     def tick(self, now_ns: int) -> bytes:
         """At the clock's now_ns: the UUV's answers to the relay and a silence's deadline that are due (at most the
@@ -146,7 +158,7 @@ class MavlinkRelay:
             self.counters["relay_replies_unwanted"] += 1
         if d is None or not d.done:
             return b""
-        self.delivery = None
+        self.delivery, self.stored_changed = None, True
         outcome = "failed" if d.failed else "delivered" if d.result == mav2.MAV_MISSION_ACCEPTED else "refused"
         self.counters[f"upload_{outcome}"] += 1
         self.counters["upload_resends"] += d.resends

@@ -130,6 +130,8 @@ class MissionServer:
     (MAV_MISSION_TYPE_MISSION and _RALLY; a fence list is always empty)."""
 
     def __init__(self, mav, geo: GeoFrame, limits: MissionLimits):
+        """`version` counts the changes of the mission: an upload of the mission it has already is none (the
+        vehicle goes on with it)."""
         self.mav = mav  # pymavlink MAVLink object used only for *_encode
         self.geo = geo
         self.limits = limits
@@ -228,6 +230,9 @@ class MissionServer:
         waypoints = to_waypoints(items, self.geo, self.limits)
         if items and not waypoints:
             raise MissionRejected(mav2.MAV_MISSION_INVALID, "mission has no waypoint")
+        if items == self.items and self.version:  # the mission it runs, again (a relay's resend): no change
+            self.last_result = f"accepted {len(items)} items (the same mission)"
+            return
         self.items, self.waypoints = items, waypoints
         self.return_seq = items[-1].seq if items and items[-1].command == M.CMD_RETURN else None
         self.version += 1
