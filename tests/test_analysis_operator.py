@@ -37,11 +37,33 @@ def test_each_command_reports_its_first_send_its_tries_and_its_answer_or_give_up
                         "send (2 sends).")  # fmt: skip
     assert lines[3] == "- return through the USV's modem, sent at 69.5 s: no answer to 2 sends, given up at 129.5 s."
     assert lines[4] == "- abort through the USV's modem, sent at 131.5 s: unanswered when the recording ends (1 send)."
-    assert operator_figures(rep) == {"answer_s": 37.5, "tries": 5 / 3, "unanswered": 2}  # sweep.csv operator_*
+    assert operator_figures(rep) == {"answer_s": 37.5, "tries": 5 / 3, "unanswered": 2, "delivery_s": None,
+                                     "undelivered": None}  # sweep.csv operator_*
     assert operator_summary(rep) == ["operator: pause (acoustic) accepted in 37.5 s (2 sends), return (acoustic) "
                                      "unanswered (2 sends), abort (acoustic) unanswered (1 send)"]  # fmt: skip
     assert operator_report([]) == {} and operator_section({}) == [] and operator_summary({}) == []
-    assert operator_figures({}) == {"answer_s": None, "tries": None, "unanswered": None}
+    assert operator_figures({}) == dict.fromkeys(("answer_s", "tries", "unanswered", "delivery_s", "undelivered"))
+
+
+def test_an_upload_the_usv_stored_reports_the_uuvs_verdict_and_its_time():
+    took = "UUV took the mission: 7 items, 19 s via modem"
+    rep = operator_report([
+        event(0, "upload", "sent", 1, 30.0), event(0, "upload", "acked", 1, 31.0, 31.0, 0, "MAV_MISSION_ACCEPTED"),
+        event(0, "upload", "delivered", 1, 50.5, 50.5, 0, took),
+        event(1, "upload", "sent", 1, 60.0), event(1, "upload", "acked", 1, 61.0, 61.0, 0, "MAV_MISSION_ACCEPTED"),
+        event(1, "upload", "gave_up", 1, 961.0),
+    ])  # fmt: skip
+    first, second = rep["commands"]
+    assert (first["verdict"], first["delivered"], first["delivery_s"]) == (took, True, 20.5)
+    assert operator_section(rep)[2:4] == [
+        f"- upload through the USV's modem, sent at 30.0 s: accepted at 31.0 s, 1.0 s after the first send (1 send); "
+        f"then \"{took}\" at 50.5 s, 20.5 s after the send.",
+        "- upload through the USV's modem, sent at 60.0 s: accepted at 61.0 s, 1.0 s after the first send (1 send); "
+        "no word of its delivery to the UUV, given up at 961.0 s."]  # fmt: skip
+    figures = operator_figures(rep)
+    assert (figures["delivery_s"], figures["undelivered"]) == (20.5, 1)
+    assert operator_summary(rep)[0].startswith("operator: upload (acoustic) accepted in 1.0 s, delivered to the UUV "
+                                               "in 20.5 s (1 send)")
 
 
 def test_the_sweeps_table_and_plot_of_an_operator_metric(tmp_path):

@@ -39,15 +39,15 @@ def test_a_command_is_sent_at_its_time_resent_until_answered_and_the_next_waits_
     assert core.step(49 * S)[0] == b""  # the abort waits for the return's answer
     data, events, stamp = core.step(50 * S)
     assert sent(uuv, data).confirmation == 1 and stamp == 50 * S and events[0].tries == 2
-    assert core.on_frames(ack(uuv, R.MAV_CMD_DO_FLIGHTTERMINATION), 52 * S) == []  # another command's answer
-    (answered,) = core.on_frames(ack(uuv, R.MAV_CMD_NAV_RETURN_TO_LAUNCH), 53 * S)
+    assert core.on_frames(ack(uuv, R.MAV_CMD_DO_FLIGHTTERMINATION), 52 * S) == ([], b"")  # another command's answer
+    (answered,), _ = core.on_frames(ack(uuv, R.MAV_CMD_NAV_RETURN_TO_LAUNCH), 53 * S)
     assert (answered.event, answered.tries, answered.acked_ns, answered.result_name) == \
         ("acked", 2, 53 * S, "MAV_RESULT_ACCEPTED")  # fmt: skip
     assert core.step(54 * S)[0] == b""  # the gap after the answer
     data, events, stamp = core.step(55 * S)
     m = sent(uuv, data)
     assert (m.command, m.param1, stamp, events[0].due_ns) == (R.MAV_CMD_DO_FLIGHTTERMINATION, 1.0, 55 * S, 55 * S)
-    assert core.on_frames(ack(uuv, R.MAV_CMD_DO_FLIGHTTERMINATION, R.MAV_RESULT_DENIED), 58 * S)[0].result == 2
+    assert core.on_frames(ack(uuv, R.MAV_CMD_DO_FLIGHTTERMINATION, R.MAV_RESULT_DENIED), 58 * S)[0][0].result == 2
     assert core.done
 
 
@@ -62,7 +62,7 @@ def test_a_command_unanswered_after_its_tries_is_given_up_and_the_next_goes():
     data, events, _ = core.step(10 * S)  # 2 s after giving up
     assert sent(uuv, data).param1 == 1.0 and events[0].due_ns == 10 * S
     forged = MavlinkCodec(SYSID_UUV, COMP_AUTOPILOT, bytes(32), 0)
-    assert core.on_frames(ack(forged, R.MAV_CMD_DO_PAUSE_CONTINUE), 11 * S) == []  # not the deployment's key
+    assert core.on_frames(ack(forged, R.MAV_CMD_DO_PAUSE_CONTINUE), 11 * S) == ([], b"")  # not the deployment's key
 
 
 def test_the_usvs_station_and_follow_go_to_the_usv_and_its_answer_ends_them():
@@ -74,8 +74,8 @@ def test_the_usvs_station_and_follow_go_to_the_usv_and_its_answer_ends_them():
     lat, lon = GEO.to_geodetic(260.0, 154.3)
     assert (m.get_type(), m.target_system, m.command) == ("COMMAND_INT", SYSID_USV, R.MAV_CMD_DO_REPOSITION)
     assert (m.x, m.y) == (round(lat * 1e7), round(lon * 1e7)) and events[0].vehicle == "usv"
-    assert core.on_frames(ack(uuv, R.MAV_CMD_DO_REPOSITION), 11 * S) == []  # not from the USV
-    (done,) = core.on_frames(ack(usv, R.MAV_CMD_DO_REPOSITION), 11 * S)
+    assert core.on_frames(ack(uuv, R.MAV_CMD_DO_REPOSITION), 11 * S) == ([], b"")  # not from the USV
+    (done,), _ = core.on_frames(ack(usv, R.MAV_CMD_DO_REPOSITION), 11 * S)
     assert done.event == "acked" and done.vehicle == "usv"
     m = sent(usv, core.step(20 * S)[0])
     assert (m.get_type(), m.target_system, m.command) == ("COMMAND_LONG", SYSID_USV, R.MAV_CMD_DO_FOLLOW)
@@ -105,7 +105,7 @@ def test_the_uuvs_status_showing_the_mode_asked_for_confirms_a_command_whose_ans
     acked, _ = operator(commands=[{"at_s": 600, "command": "return"}])  # an ACK within the wait wins
     acked.step(600 * S)
     acked.on_uuv_status(status(620.0, uuv_status.FLAG_RETURN), 622 * S)
-    assert acked.on_frames(ack(uuv, R.MAV_CMD_NAV_RETURN_TO_LAUNCH), 621 * S)[0].event == "acked"
+    assert acked.on_frames(ack(uuv, R.MAV_CMD_NAV_RETURN_TO_LAUNCH), 621 * S)[0][0].event == "acked"
     assert acked.done and acked.step(625 * S) == (b"", [], 0)
     unconfirming, _ = operator(commands=[{"at_s": 600, "command": "return"}], confirm_by_status=False)
     unconfirming.step(600 * S)
@@ -131,3 +131,50 @@ def test_a_bad_script_is_one_line_naming_the_key():
     assert "nodes.gcs_operator.config.commands.0.command" in str(e.value) and "\n" not in str(e.value).strip()
     with pytest.raises(ConfigError, match="at_s"):
         build_config(OperatorConfig, sc, "gcs_operator", ["commands=[{at_s=-1, command=\"abort\"}]"])
+
+
+def test_an_upload_through_the_usv_is_stored_by_its_relay_and_ends_with_the_uuvs_verdict():
+    """The operator's upload against the USV's relay (it stores it) and the UUV's autopilot behind a modem
+    stand-in (tests/test_relay_upload.py); then the start through the modem."""
+    from services.uuv_autopilot.config import AutopilotConfig
+    from services.uuv_autopilot.core import AutopilotCore
+    from tests.test_relay_upload import STEP_NS, Modem, make_relay
+
+    relay, uuv = make_relay(window=4), AutopilotCore(AutopilotConfig(), GEO, KEY)
+    uuv.armed = True  # on its way under water
+    core, _ = operator(commands=[{"at_s": 10, "command": "upload", "waypoints_m": [[30, 30], [60, 10]]},
+                                 {"at_s": 11, "command": "start"}])  # fmt: skip
+    events, clock = [], [0]
+
+    class Operator:  # the relay's answers, by radio, to the operator; its next frames straight back
+        def hear(self, data: bytes) -> None:
+            got, out = core.on_frames(data, clock[0])
+            events.extend(got)
+            if out:
+                self.hear(relay.down(out, clock[0], clock[0]))
+
+    modem = Modem(relay, uuv, Operator())
+    for t in range(0, 120 * S, STEP_NS):
+        clock[0] = t
+        data, got, stamp = core.step(t)
+        events.extend(got)
+        if data:
+            Operator().hear(relay.down(data, stamp, t))
+        modem.run(t, t + STEP_NS)
+    steps = [(e.command, e.event, e.result_name) for e in events]
+    assert steps[:3] == [("upload", "sent", ""), ("upload", "acked", "MAV_MISSION_ACCEPTED"),
+                         ("upload", "delivered", "UUV took the mission: 2 items, 9 s via modem")]  # fmt: skip
+    assert steps[3:] == [("start", "sent", ""), ("start", "acked", "MAV_RESULT_ACCEPTED")]
+    # stored at once; delivered: the count down at 11 s (the relay latency), a 1 s modem each way, the relay acting
+    # on the UUV's answers 2 s after they came (its last ACK at 19.6 s, taken 0.5 s ahead at its 19.1 s tick); the
+    # start 2 s after (gap_s), down at 22.1 s, its COMMAND_ACK up at 24.1 s
+    assert [round(e.stamp_ns / S, 1) for e in events] == [10.0, 10.0, 19.1, 21.1, 24.1]
+    assert [c for w in uuv.server.waypoints for c in (w.north_m, w.east_m)] == pytest.approx([30, 30, 60, 10], abs=0.01)
+    assert uuv.mode == "mission"
+
+
+def test_an_upload_is_only_with_its_waypoints():
+    with pytest.raises(ValueError, match="waypoints_m goes with command upload"):
+        OperatorConfig(commands=[{"at_s": 1, "command": "upload"}])
+    with pytest.raises(ValueError, match="waypoints_m goes with command upload"):
+        OperatorConfig(commands=[{"at_s": 1, "command": "return", "waypoints_m": [[1, 2]]}])

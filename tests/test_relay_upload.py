@@ -97,7 +97,7 @@ class Modem:
 
     def run(self, start_ns: int, end_ns: int) -> None:
         for t in range(start_ns, end_ns, STEP_NS):
-            self.ground.hear(self.relay.tick(t))
+            self.ground.hear(self.relay.tick(t)[0])
             for tx, f in self.relay.release(t):
                 self._transmit("down", f, tx)
             while self.in_flight and self.in_flight[0][0] <= t:
@@ -280,15 +280,16 @@ def test_a_window_of_items_crosses_at_once_and_a_loss_goes_back_to_the_first_ite
         assert stored_on_the_uuv(uuv, items) and items_sent(modem) == list(range(len(items)))
         times[window] = verdict_s(ground)
     assert times[4] < 0.5 * times[1], times  # the round trips overlap
-    # one fragment of item 2 lost: items 3.. came early and were dropped by the UUV, which asks for 2 again (not
-    # answered); after the silence the window goes again from item 2
+    # item 2 lost: items 3.. came early and were dropped by the UUV, which asked for 2 again; at its second repeat
+    # the window went again from item 2 (not after 20 s of silence), and the third repeat was not answered
     relay, uuv, ground, modem = setup(4, drop_down={4})  # after the count and items 0 and 1 (a 64-byte frame each)
     ground.upload(items, 0)
     modem.run(0, 400 * S)
     assert stored_on_the_uuv(uuv, items) and modem.sent["down"] == 1 + len(items) + 4
     assert items_sent(modem)[:9] == [0, 1, 3, 4, 5, 2, 3, 4, 5]
     counters = relay.all_counters()
-    assert counters["upload_resends"] == 1 and counters["upload_repeated_requests"] == 3
+    assert (counters["upload_fast_resends"], counters["upload_resends"], counters["upload_repeated_requests"]) == (1, 0, 3)
+    assert verdict_s(ground) < times[4] + 10  # the silence would have cost 20 s
 
 
 def test_a_restarted_relay_hands_the_stored_upload_on_again_and_the_uuv_takes_it_without_a_change():
@@ -310,3 +311,16 @@ def test_a_restarted_relay_hands_the_stored_upload_on_again_and_the_uuv_takes_it
     modem2.run(300 * S, 400 * S)
     assert modem2.ground.texts()[-1].startswith(f"UUV took the mission: {len(items)} items")
     assert uuv.server.version == version  # the same mission again: no change for the UUV (it goes on with it)
+
+
+def test_the_echoes_of_a_go_back_do_not_send_the_next_window_twice():
+    """The UUV's requests for items 1-4 lost: after the silence the window goes again from item 0, which the UUV
+    had; each copy makes it ask for item 4 again, but too soon after item 5 went to answer it: not a loss."""
+    items = survey_items(east_m=(0, 150))
+    relay, uuv, ground, modem = setup(4, drop_up={2, 3, 4, 5})
+    ground.upload(items, 0)
+    modem.run(0, 600 * S)
+    assert stored_on_the_uuv(uuv, items)
+    assert items_sent(modem) == [0, 1, 2, 3, 0, 1, 2, 3, *range(4, len(items))]
+    counters = relay.all_counters()
+    assert (counters["upload_resends"], counters["upload_fast_resends"], counters["upload_repeated_requests"]) == (1, 0, 3)

@@ -4,7 +4,9 @@ first sent, how many sends it took, when and how the UUV answered.
 report.json's "operator": {"commands": [{"index", "command", "vehicle", "path", "sent_s" (its first send), "tries",
 "result" (MAV_RESULT_* name, CONFIRMED_BY_STATUS when the UUV's status packet showed it taken; "" if given up),
 "acked_s" (when the answer reached the operator), "answer_s"
-(acked_s - sent_s), "gave_up_s"}]} ({} without an operator); report.md's "Operator commands" section.
+(acked_s - sent_s), "gave_up_s"; an upload the USV's relay stored for the UUV: "verdict" (the relay's word on it),
+"delivered" (whether the UUV took it), "delivered_s", "delivery_s" (delivered_s - sent_s)}]} ({} without an
+operator); report.md's "Operator commands" section.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ CONFIRMED = "CONFIRMED_BY_STATUS"  # report.json result of a command the UUV's s
 
 
 def _said(result: str) -> str:
-    return "confirmed by the UUV's status" if result == CONFIRMED else result.removeprefix("MAV_RESULT_").lower()
+    if result == CONFIRMED:
+        return "confirmed by the UUV's status"
+    return result.removeprefix("MAV_RESULT_").removeprefix("MAV_MISSION_").lower()
 
 
 def operator_report(events: list) -> dict:
@@ -32,6 +36,10 @@ def operator_report(events: list) -> dict:
             c.update(result=result, acked_s=e.acked_ns / 1e9, tries=e.tries)
             if c["sent_s"] is not None:
                 c["answer_s"] = c["acked_s"] - c["sent_s"]
+        elif e.event in ("delivered", "undelivered"):  # the relay's word on an upload it stored
+            c.update(verdict=e.result_name, delivered=e.event == "delivered", delivered_s=e.acked_ns / 1e9)
+            if c["sent_s"] is not None:
+                c["delivery_s"] = c["delivered_s"] - c["sent_s"]
         elif e.event == "gave_up":
             c["gave_up_s"] = t_s
     return {"commands": [commands[i] for i in sorted(commands)]} if commands else {}
@@ -41,10 +49,15 @@ def operator_figures(operator: dict) -> dict:
     """sweep.csv's operator_* (sweep_def.OPERATOR_METRICS) of report.json's "operator"; None without commands."""
     commands = operator.get("commands", [])
     answered = [c["answer_s"] for c in commands if "answer_s" in c]
+    stored = [c for c in commands if c["command"] == "upload" and c.get("result") == "MAV_MISSION_ACCEPTED"
+              and c["path"] == "acoustic"]  # fmt: skip
+    delivered = [c["delivery_s"] for c in stored if c.get("delivered")]
     return {
         "answer_s": sum(answered) / len(answered) if answered else None,
         "tries": sum(c["tries"] for c in commands) / len(commands) if commands else None,
         "unanswered": len(commands) - len(answered) if commands else None,
+        "delivery_s": sum(delivered) / len(delivered) if delivered else None,
+        "undelivered": len(stored) - len(delivered) if stored else None,
     }
 
 
@@ -52,6 +65,8 @@ def operator_summary(operator: dict) -> list[str]:
     """`coopnav up`'s summary line of the operator's commands ([] without any)."""
     def one(c: dict) -> str:
         said = f"{_said(c['result'])} in {c['answer_s']:.1f} s" if "answer_s" in c else "unanswered"
+        if "verdict" in c:
+            said += f", {'delivered' if c['delivered'] else 'not delivered'} to the UUV in {c['delivery_s']:.1f} s"
         return f"{c['command']} ({c['path']}) {said} ({_sends(c['tries'])})"
 
     commands = operator.get("commands", [])
@@ -72,6 +87,10 @@ def operator_section(operator: dict) -> list[str]:
         if "acked_s" in c:
             line += (f": {_said(c['result'])} at {c['acked_s']:.1f} s, "
                      f"{c['answer_s']:.1f} s after the first send ({_sends(c['tries'])})")
+            if "verdict" in c:
+                line += f"; then \"{c['verdict']}\" at {c['delivered_s']:.1f} s, {c['delivery_s']:.1f} s after the send"
+            elif "gave_up_s" in c:  # stored by the USV, no word of its delivery
+                line += f"; no word of its delivery to the UUV, given up at {c['gave_up_s']:.1f} s"
         elif "gave_up_s" in c:
             line += f": no answer to {_sends(c['tries'])}, given up at {c['gave_up_s']:.1f} s"
         else:

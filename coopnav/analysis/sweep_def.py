@@ -89,6 +89,9 @@ OPERATOR_METRICS = {  # a scripted operator's commands (report.json operator; em
     "answer_s": "mean time from a command's first send to its COMMAND_ACK at the operator, of those answered (sim s)",
     "tries": "sends per command, mean",
     "unanswered": "commands given up or still unanswered at the end",
+    "delivery_s": "mean time from an upload's first send to the relay's word that the UUV took it, of those the USV "
+                  "stored and delivered (sim s)",
+    "undelivered": "uploads the USV stored that the UUV refused, that it could not deliver, or still on their way",
 }
 GCS_METRICS = {  # what a ground station heard of the UUV (report.json ground_station, coopnav/analysis/gcs_view.py)
     "position_age_s": "mean age of the newest UUV position a ground station had, each second (sim s)",

@@ -1,6 +1,7 @@
 """Scripted operator: a ground station whose commands to the UUV follow a script on sim time.
 
-Each command (config `commands`: at_s, command) goes as a signed COMMAND_LONG by `path`: "radio" straight
+Each command (config `commands`: at_s, command) goes as a signed COMMAND_LONG (an upload: the mission protocol;
+through the USV, whose relay stores it for the UUV, also its verdict awaited) by `path`: "radio" straight
 to the UUV (uuv/mavlink/in/operator; its answer on uuv/mavlink/out), or "acoustic" to the USV
 (usv/mavlink/in/operator), whose modem relays it down the acoustic link and the COMMAND_ACK back up
 (usv/mavlink/relayed): what operating a submerged UUV takes; or, with confirm_by_status, the UUV's own
@@ -60,6 +61,8 @@ def setup(node: Node) -> OperatorCore:
             elif e.event == "confirmed":
                 node.log.info("%s confirmed by the UUV's status at %.2f s (%d sends)", e.command, e.acked_ns / 1e9,
                               e.tries)  # fmt: skip
+            elif e.event in ("delivered", "undelivered"):
+                node.log.info("%s: %s (%.2f s)", e.command, e.result_name, e.acked_ns / 1e9)
             elif e.event == "acked":
                 node.log.info("%s answered %s at %.2f s (%d sends)", e.command, e.result_name, e.acked_ns / 1e9,
                               e.tries)  # fmt: skip
@@ -85,7 +88,14 @@ def setup(node: Node) -> OperatorCore:
                 return
 
     def on_answer(m) -> None:
-        report(core.on_frames(m.data, m.header.stamp_ns or node.now_ns))
+        stamp_ns = m.header.stamp_ns or node.now_ns
+        events, data = core.on_frames(m.data, stamp_ns)
+        report(events)
+        if data:  # an upload's next item, at the answer's time
+            frame = msgs.MavlinkFrame(data=data, source="operator")
+            frame.header.stamp_ns = stamp_ns
+            node.publish(send_keys["uuv"], frame)
+            node.count("sent")
         for k, v in core.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
 

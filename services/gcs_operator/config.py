@@ -9,23 +9,31 @@ from pydantic import Field, model_validator
 from coopnav import mavlink
 from coopnav.config import StrictModel
 
-CommandName = Literal["return", "abort", "pause", "continue", "station", "follow"]
+CommandName = Literal["return", "abort", "pause", "continue", "start", "upload", "station", "follow"]
 USV_COMMANDS = ("station", "follow")  # the USV's (by radio: it is on the surface); the others the UUV's
 
 
 class ScriptedCommand(StrictModel):
     at_s: float = Field(ge=0, description="sim time the operator sends it, s")
     command: CommandName = Field(description="the UUV's: return (NAV_RETURN_TO_LAUNCH), abort (DO_FLIGHTTERMINATION), "
-                                 "pause / continue (DO_PAUSE_CONTINUE 0 / 1); the USV's: station (DO_REPOSITION to "
-                                 "north_m, east_m) and follow (DO_FOLLOW)")  # fmt: skip
+                                 "pause / continue (DO_PAUSE_CONTINUE 0 / 1), start (MISSION_START), upload (a new "
+                                 "mission of waypoints_m: the mission protocol); the USV's: station (DO_REPOSITION "
+                                 "to north_m, east_m) and follow (DO_FOLLOW)")  # fmt: skip
     north_m: float | None = Field(None, description="station: map north, m")
     east_m: float | None = Field(None, description="station: map east, m")
+    waypoints_m: list[tuple[float, float]] | None = Field(
+        None, min_length=1, description="upload: the new mission's waypoints, map (north, east), m, at altitude_m "
+        "above the seafloor",
+    )
+    altitude_m: float = Field(20.0, gt=0, description="upload: the waypoints' altitude above the seafloor, m")
 
     @model_validator(mode="after")
     def _station_point(self):
         has_point = self.north_m is not None and self.east_m is not None
         if (self.command == "station") != has_point or (not has_point and (self.north_m, self.east_m) != (None, None)):
             raise ValueError("north_m and east_m go with command station, and only with it")
+        if (self.command == "upload") != (self.waypoints_m is not None):
+            raise ValueError("waypoints_m goes with command upload, and only with it")
         return self
 
     @property
@@ -43,6 +51,11 @@ class OperatorConfig(StrictModel):
     retry_s: float = Field(30.0, gt=0, description="send again when no COMMAND_ACK has come this long after a send, "
                            "sim s")  # fmt: skip
     max_tries: int = Field(3, ge=1, description="sends of one command before giving it up")
+    delivery_timeout_s: float = Field(
+        900.0, gt=0, description="an upload the USV's relay stored for the UUV (its MISSION_ACK: stored) is given up "
+        "when no verdict (the relay's STATUSTEXT: the UUV took it, refused it, or was silent) has come this long "
+        "after, sim s",
+    )
     gap_s: float = Field(2.0, ge=0.5, description="the next command goes at least this long after the one before "
                          "was answered or given up, sim s")  # fmt: skip
     confirm_by_status: bool = Field(

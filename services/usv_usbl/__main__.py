@@ -105,7 +105,8 @@ class UsblService:
             self.resume_upload = None
         if self.relay.idle:  # most clock ticks: nothing waits
             return
-        self.publish_up(self.relay.tick(now_ns), now_ns)
+        verdict, stamp_ns = self.relay.tick(now_ns)
+        self.publish_up(verdict, stamp_ns)  # at its data time (up to the outbox's lead ahead of the clock)
         self.relay_out(now_ns)
 
     def publish_up(self, data: bytes, stamp_ns: int) -> None:

@@ -135,10 +135,10 @@ class MavlinkRelay:
         """The upload on its way to the UUV (None: none)."""
         return self.delivery.upload if self.delivery is not None else None
 
-    def tick(self, now_ns: int) -> bytes:
+    def tick(self, now_ns: int) -> tuple[bytes, int]:
         """At the clock's now_ns: the UUV's answers to the relay and a silence's deadline that are due (at most the
         outbox's lead ahead), acted on in time order (their sends into the outbox); returns the verdict for the
-        ground station, if one came."""
+        ground station, if one came, and its data time (b"", 0 if none)."""
         horizon, t = now_ns + self.outbox.lead_ns, now_ns
         d = self.delivery
         while d is not None and not d.done:
@@ -157,16 +157,17 @@ class MavlinkRelay:
             self._replies.pop(0)
             self.counters["relay_replies_unwanted"] += 1
         if d is None or not d.done:
-            return b""
+            return b"", 0
         self.delivery, self.stored_changed = None, True
         outcome = "failed" if d.failed else "delivered" if d.result == mav2.MAV_MISSION_ACCEPTED else "refused"
         self.counters[f"upload_{outcome}"] += 1
         self.counters["upload_resends"] += d.resends
         self.counters["upload_repeated_requests"] += d.repeated_requests
+        self.counters["upload_fast_resends"] += d.fast_resends
         text = d.verdict((t - d.upload.stored_ns) / 1e9)
         self.notes.append(text)
         severity = mav2.MAV_SEVERITY_INFO if outcome == "delivered" else mav2.MAV_SEVERITY_WARNING
-        return self._as_uuv.pack(self._text(severity, text))
+        return self._as_uuv.pack(self._text(severity, text)), t
 
     def _text(self, severity: int, text: str):
         return self._as_uuv.mav.statustext_encode(severity, text.encode()[:50])

@@ -7,9 +7,13 @@ the items up to k + window - 1 it has not sent, so up to `window` items cross at
 trip (window 1: stop and wait, the protocol as a ground station runs it). The UUV's mission server takes only the
 item it asked for: one that comes early (its predecessor lost) is dropped and asked for again. Only a request for a
 later item than any before moves the delivery on; a repeated one is not answered (it is the echo of an item that
-came twice or out of turn, and answering it would send the items after it twice, TFTP's "sorcerer's
-apprentice"). When nothing moves it on for `retry_ns`, the delivery goes back to the first item the UUV lacks and
-sends the window from there again (go-back-N), up to `tries` times in a row; then it has failed. Times are data
+came twice or out of turn, and answering each would send the items after it twice, TFTP's "sorcerer's
+apprentice"), but the FAST_REPEATS-th repeat of a request, with later items sent, tells that those came and it did
+not: the window goes again from it at once, once per item (TCP's fast retransmit, on duplicate acknowledgements);
+only repeats that come at least RTT_SHARE of the shortest round trip seen after the next item was sent count (an
+earlier one answers a copy of an item the UUV had, sent again after a silence, not the next item).
+When nothing moves it on for `retry_ns`, the delivery goes back to the first item the UUV lacks and sends the
+window from there again (go-back-N), up to `tries` times in a row; then it has failed. Times are data
 times: the relay acts on a reply at a fixed age after its delivery, and on a silence at its deadline (relay.py).
 """
 
@@ -28,6 +32,8 @@ from coopnav.mission_upload import (
 from services.usv_usbl.upload_store import StoredUpload
 
 REPLIES = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
+FAST_REPEATS = 2  # repeated requests for an item, with later ones sent, that send the window again from it
+RTT_SHARE = 0.75  # a repeat counts if it came this share of the shortest round trip after the next item was sent
 
 
 class UploadDelivery:
@@ -41,6 +47,11 @@ class UploadDelivery:
         self.failed = False
         self.resends = 0
         self.repeated_requests = 0
+        self.fast_resends = 0
+        self._repeats = 0  # repeated requests for the item asked for
+        self._fast_from = -1  # the item the window last went again from on repeated requests
+        self._sent_at: dict[int, int] = {-1: start_ns}  # item (-1: the count) -> when it was last sent
+        self._rtt_ns: int | None = None  # the shortest time from a send to the UUV's answer to it
         self.stale_requests = 0
 
     @property
@@ -66,19 +77,36 @@ class UploadDelivery:
                 return []
             if msg.seq <= self._asked:
                 self.repeated_requests += 1
-                return []
+                return self._repeated(msg.seq, t_ns)
             if not 0 <= msg.seq < len(self.upload.items) or msg.mission_type != self.upload.mission_type:
                 return []
-            self._asked = msg.seq
+            rtt = t_ns - self._sent_at.get(msg.seq - 1, t_ns)  # the item (or count) it answers was sent then
+            self._rtt_ns = rtt if self._rtt_ns is None else min(self._rtt_ns, rtt)
+            self._asked, self._repeats = msg.seq, 0
             self.sent_ns, self.tries = t_ns, 1
-            return self._window_from(max(self._next, msg.seq))
+            return self._window_from(max(self._next, msg.seq), t_ns)
         self._up.on_message(msg)  # its MISSION_ACK: the verdict
         return []
 
-    def _window_from(self, first: int) -> list:
+    def _repeated(self, seq: int, t_ns: int) -> list:
+        """A request for the item asked for before: the FAST_REPEATS-th for it, with later items sent, says those
+        came and it did not (the UUV drops an item that comes early): the window again from it, once per item."""
+        if seq != self._asked or self.window == 1 or seq >= self._next or seq == self._fast_from:
+            return []
+        if self._rtt_ns is None or t_ns - self._sent_at.get(seq + 1, t_ns) < RTT_SHARE * self._rtt_ns:
+            return []  # too soon to be an answer to a later item: the echo of one sent again
+        self._repeats += 1
+        if self._repeats < FAST_REPEATS:
+            return []
+        self._fast_from, self._next = seq, seq
+        self.sent_ns, self.fast_resends = t_ns, self.fast_resends + 1
+        return self._window_from(seq, t_ns)
+
+    def _window_from(self, first: int, t_ns: int) -> list:
         """The items from `first` up to the window's end past the UUV's last request."""
         end = min(self._asked + self.window, len(self.upload.items))
         self._next = max(self._next, end)
+        self._sent_at.update(dict.fromkeys(range(first, end), t_ns))
         return [self._up.item(seq) for seq in range(first, end)]
 
     @property
@@ -96,9 +124,10 @@ class UploadDelivery:
         self.sent_ns, self.tries = t_ns, self.tries + 1
         self.resends += 1
         if self._asked < 0:
+            self._sent_at[-1] = t_ns
             return [self._up.last]  # the count
         self._next = self._asked  # go back to the first item the UUV lacks
-        return self._window_from(self._asked)
+        return self._window_from(self._asked, t_ns)
 
     def verdict(self, elapsed_s: float) -> str:
         """The ground station's STATUSTEXT on the outcome (at most 50 characters)."""
