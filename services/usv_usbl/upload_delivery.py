@@ -51,6 +51,7 @@ class UploadDelivery:
         self._repeats = 0  # repeated requests for the item asked for
         self._fast_from = -1  # the item the window last went again from on repeated requests
         self._sent_at: dict[int, int] = {-1: start_ns}  # item (-1: the count) -> when it was last sent
+        self._sent_again: set[int] = set()  # items sent more than once: no round trip measured on their answers
         self._rtt_ns: int | None = None  # the shortest time from a send to the UUV's answer to it
         self.stale_requests = 0
 
@@ -80,8 +81,9 @@ class UploadDelivery:
                 return self._repeated(msg.seq, t_ns)
             if not 0 <= msg.seq < len(self.upload.items) or msg.mission_type != self.upload.mission_type:
                 return []
-            rtt = t_ns - self._sent_at.get(msg.seq - 1, t_ns)  # the item (or count) it answers was sent then
-            self._rtt_ns = rtt if self._rtt_ns is None else min(self._rtt_ns, rtt)
+            if msg.seq - 1 not in self._sent_again:  # a round trip: the item (or count) it answers went once
+                rtt = t_ns - self._sent_at[msg.seq - 1]
+                self._rtt_ns = rtt if self._rtt_ns is None else min(self._rtt_ns, rtt)
             self._asked, self._repeats = msg.seq, 0
             self.sent_ns, self.tries = t_ns, 1
             return self._window_from(max(self._next, msg.seq), t_ns)
@@ -106,6 +108,7 @@ class UploadDelivery:
         """The items from `first` up to the window's end past the UUV's last request."""
         end = min(self._asked + self.window, len(self.upload.items))
         self._next = max(self._next, end)
+        self._sent_again.update(seq for seq in range(first, end) if seq in self._sent_at)
         self._sent_at.update(dict.fromkeys(range(first, end), t_ns))
         return [self._up.item(seq) for seq in range(first, end)]
 
@@ -125,6 +128,7 @@ class UploadDelivery:
         self.resends += 1
         if self._asked < 0:
             self._sent_at[-1] = t_ns
+            self._sent_again.add(-1)
             return [self._up.last]  # the count
         self._next = self._asked  # go back to the first item the UUV lacks
         return self._window_from(self._asked, t_ns)
