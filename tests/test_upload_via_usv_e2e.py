@@ -106,9 +106,13 @@ def test_a_new_mission_reaches_the_submerged_uuv_through_the_usv_and_it_drives_t
     finally:
         stop.set()
         killer.join()
-        if up.poll() is None:
-            up.kill()
-            up.wait()
+        if up.poll() is None:  # a failure: the supervisor stops its processes on SIGTERM (a SIGKILL would orphan them)
+            up.terminate()
+            try:
+                up.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                up.kill()
+                up.wait()
     assert up.returncode == 0, stderr[-3000:] + stdout[-2000:]
     mcap = str(out / "run.mcap")
     assert killed, "the relay was not killed"
