@@ -324,3 +324,33 @@ def test_the_echoes_of_a_go_back_do_not_send_the_next_window_twice():
     assert items_sent(modem) == [0, 1, 2, 3, 0, 1, 2, 3, *range(4, len(items))]
     counters = relay.all_counters()
     assert (counters["upload_resends"], counters["upload_fast_resends"], counters["upload_repeated_requests"]) == (1, 0, 3)
+
+
+def test_qgroundcontrols_upload_through_the_gateway_is_stored_and_its_answers_come_back_to_it():
+    """QGroundControl's side over UDP (unsigned, the gateway re-signs it), the gateway with uuv_via_usv, the relay:
+    the upload is answered at once in the UUV's name, and the relay's STATUSTEXTs reach QGroundControl."""
+    from services.mavlink_gateway.core import GatewayCore
+
+    gateway = GatewayCore(KEY, ["uuv", "usv"], accept_unsigned=True, telemetry_max_hz=10.0, uuv_via_usv=True)
+    relay, uuv, _, modem = setup(4)
+    qgc = MavlinkCodec(SYSID_GCS, COMP_GCS, None, require_signed=False)
+    heard: list = []
+
+    class Qgc:  # what the gateway sends to UDP, parsed by QGroundControl
+        def hear(self, data: bytes) -> None:
+            heard.extend(qgc.parse(gateway.vehicle_to_udp("uuv", data, 0.0, via_modem=True)))
+
+    modem.ground = Qgc()
+    items = survey_items()
+    up = MissionUpload(qgc.mav, 1, items)
+    out = qgc.pack(up.last)
+    while up.result is None:
+        (frames,) = gateway.udp_to_vehicles(out).values()  # to usv/mavlink/in/qgc
+        n = len(heard)
+        Qgc().hear(relay.down(frames, 0, 0))
+        out = b"".join(qgc.pack(m) for m in map(up.on_message, heard[n:]) if m is not None)
+    assert up.result == mav2.MAV_MISSION_ACCEPTED
+    modem.run(0, 200 * S)
+    assert stored_on_the_uuv(uuv, items)
+    texts = [m.text for m in heard if m.get_type() == "STATUSTEXT"]
+    assert texts[0] == f"stored at the USV for the UUV: {len(items)} items" and texts[-1].startswith("UUV took the")
