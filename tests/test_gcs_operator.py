@@ -146,12 +146,13 @@ def test_an_upload_through_the_usv_is_stored_by_its_relay_and_ends_with_the_uuvs
                                  {"at_s": 11, "command": "start"}])  # fmt: skip
     events, clock = [], [0]
 
-    class Operator:  # the relay's answers, by radio, to the operator; its next frames straight back
-        def hear(self, data: bytes) -> None:
-            got, out = core.on_frames(data, clock[0])
+    class Operator:  # the relay's answers, by radio, to the operator (stamped as the shells do); its next frames back
+        def hear(self, data: bytes, stamp_ns: int | None = None) -> None:
+            stamp_ns = clock[0] if stamp_ns is None else stamp_ns  # (the modem stand-in's: its clock)
+            got, out = core.on_frames(data, stamp_ns)
             events.extend(got)
             if out:
-                self.hear(relay.down(out, clock[0], clock[0]))
+                self.hear(relay.down(out, stamp_ns, clock[0]), relay.answers_ns)
 
     modem = Modem(relay, uuv, Operator())
     for t in range(0, 120 * S, STEP_NS):
@@ -159,16 +160,17 @@ def test_an_upload_through_the_usv_is_stored_by_its_relay_and_ends_with_the_uuvs
         data, got, stamp = core.step(t)
         events.extend(got)
         if data:
-            Operator().hear(relay.down(data, stamp, t))
+            Operator().hear(relay.down(data, stamp, t), relay.answers_ns)
         modem.run(t, t + STEP_NS)
     steps = [(e.command, e.event, e.result_name) for e in events]
     assert steps[:3] == [("upload", "sent", ""), ("upload", "acked", "MAV_MISSION_ACCEPTED"),
                          ("upload", "delivered", "UUV took the mission: 2 items, 9 s via modem")]  # fmt: skip
     assert steps[3:] == [("start", "sent", ""), ("start", "acked", "MAV_RESULT_ACCEPTED")]
-    # stored at once; delivered: the count down at 11 s (the relay latency), a 1 s modem each way, the relay acting
-    # on the UUV's answers 2 s after they came (its last ACK at 19.6 s, taken 0.5 s ahead at its 19.1 s tick); the
-    # start 2 s after (gap_s), down at 22.1 s, its COMMAND_ACK up at 24.1 s
-    assert [round(e.stamp_ns / S, 1) for e in events] == [10.0, 10.0, 19.1, 21.1, 24.1]
+    # stored by 13 s (three radio exchanges, each answered at its stamp plus the 1 s relay latency); delivered: the
+    # count down at 13 s, a 1 s modem each way, the relay acting on the UUV's answers 2 s after they came (its
+    # last ACK at 21.5 s, taken 0.5 s ahead at its 21.1 s tick); the start 2 s after (gap_s), down at 24.1 s, its
+    # COMMAND_ACK up at 26.1 s
+    assert [round(e.stamp_ns / S, 1) for e in events] == [10.0, 13.0, 21.1, 23.1, 26.1]
     assert [c for w in uuv.server.waypoints for c in (w.north_m, w.east_m)] == pytest.approx([30, 30, 60, 10], abs=0.01)
     assert uuv.mode == "mission"
 

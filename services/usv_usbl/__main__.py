@@ -88,7 +88,7 @@ class UsblService:
         now = self.node.now_ns
         answers = self.relay.down(msg.data, msg.header.stamp_ns, now)
         self.relay_out(now)  # first: a stored upload is on disk before its ACK goes
-        self.publish_up(answers, now)
+        self.publish_up(answers, self.relay.answers_ns)
 
     def on_link(self, msg) -> None:
         """A delivery from the UUV (usv/link/rx): its MAVLink answers up to the ground station."""

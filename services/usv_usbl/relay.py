@@ -58,13 +58,16 @@ class MavlinkRelay:
         self._arrivals = itertools.count()
         self.notes: list[str] = []  # what the shell logs
         self.stored_changed = False  # an upload was stored or its delivery ended: the shell keeps it on disk
+        self.answers_ns = 0  # the data time of down()'s last answers
 
     # ------------------------------------------------------------------ down
     def down(self, data: bytes, stamp_ns: int, now_ns: int) -> bytes:
         """The ground station's frames (stamped stamp_ns; 0 = unstamped): those for the UUV into the outbox;
-        returns the relay's own answers for the ground station (a stored upload's)."""
+        returns the relay's own answers for the ground station (a stored upload's), made at data time
+        `answers_ns` (the frames' stamp plus the latency: the same every run, ahead of a clock that is not late)."""
         answers = []
         due = (stamp_ns or now_ns) + self.latency_ns
+        self.answers_ns = max(due, now_ns)
         for m in self._down.parse(data):
             if getattr(m, "target_system", None) != SYSID_UUV:
                 continue  # the USV's own, or a broadcast: not the modem's
