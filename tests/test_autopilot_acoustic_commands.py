@@ -142,7 +142,7 @@ def test_the_battery_goes_up_in_sys_status_under_water():
     core, _ = started_core(radio_max_depth_m=0.5)
     core.on_battery(msgs.BatterySample(voltage_v=15.2, current_a=2.5, consumed_wh=10.0, remaining_pct=87.4), 1.0)
     core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
-    core.acoustic.answer(core.acoustic_telemetry(2.0))
+    core.acoustic.telemetry(core.acoustic_telemetry(2.0))
     (_, sys_status, _) = answers(core.acoustic.take(), MavlinkCodec(0, 0, KEY))
     assert sys_status.battery_remaining == 87 and sys_status.voltage_battery == 15200
     core.on_nav(nav_at(3.0, 0.0, 0.0, 0.1))
@@ -196,7 +196,31 @@ def test_the_modem_outbox_keeps_the_newest_fragments_when_it_overflows():
     core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5)
     core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
     for k in range(12):  # 12 x 6 fragments handed in at once: 72 > 64
-        core.acoustic.answer(core.acoustic_telemetry(2.0 + k))
+        core.acoustic.telemetry(core.acoustic_telemetry(2.0 + k))
     assert core.acoustic.outbox_drops == 8
     taken = [f for t in range(200) for f in core.acoustic.take(3.0 + t * 1.1)]
     assert len(taken) == 64
+
+
+def test_an_answer_goes_to_the_modem_ahead_of_the_telemetry_waiting():
+    core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5)
+    core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
+    core.acoustic.telemetry(core.acoustic_telemetry(2.0))  # six fragments: six seconds of air time on harsh
+    first = core.acoustic.take(2.0)
+    uuv = MavlinkCodec(1, 1, KEY, 4)
+    core.acoustic.answer(uuv.pack(uuv.mav.mission_request_int_encode(2, 191, 3, 0)))  # one fragment
+    taken = [f for t in range(10) for f in core.acoustic.take(3.1 + t * 1.1)]
+    usv = Reassembler(TIMEOUT_NS)
+    frames = [f for f in (usv.add(x, 0) for x in first + taken) if f]
+    assert [m.get_type() for f in frames for m in MavlinkCodec(0, 0, KEY).parse(f)] == [
+        "MISSION_REQUEST_INT", "HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT"]  # fmt: skip
+    # the outbox full: the oldest telemetry makes room, never an answer
+    for k in range(12):
+        core.acoustic.telemetry(core.acoustic_telemetry(3.0 + k))
+    core.acoustic.answer(uuv.pack(uuv.mav.mission_request_int_encode(2, 191, 4, 0)))
+    for k in range(3):
+        core.acoustic.telemetry(core.acoustic_telemetry(20.0 + k))
+    assert core.acoustic.outbox_drops > 0
+    (fragment,) = core.acoustic.take(60.0)  # the next to go: the answer, though 63 fragments of telemetry wait
+    (request,) = MavlinkCodec(0, 0, KEY).parse(Reassembler(TIMEOUT_NS).add(fragment, 0))
+    assert (request.get_type(), request.seq) == ("MISSION_REQUEST_INT", 4)

@@ -91,8 +91,9 @@ class UsblServiceConfig(StrictModel):
     relay_upload_window: int = Field(4, ge=1, description="items of a stored upload in flight to the UUV at once "
                                      "(1: stop and wait, one round trip through the modem per item)")  # fmt: skip
     relay_upload_retry_s: float = Field(20.0, gt=0, allow_inf_nan=False, description="after this long without the UUV "
-                                        "asking for a later item, a stored upload's window goes again from the first "
-                                        "item it lacks, s of data time")  # fmt: skip
+                                        "asking for a later item (or twice the shortest round trip seen, if longer), "
+                                        "a stored upload's window goes again from the first item it lacks, s of data "
+                                        "time")  # fmt: skip
     relay_upload_tries: int = Field(10, ge=1, description="sends of a stored upload's window in a row without "
                                     "progress before its delivery is given up")  # fmt: skip
     modem_frame_bytes: int = Field(

@@ -12,7 +12,8 @@ apprentice"), but the FAST_REPEATS-th repeat of a request, with later items sent
 not: the window goes again from it at once, once per item (TCP's fast retransmit, on duplicate acknowledgements);
 only repeats that come at least RTT_SHARE of the shortest round trip seen after the next item was sent count (an
 earlier one answers a copy of an item the UUV had, sent again after a silence, not the next item).
-When nothing moves it on for `retry_ns`, the delivery goes back to the first item the UUV lacks and sends the
+When nothing moves it on for `retry_ns` (or RTO_ROUND_TRIPS of the shortest round trip seen, if longer: on
+`harsh` ~15 s, so 30 s), the delivery goes back to the first item the UUV lacks and sends the
 window from there again (go-back-N), up to `tries` times in a row; then it has failed. Times are data
 times: the relay acts on a reply at a fixed age after its delivery, and on a silence at its deadline (relay.py).
 """
@@ -34,6 +35,7 @@ from services.usv_usbl.upload_store import StoredUpload
 REPLIES = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
 FAST_REPEATS = 2  # repeated requests for an item, with later ones sent, that send the window again from it
 RTT_SHARE = 0.75  # a repeat counts if it came this share of the shortest round trip after the next item was sent
+RTO_ROUND_TRIPS = 2  # a silence: no progress for retry_ns or this many of the shortest round trip, the longer
 
 
 class UploadDelivery:
@@ -115,7 +117,9 @@ class UploadDelivery:
     @property
     def deadline_ns(self) -> int | None:
         """When silence sends the last message again (or fails the delivery); None once done."""
-        return None if self.done else self.sent_ns + self.retry_ns
+        if self.done:
+            return None
+        return self.sent_ns + max(self.retry_ns, RTO_ROUND_TRIPS * (self._rtt_ns or 0))
 
     def on_silence(self, t_ns: int) -> list:
         """At the deadline t_ns: the last message again, or nothing (failed) after its tries."""

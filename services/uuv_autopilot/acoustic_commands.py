@@ -8,7 +8,9 @@ at once. One that comes after the step it was due at is acted on at the next (co
 (COMMAND_ACK, ...) and the telemetry leave with the control steps' commands for the modem, one fragment per
 modem frame's air time (`fragment_interval_s`, from the link's bit rate): handed over at once, a burst of them
 (a telemetry period's six fragments on `harsh`) overflowed the modem's queue (two packets there) and lost every
-frame it carried. At most OUTBOX_MAX wait (the oldest make room, counted `outbox_drops`).
+frame it carried. Answers go ahead of the telemetry waiting (on `harsh` a telemetry period is six seconds of air
+time, which an upload's requests would otherwise wait behind). At most OUTBOX_MAX wait (the oldest telemetry, then
+the oldest answers, make room, counted `outbox_drops`).
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ class AcousticCommands:
         self._fragmenter = Fragmenter(frame_bytes)
         self._pending: list[tuple[float, int, bytes]] = []  # (due s, arrival order, frame), by due time
         self._arrivals = 0
-        self._answers: list[bytes] = []
+        self._answers: list[bytes] = []  # fragments of answers to relayed frames: first
+        self._telemetry: list[bytes] = []  # fragments of the telemetry under water: when no answer waits
         self.late = 0
         self.outbox_drops = 0  # fragments the full outbox dropped (the oldest)
 
@@ -56,22 +59,32 @@ class AcousticCommands:
         return out
 
     def answer(self, data: bytes) -> None:
-        """The autopilot's answer frames to a relayed frame (or its telemetry), for the modem."""
+        """The autopilot's answer frames to a relayed frame, for the modem (ahead of any telemetry waiting)."""
+        self._put(self._answers, data)
+
+    def telemetry(self, data: bytes) -> None:
+        """The autopilot's telemetry frames, for the modem (after the answers)."""
+        self._put(self._telemetry, data)
+
+    def _put(self, queue: list[bytes], data: bytes) -> None:
         for frame in split_frames(data):
-            self._answers += self._fragmenter.fragments(frame)
-        if len(self._answers) > OUTBOX_MAX:
-            self.outbox_drops += len(self._answers) - OUTBOX_MAX
-            del self._answers[: len(self._answers) - OUTBOX_MAX]
+            queue += self._fragmenter.fragments(frame)
+        excess = len(self._answers) + len(self._telemetry) - OUTBOX_MAX
+        for q in (self._telemetry, self._answers):  # the oldest telemetry makes room first
+            dropped = min(max(excess, 0), len(q))
+            del q[:dropped]
+            excess -= dropped
+            self.outbox_drops += dropped
 
     def take(self, t_s: float | None = None) -> list[bytes]:
         """The fragments to send with the command of the control step at t_s: one per fragment_interval_s
         (None, or no interval: every one waiting)."""
         if t_s is None or self.fragment_interval_s <= 0:
-            out, self._answers = self._answers, []
+            out, self._answers, self._telemetry = self._answers + self._telemetry, [], []
             return out
         out, interval = [], self.fragment_interval_s
-        while self._answers and t_s >= self._next_handover_s:
-            out.append(self._answers.pop(0))
+        while (self._answers or self._telemetry) and t_s >= self._next_handover_s:
+            out.append((self._answers or self._telemetry).pop(0))
             behind = self._next_handover_s >= t_s - interval  # a backlog: keep the rate; after a pause: from now
             self._next_handover_s = (self._next_handover_s if behind else t_s) + interval
         return out

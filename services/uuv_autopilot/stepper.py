@@ -76,7 +76,7 @@ class ControlStepper:
                 setpoints, events = core.control(r.t_ns / 1e9)
                 status = core.acoustic_status(r.t_ns / 1e9) if self.status_grid.due(r.t_ns) else b""
                 if self.telemetry_grid and self.telemetry_grid.due(r.t_ns):
-                    core.acoustic.answer(core.acoustic_telemetry(r.t_ns / 1e9))  # after any answers of the step
+                    core.acoustic.telemetry(core.acoustic_telemetry(r.t_ns / 1e9))  # after any answers
                 out.append(Command(r.t_ns, self.grid.next_due_ns, list(setpoints), events, status,
                                    tuple(core.acoustic.take(r.t_ns / 1e9))))
         return out
