@@ -23,7 +23,8 @@ System ids (MAVLink sysid / compid) used by coopnav:
 Signing link ids separate the senders sharing sysid 255: the coopnav GCS client 1,
 the QGroundControl gateway 2, the scripted operator 3; the vehicles sign their telemetry with link id 0, and
 what the UUV answers through the acoustic modem with link id 4 (its own stream: those frames arrive seconds
-after telemetry signed later, which one stream's replay window would refuse). The USV's relay signs on link id 5:
+after telemetry signed later, which one stream's replay window would refuse), and its telemetry under water with
+link id 6 (answers go to the modem ahead of telemetry signed before them). The USV's relay signs on link id 5:
 as 2/191 what it sends the UUV (a stored mission upload), and as 1/1 its answers to a ground station's upload for
 the UUV, which it takes in the UUV's place (services/usv_usbl/upload_store.py).
 """
@@ -58,6 +59,7 @@ LINK_GATEWAY = 2
 LINK_OPERATOR = 3
 LINK_ACOUSTIC = 4
 LINK_RELAY = 5
+LINK_ACOUSTIC_TELEMETRY = 6
 VEHICLE_SYSIDS = {"uuv": SYSID_UUV, "usv": SYSID_USV}
 # HEARTBEAT custom_mode of each vehicle: the index of its autopilot's mode / follower's state.
 CUSTOM_MODES = {

@@ -149,3 +149,17 @@ def test_unsigned_and_foreign_commands_are_ignored(core, gcs):
     assert core.codec.counters["unsigned"] == 1
     other = gcs.mav.command_long_encode(7, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
     assert core.on_mavlink(gcs.pack(other)) == b"" and not core.armed  # addressed to system 7
+
+
+def test_an_item_that_comes_before_the_one_asked_for_waits_for_the_gap_to_fill(core, gcs):
+    """A sender with a window of items in flight (the USV's relay), one of them lost: the later ones are kept."""
+    items = on_wire(gcs, plan_items())
+    frames = [M.to_item_int(gcs.mav, it, 1, 1) for it in items]
+    (req,) = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.mission_count_encode(1, 1, len(items), M.MISSION_TYPE))))
+    assert req.seq == 0
+    asked = [m.seq for f in (frames[0], frames[2], frames[3]) for m in gcs.parse(core.on_mavlink(gcs.pack(f)))]
+    assert asked == [1, 1, 1]  # item 1 lost: the UUV asks for it again for each one after it
+    rest = [m for f in frames[1:2] + frames[4:] for m in gcs.parse(core.on_mavlink(gcs.pack(f)))]
+    assert [m.seq for m in rest[:1]] == [4]  # item 1 filled the gap: 2 and 3 were kept
+    assert rest[-1].get_type() == "MISSION_ACK" and rest[-1].type == mavlink2.MAV_MISSION_ACCEPTED
+    assert core.server.items == items

@@ -280,13 +280,13 @@ def test_a_window_of_items_crosses_at_once_and_a_loss_goes_back_to_the_first_ite
         assert stored_on_the_uuv(uuv, items) and items_sent(modem) == list(range(len(items)))
         times[window] = verdict_s(ground)
     assert times[4] < 0.5 * times[1], times  # the round trips overlap
-    # item 2 lost: items 3.. came early and were dropped by the UUV, which asked for 2 again; at its second repeat
-    # the window went again from item 2 (not after 20 s of silence), and the third repeat was not answered
+    # item 2 lost: items 3.. came early and were kept by the UUV, which asked for 2 again; at its second repeat
+    # item 2 went again (not after 20 s of silence), and the third repeat was not answered; then the UUV had 0-5
     relay, uuv, ground, modem = setup(4, drop_down={4})  # after the count and items 0 and 1 (a 64-byte frame each)
     ground.upload(items, 0)
     modem.run(0, 400 * S)
-    assert stored_on_the_uuv(uuv, items) and modem.sent["down"] == 1 + len(items) + 4
-    assert items_sent(modem)[:9] == [0, 1, 3, 4, 5, 2, 3, 4, 5]
+    assert stored_on_the_uuv(uuv, items) and modem.sent["down"] == 1 + len(items) + 1
+    assert items_sent(modem) == [0, 1, 3, 4, 5, 2, *range(6, len(items))]
     counters = relay.all_counters()
     assert (counters["upload_fast_resends"], counters["upload_resends"], counters["upload_repeated_requests"]) == (1, 0, 3)
     assert verdict_s(ground) < times[4] + 10  # the silence would have cost 20 s

@@ -4,12 +4,13 @@ MISSION_ACK (coopnav.mission_upload.MissionUpload, signed by the relay, 2/191, s
 
 A window of `window` items: the UUV's request for item k says it has every item before k, and the relay then sends
 the items up to k + window - 1 it has not sent, so up to `window` items cross at once instead of one per round
-trip (window 1: stop and wait, the protocol as a ground station runs it). The UUV's mission server takes only the
-item it asked for: one that comes early (its predecessor lost) is dropped and asked for again. Only a request for a
+trip (window 1: stop and wait, the protocol as a ground station runs it). An item that comes early (its
+predecessor lost) is kept by the UUV's mission server, which asks again for the one it lacks. Only a request for a
 later item than any before moves the delivery on; a repeated one is not answered (it is the echo of an item that
 came twice or out of turn, and answering each would send the items after it twice, TFTP's "sorcerer's
 apprentice"), but the FAST_REPEATS-th repeat of a request, with later items sent, tells that those came and it did
-not: the window goes again from it at once, once per item (TCP's fast retransmit, on duplicate acknowledgements);
+not: that item goes again at once, once per item (TCP's fast retransmit, on duplicate acknowledgements; the UUV's
+mission server keeps the items that came early);
 only repeats that come at least RTT_SHARE of the shortest round trip seen after the next item was sent count (an
 earlier one answers a copy of an item the UUV had, sent again after a silence, not the next item).
 When nothing moves it on for `retry_ns` (or RTO_ROUND_TRIPS of the shortest round trip seen, if longer: on
@@ -94,7 +95,7 @@ class UploadDelivery:
 
     def _repeated(self, seq: int, t_ns: int) -> list:
         """A request for the item asked for before: the FAST_REPEATS-th for it, with later items sent, says those
-        came and it did not (the UUV drops an item that comes early): the window again from it, once per item."""
+        came and it did not: that item again at once, once per item (the UUV keeps the later ones)."""
         if seq != self._asked or self.window == 1 or seq >= self._next or seq == self._fast_from:
             return []
         if self._rtt_ns is None or t_ns - self._sent_at.get(seq + 1, t_ns) < RTT_SHARE * self._rtt_ns:
@@ -102,9 +103,11 @@ class UploadDelivery:
         self._repeats += 1
         if self._repeats < FAST_REPEATS:
             return []
-        self._fast_from, self._next = seq, seq
+        self._fast_from = seq
         self.sent_ns, self.fast_resends = t_ns, self.fast_resends + 1
-        return self._window_from(seq, t_ns)
+        self._sent_again.add(seq)
+        self._sent_at[seq] = t_ns
+        return [self._up.item(seq)]  # the later ones came: the UUV keeps them until this one fills the gap
 
     def _window_from(self, first: int, t_ns: int) -> list:
         """The items from `first` up to the window's end past the UUV's last request."""

@@ -20,7 +20,7 @@ from dataclasses import fields
 from coopnav import mission as M
 from coopnav.control import los_guidance
 from coopnav.geoframe import GeoFrame
-from coopnav.mavlink import COMP_AUTOPILOT, LINK_ACOUSTIC, LINK_VEHICLE, MavlinkCodec
+from coopnav.mavlink import COMP_AUTOPILOT, LINK_ACOUSTIC, LINK_ACOUSTIC_TELEMETRY, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.vehicles import UuvGeometry
 
@@ -57,6 +57,9 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.codec = MavlinkCodec(cfg.sysid, COMP_AUTOPILOT, key, LINK_VEHICLE, require_signed=key is not None)
         self.mav = self.codec.mav
         self.acoustic_codec = MavlinkCodec(cfg.sysid, COMP_AUTOPILOT, key, LINK_ACOUSTIC, require_signed=key is not None)
+        # its own signing stream: answers overtake it in the modem's outbox, which one stream's replay window refuses
+        self.acoustic_telemetry_codec = MavlinkCodec(cfg.sysid, COMP_AUTOPILOT, key, LINK_ACOUSTIC_TELEMETRY,
+                                                     require_signed=key is not None)  # fmt: skip
         self.server = MissionServer(self.mav, geo, cfg.limits)
         self.ctrl = UuvController(cfg)
         self.dvl_z = UuvGeometry().dvl.position_m[2]

@@ -3,7 +3,9 @@
 Upload: MISSION_COUNT -> MISSION_REQUEST_INT(i) ... MISSION_ITEM_INT(i) -> MISSION_ACK.
 Items are validated as they arrive; the first invalid one ends the transaction with the
 matching MAV_MISSION_* error and the active mission stays as it was. Only a complete,
-valid upload replaces it. The last item sent again after the upload ended is answered with the
+valid upload replaces it. An item that comes before the one asked for (a sender with a window of items
+in flight, the USV's relay, whose first copy of an earlier item was lost) is kept until the gap is filled;
+the answer asks for the one still needed, as for a duplicate. The last item sent again after the upload ended is answered with the
 same MISSION_ACK again (its first was lost: through the USV's modem, a real possibility), as PX4 does. Timeouts and retries are the ground station's job (the vehicle
 runs on simulation time, which may not be running yet while a mission is uploaded).
 """
@@ -147,6 +149,7 @@ class MissionServer:
         self._count = 0
         self._partner = (0, 0)
         self._finished: tuple | None = None  # (partner, mission type, count, MAV_MISSION_*) of the last whole upload
+        self._early: dict[int, M.MissionItem] = {}  # items of the upload that came before the one asked for
 
     def handle(self, msg) -> list:
         """Replies (pymavlink messages) to one mission-protocol message."""
@@ -193,6 +196,7 @@ class MissionServer:
             self._commit([], mission_type)
             return [self._ack(src, mav2.MAV_MISSION_ACCEPTED, mission_type)]
         self._pending, self._pending_type, self._count, self._partner = [], mission_type, msg.count, src
+        self._early = {}
         return [self.mav.mission_request_int_encode(src[0], src[1], 0, mission_type)]
 
     def _on_item(self, msg, src, mission_type: int) -> list:
@@ -201,7 +205,7 @@ class MissionServer:
                 return [self._ack(src, self._finished[3], mission_type)]  # the last item again: its ACK was lost
             return []  # not in an upload of this list with this GCS: ignore (it will time out)
         expected = len(self._pending)
-        if msg.seq != expected:  # duplicate or skipped item: ask again for the one we need
+        if not expected <= msg.seq < self._count:  # a duplicate, or no item of this list: ask for the one we need
             return [self.mav.mission_request_int_encode(src[0], src[1], expected, mission_type)]
         item = M.from_item_int(msg)
         try:
@@ -210,9 +214,11 @@ class MissionServer:
             self._pending = None
             self.last_result = f"refused: {e}"
             return [self._ack(src, e.code, mission_type)]
-        self._pending.append(item)
+        self._early[msg.seq] = item  # one that came before the one we need waits for it (a window through the modem)
+        while len(self._pending) in self._early:
+            self._pending.append(self._early.pop(len(self._pending)))
         if len(self._pending) < self._count:
-            return [self.mav.mission_request_int_encode(src[0], src[1], expected + 1, mission_type)]
+            return [self.mav.mission_request_int_encode(src[0], src[1], len(self._pending), mission_type)]
         items, self._pending = self._pending, None
         code = mav2.MAV_MISSION_ACCEPTED
         try:

@@ -77,7 +77,7 @@ class AutopilotReports:
             state = self._vehicle_state()
             position.append(telemetry.global_position(self.mav, state, self.geo,
                                                       self.geo.convergence_rad(state.north, state.east)))  # fmt: skip
-        return self.acoustic_codec.pack_all([self._heartbeat(), self._sys_status(t_s), *position])
+        return self.acoustic_telemetry_codec.pack_all([self._heartbeat(), self._sys_status(t_s), *position])
 
     def telemetry_frames(self) -> bytes:
         if self.nav is None:
