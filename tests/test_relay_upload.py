@@ -36,9 +36,9 @@ def verdict_s(ground: Ground) -> float:
     return float(ground.texts()[-1].split(", ")[1].split(" s")[0])
 
 
-def make_relay(**kw) -> MavlinkRelay:
+def make_relay(frame_bytes: int = 64, **kw) -> MavlinkRelay:
     args = dict(fragment_interval_ns=512_000_000, store_uploads=True, reply_age_ns=2 * S, retry_ns=30 * S, tries=5)
-    return MavlinkRelay(KEY, 64, S, TIMEOUT_NS, resend_min_ns=5 * S, **{**args, **kw})
+    return MavlinkRelay(KEY, frame_bytes, S, TIMEOUT_NS, resend_min_ns=5 * S, **{**args, **kw})
 
 
 class Ground:
@@ -158,8 +158,10 @@ def test_lost_transmissions_are_sent_again_after_the_silence_and_a_lost_last_ack
     assert stored_on_the_uuv(uuv, items)
     assert ground.texts()[-1].startswith(f"UUV took the mission: {len(items)} items")
     counters = relay.all_counters()
-    assert counters["upload_delivered"] == 1 and counters["upload_resends"] == 3
-    assert items_sent(modem).count(len(items) - 1) == 2  # the last item again: the UUV answered with its ACK again
+    # the count and the item again as the same bytes (the first copies never came); the last item the same bytes
+    # (a duplicate to the UUV's reassembler: no answer), then a fresh copy, which the UUV answers with its ACK again
+    assert counters["upload_delivered"] == 1 and counters["upload_resends"] == 4
+    assert items_sent(modem).count(len(items) - 1) == 2 and modem._uuv_rx.counters["fragment_duplicate"] == 1
 
 
 def test_duplicated_deliveries_are_dropped_by_the_uuvs_reassembler():
@@ -178,11 +180,10 @@ def test_a_late_answer_and_the_echo_of_the_resend_it_caused_do_not_double_the_it
     ground.upload(items, 0)
     modem.run(0, 400 * S)
     assert stored_on_the_uuv(uuv, items)
-    # item 0 went again after 30 s of silence; the UUV asked for item 1 again; its first request, late, is older
-    # than that in the UUV's signing stream: refused by the relay's replay window
-    assert items_sent(modem) == [0, 0, *range(1, len(items))]
-    counters = relay.all_counters()
-    assert (counters["upload_resends"], counters["up:replayed"]) == (1, 1)
+    # item 0's bytes went again after 30 s of silence: a duplicate to the UUV (it had the item), no answer; the late
+    # request then moved the delivery on, before the next silence would have sent a fresh copy
+    assert items_sent(modem) == list(range(len(items))) and modem._uuv_rx.counters["fragment_duplicate"] == 1
+    assert relay.all_counters()["upload_resends"] == 1
 
 
 def test_a_repeated_request_is_not_answered_only_a_later_one_or_the_silence():
@@ -354,3 +355,23 @@ def test_qgroundcontrols_upload_through_the_gateway_is_stored_and_its_answers_co
     assert stored_on_the_uuv(uuv, items)
     texts = [m.text for m in heard if m.get_type() == "STATUSTEXT"]
     assert texts[0] == f"stored at the USV for the UUV: {len(items)} items" and texts[-1].startswith("UUV took the")
+
+
+
+def test_stopping_and_waiting_a_resend_of_the_same_bytes_completes_an_item_from_the_fragments_of_both_copies():
+    """32-byte modem frames (harsh): an item is three fragments. Its first copy loses its second fragment, the copy
+    sent again its first: a fresh copy would be lost too; the same bytes complete it."""
+    relay = make_relay(frame_bytes=32)
+    uuv = AutopilotCore(AutopilotConfig(), GEO, KEY)
+    ground = Ground(relay)
+    count_fragments = len(Fragmenter(32).fragments(relay._as_relay.pack(
+        relay._as_relay.mav.mission_count_encode(1, 1, 5, 0))))  # fmt: skip
+    first = count_fragments + 1  # item 0's first fragment
+    modem = Modem(relay, uuv, ground, drop_down={first + 1, first + 3})  # its 2nd; then, sent again, its 1st
+    modem._uuv_tx = Fragmenter(32)
+    items = survey_items()
+    ground.upload(items, 0)
+    modem.run(0, 300 * S)
+    assert stored_on_the_uuv(uuv, items)
+    assert relay.all_counters()["upload_resends"] == 1 and items_sent(modem) == list(range(len(items)))
+    assert modem._uuv_rx.counters["fragment_duplicate"] == 1  # the 3rd fragment, in both copies

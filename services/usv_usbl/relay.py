@@ -30,7 +30,7 @@ from coopnav.mavlink import COMP_AUTOPILOT, COMP_RELAY, LINK_RELAY, SYSID_USV, S
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.mission_upload import RELAY_STORED
 from services.usv_usbl.modem_outbox import ModemOutbox
-from services.usv_usbl.upload_delivery import UploadDelivery
+from services.usv_usbl.upload_delivery import Send, UploadDelivery
 from services.usv_usbl.upload_store import StoredUpload, UploadStore, is_stored
 
 
@@ -56,6 +56,7 @@ class MavlinkRelay:
         self.delivery: UploadDelivery | None = None
         self._replies: list[tuple[int, int, object]] = []  # (due, arrival, message): the UUV's answers to the relay
         self._arrivals = itertools.count()
+        self._copies: dict[int, list[bytes]] = {}  # the delivery's last copy of each item (-1: the count), fragments
         self.notes: list[str] = []  # what the shell logs
         self.stored_changed = False  # an upload was stored or its delivery ended: the shell keeps it on disk
         self.answers_ns = 0  # the data time of down()'s last answers
@@ -130,8 +131,17 @@ class MavlinkRelay:
         """Hand `upload` on to the UUV from its start (MISSION_COUNT) at t_ns (also: a stored upload that a
         previous process of this relay had not delivered, relay_storage.py)."""
         self.delivery = UploadDelivery(self._as_relay.mav, upload, t_ns, self.retry_ns, self.tries, self.window)
-        self._send_down(self._as_relay.pack(self.delivery.first()), t_ns)
+        self._copies = {}
+        self._send_delivery([self.delivery.first()], t_ns)
         self.stored_changed = True
+
+    def _send_delivery(self, sends: list[Send], t_ns: int) -> None:
+        """The delivery's messages into the outbox: packed and fragmented afresh, or a copy's fragments again."""
+        for send in sends:
+            fragments = self._copies.get(send.seq) if not send.fresh else None
+            if fragments is None:
+                fragments = self._copies[send.seq] = self._fragmenter.fragments(self._as_relay.pack(send.msg))
+            self.outbox.put(fragments, t_ns)
 
     @property
     def pending_upload(self) -> StoredUpload | None:
@@ -154,8 +164,7 @@ class MavlinkRelay:
                 t, sends = deadline, d.on_silence(deadline)
             else:
                 break
-            for msg in sends:
-                self._send_down(self._as_relay.pack(msg), t)
+            self._send_delivery(sends, t)
         while self._replies and self._replies[0][0] <= horizon:  # for no delivery (any longer): not ours to act on
             self._replies.pop(0)
             self.counters["relay_replies_unwanted"] += 1

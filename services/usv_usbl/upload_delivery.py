@@ -15,11 +15,19 @@ only repeats that come at least RTT_SHARE of the shortest round trip seen after 
 earlier one answers a copy of an item the UUV had, sent again after a silence, not the next item).
 When nothing moves it on for `retry_ns` (or RTO_ROUND_TRIPS of the shortest round trip seen, if longer: on
 `harsh` ~15 s, so 30 s), the delivery goes back to the first item the UUV lacks and sends the
-window from there again (go-back-N), up to `tries` times in a row; then it has failed. Times are data
+window from there again (go-back-N), up to `tries` times in a row; then it has failed. Stopping and waiting
+(window 1), every other silence's resend is the same bytes as the copy before (the same fragments: the UUV's
+reassembler completes the frame from the fragments of both copies, where on `harsh` a fresh copy of a
+three-fragment item is lost again more often than not), the others fresh copies (a new signature): the same bytes
+draw no answer from a UUV that has the item already (its answer was what got lost: the copy is refused as a
+replay). With a window every resend is fresh: the UUV has accepted later items of the relay's signing stream, so
+an old copy would be refused as a replay (MAVLink signing takes a stream's timestamps in order only). Times are data
 times: the relay acts on a reply at a fixed age after its delivery, and on a silence at its deadline (relay.py).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 from coopnav import mission as M
 from coopnav.mavlink import SYSID_USV, SYSID_UUV
@@ -34,6 +42,17 @@ from coopnav.mission_upload import (
 from services.usv_usbl.upload_store import StoredUpload
 
 REPLIES = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
+
+
+@dataclass(frozen=True)
+class Send:
+    """A message for the UUV: item `seq` (-1: the count); not fresh: the bytes (fragments) of its last copy again."""
+
+    seq: int
+    msg: object
+    fresh: bool = True
+
+
 FAST_REPEATS = 2  # repeated requests for an item, with later ones sent, that send the window again from it
 RTT_SHARE = 0.75  # a repeat counts if it came this share of the shortest round trip after the next item was sent
 RTO_ROUND_TRIPS = 2  # a silence: no progress for retry_ns or this many of the shortest round trip, the longer
@@ -67,9 +86,9 @@ class UploadDelivery:
     def done(self) -> bool:
         return self.failed or self.result is not None
 
-    def first(self):
+    def first(self) -> Send:
         """The message that starts it (MISSION_COUNT), to send at start_ns."""
-        return self._up.last
+        return Send(-1, self._up.last)
 
     def on_reply(self, msg, t_ns: int) -> list:
         """A mission-protocol message from the UUV for the relay, acted on at data time t_ns -> what to send."""
@@ -107,15 +126,15 @@ class UploadDelivery:
         self.sent_ns, self.fast_resends = t_ns, self.fast_resends + 1
         self._sent_again.add(seq)
         self._sent_at[seq] = t_ns
-        return [self._up.item(seq)]  # the later ones came: the UUV keeps them until this one fills the gap
+        return [Send(seq, self._up.item(seq))]  # the later ones came: the UUV keeps them until this one fills the gap
 
-    def _window_from(self, first: int, t_ns: int) -> list:
+    def _window_from(self, first: int, t_ns: int, fresh: bool = True) -> list:
         """The items from `first` up to the window's end past the UUV's last request."""
         end = min(self._asked + self.window, len(self.upload.items))
         self._next = max(self._next, end)
         self._sent_again.update(seq for seq in range(first, end) if seq in self._sent_at)
         self._sent_at.update(dict.fromkeys(range(first, end), t_ns))
-        return [self._up.item(seq) for seq in range(first, end)]
+        return [Send(seq, self._up.item(seq), fresh) for seq in range(first, end)]
 
     @property
     def deadline_ns(self) -> int | None:
@@ -133,12 +152,13 @@ class UploadDelivery:
             return []
         self.sent_ns, self.tries = t_ns, self.tries + 1
         self.resends += 1
+        fresh = self.window > 1 or self.tries % 2 == 1  # stop and wait: every other time the same bytes again
         if self._asked < 0:
             self._sent_at[-1] = t_ns
             self._sent_again.add(-1)
-            return [self._up.last]  # the count
+            return [Send(-1, self._up.last, fresh)]  # the count
         self._next = self._asked  # go back to the first item the UUV lacks
-        return self._window_from(self._asked, t_ns)
+        return self._window_from(self._asked, t_ns, fresh)
 
     def verdict(self, elapsed_s: float) -> str:
         """The ground station's STATUSTEXT on the outcome (at most 50 characters)."""
