@@ -158,10 +158,10 @@ def test_lost_transmissions_are_sent_again_after_the_silence_and_a_lost_last_ack
     assert stored_on_the_uuv(uuv, items)
     assert ground.texts()[-1].startswith(f"UUV took the mission: {len(items)} items")
     counters = relay.all_counters()
-    # the count and the item again as the same bytes (the first copies never came); the last item the same bytes
-    # (a duplicate to the UUV's reassembler: no answer), then a fresh copy, which the UUV answers with its ACK again
-    assert counters["upload_delivered"] == 1 and counters["upload_resends"] == 4
-    assert items_sent(modem).count(len(items) - 1) == 2 and modem._uuv_rx.counters["fragment_duplicate"] == 1
+    # one-fragment frames (64-byte modem frames) go again as fresh copies: the last item's, which the UUV had, is
+    # answered with its ACK again
+    assert counters["upload_delivered"] == 1 and counters["upload_resends"] == 3
+    assert items_sent(modem).count(len(items) - 1) == 2
 
 
 def test_duplicated_deliveries_are_dropped_by_the_uuvs_reassembler():
@@ -180,10 +180,11 @@ def test_a_late_answer_and_the_echo_of_the_resend_it_caused_do_not_double_the_it
     ground.upload(items, 0)
     modem.run(0, 400 * S)
     assert stored_on_the_uuv(uuv, items)
-    # item 0's bytes went again after 30 s of silence: a duplicate to the UUV (it had the item), no answer; the late
-    # request then moved the delivery on, before the next silence would have sent a fresh copy
-    assert items_sent(modem) == list(range(len(items))) and modem._uuv_rx.counters["fragment_duplicate"] == 1
-    assert relay.all_counters()["upload_resends"] == 1
+    # item 0 went again after 30 s of silence; the UUV asked for item 1 again; its first request, late, is older
+    # than that in the UUV's signing stream: refused by the relay's replay window
+    assert items_sent(modem) == [0, 0, *range(1, len(items))]
+    counters = relay.all_counters()
+    assert (counters["upload_resends"], counters["up:replayed"]) == (1, 1)
 
 
 def test_a_repeated_request_is_not_answered_only_a_later_one_or_the_silence():

@@ -136,10 +136,12 @@ class MavlinkRelay:
         self.stored_changed = True
 
     def _send_delivery(self, sends: list[Send], t_ns: int) -> None:
-        """The delivery's messages into the outbox: packed and fragmented afresh, or a copy's fragments again."""
+        """The delivery's messages into the outbox: packed and fragmented afresh, or a copy's fragments again (of one
+        in several fragments: a copy of a one-fragment frame completes nothing, and draws no answer from a UUV that
+        has it)."""
         for send in sends:
             fragments = self._copies.get(send.seq) if not send.fresh else None
-            if fragments is None:
+            if fragments is None or len(fragments) == 1:  # one fragment: nothing to complete, a fresh copy
                 fragments = self._copies[send.seq] = self._fragmenter.fragments(self._as_relay.pack(send.msg))
             self.outbox.put(fragments, t_ns)
 
