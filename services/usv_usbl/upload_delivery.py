@@ -16,9 +16,9 @@ earlier one answers a copy of an item the UUV had, sent again after a silence, n
 When nothing moves it on for `retry_ns` (or RTO_ROUND_TRIPS of the shortest round trip seen, if longer: on
 `harsh` ~15 s, so 30 s), the delivery goes back to the first item the UUV lacks and sends the
 window from there again (go-back-N), up to `tries` times in a row; then it has failed. Stopping and waiting
-(window 1), every other silence's resend is the same bytes as the copy before (the same fragments: the UUV's
-reassembler completes the frame from the fragments of both copies, where on `harsh` a fresh copy of a
-three-fragment item is lost again more often than not), the others fresh copies (a new signature): the same bytes
+(window 1), every other silence's resend is the same bytes as the copy before (the same fragments, for an item in
+several: the UUV's reassembler completes the frame from the fragments of both copies, where on `harsh` a fresh
+copy of a three-fragment item is lost again more often than not; relay.py), the others fresh copies (a new signature): the same bytes
 draw no answer from a UUV that has the item already (its answer was what got lost: the copy is refused as a
 replay). With a window every resend is fresh: the UUV has accepted later items of the relay's signing stream, so
 an old copy would be refused as a replay (MAVLink signing takes a stream's timestamps in order only). Times are data
