@@ -46,7 +46,7 @@ def test_each_command_reports_its_first_send_its_tries_and_its_answer_or_give_up
 
 
 def test_an_upload_the_usv_stored_reports_the_uuvs_verdict_and_its_time():
-    took = "UUV took the mission: 7 items, 19 s via modem"
+    took = "UUV took the mission: 7 items, 19 s"
     rep = operator_report([
         event(0, "upload", "sent", 1, 30.0), event(0, "upload", "acked", 1, 31.0, 31.0, 0, "MAV_MISSION_ACCEPTED"),
         event(0, "upload", "delivered", 1, 50.5, 50.5, 0, took),

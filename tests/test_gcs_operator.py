@@ -164,7 +164,7 @@ def test_an_upload_through_the_usv_is_stored_by_its_relay_and_ends_with_the_uuvs
         modem.run(t, t + STEP_NS)
     steps = [(e.command, e.event, e.result_name) for e in events]
     assert steps[:3] == [("upload", "sent", ""), ("upload", "acked", "MAV_MISSION_ACCEPTED"),
-                         ("upload", "delivered", "UUV took the mission: 2 items, 9 s via modem")]  # fmt: skip
+                         ("upload", "delivered", "UUV took the mission: 2 items, 9 s")]  # fmt: skip
     assert steps[3:] == [("start", "sent", ""), ("start", "acked", "MAV_RESULT_ACCEPTED")]
     # stored by 13 s (three radio exchanges, each answered at its stamp plus the 1 s relay latency); delivered: the
     # count down at 13 s, a 1 s modem each way, the relay acting on the UUV's answers 2 s after they came (its

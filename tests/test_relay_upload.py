@@ -32,7 +32,7 @@ def survey_items(east_m=(0, 60)):
 
 
 def verdict_s(ground: Ground) -> float:
-    """The delivery's time from the relay's verdict ("UUV took the mission: N items, T s via modem")."""
+    """The delivery's time from the relay's verdict ("UUV took the mission: N items, T s")."""
     return float(ground.texts()[-1].split(", ")[1].split(" s")[0])
 
 
@@ -139,7 +139,7 @@ def test_the_ground_stations_upload_is_taken_at_once_and_the_uuv_gets_it_through
     assert stored_on_the_uuv(uuv, items)
     assert items_sent(modem) == list(range(len(items)))  # each item once, in order
     (verdict,) = ground.texts()[1:]
-    assert verdict.startswith(f"UUV took the mission: {len(items)} items, ") and verdict.endswith(" s via modem")
+    assert verdict.startswith(f"UUV took the mission: {len(items)} items, ") and verdict.endswith(" s")
     counters = relay.all_counters()
     assert (counters["upload_stored"], counters["upload_delivered"], counters["upload_resends"]) == (1, 1, 0)
     # each round trip: the 1 s relay latency or 2 s reply age, a 1 s delay each way, the item's two fragments
@@ -269,7 +269,7 @@ def test_rally_points_are_stored_and_delivered_the_same_way():
     assert ground.upload(rally, 0, M.RALLY_TYPE) == mav2.MAV_MISSION_ACCEPTED
     modem.run(0, 100 * S)
     assert len(uuv.server.rally_ne) == 2 and uuv.server.items == []
-    assert ground.texts()[-1].startswith("UUV took the rally points: 2 items")
+    assert ground.texts()[-1].startswith("UUV took the rally list: 2 items")
 
 
 def test_a_window_of_items_crosses_at_once_and_a_loss_goes_back_to_the_first_item_missing():
@@ -376,3 +376,18 @@ def test_stopping_and_waiting_a_resend_of_the_same_bytes_completes_an_item_from_
     assert stored_on_the_uuv(uuv, items)
     assert relay.all_counters()["upload_resends"] == 1 and items_sent(modem) == list(range(len(items)))
     assert modem._uuv_rx.counters["fragment_duplicate"] == 1  # the 3rd fragment, in both copies
+
+
+def test_every_verdict_fits_a_statustext():
+    """STATUSTEXT carries 50 characters: the longest lists and times still fit."""
+    mav = MavlinkCodec(2, 191, KEY, 5).mav
+    for mission_type, n in ((M.MISSION_TYPE, 500), (M.RALLY_TYPE, 20)):
+        upload = StoredUpload([M.waypoint(k, 37.5, 129.5, 20.0) for k in range(n)], mission_type, (255, 190), 0)
+        took = UploadDelivery(mav, upload, 0, 20 * S, 1)
+        took._up.result = mav2.MAV_MISSION_ACCEPTED
+        refused = UploadDelivery(mav, upload, 0, 20 * S, 1)
+        refused._up.result = mav2.MAV_MISSION_UNSUPPORTED_FRAME
+        silent = UploadDelivery(mav, upload, 0, 20 * S, 1)
+        silent._asked, silent.failed = n - 1, True
+        for text in (took.verdict(9999.0), refused.verdict(0.0), silent.verdict(0.0)):
+            assert len(text) <= 50, text

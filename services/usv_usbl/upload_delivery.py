@@ -162,10 +162,10 @@ class UploadDelivery:
 
     def verdict(self, elapsed_s: float) -> str:
         """The ground station's STATUSTEXT on the outcome (at most 50 characters)."""
-        what = "mission" if self.upload.mission_type == M.MISSION_TYPE else "rally points"
+        what = "mission" if self.upload.mission_type == M.MISSION_TYPE else "rally list"
         n = len(self.upload.items)
         if self.result == mav2.MAV_MISSION_ACCEPTED:
-            return f"{RELAY_TOOK} {what}: {n} items, {elapsed_s:.0f} s via modem"
+            return f"{RELAY_TOOK} {what}: {n} items, {elapsed_s:.0f} s"  # since it was stored
         if self.result is not None:
             name = MISSION_RESULT_NAMES.get(self.result, str(self.result)).removeprefix("MAV_MISSION_")
             return f"{RELAY_REFUSED} {what}: {name}"
