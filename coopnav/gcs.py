@@ -21,13 +21,7 @@ from coopnav import bus, mavlink, schemas
 from coopnav import mission as M
 from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_GCS_CLIENT, SYSID_GCS, VEHICLE_SYSIDS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
-from coopnav.mission_upload import (
-    MISSION_RESULT_NAMES,
-    RELAY_NOT_DELIVERED,
-    RELAY_REFUSED,
-    RELAY_TOOK,
-    MissionUpload,
-)
+from coopnav.mission_upload import MISSION_RESULT_NAMES, MissionUpload, relay_verdict
 
 FRAME_TYPE = "coopnav.v1.MavlinkFrame"
 ACOUSTIC_RETRY_S = 10.0  # wall s between resends through the USV's modem (a round trip is seconds of sim time)
@@ -137,9 +131,10 @@ class GcsClient:
             for msg in self.receive(left):
                 if msg.get_type() != "STATUSTEXT" or msg.get_srcSystem() != self.target:
                     continue
-                if msg.text.startswith(RELAY_TOOK):
+                took = relay_verdict(msg.text)
+                if took:
                     return msg.text
-                if msg.text.startswith(RELAY_REFUSED) or RELAY_NOT_DELIVERED in msg.text:
+                if took is not None:
                     raise GcsError(f"{self.vehicle}: {msg.text}")
         raise GcsError(f"{self.vehicle}: no word of the delivery through the modem within {timeout_s:g} s")
 

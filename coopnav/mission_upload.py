@@ -14,6 +14,18 @@ RELAY_STORED = "stored at the USV for the UUV"
 RELAY_TOOK = "UUV took the"
 RELAY_REFUSED = "UUV refused the"
 RELAY_NOT_DELIVERED = "not delivered: UUV silent"
+
+
+def relay_verdict(text: str) -> bool | None:
+    """A STATUSTEXT's word on an upload the relay stored: True the UUV took it, False it refused it or was not
+    reached, None no verdict (another text)."""
+    if text.startswith(RELAY_TOOK):
+        return True
+    if text.startswith(RELAY_REFUSED) or RELAY_NOT_DELIVERED in text:
+        return False
+    return None
+
+
 MISSION_RESULT_NAMES = {
     v: k for k, v in vars(mav2).items()
     if k.startswith("MAV_MISSION_") and not k.startswith("MAV_MISSION_TYPE") and isinstance(v, int)

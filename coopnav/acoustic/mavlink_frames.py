@@ -80,6 +80,11 @@ def fill_bitrate(data: dict, context: dict | None, key: str = "modem_bitrate_bps
     return data
 
 
+def frame_air_time_s(frame_bytes: int, bitrate_bps: float | None) -> float:
+    """Air time of one modem frame of frame_bytes at bitrate_bps, s (0 without a bit rate: no pacing)."""
+    return 8.0 * frame_bytes / bitrate_bps if bitrate_bps else 0.0
+
+
 class Fragmenter:
     def __init__(self, frame_bytes: int):
         if frame_bytes <= HEADER_BYTES:

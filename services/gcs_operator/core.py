@@ -23,14 +23,7 @@ from coopnav import uuv_status
 from coopnav.geoframe import GeoFrame
 from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_OPERATOR, SYSID_GCS, VEHICLE_SYSIDS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
-from coopnav.mission_upload import (
-    MISSION_RESULT_NAMES,
-    RELAY_NOT_DELIVERED,
-    RELAY_REFUSED,
-    RELAY_STORED,
-    RELAY_TOOK,
-    MissionUpload,
-)
+from coopnav.mission_upload import MISSION_RESULT_NAMES, RELAY_STORED, MissionUpload, relay_verdict
 
 from .config import OperatorConfig, ScriptedCommand
 
@@ -186,8 +179,7 @@ class OperatorCore:
             if m.text.startswith(RELAY_STORED) and c.upload.result is not None:
                 c.stored_ns = stamp_ns
                 c.next_send_ns = stamp_ns + self.delivery_timeout_ns  # no verdict by then: given up
-            elif c.stored_ns and (m.text.startswith((RELAY_TOOK, RELAY_REFUSED)) or RELAY_NOT_DELIVERED in m.text):
-                took = m.text.startswith(RELAY_TOOK)
+            elif c.stored_ns and (took := relay_verdict(m.text)) is not None:
                 events.append(c.event("delivered" if took else "undelivered", stamp_ns, stamp_ns, 0 if took else 1,
                                       m.text))  # fmt: skip
                 self._finish(stamp_ns)

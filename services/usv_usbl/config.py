@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import Field, ValidationInfo, model_validator
 
 from coopnav import geometry, mavlink
-from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_bitrate, fill_frame_bytes
+from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_bitrate, fill_frame_bytes, frame_air_time_s
 from coopnav.config import StrictModel
 from coopnav.profiles import profile
 from coopnav.vehicles import UsvGeometry
@@ -129,7 +129,7 @@ class UsblServiceConfig(StrictModel):
     @property
     def fragment_interval_s(self) -> float:
         """Air time of one modem frame, s (0: no pacing)."""
-        return 8.0 * self.modem_frame_bytes / self.modem_bitrate_bps if self.modem_bitrate_bps else 0.0
+        return frame_air_time_s(self.modem_frame_bytes, self.modem_bitrate_bps)
 
     def mounts(self) -> Mounts:
         g = self.geometry

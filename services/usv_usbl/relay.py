@@ -68,14 +68,14 @@ class MavlinkRelay:
         `answers_ns` (the frames' stamp plus the latency: the same every run, ahead of a clock that is not late)."""
         answers = []
         due = (stamp_ns or now_ns) + self.latency_ns
-        self.answers_ns = max(due, now_ns)
+        self.answers_ns = t_ns = max(due, now_ns)
         for m in self._down.parse(data):
             if getattr(m, "target_system", None) != SYSID_UUV:
                 continue  # the USV's own, or a broadcast: not the modem's
             if self.store is not None and is_stored(m):
-                answers += self._store(m, max(due, now_ns))
+                answers += self._store(m, t_ns)
                 continue
-            if self._resent(m, max(due, now_ns)):
+            if self._resent(m, t_ns):
                 self.counters["relay_resend_held"] += 1
                 continue
             if self._send_down(bytes(m.get_msgbuf()), due):
@@ -178,6 +178,7 @@ class MavlinkRelay:
         self.counters["upload_resends"] += d.resends
         self.counters["upload_repeated_requests"] += d.repeated_requests
         self.counters["upload_fast_resends"] += d.fast_resends
+        self.counters["upload_stale_requests"] += d.stale_requests
         text = d.verdict((t - d.upload.stored_ns) / 1e9)
         self.notes.append(text)
         severity = mav2.MAV_SEVERITY_INFO if outcome == "delivered" else mav2.MAV_SEVERITY_WARNING

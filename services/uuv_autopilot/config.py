@@ -8,7 +8,7 @@ from typing import Literal
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from coopnav import mavlink
-from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_bitrate, fill_frame_bytes
+from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_bitrate, fill_frame_bytes, frame_air_time_s
 from coopnav.config import StrictModel
 
 
@@ -136,7 +136,7 @@ class AutopilotConfig(StrictModel):
     @property
     def fragment_interval_s(self) -> float:
         """Air time of one modem frame, s (0: no pacing)."""
-        return 8.0 * self.modem_frame_bytes / self.modem_bitrate_bps if self.modem_bitrate_bps else 0.0
+        return frame_air_time_s(self.modem_frame_bytes, self.modem_bitrate_bps)
 
     @model_validator(mode="after")
     def _battery_thresholds(self):
