@@ -163,6 +163,8 @@ def _run_node(request: dict) -> None:
     """In the forked node: its session, output, environment, then its module as __main__; never returns."""
     import runpy
 
+    from coopnav import parent_watch
+
     code = 1
     try:
         os.setsid()
@@ -178,6 +180,7 @@ def _run_node(request: dict) -> None:
         os.close(null)
         os.environ.clear()
         os.environ.update(request["env"])
+        parent_watch.await_adoption()  # then the node's stop handlers watch the supervisor, not the middle parent
         os.chdir(request["cwd"])
         sys.argv = [request["module"], *request["args"]]
         runpy.run_module(request["module"], run_name="__main__", alter_sys=True)

@@ -29,7 +29,7 @@ from pathlib import Path
 import zenoh
 from mcap.reader import make_reader
 
-from coopnav import ROOT, bus, runstate, schemas, topics
+from coopnav import ROOT, bus, parent_watch, runstate, schemas, topics
 from coopnav.lockstep import LockstepGate
 from coopnav.recording import RecordingWriter, iter_records, read_metadata, recorded_config
 
@@ -47,7 +47,7 @@ def _layout_of(mcap_path) -> list[str]:
 
 
 def _spawn(argv: list[str], log_path: Path, endpoint: str) -> subprocess.Popen:
-    env = dict(os.environ, COOPNAV_ROUTER=endpoint, PYTHONUNBUFFERED="1")
+    env = parent_watch.child_environment(dict(os.environ, COOPNAV_ROUTER=endpoint, PYTHONUNBUFFERED="1"))
     env.pop(runstate.RUN_DIR_ENV, None)  # a replay keeps no state: it must not touch a live run's checkpoints
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH", "")]))
     with open(log_path, "ab") as logf:

@@ -10,7 +10,7 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from coopnav import ROOT
+from coopnav import ROOT, parent_watch
 from coopnav.config import STOP_TIMEOUT_S
 from coopnav.launch import NodePlan
 
@@ -41,7 +41,7 @@ class Child:
 
 
 def child_env(router: str, run_dir: Path) -> dict[str, str]:
-    env = dict(os.environ)
+    env = parent_watch.child_environment(dict(os.environ))  # each stops when the supervisor dies
     env["COOPNAV_ROUTER"] = router
     env["COOPNAV_RUN_DIR"] = str(run_dir)
     env["PYTHONUNBUFFERED"] = "1"

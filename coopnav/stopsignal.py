@@ -12,6 +12,8 @@ import sys
 import threading
 from collections.abc import Callable
 
+from coopnav import parent_watch
+
 STUCK_STOP_DUMP_S = 4.0  # still running this long after SIGTERM/SIGINT: every thread's stack to stderr
 
 
@@ -32,7 +34,9 @@ def install_stop_handlers(
     forever when a signal handler runs during the wait and returns after the deadline (it
     then waits with a negative, i.e. infinite, timeout; threading's locks handle this case).
     A service blocked in Node.poll then never saw `stop` and was killed after its 5 s grace
-    (1 in ~10 loaded runs of a link test); an item in the queue ends that wait."""
+    (1 in ~10 loaded runs of a link test); an item in the queue ends that wait.
+    A process started by a run's supervisor or a sweep also stops so when that starter dies
+    (coopnav/parent_watch.py)."""
     signals: queue.SimpleQueue[int] = queue.SimpleQueue()
 
     def stopper() -> None:
@@ -53,6 +57,8 @@ def install_stop_handlers(
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
+    if parent_watch.stop_with_parent(signal.SIGTERM) == "gone":  # its starter died before it got here
+        signals.put(signal.SIGTERM)
 
 
 def end_process(code: int) -> None:

@@ -409,3 +409,48 @@ def test_a_set_into_nodes_reaches_launch_keys_and_makes_the_feedback_scenario():
     with pytest.raises(ConfigError) as bad:
         apply_run_overrides(load_scenario("paper-low"), sets=['nodes.sim.cpu_class="fast"'])
     assert "cpu_class" in str(bad.value) and "\n" not in str(bad.value)
+
+
+def run_processes(port: int) -> list[int]:
+    """The processes whose command line names this run's router (the router, the nodes)."""
+    from coopnav.forkserver import command_line
+
+    found = []
+    for d in os.listdir("/proc"):
+        try:
+            if f"tcp/127.0.0.1:{port}" in " ".join(command_line(int(d))) and int(d) != os.getpid():
+                found.append(int(d))
+        except (OSError, ValueError):
+            continue
+    return found
+
+
+def test_a_supervisor_killed_with_sigkill_takes_its_processes_with_it_and_the_recording_is_finished(tmp_path):
+    """Every node runs in a session of its own, so nothing but coopnav/parent_watch.py ends them when the
+    supervisor cannot (SIGKILL): each stops as on SIGTERM, the recorder finishing its file."""
+    scenario = tmp_path / "long.toml"
+    scenario.write_text(SCENARIO.read_text().replace("duration_s = 20", "duration_s = 120") + (
+        '\n[nodes.sim.config]\nstep_sleep_s = 0.01\n'  # 120 s of sim time in ~60 s of wall: killed long before
+    ))
+    out, port = tmp_path / "run", free_port()
+    up = subprocess.Popen([sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(scenario), "--out", str(out),
+                           "--port", str(port), "--quiet", "--no-analyze"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while len(run_processes(port)) < 3 and time.monotonic() < deadline:  # router, recorder, clock
+            time.sleep(0.2)
+        started = run_processes(port)
+        assert len(started) >= 3, started
+        time.sleep(3.0)  # recording
+        up.kill()
+        up.wait()
+        deadline = time.monotonic() + 20
+        while run_processes(port) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert run_processes(port) == []
+    finally:
+        for pid in run_processes(port):
+            os.kill(pid, 9)
+    assert mcaptools.finished(out / "run.mcap")
+    assert "wrote" in (out / "logs" / "recorder.log").read_text()  # its stop's last line: stopped, not killed

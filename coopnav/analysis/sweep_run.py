@@ -20,6 +20,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from coopnav import parent_watch
+
 DEFAULT_COMMAND = [
     "{python}",
     "-m",
@@ -110,7 +112,8 @@ def launch(
         log.write(("$ " + " ".join(cmd) + "\n").encode())
         log.flush()
         proc = subprocess.Popen(
-            cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True
+            cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+            env=parent_watch.child_environment(dict(os.environ)),  # the run stops if the sweep is killed
         )
         status = ""
         while proc.poll() is None:
