@@ -57,3 +57,16 @@ def test_nothing_heard_gives_no_section():
     view.on_frames("usv/mavlink/out", position(USV, 1.0) + heartbeat(USV), 1.0)
     assert view.report(10.0) == {} and gcs_view_section({}) == []
     assert gcs_figures({}) == {"position_age_s": None, "position_age_radio_silent_s": None, "heartbeat_gap_max_s": None}
+
+
+def test_a_high_latency2_up_the_modem_is_a_position_with_its_estimates_time_and_a_heartbeat():
+    fields = [0] * 27
+    fields[0] = 95_500  # timestamp, ms: the estimate 4.5 s before it was heard
+    report = UUV.pack(UUV.mav.high_latency2_encode(*fields))
+    view = GcsView()
+    view.on_frames("usv/mavlink/relayed", report, 100.0)
+    view.on_frames("usv/mavlink/relayed", report, 103.0)  # the same again: no newer position
+    r = view.report(103.0)
+    assert r["positions"]["modem"] == 2 and r["heartbeats"] == {"radio": 0, "modem": 2}
+    assert r["position_age_s"]["mean"] == pytest.approx((4.5 + 5.5 + 6.5 + 7.5) / 4)
+    assert r["heartbeat_gap_max_s"] == 3.0

@@ -107,10 +107,45 @@ def test_the_radio_reaches_the_uuv_only_near_the_surface_when_a_depth_is_set():
     assert idealised.radio_up
 
 
+def test_under_water_a_high_latency2_goes_up_the_modem_every_period_in_three_harsh_fragments():
+    from coopnav import high_latency
+    from coopnav.geoframe import map_point
+    from coopnav.schemas import msgs
+
+    core, _ = started_core(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0)
+    core.on_battery(msgs.BatterySample(voltage_v=15.2, current_a=2.5, consumed_wh=10.0, remaining_pct=87.4), 0.0)
+    stepper = ControlStepper(core)
+    ground = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)  # verifies the UUV's signature
+    out = []
+    for k in range(420):  # 42 s at 10 Hz: on the surface until 15 s, then 20 m down, back up at 35 s
+        depth = 20.0 if 150 <= k < 350 else 0.2
+        out += stepper.on_dvl(round(k * 1e8), True, 20.0)
+        out += stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, depth))
+    sent = [(c.sample_ns, answers(list(c.acoustic), ground)) for c in out if c.acoustic]
+    assert [t for t, _ in sent] == [round(20e9) + 1, round(30e9) + 1]  # not at 10 s (radio up), nor at 40 s
+    assert sum(len(c.acoustic) for c in out) == 2 * 3  # 66 bytes: three 32-byte fragments (the full set: six)
+    wp = core.executor.current
+    for t, frames in sent:
+        (report,) = frames
+        assert report.get_type() == "HIGH_LATENCY2" and report.get_srcSystem() == 1
+        beat = high_latency.heartbeat_fields(report)
+        assert beat.type == R.MAV_TYPE_SUBMARINE and beat.custom_mode == 1  # mission
+        assert beat.base_mode & R.MAV_MODE_FLAG_SAFETY_ARMED and beat.system_status == R.MAV_STATE_ACTIVE
+        t_s, lat, lon, depth = high_latency.position(report)
+        north, east = map_point(core.geo, lat, lon)
+        assert abs(t_s - t / 1e9) < 1e-3  # the estimate's time (ms)
+        assert abs(north - 0.5 * (t // 100_000_000)) < 0.01 and abs(east - 3.0) < 0.01 and depth == 20.0
+        assert report.battery == 87 and report.wp_num == wp.seq and report.failure_flags == 0
+        distance = np.hypot(wp.north_m - north, wp.east_m - east)
+        assert abs(report.target_distance - distance / 10) <= 0.5  # decametres
+    assert all(len(f) <= 32 for c in out for f in c.acoustic)
+
+
 def test_under_water_the_heartbeat_battery_and_position_go_up_the_modem_every_period():
     from coopnav.geoframe import map_point
 
-    core, _ = started_core(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0)
+    core, _ = started_core(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0,
+                           acoustic_telemetry_format="full")  # fmt: skip
     stepper = ControlStepper(core)
     ground = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)  # verifies the UUV's signature
     out = []
@@ -139,7 +174,7 @@ def test_under_water_the_heartbeat_battery_and_position_go_up_the_modem_every_pe
 def test_the_battery_goes_up_in_sys_status_under_water():
     from coopnav.schemas import msgs
 
-    core, _ = started_core(radio_max_depth_m=0.5)
+    core, _ = started_core(radio_max_depth_m=0.5, acoustic_telemetry_format="full")
     core.on_battery(msgs.BatterySample(voltage_v=15.2, current_a=2.5, consumed_wh=10.0, remaining_pct=87.4), 1.0)
     core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
     core.acoustic.telemetry(core.acoustic_telemetry(2.0))
@@ -178,7 +213,8 @@ def _dive(core) -> list:
 
 
 def test_the_telemetry_goes_to_the_modem_one_fragment_per_frame_air_time_and_so_gets_through_its_queue():
-    cfg = dict(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0)
+    cfg = dict(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0,
+               acoustic_telemetry_format="full")  # six fragments a period: the queue's test
     paced, _ = started_core(**cfg, modem_bitrate_bps=250.0)
     assert paced.acoustic.fragment_interval_s == 32 * 8 / 250.0  # 1.024 s
     out = _dive(paced)
@@ -193,7 +229,8 @@ def test_the_telemetry_goes_to_the_modem_one_fragment_per_frame_air_time_and_so_
 
 
 def test_the_modem_outbox_keeps_the_newest_fragments_when_it_overflows():
-    core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5)
+    core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5,
+                           acoustic_telemetry_format="full")  # fmt: skip
     core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
     for k in range(12):  # 12 x 6 fragments handed in at once: 72 > 64
         core.acoustic.telemetry(core.acoustic_telemetry(2.0 + k))
@@ -203,7 +240,8 @@ def test_the_modem_outbox_keeps_the_newest_fragments_when_it_overflows():
 
 
 def test_an_answer_goes_to_the_modem_ahead_of_the_telemetry_waiting():
-    core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5)
+    core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5,
+                           acoustic_telemetry_format="full")  # fmt: skip
     core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
     core.acoustic.telemetry(core.acoustic_telemetry(2.0))  # six fragments: six seconds of air time on harsh
     first = core.acoustic.take(2.0)

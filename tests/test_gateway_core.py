@@ -81,3 +81,24 @@ def test_a_heartbeat_by_radio_ends_the_hold_and_without_the_modem_path_nothing_i
     direct = GatewayCore(KEY, ["uuv", "usv"], True, 4.0, uuv_via_usv=False, heartbeat_hold_s=30.0)
     direct.vehicle_to_udp("uuv", modem.pack(modem.mav.heartbeat_encode(12, 0, 129, 1, 4)), 0.0, via_modem=True)
     assert direct.held_heartbeat(1.0) == b""
+
+
+def test_a_high_latency2_up_the_modem_passes_to_the_ground_station_and_is_held_as_the_heartbeat_it_stands_for():
+    from coopnav import high_latency
+    from coopnav.geoframe import TangentPlane
+    from coopnav.telemetry import VehicleState
+
+    core = GatewayCore(KEY, ["uuv", "usv"], True, 4.0, uuv_via_usv=True, heartbeat_hold_s=30.0)
+    uuv = MavlinkCodec(1, 1, KEY, 6)
+    state = VehicleState(100.0, 10.0, 20.0, 30.0, 0.0, 0.0, 0.0, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    report = uuv.pack(high_latency.high_latency2(
+        uuv.mav, state, TangentPlane((39.5, 2.6)), mav_type=12, base_mode=217, custom_mode=1, system_status=4,
+        wp_num=2, target=None, speed_sp_mps=1.0, battery_pct=80.0, failure_flags=0,
+    ))  # fmt: skip
+    assert core.vehicle_to_udp("uuv", report, 0.0, via_modem=True) == report  # QGroundControl takes it as a heartbeat
+    assert core.held_heartbeat(0.5) == b""  # within the second
+    (hb,) = _heartbeats(core.held_heartbeat(1.0))
+    assert (hb.get_srcSystem(), hb.get_srcComponent(), hb.type, hb.base_mode, hb.custom_mode, hb.system_status) == (
+        1, 1, 12, 217, 1, 4)  # fmt: skip
+    assert core.vehicle_to_udp("uuv", uuv.pack(uuv.mav.high_latency2_encode(*[0] * 27)), 0.1, via_modem=True) == b""
+    assert core.counters["throttled"] == 1  # at most telemetry_max_hz, like the other telemetry

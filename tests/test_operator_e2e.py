@@ -110,21 +110,23 @@ def test_the_uuvs_radio_falls_silent_under_water_and_comes_back_at_the_surface(o
     assert not np.any((out > under[0] + 1.0) & (out < under[-1] - 1.0))
     (status,) = [m.decode() for m in iter_records(mcap, {"sys/status/uuv_autopilot"})][-1:]
     assert status.counters["radio_submerged_unsent"] > 30  # a heartbeat a second at least
-    # ... while its HEARTBEAT, SYS_STATUS and GLOBAL_POSITION_INT come up the modem every 10 s, signed by the UUV,
-    # on the USV relay's topic for the ground stations: the mode turns to return (5) after the command
+    # ... while its HIGH_LATENCY2 (mode, position, battery in one frame) comes up the modem every 10 s, signed by the
+    # UUV, on the USV relay's topic for the ground stations: the mode turns to return (5) after the command
+    from coopnav import high_latency
     from coopnav.mavlink import MavlinkCodec, load_key
 
     ground = MavlinkCodec(255, 190, load_key("default"), 1)
     relayed = [(m.decode().header.stamp_ns / S, a) for m in iter_records(mcap, {"usv/mavlink/relayed"})
                for a in ground.parse(m.decode().data)]  # fmt: skip
-    beats = [(t, a.custom_mode) for t, a in relayed if a.get_type() == "HEARTBEAT" and a.get_srcSystem() == 1]
+    beats = [(t, high_latency.heartbeat_fields(a).custom_mode) for t, a in relayed
+             if a.get_type() == "HIGH_LATENCY2" and a.get_srcSystem() == 1]  # fmt: skip
     sent_s = [10.0 * (t // 10.0) for t, _ in beats]  # from the first control step at or after each 10 s
     assert len(beats) >= 3 and all(t - s < 2.0 for (t, _), s in zip(beats, sent_s, strict=True)), beats
     assert all(np.interp(sent_s, t, depth) > RADIO_DEPTH_M - 0.2), beats  # only under water (the gate: the estimate)
     modes = [mode for _, mode in beats]
     assert 1 in modes and modes[-1] == 5 and modes == sorted(modes), modes
     kinds = {a.get_type() for _, a in relayed if a.get_srcSystem() == 1}
-    assert {"HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "COMMAND_ACK"} <= kinds, kinds
+    assert {"HIGH_LATENCY2", "COMMAND_ACK"} <= kinds and "GLOBAL_POSITION_INT" not in kinds, kinds
 
 
 def test_the_usv_reports_the_submerged_uuv_as_traffic_near_where_it_is(operator_run):

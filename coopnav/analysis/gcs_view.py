@@ -3,7 +3,8 @@
 A ground station hears of the UUV in three ways, everything the MAVLink gateway passes on: the UUV's own radio
 telemetry (uuv/mavlink/out; silent under water with uuv_autopilot.radio_max_depth_m), the UUV's telemetry up the
 modem, which the USV's relay passes on (usv/mavlink/relayed), and the USV's report of it as traffic
-(ADSB_VEHICLE on usv/mavlink/out). A GLOBAL_POSITION_INT carries its estimate's time (time_boot_ms: sim time),
+(ADSB_VEHICLE on usv/mavlink/out). A GLOBAL_POSITION_INT carries its estimate's time (time_boot_ms: sim time), as
+does a HIGH_LATENCY2 (timestamp; it is also a heartbeat, as QGroundControl takes it),
 an ADSB_VEHICLE the seconds since its position (tslc, whole seconds: up to 1 s older than it says). Heard at
 the frame's stamp (the gateway forwards at once; its UDP leg is not in the recording).
 
@@ -22,9 +23,10 @@ from coopnav.mavlink import SYSID_UUV, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 
 SOURCES = {"uuv/mavlink/out": "radio", "usv/mavlink/relayed": "modem", "usv/mavlink/out": "traffic"}
+_UUV_IDS = (mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mav2.MAVLINK_MSG_ID_HEARTBEAT, mav2.MAVLINK_MSG_ID_HIGH_LATENCY2)
 IDS = {
-    "radio": (mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mav2.MAVLINK_MSG_ID_HEARTBEAT),
-    "modem": (mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mav2.MAVLINK_MSG_ID_HEARTBEAT),
+    "radio": _UUV_IDS,
+    "modem": _UUV_IDS,
     "traffic": (mav2.MAVLINK_MSG_ID_ADSB_VEHICLE,),
 }
 RADIO_SILENT_S = 2.0  # no radio position for this long: the ground station depends on the modem and the USV
@@ -52,6 +54,9 @@ class GcsView:
             elif kind == "GLOBAL_POSITION_INT":
                 self.positions.append((heard_s, m.time_boot_ms / 1e3, source))
             elif kind == "HEARTBEAT":
+                self.heartbeats.append((heard_s, source))
+            elif kind == "HIGH_LATENCY2":  # both in one: what the UUV sends up the modem by default
+                self.positions.append((heard_s, m.timestamp / 1e3, source))
                 self.heartbeats.append((heard_s, source))
 
     def report(self, end_s: float) -> dict:

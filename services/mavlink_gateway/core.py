@@ -9,7 +9,7 @@ UDP -> vehicle: frames are routed by target_system (0 = every vehicle; frames wi
 target, like the GCS HEARTBEAT, stay here; with uuv_via_usv the UUV's go to the USV, whose modem relays them) and re-signed with the deployment key on
 signing link LINK_GATEWAY, keeping the GCS's own system/component ids. With
 accept_unsigned_udp = false, UDP frames must already carry a valid signature.
-A submerged UUV's HEARTBEAT comes up the USV's modem every few seconds (its acoustic telemetry period, 10 s of sim
+A submerged UUV's HEARTBEAT (or its HIGH_LATENCY2, which says the same: coopnav/high_latency.py) comes up the USV's modem every few seconds (its acoustic telemetry period, 10 s of sim
 time by default), while a ground station wants one a second (QGroundControl declares a link lost after 3.5 s
 without): the last one heard up the modem is sent again every HEARTBEAT_PERIOD_S of wall time, re-signed on
 LINK_GATEWAY, for up to heartbeat_hold_s after it came (then the ground station sees the silence), until one comes
@@ -20,10 +20,11 @@ from __future__ import annotations
 
 from collections import Counter
 
+from coopnav import high_latency
 from coopnav.mavlink import LINK_GATEWAY, SYSID_UUV, VEHICLE_SYSIDS, MavlinkCodec
 
 THROTTLED = {"HEARTBEAT", "SYS_STATUS", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "MISSION_CURRENT",
-             "ADSB_VEHICLE"}
+             "ADSB_VEHICLE", "HIGH_LATENCY2"}
 HEARTBEAT_PERIOD_S = 1.0  # a held heartbeat's period (MAVLink's 1 Hz), wall clock
 
 
@@ -51,8 +52,9 @@ class GatewayCore:
                 self.counters["wrong_sysid"] += 1
                 continue
             kind = m.get_type()
-            if kind == "HEARTBEAT" and m.get_srcSystem() == SYSID_UUV:
-                self._modem_heartbeat = (m, now_wall_s) if via_modem else None  # by radio: nothing to hold
+            if kind in ("HEARTBEAT", "HIGH_LATENCY2") and m.get_srcSystem() == SYSID_UUV:
+                beat = m if kind == "HEARTBEAT" else high_latency.heartbeat_fields(m)
+                self._modem_heartbeat = (beat, m.get_srcComponent(), now_wall_s) if via_modem else None  # by radio: nothing to hold
             if kind in THROTTLED:
                 key = (m.get_srcSystem(), kind)
                 if now_wall_s - self._last_sent.get(key, -1e9) < self.min_interval:
@@ -68,13 +70,14 @@ class GatewayCore:
         came at most heartbeat_hold_s ago (else b"")."""
         if self._modem_heartbeat is None or not self.heartbeat_hold_s:
             return b""
-        hb, heard_s = self._modem_heartbeat
+        hb, compid, heard_s = self._modem_heartbeat
         key = (SYSID_UUV, "HEARTBEAT")
-        if now_wall_s - heard_s > self.heartbeat_hold_s or now_wall_s - self._last_sent.get(key, -1e9) < HEARTBEAT_PERIOD_S:
+        last_beat = max(self._last_sent.get(key, -1e9), self._last_sent.get((SYSID_UUV, "HIGH_LATENCY2"), -1e9))
+        if now_wall_s - heard_s > self.heartbeat_hold_s or now_wall_s - last_beat < HEARTBEAT_PERIOD_S:
             return b""
         self._last_sent[key] = now_wall_s
         if self._holder is None:
-            self._holder = MavlinkCodec(SYSID_UUV, hb.get_srcComponent(), self.key, LINK_GATEWAY)
+            self._holder = MavlinkCodec(SYSID_UUV, compid, self.key, LINK_GATEWAY)
         self.counters["heartbeats_held"] += 1
         return self._holder.pack(self._holder.mav.heartbeat_encode(hb.type, hb.autopilot, hb.base_mode, hb.custom_mode,
                                                                    hb.system_status))  # fmt: skip

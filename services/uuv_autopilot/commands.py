@@ -4,7 +4,7 @@ COMMAND_LONG handled (each answered with COMMAND_ACK): COMPONENT_ARM_DISARM, MIS
 (param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, NAV_RETURN_TO_LAUNCH, DO_SET_HOME
 (param1 1 = here, 0 = param5/6 latitude/longitude; as COMMAND_INT x/y in 1e-7 deg), GET_HOME_POSITION,
 REQUEST_MESSAGE (param1 = HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT,
-MISSION_CURRENT, HOME_POSITION).
+MISSION_CURRENT, HOME_POSITION, HIGH_LATENCY2: all of it in one frame, for a request through the modem).
 """
 
 from __future__ import annotations
@@ -111,6 +111,8 @@ class AutopilotCommands:
             return [self._mission_current()]
         if msg_id == mav2.MAVLINK_MSG_ID_HOME_POSITION and self.home_ne is not None:
             return [self._home_position()]
+        if msg_id == mav2.MAVLINK_MSG_ID_HIGH_LATENCY2 and self.nav is not None:
+            return [self._high_latency2(t)]
         pos = {mav2.MAVLINK_MSG_ID_ATTITUDE: 0, mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
                mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 2}  # fmt: skip
         if msg_id in pos and self.nav is not None:

@@ -113,6 +113,11 @@ class AutopilotConfig(StrictModel):
         "GLOBAL_POSITION_INT go up the modem (signed, for the USV's relay to pass to the ground stations) from the "
         "first control step at or after each multiple of this, s; None = never",
     )
+    acoustic_telemetry_format: Literal["high_latency2", "full"] = Field(
+        "high_latency2", description="what goes up the modem each acoustic_telemetry_period_s: HIGH_LATENCY2 (one "
+        "67-byte frame: mode, position, heading, target, speeds, battery, failures; coopnav/high_latency.py) or "
+        "\"full\": HEARTBEAT, SYS_STATUS and GLOBAL_POSITION_INT (~145 bytes)",
+    )
     radio_max_depth_m: float | None = Field(
         None, gt=0, description="the radio (MAVLink on the bus: uuv/mavlink/in/*, uuv/mavlink/out) works only while "
         "the navigation's depth is less than this (the antenna above water), m; None = at any depth (idealised)",

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from coopnav import telemetry, uuv_status
+from coopnav import high_latency, telemetry, uuv_status
 from coopnav.mavlink import CUSTOM_MODES
 from coopnav.mavlink import mavlink2 as mav2
 
@@ -67,17 +67,50 @@ class AutopilotReports:
         return self.codec.pack_all([self._heartbeat(), self._sys_status(t_s), self._mission_current(), *battery])
 
     def acoustic_telemetry(self, t_s: float) -> bytes:
-        """What a ground station needs of the UUV under water, signed for the acoustic link: HEARTBEAT (mode,
-        armed, state), SYS_STATUS (battery, sensor health) and GLOBAL_POSITION_INT (the navigation's estimate).
-        Nothing while the radio carries the same (b"")."""
+        """What a ground station needs of the UUV under water, signed for the acoustic link: a HIGH_LATENCY2 (mode,
+        armed, state, position, target, battery, failures), or with acoustic_telemetry_format "full" HEARTBEAT
+        (mode, armed, state), SYS_STATUS (battery, sensor health) and GLOBAL_POSITION_INT (the navigation's
+        estimate); HEARTBEAT alone before any estimate. Nothing while the radio carries the same (b"")."""
         if self.radio_up:
             return b""
+        if self.cfg.acoustic_telemetry_format == "high_latency2" and self.nav is not None:
+            return self.acoustic_telemetry_codec.pack(self._high_latency2(t_s))
         position = []
         if self.nav is not None:
             state = self._vehicle_state()
             position.append(telemetry.global_position(self.mav, state, self.geo,
                                                       self.geo.convergence_rad(state.north, state.east)))  # fmt: skip
         return self.acoustic_telemetry_codec.pack_all([self._heartbeat(), self._sys_status(t_s), *position])
+
+    def _high_latency2(self, t_s: float):
+        hb, flags = self._heartbeat(), 0
+        if t_s - self.nav.t_s > self.cfg.nav_timeout_s:
+            flags |= mav2.HL_FAILURE_FLAG_ESTIMATOR
+        if self.ret is not None and self.mode == "return":
+            flags |= {"battery": mav2.HL_FAILURE_FLAG_BATTERY, "link": mav2.HL_FAILURE_FLAG_OFFBOARD_LINK}.get(
+                self.ret.reason, 0)  # fmt: skip
+        if self.mode == "abort":
+            flags |= mav2.HL_FAILURE_FLAG_MISSION
+        battery = self.battery.remaining_pct if self.battery is not None and telemetry.battery_usable(self.battery) else None
+        return high_latency.high_latency2(
+            self.mav, self._vehicle_state(), self.geo, mav_type=hb.type, base_mode=hb.base_mode,
+            custom_mode=hb.custom_mode, system_status=hb.system_status, wp_num=max(self.current_seq(), 0),
+            target=self._target(), speed_sp_mps=self._speed_setpoint(), battery_pct=battery, failure_flags=flags,
+        )  # fmt: skip
+
+    def _target(self) -> high_latency.Target | None:
+        """Where the UUV steers for: its mission's waypoint, or the point it returns to (on the surface)."""
+        if self.mode == "mission" and self.executor is not None and self.executor.current is not None:
+            wp = self.executor.current
+            return high_latency.Target(wp.north_m, wp.east_m, wp.value_m if wp.vertical == "depth" else None)
+        if self.mode == "return" and self.ret is not None:
+            return high_latency.Target(*self.ret.target_ne, 0.0)
+        return None
+
+    def _speed_setpoint(self) -> float:
+        if self.mode == "mission" and self.guidance is not None:
+            return self.guidance.speed_mps
+        return self.cfg.return_speed if self.mode == "return" else 0.0
 
     def telemetry_frames(self) -> bytes:
         if self.nav is None:
