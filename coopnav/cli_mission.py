@@ -214,16 +214,37 @@ def station(
 
 
 @app.command()
-def status(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0) -> None:
-    """Mode, arming and mission progress (answers even before the simulation clock runs)."""
-    s = _gcs_call(router, vehicle, key, lambda g: g.status(timeout_s=timeout))
-    modes = mavlink.CUSTOM_MODES[vehicle]
-    mode = modes[s["custom_mode"]] if s["custom_mode"] < len(modes) else str(s["custom_mode"])
+def status(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+           via: Via = "radio") -> None:  # fmt: skip
+    """Mode, arming and mission progress (answers even before the simulation clock runs). With --via usv: the
+    submerged UUV's HIGH_LATENCY2 through the USV's modem (its next report, or the answer to asking for one)."""
+    if via == "usv":
+        s = _gcs_call(router, vehicle, key, lambda g: g.report(timeout_s=timeout), via)
+        typer.echo(_report_line(vehicle, s))
+        return
+    s = _gcs_call(router, vehicle, key, lambda g: g.status(timeout_s=timeout), via)
+    mode = _mode_name(vehicle, s["custom_mode"])
     line = (f"{vehicle} (sysid {s['sysid']}): {mode}, {'armed' if s['armed'] else 'disarmed'}, mission "
             f"{MISSION_STATES.get(s['mission_state'], '?')} item {s['mission_current']}/{s['mission_total']}")  # fmt: skip
     if "lat" in s:
         line += f", at {s['lat']:.6f} {s['lon']:.6f} depth {s['depth_m']:.1f} m"
     typer.echo(line)
+
+
+def _mode_name(vehicle: str, custom_mode: int) -> str:
+    modes = mavlink.CUSTOM_MODES[vehicle]
+    return modes[custom_mode] if custom_mode < len(modes) else str(custom_mode)
+
+
+def _report_line(vehicle: str, s: dict) -> str:
+    line = (f"{vehicle} (sysid {s['sysid']}): {_mode_name(vehicle, s['custom_mode'])}, "
+            f"{'armed' if s['armed'] else 'disarmed'}, item {s['mission_current']}, at {s['lat']:.6f} {s['lon']:.6f} "
+            f"depth {s['depth_m']:.0f} m")  # fmt: skip
+    if s["battery_pct"] is not None:
+        line += f", battery {s['battery_pct']} %"
+    if s["failures"]:
+        line += f", failing: {', '.join(s['failures'])}"
+    return line + f" (its estimate of {s['estimate_s']:.1f} s sim time, HIGH_LATENCY2 through the USV)"
 
 
 @app.command()

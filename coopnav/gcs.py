@@ -17,7 +17,7 @@ from __future__ import annotations
 import queue
 import time
 
-from coopnav import bus, mavlink, schemas
+from coopnav import bus, high_latency, mavlink, schemas
 from coopnav import mission as M
 from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_GCS_CLIENT, SYSID_GCS, VEHICLE_SYSIDS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
@@ -231,6 +231,11 @@ class GcsClient:
         first = self.mav.mission_request_list_encode(self.target, COMP_AUTOPILOT, ty)
         return self._exchange(first, handle, timeout_s, 0.5, "the mission download")
 
+    def report(self, timeout_s: float = 5.0) -> dict:
+        """Through the USV: the UUV's HIGH_LATENCY2, its periodic report up the modem or the answer to asking for
+        one (MAV_CMD_REQUEST_MESSAGE), whichever comes first, as report_status() reads it."""
+        return dict(vehicle=self.vehicle, **report_status(self.request(mav2.MAVLINK_MSG_ID_HIGH_LATENCY2, timeout_s)))
+
     def status(self, timeout_s: float = 5.0) -> dict:
         hb = self.request(mav2.MAVLINK_MSG_ID_HEARTBEAT, timeout_s)
         cur = self.request(mav2.MAVLINK_MSG_ID_MISSION_CURRENT, timeout_s)
@@ -247,6 +252,22 @@ class GcsClient:
         if pos is not None:
             out.update(lat=pos.lat / 1e7, lon=pos.lon / 1e7, depth_m=-pos.relative_alt / 1000)
         return out
+
+
+def report_status(m) -> dict:
+    """status()'s fields from a UUV's HIGH_LATENCY2 (coopnav/high_latency.py): what it says of itself under water."""
+    beat = high_latency.heartbeat_fields(m)
+    t_s, lat, lon, depth = high_latency.position(m)
+    return dict(
+        sysid=m.get_srcSystem(), mav_type=beat.type, armed=bool(beat.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED),
+        custom_mode=beat.custom_mode, system_status=beat.system_status, mission_current=m.wp_num, lat=lat, lon=lon,
+        depth_m=depth, battery_pct=None if m.battery < 0 else m.battery, estimate_s=t_s,
+        failures=[name for bit, name in FAILURE_NAMES.items() if m.failure_flags & bit],
+    )  # fmt: skip
+
+
+FAILURE_NAMES = {mav2.HL_FAILURE_FLAG_ESTIMATOR: "estimate stale", mav2.HL_FAILURE_FLAG_BATTERY: "battery",
+                 mav2.HL_FAILURE_FLAG_OFFBOARD_LINK: "lost contact", mav2.HL_FAILURE_FLAG_MISSION: "mission aborted"}  # fmt: skip
 
 
 def upload_and_start(

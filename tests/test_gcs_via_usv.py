@@ -72,3 +72,39 @@ def test_an_unknown_path_on_the_command_line_is_one_line():
     r = subprocess.run([sys.executable, "-m", "coopnav.cli", "mission", "return", "--via", "sonar"],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)  # fmt: skip
     assert r.returncode == 2 and r.stderr.strip() == "error: --via 'sonar': expected radio or usv"
+
+
+def test_the_status_of_the_submerged_uuv_through_the_usv_is_its_high_latency2(router, tmp_path):
+    """`coopnav mission status --via usv` asks for a HIGH_LATENCY2; a stand-in for the relay hands the request to a
+    real autopilot core 30 m down on its mission and its answers back on usv/mavlink/relayed."""
+    from coopnav.schemas import msgs
+    from tests.test_autopilot_return import nav_at
+    from tests.test_autopilot_world import KEY, started_core
+
+    core, _ = started_core(radio_max_depth_m=0.5)
+    (tmp_path / "test.key").write_text(KEY.hex() + "\n")  # the test core's key, for the command line
+    core.on_battery(msgs.BatterySample(voltage_v=15.2, current_a=2.5, consumed_wh=10.0, remaining_pct=64.2), 1.0)
+    core.on_nav(nav_at(1234.5, 0.0, 0.0, 30.2))
+    publishing, closed = threading.Lock(), []
+    with bus.open_session(router) as session:
+        relayed = session.declare_publisher("usv/mavlink/relayed", encoding=bus.encoding_for(FRAME))
+
+        def relay(sample):
+            answer = core.on_mavlink(schemas.decode(FRAME, sample.payload.to_bytes()).data)
+            with publishing:
+                if not closed and answer:
+                    relayed.put(schemas.msgs.MavlinkFrame(data=answer, source="uuv").SerializeToString())
+
+        sub = session.declare_subscriber("usv/mavlink/in/gcs", relay)
+        time.sleep(0.3)
+        r = subprocess.run([sys.executable, "-m", "coopnav.cli", "mission", "status", "--via", "usv", "--router", router,
+                            "--timeout", "30", "--key", str(tmp_path / "test.key")],
+                           capture_output=True, text=True, timeout=90, cwd=ROOT)  # fmt: skip
+        sub.undeclare()
+        with publishing:
+            closed.append(True)
+            relayed.undeclare()
+    assert r.returncode == 0, r.stderr
+    lat, lon = core.geo.to_geodetic(0.0, 0.0)
+    assert r.stdout.strip() == (f"uuv (sysid 1): mission, armed, item 0, at {lat:.6f} {lon:.6f} depth 30 m, battery 64 %"
+                                " (its estimate of 1234.5 s sim time, HIGH_LATENCY2 through the USV)")  # fmt: skip
