@@ -96,3 +96,43 @@ def test_the_frame_size_defaults_to_the_scenario_link_profiles():
     assert fill_frame_bytes({}, harsh) == {"modem_frame_bytes": 32}
     assert fill_frame_bytes({"modem_frame_bytes": 48}, harsh) == {"modem_frame_bytes": 48}
     assert fill_frame_bytes({}, None) == {"modem_frame_bytes": 1024}
+
+
+def signed_frame(payload_bytes: int) -> bytes:
+    """A signed frame of a STATUSTEXT whose text fills payload_bytes - 1 (its trailing zeros are cut)."""
+    uuv = MavlinkCodec(1, 1, KEY, 0)
+    return uuv.pack(uuv.mav.statustext_encode(6, b"x" * (payload_bytes - 1)))
+
+
+@pytest.mark.parametrize("frame_bytes", [20, 32, 64])
+@pytest.mark.parametrize("payload_bytes", [9, 18, 30, 41, 43])
+def test_with_a_parity_fragment_any_one_fragment_may_be_lost(frame_bytes, payload_bytes):
+    frame = signed_frame(payload_bytes)
+    fragments = Fragmenter(frame_bytes, parity=True).fragments(frame)
+    plain = Fragmenter(frame_bytes).fragments(frame)
+    if len(plain) == 1:
+        assert fragments == plain  # nothing to protect: one fragment is sent once
+        return
+    assert fragments[:-1] == plain and len(fragments[-1]) == frame_bytes  # the parity last, a whole fragment
+    assert fragments[-1][1] == 15 << 4 | len(plain)
+    for lost in range(len(fragments)):  # each one lost in turn, the rest in reverse order
+        r = Reassembler(TIMEOUT_NS)
+        got = [r.add(f, 0) for k, f in reversed(list(enumerate(fragments))) if k != lost]
+        assert [g for g in got if g is not None] == [frame], lost
+        assert r.counters["frames_rebuilt"] == (0 if lost == len(fragments) - 1 else 1)
+    r = Reassembler(TIMEOUT_NS)  # two lost: the frame is lost
+    assert [r.add(f, 0) for f in fragments[2:]] == [None] * (len(fragments) - 2)
+
+
+def test_a_parity_fragment_after_its_frame_is_counted_unneeded_and_a_lone_one_is_malformed():
+    frame = signed_frame(41)  # 66 bytes: three 32-byte fragments and the parity
+    fragments = Fragmenter(32, parity=True).fragments(frame)
+    r = Reassembler(TIMEOUT_NS)
+    assert [r.add(f, 0) for f in fragments] == [None, None, frame, None]
+    assert r.counters["parity_unneeded"] == 1 and r.counters["fragment_duplicate"] == 0
+    assert r.add(bytes((9, 15 << 4 | 1)) + b"abc", 0) is None  # parity of a one-fragment frame: none is sent
+    assert r.counters["fragment_malformed"] == 1
+    twice = Reassembler(TIMEOUT_NS)
+    assert twice.add(fragments[3], 0) is None and twice.add(fragments[3], 1) is None
+    assert twice.counters["fragment_duplicate"] == 1 and twice.add(fragments[0], 2) is None
+    assert twice.add(fragments[2], 3) == frame  # fragment 1 rebuilt

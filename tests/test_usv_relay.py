@@ -94,3 +94,29 @@ def test_a_ground_stations_resends_within_resend_min_are_held_back_but_not_a_dif
     assert queued(relay, command(2), 26 * S, 26 * S)  # 6 s after the first: goes again
     every = MavlinkRelay(KEY, 64, S, TIMEOUT_NS)  # resend_min 0: every copy
     assert all(queued(every, command(k), k * S, k * S) for k in range(3))
+
+
+def test_with_parity_a_command_loses_any_one_of_its_fragments_and_the_uuv_answer_any_one_of_its():
+    """Both ends with modem_parity: the relay's command in three fragments (two and the parity), each dropped in
+    turn, reaches a real autopilot core whole; the core's answer in three, each dropped in turn, reaches the relay."""
+    from tests.test_autopilot_return import nav_at
+    from tests.test_autopilot_world import KEY as CORE_KEY
+    from tests.test_autopilot_world import started_core
+
+    for lost in range(3):
+        relay = MavlinkRelay(CORE_KEY, 32, 0, TIMEOUT_NS, parity=True)
+        relay.down(rtl(gcs(CORE_KEY)), S, S)
+        down = [f for _, f in relay.release(S)]
+        assert len(down) == 3 and down[2][1] >> 4 == 15  # the parity last
+        core, _ = started_core(modem_frame_bytes=32, modem_parity=True, radio_max_depth_m=0.5)
+        core.on_nav(nav_at(1.0, 0.0, 0.0, 20.0))
+        for k, f in enumerate(down):
+            if k != lost:
+                core.acoustic.on_fragment(f, 1.0, None)
+        core.on_nav(nav_at(10.0, 0.0, 0.0, 20.0))
+        core.control(10.0)  # the command, whole, acted on at its age and answered (denied: no home yet)
+        up = core.acoustic.take(10.0)
+        assert len(up) == 3  # a 35-byte COMMAND_ACK: two fragments and the parity
+        answers = [relay.up(f, 11 * S) for k, f in enumerate(up) if k != lost]
+        (ack,) = [m for a in answers if a for m in MavlinkCodec(0, 0, CORE_KEY).parse(a)]
+        assert ack.get_type() == "COMMAND_ACK" and ack.command == mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH

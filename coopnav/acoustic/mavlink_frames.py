@@ -15,6 +15,14 @@ A signed COMMAND_LONG is 57 bytes at most and a COMMAND_ACK 35: one fragment in 
 64-byte frames, two in `harsh`'s 32. A frame is whole only when every fragment has come (any order,
 duplicates ignored, also those of a frame completed within `timeout_ns`); one lost fragment loses the frame (the ground station sends again). Fragments of a
 frame not completed within `timeout_ns` (TIMEOUT_NS: 60 s) of its first are dropped.
+
+A sender may add a **parity fragment** to a frame of two fragments or more (Fragmenter `parity`): index 15 (no
+data fragment has it: a frame has at most 15, indices 0..14), the frame's count, and the XOR of its data fragments,
+each padded with zeros to the fragment size. Any `count` of the `count + 1` then make the frame: the receiver XORs
+the parity with the others to rebuild the one missing (a missing last fragment is cut to the MAVLink frame's own
+length, from its header). On `harsh`, where about three in four fragments arrive, a three-fragment frame arrives
+whole ~42 % of the time without and ~74 % with it (independent losses; bursts make both less), for a third more air
+time. Every receiver reads parity fragments; one with none is reassembled as before.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ from dataclasses import dataclass, field
 KIND = "mavlink"  # AcousticPacket.kind
 HEADER_BYTES = 2
 MAX_FRAGMENTS = 15
+PARITY_INDEX = 15  # a parity fragment's index: never a data fragment's (at most 15 of them: 0..14)
 TIMEOUT_NS = 60_000_000_000  # an incomplete frame's fragments are dropped this long after its first
 _STX_V2, _STX_V1 = 0xFD, 0xFE
 _SIGNED = 0x01  # MAVLink 2 incompat flag: a 13-byte signature follows the checksum
@@ -35,12 +44,9 @@ def split_frames(data: bytes) -> list[bytes]:
     trailing partial frame or bytes that are no frame end the list."""
     frames, i = [], 0
     while i + 3 <= len(data):
-        if data[i] == _STX_V2:
-            n = 12 + data[i + 1] + (13 if data[i + 2] & _SIGNED else 0)
-        elif data[i] == _STX_V1:
-            n = 8 + data[i + 1]
-        else:
+        if data[i] not in (_STX_V2, _STX_V1):
             break
+        n = frame_length(data[i : i + 3])
         if i + n > len(data):
             break
         frames.append(data[i : i + n])
@@ -85,21 +91,44 @@ def frame_air_time_s(frame_bytes: int, bitrate_bps: float | None) -> float:
     return 8.0 * frame_bytes / bitrate_bps if bitrate_bps else 0.0
 
 
+def _xor(chunks, size: int) -> bytes:
+    out = bytearray(size)
+    for c in chunks:
+        for i, b in enumerate(c):
+            out[i] ^= b
+    return bytes(out)
+
+
+def frame_length(data: bytes) -> int:
+    """The length of the MAVLink frame that `data` begins with, from its header (len(data) if it is none)."""
+    if len(data) >= 3 and data[0] == _STX_V2:
+        return 12 + data[1] + (13 if data[2] & _SIGNED else 0)
+    if len(data) >= 2 and data[0] == _STX_V1:
+        return 8 + data[1]
+    return len(data)
+
+
 class Fragmenter:
-    def __init__(self, frame_bytes: int):
+    def __init__(self, frame_bytes: int, parity: bool = False):
         if frame_bytes <= HEADER_BYTES:
             raise ValueError(f"a modem frame of {frame_bytes} bytes cannot carry a fragment")
         self.chunk = frame_bytes - HEADER_BYTES
+        self.parity = parity
         self.number = 0
 
     def fragments(self, frame: bytes) -> list[bytes]:
-        """One MAVLink frame as its fragments; ValueError if it needs more than 15."""
+        """One MAVLink frame as its fragments (and, with parity and two or more, its parity fragment last);
+        ValueError if it needs more than 15."""
         count = max(1, -(-len(frame) // self.chunk))
         if count > MAX_FRAGMENTS:
             raise ValueError(f"a {len(frame)}-byte frame needs {count} fragments of {self.chunk} bytes (at most 15)")
         number = self.number
         self.number = (self.number + 1) % 256
-        return [bytes((number, i << 4 | count)) + frame[i * self.chunk : (i + 1) * self.chunk] for i in range(count)]
+        chunks = [frame[i * self.chunk : (i + 1) * self.chunk] for i in range(count)]
+        out = [bytes((number, i << 4 | count)) + c for i, c in enumerate(chunks)]
+        if self.parity and count >= 2:
+            out.append(bytes((number, PARITY_INDEX << 4 | count)) + _xor(chunks, self.chunk))
+        return out
 
 
 @dataclass
@@ -107,6 +136,7 @@ class _Partial:
     first_ns: int
     count: int
     parts: dict[int, bytes] = field(default_factory=dict)
+    parity: bytes | None = None
 
 
 class Reassembler:
@@ -123,25 +153,37 @@ class Reassembler:
             self.counters["fragment_malformed"] += 1
             return None
         number, index, count = fragment[0], fragment[1] >> 4, fragment[1] & 0x0F
-        if index >= count:
+        parity = index == PARITY_INDEX
+        if index >= count and not (parity and count >= 2):
             self.counters["fragment_malformed"] += 1
             return None
         p = self._partial.get(number)
         if p is None and t_ns - self._done.get(number, -self.timeout_ns - 1) <= self.timeout_ns:
-            self.counters["fragment_duplicate"] += 1  # of a frame just completed (the link's duplicates)
+            # of a frame just completed: the link's duplicates, or a parity fragment it did not need
+            self.counters["parity_unneeded" if parity else "fragment_duplicate"] += 1
             return None
         if p is None or p.count != count:  # a new frame (a number reused after 256 frames, say)
             p = self._partial[number] = _Partial(t_ns, count)
-        if index in p.parts:
+        if index in p.parts or (parity and p.parity is not None):
             self.counters["fragment_duplicate"] += 1
             return None
-        p.parts[index] = fragment[HEADER_BYTES:]
-        if len(p.parts) < count:
+        if parity:
+            p.parity = fragment[HEADER_BYTES:]
+        else:
+            p.parts[index] = fragment[HEADER_BYTES:]
+        missing = [i for i in range(count) if i not in p.parts]
+        if len(missing) > 1 or (missing and p.parity is None):
             return None
         del self._partial[number]
         self._done[number] = t_ns
         self.counters["frames"] += 1
-        return b"".join(p.parts[i] for i in range(count))
+        if not missing:
+            return b"".join(p.parts[i] for i in range(count))
+        chunk = len(p.parity)
+        p.parts[missing[0]] = _xor([p.parity, *p.parts.values()], chunk)  # every other part is in the XOR twice
+        self.counters["frames_rebuilt"] += 1
+        data = b"".join(p.parts[i] for i in range(count))
+        return data[: frame_length(data)] if missing[0] == count - 1 else data
 
     def _expire(self, t_ns: int) -> None:
         for number in [n for n, p in self._partial.items() if t_ns - p.first_ns > self.timeout_ns]:

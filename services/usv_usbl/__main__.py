@@ -77,7 +77,7 @@ class UsblService:
                                    round(cfg.relay_resend_min_s * 1e9), round(cfg.fragment_interval_s * 1e9),
                                    cfg.relay_store_uploads, cfg.relay_upload_max_items,
                                    round(cfg.relay_reply_age_s * 1e9), round(cfg.relay_upload_retry_s * 1e9),
-                                   cfg.relay_upload_tries, cfg.relay_upload_window)
+                                   cfg.relay_upload_tries, cfg.relay_upload_window, cfg.modem_parity)
                       if cfg.relay_mavlink else None)  # fmt: skip
         self.storage_path = None
         self.resume_upload = None  # an upload a previous process stored, for the first clock tick

@@ -38,13 +38,13 @@ class MavlinkRelay:
     def __init__(self, key: bytes, frame_bytes: int, latency_ns: int, timeout_ns: int, resend_min_ns: int = 0,
                  fragment_interval_ns: int = 0, store_uploads: bool = False, max_items: int = 500,
                  reply_age_ns: int = 2_000_000_000, retry_ns: int = 20_000_000_000, tries: int = 5,
-                 window: int = 1):  # fmt: skip
+                 window: int = 1, parity: bool = False):  # fmt: skip
         self.latency_ns = latency_ns
         self.resend_min_ns = resend_min_ns
         self._relayed: dict[tuple, int] = {}  # a frame's content -> when it was last handed to the modem
         self._down = MavlinkCodec(0, 0, key, require_signed=True)  # verifies only
         self._up = MavlinkCodec(0, 0, key, require_signed=True)
-        self._fragmenter = Fragmenter(frame_bytes)
+        self._fragmenter = Fragmenter(frame_bytes, parity)
         self._reassembler = Reassembler(timeout_ns)
         self.outbox = ModemOutbox(fragment_interval_ns)
         self.counters: Counter[str] = Counter()

@@ -23,12 +23,12 @@ OUTBOX_MAX = 64  # fragments waiting for the modem (four whole frames of 15 frag
 
 
 class AcousticCommands:
-    def __init__(self, frame_bytes: int, age_s: float, fragment_interval_s: float = 0.0):
+    def __init__(self, frame_bytes: int, age_s: float, fragment_interval_s: float = 0.0, parity: bool = False):
         self.age_s = age_s
         self.fragment_interval_s = fragment_interval_s
         self._next_handover_s = float("-inf")
         self._reassembler = Reassembler(TIMEOUT_NS)
-        self._fragmenter = Fragmenter(frame_bytes)
+        self._fragmenter = Fragmenter(frame_bytes, parity)
         self._pending: list[tuple[float, int, bytes]] = []  # (due s, arrival order, frame), by due time
         self._arrivals = 0
         self._answers: list[bytes] = []  # fragments of answers to relayed frames: first

@@ -80,7 +80,8 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.battery = None  # the latest uuv/sensors/battery sample (BatterySample), for SYS_STATUS and BATTERY_STATUS
         self.watch = BatteryWatch(cfg)  # the battery failsafes
         self.link_watch = LinkWatch(cfg)  # the lost-contact failsafe
-        self.acoustic = AcousticCommands(cfg.modem_frame_bytes, cfg.acoustic_command_age_s, cfg.fragment_interval_s)
+        self.acoustic = AcousticCommands(cfg.modem_frame_bytes, cfg.acoustic_command_age_s, cfg.fragment_interval_s,
+                                         cfg.modem_parity)  # fmt: skip
         self.battery_late = 0  # samples that came after the control step they were due at
         self.home_ne: tuple[float, float] | None = None  # home on the surface (map); set at the first step armed
         self.ret: HomeReturn | None = None  # the way home (mode "return")
