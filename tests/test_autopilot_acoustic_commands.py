@@ -107,6 +107,22 @@ def test_the_radio_reaches_the_uuv_only_near_the_surface_when_a_depth_is_set():
     assert idealised.radio_up
 
 
+def _dive_and_surface(core) -> tuple[list, list]:
+    """42 s at 10 Hz: on the surface until 15 s, then 20 m down, back up at 35 s; the control steps' commands and
+    (sample time, the frames a ground station reads) of those that carried fragments: at 20 and 30 s only (not at
+    10 s, the radio up, nor at 40 s)."""
+    stepper = ControlStepper(core)
+    ground = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)  # verifies the UUV's signature
+    out = []
+    for k in range(420):
+        depth = 20.0 if 150 <= k < 350 else 0.2
+        out += stepper.on_dvl(round(k * 1e8), True, 20.0)
+        out += stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, depth))
+    sent = [(c.sample_ns, answers(list(c.acoustic), ground)) for c in out if c.acoustic]
+    assert [t for t, _ in sent] == [round(20e9) + 1, round(30e9) + 1]
+    return out, sent
+
+
 def test_under_water_a_high_latency2_goes_up_the_modem_every_period_in_three_harsh_fragments():
     from coopnav import high_latency
     from coopnav.geoframe import map_point
@@ -114,15 +130,7 @@ def test_under_water_a_high_latency2_goes_up_the_modem_every_period_in_three_har
 
     core, _ = started_core(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0)
     core.on_battery(msgs.BatterySample(voltage_v=15.2, current_a=2.5, consumed_wh=10.0, remaining_pct=87.4), 0.0)
-    stepper = ControlStepper(core)
-    ground = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)  # verifies the UUV's signature
-    out = []
-    for k in range(420):  # 42 s at 10 Hz: on the surface until 15 s, then 20 m down, back up at 35 s
-        depth = 20.0 if 150 <= k < 350 else 0.2
-        out += stepper.on_dvl(round(k * 1e8), True, 20.0)
-        out += stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, depth))
-    sent = [(c.sample_ns, answers(list(c.acoustic), ground)) for c in out if c.acoustic]
-    assert [t for t, _ in sent] == [round(20e9) + 1, round(30e9) + 1]  # not at 10 s (radio up), nor at 40 s
+    out, sent = _dive_and_surface(core)
     assert sum(len(c.acoustic) for c in out) == 2 * 3  # 66 bytes: three 32-byte fragments (the full set: six)
     wp = core.executor.current
     for t, frames in sent:
@@ -146,15 +154,7 @@ def test_under_water_the_heartbeat_battery_and_position_go_up_the_modem_every_pe
 
     core, _ = started_core(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0,
                            acoustic_telemetry_format="full")  # fmt: skip
-    stepper = ControlStepper(core)
-    ground = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)  # verifies the UUV's signature
-    out = []
-    for k in range(420):  # 42 s at 10 Hz: on the surface until 15 s, then 20 m down, back up at 35 s
-        depth = 20.0 if 150 <= k < 350 else 0.2
-        out += stepper.on_dvl(round(k * 1e8), True, 20.0)
-        out += stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, depth))
-    sent = [(c.sample_ns, answers(list(c.acoustic), ground)) for c in out if c.acoustic]
-    assert [t for t, _ in sent] == [round(20e9) + 1, round(30e9) + 1]  # not at 10 s (radio up), nor at 40 s
+    out, sent = _dive_and_surface(core)
     for t, frames in sent:
         assert [m.get_type() for m in frames] == ["HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT"]
         heartbeat, _, position = frames
