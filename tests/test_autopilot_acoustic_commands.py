@@ -123,7 +123,7 @@ def _dive_and_surface(core) -> tuple[list, list]:
     return out, sent
 
 
-def test_under_water_a_high_latency2_goes_up_the_modem_every_period_in_three_harsh_fragments():
+def test_under_water_a_high_latency2_goes_up_the_modem_every_period_in_three_harsh_fragments_and_a_parity():
     from coopnav import high_latency
     from coopnav.geoframe import map_point
     from coopnav.schemas import msgs
@@ -131,7 +131,9 @@ def test_under_water_a_high_latency2_goes_up_the_modem_every_period_in_three_har
     core, _ = started_core(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0)
     core.on_battery(msgs.BatterySample(voltage_v=15.2, current_a=2.5, consumed_wh=10.0, remaining_pct=87.4), 0.0)
     out, sent = _dive_and_surface(core)
-    assert sum(len(c.acoustic) for c in out) == 2 * 3  # 66 bytes: three 32-byte fragments (the full set: six)
+    assert sum(len(c.acoustic) for c in out) == 2 * 4  # 66 bytes: three 32-byte fragments and their parity
+    plain, _ = started_core(modem_frame_bytes=32, radio_max_depth_m=0.5, modem_parity=False)
+    assert sum(len(c.acoustic) for c in _dive_and_surface(plain)[0]) == 2 * 3  # (the full set: six)
     wp = core.executor.current
     for t, frames in sent:
         (report,) = frames
@@ -214,7 +216,7 @@ def _dive(core) -> list:
 
 def test_the_telemetry_goes_to_the_modem_one_fragment_per_frame_air_time_and_so_gets_through_its_queue():
     cfg = dict(modem_frame_bytes=32, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0,
-               acoustic_telemetry_format="full")  # six fragments a period: the queue's test
+               acoustic_telemetry_format="full", modem_parity=False)  # six fragments a period: the queue's test
     paced, _ = started_core(**cfg, modem_bitrate_bps=250.0)
     assert paced.acoustic.fragment_interval_s == 32 * 8 / 250.0  # 1.024 s
     out = _dive(paced)
@@ -230,7 +232,7 @@ def test_the_telemetry_goes_to_the_modem_one_fragment_per_frame_air_time_and_so_
 
 def test_the_modem_outbox_keeps_the_newest_fragments_when_it_overflows():
     core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5,
-                           acoustic_telemetry_format="full")  # fmt: skip
+                           acoustic_telemetry_format="full", modem_parity=False)  # fmt: skip
     core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
     for k in range(12):  # 12 x 6 fragments handed in at once: 72 > 64
         core.acoustic.telemetry(core.acoustic_telemetry(2.0 + k))

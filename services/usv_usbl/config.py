@@ -105,7 +105,10 @@ class UsblServiceConfig(StrictModel):
         "the modem one per frame's air time (8 x modem_frame_bytes / this) (default: the scenario link profile's, "
         "typical 1000, harsh 250; None or 0: all at once)",
     )
-    modem_parity: bool = Field(False, description="a parity fragment after the fragments of every frame of two or more (their XOR; coopnav/acoustic/mavlink_frames.py): any one of them may be lost, for one fragment more of air time")
+    modem_parity: bool = Field(
+        True, description="a parity fragment after the fragments of every frame of two or more (their XOR; "
+        "coopnav/acoustic/mavlink_frames.py): any one of them may be lost, for one fragment more of air time",
+    )
     signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY, description="the deployment's MAVLink key (the "
                                                 "relay passes only frames it verifies)")  # fmt: skip
 

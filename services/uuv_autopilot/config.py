@@ -133,7 +133,10 @@ class AutopilotConfig(StrictModel):
         "at once)",
     )
 
-    modem_parity: bool = Field(False, description="a parity fragment after the fragments of every frame of two or more (their XOR; coopnav/acoustic/mavlink_frames.py): any one of them may be lost, for one fragment more of air time")
+    modem_parity: bool = Field(
+        True, description="a parity fragment after the fragments of every frame of two or more (their XOR; "
+        "coopnav/acoustic/mavlink_frames.py): any one of them may be lost, for one fragment more of air time",
+    )
 
     @model_validator(mode="before")
     @classmethod
