@@ -121,7 +121,8 @@ def test_the_uuvs_radio_falls_silent_under_water_and_comes_back_at_the_surface(o
     beats = [(t, high_latency.heartbeat_fields(a).custom_mode) for t, a in relayed
              if a.get_type() == "HIGH_LATENCY2" and a.get_srcSystem() == 1]  # fmt: skip
     sent_s = [10.0 * (t // 10.0) for t, _ in beats]  # from the first control step at or after each 10 s
-    assert len(beats) >= 3 and all(t - s < 2.0 for (t, _), s in zip(beats, sent_s, strict=True)), beats
+    # up within 3 s: two fragments and the parity, 0.51 s of air time apart, the last needed when one is lost
+    assert len(beats) >= 3 and all(t - s < 3.0 for (t, _), s in zip(beats, sent_s, strict=True)), beats
     assert all(np.interp(sent_s, t, depth) > RADIO_DEPTH_M - 0.2), beats  # only under water (the gate: the estimate)
     modes = [mode for _, mode in beats]
     assert 1 in modes and modes[-1] == 5 and modes == sorted(modes), modes
