@@ -254,6 +254,10 @@ class GcsClient:
         return out
 
 
+FAILURE_NAMES = {mav2.HL_FAILURE_FLAG_ESTIMATOR: "estimate stale", mav2.HL_FAILURE_FLAG_BATTERY: "battery",
+                 mav2.HL_FAILURE_FLAG_OFFBOARD_LINK: "lost contact", mav2.HL_FAILURE_FLAG_MISSION: "mission aborted"}  # fmt: skip
+
+
 def report_status(m) -> dict:
     """status()'s fields from a UUV's HIGH_LATENCY2 (coopnav/high_latency.py): what it says of itself under water."""
     beat = high_latency.heartbeat_fields(m)
@@ -264,10 +268,6 @@ def report_status(m) -> dict:
         depth_m=depth, battery_pct=None if m.battery < 0 else m.battery, estimate_s=t_s,
         failures=[name for bit, name in FAILURE_NAMES.items() if m.failure_flags & bit],
     )  # fmt: skip
-
-
-FAILURE_NAMES = {mav2.HL_FAILURE_FLAG_ESTIMATOR: "estimate stale", mav2.HL_FAILURE_FLAG_BATTERY: "battery",
-                 mav2.HL_FAILURE_FLAG_OFFBOARD_LINK: "lost contact", mav2.HL_FAILURE_FLAG_MISSION: "mission aborted"}  # fmt: skip
 
 
 def upload_and_start(

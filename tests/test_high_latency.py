@@ -58,3 +58,20 @@ def test_no_target_no_battery_and_values_beyond_the_fields_range():
     assert m.target_heading == m.heading == round(math.degrees(2 * math.pi - 0.1) / 2) % 180
     assert m.altitude == -32768 and m.groundspeed == 255 and m.climb_rate == -128 and m.airspeed_sp == 0
     assert m.timestamp == 5e9 % 2**32
+
+
+def test_a_ground_stations_reading_of_it_names_the_failures_and_an_unknown_battery():
+    from coopnav.gcs import report_status
+
+    codec = MavlinkCodec(1, 1, None, require_signed=False)
+    s = VehicleState(60.0, 0.0, 0.0, 12.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    m = packed_and_parsed(high_latency.high_latency2(
+        codec.mav, s, TangentPlane((39.5, 2.6)), mav_type=mav2.MAV_TYPE_SUBMARINE,
+        base_mode=mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode=5, system_status=mav2.MAV_STATE_CRITICAL,
+        wp_num=4, target=None, speed_sp_mps=1.0, battery_pct=None,
+        failure_flags=mav2.HL_FAILURE_FLAG_ESTIMATOR | mav2.HL_FAILURE_FLAG_OFFBOARD_LINK,
+    ))  # fmt: skip
+    r = report_status(m)
+    assert (r["armed"], r["custom_mode"], r["mission_current"], r["battery_pct"], r["depth_m"]) == (False, 5, 4, None, 12.0)
+    assert r["failures"] == ["estimate stale", "lost contact"] and r["estimate_s"] == 60.0
+    assert r["system_status"] == mav2.MAV_STATE_CRITICAL

@@ -9,8 +9,8 @@ UDP -> vehicle: frames are routed by target_system (0 = every vehicle; frames wi
 target, like the GCS HEARTBEAT, stay here; with uuv_via_usv the UUV's go to the USV, whose modem relays them) and re-signed with the deployment key on
 signing link LINK_GATEWAY, keeping the GCS's own system/component ids. With
 accept_unsigned_udp = false, UDP frames must already carry a valid signature.
-A submerged UUV's HEARTBEAT (or its HIGH_LATENCY2, which says the same: coopnav/high_latency.py) comes up the USV's modem every few seconds (its acoustic telemetry period, 10 s of sim
-time by default), while a ground station wants one a second (QGroundControl declares a link lost after 3.5 s
+A submerged UUV's HEARTBEAT (or its HIGH_LATENCY2, which says the same: coopnav/high_latency.py) comes up the USV's
+modem every few seconds (its acoustic telemetry period, 10 s of sim time by default), while a ground station wants one a second (QGroundControl declares a link lost after 3.5 s
 without): the last one heard up the modem is sent again every HEARTBEAT_PERIOD_S of wall time, re-signed on
 LINK_GATEWAY, for up to heartbeat_hold_s after it came (then the ground station sees the silence), until one comes
 by radio again.
@@ -53,8 +53,8 @@ class GatewayCore:
                 continue
             kind = m.get_type()
             if kind in ("HEARTBEAT", "HIGH_LATENCY2") and m.get_srcSystem() == SYSID_UUV:
-                beat = m if kind == "HEARTBEAT" else high_latency.heartbeat_fields(m)
-                self._modem_heartbeat = (beat, m.get_srcComponent(), now_wall_s) if via_modem else None  # by radio: nothing to hold
+                beat = m if kind == "HEARTBEAT" else high_latency.heartbeat_fields(m)  # what it says of the heartbeat
+                self._modem_heartbeat = (beat, m.get_srcComponent(), now_wall_s) if via_modem else None  # radio: no hold
             if kind in THROTTLED:
                 key = (m.get_srcSystem(), kind)
                 if now_wall_s - self._last_sent.get(key, -1e9) < self.min_interval:

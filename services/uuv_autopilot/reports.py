@@ -70,7 +70,7 @@ class AutopilotReports:
         """What a ground station needs of the UUV under water, signed for the acoustic link: a HIGH_LATENCY2 (mode,
         armed, state, position, target, battery, failures), or with acoustic_telemetry_format "full" HEARTBEAT
         (mode, armed, state), SYS_STATUS (battery, sensor health) and GLOBAL_POSITION_INT (the navigation's
-        estimate); HEARTBEAT alone before any estimate. Nothing while the radio carries the same (b"")."""
+        estimate); HEARTBEAT and SYS_STATUS before any estimate. Nothing while the radio carries the same (b"")."""
         if self.radio_up:
             return b""
         if self.cfg.acoustic_telemetry_format == "high_latency2" and self.nav is not None:
