@@ -13,8 +13,9 @@ itself), split into fragments that each fit one modem frame:
 
 A signed COMMAND_LONG is 57 bytes at most and a COMMAND_ACK 35: one fragment in the `typical` link's
 64-byte frames, two in `harsh`'s 32. A frame is whole only when every fragment has come (any order,
-duplicates ignored, also those of a frame completed within `timeout_ns`); one lost fragment loses the frame (the ground station sends again). Fragments of a
-frame not completed within `timeout_ns` (TIMEOUT_NS: 60 s) of its first are dropped.
+duplicates ignored, also those of a frame completed within `timeout_ns`); without a parity fragment (below) one lost
+fragment loses the frame (the ground station sends again). Fragments of a frame not completed within `timeout_ns`
+(TIMEOUT_NS: 60 s) of its first are dropped.
 
 A sender may add a **parity fragment** to a frame of two fragments or more (Fragmenter `parity`): index 15 (no
 data fragment has it: a frame has at most 15, indices 0..14), the frame's count, and the XOR of its data fragments,
