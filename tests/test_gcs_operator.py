@@ -180,3 +180,20 @@ def test_an_upload_is_only_with_its_waypoints():
         OperatorConfig(commands=[{"at_s": 1, "command": "upload"}])
     with pytest.raises(ValueError, match="waypoints_m goes with command upload"):
         OperatorConfig(commands=[{"at_s": 1, "command": "return", "waypoints_m": [[1, 2]]}])
+
+
+def test_arm_and_disarm_are_the_uuvs_arm_command_and_a_status_showing_it_armed_confirms_arm_only():
+    from coopnav import uuv_status
+
+    core, uuv = operator(commands=[{"at_s": 10, "command": "arm"}, {"at_s": 11, "command": "disarm"}])
+    m = sent(uuv, core.step(10 * S)[0])
+    assert (m.command, m.param1, m.target_system) == (R.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 1)
+    core.on_uuv_status(uuv_status.UuvStatus(uuv_status.FLAG_ARMED, 0, 3, 12_000, 0.0, 0.0, 5.0, None, 0.0, 0.0), 13 * S)
+    (confirmed,) = core.step(15 * S)[1]
+    assert (confirmed.command, confirmed.event) == ("arm", "confirmed")
+    m = sent(uuv, core.step(17 * S)[0])
+    assert (m.command, m.param1) == (R.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
+    core.on_uuv_status(uuv_status.UuvStatus(0, 0, 3, 18_000, 0.0, 0.0, 5.0, None, 0.0, 0.0), 19 * S)
+    assert core.step(22 * S)[1] == []  # not armed in a status is no confirmation: a disarm ends with its ACK
+    (acked,), _ = core.on_frames(ack(uuv, R.MAV_CMD_COMPONENT_ARM_DISARM), 23 * S)
+    assert (acked.command, acked.event) == ("disarm", "acked") and core.done

@@ -33,13 +33,16 @@ COMMANDS = {  # name -> (MAV_CMD, param1)
     "pause": (mav2.MAV_CMD_DO_PAUSE_CONTINUE, 0.0),
     "continue": (mav2.MAV_CMD_DO_PAUSE_CONTINUE, 1.0),
     "start": (mav2.MAV_CMD_MISSION_START, 0.0),
+    "arm": (mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0),
+    "disarm": (mav2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0),
     "upload": (None, 0.0),  # the mission protocol: MISSION_COUNT, the items asked for, MISSION_ACK
     "station": (mav2.MAV_CMD_DO_REPOSITION, -1.0),  # COMMAND_INT at the point's latitude/longitude
     "follow": (mav2.MAV_CMD_DO_FOLLOW, 0.0),
 }
 STATUS_FLAGS = {"return": uuv_status.FLAG_RETURN, "abort": uuv_status.FLAG_ABORT, "pause": uuv_status.FLAG_HOLD,
-                "continue": uuv_status.FLAG_MISSION, "start": uuv_status.FLAG_MISSION}  # the mode a UUV command asks
-# for, as its status packet says
+                "continue": uuv_status.FLAG_MISSION, "start": uuv_status.FLAG_MISSION,
+                "arm": uuv_status.FLAG_ARMED}  # the mode a UUV command asks for, as its status packet says (disarm:
+# an absence, which a lost packet would fake: only its ACK ends it)
 CONFIRM_WAIT_NS = 2_000_000_000  # a confirming status decides this long after its delivery, if no ACK came
 RESULT_NAMES = {v: k for k, v in vars(mav2).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
 
