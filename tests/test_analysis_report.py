@@ -286,3 +286,28 @@ def test_the_keyframes_of_a_navigation_restarted_from_its_checkpoint_are_both_gr
     assert m.keyframes.t == pytest.approx([0, 60, 120, 130, 190, 250])
     assert m.keyframes.p[:, 1].tolist() == [0.5] * 3 + [1.5] * 3  # each graph's last estimate
     assert m.keyframe_index.tolist() == [0, 1, 2, 3, 4, 5] and m.graph_loop_closures == 3
+
+
+def test_the_modem_frames_each_end_put_together_come_from_its_last_status(tmp_path):
+    path = tmp_path / "modem.mcap"
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        for t_s, node, counters in [
+            (10.0, "usv_usbl", {"relay:frames": 3}),
+            (20.0, "usv_usbl", {"relay:frames": 79, "relay:frames_rebuilt": 23, "relay:frame_incomplete": 13}),
+            (20.0, "uuv_autopilot", {"acoustic:frames": 16, "acoustic:frames_rebuilt": 6, "acoustic:parity_unneeded": 7}),
+            (20.0, "recorder", {"relay:frames": 5}),  # another node's counter of the same name: not read
+        ]:
+            st = msgs.NodeStatus(node=node, counters=counters)
+            st.header.stamp_ns = int(t_s * 1e9)
+            w.write_msg(f"sys/status/{node}", st, int(t_s * 1e9))
+        w.finish()
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert rep["modem_frames"] == {"down": {"frames": 16, "rebuilt": 6, "incomplete": 0},
+                                   "up": {"frames": 79, "rebuilt": 23, "incomplete": 13}}  # fmt: skip
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert ("Frames put together from their fragments: 16 down to the UUV (6 of them rebuilt from their parity "
+            "fragment; 0 more begun but never completed); 79 up to the USV (23 of them") in md  # fmt: skip
+    from coopnav.analysis.modem_frames import modem_frames, modem_frames_section
+
+    assert modem_frames({"usv_usbl": {"relay:frames": 0}}) == {} and modem_frames_section({}) == []  # nothing crossed

@@ -17,6 +17,7 @@ from mcap.stream_reader import StreamReader
 from coopnav import schemas
 from coopnav.analysis.coverage import Ping
 from coopnav.analysis.metrics import Trajectory
+from coopnav.analysis.modem_frames import STATUS_TOPICS
 from coopnav.analysis.pointcloud import decode_cloud
 from coopnav.analysis.run_data import POSE_DECIMATION_S, MethodData, RunData
 from coopnav.recording_reader import ordered_messages
@@ -54,6 +55,7 @@ class _Collector:
             "sys/operator/commands": self._append("operator"), "sim/terrain": self._terrain,
             "link/transmissions": self._append("transmissions"), "sys/events": self._event, "usv/sensors/usbl": self._usbl,
             "usv/usbl/fix": self._usbl_fix, "uuv/sensors/mbes": self._mbes_topic,
+            **{topic: self._node_status for topic in STATUS_TOPICS},
         }  # fmt: skip
 
     def method(self, name: str) -> MethodData:
@@ -99,6 +101,10 @@ class _Collector:
 
     def _battery(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
         self.run.battery[topic.split("/")[0]] = schemas.decode(type_name, data)  # log time order: the last one stays
+
+    def _node_status(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        m = schemas.decode(type_name, data)
+        self.run.node_counters[m.node] = dict(m.counters)  # log time order: the last one stays
 
     def _autopilot_status(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
         m = schemas.decode(type_name, data)

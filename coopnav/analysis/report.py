@@ -15,6 +15,7 @@ from coopnav.analysis.coverage_predict import run_predicted
 from coopnav.analysis.current import current_stats
 from coopnav.analysis.energy import vehicle_energy
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
+from coopnav.analysis.modem_frames import modem_frames
 from coopnav.analysis.motion import usv_motion
 from coopnav.analysis.operator import operator_report
 from coopnav.analysis.owtt_clock import bias_stats
@@ -220,6 +221,7 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
         report["autopilot"]["dark_s"] = run.cutoff_s["uuv"]
     report["operator"] = operator_report(run.operator)
     report["ground_station"] = run.gcs.report(float(run.truth.t[-1]) if len(run.truth) else 0.0)
+    report["modem_frames"] = modem_frames(run.node_counters)
     if len(run.truth) and not report["energy"]:
         missing.append("vehicle energy (sim/energy/*): no energy figures")
     if not run.transmissions:

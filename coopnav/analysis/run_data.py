@@ -89,6 +89,7 @@ class RunData:
     autopilot: AutopilotLog = field(default_factory=AutopilotLog)  # the UUV autopilot's modes and STATUSTEXTs
     gcs: GcsView = field(default_factory=GcsView)  # what a ground station heard of the UUV
     operator: list = field(default_factory=list)  # OperatorCommand of sys/operator/commands (a scripted operator)
+    node_counters: dict = field(default_factory=dict)  # node -> its last sys/status counters (modem_frames.ENDS' nodes)
     usbl_fixes: list = field(default_factory=list)  # (ping time ns, position (3,) m map, covariance (9,) m^2) of usv/usbl/fix
     mbes: list = field(default_factory=list)  # coverage.Ping of every uuv/sensors/mbes ping (finite returns)
     methods: dict[str, MethodData] = field(default_factory=dict)

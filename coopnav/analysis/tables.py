@@ -6,6 +6,7 @@ import io
 
 from coopnav.analysis.autopilot import autopilot_section
 from coopnav.analysis.gcs_view import gcs_view_section
+from coopnav.analysis.modem_frames import modem_frames_section
 from coopnav.analysis.operator import operator_section, operator_summary
 from coopnav.analysis.paper import METHOD_LABELS, TABLE5
 
@@ -130,6 +131,7 @@ def markdown(report: dict) -> str:
     out += autopilot_section(report.get("autopilot", {}))
     out += operator_section(report.get("operator", {}))
     out += gcs_view_section(report.get("ground_station", {}))
+    out += modem_frames_section(report.get("modem_frames", {}))
     mountings = [(name, m) for name, m in report.get("methods", {}).items() if "usbl_mounting_final_deg" in m]
     if "mounting_error_deg" in usbl or mountings:
         out += ["## USBL transceiver mounting", ""]
