@@ -306,3 +306,27 @@ def test_on_resuming_a_run_stopped_mid_way_runs_again_and_a_finished_one_is_kept
     assert finished_report(rundir("done", "ok")) == {"sim_time_s": 42.0}
     assert finished_report(rundir("older", None)) == {"sim_time_s": 42.0}  # from before outcome files
     assert finished_report(rundir("incomplete", "incomplete")) == {"sim_time_s": 42.0}  # it ran to its end
+
+
+def test_the_modem_frames_are_a_run_panel_with_the_shares_rebuilt_and_never_completed(tmp_path):
+    from types import SimpleNamespace
+
+    from coopnav.analysis import sweep_out
+    from coopnav.analysis.sweep_def import PlotSpec, run_panel
+
+    rows = []
+    for parity, seed, rebuilt in (("on", 1, 6), ("on", 2, 10), ("off", 1, 0)):
+        report = {"methods": {}, "modem_frames": {"down": {"frames": 16, "rebuilt": rebuilt, "incomplete": 4},
+                                                  "up": {"frames": 64, "rebuilt": rebuilt, "incomplete": 16}}}  # fmt: skip
+        run = SimpleNamespace(run_id=f"{parity}-{seed}", base="paper-high", seed=seed, params={"parity": parity})
+        rows.append(sweep_out.row_for(run, SimpleNamespace(report=report, status="ok", wall_s=1.0, returncode=0,
+                                                           attempts=1)))  # fmt: skip
+    assert (rows[0]["modem_frames_down"], rows[0]["modem_frames_up"]) == (16, 64)
+    assert rows[0]["modem_rebuilt_pct"] == pytest.approx(100 * 12 / 80)
+    assert rows[0]["modem_incomplete_pct"] == pytest.approx(100 * 20 / 100)  # of the 80 made and the 20 never made
+    empty = sweep_out.row_for(SimpleNamespace(run_id="x", base="b", seed=1, params={}),
+                              SimpleNamespace(report={}, status="ok", wall_s=1.0, returncode=0, attempts=1))  # fmt: skip
+    assert empty["modem_rebuilt_pct"] is None and run_panel("rebuilt_pct") == "modem"
+    md = sweep_out.markdown(rows, "parity", "parity", "", [], ["rebuilt_pct"])
+    assert "| on | 20.0 ± 5.0 (n=2) |" in md and "MAVLink through the modem" in md
+    PlotSpec(metrics=["rebuilt_pct", "incomplete_pct"])

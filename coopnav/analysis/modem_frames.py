@@ -24,6 +24,17 @@ def modem_frames(node_counters: dict[str, dict]) -> dict:
     return out
 
 
+def modem_figures(report: dict) -> dict:
+    """sweep.csv's modem_* (sweep_def.MODEM_METRICS) of report.json's "modem_frames"; None where nothing crossed."""
+    if not report:
+        return dict.fromkeys(("frames_down", "frames_up", "rebuilt_pct", "incomplete_pct"))
+    frames = sum(f["frames"] for f in report.values())
+    begun = frames + sum(f["incomplete"] for f in report.values())
+    return {"frames_down": report.get("down", {}).get("frames", 0), "frames_up": report.get("up", {}).get("frames", 0),
+            "rebuilt_pct": 100.0 * sum(f["rebuilt"] for f in report.values()) / frames,
+            "incomplete_pct": 100.0 * sum(f["incomplete"] for f in report.values()) / begun}  # fmt: skip
+
+
 def modem_frames_section(report: dict) -> list[str]:
     """report.md's "MAVLink through the modem"."""
     if not report:

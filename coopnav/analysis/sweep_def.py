@@ -98,8 +98,15 @@ GCS_METRICS = {  # what a ground station heard of the UUV (report.json ground_st
     "position_age_radio_silent_s": "the same over the seconds without the UUV's radio (sim s; empty if always heard)",
     "heartbeat_gap_max_s": "the longest wait for a UUV HEARTBEAT at the ground station, by any path (sim s)",
 }
+MODEM_METRICS = {  # MAVLink frames through the modem (report.json modem_frames, coopnav/analysis/modem_frames.py)
+    "frames_down": "MAVLink frames the UUV put together from the modem's fragments",
+    "frames_up": "MAVLink frames the USV's relay put together from the modem's fragments",
+    "rebuilt_pct": "of the frames put together, those rebuilt from their parity fragment, both ways (%)",
+    "incomplete_pct": "of the frames begun, those never completed (more fragments lost than the parity covers), "
+                      "both ways (%)",
+}
 RUN_METRICS = {"survey": SURVEY_METRICS, "usbl": USBL_METRICS, "operator": OPERATOR_METRICS,
-               "gcs": GCS_METRICS}  # panels of a run's figures (sweep.csv: <panel>_<metric>)  # fmt: skip
+               "gcs": GCS_METRICS, "modem": MODEM_METRICS}  # panels of a run's figures (sweep.csv: <panel>_<metric>)  # fmt: skip
 
 
 def run_panel(metric: str) -> str | None:
@@ -108,7 +115,7 @@ def run_panel(metric: str) -> str | None:
 
 
 def all_metrics() -> dict[str, str]:
-    return METRICS | SURVEY_METRICS | USBL_METRICS | OPERATOR_METRICS | GCS_METRICS
+    return METRICS | SURVEY_METRICS | USBL_METRICS | OPERATOR_METRICS | GCS_METRICS | MODEM_METRICS
 
 
 COUNTS = ("keyframes", "loop_closures_accepted", "usbl_fixes_received", "usbl_fixes_used", "usbl_fixes_gated",

@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 
 from coopnav.analysis.figure_save import save  # noqa: E402
 from coopnav.analysis.gcs_view import gcs_figures  # noqa: E402
+from coopnav.analysis.modem_frames import modem_figures  # noqa: E402
 from coopnav.analysis.operator import operator_figures  # noqa: E402
 from coopnav.analysis.paper import METHOD_LABELS  # noqa: E402
 from coopnav.analysis.run_data import METHODS  # noqa: E402
@@ -26,9 +27,11 @@ SURVEY = "survey"  # the columns' prefix and the panel of SURVEY_METRICS (a run'
 USBL = "usbl"  # of USBL_METRICS
 OPERATOR = "operator"  # of OPERATOR_METRICS
 GCS = "gcs"  # of GCS_METRICS
-PANELS = (*METHODS, SURVEY, USBL, OPERATOR, GCS)
+MODEM = "modem"  # of MODEM_METRICS
+PANELS = (*METHODS, SURVEY, USBL, OPERATOR, GCS, MODEM)
 LABELS = METHOD_LABELS | {SURVEY: "Survey flown (true path)", USBL: "USBL fixes and the USV",
-                          OPERATOR: "Operator's commands", GCS: "The ground station's view of the UUV"}  # fmt: skip
+                          OPERATOR: "Operator's commands", GCS: "The ground station's view of the UUV",
+                          MODEM: "MAVLink through the modem"}  # fmt: skip
 LINK_FIELDS = ("transmissions", "delivered", "delivery_ratio", "delay_mean_s", "delay_p95_s", "delay_max_s")
 LINK_FATES = tuple(f for f in FATES if f != "delivered")  # one column each (link_delivered above counts those)
 
@@ -63,6 +66,8 @@ def row_for(run, outcome) -> dict:
         row[f"{OPERATOR}_{f}"] = v
     for f, v in gcs_figures(rep.get("ground_station", {})).items():
         row[f"{GCS}_{f}"] = v
+    for f, v in modem_figures(rep.get("modem_frames", {})).items():
+        row[f"{MODEM}_{f}"] = v
     link = rep.get("link", {})
     for f in LINK_FIELDS:
         row[f"link_{f}"] = link.get(f)
