@@ -391,3 +391,24 @@ def test_every_verdict_fits_a_statustext():
         silent._asked, silent.failed = n - 1, True
         for text in (took.verdict(9999.0), refused.verdict(0.0), silent.verdict(0.0)):
             assert len(text) <= 50, text
+
+
+def test_the_refusal_of_the_upload_before_on_its_way_is_not_taken_as_the_new_ones_verdict():
+    """The UUV refuses an upload; while its MISSION_ACK is on its way up, the ground station uploads a new mission.
+    That ACK comes sooner after the new count than an answer to it could (under RTT_SHARE of the shortest round
+    trip): the relay sets it aside and hands the new mission on."""
+    relay, uuv, ground, modem = setup()
+    first = survey_items()
+    first[2] = M.waypoint(first[2].seq, 37.5, 129.5, 5000.0)  # beyond the UUV's limits: refused at item 2
+    ground.upload(first, 0)
+    t = 0
+    while not uuv.server.last_result.startswith("refused"):  # the UUV has just sent its error ACK
+        modem.run(t, t + STEP_NS)
+        t += STEP_NS
+        assert t < 100 * S
+    second = survey_items()[:4]
+    ground.upload(second, t)
+    modem.run(t, 200 * S)
+    assert stored_on_the_uuv(uuv, second) and ground.texts()[-1].startswith("UUV took the mission: 4 items")
+    counters = relay.all_counters()
+    assert (counters["upload_stale_acks"], counters["upload_refused"], counters["upload_delivered"]) == (1, 0, 1)

@@ -130,7 +130,8 @@ class MavlinkRelay:
     def resume(self, upload: StoredUpload, t_ns: int) -> None:
         """Hand `upload` on to the UUV from its start (MISSION_COUNT) at t_ns (also: a stored upload that a
         previous process of this relay had not delivered, relay_storage.py)."""
-        self.delivery = UploadDelivery(self._as_relay.mav, upload, t_ns, self.retry_ns, self.tries, self.window)
+        hint = self.delivery.shortest_round_trip_ns if self.delivery is not None else None  # one it supersedes
+        self.delivery = UploadDelivery(self._as_relay.mav, upload, t_ns, self.retry_ns, self.tries, self.window, hint)
         self._copies = {}
         self._send_delivery([self.delivery.first()], t_ns)
         self.stored_changed = True
@@ -179,6 +180,7 @@ class MavlinkRelay:
         self.counters["upload_repeated_requests"] += d.repeated_requests
         self.counters["upload_fast_resends"] += d.fast_resends
         self.counters["upload_stale_requests"] += d.stale_requests
+        self.counters["upload_stale_acks"] += d.stale_acks
         text = d.verdict((t - d.upload.stored_ns) / 1e9)
         self.notes.append(text)
         severity = mav2.MAV_SEVERITY_INFO if outcome == "delivered" else mav2.MAV_SEVERITY_WARNING

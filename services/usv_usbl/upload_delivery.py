@@ -23,6 +23,9 @@ draw no answer from a UUV that has the item already (its answer was what got los
 replay). With a window every resend is fresh: the UUV has accepted later items of the relay's signing stream, so
 an old copy would be refused as a replay (MAVLink signing takes a stream's timestamps in order only). Times are data
 times: the relay acts on a reply at a fixed age after its delivery, and on a silence at its deadline (relay.py).
+A MISSION_ACK that comes before any request of this upload, sooner after its count than RTT_SHARE of the shortest
+round trip the relay has seen (`rtt_hint_ns`: the superseded delivery's), cannot answer that count: it is the
+verdict on the upload before, which was on its way (counted `stale_acks`, not taken as this one's verdict).
 """
 
 from __future__ import annotations
@@ -59,11 +62,12 @@ RTO_ROUND_TRIPS = 2  # a silence: no progress for retry_ns or this many of the s
 
 
 class UploadDelivery:
-    def __init__(self, mav, upload: StoredUpload, start_ns: int, retry_ns: int, tries: int, window: int = 1):
+    def __init__(self, mav, upload: StoredUpload, start_ns: int, retry_ns: int, tries: int, window: int = 1,
+                 rtt_hint_ns: int | None = None):  # fmt: skip
         self.upload = upload
         self._up = MissionUpload(mav, SYSID_UUV, upload.items, upload.mission_type, own_sysid=SYSID_USV)
         self.retry_ns, self.max_tries, self.window = retry_ns, tries, window
-        self.sent_ns, self.tries = start_ns, 1
+        self.start_ns, self.sent_ns, self.tries = start_ns, start_ns, 1
         self._asked = -1  # the latest item the UUV asked for
         self._next = 0  # the first item not sent yet (since the last go-back)
         self.failed = False
@@ -75,7 +79,9 @@ class UploadDelivery:
         self._sent_at: dict[int, int] = {-1: start_ns}  # item (-1: the count) -> when it was last sent
         self._sent_again: set[int] = set()  # items sent more than once: no round trip measured on their answers
         self._rtt_ns: int | None = None  # the shortest time from a send to the UUV's answer to it
+        self._rtt_hint_ns = rtt_hint_ns  # the same, of the delivery this one superseded (None: none)
         self.stale_requests = 0
+        self.stale_acks = 0
 
     @property
     def result(self) -> int | None:
@@ -109,8 +115,19 @@ class UploadDelivery:
             self._asked, self._repeats = msg.seq, 0
             self.sent_ns, self.tries = t_ns, 1
             return self._window_from(max(self._next, msg.seq), t_ns)
+        if self._asked < 0 and self.upload.items and self._too_soon(t_ns):
+            self.stale_acks += 1  # the verdict on the upload before, on its way when this one's count went
+            return []
         self._up.on_message(msg)  # its MISSION_ACK: the verdict
         return []
+
+    @property
+    def shortest_round_trip_ns(self) -> int | None:
+        return self._rtt_ns if self._rtt_ns is not None else self._rtt_hint_ns
+
+    def _too_soon(self, t_ns: int) -> bool:
+        rtt = self.shortest_round_trip_ns
+        return rtt is not None and t_ns - self.start_ns < RTT_SHARE * rtt  # since the count first went
 
     def _repeated(self, seq: int, t_ns: int) -> list:
         """A request for the item asked for before: the FAST_REPEATS-th for it, with later items sent, says those
