@@ -6,7 +6,9 @@ With --mcap it writes a short synthetic run.mcap instead and leaves the analysis
 to the sweep. latency_s = 99 makes it fail (exit 3); latency_s = 77 makes it a long run (it
 writes its pid to <out>/pid and sleeps a minute); latency_s = 55 writes its report, then lingers
 until SIGTERM and exits 0 (a run that completed as the stop reached it); latency_s = 44 fails (exit 4) the
-first time it runs in a run directory (a marker beside it says so) and succeeds the next time.
+first time it runs in a run directory (a marker beside it says so) and succeeds the next time; latency_s = 66
+installs `coopnav up`'s stop handlers (coopnav/stopsignal.py: they stop it when its starter dies too), writes its pid
+to <out>/pid and waits up to a minute for a stop (then writes <out>/stopped and exits 0).
 """
 
 from __future__ import annotations
@@ -54,6 +56,17 @@ def main() -> int:
     if lat == 77:
         (out / "pid").write_text(str(os.getpid()))
         time.sleep(60)
+    if lat == 66:
+        import threading
+
+        from coopnav.stopsignal import install_stop_handlers
+
+        stop = threading.Event()
+        install_stop_handlers(stop, dump_after_s=None)
+        (out / "pid").write_text(str(os.getpid()))
+        if stop.wait(60):
+            (out / "stopped").write_text("")
+        return 0
     if a.mcap:
         from coopnav.analysis.synthetic import SyntheticRun, write_synthetic
 

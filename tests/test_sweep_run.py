@@ -330,3 +330,41 @@ def test_the_modem_frames_are_a_run_panel_with_the_shares_rebuilt_and_never_comp
     md = sweep_out.markdown(rows, "parity", "parity", "", [], ["rebuilt_pct"])
     assert "| on | 20.0 ± 5.0 (n=2) |" in md and "MAVLink through the modem" in md
     PlotSpec(metrics=["rebuilt_pct", "incomplete_pct"])
+
+
+def test_a_sweep_killed_with_sigkill_takes_its_runs_with_it(tmp_path):
+    """A sweep that cannot stop its runs (SIGKILL) still ends them: each `coopnav up` it started stops as on a
+    SIGTERM when the sweep dies (coopnav/parent_watch.py; the stand-in installs the same stop handlers)."""
+    import contextlib
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from tests.conftest import ROOT
+
+    command = ", ".join(f'"{part}"' for part in ["{python}", str(FAKE_UP), *FAKE[2:]])
+    definition = (
+        DEF_2X2.replace("values = [0.0, 2.0]", "values = [66]").replace("seeds = [1, 2]", "seeds = [1]")
+        .replace("values = [0, 50]", "values = [0]").replace("[1.0, 0.5]", "[1.0]")
+        .replace('duration_s = 60', f"duration_s = 60\ncommand = [{command}]")
+    )  # fmt: skip
+    (tmp_path / "d.toml").write_text(definition)
+    sweep = subprocess.Popen([sys.executable, "-m", "coopnav.cli", "sweep", str(tmp_path / "d.toml"), "--out",
+                              str(tmp_path / "s"), "--jobs", "1", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)  # fmt: skip
+    run = tmp_path / "s" / "runs" / "latency_s=66_loss_pct=0_seed=1"
+    deadline = time.monotonic() + 60
+    while not (run / "pid").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    pid = int((run / "pid").read_text())
+    sweep.kill()
+    sweep.wait()
+    deadline = time.monotonic() + 20
+    while not (run / "stopped").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    try:
+        assert (run / "stopped").exists()  # it stopped as on a SIGTERM, long before its minute
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
