@@ -223,22 +223,22 @@ def status(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_K
         typer.echo(_report_line(vehicle, s))
         return
     s = _gcs_call(router, vehicle, key, lambda g: g.status(timeout_s=timeout), via)
-    mode = _mode_name(vehicle, s["custom_mode"])
-    line = (f"{vehicle} (sysid {s['sysid']}): {mode}, {'armed' if s['armed'] else 'disarmed'}, mission "
-            f"{MISSION_STATES.get(s['mission_state'], '?')} item {s['mission_current']}/{s['mission_total']}")  # fmt: skip
+    line = (f"{_vehicle_state(vehicle, s)}, mission {MISSION_STATES.get(s['mission_state'], '?')} item "
+            f"{s['mission_current']}/{s['mission_total']}")  # fmt: skip
     if "lat" in s:
         line += f", at {s['lat']:.6f} {s['lon']:.6f} depth {s['depth_m']:.1f} m"
     typer.echo(line)
 
 
-def _mode_name(vehicle: str, custom_mode: int) -> str:
-    modes = mavlink.CUSTOM_MODES[vehicle]
-    return modes[custom_mode] if custom_mode < len(modes) else str(custom_mode)
+def _vehicle_state(vehicle: str, s: dict) -> str:
+    """"uuv (sysid 1): mission, armed" of a status() or report() dict."""
+    modes, mode = mavlink.CUSTOM_MODES[vehicle], s["custom_mode"]
+    name = modes[mode] if mode < len(modes) else str(mode)
+    return f"{vehicle} (sysid {s['sysid']}): {name}, {'armed' if s['armed'] else 'disarmed'}"
 
 
 def _report_line(vehicle: str, s: dict) -> str:
-    line = (f"{vehicle} (sysid {s['sysid']}): {_mode_name(vehicle, s['custom_mode'])}, "
-            f"{'armed' if s['armed'] else 'disarmed'}, item {s['mission_current']}, at {s['lat']:.6f} {s['lon']:.6f} "
+    line = (f"{_vehicle_state(vehicle, s)}, item {s['mission_current']}, at {s['lat']:.6f} {s['lon']:.6f} "
             f"depth {s['depth_m']:.0f} m")  # fmt: skip
     if s["battery_pct"] is not None:
         line += f", battery {s['battery_pct']} %"

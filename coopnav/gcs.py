@@ -254,10 +254,6 @@ class GcsClient:
         return out
 
 
-FAILURE_NAMES = {mav2.HL_FAILURE_FLAG_ESTIMATOR: "estimate stale", mav2.HL_FAILURE_FLAG_BATTERY: "battery",
-                 mav2.HL_FAILURE_FLAG_OFFBOARD_LINK: "lost contact", mav2.HL_FAILURE_FLAG_MISSION: "mission aborted"}  # fmt: skip
-
-
 def report_status(m) -> dict:
     """status()'s fields from a UUV's HIGH_LATENCY2 (coopnav/high_latency.py): what it says of itself under water."""
     beat = high_latency.heartbeat_fields(m)
@@ -266,7 +262,7 @@ def report_status(m) -> dict:
         sysid=m.get_srcSystem(), mav_type=beat.type, armed=bool(beat.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED),
         custom_mode=beat.custom_mode, system_status=beat.system_status, mission_current=m.wp_num, lat=lat, lon=lon,
         depth_m=depth, battery_pct=None if m.battery < 0 else m.battery, estimate_s=t_s,
-        failures=[name for bit, name in FAILURE_NAMES.items() if m.failure_flags & bit],
+        failures=[name for bit, name in high_latency.FAILURE_NAMES.items() if m.failure_flags & bit],
     )  # fmt: skip
 
 

@@ -20,6 +20,10 @@ from coopnav.geoframe import GeoFrame
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.telemetry import VehicleState, true_yaw
 
+# The failure flags the UUV sets (services/uuv_autopilot/reports.py), as a ground station names them
+FAILURE_NAMES = {mav2.HL_FAILURE_FLAG_ESTIMATOR: "estimate stale", mav2.HL_FAILURE_FLAG_BATTERY: "battery",
+                 mav2.HL_FAILURE_FLAG_OFFBOARD_LINK: "lost contact", mav2.HL_FAILURE_FLAG_MISSION: "mission aborted"}  # fmt: skip
+
 
 @dataclass(frozen=True)
 class Target:

@@ -35,6 +35,9 @@ KIND = "mavlink"  # AcousticPacket.kind
 HEADER_BYTES = 2
 MAX_FRAGMENTS = 15
 PARITY_INDEX = 15  # a parity fragment's index: never a data fragment's (at most 15 of them: 0..14)
+PARITY_DESCRIPTION = ("a parity fragment after the fragments of every frame of two or more (their XOR; "
+                      "coopnav/acoustic/mavlink_frames.py): any one of them may be lost, for one fragment more of air "
+                      "time")  # the modem_parity option of both ends (uuv_autopilot, usv_usbl)
 TIMEOUT_NS = 60_000_000_000  # an incomplete frame's fragments are dropped this long after its first
 _STX_V2, _STX_V1 = 0xFD, 0xFE
 _SIGNED = 0x01  # MAVLink 2 incompat flag: a 13-byte signature follows the checksum
@@ -93,11 +96,11 @@ def frame_air_time_s(frame_bytes: int, bitrate_bps: float | None) -> float:
 
 
 def _xor(chunks, size: int) -> bytes:
-    out = bytearray(size)
+    """The XOR of byte strings, each padded with zeros to `size`."""
+    acc = 0
     for c in chunks:
-        for i, b in enumerate(c):
-            out[i] ^= b
-    return bytes(out)
+        acc ^= int.from_bytes(c.ljust(size, b"\0"))
+    return acc.to_bytes(size)
 
 
 def frame_length(data: bytes) -> int:

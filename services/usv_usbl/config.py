@@ -15,7 +15,13 @@ import numpy as np
 from pydantic import Field, ValidationInfo, model_validator
 
 from coopnav import geometry, mavlink
-from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_bitrate, fill_frame_bytes, frame_air_time_s
+from coopnav.acoustic.mavlink_frames import (
+    HEADER_BYTES,
+    PARITY_DESCRIPTION,
+    fill_bitrate,
+    fill_frame_bytes,
+    frame_air_time_s,
+)
 from coopnav.config import StrictModel
 from coopnav.profiles import profile
 from coopnav.vehicles import UsvGeometry
@@ -105,10 +111,7 @@ class UsblServiceConfig(StrictModel):
         "the modem one per frame's air time (8 x modem_frame_bytes / this) (default: the scenario link profile's, "
         "typical 1000, harsh 250; None or 0: all at once)",
     )
-    modem_parity: bool = Field(
-        True, description="a parity fragment after the fragments of every frame of two or more (their XOR; "
-        "coopnav/acoustic/mavlink_frames.py): any one of them may be lost, for one fragment more of air time",
-    )
+    modem_parity: bool = Field(True, description=PARITY_DESCRIPTION)
     signing_key: mavlink.SigningKeyName = Field(mavlink.DEFAULT_KEY, description="the deployment's MAVLink key (the "
                                                 "relay passes only frames it verifies)")  # fmt: skip
 

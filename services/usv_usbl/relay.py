@@ -123,6 +123,7 @@ class MavlinkRelay:
     def _deliver(self, upload: StoredUpload, t_ns: int) -> None:
         if self.delivery is not None and not self.delivery.done:
             self.counters["upload_superseded"] += 1
+            self._count(self.delivery)
             self.notes.append("a new upload replaces the one still on its way to the UUV")
         self.counters["upload_stored"] += 1
         self.resume(upload, t_ns)
@@ -176,15 +177,16 @@ class MavlinkRelay:
         self.delivery, self.stored_changed = None, True
         outcome = "failed" if d.failed else "delivered" if d.result == mav2.MAV_MISSION_ACCEPTED else "refused"
         self.counters[f"upload_{outcome}"] += 1
-        self.counters["upload_resends"] += d.resends
-        self.counters["upload_repeated_requests"] += d.repeated_requests
-        self.counters["upload_fast_resends"] += d.fast_resends
-        self.counters["upload_stale_requests"] += d.stale_requests
-        self.counters["upload_stale_acks"] += d.stale_acks
+        self._count(d)
         text = d.verdict((t - d.upload.stored_ns) / 1e9)
         self.notes.append(text)
         severity = mav2.MAV_SEVERITY_INFO if outcome == "delivered" else mav2.MAV_SEVERITY_WARNING
         return self._as_uuv.pack(self._text(severity, text)), t
+
+    def _count(self, d: UploadDelivery) -> None:
+        """A delivery's figures into the relay's counters, once it ended or was superseded."""
+        for name in ("resends", "repeated_requests", "fast_resends", "stale_requests", "stale_acks"):
+            self.counters[f"upload_{name}"] += getattr(d, name)
 
     def _text(self, severity: int, text: str):
         return self._as_uuv.mav.statustext_encode(severity, text.encode()[:50])

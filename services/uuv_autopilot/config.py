@@ -8,7 +8,13 @@ from typing import Literal
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from coopnav import mavlink
-from coopnav.acoustic.mavlink_frames import HEADER_BYTES, fill_bitrate, fill_frame_bytes, frame_air_time_s
+from coopnav.acoustic.mavlink_frames import (
+    HEADER_BYTES,
+    PARITY_DESCRIPTION,
+    fill_bitrate,
+    fill_frame_bytes,
+    frame_air_time_s,
+)
 from coopnav.config import StrictModel
 
 
@@ -115,7 +121,7 @@ class AutopilotConfig(StrictModel):
     )
     acoustic_telemetry_format: Literal["high_latency2", "full"] = Field(
         "high_latency2", description="what goes up the modem each acoustic_telemetry_period_s: HIGH_LATENCY2 (one "
-        "67-byte frame: mode, position, heading, target, speeds, battery, failures; coopnav/high_latency.py) or "
+        "66-byte frame: mode, position, heading, target, speeds, battery, failures; coopnav/high_latency.py) or "
         "\"full\": HEARTBEAT, SYS_STATUS and GLOBAL_POSITION_INT (~145 bytes)",
     )
     radio_max_depth_m: float | None = Field(
@@ -132,11 +138,7 @@ class AutopilotConfig(StrictModel):
         "does not overflow its queue (default: the scenario link profile's, typical 1000, harsh 250; None or 0: all "
         "at once)",
     )
-
-    modem_parity: bool = Field(
-        True, description="a parity fragment after the fragments of every frame of two or more (their XOR; "
-        "coopnav/acoustic/mavlink_frames.py): any one of them may be lost, for one fragment more of air time",
-    )
+    modem_parity: bool = Field(True, description=PARITY_DESCRIPTION)
 
     @model_validator(mode="before")
     @classmethod
