@@ -130,10 +130,11 @@ def setup(node: Node) -> None:
     keep_orders = kept_orders(node, core)
 
     def on_frame(m) -> None:
-        send(mav.on_mavlink(m.data))
+        answers = mav.on_mavlink(m.data)
+        keep_orders()  # first: an order is on disk before its ACK goes (a ground station may count on it)
+        send(answers)
         for k, v in mav.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
-        keep_orders()
 
     node.subscribe("usv/sensors/gnss", on_gnss)
     node.subscribe("usv/sensors/ahrs", on_ahrs)

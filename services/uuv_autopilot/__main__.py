@@ -58,10 +58,11 @@ def setup(node: Node) -> None:
         if not core.radio_up:  # a ground station's radio does not reach it under water
             node.count("radio_submerged_unheard")
             return
-        send(core.on_mavlink(m.data))
+        answers = core.on_mavlink(m.data)
+        store()  # first: a mission is on disk before its ACK goes
+        send(answers)
         for k, v in core.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
-        store()
 
     stepper = ControlStepper(core, causal=cfg.dvl_order == "causal")
     for template in SPEC.publishes:  # up front: the first command must not be lost while routes form
@@ -71,9 +72,9 @@ def setup(node: Node) -> None:
         for c in commands:
             cmd = msgs.ThrusterCommand(setpoints=c.setpoints, next_sample_ns=c.next_sample_ns)
             node.publish("uuv/cmd/thrusters", cmd, sample_ns=c.sample_ns)
-            send(c.events)
             if c.events or c.acoustic:  # an item reached, the mission complete, a relayed command: keep it
-                store()
+                store()  # before the events and answers go, as for a radio frame
+            send(c.events)
             if c.status:
                 acoustic(c, "uuv_status", c.status)
             for fragment in c.acoustic:
