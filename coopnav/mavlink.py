@@ -60,6 +60,7 @@ LINK_OPERATOR = 3
 LINK_ACOUSTIC = 4
 LINK_RELAY = 5
 LINK_ACOUSTIC_TELEMETRY = 6
+LINK_GATEWAY_MODEM = 7  # the gateway's high-latency link: frames for the UUV by the USV's modem
 VEHICLE_SYSIDS = {"uuv": SYSID_UUV, "usv": SYSID_USV}
 # HEARTBEAT custom_mode of each vehicle: the index of its autopilot's mode / follower's state.
 CUSTOM_MODES = {

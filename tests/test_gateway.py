@@ -18,8 +18,15 @@ from pathlib import Path
 
 import pytest
 
-from coopnav import bus, schemas
-from coopnav.mavlink import mavlink2
+from coopnav import bus, mavlink, schemas
+from coopnav.mavlink import (
+    LINK_ACOUSTIC_TELEMETRY,
+    LINK_GATEWAY,
+    LINK_GATEWAY_MODEM,
+    LINK_VEHICLE,
+    MavlinkCodec,
+    mavlink2,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -100,4 +107,88 @@ def test_udp_gcs_sees_both_vehicles_uploads_and_starts_a_mission():
     assert seen["arm_ack"] == mavlink2.MAV_RESULT_ACCEPTED
     assert seen["start_ack"] == mavlink2.MAV_RESULT_ACCEPTED
     assert seen["uuv_mode"] == {"custom_mode": 1, "armed": True}
+    assert all(code == 0 for code in codes.values()), (codes, logs)
+
+
+
+def _datagrams(sock: socket.socket, wait_s: float) -> list:
+    """(message, sender) of every MAVLink message that came on sock within wait_s (signatures checked)."""
+    parser, out, deadline = MavlinkCodec(0, 0, mavlink.load_key(mavlink.DEFAULT_KEY)), [], time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        sock.settimeout(max(0.01, deadline - time.monotonic()))
+        try:
+            data, sender = sock.recvfrom(65535)
+        except TimeoutError:
+            break
+        out += [(m, sender) for m in parser.parse(data)]
+    return out
+
+
+@pytest.mark.system
+def test_the_submerged_uuv_through_the_modem_has_a_udp_link_of_its_own_beside_its_radio():
+    """uuv_modem_udp_target: the UUV's radio on the first link, what the USV's modem relays on the second (a link a
+    ground station marks high latency), and each link's frames for the UUV go the way they came."""
+    router = f"tcp/127.0.0.1:{free_port()}"
+    radio_port, modem_port = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
+    env = {**os.environ, "COOPNAV_ROUTER": router, "PYTHONPATH": str(ROOT)}
+    procs = [("router", spawn(["-m", "services.router", "--listen", router], env))]
+    time.sleep(0.5)
+    procs.append(("mavlink_gateway", spawn(["-m", "services.mavlink_gateway", "--scenario", "paper-high",
+                                            "--set", f"udp_target=127.0.0.1:{radio_port}",
+                                            "--set", f"uuv_modem_udp_target=127.0.0.1:{modem_port}"], env)))  # fmt: skip
+    sockets = []
+    for port in (radio_port, modem_port):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", port))
+        sockets.append(s)
+    radio, modem = sockets
+    key = mavlink.load_key(mavlink.DEFAULT_KEY)
+    uuv_radio, uuv_acoustic = MavlinkCodec(1, 1, key, LINK_VEHICLE), MavlinkCodec(1, 1, key, LINK_ACOUSTIC_TELEMETRY)
+    qgc = MavlinkCodec(255, 190, None, require_signed=False)  # QGroundControl signs nothing
+    frame_type = "coopnav.v1.MavlinkFrame"
+    into = {"uuv/mavlink/in/qgc": [], "usv/mavlink/in/qgc": []}
+    heard = {"radio": [], "modem": []}
+    try:
+        with bus.open_session(router) as session:
+            pubs = {k: session.declare_publisher(k, encoding=bus.encoding_for(frame_type))
+                    for k in ("uuv/mavlink/out", "usv/mavlink/relayed")}  # fmt: skip
+            subs = [session.declare_subscriber(k, lambda s, k=k: into[k].append(
+                schemas.decode(frame_type, s.payload.to_bytes()).data)) for k in into]  # fmt: skip
+            deadline = time.monotonic() + 30
+            while not (heard["radio"] and heard["modem"]) and time.monotonic() < deadline:  # until the gateway is up
+                beat = uuv_radio.mav.heartbeat_encode(mavlink2.MAV_TYPE_SUBMARINE, 0, 0, 1, 4)
+                report = uuv_acoustic.mav.high_latency2_encode(
+                    1000, mavlink2.MAV_TYPE_SUBMARINE, 0, 1, 375000000, 1295000000, -20, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                    0, 0, 0, 0, 0, 80, 1, 0, 0, 0, 0)  # fmt: skip
+                for topic, codec, m in (("uuv/mavlink/out", uuv_radio, beat), ("usv/mavlink/relayed", uuv_acoustic, report)):
+                    pubs[topic].put(schemas.msgs.MavlinkFrame(data=codec.pack(m), source="uuv").SerializeToString())
+                heard["radio"] += _datagrams(radio, 0.3)
+                heard["modem"] += _datagrams(modem, 0.3)
+            heard["radio"] += _datagrams(radio, 1.5)  # long enough for a held heartbeat (1 s), were there one
+            heard["modem"] += _datagrams(modem, 1.5)
+            rtl = qgc.pack(qgc.mav.command_long_encode(1, 1, mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, *[0] * 7))
+            to_usv = qgc.pack(qgc.mav.command_long_encode(2, 1, mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, *[0] * 7))
+            if heard["radio"] and heard["modem"]:
+                modem.sendto(rtl + to_usv, heard["modem"][0][1])  # to the socket the gateway sends from
+                radio.sendto(rtl, heard["radio"][0][1])
+            deadline = time.monotonic() + 10
+            while not (into["uuv/mavlink/in/qgc"] and into["usv/mavlink/in/qgc"]) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(0.3)
+            for s in subs:
+                s.undeclare()
+            for p in pubs.values():
+                p.undeclare()
+    finally:
+        for s in sockets:
+            s.close()
+        codes = stop(procs)
+    logs = {name: p.stdout.read()[-1500:] for name, p in procs}
+    assert {m.get_type() for m, _ in heard["radio"]} == {"HEARTBEAT"}, logs  # the radio's, nothing relayed
+    assert {m.get_type() for m, _ in heard["modem"]} == {"HIGH_LATENCY2"}  # the modem's, and no held heartbeats
+    parser = MavlinkCodec(0, 0, key)
+    (by_radio,), (by_modem,) = into["uuv/mavlink/in/qgc"], into["usv/mavlink/in/qgc"]
+    assert [m.target_system for m in parser.parse(by_radio)] == [1] and by_radio[-13] == LINK_GATEWAY
+    assert [m.target_system for m in parser.parse(by_modem)] == [1]  # the USV's frame is not the modem link's
+    assert by_modem[-13] == LINK_GATEWAY_MODEM  # a signing stream of its own beside the radio link's
     assert all(code == 0 for code in codes.values()), (codes, logs)

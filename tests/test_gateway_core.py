@@ -102,3 +102,20 @@ def test_a_high_latency2_up_the_modem_passes_to_the_ground_station_and_is_held_a
         1, 1, 12, 217, 1, 4)  # fmt: skip
     assert core.vehicle_to_udp("uuv", uuv.pack(uuv.mav.high_latency2_encode(*[0] * 27)), 0.1, via_modem=True) == b""
     assert core.counters["throttled"] == 1  # at most telemetry_max_hz, like the other telemetry
+
+
+def test_the_modem_link_is_one_or_the_other_for_the_uuv_in_one_line():
+    import pytest
+
+    from coopnav.config import ConfigError, build_config, load_scenario
+    from services.mavlink_gateway.config import GatewayConfig
+
+    sc = load_scenario("paper-high")
+    cfg = build_config(GatewayConfig, sc, "mavlink_gateway", ["uuv_modem_udp_target=127.0.0.1:14551"])
+    assert cfg.modem_link and not cfg.uuv_via_usv
+    for sets, why in ((["uuv_via_usv=true"], "choose one"), (["vehicles=[\"usv\"]"], "needs \"uuv\" in vehicles"),
+                      ([], "expected HOST:PORT"), (["allow_remote=false"], "not loopback")):  # fmt: skip
+        target = "localhost:x" if why == "expected HOST:PORT" else "10.0.0.7:14551" if why == "not loopback" else "127.0.0.1:1"
+        with pytest.raises(ConfigError, match=why) as e:
+            build_config(GatewayConfig, sc, "mavlink_gateway", [f"uuv_modem_udp_target={target}", *sets])
+        assert "\n" not in str(e.value).strip()

@@ -30,6 +30,15 @@ class GatewayConfig(StrictModel):
         "them down the acoustic link, and pass the UUV's answers from usv/mavlink/relayed (a submerged UUV has no "
         "radio); its telemetry still comes from uuv/mavlink/out",
     )
+    uuv_modem_udp_target: str = Field(
+        "", description="a second UDP link, for the UUV through the USV's modem only: the UUV's answers and acoustic "
+        "telemetry (HIGH_LATENCY2) from usv/mavlink/relayed go there, and the ground station's frames for the UUV "
+        "from it go to usv/mavlink/in/qgc for the modem; the first link then carries the UUV's radio. Mark it "
+        "\"High Latency\" in QGroundControl (its link settings): it stays the UUV's second link while the radio "
+        "is heard and becomes the first when the radio falls silent, as an Iridium link does for ArduPilot. "
+        "\"\" = none (e.g. 127.0.0.1:14551)",
+    )
+    uuv_modem_udp_bind: str = Field("127.0.0.1:0", description="the modem link's local UDP socket (0 = any port)")
     uuv_heartbeat_hold_s: float = Field(
         30.0, ge=0, allow_inf_nan=False, description="with uuv_via_usv: the UUV's last HEARTBEAT heard up the modem "
         "is sent to the ground station again every second for up to this long after it came (wall clock; 0: never), "
@@ -37,10 +46,17 @@ class GatewayConfig(StrictModel):
         "UUV between its acoustic heartbeats",
     )
 
-    @field_validator("udp_target", "udp_bind")
+    @field_validator("udp_target", "udp_bind", "uuv_modem_udp_bind")
     @classmethod
     def _hostport(cls, v: str) -> str:
         split_hostport(v)
+        return v
+
+    @field_validator("uuv_modem_udp_target")
+    @classmethod
+    def _optional_hostport(cls, v: str) -> str:
+        if v:
+            split_hostport(v)
         return v
 
     @field_validator("vehicles")
@@ -52,9 +68,24 @@ class GatewayConfig(StrictModel):
         return v
 
     @model_validator(mode="after")
+    def _modem_link(self):
+        if self.uuv_modem_udp_target and self.uuv_via_usv:
+            raise ValueError("uuv_modem_udp_target and uuv_via_usv: choose one (the modem link carries the UUV's "
+                             "frames through the USV beside its radio; uuv_via_usv sends all of them through the USV)")
+        if self.uuv_modem_udp_target and "uuv" not in self.vehicles:
+            raise ValueError("uuv_modem_udp_target needs \"uuv\" in vehicles")
+        return self
+
+    @property
+    def modem_link(self) -> bool:
+        return bool(self.uuv_modem_udp_target)
+
+    @model_validator(mode="after")
     def _loopback(self):
         if not self.allow_remote:
-            for name in ("udp_target", "udp_bind"):
+            names = ("udp_target", "udp_bind") + (("uuv_modem_udp_target", "uuv_modem_udp_bind") if self.modem_link
+                                                  else ())  # fmt: skip
+            for name in names:
                 host = split_hostport(getattr(self, name))[0]
                 if host != "localhost" and not ipaddress.ip_address(host).is_loopback:
                     raise ValueError(f"{name} {host} is not loopback; set allow_remote = true to expose the vehicles")

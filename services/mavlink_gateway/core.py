@@ -7,7 +7,8 @@ the simulation runs many times faster than a GCS expects; everything else (missi
 protocol, COMMAND_ACK, MISSION_ITEM_REACHED) always passes.
 UDP -> vehicle: frames are routed by target_system (0 = every vehicle; frames without a
 target, like the GCS HEARTBEAT, stay here; with uuv_via_usv the UUV's go to the USV, whose modem relays them) and re-signed with the deployment key on
-signing link LINK_GATEWAY, keeping the GCS's own system/component ids. With
+signing link LINK_GATEWAY (signing_link: LINK_GATEWAY_MODEM for the high-latency link's core, another stream
+for the same ground station), keeping the GCS's own system/component ids. With
 accept_unsigned_udp = false, UDP frames must already carry a valid signature.
 A submerged UUV's HEARTBEAT (or its HIGH_LATENCY2, which says the same: coopnav/high_latency.py) comes up the USV's
 modem every few seconds (its acoustic telemetry period, 10 s of sim time by default), while a ground station wants one a second (QGroundControl declares a link lost after 3.5 s
@@ -30,8 +31,10 @@ HEARTBEAT_PERIOD_S = 1.0  # a held heartbeat's period (MAVLink's 1 Hz), wall clo
 
 class GatewayCore:
     def __init__(self, key: bytes, vehicles: list[str], accept_unsigned: bool, telemetry_max_hz: float,
-                 uuv_via_usv: bool = False, heartbeat_hold_s: float = 0.0):  # fmt: skip
+                 uuv_via_usv: bool = False, heartbeat_hold_s: float = 0.0,
+                 signing_link: int = LINK_GATEWAY):  # fmt: skip
         self.key = key
+        self.signing_link = signing_link
         self.heartbeat_hold_s = heartbeat_hold_s if uuv_via_usv else 0.0
         self.carriers = {v: ("usv" if v == "uuv" and uuv_via_usv else v) for v in vehicles}  # whose key a frame takes
         self.vehicles = {VEHICLE_SYSIDS[v]: v for v in vehicles}
@@ -104,7 +107,7 @@ class GatewayCore:
     def _signer(self, sysid: int, compid: int) -> MavlinkCodec:
         codec = self._signers.get((sysid, compid))
         if codec is None:
-            codec = self._signers[(sysid, compid)] = MavlinkCodec(sysid, compid, self.key, LINK_GATEWAY)
+            codec = self._signers[(sysid, compid)] = MavlinkCodec(sysid, compid, self.key, self.signing_link)
         return codec
 
     def rejected(self) -> Counter:

@@ -4,7 +4,9 @@ COMMAND_LONG handled (each answered with COMMAND_ACK): COMPONENT_ARM_DISARM, MIS
 (param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, NAV_RETURN_TO_LAUNCH, DO_SET_HOME
 (param1 1 = here, 0 = param5/6 latitude/longitude; as COMMAND_INT x/y in 1e-7 deg), GET_HOME_POSITION,
 REQUEST_MESSAGE (param1 = HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT,
-MISSION_CURRENT, HOME_POSITION, HIGH_LATENCY2: all of it in one frame, for a request through the modem).
+MISSION_CURRENT, HOME_POSITION, HIGH_LATENCY2: all of it in one frame, for a request through the modem),
+CONTROL_HIGH_LATENCY (param1 1 / 0: the periodic reports up the modem on / off; what QGroundControl sends when a
+link marked high latency becomes, or stops being, the vehicle's first link).
 """
 
 from __future__ import annotations
@@ -62,6 +64,11 @@ class AutopilotCommands:
             if self.home_ne is None:
                 return [self._ack(msg, R.MAV_RESULT_DENIED)]
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED), self._home_position()]
+        if c == R.MAV_CMD_CONTROL_HIGH_LATENCY:  # answers to requests and commands go up the modem either way
+            if p1 not in (0.0, 1.0):
+                return [self._ack(msg, R.MAV_RESULT_DENIED)]
+            self.acoustic_reports_on = p1 == 1.0
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
         if c == R.MAV_CMD_REQUEST_MESSAGE:
             out = self._requested(int(p1) if math.isfinite(p1) else -1)
             if out is None:

@@ -115,9 +115,10 @@ class AutopilotConfig(StrictModel):
         "(data time: the same step every run), s",
     )
     acoustic_telemetry_period_s: float | None = Field(
-        10.0, gt=0, description="while the radio is down (radio_max_depth_m), HEARTBEAT, SYS_STATUS and "
-        "GLOBAL_POSITION_INT go up the modem (signed, for the USV's relay to pass to the ground stations) from the "
-        "first control step at or after each multiple of this, s; None = never",
+        10.0, gt=0, description="while the radio is down (radio_max_depth_m), the UUV's report "
+        "(acoustic_telemetry_format) goes up the modem (signed, for the USV's relay to pass to the ground stations) "
+        "from the first control step at or after each multiple of this, unless a ground station stopped the reports "
+        "(MAV_CMD_CONTROL_HIGH_LATENCY 0; 1 starts them again), s; None = never",
     )
     acoustic_telemetry_format: Literal["high_latency2", "full"] = Field(
         "high_latency2", description="what goes up the modem each acoustic_telemetry_period_s: HIGH_LATENCY2 (one "

@@ -64,6 +64,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.ctrl = UuvController(cfg)
         self.dvl_z = UuvGeometry().dvl.position_m[2]
         self.armed = False
+        self.acoustic_reports_on = True  # MAV_CMD_CONTROL_HIGH_LATENCY: the periodic reports up the modem
         self.mode = "idle"
         self.executor: MissionExecutor | None = None
         self._start_at: int | None = None  # MISSION_START received, executor built on the next nav
@@ -148,7 +149,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
             "hold_course": ex.hold_course if ex is not None else 0.0,
             "home_ne": list(self.home_ne) if self.home_ne is not None else None,
             "return": self.ret.storage() if self.ret is not None else None, "battery": self.watch.storage(),
-            "link": self.link_watch.storage(),
+            "link": self.link_watch.storage(), "acoustic_reports": self.acoustic_reports_on,
         }  # fmt: skip
 
     def restore(self, stored: dict) -> None:
@@ -179,6 +180,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.ret = HomeReturn.restore(ret) if ret is not None else None
         self.watch.restore(stored.get("battery", {}))
         self.link_watch.restore(stored.get("link", {}))
+        self.acoustic_reports_on = stored.get("acoustic_reports", True)  # older files: on
         index, leg = stored["index"], stored["leg_start"]
         if self.mode == "mission" and leg is not None:  # on along the leg it was following
             c = self.cfg

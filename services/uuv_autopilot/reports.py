@@ -70,8 +70,9 @@ class AutopilotReports:
         """What a ground station needs of the UUV under water, signed for the acoustic link: a HIGH_LATENCY2 (mode,
         armed, state, position, target, battery, failures), or with acoustic_telemetry_format "full" HEARTBEAT
         (mode, armed, state), SYS_STATUS (battery, sensor health) and GLOBAL_POSITION_INT (the navigation's
-        estimate); HEARTBEAT and SYS_STATUS before any estimate. Nothing while the radio carries the same (b"")."""
-        if self.radio_up:
+        estimate); HEARTBEAT and SYS_STATUS before any estimate. Nothing while the radio carries the same, or after
+        a ground station stopped them (MAV_CMD_CONTROL_HIGH_LATENCY 0: b"")."""
+        if self.radio_up or not self.acoustic_reports_on:
             return b""
         if self.cfg.acoustic_telemetry_format == "high_latency2" and self.nav is not None:
             return self.acoustic_telemetry_codec.pack(self._high_latency2(t_s))
