@@ -189,6 +189,22 @@ def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_K
     typer.echo(f"{vehicle}: disarmed")
 
 
+@app.command()
+def reports(
+    state: Annotated[str, typer.Argument(help="off: the submerged UUV stops its periodic reports up the modem; on: "
+                                         "it sends them again")],  # fmt: skip
+    router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0, via: Via = "usv",
+) -> None:  # fmt: skip
+    """The UUV's HIGH_LATENCY2 reports up the USV's modem off or on (MAV_CMD_CONTROL_HIGH_LATENCY 0 / 1), e.g. to
+    leave a slow link's air time to an upload; answers to commands and requests go up either way."""
+    if state not in ("on", "off"):
+        fail(f"reports {state!r}: expected on or off")
+    _gcs_call(router, "uuv", key, lambda g: g.command_ok(
+        mavlink.mavlink2.MAV_CMD_CONTROL_HIGH_LATENCY, float(state == "on"), what=f"reports {state}",
+        timeout_s=timeout), via)  # fmt: skip
+    typer.echo(f"uuv: reports up the modem {state}")
+
+
 @app.command(context_settings=NEGATIVE_NUMBERS)
 def station(
     north: Annotated[float | None, typer.Argument(help="map north of the station, m")] = None,

@@ -197,3 +197,18 @@ def test_arm_and_disarm_are_the_uuvs_arm_command_and_a_status_showing_it_armed_c
     assert core.step(22 * S)[1] == []  # not armed in a status is no confirmation: a disarm ends with its ACK
     (acked,), _ = core.on_frames(ack(uuv, R.MAV_CMD_COMPONENT_ARM_DISARM), 23 * S)
     assert (acked.command, acked.event) == ("disarm", "acked") and core.done
+
+
+def test_reports_off_and_on_are_the_uuvs_control_high_latency_ended_by_its_ack():
+    from coopnav import uuv_status
+
+    core, uuv = operator(commands=[{"at_s": 10, "command": "reports_off"}, {"at_s": 11, "command": "reports_on"}])
+    m = sent(uuv, core.step(10 * S)[0])
+    assert (m.command, m.param1, m.target_system) == (R.MAV_CMD_CONTROL_HIGH_LATENCY, 0.0, 1)
+    core.on_uuv_status(uuv_status.UuvStatus(uuv_status.FLAG_MISSION, 0, 3, 12_000, 0.0, 0.0, 5.0, None, 0.0, 0.0),
+                       13 * S)  # fmt: skip
+    assert core.step(15 * S)[1] == []  # no status flag says it: only the ACK
+    (acked,), _ = core.on_frames(ack(uuv, R.MAV_CMD_CONTROL_HIGH_LATENCY), 16 * S)
+    assert (acked.command, acked.event) == ("reports_off", "acked")
+    m = sent(uuv, core.step(18 * S)[0])
+    assert (m.command, m.param1) == (R.MAV_CMD_CONTROL_HIGH_LATENCY, 1.0)

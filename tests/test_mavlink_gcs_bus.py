@@ -108,6 +108,16 @@ def test_cli_moves_the_usvs_station_and_sends_it_following(stack):
             gcs.reposition(95.0, 129.5)  # no such latitude
 
 
+def test_cli_turns_the_uuvs_reports_up_the_modem_off_and_on(stack):
+    router, env = stack
+    cli = [sys.executable, "-m", "coopnav.cli_mission", "reports"]
+    for state in ("off", "on"):  # by radio here (the stack has no modem): the same command the modem carries
+        r = subprocess.run([*cli, state, "--via", "radio", "--router", router], env=env, capture_output=True, text=True)
+        assert r.returncode == 0 and r.stdout.strip() == f"uuv: reports up the modem {state}", r.stderr
+    r = subprocess.run([*cli, "maybe", "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == "error: reports 'maybe': expected on or off"
+
+
 def test_cli_moves_the_uuvs_home_and_a_return_without_an_estimate_is_refused(stack):
     router, env = stack
     cli = [sys.executable, "-m", "coopnav.cli_mission"]

@@ -9,7 +9,8 @@ from pydantic import Field, model_validator
 from coopnav import mavlink
 from coopnav.config import StrictModel
 
-CommandName = Literal["return", "abort", "pause", "continue", "start", "arm", "disarm", "upload", "station", "follow"]
+CommandName = Literal["return", "abort", "pause", "continue", "start", "arm", "disarm", "reports_off", "reports_on",
+                      "upload", "station", "follow"]  # fmt: skip
 USV_COMMANDS = ("station", "follow")  # the USV's (by radio: it is on the surface); the others the UUV's
 
 
@@ -17,7 +18,8 @@ class ScriptedCommand(StrictModel):
     at_s: float = Field(ge=0, description="sim time the operator sends it, s")
     command: CommandName = Field(description="the UUV's: return (NAV_RETURN_TO_LAUNCH), abort (DO_FLIGHTTERMINATION), "
                                  "pause / continue (DO_PAUSE_CONTINUE 0 / 1), start (MISSION_START), arm / disarm "
-                                 "(COMPONENT_ARM_DISARM 1 / 0: a UUV that is not armed refuses start), upload (a new "
+                                 "(COMPONENT_ARM_DISARM 1 / 0: a UUV that is not armed refuses start), reports_off / reports_on "
+                                 "(CONTROL_HIGH_LATENCY 0 / 1: its periodic reports up the modem), upload (a new "
                                  "mission of waypoints_m: the mission protocol); the USV's: station (DO_REPOSITION "
                                  "to north_m, east_m) and follow (DO_FOLLOW)")  # fmt: skip
     north_m: float | None = Field(None, description="station: map north, m")

@@ -35,6 +35,8 @@ COMMANDS = {  # name -> (MAV_CMD, param1)
     "start": (mav2.MAV_CMD_MISSION_START, 0.0),
     "arm": (mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0),
     "disarm": (mav2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0),
+    "reports_off": (mav2.MAV_CMD_CONTROL_HIGH_LATENCY, 0.0),  # ended by its ACK only (no status flag says it)
+    "reports_on": (mav2.MAV_CMD_CONTROL_HIGH_LATENCY, 1.0),
     "upload": (None, 0.0),  # the mission protocol: MISSION_COUNT, the items asked for, MISSION_ACK
     "station": (mav2.MAV_CMD_DO_REPOSITION, -1.0),  # COMMAND_INT at the point's latitude/longitude
     "follow": (mav2.MAV_CMD_DO_FOLLOW, 0.0),
