@@ -406,13 +406,18 @@ class Node:
             self._subscribe(CLOCK_KEY, None, raw=False)
         if self.spec.vehicle and self._pulled is None:
             self._subscribe(f"{self.spec.vehicle}/failsafe", self._on_failsafe, raw=False)
+        self.publish_config()
+        self._maybe_report(force=True)
+        self._token = self.session.liveliness().declare_token(f"sys/alive/{self.id}")
+
+    def publish_config(self, stamp_ns: int = 1) -> None:
+        """The effective config on sys/config/{node}: at the start, and again at its sim time when it changed
+        while running (a ground station set a MAVLink parameter), so the recording holds every value it ran with."""
         cfg = schemas.msgs.NodeConfig(
             node=self.id, config_json=self.config.model_dump_json(), scenario=self.scenario.scenario.name
         )
-        cfg.header.stamp_ns = 1
+        cfg.header.stamp_ns = stamp_ns
         self.publish("sys/config/{node}", cfg)
-        self._maybe_report(force=True)
-        self._token = self.session.liveliness().declare_token(f"sys/alive/{self.id}")
 
     def _hears_clock(self) -> bool:
         """Whether a raw subscription already brings sim/clock (its stamp advances time there)."""

@@ -58,6 +58,11 @@ class UuvController:
     def _pids(self) -> tuple[Pid, Pid, Pid]:
         return self.speed_pid, self.heading_pid, self.depth_pid
 
+    def retune(self) -> None:
+        """The gains from the config again (a ground station set one: MAVLink parameters), integrators kept."""
+        for pid, g in zip(self._pids, (self.cfg.speed, self.cfg.heading, self.cfg.depth), strict=True):
+            pid.kp, pid.ki, pid.kd, pid.i_limit = g.kp, g.ki, g.kd, g.i_limit
+
     def reset(self) -> None:
         for p in self._pids:
             p.reset()

@@ -22,6 +22,7 @@ from coopnav.control import los_guidance
 from coopnav.geoframe import GeoFrame
 from coopnav.mavlink import COMP_AUTOPILOT, LINK_ACOUSTIC, LINK_ACOUSTIC_TELEMETRY, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mavlink_params import ParamServer
 from coopnav.vehicles import UuvGeometry
 
 from .acoustic_commands import AcousticCommands
@@ -34,8 +35,10 @@ from .guidance import GuidanceOutput, MissionExecutor
 from .home import HomeReturn, nearest_return_point, return_step
 from .link_watch import LinkWatch
 from .mission_server import MissionServer
+from .params import PARAMS
 from .reports import AutopilotReports
 
+PARAM_MSGS = {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
 MISSION_MSGS = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
                 "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_ACK"}  # fmt: skip
 ITEM_FIELDS = tuple(f.name for f in fields(M.MissionItem))
@@ -86,6 +89,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.battery_late = 0  # samples that came after the control step they were due at
         self.home_ne: tuple[float, float] | None = None  # home on the surface (map); set at the first step armed
         self.ret: HomeReturn | None = None  # the way home (mode "return")
+        self.params = ParamServer(self.mav, cfg, PARAMS, self._param_set)  # MAVLink parameters: params.py
         self._pending_restore: dict | None = None  # storage() of the previous process (restore)
         self.restored = ""  # what happened to it: "" (nothing stored), "resumed" or why not
 
@@ -109,6 +113,8 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
             if kind in MISSION_MSGS:
                 replies += self.server.handle(msg)
                 self._mission_changed()
+            elif kind in PARAM_MSGS:
+                replies += self.params.handle(msg)
             elif kind == "COMMAND_LONG":
                 replies += self._command(msg)
             elif kind == "COMMAND_INT":
@@ -120,6 +126,14 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         return sum(self.codec.counters[r] for r in REJECTIONS)
 
     # ------------------------------------------------------------------ commands
+    def _param_set(self, name: str) -> None:
+        """A parameter changed: what copied it at its start takes it up (params.py)."""
+        self.ctrl.retune()
+        if self.executor is not None:
+            c, ex = self.cfg, self.executor
+            ex.lookahead_m, ex.default_radius_m, ex.default_speed_mps = (c.lookahead_m, c.acceptance_radius_m,
+                                                                         c.cruise_speed_mps)  # fmt: skip
+
     def _mission_changed(self) -> None:
         if self.server.version != self._mission_version:
             self._mission_version = self.server.version
@@ -150,6 +164,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
             "home_ne": list(self.home_ne) if self.home_ne is not None else None,
             "return": self.ret.storage() if self.ret is not None else None, "battery": self.watch.storage(),
             "link": self.link_watch.storage(), "acoustic_reports": self.acoustic_reports_on,
+            "params": self.params.stored(),
         }  # fmt: skip
 
     def restore(self, stored: dict) -> None:
@@ -163,6 +178,13 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
 
     def _restore_now(self, stored: dict, t_s: float) -> None:
         self._pending_restore = None
+        refused = self.params.restore(stored.get("params", {}))  # first, as a vehicle's stored parameters at boot
+        self.params.changes.clear()  # not news: the previous process logged them
+        self._resume(stored, t_s)
+        if refused:
+            self.restored += f"; stored parameters not set again: {'; '.join(refused)}"
+
+    def _resume(self, stored: dict, t_s: float) -> None:
         if not 0.0 <= t_s - stored["t_s"] <= self.cfg.storage_max_gap_s:
             self.restored = f"stored state of {stored['t_s']:.2f} s not used at {t_s:.2f} s of sim time"
             return
