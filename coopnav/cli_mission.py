@@ -189,6 +189,28 @@ def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_K
     typer.echo(f"{vehicle}: disarmed")
 
 
+@app.command(context_settings=NEGATIVE_NUMBERS)
+def param(
+    name: Annotated[str | None, typer.Argument(help="a parameter's name (none: list them all)")] = None,
+    value: Annotated[float | None, typer.Argument(help="set it to this")] = None,
+    vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
+    via: Via = "radio",
+) -> None:  # fmt: skip
+    """The vehicle's MAVLink parameters (what QGroundControl's parameter editor shows): all, one, or one set."""
+    from coopnav import gcs_params
+
+    if name is None:
+        values = _gcs_call(router, vehicle, key, lambda g: gcs_params.read_all(g, timeout), via)
+        width = max((len(n) for n in values), default=0)
+        typer.echo("\n".join(f"{n:<{width}}  {v:.7g}" for n, v in values.items()))
+    elif value is None:
+        typer.echo(f"{name} {_gcs_call(router, vehicle, key, lambda g: gcs_params.read(g, name, timeout), via):.7g}")
+    else:
+        old = _gcs_call(router, vehicle, key, lambda g: gcs_params.read(g, name, timeout), via)
+        new = _gcs_call(router, vehicle, key, lambda g: gcs_params.set_value(g, name, value, timeout), via)
+        typer.echo(f"{vehicle}: {name} {new:.7g} (was {old:.7g})")
+
+
 @app.command()
 def reports(
     state: Annotated[str, typer.Argument(help="off: the submerged UUV stops its periodic reports up the modem; on: "

@@ -108,6 +108,43 @@ def test_cli_moves_the_usvs_station_and_sends_it_following(stack):
             gcs.reposition(95.0, 129.5)  # no such latitude
 
 
+def test_cli_lists_reads_and_sets_the_uuvs_parameters_and_the_config_it_runs_with_is_published_again(stack):
+    import json
+
+    from coopnav import schemas
+    from services.uuv_autopilot.params import PARAMS
+
+    router, env = stack
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "coopnav.cli_mission", "param", *args, "--router", router],
+                              env=env, capture_output=True, text=True)  # fmt: skip
+
+    r = run()
+    assert r.returncode == 0 and [line.split() for line in r.stdout.splitlines()][:2] == [["CRUISE_SPEED", "1"],
+                                                                                          ["WP_RADIUS", "5"]], r.stderr
+    assert len(r.stdout.splitlines()) == len(PARAMS)
+    configs = []
+    with bus.open_session(router) as session:
+        sub = session.declare_subscriber("sys/config/uuv_autopilot", lambda s: configs.append(
+            schemas.decode("coopnav.v1.NodeConfig", s.payload.to_bytes())))  # fmt: skip
+        time.sleep(0.3)
+        r = run("HDG_P", "3")
+        assert r.returncode == 0 and r.stdout.strip() == "uuv: HDG_P 3 (was 2.5)", r.stderr
+        deadline = time.monotonic() + 10
+        while not configs and time.monotonic() < deadline:
+            time.sleep(0.05)
+        sub.undeclare()
+    (changed,) = configs  # published again when it changed (the start's went before we listened)
+    assert json.loads(changed.config_json)["heading"]["kp"] == 3.0 and changed.header.stamp_ns > 1
+    assert run("HDG_P").stdout.strip() == "HDG_P 3"
+    r = run("WP_RADIUS", "-1")
+    assert r.returncode == 1 and r.stderr.strip() == "error: uuv: WP_RADIUS -1: should be greater than 0"
+    r = run("WPNAV_SPEED", "2")
+    assert r.returncode == 1 and r.stderr.strip() == "error: uuv: no parameter WPNAV_SPEED"
+    assert run("HDG_P", "2.5").returncode == 0  # as it was, for the module's other tests
+
+
 def test_cli_turns_the_uuvs_reports_up_the_modem_off_and_on(stack):
     router, env = stack
     cli = [sys.executable, "-m", "coopnav.cli_mission", "reports"]
