@@ -3,7 +3,7 @@
     python tests/gcs_udp_peer.py PORT   -> prints one JSON line with what it saw and did
 
 Listens on 127.0.0.1:PORT like QGroundControl (udpin), unsigned like a default QGC, waits for
-both vehicles' heartbeats, reads the UUV's parameters, uploads a 3-waypoint mission to the UUV, arms it, starts
+both vehicles' heartbeats, reads both vehicles' parameters, uploads a 3-waypoint mission to the UUV, arms it, starts
 the mission and waits until the UUV's heartbeat reports mission mode.
 """
 
@@ -25,7 +25,7 @@ def main(port: int, timeout_s: float = 30.0) -> dict:
                                       dialect="common")  # fmt: skip
     m2 = mavutil.mavlink
     deadline = time.monotonic() + timeout_s
-    out = {"heartbeats": {}, "params": [], "param_count": None, "mission_ack": None, "arm_ack": None,
+    out = {"heartbeats": {}, "params": {}, "mission_ack": None, "arm_ack": None,
            "start_ack": None, "uuv_mode": None}  # fmt: skip
 
     def recv(types, cond=lambda m: True):
@@ -41,15 +41,14 @@ def main(port: int, timeout_s: float = 30.0) -> dict:
             out["heartbeats"][str(hb.get_srcSystem())] = hb.type
     if len(out["heartbeats"]) < 2:
         return out
-    # the UUV's parameters, as QGroundControl asks for them when it connects (every component)
-    conn.mav.param_request_list_send(UUV, 0)
-    params: dict[int, str] = {}
-    while (p := recv("PARAM_VALUE", lambda m: m.get_srcSystem() == UUV)) is not None:
-        params[p.param_index] = p.param_id
-        out["param_count"] = p.param_count
-        if len(params) == p.param_count:
-            break
-    out["params"] = [params[i] for i in sorted(params)]
+    for vehicle in (UUV, USV):  # their parameters, as QGroundControl asks for them when it connects (every component)
+        conn.mav.param_request_list_send(vehicle, 0)
+        params: dict[int, str] = {}
+        while (p := recv("PARAM_VALUE", lambda m, v=vehicle: m.get_srcSystem() == v)) is not None:
+            params[p.param_index] = p.param_id
+            if len(params) == p.param_count:
+                break
+        out["params"][str(vehicle)] = [params[i] for i in sorted(params)]
     # mission upload, the way QGroundControl does it
     lat0, lon0 = 37.5, 129.5
     wps = [(lat0 + 0.0005, lon0), (lat0 + 0.0005, lon0 + 0.0004), (lat0, lon0 + 0.0004)]

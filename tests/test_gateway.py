@@ -103,9 +103,10 @@ def test_udp_gcs_sees_both_vehicles_uploads_and_starts_a_mission():
     assert peer.returncode == 0, peer.stderr
     seen = json.loads(peer.stdout.strip().splitlines()[-1])
     assert seen["heartbeats"] == {"1": mavlink2.MAV_TYPE_SUBMARINE, "2": mavlink2.MAV_TYPE_SURFACE_BOAT}, logs
-    from services.uuv_autopilot.params import PARAMS
+    from services.usv_follower.params import PARAMS as USV_PARAMS
+    from services.uuv_autopilot.params import PARAMS as UUV_PARAMS
 
-    assert seen["params"] == [p.name for p in PARAMS] and seen["param_count"] == len(PARAMS)  # its parameter editor
+    assert seen["params"] == {"1": [p.name for p in UUV_PARAMS], "2": [p.name for p in USV_PARAMS]}  # its editor
     assert seen["mission_ack"] == mavlink2.MAV_MISSION_ACCEPTED, logs
     assert seen["arm_ack"] == mavlink2.MAV_RESULT_ACCEPTED
     assert seen["start_ack"] == mavlink2.MAV_RESULT_ACCEPTED

@@ -127,14 +127,20 @@ def setup(node: Node) -> None:
         publish(stepper.on_link_horizon(m.through_ns))
         node.counters["link_waits_given_up"] = stepper.link_waits_given_up
 
-    keep_orders = kept_orders(node, core)
+    keep_orders = kept_orders(node, core, mav)
 
     def on_frame(m) -> None:
         answers = mav.on_mavlink(m.data)
         keep_orders()  # first: an order is on disk before its ACK goes (a ground station may count on it)
+        for name, old, new in mav.params.changes:  # parameters set: in the log and the config published again
+            node.log.info("parameter %s set to %g (was %g)", name, new, old)
+        if mav.params.changes:
+            mav.params.changes.clear()
+            node.publish_config(max(node.now_ns, 2))
         send(answers)
         for k, v in mav.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
+        node.counters.update(mav.params.counters)
 
     node.subscribe("usv/sensors/gnss", on_gnss)
     node.subscribe("usv/sensors/ahrs", on_ahrs)
@@ -162,17 +168,21 @@ def setup(node: Node) -> None:
     node.every(cfg.telemetry_period_s, lambda now_ns: send(mav.telemetry_frames()))
 
 
-def kept_orders(node: Node, core: FollowerCore):
+def kept_orders(node: Node, core: FollowerCore, mav: UsvMavlink):
     """Take up the ground station's orders a previous process kept (storage.py); returns the writer to call after
     each MAVLink frame (it writes only when they changed)."""
     path = storage.path_for(node.id)
     if path is None:
         return lambda: None
-    runstate.take_up(node, path, storage.decode, lambda state: storage.restore(core, state))
-    written = [storage.orders(core)]
+    def take_up(state: dict) -> None:
+        for why in storage.restore(core, mav.params, state):
+            node.log.warning("stored parameter not set again: %s", why)
+
+    runstate.take_up(node, path, storage.decode, take_up)
+    written = [storage.orders(core, mav.params)]
 
     def write() -> None:
-        now = storage.orders(core)
+        now = storage.orders(core, mav.params)
         if now != written[0]:
             runstate.keep(node, path, lambda key: storage.encode(now, key))
             written[0] = now

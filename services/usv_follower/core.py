@@ -64,6 +64,11 @@ class FollowerCore:
         self.battery = None  # the latest usv/sensors/battery sample (BatterySample): MAVLink telemetry only
 
     # ------------------------------------------------------------------ inputs
+
+    def retune(self) -> None:
+        """The gains from the config again (a ground station set one: MAVLink parameters), integrators kept."""
+        for pid, g in ((self.speed_pid, self.cfg.speed), (self.heading_pid, self.cfg.heading)):
+            pid.kp, pid.ki, pid.kd, pid.i_limit = g.kp, g.ki, g.kd, g.i_limit
     def on_gnss(self, t_s: float, north: float, east: float, valid: bool = True) -> None:
         if not (valid and math.isfinite(north) and math.isfinite(east)):
             self.rejected_inputs += 1

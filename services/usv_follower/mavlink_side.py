@@ -6,7 +6,7 @@ COMPONENT_ARM_DISARM (disarmed = thrusters off), REQUEST_MESSAGE, DO_REPOSITION 
 latitude/longitude, deg: keep station there while the UUV is within station_range_m of it; float32
 degrees, so to ~0.5 m; as COMMAND_INT, x/y in 1e-7 deg, QGroundControl's form, to 1 cm) and
 DO_FOLLOW (no station: follow the UUV); others UNSUPPORTED. HEARTBEAT custom_mode: the index of
-the follower's state in coopnav.mavlink.CUSTOM_MODES["usv"].
+the follower's state in coopnav.mavlink.CUSTOM_MODES["usv"]. Its parameters: params.py.
 """
 
 from __future__ import annotations
@@ -17,8 +17,10 @@ from coopnav import telemetry
 from coopnav.geoframe import GeoFrame, map_point
 from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mavlink_params import ParamServer
 
 from .core import FollowerCore
+from .params import PARAMS
 
 STATES = CUSTOM_MODES["usv"]
 REJECTIONS = ("bad_data", "truncated", "unknown", "unsigned", "bad_signature", "replayed", "stale")
@@ -31,6 +33,7 @@ class UsvMavlink:
         self.sysid = sysid
         self.codec = MavlinkCodec(sysid, COMP_AUTOPILOT, key, LINK_VEHICLE, require_signed=key is not None)
         self.mav = self.codec.mav
+        self.params = ParamServer(self.mav, follower.cfg, PARAMS, lambda name: follower.retune())  # params.py
 
     def on_mavlink(self, data: bytes) -> bytes:
         out = []
@@ -45,6 +48,8 @@ class UsvMavlink:
                 out.append(self.mav.mission_ack_encode(*src, mav2.MAV_MISSION_DENIED, msg.mission_type))
             elif kind == "MISSION_CLEAR_ALL":
                 out.append(self.mav.mission_ack_encode(*src, mav2.MAV_MISSION_ACCEPTED, msg.mission_type))
+            elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+                out += self.params.handle(msg)
             elif kind == "COMMAND_LONG":
                 out += self._command(msg, src)
             elif kind == "COMMAND_INT":

@@ -2,7 +2,7 @@
 
 The follower keeps no estimate worth keeping (it picks up at the next fix), but a ground station's
 orders are the operator's: the station it was sent to (MAV_CMD_DO_REPOSITION, or none after
-MAV_CMD_DO_FOLLOW) and whether it is armed. Before, a restarted follower forgot both and went back
+MAV_CMD_DO_FOLLOW), whether it is armed and the parameters it set (MAVLink's PARAM_SET). Before, a restarted follower forgot both and went back
 to its config's station_m and auto_arm. The shell writes `<run dir>/state/usv_follower.json`
 (coopnav.runstate) after a MAVLink frame that changed either; a restarted process takes it up at its
 start.
@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from coopnav import runstate
+from coopnav.mavlink_params import ParamServer
 
 from .core import FollowerCore
 
@@ -22,15 +23,20 @@ def path_for(node_id: str) -> Path | None:
     return runstate.path_for(node_id, "json")
 
 
-def orders(core: FollowerCore) -> dict:
-    """The ground station's orders the core holds now."""
-    return {"station": list(core.station) if core.station is not None else None, "armed": core.armed}
+def orders(core: FollowerCore, params: ParamServer) -> dict:
+    """The ground station's orders the core holds now, and the parameters it set."""
+    return {"station": list(core.station) if core.station is not None else None, "armed": core.armed,
+            "params": params.stored()}  # fmt: skip
 
 
-def restore(core: FollowerCore, state: dict) -> None:
+def restore(core: FollowerCore, params: ParamServer, state: dict) -> list[str]:
+    """Take the orders up; the stored parameters that could not be set again, with why."""
+    refused = params.restore(state.get("params", {}))  # older files: none
+    params.changes.clear()  # not news: the previous process logged them
     station = state["station"]
     core.set_station(None if station is None else (float(station[0]), float(station[1])))
     core.armed = bool(state["armed"])
+    return refused
 
 
 def encode(kept: dict, run_key: str) -> bytes:
