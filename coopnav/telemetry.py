@@ -45,6 +45,21 @@ def heartbeat(mav, mav_type: int, armed: bool, auto: bool, custom_mode: int, sys
     return mav.heartbeat_encode(mav_type, mav2.MAV_AUTOPILOT_GENERIC, base, custom_mode, system_status, 3)
 
 
+CAPABILITIES = (mav2.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mav2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)  # both vehicles
+
+
+def autopilot_version(mav, uid: int, capabilities: int):
+    """AUTOPILOT_VERSION: the protocols the vehicle speaks. QGroundControl asks for it first when it connects and,
+    without an answer, takes a generic autopilot to speak none of MISSION_INT, COMMAND_INT or rally lists (its
+    InitialConnectStateMachine). flight_sw_version is coopnav's version (major, minor, patch, type)."""
+    from coopnav import __version__
+
+    major, minor, patch = (int(x) for x in __version__.split(".")[:3])
+    sw = (major << 24) | (minor << 16) | (patch << 8) | mav2.FIRMWARE_VERSION_TYPE_DEV
+    return mav.autopilot_version_encode(capabilities, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid, [0] * 18)
+
+
 def sys_status(mav, present: int, healthy: int, errors_comm: int, drop_rate_cpct: int = 0, battery=None):
     """battery: the vehicle's latest BatterySample (None: unknown, as MAVLink spells it: UINT16_MAX, -1, -1)."""
     volts_mv, current_ca, remaining = (65535, -1, -1) if battery is None else _battery_fields(battery)

@@ -3,7 +3,7 @@
     python tests/gcs_udp_peer.py PORT   -> prints one JSON line with what it saw and did
 
 Listens on 127.0.0.1:PORT like QGroundControl (udpin), unsigned like a default QGC, waits for
-both vehicles' heartbeats, reads both vehicles' parameters, uploads a 3-waypoint mission to the UUV, arms it, starts
+both vehicles' heartbeats, reads both vehicles' AUTOPILOT_VERSION and parameters, uploads a 3-waypoint mission to the UUV, arms it, starts
 the mission and waits until the UUV's heartbeat reports mission mode.
 """
 
@@ -25,7 +25,7 @@ def main(port: int, timeout_s: float = 30.0) -> dict:
                                       dialect="common")  # fmt: skip
     m2 = mavutil.mavlink
     deadline = time.monotonic() + timeout_s
-    out = {"heartbeats": {}, "params": {}, "mission_ack": None, "arm_ack": None,
+    out = {"heartbeats": {}, "capabilities": {}, "params": {}, "mission_ack": None, "arm_ack": None,
            "start_ack": None, "uuv_mode": None}  # fmt: skip
 
     def recv(types, cond=lambda m: True):
@@ -41,7 +41,11 @@ def main(port: int, timeout_s: float = 30.0) -> dict:
             out["heartbeats"][str(hb.get_srcSystem())] = hb.type
     if len(out["heartbeats"]) < 2:
         return out
-    for vehicle in (UUV, USV):  # their parameters, as QGroundControl asks for them when it connects (every component)
+    for vehicle in (UUV, USV):  # what QGroundControl asks for when it connects: the protocols, then the parameters
+        conn.mav.command_long_send(vehicle, 1, m2.MAV_CMD_REQUEST_MESSAGE, 0, m2.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                   0, 0, 0, 0, 0, 0)  # fmt: skip
+        version = recv("AUTOPILOT_VERSION", lambda m, v=vehicle: m.get_srcSystem() == v)
+        out["capabilities"][str(vehicle)] = None if version is None else version.capabilities
         conn.mav.param_request_list_send(vehicle, 0)
         params: dict[int, str] = {}
         while (p := recv("PARAM_VALUE", lambda m, v=vehicle: m.get_srcSystem() == v)) is not None:

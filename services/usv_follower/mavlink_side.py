@@ -2,7 +2,8 @@
 
 The USV has no mission of its own (it follows the UUV): MISSION_REQUEST_LIST answers
 0 items and an upload is refused with MAV_MISSION_DENIED. COMMAND_LONG handled:
-COMPONENT_ARM_DISARM (disarmed = thrusters off), REQUEST_MESSAGE, DO_REPOSITION (param5/6
+COMPONENT_ARM_DISARM (disarmed = thrusters off), REQUEST_MESSAGE (AUTOPILOT_VERSION among them),
+REQUEST_AUTOPILOT_CAPABILITIES, DO_REPOSITION (param5/6
 latitude/longitude, deg: keep station there while the UUV is within station_range_m of it; float32
 degrees, so to ~0.5 m; as COMMAND_INT, x/y in 1e-7 deg, QGroundControl's form, to 1 cm) and
 DO_FOLLOW (no station: follow the UUV); others UNSUPPORTED. HEARTBEAT custom_mode: the index of
@@ -72,6 +73,9 @@ class UsvMavlink:
         if msg.command == mav2.MAV_CMD_DO_FOLLOW:
             self.f.set_station(None)
             return [ack(mav2.MAV_RESULT_ACCEPTED)]
+        if msg.command == mav2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return [ack(mav2.MAV_RESULT_ACCEPTED), telemetry.autopilot_version(self.mav, self.sysid,
+                                                                               telemetry.CAPABILITIES)]  # fmt: skip
         if msg.command == mav2.MAV_CMD_REQUEST_MESSAGE:
             wanted = int(msg.param1) if math.isfinite(msg.param1) else -1
             found = [m for m in self._all_messages() if m.get_msgId() == wanted]
@@ -116,7 +120,8 @@ class UsvMavlink:
     def _all_messages(self) -> list:
         state = self._state()
         pos = telemetry.position_messages(self.mav, state, self.geo) if state else []
-        return [self._heartbeat(), self._sys_status(), *pos]
+        return [self._heartbeat(), self._sys_status(), *pos,
+                telemetry.autopilot_version(self.mav, self.sysid, telemetry.CAPABILITIES)]  # fmt: skip
 
     def heartbeat_frames(self) -> bytes:
         battery = [telemetry.battery_status(self.mav, self.f.battery)] if self.f.battery else []
