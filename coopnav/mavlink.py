@@ -265,3 +265,6 @@ def frame_message(data: bytes, source: str):
     from coopnav.schemas import msgs
 
     return msgs.MavlinkFrame(data=data, source=source)
+
+
+from coopnav import mavlink_protocol_version  # noqa: E402, F401 - adds PROTOCOL_VERSION to mavlink2's map

@@ -43,3 +43,16 @@ def test_the_usv_says_it_speaks_mission_int_and_command_int():
     gcs = MavlinkCodec(255, 190, None, require_signed=False)
     for ack, version in _asked(mav.on_mavlink, gcs, 2):
         assert ack.result == C.MAV_RESULT_ACCEPTED and (version.capabilities, version.uid) == (BOTH, 2)
+
+
+def test_both_say_mavlink_2_in_protocol_version():
+    from coopnav.mavlink_protocol_version import MAVLINK_MSG_ID_PROTOCOL_VERSION
+
+    core = AutopilotCore(AutopilotConfig(), GEO, KEY)
+    mav = UsvMavlink(FollowerCore(FollowerConfig()), TangentPlane((37.5, 129.5)), None, 2)
+    for handle, sysid, key in ((core.on_mavlink, 1, KEY), (mav.on_mavlink, 2, None)):
+        gcs = MavlinkCodec(255, 190, key, 1, require_signed=key is not None)
+        ack, version = gcs.parse(handle(gcs.pack(gcs.mav.command_long_encode(
+            sysid, 1, C.MAV_CMD_REQUEST_MESSAGE, 0, MAVLINK_MSG_ID_PROTOCOL_VERSION, 0, 0, 0, 0, 0, 0))))  # fmt: skip
+        assert ack.result == C.MAV_RESULT_ACCEPTED and version.get_type() == "PROTOCOL_VERSION"
+        assert (version.version, version.min_version, version.max_version) == (200, 200, 200)

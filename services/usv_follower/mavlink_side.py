@@ -2,7 +2,7 @@
 
 The USV has no mission of its own (it follows the UUV): MISSION_REQUEST_LIST answers
 0 items and an upload is refused with MAV_MISSION_DENIED. COMMAND_LONG handled:
-COMPONENT_ARM_DISARM (disarmed = thrusters off), REQUEST_MESSAGE (AUTOPILOT_VERSION among them),
+COMPONENT_ARM_DISARM (disarmed = thrusters off), REQUEST_MESSAGE (AUTOPILOT_VERSION and PROTOCOL_VERSION among them),
 REQUEST_AUTOPILOT_CAPABILITIES, DO_REPOSITION (param5/6
 latitude/longitude, deg: keep station there while the UUV is within station_range_m of it; float32
 degrees, so to ~0.5 m; as COMMAND_INT, x/y in 1e-7 deg, QGroundControl's form, to 1 cm) and
@@ -19,6 +19,7 @@ from coopnav.geoframe import GeoFrame, map_point
 from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
 from coopnav.mavlink_params import ParamServer
+from coopnav.mavlink_protocol_version import protocol_version
 
 from .core import FollowerCore
 from .params import PARAMS
@@ -121,7 +122,7 @@ class UsvMavlink:
         state = self._state()
         pos = telemetry.position_messages(self.mav, state, self.geo) if state else []
         return [self._heartbeat(), self._sys_status(), *pos,
-                telemetry.autopilot_version(self.mav, self.sysid, telemetry.CAPABILITIES)]  # fmt: skip
+                telemetry.autopilot_version(self.mav, self.sysid, telemetry.CAPABILITIES), protocol_version()]  # fmt: skip
 
     def heartbeat_frames(self) -> bytes:
         battery = [telemetry.battery_status(self.mav, self.f.battery)] if self.f.battery else []

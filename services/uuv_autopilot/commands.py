@@ -4,7 +4,7 @@ COMMAND_LONG handled (each answered with COMMAND_ACK): COMPONENT_ARM_DISARM, MIS
 (param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, NAV_RETURN_TO_LAUNCH, DO_SET_HOME
 (param1 1 = here, 0 = param5/6 latitude/longitude; as COMMAND_INT x/y in 1e-7 deg), GET_HOME_POSITION,
 REQUEST_MESSAGE (param1 = HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT,
-MISSION_CURRENT, HOME_POSITION, HIGH_LATENCY2, AUTOPILOT_VERSION: all of it in one frame, for a request through the
+MISSION_CURRENT, HOME_POSITION, HIGH_LATENCY2, AUTOPILOT_VERSION, PROTOCOL_VERSION: all of it in one frame, for a request through the
 modem), REQUEST_AUTOPILOT_CAPABILITIES,
 CONTROL_HIGH_LATENCY (param1 1 / 0: the periodic reports up the modem on / off; what QGroundControl sends when a
 link marked high latency becomes, or stops being, the vehicle's first link).
@@ -17,6 +17,7 @@ import math
 from coopnav import telemetry
 from coopnav.geoframe import map_point
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mavlink_protocol_version import MAVLINK_MSG_ID_PROTOCOL_VERSION, protocol_version
 
 CAPABILITIES = (telemetry.CAPABILITIES | mav2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
                 | mav2.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION)  # fmt: skip
@@ -128,6 +129,8 @@ class AutopilotCommands:
             return [self._high_latency2(t)]
         if msg_id == mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return [telemetry.autopilot_version(self.mav, self.cfg.sysid, CAPABILITIES)]
+        if msg_id == MAVLINK_MSG_ID_PROTOCOL_VERSION:
+            return [protocol_version()]
         pos = {mav2.MAVLINK_MSG_ID_ATTITUDE: 0, mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
                mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 2}  # fmt: skip
         if msg_id in pos and self.nav is not None:
