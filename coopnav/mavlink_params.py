@@ -95,6 +95,8 @@ class ParamServer:
             why = e.errors()[0]["msg"]
             return why.removeprefix("Input ").removeprefix("Value error, ")
         value = self._get(checked, p.path)
+        if value == old:  # nothing changes: nothing to log, publish or keep
+            return None
         setattr(reduce(getattr, parents, self.config), leaf, value)
         self.changes.append((name, float(old), float(value)))
         self._set[name] = float(value)

@@ -47,6 +47,8 @@ def test_a_value_set_is_live_and_a_running_mission_and_the_controller_take_it_up
     assert core.cfg.limits.max_items == 40 and isinstance(core.cfg.limits.max_items, int)
     assert core.params.changes == [("HDG_P", 2.5, 3.0), ("LOS_LOOKAHEAD", 10.0, 25.0), ("MIS_MAX_ITEMS", 500.0, 40.0)]
     assert core.params.counters["param_sets"] == 3
+    (same,) = set_param(core, gcs, "HDG_P", 3.0)  # the value it has: answered, nothing changes
+    assert same.param_value == 3.0 and len(core.params.changes) == 3
 
 
 def test_a_value_the_config_refuses_is_an_error_with_its_reason_and_changes_nothing():
