@@ -116,46 +116,63 @@ class LinkRules:
         return out
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--radio", type=int, default=14550, help="UDP port of the normal link (the gateway's udp_target)")
-    ap.add_argument("--modem", type=int, default=14551, help="UDP port of the high-latency link (uuv_modem_udp_target)")
-    ap.add_argument("--wall-s", type=float, default=300.0, help="how long to listen, wall seconds")
-    a = ap.parse_args()
+def listen(radio_port: int, modem_port: int, wall_s: float, on_event=None, stop=None) -> tuple[LinkRules, dict]:
+    """Play QGroundControl on the two UDP ports for wall_s (or until stop, a threading.Event, is set); on_event(t,
+    link, what) for each event as it happens. Returns the rules' final state and the UUV's HEARTBEATs and
+    HIGH_LATENCY2s heard on each link."""
     from pymavlink import mavutil
 
     conns = {link: mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190,
                                               dialect="common")  # fmt: skip
-             for link, port in ((RADIO, a.radio), (MODEM, a.modem))}
-    rules, t0, beats, printed = LinkRules(), time.monotonic(), {RADIO: 0, MODEM: 0}, 0
+             for link, port in ((RADIO, radio_port), (MODEM, modem_port))}
+    rules, t0, beats, told = LinkRules(), time.monotonic(), {RADIO: 0, MODEM: 0}, 0
     next_beat = 0.0
 
     def send(c: Command) -> None:
         conns[c.link].mav.command_long_send(UUV, 1, mav2.MAV_CMD_CONTROL_HIGH_LATENCY, 0, c.param1, 0, 0, 0, 0, 0, 0)
         rules.events.append((time.monotonic() - t0, c.link, f"CONTROL_HIGH_LATENCY {c.param1:g} sent (try {c.tries})"))
 
-    while (now := time.monotonic() - t0) < a.wall_s:
-        ready, _, _ = select.select([c.port for c in conns.values()], [], [], 0.05)
-        for link, conn in conns.items():
-            if conn.port not in ready:
-                continue
-            while (m := conn.recv_msg()) is not None:
-                if m.get_srcSystem() != UUV or m.get_type() == "BAD_DATA":
+    try:
+        while (now := time.monotonic() - t0) < wall_s and not (stop is not None and stop.is_set()):
+            ready, _, _ = select.select([c.port for c in conns.values()], [], [], 0.05)
+            for link, conn in conns.items():
+                if conn.port not in ready:
                     continue
-                for c in rules.on_message(link, now):
-                    send(c)
-                if m.get_type() in ("HEARTBEAT", "HIGH_LATENCY2"):
-                    beats[link] += 1
-                if m.get_type() == "COMMAND_ACK" and m.command == mav2.MAV_CMD_CONTROL_HIGH_LATENCY:
-                    rules.on_ack(now, m.result)
-        for c in rules.tick(now):
-            send(c)
-        if now >= next_beat:
-            conns[RADIO].mav.heartbeat_send(mav2.MAV_TYPE_GCS, mav2.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            next_beat = now + 1.0
-        for t, link, what in rules.events[printed:]:
-            print(json.dumps({"t_wall_s": round(t, 2), "link": link, "event": what}), flush=True)
-        printed = len(rules.events)
+                while (m := conn.recv_msg()) is not None:
+                    if m.get_srcSystem() != UUV or m.get_type() == "BAD_DATA":
+                        continue
+                    for c in rules.on_message(link, now):
+                        send(c)
+                    if m.get_type() in ("HEARTBEAT", "HIGH_LATENCY2"):
+                        beats[link] += 1
+                    if m.get_type() == "COMMAND_ACK" and m.command == mav2.MAV_CMD_CONTROL_HIGH_LATENCY:
+                        rules.on_ack(now, m.result)
+            for c in rules.tick(now):
+                send(c)
+            if now >= next_beat:  # QGroundControl's GCS heartbeat, on the normal link only
+                conns[RADIO].mav.heartbeat_send(mav2.MAV_TYPE_GCS, mav2.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                next_beat = now + 1.0
+            for event in rules.events[told:]:
+                if on_event is not None:
+                    on_event(*event)
+            told = len(rules.events)
+    finally:
+        for conn in conns.values():
+            conn.close()
+    return rules, beats
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--radio", type=int, default=14550, help="UDP port of the normal link (the gateway's udp_target)")
+    ap.add_argument("--modem", type=int, default=14551, help="UDP port of the high-latency link (uuv_modem_udp_target)")
+    ap.add_argument("--wall-s", type=float, default=300.0, help="how long to listen, wall seconds")
+    a = ap.parse_args()
+
+    def show(t: float, link: str, what: str) -> None:
+        print(json.dumps({"t_wall_s": round(t, 2), "link": link, "event": what}), flush=True)
+
+    rules, beats = listen(a.radio, a.modem, a.wall_s, show)
     print(json.dumps({"summary": True, "first_link": rules.primary, "heartbeats": beats,
                       "pending": rules.pending is not None}), flush=True)  # fmt: skip
     return 0
