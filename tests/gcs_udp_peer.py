@@ -3,7 +3,7 @@
     python tests/gcs_udp_peer.py PORT   -> prints one JSON line with what it saw and did
 
 Listens on 127.0.0.1:PORT like QGroundControl (udpin), unsigned like a default QGC, waits for
-both vehicles' heartbeats, reads both vehicles' AUTOPILOT_VERSION and parameters, uploads a 3-waypoint mission to the UUV, arms it, starts
+both vehicles' heartbeats, reads both vehicles' AUTOPILOT_VERSION and parameters and the UUV's mode names, uploads a 3-waypoint mission to the UUV, arms it, starts
 the mission and waits until the UUV's heartbeat reports mission mode.
 """
 
@@ -21,12 +21,18 @@ UUV, USV = 1, 2
 
 
 def main(port: int, timeout_s: float = 30.0) -> dict:
+    # the development dialect: common and the messages in progress QGroundControl knows (AVAILABLE_MODES)
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190,
-                                      dialect="common")  # fmt: skip
+                                      dialect="development")  # fmt: skip
     m2 = mavutil.mavlink
     deadline = time.monotonic() + timeout_s
-    out = {"heartbeats": {}, "capabilities": {}, "params": {}, "mission_ack": None, "arm_ack": None,
+    out = {"heartbeats": {}, "capabilities": {}, "modes": [], "params": {}, "mission_ack": None, "arm_ack": None,
            "start_ack": None, "uuv_mode": None}  # fmt: skip
+
+    def ask_mode(index: int):
+        conn.mav.command_long_send(UUV, 1, m2.MAV_CMD_REQUEST_MESSAGE, 0, m2.MAVLINK_MSG_ID_AVAILABLE_MODES, index,
+                                   0, 0, 0, 0, 0)  # fmt: skip
+        return recv("AVAILABLE_MODES", lambda m: m.get_srcSystem() == UUV and m.mode_index == index)
 
     def recv(types, cond=lambda m: True):
         while time.monotonic() < deadline:
@@ -46,6 +52,11 @@ def main(port: int, timeout_s: float = 30.0) -> dict:
                                    0, 0, 0, 0, 0, 0)  # fmt: skip
         version = recv("AUTOPILOT_VERSION", lambda m, v=vehicle: m.get_srcSystem() == v)
         out["capabilities"][str(vehicle)] = None if version is None else version.capabilities
+        if vehicle == UUV:  # its mode names, one by one from index 1 (QGroundControl's StandardModes)
+            index = 1
+            while index and (mode := ask_mode(index)) is not None:
+                out["modes"].append(mode.mode_name)
+                index = mode.mode_index + 1 if mode.mode_index < mode.number_modes else 0
         conn.mav.param_request_list_send(vehicle, 0)
         params: dict[int, str] = {}
         while (p := recv("PARAM_VALUE", lambda m, v=vehicle: m.get_srcSystem() == v)) is not None:

@@ -56,3 +56,46 @@ def test_both_say_mavlink_2_in_protocol_version():
             sysid, 1, C.MAV_CMD_REQUEST_MESSAGE, 0, MAVLINK_MSG_ID_PROTOCOL_VERSION, 0, 0, 0, 0, 0, 0))))  # fmt: skip
         assert ack.result == C.MAV_RESULT_ACCEPTED and version.get_type() == "PROTOCOL_VERSION"
         assert (version.version, version.min_version, version.max_version) == (200, 200, 200)
+
+
+def test_the_uuvs_modes_are_named_for_a_ground_station_and_selecting_one_is_the_command_that_enters_it():
+    from coopnav.mavlink_modes import MAVLINK_MSG_ID_AVAILABLE_MODES, NOT_USER_SELECTABLE
+    from tests.test_autopilot_return import nav_at
+    from tests.test_autopilot_world import started_core
+
+    core, gcs = started_core()
+
+    def modes(index: int) -> list:
+        return gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.command_long_encode(
+            1, 1, C.MAV_CMD_REQUEST_MESSAGE, 0, MAVLINK_MSG_ID_AVAILABLE_MODES, index, 0, 0, 0, 0, 0))))  # fmt: skip
+
+    named = {}
+    for i in range(1, 7):  # as QGroundControl asks: one by one from 1 until mode_index reaches number_modes
+        ack, mode = modes(i)
+        assert ack.result == C.MAV_RESULT_ACCEPTED and (mode.mode_index, mode.number_modes) == (i, 6)
+        named[mode.custom_mode] = (mode.mode_name, mode.standard_mode, mode.properties)
+    hidden = NOT_USER_SELECTABLE
+    assert named == {0: ("Idle", 0, hidden), 1: ("Mission", C.MAV_STANDARD_MODE_MISSION, 0),
+                     2: ("Hold", C.MAV_STANDARD_MODE_POSITION_HOLD, 0), 3: ("Abort (surface)", 0, 0),
+                     4: ("Complete", 0, hidden), 5: ("Return", C.MAV_STANDARD_MODE_SAFE_RECOVERY, 0)}  # fmt: skip
+    assert len(modes(0)) == 7 and modes(7)[0].result == C.MAV_RESULT_DENIED  # all at once; none beyond
+
+    def select(command: int, p1: float, p2: float = 0.0) -> int:
+        (ack,) = gcs.parse(core.on_mavlink(gcs.pack(gcs.mav.command_long_encode(1, 1, command, 0, p1, p2, 0, 0, 0,
+                                                                                 0, 0))))  # fmt: skip
+        assert ack.command == command
+        return ack.result
+
+    custom = C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    core.on_nav(nav_at(0.0, 0.0, 0.0, 5.0))
+    core.control(0.0)
+    assert core.mode == "mission"
+    assert select(C.MAV_CMD_DO_SET_MODE, custom, 2) == C.MAV_RESULT_ACCEPTED and core.mode == "hold"  # a pause
+    index = core.executor.index if core.executor else None
+    assert select(C.MAV_CMD_DO_SET_STANDARD_MODE, C.MAV_STANDARD_MODE_MISSION) == C.MAV_RESULT_ACCEPTED
+    assert core.mode == "mission" and (core.executor.index if core.executor else None) == index  # on where it was
+    assert select(C.MAV_CMD_DO_SET_MODE, custom, 4) == C.MAV_RESULT_DENIED  # complete: the vehicle's own
+    assert select(C.MAV_CMD_DO_SET_MODE, 0, 2) == C.MAV_RESULT_DENIED and core.mode == "mission"  # no custom flag
+    assert select(C.MAV_CMD_DO_SET_MODE, custom, 5) == C.MAV_RESULT_ACCEPTED and core.mode == "return"
+    assert select(C.MAV_CMD_DO_SET_MODE, custom, 5) == C.MAV_RESULT_ACCEPTED  # already: accepted again
+    assert select(C.MAV_CMD_DO_SET_MODE, custom, 3) == C.MAV_RESULT_ACCEPTED and core.mode == "abort"

@@ -107,6 +107,7 @@ def test_udp_gcs_sees_both_vehicles_uploads_and_starts_a_mission():
     from services.uuv_autopilot.params import PARAMS as UUV_PARAMS
 
     assert seen["params"] == {"1": [p.name for p in UUV_PARAMS], "2": [p.name for p in USV_PARAMS]}  # its editor
+    assert seen["modes"] == ["Idle", "Mission", "Hold", "Abort (surface)", "Complete", "Return"]
     mission_int = mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     assert all(c is not None and c & mission_int for c in seen["capabilities"].values()), seen["capabilities"]
     assert seen["mission_ack"] == mavlink2.MAV_MISSION_ACCEPTED, logs

@@ -4,10 +4,11 @@ COMMAND_LONG handled (each answered with COMMAND_ACK): COMPONENT_ARM_DISARM, MIS
 (param1 = first item), DO_PAUSE_CONTINUE, DO_FLIGHTTERMINATION, NAV_RETURN_TO_LAUNCH, DO_SET_HOME
 (param1 1 = here, 0 = param5/6 latitude/longitude; as COMMAND_INT x/y in 1e-7 deg), GET_HOME_POSITION,
 REQUEST_MESSAGE (param1 = HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT,
-MISSION_CURRENT, HOME_POSITION, HIGH_LATENCY2, AUTOPILOT_VERSION, PROTOCOL_VERSION: all of it in one frame, for a request through the
-modem), REQUEST_AUTOPILOT_CAPABILITIES,
-CONTROL_HIGH_LATENCY (param1 1 / 0: the periodic reports up the modem on / off; what QGroundControl sends when a
-link marked high latency becomes, or stops being, the vehicle's first link).
+MISSION_CURRENT, HOME_POSITION, HIGH_LATENCY2, AUTOPILOT_VERSION, PROTOCOL_VERSION: all of it in one frame, for a
+request through the modem; AVAILABLE_MODES with param2 the mode's index from 1, 0 for all: coopnav/mavlink_modes.py),
+REQUEST_AUTOPILOT_CAPABILITIES, DO_SET_MODE / DO_SET_STANDARD_MODE (a mode of modes.py, by the command that enters
+it), CONTROL_HIGH_LATENCY (param1 1 / 0: the periodic reports up the modem on / off; what QGroundControl sends when
+a link marked high latency becomes, or stops being, the vehicle's first link).
 """
 
 from __future__ import annotations
@@ -16,8 +17,12 @@ import math
 
 from coopnav import telemetry
 from coopnav.geoframe import map_point
+from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mavlink_modes import MAVLINK_MSG_ID_AVAILABLE_MODES, available_modes, mode_asked
 from coopnav.mavlink_protocol_version import MAVLINK_MSG_ID_PROTOCOL_VERSION, protocol_version
+
+from .modes import MODES, entering_command
 
 CAPABILITIES = (telemetry.CAPABILITIES | mav2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
                 | mav2.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION)  # fmt: skip
@@ -76,12 +81,30 @@ class AutopilotCommands:
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
         if c == R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:  # the older way to ask (ArduPilot answers it too)
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED), *self._requested(mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION)]
+        if c in (R.MAV_CMD_DO_SET_MODE, R.MAV_CMD_DO_SET_STANDARD_MODE):
+            return [self._ack(msg, self._set_mode(msg))]
+        if c == R.MAV_CMD_REQUEST_MESSAGE and p1 == MAVLINK_MSG_ID_AVAILABLE_MODES:  # param2: which (0: all)
+            out = available_modes(MODES, int(msg.param2) if math.isfinite(msg.param2) else -1)
+            return [self._ack(msg, R.MAV_RESULT_ACCEPTED), *out] if out else [self._ack(msg, R.MAV_RESULT_DENIED)]
         if c == R.MAV_CMD_REQUEST_MESSAGE:
             out = self._requested(int(p1) if math.isfinite(p1) else -1)
             if out is None:
                 return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED), *out]
         return [self._ack(msg, R.MAV_RESULT_UNSUPPORTED)]
+
+    def _set_mode(self, msg) -> int:
+        """DO_SET_MODE / DO_SET_STANDARD_MODE: the result of the command that enters the mode asked for (modes.py);
+        DENIED for a mode the UUV enters by itself or none of its modes."""
+        mode = mode_asked(MODES, msg)
+        if mode is None:
+            return mav2.MAV_RESULT_DENIED
+        name = CUSTOM_MODES["uuv"][mode.custom_mode]
+        if name == self.mode:
+            return mav2.MAV_RESULT_ACCEPTED
+        command, param1 = entering_command(name, self.mode)
+        inner = self.mav.command_long_encode(self.cfg.sysid, COMP_AUTOPILOT, command, 0, param1, 0, 0, 0, 0, 0, 0)
+        return self._command(inner)[0].result
 
     def _command_int(self, msg) -> list:
         if msg.command == mav2.MAV_CMD_DO_SET_HOME:
