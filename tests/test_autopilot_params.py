@@ -86,3 +86,23 @@ def test_the_values_set_are_kept_across_a_restart_and_set_again_first():
     assert again.cfg.depth.kd == 1.5 and again.ctrl.depth_pid.kd == 1.5
     assert again.executor.default_speed_mps == 1.2 and again.params.changes == []  # logged by the previous process
     assert again.restored.startswith("resumed")
+
+
+def test_malformed_requests_are_refused_and_change_nothing():
+    from coopnav.mavlink_modes import MAVLINK_MSG_ID_AVAILABLE_MODES
+
+    core, gcs = started_core()
+    before = core.cfg.model_dump()
+    (far,) = ask(core, gcs, gcs.mav.param_request_read_encode(1, 1, b"", 32000))  # no such index
+    assert far.get_type() == "PARAM_ERROR" and far.error == mav2.MAV_PARAM_ERROR_DOES_NOT_EXIST
+    (odd,) = set_param(core, gcs, "\xff\xfe", 1.0)  # not a name
+    assert odd.error == mav2.MAV_PARAM_ERROR_DOES_NOT_EXIST
+    error, _ = set_param(core, gcs, "CRUISE_SPEED", float("inf"))
+    assert error.error == mav2.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+    nan = float("nan")
+    for command, p1, p2 in ((mav2.MAV_CMD_DO_SET_MODE, nan, 2.0), (mav2.MAV_CMD_DO_SET_MODE, 1.0, nan),
+                            (mav2.MAV_CMD_DO_SET_STANDARD_MODE, nan, 0.0),
+                            (mav2.MAV_CMD_REQUEST_MESSAGE, MAVLINK_MSG_ID_AVAILABLE_MODES, nan)):  # fmt: skip
+        (ack,) = ask(core, gcs, gcs.mav.command_long_encode(1, 1, command, 0, p1, p2, 0, 0, 0, 0, 0))
+        assert ack.result == mav2.MAV_RESULT_DENIED, (command, p1, p2)
+    assert core.cfg.model_dump() == before and core.mode == "mission" and core.params.changes == []
