@@ -419,6 +419,15 @@ class Node:
         cfg.header.stamp_ns = stamp_ns
         self.publish("sys/config/{node}", cfg)
 
+    def config_changed(self, changes: list[tuple[str, float, float]]) -> None:
+        """Values a ground station set (MAVLink parameters: name, old, new): each in the log, and the config
+        published again at this sim time; the list is emptied."""
+        for name, old, new in changes:
+            self.log.info("parameter %s set to %g (was %g)", name, new, old)
+        if changes:
+            changes.clear()
+            self.publish_config(max(self.now_ns, 2))
+
     def _hears_clock(self) -> bool:
         """Whether a raw subscription already brings sim/clock (its stamp advances time there)."""
         clock = zenoh.KeyExpr(CLOCK_KEY)

@@ -132,11 +132,7 @@ def setup(node: Node) -> None:
     def on_frame(m) -> None:
         answers = mav.on_mavlink(m.data)
         keep_orders()  # first: an order is on disk before its ACK goes (a ground station may count on it)
-        for name, old, new in mav.params.changes:  # parameters set: in the log and the config published again
-            node.log.info("parameter %s set to %g (was %g)", name, new, old)
-        if mav.params.changes:
-            mav.params.changes.clear()
-            node.publish_config(max(node.now_ns, 2))
+        node.config_changed(mav.params.changes)  # parameters set: in the log, the config published again
         send(answers)
         for k, v in mav.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v

@@ -54,21 +54,13 @@ def setup(node: Node) -> None:
 
     store = keep_storage(node, core)
 
-    def note_params() -> None:
-        """Parameters a ground station set: in the log, and the config published again at this sim time."""
-        for name, old, new in core.params.changes:
-            node.log.info("parameter %s set to %g (was %g)", name, new, old)
-        if core.params.changes:
-            core.params.changes.clear()
-            node.publish_config(max(node.now_ns, 2))
-
     def on_frame(m) -> None:
         if not core.radio_up:  # a ground station's radio does not reach it under water
             node.count("radio_submerged_unheard")
             return
         answers = core.on_mavlink(m.data)
         store()  # first: a mission is on disk before its ACK goes
-        note_params()
+        node.config_changed(core.params.changes)
         send(answers)
         for k, v in core.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
@@ -83,7 +75,7 @@ def setup(node: Node) -> None:
             node.publish("uuv/cmd/thrusters", cmd, sample_ns=c.sample_ns)
             if c.events or c.acoustic:  # an item reached, the mission complete, a relayed command: keep it
                 store()  # before the events and answers go, as for a radio frame
-                note_params()
+                node.config_changed(core.params.changes)
             send(c.events)
             if c.status:
                 acoustic(c, "uuv_status", c.status)
