@@ -32,6 +32,11 @@ class Param:
     path: str  # attribute path in the config model
 
 
+def gains(prefix: str, path: str) -> list[Param]:
+    """A PID's four parameters, ArduPilot's way: <prefix>_P, _I, _D, _IMAX for path.kp, .ki, .kd, .i_limit."""
+    return [Param(f"{prefix}_{k}", f"{path}.{f}") for k, f in (("P", "kp"), ("I", "ki"), ("D", "kd"), ("IMAX", "i_limit"))]
+
+
 class ParamServer:
     def __init__(self, mav, config: BaseModel, params: list[Param], on_set: Callable[[str], None] | None = None):
         for p in params:

@@ -4,7 +4,7 @@ the PID gains, which the follower copies (FollowerCore.retune)."""
 
 from __future__ import annotations
 
-from coopnav.mavlink_params import Param
+from coopnav.mavlink_params import Param, gains
 
 PARAMS = [Param(name, path) for name, path in (
     ("FOLLOW_DIST", "standoff_m"),
@@ -19,6 +19,4 @@ PARAMS = [Param(name, path) for name, path in (
     ("FIX_TIMEOUT", "fix_timeout_s"),
     ("HOLD_RADIUS", "hold_radius_m"),
     ("LOS_LOOKAHEAD", "lookahead_m"),
-    ("SPD_P", "speed.kp"), ("SPD_I", "speed.ki"), ("SPD_D", "speed.kd"), ("SPD_IMAX", "speed.i_limit"),
-    ("HDG_P", "heading.kp"), ("HDG_I", "heading.ki"), ("HDG_D", "heading.kd"), ("HDG_IMAX", "heading.i_limit"),
-)]  # fmt: skip
+)] + gains("SPD", "speed") + gains("HDG", "heading")  # fmt: skip

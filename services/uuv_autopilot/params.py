@@ -5,7 +5,7 @@ running mission copied (taken up by it too)."""
 
 from __future__ import annotations
 
-from coopnav.mavlink_params import Param
+from coopnav.mavlink_params import Param, gains
 
 PARAMS = [Param(name, path) for name, path in (
     ("CRUISE_SPEED", "cruise_speed_mps"),
@@ -23,9 +23,7 @@ PARAMS = [Param(name, path) for name, path in (
     ("LINK_LOSS_TIME", "link_loss_timeout_s"),
     ("NAV_TIMEOUT", "nav_timeout_s"),
     ("SPD_FF", "speed_ff"),
-    ("SPD_P", "speed.kp"), ("SPD_I", "speed.ki"), ("SPD_D", "speed.kd"), ("SPD_IMAX", "speed.i_limit"),
-    ("HDG_P", "heading.kp"), ("HDG_I", "heading.ki"), ("HDG_D", "heading.kd"), ("HDG_IMAX", "heading.i_limit"),
-    ("DEP_P", "depth.kp"), ("DEP_I", "depth.ki"), ("DEP_D", "depth.kd"), ("DEP_IMAX", "depth.i_limit"),
+)] + gains("SPD", "speed") + gains("HDG", "heading") + gains("DEP", "depth") + [Param(name, path) for name, path in (
     ("MIS_MAX_ITEMS", "limits.max_items"),
     ("MIS_MAX_DEPTH", "limits.max_depth_m"),
     ("MIS_MIN_ALT", "limits.min_altitude_m"),
