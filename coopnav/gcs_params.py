@@ -5,17 +5,16 @@ from __future__ import annotations
 
 from coopnav.gcs import GcsClient, GcsError
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mavlink_params import param_name
 
 
 def read_all(gcs: GcsClient, timeout_s: float = 10.0) -> dict[str, float]:
     """Every parameter, in the vehicle's order; the ones a lost PARAM_VALUE left out are asked for one by one."""
     got: dict[int, tuple[str, float]] = {}
-    count = [None]
 
     def handle(m):
         if m.get_type() != "PARAM_VALUE":
             return False, None, None
-        count[0] = m.param_count
         got[m.param_index] = (m.param_id, m.param_value)
         missing = [i for i in range(m.param_count) if i not in got]
         if not missing:
@@ -29,7 +28,7 @@ def read(gcs: GcsClient, name: str, timeout_s: float = 5.0) -> float:
     def handle(m):
         if m.get_type() == "PARAM_VALUE" and m.param_id == name:
             return True, m.param_value, None
-        if m.get_type() == "PARAM_ERROR" and _text(m.param_id) == name:
+        if m.get_type() == "PARAM_ERROR" and param_name(m.param_id) == name:
             raise GcsError(f"{gcs.vehicle}: no parameter {name}")
         return False, None, None
 
@@ -45,7 +44,7 @@ def set_value(gcs: GcsClient, name: str, value: float, timeout_s: float = 5.0) -
         kind = m.get_type()
         if kind == "PARAM_VALUE" and m.param_id == name:
             return True, m.param_value, None
-        if kind == "PARAM_ERROR" and _text(m.param_id) == name:
+        if kind == "PARAM_ERROR" and param_name(m.param_id) == name:
             if m.error == mav2.MAV_PARAM_ERROR_DOES_NOT_EXIST:
                 raise GcsError(f"{gcs.vehicle}: no parameter {name}")
             refused[:] = [""]
@@ -62,6 +61,3 @@ def set_value(gcs: GcsClient, name: str, value: float, timeout_s: float = 5.0) -
 def _read(gcs: GcsClient, name: str, index: int):
     return gcs.mav.param_request_read_encode(gcs.target, 0, name.encode(), index)
 
-
-def _text(param_id) -> str:
-    return param_id.decode(errors="replace").split("\0", 1)[0] if isinstance(param_id, bytes) else param_id

@@ -56,7 +56,7 @@ class ParamServer:
         if kind == "PARAM_REQUEST_LIST":
             return [self._value(i) for i in range(len(self.params))]
         if kind == "PARAM_REQUEST_READ":
-            i = msg.param_index if msg.param_index >= 0 else self.index.get(_name(msg.param_id), -1)
+            i = msg.param_index if msg.param_index >= 0 else self.index.get(param_name(msg.param_id), -1)
             if not 0 <= i < len(self.params):
                 return [self._error(msg, mav2.MAV_PARAM_ERROR_DOES_NOT_EXIST)]
             return [self._value(i)]
@@ -65,7 +65,7 @@ class ParamServer:
         return []
 
     def _set_from(self, msg) -> list:
-        name = _name(msg.param_id)
+        name = param_name(msg.param_id)
         if name not in self.index:
             self.counters["param_unknown"] += 1
             return [self._error(msg, mav2.MAV_PARAM_ERROR_DOES_NOT_EXIST)]
@@ -136,7 +136,8 @@ class ParamServer:
         return reduce(getattr, path.split("."), config)
 
 
-def _name(param_id) -> str:
+def param_name(param_id) -> str:
+    """A param_id as text (pymavlink gives str or bytes; NUL-padded up to 16)."""
     text = param_id.decode(errors="replace") if isinstance(param_id, bytes) else str(param_id)
     return text.split("\0", 1)[0]
 
