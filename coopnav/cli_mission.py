@@ -15,10 +15,12 @@ from typing import Annotated
 
 import typer
 
-from coopnav import bus, mavlink
+from coopnav import mavlink
 from coopnav import mission as M
 from coopnav.cli_fail import fail
+from coopnav.cli_gcs import DEFAULT_KEY, DeliveryTimeout, Key, Router, Timeout, Vehicle, Via, gcs_call
 from coopnav.cli_mission_plan import plan
+from coopnav.cli_mission_vehicle import mode, param, reports
 from coopnav.config import ConfigError, load_scenario
 from coopnav.geoframe import geo_frame
 
@@ -28,34 +30,7 @@ NEGATIVE_NUMBERS = {"ignore_unknown_options": True}
 app = typer.Typer(help="Missions and ground-station commands (MAVLink, signed).", no_args_is_help=True)
 app.command()(plan)  # registered before the ground-station commands: `coopnav mission --help` lists it first
 
-Vehicle = Annotated[str, typer.Option("--vehicle", "-v", help="uuv or usv")]
-Router = Annotated[str | None, typer.Option("--router", help="Zenoh router endpoint (default $COOPNAV_ROUTER)")]
-Key = Annotated[str, typer.Option("--key", help="signing key name (deploy/keys/NAME.key) or file")]
-Timeout = Annotated[float, typer.Option("--timeout", help="wall-clock seconds to wait for the vehicle")]
-Via = Annotated[str, typer.Option("--via", help="radio: straight to the vehicle; usv: to the submerged UUV through "
-                                  "the USV's acoustic modem (answers take seconds of sim time)")]  # fmt: skip
-DeliveryTimeout = Annotated[float, typer.Option("--delivery-timeout", help="with --via usv: wall-clock seconds to "
-                                               "wait for the UUV's verdict on the upload the USV stored (0: none)")]
-DEFAULT_KEY = mavlink.DEFAULT_KEY
 MISSION_STATES = {0: "unknown", 1: "no mission", 2: "not started", 3: "active", 4: "paused", 5: "complete"}
-
-
-def _gcs_call(router: str | None, vehicle: str, key: str, fn, via: str = "radio"):
-    import zenoh
-
-    from coopnav.gcs import GcsClient, GcsError
-
-    if via not in ("radio", "usv"):
-        fail(f"--via {via!r}: expected radio or usv")
-    try:
-        with bus.open_session(router) as session, GcsClient(session, vehicle, key, via_usv=via == "usv") as gcs:
-            return fn(gcs)
-    except mavlink.SigningKeyError as e:
-        fail(str(e))
-    except GcsError as e:
-        fail(str(e), 1)
-    except zenoh.ZError as e:
-        fail(f"cannot reach the Zenoh router {router or bus.router_endpoint()}: {str(e).splitlines()[0]}", 1)
 
 
 def _scenario_geo(scenario: str):
@@ -86,7 +61,7 @@ def upload(
         items = M.read_wpl(file)
     except M.MissionFileError as e:
         fail(str(e))
-    word = _gcs_call(router, vehicle, key, lambda g: _upload(g, items, timeout, via, delivery_timeout), via)
+    word = gcs_call(router, vehicle, key, lambda g: _upload(g, items, timeout, via, delivery_timeout), via)
     typer.echo(f"{vehicle}: mission of {len(items)} items " + (f"stored at the USV; {word}" if via == "usv" else
                                                                "accepted"))  # fmt: skip
 
@@ -110,7 +85,7 @@ def start(
         g.command_ok(mavlink.mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, what="arm", timeout_s=timeout)
         g.command_ok(mavlink.mavlink2.MAV_CMD_MISSION_START, float(first), 0.0, what="start", timeout_s=timeout)
 
-    _gcs_call(router, vehicle, key, go, via)
+    gcs_call(router, vehicle, key, go, via)
     typer.echo(f"{vehicle}: armed, mission started")
 
 
@@ -118,7 +93,7 @@ def start(
 def abort(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
           via: Via = "radio") -> None:  # fmt: skip
     """Abort: the UUV surfaces and holds position (MAV_CMD_DO_FLIGHTTERMINATION)."""
-    _gcs_call(router, vehicle, key, lambda g: g.command_ok(
+    gcs_call(router, vehicle, key, lambda g: g.command_ok(
         mavlink.mavlink2.MAV_CMD_DO_FLIGHTTERMINATION, 1.0, what="abort", timeout_s=timeout), via)  # fmt: skip
     typer.echo(f"{vehicle}: aborted (surface and hold)")
 
@@ -127,7 +102,7 @@ def abort(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KE
 def return_home(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
                 via: Via = "radio") -> None:  # fmt: skip
     """Return to launch: the UUV goes home (HOME_POSITION) and surfaces there (MAV_CMD_NAV_RETURN_TO_LAUNCH)."""
-    _gcs_call(router, vehicle, key, lambda g: g.command_ok(
+    gcs_call(router, vehicle, key, lambda g: g.command_ok(
         mavlink.mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, what="return to launch", timeout_s=timeout), via)  # fmt: skip
     typer.echo(f"{vehicle}: returning home")
 
@@ -147,7 +122,7 @@ def home(
     lat = lon = None
     if not here:
         lat, lon = _scenario_geodetic(scenario, north, east)
-    got = _gcs_call(router, "uuv", key, lambda g: g.set_home(lat, lon, timeout_s=timeout))
+    got = gcs_call(router, "uuv", key, lambda g: g.set_home(lat, lon, timeout_s=timeout))
     typer.echo(f"uuv: home at north {got.x:.2f} m, east {got.y:.2f} m ({got.latitude / 1e7:.7f}, "
                f"{got.longitude / 1e7:.7f})")
 
@@ -173,7 +148,7 @@ def rally(
         ne.append((north, east))
     geo = _scenario_geo(scenario)
     items = M.renumber([M.rally_point(0, *geo.to_geodetic(n, e)) for n, e in ne])
-    word = _gcs_call(router, "uuv", key, lambda g: _upload(g, items, timeout, via, delivery_timeout, M.RALLY_TYPE),
+    word = gcs_call(router, "uuv", key, lambda g: _upload(g, items, timeout, via, delivery_timeout, M.RALLY_TYPE),
                      via)  # fmt: skip
     typer.echo(f"uuv: {len(items)} rally points" + "".join(f"; {k}: north {n:g} m, east {e:g} m" for k, (n, e) in
                                                           enumerate(ne)) + (f" (stored at the USV; {word})" if word
@@ -184,47 +159,9 @@ def rally(
 def disarm(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
            via: Via = "radio") -> None:  # fmt: skip
     """Disarm (thrusters off)."""
-    _gcs_call(router, vehicle, key, lambda g: g.command_ok(
+    gcs_call(router, vehicle, key, lambda g: g.command_ok(
         mavlink.mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, what="disarm", timeout_s=timeout), via)  # fmt: skip
     typer.echo(f"{vehicle}: disarmed")
-
-
-@app.command(context_settings=NEGATIVE_NUMBERS)
-def param(
-    name: Annotated[str | None, typer.Argument(help="a parameter's name (none: list them all)")] = None,
-    value: Annotated[float | None, typer.Argument(help="set it to this")] = None,
-    vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
-    via: Via = "radio",
-) -> None:  # fmt: skip
-    """The vehicle's MAVLink parameters (what QGroundControl's parameter editor shows): all, one, or one set."""
-    from coopnav import gcs_params
-
-    if name is None:
-        values = _gcs_call(router, vehicle, key, lambda g: gcs_params.read_all(g, timeout), via)
-        width = max((len(n) for n in values), default=0)
-        typer.echo("\n".join(f"{n:<{width}}  {v:.7g}" for n, v in values.items()))
-    elif value is None:
-        typer.echo(f"{name} {_gcs_call(router, vehicle, key, lambda g: gcs_params.read(g, name, timeout), via):.7g}")
-    else:
-        old = _gcs_call(router, vehicle, key, lambda g: gcs_params.read(g, name, timeout), via)
-        new = _gcs_call(router, vehicle, key, lambda g: gcs_params.set_value(g, name, value, timeout), via)
-        typer.echo(f"{vehicle}: {name} {new:.7g} (was {old:.7g})")
-
-
-@app.command()
-def reports(
-    state: Annotated[str, typer.Argument(help="off: the submerged UUV stops its periodic reports up the modem; on: "
-                                         "it sends them again")],  # fmt: skip
-    router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0, via: Via = "usv",
-) -> None:  # fmt: skip
-    """The UUV's HIGH_LATENCY2 reports up the USV's modem off or on (MAV_CMD_CONTROL_HIGH_LATENCY 0 / 1), e.g. to
-    leave a slow link's air time to an upload; answers to commands and requests go up either way."""
-    if state not in ("on", "off"):
-        fail(f"reports {state!r}: expected on or off")
-    _gcs_call(router, "uuv", key, lambda g: g.command_ok(
-        mavlink.mavlink2.MAV_CMD_CONTROL_HIGH_LATENCY, float(state == "on"), what=f"reports {state}",
-        timeout_s=timeout), via)  # fmt: skip
-    typer.echo(f"uuv: reports up the modem {state}")
 
 
 @app.command(context_settings=NEGATIVE_NUMBERS)
@@ -241,12 +178,12 @@ def station(
     if given != [not follow] * 2:
         fail("give NORTH and EAST (map, m), or --follow")
     if follow:
-        _gcs_call(router, "usv", key, lambda g: g.command_ok(
+        gcs_call(router, "usv", key, lambda g: g.command_ok(
             mavlink.mavlink2.MAV_CMD_DO_FOLLOW, what="follow", timeout_s=timeout))  # fmt: skip
         typer.echo("usv: following the UUV")
         return
     lat, lon = _scenario_geodetic(scenario, north, east)
-    _gcs_call(router, "usv", key, lambda g: g.reposition(lat, lon, timeout_s=timeout))
+    gcs_call(router, "usv", key, lambda g: g.reposition(lat, lon, timeout_s=timeout))
     typer.echo(f"usv: keeping station at north {north:g} m, east {east:g} m ({lat:.7f}, {lon:.7f}) while the UUV "
                "is within its station_range_m")
 
@@ -257,10 +194,10 @@ def status(vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_K
     """Mode, arming and mission progress (answers even before the simulation clock runs). With --via usv: the
     submerged UUV's HIGH_LATENCY2 through the USV's modem (its next report, or the answer to asking for one)."""
     if via == "usv":
-        s = _gcs_call(router, vehicle, key, lambda g: g.report(timeout_s=timeout), via)
+        s = gcs_call(router, vehicle, key, lambda g: g.report(timeout_s=timeout), via)
         typer.echo(_report_line(vehicle, s))
         return
-    s = _gcs_call(router, vehicle, key, lambda g: g.status(timeout_s=timeout), via)
+    s = gcs_call(router, vehicle, key, lambda g: g.status(timeout_s=timeout), via)
     line = (f"{_vehicle_state(vehicle, s)}, mission {MISSION_STATES.get(s['mission_state'], '?')} item "
             f"{s['mission_current']}/{s['mission_total']}")  # fmt: skip
     if "lat" in s:
@@ -291,9 +228,14 @@ def download(
     vehicle: Vehicle = "uuv", router: Router = None, key: Key = DEFAULT_KEY, timeout: Timeout = 20.0,
 ) -> None:  # fmt: skip
     """Read the vehicle's active mission back into a file."""
-    items = _gcs_call(router, vehicle, key, lambda g: g.download(timeout_s=timeout))
+    items = gcs_call(router, vehicle, key, lambda g: g.download(timeout_s=timeout))
     M.write_wpl(out, items)
     typer.echo(f"{vehicle}: {len(items)} items -> {out}")
+
+
+app.command(context_settings=NEGATIVE_NUMBERS)(param)
+app.command()(reports)
+app.command()(mode)
 
 
 @app.command()

@@ -145,6 +145,15 @@ def test_cli_lists_reads_and_sets_the_uuvs_parameters_and_the_config_it_runs_wit
     assert run("HDG_P", "2.5").returncode == 0  # as it was, for the module's other tests
 
 
+def test_cli_asks_for_the_uuvs_mode_by_name(stack):
+    router, env = stack
+    cli = [sys.executable, "-m", "coopnav.cli_mission", "mode"]
+    r = subprocess.run([*cli, "return", "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 1 and r.stderr.strip() == "error: uuv: mode return refused (MAV_RESULT_DENIED)"  # no estimate
+    r = subprocess.run([*cli, "dive", "--router", router], env=env, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == "error: mode 'dive': expected one of mission, hold, abort, return"
+
+
 def test_cli_turns_the_uuvs_reports_up_the_modem_off_and_on(stack):
     router, env = stack
     cli = [sys.executable, "-m", "coopnav.cli_mission", "reports"]
