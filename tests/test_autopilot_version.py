@@ -99,3 +99,25 @@ def test_the_uuvs_modes_are_named_for_a_ground_station_and_selecting_one_is_the_
     assert select(C.MAV_CMD_DO_SET_MODE, custom, 5) == C.MAV_RESULT_ACCEPTED and core.mode == "return"
     assert select(C.MAV_CMD_DO_SET_MODE, custom, 5) == C.MAV_RESULT_ACCEPTED  # already: accepted again
     assert select(C.MAV_CMD_DO_SET_MODE, custom, 3) == C.MAV_RESULT_ACCEPTED and core.mode == "abort"
+
+
+def test_the_usvs_states_are_named_and_only_follow_is_a_users_to_ask_for():
+    from coopnav.mavlink_modes import MAVLINK_MSG_ID_AVAILABLE_MODES, NOT_USER_SELECTABLE
+
+    follower = FollowerCore(FollowerConfig())
+    mav = UsvMavlink(follower, TangentPlane((37.5, 129.5)), None, 2)
+    gcs = MavlinkCodec(255, 190, None, require_signed=False)
+
+    def ask(command: int, p1: float, p2: float = 0.0) -> list:
+        return gcs.parse(mav.on_mavlink(gcs.pack(gcs.mav.command_long_encode(2, 1, command, 0, p1, p2, 0, 0, 0, 0,
+                                                                              0))))  # fmt: skip
+
+    _, *modes = ask(C.MAV_CMD_REQUEST_MESSAGE, MAVLINK_MSG_ID_AVAILABLE_MODES, 0)
+    assert [(m.mode_name, m.properties == NOT_USER_SELECTABLE) for m in modes] == [
+        ("Wait", True), ("Follow", False), ("Hold", True), ("Seek", True), ("Station", True)]  # fmt: skip
+    follower.set_station((100.0, 50.0))
+    custom = C.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    (refused,) = ask(C.MAV_CMD_DO_SET_MODE, custom, 4)  # Station: it comes with a point (DO_REPOSITION)
+    assert refused.result == C.MAV_RESULT_DENIED and follower.station == (100.0, 50.0)
+    (taken,) = ask(C.MAV_CMD_DO_SET_MODE, custom, 1)
+    assert taken.result == C.MAV_RESULT_ACCEPTED and follower.station is None  # following, as DO_FOLLOW

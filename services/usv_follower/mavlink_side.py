@@ -2,12 +2,12 @@
 
 The USV has no mission of its own (it follows the UUV): MISSION_REQUEST_LIST answers
 0 items and an upload is refused with MAV_MISSION_DENIED. COMMAND_LONG handled:
-COMPONENT_ARM_DISARM (disarmed = thrusters off), REQUEST_MESSAGE (AUTOPILOT_VERSION and PROTOCOL_VERSION among them),
-REQUEST_AUTOPILOT_CAPABILITIES, DO_REPOSITION (param5/6
-latitude/longitude, deg: keep station there while the UUV is within station_range_m of it; float32
-degrees, so to ~0.5 m; as COMMAND_INT, x/y in 1e-7 deg, QGroundControl's form, to 1 cm) and
-DO_FOLLOW (no station: follow the UUV); others UNSUPPORTED. HEARTBEAT custom_mode: the index of
-the follower's state in coopnav.mavlink.CUSTOM_MODES["usv"]. Its parameters: params.py.
+COMPONENT_ARM_DISARM (disarmed = thrusters off), REQUEST_MESSAGE (AUTOPILOT_VERSION, PROTOCOL_VERSION and
+AVAILABLE_MODES among them), REQUEST_AUTOPILOT_CAPABILITIES, DO_SET_MODE / DO_SET_STANDARD_MODE (modes.py: only
+Follow is a user's), DO_REPOSITION (param5/6 latitude/longitude, deg: keep station there while the UUV is within
+station_range_m of it; float32 degrees, so to ~0.5 m; as COMMAND_INT, x/y in 1e-7 deg, QGroundControl's form, to
+1 cm) and DO_FOLLOW (no station: follow the UUV); others UNSUPPORTED. HEARTBEAT custom_mode: the index of the
+follower's state in coopnav.mavlink.CUSTOM_MODES["usv"]. Its parameters: params.py.
 """
 
 from __future__ import annotations
@@ -18,10 +18,12 @@ from coopnav import telemetry
 from coopnav.geoframe import GeoFrame, map_point
 from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mavlink_modes import MAVLINK_MSG_ID_AVAILABLE_MODES, available_modes, mode_asked
 from coopnav.mavlink_params import ParamServer
 from coopnav.mavlink_protocol_version import protocol_version
 
 from .core import FollowerCore
+from .modes import MODES
 from .params import PARAMS
 
 STATES = CUSTOM_MODES["usv"]
@@ -77,6 +79,14 @@ class UsvMavlink:
         if msg.command == mav2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             return [ack(mav2.MAV_RESULT_ACCEPTED), telemetry.autopilot_version(self.mav, self.sysid,
                                                                                telemetry.CAPABILITIES)]  # fmt: skip
+        if msg.command in (mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_CMD_DO_SET_STANDARD_MODE):
+            if mode_asked(MODES, msg) is None:  # only Follow: the others are the follower's own
+                return [ack(mav2.MAV_RESULT_DENIED)]
+            self.f.set_station(None)
+            return [ack(mav2.MAV_RESULT_ACCEPTED)]
+        if msg.command == mav2.MAV_CMD_REQUEST_MESSAGE and msg.param1 == MAVLINK_MSG_ID_AVAILABLE_MODES:
+            found = available_modes(MODES, int(msg.param2) if math.isfinite(msg.param2) else -1)
+            return [ack(mav2.MAV_RESULT_ACCEPTED), *found] if found else [ack(mav2.MAV_RESULT_DENIED)]
         if msg.command == mav2.MAV_CMD_REQUEST_MESSAGE:
             wanted = int(msg.param1) if math.isfinite(msg.param1) else -1
             found = [m for m in self._all_messages() if m.get_msgId() == wanted]
