@@ -423,7 +423,7 @@ class Node:
         """Values a ground station set (MAVLink parameters: name, old, new): each in the log, and the config
         published again at this sim time; the list is emptied."""
         for name, old, new in changes:
-            self.log.info("parameter %s set to %g (was %g)", name, new, old)
+            self.log.info("parameter %s = %g (was %g)", name, new, old)
         if changes:
             changes.clear()
             self.publish_config(max(self.now_ns, 2))

@@ -311,3 +311,31 @@ def test_the_modem_frames_each_end_put_together_come_from_its_last_status(tmp_pa
     from coopnav.analysis.modem_frames import modem_frames, modem_frames_section
 
     assert modem_frames({"usv_usbl": {"relay:frames": 0}}) == {} and modem_frames_section({}) == []  # nothing crossed
+
+
+def test_the_config_changes_a_ground_station_made_are_read_from_the_configs_published_again(tmp_path):
+    import json
+
+    from services.uuv_autopilot.config import AutopilotConfig
+
+    path = tmp_path / "configs.mcap"
+    start = AutopilotConfig()
+    tuned = start.model_copy(deep=True)
+    tuned.heading.kp, tuned.cruise_speed_mps = 3.0, 1.2
+    with open(path, "wb") as f:
+        w = RecordingWriter(f)
+        for t_ns, node, cfg in [(1, "uuv_autopilot", start.model_dump_json()), (1, "sim", '{"physics_hz": 50}'),
+                                (600_000_000_000, "uuv_autopilot", tuned.model_dump_json()),
+                                (700_000_000_000, "sim", '{"physics_hz": 50}'),  # the same again: nothing changed
+                                (800_000_000_000, "uuv_autopilot", "not json")]:  # fmt: skip
+            m = msgs.NodeConfig(node=node, config_json=cfg, scenario="paper-high")
+            m.header.stamp_ns = t_ns
+            w.write_msg(f"sys/config/{node}", m, t_ns)
+        w.finish()
+    rep = analyze_recording(str(path), str(tmp_path / "out"), plots=False)
+    assert rep["config_changes"] == [
+        {"t_s": 600.0, "node": "uuv_autopilot", "key": "cruise_speed_mps", "old": 1.0, "new": 1.2},
+        {"t_s": 600.0, "node": "uuv_autopilot", "key": "heading.kp", "old": 2.5, "new": 3.0}]  # fmt: skip
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "## Configuration changed during the run" in md and "- 600.0 s, uuv_autopilot: `heading.kp` 2.5 → 3.0" in md
+    assert json.loads((tmp_path / "out" / "report.json").read_text())["config_changes"][1]["new"] == 3.0

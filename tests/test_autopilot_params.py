@@ -84,7 +84,8 @@ def test_the_values_set_are_kept_across_a_restart_and_set_again_first():
     again.on_nav(nav_at(0.5, 0.0, 0.0, 5.0))
     again.control(0.5)
     assert again.cfg.depth.kd == 1.5 and again.ctrl.depth_pid.kd == 1.5
-    assert again.executor.default_speed_mps == 1.2 and again.params.changes == []  # logged by the previous process
+    assert again.executor.default_speed_mps == 1.2  # and the shell publishes the config it now runs with:
+    assert again.params.changes == [("DEP_D", 1.0, 1.5), ("CRUISE_SPEED", 1.0, 1.2)]
     assert again.restored.startswith("resumed")
 
 

@@ -86,6 +86,7 @@ class _Collector:
                 self._energy if parts[:2] == ["sim", "energy"] and len(parts) == 3
                 else self._battery if len(parts) == 3 and parts[1:] == ["sensors", "battery"]
                 else self._nav_topic if len(parts) >= 4 and parts[:2] == ["uuv", "nav"]
+                else self._config if len(parts) == 3 and parts[:2] == ["sys", "config"]
                 else None)  # fmt: skip
         return r
 
@@ -105,6 +106,10 @@ class _Collector:
     def _node_status(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
         m = schemas.decode(type_name, data)
         self.run.node_counters[m.node] = dict(m.counters)  # log time order: the last one stays
+
+    def _config(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
+        m = schemas.decode(type_name, data)
+        self.run.configs.on_config(m.node or topic.split("/")[2], m.config_json, log_time_ns / 1e9)
 
     def _autopilot_status(self, topic: str, type_name: str, log_time_ns: int, data: bytes) -> None:
         m = schemas.decode(type_name, data)

@@ -222,6 +222,7 @@ def build_report(run: RunData) -> tuple[dict, dict[str, ErrorSeries]]:
     report["operator"] = operator_report(run.operator)
     report["ground_station"] = run.gcs.report(float(run.truth.t[-1]) if len(run.truth) else 0.0)
     report["modem_frames"] = modem_frames(run.node_counters)
+    report["config_changes"] = run.configs.changes
     if len(run.truth) and not report["energy"]:
         missing.append("vehicle energy (sim/energy/*): no energy figures")
     if not run.transmissions:

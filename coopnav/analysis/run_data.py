@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coopnav.analysis.autopilot import AutopilotLog
+from coopnav.analysis.config_changes import ConfigHistory
 from coopnav.analysis.gcs_view import GcsView
 from coopnav.analysis.metrics import Trajectory
 from coopnav.analysis.pointcloud import Cloud
@@ -90,6 +91,7 @@ class RunData:
     gcs: GcsView = field(default_factory=GcsView)  # what a ground station heard of the UUV
     operator: list = field(default_factory=list)  # OperatorCommand of sys/operator/commands (a scripted operator)
     node_counters: dict = field(default_factory=dict)  # node -> its last sys/status counters (modem_frames.ENDS' nodes)
+    configs: ConfigHistory = field(default_factory=ConfigHistory)  # sys/config/*: what changed while it ran
     usbl_fixes: list = field(default_factory=list)  # (ping time ns, position (3,) m map, covariance (9,) m^2) of usv/usbl/fix
     mbes: list = field(default_factory=list)  # coverage.Ping of every uuv/sensors/mbes ping (finite returns)
     methods: dict[str, MethodData] = field(default_factory=dict)

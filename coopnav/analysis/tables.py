@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 
 from coopnav.analysis.autopilot import autopilot_section
+from coopnav.analysis.config_changes import config_changes_section
 from coopnav.analysis.gcs_view import gcs_view_section
 from coopnav.analysis.modem_frames import modem_frames_section
 from coopnav.analysis.operator import operator_section, operator_summary
@@ -132,6 +133,7 @@ def markdown(report: dict) -> str:
     out += operator_section(report.get("operator", {}))
     out += gcs_view_section(report.get("ground_station", {}))
     out += modem_frames_section(report.get("modem_frames", {}))
+    out += config_changes_section(report.get("config_changes", []))
     mountings = [(name, m) for name, m in report.get("methods", {}).items() if "usbl_mounting_final_deg" in m]
     if "mounting_error_deg" in usbl or mountings:
         out += ["## USBL transceiver mounting", ""]

@@ -179,7 +179,6 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
     def _restore_now(self, stored: dict, t_s: float) -> None:
         self._pending_restore = None
         refused = self.params.restore(stored.get("params", {}))  # first, as a vehicle's stored parameters at boot
-        self.params.changes.clear()  # not news: the previous process logged them
         self._resume(stored, t_s)
         if refused:
             self.restored += f"; stored parameters not set again: {'; '.join(refused)}"
