@@ -212,3 +212,27 @@ def test_reports_off_and_on_are_the_uuvs_control_high_latency_ended_by_its_ack()
     assert (acked.command, acked.event) == ("reports_off", "acked")
     m = sent(uuv, core.step(18 * S)[0])
     assert (m.command, m.param1) == (R.MAV_CMD_CONTROL_HIGH_LATENCY, 1.0)
+
+
+def test_a_param_command_is_a_param_set_ended_by_its_value_or_its_error():
+    core, uuv = operator(commands=[{"at_s": 10, "command": "param", "name": "HDG_P", "value": 3.0},
+                                   {"at_s": 11, "command": "param", "name": "WP_RADIUS", "value": -1.0}])  # fmt: skip
+    m = sent(uuv, core.step(10 * S)[0])
+    assert (m.get_type(), m.param_id, m.param_value, m.target_system) == ("PARAM_SET", "HDG_P", 3.0, 1)
+    other = uuv.pack(uuv.mav.param_value_encode(b"HDG_D", 1.2, R.MAV_PARAM_TYPE_REAL32, 33, 21))
+    assert core.on_frames(other, 12 * S)[0] == []  # another parameter's value: not the answer
+    value = uuv.pack(uuv.mav.param_value_encode(b"HDG_P", 3.0, R.MAV_PARAM_TYPE_REAL32, 33, 19))
+    (acked,), _ = core.on_frames(value, 13 * S)
+    assert (acked.command, acked.event, acked.result_name) == ("param HDG_P=3", "acked", "MAV_RESULT_ACCEPTED")
+    m = sent(uuv, core.step(16 * S)[0])
+    assert (m.param_id, m.param_value) == ("WP_RADIUS", -1.0)
+    error = uuv.pack(uuv.mav.param_error_encode(SYSID_GCS, 190, b"WP_RADIUS", -1, R.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE))
+    (refused,), _ = core.on_frames(error, 18 * S)
+    assert (refused.command, refused.result_name) == ("param WP_RADIUS=-1", "MAV_RESULT_DENIED") and core.done
+
+
+def test_a_param_command_needs_its_name_and_value_and_only_it_has_them():
+    for bad in ({"at_s": 1, "command": "param", "name": "HDG_P"}, {"at_s": 1, "command": "return", "value": 2.0},
+                {"at_s": 1, "command": "param", "name": "A_NAME_TOO_LONG_17", "value": 1.0}):  # fmt: skip
+        with pytest.raises(ValueError):
+            OperatorConfig(commands=[bad])

@@ -10,7 +10,7 @@ from coopnav import mavlink
 from coopnav.config import StrictModel
 
 CommandName = Literal["return", "abort", "pause", "continue", "start", "arm", "disarm", "reports_off", "reports_on",
-                      "upload", "station", "follow"]  # fmt: skip
+                      "param", "upload", "station", "follow"]  # fmt: skip
 USV_COMMANDS = ("station", "follow")  # the USV's (by radio: it is on the surface); the others the UUV's
 
 
@@ -19,7 +19,8 @@ class ScriptedCommand(StrictModel):
     command: CommandName = Field(description="the UUV's: return (NAV_RETURN_TO_LAUNCH), abort (DO_FLIGHTTERMINATION), "
                                  "pause / continue (DO_PAUSE_CONTINUE 0 / 1), start (MISSION_START), arm / disarm "
                                  "(COMPONENT_ARM_DISARM 1 / 0: a UUV that is not armed refuses start), reports_off / reports_on "
-                                 "(CONTROL_HIGH_LATENCY 0 / 1: its periodic reports up the modem), upload (a new "
+                                 "(CONTROL_HIGH_LATENCY 0 / 1: its periodic reports up the modem), param (PARAM_SET of its parameter "
+                                 "name to value: services/uuv_autopilot/params.py), upload (a new "
                                  "mission of waypoints_m: the mission protocol); the USV's: station (DO_REPOSITION "
                                  "to north_m, east_m) and follow (DO_FOLLOW)")  # fmt: skip
     north_m: float | None = Field(None, description="station: map north, m")
@@ -29,6 +30,8 @@ class ScriptedCommand(StrictModel):
         "above the seafloor",
     )
     altitude_m: float = Field(20.0, gt=0, description="upload: the waypoints' altitude above the seafloor, m")
+    name: str | None = Field(None, min_length=1, max_length=16, description="param: the UUV's parameter")
+    value: float | None = Field(None, allow_inf_nan=False, description="param: its new value")
 
     @model_validator(mode="after")
     def _station_point(self):
@@ -37,7 +40,15 @@ class ScriptedCommand(StrictModel):
             raise ValueError("north_m and east_m go with command station, and only with it")
         if (self.command == "upload") != (self.waypoints_m is not None):
             raise ValueError("waypoints_m goes with command upload, and only with it")
+        if (self.command == "param") != (self.name is not None and self.value is not None) or (
+                self.command != "param" and (self.name, self.value) != (None, None)):  # fmt: skip
+            raise ValueError("name and value go with command param, and only with it")
         return self
+
+    @property
+    def label(self) -> str:
+        """What the records call it: the command, and for a param its name and value."""
+        return f"param {self.name}={self.value:g}" if self.command == "param" else self.command
 
     @property
     def vehicle(self) -> str:

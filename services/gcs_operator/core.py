@@ -23,6 +23,7 @@ from coopnav import uuv_status
 from coopnav.geoframe import GeoFrame
 from coopnav.mavlink import COMP_AUTOPILOT, COMP_GCS, LINK_OPERATOR, SYSID_GCS, VEHICLE_SYSIDS, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mavlink_params import param_name
 from coopnav.mission_upload import MISSION_RESULT_NAMES, RELAY_STORED, MissionUpload, relay_verdict
 
 from .config import OperatorConfig, ScriptedCommand
@@ -37,6 +38,7 @@ COMMANDS = {  # name -> (MAV_CMD, param1)
     "disarm": (mav2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0),
     "reports_off": (mav2.MAV_CMD_CONTROL_HIGH_LATENCY, 0.0),  # ended by its ACK only (no status flag says it)
     "reports_on": (mav2.MAV_CMD_CONTROL_HIGH_LATENCY, 1.0),
+    "param": (None, 0.0),  # PARAM_SET: answered by PARAM_VALUE (taken) or PARAM_ERROR (refused)
     "upload": (None, 0.0),  # the mission protocol: MISSION_COUNT, the items asked for, MISSION_ACK
     "station": (mav2.MAV_CMD_DO_REPOSITION, -1.0),  # COMMAND_INT at the point's latitude/longitude
     "follow": (mav2.MAV_CMD_DO_FOLLOW, 0.0),
@@ -83,8 +85,15 @@ class _Outstanding:
     stored_ns: int = 0  # an upload the USV's relay stored for the UUV: when it said so (its verdict follows)
 
     def event(self, kind: str, stamp_ns: int, acked_ns: int = 0, result: int = -1, result_name: str = "") -> Event:
-        return Event(self.index, self.cmd.command, self.cmd.vehicle, kind, self.tries, stamp_ns, self.due_ns, acked_ns,
+        return Event(self.index, self.cmd.label, self.cmd.vehicle, kind, self.tries, stamp_ns, self.due_ns, acked_ns,
                      result, result_name)  # fmt: skip
+
+
+def param_answer(m, name: str) -> bool | None:
+    """A PARAM_SET's answer: True for the PARAM_VALUE of that name (taken), False for its PARAM_ERROR, else None."""
+    if m.get_type() in ("PARAM_VALUE", "PARAM_ERROR") and param_name(m.param_id) == name:
+        return m.get_type() == "PARAM_VALUE"
+    return None
 
 
 class OperatorCore:
@@ -152,6 +161,9 @@ class OperatorCore:
             return c.upload.last
         command, param1 = COMMANDS[c.cmd.command]
         target = VEHICLE_SYSIDS[c.cmd.vehicle]
+        if c.cmd.command == "param":
+            return self.mav.param_set_encode(target, COMP_AUTOPILOT, c.cmd.name.encode(), c.cmd.value,
+                                             mav2.MAV_PARAM_TYPE_REAL32)  # fmt: skip
         if c.cmd.command == "station":  # QGroundControl's form: COMMAND_INT, 1e-7 deg
             lat, lon = self.geo.to_geodetic(c.cmd.north_m, c.cmd.east_m)
             return self.mav.command_int_encode(target, COMP_AUTOPILOT, mav2.MAV_FRAME_GLOBAL, command, c.tries - 1, 0,
@@ -169,6 +181,12 @@ class OperatorCore:
                 continue
             if c.upload is not None:
                 out += self._upload_answer(c, m, stamp_ns, events)
+            elif c.cmd.command == "param":
+                taken = param_answer(m, c.cmd.name)
+                if taken is not None:
+                    result = mav2.MAV_RESULT_ACCEPTED if taken else mav2.MAV_RESULT_DENIED
+                    events.append(c.event("acked", stamp_ns, stamp_ns, result, RESULT_NAMES[result]))
+                    self._finish(stamp_ns)
             elif (m.get_type() == "COMMAND_ACK" and m.command == COMMANDS[c.cmd.command][0]
                   and m.target_system in (0, SYSID_GCS)):  # fmt: skip
                 events.append(c.event("acked", stamp_ns, stamp_ns, m.result))
