@@ -143,6 +143,7 @@ def test_cli_lists_reads_and_sets_the_uuvs_parameters_and_the_config_it_runs_wit
     r = run("WPNAV_SPEED", "2")
     assert r.returncode == 1 and r.stderr.strip() == "error: uuv: no parameter WPNAV_SPEED"
     assert run("HDG_P", "2.5").returncode == 0  # as it was, for the module's other tests
+    assert run("FOLLOW_DIST", "--vehicle", "usv").stdout.strip() == "FOLLOW_DIST 15"  # the USV's, the same way
 
 
 def test_cli_asks_for_the_uuvs_mode_by_name(stack):
