@@ -96,8 +96,19 @@ def test_the_uuvs_modes_are_named_for_a_ground_station_and_selecting_one_is_the_
     assert core.mode == "mission" and (core.executor.index if core.executor else None) == index  # on where it was
     assert select(C.MAV_CMD_DO_SET_MODE, custom, 4) == C.MAV_RESULT_DENIED  # complete: the vehicle's own
     assert select(C.MAV_CMD_DO_SET_MODE, 0, 2) == C.MAV_RESULT_DENIED and core.mode == "mission"  # no custom flag
+    for k in range(1, 400):  # on along the survey to a later item
+        core.on_nav(nav_at(k / 10, 0.5 * k, 0.0, 5.0))
+        core.control(k / 10)
+    heading_for = core.executor.current.seq
+    assert heading_for > 1
     assert select(C.MAV_CMD_DO_SET_MODE, custom, 5) == C.MAV_RESULT_ACCEPTED and core.mode == "return"
     assert select(C.MAV_CMD_DO_SET_MODE, custom, 5) == C.MAV_RESULT_ACCEPTED  # already: accepted again
+    assert core.ret.resume_seq == heading_for
+    assert select(C.MAV_CMD_DO_SET_MODE, custom, 1) == C.MAV_RESULT_ACCEPTED  # back to the mission: where it left it
+    core.on_nav(nav_at(40.0, 200.0, 0.0, 5.0))
+    core.control(40.0)
+    assert core.mode == "mission" and core.executor.current.seq == heading_for
+    assert select(C.MAV_CMD_DO_SET_MODE, custom, 5) == C.MAV_RESULT_ACCEPTED
     assert select(C.MAV_CMD_DO_SET_MODE, custom, 3) == C.MAV_RESULT_ACCEPTED and core.mode == "abort"
 
 

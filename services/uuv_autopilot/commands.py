@@ -102,7 +102,7 @@ class AutopilotCommands:
         name = CUSTOM_MODES["uuv"][mode.custom_mode]
         if name == self.mode:
             return mav2.MAV_RESULT_ACCEPTED
-        command, param1 = entering_command(name, self.mode)
+        command, param1 = entering_command(name, self.mode, self.ret.resume_seq if self.ret is not None else -1)
         inner = self.mav.command_long_encode(self.cfg.sysid, COMP_AUTOPILOT, command, 0, param1, 0, 0, 0, 0, 0, 0)
         return self._command(inner)[0].result
 

@@ -145,7 +145,9 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
     def _start_return(self, nav: NavState, reason: str, seq: int = -1) -> None:
         """Back to the nearest of home and the rally points (home.py)."""
         point, name = nearest_return_point((nav.north, nav.east), self.home_ne, self.server.rally_ne)
-        self.ret = HomeReturn(point, (nav.north, nav.east), reason, seq, target=name)
+        on_item = self.executor.current if self.executor is not None else None
+        resume = on_item.seq if on_item is not None else self.ret.resume_seq if self.ret is not None else -1
+        self.ret = HomeReturn(point, (nav.north, nav.east), reason, seq, target=name, resume_seq=resume)
         self.mode, self.executor, self._start_at = "return", None, None
 
     # ------------------------------------------------------------------ storage

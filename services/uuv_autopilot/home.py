@@ -35,14 +35,18 @@ class HomeReturn:
     arrived: bool = False
     home_ns: int = 0  # sample time of the control step that found it there on the surface (0: not yet)
     target: str = "home"  # "home" | "rally point k"
+    resume_seq: int = -1  # the mission item it was heading for when the return began (-1: none): where a switch
+    # back to the mission mode goes on from
 
     def storage(self) -> dict:
         return asdict(self)
 
     @classmethod
     def restore(cls, stored: dict) -> HomeReturn:
+        """From storage() (a file of an older autopilot has no resume_seq)."""
         return cls(tuple(stored["target_ne"]), tuple(stored["start_ne"]), str(stored["reason"]), int(stored["seq"]),
-                   bool(stored["arrived"]), int(stored["home_ns"]), str(stored["target"]))  # fmt: skip
+                   bool(stored["arrived"]), int(stored["home_ns"]), str(stored["target"]),
+                   int(stored.get("resume_seq", -1)))  # fmt: skip
 
 
 def return_step(cfg: AutopilotConfig, ctrl: UuvController, ret: HomeReturn, nav: NavState, dt: float,
