@@ -13,7 +13,8 @@ from coopnav.geometry import skew
 from coopnav.vehicles import Mount, UuvGeometry
 from services.uuv_nav import synthetic
 from services.uuv_nav.config import NavConfig
-from services.uuv_nav.ekf import PC, TH, THC, B, C, D, InsEkf, P, V, W, _rz
+from services.uuv_nav.ekf import InsEkf, _rz
+from services.uuv_nav.ekf_state import PC, TH, THC, B, C, D, P, V, W
 from services.uuv_nav.ins import InsFrontEnd
 from services.uuv_nav.lie import adjoint, inv, pose, so3_exp, so3_log
 

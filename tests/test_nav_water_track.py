@@ -14,7 +14,8 @@ from coopnav.schemas import msgs
 from coopnav.vehicles import Mount, UuvGeometry
 from services.uuv_nav import synthetic
 from services.uuv_nav.config import NavConfig
-from services.uuv_nav.ekf import TH, C, InsEkf, V, W
+from services.uuv_nav.ekf import InsEkf
+from services.uuv_nav.ekf_state import TH, C, V, W
 from services.uuv_nav.ins import InsFrontEnd
 from services.uuv_nav.lie import so3_exp
 
