@@ -113,6 +113,9 @@ def test_the_modem_link_is_one_or_the_other_for_the_uuv_in_one_line():
     sc = load_scenario("paper-high")
     cfg = build_config(GatewayConfig, sc, "mavlink_gateway", ["uuv_modem_udp_target=127.0.0.1:14551"])
     assert cfg.modem_link and not cfg.uuv_via_usv
+    live = load_scenario("qgc-live")  # the ready scenario for QGroundControl: the modem link on 14551, real time
+    assert build_config(GatewayConfig, live, "mavlink_gateway").uuv_modem_udp_target == "127.0.0.1:14551"
+    assert (live.scenario.speed, live.scenario.link_profile) == ("1", "typical")
     for sets, why in ((["uuv_via_usv=true"], "choose one"), (["vehicles=[\"usv\"]"], "needs \"uuv\" in vehicles"),
                       ([], "expected HOST:PORT"), (["allow_remote=false"], "not loopback")):  # fmt: skip
         target = "localhost:x" if why == "expected HOST:PORT" else "10.0.0.7:14551" if why == "not loopback" else "127.0.0.1:1"
