@@ -267,4 +267,4 @@ def frame_message(data: bytes, source: str):
     return msgs.MavlinkFrame(data=data, source=source)
 
 
-from coopnav import mavlink_modes, mavlink_protocol_version  # noqa: E402, F401 - add their messages to mavlink2's map
+from coopnav import mavlink_extra  # noqa: E402, F401 - adds the messages the common dialect lacks to its map

@@ -4,8 +4,8 @@ custom_mode) for a ground station, with the standard mode each one is, if any, a
 
 QGroundControl asks for them one by one when it connects (its StandardModes: REQUEST_MESSAGE 435, param2 the mode
 index from 1, until mode_index reaches number_modes); a generic autopilot that does not answer shows no mode names
-and no mode menu. AVAILABLE_MODES is in this pymavlink's development dialect only: its message class is added to
-the common dialect's map here, so every codec of ours packs and reads it.
+and no mode menu. AVAILABLE_MODES itself is defined in coopnav/mavlink_extra.py (this pymavlink's common dialect
+lacks it).
 """
 
 from __future__ import annotations
@@ -13,14 +13,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from pymavlink.dialects.v20 import development
-
 from coopnav.mavlink import mavlink2
+from coopnav.mavlink_extra import MAVLINK_MSG_ID_AVAILABLE_MODES, MAVLink_available_modes_message
 
-MAVLINK_MSG_ID_AVAILABLE_MODES = development.MAVLINK_MSG_ID_AVAILABLE_MODES  # 435
-NON_STANDARD = development.MAV_STANDARD_MODE_NON_STANDARD
-NOT_USER_SELECTABLE = development.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
-mavlink2.mavlink_map.setdefault(MAVLINK_MSG_ID_AVAILABLE_MODES, development.MAVLink_available_modes_message)
+NON_STANDARD = mavlink2.MAV_STANDARD_MODE_NON_STANDARD
+NOT_USER_SELECTABLE = 2  # MAV_MODE_PROPERTY_NOT_USER_SELECTABLE (development.xml's MAV_MODE_PROPERTY)
+__all__ = ["MAVLINK_MSG_ID_AVAILABLE_MODES", "NON_STANDARD", "NOT_USER_SELECTABLE", "Mode", "available_modes",
+           "mode_asked"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -36,9 +35,9 @@ def available_modes(modes: list[Mode], index: int) -> list | None:
     if not 0 <= index <= len(modes):
         return None
     chosen = range(1, len(modes) + 1) if index == 0 else [index]
-    return [development.MAVLink_available_modes_message(
-        len(modes), i, modes[i - 1].standard_mode, modes[i - 1].custom_mode,
-        0 if modes[i - 1].selectable else NOT_USER_SELECTABLE, modes[i - 1].name.encode()) for i in chosen]  # fmt: skip
+    return [MAVLink_available_modes_message(len(modes), i, m.standard_mode, m.custom_mode,
+                                            0 if m.selectable else NOT_USER_SELECTABLE, m.name.encode())
+            for i, m in ((i, modes[i - 1]) for i in chosen)]  # fmt: skip
 
 
 def mode_asked(modes: list[Mode], msg) -> Mode | None:

@@ -46,7 +46,7 @@ def test_the_usv_says_it_speaks_mission_int_and_command_int():
 
 
 def test_both_say_mavlink_2_in_protocol_version():
-    from coopnav.mavlink_protocol_version import MAVLINK_MSG_ID_PROTOCOL_VERSION
+    from coopnav.mavlink_extra import MAVLINK_MSG_ID_PROTOCOL_VERSION
 
     core = AutopilotCore(AutopilotConfig(), GEO, KEY)
     mav = UsvMavlink(FollowerCore(FollowerConfig()), TangentPlane((37.5, 129.5)), None, 2)

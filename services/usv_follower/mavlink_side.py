@@ -18,9 +18,9 @@ from coopnav import telemetry
 from coopnav.geoframe import GeoFrame, map_point
 from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES, LINK_VEHICLE, MavlinkCodec
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mavlink_extra import protocol_version
 from coopnav.mavlink_modes import MAVLINK_MSG_ID_AVAILABLE_MODES, available_modes, mode_asked
 from coopnav.mavlink_params import ParamServer
-from coopnav.mavlink_protocol_version import protocol_version
 
 from .core import FollowerCore
 from .modes import MODES

@@ -19,8 +19,8 @@ from coopnav import telemetry
 from coopnav.geoframe import map_point
 from coopnav.mavlink import COMP_AUTOPILOT, CUSTOM_MODES
 from coopnav.mavlink import mavlink2 as mav2
+from coopnav.mavlink_extra import MAVLINK_MSG_ID_PROTOCOL_VERSION, protocol_version
 from coopnav.mavlink_modes import MAVLINK_MSG_ID_AVAILABLE_MODES, available_modes, mode_asked
-from coopnav.mavlink_protocol_version import MAVLINK_MSG_ID_PROTOCOL_VERSION, protocol_version
 
 from .modes import MODES, entering_command
 
