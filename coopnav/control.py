@@ -23,6 +23,17 @@ class Pid:
     i_limit: float = 1.0  # bound on ki * integral, in output units
     integral: float = 0.0
 
+    @classmethod
+    def of(cls, gains) -> Pid:
+        """From a config's gains (kp, ki, kd, i_limit), output in [-1, 1]."""
+        pid = cls(0.0)
+        pid.retune(gains)
+        return pid
+
+    def retune(self, gains) -> None:
+        """The gains again (a ground station set one: MAVLink parameters); the integral is kept."""
+        self.kp, self.ki, self.kd, self.i_limit = gains.kp, gains.ki, gains.kd, gains.i_limit
+
     def reset(self) -> None:
         self.integral = 0.0
 

@@ -7,8 +7,8 @@ by name with index -1). PARAM_SET checks the new value as the config's own valid
 checks across fields, on a copy of the whole config) and only then sets it on the live config: the answer is the
 PARAM_VALUE of the new value; a refused one gets PARAM_ERROR (VALUE_OUT_OF_RANGE) and a STATUSTEXT that says why,
 an unknown name PARAM_ERROR (DOES_NOT_EXIST). Values are REAL32 (an integer field takes only whole numbers).
-The owner is told of each change (on_set: components that copied a value at their start take it up) and can read
-them (`changes`, for its log and its published config); `stored()` / `restore()` keep them across a restart.
+The owner is told of each change (on_set: components that copied a value at their start take it up) and takes
+them (take_changes(), for its log and its published config); `stored()` / `restore()` keep them across a restart.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def gains(prefix: str, path: str) -> list[Param]:
 
 
 class ParamServer:
-    def __init__(self, mav, config: BaseModel, params: list[Param], on_set: Callable[[str], None] | None = None):
+    def __init__(self, mav, config: BaseModel, params: list[Param], on_set: Callable[[], None] | None = None):
         for p in params:
             if len(p.name) > NAME_MAX or not isinstance(self._get(config, p.path), int | float):
                 raise ValueError(f"parameter {p.name}: a name of at most {NAME_MAX} characters for a number")
@@ -106,8 +106,13 @@ class ParamServer:
         self.changes.append((name, float(old), float(value)))
         self._set[name] = float(value)
         if self.on_set is not None:
-            self.on_set(name)
+            self.on_set()
         return None
+
+    def take_changes(self) -> list[tuple[str, float, float]]:
+        """The (name, old, new) set since the last call, for the owner's log and its published config."""
+        taken, self.changes = self.changes, []
+        return taken
 
     def stored(self) -> dict[str, float]:
         return dict(self._set)

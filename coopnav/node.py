@@ -421,11 +421,10 @@ class Node:
 
     def config_changed(self, changes: list[tuple[str, float, float]]) -> None:
         """Values a ground station set (MAVLink parameters: name, old, new): each in the log, and the config
-        published again at this sim time; the list is emptied."""
+        published again at this sim time."""
         for name, old, new in changes:
             self.log.info("parameter %s = %g (was %g)", name, new, old)
         if changes:
-            changes.clear()
             self.publish_config(max(self.now_ns, 2))
 
     def _hears_clock(self) -> bool:

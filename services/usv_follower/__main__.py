@@ -132,7 +132,7 @@ def setup(node: Node) -> None:
     def on_frame(m) -> None:
         answers = mav.on_mavlink(m.data)
         keep_orders()  # first: an order is on disk before its ACK goes (a ground station may count on it)
-        node.config_changed(mav.params.changes)  # parameters set: in the log, the config published again
+        node.config_changed(mav.params.take_changes())  # parameters set: in the log, the config published again
         send(answers)
         for k, v in mav.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v

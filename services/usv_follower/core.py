@@ -39,8 +39,8 @@ class FollowerCore:
     def __init__(self, cfg: FollowerConfig):
         self.cfg = cfg
         self.track = UuvTrack()
-        self.speed_pid = Pid(cfg.speed.kp, cfg.speed.ki, cfg.speed.kd, -1, 1, cfg.speed.i_limit)
-        self.heading_pid = Pid(cfg.heading.kp, cfg.heading.ki, cfg.heading.kd, -1, 1, cfg.heading.i_limit)
+        self.speed_pid = Pid.of(cfg.speed)
+        self.heading_pid = Pid.of(cfg.heading)
         self.armed = cfg.auto_arm
         self.state = "wait"
         self.pos: tuple[float, float] | None = None
@@ -67,8 +67,8 @@ class FollowerCore:
 
     def retune(self) -> None:
         """The gains from the config again (a ground station set one: MAVLink parameters), integrators kept."""
-        for pid, g in ((self.speed_pid, self.cfg.speed), (self.heading_pid, self.cfg.heading)):
-            pid.kp, pid.ki, pid.kd, pid.i_limit = g.kp, g.ki, g.kd, g.i_limit
+        self.speed_pid.retune(self.cfg.speed)
+        self.heading_pid.retune(self.cfg.heading)
     def on_gnss(self, t_s: float, north: float, east: float, valid: bool = True) -> None:
         if not (valid and math.isfinite(north) and math.isfinite(east)):
             self.rejected_inputs += 1

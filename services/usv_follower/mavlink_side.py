@@ -37,7 +37,7 @@ class UsvMavlink:
         self.sysid = sysid
         self.codec = MavlinkCodec(sysid, COMP_AUTOPILOT, key, LINK_VEHICLE, require_signed=key is not None)
         self.mav = self.codec.mav
-        self.params = ParamServer(self.mav, follower.cfg, PARAMS, lambda name: follower.retune())  # params.py
+        self.params = ParamServer(self.mav, follower.cfg, PARAMS, follower.retune)  # params.py
 
     def on_mavlink(self, data: bytes) -> bytes:
         out = []

@@ -32,7 +32,7 @@ def orders(core: FollowerCore, params: ParamServer) -> dict:
 def restore(core: FollowerCore, params: ParamServer, state: dict) -> list[str]:
     """Take the orders up; the stored parameters that could not be set again, with why."""
     refused = params.restore(state.get("params", {}))  # older files: none
-    params.changes.clear()  # not news: the previous process logged them
+    params.take_changes()  # not news: the previous process logged them, and the start's config holds them
     station = state["station"]
     core.set_station(None if station is None else (float(station[0]), float(station[1])))
     core.armed = bool(state["armed"])

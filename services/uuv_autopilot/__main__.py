@@ -60,7 +60,7 @@ def setup(node: Node) -> None:
             return
         answers = core.on_mavlink(m.data)
         store()  # first: a mission is on disk before its ACK goes
-        node.config_changed(core.params.changes)
+        node.config_changed(core.params.take_changes())
         send(answers)
         for k, v in core.codec.counters.items():
             node.counters[f"mavlink:{k}"] = v
@@ -75,7 +75,7 @@ def setup(node: Node) -> None:
             node.publish("uuv/cmd/thrusters", cmd, sample_ns=c.sample_ns)
             if c.events or c.acoustic:  # an item reached, the mission complete, a relayed command: keep it
                 store()  # before the events and answers go, as for a radio frame
-            node.config_changed(core.params.changes)  # a relayed PARAM_SET, or the stored ones set again
+            node.config_changed(core.params.take_changes())  # a relayed PARAM_SET, or the stored ones set again
             send(c.events)
             if c.status:
                 acoustic(c, "uuv_status", c.status)

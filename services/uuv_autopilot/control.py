@@ -40,16 +40,12 @@ class NavState:
     current: tuple[float, float] | None = None  # the estimated ocean current (north, east, m/s; None: no estimate)
 
 
-def _pid(g, lo=-1.0, hi=1.0) -> Pid:
-    return Pid(g.kp, g.ki, g.kd, lo, hi, g.i_limit)
-
-
 class UuvController:
     def __init__(self, cfg: AutopilotConfig):
         self.cfg = cfg
-        self.speed_pid = _pid(cfg.speed)
-        self.heading_pid = _pid(cfg.heading)
-        self.depth_pid = _pid(cfg.depth)
+        self.speed_pid = Pid.of(cfg.speed)
+        self.heading_pid = Pid.of(cfg.heading)
+        self.depth_pid = Pid.of(cfg.depth)
         self.depth_sp: float | None = None
         self.drift = 0.0
         self.had_lock = False  # seen the seafloor (DVL altitude) since the last reset
@@ -60,8 +56,8 @@ class UuvController:
 
     def retune(self) -> None:
         """The gains from the config again (a ground station set one: MAVLink parameters), integrators kept."""
-        for pid, g in zip(self._pids, (self.cfg.speed, self.cfg.heading, self.cfg.depth), strict=True):
-            pid.kp, pid.ki, pid.kd, pid.i_limit = g.kp, g.ki, g.kd, g.i_limit
+        for pid, gains in zip(self._pids, (self.cfg.speed, self.cfg.heading, self.cfg.depth), strict=True):
+            pid.retune(gains)
 
     def reset(self) -> None:
         for p in self._pids:

@@ -126,7 +126,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         return sum(self.codec.counters[r] for r in REJECTIONS)
 
     # ------------------------------------------------------------------ commands
-    def _param_set(self, name: str) -> None:
+    def _param_set(self) -> None:
         """A parameter changed: what copied it at its start takes it up (params.py)."""
         self.ctrl.retune()
         if self.executor is not None:
