@@ -56,7 +56,7 @@ def mode(
     mission, mission goes on from a hold (or starts it), return goes home, abort surfaces and holds."""
     from services.uuv_autopilot.modes import MODES
 
-    selectable = {m.name.split()[0].lower(): m for m in MODES if m.selectable}
+    selectable = {mavlink.CUSTOM_MODES["uuv"][m.custom_mode]: m for m in MODES if m.selectable}  # the mode's own name
     if name not in selectable:
         fail(f"mode {name!r}: expected one of {', '.join(selectable)}")
     custom = float(mavlink.mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)

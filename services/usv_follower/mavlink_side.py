@@ -73,17 +73,15 @@ class UsvMavlink:
             return [ack(mav2.MAV_RESULT_ACCEPTED)]
         if msg.command == mav2.MAV_CMD_DO_REPOSITION:
             return [ack(self._reposition(msg.param5, msg.param6))]
-        if msg.command == mav2.MAV_CMD_DO_FOLLOW:
-            self.f.set_station(None)
+        set_mode = msg.command in (mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_CMD_DO_SET_STANDARD_MODE)
+        if msg.command == mav2.MAV_CMD_DO_FOLLOW or (set_mode and mode_asked(MODES, msg) is not None):
+            self.f.set_station(None)  # following: the only mode a user may ask for (the others are the follower's)
             return [ack(mav2.MAV_RESULT_ACCEPTED)]
+        if set_mode:
+            return [ack(mav2.MAV_RESULT_DENIED)]
         if msg.command == mav2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             return [ack(mav2.MAV_RESULT_ACCEPTED), telemetry.autopilot_version(self.mav, self.sysid,
                                                                                telemetry.CAPABILITIES)]  # fmt: skip
-        if msg.command in (mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_CMD_DO_SET_STANDARD_MODE):
-            if mode_asked(MODES, msg) is None:  # only Follow: the others are the follower's own
-                return [ack(mav2.MAV_RESULT_DENIED)]
-            self.f.set_station(None)
-            return [ack(mav2.MAV_RESULT_ACCEPTED)]
         if msg.command == mav2.MAV_CMD_REQUEST_MESSAGE and msg.param1 == MAVLINK_MSG_ID_AVAILABLE_MODES:
             found = available_modes(MODES, int(msg.param2) if math.isfinite(msg.param2) else -1)
             return [ack(mav2.MAV_RESULT_ACCEPTED), *found] if found else [ack(mav2.MAV_RESULT_DENIED)]
