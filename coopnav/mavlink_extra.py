@@ -22,7 +22,20 @@ MAVLINK_MSG_ID_PROTOCOL_VERSION = 300
 MAVLINK_MSG_ID_AVAILABLE_MODES = 435
 
 
-class MAVLink_protocol_version_message(mavlink2.MAVLink_message):  # noqa: N801 - pymavlink's naming
+class _Message(mavlink2.MAVLink_message):
+    """What pymavlink's generated message classes set up in their __init__, once for the messages here."""
+
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self):
+        mavlink2.MAVLink_message.__init__(self, self.id, self.msgname)
+        self._fieldnames = self.fieldnames
+        self._instance_field = self.instance_field
+        self._instance_offset = self.instance_offset
+
+
+class MAVLink_protocol_version_message(_Message):  # noqa: N801 - pymavlink's naming
     id = MAVLINK_MSG_ID_PROTOCOL_VERSION
     msgname = "PROTOCOL_VERSION"
     fieldnames = ["version", "min_version", "max_version", "spec_version_hash", "library_version_hash"]
@@ -37,15 +50,10 @@ class MAVLink_protocol_version_message(mavlink2.MAVLink_message):  # noqa: N801 
     array_lengths = [0, 0, 0, 8, 8]
     crc_extra = 217
     unpacker = struct.Struct("<HHH8B8B")
-    instance_field = None
-    instance_offset = -1
 
     def __init__(self, version: int, min_version: int, max_version: int, spec_version_hash: Sequence[int],
                  library_version_hash: Sequence[int]):  # fmt: skip
-        mavlink2.MAVLink_message.__init__(self, self.id, self.msgname)
-        self._fieldnames = self.fieldnames
-        self._instance_field = self.instance_field
-        self._instance_offset = self.instance_offset
+        _Message.__init__(self)
         self.version, self.min_version, self.max_version = version, min_version, max_version
         self.spec_version_hash, self.library_version_hash = spec_version_hash, library_version_hash
 
@@ -55,7 +63,7 @@ class MAVLink_protocol_version_message(mavlink2.MAVLink_message):  # noqa: N801 
         return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
 
 
-class MAVLink_available_modes_message(mavlink2.MAVLink_message):  # noqa: N801 - pymavlink's naming
+class MAVLink_available_modes_message(_Message):  # noqa: N801 - pymavlink's naming
     id = MAVLINK_MSG_ID_AVAILABLE_MODES
     msgname = "AVAILABLE_MODES"
     fieldnames = ["number_modes", "mode_index", "standard_mode", "custom_mode", "properties", "mode_name"]
@@ -70,15 +78,10 @@ class MAVLink_available_modes_message(mavlink2.MAVLink_message):  # noqa: N801 -
     array_lengths = [0, 0, 0, 0, 0, 35]
     crc_extra = 134
     unpacker = struct.Struct("<IIBBB35s")
-    instance_field = None
-    instance_offset = -1
 
     def __init__(self, number_modes: int, mode_index: int, standard_mode: int, custom_mode: int, properties: int,
                  mode_name: bytes):  # fmt: skip
-        mavlink2.MAVLink_message.__init__(self, self.id, self.msgname)
-        self._fieldnames = self.fieldnames
-        self._instance_field = self.instance_field
-        self._instance_offset = self.instance_offset
+        _Message.__init__(self)
         self.number_modes, self.mode_index, self.standard_mode = number_modes, mode_index, standard_mode
         self.custom_mode, self.properties = custom_mode, properties
         self._mode_name_raw = mode_name
