@@ -54,12 +54,12 @@ class ParamServer:
     def handle(self, msg) -> list:
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":
-            return [self._value(i) for i in range(len(self.params))]
+            return [self.value(i) for i in range(len(self.params))]
         if kind == "PARAM_REQUEST_READ":
             i = msg.param_index if msg.param_index >= 0 else self.index.get(param_name(msg.param_id), -1)
             if not 0 <= i < len(self.params):
                 return [self._error(msg, mav2.MAV_PARAM_ERROR_DOES_NOT_EXIST)]
-            return [self._value(i)]
+            return [self.value(i)]
         if kind == "PARAM_SET":
             return self._set_from(msg)
         return []
@@ -77,7 +77,7 @@ class ParamServer:
                                      self._texts)  # fmt: skip
             return [self._error(msg, mav2.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE), *text]
         self.counters["param_sets"] += 1
-        return [self._value(self.index[name])]
+        return [self.value(self.index[name])]
 
     def set(self, name: str, value: float) -> str | None:
         """Set a parameter if the config's validation takes it; None, or why not (one line)."""
@@ -126,7 +126,8 @@ class ParamServer:
                 refused.append(f"{name}: {why}")
         return refused
 
-    def _value(self, i: int):
+    def value(self, i: int):
+        """The PARAM_VALUE of the i-th parameter, as it is now."""
         p = self.params[i]
         return self.mav.param_value_encode(p.name.encode(), float(self._get(self.config, p.path)), REAL32,
                                            len(self.params), i)  # fmt: skip

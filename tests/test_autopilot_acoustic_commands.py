@@ -230,40 +230,98 @@ def test_the_telemetry_goes_to_the_modem_one_fragment_per_frame_air_time_and_so_
     assert dropped >= 9 and len(types) <= 3  # the queue took two of each six: at most one frame a period whole
 
 
-def test_the_modem_outbox_keeps_the_newest_fragments_when_it_overflows():
+def test_a_report_supersedes_the_one_waiting_whole_but_not_one_already_going():
     core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5,
                            acoustic_telemetry_format="full", modem_parity=False)  # fmt: skip
     core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
-    for k in range(12):  # 12 x 6 fragments handed in at once: 72 > 64
+    for k in range(12):  # 12 reports of 6 fragments handed in at once: the last is the one that counts
         core.acoustic.telemetry(core.acoustic_telemetry(2.0 + k))
-    assert core.acoustic.outbox_drops == 8
-    taken = [f for t in range(200) for f in core.acoustic.take(3.0 + t * 1.1)]
-    assert len(taken) == 64
-
-
-def test_an_answer_goes_to_the_modem_ahead_of_the_telemetry_waiting():
-    core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5,
-                           acoustic_telemetry_format="full")  # fmt: skip
-    core.on_nav(nav_at(2.0, 0.0, 0.0, 30.0))
-    core.acoustic.telemetry(core.acoustic_telemetry(2.0))  # six fragments: six seconds of air time on harsh
-    first = core.acoustic.take(2.0)
-    uuv = MavlinkCodec(1, 1, KEY, 4)
-    core.acoustic.answer(uuv.pack(uuv.mav.mission_request_int_encode(2, 191, 3, 0)))  # one fragment
-    taken = [f for t in range(10) for f in core.acoustic.take(3.1 + t * 1.1)]
+    assert core.acoustic.telemetry_superseded == 11 and core.acoustic.outbox_drops == 0
+    first = core.acoustic.take(3.0)  # one fragment of the 12th report goes
+    core.acoustic.telemetry(core.acoustic_telemetry(20.0))  # the 12th is going: it ends first, then the 13th
+    assert core.acoustic.telemetry_superseded == 11
+    taken = first + [f for t in range(30) for f in core.acoustic.take(4.1 + t * 1.1)]
     usv = Reassembler(TIMEOUT_NS)
-    frames = [f for f in (usv.add(x, 0) for x in first + taken) if f]
-    assert [m.get_type() for f in frames for m in MavlinkCodec(0, 0, KEY).parse(f)] == [
-        "MISSION_REQUEST_INT", "HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT"]  # fmt: skip
-    # the outbox full: the oldest telemetry makes room, never an answer
-    for k in range(12):
-        core.acoustic.telemetry(core.acoustic_telemetry(3.0 + k))
-    core.acoustic.answer(uuv.pack(uuv.mav.mission_request_int_encode(2, 191, 4, 0)))
-    for k in range(3):
-        core.acoustic.telemetry(core.acoustic_telemetry(20.0 + k))
-    assert core.acoustic.outbox_drops > 0
-    (fragment,) = core.acoustic.take(60.0)  # the next to go: the answer, though 63 fragments of telemetry wait
-    (request,) = MavlinkCodec(0, 0, KEY).parse(Reassembler(TIMEOUT_NS).add(fragment, 0))
-    assert (request.get_type(), request.seq) == ("MISSION_REQUEST_INT", 4)
+    frames = [f for f in (usv.add(x, 0) for x in taken) if f]
+    assert len(taken) == 12 and len(frames) == 6  # two whole reports of three frames, no fragment astray
+    kinds = [m.get_type() for f in frames for m in MavlinkCodec(0, 0, KEY).parse(f)]
+    assert kinds == ["HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT"] * 2
+
+
+def test_a_full_outbox_drops_whole_frames_the_oldest_telemetry_first_never_one_going():
+    core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, modem_parity=False)
+    uuv = MavlinkCodec(1, 1, KEY, 4)
+    texts = [uuv.pack(uuv.mav.statustext_encode(6, f"answer {k:02d}".ljust(40).encode())) for k in range(30)]
+    core.acoustic.answer(texts[0])  # 3 fragments (62 bytes signed in 32-byte frames)
+    going = core.acoustic.take(1.0)  # its first fragment has gone
+    core.acoustic.telemetry(texts[1])  # stands in for a report: 3 fragments
+    for text in texts[2:24]:  # 22 answers more: 2 + 3 + 66 = 71 fragments > 64
+        core.acoustic.answer(text)
+    assert core.acoustic.outbox_drops == 9  # the report, then the two oldest answers not going: whole, 3 each
+    taken = going + [f for t in range(100) for f in core.acoustic.take(2.1 + t * 1.1)]
+    usv = Reassembler(TIMEOUT_NS)
+    frames = [f for f in (usv.add(x, 0) for x in taken) if f]
+    assert len(taken) == 3 + 60 and len(frames) == 21  # every fragment that went is part of a whole frame
+    said = [m.text.strip() for f in frames for m in MavlinkCodec(0, 0, KEY).parse(f)]
+    assert said == ["answer 00"] + [f"answer {k:02d}" for k in range(4, 24)]
+
+
+def _harsh_core_at_depth():
+    core, _ = started_core(modem_frame_bytes=32, modem_bitrate_bps=250.0, radio_max_depth_m=0.5,
+                           acoustic_command_age_s=0.5, acoustic_telemetry_period_s=10.0)  # fmt: skip
+    return core, ControlStepper(core), MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)
+
+
+def _relayed_frame(operator: MavlinkCodec, msg) -> list[bytes]:
+    fragmenter = Fragmenter(32)
+    fragmenter.number = next(FRAME_NUMBERS) % 256
+    return fragmenter.fragments(operator.pack(msg))
+
+
+def test_a_parameter_list_through_the_modem_streams_every_value_without_a_drop_answers_first_values_of_now():
+    """33 PARAM_VALUE are 99 fragments on `harsh` (three each with the parity): more than the outbox holds. They go
+    one frame at a time as the modem takes them, each signed as it goes (the ground station's replay window
+    accepts all), behind the answers (a later command's ACK overtakes them) and the reports; a value set while
+    the list goes is sent as it is by then."""
+    core, stepper, operator = _harsh_core_at_depth()
+    mav = operator.mav
+    sends = {20: _relayed_frame(operator, mav.param_request_list_encode(1, 1)),
+             300: _relayed_frame(operator, mav.command_long_encode(1, 1, R.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                                      R.MAVLINK_MSG_ID_HIGH_LATENCY2, 0, 0, 0, 0, 0, 0)),
+             400: _relayed_frame(operator, mav.param_set_encode(1, 1, b"WP_RADIUS", 4.5, R.MAV_PARAM_TYPE_REAL32))}
+    heard, usv = [], Reassembler(TIMEOUT_NS)
+    for k in range(2500):  # 250 s at 10 Hz, 20 m down
+        for fragment in sends.get(k, []):
+            core.acoustic.on_fragment(fragment, k / 10, core.last_t)
+        steps = stepper.on_dvl(round(k * 1e8), True, 20.0)
+        for c in steps + stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, 20.0)):
+            frames = [f for f in (usv.add(x, 0) for x in c.acoustic) if f is not None]
+            heard += [(k / 10, m) for f in frames for m in operator.parse(f)]  # signatures checked
+    assert core.acoustic.outbox_drops == 0 and core.acoustic.streaming == 0
+    values = [(t, m) for t, m in heard if m.get_type() == "PARAM_VALUE"]
+    assert [m.param_index for _, m in values if m.param_id != "WP_RADIUS"] == [i for i in range(33) if i != 1]
+    assert operator.counters["bad_signature"] == 0 and all(m.param_count == 33 for _, m in values)
+    ack = next(t for t, m in heard if m.get_type() == "COMMAND_ACK")
+    assert values[0][0] < ack < values[-1][0]  # the ACK went in the middle of the list
+    radius = [(t, m.param_value) for t, m in values if m.param_id == "WP_RADIUS"]
+    assert len(radius) == 2 and radius[0][1] != 4.5 and radius[1][1] == 4.5  # listed before the set; its answer
+    assert len(values) == 34 and 90 < values[-1][0] - values[0][0] < 200  # ~1 s a fragment, reports between
+
+
+def test_a_second_parameter_list_request_restarts_the_stream():
+    core, stepper, operator = _harsh_core_at_depth()
+    request = operator.mav.param_request_list_encode(1, 1)
+    indices, usv = [], Reassembler(TIMEOUT_NS)
+    for k in range(2500):
+        if k in (20, 150):
+            for fragment in _relayed_frame(operator, request):
+                core.acoustic.on_fragment(fragment, k / 10, core.last_t)
+        steps = stepper.on_dvl(round(k * 1e8), True, 20.0)
+        for c in steps + stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, 20.0)):
+            frames = [f for f in (usv.add(x, 0) for x in c.acoustic) if f is not None]
+            indices += [m.param_index for f in frames for m in operator.parse(f) if m.get_type() == "PARAM_VALUE"]
+    restart = indices.index(0, 1)
+    assert 0 < restart < 33 and indices[restart:] == list(range(33))  # the first list cut short, the second whole
 
 
 def test_a_ground_station_stops_and_starts_the_reports_up_the_modem_with_control_high_latency():

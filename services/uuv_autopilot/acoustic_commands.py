@@ -8,18 +8,70 @@ at once. One that comes after the step it was due at is acted on at the next (co
 (COMMAND_ACK, ...) and the telemetry leave with the control steps' commands for the modem, one fragment per
 modem frame's air time (`fragment_interval_s`, from the link's bit rate): handed over at once, a burst of them
 (a telemetry period's six fragments on `harsh`) overflowed the modem's queue (two packets there) and lost every
-frame it carried. Answers go ahead of the telemetry waiting (on `harsh` a telemetry period is six seconds of air
-time, which an upload's requests would otherwise wait behind). At most OUTBOX_MAX wait (the oldest telemetry, then
-the oldest answers, make room, counted `outbox_drops`).
+frame it carried. Three queues, in this order: answers (on `harsh` a telemetry period is six seconds of air time,
+which an upload's requests would otherwise wait behind), the telemetry (a report supersedes one still waiting
+whole: it is a snapshot, counted `telemetry_superseded`), and a stream (a parameter list: 33 PARAM_VALUE, 99
+fragments on `harsh`), whose frames are made and packed only as the modem takes them, so it never fills the
+outbox and carries the values of when each goes. An answer or a report is queued and dropped whole (a frame
+missing a fragment is lost at the other end: the rest of it would be air time for nothing), never one that has
+begun to go. At most
+OUTBOX_MAX fragments wait (the oldest telemetry, then the oldest answers, make room, counted `outbox_drops`).
 """
 
 from __future__ import annotations
 
 import bisect
+from collections import deque
+from collections.abc import Callable, Iterable
 
 from coopnav.acoustic.mavlink_frames import TIMEOUT_NS, Fragmenter, Reassembler, split_frames
 
 OUTBOX_MAX = 64  # fragments waiting for the modem (four whole frames of 15 fragments and some)
+
+
+class FrameQueue:
+    """What waits for the modem, oldest first: units (one answer, one report: its frames' fragments), each sent
+    and dropped whole; the first may have begun to go."""
+
+    def __init__(self):
+        self._units: deque[deque[bytes]] = deque()
+        self._started = False  # a fragment of the first unit has gone
+        self.fragments = 0
+
+    def __bool__(self) -> bool:
+        return bool(self._units)
+
+    def add(self, fragments: list[bytes]) -> None:
+        if fragments:
+            self._units.append(deque(fragments))
+            self.fragments += len(fragments)
+
+    def pop(self) -> bytes:
+        """The next fragment."""
+        head = self._units[0]
+        fragment = head.popleft()
+        self.fragments -= 1
+        self._started = bool(head)
+        if not head:
+            self._units.popleft()
+        return fragment
+
+    def drop_oldest(self) -> int:
+        """Drop the oldest unit not begun: its fragments (0: none to drop)."""
+        i = 1 if self._started else 0
+        if i >= len(self._units):
+            return 0
+        n = len(self._units[i])
+        del self._units[i]
+        self.fragments -= n
+        return n
+
+    def drop_waiting(self) -> int:
+        """Drop every unit not begun: how many."""
+        units = 0
+        while self.drop_oldest():
+            units += 1
+        return units
 
 
 class AcousticCommands:
@@ -31,10 +83,12 @@ class AcousticCommands:
         self._fragmenter = Fragmenter(frame_bytes, parity)
         self._pending: list[tuple[float, int, bytes]] = []  # (due s, arrival order, frame), by due time
         self._arrivals = 0
-        self._answers: list[bytes] = []  # fragments of answers to relayed frames: first
-        self._telemetry: list[bytes] = []  # fragments of the telemetry under water: when no answer waits
+        self._answers = FrameQueue()  # answers to relayed frames: first
+        self._telemetry = FrameQueue()  # the periodic reports under water: when no answer waits
+        self._stream: deque[Callable[[], bytes]] = deque()  # frames made as they go: when nothing else waits
         self.late = 0
-        self.outbox_drops = 0  # fragments the full outbox dropped (the oldest)
+        self.outbox_drops = 0  # fragments the full outbox dropped (whole answers or reports, the oldest)
+        self.telemetry_superseded = 0  # reports dropped for a newer one before any of their fragments went
 
     @property
     def counters(self):
@@ -63,28 +117,44 @@ class AcousticCommands:
         self._put(self._answers, data)
 
     def telemetry(self, data: bytes) -> None:
-        """The autopilot's telemetry frames, for the modem (after the answers)."""
+        """The autopilot's periodic report, for the modem (after the answers); it supersedes one waiting."""
+        self.telemetry_superseded += self._telemetry.drop_waiting()
         self._put(self._telemetry, data)
 
-    def _put(self, queue: list[bytes], data: bytes) -> None:
-        for frame in split_frames(data):
-            queue += self._fragmenter.fragments(frame)
-        excess = len(self._answers) + len(self._telemetry) - OUTBOX_MAX
-        for q in (self._telemetry, self._answers):  # the oldest telemetry makes room first
-            dropped = min(max(excess, 0), len(q))
-            del q[:dropped]
-            excess -= dropped
+    def stream(self, frames: Iterable[Callable[[], bytes]]) -> None:
+        """Frames to send when neither answers nor telemetry wait, each made (packed) as it goes; a new stream
+        replaces the rest of one still going (a ground station that asks for the list again)."""
+        self._stream = deque(frames)
+
+    @property
+    def streaming(self) -> int:
+        """Frames of the stream still to go."""
+        return len(self._stream)
+
+    def _put(self, queue: FrameQueue, data: bytes) -> None:
+        queue.add([f for frame in split_frames(data) for f in self._fragmenter.fragments(frame)])
+        while self._answers.fragments + self._telemetry.fragments > OUTBOX_MAX:
+            dropped = self._telemetry.drop_oldest() or self._answers.drop_oldest()  # the oldest telemetry first
+            if not dropped:
+                break  # only frames already going
             self.outbox_drops += dropped
+
+    def _next(self) -> bytes | None:
+        if not (self._answers or self._telemetry) and self._stream:
+            self._put(self._answers, self._stream.popleft()())
+        queue = self._answers or self._telemetry
+        return queue.pop() if queue else None
 
     def take(self, t_s: float | None = None) -> list[bytes]:
         """The fragments to send with the command of the control step at t_s: one per fragment_interval_s
         (None, or no interval: every one waiting)."""
-        if t_s is None or self.fragment_interval_s <= 0:
-            out, self._answers, self._telemetry = self._answers + self._telemetry, [], []
-            return out
         out, interval = [], self.fragment_interval_s
-        while (self._answers or self._telemetry) and t_s >= self._next_handover_s:
-            out.append((self._answers or self._telemetry).pop(0))
+        if t_s is None or interval <= 0:
+            while (fragment := self._next()) is not None:
+                out.append(fragment)
+            return out
+        while t_s >= self._next_handover_s and (fragment := self._next()) is not None:
+            out.append(fragment)
             behind = self._next_handover_s >= t_s - interval  # a backlog: keep the rate; after a pause: from now
             self._next_handover_s = (self._next_handover_s if behind else t_s) + interval
         return out

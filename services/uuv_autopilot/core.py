@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import fields
+from functools import partial
 
 from coopnav import mission as M
 from coopnav.control import los_guidance
@@ -42,6 +43,10 @@ PARAM_MSGS = {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
 MISSION_MSGS = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
                 "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_ACK"}  # fmt: skip
 ITEM_FIELDS = tuple(f.name for f in fields(M.MissionItem))
+
+
+def _packed(codec: MavlinkCodec, make) -> bytes:
+    return codec.pack(make())
 
 
 def _stored(item: M.MissionItem) -> dict:
@@ -102,8 +107,10 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.bottom_lock = bool(bottom_lock) and math.isfinite(altitude_m)
         self.altitude = altitude_m * math.cos(roll) * math.cos(pitch) + self.dvl_z if self.bottom_lock else None
 
-    def on_mavlink(self, data: bytes, codec: MavlinkCodec | None = None) -> bytes:
-        """Frames in -> reply frames out (packed and signed by `codec`: the bus's by default)."""
+    def on_mavlink(self, data: bytes, codec: MavlinkCodec | None = None, stream: list | None = None) -> bytes:
+        """Frames in -> reply frames out (packed and signed by `codec`: the bus's by default). With `stream`, a
+        parameter list is not answered at once: the list gets the makers of its PARAM_VALUEs (through the modem,
+        sent as it takes them)."""
         replies = []
         for msg in self.codec.parse(data):
             kind = msg.get_type()
@@ -113,6 +120,8 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
             if kind in MISSION_MSGS:
                 replies += self.server.handle(msg)
                 self._mission_changed()
+            elif kind == "PARAM_REQUEST_LIST" and stream is not None:
+                stream[:] = [partial(self.params.value, i) for i in range(len(self.params.params))]
             elif kind in PARAM_MSGS:
                 replies += self.params.handle(msg)
             elif kind == "COMMAND_LONG":
@@ -230,7 +239,10 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         dt = self.cfg.control_period_s if self.last_t is None else max(1e-3, t_s - self.last_t)
         self.last_t = t_s
         for frame in self.acoustic.due(t_s):  # relayed by the USV's modem: answered the same way
-            self.acoustic.answer(self.on_mavlink(frame, self.acoustic_codec))
+            stream: list = []
+            self.acoustic.answer(self.on_mavlink(frame, self.acoustic_codec, stream))
+            if stream:  # each PARAM_VALUE packed (signed) as it goes: the stream's signatures stay in order
+                self.acoustic.stream(partial(_packed, self.acoustic_codec, make) for make in stream)
         self.watch.advance(t_s)
         nav, events = self.nav, []
         if nav is None or t_s - nav.t_s > self.cfg.nav_timeout_s:
