@@ -35,6 +35,9 @@ def up(
     quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
     analyze: Annotated[bool, typer.Option(help="analyse the recording at the end")] = True,
     plots: Annotated[bool, typer.Option(help="draw the report's figures (~2 s; the numbers and TUM files either way)")] = True,
+    foxglove: Annotated[int | None, typer.Option(
+        help="serve the run live to Foxglove on this WebSocket port (8765: its default; the foxglove_bridge node)",
+        min=0, max=65535)] = None,
     set_: Annotated[
         list[str] | None,
         typer.Option("--set", help="scenario.KEY=VALUE or NODE.KEY=VALUE (node config; SERVICE.KEY=VALUE: each instance)"),
@@ -45,7 +48,7 @@ def up(
     from coopnav.up import up as run_up
 
     try:
-        completed, sc = run_up(scenario, out, duration, speed, port, quiet, set_ or [])
+        completed, sc = run_up(scenario, out, duration, speed, port, quiet, set_ or [], foxglove)
     except ConfigError as e:
         fail(f"config: {e}")
     except RunFailed as e:

@@ -8,14 +8,21 @@ from pydantic import ValidationError
 
 from coopnav.config import ConfigError, Scenario, format_validation_error, parse_override, with_overrides
 
+FOXGLOVE_BRIDGE = "foxglove_bridge"
+
 
 def apply_run_overrides(
-    scenario: Scenario, duration: float | None = None, speed: str | None = None, sets: list[str] = ()
+    scenario: Scenario, duration: float | None = None, speed: str | None = None, sets: list[str] = (),
+    foxglove_port: int | None = None,
 ) -> Scenario:
-    """--duration/--speed, and --set scenario.KEY=V, --set NODE.KEY=V (node config; NODE may be a service
-    with instances, e.g. uuv_nav: every instance of it) or --set nodes.NODE.KEY=V (the node's own table, as
-    in the scenario file: launch keys such as after or cpu_class, and config.KEY)."""
+    """--duration/--speed, --foxglove PORT, and --set scenario.KEY=V, --set NODE.KEY=V (node config; NODE may be
+    a service with instances, e.g. uuv_nav: every instance of it) or --set nodes.NODE.KEY=V (the node's own table,
+    as in the scenario file: launch keys such as after or cpu_class, and config.KEY)."""
     raw = scenario.as_written()
+    if foxglove_port is not None:  # the live view: the scenario's bridge node, or one in the background class
+        bridge = raw["nodes"].setdefault(FOXGLOVE_BRIDGE, {"cpu_class": "background"})
+        bridge["enabled"] = True
+        bridge.setdefault("config", {})["port"] = foxglove_port
     if duration is not None:
         raw["scenario"]["duration_s"] = duration
     if speed is not None:
@@ -39,7 +46,7 @@ def apply_run_overrides(
     except ValidationError as e:
         raise ConfigError(format_validation_error(with_overrides(scenario.path), e)) from None
     out.path = scenario.path
-    out._overridden = bool(sets) or duration is not None or speed is not None
+    out._overridden = bool(sets) or duration is not None or speed is not None or foxglove_port is not None
     return out
 
 

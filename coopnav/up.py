@@ -23,8 +23,9 @@ def up(
     port: int,
     quiet: bool,
     sets: list[str] = (),
+    foxglove_port: int | None = None,
 ) -> tuple[bool, Scenario]:
-    scenario = apply_run_overrides(load_scenario(scenario_name), duration, speed, sets)
+    scenario = apply_run_overrides(load_scenario(scenario_name), duration, speed, sets, foxglove_port)
     out.mkdir(parents=True, exist_ok=True)
     sup = Supervisor(scenario, out, port, quiet=quiet)
 

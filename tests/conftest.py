@@ -150,7 +150,7 @@ SERIAL_MODULES = {
     "test_owtt_e2e", "test_platform_up", "test_restart_e2e", "test_sim_grid_crs", "test_sweep_e2e", "test_usbl_mounting_e2e",
     "test_system_coop", "test_usbl_scale_e2e", "test_sea_state_e2e",
     "test_link_service", "test_platform_recorder", "test_platform_shutdown", "test_platform_systemd",
-    "test_sim_service", "test_upload_via_usv_e2e", "test_high_latency_link_e2e",
+    "test_sim_service", "test_upload_via_usv_e2e", "test_high_latency_link_e2e", "test_foxglove_live_e2e",
 }
 
 

@@ -81,7 +81,7 @@ def test_background_nodes_get_the_idle_cpu_class_under_systemd_and_under_up(tmp_
     sc = load_scenario("paper-high")
     generate(sc, tmp_path)
     background = {n for n, launch in sc.nodes.items() if launch.cpu_class == "background"}
-    assert background == {"recorder", "uuv_nav-terrain", "uuv_nav-coop", "mavlink_gateway"}
+    assert background == {"recorder", "uuv_nav-terrain", "uuv_nav-coop", "mavlink_gateway", "foxglove_bridge"}
     for p in plan(sc):
         dropin = (tmp_path / f"coopnav@{p.node_id}.service.d" / "10-scenario.conf").read_text()
         assert ("CPUSchedulingPolicy=idle" in dropin) == (p.node_id in background), p.node_id

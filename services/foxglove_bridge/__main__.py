@@ -1,0 +1,87 @@
+"""Foxglove bridge: the bus live in Foxglove (its WebSocket protocol: "Open connection" ws://HOST:PORT), as
+foxglove_bridge serves a ROS graph. Every key the recorder records (`keyexpr`) is a channel with the same
+protobuf schema, the viewer's clock is sim time; off the command path, and off by default (`coopnav up
+--foxglove`, or nodes.foxglove_bridge.enabled)."""
+
+from __future__ import annotations
+
+import sys
+
+import foxglove
+from pydantic import Field
+
+from coopnav.config import StrictModel
+from coopnav.node import Node, ServiceSpec
+from coopnav.service_main import run_service
+from services.foxglove_bridge.core import LiveView
+
+
+class FoxgloveBridgeConfig(StrictModel):
+    host: str = Field("127.0.0.1", description="address the WebSocket server binds (0.0.0.0: every interface)")
+    port: int = Field(8765, ge=0, le=65535, description="its TCP port (Foxglove's default; 0: any free one, logged)")
+    keyexpr: str = Field("**", description="what to show (a Zenoh key expression)")
+    max_rate_hz: float = Field(0.0, ge=0, description="at most this many messages per simulated second on each "
+                                                      "key (0: every one)")  # fmt: skip
+    time_period_s: float = Field(0.1, gt=0, description="send the viewer sim time this often (sim seconds)")
+    backlog: int = Field(4096, gt=0, description="messages held per viewer that reads slower than the run sends "
+                                                 "(the oldest go first)")  # fmt: skip
+
+
+SPEC = ServiceSpec(
+    name="foxglove_bridge",
+    side="sys",
+    config=FoxgloveBridgeConfig,
+    publishes=("sys/status/{node}", "sys/config/{node}"),
+    subscribes=("**",),
+    description=__doc__,
+)
+
+
+class FoxgloveSink:
+    """LiveView's sink on foxglove-sdk's WebSocket server (a context of its own: nothing else logs to it)."""
+
+    def __init__(self, cfg: FoxgloveBridgeConfig):
+        self.context = foxglove.Context()
+        self.server = foxglove.start_server(name="coopnav", host=cfg.host, port=cfg.port, context=self.context,
+                                            capabilities=[foxglove.Capability.Time],
+                                            message_backlog_size=cfg.backlog)  # fmt: skip
+
+    def channel(self, key: str, type_name: str, schema_data: bytes) -> foxglove.Channel:
+        schema = foxglove.Schema(name=type_name, encoding="protobuf", data=schema_data)
+        return foxglove.Channel(key, schema=schema, message_encoding="protobuf", context=self.context)
+
+    def log(self, channel: foxglove.Channel, payload: bytes, log_time_ns: int) -> None:
+        channel.log(payload, log_time=log_time_ns)
+
+    def time(self, now_ns: int) -> None:
+        self.server.broadcast_time(now_ns)
+
+    def stop(self) -> None:
+        self.server.stop()
+
+
+def setup(node: Node) -> None:
+    cfg: FoxgloveBridgeConfig = node.config
+    try:
+        sink = FoxgloveSink(cfg)
+    except RuntimeError as e:  # the SDK's FoxgloveError: a port in use, an address not ours
+        raise SystemExit(f"foxglove_bridge: cannot serve on {cfg.host}:{cfg.port}: {e}") from None
+    view = LiveView(sink, cfg.max_rate_hz, cfg.time_period_s)
+    node.log.info("Foxglove live view on ws://%s:%d (Open connection -> Foxglove WebSocket)", cfg.host,
+                  sink.server.port)  # fmt: skip
+
+    def on_sample(key: str, type_name: str, payload: bytes) -> None:
+        view.handle(key, type_name, payload, node.now_ns)
+
+    def counters(now_ns: int) -> None:
+        node.counters.update({"sent": view.sent, "thinned": view.thinned, "unknown_type": view.unknown_type,
+                              "channels": view.channels})  # fmt: skip
+
+    node.subscribe_raw(cfg.keyexpr, on_sample, only=True)
+    node.on_clock(view.on_clock)
+    node.every(1.0, counters)
+    node.on_stop(sink.stop)
+
+
+if __name__ == "__main__":
+    sys.exit(run_service(SPEC, setup))

@@ -1,0 +1,65 @@
+"""Live view core: bus samples to a Foxglove sink (no zenoh, no sockets; the shell gives it `now`).
+
+Each key becomes one channel the first time it is seen, with its protobuf schema (the FileDescriptorSet the
+recording carries, coopnav.schemas), so Foxglove decodes coopnav.v1.* as it decodes the MCAP, and its foxglove.*
+scene, transforms, poses and point clouds draw in the 3D panel. A message's log time is its own sim-time stamp
+(Header.stamp_ns; foxglove.* types carry their own: the node's sim time), as in the recording. The sink's clock
+follows sim time (`time_period_s`), so Foxglove's timeline shows simulated seconds, not wall time, whatever the
+run's speed. `max_rate_hz` (0: all) keeps at most that many messages per simulated second on each key: a run at
+20x real time sends ~5000 messages a second of wall time, more than a browser draws.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+from coopnav import schemas
+from coopnav.schemas import header_stamp_ns
+
+
+class Sink(Protocol):
+    def channel(self, key: str, type_name: str, schema_data: bytes) -> Any: ...
+
+    def log(self, channel: Any, payload: bytes, log_time_ns: int) -> None: ...
+
+    def time(self, now_ns: int) -> None: ...
+
+
+class LiveView:
+    def __init__(self, sink: Sink, max_rate_hz: float = 0.0, time_period_s: float = 0.1):
+        self.sink = sink
+        self.min_gap_ns = round(1e9 / max_rate_hz) if max_rate_hz > 0 else 0
+        self.time_period_ns = round(time_period_s * 1e9)
+        self._channels: dict[str, Any] = {}
+        self._last_ns: dict[str, int] = {}  # the log time of each key's latest message sent
+        self._time_sent_ns: int | None = None
+        self.sent = 0
+        self.thinned = 0  # held back by max_rate_hz
+        self.unknown_type = 0  # samples without a type in the topic table: not shown
+
+    def handle(self, key: str, type_name: str, payload: bytes, now_ns: int) -> None:
+        if not type_name:
+            self.unknown_type += 1
+            return
+        stamp = None if type_name.startswith("foxglove.") else header_stamp_ns(payload)
+        log_ns = stamp if stamp else now_ns
+        last = self._last_ns.get(key)
+        if self.min_gap_ns and last is not None and 0 <= log_ns - last < self.min_gap_ns:
+            self.thinned += 1
+            return
+        channel = self._channels.get(key)
+        if channel is None:
+            channel = self._channels[key] = self.sink.channel(key, type_name, schemas.file_descriptor_set_for(type_name))
+        self.sink.log(channel, payload, log_ns)
+        self._last_ns[key] = log_ns
+        self.sent += 1
+
+    def on_clock(self, now_ns: int) -> None:
+        """Sim time advanced: the viewer's clock follows, every time_period_s of it."""
+        if self._time_sent_ns is None or now_ns - self._time_sent_ns >= self.time_period_ns:
+            self.sink.time(now_ns)
+            self._time_sent_ns = now_ns
+
+    @property
+    def channels(self) -> int:
+        return len(self._channels)

@@ -1,0 +1,132 @@
+"""The live view (services/foxglove_bridge): bus samples to Foxglove's WebSocket protocol, one channel per key
+with the recording's protobuf schema, log times in sim time, the viewer's clock on sim time; the core alone with
+a sink that keeps what it is given, then the SDK's server read by a WebSocket client as Foxglove reads it."""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import json
+import logging
+import struct
+from types import SimpleNamespace
+
+import pytest
+import websockets
+from google.protobuf import descriptor_pb2
+
+from coopnav import schemas
+from services.foxglove_bridge.__main__ import FoxgloveBridgeConfig, FoxgloveSink, setup
+from services.foxglove_bridge.core import LiveView
+
+S = 1_000_000_000
+STATUS = "coopnav.v1.NodeStatus"
+
+
+class KeptSink:
+    def __init__(self):
+        self.channels, self.logged, self.times = [], [], []
+
+    def channel(self, key, type_name, schema_data):
+        self.channels.append((key, type_name, schema_data))
+        return key
+
+    def log(self, channel, payload, log_time_ns):
+        self.logged.append((channel, payload, log_time_ns))
+
+    def time(self, now_ns):
+        self.times.append(now_ns)
+
+
+def status(node: str, stamp_ns: int) -> bytes:
+    m = schemas.msgs.NodeStatus(node=node, processed_ns=stamp_ns)
+    m.header.stamp_ns = stamp_ns
+    return m.SerializeToString()
+
+
+def test_each_key_is_one_channel_with_its_schema_and_each_message_its_own_sim_stamp():
+    sink = KeptSink()
+    view = LiveView(sink)
+    view.handle("sys/status/a", STATUS, status("a", 3 * S), now_ns=5 * S)
+    view.handle("sys/status/b", STATUS, status("b", 4 * S), now_ns=5 * S)
+    view.handle("sys/status/a", STATUS, status("a", 6 * S), now_ns=6 * S)
+    scene = schemas.foxglove_class("foxglove.SceneUpdate")().encode()
+    view.handle("sim/viz/scene", "foxglove.SceneUpdate", scene, now_ns=7 * S)  # its own time type: the node's
+    view.handle("some/key", "", b"\x01", now_ns=7 * S)  # not in the topic table: counted, not shown
+    assert [(k, t) for k, t, _ in sink.channels] == [("sys/status/a", STATUS), ("sys/status/b", STATUS),
+                                                     ("sim/viz/scene", "foxglove.SceneUpdate")]  # fmt: skip
+    fds = descriptor_pb2.FileDescriptorSet.FromString(sink.channels[0][2])
+    assert any(m.name == "NodeStatus" for f in fds.file for m in f.message_type)
+    assert [(k, t) for k, _, t in sink.logged] == [("sys/status/a", 3 * S), ("sys/status/b", 4 * S),
+                                                   ("sys/status/a", 6 * S), ("sim/viz/scene", 7 * S)]  # fmt: skip
+    assert sink.logged[2][1] == status("a", 6 * S) and view.unknown_type == 1 and view.sent == 4
+
+
+def test_max_rate_keeps_at_most_so_many_messages_per_simulated_second_on_each_key():
+    sink = KeptSink()
+    view = LiveView(sink, max_rate_hz=2.0)
+    for k in range(20):  # 10 Hz on two keys for 2 s
+        for key in ("sys/status/a", "sys/status/b"):
+            view.handle(key, STATUS, status(key, k * S // 10), now_ns=k * S // 10)
+    sent = [t for key, _, t in sink.logged if key == "sys/status/a"]
+    assert sent == [0, S // 2, S, 3 * S // 2] and view.thinned == 32 and view.sent == 8
+    view.handle("sys/status/a", STATUS, status("a", S), now_ns=2 * S)  # earlier than the last one sent: shown
+    assert sink.logged[-1][2] == S
+
+
+def test_the_viewer_clock_follows_sim_time_each_period():
+    sink = KeptSink()
+    view = LiveView(sink, time_period_s=0.5)
+    for k in range(1, 31):  # the clock's 10 Hz ticks for 3 s
+        view.on_clock(k * S // 10)
+    assert sink.times == [S // 10 + k * S // 2 for k in range(6)]
+
+
+async def _read_as_foxglove(port: int, view: LiveView) -> tuple[dict, list, list]:
+    """Connect, wait for the advertisement of what `view` is given, subscribe to all, read three frames."""
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+        info = json.loads(await asyncio.wait_for(ws.recv(), 5))
+        view.handle("sys/status/a", STATUS, status("a", 3 * S), now_ns=3 * S)  # before anyone subscribed: unseen
+        advertised = json.loads(await asyncio.wait_for(ws.recv(), 5))
+        subscriptions = [{"id": 10 + c["id"], "channelId": c["id"]} for c in advertised["channels"]]
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+        frames = []
+        for _ in range(50):  # until the server has taken the subscription
+            view.handle("sys/status/a", STATUS, status("a", 4 * S), now_ns=4 * S)
+            try:
+                frames.append(await asyncio.wait_for(ws.recv(), 0.1))
+                break
+            except TimeoutError:
+                continue
+        view.on_clock(9 * S)
+        frames.append(await asyncio.wait_for(ws.recv(), 5))
+        return info, advertised["channels"], frames
+
+
+def test_foxglove_reads_the_channels_schemas_messages_and_sim_time_from_the_server():
+    sink = FoxgloveSink(FoxgloveBridgeConfig(port=0))  # any free port
+    try:
+        info, channels, frames = asyncio.run(_read_as_foxglove(sink.server.port, LiveView(sink)))
+    finally:
+        sink.stop()
+    assert info["op"] == "serverInfo" and "time" in info["capabilities"]
+    (channel,) = channels
+    assert (channel["topic"], channel["encoding"], channel["schemaName"], channel["schemaEncoding"]) == (
+        "sys/status/a", "protobuf", STATUS, "protobuf")  # fmt: skip
+    assert base64.b64decode(channel["schema"]) == schemas.file_descriptor_set_for(STATUS)
+    message, clock = frames[-2:]
+    opcode, subscription, log_time = struct.unpack_from("<BIQ", message)
+    assert (opcode, subscription, log_time) == (1, 10 + channel["id"], 4 * S)  # MessageData
+    decoded = schemas.decode(STATUS, message[13:])
+    assert decoded.node == "a" and decoded.header.stamp_ns == 4 * S
+    assert struct.unpack("<BQ", clock) == (2, 9 * S)  # Time
+
+
+def test_a_port_in_use_ends_the_service_with_one_line_saying_so():
+    first = FoxgloveSink(FoxgloveBridgeConfig(port=0))
+    node = SimpleNamespace(config=FoxgloveBridgeConfig(port=first.server.port), log=logging.getLogger("test"))
+    try:
+        with pytest.raises(SystemExit, match=f"cannot serve on 127.0.0.1:{first.server.port}: .*in use"):
+            setup(node)
+    finally:
+        first.stop()

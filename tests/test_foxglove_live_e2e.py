@@ -1,0 +1,51 @@
+"""The live view of a whole run: `coopnav up --foxglove PORT` of the short mission at 4x real time, and a client
+reading the bridge as Foxglove does (foxglove.sdk.v1): the simulator's 3D scene and transforms, the vehicles'
+sensors and the navigation's poses are advertised with their schemas and arrive stamped in sim time, and the
+viewer's clock runs on sim time, not wall time."""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+import threading
+
+import pytest
+
+from coopnav import schemas
+from tests.conftest import ROOT
+from tests.test_gateway import free_port
+from tests.test_mission_end_e2e import short_mission_scenario
+
+sys.path.insert(0, str(ROOT / "tools"))
+from foxglove_watch import Watched, summary, watch  # noqa: E402 - tools/foxglove_watch.py
+
+
+@pytest.mark.system
+def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
+    port, stop = free_port(), threading.Event()
+    seen = Watched()
+    watcher = threading.Thread(target=lambda: asyncio.run(watch(port, stop, seen)), daemon=True)
+    watcher.start()
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp_path)),
+             "--out", str(tmp_path / "run"), "--port", str(free_port()), "--quiet", "--no-analyze",
+             "--foxglove", str(port), "--set", 'scenario.speed="4"', "--set", "scenario.duration_s=40"],
+            capture_output=True, text=True, timeout=300, cwd=ROOT,
+        )  # fmt: skip
+    finally:
+        stop.set()
+        watcher.join(timeout=10)
+    assert r.returncode == 0, r.stderr[-3000:]
+    topics = {c["topic"]: c for c in seen.channels.values()}
+    for key, type_name in [("sim/viz/scene", "foxglove.SceneUpdate"), ("sim/viz/tf", "foxglove.FrameTransforms"),
+                           ("uuv/sensors/dvl", "coopnav.v1.DvlSample"), ("uuv/nav/ins/viz/pose", "foxglove.PoseInFrame"),
+                           ("sim/clock", "coopnav.v1.Clock")]:  # fmt: skip
+        assert topics[key]["schemaName"] == type_name and topics[key]["encoding"] == "protobuf", sorted(topics)
+    dvl = [(t, p) for k, t, p in seen.messages if k == "uuv/sensors/dvl"]
+    assert len(dvl) > 50
+    assert all(schemas.decode("coopnav.v1.DvlSample", p).header.stamp_ns == t for t, p in dvl)  # sim-time stamps
+    (first_wall, first_sim), (last_wall, last_sim) = seen.times[0], seen.times[-1]
+    assert last_sim > 30e9 and last_sim - first_sim > 2.5 * 1e9 * (last_wall - first_wall)  # ~4x: sim, not wall
+    assert "uuv/sensors/dvl" in summary(seen)
