@@ -74,6 +74,19 @@ def test_max_rate_keeps_at_most_so_many_messages_per_simulated_second_on_each_ke
     assert sink.logged[-1][2] == S
 
 
+def test_an_event_key_s_latest_message_is_sent_again_to_a_viewer_that_subscribes_later():
+    sink = KeptSink()
+    view = LiveView(sink)
+    for k in (1, 2):
+        config = schemas.msgs.NodeConfig(node="sim", config_json=f'{{"k": {k}}}')
+        config.header.stamp_ns = k * S
+        view.handle("sys/config/sim", "coopnav.v1.NodeConfig", config.SerializeToString(), now_ns=k * S)
+    view.handle("sys/status/a", STATUS, status("a", 3 * S), now_ns=3 * S)  # periodic: the next one will come
+    assert view.replay("sys/config/sim") and not view.replay("sys/status/a") and not view.replay("never/seen")
+    (again,) = sink.logged[3:]
+    assert again == ("sys/config/sim", config.SerializeToString(), 2 * S)  # the latest, with its own log time
+
+
 def test_the_viewer_clock_follows_sim_time_each_period():
     sink = KeptSink()
     view = LiveView(sink, time_period_s=0.5)
@@ -83,14 +96,20 @@ def test_the_viewer_clock_follows_sim_time_each_period():
 
 
 async def _read_as_foxglove(port: int, view: LiveView) -> tuple[dict, list, list]:
-    """Connect, wait for the advertisement of what `view` is given, subscribe to all, read three frames."""
+    """Connect, wait for the advertisement of what `view` is given, subscribe to all, read the frames: the
+    latched config, a status, the clock."""
     async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
         info = json.loads(await asyncio.wait_for(ws.recv(), 5))
         view.handle("sys/status/a", STATUS, status("a", 3 * S), now_ns=3 * S)  # before anyone subscribed: unseen
+        config = schemas.msgs.NodeConfig(node="a")
+        config.header.stamp_ns = 2 * S
+        view.handle("sys/config/a", "coopnav.v1.NodeConfig", config.SerializeToString(), now_ns=3 * S)  # latched
         advertised = json.loads(await asyncio.wait_for(ws.recv(), 5))
+        while len(advertised["channels"]) < 2:
+            advertised["channels"] += json.loads(await asyncio.wait_for(ws.recv(), 5))["channels"]
         subscriptions = [{"id": 10 + c["id"], "channelId": c["id"]} for c in advertised["channels"]]
         await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
-        frames = []
+        frames = [await asyncio.wait_for(ws.recv(), 5)]  # the config, sent again on the subscription
         for _ in range(50):  # until the server has taken the subscription
             view.handle("sys/status/a", STATUS, status("a", 4 * S), now_ns=4 * S)
             try:
@@ -104,13 +123,18 @@ async def _read_as_foxglove(port: int, view: LiveView) -> tuple[dict, list, list
 
 
 def test_foxglove_reads_the_channels_schemas_messages_and_sim_time_from_the_server():
-    sink = FoxgloveSink(FoxgloveBridgeConfig(port=0))  # any free port
+    views = []
+    sink = FoxgloveSink(FoxgloveBridgeConfig(port=0), lambda topic: views[0].replay(topic))  # any free port
+    views.append(LiveView(sink))
     try:
-        info, channels, frames = asyncio.run(_read_as_foxglove(sink.server.port, LiveView(sink)))
+        info, channels, frames = asyncio.run(_read_as_foxglove(sink.server.port, views[0]))
     finally:
         sink.stop()
     assert info["op"] == "serverInfo" and "time" in info["capabilities"]
-    (channel,) = channels
+    channel, config_channel = sorted(channels, key=lambda c: c["topic"] != "sys/status/a")
+    _, subscription, log_time = struct.unpack_from("<BIQ", frames[0])
+    assert (subscription, log_time) == (10 + config_channel["id"], 2 * S)
+    assert schemas.decode("coopnav.v1.NodeConfig", frames[0][13:]).node == "a"
     assert (channel["topic"], channel["encoding"], channel["schemaName"], channel["schemaEncoding"]) == (
         "sys/status/a", "protobuf", STATUS, "protobuf")  # fmt: skip
     assert base64.b64decode(channel["schema"]) == schemas.file_descriptor_set_for(STATUS)

@@ -1,7 +1,8 @@
 """The live view of a whole run: `coopnav up --foxglove PORT` of the short mission at 4x real time, and a client
 reading the bridge as Foxglove does (foxglove.sdk.v1): the simulator's 3D scene and transforms, the vehicles'
 sensors and the navigation's poses are advertised with their schemas and arrive stamped in sim time, and the
-viewer's clock runs on sim time, not wall time."""
+viewer's clock runs on sim time, not wall time; a viewer that connects later still gets the seafloor's scene
+(published once, at the start: latched)."""
 
 from __future__ import annotations
 
@@ -24,9 +25,17 @@ from foxglove_watch import Watched, summary, watch  # noqa: E402 - tools/foxglov
 @pytest.mark.system
 def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
     port, stop = free_port(), threading.Event()
-    seen = Watched()
+    seen, late = Watched(), Watched()
     watcher = threading.Thread(target=lambda: asyncio.run(watch(port, stop, seen)), daemon=True)
     watcher.start()
+
+    def watch_late() -> None:
+        while not stop.is_set() and not (seen.times and seen.times[-1][1] > 15e9):
+            stop.wait(0.1)
+        asyncio.run(watch(port, stop, late))
+
+    late_watcher = threading.Thread(target=watch_late, daemon=True)
+    late_watcher.start()
     try:
         r = subprocess.run(
             [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp_path)),
@@ -37,6 +46,7 @@ def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
     finally:
         stop.set()
         watcher.join(timeout=10)
+        late_watcher.join(timeout=10)
     assert r.returncode == 0, r.stderr[-3000:]
     topics = {c["topic"]: c for c in seen.channels.values()}
     for key, type_name in [("sim/viz/scene", "foxglove.SceneUpdate"), ("sim/viz/tf", "foxglove.FrameTransforms"),
@@ -49,3 +59,6 @@ def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
     (first_wall, first_sim), (last_wall, last_sim) = seen.times[0], seen.times[-1]
     assert last_sim > 30e9 and last_sim - first_sim > 2.5 * 1e9 * (last_wall - first_wall)  # ~4x: sim, not wall
     assert "uuv/sensors/dvl" in summary(seen)
+    assert late.times and late.times[0][1] > 15e9  # connected 15 s of sim time after the start
+    scene = [p for k, _, p in late.messages if k == "sim/viz/scene"]
+    assert scene and scene[0] == next(p for k, _, p in seen.messages if k == "sim/viz/scene")

@@ -6,8 +6,10 @@ protobuf schema, the viewer's clock is sim time; off the command path, and off b
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 
 import foxglove
+from foxglove.websocket import ServerListener
 from pydantic import Field
 
 from coopnav.config import StrictModel
@@ -38,12 +40,14 @@ SPEC = ServiceSpec(
 
 
 class FoxgloveSink:
-    """LiveView's sink on foxglove-sdk's WebSocket server (a context of its own: nothing else logs to it)."""
+    """LiveView's sink on foxglove-sdk's WebSocket server (a context of its own: nothing else logs to it);
+    on_subscribe(topic) is called on the server's thread when a viewer subscribes to a channel."""
 
-    def __init__(self, cfg: FoxgloveBridgeConfig):
+    def __init__(self, cfg: FoxgloveBridgeConfig, on_subscribe: Callable[[str], object] = lambda topic: None):
         self.context = foxglove.Context()
         self.server = foxglove.start_server(name="coopnav", host=cfg.host, port=cfg.port, context=self.context,
                                             capabilities=[foxglove.Capability.Time],
+                                            server_listener=_Subscriptions(on_subscribe),
                                             message_backlog_size=cfg.backlog)  # fmt: skip
 
     def channel(self, key: str, type_name: str, schema_data: bytes) -> foxglove.Channel:
@@ -60,13 +64,23 @@ class FoxgloveSink:
         self.server.stop()
 
 
+class _Subscriptions(ServerListener):
+    def __init__(self, on_subscribe: Callable[[str], object]):
+        self._on_subscribe = on_subscribe
+
+    def on_subscribe(self, client, channel) -> None:
+        self._on_subscribe(channel.topic)
+
+
 def setup(node: Node) -> None:
     cfg: FoxgloveBridgeConfig = node.config
+    views: list[LiveView] = []  # the server calls back from its own thread once a viewer subscribes
     try:
-        sink = FoxgloveSink(cfg)
+        sink = FoxgloveSink(cfg, lambda topic: views and views[0].replay(topic))
     except RuntimeError as e:  # the SDK's FoxgloveError: a port in use, an address not ours
         raise SystemExit(f"foxglove_bridge: cannot serve on {cfg.host}:{cfg.port}: {e}") from None
     view = LiveView(sink, cfg.max_rate_hz, cfg.time_period_s)
+    views.append(view)
     node.log.info("Foxglove live view on ws://%s:%d (Open connection -> Foxglove WebSocket)", cfg.host,
                   sink.server.port)  # fmt: skip
 

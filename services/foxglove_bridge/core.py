@@ -6,14 +6,17 @@ scene, transforms, poses and point clouds draw in the 3D panel. A message's log 
 (Header.stamp_ns; foxglove.* types carry their own: the node's sim time), as in the recording. The sink's clock
 follows sim time (`time_period_s`), so Foxglove's timeline shows simulated seconds, not wall time, whatever the
 run's speed. `max_rate_hz` (0: all) keeps at most that many messages per simulated second on each key: a run at
-20x real time sends ~5000 messages a second of wall time, more than a browser draws.
+20x real time sends ~5000 messages a second of wall time, more than a browser draws. The latest message of each
+event key (rate 0 in the topic table: the seafloor's scene, the configs, a submap, a failsafe) is kept and sent
+again when a viewer subscribes to it, as a latched ROS topic is: a viewer that connects after the start still
+gets the seafloor.
 """
 
 from __future__ import annotations
 
 from typing import Any, Protocol
 
-from coopnav import schemas
+from coopnav import schemas, topics
 from coopnav.schemas import header_stamp_ns
 
 
@@ -33,6 +36,8 @@ class LiveView:
         self._channels: dict[str, Any] = {}
         self._last_ns: dict[str, int] = {}  # the log time of each key's latest message sent
         self._time_sent_ns: int | None = None
+        self._latched: dict[str, tuple[Any, bytes, int]] = {}  # event key -> (channel, payload, log time)
+        self._is_event: dict[str, bool] = {}
         self.sent = 0
         self.thinned = 0  # held back by max_rate_hz
         self.unknown_type = 0  # samples without a type in the topic table: not shown
@@ -53,6 +58,25 @@ class LiveView:
         self.sink.log(channel, payload, log_ns)
         self._last_ns[key] = log_ns
         self.sent += 1
+        if self._event(key):
+            self._latched[key] = (channel, payload, log_ns)
+
+    def replay(self, key: str) -> bool:
+        """A viewer subscribed to `key`: its latest message again if it is an event key (from the sink's thread:
+        one dict read)."""
+        latched = self._latched.get(key)
+        if latched is not None:
+            self.sink.log(*latched)
+        return latched is not None
+
+    def _event(self, key: str) -> bool:
+        event = self._is_event.get(key)
+        if event is None:
+            try:
+                event = self._is_event[key] = topics.lookup(key).rate_hz == 0
+            except KeyError:
+                event = self._is_event[key] = False
+        return event
 
     def on_clock(self, now_ns: int) -> None:
         """Sim time advanced: the viewer's clock follows, every time_period_s of it."""
