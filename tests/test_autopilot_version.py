@@ -110,6 +110,26 @@ def test_the_uuvs_modes_are_named_for_a_ground_station_and_selecting_one_is_the_
     assert core.mode == "mission" and core.executor.current.seq == heading_for
     assert select(C.MAV_CMD_DO_SET_MODE, custom, 5) == C.MAV_RESULT_ACCEPTED
     assert select(C.MAV_CMD_DO_SET_MODE, custom, 3) == C.MAV_RESULT_ACCEPTED and core.mode == "abort"
+    assert core.abort_resume_seq == heading_for  # aborted on the way home: the item the return had left
+    again, _ = started_core()  # a restart keeps it
+    again.restore(core.storage())
+    again.on_nav(nav_at(40.1, 200.0, 0.0, 5.0))
+    again.control(40.1)
+    assert again.mode == "abort" and again.abort_resume_seq == heading_for
+    assert select(C.MAV_CMD_DO_SET_MODE, custom, 1) == C.MAV_RESULT_ACCEPTED  # the mission again: where it was
+    core.on_nav(nav_at(40.2, 200.0, 0.0, 5.0))
+    core.control(40.2)
+    assert core.mode == "mission" and core.executor.current.seq == heading_for
+    for k in range(403, 420):  # at the item it was heading for: on to the next, then an abort from the mission
+        core.on_nav(nav_at(k / 10, 80.0, 35.0, 5.0))
+        core.control(k / 10)
+    later = core.executor.current.seq
+    assert later > heading_for
+    assert select(C.MAV_CMD_DO_FLIGHTTERMINATION, 1) == C.MAV_RESULT_ACCEPTED and core.abort_resume_seq == later
+    assert select(C.MAV_CMD_DO_SET_MODE, custom, 1) == C.MAV_RESULT_ACCEPTED
+    core.on_nav(nav_at(42.5, 80.0, 35.0, 5.0))
+    core.control(42.5)
+    assert core.mode == "mission" and core.executor.current.seq == later
 
 
 def test_the_usvs_states_are_named_and_only_follow_is_a_users_to_ask_for():

@@ -59,8 +59,8 @@ class AutopilotCommands:
         if c == R.MAV_CMD_DO_FLIGHTTERMINATION:
             if p1 <= 0.5:
                 return [self._ack(msg, R.MAV_RESULT_DENIED)]
-            self.mode, self._start_at, self.ret = "abort", None, None
-            self.hold_ne = (self.nav.north, self.nav.east) if self.nav else None
+            if self.mode != "abort":  # a resend keeps the item the first one interrupted
+                self._abort_here(self.nav)
             return [self._ack(msg, R.MAV_RESULT_ACCEPTED)]
         if c == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             if not self.armed or self.home_ne is None or self.nav is None:  # after an abort too: the operator's call
@@ -102,7 +102,8 @@ class AutopilotCommands:
         name = CUSTOM_MODES["uuv"][mode.custom_mode]
         if name == self.mode:
             return mav2.MAV_RESULT_ACCEPTED
-        command, param1 = entering_command(name, self.mode, self.ret.resume_seq if self.ret is not None else -1)
+        resume = self.ret.resume_seq if self.mode == "return" and self.ret is not None else self.abort_resume_seq
+        command, param1 = entering_command(name, self.mode, resume)
         inner = self.mav.command_long_encode(self.cfg.sysid, COMP_AUTOPILOT, command, 0, param1, 0, 0, 0, 0, 0, 0)
         return self._command(inner)[0].result
 

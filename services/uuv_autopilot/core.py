@@ -94,6 +94,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.battery_late = 0  # samples that came after the control step they were due at
         self.home_ne: tuple[float, float] | None = None  # home on the surface (map); set at the first step armed
         self.ret: HomeReturn | None = None  # the way home (mode "return")
+        self.abort_resume_seq = -1  # the mission item an abort interrupted (-1: none): where "mission" goes on from
         self.params = ParamServer(self.mav, cfg, PARAMS, self._param_set)  # MAVLink parameters: params.py
         self._pending_restore: dict | None = None  # storage() of the previous process (restore)
         self.restored = ""  # what happened to it: "" (nothing stored), "resumed" or why not
@@ -159,6 +160,13 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.ret = HomeReturn(point, (nav.north, nav.east), reason, seq, target=name, resume_seq=resume)
         self.mode, self.executor, self._start_at = "return", None, None
 
+    def _abort_here(self, nav: NavState | None) -> None:
+        """Surface and hold where it is (mode "abort"), remembering the item it was heading for."""
+        on_item = self.executor.current if self.executor is not None else None
+        self.abort_resume_seq = on_item.seq if on_item is not None else self.ret.resume_seq if self.ret else -1
+        self.mode, self._start_at, self.ret = "abort", None, None
+        self.hold_ne = (nav.north, nav.east) if nav is not None else None
+
     # ------------------------------------------------------------------ storage
     def storage(self) -> dict:
         """What the autopilot keeps across a restart of its process (storage.py): the mission, armed and
@@ -175,7 +183,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
             "home_ne": list(self.home_ne) if self.home_ne is not None else None,
             "return": self.ret.storage() if self.ret is not None else None, "battery": self.watch.storage(),
             "link": self.link_watch.storage(), "acoustic_reports": self.acoustic_reports_on,
-            "params": self.params.stored(),
+            "params": self.params.stored(), "abort_resume_seq": self.abort_resume_seq,
         }  # fmt: skip
 
     def restore(self, stored: dict) -> None:
@@ -213,6 +221,7 @@ class AutopilotCore(AutopilotCommands, AutopilotReports, AutopilotFailsafes):
         self.watch.restore(stored.get("battery", {}))
         self.link_watch.restore(stored.get("link", {}))
         self.acoustic_reports_on = stored.get("acoustic_reports", True)  # older files: on
+        self.abort_resume_seq = int(stored.get("abort_resume_seq", -1))
         index, leg = stored["index"], stored["leg_start"]
         if self.mode == "mission" and leg is not None:  # on along the leg it was following
             c = self.cfg

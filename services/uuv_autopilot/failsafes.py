@@ -53,7 +53,7 @@ class AutopilotFailsafes:
     def _act_on(self, fs: Failsafe, nav: NavState, reason: str, events: list) -> None:
         """A failsafe's action: abort (surface and hold here) or return for `reason`; its STATUSTEXT."""
         if fs.action == "abort":
-            self.mode, self._start_at, self.ret, self.hold_ne = "abort", None, None, (nav.north, nav.east)
+            self._abort_here(nav)
         else:
             self._start_return(nav, reason)
         events.append(self.mav.statustext_encode(mav2.MAV_SEVERITY_CRITICAL, fs.text.encode()))
