@@ -2,7 +2,7 @@
 reading the bridge as Foxglove does (foxglove.sdk.v1): the simulator's 3D scene and transforms, the vehicles'
 sensors and the navigation's poses are advertised with their schemas and arrive stamped in sim time, and the
 viewer's clock runs on sim time, not wall time; a viewer that connects later still gets the seafloor's scene
-(published once, at the start: latched)."""
+(published once, at the start: latched), and each estimate's error against truth comes on a channel of its own."""
 
 from __future__ import annotations
 
@@ -59,6 +59,9 @@ def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
     (first_wall, first_sim), (last_wall, last_sim) = seen.times[0], seen.times[-1]
     assert last_sim > 30e9 and last_sim - first_sim > 2.5 * 1e9 * (last_wall - first_wall)  # ~4x: sim, not wall
     assert "uuv/sensors/dvl" in summary(seen)
+    errors = [schemas.decode("coopnav.v1.NavError", p) for k, _, p in seen.messages if k == "live/uuv/nav/ins/error"]
+    assert len(errors) > 100 and max(e.horizontal_m for e in errors) < 5.0  # the INS against truth, live
+    assert topics["live/uuv/nav/ins/error"]["schemaName"] == "coopnav.v1.NavError"
     assert late.times and late.times[0][1] > 15e9  # connected 15 s of sim time after the start
     scene = [p for k, _, p in late.messages if k == "sim/viz/scene"]
     assert scene and scene[0] == next(p for k, _, p in seen.messages if k == "sim/viz/scene")

@@ -1,6 +1,7 @@
 """Watch a run's live view as Foxglove would (its WebSocket protocol, foxglove.sdk.v1), without Foxglove: connect
 to the bridge (`coopnav up --foxglove PORT`), subscribe to every channel it advertises, and print per key the
-messages, their rate over the viewer's clock (sim time) and the schema, at the end (--seconds, or Ctrl-C).
+messages, their rate over the viewer's clock (sim time) and the schema, and each navigation method's live error
+against truth (RMS and max horizontal, mean NEES), at the end (--seconds, or Ctrl-C).
 
     python tools/foxglove_watch.py --port 8765 --seconds 30
 """
@@ -10,12 +11,17 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import math
 import struct
 import threading
 import time
 from dataclasses import dataclass, field
 
 import websockets
+
+from coopnav.schemas import msgs
+
+NavError = msgs.NavError
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 
@@ -72,6 +78,13 @@ def summary(seen: Watched) -> str:
     for key in sorted(schema):
         rate = f"{counts.get(key, 0) / span_s:7.1f} /s" if span_s else ""
         lines.append(f"{key:40s} {counts.get(key, 0):7d} {rate}  {schema[key]}")
+    for key in sorted(k for k in schema if schema[k] == "coopnav.v1.NavError"):
+        errors = [NavError.FromString(p) for k, _, p in seen.messages if k == key]
+        if errors:
+            rms = math.sqrt(sum(e.horizontal_m**2 for e in errors) / len(errors))
+            nees = [e.horizontal_nees for e in errors if e.horizontal_sigma_m > 0]
+            lines.append(f"{key}: horizontal RMS {rms:.3f} m, max {max(e.horizontal_m for e in errors):.3f} m"
+                         + (f", mean NEES {sum(nees) / len(nees):.2f} (2 if consistent)" if nees else ""))
     return "\n".join(lines)
 
 

@@ -25,6 +25,8 @@ class FoxgloveBridgeConfig(StrictModel):
     max_rate_hz: float = Field(0.0, ge=0, description="at most this many messages per simulated second on each "
                                                       "key (0: every one)")  # fmt: skip
     time_period_s: float = Field(0.1, gt=0, description="send the viewer sim time this often (sim seconds)")
+    nav_errors: bool = Field(True, description="send each navigation pose's error against the simulator's truth "
+                                               "(live/uuv/nav/<method>/error, to the viewer only)")  # fmt: skip
     backlog: int = Field(4096, gt=0, description="messages held per viewer that reads slower than the run sends "
                                                  "(the oldest go first)")  # fmt: skip
 
@@ -79,7 +81,7 @@ def setup(node: Node) -> None:
         sink = FoxgloveSink(cfg, lambda topic: views and views[0].replay(topic))
     except RuntimeError as e:  # the SDK's FoxgloveError: a port in use, an address not ours
         raise SystemExit(f"foxglove_bridge: cannot serve on {cfg.host}:{cfg.port}: {e}") from None
-    view = LiveView(sink, cfg.max_rate_hz, cfg.time_period_s)
+    view = LiveView(sink, cfg.max_rate_hz, cfg.time_period_s, cfg.nav_errors)
     views.append(view)
     node.log.info("Foxglove live view on ws://%s:%d (Open connection -> Foxglove WebSocket)", cfg.host,
                   sink.server.port)  # fmt: skip
@@ -89,7 +91,8 @@ def setup(node: Node) -> None:
 
     def counters(now_ns: int) -> None:
         node.counters.update({"sent": view.sent, "thinned": view.thinned, "unknown_type": view.unknown_type,
-                              "channels": view.channels})  # fmt: skip
+                              "channels": view.channels,
+                              "nav_error_no_truth": view.errors.no_truth if view.errors else 0})  # fmt: skip
 
     node.subscribe_raw(cfg.keyexpr, on_sample, only=True)
     node.on_clock(view.on_clock)

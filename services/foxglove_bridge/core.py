@@ -9,7 +9,8 @@ run's speed. `max_rate_hz` (0: all) keeps at most that many messages per simulat
 20x real time sends ~5000 messages a second of wall time, more than a browser draws. The latest message of each
 event key (rate 0 in the topic table: the seafloor's scene, the configs, a submap, a failsafe) is kept and sent
 again when a viewer subscribes to it, as a latched ROS topic is: a viewer that connects after the start still
-gets the seafloor.
+gets the seafloor. With `nav_errors`, each navigation pose's error against the simulator's truth goes to the viewer
+too, as live/uuv/nav/<method>/error (NavError; nav_error.py): never on the bus.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ from typing import Any, Protocol
 
 from coopnav import schemas, topics
 from coopnav.schemas import header_stamp_ns
+from coopnav.truth import truth_samples
+
+from .nav_error import ERROR_TYPE, TRUTH_KEY, LiveErrors
 
 
 class Sink(Protocol):
@@ -29,8 +33,9 @@ class Sink(Protocol):
 
 
 class LiveView:
-    def __init__(self, sink: Sink, max_rate_hz: float = 0.0, time_period_s: float = 0.1):
+    def __init__(self, sink: Sink, max_rate_hz: float = 0.0, time_period_s: float = 0.1, nav_errors: bool = True):
         self.sink = sink
+        self.errors = LiveErrors() if nav_errors else None
         self.min_gap_ns = round(1e9 / max_rate_hz) if max_rate_hz > 0 else 0
         self.time_period_ns = round(time_period_s * 1e9)
         self._channels: dict[str, Any] = {}
@@ -60,6 +65,11 @@ class LiveView:
         self.sent += 1
         if self._event(key):
             self._latched[key] = (channel, payload, log_ns)
+        if self.errors is not None and self.errors.wants(key):
+            msg = schemas.decode(type_name, payload)
+            found = self.errors.on_truth(truth_samples(msg)) if key == TRUTH_KEY else self.errors.on_pose(msg)
+            for error_key, error in found:
+                self.handle(error_key, ERROR_TYPE, error.SerializeToString(), now_ns)
 
     def replay(self, key: str) -> bool:
         """A viewer subscribed to `key`: its latest message again if it is an event key (from the sink's thread:
