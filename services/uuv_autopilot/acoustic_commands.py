@@ -14,8 +14,8 @@ whole: it is a snapshot, counted `telemetry_superseded`), and a stream (a parame
 fragments on `harsh`), whose frames are made and packed only as the modem takes them, so it never fills the
 outbox and carries the values of when each goes. An answer or a report is queued and dropped whole (a frame
 missing a fragment is lost at the other end: the rest of it would be air time for nothing), never one that has
-begun to go. At most
-OUTBOX_MAX fragments wait (the oldest telemetry, then the oldest answers, make room, counted `outbox_drops`).
+begun to go. At most OUTBOX_MAX fragments wait (the oldest telemetry, then the oldest answers, make room, counted
+`outbox_drops`).
 """
 
 from __future__ import annotations
