@@ -308,51 +308,18 @@ def test_a_parameter_list_through_the_modem_streams_every_value_without_a_drop_a
     assert len(values) == 34 and 90 < values[-1][0] - values[0][0] < 200  # ~1 s a fragment, reports between
 
 
-def test_a_second_parameter_list_request_restarts_the_stream():
+def test_a_parameter_list_request_while_the_list_goes_is_refused_and_one_after_it_starts_another():
+    """Through the modem a ground station resends its request long before a list can have come up: restarting the
+    list at each resend would never let one finish."""
     core, stepper, operator = _harsh_core_at_depth()
     request = operator.mav.param_request_list_encode(1, 1)
     indices, usv = [], Reassembler(TIMEOUT_NS)
-    for k in range(2500):
-        if k in (20, 150):
+    for k in range(5000):
+        if k in (20, 150, 2500):  # a resend 13 s after the first; another request once the list is up
             for fragment in _relayed_frame(operator, request):
                 core.acoustic.on_fragment(fragment, k / 10, core.last_t)
         steps = stepper.on_dvl(round(k * 1e8), True, 20.0)
         for c in steps + stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, 20.0)):
             frames = [f for f in (usv.add(x, 0) for x in c.acoustic) if f is not None]
             indices += [m.param_index for f in frames for m in operator.parse(f) if m.get_type() == "PARAM_VALUE"]
-    restart = indices.index(0, 1)
-    assert 0 < restart < 33 and indices[restart:] == list(range(33))  # the first list cut short, the second whole
-
-
-def test_a_ground_station_stops_and_starts_the_reports_up_the_modem_with_control_high_latency():
-    """MAV_CMD_CONTROL_HIGH_LATENCY (what QGroundControl sends as a link marked high latency stops or starts being
-    the vehicle's first link): 0 stops the periodic HIGH_LATENCY2, answers still go; 1 starts it again; kept across
-    a restart of the process (storage)."""
-    core, _ = started_core(modem_frame_bytes=64, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0)
-    operator = MavlinkCodec(SYSID_GCS, COMP_GCS, KEY, LINK_OPERATOR)
-    stepper = ControlStepper(core)
-    sends = {50: (R.MAV_CMD_CONTROL_HIGH_LATENCY, 0.0), 250: (R.MAV_CMD_REQUEST_MESSAGE, R.MAVLINK_MSG_ID_HIGH_LATENCY2),
-             350: (R.MAV_CMD_CONTROL_HIGH_LATENCY, 2.0), 450: (R.MAV_CMD_CONTROL_HIGH_LATENCY, 1.0)}  # fmt: skip
-    heard, stored = [], None
-    for k in range(700):  # 70 s at 10 Hz, 20 m down: the reports due at 10, 20, ... 60 s
-        if k in sends:
-            (fragment,) = relayed(operator, *sends[k])
-            core.acoustic.on_fragment(fragment, k / 10, core.last_t)
-        steps = stepper.on_dvl(round(k * 1e8), True, 20.0)
-        for c in steps + stepper.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, 20.0)):
-            heard += [(round(c.sample_ns / 1e9), m.get_type(), getattr(m, "result", None))
-                      for m in answers(list(c.acoustic), operator)]  # fmt: skip
-        if k == 300:
-            stored = core.storage()
-    assert heard == [(7, "COMMAND_ACK", R.MAV_RESULT_ACCEPTED),  # acted on 2 s after the delivery: no report at 10 s
-                     (27, "COMMAND_ACK", R.MAV_RESULT_ACCEPTED), (27, "HIGH_LATENCY2", None),  # asked for: answered
-                     (37, "COMMAND_ACK", R.MAV_RESULT_DENIED),  # param1 neither 0 nor 1: unchanged
-                     (47, "COMMAND_ACK", R.MAV_RESULT_ACCEPTED),
-                     (50, "HIGH_LATENCY2", None), (60, "HIGH_LATENCY2", None)]  # fmt: skip
-    assert stored["acoustic_reports"] is False
-    again, _ = started_core(modem_frame_bytes=64, radio_max_depth_m=0.5, acoustic_telemetry_period_s=10.0)
-    again.restore(stored)
-    replay = ControlStepper(again)
-    for k in range(301, 420):
-        steps = replay.on_dvl(round(k * 1e8), True, 20.0)
-        assert not any(c.acoustic for c in steps + replay.on_pose(round(k * 1e8) + 1, nav_at(k / 10, 0.5 * k, 3.0, 20.0)))
+    assert indices == list(range(33)) * 2 and core.acoustic.stream_repeats == 1

@@ -126,7 +126,8 @@ def setup(node: Node) -> None:
         node.counters.update({"input_out_of_order": stepper.inputs.out_of_order, "battery_late": core.battery_late,
                               "link_late": core.link_watch.late, "acoustic_late": core.acoustic.late,
                               "acoustic_outbox_drop": core.acoustic.outbox_drops,
-                              "acoustic_report_superseded": core.acoustic.telemetry_superseded, **core.params.counters})
+                              "acoustic_report_superseded": core.acoustic.telemetry_superseded,
+                              "acoustic_stream_repeat": core.acoustic.stream_repeats, **core.params.counters})
         for k, v in core.codec.counters.items():  # relayed frames are parsed at control steps, not in on_frame
             node.counters[f"mavlink:{k}"] = v
 

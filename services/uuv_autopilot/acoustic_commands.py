@@ -12,7 +12,7 @@ frame it carried. Three queues, in this order: answers (on `harsh` a telemetry p
 which an upload's requests would otherwise wait behind), the telemetry (a report supersedes one still waiting
 whole: it is a snapshot, counted `telemetry_superseded`), and a stream (a parameter list: 33 PARAM_VALUE, 99
 fragments on `harsh`), whose frames are made and packed only as the modem takes them, so it never fills the
-outbox and carries the values of when each goes. An answer or a report is queued and dropped whole (a frame
+outbox and carries the values of when each goes; one asked for while another goes is refused. An answer or a report is queued and dropped whole (a frame
 missing a fragment is lost at the other end: the rest of it would be air time for nothing), never one that has
 begun to go. At most OUTBOX_MAX fragments wait (the oldest telemetry, then the oldest answers, make room, counted
 `outbox_drops`).
@@ -89,6 +89,7 @@ class AcousticCommands:
         self.late = 0
         self.outbox_drops = 0  # fragments the full outbox dropped (whole answers or reports, the oldest)
         self.telemetry_superseded = 0  # reports dropped for a newer one before any of their fragments went
+        self.stream_repeats = 0  # streams asked for while one was going (refused)
 
     @property
     def counters(self):
@@ -121,10 +122,15 @@ class AcousticCommands:
         self.telemetry_superseded += self._telemetry.drop_waiting()
         self._put(self._telemetry, data)
 
-    def stream(self, frames: Iterable[Callable[[], bytes]]) -> None:
-        """Frames to send when neither answers nor telemetry wait, each made (packed) as it goes; a new stream
-        replaces the rest of one still going (a ground station that asks for the list again)."""
+    def stream(self, frames: Iterable[Callable[[], bytes]]) -> bool:
+        """Frames to send when neither answers nor telemetry wait, each made (packed) as it goes. While one stream
+        goes another is refused (False, counted `stream_repeats`): through the modem a ground station resends its
+        request before the first list can have come up, and a restart would never let one finish."""
+        if self._stream:
+            self.stream_repeats += 1
+            return False
         self._stream = deque(frames)
+        return True
 
     @property
     def streaming(self) -> int:
