@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from coopnav import forkserver
+from coopnav import forkserver, parent_watch
 from tests.conftest import ROOT
 
 
@@ -26,7 +26,9 @@ def server(tmp_path):
 
 
 def probe(server, tmp_path, how: str, name: str = "probe"):
-    env = dict(os.environ, PROBE_ENV="given", PYTHONPATH=str(ROOT))
+    # named as the supervisor names itself: the probe waits to be adopted before it looks at its parent (a full
+    # suite here once saw the middle parent, not yet gone, under load)
+    env = dict(os.environ, PROBE_ENV="given", PYTHONPATH=str(ROOT), **{parent_watch.ENV: str(os.getpid())})
     env.pop("SERVER_ONLY", None)
     argv = [sys.executable, "-m", "tests.support.forked_probe", str(tmp_path / f"{name}.json"), how]
     proc = server.spawn(argv, env, tmp_path / f"{name}.log")
