@@ -1,4 +1,4 @@
-"""The live view of a whole run: `coopnav up --foxglove PORT` of the short mission at 4x real time, and a client
+"""The live view of a whole run: `coopnav up --foxglove PORT` of the short mission at 6x real time, and a client
 reading the bridge as Foxglove does (foxglove.sdk.v1): the simulator's 3D scene and transforms, the vehicles'
 sensors and the navigation's poses are advertised with their schemas and arrive stamped in sim time, and the
 viewer's clock runs on sim time, not wall time; a viewer that connects later still gets the seafloor's scene
@@ -30,7 +30,7 @@ def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
     watcher.start()
 
     def watch_late() -> None:
-        while not stop.is_set() and not (seen.times and seen.times[-1][1] > 15e9):
+        while not stop.is_set() and not (seen.times and seen.times[-1][1] > 12e9):
             stop.wait(0.1)
         asyncio.run(watch(port, stop, late))
 
@@ -40,7 +40,7 @@ def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
         r = subprocess.run(
             [sys.executable, "-m", "coopnav.cli", "up", "--scenario", str(short_mission_scenario(tmp_path)),
              "--out", str(tmp_path / "run"), "--port", str(free_port()), "--quiet", "--no-analyze",
-             "--foxglove", str(port), "--set", 'scenario.speed="4"', "--set", "scenario.duration_s=40"],
+             "--foxglove", str(port), "--set", 'scenario.speed="6"', "--set", "scenario.duration_s=30"],
             capture_output=True, text=True, timeout=300, cwd=ROOT,
         )  # fmt: skip
     finally:
@@ -57,11 +57,11 @@ def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
     assert len(dvl) > 50
     assert all(schemas.decode("coopnav.v1.DvlSample", p).header.stamp_ns == t for t, p in dvl)  # sim-time stamps
     (first_wall, first_sim), (last_wall, last_sim) = seen.times[0], seen.times[-1]
-    assert last_sim > 30e9 and last_sim - first_sim > 2.5 * 1e9 * (last_wall - first_wall)  # ~4x: sim, not wall
+    assert last_sim > 25e9 and last_sim - first_sim > 3 * 1e9 * (last_wall - first_wall)  # ~6x: sim, not wall
     assert "uuv/sensors/dvl" in summary(seen)
     errors = [schemas.decode("coopnav.v1.NavError", p) for k, _, p in seen.messages if k == "live/uuv/nav/ins/error"]
     assert len(errors) > 100 and max(e.horizontal_m for e in errors) < 5.0  # the INS against truth, live
     assert topics["live/uuv/nav/ins/error"]["schemaName"] == "coopnav.v1.NavError"
-    assert late.times and late.times[0][1] > 15e9  # connected 15 s of sim time after the start
+    assert late.times and late.times[0][1] > 12e9  # connected 12 s of sim time after the start
     scene = [p for k, _, p in late.messages if k == "sim/viz/scene"]
     assert scene and scene[0] == next(p for k, _, p in seen.messages if k == "sim/viz/scene")
