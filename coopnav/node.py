@@ -24,15 +24,13 @@ config, opens the one Zenoh session, declares liveliness, and runs the loop:
 
 from __future__ import annotations
 
-import heapq
-import itertools
 import logging
 import queue
 import threading
 import time
 from collections import defaultdict
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import zenoh
@@ -40,6 +38,7 @@ from pydantic import BaseModel
 
 from coopnav import bus, schemas, topics
 from coopnav.config import Scenario
+from coopnav.sim_timers import SimTimers, Timer
 
 CLOCK_KEY = "sim/clock"
 VEHICLES = ("uuv", "usv")
@@ -74,18 +73,6 @@ class ServiceSpec:
         return self.side if self.side in VEHICLES else ""
 
 
-@dataclass(order=True)
-class _Timer:
-    due_ns: int
-    order: int
-    period_ns: int = field(compare=False)
-    fn: Callable[[int], None] = field(compare=False)
-    cancelled: bool = field(default=False, compare=False)
-
-    def cancel(self) -> None:
-        self.cancelled = True
-
-
 class Node:
     def __init__(
         self,
@@ -111,8 +98,7 @@ class Node:
         self._publishers: dict[str, tuple[Any, str]] = {}
         self._handlers: list[tuple[str, Callable, bool]] = []
         self._subscribers: list[Any] = []
-        self._timers: list[_Timer] = []
-        self._timer_order = itertools.count()
+        self._timers = SimTimers()
         self._seq: dict[str, int] = defaultdict(int)
         self._warned: set[str] = set()
         self._last_status_ns = -STATUS_PERIOD_NS
@@ -216,19 +202,13 @@ class Node:
         self._subscribers.append(self.session.declare_subscriber(keyexpr, bus.direct(enqueue)))
 
     # ------------------------------------------------------------------ timers
-    def every(self, period_s: float, fn: Callable[[int], None], start_s: float | None = None) -> _Timer:
-        """Call fn(now_ns) every period_s of *simulation* time."""
-        period_ns = int(round(period_s * 1e9))
-        first = self.now_ns + (period_ns if start_s is None else int(start_s * 1e9))
-        t = _Timer(first, next(self._timer_order), period_ns, fn)
-        heapq.heappush(self._timers, t)
-        return t
+    def every(self, period_s: float, fn: Callable[[int], None], start_s: float | None = None) -> Timer:
+        """Call fn(now_ns) every period_s of *simulation* time (coopnav/sim_timers.py)."""
+        return self._timers.every(self.now_ns, period_s, fn, start_s)
 
-    def after(self, delay_s: float, fn: Callable[[int], None]) -> _Timer:
+    def after(self, delay_s: float, fn: Callable[[int], None]) -> Timer:
         """Call fn(now_ns) once, delay_s of simulation time from now."""
-        t = _Timer(self.now_ns + int(round(delay_s * 1e9)), next(self._timer_order), 0, fn)
-        heapq.heappush(self._timers, t)
-        return t
+        return self._timers.after(self.now_ns, delay_s, fn)
 
     def set_time(self, now_ns: int) -> None:
         """Advance the clock (the simulator, and replay tools)."""
@@ -238,16 +218,7 @@ class Node:
         self._maybe_report()
 
     def _fire_timers(self) -> None:
-        while self._timers and self._timers[0].due_ns <= self.now_ns:
-            t = heapq.heappop(self._timers)
-            if t.cancelled:
-                continue
-            self._guard(f"timer:{getattr(t.fn, '__name__', 'fn')}", t.fn, self.now_ns)
-            if t.period_ns > 0:
-                t.due_ns += t.period_ns
-                if t.due_ns <= self.now_ns:  # never fire a backlog in a burst
-                    t.due_ns = self.now_ns + t.period_ns
-                heapq.heappush(self._timers, t)
+        self._timers.fire(self.now_ns, self._guard)
 
     # ------------------------------------------------------------------ loop
     def count(self, name: str, n: int = 1) -> None:
