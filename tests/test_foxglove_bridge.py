@@ -123,11 +123,11 @@ async def _read_as_foxglove(port: int, view: LiveView) -> tuple[dict, list, list
 
 
 def test_foxglove_reads_the_channels_schemas_messages_and_sim_time_from_the_server():
-    views = []
-    sink = FoxgloveSink(FoxgloveBridgeConfig(port=0), lambda topic: views[0].replay(topic))  # any free port
-    views.append(LiveView(sink))
+    sink = FoxgloveSink(FoxgloveBridgeConfig(port=0))  # any free port
+    view = LiveView(sink)
+    sink.on_subscribe = view.replay
     try:
-        info, channels, frames = asyncio.run(_read_as_foxglove(sink.server.port, views[0]))
+        info, channels, frames = asyncio.run(_read_as_foxglove(sink.server.port, view))
     finally:
         sink.stop()
     assert info["op"] == "serverInfo" and "time" in info["capabilities"]

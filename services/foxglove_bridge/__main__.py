@@ -42,14 +42,15 @@ SPEC = ServiceSpec(
 
 
 class FoxgloveSink:
-    """LiveView's sink on foxglove-sdk's WebSocket server (a context of its own: nothing else logs to it);
-    on_subscribe(topic) is called on the server's thread when a viewer subscribes to a channel."""
+    """LiveView's sink on foxglove-sdk's WebSocket server (a context of its own: nothing else logs to it).
+    `on_subscribe(topic)` (the owner's to set) is called on the server's thread when a viewer subscribes."""
 
-    def __init__(self, cfg: FoxgloveBridgeConfig, on_subscribe: Callable[[str], object] = lambda topic: None):
+    def __init__(self, cfg: FoxgloveBridgeConfig):
+        self.on_subscribe: Callable[[str], object] = lambda topic: None
         self.context = foxglove.Context()
         self.server = foxglove.start_server(name="coopnav", host=cfg.host, port=cfg.port, context=self.context,
                                             capabilities=[foxglove.Capability.Time],
-                                            server_listener=_Subscriptions(on_subscribe),
+                                            server_listener=_Subscriptions(lambda topic: self.on_subscribe(topic)),
                                             message_backlog_size=cfg.backlog)  # fmt: skip
 
     def channel(self, key: str, type_name: str, schema_data: bytes) -> foxglove.Channel:
@@ -76,13 +77,12 @@ class _Subscriptions(ServerListener):
 
 def setup(node: Node) -> None:
     cfg: FoxgloveBridgeConfig = node.config
-    views: list[LiveView] = []  # the server calls back from its own thread once a viewer subscribes
     try:
-        sink = FoxgloveSink(cfg, lambda topic: views and views[0].replay(topic))
+        sink = FoxgloveSink(cfg)
     except RuntimeError as e:  # the SDK's FoxgloveError: a port in use, an address not ours
         raise SystemExit(f"foxglove_bridge: cannot serve on {cfg.host}:{cfg.port}: {e}") from None
     view = LiveView(sink, cfg.max_rate_hz, cfg.time_period_s, cfg.nav_errors)
-    views.append(view)
+    sink.on_subscribe = view.replay  # latched keys again to a viewer that subscribes (the server's thread)
     node.log.info("Foxglove live view on ws://%s:%d (Open connection -> Foxglove WebSocket)", cfg.host,
                   sink.server.port)  # fmt: skip
 
