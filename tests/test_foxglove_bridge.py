@@ -25,7 +25,7 @@ STATUS = "coopnav.v1.NodeStatus"
 
 class KeptSink:
     def __init__(self):
-        self.channels, self.logged, self.times = [], [], []
+        self.channels, self.logged, self.times, self.statuses = [], [], [], []
 
     def channel(self, key, type_name, schema_data):
         self.channels.append((key, type_name, schema_data))
@@ -36,6 +36,9 @@ class KeptSink:
 
     def time(self, now_ns):
         self.times.append(now_ns)
+
+    def status(self, level, text):
+        self.statuses.append((level, text))
 
 
 def status(node: str, stamp_ns: int) -> bytes:
@@ -85,6 +88,39 @@ def test_an_event_key_s_latest_message_is_sent_again_to_a_viewer_that_subscribes
     assert view.replay("sys/config/sim") and not view.replay("sys/status/a") and not view.replay("never/seen")
     (again,) = sink.logged[3:]
     assert again == ("sys/config/sim", config.SerializeToString(), 2 * S)  # the latest, with its own log time
+
+
+def _failsafe(vehicle: str, active: bool, reason: str, t_s: float) -> bytes:
+    m = schemas.msgs.FailsafeEvent(vehicle=vehicle, active=active, reason=reason)
+    m.header.stamp_ns = round(t_s * S)
+    return m.SerializeToString()
+
+
+def _event(node: str, event: str, t_s: float, exit_code: int = 0, detail: str = "") -> bytes:
+    m = schemas.msgs.SupervisorEvent(node=node, event=event, exit_code=exit_code, detail=detail)
+    m.header.stamp_ns = round(t_s * S)
+    return m.SerializeToString()
+
+
+def test_failsafes_and_processes_that_crash_or_are_lost_are_status_notices_besides_their_messages():
+    sink = KeptSink()
+    view = LiveView(sink)
+    for fs in [("uuv", True, "command_timeout", 1.04), ("uuv", False, "recovered", 3.12),  # every start: no news
+               ("uuv", True, "command_timeout", 12.3), ("uuv", False, "recovered", 13.0)]:  # fmt: skip
+        view.handle("uuv/failsafe", "coopnav.v1.FailsafeEvent", _failsafe(*fs), 0)
+    view.handle("usv/failsafe", "coopnav.v1.FailsafeEvent", _failsafe("usv", True, "battery_cutoff", 99.0), 0)
+    for event in ("start", "ready", "crash", "restart", "lost", "give_up"):
+        view.handle("sys/events", "coopnav.v1.SupervisorEvent", _event("uuv_nav-ins", event, 20.0, exit_code=-9,
+                                                                       detail="3 restarts" if event == "give_up" else ""), 0)  # fmt: skip
+    assert sink.statuses == [
+        ("warning", "12.3 s: UUV failsafe (command_timeout): thrusters zeroed"),
+        ("info", "13.0 s: UUV failsafe cleared (recovered)"),
+        ("error", "99.0 s: USV battery cut off: the vehicle is dark"),
+        ("warning", "20.0 s: uuv_nav-ins crash (exit -9)"),
+        ("warning", "20.0 s: uuv_nav-ins lost"),
+        ("error", "20.0 s: uuv_nav-ins give up: 3 restarts"),
+    ]
+    assert view.notices == 6 and len(sink.logged) == 11  # the messages themselves go too
 
 
 def test_the_viewer_clock_follows_sim_time_each_period():
@@ -144,6 +180,26 @@ def test_foxglove_reads_the_channels_schemas_messages_and_sim_time_from_the_serv
     decoded = schemas.decode(STATUS, message[13:])
     assert decoded.node == "a" and decoded.header.stamp_ns == 4 * S
     assert struct.unpack("<BQ", clock) == (2, 9 * S)  # Time
+
+
+async def _status_as_foxglove(port: int, view: LiveView) -> dict:
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+        await asyncio.wait_for(ws.recv(), 5)  # serverInfo
+        for fs in [("uuv", False, "recovered", 3.1), ("uuv", True, "command_timeout", 5.0)]:
+            view.handle("uuv/failsafe", "coopnav.v1.FailsafeEvent", _failsafe(*fs), 0)
+        while True:
+            frame = await asyncio.wait_for(ws.recv(), 5)
+            if isinstance(frame, str) and json.loads(frame)["op"] == "status":
+                return json.loads(frame)
+
+
+def test_foxglove_gets_a_notice_as_a_status_operation():  # the first (the start's recovery) is none
+    sink = FoxgloveSink(FoxgloveBridgeConfig(port=0))
+    try:
+        status = asyncio.run(_status_as_foxglove(sink.server.port, LiveView(sink)))
+    finally:
+        sink.stop()
+    assert status["message"] == "5.0 s: UUV failsafe (command_timeout): thrusters zeroed" and status["level"] == 1
 
 
 def test_a_port_in_use_ends_the_service_with_one_line_saying_so():

@@ -9,13 +9,15 @@ import sys
 from collections.abc import Callable
 
 import foxglove
-from foxglove.websocket import ServerListener
+from foxglove.websocket import ServerListener, StatusLevel
 from pydantic import Field
 
 from coopnav.config import StrictModel
 from coopnav.node import Node, ServiceSpec
 from coopnav.service_main import run_service
 from services.foxglove_bridge.core import LiveView
+
+STATUS_LEVELS = {"info": StatusLevel.Info, "warning": StatusLevel.Warning, "error": StatusLevel.Error}
 
 
 class FoxgloveBridgeConfig(StrictModel):
@@ -63,6 +65,9 @@ class FoxgloveSink:
     def time(self, now_ns: int) -> None:
         self.server.broadcast_time(now_ns)
 
+    def status(self, level: str, text: str) -> None:
+        self.server.publish_status(text, STATUS_LEVELS[level])
+
     def stop(self) -> None:
         self.server.stop()
 
@@ -91,7 +96,7 @@ def setup(node: Node) -> None:
 
     def counters(now_ns: int) -> None:
         node.counters.update({"sent": view.sent, "thinned": view.thinned, "unknown_type": view.unknown_type,
-                              "channels": view.channels,
+                              "channels": view.channels, "notices": view.notices,
                               "nav_error_no_truth": view.errors.no_truth if view.errors else 0})  # fmt: skip
 
     node.subscribe_raw(cfg.keyexpr, on_sample, only=True)

@@ -10,7 +10,8 @@ run's speed. `max_rate_hz` (0: all) keeps at most that many messages per simulat
 event key (rate 0 in the topic table: the seafloor's scene, the configs, a submap, a failsafe) is kept and sent
 again when a viewer subscribes to it, as a latched ROS topic is: a viewer that connects after the start still
 gets the seafloor. With `nav_errors`, each navigation pose's error against the simulator's truth goes to the viewer
-too, as live/uuv/nav/<method>/error (NavError; nav_error.py): never on the bus.
+too, as live/uuv/nav/<method>/error (NavError; nav_error.py): never on the bus. A failsafe, or a process that
+crashed, was lost or given up on, is also a status notice (notices.py).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from coopnav.schemas import header_stamp_ns
 from coopnav.truth import truth_samples
 
 from .nav_error import ERROR_TYPE, TRUTH_KEY, LiveErrors
+from .notices import Notices
 
 
 class Sink(Protocol):
@@ -30,6 +32,8 @@ class Sink(Protocol):
     def log(self, channel: Any, payload: bytes, log_time_ns: int) -> None: ...
 
     def time(self, now_ns: int) -> None: ...
+
+    def status(self, level: str, text: str) -> None: ...
 
 
 class LiveView:
@@ -46,6 +50,8 @@ class LiveView:
         self.sent = 0
         self.thinned = 0  # held back by max_rate_hz
         self.unknown_type = 0  # samples without a type in the topic table: not shown
+        self._notices = Notices()
+        self.notices = 0  # status notices sent (failsafes, crashed or lost processes)
 
     def handle(self, key: str, type_name: str, payload: bytes, now_ns: int) -> None:
         if not type_name:
@@ -65,6 +71,9 @@ class LiveView:
         self.sent += 1
         if self._event(key):
             self._latched[key] = (channel, payload, log_ns)
+        if self._notices.wants(key) and (said := self._notices.notice(key, schemas.decode(type_name, payload))):
+            self.sink.status(*said)
+            self.notices += 1
         if self.errors is not None and self.errors.wants(key):
             msg = schemas.decode(type_name, payload)
             found = self.errors.on_truth(truth_samples(msg)) if key == TRUTH_KEY else self.errors.on_pose(msg)
