@@ -1,7 +1,7 @@
 """Watch a run's live view as Foxglove would (its WebSocket protocol, foxglove.sdk.v1), without Foxglove: connect
 to the bridge (`coopnav up --foxglove PORT`), subscribe to every channel it advertises, and print per key the
 messages, their rate over the viewer's clock (sim time) and the schema, and each navigation method's live error
-against truth (RMS and max horizontal, mean NEES), at the end (--seconds, or Ctrl-C).
+against truth (RMS and max horizontal, mean NEES), and the server's notices, at the end (--seconds, or Ctrl-C).
 
     python tools/foxglove_watch.py --port 8765 --seconds 30
 """
@@ -31,6 +31,7 @@ class Watched:
     channels: dict[int, dict] = field(default_factory=dict)  # advertised, by id
     messages: list[tuple[str, int, bytes]] = field(default_factory=list)  # (key, log time ns, payload)
     times: list[tuple[float, int]] = field(default_factory=list)  # (wall monotonic s, the server's sim time ns)
+    statuses: list[tuple[int, str]] = field(default_factory=list)  # the server's notices: (level 0 info .. 2 error, text)
 
 
 async def watch(port: int, stop: threading.Event, seen: Watched, connect_for_s: float = 120.0,
@@ -60,6 +61,8 @@ async def watch(port: int, stop: threading.Event, seen: Watched, connect_for_s: 
                         seen.channels[c["id"]] = c
                     subscriptions = [{"id": c["id"], "channelId": c["id"]} for c in op["channels"]]
                     await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+                elif op["op"] == "status":
+                    seen.statuses.append((op["level"], op["message"]))
             elif frame[0] == 1:  # MessageData: u8 opcode, u32 subscription (= the channel's id), u64 log time
                 _, sub, log_ns = struct.unpack_from("<BIQ", frame)
                 seen.messages.append((seen.channels[sub]["topic"], log_ns, frame[13:]))
@@ -85,6 +88,7 @@ def summary(seen: Watched) -> str:
             nees = [e.horizontal_nees for e in errors if e.horizontal_sigma_m > 0]
             lines.append(f"{key}: horizontal RMS {rms:.3f} m, max {max(e.horizontal_m for e in errors):.3f} m"
                          + (f", mean NEES {sum(nees) / len(nees):.2f} (2 if consistent)" if nees else ""))
+    lines += [f"notice ({('info', 'warning', 'error')[level]}): {text}" for level, text in seen.statuses]
     return "\n".join(lines)
 
 
