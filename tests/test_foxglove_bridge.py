@@ -25,7 +25,7 @@ STATUS = "coopnav.v1.NodeStatus"
 
 class KeptSink:
     def __init__(self):
-        self.channels, self.logged, self.times, self.statuses = [], [], [], []
+        self.channels, self.logged, self.times, self.statuses, self.params = [], [], [], [], []
 
     def channel(self, key, type_name, schema_data):
         self.channels.append((key, type_name, schema_data))
@@ -39,6 +39,9 @@ class KeptSink:
 
     def status(self, level, text):
         self.statuses.append((level, text))
+
+    def parameters(self, values):
+        self.params.append(values)
 
 
 def status(node: str, stamp_ns: int) -> bytes:
@@ -161,7 +164,7 @@ async def _read_as_foxglove(port: int, view: LiveView) -> tuple[dict, list, list
 def test_foxglove_reads_the_channels_schemas_messages_and_sim_time_from_the_server():
     sink = FoxgloveSink(FoxgloveBridgeConfig(port=0))  # any free port
     view = LiveView(sink)
-    sink.on_subscribe = view.replay
+    sink.view = view
     try:
         info, channels, frames = asyncio.run(_read_as_foxglove(sink.server.port, view))
     finally:
@@ -200,6 +203,56 @@ def test_foxglove_gets_a_notice_as_a_status_operation():  # the first (the start
     finally:
         sink.stop()
     assert status["message"] == "5.0 s: UUV failsafe (command_timeout): thrusters zeroed" and status["level"] == 1
+
+
+def _config(node: str, config: dict, t_s: float) -> bytes:
+    m = schemas.msgs.NodeConfig(node=node, config_json=json.dumps(config))
+    m.header.stamp_ns = round(t_s * S)
+    return m.SerializeToString()
+
+
+def test_each_node_s_config_is_a_parameter_per_leaf_updated_when_it_changes():
+    sink = KeptSink()
+    view = LiveView(sink)
+    autopilot = {"cruise_speed_mps": 1.0, "heading": {"kp": 2.5, "ki": 0.02}, "sysid": 1, "radio": None,
+                 "legs": [[0.0, 1.0], [2.0, 3.0]], "gains": [1, 2.5]}  # fmt: skip
+    view.handle("sys/config/uuv_autopilot", "coopnav.v1.NodeConfig", _config("uuv_autopilot", autopilot, 0.0), 0)
+    assert sink.params[0] == {"uuv_autopilot.cruise_speed_mps": 1.0, "uuv_autopilot.heading.kp": 2.5,
+                              "uuv_autopilot.heading.ki": 0.02, "uuv_autopilot.sysid": 1,
+                              "uuv_autopilot.legs": "[[0.0, 1.0], [2.0, 3.0]]", "uuv_autopilot.gains": [1.0, 2.5]}
+    autopilot["heading"]["kp"] = 3.0  # a PARAM_SET: the node publishes its config again
+    view.handle("sys/config/uuv_autopilot", "coopnav.v1.NodeConfig", _config("uuv_autopilot", autopilot, 60.0), 0)
+    assert sink.params[1] == {"uuv_autopilot.heading.kp": 3.0}  # only what changed
+    assert view.params.get(["uuv_autopilot.heading.kp", "nope"]) == {"uuv_autopilot.heading.kp": 3.0}
+    assert len(view.params.get([])) == 6
+
+
+async def _parameters_as_foxglove(port: int) -> tuple[dict, dict, dict]:
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+        info = json.loads(await asyncio.wait_for(ws.recv(), 5))
+        await ws.send(json.dumps({"op": "getParameters", "parameterNames": [], "id": "all"}))
+        await ws.send(json.dumps({"op": "setParameters", "id": "set",
+                                  "parameters": [{"name": "sim.physics_hz", "value": 100.0}]}))  # fmt: skip
+        replies = {}
+        while not {"all", "set", "status"} <= set(replies):
+            op = json.loads(await asyncio.wait_for(ws.recv(), 5))
+            replies[op.get("id", op["op"])] = op
+        assert replies["status"]["message"].startswith("parameters are read-only here")
+        return info, replies["all"], replies["set"]
+
+
+def test_foxglove_reads_the_configs_as_parameters_and_a_set_is_refused_with_a_notice():
+    sink = FoxgloveSink(FoxgloveBridgeConfig(port=0))
+    view = LiveView(sink)
+    sink.view = view
+    view.handle("sys/config/sim", "coopnav.v1.NodeConfig", _config("sim", {"physics_hz": 50.0, "seed": 7}, 0.0), 0)
+    try:
+        info, every, after_set = asyncio.run(_parameters_as_foxglove(sink.server.port))
+    finally:
+        sink.stop()
+    assert "parameters" in info["capabilities"]
+    assert {p["name"]: p["value"] for p in every["parameters"]} == {"sim.physics_hz": 50.0, "sim.seed": 7}
+    assert [(p["name"], p["value"]) for p in after_set["parameters"]] == [("sim.physics_hz", 50.0)]  # unchanged
 
 
 def test_a_port_in_use_ends_the_service_with_one_line_saying_so():

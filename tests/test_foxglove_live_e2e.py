@@ -62,6 +62,7 @@ def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
     errors = [schemas.decode("coopnav.v1.NavError", p) for k, _, p in seen.messages if k == "live/uuv/nav/ins/error"]
     assert len(errors) > 100 and max(e.horizontal_m for e in errors) < 5.0  # the INS against truth, live
     assert topics["live/uuv/nav/ins/error"]["schemaName"] == "coopnav.v1.NavError"
+    assert seen.parameters["uuv_autopilot.cruise_speed_mps"] > 0 and "sim.physics_hz" in seen.parameters  # configs
     assert late.times and late.times[0][1] > 12e9  # connected 12 s of sim time after the start
     scene = [p for k, _, p in late.messages if k == "sim/viz/scene"]
     assert scene and scene[0] == next(p for k, _, p in seen.messages if k == "sim/viz/scene")

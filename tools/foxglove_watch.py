@@ -32,6 +32,7 @@ class Watched:
     messages: list[tuple[str, int, bytes]] = field(default_factory=list)  # (key, log time ns, payload)
     times: list[tuple[float, int]] = field(default_factory=list)  # (wall monotonic s, the server's sim time ns)
     statuses: list[tuple[int, str]] = field(default_factory=list)  # the server's notices: (level 0 info .. 2 error, text)
+    parameters: dict[str, object] = field(default_factory=dict)  # the server's parameters (the nodes' configs)
 
 
 async def watch(port: int, stop: threading.Event, seen: Watched, connect_for_s: float = 120.0,
@@ -47,7 +48,11 @@ async def watch(port: int, stop: threading.Event, seen: Watched, connect_for_s: 
                 return False
             await asyncio.sleep(0.2)
     async with ws:
+        asked_s = 0.0  # parameters asked for every 2 s: nodes publish their configs as they start
         while not stop.is_set():
+            if time.monotonic() - asked_s > 2.0:
+                await ws.send(json.dumps({"op": "getParameters", "parameterNames": [], "id": "all"}))
+                asked_s = time.monotonic()
             try:
                 frame = await asyncio.wait_for(ws.recv(), 0.5)
             except TimeoutError:
@@ -63,6 +68,8 @@ async def watch(port: int, stop: threading.Event, seen: Watched, connect_for_s: 
                     await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
                 elif op["op"] == "status":
                     seen.statuses.append((op["level"], op["message"]))
+                elif op["op"] == "parameterValues":
+                    seen.parameters.update({p["name"]: p.get("value") for p in op["parameters"]})
             elif frame[0] == 1:  # MessageData: u8 opcode, u32 subscription (= the channel's id), u64 log time
                 _, sub, log_ns = struct.unpack_from("<BIQ", frame)
                 seen.messages.append((seen.channels[sub]["topic"], log_ns, frame[13:]))
@@ -89,6 +96,8 @@ def summary(seen: Watched) -> str:
             lines.append(f"{key}: horizontal RMS {rms:.3f} m, max {max(e.horizontal_m for e in errors):.3f} m"
                          + (f", mean NEES {sum(nees) / len(nees):.2f} (2 if consistent)" if nees else ""))
     lines += [f"notice ({('info', 'warning', 'error')[level]}): {text}" for level, text in seen.statuses]
+    nodes = sorted({name.split(".", 1)[0] for name in seen.parameters})
+    lines.append(f"{len(seen.parameters)} parameters (the nodes' configs) of {len(nodes)} nodes: {', '.join(nodes)}")
     return "\n".join(lines)
 
 

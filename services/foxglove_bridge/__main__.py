@@ -6,15 +6,16 @@ protobuf schema, the viewer's clock is sim time; off the command path, and off b
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
 
 import foxglove
+from foxglove import Parameter, ParameterType
 from foxglove.websocket import ServerListener, StatusLevel
 from pydantic import Field
 
 from coopnav.config import StrictModel
 from coopnav.node import Node, ServiceSpec
 from coopnav.service_main import run_service
+from services.foxglove_bridge.config_params import READ_ONLY
 from services.foxglove_bridge.core import LiveView
 
 STATUS_LEVELS = {"info": StatusLevel.Info, "warning": StatusLevel.Warning, "error": StatusLevel.Error}
@@ -43,17 +44,22 @@ SPEC = ServiceSpec(
 )
 
 
+def _parameters(values: dict[str, object]) -> list[Parameter]:
+    return [Parameter(k, value=v, type=ParameterType.Float64 if isinstance(v, float) else None)
+            for k, v in values.items()]  # fmt: skip
+
+
 class FoxgloveSink:
-    """LiveView's sink on foxglove-sdk's WebSocket server (a context of its own: nothing else logs to it).
-    `on_subscribe(topic)` (the owner's to set) is called on the server's thread when a viewer subscribes."""
+    """LiveView's sink on foxglove-sdk's WebSocket server (a context of its own: nothing else logs to it). The
+    owner sets `view` (a LiveView): the server's thread asks it for latched messages when a viewer subscribes and
+    for parameter values."""
 
     def __init__(self, cfg: FoxgloveBridgeConfig):
-        self.on_subscribe: Callable[[str], object] = lambda topic: None
+        self.view: LiveView | None = None
         self.context = foxglove.Context()
         self.server = foxglove.start_server(name="coopnav", host=cfg.host, port=cfg.port, context=self.context,
-                                            capabilities=[foxglove.Capability.Time],
-                                            server_listener=_Subscriptions(lambda topic: self.on_subscribe(topic)),
-                                            message_backlog_size=cfg.backlog)  # fmt: skip
+                                            capabilities=[foxglove.Capability.Time, foxglove.Capability.Parameters],
+                                            server_listener=_Listener(self), message_backlog_size=cfg.backlog)
 
     def channel(self, key: str, type_name: str, schema_data: bytes) -> foxglove.Channel:
         schema = foxglove.Schema(name=type_name, encoding="protobuf", data=schema_data)
@@ -68,16 +74,30 @@ class FoxgloveSink:
     def status(self, level: str, text: str) -> None:
         self.server.publish_status(text, STATUS_LEVELS[level])
 
+    def parameters(self, values: dict[str, object]) -> None:
+        self.server.publish_parameter_values(_parameters(values))
+
     def stop(self) -> None:
         self.server.stop()
 
 
-class _Subscriptions(ServerListener):
-    def __init__(self, on_subscribe: Callable[[str], object]):
-        self._on_subscribe = on_subscribe
+class _Listener(ServerListener):
+    """The server's callbacks (on its own thread): a subscription gets the latched message again; parameters are
+    the nodes' configs, read-only."""
+
+    def __init__(self, sink: FoxgloveSink):
+        self.sink = sink
 
     def on_subscribe(self, client, channel) -> None:
-        self._on_subscribe(channel.topic)
+        if self.sink.view is not None:
+            self.sink.view.replay(channel.topic)
+
+    def on_get_parameters(self, client, param_names, request_id=None) -> list[Parameter]:
+        return _parameters(self.sink.view.params.get(param_names)) if self.sink.view is not None else []
+
+    def on_set_parameters(self, client, parameters, request_id=None) -> list[Parameter]:
+        self.sink.status("warning", READ_ONLY)
+        return self.on_get_parameters(client, [p.name for p in parameters], request_id)  # unchanged
 
 
 def setup(node: Node) -> None:
@@ -87,7 +107,7 @@ def setup(node: Node) -> None:
     except RuntimeError as e:  # the SDK's FoxgloveError: a port in use, an address not ours
         raise SystemExit(f"foxglove_bridge: cannot serve on {cfg.host}:{cfg.port}: {e}") from None
     view = LiveView(sink, cfg.max_rate_hz, cfg.time_period_s, cfg.nav_errors)
-    sink.on_subscribe = view.replay  # latched keys again to a viewer that subscribes (the server's thread)
+    sink.view = view
     node.log.info("Foxglove live view on ws://%s:%d (Open connection -> Foxglove WebSocket)", cfg.host,
                   sink.server.port)  # fmt: skip
 

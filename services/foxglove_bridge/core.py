@@ -11,7 +11,8 @@ event key (rate 0 in the topic table: the seafloor's scene, the configs, a subma
 again when a viewer subscribes to it, as a latched ROS topic is: a viewer that connects after the start still
 gets the seafloor. With `nav_errors`, each navigation pose's error against the simulator's truth goes to the viewer
 too, as live/uuv/nav/<method>/error (NavError; nav_error.py): never on the bus. A failsafe, or a process that
-crashed, was lost or given up on, is also a status notice (notices.py).
+crashed, was lost or given up on, is also a status notice (notices.py); every node's config is a read-only
+parameter (config_params.py), updated when a node publishes a changed one.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from coopnav import schemas, topics
 from coopnav.schemas import header_stamp_ns
 from coopnav.truth import truth_samples
 
+from .config_params import ConfigParams
 from .nav_error import ERROR_TYPE, TRUTH_KEY, LiveErrors
 from .notices import Notices
 
@@ -34,6 +36,8 @@ class Sink(Protocol):
     def time(self, now_ns: int) -> None: ...
 
     def status(self, level: str, text: str) -> None: ...
+
+    def parameters(self, values: dict[str, object]) -> None: ...
 
 
 class LiveView:
@@ -51,6 +55,7 @@ class LiveView:
         self.thinned = 0  # held back by max_rate_hz
         self.unknown_type = 0  # samples without a type in the topic table: not shown
         self._notices = Notices()
+        self.params = ConfigParams()
         self.notices = 0  # status notices sent (failsafes, crashed or lost processes)
 
     def handle(self, key: str, type_name: str, payload: bytes, now_ns: int) -> None:
@@ -71,6 +76,10 @@ class LiveView:
         self.sent += 1
         if self._event(key):
             self._latched[key] = (channel, payload, log_ns)
+        if key.startswith("sys/config/") and type_name == "coopnav.v1.NodeConfig":
+            config = schemas.decode(type_name, payload)
+            if changed := self.params.on_config(key.removeprefix("sys/config/"), config.config_json):
+                self.sink.parameters(changed)
         if self._notices.wants(key) and (said := self._notices.notice(key, schemas.decode(type_name, payload))):
             self.sink.status(*said)
             self.notices += 1
