@@ -95,3 +95,18 @@ def test_the_view_sends_each_method_s_error_on_a_channel_of_its_own_in_sim_time(
     off.handle("sim/truth/uuv", "coopnav.v1.GroundTruthSeries", t.SerializeToString(), now_ns=100 * MS)
     off.handle("uuv/nav/ins/pose", "coopnav.v1.NavPose", pose("ins", 60, 0, 0, 0, 0).SerializeToString(), 100 * MS)
     assert len(quiet.logged) == 2
+
+
+def test_thinning_holds_back_what_is_shown_not_what_the_errors_are_made_of_and_bad_payloads_are_counted():
+    sink = KeptSink()
+    view = LiveView(sink, max_rate_hz=1.0)  # at most one message a simulated second per key
+    for k in range(10):  # truth every 0.1 s: one in ten shown
+        t = truth_series(100 * k)
+        view.handle("sim/truth/uuv", "coopnav.v1.GroundTruthSeries", t.SerializeToString(), now_ns=(100 * k + 100) * MS)
+    p = pose("coop", 950, 0.95 + 0.2, 5.0, 30.0, 0.1)  # covered by the ninth series only (thinned from the view)
+    view.handle("uuv/nav/coop/pose", "coopnav.v1.NavPose", p.SerializeToString(), now_ns=MS * 1000)
+    (error,) = [schemas.decode("coopnav.v1.NavError", x) for k, x, _ in sink.logged if k.endswith("/error")]
+    assert error.horizontal_m == pytest.approx(0.2) and view.thinned == 9
+    view.handle("uuv/nav/ins/pose", "coopnav.v1.NavPose", b"\x0a\xff\xff", now_ns=MS * 1000)  # not a NavPose
+    view.handle("uuv/failsafe", "coopnav.v1.FailsafeEvent", b"\x12\x05ab", now_ns=MS * 1000)
+    assert view.malformed == 2 and view.sent == 5  # shown as they came (the viewer decodes or not), counted

@@ -116,7 +116,7 @@ def setup(node: Node) -> None:
 
     def counters(now_ns: int) -> None:
         node.counters.update({"sent": view.sent, "thinned": view.thinned, "unknown_type": view.unknown_type,
-                              "channels": view.channels, "notices": view.notices,
+                              "channels": view.channels, "notices": view.notices, "malformed": view.malformed,
                               "nav_error_no_truth": view.errors.no_truth if view.errors else 0})  # fmt: skip
 
     node.subscribe_raw(cfg.keyexpr, on_sample, only=True)

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
+from google.protobuf.message import DecodeError
+
 from coopnav import schemas, topics
 from coopnav.schemas import header_stamp_ns
 from coopnav.truth import truth_samples
@@ -26,6 +28,8 @@ from coopnav.truth import truth_samples
 from .config_params import ConfigParams
 from .nav_error import ERROR_TYPE, TRUTH_KEY, LiveErrors
 from .notices import Notices
+
+CONFIG_TYPE, TRUTH_TYPE, POSE_TYPE = "coopnav.v1.NodeConfig", "coopnav.v1.GroundTruthSeries", "coopnav.v1.NavPose"
 
 
 class Sink(Protocol):
@@ -57,11 +61,19 @@ class LiveView:
         self._notices = Notices()
         self.params = ConfigParams()
         self.notices = 0  # status notices sent (failsafes, crashed or lost processes)
+        self.malformed = 0  # messages the view could not decode for its parameters, notices or errors
 
     def handle(self, key: str, type_name: str, payload: bytes, now_ns: int) -> None:
         if not type_name:
             self.unknown_type += 1
             return
+        self._show(key, type_name, payload, now_ns)
+        try:  # what the view makes of it, from every message (thinned or not)
+            self._derive(key, type_name, payload, now_ns)
+        except (DecodeError, ValueError):
+            self.malformed += 1
+
+    def _show(self, key: str, type_name: str, payload: bytes, now_ns: int) -> None:
         stamp = None if type_name.startswith("foxglove.") else header_stamp_ns(payload)
         log_ns = stamp if stamp else now_ns
         last = self._last_ns.get(key)
@@ -76,14 +88,17 @@ class LiveView:
         self.sent += 1
         if self._event(key):
             self._latched[key] = (channel, payload, log_ns)
-        if key.startswith("sys/config/") and type_name == "coopnav.v1.NodeConfig":
+
+    def _derive(self, key: str, type_name: str, payload: bytes, now_ns: int) -> None:
+        """Parameters from configs, notices from failsafes and supervisor events, errors from truth and poses."""
+        if key.startswith("sys/config/") and type_name == CONFIG_TYPE:
             config = schemas.decode(type_name, payload)
             if changed := self.params.on_config(key.removeprefix("sys/config/"), config.config_json):
                 self.sink.parameters(changed)
         if self._notices.wants(key) and (said := self._notices.notice(key, schemas.decode(type_name, payload))):
             self.sink.status(*said)
             self.notices += 1
-        if self.errors is not None and self.errors.wants(key):
+        if self.errors is not None and self.errors.wants(key) and type_name in (TRUTH_TYPE, POSE_TYPE):
             msg = schemas.decode(type_name, payload)
             found = self.errors.on_truth(truth_samples(msg)) if key == TRUTH_KEY else self.errors.on_pose(msg)
             for error_key, error in found:
