@@ -24,54 +24,10 @@ import bisect
 from collections import deque
 from collections.abc import Callable, Iterable
 
+from coopnav.acoustic.frame_queue import FrameQueue
 from coopnav.acoustic.mavlink_frames import TIMEOUT_NS, Fragmenter, Reassembler, split_frames
 
 OUTBOX_MAX = 64  # fragments waiting for the modem (four whole frames of 15 fragments and some)
-
-
-class FrameQueue:
-    """What waits for the modem, oldest first: units (one answer, one report: its frames' fragments), each sent
-    and dropped whole; the first may have begun to go."""
-
-    def __init__(self):
-        self._units: deque[deque[bytes]] = deque()
-        self._started = False  # a fragment of the first unit has gone
-        self.fragments = 0
-
-    def __bool__(self) -> bool:
-        return bool(self._units)
-
-    def add(self, fragments: list[bytes]) -> None:
-        if fragments:
-            self._units.append(deque(fragments))
-            self.fragments += len(fragments)
-
-    def pop(self) -> bytes:
-        """The next fragment."""
-        head = self._units[0]
-        fragment = head.popleft()
-        self.fragments -= 1
-        self._started = bool(head)
-        if not head:
-            self._units.popleft()
-        return fragment
-
-    def drop_oldest(self) -> int:
-        """Drop the oldest unit not begun: its fragments (0: none to drop)."""
-        i = 1 if self._started else 0
-        if i >= len(self._units):
-            return 0
-        n = len(self._units[i])
-        del self._units[i]
-        self.fragments -= n
-        return n
-
-    def drop_waiting(self) -> int:
-        """Drop every unit not begun: how many."""
-        units = 0
-        while self.drop_oldest():
-            units += 1
-        return units
 
 
 class AcousticCommands:
