@@ -11,13 +11,19 @@ READ_ONLY = "parameters are read-only here: set a vehicle's with `coopnav missio
 
 
 def _flat(prefix: str, value, out: dict[str, object]) -> None:
+    """A config's leaves by dotted name: tables opened; a list of one scalar type as it is, of ints and floats as
+    floats (one type, as a parameter array is), any other as its JSON text."""
     if isinstance(value, dict):
         for k, v in value.items():
             _flat(f"{prefix}.{k}", v, out)
-    elif isinstance(value, list) and not all(isinstance(v, bool | int | float | str) for v in value):
-        out[prefix] = json.dumps(value)  # a list of tables: as its JSON text
-    elif isinstance(value, list) and len({type(v) for v in value}) > 1:
-        out[prefix] = [float(v) for v in value] if all(isinstance(v, int | float) for v in value) else json.dumps(value)
+    elif isinstance(value, list):
+        types = {type(v) for v in value}
+        if len(types) <= 1 and types <= {bool, int, float, str}:
+            out[prefix] = value
+        elif types == {int, float}:
+            out[prefix] = [float(v) for v in value]
+        else:
+            out[prefix] = json.dumps(value)
     elif value is not None:
         out[prefix] = value
 

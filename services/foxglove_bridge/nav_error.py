@@ -23,6 +23,10 @@ TRUTH_KEY = "sim/truth/uuv"
 ERROR_TYPE = "coopnav.v1.NavError"
 
 
+def _sample_ns(pose) -> int:
+    return pose.header.sample_ns or pose.header.stamp_ns
+
+
 def error_key(method: str) -> str:
     return f"live/uuv/nav/{method}/error"
 
@@ -33,8 +37,7 @@ class LiveErrors:
         self._t: deque[int] = deque()  # truth sample times, increasing
         self._ned: deque[np.ndarray] = deque()
         self._yaw: deque[float] = deque()
-        self._waiting: list[tuple[int, int, object]] = []  # (sample ns, arrival, NavPose) not yet covered
-        self._arrivals = 0
+        self._waiting: list = []  # NavPoses truth does not cover yet, in arrival order
         self.no_truth = 0
 
     @staticmethod
@@ -52,18 +55,19 @@ class LiveErrors:
             self._t.popleft()
             self._ned.popleft()
             self._yaw.popleft()
-        covered = [w for w in self._waiting if self._t and w[0] <= self._t[-1]]
-        self._waiting = [w for w in self._waiting if not (self._t and w[0] <= self._t[-1])]
-        return [e for e in (self._error(pose) for _, _, pose in covered) if e is not None]
+        if not self._t:
+            return []
+        end = self._t[-1]
+        covered = [p for p in self._waiting if _sample_ns(p) <= end]
+        self._waiting = [p for p in self._waiting if _sample_ns(p) > end]
+        return [e for e in map(self._error, covered) if e is not None]
 
     def on_pose(self, pose) -> list[tuple[str, object]]:
         """A method's NavPose: its error now if truth covers it, else later."""
-        t = pose.header.sample_ns or pose.header.stamp_ns
-        if self._t and t <= self._t[-1]:
+        if self._t and _sample_ns(pose) <= self._t[-1]:
             error = self._error(pose)
             return [error] if error is not None else []
-        self._arrivals += 1
-        self._waiting.append((t, self._arrivals, pose))
+        self._waiting.append(pose)
         if len(self._waiting) > 200:  # no truth comes (a replay without it): keep the newest
             self._waiting.pop(0)
             self.no_truth += 1
@@ -81,7 +85,7 @@ class LiveErrors:
         return self._ned[i - 1] + f * (self._ned[i] - self._ned[i - 1]), yaw
 
     def _error(self, pose) -> tuple[str, object] | None:
-        t = pose.header.sample_ns or pose.header.stamp_ns
+        t = _sample_ns(pose)
         truth = self._truth_at(t)
         if truth is None:
             self.no_truth += 1
