@@ -29,6 +29,9 @@ STOP_TIMEOUT_S = 5.0
 RECORDER_STOP_TIMEOUT_S = 30.0
 
 
+EXIT_CONFIG = 2  # a service's exit code for a bad config: the supervisor and systemd do not restart it
+
+
 class ConfigError(Exception):
     """A configuration problem, rendered as one readable line."""
 

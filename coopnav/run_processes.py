@@ -19,6 +19,17 @@ class RunFailed(Exception):
     pass
 
 
+def last_line(path: Path) -> str:
+    """The last non-empty line of a child's log ("" if none): what a child that exited said last."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(max(0, f.seek(0, os.SEEK_END) - 4096))
+            lines = [ln for ln in f.read().decode("utf-8", "replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return lines[-1].strip() if lines else ""
+
+
 class ChildExited(RunFailed):
     def __init__(self, code: int, text: str):
         super().__init__(text)

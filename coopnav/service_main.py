@@ -19,7 +19,7 @@ from collections.abc import Callable
 from typing import Any
 
 from coopnav import bus, topics
-from coopnav.config import ConfigError, Scenario, build_config, load_scenario
+from coopnav.config import EXIT_CONFIG, ConfigError, Scenario, build_config, load_scenario
 from coopnav.node import Node, ServiceSpec
 from coopnav.stopsignal import end_process, install_stop_handlers
 
@@ -66,7 +66,7 @@ def spin_profiled(node: Node, out_dir: str) -> None:
 
 
 def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str] | None = None) -> int:
-    """Main of every service process. Exit codes: 0 clean stop (the process ends here), 2 bad config."""
+    """Main of every service process. Exit codes: 0 clean stop (the process ends here), EXIT_CONFIG (2) bad config."""
     parser = argparse.ArgumentParser(prog=f"python -m services.{spec.name}", description=spec.description)
     common_arguments(parser)
     args = parser.parse_args(argv)
@@ -76,7 +76,7 @@ def run_service(spec: ServiceSpec, setup: Callable[[Node], Any], argv: list[str]
         scenario, config = load_node_config(spec, args.scenario, args.instance, args.set)
     except ConfigError as e:
         print(f"config error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_CONFIG
     stop = threading.Event()
     wake: list[Callable[[], None]] = []
     install_stop_handlers(stop, wake)

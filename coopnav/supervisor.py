@@ -21,14 +21,14 @@ import time
 from pathlib import Path
 
 from coopnav import bus, forkserver, schemas, tomlw
-from coopnav.config import RECORDER, Scenario, StrictModel
+from coopnav.config import EXIT_CONFIG, RECORDER, Scenario, StrictModel
 from coopnav.cpu_class import set_background, set_normal
 from coopnav.cpu_usage import CpuUsage
 from coopnav.launch import CLOCK_SOURCE, NodePlan, service_spec, start_gate_sets, validate
 from coopnav.node import Node, ServiceSpec
 from coopnav.progress_bar import ProgressBar
 from coopnav.recording_finish import finish_recording
-from coopnav.run_processes import Child, RunFailed, child_env, spawn, terminate
+from coopnav.run_processes import Child, RunFailed, child_env, last_line, spawn, terminate
 from coopnav.run_router import Router
 from coopnav.run_status import RunStatus
 
@@ -256,6 +256,7 @@ class Supervisor:
                 code = c.proc.returncode
                 self.event(node_id, "crash", exit_code=code)
                 c.proc = None
+                self._refuse_bad_config(c, code)
                 c.restarts.append(now)
                 if launch.restart == "no" or len(c.restarts) > launch.start_limit_burst:
                     raise RunFailed(f"{node_id} exited with code {code} before it was ready (see logs/{node_id}.log)")
@@ -330,6 +331,7 @@ class Supervisor:
             failed = code != 0
             self.event(c.plan.node_id, "crash" if failed else "exit", exit_code=code)
             c.proc = None
+            self._refuse_bad_config(c, code)
             if launch.restart == "no" or (launch.restart == "on-failure" and not failed):
                 c.gave_up = True
                 if failed:
@@ -341,6 +343,16 @@ class Supervisor:
                 self.event(c.plan.node_id, "give_up", exit_code=code, detail=f"{len(c.restarts)} restarts")
                 raise RunFailed(f"{c.plan.node_id} keeps failing (exit {code}); gave up after {launch.start_limit_burst} restarts")
             c.next_start = now + launch.restart_sec * 2 ** (len(c.restarts) - 1)
+
+    def _refuse_bad_config(self, c: Child, code: int) -> None:
+        """A node that exits with EXIT_CONFIG said why in its log's last line; it would say it again at every
+        restart (as systemd's RestartPreventExitStatus, coopnav/systemd.py), so the run fails now with that line."""
+        if code != EXIT_CONFIG:
+            return
+        node_id, c.gave_up = c.plan.node_id, True
+        self.event(node_id, "give_up", exit_code=code, detail="bad config: not restarted")
+        why = last_line(c.log_path) or f"exit code {code}"
+        raise RunFailed(f"{node_id}: {why} (not restarted; see logs/{node_id}.log)")
 
     def _check_on_bus(self, c: Child, now: float) -> None:
         """A running node whose liveliness token is gone for LOST_AFTER_S (its session's lease expired: the

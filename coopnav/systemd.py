@@ -13,7 +13,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from coopnav.config import Scenario
+from coopnav.config import EXIT_CONFIG, Scenario
 from coopnav.launch import plan
 
 DEFAULT_BIN = "/opt/coopnav/venv/bin/coopnav"
@@ -101,6 +101,7 @@ def node_dropin(p) -> str:
         "",
         "[Service]",
         f"Restart={restart}",
+        f"RestartPreventExitStatus={EXIT_CONFIG}",  # a bad config: restarting cannot mend it
         f"RestartSec={int(p.launch.restart_sec * 1000)}ms",
         f"TimeoutStopSec={int(p.launch.stop_timeout(p.node_id) * 1000)}ms",
         *(["CPUSchedulingPolicy=idle"] if p.launch.cpu_class == "background" else []),

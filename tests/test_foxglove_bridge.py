@@ -8,6 +8,7 @@ import asyncio
 import base64
 import json
 import logging
+import re
 import struct
 from types import SimpleNamespace
 
@@ -16,6 +17,7 @@ import websockets
 from google.protobuf import descriptor_pb2
 
 from coopnav import schemas
+from coopnav.config import EXIT_CONFIG
 from services.foxglove_bridge.__main__ import FoxgloveBridgeConfig, FoxgloveSink, setup
 from services.foxglove_bridge.core import LiveView
 
@@ -255,11 +257,15 @@ def test_foxglove_reads_the_configs_as_parameters_and_a_set_is_refused_with_a_no
     assert [(p["name"], p["value"]) for p in after_set["parameters"]] == [("sim.physics_hz", 50.0)]  # unchanged
 
 
-def test_a_port_in_use_ends_the_service_with_one_line_saying_so():
+def test_a_port_in_use_ends_the_service_with_one_line_saying_so_as_a_bad_config(capsys):
     first = FoxgloveSink(FoxgloveBridgeConfig(port=0))
-    node = SimpleNamespace(config=FoxgloveBridgeConfig(port=first.server.port), log=logging.getLogger("test"))
+    port = first.server.port
+    node = SimpleNamespace(config=FoxgloveBridgeConfig(port=port), log=logging.getLogger("test"))
     try:
-        with pytest.raises(SystemExit, match=f"cannot serve on 127.0.0.1:{first.server.port}: .*in use"):
+        with pytest.raises(SystemExit) as end:
             setup(node)
     finally:
         first.stop()
+    assert end.value.code == EXIT_CONFIG  # not restarted: the supervisor fails the run with this line
+    assert re.fullmatch(f"foxglove_bridge: cannot serve on 127.0.0.1:{port}: .*in use.*\n",
+                        capsys.readouterr().err), "one line on stderr"

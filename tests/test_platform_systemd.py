@@ -37,6 +37,7 @@ def test_generated_units_verify(tmp_path):
     for n in nodes:
         if n != "sim":
             assert f"coopnav@{n}.service" in sim_dropin
+    assert "RestartPreventExitStatus=2\n" in sim_dropin  # a bad config (EXIT_CONFIG) is not restarted
 
 
 def test_verify_catches_a_broken_unit(tmp_path):

@@ -152,6 +152,23 @@ def test_a_node_that_dies_while_starting_with_restart_no_fails_the_run_in_one_li
     assert mcaptools.finished(out / "run.mcap")  # what started was stopped in order: the recording is whole
 
 
+def test_a_node_that_exits_with_a_bad_config_is_not_restarted_and_the_run_fails_with_its_line(tmp_path):
+    """Exit code 2 (EXIT_CONFIG) says the node's config is bad: a restart would say it again, so the run fails
+    at once with the line the node printed (as systemd's RestartPreventExitStatus=2 in the units)."""
+    scenario = flaky_scenario(tmp_path, 'flaky_start-a\n[nodes.flaky_start-a.config]\nalways = true\nexit_code = 2\n'
+                                        'last_words = "config error: flaky_start-a.port: 1 is not ours"')
+    out = tmp_path / "run"
+    r = coopnav("up", "--scenario", str(scenario), "--out", str(out), "--port", str(free_port()), "--quiet",
+                "--no-analyze", "--duration", "3")
+    assert r.returncode == 1, r.stderr + r.stdout
+    line = r.stderr.strip().splitlines()[-1]
+    assert ("flaky_start-a: config error: flaky_start-a.port: 1 is not ours (not restarted; see "
+            "logs/flaky_start-a.log)") in line, r.stderr
+    events = [(e.node, e.event, e.exit_code) for e in (x.decode() for x in iter_records(str(out / "run.mcap"), {"sys/events"}))]
+    mine = [(kind, code) for node, kind, code in events if node == "flaky_start-a"]
+    assert mine == [("start", 0), ("crash", 2), ("give_up", 2)], mine
+
+
 def test_a_recorder_killed_before_it_finished_fails_the_run_and_its_records_are_recovered(tmp_path):
     """A recorder that does not stop on SIGTERM is killed after its stop timeout: `coopnav up` says so
     in one line and exits 1, run.mcap holds what it had flushed (finished, readable), and the

@@ -12,7 +12,7 @@ from foxglove import Parameter, ParameterType
 from foxglove.websocket import ServerListener, StatusLevel
 from pydantic import Field
 
-from coopnav.config import StrictModel
+from coopnav.config import EXIT_CONFIG, StrictModel
 from coopnav.node import Node, ServiceSpec
 from coopnav.service_main import run_service
 from services.foxglove_bridge.config_params import READ_ONLY
@@ -105,7 +105,9 @@ def setup(node: Node) -> None:
     try:
         sink = FoxgloveSink(cfg)
     except RuntimeError as e:  # the SDK's FoxgloveError: a port in use, an address not ours
-        raise SystemExit(f"foxglove_bridge: cannot serve on {cfg.host}:{cfg.port}: {e}") from None
+        # A setting to change, not a fault a restart mends: exit as a bad config does (not restarted).
+        print(f"foxglove_bridge: cannot serve on {cfg.host}:{cfg.port}: {e}", file=sys.stderr)
+        raise SystemExit(EXIT_CONFIG) from None
     view = LiveView(sink, cfg.max_rate_hz, cfg.time_period_s, cfg.nav_errors)
     sink.view = view
     node.log.info("Foxglove live view on ws://%s:%d (Open connection -> Foxglove WebSocket)", cfg.host,

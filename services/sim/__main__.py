@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import sys
 
+from coopnav.config import EXIT_CONFIG
 from coopnav.geoframe import geo_frame
 from coopnav.node import Node, ServiceSpec
 from coopnav.service_main import run_service
@@ -71,7 +72,7 @@ def setup(node: Node) -> None:
         core = SimCore(cfg, seed=meta.seed, sensor_profile=meta.sensor_profile, geo=geo_frame(meta))
     except TerrainError as e:
         print(f"terrain error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
+        raise SystemExit(EXIT_CONFIG) from None
     shell = SimShell(node, core, factor)
     for template in SPEC.publishes:  # up front, so the first samples find their subscribers matched
         node.declare(template)
