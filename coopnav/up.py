@@ -4,10 +4,12 @@ that uploads and starts the mission as a ground station before the clock starts.
 from __future__ import annotations
 
 import logging
+import sys
 from pathlib import Path
 
-from coopnav.config import Scenario, load_scenario
-from coopnav.run_overrides import apply_run_overrides
+from coopnav.config import Scenario, build_config, load_scenario
+from coopnav.launch import service_spec
+from coopnav.run_overrides import FOXGLOVE_BRIDGE, apply_run_overrides
 from coopnav.run_processes import RunFailed
 from coopnav.stopsignal import install_stop_handlers
 from coopnav.supervisor import Supervisor
@@ -28,9 +30,21 @@ def up(
     scenario = apply_run_overrides(load_scenario(scenario_name), duration, speed, sets, foxglove_port)
     out.mkdir(parents=True, exist_ok=True)
     sup = Supervisor(scenario, out, port, quiet=quiet)
+    if not quiet and (where := live_view_address(scenario)):
+        print(f"live view: {where} (Foxglove: Open connection -> Foxglove WebSocket)", file=sys.stderr, flush=True)
 
     install_stop_handlers(sup.stop, dump_after_s=None)  # stopping a run takes its services' time
     return sup.run(on_before_clock=lambda session: start_mission(session, scenario)), scenario
+
+
+def live_view_address(scenario: Scenario) -> str | None:
+    """Where the scenario's enabled live view (foxglove_bridge) serves, for the user to open; None without one."""
+    node = scenario.nodes.get(FOXGLOVE_BRIDGE)
+    if node is None or not node.enabled:
+        return None
+    cfg = build_config(service_spec(node.service or FOXGLOVE_BRIDGE).config, scenario, FOXGLOVE_BRIDGE)
+    host, port = ("localhost" if cfg.host in ("127.0.0.1", "0.0.0.0", "::") else cfg.host), cfg.port
+    return f"ws://{host}:{port}" if port else f"ws://{host} on a free port (logs/{FOXGLOVE_BRIDGE}.log)"
 
 
 def start_mission(session, scenario: Scenario) -> None:

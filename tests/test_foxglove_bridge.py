@@ -269,3 +269,14 @@ def test_a_port_in_use_ends_the_service_with_one_line_saying_so_as_a_bad_config(
     assert end.value.code == EXIT_CONFIG  # not restarted: the supervisor fails the run with this line
     assert re.fullmatch(f"foxglove_bridge: cannot serve on 127.0.0.1:{port}: .*in use.*\n",
                         capsys.readouterr().err), "one line on stderr"
+
+
+def test_coopnav_up_names_where_the_live_view_serves():
+    from coopnav.config import load_scenario
+    from coopnav.run_overrides import apply_run_overrides
+    from coopnav.up import live_view_address
+
+    assert live_view_address(load_scenario("paper-high")) is None  # declared, not enabled
+    assert live_view_address(apply_run_overrides(load_scenario("paper-high"), foxglove_port=8801)) == "ws://localhost:8801"
+    anywhere = apply_run_overrides(load_scenario("paper-high"), foxglove_port=0, sets=["foxglove_bridge.host=10.0.0.5"])
+    assert live_view_address(anywhere) == "ws://10.0.0.5 on a free port (logs/foxglove_bridge.log)"
