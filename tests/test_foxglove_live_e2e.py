@@ -64,5 +64,14 @@ def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
     assert topics["live/uuv/nav/ins/error"]["schemaName"] == "coopnav.v1.NavError"
     assert seen.parameters["uuv_autopilot.cruise_speed_mps"] > 0 and "sim.physics_hz" in seen.parameters  # configs
     assert late.times and late.times[0][1] > 12e9  # connected 12 s of sim time after the start
+    fixes = {f.ping_id: f for f in (schemas.decode("coopnav.v1.UsblFix", p) for k, _, p in seen.messages
+                                     if k == "usv/usbl/fix")}  # fmt: skip
+    drawn = [schemas.decode("foxglove.SceneUpdate", p).entities[0] for k, _, p in seen.messages if k == "usv/usbl/viz/fix"]
+    assert len(drawn) > 10 and topics["usv/usbl/viz/fix"]["schemaName"] == "foxglove.SceneUpdate"
+    for e in drawn:  # each fix drawn where it is, with its ray from the transceiver
+        fix = fixes[int({kv.key: kv.value for kv in e.metadata}["ping_id"])]
+        at = e.spheres[0].pose.position
+        assert (at.x, at.y, at.z) == (fix.position.x, fix.position.y, fix.position.z)
+        assert (e.lines[0].points[0].x, e.lines[0].points[0].y) == (fix.usv_position.x, fix.usv_position.y)
     scene = [p for k, _, p in late.messages if k == "sim/viz/scene"]
     assert scene and scene[0] == next(p for k, _, p in seen.messages if k == "sim/viz/scene")

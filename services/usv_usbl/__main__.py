@@ -33,12 +33,13 @@ from services.usv_usbl.beacon import Beacon, BeaconSchedule
 from services.usv_usbl.config import UsblServiceConfig
 from services.usv_usbl.core import Fix, Measurement, UsblCore
 from services.usv_usbl.relay import MavlinkRelay
+from services.usv_usbl.viz import fix_scene
 
 SPEC = ServiceSpec(
     name="usv_usbl",
     side="usv",
     config=UsblServiceConfig,
-    publishes=("usv/usbl/fix", "usv/link/tx", "usv/mavlink/relayed"),
+    publishes=("usv/usbl/fix", "usv/usbl/viz/fix", "usv/link/tx", "usv/mavlink/relayed"),
     subscribes=("usv/sensors/usbl", "usv/sensors/gnss", "usv/sensors/ahrs", "usv/mavlink/in/*", "usv/link/rx"),
     description=__doc__,
 )
@@ -202,6 +203,8 @@ class UsblService:
         geometry.set_vec(msg.usv_position, fix.transceiver_position)
         msg.covariance.extend(float(v) for v in fix.covariance.ravel())
         self.node.publish("usv/usbl/fix", msg, sample_ns=fix.sample_ns)
+        self.node.publish("usv/usbl/viz/fix", fix_scene(fix.ping_id, fix.sample_ns, fix.position, fix.covariance,
+                                                        fix.transceiver_position, self.node.config.viz_trail_s))
         if not self.node.config.send_over_link:
             return
         cfg = self.node.config

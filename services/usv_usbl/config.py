@@ -58,6 +58,8 @@ class UsblServiceConfig(StrictModel):
                                             "reception-compensated fix at the reply's departure)")
     buffer_s: float = Field(10.0, gt=0)
     send_over_link: bool = True
+    viz_trail_s: float = Field(60.0, ge=0, description="how long each fix's dot stays on usv/usbl/viz/fix (Foxglove's "
+                               "3D panel), s of sim time; 0: the latest fix and its 95 % ellipsoid only")
     send_line_of_sight: bool = Field(
         False, description="send each fix with its line of sight from the transceiver (the 36-byte version 2 payload, "
         "for a UUV that estimates the USBL's range scale); needs a link whose frames take 36 B (typical: 64, harsh: 32)",
