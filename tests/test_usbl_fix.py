@@ -211,9 +211,10 @@ def test_service_publishes_local_fix_and_link_packet(line_of_sight, attitude):
     u.header.sample_ns, u.header.stamp_ns = int(0.5 * S), int(0.62 * S)
     node.now_ns = int(1.0 * S)
     svc.on_usbl(u)
-    (k1, fix, sample), (k2, pkt, _) = out
-    assert (k1, k2, sample, pkt.kind, pkt.source) == (
+    (k1, fix, sample), (k_viz, viz, _), (k2, pkt, _) = out
+    assert (k1, k_viz, k2, sample, pkt.kind, pkt.source) == (
         "usv/usbl/fix",
+        "usv/usbl/viz/fix",  # the fix drawn for Foxglove (tests/test_usbl_viz.py)
         "usv/link/tx",
         int(0.5 * S),
         "usbl_fix",
