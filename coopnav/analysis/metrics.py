@@ -2,7 +2,8 @@
 
 ATE: the paper's Eq. 5 is sqrt(sum_i |t_i^KF - t_i^GT|^2) over keyframes (no 1/N);
 the usual form, and the headline one here, is the RMSE sqrt(mean_i |e_i|^2).
-Both are reported, labelled. No alignment: estimates and truth share the map frame.
+Both are reported, labelled. No alignment: estimates and truth share the map frame (the aligned forms, shape
+without placement, beside them: alignment.py).
 PE: percent error at distance traveled, |e_i| / d_i * 100, with d_i the length of
 the ground-truth path from its start to keyframe i; "mean PE" averages it over
 keyframes past a minimum distance (at the origin d -> 0 makes PE meaningless).
@@ -13,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from coopnav.analysis.alignment import aligned_ates
 
 MIN_PE_DISTANCE_M = 1.0  # keyframes closer than this to the start are left out of mean PE
 
@@ -88,6 +91,8 @@ class ErrorSeries:
     error_m: np.ndarray  # |t_KF - t_GT| per keyframe, m
     distance_m: np.ndarray  # true distance traveled at each keyframe, m
     excluded: int  # keyframes outside the ground-truth time span
+    estimate_m: np.ndarray  # (N,3) the keyframe positions evaluated, map, m
+    truth_m: np.ndarray  # (N,3) the true positions at their times, map, m
 
     @property
     def pe_pct(self) -> np.ndarray:
@@ -112,7 +117,7 @@ def error_series(estimate: Trajectory, truth: Trajectory) -> ErrorSeries:
     gt = interp_positions(truth, t) if len(t) else np.zeros((0, 3))
     err = np.linalg.norm(estimate.p[inside] - gt, axis=1)
     dist = distance_traveled_at(truth, t) if len(t) else np.zeros(0)
-    return ErrorSeries(t, err, dist, int(np.count_nonzero(~inside)))
+    return ErrorSeries(t, err, dist, int(np.count_nonzero(~inside)), estimate.p[inside], gt)
 
 
 def ate_rmse(err: np.ndarray) -> float:
@@ -137,6 +142,7 @@ def trajectory_metrics(estimate: Trajectory, truth: Trajectory) -> tuple[dict, E
     out = {
         "ate_rmse_m": ate_rmse(s.error_m),
         "ate_eq5_unnormalised_m": ate_eq5_unnormalised(s.error_m),
+        **aligned_ates(s.estimate_m, s.truth_m),
         "mean_pe_pct": mean_pe_pct(s),
         "final_error_m": float(s.error_m[-1]) if n else float("nan"),
         "final_pe_pct": float(s.pe_pct[-1]) if n else float("nan"),

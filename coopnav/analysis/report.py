@@ -34,7 +34,10 @@ from coopnav.analysis.usbl_residuals import (
 
 ATE_DEFINITION = (
     "ate_rmse_m = sqrt(mean_i |t_i^KF - t_i^GT|^2) over the final optimised keyframes, no alignment; "
-    "ate_eq5_unnormalised_m = sqrt(sum_i |t_i^KF - t_i^GT|^2) (the paper's Eq. 5 as extracted, no 1/N)"
+    "ate_eq5_unnormalised_m = sqrt(sum_i |t_i^KF - t_i^GT|^2) (the paper's Eq. 5 as extracted, no 1/N); "
+    "ate_se3_aligned_rmse_m and ate_yaw_aligned_rmse_m = the same RMSE after the best rigid motion of the keyframes "
+    "onto the truth (SE(3), as evo_ape -a), or the best rotation about the vertical and shift (heading, 4 DoF): the "
+    "error of the shape, without its placement"
 )
 PE_DEFINITION = (
     "mean_pe_pct = mean over keyframes (true distance >= 1 m) of |t_i^KF - t_i^GT| / d_i * 100, "

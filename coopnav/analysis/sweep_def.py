@@ -49,6 +49,8 @@ BASE_KEY = "base"  # the axis key that varies the base scenario file itself
 # The per-method numbers of report.json that a sweep tabulates and may plot (sweep.csv: <method>_<metric>).
 METRICS = {
     "ate_rmse_m": "ATE RMSE of the final keyframes (m)",
+    "ate_yaw_aligned_rmse_m": "ATE RMSE after the best rotation about the vertical and shift onto the truth (m)",
+    "ate_se3_aligned_rmse_m": "ATE RMSE after the best rigid motion onto the truth, as evo_ape -a (m)",
     "mean_pe_pct": "mean PE (% of distance traveled)",
     "final_error_m": "final keyframe error (m)",
     "max_error_m": "largest keyframe error (m)",

@@ -91,6 +91,7 @@ def markdown(report: dict) -> str:
         tv = m.get("map_vs_terrain", {})
         extra.append(
             f"| {METHOD_LABELS.get(name, name)} | {_f(m.get('ate_eq5_unnormalised_m'), '.2f')} | "
+            f"{_f(m.get('ate_yaw_aligned_rmse_m'), '.2f')} / {_f(m.get('ate_se3_aligned_rmse_m'), '.2f')} | "
             f"{_f(m.get('dead_reckoning_ate_rmse_m'), '.2f')} | {_f(m.get('pose_rmse_m'), '.2f')} | "
             f"{_f(mc.get('rms_m'), '.3f')} ({mc.get('overlap_cells', 0)} cells) | {_f(tv.get('rms_m'), '.3f')} |"
         )
@@ -98,8 +99,9 @@ def markdown(report: dict) -> str:
         out += [
             "## More per method",
             "",
-            "| method | Eq.5 (no 1/N) m | its INS part ATE m | online pose RMSE m | map consistency RMS m | map vs true terrain RMS m |",
-            "|---|---|---|---|---|---|",
+            "| method | Eq.5 (no 1/N) m | ATE aligned m, heading / SE(3) | its INS part ATE m | online pose RMSE m | "
+            "map consistency RMS m | map vs true terrain RMS m |",
+            "|---|---|---|---|---|---|---|",
             *extra,
             "",
         ]
