@@ -14,6 +14,7 @@ from coopnav.analysis.coverage import run_coverage
 from coopnav.analysis.coverage_predict import run_predicted
 from coopnav.analysis.current import current_stats
 from coopnav.analysis.energy import vehicle_energy
+from coopnav.analysis.loop_truth import loop_truth_stats
 from coopnav.analysis.metrics import ErrorSeries, path_length, trajectory_metrics
 from coopnav.analysis.modem_frames import modem_frames
 from coopnav.analysis.motion import usv_motion
@@ -152,6 +153,10 @@ def method_report(m: MethodData, run: RunData, mounting_deg: list[float] | None 
                 out.update(pm, source="pose")
                 series = pseries
     out.update(loop_closure_stats(m.loop_closures))
+    if m.loop_closures and len(run.truth) >= 2:
+        lt = out["loop_truth"] = loop_truth_stats(m.loop_closures, m.submap_infos, run.truth)
+        out.update(loop_error_median_m=lt.get("translation_error_median_m", math.nan),
+                   loop_nees_mean=lt.get("nees_mean", math.nan))  # flat: sweep.csv columns
     out.update(usbl_stats(m.usbl_factors))
     out.update(scale_estimate_stats(m))
     out.update(mounting_estimate_stats(m, mounting_deg))

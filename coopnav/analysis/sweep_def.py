@@ -55,6 +55,8 @@ METRICS = {
     "final_error_m": "final keyframe error (m)",
     "max_error_m": "largest keyframe error (m)",
     "pose_rmse_m": "RMSE of the online pose stream, each pose as published (m)",
+    "loop_error_median_m": "median error of the accepted loop closures against the true relative pose (m)",
+    "loop_nees_mean": "mean NEES of the accepted loop closures with their own information (6 if believable)",
     "pose_final_error_m": "error of the last online pose (m)",
     "pose_nees_xy_mean": "mean horizontal NEES of the online poses with their own covariance (2 if consistent)",
     "pose_within_95_pct": "online poses within the chi-square 95 % bound of their covariance (%, 95 if consistent)",

@@ -198,6 +198,7 @@ def markdown(report: dict) -> str:
                 f"{_f(c['within_95_pct'], '.1f')} % | {_f(c['error_xy_rms_m'])} | {_f(c['std_xy_rms_m'])} |"
                 for name, c in judged]  # fmt: skip
         out.append("")
+    out += loop_truth_section(report)
     if report.get("supervision"):
         out += ["## Supervision", "", "Nodes that did not run from start to end (supervisor events, sim time):", ""]
         out += [f"- {line}" for line in supervision_lines(report)] + [""]
@@ -211,6 +212,30 @@ def markdown(report: dict) -> str:
     if figs:
         out += ["## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
     return "\n".join(out)
+
+
+def loop_truth_section(report: dict) -> list[str]:
+    """The accepted loop closures against the true relative pose, and their NEES (coopnav/analysis/loop_truth.py)."""
+    judged = [(name, m["loop_truth"]) for name, m in report.get("methods", {}).items()
+              if m.get("loop_truth", {}).get("accepted")]  # fmt: skip
+    if not judged:
+        return []
+    out = ["## Loop closures against the truth", "",
+           "Each accepted registration's relative pose against the true one at its two keyframes' times, and its "
+           "NEES with the information it entered the graph with (6 dof: a mean of 6 and 95 % within the chi-square "
+           "95 % bound if that information is believable; a mean below 6: conservative), and the rejected attempts' "
+           "errors by the gate that turned them away (those with no overlap to register left out).", "",
+           "| method | accepted | error median m (p95) | error median deg (p95) | mean NEES (6) | within 95 % bound | "
+           "rejected: count, median error m / deg |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name, lt in judged:
+        rejected = "; ".join(f"{reason} {r['count']}, {_f(r['translation_error_median_m'], '.2f')} / "
+                             f"{_f(r['rotation_error_median_deg'], '.2f')}"
+                             for reason, r in lt.get("rejected_by_reason", {}).items()) or "none"  # fmt: skip
+        out.append(f"| {METHOD_LABELS.get(name, name)} | {lt['accepted']} | {_f(lt['translation_error_median_m'])} "
+                   f"({_f(lt['translation_error_p95_m'])}) | {_f(lt['rotation_error_median_deg'])} "
+                   f"({_f(lt['rotation_error_p95_deg'])}) | {_f(lt['nees_mean'], '.2f')} | "
+                   f"{_f(lt['within_95_pct'], '.1f')} % | {rejected} |")  # fmt: skip
+    return [*out, ""]
 
 
 def supervision_lines(report: dict) -> list[str]:
