@@ -54,6 +54,13 @@ def test_report_numbers_files_and_table(recording, tmp_path):
     n_kf = len(_expected_errors(written, "coop"))
     assert coop["usbl_fixes_received"] == 3 * n_kf and coop["usbl_fixes_gated"] == n_kf
     assert coop["loop_closures_accepted"] + coop["loop_closures_rejected"] == n_kf - 2
+    # each closure measured RUN.loop_error_m off the true relative pose, with a sigma of RUN.loop_std_m
+    lt = rep["methods"]["terrain"]["loop_truth"]
+    assert lt["accepted"] == coop["loop_closures_accepted"] and lt["evaluated"] == n_kf - 2
+    assert lt["translation_error_median_m"] == pytest.approx(RUN.loop_error_m, abs=1e-6)
+    assert lt["nees_mean"] == pytest.approx((RUN.loop_error_m / RUN.loop_std_m) ** 2, rel=1e-4)
+    assert lt["rejected_by_reason"]["low_overlap"]["count"] == coop["loop_closures_rejected"]
+    assert "## Loop closures against the truth" in (tmp_path / "report.md").read_text()
     assert rep["methods"]["ins"]["ate_rmse_m"] > rep["methods"]["terrain"]["ate_rmse_m"] > coop["ate_rmse_m"]
     # drifting INS submaps disagree where they overlap, and lie off the true seafloor
     assert rep["methods"]["ins"]["map_vs_terrain"]["rms_m"] > coop["map_vs_terrain"]["rms_m"]

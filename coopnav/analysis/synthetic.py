@@ -15,7 +15,7 @@ from typing import BinaryIO
 import numpy as np
 
 from coopnav.analysis.pointcloud import encode_cloud
-from coopnav.geometry import euler_to_quat, quat_to_rot, set_quat, set_vec
+from coopnav.geometry import euler_to_quat, quat_to_rot, rot_to_quat, set_quat, set_vec
 from coopnav.recording import RecordingWriter
 from coopnav.schemas import msgs
 
@@ -41,7 +41,19 @@ class SyntheticRun:
     coop_owtt_ranges_per_keyframe: int = 0  # > 0: coop's trajectory counts this many OWTT ranges per keyframe
     sensor_profile: str = "high-cost"
     mbes_hz: float = 1.0  # multibeam pings (64 beams over +-60 deg onto seafloor_depth), 1 Hz; 0: none
+    loop_error_m: float = 0.1  # each loop closure's measured relative pose: the true one this far off along x
+    loop_std_m: float = 0.1  # the translation 1-sigma its information claims (NEES (loop_error_m / this)^2)
     seed: int = 1
+
+    def true_relative(self, t_target: float, t_source: float) -> np.ndarray:
+        """The true T_target_source between the body poses at two times (4x4)."""
+        (p_target, p_source), (yaw_target, yaw_source) = self.truth_at(np.array([t_target, t_source]))
+        T = []
+        for p, yaw in ((p_target, yaw_target), (p_source, yaw_source)):
+            M = np.eye(4)
+            M[:3, :3], M[:3, 3] = quat_to_rot(euler_to_quat(0.0, 0.0, float(yaw))), p
+            T.append(M)
+        return np.linalg.inv(T[0]) @ T[1]
 
     def truth_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Position (N,3) and yaw (N,) of a lawn-mower: legs north, then a shift east."""
@@ -207,6 +219,10 @@ def _keyframe_update(w, run: SyntheticRun, methods, written, kf_t, k: int, ns: i
                 reason="accepted" if k % 2 == 0 else "low_overlap",
                 backend="gicp",
             )
+            T = run.true_relative(kf_t[k - 2], kf_t[k])
+            set_vec(ev.correction.position, T[:3, 3] + T[:3, :3] @ [run.loop_error_m, 0.0, 0.0])
+            set_quat(ev.correction.orientation, rot_to_quat(T[:3, :3]))
+            ev.information.extend(np.diag([1e4] * 3 + [run.loop_std_m**-2] * 3).ravel().tolist())
             ev.header.stamp_ns = ns
             w.write_msg(f"uuv/nav/{m}/loop_closures", ev)
         if m == "coop":
