@@ -44,8 +44,9 @@ def fix_scene(ping_id: int, sample_ns: int, position, covariance, transceiver, t
     """The scene of one fix: entity "usbl/fix" (replaced by the next fix: the ellipsoid and the ray) and
     "usbl/fix/<ping>" (a dot that stays trail_s)."""
     stamp = fm.Timestamp(sec=sample_ns // 1_000_000_000, nsec=sample_ns % 1_000_000_000)
-    diameters, axes = ellipsoid_axes(np.asarray(covariance, dtype=float).reshape(3, 3))
-    sigma_m = float(np.sqrt(np.trace(np.asarray(covariance, dtype=float).reshape(3, 3))))
+    cov = np.asarray(covariance, dtype=float).reshape(3, 3)
+    diameters, axes = ellipsoid_axes(cov)
+    sigma_m = float(np.sqrt(np.trace(cov)))
     latest = fm.SceneEntity(
         timestamp=stamp, frame_id="map", id="usbl/fix", frame_locked=False,
         metadata=[fm.KeyValuePair(key="ping_id", value=str(ping_id)),
