@@ -73,5 +73,14 @@ def test_a_run_is_watched_live_with_its_schemas_in_sim_time(tmp_path):
         at = e.spheres[0].pose.position
         assert (at.x, at.y, at.z) == (fix.position.x, fix.position.y, fix.position.z)
         assert (e.lines[0].points[0].x, e.lines[0].points[0].y) == (fix.usv_position.x, fix.usv_position.y)
+    fates = {(t.direction, t.seq, t.fate): t for t in (schemas.decode("coopnav.v1.LinkTransmission", p)
+                                                       for k, _, p in seen.messages if k == "link/transmissions")}
+    lines = [e for k, _, p in seen.messages if k == "link/viz" for e in schemas.decode("foxglove.SceneUpdate", p).entities]
+    assert len(lines) > 10
+    for e in lines:  # each transmission drawn between the modems, as long as its slant range (within the levers)
+        direction, seq, fate = e.id.split("/")
+        t = fates[(direction, int(seq), fate)]
+        a, b = e.lines[0].points
+        assert abs(((a.x - b.x) ** 2 + (a.y - b.y) ** 2 + (a.z - b.z) ** 2) ** 0.5 - t.range_m) < 5.0
     scene = [p for k, _, p in late.messages if k == "sim/viz/scene"]
     assert scene and scene[0] == next(p for k, _, p in seen.messages if k == "sim/viz/scene")

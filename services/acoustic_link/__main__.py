@@ -29,6 +29,7 @@ from services.acoustic_link.config import AcousticLinkConfig
 from services.acoustic_link.core import Delivery, LinkCore, Packet, Record
 from services.acoustic_link.fake import FakeLink
 from services.acoustic_link.horizon import SenderHorizon, TruthHorizon
+from services.acoustic_link.viz import link_scene, transmission_entity
 
 TX_KEYS = {"usv/link/tx": "usv_to_uuv", "uuv/link/tx": "uuv_to_usv"}
 DIRECTION_ORDER = {"usv_to_uuv": 0, "uuv_to_usv": 1}  # equal tx times: a fixed order
@@ -43,7 +44,7 @@ SPEC = ServiceSpec(
     name="acoustic_link",
     side="link",
     config=AcousticLinkConfig,
-    publishes=("uuv/link/rx", "usv/link/rx", *HORIZON_KEYS, "link/transmissions"),
+    publishes=("uuv/link/rx", "usv/link/rx", *HORIZON_KEYS, "link/transmissions", "link/viz"),
     subscribes=("uuv/link/tx", "usv/link/tx", "sim/truth/uuv", "sim/truth/usv", "uuv/failsafe", "usv/failsafe",
                 "sys/status/{node}"),
     description=__doc__,
@@ -174,12 +175,24 @@ class LinkService:
             self._deliver(d)
         for r in records:
             self.node.publish("link/transmissions", self._transmission(r))
+        drawn = [e for e in map(self._drawn, records) if e is not None]
+        if drawn:
+            self.node.publish("link/viz", link_scene(drawn))
         if self.link.time_ns >= self.horizon_published_ns + HORIZON_PERIOD_NS:
             self._publish_horizon(self.link.time_ns)
         for name, value in self.link.counters.items():
             self.node.counters[f"link:{name}"] = value
         if self.horizon.stale_skips:
             self.node.counters["sender_stale"] = self.horizon.stale_skips
+
+    def _drawn(self, r: Record):
+        """A transmission's line between the modems' transducers: the sender's at tx, the receiver's at its arrival
+        (at tx if it never arrived; the truth kept for the range model, or the nearest before it). None without truth."""
+        sender, receiver = ("usv", "uuv") if r.direction == "usv_to_uuv" else ("uuv", "usv")
+        s, rx = self._sample_at(sender, r.tx_ns), self._sample_at(receiver, max(r.rx_ns, r.tx_ns))
+        if s is None or rx is None:
+            return None
+        return transmission_entity(r, s[2], rx[2], self.node.config.viz_hold_s)
 
     def _publish_horizon(self, through_ns: int) -> None:
         """Every delivery up to through_ns is out (published before this, on the rx keys)."""

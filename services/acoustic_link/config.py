@@ -26,6 +26,8 @@ class AcousticLinkConfig(LinkParams):
     # doubles as its modem, the USV's USBL transceiver as its modem.
     uuv_geometry: UuvGeometry = Field(default_factory=UuvGeometry)
     usv_geometry: UsvGeometry = Field(default_factory=UsvGeometry)
+    viz_hold_s: float = Field(2.0, ge=0, description="each transmission's line on link/viz (Foxglove's 3D panel) stays "
+                              "this long after its arrival, s of sim time")
 
     @model_validator(mode="before")
     @classmethod
@@ -50,7 +52,7 @@ class AcousticLinkConfig(LinkParams):
 
     def params(self) -> LinkParams:
         return LinkParams.model_validate(
-            self.model_dump(exclude={"profile", "fake_script", "uuv_geometry", "usv_geometry"}))
+            self.model_dump(exclude={"profile", "fake_script", "uuv_geometry", "usv_geometry", "viz_hold_s"}))
 
     def transducers_m(self) -> dict[str, tuple[float, float, float]]:
         """Each vehicle's modem transducer in its body frame, m."""
