@@ -6,6 +6,7 @@ import gtsam
 import numpy as np
 import pytest
 
+from coopnav import schemas
 from coopnav.acoustic import usbl_fix
 from coopnav.schemas import msgs
 from services.uuv_nav import synthetic
@@ -69,7 +70,15 @@ def test_coop_well_below_ins_and_all_outputs_present(survey, clean_runs):
     assert len(traj.keyframes) == len(traj_ins.keyframes) == 4  # X0 + one per 60 s
     assert ate_coop < 0.5 * ate_ins and ate_coop < 0.15, (ate_coop, ate_ins)
     kinds = {k.split("/", 3)[3] for k, _ in out_coop}
-    assert kinds == {"pose", "keyframes", "loop_closures", "usbl_factors", "submaps", "viz/pose", "viz/submap"}
+    assert kinds == {"pose", "keyframes", "loop_closures", "usbl_factors", "submaps", "viz/pose", "viz/submap", "viz/loops"}
+    # every registration tried is drawn: a line between its two keyframes, kept if accepted, 30 s if not
+    loops = [m for k, m in out_coop if k.endswith("/loop_closures")]
+    drawn = [e for k, m in out_coop if k.endswith("/viz/loops")
+             for e in schemas.decode("foxglove.SceneUpdate", m.encode()).entities]  # fmt: skip
+    assert [e.id for e in drawn] == [f"loop/{ev.target_index}/{ev.source_index}" for ev in loops]
+    for e, ev in zip(drawn, loops, strict=True):
+        assert e.lifetime.ToNanoseconds() == (0 if ev.accepted else 30_000_000_000) and len(e.lines[0].points) == 2
+        assert {kv.key: kv.value for kv in e.metadata} == {"reason": ev.reason}
     used = [m for k, m in out_coop if k.endswith("usbl_factors") and m.status == "used"]
     assert len(used) > 0.9 * len(survey.fixes) and traj.usbl_factors == len(used)
     poses = [m for k, m in out_coop if k.endswith("/pose")]

@@ -16,13 +16,25 @@ from coopnav.node import Node, ServiceSpec
 from coopnav.service_main import run_service
 
 from .config import NavConfig
-from .messages import INPUTS, KEYFRAMES, LOOPS, POSE, RANGES, SUBMAPS, USBL, VIZ_POSE, VIZ_SUBMAP, inputs_for
+from .messages import (
+    INPUTS,
+    KEYFRAMES,
+    LOOPS,
+    POSE,
+    RANGES,
+    SUBMAPS,
+    USBL,
+    VIZ_LOOPS,
+    VIZ_POSE,
+    VIZ_SUBMAP,
+    inputs_for,
+)
 
 SPEC = ServiceSpec(
     name="uuv_nav",
     side="uuv",
     config=NavConfig,
-    publishes=(POSE, KEYFRAMES, LOOPS, USBL, RANGES, SUBMAPS, VIZ_POSE, VIZ_SUBMAP),
+    publishes=(POSE, KEYFRAMES, LOOPS, USBL, RANGES, SUBMAPS, VIZ_POSE, VIZ_SUBMAP, VIZ_LOOPS),
     subscribes=tuple(INPUTS),  # coop's; the other methods leave out the link (inputs_for)
     description="UUV navigation: INS EKF, MBES submap loop closures, iSAM2 pose graph with USBL fixes / OWTT ranges",
 )

@@ -18,7 +18,7 @@ from coopnav.schemas import msgs
 
 from . import messages as M
 from .lie import inv
-from .messages import LOOPS, SUBMAPS, VIZ_SUBMAP
+from .messages import LOOPS, SUBMAPS, VIZ_LOOPS, VIZ_SUBMAP
 from .submaps import Submap
 
 
@@ -85,6 +85,7 @@ class KeyframePath:
 
     def _register(self, sm: Submap, out) -> None:
         g = self.graph
+        drawn = []  # (attempt, T_target, T_source) as the graph had them: the lines of viz/loops
         for j in self.candidates(sm):
             T_prior = inv(g.pose(X(j))) @ g.pose(X(sm.index))
             a = self.registrar.register(self.submaps[j], sm, T_prior)
@@ -95,6 +96,9 @@ class KeyframePath:
             if a.accepted and not self.graph_call("add_loop_closure", j, sm.index, a.T, a.information):
                 self.counters["loop:graph_dropped"] += 1
             out.append((LOOPS, M.loop_event(self.method, a, self.registrar.backend.name, self.index_offset)))
+            drawn.append((a, g.pose(X(j)), g.pose(X(sm.index))))
+        if drawn:
+            out.append((VIZ_LOOPS, M.viz_loops(sm.t_keyframe_ns, drawn, self.index_offset)))
 
     def bound_memory(self) -> None:
         stored = [j for j, s in self.submaps.items() if s.points is not None]

@@ -22,11 +22,14 @@ INPUTS = {
 }
 LINK_INPUTS = ("uuv/link/rx", "uuv/link/horizon")
 # What it publishes ({instance}: the method's instance name); the table is in services/uuv_nav/README.md.
-POSE, KEYFRAMES, LOOPS, USBL, RANGES, SUBMAPS, VIZ_POSE, VIZ_SUBMAP = (
+POSE, KEYFRAMES, LOOPS, USBL, RANGES, SUBMAPS, VIZ_POSE, VIZ_SUBMAP, VIZ_LOOPS = (
     "uuv/nav/{instance}/pose", "uuv/nav/{instance}/keyframes", "uuv/nav/{instance}/loop_closures",
     "uuv/nav/{instance}/usbl_factors", "uuv/nav/{instance}/range_factors", "uuv/nav/{instance}/submaps",
-    "uuv/nav/{instance}/viz/pose", "uuv/nav/{instance}/viz/submap",
+    "uuv/nav/{instance}/viz/pose", "uuv/nav/{instance}/viz/submap", "uuv/nav/{instance}/viz/loops",
 )
+LOOP_ACCEPTED_COLOR = (0.2, 0.85, 0.3, 1.0)  # (r, g, b, a)
+LOOP_REJECTED_COLOR = (0.95, 0.2, 0.15, 0.6)
+LOOP_REJECTED_SHOWN_S = 30.0  # an accepted closure's line stays; a rejected one's this long
 
 
 def inputs_for(method: str) -> dict[str, str]:
@@ -116,6 +119,24 @@ def viz_cloud(t_ns: int, T_keyframe: np.ndarray, points_local: np.ndarray) -> fm
               for i, n in enumerate("xyz")]
     return fm.PointCloud(timestamp=_stamp(t_ns), frame_id="map", pose=_fx_pose(T_keyframe), point_stride=12,
                          fields=fields, data=pts.tobytes())
+
+
+def viz_loops(t_ns: int, drawn: list[tuple[object, np.ndarray, np.ndarray]], index_offset: int = 0) -> fm.SceneUpdate:
+    """The registrations tried for one keyframe as lines between the two keyframes' positions as the graph had them
+    then, (attempt, T_target, T_source) each: entity "loop/<target>/<source>", green accepted (kept), red rejected
+    (shown LOOP_REJECTED_SHOWN_S)."""
+    entities = []
+    for a, T_target, T_source in drawn:
+        r, g, b, alpha = LOOP_ACCEPTED_COLOR if a.accepted else LOOP_REJECTED_COLOR
+        ends = [fm.Point3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])) for T in (T_target, T_source)]
+        entities.append(fm.SceneEntity(
+            timestamp=_stamp(t_ns), frame_id="map", id=f"loop/{a.target + index_offset}/{a.source + index_offset}",
+            lifetime=fm.Duration.from_secs(0.0 if a.accepted else LOOP_REJECTED_SHOWN_S), frame_locked=False,
+            metadata=[fm.KeyValuePair(key="reason", value=a.reason)],
+            lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=3.0 if a.accepted else 1.5,
+                                    scale_invariant=True, points=ends, color=fm.Color(r=r, g=g, b=b, a=alpha))],
+        ))  # fmt: skip
+    return fm.SceneUpdate(entities=entities)
 
 
 def loop_event(method: str, a, backend: str, index_offset: int = 0):
