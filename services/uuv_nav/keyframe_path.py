@@ -87,7 +87,8 @@ class KeyframePath:
         g = self.graph
         drawn = []  # (attempt, T_target, T_source) as the graph had them: the lines of viz/loops
         for j in self.candidates(sm):
-            T_prior = inv(g.pose(X(j))) @ g.pose(X(sm.index))
+            T_target, T_source = g.pose(X(j)), g.pose(X(sm.index))
+            T_prior = inv(T_target) @ T_source
             a = self.registrar.register(self.submaps[j], sm, T_prior)
             S_prior = g.relative_covariance(X(j), X(sm.index))
             self.registrar.decide(a, T_prior, S_prior, sm.num_points, self.submaps[j].num_points,
@@ -96,7 +97,7 @@ class KeyframePath:
             if a.accepted and not self.graph_call("add_loop_closure", j, sm.index, a.T, a.information):
                 self.counters["loop:graph_dropped"] += 1
             out.append((LOOPS, M.loop_event(self.method, a, self.registrar.backend.name, self.index_offset)))
-            drawn.append((a, g.pose(X(j)), g.pose(X(sm.index))))
+            drawn.append((a, T_target, T_source))
         if drawn:
             out.append((VIZ_LOOPS, M.viz_loops(sm.t_keyframe_ns, drawn, self.index_offset)))
 
