@@ -50,8 +50,8 @@ def closure_errors(events: list, submap_infos: list, truth: Trajectory) -> list[
         T_target, T_source = true_poses(truth, np.array(times))
         T_true = np.linalg.inv(T_target) @ T_source
         T_meas = np.eye(4)
-        T_meas[:3, :3], T_meas[:3, 3] = geometry.quat_to_rot(geometry.quat(ev.correction.orientation)), \
-            geometry.vec(ev.correction.position)
+        T_meas[:3, :3] = geometry.quat_to_rot(geometry.quat(ev.correction.orientation))
+        T_meas[:3, 3] = geometry.vec(ev.correction.position)
         out.append((ev, closure_error(T_meas, T_true)))
     return out
 
