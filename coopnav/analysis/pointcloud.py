@@ -58,6 +58,8 @@ def encode_cloud(
     """A foxglove.PointCloud (float32 x, y, z) with the given pose (for tests and tools)."""
     import foxglove.messages as fm
 
+    from coopnav.foxglove_parts import stamp
+
     pts = np.asarray(points, dtype="<f4").reshape(-1, 3)
     fields = [
         fm.PackedElementField(name=a, offset=4 * i, type=fm.PackedElementFieldNumericType.Float32)
@@ -65,7 +67,7 @@ def encode_cloud(
     ]
     w, x, y, z = orientation
     return fm.PointCloud(
-        timestamp=fm.Timestamp(sec=stamp_ns // 1_000_000_000, nsec=stamp_ns % 1_000_000_000),
+        timestamp=stamp(stamp_ns),
         frame_id=frame_id,
         pose=fm.Pose(
             position=fm.Vector3(x=position[0], y=position[1], z=position[2]),

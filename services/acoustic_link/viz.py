@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from foxglove import messages as fm
 
+from coopnav.foxglove_parts import color, point, stamp
+
 # (r, g, b, a) per fate
 DELIVERED = (0.2, 0.85, 0.3, 0.9)
 LOST = (0.95, 0.2, 0.15, 0.9)
@@ -18,27 +20,18 @@ FATE_COLORS = {"delivered": DELIVERED, "duplicate": (0.3, 0.5, 1.0, 0.9), "queue
                "expired": NOT_SENT, "oversize": NOT_SENT}  # fmt: skip
 
 
-def _point(p) -> fm.Point3:
-    return fm.Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
-
-
-def _ts(t_ns: int) -> fm.Timestamp:
-    return fm.Timestamp(sec=t_ns // 1_000_000_000, nsec=t_ns % 1_000_000_000)
-
-
 def transmission_entity(record, sender, receiver, hold_s: float) -> fm.SceneEntity:
     """One Record (services/acoustic_link/core.py) as a line sender -> receiver, transducer positions in the map (m),
     from its tx time until hold_s after its arrival."""
     end_ns = record.rx_ns if record.rx_ns > record.tx_ns else record.tx_ns
-    r, g, b, a = FATE_COLORS.get(record.fate, LOST)
     return fm.SceneEntity(
-        timestamp=_ts(record.tx_ns), frame_id="map", id=f"{record.direction}/{record.seq}/{record.fate}",
+        timestamp=stamp(record.tx_ns), frame_id="map", id=f"{record.direction}/{record.seq}/{record.fate}",
         lifetime=fm.Duration.from_secs((end_ns - record.tx_ns) / 1e9 + hold_s), frame_locked=False,
         metadata=[fm.KeyValuePair(key="kind", value=record.kind), fm.KeyValuePair(key="fate", value=record.fate),
                   fm.KeyValuePair(key="range_m", value=f"{record.range_m:.1f}"),
                   fm.KeyValuePair(key="delay_s", value=f"{record.delay_s:.3f}")],
         lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=3.0, scale_invariant=True,
-                                points=[_point(sender), _point(receiver)], color=fm.Color(r=r, g=g, b=b, a=a))],
+                                points=[point(sender), point(receiver)], color=color(FATE_COLORS.get(record.fate, LOST)))],
     )  # fmt: skip
 
 

@@ -10,11 +10,8 @@ from __future__ import annotations
 import numpy as np
 from foxglove import messages as fm
 
+from coopnav.foxglove_parts import stamp
 from services.sim.terrain import Terrain
-
-
-def _ts(now_ns: int) -> fm.Timestamp:
-    return fm.Timestamp(sec=int(now_ns // 1_000_000_000), nsec=int(now_ns % 1_000_000_000))
 
 
 def _pose(position=(0.0, 0.0, 0.0), quat_wxyz=(1.0, 0.0, 0.0, 0.0)) -> fm.Pose:
@@ -45,7 +42,7 @@ def terrain_mesh(terrain: Terrain, spacing_m: float) -> fm.TriangleListPrimitive
 
 
 def scene(terrain: Terrain, uuv_geometry, usv_geometry, now_ns: int, spacing_m: float) -> fm.SceneUpdate:
-    ts = _ts(now_ns)
+    ts = stamp(now_ns)
     seafloor = fm.SceneEntity(
         timestamp=ts,
         frame_id="map",
@@ -89,7 +86,7 @@ def scene(terrain: Terrain, uuv_geometry, usv_geometry, now_ns: int, spacing_m: 
 def transforms(uuv_state, usv_state, now_ns: int) -> fm.FrameTransforms:
     """Anything with .position (NED) and .quat (w, x, y, z): a VehicleState, or the world's
     bodies (plain floats, cheaper)."""
-    ts = _ts(now_ns)
+    ts = stamp(now_ns)
     view = fm.FrameTransform(
         timestamp=ts,
         parent_frame_id="view",

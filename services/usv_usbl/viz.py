@@ -13,16 +13,13 @@ import numpy as np
 from foxglove import messages as fm
 
 from coopnav import geometry
+from coopnav.foxglove_parts import point, stamp
 
 CHI2_3DOF_95 = 7.814727903251178  # 95 % quantile of chi-square, 3 degrees of freedom
 FIX_COLOR = fm.Color(r=0.2, g=0.9, b=1.0, a=0.35)
 RAY_COLOR = fm.Color(r=0.2, g=0.9, b=1.0, a=0.8)
 TRAIL_COLOR = fm.Color(r=0.2, g=0.9, b=1.0, a=0.9)
 TRAIL_DIAMETER_M = 0.3
-
-
-def _point(p) -> fm.Point3:
-    return fm.Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
 def _pose(position, rotation: np.ndarray) -> fm.Pose:
@@ -43,22 +40,22 @@ def ellipsoid_axes(covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def fix_scene(ping_id: int, sample_ns: int, position, covariance, transceiver, trail_s: float) -> fm.SceneUpdate:
     """The scene of one fix: entity "usbl/fix" (replaced by the next fix: the ellipsoid and the ray) and
     "usbl/fix/<ping>" (a dot that stays trail_s)."""
-    stamp = fm.Timestamp(sec=sample_ns // 1_000_000_000, nsec=sample_ns % 1_000_000_000)
+    at = stamp(sample_ns)
     cov = np.asarray(covariance, dtype=float).reshape(3, 3)
     diameters, axes = ellipsoid_axes(cov)
     sigma_m = float(np.sqrt(np.trace(cov)))
     latest = fm.SceneEntity(
-        timestamp=stamp, frame_id="map", id="usbl/fix", frame_locked=False,
+        timestamp=at, frame_id="map", id="usbl/fix", frame_locked=False,
         metadata=[fm.KeyValuePair(key="ping_id", value=str(ping_id)),
                   fm.KeyValuePair(key="sigma_m", value=f"{sigma_m:.3f}")],
         spheres=[fm.SpherePrimitive(pose=_pose(position, axes), color=FIX_COLOR,
                                     size=fm.Vector3(x=float(diameters[0]), y=float(diameters[1]), z=float(diameters[2])))],
         lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, pose=_pose((0, 0, 0), np.eye(3)),
-                                thickness=2.0, scale_invariant=True, points=[_point(transceiver), _point(position)],
+                                thickness=2.0, scale_invariant=True, points=[point(transceiver), point(position)],
                                 color=RAY_COLOR)],
     )  # fmt: skip
     dot = fm.SceneEntity(
-        timestamp=stamp, frame_id="map", id=f"usbl/fix/{ping_id}", frame_locked=False,
+        timestamp=at, frame_id="map", id=f"usbl/fix/{ping_id}", frame_locked=False,
         lifetime=fm.Duration.from_secs(trail_s),
         spheres=[fm.SpherePrimitive(pose=_pose(position, np.eye(3)), color=TRAIL_COLOR,
                                     size=fm.Vector3(x=TRAIL_DIAMETER_M, y=TRAIL_DIAMETER_M, z=TRAIL_DIAMETER_M))],

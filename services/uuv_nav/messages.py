@@ -7,6 +7,7 @@ import math
 import foxglove.messages as fm
 import numpy as np
 
+from coopnav.foxglove_parts import color, point, stamp
 from coopnav.schemas import msgs
 
 # The keys uuv_nav subscribes and the NavCore.handle kind each one feeds (the service, the
@@ -95,10 +96,6 @@ def nav_pose(method: str, t_ns: int, T: np.ndarray, cov_navpose: np.ndarray, v_b
     return m
 
 
-def _stamp(t_ns: int) -> fm.Timestamp:
-    return fm.Timestamp(int(t_ns // 1_000_000_000), int(t_ns % 1_000_000_000))
-
-
 def _fx_pose(T: np.ndarray) -> fm.Pose:
     q = _rot_to_quat(T[:3, :3])
     p = T[:3, 3].tolist()
@@ -109,7 +106,7 @@ def _fx_pose(T: np.ndarray) -> fm.Pose:
 
 
 def viz_pose(t_ns: int, T: np.ndarray) -> fm.PoseInFrame:
-    return fm.PoseInFrame(timestamp=_stamp(t_ns), frame_id="map", pose=_fx_pose(T))
+    return fm.PoseInFrame(timestamp=stamp(t_ns), frame_id="map", pose=_fx_pose(T))
 
 
 def viz_cloud(t_ns: int, T_keyframe: np.ndarray, points_local: np.ndarray) -> fm.PointCloud:
@@ -117,7 +114,7 @@ def viz_cloud(t_ns: int, T_keyframe: np.ndarray, points_local: np.ndarray) -> fm
     pts = np.ascontiguousarray(points_local, dtype="<f4")
     fields = [fm.PackedElementField(name=n, offset=4 * i, type=fm.PackedElementFieldNumericType.Float32)
               for i, n in enumerate("xyz")]
-    return fm.PointCloud(timestamp=_stamp(t_ns), frame_id="map", pose=_fx_pose(T_keyframe), point_stride=12,
+    return fm.PointCloud(timestamp=stamp(t_ns), frame_id="map", pose=_fx_pose(T_keyframe), point_stride=12,
                          fields=fields, data=pts.tobytes())
 
 
@@ -127,14 +124,14 @@ def viz_loops(t_ns: int, drawn: list[tuple[object, np.ndarray, np.ndarray]], ind
     (shown LOOP_REJECTED_SHOWN_S)."""
     entities = []
     for a, T_target, T_source in drawn:
-        r, g, b, alpha = LOOP_ACCEPTED_COLOR if a.accepted else LOOP_REJECTED_COLOR
-        ends = [fm.Point3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])) for T in (T_target, T_source)]
+        ends = [point(T[:3, 3]) for T in (T_target, T_source)]
         entities.append(fm.SceneEntity(
-            timestamp=_stamp(t_ns), frame_id="map", id=f"loop/{a.target + index_offset}/{a.source + index_offset}",
+            timestamp=stamp(t_ns), frame_id="map", id=f"loop/{a.target + index_offset}/{a.source + index_offset}",
             lifetime=fm.Duration.from_secs(0.0 if a.accepted else LOOP_REJECTED_SHOWN_S), frame_locked=False,
             metadata=[fm.KeyValuePair(key="reason", value=a.reason)],
             lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=3.0 if a.accepted else 1.5,
-                                    scale_invariant=True, points=ends, color=fm.Color(r=r, g=g, b=b, a=alpha))],
+                                    scale_invariant=True, points=ends,
+                                    color=color(LOOP_ACCEPTED_COLOR if a.accepted else LOOP_REJECTED_COLOR))],
         ))  # fmt: skip
     return fm.SceneUpdate(entities=entities)
 
